@@ -38,8 +38,9 @@ animation = "none"
 per_set = 2
 [protocol]
 max_sets = 2
+min_sets = 2
 """
-"""A quick study for app tests: two demonstrations per set, at most two sets, no animation."""
+"""A quick study for app tests: two demonstrations per set, two sets, no animation."""
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,10 @@ from lfdtui.study.engine import check_protocol
 from lfdtui.study.log import check_log, read_log
 
 MAP = "P...\n....\n...N\n"
+OUTCOME = [[None, "preferred", "preferred", "preferred"],
+           ["preferred", "preferred", "preferred", "non_preferred"],
+           ["preferred", "none", "non_preferred", None]]
+"""The robot's rollout outcome per cell of MAP: 7 of 10 starts end where the rule targets."""
 SURVEY = [{"id": "q1", "text": "Satisfied?", "low": "no", "high": "yes", "reverse": False, "label": "Robot Satisfaction"},
           {"id": "q2", "text": "Understand?", "low": "no", "high": "yes", "reverse": False, "label": "Understanding Perception"},
           {"id": "q3", "text": "Teaching?", "low": "poor", "high": "excellent", "reverse": False, "label": "Teaching Perception"},
@@ -32,7 +36,8 @@ class LogBuilder:
 
     def __init__(self, participant: str, condition: str, max_sets: int = 10, started: str = "2026-01-05T10:00:00.000Z"):
         study = {"name": "hand", "demos_per_set": 5, "action_predictions": 5, "goal_predictions": 5,
-                 "performance_threshold": 0.95, "max_sets": max_sets,
+                 "performance_threshold": 0.95, "max_sets": max_sets, "slip": 0.2,
+                 "budget": {"preferred_reach": 7, "slack": 1.5, "extra": 2},
                  "texts": {"survey": SURVEY,
                            "demographics": [{"id": "robotics_experience", "text": "Robotics?", "low": "none",
                                              "high": "expert", "reverse": False}]}}
@@ -97,7 +102,7 @@ class LogBuilder:
         reached = performance > 0.95
         self.rec("learned", set=self.sets, demonstrations=self.valid, performance=performance,
                  goal_reach_rate=min(1.0, performance + 0.1), learner="maxent", iterations=10,
-                 threshold_reached=reached, task_ended=last)
+                 threshold_reached=reached, task_ended=last, outcome=OUTCOME)
         self.step("performance", set=self.sets)
         self.rec("continue", step="performance")
         if self.condition == "ef":
@@ -212,6 +217,11 @@ def test_teaching_metrics_participant_a(tmp_path):
     assert m["slips"] == 15                        # one slip in each valid demonstration
     assert m["final_performance"] == pytest.approx(100.0)
     assert m["final_goal_reach"] == pytest.approx(100.0)
+    # schema 1: t_u is the logged performance, any_goal the goal-reach rate, rule_target
+    # recomputed from the outcome grid and the logged budget rule (every start targets P)
+    assert (m["final_performance_t_u"], m["final_performance_any_goal"],
+            m["final_performance_rule_target"]) == (100.0, 100.0, pytest.approx(70.0))
+    assert m["performance_definition"] == "t_u"
     assert m["teaching_efficiency"] == pytest.approx(100.0 / 15)       # 6.667 %/demo
     # stopped before 4 sets: early efficiency at the last set (3: 100% / 15 demos)
     assert m["early_teaching_efficiency"] == pytest.approx(100.0 / 15)

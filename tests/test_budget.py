@@ -15,7 +15,8 @@ from lfdtui.study.budget import Budget, BudgetTable, action_budget
 from lfdtui.study.config import BudgetRule, default_study
 from lfdtui.world import GridWorld, load_map, parse_map
 
-RULE = BudgetRule(preferred_reach=7, slack=1.5, extra=2)
+RULE = BudgetRule(preferred_reach=7, slack=1.5, extra=2, rule="target_distance", min_chance=0.0)
+"""lfdtui's first rule, always capped (as schema-1 logs ran it)."""
 
 
 @pytest.fixture(scope="module")
@@ -27,8 +28,13 @@ def budget_at(world, cell, rule=RULE) -> Budget:
     return action_budget(world, world.map.state(cell), rule)
 
 
-def test_default_rule_is_the_study_default():
-    assert default_study().budget == RULE
+def test_default_rule_is_the_papers_preferred_distance_rule():
+    assert default_study().budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
+                                                rule="preferred_distance", min_chance=0.5)
+
+
+def test_schema1_defaults_are_the_always_capped_target_distance_rule():
+    assert BudgetRule(preferred_reach=7, slack=1.5, extra=2) == RULE
 
 
 def test_next_to_the_preferred_goal(world):

@@ -91,7 +91,7 @@ def session_log(tmp_path_factory) -> Path:
     """One complete simulated session on a small study (3 sets of 2)."""
     folder = tmp_path_factory.mktemp("cli")
     study = folder / "small.toml"
-    study.write_text("[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 3\n"
+    study.write_text("[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 3\nmin_sets = 2\n"
                      "performance_threshold = 1.0\n", encoding="utf-8")
     return run_simulated_session(load_study(study), folder / "sessions", "C01", "nf", seed=17)
 

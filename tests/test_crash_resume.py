@@ -248,7 +248,7 @@ def test_the_resumed_log_checks_and_replays(crashed, name):
 
 def small_study(tmp_path: Path, text: str = "") -> Path:
     path = tmp_path / "study.toml"
-    path.write_text('[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\n' + text,
+    path.write_text('[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n' + text,
                     encoding="utf-8")
     return path
 

@@ -35,7 +35,8 @@ name = "small"
 per_set = 2
 
 [protocol]
-max_sets = 3
+max_sets = {max_sets}
+min_sets = 2
 performance_threshold = {threshold}
 
 [texts]
@@ -47,9 +48,10 @@ BUMBLE_START = (0, 0)
 slide along the top row, where there is no goal: the budget runs out (an invalid demo)."""
 
 
-def write_study(tmp_path: Path, threshold: float, extra: str = "") -> Path:
+def write_study(tmp_path: Path, threshold: float, extra: str = "", max_sets: int = 3) -> Path:
     path = tmp_path / "small.toml"
-    path.write_text(SMALL_STUDY.format(threshold=threshold) + extra, encoding="utf-8")
+    path.write_text(SMALL_STUDY.format(threshold=threshold, max_sets=max_sets) + extra,
+                    encoding="utf-8")
     return path
 
 
@@ -278,28 +280,30 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
 
 @pytest.mark.parametrize("condition", ["ef", "nf"])
 def test_voluntary_continue_then_finish(tmp_path, condition):
-    """A low threshold is passed after set 1: the participant continues once, is asked
-    again after set 2, finishes; the final predictions follow."""
-    config = load_study(write_study(tmp_path, threshold=0.05))
+    """A low threshold is passed after set 1, but min_sets is 2: set 2 follows, then the
+    choice; the participant continues once, is asked again after set 3, finishes; the final
+    predictions follow."""
+    config = load_study(write_study(tmp_path, threshold=0.05, max_sets=4))
     teacher = ScriptedTeacher(np.random.default_rng(6), after_task=("continue", "finish"))
     path = run_session(tmp_path, config, condition, teacher, seed=3)
     events = read_log(path).events
     learned = [e for e in events if e["type"] == "learned"]
-    assert len(learned) == 2 and learned[0]["threshold_reached"] and learned[0]["task_ended"]
+    assert len(learned) == 3 and learned[0]["threshold_reached"]
+    assert [e["task_ended"] for e in learned] == [False, True, True]
     practice_attempts, attempts = attempts_by_set(events)
-    assert step_names(events) == expected_steps(condition, 2, practice_attempts, attempts, {1, 2})
+    assert step_names(events) == expected_steps(condition, 2, practice_attempts, attempts, {2, 3})
     choices = [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"]
-    assert choices == [("continue", 1), ("finish", 2)]
-    # the final predictions are drawn after the finish, from the set-2 policy
+    assert choices == [("continue", 2), ("finish", 3)]
+    # the final predictions are drawn after the finish, from the set-3 policy
     finish = next(i for i, e in enumerate(events) if e["type"] == "after_task" and e["choice"] == "finish")
     assert all(e["phase"] == "final" for e in events[finish:] if e["type"].startswith("predict_"))
-    assert check_metrics(path, 2, config.explanations_shown) == {"valid": 4, "sets": 2}
+    assert check_metrics(path, 2, config.explanations_shown) == {"valid": 6, "sets": 3}
     explanation_steps = [i for i, e in enumerate(events) if e["type"] == "step" and e["name"] == "explanation"]
     if condition == "nf":  # once, after the final predictions
         last_prediction = max(i for i, e in enumerate(events) if e["type"] == "predict_goal")
         assert len(explanation_steps) == 1 and explanation_steps[0] > last_prediction
     else:
-        assert len(explanation_steps) == 2
+        assert len(explanation_steps) == 3
     assert events[-1]["how"] == "completed"
     assert replay(path).differences == []
 

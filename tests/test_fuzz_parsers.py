@@ -62,7 +62,7 @@ def fuzz(examples: int) -> settings:
 
 
 FUZZ = fuzz(200)
-SMALL_STUDY = '[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\n'
+SMALL_STUDY = '[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n'
 
 
 # --------------------------------------------------------------------------- the sandbox

@@ -14,6 +14,7 @@ from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import numpy
+import scipy
 import pytest
 
 import lfdtui
@@ -36,6 +37,7 @@ per_set = 2
 
 [protocol]
 max_sets = 2
+min_sets = 2
 """
 
 
@@ -53,10 +55,10 @@ def test_header_fields(tmp_path):
                             terminal_size=(100, 30))
     session.close()
     header = read_log(session.path).header
-    assert header["type"] == "header" and header["schema"] == LOG_SCHEMA_VERSION == 1
+    assert header["type"] == "header" and header["schema"] == LOG_SCHEMA_VERSION == 2
     assert header["versions"] == {"lfdtui": lfdtui.__version__,
                                   "python": platform.python_version(),
-                                  "numpy": numpy.__version__}
+                                  "numpy": numpy.__version__, "scipy": scipy.__version__}
     assert header["study"] == config.to_dict()
     assert header["study"]["text"] == STUDY
     assert header["study_sha256"] == hashlib.sha256(STUDY.encode()).hexdigest() == config.sha256

@@ -81,11 +81,12 @@ def test_make_header_fills_versions_time_and_hashes():
     import platform
 
     import numpy
+    import scipy
 
     import lfdtui
     h = header()
     assert h["versions"] == {"lfdtui": lfdtui.__version__, "python": platform.python_version(),
-                             "numpy": numpy.__version__}
+                             "numpy": numpy.__version__, "scipy": scipy.__version__}
     assert h["started_utc"] == "2026-12-12T23:15:00.000Z"
     assert h["study_sha256"] == default_study().sha256
     assert h["map_sha256"] == hashlib.sha256(h["map_text"].encode()).hexdigest()

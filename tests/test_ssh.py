@@ -102,7 +102,8 @@ map = "practice.txt"
 [demonstrations]
 per_set = 1
 [protocol]
-max_sets = 1
+max_sets = 2
+min_sets = 2
 explanations_shown = 1
 action_predictions = 1
 goal_predictions = 1

@@ -7,6 +7,7 @@ Sessions are brought to the screen under test by a simulated teacher through the
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 
 import pytest
 
@@ -264,8 +265,11 @@ def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp_path)
 
 
 def test_performance_history_over_sets(small_config, tmp_path):
+    """min_sets 2, max_sets 3: the choice comes after set 2; continuing starts set 3."""
+    config = dataclasses.replace(small_config, max_sets=3)
+
     async def go():
-        app, session = app_at(small_config, tmp_path, E.AFTER_TASK)
+        app, session = app_at(config, tmp_path, E.AFTER_TASK)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
             text = screen_text(app)
@@ -274,7 +278,7 @@ def test_performance_history_over_sets(small_config, tmp_path):
             assert session.step.name == E.AFTER_TASK and "Press c to continue" in screen_text(app)
             await press_key(pilot, app, "c")
             await press_key(pilot, app, "enter")
-            assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 2
+            assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
         session.close()
     run(go())
 

@@ -78,9 +78,17 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("invalid_interrupted", "integer", "demos", "invalid: cut off by a quit/crash and resume"),
         ("practice_attempts", "integer", "demos", "practice demonstration attempts"),
         ("slips", "integer", "moves", "moves that slipped perpendicular in study demonstrations"),
-        ("final_performance", "number", "%", "robot performance after the last set: share of "
-                                             "non-goal free states whose noise-free rollout ends in T_u"),
+        ("final_performance", "number", "%", "robot performance after the last set, by the "
+                                             "study's definition (performance_definition)"),
         ("final_goal_reach", "number", "%", "share of non-goal free states whose rollout reaches any goal"),
+        ("final_performance_t_u", "number", "%", "final performance, definition t_u: rollout ends in T_u"),
+        ("final_performance_any_goal", "number", "%", "final performance, definition any_goal: "
+                                                      "rollout ends in either goal"),
+        ("final_performance_rule_target", "number", "%", "final performance, definition rule_target: "
+                                                         "rollout ends in the goal the budget rule "
+                                                         "assigns to its start"),
+        ("performance_definition", "string", "", "the definition that drove the threshold and was "
+                                                 "shown (study protocol.performance)"),
         ("max_performance", "number", "%", "highest performance over the sets"),
         ("reached_100", "bool", "", "final performance is 100%"),
         ("teaching_efficiency", "number", "%/demo", "final_performance / n_demonstrations"),
@@ -103,8 +111,12 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         *_ID,
         ("set", "integer", "", "demonstration set number, from 1"),
         ("demonstrations", "integer", "demos", "valid demonstrations learnt from so far"),
-        ("performance", "number", "%", "robot performance after the set (T_u success share)"),
+        ("performance", "number", "%", "robot performance after the set, by the study's definition "
+                                       "(performance_definition; t_u in schema-1 logs)"),
         ("goal_reach", "number", "%", "share of states whose rollout reaches any goal"),
+        ("performance_t_u", "number", "%", "performance, definition t_u (rollout ends in T_u)"),
+        ("performance_any_goal", "number", "%", "performance, definition any_goal"),
+        ("performance_rule_target", "number", "%", "performance, definition rule_target"),
         ("threshold_reached", "bool", "", "performance above the study threshold"),
         ("task_ended", "bool", "", "the teaching task had ended at this set"),
         ("voluntary", "bool", "", "a set given voluntarily after the task ended"),

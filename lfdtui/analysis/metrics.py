@@ -7,7 +7,12 @@ Teaching
   * **robot performance** (%, after each set and final): ``100 * performance`` of the
     ``learned`` record, i.e. the share of non-goal, non-wall states whose noise-free rollout of
     the learnt policy ends in ``T_u`` (the terminal states of the participant's
-    demonstrations). The "any goal" variant (``goal_reach_rate``) is kept beside it.
+    demonstrations), under the definition the study configured (``[protocol] performance``,
+    default ``t_u``; schema-1 logs always ``t_u``). All three definitions are kept beside it
+    (``performance_t_u``, ``performance_any_goal``, ``performance_rule_target`` per set,
+    ``final_performance_*`` per participant, each tested EF vs NF). A schema-1 log has no
+    ``performances``: its ``t_u`` is ``performance``, ``any_goal`` is ``goal_reach_rate``, and
+    ``rule_target`` is recomputed from the logged outcome grid and the logged budget rule.
     *Final* = the last ``learned`` record.
   * **number of demonstrations** (``n_demonstrations``): the valid demonstrations the final
     robot learnt from (``demonstrations`` of the last ``learned`` record). A complete session
@@ -57,7 +62,10 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from lfdtui.errors import LfdError
+from lfdtui.study.budget import BudgetTable
+from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.engine import check_protocol
+from lfdtui.world import GridWorld, parse_map
 from lfdtui.study.log import SessionLog, check_log
 
 NAN = float("nan")
@@ -100,6 +108,8 @@ def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSp
     """The metrics compared EF vs NF (Mann-Whitney U), in table order."""
     specs = [
         MetricSpec("final_performance", "Robot performance", "performance", "%"),
+        *(MetricSpec(f"final_performance_{name}", f"Robot performance ({name})", "performance", "%")
+          for name in PERFORMANCE_DEFINITIONS),
         MetricSpec("n_demonstrations", "Number of demonstrations", "performance", "demos", False),
         MetricSpec("teaching_efficiency", "Teaching efficiency", "performance", "%/demo"),
         MetricSpec("early_teaching_efficiency", "Early teaching efficiency", "performance", "%/demo"),
@@ -155,6 +165,35 @@ def _study_value(header: dict, key: str, default: Any) -> Any:
     study = header.get("study")
     value = study.get(key, default) if isinstance(study, dict) else default
     return value if isinstance(value, (int, float)) and not isinstance(value, bool) else default
+
+
+def rule_targets(header: dict) -> dict[tuple[int, int], str] | None:
+    """(row, col) -> the goal kind the logged budget rule targets from that start; None
+    when the header does not say (a log written by another tool)."""
+    try:
+        study = header["study"]
+        world = GridWorld(parse_map(header["map_text"], "logged map"), float(study["slip"]))
+        table = BudgetTable(world, BudgetRule(**study["budget"]))
+    except (KeyError, TypeError, ValueError, LfdError):
+        return None
+    return {world.map.cell(int(s)): "preferred" if table.targets_preferred[s] else "non_preferred"
+            for s in world.start_states}
+
+
+def logged_performances(event: dict, header: dict, cache: dict) -> dict[str, float]:
+    """The three performances (fractions) of a ``learned`` record; a schema-1 record's are
+    derived (see the module docstring). `cache` keeps the rule's targets across records."""
+    if isinstance(event.get("performances"), dict):
+        return {name: float(event["performances"][name]) for name in PERFORMANCE_DEFINITIONS}
+    if "targets" not in cache:
+        cache["targets"] = rule_targets(header)
+    cells = [((r, c), kind) for r, row in enumerate(event.get("outcome") or [])
+             for c, kind in enumerate(row) if kind is not None]
+    targets = cache["targets"]
+    hits = sum(targets.get(cell) == kind for cell, kind in cells) if targets else NAN
+    return {"t_u": float(event["performance"]),
+            "any_goal": float(event.get("goal_reach_rate", NAN)),
+            "rule_target": hits / len(cells) if cells else NAN}
 
 
 def end_status(log: SessionLog) -> tuple[str, str | None]:
@@ -238,6 +277,7 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
     resumes = quits = 0
     first_demo_t: float | None = None
     last_t = 0.0
+    rule_cache: dict = {}
     for event in log.events:
         kind = event["type"]
         t = float(event["t_mono"])
@@ -307,9 +347,11 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
             voluntary = first_task_end_set is not None and number > first_task_end_set
             if task_ended and first_task_end_set is None:
                 first_task_end_set = number
+            performances = logged_performances(event, header, rule_cache)
             sets.append({**base, "set": number, "demonstrations": int(event["demonstrations"]),
                          "performance": _pct(event["performance"]),
                          "goal_reach": _pct(event.get("goal_reach_rate")),
+                         **{f"performance_{k}": _pct(v) for k, v in performances.items()},
                          "threshold_reached": bool(event.get("threshold_reached")),
                          "task_ended": task_ended, "voluntary": voluntary,
                          "learner": event.get("learner", ""), "iterations": event.get("iterations", ""),
@@ -381,6 +423,9 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
         "slips": sum(d["slips"] for d in study_demos),
         "final_performance": final_perf,
         "final_goal_reach": last["goal_reach"] if last else NAN,
+        **{f"final_performance_{name}": last[f"performance_{name}"] if last else NAN
+           for name in PERFORMANCE_DEFINITIONS},
+        "performance_definition": str((header.get("study") or {}).get("performance", "t_u")),
         "max_performance": max((s["performance"] for s in sets), default=NAN),
         "reached_100": bool(last) and final_perf >= 100.0 - 1e-9,
         "teaching_efficiency": _div(final_perf, n_demos),

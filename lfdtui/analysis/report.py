@@ -145,6 +145,25 @@ def _rel(path: Path, base: Path) -> str:
     return Path(os.path.relpath(path, base)).as_posix()
 
 
+PERFORMANCE_WORDS = {
+    "t_u": "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
+           "participant demonstrated (the paper's Sec. III)",
+    "any_goal": "`any_goal`, the share of start cells whose rollout ends in either goal (the "
+                "paper's Metrics)",
+    "rule_target": "`rule_target`, the share of start cells whose rollout ends in the goal the "
+                   "budget rule assigns to that start",
+}
+
+
+def performance_sentence(selection: Selection) -> str:
+    """One sentence naming the performance definition(s) that drove the threshold."""
+    used = sorted({str(p.summary.metrics.get("performance_definition", "t_u"))
+                   for p in selection.included if p.summary is not None}) or ["t_u"]
+    words = " and ".join(PERFORMANCE_WORDS.get(name, f"`{name}`") for name in used)
+    return (f"The threshold and the performance participants saw were defined as {words}; "
+            "all three definitions are tested EF vs NF below (`final_performance_*`).")
+
+
 def write_report(path: Path, selection: Selection, stats: StudyStats,
                  tables: dict[str, tuple[Path, int]], figures: Sequence[tuple[str, str, list[Path]]],
                  include_incomplete: bool, n_inputs: int) -> Path:
@@ -179,7 +198,7 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
         lines.append("")
     outcome = outcome_summary(selection)
     if outcome:
-        lines += ["## Teaching outcome", ""]
+        lines += ["## Teaching outcome", "", performance_sentence(selection), ""]
         lines += _table(["condition", "n", "reached threshold", "reached 100%", "stopped at max sets",
                          "continued voluntarily", "median demos to threshold", "median demos",
                          "median final performance (%)"],

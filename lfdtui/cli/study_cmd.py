@@ -1,4 +1,4 @@
-"""`lfdtui study show|check`: the effective study configuration."""
+"""`lfdtui study show|check|budget`: the effective study configuration and its budgets."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ import typer
 from rich.console import Console
 from rich.syntax import Syntax
 
-from lfdtui.study.config import load_study
+from lfdtui.study.budget import BudgetTable
+from lfdtui.study.config import StudyConfig, load_study
+from lfdtui.world.dynamics import GridWorld
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -48,6 +50,71 @@ def check(file: Path = typer.Argument(..., help="The study .toml file to validat
     Example: lfdtui study check my_study.toml
     """
     config = load_study(file)
+    table = budget_table(config)
+    low = table.below_floor()
+    if len(low):
+        cells = ", ".join(f"{tuple(table.world.map.cell(int(s)))} {table.chance[s]:.1%}"
+                          for s in low)
+        typer.echo(f"error: {file}: budget: {len(low)} start(s) below min_chance "
+                   f"{config.budget.min_chance:.0%} (the chance of reaching the target within "
+                   f"the budget, driving optimally): {cells}", err=True)
+        typer.echo("hint: raise budget.preferred_reach, slack or extra, or change budget.rule; "
+                   "see every start with: lfdtui study budget " + str(file), err=True)
+        raise typer.Exit(1)
     typer.echo(f"ok: study {config.name!r} ({file}): map {config.map}, learner {config.learner}, "
-               f"{config.demos_per_set} demonstrations per set, up to {config.max_sets} sets, "
-               f"condition {config.condition}; sha256 {config.sha256[:12]}")
+               f"{config.demos_per_set} demonstrations per set, {config.min_sets} to "
+               f"{config.max_sets} sets, condition {config.condition}, performance "
+               f"{config.performance}, budget rule {config.budget.rule} (every start has at "
+               f"least {table.chance[table.world.start_states].min():.0%}); "
+               f"sha256 {config.sha256[:12]}")
+
+
+def budget_table(config: StudyConfig) -> BudgetTable:
+    return BudgetTable(GridWorld(config.load_map(), config.slip), config.budget)
+
+
+def budget_grids(table: BudgetTable) -> str:
+    """Three plain-text grids of every start: budget (moves), target (P/N), chance (%)."""
+    gm, starts = table.world.map, set(table.world.start_states.tolist())
+    rows, cols = gm.shape
+    kinds = {**{s: "P" for s in gm.preferred}, **{s: "N" for s in gm.non_preferred}}
+
+    def grid(title: str, value) -> list[str]:
+        lines = [title, "     " + "".join(f"{c:>4}" for c in range(cols))]
+        for r in range(rows):
+            cells = []
+            for c in range(cols):
+                state = int(gm.state_of[r, c])
+                cells.append("   #" if state < 0 else f"{kinds[state]:>4}"
+                             if state not in starts else f"{value(state):>4}")
+            lines.append(f"{r:>4} " + "".join(cells))
+        return lines
+
+    out = grid("budget (moves):", lambda s: int(table.moves[s]))
+    out += [""] + grid("target (P preferred, N non-preferred):",
+                       lambda s: "P" if table.targets_preferred[s] else "N")
+    out += [""] + grid("chance of reaching the target within the budget, driving optimally (%):",
+                       lambda s: f"{100 * table.chance[s]:.0f}")
+    return "\n".join(out)
+
+
+@app.command("budget")
+def budget(file: Optional[Path] = typer.Argument(None, help="A study .toml file; omit for the "
+                                                           "default study.")) -> None:
+    """Print every start's action budget, target goal and the exact probability that a
+    participant who drives optimally under the slip reaches the target within the budget.
+
+    Example: lfdtui study budget my_study.toml
+    """
+    config = load_study(file)
+    table = budget_table(config)
+    rule, starts = config.budget, table.world.start_states
+    worst = int(starts[table.chance[starts].argmin()])
+    typer.echo(f"study {config.name!r}, map {config.map}, slip {config.slip:g}: budget rule "
+               f"{rule.rule} (preferred_reach {rule.preferred_reach}, slack {rule.slack:g}, "
+               f"extra {rule.extra})")
+    typer.echo(budget_grids(table))
+    typer.echo(f"{len(starts)} starts, {int(table.targets_preferred[starts].sum())} target the "
+               f"preferred goal; lowest chance {table.chance[worst]:.1%} at "
+               f"{tuple(table.world.map.cell(worst))}; {len(table.below_floor())} below "
+               f"min_chance {rule.min_chance:.0%}")

@@ -1,38 +1,46 @@
-"""The action budget of a demonstration.
+"""The action budget of a demonstration, by a named rule (``[budget] rule``).
 
 The participant is told: *go to the preferred goal if it can be reached within the budget,
 otherwise go to the non-preferred goal.* The budget (number of key presses) is computed
 from the start cell's shortest noise-free distances, in moves, ``d_P`` to the preferred goal
-and ``d_N`` to the non-preferred goal (a path may not pass through the other goal):
+and ``d_N`` to the non-preferred goal (a path may not pass through the other goal). A start
+is **near** the preferred goal when ``d_P <= preferred_reach``; near starts get
+``moves = ceil(slack * d_P) + extra`` (room for the slips on the way) under both rules.
 
-- a start **near** the preferred goal (``d_P <= preferred_reach``) gets
-  ``moves = ceil(slack * d_P) + extra``: room for the slips on the way to it;
-- a start farther away gets a budget for the non-preferred goal,
-  ``moves = ceil(slack * d_N) + extra``, capped at ``d_P - 1`` whenever the cap still leaves
-  the non-preferred goal reachable: from there the preferred goal is out of reach for real,
-  even without a single slip, and the participant must choose the non-preferred goal;
-- the preferred goal is **within budget** iff ``d_P <= moves``, and then it is the target;
-  otherwise the target is the non-preferred goal.
+``preferred_distance`` (the paper's wording: "a variable action budget based on the robot's
+distance to the preferred goal"): the budget depends on ``d_P`` only. A start farther away
+gets ``moves = d_P - 1``: the preferred goal is out of reach for real, even without a single
+slip, and every move short of it is left for the way to the non-preferred goal. So the
+preferred goal is within budget exactly for the near starts.
 
-So every start can reach its target within its budget, and what the participant is told
-("within budget: yes/no") is literally true. A start far from both goals whose
-non-preferred goal is not nearer than the preferred one keeps its uncapped budget and so
-has the preferred goal within it. A map without a non-preferred goal (or a start from which
-it cannot be reached) always targets the preferred goal, with ``moves = ceil(slack * d_P) +
-extra``; a map without a preferred goal always targets the non-preferred one.
+``target_distance`` (lfdtui's first rule): a far start gets a budget for the non-preferred
+goal, ``moves = ceil(slack * d_N) + extra``. When that would include the preferred goal
+(``d_P <= moves``) it is capped at ``d_P - 1`` if the capped budget still gives a driver the
+chance ``min_chance`` of reaching the non-preferred goal; otherwise the start is treated as
+near (the preferred goal is the target, with its near budget). ``min_chance = 0`` always caps
+(the rule as logs of schema 1 ran it, where three starts of the default map had 1-41%).
 
-With the default rule (preferred_reach 7, slack 1.5, extra 2) a start 4 moves from the
-preferred goal gets ``ceil(6.0) + 2 = 8`` moves; a start 11 moves from the preferred and 5
-from the non-preferred goal gets ``min(ceil(7.5) + 2, 10) = 10`` moves towards the
-non-preferred goal; one 9 from the preferred and 5 from the non-preferred gets
-``min(10, 8) = 8``; one 8 from the preferred and 9 from the non-preferred gets
-``ceil(13.5) + 2 = 16`` moves, which include the preferred goal: it is the target.
+Under both rules the preferred goal is **within budget** iff ``d_P <= moves``, and then it
+is the target; otherwise the target is the non-preferred goal. A map without a
+non-preferred goal (or a start from which it cannot be reached) always targets the preferred
+goal with the near budget; a map without a preferred goal always targets the non-preferred
+one with ``ceil(slack * d_N) + extra``.
+
+`BudgetTable.chance` is the probability that a participant who drives optimally under the
+slip reaches the target within the budget: ``V_k(s)``, the best chance with k moves left, is
+1 on the target goal, 0 on the other goal, ``V_0 = 0`` elsewhere, and
+``V_k(s) = max_a sum_s' P(s' | s, a) V_{k-1}(s')``; each start reads ``V_moves(start)``.
+
+With rule ``target_distance`` (preferred_reach 7, slack 1.5, extra 2) a start 4 moves from
+the preferred goal gets ``ceil(6.0) + 2 = 8`` moves; one 11 from the preferred and 5 from the
+non-preferred goal ``min(ceil(7.5) + 2, 10) = 10`` moves towards the non-preferred goal.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -65,12 +73,25 @@ def _moves(rule: BudgetRule, distance: int) -> int:
     return int(math.ceil(round(rule.slack * distance, 9))) + rule.extra
 
 
+def chance_within(world: GridWorld, target: np.ndarray, moves: np.ndarray) -> np.ndarray:
+    """(S,) probability of ending in a `target` (S,) bool state within `moves` (S,) moves,
+    driving optimally under the world's slip; reaching another goal first is a failure."""
+    value = target.astype(float)                     # V_0 (goals are absorbing)
+    out = np.where(moves <= 0, value, 0.0)
+    for k in range(1, int(moves.max(initial=0)) + 1):
+        q = (world.probabilities * value[world.successors]).sum(axis=2)   # (S, A)
+        value = np.where(world.is_goal, target.astype(float), q.max(axis=1))
+        out[moves == k] = value[moves == k]
+    return out
+
+
 class BudgetTable:
     """Budgets of every state of `world` under `rule`, precomputed once.
 
     `distance_preferred` and `distance_non_preferred` are (S,) arrays (-1: unreachable or
     no such goal); `moves` (S,) int, `preferred_within` and `targets_preferred` (S,) bool;
-    goal states get 0 moves.
+    `chance` (S,) the optimal driver's probability of reaching the target within the budget
+    (computed on first use). Goal states get 0 moves.
     """
 
     def __init__(self, world: GridWorld, rule: BudgetRule):
@@ -82,22 +103,75 @@ class BudgetTable:
         self.distance_preferred = world.distances_to(gm.preferred) if gm.preferred else none
         self.distance_non_preferred = (world.distances_to(gm.non_preferred)
                                        if gm.non_preferred else none.copy())
-        d_p, d_n = self.distance_preferred, self.distance_non_preferred
-        near = (d_p >= 0) & ((d_p <= rule.preferred_reach) | (d_n < 0))
+        self.goal_masks = {kind: np.isin(np.arange(n), list(cells))
+                           for kind, cells in ((PREFERRED, gm.preferred),
+                                               (NON_PREFERRED, gm.non_preferred))}
         self.moves = np.zeros(n, dtype=np.int64)
-        for s in range(n):
-            if world.is_goal[s]:
-                continue
-            if near[s]:
-                self.moves[s] = _moves(rule, int(d_p[s]))
-            else:
-                moves = _moves(rule, int(d_n[s]))
-                if 0 <= d_n[s] <= d_p[s] - 1:
-                    moves = min(moves, int(d_p[s]) - 1)
-                self.moves[s] = moves
-        self.preferred_within = (d_p >= 0) & (d_p <= self.moves) & ~world.is_goal
-        self.targets_preferred = self.preferred_within.copy()
+        self.targets_preferred = np.zeros(n, dtype=bool)
+        {"preferred_distance": self._preferred_distance,
+         "target_distance": self._target_distance}[rule.rule]()
+        self.moves[world.is_goal] = 0
+        self.targets_preferred &= ~world.is_goal
+        self.preferred_within = self.targets_preferred.copy()
 
+    def _near(self) -> np.ndarray:
+        d_p, d_n = self.distance_preferred, self.distance_non_preferred
+        return (d_p >= 0) & ((d_p <= self.rule.preferred_reach) | (d_n < 0))
+
+    def _set(self, states: np.ndarray, moves, preferred: bool) -> None:
+        self.moves[states] = moves
+        self.targets_preferred[states] = preferred
+
+    def _preferred_distance(self) -> None:
+        near, d_p = self._near(), self.distance_preferred
+        for s in np.flatnonzero(~self.world.is_goal):
+            if near[s]:
+                self._set(s, _moves(self.rule, int(d_p[s])), True)
+            elif d_p[s] >= 0:
+                self._set(s, int(d_p[s]) - 1, False)
+            else:
+                self._set(s, _moves(self.rule, int(self.distance_non_preferred[s])), False)
+
+    def _target_distance(self) -> None:
+        near, d_p, d_n = self._near(), self.distance_preferred, self.distance_non_preferred
+        capped = []
+        for s in np.flatnonzero(~self.world.is_goal):
+            if near[s]:
+                self._set(s, _moves(self.rule, int(d_p[s])), True)
+                continue
+            moves = _moves(self.rule, int(d_n[s]))
+            if 0 <= d_n[s] <= d_p[s] - 1 < moves:
+                moves = int(d_p[s]) - 1
+                capped.append(s)
+            self._set(s, moves, 0 <= d_p[s] <= moves)
+        if capped and self.rule.min_chance > 0:
+            capped = np.array(capped)
+            chance = chance_within(self.world, self.goal_masks[NON_PREFERRED], self._only(capped))
+            too_tight = capped[chance[capped] < self.rule.min_chance]
+            for s in too_tight:
+                self._set(s, _moves(self.rule, int(d_p[s])), True)
+
+    def _only(self, states: np.ndarray) -> np.ndarray:
+        moves = np.zeros_like(self.moves)
+        moves[states] = self.moves[states]
+        return moves
+
+    @cached_property
+    def chance(self) -> np.ndarray:
+        """(S,) the optimal driver's chance of reaching the target within the budget (0 on
+        goals); computed on first use."""
+        chance = np.zeros(self.world.n_states)
+        for kind, preferred in ((PREFERRED, True), (NON_PREFERRED, False)):
+            states = np.flatnonzero((self.targets_preferred == preferred) & ~self.world.is_goal)
+            if len(states):
+                values = chance_within(self.world, self.goal_masks[kind], self._only(states))
+                chance[states] = values[states]
+        return chance
+
+    def below_floor(self) -> np.ndarray:
+        """Start states whose chance is below the rule's ``min_chance``."""
+        starts = self.world.start_states
+        return starts[self.chance[starts] < self.rule.min_chance]
 
     def for_start(self, start: int) -> Budget:
         """The budget of a demonstration starting in state `start` (not a goal)."""

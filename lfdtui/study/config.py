@@ -42,6 +42,17 @@ DEFAULT_SOURCE = "<default>"
 LEARNERS = ("maxent", "bc")
 CONDITIONS = ("ef", "nf", "auto")
 ANIMATIONS = ("full", "reduced", "none")
+BUDGET_RULES = ("preferred_distance", "target_distance")
+"""``[budget] rule`` values (see `lfdtui.study.budget`): ``preferred_distance`` depends on the
+distance to the preferred goal only (the paper's wording); ``target_distance`` on the
+distance to the goal targeted (lfdtui's first rule)."""
+PERFORMANCE_DEFINITIONS = ("t_u", "any_goal", "rule_target")
+"""``[protocol] performance`` values: the share of start cells whose noise-free rollout ends
+in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any goal
+(``any_goal``, the paper's Metrics), or in the goal the budget rule assigns to that start
+(``rule_target``). See `lfdtui.study.performance`."""
+PREDICTION_CELLS = ("independent", "same", "stratified")
+"""``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
 PRACTICE_POLICIES = ("shortest_path",)
 """Pre-defined practice policies. ``shortest_path``: every state moves along a shortest
 noise-free path to the nearest goal (ties by the action order up, down, left, right)."""
@@ -64,8 +75,9 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "learner": ("name", "settings"),
     "demonstrations": ("per_set",),
     "protocol": ("explanations_shown", "action_predictions", "goal_predictions",
-                 "performance_threshold", "max_sets"),
-    "budget": ("preferred_reach", "slack", "extra"),
+                 "performance_threshold", "max_sets", "min_sets", "allow_continue_after_max",
+                 "performance", "prediction_cells"),
+    "budget": ("rule", "preferred_reach", "slack", "extra", "min_chance"),
     "practice": ("map", "policy"),
     "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
               "debrief", "feedback", "practice_notice"),
@@ -81,10 +93,34 @@ PLACEHOLDER_PATTERN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 PLACEHOLDERS = (
     "demos_per_set", "explanations_shown", "action_predictions", "goal_predictions",
     "threshold_percent", "max_sets", "intended_percent", "slip_percent",
-    "slip_side_percent", "preferred_reach",
+    "slip_side_percent", "preferred_reach", "min_sets", "success_meaning", "budget_depends_on",
 )
 """Names usable as ``{name}`` in texts."""
 
+SUCCESS_MEANINGS = {
+    "t_u": "it ends in a goal that you have demonstrated (a goal at least one of your "
+           "demonstrations ended in), whichever goal the budget rule asks for from that cell",
+    "any_goal": "it ends in a goal, either goal, whichever goal the budget rule asks for from "
+                "that cell",
+    "rule_target": "it ends in the goal the budget rule asks for from that cell: the "
+                   "preferred goal if it is within that cell's budget, the non-preferred goal "
+                   "otherwise",
+}
+"""What "successful" means, for a participant, under each performance definition (the
+``{success_meaning}`` placeholder; also shown on the performance and explanation screens)."""
+
+BUDGET_DEPENDS_ON = {
+    "preferred_distance": "how far the start cell is from the preferred goal",
+    "target_distance": "how far the start cell is from the goal to aim for",
+}
+"""What the budget depends on, in a participant's words (``{budget_depends_on}``)."""
+
+
+SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False, "performance": "t_u",
+                    "prediction_cells": "independent"}
+"""What sessions logged with schema 1 (before these keys existed) ran with: the task could
+end after any set, no continuing past max_sets, performance = the T_u success rate,
+independent prediction cells (and, in `BudgetRule`, rule target_distance always capped)."""
 
 MAX_STUDY_BYTES = 1 << 20
 """A study file larger than this is refused (the default study is about 10 kB)."""
@@ -99,11 +135,17 @@ class StudyError(LfdError):
 
 @dataclass(frozen=True)
 class BudgetRule:
-    """The action-budget rule (see `lfdtui.study.budget`)."""
+    """The action-budget rule (see `lfdtui.study.budget`).
+
+    The defaults of `rule` and `min_chance` are what logs of schema 1 ran with (they had no
+    such keys); the default study sets both.
+    """
 
     preferred_reach: int
     slack: float
     extra: int
+    rule: str = "target_distance"
+    min_chance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +206,10 @@ class StudyConfig:
     goal_predictions: int
     performance_threshold: float
     max_sets: int
+    min_sets: int
+    allow_continue_after_max: bool
+    performance: str
+    prediction_cells: str
     budget: BudgetRule
     practice: PracticeConfig
     texts: Texts
@@ -195,13 +241,15 @@ class StudyConfig:
         """Rebuild a configuration from `to_dict` output (e.g. a session log header).
 
         The values are trusted (they were validated when the log was written); ``sha256``
-        is ignored since it is derived from ``text``.
+        is ignored since it is derived from ``text``. Keys a schema-1 log lacks take their
+        schema-1 meaning (`SCHEMA1_PROTOCOL`, `BudgetRule`'s defaults).
         """
         try:
             texts = dict(data["texts"])
             texts["instructions"] = tuple(texts["instructions"])
             for key in ("demographics", "survey"):
                 texts[key] = tuple(SurveyItem(**item) for item in texts[key])
+            data = {**SCHEMA1_PROTOCOL, **data}
             kwargs = {f.name: data[f.name] for f in dataclasses.fields(cls)
                       if f.name not in ("budget", "practice", "texts")}
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
@@ -321,6 +369,9 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         preferred_reach=v.integer("budget.preferred_reach", minimum=0),
         slack=v.number("budget.slack", minimum=1.0, rule="slack >= 1"),
         extra=v.integer("budget.extra", minimum=0),
+        rule=v.choice("budget.rule", BUDGET_RULES),
+        min_chance=v.number("budget.min_chance", minimum=0.0, maximum=1.0,
+                            rule="0 <= min_chance <= 1"),
     )
     per_set = v.integer("demonstrations.per_set", minimum=1)
     explanations = v.integer("protocol.explanations_shown", minimum=1)
@@ -329,6 +380,10 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     threshold = v.number("protocol.performance_threshold", minimum=0.0, maximum=1.0,
                          exclusive_minimum=True, rule="0 < performance_threshold <= 1")
     max_sets = v.integer("protocol.max_sets", minimum=1)
+    min_sets = v.integer("protocol.min_sets", minimum=2, maximum=max_sets)
+    allow_continue = v.boolean("protocol.allow_continue_after_max")
+    performance = v.choice("protocol.performance", PERFORMANCE_DEFINITIONS)
+    prediction_cells = v.choice("protocol.prediction_cells", PREDICTION_CELLS)
     slip = v.number("world.slip", minimum=0.0, maximum=1.0, exclusive_maximum=True,
                     rule="0 <= slip < 1")
     discount = v.number("world.discount", minimum=0.0, maximum=1.0, exclusive_minimum=True,
@@ -350,6 +405,8 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         "threshold_percent": _percent(threshold), "max_sets": max_sets,
         "intended_percent": _percent(1.0 - slip), "slip_percent": _percent(slip),
         "slip_side_percent": _percent(slip / 2), "preferred_reach": budget.preferred_reach,
+        "min_sets": min_sets, "success_meaning": SUCCESS_MEANINGS[performance],
+        "budget_depends_on": BUDGET_DEPENDS_ON[budget.rule],
     }
     texts = Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
@@ -379,7 +436,9 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         name=name, map=map_name, slip=slip, discount=discount, learner=learner,
         learner_settings=settings, demos_per_set=per_set, explanations_shown=explanations,
         action_predictions=action_predictions, goal_predictions=goal_predictions,
-        performance_threshold=threshold, max_sets=max_sets, budget=budget, practice=practice,
+        performance_threshold=threshold, max_sets=max_sets, min_sets=min_sets,
+        allow_continue_after_max=allow_continue, performance=performance,
+        prediction_cells=prediction_cells, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
     )
 
@@ -556,6 +615,12 @@ class _Validator:
             bad |= value >= maximum if exclusive_maximum else value > maximum
         if bad:
             raise self.fail(key, f"{value:g} is out of range", hint=f"allowed: {rule}")
+        return value
+
+    def boolean(self, key: str) -> bool:
+        value = self.get(key)
+        if not isinstance(value, bool):
+            raise self.fail(key, f"must be true or false, got {_kind(value)}")
         return value
 
     def learner_settings(self, learner: str) -> dict:

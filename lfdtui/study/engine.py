@@ -11,13 +11,15 @@ Steps, in the SPEC's order:
 statement -> consent -> demographics -> instructions (one step per page) -> practice
 (a demonstration on the practice map, then feedback from the pre-defined policy) ->
 repeat [demonstration x per_set -> performance -> explanation (EF only) ->
-initial predictions after set 1] -> when the task has ended (performance above threshold,
-or max sets) either the after_task choice (continue voluntarily / finish) or, at max sets,
-straight on -> final predictions -> explanation (NF only) -> survey -> debrief -> end.
+initial predictions after set 1] -> when the task has ended (performance above threshold
+after at least min_sets sets, or max sets) either the after_task choice (continue
+voluntarily / finish) or, at max sets (unless allow_continue_after_max), straight on ->
+final predictions -> explanation (NF only) -> survey -> debrief -> end.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +32,8 @@ from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNERS, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
+from lfdtui.study.log import LOG_SCHEMA_VERSION, as_schema
+from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
@@ -112,12 +116,13 @@ class StudyEngine:
     """One participant's session. Create, then feed `handle`; read `step` after each call."""
 
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
-                 practice_map_text: str | None = None):
+                 practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION):
         if condition not in ("ef", "nf"):
             raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
         self.config = config
         self.condition = condition
         self.seed = int(seed)
+        self.schema = schema    # the log schema whose records to produce (replaying old logs)
         grid = parse_map(map_text, f"{config.map} (logged)") if map_text else load_map(config.map)
         self.world = GridWorld(grid, config.slip)
         practice_grid = (parse_map(practice_map_text, f"{config.practice.map} (logged)")
@@ -376,23 +381,26 @@ class StudyEngine:
         self.sets_done += 1
         terminals = frozenset(d.terminal for d in self.valid_demos)
         summary = summarise_rollouts(self.world, result.policy, terminals)
-        sample = sample_from_summary(self.world, result.policy, summary, terminals,
-                                     self.config.explanations_shown,
-                                     _sub_seed(self.seed, "explain", self.sets_done))
+        masks = success_masks(summary, self.budgets)
+        performances = rates(masks)
         self.policy = result.policy
         outcome = np.full(self.world.n_states, -1)
         outcome[summary.starts] = summary.outcome
         self.outcome = outcome
-        self.explanations = [_trajectory_json(self.world, t) for t in sample]
+        self.explanations = self._explain(result.policy, summary, masks, terminals)
         self.terminals = terminals
+        definition = self.config.performance
         entry = {"set": self.sets_done, "demonstrations": len(self.valid_demos),
-                 "performance": summary.performance, "goal_reach_rate": summary.goal_reach_rate}
+                 "performance": performances[definition],
+                 "goal_reach_rate": summary.goal_reach_rate}
         self.history.append(entry)
-        reached = summary.performance > self.config.performance_threshold
-        if reached or self.sets_done >= self.config.max_sets:
+        reached = entry["performance"] > self.config.performance_threshold
+        if (reached and self.sets_done >= self.config.min_sets) or \
+                self.sets_done >= self.config.max_sets:
             self.task_ended = True
-        records.append(("learned", {
-            **entry, "learner": result.learner, "iterations": result.iterations,
+        records.append(("learned", as_schema("learned", {
+            **entry, "performance_definition": definition, "performances": performances,
+            "learner": result.learner, "iterations": result.iterations,
             "fit_seconds": result.fit_seconds + result.plan_seconds,
             "terminals": [list(self.world.map.cell(s)) for s in sorted(terminals)],
             "policy": _grid(self.world, {int(s): ACTIONS[int(result.policy[s])]
@@ -401,10 +409,24 @@ class StudyEngine:
                                           for s, o in zip(summary.starts, summary.outcome)}),
             "reward": [round(float(r), 10) for r in result.reward],
             "explanations": self.explanations,
-            "threshold_reached": reached, "task_ended": self.task_ended}))
+            "threshold_reached": reached, "task_ended": self.task_ended}, self.schema)))
         self.step = Step(PERFORMANCE, {"set": self.sets_done, "history": list(self.history),
                                        "threshold": self.config.performance_threshold,
-                                       "task_ended": self.task_ended, "threshold_reached": reached})
+                                       "task_ended": self.task_ended, "threshold_reached": reached,
+                                       "min_sets": self.config.min_sets,
+                                       "performance_definition": definition})
+
+    def _explain(self, policy, summary, masks, terminals) -> list[dict]:
+        """The sampled explanatory trajectories, successful as the configured performance
+        definition says (T_u: as `lfdtui.explain` labels them)."""
+        successful = masks[self.config.performance]
+        sample = sample_from_summary(self.world, policy,
+                                     dataclasses.replace(summary, successful=successful),
+                                     terminals, self.config.explanations_shown,
+                                     _sub_seed(self.seed, "explain", self.sets_done))
+        by_start = dict(zip(summary.starts.tolist(), successful.tolist()))
+        return [_trajectory_json(self.world, dataclasses.replace(
+                    t, successful=by_start[t.start])) for t in sample]
 
     def _go_explanation(self):
         self.step = Step(EXPLANATION, {"set": self.sets_done, "trajectories": self.explanations,
@@ -421,7 +443,7 @@ class StudyEngine:
         """Next set while the task runs; once it has ended, the choice (or, at max sets, the end)."""
         if not self.task_ended:
             self._start_set()
-        elif self.sets_done < self.config.max_sets:
+        elif self.sets_done < self.config.max_sets or self.config.allow_continue_after_max:
             self.step = Step(AFTER_TASK, {"set": self.sets_done, "history": list(self.history),
                                           "max_sets": self.config.max_sets})
         else:
@@ -443,11 +465,21 @@ class StudyEngine:
         self._draw_predictions("action")
 
     def _draw_predictions(self, kind: str):
+        """The cells of a prediction sub-task, by ``[protocol] prediction_cells``:
+        ``independent`` draws afresh for each phase; ``same`` repeats the initial phase's
+        draw in the final phase (the same stream index, so the same cells); ``stratified``
+        draws goal-prediction cells one from each answer the robot's policy has (preferred,
+        non-preferred, none), then the rest at random, in a random order."""
         n = self.config.action_predictions if kind == "action" else self.config.goal_predictions
-        index = {"initial": 0, "final": 2}[self.prediction_phase] + (0 if kind == "action" else 1)
-        rng = stream_rng(self.seed, "predictions", index)
+        mode = self.config.prediction_cells
+        phase_offset = 0 if mode == "same" else {"initial": 0, "final": 2}[self.prediction_phase]
+        rng = stream_rng(self.seed, "predictions", phase_offset + (0 if kind == "action" else 1))
         starts = self.world.start_states
-        self.predictions = [int(s) for s in rng.choice(starts, size=min(n, len(starts)), replace=False)]
+        n = min(n, len(starts))
+        if mode == "stratified" and kind == "goal":
+            self.predictions = _stratified_draw(rng, starts, self.outcome[starts], n)
+        else:
+            self.predictions = [int(s) for s in rng.choice(starts, size=n, replace=False)]
         self.prediction_index = 0
         self._go_prediction(kind)
 
@@ -526,6 +558,20 @@ def _learner_kwargs(config: StudyConfig) -> dict:
     if learner_class is not None and "discount" in inspect.signature(learner_class).parameters:
         kwargs.setdefault("discount", config.discount)
     return kwargs
+
+
+def _stratified_draw(rng: np.random.Generator, starts: np.ndarray, answers: np.ndarray,
+                     n: int) -> list[int]:
+    """n of `starts` (M,): one at random per distinct answer in `answers` (M,) (in OUTCOMES
+    order, while n allows), the rest at random from the others; then shuffled."""
+    chosen: list[int] = []
+    for answer in range(len(OUTCOMES)):
+        group = starts[answers == answer]
+        if len(group) and len(chosen) < n:
+            chosen.append(int(rng.choice(group)))
+    rest = np.setdiff1d(starts, chosen)
+    chosen += [int(s) for s in rng.choice(rest, size=n - len(chosen), replace=False)]
+    return [chosen[i] for i in rng.permutation(len(chosen))]
 
 
 def _sub_seed(seed: int, stream: str, index: int) -> int:

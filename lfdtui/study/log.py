@@ -1,6 +1,6 @@
 """The session log: one JSON-lines file per session, and the truth about it.
 
-Line 1 is the header ``{"type": "header", "schema": 1, ...}`` (versions, the effective study
+Line 1 is the header ``{"type": "header", "schema": 2, ...}`` (versions, the effective study
 configuration and its SHA-256, the map text and its SHA-256, seed, participant, condition,
 terminal size, start time). Every later line is an event::
 
@@ -36,11 +36,23 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 
-LOG_SCHEMA_VERSION = 1
+LOG_SCHEMA_VERSION = 2
+SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
+    "learned": ("performance_definition", "performances"),
+}
+"""Keys of event records that schema 2 added (a schema-1 log has none of them). Schema 2
+also added study keys (`lfdtui.study.config.SCHEMA1_PROTOCOL`, `BudgetRule`)."""
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono")
 END_EVENT = "end"
 FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
 """What a study name must look like to be part of a log's file name (as a participant id)."""
+
+
+def as_schema(kind: str, data: dict, schema: int) -> dict:
+    """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
+    if schema >= 2:
+        return data
+    return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
 
 
 class LogError(LfdError):
@@ -88,11 +100,15 @@ def session_file_name(participant_id: str, study_name: str, started_utc: datetim
 
 
 def versions() -> dict[str, str]:
+    """lfdtui, Python, NumPy and SciPy versions (SciPy's read from its metadata: importing
+    it here would slow the start-up)."""
+    from importlib.metadata import version
+
     import numpy
 
     import lfdtui
     return {"lfdtui": lfdtui.__version__, "python": platform.python_version(),
-            "numpy": numpy.__version__}
+            "numpy": numpy.__version__, "scipy": version("scipy")}
 
 
 def sha256_text(text: str) -> str:
@@ -107,7 +123,7 @@ def make_header(participant: str, study: Any, condition: str, seed: int, map_tex
 
     `study` is a `StudyConfig` (its ``to_dict()`` and ``sha256`` are used) or a dict as
     produced by ``StudyConfig.to_dict()`` (its ``sha256``, or `study_sha256`, is used).
-    Fills in ``versions`` (lfdtui, python, numpy), ``started_utc`` (now, unless given),
+    Fills in ``versions`` (lfdtui, python, numpy, scipy), ``started_utc`` (now, unless given),
     ``map_sha256`` (computed; a given `map_sha256` must match) and ``study_name``.
     `terminal_size` is ``(columns, rows)``. `extra` keys (e.g. ``study_text``,
     ``practice_map_text``) are added as they are.

@@ -170,7 +170,7 @@ def rebuild_engine(header: dict) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"))
+                       header.get("practice_map_text"), schema=header.get("schema", 1))
 
 
 def strip_meta(record: dict) -> dict:

@@ -146,10 +146,10 @@ class DemoView(StepView):
             filled = round(width * used / max(1, budget.moves))
             text.append(full * filled, style=PALETTE["robot"])
             text.append(empty * (width - filled) + "\n", style=PALETTE["free"])
-            text.append_text(self._budget_lines(budget))
+            text.append_text(self._budget_lines(budget, self.demo.start))
         return text
 
-    def _budget_lines(self, budget) -> Text:
+    def _budget_lines(self, budget, start: int) -> Text:
         glyphs = self.lfd.glyphs
         text = Text()
         # "Within budget" as the participant is told the rule: the budget is for the
@@ -164,7 +164,8 @@ class DemoView(StepView):
             text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
         else:
             text.append(f"non-preferred goal {glyphs.non_preferred}", style=PALETTE["non-preferred"])
-        text.append("\n")
+        chance = float(self.budgets.chance[start])
+        text.append(f"\nChance to arrive in time: {chance:.0%}\n")
         return text
 
     def _preview(self) -> Text:
@@ -178,10 +179,11 @@ class DemoView(StepView):
         elif kind != "free":
             text.append("The cursor is on a goal: start on a free cell.\n")
         else:
-            budget = self.budgets.for_start(grid.state((r, c)))
+            state = grid.state((r, c))
+            budget = self.budgets.for_start(state)
             text.append("If you start here:\n", style="bold")
             text.append(f"Budget: {budget.moves} moves\n")
-            text.append_text(self._budget_lines(budget))
+            text.append_text(self._budget_lines(budget, state))
         return text
 
     # ----------------------------------------------------------------- records

@@ -11,6 +11,7 @@ from textual.widgets import Input
 from lfdtui.errors import LfdError
 from lfdtui.study import engine as E
 from lfdtui.study.budget import BudgetTable
+from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.widgets.grid import PALETTE, GridView
@@ -256,9 +257,13 @@ class PerformanceView(StepView):
             f"Robot performance after set {info['set']}: {latest:.0%}", style="bold"))
         self.query_one("#performance-table", Plain).update(
             performance_table(history, info["threshold"], self.lfd.ascii_only))
+        meaning = SUCCESS_MEANINGS[self.lfd.config.performance]
         note = ("The performance is the share of cells from which the robot, moving without "
-                "slipping, ends in a goal you have demonstrated.")
-        if info.get("threshold_reached"):
+                f"slipping, is successful: {meaning}.")
+        if not info.get("task_ended") and info["set"] < self.lfd.config.min_sets:
+            note += (f"\n\nTeaching goes on for at least {self.lfd.config.min_sets} sets, "
+                     "whatever the performance.")
+        if info.get("threshold_reached") and info.get("task_ended"):
             note += f"\n\nThe robot's performance is above {info['threshold']:.0%}: the teaching task is done."
         elif info.get("task_ended"):
             note += "\n\nThat was the last demonstration set: the teaching task is done."

@@ -26,8 +26,17 @@ FRAMES_REDUCED = 4
 HOLD_SECONDS = 1.5
 
 
-def end_text(trajectory: dict, grid_map, practice: bool = False) -> str:
-    """Why a trajectory ended, in words."""
+GOAL_ENDINGS = {
+    "t_u": (", a goal you demonstrated", ", which was never demonstrated"),
+    "any_goal": ("", ""),
+    "rule_target": (", the goal the budget rule asks for from its start",
+                    ", but from its start the budget rule asks for the other goal"),
+}
+"""How a goal ending reads when successful / not, per ``[protocol] performance``."""
+
+
+def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str = "t_u") -> str:
+    """Why a trajectory ended, in words, as the performance `definition` in force judges it."""
     last = tuple(trajectory["states"][-1])
     kind = cell_kind(grid_map, last)
     reason = trajectory["end_reason"]
@@ -35,9 +44,8 @@ def end_text(trajectory: dict, grid_map, practice: bool = False) -> str:
         goal = "the preferred goal" if kind == "preferred" else "the non-preferred goal"
         if practice:
             return f"it reaches {goal}"
-        if trajectory["successful"]:
-            return f"it reaches {goal}, a goal you demonstrated"
-        return f"it reaches {goal}, which was never demonstrated"
+        good, bad = GOAL_ENDINGS[definition]
+        return f"it reaches {goal}{good if trajectory['successful'] else bad}"
     return {"loop": "it goes round in a loop and never reaches a goal",
             "stuck": "it gets stuck against a wall and never reaches a goal",
             "step_limit": "it wanders without reaching a goal"}.get(reason, reason)
@@ -173,7 +181,8 @@ class TrajectoryView(StepView):
             text.append("SUCCESSFUL", style=PALETTE["path-ok"])
         else:
             text.append("UNSUCCESSFUL", style=PALETTE["path-bad"])
-        text.append(f": from {glyphs.start} {end_text(trajectory, self.grid_map, self.practice)}.\n")
+        ending = end_text(trajectory, self.grid_map, self.practice, self.lfd.config.performance)
+        text.append(f": from {glyphs.start} {ending}.\n")
         state = ("paused" if self.paused else
                  "shown" if self.frame >= self.moves or self.animation == "none" else "playing")
         text.append(f"move {self.frame} of {self.moves} · {state}\n")
