@@ -90,6 +90,7 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("performance_definition", "string", "", "the definition that drove the threshold and was "
                                                  "shown (study protocol.performance)"),
         ("max_performance", "number", "%", "highest performance over the sets"),
+        ("unconverged_fits", "integer", "sets", "sets whose learner fit did not converge"),
         ("reached_100", "bool", "", "final performance is 100%"),
         ("teaching_efficiency", "number", "%/demo", "final_performance / n_demonstrations"),
         ("early_teaching_efficiency", "number", "%/demo", "performance after set 4 / its demonstrations "
@@ -122,6 +123,8 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("voluntary", "bool", "", "a set given voluntarily after the task ended"),
         ("learner", "string", "", "learner name"),
         ("iterations", "integer", "", "learner iterations"),
+        ("converged", "bool", "", "the learner's optimiser converged (empty: schema-1 log or no optimiser)"),
+        ("gradient_norm", "number", "", "largest gradient component at the end of the fit"),
         ("t_mono", "number", "s", "time of the learned record"),
     ],
     "predictions": [

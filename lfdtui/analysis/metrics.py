@@ -355,7 +355,8 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
                          "threshold_reached": bool(event.get("threshold_reached")),
                          "task_ended": task_ended, "voluntary": voluntary,
                          "learner": event.get("learner", ""), "iterations": event.get("iterations", ""),
-                         "t_mono": t})
+                         "converged": event.get("converged", ""),
+                         "gradient_norm": event.get("gradient_norm", ""), "t_mono": t})
         elif kind in ("predict_action", "predict_goal"):
             pkind = kind.split("_")[1]
             phase, index = event.get("phase"), event.get("index")
@@ -427,6 +428,7 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
            for name in PERFORMANCE_DEFINITIONS},
         "performance_definition": str((header.get("study") or {}).get("performance", "t_u")),
         "max_performance": max((s["performance"] for s in sets), default=NAN),
+        "unconverged_fits": sum(1 for s in sets if s["converged"] is False),
         "reached_100": bool(last) and final_perf >= 100.0 - 1e-9,
         "teaching_efficiency": _div(final_perf, n_demos),
         "early_teaching_efficiency": _div(early["performance"], early["demonstrations"]) if early else NAN,
@@ -667,6 +669,12 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     if len(shas) > 1:
         notes.append(f"the analysed sessions come from {len(shas)} different study configurations "
                      f"(study_sha256 {', '.join(s[:12] for s in shas)}); check they are comparable")
+    unconverged = {i.participant: i.summary.metrics["unconverged_fits"] for i in included
+                   if i.summary is not None and i.summary.metrics.get("unconverged_fits")}
+    if unconverged:
+        notes.append(f"the learner did not converge in {sum(unconverged.values())} fit(s) of "
+                     f"{len(unconverged)} participant(s) ({', '.join(sorted(unconverged))}); "
+                     "see converged and gradient_norm in sets.csv")
     partial = [i for i in included if i.status != COMPLETE]
     if partial:
         notes.append(f"{len(partial)} incomplete or aborted session(s) are included "

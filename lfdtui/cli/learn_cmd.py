@@ -6,6 +6,7 @@ prints; other code (logs, the study engine) can reuse it.
 
 from __future__ import annotations
 
+import itertools
 import json
 from enum import Enum
 from typing import Any
@@ -21,6 +22,9 @@ from lfdtui.errors import DemoError
 from lfdtui.explain.rollout import OUTCOMES, RolloutSummary, Trajectory, summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
 from lfdtui.learn import LEARNERS, LearnResult, make_learner
+from lfdtui.study.budget import BudgetTable
+from lfdtui.study.config import LEARNER_SETTINGS, PERFORMANCE_DEFINITIONS, load_study
+from lfdtui.study.performance import policy_performances
 from lfdtui.world.demos import Demonstration, load_demonstrations
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import ACTIONS, load_map
@@ -97,9 +101,63 @@ def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResu
     return report
 
 
-def fit(world: GridWorld, demos: list[Demonstration], learner: str) -> LearnResult:
-    """Fit the named learner (its default settings)."""
-    return make_learner(learner).fit(world, demos)
+def fit(world: GridWorld, demos: list[Demonstration], learner: str, **settings) -> LearnResult:
+    """Fit the named learner (its default settings, overridden by `settings`)."""
+    return make_learner(learner, **settings).fit(world, demos)
+
+
+def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
+    """``["l2=0,0.1", "smoothness=3"]`` -> [("l2", [0.0, 0.1]), ("smoothness", [3.0])], typed
+    by the learner's settings (`LEARNER_SETTINGS`); bad input is a BadParameter naming it."""
+    allowed = LEARNER_SETTINGS[learner]
+    out = []
+    for sweep in sweeps:
+        name, sep, values = sweep.partition("=")
+        name = name.strip()
+        if not sep or name not in allowed or not values.strip():
+            raise typer.BadParameter(
+                f"{sweep!r}: expected NAME=V1,V2,... with NAME one of: "
+                f"{', '.join(allowed) or '(none: this learner has no settings)'}",
+                param_hint="--sweep")
+        kind = allowed[name]
+        try:
+            out.append((name, [kind(v.strip()) for v in values.split(",")]))
+        except ValueError:
+            raise typer.BadParameter(f"{sweep!r}: every value of {name} must be "
+                                     f"{'a whole number' if kind is int else 'a number' if kind is float else 'a name'}",
+                                     param_hint="--sweep") from None
+    return out
+
+
+def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
+               sweeps: list[tuple[str, list]], budgets: BudgetTable) -> list[dict[str, Any]]:
+    """One fit per combination of the swept settings: the settings, the three performances
+    (0..1), whether it converged, iterations and fit seconds."""
+    names = [name for name, _ in sweeps]
+    rows = []
+    for values in itertools.product(*(v for _, v in sweeps)):
+        settings = dict(zip(names, values))
+        try:
+            result = fit(world, demos, learner, **settings)
+        except ValueError as exc:
+            raise typer.BadParameter(f"{settings}: {exc}", param_hint="--sweep") from None
+        performances = policy_performances(world, result.policy, demo_terminals(demos), budgets)
+        rows.append({**settings, **performances, "converged": result.info.get("converged"),
+                     "iterations": int(result.iterations),
+                     "fit_seconds": round(result.fit_seconds + result.plan_seconds, 3)})
+    return rows
+
+
+def sweep_table(rows: list[dict[str, Any]], names: list[str], ascii_only: bool) -> Table:
+    table = Table(title="performance per setting", box=box.ASCII if ascii_only else box.HEAVY_HEAD)
+    for column in [*names, *PERFORMANCE_DEFINITIONS, "converged", "iterations", "fit s"]:
+        table.add_column(column, justify="right")
+    for row in rows:
+        table.add_row(*(f"{row[n]:g}" if isinstance(row[n], float) else str(row[n]) for n in names),
+                      *(f"{row[d]:.1%}" for d in PERFORMANCE_DEFINITIONS),
+                      {True: "yes", False: "no", None: "-"}[row["converged"]],
+                      str(row["iterations"]), f"{row['fit_seconds']:.2f}")
+    return table
 
 
 def check_slip(value: float) -> float:
@@ -125,6 +183,13 @@ def learn(
     as_json: bool = typer.Option(False, "--json",
                                  help="Print one JSON object instead of drawings."),
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII drawings, no labels."),
+    sweep: list[str] = typer.Option([], "--sweep", metavar="NAME=V1,V2,...",
+                                    help="Fit once per combination of the given learner "
+                                         "settings (repeatable) and print the three "
+                                         "performances of each instead of drawings."),
+    study_path: str = typer.Option(None, "--study", metavar="FILE",
+                                   help="Study whose budget rule defines rule_target in "
+                                        "--sweep (default: the default study's)."),
 ) -> None:
     """Fit a learner on demonstrations and show the reward, policy and rollout outcomes.
 
@@ -132,8 +197,12 @@ def learn(
     cell, where its noise-free rollout ends; prints robot performance (share of start cells
     whose rollout ends in a terminal state of the demonstrations, T_u), goal reach rate,
     iterations and fit time. With --explain K, lists K sampled explanatory trajectories.
+    With --sweep, fits once per combination of settings and prints t_u, any_goal and
+    rule_target performance for each: how much the prior decides.
 
     Example: lfdtui learn --map open --demos demos.json --explain 5 --seed 1
+
+    Example: lfdtui learn --map default --demos d.json --sweep l2=0,0.1,0.3 --sweep smoothness=0,3,10
     """
     grid_map = load_map(map_name)
     world = GridWorld(grid_map, slip=slip)
@@ -142,6 +211,9 @@ def learn(
         raise DemoError("has no demonstrations", where=demos_path,
                         hint="give at least one demonstration that reaches a goal")
     name = learner.value if isinstance(learner, Enum) else str(learner)
+    if sweep:
+        print_sweep(world, demos, name, parse_sweeps(sweep, name), study_path, as_json, ascii_only)
+        return
     result = fit(world, demos, name)
     terminals = demo_terminals(demos)
     summary = summarise_rollouts(world, result.policy, terminals)
@@ -152,6 +224,22 @@ def learn(
         typer.echo(json.dumps(report, allow_nan=False))
         return
     draw_report(world, result, summary, report, ascii_only)
+
+
+def print_sweep(world: GridWorld, demos: list[Demonstration], learner: str,
+                sweeps: list[tuple[str, list]], study_path: str | None, as_json: bool,
+                ascii_only: bool) -> None:
+    budget = load_study(study_path).budget
+    rows = sweep_rows(world, demos, learner, sweeps, BudgetTable(world, budget))
+    if as_json:
+        typer.echo(json.dumps({"learner": learner, "map": world.map.name,
+                               "demonstrations": len(demos), "budget_rule": budget.rule,
+                               "rows": rows}, allow_nan=False))
+        return
+    console = Console(highlight=False)
+    console.print(f"{learner} on map {world.map.name}, {len(demos)} demonstrations; rule_target "
+                  f"by budget rule {budget.rule}", soft_wrap=True)
+    console.print(sweep_table(rows, [name for name, _ in sweeps], ascii_only))
 
 
 def draw_report(world: GridWorld, result: LearnResult, summary: RolloutSummary,

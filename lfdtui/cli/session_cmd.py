@@ -79,6 +79,11 @@ def _check_one_log(file: Path) -> bool:
     if learned:
         console.print("performance by set: " + ", ".join(
             f"{e['set']}: {e['performance']:.0%}" for e in learned))
+        unconverged = [e for e in learned if e.get("converged") is False]
+        if unconverged:
+            console.print("[yellow]warning:[/] the learner did not converge in set(s) " + ", ".join(
+                f"{e['set']} (gradient norm {e.get('gradient_norm', float('nan')):.3g} after "
+                f"{e.get('iterations')} iterations)" for e in unconverged), highlight=False)
     console.print(f"ended: {ends[-1]['how']}" if ends and log.complete else "ended: no (resumable)")
     for note in result.notes:
         console.print(f"note: {note}")

@@ -11,6 +11,11 @@ from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
 
 
+MAXENT_PRESETS = ("regularised", "paper")
+"""MaxEnt IRL variants (``learner.settings.preset``): ``regularised`` (Gaussian prior,
+L-BFGS to convergence; the default) and ``paper`` (no prior, fixed plain gradient steps)."""
+
+
 @dataclass(frozen=True)
 class LearnResult:
     """What a learner produced.

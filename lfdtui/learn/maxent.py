@@ -27,6 +27,15 @@ prior on the mean reward, or on a negative "living cost", was tried and was wors
 
 Optimiser: scipy's L-BFGS-B, from r = 0, stopping when the largest gradient component falls
 below `gradient_tolerance` or after `max_iterations` iterations.
+
+Preset ``paper``: Ziebart et al. (2008)'s plain algorithm as papers usually run it: no prior
+(l2 = smoothness = 0) and a fixed number `steps` of gradient steps
+``r <- r - learning_rate * gradient / n_demonstrations`` from r = 0 (the gradient of the mean
+negative log-likelihood per demonstration). It is the unregularised variant, with its known
+failure: the optimum does not exist, so the result depends on when it stops, and unvisited
+cells keep reward 0, where the planner may circle instead of heading for a goal.
+`converged` then says whether the largest gradient component fell below
+`gradient_tolerance` by the last step (it rarely does).
 """
 
 from __future__ import annotations
@@ -38,7 +47,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import sparse
 
-from lfdtui.learn.base import LearnResult
+from lfdtui.learn.base import MAXENT_PRESETS, LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
@@ -160,20 +169,44 @@ class MaxEntObjective:
         return value, gradient
 
 
+def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, step_size: float,
+                         gradient_tolerance: float):
+    """`steps` fixed gradient steps ``r <- r - step_size * gradient`` from r = 0 (the
+    ``paper`` preset). Returns (S,) reward and an OptimizeResult-like record (x, fun, jac,
+    nit, nfev, success: the largest gradient component is below `gradient_tolerance`)."""
+    from scipy.optimize import OptimizeResult
+    reward = np.zeros(n_states)
+    for _ in range(steps):
+        _, gradient = objective(reward)
+        reward = reward - step_size * gradient
+    value, gradient = objective(reward)
+    success = bool(np.abs(gradient).max() < gradient_tolerance)
+    return reward, OptimizeResult(
+        x=reward, fun=value, jac=gradient, nit=steps, nfev=steps + 1, success=success,
+        message=f"{steps} fixed gradient steps" + ("" if success else " (gradient above tolerance)"))
+
+
 class MaxEntIRL:
     """MaxEnt IRL + value iteration.
 
     `l2` and `smoothness` weight the prior (see the module docstring); `discount` and
     `vi_tolerance` are value iteration's; `gradient_tolerance` and `max_iterations` stop L-BFGS.
+    `preset` "paper": no prior, `steps` plain gradient steps of `learning_rate` instead.
     """
 
     name = "maxent"
 
     def __init__(self, l2: float = 0.3, smoothness: float = 10.0, discount: float = 0.9,
                  gradient_tolerance: float = 1e-3, max_iterations: int = 300,
-                 vi_tolerance: float = 1e-8):
-        self.l2 = l2
-        self.smoothness = smoothness
+                 vi_tolerance: float = 1e-8, preset: str = "regularised", steps: int = 100,
+                 learning_rate: float = 0.5):
+        if preset not in MAXENT_PRESETS:
+            raise ValueError(f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
+        self.preset = preset
+        self.steps = steps
+        self.learning_rate = learning_rate
+        self.l2 = 0.0 if preset == "paper" else l2
+        self.smoothness = 0.0 if preset == "paper" else smoothness
         self.discount = discount
         self.gradient_tolerance = gradient_tolerance
         self.max_iterations = max_iterations
@@ -188,12 +221,24 @@ class MaxEntIRL:
             raise ValueError("MaxEnt IRL needs at least one demonstration")
         steps = flatten_demonstrations(demos, world.n_states)
         objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix)
+        if self.preset == "paper":
+            return plain_gradient_steps(objective, world.n_states, self.steps,
+                                        self.learning_rate / len(demos), self.gradient_tolerance)
         result = optimize.minimize(
             objective, np.zeros(world.n_states), jac=True, method="L-BFGS-B",
             options={"maxiter": self.max_iterations, "gtol": self.gradient_tolerance,
                      "ftol": 0.0, "maxcor": 20},
         )
         return result.x, result
+
+    def settings(self) -> dict:
+        """The effective settings (what a fit uses, after the preset)."""
+        out = {"preset": self.preset, "l2": self.l2, "smoothness": self.smoothness,
+               "discount": self.discount, "vi_tolerance": self.vi_tolerance,
+               "gradient_tolerance": self.gradient_tolerance}
+        if self.preset == "paper":
+            return {**out, "steps": self.steps, "learning_rate": self.learning_rate}
+        return {**out, "max_iterations": self.max_iterations}
 
     def fit(self, world: GridWorld, demos: list[Demonstration]) -> LearnResult:
         start = time.perf_counter()
@@ -208,7 +253,8 @@ class MaxEntIRL:
             fit_seconds=fitted - start, plan_seconds=planned - fitted,
             info={"objective": float(result.fun), "evaluations": int(result.nfev),
                   "converged": bool(result.success), "stop": str(result.message),
+                  "gradient_norm": float(np.abs(result.jac).max()),
                   "horizon": max(len(d.actions) for d in demos),
                   "vi_iterations": vi_iterations, "l2": self.l2,
-                  "smoothness": self.smoothness},
+                  "smoothness": self.smoothness, "settings": self.settings()},
         )

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from lfdtui.errors import LfdError, MapError
+from lfdtui.learn.base import MAXENT_PRESETS
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
@@ -64,10 +65,14 @@ LEARNER_SETTINGS: dict[str, dict[str, type]] = {
         "gradient_tolerance": float,
         "max_iterations": int,
         "vi_tolerance": float,
+        "preset": str,
+        "steps": int,
+        "learning_rate": float,
     },
     "bc": {},
 }
-"""Allowed ``[learner.settings]`` keys per learner and their type (all must be > 0)."""
+"""Allowed ``[learner.settings]`` keys per learner and their type (numbers must be > 0;
+``preset`` is one of `MAXENT_PRESETS`)."""
 
 SECTIONS: dict[str, tuple[str, ...]] = {
     "study": ("name", "condition", "animation"),
@@ -641,6 +646,9 @@ class _Validator:
             if name not in settings:
                 continue
             sub = f"{key}.{name}"
+            if kind is str:
+                out[name] = self.choice(sub, MAXENT_PRESETS)
+                continue
             out[name] = (self.integer(sub, minimum=1) if kind is int else
                          self.number(sub, minimum=0.0, exclusive_minimum=True,
                                      rule="a number > 0"))

@@ -402,6 +402,7 @@ class StudyEngine:
             **entry, "performance_definition": definition, "performances": performances,
             "learner": result.learner, "iterations": result.iterations,
             "fit_seconds": result.fit_seconds + result.plan_seconds,
+            **learner_transparency(result),
             "terminals": [list(self.world.map.cell(s)) for s in sorted(terminals)],
             "policy": _grid(self.world, {int(s): ACTIONS[int(result.policy[s])]
                                          for s in self.world.start_states}),
@@ -572,6 +573,15 @@ def _stratified_draw(rng: np.random.Generator, starts: np.ndarray, answers: np.n
     rest = np.setdiff1d(starts, chosen)
     chosen += [int(s) for s in rng.choice(rest, size=n - len(chosen), replace=False)]
     return [chosen[i] for i in rng.permutation(len(chosen))]
+
+
+def learner_transparency(result) -> dict:
+    """What a ``learned`` record says about the fit itself: the effective settings, whether
+    the optimiser converged, its final objective and largest gradient component (None for a
+    learner without an optimiser, e.g. behavioural cloning)."""
+    info = result.info
+    return {"learner_settings": info.get("settings", {}), "converged": info.get("converged"),
+            "objective": info.get("objective"), "gradient_norm": info.get("gradient_norm")}
 
 
 def _sub_seed(seed: int, stream: str, index: int) -> int:

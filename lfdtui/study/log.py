@@ -38,7 +38,8 @@ from lfdtui.study.ids import check_participant_id
 
 LOG_SCHEMA_VERSION = 2
 SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
-    "learned": ("performance_definition", "performances"),
+    "learned": ("performance_definition", "performances", "learner_settings", "converged",
+                "objective", "gradient_norm"),
 }
 """Keys of event records that schema 2 added (a schema-1 log has none of them). Schema 2
 also added study keys (`lfdtui.study.config.SCHEMA1_PROTOCOL`, `BudgetRule`)."""
