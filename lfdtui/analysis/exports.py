@@ -226,6 +226,7 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("z", "number", "", "normal-approximation Z (tie-corrected, no continuity correction); + = EF higher"),
         ("p", "number", "", "two-sided p-value"),
         ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
+        ("p_holm", "number", "", "Holm-adjusted p over all Mann-Whitney tests of the analysis"),
         ("r_rb", "number", "", "rank-biserial correlation 2U_ef/(n_ef n_nf) - 1; + = EF higher"),
         ("r_z", "number", "", "effect size r = Z / sqrt(n_ef + n_nf)"),
         ("method", "string", "", "exact or asymptotic p-value"),
@@ -251,6 +252,8 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
         ("r_rb", "number", "", "matched-pairs rank-biserial (W+ - W-)/(W+ + W-); + = final higher"),
         ("method", "string", "", "exact, exact permutation (ties/zeros, n<=13) or asymptotic"),
+        ("zero_method", "string", "", "zero differences: wilcox (dropped) or pratt (ranked, then left out)"),
+        ("p_holm", "number", "", "Holm-adjusted p over all Wilcoxon tests of the analysis"),
         ("note", "string", "", "why no test was run"),
     ],
 }

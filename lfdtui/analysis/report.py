@@ -99,13 +99,14 @@ def _mann_whitney_section(stats: StudyStats, tables, base: Path) -> list[str]:
               "Median [IQR] and mean ± sd per condition; U = U_EF; effect sizes positive when EF is higher. "
               f"CSV: [{TABLE_FILES['mann_whitney']}]({_rel(tables['mann_whitney'][0], base)}); "
               f"all descriptives: [{TABLE_FILES['descriptives']}]({_rel(tables['descriptives'][0], base)}).", ""]
+    lines += [HOLM_NOTE.format(family=f"the {len(stats.mann_whitney)} Mann-Whitney tests"), ""]
     lines += _table(["metric", "n EF/NF", "EF median [IQR]", "NF median [IQR]", "EF mean ± sd",
-                     "NF mean ± sd", "U", "p", "r_rb", "r_z", "note"],
+                     "NF mean ± sd", "U", "p", "p (Holm)", "r_rb", "r_z", "note"],
                     [(r["label"] + (f" ({r['unit']})" if r["unit"] else ""), f"{r['n_ef']}/{r['n_nf']}",
                       f"{fmt(r['median_ef'])} [{fmt(r['iqr_ef'])}]", f"{fmt(r['median_nf'])} [{fmt(r['iqr_nf'])}]",
                       f"{fmt(r['mean_ef'])} ± {fmt(r['sd_ef'])}", f"{fmt(r['mean_nf'])} ± {fmt(r['sd_nf'])}",
-                      fmt(r["U_ef"], 1), fmt_p(r["p"], r["stars"]), fmt(r["r_rb"]), fmt(r["r_z"]),
-                      r["note"]) for r in stats.mann_whitney])
+                      fmt(r["U_ef"], 1), fmt_p(r["p"], r["stars"]), fmt_p(r["p_holm"]),
+                      fmt(r["r_rb"]), fmt(r["r_z"]), r["note"]) for r in stats.mann_whitney])
     lines.append("")
     return lines
 
@@ -144,6 +145,15 @@ def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 def _rel(path: Path, base: Path) -> str:
     return Path(os.path.relpath(path, base)).as_posix()
 
+
+HOLM_NOTE = ("p (Holm): Holm's step-down adjustment for multiple comparisons within {family}; "
+             "the paper reports raw p-values only, with no correction.")
+ZERO_WORDS = {"wilcox": "dropped before ranking, scipy's default",
+              "pratt": "ranked, then left out of both rank sums (Pratt)"}
+TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with n = 13; 84 and "
+               "89 with n = 10) exceed the largest value a signed-rank statistic can take at "
+               "those n (n(n+1)/2 = 91 and 55), so they cannot come from the paired test the "
+               "text names and are not reproduced here.")
 
 PERFORMANCE_WORDS = {
     "t_u": "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
@@ -211,11 +221,18 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
         lines += _descriptives_section(stats, tables, base)
     else:
         lines += _mann_whitney_section(stats, tables, base)
+    zero_methods = sorted({r["zero_method"] for r in stats.wilcoxon}) or ["wilcox"]
     lines += ["## Initial vs final prediction accuracy: Wilcoxon signed-rank", "",
-              f"Within each condition (the paper's Table II). CSV: [{TABLE_FILES['wilcoxon']}]"
-              f"({_rel(tables['wilcoxon'][0], base)}).", ""]
-    lines += _table(["metric", "p", "μ_I ± σ_I", "μ_F ± σ_F", "W", "W+", "r_rb", "n (non-zero)", "method", "note"],
-                    [(r["label"], fmt_p(r["p"], r["stars"]), f"{fmt(r['mean_initial'], 2)} ± {fmt(r['sd_initial'], 2)}",
+              f"Within each condition (the paper's Table II). Zero differences: "
+              f"`{', '.join(zero_methods)}` ({ZERO_WORDS.get(zero_methods[0], '')}; "
+              f"`analyze --zero-method`). CSV: [{TABLE_FILES['wilcoxon']}]"
+              f"({_rel(tables['wilcoxon'][0], base)}).", "",
+              HOLM_NOTE.format(family=f"the {len(stats.wilcoxon)} Wilcoxon tests"), "",
+              TABLE2_NOTE, ""]
+    lines += _table(["metric", "p", "p (Holm)", "μ_I ± σ_I", "μ_F ± σ_F", "W", "W+", "r_rb",
+                     "n (non-zero)", "method", "note"],
+                    [(r["label"], fmt_p(r["p"], r["stars"]), fmt_p(r["p_holm"]),
+                      f"{fmt(r['mean_initial'], 2)} ± {fmt(r['sd_initial'], 2)}",
                       f"{fmt(r['mean_final'], 2)} ± {fmt(r['sd_final'], 2)}", fmt(r["W"], 1), fmt(r["W_plus"], 1),
                       fmt(r["r_rb"]), f"{r['n_pairs']} ({r['n_nonzero']})", r["method"] or "-", r["note"])
                      for r in stats.wilcoxon])

@@ -19,6 +19,11 @@ Conventions
     n <= 13, else the normal approximation). ``W`` = min(W+, W-) (what scipy reports); ``W+``
     is the rank sum of the positive (final > initial) differences. Effect size: matched-pairs
     rank-biserial ``r_rb = (W+ - W-) / (W+ + W-)`` (positive = final higher).
+  * ``zero_method`` ("wilcox", the default, or "pratt"; ``analyze --zero-method``) decides
+    how zero differences are handled; every Wilcoxon row names it.
+  * **Holm** (1979) step-down adjusted p-values ``p_holm`` beside the raw ones, within each
+    family: all Mann-Whitney tests of one analysis, and all Wilcoxon tests. The paper reports
+    raw p-values only, without any correction for multiple comparisons.
   * **Shapiro-Wilk** per metric, per condition and pooled.
   * A test needs at least `MIN_GROUP` values per group (pairs for Wilcoxon) and not all
     values equal; otherwise the row carries the descriptive statistics and a ``note`` instead.
@@ -124,9 +129,31 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
     return out
 
 
-def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP) -> dict:
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, in the given order; NaN (no test) stays NaN and
+    does not count in the family. The i-th smallest of m p-values becomes
+    max_{j <= i} min(1, (m - j + 1) p_(j))."""
+    p = np.asarray(pvalues, dtype=float)
+    out = np.full(len(p), NAN)
+    tested = np.flatnonzero(~np.isnan(p))
+    order = tested[np.argsort(p[tested], kind="stable")]
+    m = len(order)
+    running = 0.0
+    for j, index in enumerate(order):
+        running = max(running, min(1.0, (m - j) * p[index]))
+        out[index] = running
+    return out.tolist()
+
+
+ZERO_METHODS = ("wilcox", "pratt")
+"""Zero differences in the Wilcoxon test: dropped before ranking ("wilcox", scipy's default)
+or ranked and then left out of both sums ("pratt", Pratt 1959)."""
+
+
+def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP,
+                         zero_method: str = "wilcox") -> dict:
     """Two-sided Wilcoxon signed-rank test of `final` vs `initial` (paired by position;
-    pairs with a missing value are dropped)."""
+    pairs with a missing value are dropped); `zero_method` one of `ZERO_METHODS`."""
     pairs = [(float(i), float(f)) for i, f in zip(initial, final)
              if len(clean([i])) and len(clean([f]))]
     out = {"n": len(pairs), "n_nonzero": 0, "W": NAN, "W_plus": NAN, "W_minus": NAN, "p": NAN,
@@ -140,7 +167,8 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     if len(nonzero) == 0:
         out["note"] = "no participant changed (all differences zero); no test"
         return out
-    ranks = sps.rankdata(np.abs(nonzero))
+    ranks = (sps.rankdata(np.abs(d))[d != 0] if zero_method == "pratt"
+             else sps.rankdata(np.abs(nonzero)))
     w_plus, w_minus = float(ranks[nonzero > 0].sum()), float(ranks[nonzero < 0].sum())
     ties_or_zeros = len(nonzero) < len(d) or len(np.unique(np.abs(nonzero))) < len(nonzero)
     if len(d) > 50:
@@ -153,7 +181,7 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
         method = "asymptotic"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=UserWarning)  # "sample size too small" etc.
-        result = sps.wilcoxon(d, alternative="two-sided")
+        result = sps.wilcoxon(d, alternative="two-sided", zero_method=zero_method)
     out.update({"W": float(result.statistic), "W_plus": w_plus, "W_minus": w_minus,
                 "p": float(result.pvalue), "r_rb": (w_plus - w_minus) / (w_plus + w_minus),
                 "method": method})
@@ -190,8 +218,10 @@ def _values(participants: Sequence[dict], column: str, condition: str | None = N
             if condition is None or p.get("condition") == condition]
 
 
-def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec]) -> StudyStats:
-    """Descriptives, normality, Mann-Whitney U per metric, Wilcoxon per condition and kind."""
+def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
+            zero_method: str = "wilcox") -> StudyStats:
+    """Descriptives, normality, Mann-Whitney U per metric, Wilcoxon per condition and kind
+    (zero differences by `zero_method`); Holm-adjusted p-values within each family."""
     result = StudyStats()
     counts = {c: sum(1 for p in participants if p.get("condition") == c) for c in CONDITIONS}
     result.counts = counts
@@ -237,7 +267,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec]) -> StudyS
             paired = [(i, f) for i, f in zip(initial, final) if len(clean([i])) and len(clean([f]))]
             di = describe([i for i, _ in paired])
             df = describe([f for _, f in paired])
-            w = wilcoxon_signed_rank(initial, final)
+            w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
             result.wilcoxon.append({
                 "condition": condition, "metric": f"{kind}_accuracy",
                 "label": f"{condition.upper()} {kind.capitalize()} Pred.",
@@ -246,5 +276,8 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec]) -> StudyS
                 "mean_final": df["mean"], "sd_final": df["sd"], "median_final": df["median"],
                 "W": w["W"], "W_plus": w["W_plus"], "W_minus": w["W_minus"], "z": w["z"],
                 "p": w["p"], "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
-                "note": w["note"]})
+                "zero_method": zero_method, "note": w["note"]})
+    for family in (result.mann_whitney, result.wilcoxon):
+        for row, adjusted in zip(family, holm([row["p"] for row in family])):
+            row["p_holm"] = adjusted
     return result

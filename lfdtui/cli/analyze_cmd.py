@@ -33,6 +33,10 @@ def analyze(
                              f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
     events: bool = typer.Option(True, "--events/--no-events", help="Write events.csv (one row per event)."),
+    zero_method: str = typer.Option("wilcox", "--zero-method", metavar="wilcox|pratt",
+                                    help="Zero differences in the Wilcoxon test: dropped before "
+                                         "ranking (wilcox, scipy's default) or ranked and left "
+                                         "out of the sums (pratt). Named in the report."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when any log is invalid (the analysis is "
                                 "still written). Without it, the exit status is 1 only when an input is "
                                 "missing or no participant could be analysed."),
@@ -51,6 +55,9 @@ def analyze(
     from lfdtui.analysis import exports, figures as figs, report, stats
     from lfdtui.analysis.metrics import find_logs, load_sessions, select_sessions, metric_specs
 
+    if zero_method not in stats.ZERO_METHODS:
+        raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",
+                                 param_hint="--zero-method")
     console = Console()
     started = time.perf_counter()
     paths, missing = find_logs(inputs)
@@ -66,7 +73,7 @@ def analyze(
     survey_items = selection.included[0].survey_items if selection.included else None
     specs = metric_specs(survey_items) if survey_items else metric_specs()
     participants = [i.summary.metrics for i in selection.included]
-    results = stats.analyse(participants, specs)
+    results = stats.analyse(participants, specs, zero_method=zero_method)
 
     out.mkdir(parents=True, exist_ok=True)
     tables = exports.write_tables(out / "tables", selection, results, with_events=events)
