@@ -28,9 +28,9 @@ def budget_at(world, cell, rule=RULE) -> Budget:
     return action_budget(world, world.map.state(cell), rule)
 
 
-def test_default_rule_is_the_papers_preferred_distance_rule():
-    assert default_study().budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
-                                                rule="preferred_distance", min_chance=0.5)
+def test_default_rule_is_target_distance_with_the_chance_floor():
+    assert default_study().budget == BudgetRule(preferred_reach=7, slack=1.5, extra=2,
+                                                rule="target_distance", min_chance=0.5)
 
 
 def test_schema1_defaults_are_the_always_capped_target_distance_rule():

@@ -196,10 +196,16 @@ def test_chance_is_zero_when_the_other_goal_comes_first():
 def test_study_budget_and_check_commands(tmp_path):
     result = runner.invoke(app, ["study", "budget"])
     assert result.exit_code == 0, result.output
-    assert "budget rule preferred_distance (preferred_reach 23" in result.output
+    assert "budget rule target_distance (preferred_reach 7" in result.output
     assert "lowest chance 70.8% at (0, 11); 0 below min_chance 50%" in result.output
+    paper = tmp_path / "p.toml"
+    paper.write_text('[budget]\nrule = "preferred_distance"\npreferred_reach = 23\n',
+                     encoding="utf-8")
+    result = runner.invoke(app, ["study", "budget", str(paper)])
+    assert "budget rule preferred_distance (preferred_reach 23" in result.output
+    assert "32 target the preferred goal; lowest chance 70.8% at (0, 11)" in result.output
     bad = tmp_path / "b.toml"
-    bad.write_text("[budget]\npreferred_reach = 7\n", encoding="utf-8")
+    bad.write_text('[budget]\nrule = "preferred_distance"\n', encoding="utf-8")
     result = runner.invoke(app, ["study", "check", str(bad)])
     assert result.exit_code == 1
     assert "19 start(s) below min_chance 50%" in result.output and "(2, 12) 1.2%" in result.output
