@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import math
 import shutil
 from pathlib import Path
@@ -56,3 +57,26 @@ def test_report_names_zero_method_holm_and_the_table2_note(tmp_path):
     bad = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "x"),
                               "--zero-method", "zsplit"])
     assert bad.exit_code == 2
+
+
+def test_compare_paper_puts_every_shipped_figure_beside_ours(tmp_path):
+    from lfdtui.analysis.paper import paper_figures
+    figures = paper_figures()
+    assert {f["key"] for f in figures} >= {"participants", "ef_reached_100", "nf_ended_at_max_sets",
+                                           "nf_never_100", "wilcoxon.ef.action"}
+    assert all(f["source"] for f in figures)
+    folder = tmp_path / "in"
+    shutil.copytree(SCHEMA1, folder)
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["analyze", str(folder), "--out", str(out), "--no-figures",
+                                 "--compare-paper"])
+    assert result.exit_code == 0, result.output
+    with open(out / "tables" / "compare_paper.csv", newline="", encoding="utf-8") as handle:
+        rows = {r[0]: r for r in list(csv.reader(handle))[1:]}
+    assert len(rows) == len(figures)
+    # the two schema-1 fixture sessions: one EF, one NF, both 100% in the end, < 10 sets
+    assert rows["participants"][2:4] == ["26", "2"]
+    assert rows["ef_reached_100"][3] == "1 of 1" and rows["nf_never_100"][3] == "0 of 1"
+    assert rows["nf_ended_at_max_sets"][2:4] == ["6", "0 of 1"]
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "## Side by side with the paper" in report and "Table II (tab:init_vs_fin_preds)" in report

@@ -104,6 +104,7 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("demos_to_threshold", "integer", "demos", "valid demonstrations at that set"),
         ("task_end", "string", "", "why the teaching task ended: threshold, max_sets (empty: it did not)"),
         ("stopped_at_max_sets", "bool", "", "reached the maximum number of sets without the threshold"),
+        ("ended_at_max_sets", "bool", "", "taught the maximum number of sets (threshold reached or not)"),
         ("voluntary_continuation", "bool", "", "chose to continue teaching after the task ended"),
         ("voluntary_sets", "integer", "sets", "sets given after the task first ended"),
         ("teaching_time_s", "number", "s", "from the first study demonstration step to the last learning"),

@@ -174,9 +174,21 @@ def performance_sentence(selection: Selection) -> str:
             "all three definitions are tested EF vs NF below (`final_performance_*`).")
 
 
+def paper_section(rows: list[dict]) -> list[str]:
+    """The paper's reported figures beside this study's (`lfdtui.analysis.paper`)."""
+    lines = ["## Side by side with the paper", "",
+             "The paper's reported figures (shipped in `lfdtui/analysis/data/paper.toml`, each "
+             "with where it stands in the paper) beside this study's. Table II's U_F cannot be "
+             "a signed-rank statistic (see the note above); W is ours.", ""]
+    lines += _table(["quantity", "paper", "this study", "source in the paper"],
+                    [(r["label"], r["paper"], r["this_study"], r["source"]) for r in rows])
+    return lines + [""]
+
+
 def write_report(path: Path, selection: Selection, stats: StudyStats,
                  tables: dict[str, tuple[Path, int]], figures: Sequence[tuple[str, str, list[Path]]],
-                 include_incomplete: bool, n_inputs: int) -> Path:
+                 include_incomplete: bool, n_inputs: int,
+                 paper_rows: list[dict] | None = None) -> Path:
     """Write report.md at `path`; every link is relative to its folder."""
     base = path.parent
     counts = stats.counts
@@ -237,6 +249,8 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
                       fmt(r["r_rb"]), f"{r['n_pairs']} ({r['n_nonzero']})", r["method"] or "-", r["note"])
                      for r in stats.wilcoxon])
     lines.append("")
+    if paper_rows is not None:
+        lines += paper_section(paper_rows)
     lines += ["## Normality: Shapiro-Wilk", "",
               f"W (p) per condition; `no` = normality rejected at 0.05. CSV: [{TABLE_FILES['normality']}]"
               f"({_rel(tables['normality'][0], base)}).", ""]

@@ -37,6 +37,10 @@ def analyze(
                                     help="Zero differences in the Wilcoxon test: dropped before "
                                          "ranking (wilcox, scipy's default) or ranked and left "
                                          "out of the sums (pratt). Named in the report."),
+    compare_paper: bool = typer.Option(False, "--compare-paper",
+                                       help="Add the paper's reported figures (Table II, the "
+                                            "counts in its Results) beside this study's, to the "
+                                            "report and tables/compare_paper.csv."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when any log is invalid (the analysis is "
                                 "still written). Without it, the exit status is 1 only when an input is "
                                 "missing or no participant could be analysed."),
@@ -81,8 +85,14 @@ def analyze(
     if figures and selection.included:
         threshold = _threshold(selection)
         drawn = figs.write_figures(out / "figures", selection, results, specs, threshold)
+    paper_rows = None
+    if compare_paper:
+        from lfdtui.analysis.paper import comparison_rows
+        paper_rows = comparison_rows(selection, results)
+        exports.write_csv(out / "tables" / "compare_paper.csv", paper_rows,
+                          ["key", "label", "paper", "this_study", "source"])
     report_path = report.write_report(out / "report.md", selection, results, tables, drawn,
-                                      include_incomplete, len(paths))
+                                      include_incomplete, len(paths), paper_rows)
 
     _print_summary(console, selection, results, len(paths), workers, read_seconds)
     console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
