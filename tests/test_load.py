@@ -101,16 +101,16 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
 
 
 def test_the_same_participant_started_four_times_at_once_never_clobbers(tmp_path):
-    """A hostile race: four logins with one id at the same moment. Log names carry the start
-    second and are created exclusively, so at most one session per second starts; the others
-    are refused with a clear message and take their ledger record back."""
+    """A hostile race: four logins with one id at the same moment. The participant's session
+    lock lets exactly one start; the others are refused with a clear message (naming the
+    holder) before they touch the ledger."""
     folder = tmp_path / "sessions"
     results = run_at_once(folder, ["Psame"] * 4, [1, 2, 3, 4])
     started = [r for code, r in results if code == 0]
     refused = [r for code, r in results if code != 0]
-    assert started and len(started) + len(refused) == 4
+    assert len(started) == 1 and len(refused) == 3
     for result in refused:
-        assert ("never overwritten" in result["refused"]
+        assert ("is in use by another lfdtui process: pid" in result["refused"]
                 or "already has a session" in result["refused"]), result
     logs = sorted(folder.glob("*.jsonl"))
     assert sorted(str(p) for p in logs) == sorted(r["path"] for r in started)

@@ -595,7 +595,8 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
 # --------------------------------------------------------------------------- finding
 
 
-def _read_header(path: Path) -> dict | None:
+def read_header(path: str | Path) -> dict | None:
+    """The header record of the log at `path` (its first line), or None if it has none."""
     try:
         with open(path, "rb") as handle:
             first = handle.readline()
@@ -617,7 +618,7 @@ def find_sessions(sessions_dir: str | Path, participant_id: str) -> list[Path]:
         return []
     found = []
     for path in folder.glob("*.jsonl"):
-        header = _read_header(path)
+        header = read_header(path)
         if header is not None and header.get("participant") == participant_id:
             found.append((str(header.get("started_utc", "")), path.name, path))
     return [path for _, _, path in sorted(found)]

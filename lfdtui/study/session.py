@@ -15,6 +15,7 @@ from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
+from lfdtui.study.lock import SessionLock
 from lfdtui.study.log import (SessionWriter, check_folder_writable, check_log, find_sessions,
                               latest_session, make_header, read_log)
 
@@ -27,10 +28,12 @@ VOLATILE_KEYS = ("fit_seconds",)
 class Session:
     """One participant's session: `step` to render, `submit` to act."""
 
-    def __init__(self, engine: StudyEngine, writer: SessionWriter, header: dict):
+    def __init__(self, engine: StudyEngine, writer: SessionWriter, header: dict,
+                 lock: SessionLock | None = None):
         self.engine = engine
         self.writer = writer
         self.header = header
+        self.lock = lock
 
     @property
     def step(self) -> Step:
@@ -48,16 +51,16 @@ class Session:
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None) -> "Session":
-        """Start a new session; refuses an id that already has a session (resume it instead)."""
+        """Start a new session; refuses an id that already has a session (resume it instead).
+
+        The participant's session lock (`lfdtui.study.lock`) is taken first and held until
+        `close`, so two processes never start or write the same participant's session.
+        """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
-        existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
-        if existing:
-            raise LfdError(f"participant {participant!r} already has a session",
-                           where=str(existing[-1]),
-                           hint=f"resume it with: lfdtui resume {participant}")
         if condition not in ("ef", "nf", "auto"):
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
+        _refuse_existing(sessions_dir, participant)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text
         practice_text = config.load_practice_map().text
@@ -65,21 +68,18 @@ class Session:
         # refuse a folder that cannot hold a log (read-only, full) before it does, too.
         engine = StudyEngine(config, "ef", seed, map_text, practice_text)
         check_folder_writable(sessions_dir)
-        ledger = Ledger(sessions_dir)
-        assigned = ledger.assign(participant, condition)
-        engine.condition = assigned
-        header = make_header(participant, config, assigned, seed, map_text,
-                             terminal_size=terminal_size, condition_mode=condition,
-                             practice_map_text=practice_text)
+        lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            writer = SessionWriter.create(sessions_dir, header)
-        except LfdError:
-            try:  # no session was started: take its assignment back, so the study stays balanced
-                ledger.withdraw(participant)
-            except LfdError:
-                pass
+            _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
+            header = make_header(participant, config, "ef", seed, map_text,
+                                 terminal_size=terminal_size, condition_mode=condition,
+                                 practice_map_text=practice_text)
+            writer = _create_assigned(sessions_dir, header, condition)
+        except BaseException:
+            lock.release()
             raise
-        session = cls(engine, writer, header)
+        engine.condition = writer.header["condition"]
+        session = cls(engine, writer, writer.header, lock)
         session._write([("step", {"name": engine.step.name})])
         return session
 
@@ -95,7 +95,12 @@ class Session:
         return [self.writer.append(kind, data) for kind, data in records]
 
     def close(self) -> None:
-        self.writer.close()
+        """Close the log and release the session lock."""
+        try:
+            self.writer.close()
+        finally:
+            if self.lock is not None:
+                self.lock.release()
 
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str,
@@ -107,10 +112,24 @@ class Session:
         restarted.
         """
         participant = check_participant_id(participant)
-        path = latest_session(Path(sessions_dir), participant)
-        if path is None:
+        sessions_dir = Path(sessions_dir)
+        if latest_session(sessions_dir, participant) is None:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
                            hint="start one with: lfdtui run --participant " + participant)
+        lock = SessionLock.acquire(sessions_dir, participant)
+        try:
+            return cls._resume_locked(sessions_dir, participant, config, lock)
+        except BaseException:
+            lock.release()
+            raise
+
+    @classmethod
+    def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
+                       lock: SessionLock) -> tuple["Session", list[str]]:
+        """`resume`'s work, once the participant's session lock is held."""
+        path = latest_session(sessions_dir, participant)
+        if path is None:
+            raise LfdError(f"no session for participant {participant!r} in {sessions_dir}")
         checked = check_log(path)
         if checked.problems:  # never append to a damaged log
             raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "
@@ -144,7 +163,7 @@ class Session:
             raise LfdError("the log does not match what the engine reproduces: " + diffs[0],
                            where=str(path), hint="check it with: lfdtui replay --headless --verify")
         writer = SessionWriter.reopen(path, log.events[-1]["seq"] if log.events else 0)
-        session = cls(engine, writer, header)
+        session = cls(engine, writer, header, lock)
         if unlogged:
             # The process died between the records of one event (each record is its own
             # fsynced line): write the rest of that event's records, reproduced by the engine,
@@ -164,6 +183,28 @@ class Session:
             session.submit("interrupt_demo", {})
             notes.append("the demonstration in progress was interrupted and restarts")
         return session, notes
+
+
+def _refuse_existing(sessions_dir: Path, participant: str) -> None:
+    existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
+    if existing:
+        raise LfdError(f"participant {participant!r} already has a session",
+                       where=str(existing[-1]),
+                       hint=f"resume it with: lfdtui resume {participant}")
+
+
+def _create_assigned(sessions_dir: Path, header: dict, mode: str) -> SessionWriter:
+    """Assign a condition in the ledger and create the log with it (the caller holds the lock)."""
+    ledger = Ledger(sessions_dir)
+    header["condition"] = ledger.assign(header["participant"], mode)
+    try:
+        return SessionWriter.create(sessions_dir, header)
+    except LfdError:
+        try:  # no session was started: take its assignment back, so the study stays balanced
+            ledger.withdraw(header["participant"])
+        except LfdError:
+            pass
+        raise
 
 
 def rebuild_engine(header: dict) -> StudyEngine:
