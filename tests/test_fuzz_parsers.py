@@ -42,7 +42,7 @@ from lfdtui.study.engine import check_protocol
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import (LogError, SessionWriter, check_log, find_sessions, make_header,
-                              read_log, session_file_name)
+                              parse_utc, read_log, session_file_name)
 from lfdtui.study.session import Session, replay
 from lfdtui.world import GridWorld, load_map
 from lfdtui.world.demos import load_demonstrations
@@ -815,11 +815,14 @@ def test_found_by_fuzzing_session_logs(tmp_path, sandbox):
     assert isinstance(replay(path).differences, list)
     alone = tmp_path / "alone"
     alone.mkdir()
-    (alone / path.name).write_bytes(path.read_bytes())
+    header = json.loads(lines[0])  # resume only takes a log named as its header says
+    named = alone / session_file_name(header["participant"], header["study_name"],
+                                      parse_utc(header["started_utc"]))
+    named.write_bytes(path.read_bytes())
     with pytest.raises(LfdError, match="the session log is damaged") as info:
         Session.resume(alone, "P01")  # a damaged log is never appended to
     assert "line 2: (line): 'seq' is a required property" in str(info.value)
-    assert (alone / path.name).read_bytes() == path.read_bytes()
+    assert named.read_bytes() == path.read_bytes()
 
 
 def test_found_by_fuzzing_the_ledger(tmp_path):

@@ -14,7 +14,7 @@ from rich.progress import Progress
 from lfdtui.errors import LfdError
 from lfdtui.study.config import load_study
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.log import check_log
+from lfdtui.study.log import NeverStarted, check_log
 
 SESSIONS_ENV = "LFDTUI_SESSIONS"
 
@@ -37,19 +37,27 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
                                                 help="One or more session logs (.jsonl).")) -> None:
     """Validate session logs against their JSON Schema and the protocol, and summarise them.
 
-    Exit 0 when every log is valid (an incomplete session is valid: it can be resumed),
-    1 when problems are found, 2 when a log cannot be read at all.
+    Exit 0 when every log is valid (an incomplete session is valid: it can be resumed; an
+    empty or header-less log is reported as "never started"), 1 when problems are found,
+    2 when a log cannot be read at all.
 
     Example: lfdtui log check sessions/P01_default_20261212T101500Z.jsonl
     """
     if len(files) == 1:
-        if not _check_one_log(files[0]):
+        try:
+            ok = _check_one_log(files[0])
+        except NeverStarted as error:
+            typer.echo(" ".join(str(error).split()))
+            return
+        if not ok:
             raise typer.Exit(1)
         return
     unreadable = bad = 0
     for file in files:
         try:
             bad += not _check_one_log(file)
+        except NeverStarted as error:  # nothing was logged: not a problem of the others
+            typer.echo(" ".join(str(error).split()))
         except LfdError as error:  # one unreadable log does not stop the others
             unreadable += 1
             typer.echo("error: " + " ".join(str(error).split()), err=True)
@@ -111,6 +119,7 @@ def resume(
         _check_teacher(teacher)
     config = load_study(study)
     session, notes = Session.resume(sessions or default_sessions_dir(), participant, config)
+    typer.echo(f"resuming {session.path}", err=True)
     for note in notes:
         typer.echo(f"note: {note}", err=True)
     if teacher:

@@ -142,6 +142,7 @@ class StudyEngine:
         self.task_ended = False
         self.end_reason: str | None = None
         self._step_before_quit: Step | None = None
+        self._learning_pending = False
         self.step = Step(STATEMENT, {"text": config.texts.explanatory_statement})
 
     @property
@@ -163,8 +164,35 @@ class StudyEngine:
 
         The first record is the event itself (with derived fields added); a change of step
         ends with a ``step`` record describing the new step. Raises InvalidEvent, changing
-        nothing, when the event is not valid now.
+        nothing, when the event is not valid now. Equals `handle_input` followed by
+        `finish_learning`.
         """
+        records = self.handle_input(event_type, data)
+        return records + self.finish_learning()
+
+    @property
+    def learning_pending(self) -> bool:
+        """True between a `handle_input` that completed a set and its `finish_learning`."""
+        return self._learning_pending
+
+    def finish_learning(self) -> list[tuple[str, dict]]:
+        """The slow part of an event that completed a set: learn, then the ``learned`` and
+        ``step`` records ([] when nothing is pending). A session logs the records of
+        `handle_input` first, so a kill while the robot learns loses no input."""
+        if not self._learning_pending:
+            return []
+        self._learning_pending = False
+        records: list[tuple[str, dict]] = []
+        self._learn(records)
+        records.append(("step", {"name": self.step.name, **self._step_record(self.step)}))
+        return records
+
+    def handle_input(self, event_type: str, data: dict | None = None) -> list[tuple[str, dict]]:
+        """`handle` up to, not including, any learning the event causes (then
+        `learning_pending` is True and `finish_learning` must follow)."""
+        if self._learning_pending:
+            raise InvalidEvent("the robot is still learning from the last set",
+                               hint="finish_learning() first")
         data = dict(data or {})
         if event_type not in self.expects:
             expected = ", ".join(sorted(STEP_EVENTS[self.step.name])) or "nothing (the session has ended)"
@@ -349,7 +377,7 @@ class StudyEngine:
         if valid:
             self.valid_demos.append(demo)
             if len(self.valid_demos) % self.config.demos_per_set == 0:
-                self._learn(records)
+                self._learning_pending = True  # `finish_learning` learns, after logging
                 return
         next_number = self.demo.number + 1
         # The step name stays 'demonstration', but the step object is new, so `handle` logs

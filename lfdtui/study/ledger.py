@@ -16,12 +16,21 @@ sessions (several terminals, several SSH logins) never double-assign; the file i
 atomically (temporary file in the same folder, fsync, ``os.replace``), so reading it needs no
 lock. A corrupt ledger is an error naming the file; it is never reset silently. A folder where
 the lock cannot be taken (read-only, full) is an error naming the folder.
+
+Optional record keys (read as absent in older ledgers): ``"log"``, the file name of the
+session's log, written in the same step as the assignment (before the log exists), and
+``"lines"`` / ``"last_hash"``, the number of lines of that log and the chain hash of its
+last line (see `lfdtui.study.chain`), updated after each write. A record whose log does not
+exist or has no complete header, and whose participant's session lock nobody holds, is a
+*ghost* (the process died between the assignment and the header): `assign` drops ghosts
+and `counts` ignores them, so a restart is not counted twice.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -50,24 +59,65 @@ class Ledger:
 
     # -- public API
 
-    def assign(self, participant_id: str, mode: str) -> str:
-        """Record a new session of `participant_id` and return its condition, "ef" or "nf"."""
+    def assign(self, participant_id: str, mode: str, log_name: str | None = None) -> str:
+        """Record a new session of `participant_id` (its log to be `log_name`) and return its
+        condition, "ef" or "nf". Ghost records (see the module docstring) are dropped first.
+        """
         check_participant_id(participant_id)
         if mode not in MODES:
             raise LfdError(f"unknown condition {mode!r}", where="condition",
                            hint="use ef, nf or auto")
         with self._locked():
-            records = self._load()
+            loaded = self._load()
+            own = participant_id if log_name is not None else None
+            records = [r for r in loaded if not self.is_ghost(r, own)]
+            previous = [r for r in loaded if r["participant"] == participant_id]
             if mode in CONDITIONS:
                 condition = mode
-            else:
-                previous = [r for r in records if r["participant"] == participant_id]
+            else:  # a ghost's condition too: a restarted participant never switches
                 condition = previous[-1]["condition"] if previous else _balanced(records)
-            records.append({"participant": participant_id, "condition": condition,
-                            "mode": mode, "assigned_utc": format_utc(utc_now()),
-                            "completed_utc": None})
+            record = {"participant": participant_id, "condition": condition, "mode": mode,
+                      "assigned_utc": format_utc(utc_now()), "completed_utc": None}
+            if log_name is not None:
+                record["log"] = log_name
+            records.append(record)
             self._save(records)
         return condition
+
+    def is_ghost(self, record: dict, own: str | None = None) -> bool:
+        """Whether `record` is an assignment whose session never started (see the module
+        docstring). Records without a ``"log"`` (older ledgers) are never ghosts. `own` is
+        a participant whose session lock the caller holds (its lock is not asked)."""
+        from lfdtui.study.lock import lock_holder
+        from lfdtui.study.log import read_header
+
+        name = record.get("log")
+        if not isinstance(name, str) or record.get("completed_utc") is not None:
+            return False
+        if read_header(self.sessions_dir / name) is not None:
+            return False
+        if record["participant"] == own:
+            return True
+        holder = lock_holder(self.sessions_dir, record["participant"])
+        return holder is None or not holder.held
+
+    def record_head(self, participant_id: str, log_name: str, lines: int, last_hash: str) -> None:
+        """Keep the chain head of `log_name` (its line count and last line's hash) in the
+        participant's latest record for that log (no-op if there is none)."""
+        with self._locked():
+            records = self._load()
+            for record in reversed(records):
+                if record["participant"] == participant_id and record.get("log") == log_name:
+                    record["lines"], record["last_hash"] = lines, last_hash
+                    self._save(records)
+                    return
+
+    def head_of(self, log_name: str) -> dict | None:
+        """``{"lines": n, "last_hash": h}`` kept for `log_name`, or None."""
+        for record in reversed(self._load()):
+            if record.get("log") == log_name and isinstance(record.get("last_hash"), str):
+                return {"lines": record.get("lines"), "last_hash": record["last_hash"]}
+        return None
 
     def mark_completed(self, participant_id: str) -> None:
         """Mark the latest session of `participant_id` completed (idempotent)."""
@@ -97,8 +147,8 @@ class Ledger:
         return False
 
     def counts(self) -> dict[str, dict[str, int]]:
-        """``{"ef": {"assigned": n, "completed": m}, "nf": {...}}``."""
-        return _count(self._load())
+        """``{"ef": {"assigned": n, "completed": m}, "nf": {...}}`` (ghosts not counted)."""
+        return _count([r for r in self._load() if not self.is_ghost(r)])
 
     def records(self) -> list[dict]:
         """A copy of every record, in assignment order.
@@ -158,7 +208,8 @@ class Ledger:
                     and record.get("condition") in CONDITIONS
                     and isinstance(record.get("assigned_utc"), str)
                     and (record.get("completed_utc") is None
-                         or isinstance(record.get("completed_utc"), str))):
+                         or isinstance(record.get("completed_utc"), str))
+                    and _optional_keys_ok(record)):
                 raise self._corrupt(f"record {index} is malformed: {record!r}")
         return records
 
@@ -220,6 +271,18 @@ class _Lock:
 
     def __exit__(self, *exc_info):
         self.lock.release()
+
+
+LOG_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,200}\.jsonl")
+"""What a record's ``"log"`` must look like: a file name in the sessions folder, no path."""
+
+
+def _optional_keys_ok(record: dict) -> bool:
+    log, lines, last = record.get("log"), record.get("lines"), record.get("last_hash")
+    return ((log is None or (isinstance(log, str) and bool(LOG_NAME.fullmatch(log))))
+            and (lines is None or (isinstance(lines, int) and not isinstance(lines, bool)
+                                   and lines >= 0))
+            and (last is None or isinstance(last, str)))
 
 
 def _count(records: list[dict]) -> dict[str, dict[str, int]]:

@@ -19,11 +19,13 @@ and ignored; `SessionWriter.reopen` removes it before appending.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
 import platform
 import re
+import stat
 import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -201,6 +203,7 @@ def check_folder_writable(folder: Path, refused: str = "no session was started",
     except OSError as exc:
         raise LfdError(f"cannot create the sessions folder ({exc.strerror}); {refused}",
                        where=str(folder), hint=hint) from None
+    check_folder_trusted(folder, refused)
     probe = folder / f".lfdtui-write-check-{os.getpid()}-{os.urandom(4).hex()}.tmp"
     fd = None
     try:
@@ -222,6 +225,31 @@ def check_folder_writable(folder: Path, refused: str = "no session was started",
                 probe.unlink()
             except OSError:
                 pass
+
+
+def check_folder_trusted(folder: Path, refused: str = "no session was started") -> None:
+    """Raise LfdError (naming `folder` and why) unless only this user can change it.
+
+    A sessions folder that other users may write to (group- or other-writable), or that
+    another user owns, lets them plant, swap or link logs under a running study; it is
+    refused before anything is written (there is no override: give the study account a
+    folder of its own, mode 0700, as in the README's SSH recipe).
+    """
+    try:
+        info = os.stat(folder)
+    except OSError as exc:
+        raise LfdError(f"cannot inspect the sessions folder ({exc.strerror}); {refused}",
+                       where=str(folder)) from None
+    problem = None
+    if info.st_uid != os.geteuid():
+        problem = f"is owned by another user (uid {info.st_uid}, not {os.geteuid()})"
+    elif info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        problem = (f"can be written by other users (mode {stat.S_IMODE(info.st_mode):o}), "
+                   "who could plant or replace session logs")
+    if problem:
+        raise LfdError(f"the sessions folder {problem}; {refused}", where=str(folder),
+                       hint=f"use a folder of your own: chmod 700 {folder}, or another "
+                            "--sessions folder")
 
 
 class SessionWriter:
@@ -312,7 +340,7 @@ class SessionWriter:
         if log.events and isinstance(log.events[-1].get("t_mono"), (int, float)):
             t_offset = float(log.events[-1]["t_mono"])
         try:
-            fd = os.open(path, os.O_RDWR | os.O_APPEND)
+            fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW)
         except OSError as exc:
             raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
                            where=str(path)) from None
@@ -433,36 +461,89 @@ def _json_problem(exc: BaseException) -> str:
     return str(exc).split(":")[0] or type(exc).__name__
 
 
+MAX_LINE_BYTES = 8 << 20
+"""A log line is at most 8 MiB (a header with a 1 MiB map, a ``learned`` record of a
+128x128 world is about 1 MiB); a longer line is refused without being read whole."""
+MAX_HEADER_BYTES = MAX_LINE_BYTES
+MAX_LOG_BYTES = 256 << 20
+"""A session log is at most 256 MiB (a session on the default map is about 100 KiB)."""
+
+
+class NeverStarted(LogError):
+    """The log has no complete header line (empty, or cut off while the header was written):
+    the session never started and nothing the participant did is in it."""
+
+
+def open_log_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES):
+    """A binary file object of the session log at `path`, refusing what a log never is.
+
+    Not followed: a symlink (it could point outside the sessions folder). Refused: anything
+    but a regular file (a FIFO would block for ever, /dev/zero never ends), and a file over
+    `max_bytes`. Errors are LogError naming the path.
+    """
+    where = str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except FileNotFoundError:
+        raise LogError("no such session log", where=where) from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise LogError("is a symbolic link; session logs are never followed through links",
+                           where=where, hint="copy the log itself into the sessions folder") from None
+        raise LogError(f"cannot read the session log: {exc.strerror or exc}", where=where) from None
+    info = os.fstat(fd)
+    problem = None
+    if not stat.S_ISREG(info.st_mode):
+        problem = "is not a regular file (a pipe, device or folder is never a session log)"
+    elif info.st_size > max_bytes:
+        problem = f"is {info.st_size} bytes; a session log is at most {max_bytes} bytes"
+    if problem:
+        os.close(fd)
+        raise LogError(problem, where=where)
+    return os.fdopen(fd, "rb")
+
+
+def _raw_lines(path: Path) -> tuple[list[bytes], bytes | None]:
+    """The log's lines without their newlines, and the last line if it has none."""
+    lines: list[bytes] = []
+    with open_log_file(path) as handle:
+        while True:
+            raw = handle.readline(MAX_LINE_BYTES + 1)
+            if not raw:
+                return lines, None
+            if len(raw) > MAX_LINE_BYTES:
+                raise LogError(f"line longer than {MAX_LINE_BYTES} bytes; not read",
+                               where=f"{path}:{len(lines) + 1}")
+            if not raw.endswith(b"\n"):
+                return lines, raw
+            lines.append(raw[:-1])
+
+
 def read_log(path: str | Path) -> SessionLog:
-    """Parse a session log; raise LogError naming ``file:line`` for any bad line.
+    """Parse a session log; raise LogError naming ``file:line`` for any bad line
+    (`NeverStarted` when it has no complete header line).
 
     A last line without a trailing newline that is not valid JSON is a half-written line:
     it is returned as ``truncated_tail`` and otherwise ignored.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise LogError("no such session log", where=str(path)) from None
-    except OSError as exc:
-        raise LogError(f"cannot read the session log: {exc.strerror}", where=str(path)) from None
-    if not data:
-        raise LogError("the session log is empty (no header)", where=str(path))
-    raw_lines = data.split(b"\n")
+    raw_lines, last = _raw_lines(path)
+    if not raw_lines and not last:
+        raise NeverStarted("never started: the session log is empty (no header)", where=str(path))
     tail: bytes | None = None
     missing_newline = False
-    if raw_lines[-1] == b"":
-        raw_lines.pop()
-    else:
-        last = raw_lines[-1]
+    if last is not None:
         try:
             json.loads(last.decode("utf-8"))
             missing_newline = True
+            raw_lines.append(last)
         except (ValueError, RecursionError):  # UnicodeDecodeError is a ValueError
-            tail = raw_lines.pop()
+            tail = last
     if not raw_lines:
-        raise LogError("the session log has no complete header line (half-written)",
-                       where=f"{path}:1", hint="the session never started; delete the file")
+        raise NeverStarted("never started: the session log has no complete header line "
+                           "(half-written)", where=f"{path}:1",
+                           hint="nothing was logged; lfdtui run removes it when the "
+                                "participant starts again")
     records: list[dict] = []
     for number, raw in enumerate(raw_lines, start=1):
         where = f"{path}:{number}"
@@ -596,12 +677,15 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
 
 
 def read_header(path: str | Path) -> dict | None:
-    """The header record of the log at `path` (its first line), or None if it has none."""
+    """The header record of the log at `path` (its first line), or None if it has none
+    (also for a symlink, a FIFO or device, a first line over `MAX_HEADER_BYTES`)."""
     try:
-        with open(path, "rb") as handle:
-            first = handle.readline()
+        with open_log_file(path) as handle:
+            first = handle.readline(MAX_HEADER_BYTES + 1)
+        if not first.endswith(b"\n"):
+            return None
         record = json.loads(first.decode("utf-8"))
-    except (OSError, ValueError, RecursionError):
+    except (LogError, OSError, ValueError, RecursionError):
         return None
     if isinstance(record, dict) and record.get("type") == "header":
         return record

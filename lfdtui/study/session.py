@@ -6,7 +6,9 @@ Every record the engine returns is written, flushed and fsynced (by SessionWrite
 
 from __future__ import annotations
 
+import os
 import secrets
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,8 +18,9 @@ from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, St
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.lock import SessionLock
-from lfdtui.study.log import (SessionWriter, check_folder_writable, check_log, find_sessions,
-                              latest_session, make_header, read_log)
+from lfdtui.study.log import (MAX_HEADER_BYTES, SessionWriter, check_folder_writable, check_log,
+                              find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
+                              session_file_name)
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -85,8 +88,9 @@ class Session:
 
     def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
         """Apply one event and log what it produced; returns the logged records."""
-        records = self.engine.handle(event_type, data)
-        logged = self._write(records)
+        # The input and what it ends (a demonstration) are on disk before any learning starts.
+        logged = self._write(self.engine.handle_input(event_type, data))
+        logged += self._write(self.engine.finish_learning())
         if self.engine.step.name == ENDED and self.engine.end_reason == "completed":
             Ledger(self.path.parent).mark_completed(self.participant)
         return logged
@@ -127,16 +131,17 @@ class Session:
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
                        lock: SessionLock) -> tuple["Session", list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
-        path = latest_session(sessions_dir, participant)
+        path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
-            raise LfdError(f"no session for participant {participant!r} in {sessions_dir}")
+            raise LfdError(f"no session for participant {participant!r} in {sessions_dir} "
+                           f"whose file name, header and ledger record agree",
+                           hint=notes[-1] if notes else None)
         checked = check_log(path)
         if checked.problems:  # never append to a damaged log
             raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "
                            f"resumed", where=str(path),
                            hint=f"see every problem with: lfdtui log check {path}")
         log = checked.log
-        notes = []
         if log.truncated_tail is not None:
             notes.append(f"{path}: ignored a half-written last line ({len(log.truncated_tail)} bytes)")
         ends = [e for e in log.events if e["type"] == "end"]
@@ -185,6 +190,35 @@ class Session:
         return session, notes
 
 
+def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None, list[str]]:
+    """The log of `participant` to resume, and notes on logs passed over.
+
+    A log qualifies only if its file name is the one its header gives
+    (`session_file_name`) and, when the ledger names the participant's logs, the ledger
+    names it: a planted or renamed file never wins. The latest qualifying one is chosen.
+    """
+    named = [r["log"] for r in Ledger(sessions_dir).records()
+             if r["participant"] == participant and r.get("log")]
+    chosen: list[Path] = []
+    notes = []
+    for path in find_sessions(sessions_dir, participant):
+        header = read_header(path) or {}
+        try:
+            expected = session_file_name(participant, header["study_name"],
+                                         parse_utc(header["started_utc"]))
+        except (LfdError, KeyError, TypeError, ValueError):
+            expected = None
+        if path.name != expected:
+            notes.append(f"{path}: passed over (its file name does not match its header)")
+        elif named and path.name not in named:
+            notes.append(f"{path}: passed over (the ledger does not name this log)")
+        else:
+            chosen.append(path)
+    if named:
+        chosen.sort(key=lambda p: named.index(p.name))
+    return (chosen[-1] if chosen else None), notes
+
+
 def _refuse_existing(sessions_dir: Path, participant: str) -> None:
     existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
     if existing:
@@ -194,9 +228,17 @@ def _refuse_existing(sessions_dir: Path, participant: str) -> None:
 
 
 def _create_assigned(sessions_dir: Path, header: dict, mode: str) -> SessionWriter:
-    """Assign a condition in the ledger and create the log with it (the caller holds the lock)."""
+    """Assign a condition in the ledger and create the log with it, the ledger naming the
+    log first (the caller holds the participant's lock). Ghosts of this participant (a
+    previous start killed before its header) are reconciled: their assignment is replaced,
+    not counted again, and a log file without one complete line is removed."""
     ledger = Ledger(sessions_dir)
-    header["condition"] = ledger.assign(header["participant"], mode)
+    participant = header["participant"]
+    for record in ledger.records():
+        if record["participant"] == participant and ledger.is_ghost(record, own=participant):
+            _remove_never_started(sessions_dir / record["log"])
+    name = session_file_name(participant, header["study_name"], parse_utc(header["started_utc"]))
+    header["condition"] = ledger.assign(participant, mode, log_name=name)
     try:
         return SessionWriter.create(sessions_dir, header)
     except LfdError:
@@ -205,6 +247,17 @@ def _create_assigned(sessions_dir: Path, header: dict, mode: str) -> SessionWrit
         except LfdError:
             pass
         raise
+
+
+def _remove_never_started(path: Path) -> None:
+    """Remove `path` if it is a regular file without one complete line (nothing was logged)."""
+    try:
+        info = os.lstat(path)
+        if stat.S_ISREG(info.st_mode) and info.st_size <= MAX_HEADER_BYTES:
+            if b"\n" not in path.read_bytes():
+                path.unlink()
+    except OSError:
+        pass
 
 
 def rebuild_engine(header: dict) -> StudyEngine:

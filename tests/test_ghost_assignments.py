@@ -1,0 +1,85 @@
+"""No ghost assignments (issue: a kill between the ledger's assignment and the header left an
+entry without a log, or a 0-byte / half-header log; `log check sessions/*` exited 2 and a
+restart counted the participant twice)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from lfdtui.study.config import study_from_text
+from lfdtui.study.ledger import Ledger
+from lfdtui.study.session import Session
+from lfdtui.sim.teachers import run_simulated_session
+from tests.conftest import SMALL_STUDY
+
+KILLED_BEFORE_HEADER = textwrap.dedent("""
+    import os, signal, sys
+    from lfdtui.study import log
+    from lfdtui.study.config import study_from_text
+    from lfdtui.study.session import Session
+    from tests.conftest import SMALL_STUDY
+
+    how = sys.argv[2]
+    def killed(cls, sessions_dir, header):
+        name = log.session_file_name(header["participant"], header["study_name"],
+                                     log.parse_utc(header["started_utc"]))
+        if how != "none":
+            data = b"" if how == "empty" else log.encode_line({"type": "header", **header})[:200]
+            with open(os.path.join(sessions_dir, name), "wb") as handle:
+                handle.write(data)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    log.SessionWriter.create = classmethod(killed)
+    Session.start(study_from_text(SMALL_STUDY), sys.argv[1], "P09", "auto", seed=4)
+""")
+
+
+def _killed_start(folder: Path, how: str) -> None:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", KILLED_BEFORE_HEADER, str(folder), how],
+                          env=env, cwd=Path(__file__).parent.parent, timeout=120)
+    assert proc.returncode == -9
+
+
+def lfdtui(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "COLUMNS": "400"})
+
+
+@pytest.mark.parametrize("how", ["none", "empty", "half"])
+def test_a_kill_between_assignment_and_header_leaves_no_ghost(tmp_path, how):
+    config = study_from_text(SMALL_STUDY)
+    other = run_simulated_session(config, tmp_path, "P01", "ef", 1)  # one real session
+    _killed_start(tmp_path, how)
+    ledger = Ledger(tmp_path)
+    ghost = [r for r in ledger.records() if r["participant"] == "P09"]
+    assert len(ghost) == 1 and ledger.is_ghost(ghost[0])
+    assert ledger.counts()["ef"]["assigned"] + ledger.counts()["nf"]["assigned"] == 1
+    if how != "none":
+        checked = lfdtui("log", "check", *map(str, sorted(tmp_path.glob("*.jsonl"))))
+        assert checked.returncode == 0, checked.stdout + checked.stderr
+        assert "never started" in checked.stdout and "ok" in checked.stdout
+        assert "error" not in checked.stderr
+    # the restart: one record for P09, the same condition, the empty/half log removed
+    session = Session.start(config, tmp_path, "P09", "auto", seed=4)
+    session.close()
+    mine = [r for r in Ledger(tmp_path).records() if r["participant"] == "P09"]
+    assert len(mine) == 1 and mine[0]["log"] == session.path.name
+    assert mine[0]["condition"] == ghost[0]["condition"]
+    assert sorted(p.name for p in tmp_path.glob("*.jsonl")) == sorted([other.name,
+                                                                       session.path.name])
+    assert sum(c["assigned"] for c in Ledger(tmp_path).counts().values()) == 2
+
+
+def test_simulate_after_a_ghost_plans_the_same_conditions(tmp_path):
+    from lfdtui.sim.batch import plan_sessions
+
+    clean = plan_sessions(tmp_path / "clean", 4, "auto", 0)
+    _killed_start(tmp_path, "empty")
+    assert plan_sessions(tmp_path, 4, "auto", 0) == clean
