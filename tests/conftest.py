@@ -45,3 +45,37 @@ max_sets = 2
 @pytest.fixture(scope="module")
 def small_config():
     return study_from_text(SMALL_STUDY)
+
+
+def cut_log_as_killed(path, data: bytes) -> None:
+    """Replace the log at `path` by `data`, a prefix of it, as a kill at that point leaves it:
+    the ledger's copy of the chain head follows the log (the ledger is updated after each
+    line, so a kill never leaves it ahead of the log). Without this a cut is a cut tail."""
+    from lfdtui.study.chain import chain_of_header
+    from lfdtui.study.ledger import Ledger
+    from lfdtui.study.log import read_log
+
+    path.write_bytes(data)
+    log = read_log(path)
+    chain, _ = chain_of_header(log.header)
+    Ledger(path.parent).record_head(log.header["participant"], path.name, len(log.raw_lines),
+                                    chain.digest(log.raw_lines[-1]))
+
+
+def rechain_log(path) -> None:
+    """Recompute the (unkeyed) hash chain of the log at `path` after a hand edit, as a forger
+    without a key could: for tests of what the checks beyond the chain find."""
+    import json
+
+    from lfdtui.study.chain import Chain
+    from lfdtui.study.log import encode_line
+
+    records = [json.loads(line) for line in path.read_bytes().splitlines()]
+    chain, previous, out = Chain(None), None, []
+    for record in records:
+        if previous is not None and "prev" in record:
+            record["prev"] = chain.digest(previous)
+        line = encode_line(record)
+        out.append(line)
+        previous = line[:-1]
+    path.write_bytes(b"".join(out))

@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
+from tests.conftest import rechain_log
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()
@@ -171,6 +172,7 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     header = json.loads(lines[0])
     header["participant"] = "cut-off-01"
     (folder / "cut.jsonl").write_text("\n".join([json.dumps(header)] + lines[1:60]) + "\n", encoding="utf-8")
+    rechain_log(folder / "cut.jsonl")  # its chain made whole again: only the cut remains
     declined = LogBuilder("said-no-01", "ef")
     declined.preamble(consent=False)
     declined.write(folder, "declined.jsonl")

@@ -15,6 +15,7 @@ from lfdtui.study.config import default_study, load_study
 from lfdtui.study.engine import INPUT_EVENTS
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
+from tests.conftest import rechain_log
 
 runner = CliRunner()
 
@@ -103,6 +104,7 @@ def edited(tmp_path: Path, source: Path, edit) -> Path:
     edit(events)
     path = tmp_path / source.name
     path.write_text("\n".join([lines[0]] + [json.dumps(e) for e in events]) + "\n", encoding="utf-8")
+    rechain_log(path)  # as a forger would: what replay finds beyond the chain
     return path
 
 

@@ -30,6 +30,7 @@ from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
+from tests.conftest import cut_log_as_killed
 
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
@@ -349,7 +350,8 @@ def test_a_log_cut_between_the_records_of_one_event_is_completed(tmp_path):
                      "demo_end, learned, step"]
     resumed.close()
     restored = read_log(cut).events
-    strip = lambda e: {k: v for k, v in e.items() if k not in ("t_utc", "t_mono", "fit_seconds")}  # noqa: E731
+    strip = lambda e: {k: v for k, v in e.items()  # noqa: E731 (prev: a digest of the times)
+                       if k not in ("t_utc", "t_mono", "fit_seconds", "prev")}
     assert [strip(e) for e in restored[:k + 2]] == [strip(e) for e in events[:k + 2]]
     assert restored[k + 2]["type"] == "resumed" and restored[k + 2]["after_seq"] == events[k + 1]["seq"]
     assert resumed.step.name == "performance"
@@ -360,7 +362,7 @@ def test_a_log_with_only_its_header_resumes_from_the_start(tmp_path):
     config = load_study(small_study(tmp_path))
     session = start_and_stop(config, tmp_path, "P5", lambda s: True)
     lines = session.path.read_bytes().split(b"\n")
-    session.path.write_bytes(lines[0] + b"\n")  # killed right after the header
+    cut_log_as_killed(session.path, lines[0] + b"\n")  # killed right after the header
     assert replay(session.path).unlogged == ("step",)
     resumed, notes = Session.resume(tmp_path, "P5", config)
     resumed.close()
@@ -377,7 +379,7 @@ def test_a_declined_session_cut_before_its_end_record_is_closed_not_resumed(tmp_
     session.submit("consent", {"agree": False})
     session.close()
     data = session.path.read_bytes()
-    session.path.write_bytes(data[:data.rindex(b'{"type":"end"')])  # lost the end record
+    cut_log_as_killed(session.path, data[:data.rindex(b'{"type":"end"')])  # lost the end record
     with pytest.raises(LfdError, match=r"ended \(declined\) and cannot be resumed"):
         Session.resume(tmp_path, "P6", config)
     log = read_log(session.path)

@@ -16,6 +16,7 @@ from typing import Any, Iterable, Sequence
 
 from lfdtui.analysis.metrics import KINDS, PHASES, Selection
 from lfdtui.analysis.stats import StudyStats
+from lfdtui.safetext import csv_cell
 
 TABLE_FILES = {
     "sessions": "sessions.csv",
@@ -317,7 +318,9 @@ def _fmt(value: Any) -> str:
         if value == int(value) and abs(value) < 1e15:
             return str(int(value)) if abs(value) >= 1 or value == 0 else f"{value:.10g}"
         return f"{value:.10g}"
-    return str(value)
+    if isinstance(value, (int, float)):
+        return str(value)
+    return csv_cell(value)  # text from a log: no formulas, no control characters
 
 
 def write_csv(path: Path, rows: Iterable[dict], columns: Sequence[str]) -> int:

@@ -57,8 +57,7 @@ from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 from lfdtui.errors import LfdError
-from lfdtui.study.engine import check_protocol
-from lfdtui.study.log import SessionLog, check_log
+from lfdtui.study.log import SessionLog
 
 NAN = float("nan")
 CONDITIONS = ("ef", "nf")
@@ -244,7 +243,8 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
         last_t = t
         if with_events:
             detail = {k: v for k, v in event.items()
-                      if k not in ("type", "seq", "t_utc", "t_mono", "name", "phase", "index", "set", "step")
+                      if k not in ("type", "seq", "t_utc", "t_mono", "prev", "name", "phase", "index",
+                                   "set", "step")
                       and k not in BULKY_KEYS}
             events.append({**base, "seq": event["seq"], "type": kind, "t_mono": t,
                            "t_utc": event.get("t_utc", ""),
@@ -455,6 +455,8 @@ class LoadedSession:
     survey_items: list[dict] = field(default_factory=list)
     demographic_items: list[dict] = field(default_factory=list)
     threshold_pct: float | None = None
+    unverified: str = ""
+    """Why the log failed verification, when it is analysed anyway (--include-unverified)."""
 
     @property
     def usable(self) -> bool:
@@ -468,15 +470,20 @@ def _short_problems(problems: list[str], limit: int = 3) -> str:
     return text
 
 
-def load_session(path: str | Path, name: str | None = None, with_events: bool = True) -> LoadedSession:
-    """Read and validate one log (schema, seq, clock, protocol order), then summarise it.
+def load_session(path: str | Path, name: str | None = None, with_events: bool = True,
+                 include_unverified: bool = False, replay: bool = False) -> LoadedSession:
+    """Read and verify one log (every `log check` check: schema, sequence, clock, protocol
+    order, hash chain and ledger head, header and value ranges; with `replay` also a full
+    replay), then summarise it.
 
     Never raises for a bad log: the outcome is in ``status`` (invalid with a ``reason``).
+    A log that fails a check is invalid unless `include_unverified`: then it is analysed,
+    its name marked ``[unverified]`` and the failure kept in ``unverified``.
     """
     path = Path(path)
     name = name or path.name
     try:
-        checked = check_log(path, extra_checks=[check_protocol])
+        checked = _verified(path, replay)
     except LfdError as error:  # LogError: unreadable / not a session log
         where = error.where or ""
         line = where.rsplit(":", 1)[-1] if ":" in where else ""
@@ -490,9 +497,12 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
                            condition=str(header.get("condition", "")),
                            started_utc=str(header.get("started_utc", "")),
                            study_sha256=str(header.get("study_sha256", "")), notes=list(checked.notes))
-    if checked.problems:
+    if checked.problems and not include_unverified:
         loaded.reason = _short_problems(checked.problems)
         return loaded
+    if checked.problems:
+        loaded.unverified = _short_problems(checked.problems)
+        loaded.file = name = f"{name} [unverified]"
     if loaded.condition not in CONDITIONS:
         loaded.reason = f"unknown condition {loaded.condition!r} (expected ef or nf)"
         return loaded
@@ -517,8 +527,19 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     return loaded
 
 
-def _load_one(args: tuple[str, str, bool]) -> LoadedSession:
-    return load_session(Path(args[0]), args[1], args[2])
+def _verified(path: Path, replay: bool):
+    """`verify_log`, and with `replay` the replay's differences added as problems."""
+    from lfdtui.study.integrity import verify_log
+    from lfdtui.study.session import replay as replay_log
+
+    checked = verify_log(path)
+    if replay and not checked.problems:
+        checked.problems.extend(f"replay: {d}" for d in replay_log(path).differences)
+    return checked
+
+
+def _load_one(args: tuple) -> LoadedSession:
+    return load_session(Path(args[0]), *args[1:])
 
 
 def display_names(paths: Sequence[Path]) -> list[str]:
@@ -540,11 +561,12 @@ def display_names(paths: Sequence[Path]) -> list[str]:
     return out
 
 
-def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True) -> list[LoadedSession]:
+def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True,
+                  include_unverified: bool = False, replay: bool = False) -> list[LoadedSession]:
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
-    tasks = [(str(p), n, with_events) for p, n in zip(paths, names)]
-    if jobs > 1 and len(tasks) >= 2 * jobs:
+    tasks = [(str(p), n, with_events, include_unverified, replay) for p, n in zip(paths, names)]
+    if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
             return list(pool.map(_load_one, tasks, chunksize=chunk))
@@ -622,6 +644,11 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     if len(shas) > 1:
         notes.append(f"the analysed sessions come from {len(shas)} different study configurations "
                      f"(study_sha256 {', '.join(s[:12] for s in shas)}); check they are comparable")
+    unverified = [i for i in included if i.unverified]
+    if unverified:
+        notes.append(f"{len(unverified)} session(s) that failed verification are included "
+                     "(--include-unverified), marked [unverified]: " + "; ".join(
+                         f"{i.file}: {i.unverified}" for i in unverified))
     partial = [i for i in included if i.status != COMPLETE]
     if partial:
         notes.append(f"{len(partial)} incomplete or aborted session(s) are included "

@@ -13,6 +13,7 @@ from lfdtui import __version__
 from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
 from lfdtui.analysis.metrics import CONDITIONS, Selection
 from lfdtui.analysis.stats import StudyStats, describe
+from lfdtui.safetext import markdown_text
 
 DEFINITIONS = """\
 * **Robot performance** (%): share of the non-goal free states whose noise-free rollout of the
@@ -135,7 +136,7 @@ def _descriptives_section(stats: StudyStats, tables, base: Path) -> list[str]:
 
 def _table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     def cell(text) -> str:
-        return str(text).replace("|", "\\|").replace("\n", " ")
+        return markdown_text(text)
     out = ["| " + " | ".join(headers) + " |", "| " + " | ".join("---" for _ in headers) + " |"]
     out += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
     return out
@@ -165,7 +166,7 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
               f"({_rel(tables['sessions'][0], base)})", ""]
     notes = selection.notes + stats.notes
     if notes:
-        lines += ["**Notes**", ""] + [f"* {n}" for n in notes] + [""]
+        lines += ["**Notes**", ""] + [f"* {markdown_text(n)}" for n in notes] + [""]
     if selection.excluded:
         lines += ["### Left out", ""]
         lines += _table(["file", "participant", "status", "reason"],

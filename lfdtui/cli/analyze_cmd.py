@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lfdtui.errors import LfdError
+from lfdtui.safetext import rich_text
 
 AUTO_PARALLEL_FROM = 200
 """With --jobs 0 (automatic), logs are read in parallel from this many files on."""
@@ -33,6 +34,12 @@ def analyze(
                              f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
     events: bool = typer.Option(True, "--events/--no-events", help="Write events.csv (one row per event)."),
+    include_unverified: bool = typer.Option(False, "--include-unverified", help="Also analyse "
+                                            "logs that fail a check (hash chain, ranges, "
+                                            "hashes), marked [unverified] in every table."),
+    verify: bool = typer.Option(False, "--verify", help="Also replay every log through the "
+                                "engine (in parallel) and leave out any that differs: for a "
+                                "final analysis."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when any log is invalid (the analysis is "
                                 "still written). Without it, the exit status is 1 only when an input is "
                                 "missing or no participant could be analysed."),
@@ -41,8 +48,10 @@ def analyze(
     (EF vs NF) and Wilcoxon signed-rank (initial vs final accuracy), tidy CSVs with a data
     dictionary, Figs. 5-9 style figures and one Markdown report linking them all.
 
-    Every log is validated (schema, sequence, clock, protocol order); an invalid or incomplete
-    log is reported with its reason and left out (incomplete ones can be included with
+    Every log is verified as by `lfdtui log check` (schema, sequence, clock, protocol order,
+    hash chain and ledger, header and value ranges); a log that fails, or is incomplete,
+    is reported with its reason and left out (failed ones can be kept, marked, with
+    --include-unverified) (incomplete ones can be included with
     --include-incomplete); sessions that declined consent are listed separately. With only one
     condition, or too few participants, the tables give descriptive statistics and a note.
 
@@ -55,12 +64,13 @@ def analyze(
     started = time.perf_counter()
     paths, missing = find_logs(inputs)
     for message in missing:
-        console.print(f"[red]error:[/] {message}", highlight=False)
+        console.print(f"[red]error:[/] {rich_text(message)}", highlight=False)
     if not paths:
         raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
                        hint="give a sessions folder or log files")
-    workers = jobs or _auto_jobs(len(paths))
-    loaded = load_sessions(paths, jobs=workers, with_events=events)
+    workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
+    loaded = load_sessions(paths, jobs=workers, with_events=events,
+                           include_unverified=include_unverified, replay=verify)
     read_seconds = time.perf_counter() - started
     selection = select_sessions(loaded, include_incomplete)
     survey_items = selection.included[0].survey_items if selection.included else None
@@ -108,13 +118,14 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
         for col in ("file", "status", "reason"):
             table.add_column(col, overflow="fold")
         for item in sorted(selection.excluded, key=lambda i: i.file):
-            table.add_row(item.file, item.status, item.reason)
+            table.add_row(rich_text(item.file), item.status, rich_text(item.reason))
         console.print(table)
     if selection.declined:
         console.print("declined consent (not analysed): "
-                      + ", ".join(f"{i.participant} ({i.file})" for i in selection.declined), highlight=False)
+                      + ", ".join(rich_text(f"{i.participant} ({i.file})")
+                                  for i in selection.declined), highlight=False)
     for note in selection.notes + results.notes:
-        console.print(f"[yellow]note:[/] {note}", highlight=False)
+        console.print(f"[yellow]note:[/] {rich_text(note)}", highlight=False)
     outcome = outcome_summary(selection)
     if outcome:
         table = Table(title="Teaching outcome", box=box.SIMPLE_HEAD, title_justify="left")
@@ -138,7 +149,7 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
     for col in ("p", "μI ± σI", "μF ± σF", "W", "r", "n"):
         table.add_column(col, justify="right", no_wrap=True)
     for r in results.wilcoxon:
-        table.add_row(r["label"], fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"]),
+        table.add_row(rich_text(r["label"]), fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"]),
                       f"{fmt(r['mean_initial'], 2)} ± {fmt(r['sd_initial'], 2)}",
                       f"{fmt(r['mean_final'], 2)} ± {fmt(r['sd_final'], 2)}", _short(r["W"]),
                       _short(r["r_rb"]), str(r["n_pairs"]))
@@ -164,7 +175,7 @@ def _print_mann_whitney(console: Console, results) -> None:
         table.add_column(col, justify="right", no_wrap=True)
     for r in results.mann_whitney:
         p_text = fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"])
-        table.add_row(r["label"], f"{_short(r['median_ef'])} [{_short(r['iqr_ef'])}]",
+        table.add_row(rich_text(r["label"]), f"{_short(r['median_ef'])} [{_short(r['iqr_ef'])}]",
                       f"{_short(r['median_nf'])} [{_short(r['iqr_nf'])}]", _short(r["U_ef"]),
                       f"[bold]{p_text}[/]" if r["stars"] not in ("", "ns") else p_text, _short(r["r_rb"]))
     console.print(table)
@@ -186,7 +197,7 @@ def _print_descriptives(console: Console, results) -> None:
         if r["condition"] in present:
             rows.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
     for entry in rows.values():
-        cells = [entry["label"]]
+        cells = [rich_text(entry["label"])]
         for c in present:
             d = entry.get(c)
             cells += ([str(d["n"]), f"{_short(d['median'])} [{_short(d['iqr'])}]",

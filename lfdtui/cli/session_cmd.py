@@ -12,9 +12,10 @@ from rich.console import Console
 from rich.progress import Progress
 
 from lfdtui.errors import LfdError
+from lfdtui.safetext import plain, rich_text
 from lfdtui.study.config import load_study
-from lfdtui.study.engine import check_protocol
-from lfdtui.study.log import NeverStarted, check_log
+from lfdtui.study.integrity import verify_log
+from lfdtui.study.log import NeverStarted
 
 SESSIONS_ENV = "LFDTUI_SESSIONS"
 
@@ -69,29 +70,32 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
 
 def _check_one_log(file: Path) -> bool:
     """Check and summarise one log; False when it has problems (LogError if unreadable)."""
-    result = check_log(file, extra_checks=[check_protocol])
+    result = verify_log(file)
     log = result.log
     header = log.header
     kinds = Counter(e["type"] for e in log.events)
     learned = [e for e in log.events if e["type"] == "learned"]
     ends = [e for e in log.events if e["type"] == "end"]
     console = Console()
-    console.print(f"[bold]{file}[/]")
-    console.print(f"participant {header.get('participant')}  condition {header.get('condition')}  "
-                  f"study {header.get('study_name')}  seed {header.get('seed')}  "
-                  f"started {header.get('started_utc')}")
+    safe = {key: rich_text(header.get(key)) for key in
+            ("participant", "condition", "study_name", "seed", "started_utc")}
+    console.print(f"[bold]{rich_text(file)}[/]")
+    console.print(f"participant {safe['participant']}  condition {safe['condition']}  "
+                  f"study {safe['study_name']}  seed {safe['seed']}  "
+                  f"started {safe['started_utc']}", highlight=False)
     demos = [e for e in log.events if e["type"] == "demo_end" and not e.get("practice")]
-    console.print(f"{len(log.events)} events; {sum(1 for d in demos if d['valid'])} valid and "
-                  f"{sum(1 for d in demos if not d['valid'])} invalid demonstrations; "
-                  f"{len(learned)} sets; {kinds.get('resumed', 0)} resumes")
-    if learned:
+    console.print(f"{len(log.events)} events; {sum(1 for d in demos if d.get('valid') is True)} "
+                  f"valid and {sum(1 for d in demos if d.get('valid') is False)} invalid "
+                  f"demonstrations; {len(learned)} sets; {kinds.get('resumed', 0)} resumes")
+    if learned and not result.problems:
         console.print("performance by set: " + ", ".join(
             f"{e['set']}: {e['performance']:.0%}" for e in learned))
-    console.print(f"ended: {ends[-1]['how']}" if ends and log.complete else "ended: no (resumable)")
+    console.print(f"ended: {rich_text(ends[-1].get('how'))}" if ends and log.complete
+                  else "ended: no (resumable)")
     for note in result.notes:
-        console.print(f"note: {note}")
+        console.print(f"note: {rich_text(note)}", highlight=False)
     for problem in result.problems:
-        console.print(f"[red]problem:[/] {problem}", highlight=False)
+        console.print(f"[red]problem:[/] {rich_text(problem)}", highlight=False)
     if result.problems:
         return False
     console.print("[green]ok[/]")
@@ -178,6 +182,11 @@ def replay(
         differences = replay_through_app(log_file)
         _report_differences(log_file, differences, "the app's log")
         return
+    if verify:
+        checked = verify_log(log_file)  # every `log check` check first
+        if checked.problems:
+            _report_differences(log_file, checked.problems, "the log checks",
+                                what_failed="problem(s) found by the log checks")
     result = replay_log(log_file)
     typer.echo(f"{log_file}: {result.events} events, {result.inputs} inputs replayed"
                + ("; a half-written last line was ignored" if result.truncated_tail else ""))
@@ -188,11 +197,13 @@ def replay(
         _report_differences(log_file, result.differences, "the engine")
 
 
-def _report_differences(log_file: Path, differences: list[str], what: str) -> None:
+def _report_differences(log_file: Path, differences: list[str], what: str,
+                        what_failed: str | None = None) -> None:
     if differences:
-        typer.echo(f"{len(differences)} difference(s) between the log and {what}:")
+        typer.echo(f"{len(differences)} "
+                   + (what_failed or f"difference(s) between the log and {what}") + ":")
         for line in differences[:50]:
-            typer.echo(f"  {line}")
+            typer.echo(f"  {plain(line)}")
         if len(differences) > 50:
             typer.echo(f"  ... and {len(differences) - 50} more")
         raise typer.Exit(1)

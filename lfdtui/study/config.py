@@ -668,3 +668,42 @@ def _range_text(name: str, minimum, maximum) -> str:
     if maximum is not None:
         return f"{name} <= {maximum}"
     return ""
+
+
+LOGGED_STUDY_KEYS = (
+    ("name", "study.name"), ("condition", "study.condition"), ("animation", "study.animation"),
+    ("slip", "world.slip"), ("discount", "world.discount"), ("learner", "learner.name"),
+    ("learner_settings", "learner.settings"), ("demos_per_set", "demonstrations.per_set"),
+    ("explanations_shown", "protocol.explanations_shown"),
+    ("action_predictions", "protocol.action_predictions"),
+    ("goal_predictions", "protocol.goal_predictions"),
+    ("performance_threshold", "protocol.performance_threshold"),
+    ("max_sets", "protocol.max_sets"), ("budget.preferred_reach", "budget.preferred_reach"),
+    ("budget.slack", "budget.slack"), ("budget.extra", "budget.extra"),
+    ("practice.policy", "practice.policy"),
+)
+"""Where each logged configuration value (``StudyConfig.to_dict`` path) lives in a study
+file: a logged header's values are validated there, like a study file's."""
+
+
+def validate_logged_study(study: dict) -> None:
+    """Run a logged study configuration (a header's ``study``) through the study validation:
+    its text, with every value of `LOGGED_STUDY_KEYS` that is logged replaced by the logged
+    one. Raises
+    StudyError naming the key (``log header: study: world.slip ...``)."""
+    where = "log header: study"
+    text = study.get("text") if isinstance(study.get("text"), str) else ""
+    data = _parse_toml(text, where)
+    for path, key in LOGGED_STUDY_KEYS:
+        value: Any = study
+        for part in path.split("."):
+            value = value.get(part) if isinstance(value, dict) else None
+        if value is None:
+            continue  # not logged: the text's (or the default's) value is validated
+        table, name = key.split(".")
+        section = data.setdefault(table, {})
+        if not isinstance(section, dict):
+            raise StudyError("is not a table", where=f"{where}: {table}")
+        section[name] = value
+    default_data = _parse_toml(default_study_text(), "default.toml")
+    _build(data, default_data, text, "<log header>", where, None, check_maps=False)

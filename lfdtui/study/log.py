@@ -35,11 +35,14 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from lfdtui.errors import LfdError
+from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 
-LOG_SCHEMA_VERSION = 1
-RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono")
+LOG_SCHEMA_VERSION = 2
+"""Schema 2 adds the hash chain (``chain`` in the header, ``prev`` on every event); schema-1
+logs (no chain) are still read, checked, replayed and analysed."""
+RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono", "prev")
 END_EVENT = "end"
 FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
 """What a study name must look like to be part of a log's file name (as a participant id)."""
@@ -260,8 +263,12 @@ class SessionWriter:
     """
 
     def __init__(self, path: Path, fd: int, header: dict, last_seq: int, t_offset: float,
-                 size: int):
+                 size: int, chain: Chain | None = None, lines: int = 1,
+                 last_digest: str | None = None):
         self.path = Path(path)
+        self.chain = chain
+        self.lines = lines
+        self.last_digest = last_digest
         self.header = header
         self._fd: int | None = fd
         self._seq = last_seq
@@ -282,8 +289,10 @@ class SessionWriter:
         (LfdError). The header is checked against the log schema (ValueError if invalid).
         """
         sessions_dir = Path(sessions_dir)
+        chain = Chain.for_new_log()
         record = {"type": "header", "schema": LOG_SCHEMA_VERSION, **header}
         record["type"], record["schema"] = "header", LOG_SCHEMA_VERSION
+        record["chain"] = chain.describe()
         if isinstance(record.get("participant"), str):
             check_participant_id(record["participant"])
         problems = _schema_problems(record, "header")
@@ -320,7 +329,8 @@ class SessionWriter:
             raise LfdError(f"cannot write the session log: {exc.strerror}; no session was started",
                            where=str(path), hint="check the free disk space and permissions") from None
         _fsync_dir(sessions_dir)
-        return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line))
+        return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
+                   last_digest=chain.digest(line[:-1]))
 
     @classmethod
     def reopen(cls, path: Path, last_seq: int) -> "SessionWriter":
@@ -358,7 +368,10 @@ class SessionWriter:
             os.close(fd)
             raise LfdError(f"cannot repair the end of the session log: {exc.strerror}",
                            where=str(path)) from None
-        return cls(path, fd, log.header, last_seq=actual, t_offset=t_offset, size=size)
+        chain, digest = _chain_to_continue(log)
+        return cls(path, fd, log.header, last_seq=actual, t_offset=t_offset, size=size,
+                   chain=chain, lines=len(log.raw_lines),
+                   last_digest=chain.digest(log.raw_lines[-1]) if chain else digest)
 
     # -- writing
 
@@ -386,6 +399,8 @@ class SessionWriter:
         t_mono = max(self.t_mono(), self._last_t_mono)
         event = {"type": event_type, "seq": self._seq + 1, "t_utc": format_utc(utc_now()),
                  "t_mono": round(t_mono, 6), **data}
+        if self.chain is not None:
+            event["prev"] = self.last_digest
         line = encode_line(event)
         try:
             write_all(self._fd, line)
@@ -405,8 +420,15 @@ class SessionWriter:
                            ) from None
         self._seq += 1
         self._size += len(line)
+        self.lines += 1
+        if self.chain is not None:
+            self.last_digest = self.chain.digest(line[:-1])
         self._last_t_mono = event["t_mono"]
         return event
+
+    def fail(self, message: str) -> None:
+        """Refuse every further append with `message` (something beside the log failed)."""
+        self._failed = message
 
     def close(self) -> None:
         if self._fd is not None:
@@ -428,6 +450,18 @@ class SessionWriter:
             pass
 
 
+def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:
+    """The chain to append to `log` with (None for a schema-1 log: no chain, and no digest);
+    LfdError when a schema-2 log's chain cannot be continued here (e.g. the key is missing)."""
+    if log.header.get("schema", 1) < 2:
+        return None, None
+    chain, why = chain_of_header(log.header)
+    if chain is None:
+        raise LfdError(f"cannot continue the log's hash chain: {why}", where=str(log.path),
+                       hint="resume with the same LFDTUI_LOG_KEY the session started with")
+    return chain, None
+
+
 # --------------------------------------------------------------------------- reading
 
 
@@ -441,6 +475,8 @@ class SessionLog:
     truncated_tail: str | None = None
     truncated_tail_bytes: bytes = field(default=b"", repr=False)
     missing_final_newline: bool = field(default=False, repr=False)
+    raw_lines: list[bytes] = field(default_factory=list, repr=False)
+    """Every complete line's bytes (without the newline), the header's first."""
 
     def line_of(self, index: int) -> int:
         """File line number of ``events[index]``."""
@@ -579,7 +615,8 @@ def read_log(path: str | Path) -> SessionLog:
                            hint="two sessions were written into one file")
         records.append(record)
     tail_text = tail.decode("utf-8", errors="replace") if tail is not None else None
-    return SessionLog(path, records[0], records[1:], tail_text, tail or b"", missing_newline)
+    return SessionLog(path, records[0], records[1:], tail_text, tail or b"", missing_newline,
+                      raw_lines)
 
 
 # --------------------------------------------------------------------------- checking

@@ -17,8 +17,9 @@ from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
+from lfdtui.study.integrity import require_valid_header, verify_log
 from lfdtui.study.lock import SessionLock
-from lfdtui.study.log import (MAX_HEADER_BYTES, SessionWriter, check_folder_writable, check_log,
+from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name)
 
@@ -96,7 +97,23 @@ class Session:
         return logged
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
-        return [self.writer.append(kind, data) for kind, data in records]
+        written = []
+        for kind, data in records:
+            written.append(self.writer.append(kind, data))
+            self._keep_head()
+        return written
+
+    def _keep_head(self) -> None:
+        """Copy the chain head (line count, last digest) into the ledger, outside the log."""
+        if self.writer.last_digest is None:
+            return
+        try:
+            Ledger(self.path.parent).record_head(self.participant, self.path.name,
+                                                 self.writer.lines, self.writer.last_digest)
+        except LfdError as exc:
+            self.writer.fail(f"the session stopped safely: the ledger could not be updated "
+                             f"({exc.message}); everything up to event {self.writer.seq} is kept")
+            raise
 
     def close(self) -> None:
         """Close the log and release the session lock."""
@@ -136,7 +153,7 @@ class Session:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir} "
                            f"whose file name, header and ledger record agree",
                            hint=notes[-1] if notes else None)
-        checked = check_log(path)
+        checked = verify_log(path)
         if checked.problems:  # never append to a damaged log
             raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "
                            f"resumed", where=str(path),
@@ -268,7 +285,8 @@ def rebuild_engine(header: dict) -> StudyEngine:
 
 
 def strip_meta(record: dict) -> dict:
-    return {k: v for k, v in record.items() if k not in ("type", "seq", "t_utc", "t_mono")}
+    """A logged record without its line fields (type, seq, times, chain link)."""
+    return {k: v for k, v in record.items() if k not in RESERVED_KEYS}
 
 
 def compare(expected: tuple[str, dict], logged: dict | None, position: str) -> list[str]:
@@ -374,6 +392,7 @@ class ReplayResult:
 def replay(path: Path) -> ReplayResult:
     """Feed a log's events back through a fresh engine from its seed and compare everything."""
     log = read_log(path)
+    require_valid_header(path, log.header)
     engine = rebuild_engine(log.header)
     unlogged: list[tuple[str, dict]] = []
     diffs = feed(engine, log.events, unlogged)
