@@ -150,13 +150,24 @@ def _proc_locks_holder(fd: int) -> tuple[bool, int | None] | None:
     return False, None
 
 
+def _flock_nb(fd: int, operation: int) -> bool:
+    """flock without waiting: True if taken, False if another open file holds a conflicting
+    lock (any other failure raises OSError)."""
+    try:
+        fcntl.flock(fd, operation | fcntl.LOCK_NB)
+    except OSError as exc:
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+            return False
+        raise
+    return True
+
+
 def _probe(fd: int) -> bool:
     """Whether another open file holds an exclusive lock (takes a shared one for a moment)."""
     try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except OSError as exc:
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+        if not _flock_nb(fd, fcntl.LOCK_SH):
             return True
+    except OSError:
         return False
     fcntl.flock(fd, fcntl.LOCK_UN)
     return False
@@ -269,13 +280,10 @@ def _open_for_lock(path: Path) -> int:
 
 def _try_lock(fd: int) -> bool:
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return _flock_nb(fd, fcntl.LOCK_EX)
     except OSError as exc:
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-            return False
         os.close(fd)
         raise LfdError(f"cannot lock the session ({exc.strerror or exc})") from None
-    return True
 
 
 def _still_linked(path: Path, fd: int) -> bool:
