@@ -6,7 +6,9 @@ Every record the engine returns is written, flushed and fsynced (by SessionWrite
 
 from __future__ import annotations
 
+import os
 import secrets
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,8 +17,11 @@ from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import (SessionWriter, check_folder_writable, check_log, find_sessions,
-                              latest_session, make_header, read_log)
+from lfdtui.study.integrity import require_valid_header, verify_log
+from lfdtui.study.lock import SessionLock
+from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
+                              find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
+                              session_file_name)
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -27,10 +32,12 @@ VOLATILE_KEYS = ("fit_seconds",)
 class Session:
     """One participant's session: `step` to render, `submit` to act."""
 
-    def __init__(self, engine: StudyEngine, writer: SessionWriter, header: dict):
+    def __init__(self, engine: StudyEngine, writer: SessionWriter, header: dict,
+                 lock: SessionLock | None = None):
         self.engine = engine
         self.writer = writer
         self.header = header
+        self.lock = lock
 
     @property
     def step(self) -> Step:
@@ -48,16 +55,16 @@ class Session:
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None) -> "Session":
-        """Start a new session; refuses an id that already has a session (resume it instead)."""
+        """Start a new session; refuses an id that already has a session (resume it instead).
+
+        The participant's session lock (`lfdtui.study.lock`) is taken first and held until
+        `close`, so two processes never start or write the same participant's session.
+        """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
-        existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
-        if existing:
-            raise LfdError(f"participant {participant!r} already has a session",
-                           where=str(existing[-1]),
-                           hint=f"resume it with: lfdtui resume {participant}")
         if condition not in ("ef", "nf", "auto"):
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
+        _refuse_existing(sessions_dir, participant)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text
         practice_text = config.load_practice_map().text
@@ -65,37 +72,56 @@ class Session:
         # refuse a folder that cannot hold a log (read-only, full) before it does, too.
         engine = StudyEngine(config, "ef", seed, map_text, practice_text)
         check_folder_writable(sessions_dir)
-        ledger = Ledger(sessions_dir)
-        assigned = ledger.assign(participant, condition)
-        engine.condition = assigned
-        header = make_header(participant, config, assigned, seed, map_text,
-                             terminal_size=terminal_size, condition_mode=condition,
-                             practice_map_text=practice_text)
+        lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            writer = SessionWriter.create(sessions_dir, header)
-        except LfdError:
-            try:  # no session was started: take its assignment back, so the study stays balanced
-                ledger.withdraw(participant)
-            except LfdError:
-                pass
+            _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
+            header = make_header(participant, config, "ef", seed, map_text,
+                                 terminal_size=terminal_size, condition_mode=condition,
+                                 practice_map_text=practice_text)
+            writer = _create_assigned(sessions_dir, header, condition)
+        except BaseException:
+            lock.release()
             raise
-        session = cls(engine, writer, header)
+        engine.condition = writer.header["condition"]
+        session = cls(engine, writer, writer.header, lock)
         session._write([("step", {"name": engine.step.name})])
         return session
 
     def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
         """Apply one event and log what it produced; returns the logged records."""
-        records = self.engine.handle(event_type, data)
-        logged = self._write(records)
+        # The input and what it ends (a demonstration) are on disk before any learning starts.
+        logged = self._write(self.engine.handle_input(event_type, data))
+        logged += self._write(self.engine.finish_learning())
         if self.engine.step.name == ENDED and self.engine.end_reason == "completed":
             Ledger(self.path.parent).mark_completed(self.participant)
         return logged
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
-        return [self.writer.append(kind, data) for kind, data in records]
+        written = []
+        for kind, data in records:
+            written.append(self.writer.append(kind, data))
+            self._keep_head()
+        return written
+
+    def _keep_head(self) -> None:
+        """Copy the chain head (line count, last digest) into the ledger, outside the log."""
+        if self.writer.last_digest is None:
+            return
+        try:
+            Ledger(self.path.parent).record_head(self.participant, self.path.name,
+                                                 self.writer.lines, self.writer.last_digest)
+        except LfdError as exc:
+            self.writer.fail(f"the session stopped safely: the ledger could not be updated "
+                             f"({exc.message}); everything up to event {self.writer.seq} is kept")
+            raise
 
     def close(self) -> None:
-        self.writer.close()
+        """Close the log and release the session lock."""
+        try:
+            self.writer.close()
+        finally:
+            if self.lock is not None:
+                self.lock.release()
 
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str,
@@ -107,17 +133,32 @@ class Session:
         restarted.
         """
         participant = check_participant_id(participant)
-        path = latest_session(Path(sessions_dir), participant)
-        if path is None:
+        sessions_dir = Path(sessions_dir)
+        if latest_session(sessions_dir, participant) is None:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
                            hint="start one with: lfdtui run --participant " + participant)
-        checked = check_log(path)
+        lock = SessionLock.acquire(sessions_dir, participant)
+        try:
+            return cls._resume_locked(sessions_dir, participant, config, lock)
+        except BaseException:
+            lock.release()
+            raise
+
+    @classmethod
+    def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
+                       lock: SessionLock) -> tuple["Session", list[str]]:
+        """`resume`'s work, once the participant's session lock is held."""
+        path, notes = pick_session_log(sessions_dir, participant)
+        if path is None:
+            raise LfdError(f"no session for participant {participant!r} in {sessions_dir} "
+                           f"whose file name, header and ledger record agree",
+                           hint=notes[-1] if notes else None)
+        checked = verify_log(path)
         if checked.problems:  # never append to a damaged log
             raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "
                            f"resumed", where=str(path),
                            hint=f"see every problem with: lfdtui log check {path}")
         log = checked.log
-        notes = []
         if log.truncated_tail is not None:
             notes.append(f"{path}: ignored a half-written last line ({len(log.truncated_tail)} bytes)")
         ends = [e for e in log.events if e["type"] == "end"]
@@ -144,7 +185,7 @@ class Session:
             raise LfdError("the log does not match what the engine reproduces: " + diffs[0],
                            where=str(path), hint="check it with: lfdtui replay --headless --verify")
         writer = SessionWriter.reopen(path, log.events[-1]["seq"] if log.events else 0)
-        session = cls(engine, writer, header)
+        session = cls(engine, writer, header, lock)
         if unlogged:
             # The process died between the records of one event (each record is its own
             # fsynced line): write the rest of that event's records, reproduced by the engine,
@@ -166,6 +207,76 @@ class Session:
         return session, notes
 
 
+def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None, list[str]]:
+    """The log of `participant` to resume, and notes on logs passed over.
+
+    A log qualifies only if its file name is the one its header gives
+    (`session_file_name`) and, when the ledger names the participant's logs, the ledger
+    names it: a planted or renamed file never wins. The latest qualifying one is chosen.
+    """
+    named = [r["log"] for r in Ledger(sessions_dir).records()
+             if r["participant"] == participant and r.get("log")]
+    chosen: list[Path] = []
+    notes = []
+    for path in find_sessions(sessions_dir, participant):
+        header = read_header(path) or {}
+        try:
+            expected = session_file_name(participant, header["study_name"],
+                                         parse_utc(header["started_utc"]))
+        except (LfdError, KeyError, TypeError, ValueError):
+            expected = None
+        if path.name != expected:
+            notes.append(f"{path}: passed over (its file name does not match its header)")
+        elif named and path.name not in named:
+            notes.append(f"{path}: passed over (the ledger does not name this log)")
+        else:
+            chosen.append(path)
+    if named:
+        chosen.sort(key=lambda p: named.index(p.name))
+    return (chosen[-1] if chosen else None), notes
+
+
+def _refuse_existing(sessions_dir: Path, participant: str) -> None:
+    existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
+    if existing:
+        raise LfdError(f"participant {participant!r} already has a session",
+                       where=str(existing[-1]),
+                       hint=f"resume it with: lfdtui resume {participant}")
+
+
+def _create_assigned(sessions_dir: Path, header: dict, mode: str) -> SessionWriter:
+    """Assign a condition in the ledger and create the log with it, the ledger naming the
+    log first (the caller holds the participant's lock). Ghosts of this participant (a
+    previous start killed before its header) are reconciled: their assignment is replaced,
+    not counted again, and a log file without one complete line is removed."""
+    ledger = Ledger(sessions_dir)
+    participant = header["participant"]
+    for record in ledger.records():
+        if record["participant"] == participant and ledger.is_ghost(record, own=participant):
+            _remove_never_started(sessions_dir / record["log"])
+    name = session_file_name(participant, header["study_name"], parse_utc(header["started_utc"]))
+    header["condition"] = ledger.assign(participant, mode, log_name=name)
+    try:
+        return SessionWriter.create(sessions_dir, header)
+    except LfdError:
+        try:  # no session was started: take its assignment back, so the study stays balanced
+            ledger.withdraw(header["participant"])
+        except LfdError:
+            pass
+        raise
+
+
+def _remove_never_started(path: Path) -> None:
+    """Remove `path` if it is a regular file without one complete line (nothing was logged)."""
+    try:
+        info = os.lstat(path)
+        if stat.S_ISREG(info.st_mode) and info.st_size <= MAX_HEADER_BYTES:
+            if b"\n" not in path.read_bytes():
+                path.unlink()
+    except OSError:
+        pass
+
+
 def rebuild_engine(header: dict) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start."""
     config = StudyConfig.from_dict(header["study"])
@@ -174,7 +285,8 @@ def rebuild_engine(header: dict) -> StudyEngine:
 
 
 def strip_meta(record: dict) -> dict:
-    return {k: v for k, v in record.items() if k not in ("type", "seq", "t_utc", "t_mono")}
+    """A logged record without its line fields (type, seq, times, chain link)."""
+    return {k: v for k, v in record.items() if k not in RESERVED_KEYS}
 
 
 def compare(expected: tuple[str, dict], logged: dict | None, position: str) -> list[str]:
@@ -280,6 +392,7 @@ class ReplayResult:
 def replay(path: Path) -> ReplayResult:
     """Feed a log's events back through a fresh engine from its seed and compare everything."""
     log = read_log(path)
+    require_valid_header(path, log.header)
     engine = rebuild_engine(log.header)
     unlogged: list[tuple[str, dict]] = []
     diffs = feed(engine, log.events, unlogged)
