@@ -17,7 +17,7 @@ from typer.core import TyperGroup
 
 from lfdtui import __version__
 from lfdtui.cli import analyze_cmd, bench, learn_cmd, maps_cmd, run_cmd, session_cmd, study_cmd
-from lfdtui.cli import serve_cmd
+from lfdtui.cli import population_cmd, power_cmd, serve_cmd
 from lfdtui.errors import LfdError
 
 ERROR_EXIT = 2
@@ -83,6 +83,8 @@ app.command("replay")(session_cmd.replay)
 app.command("simulate")(session_cmd.simulate)
 app.command("analyze")(analyze_cmd.analyze)
 app.command("serve")(serve_cmd.serve)
+app.command("power")(power_cmd.power)
+app.add_typer(population_cmd.app, name="population")
 
 
 def main(argv: list[str] | None = None) -> None:

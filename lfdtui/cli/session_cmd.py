@@ -96,7 +96,12 @@ def resume(
     study: Optional[Path] = typer.Option(None, "--study", help="The study file the session was "
                                          "started with (default: the packaged default study)."),
     teacher: Optional[str] = typer.Option(None, "--teacher", help="Finish the session headless with "
-                                          "a simulated teacher instead of the terminal app."),
+                                          "a simulated teacher instead of the terminal app "
+                                          "(logged in the resume record; analysis then counts "
+                                          "the session as partly simulated)."),
+    population: Optional[Path] = typer.Option(None, "--population", help="Population the "
+                                              "teacher's parameters are drawn from (default: "
+                                              "the shipped default population)."),
 ) -> None:
     """Continue a session from its log: rebuild the state, log a resume, go on where it stopped.
 
@@ -110,15 +115,23 @@ def resume(
     if teacher:
         _check_teacher(teacher)
     config = load_study(study)
-    session, notes = Session.resume(sessions or default_sessions_dir(), participant, config)
+    folder = sessions or default_sessions_dir()
+    if not teacher:
+        session, notes = Session.resume(folder, participant, config)
+    else:
+        from lfdtui.sim.population import load_population
+        from lfdtui.sim.teachers import drive_session, participant_teacher
+        from lfdtui.study.log import latest_session, read_log
+
+        path = latest_session(folder, participant)
+        seed = int(read_log(path).header["seed"]) if path is not None else 0
+        model, extra = participant_teacher(teacher, seed, load_population(population))
+        session, notes = Session.resume(folder, participant, config, teacher=extra["teacher"])
     for note in notes:
         typer.echo(f"note: {note}", err=True)
     if teacher:
-        from lfdtui.sim.teachers import drive_session, make_teacher
-        import numpy as np
-
         try:
-            drive_session(session, make_teacher(teacher, np.random.default_rng([session.engine.seed, 7])))
+            drive_session(session, model)
         finally:
             session.close()
         typer.echo(f"resumed and finished: {session.path}")
@@ -193,29 +206,39 @@ def _report_differences(log_file: Path, differences: list[str], what: str) -> No
 def simulate(
     participants: int = typer.Option(..., "--participants", "-n", min=1, help="How many sessions."),
     teacher: str = typer.Option("basic", "--teacher", help="The simulated teacher model: basic, "
-                                "ironing or adaptive (see the README)."),
-    condition: str = typer.Option("auto", "--condition", help="ef, nf, or auto (balanced, like the ledger)."),
+                                "ironing, adaptive or null (see the README)."),
+    condition: str = typer.Option("auto", "--condition", help="ef, nf, or auto (balanced by the ledger)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
-    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Worker processes."),
+    population: Optional[Path] = typer.Option(None, "--population", help="Population file the "
+                                              "model teachers draw their parameters from "
+                                              "(default: the shipped default population)."),
+    jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Worker processes of the embedded "
+                             "Dask cluster (1: run here, no cluster)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on an existing Dask "
+                                            "cluster, e.g. tcp://HOST:8786 (then --jobs is ignored)."),
     pace: float = typer.Option(0.0, "--pace", min=0.0, help="Seconds to wait between events (a slow, watchable pilot)."),
 ) -> None:
     """Run whole sessions with simulated participants through the study engine.
 
-    The logs are ordinary session logs: check, replay and analyse them like real ones.
-    Participant ids are sim-SEED-NNN. With --condition auto the conditions are balanced in
-    participant order before any session runs, so the same command gives the same sessions
-    whatever --jobs is.
+    The logs are ordinary session logs, flagged as simulated in their header (with the
+    teacher, its population and the participant's drawn parameters): check, replay and
+    analyse them like real ones. Participant ids are sim-SEED-NNN. Every session's condition
+    is assigned through the ledger (mode auto: the study's balancing rule) in participant
+    order before any session runs, so the same command gives the same sessions whatever
+    --jobs is, and concurrent simulate runs into one folder stay balanced.
 
     Example: lfdtui simulate --participants 26 --teacher adaptive --seed 1 --jobs 2 --out pilot/
     """
     from lfdtui.sim.batch import plan_sessions, run_simulation
+    from lfdtui.sim.population import load_population
 
     _check_teacher(teacher)
     if condition not in ("ef", "nf", "auto"):
         raise LfdError(f"unknown condition {condition!r}", where="--condition", hint="use ef, nf or auto")
     config = load_study(study)
+    people = load_population(population)
     folder = out or default_sessions_dir()
     plan = plan_sessions(folder, participants, condition, seed)
     with Progress(transient=True) as progress:
@@ -225,4 +248,5 @@ def simulate(
             progress.advance(task)
             progress.console.print(f"wrote {path}")
 
-        run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace, on_done=done)
+        run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace, population=people,
+                       scheduler=scheduler, on_done=done)

@@ -180,8 +180,12 @@ class MaxEntIRL:
         self.vi_tolerance = vi_tolerance
 
     def fit_reward(self, world: GridWorld, demos: list[Demonstration],
-                   matrix: sparse.csr_matrix | None = None) -> tuple[np.ndarray, OptimizeResult]:
-        """(S,) reward maximising the regularised log-likelihood, and the optimiser's result."""
+                   matrix: sparse.csr_matrix | None = None,
+                   initial_reward: np.ndarray | None = None) -> tuple[np.ndarray, OptimizeResult]:
+        """(S,) reward maximising the regularised log-likelihood, and the optimiser's result.
+
+        `initial_reward` (S,) starts L-BFGS there instead of at 0 (a warm start from the
+        previous fit: the objective is convex, so only the iterations change)."""
         from scipy import optimize  # imported on first use: it costs ~0.2 s of start-up
 
         if not demos:
@@ -189,16 +193,18 @@ class MaxEntIRL:
         steps = flatten_demonstrations(demos, world.n_states)
         objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix)
         result = optimize.minimize(
-            objective, np.zeros(world.n_states), jac=True, method="L-BFGS-B",
+            objective, np.zeros(world.n_states) if initial_reward is None else
+            np.asarray(initial_reward, dtype=float), jac=True, method="L-BFGS-B",
             options={"maxiter": self.max_iterations, "gtol": self.gradient_tolerance,
                      "ftol": 0.0, "maxcor": 20},
         )
         return result.x, result
 
-    def fit(self, world: GridWorld, demos: list[Demonstration]) -> LearnResult:
+    def fit(self, world: GridWorld, demos: list[Demonstration],
+            initial_reward: np.ndarray | None = None) -> LearnResult:
         start = time.perf_counter()
         matrix = transition_matrix(world)
-        reward, result = self.fit_reward(world, demos, matrix)
+        reward, result = self.fit_reward(world, demos, matrix, initial_reward)
         fitted = time.perf_counter()
         _, q, vi_iterations = value_iteration(world, reward, self.discount, self.vi_tolerance, matrix)
         policy = greedy_policy(q)

@@ -1,70 +1,82 @@
-"""Many simulated sessions at once, reproducibly, across processes."""
+"""Many simulated sessions at once, reproducibly, on the executor of `lfdtui.sim.executor`."""
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from lfdtui.study.config import StudyConfig, load_study
+from lfdtui.errors import LfdError
+from lfdtui.study.config import StudyConfig
 from lfdtui.study.ledger import Ledger
+from lfdtui.study.log import find_sessions
 
 
 @dataclass(frozen=True)
 class SimulatedSession:
-    """One session to simulate: its participant id, condition (ef/nf) and seed."""
+    """One session to simulate: participant id, requested mode (ef/nf/auto), the condition
+    the ledger reserved for it, and its seed."""
 
     participant: str
+    mode: str
     condition: str
     seed: int
 
 
 def plan_sessions(out: Path, participants: int, condition: str, seed: int) -> list[SimulatedSession]:
-    """Participant ids sim-SEED-NNN, seeds seed+i, and conditions fixed before any runs.
+    """Participant ids sim-SEED-NNN, seeds seed+i, conditions reserved in the ledger first.
 
-    `auto` is resolved here, in participant order, by the same balancing rule as the ledger
-    (fewer assigned so far; ties: ef) starting from the folder's current counts, so a run
-    is reproducible whatever the number of worker processes.
+    Each participant is assigned through the ledger (`Ledger.assign`, the study's one
+    balancing rule, under its lock), in participant order, before any session runs: the
+    sessions are logged with mode ``auto`` like a human's, the conditions do not depend on the
+    number of workers, and several `simulate` commands into one folder at once stay balanced.
     """
-    counts = {k: v["assigned"] for k, v in Ledger(out).counts().items()}
-    plan = []
-    for i in range(participants):
-        chosen = condition
-        if condition == "auto":
-            chosen = "ef" if counts["ef"] <= counts["nf"] else "nf"
-        counts[chosen] += 1
-        plan.append(SimulatedSession(f"sim-{seed}-{i:03d}", chosen, seed + i))
-    return plan
+    ids = [f"sim-{seed}-{i:03d}" for i in range(participants)]
+    taken = [p for p in ids if find_sessions(out, p)]
+    if taken:
+        raise LfdError(f"participant {taken[0]} already has a session here", where=str(out),
+                       hint="use another --seed or another --out folder")
+    ledger = Ledger(out)
+    return [SimulatedSession(p, condition, ledger.assign(p, condition), seed + i)
+            for i, p in enumerate(ids)]
 
 
-def _run_one(study_source: str | None, out: str, item: SimulatedSession, teacher: str,
-             pace: float) -> str:
+@dataclass(frozen=True)
+class SessionTask:
+    """Everything a worker needs to run one planned session (picklable)."""
+
+    config: StudyConfig
+    out: str
+    item: SimulatedSession
+    teacher: str
+    pace: float
+    population: object = None
+
+
+def run_session_task(task: SessionTask) -> str:
+    """Run one planned session in a worker; returns its log's path."""
+    from lfdtui.sim.executor import pin_blas_threads
     from lfdtui.sim.teachers import run_simulated_session
 
-    config = load_study(study_source)
-    return str(run_simulated_session(config, Path(out), item.participant, item.condition,
-                                     item.seed, teacher, pace=pace))
+    pin_blas_threads()
+    item = task.item
+    return str(run_simulated_session(task.config, Path(task.out), item.participant, item.mode,
+                                     item.seed, task.teacher, pace=task.pace,
+                                     population=task.population, assigned=item.condition))
 
 
 def run_simulation(config: StudyConfig, out: Path, plan: list[SimulatedSession], teacher: str,
-                   jobs: int = 1, pace: float = 0.0,
+                   jobs: int = 1, pace: float = 0.0, population=None, scheduler: str | None = None,
                    on_done: Callable[[Path], None] | None = None) -> list[Path]:
-    """Run every planned session (in `jobs` processes when > 1); returns the log paths."""
-    source = None if config.source == "<default>" else config.source
-    paths: list[Path] = []
-    if jobs <= 1:
-        for item in plan:
-            path = Path(_run_one(source, str(out), item, teacher, pace))
-            paths.append(path)
+    """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`;
+    returns the log paths in plan order."""
+    from lfdtui.sim.executor import open_executor
+
+    tasks = [SessionTask(config, str(out), item, teacher, pace, population) for item in plan]
+    paths: list[Path | None] = [None] * len(tasks)
+    with open_executor(jobs, scheduler) as executor:
+        for index, path in executor.run(run_session_task, tasks):
+            paths[index] = Path(path)
             if on_done:
-                on_done(path)
-        return paths
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_run_one, source, str(out), item, teacher, pace) for item in plan]
-        for future in as_completed(futures):
-            path = Path(future.result())
-            paths.append(path)
-            if on_done:
-                on_done(path)
-    return sorted(paths)
+                on_done(Path(path))
+    return [p for p in paths if p is not None]

@@ -13,10 +13,16 @@ Common behaviour (`ModelTeacher`):
 - **Predictions** from a mental model that improves with what the teacher has seen: for a
   cell on an explanatory trajectory it has seen, the robot's move and end there (most recent
   set first); else the move it demonstrated there itself; else the move of the nearest cell
-  it knows; with no knowledge, a move toward the nearest goal. Each answer is a lapse
-  (a random answer) with probability `lapse`. Certainty: 6 for a seen cell, 5 for a
-  demonstrated one, 3 for an inferred one, 2 for a guess, plus Gaussian noise (sd
-  `certainty_noise`), rounded and clipped to 1-7.
+  it knows; with no knowledge, a move toward the nearest goal. After every set each
+  remembered trajectory cell is forgotten with probability `memory_decay`. Each answer is a
+  lapse (a random answer) with probability `lapse_initial` / `lapse_final` (by prediction
+  phase). Certainty: the participant's own `certainty_mean` plus `certainty_knowledge` per
+  knowledge level (seen 3, demonstrated 2, inferred 1, guess 0; centred on 1.5), plus
+  Gaussian noise (sd `certainty_noise`), rounded and clipped to 1-7.
+- **Response times** (`seconds`): a lognormal draw (log-sd `rt_sigma`) around the
+  participant's median for the sub-task (`rt_move`, `rt_action_prediction`, ...); a guessed
+  prediction takes up to `rt_uncertainty` longer. They drive a simulated clock, so a simulated
+  log's ``t_mono`` is the population's response-time model, never a computer's speed.
 - **Survey**: Q1 (satisfaction) and Q3 (teaching) follow the last performance; Q2
   (understanding) is higher for a teacher that has seen trajectories; Q4 (mental demand)
   centres on 4; all with noise, clipped to 1-7. It finishes when it may.
@@ -32,8 +38,13 @@ Start choice is what distinguishes the models:
   the last explanation it saw showed unsuccessful trajectories, it starts where one of them
   started (or on the nearest free cell to it); when all shown were successful it starts where
   it has demonstrated least (a start among the 5 farthest from every cell it demonstrated).
+  Each such start follows the feedback with probability `uptake`, else it irons as before.
   Without explanations (condition NF, before the final one) it behaves exactly like
   `ironing`: the same person, without the feedback.
+- `null` sees every explanation and ignores it (starts and predictions alike), so it behaves
+  identically in EF and NF: a power run with it measures the analysis's false-positive rate.
+
+Parameters come from a population (`lfdtui.sim.population`): each participant draws its own.
 """
 
 from __future__ import annotations
@@ -46,22 +57,36 @@ from lfdtui.study import engine as E
 from lfdtui.world import ACTIONS
 
 
+FIXED_PARAMETERS = {
+    "beta": 3.0, "explore": 0.05, "home_radius": 3, "prefer_preferred": 0.7, "uptake": 1.0,
+    "memory_decay": 0.0, "lapse_initial": 0.1, "lapse_final": 0.1, "certainty_mean": 4.5,
+    "certainty_knowledge": 1.0, "certainty_noise": 0.8, "rt_read": 8.0, "rt_choose_start": 3.0,
+    "rt_move": 0.5, "rt_explanation": 20.0, "rt_action_prediction": 6.0,
+    "rt_goal_prediction": 5.0, "rt_survey": 25.0, "rt_sigma": 0.35, "rt_uncertainty": 0.5}
+"""A teacher's parameters without a population (every one the same; a population overrides)."""
+
+RESPONSE_TIME = {"choose_start": "rt_choose_start", "move": "rt_move",
+                 "predict_action": "rt_action_prediction", "predict_goal": "rt_goal_prediction",
+                 "survey": "rt_survey", "demographics": "rt_survey"}
+"""Which response-time parameter times each event (others: rt_read; see `seconds`)."""
+
+
 class ModelTeacher(BasicTeacher):
     """Shared behaviour of the model teachers; subclasses choose the starts."""
 
     name = "model"
     uses_feedback = False
 
-    def __init__(self, rng: np.random.Generator, beta: float = 3.0, explore: float = 0.05,
-                 home_radius: int = 3, prefer_preferred: float = 0.7, lapse: float = 0.1,
-                 certainty_noise: float = 0.8):
+    def __init__(self, rng: np.random.Generator, parameters: dict | None = None,
+                 time_rng: np.random.Generator | None = None):
         super().__init__(rng)
-        self.prefer_preferred = prefer_preferred
-        self.beta = beta
-        self.explore = explore
-        self.home_radius = home_radius
-        self.lapse = lapse
-        self.certainty_noise = certainty_noise
+        self.parameters = {**FIXED_PARAMETERS, **(parameters or {})}
+        p = self.parameters
+        self.prefer_preferred = p["prefer_preferred"]
+        self.beta = p["beta"]
+        self.explore = p["explore"]
+        self.home_radius = int(p["home_radius"])
+        self.time_rng = time_rng or np.random.default_rng(0)
         self.home: int | None = None
         self.demonstrated: dict[int, int] = {}   # state -> last action demonstrated there
         self.demo_goal: dict[int, str] = {}      # state -> goal kind its demonstration reached
@@ -70,6 +95,7 @@ class ModelTeacher(BasicTeacher):
         self.last_explanation: list[dict] = []
         self.seen_any = False
         self.last_performance = 0.0
+        self.last_level = 3
         self._observed_step = None
         self._remembered = 0
 
@@ -88,6 +114,17 @@ class ModelTeacher(BasicTeacher):
             self._see_trajectories(engine, step.info["trajectories"])
         elif step.name == E.PERFORMANCE:
             self.last_performance = step.info["history"][-1]["performance"]
+            self._forget()
+
+    def _forget(self) -> None:
+        """Each remembered cell of a seen trajectory is forgotten with p = memory_decay."""
+        decay = self.parameters["memory_decay"]
+        if not decay or not self.seen_end:
+            return
+        for state in sorted(self.seen_end):
+            if self.rng.random() < decay:
+                self.seen_end.pop(state)
+                self.seen_move.pop(state, None)
 
     def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
         world = engine.world
@@ -172,8 +209,23 @@ class ModelTeacher(BasicTeacher):
         return "preferred", 0
 
     def _certainty(self, level: int) -> int:
-        base = (2, 3, 5, 6)[level]
-        return int(np.clip(round(base + self.rng.normal(0, self.certainty_noise)), 1, 7))
+        """The participant's own level, a small knowledge effect (centred), answer noise."""
+        p = self.parameters
+        mean = p["certainty_mean"] + p["certainty_knowledge"] * (level - 1.5)
+        return int(np.clip(round(mean + self.rng.normal(0, p["certainty_noise"])), 1, 7))
+
+    def _lapse(self, step) -> bool:
+        phase = step.info.get("phase", "final")
+        return self.rng.random() < self.parameters[f"lapse_{phase}"]
+
+    def seconds(self, event_type: str) -> float:
+        """Simulated seconds the participant takes before `event_type` (a lognormal draw
+        around its own median for the sub-task; a guessed prediction takes longer)."""
+        p = self.parameters
+        median = p[RESPONSE_TIME.get(event_type, "rt_read")]
+        if event_type in ("predict_action", "predict_goal"):
+            median *= 1 + p["rt_uncertainty"] * (3 - self.last_level) / 3
+        return float(median * np.exp(self.time_rng.normal(0.0, p["rt_sigma"])))
 
     def act_on_step(self, engine: E.StudyEngine) -> tuple[str, dict] | None:
         step = engine.step
@@ -181,14 +233,16 @@ class ModelTeacher(BasicTeacher):
         if step.name == E.ACTION_PREDICTION:
             state = world.map.state(tuple(step.info["cell"]))
             action, level = self._predict_move(world, state)
-            if self.rng.random() < self.lapse:
+            if self._lapse(step):
                 action, level = int(self.rng.integers(len(ACTIONS))), 0
+            self.last_level = level
             return "predict_action", {"action": ACTIONS[action], "certainty": self._certainty(level)}
         if step.name == E.GOAL_PREDICTION:
             state = world.map.state(tuple(step.info["cell"]))
             goal, level = self._predict_goal(world, state)
-            if self.rng.random() < self.lapse:
+            if self._lapse(step):
                 goal, level = OUTCOMES[int(self.rng.integers(len(OUTCOMES)))], 0
+            self.last_level = level
             return "predict_goal", {"goal": goal, "certainty": self._certainty(level)}
         if step.name == E.SURVEY:
             return "survey", {"answers": self._survey(step.info["items"]), "feedback": ""}
@@ -224,6 +278,8 @@ class AdaptiveTeacher(ModelTeacher):
     def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
         if not self.seen_any:
             return self._ironing_start(world, starts)
+        if self.rng.random() >= self.parameters["uptake"]:  # the feedback did not change the plan
+            return self._ironing_start(world, starts)
         failures = [t for t in self.last_explanation if not t["successful"]]
         cells = world.map.cells
         if failures:
@@ -236,3 +292,12 @@ class AdaptiveTeacher(ModelTeacher):
         far = np.abs(cells[starts][:, None, :] - cells[shown][None, :, :]).sum(axis=2).min(axis=1)
         order = np.argsort(-far, kind="stable")[:5]
         return int(starts[order[int(self.rng.integers(len(order)))]])
+
+
+class NullTeacher(ModelTeacher):
+    """Sees the explanations and ignores them: the same in EF and NF (for false positives)."""
+
+    name = "null"
+
+    def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
+        """Shown, not taken in: neither its starts nor its predictions change."""

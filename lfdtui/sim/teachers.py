@@ -27,6 +27,10 @@ class Teacher(Protocol):
 
     def act(self, engine: E.StudyEngine) -> tuple[str, dict]: ...
 
+    def seconds(self, event_type: str) -> float:
+        """Simulated seconds the participant takes before producing `event_type`."""
+        ...
+
 
 class BasicTeacher:
     """A scripted participant: consents, starts demonstrations at random free cells, drives
@@ -60,6 +64,10 @@ class BasicTeacher:
             return "after_task", {"choice": "finish"}
         return "continue", {}
 
+    def seconds(self, event_type: str) -> float:
+        """A scripted clicker: one simulated second per event."""
+        return 1.0
+
     def choose_start(self, engine: E.StudyEngine, world, budgets) -> int:
         """A random free non-goal start."""
         return int(self.rng.choice(world.start_states))
@@ -87,37 +95,103 @@ class BasicTeacher:
 
 def teachers() -> dict[str, type]:
     """Every teacher model by name (the models live in lfdtui.sim.models)."""
-    from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher
+    from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher, NullTeacher
 
-    return {"basic": BasicTeacher, "ironing": IroningTeacher, "adaptive": AdaptiveTeacher}
+    return {"basic": BasicTeacher, "ironing": IroningTeacher, "adaptive": AdaptiveTeacher,
+            "null": NullTeacher}
 
 
-def make_teacher(name: str, rng: np.random.Generator) -> Teacher:
+def uses_population(name: str) -> bool:
+    """Whether teacher `name` takes its parameters from a population (the model teachers)."""
+    from lfdtui.sim.models import ModelTeacher
+
+    return issubclass(teachers()[name], ModelTeacher)
+
+
+TEACHER_STREAM, TIME_STREAM = 99, 98
+"""Seed streams of a simulated participant's choices and of its response times."""
+
+
+def make_teacher(name: str, seed: int, parameters: dict | None = None) -> Teacher:
+    """Teacher `name` for the session seeded `seed` (choices and response times drawn from
+    their own streams of it); `parameters` are a population draw (model teachers only)."""
     TEACHERS = teachers()
     if name not in TEACHERS:
         raise ValueError(f"unknown teacher {name!r}; choose one of {', '.join(TEACHERS)}")
-    return TEACHERS[name](rng)
+    rng = np.random.default_rng([seed, TEACHER_STREAM])
+    if not uses_population(name):
+        return TEACHERS[name](rng)
+    return TEACHERS[name](rng, parameters, np.random.default_rng([seed, TIME_STREAM]))
 
 
-def drive_session(session: Session, teacher: Teacher, pace: float = 0.0,
-                  max_events: int = 100_000) -> None:
-    """Let `teacher` act until the session ends; `pace` seconds between events."""
+class SimulatedClock:
+    """Seconds since the session started, advanced by the teacher's response times."""
+
+    def __init__(self, start: float = 0.0):
+        self.now = start
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int = 100_000,
+                  clock: SimulatedClock | None = None) -> None:
+    """Let `teacher` act until the session ends; `pace` real seconds between events; `clock`
+    (the session log's clock) advances by the teacher's response time before each event."""
     for _ in range(max_events):
         if session.step.name == E.ENDED:
             return
-        session.submit(*teacher.act(session.engine))
+        event_type, data = teacher.act(session.engine)
+        if clock is not None:
+            clock.now += teacher.seconds(event_type)
+        session.submit(event_type, data)
         if pace:
             time.sleep(pace)
     raise RuntimeError(f"simulated session {session.participant} did not end in {max_events} events")
 
 
+def simulation_header(teacher_name: str, population, parameters: dict | None) -> dict:
+    """The schema-2 header keys of a simulated session: ``simulated`` and ``teacher`` (its
+    name, the population's name and SHA-256, the participant's drawn parameters)."""
+    return {"simulated": True, "teacher": {
+        "name": teacher_name,
+        "population": population.name if population is not None else None,
+        "population_sha256": population.sha256 if population is not None else None,
+        "parameters": parameters}}
+
+
+def participant_teacher(teacher_name: str, seed: int, population) -> tuple[Teacher, dict]:
+    """The teacher of one simulated participant and its header keys: a model teacher draws
+    its parameters from `population` (the default population when None)."""
+    parameters = None
+    if uses_population(teacher_name):
+        if population is None:
+            from lfdtui.sim.population import load_population
+
+            population = load_population(None)
+        parameters = population.draw(seed)
+    else:
+        population = None
+    teacher = make_teacher(teacher_name, seed, parameters)
+    return teacher, simulation_header(teacher_name, population, parameters)
+
+
 def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: str,
                           condition: str, seed: int, teacher_name: str = "basic",
-                          pace: float = 0.0) -> Path:
-    """Drive one whole session with a simulated teacher; returns the log's path."""
-    session = Session.start(config, sessions_dir, participant, condition, seed=seed)
+                          pace: float = 0.0, population=None,
+                          assigned: str | None = None) -> Path:
+    """Drive one whole session with a simulated teacher; returns the log's path.
+
+    `condition` is ef, nf or auto; `assigned` is the condition the ledger already reserved
+    for it (a batch reserves before running), so the ledger is not asked again.
+    """
+    teacher, extra = participant_teacher(teacher_name, seed, population)
+    clock = SimulatedClock()
+    session = Session.start(config, sessions_dir, participant, condition, seed=seed,
+                            clock=clock, header_extra=extra, assigned=assigned,
+                            warm_start=True)
     try:
-        drive_session(session, make_teacher(teacher_name, np.random.default_rng([seed, 99])), pace)
+        drive_session(session, teacher, pace, clock=clock)
     finally:
         session.close()
     return session.path

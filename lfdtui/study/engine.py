@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import inspect
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -112,20 +113,20 @@ class StudyEngine:
     """One participant's session. Create, then feed `handle`; read `step` after each call."""
 
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
-                 practice_map_text: str | None = None):
+                 practice_map_text: str | None = None, warm_start: bool = False):
         if condition not in ("ef", "nf"):
             raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
         self.config = config
         self.condition = condition
         self.seed = int(seed)
-        grid = parse_map(map_text, f"{config.map} (logged)") if map_text else load_map(config.map)
-        self.world = GridWorld(grid, config.slip)
-        practice_grid = (parse_map(practice_map_text, f"{config.practice.map} (logged)")
-                         if practice_map_text else load_map(config.practice.map))
-        self.practice_world = GridWorld(practice_grid, config.slip)
-        self.budgets = BudgetTable(self.world, config.budget)
-        self.practice_budgets = BudgetTable(self.practice_world, config.budget)
+        self.world, self.budgets = world_and_budgets(map_text, config.map, config.slip,
+                                                     config.budget)
+        self.practice_world, self.practice_budgets = world_and_budgets(
+            practice_map_text, config.practice.map, config.slip, config.budget)
         self.learner = make_learner(config.learner, **_learner_kwargs(config))
+        # Start each fit from the last set's reward (simulated sessions: fewer iterations).
+        self.warm_start = warm_start and "initial_reward" in inspect.signature(self.learner.fit).parameters
+        self.reward: np.ndarray | None = None
         self.moves_drawn = 0
         self.valid_demos: list[Demonstration] = []
         self.sets_done = 0
@@ -192,7 +193,13 @@ class StudyEngine:
         self._end("quit", records)
 
     def _on_resumed(self, data, records):
-        records.append(("resumed", {"after_seq": data.get("after_seq")}))
+        record = {"after_seq": data.get("after_seq")}
+        if "teacher" in data:  # a simulated teacher plays the rest (resume --teacher)
+            teacher = data["teacher"]
+            if not isinstance(teacher, dict) or not isinstance(teacher.get("name"), str):
+                raise InvalidEvent("'teacher' must be an object with a 'name'")
+            record["teacher"] = teacher
+        records.append(("resumed", record))
         if self.step.name == ENDED:
             self.step, self._step_before_quit = self._step_before_quit, None
             self.end_reason = None
@@ -372,7 +379,11 @@ class StudyEngine:
 
     # ------------------------------------------------------------------- learning
     def _learn(self, records):
-        result = self.learner.fit(self.world, self.valid_demos)
+        if self.warm_start and self.reward is not None:
+            result = self.learner.fit(self.world, self.valid_demos, initial_reward=self.reward)
+        else:
+            result = self.learner.fit(self.world, self.valid_demos)
+        self.reward = result.reward
         self.sets_done += 1
         terminals = frozenset(d.terminal for d in self.valid_demos)
         summary = summarise_rollouts(self.world, result.policy, terminals)
@@ -515,6 +526,17 @@ class StudyEngine:
         """What a `step` record logs about a step (enough to check order and time sub-tasks)."""
         keep = ("page", "set", "demo", "attempt", "phase", "index", "cell", "how", "practice")
         return {k: v for k, v in step.info.items() if k in keep}
+
+
+@lru_cache(maxsize=8)
+def world_and_budgets(map_text: str | None, map_name: str, slip: float,
+                      budget) -> tuple[GridWorld, BudgetTable]:
+    """The grid world of a map (its logged text, else the named map) and its budget table,
+    built once per process for each map: many sessions in one worker share them (both are
+    read-only once built)."""
+    grid = parse_map(map_text, f"{map_name} (logged)") if map_text else load_map(map_name)
+    world = GridWorld(grid, slip)
+    return world, BudgetTable(world, budget)
 
 
 def _learner_kwargs(config: StudyConfig) -> dict:

@@ -232,6 +232,11 @@ def _count(records: list[dict]) -> dict[str, dict[str, int]]:
 
 
 def _balanced(records: list[dict]) -> str:
-    counts = _count(records)
+    return next_condition(_count(records))
+
+
+def next_condition(counts: dict[str, dict[str, int]]) -> str:
+    """The balancing rule: the condition with fewer assigned sessions; on a tie the one with
+    fewer completed; then "ef". `counts` is shaped like `Ledger.counts()`."""
     return min(CONDITIONS, key=lambda c: (counts[c]["assigned"], counts[c]["completed"],
                                           CONDITIONS.index(c)))

@@ -36,7 +36,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 
-LOG_SCHEMA_VERSION = 1
+LOG_SCHEMA_VERSION = 2
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono")
 END_EVENT = "end"
 FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
@@ -232,13 +232,14 @@ class SessionWriter:
     """
 
     def __init__(self, path: Path, fd: int, header: dict, last_seq: int, t_offset: float,
-                 size: int):
+                 size: int, clock: Callable[[], float] | None = None):
         self.path = Path(path)
         self.header = header
         self._fd: int | None = fd
         self._seq = last_seq
         self._t_offset = t_offset
         self._t_origin = time.monotonic()
+        self._clock = clock  # seconds since the start instead of the monotonic clock
         self._last_t_mono = t_offset
         self._size = size
         self._failed: str | None = None
@@ -246,7 +247,8 @@ class SessionWriter:
     # -- construction
 
     @classmethod
-    def create(cls, sessions_dir: Path, header: dict) -> "SessionWriter":
+    def create(cls, sessions_dir: Path, header: dict,
+               clock: Callable[[], float] | None = None) -> "SessionWriter":
         """Create a new session file in `sessions_dir` (created if needed) and write the header.
 
         The file name comes from the header's ``participant``, ``study_name`` and
@@ -292,7 +294,7 @@ class SessionWriter:
             raise LfdError(f"cannot write the session log: {exc.strerror}; no session was started",
                            where=str(path), hint="check the free disk space and permissions") from None
         _fsync_dir(sessions_dir)
-        return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line))
+        return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), clock=clock)
 
     @classmethod
     def reopen(cls, path: Path, last_seq: int) -> "SessionWriter":
@@ -341,6 +343,8 @@ class SessionWriter:
 
     def t_mono(self) -> float:
         """Seconds since the session started, as the next event would be stamped."""
+        if self._clock is not None:
+            return self._t_offset + self._clock()
         return self._t_offset + (time.monotonic() - self._t_origin)
 
     def append(self, event_type: str, data: dict | None = None) -> dict:

@@ -47,8 +47,17 @@ class Session:
     @classmethod
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
-              terminal_size: tuple[int, int] | None = None) -> "Session":
-        """Start a new session; refuses an id that already has a session (resume it instead)."""
+              terminal_size: tuple[int, int] | None = None, clock=None,
+              header_extra: dict | None = None, assigned: str | None = None,
+              warm_start: bool = False) -> "Session":
+        """Start a new session; refuses an id that already has a session (resume it instead).
+
+        `clock` (seconds since the start) replaces the real clock of ``t_mono`` (a simulated
+        participant's response times); `header_extra` adds header keys (``simulated``,
+        ``teacher``); `assigned` is a condition the ledger already gave this participant
+        (the ledger is not asked again); `warm_start` starts each fit from the last reward
+        (logged as ``learner_warm_start``, so a replay fits the same way).
+        """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
         existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
@@ -63,16 +72,18 @@ class Session:
         practice_text = config.load_practice_map().text
         # Build the engine before touching the ledger, so a bad study assigns nobody; and
         # refuse a folder that cannot hold a log (read-only, full) before it does, too.
-        engine = StudyEngine(config, "ef", seed, map_text, practice_text)
+        engine = StudyEngine(config, "ef", seed, map_text, practice_text, warm_start=warm_start)
         check_folder_writable(sessions_dir)
         ledger = Ledger(sessions_dir)
-        assigned = ledger.assign(participant, condition)
+        if assigned is None:
+            assigned = ledger.assign(participant, condition)
         engine.condition = assigned
+        extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {})}
         header = make_header(participant, config, assigned, seed, map_text,
                              terminal_size=terminal_size, condition_mode=condition,
-                             practice_map_text=practice_text)
+                             practice_map_text=practice_text, **extra)
         try:
-            writer = SessionWriter.create(sessions_dir, header)
+            writer = SessionWriter.create(sessions_dir, header, clock=clock)
         except LfdError:
             try:  # no session was started: take its assignment back, so the study stays balanced
                 ledger.withdraw(participant)
@@ -98,9 +109,12 @@ class Session:
         self.writer.close()
 
     @classmethod
-    def resume(cls, sessions_dir: Path, participant: str,
-               config: StudyConfig | None = None) -> tuple["Session", list[str]]:
+    def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
+               teacher: dict | None = None) -> tuple["Session", list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
+
+        `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
+        record when a simulated teacher plays the rest, so analysis knows that part is simulated.
 
         Refuses when the session has finished, or when the study configuration's hash differs
         from the one logged. A demonstration cut off mid-way is logged as interrupted and
@@ -159,7 +173,8 @@ class Session:
             session.close()
             raise LfdError(f"the session ended ({how}) and cannot be resumed", where=str(path),
                            hint="its last records, cut off by the interruption, were restored")
-        session._write(engine.handle("resumed", {"after_seq": session.writer.seq}))
+        marker = {"after_seq": session.writer.seq, **({"teacher": teacher} if teacher else {})}
+        session._write(engine.handle("resumed", marker))
         if engine.step.name in (DEMONSTRATION, PRACTICE) and engine.demo and engine.demo.start is not None:
             session.submit("interrupt_demo", {})
             notes.append("the demonstration in progress was interrupted and restarts")
@@ -170,7 +185,8 @@ def rebuild_engine(header: dict) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"))
+                       header.get("practice_map_text"),
+                       warm_start=bool(header.get("learner_warm_start", False)))
 
 
 def strip_meta(record: dict) -> dict:

@@ -1,0 +1,334 @@
+"""Simulation-based power: fresh simulated studies per group size, the tests `analyze` runs.
+
+A *study* is `n` EF and `n` NF simulated participants, each with its own seed and its own
+population draw. Study `i` at group size `n` is seeded ``SeedSequence([seed, n, i])``, and
+participant `j` of it by the `j`-th child of that sequence, so every study is the same bits
+whichever worker runs it, in whatever order (and under every teacher: common random numbers).
+
+Per study the participants' metrics are summarised exactly as `analyze` does
+(`summarise_log`), and `lfdtui.analysis.stats.analyse` runs every Mann-Whitney U (EF vs NF,
+each metric) and Wilcoxon signed-rank test (initial vs final accuracy, each condition). A
+study's result (its per-participant summaries and p-values) is one JSON file, written when the
+study finishes: an interrupted run resumes from the files it has.
+
+Power of a test at `n` = the share of studies with p < alpha; its 95% interval is Wilson's.
+A test that could not be computed in a study (e.g. all values equal) counts as not significant
+and is counted in ``untestable``. Under the `null` teacher (EF = NF by construction) the
+same share is the false-positive rate, which should be near alpha for every test.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from lfdtui.analysis.metrics import CONDITIONS, metric_specs, summarise_log, survey_items_of
+from lfdtui.analysis.stats import analyse
+
+Z95 = 1.959963984540054
+RESULT_VERSION = 1
+KEPT_COLUMNS_EXCLUDED = ("file", "feedback", "started_utc", "study_sha256", "lfdtui_version",
+                         "study_name", "status", "end_how")
+"""Per-participant metrics not kept in a study's result (constant or free text)."""
+
+
+@dataclass(frozen=True)
+class StudyTask:
+    """One simulated study to run in a worker (picklable)."""
+
+    config: object          # StudyConfig
+    population: object      # Population
+    teacher: str
+    n: int
+    index: int
+    seed: int
+    logs_dir: str | None = None  # --keep-logs: write real session logs here
+
+
+def participant_seeds(seed: int, n: int, index: int) -> list[int]:
+    """The 2n session seeds of study `index` at group size `n` (63-bit, loggable)."""
+    children = np.random.SeedSequence([seed, n, index]).spawn(2 * n)
+    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+
+
+def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
+    """(participant id, condition, seed) of every participant: the first n EF, then n NF."""
+    seeds = participant_seeds(task.seed, task.n, task.index)
+    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", "ef" if j < task.n else "nf", s)
+            for j, s in enumerate(seeds)]
+
+
+def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
+    if task.logs_dir is None:
+        from lfdtui.sim.memory import simulate_in_memory
+
+        return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
+                                  task.population)
+    from lfdtui.sim.teachers import run_simulated_session
+    from lfdtui.study.log import read_log
+
+    folder = Path(task.logs_dir) / task.teacher / f"n{task.n:03d}" / f"study-{task.index:04d}"
+    path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,
+                                 population=task.population)
+    return read_log(path)
+
+
+def run_study(task: StudyTask) -> dict:
+    """Simulate one study and test it: {teacher, n, study, participants, tests}."""
+    from lfdtui.sim.executor import pin_blas_threads
+
+    pin_blas_threads()
+    participants, items = [], None
+    for participant, condition, seed in study_plan(task):
+        log = _session_log(task, participant, condition, seed)
+        items = items or survey_items_of(log.header)
+        metrics = summarise_log(log, with_events=False).metrics
+        participants.append({k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED})
+    return {"version": RESULT_VERSION, "teacher": task.teacher, "n": task.n, "study": task.index,
+            "seed": task.seed, "participants": participants,
+            "tests": study_tests(participants, items)}
+
+
+def study_tests(participants: Sequence[dict], survey_items) -> list[dict]:
+    """Every test `analyze` runs on these participants: {test, metric, condition, p}."""
+    result = analyse(participants, metric_specs(survey_items) if survey_items else metric_specs())
+    tests = [{"test": "mann_whitney", "metric": row["metric"], "condition": "ef_vs_nf",
+              "p": row["p"], "direction": _sign(row.get("z"))} for row in result.mann_whitney]
+    tests += [{"test": "wilcoxon", "metric": row["metric"], "condition": row["condition"],
+               "p": row["p"], "direction": _sign(row.get("z"))} for row in result.wilcoxon]
+    return tests
+
+
+def _sign(value) -> int:
+    if value is None or not isinstance(value, (int, float)) or math.isnan(value):
+        return 0
+    return int(np.sign(value))
+
+
+# --------------------------------------------------------------------------- result files
+
+
+def result_path(out: Path, teacher: str, n: int, index: int) -> Path:
+    return Path(out) / "studies" / teacher / f"n{n:03d}" / f"study-{index:04d}.json"
+
+
+def write_result(out: Path, result: dict) -> Path:
+    """Write one study's result atomically (a kill never leaves half a file)."""
+    path = result_path(out, result["teacher"], result["n"], result["study"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".study.", suffix=".tmp")
+    with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        json.dump(result, handle, sort_keys=True, separators=(",", ":"))
+    os.replace(tmp, path)
+    return path
+
+
+def read_result(path: Path) -> dict | None:
+    """A finished study's result, or None when the file is missing or unreadable (redo it)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("version") == RESULT_VERSION else None
+
+
+# --------------------------------------------------------------------------- power
+
+
+def wilson(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a proportion (95% by default); (nan, nan) without trials."""
+    if trials == 0:
+        return math.nan, math.nan
+    p = successes / trials
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def power_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
+    """Tidy rows: one per (teacher, test, metric, condition, n) with power and its interval."""
+    tally: dict[tuple, list[int]] = {}
+    for result in results:
+        for test in result["tests"]:
+            key = (result["teacher"], test["test"], test["metric"], test["condition"], result["n"])
+            counts = tally.setdefault(key, [0, 0, 0])
+            p = test["p"]
+            untestable = p is None or (isinstance(p, float) and math.isnan(p))
+            counts[0] += 1
+            counts[1] += (not untestable) and p < alpha
+            counts[2] += untestable
+    rows = []
+    for (teacher, test, metric, condition, n), (studies, hits, untestable) in sorted(tally.items()):
+        low, high = wilson(hits, studies)
+        rows.append({"teacher": teacher, "test": test, "metric": metric, "condition": condition,
+                     "n_per_group": n, "studies": studies, "significant": hits,
+                     "power": hits / studies, "ci_low": low, "ci_high": high,
+                     "untestable": untestable, "alpha": alpha})
+    return rows
+
+
+def smallest_n(rows: Sequence[dict], target: float = 0.8) -> list[dict]:
+    """Per (teacher, test, metric, condition): the smallest n whose power >= target (None when
+    no n reaches it) and the smallest n whose Wilson lower bound does."""
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["teacher"], row["test"], row["metric"], row["condition"]), []).append(row)
+    out = []
+    for key, items in groups.items():
+        items.sort(key=lambda r: r["n_per_group"])
+        point = next((r["n_per_group"] for r in items if r["power"] >= target), None)
+        sure = next((r["n_per_group"] for r in items if r["ci_low"] >= target), None)
+        out.append({"teacher": key[0], "test": key[1], "metric": key[2], "condition": key[3],
+                    "n_for_target": point, "n_for_target_ci": sure, "target": target,
+                    "power_at_largest_n": items[-1]["power"], "largest_n": items[-1]["n_per_group"]})
+    return out
+
+
+def groups_sizes(text: str) -> list[int]:
+    """``"10,13,20"`` -> [10, 13, 20] (ValueError for anything else or n < 3)."""
+    sizes = sorted({int(part) for part in text.split(",") if part.strip()})
+    if not sizes or sizes[0] < 3:
+        raise ValueError("group sizes must be integers >= 3 (the tests need 3 per group)")
+    return sizes
+
+
+CONDITION_NAMES = {"ef_vs_nf": "EF vs NF", **{c: c.upper() for c in CONDITIONS}}
+
+
+# --------------------------------------------------------------------------- outputs
+
+HEADLINE = ("n_demonstrations", "teaching_efficiency", "early_teaching_efficiency",
+            "final_performance", "action_final_accuracy", "goal_final_accuracy",
+            "goal_final_certainty")
+"""The Mann-Whitney metrics drawn in the power-curve figure."""
+
+
+def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dict]:
+    """Per EF-vs-NF test under `teacher`: studies pooled over every n, the rejection rate and
+    its Wilson interval, and whether the interval contains alpha. (The Wilcoxon tests compare
+    initial with final accuracy, which really differ under every teacher: not false positives.)"""
+    pooled: dict[tuple, list[int]] = {}
+    alpha = 0.05
+    for row in rows:
+        if row["teacher"] != teacher or row["test"] != "mann_whitney":
+            continue
+        alpha = row["alpha"]
+        counts = pooled.setdefault((row["test"], row["metric"], row["condition"]), [0, 0, 0])
+        counts[0] += row["studies"]
+        counts[1] += row["significant"]
+        counts[2] = max(counts[2], row["significant"] / row["studies"])
+    out = []
+    for (test, metric, condition), (studies, hits, worst) in sorted(pooled.items()):
+        low, high = wilson(hits, studies)
+        out.append({"test": test, "metric": metric, "condition": condition, "studies": studies,
+                    "false_positive_rate": hits / studies, "ci_low": low, "ci_high": high,
+                    "worst_n_rate": worst, "contains_alpha": low <= alpha <= high})
+    return out
+
+
+def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) -> list[Path]:
+    """Power curves (Mann-Whitney, headline metrics) with Wilson 95% bars, one panel per
+    teacher; the null teacher's panel is the false-positive rate (alpha dashed)."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from lfdtui.analysis.figures import RC, _save
+
+    teachers = sorted({r["teacher"] for r in rows}, key=lambda t: (t == "null", t))
+    with matplotlib.rc_context(RC):
+        fig = Figure(figsize=(5.2 * len(teachers), 4.2), layout="constrained")
+        axes = fig.subplots(1, len(teachers), squeeze=False)[0]
+        for ax, teacher in zip(axes, teachers):
+            for metric in HEADLINE:
+                mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
+                               and r["test"] == "mann_whitney"), key=lambda r: r["n_per_group"])
+                if not mine:
+                    continue
+                x = [r["n_per_group"] for r in mine]
+                y = [r["power"] for r in mine]
+                err = [[r["power"] - r["ci_low"] for r in mine], [r["ci_high"] - r["power"] for r in mine]]
+                ax.errorbar(x, y, yerr=err, marker="o", ms=3, capsize=2, label=metric)
+            null = teacher == "null"
+            ax.axhline(alpha if null else target, ls="--", color="grey", lw=1)
+            ax.set_ylim(0, (min(1.0, max(0.25, 4 * alpha))) if null else 1.02)
+            ax.set_xlabel("participants per group (n)")
+            ax.set_ylabel("false-positive rate (p < %g)" % alpha if null else "power (p < %g)" % alpha)
+            studies = max((r["studies"] for r in rows if r["teacher"] == teacher), default=0)
+            ax.set_title(f"teacher {teacher}: {'null (EF = NF)' if null else 'EF vs NF'}, "
+                         f"{studies} studies per n (simulated)")
+            ax.legend(fontsize=7, loc="lower right" if not null else "upper right")
+        stem.parent.mkdir(parents=True, exist_ok=True)
+        return _save(fig, stem)
+
+
+def write_power_csv(path: Path, rows: Sequence[dict]) -> Path:
+    import csv
+
+    columns = list(rows[0]) if rows else ["teacher", "test", "metric", "condition", "n_per_group"]
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()})
+    return path
+
+
+def _pct(value: float) -> str:
+    return "-" if value is None or math.isnan(value) else f"{100 * value:.1f}%"
+
+
+def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> str:
+    """The Markdown summary: smallest n for the target power, the power table, the false-
+    positive rates under the null teacher."""
+    target, alpha = run["target"], run["alpha"]
+    lines = [f"# Power analysis (simulated studies)", "",
+             f"Teachers {', '.join(run['teachers'])}; population `{run['population']}` "
+             f"(sha256 {run['population_sha256'][:12]}); study `{run['study']}` (sha256 "
+             f"{run['study_sha256'][:12]}); seed {run['seed']}; n per group {run['sizes']}; "
+             f"alpha {alpha}; target power {target}. Every study is fresh (not a resample). "
+             "All data are simulated; time metrics come from the population's response-time model.", ""]
+    if figure:
+        lines += [f"![power curves]({figure[0].name})", ""]
+    for teacher in (t for t in run["teachers"] if t != "null"):
+        mine = [r for r in rows if r["teacher"] == teacher]
+        lines += [f"## Teacher {teacher}: smallest n per group with power >= {target}", "",
+                  "| test | metric | groups | n (power >= target) | n (Wilson low >= target) | "
+                  "power at largest n |", "|---|---|---|---|---|---|"]
+        for s in sorted(smallest_n(mine, target), key=lambda s: (s["test"], s["metric"], s["condition"])):
+            lines.append(f"| {s['test']} | {s['metric']} | {CONDITION_NAMES.get(s['condition'], s['condition'])} | "
+                         f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
+                         f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
+                         f"{_pct(s['power_at_largest_n'])} |")
+        lines += ["", f"Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
+                  "| metric | " + " | ".join(f"n={n}" for n in run["sizes"]) + " |",
+                  "|---|" + "---|" * len(run["sizes"])]
+        for metric in HEADLINE:
+            cells = []
+            for n in run["sizes"]:
+                row = next((r for r in mine if r["metric"] == metric and r["test"] == "mann_whitney"
+                            and r["n_per_group"] == n), None)
+                cells.append(f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
+                             if row else "-")
+            lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+        lines.append("")
+    if "null" in run["teachers"]:
+        fp = false_positive_rows(rows)
+        bad = [r for r in fp if not r["contains_alpha"]]
+        lines += ["## False-positive rate (teacher null: EF and NF behave identically)", "",
+                  f"Pooled over every n. {len(fp) - len(bad)} of {len(fp)} tests have a 95% "
+                  f"interval containing alpha = {alpha}.", "",
+                  "| test | metric | groups | studies | rate | 95% CI | worst n |", "|---|---|---|---|---|---|---|"]
+        for r in fp:
+            lines.append(f"| {r['test']} | {r['metric']} | {CONDITION_NAMES.get(r['condition'], r['condition'])} | "
+                         f"{r['studies']} | {_pct(r['false_positive_rate'])} | "
+                         f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}]"
+                         f"{'' if r['contains_alpha'] else ' (excludes alpha)'} | {_pct(r['worst_n_rate'])} |")
+        lines.append("")
+    return "\n".join(lines)

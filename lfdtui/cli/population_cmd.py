@@ -1,0 +1,91 @@
+"""`lfdtui population show|check|calibrate`: the populations simulated participants come from."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
+                  help="Populations of simulated participants (a distribution per teacher parameter)."
+                       "\n\nExample: lfdtui population show default")
+
+POPULATION_ARG = typer.Argument("default", metavar="POPULATION",
+                                help="A population file (.toml), or 'default' for the shipped one.")
+
+
+@app.command("show")
+def show(population: str = POPULATION_ARG) -> None:
+    """Show every parameter's distribution, its mean and SD (bounds applied), and its meaning.
+
+    Example: lfdtui population show default
+    """
+    from lfdtui.sim.population import PARAMETERS, load_population
+
+    people = load_population(population)
+    table = Table(title=f"population {people.name} ({people.source}, sha256 {people.sha256[:12]})")
+    for column in ("parameter", "distribution", "mean", "sd", "meaning"):
+        table.add_column(column, justify="right" if column in ("mean", "sd") else "left")
+    for name, meaning in PARAMETERS.items():
+        dist = people.parameters[name]
+        mean, sd = dist.mean_sd()
+        table.add_row(name, dist.describe(), f"{mean:.3g}", f"{sd:.3g}", meaning)
+    console = Console()
+    if people.description:
+        console.print(people.description)
+    console.print(table)
+
+
+@app.command("check")
+def check(population: str = POPULATION_ARG) -> None:
+    """Check a population file: TOML, known parameters and distributions, valid bounds.
+
+    Exit 0 when it is valid; an `error:` line naming the file and key otherwise.
+
+    Example: lfdtui population check my_population.toml
+    """
+    from lfdtui.sim.population import PARAMETERS, load_population
+
+    people = load_population(population)
+    own = len(PARAMETERS)
+    typer.echo(f"{people.source}: ok: population {people.name!r}, {own} parameters "
+               f"(sha256 {people.sha256[:12]})")
+
+
+@app.command("calibrate")
+def calibrate(
+    population: str = POPULATION_ARG,
+    studies: int = typer.Option(100, "--studies", min=2, help="Simulated 13 + 13 studies."),
+    teacher: str = typer.Option("adaptive", "--teacher", help="Teacher model of the participants."),
+    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the simulated studies."),
+    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask workers (0: one per core; 1: no cluster)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."),
+) -> None:
+    """Compare the population with the paper's 26-person study: Table II prediction accuracy,
+    EF reaching 100%, NF stopping at 10 sets, no certainty difference (the README's table).
+
+    Example: lfdtui population calibrate default --studies 100 --seed 1
+    """
+    from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows
+    from lfdtui.analysis.power import StudyTask, run_study
+    from lfdtui.sim.executor import default_jobs, open_executor
+    from lfdtui.sim.population import load_population
+    from lfdtui.study.config import load_study
+
+    people, config = load_population(population), load_study(study)
+    tasks = [StudyTask(config, people, teacher, PAPER_N, i, seed) for i in range(studies)]
+    results = []
+    console = Console(stderr=True)
+    with open_executor(jobs or default_jobs(), scheduler) as executor, Progress(
+            TextColumn("calibrate"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+            console=console) as progress:
+        bar = progress.add_task("studies", total=studies)
+        for _, result in executor.run(run_study, tasks):
+            results.append(result)
+            progress.advance(bar)
+    typer.echo(calibration_markdown(calibration_rows(results), studies, people.name))

@@ -1,0 +1,155 @@
+"""`lfdtui power`: simulation-based power analysis of a study, on Dask."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
+
+from lfdtui.errors import LfdError
+
+RUN_FILE = "power-run.json"
+RUN_KEYS = ("seed", "study_sha256", "population_sha256", "lfdtui")
+"""What must match for a folder's finished studies to be reused (resume)."""
+
+
+def power(
+    sizes: str = typer.Option("10,13,20,30,40", "--n", help="Participants per group to simulate, comma-separated."),
+    studies: int = typer.Option(500, "--studies", min=1, help="Fresh simulated studies per group size and teacher."),
+    teacher: str = typer.Option("adaptive,null", "--teacher", help="Teacher model(s), comma-separated; "
+                                "null (EF = NF) measures the false-positive rate."),
+    population: Optional[Path] = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
+    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the whole run (same seed = same studies)."),
+    out: Path = typer.Option(Path("power"), "--out", help="Folder for the results; an interrupted "
+                             "run given the same folder resumes from the studies it finished."),
+    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask worker processes (0: one per core; 1: no cluster)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on an existing Dask cluster, e.g. tcp://HOST:8786."),
+    keep_logs: bool = typer.Option(False, "--keep-logs", help="Also keep every session's full log "
+                                   "(crash-safe) under OUT/logs; by default only per-participant summaries."),
+    alpha: float = typer.Option(0.05, "--alpha", min=1e-6, max=0.5, help="Significance level of every test."),
+    target: float = typer.Option(0.8, "--target", min=0.01, max=0.999, help="Power to find the smallest n for."),
+) -> None:
+    """Simulate fresh studies at each group size, run the tests `analyze` runs, and report power.
+
+    For every metric and test: the power (share of studies with p < alpha) with a Wilson 95%
+    interval, the smallest n per group with power >= target, and, with --teacher null, the
+    false-positive rate. Writes OUT/power.csv (tidy), OUT/power.md (summary) and
+    OUT/power_curve.png/.svg. Reproducible by seed for any number of workers.
+
+    Example: lfdtui power --n 10,13,20,30 --studies 200 --teacher adaptive,null --seed 1 --out power/
+    """
+    from lfdtui.analysis import power as P
+    from lfdtui.sim.executor import default_jobs, open_executor
+    from lfdtui.sim.population import load_population
+    from lfdtui.sim.teachers import teachers, uses_population
+    from lfdtui.study.config import load_study
+    import lfdtui
+
+    try:
+        group_sizes = P.groups_sizes(sizes)
+    except ValueError as exc:
+        raise LfdError(str(exc), where="--n") from None
+    names = [t.strip() for t in teacher.split(",") if t.strip()]
+    for name in names:
+        if name not in teachers() or not uses_population(name):
+            raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
+                           hint="one of ironing, adaptive, null")
+    config, people = load_study(study), load_population(population)
+    run = {"seed": seed, "study": config.name, "study_sha256": config.sha256,
+           "population": people.name, "population_sha256": people.sha256,
+           "lfdtui": lfdtui.__version__, "teachers": names, "sizes": group_sizes,
+           "studies": studies, "alpha": alpha, "target": target}
+    _claim_folder(out, run)
+    logs_dir = str(out / "logs") if keep_logs else None
+    tasks = [P.StudyTask(config, people, name, n, i, seed, logs_dir)
+             for name in names for n in group_sizes for i in range(studies)]
+    results, todo = _finished(out, tasks)
+    console = Console(stderr=True)
+    if results:
+        console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in {out}")
+    with open_executor(jobs or default_jobs(), scheduler) as executor:
+        console.print(f"running {len(todo)} studies ({sum(2 * t.n for t in todo)} sessions) on "
+                      f"{executor.where}", highlight=False)
+        _run(executor, todo, out, results, console)
+    _write_outputs(out, results, run, console)
+
+
+def _claim_folder(out: Path, run: dict) -> None:
+    """Write OUT/power-run.json, or check that the run already there is the same one."""
+    path = out / RUN_FILE
+    if path.exists():
+        try:
+            before = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise LfdError("cannot read the run description", where=str(path)) from None
+        different = [k for k in RUN_KEYS if before.get(k) != run[k]]
+        if different:
+            raise LfdError(f"this folder holds a different power run ({different[0]} differs)",
+                           where=str(out), hint="use another --out folder, or the same seed, study and population")
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(run, indent=1) + "\n", encoding="utf-8")
+
+
+def _finished(out: Path, tasks: list) -> tuple[list[dict], list]:
+    from lfdtui.analysis import power as P
+
+    results, todo = [], []
+    for task in tasks:
+        result = P.read_result(P.result_path(out, task.teacher, task.n, task.index))
+        if result is not None:
+            results.append(result)
+        else:
+            todo.append(task)
+    return results, todo
+
+
+def _run(executor, todo: list, out: Path, results: list[dict], console: Console) -> None:
+    from lfdtui.analysis import power as P
+
+    total = sum(2 * t.n for t in todo)
+    started = time.perf_counter()
+    columns = (TextColumn("[bold]power"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("sessions  {task.fields[rate]} sessions/s"), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=False) as progress:
+        bar = progress.add_task("sessions", total=total, rate="-")
+        done = 0
+        for _, result in executor.run(P.run_study, todo):
+            P.write_result(out, result)
+            results.append(result)
+            done += 2 * result["n"]
+            rate = done / max(time.perf_counter() - started, 1e-9)
+            progress.update(bar, completed=done, rate=f"{rate:.2f}")
+
+
+def _write_outputs(out: Path, results: list[dict], run: dict, console: Console) -> None:
+    from lfdtui.analysis import power as P
+
+    wanted = {(t, n) for t in run["teachers"] for n in run["sizes"]}
+    chosen = [r for r in results if (r["teacher"], r["n"]) in wanted and r["study"] < run["studies"]]
+    rows = P.power_rows(chosen, run["alpha"])
+    csv_path = P.write_power_csv(out / "power.csv", rows)
+    figure = P.power_figure(rows, out / "power_curve", run["alpha"], run["target"])
+    md = out / "power.md"
+    md.write_text(P.power_markdown(rows, run, figure) + "\n", encoding="utf-8")
+    headline = [s for s in P.smallest_n(rows, run["target"])
+                if s["test"] == "mann_whitney" and s["metric"] == "n_demonstrations"
+                and s["teacher"] != "null"]
+    for s in headline:
+        console.print(f"{s['teacher']}: number of demonstrations reaches power {run['target']} at "
+                      f"n = {s['n_for_target'] or 'more than ' + str(s['largest_n'])} per group",
+                      highlight=False)
+    fp = P.false_positive_rows(rows) if "null" in run["teachers"] else []
+    if fp:
+        worst = max(fp, key=lambda r: r["false_positive_rate"])
+        console.print(f"null: false-positive rate {min(r['false_positive_rate'] for r in fp):.1%}-"
+                      f"{worst['false_positive_rate']:.1%} over {len(fp)} EF-vs-NF tests "
+                      f"(alpha {run['alpha']})", highlight=False)
+    console.print(f"wrote {csv_path}, {md}, {', '.join(str(f) for f in figure)}", highlight=False)

@@ -1,0 +1,78 @@
+"""A simulated session whose log stays in memory: the records a `SessionWriter` would write
+(same header, seq, simulated-clock ``t_mono``, JSON round-trip), without a file or an fsync.
+
+`lfdtui power` runs thousands of sessions and keeps only per-participant summaries; this is
+how it runs them unless ``--keep-logs`` asks for real (crash-safe) log files.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from lfdtui.study.config import StudyConfig
+from lfdtui.study.engine import StudyEngine
+from lfdtui.study.log import LOG_SCHEMA_VERSION, SessionLog, encode_line, format_utc, make_header, utc_now
+from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
+
+
+class MemorySession:
+    """The `Session` interface (`step`, `engine`, `submit`, `participant`) over a list."""
+
+    def __init__(self, engine: StudyEngine, header: dict, clock: SimulatedClock):
+        self.engine = engine
+        self.header = header
+        self.clock = clock
+        self.events: list[dict] = []
+        self._t_utc = format_utc(utc_now())
+        self._write([("step", {"name": engine.step.name})])
+
+    @property
+    def step(self):
+        return self.engine.step
+
+    @property
+    def participant(self) -> str:
+        return self.header["participant"]
+
+    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+        return self._write(self.engine.handle(event_type, data))
+
+    def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
+        out = []
+        for kind, data in records:
+            last = self.events[-1]["t_mono"] if self.events else 0.0
+            event = {"type": kind, "seq": len(self.events) + 1, "t_utc": self._t_utc,
+                     "t_mono": round(max(self.clock(), last), 6), **data}
+            event = json.loads(encode_line(event))  # exactly what a log file would hold
+            self.events.append(event)
+            out.append(event)
+        return out
+
+    def log(self) -> SessionLog:
+        return SessionLog(Path(f"{self.participant}.jsonl"), self.header, self.events)
+
+
+def simulate_in_memory(config: StudyConfig, participant: str, condition: str, seed: int,
+                       teacher_name: str, population) -> SessionLog:
+    """One whole simulated session (condition ef or nf), its log kept in memory."""
+    teacher, extra = participant_teacher(teacher_name, seed, population)
+    map_text, practice_text = _map_texts(config)
+    engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True)
+    fields = make_header(participant, config, condition, seed, map_text, condition_mode=condition,
+                         practice_map_text=practice_text, learner_warm_start=True, **extra)
+    header = {"type": "header", "schema": LOG_SCHEMA_VERSION, **fields}
+    clock = SimulatedClock()
+    session = MemorySession(engine, header, clock)
+    drive_session(session, teacher, clock=clock)
+    return session.log()
+
+
+_MAP_TEXTS: dict[str, tuple[str, str]] = {}
+
+
+def _map_texts(config: StudyConfig) -> tuple[str, str]:
+    """The study's map and practice-map texts, read once per process and study."""
+    if config.sha256 not in _MAP_TEXTS:
+        _MAP_TEXTS[config.sha256] = (config.load_map().text, config.load_practice_map().text)
+    return _MAP_TEXTS[config.sha256]
