@@ -43,6 +43,9 @@ TABLE_PURPOSE = {
 }
 
 P, C = "participant", "condition"
+PROVENANCE = ("provenance", "string", "", "human, simulated (header flag; schema 1: id sim-...), "
+                                          "or partly simulated (finished by resume --teacher); "
+                                          "simulated times come from a response-time model")
 _ID = [(P, "string", "", "participant id (log header)"),
        (C, "string", "", "condition: ef (explanatory feedback) or nf (no feedback)")]
 
@@ -54,6 +57,7 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         *_ID,
         ("status", "string", "", "complete, incomplete (quit or cut off: resumable), aborted, "
                                   "declined (consent), invalid (failed validation), duplicate"),
+        PROVENANCE,
         ("included", "bool", "", "whether the session is analysed"),
         ("reason", "string", "", "why it is left out, or what is partial about it"),
     ],
@@ -61,6 +65,8 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         *_ID,
         ("status", "string", "", "complete, or incomplete/aborted with --include-incomplete"),
         ("end_how", "string", "", "how the session ended: completed, quit, aborted (empty: cut off)"),
+        PROVENANCE,
+        ("teacher", "string", "", "the simulated teacher(s) that played it (header, resume records)"),
         ("file", "string", "", "log file name"),
         ("study_name", "string", "", "study name (header)"),
         ("study_sha256", "string", "", "first 12 hex digits of the study configuration's SHA-256"),
@@ -293,7 +299,7 @@ def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]
             ("quits", "integer", "", "times the participant quit (and came back, if resumed)"),
             ("events", "integer", "", "events in the log"),
             ("duration_s", "number", "s", "t_mono of the last event (session length without pauses)")]
-    columns = fixed[:10] + demographic + fixed[10:] + _prediction_columns() + survey + tail
+    columns = fixed[:12] + demographic + fixed[12:] + _prediction_columns() + survey + tail
     known = {c[0] for c in columns}
     for item in selection.included:  # never drop a metric: an undocumented one is flagged
         for key in item.summary.metrics:
@@ -337,7 +343,8 @@ def _sessions_rows(selection: Selection) -> list[dict]:
     included = {id(i) for i in selection.included}
     for item in sorted(selection.all, key=lambda i: i.file):
         rows.append({"file": item.file, P: item.participant, C: item.condition, "status": item.status,
-                     "included": id(item) in included, "reason": item.reason})
+                     "provenance": item.provenance, "included": id(item) in included,
+                     "reason": item.reason})
     return rows
 
 

@@ -35,7 +35,10 @@ NAMES = {"ef": "EF", "nf": "NF"}
 RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "path", "font.size": 9}
 
 
-def _save(fig: Figure, stem: Path) -> list[Path]:
+def _save(fig: Figure, stem: Path, mark: str = "") -> list[Path]:
+    """Save PNG and SVG; `mark` (e.g. "SIMULATED DATA") is written in the bottom-left corner."""
+    if mark:
+        fig.text(0.005, 0.005, mark, ha="left", va="bottom", fontsize=7, color="#b00000")
     FigureCanvasAgg(fig)
     png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
     fig.savefig(png, dpi=150, metadata={"Software": None})
@@ -50,7 +53,8 @@ def _p_text(p: float, note: str = "") -> str:
     return f"{text} {stars(p)}"
 
 
-def performance_figure(selection: Selection, stem: Path, threshold: float | None = None) -> list[Path]:
+def performance_figure(selection: Selection, stem: Path, threshold: float | None = None,
+                       mark: str = "") -> list[Path]:
     """Fig. 5: performance against the number of demonstrations."""
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=(7.5, 4.5), layout="constrained")
@@ -93,11 +97,11 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
         ax.grid(True, alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
         ax.set_title("Robot performance against number of demonstrations (shaded: range per condition)")
-        return _save(fig, stem)
+        return _save(fig, stem, mark)
 
 
 def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
-                        title: str, stem: Path, ncols: int = 4) -> list[Path]:
+                        title: str, stem: Path, ncols: int = 4, mark: str = "") -> list[Path]:
     """Figs. 6-8: box plots by condition, means as crosses, p-values with stars."""
     rng = np.random.default_rng(0)
     n = len(specs)
@@ -138,11 +142,11 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
             ax.set_visible(False)
         fig.suptitle(title + "  (x = mean; Mann-Whitney U: *** p<0.001, ** p<0.01, * p<0.05, ns)",
                      fontsize=9.5)
-        return _save(fig, stem)
+        return _save(fig, stem, mark)
 
 
 def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
-                  stem: Path) -> list[Path]:
+                  stem: Path, mark: str = "") -> list[Path]:
     """Fig. 9: distribution of the 1-7 answers per survey item and condition."""
     levels = list(range(1, 8))
     cmap = matplotlib.colormaps["RdYlBu"]
@@ -175,7 +179,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncols=7, fontsize=7.5, title="answer")
         fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)", fontsize=9.5)
-        return _save(fig, stem)
+        return _save(fig, stem, mark)
 
 
 FIGURES = (
@@ -197,18 +201,23 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     time_specs = [s for s in group["time"] if s.column.endswith(("initial_time_s", "final_time_s"))]
     survey_specs = [s for s in group["perception"] if s.column != "perception_mean"]
     out = []
-    captions = dict(FIGURES)
+    mark = (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
+            "participants simulated; times simulated" if selection.simulated else "")
+    captions = {k: v + (" (simulated data)" if mark else "") for k, v in FIGURES}
     out.append(("fig5_performance", captions["fig5_performance"],
-                performance_figure(selection, folder / "fig5_performance", threshold)))
+                performance_figure(selection, folder / "fig5_performance", threshold, mark)))
     out.append(("fig6_performance_metrics", captions["fig6_performance_metrics"],
                 distribution_figure(participants, group["performance"], stats,
-                                    "Performance metrics (H1, H2)", folder / "fig6_performance_metrics")))
+                                    "Performance metrics (H1, H2)", folder / "fig6_performance_metrics",
+                                    mark=mark)))
     out.append(("fig7_prediction_accuracy", captions["fig7_prediction_accuracy"],
                 distribution_figure(participants, group["accuracy"], stats,
-                                    "Prediction accuracy (H3)", folder / "fig7_prediction_accuracy")))
+                                    "Prediction accuracy (H3)", folder / "fig7_prediction_accuracy",
+                                    mark=mark)))
     out.append(("fig8_certainty_time", captions["fig8_certainty_time"],
                 distribution_figure(participants, group["certainty"] + time_specs, stats,
-                                    "Prediction certainty (H4) and time", folder / "fig8_certainty_time")))
+                                    "Prediction certainty (H4) and time", folder / "fig8_certainty_time",
+                                    mark=mark)))
     out.append(("fig9_survey", captions["fig9_survey"],
-                survey_figure(participants, survey_specs, stats, folder / "fig9_survey")))
+                survey_figure(participants, survey_specs, stats, folder / "fig9_survey", mark)))
     return out

@@ -38,6 +38,16 @@ Prediction (kind = action or goal, phase = initial or final)
     A sub-task that was not finished (fewer answers than the study asks) gives empty values,
     never a partial score; ``{kind}_{phase}_n`` says how many answers there are.
 
+Provenance (``provenance``, ``teacher``)
+  * **simulated**: the header says ``"simulated": true`` (schema 2; the teacher and its
+    population are in the header), or, in a schema-1 log (no such key), the participant id
+    starts with ``sim-`` (the id pattern `lfdtui simulate` has always used); **partly
+    simulated**: a human session whose rest a teacher played (``resume --teacher``: its
+    ``resumed`` record names the teacher); **human** otherwise. A schema-1 log finished with
+    ``resume --teacher`` carries no trace of it and reads as human.
+  * Time metrics of simulated sessions come from the population's response-time model (the
+    simulated clock), never from a person: every output labels them "simulated".
+
 Perception
   * Survey answers raw, one column per item id (``q1``-``q4`` in the default study). For an
     item marked ``reverse`` in the study (Q4 mental demand), ``{id}_reversed = 8 - answer``
@@ -52,7 +62,7 @@ import json
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -94,6 +104,11 @@ class MetricSpec:
     group: str          # performance | accuracy | certainty | time | perception | extra
     unit: str = ""
     higher_is_better: bool | None = True
+
+
+def simulated_time_labels(specs: Sequence[MetricSpec]) -> list[MetricSpec]:
+    """`specs` with every time metric labelled "(simulated)" (simulated sessions analysed)."""
+    return [replace(s, label=s.label + " (simulated)") if s.group == "time" else s for s in specs]
 
 
 def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSpec]:
@@ -199,6 +214,26 @@ class SessionSummary:
     predictions: list[dict]
     demonstrations: list[dict]
     events: list[dict]
+
+
+HUMAN, SIMULATED, PARTLY_SIMULATED = "human", "simulated", "partly simulated"
+SIMULATED_ID_PREFIX = "sim-"
+
+
+def provenance(log: SessionLog) -> tuple[str, str]:
+    """(human | simulated | partly simulated, the teacher names) of a log (module docstring)."""
+    header = log.header
+    teacher = header.get("teacher")
+    names = [teacher["name"]] if isinstance(teacher, dict) and isinstance(teacher.get("name"), str) else []
+    flagged = header.get("simulated")
+    simulated = (flagged is True if isinstance(flagged, bool)
+                 else str(header.get("participant", "")).startswith(SIMULATED_ID_PREFIX))
+    resumed_by = [e["teacher"]["name"] for e in log.events if e.get("type") == "resumed"
+                  and isinstance(e.get("teacher"), dict) and isinstance(e["teacher"].get("name"), str)]
+    names += [n for n in resumed_by if n not in names]
+    if simulated:
+        return SIMULATED, ",".join(names) or "unknown"
+    return (PARTLY_SIMULATED if resumed_by else HUMAN), ",".join(names)
 
 
 def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
@@ -361,8 +396,10 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
         task_end = "max_sets"
     else:
         task_end = ""
+    origin, teacher_names = provenance(log)
     m: dict[str, Any] = {
         **base, "status": status, "end_how": how or "", "file": file,
+        "provenance": origin, "teacher": teacher_names,
         "study_name": header.get("study_name", ""), "study_sha256": str(header.get("study_sha256", ""))[:12],
         "seed": header.get("seed", ""), "started_utc": header.get("started_utc", ""),
         "lfdtui_version": (header.get("versions") or {}).get("lfdtui", ""),
@@ -455,6 +492,8 @@ class LoadedSession:
     survey_items: list[dict] = field(default_factory=list)
     demographic_items: list[dict] = field(default_factory=list)
     threshold_pct: float | None = None
+    provenance: str = HUMAN
+    teacher: str = ""
 
     @property
     def usable(self) -> bool:
@@ -503,6 +542,7 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
         loaded.reason = f"cannot compute the metrics: {type(exc).__name__}: {exc}"
         return loaded
     loaded.status = status
+    loaded.provenance, loaded.teacher = provenance(log)
     loaded.survey_items = survey_items_of(header)
     loaded.demographic_items = demographic_items_of(header)
     threshold = _study_value(header, "performance_threshold", None)
@@ -586,13 +626,22 @@ class Selection:
     def all(self) -> list[LoadedSession]:
         return self.included + self.excluded + self.declined
 
+    @property
+    def simulated(self) -> list[LoadedSession]:
+        """The analysed sessions that are simulated or partly simulated."""
+        return [i for i in self.included if i.provenance != HUMAN]
+
 
 _STATUS_RANK = {COMPLETE: 0, INCOMPLETE: 1, ABORTED: 2}
 
 
-def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = False) -> Selection:
+def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = False,
+                    include_simulated: bool = False) -> Selection:
     """Decide who is analysed: complete sessions; incomplete (quit / cut off) and aborted ones
-    only with `include_incomplete`. Declined consent is kept apart. A participant id that
+    only with `include_incomplete`. Declined consent is kept apart. Simulated and partly
+    simulated sessions are left out when there are human ones (unless `include_simulated`),
+    so a human analysis never mixes in a teacher's play; a folder of only simulated sessions
+    (a pilot) is analysed, and said to be simulated. A participant id that
     occurs in several usable logs is analysed once (complete first, then the earliest start);
     the others are excluded as duplicates."""
     included, excluded, declined, notes = [], [], [], []
@@ -607,6 +656,7 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
             excluded.append(item)
         else:
             candidates.append(item)
+    candidates = _separate_simulated(candidates, excluded, notes, include_simulated)
     by_id: dict[str, list[LoadedSession]] = {}
     for item in candidates:
         by_id.setdefault(item.participant, []).append(item)
@@ -627,3 +677,28 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
         notes.append(f"{len(partial)} incomplete or aborted session(s) are included "
                      "(--include-incomplete): their metrics use the data up to where they stopped")
     return Selection(included, excluded, declined, notes)
+
+
+def _separate_simulated(candidates: list[LoadedSession], excluded: list[LoadedSession],
+                        notes: list[str], include_simulated: bool) -> list[LoadedSession]:
+    """Leave simulated sessions out of a human analysis (see `select_sessions`)."""
+    machine = [c for c in candidates if c.provenance != HUMAN]
+    humans = [c for c in candidates if c.provenance == HUMAN]
+    teachers = ", ".join(sorted({t for c in machine for t in c.teacher.split(",") if t})) or "unknown"
+    if not machine:
+        return candidates
+    if humans and not include_simulated:
+        for item in machine:
+            item.reason = (f"{item.provenance} (teacher {item.teacher or 'unknown'}); left out of "
+                           "the human analysis (use --include-simulated)")
+            excluded.append(item)
+        notes.append(f"{len(machine)} simulated or partly simulated session(s) (teacher "
+                     f"{teachers}) left out of this analysis of {len(humans)} human session(s); "
+                     "--include-simulated adds them")
+        return humans
+    partly = sum(1 for c in machine if c.provenance == PARTLY_SIMULATED)
+    notes.append(f"SIMULATED DATA: {len(machine)} of {len(candidates)} analysed session(s) are "
+                 f"simulated ({partly} of them partly: finished by a teacher; teacher {teachers}); "
+                 "their prediction and teaching times are simulated (the population's response-"
+                 "time model), not measured human times")
+    return candidates

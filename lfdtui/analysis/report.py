@@ -155,6 +155,11 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
              f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
              f"{__version__} from {n_inputs} session log file(s). Incomplete sessions "
              + ("**included** (`--include-incomplete`)." if include_incomplete else "left out."), ""]
+    if selection.simulated:
+        lines += [f"> **Simulated data.** {len(selection.simulated)} of {len(selection.included)} "
+                  "analysed participants are simulated or partly simulated (column `provenance`); "
+                  "their prediction and teaching times come from the population's response-time "
+                  "model, not from measured human times.", ""]
     lines += ["## Sessions", "",
               f"* analysed: **{len(selection.included)}** participants "
               f"(EF {counts.get('ef', 0)}, NF {counts.get('nf', 0)})",

@@ -29,6 +29,11 @@ def analyze(
     include_incomplete: bool = typer.Option(False, "--include-incomplete",
                                             help="Also analyse incomplete (quit, cut off) and aborted "
                                                  "sessions, with the data up to where they stopped."),
+    include_simulated: bool = typer.Option(False, "--include-simulated", help="Also analyse "
+                                           "simulated and partly simulated sessions (a teacher "
+                                           "played them, or finished them with resume --teacher) "
+                                           "next to human ones; by default they are left out "
+                                           "when there are human sessions."),
     jobs: int = typer.Option(0, "--jobs", min=0, help="Processes reading the logs "
                              f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
@@ -49,7 +54,8 @@ def analyze(
     Example: lfdtui analyze pilot/ --out pilot-analysis
     """
     from lfdtui.analysis import exports, figures as figs, report, stats
-    from lfdtui.analysis.metrics import find_logs, load_sessions, select_sessions, metric_specs
+    from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
+                                         simulated_time_labels)
 
     console = Console()
     started = time.perf_counter()
@@ -62,9 +68,11 @@ def analyze(
     workers = jobs or _auto_jobs(len(paths))
     loaded = load_sessions(paths, jobs=workers, with_events=events)
     read_seconds = time.perf_counter() - started
-    selection = select_sessions(loaded, include_incomplete)
+    selection = select_sessions(loaded, include_incomplete, include_simulated)
     survey_items = selection.included[0].survey_items if selection.included else None
     specs = metric_specs(survey_items) if survey_items else metric_specs()
+    if selection.simulated:
+        specs = simulated_time_labels(specs)
     participants = [i.summary.metrics for i in selection.included]
     results = stats.analyse(participants, specs)
 
