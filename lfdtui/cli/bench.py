@@ -181,6 +181,10 @@ def bench(
     app: bool = typer.Option(False, "--app", help="Also time the terminal app through Pilot: "
                              "start to first screen, and key press to screen updated on the "
                              "demonstration screen (200 moves)."),
+    throughput: int = typer.Option(0, "--throughput", min=0, help="Also run this many simulated "
+                                   "default-study sessions three ways on 2 workers (before: "
+                                   "old simulate path; pinned: BLAS pinned; after: the power "
+                                   "path) and print sessions/s and the ratios to 'before'."),
 ) -> None:
     """Benchmark learning on N x N open grids and the shipped default map.
 
@@ -199,15 +203,35 @@ def bench(
         from lfdtui.tui.pilot import bench_app
 
         app_figures = bench_app(200)
+    sim_rows = _throughput_rows(throughput) if throughput else None
     if as_json:
-        typer.echo(json.dumps(rows if app_figures is None else {"learning": rows, "app": app_figures},
-                              allow_nan=False))
+        payload: Any = rows if app_figures is None else {"learning": rows, "app": app_figures}
+        if sim_rows is not None:
+            payload = {**(payload if isinstance(payload, dict) else {"learning": rows}),
+                       "throughput": sim_rows}
+        typer.echo(json.dumps(payload, allow_nan=False))
         return
     console = Console(highlight=False)
     console.print(bench_table(rows))
     if app_figures is not None:
         console.print("app: " + ", ".join(f"{key} {value:.4g}" if isinstance(value, float) else f"{key} {value}"
                                           for key, value in app_figures.items()))
+    for row in sim_rows or []:
+        console.print(f"throughput {row['variant']}: {row['sessions']} sessions ({row['sets']} sets) "
+                      f"in {row['seconds']:.1f} s on {row['workers']} workers = "
+                      f"{row['sessions_per_s']:.2f} sessions/s, x{row['ratio']:.2f} of before; "
+                      f"1000 sessions in {1000 / row['sessions_per_s']:.0f} s "
+                      f"(load average {row['load_before']:.1f} -> {row['load_after']:.1f})")
+
+
+def _throughput_rows(sessions: int) -> list[dict[str, Any]]:
+    """`lfdtui.sim.throughput` before / pinned / after, each with its ratio to before."""
+    from lfdtui.sim.throughput import VARIANTS, measure
+
+    rows = [measure(variant, sessions) for variant in VARIANTS]
+    for row in rows:
+        row["ratio"] = row["sessions_per_s"] / rows[0]["sessions_per_s"]
+    return rows
 
 
 def bench_table(rows: list[dict[str, Any]]) -> Table:

@@ -55,6 +55,9 @@ class InlineExecutor:
     workers = 1
     where = "this process"
 
+    def on_every_worker(self, fn: Callable[[], Any]) -> None:
+        fn()
+
     def run(self, fn: Callable, items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         """Yield ``(index, fn(item))`` for every item."""
         for index, item in enumerate(items):
@@ -71,6 +74,10 @@ class DaskExecutor:
     @property
     def workers(self) -> int:
         return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def on_every_worker(self, fn: Callable[[], Any]) -> None:
+        """Run `fn()` once on every current worker (e.g. to import and build before timing)."""
+        self.client.run(fn)
 
     def run(self, fn: Callable, items: Sequence[Any]) -> Iterator[tuple[int, Any]]:
         """Yield ``(index, fn(item))`` in the order the tasks finish."""
