@@ -242,28 +242,35 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
     from lfdtui.analysis.figures import RC, _save
 
     teachers = sorted({r["teacher"] for r in rows}, key=lambda t: (t == "null", t))
+    sizes = sorted({r["n_per_group"] for r in rows})
+    dodge = 0.012 * (sizes[-1] - sizes[0] if len(sizes) > 1 else 1)
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=(5.2 * len(teachers), 4.2), layout="constrained")
+        fig = Figure(figsize=(5.2 * len(teachers), 4.8), layout="constrained")
         axes = fig.subplots(1, len(teachers), squeeze=False)[0]
         for ax, teacher in zip(axes, teachers):
-            for metric in HEADLINE:
+            top = 0.0
+            for k, metric in enumerate(HEADLINE):
                 mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
                                and r["test"] == "mann_whitney"), key=lambda r: r["n_per_group"])
                 if not mine:
                     continue
-                x = [r["n_per_group"] for r in mine]
+                x = [r["n_per_group"] + (k - len(HEADLINE) / 2) * dodge for r in mine]
                 y = [r["power"] for r in mine]
                 err = [[r["power"] - r["ci_low"] for r in mine], [r["ci_high"] - r["power"] for r in mine]]
-                ax.errorbar(x, y, yerr=err, marker="o", ms=3, capsize=2, label=metric)
+                top = max([top] + [r["ci_high"] for r in mine])
+                ax.errorbar(x, y, yerr=err, marker="o", ms=3, capsize=2, lw=1.2, label=metric)
             null = teacher == "null"
-            ax.axhline(alpha if null else target, ls="--", color="grey", lw=1)
-            ax.set_ylim(0, (min(1.0, max(0.25, 4 * alpha))) if null else 1.02)
+            ax.axhline(alpha if null else target, ls="--", color="grey", lw=1,
+                       label=f"alpha = {alpha:g}" if null else f"target {target:g}")
+            ax.set_ylim(0, min(1.02, max(0.2, top + 0.03)) if null else 1.02)
+            ax.set_xticks(sizes)
             ax.set_xlabel("participants per group (n)")
-            ax.set_ylabel("false-positive rate (p < %g)" % alpha if null else "power (p < %g)" % alpha)
+            ax.set_ylabel(f"false-positive rate (p < {alpha:g})" if null else f"power (p < {alpha:g})")
             studies = max((r["studies"] for r in rows if r["teacher"] == teacher), default=0)
-            ax.set_title(f"teacher {teacher}: {'null (EF = NF)' if null else 'EF vs NF'}, "
-                         f"{studies} studies per n (simulated)")
-            ax.legend(fontsize=7, loc="lower right" if not null else "upper right")
+            ax.set_title(f"{teacher}: {'EF = NF by construction' if null else 'EF vs NF'}, "
+                         f"{studies} simulated studies per n\nMann-Whitney U, 95% Wilson intervals",
+                         fontsize=9)
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
         stem.parent.mkdir(parents=True, exist_ok=True)
         return _save(fig, stem)
 
