@@ -178,3 +178,10 @@ def test_real_scheduler_two_workers_one_killed(inline_run, study, tmp_path):
             except ProcessLookupError:
                 pass
             process.wait(timeout=30)
+
+
+def test_calibrate_from_a_power_run_needs_its_n_13_studies(inline_run):
+    result = lfdtui("population", "calibrate", "--from-power", str(inline_run), "--teacher", "null")
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f"error: {inline_run}: fewer than 2 finished n = 13 studies of "
+                                     "teacher 'null' (run lfdtui power with --n including 13)")

@@ -65,12 +65,18 @@ def calibrate(
     seed: int = typer.Option(1, "--seed", help="Seed of the simulated studies."),
     jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask workers (0: one per core; 1: no cluster)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."),
+    from_power: Optional[Path] = typer.Option(None, "--from-power", help="Use the finished n = 13 "
+                                              "studies of this `lfdtui power` folder (same "
+                                              "teacher) instead of simulating new ones."),
 ) -> None:
     """Compare the population with the paper's 26-person study: Table II prediction accuracy,
     EF reaching 100%, NF stopping at 10 sets, no certainty difference (the README's table).
 
     Example: lfdtui population calibrate default --studies 100 --seed 1
     """
+    if from_power is not None:
+        _calibrate_from_power(from_power, teacher)
+        return
     from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows
     from lfdtui.analysis.power import StudyTask, run_study
     from lfdtui.sim.executor import default_jobs, open_executor
@@ -89,3 +95,20 @@ def calibrate(
             results.append(result)
             progress.advance(bar)
     typer.echo(calibration_markdown(calibration_rows(results), studies, people.name))
+
+
+def _calibrate_from_power(folder: Path, teacher: str) -> None:
+    """The calibration table from a power run's n = 13 studies of `teacher`."""
+    import json
+
+    from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows
+    from lfdtui.analysis.power import read_result
+    from lfdtui.errors import LfdError
+
+    paths = sorted((folder / "studies" / teacher / f"n{PAPER_N:03d}").glob("study-*.json"))
+    results = [r for r in (read_result(p) for p in paths) if r is not None]
+    if len(results) < 2:
+        raise LfdError(f"fewer than 2 finished n = {PAPER_N} studies of teacher {teacher!r}",
+                       where=str(folder), hint=f"run lfdtui power with --n including {PAPER_N}")
+    run = json.loads((folder / "power-run.json").read_text(encoding="utf-8"))
+    typer.echo(calibration_markdown(calibration_rows(results), len(results), run["population"]))

@@ -68,8 +68,9 @@ def power(
            "studies": studies, "alpha": alpha, "target": target}
     _claim_folder(out, run)
     logs_dir = str(out / "logs") if keep_logs else None
+    # study by study across every (teacher, n), so an interrupted run has even cells
     tasks = [P.StudyTask(config, people, name, n, i, seed, logs_dir)
-             for name in names for n in group_sizes for i in range(studies)]
+             for i in range(studies) for n in group_sizes for name in names]
     results, todo = _finished(out, tasks)
     console = Console(stderr=True)
     if results:
