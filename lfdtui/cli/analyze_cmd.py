@@ -30,6 +30,11 @@ def analyze(
     include_incomplete: bool = typer.Option(False, "--include-incomplete",
                                             help="Also analyse incomplete (quit, cut off) and aborted "
                                                  "sessions, with the data up to where they stopped."),
+    include_simulated: bool = typer.Option(False, "--include-simulated", help="Also analyse "
+                                           "simulated and partly simulated sessions (a teacher "
+                                           "played them, or finished them with resume --teacher) "
+                                           "next to human ones; by default they are left out "
+                                           "when there are human sessions."),
     jobs: int = typer.Option(0, "--jobs", min=0, help="Processes reading the logs "
                              f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
@@ -66,7 +71,8 @@ def analyze(
     Example: lfdtui analyze pilot/ --out pilot-analysis
     """
     from lfdtui.analysis import exports, figures as figs, report, stats
-    from lfdtui.analysis.metrics import find_logs, load_sessions, select_sessions, metric_specs
+    from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
+                                         simulated_time_labels)
 
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",
@@ -83,9 +89,11 @@ def analyze(
     loaded = load_sessions(paths, jobs=workers, with_events=events,
                            include_unverified=include_unverified, replay=verify)
     read_seconds = time.perf_counter() - started
-    selection = select_sessions(loaded, include_incomplete)
+    selection = select_sessions(loaded, include_incomplete, include_simulated)
     survey_items = selection.included[0].survey_items if selection.included else None
     specs = metric_specs(survey_items) if survey_items else metric_specs()
+    if selection.simulated:
+        specs = simulated_time_labels(specs)
     participants = [i.summary.metrics for i in selection.included]
     results = stats.analyse(participants, specs, zero_method=zero_method)
 

@@ -84,6 +84,21 @@ class Ledger:
             self._save(records)
         return condition
 
+    def attach_log(self, participant_id: str, condition: str, log_name: str) -> str:
+        """Name `log_name` in the latest record of `participant_id`, a reservation made by
+        `assign` before the session starts (a simulated batch); returns its condition, which
+        must be `condition`."""
+        with self._locked():
+            records = self._load()
+            mine = [r for r in records if r["participant"] == participant_id]
+            if not mine or mine[-1]["condition"] != condition:
+                raise LfdError(f"participant {participant_id!r} has no reservation for "
+                               f"condition {condition!r}", where=str(self.path),
+                               hint="reserve the condition with assign first")
+            mine[-1]["log"] = log_name
+            self._save(records)
+        return condition
+
     def is_ghost(self, record: dict, own: str | None = None) -> bool:
         """Whether `record` is an assignment whose session never started (see the module
         docstring). Records without a ``"log"`` (older ledgers) are never ghosts. `own` is
@@ -295,6 +310,11 @@ def _count(records: list[dict]) -> dict[str, dict[str, int]]:
 
 
 def _balanced(records: list[dict]) -> str:
-    counts = _count(records)
+    return next_condition(_count(records))
+
+
+def next_condition(counts: dict[str, dict[str, int]]) -> str:
+    """The balancing rule: the condition with fewer assigned sessions; on a tie the one with
+    fewer completed; then "ef". `counts` is shaped like `Ledger.counts()`."""
     return min(CONDITIONS, key=lambda c: (counts[c]["assigned"], counts[c]["completed"],
                                           CONDITIONS.index(c)))

@@ -282,7 +282,7 @@ class SessionWriter:
 
     def __init__(self, path: Path, fd: int, header: dict, last_seq: int, t_offset: float,
                  size: int, chain: Chain | None = None, lines: int = 1,
-                 last_digest: str | None = None):
+                 last_digest: str | None = None, clock: Callable[[], float] | None = None):
         self.path = Path(path)
         self.chain = chain
         self.lines = lines
@@ -292,6 +292,7 @@ class SessionWriter:
         self._seq = last_seq
         self._t_offset = t_offset
         self._t_origin = time.monotonic()
+        self._clock = clock  # seconds since the start instead of the monotonic clock
         self._last_t_mono = t_offset
         self._size = size
         self._failed: str | None = None
@@ -299,7 +300,8 @@ class SessionWriter:
     # -- construction
 
     @classmethod
-    def create(cls, sessions_dir: Path, header: dict) -> "SessionWriter":
+    def create(cls, sessions_dir: Path, header: dict,
+               clock: Callable[[], float] | None = None) -> "SessionWriter":
         """Create a new session file in `sessions_dir` (created if needed) and write the header.
 
         The file name comes from the header's ``participant``, ``study_name`` and
@@ -348,7 +350,7 @@ class SessionWriter:
                            where=str(path), hint="check the free disk space and permissions") from None
         _fsync_dir(sessions_dir)
         return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
-                   last_digest=chain.digest(line[:-1]))
+                   last_digest=chain.digest(line[:-1]), clock=clock)
 
     @classmethod
     def reopen(cls, path: Path, last_seq: int) -> "SessionWriter":
@@ -400,6 +402,8 @@ class SessionWriter:
 
     def t_mono(self) -> float:
         """Seconds since the session started, as the next event would be stamped."""
+        if self._clock is not None:
+            return self._t_offset + self._clock()
         return self._t_offset + (time.monotonic() - self._t_origin)
 
     def append(self, event_type: str, data: dict | None = None) -> dict:

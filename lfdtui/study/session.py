@@ -54,11 +54,18 @@ class Session:
     @classmethod
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
-              terminal_size: tuple[int, int] | None = None) -> "Session":
+              terminal_size: tuple[int, int] | None = None, clock=None,
+              header_extra: dict | None = None, assigned: str | None = None,
+              warm_start: bool = False) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
         `close`, so two processes never start or write the same participant's session.
+        `clock` (seconds since the start) replaces the real clock of ``t_mono`` (a simulated
+        participant's response times); `header_extra` adds header keys (``simulated``,
+        ``teacher``); `assigned` is a condition the ledger already gave this participant
+        (the ledger is not asked again, only told the log's name); `warm_start` starts each
+        fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way).
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
@@ -70,15 +77,16 @@ class Session:
         practice_text = config.load_practice_map().text
         # Build the engine before touching the ledger, so a bad study assigns nobody; and
         # refuse a folder that cannot hold a log (read-only, full) before it does, too.
-        engine = StudyEngine(config, "ef", seed, map_text, practice_text)
+        engine = StudyEngine(config, "ef", seed, map_text, practice_text, warm_start=warm_start)
         check_folder_writable(sessions_dir)
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
             _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
+            extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {})}
             header = make_header(participant, config, "ef", seed, map_text,
                                  terminal_size=terminal_size, condition_mode=condition,
-                                 practice_map_text=practice_text)
-            writer = _create_assigned(sessions_dir, header, condition)
+                                 practice_map_text=practice_text, **extra)
+            writer = _create_assigned(sessions_dir, header, condition, assigned, clock)
         except BaseException:
             lock.release()
             raise
@@ -124,9 +132,12 @@ class Session:
                 self.lock.release()
 
     @classmethod
-    def resume(cls, sessions_dir: Path, participant: str,
-               config: StudyConfig | None = None) -> tuple["Session", list[str]]:
+    def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
+               teacher: dict | None = None) -> tuple["Session", list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
+
+        `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
+        record when a simulated teacher plays the rest, so analysis knows that part is simulated.
 
         Refuses when the session has finished, or when the study configuration's hash differs
         from the one logged. A demonstration cut off mid-way is logged as interrupted and
@@ -200,7 +211,8 @@ class Session:
             session.close()
             raise LfdError(f"the session ended ({how}) and cannot be resumed", where=str(path),
                            hint="its last records, cut off by the interruption, were restored")
-        session._write(engine.handle("resumed", {"after_seq": session.writer.seq}))
+        marker = {"after_seq": session.writer.seq, **({"teacher": teacher} if teacher else {})}
+        session._write(engine.handle("resumed", marker))
         if engine.step.name in (DEMONSTRATION, PRACTICE) and engine.demo and engine.demo.start is not None:
             session.submit("interrupt_demo", {})
             notes.append("the demonstration in progress was interrupted and restarts")
@@ -244,20 +256,26 @@ def _refuse_existing(sessions_dir: Path, participant: str) -> None:
                        hint=f"resume it with: lfdtui resume {participant}")
 
 
-def _create_assigned(sessions_dir: Path, header: dict, mode: str) -> SessionWriter:
+def _create_assigned(sessions_dir: Path, header: dict, mode: str, assigned: str | None = None,
+                     clock=None) -> SessionWriter:
     """Assign a condition in the ledger and create the log with it, the ledger naming the
     log first (the caller holds the participant's lock). Ghosts of this participant (a
     previous start killed before its header) are reconciled: their assignment is replaced,
-    not counted again, and a log file without one complete line is removed."""
+    not counted again, and a log file without one complete line is removed. With
+    `assigned` (a condition the ledger already reserved) the reservation is given the log's
+    name instead of a new assignment."""
     ledger = Ledger(sessions_dir)
     participant = header["participant"]
     for record in ledger.records():
         if record["participant"] == participant and ledger.is_ghost(record, own=participant):
             _remove_never_started(sessions_dir / record["log"])
     name = session_file_name(participant, header["study_name"], parse_utc(header["started_utc"]))
-    header["condition"] = ledger.assign(participant, mode, log_name=name)
+    if assigned is None:
+        header["condition"] = ledger.assign(participant, mode, log_name=name)
+    else:
+        header["condition"] = ledger.attach_log(participant, assigned, name)
     try:
-        return SessionWriter.create(sessions_dir, header)
+        return SessionWriter.create(sessions_dir, header, clock=clock)
     except LfdError:
         try:  # no session was started: take its assignment back, so the study stays balanced
             ledger.withdraw(header["participant"])
@@ -281,7 +299,8 @@ def rebuild_engine(header: dict) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"), schema=header.get("schema", 1))
+                       header.get("practice_map_text"), schema=header.get("schema", 1),
+                       warm_start=bool(header.get("learner_warm_start", False)))
 
 
 def strip_meta(record: dict) -> dict:
