@@ -150,14 +150,14 @@ class Session:
                            hint="start one with: lfdtui run --participant " + participant)
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            return cls._resume_locked(sessions_dir, participant, config, lock)
+            return cls._resume_locked(sessions_dir, participant, config, lock, teacher)
         except BaseException:
             lock.release()
             raise
 
     @classmethod
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
-                       lock: SessionLock) -> tuple["Session", list[str]]:
+                       lock: SessionLock, teacher: dict | None) -> tuple["Session", list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
