@@ -1,6 +1,7 @@
-"""`lfdtui serve` for real: a served page over HTTP, the websocket textual-serve's page opens
-(one `lfdtui run` process per tab), and, where Debian's chromium is installed, a headless
-browser that opens the page and starts a session by typing into it.
+"""`lfdtui serve --open` (kiosk mode) for real: a served page over HTTP, the websocket
+textual-serve's page opens (one `lfdtui run` process per tab), and, where Debian's chromium is
+installed, a headless browser that opens the page and starts a session by typing into it.
+Participant links and the access checks are in test_serve_access.py.
 
 Everything listens on 127.0.0.1 on a free high port; the server runs under `timeout`, in its
 own process group, which the fixture's teardown ends (first SIGTERM, then SIGKILL).
@@ -79,7 +80,7 @@ def served(tmp_path):
     sessions = tmp_path / "sessions"
     log = tmp_path / "serve.log"
     argv = [sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-            "--sessions", str(sessions)]
+            "--sessions", str(sessions), "--open"]
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", str(SERVER_LIFETIME), *argv]
     with open(log, "wb") as out:
@@ -116,7 +117,7 @@ def test_served_page_loads(served):
     status, _, script = get(served.url + "/static/js/textual.js")
     assert status == 200 and len(script) > 10_000
     output = served.log.read_text()
-    assert "NO authentication" in output and "trusted network" in output
+    assert "--open: anyone who can open" in output and "trusted network" in output
 
 
 class Tab:
@@ -171,7 +172,8 @@ class Tab:
 async def _two_tabs(served: Served) -> None:
     url = f"ws://127.0.0.1:{served.port}/ws?width=80&height=24"
     async with aiohttp.ClientSession() as client:
-        async with client.ws_connect(url) as ws1, client.ws_connect(url) as ws2:
+        async with client.ws_connect(url, origin=served.url) as ws1, \
+                client.ws_connect(url, origin=served.url) as ws2:
             tab1, tab2 = Tab(ws1), Tab(ws2)
             await asyncio.gather(tab1.wait_for("Welcome"), tab2.wait_for("Welcome"))
             await asyncio.gather(tab1.type_id("WEB1", "Explanatory statement"),
@@ -224,7 +226,7 @@ def wait_for_no_apps(served: Served, timeout: float = 10.0) -> float:
 async def _stop_with_a_tab_open(served: Served, sig: int) -> float:
     url = f"ws://127.0.0.1:{served.port}/ws?width=80&height=24"
     async with aiohttp.ClientSession() as client:
-        async with client.ws_connect(url) as ws:
+        async with client.ws_connect(url, origin=served.url) as ws:
             tab = Tab(ws)
             await tab.wait_for("Welcome")
             await tab.type_id("STOP1", "Explanatory statement")

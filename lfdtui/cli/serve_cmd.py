@@ -1,26 +1,23 @@
 """`lfdtui serve`: the study app in web browsers, served with textual-serve.
 
-Every browser tab that opens the page gets its own `lfdtui run` process (textual-serve starts
-one per websocket), without a participant id, so the app asks for it first; the sessions all
-go to one sessions folder (the condition ledger there keeps them balanced). Closing the tab
-ends that process as a crash would: the log stays valid and resumable (`lfdtui resume ID`).
-
-There is no authentication: anyone who can reach the port can start a session. Keep it on
-127.0.0.1, a trusted lab network, or behind a reverse proxy that authenticates.
+Every browser tab that opens a participant link gets its own app process (`lfdtui join` for
+that participant: it starts, resumes, or shows the finished session's end screen); the
+sessions all go to one sessions folder (the condition ledger there keeps them balanced).
+Closing the tab ends that process as a crash would: the log stays valid and the same link
+resumes it. With ``--open`` (a lab kiosk) the page itself starts sessions and asks for an id.
+The access checks are in `lfdtui.cli.study_server`.
 """
 
 from __future__ import annotations
 
-import asyncio
 import ipaddress
 import os
 import re
-import shlex
 import signal
-import sys
 import tempfile
 import threading
 import time
+import urllib.parse
 from pathlib import Path
 from typing import Optional
 
@@ -31,23 +28,16 @@ from lfdtui.errors import LfdError
 TITLE = "lfdtui study"
 SERVED_ENV = "LFDTUI_SERVED"
 """Set by `lfdtui serve` for its tabs' `lfdtui run` processes (see `exit_with_server`)."""
-WARNING = ("lfdtui serve has NO authentication: anyone who can open {url} can start a "
-           "session. Keep it on a trusted network, or behind a reverse proxy that "
-           "authenticates.")
+KIOSK_WARNING = ("--open: anyone who can open {url} can start a session under any id. Only "
+                 "on a lab computer or a trusted network.")
+SESSION_MEMORY = 96 * 2 ** 20
+"""Bytes one tab's app process may need (about 63 MB measured, with headroom)."""
+CLOSED_MESSAGE = ('<div class="message">This window was disconnected (the connection was lost, '
+                  'the link was opened in another window, or it was left idle). Your progress '
+                  'is saved: press Restart, or open your link again.</div>')
+"""What the page shows when its tab's app has ended (textual-serve's says "Session ended.")."""
 _FONT_LINK = re.compile(r'\s*<link\s+rel="stylesheet"\s+href="https://fonts\.googleapis\.com[^"]*"'
                         r'\s*/?>', re.IGNORECASE)
-
-
-def app_command(study: Path | None, sessions: Path, condition: str) -> str:
-    """The shell command textual-serve runs for each browser tab (no participant id).
-
-    ``exec``: the app replaces the shell, so its parent is the server (`exit_with_server`).
-    """
-    argv = [sys.executable, "-m", "lfdtui", "run", "--sessions", str(sessions),
-            "--condition", condition]
-    if study is not None:
-        argv += ["--study", str(study)]
-    return "exec " + shlex.join(argv)
 
 
 def exit_with_server(interval: float = 1.0) -> None:
@@ -81,6 +71,7 @@ def page_templates(folder: Path) -> Path:
 
     original = Path(textual_serve.__file__).parent / "templates" / "app_index.html"
     text = _FONT_LINK.sub("", original.read_text(encoding="utf-8"))
+    text = text.replace('<div class="message">Session ended.</div>', CLOSED_MESSAGE)
     (folder / "app_index.html").write_text(text, encoding="utf-8")
     return folder
 
@@ -94,34 +85,69 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def check_public_url(url: str, where: str = "--public-url") -> str:
+    """`url` without a trailing slash, if it is an absolute http(s) address with no query."""
+    parts = urllib.parse.urlsplit(url.strip())
+    if parts.scheme not in ("http", "https") or not parts.hostname or parts.query \
+            or parts.fragment or parts.username:
+        raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
+                       hint="e.g. https://study.example.org or http://127.0.0.1:8000")
+    try:
+        parts.port
+    except ValueError:
+        raise LfdError(f"{url!r} has a bad port", where=where) from None
+    return url.strip().rstrip("/")
+
+
+def default_max_sessions() -> int:
+    """Half the memory available now, at `SESSION_MEMORY` per session (1 to 64)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            info = dict(line.split(":", 1) for line in handle)
+        available = int(info["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return 8
+    return max(1, min(64, available // 2 // SESSION_MEMORY))
+
+
 def serve(
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on. 127.0.0.1 "
-                             "(the default) is this computer only; 0.0.0.0 is every network "
-                             "interface - only on a trusted network."),
+                             "(the default) is this computer only, e.g. behind a reverse "
+                             "proxy; 0.0.0.0 is every network interface."),
     port: int = typer.Option(8000, "--port", help="TCP port to listen on."),
     study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the "
                                          "packaged default study)."),
     sessions: Optional[Path] = typer.Option(None, "--sessions", help="Folder of session logs "
-                                            "(default: $LFDTUI_SESSIONS or ./sessions)."),
+                                            "and links (default: $LFDTUI_SESSIONS or ./sessions)."),
     condition: Optional[str] = typer.Option(None, "--condition", help="ef, nf, or auto "
                                             "(balanced by the sessions folder's ledger); "
                                             "default: the study file's [study] condition "
                                             "(auto in the default study)."),
     public_url: Optional[str] = typer.Option(None, "--public-url", help="The address browsers "
-                                             "use to reach this server, e.g. "
-                                             "http://lab-pc.example:8000 when listening on "
-                                             "0.0.0.0 or behind a proxy (default: "
-                                             "http://HOST:PORT)."),
+                                             "use, e.g. https://study.example.org behind a "
+                                             "proxy (default: http://HOST:PORT). Requests for "
+                                             "another Host, or from another site's page, are "
+                                             "refused."),
+    open_mode: bool = typer.Option(False, "--open", help="Kiosk mode: the page at / starts a "
+                                   "session and asks for an id, no link needed. Off by default; "
+                                   "only on a lab computer."),
+    max_sessions: Optional[int] = typer.Option(None, "--max-sessions", min=1, help="At most this "
+                                               "many sessions (app processes) at once; more get "
+                                               "a 'busy, try again' page (default: half the "
+                                               "free memory at about 100 MB each)."),
+    idle_minutes: float = typer.Option(30.0, "--idle-timeout", min=0.05, help="Minutes "
+                                       "without a key before a tab is closed (its session "
+                                       "stays resumable with the same link)."),
 ) -> None:
-    """Serve the study app to web browsers (textual-serve); each browser tab is its own session.
+    """Serve the study to web browsers; each participant opens their own link.
 
-    Each tab that opens the page starts a new `lfdtui run` that asks for the participant id.
-    A closed tab leaves its session resumable from a terminal with `lfdtui resume ID`.
+    Make the links with `lfdtui links create` (personal) or `lfdtui links general` (a
+    recruitment platform). A link starts its participant's session, the same link resumes it
+    (after a closed tab, on another computer), and once finished it shows the end screen
+    (with the completion code) again. Put it behind a TLS reverse proxy for the internet
+    (README: Deployment). Stop it with ctrl+c.
 
-    **No authentication**: anyone who can reach the port can start a session. Keep it on a
-    trusted network, or behind a reverse proxy that authenticates. Stop it with ctrl+c.
-
-    Example: lfdtui serve --port 8000 --sessions sessions/
+    Example: lfdtui serve --port 8000 --public-url https://study.example.org --sessions sessions/
     """
     from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.config import load_study
@@ -132,49 +158,27 @@ def serve(
     if not 1 <= port <= 65535:
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
     config = load_study(study)             # a bad study file fails now, not in every tab
-    condition = condition or config.condition
-    study_path = study.resolve() if study is not None else None
     folder = (sessions or default_sessions_dir()).resolve()
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))
     try:
-        from textual_serve.server import Server
+        from lfdtui.cli.study_server import StudyServer
     except ImportError:
         raise LfdError("textual-serve is not installed",
                        hint="pip install textual-serve==1.1.3") from None
-
-    public_url = public_url.rstrip("/") if public_url else None
-    url = public_url or f"http://{host}:{port}"
-    typer.echo("warning: " + WARNING.format(url=url), err=True)
+    url = check_public_url(public_url) if public_url else f"http://{host}:{port}"
+    if open_mode:
+        typer.echo("warning: " + KIOSK_WARNING.format(url=url), err=True)
     if not _is_loopback(host):
-        typer.echo(f"warning: listening on {host}, reachable from other computers", err=True)
-
-    class StudyServer(Server):
-        tabs: set[asyncio.Task] = set()
-
-        async def on_startup(self, app) -> None:  # type: ignore[no-untyped-def]
-            typer.echo(f"Serving the study on {self.public_url}/ (each browser tab is its own "
-                       f"session; logs in {folder}). Press ctrl+c to stop.")
-
-        async def handle_websocket(self, request):  # type: ignore[no-untyped-def]
-            task = asyncio.current_task()
-            self.tabs.add(task)
-            try:
-                return await super().handle_websocket(request)
-            finally:
-                self.tabs.discard(task)
-
-        async def on_shutdown(self, app) -> None:  # type: ignore[no-untyped-def]
-            # Stop at once, not after aiohttp's 60 s grace for open websockets: each tab's
-            # handler, cancelled, tells its app to quit (its log stays resumable).
-            for task in list(self.tabs):
-                task.cancel()
-
+        typer.echo(f"warning: listening on {host}, reachable from other computers; without "
+                   f"TLS (a reverse proxy) links and keys travel in clear", err=True)
     os.environ[SERVED_ENV] = "1"          # inherited by every tab's app
     with tempfile.TemporaryDirectory(prefix="lfdtui-serve-") as templates:
-        server = StudyServer(app_command(study_path, folder, condition), host=host, port=port,
-                             title=TITLE, public_url=public_url,
-                             templates_path=page_templates(Path(templates)))
+        server = StudyServer(config=config, study=study.resolve() if study else None,
+                             sessions=folder, condition=condition or config.condition,
+                             open_mode=open_mode, max_sessions=max_sessions or default_max_sessions(),
+                             idle_seconds=idle_minutes * 60, templates=page_templates(Path(templates)),
+                             host=host, port=port, public_url=url, title=TITLE)
         try:
             server.serve()
         except OSError as exc:

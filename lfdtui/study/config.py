@@ -30,6 +30,7 @@ import hashlib
 import math
 import re
 import tomllib
+import urllib.parse
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -69,12 +70,15 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "practice": ("map", "policy"),
     "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
               "debrief", "feedback", "practice_notice"),
+    "completion": ("code", "redirect_url"),
+    "platform": ("parameters",),
 }
 """Every allowed key, by TOML table."""
 
 SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
 SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
+PARAMETER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 ITEM_ID_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 PLACEHOLDER_PATTERN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
@@ -171,6 +175,10 @@ class StudyConfig:
     animation: str
     source: str
     text: str = field(repr=False)
+    completion_code: str = ""
+    completion_url: str = ""
+    platform_parameters: tuple[str, ...] = ()
+    """Schema-2 keys; a schema-1 log's study record has none of them (read as these defaults)."""
 
     @property
     def sha256(self) -> str:
@@ -203,7 +211,10 @@ class StudyConfig:
             for key in ("demographics", "survey"):
                 texts[key] = tuple(SurveyItem(**item) for item in texts[key])
             kwargs = {f.name: data[f.name] for f in dataclasses.fields(cls)
-                      if f.name not in ("budget", "practice", "texts")}
+                      if f.name not in ("budget", "practice", "texts")
+                      and (f.name in data or f.default is dataclasses.MISSING)}
+            if "platform_parameters" in kwargs:
+                kwargs["platform_parameters"] = tuple(kwargs["platform_parameters"])
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
             return cls(budget=BudgetRule(**data["budget"]),
                        practice=PracticeConfig(**data["practice"]),
@@ -375,13 +386,47 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
                 f"{count} is more than the map's {n_starts} start cells", where=v.at(key),
                 hint=f"use at most {n_starts} on map {map_name!r}")
 
+    completion_code, completion_url = _completion(v)
     return StudyConfig(
+        completion_code=completion_code, completion_url=completion_url,
+        platform_parameters=_platform_parameters(v),
         name=name, map=map_name, slip=slip, discount=discount, learner=learner,
         learner_settings=settings, demos_per_set=per_set, explanations_shown=explanations,
         action_predictions=action_predictions, goal_predictions=goal_predictions,
         performance_threshold=threshold, max_sets=max_sets, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
     )
+
+
+def _completion(v: "_Validator") -> tuple[str, str]:
+    """``[completion]`` code (empty, or 1-64 of A-Za-z0-9_-) and redirect_url (empty or an
+    absolute http(s) URL)."""
+    code = v.string("completion.code", allow_empty=True).strip()
+    if code and not NAME_PATTERN.fullmatch(code):
+        raise v.fail("completion.code", f"{code!r} is not a completion code",
+                     hint="use 1-64 letters, digits, '-' or '_' (as the platform gave it)")
+    url = v.string("completion.redirect_url", allow_empty=True).strip()
+    parts = urllib.parse.urlsplit(url)
+    if url and (parts.scheme not in ("http", "https") or not parts.netloc
+                or any(ch.isspace() for ch in url)):
+        raise v.fail("completion.redirect_url", f"{url!r} is not an http(s) address",
+                     hint="e.g. https://app.prolific.com/submissions/complete?cc=CODE")
+    return code, url
+
+
+def _platform_parameters(v: "_Validator") -> tuple[str, ...]:
+    """``[platform]`` parameters: distinct URL parameter names (e.g. STUDY_ID)."""
+    names = v.get("platform.parameters")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise v.fail("platform.parameters", f"must be a list of names, got {_kind(names)}",
+                     hint='e.g. ["STUDY_ID", "SESSION_ID"]')
+    for name in names:
+        if not PARAMETER_PATTERN.fullmatch(name):
+            raise v.fail("platform.parameters", f"{name!r} is not a URL parameter name",
+                         hint="a letter, then letters, digits or '_'")
+    if len(set(names)) != len(names):
+        raise v.fail("platform.parameters", "names a parameter twice")
+    return tuple(names)
 
 
 def _percent(fraction: float) -> str:

@@ -508,13 +508,23 @@ class StudyEngine:
         if not isinstance(feedback, str):
             raise InvalidEvent("feedback must be text")
         records.append(("survey", {"answers": answers, "feedback": feedback}))
-        self.step = Step(DEBRIEF, {"text": self.config.texts.debrief})
+        completion = completion_of(self.config)
+        if completion:  # schema 2: what the participant is given to confirm taking part
+            records.append(("completion", completion))
+        self.step = Step(DEBRIEF, {"text": self.config.texts.debrief, **completion})
 
     # ------------------------------------------------------------------ helpers
     def _step_record(self, step: Step) -> dict:
         """What a `step` record logs about a step (enough to check order and time sub-tasks)."""
         keep = ("page", "set", "demo", "attempt", "phase", "index", "cell", "how", "practice")
         return {k: v for k, v in step.info.items() if k in keep}
+
+
+def completion_of(config: StudyConfig) -> dict:
+    """The study's ``[completion]`` as logged: ``{"code": ..., "redirect_url": ...}`` with
+    only the keys it sets ({} when it sets none)."""
+    out = {"code": config.completion_code, "redirect_url": config.completion_url}
+    return {key: value for key, value in out.items() if value}
 
 
 def _learner_kwargs(config: StudyConfig) -> dict:

@@ -1,6 +1,6 @@
 """The session log: one JSON-lines file per session, and the truth about it.
 
-Line 1 is the header ``{"type": "header", "schema": 1, ...}`` (versions, the effective study
+Line 1 is the header ``{"type": "header", "schema": 2, ...}`` (versions, the effective study
 configuration and its SHA-256, the map text and its SHA-256, seed, participant, condition,
 terminal size, start time). Every later line is an event::
 
@@ -36,7 +36,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 
-LOG_SCHEMA_VERSION = 1
+LOG_SCHEMA_VERSION = 2
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono")
 END_EVENT = "end"
 FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")

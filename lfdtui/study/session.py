@@ -47,8 +47,12 @@ class Session:
     @classmethod
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
-              terminal_size: tuple[int, int] | None = None) -> "Session":
-        """Start a new session; refuses an id that already has a session (resume it instead)."""
+              terminal_size: tuple[int, int] | None = None,
+              header_extra: dict | None = None) -> "Session":
+        """Start a new session; refuses an id that already has a session (resume it instead).
+
+        `header_extra`: schema-2 header keys of a served or SSH session (``entry``,
+        ``platform_parameters``)."""
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
         existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
@@ -70,7 +74,7 @@ class Session:
         engine.condition = assigned
         header = make_header(participant, config, assigned, seed, map_text,
                              terminal_size=terminal_size, condition_mode=condition,
-                             practice_map_text=practice_text)
+                             practice_map_text=practice_text, **(header_extra or {}))
         try:
             writer = SessionWriter.create(sessions_dir, header)
         except LfdError:
@@ -164,6 +168,51 @@ class Session:
             session.submit("interrupt_demo", {})
             notes.append("the demonstration in progress was interrupted and restarts")
         return session, notes
+
+
+def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | None]:
+    """Where `participant`'s latest session stands: ``("new", None)`` (none yet),
+    ``("resumable", path)`` or ``("ended", path)`` (completed, declined or aborted).
+
+    Raises LogError when the log cannot be read."""
+    path = latest_session(Path(sessions_dir), participant)
+    if path is None:
+        return "new", None
+    ends = [e for e in read_log(path).events if e["type"] in ("end", "resumed")]
+    if ends and ends[-1]["type"] == "end" and ends[-1].get("how") not in RESUMABLE_ENDS:
+        return "ended", path
+    return "resumable", path
+
+
+def ended_session(path: Path) -> "ReadOnlySession":
+    """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
+    log = read_log(path)
+    engine = rebuild_engine(log.header)
+    feed(engine, log.events)
+    return ReadOnlySession(log.header, engine)
+
+
+@dataclass
+class ReadOnlySession:
+    """Session-like view of a logged session: `step` and `participant`, no writer."""
+
+    header: dict
+    engine: StudyEngine
+    path: Path | None = None
+
+    @property
+    def step(self) -> Step:
+        return self.engine.step
+
+    @property
+    def participant(self) -> str:
+        return self.header["participant"]
+
+    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+        raise LfdError("this session has ended; nothing more is recorded")
+
+    def close(self) -> None:
+        pass
 
 
 def rebuild_engine(header: dict) -> StudyEngine:

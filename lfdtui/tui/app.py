@@ -47,11 +47,19 @@ BUSY_DELAY = 0.25
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
+REDIRECT_NOTE = "completion: the browser was sent to"
 
 
 def error_text(error: LfdError) -> str:
     """An LfdError for the participant: the message and the hint, without file locations."""
     return error.message + (f" ({error.hint})" if error.hint else "")
+
+
+def remote_session() -> bool:
+    """True in a browser tab of `lfdtui serve` and over SSH: the keyboard may be a
+    participant's, so the experimenter menu needs the experimenter secret, and nothing shown
+    names a path or a command."""
+    return bool(os.environ.get("LFDTUI_SERVED") or os.environ.get("SSH_CONNECTION"))
 
 
 def wants_ascii() -> bool:
@@ -80,8 +88,12 @@ class LfdApp(App):
                  sessions_dir: Path | None = None, participant: str | None = None,
                  condition: str | None = None, seed: int | None = None,
                  ascii_only: bool = False, animation: str | None = None,
-                 replay: "ReplayPlayer | None" = None, notes: list[str] | None = None):
+                 replay: "ReplayPlayer | None" = None, notes: list[str] | None = None,
+                 header_extra: dict | None = None, remote: bool | None = None):
         super().__init__()
+        self.header_extra = header_extra
+        self.remote = remote_session() if remote is None else remote
+        self.experimenter_unlocked = False
         self.session = session
         self.config = config or (session.engine.config if session is not None else load_study(None))
         self.sessions_dir = Path(sessions_dir) if sessions_dir is not None else None
@@ -141,12 +153,15 @@ class LfdApp(App):
         """Start the session of `participant`; None on success, else what went wrong."""
         sessions_dir = self.sessions_dir or Path("sessions")
         if sessions_dir.exists() and find_sessions(sessions_dir, participant):
+            if self.remote:  # names no command, and says no more than "not this id"
+                return "This id cannot be used here. Please ask the researcher."
             return (f"Participant {participant} already has a session. To continue it, quit and "
                     f"run: lfdtui resume {participant}")
         try:
             self.session = Session.start(self.config, sessions_dir, participant,
                                          self.condition, seed=self.seed,
-                                         terminal_size=(self.size.width, self.size.height))
+                                         terminal_size=(self.size.width, self.size.height),
+                                         header_extra=self.header_extra)
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -194,6 +209,8 @@ class LfdApp(App):
             self.bell()
             return False
         data = dict(data or {})
+        if event_type == "continue" and session.step.name == E.DEBRIEF and self.redirects():
+            session.submit("note", {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
         if self._may_learn(event_type):
             self._start_busy()
             self._engine_worker = self._submit_in_thread(event_type, data)
@@ -262,8 +279,25 @@ class LfdApp(App):
 
     def _after_submit(self, records: list[dict]) -> None:
         self._show_step(records)
+        if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
+                and self.redirects():
+            self.open_url(self.config.completion_url, new_tab=False)
         if self.replay is not None:
             self.replay.schedule()
+
+    def redirects(self) -> bool:
+        """Whether the end of the session sends the browser to the study's completion address
+        (a served tab of a study with ``[completion] redirect_url``)."""
+        return bool(self.config.completion_url and os.environ.get("LFDTUI_SERVED")
+                    and self.replay is None)
+
+    def leave(self) -> None:
+        """Enter on the end screen: to the completion address (a served tab), else exit."""
+        how = self.session.step.info.get("how") if self.session is not None else None
+        if how == "completed" and self.redirects():
+            self.open_url(self.config.completion_url, new_tab=False)
+        else:
+            self.exit()
 
     def _show_step(self, records: list[dict]) -> None:
         """Update the current view, or swap in the view of the engine's new step."""
@@ -287,12 +321,14 @@ class LfdApp(App):
             self.exit()
             return
         pid = self.session.participant
+        message = (f"The session is saved and can be resumed with:\n\n    lfdtui resume {pid}"
+                   if not self.remote else "The session is saved. To continue it later, open "
+                   "your link again (or connect and type your code again).")
 
         def answered(yes: bool | None) -> None:
             if yes:
                 self._when_idle(self._quit)
-        self.confirm("The session is saved and can be resumed with:\n\n"
-                     f"    lfdtui resume {pid}", answered, yes="quit", no="keep going",
+        self.confirm(message, answered, yes="quit", no="keep going",
                      title="Quit?")
 
     def _quit(self) -> None:
@@ -315,6 +351,9 @@ class LfdApp(App):
             return
         if self.screen is not self.study_screen:
             return
+        if self.remote and not self.experimenter_unlocked:
+            self._ask_experimenter_secret()
+            return
 
         def chosen(choice: str | None) -> None:
             if choice == "pause":
@@ -335,6 +374,26 @@ class LfdApp(App):
             self.confirm(f"Abort this session? This cannot be undone.\n\nReason: {reason}", sure,
                          yes="abort the session", no="back", title="Abort?")
         self.push_screen(ExperimenterScreen(), chosen)
+
+    def _ask_experimenter_secret(self) -> None:
+        """In a remote session the menu opens only after the experimenter secret (and is off
+        without one); a wrong secret is only a bell."""
+        from lfdtui.study.links import LinkStore
+        from lfdtui.tui.screens.remote import SecretScreen
+
+        folder = self.sessions_dir or (self.session.path.parent if self.session.path else None)
+        store = LinkStore(folder) if folder is not None else None
+        if store is None or not store.has_experimenter_secret():
+            self.bell()
+            return
+
+        def typed(secret: str | None) -> None:
+            if secret and store.is_experimenter_secret(secret):
+                self.experimenter_unlocked = True
+                self.action_experimenter()
+            elif secret:
+                self.bell()
+        self.push_screen(SecretScreen(), typed)
 
     def _abort(self, reason: str) -> None:
         records = self.session.submit("abort", {"reason": reason})
@@ -466,7 +525,7 @@ class ReplayPlayer:
 # ---------------------------------------------------------------------- entry points
 def _goodbye(app: LfdApp) -> None:
     session = app.session
-    if session is None or getattr(session, "path", None) is None:
+    if session is None or getattr(session, "path", None) is None or app.remote:
         return
     print(f"Session log: {session.path}")
     if app.quit_done:
@@ -486,16 +545,22 @@ def run_app(session: Session, *, ascii_only: bool | None = None, notes: list[str
 
 
 def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, condition: str,
-            seed: int | None, ascii_only: bool) -> None:
-    """Run the app for a new session (``lfdtui run``)."""
+            seed: int | None, ascii_only: bool, header_extra: dict | None = None) -> None:
+    """Run the app for a new session (``lfdtui run``; `header_extra`: ``lfdtui join``'s)."""
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
-                 condition=condition, seed=seed, ascii_only=ascii_only)
+                 condition=condition, seed=seed, ascii_only=ascii_only,
+                 header_extra=header_extra)
     try:
         app.run(mouse=False)
     finally:
         if app.session is not None:
             app.session.close()
     _goodbye(app)
+
+
+def run_read_only(session: Any) -> None:
+    """Show a finished session's end screen again (``lfdtui join`` on an ended session)."""
+    LfdApp(session, ascii_only=wants_ascii()).run(mouse=False)
 
 
 def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False,

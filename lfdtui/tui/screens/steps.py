@@ -13,6 +13,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.ids import check_participant_id
 from lfdtui.tui.screens.base import StepView
+from lfdtui.tui.screens.remote import completion_text
 from lfdtui.tui.widgets.grid import PALETTE, GridView
 from lfdtui.tui.widgets.text import Plain, Scroll, legend_text, styled
 from lfdtui.world import GridWorld, parse_map
@@ -78,6 +79,10 @@ class TextView(StepView):
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
             yield Plain(self.step.info.get("text", ""), classes="reading-text")
+            info = self.step.info
+            if info.get("code") or info.get("redirect_url"):
+                yield Plain(completion_text(info.get("code", ""), info.get("redirect_url", ""),
+                                            self.lfd.redirects()), classes="completion")
 
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
@@ -351,6 +356,11 @@ class EndedView(StepView):
         with Scroll(classes="reading"):
             yield Plain(self.TEXTS.get(self.step.info.get("how", ""), "The session has ended."),
                         classes="headline")
+            config = self.lfd.config
+            if self.step.info.get("how") == "completed" and (config.completion_code
+                                                            or config.completion_url):
+                yield Plain(completion_text(config.completion_code, config.completion_url,
+                                            self.lfd.redirects()), classes="completion")
 
     def title(self) -> str:
         return "Session ended"
@@ -360,6 +370,6 @@ class EndedView(StepView):
 
     def press(self, key, character):
         if key in ("enter", "q"):
-            self.lfd.exit()
+            self.lfd.leave()
             return True
         return False

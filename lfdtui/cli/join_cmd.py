@@ -1,0 +1,139 @@
+"""`lfdtui join`: a participant enters their own session with their link's code.
+
+Over SSH (the README's ForceCommand recipe) it asks for the code; `lfdtui serve` runs it for a
+tab whose link it has already checked (hidden options). Either way the participant's session
+is started if new, resumed if interrupted, and shown finished (with the completion code) if it
+ended. What it prints names no path and does not tell which ids or sessions exist: every
+refusal is the same sentence.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from lfdtui.errors import LfdError
+
+CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
+REFUSED = "That code does not open a study session. Check it and connect again, or contact the researcher."
+UNAVAILABLE = ("Your session cannot be opened right now. Please contact the researcher "
+               "(nothing you did was lost).")
+TRIES = 3
+ENTRIES = ("link", "general_link")
+"""How a participant came in: a personal link or code, or a platform's general link."""
+
+
+class Refused(Exception):
+    """The participant may not enter: shown as `REFUSED`, exit status 1."""
+
+
+def join(
+    sessions: Optional[Path] = typer.Option(None, "--sessions", help="Folder of session logs "
+                                            "and links (default: $LFDTUI_SESSIONS or ./sessions)."),
+    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the "
+                                         "packaged default study)."),
+    condition: Optional[str] = typer.Option(None, "--condition", help="ef, nf, or auto for a "
+                                            "new session (default: the study file's)."),
+    participant: Optional[str] = typer.Option(None, "--participant", hidden=True),
+    entry: str = typer.Option("link", "--entry", hidden=True),
+    params: list[str] = typer.Option([], "--param", hidden=True),
+) -> None:
+    """Enter your own study session with your participant code (the SSH recipe's command).
+
+    Asks for the code from `lfdtui links create`, then starts the session, continues it
+    where it stopped, or shows that it has finished. Any code that opens nothing (mistyped,
+    revoked, someone else's id) gets the same answer.
+
+    Example: lfdtui join --sessions /srv/lfdtui/sessions --study /srv/lfdtui/study.toml
+    """
+    from lfdtui.cli.run_cmd import check_terminal
+    from lfdtui.cli.session_cmd import default_sessions_dir
+    from lfdtui.study.config import load_study
+
+    config = load_study(study)
+    folder = sessions or default_sessions_dir()
+    check_terminal()
+    if _served():
+        from lfdtui.cli.serve_cmd import exit_with_server
+        exit_with_server()
+    try:
+        if participant is None:
+            participant, entry = _ask_for_code(folder), "link"
+        enter(config, folder, participant, condition or config.condition, entry,
+              dict(p.split("=", 1) for p in params))
+    except Refused:
+        typer.echo(REFUSED, err=True)
+        raise typer.Exit(1) from None
+    except LfdError as error:
+        if _served():  # the details go to the server's log, never to the participant
+            typer.echo(f"lfdtui join {participant}: {error}", err=True)
+        typer.echo(UNAVAILABLE, err=True)
+        raise typer.Exit(1) from None
+
+
+def _served() -> bool:
+    import os
+
+    from lfdtui.cli.serve_cmd import SERVED_ENV
+    return bool(os.environ.get(SERVED_ENV))
+
+
+def _ask_for_code(folder: Path) -> str:
+    """Read a code from the terminal; the participant id of its personal link."""
+    from lfdtui.study.links import LinkStore
+
+    store = LinkStore(folder)
+    for attempt in range(TRIES):
+        try:
+            typed = input(CODE_PROMPT)
+        except (EOFError, KeyboardInterrupt):
+            raise Refused() from None
+        access = store.resolve(typed) if folder.is_dir() else None
+        if access is not None and access.kind == "personal":
+            return access.participant
+        if attempt < TRIES - 1:
+            print(REFUSED, file=sys.stderr, flush=True)
+            time.sleep(1.0)
+    raise Refused()
+
+
+def enter(config, folder: Path, participant: str, condition: str, entry: str,
+          parameters: dict[str, str]) -> None:
+    """Start, resume, or show the ended session of `participant` in the terminal app.
+
+    A session started another way (another entry: `lfdtui run`, a kiosk, a general link for a
+    personal link's id) is refused, so a platform id cannot open a personal link's session.
+    """
+    from lfdtui.study.ids import check_participant_id
+    from lfdtui.study.log import read_log
+    from lfdtui.study.session import Session, ended_session, session_state
+    from lfdtui.tui.app import run_app, run_new, run_read_only, wants_ascii
+
+    if entry not in ENTRIES:
+        raise Refused()
+    check_participant_id(participant)
+    state, path = session_state(folder, participant) if Path(folder).is_dir() else ("new", None)
+    if path is not None and read_log(path).header.get("entry") != entry:
+        raise Refused()
+    if state == "new":
+        if entry == "general_link" and _has_personal_link(folder, participant):
+            raise Refused()
+        extra = {"entry": entry}
+        if parameters:
+            extra["platform_parameters"] = parameters
+        run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra)
+    elif state == "resumable":
+        session, notes = Session.resume(folder, participant, config)
+        run_app(session, notes=[n for n in notes if str(folder) not in n])
+    else:
+        run_read_only(ended_session(path))
+
+
+def _has_personal_link(folder: Path, participant: str) -> bool:
+    from lfdtui.study.links import LinkStore
+
+    return any(link["participant"] == participant for link in LinkStore(folder).records()["links"])
