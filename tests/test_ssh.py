@@ -3,12 +3,13 @@ ForceCommand wrapper) in a real sshd on 127.0.0.1, driven through a real termina
 
 The test makes a host key and a client key, starts `sshd -D` as its own child process on a
 free high port, checks what the study account can and cannot do (no shell command, no
-forwarding, no id that escapes the sessions folder), then runs a session in tmux through
-`ssh -tt`: the participant id typed at the prompt, consent, a valid practice demonstration,
-a study demonstration started; then it cuts the link (SIGKILL to the ssh client). The
-server-side app dies of the hangup; its log must pass `lfdtui log check`, and
-`ssh ... resume SSH1` over a new connection must complete the session, which then replays
-exactly (`lfdtui replay --headless --verify`).
+forwarding, nothing but a participant code), checks that a code opens only its own
+participant's session while another code, a revoked one or a bare id get the same answer,
+then runs a session in tmux through `ssh -tt`: the participant's code typed at the prompt,
+consent, a valid practice demonstration, a study demonstration started; then it cuts the link
+(SIGKILL to the ssh client). The server-side app dies of the hangup; its log must pass
+`lfdtui log check`, and the same code over a new connection must resume and complete the
+session, which then replays exactly (`lfdtui replay --headless --verify`).
 
 Needs root (sshd), openssh-server, openssh-client and tmux: skipped without them, except in
 CI (LFDTUI_CI set), where .ci/run installs them and a missing one fails the test.
@@ -65,8 +66,7 @@ L=/opt/lfdtui/venv/bin/lfdtui S=/srv/lfdtui/sessions T=/srv/lfdtui/study.toml
 umask 077
 [ -t 0 ] || { echo "The study needs a terminal: connect with ssh -t" >&2; exit 1; }
 case "$SSH_ORIGINAL_COMMAND" in
-  "") exec "$L" run --sessions "$S" --study "$T" --condition auto ;;
-  "resume "*) exec "$L" resume --sessions "$S" --study "$T" -- "${SSH_ORIGINAL_COMMAND#resume }";;
+  "") exec "$L" join --sessions "$S" --study "$T" --condition auto ;;
   *) echo "This account only runs the study." >&2; exit 1 ;;
 esac
 """
@@ -305,10 +305,68 @@ def test_the_study_account_gets_the_study_and_nothing_else(rig):
     assert code == 1 and "root:" not in output
     code, output = ssh("-W", f"127.0.0.1:{rig.port}", "")  # no forwarding (here: to sshd)
     assert code == 255 and "stdio forwarding failed" in output and "SSH-2.0" not in output
-    for bad in ("../../etc/passwd", "--sessions=/tmp", "P01 --teacher basic"):
-        code, output = ssh("-tt", f"resume {bad}")        # ids are checked: no path, no option
-        assert code == 2 and "error: participant id" in output, output
+    for bad in ("resume P01", "join --participant P01", "run --participant P01"):
+        code, output = ssh("-tt", bad)                    # only the code prompt, no command
+        assert code == 1 and "This account only runs the study." in output, output
     assert not rig.sessions.exists() or not any(rig.sessions.iterdir())
+
+
+def test_a_code_opens_only_its_own_session(rig):
+    from lfdtui.study.config import load_study
+    from lfdtui.study.links import LinkStore, display_code
+    from lfdtui.study.session import Session
+
+    store = LinkStore(rig.sessions)
+    codes = {pid: display_code(token) for pid, token in store.create(3, prefix="S")}
+    store.revoke("S03")
+    config = load_study(rig.tmp / "study.toml")
+    Session.start(config, rig.sessions, "S01", "ef", header_extra={"entry": "link"}).close()
+    Session.start(config, rig.sessions, "LAB1", "ef").close()    # a lab session, no link
+
+    def typed(text: str) -> tuple[int, str]:
+        out = subprocess.run(rig.ssh("-tt"), input=(text + "\n") * 3, capture_output=True,
+                             text=True, timeout=60)                  # three tries, then out
+        return out.returncode, (out.stdout + out.stderr).replace(text, "<typed>")
+
+    answers = {what: typed(text) for what, text in {
+        "an id with a session": "S01", "an id without one": "S02", "a lab id": "LAB1",
+        "a made-up code": "abcd-efgh-jkmn-pqrs-tvwx-yz01-23", "a revoked code": codes["S03"],
+        "a path": "../../etc/passwd"}.items()}
+    assert len(set(answers.values())) == 1, answers       # one answer, whatever was typed
+    code, output = answers["an id with a session"]
+    assert code == 1 and "That code does not open a study session" in output
+    for secret in (str(rig.sessions), str(rig.tmp), "S01", "S02", "LAB1", "Traceback", "error"):
+        assert secret not in output, (secret, output)
+    before = {p.name: p.read_bytes() for p in rig.sessions.glob("*.jsonl")}
+
+    tmux = Tmux(need(shutil.which("tmux"), "tmux", "tmux"), f"lfdtui-code-{os.getpid()}")
+    try:
+        for pid, expect in (("S02", "Explanatory statement"), ("S01", "Explanatory statement")):
+            tmux("kill-server")
+            tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", "-e",
+                 "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
+                 "exec " + shlex.join(bounded(rig.ssh("-tt"), "--foreground")))
+            tmux.wait_for("participant code")
+            tmux("send-keys", "-t", "study", "-l", codes[pid].upper())
+            tmux.keys("Enter")
+            screen = tmux.wait_for(expect)
+            assert f"participant {pid}" in screen
+            tmux.keys("C-e")                               # no experimenter secret: no menu
+            time.sleep(1.0)
+            assert "pause" not in tmux.screen().lower()
+            tmux.keys("C-q")
+            tmux.wait_for("Quit?")
+            assert "lfdtui resume" not in tmux.screen()    # no command for a participant
+            tmux.keys("y")
+            wait_until(lambda: not app_pids(rig.sessions), 20, "the app to exit")
+    finally:
+        tmux("kill-server")
+    s01 = read_log(find_sessions(rig.sessions, "S01")[0])
+    assert [e["type"] for e in s01.events].count("resumed") == 1     # its own session, resumed
+    [s02] = find_sessions(rig.sessions, "S02")
+    assert read_log(s02).header["entry"] == "link"
+    lab = find_sessions(rig.sessions, "LAB1")[0]
+    assert lab.read_bytes() == before[lab.name]                       # nobody else's touched
 
 
 def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
@@ -320,18 +378,18 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24",
              "-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8", "exec " + client)
 
-    try:
-        connect()                                   # a new session: the id is asked first
-        tmux.wait_for("Welcome")
-        tmux.wait_for("participant ID")
-        for _ in range(5):                          # keys before the field has focus are lost
-            tmux.keys(*PID)
-            try:
-                tmux.wait_for(PID, timeout=2)
-                break
-            except AssertionError:
-                tmux.keys(*["BSpace"] * 8)
+    from lfdtui.study.links import LinkStore, display_code
+
+    [(pid, token)] = LinkStore(rig.sessions).create(1, prefix=PID)
+
+    def enter_code() -> None:
+        tmux.wait_for("participant code")
+        tmux("send-keys", "-t", "study", "-l", display_code(token))
         tmux.keys("Enter")
+
+    try:
+        connect()                                   # a new session: the code is asked first
+        enter_code()
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter")
         tmux.wait_for("Do you consent")
@@ -364,7 +422,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
                    or Path(f"/proc/{apps[0]}/stat").read_text().split()[2] == "Z",
                    15, "the server-side app to die of the hangup")
 
-        [path] = find_sessions(rig.sessions, PID)
+        [path] = find_sessions(rig.sessions, pid)
         assert (path.stat().st_mode & 0o777) == 0o600
         assert (rig.sessions.stat().st_mode & 0o777) == 0o700
         cut = read_log(path)
@@ -377,7 +435,8 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         assert check.returncode == 0, check.stdout + check.stderr
         assert "ended: no (resumable)" in check.stdout
 
-        connect("resume", PID)                      # a new connection: the experimenter resumes
+        connect()                                   # a new connection: the same code resumes
+        enter_code()
         tmux.wait_for("Demonstration 1 of 1")
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
