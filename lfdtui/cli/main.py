@@ -17,7 +17,7 @@ from typer.core import TyperGroup
 
 from lfdtui import __version__
 from lfdtui.cli import analyze_cmd, bench, learn_cmd, maps_cmd, run_cmd, session_cmd, study_cmd
-from lfdtui.cli import join_cmd, links_cmd, serve_cmd
+from lfdtui.cli import join_cmd, links_cmd, monitor_cmd, serve_cmd
 from lfdtui.errors import LfdError
 
 ERROR_EXIT = 2
@@ -85,6 +85,7 @@ app.command("analyze")(analyze_cmd.analyze)
 app.command("serve")(serve_cmd.serve)
 app.add_typer(links_cmd.app, name="links")
 app.command("join")(join_cmd.join)
+app.command("monitor")(monitor_cmd.monitor)
 
 
 def main(argv: list[str] | None = None) -> None:
