@@ -29,9 +29,9 @@ from lfdtui.study.links import LinkStore
 from lfdtui.study.log import find_sessions, read_log
 from test_serve import ANSI, free_port, wait_for_port
 from test_serve_access import STUDY, start_server, stop_server, write_study
+from test_ssh import need
 
 aiohttp = pytest.importorskip("aiohttp")
-IN_CI = bool(os.environ.get("LFDTUI_CI"))
 REPO = Path(__file__).resolve().parents[1]
 REDIRECT = "https://platform.invalid/complete?cc=WEBDONE7"
 
@@ -73,15 +73,6 @@ def recipe_for(port: int, upstream: int, cert: Path, key: Path) -> str:
         assert text.count(old) == 1, old
         text = text.replace(old, new)
     return text
-
-
-def need(path: str | None, name: str, package: str) -> str:
-    if path is None or not os.path.exists(path):
-        message = f"{name} is not installed (apt-get install {package})"
-        if IN_CI:
-            pytest.fail(message + "; CI must install it")
-        pytest.skip(message)
-    return path
 
 
 def self_signed(folder: Path) -> tuple[Path, Path, str]:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import pytest
+from conftest import SMALL_STUDY
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import StudyConfig, default_study, study_from_text
@@ -147,7 +148,7 @@ def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     from lfdtui.study.log import read_log
     from lfdtui.study.session import replay
 
-    config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_TAIL)
+    config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_STUDY)
     path = run_simulated_session(config, tmp_path, "C1", "ef", seed=3)
     log = read_log(path)
     assert log.header["schema"] == 2 and "entry" not in log.header   # lfdtui run: no entry
@@ -157,13 +158,3 @@ def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     assert kinds.index("survey") < kinds.index("completion") < kinds.index("end")
     assert log.events[-1]["how"] == "completed"
     assert replay(path).differences == []
-
-
-SMALL_TAIL = """
-[study]
-animation = "none"
-[demonstrations]
-per_set = 2
-[protocol]
-max_sets = 2
-"""

@@ -19,6 +19,7 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.progress import folder_progress, session_progress
 from lfdtui.study.session import Session
 from conftest import SMALL_STUDY
+from test_ssh import Tmux
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))
 
@@ -54,25 +55,14 @@ def test_progress_flags_active_stalled_dropped_and_ended(tmp_path):
     assert data["unreadable"] == [] and problems == [] and len(rows) == 2
 
 
-class Tmux:
-    def __init__(self, tmux: str, name: str):
-        self.tmux, self.socket = tmux, name
-
-    def __call__(self, *args: str) -> str:
-        return subprocess.run([self.tmux, "-L", self.socket, *args], capture_output=True,
-                              text=True, timeout=20).stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "mon")
-
-    def wait_for(self, predicate, what: str, timeout: float = 40.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            screen = self.screen()
-            if predicate(screen):
-                return screen
-            time.sleep(0.2)
-        raise AssertionError(f"{what} did not appear; the screen shows:\n{self.screen()}")
+def wait_for_screen(tmux: Tmux, predicate, what: str, timeout: float = 40.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        screen = tmux.screen()
+        if predicate(screen):
+            return screen
+        time.sleep(0.2)
+    raise AssertionError(f"{what} did not appear; the screen shows:\n{tmux.screen()}")
 
 
 def row_of(screen: str, pid: str) -> str:
@@ -97,29 +87,29 @@ def test_monitor_in_tmux_follows_two_sessions_one_killed(tmp_path):
         while len(list(sessions.glob("*.jsonl"))) < 2:
             assert time.monotonic() < deadline, "the simulated sessions did not start"
             time.sleep(0.2)
-        tmux("new-session", "-d", "-s", "mon", "-x", "80", "-y", "24", "-e",
+        tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", "-e",
              "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
              f"exec {sys.executable} -m lfdtui monitor {sessions}")
-        first = tmux.wait_for(lambda s: "sim-1-000" in s and "sim-2-000" in s
+        first = wait_for_screen(tmux, lambda s: "sim-1-000" in s and "sim-2-000" in s
                               and s.count("active") >= 2, "two active sessions")
         assert all(len(line) <= 80 for line in first.splitlines())
-        later = tmux.wait_for(lambda s: row_of(s, "sim-1-000") != row_of(first, "sim-1-000")
+        later = wait_for_screen(tmux, lambda s: row_of(s, "sim-1-000") != row_of(first, "sim-1-000")
                               and row_of(s, "sim-2-000") != row_of(first, "sim-2-000"),
                               "both rows changing")
         assert "alive" in row_of(later, "sim-1-000") and "alive" in row_of(later, "sim-2-000")
         os.killpg(sims[1].pid, signal.SIGKILL)            # one session's process dies
         sims[1].wait(10)
-        dropped = tmux.wait_for(lambda s: "dropped" in row_of(s, "sim-2-000"), "dropped")
+        dropped = wait_for_screen(tmux, lambda s: "dropped" in row_of(s, "sim-2-000"), "dropped")
         assert "alive" not in row_of(dropped, "sim-2-000")
         assert "active" in row_of(dropped, "sim-1-000")
-        tmux("send-keys", "-t", "mon", "Home")             # the first row: sim-1-000
-        tmux("send-keys", "-t", "mon", "Enter")
-        watch = tmux.wait_for(lambda s: "watching sim-1-000" in s and "#" in s, "the watch")
+        tmux("send-keys", "-t", "study", "Home")             # the first row: sim-1-000
+        tmux("send-keys", "-t", "study", "Enter")
+        watch = wait_for_screen(tmux, lambda s: "watching sim-1-000" in s and "#" in s, "the watch")
         last_seq = max(int(w[1:]) for w in watch.split() if w.startswith("#") and w[1:].isdigit())
-        tmux.wait_for(lambda s: any(w.startswith("#") and w[1:].isdigit() and int(w[1:]) > last_seq
+        wait_for_screen(tmux, lambda s: any(w.startswith("#") and w[1:].isdigit() and int(w[1:]) > last_seq
                                     for w in s.split()), "new events in the watch")
-        tmux("send-keys", "-t", "mon", "Escape")
-        tmux.wait_for(lambda s: "participant" in s and "sim-2-000" in s, "the list again")
+        tmux("send-keys", "-t", "study", "Escape")
+        wait_for_screen(tmux, lambda s: "participant" in s and "sim-2-000" in s, "the list again")
     finally:
         tmux("kill-server")
         for sim in sims:

@@ -193,6 +193,7 @@ def test_each_browser_tab_is_its_own_session(served):
     assert all(len(paths) == 1 for paths in logs.values()), logs
     first = read_log(logs["WEB1"][0])
     assert first.header["terminal_size"] == [80, 24]
+    assert first.header["entry"] == "kiosk"
     assert [e for e in first.events if e["type"] == "consent"][0]["agree"] is True
     assert {e["type"] for e in read_log(logs["WEB2"][0]).events} <= {"step"}
     assert (served.sessions.stat().st_mode & 0o777) == 0o700

@@ -20,27 +20,11 @@ import pytest
 from lfdtui.study.links import LinkStore, display_code
 from lfdtui.study.log import find_sessions, read_log
 from test_serve import Tab, free_port, wait_for_port
+from test_ssh import STUDY as SSH_STUDY
 
 aiohttp = pytest.importorskip("aiohttp")
 
-STUDY = """\
-[study]
-name = "web"
-animation = "none"
-[world]
-map = "world.txt"
-slip = 0.0
-[practice]
-map = "practice.txt"
-[demonstrations]
-per_set = 1
-[protocol]
-max_sets = 1
-explanations_shown = 1
-action_predictions = 1
-goal_predictions = 1
-[texts]
-instructions = ["The only page of instructions."]
+STUDY = SSH_STUDY + """\
 [completion]
 code = "WEBDONE7"
 redirect_url = "https://platform.example/complete?cc=WEBDONE7"
@@ -392,3 +376,23 @@ def test_a_general_link_takes_the_platforms_parameters(rig_factory):
     assert log.header["platform_parameters"] == {"PROLIFIC_PID": "5f1e2d3c4b5a", "STUDY_ID": "st77"}
     assert [e["type"] for e in log.events].count("resumed") == 1    # the same id resumed
     assert find_sessions(rig.sessions, "P01") == []
+
+
+async def _not_its_session(rig: Rig) -> None:
+    async with aiohttp.ClientSession() as client:
+        async with await connect(client, rig, rig.link("P03")) as ws:
+            tab = Tab(ws)
+            await tab.wait_for("does not open a study session", 30)
+            await tab.keys(ENTER)                         # any key closes it
+
+
+def test_a_link_does_not_open_a_session_started_another_way(rig_factory):
+    from lfdtui.study.config import load_study
+    from lfdtui.study.session import Session
+
+    rig = rig_factory()
+    session = Session.start(load_study(rig.tmp / "study.toml"), rig.sessions, "P03", "ef")
+    session.close()                                        # e.g. a lab session under that id
+    before = session.path.read_bytes()
+    asyncio.run(_not_its_session(rig))
+    assert session.path.read_bytes() == before

@@ -334,7 +334,7 @@ def test_a_code_opens_only_its_own_session(rig):
         "a path": "../../etc/passwd"}.items()}
     assert len(set(answers.values())) == 1, answers       # one answer, whatever was typed
     code, output = answers["an id with a session"]
-    assert code == 1 and "That code does not open a study session" in output
+    assert code == 1 and "That code or link does not open a study session" in output
     for secret in (str(rig.sessions), str(rig.tmp), "S01", "S02", "LAB1", "Traceback", "error"):
         assert secret not in output, (secret, output)
     before = {p.name: p.read_bytes() for p in rig.sessions.glob("*.jsonl")}

@@ -19,7 +19,8 @@ import typer
 from lfdtui.errors import LfdError
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
-REFUSED = "That code does not open a study session. Check it and connect again, or contact the researcher."
+REFUSED = ("That code or link does not open a study session. Check it and try again, or "
+           "contact the researcher.")
 UNAVAILABLE = ("Your session cannot be opened right now. Please contact the researcher "
                "(nothing you did was lost).")
 TRIES = 3
@@ -64,15 +65,32 @@ def join(
         if participant is None:
             participant, entry = _ask_for_code(folder), "link"
         enter(config, folder, participant, condition or config.condition, entry,
-              dict(p.split("=", 1) for p in params))
+              _parameters(params))
     except Refused:
-        typer.echo(REFUSED, err=True)
-        raise typer.Exit(1) from None
+        _tell(REFUSED)
     except LfdError as error:
         if _served():  # the details go to the server's log, never to the participant
             typer.echo(f"lfdtui join {participant}: {error}", err=True)
-        typer.echo(UNAVAILABLE, err=True)
-        raise typer.Exit(1) from None
+        _tell(UNAVAILABLE)
+
+
+def _tell(message: str) -> None:
+    """Say why the session does not open (in the page of a served tab), exit status 1."""
+    if _served():
+        from lfdtui.tui.screens.remote import MessageApp
+        MessageApp(message).run(mouse=False)
+    typer.echo(message, err=True)
+    raise typer.Exit(1)
+
+
+def _parameters(params: list[str]) -> dict[str, str]:
+    """``NAME=VALUE`` options (from `lfdtui serve`, already checked) as a dict."""
+    from lfdtui.study.links import valid_param_value
+
+    pairs = [p.split("=", 1) for p in params]
+    if any(len(pair) != 2 or not valid_param_value(pair[1]) for pair in pairs):
+        raise Refused()
+    return dict(pairs)
 
 
 def _served() -> bool:

@@ -73,5 +73,6 @@ def run(
     from lfdtui.tui.app import run_new, wants_ascii
 
     check_folder_writable(folder)  # refuse a read-only or full folder before the app opens
+    served = bool(os.environ.get("LFDTUI_SERVED"))     # a kiosk tab of `lfdtui serve --open`
     run_new(config, folder, participant, condition or config.condition, seed,
-            ascii_only or wants_ascii())
+            ascii_only or wants_ascii(), header_extra={"entry": "kiosk"} if served else None)

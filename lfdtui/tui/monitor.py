@@ -18,8 +18,9 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Log, Static
 
-from lfdtui.study.log import RESERVED_KEYS
-from lfdtui.study.progress import STALLED_AFTER, SessionProgress, folder_progress
+from lfdtui.study.log import RESERVED_KEYS, LogError
+from lfdtui.study.progress import (STALLED_AFTER, SessionProgress, folder_progress,
+                                   session_progress)
 
 REFRESH_SECONDS = 1.0
 COLUMNS = ("participant", "cond", "step", "set", "perf", "demos", "last", "holder", "flag")
@@ -70,8 +71,6 @@ class WatchScreen(Screen):
         yield Footer()
 
     def on_mount(self) -> None:
-        self.query_one("#watch-title", Static).update(Text(f"watching {self.path.name}",
-                                                           style="bold"))
         self.follow()
         self.set_interval(REFRESH_SECONDS / 2, self.follow)
 
@@ -84,6 +83,8 @@ class WatchScreen(Screen):
             self.query_one(Log).write_line(f"cannot read the log: {exc.strerror}")
             return
         self.read_to += len(data)
+        if data or not self.read_to:
+            self.show_state()
         *lines, self.partial_line = (self.partial_line + data).split(b"\n")
         for raw in lines:
             try:
@@ -95,6 +96,20 @@ class WatchScreen(Screen):
                     "header: " + " ".join(f"{k}={record.get(k)}" for k in
                                           ("participant", "condition", "entry", "started_utc"))
                     if record.get("type") == "header" else event_line(record))
+
+
+    def show_state(self) -> None:
+        """The title line: the file, then where the session stands now."""
+        try:
+            row = session_progress(self.path)
+        except (LogError, OSError):
+            state = ""
+        else:
+            perf = "-" if row.performance is None else f"{row.performance:.0%}"
+            state = (f"  {row.step}, set {row.set or '-'}, perf {perf}, "
+                     f"{row.demonstrations} demos, {row.flag}")
+        self.query_one("#watch-title", Static).update(
+            Text(f"watching {self.path.name}", style="bold") + Text(state))
 
 
 class MonitorApp(App):

@@ -1,9 +1,10 @@
-"""Dialogs of served and SSH sessions: the experimenter secret before the experimenter menu."""
+"""Served and SSH sessions: the experimenter secret before the experimenter menu, the
+completion code, and the page of a tab whose session cannot be opened."""
 
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
+from textual.app import App, ComposeResult
 from textual.widgets import Input
 
 from lfdtui.tui.screens.modals import Dialog
@@ -47,3 +48,20 @@ def completion_text(code: str, url: str, redirects: bool) -> Text:
     elif url:
         text.append(f"\nTo confirm that you took part, open this address:\n{url}\n", style="bold")
     return text
+
+
+class MessageApp(App):
+    """A served tab that cannot open its session: the reason, in the page (any key closes)."""
+
+    ENABLE_COMMAND_PALETTE = False
+    CSS = "Plain { margin: 2 4; }"
+
+    def __init__(self, message: str):
+        super().__init__()
+        self.message = message
+
+    def compose(self) -> ComposeResult:
+        yield Plain(self.message)
+
+    def on_key(self) -> None:
+        self.exit()
