@@ -266,7 +266,8 @@ async def _flood(rig: Rig) -> None:
             readers.append(asyncio.create_task(drain(tabs[-1])))
             assert len(app_processes(str(rig.sessions))) <= 2
         assert len(app_processes(str(rig.sessions))) == 2
-        assert second.closed is False and first.closed is True     # P01's first tab: replaced
+        await asyncio.wait_for(readers[0], 20)      # P01's first tab was closed by the server
+        assert first.closed is True and second.closed is False
         for ws in tabs + [first, second]:
             await ws.close()
         for reader in readers:
