@@ -581,7 +581,10 @@ class StudyEngine:
         if not isinstance(feedback, str):
             raise InvalidEvent("feedback must be text")
         records.append(("survey", {"answers": answers, "feedback": feedback}))
-        self.step = Step(DEBRIEF, {"text": self.config.texts.debrief})
+        completion = completion_of(self.config)
+        if completion:  # schema 2: what the participant is given to confirm taking part
+            records.append(("completion", completion))
+        self.step = Step(DEBRIEF, {"text": self.config.texts.debrief, **completion})
 
     # ------------------------------------------------------------------ helpers
     def _step_record(self, step: Step) -> dict:
@@ -599,6 +602,13 @@ def world_and_budgets(map_text: str | None, map_name: str, slip: float,
     grid = parse_map(map_text, f"{map_name} (logged)") if map_text else load_map(map_name)
     world = GridWorld(grid, slip)
     return world, BudgetTable(world, budget)
+
+
+def completion_of(config: StudyConfig) -> dict:
+    """The study's ``[completion]`` as logged: ``{"code": ..., "redirect_url": ...}`` with
+    only the keys it sets ({} when it sets none)."""
+    out = {"code": config.completion_code, "redirect_url": config.completion_url}
+    return {key: value for key, value in out.items() if value}
 
 
 def _learner_kwargs(config: StudyConfig) -> dict:

@@ -63,7 +63,8 @@ class Session:
         `close`, so two processes never start or write the same participant's session.
         `clock` (seconds since the start) replaces the real clock of ``t_mono`` (a simulated
         participant's response times); `header_extra` adds header keys (``simulated``,
-        ``teacher``); `assigned` is a condition the ledger already gave this participant
+        ``teacher``; and for a served or SSH session ``entry``,
+        ``platform_parameters``); `assigned` is a condition the ledger already gave this participant
         (the ledger is not asked again, only told the log's name); `warm_start` starts each
         fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way).
         """
@@ -246,6 +247,51 @@ def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None,
     if named:
         chosen.sort(key=lambda p: named.index(p.name))
     return (chosen[-1] if chosen else None), notes
+
+
+def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | None]:
+    """Where `participant`'s latest session stands: ``("new", None)`` (none yet),
+    ``("resumable", path)`` or ``("ended", path)`` (completed, declined or aborted).
+
+    Raises LogError when the log cannot be read."""
+    path = latest_session(Path(sessions_dir), participant)
+    if path is None:
+        return "new", None
+    ends = [e for e in read_log(path).events if e["type"] in ("end", "resumed")]
+    if ends and ends[-1]["type"] == "end" and ends[-1].get("how") not in RESUMABLE_ENDS:
+        return "ended", path
+    return "resumable", path
+
+
+def ended_session(path: Path) -> "ReadOnlySession":
+    """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
+    log = read_log(path)
+    engine = rebuild_engine(log.header)
+    feed(engine, log.events)
+    return ReadOnlySession(log.header, engine)
+
+
+@dataclass
+class ReadOnlySession:
+    """Session-like view of a logged session: `step` and `participant`, no writer."""
+
+    header: dict
+    engine: StudyEngine
+    path: Path | None = None
+
+    @property
+    def step(self) -> Step:
+        return self.engine.step
+
+    @property
+    def participant(self) -> str:
+        return self.header["participant"]
+
+    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+        raise LfdError("this session has ended; nothing more is recorded")
+
+    def close(self) -> None:
+        pass
 
 
 def _refuse_existing(sessions_dir: Path, participant: str) -> None:
