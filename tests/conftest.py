@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import time
+
 import pytest
 
 from lfdtui.study.config import study_from_text
@@ -45,3 +49,43 @@ max_sets = 2
 @pytest.fixture(scope="module")
 def small_config():
     return study_from_text(SMALL_STUDY)
+
+
+# ------------------------------------------------------------------ a real terminal
+OUTER_TERMINAL = ("TMUX", "TMUX_PANE", "COLUMNS", "LINES", "STY", "WINDOW")
+"""Variables of the terminal the tests run in (a tmux pane, screen, a shell's size): the
+private tmux server must not inherit them, or it attaches to the outer one, or the app inside
+sizes itself from the outer terminal."""
+
+
+def clean_env() -> dict:
+    return {k: v for k, v in os.environ.items() if k not in OUTER_TERMINAL}
+
+
+class Tmux:
+    """A private tmux server (its own socket, a clean environment) with one 80 x 24 window."""
+
+    def __init__(self, tmux: str, name: str):
+        self.tmux, self.socket = tmux, name
+
+    def __call__(self, *args: str) -> str:
+        out = subprocess.run([self.tmux, "-L", self.socket, *args], capture_output=True,
+                             text=True, timeout=20, env=clean_env())
+        return out.stdout
+
+    def screen(self) -> str:
+        return self("capture-pane", "-p", "-t", "study")
+
+    def wait_for(self, text: str, timeout: float = 20.0) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            screen = self.screen()
+            if text in screen:
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
+
+    def keys(self, *keys: str) -> None:
+        for key in keys:
+            self("send-keys", "-t", "study", key)
+            time.sleep(0.15)

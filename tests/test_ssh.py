@@ -29,6 +29,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import Tmux
 from lfdtui.study.log import find_sessions, read_log
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))
@@ -146,37 +147,6 @@ def wait_until(predicate, timeout: float, what: str) -> None:
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out waiting for {what}")
         time.sleep(0.1)
-
-
-class Tmux:
-    """A private tmux server (its own socket) with one 80 x 24 window."""
-
-    def __init__(self, tmux: str, name: str):
-        self.tmux, self.socket = tmux, name
-
-    def __call__(self, *args: str) -> str:
-        return subprocess.run([self.tmux, "-L", self.socket, *args], capture_output=True,
-                              text=True, timeout=20).stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "study")
-
-    def wait_for(self, text: str, timeout: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            screen = self.screen()
-            if text in screen:
-                return screen
-            time.sleep(0.1)
-        raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
-
-    def keys(self, *keys: str) -> None:
-        for key in keys:
-            self("send-keys", "-t", "study", key)
-            time.sleep(0.15)
-
-    def pane_pid(self) -> int:
-        return int(self("display-message", "-p", "-t", "study", "#{pane_pid}").strip())
 
 
 class Rig:

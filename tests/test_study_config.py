@@ -64,10 +64,13 @@ def test_default_texts():
     assert t.consent.strip().endswith("?")
     assert 4 <= len(t.instructions) <= 6
     everything = "\n".join(t.instructions)
-    for phrase in ("blue pentagon", "green star", "80%", "10%", "budget", "5 valid",
-                   "95%", "1 (not at all certain) to 7", "PREFERRED goal if it can be reached"):
+    for phrase in ("{preferred_look}", "{non_preferred_look}", "80%", "10%", "budget",
+                   "5 valid", "95%", "1 (not at all certain) to 7",
+                   "PREFERRED goal if it can be reached"):
         assert phrase in everything, phrase
-    assert "{" not in everything  # every placeholder filled
+    # every placeholder filled but the goals' looks, which the app fills from how it draws
+    left = everything.replace("{preferred_look}", "").replace("{non_preferred_look}", "")
+    assert "{" not in left
     assert [i.id for i in t.demographics] == ["robotics_experience", "ml_experience"]
     assert [(i.id, i.text, i.reverse) for i in t.survey] == [
         ("q1", "I feel satisfied with the robot's behaviour.", False),

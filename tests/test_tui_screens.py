@@ -7,8 +7,11 @@ Sessions are brought to the screen under test by a simulated teacher through the
 from __future__ import annotations
 
 import asyncio
+import io
 
 import pytest
+from rich.console import Console
+from rich.text import Text
 
 from conftest import SMALL_STUDY
 from lfdtui.study import engine as E
@@ -16,6 +19,7 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.log import read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
+from lfdtui.tui.widgets.text import Scroll
 from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
                                        HelpScreen, PausedScreen)
 
@@ -32,7 +36,13 @@ def screen_text(app) -> str:
     lines = []
     for widget in screen.query("Static"):
         if widget.display and widget.region.height:
-            lines.append(str(widget.render()))
+            content = widget.content
+            if isinstance(content, (str, Text)):
+                lines.append(str(widget.render()))
+            else:  # a renderable (a wrapped text, a table), unwrapped: one line per line
+                console = Console(width=400, file=io.StringIO(), record=True, color_system=None)
+                console.print(content)
+                lines.append(console.export_text().rstrip("\n"))
     return "\n".join(lines)
 
 
@@ -93,8 +103,20 @@ def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
             assert "Explanatory statement" in screen_text(app)
             await press_key(pilot, app, "down")          # scrolls, does not continue
             assert app.session.step.name == E.STATEMENT
-            await press_key(pilot, app, "enter")
-            assert app.session.step.name == E.CONSENT
+            await press_key(pilot, app, "home")          # Home scrolls back to the top
+            assert app.study_screen.view.query_one(Scroll).scroll_y == 0
+            assert "Enter more below" in screen_text(app)
+            # The statement does not fit 80 x 24: Enter shows the next part until every
+            # line was on screen ("What we record" and the contacts are at the end).
+            presses, screens = 0, []
+            while app.session.step.name == E.STATEMENT and presses < 10:
+                await press_key(pilot, app, "enter")
+                presses += 1
+                screens.append(screen_text(app))
+            assert presses >= 2 and app.session.step.name == E.CONSENT
+            assert "Enter continue" in screens[-2]       # the last part: now Enter goes on
+            assert any("What we record" in text and "Concerns about the conduct" in text
+                       for text in screens[:-1])
             await press_key(pilot, app, "n")
             assert isinstance(app.screen, ConfirmScreen)
             await press_key(pilot, app, "escape")       # Escape only closes the dialog
@@ -105,7 +127,8 @@ def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
             assert "chose not to take part" in screen_text(app)
         app.session.close()
         assert [t for t, _ in inputs_of(app.session)] == ["continue", "consent"]
-        assert inputs_of(app.session)[1][1] == {"agree": False}
+        assert inputs_of(app.session)[0][1] == {"step": "statement", "shown_in_full": True}
+        assert inputs_of(app.session)[1][1] == {"agree": False, "shown_in_full": True}
     run(go())
 
 
@@ -293,7 +316,7 @@ def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
             if count > 1:
                 await press_key(pilot, app, "enter")
                 assert session.step.name == E.EXPLANATION
-                assert "look at all" in screen_text(app)
+                assert "watch every trajectory to its end first" in screen_text(app)
                 await press_key(pilot, app, "n")
                 assert view.index == 1 and f"Trajectory 2 of {count}" in screen_text(app)
                 await press_key(pilot, app, "p")
@@ -304,6 +327,47 @@ def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
             await press_key(pilot, app, "s")
             for _ in range(count):
                 await press_key(pilot, app, "n")
+            await press_key(pilot, app, "enter")
+            assert session.step.name != E.EXPLANATION
+        session.close()
+    run(go())
+
+
+def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
+    """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
+    advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
+                              occurrence=1, seed=5)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            view = app.study_screen.view
+            count = len(view.trajectories)
+            assert count >= 3
+            assert all(len(t["states"]) > 2 for t in view.trajectories)
+            for _ in range(count - 1):                   # n four times within a moment
+                await press_key(pilot, app, "n")
+            assert view.index == count - 1 and view.seen == set()
+            await press_key(pilot, app, "enter")
+            assert session.step.name == E.EXPLANATION
+            assert "not yet: 1, 2, 3" in screen_text(app)
+            assert f"{count} not seen to the end yet" in screen_text(app)
+            # Stepping through the current one (s pauses) makes it seen, and only it.
+            for _ in range(view.moves):
+                await press_key(pilot, app, "s")
+            assert view.seen == {count - 1}
+            # Played to its end, the automatic advance goes to one NOT yet seen (the first).
+            await press_key(pilot, app, "space")            # resume the animation
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 30
+            while view.index == count - 1 and loop.time() < deadline:
+                await pilot.pause(0.1)
+            assert view.index == 0 and 0 not in view.seen
+            while view.seen != set(range(count)):           # step through the rest
+                await press_key(pilot, app, "s")
+                if view.frame == view.moves:
+                    await press_key(pilot, app, "n")
+            assert "not yet" not in screen_text(app)        # the stale warning is gone
             await press_key(pilot, app, "enter")
             assert session.step.name != E.EXPLANATION
         session.close()
@@ -385,13 +449,14 @@ def test_goal_prediction(small_config, tmp_path):
 
 
 # ------------------------------------------------------------------- survey and the end
-def test_survey_reverse_scale_and_free_text(small_config, tmp_path):
+def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, tmp_path):
     async def go():
         app, session = app_at(small_config, tmp_path, E.SURVEY)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
             text = screen_text(app)
-            assert "(reverse scale)" in text and "Very high: extremely demanding" in text
+            # Q4 is reverse-scored in the analysis; the participant only sees its own labels.
+            assert "reverse" not in text and "Very high: extremely demanding" in text
             for key in "5672":
                 await press_key(pilot, app, key)
             for key in "ok [R] ":
@@ -590,7 +655,8 @@ def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tmp_path
                      condition="ef", seed=1)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
-            for key in ["enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
+            # The statement does not fit 80 x 24: its first Enter shows the rest of it.
+            for key in ["enter", "enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
                 event = key_event(key)
                 event.set_sender(app)
                 app.post_message(event)

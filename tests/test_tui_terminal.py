@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from conftest import SMALL_STUDY
+from conftest import SMALL_STUDY, Tmux
 from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import find_sessions, read_log
@@ -156,35 +156,6 @@ instructions = ["The only page of instructions."]
 """
 
 
-class Tmux:
-    """A private tmux server (its own socket) with one 80 x 24 window."""
-
-    def __init__(self, tmux: str, name: str):
-        self.tmux, self.socket = tmux, name
-
-    def __call__(self, *args: str) -> str:
-        out = subprocess.run([self.tmux, "-L", self.socket, *args], capture_output=True,
-                             text=True, timeout=20)
-        return out.stdout
-
-    def screen(self) -> str:
-        return self("capture-pane", "-p", "-t", "study")
-
-    def wait_for(self, text: str, timeout: float = 20.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            screen = self.screen()
-            if text in screen:
-                return screen
-            time.sleep(0.1)
-        raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
-
-    def keys(self, *keys: str) -> None:
-        for key in keys:
-            self("send-keys", "-t", "study", key)
-            time.sleep(0.15)
-
-
 def test_real_terminal_in_tmux(tmp_path):
     tmux = Tmux(need_program("tmux"), f"lfdtui-test-{os.getpid()}")
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
@@ -230,3 +201,181 @@ def test_real_terminal_in_tmux(tmp_path):
     demo = [e for e in log.events if e["type"] == "demo_end"]
     assert len(demo) == 1 and demo[0]["valid"] and demo[0]["practice"]
     assert kinds[-2:] == ["quit", "end"] and log.events[-1]["how"] == "quit"
+
+
+def _pane_lines(tmux: Tmux) -> list[str]:
+    return tmux.screen().rstrip("\n").split("\n")
+
+
+def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path):
+    """Issue 13.8: `COLUMNS=100 LINES=20 lfdtui run 2>err.log` in an 80 x 24 pane draws for
+    80 x 24 (no enlarge panel, the key bar on the last line); a resize redraws; after quitting
+    nothing of the app is left above the prompt."""
+    tmux = Tmux(need_program("tmux"), f"lfdtui-size-{os.getpid()}")
+    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
+    (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
+    sessions = tmp_path / "sessions"
+    command = (f"cd {tmp_path} && COLUMNS=100 LINES=20 {sys.executable} -m lfdtui run "
+               f"--participant SZ1 --condition ef --seed 1 --sessions {sessions} "
+               f"--study study.toml 2>err.log; echo EXITED $?; sleep 30")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    try:
+        screen = tmux.wait_for("Explanatory statement")
+        assert "enlarge" not in screen
+        lines = _pane_lines(tmux)
+        assert len(lines) == 24 and "ctrl+q quit" in lines[-1]
+        tmux("resize-window", "-t", "study", "-x", "100", "-y", "30")
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and not (
+                len(_pane_lines(tmux)) == 30 and "ctrl+q quit" in _pane_lines(tmux)[-1]):
+            time.sleep(0.1)
+        assert "ctrl+q quit" in _pane_lines(tmux)[-1] and len(_pane_lines(tmux)) == 30
+        tmux("resize-window", "-t", "study", "-x", "90", "-y", "26")
+        tmux.wait_for("ctrl+q quit")
+        tmux("resize-window", "-t", "study", "-x", "100", "-y", "30")
+        time.sleep(1.0)
+        tmux.keys("C-q")
+        tmux.wait_for("Quit?")
+        tmux.keys("y")
+        screen = tmux.wait_for("EXITED 0")
+    finally:
+        tmux("kill-server")
+    for leftover in ("Explanatory statement", "ctrl+q", "participant SZ1", "Quit?"):
+        assert leftover not in screen, screen
+    assert "Resume it with: lfdtui resume SZ1" in screen
+    assert (tmp_path / "err.log").exists() and "Traceback" not in (tmp_path / "err.log").read_text()
+    assert read_log(find_sessions(sessions, "SZ1")[-1]).header["terminal_size"] == [80, 24]
+
+
+def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
+    """Issue 13.16: started with SIGHUP ignored (as under nohup), the app still ends when its
+    terminal goes away, and leaves a valid, resumable log."""
+    tmux = Tmux(need_program("tmux"), f"lfdtui-hup-{os.getpid()}")
+    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
+    (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
+    sessions = tmp_path / "sessions"
+    pid_file = tmp_path / "pid"
+    command = (f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; exec {sys.executable} -m lfdtui run "
+               f"--participant HU1 --condition ef --seed 1 --sessions {sessions} "
+               f"--study {tmp_path / 'study.toml'}'")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    try:
+        tmux.wait_for("Explanatory statement")
+        tmux.keys("Enter", "Enter", "Enter")
+        tmux.wait_for("Do you consent")
+        pid = int(pid_file.read_text())
+    finally:
+        tmux("kill-server")                      # the terminal goes away: SIGHUP
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and os.path.exists(f"/proc/{pid}"):
+        time.sleep(0.1)
+    assert not os.path.exists(f"/proc/{pid}"), "the app outlived its terminal"
+    path = find_sessions(sessions, "HU1")[-1]
+    log = read_log(path)
+    assert not log.complete and log.events[-1]["type"] == "step"
+    assert log.events[-1]["name"] == E.CONSENT
+    check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
+                           capture_output=True, text=True, timeout=120)
+    assert check.returncode == 0 and "resumable" in check.stdout, check.stdout + check.stderr
+
+
+def _screen_lines(app) -> list[str]:
+    """Every character on the terminal as the app draws it now, one string per row."""
+    return [strip.text for strip in app.screen._compositor.render_strips()]
+
+
+def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path):
+    """Issue 13.6/13.7: with --ascii, every screen of a whole session (dialogs and help
+    included) is plain ASCII, texts name the goals as drawn, and the key bar is never cut."""
+    import numpy as np
+
+    from lfdtui.sim.teachers import BasicTeacher
+    from lfdtui.tui.pilot import press_event
+
+    config = study_from_text(SMALL_STUDY)
+    teacher = BasicTeacher(np.random.default_rng([3, 1]))
+    seen_steps, problems = set(), []
+
+    def check(app, where):
+        lines = _screen_lines(app)
+        for row, line in enumerate(lines):
+            bad = sorted({ch for ch in line if ord(ch) >= 128})
+            if bad:
+                problems.append(f"{where} row {row}: {bad} in {line.strip()!r}")
+        if app.screen is app.study_screen and not app.busy:
+            if "ctrl+q quit" not in lines[-1]:
+                problems.append(f"{where}: key bar cut: {lines[-1].strip()!r}")
+
+    async def go():
+        app = LfdApp(config=config, sessions_dir=tmp_path, participant="AS1", condition="ef",
+                     seed=3, ascii_only=True, final_hold=0.0)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            for _ in range(2000):
+                step = app.session.step
+                if step.name == E.ENDED:
+                    break
+                check(app, step.name)
+                if step.name not in seen_steps:       # its help, once per step
+                    seen_steps.add(step.name)
+                    await press_key(pilot, app, "question_mark")
+                    check(app, f"{step.name} help")
+                    await press_key(pilot, app, "x")
+                if step.name == E.INSTRUCTIONS and step.info["page"] == 2:
+                    text = "\n".join(_screen_lines(app))
+                    assert "the letter P, in blue" in text and "the letter N, in green" in text
+                    assert "pentagon" not in text
+                await press_event(pilot, app, *teacher.act(app.session.engine))
+            check(app, "end")
+            await press_key(pilot, app, "ctrl+q")
+        app.session.close()
+
+    asyncio.run(go())
+    assert app_steps_all(seen_steps)
+    assert problems == []
+
+
+def app_steps_all(seen: set[str]) -> bool:
+    """The session went through every kind of screen of an EF session."""
+    return {E.STATEMENT, E.CONSENT, E.DEMOGRAPHICS, E.INSTRUCTIONS, E.PRACTICE,
+            E.PRACTICE_FEEDBACK, E.DEMONSTRATION, E.PERFORMANCE, E.EXPLANATION,
+            E.ACTION_PREDICTION, E.GOAL_PREDICTION, E.SURVEY, E.DEBRIEF} <= seen
+
+
+def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
+    """Issue 13.6: the drawing mode is part of the session: a session started with --ascii
+    resumes in ASCII without --ascii (and the header says so)."""
+    from lfdtui.study.session import Session
+    from lfdtui.tui.app import session_ascii
+
+    config = study_from_text(SMALL_STUDY)
+
+    async def start():
+        app = LfdApp(config=config, sessions_dir=tmp_path, participant="RA1", condition="ef",
+                     seed=2, ascii_only=True)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            await press_key(pilot, app, "ctrl+q")
+            await press_key(pilot, app, "y")
+        app.session.close()
+        return app.session.path
+
+    path = asyncio.run(start())
+    assert read_log(path).header["drawing"] == "ascii"
+    session, _ = Session.resume(tmp_path, "RA1", config)
+    try:
+        assert session_ascii(session.header) is True
+        app = LfdApp(session, ascii_only=session_ascii(session.header))
+
+        async def resumed():
+            async with app.run_test(size=(80, 24)) as pilot:
+                await settle(pilot, app)
+                assert app.glyphs is ASCII
+                assert all(ord(ch) < 128 for line in _screen_lines(app) for ch in line)
+        asyncio.run(resumed())
+    finally:
+        session.close()
+    unicode_header = {"drawing": "unicode"}
+    assert session_ascii(unicode_header, ascii_only=True) is True

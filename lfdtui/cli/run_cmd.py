@@ -16,12 +16,13 @@ def check_terminal() -> None:
     """Refuse to start without a terminal (e.g. `ssh -T`, or input from a pipe): the app would
     draw escape codes into a pipe and wait for keys that never come.
 
-    Textual reads keys from stdin and draws on stderr. A web driver (``lfdtui serve`` sets
-    TEXTUAL_DRIVER for each browser tab's process) needs neither to be a terminal.
+    The app reads keys from stdin and draws on stdout (lfdtui.tui.driver), so stderr may go
+    to a file (``2>errors.log``). A web driver (``lfdtui serve`` sets TEXTUAL_DRIVER for each
+    browser tab's process) needs neither to be a terminal.
     """
     if os.environ.get("TEXTUAL_DRIVER"):
         return
-    streams = (sys.__stdin__, sys.__stderr__)
+    streams = (sys.__stdin__, sys.__stdout__)
     if not all(stream is not None and stream.isatty() for stream in streams):
         raise LfdError("the study app needs a terminal (its input and output are not one)",
                        hint="over SSH connect with ssh -t; for a session without a screen "

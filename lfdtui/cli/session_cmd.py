@@ -97,6 +97,8 @@ def resume(
                                          "started with (default: the packaged default study)."),
     teacher: Optional[str] = typer.Option(None, "--teacher", help="Finish the session headless with "
                                           "a simulated teacher instead of the terminal app."),
+    ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only (a "
+                                    "session started with --ascii resumes in ASCII anyway)."),
 ) -> None:
     """Continue a session from its log: rebuild the state, log a resume, go on where it stopped.
 
@@ -131,7 +133,7 @@ def resume(
     except LfdError:
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
-    run_app(session, notes=notes)
+    run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
 
 
 def _check_teacher(name: str) -> None:
@@ -151,6 +153,8 @@ def replay(
     through_app: bool = typer.Option(False, "--through-app", help="With --headless: drive the real "
                                      "app with the logged keys and compare the logs."),
     speed: float = typer.Option(1.0, "--speed", help="Playback speed in the app (2 = twice as fast)."),
+    ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only (a "
+                                    "session drawn in ASCII replays in ASCII anyway)."),
 ) -> None:
     """Replay a recorded session: headless through the engine, or visibly in the app.
 
@@ -161,7 +165,7 @@ def replay(
     if not headless:
         from lfdtui.tui.app import replay_in_app
 
-        replay_in_app(log_file, speed=speed)
+        replay_in_app(log_file, speed=speed, ascii_only=ascii_only)
         return
     if through_app:
         from lfdtui.tui.pilot import replay_through_app

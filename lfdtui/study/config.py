@@ -68,7 +68,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "budget": ("preferred_reach", "slack", "extra"),
     "practice": ("map", "policy"),
     "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
-              "debrief", "feedback", "practice_notice"),
+              "debrief", "feedback", "practice_notice", "to_task", "after_predictions"),
 }
 """Every allowed key, by TOML table."""
 
@@ -84,6 +84,9 @@ PLACEHOLDERS = (
     "slip_side_percent", "preferred_reach",
 )
 """Names usable as ``{name}`` in texts."""
+VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
+"""Names left in the texts for the app to fill from its drawing mode (Unicode or ASCII,
+colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
 
 
 MAX_STUDY_BYTES = 1 << 20
@@ -142,6 +145,8 @@ class Texts:
     debrief: str
     feedback: str = ""
     practice_notice: str = ""
+    to_task: str = ""              # one line as the first set begins, after the practice
+    after_predictions: str = ""    # one line as teaching goes on after the initial predictions
 
 
 @dataclass(frozen=True)
@@ -360,6 +365,8 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         debrief=v.text("texts.debrief", values),
         feedback=v.text("texts.feedback", values, allow_empty=True),
         practice_notice=v.text("texts.practice_notice", values, allow_empty=True),
+        to_task=v.text("texts.to_task", values, allow_empty=True),
+        after_predictions=v.text("texts.after_predictions", values, allow_empty=True),
     )
 
     n_starts = None
@@ -584,9 +591,12 @@ class _Validator:
     def fill(self, key: str, text: str, values: dict) -> str:
         def replace(m: re.Match) -> str:
             name = m.group(1)
+            if name in VIEW_PLACEHOLDERS:
+                return m.group(0)
             if name not in values:
                 raise self.fail(key, f"unknown placeholder {{{name}}}",
-                                hint="placeholders: " + ", ".join("{%s}" % p for p in PLACEHOLDERS))
+                                hint="placeholders: " + ", ".join(
+                                    "{%s}" % p for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
             return str(values[name])
         return PLACEHOLDER_PATTERN.sub(replace, text)
 

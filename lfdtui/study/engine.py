@@ -208,7 +208,7 @@ class StudyEngine:
 
     # ------------------------------------------------------------------ the preamble
     def _on_continue(self, data, records):
-        records.append(("continue", {"step": self.step.name}))
+        records.append(("continue", {"step": self.step.name, **_shown_in_full(data)}))
         name = self.step.name
         if name == STATEMENT:
             self.step = Step(CONSENT, {"text": self.config.texts.consent})
@@ -216,7 +216,7 @@ class StudyEngine:
             self.instruction_page += 1
             self._go_instructions()
         elif name == PRACTICE_FEEDBACK:
-            self._start_set()
+            self._start_set(self.config.texts.to_task)
         elif name == PERFORMANCE:
             if self.condition == "ef":
                 self._go_explanation()
@@ -234,7 +234,7 @@ class StudyEngine:
         agree = data.get("agree")
         if not isinstance(agree, bool):
             raise InvalidEvent("consent needs 'agree': true or false")
-        records.append(("consent", {"agree": agree}))
+        records.append(("consent", {"agree": agree, **_shown_in_full(data)}))
         if agree:
             self.step = Step(DEMOGRAPHICS, {"items": _items(self.config.texts.demographics)})
         else:
@@ -255,12 +255,16 @@ class StudyEngine:
             self._start_demo(practice=True, number=1)
 
     # --------------------------------------------------------------- demonstrations
-    def _start_set(self):
-        self._start_demo(practice=False, number=1)
+    def _start_set(self, transition: str = ""):
+        """A new demonstration set; `transition` is a line for the view to show as it begins."""
+        self._start_demo(practice=False, number=1, transition=transition)
 
-    def _start_demo(self, practice: bool, number: int):
+    def _start_demo(self, practice: bool, number: int, transition: str = ""):
         self.demo = DemoState(number=number)
-        self.step = Step(PRACTICE if practice else DEMONSTRATION, self._demo_info(practice))
+        info = self._demo_info(practice)
+        if transition:
+            info["transition"] = transition
+        self.step = Step(PRACTICE if practice else DEMONSTRATION, info)
 
     def _demo_info(self, practice: bool) -> dict:
         per_set = self.config.demos_per_set
@@ -417,10 +421,10 @@ class StudyEngine:
         else:
             self._decide_next()
 
-    def _decide_next(self):
+    def _decide_next(self, transition: str = ""):
         """Next set while the task runs; once it has ended, the choice (or, at max sets, the end)."""
         if not self.task_ended:
-            self._start_set()
+            self._start_set(transition)
         elif self.sets_done < self.config.max_sets:
             self.step = Step(AFTER_TASK, {"set": self.sets_done, "history": list(self.history),
                                           "max_sets": self.config.max_sets})
@@ -484,7 +488,7 @@ class StudyEngine:
             self._draw_predictions("goal")
         elif self.prediction_phase == "initial":
             self.prediction_phase = "initial_done"
-            self._decide_next()
+            self._decide_next(self.config.texts.after_predictions)
         else:
             self.prediction_phase = "final_done"
             if self.condition == "nf":
@@ -515,6 +519,18 @@ class StudyEngine:
         """What a `step` record logs about a step (enough to check order and time sub-tasks)."""
         keep = ("page", "set", "demo", "attempt", "phase", "index", "cell", "how", "practice")
         return {k: v for k, v in step.info.items() if k in keep}
+
+
+def _shown_in_full(data: dict) -> dict:
+    """The view's report that every line of the step's text was on screen (schema 2): logged
+    as given when it is a boolean; events without it (simulated teachers, schema-1 logs) log
+    nothing."""
+    shown = data.get("shown_in_full")
+    if shown is None:
+        return {}
+    if not isinstance(shown, bool):
+        raise InvalidEvent("'shown_in_full' must be true or false")
+    return {"shown_in_full": shown}
 
 
 def _learner_kwargs(config: StudyConfig) -> dict:

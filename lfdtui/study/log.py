@@ -36,7 +36,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 
-LOG_SCHEMA_VERSION = 1
+LOG_SCHEMA_VERSION = 2
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono")
 END_EVENT = "end"
 FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")

@@ -47,8 +47,12 @@ class Session:
     @classmethod
     def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
               condition: str = "auto", seed: int | None = None,
-              terminal_size: tuple[int, int] | None = None) -> "Session":
-        """Start a new session; refuses an id that already has a session (resume it instead)."""
+              terminal_size: tuple[int, int] | None = None,
+              drawing: str | None = None) -> "Session":
+        """Start a new session; refuses an id that already has a session (resume it instead).
+
+        `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
+        header so that a resume draws the same way."""
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
         existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
@@ -70,7 +74,8 @@ class Session:
         engine.condition = assigned
         header = make_header(participant, config, assigned, seed, map_text,
                              terminal_size=terminal_size, condition_mode=condition,
-                             practice_map_text=practice_text)
+                             practice_map_text=practice_text,
+                             **({"drawing": drawing} if drawing is not None else {}))
         try:
             writer = SessionWriter.create(sessions_dir, header)
         except LfdError:

@@ -11,6 +11,7 @@ Entry points: `LfdApp` (used by ``lfdtui run``), `run_app(session)` (``lfdtui re
 
 from __future__ import annotations
 
+import asyncio
 import os
 import sys
 from pathlib import Path
@@ -44,6 +45,9 @@ VIEWS: tuple[type[StepView], ...] = (TextView, ConsentView, ScaleFormView, Instr
 VIEW_FOR_STEP: dict[str, type[StepView]] = {name: view for view in VIEWS for name in view.STEPS}
 BUSY_DELAY = 0.25
 """Seconds a learning step may take before the 'robot is learning' panel shows."""
+FINAL_HOLD = 1.5
+"""Seconds the end of a demonstration (the robot's last move and the outcome) stays on screen
+before the next screen (practice feedback, robot performance) replaces it."""
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
@@ -80,8 +84,9 @@ class LfdApp(App):
                  sessions_dir: Path | None = None, participant: str | None = None,
                  condition: str | None = None, seed: int | None = None,
                  ascii_only: bool = False, animation: str | None = None,
-                 replay: "ReplayPlayer | None" = None, notes: list[str] | None = None):
-        super().__init__()
+                 replay: "ReplayPlayer | None" = None, notes: list[str] | None = None,
+                 final_hold: float = FINAL_HOLD, driver_class: type | None = None):
+        super().__init__(driver_class=driver_class)
         self.session = session
         self.config = config or (session.engine.config if session is not None else load_study(None))
         self.sessions_dir = Path(sessions_dir) if sessions_dir is not None else None
@@ -94,6 +99,8 @@ class LfdApp(App):
         self.replay = replay
         self.notes = list(notes or [])
         self.busy = False
+        self.final_hold = final_hold
+        self._hold_worker: Worker | None = None
         self.quit_done = False
         self._busy_timer = None
         self._engine_worker: Worker | None = None
@@ -112,6 +119,22 @@ class LfdApp(App):
     @property
     def study_screen(self) -> StudyScreen:
         return self._study_screen
+
+    @property
+    def drawing(self) -> str:
+        """The drawing mode, logged in the header (schema 2): 'ascii' or 'unicode'."""
+        return "ascii" if self.ascii_only else "unicode"
+
+    @property
+    def sep(self) -> str:
+        """What separates the parts of a title or status line (ASCII under --ascii)."""
+        return f" {self.glyphs.separator} "
+
+    def shown_text(self, text: str) -> str:
+        """A study text with the goals' looks filled in as this app draws them."""
+        colour = not self.no_color
+        return (text.replace("{preferred_look}", self.glyphs.look("preferred", colour))
+                .replace("{non_preferred_look}", self.glyphs.look("non-preferred", colour)))
 
     def get_default_screen(self) -> StudyScreen:
         self._study_screen = StudyScreen()
@@ -146,7 +169,8 @@ class LfdApp(App):
         try:
             self.session = Session.start(self.config, sessions_dir, participant,
                                          self.condition, seed=self.seed,
-                                         terminal_size=(self.size.width, self.size.height))
+                                         terminal_size=(self.size.width, self.size.height),
+                                         drawing=self.drawing)
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -242,13 +266,13 @@ class LfdApp(App):
             raise worker.error
 
     async def wait_idle(self) -> None:
-        """Wait until no engine event is being processed."""
-        worker = self._engine_worker
-        if worker is not None:
-            try:
-                await worker.wait()
-            except Exception:  # noqa: BLE001 - reported by on_worker_state_changed
-                pass
+        """Wait until no engine event is being processed (and no demonstration's end is held)."""
+        for worker in (self._engine_worker, self._hold_worker):
+            if worker is not None:
+                try:
+                    await worker.wait()
+                except Exception:  # noqa: BLE001 - reported by on_worker_state_changed
+                    pass
 
     def _when_idle(self, callback: Callable[[], None]) -> None:
         """Run `callback` once no engine event is being processed (never two at once)."""
@@ -261,6 +285,24 @@ class LfdApp(App):
             callback()
 
     def _after_submit(self, records: list[dict]) -> None:
+        view = self.study_screen.view
+        ended = [r for r in records if r["type"] == "demo_end"]
+        if (ended and isinstance(view, DemoView) and self.final_hold > 0
+                and VIEW_FOR_STEP[self.session.step.name] is not DemoView):
+            # The last move ended the demonstration and the next screen is another one: show
+            # the robot where it ended and the outcome for a moment first (keys wait).
+            view.show_finished(records)
+            self.busy = True
+            self._hold_worker = self.run_worker(self._hold_then_show(records), group="hold")
+            return
+        self._show_step(records)
+        if self.replay is not None:
+            self.replay.schedule()
+
+    async def _hold_then_show(self, records: list[dict]) -> None:
+        await asyncio.sleep(self.final_hold / (self.replay.speed if self.replay else 1.0))
+        self.busy = False
+        self._hold_worker = None
         self._show_step(records)
         if self.replay is not None:
             self.replay.schedule()
@@ -349,7 +391,8 @@ class LfdApp(App):
                                          "saved and can be resumed)"),
                    ("ctrl+e", "experimenter controls (pause, abort)")]
         if self.replay is not None:
-            general = [("space", "pause or resume the replay"), ("n or →", "next event now"),
+            general = [("space", "pause or resume the replay"),
+                       ("n or " + ("right" if self.ascii_only else "→"), "next event now"),
                        ("q", "quit the replay")]
         self.push_screen(HelpScreen(view.title() if view else "", view.help_lines() if view else [],
                                     general))
@@ -415,8 +458,9 @@ class ReplayPlayer:
 
     def status(self) -> str:
         state = "paused" if self.paused else ("finished" if self.done else "playing")
+        sep = self.app.sep if self.app else " - "
         return (f"REPLAY {self.app.session.participant if self.app and self.app.session else ''}"
-                f" · event {self.index}/{len(self.inputs)} · x{self.speed:g} · {state}")
+                f"{sep}event {self.index}/{len(self.inputs)}{sep}x{self.speed:g}{sep}{state}")
 
     def _delay(self) -> float:
         if self.index == 0:
@@ -473,11 +517,25 @@ def _goodbye(app: LfdApp) -> None:
         print(f"The session is saved. Resume it with: lfdtui resume {session.participant}")
 
 
-def run_app(session: Session, *, ascii_only: bool | None = None, notes: list[str] | None = None,
+def session_ascii(header: dict, ascii_only: bool = False) -> bool:
+    """Whether to draw a logged session in ASCII: when asked to, when the session was drawn
+    so (its header's ``drawing``, schema 2), or when this terminal cannot show Unicode."""
+    return ascii_only or header.get("drawing") == "ascii" or wants_ascii()
+
+
+def _in_terminal() -> dict:
+    """LfdApp arguments for a run in this process's terminal (see lfdtui.tui.driver)."""
+    from lfdtui.tui.driver import driver_class, restore_hangup
+
+    restore_hangup()
+    return {"driver_class": driver_class()}
+
+
+def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
             sessions_dir: Path | None = None) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
-    app = LfdApp(session, ascii_only=wants_ascii() if ascii_only is None else ascii_only,
-                 notes=notes, sessions_dir=sessions_dir)
+    app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
+                 notes=notes, sessions_dir=sessions_dir, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -489,7 +547,7 @@ def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, co
             seed: int | None, ascii_only: bool) -> None:
     """Run the app for a new session (``lfdtui run``)."""
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
-                 condition=condition, seed=seed, ascii_only=ascii_only)
+                 condition=condition, seed=seed, ascii_only=ascii_only, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -499,17 +557,20 @@ def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, co
 
 
 def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False,
-                    animation: str | None = None) -> LfdApp:
+                    animation: str | None = None, **app_options: Any) -> LfdApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
     session = ReplaySession(log.header)
     start = 1 if log.events and log.events[0]["type"] == "step" else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return LfdApp(session, ascii_only=ascii_only, animation=animation, replay=player)
+    return LfdApp(session, ascii_only=ascii_only, animation=animation, replay=player,
+                  **app_options)
 
 
-def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool | None = None) -> None:
-    """Play a recorded session in the app at `speed` (space pauses, n steps, q quits)."""
-    app = make_replay_app(Path(log_path), speed,
-                          ascii_only=wants_ascii() if ascii_only is None else ascii_only)
+def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False) -> None:
+    """Play a recorded session in the app at `speed` (space pauses, n steps, q quits), drawn
+    as the session was (or in ASCII when asked or when the terminal needs it)."""
+    header = read_log(Path(log_path)).header
+    app = make_replay_app(Path(log_path), speed, ascii_only=session_ascii(header, ascii_only),
+                          **_in_terminal())
     app.run(mouse=False)

@@ -34,8 +34,12 @@ from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
 from lfdtui.tui.screens.steps import InstructionsView
 from lfdtui.tui.screens.trajectories import TrajectoryView
+from lfdtui.tui.widgets.text import Scroll
 
 AUTOMATIC = ("resumed",)
+VIEW_REPORT = "shown_in_full"
+"""The field the app adds to a text screen's event (every line was on screen); a log made
+without the app (a simulated teacher) has none, so a replay through the app ignores it."""
 """Input events the app's code path submits by itself (a resume logs them)."""
 
 
@@ -136,11 +140,29 @@ async def press_key(pilot, app: LfdApp, key: str) -> None:
 
 
 async def press_event(pilot, app: LfdApp, event_type: str, data: dict) -> None:
-    """Press the keys of one event and wait until the app has handled them."""
+    """Press the keys of one event and wait until the app has handled them.
+
+    On a text screen that goes on only once the whole text was on screen, Enter is pressed
+    first until it was (each press shows the next part), as a reader would.
+    """
+    if event_type in ("continue", "consent"):
+        await read_to_end(pilot, app)
     for key in keys_for_event(app, event_type, data):
         if not app.is_running:
             return
         await press_key(pilot, app, key)
+        if isinstance(app.study_screen.view, InstructionsView) and event_type == "continue":
+            await read_to_end(pilot, app)
+
+
+async def read_to_end(pilot, app: LfdApp) -> None:
+    """Press Enter on the current text screen until every line of its text was on screen."""
+    view = app.study_screen.view
+    if view is None or not view.is_mounted:
+        return
+    for scroll in view.query(Scroll):
+        for _ in range(scroll.unseen_screens()):
+            await press_key(pilot, app, "enter")
 
 
 # ------------------------------------------------------------------------ teachers
@@ -222,13 +244,14 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
             notes: list[str] = []
             if index == 0:
                 app = LfdApp(config=config, sessions_dir=sessions, participant=participant,
-                             condition=header["condition"], seed=header["seed"], animation="none")
+                             condition=header["condition"], seed=header["seed"], animation="none",
+                             final_hold=0.0)
             else:
                 try:
                     session, notes = Session.resume(sessions, participant, config)
                 except LfdError as exc:
                     return [f"run {index + 1}: the session cannot be resumed: {exc}"]
-                app = LfdApp(session, animation="none", notes=notes)
+                app = LfdApp(session, animation="none", notes=notes, final_hold=0.0)
             problem = None
             async with app.run_test(size=size) as pilot:
                 await settle(pilot, app)
@@ -253,6 +276,8 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
         new_events = read_log(files[-1]).events
     diffs: list[str] = []
     for original, new in zip(log.events, new_events):
+        if VIEW_REPORT not in original:   # logged without the app (a simulated teacher)
+            new = {k: v for k, v in new.items() if k != VIEW_REPORT}
         diffs += compare((original["type"], strip_meta(original)), new, f"seq {original['seq']}")
     if len(new_events) < len(log.events):
         diffs.append(f"the app's log ends after {len(new_events)} events; the original has "
@@ -302,7 +327,7 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as folder:
         started = time.perf_counter()
         app = LfdApp(config=config, sessions_dir=Path(folder), participant="bench",
-                     condition="ef", seed=0, animation="none")
+                     condition="ef", seed=0, animation="none", final_hold=0.0)
         async with app.run_test(size=size) as pilot:
             await pilot.pause()
             first_screen = time.perf_counter() - started

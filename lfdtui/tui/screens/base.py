@@ -13,6 +13,10 @@ from textual import events
 from textual.containers import Vertical
 
 from lfdtui.study.engine import Step
+from lfdtui.tui.widgets.text import Scroll
+
+MAX_DEFERRALS = 20
+"""At most this many refreshes in a row a key waits for a text to be laid out."""
 
 if TYPE_CHECKING:  # pragma: no cover
     from lfdtui.tui.app import LfdApp
@@ -28,6 +32,7 @@ class StepView(Vertical, can_focus=True):
         super().__init__(classes="step-view")
         self.step = step
         self.records = list(records or [])
+        self._deferred = 0   # keys put off in a row until the text was laid out
 
     @property
     def lfd(self) -> "LfdApp":
@@ -70,6 +75,16 @@ class StepView(Vertical, can_focus=True):
     def say(self, text: str, kind: str = "info") -> None:
         self.lfd.say(text, kind)
 
+    def _text_not_laid_out(self) -> bool:
+        return any(scroll.container_size.height == 0 or scroll.virtual_size.height == 0
+                   for scroll in self.query(Scroll))
+
+    def on_scroll_moved(self, event) -> None:
+        """A text of this view scrolled or was laid out: the key bar may change ('more below')."""
+        event.stop()
+        if self.is_mounted and self.lfd.study_screen.view is self:
+            self.lfd.refresh_bars()
+
     def submit(self, event_type: str, data: dict | None = None) -> bool:
         return self.lfd.submit(event_type, data or {})
 
@@ -86,6 +101,18 @@ class StepView(Vertical, can_focus=True):
             return
         if not self.lfd.accepts_participant_keys(self):
             return
+        if self._text_not_laid_out() and self._deferred < MAX_DEFERRALS:
+            # Typed ahead onto a screen whose text is not laid out yet: whether the text fits
+            # (and so whether Enter goes on) is not known. Handle the key after the next
+            # refresh, as if it had been typed once the screen was there (order is kept).
+            self._deferred += 1
+            event.stop()
+            event.prevent_default()
+            key = events.Key(event.key, event.character)
+            key.set_sender(self.lfd)
+            self.call_after_refresh(self.post_message, key)
+            return
+        self._deferred = 0
         if self.press(event.key, event.character):
             event.stop()
             event.prevent_default()

@@ -68,6 +68,12 @@ class DemoView(StepView):
                                                           "trail", "cursor", "wall")),
                             id="side-legend")
 
+    def on_mount(self) -> None:
+        transition = self.step.info.get("transition")
+        if transition:
+            self.say(transition)
+        super().on_mount()
+
     # ----------------------------------------------------------------- state
     @property
     def demo(self):
@@ -84,8 +90,8 @@ class DemoView(StepView):
     def title(self) -> str:
         info = self.step.info
         if self.practice:
-            return "PRACTICE · this demonstration does not count"
-        return (f"Demonstration {info['demo']} of {info['per_set']} · set {info['set']}")
+            return f"PRACTICE{self.lfd.sep}this demonstration does not count"
+        return f"Demonstration {info['demo']} of {info['per_set']}{self.lfd.sep}set {info['set']}"
 
     def hints(self):
         arrow_text = arrows(self.lfd.ascii_only)
@@ -95,7 +101,8 @@ class DemoView(StepView):
 
     def help_lines(self):
         return [
-            ("←↑↓→ / WASD / hjkl", "move the cursor; after the start: drive the robot"),
+            (f"{arrows(self.lfd.ascii_only)} / WASD / hjkl",
+             "move the cursor; after the start: drive the robot"),
             ("Enter", "start the demonstration from the cursor's cell"),
             ("r", "give up this demonstration and start again (it does not count)"),
         ]
@@ -128,7 +135,7 @@ class DemoView(StepView):
             text.append(f"Attempt {info.get('attempt', 1)}\n")
         else:
             text.append(f"Set {info['set']}", style="bold")
-            text.append(f" · demonstration {info['demo']} of {info['per_set']}\n")
+            text.append(f"{self.lfd.sep}demonstration {info['demo']} of {info['per_set']}\n")
             text.append(f"Valid demonstrations so far: {info['valid_total']}\n")
         text.append("\n")
         if self.choosing:
@@ -184,6 +191,25 @@ class DemoView(StepView):
             text.append_text(self._budget_lines(budget))
         return text
 
+    def show_finished(self, records: list[dict]) -> None:
+        """The demonstration just ended and another screen comes next: draw the robot where
+        it ended, the moves used and the outcome (the step itself is not changed)."""
+        end = next(r for r in records if r["type"] == "demo_end")
+        glyphs = self.lfd.glyphs
+        cells = [tuple(cell) for cell in end["states"]]
+        marks = trail_marks(cells, glyphs, "trail")
+        marks[cells[-1]] = (glyphs.robot, "robot")
+        self.query_one("#grid", GridView).show(marks, focus=cells[-1])
+        moves = next((r for r in reversed(records) if r["type"] == "move"), None)
+        if moves is not None:
+            self.say(self._move_message(moves))
+        message, kind = self._end_message(end, self.step, finished=True)
+        text = Text()
+        text.append(f"Moves used: {len(end['actions'])} / {end['budget']}\n\n", style="bold")
+        text.append(message + "\n", style="bold" if kind == "info" else "bold italic")
+        self.query_one("#status", Plain).update(text)
+        self.lfd.refresh_bars()
+
     # ----------------------------------------------------------------- records
     def update_step(self, step, records):
         for record in records:
@@ -212,11 +238,17 @@ class DemoView(StepView):
             return f"You pressed {pressed}: the robot bumped into a wall and stayed where it was."
         return f"You pressed {pressed}: the robot moved {pressed}."
 
-    def _end_message(self, record, step) -> tuple[str, str]:
+    def _end_message(self, record, step, finished: bool = False) -> tuple[str, str]:
+        """The outcome in words; `finished`: this step's view shows the last demonstration of
+        the practice or of a set, so `step` is still the demonstration that just ended."""
         if record["valid"]:
             goal = GOAL_WORDS.get(record.get("goal") or "", "goal")
             if record.get("practice"):
                 return f"The robot reached the {goal}: a valid demonstration.", "info"
+            if finished:
+                per_set = step.info.get("per_set", "?")
+                return (f"The robot reached the {goal}: this demonstration counts ({per_set} of "
+                        f"{per_set} in this set). The set is complete.", "info")
             done = step.info.get("demo", 1) - 1 if step.name == E.DEMONSTRATION else 0
             return (f"The robot reached the {goal}: this demonstration counts "
                     f"({done} of {step.info.get('per_set', '?')} in this set). "
@@ -242,7 +274,14 @@ class DemoView(StepView):
                 self.refresh_view()
                 return True
             if key == "enter":
-                self.submit("choose_start", {"cell": list(self.cursor)})
+                kind = cell_kind(self.world.map, self.cursor)
+                if kind == "free":
+                    self.submit("choose_start", {"cell": list(self.cursor)})
+                else:
+                    what = "a wall" if kind == "wall" else "a goal"
+                    self.say(f"That cell is {what}: a demonstration starts on a free cell. "
+                             f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
+                             "warn")
                 return True
             if key == "r":
                 self.submit("restart_demo")

@@ -19,8 +19,6 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
     pointer = ">" if ascii_only else "▶"
     text.append(f"{pointer if selected else ' '} {number}. ", style="bold" if selected else "")
     text.append(item["text"], style="bold" if selected else "")
-    if item.get("reverse"):
-        text.append("  (reverse scale)", style="italic")
     text.append("\n     ")
     for n in range(1, 8):
         if n == value:
@@ -48,6 +46,7 @@ class ScaleFormView(StepView):
         self.items = step.info["items"]
         self.answers: dict[str, int] = {}
         self.selected = 0
+        self.missing_asked: int | None = None  # the unanswered item a message asks for
         self.feedback_prompt = self.lfd.config.texts.feedback if step.name == E.SURVEY else ""
 
     def compose(self) -> ComposeResult:
@@ -111,12 +110,12 @@ class ScaleFormView(StepView):
             return False
         item = self.items[self.selected]
         if key in CERTAINTY_KEYS:
-            self.answers[item["id"]] = CERTAINTY_KEYS[key]
+            self._answer(self.selected, CERTAINTY_KEYS[key])
             self._select(self.selected + 1)
             return True
         if key in ("left", "right"):
             current = self.answers.get(item["id"], 4 if key == "left" else 3)
-            self.answers[item["id"]] = max(1, min(7, current + (1 if key == "right" else -1)))
+            self._answer(self.selected, max(1, min(7, current + (1 if key == "right" else -1))))
             self.refresh_view()
             return True
         if key in ("up", "down"):
@@ -127,6 +126,12 @@ class ScaleFormView(StepView):
             return True
         return False
 
+    def _answer(self, index: int, value: int) -> None:
+        self.answers[self.items[index]["id"]] = value
+        if self.missing_asked == index:          # the "please answer" message is answered
+            self.missing_asked = None
+            self.say("")
+
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
         self._send()
@@ -135,6 +140,7 @@ class ScaleFormView(StepView):
         missing = [i for i, item in enumerate(self.items) if item["id"] not in self.answers]
         if missing:
             self.say(f"Please answer question {missing[0] + 1} first (a digit from 1 to 7).", "warn")
+            self.missing_asked = missing[0]
             self._select(missing[0])
             return
         data = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}

@@ -6,6 +6,7 @@ Escape only ever closes a dialog without doing anything (it may be a mangled arr
 
 from __future__ import annotations
 
+from rich.table import Table
 from rich.text import Text
 from textual import events
 from textual.app import ComposeResult
@@ -63,6 +64,16 @@ class ConfirmScreen(Dialog):
         return True
 
 
+def key_table(lines: list[tuple[str, str]]) -> Table:
+    """Keys and what they do in two columns: a long description wraps under itself."""
+    table = Table.grid(padding=(0, 2))
+    table.add_column(style="bold", no_wrap=True)
+    table.add_column()
+    for keys, what in lines:
+        table.add_row(keys, what)
+    return table
+
+
 class HelpScreen(Dialog):
     """The keys of the current screen, then the keys that work everywhere. Any key closes it."""
 
@@ -71,17 +82,12 @@ class HelpScreen(Dialog):
         self.title_text, self.lines, self.general = title, lines, general
 
     def body(self) -> ComposeResult:
-        text = Text()
-        text.append(f"Help: {self.title_text}\n\n" if self.title_text else "Help\n\n", style="bold")
-        for keys, what in self.lines:
-            text.append(f"  {keys:<20}", style="bold")
-            text.append(f" {what}\n")
-        text.append("\nEverywhere\n", style="bold")
-        for keys, what in self.general:
-            text.append(f"  {keys:<20}", style="bold")
-            text.append(f" {what}\n")
-        text.append("\nPress any key to close this help.", style="italic")
-        yield Plain(text, classes="dialog-text")
+        yield Plain(Text(f"Help: {self.title_text}" if self.title_text else "Help", style="bold"),
+                    classes="dialog-title")
+        yield Plain(key_table(self.lines), classes="dialog-text")
+        yield Plain(Text("Everywhere", style="bold"), classes="dialog-title help-everywhere")
+        yield Plain(key_table(self.general), classes="dialog-text")
+        yield Plain(Text("Press any key to close this help.", style="italic"), classes="dialog-keys")
 
     def press(self, key: str) -> bool:
         if key in ("ctrl+q", "ctrl+c", "ctrl+e"):

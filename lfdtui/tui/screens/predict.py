@@ -102,12 +102,19 @@ class PredictionView(StepView):
     def title(self) -> str:
         info = self.step.info
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        return f"{name} · {info['index']} of {info['count']}"
+        return f"{name}{self.lfd.sep}{info['index']} of {info['count']}"
 
     def hints(self):
         first = ((arrows(self.lfd.ascii_only), "direction") if self.kind == "action"
-                 else ("p/n/x", "preferred/non-preferred/no goal"))
+                 else ("p/n/x", "where it ends"))
         return [first, ("1-7", "certainty, sends the answer")]
+
+    def help_lines(self):
+        first = ((arrows(self.lfd.ascii_only), "the robot's move from the highlighted cell")
+                 if self.kind == "action" else
+                 ("p / n / x", "it ends at the preferred goal / non-preferred goal / no goal"))
+        return [first, ("1-7", "how certain you are (1 not at all, 7 completely); sends the "
+                        "answer")]
 
     def press(self, key, character):
         if self.kind == "action" and key in DIRECTION_KEYS:

@@ -14,19 +14,47 @@ from lfdtui.study.budget import BudgetTable
 from lfdtui.study.ids import check_participant_id
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.widgets.grid import PALETTE, GridView
-from lfdtui.tui.widgets.text import Plain, Scroll, legend_text, styled
+from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, styled
 from lfdtui.world import GridWorld, parse_map
 
 SCROLL_KEYS = {"up": -1, "down": 1, "pageup": -10, "pagedown": 10, "k": -1, "j": 1}
 
 
 def _scroll(view: StepView, key: str) -> bool:
+    scroll = view.query_one(Scroll)
+    if key == "home":
+        scroll.scroll_home(animate=False, immediate=True)
+        return True
+    if key == "end":
+        scroll.scroll_end(animate=False, immediate=True)
+        return True
     step = SCROLL_KEYS.get(key)
     if step is None:
         return False
-    scroll = view.query_one(Scroll)
-    scroll.scroll_relative(y=step, animate=False)
+    scroll.scroll_relative(y=step, animate=False, immediate=True)
     return True
+
+
+def read_on(view: StepView) -> bool:
+    """Enter on a text: True once every line of it has been on screen; otherwise scroll to
+    the first part not yet shown (and say so) and return False."""
+    scroll = view.query_one(Scroll)
+    if scroll.fully_shown:
+        return True
+    scroll.show_unseen()
+    view.say("" if scroll.fully_shown else "There is more below: Enter shows the next part.")
+    return False
+
+
+def enter_hint(view: StepView, then: str) -> tuple[str, str]:
+    """The key bar's Enter: 'more below' until the whole text was shown, then `then`."""
+    scrolls = view.query(Scroll) if view.is_mounted else []
+    shown = all(scroll.fully_shown for scroll in scrolls)
+    return ("Enter", then if shown else "more below")
+
+
+def scroll_hint(view: StepView) -> tuple[str, str]:
+    return ("up/down/Home/End" if view.lfd.ascii_only else "↑↓ Home End", "scroll")
 
 
 # ------------------------------------------------------------------ participant id
@@ -46,7 +74,7 @@ class ParticipantView(StepView):
             yield Plain(Text(self.problem or "", style="bold"), id="participant-error")
 
     def title(self) -> str:
-        return "lfdtui · Welcome"
+        return f"lfdtui{self.lfd.sep}Welcome"
 
     def hints(self):
         return [("Enter", "start")]
@@ -77,17 +105,19 @@ class TextView(StepView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(self.step.info.get("text", ""), classes="reading-text")
+            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+                        classes="reading-text")
 
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
 
     def hints(self):
-        return [("Enter", "continue"), ("↑↓" if not self.lfd.ascii_only else "up/down", "scroll")]
+        return [enter_hint(self, "continue"), scroll_hint(self)]
 
     def press(self, key, character):
         if key == "enter":
-            self.submit("continue")
+            if read_on(self):
+                self.submit("continue", {"shown_in_full": True})
             return True
         return _scroll(self, key)
 
@@ -97,7 +127,8 @@ class ConsentView(StepView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(self.step.info.get("text", ""), classes="reading-text")
+            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+                        classes="reading-text")
             yield Plain(styled("\nPress ", ("y", "bold reverse"), " if you agree to take part, or ",
                                ("n", "bold reverse"), " if you do not."), classes="question")
 
@@ -105,16 +136,23 @@ class ConsentView(StepView):
         return "Consent"
 
     def hints(self):
-        return [("y", "I agree"), ("n", "I do not agree")]
+        if self.is_mounted and not self.query_one(Scroll).fully_shown:
+            return [enter_hint(self, ""), scroll_hint(self)]
+        return [("y", "I agree"), ("n", "I do not agree"), scroll_hint(self)]
 
     def press(self, key, character):
+        if key == "enter":
+            read_on(self)
+            return True
         if key == "y":
-            self.submit("consent", {"agree": True})
+            if read_on(self):
+                self.submit("consent", {"agree": True, "shown_in_full": True})
             return True
         if key == "n":
             def declined(sure: bool | None) -> None:
                 if sure:
-                    self.submit("consent", {"agree": False})
+                    self.submit("consent", {"agree": False,
+                                            "shown_in_full": self.query_one(Scroll).fully_shown})
             self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
                              "Is that right?", declined, yes="yes, end the session",
                              no="no, go back")
@@ -185,21 +223,23 @@ class InstructionsView(StepView):
         pages = self.lfd.config.texts.instructions
         page = self.shown_page
         text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.get("text", "")
-        self.query_one("#page-text", Plain).update(text)
-        self.query_one("#instructions-text", Scroll).scroll_home(animate=False)
+        self.query_one("#page-text", Plain).update(Hanging(self.lfd.shown_text(text)))
+        self.query_one("#instructions-text", Scroll).reset_seen()
         self.lfd.refresh_bars()
 
     def title(self) -> str:
-        return f"Instructions · page {self.shown_page} of {self.step.info['pages']}"
+        return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info['pages']}"
 
     def hints(self):
         last = self.step.info["page"] == self.step.info["pages"]
         forward = "start the practice" if last and self.shown_page == self.step.info["page"] else "next page"
-        return [("Enter", forward), ("←" if not self.lfd.ascii_only else "left", "previous page"),
-                ("↑↓" if not self.lfd.ascii_only else "up/down", "scroll")]
+        return [enter_hint(self, forward),
+                ("left" if self.lfd.ascii_only else "←", "previous page"), scroll_hint(self)]
 
     def press(self, key, character):
         if key in ("enter", "right", "space"):
+            if not read_on(self):
+                return True
             if self.shown_page < self.step.info["page"]:
                 self.shown_page += 1
                 self.refresh_view()
@@ -265,14 +305,15 @@ class PerformanceView(StepView):
         self.query_one("#performance-note", Plain).update(note)
 
     def title(self) -> str:
-        return f"Robot performance · set {self.step.info['set']}"
+        return f"Robot performance{self.lfd.sep}set {self.step.info['set']}"
 
     def hints(self):
-        return [("Enter", "continue")]
+        return [enter_hint(self, "continue"), scroll_hint(self)]
 
     def press(self, key, character):
         if key == "enter":
-            self.submit("continue")
+            if read_on(self):
+                self.submit("continue")
             return True
         return _scroll(self, key)
 

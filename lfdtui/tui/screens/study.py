@@ -51,6 +51,14 @@ class StudyScreen(Screen):
         if self.is_mounted:
             self.refresh_bars()
 
+    def on_screen_suspend(self) -> None:
+        """A dialog opened on top: its keys are in the dialog, not those of the screen below."""
+        self.query_one("#keybar", Plain).update(Text("keys: see the dialog", style="italic"))
+
+    def on_screen_resume(self) -> None:
+        if self.is_mounted:
+            self.refresh_bars()
+
     # -------------------------------------------------------------------- size
     @property
     def too_small(self) -> bool:

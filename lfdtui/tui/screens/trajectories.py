@@ -6,7 +6,9 @@ Animation follows the study's ``animation`` setting: ``full`` draws a trajectory
 and then goes on to the next one; ``reduced`` draws it in a few large steps; ``none`` draws
 each trajectory at once and the participant steps through them. Space pauses, s steps one
 move, n / p go to the next / previous trajectory, r replays the current one, Enter goes on
-once every trajectory has been shown.
+once every trajectory has been seen. A trajectory counts as seen once it has been drawn to
+its end (played, stepped through, or drawn at once); going past one that is still playing
+does not count, and the automatic advance only ever goes to one not yet seen.
 """
 
 from __future__ import annotations
@@ -55,7 +57,8 @@ class TrajectoryView(StepView):
         self.index = 0
         self.frame = 0              # moves drawn of the current trajectory
         self.paused = False
-        self.seen: set[int] = set()
+        self.seen: set[int] = set()   # trajectories drawn to their end at least once
+        self._warned = False          # the "look at all first" message is showing
         self._timer = None
         self._mounted = False
         self.animation = self.lfd.animation
@@ -92,10 +95,18 @@ class TrajectoryView(StepView):
 
     def _show(self, index: int) -> None:
         self.index = index
-        self.seen.add(index)
         self.frame = self.moves if self.animation == "none" else 0
         self._schedule()
         self.refresh_view()
+
+    def _next_unseen(self) -> int | None:
+        """The first trajectory not yet seen after the current one (wrapping round), or None."""
+        count = len(self.trajectories)
+        for offset in range(1, count + 1):
+            index = (self.index + offset) % count
+            if index not in self.seen:
+                return index
+        return None
 
     def _stop_timer(self) -> None:
         if self._timer is not None:
@@ -108,7 +119,7 @@ class TrajectoryView(StepView):
             return
         if self.frame < self.moves:
             self._timer = self.set_timer(FRAME_SECONDS[self.animation], self._tick)
-        elif self.index + 1 < len(self.trajectories):
+        elif self._next_unseen() is not None:
             self._timer = self.set_timer(HOLD_SECONDS, self._next_auto)
 
     def _tick(self) -> None:
@@ -120,8 +131,9 @@ class TrajectoryView(StepView):
 
     def _next_auto(self) -> None:
         self._timer = None
-        if not self.paused and self.index + 1 < len(self.trajectories):
-            self._show(self.index + 1)
+        following = self._next_unseen()
+        if not self.paused and following is not None:
+            self._show(following)
 
     # ------------------------------------------------------------------ drawing
     def refresh_view(self) -> None:
@@ -130,6 +142,11 @@ class TrajectoryView(StepView):
         glyphs = self.lfd.glyphs
         grid = self.query_one("#grid", GridView)
         trajectory = self.current
+        if trajectory is not None and self.frame >= self.moves:
+            self.seen.add(self.index)
+        if self._warned and len(self.seen) == len(self.trajectories):
+            self._warned = False
+            self.say("")
         if trajectory is None:
             grid.show({})
         else:
@@ -176,29 +193,30 @@ class TrajectoryView(StepView):
         text.append(f": from {glyphs.start} {end_text(trajectory, self.grid_map, self.practice)}.\n")
         state = ("paused" if self.paused else
                  "shown" if self.frame >= self.moves or self.animation == "none" else "playing")
-        text.append(f"move {self.frame} of {self.moves} · {state}\n")
+        text.append(f"move {self.frame} of {self.moves}{self.lfd.sep}{state}\n")
         left = len(self.trajectories) - len(self.seen)
         if left:
-            text.append(f"\n{left} more to see (n: next).\n", style="italic")
+            text.append(f"\n{left} not seen to the end yet (n: next).\n", style="italic")
         else:
             text.append("\nAll shown. Enter: continue.\n", style="italic")
         return text
 
     def title(self) -> str:
         if self.practice:
-            return "Practice feedback · not your robot"
+            return f"Practice feedback{self.lfd.sep}not your robot"
         return "What the robot learnt"
 
     def hints(self):
-        return [("n/p", "next/previous"), ("space", "pause"), ("s", "step"), ("r", "replay"),
-                ("Enter", "continue")]
+        return [("n/p", "next/prev"), ("space", "pause"), ("s", "step"), ("r", "replay"),
+                ("Enter", "go on")]
 
     def help_lines(self):
         return [
-            ("n or →", "the next trajectory"), ("p or ←", "the previous trajectory"),
+            ("n or " + ("right" if self.lfd.ascii_only else "→"), "the next trajectory"),
+            ("p or " + ("left" if self.lfd.ascii_only else "←"), "the previous trajectory"),
             ("space", "pause or resume the animation"), ("s", "one move forward (pauses)"),
             ("r", "replay the current trajectory from its start"),
-            ("Enter", "continue, once every trajectory has been shown"),
+            ("Enter", "continue, once every trajectory has been seen to its end"),
         ]
 
     # --------------------------------------------------------------------- keys
@@ -206,6 +224,8 @@ class TrajectoryView(StepView):
         if key in ("n", "right"):
             if self.index + 1 < len(self.trajectories):
                 self._show(self.index + 1)
+            elif self._next_unseen() is not None:
+                self._show(self._next_unseen())
             return True
         if key in ("p", "left"):
             if self.index > 0:
@@ -227,10 +247,11 @@ class TrajectoryView(StepView):
             self.refresh_view()
             return True
         if key == "enter":
-            left = len(self.trajectories) - len(self.seen)
-            if left:
-                self.say(f"Please look at all {len(self.trajectories)} trajectories first "
-                         f"({left} more: press n).", "warn")
+            unseen = [i + 1 for i in range(len(self.trajectories)) if i not in self.seen]
+            if unseen:
+                self._warned = True
+                self.say(f"Please watch every trajectory to its end first (not yet: "
+                         f"{', '.join(map(str, unseen))}; n: next).", "warn")
             else:
                 self.submit("continue")
             return True

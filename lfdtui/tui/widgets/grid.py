@@ -37,15 +37,27 @@ class Glyphs:
     start: str
     fail: str
     arrows: tuple[str, str, str, str]  # up, down, left, right (the ACTIONS order)
+    separator: str                     # between the parts of a title or status line
+    shapes: dict                       # role -> how a text names that glyph ("pentagon")
 
     def arrow(self, action: str) -> str:
         return self.arrows[("up", "down", "left", "right").index(action)]
 
+    def look(self, role: str, colour: bool) -> str:
+        """How a text describes the glyph of `role`: 'a blue pentagon (⬟)', 'the letter P'."""
+        glyph = {"preferred": self.preferred, "non-preferred": self.non_preferred}[role]
+        shape = self.shapes[role]
+        if shape == "letter":
+            return f"the letter {glyph}" + (f", in {COLOUR_NAMES[role]}" if colour else "")
+        return f"a {COLOUR_NAMES[role] + ' ' if colour else ''}{shape} ({glyph})"
+
 
 UNICODE = Glyphs(wall="█", free="·", preferred="⬟", non_preferred="★", robot="●", cursor="◇",
-                 target="?", start="○", fail="✗", arrows=("↑", "↓", "←", "→"))
+                 target="?", start="○", fail="✗", arrows=("↑", "↓", "←", "→"), separator="·",
+                 shapes={"preferred": "pentagon", "non-preferred": "star"})
 ASCII = Glyphs(wall="#", free=".", preferred="P", non_preferred="N", robot="@", cursor="+",
-               target="?", start="o", fail="X", arrows=("^", "v", "<", ">"))
+               target="?", start="o", fail="X", arrows=("^", "v", "<", ">"), separator="-",
+               shapes={"preferred": "letter", "non-preferred": "letter"})
 
 
 def glyphs_for(ascii_only: bool) -> Glyphs:
@@ -72,6 +84,8 @@ PALETTE = {
 }
 """Rich style of each role: the Okabe-Ito colour-blind-safe colours; every role also has its
 own glyph, so nothing depends on colour."""
+COLOUR_NAMES = {"preferred": "blue", "non-preferred": "green"}
+"""The colours of PALETTE as a text names them (only when colours are shown)."""
 
 def cell_kind(grid_map: GridMap, cell: Cell) -> str:
     """'wall', 'free', 'preferred' or 'non_preferred' (through GridMap's public methods)."""

@@ -1,0 +1,56 @@
+"""The terminal driver of ``lfdtui run`` / ``resume`` / ``replay``: Textual's Linux driver, but
+
+- it draws on **stdout** (Textual's draws on stderr), so ``lfdtui run 2>errors.log`` works:
+  only stdin and stdout must be the terminal, and stderr stays free for messages;
+- it asks the **terminal** for its size (``os.get_terminal_size`` on stdout, then stdin),
+  never ``$COLUMNS`` / ``$LINES``: a stale value left by a wrapper or an inner shell made the
+  app draw for the wrong size (``shutil.get_terminal_size`` prefers the variables);
+- a hangup ends the app even when it was started with SIGHUP ignored (``nohup``, some
+  launchers): without its terminal a session has nobody to answer it, and every event was
+  already fsynced, so the log is left valid and resumable (`restore_hangup`).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+from textual.drivers.linux_driver import LinuxDriver
+
+
+def terminal_size(default: tuple[int, int] = (80, 24)) -> tuple[int, int]:
+    """(columns, rows) of the terminal on stdout, else stdin, else `default`."""
+    for stream in (sys.__stdout__, sys.__stdin__):
+        try:
+            size = os.get_terminal_size(stream.fileno())
+        except (AttributeError, ValueError, OSError):
+            continue
+        if size.columns > 0 and size.lines > 0:
+            return size.columns, size.lines
+    return default
+
+
+def restore_hangup() -> None:
+    """Let SIGHUP end the process (its default) even if it was ignored when we started."""
+    if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
+class StdoutDriver(LinuxDriver):
+    """Textual's Linux driver drawing on stdout and sizing itself from the terminal."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._file = sys.__stdout__
+
+    def _get_terminal_size(self) -> tuple[int, int]:
+        return terminal_size()
+
+
+def driver_class() -> type | None:
+    """The driver for a terminal session: None (Textual's choice) for a served browser tab
+    (``TEXTUAL_DRIVER`` is set) or where the Linux driver does not apply."""
+    if os.environ.get("TEXTUAL_DRIVER") or sys.platform == "win32":
+        return None
+    return StdoutDriver
