@@ -41,10 +41,15 @@ def assert_one_line_error(result, *fragments: str) -> str:
 def test_study_show_prints_the_effective_configuration():
     result = invoke("study", "show")
     assert result.exit_code == 0, result.output
-    for fragment in ('"demos_per_set": 5', '"max_sets": 10',
-                     '"performance_threshold": 0.95', '"sha256"'):
-        assert fragment in result.stdout
+    for line in ("demos_per_set: 5", "max_sets: 10", "performance_threshold: 0.95",
+                 "budget.preferred_reach: 7", "texts.survey[3].reverse: True"):
+        assert line in result.stdout.splitlines()
+    assert "sha256: " in result.stdout
     assert "# lfdtui default study" not in result.stdout  # the TOML text itself is left out
+    # for people, clearly not JSON (--json is); one line per setting, no wrapping or padding
+    with pytest.raises(json.JSONDecodeError):
+        json.loads(result.stdout)
+    assert all(line == line.rstrip() for line in result.stdout.splitlines())
 
 
 def test_study_show_json_equals_the_default_study():
@@ -241,6 +246,17 @@ def test_simulate_writes_checkable_logs(tmp_path):
     check = invoke("log", "check", *logs)
     assert check.exit_code == 0 and check.stdout.count("ended: completed") == 2
     assert all(replay(p).differences == [] for p in logs)
+    # a summary line after the "wrote" lines (issue 13.10), counted from the logs themselves
+    summary = result.stdout.strip().splitlines()[-1]
+    reached = {read_log(p).header["condition"]: any(
+        e["type"] == "learned" and e["threshold_reached"] for e in read_log(p).events)
+        for p in logs}
+    assert summary.startswith("simulated 2 sessions (basic) in ")
+    assert f"EF {int(reached['ef'])}/1 reached the threshold" in summary
+    assert f"NF {int(reached['nf'])}/1 reached the threshold" in summary
+    # piped, the log check is whole lines: a long path is never wrapped at 80 columns
+    assert str(logs[0]) in check.stdout.splitlines()
+    assert all(line == line.rstrip() for line in check.stdout.splitlines())
 
 
 @pytest.mark.parametrize("args, fragments", [
@@ -253,3 +269,78 @@ def test_simulate_writes_checkable_logs(tmp_path):
 def test_bad_session_arguments_are_one_line_errors(tmp_path, args, fragments):
     assert_one_line_error(invoke(*args, "--sessions" if args[0] == "resume" else "--out", tmp_path),
                           *fragments)
+
+
+# ------------------------------------------------------------ hints that point the right way
+def test_study_check_warns_about_template_parts_and_run_refuses_them(tmp_path):
+    """Issue 13.11: the default statement's [name, email] parts are kept, but named."""
+    path = tmp_path / "study.toml"
+    path.write_text(invoke("study", "show", "--toml").stdout, encoding="utf-8")
+    check = invoke("study", "check", path)
+    assert check.exit_code == 0 and check.stdout.startswith("ok: ")
+    warnings = check.stderr.strip().splitlines()
+    assert f"warning: {path}: texts.explanatory_statement: [name, email] is still to be " \
+           "filled in" in warnings[0]
+    assert any("[ethics office contact]" in w for w in warnings)
+    assert any("texts.debrief" in w for w in warnings)
+    refused = assert_one_line_error(invoke("run", "--study", path, "--sessions", tmp_path / "s"),
+                                    "texts.explanatory_statement", "[name, email]", "--pilot")
+    assert "template parts" in refused and not (tmp_path / "s").exists()
+    # --pilot goes past it (and then needs a terminal, which the test runner is not)
+    piloted = invoke("run", "--pilot", "--study", path, "--sessions", tmp_path / "s")
+    assert_one_line_error(piloted, "needs a terminal")
+    path.write_text('[texts]\nexplanatory_statement = "A study by Ann Lee, ann@example.org."\n',
+                    encoding="utf-8")
+    assert "explanatory_statement" not in invoke("study", "check", path).stderr
+    assert_one_line_error(invoke("run", "--study", path, "--sessions", tmp_path / "s"),
+                          "needs a terminal")
+
+
+def _session_that_ended(folder: Path, how: str, participant: str) -> Path:
+    config = load_study(None)
+    from lfdtui.study.session import Session
+
+    session = Session.start(config, folder, participant, "ef", seed=1)
+    session.submit("continue", {})
+    if how == "declined":
+        session.submit("consent", {"agree": False})
+    else:
+        session.submit("quit", {})
+    session.close()
+    return session.path
+
+
+def test_run_of_an_existing_id_says_resume_only_when_it_can_be_resumed(tmp_path):
+    """Issue 13.9: a finished session is never told to resume; an unfinished one gets the
+    command with its own sessions folder."""
+    folder = tmp_path / "lab sessions"
+    _session_that_ended(folder, "declined", "D01")
+    _session_that_ended(folder, "quit", "Q01")
+    done = assert_one_line_error(invoke("run", "--pilot", "--participant", "D01",
+                                        "--sessions", folder), "D01 already took part")
+    assert "resume" not in done and "new id" in done
+    assert_one_line_error(invoke("run", "--pilot", "--participant", "Q01", "--sessions", folder),
+                          f"lfdtui resume --sessions '{folder}' Q01")
+    missing = assert_one_line_error(invoke("resume", "X01", "--sessions", folder), "X01")
+    assert "lfdtui run" not in missing and "--sessions" in missing
+
+
+def test_run_with_a_file_as_sessions_folder_says_so(tmp_path):
+    path = tmp_path / "a-file"
+    path.write_text("x", encoding="utf-8")
+    line = assert_one_line_error(invoke("run", "--pilot", "--participant", "F01", "--sessions",
+                                        path), "not a folder")
+    assert "free disk space" not in line
+
+
+def test_a_sessions_folder_others_may_read_becomes_private(tmp_path):
+    """Issue 13.12: the README promises logs in a 0700 folder, also for a folder that was
+    already there with 0755 (the repository's ./sessions, a `mkdir`)."""
+    import os
+    import stat
+
+    folder = tmp_path / "sessions"
+    folder.mkdir()
+    os.chmod(folder, 0o755)
+    _session_that_ended(folder, "quit", "M01")
+    assert stat.S_IMODE(folder.stat().st_mode) == 0o700

@@ -108,6 +108,7 @@ explanations_shown = 1
 action_predictions = 1
 goal_predictions = 1
 [texts]
+explanatory_statement = "A study over SSH. Researcher: Test Person, test@example.org."
 instructions = ["The only page of instructions."]
 """
 

@@ -141,7 +141,13 @@ def test_replay_in_app_plays_the_log_and_writes_nothing(small_config, tmp_path):
                 await pilot.pause(0.02)
             assert player.done
             assert app.session.step.name == E.ACTION_PREDICTION
-            assert "REPLAY" in str(app.screen.query_one("#topbar").render())
+            topbar = str(app.screen.query_one("#topbar").render())
+            assert "REPLAY" in topbar and app.study_screen.view.title() in topbar
+            # The counter counts the log's events (seq), not only the inputs fed.
+            keybar = str(app.screen.query_one("#keybar").render())
+            last_input = player.inputs[-1]["seq"]
+            assert f"event {last_input} of {player.last_seq} (input {len(player.inputs)} of " \
+                   f"{len(player.inputs)})" in keybar and player.last_seq > len(player.inputs)
             await P.press_key(pilot, app, "q")
         return player
     player = asyncio.run(go())

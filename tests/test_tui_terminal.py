@@ -161,12 +161,16 @@ def test_real_terminal_in_tmux(tmp_path):
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
-    command = (f"{sys.executable} -m lfdtui run --participant TM1 --condition ef --seed 1 "
+    command = (f"{sys.executable} -m lfdtui run --pilot --participant TM1 --condition ef --seed 1 "
                f"--sessions {sessions} --study {tmp_path / 'study.toml'}; sleep 30")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
     try:
         tmux.wait_for("Explanatory statement")
+        tmux.wait_for("Enter more below")                # it does not fit 80 x 24
+        tmux.keys("Enter")                               # shows the rest first
+        tmux.wait_for("Enter continue")
+        assert "Concerns about the conduct" in tmux.screen()
         tmux.keys("Enter")
         tmux.wait_for("Do you consent")
         tmux.keys("y")
@@ -184,15 +188,18 @@ def test_real_terminal_in_tmux(tmp_path):
         tmux.keys("Right")
         tmux.wait_for("PRACTICE FEEDBACK")
         tmux.keys("C-c")
-        tmux.wait_for("lfdtui resume TM1")
+        tmux.wait_for("can be resumed with")
         tmux.keys("n")
         tmux.wait_for("PRACTICE FEEDBACK")
         tmux.keys("C-q")
         tmux.wait_for("Quit?")
         tmux.keys("y")
-        tmux.wait_for("Resume it with: lfdtui resume TM1")
+        screen = tmux.wait_for("Resume it with: lfdtui resume")
     finally:
         tmux("kill-server")
+    # The printed command works as it is: it names the sessions folder and the study file.
+    assert (f"Resume it with: lfdtui resume --sessions {sessions} --study "
+            f"{tmp_path / 'study.toml'} TM1") in screen.replace("\n", "")
     log = read_log(find_sessions(sessions, "TM1")[-1])
     kinds = [e["type"] for e in log.events]
     assert log.header["terminal_size"] == [80, 24]
@@ -215,7 +222,7 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
-    command = (f"cd {tmp_path} && COLUMNS=100 LINES=20 {sys.executable} -m lfdtui run "
+    command = (f"cd {tmp_path} && COLUMNS=100 LINES=20 {sys.executable} -m lfdtui run --pilot "
                f"--participant SZ1 --condition ef --seed 1 --sessions {sessions} "
                f"--study study.toml 2>err.log; echo EXITED $?; sleep 30")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
@@ -243,7 +250,8 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
         tmux("kill-server")
     for leftover in ("Explanatory statement", "ctrl+q", "participant SZ1", "Quit?"):
         assert leftover not in screen, screen
-    assert "Resume it with: lfdtui resume SZ1" in screen
+    # ./sessions is the default folder there: only the study file needs naming
+    assert "Resume it with: lfdtui resume --study study.toml SZ1" in screen.replace("\n", "")
     assert (tmp_path / "err.log").exists() and "Traceback" not in (tmp_path / "err.log").read_text()
     assert read_log(find_sessions(sessions, "SZ1")[-1]).header["terminal_size"] == [80, 24]
 
@@ -256,7 +264,7 @@ def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
     pid_file = tmp_path / "pid"
-    command = (f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; exec {sys.executable} -m lfdtui run "
+    command = (f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; exec {sys.executable} -m lfdtui run --pilot "
                f"--participant HU1 --condition ef --seed 1 --sessions {sessions} "
                f"--study {tmp_path / 'study.toml'}'")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
@@ -324,7 +332,7 @@ def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path)
                     check(app, f"{step.name} help")
                     await press_key(pilot, app, "x")
                 if step.name == E.INSTRUCTIONS and step.info["page"] == 2:
-                    text = "\n".join(_screen_lines(app))
+                    text = str(app.study_screen.view.query_one("#page-text").content)
                     assert "the letter P, in blue" in text and "the letter N, in green" in text
                     assert "pentagon" not in text
                 await press_event(pilot, app, *teacher.act(app.session.engine))
@@ -334,7 +342,7 @@ def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path)
 
     asyncio.run(go())
     assert app_steps_all(seen_steps)
-    assert problems == []
+    assert problems == [], "\n".join(problems)
 
 
 def app_steps_all(seen: set[str]) -> bool:

@@ -34,8 +34,9 @@ def analyze(
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
     events: bool = typer.Option(True, "--events/--no-events", help="Write events.csv (one row per event)."),
     strict: bool = typer.Option(False, "--strict", help="Exit 1 when any log is invalid (the analysis is "
-                                "still written). Without it, the exit status is 1 only when an input is "
-                                "missing or no participant could be analysed."),
+                                "still written). Without it the exit status is 1 only when an input is "
+                                "missing or no participant could be analysed, and 2 when no log is "
+                                "found at all."),
 ) -> None:
     """Analyse session logs like the paper: per-participant metrics, Shapiro-Wilk, Mann-Whitney U
     (EF vs NF) and Wilcoxon signed-rank (initial vs final accuracy), tidy CSVs with a data
@@ -155,18 +156,24 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
 def _print_mann_whitney(console: Console, results) -> None:
     from lfdtui.analysis.report import fmt_p
 
-    table = Table(title="EF vs NF: Mann-Whitney U, two-sided (U = U_EF; r: rank-biserial, > 0 = EF higher)",
-                  box=box.SIMPLE_HEAD, title_justify="left", pad_edge=False)
-    table.add_column("metric", min_width=22)
-    for col in ("EF median [IQR]", "NF median [IQR]"):
-        table.add_column(col, justify="right")
-    for col in ("U", "p", "r"):
-        table.add_column(col, justify="right", no_wrap=True)
+    rows = []
     for r in results.mann_whitney:
         p_text = fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"])
-        table.add_row(r["label"], f"{_short(r['median_ef'])} [{_short(r['iqr_ef'])}]",
-                      f"{_short(r['median_nf'])} [{_short(r['iqr_nf'])}]", _short(r["U_ef"]),
-                      f"[bold]{p_text}[/]" if r["stars"] not in ("", "ns") else p_text, _short(r["r_rb"]))
+        rows.append((r["label"], f"{_short(r['median_ef'])} [{_short(r['iqr_ef'])}]",
+                     f"{_short(r['median_nf'])} [{_short(r['iqr_nf'])}]", _short(r["U_ef"]),
+                     p_text, _short(r["r_rb"]), r["stars"] not in ("", "ns")))
+    # The title fits 80 columns; U, p and r are never cut (the metric names wrap instead).
+    table = Table(title="EF vs NF: Mann-Whitney U, two-sided (r rank-biserial, > 0: EF higher)",
+                  box=box.SIMPLE_HEAD, title_justify="left", pad_edge=False)
+    table.add_column("metric", min_width=16, ratio=1)
+    for col in ("EF median [IQR]", "NF median [IQR]"):
+        table.add_column(col, justify="right")
+    for index, col in ((3, "U"), (4, "p"), (5, "r")):
+        table.add_column(col, justify="right", no_wrap=True,
+                         min_width=max([len(col)] + [len(row[index]) for row in rows]))
+    for *cells, significant in rows:
+        cells[4] = f"[bold]{cells[4]}[/]" if significant else cells[4]
+        table.add_row(*cells)
     console.print(table)
 
 

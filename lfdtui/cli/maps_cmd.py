@@ -11,7 +11,7 @@ from lfdtui.world.grid import GridMap, load_map, parse_map, shipped_maps
 
 app = typer.Typer(
     no_args_is_help=True,
-    rich_markup_mode="markdown",
+    rich_markup_mode=None,
     help="List, draw and check grid-world maps.\n\nExample: lfdtui maps list",
 )
 

@@ -29,6 +29,19 @@ def check_terminal() -> None:
                             "use lfdtui simulate")
 
 
+def check_statement_filled(config, study: Optional[Path]) -> None:
+    """Refuse a study whose explanatory statement still has template parts ([name, email]):
+    participants must not consent to a statement without the researchers' contacts."""
+    from lfdtui.study.config import unfilled_parts
+
+    parts = [part for key, part in unfilled_parts(config) if key == "texts.explanatory_statement"]
+    if parts:
+        raise LfdError(f"the explanatory statement still has template parts: {', '.join(parts)}",
+                       where=f"{study or 'the default study'}: texts.explanatory_statement",
+                       hint="fill them in a study file (lfdtui study show --toml > study.toml), "
+                            "or add --pilot for a pilot session")
+
+
 def run(
     participant: Optional[str] = typer.Option(None, "--participant", "-p", help="The participant "
                                               "id (asked on the first screen when omitted)."),
@@ -43,6 +56,9 @@ def run(
                                        "(default: a fresh random one, logged in the header)."),
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only, for "
                                     "terminals without Unicode."),
+    pilot: bool = typer.Option(False, "--pilot", help="A pilot session: run even though the "
+                               "explanatory statement still has template parts such as "
+                               "[name, email]."),
 ) -> None:
     """Run a study session for one participant in the terminal app (keyboard only).
 
@@ -55,24 +71,27 @@ def run(
     from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.config import load_study
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log import check_folder_writable, find_sessions
+    from lfdtui.study.log import check_folder_writable
+    from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
+    if not pilot and not os.environ.get("LFDTUI_SERVED"):
+        check_statement_filled(config, study)
     if condition is not None and condition not in ("ef", "nf", "auto"):
         raise LfdError(f"unknown condition {condition!r}", where="--condition",
                        hint="use ef, nf or auto")
     folder = sessions or default_sessions_dir()
     if participant is not None:
         check_participant_id(participant)
-        if folder.exists() and find_sessions(folder, participant):
-            raise LfdError(f"participant {participant!r} already has a session",
-                           hint=f"resume it with: lfdtui resume {participant}")
+        problem = existing_session_problem(folder, participant)
+        if problem:
+            raise LfdError(problem, where=str(folder))
+    check_folder_writable(folder)  # refuse a read-only or full folder before the app opens
     check_terminal()
     if os.environ.get("LFDTUI_SERVED"):     # a browser tab of `lfdtui serve`
         from lfdtui.cli.serve_cmd import exit_with_server
         exit_with_server()
     from lfdtui.tui.app import run_new, wants_ascii
 
-    check_folder_writable(folder)  # refuse a read-only or full folder before the app opens
     run_new(config, folder, participant, condition or config.condition, seed,
             ascii_only or wants_ascii())

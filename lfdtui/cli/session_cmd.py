@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import os
+import time
 from collections import Counter
 from pathlib import Path
 from typing import Optional
@@ -16,19 +16,20 @@ from lfdtui.study.config import load_study
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.log import check_log
 
-SESSIONS_ENV = "LFDTUI_SESSIONS"
 
 
 def default_sessions_dir() -> Path:
-    """`$LFDTUI_SESSIONS`, else ./sessions."""
-    return Path(os.environ.get(SESSIONS_ENV, "sessions"))
+    """`$LFDTUI_SESSIONS`, else ./sessions (`lfdtui.study.session.default_sessions_dir`)."""
+    from lfdtui.study.session import default_sessions_dir as sessions_dir
+
+    return sessions_dir()
 
 
 def sessions_option(help_text: str = "Folder of session logs (default: $LFDTUI_SESSIONS or ./sessions)."):
     return typer.Option(None, "--sessions", help=help_text)
 
 
-log_app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
+log_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                       help="Check session logs.\n\nExample: lfdtui log check sessions/P01_default_20261212T101500Z.jsonl")
 
 
@@ -67,7 +68,7 @@ def _check_one_log(file: Path) -> bool:
     kinds = Counter(e["type"] for e in log.events)
     learned = [e for e in log.events if e["type"] == "learned"]
     ends = [e for e in log.events if e["type"] == "end"]
-    console = Console()
+    console = Console(soft_wrap=True)   # piped: whole lines, no wrapping at 80 columns
     console.print(f"[bold]{file}[/]")
     console.print(f"participant {header.get('participant')}  condition {header.get('condition')}  "
                   f"study {header.get('study_name')}  seed {header.get('seed')}  "
@@ -91,7 +92,8 @@ def _check_one_log(file: Path) -> bool:
 
 
 def resume(
-    participant: str = typer.Argument(..., help="The participant id whose session to continue."),
+    participant: str = typer.Argument(..., metavar="PARTICIPANT",
+                                      help="The participant id whose session to continue."),
     sessions: Optional[Path] = sessions_option(),
     study: Optional[Path] = typer.Option(None, "--study", help="The study file the session was "
                                          "started with (default: the packaged default study)."),
@@ -229,4 +231,27 @@ def simulate(
             progress.advance(task)
             progress.console.print(f"wrote {path}")
 
-        run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace, on_done=done)
+        started = time.perf_counter()
+        paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace, on_done=done)
+    typer.echo(simulation_summary(paths, teacher, time.perf_counter() - started))
+
+
+def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
+    """One line: how many sessions per condition reached the threshold, after how many valid
+    demonstrations on average, and how long the run took."""
+    from lfdtui.study.log import read_log
+
+    by_condition: dict[str, list[int | None]] = {}
+    for path in paths:
+        log = read_log(path)
+        reached = next((e["demonstrations"] for e in log.events
+                        if e["type"] == "learned" and e.get("threshold_reached")), None)
+        by_condition.setdefault(log.header["condition"], []).append(reached)
+    parts = []
+    for condition in sorted(by_condition):
+        runs = by_condition[condition]
+        demos = [d for d in runs if d is not None]
+        mean = f", after {sum(demos) / len(demos):.1f} demonstrations on average" if demos else ""
+        parts.append(f"{condition.upper()} {len(demos)}/{len(runs)} reached the threshold{mean}")
+    return (f"simulated {len(paths)} sessions ({teacher}) in {seconds:.1f} s: "
+            + "; ".join(parts))

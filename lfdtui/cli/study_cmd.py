@@ -7,14 +7,12 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
-from rich.syntax import Syntax
 
 from lfdtui.study.config import load_study
 
 app = typer.Typer(
     no_args_is_help=True,
-    rich_markup_mode="markdown",
+    rich_markup_mode=None,
     help="Show and check study configuration files.\n\nExample: lfdtui study show",
 )
 
@@ -38,7 +36,29 @@ def show(
     if as_json:
         typer.echo(json.dumps(data, indent=2))
         return
-    Console().print(Syntax(json.dumps(data, indent=2), "json", word_wrap=True))
+    typer.echo("\n".join(setting_lines(data)))
+
+
+def setting_lines(data: dict, prefix: str = "") -> list[str]:
+    """The configuration as one `dotted.key: value` line per setting, for people (`--json`
+    is the form for programs): a long text shows its first line and its length."""
+    lines = []
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            lines += setting_lines(value, name + ".") if value else [f"{name}: (none)"]
+        elif isinstance(value, list) and value and isinstance(value[0], (dict, str)):
+            for index, item in enumerate(value):
+                lines += (setting_lines(item, f"{name}[{index}].") if isinstance(item, dict)
+                          else [f"{name}[{index}]: {_short_text(item)}"])
+        else:
+            lines.append(f"{name}: {_short_text(value) if isinstance(value, str) else value}")
+    return lines
+
+
+def _short_text(text: str) -> str:
+    first = text.strip().split("\n")[0]
+    return first if first == text.strip() else f"{first} ... ({len(text)} characters)"
 
 
 @app.command("check")
@@ -47,7 +67,12 @@ def check(file: Path = typer.Argument(..., help="The study .toml file to validat
 
     Example: lfdtui study check my_study.toml
     """
+    from lfdtui.study.config import unfilled_parts
+
     config = load_study(file)
+    for key, part in unfilled_parts(config):
+        typer.echo(f"warning: {file}: {key}: {part} is still to be filled in (lfdtui run refuses "
+                   "a statement with such parts unless --pilot)", err=True)
     typer.echo(f"ok: study {config.name!r} ({file}): map {config.map}, learner {config.learner}, "
                f"{config.demos_per_set} demonstrations per set, up to {config.max_sets} sets, "
                f"condition {config.condition}; sha256 {config.sha256[:12]}")

@@ -651,6 +651,20 @@ class _Validator:
         return tuple(out)
 
 
+TEMPLATE_PART = re.compile(r"\[[^\[\]\n]{1,80}\]")
+"""A part of a text left for the researcher to fill in, as the default study writes them:
+``[name, email]``, ``[committee and project number]``."""
+
+
+def unfilled_parts(config: StudyConfig) -> list[tuple[str, str]]:
+    """(text key, bracketed part) for every template part still in a participant text."""
+    texts = config.texts
+    named = [("texts.explanatory_statement", texts.explanatory_statement),
+             ("texts.consent", texts.consent), ("texts.debrief", texts.debrief)]
+    named += [(f"texts.instructions[{i}]", page) for i, page in enumerate(texts.instructions)]
+    return [(key, part) for key, text in named for part in TEMPLATE_PART.findall(text)]
+
+
 def reflow(text: str) -> str:
     """Join hard-wrapped lines: see the module docstring. Paragraphs stay separated by a
     blank line; lines starting with a space (list items) keep their own line."""

@@ -6,12 +6,14 @@ Every record the engine returns is written, flushed and fsynced (by SessionWrite
 
 from __future__ import annotations
 
+import os
 import secrets
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
 from lfdtui.errors import LfdError
-from lfdtui.study.config import StudyConfig
+from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
@@ -20,6 +22,45 @@ from lfdtui.study.log import (SessionWriter, check_folder_writable, check_log, f
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
+SESSIONS_ENV = "LFDTUI_SESSIONS"
+"""The environment variable naming the default sessions folder (else ./sessions)."""
+
+
+def default_sessions_dir() -> Path:
+    """`$LFDTUI_SESSIONS`, else ./sessions."""
+    return Path(os.environ.get(SESSIONS_ENV, "sessions"))
+
+
+def resume_command(participant: str, sessions_dir: Path | None = None,
+                   study_source: str | None = None) -> str:
+    """The `lfdtui resume` command line that finds this session: with --sessions when the
+    folder is not the default one, and --study when the study is not the packaged one."""
+    parts = ["lfdtui", "resume"]
+    if sessions_dir is not None and Path(sessions_dir).resolve() != default_sessions_dir().resolve():
+        parts += ["--sessions", str(sessions_dir)]
+    if study_source and study_source != DEFAULT_SOURCE:
+        parts += ["--study", study_source]
+    return " ".join(shlex.quote(part) for part in parts + [participant])
+
+
+def existing_session_problem(sessions_dir: Path, participant: str) -> str | None:
+    """None when `participant` has no session in the folder; else what to do: resume it (the
+    command), or, when it has ended for good, use another id."""
+    path = latest_session(sessions_dir, participant) if Path(sessions_dir).is_dir() else None
+    if path is None:
+        return None
+    try:
+        ends = [e for e in read_log(path).events if e["type"] == "end"]
+    except LfdError:
+        return f"participant {participant} already has a session log ({path}) that cannot be read"
+    how = ends[-1].get("how") if ends else None
+    if how is None or how in RESUMABLE_ENDS:
+        return f"participant {participant} already has a session; continue it with: " + \
+            resume_command(participant, sessions_dir)
+    return (f"participant {participant} already took part (that session {how}); "
+            "give this participant a new id")
+
+
 VOLATILE_KEYS = ("fit_seconds",)
 """Fields of derived records that depend on the machine, not on the events (ignored by replay)."""
 
@@ -115,7 +156,8 @@ class Session:
         path = latest_session(Path(sessions_dir), participant)
         if path is None:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
-                           hint="start one with: lfdtui run --participant " + participant)
+                           hint="check the id and the folder (--sessions, $LFDTUI_SESSIONS); "
+                                "lfdtui log check FOLDER/*.jsonl lists its sessions")
         checked = check_log(path)
         if checked.problems:  # never append to a damaged log
             raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "

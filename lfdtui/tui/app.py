@@ -25,8 +25,9 @@ from textual.worker import Worker, WorkerState
 from lfdtui.errors import LfdError
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
-from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import Session, rebuild_engine, strip_meta
+from lfdtui.study.log import read_log
+from lfdtui.study.session import (Session, default_sessions_dir, existing_session_problem,
+                                  rebuild_engine, resume_command, strip_meta)
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
@@ -162,10 +163,10 @@ class LfdApp(App):
 
     def start_session(self, participant: str) -> str | None:
         """Start the session of `participant`; None on success, else what went wrong."""
-        sessions_dir = self.sessions_dir or Path("sessions")
-        if sessions_dir.exists() and find_sessions(sessions_dir, participant):
-            return (f"Participant {participant} already has a session. To continue it, quit and "
-                    f"run: lfdtui resume {participant}")
+        sessions_dir = self.sessions_dir or default_sessions_dir()
+        problem = existing_session_problem(sessions_dir, participant)
+        if problem:
+            return problem[0].upper() + problem[1:] + "."
         try:
             self.session = Session.start(self.config, sessions_dir, participant,
                                          self.condition, seed=self.seed,
@@ -185,7 +186,7 @@ class LfdApp(App):
 
     def top_right(self) -> str:
         if self.replay is not None:
-            return self.replay.status()
+            return f"REPLAY {self.session.participant}"
         pid = self.session.participant if self.session is not None else ""
         return f"participant {pid}   ? help" if pid else "? help"
 
@@ -328,14 +329,18 @@ class LfdApp(App):
         if self.replay is not None or self.session is None or self.session.step.name == E.ENDED:
             self.exit()
             return
-        pid = self.session.participant
-
         def answered(yes: bool | None) -> None:
             if yes:
                 self._when_idle(self._quit)
         self.confirm("The session is saved and can be resumed with:\n\n"
-                     f"    lfdtui resume {pid}", answered, yes="quit", no="keep going",
+                     f"    {self.resume_command()}", answered, yes="quit", no="keep going",
                      title="Quit?")
+
+    def resume_command(self) -> str:
+        """The command that resumes this session (with its sessions folder and study file)."""
+        return resume_command(self.session.participant, self.session.path.parent
+                              if getattr(self.session, "path", None) else self.sessions_dir,
+                              self.config.source)
 
     def _quit(self) -> None:
         if self.session.step.name != E.ENDED:
@@ -442,6 +447,7 @@ class ReplayPlayer:
 
     def __init__(self, events: list[dict], speed: float = 1.0, max_gap: float = REPLAY_MAX_GAP):
         self.inputs = [e for e in events if e["type"] in E.INPUT_EVENTS]
+        self.last_seq = events[-1]["seq"] if events else 0
         self.speed = max(speed, 1e-6)
         self.max_gap = max_gap
         self.index = 0
@@ -459,8 +465,9 @@ class ReplayPlayer:
     def status(self) -> str:
         state = "paused" if self.paused else ("finished" if self.done else "playing")
         sep = self.app.sep if self.app else " - "
-        return (f"REPLAY {self.app.session.participant if self.app and self.app.session else ''}"
-                f"{sep}event {self.index}/{len(self.inputs)}{sep}x{self.speed:g}{sep}{state}")
+        seq = self.inputs[self.index - 1]["seq"] if self.index else 0
+        return (f"event {seq} of {self.last_seq} (input {self.index} of {len(self.inputs)})"
+                f"{sep}x{self.speed:g}{sep}{state}")
 
     def _delay(self) -> float:
         if self.index == 0:
@@ -514,7 +521,7 @@ def _goodbye(app: LfdApp) -> None:
         return
     print(f"Session log: {session.path}")
     if app.quit_done:
-        print(f"The session is saved. Resume it with: lfdtui resume {session.participant}")
+        print(f"The session is saved. Resume it with: {app.resume_command()}")
 
 
 def session_ascii(header: dict, ascii_only: bool = False) -> bool:
@@ -525,9 +532,10 @@ def session_ascii(header: dict, ascii_only: bool = False) -> bool:
 
 def _in_terminal() -> dict:
     """LfdApp arguments for a run in this process's terminal (see lfdtui.tui.driver)."""
-    from lfdtui.tui.driver import driver_class, restore_hangup
+    from lfdtui.tui.driver import driver_class, forget_size_variables, restore_hangup
 
     restore_hangup()
+    forget_size_variables()
     return {"driver_class": driver_class()}
 
 

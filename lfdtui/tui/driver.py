@@ -5,6 +5,8 @@
 - it asks the **terminal** for its size (``os.get_terminal_size`` on stdout, then stdin),
   never ``$COLUMNS`` / ``$LINES``: a stale value left by a wrapper or an inner shell made the
   app draw for the wrong size (``shutil.get_terminal_size`` prefers the variables);
+- it blanks its screen before leaving it, so no frame is left above the prompt (after
+  resizes tmux carried the last frame's top rows over to the shell's screen);
 - a hangup ends the app even when it was started with SIGHUP ignored (``nohup``, some
   launchers): without its terminal a session has nobody to answer it, and every event was
   already fsynced, so the log is left valid and resumable (`restore_hangup`).
@@ -31,6 +33,15 @@ def terminal_size(default: tuple[int, int] = (80, 24)) -> tuple[int, int]:
     return default
 
 
+def forget_size_variables() -> None:
+    """Drop ``$COLUMNS`` / ``$LINES`` from this process: the terminal's own size is the truth,
+    and a stale value misled every reader of the variables (Rich, ``shutil``): with
+    ``COLUMNS=100`` a resize to 100 columns left the app's last frame above the shell prompt
+    after quitting."""
+    for name in ("COLUMNS", "LINES"):
+        os.environ.pop(name, None)
+
+
 def restore_hangup() -> None:
     """Let SIGHUP end the process (its default) even if it was ignored when we started."""
     if signal.getsignal(signal.SIGHUP) == signal.SIG_IGN:
@@ -46,6 +57,12 @@ class StdoutDriver(LinuxDriver):
 
     def _get_terminal_size(self) -> tuple[int, int]:
         return terminal_size()
+
+    def stop_application_mode(self) -> None:
+        # Blank the app's screen before leaving it: after resizes, tmux carried the top rows
+        # of the last frame over to the shell's screen, above the prompt.
+        self.write("\x1b[H\x1b[2J")
+        super().stop_application_mode()
 
 
 def driver_class() -> type | None:

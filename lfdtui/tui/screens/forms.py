@@ -73,7 +73,7 @@ class ScaleFormView(StepView):
                     ("up", "back to the questions")]
         ud = "up/down" if self.lfd.ascii_only else "↑↓"
         lr = "left/right" if self.lfd.ascii_only else "←→"
-        return [("1-7", "answer"), (ud, "question"), (lr, "change"), ("Enter", "send")]
+        return [("1-7", "answer"), ("Enter", "send"), (ud, "question"), (lr, "change")]
 
     def help_lines(self):
         lines = self.hints()

@@ -33,6 +33,12 @@ class Dialog(ModalScreen):
         return False
 
     def on_key(self, event: events.Key) -> None:
+        if self.app.screen is not self:
+            # A key queued before this dialog closed (two keys at once over a slow link):
+            # closing it twice would pop the study screen itself.
+            event.stop()
+            event.prevent_default()
+            return
         if self.press(event.key):
             event.stop()
             event.prevent_default()

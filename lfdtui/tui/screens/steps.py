@@ -48,13 +48,15 @@ def read_on(view: StepView) -> bool:
 
 def enter_hint(view: StepView, then: str) -> tuple[str, str]:
     """The key bar's Enter: 'more below' until the whole text was shown, then `then`."""
-    scrolls = view.query(Scroll) if view.is_mounted else []
-    shown = all(scroll.fully_shown for scroll in scrolls)
+    shown = view.is_mounted and all(scroll.fully_shown for scroll in view.query(Scroll))
     return ("Enter", then if shown else "more below")
 
 
 def scroll_hint(view: StepView) -> tuple[str, str]:
-    return ("up/down/Home/End" if view.lfd.ascii_only else "↑↓ Home End", "scroll")
+    return ("up/down" if view.lfd.ascii_only else "↑↓", "scroll")
+
+
+SCROLL_HELP = ("up/down, PgUp/PgDn, Home/End", "scroll the text")
 
 
 # ------------------------------------------------------------------ participant id
@@ -114,6 +116,9 @@ class TextView(StepView):
     def hints(self):
         return [enter_hint(self, "continue"), scroll_hint(self)]
 
+    def help_lines(self):
+        return [*self.hints(), SCROLL_HELP]
+
     def press(self, key, character):
         if key == "enter":
             if read_on(self):
@@ -139,6 +144,10 @@ class ConsentView(StepView):
         if self.is_mounted and not self.query_one(Scroll).fully_shown:
             return [enter_hint(self, ""), scroll_hint(self)]
         return [("y", "I agree"), ("n", "I do not agree"), scroll_hint(self)]
+
+    def help_lines(self):
+        return [("y", "I agree"), ("n", "I do not agree"), ("Enter", "show the rest of the text"),
+                SCROLL_HELP]
 
     def press(self, key, character):
         if key == "enter":
@@ -236,6 +245,9 @@ class InstructionsView(StepView):
         return [enter_hint(self, forward),
                 ("left" if self.lfd.ascii_only else "←", "previous page"), scroll_hint(self)]
 
+    def help_lines(self):
+        return [*self.hints(), SCROLL_HELP]
+
     def press(self, key, character):
         if key in ("enter", "right", "space"):
             if not read_on(self):
@@ -310,6 +322,9 @@ class PerformanceView(StepView):
     def hints(self):
         return [enter_hint(self, "continue"), scroll_hint(self)]
 
+    def help_lines(self):
+        return [*self.hints(), SCROLL_HELP]
+
     def press(self, key, character):
         if key == "enter":
             if read_on(self):
@@ -356,8 +371,8 @@ class AfterTaskView(StepView):
         return "Teaching task ended"
 
     def hints(self):
-        return [("c", "continue teaching"), ("f", "finish"),
-                ("↑↓" if not self.lfd.ascii_only else "up/down", "choose"), ("Enter", "confirm")]
+        return [("c", "continue teaching"), ("f", "finish"), ("Enter", "confirm"),
+                ("↑↓" if not self.lfd.ascii_only else "up/down", "choose")]
 
     def press(self, key, character):
         keys = {k: v for v, k, _ in self.CHOICES}

@@ -14,7 +14,7 @@ from textual.css.query import NoMatches
 from textual.screen import Screen
 
 from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.widgets.text import Plain, key_hints
+from lfdtui.tui.widgets.text import Plain, fitting_hints, key_hints
 
 MIN_SIZE = (80, 24)
 SPINNER = {False: "⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏", True: "|/-\\"}
@@ -107,8 +107,12 @@ class StudyScreen(Screen):
         self.query_one("#topbar", Plain).update(bar)
         replaying = getattr(app, "replay", None) is not None
         hints = list(view.hints()) if view is not None and not replaying else []
-        hints += app.global_hints() if hasattr(app, "global_hints") else []
-        self.query_one("#keybar", Plain).update(key_hints(hints))
+        always = app.global_hints() if hasattr(app, "global_hints") else []
+        keys = key_hints(fitting_hints(hints, always, width))
+        if replaying:     # the replay's position on the key bar, the title keeps its room
+            keys = Text(app.replay.status() + "  ", no_wrap=True, overflow="ellipsis",
+                        style="bold").append_text(keys)
+        self.query_one("#keybar", Plain).update(keys)
 
     def say(self, text: str, kind: str = "info") -> None:
         """Show a one-line message under the view (kind: info, warn or error)."""

@@ -9,6 +9,7 @@ from rich.measure import Measurement
 from rich.text import Text
 from textual.containers import VerticalScroll
 from textual.message import Message
+from textual.scrollbar import ScrollBarRender
 from textual.widgets import Static
 
 from lfdtui.tui.widgets.grid import PALETTE, Glyphs, legend
@@ -22,12 +23,24 @@ class Plain(Static):
         super().__init__(content, **kwargs)
 
 
+class AsciiScrollBarRender(ScrollBarRender):
+    """A scroll bar without the Unicode eighth blocks (--ascii): whole cells only."""
+
+    VERTICAL_BARS = [" "] * 8
+    HORIZONTAL_BARS = [" "] * 8
+
+
 class Scroll(VerticalScroll, can_focus=False):
     """A scrolling column that never takes the focus (the step view keeps it and scrolls it).
 
     It remembers which of its rows have been on screen, so a view can tell whether the whole
     text was shown (`fully_shown`) and show the first row not yet seen (`show_unseen`).
     """
+
+    def on_mount(self) -> None:
+        if getattr(self.app, "ascii_only", False):
+            self.vertical_scrollbar.renderer = AsciiScrollBarRender
+            self.horizontal_scrollbar.renderer = AsciiScrollBarRender
 
     class Moved(Message):
         """The rows in view (or the content) changed: the key bar may need updating."""
@@ -37,6 +50,10 @@ class Scroll(VerticalScroll, can_focus=False):
         self._seen: set[int] = set()
 
     def _note_rows(self) -> None:
+        # After the refresh: a layout pass in between may give a size never drawn.
+        self.call_after_refresh(self._noted)
+
+    def _noted(self) -> None:
         self._note_in_view()
         self.post_message(self.Moved())
 
@@ -148,6 +165,16 @@ def legend_text(glyphs: Glyphs, roles: tuple[str, ...] | None = None) -> Text:
         text.append(f"{glyph:<4}" if len(glyph) == 1 else f"{glyph} ", style=PALETTE[role])
         text.append(meaning)
     return text
+
+
+def fitting_hints(hints: list[tuple[str, str]], always: list[tuple[str, str]],
+                  width: int) -> list[tuple[str, str]]:
+    """`hints` then `always`, leaving out hints from the end of `hints` until the key bar
+    fits `width` columns (the help key lists them all); `always` is never left out."""
+    hints = list(hints)
+    while hints and len(key_hints(hints + always).plain) > width:
+        hints.pop()
+    return hints + always
 
 
 def key_hints(hints: list[tuple[str, str]]) -> Text:
