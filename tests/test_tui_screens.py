@@ -20,6 +20,7 @@ from lfdtui.study.log import read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
 from lfdtui.tui.widgets.text import Scroll
+from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
                                        HelpScreen, PausedScreen)
 
@@ -681,4 +682,104 @@ def test_participant_texts_are_never_markup(tmp_path):
             await settle(pilot, app)
             assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
         session.close()
+    run(go())
+
+
+# ------------------------------------------------------------------ issue 13: what is shown
+def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
+    """Issue 13.4: the move that completes a set (and the practice) is drawn, with 'counts 2
+    of 2', before the performance screen replaces the demonstration screen."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+                              final_hold=3.0)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            engine = session.engine
+            goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
+            start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
+                         if abs(engine.world.map.cell(int(s))[0] - goal[0])
+                         + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
+            await press_event(pilot, app, "choose_start", {"cell": list(start)})
+            way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
+                (goal[0] - start[0], goal[1] - start[1])]
+            key = key_event(way)
+            key.set_sender(app)
+            app.post_message(key)
+            for _ in range(200):                          # until learning is done
+                await pilot.pause(0.05)
+                if app._hold_worker is not None:
+                    break
+            assert session.step.name == E.PERFORMANCE and app.busy   # held, not yet shown
+            assert not app.study_screen.query_one("#busy").display   # the spinner is gone
+            text = screen_text(app)
+            assert "this demonstration counts (2 of 2 in this set)" in text, text
+            assert "Moves used: 1 /" in text
+            grid = app.study_screen.view.query_one("#grid")
+            assert grid.cell_at(tuple(goal))[1] == "robot"          # drawn where it ended
+            enter = key_event("enter")                               # ignored while held
+            enter.set_sender(app)
+            app.post_message(enter)
+            await pilot.pause(0.1)
+            assert isinstance(app.study_screen.view, DemoView)
+            await app.wait_idle()
+            await settle(pilot, app)
+            assert type(app.study_screen.view).__name__ == "PerformanceView"
+            assert session.step.name == E.PERFORMANCE
+        session.close()
+    run(go())
+
+
+def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
+    """Issue 13.5: one line from the study's texts as the real task starts after the practice,
+    and as teaching goes on after the first predictions."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.PRACTICE_FEEDBACK)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            await press_event(pilot, app, "continue", {})
+            assert session.step.name == E.DEMONSTRATION
+            assert "Now the real task" in str(app.study_screen.query_one("#message").render())
+        session.close()
+        app2, session2 = app_at(small_config, tmp_path / "b", E.GOAL_PREDICTION, seed=4)
+        async with app2.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app2)
+            while session2.step.name == E.GOAL_PREDICTION:
+                await press_event(pilot, app2, "predict_goal", {"goal": "none", "certainty": 4})
+            assert session2.step.name == E.DEMONSTRATION and session2.step.info["set"] == 2
+            assert "Back to teaching" in str(app2.study_screen.query_one("#message").render())
+        session2.close()
+    run(go())
+
+
+def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
+    """Issue 13.7: a 'please answer' warning goes once answered; a wall start is said in the
+    participant's words; a dialog's footer does not show the keys of the screen below."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.DEMOGRAPHICS)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            await press_key(pilot, app, "6")
+            await press_key(pilot, app, "enter")
+            assert "answer question 2" in screen_text(app)
+            await press_key(pilot, app, "3")
+            assert "answer question 2" not in screen_text(app)
+            await press_key(pilot, app, "question_mark")
+            assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
+            await press_key(pilot, app, "x")
+            assert "1-7 answer" in str(app.study_screen.query_one("#keybar").render())
+        session.close()
+        app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
+        async with app2.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app2)
+            view = app2.study_screen.view
+            wall = next((r, c) for r in range(view.world.map.shape[0])
+                        for c in range(view.world.map.shape[1])
+                        if view.world.map.text.splitlines()[r][c] == "#")
+            view.cursor = wall
+            seq = session2.writer.seq
+            await press_key(pilot, app2, "enter")
+            text = screen_text(app2)
+            assert "That cell is a wall" in text and "not a free cell of map" not in text
+            assert session2.writer.seq == seq and session2.engine.demo.start is None
+        session2.close()
     run(go())

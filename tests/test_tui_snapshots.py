@@ -52,3 +52,16 @@ def test_snapshot_demonstration_driving_ascii(snap_compare, small_config, tmp_pa
                             run_before=keys("enter", "up", "right"))
     finally:
         session.close()
+
+
+@pytest.mark.parametrize("step,occurrence,press", [
+    (E.STATEMENT, 1, ()),                 # does not fit 80 x 24: "Enter more below"
+    (E.STATEMENT, 1, ("enter",)),         # Enter showed the rest first
+    (E.INSTRUCTIONS, 4, ()),              # page 4 (the budget rule) does not fit either
+])
+def test_snapshot_overflowing_page(snap_compare, small_config, tmp_path, step, occurrence, press):
+    app, session = snapshot_app(small_config, tmp_path, step, occurrence)
+    try:
+        assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
+    finally:
+        session.close()
