@@ -210,6 +210,23 @@ def test_real_terminal_in_tmux(tmp_path):
     assert kinds[-2:] == ["quit", "end"] and log.events[-1]["how"] == "quit"
 
 
+def study_in_tmux(tmp_path, name: str, command: str) -> Tmux:
+    """A private tmux server running `command` in an 80 x 24 pane, with TMUX_STUDY and its
+    practice map written to `tmp_path` first."""
+    tmux = Tmux(need_program("tmux"), f"lfdtui-{name}-{os.getpid()}")
+    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
+    (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    return tmux
+
+
+def run_command(participant: str, sessions, study) -> str:
+    """`lfdtui run` of a pilot session of `participant` (condition ef, seed 1)."""
+    return (f"{sys.executable} -m lfdtui run --pilot --participant {participant} --condition ef "
+            f"--seed 1 --sessions {sessions} --study {study}")
+
+
 def _pane_lines(tmux: Tmux) -> list[str]:
     return tmux.screen().rstrip("\n").split("\n")
 
@@ -218,15 +235,10 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
     """Issue 13.8: `COLUMNS=100 LINES=20 lfdtui run 2>err.log` in an 80 x 24 pane draws for
     80 x 24 (no enlarge panel, the key bar on the last line); a resize redraws; after quitting
     nothing of the app is left above the prompt."""
-    tmux = Tmux(need_program("tmux"), f"lfdtui-size-{os.getpid()}")
-    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
-    (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
-    command = (f"cd {tmp_path} && COLUMNS=100 LINES=20 {sys.executable} -m lfdtui run --pilot "
-               f"--participant SZ1 --condition ef --seed 1 --sessions {sessions} "
-               f"--study study.toml 2>err.log; echo EXITED $?; sleep 30")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux = study_in_tmux(tmp_path, "size", f"cd {tmp_path} && COLUMNS=100 LINES=20 "
+                         f"{run_command('SZ1', sessions, 'study.toml')} 2>err.log; "
+                         "echo EXITED $?; sleep 30")
     try:
         screen = tmux.wait_for("Explanatory statement")
         assert "enlarge" not in screen
@@ -259,16 +271,11 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
 def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
     """Issue 13.16: started with SIGHUP ignored (as under nohup), the app still ends when its
     terminal goes away, and leaves a valid, resumable log."""
-    tmux = Tmux(need_program("tmux"), f"lfdtui-hup-{os.getpid()}")
-    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
-    (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
     pid_file = tmp_path / "pid"
-    command = (f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; exec {sys.executable} -m lfdtui run --pilot "
-               f"--participant HU1 --condition ef --seed 1 --sessions {sessions} "
-               f"--study {tmp_path / 'study.toml'}'")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    run = run_command("HU1", sessions, tmp_path / "study.toml")
+    tmux = study_in_tmux(tmp_path, "hup", f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; "
+                         f"exec {run}'")
     try:
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter", "Enter", "Enter")
@@ -387,3 +394,11 @@ def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
         session.close()
     unicode_header = {"drawing": "unicode"}
     assert session_ascii(unicode_header, ascii_only=True) is True
+
+
+def test_texts_name_the_goals_as_they_are_drawn():
+    """Issue 13.6: no 'blue' without colours, no 'pentagon' where a letter is drawn."""
+    assert UNICODE.look("preferred", colour=True) == "a blue pentagon (⬟)"
+    assert UNICODE.look("non-preferred", colour=False) == "a star (★)"
+    assert ASCII.look("preferred", colour=True) == "the letter P, in blue"
+    assert ASCII.look("non-preferred", colour=False) == "the letter N"
