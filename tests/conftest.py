@@ -85,6 +85,15 @@ class Tmux:
             time.sleep(0.1)
         raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
 
+    def wait_gone(self, text: str, timeout: float = 20.0) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            screen = self.screen()
+            if text not in screen:
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"{text!r} is still there; the screen shows:\n{self.screen()}")
+
     def keys(self, *keys: str) -> None:
         for key in keys:
             self("send-keys", "-t", "study", key)

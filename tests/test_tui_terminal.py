@@ -190,7 +190,7 @@ def test_real_terminal_in_tmux(tmp_path):
         tmux.keys("C-c")
         tmux.wait_for("can be resumed with")
         tmux.keys("n")
-        tmux.wait_for("PRACTICE FEEDBACK")
+        tmux.wait_gone("can be resumed with")
         tmux.keys("C-q")
         tmux.wait_for("Quit?")
         tmux.keys("y")

@@ -66,7 +66,8 @@ class StepView(Vertical, can_focus=True):
 
     def focus_default(self) -> None:
         """Give this view the focus now (not later: keys already queued must reach it)."""
-        self.screen.set_focus(self, scroll_visible=False)
+        if self.is_attached:       # (a call scheduled before the view was replaced: nothing)
+            self.screen.set_focus(self, scroll_visible=False)
 
     # ------------------------------------------------------------------ shared
     def on_mount(self) -> None:

@@ -21,6 +21,12 @@ class Dialog(ModalScreen):
     """A centred box; subclasses fill it and react to keys in `press`."""
 
     DEFAULT_CSS = ""
+    closing = False
+    """Set once the dialog is being dismissed (it stays on the stack a moment longer)."""
+
+    def dismiss(self, result=None):
+        self.closing = True
+        return super().dismiss(result)
 
     def compose(self) -> ComposeResult:
         with Vertical(classes="dialog"):
@@ -33,7 +39,7 @@ class Dialog(ModalScreen):
         return False
 
     def on_key(self, event: events.Key) -> None:
-        if self.app.screen is not self:
+        if self.app.screen is not self or self.closing:
             # A key queued before this dialog closed (two keys at once over a slow link):
             # closing it twice would pop the study screen itself.
             event.stop()

@@ -82,7 +82,8 @@ class ParticipantView(StepView):
         return [("Enter", "start")]
 
     def focus_default(self) -> None:
-        self.screen.set_focus(self.query_one(Input), scroll_visible=False)
+        if self.is_attached:
+            self.screen.set_focus(self.query_one(Input), scroll_visible=False)
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
