@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import io
 
 import pytest
+from rich.console import Console
+from rich.text import Text
 
 from conftest import SMALL_STUDY
 from lfdtui.study import engine as E
@@ -17,6 +20,8 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.log import read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
+from lfdtui.tui.widgets.text import Scroll
+from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
                                        HelpScreen, PausedScreen)
 
@@ -33,7 +38,13 @@ def screen_text(app) -> str:
     lines = []
     for widget in screen.query("Static"):
         if widget.display and widget.region.height:
-            lines.append(str(widget.render()))
+            content = widget.content
+            if isinstance(content, (str, Text)):
+                lines.append(str(widget.render()))
+            else:  # a renderable (a wrapped text, a table), unwrapped: one line per line
+                console = Console(width=400, file=io.StringIO(), record=True, color_system=None)
+                console.print(content)
+                lines.append(console.export_text().rstrip("\n"))
     return "\n".join(lines)
 
 
@@ -94,8 +105,20 @@ def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
             assert "Explanatory statement" in screen_text(app)
             await press_key(pilot, app, "down")          # scrolls, does not continue
             assert app.session.step.name == E.STATEMENT
-            await press_key(pilot, app, "enter")
-            assert app.session.step.name == E.CONSENT
+            await press_key(pilot, app, "home")          # Home scrolls back to the top
+            assert app.study_screen.view.query_one(Scroll).scroll_y == 0
+            assert "Enter more below" in screen_text(app)
+            # The statement does not fit 80 x 24: Enter shows the next part until every
+            # line was on screen ("What we record" and the contacts are at the end).
+            presses, screens = 0, []
+            while app.session.step.name == E.STATEMENT and presses < 10:
+                await press_key(pilot, app, "enter")
+                presses += 1
+                screens.append(screen_text(app))
+            assert presses >= 2 and app.session.step.name == E.CONSENT
+            assert "Enter continue" in screens[-2]       # the last part: now Enter goes on
+            assert any("What we record" in text and "Concerns about the conduct" in text
+                       for text in screens[:-1])
             await press_key(pilot, app, "n")
             assert isinstance(app.screen, ConfirmScreen)
             await press_key(pilot, app, "escape")       # Escape only closes the dialog
@@ -106,7 +129,8 @@ def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
             assert "chose not to take part" in screen_text(app)
         app.session.close()
         assert [t for t, _ in inputs_of(app.session)] == ["continue", "consent"]
-        assert inputs_of(app.session)[1][1] == {"agree": False}
+        assert inputs_of(app.session)[0][1] == {"step": "statement", "shown_in_full": True}
+        assert inputs_of(app.session)[1][1] == {"agree": False, "shown_in_full": True}
     run(go())
 
 
@@ -297,7 +321,7 @@ def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
             if count > 1:
                 await press_key(pilot, app, "enter")
                 assert session.step.name == E.EXPLANATION
-                assert "look at all" in screen_text(app)
+                assert "watch every trajectory to its end first" in screen_text(app)
                 await press_key(pilot, app, "n")
                 assert view.index == 1 and f"Trajectory 2 of {count}" in screen_text(app)
                 await press_key(pilot, app, "p")
@@ -308,6 +332,47 @@ def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
             await press_key(pilot, app, "s")
             for _ in range(count):
                 await press_key(pilot, app, "n")
+            await press_key(pilot, app, "enter")
+            assert session.step.name != E.EXPLANATION
+        session.close()
+    run(go())
+
+
+def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
+    """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
+    advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
+                              occurrence=1, seed=5)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            view = app.study_screen.view
+            count = len(view.trajectories)
+            assert count >= 3
+            assert all(len(t["states"]) > 2 for t in view.trajectories)
+            for _ in range(count - 1):                   # n four times within a moment
+                await press_key(pilot, app, "n")
+            assert view.index == count - 1 and view.seen == set()
+            await press_key(pilot, app, "enter")
+            assert session.step.name == E.EXPLANATION
+            assert "not yet: 1, 2, 3" in screen_text(app)
+            assert f"{count} not seen to the end yet" in screen_text(app)
+            # Stepping through the current one (s pauses) makes it seen, and only it.
+            for _ in range(view.moves):
+                await press_key(pilot, app, "s")
+            assert view.seen == {count - 1}
+            # Played to its end, the automatic advance goes to one NOT yet seen (the first).
+            await press_key(pilot, app, "space")            # resume the animation
+            loop = asyncio.get_running_loop()
+            deadline = loop.time() + 30
+            while view.index == count - 1 and loop.time() < deadline:
+                await pilot.pause(0.1)
+            assert view.index == 0 and 0 not in view.seen
+            while view.seen != set(range(count)):           # step through the rest
+                await press_key(pilot, app, "s")
+                if view.frame == view.moves:
+                    await press_key(pilot, app, "n")
+            assert "not yet" not in screen_text(app)        # the stale warning is gone
             await press_key(pilot, app, "enter")
             assert session.step.name != E.EXPLANATION
         session.close()
@@ -389,13 +454,14 @@ def test_goal_prediction(small_config, tmp_path):
 
 
 # ------------------------------------------------------------------- survey and the end
-def test_survey_reverse_scale_and_free_text(small_config, tmp_path):
+def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, tmp_path):
     async def go():
         app, session = app_at(small_config, tmp_path, E.SURVEY)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
             text = screen_text(app)
-            assert "(reverse scale)" in text and "Very high: extremely demanding" in text
+            # Q4 is reverse-scored in the analysis; the participant only sees its own labels.
+            assert "reverse" not in text and "Very high: extremely demanding" in text
             for key in "5672":
                 await press_key(pilot, app, key)
             for key in "ok [R] ":
@@ -594,7 +660,8 @@ def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tmp_path
                      condition="ef", seed=1)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
-            for key in ["enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
+            # The statement does not fit 80 x 24: its first Enter shows the rest of it.
+            for key in ["enter", "enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
                 event = key_event(key)
                 event.set_sender(app)
                 app.post_message(event)
@@ -619,4 +686,104 @@ def test_participant_texts_are_never_markup(tmp_path):
             await settle(pilot, app)
             assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
         session.close()
+    run(go())
+
+
+# ------------------------------------------------------------------ issue 13: what is shown
+def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
+    """Issue 13.4: the move that completes a set (and the practice) is drawn, with 'counts 2
+    of 2', before the performance screen replaces the demonstration screen."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+                              final_hold=3.0)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            engine = session.engine
+            goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
+            start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
+                         if abs(engine.world.map.cell(int(s))[0] - goal[0])
+                         + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
+            await press_event(pilot, app, "choose_start", {"cell": list(start)})
+            way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
+                (goal[0] - start[0], goal[1] - start[1])]
+            key = key_event(way)
+            key.set_sender(app)
+            app.post_message(key)
+            for _ in range(200):                          # until learning is done
+                await pilot.pause(0.05)
+                if app._hold_worker is not None:
+                    break
+            assert session.step.name == E.PERFORMANCE and app.busy   # held, not yet shown
+            assert not app.study_screen.query_one("#busy").display   # the spinner is gone
+            text = screen_text(app)
+            assert "this demonstration counts (2 of 2 in this set)" in text, text
+            assert "Moves used: 1 /" in text
+            grid = app.study_screen.view.query_one("#grid")
+            assert grid.cell_at(tuple(goal))[1] == "robot"          # drawn where it ended
+            enter = key_event("enter")                               # ignored while held
+            enter.set_sender(app)
+            app.post_message(enter)
+            await pilot.pause(0.1)
+            assert isinstance(app.study_screen.view, DemoView)
+            await app.wait_idle()
+            await settle(pilot, app)
+            assert type(app.study_screen.view).__name__ == "PerformanceView"
+            assert session.step.name == E.PERFORMANCE
+        session.close()
+    run(go())
+
+
+def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
+    """Issue 13.5: one line from the study's texts as the real task starts after the practice,
+    and as teaching goes on after the first predictions."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.PRACTICE_FEEDBACK)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            await press_event(pilot, app, "continue", {})
+            assert session.step.name == E.DEMONSTRATION
+            assert "Now the real task" in str(app.study_screen.query_one("#message").render())
+        session.close()
+        app2, session2 = app_at(small_config, tmp_path / "b", E.GOAL_PREDICTION, seed=4)
+        async with app2.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app2)
+            while session2.step.name == E.GOAL_PREDICTION:
+                await press_event(pilot, app2, "predict_goal", {"goal": "none", "certainty": 4})
+            assert session2.step.name == E.DEMONSTRATION and session2.step.info["set"] == 2
+            assert "Back to teaching" in str(app2.study_screen.query_one("#message").render())
+        session2.close()
+    run(go())
+
+
+def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
+    """Issue 13.7: a 'please answer' warning goes once answered; a wall start is said in the
+    participant's words; a dialog's footer does not show the keys of the screen below."""
+    async def go():
+        app, session = app_at(small_config, tmp_path, E.DEMOGRAPHICS)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            await press_key(pilot, app, "6")
+            await press_key(pilot, app, "enter")
+            assert "answer question 2" in screen_text(app)
+            await press_key(pilot, app, "3")
+            assert "answer question 2" not in screen_text(app)
+            await press_key(pilot, app, "question_mark")
+            assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
+            await press_key(pilot, app, "x")
+            assert "1-7 answer" in str(app.study_screen.query_one("#keybar").render())
+        session.close()
+        app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
+        async with app2.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app2)
+            view = app2.study_screen.view
+            wall = next((r, c) for r in range(view.world.map.shape[0])
+                        for c in range(view.world.map.shape[1])
+                        if view.world.map.text.splitlines()[r][c] == "#")
+            view.cursor = wall
+            seq = session2.writer.seq
+            await press_key(pilot, app2, "enter")
+            text = screen_text(app2)
+            assert "That cell is a wall" in text and "not a free cell of map" not in text
+            assert session2.writer.seq == seq and session2.engine.demo.start is None
+        session2.close()
     run(go())

@@ -86,7 +86,8 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "budget": ("rule", "preferred_reach", "slack", "extra", "min_chance"),
     "practice": ("map", "policy"),
     "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
-              "debrief", "feedback", "practice_notice"),
+              "debrief", "feedback", "practice_notice", "to_task",
+              "after_predictions"),
     "completion": ("code", "redirect_url"),
     "platform": ("parameters",),
 }
@@ -105,6 +106,9 @@ PLACEHOLDERS = (
     "slip_side_percent", "preferred_reach", "min_sets", "success_meaning", "budget_depends_on",
 )
 """Names usable as ``{name}`` in texts."""
+VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
+"""Names left in the texts for the app to fill from its drawing mode (Unicode or ASCII,
+colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
 
 SUCCESS_MEANINGS = {
     "t_u": "it ends in a goal that you have demonstrated (a goal at least one of your "
@@ -193,6 +197,8 @@ class Texts:
     debrief: str
     feedback: str = ""
     practice_notice: str = ""
+    to_task: str = ""              # one line as the first set begins, after the practice
+    after_predictions: str = ""    # one line as teaching goes on after the initial predictions
 
 
 @dataclass(frozen=True)
@@ -433,6 +439,8 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         debrief=v.text("texts.debrief", values),
         feedback=v.text("texts.feedback", values, allow_empty=True),
         practice_notice=v.text("texts.practice_notice", values, allow_empty=True),
+        to_task=v.text("texts.to_task", values, allow_empty=True),
+        after_predictions=v.text("texts.after_predictions", values, allow_empty=True),
     )
 
     n_starts = None
@@ -702,9 +710,12 @@ class _Validator:
     def fill(self, key: str, text: str, values: dict) -> str:
         def replace(m: re.Match) -> str:
             name = m.group(1)
+            if name in VIEW_PLACEHOLDERS:
+                return m.group(0)
             if name not in values:
                 raise self.fail(key, f"unknown placeholder {{{name}}}",
-                                hint="placeholders: " + ", ".join("{%s}" % p for p in PLACEHOLDERS))
+                                hint="placeholders: " + ", ".join(
+                                    "{%s}" % p for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
             return str(values[name])
         return PLACEHOLDER_PATTERN.sub(replace, text)
 
@@ -757,6 +768,20 @@ class _Validator:
                 raise self.fail(f"{sub}.reverse", f"must be true or false, got {_kind(reverse)}")
             out.append(SurveyItem(reverse=reverse, **fields))
         return tuple(out)
+
+
+TEMPLATE_PART = re.compile(r"\[[^\[\]\n]{1,80}\]")
+"""A part of a text left for the researcher to fill in, as the default study writes them:
+``[name, email]``, ``[committee and project number]``."""
+
+
+def unfilled_parts(config: StudyConfig) -> list[tuple[str, str]]:
+    """(text key, bracketed part) for every template part still in a participant text."""
+    texts = config.texts
+    named = [("texts.explanatory_statement", texts.explanatory_statement),
+             ("texts.consent", texts.consent), ("texts.debrief", texts.debrief)]
+    named += [(f"texts.instructions[{i}]", page) for i, page in enumerate(texts.instructions)]
+    return [(key, part) for key, text in named for part in TEMPLATE_PART.findall(text)]
 
 
 def reflow(text: str) -> str:

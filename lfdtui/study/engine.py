@@ -249,7 +249,7 @@ class StudyEngine:
 
     # ------------------------------------------------------------------ the preamble
     def _on_continue(self, data, records):
-        records.append(("continue", {"step": self.step.name}))
+        records.append(("continue", {"step": self.step.name, **_shown_in_full(data)}))
         name = self.step.name
         if name == STATEMENT:
             self.step = Step(CONSENT, {"text": self.config.texts.consent})
@@ -257,7 +257,7 @@ class StudyEngine:
             self.instruction_page += 1
             self._go_instructions()
         elif name == PRACTICE_FEEDBACK:
-            self._start_set()
+            self._start_set(self.config.texts.to_task)
         elif name == PERFORMANCE:
             if self.condition == "ef":
                 self._go_explanation()
@@ -275,7 +275,7 @@ class StudyEngine:
         agree = data.get("agree")
         if not isinstance(agree, bool):
             raise InvalidEvent("consent needs 'agree': true or false")
-        records.append(("consent", {"agree": agree}))
+        records.append(("consent", {"agree": agree, **_shown_in_full(data)}))
         if agree:
             self.step = Step(DEMOGRAPHICS, {"items": _items(self.config.texts.demographics)})
         else:
@@ -296,12 +296,16 @@ class StudyEngine:
             self._start_demo(practice=True, number=1)
 
     # --------------------------------------------------------------- demonstrations
-    def _start_set(self):
-        self._start_demo(practice=False, number=1)
+    def _start_set(self, transition: str = ""):
+        """A new demonstration set; `transition` is a line for the view to show as it begins."""
+        self._start_demo(practice=False, number=1, transition=transition)
 
-    def _start_demo(self, practice: bool, number: int):
+    def _start_demo(self, practice: bool, number: int, transition: str = ""):
         self.demo = DemoState(number=number)
-        self.step = Step(PRACTICE if practice else DEMONSTRATION, self._demo_info(practice))
+        info = self._demo_info(practice)
+        if transition:
+            info["transition"] = transition
+        self.step = Step(PRACTICE if practice else DEMONSTRATION, info)
 
     def _demo_info(self, practice: bool) -> dict:
         per_set = self.config.demos_per_set
@@ -480,10 +484,10 @@ class StudyEngine:
         else:
             self._decide_next()
 
-    def _decide_next(self):
+    def _decide_next(self, transition: str = ""):
         """Next set while the task runs; once it has ended, the choice (or, at max sets, the end)."""
         if not self.task_ended:
-            self._start_set()
+            self._start_set(transition)
         elif self.sets_done < self.config.max_sets or self.config.allow_continue_after_max:
             self.step = Step(AFTER_TASK, {"set": self.sets_done, "history": list(self.history),
                                           "max_sets": self.config.max_sets})
@@ -557,7 +561,7 @@ class StudyEngine:
             self._draw_predictions("goal")
         elif self.prediction_phase == "initial":
             self.prediction_phase = "initial_done"
-            self._decide_next()
+            self._decide_next(self.config.texts.after_predictions)
         else:
             self.prediction_phase = "final_done"
             if self.condition == "nf":
@@ -609,6 +613,18 @@ def completion_of(config: StudyConfig) -> dict:
     only the keys it sets ({} when it sets none)."""
     out = {"code": config.completion_code, "redirect_url": config.completion_url}
     return {key: value for key, value in out.items() if value}
+
+
+def _shown_in_full(data: dict) -> dict:
+    """The view's report that every line of the step's text was on screen (schema 2): logged
+    as given when it is a boolean; events without it (simulated teachers, schema-1 logs) log
+    nothing."""
+    shown = data.get("shown_in_full")
+    if shown is None:
+        return {}
+    if not isinstance(shown, bool):
+        raise InvalidEvent("'shown_in_full' must be true or false")
+    return {"shown_in_full": shown}
 
 
 def _learner_kwargs(config: StudyConfig) -> dict:

@@ -9,11 +9,12 @@ from __future__ import annotations
 import os
 import secrets
 import stat
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
 from lfdtui.errors import LfdError
-from lfdtui.study.config import StudyConfig
+from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
@@ -25,6 +26,45 @@ from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, ch
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
+SESSIONS_ENV = "LFDTUI_SESSIONS"
+"""The environment variable naming the default sessions folder (else ./sessions)."""
+
+
+def default_sessions_dir() -> Path:
+    """`$LFDTUI_SESSIONS`, else ./sessions."""
+    return Path(os.environ.get(SESSIONS_ENV, "sessions"))
+
+
+def resume_command(participant: str, sessions_dir: Path | None = None,
+                   study_source: str | None = None) -> str:
+    """The `lfdtui resume` command line that finds this session: with --sessions when the
+    folder is not the default one, and --study when the study is not the packaged one."""
+    parts = ["lfdtui", "resume"]
+    if sessions_dir is not None and Path(sessions_dir).resolve() != default_sessions_dir().resolve():
+        parts += ["--sessions", str(sessions_dir)]
+    if study_source and study_source != DEFAULT_SOURCE:
+        parts += ["--study", study_source]
+    return " ".join(shlex.quote(part) for part in parts + [participant])
+
+
+def existing_session_problem(sessions_dir: Path, participant: str) -> str | None:
+    """None when `participant` has no session in the folder; else what to do: resume it (the
+    command), or, when it has ended for good, use another id."""
+    path = latest_session(sessions_dir, participant) if Path(sessions_dir).is_dir() else None
+    if path is None:
+        return None
+    try:
+        ends = [e for e in read_log(path).events if e["type"] == "end"]
+    except LfdError:
+        return f"participant {participant} already has a session log ({path}) that cannot be read"
+    how = ends[-1].get("how") if ends else None
+    if how is None or how in RESUMABLE_ENDS:
+        return f"participant {participant} already has a session; continue it with: " + \
+            resume_command(participant, sessions_dir)
+    return (f"participant {participant} already took part (that session {how}); "
+            "give this participant a new id")
+
+
 VOLATILE_KEYS = ("fit_seconds",)
 """Fields of derived records that depend on the machine, not on the events (ignored by replay)."""
 
@@ -56,7 +96,7 @@ class Session:
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
-              warm_start: bool = False) -> "Session":
+              warm_start: bool = False, drawing: str | None = None) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -66,7 +106,9 @@ class Session:
         ``teacher``; and for a served or SSH session ``entry``,
         ``platform_parameters``); `assigned` is a condition the ledger already gave this participant
         (the ledger is not asked again, only told the log's name); `warm_start` starts each
-        fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way).
+        fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way);
+        `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
+        header so that a resume draws the same way.
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
@@ -83,7 +125,8 @@ class Session:
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
             _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
-            extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {})}
+            extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
+                     **({"drawing": drawing} if drawing is not None else {})}
             header = make_header(participant, config, "ef", seed, map_text,
                                  terminal_size=terminal_size, condition_mode=condition,
                                  practice_map_text=practice_text, **extra)
@@ -148,7 +191,8 @@ class Session:
         sessions_dir = Path(sessions_dir)
         if latest_session(sessions_dir, participant) is None:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
-                           hint="start one with: lfdtui run --participant " + participant)
+                           hint="check the id and the folder (--sessions, $LFDTUI_SESSIONS); "
+                                "lfdtui log check FOLDER/*.jsonl lists its sessions")
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
             return cls._resume_locked(sessions_dir, participant, config, lock, teacher)

@@ -11,6 +11,7 @@ Entry points: `LfdApp` (used by ``lfdtui run``), `run_app(session)` (``lfdtui re
 
 from __future__ import annotations
 
+import asyncio
 import os
 import sys
 from pathlib import Path
@@ -24,8 +25,9 @@ from textual.worker import Worker, WorkerState
 from lfdtui.errors import LfdError
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
-from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import Session, rebuild_engine, strip_meta
+from lfdtui.study.log import read_log
+from lfdtui.study.session import (Session, default_sessions_dir, existing_session_problem,
+                                  rebuild_engine, resume_command, strip_meta)
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
@@ -44,6 +46,9 @@ VIEWS: tuple[type[StepView], ...] = (TextView, ConsentView, ScaleFormView, Instr
 VIEW_FOR_STEP: dict[str, type[StepView]] = {name: view for view in VIEWS for name in view.STEPS}
 BUSY_DELAY = 0.25
 """Seconds a learning step may take before the 'robot is learning' panel shows."""
+FINAL_HOLD = 1.5
+"""Seconds the end of a demonstration (the robot's last move and the outcome) stays on screen
+before the next screen (practice feedback, robot performance) replaces it."""
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
@@ -89,8 +94,9 @@ class LfdApp(App):
                  condition: str | None = None, seed: int | None = None,
                  ascii_only: bool = False, animation: str | None = None,
                  replay: "ReplayPlayer | None" = None, notes: list[str] | None = None,
-                 header_extra: dict | None = None, remote: bool | None = None):
-        super().__init__()
+                 header_extra: dict | None = None, remote: bool | None = None,
+                 final_hold: float = FINAL_HOLD, driver_class: type | None = None):
+        super().__init__(driver_class=driver_class)
         self.header_extra = header_extra
         self.remote = remote_session() if remote is None else remote
         self.experimenter_unlocked = False
@@ -106,6 +112,8 @@ class LfdApp(App):
         self.replay = replay
         self.notes = list(notes or [])
         self.busy = False
+        self.final_hold = final_hold
+        self._hold_worker: Worker | None = None
         self.quit_done = False
         self._busy_timer = None
         self._engine_worker: Worker | None = None
@@ -124,6 +132,22 @@ class LfdApp(App):
     @property
     def study_screen(self) -> StudyScreen:
         return self._study_screen
+
+    @property
+    def drawing(self) -> str:
+        """The drawing mode, logged in the header (schema 2): 'ascii' or 'unicode'."""
+        return "ascii" if self.ascii_only else "unicode"
+
+    @property
+    def sep(self) -> str:
+        """What separates the parts of a title or status line (ASCII under --ascii)."""
+        return f" {self.glyphs.separator} "
+
+    def shown_text(self, text: str) -> str:
+        """A study text with the goals' looks filled in as this app draws them."""
+        colour = not self.no_color
+        return (text.replace("{preferred_look}", self.glyphs.look("preferred", colour))
+                .replace("{non_preferred_look}", self.glyphs.look("non-preferred", colour)))
 
     def get_default_screen(self) -> StudyScreen:
         self._study_screen = StudyScreen()
@@ -151,17 +175,18 @@ class LfdApp(App):
 
     def start_session(self, participant: str) -> str | None:
         """Start the session of `participant`; None on success, else what went wrong."""
-        sessions_dir = self.sessions_dir or Path("sessions")
-        if sessions_dir.exists() and find_sessions(sessions_dir, participant):
-            if self.remote:  # names no command, and says no more than "not this id"
-                return "This id cannot be used here. Please ask the researcher."
-            return (f"Participant {participant} already has a session. To continue it, quit and "
-                    f"run: lfdtui resume {participant}")
+        sessions_dir = self.sessions_dir or default_sessions_dir()
+        problem = existing_session_problem(sessions_dir, participant)
+        if problem and self.remote:  # names no command, and says no more than "not this id"
+            return "This id cannot be used here. Please ask the researcher."
+        if problem:
+            return problem[0].upper() + problem[1:] + "."
         try:
             self.session = Session.start(self.config, sessions_dir, participant,
                                          self.condition, seed=self.seed,
                                          terminal_size=(self.size.width, self.size.height),
-                                         header_extra=self.header_extra)
+                                         header_extra=self.header_extra,
+                                         drawing=self.drawing)
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -176,7 +201,7 @@ class LfdApp(App):
 
     def top_right(self) -> str:
         if self.replay is not None:
-            return self.replay.status()
+            return f"REPLAY {self.session.participant}"
         pid = self.session.participant if self.session is not None else ""
         return f"participant {pid}   ? help" if pid else "? help"
 
@@ -259,13 +284,13 @@ class LfdApp(App):
             raise worker.error
 
     async def wait_idle(self) -> None:
-        """Wait until no engine event is being processed."""
-        worker = self._engine_worker
-        if worker is not None:
-            try:
-                await worker.wait()
-            except Exception:  # noqa: BLE001 - reported by on_worker_state_changed
-                pass
+        """Wait until no engine event is being processed (and no demonstration's end is held)."""
+        for worker in (self._engine_worker, self._hold_worker):
+            if worker is not None:
+                try:
+                    await worker.wait()
+                except Exception:  # noqa: BLE001 - reported by on_worker_state_changed
+                    pass
 
     def _when_idle(self, callback: Callable[[], None]) -> None:
         """Run `callback` once no engine event is being processed (never two at once)."""
@@ -278,6 +303,24 @@ class LfdApp(App):
             callback()
 
     def _after_submit(self, records: list[dict]) -> None:
+        view = self.study_screen.view
+        ended = [r for r in records if r["type"] == "demo_end"]
+        if (ended and isinstance(view, DemoView) and self.final_hold > 0
+                and VIEW_FOR_STEP[self.session.step.name] is not DemoView):
+            # The last move ended the demonstration and the next screen is another one: show
+            # the robot where it ended and the outcome for a moment first (keys wait).
+            view.show_finished(records)
+            self.busy = True
+            self._hold_worker = self.run_worker(self._hold_then_show(records), group="hold")
+            return
+        self._show_step(records)
+        if self.replay is not None:
+            self.replay.schedule()
+
+    async def _hold_then_show(self, records: list[dict]) -> None:
+        await asyncio.sleep(self.final_hold / (self.replay.speed if self.replay else 1.0))
+        self.busy = False
+        self._hold_worker = None
         self._show_step(records)
         if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
                 and self.redirects():
@@ -320,8 +363,7 @@ class LfdApp(App):
         if self.replay is not None or self.session is None or self.session.step.name == E.ENDED:
             self.exit()
             return
-        pid = self.session.participant
-        message = (f"The session is saved and can be resumed with:\n\n    lfdtui resume {pid}"
+        message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
                    if not self.remote else "The session is saved. To continue it later, open "
                    "your link again (or connect and type your code again).")
 
@@ -330,6 +372,12 @@ class LfdApp(App):
                 self._when_idle(self._quit)
         self.confirm(message, answered, yes="quit", no="keep going",
                      title="Quit?")
+
+    def resume_command(self) -> str:
+        """The command that resumes this session (with its sessions folder and study file)."""
+        return resume_command(self.session.participant, self.session.path.parent
+                              if getattr(self.session, "path", None) else self.sessions_dir,
+                              self.config.source)
 
     def _quit(self) -> None:
         if self.session.step.name != E.ENDED:
@@ -408,7 +456,8 @@ class LfdApp(App):
                                          "saved and can be resumed)"),
                    ("ctrl+e", "experimenter controls (pause, abort)")]
         if self.replay is not None:
-            general = [("space", "pause or resume the replay"), ("n or →", "next event now"),
+            general = [("space", "pause or resume the replay"),
+                       ("n or " + ("right" if self.ascii_only else "→"), "next event now"),
                        ("q", "quit the replay")]
         self.push_screen(HelpScreen(view.title() if view else "", view.help_lines() if view else [],
                                     general))
@@ -458,6 +507,7 @@ class ReplayPlayer:
 
     def __init__(self, events: list[dict], speed: float = 1.0, max_gap: float = REPLAY_MAX_GAP):
         self.inputs = [e for e in events if e["type"] in E.INPUT_EVENTS]
+        self.last_seq = events[-1]["seq"] if events else 0
         self.speed = max(speed, 1e-6)
         self.max_gap = max_gap
         self.index = 0
@@ -474,8 +524,10 @@ class ReplayPlayer:
 
     def status(self) -> str:
         state = "paused" if self.paused else ("finished" if self.done else "playing")
-        return (f"REPLAY {self.app.session.participant if self.app and self.app.session else ''}"
-                f" · event {self.index}/{len(self.inputs)} · x{self.speed:g} · {state}")
+        sep = self.app.sep if self.app else " - "
+        seq = self.inputs[self.index - 1]["seq"] if self.index else 0
+        return (f"event {seq} of {self.last_seq} (input {self.index} of {len(self.inputs)})"
+                f"{sep}x{self.speed:g}{sep}{state}")
 
     def _delay(self) -> float:
         if self.index == 0:
@@ -529,14 +581,29 @@ def _goodbye(app: LfdApp) -> None:
         return
     print(f"Session log: {session.path}")
     if app.quit_done:
-        print(f"The session is saved. Resume it with: lfdtui resume {session.participant}")
+        print(f"The session is saved. Resume it with: {app.resume_command()}")
 
 
-def run_app(session: Session, *, ascii_only: bool | None = None, notes: list[str] | None = None,
+def session_ascii(header: dict, ascii_only: bool = False) -> bool:
+    """Whether to draw a logged session in ASCII: when asked to, when the session was drawn
+    so (its header's ``drawing``, schema 2), or when this terminal cannot show Unicode."""
+    return ascii_only or header.get("drawing") == "ascii" or wants_ascii()
+
+
+def _in_terminal() -> dict:
+    """LfdApp arguments for a run in this process's terminal (see lfdtui.tui.driver)."""
+    from lfdtui.tui.driver import driver_class, forget_size_variables, restore_hangup
+
+    restore_hangup()
+    forget_size_variables()
+    return {"driver_class": driver_class()}
+
+
+def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
             sessions_dir: Path | None = None) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
-    app = LfdApp(session, ascii_only=wants_ascii() if ascii_only is None else ascii_only,
-                 notes=notes, sessions_dir=sessions_dir)
+    app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
+                 notes=notes, sessions_dir=sessions_dir, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -549,7 +616,7 @@ def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, co
     """Run the app for a new session (``lfdtui run``; `header_extra`: ``lfdtui join``'s)."""
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
                  condition=condition, seed=seed, ascii_only=ascii_only,
-                 header_extra=header_extra)
+                 header_extra=header_extra, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -564,17 +631,20 @@ def run_read_only(session: Any) -> None:
 
 
 def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False,
-                    animation: str | None = None) -> LfdApp:
+                    animation: str | None = None, **app_options: Any) -> LfdApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
     session = ReplaySession(log.header)
     start = 1 if log.events and log.events[0]["type"] == "step" else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return LfdApp(session, ascii_only=ascii_only, animation=animation, replay=player)
+    return LfdApp(session, ascii_only=ascii_only, animation=animation, replay=player,
+                  **app_options)
 
 
-def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool | None = None) -> None:
-    """Play a recorded session in the app at `speed` (space pauses, n steps, q quits)."""
-    app = make_replay_app(Path(log_path), speed,
-                          ascii_only=wants_ascii() if ascii_only is None else ascii_only)
+def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False) -> None:
+    """Play a recorded session in the app at `speed` (space pauses, n steps, q quits), drawn
+    as the session was (or in ASCII when asked or when the terminal needs it)."""
+    header = read_log(Path(log_path)).header
+    app = make_replay_app(Path(log_path), speed, ascii_only=session_ascii(header, ascii_only),
+                          **_in_terminal())
     app.run(mouse=False)
