@@ -19,11 +19,14 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy import stats as sps
 from scipy.stats import norm
 
 from lfdtui.analysis.metrics import metric_specs
 from lfdtui.analysis.stats import (analyse, describe, mann_whitney, shapiro_wilk, stars,
-                                   wilcoxon_signed_rank)
+                                   wilcoxon_exact_p, wilcoxon_signed_rank)
 
 MEN = [19, 22, 16, 29, 24]
 WOMEN = [20, 11, 17, 12]
@@ -141,6 +144,64 @@ def test_wilcoxon_with_ties_and_zeros_matches_enumeration():
     assert r["n"] == 9 and r["n_nonzero"] == 8 and r["method"] == "exact permutation"
     assert r["W"] == pytest.approx(observed)
     assert r["p"] == pytest.approx(np.mean(w <= observed + 1e-9), abs=1e-12)
+
+
+def enumerated_p(d, zero_method, alternative):
+    """The exact p-value by enumerating every sign pattern of the ranks (independent of the DP)."""
+    d = np.asarray(d, dtype=float)
+    if zero_method == "wilcox":
+        d = d[d != 0]
+    ranks = sps.rankdata(np.abs(d))[d != 0]
+    observed = ranks[d[d != 0] > 0].sum()
+    signs = np.array(list(itertools.product((0, 1), repeat=len(ranks))), dtype=bool)
+    w_plus = (signs * ranks).sum(axis=1)
+    greater, less = np.mean(w_plus >= observed - 1e-9), np.mean(w_plus <= observed + 1e-9)
+    return {"greater": greater, "less": less, "two-sided": min(1.0, 2 * min(greater, less))}[alternative]
+
+
+def test_wilcoxon_exact_p_on_the_textbook_cases():
+    assert wilcoxon_exact_p(ZEA_MAYS) == pytest.approx(0.041259765625, abs=1e-15)
+    d = np.array([3, 4, 3, 4, 2, 3, 1, 4, 2]) - np.array([1, 2, 3, 2, 1, 0, 2, 1, 3])
+    assert wilcoxon_exact_p(d) == pytest.approx(sps.wilcoxon(d).pvalue, abs=1e-12)
+    assert wilcoxon_exact_p(d) == pytest.approx(enumerated_p(d, "wilcox", "two-sided"), abs=1e-12)
+    with pytest.raises(ValueError):
+        wilcoxon_exact_p(d, zero_method="zsplit")
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(-3, 3), min_size=1, max_size=7).filter(any),
+       st.sampled_from(["wilcox", "pratt"]), st.sampled_from(["two-sided", "less", "greater"]))
+def test_wilcoxon_exact_p_equals_scipys_permutation_with_ties_and_zeros(d, zero_method, alternative):
+    # scipy's own exact path for ties/zeros (all 2^n sign flips), kept small: it is slow
+    expected = sps.wilcoxon(d, zero_method=zero_method, alternative=alternative).pvalue
+    assert wilcoxon_exact_p(d, zero_method, alternative) == pytest.approx(expected, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(-6, 6), min_size=1, max_size=13).filter(any),
+       st.sampled_from(["wilcox", "pratt"]), st.sampled_from(["two-sided", "less", "greater"]))
+def test_wilcoxon_exact_p_equals_enumeration_up_to_13_pairs(d, zero_method, alternative):
+    expected = enumerated_p(d, zero_method, alternative)
+    assert wilcoxon_exact_p(d, zero_method, alternative) == pytest.approx(expected, abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.5, 100), min_size=1, max_size=50, unique=True),
+       st.lists(st.booleans(), min_size=50, max_size=50),
+       st.sampled_from(["two-sided", "less", "greater"]))
+def test_wilcoxon_exact_p_equals_scipys_exact_without_ties(magnitudes, negative, alternative):
+    d = [-m if neg else m for m, neg in zip(magnitudes, negative)]
+    expected = sps.wilcoxon(d, alternative=alternative, method="exact").pvalue
+    assert wilcoxon_exact_p(d, alternative=alternative) == pytest.approx(expected, abs=1e-12)
+
+
+def test_wilcoxon_signed_rank_p_equals_scipys_default():
+    rng = np.random.default_rng(4)
+    for n in (5, 9, 14, 30, 60):
+        initial, final = rng.integers(0, 6, n), rng.integers(0, 6, n)
+        r = wilcoxon_signed_rank(initial, final)
+        assert r["p"] == pytest.approx(sps.wilcoxon(final - initial).pvalue, abs=1e-12), n
+        assert r["method"] == ("exact permutation" if n <= 13 else "asymptotic")
 
 
 def test_wilcoxon_drops_incomplete_pairs_and_notes_no_change():

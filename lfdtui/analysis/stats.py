@@ -13,10 +13,13 @@ Conventions
       - ``r_rb``, the rank-biserial correlation ``2 * U_EF / (n_EF * n_NF) - 1`` (Kerby 2014);
       - ``r_z = Z / sqrt(N)`` (Rosenthal), Z from the normal approximation with tie
         correction and no continuity correction, N = n_EF + n_NF.
-  * **Wilcoxon signed-rank**, two-sided, on final - initial of the same participant,
-    ``scipy.stats.wilcoxon`` with its defaults (zero differences dropped, "wilcox"; exact
-    without ties/zeros, an exact permutation over all sign flips when there are ties/zeros and
-    n <= 13, else the normal approximation). ``W`` = min(W+, W-) (what scipy reports); ``W+``
+  * **Wilcoxon signed-rank**, two-sided, on final - initial of the same participant, with
+    ``scipy.stats.wilcoxon``'s default method choice and zero handling (zero differences
+    dropped, "wilcox"; exact without ties/zeros and n <= 50, exact over all sign flips when
+    there are ties/zeros and n <= 13, else the normal approximation with tie and continuity
+    correction). The exact p-values come from `wilcoxon_exact_p`, the exact null distribution
+    of W+ (a small dynamic programme over doubled mid-ranks), equal to scipy's exact and
+    permutation p-values but without enumerating the 2^n sign patterns. ``W`` = min(W+, W-) (what scipy reports); ``W+``
     is the rank sum of the positive (final > initial) differences. Effect size: matched-pairs
     rank-biserial ``r_rb = (W+ - W-) / (W+ + W-)`` (positive = final higher).
   * **Shapiro-Wilk** per metric, per condition and pooled.
@@ -124,6 +127,37 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
     return out
 
 
+def wilcoxon_exact_p(d: Sequence[float], zero_method: str = "wilcox",
+                     alternative: str = "two-sided") -> float:
+    """Exact p-value of the signed-rank statistic W+ of the differences `d`, ties and zeros
+    included: the null distribution over all 2^n sign patterns, by a subset-sum count over the
+    doubled mid-ranks (integers, at most n(n+1)). Zeros are dropped before ranking ("wilcox") or
+    ranked and then left out of both sums ("pratt"). Equal to scipy's exact and exact
+    permutation p-values; O(n^3) time, O(n^2) memory.
+    """
+    x = np.asarray(d, dtype=float)
+    if zero_method == "wilcox":
+        x = x[x != 0]
+    elif zero_method != "pratt":
+        raise ValueError(f"zero_method must be 'wilcox' or 'pratt', got {zero_method!r}")
+    doubled = np.rint(2 * sps.rankdata(np.abs(x))).astype(np.int64)[x != 0]
+    observed = int(doubled[x[x != 0] > 0].sum())
+    counts = np.zeros(int(doubled.sum()) + 1)
+    counts[0] = 1.0
+    for rank in doubled:
+        counts[rank:] = counts[rank:] + counts[:-rank]
+    total = 2.0 ** len(doubled)
+    p_greater = float(counts[observed:].sum()) / total
+    p_less = float(counts[:observed + 1].sum()) / total
+    if alternative == "greater":
+        return p_greater
+    if alternative == "less":
+        return p_less
+    if alternative != "two-sided":
+        raise ValueError(f"alternative must be 'two-sided', 'less' or 'greater', got {alternative!r}")
+    return min(1.0, 2.0 * min(p_greater, p_less))
+
+
 def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP) -> dict:
     """Two-sided Wilcoxon signed-rank test of `final` vs `initial` (paired by position;
     pairs with a missing value are dropped)."""
@@ -143,23 +177,19 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     ranks = sps.rankdata(np.abs(nonzero))
     w_plus, w_minus = float(ranks[nonzero > 0].sum()), float(ranks[nonzero < 0].sum())
     ties_or_zeros = len(nonzero) < len(d) or len(np.unique(np.abs(nonzero))) < len(nonzero)
-    if len(d) > 50:
+    if len(d) > 50 or (ties_or_zeros and len(d) > 13):
         method = "asymptotic"
-    elif not ties_or_zeros:
-        method = "exact"
-    elif len(d) <= 13:
-        method = "exact permutation"
     else:
-        method = "asymptotic"
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", category=UserWarning)  # "sample size too small" etc.
-        result = sps.wilcoxon(d, alternative="two-sided")
-    out.update({"W": float(result.statistic), "W_plus": w_plus, "W_minus": w_minus,
-                "p": float(result.pvalue), "r_rb": (w_plus - w_minus) / (w_plus + w_minus),
-                "method": method})
-    z = getattr(result, "zstatistic", None)
-    if z is not None and method == "asymptotic":
-        out["z"] = float(z)
+        method = "exact permutation" if ties_or_zeros else "exact"
+    out.update({"W": min(w_plus, w_minus), "W_plus": w_plus, "W_minus": w_minus,
+                "r_rb": (w_plus - w_minus) / (w_plus + w_minus), "method": method})
+    if method == "asymptotic":
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", category=UserWarning)  # "sample size too small"
+            result = sps.wilcoxon(d, alternative="two-sided", method="asymptotic")
+        out.update({"p": float(result.pvalue), "z": float(result.zstatistic)})
+    else:
+        out["p"] = wilcoxon_exact_p(d)
     out["stars"] = stars(out["p"])
     return out
 
