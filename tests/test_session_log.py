@@ -9,6 +9,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lfdtui.errors import LfdError
 from lfdtui.study import log as log_module
@@ -382,3 +384,29 @@ def test_find_and_latest_session(tmp_path):
     assert latest_session(sessions, "P02") == paths[2]
     assert latest_session(sessions, "P03") is None
     assert find_sessions(tmp_path / "missing", "P01") == []
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False)
+    | st.text(max_size=70) | st.sampled_from(["2026-01-01T00:00:00Z", "a" * 64, "0" * 64, "P01"]),
+    lambda children: st.lists(children, max_size=3) | st.dictionaries(st.text(max_size=8), children,
+                                                                       max_size=3),
+    max_leaves=8)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(["header", "event"]), st.data())
+def test_fast_validator_agrees_with_jsonschema(part, data):
+    # The compiled validator decides whether a line is valid; jsonschema only explains the
+    # invalid ones. So the two must agree on every line, valid or not.
+    record = header() if part == "header" else {"type": "key", "seq": 3, "t_mono": 1.5,
+                                                "t_utc": "2026-01-01T00:00:00.000Z"}
+    for _ in range(data.draw(st.integers(0, 3))):
+        key = data.draw(st.sampled_from(sorted(record) + ["extra"]))
+        if data.draw(st.booleans()) and key in record:
+            del record[key]
+        else:
+            record[key] = data.draw(json_values)
+    fast = log_module._fast_validator(part).is_valid(record)
+    assert fast == log_module._validator(part).is_valid(record)
+    assert (log_module._schema_problems(record, part) == []) == fast

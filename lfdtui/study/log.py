@@ -511,19 +511,40 @@ def log_schema() -> dict:
     return json.loads(text)
 
 
-@lru_cache(maxsize=2)
-def _validator(part: str):
-    import jsonschema
-
+def _part_schema(part: str) -> dict:
     schema = dict(log_schema())
     if part != "line":
         schema = {**{k: v for k, v in schema.items() if k not in ("if", "then", "else")},
                   "$ref": f"#/$defs/{part}"}
+    return schema
+
+
+@lru_cache(maxsize=2)
+def _validator(part: str):
+    """jsonschema's validator of `part`: slow, but its messages name the field at fault."""
+    import jsonschema
+
+    schema = _part_schema(part)
     jsonschema.Draft202012Validator.check_schema(schema)
     return jsonschema.Draft202012Validator(schema)
 
 
+@lru_cache(maxsize=2)
+def _fast_validator(part: str):
+    """jsonschema-rs's validator of `part`, compiled once: about 100x faster per line."""
+    import jsonschema_rs
+
+    return jsonschema_rs.Draft202012Validator(_part_schema(part))
+
+
 def _schema_problems(record: dict, part: str) -> list[str]:
+    """The schema problems of one line; valid lines (nearly all) pass the fast validator, only
+    the others are explained by jsonschema (a value the fast one cannot take goes there too)."""
+    try:
+        if _fast_validator(part).is_valid(record):
+            return []
+    except Exception:  # noqa: BLE001 - e.g. nesting too deep for it: jsonschema decides
+        pass
     out = []
     for error in sorted(_validator(part).iter_errors(record), key=lambda e: list(e.path)):
         location = "/".join(str(p) for p in error.absolute_path)
