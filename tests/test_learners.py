@@ -423,3 +423,62 @@ def test_one_sided_demonstrations_fail_on_the_far_side_of_the_maze(seed):
     cols = w.map.cells[:, 1]
     unsuccessful = summary.starts[~summary.successful]
     assert cols[unsuccessful].mean() < cols[starts].mean() - 5
+
+
+# --- memory, warm starts and the bench's reference ------------------------------------------
+
+def test_checkpointed_objective_equals_the_dense_reference(default_world):
+    # policy_memory=1 forces the smallest blocks (ceil(sqrt(T)) steps): every block but the
+    # first is recomputed from its checkpointed values, and nothing may change.
+    w = default_world
+    demos = driven_demos(w, w.start_states[::11], seed=5)
+    P = dense.dense_transitions(w.map, w.slip)
+    steps = flatten_demonstrations(demos, w.n_states)
+    lean = MaxEntObjective(w, steps, 0.1, 3.0, policy_memory=1)
+    whole = MaxEntObjective(w, steps, 0.1, 3.0)
+    assert lean.block == int(np.ceil(np.sqrt(steps.horizon))) < steps.horizon == whole.block
+    assert lean._policy.nbytes < whole._policy.nbytes / 4
+    r = np.random.default_rng(13).normal(size=w.n_states)
+    value, gradient = lean(r)
+    ref_value, ref_gradient = dense.objective(P, w.map, demos, r, 0.1, 3.0)
+    assert value == pytest.approx(ref_value, abs=1e-8, rel=1e-12)
+    np.testing.assert_allclose(gradient, ref_gradient, rtol=0, atol=1e-8)
+    whole_value, whole_gradient = whole(r)
+    assert value == whole_value
+    np.testing.assert_allclose(gradient, whole_gradient, rtol=0, atol=1e-12)
+
+
+def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(default_world):
+    w = default_world
+    rng = np.random.default_rng(7)
+    starts = rng.choice(w.start_states, 10, replace=False)
+    first, more = driven_demos(w, starts[:5], seed=7), driven_demos(w, starts[5:], seed=8)
+    learner = MaxEntIRL(gradient_tolerance=1e-6)
+    previous, _ = learner.fit_reward(w, first)
+    cold, cold_result = learner.fit_reward(w, first + more)
+    warm, warm_result = learner.fit_reward(w, first + more, initial_reward=previous)
+    assert cold_result.success and warm_result.success
+    assert warm_result.nit < cold_result.nit
+    # strong convexity: both are within |gradient| / l2 of the one optimum
+    assert np.abs(warm - cold).max() < 2 * 1e-6 * np.sqrt(w.n_states) / learner.l2
+    again, result = learner.fit_reward(w, first + more, initial_reward=cold)
+    assert result.nit <= 1 and np.abs(again - cold).max() < 1e-9
+    fitted = MaxEntIRL().fit(w, first + more, initial_reward=previous)
+    assert fitted.info["warm_start"] is True and MaxEntIRL().fit(w, first).info["warm_start"] is False
+    with pytest.raises(ValueError, match="initial_reward"):
+        learner.fit_reward(w, first, initial_reward=np.zeros(3))
+
+
+def test_bench_reference_gradient_is_the_objectives(default_world):
+    from lfdtui.learn.reference import ReferenceMaxEnt, reference_gradient
+
+    w = default_world
+    demos = driven_demos(w, w.start_states[::13], seed=3)
+    steps = flatten_demonstrations(demos, w.n_states)
+    objective = MaxEntObjective(w, steps, 0.1, 0.0)
+    r = np.random.default_rng(5).normal(size=w.n_states)
+    expected = reference_gradient(objective.matrix, r, objective.goals, steps.starts, steps.visits,
+                                  steps.horizon, 0.1)
+    np.testing.assert_allclose(expected, objective(r)[1], rtol=0, atol=1e-10)
+    result = ReferenceMaxEnt(iterations=5).fit(w, demos)
+    assert result.iterations == 5 and result.policy.shape == (w.n_states,)

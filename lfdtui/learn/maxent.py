@@ -25,12 +25,13 @@ prior (l2 = 0.3) gave performance 0.84-1.0; smoothness 3 gave 0.96-1.0; the defa
 l2 = 0.3, smoothness = 10 gave 1.0 on every seed, and 0.94-1.0 on 64x64. Centring the L2
 prior on the mean reward, or on a negative "living cost", was tried and was worse (loops).
 
-Optimiser: scipy's L-BFGS-B, from r = 0, stopping when the largest gradient component falls
+Optimiser: scipy's L-BFGS-B, from r = 0 (or a given initial reward: a warm start), stopping when the largest gradient component falls
 below `gradient_tolerance` or after `max_iterations` iterations.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -84,11 +85,16 @@ def neighbour_pairs(world: GridWorld) -> np.ndarray:
     return np.concatenate(pairs)
 
 
+POLICY_MEMORY = 8 * 1024 * 1024
+"""Bytes of soft policy an evaluation may keep at once (default 8 MiB); longer horizons on
+larger maps switch to checkpointed backward values (see `MaxEntObjective.__call__`)."""
+
+
 class MaxEntObjective:
     """The regularised MCE dual objective and its gradient, over sparse P."""
 
     def __init__(self, world: GridWorld, steps: DemoSteps, l2: float, smoothness: float = 0.0,
-                 matrix: sparse.csr_matrix | None = None):
+                 matrix: sparse.csr_matrix | None = None, policy_memory: int = POLICY_MEMORY):
         self.world = world
         self.steps = steps
         self.l2 = l2
@@ -97,50 +103,85 @@ class MaxEntObjective:
         self.matrix = transition_matrix(world) if matrix is None else matrix
         self.matrix_t = self.matrix.T.tocsr()
         self.goals = np.flatnonzero(world.is_goal)
-        # Work buffers reused by every evaluation (fresh (T, A, S) arrays each time cost
-        # more in page faults than the arithmetic on large maps).
-        self._values = np.zeros((steps.horizon + 1, world.n_states))
-        self._policy = np.empty((steps.horizon, world.n_actions, world.n_states))
+        n_states, n_actions, horizon = world.n_states, world.n_actions, steps.horizon
+        per_step = n_actions * n_states * 8
+        self.block = min(horizon, max(math.isqrt(horizon - 1) + 1, policy_memory // per_step))
+        """Steps per checkpoint block: the whole horizon when its policy fits `policy_memory`."""
+        # Work buffers reused by every evaluation (fresh arrays each time cost more in page
+        # faults than the arithmetic on large maps): one block of policy, the checkpoints.
+        self._policy = np.empty((self.block, n_actions, n_states))
+        self._checkpoints = np.empty((-(-horizon // self.block) + 1, n_states))
+        self._top = np.empty(n_states)
+        self._total = np.empty(n_states)
+
+    def _backward_step(self, reward: np.ndarray, goal_reward: np.ndarray, next_values: np.ndarray,
+                       pi: np.ndarray, values: np.ndarray) -> None:
+        """One soft Bellman step: V_t (S,) into `values` and pi_t (A, S) into `pi`, from V_t+1."""
+        q = (self.matrix @ next_values).reshape(pi.shape)
+        top, total = self._top, self._total
+        np.maximum.reduce(q, axis=0, out=top)
+        np.subtract(q, top, out=pi)
+        np.exp(pi, out=pi)
+        np.add.reduce(pi, axis=0, out=total)
+        pi /= total
+        np.log(total, out=values)
+        values += top
+        values += reward
+        values[self.goals] = goal_reward
+
+    def _final_values(self, reward: np.ndarray) -> np.ndarray:
+        """V_T (S,): zero, goals their reward."""
+        values = np.zeros(self.world.n_states)
+        values[self.goals] = reward[self.goals]
+        return values
 
     def soft_backward(self, reward: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Soft values V_t (T+1, S), t = 0..T, and the soft policy pi_t (T, A, S).
-
-        The arrays returned are the objective's work buffers, overwritten by the next call.
-        """
-        n_states, n_actions = self.world.n_states, self.world.n_actions
-        horizon = self.steps.horizon
-        values, policy = self._values, self._policy
-        values[horizon] = 0.0
-        goal_reward = reward[self.goals]
-        values[:, self.goals] = goal_reward
-        top = np.empty(n_states)
-        total = np.empty(n_states)
+        """Soft values V_t (T+1, S), t = 0..T, and the soft policy pi_t (T, A, S), all kept
+        (T x A x S floats: for tests and small maps; `__call__` keeps a block at a time)."""
+        horizon, goal_reward = self.steps.horizon, reward[self.goals]
+        values = np.empty((horizon + 1, self.world.n_states))
+        policy = np.empty((horizon, self.world.n_actions, self.world.n_states))
+        values[horizon] = self._final_values(reward)
         for t in range(horizon - 1, -1, -1):
-            q = (self.matrix @ values[t + 1]).reshape(n_actions, n_states)
-            np.maximum.reduce(q, axis=0, out=top)
-            pi = policy[t]
-            np.subtract(q, top, out=pi)
-            np.exp(pi, out=pi)
-            np.add.reduce(pi, axis=0, out=total)
-            pi /= total
-            v = values[t]
-            np.log(total, out=v)
-            v += top
-            v += reward
-            v[self.goals] = goal_reward
+            self._backward_step(reward, goal_reward, values[t + 1], policy[t], values[t])
         return values, policy
 
-    def expected_visits(self, policy: np.ndarray) -> np.ndarray:
-        """(S,) expected visits under the soft policy (T, A, S) from the demonstrations' starts."""
+    def _block_policy(self, reward: np.ndarray, start: int, end_values: np.ndarray) -> np.ndarray:
+        """pi_t for t in [start, start + block) ∩ [0, T) (block, A, S), from V_start+block;
+        returns V_start."""
+        end = min(start + self.block, self.steps.horizon)
+        goal_reward = reward[self.goals]
+        values, scratch = end_values.copy(), np.empty_like(end_values)
+        for t in range(end - 1, start - 1, -1):
+            self._backward_step(reward, goal_reward, values, self._policy[t - start], scratch)
+            values, scratch = scratch, values
+        return values
+
+    def backward_checkpoints(self, reward: np.ndarray) -> np.ndarray:
+        """V_t at t = 0, block, 2 block, ..., and V_T last ((ceil(T / block) + 1, S)); the
+        policy buffer is left holding the block that starts at 0."""
+        horizon, checkpoints = self.steps.horizon, self._checkpoints
+        starts = list(range(0, horizon, self.block))
+        checkpoints[-1] = self._final_values(reward)
+        for j in range(len(starts) - 1, -1, -1):
+            checkpoints[j] = self._block_policy(reward, starts[j], checkpoints[j + 1])
+        return checkpoints
+
+    def expected_visits(self, reward: np.ndarray, checkpoints: np.ndarray) -> np.ndarray:
+        """(S,) expected visits under the soft policy from the demonstrations' starts, block by
+        block; every block but the first is recomputed from its checkpoint."""
         mass = self.steps.starts.copy()
         visits = np.zeros(self.world.n_states)
-        flow = np.empty_like(policy[0])
-        for t in range(self.steps.horizon):
-            visits += mass
-            np.multiply(policy[t], mass, out=flow)
-            mass = self.matrix_t @ flow.ravel()
-            visits[self.goals] += mass[self.goals]
-            mass[self.goals] = 0.0
+        flow = np.empty_like(self._policy[0])
+        for j, start in enumerate(range(0, self.steps.horizon, self.block)):
+            if j:
+                self._block_policy(reward, start, checkpoints[j + 1])
+            for t in range(start, min(start + self.block, self.steps.horizon)):
+                visits += mass
+                np.multiply(self._policy[t - start], mass, out=flow)
+                mass = self.matrix_t @ flow.ravel()
+                visits[self.goals] += mass[self.goals]
+                mass[self.goals] = 0.0
         return visits
 
     def prior(self, reward: np.ndarray) -> tuple[float, np.ndarray]:
@@ -153,10 +194,14 @@ class MaxEntObjective:
         return value, gradient
 
     def __call__(self, reward: np.ndarray) -> tuple[float, np.ndarray]:
-        values, policy = self.soft_backward(reward)
+        """Value and gradient (S,). Memory: one block of policy (block x A x S) and the
+        checkpointed values (T / block x S); with block ~ sqrt(T) that is O(S sqrt(T)), at the
+        price of a second backward pass over every block but the first."""
+        checkpoints = self.backward_checkpoints(reward)
         prior_value, prior_gradient = self.prior(reward)
-        value = float(self.steps.starts @ values[0]) - float(self.steps.visits @ reward) + prior_value
-        gradient = self.expected_visits(policy) - self.steps.visits + prior_gradient
+        value = (float(self.steps.starts @ checkpoints[0]) - float(self.steps.visits @ reward)
+                 + prior_value)
+        gradient = self.expected_visits(reward, checkpoints) - self.steps.visits + prior_gradient
         return value, gradient
 
 
@@ -180,25 +225,35 @@ class MaxEntIRL:
         self.vi_tolerance = vi_tolerance
 
     def fit_reward(self, world: GridWorld, demos: list[Demonstration],
-                   matrix: sparse.csr_matrix | None = None) -> tuple[np.ndarray, OptimizeResult]:
-        """(S,) reward maximising the regularised log-likelihood, and the optimiser's result."""
+                   matrix: sparse.csr_matrix | None = None,
+                   initial_reward: np.ndarray | None = None) -> tuple[np.ndarray, OptimizeResult]:
+        """(S,) reward maximising the regularised log-likelihood, and the optimiser's result.
+
+        `initial_reward` (S,) starts L-BFGS there instead of at 0 (a warm start, e.g. from the
+        previous set's reward in a study: the optimum is the same, the iterations fewer).
+        """
         from scipy import optimize  # imported on first use: it costs ~0.2 s of start-up
 
         if not demos:
             raise ValueError("MaxEnt IRL needs at least one demonstration")
+        start = np.zeros(world.n_states) if initial_reward is None else np.array(initial_reward, float)
+        if start.shape != (world.n_states,) or not np.isfinite(start).all():
+            raise ValueError(f"initial_reward must be {world.n_states} finite numbers, one per state")
         steps = flatten_demonstrations(demos, world.n_states)
         objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix)
         result = optimize.minimize(
-            objective, np.zeros(world.n_states), jac=True, method="L-BFGS-B",
+            objective, start, jac=True, method="L-BFGS-B",
             options={"maxiter": self.max_iterations, "gtol": self.gradient_tolerance,
                      "ftol": 0.0, "maxcor": 20},
         )
         return result.x, result
 
-    def fit(self, world: GridWorld, demos: list[Demonstration]) -> LearnResult:
+    def fit(self, world: GridWorld, demos: list[Demonstration],
+            initial_reward: np.ndarray | None = None) -> LearnResult:
+        """Fit the reward (from `initial_reward` when given, see `fit_reward`), then plan."""
         start = time.perf_counter()
         matrix = transition_matrix(world)
-        reward, result = self.fit_reward(world, demos, matrix)
+        reward, result = self.fit_reward(world, demos, matrix, initial_reward)
         fitted = time.perf_counter()
         _, q, vi_iterations = value_iteration(world, reward, self.discount, self.vi_tolerance, matrix)
         policy = greedy_policy(q)
@@ -210,5 +265,5 @@ class MaxEntIRL:
                   "converged": bool(result.success), "stop": str(result.message),
                   "horizon": max(len(d.actions) for d in demos),
                   "vi_iterations": vi_iterations, "l2": self.l2,
-                  "smoothness": self.smoothness},
+                  "smoothness": self.smoothness, "warm_start": initial_reward is not None},
         )
