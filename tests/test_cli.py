@@ -319,3 +319,17 @@ def test_python_m_lfdtui_help_runs_in_a_subprocess():
     for command in ("maps", "learn", "bench"):
         assert command in done.stdout
     assert "Traceback" not in done.stderr
+
+
+def test_a_command_imports_only_its_own_module():
+    # `lfdtui run` starts the app; it must not wait for the analysis, bench or serve modules,
+    # scipy or matplotlib (the first screen needs none of them).
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom lfdtui.cli.main import build_app\nbuild_app('run')\n"
+            "import lfdtui.tui.app\n"
+            "print(' '.join(m for m in ('scipy', 'matplotlib', 'lfdtui.cli.bench', "
+            "'lfdtui.cli.analyze_cmd', 'lfdtui.cli.serve_cmd') if m in sys.modules) or 'none')")
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert loaded.stdout.strip() == "none", loaded.stdout

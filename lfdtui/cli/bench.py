@@ -13,6 +13,7 @@ import statistics
 import time
 import tracemalloc
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -181,6 +182,11 @@ def bench(
     app: bool = typer.Option(False, "--app", help="Also time the terminal app through Pilot: "
                              "start to first screen, and key press to screen updated on the "
                              "demonstration screen (200 moves)."),
+    targets: bool = typer.Option(False, "--targets", help="Instead, check the speed targets, each "
+                                 "against its baseline measured in the same run: analyze, log "
+                                 "check, fits at 48 and 128, start-up (takes minutes)."),
+    study_logs: Path = typer.Option(None, "--study-logs", help="With --targets: analyse these "
+                                    "session logs (default: simulate 26 participants first)."),
 ) -> None:
     """Benchmark learning on N x N open grids and the shipped default map.
 
@@ -189,8 +195,20 @@ def bench(
     (rollouts from every state + sampling 5 trajectories), total, L-BFGS iterations and robot
     performance; peak memory (tracemalloc) over one more fit + plan + explanation.
 
+    With --targets: one row per target (work, seconds, baseline, its seconds, ratio, target,
+    met), whole processes where the baseline is one; the machine and its load are printed too.
+
     Example: lfdtui bench --sizes 8,16,32 --runs 1 --app
     """
+    if targets:
+        from lfdtui.cli.bench_targets import run_targets
+
+        figures = run_targets(study_logs)
+        if as_json:
+            typer.echo(json.dumps(figures))
+        else:
+            Console(highlight=False).print(targets_table(figures))
+        return
     size_list = parse_sizes(sizes)
     name = learner.value if isinstance(learner, Enum) else str(learner)
     rows = run_bench(size_list, runs, seed, name)
@@ -208,6 +226,24 @@ def bench(
     if app_figures is not None:
         console.print("app: " + ", ".join(f"{key} {value:.4g}" if isinstance(value, float) else f"{key} {value}"
                                           for key, value in app_figures.items()))
+
+
+def targets_table(figures: dict[str, Any]) -> Table:
+    """The --targets rows as a rich table, the machine and load in the title."""
+    load = "/".join(f"{v:.1f}" for v in figures["load_before"])
+    table = Table(title=f"lfdtui bench --targets: {figures['cpus']} CPUs, {figures['cpu_model']}, "
+                        f"load {load} (1/5/15 min) before", box=box.SIMPLE_HEAD)
+    for column in ("work", "s", "baseline", "s", "ratio", "target", "met", "notes"):
+        table.add_column(column, justify="right" if column in ("s", "ratio") else "left")
+    for row in figures["rows"]:
+        notes = ", ".join(f"{key} {value:.3g}" if isinstance(value, float) else f"{key} {value}"
+                          for key, value in row.items()
+                          if key in ("speedup", "performance", "baseline_performance", "iterations",
+                                     "peak_mib", "note"))
+        table.add_row(row["work"], f"{row['seconds']:.2f}", row["baseline"],
+                      f"{row['baseline_seconds']:.2f}", f"{row['ratio']:.2f}", row["target"],
+                      "yes" if row["met"] else "NO", notes)
+    return table
 
 
 def bench_table(rows: list[dict[str, Any]]) -> Table:

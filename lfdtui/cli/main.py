@@ -1,8 +1,9 @@
 """The root `lfdtui` command.
 
 Add a command group here: write it in its own module (a `typer.Typer()` or a plain function
-with a docstring that ends with an "Example: ..." paragraph) and register it below with
-`app.add_typer(module.app, name="...")` or `app.command()(module.function)`.
+with a docstring that ends with an "Example: ..." paragraph) and add it to `COMMANDS` below.
+`main` imports only the module of the command it runs (`lfdtui run` must not wait for the
+analysis and bench modules); `app`, the root app with every command, is built on first use.
 
 A user error is an `lfdtui.errors.LfdError`: it is printed as one line ``error: <message>``
 on stderr with exit status 2, never as a traceback (see `LfdGroup`).
@@ -10,14 +11,14 @@ on stderr with exit status 2, never as a traceback (see `LfdGroup`).
 
 from __future__ import annotations
 
+import importlib
 import sys
+from typing import Any
 
 import typer
 from typer.core import TyperGroup
 
 from lfdtui import __version__
-from lfdtui.cli import analyze_cmd, bench, learn_cmd, maps_cmd, run_cmd, session_cmd, study_cmd
-from lfdtui.cli import serve_cmd
 from lfdtui.errors import LfdError
 
 ERROR_EXIT = 2
@@ -41,15 +42,43 @@ class LfdGroup(TyperGroup):
             raise typer.Exit(ERROR_EXIT) from None
 
 
-app = typer.Typer(
-    cls=LfdGroup,
-    name="lfdtui",
-    no_args_is_help=True,
-    rich_markup_mode="markdown",
-    add_completion=False,
-    pretty_exceptions_show_locals=False,
-    context_settings={"help_option_names": ["-h", "--help"]},
-)
+COMMANDS = {
+    "maps": ("maps_cmd", "app", "group"),
+    "learn": ("learn_cmd", "learn", "command"),
+    "bench": ("bench", "bench", "command"),
+    "study": ("study_cmd", "app", "group"),
+    "log": ("session_cmd", "log_app", "group"),
+    "run": ("run_cmd", "run", "command"),
+    "resume": ("session_cmd", "resume", "command"),
+    "replay": ("session_cmd", "replay", "command"),
+    "simulate": ("session_cmd", "simulate", "command"),
+    "analyze": ("analyze_cmd", "analyze", "command"),
+    "serve": ("serve_cmd", "serve", "command"),
+}
+"""Command name -> (module in lfdtui.cli, attribute, a command group or one command), in the
+order `lfdtui --help` lists them."""
+
+
+def build_app(only: str | None = None) -> typer.Typer:
+    """The root app with every command, or with the command `only` alone (same behaviour)."""
+    root_app = typer.Typer(
+        cls=LfdGroup,
+        name="lfdtui",
+        no_args_is_help=True,
+        rich_markup_mode="markdown",
+        add_completion=False,
+        pretty_exceptions_show_locals=False,
+        context_settings={"help_option_names": ["-h", "--help"]},
+    )
+    root_app.callback()(root)
+    for name, (module, attribute, kind) in COMMANDS.items():
+        if only is None or name == only:
+            target = getattr(importlib.import_module(f"lfdtui.cli.{module}"), attribute)
+            if kind == "group":
+                root_app.add_typer(target, name=name)
+            else:
+                root_app.command(name)(target)
+    return root_app
 
 
 def _version(value: bool) -> None:
@@ -58,7 +87,6 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
 def root(
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
                                  help="Print the version and exit."),
@@ -72,23 +100,19 @@ def root(
     """
 
 
-app.add_typer(maps_cmd.app, name="maps")
-app.command("learn")(learn_cmd.learn)
-app.command("bench")(bench.bench)
-app.add_typer(study_cmd.app, name="study")
-app.add_typer(session_cmd.log_app, name="log")
-app.command("run")(run_cmd.run)
-app.command("resume")(session_cmd.resume)
-app.command("replay")(session_cmd.replay)
-app.command("simulate")(session_cmd.simulate)
-app.command("analyze")(analyze_cmd.analyze)
-app.command("serve")(serve_cmd.serve)
+def __getattr__(name: str) -> Any:
+    if name == "app":
+        globals()["app"] = built = build_app()
+        return built
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI (the `lfdtui` console script and `python -m lfdtui`)."""
+    args = sys.argv[1:] if argv is None else argv
+    command = args[0] if args and args[0] in COMMANDS else None
     try:
-        app(args=argv, prog_name="lfdtui")
+        build_app(command)(args=args, prog_name="lfdtui")
     except LfdError as error:  # raised outside a command, e.g. while importing a plug-in
         report_error(error)
         sys.exit(ERROR_EXIT)

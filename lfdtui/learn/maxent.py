@@ -37,14 +37,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
 
 from lfdtui.learn.base import LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # scipy is imported on first fit: it costs ~0.4-0.8 s of the app's start-up
+    from scipy import sparse
     from scipy.optimize import OptimizeResult
 
 

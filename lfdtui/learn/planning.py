@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from scipy import sparse
 
 from lfdtui.world.dynamics import GridWorld
+
+if TYPE_CHECKING:  # imported when first needed: scipy costs the app's start-up ~0.4-0.8 s
+    from scipy import sparse
 
 TIE_TOLERANCE = 1e-10
 """Actions whose Q-values are within this of the best are tied; ties go to the first action in
@@ -18,6 +22,8 @@ def transition_matrix(world: GridWorld) -> sparse.csr_matrix:
     Action-major, so `(matrix @ v).reshape(A, S)` gives per-action rows and reductions over
     actions are element-wise operations on 4 contiguous rows (much faster than axis=1).
     """
+    from scipy import sparse
+
     n_sa = world.n_states * world.n_actions
     rows = np.repeat(np.arange(n_sa), 3)
     matrix = sparse.csr_matrix(

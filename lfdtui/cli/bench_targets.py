@@ -1,0 +1,185 @@
+"""`lfdtui bench --targets`: the speed and memory targets, each against a baseline measured in
+the same run (absolute times vary several-fold between machines; the ratios travel).
+
+Rows (work: baseline, target ratio):
+  * `analyze` of a simulated 26-participant study, whole process: a plain `json.loads` of every
+    log line, whole process (<= 15x); `log check` of the same logs is reported beside it.
+  * the MaxEnt fit on the 48 x 48 open grid (the bench scenario): the plain sparse NumPy
+    reference of `lfdtui.learn.reference` (the reference's time / the fit's >= 15, perf >= 0.95).
+  * the fit at 128 x 128: the 48 x 48 fit (<= 5x); its peak memory (tracemalloc, <= 32 MiB)
+    and performance (>= 0.95).
+  * `lfdtui run` from start to its first screen in an 80x24 tmux pane: `python -c "import
+    textual.app"`, whole process (<= 2x). Without tmux the row says so.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from lfdtui.cli.learn_cmd import demo_terminals
+from lfdtui.explain.rollout import summarise_rollouts
+from lfdtui.learn.maxent import MaxEntIRL
+from lfdtui.learn.reference import ReferenceMaxEnt
+from lfdtui.world.dynamics import GridWorld
+
+STUDY_PARTICIPANTS = 26
+PARSE_EVERY_LINE = ("import json, pathlib, sys\n"
+                    "for path in sorted(pathlib.Path(sys.argv[1]).rglob('*.jsonl')):\n"
+                    "    for line in path.read_bytes().splitlines():\n"
+                    "        json.loads(line)\n")
+
+
+def _process_seconds(command: list[str], env: dict | None = None) -> float:
+    """Wall seconds of a whole process (exit status ignored: `log check` exits 1 on notes)."""
+    start = time.perf_counter()
+    subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, check=False)
+    return time.perf_counter() - start
+
+
+def _lfdtui(*args: str) -> list[str]:
+    return [sys.executable, "-m", "lfdtui", *args]
+
+
+def _row(work: str, seconds: float, baseline: str, baseline_seconds: float, target: str,
+         met: bool, **extra: Any) -> dict[str, Any]:
+    return {"work": work, "seconds": seconds, "baseline": baseline,
+            "baseline_seconds": baseline_seconds,
+            "ratio": seconds / baseline_seconds if baseline_seconds else float("nan"),
+            "target": target, "met": bool(met), **extra}
+
+
+def analysis_rows(folder: Path | None) -> list[dict[str, Any]]:
+    """The analyze row (and log check beside it) on `folder`, or on a fresh simulated study."""
+    with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as scratch:
+        if folder is None:
+            folder = Path(scratch) / "study"
+            subprocess.run(_lfdtui("simulate", "--participants", str(STUDY_PARTICIPANTS), "--seed", "1",
+                                   "--out", str(folder), "--jobs", "2"),
+                           stdout=subprocess.DEVNULL, check=True)
+        logs = sorted(str(p) for p in folder.rglob("*.jsonl"))
+        lines = sum(Path(p).read_bytes().count(b"\n") for p in logs)
+        size = sum(Path(p).stat().st_size for p in logs)
+        parse = _process_seconds([sys.executable, "-c", PARSE_EVERY_LINE, str(folder)])
+        check = _process_seconds(_lfdtui("log", "check", *logs))
+        analyze = _process_seconds(_lfdtui("analyze", str(folder), "--out", str(Path(scratch) / "out")))
+    what = f"{len(logs)} logs, {lines} lines, {size / 1e6:.1f} MB"
+    return [_row(f"analyze ({what})", analyze, "json.loads of every line", parse, "<= 15x",
+                 analyze <= 15 * parse),
+            _row(f"log check ({what})", check, "json.loads of every line", parse, "(the floor of analyze)",
+                 True)]
+
+
+def _fit(learner: Any, size: int, trace: bool = False) -> dict[str, Any]:
+    from lfdtui.cli.bench import DEMONSTRATIONS, bench_demonstrations, open_grid
+
+    world = GridWorld(open_grid(size))
+    demos = bench_demonstrations(world, DEMONSTRATIONS, np.random.default_rng(0))
+    if trace:
+        tracemalloc.start()
+    try:
+        start = time.perf_counter()
+        result = learner.fit(world, demos)
+        seconds = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20 if trace else float("nan")
+    finally:
+        if trace:
+            tracemalloc.stop()
+    performance = summarise_rollouts(world, result.policy, demo_terminals(demos)).performance
+    return {"seconds": seconds, "fit_seconds": result.fit_seconds, "iterations": result.iterations,
+            "performance": performance, "peak_mib": peak}
+
+
+def learner_rows(large: int = 128) -> list[dict[str, Any]]:
+    """The fit at 48 against the reference, and at `large` against the fit at 48."""
+    _fit(MaxEntIRL(), 8)                                   # first-use imports, not timed
+    reference = _fit(ReferenceMaxEnt(), 48)
+    fit48 = _fit(MaxEntIRL(), 48)
+    fit_large = _fit(MaxEntIRL(), large)
+    memory = _fit(MaxEntIRL(), large, trace=True)
+    speedup = reference["fit_seconds"] / fit48["fit_seconds"]
+    return [
+        _row("fit 48x48", fit48["fit_seconds"], "reference (L2 0.1, Adam, 200 it.)",
+             reference["fit_seconds"], ">= 15x faster, perf >= 0.95",
+             speedup >= 15 and fit48["performance"] >= 0.95, speedup=speedup,
+             performance=fit48["performance"], iterations=fit48["iterations"],
+             baseline_performance=reference["performance"]),
+        _row(f"fit {large}x{large}", fit_large["fit_seconds"], "fit 48x48", fit48["fit_seconds"],
+             "<= 5x, <= 32 MiB, perf >= 0.95",
+             fit_large["fit_seconds"] <= 5 * fit48["fit_seconds"] and memory["peak_mib"] <= 32
+             and fit_large["performance"] >= 0.95,
+             performance=fit_large["performance"], iterations=fit_large["iterations"],
+             peak_mib=memory["peak_mib"]),
+    ]
+
+
+def _tmux_first_screen(command: list[str], marker: str, timeout: float = 60.0) -> float | None:
+    """Seconds from starting `command` in a fresh 80x24 tmux server to `marker` on screen."""
+    socket = f"lfdtui-bench-{os.getpid()}"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TMUX")}
+    tmux: Callable[..., subprocess.CompletedProcess] = lambda *a: subprocess.run(  # noqa: E731
+        ["tmux", "-L", socket, "-f", os.devnull, *a], env=env, capture_output=True, text=True)
+    start = time.perf_counter()
+    try:
+        tmux("new-session", "-d", "-x", "80", "-y", "24", shlex.join(command))
+        while time.perf_counter() - start < timeout:
+            if marker in tmux("capture-pane", "-p").stdout:
+                return time.perf_counter() - start
+            time.sleep(0.01)
+        return None
+    finally:
+        tmux("kill-server")
+
+
+def startup_rows() -> list[dict[str, Any]]:
+    """`lfdtui run` to its first screen against `python -c "import textual.app"`."""
+    from lfdtui.tui.pilot import BENCH_STUDY
+
+    baseline = min(_process_seconds([sys.executable, "-c", "import textual.app"]) for _ in range(3))
+    if shutil.which("tmux") is None:
+        return [_row("run: start to first screen", float("nan"), "import textual.app", baseline,
+                     "<= 2x", False, note="tmux not found: not measured")]
+    with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as scratch:
+        study = Path(scratch) / "bench.toml"
+        study.write_text(BENCH_STUDY, encoding="utf-8")
+        times = []
+        for run in range(3):
+            command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef",
+                              "--study", str(study), "--sessions", str(Path(scratch) / "sessions"))
+            seconds = _tmux_first_screen(command, "quit")
+            if seconds is not None:
+                times.append(seconds)
+    if not times:
+        return [_row("run: start to first screen", float("nan"), "import textual.app", baseline,
+                     "<= 2x", False, note="the first screen did not appear within 60 s")]
+    first = min(times)
+    return [_row("run: start to first screen (tmux 80x24)", first, "import textual.app", baseline,
+                 "<= 2x", first <= 2 * baseline)]
+
+
+def run_targets(study_logs: Path | None = None) -> dict[str, Any]:
+    """Every target row, with the machine and its load while measuring."""
+    load_before = os.getloadavg()
+    rows = startup_rows() + analysis_rows(study_logs) + learner_rows()
+    return {"cpus": os.cpu_count(), "cpu_model": _cpu_model(), "load_before": list(load_before),
+            "load_after": list(os.getloadavg()), "rows": rows}
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
