@@ -13,6 +13,7 @@ import statistics
 import time
 import tracemalloc
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -185,6 +186,11 @@ def bench(
                                    "default-study sessions three ways on 2 workers (before: "
                                    "old simulate path; pinned: BLAS pinned; after: the power "
                                    "path) and print sessions/s and the ratios to 'before'."),
+    targets: bool = typer.Option(False, "--targets", help="Instead, check the speed targets, each "
+                                 "against its baseline measured in the same run: analyze, log "
+                                 "check, fits at 48 and 128, start-up (takes minutes)."),
+    study_logs: Path = typer.Option(None, "--study-logs", help="With --targets: analyse these "
+                                    "session logs (default: simulate 26 participants first)."),
 ) -> None:
     """Benchmark learning on N x N open grids and the shipped default map.
 
@@ -193,8 +199,20 @@ def bench(
     (rollouts from every state + sampling 5 trajectories), total, L-BFGS iterations and robot
     performance; peak memory (tracemalloc) over one more fit + plan + explanation.
 
+    With --targets: one row per target (work, seconds, baseline, its seconds, ratio, target,
+    met), whole processes where the baseline is one; the machine and its load are printed too.
+
     Example: lfdtui bench --sizes 8,16,32 --runs 1 --app
     """
+    if targets:
+        from lfdtui.cli.bench_targets import run_targets
+
+        figures = run_targets(study_logs)
+        if as_json:
+            typer.echo(json.dumps(figures))
+        else:
+            Console(highlight=False).print(targets_table(figures))
+        return
     size_list = parse_sizes(sizes)
     name = learner.value if isinstance(learner, Enum) else str(learner)
     rows = run_bench(size_list, runs, seed, name)
@@ -232,6 +250,24 @@ def _throughput_rows(sessions: int) -> list[dict[str, Any]]:
     for row in rows:
         row["ratio"] = row["sessions_per_s"] / rows[0]["sessions_per_s"]
     return rows
+
+
+def targets_table(figures: dict[str, Any]) -> Table:
+    """The --targets rows as a rich table, the machine and load in the title."""
+    load = "/".join(f"{v:.1f}" for v in figures["load_before"])
+    table = Table(title=f"lfdtui bench --targets: {figures['cpus']} CPUs, {figures['cpu_model']}, "
+                        f"load {load} (1/5/15 min) before", box=box.SIMPLE_HEAD)
+    for column in ("work", "s", "baseline", "s", "ratio", "target", "met", "notes"):
+        table.add_column(column, justify="right" if column in ("s", "ratio") else "left")
+    for row in figures["rows"]:
+        notes = ", ".join(f"{key} {value:.3g}" if isinstance(value, float) else f"{key} {value}"
+                          for key, value in row.items()
+                          if key in ("speedup", "performance", "baseline_performance", "iterations",
+                                     "peak_mib", "baseline_peak_mib", "note"))
+        table.add_row(row["work"], f"{row['seconds']:.2f}", row["baseline"],
+                      f"{row['baseline_seconds']:.2f}", f"{row['ratio']:.2f}", row["target"],
+                      "yes" if row["met"] else "NO", notes)
+    return table
 
 
 def bench_table(rows: list[dict[str, Any]]) -> Table:
