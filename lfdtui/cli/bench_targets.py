@@ -154,7 +154,7 @@ def startup_rows() -> list[dict[str, Any]]:
         study.write_text(BENCH_STUDY, encoding="utf-8")
         times = []
         for run in range(3):
-            command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef",
+            command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef", "--pilot",
                               "--study", str(study), "--sessions", str(Path(scratch) / "sessions"))
             seconds = _tmux_first_screen(command, "quit")
             if seconds is not None:
