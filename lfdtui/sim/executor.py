@@ -107,7 +107,7 @@ def open_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Inlin
             where = f"the Dask cluster at {scheduler}"
         else:
             cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
             client = Client(cluster)
             where = f"a local Dask cluster of {jobs} worker processes"
     except (OSError, TimeoutError) as exc:
