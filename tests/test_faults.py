@@ -691,10 +691,11 @@ def test_a_real_disk_filling_up_mid_session_stops_it_safely_then_it_resumes(tmp_
         assert proc.returncode == 2 and "Traceback" not in stderr, stderr
         kept = log.read_bytes()
         last = json.loads(kept.split(b"\n")[-2])["seq"]
-        assert stderr.strip() == (
-            f"error: {log}: the session stopped safely: the log could not be written (No space "
-            f"left on device); everything up to event {last} is kept (fix the problem (e.g. "
-            f"free disk space), then resume the session)")
+        # the disk fills at the log's line or, just after it, at the ledger's copy of its head
+        assert stderr.strip() in [
+            f"error: {log}: the session stopped safely: the {what} could not be written (No "
+            f"space left on device); everything up to event {last} is kept (fix the problem "
+            f"(e.g. free disk space), then resume the session)" for what in ("log", "ledger")]
         assert kept.endswith(b"\n")
         check = check_log(log, [check_protocol])
         assert check.problems == [] and check.notes == ["incomplete (no end event)"]

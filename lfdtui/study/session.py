@@ -110,10 +110,13 @@ class Session:
         try:
             Ledger(self.path.parent).record_head(self.participant, self.path.name,
                                                  self.writer.lines, self.writer.last_digest)
-        except LfdError as exc:
-            self.writer.fail(f"the session stopped safely: the ledger could not be updated "
-                             f"({exc.message}); everything up to event {self.writer.seq} is kept")
-            raise
+        except LfdError as exc:  # e.g. the disk filled up between the log line and the ledger
+            reason = exc.message.removeprefix("cannot write the ledger: ").split(";")[0]
+            message = (f"the session stopped safely: the ledger could not be written ({reason}); "
+                       f"everything up to event {self.writer.seq} is kept")
+            self.writer.fail(message)
+            raise LfdError(message, where=str(self.path), hint="fix the problem (e.g. free disk "
+                           "space), then resume the session") from None
 
     def close(self) -> None:
         """Close the log and release the session lock."""
@@ -137,6 +140,7 @@ class Session:
         if latest_session(sessions_dir, participant) is None:
             raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
                            hint="start one with: lfdtui run --participant " + participant)
+        check_folder_writable(sessions_dir, refused="the session was not resumed")
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
             return cls._resume_locked(sessions_dir, participant, config, lock)
