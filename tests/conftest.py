@@ -85,6 +85,9 @@ class Tmux:
             time.sleep(0.1)
         raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
 
+    def pane_pid(self) -> int:
+        return int(self("display-message", "-p", "-t", "study", "#{pane_pid}").strip())
+
     def wait_gone(self, text: str, timeout: float = 20.0) -> str:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

@@ -332,15 +332,3 @@ def test_run_with_a_file_as_sessions_folder_says_so(tmp_path):
                                         path), "not a folder")
     assert "free disk space" not in line
 
-
-def test_a_sessions_folder_others_may_read_becomes_private(tmp_path):
-    """Issue 13.12: the README promises logs in a 0700 folder, also for a folder that was
-    already there with 0755 (the repository's ./sessions, a `mkdir`)."""
-    import os
-    import stat
-
-    folder = tmp_path / "sessions"
-    folder.mkdir()
-    os.chmod(folder, 0o755)
-    _session_that_ended(folder, "quit", "M01")
-    assert stat.S_IMODE(folder.stat().st_mode) == 0o700

@@ -177,6 +177,8 @@ async def _two_tabs(served: Served) -> None:
             await asyncio.gather(tab1.type_id("WEB1", "Explanatory statement"),
                                  tab2.type_id("WEB2", "Explanatory statement"))
             assert len(app_processes(str(served.sessions))) == 2       # one app per tab
+            await tab1.keys("\r")                # the statement does not fit: the rest first
+            await tab1.wait_for("Enter continue")
             await tab1.keys("\r")
             await tab1.wait_for("Do you consent")
             await tab1.keys("y")

@@ -81,7 +81,7 @@ def test_participant_screen_validates_and_refuses_existing_ids(small_config, tmp
                 await press_key(pilot, app, key)
             await press_key(pilot, app, "enter")
             assert app.session is None
-            assert "lfdtui resume P07" in screen_text(app)
+            assert f"lfdtui resume --sessions {tmp_path} P07" in screen_text(app)
             for _ in range(3):
                 await press_key(pilot, app, "backspace")
             for key in "P08":
@@ -499,7 +499,7 @@ def test_quit_asks_and_keeps_the_session_resumable(small_config, tmp_path, key):
             await settle(pilot, app)
             await press_key(pilot, app, key)
             assert isinstance(app.screen, ConfirmScreen)
-            assert "lfdtui resume S1" in screen_text(app)
+            assert f"lfdtui resume --sessions {tmp_path} S1" in screen_text(app)
             await press_key(pilot, app, "n")
             assert app.is_running and app.screen is app.study_screen
             await press_key(pilot, app, key)

@@ -184,17 +184,6 @@ WRITE_CHECK_BYTES = 128 * 1024
 of the default study, so a folder that cannot hold a session is refused before it starts."""
 
 
-def _make_private(folder: Path) -> None:
-    """Session logs are personal data: a sessions folder of ours that others may enter
-    (made with ``mkdir``, or checked out with the repository, 0755) becomes 0700."""
-    try:
-        info = folder.stat()
-        if info.st_uid == os.getuid() and info.st_mode & 0o077:
-            os.chmod(folder, 0o700)
-    except OSError:
-        pass  # not ours to change: the write check below says what matters
-
-
 def check_folder_writable(folder: Path, refused: str = "no session was started",
                           reserve: int = WRITE_CHECK_BYTES) -> None:
     """Raise LfdError (naming `folder`) unless session logs can be written in it.
@@ -215,7 +204,6 @@ def check_folder_writable(folder: Path, refused: str = "no session was started",
     except OSError as exc:
         raise LfdError(f"cannot create the sessions folder ({exc.strerror}); {refused}",
                        where=str(folder), hint=hint) from None
-    _make_private(folder)
     probe = folder / f".lfdtui-write-check-{os.getpid()}-{os.urandom(4).hex()}.tmp"
     fd = None
     try:

@@ -38,7 +38,7 @@ def resume_command(participant: str, sessions_dir: Path | None = None,
     parts = ["lfdtui", "resume"]
     if sessions_dir is not None and Path(sessions_dir).resolve() != default_sessions_dir().resolve():
         parts += ["--sessions", str(sessions_dir)]
-    if study_source and study_source != DEFAULT_SOURCE:
+    if study_source and study_source != DEFAULT_SOURCE and not study_source.startswith("<"):
         parts += ["--study", study_source]
     return " ".join(shlex.quote(part) for part in parts + [participant])
 
