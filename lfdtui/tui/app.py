@@ -534,9 +534,12 @@ def _in_terminal() -> dict:
     """LfdApp arguments for a run in this process's terminal (see lfdtui.tui.driver)."""
     from lfdtui.tui.driver import driver_class, forget_size_variables, restore_hangup
 
+    driver = driver_class()
+    if driver is None:      # a served browser tab: its driver sizes itself from $COLUMNS/$LINES
+        return {}
     restore_hangup()
     forget_size_variables()
-    return {"driver_class": driver_class()}
+    return {"driver_class": driver}
 
 
 def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
