@@ -243,7 +243,10 @@ async def _participants(browser: Browser, site: str, tokens: dict[str, str], evi
         for keys, then in ((("Enter",), "choose_start"), (("ArrowLeft",), "performance"),
                            (("Enter",), "explanation"), (("Enter",), "action_prediction"),
                            (("ArrowLeft", "2"), "goal_prediction"),
-                           (("p", "1"), "action_prediction"), (("ArrowUp", "1"), "goal_prediction"),
+                           (("p", "1"), "demonstration"),            # set 2 of min_sets = 2
+                           (("Enter",), "choose_start"), (("ArrowLeft",), "performance"),
+                           (("Enter",), "explanation"), (("Enter",), "action_prediction"),
+                           (("ArrowUp", "1"), "goal_prediction"),
                            (("p", "6"), "survey"), (("5", "7", "4", "5", "Enter"), "debrief")):
             await step(again, sessions, "P01", *keys, then=then)
         await again.wait_for("Your completion code:")

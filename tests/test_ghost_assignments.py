@@ -26,7 +26,7 @@ KILLED_BEFORE_HEADER = textwrap.dedent("""
     from tests.conftest import SMALL_STUDY
 
     how = sys.argv[2]
-    def killed(cls, sessions_dir, header):
+    def killed(cls, sessions_dir, header, **options):
         name = log.session_file_name(header["participant"], header["study_name"],
                                      log.parse_utc(header["started_utc"]))
         if how != "none":

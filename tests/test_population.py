@@ -95,7 +95,7 @@ def _inputs(log: SessionLog, keep_times: bool = False) -> list:
         if event["type"] == "continue" and event.get("step") == "explanation":
             continue
         out.append({k: v for k, v in event.items()
-                    if k not in ("seq", "t_utc") and (keep_times or k != "t_mono")})
+                    if k not in ("seq", "t_utc", "prev") and (keep_times or k != "t_mono")})
     return out
 
 

@@ -142,7 +142,11 @@ async def finish_from_demographics(tab: Tab) -> None:
     await step(tab, ENTER, "What the robot learnt")
     await step(tab, ENTER, "Action prediction")
     await step(tab, LEFT + "2", "Goal prediction")
-    await step(tab, "p1", "Action prediction")
+    await step(tab, "p1", "Choose a start cell")      # set 2 of min_sets = 2
+    await step(tab, ENTER, "Moves used: 0 /")
+    await step(tab, LEFT, "Robot performance")
+    await step(tab, ENTER, "What the robot learnt")
+    await step(tab, ENTER, "Action prediction")          # the final predictions
     await step(tab, UP + "1", "Goal prediction")
     await step(tab, "p6", "Questionnaire")
     await step(tab, "5745" + ENTER, "Thank you")

@@ -422,7 +422,15 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux.keys("Left", "2")
         tmux.wait_for("Goal prediction")
         tmux.keys("p", "1")
-        tmux.wait_for("Action prediction")
+        tmux.wait_for("Choose a start cell")         # set 2 of min_sets = 2
+        tmux.keys("Enter")
+        tmux.wait_for("Moves used: 0 /")
+        tmux.keys("Left")
+        tmux.wait_for("Robot performance")
+        tmux.keys("Enter")
+        tmux.wait_for("What the robot learnt")
+        tmux.keys("Enter")
+        tmux.wait_for("Action prediction")           # the final predictions
         tmux.keys("Up", "1")
         tmux.wait_for("Goal prediction")
         tmux.keys("p", "6")
@@ -441,7 +449,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
     assert kinds.count("resumed") == 1 and "interrupt_demo" in kinds
     assert log.events[-1]["type"] == "end" and log.events[-1]["how"] == "completed"
     study = [e for e in log.events if e["type"] == "demo_end" and not e.get("practice")]
-    assert [e["valid"] for e in study if e["valid"]] == [True]
+    assert [e["valid"] for e in study if e["valid"]] == [True, True]  # one per set
     check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
                            capture_output=True, text=True, timeout=60)
     assert check.returncode == 0 and "ended: completed" in check.stdout, check.stdout

@@ -53,7 +53,9 @@ def first(records: list[dict], kind: str) -> dict:
 
 
 def _survey(r):
-    first(r, "survey")["answers"][next(iter(first(r, "survey")["answers"]))] ^= 3
+    answers = first(r, "survey")["answers"]
+    key = next(iter(answers))
+    answers[key] = answers[key] % 7 + 1  # another rating, still in 1-7
 
 
 def _survey_1000(r):

@@ -17,7 +17,7 @@ from rich.text import Text
 from conftest import SMALL_STUDY
 from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import read_log
+from lfdtui.study.log import RESERVED_KEYS, read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
 from lfdtui.tui.widgets.text import Scroll
@@ -54,7 +54,7 @@ def events_of(session) -> list[dict]:
 
 def inputs_of(session) -> list[tuple[str, dict]]:
     keep = E.INPUT_EVENTS
-    return [(e["type"], {k: v for k, v in e.items() if k not in ("type", "seq", "t_utc", "t_mono")})
+    return [(e["type"], {k: v for k, v in e.items() if k not in RESERVED_KEYS})
             for e in events_of(session) if e["type"] in keep]
 
 

@@ -93,9 +93,11 @@ def test_a_huge_line_is_refused_without_reading_it_whole(tmp_path):
         for _ in range(200):                # 200 MB, written in pieces (small memory here)
             handle.write(b"a" * (1 << 20))
         handle.write(b'"}\n')
-    probe = ("import resource, sys\nfrom lfdtui.study.log import read_log, LogError\n"
+    # The peak RSS of this process's own memory (VmHWM, kB): ru_maxrss would also count the
+    # forking test process's size, which exec carries over.
+    probe = ("import sys\nfrom lfdtui.study.log import read_log, LogError\n"
              "try:\n    read_log(sys.argv[1])\nexcept LogError as e:\n    print(e)\n"
-             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+             "print(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')))")
     result = subprocess.run([sys.executable, "-c", probe, str(path)], capture_output=True,
                             text=True, timeout=120)
     message, rss_kib = result.stdout.strip().splitlines()

@@ -142,10 +142,14 @@ def resume(
     else:
         from lfdtui.sim.population import load_population
         from lfdtui.sim.teachers import drive_session, participant_teacher
+        from lfdtui.study.integrity import require_valid_header
         from lfdtui.study.log import latest_session, read_log
 
         path = latest_session(folder, participant)
-        seed = int(read_log(path).header["seed"]) if path is not None else 0
+        header = read_log(path).header if path is not None else {"seed": 0}
+        if path is not None:
+            require_valid_header(path, header)  # a bad seed is an error line, not a traceback
+        seed = int(header["seed"])
         model, extra = participant_teacher(teacher, seed, load_population(population))
         session, notes = Session.resume(folder, participant, config, teacher=extra["teacher"])
     typer.echo(f"resuming {session.path}", err=True)

@@ -60,6 +60,8 @@ def setting_lines(data: dict, prefix: str = "") -> list[str]:
 
 def _short_text(text: str) -> str:
     first = text.strip().split("\n")[0]
+    if not first:
+        return "(empty)"
     return first if first == text.strip() else f"{first} ... ({len(text)} characters)"
 
 

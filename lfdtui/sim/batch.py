@@ -9,7 +9,7 @@ from typing import Callable
 from lfdtui.errors import LfdError
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import find_sessions
+from lfdtui.study.log import check_folder_writable, find_sessions
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int) -> li
     if taken:
         raise LfdError(f"participant {taken[0]} already has a session here", where=str(out),
                        hint="use another --seed or another --out folder")
+    check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
     return [SimulatedSession(p, condition, ledger.assign(p, condition), seed + i)
             for i, p in enumerate(ids)]
