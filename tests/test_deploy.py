@@ -215,9 +215,13 @@ async def step(page: Page, sessions: Path, pid: str, *keys: str, then: str) -> N
     before = len(logged(sessions, pid))
     await page.press(*keys)
     deadline = time.monotonic() + 45
+    again = time.monotonic() + 5
     while not any(e.get("name") == then or e["type"] == then
                   for e in logged(sessions, pid)[before:]):
         assert time.monotonic() < deadline, (then, logged(sessions, pid)[before:])
+        if keys == ("Enter",) and time.monotonic() > again:
+            await page.press("Enter")   # a text longer than the page first shows its rest
+            again = time.monotonic() + 5
         await asyncio.sleep(0.1)
 
 
@@ -251,11 +255,11 @@ async def _participants(browser: Browser, site: str, tokens: dict[str, str], evi
             await step(again, sessions, "P01", *keys, then=then)
         await again.wait_for("Your completion code:")
         await again.wait_for("WEBDONE7")
-        await again.press("Enter")
         deadline = time.monotonic() + 30
         while REDIRECT not in again.requests:                         # the browser goes there
             assert time.monotonic() < deadline, again.requests
-            await asyncio.sleep(0.2)
+            await again.press("Enter")     # Enter first shows any part not yet on the page
+            await asyncio.sleep(5)
         await again.close()
         stranger = await browser.new_tab(evil)                        # another site's page
         deadline = time.monotonic() + 30
@@ -346,7 +350,7 @@ http {{
     log = read_log(p01)
     kinds = [e["type"] for e in log.events]
     assert log.header["entry"] == "link" and kinds.count("resumed") == 1
-    assert [e["valid"] for e in log.events if e["type"] == "demo_end"] == [True, True]
+    assert [e["valid"] for e in log.events if e["type"] == "demo_end"] == [True, True, True]  # practice, set 1, set 2
     assert log.events[-1]["how"] == "completed"
     assert [e["code"] for e in log.events if e["type"] == "completion"] == ["WEBDONE7"]
     [p02] = find_sessions(tmp_path / "sessions", "P02")             # a second session

@@ -152,15 +152,21 @@ async def finish_from_demographics(tab: Tab) -> None:
     await step(tab, "5745" + ENTER, "Thank you")
 
 
-async def redirect_sent(ws, timeout: float = 20.0) -> str:
-    """The address of the ["open_url", ...] message the app sends the page."""
+async def redirect_sent(ws, timeout: float = 20.0, required: bool = True) -> str | None:
+    """The address of the ["open_url", ...] message the app sends the page (None when none
+    came within `timeout` and it is not `required`)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        msg = await asyncio.wait_for(ws.receive(), deadline - time.monotonic())
+        try:
+            msg = await asyncio.wait_for(ws.receive(), deadline - time.monotonic())
+        except asyncio.TimeoutError:
+            break
         if msg.type == aiohttp.WSMsgType.TEXT and msg.json()[0] == "open_url":
             assert msg.json()[1]["new_tab"] is False
             return msg.json()[1]["url"]
         assert msg.type in (aiohttp.WSMsgType.BINARY, aiohttp.WSMsgType.TEXT), msg
+    if not required:
+        return None
     raise AssertionError("no open_url message")
 
 
@@ -179,8 +185,13 @@ async def _link_lifecycle(rig: Rig) -> None:
             await tab.wait_for("Your completion code:")
             await tab.wait_for("WEBDONE7")
             await tab.wait_for("Press Enter to return to the recruitment platform")
-            await tab.keys(ENTER)
-            assert await redirect_sent(ws) == "https://platform.example/complete?cc=WEBDONE7"
+            url = None
+            for _ in range(4):     # Enter first shows any part of the debrief not yet on screen
+                await tab.keys(ENTER)
+                url = await redirect_sent(ws, timeout=5, required=False)
+                if url:
+                    break
+            assert url == "https://platform.example/complete?cc=WEBDONE7"
         [path] = find_sessions(rig.sessions, "P01")
         logged = read_log(path).events
         async with await connect(client, rig, rig.link("P01")) as ws:   # finished: the end again

@@ -313,14 +313,17 @@ class LfdApp(App):
             self.busy = True
             self._hold_worker = self.run_worker(self._hold_then_show(records), group="hold")
             return
-        self._show_step(records)
-        if self.replay is not None:
-            self.replay.schedule()
+        self._show_then_go_on(records)
 
     async def _hold_then_show(self, records: list[dict]) -> None:
         await asyncio.sleep(self.final_hold / (self.replay.speed if self.replay else 1.0))
         self.busy = False
         self._hold_worker = None
+        self._show_then_go_on(records)
+
+    def _show_then_go_on(self, records: list[dict]) -> None:
+        """Show the step `records` lead to; a completed served session goes to the completion
+        address; a replay schedules its next event."""
         self._show_step(records)
         if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
                 and self.redirects():
