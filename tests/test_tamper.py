@@ -253,3 +253,11 @@ def test_every_random_single_edit_is_detected(original, tmp_path_factory, kind, 
     except LogError:
         return                                   # unreadable: detected
     assert check.problems, (kind, i, j)
+
+
+def test_a_log_cut_at_its_final_newline_is_detected(copy):
+    """Found by the random edits: only the last byte (the newline) cut off."""
+    copy.write_bytes(copy.read_bytes()[:-1])
+    lines = len(copy.read_bytes().splitlines())
+    assert verify_log(copy).problems == [
+        f"line {lines}: has no newline at its end: the file was cut after its last byte"]

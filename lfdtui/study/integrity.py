@@ -138,6 +138,9 @@ def chain_and_ledger(log: SessionLog, check: LogCheck) -> None:
         check.problems.append(f"line 1 (header): {why}")
         return
     check.problems.extend(chain_problems(chain, log.raw_lines, log.events))
+    if log.missing_final_newline:  # every line is written whole, newline included
+        check.problems.append(f"line {len(log.raw_lines)}: has no newline at its end: the "
+                              "file was cut after its last byte")
     check.problems.extend(_ledger_problems(log, chain, check.notes))
 
 
