@@ -301,8 +301,12 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
     """Where `participant`'s latest session stands: ``("new", None)`` (none yet),
     ``("resumable", path)`` or ``("ended", path)`` (completed, declined or aborted).
 
-    Raises LogError when the log cannot be read."""
-    path = latest_session(Path(sessions_dir), participant)
+    The log is the one `resume` would take (`pick_session_log`: name, header and ledger
+    agree), so a planted file cannot show a link an end it did not reach. Raises LogError
+    when the log cannot be read."""
+    sessions_dir = Path(sessions_dir)
+    path = pick_session_log(sessions_dir, participant)[0] or latest_session(sessions_dir,
+                                                                          participant)
     if path is None:
         return "new", None
     ends = [e for e in read_log(path).events if e["type"] in ("end", "resumed")]
