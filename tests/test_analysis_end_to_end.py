@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
-from tests.conftest import rechain_log
+from conftest import rechain_log
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()
