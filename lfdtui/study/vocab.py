@@ -1,0 +1,38 @@
+"""The study's vocabulary, in one place: condition names, assignment modes, the name rule.
+
+Plain data with no numpy, so that the CLI, the ledger, the log checks and the analysis can all
+import it cheaply. Every other module takes these names from here.
+"""
+
+from __future__ import annotations
+
+import re
+from enum import StrEnum
+
+
+class Condition(StrEnum):
+    """The two experimental conditions: explanatory feedback (EF) and no feedback (NF)."""
+
+    EF = "ef"
+    NF = "nf"
+
+
+class AssignmentMode(StrEnum):
+    """How a session gets its condition: forced to one, or balanced by the ledger (`auto`)."""
+
+    EF = "ef"
+    NF = "nf"
+    AUTO = "auto"
+
+
+CONDITIONS: tuple[str, ...] = tuple(Condition)
+"""The condition names in their fixed order, ("ef", "nf")."""
+
+ASSIGNMENT_MODES: tuple[str, ...] = tuple(AssignmentMode)
+"""The assignment modes, ("ef", "nf", "auto")."""
+
+MAX_NAME_LENGTH = 64
+NAME_REGEX = r"[A-Za-z0-9_][A-Za-z0-9_-]{0,%d}" % (MAX_NAME_LENGTH - 1)
+"""Participant ids, study names and file-name parts: 1-64 ASCII letters, digits, '-' or '_',
+not starting with '-'. The log schema's `pattern` for these fields is ``^NAME_REGEX$``."""
+NAME_PATTERN = re.compile(NAME_REGEX)
