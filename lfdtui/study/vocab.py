@@ -25,10 +25,10 @@ class AssignmentMode(StrEnum):
     AUTO = "auto"
 
 
-CONDITIONS: tuple[str, ...] = tuple(Condition)
+CONDITIONS: tuple[str, ...] = tuple(c.value for c in Condition)
 """The condition names in their fixed order, ("ef", "nf")."""
 
-ASSIGNMENT_MODES: tuple[str, ...] = tuple(AssignmentMode)
+ASSIGNMENT_MODES: tuple[str, ...] = tuple(m.value for m in AssignmentMode)
 """The assignment modes, ("ef", "nf", "auto")."""
 
 MAX_NAME_LENGTH = 64
