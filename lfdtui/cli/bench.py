@@ -239,7 +239,11 @@ def bench(
                       f"in {row['seconds']:.1f} s on {row['workers']} workers = "
                       f"{row['sessions_per_s']:.2f} sessions/s, x{row['ratio']:.2f} of before; "
                       f"1000 sessions in {1000 / row['sessions_per_s']:.0f} s "
-                      f"(load average {row['load_before']:.1f} -> {row['load_after']:.1f})")
+                      f"(load average {row['load_before']:.1f} -> {row['load_after']:.1f})"
+                      + (f"; {row['learner_share']:.0%} of the session time in the learner's fit, "
+                         f"{row['cpu_per_session']:.2f} CPU s per session (1000 sessions on "
+                         f"{row['workers']} idle cores: {1000 * row['cpu_per_session'] / row['workers']:.0f} s)"
+                         if "learner_share" in row else ""))
 
 
 def _throughput_rows(sessions: int) -> list[dict[str, Any]]:

@@ -109,13 +109,20 @@ def session_file_name(participant_id: str, study_name: str, started_utc: datetim
 def versions() -> dict[str, str]:
     """lfdtui, Python, NumPy and SciPy versions (SciPy's read from its metadata: importing
     it here would slow the start-up)."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> tuple[tuple[str, str], ...]:
+    """`versions()` read once per process (reading package metadata costs ~40 ms, which a
+    worker simulating thousands of sessions would pay for every header)."""
     from importlib.metadata import version
 
     import numpy
 
     import lfdtui
-    return {"lfdtui": lfdtui.__version__, "python": platform.python_version(),
-            "numpy": numpy.__version__, "scipy": version("scipy")}
+    return (("lfdtui", lfdtui.__version__), ("python", platform.python_version()),
+            ("numpy", numpy.__version__), ("scipy", version("scipy")))
 
 
 def sha256_text(text: str) -> str:
