@@ -124,6 +124,30 @@ def test_a_different_run_in_the_same_folder_is_refused(inline_run, study):
                                      "study and population)")
 
 
+def test_report_only_writes_the_outputs_of_the_finished_studies_and_runs_none(inline_run, study, tmp_path):
+    out = tmp_path / "power"
+    out.mkdir()
+    (out / "power-run.json").write_bytes((inline_run / "power-run.json").read_bytes())
+    for name, data in study_files(inline_run).items():
+        if name != "studies/null/n004/study-0001.json":  # one study not finished yet
+            (out / name).parent.mkdir(parents=True, exist_ok=True)
+            (out / name).write_bytes(data)
+    result = lfdtui("power", *RUN, "--study", str(study), "--out", str(out), "--report-only")
+    assert result.returncode == 0, result.stderr
+    assert "reporting 3 finished studies (1 not run)" in result.stderr
+    assert len(study_files(out)) == 3  # nothing simulated
+    csv = (out / "power.csv").read_text().splitlines()
+    assert any(line.startswith("null,mann_whitney,n_demonstrations,ef_vs_nf,3,2,") for line in csv)
+    assert any(line.startswith("null,mann_whitney,n_demonstrations,ef_vs_nf,4,1,") for line in csv)
+    assert (out / "power-run.json").read_bytes() == (inline_run / "power-run.json").read_bytes()
+    empty = tmp_path / "empty"
+    refused = lfdtui("power", *RUN, "--study", str(study), "--out", str(empty), "--report-only")
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == (f"error: {empty}: no power run in this folder (run lfdtui "
+                                      "power without --report-only first)")
+    assert not empty.exists()
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -266,7 +266,8 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
             ax.set_xticks(sizes)
             ax.set_xlabel("participants per group (n)")
             ax.set_ylabel(f"false-positive rate (p < {alpha:g})" if null else f"power (p < {alpha:g})")
-            studies = max((r["studies"] for r in rows if r["teacher"] == teacher), default=0)
+            counts = sorted({r["studies"] for r in rows if r["teacher"] == teacher}) or [0]
+            studies = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
             ax.set_title(f"{teacher}: {'EF = NF by construction' if null else 'EF vs NF'}, "
                          f"{studies} simulated studies per n\nMann-Whitney U, 95% Wilson intervals",
                          fontsize=9)

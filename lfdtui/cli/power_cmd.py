@@ -35,6 +35,9 @@ def power(
                                    "(crash-safe) under OUT/logs; by default only per-participant summaries."),
     alpha: float = typer.Option(0.05, "--alpha", min=1e-6, max=0.5, help="Significance level of every test."),
     target: float = typer.Option(0.8, "--target", min=0.01, max=0.999, help="Power to find the smallest n for."),
+    report_only: bool = typer.Option(False, "--report-only", help="Simulate nothing: write the "
+                                     "outputs from the studies already finished in OUT (e.g. "
+                                     "while the run goes on elsewhere, or after it was stopped)."),
 ) -> None:
     """Simulate fresh studies at each group size, run the tests `analyze` runs, and report power.
 
@@ -66,13 +69,19 @@ def power(
            "population": people.name, "population_sha256": people.sha256,
            "lfdtui": lfdtui.__version__, "teachers": names, "sizes": group_sizes,
            "studies": studies, "alpha": alpha, "target": target}
-    _claim_folder(out, run)
+    if report_only and not (out / RUN_FILE).exists():
+        raise LfdError("no power run in this folder", where=str(out),
+                       hint="run lfdtui power without --report-only first")
+    _claim_folder(out, run, rewrite=not report_only)
     logs_dir = str(out / "logs") if keep_logs else None
     # study by study across every (teacher, n), so an interrupted run has even cells
     tasks = [P.StudyTask(config, people, name, n, i, seed, logs_dir)
              for i in range(studies) for n in group_sizes for name in names]
     results, todo = _finished(out, tasks)
     console = Console(stderr=True)
+    if report_only:
+        _report(out, results, len(todo), run, console)
+        return
     if results:
         console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in {out}")
     with open_executor(jobs or default_jobs(), scheduler) as executor:
@@ -82,8 +91,17 @@ def power(
     _write_outputs(out, results, run, console)
 
 
-def _claim_folder(out: Path, run: dict) -> None:
-    """Write OUT/power-run.json, or check that the run already there is the same one."""
+def _report(out: Path, results: list[dict], not_run: int, run: dict, console: Console) -> None:
+    """--report-only: the outputs from the studies finished so far."""
+    if not results:
+        raise LfdError("no finished studies of these teachers and group sizes", where=str(out))
+    console.print(f"reporting {len(results)} finished studies ({not_run} not run)", highlight=False)
+    _write_outputs(out, results, run, console)
+
+
+def _claim_folder(out: Path, run: dict, rewrite: bool = True) -> None:
+    """Check that the run in OUT/power-run.json (if any) is the same one, then write it
+    (unless not `rewrite`)."""
     path = out / RUN_FILE
     if path.exists():
         try:
@@ -94,8 +112,9 @@ def _claim_folder(out: Path, run: dict) -> None:
         if different:
             raise LfdError(f"this folder holds a different power run ({different[0]} differs)",
                            where=str(out), hint="use another --out folder, or the same seed, study and population")
-    out.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(run, indent=1) + "\n", encoding="utf-8")
+    if rewrite:
+        out.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(run, indent=1) + "\n", encoding="utf-8")
 
 
 def _finished(out: Path, tasks: list) -> tuple[list[dict], list]:
