@@ -75,10 +75,10 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
+from lfdtui.study.vocab import CONDITIONS
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
-CONDITIONS = ("ef", "nf")
 KINDS = ("action", "goal")
 PHASES = ("initial", "final")
 EARLY_SETS = 4
@@ -274,158 +274,248 @@ def provenance(log: SessionLog) -> tuple[str, str]:
     return (PARTLY_SIMULATED if resumed_by else HUMAN), ",".join(names)
 
 
+class EventWalker:
+    """One pass over a log's events, one handler per event type (`HANDLERS`), collecting
+    the per-set, per-prediction, per-demonstration and per-event rows and the few counts the
+    metrics need. Times are ``t_mono`` seconds."""
+
+    def __init__(self, header: dict, base: dict, with_events: bool = True):
+        self.header, self.base, self.with_events = header, base, with_events
+        self.sets: list[dict] = []
+        self.predictions: list[dict] = []
+        self.demos: list[dict] = []
+        self.events: list[dict] = []
+        self.windows = PredictionWindows()
+        self.demo_open_t: float | None = None   # when the demonstration step opened
+        self.current: dict | None = None          # the demonstration in progress
+        self.attempts = 0
+        self.first_task_end_set: int | None = None
+        self.after_task_continue = 0
+        self.survey: dict | None = None
+        self.feedback = ""
+        self.demographics: dict = {}
+        self.resumes = self.quits = 0
+        self.first_demo_t: float | None = None
+        self.last_t = 0.0
+        self.rule_cache: dict = {}
+
+    def walk(self, events: Iterable[dict]) -> "EventWalker":
+        for event in events:
+            kind = event["type"]
+            t = float(event["t_mono"])
+            self.last_t = t
+            if self.with_events:
+                self.events.append(event_row(event, self.base, t))
+            handler = self.HANDLERS.get(kind) if isinstance(kind, str) else None
+            if handler is not None:
+                handler(self, event, t)
+            if kind in ("quit", "end", "abort"):  # an open prediction window closes
+                self.windows.close(t)
+        for row in self.demos:
+            row.pop("t_start", None)
+        return self
+
+    def on_step(self, event: dict, t: float) -> None:
+        name = event.get("name")
+        self.windows.close(t)  # a step record closes the previous window
+        if name in ("action_prediction", "goal_prediction"):
+            self.windows.open((name.split("_")[0], event.get("phase"), event.get("index")), t)
+        elif name in ("demonstration", "practice"):
+            self.demo_open_t = t
+            if name == "demonstration" and self.first_demo_t is None:
+                self.first_demo_t = t
+
+    def on_choose_start(self, event: dict, t: float) -> None:
+        self.attempts += 1
+        cell = event["cell"]
+        self.current = {**self.base, "attempt_number": self.attempts, "practice": None,
+                        "set": "", "attempt": "", "start_row": cell[0], "start_col": cell[1],
+                        "target": event.get("target", ""), "budget": event.get("budget", ""),
+                        "distance_preferred": event.get("distance_preferred", ""),
+                        "distance_non_preferred": event.get("distance_non_preferred", ""),
+                        "moves": 0, "slips": 0,
+                        "t_open": self.demo_open_t if self.demo_open_t is not None else t,
+                        "t_start": t}
+
+    def on_move(self, event: dict, t: float) -> None:
+        if self.current is not None:
+            self.current["moves"] += 1
+            self.current["slips"] += bool(event.get("slipped"))
+
+    def on_demo_end(self, event: dict, t: float) -> None:
+        row = self.current
+        if row is None:  # a demonstration end without its start (a schema-1 oddity)
+            self.attempts += 1
+            row = {**self.base, "attempt_number": self.attempts, "start_row": "", "start_col": "",
+                   "target": "", "budget": "", "distance_preferred": "",
+                   "distance_non_preferred": "", "moves": 0, "slips": 0, "t_open": t, "t_start": t}
+        valid_so_far = sum(1 for d in self.demos if d["valid"] and not d["practice"])
+        self.demos.append(demonstration_row(row, event, t, valid_so_far))
+        self.current = None
+
+    def on_learned(self, event: dict, t: float) -> None:
+        number = int(event["set"])
+        task_ended = bool(event.get("task_ended"))
+        voluntary = self.first_task_end_set is not None and number > self.first_task_end_set
+        if task_ended and self.first_task_end_set is None:
+            self.first_task_end_set = number
+        performances = logged_performances(event, self.header, self.rule_cache)
+        self.sets.append(set_row(event, self.base, t, performances, task_ended, voluntary))
+
+    def on_prediction(self, event: dict, t: float) -> None:
+        pkind = event["type"].split("_")[1]
+        time_s, t_open = self.windows.take((pkind, event.get("phase"), event.get("index")), t)
+        self.predictions.append(prediction_row(event, self.base, pkind, t, t_open, time_s))
+
+    def on_after_task(self, event: dict, t: float) -> None:
+        self.after_task_continue += event.get("choice") == "continue"
+
+    def on_survey(self, event: dict, t: float) -> None:
+        self.survey = dict(event["answers"])
+        self.feedback = str(event.get("feedback", ""))
+
+    def on_demographics(self, event: dict, t: float) -> None:
+        self.demographics = dict(event["answers"])
+
+    def on_resumed(self, event: dict, t: float) -> None:
+        self.resumes += 1
+
+    def on_quit(self, event: dict, t: float) -> None:
+        self.quits += 1
+
+    HANDLERS = {"step": on_step, "choose_start": on_choose_start, "move": on_move,
+                "demo_end": on_demo_end, "learned": on_learned, "predict_action": on_prediction,
+                "predict_goal": on_prediction, "after_task": on_after_task, "survey": on_survey,
+                "demographics": on_demographics, "resumed": on_resumed, "quit": on_quit}
+    """The handler of each event type; the other types only add their events.csv row."""
+
+
+class PredictionWindows:
+    """How long each prediction's window has been open (seconds), across quits and resumes:
+    a window opens at its ``step`` record and closes at the next step, a quit/end/abort, or
+    its answer. Keys are (kind, phase, index)."""
+
+    def __init__(self):
+        self.open_key: tuple | None = None
+        self.open_since = 0.0
+        self.spent: dict[tuple, float] = {}
+        self.first_open: dict[tuple, float] = {}
+
+    def open(self, key: tuple, t: float) -> None:
+        self.open_key, self.open_since = key, t
+        self.first_open.setdefault(key, t)
+
+    def close(self, t: float) -> None:
+        if self.open_key is not None:
+            self.spent[self.open_key] = self.spent.get(self.open_key, 0.0) + t - self.open_since
+            self.open_key = None
+
+    def take(self, key: tuple, t: float) -> tuple[float, float]:
+        """(seconds open in all, when it first opened) of the window `key` answered at `t`."""
+        time_s = self.spent.pop(key, 0.0) + (t - self.open_since if self.open_key == key else 0.0)
+        if self.open_key == key:
+            self.open_key = None
+        return time_s, self.first_open.get(key, t)
+
+
+_EVENT_COLUMNS = ("type", "seq", "t_utc", "t_mono", "prev", "name", "phase", "index", "set", "step")
+
+
+def event_row(event: dict, base: dict, t: float) -> dict:
+    """The events.csv row of one record: its own columns, the rest (not bulky) as JSON."""
+    kind = event["type"]
+    detail = {k: v for k, v in event.items() if k not in _EVENT_COLUMNS and k not in BULKY_KEYS}
+    return {**base, "seq": event["seq"], "type": kind, "t_mono": t,
+            "t_utc": event.get("t_utc", ""),
+            "name": event.get("name", event.get("step", "")) if kind in ("step", "continue") else "",
+            "phase": event.get("phase", ""), "index": event.get("index", ""),
+            "set": event.get("set", ""),
+            "detail": json.dumps(detail, separators=(",", ":"), ensure_ascii=False) if detail else ""}
+
+
+def demonstration_row(row: dict, event: dict, t: float, valid_so_far: int) -> dict:
+    """`row` (the attempt as started) completed by its ``demo_end`` record at `t`."""
+    practice = bool(event.get("practice"))
+    states = event.get("states") or []
+    end = states[-1] if states else ["", ""]
+    valid = bool(event["valid"])
+    row.update({"practice": practice, "set": event.get("set", "") if not practice else "",
+                "attempt": event.get("attempt", ""), "valid": valid,
+                "reason": event.get("reason", ""), "goal": event.get("goal") or "",
+                "end_row": end[0], "end_col": end[1],
+                "length": max(len(states) - 1, 0) if states else row["moves"],
+                "t_end": t, "duration_s": round(t - row["t_open"], 6)})
+    row["valid_index"] = valid_so_far + 1 if valid and not practice else ""
+    return row
+
+
+def set_row(event: dict, base: dict, t: float, performances: dict[str, float],
+            task_ended: bool, voluntary: bool) -> dict:
+    """The sets.csv row of one ``learned`` record (performances in %)."""
+    return {**base, "set": int(event["set"]), "demonstrations": int(event["demonstrations"]),
+            "performance": _pct(event["performance"]),
+            "goal_reach": _pct(event.get("goal_reach_rate")),
+            **{f"performance_{k}": _pct(v) for k, v in performances.items()},
+            "threshold_reached": bool(event.get("threshold_reached")),
+            "task_ended": task_ended, "voluntary": voluntary,
+            "learner": event.get("learner", ""), "iterations": event.get("iterations", ""),
+            "converged": event.get("converged", ""),
+            "gradient_norm": event.get("gradient_norm", ""), "t_mono": t}
+
+
+def prediction_row(event: dict, base: dict, pkind: str, t: float, t_open: float,
+                   time_s: float) -> dict:
+    """The predictions.csv row of one answer; raises ValueError for a certainty not 1-7."""
+    cell = event.get("cell") or ["", ""]
+    certainty = event["certainty"]
+    if not isinstance(certainty, int) or isinstance(certainty, bool) or not 1 <= certainty <= LIKERT_MAX:
+        raise ValueError(f"seq {event['seq']}: certainty {certainty!r} is not 1-7")
+    return {**base, "kind": pkind, "phase": event.get("phase"), "index": event.get("index"),
+            "row": cell[0], "col": cell[1], "answer": event.get(pkind, ""),
+            "correct_answer": event.get("correct_answer", ""),
+            "correct": bool(event["correct"]), "certainty": certainty,
+            "t_open": t_open, "t_answer": t, "time_s": round(time_s, 6)}
+
+
 def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
                   with_events: bool = True) -> SessionSummary:
     """One pass over `log`: per-participant metrics plus per-set, per-prediction,
     per-demonstration and per-event rows. `file` is the name shown in the tables (never an
     absolute path). Raises KeyError/TypeError/ValueError on records missing required fields."""
     header = log.header
-    participant = str(header["participant"])
-    condition = str(header["condition"])
-    if status is None:
-        status, how = end_status(log)
-    else:
-        how = end_status(log)[1]
-    per_set = int(_study_value(header, "demos_per_set", 5))
-    n_expected = {"action": int(_study_value(header, "action_predictions", 5)),
-                  "goal": int(_study_value(header, "goal_predictions", 5))}
-    items = survey_items_of(header)
-    base = {"participant": participant, "condition": condition}
+    base = {"participant": str(header["participant"]), "condition": str(header["condition"])}
+    logged_status, how = end_status(log)
+    walk = EventWalker(header, base, with_events).walk(log.events)
+    m: dict[str, Any] = {**base, **identity_metrics(log, logged_status if status is None else status,
+                                                    how, file)}
+    m.update({f"demographic_{key}": value for key, value in walk.demographics.items()})
+    m.update(teaching_metrics(walk.sets, walk.demos, header, walk.first_demo_t,
+                              walk.after_task_continue))
+    m.update(prediction_metrics(walk.predictions, header))
+    m.update(perception_metrics(walk.survey, survey_items_of(header)))
+    m["feedback"] = walk.feedback
+    m.update({"resumes": walk.resumes, "quits": walk.quits, "events": len(log.events),
+              "duration_s": walk.last_t})
+    return SessionSummary(m, walk.sets, walk.predictions, walk.demos, walk.events)
 
-    sets: list[dict] = []
-    predictions: list[dict] = []
-    demos: list[dict] = []
-    events: list[dict] = []
-    open_key: tuple | None = None     # the prediction whose window is open now
-    open_since = 0.0
-    spent: dict[tuple, float] = {}     # seconds each prediction's window has been open so far
-    first_open: dict[tuple, float] = {}
-    demo_open_t: float | None = None
-    current: dict | None = None      # the demonstration in progress
-    attempt_counter = 0
-    first_task_end_set: int | None = None
-    after_task_continue = 0
-    survey: dict | None = None
-    feedback = ""
-    demographics: dict = {}
-    resumes = quits = 0
-    first_demo_t: float | None = None
-    last_t = 0.0
-    rule_cache: dict = {}
-    for event in log.events:
-        kind = event["type"]
-        t = float(event["t_mono"])
-        last_t = t
-        if with_events:
-            detail = {k: v for k, v in event.items()
-                      if k not in ("type", "seq", "t_utc", "t_mono", "prev", "name", "phase", "index",
-                                   "set", "step")
-                      and k not in BULKY_KEYS}
-            events.append({**base, "seq": event["seq"], "type": kind, "t_mono": t,
-                           "t_utc": event.get("t_utc", ""),
-                           "name": event.get("name", event.get("step", "")) if kind in ("step", "continue") else "",
-                           "phase": event.get("phase", ""), "index": event.get("index", ""),
-                           "set": event.get("set", ""),
-                           "detail": json.dumps(detail, separators=(",", ":"), ensure_ascii=False) if detail else ""})
-        if kind == "step":
-            name = event.get("name")
-            if open_key is not None:  # a step record closes the previous window
-                spent[open_key] = spent.get(open_key, 0.0) + t - open_since
-                open_key = None
-            if name in ("action_prediction", "goal_prediction"):
-                open_key = (name.split("_")[0], event.get("phase"), event.get("index"))
-                open_since = t
-                first_open.setdefault(open_key, t)
-            elif name in ("demonstration", "practice"):
-                demo_open_t = t
-                if name == "demonstration" and first_demo_t is None:
-                    first_demo_t = t
-        elif kind == "choose_start":
-            attempt_counter += 1
-            cell = event["cell"]
-            current = {**base, "attempt_number": attempt_counter, "practice": None,
-                       "set": "", "attempt": "", "start_row": cell[0], "start_col": cell[1],
-                       "target": event.get("target", ""), "budget": event.get("budget", ""),
-                       "distance_preferred": event.get("distance_preferred", ""),
-                       "distance_non_preferred": event.get("distance_non_preferred", ""),
-                       "moves": 0, "slips": 0, "t_open": demo_open_t if demo_open_t is not None else t,
-                       "t_start": t}
-        elif kind == "move":
-            if current is not None:
-                current["moves"] += 1
-                current["slips"] += bool(event.get("slipped"))
-        elif kind == "demo_end":
-            practice = bool(event.get("practice"))
-            states = event.get("states") or []
-            row = current if current is not None else {**base, "attempt_number": attempt_counter + 1,
-                                                       "start_row": "", "start_col": "", "target": "",
-                                                       "budget": "", "distance_preferred": "",
-                                                       "distance_non_preferred": "", "moves": 0,
-                                                       "slips": 0, "t_open": t, "t_start": t}
-            if current is None:
-                attempt_counter += 1
-            end = states[-1] if states else ["", ""]
-            valid = bool(event["valid"])
-            row.update({"practice": practice, "set": event.get("set", "") if not practice else "",
-                        "attempt": event.get("attempt", ""), "valid": valid,
-                        "reason": event.get("reason", ""), "goal": event.get("goal") or "",
-                        "end_row": end[0], "end_col": end[1],
-                        "length": max(len(states) - 1, 0) if states else row["moves"],
-                        "t_end": t, "duration_s": round(t - row["t_open"], 6)})
-            valid_so_far = sum(1 for d in demos if d["valid"] and not d["practice"])
-            row["valid_index"] = valid_so_far + 1 if valid and not practice else ""
-            demos.append(row)
-            current = None
-        elif kind == "learned":
-            number = int(event["set"])
-            task_ended = bool(event.get("task_ended"))
-            voluntary = first_task_end_set is not None and number > first_task_end_set
-            if task_ended and first_task_end_set is None:
-                first_task_end_set = number
-            performances = logged_performances(event, header, rule_cache)
-            sets.append({**base, "set": number, "demonstrations": int(event["demonstrations"]),
-                         "performance": _pct(event["performance"]),
-                         "goal_reach": _pct(event.get("goal_reach_rate")),
-                         **{f"performance_{k}": _pct(v) for k, v in performances.items()},
-                         "threshold_reached": bool(event.get("threshold_reached")),
-                         "task_ended": task_ended, "voluntary": voluntary,
-                         "learner": event.get("learner", ""), "iterations": event.get("iterations", ""),
-                         "converged": event.get("converged", ""),
-                         "gradient_norm": event.get("gradient_norm", ""), "t_mono": t})
-        elif kind in ("predict_action", "predict_goal"):
-            pkind = kind.split("_")[1]
-            phase, index = event.get("phase"), event.get("index")
-            key = (pkind, phase, index)
-            time_s = spent.pop(key, 0.0) + (t - open_since if open_key == key else 0.0)
-            t_open = first_open.get(key, t)
-            if open_key == key:
-                open_key = None
-            cell = event.get("cell") or ["", ""]
-            certainty = event["certainty"]
-            if not isinstance(certainty, int) or isinstance(certainty, bool) or not 1 <= certainty <= LIKERT_MAX:
-                raise ValueError(f"seq {event['seq']}: certainty {certainty!r} is not 1-7")
-            predictions.append({**base, "kind": pkind, "phase": phase, "index": index,
-                                "row": cell[0], "col": cell[1], "answer": event.get(pkind, ""),
-                                "correct_answer": event.get("correct_answer", ""),
-                                "correct": bool(event["correct"]), "certainty": certainty,
-                                "t_open": t_open, "t_answer": t, "time_s": round(time_s, 6)})
-        elif kind == "after_task":
-            after_task_continue += event.get("choice") == "continue"
-        elif kind == "survey":
-            survey = dict(event["answers"])
-            feedback = str(event.get("feedback", ""))
-        elif kind == "demographics":
-            demographics = dict(event["answers"])
-        elif kind == "resumed":
-            resumes += 1
-        elif kind == "quit":
-            quits += 1
-        if kind in ("quit", "end", "abort") and open_key is not None:  # the window closes
-            spent[open_key] = spent.get(open_key, 0.0) + t - open_since
-            open_key = None
 
+def identity_metrics(log: SessionLog, status: str, how: str | None, file: str) -> dict:
+    """Who, which study, how the session ended, and who played it (module docstring)."""
+    header = log.header
+    origin, teacher_names = provenance(log)
+    return {"status": status, "end_how": how or "", "file": file,
+            "provenance": origin, "teacher": teacher_names,
+            "study_name": header.get("study_name", ""),
+            "study_sha256": str(header.get("study_sha256", ""))[:12],
+            "seed": header.get("seed", ""), "started_utc": header.get("started_utc", ""),
+            "lfdtui_version": (header.get("versions") or {}).get("lfdtui", "")}
+
+
+def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
+                     first_demo_t: float | None, after_task_continue: int) -> dict:
+    """Robot performance, demonstrations, teaching efficiency and how the task ended, from
+    the set rows and demonstration rows (module docstring, "Teaching")."""
     study_demos = [d for d in demos if not d["practice"]]
-    valid_demos = [d for d in study_demos if d["valid"]]
     invalid = [d for d in study_demos if not d["valid"]]
     last = sets[-1] if sets else None
     final_perf = last["performance"] if last else NAN
@@ -433,30 +523,14 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
     early = next((s for s in sets if s["set"] == EARLY_SETS), last)
     reached = next((s for s in sets if s["threshold_reached"]), None)
     max_sets = int(_study_value(header, "max_sets", 10))
-    if reached is not None:
-        task_end = "threshold"
-    elif last is not None and last["task_ended"]:
-        task_end = "max_sets"
-    else:
-        task_end = ""
-    origin, teacher_names = provenance(log)
-    m: dict[str, Any] = {
-        **base, "status": status, "end_how": how or "", "file": file,
-        "provenance": origin, "teacher": teacher_names,
-        "study_name": header.get("study_name", ""), "study_sha256": str(header.get("study_sha256", ""))[:12],
-        "seed": header.get("seed", ""), "started_utc": header.get("started_utc", ""),
-        "lfdtui_version": (header.get("versions") or {}).get("lfdtui", ""),
-    }
-    for key, value in demographics.items():
-        m[f"demographic_{key}"] = value
-    m.update({
+    per_set = int(_study_value(header, "demos_per_set", 5))
+    return {
         "sets": len(sets),
         "n_demonstrations": n_demos,
-        "valid_demonstrations": len(valid_demos),
+        "valid_demonstrations": sum(1 for d in study_demos if d["valid"]),
         "invalid_demonstrations": len(invalid),
-        "invalid_budget": sum(1 for d in invalid if d["reason"] == "budget"),
-        "invalid_abandoned": sum(1 for d in invalid if d["reason"] == "abandoned"),
-        "invalid_interrupted": sum(1 for d in invalid if d["reason"] == "interrupted"),
+        **{f"invalid_{reason}": sum(1 for d in invalid if d["reason"] == reason)
+           for reason in ("budget", "abandoned", "interrupted")},
         "practice_attempts": sum(1 for d in demos if d["practice"]),
         "slips": sum(d["slips"] for d in study_demos),
         "final_performance": final_perf,
@@ -475,19 +549,34 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
         "reached_threshold": reached is not None,
         "sets_to_threshold": reached["set"] if reached else "",
         "demos_to_threshold": reached["demonstrations"] if reached else "",
-        "task_end": task_end,
+        "task_end": _task_end(last, reached),
         "stopped_at_max_sets": reached is None and len(sets) >= max_sets,
         "ended_at_max_sets": len(sets) >= max_sets,
         "voluntary_continuation": after_task_continue > 0,
         "voluntary_sets": sum(1 for s in sets if s["voluntary"]),
-        "teaching_time_s": round(last["t_mono"] - first_demo_t, 6) if last and first_demo_t is not None else NAN,
-    })
+        "teaching_time_s": (round(last["t_mono"] - first_demo_t, 6)
+                            if last and first_demo_t is not None else NAN),
+    }
+
+
+def _task_end(last: dict | None, reached: dict | None) -> str:
+    """Why the teaching task ended: the threshold, the set limit, or '' (it did not)."""
+    if reached is not None:
+        return "threshold"
+    return "max_sets" if last is not None and last["task_ended"] else ""
+
+
+def prediction_metrics(predictions: list[dict], header: dict) -> dict:
+    """Accuracy, certainty and time per prediction kind and phase, empty (NaN) for a sub-task
+    with fewer answers than the study asks (module docstring, "Prediction")."""
+    m: dict[str, Any] = {}
     for pkind in KINDS:
+        expected = int(_study_value(header, f"{pkind}_predictions", 5))
         total = 0.0
         complete_phases = 0
         for phase in PHASES:
             rows = [p for p in predictions if p["kind"] == pkind and p["phase"] == phase]
-            done = len(rows) >= n_expected[pkind] and bool(rows)
+            done = len(rows) >= expected and bool(rows)
             m[f"{pkind}_{phase}_n"] = len(rows)
             m[f"{pkind}_{phase}_accuracy"] = sum(p["correct"] for p in rows) if done else NAN
             m[f"{pkind}_{phase}_certainty"] = _mean([p["certainty"] for p in rows]) if done else NAN
@@ -497,6 +586,13 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
                 total += time_s
                 complete_phases += 1
         m[f"{pkind}_time_s"] = round(total, 6) if complete_phases == len(PHASES) else NAN
+    return m
+
+
+def perception_metrics(survey: dict | None, items: Sequence[dict]) -> dict:
+    """The survey answers raw, reversed items' ``{id}_reversed`` and ``perception_mean``
+    (module docstring, "Perception")."""
+    m: dict[str, Any] = {}
     favourable = []
     for item in items:
         value = survey.get(item["id"]) if survey else None
@@ -509,11 +605,7 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
             favourable.append(value)
     m["perception_mean"] = (_mean(favourable) if favourable and not any(math.isnan(v) for v in favourable)
                             else NAN)
-    m["feedback"] = feedback
-    m.update({"resumes": resumes, "quits": quits, "events": len(log.events), "duration_s": last_t})
-    for row in demos:
-        row.pop("t_start", None)
-    return SessionSummary(m, sets, predictions, demos, events)
+    return m
 
 
 def participant_metrics(log: SessionLog) -> dict:
@@ -591,7 +683,7 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
         loaded.unverified = _short_problems(checked.problems)
         loaded.file = name = f"{name} [unverified]"
     if loaded.condition not in CONDITIONS:
-        loaded.reason = f"unknown condition {loaded.condition!r} (expected ef or nf)"
+        loaded.reason = f"unknown condition {loaded.condition!r} (expected {' or '.join(CONDITIONS)})"
         return loaded
     status, how = end_status(log)
     try:
