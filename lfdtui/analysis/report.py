@@ -11,9 +11,10 @@ from typing import Sequence
 
 from lfdtui import __version__
 from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
-from lfdtui.analysis.metrics import CONDITIONS, Selection
+from lfdtui.analysis.metrics import Selection
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
+from lfdtui.study.vocab import CONDITIONS
 
 DEFINITIONS = """\
 * **Robot performance** (%): share of the non-goal free states whose noise-free rollout of the
@@ -192,7 +193,26 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
                  paper_rows: list[dict] | None = None) -> Path:
     """Write report.md at `path`; every link is relative to its folder."""
     base = path.parent
-    counts = stats.counts
+    lines = _heading_section(selection, include_incomplete, n_inputs)
+    lines += _sessions_section(selection, stats, tables, base)
+    lines += _outcome_section(selection)
+    if stats.mann_whitney and all(math.isnan(r["p"]) for r in stats.mann_whitney):
+        lines += _descriptives_section(stats, tables, base)
+    else:
+        lines += _mann_whitney_section(stats, tables, base)
+    lines += _wilcoxon_section(stats, tables, base)
+    if paper_rows is not None:
+        lines += paper_section(paper_rows)
+    lines += _normality_section(stats, tables, base)
+    lines += _figures_section(figures, base)
+    lines += _tables_section(tables, base)
+    lines += ["", "## Definitions", "", DEFINITIONS]
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
+
+
+def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: int) -> list[str]:
+    """The title, what was read, and a warning when simulated data is analysed."""
     lines = ["# lfdtui analysis report", "",
              f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
              f"{__version__} from {n_inputs} session log file(s). Incomplete sessions "
@@ -202,14 +222,20 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
                   "analysed participants are simulated or partly simulated (column `provenance`); "
                   "their prediction and teaching times come from the population's response-time "
                   "model, not from measured human times.", ""]
-    lines += ["## Sessions", "",
-              f"* analysed: **{len(selection.included)}** participants "
-              f"(EF {counts.get('ef', 0)}, NF {counts.get('nf', 0)})",
-              f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted or duplicate; "
-              "listed below)",
-              f"* declined consent: **{len(selection.declined)}** (reported separately, no data analysed)",
-              f"* every file with its status: [{TABLE_FILES['sessions']}]"
-              f"({_rel(tables['sessions'][0], base)})", ""]
+    return lines
+
+
+def _sessions_section(selection: Selection, stats: StudyStats, tables, base: Path) -> list[str]:
+    """Who was analysed, left out (and why) or declined, and the notes."""
+    counts = stats.counts
+    per_condition = ", ".join(f"{c.upper()} {counts.get(c, 0)}" for c in CONDITIONS)
+    lines = ["## Sessions", "",
+             f"* analysed: **{len(selection.included)}** participants ({per_condition})",
+             f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted or duplicate; "
+             "listed below)",
+             f"* declined consent: **{len(selection.declined)}** (reported separately, no data analysed)",
+             f"* every file with its status: [{TABLE_FILES['sessions']}]"
+             f"({_rel(tables['sessions'][0], base)})", ""]
     notes = selection.notes + stats.notes
     if notes:
         lines += ["**Notes**", ""] + [f"* {markdown_text(n)}" for n in notes] + [""]
@@ -224,29 +250,35 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
         lines += _table(["file", "participant", "condition"],
                         [(i.file, i.participant, i.condition) for i in selection.declined])
         lines.append("")
+    return lines
+
+
+def _outcome_section(selection: Selection) -> list[str]:
+    """The teaching outcome per condition (`outcome_summary`), or nothing without participants."""
     outcome = outcome_summary(selection)
-    if outcome:
-        lines += ["## Teaching outcome", "", performance_sentence(selection), ""]
-        lines += _table(["condition", "n", "reached threshold", "reached 100%", "stopped at max sets",
-                         "continued voluntarily", "median demos to threshold", "median demos",
-                         "median final performance (%)"],
-                        [(r["condition"], r["n"], r["reached_threshold"], r["reached_100"],
-                          r["stopped_at_max_sets"], r["voluntary_continuation"],
-                          fmt(r["median_demos_to_threshold"], 1), fmt(r["median_demonstrations"], 1),
-                          fmt(r["median_final_performance"], 1)) for r in outcome])
-        lines.append("")
-    if stats.mann_whitney and all(math.isnan(r["p"]) for r in stats.mann_whitney):
-        lines += _descriptives_section(stats, tables, base)
-    else:
-        lines += _mann_whitney_section(stats, tables, base)
+    if not outcome:
+        return []
+    lines = ["## Teaching outcome", "", performance_sentence(selection), ""]
+    lines += _table(["condition", "n", "reached threshold", "reached 100%", "stopped at max sets",
+                     "continued voluntarily", "median demos to threshold", "median demos",
+                     "median final performance (%)"],
+                    [(r["condition"], r["n"], r["reached_threshold"], r["reached_100"],
+                      r["stopped_at_max_sets"], r["voluntary_continuation"],
+                      fmt(r["median_demos_to_threshold"], 1), fmt(r["median_demonstrations"], 1),
+                      fmt(r["median_final_performance"], 1)) for r in outcome])
+    return lines + [""]
+
+
+def _wilcoxon_section(stats: StudyStats, tables, base: Path) -> list[str]:
+    """Initial vs final prediction accuracy within each condition (the paper's Table II)."""
     zero_methods = sorted({r["zero_method"] for r in stats.wilcoxon}) or ["wilcox"]
-    lines += ["## Initial vs final prediction accuracy: Wilcoxon signed-rank", "",
-              f"Within each condition (the paper's Table II). Zero differences: "
-              f"`{', '.join(zero_methods)}` ({ZERO_WORDS.get(zero_methods[0], '')}; "
-              f"`analyze --zero-method`). CSV: [{TABLE_FILES['wilcoxon']}]"
-              f"({_rel(tables['wilcoxon'][0], base)}).", "",
-              HOLM_NOTE.format(family=f"the {len(stats.wilcoxon)} Wilcoxon tests"), "",
-              TABLE2_NOTE, ""]
+    lines = ["## Initial vs final prediction accuracy: Wilcoxon signed-rank", "",
+             f"Within each condition (the paper's Table II). Zero differences: "
+             f"`{', '.join(zero_methods)}` ({ZERO_WORDS.get(zero_methods[0], '')}; "
+             f"`analyze --zero-method`). CSV: [{TABLE_FILES['wilcoxon']}]"
+             f"({_rel(tables['wilcoxon'][0], base)}).", "",
+             HOLM_NOTE.format(family=f"the {len(stats.wilcoxon)} Wilcoxon tests"), "",
+             TABLE2_NOTE, ""]
     lines += _table(["metric", "p", "p (Holm)", "μ_I ± σ_I", "μ_F ± σ_F", "W", "W+", "r_rb",
                      "n (non-zero)", "method", "note"],
                     [(r["label"], fmt_p(r["p"], r["stars"]), fmt_p(r["p_holm"]),
@@ -254,33 +286,47 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
                       f"{fmt(r['mean_final'], 2)} ± {fmt(r['sd_final'], 2)}", fmt(r["W"], 1), fmt(r["W_plus"], 1),
                       fmt(r["r_rb"]), f"{r['n_pairs']} ({r['n_nonzero']})", r["method"] or "-", r["note"])
                      for r in stats.wilcoxon])
-    lines.append("")
-    if paper_rows is not None:
-        lines += paper_section(paper_rows)
-    lines += ["## Normality: Shapiro-Wilk", "",
-              f"W (p) per condition; `no` = normality rejected at 0.05. CSV: [{TABLE_FILES['normality']}]"
-              f"({_rel(tables['normality'][0], base)}).", ""]
+    return lines + [""]
+
+
+def _shapiro_cell(r: dict | None) -> str:
+    """One Shapiro-Wilk result as 'W (p) normal', its note, or '-' when there is none."""
+    if r is None:
+        return "-"
+    if r["note"]:
+        return r["note"]
+    return f"{r['W']:.3f} ({fmt_p(r['p'])}) {r['normal']}"
+
+
+def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
+    """Shapiro-Wilk per metric, one column per condition (and pooled)."""
+    lines = ["## Normality: Shapiro-Wilk", "",
+             f"W (p) per condition; `no` = normality rejected at 0.05. CSV: [{TABLE_FILES['normality']}]"
+             f"({_rel(tables['normality'][0], base)}).", ""]
     by_metric: dict[str, dict] = {}
     for r in stats.normality:
         by_metric.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
-    conditions = [c for c in ("ef", "nf", "all") if any(c in v for v in by_metric.values())]
-
-    def sw(r) -> str:
-        if r is None:
-            return "-"
-        if r["note"]:
-            return r["note"]
-        return f"{r['W']:.3f} ({fmt_p(r['p'])}) {r['normal']}"
+    conditions = [c for c in (*CONDITIONS, "all") if any(c in v for v in by_metric.values())]
     lines += _table(["metric"] + [c.upper() if c != "all" else "pooled" for c in conditions],
-                    [[v["label"]] + [sw(v.get(c)) for c in conditions] for v in by_metric.values()])
-    lines.append("")
-    lines += ["## Figures", ""]
+                    [[v["label"]] + [_shapiro_cell(v.get(c)) for c in conditions]
+                     for v in by_metric.values()])
+    return lines + [""]
+
+
+def _figures_section(figures: Sequence[tuple[str, str, list[Path]]], base: Path) -> list[str]:
+    """Each figure shown (PNG) with links to its PNG and SVG files."""
+    lines = ["## Figures", ""]
     for name, caption, paths in figures:
         png = next(p for p in paths if p.suffix == ".png")
         svg = next(p for p in paths if p.suffix == ".svg")
         lines += [f"### {caption}", "", f"![{caption}]({_rel(png, base)})", "",
                   f"[PNG]({_rel(png, base)}) · [SVG]({_rel(svg, base)})", ""]
-    lines += ["## Tables (CSV)", ""]
+    return lines
+
+
+def _tables_section(tables: dict[str, tuple[Path, int]], base: Path) -> list[str]:
+    """A link to every CSV with what it holds and its row count, then the data dictionary."""
+    lines = ["## Tables (CSV)", ""]
     for table, (table_path, count) in tables.items():
         if table == "data_dictionary":
             continue
@@ -289,6 +335,4 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
         dd = tables["data_dictionary"][0]
         lines.append(f"* [{dd.name}]({_rel(dd, base)}) and [data_dictionary.md]"
                      f"({_rel(dd.with_suffix('.md'), base)}): every column of every table")
-    lines += ["", "## Definitions", "", DEFINITIONS]
-    path.write_text("\n".join(lines), encoding="utf-8")
-    return path
+    return lines
