@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
-from conftest import rechain_log
+from helpers import rechain_log
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()

@@ -15,7 +15,7 @@ from lfdtui.study.config import default_study, load_study
 from lfdtui.study.engine import INPUT_EVENTS
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
-from conftest import rechain_log
+from helpers import rechain_log
 
 runner = CliRunner()
 

@@ -30,7 +30,7 @@ from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
-from conftest import cut_log_as_killed
+from helpers import cut_log_as_killed
 
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'

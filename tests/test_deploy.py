@@ -280,7 +280,7 @@ async def _participants(browser: Browser, site: str, tokens: dict[str, str], evi
             assert error.status == 403
 
 
-def test_a_participant_link_through_nginx_with_tls_in_chromium(tmp_path):
+async def test_a_participant_link_through_nginx_with_tls_in_chromium(tmp_path):
     nginx = need(shutil.which("nginx") or "/usr/sbin/nginx", "nginx", "nginx")
     chromium = need(shutil.which("chromium") or shutil.which("chromium-browser"), "chromium",
                     "chromium")
@@ -341,8 +341,8 @@ http {{
             assert procs[-1].poll() is None and time.monotonic() < deadline, "no chromium"
             time.sleep(0.1)
         browser = Browser(int(port_file.read_text().split()[0]))
-        asyncio.run(_participants(browser, site, tokens, f"http://127.0.0.1:{evil_port}/",
-                                  tmp_path / "sessions"))
+        await _participants(browser, site, tokens, f"http://127.0.0.1:{evil_port}/",
+                            tmp_path / "sessions")
     finally:
         for proc in reversed(procs):
             stop_server(proc)

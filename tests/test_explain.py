@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from conftest import make_world
+from helpers import make_world
 from lfdtui.explain import (END_REASONS, OUTCOMES, category_counts, rollout, sample_explanations,
                             summarise_rollouts)
 from lfdtui.sim.driving import greedy_action

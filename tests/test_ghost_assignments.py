@@ -16,14 +16,14 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.session import Session
 from lfdtui.sim.teachers import run_simulated_session
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 KILLED_BEFORE_HEADER = textwrap.dedent("""
     import os, signal, sys
     from lfdtui.study import log
     from lfdtui.study.config import study_from_text
     from lfdtui.study.session import Session
-    from conftest import SMALL_STUDY
+    from helpers import SMALL_STUDY
 
     how = sys.argv[2]
     def killed(cls, sessions_dir, header, **options):

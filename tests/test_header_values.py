@@ -14,7 +14,7 @@ import pytest
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 BAD = {
     "slip text": (("study", "slip"), "x", "world.slip"),

@@ -13,7 +13,7 @@ from pathlib import Path
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 DRIVE_UNTIL_LEARNING = textwrap.dedent("""
     import sys, time
@@ -22,7 +22,7 @@ DRIVE_UNTIL_LEARNING = textwrap.dedent("""
     from lfdtui.sim.teachers import BasicTeacher, drive_session
     from lfdtui.study.config import study_from_text
     from lfdtui.study.session import Session
-    from conftest import SMALL_STUDY
+    from helpers import SMALL_STUDY
 
     def fit_forever(self, world, demos):
         print("learning", flush=True)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from conftest import make_demo, make_world
+from helpers import make_demo, make_world
 from lfdtui.cli.main import app
 from lfdtui.learn import MaxEntIRL
 from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations

@@ -7,7 +7,7 @@ import pytest
 from scipy import optimize
 
 import dense_reference as dense
-from conftest import make_demo, make_world
+from helpers import make_demo, make_world
 from lfdtui.explain import summarise_rollouts
 from lfdtui.learn import BehaviouralCloning, MaxEntIRL, make_learner
 from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations, neighbour_pairs

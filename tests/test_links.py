@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import StudyConfig, default_study, study_from_text

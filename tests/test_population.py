@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 from lfdtui.analysis.metrics import load_sessions, provenance, select_sessions
 from lfdtui.errors import LfdError
 from lfdtui.sim.memory import simulate_in_memory

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 from lfdtui.analysis.power import power_rows, smallest_n, wilson, participant_seeds
 
 ENV = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}

@@ -187,8 +187,8 @@ async def _two_tabs(served: Served) -> None:
             await tab1.wait_for("About you")
 
 
-def test_each_browser_tab_is_its_own_session(served):
-    asyncio.run(_two_tabs(served))
+async def test_each_browser_tab_is_its_own_session(served):
+    await _two_tabs(served)
     # Closing a tab ends its app (textual-serve sends it "quit"); nothing is left running.
     wait_for_no_apps(served, 15)
     logs = {pid: find_sessions(served.sessions, pid) for pid in ("WEB1", "WEB2")}
@@ -244,10 +244,10 @@ async def _stop_with_a_tab_open(served: Served, sig: int) -> float:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["stopped", "killed"])
-def test_an_open_tab_ends_with_the_server(served, sig):
+async def test_an_open_tab_ends_with_the_server(served, sig):
     # Stopped: without lfdtui's shutdown hook aiohttp waits up to 60 s for open websockets.
     # Killed: textual-serve's apps would run on for ever; each follows its server instead.
-    took = asyncio.run(_stop_with_a_tab_open(served, sig))
+    took = await _stop_with_a_tab_open(served, sig)
     assert served.proc.returncode is not None and took < 10, took
     wait_for_no_apps(served)
     [path] = find_sessions(served.sessions, "STOP1")
@@ -343,7 +343,7 @@ async def _browse(served: Served, devtools_port: int) -> None:
             raise AssertionError("typing a participant id in the browser started no session")
 
 
-def test_headless_browser_starts_a_session(served, tmp_path):
+async def test_headless_browser_starts_a_session(served, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         message = "chromium is not installed (apt-get install chromium)"
@@ -367,7 +367,7 @@ def test_headless_browser_starts_a_session(served, tmp_path):
             assert time.monotonic() < deadline, "chromium did not open its DevTools port"
             time.sleep(0.1)
         devtools_port = int(port_file.read_text().split()[0])
-        asyncio.run(_browse(served, devtools_port))
+        await _browse(served, devtools_port)
     finally:
         try:
             os.killpg(browser.pid, signal.SIGKILL)

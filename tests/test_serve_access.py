@@ -201,9 +201,9 @@ async def _link_lifecycle(rig: Rig) -> None:
         assert read_log(path).events == logged                       # and nothing new logged
 
 
-def test_a_link_starts_resumes_and_shows_its_end_again(rig_factory):
+async def test_a_link_starts_resumes_and_shows_its_end_again(rig_factory):
     rig = rig_factory()
-    asyncio.run(_link_lifecycle(rig))
+    await _link_lifecycle(rig)
     [path] = find_sessions(rig.sessions, "P01")
     log = read_log(path)
     assert log.header["entry"] == "link" and log.header["schema"] == 2
@@ -239,9 +239,9 @@ async def _cross_site(rig: Rig) -> None:
             assert r.status == 403 and "Refused" in await r.text()
 
 
-def test_a_cross_site_page_is_refused(rig_factory):
+async def test_a_cross_site_page_is_refused(rig_factory):
     rig = rig_factory()
-    asyncio.run(_cross_site(rig))
+    await _cross_site(rig)
     assert app_processes(str(rig.sessions)) == []
     assert find_sessions(rig.sessions, "P01") == []
 
@@ -256,9 +256,9 @@ async def _foreign_host(rig: Rig) -> None:
             assert await _handshake_status(client, ws_url, Host=host, Origin=f"http://{host}") == 403
 
 
-def test_a_foreign_host_is_refused(rig_factory):
+async def test_a_foreign_host_is_refused(rig_factory):
     rig = rig_factory()
-    asyncio.run(_foreign_host(rig))       # e.g. DNS rebinding: another name for this server
+    await _foreign_host(rig)       # e.g. DNS rebinding: another name for this server
     assert app_processes(str(rig.sessions)) == []
 
 
@@ -294,9 +294,9 @@ async def drain(ws) -> None:
         pass
 
 
-def test_the_process_cap_holds_against_a_flood(rig_factory):
+async def test_the_process_cap_holds_against_a_flood(rig_factory):
     rig = rig_factory("--max-sessions", "2")
-    asyncio.run(_flood(rig))
+    await _flood(rig)
     deadline = time.monotonic() + 15
     while app_processes(str(rig.sessions)) and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -332,10 +332,10 @@ async def _oracle(rig: Rig) -> None:
     assert answers["unknown"][0] == 404 and "This link is not valid" in answers["unknown"][1]
 
 
-def test_no_oracle_for_ids_or_links(rig_factory):
+async def test_no_oracle_for_ids_or_links(rig_factory):
     rig = rig_factory()
     LinkStore(rig.sessions)
-    asyncio.run(_oracle(rig))
+    await _oracle(rig)
     assert app_processes(str(rig.sessions)) == []
     assert not list(rig.sessions.glob("*.jsonl"))
 
@@ -355,9 +355,9 @@ async def _idle(rig: Rig) -> float:
     return took
 
 
-def test_an_abandoned_tab_is_closed_and_its_session_resumes(rig_factory):
+async def test_an_abandoned_tab_is_closed_and_its_session_resumes(rig_factory):
     rig = rig_factory("--idle-timeout", "0.05")          # 3 seconds
-    took = asyncio.run(_idle(rig))
+    took = await _idle(rig)
     assert 2.5 < took < 20, took
     [path] = find_sessions(rig.sessions, "P01")
     kinds = [e["type"] for e in read_log(path).events]
@@ -382,10 +382,10 @@ async def _general(rig: Rig, token: str) -> None:
                     await step(tab, ENTER, "Do you consent")
 
 
-def test_a_general_link_takes_the_platforms_parameters(rig_factory):
+async def test_a_general_link_takes_the_platforms_parameters(rig_factory):
     rig = rig_factory()
     token = LinkStore(rig.sessions).create_general("PROLIFIC_PID")
-    asyncio.run(_general(rig, token))
+    await _general(rig, token)
     [path] = find_sessions(rig.sessions, "5f1e2d3c4b5a")
     log = read_log(path)
     assert log.header["entry"] == "general_link"
@@ -402,7 +402,7 @@ async def _not_its_session(rig: Rig) -> None:
             await tab.keys(ENTER)                         # any key closes it
 
 
-def test_a_link_does_not_open_a_session_started_another_way(rig_factory):
+async def test_a_link_does_not_open_a_session_started_another_way(rig_factory):
     from lfdtui.study.config import load_study
     from lfdtui.study.session import Session
 
@@ -410,5 +410,5 @@ def test_a_link_does_not_open_a_session_started_another_way(rig_factory):
     session = Session.start(load_study(rig.tmp / "study.toml"), rig.sessions, "P03", "ef")
     session.close()                                        # e.g. a lab session under that id
     before = session.path.read_bytes()
-    asyncio.run(_not_its_session(rig))
+    await _not_its_session(rig)
     assert session.path.read_bytes() == before

@@ -19,13 +19,13 @@ from lfdtui.study.ledger import Ledger
 from lfdtui.study.lock import SessionLock, SessionLocked, lock_holder, lock_path, log_lock_holder
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 HOLD = textwrap.dedent("""
     import sys, time
     from lfdtui.study.config import study_from_text
     from lfdtui.study.session import Session
-    from conftest import SMALL_STUDY
+    from helpers import SMALL_STUDY
     session, _ = Session.resume(sys.argv[1], "P07", study_from_text(SMALL_STUDY))
     print("holding", flush=True)
     time.sleep(120)

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import Tmux
+from helpers import Tmux
 from lfdtui.study.log import find_sessions, read_log
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))
@@ -364,12 +364,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         enter_code()
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter")
-        tmux.wait_for("Do you consent")
-        tmux.keys("y")
-        tmux.wait_for("About you")
-        tmux.keys("4", "2", "Enter")
-        tmux.wait_for("The only page of instructions")
-        tmux.keys("Enter")
+        tmux.consent_to_practice()
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
         tmux.wait_for("Moves used: 0 /")

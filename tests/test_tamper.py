@@ -19,7 +19,7 @@ from lfdtui.study.chain import KEY_ENV, Chain
 from lfdtui.study.config import study_from_text
 from lfdtui.study.integrity import SCHEMA_1_NOTE, verify_log
 from lfdtui.study.log import LogError, encode_line, sha256_text
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 
 @pytest.fixture(scope="module")

@@ -9,12 +9,13 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import io
+from contextlib import asynccontextmanager
 
 import pytest
 from rich.console import Console
 from rich.text import Text
 
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import RESERVED_KEYS, read_log
@@ -25,11 +26,6 @@ from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
                                        HelpScreen, PausedScreen)
 
-
-
-
-def run(coro):
-    return asyncio.run(coro)
 
 
 def screen_text(app) -> str:
@@ -63,727 +59,620 @@ def app_at(config, tmp_path, step, occurrence=1, condition="ef", seed=3, **kwarg
     return LfdApp(session, **kwargs), session
 
 
+@asynccontextmanager
+async def screen_at(config, tmp_path, step, occurrence=1, condition="ef", seed=3, **kwargs):
+    """(app, session, pilot) with the app at 80 x 24 on `step` and settled; the session is
+    closed when the app has stopped."""
+    app, session = app_at(config, tmp_path, step, occurrence, condition, seed, **kwargs)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        yield app, session, pilot
+    session.close()
+
+
 # ------------------------------------------------------------------ start of a session
-def test_participant_screen_validates_and_refuses_existing_ids(small_config, tmp_path):
-    async def go():
-        prepare_session(small_config, tmp_path, "P07", "ef", 1, E.CONSENT).close()
-        app = LfdApp(config=small_config, sessions_dir=tmp_path, condition="nf", seed=4)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert "participant ID" in screen_text(app)
-            for key in "bad/id":
-                await press_key(pilot, app, key)
-            await press_key(pilot, app, "enter")
-            assert app.session is None
-            assert "contains '/'" in screen_text(app)
-            for _ in range(6):
-                await press_key(pilot, app, "backspace")
-            for key in "P07":
-                await press_key(pilot, app, key)
-            await press_key(pilot, app, "enter")
-            assert app.session is None
-            assert f"lfdtui resume --sessions {tmp_path} P07" in screen_text(app)
-            for _ in range(3):
-                await press_key(pilot, app, "backspace")
-            for key in "P08":
-                await press_key(pilot, app, key)
-            await press_key(pilot, app, "enter")
-            assert app.session is not None and app.session.participant == "P08"
-            assert app.session.header["terminal_size"] == [80, 24]
-            assert app.session.header["condition"] == "nf"
-            assert app.session.step.name == E.STATEMENT
-            app.session.close()
-    run(go())
-
-
-def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
-    async def go():
-        app = LfdApp(config=small_config, sessions_dir=tmp_path, participant="C1",
-                     condition="ef", seed=1)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert "Explanatory statement" in screen_text(app)
-            await press_key(pilot, app, "down")          # scrolls, does not continue
-            assert app.session.step.name == E.STATEMENT
-            await press_key(pilot, app, "home")          # Home scrolls back to the top
-            assert app.study_screen.view.query_one(Scroll).scroll_y == 0
-            assert "Enter more below" in screen_text(app)
-            # The statement does not fit 80 x 24: Enter shows the next part until every
-            # line was on screen ("What we record" and the contacts are at the end).
-            presses, screens = 0, []
-            while app.session.step.name == E.STATEMENT and presses < 10:
-                await press_key(pilot, app, "enter")
-                presses += 1
-                screens.append(screen_text(app))
-            assert presses >= 2 and app.session.step.name == E.CONSENT
-            assert "Enter continue" in screens[-2]       # the last part: now Enter goes on
-            assert any("What we record" in text and "Concerns about the conduct" in text
-                       for text in screens[:-1])
-            await press_key(pilot, app, "n")
-            assert isinstance(app.screen, ConfirmScreen)
-            await press_key(pilot, app, "escape")       # Escape only closes the dialog
-            assert app.session.step.name == E.CONSENT and not isinstance(app.screen, ConfirmScreen)
-            await press_key(pilot, app, "n")
-            await press_key(pilot, app, "y")
-            assert app.session.step.name == E.ENDED
-            assert "chose not to take part" in screen_text(app)
+async def test_participant_screen_validates_and_refuses_existing_ids(small_config, tmp_path):
+    prepare_session(small_config, tmp_path, "P07", "ef", 1, E.CONSENT).close()
+    app = LfdApp(config=small_config, sessions_dir=tmp_path, condition="nf", seed=4)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        assert "participant ID" in screen_text(app)
+        for key in "bad/id":
+            await press_key(pilot, app, key)
+        await press_key(pilot, app, "enter")
+        assert app.session is None
+        assert "contains '/'" in screen_text(app)
+        for _ in range(6):
+            await press_key(pilot, app, "backspace")
+        for key in "P07":
+            await press_key(pilot, app, key)
+        await press_key(pilot, app, "enter")
+        assert app.session is None
+        assert f"lfdtui resume --sessions {tmp_path} P07" in screen_text(app)
+        for _ in range(3):
+            await press_key(pilot, app, "backspace")
+        for key in "P08":
+            await press_key(pilot, app, key)
+        await press_key(pilot, app, "enter")
+        assert app.session is not None and app.session.participant == "P08"
+        assert app.session.header["terminal_size"] == [80, 24]
+        assert app.session.header["condition"] == "nf"
+        assert app.session.step.name == E.STATEMENT
         app.session.close()
-        assert [t for t, _ in inputs_of(app.session)] == ["continue", "consent"]
-        assert inputs_of(app.session)[0][1] == {"step": "statement", "shown_in_full": True}
-        assert inputs_of(app.session)[1][1] == {"agree": False, "shown_in_full": True}
-    run(go())
 
 
-def test_demographics_need_every_answer(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMOGRAPHICS)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "robotics" in text and "None at all" in text and "Expert" in text
-            await press_key(pilot, app, "6")
+async def test_statement_consent_and_declining_asks_first(small_config, tmp_path):
+    app = LfdApp(config=small_config, sessions_dir=tmp_path, participant="C1",
+                 condition="ef", seed=1)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        assert "Explanatory statement" in screen_text(app)
+        await press_key(pilot, app, "down")          # scrolls, does not continue
+        assert app.session.step.name == E.STATEMENT
+        await press_key(pilot, app, "home")          # Home scrolls back to the top
+        assert app.study_screen.view.query_one(Scroll).scroll_y == 0
+        assert "Enter more below" in screen_text(app)
+        # The statement does not fit 80 x 24: Enter shows the next part until every
+        # line was on screen ("What we record" and the contacts are at the end).
+        presses, screens = 0, []
+        while app.session.step.name == E.STATEMENT and presses < 10:
             await press_key(pilot, app, "enter")
-            assert session.step.name == E.DEMOGRAPHICS
-            assert "answer question 2" in screen_text(app)
-            await press_key(pilot, app, "right")       # no answer yet: right starts at 4
-            await press_key(pilot, app, "right")
-            await press_key(pilot, app, "enter")
-            assert session.step.name == E.INSTRUCTIONS
-        session.close()
-        assert inputs_of(session)[-1] == ("demographics", {"answers": {"robotics_experience": 6,
-                                                                        "ml_experience": 5}})
-    run(go())
+            presses += 1
+            screens.append(screen_text(app))
+        assert presses >= 2 and app.session.step.name == E.CONSENT
+        assert "Enter continue" in screens[-2]       # the last part: now Enter goes on
+        assert any("What we record" in text and "Concerns about the conduct" in text
+                   for text in screens[:-1])
+        await press_key(pilot, app, "n")
+        assert isinstance(app.screen, ConfirmScreen)
+        await press_key(pilot, app, "escape")       # Escape only closes the dialog
+        assert app.session.step.name == E.CONSENT and not isinstance(app.screen, ConfirmScreen)
+        await press_key(pilot, app, "n")
+        await press_key(pilot, app, "y")
+        assert app.session.step.name == E.ENDED
+        assert "chose not to take part" in screen_text(app)
+    app.session.close()
+    assert [t for t, _ in inputs_of(app.session)] == ["continue", "consent"]
+    assert inputs_of(app.session)[0][1] == {"step": "statement", "shown_in_full": True}
+    assert inputs_of(app.session)[1][1] == {"agree": False, "shown_in_full": True}
 
 
-def test_instructions_page_back_and_forward_legend_and_example(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.INSTRUCTIONS)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "page 1 of 6" in text and "Legend" in text and "Worked example" in text
-            for meaning in ("preferred goal", "non-preferred goal", "wall", "the robot", "cursor"):
-                assert meaning in text
-            await press_key(pilot, app, "enter")
-            await press_key(pilot, app, "enter")
-            assert session.step.info["page"] == 3
-            await press_key(pilot, app, "left")
-            await press_key(pilot, app, "left")
-            assert "page 1 of 6" in screen_text(app) and session.step.info["page"] == 3
-            await press_key(pilot, app, "enter")        # view only: back to page 2
-            assert session.step.info["page"] == 3
-            await press_key(pilot, app, "enter")
-            await press_key(pilot, app, "enter")        # the engine's page 3 -> 4
-            assert session.step.info["page"] == 4
-        session.close()
-    run(go())
+async def test_demographics_need_every_answer(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMOGRAPHICS) as (app, session, pilot):
+        text = screen_text(app)
+        assert "robotics" in text and "None at all" in text and "Expert" in text
+        await press_key(pilot, app, "6")
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.DEMOGRAPHICS
+        assert "answer question 2" in screen_text(app)
+        await press_key(pilot, app, "right")       # no answer yet: right starts at 4
+        await press_key(pilot, app, "right")
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.INSTRUCTIONS
+    assert inputs_of(session)[-1] == ("demographics", {"answers": {"robotics_experience": 6,
+                                                                    "ml_experience": 5}})
+
+
+async def test_instructions_page_back_and_forward_legend_and_example(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.INSTRUCTIONS) as (app, session, pilot):
+        text = screen_text(app)
+        assert "page 1 of 6" in text and "Legend" in text and "Worked example" in text
+        for meaning in ("preferred goal", "non-preferred goal", "wall", "the robot", "cursor"):
+            assert meaning in text
+        await press_key(pilot, app, "enter")
+        await press_key(pilot, app, "enter")
+        assert session.step.info["page"] == 3
+        await press_key(pilot, app, "left")
+        await press_key(pilot, app, "left")
+        assert "page 1 of 6" in screen_text(app) and session.step.info["page"] == 3
+        await press_key(pilot, app, "enter")        # view only: back to page 2
+        assert session.step.info["page"] == 3
+        await press_key(pilot, app, "enter")
+        await press_key(pilot, app, "enter")        # the engine's page 3 -> 4
+        assert session.step.info["page"] == 4
 
 
 # ---------------------------------------------------------------------- demonstrations
-def test_practice_is_labelled_and_refuses_goal_start(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.PRACTICE)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert "PRACTICE" in screen_text(app)
-            view = app.study_screen.view
-            goal = session.engine.practice_world.map.cell(session.engine.practice_world.map.preferred[0])
-            await press_event(pilot, app, "choose_start", {"cell": list(goal)})
-            assert session.engine.demo.start is None
-            assert "is a goal" in screen_text(app)
-            assert view.cursor == goal
-        session.close()
-    run(go())
+async def test_practice_is_labelled_and_refuses_goal_start(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.PRACTICE) as (app, session, pilot):
+        assert "PRACTICE" in screen_text(app)
+        view = app.study_screen.view
+        goal = session.engine.practice_world.map.cell(session.engine.practice_world.map.preferred[0])
+        await press_event(pilot, app, "choose_start", {"cell": list(goal)})
+        assert session.engine.demo.start is None
+        assert "is a goal" in screen_text(app)
+        assert view.cursor == goal
 
 
-def test_demonstration_shows_budget_progress_slips_and_restart(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, seed=11)
+async def test_demonstration_shows_budget_progress_slips_and_restart(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, seed=11) as (app, session, pilot):
         engine = session.engine
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "Demonstration 1 of 2" in text and "set 1" in text
-            assert "Choose a start cell" in text and "If you start here" in text
-            view = app.study_screen.view
-            slipped = None
-            for i in range(200):                 # until a slip shows (the draws are seeded)
-                if engine.demo.start is None:
-                    await press_key(pilot, app, "enter")
-                    budget = engine.demo.budget
-                    text = screen_text(app)
-                    assert f"Moves used: 0 / {budget.moves}" in text
-                    assert ("within budget: " + ("yes" if budget.target == "preferred" else "no")
-                            in text)
-                    continue
-                await press_key(pilot, app, "left" if i % 2 else "right")
-                move = [e for e in events_of(session) if e["type"] == "move"][-1]
-                if move["slipped"]:
-                    slipped = move
-                    break
-            assert slipped is not None
-            assert f"slipped {slipped['actual']} (you pressed {slipped['action']})" in screen_text(app)
-            if engine.demo.start is None:         # the slip ended it: start another one
+        text = screen_text(app)
+        assert "Demonstration 1 of 2" in text and "set 1" in text
+        assert "Choose a start cell" in text and "If you start here" in text
+        view = app.study_screen.view
+        slipped = None
+        for i in range(200):                 # until a slip shows (the draws are seeded)
+            if engine.demo.start is None:
                 await press_key(pilot, app, "enter")
-                await press_key(pilot, app, "left")
-            start = engine.world.map.cell(engine.demo.start)
-            assert f"Moves used: {engine.demo.moves_used} / " in screen_text(app)
-            await press_key(pilot, app, "r")
-            assert isinstance(app.screen, ConfirmScreen)
-            await press_key(pilot, app, "y")
-            assert engine.demo.start is None
-            assert "does not count" in screen_text(app)
-            assert tuple(view.cursor) == start
-        session.close()
+                budget = engine.demo.budget
+                text = screen_text(app)
+                assert f"Moves used: 0 / {budget.moves}" in text
+                assert ("within budget: " + ("yes" if budget.target == "preferred" else "no")
+                        in text)
+                continue
+            await press_key(pilot, app, "left" if i % 2 else "right")
+            move = [e for e in events_of(session) if e["type"] == "move"][-1]
+            if move["slipped"]:
+                slipped = move
+                break
+        assert slipped is not None
+        assert f"slipped {slipped['actual']} (you pressed {slipped['action']})" in screen_text(app)
+        if engine.demo.start is None:         # the slip ended it: start another one
+            await press_key(pilot, app, "enter")
+            await press_key(pilot, app, "left")
+        start = engine.world.map.cell(engine.demo.start)
+        assert f"Moves used: {engine.demo.moves_used} / " in screen_text(app)
+        await press_key(pilot, app, "r")
+        assert isinstance(app.screen, ConfirmScreen)
+        await press_key(pilot, app, "y")
+        assert engine.demo.start is None
+        assert "does not count" in screen_text(app)
+        assert tuple(view.cursor) == start
+    ends = [e for e in events_of(session) if e["type"] == "demo_end"]
+    assert ends[-1]["reason"] == "abandoned" and not ends[-1]["valid"]
+
+
+async def test_budget_running_out_is_explained(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, seed=5) as (app, session, pilot):
+        engine = session.engine
+        for i in range(300):   # back and forth, until a demonstration runs out of moves
+            if engine.demo.start is None:
+                ends = [e for e in events_of(session) if e["type"] == "demo_end"]
+                if ends and ends[-1]["reason"] == "budget":
+                    break
+                await press_key(pilot, app, "enter")
+                continue
+            await press_key(pilot, app, "left" if i % 2 == 0 else "right")
         ends = [e for e in events_of(session) if e["type"] == "demo_end"]
-        assert ends[-1]["reason"] == "abandoned" and not ends[-1]["valid"]
-    run(go())
+        assert ends[-1]["reason"] == "budget"
+        text = screen_text(app)
+        assert f"budget of {ends[-1]['budget']} moves ran out" in text
+        assert "does not count" in text and "Choose a start cell" in text
 
 
-def test_budget_running_out_is_explained(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, seed=5)
+async def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3) as (app, session, pilot):
         engine = session.engine
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            for i in range(300):   # back and forth, until a demonstration runs out of moves
-                if engine.demo.start is None:
-                    ends = [e for e in events_of(session) if e["type"] == "demo_end"]
-                    if ends and ends[-1]["reason"] == "budget":
-                        break
-                    await press_key(pilot, app, "enter")
-                    continue
-                await press_key(pilot, app, "left" if i % 2 == 0 else "right")
-            ends = [e for e in events_of(session) if e["type"] == "demo_end"]
-            assert ends[-1]["reason"] == "budget"
-            text = screen_text(app)
-            assert f"budget of {ends[-1]['budget']} moves ran out" in text
-            assert "does not count" in text and "Choose a start cell" in text
-        session.close()
-    run(go())
+        assert session.step.info["demo"] == 2
+        from lfdtui.sim.teachers import BasicTeacher
+        import numpy as np
+        teacher = BasicTeacher(np.random.default_rng(0))
+        saw_busy = False
+        while session.step.name == E.DEMONSTRATION:
+            event_type, data = teacher.act(engine)
+            await press_event(pilot, app, event_type, data)
+            saw_busy = saw_busy or app._may_learn("move")
+        assert session.step.name == E.PERFORMANCE
+        assert not app.busy
+        text = screen_text(app)
+        assert "Robot performance after set 1" in text and "%" in text
+        learned = [e for e in events_of(session) if e["type"] == "learned"]
+        assert len(learned) == 1
 
 
-def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3)
-        engine = session.engine
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert session.step.info["demo"] == 2
-            from lfdtui.sim.teachers import BasicTeacher
-            import numpy as np
-            teacher = BasicTeacher(np.random.default_rng(0))
-            saw_busy = False
-            while session.step.name == E.DEMONSTRATION:
-                event_type, data = teacher.act(engine)
-                await press_event(pilot, app, event_type, data)
-                saw_busy = saw_busy or app._may_learn("move")
-            assert session.step.name == E.PERFORMANCE
-            assert not app.busy
-            text = screen_text(app)
-            assert "Robot performance after set 1" in text and "%" in text
-            learned = [e for e in events_of(session) if e["type"] == "learned"]
-            assert len(learned) == 1
-        session.close()
-    run(go())
-
-
-def test_performance_history_over_sets(small_config, tmp_path):
+async def test_performance_history_over_sets(small_config, tmp_path):
     """min_sets 2, max_sets 3: the choice comes after set 2; continuing starts set 3."""
     config = dataclasses.replace(small_config, max_sets=3)
 
-    async def go():
-        app, session = app_at(config, tmp_path, E.AFTER_TASK)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "teaching task has ended" in text and "set  demonstrations" in text
-            await press_key(pilot, app, "enter")
-            assert session.step.name == E.AFTER_TASK and "Press c to continue" in screen_text(app)
-            await press_key(pilot, app, "c")
-            await press_key(pilot, app, "enter")
-            assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
-        session.close()
-    run(go())
+    async with screen_at(config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
+        text = screen_text(app)
+        assert "teaching task has ended" in text and "set  demonstrations" in text
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.AFTER_TASK and "Press c to continue" in screen_text(app)
+        await press_key(pilot, app, "c")
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
 
 
 # ------------------------------------------------------------------------ explanation
-def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.EXPLANATION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            view = app.study_screen.view
-            count = len(view.trajectories)
-            assert count >= 1
-            assert f"Trajectory 1 of {count}" in screen_text(app)
-            assert "SUCCESSFUL" in screen_text(app)          # or UNSUCCESSFUL; both contain it
-            if count > 1:
-                await press_key(pilot, app, "enter")
-                assert session.step.name == E.EXPLANATION
-                assert "watch every trajectory to its end first" in screen_text(app)
-                await press_key(pilot, app, "n")
-                assert view.index == 1 and f"Trajectory 2 of {count}" in screen_text(app)
-                await press_key(pilot, app, "p")
-                assert view.index == 0
-            await press_key(pilot, app, "r")
-            await press_key(pilot, app, "space")
-            assert view.paused
-            await press_key(pilot, app, "s")
-            for _ in range(count):
-                await press_key(pilot, app, "n")
-            await press_key(pilot, app, "enter")
-            assert session.step.name != E.EXPLANATION
-        session.close()
-    run(go())
-
-
-def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
-    """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
-    advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
-                              occurrence=1, seed=5)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            view = app.study_screen.view
-            count = len(view.trajectories)
-            assert count >= 3
-            assert all(len(t["states"]) > 2 for t in view.trajectories)
-            for _ in range(count - 1):                   # n four times within a moment
-                await press_key(pilot, app, "n")
-            assert view.index == count - 1 and view.seen == set()
+async def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.EXPLANATION) as (app, session, pilot):
+        view = app.study_screen.view
+        count = len(view.trajectories)
+        assert count >= 1
+        assert f"Trajectory 1 of {count}" in screen_text(app)
+        assert "SUCCESSFUL" in screen_text(app)          # or UNSUCCESSFUL; both contain it
+        if count > 1:
             await press_key(pilot, app, "enter")
             assert session.step.name == E.EXPLANATION
-            assert "not yet: 1, 2, 3" in screen_text(app)
-            assert f"{count} not seen to the end yet" in screen_text(app)
-            # Stepping through the current one (s pauses) makes it seen, and only it.
-            for _ in range(view.moves):
-                await press_key(pilot, app, "s")
-            assert view.seen == {count - 1}
-            # Played to its end, the automatic advance goes to one NOT yet seen (the first).
-            await press_key(pilot, app, "space")            # resume the animation
-            loop = asyncio.get_running_loop()
-            deadline = loop.time() + 30
-            while view.index == count - 1 and loop.time() < deadline:
-                await pilot.pause(0.1)
-            assert view.index == 0 and 0 not in view.seen
-            while view.seen != set(range(count)):           # step through the rest
-                await press_key(pilot, app, "s")
-                if view.frame == view.moves:
-                    await press_key(pilot, app, "n")
-            assert "not yet" not in screen_text(app)        # the stale warning is gone
-            await press_key(pilot, app, "enter")
-            assert session.step.name != E.EXPLANATION
-        session.close()
-    run(go())
+            assert "watch every trajectory to its end first" in screen_text(app)
+            await press_key(pilot, app, "n")
+            assert view.index == 1 and f"Trajectory 2 of {count}" in screen_text(app)
+            await press_key(pilot, app, "p")
+            assert view.index == 0
+        await press_key(pilot, app, "r")
+        await press_key(pilot, app, "space")
+        assert view.paused
+        await press_key(pilot, app, "s")
+        for _ in range(count):
+            await press_key(pilot, app, "n")
+        await press_key(pilot, app, "enter")
+        assert session.step.name != E.EXPLANATION
 
 
-def test_explanation_animates_when_animation_is_full(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full")
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            view = app.study_screen.view
-            longest = max(range(len(view.trajectories)),
-                          key=lambda i: len(view.trajectories[i]["states"]))
-            view._show(longest)
-            assert view.frame == 0 and view.moves > 0
-            await pilot.pause(0.5)
-            assert view.frame >= 1
-            await press_key(pilot, app, "space")
-            frame = view.frame
-            await pilot.pause(0.5)
-            assert view.frame == frame                  # paused
-        session.close()
-    run(go())
+async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
+    """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
+    advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
+    app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
+                          occurrence=1, seed=5)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        view = app.study_screen.view
+        count = len(view.trajectories)
+        assert count >= 3
+        assert all(len(t["states"]) > 2 for t in view.trajectories)
+        for _ in range(count - 1):                   # n four times within a moment
+            await press_key(pilot, app, "n")
+        assert view.index == count - 1 and view.seen == set()
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.EXPLANATION
+        assert "not yet: 1, 2, 3" in screen_text(app)
+        assert f"{count} not seen to the end yet" in screen_text(app)
+        # Stepping through the current one (s pauses) makes it seen, and only it.
+        for _ in range(view.moves):
+            await press_key(pilot, app, "s")
+        assert view.seen == {count - 1}
+        # Played to its end, the automatic advance goes to one NOT yet seen (the first).
+        await press_key(pilot, app, "space")            # resume the animation
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 30
+        while view.index == count - 1 and loop.time() < deadline:
+            await pilot.pause(0.1)
+        assert view.index == 0 and 0 not in view.seen
+        while view.seen != set(range(count)):           # step through the rest
+            await press_key(pilot, app, "s")
+            if view.frame == view.moves:
+                await press_key(pilot, app, "n")
+        assert "not yet" not in screen_text(app)        # the stale warning is gone
+        await press_key(pilot, app, "enter")
+        assert session.step.name != E.EXPLANATION
+    session.close()
 
 
-def test_practice_feedback_is_not_your_robot(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.PRACTICE_FEEDBACK)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "not your robot" in text and "PRACTICE FEEDBACK" in text
-        session.close()
-    run(go())
+async def test_explanation_animates_when_animation_is_full(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.EXPLANATION, animation="full") as (app, session, pilot):
+        view = app.study_screen.view
+        longest = max(range(len(view.trajectories)),
+                      key=lambda i: len(view.trajectories[i]["states"]))
+        view._show(longest)
+        assert view.frame == 0 and view.moves > 0
+        await pilot.pause(0.5)
+        assert view.frame >= 1
+        await press_key(pilot, app, "space")
+        frame = view.frame
+        await pilot.pause(0.5)
+        assert view.frame == frame                  # paused
+
+
+async def test_practice_feedback_is_not_your_robot(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.PRACTICE_FEEDBACK) as (app, session, pilot):
+        text = screen_text(app)
+        assert "not your robot" in text and "PRACTICE FEEDBACK" in text
 
 
 # ------------------------------------------------------------------------ predictions
-def test_action_prediction(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.ACTION_PREDICTION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            info = session.step.info
-            assert f"Action prediction 1 of {info['count']}" in screen_text(app)
-            grid = app.screen.query_one("#grid")
-            cell = tuple(info["cell"])
-            assert grid.cell_at(cell) == (app.glyphs.target, "target")
-            await press_key(pilot, app, "5")                 # no direction yet
-            assert session.step.info["index"] == 1 and "First answer" in screen_text(app)
-            await press_key(pilot, app, "a")                 # WASD alias: left
-            assert grid.cell_at(cell)[0] == app.glyphs.arrow("left")
-            await press_key(pilot, app, "down")              # changed mind
-            await press_key(pilot, app, "6")
-            assert session.step.info["index"] == 2
-        session.close()
-        answer = [e for e in events_of(session) if e["type"] == "predict_action"][-1]
-        assert (answer["action"], answer["certainty"], answer["index"]) == ("down", 6, 1)
-    run(go())
+async def test_action_prediction(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.ACTION_PREDICTION) as (app, session, pilot):
+        info = session.step.info
+        assert f"Action prediction 1 of {info['count']}" in screen_text(app)
+        grid = app.screen.query_one("#grid")
+        cell = tuple(info["cell"])
+        assert grid.cell_at(cell) == (app.glyphs.target, "target")
+        await press_key(pilot, app, "5")                 # no direction yet
+        assert session.step.info["index"] == 1 and "First answer" in screen_text(app)
+        await press_key(pilot, app, "a")                 # WASD alias: left
+        assert grid.cell_at(cell)[0] == app.glyphs.arrow("left")
+        await press_key(pilot, app, "down")              # changed mind
+        await press_key(pilot, app, "6")
+        assert session.step.info["index"] == 2
+    answer = [e for e in events_of(session) if e["type"] == "predict_action"][-1]
+    assert (answer["action"], answer["certainty"], answer["index"]) == ("down", 6, 1)
 
 
-def test_goal_prediction(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.GOAL_PREDICTION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert "Goal prediction 1 of" in screen_text(app)
-            await press_key(pilot, app, "x")
-            assert "no goal" in screen_text(app)
-            await press_key(pilot, app, "n")
-            await press_key(pilot, app, "3")
-            assert session.step.info["index"] == 2
-            await press_key(pilot, app, "p")
-            await press_key(pilot, app, "7")
-        session.close()
-        answers = [(e["goal"], e["certainty"]) for e in events_of(session) if e["type"] == "predict_goal"]
-        assert answers == [("non_preferred", 3), ("preferred", 7)]
-    run(go())
+async def test_goal_prediction(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.GOAL_PREDICTION) as (app, session, pilot):
+        assert "Goal prediction 1 of" in screen_text(app)
+        await press_key(pilot, app, "x")
+        assert "no goal" in screen_text(app)
+        await press_key(pilot, app, "n")
+        await press_key(pilot, app, "3")
+        assert session.step.info["index"] == 2
+        await press_key(pilot, app, "p")
+        await press_key(pilot, app, "7")
+    answers = [(e["goal"], e["certainty"]) for e in events_of(session) if e["type"] == "predict_goal"]
+    assert answers == [("non_preferred", 3), ("preferred", 7)]
 
 
 # ------------------------------------------------------------------- survey and the end
-def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.SURVEY)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            # Q4 is reverse-scored in the analysis; the participant only sees its own labels.
-            assert "reverse" not in text and "Very high: extremely demanding" in text
-            for key in "5672":
-                await press_key(pilot, app, key)
-            for key in "ok [R] ":
-                await press_key(pilot, app, key)
-            await press_key(pilot, app, "enter")
-            assert session.step.name == E.DEBRIEF
-            assert "Thank you" in screen_text(app)
-            await press_key(pilot, app, "enter")
-            assert session.step.name == E.ENDED and "complete" in screen_text(app)
-            await press_key(pilot, app, "enter")
-        session.close()
-        survey = [e for e in events_of(session) if e["type"] == "survey"][0]
-        assert survey["answers"] == {"q1": 5, "q2": 6, "q3": 7, "q4": 2}
-        assert survey["feedback"] == "ok [R] "
-    run(go())
+async def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.SURVEY) as (app, session, pilot):
+        text = screen_text(app)
+        # Q4 is reverse-scored in the analysis; the participant only sees its own labels.
+        assert "reverse" not in text and "Very high: extremely demanding" in text
+        for key in "5672":
+            await press_key(pilot, app, key)
+        for key in "ok [R] ":
+            await press_key(pilot, app, key)
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.DEBRIEF
+        assert "Thank you" in screen_text(app)
+        await press_key(pilot, app, "enter")
+        assert session.step.name == E.ENDED and "complete" in screen_text(app)
+        await press_key(pilot, app, "enter")
+    survey = [e for e in events_of(session) if e["type"] == "survey"][0]
+    assert survey["answers"] == {"q1": 5, "q2": 6, "q3": 7, "q4": 2}
+    assert survey["feedback"] == "ok [R] "
 
 
 # ---------------------------------------------------------- help, quitting, experimenter
-def test_help_lists_the_keys_of_the_screen(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "question_mark")
-            assert isinstance(app.screen, HelpScreen)
-            text = screen_text(app)
-            assert "start again" in text and "ctrl+q" in text and "ctrl+e" in text
-            await press_key(pilot, app, "enter")             # closes help, nothing else
-            assert app.screen is app.study_screen and session.engine.demo.start is None
-        session.close()
-    run(go())
+async def test_help_lists_the_keys_of_the_screen(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+        await press_key(pilot, app, "question_mark")
+        assert isinstance(app.screen, HelpScreen)
+        text = screen_text(app)
+        assert "start again" in text and "ctrl+q" in text and "ctrl+e" in text
+        await press_key(pilot, app, "enter")             # closes help, nothing else
+        assert app.screen is app.study_screen and session.engine.demo.start is None
 
 
 @pytest.mark.parametrize("key", ["ctrl+q", "ctrl+c"])
-def test_quit_asks_and_keeps_the_session_resumable(small_config, tmp_path, key):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, key)
-            assert isinstance(app.screen, ConfirmScreen)
-            assert f"lfdtui resume --sessions {tmp_path} S1" in screen_text(app)
-            await press_key(pilot, app, "n")
-            assert app.is_running and app.screen is app.study_screen
-            await press_key(pilot, app, key)
-            await press_key(pilot, app, "y")
-        assert app.quit_done
-        session.close()
-        events = events_of(session)
-        assert [e["type"] for e in events[-2:]] == ["quit", "end"] and events[-1]["how"] == "quit"
-    run(go())
+async def test_quit_asks_and_keeps_the_session_resumable(small_config, tmp_path, key):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+        await press_key(pilot, app, key)
+        assert isinstance(app.screen, ConfirmScreen)
+        assert f"lfdtui resume --sessions {tmp_path} S1" in screen_text(app)
+        await press_key(pilot, app, "n")
+        assert app.is_running and app.screen is app.study_screen
+        await press_key(pilot, app, key)
+        await press_key(pilot, app, "y")
+    assert app.quit_done
+    session.close()
+    events = events_of(session)
+    assert [e["type"] for e in events[-2:]] == ["quit", "end"] and events[-1]["how"] == "quit"
 
 
-def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.PRACTICE)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "ctrl+e")
-            assert isinstance(app.screen, ExperimenterScreen)
-            await press_key(pilot, app, "escape")            # back, nothing logged
-            assert app.screen is app.study_screen
-            await press_key(pilot, app, "ctrl+e")
-            await press_key(pilot, app, "p")
-            assert isinstance(app.screen, PausedScreen)
-            assert "Paused by the experimenter" in screen_text(app)
-            await press_key(pilot, app, "enter")             # the participant cannot leave it
-            await press_key(pilot, app, "y")
-            assert isinstance(app.screen, PausedScreen)
-            await press_key(pilot, app, "ctrl+e")
-            assert app.screen is app.study_screen
-            await press_key(pilot, app, "ctrl+e")
-            await press_key(pilot, app, "a")
-            assert isinstance(app.screen, AbortReasonScreen)
-            await press_key(pilot, app, "enter")             # a reason is needed
-            assert isinstance(app.screen, AbortReasonScreen)
-            for key in "fire alarm":
-                await press_key(pilot, app, key)
-            await press_key(pilot, app, "enter")
-            assert isinstance(app.screen, ConfirmScreen)
-            await press_key(pilot, app, "y")
-            assert session.step.name == E.ENDED
-            assert "ended by the experimenter" in screen_text(app)
-        session.close()
-        tail = [(e["type"], e.get("text") or e.get("reason") or e.get("how"))
-                for e in events_of(session)[-5:]]
-        assert tail[-4:] == [("note", PAUSE_NOTE), ("note", RESUME_NOTE), ("abort", "fire alarm"),
-                             ("end", "aborted")]
-    run(go())
+async def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.PRACTICE) as (app, session, pilot):
+        await press_key(pilot, app, "ctrl+e")
+        assert isinstance(app.screen, ExperimenterScreen)
+        await press_key(pilot, app, "escape")            # back, nothing logged
+        assert app.screen is app.study_screen
+        await press_key(pilot, app, "ctrl+e")
+        await press_key(pilot, app, "p")
+        assert isinstance(app.screen, PausedScreen)
+        assert "Paused by the experimenter" in screen_text(app)
+        await press_key(pilot, app, "enter")             # the participant cannot leave it
+        await press_key(pilot, app, "y")
+        assert isinstance(app.screen, PausedScreen)
+        await press_key(pilot, app, "ctrl+e")
+        assert app.screen is app.study_screen
+        await press_key(pilot, app, "ctrl+e")
+        await press_key(pilot, app, "a")
+        assert isinstance(app.screen, AbortReasonScreen)
+        await press_key(pilot, app, "enter")             # a reason is needed
+        assert isinstance(app.screen, AbortReasonScreen)
+        for key in "fire alarm":
+            await press_key(pilot, app, key)
+        await press_key(pilot, app, "enter")
+        assert isinstance(app.screen, ConfirmScreen)
+        await press_key(pilot, app, "y")
+        assert session.step.name == E.ENDED
+        assert "ended by the experimenter" in screen_text(app)
+    tail = [(e["type"], e.get("text") or e.get("reason") or e.get("how"))
+            for e in events_of(session)[-5:]]
+    assert tail[-4:] == [("note", PAUSE_NOTE), ("note", RESUME_NOTE), ("abort", "fire alarm"),
+                         ("end", "aborted")]
 
 
 # ---------------------------------------------------------------------- terminal size
-def test_small_terminal_shows_enlarge_panel(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
-        async with app.run_test(size=(60, 20)) as pilot:
-            await settle(pilot, app)
-            text = screen_text(app)
-            assert "Please enlarge the terminal to at least 80 x 24" in text
-            assert "It is 60 x 20 now" in text
-            assert not app.screen.query_one("#view-host").display or \
-                app.screen.query_one("#view-host").region.height == 0
-            await press_key(pilot, app, "enter")             # ignored while too small
-            assert session.engine.demo.start is None
-            await pilot.resize_terminal(80, 24)
-            await settle(pilot, app)
-            assert "Please enlarge" not in screen_text(app)
-            await press_key(pilot, app, "enter")
-            assert session.engine.demo.start is not None
-        session.close()
-    run(go())
+async def test_small_terminal_shows_enlarge_panel(small_config, tmp_path):
+    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
+    async with app.run_test(size=(60, 20)) as pilot:
+        await settle(pilot, app)
+        text = screen_text(app)
+        assert "Please enlarge the terminal to at least 80 x 24" in text
+        assert "It is 60 x 20 now" in text
+        assert not app.screen.query_one("#view-host").display or \
+            app.screen.query_one("#view-host").region.height == 0
+        await press_key(pilot, app, "enter")             # ignored while too small
+        assert session.engine.demo.start is None
+        await pilot.resize_terminal(80, 24)
+        await settle(pilot, app)
+        assert "Please enlarge" not in screen_text(app)
+        await press_key(pilot, app, "enter")
+        assert session.engine.demo.start is not None
+    session.close()
 
 
-def test_large_map_scrolls_to_keep_the_cursor_and_robot_in_view(tmp_path):
+async def test_large_map_scrolls_to_keep_the_cursor_and_robot_in_view(tmp_path):
     config = study_from_text(SMALL_STUDY + '\n[world]\nmap = "large48"\n')
 
-    async def go():
-        app, session = app_at(config, tmp_path, E.DEMONSTRATION)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            grid = app.screen.query_one("#grid")
-            view = app.study_screen.view
-            for key in ["down"] * 30 + ["right"] * 30:
-                await press_key(pilot, app, key)
-                row0, col0, rows, cols = grid.window
-                r, c = view.cursor
-                assert row0 <= r < row0 + rows and col0 <= c < col0 + cols
-            assert rows < 48 and grid.window[0] > 0
-            shown = [grid.render_line(y).text for y in range(grid.size.height)]
-            assert any(app.glyphs.cursor in line for line in shown)
-        session.close()
-    run(go())
+    async with screen_at(config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+        grid = app.screen.query_one("#grid")
+        view = app.study_screen.view
+        for key in ["down"] * 30 + ["right"] * 30:
+            await press_key(pilot, app, key)
+            row0, col0, rows, cols = grid.window
+            r, c = view.cursor
+            assert row0 <= r < row0 + rows and col0 <= c < col0 + cols
+        assert rows < 48 and grid.window[0] > 0
+        shown = [grid.render_line(y).text for y in range(grid.size.height)]
+        assert any(app.glyphs.cursor in line for line in shown)
 
 
-def test_slow_learning_shows_the_spinner_and_ignores_keys(small_config, tmp_path, monkeypatch):
+async def test_slow_learning_shows_the_spinner_and_ignores_keys(small_config, tmp_path, monkeypatch):
     import time as _time
 
     import lfdtui.tui.app as app_module
     monkeypatch.setattr(app_module, "BUSY_DELAY", 0.05)
 
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3)
-        real_submit = session.submit
+    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3)
+    real_submit = session.submit
 
-        def slow_submit(event_type, data=None):
-            if event_type == "move":
-                _time.sleep(0.6)        # a learner that takes its time, in the worker thread
-            return real_submit(event_type, data)
-        session.submit = slow_submit
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "enter")
-            event = key_event("up")                      # posted, not awaited to the end
-            event.set_sender(app)
-            app.post_message(event)
-            for _ in range(3):
-                await pilot.pause(0)
-            assert app.busy
-            await pilot.pause(0.3)
-            busy = app.screen.query_one("#busy")
-            assert busy.display and "learning" in str(busy.render())
-            extra = key_event("down")
-            extra.set_sender(app)
-            app.post_message(extra)                      # ignored while busy
+    def slow_submit(event_type, data=None):
+        if event_type == "move":
+            _time.sleep(0.6)        # a learner that takes its time, in the worker thread
+        return real_submit(event_type, data)
+    session.submit = slow_submit
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        await press_key(pilot, app, "enter")
+        event = key_event("up")                      # posted, not awaited to the end
+        event.set_sender(app)
+        app.post_message(event)
+        for _ in range(3):
             await pilot.pause(0)
-            await app.wait_idle()
-            await settle(pilot, app)
-            assert not app.busy and not app.screen.query_one("#busy").display
-            moved = [e for e in events_of(session) if e["type"] == "move"]
-            assert moved[-1]["action"] == "up"
-        session.close()
-    run(go())
+        assert app.busy
+        await pilot.pause(0.3)
+        busy = app.screen.query_one("#busy")
+        assert busy.display and "learning" in str(busy.render())
+        extra = key_event("down")
+        extra.set_sender(app)
+        app.post_message(extra)                      # ignored while busy
+        await pilot.pause(0)
+        await app.wait_idle()
+        await settle(pilot, app)
+        assert not app.busy and not app.screen.query_one("#busy").display
+        moved = [e for e in events_of(session) if e["type"] == "move"]
+        assert moved[-1]["action"] == "up"
+    session.close()
 
 
-def test_no_command_palette_and_escape_does_nothing(small_config, tmp_path):
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
+async def test_no_command_palette_and_escape_does_nothing(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
         assert LfdApp.ENABLE_COMMAND_PALETTE is False
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "enter")
-            seq = session.writer.seq
-            for key in ("ctrl+p", "escape", "escape"):
-                await press_key(pilot, app, key)
-            assert app.screen is app.study_screen and session.writer.seq == seq
-            assert session.engine.demo.start is not None
-        session.close()
-    run(go())
+        await press_key(pilot, app, "enter")
+        seq = session.writer.seq
+        for key in ("ctrl+p", "escape", "escape"):
+            await press_key(pilot, app, key)
+        assert app.screen is app.study_screen and session.writer.seq == seq
+        assert session.engine.demo.start is not None
 
 
-def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tmp_path):
+async def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tmp_path):
     """A burst of keys (a slow SSH link delivers them at once) acts like the same keys typed
     slowly: each goes to the screen that is current when its turn comes."""
-    async def go():
-        app = LfdApp(config=small_config, sessions_dir=tmp_path, participant="B1",
-                     condition="ef", seed=1)
-        async with app.run_test(size=(80, 24)) as pilot:
+    app = LfdApp(config=small_config, sessions_dir=tmp_path, participant="B1",
+                 condition="ef", seed=1)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        # The statement does not fit 80 x 24: its first Enter shows the rest of it.
+        for key in ["enter", "enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
+            event = key_event(key)
+            event.set_sender(app)
+            app.post_message(event)
+        for _ in range(10):
             await settle(pilot, app)
-            # The statement does not fit 80 x 24: its first Enter shows the rest of it.
-            for key in ["enter", "enter", "y", "3", "5", "enter", "enter", "enter", "enter"]:
-                event = key_event(key)
-                event.set_sender(app)
-                app.post_message(event)
-            for _ in range(10):
-                await settle(pilot, app)
-            assert app.session.step.name == E.INSTRUCTIONS
-            assert app.session.step.info["page"] == 4
-            assert app.study_screen.view.has_focus
-        app.session.close()
-        kinds = [t for t, _ in inputs_of(app.session)]
-        assert kinds == ["continue", "consent", "demographics", "continue", "continue", "continue"]
-        assert inputs_of(app.session)[2][1]["answers"] == {"robotics_experience": 3, "ml_experience": 5}
-    run(go())
+        assert app.session.step.name == E.INSTRUCTIONS
+        assert app.session.step.info["page"] == 4
+        assert app.study_screen.view.has_focus
+    app.session.close()
+    kinds = [t for t, _ in inputs_of(app.session)]
+    assert kinds == ["continue", "consent", "demographics", "continue", "continue", "continue"]
+    assert inputs_of(app.session)[2][1]["answers"] == {"robotics_experience": 3, "ml_experience": 5}
 
 
-def test_participant_texts_are_never_markup(tmp_path):
+async def test_participant_texts_are_never_markup(tmp_path):
     config = study_from_text(SMALL_STUDY + '\n[texts]\nconsent = "Agree? [b]not bold[/b] [R] [/]"\n')
 
-    async def go():
-        app, session = app_at(config, tmp_path, E.CONSENT)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
-        session.close()
-    run(go())
+    async with screen_at(config, tmp_path, E.CONSENT) as (app, session, pilot):
+        assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
 
 
 # ------------------------------------------------------------------ issue 13: what is shown
-def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
+async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
     """Issue 13.4: the move that completes a set (and the practice) is drawn, with 'counts 2
     of 2', before the performance screen replaces the demonstration screen."""
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
-                              final_hold=3.0)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            engine = session.engine
-            goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
-            start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
-                         if abs(engine.world.map.cell(int(s))[0] - goal[0])
-                         + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
-            await press_event(pilot, app, "choose_start", {"cell": list(start)})
-            way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
-                (goal[0] - start[0], goal[1] - start[1])]
-            key = key_event(way)
-            key.set_sender(app)
-            app.post_message(key)
-            for _ in range(200):                          # until learning is done
-                await pilot.pause(0.05)
-                if app._hold_worker is not None:
-                    break
-            assert session.step.name == E.PERFORMANCE and app.busy   # held, not yet shown
-            assert not app.study_screen.query_one("#busy").display   # the spinner is gone
-            text = screen_text(app)
-            assert "this demonstration counts (2 of 2 in this set)" in text, text
-            assert "Moves used: 1 /" in text
-            grid = app.study_screen.view.query_one("#grid")
-            assert grid.cell_at(tuple(goal))[1] == "robot"          # drawn where it ended
-            enter = key_event("enter")                               # ignored while held
-            enter.set_sender(app)
-            app.post_message(enter)
-            await pilot.pause(0.1)
-            assert isinstance(app.study_screen.view, DemoView)
-            await app.wait_idle()
-            await settle(pilot, app)
-            assert type(app.study_screen.view).__name__ == "PerformanceView"
-            assert session.step.name == E.PERFORMANCE
-        session.close()
-    run(go())
+    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+                          final_hold=3.0)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        engine = session.engine
+        goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
+        start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
+                     if abs(engine.world.map.cell(int(s))[0] - goal[0])
+                     + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
+        await press_event(pilot, app, "choose_start", {"cell": list(start)})
+        way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
+            (goal[0] - start[0], goal[1] - start[1])]
+        key = key_event(way)
+        key.set_sender(app)
+        app.post_message(key)
+        for _ in range(200):                          # until learning is done
+            await pilot.pause(0.05)
+            if app._hold_worker is not None:
+                break
+        assert session.step.name == E.PERFORMANCE and app.busy   # held, not yet shown
+        assert not app.study_screen.query_one("#busy").display   # the spinner is gone
+        text = screen_text(app)
+        assert "this demonstration counts (2 of 2 in this set)" in text, text
+        assert "Moves used: 1 /" in text
+        grid = app.study_screen.view.query_one("#grid")
+        assert grid.cell_at(tuple(goal))[1] == "robot"          # drawn where it ended
+        enter = key_event("enter")                               # ignored while held
+        enter.set_sender(app)
+        app.post_message(enter)
+        await pilot.pause(0.1)
+        assert isinstance(app.study_screen.view, DemoView)
+        await app.wait_idle()
+        await settle(pilot, app)
+        assert type(app.study_screen.view).__name__ == "PerformanceView"
+        assert session.step.name == E.PERFORMANCE
+    session.close()
 
 
-def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
+async def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
     """Issue 13.5: one line from the study's texts as the real task starts after the practice,
     and as teaching goes on after the first predictions."""
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.PRACTICE_FEEDBACK)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_event(pilot, app, "continue", {})
-            assert session.step.name == E.DEMONSTRATION
-            assert "Now the real task" in str(app.study_screen.query_one("#message").render())
-        session.close()
-        app2, session2 = app_at(small_config, tmp_path / "b", E.GOAL_PREDICTION, seed=4)
-        async with app2.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app2)
-            while session2.step.name == E.GOAL_PREDICTION:
-                await press_event(pilot, app2, "predict_goal", {"goal": "none", "certainty": 4})
-            assert session2.step.name == E.DEMONSTRATION and session2.step.info["set"] == 2
-            assert "Back to teaching" in str(app2.study_screen.query_one("#message").render())
-        session2.close()
-    run(go())
+    async with screen_at(small_config, tmp_path, E.PRACTICE_FEEDBACK) as (app, session, pilot):
+        await press_event(pilot, app, "continue", {})
+        assert session.step.name == E.DEMONSTRATION
+        assert "Now the real task" in str(app.study_screen.query_one("#message").render())
+    app2, session2 = app_at(small_config, tmp_path / "b", E.GOAL_PREDICTION, seed=4)
+    async with app2.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app2)
+        while session2.step.name == E.GOAL_PREDICTION:
+            await press_event(pilot, app2, "predict_goal", {"goal": "none", "certainty": 4})
+        assert session2.step.name == E.DEMONSTRATION and session2.step.info["set"] == 2
+        assert "Back to teaching" in str(app2.study_screen.query_one("#message").render())
+    session2.close()
 
 
-def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
+async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
     """Issue 13.7: a 'please answer' warning goes once answered; a wall start is said in the
     participant's words; a dialog's footer does not show the keys of the screen below."""
-    async def go():
-        app, session = app_at(small_config, tmp_path, E.DEMOGRAPHICS)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "6")
-            await press_key(pilot, app, "enter")
-            assert "answer question 2" in screen_text(app)
-            await press_key(pilot, app, "3")
-            assert "answer question 2" not in screen_text(app)
-            await press_key(pilot, app, "question_mark")
-            assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
-            await press_key(pilot, app, "x")
-            assert "1-7 answer" in str(app.study_screen.query_one("#keybar").render())
-        session.close()
-        app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
-        async with app2.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app2)
-            view = app2.study_screen.view
-            wall = next((r, c) for r in range(view.world.map.shape[0])
-                        for c in range(view.world.map.shape[1])
-                        if view.world.map.text.splitlines()[r][c] == "#")
-            view.cursor = wall
-            seq = session2.writer.seq
-            await press_key(pilot, app2, "enter")
-            text = screen_text(app2)
-            assert "That cell is a wall" in text and "not a free cell of map" not in text
-            assert session2.writer.seq == seq and session2.engine.demo.start is None
-        session2.close()
-    run(go())
+    async with screen_at(small_config, tmp_path, E.DEMOGRAPHICS) as (app, session, pilot):
+        await press_key(pilot, app, "6")
+        await press_key(pilot, app, "enter")
+        assert "answer question 2" in screen_text(app)
+        await press_key(pilot, app, "3")
+        assert "answer question 2" not in screen_text(app)
+        await press_key(pilot, app, "question_mark")
+        assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
+        await press_key(pilot, app, "x")
+        assert "1-7 answer" in str(app.study_screen.query_one("#keybar").render())
+    app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
+    async with app2.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app2)
+        view = app2.study_screen.view
+        wall = next((r, c) for r in range(view.world.map.shape[0])
+                    for c in range(view.world.map.shape[1])
+                    if view.world.map.text.splitlines()[r][c] == "#")
+        view.cursor = wall
+        seq = session2.writer.seq
+        await press_key(pilot, app2, "enter")
+        text = screen_text(app2)
+        assert "That cell is a wall" in text and "not a free cell of map" not in text
+        assert session2.writer.seq == seq and session2.engine.demo.start is None
+    session2.close()

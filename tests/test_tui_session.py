@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 
 import numpy as np
 import pytest
@@ -58,10 +57,10 @@ async def play(app, teacher) -> None:
 
 
 @pytest.mark.parametrize("condition", ["ef", "nf"])
-def test_whole_session_by_keys_matches_the_engine(small_config, tmp_path, condition):
+async def test_whole_session_by_keys_matches_the_engine(small_config, tmp_path, condition):
     app = LfdApp(config=small_config, sessions_dir=tmp_path, participant=f"W{condition}",
                  condition=condition, seed=21)
-    asyncio.run(play(app, ContinueOnceTeacher(np.random.default_rng(2))))
+    await play(app, ContinueOnceTeacher(np.random.default_rng(2)))
     path = app.session.path
     result = replay(path)                              # the engine alone, same events
     assert result.differences == []
@@ -118,38 +117,35 @@ def test_replay_through_app_reports_differences(small_config, tmp_path):
     assert diffs and "no key" in diffs[0].replace("not made by any key", "no key")
 
 
-def test_replay_in_app_plays_the_log_and_writes_nothing(small_config, tmp_path):
+async def test_replay_in_app_plays_the_log_and_writes_nothing(small_config, tmp_path):
     sessions = tmp_path / "sessions"
     session = P.prepare_session(small_config, sessions, "R3", "ef", 6, E.ACTION_PREDICTION)
     session.close()
     before = sorted(p.name for p in sessions.iterdir())
 
-    async def go():
-        app = make_replay_app(session.path, speed=1000.0, animation="none")
-        player = app.replay
-        async with app.run_test(size=(80, 24)) as pilot:
-            await P.settle(pilot, app)
-            await P.press_key(pilot, app, "space")       # pause
-            assert player.paused
-            index = player.index
-            await P.press_key(pilot, app, "n")           # one event
-            assert player.index == index + 1
-            await P.press_key(pilot, app, "space")       # play on to the end
-            for _ in range(400):
-                if player.done and not app.busy:
-                    break
-                await pilot.pause(0.02)
-            assert player.done
-            assert app.session.step.name == E.ACTION_PREDICTION
-            topbar = str(app.screen.query_one("#topbar").render())
-            assert "REPLAY" in topbar and app.study_screen.view.title() in topbar
-            # The counter counts the log's events (seq), not only the inputs fed.
-            keybar = str(app.screen.query_one("#keybar").render())
-            last_input = player.inputs[-1]["seq"]
-            assert f"event {last_input} of {player.last_seq} (input {len(player.inputs)} of " \
-                   f"{len(player.inputs)})" in keybar and player.last_seq > len(player.inputs)
-            await P.press_key(pilot, app, "q")
-        return player
-    player = asyncio.run(go())
+    app = make_replay_app(session.path, speed=1000.0, animation="none")
+    player = app.replay
+    async with app.run_test(size=(80, 24)) as pilot:
+        await P.settle(pilot, app)
+        await P.press_key(pilot, app, "space")       # pause
+        assert player.paused
+        index = player.index
+        await P.press_key(pilot, app, "n")           # one event
+        assert player.index == index + 1
+        await P.press_key(pilot, app, "space")       # play on to the end
+        for _ in range(400):
+            if player.done and not app.busy:
+                break
+            await pilot.pause(0.02)
+        assert player.done
+        assert app.session.step.name == E.ACTION_PREDICTION
+        topbar = str(app.screen.query_one("#topbar").render())
+        assert "REPLAY" in topbar and app.study_screen.view.title() in topbar
+        # The counter counts the log's events (seq), not only the inputs fed.
+        keybar = str(app.screen.query_one("#keybar").render())
+        last_input = player.inputs[-1]["seq"]
+        assert f"event {last_input} of {player.last_seq} (input {len(player.inputs)} of " \
+               f"{len(player.inputs)})" in keybar and player.last_seq > len(player.inputs)
+        await P.press_key(pilot, app, "q")
     assert player.index == len(player.inputs)
     assert sorted(p.name for p in sessions.iterdir()) == before

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import os
 import shutil
@@ -14,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import SMALL_STUDY, Tmux
+from helpers import SMALL_STUDY, Tmux
 from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import find_sessions, read_log
@@ -47,12 +46,11 @@ def test_every_cell_kind_has_its_own_glyph(glyphs):
     assert set(PALETTE) == set(ROLES)
 
 
-def _demo_scene(app_kwargs, tmp_path, env_no_color=False):
+async def _demo_scene(app_kwargs, tmp_path, env_no_color=False):
     """Rendered grid lines of a demonstration in progress (trail, robot) and of the cursor."""
     config = study_from_text(SMALL_STUDY)
     session = prepare_session(config, tmp_path, "NC1", "ef", 9, E.DEMONSTRATION)
-
-    async def go():
+    try:
         app = LfdApp(session, **app_kwargs)
         async with app.run_test(size=(80, 24)) as pilot:
             await settle(pilot, app)
@@ -65,15 +63,13 @@ def _demo_scene(app_kwargs, tmp_path, env_no_color=False):
             driving = [grid.render_line(y).text for y in range(grid.size.height)]
             strips = [grid.render_line(y) for y in range(grid.size.height)]
             return app, choosing, driving, strips
-    try:
-        return asyncio.run(go())
     finally:
         session.close()
 
 
-def test_no_color_still_distinguishes_every_cell_kind(tmp_path, monkeypatch):
+async def test_no_color_still_distinguishes_every_cell_kind(tmp_path, monkeypatch):
     monkeypatch.setenv("NO_COLOR", "1")           # read when the App is created
-    app, choosing, driving, _ = _demo_scene({}, tmp_path)
+    app, choosing, driving, _ = await _demo_scene({}, tmp_path)
     assert app.no_color
     g = app.glyphs
     text_choosing, text_driving = "\n".join(choosing), "\n".join(driving)
@@ -83,8 +79,8 @@ def test_no_color_still_distinguishes_every_cell_kind(tmp_path, monkeypatch):
     assert any(arrow in text_driving for arrow in g.arrows)        # the trail
 
 
-def test_ascii_rendering_is_plain_ascii(tmp_path):
-    app, choosing, driving, _ = _demo_scene({"ascii_only": True}, tmp_path)
+async def test_ascii_rendering_is_plain_ascii(tmp_path):
+    app, choosing, driving, _ = await _demo_scene({"ascii_only": True}, tmp_path)
     for line in choosing + driving:
         assert all(ord(ch) < 128 for ch in line), line
     assert "P" in "".join(choosing) and "N" in "".join(choosing) and "+" in "".join(choosing)
@@ -172,12 +168,7 @@ def test_real_terminal_in_tmux(tmp_path):
         tmux.wait_for("Enter continue")
         assert "Concerns about the conduct" in tmux.screen()
         tmux.keys("Enter")
-        tmux.wait_for("Do you consent")
-        tmux.keys("y")
-        tmux.wait_for("About you")
-        tmux.keys("4", "2", "Enter")
-        tmux.wait_for("The only page of instructions")
-        tmux.keys("Enter")
+        tmux.consent_to_practice()
         tmux.wait_for("PRACTICE")
         tmux.keys("C-e")                                 # survives tmux
         tmux.wait_for("Experimenter controls")
@@ -301,7 +292,7 @@ def _screen_lines(app) -> list[str]:
     return [strip.text for strip in app.screen._compositor.render_strips()]
 
 
-def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path):
+async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path):
     """Issue 13.6/13.7: with --ascii, every screen of a whole session (dialogs and help
     included) is plain ASCII, texts name the goals as drawn, and the key bar is never cut."""
     import numpy as np
@@ -323,31 +314,29 @@ def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path)
             if "ctrl+q quit" not in lines[-1]:
                 problems.append(f"{where}: key bar cut: {lines[-1].strip()!r}")
 
-    async def go():
-        app = LfdApp(config=config, sessions_dir=tmp_path, participant="AS1", condition="ef",
-                     seed=3, ascii_only=True, final_hold=0.0)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            for _ in range(2000):
-                step = app.session.step
-                if step.name == E.ENDED:
-                    break
-                check(app, step.name)
-                if step.name not in seen_steps:       # its help, once per step
-                    seen_steps.add(step.name)
-                    await press_key(pilot, app, "question_mark")
-                    check(app, f"{step.name} help")
-                    await press_key(pilot, app, "x")
-                if step.name == E.INSTRUCTIONS and step.info["page"] == 2:
-                    text = str(app.study_screen.view.query_one("#page-text").content)
-                    assert "the letter P, in blue" in text and "the letter N, in green" in text
-                    assert "pentagon" not in text
-                await press_event(pilot, app, *teacher.act(app.session.engine))
-            check(app, "end")
-            await press_key(pilot, app, "ctrl+q")
-        app.session.close()
+    app = LfdApp(config=config, sessions_dir=tmp_path, participant="AS1", condition="ef",
+                 seed=3, ascii_only=True, final_hold=0.0)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        for _ in range(2000):
+            step = app.session.step
+            if step.name == E.ENDED:
+                break
+            check(app, step.name)
+            if step.name not in seen_steps:       # its help, once per step
+                seen_steps.add(step.name)
+                await press_key(pilot, app, "question_mark")
+                check(app, f"{step.name} help")
+                await press_key(pilot, app, "x")
+            if step.name == E.INSTRUCTIONS and step.info["page"] == 2:
+                text = str(app.study_screen.view.query_one("#page-text").content)
+                assert "the letter P, in blue" in text and "the letter N, in green" in text
+                assert "pentagon" not in text
+            await press_event(pilot, app, *teacher.act(app.session.engine))
+        check(app, "end")
+        await press_key(pilot, app, "ctrl+q")
+    app.session.close()
 
-    asyncio.run(go())
     assert app_steps_all(seen_steps)
     assert problems == [], "\n".join(problems)
 
@@ -359,7 +348,7 @@ def app_steps_all(seen: set[str]) -> bool:
             E.ACTION_PREDICTION, E.GOAL_PREDICTION, E.SURVEY, E.DEBRIEF} <= seen
 
 
-def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
+async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
     """Issue 13.6: the drawing mode is part of the session: a session started with --ascii
     resumes in ASCII without --ascii (and the header says so)."""
     from lfdtui.study.session import Session
@@ -367,29 +356,23 @@ def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
 
     config = study_from_text(SMALL_STUDY)
 
-    async def start():
-        app = LfdApp(config=config, sessions_dir=tmp_path, participant="RA1", condition="ef",
-                     seed=2, ascii_only=True)
-        async with app.run_test(size=(80, 24)) as pilot:
-            await settle(pilot, app)
-            await press_key(pilot, app, "ctrl+q")
-            await press_key(pilot, app, "y")
-        app.session.close()
-        return app.session.path
-
-    path = asyncio.run(start())
+    app = LfdApp(config=config, sessions_dir=tmp_path, participant="RA1", condition="ef",
+                 seed=2, ascii_only=True)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        await press_key(pilot, app, "ctrl+q")
+        await press_key(pilot, app, "y")
+    app.session.close()
+    path = app.session.path
     assert read_log(path).header["drawing"] == "ascii"
     session, _ = Session.resume(tmp_path, "RA1", config)
     try:
         assert session_ascii(session.header) is True
         app = LfdApp(session, ascii_only=session_ascii(session.header))
-
-        async def resumed():
-            async with app.run_test(size=(80, 24)) as pilot:
-                await settle(pilot, app)
-                assert app.glyphs is ASCII
-                assert all(ord(ch) < 128 for line in _screen_lines(app) for ch in line)
-        asyncio.run(resumed())
+        async with app.run_test(size=(80, 24)) as pilot:
+            await settle(pilot, app)
+            assert app.glyphs is ASCII
+            assert all(ord(ch) < 128 for line in _screen_lines(app) for ch in line)
     finally:
         session.close()
     unicode_header = {"drawing": "unicode"}

@@ -17,7 +17,7 @@ from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import MAX_LINE_BYTES, LogError, read_log, session_file_name, parse_utc
 from lfdtui.study.session import Session
-from conftest import SMALL_STUDY
+from helpers import SMALL_STUDY
 
 
 def lfdtui(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
