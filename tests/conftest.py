@@ -1,12 +1,15 @@
-"""Fixtures the tests share; the helper functions and classes are in helpers.py."""
+"""Fixtures the tests share (the helper functions and classes are in helpers.py), and the
+signal dispositions every child process of the tests starts with."""
 
 from __future__ import annotations
 
 import pytest
 
-from helpers import SMALL_STUDY
+from helpers import SMALL_STUDY, children_start_with_default_signals
 from lfdtui.study.config import study_from_text
 from lfdtui.world import GridWorld, load_map
+
+children_start_with_default_signals()   # before any test starts a child
 
 
 @pytest.fixture(scope="session")

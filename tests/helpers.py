@@ -8,6 +8,7 @@ script; ``tests.helpers`` would only resolve with the checkout itself on sys.pat
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import time
 
@@ -139,3 +140,20 @@ class Tmux:
         self.wait_for("The only page of instructions")
         self.keys("Enter")
 
+
+# ------------------------------------------------------------------ child processes
+
+def _ignore(signum, frame) -> None:
+    """Ignore the signal in the test process itself (as it was asked to)."""
+
+
+def children_start_with_default_signals() -> None:
+    """The test process may be started with SIGHUP ignored (``nohup pytest``) or SIGINT
+    ignored (a background job): an ignored signal stays ignored across exec, so every child
+    would inherit it, and the crash tests, which hang up on a child or close its terminal,
+    would find it still running. A caught signal is reset to its default by exec: catching
+    and dropping it here keeps this process as deaf to it as asked, while every program the
+    tests start (lfdtui, tmux, sshd, a browser) begins with the default action."""
+    for signum in (signal.SIGHUP, signal.SIGINT):
+        if signal.getsignal(signum) == signal.SIG_IGN:
+            signal.signal(signum, _ignore)

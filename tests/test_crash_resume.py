@@ -123,12 +123,6 @@ def section(output: str, path: Path) -> str:
     return "\n".join(lines[start:end])
 
 
-def default_hangup() -> None:
-    """In the child: SIGHUP does what it does by default (ends it), even when the tests run
-    with it ignored (under nohup, which the child would inherit)."""
-    signal.signal(signal.SIGHUP, signal.SIG_DFL)
-
-
 @pytest.fixture(scope="module")
 def crashed(tmp_path_factory):
     root = tmp_path_factory.mktemp("crash")
@@ -137,8 +131,7 @@ def crashed(tmp_path_factory):
         s.proc = subprocess.Popen(
             [sys.executable, "-m", "lfdtui", "simulate", "-n", "1", "--seed", str(s.seed),
              "--out", str(s.folder), "--pace", "0.02", "--condition", s.condition],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV,
-            preexec_fn=default_hangup)
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
     pending = list(SCENARIOS)
     deadline = time.monotonic() + 60
     try:
