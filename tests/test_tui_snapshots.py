@@ -7,13 +7,15 @@ no blinking cursor). Update after an intended change of the look with
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import pytest
+from textual.widgets import Input
 
 from lfdtui.study import engine as E
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
-
-
 
 
 def snapshot_app(config, folder, step, occurrence=1, ascii_only=False):
@@ -27,6 +29,8 @@ def keys(*names):
         await settle(pilot, app)
         for name in names:
             await press_key(pilot, app, name)
+        for field in app.screen.query(Input):   # a focused input's cursor: drawn, not blinking
+            field.cursor_blink = False
     return run_before
 
 
@@ -63,5 +67,46 @@ def test_snapshot_overflowing_page(snap_compare, small_config, tmp_path, step, o
     app, session = snapshot_app(small_config, tmp_path, step, occurrence)
     try:
         assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
+    finally:
+        session.close()
+
+
+@pytest.mark.parametrize("step,press", [
+    (E.CONSENT, ()),
+    (E.INSTRUCTIONS, ()),                 # page 1: the legend and the worked example
+    (E.PERFORMANCE, ()),
+    (E.AFTER_TASK, ()),                   # after set 2 of at most 3: continue or stop
+])
+def test_snapshot_screen(snap_compare, small_config, tmp_path, step, press):
+    config = dataclasses.replace(small_config, max_sets=3)
+    app, session = snapshot_app(config, tmp_path, step)
+    try:
+        assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
+    finally:
+        session.close()
+
+
+@pytest.mark.parametrize("press", [
+    ("ctrl+q",),                                      # quit? (the session stays resumable)
+    ("question_mark",),                               # the keys of this screen
+    ("enter", "r"),                                   # start again? (after choosing a start)
+    ("ctrl+e",),                                      # the experimenter's menu
+    ("ctrl+e", "p"),                                  # paused by the experimenter
+    ("ctrl+e", "a", *"fire alarm"),                   # the reason for aborting
+    ("ctrl+e", "a", *"fire alarm", "enter"),          # abort? (cannot be undone)
+], ids=["quit", "help", "restart", "experimenter", "paused", "abort_reason", "abort_confirm"])
+def test_snapshot_dialog(snap_compare, small_config, tmp_path, monkeypatch, press):
+    monkeypatch.chdir(tmp_path)               # the quit dialog's resume command names no tmp path
+    app, session = snapshot_app(small_config, Path("sessions"), E.DEMONSTRATION)
+    try:
+        assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
+    finally:
+        session.close()
+
+
+def test_snapshot_terminal_too_small(snap_compare, small_config, tmp_path):
+    app, session = snapshot_app(small_config, tmp_path, E.DEMONSTRATION)
+    try:
+        assert snap_compare(app, terminal_size=(60, 20), run_before=keys())
     finally:
         session.close()
