@@ -71,17 +71,17 @@ def test_snapshot_overflowing_page(snap_compare, small_config, tmp_path, step, o
         session.close()
 
 
-@pytest.mark.parametrize("step,press", [
-    (E.CONSENT, ()),
-    (E.INSTRUCTIONS, ()),                 # page 1: the legend and the worked example
-    (E.PERFORMANCE, ()),
-    (E.AFTER_TASK, ()),                   # after set 2 of at most 3: continue or stop
+@pytest.mark.parametrize("step", [
+    E.CONSENT,
+    E.INSTRUCTIONS,                       # page 1: the legend and the worked example
+    E.PERFORMANCE,
+    E.AFTER_TASK,                         # after set 2 of at most 3: continue or stop
 ])
-def test_snapshot_screen(snap_compare, small_config, tmp_path, step, press):
+def test_snapshot_screen(snap_compare, small_config, tmp_path, step):
     config = dataclasses.replace(small_config, max_sets=3)
     app, session = snapshot_app(config, tmp_path, step)
     try:
-        assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
+        assert snap_compare(app, terminal_size=(80, 24), run_before=keys())
     finally:
         session.close()
 
