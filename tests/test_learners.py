@@ -10,7 +10,8 @@ import dense_reference as dense
 from conftest import make_demo, make_world
 from lfdtui.explain import summarise_rollouts
 from lfdtui.learn import BehaviouralCloning, MaxEntIRL, make_learner
-from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations, neighbour_pairs
+from lfdtui.learn.maxent import (MaxEntObjective, PriorWhitening, flatten_demonstrations,
+                                 neighbour_pairs)
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.sim.driving import drive
 from lfdtui.world import GridWorld, load_map
@@ -295,6 +296,39 @@ def test_fit_reward_honours_gradient_tolerance(default_world):
     assert result.success
     assert result.nit < 300
     assert np.abs(gradient).max() <= 1e-6
+
+
+def test_prior_whitening_turns_the_prior_into_half_the_squared_norm(default_world):
+    # u = R r with R^T R = l2 I + smoothness * Laplacian: u.u is the prior's quadratic form,
+    # reward() inverts coordinates(), and gradient() is the adjoint of reward() (the chain rule).
+    w = default_world
+    pairs = neighbour_pairs(w)
+    whitening = PriorWhitening(w.n_states, pairs, 0.3, 10.0)
+    rng = np.random.default_rng(4)
+    r, du, g = rng.normal(size=(3, w.n_states))
+    u = whitening.coordinates(r)
+    diff = r[pairs[:, 0]] - r[pairs[:, 1]]
+    assert u @ u == pytest.approx(0.3 * r @ r + 10.0 * diff @ diff, rel=1e-12)
+    np.testing.assert_allclose(whitening.reward(u), r, rtol=0, atol=1e-12)
+    assert whitening.gradient(g) @ du == pytest.approx(g @ whitening.reward(du), rel=1e-12)
+
+
+def test_preconditioned_fit_reaches_the_plain_fits_optimum_in_fewer_iterations(default_world):
+    w = default_world
+    demos = driven_demos(w, np.random.default_rng(2).choice(w.start_states, 10, replace=False), seed=2)
+    whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(w, demos)
+    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6).fit_reward(w, demos)
+    assert whitened_result.success and plain_result.success
+    assert whitened_result.nit < plain_result.nit
+    _, gradient = objective_for(w, demos, 0.3, 10.0)(whitened)
+    assert np.abs(gradient).max() < 1e-6
+    np.testing.assert_array_equal(whitened_result.jac, gradient)
+    # both are within |gradient| / l2 of the one optimum (strong convexity)
+    assert np.linalg.norm(whitened - plain) < 2 * 1e-6 * np.sqrt(w.n_states) / 0.3
+    # warm-started at the optimum it stops before the first iteration
+    again, result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(
+        w, demos, initial_reward=whitened)
+    assert result.nit == 0 and result.success and np.abs(again - whitened).max() < 1e-12
 
 
 def test_maxent_fit_is_deterministic(default_world):

@@ -26,7 +26,15 @@ l2 = 0.3, smoothness = 10 gave 1.0 on every seed, and 0.94-1.0 on 64x64. Centrin
 prior on the mean reward, or on a negative "living cost", was tried and was worse (loops).
 
 Optimiser: scipy's L-BFGS-B, from r = 0 (or a given initial reward: a warm start), stopping when the largest gradient component falls
-below `gradient_tolerance` or after `max_iterations` iterations.
+below `gradient_tolerance` or after `max_iterations` iterations. With `precondition` it runs
+in the prior's whitened coordinates u = R r instead, with R^T R the prior's Hessian
+H = l2 I + smoothness * (graph Laplacian of the neighbour pairs) (a sparse Cholesky factor, see
+`PriorWhitening`): there the prior is ||u||^2 / 2 and the smoothness term no longer makes the
+problem ill-conditioned. The optimum and the stopping rule (on the reward's gradient) are the
+same; on the bench scenario it takes 36 L-BFGS iterations instead of 59 at 48 x 48 and 61
+instead of 94 at 128 x 128. It is off by default: the iterates differ (the result by less
+than the tolerance allows, max |r difference| 8e-4 at 48 x 48), and a session log's replay
+must fit exactly as the session did; the log header does not yet record the option.
 
 Preset ``paper``: Ziebart et al. (2008)'s plain algorithm as papers usually run it: no prior
 (l2 = smoothness = 0) and a fixed number `steps` of gradient steps
@@ -97,6 +105,45 @@ def neighbour_pairs(world: GridWorld) -> np.ndarray:
 POLICY_MEMORY = 8 * 1024 * 1024
 """Bytes of soft policy an evaluation may keep at once (default 8 MiB); longer horizons on
 larger maps switch to checkpointed backward values (see `MaxEntObjective.__call__`)."""
+
+
+class PriorWhitening:
+    """r = R^-1 u with R^T R = H = l2 I + smoothness * L (L: graph Laplacian of `pairs`), from a
+    sparse LDL^T factor of H in a fill-reducing order (SuperLU, symmetric mode): L-BFGS on u
+    sees the prior as ||u||^2 / 2. Needs l2 > 0 (H positive definite). Vectors are (S,)."""
+
+    def __init__(self, n_states: int, pairs: np.ndarray, l2: float, smoothness: float):
+        from scipy import sparse
+        from scipy.sparse import linalg
+
+        adjacency = sparse.coo_matrix((np.full(len(pairs), smoothness), (pairs[:, 0], pairs[:, 1])),
+                                      shape=(n_states, n_states))
+        adjacency = (adjacency + adjacency.T).tocsr()
+        hessian = sparse.diags(l2 + np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
+        factor = linalg.splu(hessian.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                             options={"SymmetricMode": True})
+        if not np.array_equal(factor.perm_r, factor.perm_c):
+            raise ArithmeticError("the prior's factorisation pivoted: not a symmetric LDL^T")
+        self.order = np.argsort(factor.perm_c)     # H[order][:, order] = L D L^T
+        self.upper = factor.L.T.tocsr()
+        self.root = np.sqrt(factor.U.diagonal())
+        # L's own LU (no pivoting, no fill: L itself) gives SuperLU's triangular solves in C
+        self._lower = linalg.splu(factor.L.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                  options={"SymmetricMode": True})
+
+    def reward(self, u: np.ndarray) -> np.ndarray:
+        """r = R^-1 u."""
+        r = np.empty_like(u)
+        r[self.order] = self._lower.solve(u / self.root, trans="T")
+        return r
+
+    def gradient(self, reward_gradient: np.ndarray) -> np.ndarray:
+        """df/du = R^-T df/dr."""
+        return self._lower.solve(reward_gradient[self.order]) / self.root
+
+    def coordinates(self, reward: np.ndarray) -> np.ndarray:
+        """u = R r."""
+        return self.root * (self.upper @ reward[self.order])
 
 
 class MaxEntObjective:
@@ -231,12 +278,57 @@ def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, 
         message=f"{steps} fixed gradient steps" + ("" if success else " (gradient above tolerance)"))
 
 
+def whitened_lbfgs(objective: MaxEntObjective, start: np.ndarray, whitening: PriorWhitening,
+                   gradient_tolerance: float, max_iterations: int):
+    """L-BFGS-B on u = R r (see `PriorWhitening`) from `start` (S,) rewards, stopping when the
+    reward's largest gradient component falls below `gradient_tolerance` (checked after each
+    iteration, as L-BFGS-B's own test would be on u). Returns (S,) reward and an
+    OptimizeResult (x and jac in reward coordinates, fun, nit, nfev, success, message)."""
+    from scipy import optimize
+
+    last: dict = {"u": None}
+    evaluations = 0
+
+    def whitened(u: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal evaluations
+        if last["u"] is None or not np.array_equal(u, last["u"]):
+            reward = whitening.reward(u)
+            value, gradient = objective(reward)
+            evaluations += 1
+            last.update(u=u.copy(), reward=reward, fun=value, jac=gradient)
+        return last["fun"], whitening.gradient(last["jac"])
+
+    def converged() -> bool:
+        return bool(np.abs(last["jac"]).max() < gradient_tolerance)
+
+    def stop_when_converged(intermediate_result: optimize.OptimizeResult) -> None:
+        whitened(intermediate_result.x)
+        if converged():
+            raise StopIteration
+
+    whitened(whitening.coordinates(start))
+    iterations, message = 0, "the largest gradient component is below gradient_tolerance"
+    if not converged():
+        result = optimize.minimize(
+            whitened, last["u"], jac=True, method="L-BFGS-B", callback=stop_when_converged,
+            options={"maxiter": max_iterations, "gtol": 0.0, "ftol": 0.0, "maxcor": 20})
+        whitened(result.x)
+        iterations = int(result.nit)
+        if not converged():
+            message = str(result.message)
+    return last["reward"], optimize.OptimizeResult(
+        x=last["reward"], fun=last["fun"], jac=last["jac"], nit=iterations, nfev=evaluations,
+        success=converged(), message=message)
+
+
 class MaxEntIRL:
     """MaxEnt IRL + value iteration.
 
     `l2` and `smoothness` weight the prior (see the module docstring); `discount` and
     `vi_tolerance` are value iteration's; `gradient_tolerance` and `max_iterations` stop L-BFGS.
     `preset` "paper": no prior, `steps` plain gradient steps of `learning_rate` instead.
+    `precondition` runs L-BFGS in the prior's whitened coordinates (`whitened_lbfgs`; needs
+    l2 > 0, else it has no effect): the same optimum and stopping rule in fewer iterations.
     """
 
     name = "maxent"
@@ -244,7 +336,7 @@ class MaxEntIRL:
     def __init__(self, l2: float = 0.3, smoothness: float = 10.0, discount: float = 0.9,
                  gradient_tolerance: float = 1e-3, max_iterations: int = 300,
                  vi_tolerance: float = 1e-8, preset: str = "regularised", steps: int = 100,
-                 learning_rate: float = 0.5):
+                 learning_rate: float = 0.5, precondition: bool = False):
         if preset not in MAXENT_PRESETS:
             raise ValueError(f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
         self.preset = preset
@@ -256,6 +348,7 @@ class MaxEntIRL:
         self.gradient_tolerance = gradient_tolerance
         self.max_iterations = max_iterations
         self.vi_tolerance = vi_tolerance
+        self.precondition = precondition
 
     def fit_reward(self, world: GridWorld, demos: list[Demonstration],
                    matrix: sparse.csr_matrix | None = None,
@@ -277,6 +370,10 @@ class MaxEntIRL:
         if self.preset == "paper":
             return plain_gradient_steps(objective, world.n_states, self.steps,
                                         self.learning_rate / len(demos), self.gradient_tolerance)
+        if self.precondition and self.l2 > 0:
+            whitening = PriorWhitening(world.n_states, objective.pairs, self.l2, self.smoothness)
+            return whitened_lbfgs(objective, start, whitening, self.gradient_tolerance,
+                                  self.max_iterations)
         result = optimize.minimize(
             objective, start, jac=True, method="L-BFGS-B",
             options={"maxiter": self.max_iterations, "gtol": self.gradient_tolerance,
