@@ -125,6 +125,18 @@ def test_figures_are_valid_png_and_svg(analysed):
         assert svg.lstrip().startswith("<?xml") and "<svg" in svg
 
 
+def test_figures_drawn_in_parallel_are_the_sequential_figures(study, analysed, tmp_path):
+    # analyze draws its figures in forked processes (--jobs 0: one per CPU); --jobs 1 draws
+    # them one after the other in its own process: the same bytes either way
+    out, _ = analysed
+    result = runner.invoke(app, ["analyze", str(study), "--out", str(tmp_path), "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    for name in FIGURES:
+        for suffix in (".png", ".svg"):
+            assert (tmp_path / "figures" / f"{name}{suffix}").read_bytes() == \
+                (out / "figures" / f"{name}{suffix}").read_bytes(), name + suffix
+
+
 def test_report_links_every_table_and_figure_and_no_absolute_path(study, analysed):
     out, result = analysed
     report = (out / "report.md").read_text(encoding="utf-8")

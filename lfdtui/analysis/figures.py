@@ -20,12 +20,16 @@ pyplot, no display needed) and saved as PNG and SVG.
 
 Speed: each figure is laid out once (constrained layout, for the PNG) and the SVG reuses that
 layout; titles have a fixed position (automatic placement measures every tick label again);
-SVG text is kept as text (``svg.fonttype: none``: smaller, faster and editable).
+SVG text is kept as text (``svg.fonttype: none``: smaller, faster and editable). The five
+figures are independent: `write_figures` draws them in parallel processes when asked to.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Sequence
 
@@ -280,33 +284,48 @@ FIGURES = (
 )
 
 
+def _draw(drawing: tuple) -> list[Path]:
+    """Run one (function, args, kwargs) drawing; a worker process's task."""
+    function, args, kwargs = drawing
+    return function(*args, **kwargs)
+
+
+def _draw_all(drawings: list[tuple], jobs: int) -> list[list[Path]]:
+    """Every drawing's files, in order; `jobs` > 1 draws them in that many forked processes
+    (each figure is independent; fork shares the loaded modules, so nothing is imported again).
+    Without fork (not Linux) they are drawn here, one after the other."""
+    jobs = min(jobs, len(drawings))
+    if jobs < 2 or not sys.platform.startswith("linux"):
+        return [_draw(d) for d in drawings]
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+        return list(pool.map(_draw, drawings))
+
+
 def write_figures(folder: Path, selection: Selection, stats: StudyStats,
-                  specs: Sequence[MetricSpec], threshold: float | None = None) -> list[tuple[str, str, list[Path]]]:
-    """Draw every figure into `folder`; returns (name, caption, [png, svg]) per figure."""
+                  specs: Sequence[MetricSpec], threshold: float | None = None,
+                  jobs: int = 1) -> list[tuple[str, str, list[Path]]]:
+    """Draw every figure into `folder` (over `jobs` processes, see `_draw_all`); returns
+    (name, caption, [png, svg]) per figure, in the order of `FIGURES`."""
     folder.mkdir(parents=True, exist_ok=True)
     participants = [i.summary.metrics for i in selection.included]
     group = {g: [s for s in specs if s.group == g] for g in
              ("performance", "accuracy", "certainty", "time", "perception")}
     time_specs = [s for s in group["time"] if s.column.endswith(("initial_time_s", "final_time_s"))]
     survey_specs = [s for s in group["perception"] if s.column != "perception_mean"]
-    out = []
     mark = (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
             "participants simulated; times simulated" if selection.simulated else "")
     captions = {k: v + (" (simulated data)" if mark else "") for k, v in FIGURES}
-    out.append(("fig5_performance", captions["fig5_performance"],
-                performance_figure(selection, folder / "fig5_performance", threshold, mark)))
-    out.append(("fig6_performance_metrics", captions["fig6_performance_metrics"],
-                distribution_figure(participants, group["performance"], stats,
-                                    "Performance metrics (H1, H2)", folder / "fig6_performance_metrics",
-                                    mark=mark)))
-    out.append(("fig7_prediction_accuracy", captions["fig7_prediction_accuracy"],
-                distribution_figure(participants, group["accuracy"], stats,
-                                    "Prediction accuracy (H3)", folder / "fig7_prediction_accuracy",
-                                    mark=mark)))
-    out.append(("fig8_certainty_time", captions["fig8_certainty_time"],
-                distribution_figure(participants, group["certainty"] + time_specs, stats,
-                                    "Prediction certainty (H4) and time", folder / "fig8_certainty_time",
-                                    mark=mark)))
-    out.append(("fig9_survey", captions["fig9_survey"],
-                survey_figure(participants, survey_specs, stats, folder / "fig9_survey", mark)))
-    return out
+    panels = {"fig6_performance_metrics": (group["performance"], "Performance metrics (H1, H2)"),
+              "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
+              "fig8_certainty_time": (group["certainty"] + time_specs,
+                                      "Prediction certainty (H4) and time")}
+    drawings = {"fig5_performance": (performance_figure,
+                                     (selection, folder / "fig5_performance", threshold, mark), {}),
+                "fig9_survey": (survey_figure, (participants, survey_specs, stats,
+                                                folder / "fig9_survey", mark), {})}
+    for name, (panel_specs, title) in panels.items():
+        drawings[name] = (distribution_figure, (participants, panel_specs, stats, title, folder / name),
+                          {"mark": mark})
+    names = [name for name, _ in FIGURES]
+    return [(name, captions[name], files)
+            for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs))]

@@ -18,9 +18,12 @@ AUTO_PARALLEL_FROM = 200
 """With --jobs 0 (automatic), logs are read in parallel from this many files on."""
 
 
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def _auto_jobs(n_files: int) -> int:
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return min(cpus, 8) if n_files >= AUTO_PARALLEL_FROM else 1
+    return min(_cpus(), 8) if n_files >= AUTO_PARALLEL_FROM else 1
 
 
 def analyze(
@@ -36,7 +39,8 @@ def analyze(
                                            "next to human ones; by default they are left out "
                                            "when there are human sessions."),
     jobs: int = typer.Option(0, "--jobs", min=0, help="Processes reading the logs "
-                             f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
+                             f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on) and "
+                             "drawing the figures (0 = one per CPU)."),
     figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
     events: bool = typer.Option(True, "--events/--no-events", help="Write events.csv (one row per event)."),
     zero_method: str = typer.Option("wilcox", "--zero-method", metavar="wilcox|pratt",
@@ -103,7 +107,8 @@ def analyze(
     drawn = []
     if figures and selection.included:
         threshold = _threshold(selection)
-        drawn = figs.write_figures(out / "figures", selection, results, specs, threshold)
+        drawn = figs.write_figures(out / "figures", selection, results, specs, threshold,
+                                   jobs=jobs or _cpus())
     paper_rows = None
     if compare_paper:
         from lfdtui.analysis.paper import comparison_rows
