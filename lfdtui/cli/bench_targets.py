@@ -7,7 +7,8 @@ Rows (work: baseline, target ratio):
   * the MaxEnt fit on the 48 x 48 open grid (the bench scenario): the plain sparse NumPy
     reference of `lfdtui.learn.reference` (the reference's time / the fit's >= 15, perf >= 0.95).
   * the fit at 128 x 128: the 48 x 48 fit (<= 5x); its peak memory (tracemalloc, <= 32 MiB)
-    and performance (>= 0.95). Every fit runs once, traced (the same overhead for all).
+    and performance (>= 0.95). Every fit runs once, traced (the same overhead for all). Both
+    fit rows again with ``precondition=True`` (L-BFGS in the prior's whitened coordinates).
   * `lfdtui run` from start to its first screen in an 80x24 tmux pane: `python -c "import
     textual.app"`, whole process (<= 2x); best of 3 each. Without tmux the row says so.
 """
@@ -100,27 +101,35 @@ def _fit(learner: Any, size: int, trace: bool = False) -> dict[str, Any]:
             "performance": performance, "peak_mib": peak}
 
 
-def learner_rows(large: int = 128) -> list[dict[str, Any]]:
-    """The fit at 48 against the reference, and at `large` against the fit at 48."""
-    _fit(MaxEntIRL(), 8)                                   # first-use imports, not timed
-    reference = _fit(ReferenceMaxEnt(), 48, trace=True)   # all three traced alike: the peak
-    fit48 = _fit(MaxEntIRL(), 48, trace=True)               # memory comes from the timed run
-    fit_large = _fit(MaxEntIRL(), large, trace=True)
+def _fit_rows(label: str, reference: dict[str, Any], fit48: dict[str, Any],
+              fit_large: dict[str, Any], large: int) -> list[dict[str, Any]]:
     speedup = reference["fit_seconds"] / fit48["fit_seconds"]
     return [
-        _row("fit 48x48", fit48["fit_seconds"], "reference (L2 0.1, Adam, 200 it.)",
+        _row(f"fit 48x48{label}", fit48["fit_seconds"], "reference (L2 0.1, Adam, 200 it.)",
              reference["fit_seconds"], ">= 15x faster, perf >= 0.95",
              speedup >= 15 and fit48["performance"] >= 0.95, speedup=speedup,
              performance=fit48["performance"], iterations=fit48["iterations"],
              peak_mib=fit48["peak_mib"], baseline_performance=reference["performance"],
              baseline_peak_mib=reference["peak_mib"]),
-        _row(f"fit {large}x{large}", fit_large["fit_seconds"], "fit 48x48", fit48["fit_seconds"],
-             "<= 5x, <= 32 MiB, perf >= 0.95",
+        _row(f"fit {large}x{large}{label}", fit_large["fit_seconds"], f"fit 48x48{label}",
+             fit48["fit_seconds"], "<= 5x, <= 32 MiB, perf >= 0.95",
              fit_large["fit_seconds"] <= 5 * fit48["fit_seconds"] and fit_large["peak_mib"] <= 32
              and fit_large["performance"] >= 0.95,
              performance=fit_large["performance"], iterations=fit_large["iterations"],
              peak_mib=fit_large["peak_mib"]),
     ]
+
+
+def learner_rows(large: int = 128) -> list[dict[str, Any]]:
+    """The fit at 48 against the reference, and at `large` against the fit at 48: with the
+    default settings, then with ``precondition=True`` (off by default, see `MaxEntIRL`)."""
+    _fit(MaxEntIRL(precondition=True), 8)                 # first-use imports, not timed
+    reference = _fit(ReferenceMaxEnt(), 48, trace=True)   # all traced alike: the peak
+    rows = []                                             # memory comes from the timed run
+    for label, learner in (("", MaxEntIRL()), (", precondition", MaxEntIRL(precondition=True))):
+        rows += _fit_rows(label, reference, _fit(learner, 48, trace=True),
+                          _fit(learner, large, trace=True), large)
+    return rows
 
 
 def _tmux_first_screen(command: list[str], marker: str, timeout: float = 60.0) -> float | None:
