@@ -10,8 +10,7 @@ import dense_reference as dense
 from conftest import make_demo, make_world
 from lfdtui.explain import summarise_rollouts
 from lfdtui.learn import BehaviouralCloning, MaxEntIRL, make_learner
-from lfdtui.learn.maxent import (MaxEntObjective, PriorWhitening, flatten_demonstrations,
-                                 neighbour_pairs)
+from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations, neighbour_pairs
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.sim.driving import drive
 from lfdtui.world import GridWorld, load_map
@@ -301,6 +300,8 @@ def test_fit_reward_honours_gradient_tolerance(default_world):
 def test_prior_whitening_turns_the_prior_into_half_the_squared_norm(default_world):
     # u = R r with R^T R = l2 I + smoothness * Laplacian: u.u is the prior's quadratic form,
     # reward() inverts coordinates(), and gradient() is the adjoint of reward() (the chain rule).
+    from lfdtui.learn.maxent import PriorWhitening
+
     w = default_world
     pairs = neighbour_pairs(w)
     whitening = PriorWhitening(w.n_states, pairs, 0.3, 10.0)
