@@ -253,3 +253,13 @@ def test_each_next_start_is_the_farthest_from_the_trajectories_shown():
                 return int(np.abs(shown - cells[s]).sum(axis=1).min())
             best = max(gap(s) for s in w.start_states if s not in chosen)
             assert gap(sample[i].start) == best > 0
+
+
+def test_a_trajectory_as_json_names_cells_by_row_and_column():
+    # 4 -> 1 -> 0 -> 1 on the hand map, as the study logs it and `learn --json` prints it
+    t = rollout(hand(), HAND_POLICY, 4, {8})
+    assert t.to_json(hand()) == {"start": [1, 1], "states": [[1, 1], [0, 1], [0, 0], [0, 1]],
+                                 "successful": False, "end_reason": "loop"}
+    assert rollout(hand(), HAND_POLICY, 6, {8}).to_json(hand()) == {
+        "start": [2, 0], "states": [[2, 0], [2, 1], [2, 2]], "successful": True,
+        "end_reason": "goal"}

@@ -43,15 +43,6 @@ def outcome_by_state(summary: RolloutSummary) -> dict[int, str]:
     return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome)}
 
 
-def trajectory_json(world: GridWorld, trajectory: Trajectory) -> dict[str, Any]:
-    return {
-        "start": list(world.map.cell(trajectory.start)),
-        "states": [list(world.map.cell(s)) for s in trajectory.states],
-        "successful": bool(trajectory.successful),
-        "end_reason": trajectory.end_reason,
-    }
-
-
 def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResult,
                  explanations: list[Trajectory] | None = None,
                  summary: RolloutSummary | None = None) -> dict[str, Any]:
@@ -97,7 +88,7 @@ def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResu
         "plan_seconds": float(result.plan_seconds),
     }
     if explanations is not None:
-        report["explanations"] = [trajectory_json(world, t) for t in explanations]
+        report["explanations"] = [t.to_json(world) for t in explanations]
     return report
 
 

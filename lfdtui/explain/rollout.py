@@ -28,6 +28,13 @@ class Trajectory:
     successful: bool
     end_reason: str
 
+    def to_json(self, world: GridWorld) -> dict:
+        """``{"start": [r, c], "states": [[r, c], ...], "successful", "end_reason"}`` (as the
+        study logs it and `lfdtui learn --json` prints it)."""
+        return {"start": list(world.map.cell(self.start)),
+                "states": [list(world.map.cell(s)) for s in self.states],
+                "successful": bool(self.successful), "end_reason": self.end_reason}
+
 
 @dataclass(frozen=True)
 class RolloutSummary:

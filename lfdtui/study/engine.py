@@ -412,7 +412,7 @@ class StudyEngine:
             # the study's configured notice (texts.practice_notice), not a fixed text
             "label": (self.config.texts.practice_notice
                       or "Practice feedback from a pre-defined robot, not from your teaching."),
-            "trajectories": [_trajectory_json(world, t) for t in sample],
+            "trajectories": [t.to_json(world) for t in sample],
             "performance": summary.performance})
 
     # ------------------------------------------------------------------- learning
@@ -470,8 +470,8 @@ class StudyEngine:
                                      terminals, self.config.explanations_shown,
                                      _sub_seed(self.seed, "explain", self.sets_done))
         by_start = dict(zip(summary.starts.tolist(), successful.tolist()))
-        return [_trajectory_json(self.world, dataclasses.replace(
-                    t, successful=by_start[t.start])) for t in sample]
+        return [dataclasses.replace(t, successful=by_start[t.start]).to_json(self.world)
+                for t in sample]
 
     def _go_explanation(self):
         self.step = Step(EXPLANATION, {"set": self.sets_done, "trajectories": self.explanations,
@@ -663,12 +663,6 @@ def learner_transparency(result) -> dict:
 
 def _sub_seed(seed: int, stream: str, index: int) -> int:
     return int(stream_rng(seed, stream, index).integers(2**63 - 1))
-
-
-def _trajectory_json(world: GridWorld, trajectory) -> dict:
-    return {"start": list(world.map.cell(trajectory.start)),
-            "states": [list(world.map.cell(s)) for s in trajectory.states],
-            "successful": bool(trajectory.successful), "end_reason": trajectory.end_reason}
 
 
 def _grid(world: GridWorld, values: dict[int, Any]) -> list[list[Any]]:
