@@ -139,6 +139,38 @@ def test_unknown_condition_is_refused(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_the_engine_is_built_with_the_condition_the_ledger_assigns(tmp_path, monkeypatch):
+    """Issue 14.8: the engine is made once the ledger has assigned (no placeholder condition);
+    an engine that cannot be built takes the assignment back and leaves no log."""
+    import lfdtui.study.session as session_module
+
+    built = []
+
+    class Recording(session_module.StudyEngine):
+        def __init__(self, config, condition, *args, **kwargs):
+            built.append((condition, [r["condition"] for r in Ledger(tmp_path).records()]))
+            super().__init__(config, condition, *args, **kwargs)
+
+    monkeypatch.setattr(session_module, "StudyEngine", Recording)
+    config = default_study()
+    Session.start(config, tmp_path, "P05", "ef", seed=1).close()
+    second = Session.start(config, tmp_path, "P06", "auto", seed=2)
+    second.close()
+    assert built == [("ef", ["ef"]), ("nf", ["ef", "nf"])]
+    assert second.engine.condition == second.header["condition"] == "nf"
+
+    def broken(*args, **kwargs):
+        raise ValueError("no engine")
+
+    monkeypatch.setattr(session_module, "StudyEngine", broken)
+    with pytest.raises(ValueError, match="no engine"):
+        Session.start(config, tmp_path, "P07", "auto", seed=3)
+    assert [r["participant"] for r in Ledger(tmp_path).records()] == ["P05", "P06"]
+    assert not list(tmp_path.glob("P07_*"))
+    monkeypatch.setattr(session_module, "StudyEngine", Recording)
+    Session.start(config, tmp_path, "P07", "auto", seed=3).close()  # its lock was released
+
+
 def test_quit_then_resume_continues_where_it_stopped(tmp_path):
     config = load_study(study_file(tmp_path))
     session = Session.start(config, tmp_path, "P05", "ef", seed=8)

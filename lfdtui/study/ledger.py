@@ -173,11 +173,6 @@ class Ledger:
         """
         return self._load()
 
-    def condition_of(self, participant_id: str) -> str | None:
-        """The condition of the participant's latest record, or None."""
-        mine = [r for r in self.records() if r["participant"] == participant_id]
-        return mine[-1]["condition"] if mine else None
-
     # -- internals
 
     def _locked(self):

@@ -22,7 +22,8 @@ from lfdtui.study.integrity import require_valid_header, verify_log
 from lfdtui.study.lock import SessionLock
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
-                              session_file_name)
+                              session_file_name, utc_now)
+from lfdtui.study.vocab import ASSIGNMENT_MODES
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -112,29 +113,36 @@ class Session:
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
-        if condition not in ("ef", "nf", "auto"):
+        if condition not in ASSIGNMENT_MODES:
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
         _refuse_existing(sessions_dir, participant)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text
         practice_text = config.load_practice_map().text
-        # Build the engine before touching the ledger, so a bad study assigns nobody; and
-        # refuse a folder that cannot hold a log (read-only, full) before it does, too.
-        engine = StudyEngine(config, "ef", seed, map_text, practice_text, warm_start=warm_start)
-        check_folder_writable(sessions_dir)
+        check_folder_writable(sessions_dir)  # a read-only or full folder assigns nobody
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
             _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
-            extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
-                     **({"drawing": drawing} if drawing is not None else {})}
-            header = make_header(participant, config, "ef", seed, map_text,
-                                 terminal_size=terminal_size, condition_mode=condition,
-                                 practice_map_text=practice_text, **extra)
-            writer = _create_assigned(sessions_dir, header, condition, assigned, clock)
+            started = utc_now()
+            ledger = Ledger(sessions_dir)
+            assigned = _assign(ledger, participant, session_file_name(participant, config.name, started),
+                               condition, assigned)
+            try:  # the engine and the log, with the condition the ledger gave
+                engine = StudyEngine(config, assigned, seed, map_text, practice_text,
+                                     warm_start=warm_start)
+                extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
+                         **({"drawing": drawing} if drawing is not None else {})}
+                header = make_header(participant, config, assigned, seed, map_text,
+                                     terminal_size=terminal_size, started_utc=started,
+                                     condition_mode=condition, practice_map_text=practice_text,
+                                     **extra)
+                writer = SessionWriter.create(sessions_dir, header, clock=clock)
+            except Exception:  # no session was started: take the assignment back (balance)
+                _withdraw(ledger, participant)
+                raise
         except BaseException:
             lock.release()
             raise
-        engine.condition = writer.header["condition"]
         session = cls(engine, writer, writer.header, lock)
         session._write([("step", {"name": engine.step.name})])
         return session
@@ -354,32 +362,29 @@ def _refuse_existing(sessions_dir: Path, participant: str) -> None:
                        hint=f"resume it with: lfdtui resume {participant}")
 
 
-def _create_assigned(sessions_dir: Path, header: dict, mode: str, assigned: str | None = None,
-                     clock=None) -> SessionWriter:
-    """Assign a condition in the ledger and create the log with it, the ledger naming the
-    log first (the caller holds the participant's lock). Ghosts of this participant (a
-    previous start killed before its header) are reconciled: their assignment is replaced,
-    not counted again, and a log file without one complete line is removed. With
-    `assigned` (a condition the ledger already reserved) the reservation is given the log's
-    name instead of a new assignment."""
-    ledger = Ledger(sessions_dir)
-    participant = header["participant"]
+def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
+            assigned: str | None = None) -> str:
+    """The condition of `participant`'s new session, its log to be `log_name`: assigned in the
+    ledger by `mode`, or, with `assigned` (a condition the ledger already reserved, which
+    must match), the reservation given the log's name. The caller holds the participant's
+    lock. Ghosts of this participant (a previous start killed before its header) are
+    reconciled first: their assignment is replaced, not counted again, and a log file
+    without one complete line is removed."""
     for record in ledger.records():
         if record["participant"] == participant and ledger.is_ghost(record, own=participant):
-            _remove_never_started(sessions_dir / record["log"])
-    name = session_file_name(participant, header["study_name"], parse_utc(header["started_utc"]))
+            _remove_never_started(ledger.sessions_dir / record["log"])
     if assigned is None:
-        header["condition"] = ledger.assign(participant, mode, log_name=name)
-    else:
-        header["condition"] = ledger.attach_log(participant, assigned, name)
+        return ledger.assign(participant, mode, log_name=log_name)
+    return ledger.attach_log(participant, assigned, log_name)
+
+
+def _withdraw(ledger: Ledger, participant: str) -> None:
+    """Take back the assignment of a session that could not be started (keeps the study
+    balanced); a ledger that cannot be written now leaves a ghost, reconciled later."""
     try:
-        return SessionWriter.create(sessions_dir, header, clock=clock)
+        ledger.withdraw(participant)
     except LfdError:
-        try:  # no session was started: take its assignment back, so the study stays balanced
-            ledger.withdraw(header["participant"])
-        except LfdError:
-            pass
-        raise
+        pass
 
 
 def _remove_never_started(path: Path) -> None:
