@@ -482,3 +482,20 @@ def test_bench_reference_gradient_is_the_objectives(default_world):
     np.testing.assert_allclose(expected, objective(r)[1], rtol=0, atol=1e-10)
     result = ReferenceMaxEnt(iterations=5).fit(w, demos)
     assert result.iterations == 5 and result.policy.shape == (w.n_states,)
+
+
+def test_the_learner_registry_says_what_each_learner_class_takes():
+    """Issue 14.1: the registry is plain data; it must agree with the classes it names (the
+    engine passes the discount and a warm start by it, no longer by inspecting them)."""
+    import inspect
+
+    from lfdtui.learn import LEARNER_NAMES, LEARNER_SPECS, LEARNERS, LearnerName
+
+    assert LEARNER_NAMES == ("maxent", "bc") == tuple(LEARNER_SPECS) == tuple(LearnerName)
+    assert set(LEARNERS) == set(LEARNER_SPECS)
+    for name, spec in LEARNER_SPECS.items():
+        takes = inspect.signature(LEARNERS[name]).parameters
+        assert set(spec.settings) <= set(takes), name
+        assert spec.plans_with_discount == ("discount" in takes), name
+        assert spec.warm_starts == ("initial_reward" in inspect.signature(LEARNERS[name].fit).parameters)
+    assert LEARNER_SPECS["maxent"].plans_with_discount and not LEARNER_SPECS["bc"].plans_with_discount

@@ -411,3 +411,30 @@ def test_fast_validator_agrees_with_jsonschema(part, data):
     fast = log_module._fast_validator(part).is_valid(record)
     assert fast == log_module._validator(part).is_valid(record)
     assert (log_module._schema_problems(record, part) == []) == fast
+
+
+def test_the_log_schema_spells_the_name_rule_as_the_study_vocabulary_does():
+    """Issue 14.1: the schema file stays a plain JSON Schema that outside validators read, so
+    its name patterns (participant ids, platform parameter values) are checked against
+    `lfdtui.study.vocab.NAME_REGEX`, the one home of the rule, rather than generated."""
+    from importlib import resources
+
+    from lfdtui.study.vocab import NAME_REGEX
+
+    schema = json.loads(resources.files("lfdtui.study").joinpath("log_schema.json").read_text())
+    found: dict[str, str] = {}
+
+    def walk(node, key=None):
+        if isinstance(node, dict):
+            if "pattern" in node and key is not None:
+                found[key] = node["pattern"]
+            for name, child in node.items():
+                walk(child, key=name if name not in ("additionalProperties",) else key)
+        elif isinstance(node, list):
+            for child in node:
+                walk(child, key)
+
+    walk(schema)
+    assert found["participant"] == found["platform_parameters"] == f"^{NAME_REGEX}$"
+    assert all(pattern != f"^{NAME_REGEX}$" for key, pattern in found.items()
+               if key not in ("participant", "platform_parameters"))

@@ -21,17 +21,13 @@ from lfdtui.cli import render
 from lfdtui.errors import DemoError
 from lfdtui.explain.rollout import OUTCOMES, RolloutSummary, Trajectory, summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
-from lfdtui.learn import LEARNERS, LearnResult, make_learner
+from lfdtui.learn import LEARNER_SPECS, LearnerName, LearnResult, make_learner
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import LEARNER_SETTINGS, PERFORMANCE_DEFINITIONS, load_study
+from lfdtui.study.config import PERFORMANCE_DEFINITIONS, load_study
 from lfdtui.study.performance import policy_performances
 from lfdtui.world.demos import Demonstration, load_demonstrations
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import ACTIONS, load_map
-
-LearnerName = Enum("LearnerName", {name: name for name in LEARNERS}, type=str)  # type: ignore[misc]
-"""The learner choices, from `lfdtui.learn.LEARNERS`."""
-
 
 def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
     """T_u: the set of terminal states of the demonstrations."""
@@ -99,8 +95,8 @@ def fit(world: GridWorld, demos: list[Demonstration], learner: str, **settings) 
 
 def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
     """``["l2=0,0.1", "smoothness=3"]`` -> [("l2", [0.0, 0.1]), ("smoothness", [3.0])], typed
-    by the learner's settings (`LEARNER_SETTINGS`); bad input is a BadParameter naming it."""
-    allowed = LEARNER_SETTINGS[learner]
+    by the learner's settings (`LEARNER_SPECS`); bad input is a BadParameter naming it."""
+    allowed = LEARNER_SPECS[learner].settings
     out = []
     for sweep in sweeps:
         name, sep, values = sweep.partition("=")

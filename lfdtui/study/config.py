@@ -38,11 +38,12 @@ from typing import Any
 
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.base import MAXENT_PRESETS
+from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
+from lfdtui.study.practice import PRACTICE_POLICIES
+from lfdtui.study.vocab import ASSIGNMENT_MODES, NAME_PATTERN
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
-LEARNERS = ("maxent", "bc")
-CONDITIONS = ("ef", "nf", "auto")
 ANIMATIONS = ("full", "reduced", "none")
 BUDGET_RULES = ("preferred_distance", "target_distance")
 """``[budget] rule`` values (see `lfdtui.study.budget`): ``preferred_distance`` depends on the
@@ -55,26 +56,6 @@ in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any g
 (``rule_target``). See `lfdtui.study.performance`."""
 PREDICTION_CELLS = ("independent", "same", "stratified")
 """``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
-PRACTICE_POLICIES = ("shortest_path",)
-"""Pre-defined practice policies. ``shortest_path``: every state moves along a shortest
-noise-free path to the nearest goal (ties by the action order up, down, left, right)."""
-
-LEARNER_SETTINGS: dict[str, dict[str, type]] = {
-    "maxent": {
-        "l2": float,
-        "smoothness": float,
-        "gradient_tolerance": float,
-        "max_iterations": int,
-        "vi_tolerance": float,
-        "preset": str,
-        "steps": int,
-        "learning_rate": float,
-    },
-    "bc": {},
-}
-"""Allowed ``[learner.settings]`` keys per learner and their type (numbers must be > 0;
-``preset`` is one of `MAXENT_PRESETS`)."""
-
 SECTIONS: dict[str, tuple[str, ...]] = {
     "study": ("name", "condition", "animation"),
     "world": ("map", "slip", "discount"),
@@ -95,7 +76,6 @@ SECTIONS: dict[str, tuple[str, ...]] = {
 
 SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
 SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
-NAME_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
 PARAMETER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 ITEM_ID_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 PLACEHOLDER_PATTERN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -381,7 +361,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     merged = _merge(default, data)
     v = _Validator(merged, where)
     # learner settings follow the learner: inherit the default's only for the same learner
-    learner = v.choice("learner.name", LEARNERS)
+    learner = v.choice("learner.name", LEARNER_NAMES)
     if learner != default.get("learner", {}).get("name") and \
             "settings" not in data.get("learner", {}):
         merged["learner"]["settings"] = {}
@@ -414,7 +394,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     if not NAME_PATTERN.fullmatch(name):
         raise StudyError(f"study name {name!r} cannot be used in file names", where=v.at("study.name"),
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
-    condition = v.choice("study.condition", CONDITIONS)
+    condition = v.choice("study.condition", ASSIGNMENT_MODES)
     animation = v.choice("study.animation", ANIMATIONS)
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
@@ -686,7 +666,7 @@ class _Validator:
         settings = self.get(key)
         if not isinstance(settings, dict):
             raise self.fail(key, f"must be a table [learner.settings], got {_kind(settings)}")
-        allowed = LEARNER_SETTINGS[learner]
+        allowed = LEARNER_SPECS[learner].settings
         unknown = [k for k in settings if k not in allowed]
         if unknown:
             names = ", ".join(f"learner.settings.{k}" for k in unknown)

@@ -20,7 +20,6 @@ final predictions -> explanation (NF only) -> survey -> debrief -> end.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -30,12 +29,13 @@ import numpy as np
 from lfdtui.errors import LfdError
 from lfdtui.explain import OUTCOMES, summarise_rollouts
 from lfdtui.explain.sampling import sample_from_summary
-from lfdtui.learn import LEARNERS, make_learner
+from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.log import LOG_SCHEMA_VERSION, as_schema
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
+from lfdtui.study.vocab import CONDITIONS, Condition
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
 
@@ -119,7 +119,7 @@ class StudyEngine:
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
                  practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION,
                  warm_start: bool = False):
-        if condition not in ("ef", "nf"):
+        if condition not in CONDITIONS:
             raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
         self.config = config
         self.condition = condition
@@ -131,7 +131,7 @@ class StudyEngine:
             practice_map_text, config.practice.map, config.slip, config.budget)
         self.learner = make_learner(config.learner, **_learner_kwargs(config))
         # Start each fit from the last set's reward (simulated sessions: fewer iterations).
-        self.warm_start = warm_start and "initial_reward" in inspect.signature(self.learner.fit).parameters
+        self.warm_start = warm_start and LEARNER_SPECS[config.learner].warm_starts
         self.reward: np.ndarray | None = None
         self.moves_drawn = 0
         self.valid_demos: list[Demonstration] = []
@@ -259,7 +259,7 @@ class StudyEngine:
         elif name == PRACTICE_FEEDBACK:
             self._start_set(self.config.texts.to_task)
         elif name == PERFORMANCE:
-            if self.condition == "ef":
+            if self.condition == Condition.EF:
                 self._go_explanation()
             else:
                 self._after_set()
@@ -564,7 +564,7 @@ class StudyEngine:
             self._decide_next(self.config.texts.after_predictions)
         else:
             self.prediction_phase = "final_done"
-            if self.condition == "nf":
+            if self.condition == Condition.NF:
                 self._go_explanation()
             else:
                 self._go_survey()
@@ -632,8 +632,8 @@ def _learner_kwargs(config: StudyConfig) -> dict:
     a discount (MaxEnt IRL does; behavioural cloning has none). Without this the configured
     discount was silently ignored and the learner's own default (0.9) used."""
     kwargs = dict(config.learner_settings)
-    learner_class = LEARNERS.get(config.learner)
-    if learner_class is not None and "discount" in inspect.signature(learner_class).parameters:
+    spec = LEARNER_SPECS.get(config.learner)
+    if spec is not None and spec.plans_with_discount:
         kwargs.setdefault("discount", config.discount)
     return kwargs
 

@@ -5,10 +5,8 @@ from __future__ import annotations
 import re
 
 from lfdtui.errors import LfdError
-
-MAX_ID_LENGTH = 64
-ID_PATTERN = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,%d}" % (MAX_ID_LENGTH - 1))
-ID_RULE = (f"use 1-{MAX_ID_LENGTH} ASCII letters, digits, '-' or '_', "
+from lfdtui.study.vocab import MAX_NAME_LENGTH, NAME_CHARACTERS, NAME_PATTERN
+ID_RULE = (f"use 1-{MAX_NAME_LENGTH} ASCII letters, digits, '-' or '_', "
            "not starting with '-' (for example P01 or pilot_3)")
 
 
@@ -20,15 +18,15 @@ def check_participant_id(pid: str) -> str:
     """
     if not isinstance(pid, str):
         raise LfdError(f"participant id must be text, got {type(pid).__name__}", hint=ID_RULE)
-    if ID_PATTERN.fullmatch(pid):
+    if NAME_PATTERN.fullmatch(pid):
         return pid
     if not pid:
         problem = "the participant id is empty"
-    elif len(pid) > MAX_ID_LENGTH:
-        problem = f"participant id is {len(pid)} characters long (at most {MAX_ID_LENGTH})"
+    elif len(pid) > MAX_NAME_LENGTH:
+        problem = f"participant id is {len(pid)} characters long (at most {MAX_NAME_LENGTH})"
     elif pid.startswith("-"):
         problem = f"participant id {pid!r} starts with '-'"
     else:
-        bad = next(ch for ch in pid if not re.fullmatch(r"[A-Za-z0-9_-]", ch))
+        bad = next(ch for ch in pid if not re.fullmatch(f"[{NAME_CHARACTERS}]", ch))
         problem = f"participant id {pid!r} contains {bad!r}"
     raise LfdError(problem, hint=ID_RULE)

@@ -16,6 +16,7 @@ from lfdtui.study.chain import chain_of_header, chain_problems
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
+from lfdtui.study.vocab import CONDITIONS
 from lfdtui.world import ACTIONS
 
 SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash chain)"
@@ -84,7 +85,7 @@ def _short(value: Any) -> str:
 
 
 HEADER_RULES: list[Rule] = [
-    ("condition", lambda v: v in ("ef", "nf"), "ef or nf"),
+    ("condition", lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
     ("seed", lambda v: _is_int(v) and v >= 0, "a non-negative integer"),
 ]
 """Header fields checked on their own (the study is checked by `study_problems`)."""

@@ -40,12 +40,11 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
+from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"
 LEDGER_VERSION = 1
-CONDITIONS = ("ef", "nf")
-MODES = ("ef", "nf", "auto")
 
 
 class Ledger:
@@ -64,7 +63,7 @@ class Ledger:
         condition, "ef" or "nf". Ghost records (see the module docstring) are dropped first.
         """
         check_participant_id(participant_id)
-        if mode not in MODES:
+        if mode not in ASSIGNMENT_MODES:
             raise LfdError(f"unknown condition {mode!r}", where="condition",
                            hint="use ef, nf or auto")
         with self._locked():

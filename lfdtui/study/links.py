@@ -37,8 +37,9 @@ from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import PARAMETER_PATTERN
-from lfdtui.study.ids import ID_PATTERN, check_participant_id
+from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import find_sessions, format_utc, utc_now
+from lfdtui.study.vocab import NAME_PATTERN
 from lfdtui.textfile import write_all
 
 LINKS_NAME = "links.json"
@@ -91,7 +92,7 @@ def check_param_name(name: str, where: str = "--param") -> str:
 
 def valid_param_value(value: str | None) -> bool:
     """A platform parameter's value must be usable as a participant id (1-64 of A-Za-z0-9_-)."""
-    return isinstance(value, str) and ID_PATTERN.fullmatch(value) is not None
+    return isinstance(value, str) and NAME_PATTERN.fullmatch(value) is not None
 
 
 class LinkStore:

@@ -38,6 +38,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.vocab import NAME_PATTERN
 
 LOG_SCHEMA_VERSION = 2
 """Schema 2 adds the hash chain (``chain`` in the header, ``prev`` on every event) and the keys
@@ -51,8 +52,6 @@ SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
 also added study keys (`lfdtui.study.config.SCHEMA1_PROTOCOL`, `BudgetRule`)."""
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono", "prev")
 END_EVENT = "end"
-FILE_NAME_PART = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
-"""What a study name must look like to be part of a log's file name (as a participant id)."""
 
 
 def as_schema(kind: str, data: dict, schema: int) -> dict:
@@ -94,7 +93,7 @@ def parse_utc(text: str) -> datetime:
 def session_file_name(participant_id: str, study_name: str, started_utc: datetime) -> str:
     """``P01_default_20261212T231500Z.jsonl`` (PsychoPy-style participant_study_time)."""
     check_participant_id(participant_id)
-    if not isinstance(study_name, str) or not FILE_NAME_PART.fullmatch(study_name):
+    if not isinstance(study_name, str) or not NAME_PATTERN.fullmatch(study_name):
         raise LfdError(f"study name {study_name!r} cannot be used in a file name",
                        hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     if started_utc.tzinfo is None:

@@ -7,6 +7,9 @@ import numpy as np
 from lfdtui.world.dynamics import GridWorld
 
 PRACTICE_POLICIES = ("shortest_path",)
+"""Pre-defined practice policies (``[practice] policy``). ``shortest_path``: every state moves
+along a shortest noise-free path to the nearest goal (ties by the action order up, down,
+left, right)."""
 
 
 def practice_policy(world: GridWorld, name: str) -> np.ndarray:

@@ -32,7 +32,9 @@ ASSIGNMENT_MODES: tuple[str, ...] = tuple(m.value for m in AssignmentMode)
 """The assignment modes, ("ef", "nf", "auto")."""
 
 MAX_NAME_LENGTH = 64
-NAME_REGEX = r"[A-Za-z0-9_][A-Za-z0-9_-]{0,%d}" % (MAX_NAME_LENGTH - 1)
+NAME_CHARACTERS = "A-Za-z0-9_-"
+"""The characters of a name, as a regular-expression character set."""
+NAME_REGEX = r"[A-Za-z0-9_][%s]{0,%d}" % (NAME_CHARACTERS, MAX_NAME_LENGTH - 1)
 """Participant ids, study names and file-name parts: 1-64 ASCII letters, digits, '-' or '_',
 not starting with '-'. The log schema's `pattern` for these fields is ``^NAME_REGEX$``."""
 NAME_PATTERN = re.compile(NAME_REGEX)
