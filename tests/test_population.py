@@ -225,3 +225,15 @@ def test_concurrent_simulate_runs_stay_balanced_and_log_auto(tmp_path):
     assert {r["mode"] for r in Ledger(folder).records()} == {"auto"}
     headers = [json.loads(p.read_text().splitlines()[0]) for p in folder.glob("*.jsonl")]
     assert {h["condition_mode"] for h in headers} == {"auto"} and len(headers) == 6
+
+
+def test_the_teacher_registry_names_each_class_and_whether_it_draws_from_a_population():
+    """Issue 14.7: the registry is data (no import of the models from lfdtui.sim.teachers);
+    its population flag is what the classes are."""
+    from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher, ModelTeacher, NullTeacher
+    from lfdtui.sim.teachers import TEACHER_MODELS, BasicTeacher, teachers, uses_population
+
+    assert teachers() == {"basic": BasicTeacher, "ironing": IroningTeacher,
+                          "adaptive": AdaptiveTeacher, "null": NullTeacher}
+    for name, cls in teachers().items():
+        assert uses_population(name) == issubclass(cls, ModelTeacher) == TEACHER_MODELS[name][1]

@@ -7,6 +7,7 @@ session through `Session`, so simulated logs are ordinary session logs.
 
 from __future__ import annotations
 
+import importlib
 import time
 from pathlib import Path
 from typing import Protocol
@@ -93,19 +94,29 @@ class BasicTeacher:
         return self._distance_cache[key]
 
 
-def teachers() -> dict[str, type]:
-    """Every teacher model by name (the models live in lfdtui.sim.models)."""
-    from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher, NullTeacher
+TEACHER_MODELS: dict[str, tuple[str, bool]] = {
+    "basic": ("lfdtui.sim.teachers:BasicTeacher", False),
+    "ironing": ("lfdtui.sim.models:IroningTeacher", True),
+    "adaptive": ("lfdtui.sim.models:AdaptiveTeacher", True),
+    "null": ("lfdtui.sim.models:NullTeacher", True),
+}
+"""The teacher registry: name -> (its class as ``module:attribute``, whether it draws its
+parameters from a population). Plain data, so that this module need not import
+`lfdtui.sim.models`, whose model teachers build on `BasicTeacher` here."""
 
-    return {"basic": BasicTeacher, "ironing": IroningTeacher, "adaptive": AdaptiveTeacher,
-            "null": NullTeacher}
+
+def teachers() -> dict[str, type]:
+    """Every teacher model by name, in `TEACHER_MODELS` order."""
+    classes = {}
+    for name, (where, _) in TEACHER_MODELS.items():
+        module, attribute = where.split(":")
+        classes[name] = getattr(importlib.import_module(module), attribute)
+    return classes
 
 
 def uses_population(name: str) -> bool:
     """Whether teacher `name` takes its parameters from a population (the model teachers)."""
-    from lfdtui.sim.models import ModelTeacher
-
-    return issubclass(teachers()[name], ModelTeacher)
+    return TEACHER_MODELS[name][1]
 
 
 TEACHER_STREAM, TIME_STREAM = 99, 98
