@@ -20,16 +20,19 @@ from typing import Sequence
 
 import numpy as np
 
+from lfdtui.study.vocab import Condition
+
+EF, NF = Condition.EF.value, Condition.NF.value
 PAPER_N = 13
 TABLE_II = {  # (condition, kind): (initial mean, sd, final mean, sd)
-    ("nf", "action"): (1.54, 0.75, 3.31, 1.07),
-    ("ef", "action"): (2.31, 1.32, 4.00, 0.39),
-    ("nf", "goal"): (1.90, 1.14, 3.90, 1.45),
-    ("ef", "goal"): (3.30, 1.55, 4.80, 0.40),
+    (NF, "action"): (1.54, 0.75, 3.31, 1.07),
+    (EF, "action"): (2.31, 1.32, 4.00, 0.39),
+    (NF, "goal"): (1.90, 1.14, 3.90, 1.45),
+    (EF, "goal"): (3.30, 1.55, 4.80, 0.40),
 }
-OUTCOMES = (("EF reaching 100%", "ef", "reached_100", 13),
-            ("NF stopping at 10 sets", "nf", "stopped_at_max_sets", 6),
-            ("NF stopping at 10 sets below 100%", "nf", "stopped_below_100", 4))
+OUTCOMES = (("EF reaching 100%", EF, "reached_100", 13),
+            ("NF stopping at 10 sets", NF, "stopped_at_max_sets", 6),
+            ("NF stopping at 10 sets below 100%", NF, "stopped_below_100", 4))
 CERTAINTY_METRICS = ("action_initial_certainty", "action_final_certainty",
                      "goal_initial_certainty", "goal_final_certainty")
 CERTAINTY_OK = 0.2
@@ -72,8 +75,8 @@ def calibration_rows(results: Sequence[dict]) -> list[dict]:
         ps = [t["p"] for r in results for t in r["tests"]
               if t["test"] == "mann_whitney" and t["metric"] == metric]
         share = float(np.mean([p < 0.05 for p in ps if p == p])) if ps else math.nan
-        ef = [v for s in _values(results, "ef", metric) for v in s]
-        nf = [v for s in _values(results, "nf", metric) for v in s]
+        ef = [v for s in _values(results, EF, metric) for v in s]
+        nf = [v for s in _values(results, NF, metric) for v in s]
         rows.append({"quantity": f"{metric}: EF vs NF (mean), studies with p < 0.05",
                      "paper": "no difference (n.s.)",
                      "simulated": f"{np.mean(ef):.2f} vs {np.mean(nf):.2f}; {share:.0%}",

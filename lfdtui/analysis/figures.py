@@ -35,11 +35,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator, MultipleLocator
 
-from lfdtui.analysis.metrics import CONDITIONS, MetricSpec, Selection
+from lfdtui.analysis.metrics import MetricSpec, Selection
 from lfdtui.analysis.stats import StudyStats, clean, stars
+from lfdtui.study.vocab import CONDITIONS, Condition
 
-COLOURS = {"ef": "#1f77b4", "nf": "#ff7f0e"}
-NAMES = {"ef": "EF", "nf": "NF"}
+COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
+NAMES = {c: c.upper() for c in Condition}
 RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
       "axes.titley": 1.0}   # a fixed title position: automatic placement measures every tick label again
 

@@ -19,6 +19,7 @@ from importlib import resources
 
 from lfdtui.analysis.metrics import Selection
 from lfdtui.analysis.stats import StudyStats, describe
+from lfdtui.study.vocab import Condition
 
 
 def paper_figures() -> list[dict]:
@@ -55,11 +56,11 @@ def ours(key: str, selection: Selection, stats: StudyStats) -> str:
     if key == "participants":
         return str(len(_people(selection)))
     if key == "ef_reached_100":
-        return _count(selection, "ef", lambda p: p["reached_100"])
+        return _count(selection, Condition.EF, lambda p: p["reached_100"])
     if key == "nf_never_100":
-        return _count(selection, "nf", lambda p: not p["reached_100"])
+        return _count(selection, Condition.NF, lambda p: not p["reached_100"])
     if key == "nf_ended_at_max_sets":
-        return _count(selection, "nf", lambda p: p["ended_at_max_sets"])
+        return _count(selection, Condition.NF, lambda p: p["ended_at_max_sets"])
     if key.startswith("wilcoxon."):
         _, condition, kind = key.split(".")
         return _wilcoxon(stats, condition, kind)

@@ -29,8 +29,9 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from lfdtui.analysis.metrics import CONDITIONS, metric_specs, summarise_log, survey_items_of
+from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
 from lfdtui.analysis.stats import analyse
+from lfdtui.study.vocab import CONDITIONS
 
 Z95 = 1.959963984540054
 RESULT_VERSION = 1
@@ -61,7 +62,8 @@ def participant_seeds(seed: int, n: int, index: int) -> list[int]:
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
     """(participant id, condition, seed) of every participant: the first n EF, then n NF."""
     seeds = participant_seeds(task.seed, task.n, task.index)
-    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", "ef" if j < task.n else "nf", s)
+    ef, nf = CONDITIONS
+    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", ef if j < task.n else nf, s)
             for j, s in enumerate(seeds)]
 
 

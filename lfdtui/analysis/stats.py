@@ -42,7 +42,8 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy import stats as sps
 
-from lfdtui.analysis.metrics import CONDITIONS, KINDS, MetricSpec
+from lfdtui.analysis.metrics import KINDS, MetricSpec
+from lfdtui.study.vocab import CONDITIONS, Condition
 
 MIN_GROUP = 3
 NAN = float("nan")
@@ -264,7 +265,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
                             "these sessions: descriptive statistics only, no between-condition test")
     elif min(counts.values()) < MIN_GROUP:
         result.notes.append(f"too few participants for the between-condition tests "
-                            f"(EF n={counts['ef']}, NF n={counts['nf']}; each needs {MIN_GROUP}): "
+                            f"(EF n={counts[Condition.EF]}, NF n={counts[Condition.NF]}; each needs {MIN_GROUP}): "
                             "descriptive statistics only")
     for spec in specs:
         for condition in CONDITIONS + ("all",):

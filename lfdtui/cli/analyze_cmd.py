@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Annotated
 
 import typer
 from rich import box
@@ -13,6 +14,7 @@ from rich.table import Table
 
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
+from lfdtui.study.vocab import CONDITIONS, Condition
 
 AUTO_PARALLEL_FROM = 200
 """With --jobs 0 (automatic), logs are read in parallel from this many files on."""
@@ -23,41 +25,51 @@ def _auto_jobs(n_files: int) -> int:
     return min(cpus, 8) if n_files >= AUTO_PARALLEL_FROM else 1
 
 
-def analyze(
-    inputs: list[Path] = typer.Argument(..., metavar="DIR|FILES...",
-                                        help="Session folders (searched recursively for *.jsonl) and/or log files."),
-    out: Path = typer.Option(Path("analysis"), "--out", help="Folder for report.md, tables/ and figures/."),
-    include_incomplete: bool = typer.Option(False, "--include-incomplete",
-                                            help="Also analyse incomplete (quit, cut off) and aborted "
-                                                 "sessions, with the data up to where they stopped."),
-    include_simulated: bool = typer.Option(False, "--include-simulated", help="Also analyse "
-                                           "simulated and partly simulated sessions (a teacher "
-                                           "played them, or finished them with resume --teacher) "
-                                           "next to human ones; by default they are left out "
-                                           "when there are human sessions."),
-    jobs: int = typer.Option(0, "--jobs", min=0, help="Processes reading the logs "
-                             f"(0 = automatic: parallel from {AUTO_PARALLEL_FROM} logs on)."),
-    figures: bool = typer.Option(True, "--figures/--no-figures", help="Draw the figures (PNG and SVG)."),
-    events: bool = typer.Option(True, "--events/--no-events", help="Write events.csv (one row per event)."),
-    zero_method: str = typer.Option("wilcox", "--zero-method", metavar="wilcox|pratt",
-                                    help="Zero differences in the Wilcoxon test: dropped before "
-                                         "ranking (wilcox, scipy's default) or ranked and left "
-                                         "out of the sums (pratt). Named in the report."),
-    compare_paper: bool = typer.Option(False, "--compare-paper",
-                                       help="Add the paper's reported figures (Table II, the "
-                                            "counts in its Results) beside this study's, to the "
-                                            "report and tables/compare_paper.csv."),
-    include_unverified: bool = typer.Option(False, "--include-unverified", help="Also analyse "
-                                            "logs that fail a check (hash chain, ranges, "
-                                            "hashes), marked [unverified] in every table."),
-    verify: bool = typer.Option(False, "--verify", help="Also replay every log through the "
-                                "engine (in parallel) and leave out any that differs: for a "
-                                "final analysis."),
-    strict: bool = typer.Option(False, "--strict", help="Exit 1 when any log is invalid (the analysis is "
-                                "still written). Without it the exit status is 1 only when an input is "
-                                "missing or no participant could be analysed, and 2 when no log is "
-                                "found at all."),
-) -> None:
+Inputs = Annotated[list[Path], typer.Argument(
+    metavar="DIR|FILES...", help="Session folders (searched recursively for *.jsonl) and/or log files.")]
+OutOption = Annotated[Path, typer.Option("--out", help="Folder for report.md, tables/ and figures/.")]
+IncludeIncomplete = Annotated[bool, typer.Option(
+    "--include-incomplete", help="Also analyse incomplete (quit, cut off) and aborted sessions, "
+                                 "with the data up to where they stopped.")]
+IncludeSimulated = Annotated[bool, typer.Option(
+    "--include-simulated", help="Also analyse simulated and partly simulated sessions (a teacher "
+                                "played them, or finished them with resume --teacher) next to "
+                                "human ones; by default they are left out when there are human "
+                                "sessions.")]
+JobsOption = Annotated[int, typer.Option(
+    "--jobs", min=0, help=f"Processes reading the logs (0 = automatic: parallel from "
+                          f"{AUTO_PARALLEL_FROM} logs on).")]
+FiguresOption = Annotated[bool, typer.Option("--figures/--no-figures",
+                                             help="Draw the figures (PNG and SVG).")]
+EventsOption = Annotated[bool, typer.Option("--events/--no-events",
+                                            help="Write events.csv (one row per event).")]
+ZeroMethodOption = Annotated[str, typer.Option(
+    "--zero-method", metavar="wilcox|pratt",
+    help="Zero differences in the Wilcoxon test: dropped before ranking (wilcox, scipy's "
+         "default) or ranked and left out of the sums (pratt). Named in the report.")]
+ComparePaper = Annotated[bool, typer.Option(
+    "--compare-paper", help="Add the paper's reported figures (Table II, the counts in its "
+                            "Results) beside this study's, to the report and "
+                            "tables/compare_paper.csv.")]
+IncludeUnverified = Annotated[bool, typer.Option(
+    "--include-unverified", help="Also analyse logs that fail a check (hash chain, ranges, "
+                                 "hashes), marked [unverified] in every table.")]
+VerifyOption = Annotated[bool, typer.Option(
+    "--verify", help="Also replay every log through the engine (in parallel) and leave out any "
+                     "that differs: for a final analysis.")]
+StrictOption = Annotated[bool, typer.Option(
+    "--strict", help="Exit 1 when any log is invalid (the analysis is still written). Without it "
+                     "the exit status is 1 only when an input is missing or no participant could "
+                     "be analysed, and 2 when no log is found at all.")]
+
+
+def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
+            include_incomplete: IncludeIncomplete = False,
+            include_simulated: IncludeSimulated = False, jobs: JobsOption = 0,
+            figures: FiguresOption = True, events: EventsOption = True,
+            zero_method: ZeroMethodOption = "wilcox", compare_paper: ComparePaper = False,
+            include_unverified: IncludeUnverified = False, verify: VerifyOption = False,
+            strict: StrictOption = False) -> None:
     """Analyse session logs like the paper: per-participant metrics, Shapiro-Wilk, Mann-Whitney U
     (EF vs NF) and Wilcoxon signed-rank (initial vs final accuracy), tidy CSVs with a data
     dictionary, Figs. 5-9 style figures and one Markdown report linking them all.
@@ -71,7 +83,7 @@ def analyze(
 
     Example: lfdtui analyze pilot/ --out pilot-analysis
     """
-    from lfdtui.analysis import exports, figures as figs, report, stats
+    from lfdtui.analysis import stats
     from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
                                          simulated_time_labels)
 
@@ -98,6 +110,24 @@ def analyze(
     participants = [i.summary.metrics for i in selection.included]
     results = stats.analyse(participants, specs, zero_method=zero_method)
 
+    report_path, tables, drawn = _write_outputs(out, selection, results, specs, events, figures,
+                                                compare_paper, include_incomplete, len(paths))
+    _print_summary(console, selection, results, len(paths), workers, read_seconds)
+    console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
+                  + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
+                  highlight=False)
+    console.print(f"done in {time.perf_counter() - started:.1f} s", style="dim")
+    if not selection.included:
+        console.print("[red]no participant could be analysed[/] (see the reasons above)", highlight=False)
+    if missing or not selection.included or (strict and any(i.status == "invalid" for i in selection.excluded)):
+        raise typer.Exit(1)
+
+
+def _write_outputs(out: Path, selection, results, specs, events: bool, figures: bool,
+                   compare_paper: bool, include_incomplete: bool, n_files: int):
+    """Write the tables, figures and report into `out`; (report path, tables, figures drawn)."""
+    from lfdtui.analysis import exports, figures as figs, report
+
     out.mkdir(parents=True, exist_ok=True)
     tables = exports.write_tables(out / "tables", selection, results, with_events=events)
     drawn = []
@@ -111,17 +141,8 @@ def analyze(
         exports.write_csv(out / "tables" / "compare_paper.csv", paper_rows,
                           ["key", "label", "paper", "this_study", "source"])
     report_path = report.write_report(out / "report.md", selection, results, tables, drawn,
-                                      include_incomplete, len(paths), paper_rows)
-
-    _print_summary(console, selection, results, len(paths), workers, read_seconds)
-    console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
-                  + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
-                  highlight=False)
-    console.print(f"done in {time.perf_counter() - started:.1f} s", style="dim")
-    if not selection.included:
-        console.print("[red]no participant could be analysed[/] (see the reasons above)", highlight=False)
-    if missing or not selection.included or (strict and any(i.status == "invalid" for i in selection.excluded)):
-        raise typer.Exit(1)
+                                      include_incomplete, n_files, paper_rows)
+    return report_path, tables, drawn
 
 
 def _threshold(selection) -> float | None:
@@ -136,8 +157,8 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
     counts = results.counts
     console.print(f"[bold]{n_files}[/] log file(s) read in {seconds:.1f} s"
                   + (f" ({workers} processes)" if workers > 1 else "")
-                  + f": [bold]{len(selection.included)}[/] analysed (EF {counts.get('ef', 0)}, "
-                  f"NF {counts.get('nf', 0)}), {len(selection.excluded)} left out, "
+                  + f": [bold]{len(selection.included)}[/] analysed (EF {counts.get(Condition.EF, 0)}, "
+                  f"NF {counts.get(Condition.NF, 0)}), {len(selection.excluded)} left out, "
                   f"{len(selection.declined)} declined consent", highlight=False)
     if selection.excluded:
         table = Table(title="Left out", box=box.SIMPLE_HEAD, title_justify="left")
@@ -217,7 +238,7 @@ def _print_descriptives(console: Console, results) -> None:
     """Per-condition n, median [IQR], mean ± sd, when no between-condition test could run."""
     from lfdtui.analysis.report import fmt
 
-    present = [c for c in ("ef", "nf") if results.counts.get(c)]
+    present = [c for c in CONDITIONS if results.counts.get(c)]
     table = Table(title="Descriptive statistics (no between-condition test: see the note)",
                   box=box.SIMPLE_HEAD, title_justify="left", pad_edge=False)
     table.add_column("metric", min_width=22)

@@ -16,6 +16,8 @@ from typing import Optional
 
 import typer
 
+from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
+                               assignment_mode, check_terminal, served, sessions_folder)
 from lfdtui.errors import LfdError
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
@@ -33,12 +35,9 @@ class Refused(Exception):
 
 
 def join(
-    sessions: Optional[Path] = typer.Option(None, "--sessions", help="Folder of session logs "
-                                            "and links (default: $LFDTUI_SESSIONS or ./sessions)."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the "
-                                         "packaged default study)."),
-    condition: Optional[str] = typer.Option(None, "--condition", help="ef, nf, or auto for a "
-                                            "new session (default: the study file's)."),
+    sessions: SessionsAndLinksOption = None,
+    study: StudyOption = None,
+    condition: ConditionOption = None,
     participant: Optional[str] = typer.Option(None, "--participant", hidden=True),
     entry: str = typer.Option("link", "--entry", hidden=True),
     params: list[str] = typer.Option([], "--param", hidden=True),
@@ -51,32 +50,30 @@ def join(
 
     Example: lfdtui join --sessions /srv/lfdtui/sessions --study /srv/lfdtui/study.toml
     """
-    from lfdtui.cli.run_cmd import check_terminal
-    from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.config import load_study
 
     config = load_study(study)
-    folder = sessions or default_sessions_dir()
+    folder = sessions_folder(sessions)
     check_terminal()
-    if _served():
+    if served():
         from lfdtui.cli.serve_cmd import exit_with_server
         exit_with_server()
     try:
         if participant is None:
             participant, entry = _ask_for_code(folder), "link"
-        enter(config, folder, participant, condition or config.condition, entry,
+        enter(config, folder, participant, assignment_mode(condition, config.condition), entry,
               _parameters(params))
     except Refused:
         _tell(REFUSED)
     except LfdError as error:
-        if _served():  # the details go to the server's log, never to the participant
+        if served():  # the details go to the server's log, never to the participant
             typer.echo(f"lfdtui join {participant}: {error}", err=True)
         _tell(UNAVAILABLE)
 
 
 def _tell(message: str) -> None:
     """Say why the session does not open (in the page of a served tab), exit status 1."""
-    if _served():
+    if served():
         from lfdtui.tui.screens.remote import MessageApp
         MessageApp(message).run(mouse=False)
     typer.echo(message, err=True)
@@ -91,13 +88,6 @@ def _parameters(params: list[str]) -> dict[str, str]:
     if any(len(pair) != 2 or not valid_param_value(pair[1]) for pair in pairs):
         raise Refused()
     return dict(pairs)
-
-
-def _served() -> bool:
-    import os
-
-    from lfdtui.cli.serve_cmd import SERVED_ENV
-    return bool(os.environ.get(SERVED_ENV))
 
 
 def _ask_for_code(folder: Path) -> str:

@@ -12,6 +12,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from lfdtui.cli.common import (GENERAL_PATH, PERSONAL_PATH, SESSIONS_DEFAULT_TEXT,
+                               check_public_url, sessions_folder)
 from lfdtui.errors import LfdError
 
 app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
@@ -19,22 +21,14 @@ app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
                        "Example: lfdtui links create --count 30 --public-url "
                        "https://study.example.org --out links.csv")
 
-PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
-"""Where `lfdtui serve` answers a personal and a general link (one home for both)."""
-
-
 def _folder(sessions: Optional[Path]) -> Path:
-    from lfdtui.cli.session_cmd import default_sessions_dir
-
-    folder = sessions or default_sessions_dir()
+    folder = sessions_folder(sessions)
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))
     return folder
 
 
 def _public(url: Optional[str]) -> str:
-    from lfdtui.cli.serve_cmd import check_public_url
-
     return check_public_url(url) if url else ""
 
 
@@ -43,7 +37,7 @@ def personal_url(public_url: str, token: str) -> str:
 
 
 SESSIONS_OPTION = typer.Option(None, "--sessions", help="Folder of session logs; the links are "
-                               "stored there (default: $LFDTUI_SESSIONS or ./sessions).")
+                               f"stored there (default: {SESSIONS_DEFAULT_TEXT}).")
 PUBLIC_URL_OPTION = typer.Option(None, "--public-url", help="The address participants open, as "
                                  "given to lfdtui serve --public-url (e.g. "
                                  "https://study.example.org).")

@@ -8,12 +8,13 @@ from typing import Optional
 
 import typer
 
+from lfdtui.cli.common import SESSIONS_DEFAULT_TEXT, check_terminal, sessions_folder
 from lfdtui.errors import LfdError
 
 
 def monitor(
     sessions: Optional[Path] = typer.Argument(None, metavar="[SESSIONS]", help="The sessions "
-                                              "folder (default: $LFDTUI_SESSIONS or ./sessions)."),
+                                              f"folder (default: {SESSIONS_DEFAULT_TEXT})."),
     as_json: bool = typer.Option(False, "--json", help="Print every session's state once as a "
                                  "JSON list (for scripts) instead of the live screen."),
     stalled_after: float = typer.Option(10.0, "--stalled-after", min=0.0, help="Minutes without "
@@ -27,10 +28,9 @@ def monitor(
 
     Example: lfdtui monitor sessions/ --stalled-after 5
     """
-    from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.progress import folder_progress
 
-    folder = sessions or default_sessions_dir()
+    folder = sessions_folder(sessions)
     if not folder.is_dir():
         raise LfdError("no such sessions folder", where=str(folder))
     if as_json:
@@ -38,7 +38,6 @@ def monitor(
         typer.echo(json.dumps({"sessions": [r.as_dict() for r in rows], "unreadable": problems},
                               indent=1))
         return
-    from lfdtui.cli.run_cmd import check_terminal
     from lfdtui.tui.monitor import MonitorApp
 
     check_terminal()

@@ -2,31 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from lfdtui.cli.common import (AsciiOption, ConditionOption, SessionsOption, StudyOption,
+                               assignment_mode, check_terminal, served, sessions_folder)
 from lfdtui.errors import LfdError
-
-
-def check_terminal() -> None:
-    """Refuse to start without a terminal (e.g. `ssh -T`, or input from a pipe): the app would
-    draw escape codes into a pipe and wait for keys that never come.
-
-    The app reads keys from stdin and draws on stdout (lfdtui.tui.driver), so stderr may go
-    to a file (``2>errors.log``). A web driver (``lfdtui serve`` sets TEXTUAL_DRIVER for each
-    browser tab's process) needs neither to be a terminal.
-    """
-    if os.environ.get("TEXTUAL_DRIVER"):
-        return
-    streams = (sys.__stdin__, sys.__stdout__)
-    if not all(stream is not None and stream.isatty() for stream in streams):
-        raise LfdError("the study app needs a terminal (its input and output are not one)",
-                       hint="over SSH connect with ssh -t; for a session without a screen "
-                            "use lfdtui simulate")
 
 
 def check_statement_filled(config, study: Optional[Path]) -> None:
@@ -45,17 +28,12 @@ def check_statement_filled(config, study: Optional[Path]) -> None:
 def run(
     participant: Optional[str] = typer.Option(None, "--participant", "-p", help="The participant "
                                               "id (asked on the first screen when omitted)."),
-    condition: Optional[str] = typer.Option(None, "--condition", help="ef, nf, or auto (balanced "
-                                            "by the sessions folder's ledger); default: the "
-                                            "study file's [study] condition."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged "
-                                         "default study)."),
-    sessions: Optional[Path] = typer.Option(None, "--sessions", help="Folder of session logs "
-                                            "(default: $LFDTUI_SESSIONS or ./sessions)."),
+    condition: ConditionOption = None,
+    study: StudyOption = None,
+    sessions: SessionsOption = None,
     seed: Optional[int] = typer.Option(None, "--seed", help="The session's random seed "
                                        "(default: a fresh random one, logged in the header)."),
-    ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only, for "
-                                    "terminals without Unicode."),
+    ascii_only: AsciiOption = False,
     pilot: bool = typer.Option(False, "--pilot", help="A pilot session: run even though the "
                                "explanatory statement still has template parts such as "
                                "[name, email]."),
@@ -68,19 +46,15 @@ def run(
 
     Example: lfdtui run --participant P01 --condition ef --sessions sessions/
     """
-    from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.config import load_study
     from lfdtui.study.ids import check_participant_id
     from lfdtui.study.log import check_folder_writable
     from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
-    if not pilot and not os.environ.get("LFDTUI_SERVED"):
+    if not pilot and not served():
         check_statement_filled(config, study)
-    if condition is not None and condition not in ("ef", "nf", "auto"):
-        raise LfdError(f"unknown condition {condition!r}", where="--condition",
-                       hint="use ef, nf or auto")
-    folder = sessions or default_sessions_dir()
+    folder = sessions_folder(sessions)
     if participant is not None:
         check_participant_id(participant)
         problem = existing_session_problem(folder, participant)
@@ -88,11 +62,11 @@ def run(
             raise LfdError(problem, where=str(folder))
     check_folder_writable(folder)  # refuse a read-only or full folder before the app opens
     check_terminal()
-    if os.environ.get("LFDTUI_SERVED"):     # a browser tab of `lfdtui serve`
+    if served():     # a browser tab of `lfdtui serve`
         from lfdtui.cli.serve_cmd import exit_with_server
         exit_with_server()
     from lfdtui.tui.app import run_new, wants_ascii
 
-    served = bool(os.environ.get("LFDTUI_SERVED"))     # a kiosk tab of `lfdtui serve --open`
-    run_new(config, folder, participant, condition or config.condition, seed,
-            ascii_only or wants_ascii(), header_extra={"entry": "kiosk"} if served else None)
+    run_new(config, folder, participant, assignment_mode(condition, config.condition), seed,
+            ascii_only or wants_ascii(),   # a kiosk tab of `lfdtui serve --open`: entry kiosk
+            header_extra={"entry": "kiosk"} if served() else None)

@@ -17,17 +17,16 @@ import signal
 import tempfile
 import threading
 import time
-import urllib.parse
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from lfdtui.cli.common import (SERVED_ENV, ConditionOption, SessionsAndLinksOption, StudyOption,
+                               assignment_mode, check_public_url, sessions_folder)
 from lfdtui.errors import LfdError
 
 TITLE = "lfdtui study"
-SERVED_ENV = "LFDTUI_SERVED"
-"""Set by `lfdtui serve` for its tabs' `lfdtui run` processes (see `exit_with_server`)."""
 KIOSK_WARNING = ("--open: anyone who can open {url} can start a session under any id. Only "
                  "on a lab computer or a trusted network.")
 SESSION_MEMORY = 96 * 2 ** 20
@@ -85,20 +84,6 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
-def check_public_url(url: str, where: str = "--public-url") -> str:
-    """`url` without a trailing slash, if it is an absolute http(s) address with no query."""
-    parts = urllib.parse.urlsplit(url.strip())
-    if parts.scheme not in ("http", "https") or not parts.hostname or parts.query \
-            or parts.fragment or parts.username:
-        raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
-                       hint="e.g. https://study.example.org or http://127.0.0.1:8000")
-    try:
-        parts.port
-    except ValueError:
-        raise LfdError(f"{url!r} has a bad port", where=where) from None
-    return url.strip().rstrip("/")
-
-
 def default_max_sessions() -> int:
     """Half the memory available now, at `SESSION_MEMORY` per session (1 to 64)."""
     try:
@@ -115,14 +100,9 @@ def serve(
                              "(the default) is this computer only, e.g. behind a reverse "
                              "proxy; 0.0.0.0 is every network interface."),
     port: int = typer.Option(8000, "--port", help="TCP port to listen on."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the "
-                                         "packaged default study)."),
-    sessions: Optional[Path] = typer.Option(None, "--sessions", help="Folder of session logs "
-                                            "and links (default: $LFDTUI_SESSIONS or ./sessions)."),
-    condition: Optional[str] = typer.Option(None, "--condition", help="ef, nf, or auto "
-                                            "(balanced by the sessions folder's ledger); "
-                                            "default: the study file's [study] condition "
-                                            "(auto in the default study)."),
+    study: StudyOption = None,
+    sessions: SessionsAndLinksOption = None,
+    condition: ConditionOption = None,
     public_url: Optional[str] = typer.Option(None, "--public-url", help="The address browsers "
                                              "use, e.g. https://study.example.org behind a "
                                              "proxy (default: http://HOST:PORT). Requests for "
@@ -149,16 +129,12 @@ def serve(
 
     Example: lfdtui serve --port 8000 --public-url https://study.example.org --sessions sessions/
     """
-    from lfdtui.cli.session_cmd import default_sessions_dir
     from lfdtui.study.config import load_study
 
-    if condition is not None and condition not in ("ef", "nf", "auto"):
-        raise LfdError(f"unknown condition {condition!r}", where="--condition",
-                       hint="use ef, nf or auto")
     if not 1 <= port <= 65535:
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
     config = load_study(study)             # a bad study file fails now, not in every tab
-    folder = (sessions or default_sessions_dir()).resolve()
+    folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))
     try:
@@ -175,7 +151,7 @@ def serve(
     os.environ[SERVED_ENV] = "1"          # inherited by every tab's app
     with tempfile.TemporaryDirectory(prefix="lfdtui-serve-") as templates:
         server = StudyServer(config=config, study=study.resolve() if study else None,
-                             sessions=folder, condition=condition or config.condition,
+                             sessions=folder, condition=assignment_mode(condition, config.condition),
                              open_mode=open_mode, max_sessions=max_sessions or default_max_sessions(),
                              idle_seconds=idle_minutes * 60, templates=page_templates(Path(templates)),
                              host=host, port=port, public_url=url, title=TITLE)

@@ -5,30 +5,25 @@ from __future__ import annotations
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Optional
+from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
 from rich.progress import Progress
 
+from lfdtui.cli.common import SessionsOption, StudyOption, check_terminal, choice, sessions_folder
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain, rich_text
 from lfdtui.study.config import load_study
 from lfdtui.study.integrity import verify_log
 from lfdtui.study.log import NeverStarted
+from lfdtui.study.vocab import AssignmentMode
 
 
-
-def default_sessions_dir() -> Path:
-    """`$LFDTUI_SESSIONS`, else ./sessions (`lfdtui.study.session.default_sessions_dir`)."""
-    from lfdtui.study.session import default_sessions_dir as sessions_dir
-
-    return sessions_dir()
-
-
-def sessions_option(help_text: str = "Folder of session logs (default: $LFDTUI_SESSIONS or ./sessions)."):
-    return typer.Option(None, "--sessions", help=help_text)
-
+PopulationOption = Annotated[Optional[Path], typer.Option(
+    "--population", help="Population file the simulated teachers draw their parameters from "
+                         "(default: the shipped default population).")]
+"""``--population`` of `resume --teacher` and `simulate`."""
 
 log_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                       help="Check session logs.\n\nExample: lfdtui log check sessions/P01_default_20261212T101500Z.jsonl")
@@ -111,16 +106,15 @@ def _check_one_log(file: Path) -> bool:
 def resume(
     participant: str = typer.Argument(..., metavar="PARTICIPANT",
                                       help="The participant id whose session to continue."),
-    sessions: Optional[Path] = sessions_option(),
-    study: Optional[Path] = typer.Option(None, "--study", help="The study file the session was "
-                                         "started with (default: the packaged default study)."),
+    sessions: SessionsOption = None,
+    study: Annotated[Optional[Path], typer.Option(
+        "--study", help="The study file the session was started with (default: the packaged "
+                        "default study).")] = None,
     teacher: Optional[str] = typer.Option(None, "--teacher", help="Finish the session headless with "
                                           "a simulated teacher instead of the terminal app "
                                           "(logged in the resume record; analysis then counts "
                                           "the session as partly simulated)."),
-    population: Optional[Path] = typer.Option(None, "--population", help="Population the "
-                                              "teacher's parameters are drawn from (default: "
-                                              "the shipped default population)."),
+    population: PopulationOption = None,
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only (a "
                                     "session started with --ascii resumes in ASCII anyway)."),
 ) -> None:
@@ -136,33 +130,12 @@ def resume(
     if teacher:
         _check_teacher(teacher)
     config = load_study(study)
-    folder = sessions or default_sessions_dir()
-    if not teacher:
-        session, notes = Session.resume(folder, participant, config)
-    else:
-        from lfdtui.sim.population import load_population
-        from lfdtui.sim.teachers import drive_session, participant_teacher
-        from lfdtui.study.integrity import require_valid_header
-        from lfdtui.study.log import latest_session, read_log
-
-        path = latest_session(folder, participant)
-        header = read_log(path).header if path is not None else {"seed": 0}
-        if path is not None:
-            require_valid_header(path, header)  # a bad seed is an error line, not a traceback
-        seed = int(header["seed"])
-        model, extra = participant_teacher(teacher, seed, load_population(population))
-        session, notes = Session.resume(folder, participant, config, teacher=extra["teacher"])
-    typer.echo(f"resuming {session.path}", err=True)
-    for note in notes:
-        typer.echo(f"note: {note}", err=True)
+    folder = sessions_folder(sessions)
     if teacher:
-        try:
-            drive_session(session, model)
-        finally:
-            session.close()
-        typer.echo(f"resumed and finished: {session.path}")
+        _resume_with_teacher(folder, participant, config, teacher, population)
         return
-    from lfdtui.cli.run_cmd import check_terminal
+    session, notes = Session.resume(folder, participant, config)
+    _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app
 
     try:
@@ -171,6 +144,36 @@ def resume(
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
+
+
+def _tell_resumed(path: Path, notes: list[str]) -> None:
+    typer.echo(f"resuming {path}", err=True)
+    for note in notes:
+        typer.echo(f"note: {note}", err=True)
+
+
+def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
+                         population: Optional[Path]) -> None:
+    """`lfdtui resume --teacher`: a simulated teacher, drawn from the session's seed, plays
+    the rest of the session headless."""
+    from lfdtui.sim.population import load_population
+    from lfdtui.sim.teachers import drive_session, participant_teacher
+    from lfdtui.study.integrity import require_valid_header
+    from lfdtui.study.log import latest_session, read_log
+    from lfdtui.study.session import Session
+
+    path = latest_session(folder, participant)
+    header = read_log(path).header if path is not None else {"seed": 0}
+    if path is not None:
+        require_valid_header(path, header)  # a bad seed is an error line, not a traceback
+    model, extra = participant_teacher(teacher, int(header["seed"]), load_population(population))
+    session, notes = Session.resume(folder, participant, config, teacher=extra["teacher"])
+    _tell_resumed(session.path, notes)
+    try:
+        drive_session(session, model)
+    finally:
+        session.close()
+    typer.echo(f"resumed and finished: {session.path}")
 
 
 def _check_teacher(name: str) -> None:
@@ -242,13 +245,13 @@ def simulate(
     participants: int = typer.Option(..., "--participants", "-n", min=1, help="How many sessions."),
     teacher: str = typer.Option("basic", "--teacher", help="The simulated teacher model: basic, "
                                 "ironing, adaptive or null (see the README)."),
-    condition: str = typer.Option("auto", "--condition", help="ef, nf, or auto (balanced by the ledger)."),
+    condition: Annotated[AssignmentMode, typer.Option(
+        "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
+        help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
-    population: Optional[Path] = typer.Option(None, "--population", help="Population file the "
-                                              "model teachers draw their parameters from "
-                                              "(default: the shipped default population)."),
+    study: StudyOption = None,
+    population: PopulationOption = None,
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Worker processes of the embedded "
                              "Dask cluster (1: run here, no cluster)."),
     scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on an existing Dask "
@@ -270,12 +273,10 @@ def simulate(
     from lfdtui.sim.population import load_population
 
     _check_teacher(teacher)
-    if condition not in ("ef", "nf", "auto"):
-        raise LfdError(f"unknown condition {condition!r}", where="--condition", hint="use ef, nf or auto")
     config = load_study(study)
     people = load_population(population)
-    folder = out or default_sessions_dir()
-    plan = plan_sessions(folder, participants, condition, seed)
+    folder = sessions_folder(out)
+    plan = plan_sessions(folder, participants, condition.value, seed)
     with Progress(transient=True) as progress:
         task = progress.add_task(f"simulating {participants} sessions ({teacher})", total=participants)
 

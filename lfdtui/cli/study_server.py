@@ -1,7 +1,7 @@
 """The web server of `lfdtui serve`: textual-serve's page and terminal protocol, with access
 control for a study with strangers.
 
-Routes (`links_cmd.PERSONAL_PATH`, `GENERAL_PATH`):
+Routes (`lfdtui.cli.common.PERSONAL_PATH`, `GENERAL_PATH`):
 
 - ``/p/TOKEN`` a personal link's page, ``/p/TOKEN/ws`` its websocket: the tab runs
   ``lfdtui join`` for the link's participant (start, resume, or the end screen again);
@@ -38,7 +38,7 @@ from aiohttp import WSMsgType, web
 from textual_serve.app_service import AppService
 from textual_serve.server import Server, to_int
 
-from lfdtui.cli.links_cmd import GENERAL_PATH, PERSONAL_PATH
+from lfdtui.cli.common import GENERAL_PATH, PERSONAL_PATH
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.links import LinkStore, valid_param_value
 

@@ -19,6 +19,7 @@ from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, St
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.integrity import require_valid_header, verify_log
+from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
@@ -27,13 +28,6 @@ from lfdtui.study.vocab import ASSIGNMENT_MODES
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
-SESSIONS_ENV = "LFDTUI_SESSIONS"
-"""The environment variable naming the default sessions folder (else ./sessions)."""
-
-
-def default_sessions_dir() -> Path:
-    """`$LFDTUI_SESSIONS`, else ./sessions."""
-    return Path(os.environ.get(SESSIONS_ENV, "sessions"))
 
 
 def resume_command(participant: str, sessions_dir: Path | None = None,

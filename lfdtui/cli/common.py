@@ -1,0 +1,115 @@
+"""What several commands share: their common options (as `Annotated` aliases), the
+conditions and learners as choices, and the checks made before a session opens.
+
+Import-light: `lfdtui run` imports this before its app starts (no numpy, no textual).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import urllib.parse
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Callable, Optional, TypeVar
+
+import typer
+
+from lfdtui.errors import LfdError
+from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir
+from lfdtui.study.vocab import AssignmentMode
+
+SERVED_ENV = "LFDTUI_SERVED"
+"""Set by `lfdtui serve` for its tabs' `lfdtui run` and `lfdtui join` processes."""
+PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
+"""Where `lfdtui serve` answers a personal and a general link (`lfdtui links` makes them)."""
+
+E = TypeVar("E", bound=Enum)
+
+
+def one_of(values: list[str]) -> str:
+    """``"ef, nf or auto"``."""
+    return ", ".join(values[:-1]) + " or " + values[-1] if len(values) > 1 else values[0]
+
+
+def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
+    """A typer ``parser`` for a choice of `enum`: a bad value is one ``error:`` line naming
+    `option` (``--condition: unknown condition 'xx' (use ef, nf or auto)``), not a usage
+    screen; `--help` still lists the choices from `enum`."""
+    values = [str(member.value) for member in enum]
+
+    def parse(value: str) -> E:
+        if isinstance(value, enum):
+            return value
+        try:
+            return enum(value)
+        except ValueError:
+            raise LfdError(f"unknown {what} {value!r}", where=option,
+                           hint=f"use {one_of(values)}") from None
+
+    return parse
+
+
+def assignment_mode(condition: AssignmentMode | None, default: str) -> str:
+    """The plain mode name of a ``--condition`` option, else `default` (the study's)."""
+    return condition.value if condition is not None else default
+
+
+def served() -> bool:
+    """Whether this process is a browser tab's app of `lfdtui serve`."""
+    return bool(os.environ.get(SERVED_ENV))
+
+
+def check_terminal() -> None:
+    """Refuse to start without a terminal (e.g. `ssh -T`, or input from a pipe): the app would
+    draw escape codes into a pipe and wait for keys that never come.
+
+    The app reads keys from stdin and draws on stdout (lfdtui.tui.driver), so stderr may go
+    to a file (``2>errors.log``). A web driver (``lfdtui serve`` sets TEXTUAL_DRIVER for each
+    browser tab's process) needs neither to be a terminal.
+    """
+    if os.environ.get("TEXTUAL_DRIVER"):
+        return
+    streams = (sys.__stdin__, sys.__stdout__)
+    if not all(stream is not None and stream.isatty() for stream in streams):
+        raise LfdError("the study app needs a terminal (its input and output are not one)",
+                       hint="over SSH connect with ssh -t; for a session without a screen "
+                            "use lfdtui simulate")
+
+
+def sessions_folder(sessions: Optional[Path]) -> Path:
+    """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
+    return sessions if sessions is not None else default_sessions_dir()
+
+
+def check_public_url(url: str, where: str = "--public-url") -> str:
+    """`url` without a trailing slash, if it is an absolute http(s) address with no query."""
+    parts = urllib.parse.urlsplit(url.strip())
+    if parts.scheme not in ("http", "https") or not parts.hostname or parts.query \
+            or parts.fragment or parts.username:
+        raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
+                       hint="e.g. https://study.example.org or http://127.0.0.1:8000")
+    try:
+        parts.port
+    except ValueError:
+        raise LfdError(f"{url!r} has a bad port", where=where) from None
+    return url.strip().rstrip("/")
+
+
+SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
+SessionsOption = Annotated[Optional[Path], typer.Option("--sessions", help=SESSIONS_HELP)]
+"""``--sessions``: the folder of session logs."""
+SessionsAndLinksOption = Annotated[Optional[Path], typer.Option(
+    "--sessions", help=f"Folder of session logs and links (default: {SESSIONS_DEFAULT_TEXT}).")]
+"""``--sessions`` for the commands that also read the participant links kept there."""
+StudyOption = Annotated[Optional[Path], typer.Option(
+    "--study", help="Study file (default: the packaged default study).")]
+"""``--study``: the study file."""
+ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
+    "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
+    help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
+         "file's [study] condition (auto in the default study).")]
+"""``--condition`` for a new session; None: the study file's ``[study] condition``."""
+AsciiOption = Annotated[bool, typer.Option("--ascii", help="Plain ASCII characters only, for "
+                                           "terminals without Unicode.")]
+"""``--ascii``: draw with plain ASCII characters."""
