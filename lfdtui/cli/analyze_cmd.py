@@ -12,6 +12,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
+from lfdtui.cli.common import flag
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 from lfdtui.study.vocab import CONDITIONS, Condition
@@ -28,40 +29,30 @@ def _auto_jobs(n_files: int) -> int:
 Inputs = Annotated[list[Path], typer.Argument(
     metavar="DIR|FILES...", help="Session folders (searched recursively for *.jsonl) and/or log files.")]
 OutOption = Annotated[Path, typer.Option("--out", help="Folder for report.md, tables/ and figures/.")]
-IncludeIncomplete = Annotated[bool, typer.Option(
-    "--include-incomplete", help="Also analyse incomplete (quit, cut off) and aborted sessions, "
-                                 "with the data up to where they stopped.")]
-IncludeSimulated = Annotated[bool, typer.Option(
-    "--include-simulated", help="Also analyse simulated and partly simulated sessions (a teacher "
-                                "played them, or finished them with resume --teacher) next to "
-                                "human ones; by default they are left out when there are human "
-                                "sessions.")]
+IncludeIncomplete = flag("--include-incomplete", "Also analyse incomplete (quit, cut off) and "
+                         "aborted sessions, with the data up to where they stopped.")
+IncludeSimulated = flag("--include-simulated", "Also analyse simulated and partly simulated "
+                        "sessions (a teacher played them, or finished them with resume "
+                        "--teacher) next to human ones; by default they are left out when there "
+                        "are human sessions.")
 JobsOption = Annotated[int, typer.Option(
     "--jobs", min=0, help=f"Processes reading the logs (0 = automatic: parallel from "
                           f"{AUTO_PARALLEL_FROM} logs on).")]
-FiguresOption = Annotated[bool, typer.Option("--figures/--no-figures",
-                                             help="Draw the figures (PNG and SVG).")]
-EventsOption = Annotated[bool, typer.Option("--events/--no-events",
-                                            help="Write events.csv (one row per event).")]
+FiguresOption = flag("--figures/--no-figures", "Draw the figures (PNG and SVG).")
+EventsOption = flag("--events/--no-events", "Write events.csv (one row per event).")
 ZeroMethodOption = Annotated[str, typer.Option(
     "--zero-method", metavar="wilcox|pratt",
     help="Zero differences in the Wilcoxon test: dropped before ranking (wilcox, scipy's "
          "default) or ranked and left out of the sums (pratt). Named in the report.")]
-ComparePaper = Annotated[bool, typer.Option(
-    "--compare-paper", help="Add the paper's reported figures (Table II, the counts in its "
-                            "Results) beside this study's, to the report and "
-                            "tables/compare_paper.csv.")]
-IncludeUnverified = Annotated[bool, typer.Option(
-    "--include-unverified", help="Also analyse logs that fail a check (hash chain, ranges, "
-                                 "hashes), marked [unverified] in every table.")]
-VerifyOption = Annotated[bool, typer.Option(
-    "--verify", help="Also replay every log through the engine (in parallel) and leave out any "
-                     "that differs: for a final analysis.")]
-StrictOption = Annotated[bool, typer.Option(
-    "--strict", help="Exit 1 when any log is invalid (the analysis is still written). Without it "
-                     "the exit status is 1 only when an input is missing or no participant could "
-                     "be analysed, and 2 when no log is found at all.")]
-
+ComparePaper = flag("--compare-paper", "Add the paper's reported figures (Table II, the counts in "
+                    "its Results) beside this study's, to the report and tables/compare_paper.csv.")
+IncludeUnverified = flag("--include-unverified", "Also analyse logs that fail a check (hash "
+                         "chain, ranges, hashes), marked [unverified] in every table.")
+VerifyOption = flag("--verify", "Also replay every log through the engine (in parallel) and leave "
+                    "out any that differs: for a final analysis.")
+StrictOption = flag("--strict", "Exit 1 when any log is invalid (the analysis is still written). "
+                    "Without it the exit status is 1 only when an input is missing or no "
+                    "participant could be analysed, and 2 when no log is found at all.")
 
 def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             include_incomplete: IncludeIncomplete = False,

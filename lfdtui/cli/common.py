@@ -11,7 +11,7 @@ import sys
 import urllib.parse
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Callable, Optional, TypeVar
+from typing import Annotated, Any, Callable, Optional, TypeVar
 
 import typer
 
@@ -96,6 +96,12 @@ def check_public_url(url: str, where: str = "--public-url") -> str:
     return url.strip().rstrip("/")
 
 
+def flag(option: str, help_text: str) -> Any:
+    """An on/off option (``"--verify"``, or ``"--figures/--no-figures"``) as an `Annotated`
+    alias; its default is the parameter's."""
+    return Annotated[bool, typer.Option(option, help=help_text)]
+
+
 SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
 SessionsOption = Annotated[Optional[Path], typer.Option("--sessions", help=SESSIONS_HELP)]
 """``--sessions``: the folder of session logs."""
@@ -110,6 +116,5 @@ ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
     help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
-AsciiOption = Annotated[bool, typer.Option("--ascii", help="Plain ASCII characters only, for "
-                                           "terminals without Unicode.")]
+AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
 """``--ascii``: draw with plain ASCII characters."""

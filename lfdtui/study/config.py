@@ -366,26 +366,8 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
             "settings" not in data.get("learner", {}):
         merged["learner"]["settings"] = {}
     settings = v.learner_settings(learner)
-
-    budget = BudgetRule(
-        preferred_reach=v.integer("budget.preferred_reach", minimum=0),
-        slack=v.number("budget.slack", minimum=1.0, rule="slack >= 1"),
-        extra=v.integer("budget.extra", minimum=0),
-        rule=v.choice("budget.rule", BUDGET_RULES),
-        min_chance=v.number("budget.min_chance", minimum=0.0, maximum=1.0,
-                            rule="0 <= min_chance <= 1"),
-    )
-    per_set = v.integer("demonstrations.per_set", minimum=1)
-    explanations = v.integer("protocol.explanations_shown", minimum=1)
-    action_predictions = v.integer("protocol.action_predictions", minimum=1)
-    goal_predictions = v.integer("protocol.goal_predictions", minimum=1)
-    threshold = v.number("protocol.performance_threshold", minimum=0.0, maximum=1.0,
-                         exclusive_minimum=True, rule="0 < performance_threshold <= 1")
-    max_sets = v.integer("protocol.max_sets", minimum=1)
-    min_sets = v.integer("protocol.min_sets", minimum=2, maximum=max_sets)
-    allow_continue = v.boolean("protocol.allow_continue_after_max")
-    performance = v.choice("protocol.performance", PERFORMANCE_DEFINITIONS)
-    prediction_cells = v.choice("protocol.prediction_cells", PREDICTION_CELLS)
+    budget = _budget_rule(v)
+    protocol = _protocol(v)
     slip = v.number("world.slip", minimum=0.0, maximum=1.0, exclusive_maximum=True,
                     rule="0 <= slip < 1")
     discount = v.number("world.discount", minimum=0.0, maximum=1.0, exclusive_minimum=True,
@@ -400,17 +382,71 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
                                                v.at("practice.map")),
                               policy=v.choice("practice.policy", PRACTICE_POLICIES))
+    texts = _texts(v, _placeholder_values(protocol, slip, budget))
+    if check_maps:
+        _check_maps(v, map_name, practice.map, protocol)
+    completion_code, completion_url = _completion(v)
+    return StudyConfig(
+        completion_code=completion_code, completion_url=completion_url,
+        platform_parameters=_platform_parameters(v),
+        name=name, map=map_name, slip=slip, discount=discount, learner=learner,
+        learner_settings=settings, **protocol, budget=budget, practice=practice,
+        texts=texts, condition=condition, animation=animation, source=source, text=text,
+    )
 
-    values = {
-        "demos_per_set": per_set, "explanations_shown": explanations,
-        "action_predictions": action_predictions, "goal_predictions": goal_predictions,
-        "threshold_percent": _percent(threshold), "max_sets": max_sets,
+
+def _budget_rule(v: "_Validator") -> BudgetRule:
+    """``[budget]``."""
+    return BudgetRule(
+        preferred_reach=v.integer("budget.preferred_reach", minimum=0),
+        slack=v.number("budget.slack", minimum=1.0, rule="slack >= 1"),
+        extra=v.integer("budget.extra", minimum=0),
+        rule=v.choice("budget.rule", BUDGET_RULES),
+        min_chance=v.number("budget.min_chance", minimum=0.0, maximum=1.0,
+                            rule="0 <= min_chance <= 1"),
+    )
+
+
+def _protocol(v: "_Validator") -> dict[str, Any]:
+    """``[demonstrations]`` and ``[protocol]``, keyed by their `StudyConfig` field names (checked
+    in this order, so a file with several errors names the same one first as before)."""
+    out: dict[str, Any] = {
+        "demos_per_set": v.integer("demonstrations.per_set", minimum=1),
+        "explanations_shown": v.integer("protocol.explanations_shown", minimum=1),
+        "action_predictions": v.integer("protocol.action_predictions", minimum=1),
+        "goal_predictions": v.integer("protocol.goal_predictions", minimum=1),
+        "performance_threshold": v.number(
+            "protocol.performance_threshold", minimum=0.0, maximum=1.0, exclusive_minimum=True,
+            rule="0 < performance_threshold <= 1"),
+        "max_sets": v.integer("protocol.max_sets", minimum=1),
+    }
+    out["min_sets"] = v.integer("protocol.min_sets", minimum=2, maximum=out["max_sets"])
+    out["allow_continue_after_max"] = v.boolean("protocol.allow_continue_after_max")
+    out["performance"] = v.choice("protocol.performance", PERFORMANCE_DEFINITIONS)
+    out["prediction_cells"] = v.choice("protocol.prediction_cells", PREDICTION_CELLS)
+    return out
+
+
+def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule) -> dict:
+    """The value of every `PLACEHOLDERS` name for the texts."""
+    return {
+        "demos_per_set": protocol["demos_per_set"],
+        "explanations_shown": protocol["explanations_shown"],
+        "action_predictions": protocol["action_predictions"],
+        "goal_predictions": protocol["goal_predictions"],
+        "threshold_percent": _percent(protocol["performance_threshold"]),
+        "max_sets": protocol["max_sets"],
         "intended_percent": _percent(1.0 - slip), "slip_percent": _percent(slip),
         "slip_side_percent": _percent(slip / 2), "preferred_reach": budget.preferred_reach,
-        "min_sets": min_sets, "success_meaning": SUCCESS_MEANINGS[performance],
+        "min_sets": protocol["min_sets"],
+        "success_meaning": SUCCESS_MEANINGS[protocol["performance"]],
         "budget_depends_on": BUDGET_DEPENDS_ON[budget.rule],
     }
-    texts = Texts(
+
+
+def _texts(v: "_Validator", values: dict) -> Texts:
+    """``[texts]``, placeholders filled from `values`."""
+    return Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
         consent=v.text("texts.consent", values),
         instructions=v.pages("texts.instructions", values),
@@ -423,31 +459,20 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         after_predictions=v.text("texts.after_predictions", values, allow_empty=True),
     )
 
-    n_starts = None
-    if check_maps:
-        grid_map = _check_map(map_name, f"{where}: world.map")
-        _check_map(practice.map, f"{where}: practice.map")
-        n_starts = len(grid_map.start_states)
-    for key, count in (("protocol.action_predictions", action_predictions),
-                       ("protocol.goal_predictions", goal_predictions),
-                       ("protocol.explanations_shown", explanations)):
-        if n_starts is not None and count > n_starts:
-            raise StudyError(
-                f"{count} is more than the map's {n_starts} start cells", where=v.at(key),
-                hint=f"use at most {n_starts} on map {map_name!r}")
 
-    completion_code, completion_url = _completion(v)
-    return StudyConfig(
-        completion_code=completion_code, completion_url=completion_url,
-        platform_parameters=_platform_parameters(v),
-        name=name, map=map_name, slip=slip, discount=discount, learner=learner,
-        learner_settings=settings, demos_per_set=per_set, explanations_shown=explanations,
-        action_predictions=action_predictions, goal_predictions=goal_predictions,
-        performance_threshold=threshold, max_sets=max_sets, min_sets=min_sets,
-        allow_continue_after_max=allow_continue, performance=performance,
-        prediction_cells=prediction_cells, budget=budget, practice=practice,
-        texts=texts, condition=condition, animation=animation, source=source, text=text,
-    )
+def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict) -> None:
+    """Both maps load, and the task map has a start cell for every prediction and
+    explanation a set asks for."""
+    grid_map = _check_map(map_name, f"{v.where}: world.map")
+    _check_map(practice_map, f"{v.where}: practice.map")
+    n_starts = len(grid_map.start_states)
+    for key, field_name in (("protocol.action_predictions", "action_predictions"),
+                            ("protocol.goal_predictions", "goal_predictions"),
+                            ("protocol.explanations_shown", "explanations_shown")):
+        if protocol[field_name] > n_starts:
+            raise StudyError(
+                f"{protocol[field_name]} is more than the map's {n_starts} start cells",
+                where=v.at(key), hint=f"use at most {n_starts} on map {map_name!r}")
 
 
 def _completion(v: "_Validator") -> tuple[str, str]:

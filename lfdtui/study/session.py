@@ -119,14 +119,14 @@ class Session:
             _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
             started = utc_now()
             ledger = Ledger(sessions_dir)
-            assigned = _assign(ledger, participant, session_file_name(participant, config.name, started),
-                               condition, assigned)
+            log_name = session_file_name(participant, config.name, started)
+            given = _assign(ledger, participant, log_name, condition, assigned)
             try:  # the engine and the log, with the condition the ledger gave
-                engine = StudyEngine(config, assigned, seed, map_text, practice_text,
+                engine = StudyEngine(config, given, seed, map_text, practice_text,
                                      warm_start=warm_start)
                 extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
-                header = make_header(participant, config, assigned, seed, map_text,
+                header = make_header(participant, config, given, seed, map_text,
                                      terminal_size=terminal_size, started_utc=started,
                                      condition_mode=condition, practice_map_text=practice_text,
                                      **extra)
