@@ -333,3 +333,22 @@ def test_a_command_imports_only_its_own_module():
             "'lfdtui.cli.analyze_cmd', 'lfdtui.cli.serve_cmd') if m in sys.modules) or 'none')")
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert loaded.stdout.strip() == "none", loaded.stdout
+
+
+@pytest.mark.parametrize("args, line", [
+    (["learn", "--map", "open", "--demos", "d.json", "--learner", "zz"],
+     "error: --learner: unknown learner 'zz' (use maxent or bc)"),
+    (["run", "--pilot", "--condition", "EF"],
+     "error: --condition: unknown condition 'EF' (use ef, nf or auto)"),
+    (["join", "--condition", "xx"], "error: --condition: unknown condition 'xx' (use ef, nf or auto)"),
+])
+def test_a_bad_choice_is_one_error_line_and_help_lists_the_choices(args, line):
+    """Issue 14.1: conditions and learners are typer Enum options from the study vocabulary
+    and the learner registry; a bad value is one line naming the option, no usage screen."""
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert result.stderr.strip().splitlines() == [line]
+    assert "Traceback" not in result.output
+    shown = runner.invoke(app, [args[0], "--help"]).stdout
+    assert ("--learner <maxent|bc>" if args[0] == "learn" else "--condition <ef|nf|auto>") in shown
