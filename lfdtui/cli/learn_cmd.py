@@ -18,20 +18,17 @@ from rich.table import Table
 from rich.text import Text
 
 from lfdtui.cli import render
+from lfdtui.cli.common import choice
 from lfdtui.errors import DemoError
 from lfdtui.explain.rollout import OUTCOMES, RolloutSummary, Trajectory, summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
-from lfdtui.learn import LEARNERS, LearnResult, make_learner
+from lfdtui.learn import LEARNER_SPECS, LearnerName, LearnResult, make_learner
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import LEARNER_SETTINGS, PERFORMANCE_DEFINITIONS, load_study
+from lfdtui.study.config import PERFORMANCE_DEFINITIONS, load_study
 from lfdtui.study.performance import policy_performances
 from lfdtui.world.demos import Demonstration, load_demonstrations
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import ACTIONS, load_map
-
-LearnerName = Enum("LearnerName", {name: name for name in LEARNERS}, type=str)  # type: ignore[misc]
-"""The learner choices, from `lfdtui.learn.LEARNERS`."""
-
 
 def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
     """T_u: the set of terminal states of the demonstrations."""
@@ -41,15 +38,6 @@ def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
 def outcome_by_state(summary: RolloutSummary) -> dict[int, str]:
     """Start state -> 'preferred' | 'non_preferred' | 'none' (where its rollout ends)."""
     return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome)}
-
-
-def trajectory_json(world: GridWorld, trajectory: Trajectory) -> dict[str, Any]:
-    return {
-        "start": list(world.map.cell(trajectory.start)),
-        "states": [list(world.map.cell(s)) for s in trajectory.states],
-        "successful": bool(trajectory.successful),
-        "end_reason": trajectory.end_reason,
-    }
 
 
 def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResult,
@@ -97,7 +85,7 @@ def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResu
         "plan_seconds": float(result.plan_seconds),
     }
     if explanations is not None:
-        report["explanations"] = [trajectory_json(world, t) for t in explanations]
+        report["explanations"] = [t.to_json(world) for t in explanations]
     return report
 
 
@@ -108,8 +96,8 @@ def fit(world: GridWorld, demos: list[Demonstration], learner: str, **settings) 
 
 def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
     """``["l2=0,0.1", "smoothness=3"]`` -> [("l2", [0.0, 0.1]), ("smoothness", [3.0])], typed
-    by the learner's settings (`LEARNER_SETTINGS`); bad input is a BadParameter naming it."""
-    allowed = LEARNER_SETTINGS[learner]
+    by the learner's settings (`LEARNER_SPECS`); bad input is a BadParameter naming it."""
+    allowed = LEARNER_SPECS[learner].settings
     out = []
     for sweep in sweeps:
         name, sep, values = sweep.partition("=")
@@ -172,8 +160,9 @@ def learn(
     demos_path: str = typer.Option(..., "--demos", metavar="FILE",
                                    help='Demonstrations JSON: {"demonstrations": [{"states": '
                                         '[[r, c], ...], "actions": ["up", ...]}]}.'),
-    learner: LearnerName = typer.Option(  # type: ignore[valid-type]
-        LearnerName("maxent"), "--learner", help="The learner."),
+    learner: LearnerName = typer.Option(
+        LearnerName.MAXENT, "--learner", parser=choice(LearnerName, "learner", "--learner"),
+        help="The learner."),
     slip: float = typer.Option(0.2, "--slip", callback=check_slip,
                                help="Total probability of a perpendicular move (half each "
                                     "side), in [0, 1). Demonstrations are checked against it."),
