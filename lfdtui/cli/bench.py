@@ -1,10 +1,5 @@
-"""`lfdtui bench`: time and size the learning core on open grids and the default map.
-
-Recipe per map: `count` demonstrations from independent, uniformly random non-goal starts
-(a numpy Generator seeded with `seed`, fresh for each map), each driven greedily toward the
-nearer goal by noise-free shortest-path distance (ties: the preferred goal) under the slip
-(0.8 intended / 0.1 / 0.1), re-planning after every slip (`lfdtui.sim.driving.drive`).
-"""
+"""`lfdtui bench`: time and size the learning core on open grids and the default map
+(the scenario: `lfdtui.sim.bench_scenario`)."""
 
 from __future__ import annotations
 
@@ -23,59 +18,17 @@ from rich.console import Console
 from rich.table import Table
 
 from lfdtui.cli.learn_cmd import LearnerName, demo_terminals
-from lfdtui.errors import LfdError
 from lfdtui.explain.rollout import summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
 from lfdtui.learn import make_learner
-from lfdtui.sim.driving import drive
+from lfdtui.sim.bench_scenario import DEMONSTRATIONS, bench_demonstrations, open_grid
 from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
-from lfdtui.world.grid import GridMap, load_map, parse_map
+from lfdtui.world.grid import GridMap, load_map
 
 DEFAULT_SIZES = "8,16,32,48,64,128"
-DEMONSTRATIONS = 20
 EXPLANATIONS = 5
 MIB = 1024 * 1024
-
-
-def open_grid_text(n: int) -> str:
-    """An n x n map with no walls, preferred goal at (n-2, n-2), non-preferred at (1, n//2)."""
-    if n < 4:
-        raise LfdError(f"map size {n} is too small", where="--sizes", hint="use sizes of 4 or more")
-    rows = [["."] * n for _ in range(n)]
-    rows[n - 2][n - 2] = "P"
-    rows[1][n // 2] = "N"
-    return "".join("".join(row) + "\n" for row in rows)
-
-
-def open_grid(n: int) -> GridMap:
-    return parse_map(open_grid_text(n), source=f"open{n}")
-
-
-def bench_demonstrations(world: GridWorld, count: int,
-                         rng: np.random.Generator) -> list[Demonstration]:
-    """`count` demonstrations by the recipe in the module docstring.
-
-    A drive that has not reached a goal after 10 * S moves is dropped and a new start drawn.
-    """
-    to_preferred = world.distances_to(world.map.preferred)
-    to_non_preferred = world.distances_to(world.map.non_preferred)
-    starts = world.start_states
-    demos: list[Demonstration] = []
-    attempts = 0
-    while len(demos) < count:
-        attempts += 1
-        if attempts > 100 * count:
-            raise LfdError(f"could not drive {count} demonstrations to a goal",
-                           where=f"map {world.map.name}")
-        start = int(starts[rng.integers(len(starts))])
-        dp, dn = int(to_preferred[start]), int(to_non_preferred[start])
-        prefer = dn < 0 or (0 <= dp <= dn)
-        distance = to_preferred if prefer else to_non_preferred
-        demo = drive(world, start, distance, rng, max_moves=10 * world.n_states)
-        if demo is not None:
-            demos.append(demo)
-    return demos
 
 
 def run_once(world: GridWorld, demos: list[Demonstration], learner: str,

@@ -32,6 +32,7 @@ from lfdtui.cli.learn_cmd import demo_terminals
 from lfdtui.explain.rollout import summarise_rollouts
 from lfdtui.learn.maxent import MaxEntIRL
 from lfdtui.learn.reference import ReferenceMaxEnt
+from lfdtui.sim.bench_scenario import DEMONSTRATIONS, bench_demonstrations, open_grid
 from lfdtui.world.dynamics import GridWorld
 
 STUDY_PARTICIPANTS = 26
@@ -82,8 +83,6 @@ def analysis_rows(folder: Path | None) -> list[dict[str, Any]]:
 
 
 def _fit(learner: Any, size: int, trace: bool = False) -> dict[str, Any]:
-    from lfdtui.cli.bench import DEMONSTRATIONS, bench_demonstrations, open_grid
-
     world = GridWorld(open_grid(size))
     demos = bench_demonstrations(world, DEMONSTRATIONS, np.random.default_rng(0))
     if trace:
