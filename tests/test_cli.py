@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 
 from lfdtui.cli import render
 from lfdtui.cli.main import app, main
-from lfdtui.world import ACTIONS, load_map, parse_map, shipped_maps
+from lfdtui.glyphs import ASCII, COLOUR_NAMES, PALETTE, UNICODE
+from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map, shipped_maps
 
 runner = CliRunner()
 
@@ -102,8 +103,21 @@ def test_maps_show_colours_the_two_goals_differently():
         i = text.plain.index(glyph)
         return " ".join(str(span.style) for span in text.spans if span.start <= i < span.end)
 
-    assert "blue" in styles_at("⬟") and "green" not in styles_at("⬟")
-    assert "green" in styles_at("★") and "blue" not in styles_at("★")
+    # the app's colours (lfdtui.glyphs), which the study's texts name blue and green; the
+    # command line once drew its own ANSI "bold blue" / "bold green" instead
+    assert styles_at("⬟") == PALETTE["preferred"] == "bold #3a86ff"
+    assert styles_at("★") == PALETTE["non-preferred"] == "bold #1a9850"
+    assert COLOUR_NAMES == {"preferred": "blue", "non-preferred": "green"}
+
+
+def test_command_line_and_app_draw_with_one_palette_and_one_set_of_glyphs():
+    assert render.STYLES["wall"] == PALETTE["wall"] == "#8a8a8a"   # was grey50 on the command line
+    assert render.STYLES["to_none"] == PALETTE["path-bad"] == "bold #d55e00"   # was bold red
+    assert render.glyphs_for(True) is ASCII and render.glyphs_for(False) is UNICODE
+    world = GridWorld(parse_map("P..\n.#.\n..N\n", "t"), 0.0)
+    ends = {s: "none" for s in range(world.n_states)}
+    text = render.outcome_grid(world, ends, ascii_only=True, width=1, labels=False)
+    assert text.plain.split("\n")[0] == "P" + ASCII.fail * 2 == "PXX"   # the app's "no goal"
 
 
 def test_maps_show_ascii_prints_a_valid_map_file(tmp_path):

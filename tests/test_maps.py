@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lfdtui.errors import LfdError, MapError
-from lfdtui.world import load_map, parse_map, shipped_maps
+from lfdtui.world import ACTIONS, load_map, parse_map, shipped_maps
 
 VALID = ".#P.\n....\nN#..\n"
 #         col 0 1 2 3
@@ -155,3 +155,11 @@ def test_large_maps(name, shape):
     m = load_map(name)
     assert m.shape == shape
     assert m.n_states == int((m.grid != "#").sum())
+
+
+def test_direction_between_two_cells():
+    from lfdtui.world.grid import direction
+
+    assert [direction((3, 4), b) for b in ((2, 4), (4, 4), (3, 3), (3, 5))] == list(ACTIONS)
+    assert direction((3, 4), (3, 4)) is None       # the robot bumped into a wall
+    assert direction((3, 4), (1, 4)) is None and direction((3, 4), (2, 5)) is None

@@ -272,7 +272,7 @@ def draw_report(world: GridWorld, result: LearnResult, summary: RolloutSummary,
     outcome_legend = render.legend([
         (g.to_preferred, render.STYLES["to_preferred"], "preferred goal"),
         (g.to_non_preferred, render.STYLES["to_non_preferred"], "non-preferred goal"),
-        (g.to_none, render.STYLES["to_none"], "no goal"),
+        (g.fail, render.STYLES["to_none"], "no goal"),
     ])
     console.print(Text("rollout ends at: ") + outcome_legend)
     console.print(

@@ -3,13 +3,13 @@
 Every cell kind differs by glyph, not by colour alone (colour is lost over SSH, with
 ``TERM=dumb`` or ``NO_COLOR``). In the default (unicode) style a cell is two columns wide when
 the grid fits the console, and rows and columns are labelled; in the ASCII style a cell is one
-character and there are no labels, so `maps show --ascii` prints a valid map file.
+character and there are no labels, so `maps show --ascii` prints a valid map file. The
+glyphs and colours are the app's (`lfdtui.glyphs`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from rich.columns import Columns
@@ -17,47 +17,27 @@ from rich.console import Console, RenderableType
 from rich.panel import Panel
 from rich.text import Text
 
+from lfdtui.glyphs import ASCII, OUTCOME_ROLE, PALETTE, UNICODE, Glyphs, glyphs_for
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import GridMap
 
-
-@dataclass(frozen=True)
-class Glyphs:
-    """The characters used to draw a grid."""
-
-    wall: str
-    free: str
-    preferred: str
-    non_preferred: str
-    arrows: tuple[str, str, str, str]  # up, down, left, right (the ACTIONS order)
-    to_preferred: str       # outcome: the rollout from this cell ends at the preferred goal
-    to_non_preferred: str   # ... at the non-preferred goal
-    to_none: str            # ... at no goal (loop or stuck)
-
-
-UNICODE = Glyphs("█", "·", "⬟", "★", ("↑", "↓", "←", "→"), "⬠", "☆", "✗")
-ASCII = Glyphs("#", ".", "P", "N", ("^", "v", "<", ">"), "p", "n", "x")
+# (`glyphs_for`, UNICODE and ASCII are also reached through this module.)
 
 STYLES = {
-    "wall": "grey50",
-    "free": "grey42",
-    "preferred": "bold blue",
-    "non_preferred": "bold green",
+    "wall": PALETTE["wall"],
+    "free": PALETTE["free"],
+    "preferred": PALETTE["preferred"],
+    "non_preferred": PALETTE["non-preferred"],
     "arrow": "white",
-    "to_preferred": "blue",
-    "to_non_preferred": "green",
-    "to_none": "bold red",
+    **{f"to_{outcome}": PALETTE[role] for outcome, role in OUTCOME_ROLE.items()},
 }
+"""Rich style of each thing drawn: the app's palette (`lfdtui.glyphs`); a policy's arrows white."""
 
 HEAT_COLOURS = ("#30123b", "#4145ab", "#4675ed", "#39a2fc", "#1bcfd4",
                 "#24eca6", "#61fc6c", "#a4fc3b", "#d1e834", "#f3c63a")
 """Background colours of the ten reward levels 0 (lowest) .. 9 (highest)."""
 
 Cell = tuple[str, str]  # (glyph, style)
-
-
-def glyphs_for(ascii_only: bool) -> Glyphs:
-    return ASCII if ascii_only else UNICODE
 
 
 def goal_cell(grid_map: GridMap, state: int, glyphs: Glyphs) -> Cell | None:
@@ -172,7 +152,7 @@ def outcome_grid(world: GridWorld, outcome_of: dict[int, str], ascii_only: bool 
     by_outcome = {
         "preferred": (g.to_preferred, STYLES["to_preferred"]),
         "non_preferred": (g.to_non_preferred, STYLES["to_non_preferred"]),
-        "none": (g.to_none, STYLES["to_none"]),
+        "none": (g.fail, STYLES["to_none"]),
     }
 
     def cell(state: int) -> Cell:

@@ -23,6 +23,7 @@ from textual.binding import Binding
 from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
+from lfdtui.glyphs import glyphs_for
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.log import read_log
@@ -38,7 +39,6 @@ from lfdtui.tui.screens.steps import (AfterTaskView, ConsentView, EndedView, Ins
                                       ParticipantView, PerformanceView, TextView)
 from lfdtui.tui.screens.study import StudyScreen
 from lfdtui.tui.screens.trajectories import TrajectoryView
-from lfdtui.tui.widgets.grid import glyphs_for
 
 VIEWS: tuple[type[StepView], ...] = (TextView, ConsentView, ScaleFormView, InstructionsView,
                                      DemoView, TrajectoryView, PerformanceView, PredictionView,

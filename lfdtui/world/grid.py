@@ -31,6 +31,13 @@ PERPENDICULAR = ((2, 3), (2, 3), (0, 1), (0, 1))
 Cell = tuple[int, int]
 
 
+def direction(a: Cell, b: Cell) -> str | None:
+    """The action that moves from cell `a` to the neighbouring cell `b` ('up', 'down', 'left',
+    'right'), or None when `b` is not one step from `a` (the same cell, or farther)."""
+    delta = (b[0] - a[0], b[1] - a[1])
+    return ACTIONS[ACTION_DELTAS.index(delta)] if delta in ACTION_DELTAS else None
+
+
 @dataclass(frozen=True)
 class GridMap:
     """A validated grid map.

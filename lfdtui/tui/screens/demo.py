@@ -15,30 +15,12 @@ from textual.containers import Horizontal, Vertical
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.widgets.grid import PALETTE, GridView, cell_kind
-from lfdtui.tui.widgets.text import Plain, legend_text
+from lfdtui.glyphs import PALETTE
+from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
+from lfdtui.tui.widgets.text import Plain, legend_text, progress_bar
+from lfdtui.world.grid import ACTION_DELTAS, ACTIONS
 
-DELTAS = {"up": (-1, 0), "down": (1, 0), "left": (0, -1), "right": (0, 1)}
 GOAL_WORDS = {"preferred": "preferred goal", "non_preferred": "non-preferred goal"}
-
-
-def direction(a, b) -> str | None:
-    """The move from cell a to the neighbouring cell b, or None when they are the same cell."""
-    delta = (b[0] - a[0], b[1] - a[1])
-    for name, d in DELTAS.items():
-        if d == delta:
-            return name
-    return None
-
-
-def trail_marks(cells: list[tuple[int, int]], glyphs, role: str) -> dict:
-    """An arrow on each cell of a path, pointing the way the robot went from it."""
-    marks = {}
-    for a, b in zip(cells, cells[1:]):
-        way = direction(a, b)
-        if way is not None:
-            marks[tuple(a)] = (glyphs.arrow(way), role)
-    return marks
 
 
 def central_start(world) -> tuple[int, int]:
@@ -148,11 +130,8 @@ class DemoView(StepView):
             budget = self.demo.budget
             used = self.demo.moves_used
             text.append(f"Moves used: {used} / {budget.moves}\n", style="bold")
-            full, empty = ("#", ".") if self.lfd.ascii_only else ("█", "░")
-            width = 24
-            filled = round(width * used / max(1, budget.moves))
-            text.append(full * filled, style=PALETTE["robot"])
-            text.append(empty * (width - filled) + "\n", style=PALETTE["free"])
+            text.append_text(progress_bar(used, budget.moves, 24, glyphs, PALETTE["robot"]))
+            text.append("\n")
             text.append_text(self._budget_lines(budget, self.demo.start))
         return text
 
@@ -269,7 +248,7 @@ class DemoView(StepView):
         action = DIRECTION_KEYS.get(key)
         if self.choosing:
             if action is not None:
-                dr, dc = DELTAS[action]
+                dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
                 rows, cols = self.world.map.shape
                 self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
                                min(max(self.cursor[1] + dc, 0), cols - 1))

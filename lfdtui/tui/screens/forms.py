@@ -7,6 +7,7 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.widgets import Input
 
+from lfdtui.glyphs import glyphs_for
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS
 from lfdtui.tui.screens.base import StepView
@@ -16,7 +17,7 @@ from lfdtui.tui.widgets.text import Plain, Scroll
 def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii_only: bool) -> Text:
     """One item: its question, the 1-7 scale with the answer marked, and the end labels."""
     text = Text()
-    pointer = ">" if ascii_only else "▶"
+    pointer = glyphs_for(ascii_only).pointer
     text.append(f"{pointer if selected else ' '} {number}. ", style="bold" if selected else "")
     text.append(item["text"], style="bold" if selected else "")
     text.append("\n     ")

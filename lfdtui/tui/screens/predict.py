@@ -15,7 +15,8 @@ from textual.containers import Horizontal, Vertical
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.widgets.grid import PALETTE, GridView
+from lfdtui.glyphs import PALETTE
+from lfdtui.tui.widgets.grid import GridView
 from lfdtui.tui.widgets.text import Plain, legend_text
 
 PHASES = {"initial": "after your first set", "final": "at the end of teaching"}

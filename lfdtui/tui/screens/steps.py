@@ -15,8 +15,9 @@ from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.remote import completion_text
-from lfdtui.tui.widgets.grid import PALETTE, GridView
-from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, styled
+from lfdtui.glyphs import PALETTE, glyphs_for
+from lfdtui.tui.widgets.grid import GridView, trail_marks
+from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, progress_bar, styled
 from lfdtui.world import GridWorld, parse_map
 
 SCROLL_KEYS = {"up": -1, "down": 1, "pageup": -10, "pagedown": 10, "k": -1, "j": 1}
@@ -224,9 +225,7 @@ class InstructionsView(StepView):
 
     def on_mount(self) -> None:
         glyphs = self.lfd.glyphs
-        marks = {}
-        for (r0, c0), (r1, c1) in zip(EXAMPLE_PATH, EXAMPLE_PATH[1:]):
-            marks[(r0, c0)] = (glyphs.arrow(_direction((r0, c0), (r1, c1))), "trail")
+        marks = trail_marks(EXAMPLE_PATH, glyphs, "trail")
         marks[EXAMPLE_PATH[0]] = (glyphs.start, "start")
         self.query_one("#example-grid", GridView).show(marks)
         super().on_mount()
@@ -273,24 +272,15 @@ class InstructionsView(StepView):
         return _scroll(self, key)
 
 
-def _direction(a, b) -> str:
-    dr, dc = b[0] - a[0], b[1] - a[1]
-    return {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[(dr, dc)]
-
-
 # --------------------------------------------------------------------- performance
 def performance_table(history: list[dict], threshold: float, ascii_only: bool) -> Text:
     """The robot's performance after each set so far, with a bar per set."""
-    full, empty = ("#", ".") if ascii_only else ("█", "░")
-    width = 30
     text = Text()
     text.append(" set  demonstrations  performance\n", style="bold")
     for entry in history[-12:]:
         share = float(entry["performance"])
-        filled = round(share * width)
         text.append(f" {entry['set']:>3}  {entry['demonstrations']:>14}  ")
-        text.append(full * filled, style="bold #3a86ff")
-        text.append(empty * (width - filled), style="#6c6c6c")
+        text.append_text(progress_bar(share, 1, 30, glyphs_for(ascii_only), PALETTE["preferred"]))
         text.append(f" {share:6.1%}\n")
     if len(history) > 12:
         text.append(f" (the first {len(history) - 12} sets are not shown)\n", style="italic")

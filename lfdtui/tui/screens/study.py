@@ -13,11 +13,11 @@ from textual.containers import Container
 from textual.css.query import NoMatches
 from textual.screen import Screen
 
+from lfdtui.glyphs import glyphs_for
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.widgets.text import Plain, fitting_hints, key_hints
 
 MIN_SIZE = (80, 24)
-SPINNER = {False: "⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏", True: "|/-\\"}
 
 
 class StudyScreen(Screen):
@@ -138,7 +138,7 @@ class StudyScreen(Screen):
             self._spin_timer = self.set_interval(0.1, self._spin_tick)
 
     def _spin_tick(self) -> None:
-        frames = SPINNER[bool(getattr(self.app, "ascii_only", False))]
+        frames = glyphs_for(bool(getattr(self.app, "ascii_only", False))).spinner
         self._spin = (self._spin + 1) % len(frames)
         self.query_one("#busy", Plain).update(
             Text(f"{frames[self._spin]}  {self._busy_text}", justify="center"))

@@ -19,8 +19,8 @@ from textual.containers import Horizontal, Vertical
 
 from lfdtui.study import engine as E
 from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.screens.demo import trail_marks
-from lfdtui.tui.widgets.grid import PALETTE, GridView, cell_kind
+from lfdtui.glyphs import PALETTE
+from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
 from lfdtui.tui.widgets.text import Plain, legend_text
 
 FRAME_SECONDS = {"full": 0.3, "reduced": 0.3}

@@ -1,8 +1,7 @@
 """The grid world drawn as characters, line by line (`render_line` -> `Strip`), no widget per cell.
 
-Every cell kind differs by its glyph, not by colour alone (colour is lost with ``NO_COLOR``,
-``TERM=dumb`` and often over SSH); colours come from the ``grid--*`` component classes in
-``app.tcss`` (a colour-blind-safe palette: blue and green goals, orange robot).
+Every cell kind differs by its glyph, not by colour alone; the glyphs and the palette are
+`lfdtui.glyphs`, whose colours become the ``grid--*`` component classes.
 
 A cell is two columns wide when the map fits the widget (glyph and a space; walls are a solid
 block), else one column. A map larger than the widget is shown through a window that scrolls
@@ -11,81 +10,18 @@ to keep the focus cell (robot, cursor, highlighted cell) in view with a margin.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from rich.segment import Segment
 from rich.style import Style
 from textual.strip import Strip
 from textual.widget import Widget
 
-from lfdtui.world.grid import GridMap
+from lfdtui.glyphs import ASCII, KIND_ROLE, PALETTE, ROLES, UNICODE, Glyphs
+from lfdtui.world.grid import GridMap, direction
 
 Cell = tuple[int, int]
+__all__ = ["ASCII", "PALETTE", "ROLES", "UNICODE", "Glyphs", "GridView", "cell_kind"]
+"""(The glyphs and the palette are re-exported from `lfdtui.glyphs`, their home.)"""
 
-
-@dataclass(frozen=True)
-class Glyphs:
-    """The characters of every cell kind (each one column wide)."""
-
-    wall: str
-    free: str
-    preferred: str
-    non_preferred: str
-    robot: str
-    cursor: str
-    target: str
-    start: str
-    fail: str
-    arrows: tuple[str, str, str, str]  # up, down, left, right (the ACTIONS order)
-    separator: str                     # between the parts of a title or status line
-    shapes: dict                       # role -> how a text names that glyph ("pentagon")
-
-    def arrow(self, action: str) -> str:
-        return self.arrows[("up", "down", "left", "right").index(action)]
-
-    def look(self, role: str, colour: bool) -> str:
-        """How a text describes the glyph of `role`: 'a blue pentagon (⬟)', 'the letter P'."""
-        glyph = {"preferred": self.preferred, "non-preferred": self.non_preferred}[role]
-        shape = self.shapes[role]
-        if shape == "letter":
-            return f"the letter {glyph}" + (f", in {COLOUR_NAMES[role]}" if colour else "")
-        return f"a {COLOUR_NAMES[role] + ' ' if colour else ''}{shape} ({glyph})"
-
-
-UNICODE = Glyphs(wall="█", free="·", preferred="⬟", non_preferred="★", robot="●", cursor="◇",
-                 target="?", start="○", fail="✗", arrows=("↑", "↓", "←", "→"), separator="·",
-                 shapes={"preferred": "pentagon", "non-preferred": "star"})
-ASCII = Glyphs(wall="#", free=".", preferred="P", non_preferred="N", robot="@", cursor="+",
-               target="?", start="o", fail="X", arrows=("^", "v", "<", ">"), separator="-",
-               shapes={"preferred": "letter", "non-preferred": "letter"})
-
-
-def glyphs_for(ascii_only: bool) -> Glyphs:
-    return ASCII if ascii_only else UNICODE
-
-
-ROLES = ("wall", "free", "preferred", "non-preferred", "robot", "trail", "previous", "cursor",
-         "target", "path-ok", "path-bad", "start")
-"""Cell roles; each has a ``grid--ROLE`` component class for its style."""
-
-PALETTE = {
-    "wall": "#8a8a8a",
-    "free": "#6c6c6c",
-    "preferred": "bold #3a86ff",       # blue (bright blue in 16 colours)
-    "non-preferred": "bold #1a9850",   # green (green in 16 colours)
-    "robot": "bold #e69f00",           # orange
-    "trail": "#e69f00",
-    "previous": "#8a6d2b",
-    "cursor": "bold reverse #f0e442",  # yellow, reversed
-    "target": "bold reverse #f0e442",
-    "path-ok": "bold #f0e442",         # yellow
-    "path-bad": "bold #d55e00",        # vermillion
-    "start": "bold #cc79a7",           # reddish purple
-}
-"""Rich style of each role: the Okabe-Ito colour-blind-safe colours; every role also has its
-own glyph, so nothing depends on colour."""
-COLOUR_NAMES = {"preferred": "blue", "non-preferred": "green"}
-"""The colours of PALETTE as a text names them (only when colours are shown)."""
 
 def cell_kind(grid_map: GridMap, cell: Cell) -> str:
     """'wall', 'free', 'preferred' or 'non_preferred' (through GridMap's public methods)."""
@@ -96,24 +32,14 @@ def cell_kind(grid_map: GridMap, cell: Cell) -> str:
     return grid_map.kind(state)
 
 
-KIND_ROLE = {"wall": "wall", "free": "free", "preferred": "preferred",
-             "non_preferred": "non-preferred"}
-
-
-def legend(glyphs: Glyphs) -> list[tuple[str, str, str]]:
-    """(glyph, role, meaning) of every glyph the app draws on a grid."""
-    return [
-        (glyphs.preferred, "preferred", "preferred goal"),
-        (glyphs.non_preferred, "non-preferred", "non-preferred goal"),
-        (glyphs.wall, "wall", "wall"),
-        (glyphs.free, "free", "free cell"),
-        (glyphs.robot, "robot", "the robot"),
-        ("".join(glyphs.arrows), "trail", "the way the robot went"),
-        (glyphs.cursor, "cursor", "cursor (choose a start)"),
-        (glyphs.target, "target", "the cell asked about"),
-        (glyphs.start, "start", "start of an example path"),
-        (glyphs.fail, "path-bad", "an unsuccessful path ends"),
-    ]
+def trail_marks(cells: list[Cell], glyphs: Glyphs, role: str) -> dict[Cell, tuple[str, str]]:
+    """An arrow on each cell of a path, pointing the way the robot went from it."""
+    marks = {}
+    for a, b in zip(cells, cells[1:]):
+        way = direction(a, b)
+        if way is not None:
+            marks[tuple(a)] = (glyphs.arrow(way), role)
+    return marks
 
 
 def _css(style: str) -> str:
@@ -167,11 +93,6 @@ class GridView(Widget):
         """The (glyph, role) drawn at a map cell."""
         r, c = cell
         return self.marks.get((r, c), self._base[r][c])
-
-    def plain_lines(self) -> list[str]:
-        """The whole map as drawn, one character per cell, without styles or scrolling."""
-        rows, cols = self.grid_map.shape
-        return ["".join(self.cell_at((r, c))[0] for c in range(cols)) for r in range(rows)]
 
     # ----------------------------------------------------------------- viewport
     def _viewport(self) -> tuple[int, int, int, int, int]:

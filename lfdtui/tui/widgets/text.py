@@ -12,7 +12,7 @@ from textual.message import Message
 from textual.scrollbar import ScrollBarRender
 from textual.widgets import Static
 
-from lfdtui.tui.widgets.grid import PALETTE, Glyphs, legend
+from lfdtui.glyphs import PALETTE, Glyphs, legend
 
 
 class Plain(Static):
@@ -164,6 +164,16 @@ def legend_text(glyphs: Glyphs, roles: tuple[str, ...] | None = None) -> Text:
             text.append("\n")
         text.append(f"{glyph:<4}" if len(glyph) == 1 else f"{glyph} ", style=PALETTE[role])
         text.append(meaning)
+    return text
+
+
+def progress_bar(done: float, total: float, width: int, glyphs: Glyphs, style: str) -> Text:
+    """A bar of `width` cells, filled in `style` for `done` out of `total` (the rest dim)."""
+    filled = round(width * done / max(1, total))
+    full, empty = glyphs.bar
+    text = Text()
+    text.append(full * filled, style=style)
+    text.append(empty * (width - filled), style=PALETTE["free"])
     return text
 
 
