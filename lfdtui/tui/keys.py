@@ -21,6 +21,7 @@ ACTION_KEY = {action: action for action in ACTIONS}
 
 CERTAINTY_KEYS = {str(n): n for n in range(1, 8)}
 """Digit key -> rating on a 7-point scale."""
+CERTAINTY_KEY = {rating: key for key, rating in CERTAINTY_KEYS.items()}
 
 GOAL_KEYS = {"p": "preferred", "n": "non_preferred", "x": "none"}
 """Goal-prediction answers: p = preferred goal, n = non-preferred goal, x = no goal."""
@@ -30,11 +31,25 @@ ENTER, SPACE = "enter", "space"
 QUIT_KEYS = ("ctrl+q", "ctrl+c")
 EXPERIMENTER_KEY = "ctrl+e"
 """Experimenter controls. ctrl+e passes through tmux (prefix ctrl+b) and screen (ctrl+a)."""
+EXPERIMENTER_CHOICES = {"pause": "p", "abort": "a"}
+"""The experimenter menu's keys."""
+YES, NO = "y", "n"
+"""A confirmation's keys (Escape also says no)."""
 HELP_KEY = "question_mark"
 
-ARROWS_TEXT = {True: "arrows", False: "←↑↓→"}
-"""How the arrow keys are written in hints: {ascii_only: text}."""
+SCROLL_KEYS = {"up": -1, "down": 1, "pageup": -10, "pagedown": 10, "k": -1, "j": 1,
+               "home": None, "end": None}
+"""Key -> rows a text scrolls by (None: to its start / end)."""
+
+KEY_TEXTS = {"arrows": ("←↑↓→", "arrows"), "updown": ("↑↓", "up/down"),
+             "leftright": ("←→", "left/right"), "left": ("←", "left"), "right": ("→", "right")}
+"""How hints write some keys, {name: (unicode, ascii)}: a label "{arrows}" becomes "←↑↓→"."""
+
+
+def key_text(label: str, ascii_only: bool) -> str:
+    """A key label with its "{name}" fields written as this drawing writes them."""
+    return label.format(**{name: texts[ascii_only] for name, texts in KEY_TEXTS.items()})
 
 
 def arrows(ascii_only: bool) -> str:
-    return ARROWS_TEXT[ascii_only]
+    return key_text("{arrows}", ascii_only)

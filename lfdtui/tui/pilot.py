@@ -16,7 +16,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import unicodedata
 
@@ -29,10 +29,13 @@ from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, compare, strip_meta
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
-from lfdtui.tui.keys import GOAL_KEY
+from lfdtui.tui.keys import (ACTION_KEY, CERTAINTY_KEY, ENTER, EXPERIMENTER_CHOICES,
+                             EXPERIMENTER_KEY, GOAL_KEY, QUIT_KEYS, YES)
+from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
-from lfdtui.tui.screens.steps import InstructionsView
+from lfdtui.tui.screens.predict import PredictionView
+from lfdtui.tui.screens.steps import AfterTaskView, ConsentView, InstructionsView
 from lfdtui.tui.screens.trajectories import TrajectoryView
 from lfdtui.tui.widgets.text import Scroll
 
@@ -53,58 +56,82 @@ def text_keys(text: str) -> list[str]:
 
 
 def keys_for_event(app: LfdApp, event_type: str, data: dict) -> list[str]:
-    """The keys that make `app`, as it is now, submit (event_type, data)."""
-    step = app.session.step
+    """The keys that make `app`, as it is now, submit (event_type, data).
+
+    A step view's keys come from its key table (`StepView.key_for`); the keys that work
+    everywhere and those of the dialogs from `lfdtui.tui.keys`.
+    """
     view = app.study_screen.view
-    if event_type == "continue":
-        if isinstance(view, TrajectoryView):
-            return ["n"] * max(0, len(view.trajectories) - 1) + ["enter"]
-        if isinstance(view, InstructionsView):
-            return ["enter"] * (step.info["page"] - view.shown_page + 1)
-        return ["enter"]
-    if event_type == "consent":
-        return ["y"] if data.get("agree") else ["n", "y"]
-    if event_type in ("demographics", "survey"):
-        if not isinstance(view, ScaleFormView):
-            raise CannotPress(f"{event_type} outside the questionnaire screen")
-        keys = ["up"] * view.selected
-        answers = data.get("answers", {})
-        keys += [str(answers[item["id"]]) for item in view.items]
-        feedback = data.get("feedback", "")
-        if feedback and not view.feedback_prompt:
-            raise CannotPress("the survey has feedback text but the study asks no free-text question")
-        if view.feedback_prompt:
-            keys += text_keys(feedback)
-        return keys + ["enter"]
-    if event_type == "choose_start":
-        if not isinstance(view, DemoView):
-            raise CannotPress("choose_start outside the demonstration screen")
-        (r0, c0), (r1, c1) = view.cursor, tuple(data["cell"])
-        keys = ["down" if r1 > r0 else "up"] * abs(r1 - r0)
-        keys += ["right" if c1 > c0 else "left"] * abs(c1 - c0)
-        return keys + ["enter"]
-    if event_type == "move":
-        return [data["action"]]
-    if event_type == "restart_demo":
-        started = isinstance(view, DemoView) and not view.choosing
-        return ["r", "y"] if started else ["r"]
-    if event_type == "predict_action":
-        return [data["action"], str(data["certainty"])]
-    if event_type == "predict_goal":
-        return [GOAL_KEY[data["goal"]], str(data["certainty"])]
-    if event_type == "after_task":
-        return ["c" if data["choice"] == "continue" else "f", "enter"]
+    if event_type in VIEW_EVENTS:
+        if not isinstance(view, VIEW_EVENTS[event_type]):
+            raise CannotPress(f"{event_type} outside the {VIEW_EVENTS[event_type].__name__}")
+        return VIEW_KEYS[event_type](view, data)
     if event_type == "quit":
-        return ["ctrl+q", "y"]
+        return [QUIT_KEYS[0], YES]
     if event_type == "abort":
-        return ["ctrl+e", "a", *text_keys(data["reason"]), "enter", "y"]
+        return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["abort"], *text_keys(data["reason"]),
+                ENTER, YES]
     if event_type == "note":
         if data.get("text") == PAUSE_NOTE:
-            return ["ctrl+e", "p"]
+            return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["pause"]]
         if data.get("text") == RESUME_NOTE:
-            return ["ctrl+e"]
+            return [EXPERIMENTER_KEY]
         raise CannotPress(f"the note {data.get('text')!r} is not made by any key of the app")
     raise CannotPress(f"no key produces the event {event_type!r}")
+
+
+def _continue_keys(view: StepView, data: dict) -> list[str]:
+    if isinstance(view, TrajectoryView):
+        return [view.key_for("next")] * max(0, len(view.trajectories) - 1) + [
+            view.key_for("continue")]
+    if isinstance(view, InstructionsView):
+        return [view.key_for("continue")] * (view.step.info["page"] - view.shown_page + 1)
+    return [view.key_for("continue")]
+
+
+def _form_keys(view: ScaleFormView, data: dict) -> list[str]:
+    keys = [view.key_for("question")] * view.selected        # up to the first question
+    answers = data.get("answers", {})
+    keys += [CERTAINTY_KEY[answers[item["id"]]] for item in view.items]
+    feedback = data.get("feedback", "")
+    if feedback and not view.feedback_prompt:
+        raise CannotPress("the survey has feedback text but the study asks no free-text question")
+    if view.feedback_prompt:
+        keys += text_keys(feedback)
+    return keys + [view.key_for("send")]
+
+
+def _start_keys(view: DemoView, data: dict) -> list[str]:
+    (r0, c0), (r1, c1) = view.cursor, tuple(data["cell"])
+    keys = [ACTION_KEY["down" if r1 > r0 else "up"]] * abs(r1 - r0)
+    keys += [ACTION_KEY["right" if c1 > c0 else "left"]] * abs(c1 - c0)
+    return keys + [view.key_for("start")]
+
+
+VIEW_EVENTS: dict[str, type[StepView]] = {
+    "continue": StepView, "consent": ConsentView, "demographics": ScaleFormView,
+    "survey": ScaleFormView, "choose_start": DemoView, "move": DemoView,
+    "restart_demo": DemoView, "predict_action": PredictionView, "predict_goal": PredictionView,
+    "after_task": AfterTaskView,
+}
+"""The view each participant event is pressed on."""
+VIEW_KEYS: dict[str, Callable[[Any, dict], list[str]]] = {
+    "continue": _continue_keys,
+    "consent": lambda view, data: ([view.key_for("agree")] if data.get("agree")
+                                   else [view.key_for("decline"), YES]),
+    "demographics": _form_keys,
+    "survey": _form_keys,
+    "choose_start": _start_keys,
+    "move": lambda view, data: [ACTION_KEY[data["action"]]],
+    "restart_demo": lambda view, data: [view.key_for("restart")] + ([] if view.choosing
+                                                                   else [YES]),
+    "predict_action": lambda view, data: [ACTION_KEY[data["action"]],
+                                          CERTAINTY_KEY[data["certainty"]]],
+    "predict_goal": lambda view, data: [GOAL_KEY[data["goal"]], CERTAINTY_KEY[data["certainty"]]],
+    "after_task": lambda view, data: [view.key_for(f"choose_{data['choice']}"),
+                                      view.key_for("confirm")],
+}
+"""The keys of each participant event, from the view's key table."""
 
 
 def key_event(key: str) -> events.Key:

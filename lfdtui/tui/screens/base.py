@@ -7,12 +7,14 @@ through `LfdApp.submit`, which refuses events the engine does not expect now.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable, Union
 
 from textual import events
 from textual.containers import Vertical
 
 from lfdtui.study.engine import Step
+from lfdtui.tui.keys import key_text
 from lfdtui.tui.widgets.text import Scroll
 
 MAX_DEFERRALS = 20
@@ -21,12 +23,43 @@ MAX_DEFERRALS = 20
 if TYPE_CHECKING:  # pragma: no cover
     from lfdtui.tui.app import LfdApp
 
+Words = Union[str, Callable[["StepView"], str]]
+"""A text, or the function of a view that writes it now."""
+
+
+@dataclass(frozen=True)
+class ViewKey:
+    """One row of a view's key table: the keys, what they do, and how the key bar and the
+    help screen write them. The view's dispatch (`press`), key bar (`hints`), help
+    (`help_lines`) and the pilot's keys for an event (`key_for`) all come from the table.
+
+    `label`'s "{arrows}" (and the other fields of `lfdtui.tui.keys.KEY_TEXTS`) are written as
+    the drawing writes them. `hint` is the key bar's text ("": not on the bar), `help` the help
+    screen's (default: the hint); either may be a function of the view. `when` names a view
+    property the row needs (a leading "!" negates it): the row does nothing, and is neither
+    on the bar nor in the help, while it is false; `bar_when` only hides it from the bar.
+    A row without keys only documents keys an inner widget handles (an Input's Enter). The
+    row's keys call the view's method ``do_<id>(key)``; it returns False if the key was not
+    used after all (anything else: used).
+    """
+
+    id: str
+    keys: tuple[str, ...]
+    label: str
+    hint: Words = ""
+    help: Words = ""
+    help_label: str = ""
+    when: str = ""
+    bar_when: str = ""
+
 
 class StepView(Vertical, can_focus=True):
     """One step of the study on screen."""
 
     STEPS: tuple[str, ...] = ()
     """The engine step names this view renders."""
+    KEYS: tuple[ViewKey, ...] = ()
+    """The view's keys (see ViewKey), in the order the key bar and the help list them."""
 
     def __init__(self, step: Step | None, records: list[dict] | None = None):
         super().__init__(classes="step-view")
@@ -45,11 +78,29 @@ class StepView(Vertical, can_focus=True):
 
     def hints(self) -> list[tuple[str, str]]:
         """(keys, what they do) for the key bar."""
-        return []
+        return [(self._key_text(row.label), self._text(row.hint)) for row in self.KEYS
+                if row.hint and self._holds(row.when) and self._holds(row.bar_when)]
 
     def help_lines(self) -> list[tuple[str, str]]:
-        """(keys, what they do) for the help screen; defaults to the key bar's hints."""
-        return self.hints()
+        """(keys, what they do) for the help screen."""
+        return [(self._key_text(row.help_label or row.label), self._text(row.help or row.hint))
+                for row in self.KEYS if (row.help or row.hint) and self._holds(row.when)]
+
+    def key_for(self, row_id: str) -> str:
+        """The (first) key of the row `row_id`: what the pilot presses to do that."""
+        return next(row.keys[0] for row in self.KEYS if row.id == row_id)
+
+    def _holds(self, condition: str) -> bool:
+        if not condition:
+            return True
+        return (not getattr(self, condition[1:]) if condition.startswith("!")
+                else bool(getattr(self, condition)))
+
+    def _text(self, text: Words) -> str:
+        return text(self) if callable(text) else text
+
+    def _key_text(self, label: str) -> str:
+        return key_text(label, self.lfd.ascii_only)
 
     def update_step(self, step: Step, records: list[dict]) -> None:
         """The engine moved to another step of the same name (a new page, attempt, state)."""
@@ -61,7 +112,10 @@ class StepView(Vertical, can_focus=True):
         """Redraw from `self.step` (called after mounting and after every update)."""
 
     def press(self, key: str, character: str | None) -> bool:
-        """React to a key; True when the key was used."""
+        """React to a key through the key table; True when the key was used."""
+        for row in self.KEYS:
+            if key in row.keys and self._holds(row.when):
+                return getattr(self, f"do_{row.id}")(key) is not False
         return False
 
     def focus_default(self) -> None:

@@ -12,10 +12,10 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
+from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
-from lfdtui.tui.screens.base import StepView
-from lfdtui.glyphs import PALETTE
+from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
 from lfdtui.tui.widgets.text import Plain, legend_text, progress_bar
 from lfdtui.world.grid import ACTION_DELTAS, ACTIONS
@@ -33,6 +33,17 @@ def central_start(world) -> tuple[int, int]:
 
 class DemoView(StepView):
     STEPS = (E.PRACTICE, E.DEMONSTRATION)
+    KEYS = (
+        ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
+                lambda view: "move the cursor" if view.choosing else "drive the robot",
+                "move the cursor; after the start: drive the robot",
+                help_label="{arrows} / WASD / hjkl"),
+        ViewKey("start", ("enter",), "Enter", "start here",
+                "start the demonstration from the cursor's cell", bar_when="choosing"),
+        ViewKey("restart", ("r",), "r", "restart this demonstration",
+                "give up this demonstration and start again (it does not count)",
+                bar_when="!choosing"),
+    )
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -74,20 +85,6 @@ class DemoView(StepView):
         if self.practice:
             return f"PRACTICE{self.lfd.sep}this demonstration does not count"
         return f"Demonstration {info['demo']} of {info['per_set']}{self.lfd.sep}set {info['set']}"
-
-    def hints(self):
-        arrow_text = arrows(self.lfd.ascii_only)
-        if self.choosing:
-            return [(arrow_text, "move the cursor"), ("Enter", "start here")]
-        return [(arrow_text, "drive the robot"), ("r", "restart this demonstration")]
-
-    def help_lines(self):
-        return [
-            (f"{arrows(self.lfd.ascii_only)} / WASD / hjkl",
-             "move the cursor; after the start: drive the robot"),
-            ("Enter", "start the demonstration from the cursor's cell"),
-            ("r", "give up this demonstration and start again (it does not count)"),
-        ]
 
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
@@ -244,43 +241,42 @@ class DemoView(StepView):
                 "Choose a new start.", "warn")
 
     # -------------------------------------------------------------------- keys
-    def press(self, key, character):
-        action = DIRECTION_KEYS.get(key)
-        if self.choosing:
-            if action is not None:
-                dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
-                rows, cols = self.world.map.shape
-                self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
-                               min(max(self.cursor[1] + dc, 0), cols - 1))
-                self.refresh_view()
-                return True
-            if key == "enter":
-                kind = cell_kind(self.world.map, self.cursor)
-                if kind == "free":
-                    self.submit("choose_start", {"cell": list(self.cursor)})
-                else:
-                    what = "a wall" if kind == "wall" else "a goal"
-                    self.say(f"That cell is {what}: a demonstration starts on a free cell. "
-                             f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
-                             "warn")
-                return True
-            if key == "r":
-                self.submit("restart_demo")
-                return True
-            return False
-        if action is not None:
+    def do_arrow(self, key: str) -> None:
+        """Move the cursor (choosing a start), else drive the robot."""
+        action = DIRECTION_KEYS[key]
+        if not self.choosing:
             self.submit("move", {"action": action})
-            return True
-        if key == "r":
-            def restart(sure: bool | None) -> None:
-                if sure:
-                    self.submit("restart_demo")
-            self.lfd.confirm("Give up this demonstration and start again?\n\n"
-                             "It will not count.", restart, yes="yes, start again",
-                             no="no, keep going")
-            return True
-        if key == "enter":
+            return
+        dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
+        rows, cols = self.world.map.shape
+        self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
+                       min(max(self.cursor[1] + dc, 0), cols - 1))
+        self.refresh_view()
+
+    def do_start(self, key: str) -> None:
+        """Start from the cursor's cell (while driving: say how to drive)."""
+        if not self.choosing:
             self.say(f"Drive the robot with {arrows(self.lfd.ascii_only)}; "
                      "r starts this demonstration again.")
-            return True
-        return False
+            return
+        kind = cell_kind(self.world.map, self.cursor)
+        if kind == "free":
+            self.submit("choose_start", {"cell": list(self.cursor)})
+        else:
+            what = "a wall" if kind == "wall" else "a goal"
+            self.say(f"That cell is {what}: a demonstration starts on a free cell. "
+                     f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
+                     "warn")
+
+    def do_restart(self, key: str) -> None:
+        """Give up this demonstration (asks first once the robot has started)."""
+        if self.choosing:
+            self.submit("restart_demo")
+            return
+
+        def restart(sure: bool | None) -> None:
+            if sure:
+                self.submit("restart_demo")
+        self.lfd.confirm("Give up this demonstration and start again?\n\n"
+                         "It will not count.", restart, yes="yes, start again",
+                         no="no, keep going")

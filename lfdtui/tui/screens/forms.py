@@ -10,7 +10,7 @@ from textual.widgets import Input
 from lfdtui.glyphs import glyphs_for
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS
-from lfdtui.tui.screens.base import StepView
+from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.text import Plain, Scroll
 
 
@@ -41,6 +41,17 @@ class ScaleFormView(StepView):
     """Items answered 1-7 (digits, or left/right), up/down to move, Enter to send."""
 
     STEPS = (E.DEMOGRAPHICS, E.SURVEY)
+    KEYS = (
+        ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
+        ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
+        ViewKey("back", ("up",), "up", "back to the questions", when="in_feedback"),
+        ViewKey("answer", tuple(CERTAINTY_KEYS), "1-7", "answer", when="!in_feedback"),
+        ViewKey("send", ("enter",), "Enter", "send", when="!in_feedback"),
+        ViewKey("question", ("up", "down"), "{updown}", "question", when="!in_feedback"),
+        ViewKey("change", ("left", "right"), "{leftright}", "change", when="!in_feedback"),
+        ViewKey("free_text", (), "down", help="after the last question: the free-text box "
+                "(optional)", when="asks_feedback"),
+    )
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -68,19 +79,15 @@ class ScaleFormView(StepView):
     def title(self) -> str:
         return "About you" if self.step.name == E.DEMOGRAPHICS else "Questionnaire"
 
-    def hints(self):
-        if self.is_mounted and self._in_feedback():
-            return [("type", "your comments (optional)"), ("Enter", "send"),
-                    ("up", "back to the questions")]
-        ud = "up/down" if self.lfd.ascii_only else "↑↓"
-        lr = "left/right" if self.lfd.ascii_only else "←→"
-        return [("1-7", "answer"), ("Enter", "send"), (ud, "question"), (lr, "change")]
+    @property
+    def asks_feedback(self) -> bool:
+        """The form ends with a free-text box (the survey's optional feedback)."""
+        return bool(self.feedback_prompt)
 
-    def help_lines(self):
-        lines = self.hints()
-        if self.feedback_prompt:
-            lines.append(("down", "after the last question: the free-text box (optional)"))
-        return lines
+    @property
+    def in_feedback(self) -> bool:
+        """The free-text box has the focus (its keys are its own, but for up)."""
+        return self.is_mounted and self._in_feedback()
 
     def refresh_view(self) -> None:
         in_text = self._in_feedback()
@@ -103,29 +110,24 @@ class ScaleFormView(StepView):
             self.query_one(f"#item-{self.selected}", Plain).scroll_visible(animate=False)
         self.refresh_view()
 
-    def press(self, key, character):
-        if self._in_feedback():
-            if key == "up":
-                self._select(len(self.items) - 1)
-                return True
-            return False
+    def do_back(self, key: str) -> None:
+        self._select(len(self.items) - 1)
+
+    def do_answer(self, key: str) -> None:
+        self._answer(self.selected, CERTAINTY_KEYS[key])
+        self._select(self.selected + 1)
+
+    def do_change(self, key: str) -> None:
         item = self.items[self.selected]
-        if key in CERTAINTY_KEYS:
-            self._answer(self.selected, CERTAINTY_KEYS[key])
-            self._select(self.selected + 1)
-            return True
-        if key in ("left", "right"):
-            current = self.answers.get(item["id"], 4 if key == "left" else 3)
-            self._answer(self.selected, max(1, min(7, current + (1 if key == "right" else -1))))
-            self.refresh_view()
-            return True
-        if key in ("up", "down"):
-            self._select(self.selected + (1 if key == "down" else -1))
-            return True
-        if key == "enter":
-            self._send()
-            return True
-        return False
+        current = self.answers.get(item["id"], 4 if key == "left" else 3)
+        self._answer(self.selected, max(1, min(7, current + (1 if key == "right" else -1))))
+        self.refresh_view()
+
+    def do_question(self, key: str) -> None:
+        self._select(self.selected + (1 if key == "down" else -1))
+
+    def do_send(self, key: str) -> None:
+        self._send()
 
     def _answer(self, index: int, value: int) -> None:
         self.answers[self.items[index]["id"]] = value

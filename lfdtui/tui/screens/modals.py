@@ -14,6 +14,7 @@ from textual.containers import Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Input
 
+from lfdtui.tui.keys import EXPERIMENTER_CHOICES, NO, YES
 from lfdtui.tui.widgets.text import Plain
 
 
@@ -62,16 +63,16 @@ class ConfirmScreen(Dialog):
             yield Plain(Text(self.title_text, style="bold"), classes="dialog-title")
         yield Plain(self.message, classes="dialog-text")
         line = Text()
-        line.append(" y ", style="bold reverse")
+        line.append(f" {YES} ", style="bold reverse")
         line.append(f" {self.yes}    ")
-        line.append(" n ", style="bold reverse")
+        line.append(f" {NO} ", style="bold reverse")
         line.append(f" {self.no}")
         yield Plain(line, classes="dialog-keys")
 
     def press(self, key: str) -> bool:
-        if key == "y":
+        if key == YES:
             self.dismiss(True)
-        elif key in ("n", "escape"):
+        elif key in (NO, "escape"):
             self.dismiss(False)
         return True
 
@@ -114,8 +115,10 @@ class ExperimenterScreen(Dialog):
     def body(self) -> ComposeResult:
         text = Text()
         text.append("Experimenter controls\n\n", style="bold")
-        for key, what in (("p", "pause the session (the participant sees a pause screen)"),
-                          ("a", "abort the session (asks for a reason; cannot be undone)"),
+        for key, what in ((EXPERIMENTER_CHOICES["pause"],
+                           "pause the session (the participant sees a pause screen)"),
+                          (EXPERIMENTER_CHOICES["abort"],
+                           "abort the session (asks for a reason; cannot be undone)"),
                           ("any other key", "back to the study")):
             text.append(f" {key} ", style="bold reverse")
             text.append(f" {what}\n")
@@ -124,7 +127,7 @@ class ExperimenterScreen(Dialog):
     def press(self, key: str) -> bool:
         if key in ("ctrl+q", "ctrl+c"):
             return False
-        self.dismiss({"p": "pause", "a": "abort"}.get(key))
+        self.dismiss({k: choice for choice, k in EXPERIMENTER_CHOICES.items()}.get(key))
         return True
 
 

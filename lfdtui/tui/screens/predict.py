@@ -12,10 +12,10 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
+from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
-from lfdtui.tui.screens.base import StepView
-from lfdtui.glyphs import PALETTE
+from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.grid import GridView
 from lfdtui.tui.widgets.text import Plain, legend_text
 
@@ -24,6 +24,15 @@ PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
 
 class PredictionView(StepView):
     STEPS = (E.ACTION_PREDICTION, E.GOAL_PREDICTION)
+    KEYS = (
+        ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
+                "the robot's move from the highlighted cell", when="asks_action"),
+        ViewKey("goal", tuple(GOAL_KEYS), "p/n/x", "where it ends",
+                "it ends at the preferred goal / non-preferred goal / no goal",
+                help_label="p / n / x", when="!asks_action"),
+        ViewKey("certainty", tuple(CERTAINTY_KEYS), "1-7", "certainty, sends the answer",
+                "how certain you are (1 not at all, 7 completely); sends the answer"),
+    )
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -32,6 +41,10 @@ class PredictionView(StepView):
     @property
     def kind(self) -> str:
         return "action" if self.step.name == E.ACTION_PREDICTION else "goal"
+
+    @property
+    def asks_action(self) -> bool:
+        return self.kind == "action"
 
     def compose(self) -> ComposeResult:
         with Horizontal():
@@ -105,34 +118,21 @@ class PredictionView(StepView):
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
         return f"{name}{self.lfd.sep}{info['index']} of {info['count']}"
 
-    def hints(self):
-        first = ((arrows(self.lfd.ascii_only), "direction") if self.kind == "action"
-                 else ("p/n/x", "where it ends"))
-        return [first, ("1-7", "certainty, sends the answer")]
+    def _answer(self, answer: str) -> None:
+        self.answer = answer
+        self.refresh_view()
 
-    def help_lines(self):
-        first = ((arrows(self.lfd.ascii_only), "the robot's move from the highlighted cell")
-                 if self.kind == "action" else
-                 ("p / n / x", "it ends at the preferred goal / non-preferred goal / no goal"))
-        return [first, ("1-7", "how certain you are (1 not at all, 7 completely); sends the "
-                        "answer")]
+    def do_direction(self, key: str) -> None:
+        self._answer(DIRECTION_KEYS[key])
 
-    def press(self, key, character):
-        if self.kind == "action" and key in DIRECTION_KEYS:
-            self.answer = DIRECTION_KEYS[key]
-            self.refresh_view()
-            return True
-        if self.kind == "goal" and key in GOAL_KEYS:
-            self.answer = GOAL_KEYS[key]
-            self.refresh_view()
-            return True
-        if key in CERTAINTY_KEYS:
-            if self.answer is None:
-                first = "an arrow key" if self.kind == "action" else "p, n or x"
-                self.say(f"First answer the question with {first}; then rate your certainty.",
-                         "warn")
-                return True
-            self.submit("predict_" + self.kind,
-                        {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]})
-            return True
-        return False
+    def do_goal(self, key: str) -> None:
+        self._answer(GOAL_KEYS[key])
+
+    def do_certainty(self, key: str) -> None:
+        if self.answer is None:
+            first = "an arrow key" if self.kind == "action" else "p, n or x"
+            self.say(f"First answer the question with {first}; then rate your certainty.",
+                     "warn")
+            return
+        self.submit("predict_" + self.kind,
+                    {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]})

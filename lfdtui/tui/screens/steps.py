@@ -13,29 +13,32 @@ from lfdtui.study import engine as E
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
-from lfdtui.tui.screens.base import StepView
+from lfdtui.tui.keys import SCROLL_KEYS
+from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.screens.remote import completion_text
 from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.tui.widgets.grid import GridView, trail_marks
 from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, progress_bar, styled
 from lfdtui.world import GridWorld, parse_map
 
-SCROLL_KEYS = {"up": -1, "down": 1, "pageup": -10, "pagedown": 10, "k": -1, "j": 1}
 
+class ReadingView(StepView):
+    """A view with a text that scrolls (its `Scroll`): the keys of SCROLL scroll it."""
 
-def _scroll(view: StepView, key: str) -> bool:
-    scroll = view.query_one(Scroll)
-    if key == "home":
-        scroll.scroll_home(animate=False, immediate=True)
-        return True
-    if key == "end":
-        scroll.scroll_end(animate=False, immediate=True)
-        return True
-    step = SCROLL_KEYS.get(key)
-    if step is None:
-        return False
-    scroll.scroll_relative(y=step, animate=False, immediate=True)
-    return True
+    def do_scroll(self, key: str) -> None:
+        scroll = self.query_one(Scroll)
+        rows = SCROLL_KEYS[key]
+        if key == "home":
+            scroll.scroll_home(animate=False, immediate=True)
+        elif key == "end":
+            scroll.scroll_end(animate=False, immediate=True)
+        else:
+            scroll.scroll_relative(y=rows, animate=False, immediate=True)
+
+    @property
+    def read(self) -> bool:
+        """Every line of the text has been on screen (or the view is not shown yet)."""
+        return not self.is_mounted or all(scroll.fully_shown for scroll in self.query(Scroll))
 
 
 def read_on(view: StepView) -> bool:
@@ -49,17 +52,13 @@ def read_on(view: StepView) -> bool:
     return False
 
 
-def enter_hint(view: StepView, then: str) -> tuple[str, str]:
+def enter_text(view: ReadingView, then: str) -> str:
     """The key bar's Enter: 'more below' until the whole text was shown, then `then`."""
-    shown = view.is_mounted and all(scroll.fully_shown for scroll in view.query(Scroll))
-    return ("Enter", then if shown else "more below")
+    return then if view.is_mounted and view.read else "more below"
 
 
-def scroll_hint(view: StepView) -> tuple[str, str]:
-    return ("up/down" if view.lfd.ascii_only else "↑↓", "scroll")
-
-
-SCROLL_HELP = ("up/down, PgUp/PgDn, Home/End", "scroll the text")
+SCROLL = ViewKey("scroll", tuple(SCROLL_KEYS), "{updown}", "scroll", "scroll the text",
+                 help_label="up/down, PgUp/PgDn, Home/End")
 
 
 # ------------------------------------------------------------------ participant id
@@ -78,11 +77,10 @@ class ParticipantView(StepView):
                         max_length=64)
             yield Plain(Text(self.problem or "", style="bold"), id="participant-error")
 
+    KEYS = (ViewKey("start", (), "Enter", "start"),)      # the Input's Enter
+
     def title(self) -> str:
         return f"lfdtui{self.lfd.sep}Welcome"
-
-    def hints(self):
-        return [("Enter", "start")]
 
     def focus_default(self) -> None:
         if self.is_attached:
@@ -103,11 +101,12 @@ class ParticipantView(StepView):
 
 
 # --------------------------------------------------------------------- plain texts
-class TextView(StepView):
+class TextView(ReadingView):
     """A text to read, Enter to go on: the explanatory statement and the debrief."""
 
     STEPS = (E.STATEMENT, E.DEBRIEF)
     TITLES = {E.STATEMENT: "Explanatory statement", E.DEBRIEF: "Thank you"}
+    KEYS = (ViewKey("continue", ("enter",), "Enter", lambda view: enter_text(view, "continue")), SCROLL)
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
@@ -121,22 +120,18 @@ class TextView(StepView):
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
 
-    def hints(self):
-        return [enter_hint(self, "continue"), scroll_hint(self)]
-
-    def help_lines(self):
-        return [*self.hints(), SCROLL_HELP]
-
-    def press(self, key, character):
-        if key == "enter":
-            if read_on(self):
-                self.submit("continue", {"shown_in_full": True})
-            return True
-        return _scroll(self, key)
+    def do_continue(self, key: str) -> None:
+        if read_on(self):
+            self.submit("continue", {"shown_in_full": True})
 
 
-class ConsentView(StepView):
+class ConsentView(ReadingView):
     STEPS = (E.CONSENT,)
+    KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
+            ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
+            ViewKey("more", ("enter",), "Enter", "more below", "show the rest of the text",
+                    bar_when="!read"),
+            SCROLL)
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
@@ -148,33 +143,21 @@ class ConsentView(StepView):
     def title(self) -> str:
         return "Consent"
 
-    def hints(self):
-        if self.is_mounted and not self.query_one(Scroll).fully_shown:
-            return [enter_hint(self, ""), scroll_hint(self)]
-        return [("y", "I agree"), ("n", "I do not agree"), scroll_hint(self)]
+    def do_more(self, key: str) -> None:
+        read_on(self)
 
-    def help_lines(self):
-        return [("y", "I agree"), ("n", "I do not agree"), ("Enter", "show the rest of the text"),
-                SCROLL_HELP]
+    def do_agree(self, key: str) -> None:
+        if read_on(self):
+            self.submit("consent", {"agree": True, "shown_in_full": True})
 
-    def press(self, key, character):
-        if key == "enter":
-            read_on(self)
-            return True
-        if key == "y":
-            if read_on(self):
-                self.submit("consent", {"agree": True, "shown_in_full": True})
-            return True
-        if key == "n":
-            def declined(sure: bool | None) -> None:
-                if sure:
-                    self.submit("consent", {"agree": False,
-                                            "shown_in_full": self.query_one(Scroll).fully_shown})
-            self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
-                             "Is that right?", declined, yes="yes, end the session",
-                             no="no, go back")
-            return True
-        return _scroll(self, key)
+    def do_decline(self, key: str) -> None:
+        def declined(sure: bool | None) -> None:
+            if sure:
+                self.submit("consent", {"agree": False,
+                                        "shown_in_full": self.query_one(Scroll).fully_shown})
+        self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
+                         "Is that right?", declined, yes="yes, end the session",
+                         no="no, go back")
 
 
 # -------------------------------------------------------------------- instructions
@@ -189,13 +172,17 @@ EXAMPLE_PATH = [(3, 1), (3, 2), (3, 3), (3, 4), (2, 4), (1, 4), (1, 5)]
 EXAMPLE_PRESSES = ["right", "right", "up", "up", "up", "right"]  # the 3rd 'up' slipped right
 
 
-class InstructionsView(StepView):
+class InstructionsView(ReadingView):
     """Paged instructions, with the legend of every glyph and a worked example beside them.
 
     Left shows an earlier page again (the view only; the engine only ever goes forward).
     """
 
     STEPS = (E.INSTRUCTIONS,)
+    KEYS = (ViewKey("continue", ("enter", "right", "space"), "Enter",
+                    lambda view: enter_text(view, view.forward_text())),
+            ViewKey("back", ("left",), "{left}", "previous page"),
+            SCROLL)
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -245,31 +232,24 @@ class InstructionsView(StepView):
     def title(self) -> str:
         return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info['pages']}"
 
-    def hints(self):
+    def forward_text(self) -> str:
         last = self.step.info["page"] == self.step.info["pages"]
-        forward = "start the practice" if last and self.shown_page == self.step.info["page"] else "next page"
-        return [enter_hint(self, forward),
-                ("left" if self.lfd.ascii_only else "←", "previous page"), scroll_hint(self)]
+        return ("start the practice" if last and self.shown_page == self.step.info["page"]
+                else "next page")
 
-    def help_lines(self):
-        return [*self.hints(), SCROLL_HELP]
+    def do_continue(self, key: str) -> None:
+        if not read_on(self):
+            return
+        if self.shown_page < self.step.info["page"]:
+            self.shown_page += 1
+            self.refresh_view()
+        else:
+            self.submit("continue")
 
-    def press(self, key, character):
-        if key in ("enter", "right", "space"):
-            if not read_on(self):
-                return True
-            if self.shown_page < self.step.info["page"]:
-                self.shown_page += 1
-                self.refresh_view()
-            else:
-                self.submit("continue")
-            return True
-        if key == "left":
-            if self.shown_page > 1:
-                self.shown_page -= 1
-                self.refresh_view()
-            return True
-        return _scroll(self, key)
+    def do_back(self, key: str) -> None:
+        if self.shown_page > 1:
+            self.shown_page -= 1
+            self.refresh_view()
 
 
 # --------------------------------------------------------------------- performance
@@ -288,8 +268,9 @@ def performance_table(history: list[dict], threshold: float, ascii_only: bool) -
     return text
 
 
-class PerformanceView(StepView):
+class PerformanceView(ReadingView):
     STEPS = (E.PERFORMANCE,)
+    KEYS = TextView.KEYS
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
@@ -320,26 +301,22 @@ class PerformanceView(StepView):
     def title(self) -> str:
         return f"Robot performance{self.lfd.sep}set {self.step.info['set']}"
 
-    def hints(self):
-        return [enter_hint(self, "continue"), scroll_hint(self)]
-
-    def help_lines(self):
-        return [*self.hints(), SCROLL_HELP]
-
-    def press(self, key, character):
-        if key == "enter":
-            if read_on(self):
-                self.submit("continue")
-            return True
-        return _scroll(self, key)
+    def do_continue(self, key: str) -> None:
+        if read_on(self):
+            self.submit("continue")
 
 
-class AfterTaskView(StepView):
+class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (E.AFTER_TASK,)
-    CHOICES = (("continue", "c", "Continue teaching the robot (another set of demonstrations)"),
-               ("finish", "f", "Finish teaching and go on"))
+    CHOICES = (("continue", "Continue teaching the robot (another set of demonstrations)"),
+               ("finish", "Finish teaching and go on"))
+    KEYS = (ViewKey("choose_continue", ("c",), "c", "continue teaching"),
+            ViewKey("choose_finish", ("f",), "f", "finish"),
+            ViewKey("confirm", ("enter",), "Enter", "confirm"),
+            ViewKey("toggle", ("up", "down", "left", "right"), "{updown}", "choose"),
+            ViewKey("scroll", tuple(SCROLL_KEYS), "", ""))
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -360,7 +337,8 @@ class AfterTaskView(StepView):
             performance_table(info["history"], self.lfd.config.performance_threshold,
                               self.lfd.ascii_only))
         text = Text("\n")
-        for value, key, label in self.CHOICES:
+        for value, label in self.CHOICES:
+            key = self.key_for(f"choose_{value}")
             chosen = self.choice == value
             text.append(" > " if chosen else "   ", style="bold")
             text.append(f"{key}", style="bold reverse")
@@ -371,30 +349,29 @@ class AfterTaskView(StepView):
     def title(self) -> str:
         return "Teaching task ended"
 
-    def hints(self):
-        return [("c", "continue teaching"), ("f", "finish"), ("Enter", "confirm"),
-                ("↑↓" if not self.lfd.ascii_only else "up/down", "choose")]
-
-    def press(self, key, character):
-        keys = {k: v for v, k, _ in self.CHOICES}
-        if key in keys:
-            self.choice = keys[key]
-        elif key in ("up", "down", "left", "right"):
-            self.choice = "finish" if self.choice == "continue" else "continue"
-        elif key == "enter":
-            if self.choice is None:
-                self.say("Press c to continue teaching or f to finish first.", "warn")
-            else:
-                self.submit("after_task", {"choice": self.choice})
-            return True
-        else:
-            return _scroll(self, key)
+    def _choose(self, choice: str) -> None:
+        self.choice = choice
         self.refresh_view()
-        return True
+
+    def do_choose_continue(self, key: str) -> None:
+        self._choose("continue")
+
+    def do_choose_finish(self, key: str) -> None:
+        self._choose("finish")
+
+    def do_toggle(self, key: str) -> None:
+        self._choose("finish" if self.choice == "continue" else "continue")
+
+    def do_confirm(self, key: str) -> None:
+        if self.choice is None:
+            self.say("Press c to continue teaching or f to finish first.", "warn")
+        else:
+            self.submit("after_task", {"choice": self.choice})
 
 
 class EndedView(StepView):
     STEPS = (E.ENDED,)
+    KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
     TEXTS = {
         "completed": "The session is complete. Thank you for taking part!\n\n"
                      "Please let the researcher know that you have finished.",
@@ -417,11 +394,5 @@ class EndedView(StepView):
     def title(self) -> str:
         return "Session ended"
 
-    def hints(self):
-        return [("Enter", "close the program")]
-
-    def press(self, key, character):
-        if key in ("enter", "q"):
-            self.lfd.leave()
-            return True
-        return False
+    def do_close(self, key: str) -> None:
+        self.lfd.leave()

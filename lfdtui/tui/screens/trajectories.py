@@ -17,9 +17,9 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
-from lfdtui.study import engine as E
-from lfdtui.tui.screens.base import StepView
 from lfdtui.glyphs import PALETTE
+from lfdtui.study import engine as E
+from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
 from lfdtui.tui.widgets.text import Plain, legend_text
 
@@ -55,6 +55,16 @@ def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str
 
 class TrajectoryView(StepView):
     STEPS = (E.EXPLANATION, E.PRACTICE_FEEDBACK)
+    KEYS = (
+        ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
+                help_label="n or {right}"),
+        ViewKey("previous", ("p", "left"), "p or {left}", help="the previous trajectory"),
+        ViewKey("pause", ("space",), "space", "pause", "pause or resume the animation"),
+        ViewKey("step", ("s",), "s", "step", "one move forward (pauses)"),
+        ViewKey("replay", ("r",), "r", "replay", "replay the current trajectory from its start"),
+        ViewKey("continue", ("enter",), "Enter", "go on",
+                "continue, once every trajectory has been seen to its end"),
+    )
 
     def __init__(self, step, records=None):
         super().__init__(step, records)
@@ -215,53 +225,37 @@ class TrajectoryView(StepView):
             return f"Practice feedback{self.lfd.sep}not your robot"
         return "What the robot learnt"
 
-    def hints(self):
-        return [("n/p", "next/prev"), ("space", "pause"), ("s", "step"), ("r", "replay"),
-                ("Enter", "go on")]
-
-    def help_lines(self):
-        return [
-            ("n or " + ("right" if self.lfd.ascii_only else "→"), "the next trajectory"),
-            ("p or " + ("left" if self.lfd.ascii_only else "←"), "the previous trajectory"),
-            ("space", "pause or resume the animation"), ("s", "one move forward (pauses)"),
-            ("r", "replay the current trajectory from its start"),
-            ("Enter", "continue, once every trajectory has been seen to its end"),
-        ]
-
     # --------------------------------------------------------------------- keys
-    def press(self, key, character):
-        if key in ("n", "right"):
-            if self.index + 1 < len(self.trajectories):
-                self._show(self.index + 1)
-            elif self._next_unseen() is not None:
-                self._show(self._next_unseen())
-            return True
-        if key in ("p", "left"):
-            if self.index > 0:
-                self._show(self.index - 1)
-            return True
-        if key == "r":
-            self._show(self.index)
-            return True
-        if key == "space":
-            self.paused = not self.paused
-            self._schedule()
-            self.refresh_view()
-            return True
-        if key == "s":
-            self.paused = True
-            if self.frame < self.moves:
-                self.frame += 1
-            self._schedule()
-            self.refresh_view()
-            return True
-        if key == "enter":
-            unseen = [i + 1 for i in range(len(self.trajectories)) if i not in self.seen]
-            if unseen:
-                self._warned = True
-                self.say(f"Please watch every trajectory to its end first (not yet: "
-                         f"{', '.join(map(str, unseen))}; n: next).", "warn")
-            else:
-                self.submit("continue")
-            return True
-        return False
+    def do_next(self, key: str) -> None:
+        if self.index + 1 < len(self.trajectories):
+            self._show(self.index + 1)
+        elif self._next_unseen() is not None:
+            self._show(self._next_unseen())
+
+    def do_previous(self, key: str) -> None:
+        if self.index > 0:
+            self._show(self.index - 1)
+
+    def do_replay(self, key: str) -> None:
+        self._show(self.index)
+
+    def do_pause(self, key: str) -> None:
+        self.paused = not self.paused
+        self._schedule()
+        self.refresh_view()
+
+    def do_step(self, key: str) -> None:
+        self.paused = True
+        if self.frame < self.moves:
+            self.frame += 1
+        self._schedule()
+        self.refresh_view()
+
+    def do_continue(self, key: str) -> None:
+        unseen = [i + 1 for i in range(len(self.trajectories)) if i not in self.seen]
+        if unseen:
+            self._warned = True
+            self.say(f"Please watch every trajectory to its end first (not yet: "
+                     f"{', '.join(map(str, unseen))}; n: next).", "warn")
+        else:
+            self.submit("continue")
