@@ -131,23 +131,30 @@ class ExperimenterScreen(Dialog):
         return True
 
 
-class AbortReasonScreen(Dialog):
-    """A typed reason for aborting; Enter sends it (then a confirmation), Escape cancels."""
+class TextDialog(Dialog):
+    """A line typed into a dialog: Enter sends it (the dialog's result), Escape: back (None)."""
+
+    HEADING = ""
+    PROMPT = ""
+    FIELD: dict = {}
+    """The Input's options (placeholder, id, max_length, password)."""
+    REQUIRED = ""
+    """What is said when Enter sends nothing ("": an empty line is sent as it is)."""
 
     def body(self) -> ComposeResult:
-        yield Plain(Text("Abort the session", style="bold"), classes="dialog-title")
-        yield Plain("Type the reason (it is logged), then press Enter. Escape: back.",
-                    classes="dialog-text")
-        yield Input(placeholder="reason", id="abort-reason", max_length=500)
-        yield Plain("", id="abort-error")
+        yield Plain(Text(self.HEADING, style="bold"), classes="dialog-title")
+        yield Plain(self.PROMPT, classes="dialog-text")
+        yield Input(**self.FIELD)
+        if self.REQUIRED:
+            yield Plain("", classes="dialog-error")
 
     def on_mount(self) -> None:
         self.query_one(Input).focus()
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
-        if not event.value.strip():
-            self.query_one("#abort-error", Plain).update("A reason is needed.")
+        if self.REQUIRED and not event.value.strip():
+            self.query_one(".dialog-error", Plain).update(self.REQUIRED)
             return
         self.dismiss(event.value)
 
@@ -156,6 +163,15 @@ class AbortReasonScreen(Dialog):
             self.dismiss(None)
             return True
         return False
+
+
+class AbortReasonScreen(TextDialog):
+    """A typed reason for aborting; Enter sends it (then a confirmation), Escape cancels."""
+
+    HEADING = "Abort the session"
+    PROMPT = "Type the reason (it is logged), then press Enter. Escape: back."
+    FIELD = {"placeholder": "reason", "id": "abort-reason", "max_length": 500}
+    REQUIRED = "A reason is needed."
 
 
 class PausedScreen(Dialog):

@@ -5,34 +5,18 @@ from __future__ import annotations
 
 from rich.text import Text
 from textual.app import App, ComposeResult
-from textual.widgets import Input
 
-from lfdtui.tui.screens.modals import Dialog
+from lfdtui.tui.screens.modals import TextDialog
 from lfdtui.tui.widgets.text import Plain
 
 
-class SecretScreen(Dialog):
+class SecretScreen(TextDialog):
     """The experimenter secret (from `lfdtui links secret`), typed hidden; Escape: back."""
 
-    def body(self) -> ComposeResult:
-        yield Plain(Text("Experimenter", style="bold"), classes="dialog-title")
-        yield Plain("Type the experimenter secret, then press Enter. Escape: back.",
-                    classes="dialog-text")
-        yield Input(placeholder="secret", id="experimenter-secret", password=True,
-                    max_length=64)
-
-    def on_mount(self) -> None:
-        self.query_one(Input).focus()
-
-    def on_input_submitted(self, event: Input.Submitted) -> None:
-        event.stop()
-        self.dismiss(event.value)
-
-    def press(self, key: str) -> bool:
-        if key == "escape":
-            self.dismiss(None)
-            return True
-        return False
+    HEADING = "Experimenter"
+    PROMPT = "Type the experimenter secret, then press Enter. Escape: back."
+    FIELD = {"placeholder": "secret", "id": "experimenter-secret", "password": True,
+             "max_length": 64}
 
 
 def completion_text(code: str, url: str, redirects: bool) -> Text:
