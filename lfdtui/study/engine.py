@@ -316,8 +316,9 @@ class StudyEngine:
         return info
 
     def demo_world(self) -> tuple[GridWorld, BudgetTable]:
-        """The world (and budget table) of the demonstration in progress: practice or study."""
-        if self.step.name == PRACTICE:
+        """The world (and budget table) of the step now: the practice map's for the practice
+        and its feedback, else the study's."""
+        if self.step.name in (PRACTICE, PRACTICE_FEEDBACK):
             return self.practice_world, self.practice_budgets
         return self.world, self.budgets
 

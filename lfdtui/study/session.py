@@ -12,6 +12,7 @@ import stat
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
@@ -517,3 +518,35 @@ def replay(path: Path) -> ReplayResult:
     return ReplayResult(Path(path), len(log.events), inputs, diffs, log.truncated_tail is not None,
                         tuple(kind for kind, _ in unlogged))
 
+
+
+class StudySession(Protocol):
+    """What the app needs of a session: a live `Session`, a `ReadOnlySession` (an ended one
+    shown again) or a `ReplaySession` (a log played back)."""
+
+    header: dict
+    engine: StudyEngine
+
+    @property
+    def path(self) -> Path | None: ...   # the log written (None: nothing is written)
+
+    @property
+    def step(self) -> Step: ...
+
+    @property
+    def participant(self) -> str: ...
+
+    def submit(self, event_type: str, data: dict | None = None) -> list[dict]: ...
+
+    def close(self) -> None: ...
+
+
+class ReplaySession(ReadOnlySession):
+    """A logged session played back: a rebuilt engine fed the logged events; writes nothing."""
+
+    @classmethod
+    def of(cls, header: dict) -> "ReplaySession":
+        return cls(header, rebuild_engine(header))
+
+    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+        return [{"type": kind, **record} for kind, record in self.engine.handle(event_type, data)]

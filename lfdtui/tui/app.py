@@ -6,7 +6,8 @@ An event that may make the robot learn (a move in the last demonstration of a se
 worker thread, so the screen never freezes; nothing else is submitted while it runs.
 
 Entry points: `LfdApp` (used by ``lfdtui run``), `run_app(session)` (``lfdtui resume``) and
-`replay_in_app(log, speed)` (``lfdtui replay LOG``).
+`replay_in_app(log, speed)` (``lfdtui replay LOG``), which runs the `ReplayApp`: the same
+app, fed a log's events at their pace, writing nothing.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from lfdtui.glyphs import glyphs_for
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.log import read_log
-from lfdtui.study.session import (Session, default_sessions_dir, existing_session_problem,
-                                  rebuild_engine, resume_command, strip_meta)
-from lfdtui.tui.screens.base import StepView
+from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
+                                  existing_session_problem, resume_command, strip_meta)
+from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
+from lfdtui.tui.screens.base import Scene, StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
 from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
@@ -80,20 +82,20 @@ class LfdApp(App):
     TITLE = "lfdtui"
     ENABLE_COMMAND_PALETTE = False
     BINDINGS = [
-        Binding("ctrl+q", "request_quit", "Quit", show=False, priority=True),
-        Binding("ctrl+c", "request_quit", "Quit", show=False, priority=True),
-        Binding("ctrl+e", "experimenter", "Experimenter", show=False, priority=True),
-        Binding("question_mark", "help", "Help", show=False),
-        Binding("space", "replay_pause", show=False, priority=True),
-        Binding("n,right", "replay_step", show=False, priority=True),
-        Binding("q", "replay_quit", show=False, priority=True),
+        *(Binding(key, "request_quit", "Quit", show=False, priority=True) for key in QUIT_KEYS),
+        Binding(EXPERIMENTER_KEY, "experimenter", "Experimenter", show=False, priority=True),
+        Binding(HELP_KEY, "help", "Help", show=False),
     ]
+    GLOBAL_HELP = [("?", "this help"), ("ctrl+q or ctrl+c", "quit (asks first; the session is "
+                                        "saved and can be resumed)"),
+                   ("ctrl+e", "experimenter controls (pause, abort)")]
+    """The help's keys that work everywhere; the key bar has the first two."""
 
-    def __init__(self, session: Any = None, *, config: StudyConfig | None = None,
+    def __init__(self, session: StudySession | None = None, *, config: StudyConfig | None = None,
                  sessions_dir: Path | None = None, participant: str | None = None,
                  condition: str | None = None, seed: int | None = None,
                  ascii_only: bool = False, animation: str | None = None,
-                 replay: "ReplayPlayer | None" = None, notes: list[str] | None = None,
+                 notes: list[str] | None = None,
                  header_extra: dict | None = None, remote: bool | None = None,
                  final_hold: float = FINAL_HOLD, driver_class: type | None = None):
         super().__init__(driver_class=driver_class)
@@ -109,7 +111,6 @@ class LfdApp(App):
         self.ascii_only = ascii_only
         self.glyphs = glyphs_for(ascii_only)
         self.animation_override = animation
-        self.replay = replay
         self.notes = list(notes or [])
         self.busy = False
         self.final_hold = final_hold
@@ -134,6 +135,14 @@ class LfdApp(App):
         return self._study_screen
 
     @property
+    def current_view(self) -> StepView | None:
+        return self.study_screen.view
+
+    @property
+    def study_on_top(self) -> bool:
+        return self.screen is self.study_screen
+
+    @property
     def drawing(self) -> str:
         """The drawing mode, logged in the header (schema 2): 'ascii' or 'unicode'."""
         return "ascii" if self.ascii_only else "unicode"
@@ -155,8 +164,6 @@ class LfdApp(App):
 
     def begin(self) -> None:
         """Show the first view (called by StudyScreen once it is mounted)."""
-        if self.replay is not None:
-            self.replay.attach(self)
         if self.session is not None:
             self._show_step([])
             if self.notes:
@@ -167,8 +174,6 @@ class LfdApp(App):
                 self._show_participant_view(problem)
         else:
             self._show_participant_view()
-        if self.replay is not None:
-            self.replay.schedule()
 
     def _show_participant_view(self, problem: str | None = None) -> None:
         self.study_screen.set_view(ParticipantView(None, problem=problem))
@@ -200,21 +205,21 @@ class LfdApp(App):
         self.study_screen.refresh_bars()
 
     def top_right(self) -> str:
-        if self.replay is not None:
-            return f"REPLAY {self.session.participant}"
         pid = self.session.participant if self.session is not None else ""
         return f"participant {pid}   ? help" if pid else "? help"
 
     def global_hints(self) -> list[tuple[str, str]]:
-        if self.replay is not None:
-            return [("space", "pause"), ("n", "step"), ("q", "quit replay")]
         return [("?", "help"), ("ctrl+q", "quit")]
+
+    def bar_status(self) -> str | None:
+        """A status the key bar shows instead of the view's keys (None: the view's keys)."""
+        return None
 
     def accepts_participant_keys(self, view: StepView) -> bool:
         """Keys reach a step view only when it is current, nothing runs, and it is visible."""
         screen = self.study_screen
-        return (self.replay is None and not self.busy and view is screen.view
-                and self.screen is screen and not screen.too_small)
+        return (not self.busy and view is screen.view and self.screen is screen
+                and not screen.too_small)
 
     def confirm(self, message: str, callback: Callable[[bool | None], None], yes: str = "yes",
                 no: str = "no", title: str = "") -> None:
@@ -315,27 +320,29 @@ class LfdApp(App):
             return
         self._show_then_go_on(records)
 
+    @property
+    def pace(self) -> float:
+        """How many times faster than the participant's time the app goes (a replay's speed)."""
+        return 1.0
+
     async def _hold_then_show(self, records: list[dict]) -> None:
-        await asyncio.sleep(self.final_hold / (self.replay.speed if self.replay else 1.0))
+        await asyncio.sleep(self.final_hold / self.pace)
         self.busy = False
         self._hold_worker = None
         self._show_then_go_on(records)
 
     def _show_then_go_on(self, records: list[dict]) -> None:
         """Show the step `records` lead to; a completed served session goes to the completion
-        address; a replay schedules its next event."""
+        address."""
         self._show_step(records)
         if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
                 and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
-        if self.replay is not None:
-            self.replay.schedule()
 
     def redirects(self) -> bool:
         """Whether the end of the session sends the browser to the study's completion address
         (a served tab of a study with ``[completion] redirect_url``)."""
-        return bool(self.config.completion_url and os.environ.get("LFDTUI_SERVED")
-                    and self.replay is None)
+        return bool(self.config.completion_url and os.environ.get("LFDTUI_SERVED"))
 
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
@@ -347,15 +354,17 @@ class LfdApp(App):
 
     def _show_step(self, records: list[dict]) -> None:
         """Update the current view, or swap in the view of the engine's new step."""
-        step = self.session.step
+        engine = self.session.engine
+        step = engine.step
+        scene = Scene(*engine.demo_world(), engine.demo)
         screen = self.study_screen
         view = screen.view
         cls = VIEW_FOR_STEP[step.name]
         if (view is not None and type(view) is cls and view.step is not None
                 and view.step.name == step.name):
-            view.update_step(step, records)
+            view.show_step(step, records, scene)
         else:
-            screen.set_view(cls(step, records))
+            screen.set_view(cls(step, records, scene))
         screen.refresh_bars()
 
     # ------------------------------------------------------------------ quitting
@@ -363,7 +372,7 @@ class LfdApp(App):
         """ctrl+q / ctrl+c: confirm, then log the quit (the session stays resumable) and exit."""
         if any(isinstance(s, ConfirmScreen) and s.title_text == "Quit?" for s in self.screen_stack):
             return
-        if self.replay is not None or self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == E.ENDED:
             self.exit()
             return
         message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
@@ -379,8 +388,7 @@ class LfdApp(App):
     def resume_command(self) -> str:
         """The command that resumes this session (with its sessions folder and study file)."""
         return resume_command(self.session.participant, self.session.path.parent
-                              if getattr(self.session, "path", None) else self.sessions_dir,
-                              self.config.source)
+                              if self.session.path else self.sessions_dir, self.config.source)
 
     def _quit(self) -> None:
         if self.session.step.name != E.ENDED:
@@ -394,7 +402,7 @@ class LfdApp(App):
     # -------------------------------------------------------------- experimenter
     def action_experimenter(self) -> None:
         """ctrl+e: pause / resume, or abort with a reason (each confirmed, each logged)."""
-        if self.replay is not None or self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == E.ENDED:
             return
         if isinstance(self.screen, PausedScreen):
             self.pop_screen()
@@ -455,21 +463,64 @@ class LfdApp(App):
         if self.screen is not self.study_screen:
             return
         view = self.study_screen.view
-        general = [("?", "this help"), ("ctrl+q or ctrl+c", "quit (asks first; the session is "
-                                         "saved and can be resumed)"),
-                   ("ctrl+e", "experimenter controls (pause, abort)")]
-        if self.replay is not None:
-            general = [("space", "pause or resume the replay"),
-                       ("n or " + ("right" if self.ascii_only else "→"), "next event now"),
-                       ("q", "quit the replay")]
+        general = [(key_text(keys, self.ascii_only), what) for keys, what in self.GLOBAL_HELP]
         self.push_screen(HelpScreen(view.title() if view else "", view.help_lines() if view else [],
                                     general))
 
-    # -------------------------------------------------------------------- replay
+
+# ------------------------------------------------------------------------- replay
+class ReplayApp(LfdApp):
+    """The app playing a recorded session (`player` feeds it the log's input events); the
+    participant's keys, quitting's question, the experimenter menu and redirects are off."""
+
+    BINDINGS = [
+        Binding("space", "replay_pause", show=False, priority=True),
+        Binding("n,right", "replay_step", show=False, priority=True),
+        Binding("q", "replay_quit", show=False, priority=True),
+    ]
+    GLOBAL_HELP = [("space", "pause or resume the replay"), ("n or {right}", "next event now"),
+                   ("q", "quit the replay")]
+
+    def __init__(self, session: ReplaySession, player: "ReplayPlayer", **app_options: Any):
+        super().__init__(session, **app_options)
+        self.replay = player
+
+    def begin(self) -> None:
+        self.replay.attach(self)
+        super().begin()
+        self.replay.schedule()
+
+    def top_right(self) -> str:
+        return f"REPLAY {self.session.participant}"
+
+    def global_hints(self) -> list[tuple[str, str]]:
+        return [("space", "pause"), ("n", "step"), ("q", "quit replay")]
+
+    def bar_status(self) -> str | None:
+        return self.replay.status()
+
+    def accepts_participant_keys(self, view: StepView) -> bool:
+        return False
+
+    @property
+    def pace(self) -> float:
+        return self.replay.speed
+
+    def _show_then_go_on(self, records: list[dict]) -> None:
+        super()._show_then_go_on(records)
+        self.replay.schedule()
+
+    def redirects(self) -> bool:
+        return False
+
+    def action_request_quit(self) -> None:
+        self.exit()
+
+    def action_experimenter(self) -> None:
+        """No experimenter menu in a replay."""
+
     def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
-        if action.startswith("replay_"):
-            return self.replay is not None and self.screen is self.study_screen
-        return True
+        return not action.startswith("replay_") or self.screen is self.study_screen
 
     def action_replay_pause(self) -> None:
         self.replay.toggle_pause()
@@ -479,30 +530,6 @@ class LfdApp(App):
 
     def action_replay_quit(self) -> None:
         self.exit()
-
-
-# ------------------------------------------------------------------------- replay
-class ReplaySession:
-    """Session-like: a rebuilt engine fed the logged events; writes nothing."""
-
-    def __init__(self, header: dict):
-        self.header = header
-        self.engine = rebuild_engine(header)
-        self.path = None
-
-    @property
-    def step(self) -> E.Step:
-        return self.engine.step
-
-    @property
-    def participant(self) -> str:
-        return self.header["participant"]
-
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
-        return [{"type": kind, **record} for kind, record in self.engine.handle(event_type, data)]
-
-    def close(self) -> None:
-        pass
 
 
 class ReplayPlayer:
@@ -515,10 +542,10 @@ class ReplayPlayer:
         self.max_gap = max_gap
         self.index = 0
         self.paused = False
-        self.app: LfdApp | None = None
+        self.app: ReplayApp | None = None
         self._timer = None
 
-    def attach(self, app: LfdApp) -> None:
+    def attach(self, app: ReplayApp) -> None:
         self.app = app
 
     @property
@@ -580,7 +607,7 @@ class ReplayPlayer:
 # ---------------------------------------------------------------------- entry points
 def _goodbye(app: LfdApp) -> None:
     session = app.session
-    if session is None or getattr(session, "path", None) is None or app.remote:
+    if session is None or session.path is None or app.remote:
         return
     print(f"Session log: {session.path}")
     if app.quit_done:
@@ -631,20 +658,19 @@ def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, co
     _goodbye(app)
 
 
-def run_read_only(session: Any) -> None:
+def run_read_only(session: StudySession) -> None:
     """Show a finished session's end screen again (``lfdtui join`` on an ended session)."""
     LfdApp(session, ascii_only=wants_ascii()).run(mouse=False)
 
 
 def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False,
-                    animation: str | None = None, **app_options: Any) -> LfdApp:
+                    animation: str | None = None, **app_options: Any) -> ReplayApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
-    session = ReplaySession(log.header)
     start = 1 if log.events and log.events[0]["type"] == "step" else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return LfdApp(session, ascii_only=ascii_only, animation=animation, replay=player,
-                  **app_options)
+    return ReplayApp(ReplaySession.of(log.header), player, ascii_only=ascii_only,
+                     animation=animation, **app_options)
 
 
 def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False) -> None:

@@ -2,26 +2,77 @@
 
 A view holds the focus while it is shown, so every key reaches its `on_key` (keys pressed in
 an inner Input reach the Input first). A view adds no study logic: whatever it submits goes
-through `LfdApp.submit`, which refuses events the engine does not expect now.
+through its host's `submit` (the app's), which refuses events the engine does not expect now.
+A view sees its host only as a `ViewHost`, and what it draws as its `Step` and `Scene`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Union
+from typing import Any, Callable, Protocol, Union
 
 from textual import events
 from textual.containers import Vertical
 
-from lfdtui.study.engine import Step
+from lfdtui.glyphs import Glyphs
+from lfdtui.study.budget import BudgetTable
+from lfdtui.study.config import StudyConfig
+from lfdtui.study.engine import DemoState, Step
 from lfdtui.tui.keys import key_text
 from lfdtui.tui.widgets.text import Scroll
+from lfdtui.world import GridWorld
 
 MAX_DEFERRALS = 20
 """At most this many refreshes in a row a key waits for a text to be laid out."""
 
-if TYPE_CHECKING:  # pragma: no cover
-    from lfdtui.tui.app import LfdApp
+
+class ViewHost(Protocol):
+    """What a step view may use of the app that shows it."""
+
+    glyphs: Glyphs
+    ascii_only: bool
+    config: StudyConfig
+
+    @property
+    def animation(self) -> str: ...                  # 'full', 'reduced' or 'none'
+
+    @property
+    def sep(self) -> str: ...                        # between the parts of a title
+
+    @property
+    def current_view(self) -> Any: ...               # the step view shown now (or None)
+
+    @property
+    def study_on_top(self) -> bool: ...              # no dialog covers the step views
+
+    def submit(self, event_type: str, data: dict | None = None) -> bool: ...
+
+    def confirm(self, message: str, callback: Callable[[bool | None], None], yes: str = "yes",
+                no: str = "no", title: str = "") -> None: ...
+
+    def say(self, text: str, kind: str = "info") -> None: ...
+
+    def refresh_bars(self) -> None: ...
+
+    def accepts_participant_keys(self, view: Any) -> bool: ...
+
+    def shown_text(self, text: str) -> str: ...      # a study text with the goals' looks
+
+    def redirects(self) -> bool: ...                 # the end sends the browser on
+
+    def leave(self) -> None: ...                     # Enter on the end screen
+
+    def start_session(self, participant: str) -> str | None: ...
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What a step is drawn on: the world of its map (practice or study), that map's budget
+    table, and the demonstration in progress (the engine's, read only; None outside one)."""
+
+    world: GridWorld
+    budgets: BudgetTable
+    demo: DemoState | None = None
 
 Words = Union[str, Callable[["StepView"], str]]
 """A text, or the function of a view that writes it now."""
@@ -61,14 +112,17 @@ class StepView(Vertical, can_focus=True):
     KEYS: tuple[ViewKey, ...] = ()
     """The view's keys (see ViewKey), in the order the key bar and the help list them."""
 
-    def __init__(self, step: Step | None, records: list[dict] | None = None):
+    def __init__(self, step: Step | None, records: list[dict] | None = None,
+                 scene: Scene | None = None):
         super().__init__(classes="step-view")
         self.step = step
         self.records = list(records or [])
+        self.scene = scene
         self._deferred = 0   # keys put off in a row until the text was laid out
 
     @property
-    def lfd(self) -> "LfdApp":
+    def lfd(self) -> ViewHost:
+        """The app, as far as a view may use it."""
         return self.app  # type: ignore[return-value]
 
     # ----------------------------------------------------------- to override
@@ -101,6 +155,11 @@ class StepView(Vertical, can_focus=True):
 
     def _key_text(self, label: str) -> str:
         return key_text(label, self.lfd.ascii_only)
+
+    def show_step(self, step: Step, records: list[dict], scene: Scene | None) -> None:
+        """The host's call: the engine moved on within this view's step (see update_step)."""
+        self.scene = scene
+        self.update_step(step, records)
 
     def update_step(self, step: Step, records: list[dict]) -> None:
         """The engine moved to another step of the same name (a new page, attempt, state)."""
@@ -137,22 +196,26 @@ class StepView(Vertical, can_focus=True):
     def on_scroll_moved(self, event) -> None:
         """A text of this view scrolled or was laid out: the key bar may change ('more below')."""
         event.stop()
-        if self.is_mounted and self.lfd.study_screen.view is self:
+        if self.is_mounted and self.lfd.current_view is self:
             self.lfd.refresh_bars()
 
     def submit(self, event_type: str, data: dict | None = None) -> bool:
         return self.lfd.submit(event_type, data or {})
 
+    def _repost(self, event: events.Key, post: Callable[[events.Key], object]) -> None:
+        """Take `event` from here and `post` a copy of it (from the app, as the driver does)."""
+        event.stop()
+        event.prevent_default()
+        key = events.Key(event.key, event.character)
+        key.set_sender(self.app)
+        post(key)
+
     async def on_key(self, event: events.Key) -> None:
-        current = self.lfd.study_screen.view
-        if current is not self and current is not None and self.lfd.screen is self.lfd.study_screen:
+        current = self.lfd.current_view
+        if current is not self and current is not None and self.lfd.study_on_top:
             # Typed ahead of a step change (keys are queued on the view that had the focus
             # when they arrived): it belongs to the view shown now, in the order typed.
-            event.stop()
-            event.prevent_default()
-            key = events.Key(event.key, event.character)
-            key.set_sender(self.lfd)
-            current.post_message(key)
+            self._repost(event, current.post_message)
             return
         if not self.lfd.accepts_participant_keys(self):
             return
@@ -161,11 +224,7 @@ class StepView(Vertical, can_focus=True):
             # (and so whether Enter goes on) is not known. Handle the key after the next
             # refresh, as if it had been typed once the screen was there (order is kept).
             self._deferred += 1
-            event.stop()
-            event.prevent_default()
-            key = events.Key(event.key, event.character)
-            key.set_sender(self.lfd)
-            self.call_after_refresh(self.post_message, key)
+            self._repost(event, lambda key: self.call_after_refresh(self.post_message, key))
             return
         self._deferred = 0
         if self.press(event.key, event.character):

@@ -9,15 +9,14 @@ which goal to aim for), the demonstration number in the set and the set number.
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Horizontal, Vertical
 
 from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
-from lfdtui.tui.screens.base import StepView, ViewKey
-from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
-from lfdtui.tui.widgets.text import Plain, legend_text, progress_bar
+from lfdtui.tui.screens.base import ViewKey
+from lfdtui.tui.screens.gridstep import GridStepView
+from lfdtui.tui.widgets.grid import cell_kind, trail_marks
+from lfdtui.tui.widgets.text import progress_bar
 from lfdtui.world.grid import ACTION_DELTAS, ACTIONS
 
 GOAL_WORDS = {"preferred": "preferred goal", "non_preferred": "non-preferred goal"}
@@ -31,8 +30,9 @@ def central_start(world) -> tuple[int, int]:
     return min(cells, key=lambda rc: (abs(rc[0] - middle[0]) + abs(rc[1] - middle[1]), rc))
 
 
-class DemoView(StepView):
+class DemoView(GridStepView):
     STEPS = (E.PRACTICE, E.DEMONSTRATION)
+    LEGEND = ("preferred", "non-preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
         ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
                 lambda view: "move the cursor" if view.choosing else "drive the robot",
@@ -45,21 +45,11 @@ class DemoView(StepView):
                 bar_when="!choosing"),
     )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
-        self.world, self.budgets = self.lfd.engine.demo_world()
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
+        self.world, self.budgets = scene.world, scene.budgets
         self.cursor: tuple[int, int] = central_start(self.world)
         self.previous: list[tuple[int, int]] = []   # the last finished attempt's cells
-
-    def compose(self) -> ComposeResult:
-        with Horizontal():
-            with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.world.map, self.lfd.glyphs, id="grid")
-            with Vertical(id="side", classes="panel"):
-                yield Plain("", id="status")
-                yield Plain(legend_text(self.lfd.glyphs, ("preferred", "non-preferred", "robot",
-                                                          "trail", "cursor", "wall")),
-                            id="side-legend")
 
     def on_mount(self) -> None:
         transition = self.step.info.get("transition")
@@ -70,7 +60,7 @@ class DemoView(StepView):
     # ----------------------------------------------------------------- state
     @property
     def demo(self):
-        return self.lfd.engine.demo
+        return self.scene.demo
 
     @property
     def practice(self) -> bool:
@@ -89,20 +79,17 @@ class DemoView(StepView):
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
         glyphs = self.lfd.glyphs
-        grid = self.query_one("#grid", GridView)
         demo = self.demo
         if self.choosing:
             marks = trail_marks(self.previous, glyphs, "previous")
             marks[self.cursor] = (glyphs.cursor, "cursor")
-            grid.show(marks, focus=self.cursor)
+            self.draw(marks, self.cursor)
         else:
             cells = [self.world.map.cell(s) for s in demo.states]
             marks = trail_marks(cells, glyphs, "trail")
             position = self.world.map.cell(demo.position)
             marks[position] = (glyphs.robot, "robot")
-            grid.show(marks, focus=position)
-        self.query_one("#status", Plain).update(self.status_text())
-        self.lfd.refresh_bars()
+            self.draw(marks, position)
 
     def status_text(self) -> Text:
         glyphs = self.lfd.glyphs
@@ -177,7 +164,6 @@ class DemoView(StepView):
         cells = [tuple(cell) for cell in end["states"]]
         marks = trail_marks(cells, glyphs, "trail")
         marks[cells[-1]] = (glyphs.robot, "robot")
-        self.query_one("#grid", GridView).show(marks, focus=cells[-1])
         moves = next((r for r in reversed(records) if r["type"] == "move"), None)
         if moves is not None:
             self.say(self._move_message(moves))
@@ -185,8 +171,7 @@ class DemoView(StepView):
         text = Text()
         text.append(f"Moves used: {len(end['actions'])} / {end['budget']}\n\n", style="bold")
         text.append(message + "\n", style="bold" if kind == "info" else "bold italic")
-        self.query_one("#status", Plain).update(text)
-        self.lfd.refresh_bars()
+        self.draw(marks, cells[-1], text)
 
     # ----------------------------------------------------------------- records
     def update_step(self, step, records):

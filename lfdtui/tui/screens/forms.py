@@ -53,8 +53,8 @@ class ScaleFormView(StepView):
                 "(optional)", when="asks_feedback"),
     )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
         self.items = step.info["items"]
         self.answers: dict[str, int] = {}
         self.selected = 0

@@ -9,20 +9,17 @@ certainty and sends the answer; the answer can be changed until then.
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Horizontal, Vertical
 
 from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
-from lfdtui.tui.screens.base import StepView, ViewKey
-from lfdtui.tui.widgets.grid import GridView
-from lfdtui.tui.widgets.text import Plain, legend_text
+from lfdtui.tui.screens.base import ViewKey
+from lfdtui.tui.screens.gridstep import GridStepView
 
 PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
 
 
-class PredictionView(StepView):
+class PredictionView(GridStepView):
     STEPS = (E.ACTION_PREDICTION, E.GOAL_PREDICTION)
     KEYS = (
         ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
@@ -34,8 +31,8 @@ class PredictionView(StepView):
                 "how certain you are (1 not at all, 7 completely); sends the answer"),
     )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
         self.answer: str | None = None
 
     @property
@@ -46,15 +43,9 @@ class PredictionView(StepView):
     def asks_action(self) -> bool:
         return self.kind == "action"
 
-    def compose(self) -> ComposeResult:
-        with Horizontal():
-            with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.lfd.engine.world.map, self.lfd.glyphs, id="grid")
-            with Vertical(id="side", classes="panel"):
-                yield Plain("", id="status")
-                roles = (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
-                         else ("target", "wall"))
-                yield Plain(legend_text(self.lfd.glyphs, roles), id="side-legend")
+    def legend_roles(self) -> tuple[str, ...]:
+        return (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
+                else ("target", "wall"))
 
     def update_step(self, step, records):
         self.answer = None
@@ -69,9 +60,7 @@ class PredictionView(StepView):
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
-        self.query_one("#grid", GridView).show({cell: (glyph, "target")}, focus=cell)
-        self.query_one("#status", Plain).update(self.status_text())
-        self.lfd.refresh_bars()
+        self.draw({cell: (glyph, "target")}, cell)
 
     def status_text(self) -> Text:
         glyphs = self.lfd.glyphs

@@ -184,8 +184,8 @@ class InstructionsView(ReadingView):
             ViewKey("back", ("left",), "{left}", "previous page"),
             SCROLL)
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
         self.shown_page = step.info["page"]
 
     def compose(self) -> ComposeResult:
@@ -318,8 +318,8 @@ class AfterTaskView(ReadingView):
             ViewKey("toggle", ("up", "down", "left", "right"), "{updown}", "choose"),
             ViewKey("scroll", tuple(SCROLL_KEYS), "", ""))
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
         self.choice: str | None = None
 
     def compose(self) -> ComposeResult:

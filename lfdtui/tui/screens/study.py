@@ -7,6 +7,8 @@ hidden behind a panel asking for a larger terminal.
 
 from __future__ import annotations
 
+from typing import Protocol, cast
+
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Container
@@ -20,10 +22,28 @@ from lfdtui.tui.widgets.text import Plain, fitting_hints, key_hints
 MIN_SIZE = (80, 24)
 
 
+class ScreenHost(Protocol):
+    """What the study screen uses of its app (besides Textual's own: size, focus)."""
+
+    ascii_only: bool
+
+    def begin(self) -> None: ...                                # show the first view
+
+    def top_right(self) -> str: ...                             # the top bar's right end
+
+    def global_hints(self) -> list[tuple[str, str]]: ...        # keys that work everywhere
+
+    def bar_status(self) -> str | None: ...                     # instead of the view's keys
+
+
 class StudyScreen(Screen):
     """Hosts the step views."""
 
     AUTO_FOCUS = None
+
+    @property
+    def host(self) -> ScreenHost:
+        return cast(ScreenHost, self.app)
 
     def __init__(self) -> None:
         super().__init__()
@@ -42,9 +62,7 @@ class StudyScreen(Screen):
 
     def on_mount(self) -> None:
         self._check_size()
-        begin = getattr(self.app, "begin", None)
-        if begin is not None:
-            begin()
+        self.host.begin()
 
     def on_resize(self) -> None:
         self._check_size()
@@ -96,21 +114,20 @@ class StudyScreen(Screen):
     def refresh_bars(self) -> None:
         """Redraw the top bar and the key bar from the current view."""
         view = self.view
-        app = self.app
+        host = self.host
         left = view.title() if view is not None else ""
-        right = app.top_right() if hasattr(app, "top_right") else ""
+        right = host.top_right()
         width = max(0, self.app.size.width - 2)
         room = max(1, width - len(right) - 1)
         bar = Text(no_wrap=True, overflow="ellipsis")
         bar.append(left[:room].ljust(room), style="bold")
         bar.append(" " + right)
         self.query_one("#topbar", Plain).update(bar)
-        replaying = getattr(app, "replay", None) is not None
-        hints = list(view.hints()) if view is not None and not replaying else []
-        always = app.global_hints() if hasattr(app, "global_hints") else []
-        keys = key_hints(fitting_hints(hints, always, width))
-        if replaying:     # the replay's position on the key bar, the title keeps its room
-            keys = Text(app.replay.status() + "  ", no_wrap=True, overflow="ellipsis",
+        status = host.bar_status()
+        hints = list(view.hints()) if view is not None and status is None else []
+        keys = key_hints(fitting_hints(hints, host.global_hints(), width))
+        if status is not None:     # e.g. a replay's position; the title keeps its room
+            keys = Text(status + "  ", no_wrap=True, overflow="ellipsis",
                         style="bold").append_text(keys)
         self.query_one("#keybar", Plain).update(keys)
 
@@ -138,7 +155,7 @@ class StudyScreen(Screen):
             self._spin_timer = self.set_interval(0.1, self._spin_tick)
 
     def _spin_tick(self) -> None:
-        frames = glyphs_for(bool(getattr(self.app, "ascii_only", False))).spinner
+        frames = glyphs_for(self.host.ascii_only).spinner
         self._spin = (self._spin + 1) % len(frames)
         self.query_one("#busy", Plain).update(
             Text(f"{frames[self._spin]}  {self._busy_text}", justify="center"))

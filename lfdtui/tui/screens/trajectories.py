@@ -14,14 +14,12 @@ does not count, and the automatic advance only ever goes to one not yet seen.
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Horizontal, Vertical
 
 from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
-from lfdtui.tui.screens.base import StepView, ViewKey
-from lfdtui.tui.widgets.grid import GridView, cell_kind, trail_marks
-from lfdtui.tui.widgets.text import Plain, legend_text
+from lfdtui.tui.screens.base import ViewKey
+from lfdtui.tui.screens.gridstep import GridStepView
+from lfdtui.tui.widgets.grid import cell_kind, trail_marks
 
 FRAME_SECONDS = {"full": 0.3, "reduced": 0.3}
 FRAMES_REDUCED = 4
@@ -53,8 +51,9 @@ def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str
             "step_limit": "it wanders without reaching a goal"}.get(reason, reason)
 
 
-class TrajectoryView(StepView):
+class TrajectoryView(GridStepView):
     STEPS = (E.EXPLANATION, E.PRACTICE_FEEDBACK)
+    LEGEND = ("preferred", "non-preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
         ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
                 help_label="n or {right}"),
@@ -66,11 +65,9 @@ class TrajectoryView(StepView):
                 "continue, once every trajectory has been seen to its end"),
     )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
-        engine = self.lfd.engine
-        self.grid_map = (engine.practice_world if step.name == E.PRACTICE_FEEDBACK
-                         else engine.world).map
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
+        self.grid_map = scene.world.map
         self.trajectories: list[dict] = list(step.info.get("trajectories", []))
         self.index = 0
         self.frame = 0              # moves drawn of the current trajectory
@@ -84,16 +81,6 @@ class TrajectoryView(StepView):
     @property
     def practice(self) -> bool:
         return self.step.name == E.PRACTICE_FEEDBACK
-
-    def compose(self) -> ComposeResult:
-        with Horizontal():
-            with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.grid_map, self.lfd.glyphs, id="grid")
-            with Vertical(id="side", classes="panel"):
-                yield Plain("", id="status")
-                yield Plain(legend_text(self.lfd.glyphs, ("preferred", "non-preferred", "start",
-                                                          "trail", "path-bad", "wall")),
-                            id="side-legend")
 
     def on_mount(self) -> None:
         self._mounted = True
@@ -158,7 +145,6 @@ class TrajectoryView(StepView):
         if not self._mounted:
             return
         glyphs = self.lfd.glyphs
-        grid = self.query_one("#grid", GridView)
         trajectory = self.current
         if trajectory is not None and self.frame >= self.moves:
             self.seen.add(self.index)
@@ -166,7 +152,7 @@ class TrajectoryView(StepView):
             self._warned = False
             self.say("")
         if trajectory is None:
-            grid.show({})
+            self.draw({}, None)
         else:
             cells = [tuple(c) for c in trajectory["states"][: self.frame + 1]]
             role = "path-ok" if trajectory["successful"] else "path-bad"
@@ -180,9 +166,7 @@ class TrajectoryView(StepView):
                 marks.pop(end, None)          # the goal's own glyph shows where it ended
             else:
                 marks[end] = (glyphs.fail, "path-bad")
-            grid.show(marks, focus=cells[-1])
-        self.query_one("#status", Plain).update(self.status_text())
-        self.lfd.refresh_bars()
+            self.draw(marks, cells[-1])
 
     def status_text(self) -> Text:
         glyphs = self.lfd.glyphs
