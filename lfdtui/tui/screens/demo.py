@@ -9,36 +9,17 @@ which goal to aim for), the demonstration number in the set and the set number.
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Horizontal, Vertical
 
+from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
-from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.widgets.grid import PALETTE, GridView, cell_kind
-from lfdtui.tui.widgets.text import Plain, legend_text
+from lfdtui.tui.screens.base import ViewKey
+from lfdtui.tui.screens.gridstep import GridStepView
+from lfdtui.tui.widgets.grid import cell_kind, trail_marks
+from lfdtui.tui.widgets.text import progress_bar
+from lfdtui.world.grid import ACTION_DELTAS, ACTIONS
 
-DELTAS = {"up": (-1, 0), "down": (1, 0), "left": (0, -1), "right": (0, 1)}
 GOAL_WORDS = {"preferred": "preferred goal", "non_preferred": "non-preferred goal"}
-
-
-def direction(a, b) -> str | None:
-    """The move from cell a to the neighbouring cell b, or None when they are the same cell."""
-    delta = (b[0] - a[0], b[1] - a[1])
-    for name, d in DELTAS.items():
-        if d == delta:
-            return name
-    return None
-
-
-def trail_marks(cells: list[tuple[int, int]], glyphs, role: str) -> dict:
-    """An arrow on each cell of a path, pointing the way the robot went from it."""
-    marks = {}
-    for a, b in zip(cells, cells[1:]):
-        way = direction(a, b)
-        if way is not None:
-            marks[tuple(a)] = (glyphs.arrow(way), role)
-    return marks
 
 
 def central_start(world) -> tuple[int, int]:
@@ -49,24 +30,26 @@ def central_start(world) -> tuple[int, int]:
     return min(cells, key=lambda rc: (abs(rc[0] - middle[0]) + abs(rc[1] - middle[1]), rc))
 
 
-class DemoView(StepView):
+class DemoView(GridStepView):
     STEPS = (E.PRACTICE, E.DEMONSTRATION)
+    LEGEND = ("preferred", "non-preferred", "robot", "trail", "cursor", "wall")
+    KEYS = (
+        ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
+                lambda view: "move the cursor" if view.choosing else "drive the robot",
+                "move the cursor; after the start: drive the robot",
+                help_label="{arrows} / WASD / hjkl"),
+        ViewKey("start", ("enter",), "Enter", "start here",
+                "start the demonstration from the cursor's cell", bar_when="choosing"),
+        ViewKey("restart", ("r",), "r", "restart this demonstration",
+                "give up this demonstration and start again (it does not count)",
+                bar_when="!choosing"),
+    )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
-        self.world, self.budgets = self.lfd.engine.demo_world()
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
+        self.world, self.budgets = scene.world, scene.budgets
         self.cursor: tuple[int, int] = central_start(self.world)
         self.previous: list[tuple[int, int]] = []   # the last finished attempt's cells
-
-    def compose(self) -> ComposeResult:
-        with Horizontal():
-            with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.world.map, self.lfd.glyphs, id="grid")
-            with Vertical(id="side", classes="panel"):
-                yield Plain("", id="status")
-                yield Plain(legend_text(self.lfd.glyphs, ("preferred", "non-preferred", "robot",
-                                                          "trail", "cursor", "wall")),
-                            id="side-legend")
 
     def on_mount(self) -> None:
         transition = self.step.info.get("transition")
@@ -77,7 +60,7 @@ class DemoView(StepView):
     # ----------------------------------------------------------------- state
     @property
     def demo(self):
-        return self.lfd.engine.demo
+        return self.scene.demo
 
     @property
     def practice(self) -> bool:
@@ -93,37 +76,20 @@ class DemoView(StepView):
             return f"PRACTICE{self.lfd.sep}this demonstration does not count"
         return f"Demonstration {info['demo']} of {info['per_set']}{self.lfd.sep}set {info['set']}"
 
-    def hints(self):
-        arrow_text = arrows(self.lfd.ascii_only)
-        if self.choosing:
-            return [(arrow_text, "move the cursor"), ("Enter", "start here")]
-        return [(arrow_text, "drive the robot"), ("r", "restart this demonstration")]
-
-    def help_lines(self):
-        return [
-            (f"{arrows(self.lfd.ascii_only)} / WASD / hjkl",
-             "move the cursor; after the start: drive the robot"),
-            ("Enter", "start the demonstration from the cursor's cell"),
-            ("r", "give up this demonstration and start again (it does not count)"),
-        ]
-
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
         glyphs = self.lfd.glyphs
-        grid = self.query_one("#grid", GridView)
         demo = self.demo
         if self.choosing:
             marks = trail_marks(self.previous, glyphs, "previous")
             marks[self.cursor] = (glyphs.cursor, "cursor")
-            grid.show(marks, focus=self.cursor)
+            self.draw(marks, self.cursor)
         else:
             cells = [self.world.map.cell(s) for s in demo.states]
             marks = trail_marks(cells, glyphs, "trail")
             position = self.world.map.cell(demo.position)
             marks[position] = (glyphs.robot, "robot")
-            grid.show(marks, focus=position)
-        self.query_one("#status", Plain).update(self.status_text())
-        self.lfd.refresh_bars()
+            self.draw(marks, position)
 
     def status_text(self) -> Text:
         glyphs = self.lfd.glyphs
@@ -148,11 +114,8 @@ class DemoView(StepView):
             budget = self.demo.budget
             used = self.demo.moves_used
             text.append(f"Moves used: {used} / {budget.moves}\n", style="bold")
-            full, empty = ("#", ".") if self.lfd.ascii_only else ("█", "░")
-            width = 24
-            filled = round(width * used / max(1, budget.moves))
-            text.append(full * filled, style=PALETTE["robot"])
-            text.append(empty * (width - filled) + "\n", style=PALETTE["free"])
+            text.append_text(progress_bar(used, budget.moves, 24, glyphs, PALETTE["robot"]))
+            text.append("\n")
             text.append_text(self._budget_lines(budget, self.demo.start))
         return text
 
@@ -201,7 +164,6 @@ class DemoView(StepView):
         cells = [tuple(cell) for cell in end["states"]]
         marks = trail_marks(cells, glyphs, "trail")
         marks[cells[-1]] = (glyphs.robot, "robot")
-        self.query_one("#grid", GridView).show(marks, focus=cells[-1])
         moves = next((r for r in reversed(records) if r["type"] == "move"), None)
         if moves is not None:
             self.say(self._move_message(moves))
@@ -209,8 +171,7 @@ class DemoView(StepView):
         text = Text()
         text.append(f"Moves used: {len(end['actions'])} / {end['budget']}\n\n", style="bold")
         text.append(message + "\n", style="bold" if kind == "info" else "bold italic")
-        self.query_one("#status", Plain).update(text)
-        self.lfd.refresh_bars()
+        self.draw(marks, cells[-1], text)
 
     # ----------------------------------------------------------------- records
     def update_step(self, step, records):
@@ -265,43 +226,42 @@ class DemoView(StepView):
                 "Choose a new start.", "warn")
 
     # -------------------------------------------------------------------- keys
-    def press(self, key, character):
-        action = DIRECTION_KEYS.get(key)
-        if self.choosing:
-            if action is not None:
-                dr, dc = DELTAS[action]
-                rows, cols = self.world.map.shape
-                self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
-                               min(max(self.cursor[1] + dc, 0), cols - 1))
-                self.refresh_view()
-                return True
-            if key == "enter":
-                kind = cell_kind(self.world.map, self.cursor)
-                if kind == "free":
-                    self.submit("choose_start", {"cell": list(self.cursor)})
-                else:
-                    what = "a wall" if kind == "wall" else "a goal"
-                    self.say(f"That cell is {what}: a demonstration starts on a free cell. "
-                             f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
-                             "warn")
-                return True
-            if key == "r":
-                self.submit("restart_demo")
-                return True
-            return False
-        if action is not None:
+    def do_arrow(self, key: str) -> None:
+        """Move the cursor (choosing a start), else drive the robot."""
+        action = DIRECTION_KEYS[key]
+        if not self.choosing:
             self.submit("move", {"action": action})
-            return True
-        if key == "r":
-            def restart(sure: bool | None) -> None:
-                if sure:
-                    self.submit("restart_demo")
-            self.lfd.confirm("Give up this demonstration and start again?\n\n"
-                             "It will not count.", restart, yes="yes, start again",
-                             no="no, keep going")
-            return True
-        if key == "enter":
+            return
+        dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
+        rows, cols = self.world.map.shape
+        self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
+                       min(max(self.cursor[1] + dc, 0), cols - 1))
+        self.refresh_view()
+
+    def do_start(self, key: str) -> None:
+        """Start from the cursor's cell (while driving: say how to drive)."""
+        if not self.choosing:
             self.say(f"Drive the robot with {arrows(self.lfd.ascii_only)}; "
                      "r starts this demonstration again.")
-            return True
-        return False
+            return
+        kind = cell_kind(self.world.map, self.cursor)
+        if kind == "free":
+            self.submit("choose_start", {"cell": list(self.cursor)})
+        else:
+            what = "a wall" if kind == "wall" else "a goal"
+            self.say(f"That cell is {what}: a demonstration starts on a free cell. "
+                     f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
+                     "warn")
+
+    def do_restart(self, key: str) -> None:
+        """Give up this demonstration (asks first once the robot has started)."""
+        if self.choosing:
+            self.submit("restart_demo")
+            return
+
+        def restart(sure: bool | None) -> None:
+            if sure:
+                self.submit("restart_demo")
+        self.lfd.confirm("Give up this demonstration and start again?\n\n"
+                         "It will not count.", restart, yes="yes, start again",
+                         no="no, keep going")

@@ -14,6 +14,7 @@ from textual.containers import Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Input
 
+from lfdtui.tui.keys import EXPERIMENTER_CHOICES, NO, YES
 from lfdtui.tui.widgets.text import Plain
 
 
@@ -62,16 +63,16 @@ class ConfirmScreen(Dialog):
             yield Plain(Text(self.title_text, style="bold"), classes="dialog-title")
         yield Plain(self.message, classes="dialog-text")
         line = Text()
-        line.append(" y ", style="bold reverse")
+        line.append(f" {YES} ", style="bold reverse")
         line.append(f" {self.yes}    ")
-        line.append(" n ", style="bold reverse")
+        line.append(f" {NO} ", style="bold reverse")
         line.append(f" {self.no}")
         yield Plain(line, classes="dialog-keys")
 
     def press(self, key: str) -> bool:
-        if key == "y":
+        if key == YES:
             self.dismiss(True)
-        elif key in ("n", "escape"):
+        elif key in (NO, "escape"):
             self.dismiss(False)
         return True
 
@@ -114,8 +115,10 @@ class ExperimenterScreen(Dialog):
     def body(self) -> ComposeResult:
         text = Text()
         text.append("Experimenter controls\n\n", style="bold")
-        for key, what in (("p", "pause the session (the participant sees a pause screen)"),
-                          ("a", "abort the session (asks for a reason; cannot be undone)"),
+        for key, what in ((EXPERIMENTER_CHOICES["pause"],
+                           "pause the session (the participant sees a pause screen)"),
+                          (EXPERIMENTER_CHOICES["abort"],
+                           "abort the session (asks for a reason; cannot be undone)"),
                           ("any other key", "back to the study")):
             text.append(f" {key} ", style="bold reverse")
             text.append(f" {what}\n")
@@ -124,27 +127,34 @@ class ExperimenterScreen(Dialog):
     def press(self, key: str) -> bool:
         if key in ("ctrl+q", "ctrl+c"):
             return False
-        self.dismiss({"p": "pause", "a": "abort"}.get(key))
+        self.dismiss({k: choice for choice, k in EXPERIMENTER_CHOICES.items()}.get(key))
         return True
 
 
-class AbortReasonScreen(Dialog):
-    """A typed reason for aborting; Enter sends it (then a confirmation), Escape cancels."""
+class TextDialog(Dialog):
+    """A line typed into a dialog: Enter sends it (the dialog's result), Escape: back (None)."""
+
+    HEADING = ""
+    PROMPT = ""
+    FIELD: dict = {}
+    """The Input's options (placeholder, id, max_length, password)."""
+    REQUIRED = ""
+    """What is said when Enter sends nothing ("": an empty line is sent as it is)."""
 
     def body(self) -> ComposeResult:
-        yield Plain(Text("Abort the session", style="bold"), classes="dialog-title")
-        yield Plain("Type the reason (it is logged), then press Enter. Escape: back.",
-                    classes="dialog-text")
-        yield Input(placeholder="reason", id="abort-reason", max_length=500)
-        yield Plain("", id="abort-error")
+        yield Plain(Text(self.HEADING, style="bold"), classes="dialog-title")
+        yield Plain(self.PROMPT, classes="dialog-text")
+        yield Input(**self.FIELD)
+        if self.REQUIRED:
+            yield Plain("", classes="dialog-error")
 
     def on_mount(self) -> None:
         self.query_one(Input).focus()
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()
-        if not event.value.strip():
-            self.query_one("#abort-error", Plain).update("A reason is needed.")
+        if self.REQUIRED and not event.value.strip():
+            self.query_one(".dialog-error", Plain).update(self.REQUIRED)
             return
         self.dismiss(event.value)
 
@@ -153,6 +163,15 @@ class AbortReasonScreen(Dialog):
             self.dismiss(None)
             return True
         return False
+
+
+class AbortReasonScreen(TextDialog):
+    """A typed reason for aborting; Enter sends it (then a confirmation), Escape cancels."""
+
+    HEADING = "Abort the session"
+    PROMPT = "Type the reason (it is logged), then press Enter. Escape: back."
+    FIELD = {"placeholder": "reason", "id": "abort-reason", "max_length": 500}
+    REQUIRED = "A reason is needed."
 
 
 class PausedScreen(Dialog):

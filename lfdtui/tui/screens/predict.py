@@ -9,38 +9,43 @@ certainty and sends the answer; the answer can be changed until then.
 from __future__ import annotations
 
 from rich.text import Text
-from textual.app import ComposeResult
-from textual.containers import Horizontal, Vertical
 
+from lfdtui.glyphs import PALETTE
 from lfdtui.study import engine as E
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
-from lfdtui.tui.screens.base import StepView
-from lfdtui.tui.widgets.grid import PALETTE, GridView
-from lfdtui.tui.widgets.text import Plain, legend_text
+from lfdtui.tui.screens.base import ViewKey
+from lfdtui.tui.screens.gridstep import GridStepView
 
 PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
 
 
-class PredictionView(StepView):
+class PredictionView(GridStepView):
     STEPS = (E.ACTION_PREDICTION, E.GOAL_PREDICTION)
+    KEYS = (
+        ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
+                "the robot's move from the highlighted cell", when="asks_action"),
+        ViewKey("goal", tuple(GOAL_KEYS), "p/n/x", "where it ends",
+                "it ends at the preferred goal / non-preferred goal / no goal",
+                help_label="p / n / x", when="!asks_action"),
+        ViewKey("certainty", tuple(CERTAINTY_KEYS), "1-7", "certainty, sends the answer",
+                "how certain you are (1 not at all, 7 completely); sends the answer"),
+    )
 
-    def __init__(self, step, records=None):
-        super().__init__(step, records)
+    def __init__(self, step, records=None, scene=None):
+        super().__init__(step, records, scene)
         self.answer: str | None = None
 
     @property
     def kind(self) -> str:
         return "action" if self.step.name == E.ACTION_PREDICTION else "goal"
 
-    def compose(self) -> ComposeResult:
-        with Horizontal():
-            with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.lfd.engine.world.map, self.lfd.glyphs, id="grid")
-            with Vertical(id="side", classes="panel"):
-                yield Plain("", id="status")
-                roles = (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
-                         else ("target", "wall"))
-                yield Plain(legend_text(self.lfd.glyphs, roles), id="side-legend")
+    @property
+    def asks_action(self) -> bool:
+        return self.kind == "action"
+
+    def legend_roles(self) -> tuple[str, ...]:
+        return (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
+                else ("target", "wall"))
 
     def update_step(self, step, records):
         self.answer = None
@@ -55,9 +60,7 @@ class PredictionView(StepView):
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
-        self.query_one("#grid", GridView).show({cell: (glyph, "target")}, focus=cell)
-        self.query_one("#status", Plain).update(self.status_text())
-        self.lfd.refresh_bars()
+        self.draw({cell: (glyph, "target")}, cell)
 
     def status_text(self) -> Text:
         glyphs = self.lfd.glyphs
@@ -104,34 +107,21 @@ class PredictionView(StepView):
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
         return f"{name}{self.lfd.sep}{info['index']} of {info['count']}"
 
-    def hints(self):
-        first = ((arrows(self.lfd.ascii_only), "direction") if self.kind == "action"
-                 else ("p/n/x", "where it ends"))
-        return [first, ("1-7", "certainty, sends the answer")]
+    def _answer(self, answer: str) -> None:
+        self.answer = answer
+        self.refresh_view()
 
-    def help_lines(self):
-        first = ((arrows(self.lfd.ascii_only), "the robot's move from the highlighted cell")
-                 if self.kind == "action" else
-                 ("p / n / x", "it ends at the preferred goal / non-preferred goal / no goal"))
-        return [first, ("1-7", "how certain you are (1 not at all, 7 completely); sends the "
-                        "answer")]
+    def do_direction(self, key: str) -> None:
+        self._answer(DIRECTION_KEYS[key])
 
-    def press(self, key, character):
-        if self.kind == "action" and key in DIRECTION_KEYS:
-            self.answer = DIRECTION_KEYS[key]
-            self.refresh_view()
-            return True
-        if self.kind == "goal" and key in GOAL_KEYS:
-            self.answer = GOAL_KEYS[key]
-            self.refresh_view()
-            return True
-        if key in CERTAINTY_KEYS:
-            if self.answer is None:
-                first = "an arrow key" if self.kind == "action" else "p, n or x"
-                self.say(f"First answer the question with {first}; then rate your certainty.",
-                         "warn")
-                return True
-            self.submit("predict_" + self.kind,
-                        {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]})
-            return True
-        return False
+    def do_goal(self, key: str) -> None:
+        self._answer(GOAL_KEYS[key])
+
+    def do_certainty(self, key: str) -> None:
+        if self.answer is None:
+            first = "an arrow key" if self.kind == "action" else "p, n or x"
+            self.say(f"First answer the question with {first}; then rate your certainty.",
+                     "warn")
+            return
+        self.submit("predict_" + self.kind,
+                    {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]})
