@@ -1,7 +1,8 @@
 """The layers of DESIGN.md, enforced: the import-linter contracts in pyproject.toml must hold.
 
 world -> learn | explain -> study -> sim -> analysis -> tui -> cli (imports point down only),
-with errors, textfile and safetext below everything; the domain and the analysis never import
+with errors, textfile and safetext below everything (and the glyphs, plain data, beside
+errors); the domain and the analysis never import
 Textual, textual-serve, typer, the TUI or the CLI (not even through another module)."""
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def _lint(config: Path, capsys) -> tuple[int, str]:
 def test_the_layer_contracts_of_pyproject_are_kept(capsys):
     code, out = _lint(ROOT / "pyproject.toml", capsys)
     assert code == 0, out
-    assert "2 kept, 0 broken" in out, out
+    assert "3 kept, 0 broken" in out, out
 
 
 def test_a_broken_contract_fails_the_lint(tmp_path, capsys):
