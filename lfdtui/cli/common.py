@@ -19,8 +19,6 @@ from lfdtui.errors import LfdError
 from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir
 from lfdtui.study.vocab import AssignmentMode
 
-SERVED_ENV = "LFDTUI_SERVED"
-"""Set by `lfdtui serve` for its tabs' `lfdtui run` and `lfdtui join` processes."""
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
 """Where `lfdtui serve` answers a personal and a general link (`lfdtui links` makes them)."""
 
@@ -53,11 +51,6 @@ def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
 def assignment_mode(condition: AssignmentMode | None, default: str) -> str:
     """The plain mode name of a ``--condition`` option, else `default` (the study's)."""
     return condition.value if condition is not None else default
-
-
-def served() -> bool:
-    """Whether this process is a browser tab's app of `lfdtui serve`."""
-    return bool(os.environ.get(SERVED_ENV))
 
 
 def check_terminal() -> None:

@@ -17,8 +17,9 @@ from typing import Optional
 import typer
 
 from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
-                               assignment_mode, check_terminal, served, sessions_folder)
+                               assignment_mode, check_terminal, sessions_folder)
 from lfdtui.errors import LfdError
+from lfdtui.study.locations import served
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
 REFUSED = ("That code or link does not open a study session. Check it and try again, or "

@@ -8,8 +8,9 @@ from typing import Optional
 import typer
 
 from lfdtui.cli.common import (AsciiOption, ConditionOption, SessionsOption, StudyOption,
-                               assignment_mode, check_terminal, served, sessions_folder)
+                               assignment_mode, check_terminal, sessions_folder)
 from lfdtui.errors import LfdError
+from lfdtui.study.locations import served
 
 
 def check_statement_filled(config, study: Optional[Path]) -> None:

@@ -22,9 +22,10 @@ from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (SERVED_ENV, ConditionOption, SessionsAndLinksOption, StudyOption,
+from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
                                assignment_mode, check_public_url, sessions_folder)
 from lfdtui.errors import LfdError
+from lfdtui.study.locations import SERVED_ENV
 
 TITLE = "lfdtui study"
 KIOSK_WARNING = ("--open: anyone who can open {url} can start a session under any id. Only "

@@ -27,6 +27,7 @@ from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
+from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
 from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
                                   existing_session_problem, resume_command, strip_meta)
@@ -66,7 +67,7 @@ def remote_session() -> bool:
     """True in a browser tab of `lfdtui serve` and over SSH: the keyboard may be a
     participant's, so the experimenter menu needs the experimenter secret, and nothing shown
     names a path or a command."""
-    return bool(os.environ.get("LFDTUI_SERVED") or os.environ.get("SSH_CONNECTION"))
+    return served() or bool(os.environ.get("SSH_CONNECTION"))
 
 
 def wants_ascii() -> bool:
@@ -342,7 +343,7 @@ class LfdApp(App):
     def redirects(self) -> bool:
         """Whether the end of the session sends the browser to the study's completion address
         (a served tab of a study with ``[completion] redirect_url``)."""
-        return bool(self.config.completion_url and os.environ.get("LFDTUI_SERVED"))
+        return bool(self.config.completion_url and served())
 
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
