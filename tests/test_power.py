@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -209,3 +210,18 @@ def test_calibrate_from_a_power_run_needs_its_n_13_studies(inline_run):
     assert result.returncode == 2
     assert result.stderr.strip() == (f"error: {inline_run}: fewer than 2 finished n = 13 studies of "
                                      "teacher 'null' (run lfdtui power with --n including 13)")
+
+
+def test_a_hostile_population_or_study_name_is_plain_text_in_the_markdown():
+    """A population file names itself with any string, and --report-only reads the run from
+    the output folder: neither may put a link, HTML or a table break into the reports."""
+    from lfdtui.analysis.calibration import calibration_markdown
+    from lfdtui.analysis.power import power_markdown
+
+    hostile = "x`](javascript:alert(1)) <iframe src=e> | y"
+    run = {"target": 0.8, "alpha": 0.05, "teachers": ["adaptive"], "population": hostile,
+           "population_sha256": "0" * 64, "study": hostile, "study_sha256": "1" * 64,
+           "seed": 1, "sizes": [13]}
+    for text in (power_markdown([], run, []), calibration_markdown([], 4, hostile)):
+        assert "<iframe" not in text and not re.search(r"(?<!\\)\]\(javascript", text)
+        assert r"\](javascript" in text and "&lt;iframe src=e&gt;" in text and r"\|" in text

@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import Condition
 
 EF, NF = Condition.EF.value, Condition.NF.value
@@ -86,7 +87,7 @@ def calibration_rows(results: Sequence[dict]) -> list[dict]:
 
 def calibration_markdown(rows: Sequence[dict], studies: int, population: str) -> str:
     lines = [f"| quantity | paper | simulated ({studies} studies of 13 + 13, population "
-             f"`{population}`) | within |", "|---|---|---|---|"]
+             f"{markdown_text(population)}) | within |", "|---|---|---|---|"]
     lines += [f"| {r['quantity']} | {r['paper']} | {r['simulated']} | {'yes' if r['ok'] else 'no'} |"
               for r in rows]
     return "\n".join(lines)

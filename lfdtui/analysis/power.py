@@ -31,6 +31,7 @@ import numpy as np
 
 from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
 from lfdtui.analysis.stats import analyse
+from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS
 
 Z95 = 1.959963984540054
@@ -299,9 +300,10 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> s
     positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
     lines = [f"# Power analysis (simulated studies)", "",
-             f"Teachers {', '.join(run['teachers'])}; population `{run['population']}` "
-             f"(sha256 {run['population_sha256'][:12]}); study `{run['study']}` (sha256 "
-             f"{run['study_sha256'][:12]}); seed {run['seed']}; n per group {run['sizes']}; "
+             f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
+             f"{markdown_text(run['population'])} (sha256 {markdown_text(run['population_sha256'][:12])}); "
+             f"study {markdown_text(run['study'])} (sha256 "
+             f"{markdown_text(run['study_sha256'][:12])}); seed {run['seed']}; n per group {run['sizes']}; "
              f"alpha {alpha}; target power {target}. Every study is fresh (not a resample). "
              "All data are simulated; time metrics come from the population's response-time model.", ""]
     if figure:
