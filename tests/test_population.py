@@ -237,3 +237,17 @@ def test_the_teacher_registry_names_each_class_and_whether_it_draws_from_a_popul
                           "adaptive": AdaptiveTeacher, "null": NullTeacher}
     for name, cls in teachers().items():
         assert uses_population(name) == issubclass(cls, ModelTeacher) == TEACHER_MODELS[name][1]
+
+
+def test_population_show_prints_a_hostile_name_and_description_as_plain_text(tmp_path):
+    """A population file's name and description reach the terminal literally: no rich markup
+    acts, no control character reaches the screen."""
+    text = (Path(__file__).resolve().parent.parent / "lfdtui/sim/data/default_population.toml").read_text()
+    text = text.replace('name = "default"', 'name = "[bold red]evil\\u001b[2J"')
+    text = text.replace('description = "Novices', 'description = "[link=http://e]click[/link] Novices')
+    path = tmp_path / "evil.toml"
+    path.write_text(text, encoding="utf-8")
+    shown = lfdtui("population", "show", str(path))
+    assert shown.returncode == 0, shown.stderr
+    assert "\x1b" not in shown.stdout
+    assert "[bold red]evil" in shown.stdout and "[link=http://e]click[/link]" in shown.stdout

@@ -24,10 +24,12 @@ def show(population: str = POPULATION_ARG) -> None:
 
     Example: lfdtui population show default
     """
+    from lfdtui.safetext import rich_text
     from lfdtui.sim.population import PARAMETERS, load_population
 
     people = load_population(population)
-    table = Table(title=f"population {people.name} ({people.source}, sha256 {people.sha256[:12]})")
+    table = Table(title=f"population {rich_text(people.name)} ({rich_text(people.source)}, "
+                        f"sha256 {people.sha256[:12]})")
     for column in ("parameter", "distribution", "mean", "sd", "meaning"):
         table.add_column(column, justify="right" if column in ("mean", "sd") else "left")
     for name, meaning in PARAMETERS.items():
@@ -36,7 +38,7 @@ def show(population: str = POPULATION_ARG) -> None:
         table.add_row(name, dist.describe(), f"{mean:.3g}", f"{sd:.3g}", meaning)
     console = Console()
     if people.description:
-        console.print(people.description)
+        console.print(rich_text(people.description))
     console.print(table)
 
 
