@@ -197,6 +197,26 @@ def test_replay_verify_fails_on_an_altered_policy(tmp_path, session_log):
     assert "reproduced [[" in lines[2]
 
 
+@pytest.mark.parametrize("change, differences", [(3e-10, 0), (5e-7, 0), (2e-6, 1), (1e-4, 1)])
+def test_replay_verify_allows_rounding_in_a_fits_floats_only(tmp_path, session_log, change,
+                                                               differences):
+    # A log written on another CPU reproduces with rewards apart in the 10th decimal (NumPy's
+    # exp and log round by CPU); a changed reward beyond 1e-6 is still a difference.
+    def alter(events):
+        learned = [e for e in events if e["type"] == "learned"][0]
+        learned["reward"][0] += change
+        learned["objective"] *= 1 + 1e-9
+
+    result = invoke("replay", edited(tmp_path, session_log, alter), "--headless", "--verify")
+    if differences:
+        assert result.exit_code == 1, result.output
+        assert result.stdout.splitlines()[1] == "1 difference(s) between the log and the engine:"
+        assert " learned.reward: logged [" in result.stdout.splitlines()[2]
+    else:
+        assert result.exit_code == 0, result.output
+        assert "verified: the engine reproduces every logged event" in result.stdout
+
+
 def test_replay_verify_fails_on_an_altered_move_outcome(tmp_path, session_log):
     found = {}
 

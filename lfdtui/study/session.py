@@ -63,6 +63,13 @@ def existing_session_problem(sessions_dir: Path, participant: str) -> str | None
 
 VOLATILE_KEYS = ("fit_seconds",)
 """Fields of derived records that depend on the machine, not on the events (ignored by replay)."""
+ROUNDED_KEYS = ("reward", "objective", "gradient_norm")
+"""A fit's floating-point figures: replay compares them to `ROUNDING_TOLERANCE`, not exactly.
+Their last digits follow the CPU's rounding of exp and log (NumPy picks SIMD code by CPU):
+a log written on one machine reproduces on another with rewards apart by 1e-10. What the
+fit decides (policy, outcomes, performance, iterations, explanations) is compared exactly."""
+ROUNDING_TOLERANCE = 1e-6
+"""Relative (for magnitudes above 1, else absolute) tolerance of `ROUNDED_KEYS`."""
 
 
 class Session:
@@ -419,9 +426,20 @@ def compare(expected: tuple[str, dict], logged: dict | None, position: str) -> l
         if key in VOLATILE_KEYS:
             continue
         mine, theirs = _normalise(data.get(key, "<absent>")), logged_data.get(key, "<absent>")
-        if mine != theirs:
+        if mine != theirs and not (key in ROUNDED_KEYS and _close(mine, theirs)):
             diffs.append(f"{position} {kind}.{key}: logged {_short(theirs)}, reproduced {_short(mine)}")
     return diffs
+
+
+def _close(mine, theirs) -> bool:
+    """Numbers (or equally long lists of numbers) within ROUNDING_TOLERANCE of each other."""
+    mine, theirs = (v if isinstance(v, list) else [v] for v in (mine, theirs))
+    if len(mine) != len(theirs):
+        return False
+    numbers = (int, float)
+    return all(isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool)
+               and not isinstance(b, bool)
+               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs))
 
 
 def _normalise(value):
