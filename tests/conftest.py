@@ -9,6 +9,17 @@ from helpers import SMALL_STUDY, children_start_with_default_signals
 from lfdtui.study.config import study_from_text
 from lfdtui.world import GridWorld, load_map
 
+
+def pytest_configure(config):
+    """Compile the learner's loops once before any test (a fresh checkout has no cache yet:
+    the compiler's seconds would otherwise land inside whichever test fits first, e.g. one
+    that waits for a screen in a real terminal). Under xdist the controller does it and the
+    workers load the cache."""
+    if not hasattr(config, "workerinput"):
+        from lfdtui.learn.kernels import compile_kernels
+
+        compile_kernels()
+
 children_start_with_default_signals()   # before any test starts a child
 
 

@@ -49,7 +49,7 @@ def test_paper_preset_takes_plain_gradient_steps_without_a_prior():
     fitted = learner.fit(world, demos)
     assert fitted.info["settings"] == {
         "preset": "paper", "l2": 0.0, "smoothness": 0.0, "discount": 0.9, "vi_tolerance": 1e-8,
-        "gradient_tolerance": 1e-3, "steps": 1, "learning_rate": 0.5}
+        "gradient_tolerance": 1e-3, "kernel": "compiled", "steps": 1, "learning_rate": 0.5}
     assert fitted.info["converged"] is False
     assert fitted.info["gradient_norm"] == pytest.approx(float(np.abs(gradient1).max()))
 
@@ -60,7 +60,8 @@ def test_regularised_fit_reports_a_converged_gradient():
     assert result.info["converged"] is True and result.info["gradient_norm"] < 1e-3
     assert result.info["settings"] == {
         "preset": "regularised", "l2": 0.3, "smoothness": 10.0, "discount": 0.9,
-        "vi_tolerance": 1e-8, "gradient_tolerance": 1e-3, "max_iterations": 300}
+        "vi_tolerance": 1e-8, "gradient_tolerance": 1e-3, "kernel": "compiled",
+        "max_iterations": 300, "precondition": True}
 
 
 def write_study(tmp_path: Path, settings: str) -> Path:
@@ -114,3 +115,19 @@ def test_learn_sweep_prints_every_combination(tmp_path):
     assert all(set(r) >= {"t_u", "any_goal", "rule_target", "converged"} for r in rows)
     bad = runner.invoke(app, args[:5] + ["--sweep", "gamma=1"])
     assert bad.exit_code == 2 and "'gamma=1'" in " ".join(bad.output.split())
+
+
+def test_study_file_sets_kernel_and_precondition_and_bad_values_name_the_key(tmp_path):
+    config = load_study(write_study(tmp_path, 'kernel = "numpy"\nprecondition = false'))
+    assert config.learner_settings == {"kernel": "numpy", "precondition": False}
+    path = run_simulated_session(config, tmp_path / "sessions", "L02", "ef", seed=3)
+    learned = [e for e in read_log(path).events if e["type"] == "learned"]
+    assert [(e["learner_settings"]["kernel"], e["learner_settings"]["precondition"])
+            for e in learned] == [("numpy", False)] * len(learned) and learned
+    for text, hint in (('kernel = "fast"', '"compiled"'), ("precondition = 1", "true or false")):
+        with pytest.raises(StudyError) as caught:
+            load_study(write_study(tmp_path, text))
+        key = text.split(" ")[0]
+        assert caught.value.where.endswith(f"learner.settings.{key}") or \
+            f"learner.settings.{key}" in caught.value.where
+        assert hint in f"{caught.value} {caught.value.hint}"

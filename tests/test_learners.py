@@ -177,8 +177,9 @@ def driven_demos(world: GridWorld, starts, seed: int, goal: str = "nearer", max_
     return demos
 
 
-def objective_for(world, demos, l2, smoothness):
-    return MaxEntObjective(world, flatten_demonstrations(demos, world.n_states), l2, smoothness)
+def objective_for(world, demos, l2, smoothness, compiled=False):
+    return MaxEntObjective(world, flatten_demonstrations(demos, world.n_states), l2, smoothness,
+                           compiled=compiled)
 
 
 def test_flattened_demonstrations():
@@ -192,9 +193,10 @@ def test_flattened_demonstrations():
 
 
 @pytest.mark.parametrize("l2, smoothness", [(0.3, 0.7), (0.1, 3.0)])
-def test_maxent_gradient_matches_finite_differences(l2, smoothness):
+@pytest.mark.parametrize("compiled", [False, True])
+def test_maxent_gradient_matches_finite_differences(l2, smoothness, compiled):
     w, demos = tiny_world_and_demos()
-    objective = objective_for(w, demos, l2, smoothness)
+    objective = objective_for(w, demos, l2, smoothness, compiled)
     rng = np.random.default_rng(3)
     for _ in range(3):
         r = rng.normal(scale=1.5, size=w.n_states)
@@ -213,10 +215,11 @@ def test_neighbour_pairs_are_the_adjacent_non_goal_pairs():
         assert fast == {tuple(sorted(p)) for p in dense.adjacent_non_goal_pairs(w.map)}
 
 
-def test_maxent_objective_equals_dense_reference_on_the_tiny_map():
+@pytest.mark.parametrize("compiled", [False, True])
+def test_maxent_objective_equals_dense_reference_on_the_tiny_map(compiled):
     w, demos = tiny_world_and_demos()
     P = dense.dense_transitions(w.map, w.slip)
-    objective = objective_for(w, demos, 0.3, 0.7)
+    objective = objective_for(w, demos, 0.3, 0.7, compiled)
     rng = np.random.default_rng(11)
     for scale in (0.1, 1.0, 5.0):
         r = rng.normal(scale=scale, size=w.n_states)
@@ -234,11 +237,12 @@ def test_maxent_objective_equals_dense_reference_on_the_tiny_map():
         np.testing.assert_allclose(policy[:, non_goal], ref_policy[:, non_goal], atol=1e-12)
 
 
-def test_maxent_objective_equals_dense_reference_on_the_default_map(default_world):
+@pytest.mark.parametrize("compiled", [False, True])
+def test_maxent_objective_equals_dense_reference_on_the_default_map(default_world, compiled):
     w = default_world
     demos = driven_demos(w, w.start_states[::11], seed=5)
     P = dense.dense_transitions(w.map, w.slip)
-    objective = objective_for(w, demos, 0.1, 3.0)
+    objective = objective_for(w, demos, 0.1, 3.0, compiled)
     rng = np.random.default_rng(12)
     for _ in range(2):
         r = rng.normal(size=w.n_states)
@@ -267,15 +271,23 @@ def dense_optimum(w, demos, l2, smoothness):
 
 
 @pytest.mark.parametrize("l2, smoothness", [(0.1, 3.0), (MaxEntIRL().l2, MaxEntIRL().smoothness)])
-def test_fit_reward_matches_the_dense_optimum(l2, smoothness):
+@pytest.mark.parametrize("precondition", [False, True])
+@pytest.mark.parametrize("kernel", ["numpy", "compiled"])
+def test_fit_reward_matches_the_dense_optimum(l2, smoothness, precondition, kernel):
     # Reference: scipy L-BFGS-B on the DENSE objective (gtol=1e-12, ftol=0), polished by Newton
-    # steps to |gradient| < 1e-12. Fit: gradient_tolerance=1e-9 (ftol=0, so the gradient rules).
-    # Measured errors: 7.5e-9 at (0.1, 3) and 1.0e-9 at (0.3, 10).
+    # steps to |gradient| < 1e-12. Fit: gradient_tolerance=1e-9, below what the objective's
+    # rounding resolves (|f| ~ 1e2, so steps that gain less than ~1e-14 are invisible):
+    # L-BFGS-B stops on that plateau, at a largest gradient component of 2e-10 to 4e-8 whose
+    # exact place depends on the CPU's rounding of exp and log. Measured errors: 7.5e-9 at
+    # (0.1, 3) and 1e-9 at (0.3, 10) on one CPU; up to 2.2e-8 on another (either kernel,
+    # plain or preconditioned). Hence 5e-8, and the plateau's gradient below 1e-7.
     w, demos = tiny_world_and_demos()
     optimum = dense_optimum(w, demos, l2, smoothness)
-    reward, _ = MaxEntIRL(l2=l2, smoothness=smoothness, gradient_tolerance=1e-9).fit_reward(w, demos)
+    reward, _ = MaxEntIRL(l2=l2, smoothness=smoothness, gradient_tolerance=1e-9,
+                          precondition=precondition, kernel=kernel).fit_reward(w, demos)
     _, gradient = objective_for(w, demos, l2, smoothness)(reward)
-    assert np.abs(reward - optimum).max() <= 1e-8
+    assert np.abs(gradient).max() < 1e-7
+    assert np.abs(reward - optimum).max() <= 5e-8
     # strong convexity (Hessian >= l2 I) bounds the distance to the optimum by |gradient| / l2
     assert np.linalg.norm(reward - optimum) <= np.linalg.norm(gradient) / l2 + 1e-12
     # and the optimum of the dense objective is a stationary point of the fast one
@@ -318,10 +330,10 @@ def test_preconditioned_fit_reaches_the_plain_fits_optimum_in_fewer_iterations(d
     w = default_world
     demos = driven_demos(w, np.random.default_rng(2).choice(w.start_states, 10, replace=False), seed=2)
     whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(w, demos)
-    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6).fit_reward(w, demos)
+    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=False).fit_reward(w, demos)
     assert whitened_result.success and plain_result.success
     assert whitened_result.nit < plain_result.nit
-    _, gradient = objective_for(w, demos, 0.3, 10.0)(whitened)
+    _, gradient = objective_for(w, demos, 0.3, 10.0, compiled=True)(whitened)  # auto: compiled
     assert np.abs(gradient).max() < 1e-6
     np.testing.assert_array_equal(whitened_result.jac, gradient)
     # both are within |gradient| / l2 of the one optimum (strong convexity)
@@ -462,15 +474,16 @@ def test_one_sided_demonstrations_fail_on_the_far_side_of_the_maze(seed):
 
 # --- memory, warm starts and the bench's reference ------------------------------------------
 
-def test_checkpointed_objective_equals_the_dense_reference(default_world):
+@pytest.mark.parametrize("compiled", [False, True])
+def test_checkpointed_objective_equals_the_dense_reference(default_world, compiled):
     # policy_memory=1 forces the smallest blocks (ceil(sqrt(T)) steps): every block but the
     # first is recomputed from its checkpointed values, and nothing may change.
     w = default_world
     demos = driven_demos(w, w.start_states[::11], seed=5)
     P = dense.dense_transitions(w.map, w.slip)
     steps = flatten_demonstrations(demos, w.n_states)
-    lean = MaxEntObjective(w, steps, 0.1, 3.0, policy_memory=1)
-    whole = MaxEntObjective(w, steps, 0.1, 3.0)
+    lean = MaxEntObjective(w, steps, 0.1, 3.0, policy_memory=1, compiled=compiled)
+    whole = MaxEntObjective(w, steps, 0.1, 3.0, compiled=compiled)
     assert lean.block == int(np.ceil(np.sqrt(steps.horizon))) < steps.horizon == whole.block
     assert lean._policy.nbytes < whole._policy.nbytes / 4
     r = np.random.default_rng(13).normal(size=w.n_states)
@@ -534,3 +547,46 @@ def test_the_learner_registry_says_what_each_learner_class_takes():
         assert spec.plans_with_discount == ("discount" in takes), name
         assert spec.warm_starts == ("initial_reward" in inspect.signature(LEARNERS[name].fit).parameters)
     assert LEARNER_SPECS["maxent"].plans_with_discount and not LEARNER_SPECS["bc"].plans_with_discount
+
+
+def test_kernel_auto_resolves_by_map_size_and_both_kernels_agree_on_a_large_map():
+    from lfdtui.learn.maxent import COMPILED_MAX_STATES, resolve_kernel
+    from lfdtui.sim.bench_scenario import bench_demonstrations, open_grid
+
+    assert resolve_kernel("auto", COMPILED_MAX_STATES) == "compiled"
+    assert resolve_kernel("auto", COMPILED_MAX_STATES + 1) == "numpy"
+    assert resolve_kernel("numpy", 10) == "numpy" and resolve_kernel("compiled", 10**6) == "compiled"
+    with pytest.raises(ValueError, match="unknown MaxEnt kernel 'fast'"):
+        MaxEntIRL(kernel="fast")
+    w = GridWorld(open_grid(40))
+    demos = bench_demonstrations(w, 8, np.random.default_rng(3))
+    r = np.random.default_rng(4).normal(size=w.n_states)
+    steps = flatten_demonstrations(demos, w.n_states)
+    for memory in (1, 8 * 2**20):  # checkpointed blocks, and the whole horizon at once
+        v_numpy, g_numpy = MaxEntObjective(w, steps, 0.3, 10.0, policy_memory=memory)(r)
+        v_comp, g_comp = MaxEntObjective(w, steps, 0.3, 10.0, policy_memory=memory,
+                                         compiled=True)(r)
+        assert v_comp == pytest.approx(v_numpy, rel=1e-13)
+        np.testing.assert_allclose(g_comp, g_numpy, rtol=0, atol=1e-11)
+
+
+def test_the_fit_logs_the_kernel_it_used_and_whether_it_preconditioned(default_world):
+    demos = driven_demos(default_world, default_world.start_states[::9], seed=1)
+    settings = MaxEntIRL().fit(default_world, demos).info["settings"]
+    assert settings["kernel"] == "compiled" and settings["precondition"] is True
+    settings = MaxEntIRL(kernel="numpy", precondition=False).fit(default_world, demos).info["settings"]
+    assert settings["kernel"] == "numpy" and settings["precondition"] is False
+    assert MaxEntIRL(preset="paper").settings(10)["kernel"] == "compiled"
+
+
+@pytest.mark.parametrize("discount", [0.5, 0.9, 0.99])
+def test_compiled_value_iteration_is_the_numpy_one_bit_for_bit(default_world, discount):
+    # the same sums in the same order: values, Q and iteration count identical
+    for seed in range(3):
+        reward = np.random.default_rng(seed).normal(size=default_world.n_states)
+        plain = value_iteration(default_world, reward, discount)
+        compiled = value_iteration(default_world, reward, discount, compiled=True)
+        assert plain[2] == compiled[2] > 1
+        assert np.array_equal(plain[0], compiled[0]) and np.array_equal(plain[1], compiled[1])
+    capped = value_iteration(default_world, reward, discount, max_iterations=3, compiled=True)
+    assert capped[2] == 3 == value_iteration(default_world, reward, discount, max_iterations=3)[2]

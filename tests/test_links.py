@@ -151,7 +151,7 @@ def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_STUDY)
     path = run_simulated_session(config, tmp_path, "C1", "ef", seed=3)
     log = read_log(path)
-    assert log.header["schema"] == 2 and "entry" not in log.header   # lfdtui run: no entry
+    assert log.header["schema"] == 3 and "entry" not in log.header   # lfdtui run: no entry
     kinds = [e["type"] for e in log.events]
     [completion] = [e for e in log.events if e["type"] == "completion"]
     assert completion["code"] == "DONE1" and "redirect_url" not in completion

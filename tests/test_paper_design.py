@@ -25,6 +25,7 @@ from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 
 runner = CliRunner()
 SCHEMA1 = Path(__file__).parent / "data" / "schema1"
+SCHEMA2 = Path(__file__).parent / "data" / "schema2"
 CORRIDOR = "P....N\n"
 """One row: P at column 0, N at column 5; starts 1-4 with d_P = 1..4 and d_N = 4..1."""
 LEFT, RIGHT, UP = (ACTIONS.index(a) for a in ("left", "right", "up"))
@@ -225,6 +226,26 @@ def test_schema1_logs_check_replay_and_analyse(tmp_path):
     result = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "out" / "report.md").exists()
+
+
+def test_schema2_logs_check_replay_and_analyse_as_fitted(tmp_path):
+    # written by lfdtui before schema 3: plain L-BFGS, NumPy kernel, neither logged
+    logs = sorted(SCHEMA2.glob("*.jsonl"))
+    assert len(logs) == 2
+    for path in logs:
+        log = read_log(path)
+        assert log.header["schema"] == 2 and check_log(path).problems == []
+        assert replay(path).differences == []
+        settings = [e["learner_settings"] for e in log.events if e["type"] == "learned"]
+        assert settings and all("kernel" not in s and "precondition" not in s for s in settings)
+    result = runner.invoke(app, ["replay", str(logs[0]), "--headless", "--verify"])
+    assert result.exit_code == 0 and "verified" in result.output, result.output
+    folder = tmp_path / "in"
+    shutil.copytree(SCHEMA2, folder)
+    result = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert "* analysed: **2** participants (EF 1, NF 1)" in \
+        (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
 
 
 def test_schema1_header_reads_with_schema1_defaults():

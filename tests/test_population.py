@@ -116,7 +116,7 @@ def test_simulated_log_header_clock_and_replay(tmp_path, config):
     path = run_simulated_session(config, tmp_path, "sim-5-000", "ef", 5, "adaptive", population=people)
     log = read_log(path)
     header = log.header
-    assert header["schema"] == 2 and header["simulated"] is True and header["learner_warm_start"] is True
+    assert header["schema"] == 3 and header["simulated"] is True and header["learner_warm_start"] is True
     assert header["teacher"] == {"name": "adaptive", "population": "default",
                                  "population_sha256": people.sha256, "parameters": people.draw(5)}
     moves = [e for e in log.events if e["type"] == "move"]

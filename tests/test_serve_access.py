@@ -206,7 +206,7 @@ async def test_a_link_starts_resumes_and_shows_its_end_again(rig_factory):
     await _link_lifecycle(rig)
     [path] = find_sessions(rig.sessions, "P01")
     log = read_log(path)
-    assert log.header["entry"] == "link" and log.header["schema"] == 2
+    assert log.header["entry"] == "link" and log.header["schema"] == 3
     assert "platform_parameters" not in log.header
     kinds = [e["type"] for e in log.events]
     assert kinds.count("resumed") == 1 and log.events[-1]["how"] == "completed"

@@ -7,8 +7,9 @@ Rows (work: baseline, target ratio):
   * the MaxEnt fit on the 48 x 48 open grid (the bench scenario): the plain sparse NumPy
     reference of `lfdtui.learn.reference` (the reference's time / the fit's >= 15, perf >= 0.95).
   * the fit at 128 x 128: the 48 x 48 fit (<= 5x); its peak memory (tracemalloc, <= 32 MiB)
-    and performance (>= 0.95). Every fit runs once, traced (the same overhead for all). Both
-    fit rows again with ``precondition=True`` (L-BFGS in the prior's whitened coordinates).
+    and performance (>= 0.95). Every fit is timed once untraced, then run again under
+    tracemalloc for its peak. Both fit rows again as schema-2 logs were fitted (plain L-BFGS,
+    NumPy kernel: the figures before this schema's defaults).
   * `lfdtui run` from start to its first screen in an 80x24 tmux pane: `python -c "import
     textual.app"`, whole process (<= 2x); best of 3 each. Without tmux the row says so.
 """
@@ -82,18 +83,21 @@ def analysis_rows(folder: Path | None) -> list[dict[str, Any]]:
                  True)]
 
 
-def _fit(learner: Any, size: int, trace: bool = False) -> dict[str, Any]:
+def _fit(learner: Any, size: int, trace: bool = True) -> dict[str, Any]:
+    """One timed fit on the `size` x `size` bench map, and with `trace` one more under
+    tracemalloc for the peak memory (tracing slows allocations, so it is not the timed one)."""
     world = GridWorld(open_grid(size))
     demos = bench_demonstrations(world, DEMONSTRATIONS, np.random.default_rng(0))
+    start = time.perf_counter()
+    result = learner.fit(world, demos)
+    seconds = time.perf_counter() - start
+    peak = float("nan")
     if trace:
         tracemalloc.start()
-    try:
-        start = time.perf_counter()
-        result = learner.fit(world, demos)
-        seconds = time.perf_counter() - start
-        peak = tracemalloc.get_traced_memory()[1] / 2 ** 20 if trace else float("nan")
-    finally:
-        if trace:
+        try:
+            learner.fit(world, demos)
+            peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+        finally:
             tracemalloc.stop()
     performance = summarise_rollouts(world, result.policy, demo_terminals(demos)).performance
     return {"seconds": seconds, "fit_seconds": result.fit_seconds, "iterations": result.iterations,
@@ -121,13 +125,14 @@ def _fit_rows(label: str, reference: dict[str, Any], fit48: dict[str, Any],
 
 def learner_rows(large: int = 128) -> list[dict[str, Any]]:
     """The fit at 48 against the reference, and at `large` against the fit at 48: with the
-    default settings, then with ``precondition=True`` (off by default, see `MaxEntIRL`)."""
-    _fit(MaxEntIRL(precondition=True), 8)                 # first-use imports, not timed
-    reference = _fit(ReferenceMaxEnt(), 48, trace=True)   # all traced alike: the peak
-    rows = []                                             # memory comes from the timed run
-    for label, learner in (("", MaxEntIRL()), (", precondition", MaxEntIRL(precondition=True))):
-        rows += _fit_rows(label, reference, _fit(learner, 48, trace=True),
-                          _fit(learner, large, trace=True), large)
+    default settings, then as logs of schema 2 fitted (``precondition=False``,
+    ``kernel="numpy"``: the figures before both were made the defaults)."""
+    _fit(MaxEntIRL(), 8, trace=False)                     # first-use imports, not timed
+    reference = _fit(ReferenceMaxEnt(), 48)
+    rows = []
+    for label, learner in (("", MaxEntIRL()),
+                           (", as schema 2", MaxEntIRL(precondition=False, kernel="numpy"))):
+        rows += _fit_rows(label, reference, _fit(learner, 48), _fit(learner, large), large)
     return rows
 
 

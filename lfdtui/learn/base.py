@@ -15,6 +15,12 @@ MAXENT_PRESETS = ("regularised", "paper")
 """MaxEnt IRL variants (``learner.settings.preset``): ``regularised`` (Gaussian prior,
 L-BFGS to convergence; the default) and ``paper`` (no prior, fixed plain gradient steps)."""
 
+MAXENT_KERNELS = ("auto", "compiled", "numpy")
+"""How the MaxEnt objective's time loops run (``learner.settings.kernel``): ``compiled``
+(numba loops, `lfdtui.learn.kernels`), ``numpy`` (whole-array NumPy steps), or ``auto`` (the
+faster of the two for the map: compiled up to `lfdtui.learn.maxent.COMPILED_MAX_STATES`
+states). The results agree to rounding (1e-12); the learned record logs the kernel used."""
+
 
 @dataclass(frozen=True)
 class LearnResult:

@@ -25,16 +25,18 @@ prior (l2 = 0.3) gave performance 0.84-1.0; smoothness 3 gave 0.96-1.0; the defa
 l2 = 0.3, smoothness = 10 gave 1.0 on every seed, and 0.94-1.0 on 64x64. Centring the L2
 prior on the mean reward, or on a negative "living cost", was tried and was worse (loops).
 
-Optimiser: scipy's L-BFGS-B, from r = 0 (or a given initial reward: a warm start), stopping when the largest gradient component falls
-below `gradient_tolerance` or after `max_iterations` iterations. With `precondition` it runs
+Optimiser: scipy's L-BFGS-B, from r = 0 (or a given initial reward: a warm start), stopping
+when the largest gradient component falls below `gradient_tolerance` or after
+`max_iterations` iterations. With `precondition` (the default) it runs
 in the prior's whitened coordinates u = R r instead, with R^T R the prior's Hessian
 H = l2 I + smoothness * (graph Laplacian of the neighbour pairs) (a sparse Cholesky factor, see
 `PriorWhitening`): there the prior is ||u||^2 / 2 and the smoothness term no longer makes the
 problem ill-conditioned. The optimum and the stopping rule (on the reward's gradient) are the
 same; on the bench scenario it takes 36 L-BFGS iterations instead of 59 at 48 x 48 and 61
-instead of 94 at 128 x 128. It is off by default: the iterates differ (the result by less
-than the tolerance allows, max |r difference| 8e-4 at 48 x 48), and a session log's replay
-must fit exactly as the session did; the log header does not yet record the option.
+instead of 94 at 128 x 128. The iterates differ from the plain run's (the result by less than
+the tolerance allows, max |r difference| 8e-4 at 48 x 48), so a replay must know which ran:
+every learned record logs ``precondition`` in its settings, and logs of schema 2 and older,
+which were fitted without it, replay without it.
 
 Preset ``paper``: Ziebart et al. (2008)'s plain algorithm as papers usually run it: no prior
 (l2 = smoothness = 0) and a fixed number `steps` of gradient steps
@@ -55,7 +57,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lfdtui.learn.base import MAXENT_PRESETS, LearnResult
+from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS, LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
@@ -146,12 +148,35 @@ class PriorWhitening:
         return self.root * (self.upper @ reward[self.order])
 
 
+COMPILED_MAX_STATES = 2500
+"""``kernel = "auto"`` runs the compiled loops on maps of up to this many states (about 50 x 50)
+and the NumPy steps above: per time step the compiled loops cost about a microsecond plus
+the work, where NumPy's ten whole-array operations cost about 15 microseconds of calls on a
+small map, but NumPy's vectorised exp (the bulk of the work on a large map) beats the
+compiled scalar exp. Measured on the bench scenario: 3.4x faster on the default map,
+about equal at 48 x 48, 2x slower at 128 x 128."""
+
+
+def resolve_kernel(kernel: str, n_states: int) -> str:
+    """``compiled`` or ``numpy``: `kernel` itself, or for ``auto`` the one for `n_states`."""
+    if kernel not in MAXENT_KERNELS:
+        raise ValueError(f"unknown MaxEnt kernel {kernel!r}; one of {', '.join(MAXENT_KERNELS)}")
+    if kernel == "auto":
+        return "compiled" if n_states <= COMPILED_MAX_STATES else "numpy"
+    return kernel
+
+
 class MaxEntObjective:
-    """The regularised MCE dual objective and its gradient, over sparse P."""
+    """The regularised MCE dual objective and its gradient, over sparse P.
+
+    `compiled`: run the time loops as compiled loops (`lfdtui.learn.kernels`; the policy
+    buffer is then (block, S, A)) instead of NumPy steps ((block, A, S))."""
 
     def __init__(self, world: GridWorld, steps: DemoSteps, l2: float, smoothness: float = 0.0,
-                 matrix: sparse.csr_matrix | None = None, policy_memory: int = POLICY_MEMORY):
+                 matrix: sparse.csr_matrix | None = None, policy_memory: int = POLICY_MEMORY,
+                 compiled: bool = False):
         self.world = world
+        self.compiled = compiled
         self.steps = steps
         self.l2 = l2
         self.smoothness = smoothness
@@ -165,10 +190,18 @@ class MaxEntObjective:
         """Steps per checkpoint block: the whole horizon when its policy fits `policy_memory`."""
         # Work buffers reused by every evaluation (fresh arrays each time cost more in page
         # faults than the arithmetic on large maps): one block of policy, the checkpoints.
-        self._policy = np.empty((self.block, n_actions, n_states))
+        layout = (n_states, n_actions) if compiled else (n_actions, n_states)
+        self._policy = np.empty((self.block, *layout))
         self._checkpoints = np.empty((-(-horizon // self.block) + 1, n_states))
         self._top = np.empty(n_states)
         self._total = np.empty(n_states)
+        if compiled:
+            from lfdtui.learn import kernels  # numba: imported (and compiled) on first use
+
+            self._kernels = kernels
+            self._csr = (self.matrix.indptr.astype(np.int64), self.matrix.indices.astype(np.int64),
+                         self.matrix.data)
+            self._is_goal = np.ascontiguousarray(world.is_goal, dtype=np.bool_)
 
     def _backward_step(self, reward: np.ndarray, goal_reward: np.ndarray, next_values: np.ndarray,
                        pi: np.ndarray, values: np.ndarray) -> None:
@@ -199,13 +232,24 @@ class MaxEntObjective:
         policy = np.empty((horizon, self.world.n_actions, self.world.n_states))
         values[horizon] = self._final_values(reward)
         for t in range(horizon - 1, -1, -1):
-            self._backward_step(reward, goal_reward, values[t + 1], policy[t], values[t])
+            if self.compiled:
+                step = np.empty((1, self.world.n_states, self.world.n_actions))
+                self._kernels.backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1,
+                                             step, values[t], self._total)
+                policy[t] = step[0].T
+            else:
+                self._backward_step(reward, goal_reward, values[t + 1], policy[t], values[t])
         return values, policy
 
     def _block_policy(self, reward: np.ndarray, start: int, end_values: np.ndarray) -> np.ndarray:
         """pi_t for t in [start, start + block) ∩ [0, T) (block, A, S), from V_start+block;
         returns V_start."""
         end = min(start + self.block, self.steps.horizon)
+        if self.compiled:
+            values = np.empty_like(end_values)
+            self._kernels.backward_block(*self._csr, reward, self._is_goal, end_values, end - start,
+                                         self._policy, values, self._total)
+            return values
         goal_reward = reward[self.goals]
         values, scratch = end_values.copy(), np.empty_like(end_values)
         for t in range(end - 1, start - 1, -1):
@@ -232,6 +276,11 @@ class MaxEntObjective:
         for j, start in enumerate(range(0, self.steps.horizon, self.block)):
             if j:
                 self._block_policy(reward, start, checkpoints[j + 1])
+            if self.compiled:
+                self._kernels.forward_block(*self._csr, self._policy,
+                                            min(self.block, self.steps.horizon - start),
+                                            self._is_goal, mass, visits, self._total)
+                continue
             for t in range(start, min(start + self.block, self.steps.horizon)):
                 visits += mass
                 np.multiply(self._policy[t - start], mass, out=flow)
@@ -329,6 +378,9 @@ class MaxEntIRL:
     `preset` "paper": no prior, `steps` plain gradient steps of `learning_rate` instead.
     `precondition` runs L-BFGS in the prior's whitened coordinates (`whitened_lbfgs`; needs
     l2 > 0, else it has no effect): the same optimum and stopping rule in fewer iterations.
+    `kernel` (one of MAXENT_KERNELS) says how the objective's time loops run.
+    Logs of schema 2 and older were fitted with ``precondition=False, kernel="numpy"`` (the
+    study engine replays them so).
     """
 
     name = "maxent"
@@ -336,7 +388,7 @@ class MaxEntIRL:
     def __init__(self, l2: float = 0.3, smoothness: float = 10.0, discount: float = 0.9,
                  gradient_tolerance: float = 1e-3, max_iterations: int = 300,
                  vi_tolerance: float = 1e-8, preset: str = "regularised", steps: int = 100,
-                 learning_rate: float = 0.5, precondition: bool = False):
+                 learning_rate: float = 0.5, precondition: bool = True, kernel: str = "auto"):
         if preset not in MAXENT_PRESETS:
             raise ValueError(f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
         self.preset = preset
@@ -349,6 +401,8 @@ class MaxEntIRL:
         self.max_iterations = max_iterations
         self.vi_tolerance = vi_tolerance
         self.precondition = precondition
+        resolve_kernel(kernel, 0)  # checked now, resolved per map
+        self.kernel = kernel
 
     def fit_reward(self, world: GridWorld, demos: list[Demonstration],
                    matrix: sparse.csr_matrix | None = None,
@@ -366,7 +420,9 @@ class MaxEntIRL:
         if start.shape != (world.n_states,) or not np.isfinite(start).all():
             raise ValueError(f"initial_reward must be {world.n_states} finite numbers, one per state")
         steps = flatten_demonstrations(demos, world.n_states)
-        objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix)
+        compiled = resolve_kernel(self.kernel, world.n_states) == "compiled"
+        objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix,
+                                    compiled=compiled)
         if self.preset == "paper":
             return plain_gradient_steps(objective, world.n_states, self.steps,
                                         self.learning_rate / len(demos), self.gradient_tolerance)
@@ -381,14 +437,17 @@ class MaxEntIRL:
         )
         return result.x, result
 
-    def settings(self) -> dict:
-        """The effective settings (what a fit uses, after the preset)."""
+    def settings(self, n_states: int | None = None) -> dict:
+        """The effective settings (what a fit uses, after the preset; with `n_states`, the
+        kernel ``auto`` resolves to the one a fit on that many states uses)."""
+        kernel = self.kernel if n_states is None else resolve_kernel(self.kernel, n_states)
         out = {"preset": self.preset, "l2": self.l2, "smoothness": self.smoothness,
                "discount": self.discount, "vi_tolerance": self.vi_tolerance,
-               "gradient_tolerance": self.gradient_tolerance}
+               "gradient_tolerance": self.gradient_tolerance, "kernel": kernel}
         if self.preset == "paper":
             return {**out, "steps": self.steps, "learning_rate": self.learning_rate}
-        return {**out, "max_iterations": self.max_iterations}
+        return {**out, "max_iterations": self.max_iterations,
+                "precondition": self.precondition and self.l2 > 0}
 
     def fit(self, world: GridWorld, demos: list[Demonstration],
             initial_reward: np.ndarray | None = None) -> LearnResult:
@@ -397,7 +456,9 @@ class MaxEntIRL:
         matrix = transition_matrix(world)
         reward, result = self.fit_reward(world, demos, matrix, initial_reward)
         fitted = time.perf_counter()
-        _, q, vi_iterations = value_iteration(world, reward, self.discount, self.vi_tolerance, matrix)
+        _, q, vi_iterations = value_iteration(
+            world, reward, self.discount, self.vi_tolerance, matrix,
+            compiled=resolve_kernel(self.kernel, world.n_states) == "compiled")
         policy = greedy_policy(q)
         planned = time.perf_counter()
         return LearnResult(
@@ -408,6 +469,6 @@ class MaxEntIRL:
                   "gradient_norm": float(np.abs(result.jac).max()),
                   "horizon": max(len(d.actions) for d in demos),
                   "vi_iterations": vi_iterations, "l2": self.l2,
-                  "smoothness": self.smoothness, "settings": self.settings(),
+                  "smoothness": self.smoothness, "settings": self.settings(world.n_states),
                   "warm_start": initial_reward is not None},
         )

@@ -42,28 +42,46 @@ def value_iteration(
     tolerance: float = 1e-8,
     matrix: sparse.csr_matrix | None = None,
     max_iterations: int = 100_000,
+    compiled: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """Infinite-horizon discounted value iteration with absorbing goals.
 
     Q(s, a) = reward[s] + discount * sum_s' P(s'|s, a) V(s'); a goal's only successor is
     itself, so it keeps collecting its reward. Stops when the sup-norm change falls below
     tolerance * (1 - discount) / discount, which bounds the error of V by `tolerance`.
-    Returns (V (S,), Q (A, S), iterations).
+    Returns (V (S,), Q (A, S), iterations). `compiled`: run the iterations as a compiled loop
+    (`lfdtui.learn.kernels.value_iteration_loop`, the same sums); Q is computed alike.
     """
     matrix = transition_matrix(world) if matrix is None else matrix
     n_states, n_actions = world.n_states, world.n_actions
     threshold = tolerance * (1.0 - discount) / discount
     values = np.zeros(n_states)
+    if compiled:
+        from lfdtui.learn.kernels import value_iteration_loop
+
+        iteration = value_iteration_loop(
+            matrix.indptr.astype(np.int64), matrix.indices.astype(np.int64), matrix.data,
+            np.ascontiguousarray(reward, dtype=float), discount, threshold, max_iterations,
+            values, np.empty(n_states))
+    else:
+        values, iteration = _iterate(matrix, reward, discount, threshold, max_iterations, values)
+    q = reward + discount * (matrix @ values).reshape(n_actions, n_states)
+    return values, q, iteration
+
+
+def _iterate(matrix: sparse.csr_matrix, reward: np.ndarray, discount: float, threshold: float,
+             max_iterations: int, values: np.ndarray) -> tuple[np.ndarray, int]:
+    """Value iteration's NumPy steps from `values` (S,): (V (S,), iterations run)."""
+    n_states = values.shape[0]
     iteration = 0
     for iteration in range(1, max_iterations + 1):
-        q = reward + discount * (matrix @ values).reshape(n_actions, n_states)
+        q = reward + discount * (matrix @ values).reshape(-1, n_states)
         new_values = q.max(axis=0)
         change = np.abs(new_values - values).max()
         values = new_values
         if change <= threshold:
             break
-    q = reward + discount * (matrix @ values).reshape(n_actions, n_states)
-    return values, q, iteration
+    return values, iteration
 
 
 def greedy_policy(q: np.ndarray) -> np.ndarray:

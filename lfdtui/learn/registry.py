@@ -12,6 +12,8 @@ from enum import StrEnum
 from types import MappingProxyType
 from typing import Mapping
 
+from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS
+
 
 class LearnerName(StrEnum):
     """The learners: MaxEnt IRL with value iteration, and behavioural cloning."""
@@ -24,13 +26,13 @@ class LearnerName(StrEnum):
 class LearnerSpec:
     """What a study needs to know of one learner.
 
-    `settings`: the allowed ``[learner.settings]`` keys and their type (numbers must be > 0;
-    ``preset`` is one of `lfdtui.learn.base.MAXENT_PRESETS`); `plans_with_discount`: it takes
+    `settings`: the allowed ``[learner.settings]`` keys and their type: int or float (a number
+    > 0), bool, or a tuple of the allowed strings; `plans_with_discount`: it takes
     the study's ``world.discount`` as its ``discount``; `warm_starts`: its ``fit`` takes an
     ``initial_reward`` (S,) to start from.
     """
 
-    settings: Mapping[str, type]
+    settings: Mapping[str, type | tuple[str, ...]]
     plans_with_discount: bool
     warm_starts: bool
 
@@ -38,8 +40,9 @@ class LearnerSpec:
 LEARNER_SPECS: Mapping[str, LearnerSpec] = MappingProxyType({
     LearnerName.MAXENT: LearnerSpec(
         settings=MappingProxyType({"l2": float, "smoothness": float, "gradient_tolerance": float,
-                                   "max_iterations": int, "vi_tolerance": float, "preset": str,
-                                   "steps": int, "learning_rate": float}),
+                                   "max_iterations": int, "vi_tolerance": float,
+                                   "preset": MAXENT_PRESETS, "steps": int, "learning_rate": float,
+                                   "precondition": bool, "kernel": MAXENT_KERNELS}),
         plans_with_discount=True, warm_starts=True),
     LearnerName.BC: LearnerSpec(settings=MappingProxyType({}), plans_with_discount=False,
                                 warm_starts=False),

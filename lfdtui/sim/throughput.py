@@ -80,7 +80,10 @@ def warm_up() -> None:
     from lfdtui.sim.executor import pin_blas_threads
     from lfdtui.study.engine import StudyEngine
 
+    from lfdtui.learn.kernels import compile_kernels
+
     pin_blas_threads()
+    compile_kernels()
     config, _ = _default_inputs()
     StudyEngine(config, "ef", 0, config.load_map().text, config.load_practice_map().text)
 

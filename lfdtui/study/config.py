@@ -37,7 +37,6 @@ from pathlib import Path
 from typing import Any
 
 from lfdtui.errors import LfdError, MapError
-from lfdtui.learn.base import MAXENT_PRESETS
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.vocab import ASSIGNMENT_MODES, NAME_PATTERN
@@ -704,12 +703,14 @@ class _Validator:
             if name not in settings:
                 continue
             sub = f"{key}.{name}"
-            if kind is str:
-                out[name] = self.choice(sub, MAXENT_PRESETS)
-                continue
-            out[name] = (self.integer(sub, minimum=1) if kind is int else
-                         self.number(sub, minimum=0.0, exclusive_minimum=True,
-                                     rule="a number > 0"))
+            if isinstance(kind, tuple):
+                out[name] = self.choice(sub, kind)
+            elif kind is bool:
+                out[name] = self.boolean(sub)
+            else:
+                out[name] = (self.integer(sub, minimum=1) if kind is int else
+                             self.number(sub, minimum=0.0, exclusive_minimum=True,
+                                         rule="a number > 0"))
         return out
 
     def fill(self, key: str, text: str, values: dict) -> str:

@@ -32,7 +32,7 @@ from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.log import LOG_SCHEMA_VERSION, as_schema
+from lfdtui.study.log import LOG_SCHEMA_VERSION, SCHEMA3_LEARNER, as_schema
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.study.vocab import CONDITIONS, Condition
@@ -129,7 +129,7 @@ class StudyEngine:
                                                      config.budget)
         self.practice_world, self.practice_budgets = world_and_budgets(
             practice_map_text, config.practice.map, config.slip, config.budget)
-        self.learner = make_learner(config.learner, **_learner_kwargs(config))
+        self.learner = make_learner(config.learner, **_learner_kwargs(config, schema))
         # Start each fit from the last set's reward (simulated sessions: fewer iterations).
         self.warm_start = warm_start and LEARNER_SPECS[config.learner].warm_starts
         self.reward: np.ndarray | None = None
@@ -628,14 +628,17 @@ def _shown_in_full(data: dict) -> dict:
     return {"shown_in_full": shown}
 
 
-def _learner_kwargs(config: StudyConfig) -> dict:
+def _learner_kwargs(config: StudyConfig, schema: int) -> dict:
     """The learner's settings, plus the study's ``world.discount`` when the learner plans with
     a discount (MaxEnt IRL does; behavioural cloning has none). Without this the configured
-    discount was silently ignored and the learner's own default (0.9) used."""
+    discount was silently ignored and the learner's own default (0.9) used. A log of an
+    older `schema` replays with the settings its lfdtui fitted with (`SCHEMA3_LEARNER`)."""
     kwargs = dict(config.learner_settings)
     spec = LEARNER_SPECS.get(config.learner)
     if spec is not None and spec.plans_with_discount:
         kwargs.setdefault("discount", config.discount)
+    if schema < 3 and config.learner in SCHEMA3_LEARNER:
+        kwargs = {**SCHEMA3_LEARNER[config.learner], **kwargs}
     return kwargs
 
 

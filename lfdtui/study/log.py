@@ -40,10 +40,14 @@ from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.vocab import NAME_PATTERN
 
-LOG_SCHEMA_VERSION = 2
+LOG_SCHEMA_VERSION = 3
 """Schema 2 adds the hash chain (``chain`` in the header, ``prev`` on every event) and the keys
-below; schema-1 logs (no chain, none of these keys) are still read, checked, replayed and
-analysed."""
+below; schema 3 adds the learner settings in `SCHEMA3_LEARNER` to every learned record's
+``learner_settings`` (with new defaults). Logs of schemas 1 and 2 are still read, checked,
+replayed and analysed."""
+SCHEMA3_LEARNER: dict[str, dict] = {"maxent": {"precondition": False, "kernel": "numpy"}}
+"""Learner settings that schema 3 logs, with the values every older log was fitted with (a
+replay of an older log uses them; its learned records do not name them)."""
 SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
     "learned": ("performance_definition", "performances", "learner_settings", "converged",
                 "objective", "gradient_norm"),
@@ -56,6 +60,10 @@ END_EVENT = "end"
 
 def as_schema(kind: str, data: dict, schema: int) -> dict:
     """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
+    if schema < 3 and kind == "learned" and "learner_settings" in data:
+        unlogged = SCHEMA3_LEARNER.get(data.get("learner"), {})
+        data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
+                                             if k not in unlogged}}
     if schema >= 2:
         return data
     return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
