@@ -148,13 +148,14 @@ class PriorWhitening:
         return self.root * (self.upper @ reward[self.order])
 
 
-COMPILED_MAX_STATES = 2500
-"""``kernel = "auto"`` runs the compiled loops on maps of up to this many states (about 50 x 50)
-and the NumPy steps above: per time step the compiled loops cost about a microsecond plus
-the work, where NumPy's ten whole-array operations cost about 15 microseconds of calls on a
-small map, but NumPy's vectorised exp (the bulk of the work on a large map) beats the
-compiled scalar exp. Measured on the bench scenario: 3.4x faster on the default map,
-about equal at 48 x 48, 2x slower at 128 x 128."""
+COMPILED_MAX_STATES = 1024
+"""``kernel = "auto"`` runs the compiled loops on maps of up to this many states (32 x 32) and
+the NumPy steps above: per time step the compiled loops cost little beyond the work, where
+NumPy's ten whole-array operations cost about 15 microseconds of calls on a small map; but
+NumPy's vectorised exp (most of the work on a large map) beats the compiled scalar exp.
+Measured per objective evaluation on the bench scenario (NumPy / compiled): 4.9x on the
+default map, 2.0x at 16 x 16, 1.3x at 24 x 24, 1.0x at 32 x 32, 0.8x at 40 x 40 and 48 x 48,
+0.7x at 128 x 128."""
 
 
 def resolve_kernel(kernel: str, n_states: int) -> str:
