@@ -251,3 +251,14 @@ def test_population_show_prints_a_hostile_name_and_description_as_plain_text(tmp
     assert shown.returncode == 0, shown.stderr
     assert "\x1b" not in shown.stdout
     assert "[bold red]evil" in shown.stdout and "[link=http://e]click[/link]" in shown.stdout
+
+
+def test_weighted_choice_draws_what_generator_choice_draws():
+    from lfdtui.sim.models import weighted_choice
+
+    weights = np.random.default_rng(0).random((2000, 4)) ** 3
+    ours, numpy_choice = np.random.default_rng(7), np.random.default_rng(7)
+    for w in weights:
+        p = w / w.sum()
+        assert weighted_choice(ours, p) == int(numpy_choice.choice(4, p=p))
+    assert ours.random() == numpy_choice.random()  # the same stream consumed

@@ -71,6 +71,15 @@ RESPONSE_TIME = {"choose_start": "rt_choose_start", "move": "rt_move",
 """Which response-time parameter times each event (others: rt_read; see `seconds`)."""
 
 
+def weighted_choice(rng: np.random.Generator, p: np.ndarray) -> int:
+    """The index `rng.choice(len(p), p=p)` draws (the same cumulative sum, the same one
+    uniform draw, the same search), without its argument checks: a simulated move is drawn
+    about a thousand times per session, where those checks were half the draw's cost."""
+    cdf = np.cumsum(p)
+    cdf /= cdf[-1]
+    return int(np.searchsorted(cdf, rng.random(), side="right"))
+
+
 class ModelTeacher(BasicTeacher):
     """Shared behaviour of the model teachers; subclasses choose the starts."""
 
@@ -154,7 +163,7 @@ class ModelTeacher(BasicTeacher):
         expected = (world.probabilities[demo.position]
                     * distance[world.successors[demo.position]]).sum(axis=1)      # (A,)
         weights = np.exp(-self.beta * (expected - expected.min()))
-        return int(self.rng.choice(len(ACTIONS), p=weights / weights.sum()))
+        return weighted_choice(self.rng, weights / weights.sum())
 
     def choose_start(self, engine: E.StudyEngine, world, budgets) -> int:
         starts = world.start_states
