@@ -489,3 +489,13 @@ def test_log_lines_are_json_objects_with_meta(tmp_path):
     assert all(list(e)[:4] == ["type", "seq", "t_utc", "t_mono"] for e in events)
     monos = [e["t_mono"] for e in events]
     assert monos == sorted(monos)
+
+
+def test_stream_uniform_is_the_streams_first_random_draw_bit_for_bit():
+    from lfdtui.study.engine import SEED_STREAMS, stream_rng, stream_uniform
+
+    for seed in (0, 1, 987654321, 2**63 - 1):
+        for stream in SEED_STREAMS:
+            for index in (0, 1, 7, 12345):
+                assert stream_uniform(seed, stream, index) == \
+                    float(stream_rng(seed, stream, index).random())

@@ -87,6 +87,14 @@ def stream_rng(seed: int, stream: str, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([seed, SEED_STREAMS[stream], index]))
 
 
+def stream_uniform(seed: int, stream: str, index: int) -> float:
+    """``float(stream_rng(seed, stream, index).random())``, the same bits, at half the cost
+    (drawn once per move): PCG64's first 64-bit output as a double, its top 53 bits times
+    2^-53, which is how NumPy's Generator.random() turns PCG64's output into a double."""
+    bits = np.random.PCG64(np.random.SeedSequence([seed, SEED_STREAMS[stream], index]))
+    return (int(bits.random_raw()) >> 11) * (1.0 / 9007199254740992.0)
+
+
 @dataclass
 class DemoState:
     """The demonstration in progress: `start` is None while the participant picks a cell."""
@@ -347,7 +355,7 @@ class StudyEngine:
         if action_name not in ACTIONS:
             raise InvalidEvent(f"unknown action {action_name!r}", hint="one of " + ", ".join(ACTIONS))
         action = ACTIONS.index(action_name)
-        u = float(stream_rng(self.seed, "move", self.moves_drawn).random())
+        u = stream_uniform(self.seed, "move", self.moves_drawn)
         self.moves_drawn += 1
         before = self.demo.position
         actual, after = world.outcome(before, action, u)
