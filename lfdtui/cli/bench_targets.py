@@ -16,6 +16,7 @@ Rows (work: baseline, target ratio):
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shlex
 import shutil
@@ -176,8 +177,18 @@ def startup_rows() -> list[dict[str, Any]]:
         return [_row("run: start to first screen", float("nan"), "import textual.app", baseline,
                      "<= 2x", False, note="the first screen did not appear within 60 s")]
     first = min(times)
+    note = {"note": "lfdtui's modules compiled at every start (no bytecode cache may be "
+                    "written: PYTHONDONTWRITEBYTECODE)"} if _compiled_at_start() else {}
     return [_row("run: start to first screen (tmux 80x24)", first, "import textual.app", baseline,
-                 "<= 2x", first <= 2 * baseline)]
+                 "<= 2x", first <= 2 * baseline, **note)]
+
+
+def _compiled_at_start() -> bool:
+    """Whether `lfdtui run` compiles lfdtui's modules from source at every start, as it does
+    from a source tree (an editable install) under PYTHONDONTWRITEBYTECODE: no bytecode file
+    beside them, none written (textual's, compiled when installed, are read)."""
+    cached = Path(importlib.util.cache_from_source(str(Path(__file__).with_name("main.py"))))
+    return sys.dont_write_bytecode and not cached.exists()
 
 
 def run_targets(study_logs: Path | None = None) -> dict[str, Any]:
