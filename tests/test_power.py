@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from helpers import SMALL_STUDY
-from lfdtui.analysis.power import power_rows, smallest_n, wilson, participant_seeds
+from lfdtui.analysis.power import participant_seeds, power_figure, power_rows, smallest_n, wilson
 
 ENV = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
 RUN = ("--n", "3,4", "--studies", "2", "--teacher", "null", "--seed", "3")
@@ -53,6 +53,25 @@ def test_wilson_interval_known_values():
     assert (round(low, 4), round(high, 4)) == (0.4902, 0.9433)
     assert wilson(0, 20)[0] == 0.0 and round(wilson(0, 20)[1], 4) == 0.1611
     assert all(math.isnan(v) for v in wilson(0, 0))
+
+
+def test_wilson_interval_always_contains_the_proportion():
+    # at 0 and at the number of trials the bounds are 0 and 1 exactly: in floating point
+    # they came out 1e-17 beyond, and the power figure's error bars were negative (a crash)
+    for trials in range(1, 400):
+        for successes in (0, 1, trials // 2, trials - 1, trials):
+            low, high = wilson(successes, trials)
+            assert 0.0 <= low <= successes / trials <= high <= 1.0
+    assert wilson(0, 7)[0] == 0.0 and wilson(10, 10)[1] == 1.0
+
+
+def test_power_figure_draws_studies_that_were_all_significant(tmp_path):
+    rows = power_rows([{"teacher": "adaptive", "n": 13, "study": i,
+                        "tests": [{"test": "mann_whitney", "metric": "n_demonstrations",
+                                   "condition": "ef_vs_nf", "p": 0.001}]} for i in range(13)])
+    assert rows[0]["power"] == 1.0
+    paths = power_figure(rows, tmp_path / "power_curve", 0.05, 0.8)
+    assert sorted(p.suffix for p in paths) == [".png", ".svg"] and all(p.exists() for p in paths)
 
 
 def test_power_rows_and_smallest_n():

@@ -152,7 +152,8 @@ def wilson(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
     p = successes / trials
     centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
     half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at p = 0 and p = 1 one bound is p exactly; rounding put it 1e-17 beyond p
+    return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
 
 def power_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
