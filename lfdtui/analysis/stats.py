@@ -1,12 +1,16 @@
-"""The paper's statistics with scipy: Shapiro-Wilk, Mann-Whitney U (EF vs NF), Wilcoxon
-signed-rank (initial vs final prediction accuracy within a condition), significance stars.
+"""The paper's statistics: Shapiro-Wilk, Mann-Whitney U (EF vs NF), Wilcoxon signed-rank
+(initial vs final prediction accuracy within a condition), significance stars. The numbers
+are scipy.stats' (same method choices, same p-values), computed here and in
+`lfdtui.analysis.distributions` without importing scipy.stats (about a second of every
+`analyze` went to that import).
 
 Conventions
   * Missing values (NaN: a metric a participant has no data for) are dropped per metric.
   * **Stars** as in the paper: p < 0.001 ``***``, < 0.01 ``**``, < 0.05 ``*``, else ``ns``.
-  * **Mann-Whitney U**, two-sided, ``scipy.stats.mannwhitneyu(ef, nf)`` with its default
-    method choice (exact when a group has <= 8 values and there are no ties, else the normal
-    approximation with tie and continuity correction; ``method`` says which). ``U`` is EF's
+  * **Mann-Whitney U**, two-sided, as ``scipy.stats.mannwhitneyu(ef, nf)`` with its default
+    method choice (exact when a group has <= 8 values and there are no ties: twice the exact
+    P(U >= max(U_EF, U_NF)) of `distributions.mann_whitney_sf`; else the normal approximation
+    with tie and continuity correction; ``method`` says which). ``U`` is EF's
     statistic ``U_EF`` (= the number of (EF, NF) pairs in which the EF value is larger, ties
     counting 1/2); ``U_NF = n_EF * n_NF - U_EF``.
     Effect sizes, both signed so that positive means EF tends to be higher:
@@ -16,10 +20,11 @@ Conventions
   * **Wilcoxon signed-rank**, two-sided, on final - initial of the same participant, with
     ``scipy.stats.wilcoxon``'s default method choice and zero handling (zero differences
     dropped, "wilcox"; exact without ties/zeros and n <= 50, exact over all sign flips when
-    there are ties/zeros and n <= 13, else the normal approximation with tie and continuity
-    correction). The exact p-values come from `wilcoxon_exact_p`, the exact null distribution
-    of W+ (a small dynamic programme over doubled mid-ranks), equal to scipy's exact and
-    permutation p-values but without enumerating the 2^n sign patterns. ``W`` = min(W+, W-) (what scipy reports); ``W+``
+    there are ties/zeros and n <= 13, else the normal approximation with tie correction and,
+    as scipy's default ``correction=False``, no continuity correction). The exact p-values
+    come from `wilcoxon_exact_p`, the exact null distribution of W+ (a small dynamic
+    programme over doubled mid-ranks), equal to scipy's exact and permutation p-values but
+    without enumerating the 2^n sign patterns. ``W`` = min(W+, W-) (what scipy reports); ``W+``
     is the rank sum of the positive (final > initial) differences. Effect size: matched-pairs
     rank-biserial ``r_rb = (W+ - W-) / (W+ + W-)`` (positive = final higher).
   * ``zero_method`` ("wilcox", the default, or "pratt"; ``analyze --zero-method``) decides
@@ -27,7 +32,8 @@ Conventions
   * **Holm** (1979) step-down adjusted p-values ``p_holm`` beside the raw ones, within each
     family: all Mann-Whitney tests of one analysis, and all Wilcoxon tests. The paper reports
     raw p-values only, without any correction for multiple comparisons.
-  * **Shapiro-Wilk** per metric, per condition and pooled.
+  * **Shapiro-Wilk** per metric, per condition and pooled: Royston's AS R94, as
+    ``scipy.stats.shapiro`` (`distributions.shapiro_wilk_w_p`).
   * A test needs at least `MIN_GROUP` values per group (pairs for Wilcoxon) and not all
     values equal; otherwise the row carries the descriptive statistics and a ``note`` instead.
 """
@@ -35,13 +41,13 @@ Conventions
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import numpy as np
-from scipy import stats as sps
 
+from lfdtui.analysis.distributions import (mann_whitney_sf, normal_sf, rankdata, shapiro_wilk_w_p,
+                                           tie_counts)
 from lfdtui.analysis.metrics import KINDS, MetricSpec
 from lfdtui.study.vocab import CONDITIONS, Condition
 
@@ -95,15 +101,25 @@ def shapiro_wilk(values: Iterable) -> dict:
     elif np.ptp(x) == 0:
         out["note"] = "all values equal"
     else:
-        result = sps.shapiro(x)
-        out.update({"W": float(result.statistic), "p": float(result.pvalue)})
+        w, p = shapiro_wilk_w_p(x)
+        out.update({"W": w, "p": p})
         out["normal"] = "yes" if out["p"] >= 0.05 else "no"
     return out
 
 
 def _tie_term(values: np.ndarray) -> float:
-    _, counts = np.unique(values, return_counts=True)
-    return float(np.sum(counts.astype(float) ** 3 - counts))
+    """sum(t^3 - t) over the groups of t tied values."""
+    counts = tie_counts(values).astype(float)
+    return float(np.sum(counts ** 3 - counts))
+
+
+def _mann_whitney_p(u1: float, n1: int, n2: int, method: str, sigma: float) -> float:
+    """Two-sided p of U_EF = `u1`: exact (no ties), or normal with continuity correction
+    (`sigma`: U's tie-corrected standard deviation), from the larger of U_EF and U_NF."""
+    u = max(u1, n1 * n2 - u1)
+    if method == "exact":
+        return min(1.0, 2.0 * mann_whitney_sf(u, n1, n2))
+    return min(1.0, 2.0 * normal_sf((u - n1 * n2 / 2.0 - 0.5) / sigma))
 
 
 def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
@@ -121,13 +137,12 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
         return out
     ties = len(np.unique(both)) < len(both)
     method = "asymptotic" if (n1 > 8 and n2 > 8) or ties else "exact"
-    result = sps.mannwhitneyu(x, y, alternative="two-sided", method=method)
-    u1 = float(result.statistic)
+    u1 = float(np.sum(rankdata(both)[:n1])) - n1 * (n1 + 1) / 2.0
     n = n1 + n2
     sigma = math.sqrt(n1 * n2 / 12.0 * ((n + 1) - _tie_term(both) / (n * (n - 1))))
     z = (u1 - n1 * n2 / 2.0) / sigma if sigma > 0 else NAN
-    out.update({"U": u1, "U_b": n1 * n2 - u1, "p": float(result.pvalue), "z": z,
-                "r_rb": 2.0 * u1 / (n1 * n2) - 1.0, "r_z": z / math.sqrt(n),
+    out.update({"U": u1, "U_b": n1 * n2 - u1, "p": _mann_whitney_p(u1, n1, n2, method, sigma),
+                "z": z, "r_rb": 2.0 * u1 / (n1 * n2) - 1.0, "r_z": z / math.sqrt(n),
                 "method": method})
     out["stars"] = stars(out["p"])
     return out
@@ -167,7 +182,7 @@ def wilcoxon_exact_p(d: Sequence[float], zero_method: str = "wilcox",
         x = x[x != 0]
     elif zero_method != "pratt":
         raise ValueError(f"zero_method must be 'wilcox' or 'pratt', got {zero_method!r}")
-    doubled = np.rint(2 * sps.rankdata(np.abs(x))).astype(np.int64)[x != 0]
+    doubled = np.rint(2 * rankdata(np.abs(x))).astype(np.int64)[x != 0]
     observed = int(doubled[x[x != 0] > 0].sum())
     counts = np.zeros(int(doubled.sum()) + 1)
     counts[0] = 1.0
@@ -183,6 +198,22 @@ def wilcoxon_exact_p(d: Sequence[float], zero_method: str = "wilcox",
     if alternative != "two-sided":
         raise ValueError(f"alternative must be 'two-sided', 'less' or 'greater', got {alternative!r}")
     return min(1.0, 2.0 * min(p_greater, p_less))
+
+
+def _wilcoxon_z(d: np.ndarray, w_plus: float, zero_method: str) -> float:
+    """(W+ - E W+) / sd(W+) of the differences `d` (scipy's normal approximation: tie
+    correction over the non-zero |d|; with "pratt" the zeros' ranks taken out of both
+    moments, Cureton 1967; no continuity correction)."""
+    zeros = int(np.sum(d == 0))
+    n = len(d) if zero_method == "pratt" else len(d) - zeros
+    mean = n * (n + 1) * 0.25
+    var24 = n * (n + 1) * (2.0 * n + 1)                    # 24 * var(W+) before ties
+    if zero_method == "pratt":
+        mean -= zeros * (zeros + 1) * 0.25
+        var24 -= zeros * (zeros + 1) * (2.0 * zeros + 1)
+    ties = tie_counts(np.abs(d[d != 0])).astype(float)
+    sd = math.sqrt((var24 - float(np.sum(ties ** 3 - ties)) / 2) / 24)
+    return (w_plus - mean) / sd
 
 
 def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP,
@@ -202,8 +233,8 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     if len(nonzero) == 0:
         out["note"] = "no participant changed (all differences zero); no test"
         return out
-    ranks = (sps.rankdata(np.abs(d))[d != 0] if zero_method == "pratt"
-             else sps.rankdata(np.abs(nonzero)))
+    ranks = (rankdata(np.abs(d))[d != 0] if zero_method == "pratt"
+             else rankdata(np.abs(nonzero)))
     w_plus, w_minus = float(ranks[nonzero > 0].sum()), float(ranks[nonzero < 0].sum())
     ties_or_zeros = len(nonzero) < len(d) or len(np.unique(np.abs(nonzero))) < len(nonzero)
     if len(d) > 50 or (ties_or_zeros and len(d) > 13):
@@ -213,11 +244,8 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     out.update({"W": min(w_plus, w_minus), "W_plus": w_plus, "W_minus": w_minus,
                 "r_rb": (w_plus - w_minus) / (w_plus + w_minus), "method": method})
     if method == "asymptotic":
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", category=UserWarning)  # "sample size too small"
-            result = sps.wilcoxon(d, alternative="two-sided", method="asymptotic",
-                                  zero_method=zero_method)
-        out.update({"p": float(result.pvalue), "z": float(result.zstatistic)})
+        z = _wilcoxon_z(d, w_plus, zero_method)
+        out.update({"p": min(1.0, 2.0 * normal_sf(abs(z))), "z": -abs(z)})
     else:
         out["p"] = wilcoxon_exact_p(d, zero_method)
     out["stars"] = stars(out["p"])
