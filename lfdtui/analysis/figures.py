@@ -18,14 +18,18 @@ pyplot, no display needed) and saved as PNG and SVG.
   condition as 100% stacked bars, with the mean and the Mann-Whitney p-value. Reverse-scale
   items (Q4 mental demand) are shown raw and marked (R), as in the paper.
 
-Speed: each figure is laid out once (constrained layout, for the PNG) and the SVG reuses that
-layout; titles have a fixed position (automatic placement measures every tick label again);
-SVG text is kept as text (``svg.fonttype: none``: smaller, faster and editable). The five
-figures are independent: `write_figures` draws them in parallel processes when asked to.
+Speed: every figure has a fixed layout, worked out in inches from what it holds (titles
+wrapped to their panel, margins for tick labels, axis labels and the simulated-data mark), so
+no layout engine draws it once more to measure it; titles and axis labels have fixed
+positions (automatic placement measures every tick label again); PNG text is not hinted and
+the PNG is compressed lightly (level 3: 5% larger, half the time of the default 6); SVG text
+is kept as text (``svg.fonttype: none``: smaller, faster and editable). The five figures are
+independent: `write_figures` draws them in parallel processes when asked to.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import sys
@@ -37,6 +41,8 @@ import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.font_manager import FontProperties, findfont, get_font
+from matplotlib.ft2font import LoadFlags
 from matplotlib.ticker import MaxNLocator, MultipleLocator
 
 from lfdtui.analysis.metrics import MetricSpec, Selection
@@ -46,20 +52,63 @@ from lfdtui.study.vocab import CONDITIONS, Condition
 COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
 NAMES = {c: c.upper() for c in Condition}
 RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
-      "axes.titley": 1.0}   # a fixed title position: automatic placement measures every tick label again
+      "axes.titley": 1.0,   # a fixed title position: automatic placement measures every tick label again
+      "text.hinting": "no_hinting"}   # a third less time per PNG text; no visible change at 150 dpi
+PNG_COMPRESSION = 3
+
+LINE = 1.2 / 72
+"""Inches per point of font size taken by one line of text."""
+TICKS = (3.5 + 3.5) / 72
+"""Inches between an axis and its tick labels (tick length + pad)."""
+MARK_HEIGHT = 0.17
+"""Inches kept free at the bottom for the simulated-data mark."""
 
 
 def _save(fig: Figure, stem: Path, mark: str = "") -> list[Path]:
-    """PNG (150 dpi) then SVG; the layout is computed once, for the PNG, and kept for the SVG.
-    `mark` (e.g. "SIMULATED DATA") is written in the bottom-left corner."""
+    """PNG (150 dpi) then SVG; a layout engine, if the figure has one, runs once, for the PNG,
+    and its layout is kept for the SVG. `mark` (e.g. "SIMULATED DATA") is written in the
+    bottom-left corner."""
     if mark:
         fig.text(0.005, 0.005, mark, ha="left", va="bottom", fontsize=7, color="#b00000")
     FigureCanvasAgg(fig)
     png, svg = stem.with_suffix(".png"), stem.with_suffix(".svg")
-    fig.savefig(png, dpi=150, metadata={"Software": None})
+    fig.savefig(png, dpi=150, metadata={"Software": None},
+                pil_kwargs={"compress_level": PNG_COMPRESSION})
     fig.set_layout_engine("none")
     fig.savefig(svg, metadata={"Date": None, "Creator": None})
     return [png, svg]
+
+
+def _inches(fig: Figure, left: float, bottom: float, width: float, height: float) -> list[float]:
+    """An axes rectangle given in inches from the figure's bottom-left corner, as fractions."""
+    fig_width, fig_height = fig.get_size_inches()
+    return [left / fig_width, bottom / fig_height, width / fig_width, height / fig_height]
+
+
+@functools.cache
+def _advance(char: str, size: float) -> float:
+    """Points the default font advances for `char` at `size` points (unhinted)."""
+    font = get_font(findfont(FontProperties()))
+    font.set_size(size, 72)
+    return font.load_char(ord(char), flags=LoadFlags.NO_HINTING).linearHoriAdvance / 65536
+
+
+def _text_width(text: str, size: float) -> float:
+    """Inches the widest line of `text` takes at `size` points (advances summed, no kerning:
+    within a few hundredths of an inch, and no text layout run)."""
+    return max(sum(_advance(c, size) for c in line) for line in text.split("\n")) / 72
+
+
+def _wrap(text: str, inches: float, size: float) -> str:
+    """`text` broken at spaces into lines of at most `inches` at `size` points (a word longer
+    than that gets a line of its own)."""
+    lines: list[str] = []
+    for word in text.split(" "):
+        if lines and _text_width(f"{lines[-1]} {word}", size) <= inches:
+            lines[-1] = f"{lines[-1]} {word}"
+        else:
+            lines.append(word)
+    return "\n".join(lines)
 
 
 BOUNDED_UNITS = {"%": (0.0, 100.0), "0-5": (0.0, 5.0), "1-7": (1.0, 7.0)}
@@ -133,12 +182,28 @@ def _count_labels(ax, ends: list[tuple[float, float, bool]], side: int, dodge: f
                         color=colour, annotation_clip=False)
 
 
+def _axis_label_coords(ax, box: list[float], tick_labels_inches: float,
+                       label_size: float = 9.0) -> None:
+    """Put the x label below the tick labels and the y label left of `tick_labels_inches` of
+    tick labels, at fixed places (automatic placement measures every tick label again);
+    `box` is the axes rectangle in inches (left, bottom, width, height)."""
+    pad = 4 / 72                                       # axes.labelpad
+    ax.xaxis.set_label_coords(0.5, -(TICKS + label_size * LINE + pad) / box[3])
+    ax.yaxis.set_label_coords(-(TICKS + tick_labels_inches + pad) / box[2], 0.5)
+
+
 def performance_figure(selection: Selection, stem: Path, threshold: float | None = None,
                        mark: str = "") -> list[Path]:
     """Fig. 5: performance against the number of demonstrations."""
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=(7.5, 4.5), layout="constrained")
-        ax = fig.add_subplot()
+        fig = Figure(figsize=(7.5, 4.5))
+        tick_labels = _text_width("100", 9)
+        left = 0.1 + 9 * LINE + 4 / 72 + tick_labels + TICKS
+        bottom = (MARK_HEIGHT if mark else 0.0) + 0.05 + 2 * 9 * LINE + 4 / 72 + TICKS
+        top = 0.1 + 10.8 * LINE + 6 / 72                 # the title: axes.titlesize large
+        box = [left, bottom, 7.5 - left - 0.2, 4.5 - bottom - top]
+        ax = fig.add_axes(_inches(fig, *box))
+        _axis_label_coords(ax, box, tick_labels)
         all_x = sorted({s["demonstrations"] for i in selection.included for s in i.summary.sets})
         dodge = 0.012 * (max(all_x) if all_x else 1)
         gap = min(np.diff(all_x)) if len(all_x) > 1 else 5.0
@@ -190,29 +255,60 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
         return _save(fig, stem, mark)
 
 
+PANEL = (1.8, 1.95)
+"""Inches of one box-plot panel of Figs. 6-8 (width, height)."""
+PANEL_GAP = 0.5
+"""Inches between two panels side by side: the right one's value labels."""
+
+
+def _panel_titles(specs: Sequence[MetricSpec], stats: StudyStats, size: float) -> list[str]:
+    """Each panel's title: the metric and unit, wrapped to the panel and its gap, then p."""
+    notes = {row["metric"]: row["note"] for row in stats.mann_whitney}
+    return [_wrap(spec.label + (f" ({spec.unit})" if spec.unit else ""), PANEL[0] + PANEL_GAP - 0.1, size)
+            + f"\n{_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}" for spec in specs]
+
+
+def _panel_boxes(titles: list[str], ncols: int, size: float, mark: bool) -> tuple[tuple, list]:
+    """(figure size, one axes rectangle per title), in inches: rows of `ncols` panels, each row
+    as high as its tallest title, two lines of tick labels under each panel."""
+    nrows = math.ceil(len(titles) / ncols)
+    title_rows = [max(t.count("\n") + 1 for t in titles[r * ncols:(r + 1) * ncols]) * size * LINE
+                  + 6 / 72 for r in range(nrows)]
+    below = TICKS + 2 * 9 * LINE + 0.12                  # tick labels and the gap to the next row
+    top, bottom, left = 0.1 + 9.5 * LINE + 0.05, (MARK_HEIGHT if mark else 0.0) + 0.02, 0.5
+    width = left + ncols * PANEL[0] + (ncols - 1) * PANEL_GAP + 0.3
+    height = top + sum(title_rows) + nrows * (PANEL[1] + below) + bottom
+    boxes, y = [], height - top
+    for r in range(nrows):
+        y -= title_rows[r] + PANEL[1]
+        boxes += [[left + c * (PANEL[0] + PANEL_GAP), y, *PANEL]
+                  for c in range(min(ncols, len(titles) - r * ncols))]
+        y -= below
+    return (width, height), boxes
+
+
 def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
                         title: str, stem: Path, ncols: int = 4, mark: str = "") -> list[Path]:
     """Figs. 6-8: box plots by condition, means as crosses, p-values with stars."""
     rng = np.random.default_rng(0)
-    n = len(specs)
-    ncols = min(ncols, n)
-    nrows = math.ceil(n / ncols)
-    notes = {row["metric"]: row["note"] for row in stats.mann_whitney}
+    size = 8.5
+    titles = _panel_titles(specs, stats, size)
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=(2.3 * ncols + 0.5, 2.9 * nrows + 0.4), layout="constrained")
-        axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
-        for ax, spec in zip(axes, specs):
+        figsize, boxes = _panel_boxes(titles, min(ncols, len(specs)), size, bool(mark))
+        fig = Figure(figsize=figsize)
+        for spec, box, panel_title in zip(specs, boxes, titles):
+            ax = fig.add_axes(_inches(fig, *box))
             groups = [(c, clean(p.get(spec.column) for p in participants if p.get("condition") == c))
                       for c in CONDITIONS]
             groups = [(c, v) for c, v in groups if len(v)]
             positions = list(range(1, len(groups) + 1))
             if groups:
-                box = ax.boxplot([v for _, v in groups], positions=positions, widths=0.55,
-                                 patch_artist=True, showfliers=True,
-                                 flierprops={"marker": "o", "markerfacecolor": "none",
-                                             "markeredgecolor": "grey", "markersize": 5},
-                                 medianprops={"color": "black"})
-                for patch, (c, _) in zip(box["boxes"], groups):
+                box_parts = ax.boxplot([v for _, v in groups], positions=positions, widths=0.55,
+                                       patch_artist=True, showfliers=True,
+                                       flierprops={"marker": "o", "markerfacecolor": "none",
+                                                   "markeredgecolor": "grey", "markersize": 5},
+                                       medianprops={"color": "black"})
+                for patch, (c, _) in zip(box_parts["boxes"], groups):
                     patch.set_facecolor(COLOURS[c])
                     patch.set_alpha(0.35)
                 for pos, (c, v) in zip(positions, groups):
@@ -225,17 +321,27 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
                 ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
                 ax.set_xticks([])
             _value_axis(ax, spec.unit, [v for _, v in groups])
-            unit = f" ({spec.unit})" if spec.unit else ""
-            ax.set_title(f"{spec.label}{unit}\n{_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}",
-                         fontsize=8.5)
+            ax.set_title(panel_title, fontsize=size)
             ax.grid(True, axis="y", alpha=0.3)
             ax.xaxis.set_label_coords(0.5, 0.0)     # no axis labels: skip placing them
             ax.yaxis.set_label_coords(0.0, 0.5)
-        for ax in axes[n:]:
-            ax.set_visible(False)
         fig.suptitle(title + "  (x = mean; Mann-Whitney U: *** p<0.001, ** p<0.01, * p<0.05, ns)",
-                     fontsize=9.5)
+                     fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
         return _save(fig, stem, mark)
+
+
+def _survey_boxes(labels: list[str], n: int, mark: bool) -> tuple[tuple, list]:
+    """(figure size, one bar-axes rectangle per survey item), in inches: the y tick labels
+    measured, a title line above each item, the x axis, its label and the legend below."""
+    left = 0.1 + _text_width(max(labels, key=lambda t: _text_width(t, 9)), 9) + TICKS
+    bar_height, title = 0.8, 8.5 * LINE + 6 / 72 + 0.08
+    legend = 2 * 7.5 * LINE + 7.5 * LINE + 0.2        # its title, one row of entries, the frame
+    bottom = (MARK_HEIGHT if mark else 0.0) + legend + TICKS + 2 * 9 * LINE + 4 / 72 + 0.1
+    top = 0.1 + 9.5 * LINE + 0.05
+    width, height = 8.5, top + n * (title + bar_height) + bottom
+    boxes = [[left, height - top - (k + 1) * (title + bar_height), width - left - 0.3, bar_height]
+             for k in range(n)]
+    return (width, height), boxes
 
 
 def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
@@ -244,17 +350,23 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
     levels = list(range(1, 8))
     cmap = matplotlib.colormaps["RdYlBu"]
     colours = [cmap(i / 6) for i in range(7)]
-    n = max(len(specs), 1)
     notes = {row["metric"]: row["note"] for row in stats.mann_whitney}
+    answers = [[clean(p.get(spec.column) for p in participants if p.get("condition") == c)
+                for c in CONDITIONS] for spec in specs]
+    labels = [[f"{NAMES[c]} (n={len(v)})" + (f"  mean {np.mean(v):.2f}" if len(v) else "")
+               for c, v in zip(CONDITIONS, item)] for item in answers]
     with matplotlib.rc_context(RC):
-        fig = Figure(figsize=(8.5, 1.25 * n + 1.4), layout="constrained")
-        axes = np.atleast_1d(fig.subplots(n, 1, squeeze=False, sharex=True)).ravel()
+        figsize, boxes = _survey_boxes([t for item in labels for t in item] or [""], max(len(specs), 1),
+                                       bool(mark))
+        fig = Figure(figsize=figsize)
+        axes = []
+        for box in boxes:
+            axes.append(fig.add_axes(_inches(fig, *box), sharex=axes[0] if axes else None))
+            axes[-1].yaxis.set_label_coords(0.0, 0.5)   # no y label: skip placing it
         rows = np.arange(len(CONDITIONS))
-        for ax, spec in zip(axes, specs):
-            answers = [clean(p.get(spec.column) for p in participants if p.get("condition") == c)
-                       for c in CONDITIONS]
+        for ax, spec, item, item_labels in zip(axes, specs, answers, labels):
             shares = np.array([[float(np.mean(v == level)) * 100 if len(v) else 0.0 for level in levels]
-                               for v in answers])                       # (condition, level) %
+                               for v in item])                          # (condition, level) %
             lefts = np.cumsum(shares, axis=1) - shares
             for j, (level, colour) in enumerate(zip(levels, colours)):
                 ax.barh(rows, shares[:, j], left=lefts[:, j], color=colour, edgecolor="white",
@@ -262,17 +374,20 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
             for row, j in zip(*np.nonzero(shares >= 6)):
                 ax.text(lefts[row, j] + shares[row, j] / 2, row, f"{shares[row, j]:.0f}",
                         ha="center", va="center", fontsize=7)
-            labels = [f"{NAMES[c]} (n={len(v)})" + (f"  mean {np.mean(v):.2f}" if len(v) else "")
-                      for c, v in zip(CONDITIONS, answers)]
-            ax.set_yticks(rows, labels)
+            ax.set_yticks(rows, item_labels)
             ax.invert_yaxis()
             ax.set_xlim(0, 100)
             ax.set_title(f"{spec.label}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}",
                          fontsize=8.5, loc="left")
+        for ax in axes[:-1]:
+            ax.tick_params(labelbottom=False)
         axes[-1].set_xlabel("Share of participants (%) giving each answer (1-7)")
-        handles, labels = axes[0].get_legend_handles_labels()
-        fig.legend(handles, labels, loc="outside lower center", ncols=7, fontsize=7.5, title="answer")
-        fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)", fontsize=9.5)
+        axes[-1].xaxis.set_label_coords(0.5, -(TICKS + 9 * LINE + 4 / 72) / boxes[-1][3])
+        handles, legend_labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, legend_labels, loc="lower center", ncols=7, fontsize=7.5, title="answer",
+                   bbox_to_anchor=(0.5, ((MARK_HEIGHT if mark else 0.0) + 0.05) / figsize[1]))
+        fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)",
+                     fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
         return _save(fig, stem, mark)
 
 
