@@ -1,5 +1,5 @@
-"""What the figures' axes and markers show: no impossible values, integer counts, every
-participant's end marker visible."""
+"""What the figures' axes and markers show: no impossible values, integer counts, tick labels
+as matplotlib writes them, every participant's end marker visible."""
 
 from __future__ import annotations
 
@@ -7,14 +7,12 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from lfdtui.analysis.figures import _spread_ends, _value_axis
+from lfdtui.analysis.figures import _spread_ends, _tick_labels, _value_range
 
 
 def ticks_of(unit: str, *groups) -> tuple[list[float], tuple[float, float]]:
-    ax = Figure().add_subplot()
-    ax.plot(np.zeros(sum(len(g) for g in groups)), np.concatenate(groups))
-    _value_axis(ax, unit, [np.asarray(g, dtype=float) for g in groups])
-    return list(ax.get_yticks()), ax.get_ylim()
+    limits, ticks = _value_range(unit, [np.asarray(g, dtype=float) for g in groups])
+    return ticks, limits
 
 
 def test_a_percentage_axis_shows_no_value_above_100_or_below_0():
@@ -45,6 +43,23 @@ def test_count_axes_get_integer_ticks():
 def test_time_axes_never_go_below_zero():
     ticks, _ = ticks_of("s", [0.002, 0.04], [0.1])
     assert min(ticks) >= 0
+
+
+def test_no_data_gives_an_empty_axis_range():
+    ticks, limits = ticks_of("s")
+    assert limits == (0.0, 1.0) and ticks == pytest.approx([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+    assert _tick_labels(ticks) == ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+
+
+@pytest.mark.parametrize("unit, groups", [("%", ([100, 100], [98.5])), ("%/demo", ([4.6, 5.4], [5])),
+                                          ("1-7", ([2, 6], [4])), ("s", ([0.002, 0.04], [0.1])),
+                                          ("", ([-3.5, 2], [0.25])), ("demos", ([5, 50], [20]))])
+def test_tick_labels_are_matplotlibs(unit, groups):
+    limits, ticks = _value_range(unit, [np.asarray(g, dtype=float) for g in groups])
+    ax = Figure().add_subplot()
+    ax.set_ylim(*limits)
+    ax.set_yticks(ticks)
+    assert _tick_labels(ticks) == ax.yaxis.get_major_formatter().format_ticks(ticks)
 
 
 def test_coinciding_ends_are_spread_so_each_is_visible():

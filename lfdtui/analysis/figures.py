@@ -39,9 +39,12 @@ from typing import Sequence
 
 import matplotlib
 import numpy as np
+from matplotlib import cbook
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties, findfont, get_font
+from matplotlib.patches import Patch
 from matplotlib.ft2font import LoadFlags
 from matplotlib.ticker import MaxNLocator, MultipleLocator
 
@@ -120,13 +123,15 @@ COUNT_UNITS = {"0-5", "demos", "sets"}
 NON_NEGATIVE_UNITS = {"s", "demos", "sets", "%/demo"}
 
 
-def _value_axis(ax, unit: str, values: Sequence[np.ndarray]) -> None:
-    """Limit the value axis to the data range (with a margin) but never past the unit's bounds,
-    so that no tick shows an impossible value; integer ticks for counts."""
+def _value_range(unit: str, values: Sequence[np.ndarray]) -> tuple[tuple[float, float], list[float]]:
+    """(limits, ticks) of a value axis: the data range (with a margin) but never past the
+    unit's bounds, so that no tick shows an impossible value; integer ticks for counts, every
+    point of a short answer scale; (0, 1) without data, as an empty matplotlib axis."""
     low, high = BOUNDED_UNITS.get(unit, (0.0 if unit in NON_NEGATIVE_UNITS else -math.inf, math.inf))
     data = np.concatenate([np.asarray(v, dtype=float) for v in values]) if values else np.array([])
     if unit in FULL_SCALE_UNITS:
         data = np.array([low, high])
+    limits = (0.0, 1.0)
     if len(data):
         lo, hi = float(data.min()), float(data.max())
         pad = 0.08 * (hi - lo or max(abs(hi), 1.0))
@@ -136,14 +141,20 @@ def _value_axis(ax, unit: str, values: Sequence[np.ndarray]) -> None:
             pad = max(pad, 1.0)                   # at least the neighbouring whole numbers
         lo, hi = max(low, lo - pad), min(high, hi + pad)
         margin = 0.03 * (hi - lo)   # room for markers drawn on a bound, beyond any tick
-        ax.set_ylim(lo - margin, hi + margin)
+        limits = (lo - margin, hi + margin)
     if unit in FULL_SCALE_UNITS:
-        ax.set_yticks(np.arange(low, high + 1))
-        return
-    ax.yaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10],
-                                           integer=unit in COUNT_UNITS))
-    ax.set_yticks([t for t in ax.get_yticks() if low - 1e-9 <= t <= high + 1e-9
-                   and ax.get_ylim()[0] <= t <= ax.get_ylim()[1]])
+        return limits, [float(t) for t in np.arange(low, high + 1)]
+    ticks = MaxNLocator(nbins=6, steps=[1, 2, 5, 10], integer=unit in COUNT_UNITS).tick_values(*limits)
+    return limits, [float(t) for t in ticks if low - 1e-9 <= t <= high + 1e-9
+                    and limits[0] <= t <= limits[1]]
+
+
+def _tick_labels(ticks: Sequence[float]) -> list[str]:
+    """Tick labels as matplotlib's axis formatter writes them: the fewest decimals that show
+    every tick exactly, a minus sign for negative values."""
+    decimals = next((d for d in range(7) if all(abs(round(t, d) - t) <= 1e-9 * max(1.0, abs(t))
+                                                for t in ticks)), 6)
+    return [f"{t:.{decimals}f}".replace("-", "\u2212") for t in ticks]
 
 
 def _p_text(p: float, note: str = "") -> str:
@@ -287,44 +298,85 @@ def _panel_boxes(titles: list[str], ncols: int, size: float, mark: bool) -> tupl
     return (width, height), boxes
 
 
+TICK = 3.5 / 72
+"""Inches of a tick mark (and of the pad between it and its label)."""
+GRID = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
+"""The grid lines as matplotlib draws them with ``grid(alpha=0.3)`` (above boxes, below data)."""
+
+
+def _box_panel(ax, box: list[float], spec: MetricSpec, groups: list, title: str, size: float,
+               rng: np.random.Generator, frame: list, grid: list) -> None:
+    """One panel of Figs. 6-8 drawn at `box` (inches) of the figure-wide axes `ax`, whose data
+    units are inches: box plots, jittered values and means of `groups` [(condition, values)],
+    the value axis of `spec.unit`, the title. Frame, tick and grid segments are added to
+    `frame` and `grid` (drawn as two collections for the whole figure)."""
+    x0, y0, width, height = box
+    (lo, hi), ticks = _value_range(spec.unit, [v for _, v in groups])
+    k = max(len(groups), 1)
+
+    def to_x(position):           # box-plot positions 1..k, axis from 0.5 to k + 0.5
+        return x0 + (np.asarray(position, dtype=float) - 0.5) * width / k
+
+    def to_y(value):
+        return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
+
+    frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
+    for tick, label in zip(ticks, _tick_labels(ticks)):
+        y = float(to_y(tick))
+        frame.append([(x0 - TICK, y), (x0, y)])
+        grid.append([(x0, y), (x0 + width, y)])
+        ax.text(x0 - 2 * TICK, y, label, ha="right", va="center_baseline")
+    positions = list(range(1, len(groups) + 1))
+    if not groups:
+        ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
+    stats = cbook.boxplot_stats([v for _, v in groups]) if groups else []
+    for entry in stats:
+        for key in ("mean", "med", "q1", "q3", "cilo", "cihi", "whislo", "whishi", "fliers"):
+            entry[key] = to_y(entry[key])
+    parts = ax.bxp(stats, positions=list(to_x(positions)), widths=0.55 * width / k, patch_artist=True,
+                   manage_ticks=False, flierprops={"marker": "o", "markerfacecolor": "none",
+                                                   "markeredgecolor": "grey", "markersize": 5},
+                   medianprops={"color": "black"}) if groups else {"boxes": []}
+    for patch, (c, _) in zip(parts["boxes"], groups):
+        patch.set_facecolor(COLOURS[c])
+        patch.set_alpha(0.35)
+    for pos, (c, v) in zip(positions, groups):
+        ax.scatter(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v), s=9, color=COLOURS[c],
+                   alpha=0.7, zorder=3, linewidths=0)
+        x = float(to_x(pos))
+        frame.append([(x, y0 - TICK), (x, y0)])
+        ax.text(x, y0 - 2 * TICK, f"{NAMES[c]}\n(n={len(v)})", ha="center", va="top")
+    if groups:
+        ax.plot(to_x(positions), [float(to_y(np.mean(v))) for _, v in groups], linestyle="none",
+                marker="x", color="black", markersize=8, markeredgewidth=1.8, zorder=4)
+    ax.text(x0 + width / 2, y0 + height + 6 / 72, title, ha="center", va="baseline", fontsize=size)
+
+
 def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
                         title: str, stem: Path, ncols: int = 4, mark: str = "") -> list[Path]:
-    """Figs. 6-8: box plots by condition, means as crosses, p-values with stars."""
+    """Figs. 6-8: box plots by condition, means as crosses, p-values with stars. The panels are
+    drawn on one figure-wide axes in inches (`_box_panel`): a matplotlib axes per panel, with
+    its tick objects, cost most of the figure's time."""
     rng = np.random.default_rng(0)
     size = 8.5
     titles = _panel_titles(specs, stats, size)
     with matplotlib.rc_context(RC):
         figsize, boxes = _panel_boxes(titles, min(ncols, len(specs)), size, bool(mark))
         fig = Figure(figsize=figsize)
+        ax = fig.add_axes([0, 0, 1, 1])
+        ax.set_axis_off()
+        ax.set_xlim(0, figsize[0])
+        ax.set_ylim(0, figsize[1])
+        frame: list = []
+        grid: list = []
         for spec, box, panel_title in zip(specs, boxes, titles):
-            ax = fig.add_axes(_inches(fig, *box))
             groups = [(c, clean(p.get(spec.column) for p in participants if p.get("condition") == c))
                       for c in CONDITIONS]
-            groups = [(c, v) for c, v in groups if len(v)]
-            positions = list(range(1, len(groups) + 1))
-            if groups:
-                box_parts = ax.boxplot([v for _, v in groups], positions=positions, widths=0.55,
-                                       patch_artist=True, showfliers=True,
-                                       flierprops={"marker": "o", "markerfacecolor": "none",
-                                                   "markeredgecolor": "grey", "markersize": 5},
-                                       medianprops={"color": "black"})
-                for patch, (c, _) in zip(box_parts["boxes"], groups):
-                    patch.set_facecolor(COLOURS[c])
-                    patch.set_alpha(0.35)
-                for pos, (c, v) in zip(positions, groups):
-                    ax.scatter(pos + rng.uniform(-0.12, 0.12, len(v)), v, s=9, color=COLOURS[c],
-                               alpha=0.7, zorder=3, linewidths=0)
-                    ax.plot(pos, float(np.mean(v)), marker="x", color="black", markersize=8,
-                            markeredgewidth=1.8, zorder=4)
-                ax.set_xticks(positions, [f"{NAMES[c]}\n(n={len(v)})" for c, v in groups])
-            else:
-                ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes)
-                ax.set_xticks([])
-            _value_axis(ax, spec.unit, [v for _, v in groups])
-            ax.set_title(panel_title, fontsize=size)
-            ax.grid(True, axis="y", alpha=0.3)
-            ax.xaxis.set_label_coords(0.5, 0.0)     # no axis labels: skip placing them
-            ax.yaxis.set_label_coords(0.0, 0.5)
+            _box_panel(ax, box, spec, [(c, v) for c, v in groups if len(v)], panel_title, size, rng,
+                       frame, grid)
+        ax.add_collection(LineCollection(grid, **GRID), autolim=False)
+        ax.add_collection(LineCollection(frame, colors="black", linewidths=0.8, zorder=2.5),
+                          autolim=False)
         fig.suptitle(title + "  (x = mean; Mann-Whitney U: *** p<0.001, ** p<0.01, * p<0.05, ns)",
                      fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
         return _save(fig, stem, mark)
@@ -344,9 +396,50 @@ def _survey_boxes(labels: list[str], n: int, mark: bool) -> tuple[tuple, list]:
     return (width, height), boxes
 
 
+SURVEY_ROWS = (1.435, -0.435)
+"""The bar axis of one Fig. 9 item from bottom to top, in rows (0 = EF at the top, 1 = NF): the
+rows' bars (0.7 high) with matplotlib's 5% margins, inverted as `barh` plus `invert_yaxis`."""
+
+
+def _survey_item(ax, box: list[float], shares: np.ndarray, labels: list[str], title: str,
+                 colours: list, last: bool, frame: list, bars: list) -> None:
+    """One Fig. 9 item at `box` (inches) of the figure-wide axes `ax`: `shares` (condition,
+    level) in % as 100% stacked bars with their values, the row labels, the title; the x tick
+    labels and axis label when `last`. Frame and tick segments go to `frame`, the bars
+    ((polygon, colour)) to `bars` (drawn as collections for the whole figure)."""
+    x0, y0, width, height = box
+    low, high = SURVEY_ROWS
+
+    def to_y(row):
+        return y0 + (low - row) / (low - high) * height
+
+    lefts = np.cumsum(shares, axis=1) - shares
+    for row in range(shares.shape[0]):
+        bottom, top = to_y(row + 0.35), to_y(row - 0.35)
+        for j, colour in enumerate(colours):
+            left, right = x0 + lefts[row, j] / 100 * width, x0 + (lefts[row, j] + shares[row, j]) / 100 * width
+            bars.append(([(left, bottom), (right, bottom), (right, top), (left, top)], colour))
+            if shares[row, j] >= 6:
+                ax.text((left + right) / 2, to_y(row), f"{shares[row, j]:.0f}", ha="center",
+                        va="center", fontsize=7)
+        frame.append([(x0 - TICK, to_y(row)), (x0, to_y(row))])
+        ax.text(x0 - 2 * TICK, to_y(row), labels[row], ha="right", va="center_baseline")
+    frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
+    for tick in range(0, 101, 20):
+        x = x0 + tick / 100 * width
+        frame.append([(x, y0 - TICK), (x, y0)])
+        if last:
+            ax.text(x, y0 - 2 * TICK, str(tick), ha="center", va="top")
+    if last:
+        ax.text(x0 + width / 2, y0 - (TICKS + 9 * LINE + 4 / 72), "Share of participants (%) giving "
+                "each answer (1-7)", ha="center", va="top")
+    ax.text(x0, y0 + height + 6 / 72, title, ha="left", va="baseline", fontsize=8.5)
+
+
 def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
                   stem: Path, mark: str = "") -> list[Path]:
-    """Fig. 9: distribution of the 1-7 answers per survey item and condition."""
+    """Fig. 9: distribution of the 1-7 answers per survey item and condition, drawn on one
+    figure-wide axes in inches (`_survey_item`)."""
     levels = list(range(1, 8))
     cmap = matplotlib.colormaps["RdYlBu"]
     colours = [cmap(i / 6) for i in range(7)]
@@ -359,32 +452,24 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         figsize, boxes = _survey_boxes([t for item in labels for t in item] or [""], max(len(specs), 1),
                                        bool(mark))
         fig = Figure(figsize=figsize)
-        axes = []
-        for box in boxes:
-            axes.append(fig.add_axes(_inches(fig, *box), sharex=axes[0] if axes else None))
-            axes[-1].yaxis.set_label_coords(0.0, 0.5)   # no y label: skip placing it
-        rows = np.arange(len(CONDITIONS))
-        for ax, spec, item, item_labels in zip(axes, specs, answers, labels):
+        ax = fig.add_axes([0, 0, 1, 1])
+        ax.set_axis_off()
+        ax.set_xlim(0, figsize[0])
+        ax.set_ylim(0, figsize[1])
+        frame: list = []
+        bars: list = []
+        for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels)):
             shares = np.array([[float(np.mean(v == level)) * 100 if len(v) else 0.0 for level in levels]
                                for v in item])                          # (condition, level) %
-            lefts = np.cumsum(shares, axis=1) - shares
-            for j, (level, colour) in enumerate(zip(levels, colours)):
-                ax.barh(rows, shares[:, j], left=lefts[:, j], color=colour, edgecolor="white",
-                        height=0.7, label=str(level))
-            for row, j in zip(*np.nonzero(shares >= 6)):
-                ax.text(lefts[row, j] + shares[row, j] / 2, row, f"{shares[row, j]:.0f}",
-                        ha="center", va="center", fontsize=7)
-            ax.set_yticks(rows, item_labels)
-            ax.invert_yaxis()
-            ax.set_xlim(0, 100)
-            ax.set_title(f"{spec.label}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}",
-                         fontsize=8.5, loc="left")
-        for ax in axes[:-1]:
-            ax.tick_params(labelbottom=False)
-        axes[-1].set_xlabel("Share of participants (%) giving each answer (1-7)")
-        axes[-1].xaxis.set_label_coords(0.5, -(TICKS + 9 * LINE + 4 / 72) / boxes[-1][3])
-        handles, legend_labels = axes[0].get_legend_handles_labels()
-        fig.legend(handles, legend_labels, loc="lower center", ncols=7, fontsize=7.5, title="answer",
+            title = f"{spec.label}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}"
+            _survey_item(ax, box, shares, item_labels, title, colours, k == len(specs) - 1, frame, bars)
+        ax.add_collection(PolyCollection([b for b, _ in bars], facecolors=[c for _, c in bars],
+                                         edgecolors="white", linewidths=1.0), autolim=False)
+        ax.add_collection(LineCollection(frame, colors="black", linewidths=0.8, zorder=2.5),
+                          autolim=False)
+        handles = [Patch(facecolor=colour, edgecolor="white", label=str(level))
+                   for level, colour in zip(levels, colours)]
+        fig.legend(handles=handles, loc="lower center", ncols=7, fontsize=7.5, title="answer",
                    bbox_to_anchor=(0.5, ((MARK_HEIGHT if mark else 0.0) + 0.05) / figsize[1]))
         fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)",
                      fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
