@@ -78,59 +78,61 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     Example: lfdtui analyze pilot/ --out pilot-analysis
     """
     from lfdtui.analysis import stats
+    from lfdtui.analysis.drawing import FigureDrawer
     from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
                                          simulated_time_labels)
 
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",
                                  param_hint="--zero-method")
-    console = Console()
-    started = time.perf_counter()
-    paths, missing = find_logs(inputs)
-    for message in missing:
-        console.print(f"[red]error:[/] {rich_text(message)}", highlight=False)
-    if not paths:
-        raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
-                       hint="give a sessions folder or log files")
-    workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
-    loaded = load_sessions(paths, jobs=workers, with_events=events,
-                           include_unverified=include_unverified, replay=verify)
-    read_seconds = time.perf_counter() - started
-    selection = select_sessions(loaded, include_incomplete, include_simulated)
-    survey_items = selection.included[0].survey_items if selection.included else None
-    specs = metric_specs(survey_items) if survey_items else metric_specs()
-    if selection.simulated:
-        specs = simulated_time_labels(specs)
-    participants = [i.summary.metrics for i in selection.included]
-    results = stats.analyse(participants, specs, zero_method=zero_method)
+    with FigureDrawer((jobs or _cpus()) if figures else 1) as drawer:
+        console = Console()
+        started = time.perf_counter()
+        paths, missing = find_logs(inputs)
+        for message in missing:
+            console.print(f"[red]error:[/] {rich_text(message)}", highlight=False)
+        if not paths:
+            raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
+                           hint="give a sessions folder or log files")
+        workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
+        loaded = load_sessions(paths, jobs=workers, with_events=events,
+                               include_unverified=include_unverified, replay=verify)
+        read_seconds = time.perf_counter() - started
+        selection = select_sessions(loaded, include_incomplete, include_simulated)
+        survey_items = selection.included[0].survey_items if selection.included else None
+        specs = metric_specs(survey_items) if survey_items else metric_specs()
+        if selection.simulated:
+            specs = simulated_time_labels(specs)
+        participants = [i.summary.metrics for i in selection.included]
+        results = stats.analyse(participants, specs, zero_method=zero_method)
 
-    report_path, tables, drawn = _write_outputs(out, selection, results, specs, events, figures,
-                                                compare_paper, include_incomplete, len(paths),
-                                                figure_jobs=jobs or _cpus())
-    _print_summary(console, selection, results, len(paths), workers, read_seconds)
-    console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
-                  + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
-                  highlight=False)
-    console.print(f"done in {time.perf_counter() - started:.1f} s", style="dim")
-    if not selection.included:
-        console.print("[red]no participant could be analysed[/] (see the reasons above)", highlight=False)
-    if missing or not selection.included or (strict and any(i.status == "invalid" for i in selection.excluded)):
-        raise typer.Exit(1)
+        report_path, tables, drawn = _write_outputs(out, selection, results, specs, events,
+                                                    drawer if figures else None, compare_paper,
+                                                    include_incomplete, len(paths))
+        _print_summary(console, selection, results, len(paths), workers, read_seconds)
+        console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
+                      + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
+                      highlight=False)
+        console.print(f"done in {time.perf_counter() - started:.1f} s", style="dim")
+        if not selection.included:
+            console.print("[red]no participant could be analysed[/] (see the reasons above)",
+                          highlight=False)
+        invalid = any(i.status == "invalid" for i in selection.excluded)
+        if missing or not selection.included or (strict and invalid):
+            raise typer.Exit(1)
 
 
-def _write_outputs(out: Path, selection, results, specs, events: bool, figures: bool,
-                   compare_paper: bool, include_incomplete: bool, n_files: int, figure_jobs: int):
-    """Write the tables, figures and report into `out` (the figures in `figure_jobs`
-    processes); (report path, tables, figures drawn)."""
-    from lfdtui.analysis import exports, figures as figs, report
+def _write_outputs(out: Path, selection, results, specs, events: bool, drawer,
+                   compare_paper: bool, include_incomplete: bool, n_files: int):
+    """Write the tables, figures (by `drawer`, while the tables are written; None: none) and
+    report into `out`; (report path, tables, figures drawn)."""
+    from lfdtui.analysis import exports, report
 
     out.mkdir(parents=True, exist_ok=True)
+    drawing = (drawer.draw(out / "figures", selection, results, specs, _threshold(selection))
+               if drawer is not None and selection.included else list)
     tables = exports.write_tables(out / "tables", selection, results, with_events=events)
-    drawn = []
-    if figures and selection.included:
-        threshold = _threshold(selection)
-        drawn = figs.write_figures(out / "figures", selection, results, specs, threshold,
-                                   jobs=figure_jobs)
+    drawn = drawing()
     paper_rows = None
     if compare_paper:
         from lfdtui.analysis.paper import comparison_rows
