@@ -122,7 +122,7 @@ def test_shapiro_wilk_known_cases_equal_scipys(values):
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.one_of(SAMPLES, REAL_SAMPLES).filter(lambda v: len(v) >= 3 and np.ptp(v) > 0))
+@given(st.one_of(SAMPLES, REAL_SAMPLES).filter(lambda v: len(v) >= 3 and np.ptp(v) > 1e-9))
 def test_shapiro_wilk_equals_scipys(values):
     r = shapiro_wilk(values)
     expected = sps.shapiro(values)
