@@ -34,6 +34,7 @@ import math
 import multiprocessing
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -222,7 +223,7 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
             people = [i.summary for i in selection.included if i.condition == condition]
             colour = COLOURS[condition]
             by_x: dict[int, list[float]] = {}
-            ends = []
+            ends, lines = [], []
             for summary in people:
                 xs = [s["demonstrations"] for s in summary.sets]
                 ys = [s["performance"] for s in summary.sets]
@@ -230,8 +231,12 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
                     by_x.setdefault(x, []).append(y)
                 if not xs:
                     continue
-                ax.plot(xs, ys, color=colour, alpha=0.55, linewidth=1.0, marker="o", markersize=2.5)
+                lines.append(list(zip(xs, ys)))
                 ends.append((xs[-1], ys[-1], bool(summary.metrics.get("reached_threshold"))))
+            if lines:   # one collection and one line of markers per condition, not one per person
+                ax.add_collection(LineCollection(lines, colors=colour, alpha=0.55, linewidths=1.0))
+                ax.plot(*zip(*(point for line in lines for point in line)), linestyle="none",
+                        color=colour, alpha=0.55, marker="o", markersize=2.5)
             for reached in (True, False):
                 spread = [(x, y) for x, y, r in _spread_ends(ends, side, dodge, gap) if r == reached]
                 if spread:
@@ -304,12 +309,55 @@ GRID = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
 """The grid lines as matplotlib draws them with ``grid(alpha=0.3)`` (above boxes, below data)."""
 
 
+@dataclass
+class _Marks:
+    """What the panels of one figure draw, gathered so that each kind is one collection (or
+    one line of markers) for the whole figure; coordinates in inches."""
+
+    frame: list = field(default_factory=list)       # segments: frames and tick marks (black)
+    grid: list = field(default_factory=list)        # segments: grid lines
+    boxes: list = field(default_factory=list)       # (polygon, colour): the interquartile boxes
+    whiskers: list = field(default_factory=list)    # segments: whiskers, caps, medians (black)
+    fliers: list = field(default_factory=list)      # (x, y): outliers
+    dots: list = field(default_factory=list)        # (x, y, colour): every participant's value
+    means: list = field(default_factory=list)       # (x, y)
+
+    def draw(self, ax) -> None:
+        """Add every collection to the figure-wide axes `ax`, in matplotlib's box-plot order."""
+        ax.add_collection(LineCollection(self.grid, **GRID), autolim=False)
+        ax.add_collection(LineCollection(self.whiskers, colors="black", linewidths=1.0, zorder=2),
+                          autolim=False)
+        ax.add_collection(PolyCollection([b for b, _ in self.boxes], facecolors=[c for _, c in self.boxes],
+                                         edgecolors="black", linewidths=1.0, alpha=0.35, zorder=2),
+                          autolim=False)
+        ax.add_collection(LineCollection(self.frame, colors="black", linewidths=0.8, zorder=2.5),
+                          autolim=False)
+        if self.fliers:
+            ax.plot(*zip(*self.fliers), linestyle="none", marker="o", markerfacecolor="none",
+                    markeredgecolor="grey", markersize=5, zorder=2)
+        if self.dots:
+            x, y, colours = zip(*self.dots)
+            ax.scatter(x, y, s=9, c=colours, alpha=0.7, zorder=3, linewidths=0)
+        if self.means:
+            ax.plot(*zip(*self.means), linestyle="none", marker="x", color="black", markersize=8,
+                    markeredgewidth=1.8, zorder=4)
+
+
+def _box_plot(marks: _Marks, x: float, half: float, stats: dict, to_y, colour: str) -> None:
+    """One box plot at `x`, `half` inches each side, from `cbook.boxplot_stats` (box = IQR,
+    line = median, whiskers to the last value within 1.5 IQR, caps half as wide as the box)."""
+    q1, q3, med, low, high = (float(to_y(stats[k])) for k in ("q1", "q3", "med", "whislo", "whishi"))
+    marks.boxes.append(([(x - half, q1), (x + half, q1), (x + half, q3), (x - half, q3)], colour))
+    marks.whiskers += [[(x, q1), (x, low)], [(x, q3), (x, high)], [(x - half / 2, low), (x + half / 2, low)],
+                       [(x - half / 2, high), (x + half / 2, high)], [(x - half, med), (x + half, med)]]
+    marks.fliers += [(x, float(y)) for y in to_y(stats["fliers"])]
+
+
 def _box_panel(ax, box: list[float], spec: MetricSpec, groups: list, title: str, size: float,
-               rng: np.random.Generator, frame: list, grid: list) -> None:
-    """One panel of Figs. 6-8 drawn at `box` (inches) of the figure-wide axes `ax`, whose data
-    units are inches: box plots, jittered values and means of `groups` [(condition, values)],
-    the value axis of `spec.unit`, the title. Frame, tick and grid segments are added to
-    `frame` and `grid` (drawn as two collections for the whole figure)."""
+               rng: np.random.Generator, marks: _Marks) -> None:
+    """One panel of Figs. 6-8 at `box` (inches) of the figure-wide axes `ax`, whose data units
+    are inches: box plots, jittered values and means of `groups` [(condition, values)], the
+    value axis of `spec.unit`, the title. Texts are drawn here, the rest gathered in `marks`."""
     x0, y0, width, height = box
     (lo, hi), ticks = _value_range(spec.unit, [v for _, v in groups])
     k = max(len(groups), 1)
@@ -320,66 +368,57 @@ def _box_panel(ax, box: list[float], spec: MetricSpec, groups: list, title: str,
     def to_y(value):
         return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
 
-    frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
+    marks.frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
     for tick, label in zip(ticks, _tick_labels(ticks)):
         y = float(to_y(tick))
-        frame.append([(x0 - TICK, y), (x0, y)])
-        grid.append([(x0, y), (x0 + width, y)])
+        marks.frame.append([(x0 - TICK, y), (x0, y)])
+        marks.grid.append([(x0, y), (x0 + width, y)])
         ax.text(x0 - 2 * TICK, y, label, ha="right", va="center_baseline")
-    positions = list(range(1, len(groups) + 1))
     if not groups:
         ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
-    stats = cbook.boxplot_stats([v for _, v in groups]) if groups else []
-    for entry in stats:
-        for key in ("mean", "med", "q1", "q3", "cilo", "cihi", "whislo", "whishi", "fliers"):
-            entry[key] = to_y(entry[key])
-    parts = ax.bxp(stats, positions=list(to_x(positions)), widths=0.55 * width / k, patch_artist=True,
-                   manage_ticks=False, flierprops={"marker": "o", "markerfacecolor": "none",
-                                                   "markeredgecolor": "grey", "markersize": 5},
-                   medianprops={"color": "black"}) if groups else {"boxes": []}
-    for patch, (c, _) in zip(parts["boxes"], groups):
-        patch.set_facecolor(COLOURS[c])
-        patch.set_alpha(0.35)
-    for pos, (c, v) in zip(positions, groups):
-        ax.scatter(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v), s=9, color=COLOURS[c],
-                   alpha=0.7, zorder=3, linewidths=0)
+    for pos, (c, v), stats in zip(range(1, k + 1), groups, cbook.boxplot_stats([v for _, v in groups])):
         x = float(to_x(pos))
-        frame.append([(x, y0 - TICK), (x, y0)])
+        _box_plot(marks, x, 0.55 / 2 * width / k, stats, to_y, COLOURS[c])
+        marks.dots += [(float(a), float(b), COLOURS[c])
+                       for a, b in zip(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v))]
+        marks.means.append((x, float(to_y(np.mean(v)))))
+        marks.frame.append([(x, y0 - TICK), (x, y0)])
         ax.text(x, y0 - 2 * TICK, f"{NAMES[c]}\n(n={len(v)})", ha="center", va="top")
-    if groups:
-        ax.plot(to_x(positions), [float(to_y(np.mean(v))) for _, v in groups], linestyle="none",
-                marker="x", color="black", markersize=8, markeredgewidth=1.8, zorder=4)
     ax.text(x0 + width / 2, y0 + height + 6 / 72, title, ha="center", va="baseline", fontsize=size)
 
 
 def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], stats: StudyStats,
                         title: str, stem: Path, ncols: int = 4, mark: str = "") -> list[Path]:
     """Figs. 6-8: box plots by condition, means as crosses, p-values with stars. The panels are
-    drawn on one figure-wide axes in inches (`_box_panel`): a matplotlib axes per panel, with
-    its tick objects, cost most of the figure's time."""
+    drawn on one figure-wide axes in inches (`_box_panel`), each kind of mark as one collection
+    (`_Marks`): a matplotlib axes per panel, with its tick objects, and an artist per box
+    part cost most of the figure's time."""
     rng = np.random.default_rng(0)
     size = 8.5
     titles = _panel_titles(specs, stats, size)
     with matplotlib.rc_context(RC):
         figsize, boxes = _panel_boxes(titles, min(ncols, len(specs)), size, bool(mark))
         fig = Figure(figsize=figsize)
-        ax = fig.add_axes([0, 0, 1, 1])
-        ax.set_axis_off()
-        ax.set_xlim(0, figsize[0])
-        ax.set_ylim(0, figsize[1])
-        frame: list = []
-        grid: list = []
+        ax = _inch_axes(fig, figsize)
+        marks = _Marks()
         for spec, box, panel_title in zip(specs, boxes, titles):
             groups = [(c, clean(p.get(spec.column) for p in participants if p.get("condition") == c))
                       for c in CONDITIONS]
             _box_panel(ax, box, spec, [(c, v) for c, v in groups if len(v)], panel_title, size, rng,
-                       frame, grid)
-        ax.add_collection(LineCollection(grid, **GRID), autolim=False)
-        ax.add_collection(LineCollection(frame, colors="black", linewidths=0.8, zorder=2.5),
-                          autolim=False)
+                       marks)
+        marks.draw(ax)
         fig.suptitle(title + "  (x = mean; Mann-Whitney U: *** p<0.001, ** p<0.01, * p<0.05, ns)",
                      fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
         return _save(fig, stem, mark)
+
+
+def _inch_axes(fig: Figure, figsize: tuple[float, float]):
+    """An axes over the whole figure, without axis, whose data units are inches."""
+    ax = fig.add_axes([0, 0, 1, 1])
+    ax.set_axis_off()
+    ax.set_xlim(0, figsize[0])
+    ax.set_ylim(0, figsize[1])
+    return ax
 
 
 def _survey_boxes(labels: list[str], n: int, mark: bool) -> tuple[tuple, list]:
@@ -452,10 +491,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         figsize, boxes = _survey_boxes([t for item in labels for t in item] or [""], max(len(specs), 1),
                                        bool(mark))
         fig = Figure(figsize=figsize)
-        ax = fig.add_axes([0, 0, 1, 1])
-        ax.set_axis_off()
-        ax.set_xlim(0, figsize[0])
-        ax.set_ylim(0, figsize[1])
+        ax = _inch_axes(fig, figsize)
         frame: list = []
         bars: list = []
         for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels)):
