@@ -10,6 +10,7 @@ every input file with its status and the reason it was left out, if it was.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -335,6 +336,8 @@ UNDOCUMENTED = "(undocumented)"
 def _fmt(value: Any) -> str:
     if value is None:
         return ""
+    if type(value) is str:
+        return _text_cell(value)
     if isinstance(value, bool):
         return "TRUE" if value else "FALSE"
     if isinstance(value, float):
@@ -346,6 +349,10 @@ def _fmt(value: Any) -> str:
     if isinstance(value, (int, float)):
         return str(value)
     return csv_cell(value)  # text from a log: no formulas, no control characters
+
+
+_text_cell = functools.lru_cache(maxsize=1 << 16)(csv_cell)
+"""`csv_cell` of a string, remembered: ids, conditions and event types repeat in every row."""
 
 
 def write_csv(path: Path, rows: Iterable[dict], columns: Sequence[str]) -> int:

@@ -419,18 +419,21 @@ class PredictionWindows:
 
 
 _EVENT_COLUMNS = ("type", "seq", "t_utc", "t_mono", "prev", "name", "phase", "index", "set", "step")
+_NOT_DETAIL = frozenset(_EVENT_COLUMNS) | frozenset(BULKY_KEYS)
+_DETAIL_JSON = json.JSONEncoder(separators=(",", ":"), ensure_ascii=False).encode
+"""json.dumps(..., separators=(",", ":"), ensure_ascii=False), its encoder built once."""
 
 
 def event_row(event: dict, base: dict, t: float) -> dict:
     """The events.csv row of one record: its own columns, the rest (not bulky) as JSON."""
     kind = event["type"]
-    detail = {k: v for k, v in event.items() if k not in _EVENT_COLUMNS and k not in BULKY_KEYS}
+    detail = {k: v for k, v in event.items() if k not in _NOT_DETAIL}
     return {**base, "seq": event["seq"], "type": kind, "t_mono": t,
             "t_utc": event.get("t_utc", ""),
             "name": event.get("name", event.get("step", "")) if kind in ("step", "continue") else "",
             "phase": event.get("phase", ""), "index": event.get("index", ""),
             "set": event.get("set", ""),
-            "detail": json.dumps(detail, separators=(",", ":"), ensure_ascii=False) if detail else ""}
+            "detail": _DETAIL_JSON(detail) if detail else ""}
 
 
 def demonstration_row(row: dict, event: dict, t: float, valid_so_far: int) -> dict:
