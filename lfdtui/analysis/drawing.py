@@ -29,8 +29,11 @@ Drawn = list[tuple[str, str, list[Path]]]
 
 
 def _import_figures() -> None:
-    """The figure process's first task: load matplotlib and the figure code."""
-    import lfdtui.analysis.figures  # noqa: F401
+    """The figure process's first task: load matplotlib and the figure code, once for the
+    processes it forks."""
+    from lfdtui.analysis.figures import prepare
+
+    prepare()
 
 
 def _write_figures(folder: Path, selection: Selection, stats: StudyStats,

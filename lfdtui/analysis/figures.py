@@ -83,6 +83,15 @@ def _save(fig: Figure, stem: Path, mark: str = "") -> list[Path]:
     return [png, svg]
 
 
+def prepare() -> None:
+    """Load what drawing the first figure would load (the PNG and SVG writers, the font), so
+    that processes forked afterwards share it instead of each loading it."""
+    import matplotlib.backends.backend_svg  # noqa: F401
+    import PIL.PngImagePlugin  # noqa: F401
+
+    _text_width("0", 9)
+
+
 def _inches(fig: Figure, left: float, bottom: float, width: float, height: float) -> list[float]:
     """An axes rectangle given in inches from the figure's bottom-left corner, as fractions."""
     fig_width, fig_height = fig.get_size_inches()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Callable
 
 import typer
 from rich import box
@@ -106,10 +106,11 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         participants = [i.summary.metrics for i in selection.included]
         results = stats.analyse(participants, specs, zero_method=zero_method)
 
-        report_path, tables, drawn = _write_outputs(out, selection, results, specs, events,
-                                                    drawer if figures else None, compare_paper,
-                                                    include_incomplete, len(paths))
-        _print_summary(console, selection, results, len(paths), workers, read_seconds)
+        report_path, tables, drawn = _write_outputs(
+            out, selection, results, specs, events, drawer if figures else None, compare_paper,
+            include_incomplete, len(paths),
+            meanwhile=lambda: _print_summary(console, selection, results, len(paths), workers,
+                                             read_seconds))
         console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
                       + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
                       highlight=False)
@@ -123,22 +124,24 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
 
 
 def _write_outputs(out: Path, selection, results, specs, events: bool, drawer,
-                   compare_paper: bool, include_incomplete: bool, n_files: int):
-    """Write the tables, figures (by `drawer`, while the tables are written; None: none) and
-    report into `out`; (report path, tables, figures drawn)."""
+                   compare_paper: bool, include_incomplete: bool, n_files: int,
+                   meanwhile: Callable[[], None]):
+    """Write the tables, figures (by `drawer`; None: none) and report into `out`, and call
+    `meanwhile` while the figures are drawn; (report path, tables, figures drawn)."""
     from lfdtui.analysis import exports, report
 
     out.mkdir(parents=True, exist_ok=True)
     drawing = (drawer.draw(out / "figures", selection, results, specs, _threshold(selection))
                if drawer is not None and selection.included else list)
     tables = exports.write_tables(out / "tables", selection, results, with_events=events)
-    drawn = drawing()
     paper_rows = None
     if compare_paper:
         from lfdtui.analysis.paper import comparison_rows
         paper_rows = comparison_rows(selection, results)
         exports.write_csv(out / "tables" / "compare_paper.csv", paper_rows,
                           ["key", "label", "paper", "this_study", "source"])
+    meanwhile()
+    drawn = drawing()
     report_path = report.write_report(out / "report.md", selection, results, tables, drawn,
                                       include_incomplete, n_files, paper_rows)
     return report_path, tables, drawn
