@@ -21,10 +21,14 @@ pyplot, no display needed) and saved as PNG and SVG.
 Speed: every figure has a fixed layout, worked out in inches from what it holds (titles
 wrapped to their panel, margins for tick labels, axis labels and the simulated-data mark), so
 no layout engine draws it once more to measure it; titles and axis labels have fixed
-positions (automatic placement measures every tick label again); PNG text is not hinted and
-the PNG is compressed lightly (level 3: 5% larger, half the time of the default 6); SVG text
-is kept as text (``svg.fonttype: none``: smaller, faster and editable). The five figures are
-independent: `write_figures` draws them in parallel processes when asked to.
+positions (automatic placement measures every tick label again). Figs. 6-9 are drawn on one
+axes per figure whose data units are inches: frames, ticks, grid lines, boxes, whiskers,
+bars and points are a few collections for the whole figure, the tick labels plain texts (a
+matplotlib axes per panel, with its tick objects, and ten artists per box plot were most of
+the time). PNG text is not hinted and the PNG is compressed lightly (level 3: 5% larger,
+half the time of the default 6); SVG text is kept as text (``svg.fonttype: none``: smaller,
+faster and editable). The five figures are independent: `write_figures` draws them in
+parallel processes when asked to.
 """
 
 from __future__ import annotations
@@ -332,7 +336,8 @@ class _Marks:
     means: list = field(default_factory=list)       # (x, y)
 
     def draw(self, ax) -> None:
-        """Add every collection to the figure-wide axes `ax`, in matplotlib's box-plot order."""
+        """Add every collection to the figure-wide axes `ax` (grid under the boxes, whiskers
+        under their translucent boxes, values and means on top, as with `Axes.boxplot`)."""
         ax.add_collection(LineCollection(self.grid, **GRID), autolim=False)
         ax.add_collection(LineCollection(self.whiskers, colors="black", linewidths=1.0, zorder=2),
                           autolim=False)
