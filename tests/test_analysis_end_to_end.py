@@ -137,6 +137,17 @@ def test_figures_drawn_in_parallel_are_the_sequential_figures(study, analysed, t
                 (out / "figures" / f"{name}{suffix}").read_bytes(), name + suffix
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the figure process needs fork")
+def test_analyze_draws_its_figures_without_loading_matplotlib_itself(study, tmp_path):
+    # a process forked before the logs are read imports matplotlib and draws the figures
+    code = ("import sys\nfrom lfdtui.cli.main import main\ntry:\n    main(sys.argv[1:])\n"
+            "except SystemExit:\n    pass\nprint('matplotlib' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code, "analyze", str(study), "--out", str(tmp_path)],
+                          capture_output=True, text=True, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "False"
+    assert len(list((tmp_path / "figures").glob("*.png"))) == len(FIGURES)
+
+
 def test_report_links_every_table_and_figure_and_no_absolute_path(study, analysed):
     out, result = analysed
     report = (out / "report.md").read_text(encoding="utf-8")
