@@ -5,8 +5,10 @@ it imports matplotlib and the figure code (about half a second of CPU) while the
 reads and checks the logs. `FigureDrawer.draw` sends it what the figures show and returns at
 once; that process then draws the five figures in ``jobs`` processes forked from it (they
 share the loaded modules, see `figures.write_figures`) while the caller writes the tables,
-and the function `draw` returned waits for them. With ``jobs`` = 1, or without fork (not Linux), the
-figures are drawn in the caller's process when their result is asked for.
+and the function `draw` returned waits for them. The two talk over a pipe: no thread runs in
+the caller (a later fork there, e.g. to read many logs in parallel, copies no running
+thread). With ``jobs`` = 1, or without fork (not Linux), the figures are drawn in the
+caller's process when their result is asked for.
 
 This module imports no matplotlib: a caller that draws through the figure process never
 loads it.
@@ -16,8 +18,8 @@ from __future__ import annotations
 
 import multiprocessing
 import sys
-from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import replace
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -34,6 +36,27 @@ def _import_figures() -> None:
     from lfdtui.analysis.figures import prepare
 
     prepare()
+
+
+def _serve(connection: Connection, callers_end: Connection) -> None:
+    """The figure process: import, then draw what arrives and send back ("drawn", files) or
+    ("failed", the exception); nothing arrives when the analysis ends without figures. The
+    copy of the caller's end of the pipe is closed first, so that the caller closing its end
+    ends the wait."""
+    callers_end.close()
+    _import_figures()
+    try:
+        args = connection.recv()
+    except EOFError:
+        return
+    try:
+        outcome = ("drawn", _write_figures(*args))
+    except Exception as error:  # noqa: BLE001 - raised again in the caller
+        outcome = ("failed", error)
+    try:
+        connection.send(outcome)
+    except OSError:               # the caller failed and left before waiting
+        pass
 
 
 def _write_figures(folder: Path, selection: Selection, stats: StudyStats,
@@ -58,24 +81,39 @@ class FigureDrawer:
 
     def __init__(self, jobs: int):
         self.jobs = jobs
-        self._pool: ProcessPoolExecutor | None = None
+        self._connection: Connection | None = None
+        self._process = None
         if jobs >= 2 and sys.platform.startswith("linux"):
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
-            self._pool.submit(_import_figures)       # forks now; imports while the logs are read
+            context = multiprocessing.get_context("fork")
+            self._connection, theirs = context.Pipe()
+            self._process = context.Process(target=_serve, args=(theirs, self._connection),
+                                            name="lfdtui-figures")
+            self._process.start()                 # imports while the logs are read
+            theirs.close()
 
     def draw(self, folder: Path, selection: Selection, stats: StudyStats,
              specs: Sequence[MetricSpec], threshold: float | None) -> Callable[[], Drawn]:
         """Start drawing every figure of `selection` into `folder`; returns the function that
         waits for them (and draws them, without a figure process)."""
         args = (folder, figure_view(selection), stats, specs, threshold, self.jobs)
-        if self._pool is None:
+        if self._connection is None:
             return lambda: _write_figures(*args)
-        future: Future = self._pool.submit(_write_figures, *args)
-        return future.result
+        self._connection.send(args)
+        return self._result
+
+    def _result(self) -> Drawn:
+        try:
+            outcome, value = self._connection.recv()
+        except EOFError:
+            raise RuntimeError("the figure process ended without sending the figures") from None
+        if outcome == "failed":
+            raise value
+        return value
 
     def __enter__(self) -> "FigureDrawer":
         return self
 
     def __exit__(self, *exc_info) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+        if self._process is not None:
+            self._connection.close()              # a process still waiting for work ends
+            self._process.join()
