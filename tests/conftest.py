@@ -12,6 +12,15 @@ from lfdtui.world import GridWorld, load_map
 children_start_with_default_signals()   # before any test starts a child
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The modules with a test marked `slow` first, each module's tests still together and in
+    their order. Under xdist (`--dist loadfile --no-loadscope-reorder`, pyproject.toml) a
+    module is one unit of work, handed out in this order: the longest start at once rather
+    than last, with the rest of the suite spread over the other workers meanwhile."""
+    slow = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow)   # stable: the order within is kept
+
+
 @pytest.fixture(scope="session")
 def default_world() -> GridWorld:
     return GridWorld(load_map("default"), slip=0.2)

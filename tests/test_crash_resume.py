@@ -32,6 +32,8 @@ from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
 from helpers import cut_log_as_killed
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
 

@@ -69,6 +69,8 @@ from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 PACE = 0.005
 TORN_SHARE = 0.2

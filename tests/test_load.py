@@ -15,10 +15,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, parse_utc, read_log
 from lfdtui.study.session import replay
+
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 

@@ -23,6 +23,8 @@ from lfdtui.study.ledger import Ledger, next_condition
 from lfdtui.study.log import SessionLog, read_log
 from lfdtui.study.session import Session, replay
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 ENV = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
 
 

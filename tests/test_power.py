@@ -19,6 +19,8 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.analysis.power import power_rows, smallest_n, wilson, participant_seeds
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 ENV = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
 RUN = ("--n", "3,4", "--studies", "2", "--teacher", "null", "--seed", "3")
 

@@ -22,6 +22,8 @@ from lfdtui.study.log import find_sessions, read_log
 from test_serve import Tab, free_port, wait_for_port
 from test_ssh import STUDY as SSH_STUDY
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 aiohttp = pytest.importorskip("aiohttp")
 
 STUDY = SSH_STUDY + """\

@@ -33,6 +33,8 @@ import pytest
 from helpers import Tmux
 from lfdtui.study.log import find_sessions, read_log
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 IN_CI = bool(os.environ.get("LFDTUI_CI"))
 SSHD = "/usr/sbin/sshd"
 REPO = Path(__file__).resolve().parents[1]

@@ -14,6 +14,8 @@ from lfdtui.study.session import Session, replay
 from lfdtui.tui import pilot as P
 from lfdtui.tui.app import LfdApp, make_replay_app
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 
 
 class ContinueOnceTeacher(BasicTeacher):
