@@ -2,12 +2,15 @@
 
 Deterministic: a fixed seed and explicit condition, animation off, no focused text input (so
 no blinking cursor). Update after an intended change of the look with
-``pytest tests/test_tui_snapshots.py --snapshot-update`` and review the SVGs.
+``pytest -n 0 tests/test_tui_snapshots.py --snapshot-update`` and review the SVGs (`-n 0`:
+in one process, where the update also deletes the snapshots no test uses any more).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -110,3 +113,19 @@ def test_snapshot_terminal_too_small(snap_compare, small_config, tmp_path):
         assert snap_compare(app, terminal_size=(60, 20), run_before=keys())
     finally:
         session.close()
+
+
+def test_every_stored_snapshot_is_a_test_of_this_module():
+    """No stale snapshot. Run in one process, syrupy fails a run that leaves a stored snapshot
+    unused; under xdist (the suite's `-n`) it does not check that, so this test does: every
+    file under __snapshots__ is named after a test this module collects."""
+    here = Path(__file__).parent
+    collected = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-n", "0",
+                                "-p", "no:cacheprovider", Path(__file__).name],
+                               capture_output=True, text=True, cwd=here, timeout=120)
+    assert collected.returncode == 0, collected.stdout + collected.stderr
+    tests = {line.split("::", 1)[1] for line in collected.stdout.splitlines() if "::" in line}
+    assert [p.name for p in (here / "__snapshots__").iterdir()] == [Path(__file__).stem]
+    stored = [p for p in (here / "__snapshots__" / Path(__file__).stem).iterdir()]
+    assert stored and all(p.suffix == ".svg" for p in stored), stored
+    assert sorted(p.stem for p in stored if p.stem not in tests) == []
