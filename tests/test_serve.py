@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.log import NeverStarted, find_sessions, read_log
 
 aiohttp = pytest.importorskip("aiohttp")   # textual-serve's own dependency
 
@@ -304,6 +304,20 @@ class DevTools:
         raise AssertionError(f"{expression} stayed false")
 
 
+async def _first_event(sessions: Path, participant: str, timeout: float = 30.0) -> None:
+    """Until the session of `participant` has logged its first event: its log holds the
+    header alone for a moment, and the test reads that event once the browser is gone."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if any(read_log(path).events for path in find_sessions(sessions, participant)):
+                return
+        except NeverStarted:
+            pass                                       # the header is being written
+        assert time.monotonic() < deadline, "the session logged no event"
+        await asyncio.sleep(0.2)
+
+
 async def _browse(served: Served, devtools_port: int) -> None:
     async with aiohttp.ClientSession() as client:
         async with client.get(f"http://127.0.0.1:{devtools_port}/json/list") as response:
@@ -338,7 +352,7 @@ async def _browse(served: Served, devtools_port: int) -> None:
                 deadline = time.monotonic() + 4.0 + 2 * attempt
                 while time.monotonic() < deadline:
                     if sessions.exists() and find_sessions(sessions, "BRW1"):
-                        return
+                        return await _first_event(sessions, "BRW1")
                     await asyncio.sleep(0.2)
             raise AssertionError("typing a participant id in the browser started no session")
 
