@@ -25,6 +25,9 @@ from lfdtui.study.session import replay
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
+HANG = 600
+"""Seconds a driver may take before the test calls it hung: ten whole sessions share the
+cores with the other xdist workers (40 s in a serial run at load 2-5, 130 s at load 20)."""
 
 DRIVER = r"""
 import json, sys, time
@@ -64,7 +67,7 @@ def run_at_once(folder: Path, participants: list[str], seeds: list[int]) -> list
     go.touch()
     results = []
     for proc in procs:
-        out, err = proc.communicate(timeout=120)
+        out, err = proc.communicate(timeout=HANG)
         assert "Traceback" not in err, err
         results.append((proc.returncode, json.loads(out.strip().splitlines()[-1])))
     return results
