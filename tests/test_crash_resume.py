@@ -38,7 +38,9 @@ ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
 
 
-def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def lfdtui(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    """`lfdtui ARGS`; `timeout` only tells a hang from a machine busy with the other xdist
+    workers (a resume, the rest of a session, took more than 120 s at load 30)."""
     return subprocess.run([sys.executable, "-m", "lfdtui", *map(str, args)], capture_output=True,
                           text=True, env=ENV, timeout=timeout)
 

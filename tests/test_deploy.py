@@ -163,7 +163,7 @@ class Page:
     def text(self) -> str:
         return ANSI.sub(b"", self.output).decode("utf-8", "replace")
 
-    async def wait_for(self, text: str, timeout: float = 45.0) -> None:
+    async def wait_for(self, text: str, timeout: float = 180.0) -> None:
         deadline = time.monotonic() + timeout
         while text not in self.text():
             assert time.monotonic() < deadline, f"{text!r} did not arrive:\n{self.text()[-1500:]}"
@@ -318,17 +318,17 @@ http {{
     try:
         server, _, _ = start_server(tmp_path, port=upstream, public_url=site)
         procs.append(server)
-        procs.append(subprocess.Popen(["timeout", "-k", "5", "170", nginx, "-c", str(conf), "-p",
+        procs.append(subprocess.Popen(["timeout", "-k", "5", "600", nginx, "-c", str(conf), "-p",
                                        str(tmp_path)], start_new_session=True,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        procs.append(subprocess.Popen(["timeout", "-k", "5", "170", sys.executable, "-m",
+        procs.append(subprocess.Popen(["timeout", "-k", "5", "600", sys.executable, "-m",
                                        "http.server", "--bind", "127.0.0.1", str(evil_port)],
                                       cwd=tmp_path / "evil", start_new_session=True,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         wait_for_port(site_port, procs[1], tmp_path / "nginx-error.log")
         profile = tmp_path / "profile"
         procs.append(subprocess.Popen(
-            ["timeout", "-k", "5", "170", chromium, "--headless", "--no-sandbox", "--disable-gpu",
+            ["timeout", "-k", "5", "600", chromium, "--headless", "--no-sandbox", "--disable-gpu",
              "--disable-quic", "--no-first-run", "--disable-background-networking",
              "--disable-component-update", "--disable-sync", f"--user-data-dir={profile}",
              f"--ignore-certificate-errors-spki-list={spki}", "--window-size=1280,800",
