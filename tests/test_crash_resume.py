@@ -32,11 +32,15 @@ from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
 from helpers import cut_log_as_killed
 
+pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
 
 
-def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+def lfdtui(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    """`lfdtui ARGS`; `timeout` only tells a hang from a machine busy with the other xdist
+    workers (a resume, the rest of a session, took more than 120 s at load 30)."""
     return subprocess.run([sys.executable, "-m", "lfdtui", *map(str, args)], capture_output=True,
                           text=True, env=ENV, timeout=timeout)
 
