@@ -197,9 +197,9 @@ class MaxEntObjective:
         self._top = np.empty(n_states)
         self._total = np.empty(n_states)
         if compiled:
-            from lfdtui.learn import kernels  # numba: imported (and compiled) on first use
+            from lfdtui.learn.kernels import backward_block, forward_block  # numba: on first use
 
-            self._kernels = kernels
+            self._backward_block, self._forward_block = backward_block, forward_block
             self._csr = (self.matrix.indptr.astype(np.int64), self.matrix.indices.astype(np.int64),
                          self.matrix.data)
             self._is_goal = np.ascontiguousarray(world.is_goal, dtype=np.bool_)
@@ -235,7 +235,7 @@ class MaxEntObjective:
         for t in range(horizon - 1, -1, -1):
             if self.compiled:
                 step = np.empty((1, self.world.n_states, self.world.n_actions))
-                self._kernels.backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1,
+                self._backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1,
                                              step, values[t], self._total)
                 policy[t] = step[0].T
             else:
@@ -248,7 +248,7 @@ class MaxEntObjective:
         end = min(start + self.block, self.steps.horizon)
         if self.compiled:
             values = np.empty_like(end_values)
-            self._kernels.backward_block(*self._csr, reward, self._is_goal, end_values, end - start,
+            self._backward_block(*self._csr, reward, self._is_goal, end_values, end - start,
                                          self._policy, values, self._total)
             return values
         goal_reward = reward[self.goals]
@@ -278,7 +278,7 @@ class MaxEntObjective:
             if j:
                 self._block_policy(reward, start, checkpoints[j + 1])
             if self.compiled:
-                self._kernels.forward_block(*self._csr, self._policy,
+                self._forward_block(*self._csr, self._policy,
                                             min(self.block, self.steps.horizon - start),
                                             self._is_goal, mass, visits, self._total)
                 continue
