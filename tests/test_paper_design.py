@@ -212,40 +212,42 @@ def test_study_budget_and_check_commands(tmp_path):
     assert "19 start(s) below min_chance 50%" in result.output and "(2, 12) 1.2%" in result.output
 
 
-# ------------------------------------------------------------------ schema 1 logs
-def test_schema1_logs_check_replay_and_analyse(tmp_path):
-    logs = sorted(SCHEMA1.glob("*.jsonl"))
-    assert len(logs) == 2
-    for path in logs:
-        log = read_log(path)
-        assert log.header["schema"] == 1 and check_log(path).problems == []
+# ------------------------------------------------------------------ older schemas' logs
+def checked_old_logs(folder: Path, schema: int) -> list:
+    """The two shipped logs of `schema` in `folder`, each checked clean and replayed without a
+    difference; their parsed logs."""
+    paths = sorted(folder.glob("*.jsonl"))
+    assert len(paths) == 2
+    logs = [read_log(path) for path in paths]
+    for path, log in zip(paths, logs):
+        assert log.header["schema"] == schema and check_log(path).problems == []
         assert replay(path).differences == []
-        assert all("performances" not in e for e in log.events if e["type"] == "learned")
-    folder = tmp_path / "in"
-    shutil.copytree(SCHEMA1, folder)
-    result = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "out")])
+    return logs
+
+
+def analysed_copy(folder: Path, tmp_path: Path) -> str:
+    """`lfdtui analyze` of a copy of `folder` (exit 0); its report's text."""
+    shutil.copytree(folder, tmp_path / "in")
+    result = runner.invoke(app, ["analyze", str(tmp_path / "in"), "--out", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
-    assert (tmp_path / "out" / "report.md").exists()
+    return (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+
+
+def test_schema1_logs_check_replay_and_analyse(tmp_path):
+    for log in checked_old_logs(SCHEMA1, 1):
+        assert all("performances" not in e for e in log.events if e["type"] == "learned")
+    assert analysed_copy(SCHEMA1, tmp_path)
 
 
 def test_schema2_logs_check_replay_and_analyse_as_fitted(tmp_path):
     # written by lfdtui before schema 3: plain L-BFGS, NumPy kernel, neither logged
-    logs = sorted(SCHEMA2.glob("*.jsonl"))
-    assert len(logs) == 2
-    for path in logs:
-        log = read_log(path)
-        assert log.header["schema"] == 2 and check_log(path).problems == []
-        assert replay(path).differences == []
+    for log in checked_old_logs(SCHEMA2, 2):
         settings = [e["learner_settings"] for e in log.events if e["type"] == "learned"]
         assert settings and all("kernel" not in s and "precondition" not in s for s in settings)
-    result = runner.invoke(app, ["replay", str(logs[0]), "--headless", "--verify"])
+    first = sorted(SCHEMA2.glob("*.jsonl"))[0]
+    result = runner.invoke(app, ["replay", str(first), "--headless", "--verify"])
     assert result.exit_code == 0 and "verified" in result.output, result.output
-    folder = tmp_path / "in"
-    shutil.copytree(SCHEMA2, folder)
-    result = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "out")])
-    assert result.exit_code == 0, result.output
-    assert "* analysed: **2** participants (EF 1, NF 1)" in \
-        (tmp_path / "out" / "report.md").read_text(encoding="utf-8")
+    assert "* analysed: **2** participants (EF 1, NF 1)" in analysed_copy(SCHEMA2, tmp_path)
 
 
 def test_schema1_header_reads_with_schema1_defaults():

@@ -19,6 +19,12 @@ import numba
 import numpy as np
 
 
+def csr_arrays(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(indptr, indices, data) of a scipy CSR matrix in the dtypes the loops are compiled for
+    (int64, int64, float64)."""
+    return matrix.indptr.astype(np.int64), matrix.indices.astype(np.int64), matrix.data
+
+
 @numba.njit(cache=True, nogil=True)
 def backward_block(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, reward: np.ndarray,
                    is_goal: np.ndarray, end_values: np.ndarray, steps: int, policy: np.ndarray,

@@ -197,11 +197,10 @@ class MaxEntObjective:
         self._top = np.empty(n_states)
         self._total = np.empty(n_states)
         if compiled:
-            from lfdtui.learn.kernels import backward_block, forward_block  # numba: on first use
+            from lfdtui.learn.kernels import backward_block, csr_arrays, forward_block  # numba
 
             self._backward_block, self._forward_block = backward_block, forward_block
-            self._csr = (self.matrix.indptr.astype(np.int64), self.matrix.indices.astype(np.int64),
-                         self.matrix.data)
+            self._csr = csr_arrays(self.matrix)
             self._is_goal = np.ascontiguousarray(world.is_goal, dtype=np.bool_)
 
     def _backward_step(self, reward: np.ndarray, goal_reward: np.ndarray, next_values: np.ndarray,
@@ -232,11 +231,11 @@ class MaxEntObjective:
         values = np.empty((horizon + 1, self.world.n_states))
         policy = np.empty((horizon, self.world.n_actions, self.world.n_states))
         values[horizon] = self._final_values(reward)
+        step = np.empty((1, self.world.n_states, self.world.n_actions))  # compiled layout
         for t in range(horizon - 1, -1, -1):
             if self.compiled:
-                step = np.empty((1, self.world.n_states, self.world.n_actions))
-                self._backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1,
-                                             step, values[t], self._total)
+                self._backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1, step,
+                                     values[t], self._total)
                 policy[t] = step[0].T
             else:
                 self._backward_step(reward, goal_reward, values[t + 1], policy[t], values[t])
@@ -249,7 +248,7 @@ class MaxEntObjective:
         if self.compiled:
             values = np.empty_like(end_values)
             self._backward_block(*self._csr, reward, self._is_goal, end_values, end - start,
-                                         self._policy, values, self._total)
+                                 self._policy, values, self._total)
             return values
         goal_reward = reward[self.goals]
         values, scratch = end_values.copy(), np.empty_like(end_values)
@@ -279,8 +278,8 @@ class MaxEntObjective:
                 self._block_policy(reward, start, checkpoints[j + 1])
             if self.compiled:
                 self._forward_block(*self._csr, self._policy,
-                                            min(self.block, self.steps.horizon - start),
-                                            self._is_goal, mass, visits, self._total)
+                                    min(self.block, self.steps.horizon - start),
+                                    self._is_goal, mass, visits, self._total)
                 continue
             for t in range(start, min(start + self.block, self.steps.horizon)):
                 visits += mass

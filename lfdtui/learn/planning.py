@@ -57,12 +57,11 @@ def value_iteration(
     threshold = tolerance * (1.0 - discount) / discount
     values = np.zeros(n_states)
     if compiled:
-        from lfdtui.learn.kernels import value_iteration_loop
+        from lfdtui.learn.kernels import csr_arrays, value_iteration_loop
 
         iteration = value_iteration_loop(
-            matrix.indptr.astype(np.int64), matrix.indices.astype(np.int64), matrix.data,
-            np.ascontiguousarray(reward, dtype=float), discount, threshold, max_iterations,
-            values, np.empty(n_states))
+            *csr_arrays(matrix), np.ascontiguousarray(reward, dtype=float), discount, threshold,
+            max_iterations, values, np.empty(n_states))
     else:
         values, iteration = _iterate(matrix, reward, discount, threshold, max_iterations, values)
     q = reward + discount * (matrix @ values).reshape(n_actions, n_states)

@@ -436,10 +436,12 @@ def _close(mine, theirs) -> bool:
     mine, theirs = (v if isinstance(v, list) else [v] for v in (mine, theirs))
     if len(mine) != len(theirs):
         return False
-    numbers = (int, float)
-    return all(isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool)
-               and not isinstance(b, bool)
+    return all(_is_number(a) and _is_number(b)
                and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs))
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def _normalise(value):
