@@ -87,8 +87,13 @@ class GridMap:
         return int(self.state_of[r, c])
 
     def cell(self, state: int) -> Cell:
-        r, c = self.cells[state]
-        return int(r), int(c)
+        return self._cell_tuples[state]
+
+    @cached_property
+    def _cell_tuples(self) -> list[Cell]:
+        """`cells` as (row, col) tuples of ints: `cell` is asked thousands of times a session,
+        where unpacking a NumPy row each time was a few microseconds."""
+        return [(int(r), int(c)) for r, c in self.cells]
 
     def kind(self, state: int) -> str:
         """'preferred', 'non_preferred' or 'free'."""
