@@ -8,8 +8,9 @@ import stat
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lfdtui.errors import LfdError
@@ -438,3 +439,64 @@ def test_the_log_schema_spells_the_name_rule_as_the_study_vocabulary_does():
     assert found["participant"] == found["platform_parameters"] == f"^{NAME_REGEX}$"
     assert all(pattern != f"^{NAME_REGEX}$" for key, pattern in found.items()
                if key not in ("participant", "platform_parameters"))
+
+
+# ----------------------------------------------------------------- as_logged
+
+def _typed(value):
+    """A value with every type spelled out (a float by its hex: -0.0 and 0.0 differ)."""
+    if isinstance(value, dict):
+        return ("dict", [(k, _typed(v)) for k, v in value.items()])
+    if isinstance(value, list):
+        return ("list", [_typed(v) for v in value])
+    return (type(value).__name__, value.hex() if isinstance(value, float) else value)
+
+
+_scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(), st.integers(min_value=2**62, max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+    st.sampled_from(["\ud800", "é", "up", ""]),
+    st.builds(np.float64, st.floats(allow_nan=False)), st.builds(np.int64, st.integers(-5, 5)))
+_values = st.one_of(_scalars, st.lists(_scalars, max_size=4), st.tuples(_scalars, _scalars),
+                    st.lists(st.lists(_scalars, max_size=2), max_size=2),
+                    st.dictionaries(st.text(max_size=3), _scalars, max_size=2))
+
+
+def _round_trip(record):
+    try:
+        return _typed(json.loads(log_module.encode_line(record)))
+    except Exception as error:  # noqa: BLE001 - the type is what is compared
+        return type(error)
+
+
+def _fast(record):
+    try:
+        return _typed(log_module.as_logged(record))
+    except Exception as error:  # noqa: BLE001
+        return type(error)
+
+
+@settings(max_examples=400, deadline=None)
+@example({"u": float("nan")})
+@example({"path": [1.0, float("-inf")]})
+@example({"text": "\ud800"})
+@example({"seed": 2**64, "digits": 10**5000})
+@example({"é": 1})
+@example({"u": np.float64(0.5), "moves": np.int64(3)})
+@example({"cells": ((1, 2), (3, 4))})
+@example({"zero": -0.0, "flag": True, "none": None, "one": 1, "half": 0.5})
+@given(st.dictionaries(st.one_of(st.text(max_size=4), st.sampled_from(["é", "u"])), _values,
+                       max_size=6))
+def test_as_logged_is_the_json_round_trip_value_for_value_and_type_for_type(record):
+    assert _fast(record) == _round_trip(record)
+
+
+def test_as_logged_copies_a_move_directly_and_shares_no_list_with_the_engine(monkeypatch):
+    cell = [4, 0]
+    move = {"type": "move", "seq": 3, "t_mono": 1.25, "action": "up", "slipped": False,
+            "u": 0.8897387912781343, "from": cell, "to": (3, 0), "budget": 13}
+    monkeypatch.setattr(log_module, "encode_line", lambda record: pytest.fail("round trip"))
+    logged = log_module.as_logged(move)
+    assert logged == {**move, "to": [3, 0]} and type(logged["to"]) is list
+    cell.append(9)
+    assert logged["from"] == [4, 0]

@@ -7,12 +7,11 @@ how it runs them unless ``--keep-logs`` asks for real (crash-safe) log files.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.log import LOG_SCHEMA_VERSION, SessionLog, encode_line, format_utc, make_header, utc_now
+from lfdtui.study.log import LOG_SCHEMA_VERSION, SessionLog, as_logged, format_utc, make_header, utc_now
 from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 
 
@@ -44,7 +43,7 @@ class MemorySession:
             last = self.events[-1]["t_mono"] if self.events else 0.0
             event = {"type": kind, "seq": len(self.events) + 1, "t_utc": self._t_utc,
                      "t_mono": round(max(self.clock(), last), 6), **data}
-            event = json.loads(encode_line(event))  # exactly what a log file would hold
+            event = as_logged(event)  # exactly what a log file would hold
             self.events.append(event)
             out.append(event)
         return out

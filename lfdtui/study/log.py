@@ -22,6 +22,7 @@ from __future__ import annotations
 import errno
 import hashlib
 import json
+import math
 import os
 import platform
 import re
@@ -201,6 +202,52 @@ def encode_line(record: dict) -> bytes:
     text = json.dumps(record, ensure_ascii=False, separators=(",", ":"), allow_nan=False,
                       default=_json_default)
     return (text + "\n").encode("utf-8")
+
+
+class _NotFlat(Exception):
+    """A value `as_logged` leaves to the JSON round trip."""
+
+
+LOGGED_INT_LIMIT = 1 << 63
+"""Ints copied directly are below this in magnitude (far from the digit limit of int -> str)."""
+
+
+def _logged_scalar(value: Any) -> Any:
+    kind = type(value)
+    if kind is str:
+        if value.isascii():
+            return value
+    elif kind is float:
+        if math.isfinite(value):
+            return value
+    elif kind is int:
+        if -LOGGED_INT_LIMIT < value < LOGGED_INT_LIMIT:
+            return value
+    elif kind is bool or value is None:
+        return value
+    raise _NotFlat
+
+
+def _logged_value(value: Any) -> Any:
+    if type(value) is list or type(value) is tuple:
+        return [_logged_scalar(item) for item in value]
+    return _logged_scalar(value)
+
+
+def as_logged(record: dict) -> dict:
+    """``json.loads(encode_line(record))``: the record as a log line holds it, read back. A
+    flat record (ASCII keys; values ASCII strings, finite floats, ints, bools, None, or lists
+    and tuples of them: a move, most of a session's records) is copied without JSON, to the
+    same values and types; any other goes through the round trip (and its errors)."""
+    try:
+        copy = {}
+        for key, value in record.items():
+            if type(key) is not str or not key.isascii():
+                raise _NotFlat
+            copy[key] = _logged_value(value)
+        return copy
+    except _NotFlat:
+        return json.loads(encode_line(record))
 
 
 def _fsync_dir(folder: Path) -> None:
