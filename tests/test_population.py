@@ -264,3 +264,24 @@ def test_weighted_choice_draws_what_generator_choice_draws():
         p = w / w.sum()
         assert weighted_choice(ours, p) == int(numpy_choice.choice(4, p=p))
     assert ours.random() == numpy_choice.random()  # the same stream consumed
+
+
+def test_a_model_teachers_cached_key_choice_draws_what_the_model_computes_at_every_move(config):
+    from types import SimpleNamespace
+
+    from lfdtui.sim.models import AdaptiveTeacher, weighted_choice
+    from lfdtui.world.dynamics import GridWorld
+
+    world = GridWorld(config.load_map())
+    cached = AdaptiveTeacher(np.random.default_rng(11), {"beta": 1.7})
+    computed = AdaptiveTeacher(np.random.default_rng(11), {"beta": 1.7})
+    walk = np.random.default_rng(5)
+    keys = []
+    for _ in range(600):  # positions revisited, so most draws come from the cache
+        position = int(walk.choice(world.start_states))
+        target = ("preferred", "non_preferred")[int(walk.integers(2))]
+        demo = SimpleNamespace(position=position, budget=SimpleNamespace(target=target))
+        key = cached.next_move(world, demo)
+        assert key == weighted_choice(computed.rng, computed._key_probabilities(world, target, position))
+        keys.append(key)
+    assert len(set(keys)) == 4 and len(cached._move_cdfs) < 600

@@ -49,6 +49,8 @@ Parameters come from a population (`lfdtui.sim.population`): each participant dr
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from lfdtui.explain import OUTCOMES
@@ -71,13 +73,23 @@ RESPONSE_TIME = {"choose_start": "rt_choose_start", "move": "rt_move",
 """Which response-time parameter times each event (others: rt_read; see `seconds`)."""
 
 
+def choice_cdf(p: np.ndarray) -> list[float]:
+    """The cumulative sum `Generator.choice(len(p), p=p)` searches, normalised as it does."""
+    cdf = np.cumsum(p)
+    cdf /= cdf[-1]
+    return cdf.tolist()
+
+
+def draw_from_cdf(rng: np.random.Generator, cdf: list[float]) -> int:
+    """The index `rng.choice` draws from `cdf`: one uniform draw, searched from the right."""
+    return bisect.bisect_right(cdf, rng.random())
+
+
 def weighted_choice(rng: np.random.Generator, p: np.ndarray) -> int:
     """The index `rng.choice(len(p), p=p)` draws (the same cumulative sum, the same one
     uniform draw, the same search), without its argument checks: a simulated move is drawn
     about a thousand times per session, where those checks were half the draw's cost."""
-    cdf = np.cumsum(p)
-    cdf /= cdf[-1]
-    return int(np.searchsorted(cdf, rng.random(), side="right"))
+    return draw_from_cdf(rng, choice_cdf(p))
 
 
 class ModelTeacher(BasicTeacher):
@@ -107,6 +119,7 @@ class ModelTeacher(BasicTeacher):
         self.last_level = 3
         self._observed_step = None
         self._remembered = 0
+        self._move_cdfs: dict[tuple[int, str, int], list[float]] = {}
 
     # -------------------------------------------------------------------- observing
     def act(self, engine: E.StudyEngine) -> tuple[str, dict]:
@@ -158,12 +171,20 @@ class ModelTeacher(BasicTeacher):
 
     # --------------------------------------------------------------- demonstrating
     def next_move(self, world, demo) -> int:
-        """A Boltzmann choice over keys by expected distance to the target after the move."""
-        distance = self._distance(world, demo.budget.target).astype(float)
-        expected = (world.probabilities[demo.position]
-                    * distance[world.successors[demo.position]]).sum(axis=1)      # (A,)
+        """A Boltzmann choice over keys by expected distance to the target after the move
+        (its distribution worked out once per cell and target: it depends on nothing else)."""
+        key = (id(world), demo.budget.target, demo.position)
+        if key not in self._move_cdfs:
+            self._move_cdfs[key] = choice_cdf(self._key_probabilities(world, *key[1:]))
+        return draw_from_cdf(self.rng, self._move_cdfs[key])
+
+    def _key_probabilities(self, world, target: str, position: int) -> np.ndarray:
+        """(A,) probability of pressing each key at `position` on the way to `target`."""
+        distance = self._distance(world, target).astype(float)
+        expected = (world.probabilities[position]
+                    * distance[world.successors[position]]).sum(axis=1)      # (A,)
         weights = np.exp(-self.beta * (expected - expected.min()))
-        return weighted_choice(self.rng, weights / weights.sum())
+        return weights / weights.sum()
 
     def choose_start(self, engine: E.StudyEngine, world, budgets) -> int:
         starts = world.start_states
