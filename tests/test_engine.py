@@ -494,8 +494,21 @@ def test_log_lines_are_json_objects_with_meta(tmp_path):
 def test_stream_uniform_is_the_streams_first_random_draw_bit_for_bit():
     from lfdtui.study.engine import SEED_STREAMS, stream_rng, stream_uniform
 
-    for seed in (0, 1, 987654321, 2**63 - 1):
-        for stream in SEED_STREAMS:
-            for index in (0, 1, 7, 12345):
-                assert stream_uniform(seed, stream, index) == \
-                    float(stream_rng(seed, stream, index).random())
+    for seed in (0, 1, 987654321, 2**32, 2**63 - 1, 2**64 + 5):
+        for stream, number in SEED_STREAMS.items():
+            for index in (0, 1, 7, 12345, 2**32 + 1):
+                numpy_seed = np.random.SeedSequence([seed, number, index])
+                first = float(np.random.default_rng(numpy_seed).random())
+                assert stream_uniform(seed, stream, index) == first
+                assert float(stream_rng(seed, stream, index).random()) == first
+                assert stream_rng(seed, stream, index).integers(2**63 - 1) == \
+                    np.random.default_rng(numpy_seed).integers(2**63 - 1)
+
+
+def test_a_negative_stream_seed_is_refused_as_numpy_refuses_it():
+    from lfdtui.study.engine import stream_uniform
+
+    with pytest.raises(ValueError):
+        np.random.SeedSequence([-1, 1, 0])
+    with pytest.raises(ValueError, match="non-negative"):
+        stream_uniform(-1, "move", 0)

@@ -84,15 +84,29 @@ def stream_rng(seed: int, stream: str, index: int) -> np.random.Generator:
     Each draw depends only on (seed, stream, index), never on what happened before, so a
     resumed or replayed session draws exactly what the original drew.
     """
-    return np.random.default_rng(np.random.SeedSequence([seed, SEED_STREAMS[stream], index]))
+    return np.random.default_rng(stream_seed(seed, stream, index))
 
 
 def stream_uniform(seed: int, stream: str, index: int) -> float:
     """``float(stream_rng(seed, stream, index).random())``, the same bits, at half the cost
     (drawn once per move): PCG64's first 64-bit output as a double, its top 53 bits times
     2^-53, which is how NumPy's Generator.random() turns PCG64's output into a double."""
-    bits = np.random.PCG64(np.random.SeedSequence([seed, SEED_STREAMS[stream], index]))
+    bits = np.random.PCG64(stream_seed(seed, stream, index))
     return (int(bits.random_raw()) >> 11) * (1.0 / 9007199254740992.0)
+
+
+def stream_seed(seed: int, stream: str, index: int) -> np.random.SeedSequence:
+    """``SeedSequence([seed, SEED_STREAMS[stream], index])``, the same pool, given the uint32
+    words NumPy would make of the three ints (each int's little-endian 32-bit words, at least
+    one): converting them itself is most of SeedSequence's cost."""
+    words = []
+    for value in (seed, SEED_STREAMS[stream], index):
+        if value < 0:
+            raise ValueError(f"a seed must be a non-negative integer, not {value}")
+        words.append(value & 0xFFFFFFFF)
+        while value := value >> 32:
+            words.append(value & 0xFFFFFFFF)
+    return np.random.SeedSequence(np.array(words, dtype=np.uint32))
 
 
 @dataclass
