@@ -29,3 +29,7 @@ class MapError(LfdError):
 
 class DemoError(LfdError):
     """A demonstrations file is malformed or impossible under the dynamics."""
+
+
+class SimulationError(LfdError):
+    """A simulated participant could not finish its session."""

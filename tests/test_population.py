@@ -18,6 +18,7 @@ from lfdtui.errors import LfdError
 from lfdtui.sim.memory import simulate_in_memory
 from lfdtui.sim.population import PARAMETERS, PopulationError, load_population, parse_population
 from lfdtui.sim.teachers import run_simulated_session
+from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger, next_condition
 from lfdtui.study.log import SessionLog, read_log
@@ -82,7 +83,7 @@ def test_population_check_gives_one_error_line(tmp_path):
     assert result.returncode == 2 and result.stdout == ""
     assert result.stderr.count("\n") == 1 and result.stderr.startswith(f"error: {bad}: parameters.lapse_final")
     ok = lfdtui("population", "check", "default")
-    assert ok.returncode == 0 and "ok: population 'default', 20 parameters" in ok.stdout
+    assert ok.returncode == 0 and "ok: population 'default', 21 parameters" in ok.stdout
 
 
 # ------------------------------------------------------------------------ teachers
@@ -285,3 +286,59 @@ def test_a_model_teachers_cached_key_choice_draws_what_the_model_computes_at_eve
         assert key == weighted_choice(computed.rng, computed._key_probabilities(world, target, position))
         keys.append(key)
     assert len(set(keys)) == 4 and len(cached._move_cdfs) < 600
+
+
+def _longest_invalid_run(log) -> int:
+    run = longest = 0
+    for event in log.events:
+        if event["type"] == "demo_end" and not event["practice"]:
+            run = 0 if event["valid"] else run + 1
+            longest = max(longest, run)
+    return longest
+
+
+def test_a_noisy_driver_far_from_the_goals_tries_elsewhere_and_finishes():
+    # Found by a power run: this participant (beta 1.07, home radius 1, explore 0.006) failed
+    # 568 of its first 570 demonstrations from the same region and never ended its session.
+    from lfdtui.analysis.power import participant_seeds
+
+    config, people = study_from_text(""), load_population(None)
+    seed = participant_seeds(1, 13, 140)[6]
+    drawn = people.draw(seed)
+    assert round(drawn["beta"], 2) == 1.07 and drawn["home_radius"] == 1
+    log = simulate_in_memory(config, "sim-n13-s0140-006", "ef", seed, "null", people)
+    assert log.events[-1]["type"] == "end"
+    assert log.header["teacher"]["parameters"]["give_up_after"] == drawn["give_up_after"]
+    assert 0 < _longest_invalid_run(log) <= 40
+
+
+def test_a_model_teacher_starts_afresh_after_give_up_after_invalid_demonstrations_in_a_row(config):
+    from lfdtui.sim.models import IroningTeacher
+
+    engine = E.StudyEngine(config, "ef", 0, config.load_map().text, config.load_practice_map().text)
+    world, budgets = engine.world, engine.budgets
+    teacher = IroningTeacher(np.random.default_rng(3), {"give_up_after": 3, "explore": 0.0})
+    first = teacher.choose_start(engine, world, budgets)
+    homes = [teacher.home]
+    for _ in range(8):  # every demonstration invalid
+        teacher.choose_start(engine, world, budgets)
+        homes.append(teacher.home)
+    assert homes[:3] == [first] * 3           # three starts near the first, all failed
+    assert homes[3] != first                  # the fourth start is anywhere: a new home
+    assert homes[4:6] == [homes[3]] * 2 and homes[6] != homes[3]  # and again
+    engine.valid_demos.append(None)  # a valid demonstration ends the run of failures
+    teacher.choose_start(engine, world, budgets)
+    assert teacher._failures == 0
+
+
+def test_a_session_that_never_ends_is_a_clear_error_naming_it():
+    from lfdtui.errors import SimulationError
+    from lfdtui.sim.memory import MemorySession
+    from lfdtui.sim.teachers import SimulatedClock, drive_session, make_teacher
+
+    config = study_from_text("")
+    engine = E.StudyEngine(config, "ef", 9, config.load_map().text, config.load_practice_map().text)
+    header = {"type": "header", "participant": "P09"}
+    session = MemorySession(engine, header, SimulatedClock())
+    with pytest.raises(SimulationError, match=r"P09 \(seed 9, teacher basic\) did not end in 30 events"):
+        drive_session(session, make_teacher("basic", 9), max_events=30)

@@ -64,7 +64,8 @@ FIXED_PARAMETERS = {
     "memory_decay": 0.0, "lapse_initial": 0.1, "lapse_final": 0.1, "certainty_mean": 4.5,
     "certainty_knowledge": 1.0, "certainty_noise": 0.8, "rt_read": 8.0, "rt_choose_start": 3.0,
     "rt_move": 0.5, "rt_explanation": 20.0, "rt_action_prediction": 6.0,
-    "rt_goal_prediction": 5.0, "rt_survey": 25.0, "rt_sigma": 0.35, "rt_uncertainty": 0.5}
+    "rt_goal_prediction": 5.0, "rt_survey": 25.0, "rt_sigma": 0.35, "rt_uncertainty": 0.5,
+    "give_up_after": 5}
 """A teacher's parameters without a population (every one the same; a population overrides)."""
 
 RESPONSE_TIME = {"choose_start": "rt_choose_start", "move": "rt_move",
@@ -120,6 +121,8 @@ class ModelTeacher(BasicTeacher):
         self._observed_step = None
         self._remembered = 0
         self._move_cdfs: dict[tuple[int, str, int], list[float]] = {}
+        self._valid_before: int | None = None   # valid demonstrations at the last study start
+        self._failures = 0                      # invalid study demonstrations in a row
 
     # -------------------------------------------------------------------- observing
     def act(self, engine: E.StudyEngine) -> tuple[str, dict]:
@@ -190,6 +193,9 @@ class ModelTeacher(BasicTeacher):
         starts = world.start_states
         if world is not engine.world:  # the practice map: anywhere
             return int(self.rng.choice(starts))
+        if self._failed_in_a_row(engine) >= self.parameters["give_up_after"]:
+            self._failures, self.home = 0, int(self.rng.choice(starts))
+            return self.home
         if self.home is None and self.rng.random() < self.prefer_preferred:
             towards_preferred = starts[budgets.targets_preferred[starts]]
             starts = towards_preferred if len(towards_preferred) else starts
@@ -197,6 +203,14 @@ class ModelTeacher(BasicTeacher):
         if self.home is None:
             self.home = start
         return start
+
+    def _failed_in_a_row(self, engine: E.StudyEngine) -> int:
+        """Invalid study demonstrations since the last valid one (asked once per start)."""
+        valid = len(engine.valid_demos)
+        if self._valid_before is not None:
+            self._failures = 0 if valid > self._valid_before else self._failures + 1
+        self._valid_before = valid
+        return self._failures
 
     def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
         return self._ironing_start(world, starts)

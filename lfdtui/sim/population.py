@@ -64,6 +64,8 @@ PARAMETERS = {
     "rt_survey": "median seconds for a survey page",
     "rt_sigma": "sd of the log of one response time around the participant's median",
     "rt_uncertainty": "extra response time of a guessed prediction, as a fraction (known: 0)",
+    "give_up_after": "invalid demonstrations in a row after which the participant starts "
+                     "afresh: the next start anywhere, and the region around it the new home",
 }
 """Every teacher parameter a population gives a distribution, in drawing order."""
 
@@ -74,7 +76,8 @@ RANGES = {**{k: (0.0, 1.0) for k in PROBABILITIES}, "beta": (0.0, math.inf),
           "certainty_knowledge": (-6.0, 6.0), "certainty_noise": (0.0, math.inf),
           **{k: (0.01, math.inf) for k in PARAMETERS if k.startswith("rt_") and k not in
              ("rt_sigma", "rt_uncertainty")},
-          "rt_sigma": (0.0, math.inf), "rt_uncertainty": (0.0, math.inf)}
+          "rt_sigma": (0.0, math.inf), "rt_uncertainty": (0.0, math.inf),
+          "give_up_after": (1.0, math.inf)}
 """What each parameter can mean; every distribution is bounded to its range."""
 
 DISTRIBUTIONS = {"fixed": ("value",), "normal": ("mean", "sd"), "lognormal": ("median", "sigma"),

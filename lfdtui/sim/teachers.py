@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from lfdtui.errors import SimulationError
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
@@ -158,7 +159,11 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
         session.submit(event_type, data)
         if pace:
             time.sleep(pace)
-    raise RuntimeError(f"simulated session {session.participant} did not end in {max_events} events")
+    raise SimulationError(
+        f"simulated session {session.participant} (seed {session.engine.seed}, teacher "
+        f"{teacher.name}) did not end in {max_events} events, stopped at step "
+        f"{session.step.name!r}", hint="its teacher model cannot finish this study: see "
+        "its parameters in the session header, and the population (lfdtui population show)")
 
 
 def simulation_header(teacher_name: str, population, parameters: dict | None) -> dict:
