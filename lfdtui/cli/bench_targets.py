@@ -11,7 +11,10 @@ Rows (work: baseline, target ratio):
     tracemalloc for its peak. Both fit rows again as schema-2 logs were fitted (plain L-BFGS,
     NumPy kernel: the figures before this schema's defaults).
   * `lfdtui run` from start to its first screen in an 80x24 tmux pane: `python -c "import
-    textual.app"`, whole process (<= 2x); best of 3 each. Without tmux the row says so.
+    textual.app"`, whole process (<= 2x); best of 3 each. Twice: as the environment starts
+    both, and with a bytecode cache both wrote on an untimed first run (PYTHONPYCACHEPREFIX in
+    the scratch folder): under PYTHONDONTWRITEBYTECODE a source tree's modules are compiled at
+    every start while textual's installed bytecode is read. Without tmux the rows say so.
 """
 
 from __future__ import annotations
@@ -137,10 +140,11 @@ def learner_rows(large: int = 128) -> list[dict[str, Any]]:
     return rows
 
 
-def _tmux_first_screen(command: list[str], marker: str, timeout: float = 60.0) -> float | None:
+def _tmux_first_screen(command: list[str], marker: str, env: dict[str, str],
+                       timeout: float = 60.0) -> float | None:
     """Seconds from starting `command` in a fresh 80x24 tmux server to `marker` on screen."""
     socket = f"lfdtui-bench-{os.getpid()}"
-    env = {k: v for k, v in os.environ.items() if not k.startswith("TMUX")}
+    env = {k: v for k, v in env.items() if not k.startswith("TMUX")}
     tmux: Callable[..., subprocess.CompletedProcess] = lambda *a: subprocess.run(  # noqa: E731
         ["tmux", "-L", socket, "-f", os.devnull, *a], env=env, capture_output=True, text=True)
     start = time.perf_counter()
@@ -155,32 +159,50 @@ def _tmux_first_screen(command: list[str], marker: str, timeout: float = 60.0) -
         tmux("kill-server")
 
 
+STARTUP_WORK = "run: start to first screen (tmux 80x24)"
+WARM_STARTUP_WORK = "run: start to first screen, both from a bytecode cache (tmux 80x24)"
+
+
 def startup_rows() -> list[dict[str, Any]]:
-    """`lfdtui run` to its first screen against `python -c "import textual.app"`."""
+    """`lfdtui run` to its first screen against `python -c "import textual.app"`, best of 3
+    each: as this environment starts both, then with a bytecode cache that both write on a
+    first run and read on the timed ones (as an installed copy, whose bytecode pip writes)."""
+    if shutil.which("tmux") is None:
+        return [_row(work, float("nan"), "import textual.app", float("nan"), "<= 2x", False,
+                     note="tmux not found: not measured") for work in (STARTUP_WORK, WARM_STARTUP_WORK)]
+    with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as scratch:
+        folder = Path(scratch)
+        cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        cached["PYTHONPYCACHEPREFIX"] = str(folder / "bytecode")
+        note = {"note": "lfdtui's modules compiled at every start (no bytecode cache may be "
+                        "written: PYTHONDONTWRITEBYTECODE)"} if _compiled_at_start() else {}
+        return [_startup_row(folder, STARTUP_WORK, dict(os.environ), warm_up=False, **note),
+                _startup_row(folder, WARM_STARTUP_WORK, cached, warm_up=True)]
+
+
+def _startup_row(folder: Path, work: str, env: dict[str, str], warm_up: bool,
+                 **extra: Any) -> dict[str, Any]:
+    """One start-up row in `env`; with `warm_up`, each command runs once untimed first."""
     from lfdtui.tui.pilot import BENCH_STUDY
 
-    baseline = min(_process_seconds([sys.executable, "-c", "import textual.app"]) for _ in range(3))
-    if shutil.which("tmux") is None:
-        return [_row("run: start to first screen", float("nan"), "import textual.app", baseline,
-                     "<= 2x", False, note="tmux not found: not measured")]
-    with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as scratch:
-        study = Path(scratch) / "bench.toml"
-        study.write_text(BENCH_STUDY, encoding="utf-8")
-        times = []
-        for run in range(3):
-            command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef", "--pilot",
-                              "--study", str(study), "--sessions", str(Path(scratch) / "sessions"))
-            seconds = _tmux_first_screen(command, "quit")
-            if seconds is not None:
-                times.append(seconds)
-    if not times:
-        return [_row("run: start to first screen", float("nan"), "import textual.app", baseline,
-                     "<= 2x", False, note="the first screen did not appear within 60 s")]
-    first = min(times)
-    note = {"note": "lfdtui's modules compiled at every start (no bytecode cache may be "
-                    "written: PYTHONDONTWRITEBYTECODE)"} if _compiled_at_start() else {}
-    return [_row("run: start to first screen (tmux 80x24)", first, "import textual.app", baseline,
-                 "<= 2x", first <= 2 * baseline, **note)]
+    study = folder / "bench.toml"
+    study.write_text(BENCH_STUDY, encoding="utf-8")
+    baseline_command = [sys.executable, "-c", "import textual.app"]
+    sessions = folder / ("sessions-warm" if warm_up else "sessions")
+    if warm_up:
+        _process_seconds(baseline_command, env)
+    baseline = min(_process_seconds(baseline_command, env) for _ in range(3))
+    times = []
+    for run in range(4 if warm_up else 3):
+        command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef", "--pilot",
+                          "--study", str(study), "--sessions", str(sessions))
+        times.append(_tmux_first_screen(command, "quit", env))
+    timed = [t for t in times[1 if warm_up else 0:] if t is not None]
+    if not timed:
+        return _row(work, float("nan"), "import textual.app", baseline, "<= 2x", False,
+                    note="the first screen did not appear within 60 s")
+    first = min(timed)
+    return _row(work, first, "import textual.app", baseline, "<= 2x", first <= 2 * baseline, **extra)
 
 
 def _compiled_at_start() -> bool:
