@@ -503,6 +503,10 @@ def test_stream_uniform_is_the_streams_first_random_draw_bit_for_bit():
                 assert float(stream_rng(seed, stream, index).random()) == first
                 assert stream_rng(seed, stream, index).integers(2**63 - 1) == \
                     np.random.default_rng(numpy_seed).integers(2**63 - 1)
+    for kind in (np.int8, np.int16, np.int32, np.uint8, np.uint16, np.uint32, np.int64, np.uint64):
+        numpy_seed = np.random.SeedSequence([kind(100), SEED_STREAMS["move"], kind(7)])
+        assert stream_uniform(kind(100), "move", kind(7)) == \
+            float(np.random.default_rng(numpy_seed).random())
 
 
 def test_a_negative_stream_seed_is_refused_as_numpy_refuses_it():

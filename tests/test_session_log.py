@@ -500,3 +500,11 @@ def test_as_logged_copies_a_move_directly_and_shares_no_list_with_the_engine(mon
     assert logged == {**move, "to": [3, 0]} and type(logged["to"]) is list
     cell.append(9)
     assert logged["from"] == [4, 0]
+
+
+def test_as_logged_leaves_a_record_that_is_not_a_dict_to_the_round_trip():
+    from types import MappingProxyType
+
+    proxy = MappingProxyType({"a": 1})
+    assert _fast(proxy) is TypeError and _round_trip(proxy) is TypeError
+    assert log_module.as_logged([["a", 1]]) == [["a", 1]]

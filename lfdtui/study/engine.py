@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from functools import lru_cache
+import operator
 from typing import Any
 
 import numpy as np
@@ -100,7 +101,7 @@ def stream_seed(seed: int, stream: str, index: int) -> np.random.SeedSequence:
     words NumPy would make of the three ints (each int's little-endian 32-bit words, at least
     one): converting them itself is most of SeedSequence's cost."""
     words = []
-    for value in (seed, SEED_STREAMS[stream], index):
+    for value in map(operator.index, (seed, SEED_STREAMS[stream], index)):
         if value < 0:
             raise ValueError(f"a seed must be a non-negative integer, not {value}")
         words.append(value & 0xFFFFFFFF)

@@ -240,6 +240,8 @@ def as_logged(record: dict) -> dict:
     and tuples of them: a move, most of a session's records) is copied without JSON, to the
     same values and types; any other goes through the round trip (and its errors)."""
     try:
+        if type(record) is not dict:
+            raise _NotFlat
         copy = {}
         for key, value in record.items():
             if type(key) is not str or not key.isascii():
