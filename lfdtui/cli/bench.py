@@ -220,7 +220,8 @@ def targets_table(figures: dict[str, Any]) -> Table:
         notes = ", ".join(f"{key} {value:.3g}" if isinstance(value, float) else f"{key} {value}"
                           for key, value in row.items()
                           if key in ("speedup", "performance", "baseline_performance", "iterations",
-                                     "peak_mib", "baseline_peak_mib", "note"))
+                                     "peak_mib", "baseline_peak_mib", "baseline_in_tmux_seconds",
+                                     "note"))
         table.add_row(row["work"], f"{row['seconds']:.2f}", row["baseline"],
                       f"{row['baseline_seconds']:.2f}", f"{row['ratio']:.2f}", row["target"],
                       "yes" if row["met"] else "NO", notes)

@@ -14,7 +14,9 @@ Rows (work: baseline, target ratio):
     textual.app"`, whole process (<= 2x); best of 3 each. Twice: as the environment starts
     both, and with a bytecode cache both wrote on an untimed first run (PYTHONPYCACHEPREFIX in
     the scratch folder): under PYTHONDONTWRITEBYTECODE a source tree's modules are compiled at
-    every start while textual's installed bytecode is read. Without tmux the rows say so.
+    every start while textual's installed bytecode is read. Each row also gives the baseline
+    started and watched in tmux as `lfdtui run` is (``baseline_in_tmux_seconds``, not judged).
+    Without tmux the rows say so.
 """
 
 from __future__ import annotations
@@ -159,6 +161,10 @@ def _tmux_first_screen(command: list[str], marker: str, env: dict[str, str],
         tmux("kill-server")
 
 
+TMUX_BASELINE = [sys.executable, "-c", "import textual.app, time; print('textual-imported'); "
+                 "time.sleep(60)"]
+"""The baseline started and watched the way `lfdtui run` is (tmux and its polling included):
+reported beside the target's whole-process baseline, not judged."""
 STARTUP_WORK = "run: start to first screen (tmux 80x24)"
 WARM_STARTUP_WORK = "run: start to first screen, both from a bytecode cache (tmux 80x24)"
 
@@ -192,6 +198,8 @@ def _startup_row(folder: Path, work: str, env: dict[str, str], warm_up: bool,
     if warm_up:
         _process_seconds(baseline_command, env)
     baseline = min(_process_seconds(baseline_command, env) for _ in range(3))
+    in_tmux = [_tmux_first_screen(TMUX_BASELINE, "textual-imported", env) for _ in range(3)]
+    extra["baseline_in_tmux_seconds"] = min([t for t in in_tmux if t is not None], default=float("nan"))
     times = []
     for run in range(4 if warm_up else 3):
         command = _lfdtui("run", "--participant", f"bench{run}", "--condition", "ef", "--pilot",
