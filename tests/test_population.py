@@ -256,21 +256,21 @@ def test_population_show_prints_a_hostile_name_and_description_as_plain_text(tmp
     assert "[bold red]evil" in shown.stdout and "[link=http://e]click[/link]" in shown.stdout
 
 
-def test_weighted_choice_draws_what_generator_choice_draws():
-    from lfdtui.sim.models import weighted_choice
+def test_a_draw_from_the_choice_cdf_is_what_generator_choice_draws():
+    from lfdtui.sim.models import choice_cdf, draw_from_cdf
 
     weights = np.random.default_rng(0).random((2000, 4)) ** 3
     ours, numpy_choice = np.random.default_rng(7), np.random.default_rng(7)
     for w in weights:
         p = w / w.sum()
-        assert weighted_choice(ours, p) == int(numpy_choice.choice(4, p=p))
+        assert draw_from_cdf(ours, choice_cdf(p)) == int(numpy_choice.choice(4, p=p))
     assert ours.random() == numpy_choice.random()  # the same stream consumed
 
 
 def test_a_model_teachers_cached_key_choice_draws_what_the_model_computes_at_every_move(config):
     from types import SimpleNamespace
 
-    from lfdtui.sim.models import AdaptiveTeacher, weighted_choice
+    from lfdtui.sim.models import AdaptiveTeacher
     from lfdtui.world.dynamics import GridWorld
 
     world = GridWorld(config.load_map())
@@ -283,7 +283,8 @@ def test_a_model_teachers_cached_key_choice_draws_what_the_model_computes_at_eve
         target = ("preferred", "non_preferred")[int(walk.integers(2))]
         demo = SimpleNamespace(position=position, budget=SimpleNamespace(target=target))
         key = cached.next_move(world, demo)
-        assert key == weighted_choice(computed.rng, computed._key_probabilities(world, target, position))
+        p = computed._key_probabilities(world, target, position)
+        assert key == int(computed.rng.choice(4, p=p))
         keys.append(key)
     assert len(set(keys)) == 4 and len(cached._move_cdfs) < 600
 

@@ -82,15 +82,10 @@ def choice_cdf(p: np.ndarray) -> list[float]:
 
 
 def draw_from_cdf(rng: np.random.Generator, cdf: list[float]) -> int:
-    """The index `rng.choice` draws from `cdf`: one uniform draw, searched from the right."""
+    """The index `rng.choice(len(p), p=p)` draws when `cdf` is `choice_cdf(p)`: the same one
+    uniform draw and the same search, without its argument checks (a simulated move is drawn
+    about a thousand times per session, where those checks were half the draw's cost)."""
     return bisect.bisect_right(cdf, rng.random())
-
-
-def weighted_choice(rng: np.random.Generator, p: np.ndarray) -> int:
-    """The index `rng.choice(len(p), p=p)` draws (the same cumulative sum, the same one
-    uniform draw, the same search), without its argument checks: a simulated move is drawn
-    about a thousand times per session, where those checks were half the draw's cost."""
-    return draw_from_cdf(rng, choice_cdf(p))
 
 
 class ModelTeacher(BasicTeacher):

@@ -77,10 +77,9 @@ def _memory_session(seed: int) -> tuple[int, float, float, float]:
 
 def warm_up() -> None:
     """Import the simulation code, pin BLAS and build the default world in this worker."""
+    from lfdtui.learn.kernels import compile_kernels
     from lfdtui.sim.executor import pin_blas_threads
     from lfdtui.study.engine import StudyEngine
-
-    from lfdtui.learn.kernels import compile_kernels
 
     pin_blas_threads()
     compile_kernels()

@@ -20,9 +20,9 @@ final predictions -> explanation (NF only) -> survey -> debrief -> end.
 from __future__ import annotations
 
 import dataclasses
+import operator
 from dataclasses import dataclass, field
 from functools import lru_cache
-import operator
 from typing import Any
 
 import numpy as np
