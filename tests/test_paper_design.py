@@ -236,7 +236,7 @@ def analysed_copy(folder: Path, tmp_path: Path) -> str:
 def test_schema1_logs_check_replay_and_analyse(tmp_path):
     for log in checked_old_logs(SCHEMA1, 1):
         assert all("performances" not in e for e in log.events if e["type"] == "learned")
-    assert analysed_copy(SCHEMA1, tmp_path)
+    assert "* analysed: **2** participants (EF 1, NF 1)" in analysed_copy(SCHEMA1, tmp_path)
 
 
 def test_schema2_logs_check_replay_and_analyse_as_fitted(tmp_path):
