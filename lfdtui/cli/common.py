@@ -48,6 +48,11 @@ def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
     return parse
 
 
+def choice_metavar(enum: type[Enum]) -> str:
+    """How `--help` shows a choice of `enum`: ``<ef|nf|auto>``."""
+    return "<" + "|".join(str(member.value) for member in enum) + ">"
+
+
 def assignment_mode(condition: AssignmentMode | None, default: str) -> str:
     """The plain mode name of a ``--condition`` option, else `default` (the study's)."""
     return condition.value if condition is not None else default
@@ -106,7 +111,7 @@ StudyOption = Annotated[Optional[Path], typer.Option(
 """``--study``: the study file."""
 ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
     "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-    help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
+    metavar=choice_metavar(AssignmentMode), help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")

@@ -18,7 +18,7 @@ from rich.table import Table
 from rich.text import Text
 
 from lfdtui.cli import render
-from lfdtui.cli.common import choice
+from lfdtui.cli.common import choice, choice_metavar
 from lfdtui.errors import DemoError
 from lfdtui.explain.rollout import OUTCOMES, RolloutSummary, Trajectory, summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
@@ -162,7 +162,7 @@ def learn(
                                         '[[r, c], ...], "actions": ["up", ...]}]}.'),
     learner: LearnerName = typer.Option(
         LearnerName.MAXENT, "--learner", parser=choice(LearnerName, "learner", "--learner"),
-        help="The learner."),
+        metavar=choice_metavar(LearnerName), help="The learner."),
     slip: float = typer.Option(0.2, "--slip", callback=check_slip,
                                help="Total probability of a perpendicular move (half each "
                                     "side), in [0, 1). Demonstrations are checked against it."),

@@ -11,7 +11,8 @@ import typer
 from rich.console import Console
 from rich.progress import Progress
 
-from lfdtui.cli.common import SessionsOption, StudyOption, check_terminal, choice, sessions_folder
+from lfdtui.cli.common import (SessionsOption, StudyOption, check_terminal, choice,
+                               choice_metavar, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain, rich_text
 from lfdtui.study.config import load_study
@@ -247,7 +248,7 @@ def simulate(
                                 "ironing, adaptive or null (see the README)."),
     condition: Annotated[AssignmentMode, typer.Option(
         "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-        help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
+        metavar=choice_metavar(AssignmentMode), help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
