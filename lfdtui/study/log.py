@@ -115,22 +115,21 @@ def session_file_name(participant_id: str, study_name: str, started_utc: datetim
 
 
 def versions() -> dict[str, str]:
-    """lfdtui, Python, NumPy and SciPy versions (SciPy's read from its metadata: importing
-    it here would slow the start-up)."""
+    """lfdtui, Python, NumPy and SciPy versions."""
     return dict(_versions())
 
 
 @lru_cache(maxsize=1)
 def _versions() -> tuple[tuple[str, str], ...]:
-    """`versions()` read once per process (reading package metadata costs ~40 ms, which a
-    worker simulating thousands of sessions would pay for every header)."""
-    from importlib.metadata import version
-
+    """`versions()` read once per process. SciPy's top-level package loads none of its
+    subpackages (about 10 ms here, where `importlib.metadata.version` took 20 ms on the app's
+    start path); the fit imports scipy.sparse and scipy.optimize when it first runs."""
     import numpy
+    import scipy
 
     import lfdtui
     return (("lfdtui", lfdtui.__version__), ("python", platform.python_version()),
-            ("numpy", numpy.__version__), ("scipy", version("scipy")))
+            ("numpy", numpy.__version__), ("scipy", scipy.__version__))
 
 
 def sha256_text(text: str) -> str:
