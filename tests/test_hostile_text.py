@@ -103,3 +103,16 @@ def test_log_check_prints_hostile_fields_escaped(hostile, tmp_path):
     assert "Traceback" not in result.stderr and "MarkupError" not in result.stderr
     assert "\x1b" not in result.stdout and "\\x1b]8;;https://evil.example\\x07P03" in result.stdout
     assert "[link=https://evil.example]" in result.stdout          # shown, not a live link
+
+
+def test_an_error_line_shows_a_hostile_file_name_escaped(tmp_path):
+    """A file name from an untrusted folder is part of an error message: its ESC and BEL must
+    reach the terminal as visible escapes, not as an OSC title change or a screen clear."""
+    name = f"evil{ESCAPES.replace('/', '')}.toml"     # a file name has no slashes
+    study = tmp_path / name
+    done = subprocess.run([sys.executable, "-m", "lfdtui", "run", "--pilot", "--study", str(study)],
+                          capture_output=True, text=True, env={**os.environ, "FORCE_COLOR": "1"})
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith("error: ") and done.stderr.count("\n") == 1, done.stderr
+    assert not re.search("[\x00-\x09\x0b-\x1f\x7f-\x9f]", done.stderr), repr(done.stderr)
+    assert plain(name) in done.stderr

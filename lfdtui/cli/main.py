@@ -20,13 +20,15 @@ from typer.core import TyperGroup
 
 from lfdtui import __version__
 from lfdtui.errors import LfdError
+from lfdtui.safetext import plain
 
 ERROR_EXIT = 2
 
 
 def report_error(error: LfdError) -> None:
-    """Print `error` as one line on stderr."""
-    message = " ".join(str(error).split())
+    """Print `error` as one line on stderr; its control characters (a hostile file name's ESC
+    or BEL) shown as visible escapes (`lfdtui.safetext.plain`)."""
+    message = plain(" ".join(str(error).split()))
     typer.echo(f"error: {message}", err=True)
 
 
