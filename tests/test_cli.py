@@ -309,6 +309,27 @@ def test_bench_json_one_row_per_size_plus_default():
         assert 0.0 <= row["performance"] <= 1.0
 
 
+def test_bench_fit_rows_break_the_large_fit_down_against_the_fit_at_48():
+    """The large-map row's ratios: work per evaluation, evaluations, seconds per evaluation,
+    from known figures; and the scaled discount (0.9 ** (48 / N))."""
+    from lfdtui.cli.bench_targets import _fit_rows, scaled_discount
+
+    def fit(seconds, evaluations, work, performance=1.0):
+        return {"fit_seconds": seconds, "evaluations": evaluations, "work": work,
+                "iterations": evaluations - 3, "performance": performance, "peak_mib": 8.0,
+                "scaled_discount": 0.5, "performance_at_scaled_discount": 0.25}
+
+    reference, fit48, fit128 = fit(3.0, 200, 100), fit(0.5, 40, 100), fit(20.0, 64, 1800, 0.78)
+    small, large = _fit_rows("", reference, fit48, fit128, 128)
+    assert small["speedup"] == pytest.approx(6.0) and not small["met"]
+    assert large["ratio"] == pytest.approx(40.0) and not large["met"]
+    assert large["work_ratio"] == pytest.approx(18.0)
+    assert large["evaluations_ratio"] == pytest.approx(1.6)
+    assert large["seconds_per_evaluation_ratio"] == pytest.approx((20.0 / 64) / (0.5 / 40))
+    assert (large["scaled_discount"], large["performance_at_scaled_discount"]) == (0.5, 0.25)
+    assert scaled_discount(48) == 0.9 and scaled_discount(128) == pytest.approx(0.9 ** 0.375)
+
+
 def test_bench_rejects_bad_sizes():
     result = runner.invoke(app, ["bench", "--sizes", "8,x"])
     assert result.exit_code == 2

@@ -221,7 +221,9 @@ def targets_table(figures: dict[str, Any]) -> Table:
                           for key, value in row.items()
                           if key in ("speedup", "performance", "baseline_performance", "iterations",
                                      "peak_mib", "baseline_peak_mib", "baseline_in_tmux_seconds",
-                                     "note"))
+                                     "work_ratio", "evaluations_ratio",
+                                     "seconds_per_evaluation_ratio", "scaled_discount",
+                                     "performance_at_scaled_discount", "note"))
         table.add_row(row["work"], f"{row['seconds']:.2f}", row["baseline"],
                       f"{row['baseline_seconds']:.2f}", f"{row['ratio']:.2f}", row["target"],
                       "yes" if row["met"] else "NO", notes)

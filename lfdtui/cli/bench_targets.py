@@ -7,7 +7,10 @@ Rows (work: baseline, target ratio):
   * the MaxEnt fit on the 48 x 48 open grid (the bench scenario): the plain sparse NumPy
     reference of `lfdtui.learn.reference` (the reference's time / the fit's >= 15, perf >= 0.95).
   * the fit at 128 x 128: the 48 x 48 fit (<= 5x); its peak memory (tracemalloc, <= 32 MiB)
-    and performance (>= 0.95). Every fit is timed once untraced, then run again under
+    and performance (>= 0.95); beside it, not judged, its work per objective evaluation
+    (T x S x A), evaluations and seconds per evaluation, each as a ratio to the fit at 48, and
+    the performance of its reward planned with the discount scaled to the map's width
+    (`scaled_discount`). Every fit is timed once untraced, then run again under
     tracemalloc for its peak. Both fit rows again as schema-2 logs were fitted (plain L-BFGS,
     NumPy kernel: the figures before this schema's defaults).
   * `lfdtui run` from start to its first screen in an 80x24 tmux pane: `python -c "import
@@ -38,6 +41,7 @@ import numpy as np
 from lfdtui.cli.learn_cmd import demo_terminals
 from lfdtui.explain.rollout import summarise_rollouts
 from lfdtui.learn.maxent import MaxEntIRL
+from lfdtui.learn.planning import greedy_policy, value_iteration
 from lfdtui.learn.reference import ReferenceMaxEnt
 from lfdtui.sim.bench_scenario import DEMONSTRATIONS, bench_demonstrations, open_grid
 from lfdtui.world.dynamics import GridWorld
@@ -91,7 +95,10 @@ def analysis_rows(folder: Path | None) -> list[dict[str, Any]]:
 
 def _fit(learner: Any, size: int, trace: bool = True) -> dict[str, Any]:
     """One timed fit on the `size` x `size` bench map, and with `trace` one more under
-    tracemalloc for the peak memory (tracing slows allocations, so it is not the timed one)."""
+    tracemalloc for the peak memory (tracing slows allocations, so it is not the timed one).
+    Also the objective's work per evaluation, T x S x A (horizon, states, actions), and the
+    performance of the fitted reward planned with the discount that looks as far in map widths
+    as the study's 0.9 does on the 48 x 48 map (`scaled_discount`: not judged)."""
     world = GridWorld(open_grid(size))
     demos = bench_demonstrations(world, DEMONSTRATIONS, np.random.default_rng(0))
     start = time.perf_counter()
@@ -105,14 +112,36 @@ def _fit(learner: Any, size: int, trace: bool = True) -> dict[str, Any]:
             peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
         finally:
             tracemalloc.stop()
-    performance = summarise_rollouts(world, result.policy, demo_terminals(demos)).performance
+    terminals = demo_terminals(demos)
+    discount = scaled_discount(size)
+    _, q, _ = value_iteration(world, result.reward, discount, 1e-8)
     return {"seconds": seconds, "fit_seconds": result.fit_seconds, "iterations": result.iterations,
-            "performance": performance, "peak_mib": peak}
+            "evaluations": int(result.info.get("evaluations", result.iterations)),
+            "work": result.info["horizon"] * world.n_states * world.n_actions,
+            "performance": summarise_rollouts(world, result.policy, terminals).performance,
+            "scaled_discount": discount,
+            "performance_at_scaled_discount":
+                summarise_rollouts(world, greedy_policy(q), terminals).performance,
+            "peak_mib": peak}
+
+
+STUDY_DISCOUNT = 0.9
+"""The planner's discount in the default study (the paper's)."""
+
+
+def scaled_discount(size: int, discount: float = STUDY_DISCOUNT) -> float:
+    """`discount` ** (48 / size): its horizon -1 / ln(discount) (about 9.5 moves for 0.9)
+    grown in proportion to the map's width from the 48 x 48 map (0.961 at 128)."""
+    return discount ** (48 / size)
 
 
 def _fit_rows(label: str, reference: dict[str, Any], fit48: dict[str, Any],
               fit_large: dict[str, Any], large: int) -> list[dict[str, Any]]:
+    """The two fit rows. The large row also gives what its time is made of against the fit at
+    48: the work per evaluation (T x S x A), the evaluations, and the seconds per evaluation."""
     speedup = reference["fit_seconds"] / fit48["fit_seconds"]
+    per_evaluation = ((fit_large["fit_seconds"] / fit_large["evaluations"])
+                      / (fit48["fit_seconds"] / fit48["evaluations"]))
     return [
         _row(f"fit 48x48{label}", fit48["fit_seconds"], "reference (L2 0.1, Adam, 200 it.)",
              reference["fit_seconds"], ">= 15x faster, perf >= 0.95",
@@ -125,7 +154,12 @@ def _fit_rows(label: str, reference: dict[str, Any], fit48: dict[str, Any],
              fit_large["fit_seconds"] <= 5 * fit48["fit_seconds"] and fit_large["peak_mib"] <= 32
              and fit_large["performance"] >= 0.95,
              performance=fit_large["performance"], iterations=fit_large["iterations"],
-             peak_mib=fit_large["peak_mib"]),
+             peak_mib=fit_large["peak_mib"],
+             work_ratio=fit_large["work"] / fit48["work"],
+             evaluations_ratio=fit_large["evaluations"] / fit48["evaluations"],
+             seconds_per_evaluation_ratio=per_evaluation,
+             scaled_discount=fit_large["scaled_discount"],
+             performance_at_scaled_discount=fit_large["performance_at_scaled_discount"]),
     ]
 
 
