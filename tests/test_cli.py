@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -328,6 +331,24 @@ def test_bench_fit_rows_break_the_large_fit_down_against_the_fit_at_48():
     assert large["seconds_per_evaluation_ratio"] == pytest.approx((20.0 / 64) / (0.5 / 40))
     assert (large["scaled_discount"], large["performance_at_scaled_discount"]) == (0.5, 0.25)
     assert scaled_discount(48) == 0.9 and scaled_discount(128) == pytest.approx(0.9 ** 0.375)
+
+
+READY = [sys.executable, "-c", "import time; print('ready', flush=True); time.sleep(30)"]
+
+
+@pytest.mark.skipif(shutil.which("tmux") is None, reason="needs tmux")
+def test_bench_start_up_samples_each_get_their_own_tmux_server():
+    """Back-to-back samples all see their marker: one shared socket name let a sample start
+    in the previous sample's tmux server while it shut down, and wait out its whole timeout;
+    a command that exits without the marker is given up at once."""
+    from lfdtui.cli.bench_targets import _tmux_first_screen
+
+    seen = [_tmux_first_screen(READY, "ready", dict(os.environ), timeout=30) for _ in range(6)]
+    assert all(isinstance(seconds, float) for seconds in seen), seen
+    start = time.monotonic()
+    assert _tmux_first_screen([sys.executable, "-c", "pass"], "ready", dict(os.environ),
+                              timeout=60) is None
+    assert time.monotonic() - start < 30
 
 
 def test_bench_rejects_bad_sizes():

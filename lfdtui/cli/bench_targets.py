@@ -25,6 +25,7 @@ Rows (work: baseline, target ratio):
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import os
 import shlex
 import shutil
@@ -176,10 +177,16 @@ def learner_rows(large: int = 128) -> list[dict[str, Any]]:
     return rows
 
 
+_TMUX_SERVERS = itertools.count()
+
+
 def _tmux_first_screen(command: list[str], marker: str, env: dict[str, str],
                        timeout: float = 60.0) -> float | None:
-    """Seconds from starting `command` in a fresh 80x24 tmux server to `marker` on screen."""
-    socket = f"lfdtui-bench-{os.getpid()}"
+    """Seconds from starting `command` in a fresh 80x24 tmux server to `marker` on screen;
+    None when the command ends (its pane and server are gone) or `timeout` passes first.
+    Each call has its own server: one still shutting down would take the next call's
+    session with it."""
+    socket = f"lfdtui-bench-{os.getpid()}-{next(_TMUX_SERVERS)}"
     env = {k: v for k, v in env.items() if not k.startswith("TMUX")}
     tmux: Callable[..., subprocess.CompletedProcess] = lambda *a: subprocess.run(  # noqa: E731
         ["tmux", "-L", socket, "-f", os.devnull, *a], env=env, capture_output=True, text=True)
@@ -187,8 +194,11 @@ def _tmux_first_screen(command: list[str], marker: str, env: dict[str, str],
     try:
         tmux("new-session", "-d", "-x", "80", "-y", "24", shlex.join(command))
         while time.perf_counter() - start < timeout:
-            if marker in tmux("capture-pane", "-p").stdout:
+            pane = tmux("capture-pane", "-p")
+            if marker in pane.stdout:
                 return time.perf_counter() - start
+            if pane.returncode != 0:
+                return None
             time.sleep(0.01)
         return None
     finally:
