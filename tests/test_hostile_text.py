@@ -20,7 +20,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
+from helpers import SMALL_STUDY, rechain_log
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'
 ESCAPES = "\x1b]8;;https://evil.example\x07click\x1b]8;;\x07\x1b[2J\x9b31m"
@@ -116,3 +116,118 @@ def test_an_error_line_shows_a_hostile_file_name_escaped(tmp_path):
     assert done.stderr.startswith("error: ") and done.stderr.count("\n") == 1, done.stderr
     assert not re.search("[\x00-\x09\x0b-\x1f\x7f-\x9f]", done.stderr), repr(done.stderr)
     assert plain(name) in done.stderr
+
+
+# ------------------------------------------- hostile file names and fields at the terminal
+OSC = "\x1b]0;pwned\x07"
+NAMED = f"n{OSC}[link=https:evil.example]y[blink]"
+"""A file or folder name a hostile folder may hold: an OSC title change, a live link and
+blink (one path component; a path through a folder named ``x[`` holds ``[/]``, which rich
+refused with a MarkupError)."""
+RAW_CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
+
+
+def assert_shown_escaped(result: subprocess.CompletedProcess, *expected: str) -> None:
+    """No traceback, no raw control character, and each `expected` text (escaped) shown."""
+    both = result.stdout + result.stderr
+    assert "Traceback" not in both and "MarkupError" not in both, both
+    assert not RAW_CONTROL.search(both), repr(both)
+    for text in expected:
+        assert text in both, (text, both)
+
+
+def test_log_check_names_unstarted_and_unreadable_logs_escaped(hostile, tmp_path):
+    never, broken = tmp_path / f"e{NAMED}.jsonl", tmp_path / f"u{NAMED}.jsonl"
+    never.write_bytes(b"")
+    broken.write_bytes(b"{not json\n")
+    alone = lfdtui("log", "check", str(never))
+    assert alone.returncode == 0
+    assert_shown_escaped(alone, plain(never.name), "never started")
+    (log,) = hostile.glob("P01_*.jsonl")
+    several = lfdtui("log", "check", str(broken), str(never), str(log))
+    assert several.returncode == 2
+    assert_shown_escaped(several, plain(broken.name), plain(never.name))
+
+
+def test_log_check_shows_hostile_learned_fields_escaped(hostile, tmp_path):
+    """A forged `learned` record (the chain recomputed): text where numbers belong is shown
+    escaped, not run as markup, not formatted as a number (ValueError)."""
+    (log,) = hostile.glob("P01_*.jsonl")
+    forged = tmp_path / log.name
+    forged.write_bytes(log.read_bytes())
+    records = [json.loads(line) for line in forged.read_bytes().splitlines()]
+    learned = next(r for r in records if r["type"] == "learned")
+    learned.update(converged=False, iterations=OSC + MARKUP, gradient_norm="big")
+    forged.write_bytes(b"".join(encode_line(r) for r in records))
+    rechain_log(forged)
+    result = lfdtui("log", "check", str(forged))
+    assert_shown_escaped(result, "did not converge", f"after {plain(OSC)}{MARKUP} iterations",
+                         "gradient norm big")
+
+
+def test_replay_and_simulate_name_hostile_paths_escaped(hostile, tmp_path):
+    (log,) = hostile.glob("P01_*.jsonl")
+    copy = tmp_path / f"r{NAMED}.jsonl"
+    copy.write_bytes(log.read_bytes())
+    replayed = lfdtui("replay", "--headless", "--verify", str(copy))
+    assert replayed.returncode == 0, replayed.stdout + replayed.stderr
+    assert_shown_escaped(replayed, plain(copy.name) + ": ", "verified: ")
+    out = tmp_path / f"o{NAMED}[" / "]z"
+    simulated = lfdtui("simulate", "--participants", "1", "--seed", "1", "--out", str(out))
+    assert simulated.returncode == 0, simulated.stdout + simulated.stderr
+    assert_shown_escaped(simulated, "wrote ", plain(str(out)))
+
+
+def hostile_study(folder: Path) -> tuple[Path, Path]:
+    """A study file and its map file, both named hostile; the debrief holds an ESC c (a full
+    terminal reset) and BEL inside a part still to be filled in."""
+    from lfdtui.world import load_map
+
+    grid = folder / f"m{NAMED}.txt"
+    grid.write_text(load_map("default").text, encoding="utf-8")
+    study = folder / f"s{NAMED}.toml"
+    study.write_text(f'[world]\nmap = {json.dumps(grid.name)}\n[texts]\n'
+                     'debrief = "Thanks [x\\u001bc\\u0007 name]"\n', encoding="utf-8")
+    return study, grid
+
+
+@pytest.mark.parametrize("command", ["check", "show", "budget"])
+def test_study_commands_show_hostile_names_and_texts_escaped(tmp_path, command):
+    study, grid = hostile_study(tmp_path)
+    result = lfdtui("study", command, str(study))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert_shown_escaped(result, *{"check": [plain(study.name), plain(grid.name), "\\x1bc\\x07"],
+                                   "show": ["\\x1bc\\x07"],
+                                   "budget": [plain(grid.name)]}[command])
+
+
+def test_maps_and_learn_show_a_hostile_map_name_escaped(tmp_path):
+    _, grid = hostile_study(tmp_path)
+    for args in (["maps", "check", str(grid)], ["maps", "show", str(grid)]):
+        result = lfdtui(*args)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert_shown_escaped(result, plain(grid.stem))
+    from lfdtui.world import load_map
+
+    grid.write_text(load_map("open").text, encoding="utf-8")
+    demos = tmp_path / "d.json"
+    demos.write_text(json.dumps({"demonstrations": [
+        {"states": [[3, 3], [3, 4], [3, 5], [3, 6]], "actions": ["right", "right", "right"]}]}),
+        encoding="utf-8")
+    learned = lfdtui("learn", "--map", str(grid), "--demos", str(demos))
+    assert learned.returncode == 0, learned.stdout + learned.stderr
+    assert_shown_escaped(learned, plain(grid.stem))
+
+
+def test_the_goodbye_lines_show_a_hostile_sessions_path_escaped(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    from lfdtui.tui.app import _goodbye
+
+    path = tmp_path / NAMED / "P01_default_20261222T000000Z.jsonl"
+    app = SimpleNamespace(session=SimpleNamespace(path=path), remote=False, quit_done=True,
+                          resume_command=lambda: f"lfdtui resume --sessions '{path.parent}' P01")
+    _goodbye(app)
+    shown = capsys.readouterr().out
+    assert not RAW_CONTROL.search(shown.replace("\n", "")), repr(shown)
+    assert shown.count(plain(NAMED)) == 2

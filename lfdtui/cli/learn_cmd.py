@@ -23,6 +23,7 @@ from lfdtui.errors import DemoError
 from lfdtui.explain.rollout import OUTCOMES, RolloutSummary, Trajectory, summarise_rollouts
 from lfdtui.explain.sampling import sample_explanations
 from lfdtui.learn import LEARNER_SPECS, LearnerName, LearnResult, make_learner
+from lfdtui.safetext import rich_text
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, load_study
 from lfdtui.study.performance import policy_performances
@@ -226,8 +227,8 @@ def print_sweep(world: GridWorld, demos: list[Demonstration], learner: str,
                                "rows": rows}, allow_nan=False))
         return
     console = Console(highlight=False)
-    console.print(f"{learner} on map {world.map.name}, {len(demos)} demonstrations; rule_target "
-                  f"by budget rule {budget.rule}", soft_wrap=True)
+    console.print(f"{learner} on map {rich_text(world.map.name)}, {len(demos)} demonstrations; "
+                  f"rule_target by budget rule {budget.rule}", soft_wrap=True)
     console.print(sweep_table(rows, [name for name, _ in sweeps], ascii_only))
 
 
@@ -238,7 +239,7 @@ def draw_report(world: GridWorld, result: LearnResult, summary: RolloutSummary,
     width = render.cell_width(grid_map, ascii_only, console.width)
     labels = not ascii_only
     g = render.glyphs_for(ascii_only)
-    console.print(f"{report['learner']} on map {grid_map.name} "
+    console.print(f"{report['learner']} on map {rich_text(grid_map.name)} "
                   f"({grid_map.shape[0]} x {grid_map.shape[1]}, {world.n_states} states, "
                   f"slip {world.slip:g}), {report['demonstrations']} demonstrations, "
                   f"T_u = {', '.join(str(tuple(c)) for c in report['terminals'])}",

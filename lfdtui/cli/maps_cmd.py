@@ -7,6 +7,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lfdtui.cli import render
+from lfdtui.safetext import plain, rich_text
 from lfdtui.world.grid import GridMap, load_map, parse_map, shipped_maps
 
 app = typer.Typer(
@@ -69,7 +70,7 @@ def show(
         return
     console = Console(highlight=False)
     width = render.cell_width(grid_map, False, console.width)
-    console.print(summary_line(grid_map), soft_wrap=True)
+    console.print(rich_text(summary_line(grid_map)), soft_wrap=True)
     console.print(render.map_grid(grid_map, width=width), crop=False, soft_wrap=True)
     console.print(render.map_legend(False))
 
@@ -86,4 +87,4 @@ def check(
     Example: lfdtui maps check my_map.txt
     """
     grid_map = load_map(file)
-    typer.echo(f"ok: {file}: {summary_line(grid_map)}")
+    typer.echo(plain(f"ok: {file}: {summary_line(grid_map)}"))

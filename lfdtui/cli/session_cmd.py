@@ -45,7 +45,7 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
         try:
             ok = _check_one_log(files[0])
         except NeverStarted as error:
-            typer.echo(" ".join(str(error).split()))
+            typer.echo(plain(" ".join(str(error).split())))
             return
         if not ok:
             raise typer.Exit(1)
@@ -55,10 +55,10 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
         try:
             bad += not _check_one_log(file)
         except NeverStarted as error:  # nothing was logged: not a problem of the others
-            typer.echo(" ".join(str(error).split()))
+            typer.echo(plain(" ".join(str(error).split())))
         except LfdError as error:  # one unreadable log does not stop the others
             unreadable += 1
-            typer.echo("error: " + " ".join(str(error).split()), err=True)
+            typer.echo("error: " + plain(" ".join(str(error).split())), err=True)
     if unreadable:
         raise typer.Exit(2)
     if bad:
@@ -86,12 +86,14 @@ def _check_one_log(file: Path) -> bool:
                   f"demonstrations; {len(learned)} sets; {kinds.get('resumed', 0)} resumes")
     if learned and not result.problems:
         console.print("performance by set: " + ", ".join(
-            f"{e['set']}: {e['performance']:.0%}" for e in learned))
+            f"{rich_text(e['set'])}: {_number(e['performance'], '.0%')}" for e in learned),
+            highlight=False)
         unconverged = [e for e in learned if e.get("converged") is False]
         if unconverged:
             console.print("[yellow]warning:[/] the learner did not converge in set(s) " + ", ".join(
-                f"{e['set']} (gradient norm {e.get('gradient_norm', float('nan')):.3g} after "
-                f"{e.get('iterations')} iterations)" for e in unconverged), highlight=False)
+                f"{rich_text(e['set'])} (gradient norm {_number(e.get('gradient_norm'), '.3g')} "
+                f"after {rich_text(e.get('iterations'))} iterations)" for e in unconverged),
+                highlight=False)
     console.print(f"ended: {rich_text(ends[-1].get('how'))}" if ends and log.complete
                   else "ended: no (resumable)")
     for note in result.notes:
@@ -147,10 +149,18 @@ def resume(
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
 
 
+def _number(value: object, spec: str) -> str:
+    """`value` formatted by `spec` when it is a number, else shown as text (a hand-edited log
+    may hold anything): for rich."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return format(value, spec)
+    return rich_text(value)
+
+
 def _tell_resumed(path: Path, notes: list[str]) -> None:
-    typer.echo(f"resuming {path}", err=True)
+    typer.echo(f"resuming {plain(path)}", err=True)
     for note in notes:
-        typer.echo(f"note: {note}", err=True)
+        typer.echo(f"note: {plain(note)}", err=True)
 
 
 def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
@@ -174,7 +184,7 @@ def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
         drive_session(session, model)
     finally:
         session.close()
-    typer.echo(f"resumed and finished: {session.path}")
+    typer.echo(f"resumed and finished: {plain(session.path)}")
 
 
 def _check_teacher(name: str) -> None:
@@ -220,7 +230,7 @@ def replay(
             _report_differences(log_file, checked.problems, "the log checks",
                                 what_failed="problem(s) found by the log checks")
     result = replay_log(log_file)
-    typer.echo(f"{log_file}: {result.events} events, {result.inputs} inputs replayed"
+    typer.echo(f"{plain(log_file)}: {result.events} events, {result.inputs} inputs replayed"
                + ("; a half-written last line was ignored" if result.truncated_tail else ""))
     if result.unlogged:
         typer.echo(f"note: the log ends part-way through its last event (interrupted); "
@@ -239,7 +249,7 @@ def _report_differences(log_file: Path, differences: list[str], what: str,
         if len(differences) > 50:
             typer.echo(f"  ... and {len(differences) - 50} more")
         raise typer.Exit(1)
-    typer.echo(f"verified: {what} reproduces every logged event of {log_file}")
+    typer.echo(f"verified: {what} reproduces every logged event of {plain(log_file)}")
 
 
 def simulate(
@@ -283,7 +293,7 @@ def simulate(
 
         def done(path: Path) -> None:
             progress.advance(task)
-            progress.console.print(f"wrote {path}")
+            progress.console.print(f"wrote {rich_text(path)}", highlight=False)
 
         started = time.perf_counter()
         paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,

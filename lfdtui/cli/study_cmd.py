@@ -8,6 +8,7 @@ from typing import Optional
 
 import typer
 
+from lfdtui.safetext import plain
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.world.dynamics import GridWorld
@@ -38,7 +39,7 @@ def show(
     if as_json:
         typer.echo(json.dumps(data, indent=2))
         return
-    typer.echo("\n".join(setting_lines(data)))
+    typer.echo("\n".join(plain(line) for line in setting_lines(data)))
 
 
 def setting_lines(data: dict, prefix: str = "") -> list[str]:
@@ -75,25 +76,27 @@ def check(file: Path = typer.Argument(..., help="The study .toml file to validat
 
     config = load_study(file)
     for key, part in unfilled_parts(config):
-        typer.echo(f"warning: {file}: {key}: {part} is still to be filled in (lfdtui run refuses "
-                   "a statement with such parts unless --pilot)", err=True)
+        typer.echo(plain(f"warning: {file}: {key}: {part} is still to be filled in (lfdtui run "
+                         "refuses a statement with such parts unless --pilot)"), err=True)
     table = budget_table(config)
     low = table.below_floor()
     if len(low):
         cells = ", ".join(f"{tuple(table.world.map.cell(int(s)))} {table.chance[s]:.1%}"
                           for s in low)
-        typer.echo(f"error: {file}: budget: {len(low)} start(s) below min_chance "
-                   f"{config.budget.min_chance:.0%} (the chance of reaching the target within "
-                   f"the budget, driving optimally): {cells}", err=True)
-        typer.echo("hint: raise budget.preferred_reach, slack or extra, or change budget.rule; "
-                   "see every start with: lfdtui study budget " + str(file), err=True)
+        typer.echo(plain(f"error: {file}: budget: {len(low)} start(s) below min_chance "
+                         f"{config.budget.min_chance:.0%} (the chance of reaching the target "
+                         f"within the budget, driving optimally): {cells}"), err=True)
+        typer.echo(plain("hint: raise budget.preferred_reach, slack or extra, or change "
+                         "budget.rule; see every start with: lfdtui study budget " + str(file)),
+                   err=True)
         raise typer.Exit(1)
-    typer.echo(f"ok: study {config.name!r} ({file}): map {config.map}, learner {config.learner}, "
-               f"{config.demos_per_set} demonstrations per set, {config.min_sets} to "
-               f"{config.max_sets} sets, condition {config.condition}, performance "
-               f"{config.performance}, budget rule {config.budget.rule} (every start has at "
-               f"least {table.chance[table.world.start_states].min():.0%}); "
-               f"sha256 {config.sha256[:12]}")
+    typer.echo(plain(f"ok: study {config.name!r} ({file}): map {config.map}, learner "
+                     f"{config.learner}, {config.demos_per_set} demonstrations per set, "
+                     f"{config.min_sets} to {config.max_sets} sets, condition {config.condition}, "
+                     f"performance {config.performance}, budget rule {config.budget.rule} "
+                     f"(every start has at least "
+                     f"{table.chance[table.world.start_states].min():.0%}); "
+                     f"sha256 {config.sha256[:12]}"))
 
 
 def budget_table(config: StudyConfig) -> BudgetTable:
@@ -137,9 +140,9 @@ def budget(file: Optional[Path] = typer.Argument(None, help="A study .toml file;
     table = budget_table(config)
     rule, starts = config.budget, table.world.start_states
     worst = int(starts[table.chance[starts].argmin()])
-    typer.echo(f"study {config.name!r}, map {config.map}, slip {config.slip:g}: budget rule "
-               f"{rule.rule} (preferred_reach {rule.preferred_reach}, slack {rule.slack:g}, "
-               f"extra {rule.extra})")
+    typer.echo(plain(f"study {config.name!r}, map {config.map}, slip {config.slip:g}: budget "
+                     f"rule {rule.rule} (preferred_reach {rule.preferred_reach}, slack "
+                     f"{rule.slack:g}, extra {rule.extra})"))
     typer.echo(budget_grids(table))
     typer.echo(f"{len(starts)} starts, {int(table.targets_preferred[starts].sum())} target the "
                f"preferred goal; lowest chance {table.chance[worst]:.1%} at "

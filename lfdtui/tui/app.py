@@ -25,6 +25,7 @@ from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
+from lfdtui.safetext import plain
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
@@ -610,9 +611,9 @@ def _goodbye(app: LfdApp) -> None:
     session = app.session
     if session is None or session.path is None or app.remote:
         return
-    print(f"Session log: {session.path}")
+    print(f"Session log: {plain(session.path)}")
     if app.quit_done:
-        print(f"The session is saved. Resume it with: {app.resume_command()}")
+        print(f"The session is saved. Resume it with: {plain(app.resume_command())}")
 
 
 def session_ascii(header: dict, ascii_only: bool = False) -> bool:
