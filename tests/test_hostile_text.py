@@ -149,9 +149,9 @@ def test_log_check_names_unstarted_and_unreadable_logs_escaped(hostile, tmp_path
     assert_shown_escaped(several, plain(broken.name), plain(never.name))
 
 
-def test_log_check_shows_hostile_learned_fields_escaped(hostile, tmp_path):
-    """A forged `learned` record (the chain recomputed): text where numbers belong is shown
-    escaped, not run as markup, not formatted as a number (ValueError)."""
+def test_log_check_reports_hostile_learned_fields_as_problems_escaped(hostile, tmp_path):
+    """A forged `learned` record (the chain recomputed): text where numbers belong is a
+    problem naming the field, shown escaped (it raised MarkupError or ValueError)."""
     (log,) = hostile.glob("P01_*.jsonl")
     forged = tmp_path / log.name
     forged.write_bytes(log.read_bytes())
@@ -161,8 +161,11 @@ def test_log_check_shows_hostile_learned_fields_escaped(hostile, tmp_path):
     forged.write_bytes(b"".join(encode_line(r) for r in records))
     rechain_log(forged)
     result = lfdtui("log", "check", str(forged))
-    assert_shown_escaped(result, "did not converge", f"after {plain(OSC)}{MARKUP} iterations",
-                         "gradient norm big")
+    assert result.returncode == 1
+    assert_shown_escaped(result, "learned.iterations is '\\x1b]0;pwned\\x07[/] [link=https://",
+                         "allowed: a non-negative integer",
+                         "learned.gradient_norm is 'big'; allowed: a non-negative number or null")
+    assert "performance by set" not in result.stdout
 
 
 def test_replay_and_simulate_name_hostile_paths_escaped(hostile, tmp_path):

@@ -85,15 +85,13 @@ def _check_one_log(file: Path) -> bool:
                   f"valid and {sum(1 for d in demos if d.get('valid') is False)} invalid "
                   f"demonstrations; {len(learned)} sets; {kinds.get('resumed', 0)} resumes")
     if learned and not result.problems:
-        console.print("performance by set: " + ", ".join(
-            f"{rich_text(e['set'])}: {_number(e['performance'], '.0%')}" for e in learned),
-            highlight=False)
+        console.print("performance by set: " + ", ".join(  # numbers: checked by verify_log
+            f"{e['set']}: {e['performance']:.0%}" for e in learned))
         unconverged = [e for e in learned if e.get("converged") is False]
         if unconverged:
             console.print("[yellow]warning:[/] the learner did not converge in set(s) " + ", ".join(
-                f"{rich_text(e['set'])} (gradient norm {_number(e.get('gradient_norm'), '.3g')} "
-                f"after {rich_text(e.get('iterations'))} iterations)" for e in unconverged),
-                highlight=False)
+                f"{e['set']} (gradient norm {e.get('gradient_norm', float('nan')):.3g} after "
+                f"{e.get('iterations')} iterations)" for e in unconverged), highlight=False)
     console.print(f"ended: {rich_text(ends[-1].get('how'))}" if ends and log.complete
                   else "ended: no (resumable)")
     for note in result.notes:
@@ -147,14 +145,6 @@ def resume(
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
-
-
-def _number(value: object, spec: str) -> str:
-    """`value` formatted by `spec` when it is a number, else shown as text (a hand-edited log
-    may hold anything): for rich."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return format(value, spec)
-    return rich_text(value)
 
 
 def _tell_resumed(path: Path, notes: list[str]) -> None:

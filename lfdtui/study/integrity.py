@@ -8,6 +8,8 @@ and each event's values against their allowed ranges (`EVENT_RULES`, one table).
 
 from __future__ import annotations
 
+import math
+
 from pathlib import Path
 from typing import Any, Callable
 
@@ -24,6 +26,13 @@ SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash ch
 
 def _is_int(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    """A finite JSON number (not a bool; any int, however large)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    return isinstance(value, int) or math.isfinite(value)
 
 
 def _rating(value: Any) -> bool:
@@ -50,8 +59,13 @@ EVENT_RULES: dict[str, list[Rule]] = {
                      ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
                      ("correct", lambda v: isinstance(v, bool), "true or false")],
     "after_task": [("choice", lambda v: v in ("continue", "finish"), "continue or finish")],
-    "learned": [("performance", lambda v: isinstance(v, (int, float)) and 0 <= v <= 1,
-                 "a fraction 0-1")],
+    "learned": [("performance", lambda v: _is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
+                ("set", lambda v: _is_int(v) and v >= 1, "a positive integer"),
+                ("iterations", lambda v: _is_int(v) and v >= 0, "a non-negative integer"),
+                ("converged", lambda v: v is None or isinstance(v, bool), "true, false or null"),
+                ("gradient_norm", lambda v: v is None or (_is_number(v) and v >= 0),
+                 "a non-negative number or null"),
+                ("objective", lambda v: v is None or _is_number(v), "a number or null")],
 }
 """Per event type: (field, allowed, what is allowed). A new field gets one row here."""
 
