@@ -15,6 +15,7 @@ from rich.table import Table
 from lfdtui.cli.common import (GENERAL_PATH, PERSONAL_PATH, SESSIONS_DEFAULT_TEXT,
                                check_public_url, sessions_folder)
 from lfdtui.errors import LfdError
+from lfdtui.safetext import rich_text
 
 app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
                   help="Participant links for remote studies (lfdtui serve, the SSH recipe).\n\n"
@@ -129,10 +130,11 @@ def list_links(sessions: Optional[Path] = SESSIONS_OPTION) -> None:
     table = Table("participant", "link", "created (UTC)", "session")
     for link in data["links"]:
         state = session_state(folder, link["participant"])[0] if folder.is_dir() else "new"
-        table.add_row(link["participant"], _status(link), link["created_utc"][:19], state)
+        table.add_row(rich_text(link["participant"]), rich_text(_status(link)),
+                      rich_text(link["created_utc"][:19]), rich_text(state))
     for link in data["general"]:
-        table.add_row(f"({link['param']})", "general, " + _status(link),
-                      link["created_utc"][:19], "")
+        table.add_row(rich_text(f"({link['param']})"), rich_text("general, " + _status(link)),
+                      rich_text(link["created_utc"][:19]), "")
     Console().print(table)
     secret = "set" if data["experimenter_sha256"] else "not set (menu off in remote sessions)"
     typer.echo(f"experimenter secret: {secret}")

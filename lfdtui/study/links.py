@@ -218,9 +218,11 @@ class LinkStore:
         except ValueError as exc:
             raise self._corrupt(f"not valid JSON ({exc})") from None
         if not (isinstance(data, dict) and data.get("format") == LINKS_FORMAT
-                and isinstance(data.get("links"), list) and isinstance(data.get("general"), list)
-                and all(isinstance(r, dict) and "sha256" in r for r in data["links"] + data["general"])):
+                and isinstance(data.get("links"), list) and isinstance(data.get("general"), list)):
             raise self._corrupt("not an lfdtui links file")
+        problem = _links_problem(data)
+        if problem:
+            raise self._corrupt(problem)
         return {**empty, **data}
 
     def _save(self, data: dict) -> None:
@@ -262,6 +264,56 @@ class _Locked:
 
     def __exit__(self, *exc_info) -> None:
         self.lock.release()
+
+
+SHA256_PATTERN = re.compile("[0-9a-f]{64}")
+
+
+def _is_sha256(value: object) -> bool:
+    return isinstance(value, str) and SHA256_PATTERN.fullmatch(value) is not None
+
+
+def _is_text_or_null(value: object) -> bool:
+    return value is None or isinstance(value, str)
+
+
+def _is_participant_id(value: object) -> bool:
+    return isinstance(value, str) and NAME_PATTERN.fullmatch(value) is not None
+
+
+def _is_param_name(value: object) -> bool:
+    return isinstance(value, str) and PARAMETER_PATTERN.fullmatch(value) is not None
+
+
+TIMES = {"created_utc": (lambda v: isinstance(v, str), "text"),
+         "revoked_utc": (_is_text_or_null, "text or null")}
+SHA256 = {"sha256": (_is_sha256, "a SHA-256 in lower-case hex")}
+FIELDS = {
+    "links": {"participant": (_is_participant_id, "a participant id (1-64 of A-Za-z0-9_-)"),
+              **SHA256, **TIMES},
+    "general": {"param": (_is_param_name, "a URL parameter name"), **SHA256, **TIMES},
+}
+"""Each record's keys, with the test its value must pass and what that test asks for."""
+
+
+def _links_problem(data: dict) -> str | None:
+    """What is wrong in a links file's records, or None: every personal record has a valid
+    participant id, every general one a URL parameter name, both a hex SHA-256, a
+    ``created_utc`` text and a ``revoked_utc`` text or null; ``experimenter_sha256`` is a hex
+    SHA-256 or null."""
+    for section, fields in FIELDS.items():
+        for index, record in enumerate(data[section]):
+            if not isinstance(record, dict):
+                return f"{section}[{index}] is not an object"
+            for key, (valid, wanted) in fields.items():
+                if key not in record:
+                    return f"{section}[{index}]: {key!r} is missing"
+                if not valid(record[key]):
+                    return f"{section}[{index}]: {key!r} is {record[key]!r}, not {wanted}"
+    secret = data.get("experimenter_sha256")
+    if not (secret is None or _is_sha256(secret)):
+        return f"'experimenter_sha256' is {secret!r}, not a SHA-256 in lower-case hex or null"
+    return None
 
 
 def _record(**fields) -> dict:
