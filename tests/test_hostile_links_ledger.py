@@ -13,12 +13,14 @@ import sys
 import time
 
 import pytest
+from helpers import SMALL_STUDY
 from typer.testing import CliRunner
 
 from lfdtui.cli.join_cmd import UNAVAILABLE
 from lfdtui.cli.main import app
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
+from lfdtui.study.ledger import Ledger
 from lfdtui.study.links import LinkStore, display_code
 
 runner = CliRunner()
@@ -139,3 +141,65 @@ def test_join_with_a_corrupt_links_file_says_unavailable_without_a_traceback(tmp
     assert status == 1
     assert " ".join(UNAVAILABLE.split()) in " ".join(output.split())
     assert str(tmp_path) not in output                   # names no path to a participant
+
+
+# --------------------------------------------------------------------------- assignments.json
+
+
+def ledger_file(folder, **changes) -> None:
+    """A ledger of two real records, then `changes` to its first record (None removes)."""
+    ledger = Ledger(folder)
+    ledger.assign("P01", "auto")
+    ledger.assign("P02", "auto")
+    data = json.loads(ledger.path.read_text())
+    for key, value in changes.items():
+        if value is None:
+            del data["records"][0][key]
+        else:
+            data["records"][0][key] = value
+    ledger.path.write_text(json.dumps(data))
+
+
+BAD_RECORDS = [
+    ("completed_utc", None), ("completed_utc", 5), ("assigned_utc", None),
+    ("condition", "xx"), ("participant", "../P01"), ("participant", HOSTILE),
+    ("log", "../x.jsonl"), ("lines", "3"), ("lines", -1), ("last_hash", 5),
+]
+
+
+@pytest.mark.parametrize("key, value", BAD_RECORDS)
+def test_the_ledger_names_the_bad_key_of_a_hand_edited_record(tmp_path, key, value):
+    ledger_file(tmp_path, **{key: value})
+    before = (tmp_path / "assignments.json").read_bytes()
+    ledger = Ledger(tmp_path)
+    for call in (ledger.records, ledger.counts, lambda: ledger.mark_completed("P02"),
+                 lambda: ledger.withdraw("P02"), lambda: ledger.assign("P03", "auto")):
+        with pytest.raises(LfdError) as info:
+            call()
+        assert info.value.where == str(tmp_path / "assignments.json")
+        assert f"record 0: {key!r}" in info.value.message, info.value.message
+    assert (tmp_path / "assignments.json").read_bytes() == before      # never reset
+
+
+def test_a_record_names_its_participant(tmp_path):
+    ledger_file(tmp_path, completed_utc=None)
+    with pytest.raises(LfdError, match=r"record 0: 'completed_utc' is missing \(participant "
+                                       r"'P01'\)"):
+        Ledger(tmp_path).records()
+
+
+def test_resume_with_a_record_without_completed_utc_is_one_error_line(tmp_path):
+    from lfdtui.study.config import load_study
+    from lfdtui.study.session import Session
+
+    study = tmp_path / "study.toml"
+    study.write_text(SMALL_STUDY)
+    sessions = tmp_path / "s"
+    Session.start(load_study(study), sessions, "P01", "ef").close()
+    ledger = json.loads((sessions / "assignments.json").read_text())
+    del ledger["records"][0]["completed_utc"]
+    (sessions / "assignments.json").write_text(json.dumps(ledger))
+    result = runner.invoke(app, ["resume", "P01", "--sessions", str(sessions), "--study",
+                                 str(study), "--teacher", "basic"])
+    assert_one_line_error(result, str(sessions / "assignments.json"), "record 0",
+                          "'completed_utc' is missing", "P01")

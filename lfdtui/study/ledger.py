@@ -14,8 +14,9 @@ restarted participant must not switch condition). Modes ``"ef"``/``"nf"`` force 
 Every read-modify-write holds ``filelock.FileLock(assignments.json.lock)``, so concurrent
 sessions (several terminals, several SSH logins) never double-assign; the file is replaced
 atomically (temporary file in the same folder, fsync, ``os.replace``), so reading it needs no
-lock. A corrupt ledger is an error naming the file; it is never reset silently. A folder where
-the lock cannot be taken (read-only, full) is an error naming the folder.
+lock. A corrupt ledger (also one record without a key the code reads, or with a value of the
+wrong type: see `REQUIRED`) is an error naming the file and the record; it is never reset. A
+folder where the lock cannot be taken (read-only, full) is an error naming the folder.
 
 Optional record keys (read as absent in older ledgers): ``"log"``, the file name of the
 session's log, written in the same step as the assignment (before the log exists), and
@@ -40,7 +41,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
-from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS
+from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS, NAME_PATTERN
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"
@@ -212,14 +213,9 @@ class Ledger:
         if not isinstance(records, list):
             raise self._corrupt('"records" is not a list')
         for index, record in enumerate(records):
-            if not (isinstance(record, dict)
-                    and isinstance(record.get("participant"), str)
-                    and record.get("condition") in CONDITIONS
-                    and isinstance(record.get("assigned_utc"), str)
-                    and (record.get("completed_utc") is None
-                         or isinstance(record.get("completed_utc"), str))
-                    and _optional_keys_ok(record)):
-                raise self._corrupt(f"record {index} is malformed: {record!r}")
+            problem = _record_problem(record)
+            if problem:
+                raise self._corrupt(f"record {index}: {problem}")
         return records
 
     def _save(self, records: list[dict]) -> None:
@@ -286,12 +282,43 @@ LOG_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,200}\.jsonl")
 """What a record's ``"log"`` must look like: a file name in the sessions folder, no path."""
 
 
-def _optional_keys_ok(record: dict) -> bool:
-    log, lines, last = record.get("log"), record.get("lines"), record.get("last_hash")
-    return ((log is None or (isinstance(log, str) and bool(LOG_NAME.fullmatch(log))))
-            and (lines is None or (isinstance(lines, int) and not isinstance(lines, bool)
-                                   and lines >= 0))
-            and (last is None or isinstance(last, str)))
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+REQUIRED = {
+    "participant": (lambda v: isinstance(v, str) and bool(NAME_PATTERN.fullmatch(v)),
+                    "a participant id (1-64 of A-Za-z0-9_-)"),
+    "condition": (lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
+    "assigned_utc": (lambda v: isinstance(v, str), "text"),
+    "completed_utc": (lambda v: v is None or isinstance(v, str), "text or null"),
+}
+OPTIONAL = {
+    "log": (lambda v: isinstance(v, str) and bool(LOG_NAME.fullmatch(v)),
+            "a .jsonl file name in the sessions folder"),
+    "lines": (_is_count, "a line count"),
+    "last_hash": (lambda v: isinstance(v, str), "text"),
+}
+"""A record's keys, with the test its value must pass and what that test asks for: the
+required ones are read from every record; an optional one may be absent or null."""
+
+
+def _record_problem(record: object) -> str | None:
+    """What is wrong with a ledger record, or None: it is an object with every `REQUIRED`
+    key, each value passing its test, and each `OPTIONAL` key absent, null or passing."""
+    if not isinstance(record, dict):
+        return f"not an object: {record!r}"
+    who = record.get("participant")
+    whose = f" (participant {who!r})" if isinstance(who, str) else ""
+    for key, (valid, wanted) in REQUIRED.items():
+        if key not in record:
+            return f"{key!r} is missing{whose}"
+        if not valid(record[key]):
+            return f"{key!r} is {record[key]!r}, not {wanted}{whose}"
+    for key, (valid, wanted) in OPTIONAL.items():
+        if record.get(key) is not None and not valid(record[key]):
+            return f"{key!r} is {record[key]!r}, not {wanted}{whose}"
+    return None
 
 
 def _count(records: list[dict]) -> dict[str, dict[str, int]]:
