@@ -18,7 +18,8 @@ one from its hash)::
      "experimenter_sha256": null}
 
 The file is mode 0600 and replaced whole (temporary file, fsync, rename) under a file lock,
-like the ledger; a corrupt file is an error naming it, never reset.
+like the ledger; a corrupt file (also one record without a key of `FIELDS`, or with a value
+of the wrong type) is an error naming it and the record, never reset.
 """
 
 from __future__ import annotations
