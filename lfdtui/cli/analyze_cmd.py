@@ -111,9 +111,10 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             include_incomplete, len(paths),
             meanwhile=lambda: _print_summary(console, selection, results, len(paths), workers,
                                              read_seconds))
-        console.print(f"wrote {report_path}, {len(tables)} tables in {out / 'tables'}"
-                      + (f", {len(drawn)} figures (PNG + SVG) in {out / 'figures'}" if drawn else ""),
-                      highlight=False)
+        console.print(f"wrote {rich_text(report_path)}, {len(tables)} tables in "
+                      f"{rich_text(out / 'tables')}"
+                      + (f", {len(drawn)} figures (PNG + SVG) in {rich_text(out / 'figures')}"
+                         if drawn else ""), highlight=False)
         console.print(f"done in {time.perf_counter() - started:.1f} s", style="dim")
         if not selection.included:
             console.print("[red]no participant could be analysed[/] (see the reasons above)",

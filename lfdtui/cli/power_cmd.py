@@ -13,6 +13,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from lfdtui.errors import LfdError
+from lfdtui.safetext import rich_text
 
 RUN_FILE = "power-run.json"
 RUN_KEYS = ("seed", "study_sha256", "population_sha256", "lfdtui")
@@ -83,7 +84,8 @@ def power(
         _report(out, results, len(todo), run, console)
         return
     if results:
-        console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in {out}")
+        console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in "
+                      f"{rich_text(out)}", highlight=False)
     with open_executor(jobs or default_jobs(), scheduler) as executor:
         console.print(f"running {len(todo)} studies ({sum(2 * t.n for t in todo)} sessions) on "
                       f"{executor.where}", highlight=False)
@@ -172,4 +174,5 @@ def _write_outputs(out: Path, results: list[dict], run: dict, console: Console) 
         console.print(f"null: false-positive rate {min(r['false_positive_rate'] for r in fp):.1%}-"
                       f"{worst['false_positive_rate']:.1%} over {len(fp)} EF-vs-NF tests "
                       f"(alpha {run['alpha']})", highlight=False)
-    console.print(f"wrote {csv_path}, {md}, {', '.join(str(f) for f in figure)}", highlight=False)
+    files = [csv_path, md, *figure]
+    console.print(f"wrote {', '.join(rich_text(f) for f in files)}", highlight=False)

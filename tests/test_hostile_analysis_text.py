@@ -1,0 +1,87 @@
+"""Hostile text in analysis inputs and outputs is contained (a probe found: `analyze --out` and
+`power --out` paths printed as rich markup (a "[/]" crashed, an OSC reached the terminal); a
+survey label's `$\\cmd$` crashed the figures as mathtext and its ESC made the SVG ill-formed;
+a label reached data_dictionary.md as HTML and a link; a log's survey id reached the CSV
+header row as a formula; `population check` printed its file name raw; a power folder's bad
+result files or missing power-run.json gave tracebacks in `population calibrate`)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+import xml.dom.minidom
+from pathlib import Path
+
+import pytest
+
+from helpers import SMALL_STUDY
+from lfdtui.analysis.exports import write_csv, write_data_dictionary
+from lfdtui.safetext import csv_cell, markdown_text, plain
+
+OSC = "\x1b]0;pwned\x07"
+MARKUP = "[/] [link=https://evil.example]x[/link]"
+LABEL = f"Robot $\\undefinedcmd$ <img src=x onerror=alert(1)> [click](https://evil.example) {OSC}"
+CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
+
+
+def lfdtui(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "COLUMNS": "2000"})
+
+
+def _ok(result: subprocess.CompletedProcess) -> None:
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    assert not CONTROL.search(result.stdout + result.stderr)
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory) -> Path:
+    """Two simulated sessions of the default study whose first survey item's label is hostile."""
+    folder = tmp_path_factory.mktemp("hostile-label")
+    shown = lfdtui("study", "show", "--toml")
+    assert shown.returncode == 0, shown.stderr
+    toml_label = LABEL.replace("\\", "\\\\").replace("\x1b", "\\u001b").replace("\x07", "\\u0007")
+    text = shown.stdout.replace('label = "Robot Satisfaction"', f'label = "{toml_label}"', 1)
+    assert toml_label in text
+    study = folder / "study.toml"
+    study.write_text(text, encoding="utf-8")
+    result = lfdtui("simulate", "--participants", "2", "--seed", "1", "--study", str(study),
+                    "--out", str(folder / "sessions"))
+    assert result.returncode == 0, result.stderr
+    return folder / "sessions"
+
+
+def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
+    out = tmp_path / f"an{MARKUP}{OSC}"
+    result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures", "--out", str(out))
+    _ok(result)
+    shown = plain(out)
+    assert f"wrote {shown}/report.md, 11 tables in {shown}/tables" in result.stdout.splitlines()
+    assert (out / "report.md").exists()
+
+
+def test_power_prints_a_hostile_out_path_escaped(tmp_path):
+    """A resumed run whose one study is already finished: nothing is simulated, both lines
+    naming the folder are printed."""
+    study = tmp_path / "small.toml"
+    study.write_text(SMALL_STUDY, encoding="utf-8")
+    out = tmp_path / f"power{MARKUP}{OSC}"
+    result_file = out / "studies" / "null" / "n003" / "study-0000.json"
+    result_file.parent.mkdir(parents=True)
+    result_file.write_text(json.dumps({
+        "version": 1, "teacher": "null", "n": 3, "study": 0, "seed": 3, "participants": [],
+        "tests": [{"test": "mann_whitney", "metric": "n_demonstrations", "condition": "ef_vs_nf",
+                   "p": 0.5}]}), encoding="utf-8")
+    result = lfdtui("power", "--n", "3", "--studies", "1", "--teacher", "null", "--seed", "3",
+                    "--study", str(study), "--out", str(out), "--jobs", "1")
+    _ok(result)
+    shown = plain(out)
+    lines = result.stderr.splitlines()
+    assert f"resuming: 1 of 1 studies already finished in {shown}" in lines
+    assert (f"wrote {shown}/power.csv, {shown}/power.md, {shown}/power_curve.png, "
+            f"{shown}/power_curve.svg") in lines
