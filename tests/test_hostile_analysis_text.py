@@ -56,6 +56,13 @@ def sessions(tmp_path_factory) -> Path:
     return folder / "sessions"
 
 
+@pytest.fixture(scope="module")
+def analysis(sessions, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("analysis") / "out"
+    _ok(lfdtui("analyze", str(sessions), "--include-simulated", "--jobs", "1", "--out", str(out)))
+    return out
+
+
 def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
     out = tmp_path / f"an{MARKUP}{OSC}"
     result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures", "--out", str(out))
@@ -63,6 +70,15 @@ def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
     shown = plain(out)
     assert f"wrote {shown}/report.md, 11 tables in {shown}/tables" in result.stdout.splitlines()
     assert (out / "report.md").exists()
+
+
+def test_a_hostile_survey_label_is_drawn_as_text_and_the_svg_is_well_formed(analysis):
+    svg = analysis / "figures" / "fig9_survey.svg"
+    xml.dom.minidom.parse(str(svg))
+    text = svg.read_text(encoding="utf-8")
+    assert not CONTROL.search(text.replace("\n", ""))
+    assert "Q1 Robot $\\undefinedcmd$ &lt;img src=x onerror=alert(1)&gt;" in text
+    assert "\\x1b]0;pwned\\x07" in text
 
 
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):

@@ -55,6 +55,7 @@ from matplotlib.ticker import MaxNLocator, MultipleLocator
 
 from lfdtui.analysis.metrics import MetricSpec, Selection
 from lfdtui.analysis.stats import StudyStats, clean, stars
+from lfdtui.safetext import plain
 from lfdtui.study.vocab import CONDITIONS, Condition
 
 COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
@@ -114,6 +115,14 @@ def _text_width(text: str, size: float) -> float:
     """Inches the widest line of `text` takes at `size` points (advances summed, no kerning:
     within a few hundredths of an inch, and no text layout run)."""
     return max(sum(_advance(c, size) for c in line) for line in text.split("\n")) / 72
+
+
+def _shown(text: str) -> str:
+    """Text from a study or a log (a metric's label) as a figure draws it: control characters
+    as visible escapes (`plain`: an ESC or BEL made the SVG ill-formed XML) and every ``$``
+    escaped, so that matplotlib draws it instead of reading ``$...$`` as maths (an unknown
+    ``\\cmd`` there stopped the figure with a ValueError)."""
+    return plain(text).replace("$", r"\$")
 
 
 def _wrap(text: str, inches: float, size: float) -> str:
@@ -293,7 +302,8 @@ PANEL_GAP = 0.5
 def _panel_titles(specs: Sequence[MetricSpec], stats: StudyStats, size: float) -> list[str]:
     """Each panel's title: the metric and unit, wrapped to the panel and its gap, then p."""
     notes = {row["metric"]: row["note"] for row in stats.mann_whitney}
-    return [_wrap(spec.label + (f" ({spec.unit})" if spec.unit else ""), PANEL[0] + PANEL_GAP - 0.1, size)
+    return [_wrap(_shown(spec.label + (f" ({spec.unit})" if spec.unit else "")), PANEL[0] + PANEL_GAP - 0.1,
+                  size)
             + f"\n{_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}" for spec in specs]
 
 
@@ -511,7 +521,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels)):
             shares = np.array([[float(np.mean(v == level)) * 100 if len(v) else 0.0 for level in levels]
                                for v in item])                          # (condition, level) %
-            title = f"{spec.label}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}"
+            title = f"{_shown(spec.label)}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}"
             _survey_item(ax, box, shares, item_labels, title, colours, k == len(specs) - 1, frame, bars)
         ax.add_collection(PolyCollection([b for b, _ in bars], facecolors=[c for _, c in bars],
                                          edgecolors="white", linewidths=1.0), autolim=False)
