@@ -81,6 +81,22 @@ def test_a_hostile_survey_label_is_drawn_as_text_and_the_svg_is_well_formed(anal
     assert "\\x1b]0;pwned\\x07" in text
 
 
+def test_a_hostile_survey_label_is_plain_text_in_the_data_dictionary(analysis):
+    lines = (analysis / "tables" / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
+    (q1,) = [line for line in lines if line.startswith("| `q1` | integer |")]
+    assert f"survey item ({markdown_text(LABEL)})" in q1
+    assert "<img" not in q1 and not re.search(r"(?<!\\)\]\(https", q1) and "\x1b" not in q1
+
+
+def test_the_data_dictionary_escapes_every_cell(tmp_path):
+    columns = {"participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>", f"[a](https://e) {OSC} | x")]}
+    write_data_dictionary(tmp_path, columns, ["participants"])
+    lines = (tmp_path / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
+    name, kind, unit, text = columns["participants"][0]
+    assert (f"| `{markdown_text(name)}` | {markdown_text(kind)} | {markdown_text(unit)} | "
+            f"{markdown_text(text)} |") in lines
+
+
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):
     """A resumed run whose one study is already finished: nothing is simulated, both lines
     naming the folder are printed."""

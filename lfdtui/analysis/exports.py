@@ -17,7 +17,7 @@ from typing import Any, Iterable, Sequence
 
 from lfdtui.analysis.metrics import KINDS, PHASES, Selection
 from lfdtui.analysis.stats import StudyStats
-from lfdtui.safetext import csv_cell
+from lfdtui.safetext import csv_cell, markdown_text
 
 TABLE_FILES = {
     "sessions": "sessions.csv",
@@ -413,7 +413,8 @@ def write_tables(folder: Path, selection: Selection, stats: StudyStats,
 
 def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, str, str]]],
                           tables: Sequence[str]) -> tuple[Path, int]:
-    """data_dictionary.csv (table, file, column, type, unit, description) and a Markdown twin."""
+    """data_dictionary.csv (table, file, column, type, unit, description) and a Markdown twin
+    whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break)."""
     entries = [{"table": t, "file": TABLE_FILES[t], "column": name, "type": kind, "unit": unit,
                 "description": text}
                for t in tables for name, kind, unit, text in columns[t]]
@@ -425,7 +426,8 @@ def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, 
     for t in tables:
         lines += [f"## {TABLE_FILES[t]}", "", TABLE_PURPOSE[t][0].upper() + TABLE_PURPOSE[t][1:] + ".", "",
                   "| column | type | unit | description |", "| --- | --- | --- | --- |"]
-        lines += [f"| `{n}` | {k} | {u} | {d.replace('|', '/')} |" for n, k, u, d in columns[t]]
+        lines += [f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | {markdown_text(d)} |"
+                  for n, k, u, d in columns[t]]
         lines.append("")
     (folder / "data_dictionary.md").write_text("\n".join(lines), encoding="utf-8")
     return path, count
