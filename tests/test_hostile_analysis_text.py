@@ -97,6 +97,21 @@ def test_the_data_dictionary_escapes_every_cell(tmp_path):
             f"{markdown_text(text)} |") in lines
 
 
+def test_a_hostile_column_name_is_a_text_cell_in_the_csv_header(tmp_path):
+    hostile = f'=HYPERLINK("x"){OSC}'
+    path = tmp_path / "t.csv"
+    write_csv(path, [{"participant": "P01", hostile: 4}], ["participant", hostile])
+    assert path.read_text(encoding="utf-8").splitlines()[0] == \
+        f'participant,"\'=HYPERLINK(""x""){plain(OSC)}"'
+
+
+def test_the_usual_column_names_are_unchanged_in_the_csv_header(analysis):
+    with open(analysis / "tables" / "participants.csv", newline="", encoding="utf-8") as handle:
+        header = next(csv.reader(handle))
+    assert {"participant", "q1", "action_final_time_s", "final_performance"} <= set(header)
+    assert all(csv_cell(name) == name for name in header)
+
+
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):
     """A resumed run whose one study is already finished: nothing is simulated, both lines
     naming the folder are printed."""

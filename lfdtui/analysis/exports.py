@@ -356,11 +356,12 @@ _text_cell = functools.lru_cache(maxsize=1 << 16)(csv_cell)
 
 
 def write_csv(path: Path, rows: Iterable[dict], columns: Sequence[str]) -> int:
-    """Write `rows` (dicts; missing keys are empty) with exactly `columns`; returns the row count."""
+    """Write `rows` (dicts; missing keys are empty) with exactly `columns`; returns the row count.
+    The header row's names are `csv_cell`s too: a survey item's id comes from a log."""
     count = 0
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(columns)
+        writer.writerow([_text_cell(c) for c in columns])
         for row in rows:
             writer.writerow([_fmt(row.get(c)) for c in columns])
             count += 1
