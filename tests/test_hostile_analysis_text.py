@@ -112,6 +112,14 @@ def test_the_usual_column_names_are_unchanged_in_the_csv_header(analysis):
     assert all(csv_cell(name) == name for name in header)
 
 
+def test_population_check_prints_a_hostile_file_name_escaped(tmp_path):
+    path = tmp_path / f"p{OSC}[link=https:evil.example]x.toml"
+    path.write_text('[population]\nname = "x"\n', encoding="utf-8")
+    result = lfdtui("population", "check", str(path))
+    _ok(result)
+    assert result.stdout.splitlines()[0].startswith(f"{plain(path)}: ok: population 'x', ")
+
+
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):
     """A resumed run whose one study is already finished: nothing is simulated, both lines
     naming the folder are printed."""

@@ -50,11 +50,12 @@ def check(population: str = POPULATION_ARG) -> None:
 
     Example: lfdtui population check my_population.toml
     """
+    from lfdtui.safetext import plain
     from lfdtui.sim.population import PARAMETERS, load_population
 
     people = load_population(population)
     own = len(PARAMETERS)
-    typer.echo(f"{people.source}: ok: population {people.name!r}, {own} parameters "
+    typer.echo(f"{plain(people.source)}: ok: population {people.name!r}, {own} parameters "
                f"(sha256 {people.sha256[:12]})")
 
 
