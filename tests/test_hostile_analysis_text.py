@@ -39,6 +39,12 @@ def _ok(result: subprocess.CompletedProcess) -> None:
     assert not CONTROL.search(result.stdout + result.stderr)
 
 
+def _one_error_line(result: subprocess.CompletedProcess) -> str:
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.splitlines()) == 1
+    return result.stderr.strip()
+
+
 @pytest.fixture(scope="module")
 def sessions(tmp_path_factory) -> Path:
     """Two simulated sessions of the default study whose first survey item's label is hostile."""
@@ -118,6 +124,38 @@ def test_population_check_prints_a_hostile_file_name_escaped(tmp_path):
     result = lfdtui("population", "check", str(path))
     _ok(result)
     assert result.stdout.splitlines()[0].startswith(f"{plain(path)}: ok: population 'x', ")
+
+
+@pytest.fixture()
+def power_folder(tmp_path) -> Path:
+    """A power folder with two n = 13 study results of teacher adaptive that lack everything."""
+    studies = tmp_path / "pw" / "studies" / "adaptive" / "n013"
+    studies.mkdir(parents=True)
+    for i in (1, 2):
+        (studies / f"study-000{i}.json").write_text('{"version": 1}\n', encoding="utf-8")
+    return tmp_path / "pw"
+
+
+def test_calibrate_from_power_without_a_run_description_is_an_error(power_folder):
+    line = _one_error_line(lfdtui("population", "calibrate", "--from-power", str(power_folder)))
+    assert line == f"error: {power_folder / 'power-run.json'}: cannot read the run description"
+
+
+def test_calibrate_from_power_names_a_result_file_without_participants(power_folder):
+    (power_folder / "power-run.json").write_text('{"population": "x"}', encoding="utf-8")
+    line = _one_error_line(lfdtui("population", "calibrate", "--from-power", str(power_folder)))
+    first = power_folder / "studies" / "adaptive" / "n013" / "study-0001.json"
+    assert line == f"error: {first}: not a power study result: no 'participants' list"
+
+
+def test_calibrate_from_power_names_a_bad_test_record(power_folder):
+    (power_folder / "power-run.json").write_text('{"population": "x"}', encoding="utf-8")
+    first = power_folder / "studies" / "adaptive" / "n013" / "study-0001.json"
+    first.write_text(json.dumps({"version": 1, "participants": [{"condition": "ef"}],
+                                 "tests": [{"test": "mann_whitney", "metric": "m", "p": "low"}]}))
+    line = _one_error_line(lfdtui("population", "calibrate", "--from-power", str(power_folder)))
+    assert line == (f"error: {first}: not a power study result: tests[0]: not a record with "
+                    "'test', 'metric' and a number 'p'")
 
 
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):

@@ -39,6 +39,25 @@ CERTAINTY_METRICS = ("action_initial_certainty", "action_final_certainty",
 CERTAINTY_OK = 0.2
 
 
+def result_problem(result: dict) -> str | None:
+    """What keeps a power study's result from being calibrated, or None: it needs a list
+    `participants` of records with a `condition`, and a list `tests` of records with `test`,
+    `metric` and a number `p`."""
+    participants, tests = result.get("participants"), result.get("tests")
+    if not isinstance(participants, list):
+        return "no 'participants' list"
+    for k, person in enumerate(participants):
+        if not isinstance(person, dict) or "condition" not in person:
+            return f"participants[{k}]: not a record with a 'condition'"
+    if not isinstance(tests, list):
+        return "no 'tests' list"
+    for k, test in enumerate(tests):
+        if (not isinstance(test, dict) or not {"test", "metric"} <= test.keys()
+                or isinstance(test.get("p"), bool) or not isinstance(test.get("p"), (int, float))):
+            return f"tests[{k}]: not a record with 'test', 'metric' and a number 'p'"
+    return None
+
+
 def _values(results: Sequence[dict], condition: str, column: str) -> list[list[float]]:
     """Per study, the column's values of that condition's participants (NaN dropped)."""
     out = []

@@ -101,17 +101,37 @@ def calibrate(
 
 
 def _calibrate_from_power(folder: Path, teacher: str) -> None:
-    """The calibration table from a power run's n = 13 studies of `teacher`."""
-    import json
-
-    from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows
+    """The calibration table from a power run's n = 13 studies of `teacher`; a result file
+    that cannot be calibrated, or an unreadable power-run.json, is an error naming the file."""
+    from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows, result_problem
     from lfdtui.analysis.power import read_result
     from lfdtui.errors import LfdError
 
     paths = sorted((folder / "studies" / teacher / f"n{PAPER_N:03d}").glob("study-*.json"))
-    results = [r for r in (read_result(p) for p in paths) if r is not None]
-    if len(results) < 2:
+    found = [(p, r) for p, r in ((p, read_result(p)) for p in paths) if r is not None]
+    if len(found) < 2:
         raise LfdError(f"fewer than 2 finished n = {PAPER_N} studies of teacher {teacher!r}",
                        where=str(folder), hint=f"run lfdtui power with --n including {PAPER_N}")
-    run = json.loads((folder / "power-run.json").read_text(encoding="utf-8"))
-    typer.echo(calibration_markdown(calibration_rows(results), len(results), run["population"]))
+    population = _run_population(folder / "power-run.json")
+    for path, result in found:
+        problem = result_problem(result)
+        if problem:
+            raise LfdError(f"not a power study result: {problem}", where=str(path))
+    results = [r for _, r in found]
+    typer.echo(calibration_markdown(calibration_rows(results), len(results), population))
+
+
+def _run_population(path: Path) -> str:
+    """The population named by a power run's description (power-run.json); an error naming
+    the file when it is missing, not JSON, or names no population."""
+    import json
+
+    from lfdtui.errors import LfdError
+
+    try:
+        run = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise LfdError("cannot read the run description", where=str(path)) from None
+    if not isinstance(run, dict) or not isinstance(run.get("population"), str):
+        raise LfdError("the run description names no population (key 'population')", where=str(path))
+    return run["population"]
