@@ -4,8 +4,10 @@ A participant's free text, an abort reason or a hand-edited header can hold term
 sequences (ESC, OSC links, cursor moves), spreadsheet formulas, HTML or rich markup. Everything
 logged that lfdtui writes out goes through one of these:
 
-- `plain` for any text: control characters (C0, DEL, C1) and bidirectional overrides become
-  visible escapes (``\\x1b``), so nothing reaches a terminal or file as a control;
+- `plain` for any text: control characters (C0, DEL, C1), bidirectional overrides, lone
+  surrogates and the noncharacters U+FFFE/U+FFFF become visible escapes (``\\x1b``,
+  ``\\ud800``), so nothing reaches a terminal or file as a control, and every output stays
+  valid UTF-8 and XML (a JSON ``"\\ud800"`` in a log made the analysis fail writing its CSV);
 - `csv_cell` for CSV cells: `plain`, then a cell starting with ``= + - @``, tab or CR is
   prefixed with ``'`` (OWASP's advice against formula injection);
 - `markdown_text` for the Markdown report: `plain`, HTML escaped (no ``<iframe>``),
@@ -19,7 +21,8 @@ from __future__ import annotations
 import html
 import re
 
-_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u200b-\u200f\u202a-\u202e\u2066-\u2069\ufeff]")
+_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u200b-\u200f\u202a-\u202e\u2066-\u2069\ufeff"
+                      "\ud800-\udfff\ufffe\uffff]")
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*\[\]|])")
 
@@ -30,8 +33,9 @@ def _escape_char(match: re.Match) -> str:
 
 
 def plain(text: object) -> str:
-    """`text` as a string whose control and direction-changing characters are visible
-    escapes (``"\\x1b[31m"`` for ESC ``[31m``); printable text is unchanged."""
+    """`text` as a string whose control, direction-changing and non-text characters (lone
+    surrogates, U+FFFE, U+FFFF) are visible escapes (``"\\x1b[31m"`` for ESC ``[31m``);
+    printable text is unchanged."""
     return _CONTROL.sub(_escape_char, str(text))
 
 

@@ -234,3 +234,33 @@ def test_the_goodbye_lines_show_a_hostile_sessions_path_escaped(tmp_path, capsys
     shown = capsys.readouterr().out
     assert not RAW_CONTROL.search(shown.replace("\n", "")), repr(shown)
     assert shown.count(plain(NAMED)) == 2
+
+
+def test_noncharacters_and_lone_surrogates_are_escaped_too():
+    """U+FFFE, U+FFFF and a lone surrogate (JSON "\\ud800" in a hand-edited log) are not
+    text: XML (the SVG figures) refuses the first two, a UTF-8 file the third."""
+    assert plain("a\ufffe\uffff\ud800\udfffb") == "a\\ufffe\\uffff\\ud800\\udfffb"
+    assert csv_cell("\ud800=") == "\\ud800="
+
+
+def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path):
+    folder = tmp_path / "logs"
+    folder.mkdir(mode=0o700)
+    for log in hostile.glob("*.jsonl"):
+        (folder / log.name).write_bytes(log.read_bytes())
+    (log,) = folder.glob("P01_*.jsonl")
+    from lfdtui.study.chain import Chain
+
+    records = [json.loads(line) for line in log.read_bytes().splitlines()]
+    next(r for r in records if r["type"] == "survey")["feedback"] = "broken \ud800 text"
+    chain, lines = Chain(None), []
+    for record in records:       # lfdtui writes no surrogate: rechained by hand, "\ud800" in ASCII
+        if lines and "prev" in record:
+            record["prev"] = chain.digest(lines[-1])
+        lines.append(json.dumps(record, separators=(",", ":")).encode())
+    log.write_bytes(b"\n".join(lines) + b"\n")
+    out = tmp_path / "analysis"
+    result = lfdtui("analyze", str(folder), "--out", str(out), "--no-figures")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    assert "broken \\ud800 text" in (out / "tables" / "participants.csv").read_text(encoding="utf-8")
