@@ -203,3 +203,16 @@ def test_resume_with_a_record_without_completed_utc_is_one_error_line(tmp_path):
                                  str(study), "--teacher", "basic"])
     assert_one_line_error(result, str(sessions / "assignments.json"), "record 0",
                           "'completed_utc' is missing", "P01")
+
+
+def test_links_create_refuses_a_prefix_too_long_for_the_ids_it_would_make(tmp_path):
+    """``P`` x 63 passed the check of ``prefix + "1"`` but made ``P...P01`` (65 characters),
+    which the links file's own check then refused, taking every link of the folder with it."""
+    store = LinkStore(tmp_path)
+    store.create(1, "P")
+    before = store.path.read_bytes()
+    with pytest.raises(LfdError, match="65"):
+        store.create(1, "P" * 63)
+    assert store.path.read_bytes() == before
+    assert [pid for pid, _ in store.create(1, "P" * 62)] == ["P" * 62 + "01"]
+    assert len(LinkStore(tmp_path)._load()["links"]) == 2

@@ -117,7 +117,7 @@ class LinkStore:
             made = []
             while len(made) < count:
                 number += 1
-                pid = f"{prefix}{number:0{width}d}"
+                pid = check_participant_id(f"{prefix}{number:0{width}d}")  # its digits too
                 if pid in taken or find_sessions(self.sessions_dir, pid):
                     continue
                 token = new_token()
