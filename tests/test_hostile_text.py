@@ -264,3 +264,31 @@ def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
     assert "broken \\ud800 text" in (out / "tables" / "participants.csv").read_text(encoding="utf-8")
+
+
+DELETE = object()
+
+
+@pytest.mark.parametrize("key, value, shown, status", [
+    ("gradient_norm", None, "(gradient norm n/a after", 0),      # allowed, as BC logs it
+    ("set", DELETE, "learned.set is missing", 1),
+    ("performance", DELETE, "learned.performance is missing", 1),
+])
+def test_log_check_of_a_learned_record_with_a_null_or_missing_field(hostile, tmp_path, key,
+                                                                    value, shown, status):
+    """An unconverged fit's null gradient norm, or a forged record without `set` or
+    `performance`: shown or reported as a problem, never a TypeError or KeyError."""
+    (log,) = hostile.glob("P01_*.jsonl")
+    forged = tmp_path / log.name
+    records = [json.loads(line) for line in log.read_bytes().splitlines()]
+    learned = next(r for r in records if r["type"] == "learned")
+    learned["converged"] = False
+    if value is DELETE:
+        del learned[key]
+    else:
+        learned[key] = value
+    forged.write_bytes(b"".join(encode_line(r) for r in records))
+    rechain_log(forged)
+    result = lfdtui("log", "check", str(forged))
+    assert_shown_escaped(result, shown)
+    assert result.returncode == status, result.stdout

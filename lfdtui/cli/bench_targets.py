@@ -126,8 +126,8 @@ def _fit(learner: Any, size: int, trace: bool = True) -> dict[str, Any]:
             "peak_mib": peak}
 
 
-STUDY_DISCOUNT = 0.9
-"""The planner's discount in the default study (the paper's)."""
+STUDY_DISCOUNT = MaxEntIRL().discount
+"""The planner's discount of the default learner (the paper's 0.9)."""
 
 
 def scaled_discount(size: int, discount: float = STUDY_DISCOUNT) -> float:

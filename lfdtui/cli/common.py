@@ -111,7 +111,8 @@ StudyOption = Annotated[Optional[Path], typer.Option(
 """``--study``: the study file."""
 ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
     "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-    metavar=choice_metavar(AssignmentMode), help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
+    metavar=choice_metavar(AssignmentMode),
+    help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")

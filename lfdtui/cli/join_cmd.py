@@ -19,6 +19,7 @@ import typer
 from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
                                assignment_mode, check_terminal, sessions_folder)
 from lfdtui.errors import LfdError
+from lfdtui.safetext import plain
 from lfdtui.study.locations import served
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
@@ -68,7 +69,7 @@ def join(
         _tell(REFUSED)
     except LfdError as error:
         if served():  # the details go to the server's log, never to the participant
-            typer.echo(f"lfdtui join {participant}: {error}", err=True)
+            typer.echo(plain(f"lfdtui join {participant}: {error}"), err=True)
         _tell(UNAVAILABLE)
 
 

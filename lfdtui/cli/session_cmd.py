@@ -90,7 +90,7 @@ def _check_one_log(file: Path) -> bool:
         unconverged = [e for e in learned if e.get("converged") is False]
         if unconverged:
             console.print("[yellow]warning:[/] the learner did not converge in set(s) " + ", ".join(
-                f"{e['set']} (gradient norm {e.get('gradient_norm', float('nan')):.3g} after "
+                f"{e['set']} (gradient norm {_gradient_norm(e)} after "
                 f"{e.get('iterations')} iterations)" for e in unconverged), highlight=False)
     console.print(f"ended: {rich_text(ends[-1].get('how'))}" if ends and log.complete
                   else "ended: no (resumable)")
@@ -145,6 +145,12 @@ def resume(
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
+
+
+def _gradient_norm(learned: dict) -> str:
+    """A checked learned record's gradient norm (a number, or null as BC logs it)."""
+    norm = learned.get("gradient_norm")
+    return "n/a" if norm is None else f"{norm:.3g}"
 
 
 def _tell_resumed(path: Path, notes: list[str]) -> None:
@@ -248,7 +254,8 @@ def simulate(
                                 "ironing, adaptive or null (see the README)."),
     condition: Annotated[AssignmentMode, typer.Option(
         "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-        metavar=choice_metavar(AssignmentMode), help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
+        metavar=choice_metavar(AssignmentMode),
+        help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,

@@ -9,7 +9,6 @@ and each event's values against their allowed ranges (`EVENT_RULES`, one table).
 from __future__ import annotations
 
 import math
-
 from pathlib import Path
 from typing import Any, Callable
 
@@ -69,6 +68,9 @@ EVENT_RULES: dict[str, list[Rule]] = {
 }
 """Per event type: (field, allowed, what is allowed). A new field gets one row here."""
 
+REQUIRED_FIELDS: dict[str, tuple[str, ...]] = {"learned": ("set", "performance")}
+"""Fields every event of the type must have (what `log check` and the analysis read)."""
+
 DERIVED_RULES: dict[str, Callable[[dict], bool]] = {
     "predict_action": lambda e: e.get("correct") == (e.get("action") == e.get("correct_answer")),
     "predict_goal": lambda e: e.get("correct") == (e.get("goal") == e.get("correct_answer")),
@@ -82,6 +84,8 @@ def value_problems(log: SessionLog) -> list[str]:
     problems = []
     for index, event in enumerate(log.events):
         kind = event.get("type")
+        problems += [f"line {log.line_of(index)}: {kind}.{key} is missing"
+                     for key in REQUIRED_FIELDS.get(kind, ()) if key not in event]
         for key, allowed, what in EVENT_RULES.get(kind, ()):
             if key in event and not allowed(event[key]):
                 problems.append(f"line {log.line_of(index)}: {kind}.{key} is "
