@@ -21,8 +21,12 @@ from __future__ import annotations
 import html
 import re
 
-_CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u200b-\u200f\u202a-\u202e\u2066-\u2069\ufeff"
+TERMINAL_CONTROLS = "\x00-\x08\x0b-\x1f\x7f-\x9f"
+"""The characters a terminal acts on (a regular-expression class body): C0 but tab and
+newline, DEL, C1."""
+_CONTROL = re.compile(f"[\t\n{TERMINAL_CONTROLS}\u200b-\u200f\u202a-\u202e\u2066-\u2069\ufeff"
                       "\ud800-\udfff\ufffe\uffff]")
+_TERMINAL_CONTROL = re.compile(f"[{TERMINAL_CONTROLS}]")
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*\[\]|])")
 
@@ -37,6 +41,12 @@ def plain(text: object) -> str:
     surrogates, U+FFFE, U+FFFF) are visible escapes (``"\\x1b[31m"`` for ESC ``[31m``);
     printable text is unchanged."""
     return _CONTROL.sub(_escape_char, str(text))
+
+
+def terminal_control(text: str) -> str | None:
+    """The first character of `text` a terminal would act on (`TERMINAL_CONTROLS`), or None."""
+    found = _TERMINAL_CONTROL.search(text)
+    return found.group() if found else None
 
 
 def csv_cell(text: object) -> str:

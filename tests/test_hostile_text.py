@@ -182,15 +182,15 @@ def test_replay_and_simulate_name_hostile_paths_escaped(hostile, tmp_path):
 
 
 def hostile_study(folder: Path) -> tuple[Path, Path]:
-    """A study file and its map file, both named hostile; the debrief holds an ESC c (a full
-    terminal reset) and BEL inside a part still to be filled in."""
+    """A study file and its map file, both named hostile (a text with a control character
+    is refused when the study loads: see test_study_config)."""
     from lfdtui.world import load_map
 
     grid = folder / f"m{NAMED}.txt"
     grid.write_text(load_map("default").text, encoding="utf-8")
     study = folder / f"s{NAMED}.toml"
     study.write_text(f'[world]\nmap = {json.dumps(grid.name)}\n[texts]\n'
-                     'debrief = "Thanks [x\\u001bc\\u0007 name]"\n', encoding="utf-8")
+                     'debrief = "Thanks [your name]"\n', encoding="utf-8")
     return study, grid
 
 
@@ -199,8 +199,8 @@ def test_study_commands_show_hostile_names_and_texts_escaped(tmp_path, command):
     study, grid = hostile_study(tmp_path)
     result = lfdtui("study", command, str(study))
     assert result.returncode == 0, result.stdout + result.stderr
-    assert_shown_escaped(result, *{"check": [plain(study.name), plain(grid.name), "\\x1bc\\x07"],
-                                   "show": ["\\x1bc\\x07"],
+    assert_shown_escaped(result, *{"check": [plain(study.name), plain(grid.name), "[your name]"],
+                                   "show": [plain(grid.name)],
                                    "budget": [plain(grid.name)]}[command])
 
 

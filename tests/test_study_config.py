@@ -307,3 +307,27 @@ def test_study_from_text_can_skip_map_checks(tmp_path):
         study_from_text(text, source)
     c = study_from_text(text, source, check_maps=False)
     assert c.map == str((tmp_path / "gone.txt").resolve())
+
+
+@pytest.mark.parametrize("key, toml", [
+    ("texts.debrief", 'debrief = "Thanks\\u001bc"'),
+    ("texts.instructions[1]", 'instructions = ["one", "two\\u0007"]'),
+    ("texts.survey[0].label", '[[texts.survey]]\nid = "q1"\ntext = "t"\nlow = "l"\n'
+                              'high = "h"\nlabel = "L\\u009b31m"'),
+])
+def test_a_participant_text_with_a_terminal_control_character_is_refused(tmp_path, key, toml):
+    """A text shown to participants must not hold a character their terminal acts on (ESC c
+    resets it); tab, newline and the direction marks of right-to-left scripts stay allowed."""
+    study = tmp_path / "s.toml"
+    study.write_text(f"[texts]\n{toml}\n", encoding="utf-8")
+    with pytest.raises(LfdError) as info:
+        load_study(study)
+    assert info.value.where.endswith(key) and "control character" in info.value.message
+    assert "\\x" in info.value.message and "\x1b" not in info.value.message
+
+
+def test_tabs_and_right_to_left_marks_in_texts_are_kept(tmp_path):
+    study = tmp_path / "s.toml"
+    study.write_text('[texts]\ndebrief = "\\u05ea\\u05d5\\u05d3\\u05d4\\u200f\\tthanks"\n',
+                     encoding="utf-8")
+    assert "\u200f" in load_study(study).texts.debrief

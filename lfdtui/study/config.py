@@ -38,6 +38,7 @@ from typing import Any
 
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
+from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.vocab import ASSIGNMENT_MODES, NAME_PATTERN
 from lfdtui.textfile import read_text_file
@@ -714,6 +715,13 @@ class _Validator:
         return out
 
     def fill(self, key: str, text: str, values: dict) -> str:
+        """A participant text with its placeholders filled; one holding a character the
+        participant's terminal would act on (ESC, BEL, ...) is refused."""
+        control = terminal_control(text)
+        if control is not None:
+            raise self.fail(key, f"contains the control character {plain(control)}",
+                            hint="remove it: a participant's terminal would act on it")
+
         def replace(m: re.Match) -> str:
             name = m.group(1)
             if name in VIEW_PLACEHOLDERS:
