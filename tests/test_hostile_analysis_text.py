@@ -1,9 +1,10 @@
 """Hostile text in analysis inputs and outputs is contained (a probe found: `analyze --out` and
 `power --out` paths printed as rich markup (a "[/]" crashed, an OSC reached the terminal); a
-survey label's `$\\cmd$` crashed the figures as mathtext and its ESC made the SVG ill-formed;
-a label reached data_dictionary.md as HTML and a link; a log's survey id reached the CSV
-header row as a formula; `population check` printed its file name raw; a power folder's bad
-result files or missing power-run.json gave tracebacks in `population calibrate`)."""
+survey label's `$\\cmd$` crashed the figures as mathtext and an ESC (or U+FFFE) made the SVG
+ill-formed; a label reached data_dictionary.md as HTML and a link; a log's survey id reached
+the CSV header row as a formula; `population check` printed its file name raw; a power
+folder's bad result files or missing power-run.json gave tracebacks in `population
+calibrate`)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,9 @@ from lfdtui.safetext import csv_cell, markdown_text, plain
 
 OSC = "\x1b]0;pwned\x07"
 MARKUP = "[/] [link=https://evil.example]x[/link]"
-LABEL = f"Robot $\\undefinedcmd$ <img src=x onerror=alert(1)> [click](https://evil.example) {OSC}"
+LABEL = "Robot $\\undefinedcmd$ <img src=x onerror=alert(1)> [click](https://evil.example) \ufffe"
+"""A survey label a study file may hold (a study refuses terminal controls in its texts, not
+U+FFFE, which XML refuses)."""
 CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
 
 
@@ -51,7 +54,7 @@ def sessions(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("hostile-label")
     shown = lfdtui("study", "show", "--toml")
     assert shown.returncode == 0, shown.stderr
-    toml_label = LABEL.replace("\\", "\\\\").replace("\x1b", "\\u001b").replace("\x07", "\\u0007")
+    toml_label = LABEL.replace("\\", "\\\\").replace("\ufffe", "\\ufffe")
     text = shown.stdout.replace('label = "Robot Satisfaction"', f'label = "{toml_label}"', 1)
     assert toml_label in text
     study = folder / "study.toml"
@@ -84,7 +87,7 @@ def test_a_hostile_survey_label_is_drawn_as_text_and_the_svg_is_well_formed(anal
     text = svg.read_text(encoding="utf-8")
     assert not CONTROL.search(text.replace("\n", ""))
     assert "Q1 Robot $\\undefinedcmd$ &lt;img src=x onerror=alert(1)&gt;" in text
-    assert "\\x1b]0;pwned\\x07" in text
+    assert "\\ufffe" in text
 
 
 def test_a_hostile_survey_label_is_plain_text_in_the_data_dictionary(analysis):
