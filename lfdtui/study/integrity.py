@@ -8,13 +8,13 @@ and each event's values against their allowed ranges (`EVENT_RULES`, one table).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, Callable
 
 from lfdtui.errors import LfdError
 from lfdtui.study.chain import chain_of_header, chain_problems
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
+from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
 from lfdtui.study.vocab import CONDITIONS
@@ -23,19 +23,8 @@ from lfdtui.world import ACTIONS
 SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash chain)"
 
 
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    """A finite JSON number (not a bool; any int, however large)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return False
-    return isinstance(value, int) or math.isfinite(value)
-
-
 def _rating(value: Any) -> bool:
-    return _is_int(value) and value in CERTAINTY
+    return is_int(value) and value in CERTAINTY
 
 
 def _ratings(value: Any) -> bool:
@@ -58,13 +47,13 @@ EVENT_RULES: dict[str, list[Rule]] = {
                      ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
                      ("correct", lambda v: isinstance(v, bool), "true or false")],
     "after_task": [("choice", lambda v: v in ("continue", "finish"), "continue or finish")],
-    "learned": [("performance", lambda v: _is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
-                ("set", lambda v: _is_int(v) and v >= 1, "a positive integer"),
-                ("iterations", lambda v: _is_int(v) and v >= 0, "a non-negative integer"),
+    "learned": [("performance", lambda v: is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
+                ("set", lambda v: is_int(v) and v >= 1, "a positive integer"),
+                ("iterations", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
                 ("converged", lambda v: v is None or isinstance(v, bool), "true, false or null"),
-                ("gradient_norm", lambda v: v is None or (_is_number(v) and v >= 0),
+                ("gradient_norm", lambda v: v is None or (is_number(v) and v >= 0),
                  "a non-negative number or null"),
-                ("objective", lambda v: v is None or _is_number(v), "a number or null")],
+                ("objective", lambda v: v is None or is_number(v), "a number or null")],
 }
 """Per event type: (field, allowed, what is allowed). A new field gets one row here."""
 
@@ -104,7 +93,7 @@ def _short(value: Any) -> str:
 
 HEADER_RULES: list[Rule] = [
     ("condition", lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
-    ("seed", lambda v: _is_int(v) and v >= 0, "a non-negative integer"),
+    ("seed", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
 ]
 """Header fields checked on their own (the study is checked by `study_problems`)."""
 

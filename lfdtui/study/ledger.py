@@ -41,7 +41,9 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
-from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS, NAME_PATTERN
+from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
+                                 is_text_or_null)
+from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"
@@ -282,43 +284,30 @@ LOG_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,200}\.jsonl")
 """What a record's ``"log"`` must look like: a file name in the sessions folder, no path."""
 
 
-def _is_count(value: object) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
-
-
-REQUIRED = {
-    "participant": (lambda v: isinstance(v, str) and bool(NAME_PATTERN.fullmatch(v)),
-                    "a participant id (1-64 of A-Za-z0-9_-)"),
+REQUIRED: dict[str, Field] = {
+    "participant": PARTICIPANT_ID,
     "condition": (lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
-    "assigned_utc": (lambda v: isinstance(v, str), "text"),
-    "completed_utc": (lambda v: v is None or isinstance(v, str), "text or null"),
+    "assigned_utc": (is_text, "text"),
+    "completed_utc": (is_text_or_null, "text or null"),
 }
-OPTIONAL = {
+OPTIONAL: dict[str, Field] = {
     "log": (lambda v: isinstance(v, str) and bool(LOG_NAME.fullmatch(v)),
             "a .jsonl file name in the sessions folder"),
-    "lines": (_is_count, "a line count"),
-    "last_hash": (lambda v: isinstance(v, str), "text"),
+    "lines": (is_count, "a line count"),
+    "last_hash": (is_text, "text"),
 }
-"""A record's keys, with the test its value must pass and what that test asks for: the
-required ones are read from every record; an optional one may be absent or null."""
+"""A record's keys: the required ones are read from every record; an optional one may be
+absent or null."""
 
 
 def _record_problem(record: object) -> str | None:
-    """What is wrong with a ledger record, or None: it is an object with every `REQUIRED`
-    key, each value passing its test, and each `OPTIONAL` key absent, null or passing."""
+    """What is wrong with a ledger record (`REQUIRED`, `OPTIONAL`), naming its participant
+    when it has one, or None."""
     if not isinstance(record, dict):
         return f"not an object: {record!r}"
+    problem = field_problem(record, REQUIRED, OPTIONAL)
     who = record.get("participant")
-    whose = f" (participant {who!r})" if isinstance(who, str) else ""
-    for key, (valid, wanted) in REQUIRED.items():
-        if key not in record:
-            return f"{key!r} is missing{whose}"
-        if not valid(record[key]):
-            return f"{key!r} is {record[key]!r}, not {wanted}{whose}"
-    for key, (valid, wanted) in OPTIONAL.items():
-        if record.get(key) is not None and not valid(record[key]):
-            return f"{key!r} is {record[key]!r}, not {wanted}{whose}"
-    return None
+    return problem and problem + (f" (participant {who!r})" if isinstance(who, str) else "")
 
 
 def _count(records: list[dict]) -> dict[str, dict[str, int]]:

@@ -39,8 +39,9 @@ from filelock import FileLock, Timeout
 from lfdtui.errors import LfdError
 from lfdtui.study.config import PARAMETER_PATTERN
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_participant_id, is_text,
+                                 is_text_or_null)
 from lfdtui.study.log import find_sessions, format_utc, utc_now
-from lfdtui.study.vocab import NAME_PATTERN
 from lfdtui.textfile import write_all
 
 LINKS_NAME = "links.json"
@@ -92,8 +93,8 @@ def check_param_name(name: str, where: str = "--param") -> str:
 
 
 def valid_param_value(value: str | None) -> bool:
-    """A platform parameter's value must be usable as a participant id (1-64 of A-Za-z0-9_-)."""
-    return isinstance(value, str) and NAME_PATTERN.fullmatch(value) is not None
+    """A platform parameter's value must be usable as a participant id."""
+    return is_participant_id(value)
 
 
 class LinkStore:
@@ -274,43 +275,30 @@ def _is_sha256(value: object) -> bool:
     return isinstance(value, str) and SHA256_PATTERN.fullmatch(value) is not None
 
 
-def _is_text_or_null(value: object) -> bool:
-    return value is None or isinstance(value, str)
-
-
-def _is_participant_id(value: object) -> bool:
-    return isinstance(value, str) and NAME_PATTERN.fullmatch(value) is not None
-
-
 def _is_param_name(value: object) -> bool:
     return isinstance(value, str) and PARAMETER_PATTERN.fullmatch(value) is not None
 
 
-TIMES = {"created_utc": (lambda v: isinstance(v, str), "text"),
-         "revoked_utc": (_is_text_or_null, "text or null")}
-SHA256 = {"sha256": (_is_sha256, "a SHA-256 in lower-case hex")}
-FIELDS = {
-    "links": {"participant": (_is_participant_id, "a participant id (1-64 of A-Za-z0-9_-)"),
-              **SHA256, **TIMES},
+TIMES: dict[str, Field] = {"created_utc": (is_text, "text"),
+                           "revoked_utc": (is_text_or_null, "text or null")}
+SHA256: dict[str, Field] = {"sha256": (_is_sha256, "a SHA-256 in lower-case hex")}
+FIELDS: dict[str, dict[str, Field]] = {
+    "links": {"participant": PARTICIPANT_ID, **SHA256, **TIMES},
     "general": {"param": (_is_param_name, "a URL parameter name"), **SHA256, **TIMES},
 }
-"""Each record's keys, with the test its value must pass and what that test asks for."""
+"""Each section's record keys."""
 
 
 def _links_problem(data: dict) -> str | None:
-    """What is wrong in a links file's records, or None: every personal record has a valid
-    participant id, every general one a URL parameter name, both a hex SHA-256, a
-    ``created_utc`` text and a ``revoked_utc`` text or null; ``experimenter_sha256`` is a hex
-    SHA-256 or null."""
+    """What is wrong in a links file's records (`FIELDS`), or None; ``experimenter_sha256``
+    is a hex SHA-256 or null."""
     for section, fields in FIELDS.items():
         for index, record in enumerate(data[section]):
             if not isinstance(record, dict):
                 return f"{section}[{index}] is not an object"
-            for key, (valid, wanted) in fields.items():
-                if key not in record:
-                    return f"{section}[{index}]: {key!r} is missing"
-                if not valid(record[key]):
-                    return f"{section}[{index}]: {key!r} is {record[key]!r}, not {wanted}"
+            problem = field_problem(record, fields)
+            if problem:
+                return f"{section}[{index}]: {problem}"
     secret = data.get("experimenter_sha256")
     if not (secret is None or _is_sha256(secret)):
         return f"'experimenter_sha256' is {secret!r}, not a SHA-256 in lower-case hex or null"
