@@ -43,6 +43,12 @@ def plain(text: object) -> str:
     return _CONTROL.sub(_escape_char, str(text))
 
 
+def one_line(text: object) -> str:
+    """`text` (an error, say) as one line for a terminal: runs of whitespace, newlines
+    included, become one space, then `plain`."""
+    return plain(" ".join(str(text).split()))
+
+
 def terminal_control(text: str) -> str | None:
     """The first character of `text` a terminal would act on (`TERMINAL_CONTROLS`), or None."""
     found = _TERMINAL_CONTROL.search(text)

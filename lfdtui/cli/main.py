@@ -20,16 +20,14 @@ from typer.core import TyperGroup
 
 from lfdtui import __version__
 from lfdtui.errors import LfdError
-from lfdtui.safetext import plain
+from lfdtui.safetext import one_line
 
 ERROR_EXIT = 2
 
 
 def report_error(error: LfdError) -> None:
-    """Print `error` as one line on stderr; its control characters (a hostile file name's ESC
-    or BEL) shown as visible escapes (`lfdtui.safetext.plain`)."""
-    message = plain(" ".join(str(error).split()))
-    typer.echo(f"error: {message}", err=True)
+    """Print `error` as one line on stderr, control characters escaped (`safetext.one_line`)."""
+    typer.echo(f"error: {one_line(error)}", err=True)
 
 
 class LfdGroup(TyperGroup):

@@ -14,7 +14,7 @@ from rich.progress import Progress
 from lfdtui.cli.common import (SessionsOption, StudyOption, check_terminal, choice,
                                choice_metavar, sessions_folder)
 from lfdtui.errors import LfdError
-from lfdtui.safetext import plain, rich_text
+from lfdtui.safetext import one_line, plain, rich_text
 from lfdtui.study.config import load_study
 from lfdtui.study.integrity import verify_log
 from lfdtui.study.log import NeverStarted
@@ -45,7 +45,7 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
         try:
             ok = _check_one_log(files[0])
         except NeverStarted as error:
-            typer.echo(plain(" ".join(str(error).split())))
+            typer.echo(one_line(error))
             return
         if not ok:
             raise typer.Exit(1)
@@ -55,10 +55,10 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
         try:
             bad += not _check_one_log(file)
         except NeverStarted as error:  # nothing was logged: not a problem of the others
-            typer.echo(plain(" ".join(str(error).split())))
+            typer.echo(one_line(error))
         except LfdError as error:  # one unreadable log does not stop the others
             unreadable += 1
-            typer.echo("error: " + plain(" ".join(str(error).split())), err=True)
+            typer.echo(f"error: {one_line(error)}", err=True)
     if unreadable:
         raise typer.Exit(2)
     if bad:
