@@ -114,16 +114,22 @@ def _fit(learner: Any, size: int, trace: bool = True) -> dict[str, Any]:
         finally:
             tracemalloc.stop()
     terminals = demo_terminals(demos)
+    performance = summarise_rollouts(world, result.policy, terminals).performance
     discount = scaled_discount(size)
-    _, q, _ = value_iteration(world, result.reward, discount, 1e-8)
+    scaled = (performance if discount == learner.discount    # the fit planned with it already
+              else _performance_at(world, result.reward, discount, terminals))
     return {"seconds": seconds, "fit_seconds": result.fit_seconds, "iterations": result.iterations,
             "evaluations": int(result.info.get("evaluations", result.iterations)),
             "work": result.info["horizon"] * world.n_states * world.n_actions,
-            "performance": summarise_rollouts(world, result.policy, terminals).performance,
-            "scaled_discount": discount,
-            "performance_at_scaled_discount":
-                summarise_rollouts(world, greedy_policy(q), terminals).performance,
-            "peak_mib": peak}
+            "performance": performance, "scaled_discount": discount,
+            "performance_at_scaled_discount": scaled, "peak_mib": peak}
+
+
+def _performance_at(world: GridWorld, reward: np.ndarray, discount: float,
+                    terminals: frozenset[int]) -> float:
+    """Performance of `reward` (S,) planned by value iteration with `discount`."""
+    _, q, _ = value_iteration(world, reward, discount, 1e-8)
+    return summarise_rollouts(world, greedy_policy(q), terminals).performance
 
 
 STUDY_DISCOUNT = MaxEntIRL().discount
