@@ -104,6 +104,10 @@ def test_the_data_dictionary_escapes_every_cell(tmp_path):
     name, kind, unit, text = columns["participants"][0]
     assert (f"| `{markdown_text(name)}` | {markdown_text(kind)} | {markdown_text(unit)} | "
             f"{markdown_text(text)} |") in lines
+    (row,) = [line for line in lines if line.startswith("| `q")]
+    assert "<b>" not in row and "\x1b" not in row and "\\x1b" in row
+    assert not re.search(r"(?<!\\)\]\(", row)                       # no live link
+    assert len(re.findall(r"(?<!\\)\|", row)) == 5                 # four cells, no more
 
 
 def test_a_hostile_column_name_is_a_text_cell_in_the_csv_header(tmp_path):
