@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 import os
 import shutil
 import subprocess
@@ -15,7 +16,7 @@ import pytest
 
 from helpers import SMALL_STUDY, Tmux
 from lfdtui.study import engine as E
-from lfdtui.study.config import study_from_text
+from lfdtui.study.config import default_study, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
@@ -385,3 +386,91 @@ def test_texts_name_the_goals_as_they_are_drawn():
     assert UNICODE.look("non-preferred", colour=False) == "a star (★)"
     assert ASCII.look("preferred", colour=True) == "the letter P, in blue"
     assert ASCII.look("non-preferred", colour=False) == "the letter N"
+
+
+# ------------------------------------------------------------ reading in a real terminal
+PAGE_TITLE = re.compile(r"Instructions \S page (\d+) of (\d+)")
+TEXT_COLUMNS = 46
+"""At 80 x 24 the instructions' text (and its scroll bar) is drawn in the first 46 columns."""
+
+
+def settled(tmux: Tmux, rounds: int = 3) -> str:
+    """The pane once it has not changed for `rounds` looks in a row (0.15 s apart)."""
+    screen, same = tmux.screen(), 0
+    deadline = time.monotonic() + 20
+    while same < rounds and time.monotonic() < deadline:
+        time.sleep(0.15)
+        now = tmux.screen()
+        same = same + 1 if now == screen else 0
+        screen = now
+    return screen
+
+
+def text_words(screen: str) -> list[str]:
+    """The words of the instructions' text column of a screen (scroll bar glyphs dropped)."""
+    rows = screen.split("\n")[1:-2]
+    column = " ".join(row[:TEXT_COLUMNS] for row in rows)
+    return re.sub(r"[\u2580-\u259f]", " ", column).split()
+
+
+def page_end(page: str, count: int = 6) -> list[str]:
+    """The last `count` words of an instruction page (after its last placeholder)."""
+    return page.rsplit("}", 1)[-1].split()[-count:]
+
+
+def shows(words: list[str], wanted: list[str]) -> bool:
+    return any(words[i:i + len(wanted)] == wanted for i in range(len(words)))
+
+
+def to_instructions(tmux: Tmux) -> None:
+    """From the explanatory statement to the first page of instructions (reading on with
+    Enter, agreeing with y, answering the demographics 4 and 2)."""
+    tmux.wait_for("Explanatory statement")
+    for _ in range(12):
+        if "Do you consent" in settled(tmux) and "y I agree" in tmux.screen():
+            break
+        tmux.keys("Enter")
+    tmux.keys("y")
+    tmux.wait_for("About you")
+    tmux.keys("4", "2", "Enter")
+    tmux.wait_for("Instructions")
+
+
+@pytest.mark.parametrize("condition,drawing", [("nf", ""), ("ef", ""), ("ef", "--ascii")],
+                         ids=["nf", "ef", "ef-ascii"])
+def test_enter_never_leaves_an_instruction_page_before_its_end_was_on_screen(
+        tmp_path, condition, drawing):
+    """The shipped instructions at 80 x 24, read with Enter only: the key bar offers the next
+    page (or the practice) only once the page's last line was on screen, and no page is left
+    before that. (A page scrolled to its end used to make the next page count as read.)"""
+    pages = default_study().texts.instructions
+    command = (f"{sys.executable} -m lfdtui run --pilot --participant RD1 --condition "
+               f"{condition} --seed 1 {drawing} --sessions {tmp_path / 'sessions'}; sleep 30")
+    tmux = Tmux(need_program("tmux"), f"lfdtui-read-{condition}{drawing}-{os.getpid()}")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    seen: dict[int, list[list[str]]] = {}
+    left_early, offered_early = [], []
+    try:
+        to_instructions(tmux)
+        page = 1
+        for _ in range(60):
+            screen = settled(tmux)
+            title = PAGE_TITLE.search(screen.split("\n")[0])
+            if title is None:
+                break
+            shown = int(title.group(1))
+            if shown != page and not any(shows(w, page_end(pages[page - 1])) for w in seen[page]):
+                left_early.append(page)
+            page = shown
+            seen.setdefault(page, []).append(text_words(screen))
+            end_seen = any(shows(w, page_end(pages[page - 1])) for w in seen[page])
+            bar = screen.rstrip("\n").split("\n")[-1]
+            if ("next page" in bar or "start the practice" in bar) and not end_seen:
+                offered_early.append(page)
+            tmux.keys("Enter")
+        final = tmux.wait_for("PRACTICE")
+    finally:
+        tmux("kill-server")
+    assert sorted(seen) == list(range(1, len(pages) + 1)), final
+    assert offered_early == [] and left_early == [], (offered_early, left_early)

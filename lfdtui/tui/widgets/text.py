@@ -77,7 +77,8 @@ class Scroll(VerticalScroll, can_focus=False):
     def reset_seen(self) -> None:
         """The content was replaced: nothing of it has been seen yet (then the top is)."""
         self._seen.clear()
-        self.scroll_home(animate=False)
+        # At once: a deferred scroll would let the rows in view before it count as seen.
+        self.scroll_home(animate=False, immediate=True)
         self._note_rows()
 
     def first_unseen(self) -> int | None:
