@@ -511,7 +511,10 @@ async def test_large_map_scrolls_to_keep_the_cursor_and_robot_in_view(tmp_path):
         assert any(app.glyphs.cursor in line for line in shown)
 
 
-async def test_slow_learning_shows_the_spinner_and_ignores_keys(small_config, tmp_path, monkeypatch):
+async def test_a_slow_move_shows_the_spinner_and_keeps_the_keys_typed_meanwhile(
+        small_config, tmp_path, monkeypatch):
+    """A move of a set's last demonstration runs off the UI thread: while it takes its time
+    the spinner shows, and a key typed meanwhile is not lost: it is handled after the move."""
     import time as _time
 
     import lfdtui.tui.app as app_module
@@ -520,10 +523,10 @@ async def test_slow_learning_shows_the_spinner_and_ignores_keys(small_config, tm
     app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3)
     real_submit = session.submit
 
-    def slow_submit(event_type, data=None):
+    def slow_submit(event_type, data=None, before_learning=None):
         if event_type == "move":
-            _time.sleep(0.6)        # a learner that takes its time, in the worker thread
-        return real_submit(event_type, data)
+            _time.sleep(0.6)        # a move that takes its time, in the worker thread
+        return real_submit(event_type, data, before_learning)
     session.submit = slow_submit
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -539,13 +542,68 @@ async def test_slow_learning_shows_the_spinner_and_ignores_keys(small_config, tm
         assert busy.display and "learning" in str(busy.render())
         extra = key_event("down")
         extra.set_sender(app)
-        app.post_message(extra)                      # ignored while busy
+        app.post_message(extra)                      # kept while the move is processed
+        await pilot.pause(0)
+        for _ in range(100):
+            await app.wait_idle()
+            await settle(pilot, app)
+            if not app.busy:
+                break
+        assert not app.busy and not app.screen.query_one("#busy").display
+        moved = [e["action"] for e in events_of(session) if e["type"] == "move"]
+        assert moved[-2:] == ["up", "down"]
+    session.close()
+
+
+async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
+        small_config, tmp_path, monkeypatch):
+    """The robot learns slowly: the move that completed the set, and that it counts, are on
+    screen while the spinner shows; a key typed while the robot learns is dropped."""
+    import time as _time
+
+    import lfdtui.tui.app as app_module
+    from lfdtui.learn import maxent
+    monkeypatch.setattr(app_module, "BUSY_DELAY", 0.05)
+    fit = maxent.MaxEntIRL.fit
+
+    def slow_fit(self, world, demos):
+        _time.sleep(1.0)
+        return fit(self, world, demos)
+    monkeypatch.setattr(maxent.MaxEntIRL, "fit", slow_fit)
+
+    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+                          final_hold=0.0)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        engine = session.engine
+        goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
+        start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
+                     if abs(engine.world.map.cell(int(s))[0] - goal[0])
+                     + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
+        await press_event(pilot, app, "choose_start", {"cell": list(start)})
+        way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
+            (goal[0] - start[0], goal[1] - start[1])]
+        key = key_event(way)
+        key.set_sender(app)
+        app.post_message(key)
+        for _ in range(100):                          # until the end is drawn (or learnt)
+            await pilot.pause(0.05)
+            text = screen_text(app)
+            if "counts" in text or not app.busy:
+                break
+        assert app.busy and app._learning             # the robot is learning now
+        assert "this demonstration counts (2 of 2 in this set)" in text, text
+        assert "Moves used: 1 /" in text
+        grid = app.study_screen.view.query_one("#grid")
+        assert grid.cell_at(tuple(goal))[1] == "robot"
+        extra = key_event("enter")                    # typed at the spinner: dropped
+        extra.set_sender(app)
+        app.post_message(extra)
         await pilot.pause(0)
         await app.wait_idle()
         await settle(pilot, app)
-        assert not app.busy and not app.screen.query_one("#busy").display
-        moved = [e for e in events_of(session) if e["type"] == "move"]
-        assert moved[-1]["action"] == "up"
+        assert session.step.name == E.PERFORMANCE
+        assert [e["type"] for e in events_of(session)][-3:] == ["demo_end", "learned", "step"]
     session.close()
 
 

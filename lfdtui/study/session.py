@@ -12,7 +12,7 @@ import stat
 import shlex
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Callable, Protocol
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
@@ -149,10 +149,15 @@ class Session:
         session._write([("step", {"name": engine.step.name})])
         return session
 
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
-        """Apply one event and log what it produced; returns the logged records."""
+    def submit(self, event_type: str, data: dict | None = None,
+               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
+        """Apply one event and log what it produced; returns the logged records.
+        `before_learning`, when the event makes the robot learn, is called with the input's
+        records (logged) before the learning starts, e.g. to draw the move that ended the set."""
         # The input and what it ends (a demonstration) are on disk before any learning starts.
         logged = self._write(self.engine.handle_input(event_type, data))
+        if before_learning is not None and self.engine.learning_pending:
+            before_learning(list(logged))
         logged += self._write(self.engine.finish_learning())
         if self.engine.step.name == ENDED and self.engine.end_reason == "completed":
             Ledger(self.path.parent).mark_completed(self.participant)
@@ -555,7 +560,8 @@ class StudySession(Protocol):
     @property
     def participant(self) -> str: ...
 
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]: ...
+    def submit(self, event_type: str, data: dict | None = None,
+               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]: ...
 
     def close(self) -> None: ...
 
@@ -567,5 +573,11 @@ class ReplaySession(ReadOnlySession):
     def of(cls, header: dict) -> "ReplaySession":
         return cls(header, rebuild_engine(header))
 
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
-        return [{"type": kind, **record} for kind, record in self.engine.handle(event_type, data)]
+    def submit(self, event_type: str, data: dict | None = None,
+               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
+        records = [{"type": kind, **record}
+                   for kind, record in self.engine.handle_input(event_type, data)]
+        if before_learning is not None and self.engine.learning_pending:
+            before_learning(list(records))
+        return records + [{"type": kind, **record}
+                          for kind, record in self.engine.finish_learning()]

@@ -15,10 +15,11 @@ from __future__ import annotations
 import asyncio
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Any, Callable
 
-from textual import work
+from textual import events, work
 from textual.app import App
 from textual.binding import Binding
 from textual.worker import Worker, WorkerState
@@ -117,6 +118,9 @@ class LfdApp(App):
         self.busy = False
         self.final_hold = final_hold
         self._hold_worker: Worker | None = None
+        self._finished_shown_at: float | None = None   # monotonic time the end was drawn
+        self._learning = False                          # the engine's worker is learning
+        self._kept_keys: list[events.Key] = []          # typed while a move was processed
         self.quit_done = False
         self._busy_timer = None
         self._engine_worker: Worker | None = None
@@ -261,7 +265,19 @@ class LfdApp(App):
 
     @work(thread=True, exclusive=True, group="engine", exit_on_error=False)
     def _submit_in_thread(self, event_type: str, data: dict) -> list[dict]:
-        return self.session.submit(event_type, data)
+        return self.session.submit(event_type, data, before_learning=self._before_learning)
+
+    def _before_learning(self, records: list[dict]) -> None:
+        """(In the engine's thread.) The event is logged and the robot starts learning: draw
+        what the event did first (the move that ended the set), and wait until it is drawn."""
+        self.call_from_thread(self._show_finished_demo, records)
+
+    def _show_finished_demo(self, records: list[dict]) -> None:
+        self._learning = True
+        view = self.study_screen.view
+        if isinstance(view, DemoView) and any(r["type"] == "demo_end" for r in records):
+            view.show_finished(records)
+            self._finished_shown_at = time.monotonic()
 
     def _start_busy(self) -> None:
         self.busy = True
@@ -283,12 +299,27 @@ class LfdApp(App):
             return
         self._engine_worker = None
         self._stop_busy()
+        kept, self._kept_keys = self._kept_keys, []
+        learned, self._learning = self._learning, False
         if worker.state == WorkerState.SUCCESS:
             self._after_submit(worker.result)
         elif isinstance(worker.error, LfdError):
             self.say(error_text(worker.error), "error")
         elif worker.error is not None:
             raise worker.error
+        if not learned and self.current_view is not None:
+            for key in kept:
+                self.current_view.post_message(key)
+
+    @property
+    def keeps_keys(self) -> bool:
+        """A move is being processed off the UI thread and the robot has not started learning:
+        keys typed now are handed on, in order, once it is done (keys typed while the robot
+        learns are not: they were typed at the 'robot is learning' panel)."""
+        return self._engine_worker is not None and not self._learning
+
+    def keep_key(self, key: events.Key) -> None:
+        self._kept_keys.append(key)
 
     async def wait_idle(self) -> None:
         """Wait until no engine event is being processed (and no demonstration's end is held)."""
@@ -312,13 +343,18 @@ class LfdApp(App):
     def _after_submit(self, records: list[dict]) -> None:
         view = self.study_screen.view
         ended = [r for r in records if r["type"] == "demo_end"]
+        shown_at, self._finished_shown_at = self._finished_shown_at, None
         if (ended and isinstance(view, DemoView) and self.final_hold > 0
-                and VIEW_FOR_STEP[self.session.step.name] is not DemoView):
-            # The last move ended the demonstration and the next screen is another one: show
-            # the robot where it ended and the outcome for a moment first (keys wait).
+                and (VIEW_FOR_STEP[self.session.step.name] is not DemoView
+                     or ended[-1].get("reason") == "budget")):
+            # The last move ended the demonstration, and the next screen is another one or
+            # the budget ran out: show the robot where it ended and the outcome for a moment
+            # first (keys wait; the time it was on screen while the robot learnt counts).
             view.show_finished(records)
+            shown = 0.0 if shown_at is None else (time.monotonic() - shown_at) * self.pace
             self.busy = True
-            self._hold_worker = self.run_worker(self._hold_then_show(records), group="hold")
+            self._hold_worker = self.run_worker(
+                self._hold_then_show(records, max(0.0, self.final_hold - shown)), group="hold")
             return
         self._show_then_go_on(records)
 
@@ -327,8 +363,9 @@ class LfdApp(App):
         """How many times faster than the participant's time the app goes (a replay's speed)."""
         return 1.0
 
-    async def _hold_then_show(self, records: list[dict]) -> None:
-        await asyncio.sleep(self.final_hold / self.pace)
+    async def _hold_then_show(self, records: list[dict], hold: float) -> None:
+        """Show the step `records` lead to after `hold` seconds of the participant's time."""
+        await asyncio.sleep(hold / self.pace)
         self.busy = False
         self._hold_worker = None
         self._show_then_go_on(records)

@@ -56,6 +56,11 @@ class ViewHost(Protocol):
 
     def accepts_participant_keys(self, view: Any) -> bool: ...
 
+    @property
+    def keeps_keys(self) -> bool: ...                # keys wait for an event in progress
+
+    def keep_key(self, key: events.Key) -> None: ...  # hand it on once that event is done
+
     def shown_text(self, text: str) -> str: ...      # a study text with the goals' looks
 
     def redirects(self) -> bool: ...                 # the end sends the browser on
@@ -216,6 +221,9 @@ class StepView(Vertical, can_focus=True):
             # Typed ahead of a step change (keys are queued on the view that had the focus
             # when they arrived): it belongs to the view shown now, in the order typed.
             self._repost(event, current.post_message)
+            return
+        if self.lfd.keeps_keys and self.lfd.study_on_top:
+            self._repost(event, self.lfd.keep_key)    # typed while a move is processed
             return
         if not self.lfd.accepts_participant_keys(self):
             return

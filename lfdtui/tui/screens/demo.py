@@ -91,8 +91,9 @@ class DemoView(GridStepView):
             marks[position] = (glyphs.robot, "robot")
             self.draw(marks, position)
 
-    def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+    def _header_text(self, valid_now: int = 0) -> Text:
+        """The side panel's first lines: practice or the set and demonstration, with the
+        valid demonstrations so far (plus `valid_now`, one that just ended)."""
         info = self.step.info
         text = Text()
         if self.practice:
@@ -102,8 +103,13 @@ class DemoView(GridStepView):
         else:
             text.append(f"Set {info['set']}", style="bold")
             text.append(f"{self.lfd.sep}demonstration {info['demo']} of {info['per_set']}\n")
-            text.append(f"Valid demonstrations so far: {info['valid_total']}\n")
+            text.append(f"Valid demonstrations so far: {info['valid_total'] + valid_now}\n")
         text.append("\n")
+        return text
+
+    def status_text(self) -> Text:
+        glyphs = self.lfd.glyphs
+        text = self._header_text()
         if self.choosing:
             text.append("Choose a start cell:\n", style="bold")
             text.append("move ")
@@ -157,8 +163,9 @@ class DemoView(GridStepView):
         return text
 
     def show_finished(self, records: list[dict]) -> None:
-        """The demonstration just ended and another screen comes next: draw the robot where
-        it ended, the moves used and the outcome (the step itself is not changed)."""
+        """The demonstration just ended (and the robot may learn, or another screen comes
+        next, or its budget ran out): draw the robot where it ended, the moves used and the
+        outcome, over the step that is still shown (the step itself is not changed)."""
         end = next(r for r in records if r["type"] == "demo_end")
         glyphs = self.lfd.glyphs
         cells = [tuple(cell) for cell in end["states"]]
@@ -168,7 +175,7 @@ class DemoView(GridStepView):
         if moves is not None:
             self.say(self._move_message(moves))
         message, kind = self._end_message(end, self.step, finished=True)
-        text = Text()
+        text = self._header_text(valid_now=int(bool(end["valid"])))
         text.append(f"Moves used: {len(end['actions'])} / {end['budget']}\n\n", style="bold")
         text.append(message + "\n", style="bold" if kind == "info" else "bold italic")
         self.draw(marks, cells[-1], text)
