@@ -474,3 +474,132 @@ def test_enter_never_leaves_an_instruction_page_before_its_end_was_on_screen(
         tmux("kill-server")
     assert sorted(seen) == list(range(1, len(pages) + 1)), final
     assert offered_early == [] and left_early == [], (offered_early, left_early)
+
+
+# ------------------------------------------------- the end of a demonstration, drawn first
+LEARNING_STUDY = TMUX_STUDY.replace("[practice]", 'map = "world.txt"\n[practice]') + """
+[protocol]
+explanations_shown = 2
+action_predictions = 2
+goal_predictions = 2
+"""
+LEARNING_MAP = "#######\nN.....P\n"
+"""The robot starts in the middle (the cursor's first cell): 3 moves right reach the
+preferred goal; up only bumps into the wall."""
+HELD_FIT = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    from lfdtui.learn import maxent
+    from lfdtui.cli.main import main
+
+    release = Path(sys.argv[1])
+    fit = maxent.MaxEntIRL.fit
+
+    def fit_once_released(self, world, demos):
+        while not release.exists():
+            time.sleep(0.05)
+        return fit(self, world, demos)
+
+    maxent.MaxEntIRL.fit = fit_once_released
+    main(sys.argv[2:])
+""")
+
+
+def grid_rows(screen: str) -> str:
+    """The map panel's part of a screen (left of the side panel)."""
+    return "\n".join(row[:40] for row in screen.split("\n")[1:-3])
+
+
+def side_rows(screen: str) -> str:
+    return "\n".join(row[40:] for row in screen.split("\n")[1:-3])
+
+
+def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp_path):
+    """In a real terminal, with the robot's learning held until the test lets it go: the
+    move that completes a set is on screen (robot at the goal, all moves counted, the
+    demonstration counted) while the robot learns; and a demonstration whose budget ran out
+    shows the robot's last cell and its last key's outcome before the next start is asked."""
+    (tmp_path / "world.txt").write_text(LEARNING_MAP, encoding="utf-8")
+    (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
+    (tmp_path / "study.toml").write_text(LEARNING_STUDY, encoding="utf-8")
+    (tmp_path / "held.py").write_text(HELD_FIT, encoding="utf-8")
+    release = tmp_path / "release"
+    command = (f"cd {tmp_path} && {sys.executable} held.py {release} run --pilot --participant "
+               f"LE1 --condition ef --seed 1 --sessions sessions --study study.toml; sleep 30")
+    tmux = Tmux(need_program("tmux"), f"lfdtui-learn-{os.getpid()}")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
+           "-e", f"PYTHONPATH={os.pathsep.join(sys.path)}"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    try:
+        tmux.wait_for("Explanatory statement")
+        tmux.keys("Enter", "Enter", "Enter")
+        tmux.consent_to_practice()
+        tmux.wait_for("Choose a start cell")
+        tmux.keys("Enter", "Right")
+        tmux.wait_for("Practice feedback")
+        tmux.keys("Enter")
+        tmux.wait_for("Set 1 · demonstration 1 of 2")
+        budget = int(re.search(r"Budget: (\d+) moves", tmux.screen()).group(1))
+        tmux.keys("Enter", *["Up"] * budget)             # the budget runs out
+        out_of_moves = tmux.wait_for(f"Moves used: {budget} / {budget}", timeout=5)
+        tmux.wait_for("Choose a start cell")
+        tmux.keys("Enter", "Right", "Right", "Right")   # valid: demonstration 2 of 2
+        tmux.wait_for("Set 1 · demonstration 2 of 2")
+        tmux.keys("Enter", "Right", "Right", "Right")   # completes the set: the robot learns
+        learning = tmux.wait_for("The robot is learning")
+        time.sleep(0.5)
+        learning = tmux.screen()
+        release.write_text("go", encoding="utf-8")
+        tmux.wait_for("Robot performance", timeout=60)
+    finally:
+        tmux("kill-server")
+    assert "●" in grid_rows(out_of_moves), out_of_moves            # the robot, not the cursor
+    assert "◇" not in grid_rows(out_of_moves), out_of_moves
+    assert "bumped into a wall" in out_of_moves, out_of_moves      # the last key's outcome
+    assert "ran out" in " ".join(side_rows(out_of_moves).split()), out_of_moves
+    side = " ".join(side_rows(learning).replace("│", " ").split())
+    assert "Moves used: 3 / " in side, learning
+    assert "this demonstration counts (2 of 2" in side, learning
+    assert "Set 1 · demonstration 2 of 2" in side, learning
+    assert "→ → ●" in grid_rows(learning).replace("⬟", "●"), learning
+
+
+# ------------------------------------------------ the questionnaire's focus, in a terminal
+def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(tmp_path):
+    """The survey, resumed in a real terminal: sent from the free-text box with question 3
+    unanswered, the form says so and marks question 3 (a digit answers it), then question 4;
+    after the last answer the marker leaves the questions for the free-text box."""
+    from lfdtui.tui.pilot import prepare_session
+
+    (tmp_path / "study.toml").write_text(SMALL_STUDY, encoding="utf-8")
+    sessions = tmp_path / "sessions"
+    prepare_session(study_from_text(SMALL_STUDY), sessions, "QF1", "ef", 5, E.SURVEY).close()
+    tmux = Tmux(need_program("tmux"), f"lfdtui-form-{os.getpid()}")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env,
+         f"{sys.executable} -m lfdtui resume --sessions {sessions} --study "
+         f"{tmp_path / 'study.toml'} QF1; sleep 30")
+
+    def marked() -> list[str]:
+        return [row.split("▶", 1)[1].split()[0] for row in settled(tmux).split("\n")
+                if "▶" in row]
+    try:
+        tmux.wait_for("Questionnaire")
+        tmux.keys("5", "5", "Down", "Down")                # q1, q2; past q3 and q4 to the box
+        assert marked() == []
+        tmux.keys("Enter")
+        tmux.wait_for("Please answer question 3 first")
+        after_refusal = marked()
+        tmux.keys("6")
+        after_q3 = marked()
+        tmux.keys("2")
+        after_q4 = marked()
+        tmux.keys("o", "k", "Enter")
+        tmux.wait_for("Thank you")
+    finally:
+        tmux("kill-server")
+    assert (after_refusal, after_q3, after_q4) == (["3."], ["4."], [])
+    survey = [e for e in read_log(find_sessions(sessions, "QF1")[-1]).events
+              if e["type"] == "survey"][0]
+    assert survey["answers"] == {"q1": 5, "q2": 5, "q3": 6, "q4": 2}
+    assert survey["feedback"] == "ok"

@@ -97,7 +97,9 @@ class ScaleFormView(StepView):
                 index + 1, self.lfd.ascii_only))
 
     def _in_feedback(self) -> bool:
-        return bool(self.feedback_prompt) and self.query_one("#feedback", Input).has_focus
+        # The screen's focus, not the Input's `has_focus`: that changes only once the blur
+        # event is handled, after a focus moved back to the questions was drawn.
+        return bool(self.feedback_prompt) and self.screen.focused is self.query_one("#feedback")
 
     def _select(self, index: int) -> None:
         if index >= len(self.items) and self.feedback_prompt:
@@ -157,4 +159,5 @@ class ScaleFormView(StepView):
         self.lfd.refresh_bars()
 
     def on_descendant_blur(self) -> None:
+        self.refresh_view()
         self.call_after_refresh(self.lfd.refresh_bars)
