@@ -82,6 +82,8 @@ PALETTE = {
 }
 """Rich style of each role: the Okabe-Ito colour-blind-safe colours; every role also has its
 own glyph, so nothing depends on colour."""
+TILE_BACKGROUND = "#303030"
+"""The background of a map cell drawn as a tile (a cell several characters large)."""
 COLOUR_NAMES = {"preferred": "blue", "non-preferred": "green"}
 """The colours of PALETTE as a text names them (only when colours are shown)."""
 

@@ -269,7 +269,7 @@ async def test_performance_history_over_sets(small_config, tmp_path):
         text = screen_text(app)
         assert "teaching task has ended" in text and "set  demonstrations" in text
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.AFTER_TASK and "Press c to continue" in screen_text(app)
+        assert session.step.name == E.AFTER_TASK and "Press c to keep teaching" in screen_text(app)
         await press_key(pilot, app, "c")
         await press_key(pilot, app, "enter")
         assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
@@ -594,6 +594,7 @@ async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
         assert app.busy and app._learning             # the robot is learning now
         assert "this demonstration counts (2 of 2 in this set)" in text, text
         assert "Moves used: 1 /" in text
+        assert "Set 1 · demonstration 2 of 2" in text and "Valid demonstrations so far: 2" in text
         grid = app.study_screen.view.query_one("#grid")
         assert grid.cell_at(tuple(goal))[1] == "robot"
         extra = key_event("enter")                    # typed at the spinner: dropped
@@ -719,7 +720,7 @@ async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, 
         await press_key(pilot, app, "question_mark")
         assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
         await press_key(pilot, app, "x")
-        assert "1-7 answer" in str(app.study_screen.query_one("#keybar").render())
+        assert "1-7 or ←→ answer" in str(app.study_screen.query_one("#keybar").render())
     app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
     async with app2.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app2)
@@ -734,3 +735,127 @@ async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, 
         assert "That cell is a wall" in text and "not a free cell of map" not in text
         assert session2.writer.seq == seq and session2.engine.demo.start is None
     session2.close()
+
+
+# ------------------------------------------------------------------- what the hints say
+def bar_text(app) -> str:
+    return str(app.study_screen.query_one("#keybar").render())
+
+
+def top_text(app) -> str:
+    return str(app.study_screen.query_one("#topbar").render())
+
+
+async def test_welcome_offers_no_help_key_while_question_mark_types_into_the_id(
+        small_config, tmp_path):
+    app = LfdApp(config=small_config, sessions_dir=tmp_path, condition="ef", seed=1)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        assert "? help" not in bar_text(app) and "? help" not in top_text(app)
+        assert "Enter start" in bar_text(app) and "ctrl+q quit" in bar_text(app)
+        await press_key(pilot, app, "question_mark")
+        assert app.screen is app.study_screen            # no help: the ? went into the id
+        assert app.study_screen.query_one("#participant-id").value == "?"
+
+
+async def test_the_scroll_key_is_offered_only_when_there_is_something_to_scroll(
+        small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.CONSENT) as (app, session, pilot):
+        assert "y I agree" in bar_text(app) and "scroll" not in bar_text(app)
+    async with screen_at(small_config, tmp_path / "s", E.STATEMENT) as (app, session, pilot):
+        assert "↑↓ scroll" in bar_text(app) and "Enter more below" in bar_text(app)
+
+
+async def test_the_enter_key_is_not_offered_before_the_text_is_laid_out(small_config, tmp_path):
+    """A text screen just mounted has no size yet: its key bar must not say 'more below'
+    over a text that fits (nor 'continue' over one that may not)."""
+    from lfdtui.tui.screens.base import Scene
+    from lfdtui.tui.screens.steps import PerformanceView
+
+    async with screen_at(small_config, tmp_path, E.PERFORMANCE) as (app, session, pilot):
+        assert "Enter continue" in bar_text(app)
+        engine = session.engine
+        app.study_screen.set_view(PerformanceView(session.step, [], Scene(*engine.demo_world())))
+        assert "more below" not in bar_text(app) and "continue" not in bar_text(app)
+        await settle(pilot, app)
+        assert "Enter continue" in bar_text(app)
+
+
+async def test_replay_while_paused_plays_the_trajectory_again(small_config, tmp_path):
+    config = dataclasses.replace(small_config, animation="full")
+    async with screen_at(config, tmp_path, E.EXPLANATION) as (app, session, pilot):
+        view = app.study_screen.view
+        await press_key(pilot, app, "space")
+        assert view.paused
+        await press_key(pilot, app, "r")
+        assert not view.paused and view.frame == 0
+        for _ in range(40):
+            await pilot.pause(0.1)
+            if view.frame > 0:
+                break
+        assert view.frame > 0 and "playing" in screen_text(app)
+
+
+@pytest.mark.parametrize("step,wanted", [
+    (E.DEMOGRAPHICS, ("1-7 or left/right answer", "up/down question")),
+    (E.AFTER_TASK, ("up/down choose", "c keep teaching", "f finish")),
+])
+async def test_ascii_key_bars_keep_every_key(small_config, tmp_path, step, wanted):
+    config = dataclasses.replace(small_config, max_sets=3)      # the choice after set 2
+    async with screen_at(config, tmp_path, step, ascii_only=True) as (app, session, pilot):
+        bar = bar_text(app)
+        for hint in wanted:
+            assert hint in bar, bar
+        assert bar.endswith("ctrl+q quit")
+
+
+async def test_the_after_task_choice_says_what_each_choice_does(small_config, tmp_path):
+    config = dataclasses.replace(small_config, max_sets=3)      # the choice after set 2
+    async with screen_at(config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
+        text = screen_text(app)
+        per_set = small_config.demos_per_set
+        assert f"Keep teaching: give another set of {per_set} demonstrations to learn" in text
+        assert "Finish: predict what the robot has learnt, then a short questionnaire." in text
+
+
+async def test_a_text_scroll_bar_has_a_visible_track(small_config, tmp_path):
+    async with screen_at(small_config, tmp_path, E.STATEMENT) as (app, session, pilot):
+        scroll = app.study_screen.view.query_one(Scroll)
+        assert scroll.max_scroll_y > 0
+        track = scroll.styles.scrollbar_background
+        background = app.study_screen.styles.background
+        assert track.brightness - background.brightness >= 0.1   # black on near-black was not
+
+
+# ------------------------------------------------------------- larger terminals, browsers
+@pytest.mark.parametrize("size,cell", [((80, 24), (1, 2)), ((137, 38), (3, 6)),
+                                       ((200, 50), (4, 8))])
+async def test_the_map_grows_with_the_terminal(small_config, tmp_path, size, cell):
+    """The default map (13 x 10) at 80 x 24 keeps its one-row, two-column cells; at a
+    browser's 137 x 38 and at 200 x 50 each cell is a block of several rows and columns,
+    and the whole map is in view."""
+    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
+    async with app.run_test(size=size) as pilot:
+        await settle(pilot, app)
+        grid = app.study_screen.view.query_one("#grid")
+        assert grid.cell_size == cell
+        rows, cols = session.engine.world.map.shape
+        assert grid.window == (0, 0, rows, cols)
+        lines = [grid.render_line(y).text for y in range(grid.size.height)]
+        cursor = app.glyphs.cursor
+        assert sum(cursor in line for line in lines) == 1          # one glyph per cell
+        assert sum(line.count(app.glyphs.free) for line in lines) == sum(
+            app.glyphs.free == grid.cell_at((r, c))[0] for r in range(rows) for c in range(cols))
+    session.close()
+
+
+@pytest.mark.parametrize("size", [(137, 38), (200, 50)])
+async def test_text_keeps_a_readable_measure_on_a_wide_screen(small_config, tmp_path, size):
+    app, session = app_at(small_config, tmp_path, E.STATEMENT)
+    async with app.run_test(size=size) as pilot:
+        await settle(pilot, app)
+        text = app.study_screen.view.query_one(".reading-text")
+        assert 70 <= text.size.width <= 78
+        left = text.region.x
+        assert left > 10 and abs(left - (size[0] - text.size.width - left)) <= 4   # centred
+    session.close()

@@ -22,6 +22,7 @@ from typing import Any, Callable
 from textual import events, work
 from textual.app import App
 from textual.binding import Binding
+from textual.widgets import Input
 from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
@@ -210,12 +211,18 @@ class LfdApp(App):
     def refresh_bars(self) -> None:
         self.study_screen.refresh_bars()
 
+    @property
+    def typing(self) -> bool:
+        """A text box has the focus: ? is typed into it, it does not open the help."""
+        return isinstance(self.focused, Input)
+
     def top_right(self) -> str:
         pid = self.session.participant if self.session is not None else ""
-        return f"participant {pid}   ? help" if pid else "? help"
+        help_key = "" if self.typing else "   ? help"
+        return (f"participant {pid}{help_key}" if pid else help_key).strip()
 
     def global_hints(self) -> list[tuple[str, str]]:
-        return [("?", "help"), ("ctrl+q", "quit")]
+        return ([] if self.typing else [("?", "help")]) + [("ctrl+q", "quit")]
 
     def bar_status(self) -> str | None:
         """A status the key bar shows instead of the view's keys (None: the view's keys)."""

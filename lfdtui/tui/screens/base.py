@@ -137,8 +137,9 @@ class StepView(Vertical, can_focus=True):
 
     def hints(self) -> list[tuple[str, str]]:
         """(keys, what they do) for the key bar."""
-        return [(self._key_text(row.label), self._text(row.hint)) for row in self.KEYS
+        rows = [(self._key_text(row.label), self._text(row.hint)) for row in self.KEYS
                 if row.hint and self._holds(row.when) and self._holds(row.bar_when)]
+        return [(keys, what) for keys, what in rows if what]   # "": not now
 
     def help_lines(self) -> list[tuple[str, str]]:
         """(keys, what they do) for the help screen."""

@@ -45,10 +45,12 @@ class ScaleFormView(StepView):
         ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
         ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
         ViewKey("back", ("up",), "up", "back to the questions", when="in_feedback"),
-        ViewKey("answer", tuple(CERTAINTY_KEYS), "1-7", "answer", when="!in_feedback"),
+        ViewKey("answer", tuple(CERTAINTY_KEYS), "1-7 or {leftright}", "answer",
+                "answer the marked question", help_label="1-7", when="!in_feedback"),
         ViewKey("send", ("enter",), "Enter", "send", when="!in_feedback"),
         ViewKey("question", ("up", "down"), "{updown}", "question", when="!in_feedback"),
-        ViewKey("change", ("left", "right"), "{leftright}", "change", when="!in_feedback"),
+        ViewKey("change", ("left", "right"), "{leftright}", help="change the marked answer by one",
+                when="!in_feedback"),
         ViewKey("free_text", (), "down", help="after the last question: the free-text box "
                 "(optional)", when="asks_feedback"),
     )

@@ -36,6 +36,11 @@ class ReadingView(StepView):
             scroll.scroll_relative(y=rows, animate=False, immediate=True)
 
     @property
+    def scrollable(self) -> bool:
+        """Some text of this view is longer than its room (there is something to scroll)."""
+        return self.is_mounted and any(scroll.max_scroll_y > 0 for scroll in self.query(Scroll))
+
+    @property
     def read(self) -> bool:
         """Every line of the text has been on screen (or the view is not shown yet)."""
         return not self.is_mounted or all(scroll.fully_shown for scroll in self.query(Scroll))
@@ -53,12 +58,15 @@ def read_on(view: StepView) -> bool:
 
 
 def enter_text(view: ReadingView, then: str) -> str:
-    """The key bar's Enter: 'more below' until the whole text was shown, then `then`."""
-    return then if view.is_mounted and view.read else "more below"
+    """The key bar's Enter: 'more below' until the whole text was shown, then `then`
+    ("" before the text is laid out: whether it fits is not known yet)."""
+    if not view.is_mounted or view._text_not_laid_out():
+        return ""
+    return then if view.read else "more below"
 
 
 SCROLL = ViewKey("scroll", tuple(SCROLL_KEYS), "{updown}", "scroll", "scroll the text",
-                 help_label="up/down, PgUp/PgDn, Home/End")
+                 help_label="up/down, PgUp/PgDn, Home/End", bar_when="scrollable")
 
 
 # ------------------------------------------------------------------ participant id
@@ -129,8 +137,8 @@ class ConsentView(ReadingView):
     STEPS = (E.CONSENT,)
     KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
             ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
-            ViewKey("more", ("enter",), "Enter", "more below", "show the rest of the text",
-                    bar_when="!read"),
+            ViewKey("more", ("enter",), "Enter", lambda view: enter_text(view, ""),
+                    "show the rest of the text", bar_when="!read"),
             SCROLL)
 
     def compose(self) -> ComposeResult:
@@ -306,13 +314,18 @@ class PerformanceView(ReadingView):
             self.submit("continue")
 
 
+AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
+
+
 class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (E.AFTER_TASK,)
-    CHOICES = (("continue", "Continue teaching the robot (another set of demonstrations)"),
-               ("finish", "Finish teaching and go on"))
-    KEYS = (ViewKey("choose_continue", ("c",), "c", "continue teaching"),
+    CHOICES = (("continue", "Keep teaching: give another set of {per_set} demonstrations "
+                "to learn from."),
+               ("finish", "Finish: predict what the robot has learnt, then a short "
+                "questionnaire."))
+    KEYS = (ViewKey("choose_continue", ("c",), "c", "keep teaching"),
             ViewKey("choose_finish", ("f",), "f", "finish"),
             ViewKey("confirm", ("enter",), "Enter", "confirm"),
             ViewKey("toggle", ("up", "down", "left", "right"), "{updown}", "choose"),
@@ -330,9 +343,7 @@ class AfterTaskView(ReadingView):
 
     def refresh_view(self) -> None:
         info = self.step.info
-        self.query_one("#after-head", Plain).update(Text(
-            "The teaching task has ended. You may keep teaching the robot, or finish.\n",
-            style="bold"))
+        self.query_one("#after-head", Plain).update(Text(AFTER_TASK_HEAD, style="bold"))
         self.query_one("#after-table", Plain).update(
             performance_table(info["history"], self.lfd.config.performance_threshold,
                               self.lfd.ascii_only))
@@ -342,6 +353,7 @@ class AfterTaskView(ReadingView):
             chosen = self.choice == value
             text.append(" > " if chosen else "   ", style="bold")
             text.append(f"{key}", style="bold reverse")
+            label = label.format(per_set=self.lfd.config.demos_per_set)
             text.append(f"  {label}\n", style="bold" if chosen else "")
         text.append("\nPress c or f to choose, then Enter to confirm.")
         self.query_one("#after-choices", Plain).update(text)
@@ -364,7 +376,7 @@ class AfterTaskView(ReadingView):
 
     def do_confirm(self, key: str) -> None:
         if self.choice is None:
-            self.say("Press c to continue teaching or f to finish first.", "warn")
+            self.say("Press c to keep teaching or f to finish first.", "warn")
         else:
             self.submit("after_task", {"choice": self.choice})
 

@@ -110,6 +110,7 @@ class StudyScreen(Screen):
             view.focus_default()
         except NoMatches:  # its focus target is not composed yet
             self.call_after_refresh(view.focus_default)
+        self.call_after_refresh(self.refresh_bars)    # the keys may depend on the focus
 
     def refresh_bars(self) -> None:
         """Redraw the top bar and the key bar from the current view."""

@@ -221,6 +221,8 @@ class TrajectoryView(GridStepView):
             self._show(self.index - 1)
 
     def do_replay(self, key: str) -> None:
+        """Play the current trajectory again from its start (also when paused)."""
+        self.paused = False
         self._show(self.index)
 
     def do_pause(self, key: str) -> None:

@@ -3,9 +3,14 @@
 Every cell kind differs by its glyph, not by colour alone; the glyphs and the palette are
 `lfdtui.glyphs`, whose colours become the ``grid--*`` component classes.
 
-A cell is two columns wide when the map fits the widget (glyph and a space; walls are a solid
-block), else one column. A map larger than the widget is shown through a window that scrolls
-to keep the focus cell (robot, cursor, highlighted cell) in view with a margin.
+A cell is a block `scale` rows tall and twice that many columns wide (terminal cells are about
+twice as tall as wide, so the block is about square), as large as the widget holds: two
+columns and one row (glyph and a space) where the map just fits, more in a larger terminal
+or browser window; one column when even that does not fit. The glyph is drawn near the
+block's middle, in the role's style; in a block of two rows or more the cell is a tile
+(a faint background, one column and one row of gap to the next) whose whole area takes the
+role's style (walls fill it with their glyph, the cursor is a solid highlight). A map larger than the widget is shown through a window that scrolls to keep the
+focus cell (robot, cursor, highlighted cell) in view with a margin.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from rich.style import Style
 from textual.strip import Strip
 from textual.widget import Widget
 
-from lfdtui.glyphs import ASCII, KIND_ROLE, PALETTE, ROLES, UNICODE, Glyphs
+from lfdtui.glyphs import ASCII, KIND_ROLE, PALETTE, ROLES, TILE_BACKGROUND, UNICODE, Glyphs
 from lfdtui.world.grid import GridMap, direction
 
 Cell = tuple[int, int]
@@ -58,9 +63,11 @@ def _css(style: str) -> str:
 class GridView(Widget):
     """A grid map with marks (overlays) on some cells."""
 
-    COMPONENT_CLASSES = {f"grid--{role}" for role in ROLES}
-    DEFAULT_CSS = "GridView { width: 1fr; height: 1fr; }\n" + "\n".join(
-        f"GridView > .grid--{role} {{ {_css(style)} }}" for role, style in PALETTE.items())
+    COMPONENT_CLASSES = {f"grid--{role}" for role in ROLES} | {"grid--tile"}
+    DEFAULT_CSS = ("GridView { width: 1fr; height: 1fr; }\n"
+                   f"GridView > .grid--tile {{ background: {TILE_BACKGROUND}; }}\n" + "\n".join(
+                       f"GridView > .grid--{role} {{ {_css(style)} }}"
+                       for role, style in PALETTE.items()))
 
     def __init__(self, grid_map: GridMap, glyphs: Glyphs, *, id: str | None = None,
                  classes: str | None = None):
@@ -71,7 +78,7 @@ class GridView(Widget):
         self.focus_cell: Cell | None = None
         self._origin = (0, 0)            # top-left map cell shown when the map is scrolled
         self._viewport_key: tuple | None = None
-        self._layout = (2, 0, 0)          # cell width, left padding, top padding
+        self._layout = (2, 1, 0, 0)       # cell width, cell height, left pad, top pad
         rows = grid_map.shape[0]
         self._base = [[self._base_cell(r, c) for c in range(grid_map.shape[1])] for r in range(rows)]
 
@@ -95,41 +102,62 @@ class GridView(Widget):
         return self.marks.get((r, c), self._base[r][c])
 
     # ----------------------------------------------------------------- viewport
-    def _viewport(self) -> tuple[int, int, int, int, int]:
-        """(cell width, left pad, top pad, first row, first col) for the current size and focus."""
+    def _viewport(self) -> tuple[int, int, int, int, int, int]:
+        """(cell width, cell height, left pad, top pad, first row, first col), in terminal
+        cells, for the current size and focus."""
         width, height = self.size.width, self.size.height
         key = (width, height, self.focus_cell)
         if key == self._viewport_key:
             return (*self._layout, *self._origin)
         rows, cols = self.grid_map.shape
-        cell_w = 2 if cols * 2 <= width else 1
+        cell_h, cell_w = cell_size(rows, cols, width, height)
         row0, col0 = self._origin
-        row0 = _follow(row0, rows, height, self.focus_cell[0] if self.focus_cell else None)
+        row0 = _follow(row0, rows, max(1, height // cell_h),
+                       self.focus_cell[0] if self.focus_cell else None)
         col0 = _follow(col0, cols, max(1, width // cell_w),
                        self.focus_cell[1] if self.focus_cell else None)
         pad_left = max(0, (width - cols * cell_w) // 2)
-        pad_top = max(0, (height - rows) // 2)
-        self._layout = (cell_w, pad_left, pad_top)
+        pad_top = max(0, (height - rows * cell_h) // 2)
+        self._layout = (cell_w, cell_h, pad_left, pad_top)
         self._origin = (row0, col0)
         self._viewport_key = key
-        return cell_w, pad_left, pad_top, row0, col0
+        return cell_w, cell_h, pad_left, pad_top, row0, col0
+
+    def _cell_style(self, role: str, tiled: bool) -> Style:
+        """The style of a cell of `role`; a tile (a large cell) also gets the tile background."""
+        style = self.get_component_rich_style(f"grid--{role}")
+        if tiled and role != "wall":
+            style += Style(bgcolor=self.get_component_rich_style("grid--tile").bgcolor)
+        return style
+
+    @property
+    def cell_size(self) -> tuple[int, int]:
+        """(rows, columns) of the terminal that one map cell takes now."""
+        cell_w, cell_h = self._viewport()[:2]
+        return cell_h, cell_w
 
     @property
     def window(self) -> tuple[int, int, int, int]:
         """(first row, first col, rows shown, cols shown) of the map in view."""
-        cell_w, _, _, row0, col0 = self._viewport()
+        cell_w, cell_h, _, _, row0, col0 = self._viewport()
         rows, cols = self.grid_map.shape
-        return (row0, col0, min(rows - row0, self.size.height),
+        return (row0, col0, min(rows - row0, self.size.height // cell_h),
                 min(cols - col0, self.size.width // cell_w))
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
-        cell_w, pad_left, pad_top, row0, col0 = self._viewport()
-        r = y - pad_top + row0
+        cell_w, cell_h, pad_left, pad_top, row0, col0 = self._viewport()
         rows, cols = self.grid_map.shape
         blank = self.rich_style
-        if not 0 <= r < rows or y < pad_top:
+        if y < pad_top:
             return Strip.blank(width, blank)
+        r, line = divmod(y - pad_top, cell_h)
+        r += row0
+        if not 0 <= r < rows:
+            return Strip.blank(width, blank)
+        tiled = cell_h > 1                  # a tile with a gap of one column and one row
+        tile_w, tile_h = (cell_w - 1, cell_h - 1) if tiled else (cell_w, cell_h)
+        glyph_line, glyph_col = (tile_h - 1) // 2, (tile_w - 1) // 2
         segments: list[Segment] = []
         if pad_left:
             segments.append(Segment(" " * pad_left, blank))
@@ -141,13 +169,34 @@ class GridView(Widget):
             glyph, role = self.cell_at((r, c))
             style = styles.get(role)
             if style is None:
-                style = styles[role] = self.get_component_rich_style(f"grid--{role}")
-            text = glyph * 2 if (cell_w == 2 and role == "wall") else glyph.ljust(cell_w)
+                style = styles[role] = self._cell_style(role, tiled)
+            if line >= tile_h:
+                segments.append(Segment(" " * cell_w, blank))
+                used += cell_w
+                continue
+            if role == "wall" and cell_w > 1:
+                text = glyph * tile_w
+            elif line == glyph_line:
+                text = " " * glyph_col + glyph + " " * (tile_w - glyph_col - 1)
+            else:
+                text = " " * tile_w
             segments.append(Segment(text, style))
+            if tiled:
+                segments.append(Segment(" ", blank))
             used += cell_w
         if used < width:
             segments.append(Segment(" " * (width - used), blank))
         return Strip(segments, width)
+
+
+def cell_size(rows: int, cols: int, width: int, height: int) -> tuple[int, int]:
+    """(rows, columns) of the terminal one cell of a `rows` x `cols` map takes in a
+    `width` x `height` area: the largest block `scale` rows by 2 * `scale` columns with which
+    the whole map fits, at least 1 by 2; 1 by 1 when the map is wider than half the area."""
+    if cols * 2 > width:
+        return 1, 1
+    scale = max(1, min(height // max(1, rows), width // (2 * cols)))
+    return scale, 2 * scale
 
 
 def _follow(origin: int, total: int, shown: int, focus: int | None, margin: int = 2) -> int:
