@@ -9,7 +9,8 @@ columns and one row (glyph and a space) where the map just fits, more in a large
 or browser window; one column when even that does not fit. The glyph is drawn near the
 block's middle, in the role's style; in a block of two rows or more the cell is a tile
 (a faint background, one column and one row of gap to the next) whose whole area takes the
-role's style (walls fill it with their glyph, the cursor is a solid highlight). A map larger than the widget is shown through a window that scrolls to keep the
+role's style (the cursor is a solid highlight); walls fill their whole block, gap included,
+so that they join up. A map larger than the widget is shown through a window that scrolls to keep the
 focus cell (robot, cursor, highlighted cell) in view with a margin.
 """
 
@@ -170,13 +171,15 @@ class GridView(Widget):
             style = styles.get(role)
             if style is None:
                 style = styles[role] = self._cell_style(role, tiled)
+            if role == "wall" and cell_w > 1:      # walls join up: no gap between them
+                segments.append(Segment(glyph * cell_w, style))
+                used += cell_w
+                continue
             if line >= tile_h:
                 segments.append(Segment(" " * cell_w, blank))
                 used += cell_w
                 continue
-            if role == "wall" and cell_w > 1:
-                text = glyph * tile_w
-            elif line == glyph_line:
+            if line == glyph_line:
                 text = " " * glyph_col + glyph + " " * (tile_w - glyph_col - 1)
             else:
                 text = " " * tile_w
