@@ -561,7 +561,8 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
     assert "Moves used: 3 / " in side, learning
     assert "this demonstration counts (2 of 2" in side, learning
     assert "Set 1 · demonstration 2 of 2" in side, learning
-    assert "→ → ●" in grid_rows(learning).replace("⬟", "●"), learning
+    squeezed = [" ".join(row.replace("│", " ").split()) for row in grid_rows(learning).split("\n")]
+    assert "★ · · → → → ●" in squeezed, learning                  # the robot on the goal
 
 
 # ------------------------------------------------ the questionnaire's focus, in a terminal
