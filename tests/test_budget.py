@@ -5,6 +5,7 @@ Default map (rows 0-9, cols 0-9), P at (3, 8), N at (7, 1); rule reach 7, slack 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -28,9 +29,15 @@ def budget_at(world, cell, rule=RULE) -> Budget:
     return action_budget(world, world.map.state(cell), rule)
 
 
-def test_default_rule_is_target_distance_with_the_chance_floor():
-    assert default_study().budget == BudgetRule(preferred_reach=7, slack=1.5, extra=2,
-                                                rule="target_distance", min_chance=0.5)
+def test_default_rule_is_the_papers_with_the_smallest_reach_meeting_the_chance_floor():
+    budget = default_study().budget
+    assert budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
+                                rule="preferred_distance", min_chance=0.5)
+    world = GridWorld(load_map("default"), slip=0.2)
+    assert BudgetTable(world, budget).below_floor().size == 0
+    one_less = dataclasses.replace(budget, preferred_reach=22)
+    assert [world.map.cell(int(s)) for s in BudgetTable(world, one_less).below_floor()] \
+        == [(0, 12)]
 
 
 def test_schema1_defaults_are_the_always_capped_target_distance_rule():

@@ -43,7 +43,7 @@ def test_study_show_prints_the_effective_configuration():
     result = invoke("study", "show")
     assert result.exit_code == 0, result.output
     for line in ("demos_per_set: 5", "max_sets: 10", "performance_threshold: 0.95",
-                 "budget.preferred_reach: 7", "texts.survey[3].reverse: True"):
+                 "budget.preferred_reach: 23", "texts.survey[3].reverse: True"):
         assert line in result.stdout.splitlines()
     assert "sha256: " in result.stdout
     assert "# lfdtui default study" not in result.stdout  # the TOML text itself is left out

@@ -231,8 +231,9 @@ def attempts_by_set(events) -> tuple[int, list[int]]:
 
 @pytest.mark.parametrize("condition", ["ef", "nf"])
 def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path, condition):
-    """Threshold 1.0 is never exceeded: the task ends after max_sets (3) sets, with no
-    after_task choice; spoilt demonstrations are logged and not counted."""
+    """Threshold 1.0 is never exceeded: the task ends after max_sets (3) sets and, as after
+    the threshold, the participant chooses to continue or finish (finishes); spoilt
+    demonstrations are logged and not counted."""
     config = load_study(write_study(tmp_path, threshold=1.0))
     teacher = ScriptedTeacher(np.random.default_rng(5), bumble={("practice", 1), (1, 1)},
                               abandon={(2, 1)})
@@ -243,8 +244,8 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
 
     practice_attempts, attempts = attempts_by_set(events)
     assert practice_attempts >= 2 and len(attempts) == 3
-    assert step_names(events) == expected_steps(condition, 2, practice_attempts, attempts, set())
-    assert not any(e["type"] == "after_task" for e in events)
+    assert step_names(events) == expected_steps(condition, 2, practice_attempts, attempts, {3})
+    assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == [("finish", 3)]
 
     # the spoilt demonstrations: logged, invalid, with their reason, not counted
     ends = [e for e in events if e["type"] == "demo_end"]
@@ -276,6 +277,40 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
     assert check_protocol(log) == [] and check_log(path).ok
     assert replay(path).differences == []
     assert Ledger(path.parent).counts()[condition] == {"assigned": 1, "completed": 1}
+
+
+def test_at_ten_sets_the_participant_may_continue_and_is_asked_again(tmp_path):
+    """The default study's max_sets (10), never reaching the threshold: the choice comes
+    after set 10; the participant continues, teaches set 11, is asked again and finishes."""
+    config = load_study(write_study(tmp_path, threshold=1.0, max_sets=10))
+    assert config.allow_continue_after_max and default_study().max_sets == 10
+    teacher = ScriptedTeacher(np.random.default_rng(5), after_task=("continue", "finish"))
+    path = run_session(tmp_path, config, "nf", teacher)
+    events = read_log(path).events
+    learned = [e for e in events if e["type"] == "learned"]
+    assert [e["task_ended"] for e in learned] == [False] * 9 + [True, True]
+    assert not any(e["threshold_reached"] for e in learned)
+    assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == \
+        [("continue", 10), ("finish", 11)]
+    practice_attempts, attempts = attempts_by_set(events)
+    assert step_names(events) == expected_steps("nf", 2, practice_attempts, attempts, {10, 11})
+    assert events[-1]["sets"] == 11
+    assert check_protocol(read_log(path)) == [] and replay(path).differences == []
+
+
+def test_without_continue_after_max_the_task_ends_at_max_sets(tmp_path):
+    """The named alternative: at max_sets there is no choice, the final predictions follow."""
+    path = write_study(tmp_path, threshold=1.0)
+    path.write_text(path.read_text(encoding="utf-8").replace(
+        "min_sets = 2", "min_sets = 2\nallow_continue_after_max = false"), encoding="utf-8")
+    config = load_study(path)
+    assert not config.allow_continue_after_max
+    path = run_session(tmp_path, config, "ef", ScriptedTeacher(np.random.default_rng(5)))
+    events = read_log(path).events
+    practice_attempts, attempts = attempts_by_set(events)
+    assert len(attempts) == 3 and not any(e["type"] == "after_task" for e in events)
+    assert step_names(events) == expected_steps("ef", 2, practice_attempts, attempts, set())
+    assert check_protocol(read_log(path)) == [] and replay(path).differences == []
 
 
 @pytest.mark.parametrize("condition", ["ef", "nf"])

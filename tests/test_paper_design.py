@@ -16,7 +16,8 @@ from typer.testing import CliRunner
 from lfdtui.cli.main import app
 from lfdtui.explain import summarise_rollouts
 from lfdtui.study.budget import BudgetTable, chance_within
-from lfdtui.study.config import BudgetRule, StudyError, default_study, load_study
+from lfdtui.study.config import (BudgetRule, StudyError, default_study, default_study_path,
+                                 load_study)
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.performance import policy_performances, rates, success_masks
 from lfdtui.study.session import replay
@@ -197,16 +198,22 @@ def test_chance_is_zero_when_the_other_goal_comes_first():
 def test_study_budget_and_check_commands(tmp_path):
     result = runner.invoke(app, ["study", "budget"])
     assert result.exit_code == 0, result.output
+    assert "budget rule preferred_distance (preferred_reach 23" in result.output
+    assert "32 target the preferred goal; lowest chance 70.8% at (0, 11); 0 below min_chance 50%" \
+        in result.output
+    result = runner.invoke(app, ["study", "check", str(default_study_path())])
+    assert result.exit_code == 0, result.output
+    assert ("budget rule preferred_distance (every start has at least 71%)"
+            in result.output.splitlines()[-1])
+    first = tmp_path / "t.toml"
+    first.write_text('[budget]\nrule = "target_distance"\npreferred_reach = 7\n',
+                     encoding="utf-8")
+    result = runner.invoke(app, ["study", "budget", str(first)])
     assert "budget rule target_distance (preferred_reach 7" in result.output
     assert "lowest chance 70.8% at (0, 11); 0 below min_chance 50%" in result.output
-    paper = tmp_path / "p.toml"
-    paper.write_text('[budget]\nrule = "preferred_distance"\npreferred_reach = 23\n',
-                     encoding="utf-8")
-    result = runner.invoke(app, ["study", "budget", str(paper)])
-    assert "budget rule preferred_distance (preferred_reach 23" in result.output
-    assert "32 target the preferred goal; lowest chance 70.8% at (0, 11)" in result.output
     bad = tmp_path / "b.toml"
-    bad.write_text('[budget]\nrule = "preferred_distance"\n', encoding="utf-8")
+    bad.write_text('[budget]\nrule = "preferred_distance"\npreferred_reach = 7\n',
+                   encoding="utf-8")
     result = runner.invoke(app, ["study", "check", str(bad)])
     assert result.exit_code == 1
     assert "19 start(s) below min_chance 50%" in result.output and "(2, 12) 1.2%" in result.output
@@ -257,6 +264,18 @@ def test_schema1_header_reads_with_schema1_defaults():
     assert (config.min_sets, config.allow_continue_after_max, config.performance,
             config.prediction_cells) == (1, False, "t_u", "independent")
     assert (config.budget.rule, config.budget.min_chance) == ("target_distance", 0.0)
+
+
+@pytest.mark.parametrize("folder", [SCHEMA1, SCHEMA2])
+def test_old_headers_read_with_the_lines_and_the_end_they_ran_with(folder):
+    # written before the display options and before continuing after max_sets was the default
+    from lfdtui.study.config import StudyConfig
+    for path in sorted(folder.glob("*.jsonl")):
+        study = json.loads(path.read_text().splitlines()[0])["study"]
+        assert "show_target_hint" not in study and "show_chance" not in study
+        config = StudyConfig.from_dict(study)
+        assert (config.show_target_hint, config.show_chance) == (True, True)
+        assert config.allow_continue_after_max is False
 
 
 # ------------------------------------------------------------------ prediction cells

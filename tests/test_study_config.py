@@ -50,10 +50,11 @@ def test_default_reproduces_the_paper_protocol():
             c.goal_predictions) == (5, 5, 5, 5)
     assert c.performance_threshold == 0.95 and c.max_sets == 10
     assert c.condition == "auto" and c.animation == "full"
-    assert c.budget == BudgetRule(preferred_reach=7, slack=1.5, extra=2,
-                                  rule="target_distance", min_chance=0.5)
+    assert c.budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
+                                  rule="preferred_distance", min_chance=0.5)
     assert (c.min_sets, c.allow_continue_after_max, c.performance, c.prediction_cells) == (
-        4, False, "t_u", "independent")
+        4, True, "t_u", "independent")
+    assert (c.show_target_hint, c.show_chance) == (False, False)
     assert c.practice == PracticeConfig(map="open", policy="shortest_path")
     assert c.source == "<default>"
     assert c.text == default_study_text()
@@ -107,8 +108,8 @@ def test_sha256_and_to_dict_roundtrip():
     assert c.sha256 == hashlib.sha256(c.text.encode("utf-8")).hexdigest()
     d = c.to_dict()
     json.dumps(d)  # JSON-able
-    assert d["sha256"] == c.sha256 and d["budget"] == {"preferred_reach": 7, "slack": 1.5,
-                                                        "extra": 2, "rule": "target_distance",
+    assert d["sha256"] == c.sha256 and d["budget"] == {"preferred_reach": 23, "slack": 1.5,
+                                                        "extra": 2, "rule": "preferred_distance",
                                                         "min_chance": 0.5}
     assert d["texts"]["survey"][3]["reverse"] is True
     assert StudyConfig.from_dict(json.loads(json.dumps(d))) == c

@@ -76,10 +76,12 @@ async def test_whole_session_by_keys_matches_the_engine(small_config, tmp_path, 
     assert steps[:len(head)] == head
     assert steps[-2:] == [E.SURVEY, E.DEBRIEF]
     learned = [e for e in events if e["type"] == "learned"]
-    assert len(learned) == 2
+    assert len(learned) == 3         # max_sets 2, then one more set chosen by key
+    assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == \
+        [("continue", 2), ("finish", 3)]
     explanations = steps.count(E.EXPLANATION)
     if condition == "ef":
-        assert explanations == 2                       # after every set
+        assert explanations == 3                       # after every set
         assert steps[steps.index(E.PERFORMANCE) + 1] == E.EXPLANATION
     else:
         assert explanations == 1                       # once, after the final predictions

@@ -57,7 +57,7 @@ in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any g
 PREDICTION_CELLS = ("independent", "same", "stratified")
 """``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
 SECTIONS: dict[str, tuple[str, ...]] = {
-    "study": ("name", "condition", "animation"),
+    "study": ("name", "condition", "animation", "show_target_hint", "show_chance"),
     "world": ("map", "slip", "discount"),
     "learner": ("name", "settings"),
     "demonstrations": ("per_set",),
@@ -84,6 +84,7 @@ PLACEHOLDERS = (
     "demos_per_set", "explanations_shown", "action_predictions", "goal_predictions",
     "threshold_percent", "max_sets", "intended_percent", "slip_percent",
     "slip_side_percent", "preferred_reach", "min_sets", "success_meaning", "budget_depends_on",
+    "screen_shows", "after_task_choice",
 )
 """Names usable as ``{name}`` in texts."""
 VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
@@ -107,6 +108,14 @@ BUDGET_DEPENDS_ON = {
     "target_distance": "how far the start cell is from the goal to aim for",
 }
 """What the budget depends on, in a participant's words (``{budget_depends_on}``)."""
+
+AFTER_TASK_CHOICE = {
+    True: "Either way, you may then choose to keep teaching or to finish.",
+    False: "If it ends because of the robot's performance, you may then choose to keep "
+           "teaching or to finish; after {max_sets} sets teaching is over.",
+}
+"""When the participant may keep teaching, by ``allow_continue_after_max``
+(``{after_task_choice}``)."""
 
 
 SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False, "performance": "t_u",
@@ -216,6 +225,11 @@ class StudyConfig:
     completion_url: str = ""
     platform_parameters: tuple[str, ...] = ()
     """Schema-2 keys; a schema-1 log's study record has none of them (read as these defaults)."""
+    show_target_hint: bool = True
+    show_chance: bool = True
+    """Whether the demonstration screen shows the "Aim for" and the "Chance to arrive in time"
+    lines. The default study sets both false; a header logged before these keys existed has
+    neither and ran with both lines shown (read as these defaults)."""
 
     @property
     def sha256(self) -> str:
@@ -378,11 +392,13 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     condition = v.choice("study.condition", ASSIGNMENT_MODES)
     animation = v.choice("study.animation", ANIMATIONS)
+    display = {"show_target_hint": v.boolean("study.show_target_hint"),
+               "show_chance": v.boolean("study.show_chance")}
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
                                                v.at("practice.map")),
                               policy=v.choice("practice.policy", PRACTICE_POLICIES))
-    texts = _texts(v, _placeholder_values(protocol, slip, budget))
+    texts = _texts(v, _placeholder_values(protocol, slip, budget, display))
     if check_maps:
         _check_maps(v, map_name, practice.map, protocol)
     completion_code, completion_url = _completion(v)
@@ -392,6 +408,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         name=name, map=map_name, slip=slip, discount=discount, learner=learner,
         learner_settings=settings, **protocol, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
+        **display,
     )
 
 
@@ -427,7 +444,8 @@ def _protocol(v: "_Validator") -> dict[str, Any]:
     return out
 
 
-def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule) -> dict:
+def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule,
+                        display: dict[str, bool]) -> dict:
     """The value of every `PLACEHOLDERS` name for the texts."""
     return {
         "demos_per_set": protocol["demos_per_set"],
@@ -441,7 +459,22 @@ def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRul
         "min_sets": protocol["min_sets"],
         "success_meaning": SUCCESS_MEANINGS[protocol["performance"]],
         "budget_depends_on": BUDGET_DEPENDS_ON[budget.rule],
+        "screen_shows": _screen_shows(display),
+        "after_task_choice": AFTER_TASK_CHOICE[protocol["allow_continue_after_max"]].format(
+            max_sets=protocol["max_sets"]),
     }
+
+
+def _screen_shows(display: dict[str, bool]) -> str:
+    """What the demonstration screen tells about a start cell, in a participant's words
+    (``{screen_shows}``)."""
+    parts = ["the action budget for the cell you picked",
+             "whether the preferred goal is within that budget"]
+    if display["show_target_hint"]:
+        parts.append("which goal to aim for")
+    if display["show_chance"]:
+        parts.append("your chance of reaching the right goal in time if you drive well")
+    return ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
 def _texts(v: "_Validator", values: dict) -> Texts:
@@ -829,6 +862,7 @@ def _range_text(name: str, minimum, maximum) -> str:
 
 LOGGED_STUDY_KEYS = (
     ("name", "study.name"), ("condition", "study.condition"), ("animation", "study.animation"),
+    ("show_target_hint", "study.show_target_hint"), ("show_chance", "study.show_chance"),
     ("slip", "world.slip"), ("discount", "world.discount"), ("learner", "learner.name"),
     ("learner_settings", "learner.settings"), ("demos_per_set", "demonstrations.per_set"),
     ("explanations_shown", "protocol.explanations_shown"),

@@ -2,8 +2,9 @@
 
 First the participant picks the start cell with a cursor (arrow keys, Enter); then drives the
 robot with the arrow keys (WASD and hjkl too). The side panel always shows the moves used
-and the budget, whether the preferred goal is within the budget from this start (and so
-which goal to aim for), the demonstration number in the set and the set number.
+and the budget, whether the preferred goal is within the budget from this start (and, as the
+study's display options say, which goal to aim for and the chance to arrive in time), the
+demonstration number in the set and the set number.
 """
 
 from __future__ import annotations
@@ -129,13 +130,18 @@ class DemoView(GridStepView):
         text.append(glyphs.preferred, style=PALETTE["preferred"])
         text.append(" within budget: ")
         text.append("yes" if budget.target == "preferred" else "no", style="bold")
-        text.append("\nAim for: ")
-        if budget.target == "preferred":
-            text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
-        else:
-            text.append(f"non-preferred goal {glyphs.non_preferred}", style=PALETTE["non-preferred"])
-        chance = float(self.budgets.chance[start])
-        text.append(f"\nChance to arrive in time: {chance:.0%}\n")
+        config = self.lfd.config
+        if config.show_target_hint:
+            text.append("\nAim for: ")
+            if budget.target == "preferred":
+                text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
+            else:
+                text.append(f"non-preferred goal {glyphs.non_preferred}",
+                            style=PALETTE["non-preferred"])
+        if config.show_chance:
+            chance = float(self.budgets.chance[start])
+            text.append(f"\nChance to arrive in time: {chance:.0%}")
+        text.append("\n")
         return text
 
     def _preview(self) -> Text:

@@ -310,8 +310,10 @@ class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (E.AFTER_TASK,)
-    CHOICES = (("continue", "Continue teaching the robot (another set of demonstrations)"),
-               ("finish", "Finish teaching and go on"))
+    CHOICES = (("continue", "Continue teaching: {per_set} more demonstrations, then the robot "
+                            "learns again and you choose again"),
+               ("finish", "Finish teaching: the robot stays as it is now, and you go on to the "
+                          "final predictions"))
     KEYS = (ViewKey("choose_continue", ("c",), "c", "continue teaching"),
             ViewKey("choose_finish", ("f",), "f", "finish"),
             ViewKey("confirm", ("enter",), "Enter", "confirm"),
@@ -342,6 +344,7 @@ class AfterTaskView(ReadingView):
             chosen = self.choice == value
             text.append(" > " if chosen else "   ", style="bold")
             text.append(f"{key}", style="bold reverse")
+            label = label.format(per_set=self.lfd.config.demos_per_set)
             text.append(f"  {label}\n", style="bold" if chosen else "")
         text.append("\nPress c or f to choose, then Enter to confirm.")
         self.query_one("#after-choices", Plain).update(text)
