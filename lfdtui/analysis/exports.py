@@ -235,11 +235,14 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("z", "number", "", "normal-approximation Z (tie-corrected, no continuity correction); + = EF higher"),
         ("p", "number", "", "two-sided p-value"),
         ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
-        ("p_holm", "number", "", "Holm-adjusted p over all Mann-Whitney tests of the analysis"),
+        ("p_holm", "number", "", "Holm-adjusted p over the distinct Mann-Whitney tests of the "
+                                 "analysis (an alias row: the p_holm of the metric it repeats)"),
         ("r_rb", "number", "", "rank-biserial correlation 2U_ef/(n_ef n_nf) - 1; + = EF higher"),
         ("r_z", "number", "", "effect size r = Z / sqrt(n_ef + n_nf)"),
         ("method", "string", "", "exact or asymptotic p-value"),
         ("note", "string", "", "why no test was run"),
+        ("alias_of", "string", "", "the metric whose test this row repeats (same U and p; not "
+                                   "counted in Holm); empty for a distinct test"),
     ],
     "wilcoxon": [
         ("condition", "string", "", "ef or nf"),

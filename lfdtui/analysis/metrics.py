@@ -13,7 +13,9 @@ Teaching
     ``final_performance_*`` per participant, each tested EF vs NF). A schema-1 log has no
     ``performances``: its ``t_u`` is ``performance``, ``any_goal`` is ``goal_reach_rate``, and
     ``rule_target`` is recomputed from the logged outcome grid and the logged budget rule.
-    *Final* = the last ``learned`` record.
+    *Final* = the last ``learned`` record. ``reached_100``: the final performance is 100%;
+    ``max_performance``: the highest over every set, so a participant who was at 100% after
+    some set and dropped has ``reached_100`` false but `ever_reached_100`.
   * **number of demonstrations** (``n_demonstrations``): the valid demonstrations the final
     robot learnt from (``demonstrations`` of the last ``learned`` record). A complete session
     always ends on a full set, so this equals every valid demonstration logged; for an
@@ -22,10 +24,12 @@ Teaching
   * **teaching efficiency** = final performance (%) / number of demonstrations, in
     percentage points per demonstration.
   * **early teaching efficiency** = teaching efficiency after 4 sets (20 demonstrations with
-    the default 5 per set): performance after set 4 (%) / its demonstrations. *Choice:* a
-    participant who stopped before 4 sets (the task can end after set 1 here, unlike in the
-    paper) is scored at their last set, i.e. their early efficiency equals their teaching
-    efficiency (``early_set_used`` says which set, ``early_truncated`` flags it). The
+    the default 5 per set): performance after set 4 (%) / its demonstrations. A session of the
+    default study has at least 4 sets (``min_sets = 4``, the paper's "earliest point at which
+    participants could complete the task"). *Choice:* a participant with fewer sets (a study
+    with a smaller ``min_sets``, a schema-1 log, whose task could end after set 1, or an
+    unfinished session) is scored at their last set, i.e. their early efficiency equals their
+    teaching efficiency (``early_set_used`` says which set, ``early_truncated`` flags it). The
     alternative that charges the full 20 demonstrations, ``performance at min(4, sets) / 20``,
     is exported as ``early_teaching_efficiency_20`` (not tested).
   * Sena & Howard (2020) *efficacy* (share of the ways of doing the task that the robot
@@ -111,6 +115,16 @@ class MetricSpec:
     group: str          # performance | accuracy | certainty | time | perception | extra
     unit: str = ""
     higher_is_better: bool | None = True
+    alias_of: str = ""
+    """The column this metric always repeats (the same test), as a template filled from each
+    participant's metrics (``final_performance_{performance_definition}``); "" for none. See
+    `lfdtui.analysis.stats.alias_target`."""
+
+
+def ever_reached_100(metrics: dict) -> bool:
+    """Whether the robot was at 100% after any set (the whole performance history)."""
+    best = metrics.get("max_performance", NAN)
+    return isinstance(best, (int, float)) and best >= 100.0 - 1e-9
 
 
 def simulated_time_labels(specs: Sequence[MetricSpec]) -> list[MetricSpec]:
@@ -121,7 +135,8 @@ def simulated_time_labels(specs: Sequence[MetricSpec]) -> list[MetricSpec]:
 def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSpec]:
     """The metrics compared EF vs NF (Mann-Whitney U), in table order."""
     specs = [
-        MetricSpec("final_performance", "Robot performance", "performance", "%"),
+        MetricSpec("final_performance", "Robot performance", "performance", "%",
+                   alias_of="final_performance_{performance_definition}"),
         *(MetricSpec(f"final_performance_{name}", f"Robot performance ({name})", "performance", "%")
           for name in PERFORMANCE_DEFINITIONS),
         MetricSpec("n_demonstrations", "Number of demonstrations", "performance", "demos", False),
@@ -147,7 +162,8 @@ def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSp
         specs.append(MetricSpec(item["id"], f"{item['id'].upper()} {label}" + (" (R)" if reverse else ""),
                                 "perception", "1-7", None if reverse else True))
     specs.append(MetricSpec("perception_mean", "Perception (mean, Q4 reversed)", "perception", "1-7"))
-    specs.append(MetricSpec("sets", "Demonstration sets", "extra", "sets", False))
+    specs.append(MetricSpec("sets", "Demonstration sets", "extra", "sets", False,
+                            alias_of="n_demonstrations"))   # sets x per_set demonstrations
     specs.append(MetricSpec("invalid_demonstrations", "Invalid demonstrations", "extra", "demos", False))
     return specs
 

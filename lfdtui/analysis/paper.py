@@ -4,8 +4,9 @@ The paper's numbers and where each comes from are data (``analysis/data/paper.to
 module computes the same quantity from an analysis, by the entry's ``key``:
 
 - ``participants``: participants analysed;
-- ``ef_reached_100`` / ``nf_never_100``: EF participants whose final performance is 100%, NF
-  participants whose is not (as "k of n");
+- ``ef_reached_100``: EF participants whose final performance is 100% (as "k of n");
+- ``nf_never_100``: NF participants whose robot was below 100% after every set, the whole
+  performance history (one at 100% after some set who then dropped did reach it);
 - ``nf_ended_at_max_sets``: NF participants who taught ``max_sets`` sets (reaching 100% or not);
 - ``wilcoxon.<condition>.<kind>``: the Wilcoxon row: p; initial and final mean + sd; W;
 - ``demographic.<id>``: mean (sd) of a demographic answer;
@@ -17,7 +18,7 @@ from __future__ import annotations
 import tomllib
 from importlib import resources
 
-from lfdtui.analysis.metrics import Selection
+from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.study.vocab import Condition
 
@@ -58,7 +59,7 @@ def ours(key: str, selection: Selection, stats: StudyStats) -> str:
     if key == "ef_reached_100":
         return _count(selection, Condition.EF, lambda p: p["reached_100"])
     if key == "nf_never_100":
-        return _count(selection, Condition.NF, lambda p: not p["reached_100"])
+        return _count(selection, Condition.NF, lambda p: not ever_reached_100(p))
     if key == "nf_ended_at_max_sets":
         return _count(selection, Condition.NF, lambda p: p["ended_at_max_sets"])
     if key.startswith("wilcoxon."):

@@ -11,7 +11,7 @@ from typing import Sequence
 
 from lfdtui import __version__
 from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
-from lfdtui.analysis.metrics import Selection
+from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS
@@ -74,8 +74,9 @@ def fmt_p(p: float, star: str = "") -> str:
 
 
 def outcome_summary(selection: Selection) -> list[dict]:
-    """Per condition: participants, how many reached the threshold / 100%, stopped at max
-    sets, continued voluntarily; median sets and demonstrations to the threshold."""
+    """Per condition: participants, how many reached the threshold, ended at 100%, were at
+    100% after some set (the whole history), stopped at max sets, continued voluntarily;
+    median sets and demonstrations to the threshold."""
     rows = []
     for condition in CONDITIONS:
         people = [i.summary.metrics for i in selection.included if i.condition == condition]
@@ -86,6 +87,7 @@ def outcome_summary(selection: Selection) -> list[dict]:
             "condition": condition.upper(), "n": len(people),
             "reached_threshold": len(reached),
             "reached_100": sum(1 for p in people if p["reached_100"]),
+            "ever_reached_100": sum(1 for p in people if ever_reached_100(p)),
             "stopped_at_max_sets": sum(1 for p in people if p["stopped_at_max_sets"]),
             "voluntary_continuation": sum(1 for p in people if p["voluntary_continuation"]),
             "median_demos_to_threshold": describe([p["demos_to_threshold"] for p in reached])["median"],
@@ -101,16 +103,30 @@ def _mann_whitney_section(stats: StudyStats, tables, base: Path) -> list[str]:
               "Median [IQR] and mean ± sd per condition; U = U_EF; effect sizes positive when EF is higher. "
               f"CSV: [{TABLE_FILES['mann_whitney']}]({_rel(tables['mann_whitney'][0], base)}); "
               f"all descriptives: [{TABLE_FILES['descriptives']}]({_rel(tables['descriptives'][0], base)}).", ""]
-    lines += [HOLM_NOTE.format(family=f"the {len(stats.mann_whitney)} Mann-Whitney tests"), ""]
+    distinct = [r for r in stats.mann_whitney if not r["alias_of"]]
+    tested = sum(1 for r in distinct if not math.isnan(r["p"]))
+    lines += [HOLM_NOTE.format(family=f"the {tested} distinct Mann-Whitney tests"), ""]
     lines += _table(["metric", "n EF/NF", "EF median [IQR]", "NF median [IQR]", "EF mean ± sd",
                      "NF mean ± sd", "U", "p", "p (Holm)", "r_rb", "r_z", "note"],
                     [(r["label"] + (f" ({r['unit']})" if r["unit"] else ""), f"{r['n_ef']}/{r['n_nf']}",
                       f"{fmt(r['median_ef'])} [{fmt(r['iqr_ef'])}]", f"{fmt(r['median_nf'])} [{fmt(r['iqr_nf'])}]",
                       f"{fmt(r['mean_ef'])} ± {fmt(r['sd_ef'])}", f"{fmt(r['mean_nf'])} ± {fmt(r['sd_nf'])}",
                       fmt(r["U_ef"], 1), fmt_p(r["p"], r["stars"]), fmt_p(r["p_holm"]),
-                      fmt(r["r_rb"]), fmt(r["r_z"]), r["note"]) for r in stats.mann_whitney])
+                      fmt(r["r_rb"]), fmt(r["r_z"]), r["note"]) for r in distinct])
     lines.append("")
-    return lines
+    return lines + _aliases_lines(stats)
+
+
+def _aliases_lines(stats: StudyStats) -> list[str]:
+    """One line naming each alias and the test it repeats (reported once, above)."""
+    labels = {r["metric"]: r["label"] for r in stats.mann_whitney}
+    aliases = [f"`{r['metric']}` ({markdown_text(r['label'])}) = `{r['alias_of']}` "
+               f"({markdown_text(labels[r['alias_of']])})"
+               for r in stats.mann_whitney if r["alias_of"]]
+    if not aliases:
+        return []
+    return ["Aliases, the same tests as the rows they name (same U and p; reported once and "
+            "not counted in Holm; in the CSV with `alias_of`): " + "; ".join(aliases) + ".", ""]
 
 
 def _descriptives_section(stats: StudyStats, tables, base: Path) -> list[str]:
@@ -259,11 +275,12 @@ def _outcome_section(selection: Selection) -> list[str]:
     if not outcome:
         return []
     lines = ["## Teaching outcome", "", performance_sentence(selection), ""]
-    lines += _table(["condition", "n", "reached threshold", "reached 100%", "stopped at max sets",
+    lines += _table(["condition", "n", "reached threshold", "100% at the end",
+                     "100% after some set", "stopped at max sets",
                      "continued voluntarily", "median demos to threshold", "median demos",
                      "median final performance (%)"],
                     [(r["condition"], r["n"], r["reached_threshold"], r["reached_100"],
-                      r["stopped_at_max_sets"], r["voluntary_continuation"],
+                      r["ever_reached_100"], r["stopped_at_max_sets"], r["voluntary_continuation"],
                       fmt(r["median_demos_to_threshold"], 1), fmt(r["median_demonstrations"], 1),
                       fmt(r["median_final_performance"], 1)) for r in outcome])
     return lines + [""]

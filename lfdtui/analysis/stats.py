@@ -30,8 +30,12 @@ Conventions
   * ``zero_method`` ("wilcox", the default, or "pratt"; ``analyze --zero-method``) decides
     how zero differences are handled; every Wilcoxon row names it.
   * **Holm** (1979) step-down adjusted p-values ``p_holm`` beside the raw ones, within each
-    family: all Mann-Whitney tests of one analysis, and all Wilcoxon tests. The paper reports
-    raw p-values only, without any correction for multiple comparisons.
+    family of distinct tests: the Mann-Whitney tests of one analysis, and the Wilcoxon tests.
+    An *alias* (`alias_target`: ``final_performance`` repeats ``final_performance_<the
+    definition in force>``, ``sets`` ranks the participants as ``n_demonstrations`` does) is
+    the same test: its row names the metric it aliases (``alias_of``), carries that metric's
+    ``p_holm`` and is not counted in the family. The paper reports raw p-values only, without
+    any correction for multiple comparisons.
   * **Shapiro-Wilk** per metric, per condition and pooled: Royston's AS R94, as
     ``scipy.stats.shapiro`` (`distributions.shapiro_wilk_w_p`).
   * A test needs at least `MIN_GROUP` values per group (pairs for Wilcoxon) and not all
@@ -278,10 +282,50 @@ def _values(participants: Sequence[dict], column: str, condition: str | None = N
             if condition is None or p.get("condition") == condition]
 
 
+def _numbers(values: Sequence) -> np.ndarray:
+    """`values` as floats, position by position (anything not a number is NaN)."""
+    return np.array([float(v) if isinstance(v, (int, float, np.integer, np.floating))
+                     and not isinstance(v, bool) else NAN for v in values], dtype=float)
+
+
+def alias_target(spec: MetricSpec, participants: Sequence[dict]) -> str:
+    """The column `spec` is an alias of in these participants, or "": its ``alias_of``
+    template names one column for every participant, and the two columns have values for the
+    same participants in the same order with the same ties (so every rank test on them is the
+    same test)."""
+    if not spec.alias_of or not participants:
+        return ""
+    try:
+        targets = {spec.alias_of.format_map(p) for p in participants}
+    except (KeyError, ValueError):
+        return ""
+    if len(targets) != 1:
+        return ""
+    target = targets.pop()
+    mine, theirs = (_numbers(_values(participants, c)) for c in (spec.column, target))
+    present = np.isfinite(mine)
+    if not np.array_equal(present, np.isfinite(theirs)):
+        return ""
+    return target if np.array_equal(rankdata(mine[present]), rankdata(theirs[present])) else ""
+
+
+def _holm_distinct(rows: list[dict]) -> None:
+    """``p_holm`` on every row: Holm over the rows that are not aliases; an alias takes the
+    adjusted p of the row it aliases."""
+    distinct = [row for row in rows if not row.get("alias_of")]
+    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct])):
+        row["p_holm"] = adjusted
+    by_metric = {row["metric"]: row for row in distinct}
+    for row in rows:
+        if row.get("alias_of"):
+            row["p_holm"] = by_metric[row["alias_of"]]["p_holm"]
+
+
 def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
             zero_method: str = "wilcox") -> StudyStats:
     """Descriptives, normality, Mann-Whitney U per metric, Wilcoxon per condition and kind
-    (zero differences by `zero_method`); Holm-adjusted p-values within each family."""
+    (zero differences by `zero_method`); Holm-adjusted p-values within each family of
+    distinct tests (aliases, `alias_target`, take their metric's)."""
     result = StudyStats()
     counts = {c: sum(1 for p in participants if p.get("condition") == c) for c in CONDITIONS}
     result.counts = counts
@@ -295,6 +339,10 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
         result.notes.append(f"too few participants for the between-condition tests "
                             f"(EF n={counts[Condition.EF]}, NF n={counts[Condition.NF]}; each needs {MIN_GROUP}): "
                             "descriptive statistics only")
+    columns = {spec.column for spec in specs}
+    aliases = {spec.column: target for spec in specs
+               if (target := alias_target(spec, participants)) in columns - {spec.column}}
+    aliases = {column: target for column, target in aliases.items() if target not in aliases}
     for spec in specs:
         for condition in CONDITIONS + ("all",):
             values = _values(participants, spec.column, None if condition == "all" else condition)
@@ -316,7 +364,8 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
             "median_ef": de["median"], "iqr_ef": de["iqr"], "mean_ef": de["mean"], "sd_ef": de["sd"],
             "median_nf": dn["median"], "iqr_nf": dn["iqr"], "mean_nf": dn["mean"], "sd_nf": dn["sd"],
             "U_ef": mw["U"], "U_nf": mw["U_b"], "z": mw["z"], "p": mw["p"], "stars": mw["stars"],
-            "r_rb": mw["r_rb"], "r_z": mw["r_z"], "method": mw["method"], "note": mw["note"]})
+            "r_rb": mw["r_rb"], "r_z": mw["r_z"], "method": mw["method"], "note": mw["note"],
+            "alias_of": aliases.get(spec.column, "")})
     for condition in CONDITIONS:
         if not counts[condition]:
             continue
@@ -338,6 +387,5 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
                 "p": w["p"], "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
                 "zero_method": zero_method, "note": w["note"]})
     for family in (result.mann_whitney, result.wilcoxon):
-        for row, adjusted in zip(family, holm([row["p"] for row in family])):
-            row["p_holm"] = adjusted
+        _holm_distinct(family)
     return result
