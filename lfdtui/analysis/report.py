@@ -41,9 +41,11 @@ DEFINITIONS = """\
   U_EF, effect sizes rank-biserial `r_rb = 2U_EF/(n_EF n_NF) - 1` and `r_z = Z/sqrt(N)` (both
   positive when EF is higher); Wilcoxon signed-rank two-sided on final - initial accuracy within
   a condition, `W` = min(W+, W-), effect size matched-pairs rank-biserial (positive when final is
-  higher). Stars: *** p < 0.001, ** p < 0.01, * p < 0.05, ns. No correction for multiple
-  comparisons (the paper applied none). A test needs 3 values per group (pairs) that are not
-  all equal; otherwise the table gives the descriptive statistics and a note.
+  higher). Stars: *** p < 0.001, ** p < 0.01, * p < 0.05, ns, on the raw p (the paper applied
+  no correction for multiple comparisons); `p (Holm)` adjusts within each family of distinct
+  tests, an alias (the same test under another name) counted once. A test needs 3 values per
+  group (pairs) that are not all equal; otherwise the table gives the descriptive statistics
+  and a note.
 """
 
 
