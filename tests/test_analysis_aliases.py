@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from lfdtui.analysis.metrics import MetricSpec, ever_reached_100, metric_specs
 from lfdtui.analysis.paper import ours
-from lfdtui.analysis.report import _mann_whitney_section
+from lfdtui.analysis.report import _mann_whitney_section, outcome_summary
 from lfdtui.analysis.stats import alias_target, analyse, mann_whitney
 from lfdtui.cli.main import app
 
@@ -116,3 +116,13 @@ def test_never_reaching_100_is_read_from_the_whole_history():
     assert [ever_reached_100(i.summary.metrics) for i in selection.included] == [True, False,
                                                                                  True, True]
     assert not ever_reached_100({"max_performance": math.nan})
+
+
+def test_the_outcome_table_counts_the_end_and_the_history_apart():
+    people = [included("nf", 90.0, 100.0), included("nf", 90.0, 95.0), included("nf", 100.0, 100.0)]
+    for item in people:
+        item.summary.metrics.update(reached_threshold=False, stopped_at_max_sets=False,
+                                    voluntary_continuation=False, demos_to_threshold="",
+                                    n_demonstrations=20)
+    [row] = outcome_summary(SimpleNamespace(included=people))
+    assert (row["condition"], row["reached_100"], row["ever_reached_100"]) == ("NF", 1, 2)
