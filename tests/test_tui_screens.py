@@ -814,8 +814,10 @@ async def test_the_after_task_choice_says_what_each_choice_does(small_config, tm
     async with screen_at(config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
         text = screen_text(app)
         per_set = small_config.demos_per_set
-        assert f"Keep teaching: give another set of {per_set} demonstrations to learn" in text
-        assert "Finish: predict what the robot has learnt, then a short questionnaire." in text
+        assert (f"Continue teaching: {per_set} more demonstrations, then the robot learns again"
+                in text)
+        assert ("Finish teaching: the robot stays as it is now, and you go on to the final"
+                in text)
 
 
 async def test_a_text_scroll_bar_has_a_visible_track(small_config, tmp_path):

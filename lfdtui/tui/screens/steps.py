@@ -321,10 +321,10 @@ class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (E.AFTER_TASK,)
-    CHOICES = (("continue", "Keep teaching: give another set of {per_set} demonstrations "
-                "to learn from."),
-               ("finish", "Finish: predict what the robot has learnt, then a short "
-                "questionnaire."))
+    CHOICES = (("continue", "Continue teaching: {per_set} more demonstrations, then the robot "
+                            "learns again and you choose again"),
+               ("finish", "Finish teaching: the robot stays as it is now, and you go on to the "
+                          "final predictions"))
     KEYS = (ViewKey("choose_continue", ("c",), "c", "keep teaching"),
             ViewKey("choose_finish", ("f",), "f", "finish"),
             ViewKey("confirm", ("enter",), "Enter", "confirm"),
