@@ -5,6 +5,7 @@ restart counted the participant twice)."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -13,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from lfdtui.study.config import study_from_text
-from lfdtui.study.ledger import Ledger
+from lfdtui.study.ledger import SECRET_NAME, Ledger
 from lfdtui.study.session import Session
 from lfdtui.sim.teachers import run_simulated_session
 from helpers import SMALL_STUDY
@@ -81,5 +82,6 @@ def test_simulate_after_a_ghost_plans_the_same_conditions(tmp_path):
     from lfdtui.sim.batch import plan_sessions
 
     clean = plan_sessions(tmp_path / "clean", 4, "auto", 0)
+    shutil.copy(tmp_path / "clean" / SECRET_NAME, tmp_path)  # the same study secret
     _killed_start(tmp_path, "empty")
     assert plan_sessions(tmp_path, 4, "auto", 0) == clean

@@ -17,7 +17,7 @@ from lfdtui.study.ledger import Ledger
 
 def test_auto_alternates(tmp_path):
     ledger = Ledger(tmp_path)
-    got = [ledger.assign(f"P{i:02d}", "auto") for i in range(6)]
+    got = [ledger.assign(f"P{i:02d}", "auto", rule="alternation") for i in range(6)]
     assert got == ["ef", "nf", "ef", "nf", "ef", "nf"]
     assert ledger.counts() == {"ef": {"assigned": 3, "completed": 0},
                                "nf": {"assigned": 3, "completed": 0}}
@@ -28,22 +28,22 @@ def test_auto_balances_after_forced_assignments(tmp_path):
     assert ledger.assign("A", "ef") == "ef"
     assert ledger.assign("B", "ef") == "ef"
     assert ledger.assign("C", "ef") == "ef"
-    assert [ledger.assign(p, "auto") for p in ("D", "E", "F", "G")] == ["nf", "nf", "nf", "ef"]
+    assert [ledger.assign(p, "auto", rule="alternation") for p in ("D", "E", "F", "G")] == ["nf", "nf", "nf", "ef"]
 
 
 def test_tie_on_assigned_goes_to_fewer_completed(tmp_path):
     ledger = Ledger(tmp_path)
-    ledger.assign("A", "auto")  # ef
-    ledger.assign("B", "auto")  # nf
+    ledger.assign("A", "auto", rule="alternation")  # ef
+    ledger.assign("B", "auto", rule="alternation")  # nf
     ledger.mark_completed("A")
     # 1 assigned each; ef has 1 completed, nf 0 -> nf
-    assert ledger.assign("C", "auto") == "nf"
+    assert ledger.assign("C", "auto", rule="alternation") == "nf"
 
 
 def test_counts_assigned_and_completed_separately(tmp_path):
     ledger = Ledger(tmp_path)
     for p in ("A", "B", "C"):
-        ledger.assign(p, "auto")  # ef, nf, ef
+        ledger.assign(p, "auto", rule="alternation")  # ef, nf, ef
     ledger.mark_completed("C")
     ledger.mark_completed("C")  # idempotent
     ledger.mark_completed("B")
@@ -60,10 +60,10 @@ def test_counts_assigned_and_completed_separately(tmp_path):
 
 def test_returning_participant_keeps_their_condition(tmp_path):
     ledger = Ledger(tmp_path)
-    assert ledger.assign("A", "auto") == "ef"
-    assert ledger.assign("A", "auto") == "ef"  # a restarted session stays in its condition
+    assert ledger.assign("A", "auto", rule="alternation") == "ef"
+    assert ledger.assign("A", "auto", rule="alternation") == "ef"  # a restarted session stays in its condition
     assert ledger.counts()["ef"]["assigned"] == 2
-    assert ledger.assign("B", "auto") == "nf"
+    assert ledger.assign("B", "auto", rule="alternation") == "nf"
 
 
 def test_mark_completed_unknown_participant(tmp_path):
@@ -107,7 +107,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     with pytest.raises(LfdError, match="unchanged"):
         ledger.assign("B", "auto")
     assert (tmp_path / "assignments.json").read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["assignments.json",
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["assignment_secret", "assignments.json",
                                                           "assignments.json.lock"]
 
 

@@ -40,7 +40,8 @@ from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.practice import PRACTICE_POLICIES
-from lfdtui.study.vocab import ASSIGNMENT_MODES, NAME_PATTERN
+from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
+                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN)
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
@@ -57,7 +58,7 @@ in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any g
 PREDICTION_CELLS = ("independent", "same", "stratified")
 """``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
 SECTIONS: dict[str, tuple[str, ...]] = {
-    "study": ("name", "condition", "animation"),
+    "study": ("name", "condition", "animation", "assignment", "block_size"),
     "world": ("map", "slip", "discount"),
     "learner": ("name", "settings"),
     "demonstrations": ("per_set",),
@@ -216,6 +217,10 @@ class StudyConfig:
     completion_url: str = ""
     platform_parameters: tuple[str, ...] = ()
     """Schema-2 keys; a schema-1 log's study record has none of them (read as these defaults)."""
+    assignment: str = LEGACY_ASSIGNMENT_RULE
+    block_size: int = DEFAULT_BLOCK_SIZE
+    """How ``auto`` balances (`ASSIGNMENT_RULES`) and the permuted blocks' size; a logged study
+    without them ran alternation."""
 
     @property
     def sha256(self) -> str:
@@ -378,6 +383,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     condition = v.choice("study.condition", ASSIGNMENT_MODES)
     animation = v.choice("study.animation", ANIMATIONS)
+    assignment, block_size = _assignment(v)
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
                                                v.at("practice.map")),
@@ -392,7 +398,21 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         name=name, map=map_name, slip=slip, discount=discount, learner=learner,
         learner_settings=settings, **protocol, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
+        assignment=assignment, block_size=block_size,
     )
+
+
+MAX_BLOCK_SIZE = 1000
+
+
+def _assignment(v: "_Validator") -> tuple[str, int]:
+    """``[study] assignment`` and ``block_size`` (a whole number of condition pairs)."""
+    rule = v.choice("study.assignment", ASSIGNMENT_RULES)
+    size = v.integer("study.block_size", minimum=2, maximum=MAX_BLOCK_SIZE)
+    if size % 2:
+        raise v.fail("study.block_size", f"{size} is odd: a block holds each of the two "
+                     "conditions equally often", hint="allowed: an even number, 2-1000")
+    return rule, size
 
 
 def _budget_rule(v: "_Validator") -> BudgetRule:
@@ -829,6 +849,7 @@ def _range_text(name: str, minimum, maximum) -> str:
 
 LOGGED_STUDY_KEYS = (
     ("name", "study.name"), ("condition", "study.condition"), ("animation", "study.animation"),
+    ("assignment", "study.assignment"), ("block_size", "study.block_size"),
     ("slip", "world.slip"), ("discount", "world.discount"), ("learner", "learner.name"),
     ("learner_settings", "learner.settings"), ("demos_per_set", "demonstrations.per_set"),
     ("explanations_shown", "protocol.explanations_shown"),

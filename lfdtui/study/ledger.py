@@ -6,10 +6,22 @@ The ledger lists every assigned session::
      "records": [{"participant": "P01", "condition": "ef", "mode": "auto",
                   "assigned_utc": "2026-12-12T23:15:00.123Z", "completed_utc": null}, ...]}
 
-Balancing (mode ``"auto"``): the condition with fewer assigned sessions so far; on a tie the
-one with fewer completed sessions; on a further tie ``"ef"``. A participant already in the
-ledger keeps the condition of their latest record (the design is between participants, so a
-restarted participant must not switch condition). Modes ``"ef"``/``"nf"`` force a condition.
+Balancing (mode ``"auto"``), by the study's rule (`lfdtui.study.vocab.ASSIGNMENT_RULES`):
+``permuted_blocks`` (the default) fills blocks of `block_size` sessions, each holding every
+condition equally often, in an order drawn from the folder's study secret (`SECRET_NAME`,
+created on first use, mode 0600, never written to the ledger or a log), so the next condition
+cannot be told from the ledger; ``alternation`` takes the condition with fewer assigned
+sessions so far, on a tie the one with fewer completed, on a further tie ``"ef"``. A record
+names the rule that gave it (``"rule"``; absent in older ledgers: alternation). A participant
+already in the ledger keeps the condition of their latest record (the design is between
+participants, so a restarted participant must not switch condition). Modes ``"ef"``/``"nf"``
+force a condition.
+
+With ``$LFDTUI_LOG_KEY`` set, every write adds ``"auth"``: an HMAC-SHA256 under that key of
+all records (``{"alg", "key_id", "mac"}``), so an edit, removal, rollback or splice of any
+record by someone without the key is refused when the ledger is read under the key. Records
+that were already there when a ledger was first keyed are marked ``"before_key": true`` (what
+they said before was never authenticated). A keyed ledger is never rewritten without its key.
 
 Every read-modify-write holds ``filelock.FileLock(assignments.json.lock)``, so concurrent
 sessions (several terminals, several SSH logins) never double-assign; the file is replaced
@@ -29,9 +41,13 @@ and `counts` ignores them, so a restart is not counted twice.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import os
 import re
+import secrets
+import stat
 import tempfile
 from pathlib import Path
 
@@ -39,15 +55,19 @@ from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
+from lfdtui.study.chain import KEY_ENV, KEYED, key_id, log_key
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
 from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
                                  is_text_or_null)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS
+from lfdtui.study.vocab import ASSIGNMENT_MODES, ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"
 LEDGER_VERSION = 1
+SECRET_NAME = "assignment_secret"
+"""The study secret that orders the permuted blocks, beside the ledger (hex text, 0600)."""
+MAX_SECRET_BYTES = 4096
 
 
 class Ledger:
@@ -58,12 +78,17 @@ class Ledger:
         self.path = self.sessions_dir / LEDGER_NAME
         self.lock_path = self.sessions_dir / (LEDGER_NAME + ".lock")
         self.timeout = timeout
+        self.keyed: str | None = None
+        """After a read: the key id the ledger is authenticated under (verified when
+        ``$LFDTUI_LOG_KEY`` is set), or None for a ledger without ``"auth"``."""
 
     # -- public API
 
-    def assign(self, participant_id: str, mode: str, log_name: str | None = None) -> str:
+    def assign(self, participant_id: str, mode: str, log_name: str | None = None,
+               rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE) -> str:
         """Record a new session of `participant_id` (its log to be `log_name`) and return its
-        condition, "ef" or "nf". Ghost records (see the module docstring) are dropped first.
+        condition, "ef" or "nf"; mode auto balances by `rule` (blocks of `block_size`).
+        Ghost records (see the module docstring) are dropped first.
         """
         check_participant_id(participant_id)
         if mode not in ASSIGNMENT_MODES:
@@ -74,17 +99,25 @@ class Ledger:
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
+            record = {"participant": participant_id, "mode": mode}
             if mode in CONDITIONS:
-                condition = mode
-            else:  # a ghost's condition too: a restarted participant never switches
-                condition = previous[-1]["condition"] if previous else _balanced(records)
-            record = {"participant": participant_id, "condition": condition, "mode": mode,
-                      "assigned_utc": format_utc(utc_now()), "completed_utc": None}
+                record["condition"] = mode
+            elif previous:  # a ghost's condition too: a restarted participant never switches
+                record["condition"] = previous[-1]["condition"]
+                if previous[-1] not in records:  # it takes the ghost's place in the blocks
+                    record.update({k: previous[-1][k] for k in ("rule", "block_size")
+                                   if k in previous[-1]})
+            else:
+                record["rule"] = rule
+                record["condition"] = self._balanced(records, rule, block_size)
+                if rule == "permuted_blocks":
+                    record["block_size"] = block_size
+            record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
             if log_name is not None:
                 record["log"] = log_name
             records.append(record)
             self._save(records)
-        return condition
+        return record["condition"]
 
     def attach_log(self, participant_id: str, condition: str, log_name: str) -> str:
         """Name `log_name` in the latest record of `participant_id`, a reservation made by
@@ -99,7 +132,7 @@ class Ledger:
                                hint="reserve the condition with assign first")
             mine[-1]["log"] = log_name
             self._save(records)
-        return condition
+        return record["condition"]
 
     def is_ghost(self, record: dict, own: str | None = None) -> bool:
         """Whether `record` is an assignment whose session never started (see the module
@@ -163,6 +196,11 @@ class Ledger:
                     return True
         return False
 
+    def latest(self, participant_id: str) -> dict | None:
+        """The latest record of `participant_id`, or None."""
+        mine = [r for r in self._load() if r["participant"] == participant_id]
+        return mine[-1] if mine else None
+
     def counts(self) -> dict[str, dict[str, int]]:
         """``{"ef": {"assigned": n, "completed": m}, "nf": {...}}`` (ghosts not counted)."""
         return _count([r for r in self._load() if not self.is_ghost(r)])
@@ -176,6 +214,33 @@ class Ledger:
         return self._load()
 
     # -- internals
+
+    def _balanced(self, records: list[dict], rule: str, block_size: int) -> str:
+        """The condition `rule` gives the next session after `records` (ghosts dropped)."""
+        if rule not in ASSIGNMENT_RULES:
+            raise LfdError(f"unknown assignment rule {rule!r}", where="study.assignment",
+                           hint="one of " + ", ".join(ASSIGNMENT_RULES))
+        if rule == "alternation":
+            return next_condition(_count(records))
+        position = sum(1 for r in records if r.get("rule") == "permuted_blocks")
+        return permuted_block_condition(self._secret(), block_size, position)
+
+    def _secret(self) -> bytes:
+        """The study secret (`SECRET_NAME`), created on first use; the caller holds the lock."""
+        path = self.sessions_dir / SECRET_NAME
+        try:
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        except FileExistsError:
+            return _read_secret(path)
+        except OSError as exc:
+            raise LfdError(f"cannot create the study secret: {exc.strerror}",
+                           where=str(path)) from None
+        try:
+            write_all(fd, (secrets.token_hex(32) + "\n").encode("ascii"))
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        return _read_secret(path)
 
     def _locked(self):
         try:
@@ -218,10 +283,41 @@ class Ledger:
             problem = _record_problem(record)
             if problem:
                 raise self._corrupt(f"record {index}: {problem}")
+        self._authenticate(data)
         return records
+
+    def _authenticate(self, data: dict) -> None:
+        """Check ``"auth"`` under ``$LFDTUI_LOG_KEY`` (unchecked without a key); set `keyed`."""
+        auth = data.get("auth")
+        self.keyed = None
+        if auth is None:
+            if _key() is not None:  # read under a key: nothing here was authenticated
+                for record in data["records"]:
+                    record["before_key"] = True
+            return
+        if not (isinstance(auth, dict) and auth.get("alg") == KEYED
+                and isinstance(auth.get("key_id"), str) and isinstance(auth.get("mac"), str)):
+            raise self._corrupt('"auth" is not {"alg": "hmac-sha256", "key_id": ..., "mac": ...}')
+        self.keyed = auth["key_id"]
+        key = _key()
+        if key is None:
+            return
+        if auth["key_id"] != key_id(key):
+            raise self._corrupt(f"it is keyed with key id {auth['key_id']!r}, not the "
+                                f"${KEY_ENV} given (id {key_id(key)})")
+        if not hmac.compare_digest(auth["mac"], _ledger_mac(key, data["records"])):
+            raise self._corrupt("its authentication code does not match its records: they were "
+                                "changed without the key (edited, removed, added or rolled back)")
 
     def _save(self, records: list[dict]) -> None:
         payload = {"format": LEDGER_FORMAT, "version": LEDGER_VERSION, "records": records}
+        key = _key()
+        if key is None and self.keyed is not None:
+            raise LfdError(f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
+                           where=str(self.path), hint="it is never rewritten without its key")
+        if key is not None:  # records read before the ledger was keyed are marked (`_authenticate`)
+            payload["auth"] = {"alg": KEYED, "key_id": key_id(key),
+                               "mac": _ledger_mac(key, records)}
         data = (json.dumps(payload, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
         try:
             fd, tmp = tempfile.mkstemp(dir=self.sessions_dir, prefix=".assignments.",
@@ -295,6 +391,9 @@ OPTIONAL: dict[str, Field] = {
             "a .jsonl file name in the sessions folder"),
     "lines": (is_count, "a line count"),
     "last_hash": (is_text, "text"),
+    "rule": (lambda v: v in ASSIGNMENT_RULES, " or ".join(ASSIGNMENT_RULES)),
+    "block_size": (lambda v: is_count(v) and v >= 2 and v % 2 == 0, "an even whole number"),
+    "before_key": (lambda v: isinstance(v, bool), "true or false"),
 }
 """A record's keys: the required ones are read from every record; an optional one may be
 absent or null."""
@@ -319,8 +418,50 @@ def _count(records: list[dict]) -> dict[str, dict[str, int]]:
     return out
 
 
-def _balanced(records: list[dict]) -> str:
-    return next_condition(_count(records))
+def _key() -> bytes | None:
+    """``$LFDTUI_LOG_KEY`` (None when unset); a too-short key is an LfdError."""
+    try:
+        return log_key()
+    except ValueError as exc:
+        raise LfdError(str(exc), where=KEY_ENV) from None
+
+
+def _ledger_mac(key: bytes, records: list[dict]) -> str:
+    """HMAC-SHA256 under `key` of the records' canonical JSON (sorted keys, no spaces)."""
+    text = json.dumps(records, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hmac.new(key, b"lfdtui ledger\0" + text.encode("utf-8"), hashlib.sha256).hexdigest()
+
+
+def _read_secret(path: Path) -> bytes:
+    """The study secret's bytes: a regular file (not a link or FIFO) of 32-2048 hex digits."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise LfdError("the study secret is not a regular file", where=str(path))
+            data = os.read(fd, MAX_SECRET_BYTES + 1)
+        finally:
+            os.close(fd)
+    except OSError as exc:
+        raise LfdError(f"cannot read the study secret: {exc.strerror}", where=str(path)) from None
+    text = data.decode("ascii", "replace").strip()
+    if len(data) > MAX_SECRET_BYTES or not re.fullmatch(r"[0-9a-f]{32,2048}", text):
+        raise LfdError("the study secret is not 32 or more hex digits", where=str(path),
+                       hint="restore it from a backup: it orders the permuted blocks")
+    return text.encode("ascii")
+
+
+def permuted_block_condition(secret: bytes, block_size: int, position: int) -> str:
+    """The condition of the `position`-th (0-based) permuted-block assignment: block
+    ``position // block_size`` holds each condition ``block_size / 2`` times, in the order of
+    the slots' HMAC-SHA256 under `secret` (a uniformly random permutation to anyone without
+    the secret)."""
+    block, slot = divmod(position, block_size)
+    per_condition = block_size // len(CONDITIONS)
+    conditions = [c for c in CONDITIONS for _ in range(per_condition)]
+    order = sorted(range(block_size), key=lambda s: hmac.new(
+        secret, f"lfdtui permuted block {block_size}:{block}:{s}".encode(), hashlib.sha256).digest())
+    return conditions[order.index(slot)]
 
 
 def next_condition(counts: dict[str, dict[str, int]]) -> str:

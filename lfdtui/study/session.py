@@ -25,7 +25,7 @@ from lfdtui.study.lock import SessionLock
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name, utc_now)
-from lfdtui.study.vocab import ASSIGNMENT_MODES
+from lfdtui.study.vocab import ASSIGNMENT_MODES, LEGACY_ASSIGNMENT_RULE
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -128,11 +128,13 @@ class Session:
             started = utc_now()
             ledger = Ledger(sessions_dir)
             log_name = session_file_name(participant, config.name, started)
-            given = _assign(ledger, participant, log_name, condition, assigned)
+            given = _assign(ledger, participant, log_name, condition, assigned, config)
             try:  # the engine and the log, with the condition the ledger gave
                 engine = StudyEngine(config, given, seed, map_text, practice_text,
                                      warm_start=warm_start)
-                extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
+                extra = {"simulated": False, "learner_warm_start": warm_start,
+                         "assignment": _assignment_of(ledger.latest(participant), config),
+                         **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
                 header = make_header(participant, config, given, seed, map_text,
                                      terminal_size=terminal_size, started_utc=started,
@@ -365,7 +367,7 @@ def _refuse_existing(sessions_dir: Path, participant: str) -> None:
 
 
 def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
-            assigned: str | None = None) -> str:
+            assigned: str | None, config: StudyConfig) -> str:
     """The condition of `participant`'s new session, its log to be `log_name`: assigned in the
     ledger by `mode`, or, with `assigned` (a condition the ledger already reserved, which
     must match), the reservation given the log's name. The caller holds the participant's
@@ -376,8 +378,26 @@ def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
         if record["participant"] == participant and ledger.is_ghost(record, own=participant):
             _remove_never_started(ledger.sessions_dir / record["log"])
     if assigned is None:
-        return ledger.assign(participant, mode, log_name=log_name)
+        return ledger.assign(participant, mode, log_name=log_name, rule=config.assignment,
+                             block_size=config.block_size)
     return ledger.attach_log(participant, assigned, log_name)
+
+
+def _assignment_of(record: dict | None, config: StudyConfig) -> dict:
+    """The header's ``assignment``: the balancing rule in force (the one the ledger record
+    names, else the study's) and, for permuted blocks, the block size."""
+    record = record or {}
+    rule = record.get("rule", config.assignment)
+    if rule != "permuted_blocks":
+        return {"rule": rule}
+    return {"rule": rule, "block_size": record.get("block_size", config.block_size)}
+
+
+def assignment_rule(header: dict) -> str:
+    """The balancing rule a logged session names; a header without one ran alternation."""
+    assignment = header.get("assignment")
+    return assignment.get("rule", LEGACY_ASSIGNMENT_RULE) if isinstance(assignment, dict) \
+        else LEGACY_ASSIGNMENT_RULE
 
 
 def _withdraw(ledger: Ledger, participant: str) -> None:

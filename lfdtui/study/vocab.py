@@ -31,6 +31,15 @@ CONDITIONS: tuple[str, ...] = tuple(c.value for c in Condition)
 ASSIGNMENT_MODES: tuple[str, ...] = tuple(m.value for m in AssignmentMode)
 """The assignment modes, ("ef", "nf", "auto")."""
 
+ASSIGNMENT_RULES: tuple[str, ...] = ("permuted_blocks", "alternation")
+"""How ``auto`` balances the conditions: permuted blocks (each block of `DEFAULT_BLOCK_SIZE`
+sessions holds each condition equally often, in an order drawn from the sessions folder's
+secret) or strict alternation (the condition with fewer sessions so far; predictable). The
+first is the default study's rule; a header or study record without a rule ran alternation."""
+LEGACY_ASSIGNMENT_RULE = "alternation"
+"""The rule of every session logged before the rule was named."""
+DEFAULT_BLOCK_SIZE = 4
+
 MAX_NAME_LENGTH = 64
 NAME_CHARACTERS = "A-Za-z0-9_-"
 """The characters of a name, as a regular-expression character set."""
