@@ -58,7 +58,9 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("file", "string", "", "log file name (relative to the folder given, never absolute)"),
         *_ID,
         ("status", "string", "", "complete, incomplete (quit or cut off: resumable), aborted, "
-                                  "declined (consent), invalid (failed validation), duplicate"),
+                                  "declined (consent), invalid (failed validation), duplicate, "
+                                  "missing (the ledger names it, the file is gone), unlisted "
+                                  "(the ledger does not name it)"),
         PROVENANCE,
         ("included", "bool", "", "whether the session is analysed"),
         ("reason", "string", "", "why it is left out, or what is partial about it"),

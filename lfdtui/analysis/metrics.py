@@ -87,6 +87,8 @@ LIKERT_MAX = 7
 # Status of a log after reading it.
 COMPLETE, INCOMPLETE, ABORTED, DECLINED, INVALID, DUPLICATE = (
     "complete", "incomplete", "aborted", "declined", "invalid", "duplicate")
+MISSING, UNLISTED = "missing", "unlisted"
+"""A log the folder's ledger names but that is gone; a log the ledger does not name."""
 
 DEFAULT_SURVEY = (
     {"id": "q1", "label": "Robot Satisfaction", "reverse": False},
@@ -653,19 +655,21 @@ def _short_problems(problems: list[str], limit: int = 3) -> str:
 
 
 def load_session(path: str | Path, name: str | None = None, with_events: bool = True,
-                 include_unverified: bool = False, replay: bool = False) -> LoadedSession:
+                 include_unverified: bool = False, replay: bool = False,
+                 allow_old: bool = False) -> LoadedSession:
     """Read and verify one log (every `log check` check: schema, sequence, clock, protocol
     order, hash chain and ledger head, header and value ranges; with `replay` also a full
     replay), then summarise it.
 
     Never raises for a bad log: the outcome is in ``status`` (invalid with a ``reason``).
     A log that fails a check is invalid unless `include_unverified`: then it is analysed,
-    its name marked ``[unverified]`` and the failure kept in ``unverified``.
+    its name marked ``[unverified]`` and the failure kept in ``unverified``. `allow_old`:
+    see `lfdtui.study.integrity.verify_log`.
     """
     path = Path(path)
     name = name or path.name
     try:
-        checked = _verified(path, replay)
+        checked = _verified(path, replay, allow_old)
     except LfdError as error:  # LogError: unreadable / not a session log
         where = error.where or ""
         line = where.rsplit(":", 1)[-1] if ":" in where else ""
@@ -710,12 +714,12 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     return loaded
 
 
-def _verified(path: Path, replay: bool):
+def _verified(path: Path, replay: bool, allow_old: bool):
     """`verify_log`, and with `replay` the replay's differences added as problems."""
     from lfdtui.study.integrity import verify_log
     from lfdtui.study.session import replay as replay_log
 
-    checked = verify_log(path)
+    checked = verify_log(path, allow_old)
     if replay and not checked.problems:
         checked.problems.extend(f"replay: {d}" for d in replay_log(path).differences)
     return checked
@@ -745,10 +749,12 @@ def display_names(paths: Sequence[Path]) -> list[str]:
 
 
 def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True,
-                  include_unverified: bool = False, replay: bool = False) -> list[LoadedSession]:
+                  include_unverified: bool = False, replay: bool = False,
+                  allow_old: bool = False) -> list[LoadedSession]:
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
-    tasks = [(str(p), n, with_events, include_unverified, replay) for p, n in zip(paths, names)]
+    tasks = [(str(p), n, with_events, include_unverified, replay, allow_old)
+             for p, n in zip(paths, names)]
     if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -776,6 +782,43 @@ def find_logs(inputs: Iterable[Path]) -> tuple[list[Path], list[str]]:
             seen.add(key)
             unique.append(p)
     return unique, missing
+
+
+def ledger_inventory(paths: list[Path], inputs: Iterable[Path],
+                     include_unlisted: bool = False) -> tuple[list[Path], list[LoadedSession], list[str]]:
+    """Start from the ledgers: every folder holding logs (or a ledger, under a folder input)
+    is compared with its ledger (`lfdtui.study.integrity.folder_inventory`). Returns the paths
+    to read (logs the ledger does not name left out unless `include_unlisted`), the left-out
+    entries (MISSING: named but gone; UNLISTED) and notes."""
+    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+
+    folders = {p.parent for p in paths}
+    for item in inputs:
+        if Path(item).is_dir():
+            folders.update(p.parent for p in Path(item).rglob("assignments.json"))
+    keep, left_out, notes = list(paths), [], []
+    for folder in sorted(folders):
+        here = [p for p in paths if p.parent == folder]
+        inventory = folder_inventory(folder, [p.name for p in here])
+        if inventory is None:
+            continue
+        for record in inventory.missing:
+            left_out.append(LoadedSession(record["log"], MISSING, missing_log_problem(record),
+                                          participant=record["participant"],
+                                          condition=record["condition"]))
+        unlisted = [p for p in here if p.name in inventory.unnamed]
+        if unlisted and include_unlisted:
+            notes.append(f"{len(unlisted)} log(s) the ledger of {folder.name} does not name are "
+                         "included (--include-unlisted): " + ", ".join(p.name for p in unlisted))
+        elif unlisted:
+            keep = [p for p in keep if p not in unlisted]
+            left_out += [LoadedSession(p.name, UNLISTED, "the ledger beside it does not name this "
+                                       "log (planted, renamed or from another folder?); left out "
+                                       "(use --include-unlisted)") for p in unlisted]
+        if inventory.never_started:
+            notes.append(f"{inventory.never_started} assignment(s) in the ledger of "
+                         f"{folder.name} never wrote a log (a session killed as it started)")
+    return keep, left_out, notes
 
 
 @dataclass
@@ -814,7 +857,7 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     for item in loaded:
         if item.status == DECLINED:
             declined.append(item)
-        elif item.status == INVALID:
+        elif item.status in (INVALID, MISSING, UNLISTED):
             excluded.append(item)
         elif item.status in (INCOMPLETE, ABORTED) and not include_incomplete:
             item.reason = f"{item.reason}; left out (use --include-incomplete)"

@@ -231,7 +231,8 @@ def _sessions_section(selection: Selection, stats: StudyStats, tables, base: Pat
     per_condition = ", ".join(f"{c.upper()} {counts.get(c, 0)}" for c in CONDITIONS)
     lines = ["## Sessions", "",
              f"* analysed: **{len(selection.included)}** participants ({per_condition})",
-             f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted or duplicate; "
+             f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted, "
+             "duplicate, missing or unlisted; "
              "listed below)",
              f"* declined consent: **{len(selection.declined)}** (reported separately, no data analysed)",
              f"* every file with its status: [{TABLE_FILES['sessions']}]"

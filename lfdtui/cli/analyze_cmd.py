@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from lfdtui.cli.common import flag
+from lfdtui.cli.session_cmd import AllowOldLogs
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 from lfdtui.study.vocab import CONDITIONS, Condition
@@ -53,9 +54,13 @@ IncludeUnverified = flag("--include-unverified", "Also analyse logs that fail a 
                          "chain, ranges, hashes), marked [unverified] in every table.")
 VerifyOption = flag("--verify", "Also replay every log through the engine (in parallel) and leave "
                     "out any that differs: for a final analysis.")
-StrictOption = flag("--strict", "Exit 1 when any log is invalid (the analysis is still written). "
-                    "Without it the exit status is 1 only when an input is missing or no "
-                    "participant could be analysed, and 2 when no log is found at all.")
+StrictOption = flag("--strict", "Exit 1 when any log is invalid, missing (the ledger names it) "
+                    "or not named by the ledger (the analysis is still written); so does "
+                    "--verify. Without either the exit status is 1 only when an input is "
+                    "missing or no participant could be analysed, and 2 when no log is found "
+                    "at all.")
+IncludeUnlisted = flag("--include-unlisted", "Also analyse logs that the ledger beside them "
+                       "does not name (by default they are listed and left out).")
 
 def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             include_incomplete: IncludeIncomplete = False,
@@ -63,13 +68,16 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             figures: FiguresOption = True, events: EventsOption = True,
             zero_method: ZeroMethodOption = "wilcox", compare_paper: ComparePaper = False,
             include_unverified: IncludeUnverified = False, verify: VerifyOption = False,
-            strict: StrictOption = False) -> None:
+            strict: StrictOption = False, include_unlisted: IncludeUnlisted = False,
+            allow_old: AllowOldLogs = False) -> None:
     """Analyse session logs like the paper: per-participant metrics, Shapiro-Wilk, Mann-Whitney U
     (EF vs NF) and Wilcoxon signed-rank (initial vs final accuracy), tidy CSVs with a data
     dictionary, Figs. 5-9 style figures and one Markdown report linking them all.
 
     Every log is verified as by `lfdtui log check` (schema, sequence, clock, protocol order,
-    hash chain and ledger, header and value ranges); a log that fails, or is incomplete,
+    hash chain and ledger, header and value ranges), and every folder's logs against its
+    ledger (a log it names that is gone is reported; one it does not name is left out unless
+    --include-unlisted); a log that fails, or is incomplete,
     is reported with its reason and left out (failed ones can be kept, marked, with
     --include-unverified) (incomplete ones can be included with
     --include-incomplete); sessions that declined consent are listed separately. With only one
@@ -79,7 +87,8 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     """
     from lfdtui.analysis import stats
     from lfdtui.analysis.drawing import FigureDrawer
-    from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
+    from lfdtui.analysis.metrics import (INVALID, MISSING, UNLISTED, find_logs, ledger_inventory,
+                                         load_sessions, metric_specs, select_sessions,
                                          simulated_time_labels)
 
     if zero_method not in stats.ZERO_METHODS:
@@ -94,11 +103,14 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         if not paths:
             raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
                            hint="give a sessions folder or log files")
+        paths, left_out, ledger_notes = ledger_inventory(paths, inputs, include_unlisted)
         workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
         loaded = load_sessions(paths, jobs=workers, with_events=events,
-                               include_unverified=include_unverified, replay=verify)
+                               include_unverified=include_unverified, replay=verify,
+                               allow_old=allow_old)
         read_seconds = time.perf_counter() - started
-        selection = select_sessions(loaded, include_incomplete, include_simulated)
+        selection = select_sessions(loaded + left_out, include_incomplete, include_simulated)
+        selection.notes[:0] = ledger_notes
         survey_items = selection.included[0].survey_items if selection.included else None
         specs = metric_specs(survey_items) if survey_items else metric_specs()
         if selection.simulated:
@@ -119,8 +131,8 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         if not selection.included:
             console.print("[red]no participant could be analysed[/] (see the reasons above)",
                           highlight=False)
-        invalid = any(i.status == "invalid" for i in selection.excluded)
-        if missing or not selection.included or (strict and invalid):
+        invalid = any(i.status in (INVALID, MISSING, UNLISTED) for i in selection.excluded)
+        if missing or not selection.included or ((strict or verify) and invalid):
             raise typer.Exit(1)
 
 

@@ -12,11 +12,12 @@ from rich.console import Console
 from rich.progress import Progress
 
 from lfdtui.cli.common import (SessionsOption, StudyOption, check_terminal, choice,
-                               choice_metavar, sessions_folder)
+                               choice_metavar, flag, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
 from lfdtui.study.config import load_study
-from lfdtui.study.integrity import verify_log
+from lfdtui.study.chain import KEY_ENV, PLAIN
+from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
 from lfdtui.study.log import NeverStarted
 from lfdtui.study.vocab import AssignmentMode
 
@@ -25,6 +26,13 @@ PopulationOption = Annotated[Optional[Path], typer.Option(
     "--population", help="Population file the simulated teachers draw their parameters from "
                          "(default: the shipped default population).")]
 """``--population`` of `resume --teacher` and `simulate`."""
+AllowOldLogs = flag(ALLOW_OLD_FLAG, f"With ${KEY_ENV} set: accept logs without a hash chain "
+                    "(schema 1) and ledger records written before the ledger was keyed, where "
+                    "nothing in the folder contradicts their age (a key cannot vouch for them).")
+"""The option that accepts old, unkeyed logs under a key (`verify_log`'s `allow_old`)."""
+NO_KEY_NOTE = (f"no ${KEY_ENV}: anyone who can write these files can recompute the chain and "
+               "the ledger; with a key set before the study starts, an edit by someone without "
+               "the key is detected (see the README)")
 
 log_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                       help="Check session logs.\n\nExample: lfdtui log check sessions/P01_default_20261212T101500Z.jsonl")
@@ -32,28 +40,31 @@ log_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
 
 @log_app.command("check")
 def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
-                                                help="One or more session logs (.jsonl).")) -> None:
+                                                help="One or more session logs (.jsonl)."),
+              allow_old: AllowOldLogs = False) -> None:
     """Validate session logs against their JSON Schema and the protocol, and summarise them.
 
     Exit 0 when every log is valid (an incomplete session is valid: it can be resumed; an
-    empty or header-less log is reported as "never started"), 1 when problems are found,
-    2 when a log cannot be read at all.
+    empty or header-less log is reported as "never started"), 1 when problems are found
+    (also a log that the ledger beside the files names but that is missing), 2 when a log
+    cannot be read at all.
 
     Example: lfdtui log check sessions/P01_default_20261212T101500Z.jsonl
     """
+    gone = _missing_logs(files)
     if len(files) == 1:
         try:
-            ok = _check_one_log(files[0])
+            ok = _check_one_log(files[0], allow_old)
         except NeverStarted as error:
             typer.echo(one_line(error))
-            return
-        if not ok:
+            ok = True
+        if not ok or gone:
             raise typer.Exit(1)
         return
     unreadable = bad = 0
     for file in files:
         try:
-            bad += not _check_one_log(file)
+            bad += not _check_one_log(file, allow_old)
         except NeverStarted as error:  # nothing was logged: not a problem of the others
             typer.echo(one_line(error))
         except LfdError as error:  # one unreadable log does not stop the others
@@ -61,13 +72,28 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
             typer.echo(f"error: {one_line(error)}", err=True)
     if unreadable:
         raise typer.Exit(2)
-    if bad:
+    if bad or gone:
         raise typer.Exit(1)
 
 
-def _check_one_log(file: Path) -> bool:
+def _missing_logs(files: list[Path]) -> int:
+    """Print, for each folder of `files`, every log its ledger names that is gone (a problem:
+    deleted or moved); returns how many."""
+    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+
+    gone = 0
+    for folder in sorted({file.parent for file in files}):
+        names = [p.name for p in folder.glob("*.jsonl")] if folder.is_dir() else []
+        inventory = folder_inventory(folder, names)
+        for record in inventory.missing if inventory else ():
+            typer.echo(f"problem: {plain(folder)}/{plain(missing_log_problem(record))}")
+            gone += 1
+    return gone
+
+
+def _check_one_log(file: Path, allow_old: bool = False) -> bool:
     """Check and summarise one log; False when it has problems (LogError if unreadable)."""
-    result = verify_log(file)
+    result = verify_log(file, allow_old)
     log = result.log
     header = log.header
     kinds = Counter(e["type"] for e in log.events)
@@ -94,7 +120,10 @@ def _check_one_log(file: Path) -> bool:
                 f"{e.get('iterations')} iterations)" for e in unconverged), highlight=False)
     console.print(f"ended: {rich_text(ends[-1].get('how'))}" if ends and log.complete
                   else "ended: no (resumable)")
-    for note in result.notes:
+    chain = header.get("chain")
+    notes = result.notes + ([NO_KEY_NOTE] if isinstance(chain, dict)
+                            and chain.get("alg") == PLAIN else [])
+    for note in notes:
         console.print(f"note: {rich_text(note)}", highlight=False)
     for problem in result.problems:
         console.print(f"[red]problem:[/] {rich_text(problem)}", highlight=False)
@@ -202,6 +231,7 @@ def replay(
     speed: float = typer.Option(1.0, "--speed", help="Playback speed in the app (2 = twice as fast)."),
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only (a "
                                     "session drawn in ASCII replays in ASCII anyway)."),
+    allow_old: AllowOldLogs = False,
 ) -> None:
     """Replay a recorded session: headless through the engine, or visibly in the app.
 
@@ -221,7 +251,7 @@ def replay(
         _report_differences(log_file, differences, "the app's log")
         return
     if verify:
-        checked = verify_log(log_file)  # every `log check` check first
+        checked = verify_log(log_file, allow_old)  # every `log check` check first
         if checked.problems:
             _report_differences(log_file, checked.problems, "the log checks",
                                 what_failed="problem(s) found by the log checks")

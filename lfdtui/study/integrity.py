@@ -8,11 +8,13 @@ and each event's values against their allowed ranges (`EVENT_RULES`, one table).
 
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from lfdtui.errors import LfdError
-from lfdtui.study.chain import chain_of_header, chain_problems
+from lfdtui.study.chain import KEY_ENV, chain_of_header, chain_problems, log_key
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
@@ -136,10 +138,58 @@ def study_problems(header: dict) -> list[str]:
     return []
 
 
-def chain_and_ledger(log: SessionLog, check: LogCheck) -> None:
-    """Add the hash chain's problems (schema 2) and the ledger head's to `check`."""
+ALLOW_OLD_FLAG = "--allow-unkeyed-old-logs"
+"""The option of `log check`, `replay --verify` and `analyze` that accepts, under a key, logs
+and ledger records written before the key could cover them (`verify_log`'s `allow_old`)."""
+
+
+@dataclass
+class LedgerView:
+    """What the ledger beside a log says about it: its records (None: there is no ledger),
+    why it cannot be read (`error`), and whether it is keyed (`keyed`, a key id)."""
+
+    records: list[dict] | None
+    error: str | None = None
+    keyed: str | None = None
+
+    @classmethod
+    def of(cls, folder: Path) -> "LedgerView":
+        from lfdtui.study.ledger import Ledger
+
+        ledger = Ledger(folder)
+        try:
+            records = ledger.records()
+        except LfdError as exc:
+            return cls([], error=exc.message)
+        exists = os.path.lexists(ledger.path)
+        return cls(records if exists else None, keyed=ledger.keyed)
+
+    def record_of(self, log_name: str) -> tuple[int, dict] | None:
+        """The latest record naming `log_name`, with its index."""
+        for index in range(len(self.records or ()) - 1, -1, -1):
+            if self.records[index].get("log") == log_name:
+                return index, self.records[index]
+        return None
+
+    def first_chained(self) -> int | None:
+        """The index of the first record an lfdtui with hash chains wrote (it keeps a chain
+        head, names a rule, or is authenticated), or None."""
+        for index, record in enumerate(self.records or ()):
+            if "last_hash" in record or "rule" in record or (
+                    self.keyed is not None and not record.get("before_key")):
+                return index
+        return None
+
+
+def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) -> None:
+    """Add the hash chain's problems and the ledger's (its record of this log, the head it
+    keeps, its authentication under the key) to `check`; a log without a chain (schema 1)
+    only where it can be old (`unchained_problems`)."""
+    view = LedgerView.of(log.path.parent)
+    if view.error is not None:
+        check.problems.append(f"the ledger beside the log cannot be read: {view.error}")
     if log.header.get("schema", 1) < 2:
-        check.notes.append(SCHEMA_1_NOTE)
+        check.problems.extend(unchained_problems(log, view, check.notes, allow_old))
         return
     chain, why = chain_of_header(log.header)
     if chain is None:
@@ -149,42 +199,97 @@ def chain_and_ledger(log: SessionLog, check: LogCheck) -> None:
     if log.missing_final_newline:  # every line is written whole, newline included
         check.problems.append(f"line {len(log.raw_lines)}: has no newline at its end: the "
                               "file was cut after its last byte")
-    check.problems.extend(_ledger_problems(log, chain, check.notes))
+    if view.error is None:
+        check.problems.extend(_ledger_problems(log, chain, view, check.notes, allow_old))
 
 
-def _ledger_problems(log: SessionLog, chain, notes: list[str]) -> list[str]:
-    from lfdtui.study.ledger import Ledger
-
-    try:
-        head = Ledger(log.path.parent).head_of(log.path.name)
-    except LfdError as exc:
-        return [f"the ledger beside the log cannot be read: {exc}"]
-    if head is None:
-        notes.append("no ledger record of this log's last line here: a cut tail cannot be "
-                     "told from an interruption")
-        return []
-    lines, kept = head.get("lines"), head["last_hash"]
-    have = len(log.raw_lines)
-    if not isinstance(lines, int) or lines < 1:
-        return ["the ledger's record of this log is malformed"]
-    if have < lines:
-        return [f"the log has {have} lines but the ledger confirms {lines}: its tail was cut"]
-    if chain.digest(log.raw_lines[lines - 1]) != kept:
-        return [f"line {lines}: differs from the digest the ledger kept for it"]
-    if have > lines + 1:
-        return [f"lines {lines + 2}-{have}: not confirmed by the ledger (appended later?)"]
-    if have == lines + 1:
-        notes.append(f"line {have}: written just before an interruption, before the ledger "
-                     "confirmed it")
+def unchained_problems(log: SessionLog, view: LedgerView, notes: list[str],
+                       allow_old: bool) -> list[str]:
+    """Why a log without a hash chain (schema 1) cannot be taken as old here: its ledger
+    record is one an lfdtui with chains wrote, or comes after one, or it has none where such
+    records exist; and under a key, any unchained log unless `allow_old`."""
+    found, first = view.record_of(log.path.name), view.first_chained()
+    if first is not None and (found is None or found[0] >= first):
+        where = ("the ledger holds a chain head for this file" if found and "last_hash" in found[1]
+                 else "the ledger here was written by an lfdtui that writes hash-chained logs, "
+                      + ("after" if found else "and does not name this log"))
+        return [f"line 1 (header): schema 1 (no hash chain), but {where}: a newer log "
+                "rewritten as an old one is refused"]
+    if key_is_set() and not allow_old:
+        return [f"line 1 (header): schema 1 has no hash chain, so ${KEY_ENV} cannot vouch for "
+                f"this log (anyone could have written it); if it predates the key, check it "
+                f"with {ALLOW_OLD_FLAG}"]
+    notes.append(SCHEMA_1_NOTE + (f" (accepted by {ALLOW_OLD_FLAG})" if key_is_set() else ""))
     return []
 
 
-def verify_log(path: str | Path) -> LogCheck:
-    """All checks of one log short of replay (LogError if it cannot be parsed)."""
+def key_is_set() -> bool:
+    """Whether ``$LFDTUI_LOG_KEY`` is set (a too-short one counts: it is refused elsewhere)."""
+    try:
+        return log_key() is not None
+    except ValueError:
+        return True
+
+
+def _ledger_problems(log: SessionLog, chain, view: LedgerView, notes: list[str],
+                     allow_old: bool) -> list[str]:
+    if view.records is None:
+        return ["no ledger (assignments.json) beside this log: a cut tail, a rolled-back "
+                "head or a deleted log cannot be detected"]
+    found = view.record_of(log.path.name)
+    if found is None:
+        return ["the ledger beside the log has no record of it: a cut tail cannot be detected "
+                "(a log planted or renamed, or its record removed?)"]
+    record = found[1]
+    problems = _authentication_problems(log, chain, view, record, allow_old)
+    have = len(log.raw_lines)
+    if not isinstance(record.get("last_hash"), str):
+        if have > 2:  # the header and the first record are written before the ledger knows
+            problems.append(f"the ledger keeps no chain head for this log, which has {have} lines")
+        else:
+            notes.append("the ledger has not confirmed a line of this log yet (interrupted "
+                         "as it started)")
+        return problems
+    lines, kept = record.get("lines"), record["last_hash"]
+    if not isinstance(lines, int) or lines < 1:
+        return problems + ["the ledger's record of this log is malformed"]
+    if have < lines:
+        return problems + [f"the log has {have} lines but the ledger confirms {lines}: its "
+                           "tail was cut"]
+    if chain.digest(log.raw_lines[lines - 1]) != kept:
+        return problems + [f"line {lines}: differs from the digest the ledger kept for it"]
+    if have > lines + 1:
+        return problems + [f"lines {lines + 2}-{have}: not confirmed by the ledger (appended "
+                           "later?)"]
+    if have == lines + 1:
+        notes.append(f"line {have}: written just before an interruption, before the ledger "
+                     "confirmed it")
+    return problems
+
+
+def _authentication_problems(log: SessionLog, chain, view: LedgerView, record: dict,
+                             allow_old: bool) -> list[str]:
+    """Under a key, a keyed log's ledger record must be authenticated (`Ledger`'s ``auth``):
+    always when its header names its assignment rule (an lfdtui that keys the ledger wrote
+    it), else unless `allow_old`."""
+    if chain.key is None or not record.get("before_key"):
+        return []
+    why = ("the ledger's record of this log is not authenticated under the key (the ledger "
+           "was written without it, or replaced)")
+    if "assignment" in log.header:
+        return [why + ": this log's lfdtui keys its ledger, so the record was rewritten"]
+    if allow_old:
+        return []
+    return [why + f"; if the record predates keyed ledgers, check it with {ALLOW_OLD_FLAG}"]
+
+
+def verify_log(path: str | Path, allow_old: bool = False) -> LogCheck:
+    """All checks of one log short of replay (LogError if it cannot be parsed). `allow_old`
+    accepts, under a key, logs and ledger records older than keyed chains and ledgers."""
     check = check_log(path, extra_checks=[check_protocol, value_problems])
     log = check.log
     check.problems[:0] = [p for p in header_problems(log.header) if p not in check.problems]
-    chain_and_ledger(log, check)
+    chain_and_ledger(log, check, allow_old)
     return check
 
 
@@ -201,3 +306,40 @@ def require_valid_header(path: str | Path, header: dict) -> None:
     if problems:
         raise LfdError(problems[0].removeprefix("line 1 (header): "), where=f"{path}:1",
                        hint=f"see every problem with: lfdtui log check {path}")
+
+
+@dataclass
+class Inventory:
+    """A sessions folder's logs against its ledger: records whose log is gone (`missing`: it
+    was written, since the ledger kept its head or its completion), log names the ledger does
+    not name (`unnamed`), and assignments whose session never wrote a line (`never_started`)."""
+
+    missing: list[dict]
+    unnamed: list[str]
+    never_started: int
+
+
+def folder_inventory(folder: Path, log_names: list[str]) -> Inventory | None:
+    """The `Inventory` of `folder` given the log file names found there; None when it has
+    no readable ledger or one that names no logs (older ledgers): nothing to compare."""
+    view = LedgerView.of(Path(folder))
+    named = {r["log"]: r for r in view.records or () if r.get("log")}
+    if view.error is not None or not named:
+        return None
+    missing, never_started = [], 0
+    for name, record in named.items():
+        if os.path.lexists(Path(folder) / name):
+            continue
+        if isinstance(record.get("last_hash"), str) or record.get("completed_utc") is not None:
+            missing.append(record)
+        else:
+            never_started += 1
+    return Inventory(missing, sorted(n for n in log_names if n not in named), never_started)
+
+
+def missing_log_problem(record: dict) -> str:
+    """One line naming a ledger record whose log is gone."""
+    state = ("completed " + record["completed_utc"] if record.get("completed_utc")
+             else f"{record.get('lines')} lines confirmed")
+    return (f"{record['log']}: the ledger names this log (participant {record['participant']}, "
+            f"{record['condition'].upper()}, {state}) but it is missing: deleted or moved?")
