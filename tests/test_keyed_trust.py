@@ -201,3 +201,10 @@ def test_without_a_key_log_check_says_what_a_key_would_add(tmp_path):
     checked = lfdtui("log", "check", str(log), key=None)
     assert checked.returncode == 0
     assert f"note: no ${KEY_ENV}" in checked.stdout
+
+
+def test_the_schema_1_fixtures_check_with_the_old_note_without_a_key():
+    from lfdtui.study.integrity import SCHEMA_1_NOTE
+
+    check = verify_log(OLD_LOG)
+    assert check.problems == [] and SCHEMA_1_NOTE in check.notes

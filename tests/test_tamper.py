@@ -144,7 +144,8 @@ def test_an_out_of_range_value_with_chain_and_ledger_rewritten_is_still_caught(c
     write(copy, records)
     (copy.parent / "assignments.json").unlink()        # no ledger to compare with
     problems = verify_log(copy).problems
-    assert len(problems) == 1 and "survey.answers is" in problems[0] and "1-7" in problems[0]
+    assert len(problems) == 2 and "survey.answers is" in problems[0] and "1-7" in problems[0]
+    assert problems[1].startswith("no ledger (assignments.json) beside this log")
 
 
 def _rechain(records: list[dict], chain: Chain) -> None:
@@ -178,7 +179,9 @@ def test_with_a_key_a_chain_recomputed_without_it_is_refused(tmp_path, monkeypat
     assert any("set $LFDTUI_LOG_KEY to verify it" in p for p in verify_log(path).problems)
 
 
-def test_a_schema_1_log_checks_with_a_note_not_a_failure(copy):
+def test_a_chained_log_rewritten_as_schema_1_is_refused_not_noted(copy):
+    """A schema-1 log whose ledger keeps a chain head was written with a chain: a downgrade
+    (the schema-1 fixtures, with no ledger, still check with a note: test_keyed_trust)."""
     records = lines_of(copy)
     records[0]["schema"] = 1
     del records[0]["chain"]
@@ -186,7 +189,8 @@ def test_a_schema_1_log_checks_with_a_note_not_a_failure(copy):
         del record["prev"]
     write(copy, records)
     check = verify_log(copy)
-    assert check.problems == [] and SCHEMA_1_NOTE in check.notes
+    assert len(check.problems) == 1 and SCHEMA_1_NOTE not in check.notes
+    assert "the ledger holds a chain head for this file" in check.problems[0]
 
 
 def test_replay_verify_runs_the_log_checks_first(copy):

@@ -132,7 +132,7 @@ class Ledger:
                                hint="reserve the condition with assign first")
             mine[-1]["log"] = log_name
             self._save(records)
-        return record["condition"]
+        return condition
 
     def is_ghost(self, record: dict, own: str | None = None) -> bool:
         """Whether `record` is an assignment whose session never started (see the module
