@@ -49,15 +49,27 @@ def cut_log_as_killed(path, data: bytes) -> None:
     """Replace the log at `path` by `data`, a prefix of it, as a kill at that point leaves it:
     the ledger's copy of the chain head follows the log (the ledger is updated after each
     line, so a kill never leaves it ahead of the log). Without this a cut is a cut tail."""
+    path.write_bytes(data)
+    follow_in_ledger(path)
+
+
+def follow_in_ledger(path, ledger_from=None) -> None:
+    """Move the ledger's head of the log at `path` to its last line, as a kill leaves it or
+    as a forger without a key rewrites it after an edit; `ledger_from`: a folder whose ledger
+    is first copied beside `path` (a log copied elsewhere for a test)."""
+    import shutil
+    from pathlib import Path
+
     from lfdtui.study.chain import chain_of_header
-    from lfdtui.study.ledger import Ledger
+    from lfdtui.study.ledger import LEDGER_NAME, Ledger
     from lfdtui.study.log import read_log
 
-    path.write_bytes(data)
+    if ledger_from is not None:
+        shutil.copy(Path(ledger_from) / LEDGER_NAME, Path(path).parent / LEDGER_NAME)
     log = read_log(path)
     chain, _ = chain_of_header(log.header)
-    Ledger(path.parent).record_head(log.header["participant"], path.name, len(log.raw_lines),
-                                    chain.digest(log.raw_lines[-1]))
+    Ledger(Path(path).parent).record_head(log.header["participant"], Path(path).name,
+                                          len(log.raw_lines), chain.digest(log.raw_lines[-1]))
 
 
 def rechain_log(path) -> None:

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -15,7 +16,7 @@ from lfdtui.study.config import default_study, load_study
 from lfdtui.study.engine import INPUT_EVENTS
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
-from helpers import rechain_log
+from helpers import follow_in_ledger, rechain_log
 
 runner = CliRunner()
 
@@ -110,6 +111,7 @@ def edited(tmp_path: Path, source: Path, edit) -> Path:
     path = tmp_path / source.name
     path.write_text("\n".join([lines[0]] + [json.dumps(e) for e in events]) + "\n", encoding="utf-8")
     rechain_log(path)  # as a forger would: what replay finds beyond the chain
+    follow_in_ledger(path, ledger_from=source.parent)  # and the ledger's head, unkeyed
     return path
 
 
@@ -155,7 +157,8 @@ def test_log_check_reports_protocol_and_sequence_problems(tmp_path, session_log)
 
 
 def test_log_check_half_written_line_is_a_note(tmp_path, session_log):
-    path = tmp_path / "half.jsonl"
+    path = tmp_path / session_log.name
+    shutil.copy(session_log.parent / "assignments.json", tmp_path)
     data = session_log.read_bytes()
     path.write_bytes(data + b'{"type":"no')
     result = invoke("log", "check", path)
@@ -250,6 +253,7 @@ def test_replay_of_a_log_cut_inside_an_event_notes_the_missing_records(tmp_path,
     k = next(i for i, line in enumerate(lines) if b'"type":"learned"' in line)
     path = tmp_path / session_log.name
     path.write_bytes(b"\n".join(lines[:k - 1]) + b"\n")  # ends with the set's last move
+    follow_in_ledger(path, ledger_from=session_log.parent)  # as the kill left it
     result = invoke("replay", path, "--headless", "--verify")
     assert result.exit_code == 0, result.output
     assert ("note: the log ends part-way through its last event (interrupted); missing: "

@@ -344,8 +344,8 @@ def test_a_log_cut_between_the_records_of_one_event_is_completed(tmp_path):
     folder = tmp_path / "cut"
     folder.mkdir()
     cut = folder / whole.path.name
-    cut.write_bytes(b"\n".join(lines[:k]) + b"\n")  # header + events[:k-1]: ends at the move
-    Ledger(folder).assign("P4", "ef")
+    Ledger(folder).assign("P4", "ef", log_name=cut.name)
+    cut_log_as_killed(cut, b"\n".join(lines[:k]) + b"\n")  # header + events[:k-1]: ends at the move
     result = replay(cut)
     assert result.differences == [] and result.unlogged == ("demo_end", "learned", "step")
     assert check_log(cut, [check_protocol]).ok
