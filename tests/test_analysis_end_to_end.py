@@ -14,7 +14,8 @@ import pytest
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
-from helpers import rechain_log
+from lfdtui.study.ledger import Ledger
+from helpers import follow_in_ledger, rechain_log
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()
@@ -190,15 +191,20 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     lines = logs[0].read_text(encoding="utf-8").splitlines()
     lines[3] = lines[3][: len(lines[3]) // 2]          # a broken line 4
     garbled.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    ledger = Ledger(folder)  # each log with the ledger record its session had
+    ledger.assign(json.loads(lines[0])["participant"], "ef", log_name=garbled.name)
     # an incomplete session: a copy of another log under a new id, cut off after 60 lines
     lines = logs[1].read_text(encoding="utf-8").splitlines()
     header = json.loads(lines[0])
     header["participant"] = "cut-off-01"
+    ledger.assign("cut-off-01", header["condition"], log_name="cut.jsonl")
     (folder / "cut.jsonl").write_text("\n".join([json.dumps(header)] + lines[1:60]) + "\n", encoding="utf-8")
     rechain_log(folder / "cut.jsonl")  # its chain made whole again: only the cut remains
-    declined = LogBuilder("said-no-01", "ef")
+    follow_in_ledger(folder / "cut.jsonl")  # and its head, as a kill leaves it
+    declined = LogBuilder("said-no-01", "ef")  # an old (schema 1) log: a folder of its own
     declined.preamble(consent=False)
-    declined.write(folder, "declined.jsonl")
+    (folder / "old").mkdir()
+    declined.write(folder / "old", "declined.jsonl")
     out = tmp_path / "analysis"
     result = runner.invoke(app, ["analyze", str(folder), "--out", str(out)])
     assert result.exit_code == 0, result.output

@@ -7,6 +7,7 @@ import csv
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -20,7 +21,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY, rechain_log
+from helpers import SMALL_STUDY, follow_in_ledger, rechain_log
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'
 ESCAPES = "\x1b]8;;https://evil.example\x07click\x1b]8;;\x07\x1b[2J\x9b31m"
@@ -160,6 +161,7 @@ def test_log_check_reports_hostile_learned_fields_as_problems_escaped(hostile, t
     learned.update(converged=False, iterations=OSC + MARKUP, gradient_norm="big")
     forged.write_bytes(b"".join(encode_line(r) for r in records))
     rechain_log(forged)
+    follow_in_ledger(forged)
     result = lfdtui("log", "check", str(forged))
     assert result.returncode == 1
     assert_shown_escaped(result, "learned.iterations is '\\x1b]0;pwned\\x07[/] [link=https://",
@@ -170,11 +172,13 @@ def test_log_check_reports_hostile_learned_fields_as_problems_escaped(hostile, t
 
 def test_replay_and_simulate_name_hostile_paths_escaped(hostile, tmp_path):
     (log,) = hostile.glob("P01_*.jsonl")
-    copy = tmp_path / f"r{NAMED}.jsonl"
+    copy = tmp_path / f"r{NAMED}" / log.name  # in a hostile folder, with its ledger
+    copy.parent.mkdir(mode=0o700)
     copy.write_bytes(log.read_bytes())
+    follow_in_ledger(copy, ledger_from=hostile)
     replayed = lfdtui("replay", "--headless", "--verify", str(copy))
     assert replayed.returncode == 0, replayed.stdout + replayed.stderr
-    assert_shown_escaped(replayed, plain(copy.name) + ": ", "verified: ")
+    assert_shown_escaped(replayed, plain(str(copy)) + ": ", "verified: ")
     out = tmp_path / f"o{NAMED}[" / "]z"
     simulated = lfdtui("simulate", "--participants", "1", "--seed", "1", "--out", str(out))
     assert simulated.returncode == 0, simulated.stdout + simulated.stderr
@@ -259,6 +263,7 @@ def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path)
             record["prev"] = chain.digest(lines[-1])
         lines.append(json.dumps(record, separators=(",", ":")).encode())
     log.write_bytes(b"\n".join(lines) + b"\n")
+    follow_in_ledger(log, ledger_from=hostile)  # the ledger rewritten too, as a forger would
     out = tmp_path / "analysis"
     result = lfdtui("analyze", str(folder), "--out", str(out), "--no-figures")
     assert result.returncode == 0, result.stdout + result.stderr
@@ -278,9 +283,9 @@ def test_log_check_of_a_learned_record_with_a_null_or_missing_field(hostile, tmp
                                                                     value, shown, status):
     """An unconverged fit's null gradient norm, or a forged record without `set` or
     `performance`: shown or reported as a problem, never a TypeError or KeyError."""
-    (log,) = hostile.glob("P01_*.jsonl")
-    forged = tmp_path / log.name
-    records = [json.loads(line) for line in log.read_bytes().splitlines()]
+    shutil.copytree(hostile, tmp_path / "copy")  # the folder: its logs and their ledger
+    (forged,) = (tmp_path / "copy").glob("P01_*.jsonl")
+    records = [json.loads(line) for line in forged.read_bytes().splitlines()]
     learned = next(r for r in records if r["type"] == "learned")
     learned["converged"] = False
     if value is DELETE:
@@ -289,6 +294,7 @@ def test_log_check_of_a_learned_record_with_a_null_or_missing_field(hostile, tmp
         learned[key] = value
     forged.write_bytes(b"".join(encode_line(r) for r in records))
     rechain_log(forged)
+    follow_in_ledger(forged)
     result = lfdtui("log", "check", str(forged))
     assert_shown_escaped(result, shown)
     assert result.returncode == status, result.stdout

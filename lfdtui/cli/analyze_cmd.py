@@ -100,10 +100,12 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         paths, missing = find_logs(inputs)
         for message in missing:
             console.print(f"[red]error:[/] {rich_text(message)}", highlight=False)
+        paths, left_out, ledger_notes = ledger_inventory(paths, inputs, include_unlisted)
         if not paths:
+            for item in left_out:  # a folder whose every log was deleted: name them
+                console.print(f"[red]problem:[/] {rich_text(item.reason)}", highlight=False)
             raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
                            hint="give a sessions folder or log files")
-        paths, left_out, ledger_notes = ledger_inventory(paths, inputs, include_unlisted)
         workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
         loaded = load_sessions(paths, jobs=workers, with_events=events,
                                include_unverified=include_unverified, replay=verify,
