@@ -97,6 +97,7 @@ STUDY = """\
 [study]
 name = "ssh"
 animation = "none"
+assignment = "alternation"
 [world]
 map = "world.txt"
 slip = 0.0

@@ -2,8 +2,11 @@
 
 `lfdtui log check`, `replay --verify`, `resume` and `analyze` all run this: the schema,
 sequence and clock (`check_log`), the protocol order (`check_protocol`), the hash chain and
-the ledger's copy of its head (schema 2), the header's values through the study validation,
-and each event's values against their allowed ranges (`EVENT_RULES`, one table).
+the ledger's record of the log (schema 2 and later: it must exist, keep the log's head and,
+under a key, be authenticated), a log without a chain only where it can be old
+(`unchained_problems`), the header's values through the study validation, and each event's
+values against their allowed ranges (`EVENT_RULES`, one table). `folder_inventory` compares a
+folder's logs with its ledger (logs named but gone, logs not named).
 """
 
 from __future__ import annotations
