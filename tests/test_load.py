@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study.config import default_study
+from lfdtui.study.config import study_from_text
 from lfdtui.study.session import Session
 
 folder, participant, seed, go = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), Path(sys.argv[4])
-config = default_study()
+config = study_from_text("[study]\nblock_size = 10\n")  # ten sessions: one balanced block
 print("ready", flush=True)
 while not go.exists():
     time.sleep(0.0005)
@@ -104,7 +104,7 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
     assert Ledger(folder).counts() == {"ef": {"assigned": 5, "completed": 5},
                                        "nf": {"assigned": 5, "completed": 5}}
     leftovers = sorted(p.name for p in folder.iterdir() if p.suffix != ".jsonl")
-    assert leftovers == ["assignments.json", "assignments.json.lock"]  # no temporary files
+    assert leftovers == ["assignment_secret", "assignments.json", "assignments.json.lock"]  # no temporary files
 
 
 def test_the_same_participant_started_four_times_at_once_never_clobbers(tmp_path):

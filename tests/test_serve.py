@@ -79,8 +79,10 @@ def served(tmp_path):
     port = free_port()
     sessions = tmp_path / "sessions"
     log = tmp_path / "serve.log"
+    study = tmp_path / "study.toml"  # the default study, blocks of 2: any two tabs are balanced
+    study.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
     argv = [sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-            "--sessions", str(sessions), "--open"]
+            "--sessions", str(sessions), "--open", "--study", str(study)]
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", str(SERVER_LIFETIME), *argv]
     with open(log, "wb") as out:
