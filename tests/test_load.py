@@ -104,7 +104,8 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
     assert Ledger(folder).counts() == {"ef": {"assigned": 5, "completed": 5},
                                        "nf": {"assigned": 5, "completed": 5}}
     leftovers = sorted(p.name for p in folder.iterdir() if p.suffix != ".jsonl")
-    assert leftovers == ["assignment_secret", "assignments.json", "assignments.json.lock"]  # no temporary files
+    assert leftovers == ["assignment_secret", "assignments.json",
+                         "assignments.json.lock"]  # no temporary files
 
 
 def test_the_same_participant_started_four_times_at_once_never_clobbers(tmp_path):
