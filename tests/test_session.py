@@ -21,7 +21,7 @@ import lfdtui
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study import log as log_module
-from lfdtui.study.config import default_study, load_study
+from lfdtui.study.config import default_study, load_study, study_from_text
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import LOG_SCHEMA_VERSION, parse_utc, read_log
 from lfdtui.study.engine import check_protocol
@@ -152,7 +152,7 @@ def test_the_engine_is_built_with_the_condition_the_ledger_assigns(tmp_path, mon
             super().__init__(config, condition, *args, **kwargs)
 
     monkeypatch.setattr(session_module, "StudyEngine", Recording)
-    config = default_study()
+    config = study_from_text('[study]\nassignment = "alternation"\n')  # nf follows a forced ef
     Session.start(config, tmp_path, "P05", "ef", seed=1).close()
     second = Session.start(config, tmp_path, "P06", "auto", seed=2)
     second.close()
