@@ -41,6 +41,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
+from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
                                  is_text_or_null)
 from lfdtui.study.vocab import ASSIGNMENT_MODES, CONDITIONS
@@ -192,16 +193,15 @@ class Ledger:
                              "reset automatically, since it keeps the study balanced")
 
     def _load(self) -> list[dict]:
-        try:
-            text = self.path.read_text(encoding="utf-8")
-        except FileNotFoundError:
+        raw = read_regular(self.path, MAX_LEDGER_BYTES, "the condition-assignment ledger")
+        if raw is None:
             return []
+        try:
+            data = loads_strict(raw.decode("utf-8"))
         except UnicodeDecodeError:
             raise self._corrupt("not UTF-8 text") from None
-        except OSError as exc:
-            raise LfdError(f"cannot read the ledger: {exc.strerror}", where=str(self.path)) from None
-        try:
-            data = json.loads(text)
+        except StrictJsonError as exc:
+            raise self._corrupt(f"not valid JSON ({exc})") from None
         except json.JSONDecodeError as exc:
             raise self._corrupt(f"not valid JSON ({exc.msg} at line {exc.lineno}, "
                                 f"column {exc.colno})") from None

@@ -42,6 +42,7 @@ from lfdtui.study.ids import check_participant_id
 from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_participant_id, is_text,
                                  is_text_or_null)
 from lfdtui.study.log import find_sessions, format_utc, utc_now
+from lfdtui.study.safefile import MAX_LINKS_BYTES, loads_strict, read_regular
 from lfdtui.textfile import write_all
 
 LINKS_NAME = "links.json"
@@ -209,15 +210,12 @@ class LinkStore:
     def _load(self) -> dict:
         empty = {"format": LINKS_FORMAT, "version": 1, "links": [], "general": [],
                  "experimenter_sha256": None}
-        try:
-            text = self.path.read_text(encoding="utf-8")
-        except FileNotFoundError:
+        raw = read_regular(self.path, MAX_LINKS_BYTES, "the links file")
+        if raw is None:
             return empty
-        except (OSError, UnicodeDecodeError) as exc:
-            raise self._corrupt(f"cannot read it ({getattr(exc, 'strerror', None) or exc})")
         try:
-            data = json.loads(text)
-        except ValueError as exc:
+            data = loads_strict(raw.decode("utf-8"))
+        except (ValueError, RecursionError) as exc:  # not UTF-8, not JSON, NaN, a repeated key
             raise self._corrupt(f"not valid JSON ({exc})") from None
         if not (isinstance(data, dict) and data.get("format") == LINKS_FORMAT
                 and isinstance(data.get("links"), list) and isinstance(data.get("general"), list)):

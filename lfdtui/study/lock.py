@@ -28,11 +28,10 @@ from pathlib import Path
 
 from lfdtui.errors import LfdError
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.safefile import MAX_LOCK_BYTES, loads_strict
 from lfdtui.textfile import write_all
 
 LOCK_SUFFIX = ".lock"
-HOLDER_INFO_BYTES = 4096
-"""A lock file's holder line is at most this long (longer ones are read as unknown)."""
 RETRY_SECONDS = 0.5
 """How long `SessionLock.acquire` retries before refusing (a `lock_holder` probe elsewhere
 may hold a shared lock for a moment)."""
@@ -101,8 +100,8 @@ def _pid_exists(pid: int) -> bool:
 
 def _read_info(fd: int) -> dict:
     try:
-        data = os.pread(fd, HOLDER_INFO_BYTES + 1, 0)
-        info = json.loads(data.decode("utf-8")) if len(data) <= HOLDER_INFO_BYTES else {}
+        data = os.pread(fd, MAX_LOCK_BYTES + 1, 0)  # a longer holder line is read as unknown
+        info = loads_strict(data.decode("utf-8")) if len(data) <= MAX_LOCK_BYTES else {}
     except (OSError, ValueError, RecursionError):
         return {}
     return info if isinstance(info, dict) else {}

@@ -19,7 +19,6 @@ and ignored; `SessionWriter.reopen` removes it before appending.
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import json
 import math
@@ -39,6 +38,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
 from lfdtui.study.vocab import NAME_PATTERN
 
 LOG_SCHEMA_VERSION = 3
@@ -588,8 +588,6 @@ MAX_LINE_BYTES = 8 << 20
 """A log line is at most 8 MiB (a header with a 1 MiB map, a ``learned`` record of a
 128x128 world is about 1 MiB); a longer line is refused without being read whole."""
 MAX_HEADER_BYTES = MAX_LINE_BYTES
-MAX_LOG_BYTES = 256 << 20
-"""A session log is at most 256 MiB (a session on the default map is about 100 KiB)."""
 
 
 class NeverStarted(LogError):
@@ -598,32 +596,13 @@ class NeverStarted(LogError):
 
 
 def open_log_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES):
-    """A binary file object of the session log at `path`, refusing what a log never is.
-
-    Not followed: a symlink (it could point outside the sessions folder). Refused: anything
-    but a regular file (a FIFO would block for ever, /dev/zero never ends), and a file over
-    `max_bytes`. Errors are LogError naming the path.
-    """
-    where = str(path)
+    """A binary file object of the session log at `path`, refusing what a log never is
+    (`lfdtui.study.safefile.open_regular`: a symlink, a FIFO or device, a file over
+    `max_bytes`). Errors are LogError naming the path."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+        return open_regular(path, max_bytes, "a session log", LogError)
     except FileNotFoundError:
-        raise LogError("no such session log", where=where) from None
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise LogError("is a symbolic link; session logs are never followed through links",
-                           where=where, hint="copy the log itself into the sessions folder") from None
-        raise LogError(f"cannot read the session log: {exc.strerror or exc}", where=where) from None
-    info = os.fstat(fd)
-    problem = None
-    if not stat.S_ISREG(info.st_mode):
-        problem = "is not a regular file (a pipe, device or folder is never a session log)"
-    elif info.st_size > max_bytes:
-        problem = f"is {info.st_size} bytes; a session log is at most {max_bytes} bytes"
-    if problem:
-        os.close(fd)
-        raise LogError(problem, where=where)
-    return os.fdopen(fd, "rb")
+        raise LogError("no such session log", where=str(path)) from None
 
 
 def _raw_lines(path: Path) -> tuple[list[bytes], bytes | None]:
@@ -677,9 +656,11 @@ def read_log(path: str | Path) -> SessionLog:
         if not text.strip():
             raise LogError("empty line", where=where)
         try:
-            record = json.loads(text)
+            record = loads_strict(text)
         except json.JSONDecodeError as exc:
             raise LogError(f"not valid JSON: {exc.msg} at column {exc.colno}", where=where) from None
+        except StrictJsonError as exc:
+            raise LogError(f"not valid JSON for a log: {exc}", where=where) from None
         except (ValueError, RecursionError) as exc:  # e.g. a 5000-digit number, deep nesting
             raise LogError(f"not valid JSON: {_json_problem(exc)}", where=where) from None
         if not isinstance(record, dict):
@@ -829,7 +810,7 @@ def read_header(path: str | Path) -> dict | None:
             first = handle.readline(MAX_HEADER_BYTES + 1)
         if not first.endswith(b"\n"):
             return None
-        record = json.loads(first.decode("utf-8"))
+        record = loads_strict(first.decode("utf-8"))
     except (LogError, OSError, ValueError, RecursionError):
         return None
     if isinstance(record, dict) and record.get("type") == "header":
