@@ -110,6 +110,19 @@ def test_two_cli_resumes_at_once_one_refused_with_one_error_line(holder):
     assert check_log(path).ok
 
 
+def test_a_deleted_lock_file_lets_no_second_writer_in(holder):
+    folder, path, proc = holder
+    lock_path(folder, "P07").unlink()  # the participant lock no longer names the holder
+    before = path.read_bytes()
+    with pytest.raises(SessionLocked) as refused:
+        Session.resume(folder, "P07", study_from_text(SMALL_STUDY))
+    assert f"pid {proc.pid}" in str(refused.value) and str(path) in str(refused.value)
+    assert path.read_bytes() == before
+    assert check_log(path).ok
+    held = log_lock_holder(path)  # the log's own lock still answers who writes it
+    assert held is not None and held.held and held.pid == proc.pid
+
+
 def test_lock_holder_is_read_only(tmp_path):
     assert lock_holder(tmp_path, "P01") is None
     assert not lock_path(tmp_path, "P01").exists()

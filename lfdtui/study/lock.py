@@ -2,9 +2,10 @@
 
 Every process that writes a participant's session log (``lfdtui run``, ``resume``,
 ``simulate``, each browser tab of ``lfdtui serve``) first takes ``sessions/<ID>.lock`` with
-``flock(LOCK_EX | LOCK_NB)`` and keeps it until the session is closed. The lock belongs to the
-open file, so it dies with its process: a crashed app or one whose SSH link dropped (once sshd
-has ended it) blocks nobody. The lock file holds a JSON line naming the holder (pid, host,
+``flock(LOCK_EX | LOCK_NB)`` and keeps it until the session is closed; its log writer also
+locks the log file itself (`lock_log`), so a deleted lock file lets no second writer in. A
+lock belongs to the open file, so it dies with its process: a crashed app or one whose SSH
+link dropped (once sshd has ended it) blocks nobody. The lock file holds a JSON line naming the holder (pid, host,
 since when, command), for the refusal message and for monitors; it is removed on a clean
 release and left (naming the last holder) after a crash.
 
@@ -15,7 +16,6 @@ shared-lock probe).
 
 from __future__ import annotations
 
-import errno
 import fcntl
 import json
 import os
@@ -28,17 +28,12 @@ from pathlib import Path
 
 from lfdtui.errors import LfdError
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.oslock import (RETRY_SECONDS, SessionLocked, flock_nb,
+                                 probe_exclusive, proc_locks_holder, still_names)
 from lfdtui.study.safefile import MAX_LOCK_BYTES, loads_strict
 from lfdtui.textfile import write_all
 
 LOCK_SUFFIX = ".lock"
-RETRY_SECONDS = 0.5
-"""How long `SessionLock.acquire` retries before refusing (a `lock_holder` probe elsewhere
-may hold a shared lock for a moment)."""
-
-
-class SessionLocked(LfdError):
-    """Another live process holds the session's lock."""
 
 
 def lock_path(sessions_dir: str | Path, participant: str) -> Path:
@@ -131,47 +126,6 @@ def _open_existing(path: Path) -> int | None:
     return fd
 
 
-def _proc_locks_holder(fd: int) -> tuple[bool, int | None] | None:
-    """(held, pid) from Linux's /proc/locks for the file of `fd`; None if not available."""
-    info = os.fstat(fd)
-    key = f"{os.major(info.st_dev):02x}:{os.minor(info.st_dev):02x}:{info.st_ino}"
-    try:
-        with open("/proc/locks", encoding="ascii", errors="replace") as handle:
-            lines = handle.read().splitlines()
-    except OSError:
-        return None
-    for line in lines:
-        fields = line.split()
-        if "->" in fields:  # a waiter, not a holder
-            continue
-        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == key:
-            return True, int(fields[4]) if fields[4].isdigit() else None
-    return False, None
-
-
-def _flock_nb(fd: int, operation: int) -> bool:
-    """flock without waiting: True if taken, False if another open file holds a conflicting
-    lock (any other failure raises OSError)."""
-    try:
-        fcntl.flock(fd, operation | fcntl.LOCK_NB)
-    except OSError as exc:
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-            return False
-        raise
-    return True
-
-
-def _probe(fd: int) -> bool:
-    """Whether another open file holds an exclusive lock (takes a shared one for a moment)."""
-    try:
-        if not _flock_nb(fd, fcntl.LOCK_SH):
-            return True
-    except OSError:
-        return False
-    fcntl.flock(fd, fcntl.LOCK_UN)
-    return False
-
-
 def lock_holder(sessions_dir: str | Path, participant: str) -> LockHolder | None:
     """Who holds the session lock of `participant` in `sessions_dir`; None when there is no
     lock file (never locked, or released cleanly). Read-only: creates and takes nothing."""
@@ -181,18 +135,20 @@ def lock_holder(sessions_dir: str | Path, participant: str) -> LockHolder | None
         return None
     try:
         info = _read_info(fd)
-        found = _proc_locks_holder(fd)
+        found = proc_locks_holder(fd)
         if found is not None:
             held, pid = found
             return _holder(path, held, info, pid if held else None)
-        return _holder(path, _probe(fd), info)
+        return _holder(path, probe_exclusive(fd), info)
     finally:
         os.close(fd)
 
 
 def log_lock_holder(log_path: str | Path) -> LockHolder | None:
     """`lock_holder` for the session a log belongs to (its header's participant, else the
-    part of the file name before the first ``_``); None also for an unreadable log."""
+    part of the file name before the first ``_``); when that lock file is gone or not held,
+    the log's own lock (`lock_log`) is asked. None when neither exists or the log is
+    unreadable."""
     log_path = Path(log_path)
     from lfdtui.study.log import read_header
 
@@ -201,9 +157,25 @@ def log_lock_holder(log_path: str | Path) -> LockHolder | None:
     if not isinstance(participant, str):
         participant = log_path.name.split("_", 1)[0]
     try:
-        return lock_holder(log_path.parent, participant)
+        holder = lock_holder(log_path.parent, participant)
     except LfdError:
+        holder = None
+    if holder is not None and holder.held:
+        return holder
+    return _log_writer(log_path) or holder
+
+
+def _log_writer(log_path: Path) -> LockHolder | None:
+    """The process holding the lock of the log itself, or None."""
+    fd = _open_existing(log_path)
+    if fd is None:
         return None
+    try:
+        found = proc_locks_holder(fd)
+        held, pid = found if found is not None else (probe_exclusive(fd), None)
+    finally:
+        os.close(fd)
+    return LockHolder(log_path, True, pid) if held else None
 
 
 class SessionLock:
@@ -226,7 +198,7 @@ class SessionLock:
         while True:
             fd = _open_for_lock(path)
             if _try_lock(fd):
-                if _still_linked(path, fd):
+                if still_names(path, fd):
                     _write_info(fd, participant, command)
                     return cls(path, fd)
                 os.close(fd)  # a releasing holder removed the file: lock the new one
@@ -248,7 +220,7 @@ class SessionLock:
             return
         fd, self._fd = self._fd, None
         try:
-            if _still_linked(self.path, fd):
+            if still_names(self.path, fd):
                 self.path.unlink()
         except OSError:
             pass  # a read-only folder: the file stays, the lock itself goes with the fd
@@ -279,20 +251,10 @@ def _open_for_lock(path: Path) -> int:
 
 def _try_lock(fd: int) -> bool:
     try:
-        return _flock_nb(fd, fcntl.LOCK_EX)
+        return flock_nb(fd, fcntl.LOCK_EX)
     except OSError as exc:
         os.close(fd)
         raise LfdError(f"cannot lock the session ({exc.strerror or exc})") from None
-
-
-def _still_linked(path: Path, fd: int) -> bool:
-    """Whether `path` still names the file open as `fd` (a releasing holder unlinks it)."""
-    try:
-        named = os.stat(path, follow_symlinks=False)
-    except OSError:
-        return False
-    mine = os.fstat(fd)
-    return (named.st_dev, named.st_ino) == (mine.st_dev, mine.st_ino)
 
 
 def _write_info(fd: int, participant: str, command: str | None) -> None:

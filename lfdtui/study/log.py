@@ -38,6 +38,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.oslock import lock_log, still_names
 from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
 from lfdtui.study.vocab import NAME_PATTERN
 
@@ -403,15 +404,17 @@ class SessionWriter:
             raise LfdError(f"cannot create the session log: {exc.strerror}",
                            where=str(path)) from None
         try:
+            lock_log(fd, path)
             write_all(fd, line)
             os.fsync(fd)
-        except OSError as exc:
+        except (OSError, LfdError) as exc:
             os.close(fd)
             try:
                 path.unlink()
             except OSError:
                 pass
-            raise LfdError(f"cannot write the session log: {exc.strerror}; no session was started",
+            raise LfdError(f"cannot write the session log: {getattr(exc, 'strerror', exc)}; "
+                           "no session was started",
                            where=str(path), hint="check the free disk space and permissions") from None
         _fsync_dir(sessions_dir)
         return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
@@ -426,19 +429,23 @@ class SessionWriter:
         last event's value.
         """
         path = Path(path)
-        log = read_log(path)
+        fd = _open_to_append(path)
+        try:
+            log = read_log(path)  # under the log's lock: nobody appends while it is read
+            if not still_names(path, fd):
+                raise LfdError("the session log was replaced while it was opened",
+                               where=str(path), hint="resume again")
+        except LfdError:
+            os.close(fd)
+            raise
         actual = log.events[-1]["seq"] if log.events else 0
         if actual != last_seq:
+            os.close(fd)
             raise LfdError(f"the log's last event has seq {actual}, not {last_seq}",
                            where=str(path), hint="read the log again before resuming")
         t_offset = 0.0
         if log.events and isinstance(log.events[-1].get("t_mono"), (int, float)):
             t_offset = float(log.events[-1]["t_mono"])
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW)
-        except OSError as exc:
-            raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
-                           where=str(path)) from None
         try:
             size = os.fstat(fd).st_size
             if log.truncated_tail is not None:
@@ -535,6 +542,23 @@ class SessionWriter:
             self.close()
         except Exception:
             pass
+
+
+def _open_to_append(path: Path) -> int:
+    """An fd appending to the regular file `path` (no link followed), holding its lock."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
+                       where=str(path)) from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise LfdError("is not a regular file; it is never appended to", where=str(path))
+        lock_log(fd, path)
+    except LfdError:
+        os.close(fd)
+        raise
+    return fd
 
 
 def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:
