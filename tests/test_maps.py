@@ -163,3 +163,36 @@ def test_direction_between_two_cells():
     assert [direction((3, 4), b) for b in ((2, 4), (4, 4), (3, 3), (3, 5))] == list(ACTIONS)
     assert direction((3, 4), (3, 4)) is None       # the robot bumped into a wall
     assert direction((3, 4), (1, 4)) is None and direction((3, 4), (2, 5)) is None
+
+
+def _open_map(side: int) -> str:
+    rows = ["#" * side] + ["#" + "." * (side - 2) + "#" for _ in range(side - 2)] + ["#" * side]
+    rows[1] = "#P" + "." * (side - 4) + "N#"
+    return "\n".join(rows) + "\n"
+
+
+def test_a_map_beyond_what_a_fit_can_take_is_refused_naming_it_and_the_bound(tmp_path):
+    from lfdtui.world.grid import MAX_MAP_STATES
+
+    big = tmp_path / "big.txt"
+    big.write_text(_open_map(700))  # a 700 x 700 map made 10 MB log lines
+    with pytest.raises(MapError) as refused:
+        load_map(big)
+    assert refused.value.where == str(big)
+    assert f"has {698 * 698} cells that are not walls" in refused.value.message
+    assert f"at most {MAX_MAP_STATES}" in refused.value.message
+    assert parse_map(_open_map(130)).n_states == MAX_MAP_STATES  # the bound itself is a map
+
+
+def test_study_check_refuses_a_huge_map_at_once_with_one_error_line(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "big.txt").write_text(_open_map(1000))
+    study = tmp_path / "big.toml"
+    study.write_text('[study]\nname = "big"\n[world]\nmap = "big.txt"\n')
+    result = subprocess.run([sys.executable, "-m", "lfdtui", "study", "check", str(study)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1
+    assert "big.txt" in result.stderr and "at most" in result.stderr

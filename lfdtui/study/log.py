@@ -387,6 +387,11 @@ class SessionWriter:
         name = session_file_name(record["participant"], record["study_name"],
                                  parse_utc(record["started_utc"]))
         line = encode_line(record)
+        too_long = _unreadable(line, 0)
+        if too_long:
+            raise LfdError(f"the session header would be {too_long}; no session was started",
+                           where=str(Path(sessions_dir) / name),
+                           hint="use a smaller map and study file")
         try:
             sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
@@ -496,6 +501,13 @@ class SessionWriter:
         if self.chain is not None:
             event["prev"] = self.last_digest
         line = encode_line(event)
+        too_long = _unreadable(line, self._size)
+        if too_long:
+            kept = f"everything up to event {self._seq} is kept" if self._seq else "the header is kept"
+            self._failed = (f"the session stopped safely: its {event_type} record would be "
+                            f"{too_long}, so it was not written; {kept}")
+            raise LfdError(self._failed, where=str(self.path),
+                           hint="use a smaller map (lfdtui study check shows the bound)")
         try:
             write_all(self._fd, line)
             os.fsync(self._fd)
@@ -559,6 +571,17 @@ def _open_to_append(path: Path) -> int:
         os.close(fd)
         raise
     return fd
+
+
+def _unreadable(line: bytes, size: int) -> str | None:
+    """Why `line` (with its newline), appended to a log of `size` bytes, would make a log the
+    reader refuses (`MAX_LINE_BYTES`, `MAX_LOG_BYTES`), or None."""
+    if len(line) > MAX_LINE_BYTES:
+        return f"a line of {len(line)} bytes; the log reader takes at most {MAX_LINE_BYTES}"
+    if size + len(line) > MAX_LOG_BYTES:
+        return (f"past {MAX_LOG_BYTES} bytes of log ({size} written); the log reader takes "
+                f"at most {MAX_LOG_BYTES}")
+    return None
 
 
 def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:

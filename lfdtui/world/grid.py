@@ -21,6 +21,10 @@ from lfdtui.textfile import read_text_file
 WALL, FREE, PREFERRED, NON_PREFERRED = "#", ".", "P", "N"
 MAX_MAP_BYTES = 1 << 20
 """A map file larger than this is refused (1 MiB: a 1000 x 1000 grid)."""
+MAX_MAP_STATES = 128 * 128
+"""A map has at most this many non-wall cells (those of an open 128 x 128 world): a fit's
+time and memory, `lfdtui study check`'s budget table and a learned record's line in the log
+grow with them (a 128 x 128 world's record is about 1 MiB; the log reader takes 8 MiB)."""
 MAP_CHARS = (WALL, FREE, PREFERRED, NON_PREFERRED)
 ACTIONS = ("up", "down", "left", "right")
 """Absolute actions, in index order. This order is also the tie-break order everywhere."""
@@ -140,8 +144,13 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
         raise MapError("the first row is empty", where=f"{source}:1")
     grid = np.array(rows, dtype="<U1")
     open_mask = grid != WALL
+    n_states = int(open_mask.sum())
+    if n_states > MAX_MAP_STATES:
+        raise MapError(f"the map has {n_states} cells that are not walls; a map has at most "
+                       f"{MAX_MAP_STATES} (a fit's time and memory grow with them)",
+                       where=source, hint="use a smaller map, or wall off part of it")
     state_of = np.full(grid.shape, -1, dtype=np.int64)
-    state_of[open_mask] = np.arange(int(open_mask.sum()))
+    state_of[open_mask] = np.arange(n_states)
     cells = np.argwhere(open_mask).astype(np.int64)
     preferred = tuple(int(state_of[r, c]) for r, c in np.argwhere(grid == PREFERRED))
     non_preferred = tuple(int(state_of[r, c]) for r, c in np.argwhere(grid == NON_PREFERRED))
