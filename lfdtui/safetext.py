@@ -24,9 +24,13 @@ import re
 TERMINAL_CONTROLS = "\x00-\x08\x0b-\x1f\x7f-\x9f"
 """The characters a terminal acts on (a regular-expression class body): C0 but tab and
 newline, DEL, C1."""
-_CONTROL = re.compile(f"[\t\n{TERMINAL_CONTROLS}\u200b-\u200f\u202a-\u202e\u2066-\u2069\ufeff"
+BIDI_CONTROLS = "\u202a-\u202e\u2066-\u2069"
+"""Bidirectional embeddings, overrides and isolates (a class body): they reorder the text
+after them, so what is shown is not what was written. The right-to-left marks (U+200E,
+U+200F, U+061C) only mark a direction, and stay allowed in participant texts."""
+_CONTROL = re.compile(f"[\t\n{TERMINAL_CONTROLS}\u200b-\u200f{BIDI_CONTROLS}\ufeff"
                       "\ud800-\udfff\ufffe\uffff]")
-_TERMINAL_CONTROL = re.compile(f"[{TERMINAL_CONTROLS}]")
+_TERMINAL_CONTROL = re.compile(f"[{TERMINAL_CONTROLS}{BIDI_CONTROLS}]")
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*\[\]|])")
 
@@ -50,7 +54,8 @@ def one_line(text: object) -> str:
 
 
 def terminal_control(text: str) -> str | None:
-    """The first character of `text` a terminal would act on (`TERMINAL_CONTROLS`), or None."""
+    """The first character of `text` a terminal would act on (`TERMINAL_CONTROLS`) or that
+    reorders the text shown after it (`BIDI_CONTROLS`), or None."""
     found = _TERMINAL_CONTROL.search(text)
     return found.group() if found else None
 

@@ -326,8 +326,24 @@ def test_a_participant_text_with_a_terminal_control_character_is_refused(tmp_pat
     assert "\\x" in info.value.message and "\x1b" not in info.value.message
 
 
+@pytest.mark.parametrize("key, toml, char", [
+    ("texts.debrief", 'debrief = "pay \\u202e0001$"', "\u202e"),   # shown as "pay $1000"
+    ("texts.instructions[0]", 'instructions = ["a\\u2067b"]', "\u2067"),
+    ("texts.consent", 'consent = "x\\u202ay"', "\u202a"),
+    ("texts.consent", 'consent = "x\\u2069y"', "\u2069"),
+])
+def test_a_participant_text_with_a_bidirectional_override_is_refused(tmp_path, key, toml, char):
+    """An override, embedding or isolate reorders what the participant reads after it."""
+    study = tmp_path / "s.toml"
+    study.write_text(f"[texts]\n{toml}\n", encoding="utf-8")
+    with pytest.raises(LfdError) as info:
+        load_study(study)
+    assert info.value.where.endswith(key)
+    assert f"\\u{ord(char):04x}" in info.value.message and char not in str(info.value)
+
+
 def test_tabs_and_right_to_left_marks_in_texts_are_kept(tmp_path):
     study = tmp_path / "s.toml"
-    study.write_text('[texts]\ndebrief = "\\u05ea\\u05d5\\u05d3\\u05d4\\u200f\\tthanks"\n',
-                     encoding="utf-8")
-    assert "\u200f" in load_study(study).texts.debrief
+    study.write_text('[texts]\ndebrief = "\\u05ea\\u05d5\\u05d3\\u05d4\\u200f\\u200e\\u061c'
+                     '\\tthanks"\n', encoding="utf-8")
+    assert "\u200f\u200e\u061c" in load_study(study).texts.debrief
