@@ -81,6 +81,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     from lfdtui.analysis.drawing import FigureDrawer
     from lfdtui.analysis.metrics import (find_logs, load_sessions, metric_specs, select_sessions,
                                          simulated_time_labels)
+    from lfdtui.study.log import trust_notes
 
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",
@@ -99,6 +100,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
                                include_unverified=include_unverified, replay=verify)
         read_seconds = time.perf_counter() - started
         selection = select_sessions(loaded, include_incomplete, include_simulated)
+        selection.notes[:0] = dict.fromkeys(n for p in paths for n in trust_notes(p))
         survey_items = selection.included[0].survey_items if selection.included else None
         specs = metric_specs(survey_items) if survey_items else metric_specs()
         if selection.simulated:

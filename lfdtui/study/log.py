@@ -811,6 +811,7 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
     """
     log = read_log(path)
     problems = [f"line 1 (header): {p}" for p in _schema_problems(log.header, "header")]
+    problems.extend(_name_problems(log))
     expected = 1
     previous_t: float | None = None
     for index, event in enumerate(log.events):
@@ -830,7 +831,7 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
                 problems.append(f"line {line}: t_mono {t} is before the previous event's "
                                 f"{previous_t} (the clock went backwards)")
             previous_t = t
-    notes = []
+    notes = trust_notes(log.path)
     if log.truncated_tail is not None:
         notes.append(f"line {len(log.events) + 2}: half-written last line ignored "
                      f"({len(log.truncated_tail_bytes)} bytes)")
@@ -844,6 +845,42 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
                             f"run on this log ({type(exc).__name__}: {exc}): some line is "
                             f"malformed in a way the check does not expect")
     return LogCheck(log, problems, notes)
+
+
+def _name_problems(log: SessionLog) -> list[str]:
+    """The file name disagrees with the one its header gives (`session_file_name`): a copy
+    or a renamed log would be read as another session (and the real one as its duplicate)."""
+    header = log.header
+    try:
+        expected = session_file_name(header["participant"], header["study_name"],
+                                     parse_utc(header["started_utc"]))
+    except (LfdError, KeyError, TypeError, ValueError, AttributeError):
+        return []  # the header's own problems are reported by the schema check
+    if log.path.name == expected:
+        return []
+    return [f"the file name {log.path.name!r} is not the one its header gives ({expected!r}): "
+            "a renamed or copied log"]
+
+
+def trust_notes(path: str | Path) -> list[str]:
+    """Notes when other users could have changed the log: its folder is world-writable, or it
+    is another user's and world-writable (the checks still pass; the files promise less)."""
+    path, notes = Path(path), []
+    try:
+        folder, info = os.stat(path.parent), os.stat(path, follow_symlinks=False)
+    except OSError:
+        return notes
+    if folder.st_mode & stat.S_IWOTH and not folder.st_mode & stat.S_ISVTX:
+        notes.append(f"the folder {path.parent} can be written by any user (mode "
+                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted, replaced "
+                     "or removed logs there")
+    elif folder.st_mode & stat.S_IWOTH:
+        notes.append(f"the folder {path.parent} is shared with every user (mode "
+                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted logs there")
+    if info.st_uid != os.geteuid() and info.st_mode & stat.S_IWOTH:
+        notes.append(f"the log belongs to another user (uid {info.st_uid}) and any user can "
+                     f"write it (mode {stat.S_IMODE(info.st_mode):o})")
+    return notes
 
 
 # --------------------------------------------------------------------------- finding
