@@ -88,3 +88,12 @@ def test_a_world_writable_folder_and_a_foreign_world_writable_log_get_notes(one_
     result = lfdtui("analyze", str(shared), "--out", str(tmp_path / "out"), "--no-figures")
     report = (tmp_path / "out" / "report.md").read_text()
     assert "can be written by any user" in result.stdout + report, result.stdout
+
+
+def test_a_log_copied_under_a_name_of_another_shape_is_noted(one_log, tmp_path):
+    copy = tmp_path / "pilot-3.jsonl"
+    shutil.copy(one_log, copy)
+    checked = check_log(copy)
+    assert checked.ok
+    assert checked.notes == [f"the file name 'pilot-3.jsonl' is not the one its header gives "
+                             f"({one_log.name!r})"]

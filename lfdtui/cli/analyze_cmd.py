@@ -12,7 +12,7 @@ from rich import box
 from rich.console import Console
 from rich.table import Table
 
-from lfdtui.cli.common import flag
+from lfdtui.cli.common import check_jobs, flag
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 from lfdtui.study.vocab import CONDITIONS, Condition
@@ -86,6 +86,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",
                                  param_hint="--zero-method")
+    check_jobs(jobs)
     with FigureDrawer((jobs or _cpus()) if figures else 1) as drawer:
         console = Console()
         started = time.perf_counter()
@@ -108,11 +109,16 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         participants = [i.summary.metrics for i in selection.included]
         results = stats.analyse(participants, specs, zero_method=zero_method)
 
-        report_path, tables, drawn = _write_outputs(
-            out, selection, results, specs, events, drawer if figures else None, compare_paper,
-            include_incomplete, len(paths),
-            meanwhile=lambda: _print_summary(console, selection, results, len(paths), workers,
-                                             read_seconds))
+        try:
+            report_path, tables, drawn = _write_outputs(
+                out, selection, results, specs, events, drawer if figures else None,
+                compare_paper, include_incomplete, len(paths),
+                meanwhile=lambda: _print_summary(console, selection, results, len(paths),
+                                                 workers, read_seconds))
+        except OSError as exc:  # a full or read-only disk, a file where a folder should be
+            raise LfdError(f"cannot write the analysis ({exc.strerror or exc}); the logs are "
+                           "unchanged", where=str(exc.filename or out),
+                           hint="give --out a folder you can write, with free disk space") from None
         console.print(f"wrote {rich_text(report_path)}, {len(tables)} tables in "
                       f"{rich_text(out / 'tables')}"
                       + (f", {len(drawn)} figures (PNG + SVG) in {rich_text(out / 'figures')}"

@@ -75,6 +75,21 @@ def check_terminal() -> None:
                             "use lfdtui simulate")
 
 
+JOBS_PER_CPU = 4
+"""A --jobs option asks for at most this many worker processes per CPU of this machine."""
+
+
+def check_jobs(jobs: int, option: str = "--jobs") -> int:
+    """`jobs` if it is at most `JOBS_PER_CPU` per CPU (100 000 worker processes hung the
+    machine), else LfdError naming `option` and the cap."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cap = JOBS_PER_CPU * cpus
+    if jobs > cap:
+        raise LfdError(f"{jobs} worker processes; at most {cap} on this machine "
+                       f"({JOBS_PER_CPU} per CPU)", where=option)
+    return jobs
+
+
 def sessions_folder(sessions: Optional[Path]) -> Path:
     """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()

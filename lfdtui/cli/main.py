@@ -12,6 +12,7 @@ on stderr with exit status 2, never as a traceback (see `LfdGroup`).
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from typing import Any
 
@@ -112,8 +113,44 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+class QuietWhenClosed:
+    """A stdout that, once its reader has gone (``lfdtui analyze ... | head -1``), drops what
+    is written instead of failing: the command still writes its files and ends with its own
+    exit status. Every other attribute is the wrapped stream's."""
+
+    def __init__(self, stream: Any):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._reader_gone()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._reader_gone()
+
+    def _reader_gone(self) -> None:
+        """Point the stream's file descriptor at /dev/null, so that what it still buffers
+        (and Python's flush at exit) goes nowhere without an error."""
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, self._stream.fileno())
+        finally:
+            os.close(devnull)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI (the `lfdtui` console script and `python -m lfdtui`)."""
+    if sys.stdout is not None and not sys.stdout.isatty():  # a pipe its reader may close
+        sys.stdout = QuietWhenClosed(sys.stdout)
     args = sys.argv[1:] if argv is None else argv
     command = args[0] if args and args[0] in COMMANDS else None
     try:

@@ -2,24 +2,48 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import typer
 from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
+from lfdtui.cli.common import check_jobs
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 
 RUN_FILE = "power-run.json"
 RUN_KEYS = ("seed", "study_sha256", "population_sha256", "lfdtui")
 """What must match for a folder's finished studies to be reused (resume)."""
+MAX_GROUP_SIZE = 1000
+"""--n: at most this many participants per group."""
+MAX_STUDIES = 100_000
+"""--studies: at most this many studies per group size and teacher (each is a task held in
+memory until it runs)."""
+MAX_SESSIONS = 5_000_000
+"""A run simulates at most this many sessions (over 20 times the default run's 226 000)."""
 
 
+def _out_errors(command: Callable) -> Callable:
+    """`command` with a failure to write its --out folder (a file there, no permission, a
+    full disk) as one LfdError naming the path."""
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except OSError as exc:
+            raise LfdError(f"cannot write the power run's files ({exc.strerror or exc})",
+                           where=str(exc.filename or kwargs.get("out")),
+                           hint="give --out a folder you can write, with free disk space") from None
+    return run
+
+
+@_out_errors
 def power(
     sizes: str = typer.Option("10,13,20,30,40", "--n", help="Participants per group to simulate, comma-separated."),
     studies: int = typer.Option(500, "--studies", min=1, help="Fresh simulated studies per group size and teacher."),
@@ -56,11 +80,8 @@ def power(
     from lfdtui.study.config import load_study
     import lfdtui
 
-    try:
-        group_sizes = P.groups_sizes(sizes)
-    except ValueError as exc:
-        raise LfdError(str(exc), where="--n") from None
-    names = [t.strip() for t in teacher.split(",") if t.strip()]
+    group_sizes, names = _bounded_run(sizes, studies, teacher)
+    jobs = check_jobs(jobs)
     for name in names:
         if name not in teachers() or not uses_population(name):
             raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
@@ -93,6 +114,31 @@ def power(
     _write_outputs(out, results, run, console)
 
 
+def _bounded_run(sizes: str, studies: int, teacher: str) -> tuple[list[int], list[str]]:
+    """The group sizes and teacher names asked for, if the run is within `MAX_GROUP_SIZE`,
+    `MAX_STUDIES` and `MAX_SESSIONS`; LfdError naming the option otherwise."""
+    from lfdtui.analysis import power as P
+
+    try:
+        group_sizes = P.groups_sizes(sizes)
+    except ValueError as exc:
+        raise LfdError(str(exc), where="--n") from None
+    if group_sizes[-1] > MAX_GROUP_SIZE:
+        raise LfdError(f"{group_sizes[-1]} participants per group; at most {MAX_GROUP_SIZE}",
+                       where="--n")
+    if studies > MAX_STUDIES:
+        raise LfdError(f"{studies} studies per group size; at most {MAX_STUDIES}",
+                       where="--studies")
+    names = [t.strip() for t in teacher.split(",") if t.strip()]
+    if not names:
+        raise LfdError("no teacher given", where="--teacher", hint="e.g. adaptive,null")
+    sessions = studies * 2 * sum(group_sizes) * len(names)
+    if sessions > MAX_SESSIONS:
+        raise LfdError(f"the run would simulate {sessions} sessions; at most {MAX_SESSIONS}",
+                       where="--studies", hint="fewer --studies, smaller --n or fewer teachers")
+    return group_sizes, names
+
+
 def _report(out: Path, results: list[dict], not_run: int, run: dict, console: Console) -> None:
     """--report-only: the outputs from the studies finished so far."""
     if not results:
@@ -105,6 +151,9 @@ def _claim_folder(out: Path, run: dict, rewrite: bool = True) -> None:
     """Check that the run in OUT/power-run.json (if any) is the same one, then write it
     (unless not `rewrite`)."""
     path = out / RUN_FILE
+    if out.exists() and not out.is_dir():
+        raise LfdError("is not a folder", where=str(out),
+                       hint="give --out a folder, or a path that does not exist yet")
     if path.exists():
         try:
             before = json.loads(path.read_text(encoding="utf-8"))

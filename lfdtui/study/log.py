@@ -831,7 +831,7 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
                 problems.append(f"line {line}: t_mono {t} is before the previous event's "
                                 f"{previous_t} (the clock went backwards)")
             previous_t = t
-    notes = trust_notes(log.path)
+    notes = trust_notes(log.path) + _name_notes(log)
     if log.truncated_tail is not None:
         notes.append(f"line {len(log.events) + 2}: half-written last line ignored "
                      f"({len(log.truncated_tail_bytes)} bytes)")
@@ -847,19 +847,38 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
     return LogCheck(log, problems, notes)
 
 
-def _name_problems(log: SessionLog) -> list[str]:
-    """The file name disagrees with the one its header gives (`session_file_name`): a copy
-    or a renamed log would be read as another session (and the real one as its duplicate)."""
+SESSION_NAME_SHAPE = re.compile(r".+_\d{8}T\d{6}Z\.jsonl")
+"""A file named like a session log (`session_file_name`): ``..._20261212T231500Z.jsonl``."""
+
+
+def _misnamed(log: SessionLog) -> str | None:
+    """Why the file name is not the one its header gives (`session_file_name`), or None."""
     header = log.header
     try:
         expected = session_file_name(header["participant"], header["study_name"],
                                      parse_utc(header["started_utc"]))
     except (LfdError, KeyError, TypeError, ValueError, AttributeError):
-        return []  # the header's own problems are reported by the schema check
+        return None  # the header's own problems are reported by the schema check
     if log.path.name == expected:
-        return []
-    return [f"the file name {log.path.name!r} is not the one its header gives ({expected!r}): "
-            "a renamed or copied log"]
+        return None
+    return f"the file name {log.path.name!r} is not the one its header gives ({expected!r})"
+
+
+def _name_problems(log: SessionLog) -> list[str]:
+    """A file named like another session than its header's (a renamed or copied log, which
+    would be read as that session, and the real one as its duplicate) is a problem."""
+    why = _misnamed(log)
+    if why and SESSION_NAME_SHAPE.fullmatch(log.path.name):
+        return [f"{why}: a renamed or copied log"]
+    return []
+
+
+def _name_notes(log: SessionLog) -> list[str]:
+    """A file given a name of another shape (``pilot-3.jsonl``) is only noted."""
+    why = _misnamed(log)
+    if why and not SESSION_NAME_SHAPE.fullmatch(log.path.name):
+        return [why]
+    return []
 
 
 def trust_notes(path: str | Path) -> list[str]:
