@@ -46,6 +46,8 @@ SMALL_RUN = ["--n", "3", "--studies", "1", "--jobs", "1", "--teacher", "adaptive
     (["--studies", "50000"], ["--studies: the run would simulate 22600000 sessions; at most"]),
     (["--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
     (["--out", "/dev/null"], ["/dev/null: is not a folder"]),
+    (["--alpha", "nan"], ["--alpha: nan is not a number"]),
+    (["--target", "nan"], ["--target: nan is not a number"]),
     (["--out", "/proc/1/x"], ["/proc/1/x", "cannot write the power run's files"]),
 ])
 def test_power_refuses_hostile_arguments_with_one_error_line(args, fragments, tmp_path):

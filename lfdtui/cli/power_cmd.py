@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import time
 from pathlib import Path
 from typing import Callable, Optional
@@ -82,6 +83,9 @@ def power(
 
     group_sizes, names = _bounded_run(sizes, studies, teacher)
     jobs = check_jobs(jobs)
+    for option, value in (("--alpha", alpha), ("--target", target)):
+        if not math.isfinite(value):  # click's range lets NaN through
+            raise LfdError(f"{value} is not a number", where=option)
     for name in names:
         if name not in teachers() or not uses_population(name):
             raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
