@@ -47,7 +47,7 @@ def open_regular(path: str | Path, max_bytes: int, what: str,
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise error(f"is a symbolic link; {what} is never read through a link",
-                        where=where, hint=f"put {what} itself in the sessions folder") from None
+                        where=where, hint="copy the file itself into the folder") from None
         raise error(f"cannot read {what}: {exc.strerror or exc}", where=where) from None
     except ValueError as exc:  # a NUL in the name
         raise error(f"cannot read {what}: {exc}", where=where) from None
