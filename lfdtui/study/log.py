@@ -19,7 +19,6 @@ and ignored; `SessionWriter.reopen` removes it before appending.
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import json
 import math
@@ -39,6 +38,8 @@ from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.oslock import lock_log, still_names
+from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
 from lfdtui.study.vocab import NAME_PATTERN
 
 LOG_SCHEMA_VERSION = 3
@@ -386,6 +387,11 @@ class SessionWriter:
         name = session_file_name(record["participant"], record["study_name"],
                                  parse_utc(record["started_utc"]))
         line = encode_line(record)
+        too_long = _unreadable(line, 0)
+        if too_long:
+            raise LfdError(f"the session header would be {too_long}; no session was started",
+                           where=str(Path(sessions_dir) / name),
+                           hint="use a smaller map and study file")
         try:
             sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
@@ -403,15 +409,17 @@ class SessionWriter:
             raise LfdError(f"cannot create the session log: {exc.strerror}",
                            where=str(path)) from None
         try:
+            lock_log(fd, path)
             write_all(fd, line)
             os.fsync(fd)
-        except OSError as exc:
+        except (OSError, LfdError) as exc:
             os.close(fd)
             try:
                 path.unlink()
             except OSError:
                 pass
-            raise LfdError(f"cannot write the session log: {exc.strerror}; no session was started",
+            raise LfdError(f"cannot write the session log: {getattr(exc, 'strerror', exc)}; "
+                           "no session was started",
                            where=str(path), hint="check the free disk space and permissions") from None
         _fsync_dir(sessions_dir)
         return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
@@ -426,19 +434,23 @@ class SessionWriter:
         last event's value.
         """
         path = Path(path)
-        log = read_log(path)
+        fd = _open_to_append(path)
+        try:
+            log = read_log(path)  # under the log's lock: nobody appends while it is read
+            if not still_names(path, fd):
+                raise LfdError("the session log was replaced while it was opened",
+                               where=str(path), hint="resume again")
+        except LfdError:
+            os.close(fd)
+            raise
         actual = log.events[-1]["seq"] if log.events else 0
         if actual != last_seq:
+            os.close(fd)
             raise LfdError(f"the log's last event has seq {actual}, not {last_seq}",
                            where=str(path), hint="read the log again before resuming")
         t_offset = 0.0
         if log.events and isinstance(log.events[-1].get("t_mono"), (int, float)):
             t_offset = float(log.events[-1]["t_mono"])
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW)
-        except OSError as exc:
-            raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
-                           where=str(path)) from None
         try:
             size = os.fstat(fd).st_size
             if log.truncated_tail is not None:
@@ -489,6 +501,13 @@ class SessionWriter:
         if self.chain is not None:
             event["prev"] = self.last_digest
         line = encode_line(event)
+        too_long = _unreadable(line, self._size)
+        if too_long:
+            kept = f"everything up to event {self._seq} is kept" if self._seq else "the header is kept"
+            self._failed = (f"the session stopped safely: its {event_type} record would be "
+                            f"{too_long}, so it was not written; {kept}")
+            raise LfdError(self._failed, where=str(self.path),
+                           hint="use a smaller map (lfdtui study check shows the bound)")
         try:
             write_all(self._fd, line)
             os.fsync(self._fd)
@@ -535,6 +554,34 @@ class SessionWriter:
             self.close()
         except Exception:
             pass
+
+
+def _open_to_append(path: Path) -> int:
+    """An fd appending to the regular file `path` (no link followed), holding its lock."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
+                       where=str(path)) from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise LfdError("is not a regular file; it is never appended to", where=str(path))
+        lock_log(fd, path)
+    except LfdError:
+        os.close(fd)
+        raise
+    return fd
+
+
+def _unreadable(line: bytes, size: int) -> str | None:
+    """Why `line` (with its newline), appended to a log of `size` bytes, would make a log the
+    reader refuses (`MAX_LINE_BYTES`, `MAX_LOG_BYTES`), or None."""
+    if len(line) > MAX_LINE_BYTES:
+        return f"a line of {len(line)} bytes; the log reader takes at most {MAX_LINE_BYTES}"
+    if size + len(line) > MAX_LOG_BYTES:
+        return (f"past {MAX_LOG_BYTES} bytes of log ({size} written); the log reader takes "
+                f"at most {MAX_LOG_BYTES}")
+    return None
 
 
 def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:
@@ -588,8 +635,6 @@ MAX_LINE_BYTES = 8 << 20
 """A log line is at most 8 MiB (a header with a 1 MiB map, a ``learned`` record of a
 128x128 world is about 1 MiB); a longer line is refused without being read whole."""
 MAX_HEADER_BYTES = MAX_LINE_BYTES
-MAX_LOG_BYTES = 256 << 20
-"""A session log is at most 256 MiB (a session on the default map is about 100 KiB)."""
 
 
 class NeverStarted(LogError):
@@ -598,32 +643,13 @@ class NeverStarted(LogError):
 
 
 def open_log_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES):
-    """A binary file object of the session log at `path`, refusing what a log never is.
-
-    Not followed: a symlink (it could point outside the sessions folder). Refused: anything
-    but a regular file (a FIFO would block for ever, /dev/zero never ends), and a file over
-    `max_bytes`. Errors are LogError naming the path.
-    """
-    where = str(path)
+    """A binary file object of the session log at `path`, refusing what a log never is
+    (`lfdtui.study.safefile.open_regular`: a symlink, a FIFO or device, a file over
+    `max_bytes`). Errors are LogError naming the path."""
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+        return open_regular(path, max_bytes, "a session log", LogError)
     except FileNotFoundError:
-        raise LogError("no such session log", where=where) from None
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise LogError("is a symbolic link; session logs are never followed through links",
-                           where=where, hint="copy the log itself into the sessions folder") from None
-        raise LogError(f"cannot read the session log: {exc.strerror or exc}", where=where) from None
-    info = os.fstat(fd)
-    problem = None
-    if not stat.S_ISREG(info.st_mode):
-        problem = "is not a regular file (a pipe, device or folder is never a session log)"
-    elif info.st_size > max_bytes:
-        problem = f"is {info.st_size} bytes; a session log is at most {max_bytes} bytes"
-    if problem:
-        os.close(fd)
-        raise LogError(problem, where=where)
-    return os.fdopen(fd, "rb")
+        raise LogError("no such session log", where=str(path)) from None
 
 
 def _raw_lines(path: Path) -> tuple[list[bytes], bytes | None]:
@@ -677,9 +703,11 @@ def read_log(path: str | Path) -> SessionLog:
         if not text.strip():
             raise LogError("empty line", where=where)
         try:
-            record = json.loads(text)
+            record = loads_strict(text)
         except json.JSONDecodeError as exc:
             raise LogError(f"not valid JSON: {exc.msg} at column {exc.colno}", where=where) from None
+        except StrictJsonError as exc:
+            raise LogError(f"not valid JSON for a log: {exc}", where=where) from None
         except (ValueError, RecursionError) as exc:  # e.g. a 5000-digit number, deep nesting
             raise LogError(f"not valid JSON: {_json_problem(exc)}", where=where) from None
         if not isinstance(record, dict):
@@ -783,6 +811,7 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
     """
     log = read_log(path)
     problems = [f"line 1 (header): {p}" for p in _schema_problems(log.header, "header")]
+    problems.extend(_name_problems(log))
     expected = 1
     previous_t: float | None = None
     for index, event in enumerate(log.events):
@@ -802,7 +831,7 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
                 problems.append(f"line {line}: t_mono {t} is before the previous event's "
                                 f"{previous_t} (the clock went backwards)")
             previous_t = t
-    notes = []
+    notes = trust_notes(log.path) + _name_notes(log)
     if log.truncated_tail is not None:
         notes.append(f"line {len(log.events) + 2}: half-written last line ignored "
                      f"({len(log.truncated_tail_bytes)} bytes)")
@@ -818,6 +847,61 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
     return LogCheck(log, problems, notes)
 
 
+SESSION_NAME_SHAPE = re.compile(r".+_\d{8}T\d{6}Z\.jsonl")
+"""A file named like a session log (`session_file_name`): ``..._20261212T231500Z.jsonl``."""
+
+
+def _misnamed(log: SessionLog) -> str | None:
+    """Why the file name is not the one its header gives (`session_file_name`), or None."""
+    header = log.header
+    try:
+        expected = session_file_name(header["participant"], header["study_name"],
+                                     parse_utc(header["started_utc"]))
+    except (LfdError, KeyError, TypeError, ValueError, AttributeError):
+        return None  # the header's own problems are reported by the schema check
+    if log.path.name == expected:
+        return None
+    return f"the file name {log.path.name!r} is not the one its header gives ({expected!r})"
+
+
+def _name_problems(log: SessionLog) -> list[str]:
+    """A file named like another session than its header's (a renamed or copied log, which
+    would be read as that session, and the real one as its duplicate) is a problem."""
+    why = _misnamed(log)
+    if why and SESSION_NAME_SHAPE.fullmatch(log.path.name):
+        return [f"{why}: a renamed or copied log"]
+    return []
+
+
+def _name_notes(log: SessionLog) -> list[str]:
+    """A file given a name of another shape (``pilot-3.jsonl``) is only noted."""
+    why = _misnamed(log)
+    if why and not SESSION_NAME_SHAPE.fullmatch(log.path.name):
+        return [why]
+    return []
+
+
+def trust_notes(path: str | Path) -> list[str]:
+    """Notes when other users could have changed the log: its folder is world-writable, or it
+    is another user's and world-writable (the checks still pass; the files promise less)."""
+    path, notes = Path(path), []
+    try:
+        folder, info = os.stat(path.parent), os.stat(path, follow_symlinks=False)
+    except OSError:
+        return notes
+    if folder.st_mode & stat.S_IWOTH and not folder.st_mode & stat.S_ISVTX:
+        notes.append(f"the folder {path.parent} can be written by any user (mode "
+                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted, replaced "
+                     "or removed logs there")
+    elif folder.st_mode & stat.S_IWOTH:
+        notes.append(f"the folder {path.parent} is shared with every user (mode "
+                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted logs there")
+    if info.st_uid != os.geteuid() and info.st_mode & stat.S_IWOTH:
+        notes.append(f"the log belongs to another user (uid {info.st_uid}) and any user can "
+                     f"write it (mode {stat.S_IMODE(info.st_mode):o})")
+    return notes
+
+
 # --------------------------------------------------------------------------- finding
 
 
@@ -829,7 +913,7 @@ def read_header(path: str | Path) -> dict | None:
             first = handle.readline(MAX_HEADER_BYTES + 1)
         if not first.endswith(b"\n"):
             return None
-        record = json.loads(first.decode("utf-8"))
+        record = loads_strict(first.decode("utf-8"))
     except (LogError, OSError, ValueError, RecursionError):
         return None
     if isinstance(record, dict) and record.get("type") == "header":
