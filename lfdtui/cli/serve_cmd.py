@@ -26,6 +26,7 @@ from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOpt
                                assignment_mode, check_public_url, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SERVED_ENV
+from lfdtui.tui.size_bound import DEFAULT_MAX_SIZE, SIZE_CEILING, parse_size
 
 TITLE = "lfdtui study"
 KIOSK_WARNING = ("--open: anyone who can open {url} can start a session under any id. Only "
@@ -40,9 +41,10 @@ _FONT_LINK = re.compile(r'\s*<link\s+rel="stylesheet"\s+href="https://fonts\.goo
                         r'\s*/?>', re.IGNORECASE)
 
 
-def exit_with_server(interval: float = 1.0) -> None:
+def exit_with_server(interval: float = 1.0, grace: float = 5.0) -> None:
     """In a tab's app: end the app (SIGTERM, which Textual's web driver turns into a normal
-    exit) once its parent, the server, is gone.
+    exit) once its parent, the server, is gone; after `grace` seconds more, kill the app's
+    process group (the server starts each app as the leader of its own).
 
     textual-serve stops its apps when a tab closes or the server shuts down, but a server that
     is killed or crashes leaves them running for ever: the web driver ignores the end of its
@@ -56,6 +58,9 @@ def exit_with_server(interval: float = 1.0) -> None:
         while os.getppid() == parent:
             time.sleep(interval)
         os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(grace)
+        if os.getpgrp() == os.getpid():
+            os.killpg(os.getpid(), signal.SIGKILL)
 
     threading.Thread(target=watch, name="lfdtui-exit-with-server", daemon=True).start()
 
@@ -119,6 +124,10 @@ def serve(
     idle_minutes: float = typer.Option(30.0, "--idle-timeout", min=0.05, help="Minutes "
                                        "without a key before a tab is closed (its session "
                                        "stays resumable with the same link)."),
+    max_size: str = typer.Option("{}x{}".format(*DEFAULT_MAX_SIZE), "--max-size",
+                                 help="The largest terminal a tab's app lays out for, "
+                                 "COLUMNSxROWS (at most {}x{}); a bigger browser window "
+                                 "shows the app in its top-left corner.".format(*SIZE_CEILING)),
 ) -> None:
     """Serve the study to web browsers; each participant opens their own link.
 
@@ -134,6 +143,10 @@ def serve(
 
     if not 1 <= port <= 65535:
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
+    size_bound = parse_size(max_size)
+    if size_bound is None:
+        raise LfdError(f"{max_size!r} is not COLUMNSxROWS within "
+                       "{}x{}".format(*SIZE_CEILING), where="--max-size", hint="e.g. 300x100")
     config = load_study(study)             # a bad study file fails now, not in every tab
     folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
@@ -154,7 +167,8 @@ def serve(
         server = StudyServer(config=config, study=study.resolve() if study else None,
                              sessions=folder, condition=assignment_mode(condition, config.condition),
                              open_mode=open_mode, max_sessions=max_sessions or default_max_sessions(),
-                             idle_seconds=idle_minutes * 60, templates=page_templates(Path(templates)),
+                             idle_seconds=idle_minutes * 60, max_size=size_bound,
+                             templates=page_templates(Path(templates)),
                              host=host, port=port, public_url=url, title=TITLE)
         try:
             server.serve()

@@ -14,18 +14,31 @@ Routes (`lfdtui.cli.common.PERSONAL_PATH`, `GENERAL_PATH`):
 
 Every request must carry the public URL's Host, and any Origin must be the public URL's (a
 websocket must have one): a cross-site page or a rebound DNS name is refused. At most
-`max_sessions` apps run at once (a clear page when full); one tab per participant (a newer tab
-of the same link takes over, the older one is closed); a tab without a key for `idle_seconds`
-is closed (the session stays resumable through the same link).
+`max_sessions` apps run at once (a clear page when full; an app counts until its process has
+ended); one tab per participant (a newer tab of the same link takes over, the older one is
+closed); a tab without a key for `idle_seconds` is closed (the session stays resumable through
+the same link).
+
+What a tab may ask for is bounded: the terminal size (the websocket's ``width`` / ``height``
+and every ``resize`` message) is clamped to `max_size` (the app clamps again, for sizes typed
+into its input); a message is at most `MAX_MESSAGE_BYTES`; at most `MESSAGES_PER_SECOND` are
+relayed (more wait); one pending websocket per link; at most `MAX_TICKETS` general-link pages
+waiting for their websocket. A size that is not a whole number from 1 is refused (400); a
+message no page sends (not JSON, binary, a bad size) closes the tab (1008). When a tab closes,
+its app has `QUIT_SECONDS` to quit, then its process group is killed (the log stays resumable).
 """
 
 from __future__ import annotations
 
 import asyncio
 import html
+import json
 import logging
+import os
+import re
 import secrets
 import shlex
+import signal
 import sys
 import time
 import urllib.parse
@@ -34,16 +47,29 @@ from pathlib import Path
 
 import aiohttp_jinja2
 import jinja2
-from aiohttp import WSMsgType, web
+from aiohttp import WSCloseCode, WSMsgType, web
 from textual_serve.app_service import AppService
 from textual_serve.server import Server, to_int
 
 from lfdtui.cli.common import GENERAL_PATH, PERSONAL_PATH
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.links import LinkStore, valid_param_value
+from lfdtui.tui.size_bound import MAX_SIZE_ENV, bounded
 
 TICKET_SECONDS = 600.0
 """How long a general link's page may take to open its websocket."""
+MAX_TICKETS = 1000
+"""General-link pages at most waiting for their websocket (more get the 'busy' page)."""
+MAX_MESSAGE_BYTES = 64 * 1024
+"""The largest message a tab may send (a paste; a key is a few bytes); larger closes it."""
+MESSAGES_PER_SECOND = 200
+"""Messages relayed a second at most (keys, mouse moves); a faster tab's wait."""
+QUIT_SECONDS = 2.0
+"""How long a closed tab's app may take to quit before its process group is killed."""
+DEFAULT_SIZE = (80, 24)
+"""(columns, rows) of a websocket that names no size (textual-serve's default)."""
+APP_DRIVER = "lfdtui.tui.driver:BoundedWebDriver"
+_WHOLE_NUMBER = re.compile(r"[0-9]{1,9}")
 PAGES = {
     "invalid": (404, "This link is not valid",
                 "Please open the link exactly as you were given it. If it still does not work, "
@@ -53,6 +79,10 @@ PAGES = {
              "stays valid."),
     "refused": (403, "Refused",
                 "This page may only be opened from the study's own address."),
+    "bad": (400, "Bad request",
+            "This request was not made by the study's page. Please open your link again."),
+    "opening": (429, "Already opening",
+                "This link is opening in another window right now. Please wait a moment."),
 }
 
 
@@ -62,15 +92,89 @@ class Tab:
 
     key: str
     websocket: web.WebSocketResponse
-    service: AppService | None = None
+    service: TabApp | None = None
     done: asyncio.Event = field(default_factory=asyncio.Event)
     first_output: float | None = None
     """When the app first drew (monotonic seconds): the idle clock starts then."""
 
     async def to_browser(self, data: bytes) -> None:
+        """The app's output to the browser (see `send`)."""
         if self.first_output is None:
             self.first_output = time.monotonic()
-        await self.websocket.send_bytes(data)
+        await self.send(data)
+
+    async def send(self, data: bytes | str) -> None:
+        """`data` to the browser; dropped once the tab is closed, so the app is never blocked
+        writing while it is asked to quit."""
+        if self.websocket.closed:
+            return
+        try:
+            await (self.websocket.send_bytes(data) if isinstance(data, bytes)
+                   else self.websocket.send_str(data))
+        except ConnectionError:
+            pass
+
+
+class TabApp(AppService):
+    """textual-serve's app process, in its own process group, with lfdtui's size-bounded
+    driver, ended for sure (`end`)."""
+
+    def __init__(self, command: str, *, max_size: tuple[int, int], **kwargs):
+        super().__init__(command, **kwargs)
+        self.max_size = max_size
+
+    def _build_environment(self, width: int = 80, height: int = 24) -> dict[str, str]:
+        environment = super()._build_environment(width, height)
+        environment["TEXTUAL_DRIVER"] = APP_DRIVER
+        environment[MAX_SIZE_ENV] = "{}x{}".format(*self.max_size)
+        return environment
+
+    async def _open_app_process(self, width: int = 80, height: int = 24):  # type: ignore[no-untyped-def]
+        self._process = process = await asyncio.create_subprocess_shell(
+            self.command, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.PIPE, env=self._build_environment(width, height),
+            process_group=0)
+        self._stdin = process.stdin
+        return process
+
+    async def end(self) -> None:
+        """Ask the app to quit; after `QUIT_SECONDS` kill its process group; return once the
+        process has ended."""
+        process = self._process
+        if process is None:
+            return
+        await self._download_manager.cancel_app_downloads(app_service_id=self.app_service_id)
+        try:
+            await asyncio.wait_for(self._quit(), QUIT_SECONDS)
+        except asyncio.TimeoutError:
+            try:
+                os.killpg(process.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        await process.wait()
+        if self._task is not None:
+            await self._task          # its output is read to the end
+            self._task = None
+
+    async def _quit(self) -> None:
+        await self.send_meta({"type": "quit"})
+        await self._process.wait()
+
+
+class Throttle:
+    """At most `rate` events a second on average (`rate` at once): `take` waits for a turn."""
+
+    def __init__(self, rate: float):
+        self.rate, self.tokens, self.last = rate, rate, time.monotonic()
+
+    async def take(self) -> None:
+        now = time.monotonic()
+        self.tokens = min(self.rate, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens < 1:
+            await asyncio.sleep((1 - self.tokens) / self.rate)
+            self.tokens, self.last = 1.0, time.monotonic()
+        self.tokens -= 1
 
 
 @dataclass(frozen=True)
@@ -92,6 +196,47 @@ def message_page(kind: str, detail: str = "") -> web.Response:
     return web.Response(status=status, text=body, content_type="text/html", headers=headers)
 
 
+def requested_size(query) -> tuple[int, int] | None:  # type: ignore[no-untyped-def]
+    """The (columns, rows) a websocket's query asks for (`DEFAULT_SIZE` where not named);
+    None unless each named one is a whole number from 1."""
+    size = []
+    for name, default in zip(("width", "height"), DEFAULT_SIZE):
+        text = query.get(name)
+        if text is None:
+            size.append(default)
+        elif _WHOLE_NUMBER.fullmatch(text) and int(text) >= 1:
+            size.append(int(text))
+        else:
+            return None
+    return size[0], size[1]
+
+
+def message_size(payload: object) -> tuple[int, int] | None:
+    """The (columns, rows) of a ``resize`` message's payload; None unless it holds whole
+    numbers from 1 as ``width`` and ``height``."""
+    if not isinstance(payload, dict):
+        return None
+    size = payload.get("width"), payload.get("height")
+    if all(type(n) is int and n >= 1 for n in size):
+        return size[0], size[1]
+    return None
+
+
+def parse_message(message) -> tuple[str | None, object]:  # type: ignore[no-untyped-def]
+    """A page's message ``[kind, payload]`` (textual.js: ["stdin", text], ["resize", {...}],
+    ["ping", text], ["focus"], ...) as (kind, payload or None); (None, None) when it is not
+    one (binary, not JSON, not a list starting with a name)."""
+    if message.type != WSMsgType.TEXT:
+        return None, None
+    try:
+        value = json.loads(message.data)
+    except (ValueError, RecursionError):       # RecursionError: nested too deep
+        return None, None
+    if not isinstance(value, list) or not value or not isinstance(value[0], str):
+        return None, None
+    return value[0], value[1] if len(value) > 1 else None
+
+
 def host_of(public_url: str) -> str:
     """The Host header browsers send for `public_url` (lower case, default port left out)."""
     parts = urllib.parse.urlsplit(public_url)
@@ -111,15 +256,18 @@ class StudyServer(Server):
 
     def __init__(self, *, config: StudyConfig, study: Path | None, sessions: Path,
                  condition: str, open_mode: bool, max_sessions: int, idle_seconds: float,
-                 templates: Path, host: str, port: int, public_url: str, title: str):
+                 max_size: tuple[int, int], templates: Path, host: str, port: int,
+                 public_url: str, title: str):
         super().__init__("", host=host, port=port, title=title, public_url=public_url,
                          templates_path=templates)
         self.config, self.study, self.sessions = config, study, sessions
         self.condition, self.open_mode = condition, open_mode
         self.max_sessions, self.idle_seconds = max_sessions, idle_seconds
+        self.max_size = max_size
         self.links = LinkStore(sessions)
         self.expected_host, self.expected_origin = host_of(public_url), origin_of(public_url)
         self.tabs: dict[str, Tab] = {}
+        self.opening: set[str] = set()
         self.tickets: dict[str, tuple[float, Entry]] = {}
         self.handlers: set[asyncio.Task] = set()
         self.admission = asyncio.Lock()
@@ -156,6 +304,8 @@ class StudyServer(Server):
             response = message_page("refused")
         elif (origin is not None or websocket) and origin != self.expected_origin:
             response = message_page("refused")
+        elif websocket and requested_size(request.query) is None:
+            response = message_page("bad")        # before any link is looked at: no oracle
         else:
             try:
                 response = await handler(request)
@@ -218,9 +368,9 @@ class StudyServer(Server):
                       tuple((n, request.query[n]) for n in names))
         if any(link["participant"] == entry.participant for link in self.links.records()["links"]):
             return message_page("invalid")      # a platform id never opens a personal link's session
-        if self.busy(entry.participant):
-            return message_page("full")
         self._forget_old_tickets()
+        if self.busy(entry.participant) or len(self.tickets) >= MAX_TICKETS:
+            return message_page("full")
         ticket = secrets.token_urlsafe(24)
         self.tickets[ticket] = (time.monotonic() + TICKET_SECONDS, entry)
         return self.page(request, f"{GENERAL_PATH}{token}/ws/{ticket}")
@@ -258,42 +408,56 @@ class StudyServer(Server):
         """Admit the tab (capacity; a newer tab of the same participant replaces the older),
         run its app until the tab closes, goes idle, or the server stops."""
         key = entry.participant or f"kiosk-{secrets.token_hex(8)}"
-        async with self.admission:
-            old = self.tabs.get(key)
-            if old is not None:
-                await old.websocket.close()          # its handler stops its app
-                await old.done.wait()
-            if len(self.tabs) >= self.max_sessions:
-                return message_page("full")
-            websocket = web.WebSocketResponse(heartbeat=15)
-            tab = self.tabs[key] = Tab(key, websocket)
+        if key in self.opening:
+            return message_page("opening")           # one pending websocket per link
+        self.opening.add(key)
+        try:
+            tab = await self.admit(key)
+        finally:
+            self.opening.discard(key)
+        if tab is None:
+            return message_page("full")
+        websocket = tab.websocket
         task = asyncio.current_task()
         self.handlers.add(task)
         try:
             await websocket.prepare(request)
-            tab.service = AppService(self.tab_command(entry), write_bytes=tab.to_browser,
-                                     write_str=websocket.send_str, close=websocket.close,
-                                     download_manager=self.download_manager)
-            await tab.service.start(to_int(request.query.get("width", "80"), 80),
-                                    to_int(request.query.get("height", "24"), 24))
+            tab.service = TabApp(self.tab_command(entry), max_size=self.max_size,
+                                 write_bytes=tab.to_browser, write_str=tab.send,
+                                 close=websocket.close, download_manager=self.download_manager)
+            await tab.service.start(*bounded(*requested_size(request.query), self.max_size))
             await self.relay(tab)
         except asyncio.CancelledError:
             await websocket.close()
         finally:
             if tab.service is not None:
-                await tab.service.stop()
+                await tab.service.end()              # counted until its process is gone
             self.handlers.discard(task)
             if self.tabs.get(key) is tab:
                 del self.tabs[key]
             tab.done.set()
         return websocket
 
+    async def admit(self, key: str) -> Tab | None:
+        """A new tab for `key` (its older tab closed and its app ended first); None when
+        `max_sessions` apps still run."""
+        async with self.admission:
+            old = self.tabs.get(key)
+            if old is not None:
+                await old.websocket.close()          # its handler ends its app
+                await old.done.wait()
+            if len(self.tabs) >= self.max_sessions:
+                return None
+            websocket = web.WebSocketResponse(heartbeat=15, max_msg_size=MAX_MESSAGE_BYTES)
+            tab = self.tabs[key] = Tab(key, websocket)
+            return tab
+
     async def relay(self, tab: Tab) -> None:
         """The browser's messages to the app until the tab closes or sends no key for
         `idle_seconds` after the app first drew (textual.js: ["stdin", text], ["resize",
         {...}], ["ping", x], ...)."""
         websocket, service = tab.websocket, tab.service
-        last_key = 0.0
+        last_key, throttle = 0.0, Throttle(MESSAGES_PER_SECOND)
         while True:
             since = max(last_key, tab.first_output or time.monotonic())
             left = since + self.idle_seconds - time.monotonic()
@@ -305,23 +469,22 @@ class StudyServer(Server):
                     continue
                 await websocket.close()              # idle: the session stays resumable
                 return
-            if message.type != WSMsgType.TEXT:
-                if message.type in (WSMsgType.CLOSE, WSMsgType.CLOSING, WSMsgType.CLOSED,
-                                    WSMsgType.ERROR):
-                    return
-                continue
-            try:
-                kind, *rest = message.json()
-            except (ValueError, TypeError):
-                continue
-            if kind == "stdin" and rest and isinstance(rest[0], str):
+            if message.type in (WSMsgType.CLOSE, WSMsgType.CLOSING, WSMsgType.CLOSED,
+                                WSMsgType.ERROR):
+                return
+            await throttle.take()
+            kind, payload = parse_message(message)
+            if kind == "stdin" and isinstance(payload, str):
                 last_key = time.monotonic()
-                await service.send_bytes(rest[0].encode("utf-8"))
-            elif kind == "resize" and rest and isinstance(rest[0], dict):
-                await service.set_terminal_size(to_int(str(rest[0].get("width")), 80),
-                                                to_int(str(rest[0].get("height")), 24))
-            elif kind == "ping" and rest:
-                await websocket.send_json(["pong", rest[0]])
+                await service.send_bytes(payload.encode("utf-8", "replace"))
+            elif kind == "resize" and message_size(payload) is not None:
+                await service.set_terminal_size(*bounded(*message_size(payload), self.max_size))
+            elif kind == "ping" and isinstance(payload, str):
+                await websocket.send_json(["pong", payload])
+            elif kind in ("stdin", "resize", "ping", None):
+                await websocket.close(code=WSCloseCode.POLICY_VIOLATION,
+                                      message=b"not a message of the study's page")
+                return
 
     def tab_command(self, entry: Entry) -> str:
         """The shell command of a tab's app (``exec``: the app's parent is the server)."""

@@ -10,6 +10,12 @@
 - a hangup ends the app even when it was started with SIGHUP ignored (``nohup``, some
   launchers): without its terminal a session has nobody to answer it, and every event was
   already fsynced, so the log is left valid and resumable (`restore_hangup`).
+
+Both drivers here (`StdoutDriver` in a terminal, `BoundedWebDriver` in a served browser tab)
+lay out for at most `lfdtui.tui.size_bound.max_size()` columns and rows, whatever the
+terminal, the browser or an in-band resize sequence typed into the input claims: a 30000 x
+30000 window grew the app by gigabytes in seconds. A bigger terminal shows the app in its
+top-left corner.
 """
 
 from __future__ import annotations
@@ -18,7 +24,12 @@ import os
 import signal
 import sys
 
+from textual import events
 from textual.drivers.linux_driver import LinuxDriver
+from textual.drivers.web_driver import WebDriver
+from textual.geometry import Size
+
+from lfdtui.tui.size_bound import bounded
 
 
 def terminal_size(default: tuple[int, int] = (80, 24)) -> tuple[int, int]:
@@ -48,21 +59,58 @@ def restore_hangup() -> None:
         signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
-class StdoutDriver(LinuxDriver):
+class BoundedSize:
+    """A driver mixin: every resize event (from the size the driver detects or from an
+    in-band sequence in the input) is clamped to `max_size()`."""
+
+    def process_message(self, message) -> None:  # type: ignore[no-untyped-def]
+        if isinstance(message, events.Resize):
+            message = bounded_resize(message)
+        super().process_message(message)  # type: ignore[misc]
+
+
+def bounded_resize(event: events.Resize) -> events.Resize:
+    """`event` with its size clamped to `max_size()` (itself when already within)."""
+    size = Size(*bounded(event.size.width, event.size.height))
+    if size == event.size:
+        return event
+    return events.Resize(size, size, pixel_size=event.pixel_size)
+
+
+class StdoutDriver(BoundedSize, LinuxDriver):
     """Textual's Linux driver drawing on stdout and sizing itself from the terminal."""
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._file = sys.__stdout__
+        self._size = self._get_terminal_size()     # the app's size until the first resize
 
     def _get_terminal_size(self) -> tuple[int, int]:
-        return terminal_size()
+        return bounded(*terminal_size())
 
     def stop_application_mode(self) -> None:
         # Blank the app's screen before leaving it: after resizes, tmux carried the top rows
         # of the last frame over to the shell's screen, above the prompt.
         self.write("\x1b[H\x1b[2J")
         super().stop_application_mode()
+
+
+class BoundedWebDriver(BoundedSize, WebDriver):
+    """Textual's web driver (a served browser tab), its sizes clamped to `max_size()`."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self._size is not None:                 # from $COLUMNS / $ROWS
+            self._size = bounded(*self._size)
+
+    def on_meta(self, packet_type: str, payload: dict[str, object]) -> None:
+        if packet_type == "resize":
+            width, height = payload.get("width"), payload.get("height")
+            if type(width) is not int or type(height) is not int:
+                return                             # not a size: ignored
+            columns, rows = bounded(width, height)
+            payload = {**payload, "width": columns, "height": rows}
+        super().on_meta(packet_type, payload)
 
 
 def driver_class() -> type | None:
