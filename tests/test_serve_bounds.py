@@ -226,16 +226,20 @@ async def test_a_size_that_is_not_a_whole_number_is_refused(rig_factory):
     assert find_sessions(rig.sessions, "P01") == []
 
 
-async def _protocol_violation(rig, send) -> tuple[int | None, str]:
-    """Open P01, let it draw, `send(ws)` something no page sends; the close code and text."""
+async def _protocol_violation(rig, send) -> int | None:
+    """Open P01, let it draw, `send(ws)` something no page sends; the close code."""
     async with aiohttp.ClientSession() as client:
         ws_url = await open_page(client, rig.link("P01"))
         async with client.ws_connect(ws_url + "?width=80&height=24", origin=rig.url) as ws:
             await Tab(ws).wait_for("Explanatory statement", 30)
             await send(ws)
-            async for msg in ws:
-                assert msg.type in (aiohttp.WSMsgType.BINARY, aiohttp.WSMsgType.TEXT), msg
-            return ws.close_code, ws.exception()
+            await asyncio.wait_for(drain(ws), 30)      # until the server closes it
+            return ws.close_code
+
+
+async def drain(ws) -> None:
+    async for msg in ws:
+        assert msg.type in (aiohttp.WSMsgType.BINARY, aiohttp.WSMsgType.TEXT), msg
 
 
 VIOLATIONS = {
@@ -253,7 +257,7 @@ VIOLATIONS = {
 @pytest.mark.parametrize("what", sorted(VIOLATIONS))
 async def test_a_message_no_page_sends_closes_the_tab(rig_factory, what):
     rig = rig_factory()
-    code, _ = await _protocol_violation(rig, VIOLATIONS[what])
+    code = await _protocol_violation(rig, VIOLATIONS[what])
     assert code == aiohttp.WSCloseCode.POLICY_VIOLATION
     await wait_until(lambda: app_processes(str(rig.sessions)) == [], 15, "the app ended")
     assert "Traceback" not in rig.log.read_text()
@@ -261,7 +265,7 @@ async def test_a_message_no_page_sends_closes_the_tab(rig_factory, what):
 
 async def test_a_message_too_big_closes_the_tab(rig_factory):
     rig = rig_factory()
-    code, _ = await _protocol_violation(
+    code = await _protocol_violation(
         rig, lambda ws: ws.send_str(json.dumps(["stdin", "x" * 100_000])))
     assert code == aiohttp.WSCloseCode.MESSAGE_TOO_BIG
     await wait_until(lambda: app_processes(str(rig.sessions)) == [], 15, "the app ended")
