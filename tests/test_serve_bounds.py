@@ -286,3 +286,17 @@ def test_a_terminal_larger_than_the_bound_gets_the_bound(tmp_path):
     finally:
         tmux("kill-server")
     assert header["terminal_size"] == list(DEFAULT_MAX_SIZE)
+
+
+async def _too_long(rig) -> int:
+    async with aiohttp.ClientSession() as client:
+        async with client.get(rig.link("P01") + "x" * 9000) as response:   # over aiohttp's 8190
+            return response.status
+
+
+async def test_a_malformed_request_is_one_line_in_the_log_without_its_token(rig_factory):
+    rig = rig_factory()
+    assert await _too_long(rig) == 400
+    await wait_until(lambda: "malformed" in rig.log.read_text(), 10, "the refusal logged")
+    text = rig.log.read_text()
+    assert "Traceback" not in text and rig.tokens["P01"] not in text, text

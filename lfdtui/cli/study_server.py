@@ -48,6 +48,7 @@ from pathlib import Path
 import aiohttp_jinja2
 import jinja2
 from aiohttp import WSCloseCode, WSMsgType, web
+from aiohttp.http_exceptions import HttpProcessingError
 from textual_serve.app_service import AppService
 from textual_serve.server import Server, to_int
 
@@ -237,6 +238,16 @@ def parse_message(message) -> tuple[str | None, object]:  # type: ignore[no-unty
     return value[0], value[1] if len(value) > 1 else None
 
 
+def one_line_client_errors(record: logging.LogRecord) -> bool:
+    """A log filter: a request aiohttp could not parse is logged as one line, without its
+    text (a too long line there may hold a link's token)."""
+    error = record.exc_info[1] if record.exc_info else None
+    if isinstance(error, HttpProcessingError):
+        record.msg, record.args, record.exc_info = "refused a malformed request (%s)", \
+            (error.code,), None
+    return True
+
+
 def host_of(public_url: str) -> str:
     """The Host header browsers send for `public_url` (lower case, default port left out)."""
     parts = urllib.parse.urlsplit(public_url)
@@ -273,10 +284,15 @@ class StudyServer(Server):
         self.admission = asyncio.Lock()
 
     def initialize_logging(self) -> None:
-        """textual-serve's logging without aiohttp's access log: its lines would hold every
-        link's token (the URL path)."""
+        """textual-serve's logging without aiohttp's access log (its lines would hold every
+        link's token: the URL path), without the variables of a traceback (a request's, a
+        token's), and a malformed request (a client's fault) as one line."""
         super().initialize_logging()
         logging.getLogger("aiohttp.access").setLevel(logging.WARNING)
+        logging.getLogger("aiohttp.server").addFilter(one_line_client_errors)
+        for handler in logging.getLogger().handlers:
+            if hasattr(handler, "tracebacks_show_locals"):
+                handler.tracebacks_show_locals = False
 
     # ---------------------------------------------------------------- the web app
     async def _make_app(self) -> web.Application:
