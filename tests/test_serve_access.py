@@ -311,11 +311,13 @@ async def _oracle(rig: Rig) -> None:
     store = LinkStore(rig.sessions)
     store.revoke("P02")
     general = store.create_general("PROLIFIC_PID")
+    code = display_code(rig.tokens["P03"])
+    wrong_code = code[:-1] + ("y" if code.endswith("x") else "x")     # one character off
     probes = {
         "unknown": f"/p/{'a' * 26}",
         "revoked": f"/p/{rig.tokens['P02']}",
         "an id": "/p/P01",
-        "an id's code": f"/p/{display_code(rig.tokens['P03'])[:-1]}x",
+        "an id's code": f"/p/{wrong_code}",
         "malformed": "/p/..%2f..%2fetc",
         "root": "/",
         "a general link as personal": f"/p/{general}",
