@@ -12,6 +12,8 @@ import json
 import os
 import re
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -30,9 +32,10 @@ aiohttp = pytest.importorskip("aiohttp")
 DEFAULT_MAX_SIZE = (300, 100)
 """(columns, rows): `lfdtui serve --max-size`'s default, the app's own bound too."""
 MEMORY_BOUND = 256 * 2 ** 20
-"""Bytes of resident memory a tab's app stays below: about 80 MB measured at 80 x 24 and
-about 95 MB at the 300 x 100 bound on the statement screen; unbounded, a 20000 x 20000 window
-passed this within seconds (on its way to gigabytes)."""
+"""Bytes of resident memory a tab's app stays below: its peak on the statement screen measured
+60 MiB at 80 x 24, 61 MiB at the 300 x 100 bound (67 MiB clamped to 1000 x 400), so this leaves
+four times that for a loaded machine; unbounded, a 20000 x 20000 window grew the app to 1.5 GiB
+in 12 s."""
 FOOTER_ROW = re.compile(rb"\x1b\[(\d+);\d+H(?:(?!\x1b\[\d+;\d+H).){0,400}?ctrl\+q", re.DOTALL)
 """The row the key bar (always the screen's last row, with "ctrl+q") is drawn on: Textual
 starts each line it draws with a cursor move (row first, 1-based)."""
@@ -300,3 +303,12 @@ async def test_a_malformed_request_is_one_line_in_the_log_without_its_token(rig_
     await wait_until(lambda: "malformed" in rig.log.read_text(), 10, "the refusal logged")
     text = rig.log.read_text()
     assert "Traceback" not in text and rig.tokens["P01"] not in text, text
+
+
+def test_a_bad_max_size_is_one_error_line(tmp_path):
+    for value in ("5000x3", "0x24", "300", "300x100x2", "-300x100"):
+        done = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--max-size", value,
+                               "--sessions", str(tmp_path)], capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 2 and done.stderr.startswith("error: --max-size: "), value
+        assert "within 1000x400" in done.stderr and "Traceback" not in done.stderr, value

@@ -11,9 +11,10 @@ MAX_SIZE_ENV = "LFDTUI_MAX_SIZE"
 """Environment variable with the largest size the app lays out for, ``COLUMNSxROWS``
 (``lfdtui serve --max-size`` sets it for its tabs)."""
 DEFAULT_MAX_SIZE = (300, 100)
-"""(columns, rows): wider than a 4K screen at a readable font needs for this app."""
+"""(columns, rows): more than this app's screens use (a 4K screen at a 13 px font)."""
 SIZE_CEILING = (1000, 400)
-"""(columns, rows) no setting may exceed (about 130 MB of app at this size, measured)."""
+"""(columns, rows) no setting may exceed: more than any screen shows (the app measured 67 MiB
+at this size on its first screen, 60 MiB at 80 x 24; unbounded, 1.5 GiB in 12 s)."""
 _SIZE = re.compile(r"([0-9]{1,5})x([0-9]{1,5})")
 
 
