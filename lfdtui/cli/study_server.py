@@ -130,7 +130,9 @@ class TabApp(AppService):
         environment[MAX_SIZE_ENV] = "{}x{}".format(*self.max_size)
         return environment
 
-    async def _open_app_process(self, width: int = 80, height: int = 24):  # type: ignore[no-untyped-def]
+    async def _open_app_process(self, width: int = 80,
+                                height: int = 24) -> asyncio.subprocess.Process:
+        """textual-serve's, with the app as the leader of a new process group."""
         self._process = process = await asyncio.create_subprocess_shell(
             self.command, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
             stderr=asyncio.subprocess.PIPE, env=self._build_environment(width, height),
