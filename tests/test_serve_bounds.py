@@ -312,3 +312,27 @@ def test_a_bad_max_size_is_one_error_line(tmp_path):
                               timeout=60)
         assert done.returncode == 2 and done.stderr.startswith("error: --max-size: "), value
         assert "within 1000x400" in done.stderr and "Traceback" not in done.stderr, value
+
+
+async def test_the_throttle_lets_a_burst_through_then_paces():
+    """`MESSAGES_PER_SECOND` at once pass without waiting; the next waits its share of a
+    second; a second later a whole burst passes again (a fake clock: no real waiting)."""
+    from lfdtui.cli.study_server import Throttle
+
+    clock, waits = [100.0], []
+
+    async def sleep(seconds: float) -> None:
+        waits.append(round(seconds, 9))
+        clock[0] += seconds
+    throttle = Throttle(200, clock=lambda: clock[0], sleep=sleep)
+    for _ in range(200):
+        await throttle.take()
+    assert waits == []
+    await throttle.take()
+    assert waits == [0.005]
+    clock[0] += 1.0
+    for _ in range(200):
+        await throttle.take()
+    assert waits == [0.005]
+    await throttle.take()
+    assert waits == [0.005, 0.005]

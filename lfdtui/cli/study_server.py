@@ -42,6 +42,7 @@ import signal
 import sys
 import time
 import urllib.parse
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -165,18 +166,21 @@ class TabApp(AppService):
 
 
 class Throttle:
-    """At most `rate` events a second on average (`rate` at once): `take` waits for a turn."""
+    """At most `rate` events a second on average (`rate` at once): `take` waits for a turn
+    (`clock` in seconds and `sleep` are the event loop's unless given)."""
 
-    def __init__(self, rate: float):
-        self.rate, self.tokens, self.last = rate, rate, time.monotonic()
+    def __init__(self, rate: float, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], Awaitable[None]] = asyncio.sleep):
+        self.rate, self.clock, self.sleep = rate, clock, sleep
+        self.tokens, self.last = rate, clock()
 
     async def take(self) -> None:
-        now = time.monotonic()
+        now = self.clock()
         self.tokens = min(self.rate, self.tokens + (now - self.last) * self.rate)
         self.last = now
         if self.tokens < 1:
-            await asyncio.sleep((1 - self.tokens) / self.rate)
-            self.tokens, self.last = 1.0, time.monotonic()
+            await self.sleep((1 - self.tokens) / self.rate)
+            self.tokens, self.last = 1.0, self.clock()
         self.tokens -= 1
 
 
