@@ -114,7 +114,7 @@ def join_on_a_terminal(sessions, typed: str) -> tuple[int, str]:
     three prompts: its exit status and everything it printed."""
     master, slave = os.openpty()
     env = {k: v for k, v in os.environ.items() if not k.startswith(("LFDTUI", "TEXTUAL"))}
-    process = subprocess.Popen([sys.executable, "-m", "lfdtui", "join", "--sessions",
+    process = subprocess.Popen([sys.executable, "-m", "lfdtui", "join", "--pilot", "--sessions",
                                 str(sessions)], stdin=slave, stdout=slave, stderr=slave,
                                env={**env, "TERM": "dumb"}, close_fds=True)
     os.close(slave)

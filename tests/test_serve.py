@@ -80,7 +80,7 @@ def served(tmp_path):
     sessions = tmp_path / "sessions"
     log = tmp_path / "serve.log"
     argv = [sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-            "--sessions", str(sessions), "--open"]
+            "--sessions", str(sessions), "--open", "--pilot"]   # the default study's statement
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", str(SERVER_LIFETIME), *argv]
     with open(log, "wb") as out:
@@ -262,7 +262,7 @@ def test_serve_refuses_a_port_in_use_and_a_bad_condition(tmp_path):
         busy.listen()
         port = busy.getsockname()[1]
         out = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-                              "--sessions", str(tmp_path / "s")], capture_output=True, text=True,
+                              "--sessions", str(tmp_path / "s"), "--pilot"], capture_output=True, text=True,
                              timeout=60, stdin=subprocess.DEVNULL)
     assert out.returncode == 2, out.stdout + out.stderr
     assert f"error: cannot listen on 127.0.0.1:{port}" in out.stderr

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Callable, Optional, TypeVar
 import typer
 
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir
+from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
 from lfdtui.study.vocab import AssignmentMode
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
@@ -73,6 +73,30 @@ def check_terminal() -> None:
         raise LfdError("the study app needs a terminal (its input and output are not one)",
                        hint="over SSH connect with ssh -t; for a session without a screen "
                             "use lfdtui simulate")
+
+
+PilotOption = Annotated[bool, typer.Option(
+    "--pilot", help="A pilot session: start even though the explanatory statement still has "
+                    "template parts such as [name, email].")]
+"""``--pilot`` of every command that starts or continues a participant's session."""
+
+
+def check_statement_filled(config, study: Optional[Path], pilot: bool) -> None:
+    """Refuse to start or continue a session whose study's explanatory statement still has
+    template parts ([name, email]) unless `pilot`: participants must not consent to a
+    statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
+    `serve`; a browser tab of `lfdtui serve` is not checked again (serve checked at its start).
+    """
+    from lfdtui.study.config import unfilled_parts
+
+    if pilot or served():
+        return
+    parts = [part for key, part in unfilled_parts(config) if key == "texts.explanatory_statement"]
+    if parts:
+        raise LfdError(f"the explanatory statement still has template parts: {', '.join(parts)}",
+                       where=f"{study or 'the default study'}: texts.explanatory_statement",
+                       hint="fill them in a study file (lfdtui study show --toml > study.toml), "
+                            "or add --pilot for a pilot session")
 
 
 def sessions_folder(sessions: Optional[Path]) -> Path:

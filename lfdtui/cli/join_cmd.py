@@ -16,8 +16,9 @@ from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
-                               assignment_mode, check_terminal, sessions_folder)
+from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
+                               StudyOption, assignment_mode, check_statement_filled,
+                               check_terminal, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
 from lfdtui.study.locations import served
@@ -27,6 +28,13 @@ REFUSED = ("That code or link does not open a study session. Check it and try ag
            "contact the researcher.")
 UNAVAILABLE = ("Your session cannot be opened right now. Please contact the researcher "
                "(nothing you did was lost).")
+NOT_OPEN = ("This study is not open yet (its information sheet is not finished). Please "
+            "contact the researcher.")
+"""What a participant is told when the study's statement still has template parts (the
+researcher's `lfdtui study check` names them)."""
+COME_BACK_BY_LINK = "To continue it later, open your link again."
+COME_BACK_BY_CODE = "To continue it later, connect again and type your participant code."
+"""How a participant comes back, as the quit dialog tells them (never a path or a command)."""
 TRIES = 3
 ENTRIES = ("link", "general_link")
 """How a participant came in: a personal link or code, or a platform's general link."""
@@ -43,6 +51,7 @@ def join(
     participant: Optional[str] = typer.Option(None, "--participant", hidden=True),
     entry: str = typer.Option("link", "--entry", hidden=True),
     params: list[str] = typer.Option([], "--param", hidden=True),
+    pilot: PilotOption = False,
 ) -> None:
     """Enter your own study session with your participant code (the SSH recipe's command).
 
@@ -55,6 +64,10 @@ def join(
     from lfdtui.study.config import load_study
 
     config = load_study(study)
+    try:
+        check_statement_filled(config, study, pilot)
+    except LfdError:
+        _tell(NOT_OPEN)
     folder = sessions_folder(sessions)
     check_terminal()
     if served():
@@ -123,6 +136,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
     from lfdtui.study.session import Session, ended_session, session_state
     from lfdtui.tui.app import run_app, run_new, run_read_only, wants_ascii
 
+    come_back = COME_BACK_BY_LINK if served() else COME_BACK_BY_CODE
     if entry not in ENTRIES:
         raise Refused()
     check_participant_id(participant)
@@ -135,10 +149,11 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
         extra = {"entry": entry}
         if parameters:
             extra["platform_parameters"] = parameters
-        run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra)
+        run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra,
+                come_back=come_back)
     elif state == "resumable":
         session, notes = Session.resume(folder, participant, config)
-        run_app(session, notes=[n for n in notes if str(folder) not in n])
+        run_app(session, notes=[n for n in notes if str(folder) not in n], come_back=come_back)
     else:
         run_read_only(ended_session(path))
 

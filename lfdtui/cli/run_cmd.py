@@ -7,23 +7,11 @@ from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (AsciiOption, ConditionOption, SessionsOption, StudyOption,
-                               assignment_mode, check_terminal, sessions_folder)
+from lfdtui.cli.common import (AsciiOption, ConditionOption, PilotOption, SessionsOption,
+                               StudyOption, assignment_mode, check_statement_filled,
+                               check_terminal, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import served
-
-
-def check_statement_filled(config, study: Optional[Path]) -> None:
-    """Refuse a study whose explanatory statement still has template parts ([name, email]):
-    participants must not consent to a statement without the researchers' contacts."""
-    from lfdtui.study.config import unfilled_parts
-
-    parts = [part for key, part in unfilled_parts(config) if key == "texts.explanatory_statement"]
-    if parts:
-        raise LfdError(f"the explanatory statement still has template parts: {', '.join(parts)}",
-                       where=f"{study or 'the default study'}: texts.explanatory_statement",
-                       hint="fill them in a study file (lfdtui study show --toml > study.toml), "
-                            "or add --pilot for a pilot session")
 
 
 def run(
@@ -35,9 +23,7 @@ def run(
     seed: Optional[int] = typer.Option(None, "--seed", help="The session's random seed "
                                        "(default: a fresh random one, logged in the header)."),
     ascii_only: AsciiOption = False,
-    pilot: bool = typer.Option(False, "--pilot", help="A pilot session: run even though the "
-                               "explanatory statement still has template parts such as "
-                               "[name, email]."),
+    pilot: PilotOption = False,
 ) -> None:
     """Run a study session for one participant in the terminal app (keyboard only).
 
@@ -53,8 +39,7 @@ def run(
     from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
-    if not pilot and not served():
-        check_statement_filled(config, study)
+    check_statement_filled(config, study, pilot)
     folder = sessions_folder(sessions)
     if participant is not None:
         check_participant_id(participant)

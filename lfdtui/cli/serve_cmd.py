@@ -22,8 +22,9 @@ from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
-                               assignment_mode, check_public_url, sessions_folder)
+from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
+                               StudyOption, assignment_mode, check_public_url,
+                               check_statement_filled, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SERVED_ENV
 
@@ -119,6 +120,7 @@ def serve(
     idle_minutes: float = typer.Option(30.0, "--idle-timeout", min=0.05, help="Minutes "
                                        "without a key before a tab is closed (its session "
                                        "stays resumable with the same link)."),
+    pilot: PilotOption = False,
 ) -> None:
     """Serve the study to web browsers; each participant opens their own link.
 
@@ -135,6 +137,7 @@ def serve(
     if not 1 <= port <= 65535:
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
     config = load_study(study)             # a bad study file fails now, not in every tab
+    check_statement_filled(config, study, pilot)   # and the tabs do not check again
     folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))

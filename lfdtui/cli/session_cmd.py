@@ -11,8 +11,9 @@ import typer
 from rich.console import Console
 from rich.progress import Progress
 
-from lfdtui.cli.common import (SessionsOption, StudyOption, check_terminal, choice,
-                               choice_metavar, sessions_folder)
+from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption,
+                               check_statement_filled, check_terminal, choice, choice_metavar,
+                               sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
 from lfdtui.study.config import load_study
@@ -118,6 +119,7 @@ def resume(
     population: PopulationOption = None,
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII characters only (a "
                                     "session started with --ascii resumes in ASCII anyway)."),
+    pilot: PilotOption = False,
 ) -> None:
     """Continue a session from its log: rebuild the state, log a resume, go on where it stopped.
 
@@ -135,6 +137,7 @@ def resume(
     if teacher:
         _resume_with_teacher(folder, participant, config, teacher, population)
         return
+    check_statement_filled(config, study, pilot)
     session, notes = Session.resume(folder, participant, config)
     _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app

@@ -55,6 +55,10 @@ FINAL_HOLD = 1.5
 before the next screen (practice feedback, robot performance) replaces it."""
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
+COME_BACK = ("To continue it later, open your link again (or connect and type your code "
+             "again).")
+"""How a remote participant comes back, as the quit dialog says it (an entry point may say it
+more exactly: `LfdApp`'s `come_back`)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
 REDIRECT_NOTE = "completion: the browser was sent to"
 
@@ -99,10 +103,13 @@ class LfdApp(App):
                  ascii_only: bool = False, animation: str | None = None,
                  notes: list[str] | None = None,
                  header_extra: dict | None = None, remote: bool | None = None,
-                 final_hold: float = FINAL_HOLD, driver_class: type | None = None):
+                 final_hold: float = FINAL_HOLD, driver_class: type | None = None,
+                 come_back: str | None = None):
         super().__init__(driver_class=driver_class)
         self.header_extra = header_extra
-        self.remote = remote_session() if remote is None else remote
+        # `come_back`: the participant's way back (their link or code); the session is remote
+        self.remote = come_back is not None or (remote_session() if remote is None else remote)
+        self.come_back = come_back or COME_BACK
         self.experimenter_unlocked = False
         self.session = session
         self.config = config or (session.engine.config if session is not None else load_study(None))
@@ -378,8 +385,7 @@ class LfdApp(App):
             self.exit()
             return
         message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
-                   if not self.remote else "The session is saved. To continue it later, open "
-                   "your link again (or connect and type your code again).")
+                   if not self.remote else f"The session is saved. {self.come_back}")
 
         def answered(yes: bool | None) -> None:
             if yes:
@@ -635,10 +641,10 @@ def _in_terminal() -> dict:
 
 
 def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
-            sessions_dir: Path | None = None) -> None:
+            sessions_dir: Path | None = None, come_back: str | None = None) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
     app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
-                 notes=notes, sessions_dir=sessions_dir, **_in_terminal())
+                 notes=notes, sessions_dir=sessions_dir, come_back=come_back, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -647,11 +653,13 @@ def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | No
 
 
 def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, condition: str,
-            seed: int | None, ascii_only: bool, header_extra: dict | None = None) -> None:
-    """Run the app for a new session (``lfdtui run``; `header_extra`: ``lfdtui join``'s)."""
+            seed: int | None, ascii_only: bool, header_extra: dict | None = None,
+            come_back: str | None = None) -> None:
+    """Run the app for a new session (``lfdtui run``; `header_extra`, `come_back`: ``lfdtui
+    join``'s)."""
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
                  condition=condition, seed=seed, ascii_only=ascii_only,
-                 header_extra=header_extra, **_in_terminal())
+                 header_extra=header_extra, come_back=come_back, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
