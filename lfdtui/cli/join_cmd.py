@@ -131,6 +131,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
     A session started another way (another entry: `lfdtui run`, a kiosk, a general link for a
     personal link's id) is refused, so a platform id cannot open a personal link's session.
     """
+    from lfdtui.learn.maxent import INTERACTIVE_KERNEL
     from lfdtui.study.ids import check_participant_id
     from lfdtui.study.log import read_log
     from lfdtui.study.session import Session, ended_session, session_state
@@ -152,7 +153,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
         run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra,
                 come_back=come_back)
     elif state == "resumable":
-        session, notes = Session.resume(folder, participant, config)
+        session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
         run_app(session, notes=[n for n in notes if str(folder) not in n], come_back=come_back)
     else:
         run_read_only(ended_session(path))

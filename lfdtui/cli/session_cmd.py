@@ -128,6 +128,7 @@ def resume(
 
     Example: lfdtui resume P01
     """
+    from lfdtui.learn.maxent import INTERACTIVE_KERNEL
     from lfdtui.study.session import Session
 
     if teacher:
@@ -138,7 +139,7 @@ def resume(
         _resume_with_teacher(folder, participant, config, teacher, population)
         return
     check_statement_filled(config, study, pilot)
-    session, notes = Session.resume(folder, participant, config)
+    session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app
 

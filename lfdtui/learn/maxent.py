@@ -158,6 +158,14 @@ default map, 2.0x at 16 x 16, 1.3x at 24 x 24, 1.0x at 32 x 32, 0.8x at 40 x 40 
 0.7x at 128 x 128."""
 
 
+INTERACTIVE_KERNEL = "numpy"
+"""The kernel of a session a participant waits on (the study app), when the study leaves it to
+``auto``: the compiled loops cost a compile (seconds, at the first fit of an installation, and
+of every session where the cache folder is not writable) or a cache load (about 30 fits'
+time), while a NumPy fit on the default map with 5-20 demonstrations takes a few hundredths
+of a second. Batches (simulate, power) fit hundreds of times per process: ``auto`` there."""
+
+
 def resolve_kernel(kernel: str, n_states: int) -> str:
     """``compiled`` or ``numpy``: `kernel` itself, or for ``auto`` the one for `n_states`."""
     if kernel not in MAXENT_KERNELS:

@@ -141,7 +141,7 @@ class StudyEngine:
 
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
                  practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION,
-                 warm_start: bool = False):
+                 warm_start: bool = False, kernel: str | None = None):
         if condition not in CONDITIONS:
             raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
         self.config = config
@@ -152,7 +152,7 @@ class StudyEngine:
                                                      config.budget)
         self.practice_world, self.practice_budgets = world_and_budgets(
             practice_map_text, config.practice.map, config.slip, config.budget)
-        self.learner = make_learner(config.learner, **_learner_kwargs(config, schema))
+        self.learner = make_learner(config.learner, **_learner_kwargs(config, schema, kernel))
         # Start each fit from the last set's reward (simulated sessions: fewer iterations).
         self.warm_start = warm_start and LEARNER_SPECS[config.learner].warm_starts
         self.reward: np.ndarray | None = None
@@ -651,15 +651,20 @@ def _shown_in_full(data: dict) -> dict:
     return {"shown_in_full": shown}
 
 
-def _learner_kwargs(config: StudyConfig, schema: int) -> dict:
+def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None) -> dict:
     """The learner's settings, plus the study's ``world.discount`` when the learner plans with
     a discount (MaxEnt IRL does; behavioural cloning has none). Without this the configured
     discount was silently ignored and the learner's own default (0.9) used. A log of an
-    older `schema` replays with the settings its lfdtui fitted with (`SCHEMA3_LEARNER`)."""
+    older `schema` replays with the settings its lfdtui fitted with (`SCHEMA3_LEARNER`).
+    `kernel` (``numpy`` or ``compiled``) replaces a kernel the study leaves to ``auto``: how
+    the session's use (a participant waiting, a batch) or its log's fits say to run it."""
     kwargs = dict(config.learner_settings)
     spec = LEARNER_SPECS.get(config.learner)
     if spec is not None and spec.plans_with_discount:
         kwargs.setdefault("discount", config.discount)
+    if kernel is not None and spec is not None and "kernel" in spec.settings \
+            and kwargs.get("kernel", "auto") == "auto":
+        kwargs["kernel"] = kernel
     if schema < 3 and config.learner in SCHEMA3_LEARNER:
         kwargs = {**SCHEMA3_LEARNER[config.learner], **kwargs}
     return kwargs

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Protocol
 
 from lfdtui.errors import LfdError
+from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
@@ -99,7 +100,8 @@ class Session:
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
-              warm_start: bool = False, drawing: str | None = None) -> "Session":
+              warm_start: bool = False, drawing: str | None = None,
+              kernel: str | None = None) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -111,7 +113,8 @@ class Session:
         (the ledger is not asked again, only told the log's name); `warm_start` starts each
         fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way);
         `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
-        header so that a resume draws the same way.
+        header so that a resume draws the same way; `kernel` runs the learner so when the study
+        leaves its kernel to ``auto`` (each fit logs the one it ran).
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
@@ -131,7 +134,7 @@ class Session:
             given = _assign(ledger, participant, log_name, condition, assigned)
             try:  # the engine and the log, with the condition the ledger gave
                 engine = StudyEngine(config, given, seed, map_text, practice_text,
-                                     warm_start=warm_start)
+                                     warm_start=warm_start, kernel=kernel)
                 extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
                 header = make_header(participant, config, given, seed, map_text,
@@ -190,11 +193,14 @@ class Session:
 
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
-               teacher: dict | None = None) -> tuple["Session", list[str]]:
+               teacher: dict | None = None,
+               kernel: str | None = None) -> tuple["Session", list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
 
         `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
         record when a simulated teacher plays the rest, so analysis knows that part is simulated.
+        `kernel` is as `start`'s, for a session that has no fit logged yet (else the fits go
+        on with the logged kernel).
 
         Refuses when the session has finished, or when the study configuration's hash differs
         from the one logged. A demonstration cut off mid-way is logged as interrupted and
@@ -209,14 +215,15 @@ class Session:
         check_folder_writable(sessions_dir, refused="the session was not resumed")
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            return cls._resume_locked(sessions_dir, participant, config, lock, teacher)
+            return cls._resume_locked(sessions_dir, participant, config, lock, teacher, kernel)
         except BaseException:
             lock.release()
             raise
 
     @classmethod
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
-                       lock: SessionLock, teacher: dict | None) -> tuple["Session", list[str]]:
+                       lock: SessionLock, teacher: dict | None,
+                       kernel: str | None = None) -> tuple["Session", list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
@@ -248,7 +255,7 @@ class Session:
                            where=str(path),
                            hint="resume with the same study file (its SHA-256 is in the log header)")
         check_folder_writable(path.parent, refused="the session was not resumed")
-        engine = rebuild_engine(header)
+        engine = rebuild_engine(header, log.events, kernel)
         unlogged: list[tuple[str, dict]] = []
         diffs = feed(engine, log.events, unlogged)
         if diffs:
@@ -328,7 +335,7 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
 def ended_session(path: Path) -> "ReadOnlySession":
     """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
     log = read_log(path)
-    engine = rebuild_engine(log.header)
+    engine = rebuild_engine(log.header, log.events)
     feed(engine, log.events)
     return ReadOnlySession(log.header, engine)
 
@@ -400,12 +407,25 @@ def _remove_never_started(path: Path) -> None:
         pass
 
 
-def rebuild_engine(header: dict) -> StudyEngine:
-    """A fresh engine exactly as the logged session's was at its start."""
+def rebuild_engine(header: dict, events: list[dict] | tuple = (),
+                   kernel: str | None = None) -> StudyEngine:
+    """A fresh engine exactly as the logged session's was at its start: its fits run with the
+    kernel its logged `events` name (else `kernel`, else the study's)."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
                        header.get("practice_map_text"), schema=header.get("schema", 1),
-                       warm_start=bool(header.get("learner_warm_start", False)))
+                       warm_start=bool(header.get("learner_warm_start", False)),
+                       kernel=logged_kernel(events) or kernel)
+
+
+def logged_kernel(events: list[dict] | tuple) -> str | None:
+    """The kernel the first logged fit ran (its ``learner_settings.kernel``), if any."""
+    for event in events:
+        if event.get("type") == "learned":
+            settings = event.get("learner_settings")
+            kernel = settings.get("kernel") if isinstance(settings, dict) else None
+            return kernel if kernel in MAXENT_KERNELS and kernel != "auto" else None
+    return None
 
 
 def strip_meta(record: dict) -> dict:
@@ -530,7 +550,7 @@ def replay(path: Path) -> ReplayResult:
     """Feed a log's events back through a fresh engine from its seed and compare everything."""
     log = read_log(path)
     require_valid_header(path, log.header)
-    engine = rebuild_engine(log.header)
+    engine = rebuild_engine(log.header, log.events)
     unlogged: list[tuple[str, dict]] = []
     diffs = feed(engine, log.events, unlogged)
     inputs = sum(1 for e in log.events if e["type"] in INPUT_EVENTS)
@@ -564,8 +584,9 @@ class ReplaySession(ReadOnlySession):
     """A logged session played back: a rebuilt engine fed the logged events; writes nothing."""
 
     @classmethod
-    def of(cls, header: dict) -> "ReplaySession":
-        return cls(header, rebuild_engine(header))
+    def of(cls, header: dict, events: list[dict] | tuple = ()) -> "ReplaySession":
+        """The session of a log's `header`, fitting as its logged `events` did."""
+        return cls(header, rebuild_engine(header, events))
 
     def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
         return [{"type": kind, **record} for kind, record in self.engine.handle(event_type, data)]

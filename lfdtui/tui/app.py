@@ -30,6 +30,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
+from lfdtui.learn.maxent import INTERACTIVE_KERNEL
 from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
                                   existing_session_problem, resume_command, strip_meta)
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
@@ -104,8 +105,9 @@ class LfdApp(App):
                  notes: list[str] | None = None,
                  header_extra: dict | None = None, remote: bool | None = None,
                  final_hold: float = FINAL_HOLD, driver_class: type | None = None,
-                 come_back: str | None = None):
+                 come_back: str | None = None, kernel: str = INTERACTIVE_KERNEL):
         super().__init__(driver_class=driver_class)
+        self.kernel = kernel    # the learner's, when the study leaves it to auto
         self.header_extra = header_extra
         # `come_back`: the participant's way back (their link or code); the session is remote
         self.remote = come_back is not None or (remote_session() if remote is None else remote)
@@ -200,7 +202,7 @@ class LfdApp(App):
                                          self.condition, seed=self.seed,
                                          terminal_size=(self.size.width, self.size.height),
                                          header_extra=self.header_extra,
-                                         drawing=self.drawing)
+                                         drawing=self.drawing, kernel=self.kernel)
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -679,7 +681,7 @@ def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False
     log = read_log(log_path)
     start = 1 if log.events and log.events[0]["type"] == "step" else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return ReplayApp(ReplaySession.of(log.header), player, ascii_only=ascii_only,
+    return ReplayApp(ReplaySession.of(log.header, log.events), player, ascii_only=ascii_only,
                      animation=animation, **app_options)
 
 

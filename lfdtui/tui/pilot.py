@@ -24,10 +24,11 @@ from textual import events
 from textual.keys import REPLACED_KEYS, _character_to_key, _get_unicode_name_from_key
 
 from lfdtui.errors import LfdError
+from lfdtui.learn.maxent import INTERACTIVE_KERNEL
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import Session, compare, strip_meta
+from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.keys import (ACTION_KEY, CERTAINTY_KEY, ENTER, EXPERIMENTER_CHOICES,
                              EXPERIMENTER_KEY, GOAL_KEY, QUIT_KEYS, YES)
@@ -265,6 +266,7 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
     header = log.header
     config = StudyConfig.from_dict(header["study"])
     participant = header["participant"]
+    kernel = logged_kernel(log.events)   # fit as the log did (a simulated one: compiled)
     with tempfile.TemporaryDirectory(prefix="lfdtui-replay-") as folder:
         sessions = Path(folder)
         for index, run in enumerate(_segments(log.events)):
@@ -272,10 +274,10 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
             if index == 0:
                 app = LfdApp(config=config, sessions_dir=sessions, participant=participant,
                              condition=header["condition"], seed=header["seed"], animation="none",
-                             final_hold=0.0)
+                             final_hold=0.0, kernel=kernel or INTERACTIVE_KERNEL)
             else:
                 try:
-                    session, notes = Session.resume(sessions, participant, config)
+                    session, notes = Session.resume(sessions, participant, config, kernel=kernel)
                 except LfdError as exc:
                     return [f"run {index + 1}: the session cannot be resumed: {exc}"]
                 app = LfdApp(session, animation="none", notes=notes, final_hold=0.0)
