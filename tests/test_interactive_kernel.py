@@ -108,3 +108,35 @@ def test_a_studys_own_kernel_wins_over_the_use(tmp_path):
     config = study_from_text(SMALL_STUDY)
     assert StudyEngine(config, "ef", 1, kernel="numpy").learner.kernel == "numpy"
     assert StudyEngine(config, "ef", 1).learner.kernel == "auto"
+
+
+WARM_UP = textwrap.dedent("""
+    import json, sys
+    from lfdtui.learn.maxent import warm_up_fits_in_background
+    before = "scipy.optimize" in sys.modules
+    warm_up_fits_in_background().join(timeout=120)
+    print(json.dumps([before, "scipy.optimize" in sys.modules, "numba" in sys.modules]))
+""")
+
+
+def test_the_warm_up_prepares_the_fit_without_the_compiled_loops():
+    out = subprocess.run([sys.executable, "-c", WARM_UP], capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == [False, True, False]
+
+
+@pytest.mark.parametrize("entry", ["run_new", "run_app"])
+def test_the_apps_entry_points_start_the_warm_up(monkeypatch, small_config, tmp_path, entry):
+    from lfdtui.tui import app as app_module
+
+    started = []
+    monkeypatch.setattr(app_module, "warm_up_fits_in_background", lambda: started.append(1))
+    monkeypatch.setattr(app_module.LfdApp, "run", lambda self, **options: None)
+    monkeypatch.setattr(app_module, "_in_terminal", dict)
+    if entry == "run_new":
+        app_module.run_new(small_config, tmp_path, "W1", "ef", 1, False)
+    else:
+        session = Session.start(small_config, tmp_path, "W2", "ef", seed=1)
+        app_module.run_app(session)
+    assert started == [1]

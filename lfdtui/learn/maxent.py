@@ -51,6 +51,7 @@ cells keep reward 0, where the planner may circle instead of heading for a goal.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -60,6 +61,7 @@ import numpy as np
 from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS, LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
+from lfdtui.world.grid import ACTIONS, parse_map
 from lfdtui.world.dynamics import GridWorld
 
 if TYPE_CHECKING:  # scipy is imported on first fit: it costs ~0.4-0.8 s of the app's start-up
@@ -480,3 +482,23 @@ class MaxEntIRL:
                   "smoothness": self.smoothness, "settings": self.settings(world.n_states),
                   "warm_start": initial_reward is not None},
         )
+
+
+WARM_UP_MAP = "P..\n"
+"""A three-cell corridor: a fit on it runs every first-use path of a fit in milliseconds."""
+
+
+def warm_up_fits_in_background() -> threading.Thread:
+    """Import the modules a fit needs on first use (scipy's optimiser and sparse solvers: 0.2 s
+    on a quiet machine, over 1.5 s under load) and run one fit on `WARM_UP_MAP` (the optimiser's
+    and solvers' first calls) in a daemon thread, and return it. The study app starts it while
+    the participant reads the first pages, so that the first set's learning wait is the fit
+    alone, as every later set's is."""
+    def warm_up() -> None:
+        world = GridWorld(parse_map(WARM_UP_MAP, source="warm-up"), slip=0.2)
+        demo = Demonstration(states=(1, 0), actions=(ACTIONS.index("left"),))
+        MaxEntIRL(kernel=INTERACTIVE_KERNEL).fit(world, [demo])
+
+    thread = threading.Thread(target=warm_up, name="lfdtui-warm-up-fit", daemon=True)
+    thread.start()
+    return thread

@@ -30,7 +30,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
-from lfdtui.learn.maxent import INTERACTIVE_KERNEL
+from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
                                   existing_session_problem, resume_command, strip_meta)
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
@@ -645,6 +645,7 @@ def _in_terminal() -> dict:
 def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
             sessions_dir: Path | None = None, come_back: str | None = None) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
+    warm_up_fits_in_background()
     app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
                  notes=notes, sessions_dir=sessions_dir, come_back=come_back, **_in_terminal())
     try:
@@ -659,6 +660,7 @@ def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, co
             come_back: str | None = None) -> None:
     """Run the app for a new session (``lfdtui run``; `header_extra`, `come_back`: ``lfdtui
     join``'s)."""
+    warm_up_fits_in_background()
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
                  condition=condition, seed=seed, ascii_only=ascii_only,
                  header_extra=header_extra, come_back=come_back, **_in_terminal())
