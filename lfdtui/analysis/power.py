@@ -197,7 +197,10 @@ def smallest_n(rows: Sequence[dict], target: float = 0.8) -> list[dict]:
 
 def groups_sizes(text: str) -> list[int]:
     """``"10,13,20"`` -> [10, 13, 20] (ValueError for anything else or n < 3)."""
-    sizes = sorted({int(part) for part in text.split(",") if part.strip()})
+    try:
+        sizes = sorted({int(part) for part in text.split(",") if part.strip()})
+    except ValueError:
+        raise ValueError(f"{text!r} is not a list of whole numbers (e.g. 10,13,20)") from None
     if not sizes or sizes[0] < 3:
         raise ValueError("group sizes must be integers >= 3 (the tests need 3 per group)")
     return sizes

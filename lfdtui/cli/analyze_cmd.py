@@ -14,7 +14,7 @@ from rich.table import Table
 
 from lfdtui.cli.common import flag
 from lfdtui.errors import LfdError
-from lfdtui.safetext import rich_text
+from lfdtui.safetext import plain, rich_text
 from lfdtui.study.vocab import CONDITIONS, Condition
 
 AUTO_PARALLEL_FROM = 200
@@ -89,11 +89,12 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         console = Console()
         started = time.perf_counter()
         paths, missing = find_logs(inputs)
-        for message in missing:
-            console.print(f"[red]error:[/] {rich_text(message)}", highlight=False)
         if not paths:
-            raise LfdError("no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
+            raise LfdError("no such file or folder" if len(missing) == len(inputs) else
+                           "no session logs (*.jsonl) found", where=" ".join(str(i) for i in inputs),
                            hint="give a sessions folder or log files")
+        for message in missing:   # the others are analysed
+            typer.echo(f"warning: {plain(message)}", err=True)
         workers = jobs or (_auto_jobs(len(paths)) if not verify else _auto_jobs(AUTO_PARALLEL_FROM))
         loaded = load_sessions(paths, jobs=workers, with_events=events,
                                include_unverified=include_unverified, replay=verify)

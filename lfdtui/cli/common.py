@@ -99,6 +99,16 @@ def check_statement_filled(config, study: Optional[Path], pilot: bool) -> None:
                             "or add --pilot for a pilot session")
 
 
+def warn_of_lab_wording(config, study: Optional[Path]) -> None:
+    """Print a ``warning:`` line (stderr) for every participant text of a study served by link
+    that assumes a researcher in the room (`lfdtui.study.wording`)."""
+    from lfdtui.safetext import plain
+    from lfdtui.study.wording import in_room_warnings
+
+    for line in in_room_warnings(config, str(study or "the default study")):
+        typer.echo(plain(line), err=True)
+
+
 def sessions_folder(sessions: Optional[Path]) -> Path:
     """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()

@@ -9,6 +9,7 @@ refusal is the same sentence.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -18,7 +19,7 @@ import typer
 
 from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
                                StudyOption, assignment_mode, check_statement_filled,
-                               check_terminal, sessions_folder)
+                               check_terminal, sessions_folder, warn_of_lab_wording)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
 from lfdtui.study.locations import served
@@ -68,6 +69,8 @@ def join(
         check_statement_filled(config, study, pilot)
     except LfdError:
         _tell(NOT_OPEN)
+    if not served() and not os.environ.get("SSH_CONNECTION"):
+        warn_of_lab_wording(config, study)   # the researcher trying it: over SSH, a participant
     folder = sessions_folder(sessions)
     check_terminal()
     if served():

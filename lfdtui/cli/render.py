@@ -63,15 +63,19 @@ def draw_grid(grid_map: GridMap, cell: Callable[[int], Cell], wall: Cell, *, wid
     """A grid as rich Text: `cell(state)` gives each open cell's glyph and style.
 
     `width` is the number of columns per cell (the glyph is left-aligned, padded with spaces;
-    a wall glyph is repeated so walls read as solid blocks). With `labels`, a header line gives
-    the column index modulo 10 and each line starts with its row index.
+    a wall glyph is repeated so walls read as solid blocks). With `labels`, each line starts
+    with its row index and a header gives the column index read downwards (a line of tens
+    over a line of units when there are more than 10 columns: 10 is 1 over 0).
     """
     rows, cols = grid_map.shape
     label_width = len(str(rows - 1))
     text = Text(no_wrap=True, overflow="ignore")
     if labels:
-        header = "".join(str(c % 10).ljust(width) for c in range(cols))
-        text.append(" " * (label_width + 1) + header.rstrip() + "\n", style="dim")
+        for place in reversed(range(len(str(cols - 1)))):
+            digits = (str(c // 10 ** place % 10) if c >= 10 ** place or place == 0 else " "
+                      for c in range(cols))
+            header = "".join(d.ljust(width) for d in digits)
+            text.append(" " * (label_width + 1) + header.rstrip() + "\n", style="dim")
     for r in range(rows):
         if labels:
             text.append(str(r).rjust(label_width) + " ", style="dim")

@@ -24,7 +24,7 @@ import typer
 
 from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
                                StudyOption, assignment_mode, check_public_url,
-                               check_statement_filled, sessions_folder)
+                               check_statement_filled, sessions_folder, warn_of_lab_wording)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SERVED_ENV
 
@@ -138,6 +138,8 @@ def serve(
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
     config = load_study(study)             # a bad study file fails now, not in every tab
     check_statement_filled(config, study, pilot)   # and the tabs do not check again
+    if not open_mode:                      # links: read at home, not in the lab
+        warn_of_lab_wording(config, study)
     folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))

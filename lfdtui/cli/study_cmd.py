@@ -66,31 +66,53 @@ def _short_text(text: str) -> str:
     return first if first == text.strip() else f"{first} ... ({len(text)} characters)"
 
 
-@app.command("check")
-def check(file: Path = typer.Argument(..., help="The study .toml file to validate.")) -> None:
-    """Validate a study file; a bad one gets an error naming the key and the allowed values.
+TEMPLATE_CONSEQUENCE = {
+    "texts.explanatory_statement": "run, resume, join and serve refuse a statement with such "
+                                   "parts unless --pilot",
+}
+"""What lfdtui does with a template part left in a text; other texts are shown as written."""
 
-    Example: lfdtui study check my_study.toml
+
+@app.command("check")
+def check(
+    file: Optional[Path] = typer.Argument(None, help="The study .toml file to validate; omit "
+                                                     "for the default study."),
+    online: bool = typer.Option(False, "--online", help="The study is served by link (serve, "
+                                "join over SSH, a platform): warn about texts that assume a "
+                                "researcher in the room (on by itself for a study with "
+                                "[platform] parameters or a completion redirect)."),
+) -> None:
+    """Validate a study file; a bad one gets an error naming the key and the allowed values.
+    Warns about template parts still to fill in and, for a study served by link, about
+    texts written for a lab.
+
+    Example: lfdtui study check my_study.toml --online
     """
     from lfdtui.study.config import unfilled_parts
+    from lfdtui.study.wording import in_room_warnings, served_by_link
 
     config = load_study(file)
+    where = file or "the default study"
     for key, part in unfilled_parts(config):
-        typer.echo(plain(f"warning: {file}: {key}: {part} is still to be filled in (lfdtui run "
-                         "refuses a statement with such parts unless --pilot)"), err=True)
+        consequence = TEMPLATE_CONSEQUENCE.get(key, "participants would see it as written")
+        typer.echo(plain(f"warning: {where}: {key}: {part} is still to be filled in "
+                         f"({consequence})"), err=True)
+    if online or served_by_link(config):
+        for line in in_room_warnings(config, str(where)):
+            typer.echo(plain(line), err=True)
     table = budget_table(config)
     low = table.below_floor()
     if len(low):
         cells = ", ".join(f"{tuple(table.world.map.cell(int(s)))} {table.chance[s]:.1%}"
                           for s in low)
-        typer.echo(plain(f"error: {file}: budget: {len(low)} start(s) below min_chance "
+        typer.echo(plain(f"error: {where}: budget: {len(low)} start(s) below min_chance "
                          f"{config.budget.min_chance:.0%} (the chance of reaching the target "
                          f"within the budget, driving optimally): {cells}"), err=True)
         typer.echo(plain("hint: raise budget.preferred_reach, slack or extra, or change "
-                         "budget.rule; see every start with: lfdtui study budget " + str(file)),
+                         "budget.rule; see every start with: lfdtui study budget " + str(file or "")),
                    err=True)
         raise typer.Exit(1)
-    typer.echo(plain(f"ok: study {config.name!r} ({file}): map {config.map}, learner "
+    typer.echo(plain(f"ok: study {config.name!r} ({where}): map {config.map}, learner "
                      f"{config.learner}, {config.demos_per_set} demonstrations per set, "
                      f"{config.min_sets} to {config.max_sets} sets, condition {config.condition}, "
                      f"performance {config.performance}, budget rule {config.budget.rule} "

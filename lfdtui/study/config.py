@@ -299,8 +299,15 @@ def default_study() -> StudyConfig:
     return load_study(None)
 
 
+EXAMPLE_STUDIES = ("online",)
+"""Packaged example studies a ``--study`` may name instead of a file (``data/NAME.toml``)."""
+
+
 def load_study(path: str | Path | None) -> StudyConfig:
-    """Load and validate a study file merged over the default; None = the default itself."""
+    """Load and validate a study file merged over the default; None = the default itself; the
+    name of an `EXAMPLE_STUDIES` study (when no such file exists here) = that packaged study."""
+    if path is not None and str(path) in EXAMPLE_STUDIES and not Path(path).exists():
+        path = Path(str(resources.files("lfdtui.study") / "data" / f"{path}.toml"))
     default_text = default_study_text()
     default_data = _parse_toml(default_text, "default.toml")
     if path is None:
