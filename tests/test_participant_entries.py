@@ -14,7 +14,9 @@ from typer.testing import CliRunner
 
 from helpers import Tmux
 from lfdtui.cli.main import app
+from lfdtui.study.config import load_study
 from lfdtui.study.locations import SERVED_ENV
+from lfdtui.study.session import Session
 
 runner = CliRunner()
 
@@ -43,16 +45,20 @@ def test_each_entry_point_refuses_the_template_statement_unless_pilot(tmp_path, 
                                                                      command, monkeypatch):
     monkeypatch.delenv(SERVED_ENV, raising=False)
     sessions = tmp_path / "s"
+    if command == "resume":   # a pilot session to continue
+        Session.start(load_study(template_study), sessions, "P01", "ef", seed=1).close()
     args = [*ENTRY_POINTS[command], "--study", template_study, "--sessions", sessions]
+    before = sorted(p.name for p in sessions.iterdir()) if sessions.exists() else None
     refused = invoke(*args)
     assert refused.exit_code == 2, refused.output
     line = refused.stderr.strip()
     assert line.startswith("error: ") and "\n" not in line
     assert "template parts: [name, email]" in line and "--pilot" in line
     assert f"{template_study}: texts.explanatory_statement" in line
-    assert not sessions.exists()
+    assert (sorted(p.name for p in sessions.iterdir()) if sessions.exists() else None) == before
     # --pilot goes past the rule to the command's next check
-    sessions.write_text("not a folder", encoding="utf-8")
+    if command != "resume":
+        sessions.write_text("not a folder", encoding="utf-8")
     piloted = invoke(*args, "--pilot")
     assert piloted.exit_code == 2 and "template parts" not in piloted.stderr, piloted.output
 

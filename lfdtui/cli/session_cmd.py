@@ -9,7 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
-from rich.progress import Progress
+from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                           TimeElapsedColumn, TimeRemainingColumn)
 
 from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption,
                                check_statement_filled, check_terminal, choice, choice_metavar,
@@ -129,6 +130,8 @@ def resume(
     Example: lfdtui resume P01
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
+    from lfdtui.study.ids import check_participant_id
+    from lfdtui.study.log import latest_session
     from lfdtui.study.session import Session
 
     if teacher:
@@ -138,7 +141,8 @@ def resume(
     if teacher:
         _resume_with_teacher(folder, participant, config, teacher, population)
         return
-    check_statement_filled(config, study, pilot)
+    if latest_session(folder, check_participant_id(participant)) is not None:
+        check_statement_filled(config, study, pilot)   # (none: Session.resume says so)
     session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app
@@ -277,34 +281,47 @@ def simulate(
     analyse them like real ones. Participant ids are sim-SEED-NNN. Every session's condition
     is assigned through the ledger (mode auto: the study's balancing rule) in participant
     order before any session runs, so the same command gives the same sessions whatever
-    --jobs is, and concurrent simulate runs into one folder stay balanced.
+    --jobs is, and concurrent simulate runs into one folder stay balanced. Each log is
+    written once, whole, when its session ends (a --pace run line by line, for lfdtui
+    monitor): the same command again after a killed run runs only the missing sessions.
 
     Example: lfdtui simulate --participants 26 --teacher adaptive --seed 1 --jobs 2 --out pilot/
     """
-    from lfdtui.sim.batch import plan_sessions, run_simulation
+    from lfdtui.sim.batch import participant_ids, plan_sessions, run_simulation
     from lfdtui.sim.population import load_population
+    from lfdtui.study.log import find_sessions
 
     _check_teacher(teacher)
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
-    plan = plan_sessions(folder, participants, condition.value, seed)
-    with Progress(transient=True) as progress:
-        task = progress.add_task(f"simulating {participants} sessions ({teacher})", total=participants)
+    plan = plan_sessions(folder, participants, condition.value, seed, teacher)
+    planned = {item.participant for item in plan}
+    earlier = [find_sessions(folder, p)[-1] for p in participant_ids(participants, seed)
+               if p not in planned]
+    if earlier:
+        typer.echo(f"{len(earlier)} of the {participants} sessions are here already (an earlier "
+                   f"run of this command); running the other {len(plan)}", err=True)
+    console = Console(stderr=True)
+    with Progress(TextColumn("[bold]simulate"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("sessions"), TimeElapsedColumn(), TextColumn("ETA"),
+                  TimeRemainingColumn(), console=console, disable=not console.is_terminal) as progress:
+        bar = progress.add_task("sessions", total=len(plan))
 
         def done(path: Path) -> None:
-            progress.advance(task)
-            progress.console.print(f"wrote {rich_text(path)}", highlight=False)
+            progress.advance(bar)
+            typer.echo(f"wrote {plain(path)}")
 
         started = time.perf_counter()
         paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,
                                population=people, scheduler=scheduler, on_done=done)
-    typer.echo(simulation_summary(paths, teacher, time.perf_counter() - started))
+    typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started))
 
 
 def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
-    """One line: how many sessions per condition reached the threshold, after how many valid
-    demonstrations on average, and how long the run took."""
+    """One line: how many sessions per condition reached the threshold, how many valid
+    demonstrations those sessions had given when they reached it (mean), and how long the
+    run took."""
     from lfdtui.study.log import read_log
 
     by_condition: dict[str, list[int | None]] = {}
@@ -317,7 +334,8 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
     for condition in sorted(by_condition):
         runs = by_condition[condition]
         demos = [d for d in runs if d is not None]
-        mean = f", after {sum(demos) / len(demos):.1f} demonstrations on average" if demos else ""
+        mean = (f" (with {sum(demos) / len(demos):.1f} valid demonstrations given by then, on "
+                f"average)" if demos else "")
         parts.append(f"{condition.upper()} {len(demos)}/{len(runs)} reached the threshold{mean}")
     return (f"simulated {len(paths)} sessions ({teacher}) in {seconds:.1f} s: "
             + "; ".join(parts))

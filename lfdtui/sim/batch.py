@@ -23,23 +23,61 @@ class SimulatedSession:
     seed: int
 
 
-def plan_sessions(out: Path, participants: int, condition: str, seed: int) -> list[SimulatedSession]:
-    """Participant ids sim-SEED-NNN, seeds seed+i, conditions reserved in the ledger first.
+def participant_ids(participants: int, seed: int) -> list[str]:
+    """The run's participant ids: sim-SEED-000, sim-SEED-001, ..."""
+    return [f"sim-{seed}-{i:03d}" for i in range(participants)]
+
+
+def plan_sessions(out: Path, participants: int, condition: str, seed: int,
+                  teacher: str | None = None) -> list[SimulatedSession]:
+    """Participant ids sim-SEED-NNN, seeds seed+i, conditions reserved in the ledger first;
+    the sessions still to run (a run killed part-way is finished by the same command again).
 
     Each participant is assigned through the ledger (`Ledger.assign`, the study's one
     balancing rule, under its lock), in participant order, before any session runs: the
     sessions are logged with mode ``auto`` like a human's, the conditions do not depend on the
     number of workers, and several `simulate` commands into one folder at once stay balanced.
+    A participant whose log is here already (simulated logs are written whole, at the end) is
+    done; one reserved by the killed run keeps its condition. A log of another seed or
+    `teacher` under the same id is refused.
     """
-    ids = [f"sim-{seed}-{i:03d}" for i in range(participants)]
-    taken = [p for p in ids if find_sessions(out, p)]
-    if taken:
-        raise LfdError(f"participant {taken[0]} already has a session here", where=str(out),
-                       hint="use another --seed or another --out folder")
+    ids = participant_ids(participants, seed)
+    seeds = [seed + i for i in range(participants)]
+    done = {p for p, s in zip(ids, seeds) if _simulated_already(out, p, s, teacher)}
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
-    return [SimulatedSession(p, condition, ledger.assign(p, condition), seed + i)
-            for i, p in enumerate(ids)]
+    latest = {record["participant"]: record for record in ledger.records()}
+    plan = []
+    for p, session_seed in zip(ids, seeds):
+        if p in done:
+            continue
+        for partial in out.glob(f".{p}_*.jsonl.part"):   # the killed run's, never a log
+            partial.unlink()
+        reserved = latest.get(p)
+        if reserved is not None and "log" not in reserved:
+            given = reserved["condition"]      # reserved, never started: the same reservation
+        elif reserved is not None:
+            given = ledger.assign(p, reserved["condition"])   # started and killed: again
+        else:
+            given = ledger.assign(p, condition)
+        plan.append(SimulatedSession(p, condition, given, session_seed))
+    return plan
+
+
+def _simulated_already(out: Path, participant: str, seed: int, teacher: str | None) -> bool:
+    """Whether `participant` has its simulated log (of this seed and teacher) in `out`."""
+    from lfdtui.study.log import read_header
+
+    logs = find_sessions(out, participant)
+    if not logs:
+        return False
+    header = read_header(logs[-1]) or {}
+    named = header["teacher"].get("name") if isinstance(header.get("teacher"), dict) else None
+    if header.get("seed") != seed or (teacher is not None and named != teacher):
+        raise LfdError(f"participant {participant} already has a session here (seed "
+                       f"{header.get('seed')}, teacher {named})", where=str(out),
+                       hint="use another --seed or another --out folder")
+    return True
 
 
 @dataclass(frozen=True)

@@ -199,13 +199,15 @@ def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: 
     """Drive one whole session with a simulated teacher; returns the log's path.
 
     `condition` is ef, nf or auto; `assigned` is the condition the ledger already reserved
-    for it (a batch reserves before running), so the ledger is not asked again.
+    for it (a batch reserves before running), so the ledger is not asked again. Unpaced, the
+    log is written once at the end (its seed rebuilds it: no fsync per event); a paced one
+    line by line, for `lfdtui monitor` to watch.
     """
     teacher, extra = participant_teacher(teacher_name, seed, population)
     clock = SimulatedClock()
     session = Session.start(config, sessions_dir, participant, condition, seed=seed,
                             clock=clock, header_extra=extra, assigned=assigned,
-                            warm_start=True)
+                            warm_start=True, write_once=pace == 0)
     try:
         drive_session(session, teacher, pace, clock=clock)
     finally:

@@ -345,7 +345,7 @@ class SessionWriter:
     exactly as written. After a failed write the writer refuses further appends.
     """
 
-    def __init__(self, path: Path, fd: int, header: dict, last_seq: int, t_offset: float,
+    def __init__(self, path: Path, fd: int | None, header: dict, last_seq: int, t_offset: float,
                  size: int, chain: Chain | None = None, lines: int = 1,
                  last_digest: str | None = None, clock: Callable[[], float] | None = None):
         self.path = Path(path)
@@ -361,17 +361,27 @@ class SessionWriter:
         self._last_t_mono = t_offset
         self._size = size
         self._failed: str | None = None
+        self._pending: list[bytes] | None = None  # write-once: the lines, written at close
+
+    @property
+    def write_once(self) -> bool:
+        """Whether the log is written once, at `close` (`create`'s `write_once`)."""
+        return self._pending is not None
 
     # -- construction
 
     @classmethod
     def create(cls, sessions_dir: Path, header: dict,
-               clock: Callable[[], float] | None = None) -> "SessionWriter":
+               clock: Callable[[], float] | None = None,
+               write_once: bool = False) -> "SessionWriter":
         """Create a new session file in `sessions_dir` (created if needed) and write the header.
 
         The file name comes from the header's ``participant``, ``study_name`` and
         ``started_utc`` (see `session_file_name`); an existing file is never overwritten
         (LfdError). The header is checked against the log schema (ValueError if invalid).
+        `write_once` (a simulated session, which its seed rebuilds): the lines are kept in
+        memory and `close` writes the whole log at once (`write_whole_log`); no file exists
+        before, so a killed run leaves no partial log.
         """
         sessions_dir = Path(sessions_dir)
         chain = Chain.for_new_log()
@@ -392,6 +402,11 @@ class SessionWriter:
             raise LfdError(f"cannot create the sessions folder: {exc.strerror}",
                            where=str(sessions_dir)) from None
         path = sessions_dir / name
+        if write_once:
+            writer = cls(path, None, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
+                         last_digest=chain.digest(line[:-1]), clock=clock)
+            writer._pending = [line]
+            return writer
         try:
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o600)
         except FileExistsError:
@@ -473,7 +488,7 @@ class SessionWriter:
 
     def append(self, event_type: str, data: dict | None = None) -> dict:
         """Write one event durably and return it."""
-        if self._fd is None:
+        if self._fd is None and self._pending is None:
             raise LfdError("the session log is closed", where=str(self.path))
         if self._failed:
             raise LfdError(self._failed, where=str(self.path))
@@ -490,8 +505,11 @@ class SessionWriter:
             event["prev"] = self.last_digest
         line = encode_line(event)
         try:
-            write_all(self._fd, line)
-            os.fsync(self._fd)
+            if self._pending is not None:
+                self._pending.append(line)
+            else:
+                write_all(self._fd, line)
+                os.fsync(self._fd)
         except OSError as exc:
             kept = (f"everything up to event {self._seq} is kept" if self._seq
                     else "the header is kept")
@@ -518,6 +536,10 @@ class SessionWriter:
         self._failed = message
 
     def close(self) -> None:
+        """Close the log (a write-once log is written now)."""
+        if self._pending is not None:
+            lines, self._pending = self._pending, None
+            write_whole_log(self.path, b"".join(lines))
         if self._fd is not None:
             try:
                 os.close(self._fd)
@@ -535,6 +557,31 @@ class SessionWriter:
             self.close()
         except Exception:
             pass
+
+
+def partial_log_name(path: Path) -> Path:
+    """Where `write_whole_log` writes `path` first: a hidden ``.NAME.part`` beside it (not a
+    ``*.jsonl``, so no reader takes it for a log)."""
+    return path.with_name(f".{path.name}.part")
+
+
+def write_whole_log(path: Path, data: bytes) -> None:
+    """Write a whole log at once, atomically: into `partial_log_name`, one fsync, renamed to
+    `path` (never over an existing file), the folder fsynced. LfdError if it cannot be."""
+    partial = partial_log_name(path)
+    try:
+        fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+        try:
+            write_all(fd, data)
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.link(partial, path)      # fails if `path` exists: a log is never overwritten
+        os.unlink(partial)
+    except OSError as exc:
+        raise LfdError(f"cannot write the session log: {exc.strerror or exc}",
+                       where=str(path), hint="check the free disk space and permissions") from None
+    _fsync_dir(path.parent)
 
 
 def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:

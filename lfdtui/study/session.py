@@ -101,7 +101,7 @@ class Session:
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
-              kernel: str | None = None) -> "Session":
+              kernel: str | None = None, write_once: bool = False) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -114,7 +114,9 @@ class Session:
         fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way);
         `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
         header so that a resume draws the same way; `kernel` runs the learner so when the study
-        leaves its kernel to ``auto`` (each fit logs the one it ran).
+        leaves its kernel to ``auto`` (each fit logs the one it ran); `write_once` writes the
+        log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
+        learns its chain head and completion then.
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
@@ -141,7 +143,8 @@ class Session:
                                      terminal_size=terminal_size, started_utc=started,
                                      condition_mode=condition, practice_map_text=practice_text,
                                      **extra)
-                writer = SessionWriter.create(sessions_dir, header, clock=clock)
+                writer = SessionWriter.create(sessions_dir, header, clock=clock,
+                                              write_once=write_once)
             except Exception:  # no session was started: take the assignment back (balance)
                 _withdraw(ledger, participant)
                 raise
@@ -157,9 +160,12 @@ class Session:
         # The input and what it ends (a demonstration) are on disk before any learning starts.
         logged = self._write(self.engine.handle_input(event_type, data))
         logged += self._write(self.engine.finish_learning())
-        if self.engine.step.name == ENDED and self.engine.end_reason == "completed":
+        if self._completed() and not self.writer.write_once:
             Ledger(self.path.parent).mark_completed(self.participant)
         return logged
+
+    def _completed(self) -> bool:
+        return self.engine.step.name == ENDED and self.engine.end_reason == "completed"
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
         written = []
@@ -170,7 +176,7 @@ class Session:
 
     def _keep_head(self) -> None:
         """Copy the chain head (line count, last digest) into the ledger, outside the log."""
-        if self.writer.last_digest is None:
+        if self.writer.last_digest is None or self.writer.write_once:
             return
         try:
             Ledger(self.path.parent).record_head(self.participant, self.path.name,
@@ -184,9 +190,15 @@ class Session:
                            "space), then resume the session") from None
 
     def close(self) -> None:
-        """Close the log and release the session lock."""
+        """Close the log and release the session lock (a write-once log is written now, then
+        the ledger told its chain head and, if it ended so, that it completed)."""
         try:
+            write_once = self.writer.write_once
             self.writer.close()
+            if write_once:
+                self._keep_head()
+                if self._completed():
+                    Ledger(self.path.parent).mark_completed(self.participant)
         finally:
             if self.lock is not None:
                 self.lock.release()
