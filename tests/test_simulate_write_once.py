@@ -109,3 +109,14 @@ def test_the_progress_bar_is_off_when_stderr_is_not_a_terminal(tmp_path):
     assert result.stdout.count("wrote ") == 1
     assert "(with " in result.stdout and "valid demonstrations given by then, on average)" \
         in result.stdout
+
+
+def test_the_bench_row_compares_written_logs_with_the_power_path():
+    from lfdtui.cli.bench_targets import simulate_rows
+
+    (row,) = simulate_rows(1)
+    assert row["target"] == "<= 2x" and row["baseline"].startswith("the power path")
+    assert row["seconds"] > 0 and row["baseline_seconds"] > 0
+    assert row["ratio"] == row["seconds"] / row["baseline_seconds"]
+    assert row["met"] == (row["ratio"] <= 2)
+    assert row["line_by_line_cpu_seconds"] > 0 and row["line_by_line_wall_seconds"] > 0

@@ -223,7 +223,9 @@ def targets_table(figures: dict[str, Any]) -> Table:
                                      "peak_mib", "baseline_peak_mib", "baseline_in_tmux_seconds",
                                      "work_ratio", "evaluations_ratio",
                                      "seconds_per_evaluation_ratio", "scaled_discount",
-                                     "performance_at_scaled_discount", "note"))
+                                     "performance_at_scaled_discount", "note",
+                                     "wall_seconds", "baseline_wall_seconds",
+                                     "line_by_line_cpu_seconds", "line_by_line_wall_seconds"))
         table.add_row(row["work"], f"{row['seconds']:.2f}", row["baseline"],
                       f"{row['baseline_seconds']:.2f}", f"{row['ratio']:.2f}", row["target"],
                       "yes" if row["met"] else "NO", notes)

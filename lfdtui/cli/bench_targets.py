@@ -20,6 +20,11 @@ Rows (work: baseline, target ratio):
     every start while textual's installed bytecode is read. Each row also gives the baseline
     started and watched in tmux as `lfdtui run` is (``baseline_in_tmux_seconds``, not judged).
     Without tmux the rows say so.
+  * `simulate`'s sessions, each log written to a file (`run_simulated_session`: the ledger,
+    the session lock, the log written once at the end), CPU seconds per session: the same
+    sessions on the power path (`simulate_in_memory`: the log in memory), in this process
+    (<= 2x); beside it, not judged, the same sessions written line by line (an fsync and a
+    ledger write per event, as simulate wrote them before), CPU and wall seconds.
 """
 
 from __future__ import annotations
@@ -271,10 +276,60 @@ def _compiled_at_start() -> bool:
     return sys.dont_write_bytecode and not cached.exists()
 
 
+SIMULATE_SESSIONS = 6
+"""Sessions of the simulate row: default study, adaptive teacher, default population."""
+
+
+def _simulate_cpu(run_one: Callable[[int], Any], sessions: int) -> tuple[float, float]:
+    """(CPU seconds, wall seconds) per session of `run_one(seed)` for seeds 0..sessions-1."""
+    cpu, wall = time.process_time(), time.perf_counter()
+    for seed in range(sessions):
+        run_one(seed)
+    return ((time.process_time() - cpu) / sessions, (time.perf_counter() - wall) / sessions)
+
+
+def simulate_rows(sessions: int = SIMULATE_SESSIONS) -> list[dict[str, Any]]:
+    """The simulate row: writing each session's log against the power path's sessions."""
+    from lfdtui.learn.kernels import compile_kernels
+    from lfdtui.sim.memory import simulate_in_memory
+    from lfdtui.sim.population import load_population
+    from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
+    from lfdtui.study.config import load_study
+    from lfdtui.study.session import Session
+
+    config, people = load_study(None), load_population(None)
+    compile_kernels()        # neither path pays the compiler inside the timing
+    simulate_in_memory(config, "warm-up", "ef", 0, "adaptive", people)
+    condition = ("ef", "nf")
+    with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as scratch:
+        def written(seed: int, write_once: bool) -> None:   # as run_simulated_session does
+            teacher, extra = participant_teacher("adaptive", seed, people)
+            clock = SimulatedClock()
+            session = Session.start(config, Path(scratch) / str(write_once),
+                                    f"sim-bench-{seed:03d}", condition[seed % 2], seed=seed,
+                                    clock=clock, header_extra=extra, warm_start=True,
+                                    write_once=write_once)
+            try:
+                drive_session(session, teacher, clock=clock)
+            finally:
+                session.close()
+
+        power_cpu, power_wall = _simulate_cpu(lambda seed: simulate_in_memory(
+            config, f"sim-bench-{seed:03d}", condition[seed % 2], seed, "adaptive", people),
+            sessions)
+        once_cpu, once_wall = _simulate_cpu(lambda seed: written(seed, True), sessions)
+        lines_cpu, lines_wall = _simulate_cpu(lambda seed: written(seed, False), sessions)
+    return [_row(f"simulate, {sessions} sessions, each log written once (CPU s / session)",
+                 once_cpu, "the power path, logs in memory (CPU s / session)", power_cpu,
+                 "<= 2x", once_cpu <= 2 * power_cpu, wall_seconds=once_wall,
+                 baseline_wall_seconds=power_wall, line_by_line_cpu_seconds=lines_cpu,
+                 line_by_line_wall_seconds=lines_wall)]
+
+
 def run_targets(study_logs: Path | None = None) -> dict[str, Any]:
     """Every target row, with the machine and its load while measuring."""
     load_before = os.getloadavg()
-    rows = startup_rows() + analysis_rows(study_logs) + learner_rows()
+    rows = startup_rows() + analysis_rows(study_logs) + learner_rows() + simulate_rows()
     return {"cpus": os.cpu_count(), "cpu_model": _cpu_model(), "load_before": list(load_before),
             "load_after": list(os.getloadavg()), "rows": rows}
 
