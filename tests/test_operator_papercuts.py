@@ -133,3 +133,24 @@ def test_maps_show_labels_columns_past_9_with_a_tens_line():
         assert tens[at] == "1" and units[at] == str(column % 10)
     small = invoke("maps", "show", "open").stdout.splitlines()      # 8 columns: one line
     assert small[1].split() == [str(c) for c in range(8)] and small[2].startswith("0 ")
+
+
+async def test_the_monitor_key_bar_says_that_enter_follows_a_session(small_config, tmp_path):
+    from textual.widgets._footer import FooterKey
+
+    from lfdtui.study.session import Session
+    from lfdtui.tui.monitor import MonitorApp, WatchScreen
+
+    Session.start(small_config, tmp_path, "M01", "ef", seed=1).close()
+    app = MonitorApp(tmp_path)
+
+    def bar() -> list[str]:
+        return [key.description for key in app.screen.query(FooterKey)]
+
+    async with app.run_test(size=(100, 20)) as pilot:
+        await pilot.pause()
+        assert "follow the session live" in bar()
+        await pilot.press("enter")
+        await pilot.pause()
+        assert isinstance(app.screen, WatchScreen)
+        assert "follow the session live" not in bar() and "back to the list" in bar()

@@ -450,6 +450,14 @@ async def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
         assert app.screen is app.study_screen
         await press_key(pilot, app, "ctrl+e")
         await press_key(pilot, app, "p")
+        assert isinstance(app.screen, ConfirmScreen)     # confirmed, as the abort is
+        assert "Pause the session?" in screen_text(app)
+        await press_key(pilot, app, "n")                 # back: nothing logged
+        assert app.screen is app.study_screen
+        assert not any(e.get("text") == "experimenter paused" for e in events_of(session))
+        await press_key(pilot, app, "ctrl+e")
+        await press_key(pilot, app, "p")
+        await press_key(pilot, app, "y")
         assert isinstance(app.screen, PausedScreen)
         assert "Paused by the experimenter" in screen_text(app)
         await press_key(pilot, app, "enter")             # the participant cannot leave it

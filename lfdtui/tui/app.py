@@ -429,7 +429,12 @@ class LfdApp(App):
                 def pause() -> None:
                     self.session.submit("note", {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
-                self._when_idle(pause)
+
+                def sure(yes: bool | None) -> None:
+                    if yes:
+                        self._when_idle(pause)
+                self.confirm("Pause the session? The participant sees a waiting screen until you "
+                             "press ctrl+e again.", sure, yes="pause", no="back", title="Pause?")
             elif choice == "abort":
                 self.push_screen(AbortReasonScreen(), reason_given)
 

@@ -117,7 +117,9 @@ class MonitorApp(App):
 
     TITLE = "lfdtui monitor"
     ENABLE_COMMAND_PALETTE = False
-    BINDINGS = [Binding("q", "quit", "quit"), Binding("enter", "watch", "watch live")]
+    BINDINGS = [Binding("q", "quit", "quit"),
+                # priority: before the table's own Enter, so the key bar shows it
+                Binding("enter", "watch", "follow the session live", priority=True)]
     CSS = "DataTable { height: 1fr; } #status { height: 1; } #watch-title { height: 1; }"
 
     def __init__(self, folder: Path, stalled_after: float = STALLED_AFTER):
@@ -152,6 +154,10 @@ class MonitorApp(App):
         self.query_one("#status", Static).update(
             f"{self.folder}  {len(rows)} sessions: " + ", ".join(f"{n} {k}" for k, n in
                                                                counts.items()) + note)
+
+    def check_action(self, action: str, parameters: tuple) -> bool:
+        """Enter follows a session from the list only (the key bar shows it there only)."""
+        return action != "watch" or self.screen is self.screen_stack[0]
 
     def action_watch(self) -> None:
         table = self.query_one(DataTable)

@@ -74,7 +74,7 @@ def keys_for_event(app: LfdApp, event_type: str, data: dict) -> list[str]:
                 ENTER, YES]
     if event_type == "note":
         if data.get("text") == PAUSE_NOTE:
-            return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["pause"]]
+            return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["pause"], YES]
         if data.get("text") == RESUME_NOTE:
             return [EXPERIMENTER_KEY]
         raise CannotPress(f"the note {data.get('text')!r} is not made by any key of the app")
