@@ -109,7 +109,8 @@ def check(
                          f"{config.budget.min_chance:.0%} (the chance of reaching the target "
                          f"within the budget, driving optimally): {cells}"), err=True)
         typer.echo(plain("hint: raise budget.preferred_reach, slack or extra, or change "
-                         "budget.rule; see every start with: lfdtui study budget " + str(file or "")),
+                         "budget.rule; see every start with: lfdtui study budget"
+                         + (f" {file}" if file else "")),
                    err=True)
         raise typer.Exit(1)
     typer.echo(plain(f"ok: study {config.name!r} ({where}): map {config.map}, learner "
