@@ -94,7 +94,7 @@ def test_snapshot_screen(snap_compare, small_config, tmp_path, step):
     ("question_mark",),                               # the keys of this screen
     ("enter", "r"),                                   # start again? (after choosing a start)
     ("ctrl+e",),                                      # the experimenter's menu
-    ("ctrl+e", "p"),                                  # paused by the experimenter
+    ("ctrl+e", "p", "y"),                             # paused by the experimenter (confirmed)
     ("ctrl+e", "a", *"fire alarm"),                   # the reason for aborting
     ("ctrl+e", "a", *"fire alarm", "enter"),          # abort? (cannot be undone)
 ], ids=["quit", "help", "restart", "experimenter", "paused", "abort_reason", "abort_confirm"])
