@@ -486,19 +486,23 @@ class MaxEntIRL:
 
 WARM_UP_MAP = "P..\n"
 """A three-cell corridor: a fit on it runs every first-use path of a fit in milliseconds."""
+WARM_UP_DELAY = 1.0
+"""Seconds before the warm-up starts: after the app's first screen (which it would slow down,
+both wanting the interpreter), long before set 1 (the pages and the practice take minutes)."""
 
 
-def warm_up_fits_in_background() -> threading.Thread:
+def warm_up_fits_in_background(delay: float = WARM_UP_DELAY) -> threading.Thread:
     """Import the modules a fit needs on first use (scipy's optimiser and sparse solvers: 0.2 s
     on a quiet machine, over 1.5 s under load) and run one fit on `WARM_UP_MAP` (the optimiser's
-    and solvers' first calls) in a daemon thread, and return it. The study app starts it while
-    the participant reads the first pages, so that the first set's learning wait is the fit
-    alone, as every later set's is."""
+    and solvers' first calls) in a daemon thread starting after `delay` seconds; returns it.
+    The study app starts it while the participant reads the first pages, so that the first
+    set's learning wait is the fit alone, as every later set's is."""
     def warm_up() -> None:
         world = GridWorld(parse_map(WARM_UP_MAP, source="warm-up"), slip=0.2)
         demo = Demonstration(states=(1, 0), actions=(ACTIONS.index("left"),))
         MaxEntIRL(kernel=INTERACTIVE_KERNEL).fit(world, [demo])
 
-    thread = threading.Thread(target=warm_up, name="lfdtui-warm-up-fit", daemon=True)
+    thread = threading.Timer(delay, warm_up)
+    thread.name, thread.daemon = "lfdtui-warm-up-fit", True
     thread.start()
     return thread
