@@ -130,8 +130,6 @@ def resume(
     Example: lfdtui resume P01
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
-    from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log import latest_session
     from lfdtui.study.session import Session
 
     if teacher:
@@ -141,8 +139,8 @@ def resume(
     if teacher:
         _resume_with_teacher(folder, participant, config, teacher, population)
         return
-    if latest_session(folder, check_participant_id(participant)) is not None:
-        check_statement_filled(config, study, pilot)   # (none: Session.resume says so)
+    if _resumable(folder, participant):   # else Session.resume says why not
+        check_statement_filled(config, study, pilot)
     session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app
@@ -153,6 +151,18 @@ def resume(
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
+
+
+def _resumable(folder: Path, participant: str) -> bool:
+    """Whether `participant` has a session in `folder` that resume would continue."""
+    from lfdtui.study.ids import check_participant_id
+    from lfdtui.study.session import session_state
+
+    try:
+        return folder.is_dir() and session_state(folder, check_participant_id(participant))[0] \
+            == "resumable"
+    except LfdError:
+        return False
 
 
 def _gradient_norm(learned: dict) -> str:
