@@ -82,7 +82,8 @@ def served(tmp_path):
     study = tmp_path / "study.toml"  # the default study, blocks of 2: any two tabs are balanced
     study.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
     argv = [sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-            "--sessions", str(sessions), "--open", "--study", str(study)]
+            "--sessions", str(sessions), "--open", "--study", str(study),
+            "--pilot"]   # the default study's statement
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", str(SERVER_LIFETIME), *argv]
     with open(log, "wb") as out:
@@ -264,7 +265,7 @@ def test_serve_refuses_a_port_in_use_and_a_bad_condition(tmp_path):
         busy.listen()
         port = busy.getsockname()[1]
         out = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-                              "--sessions", str(tmp_path / "s")], capture_output=True, text=True,
+                              "--sessions", str(tmp_path / "s"), "--pilot"], capture_output=True, text=True,
                              timeout=60, stdin=subprocess.DEVNULL)
     assert out.returncode == 2, out.stdout + out.stderr
     assert f"error: cannot listen on 127.0.0.1:{port}" in out.stderr

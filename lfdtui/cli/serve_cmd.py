@@ -22,8 +22,9 @@ from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (ConditionOption, SessionsAndLinksOption, StudyOption,
-                               assignment_mode, check_public_url, sessions_folder)
+from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
+                               StudyOption, assignment_mode, check_public_url,
+                               check_statement_filled, sessions_folder, warn_of_lab_wording)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SERVED_ENV
 from lfdtui.tui.size_bound import DEFAULT_MAX_SIZE, SIZE_CEILING, parse_size
@@ -128,6 +129,7 @@ def serve(
                                  help="The largest terminal a tab's app lays out for, "
                                  "COLUMNSxROWS (at most {}x{}); a bigger browser window "
                                  "shows the app in its top-left corner.".format(*SIZE_CEILING)),
+    pilot: PilotOption = False,
 ) -> None:
     """Serve the study to web browsers; each participant opens their own link.
 
@@ -148,6 +150,9 @@ def serve(
         raise LfdError(f"{max_size!r} is not COLUMNSxROWS within "
                        "{}x{}".format(*SIZE_CEILING), where="--max-size", hint="e.g. 300x100")
     config = load_study(study)             # a bad study file fails now, not in every tab
+    check_statement_filled(config, study, pilot)   # and the tabs do not check again
+    if not open_mode:                      # links: read at home, not in the lab
+        warn_of_lab_wording(config, study)
     folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))

@@ -51,6 +51,7 @@ cells keep reward 0, where the planner may circle instead of heading for a goal.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -60,6 +61,7 @@ import numpy as np
 from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS, LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
+from lfdtui.world.grid import ACTIONS, parse_map
 from lfdtui.world.dynamics import GridWorld
 
 if TYPE_CHECKING:  # scipy is imported on first fit: it costs ~0.4-0.8 s of the app's start-up
@@ -156,6 +158,14 @@ NumPy's vectorised exp (most of the work on a large map) beats the compiled scal
 Measured per objective evaluation on the bench scenario (NumPy / compiled): 4.9x on the
 default map, 2.0x at 16 x 16, 1.3x at 24 x 24, 1.0x at 32 x 32, 0.8x at 40 x 40 and 48 x 48,
 0.7x at 128 x 128."""
+
+
+INTERACTIVE_KERNEL = "numpy"
+"""The kernel of a session a participant waits on (the study app), when the study leaves it to
+``auto``: the compiled loops cost a compile (seconds, at the first fit of an installation, and
+of every session where the cache folder is not writable) or a cache load (about 30 fits'
+time), while a NumPy fit on the default map with 5-20 demonstrations takes a few hundredths
+of a second. Batches (simulate, power) fit hundreds of times per process: ``auto`` there."""
 
 
 def resolve_kernel(kernel: str, n_states: int) -> str:
@@ -472,3 +482,27 @@ class MaxEntIRL:
                   "smoothness": self.smoothness, "settings": self.settings(world.n_states),
                   "warm_start": initial_reward is not None},
         )
+
+
+WARM_UP_MAP = "P..\n"
+"""A three-cell corridor: a fit on it runs every first-use path of a fit in milliseconds."""
+WARM_UP_DELAY = 1.0
+"""Seconds before the warm-up starts: after the app's first screen (which it would slow down,
+both wanting the interpreter), long before set 1 (the pages and the practice take minutes)."""
+
+
+def warm_up_fits_in_background(delay: float = WARM_UP_DELAY) -> threading.Thread:
+    """Import the modules a fit needs on first use (scipy's optimiser and sparse solvers: 0.2 s
+    on a quiet machine, over 1.5 s under load) and run one fit on `WARM_UP_MAP` (the optimiser's
+    and solvers' first calls) in a daemon thread starting after `delay` seconds; returns it.
+    The study app starts it while the participant reads the first pages, so that the first
+    set's learning wait is the fit alone, as every later set's is."""
+    def warm_up() -> None:
+        world = GridWorld(parse_map(WARM_UP_MAP, source="warm-up"), slip=0.2)
+        demo = Demonstration(states=(1, 0), actions=(ACTIONS.index("left"),))
+        MaxEntIRL(kernel=INTERACTIVE_KERNEL).fit(world, [demo])
+
+    thread = threading.Timer(delay, warm_up)
+    thread.name, thread.daemon = "lfdtui-warm-up-fit", True
+    thread.start()
+    return thread

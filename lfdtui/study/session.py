@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 from lfdtui.errors import LfdError
+from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
@@ -99,7 +100,8 @@ class Session:
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
-              warm_start: bool = False, drawing: str | None = None) -> "Session":
+              warm_start: bool = False, drawing: str | None = None,
+              kernel: str | None = None, write_once: bool = False) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -111,7 +113,10 @@ class Session:
         (the ledger is not asked again, only told the log's name); `warm_start` starts each
         fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way);
         `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
-        header so that a resume draws the same way.
+        header so that a resume draws the same way; `kernel` runs the learner so when the study
+        leaves its kernel to ``auto`` (each fit logs the one it ran); `write_once` writes the
+        log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
+        learns its chain head and completion then.
         """
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
@@ -131,7 +136,7 @@ class Session:
             given = _assign(ledger, participant, log_name, condition, assigned, config)
             try:  # the engine and the log, with the condition the ledger gave
                 engine = StudyEngine(config, given, seed, map_text, practice_text,
-                                     warm_start=warm_start)
+                                     warm_start=warm_start, kernel=kernel)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
@@ -140,7 +145,8 @@ class Session:
                                      terminal_size=terminal_size, started_utc=started,
                                      condition_mode=condition, practice_map_text=practice_text,
                                      **extra)
-                writer = SessionWriter.create(sessions_dir, header, clock=clock)
+                writer = SessionWriter.create(sessions_dir, header, clock=clock,
+                                              write_once=write_once)
             except Exception:  # no session was started: take the assignment back (balance)
                 _withdraw(ledger, participant)
                 raise
@@ -161,9 +167,12 @@ class Session:
         if before_learning is not None and self.engine.learning_pending:
             before_learning(list(logged))
         logged += self._write(self.engine.finish_learning())
-        if self.engine.step.name == ENDED and self.engine.end_reason == "completed":
+        if self._completed() and not self.writer.write_once:
             Ledger(self.path.parent).mark_completed(self.participant)
         return logged
+
+    def _completed(self) -> bool:
+        return self.engine.step.name == ENDED and self.engine.end_reason == "completed"
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
         written = []
@@ -174,7 +183,7 @@ class Session:
 
     def _keep_head(self) -> None:
         """Copy the chain head (line count, last digest) into the ledger, outside the log."""
-        if self.writer.last_digest is None:
+        if self.writer.last_digest is None or self.writer.write_once:
             return
         try:
             Ledger(self.path.parent).record_head(self.participant, self.path.name,
@@ -188,20 +197,29 @@ class Session:
                            "space), then resume the session") from None
 
     def close(self) -> None:
-        """Close the log and release the session lock."""
+        """Close the log and release the session lock (a write-once log is written now, then
+        the ledger told its chain head and, if it ended so, that it completed)."""
         try:
+            write_once = self.writer.write_once
             self.writer.close()
+            if write_once:
+                self._keep_head()
+                if self._completed():
+                    Ledger(self.path.parent).mark_completed(self.participant)
         finally:
             if self.lock is not None:
                 self.lock.release()
 
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
-               teacher: dict | None = None) -> tuple["Session", list[str]]:
+               teacher: dict | None = None,
+               kernel: str | None = None) -> tuple["Session", list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
 
         `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
         record when a simulated teacher plays the rest, so analysis knows that part is simulated.
+        `kernel` is as `start`'s, for a session that has no fit logged yet (else the fits go
+        on with the logged kernel).
 
         Refuses when the session has finished, or when the study configuration's hash differs
         from the one logged. A demonstration cut off mid-way is logged as interrupted and
@@ -216,14 +234,15 @@ class Session:
         check_folder_writable(sessions_dir, refused="the session was not resumed")
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            return cls._resume_locked(sessions_dir, participant, config, lock, teacher)
+            return cls._resume_locked(sessions_dir, participant, config, lock, teacher, kernel)
         except BaseException:
             lock.release()
             raise
 
     @classmethod
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
-                       lock: SessionLock, teacher: dict | None) -> tuple["Session", list[str]]:
+                       lock: SessionLock, teacher: dict | None,
+                       kernel: str | None = None) -> tuple["Session", list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
@@ -255,7 +274,7 @@ class Session:
                            where=str(path),
                            hint="resume with the same study file (its SHA-256 is in the log header)")
         check_folder_writable(path.parent, refused="the session was not resumed")
-        engine = rebuild_engine(header)
+        engine = rebuild_engine(header, log.events, kernel)
         unlogged: list[tuple[str, dict]] = []
         diffs = feed(engine, log.events, unlogged)
         if diffs:
@@ -335,7 +354,7 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
 def ended_session(path: Path) -> "ReadOnlySession":
     """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
     log = read_log(path)
-    engine = rebuild_engine(log.header)
+    engine = rebuild_engine(log.header, log.events)
     feed(engine, log.events)
     return ReadOnlySession(log.header, engine)
 
@@ -425,12 +444,25 @@ def _remove_never_started(path: Path) -> None:
         pass
 
 
-def rebuild_engine(header: dict) -> StudyEngine:
-    """A fresh engine exactly as the logged session's was at its start."""
+def rebuild_engine(header: dict, events: list[dict] | tuple = (),
+                   kernel: str | None = None) -> StudyEngine:
+    """A fresh engine exactly as the logged session's was at its start: its fits run with the
+    kernel its logged `events` name (else `kernel`, else the study's)."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
                        header.get("practice_map_text"), schema=header.get("schema", 1),
-                       warm_start=bool(header.get("learner_warm_start", False)))
+                       warm_start=bool(header.get("learner_warm_start", False)),
+                       kernel=logged_kernel(events) or kernel)
+
+
+def logged_kernel(events: list[dict] | tuple) -> str | None:
+    """The kernel the first logged fit ran (its ``learner_settings.kernel``), if any."""
+    for event in events:
+        if event.get("type") == "learned":
+            settings = event.get("learner_settings")
+            kernel = settings.get("kernel") if isinstance(settings, dict) else None
+            return kernel if kernel in MAXENT_KERNELS and kernel != "auto" else None
+    return None
 
 
 def strip_meta(record: dict) -> dict:
@@ -555,7 +587,7 @@ def replay(path: Path) -> ReplayResult:
     """Feed a log's events back through a fresh engine from its seed and compare everything."""
     log = read_log(path)
     require_valid_header(path, log.header)
-    engine = rebuild_engine(log.header)
+    engine = rebuild_engine(log.header, log.events)
     unlogged: list[tuple[str, dict]] = []
     diffs = feed(engine, log.events, unlogged)
     inputs = sum(1 for e in log.events if e["type"] in INPUT_EVENTS)
@@ -590,8 +622,9 @@ class ReplaySession(ReadOnlySession):
     """A logged session played back: a rebuilt engine fed the logged events; writes nothing."""
 
     @classmethod
-    def of(cls, header: dict) -> "ReplaySession":
-        return cls(header, rebuild_engine(header))
+    def of(cls, header: dict, events: list[dict] | tuple = ()) -> "ReplaySession":
+        """The session of a log's `header`, fitting as its logged `events` did."""
+        return cls(header, rebuild_engine(header, events))
 
     def submit(self, event_type: str, data: dict | None = None,
                before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:

@@ -32,6 +32,7 @@ from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
+from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
                                   existing_session_problem, resume_command, strip_meta)
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
@@ -57,6 +58,10 @@ FINAL_HOLD = 1.5
 before the next screen (practice feedback, robot performance) replaces it."""
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
+COME_BACK = ("To continue it later, open your link again (or connect and type your code "
+             "again).")
+"""How a remote participant comes back, as the quit dialog says it (an entry point may say it
+more exactly: `LfdApp`'s `come_back`)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
 REDIRECT_NOTE = "completion: the browser was sent to"
 
@@ -101,10 +106,14 @@ class LfdApp(App):
                  ascii_only: bool = False, animation: str | None = None,
                  notes: list[str] | None = None,
                  header_extra: dict | None = None, remote: bool | None = None,
-                 final_hold: float = FINAL_HOLD, driver_class: type | None = None):
+                 final_hold: float = FINAL_HOLD, driver_class: type | None = None,
+                 come_back: str | None = None, kernel: str = INTERACTIVE_KERNEL):
         super().__init__(driver_class=driver_class)
+        self.kernel = kernel    # the learner's, when the study leaves it to auto
         self.header_extra = header_extra
-        self.remote = remote_session() if remote is None else remote
+        # `come_back`: the participant's way back (their link or code); the session is remote
+        self.remote = come_back is not None or (remote_session() if remote is None else remote)
+        self.come_back = come_back or COME_BACK
         self.experimenter_unlocked = False
         self.session = session
         self.config = config or (session.engine.config if session is not None else load_study(None))
@@ -198,7 +207,7 @@ class LfdApp(App):
                                          self.condition, seed=self.seed,
                                          terminal_size=(self.size.width, self.size.height),
                                          header_extra=self.header_extra,
-                                         drawing=self.drawing)
+                                         drawing=self.drawing, kernel=self.kernel)
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -422,8 +431,7 @@ class LfdApp(App):
             self.exit()
             return
         message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
-                   if not self.remote else "The session is saved. To continue it later, open "
-                   "your link again (or connect and type your code again).")
+                   if not self.remote else f"The session is saved. {self.come_back}")
 
         def answered(yes: bool | None) -> None:
             if yes:
@@ -465,7 +473,12 @@ class LfdApp(App):
                 def pause() -> None:
                     self.session.submit("note", {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
-                self._when_idle(pause)
+
+                def sure(yes: bool | None) -> None:
+                    if yes:
+                        self._when_idle(pause)
+                self.confirm("Pause the session? The participant sees a waiting screen until you "
+                             "press ctrl+e again.", sure, yes="pause", no="back", title="Pause?")
             elif choice == "abort":
                 self.push_screen(AbortReasonScreen(), reason_given)
 
@@ -679,10 +692,11 @@ def _in_terminal() -> dict:
 
 
 def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
-            sessions_dir: Path | None = None) -> None:
+            sessions_dir: Path | None = None, come_back: str | None = None) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
+    warm_up_fits_in_background()
     app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
-                 notes=notes, sessions_dir=sessions_dir, **_in_terminal())
+                 notes=notes, sessions_dir=sessions_dir, come_back=come_back, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -691,11 +705,14 @@ def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | No
 
 
 def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, condition: str,
-            seed: int | None, ascii_only: bool, header_extra: dict | None = None) -> None:
-    """Run the app for a new session (``lfdtui run``; `header_extra`: ``lfdtui join``'s)."""
+            seed: int | None, ascii_only: bool, header_extra: dict | None = None,
+            come_back: str | None = None) -> None:
+    """Run the app for a new session (``lfdtui run``; `header_extra`, `come_back`: ``lfdtui
+    join``'s)."""
+    warm_up_fits_in_background()
     app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
                  condition=condition, seed=seed, ascii_only=ascii_only,
-                 header_extra=header_extra, **_in_terminal())
+                 header_extra=header_extra, come_back=come_back, **_in_terminal())
     try:
         app.run(mouse=False)
     finally:
@@ -715,7 +732,7 @@ def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False
     log = read_log(log_path)
     start = 1 if log.events and log.events[0]["type"] == "step" else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return ReplayApp(ReplaySession.of(log.header), player, ascii_only=ascii_only,
+    return ReplayApp(ReplaySession.of(log.header, log.events), player, ascii_only=ascii_only,
                      animation=animation, **app_options)
 
 
