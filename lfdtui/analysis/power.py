@@ -31,6 +31,7 @@ import numpy as np
 
 from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
 from lfdtui.analysis.stats import analyse
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS
 
@@ -52,12 +53,25 @@ class StudyTask:
     index: int
     seed: int
     logs_dir: str | None = None  # --keep-logs: write real session logs here
+    explainer: str = DEFAULT_EXPLAINER  # lfdtui.explain.registry
+
+    @property
+    def arm(self) -> str:
+        """The run's name for this teacher and explainer (`arm_name`)."""
+        return arm_name(self.teacher, self.explainer)
+
+
+def arm_name(teacher: str, explainer: str) -> str:
+    """``adaptive`` for a teacher shown the paper's explainer, ``adaptive+sham`` for another
+    explainer: the teacher column of the outputs and the folder of the results."""
+    return teacher if explainer == DEFAULT_EXPLAINER else f"{teacher}+{explainer}"
 
 
 def participant_seeds(seed: int, n: int, index: int) -> list[int]:
     """The 2n session seeds of study `index` at group size `n` (63-bit, loggable)."""
-    children = np.random.SeedSequence([seed, n, index]).spawn(2 * n)
-    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+    from lfdtui.sim.batch import session_seeds
+
+    return session_seeds([seed, n, index], 2 * n)
 
 
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
@@ -73,18 +87,19 @@ def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
         from lfdtui.sim.memory import simulate_in_memory
 
         return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
-                                  task.population)
+                                  task.population, task.explainer)
     from lfdtui.sim.teachers import run_simulated_session
     from lfdtui.study.log import read_log
 
-    folder = Path(task.logs_dir) / task.teacher / f"n{task.n:03d}" / f"study-{task.index:04d}"
+    folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
     path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,
-                                 population=task.population)
+                                 population=task.population, explainer=task.explainer)
     return read_log(path)
 
 
 def run_study(task: StudyTask) -> dict:
-    """Simulate one study and test it: {teacher, n, study, participants, tests}."""
+    """Simulate one study and test it: {teacher (the arm), teacher_model, explainer, n,
+    study, participants (each naming its explainer), tests}."""
     from lfdtui.sim.executor import pin_blas_threads
 
     pin_blas_threads()
@@ -93,8 +108,10 @@ def run_study(task: StudyTask) -> dict:
         log = _session_log(task, participant, condition, seed)
         items = items or survey_items_of(log.header)
         metrics = summarise_log(log, with_events=False).metrics
-        participants.append({k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED})
-    return {"version": RESULT_VERSION, "teacher": task.teacher, "n": task.n, "study": task.index,
+        kept = {k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED}
+        participants.append({**kept, "explainer": task.explainer})
+    return {"version": RESULT_VERSION, "teacher": task.arm, "teacher_model": task.teacher,
+            "explainer": task.explainer, "n": task.n, "study": task.index,
             "seed": task.seed, "participants": participants,
             "tests": study_tests(participants, items)}
 

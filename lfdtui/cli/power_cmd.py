@@ -25,6 +25,10 @@ def power(
     studies: int = typer.Option(500, "--studies", min=1, help="Fresh simulated studies per group size and teacher."),
     teacher: str = typer.Option("adaptive,null", "--teacher", help="Teacher model(s), comma-separated; "
                                 "null (EF = NF) measures the false-positive rate."),
+    explainer: str = typer.Option("adaptive", "--explainer", help="Explainer(s) EF participants "
+                                  "see, comma-separated: adaptive (the paper's) or sham (a decoy "
+                                  "robot's trajectories with the same counts: a control). The "
+                                  "null teacher ignores explanations and runs once, with adaptive."),
     population: Optional[Path] = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
     study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the whole run (same seed = same studies)."),
@@ -48,6 +52,8 @@ def power(
     OUT/power_curve.png/.svg. Reproducible by seed for any number of workers.
 
     Example: lfdtui power --n 10,13,20,30 --studies 200 --teacher adaptive,null --seed 1 --out power/
+
+    Example: lfdtui power --n 13 --studies 200 --teacher adaptive --explainer adaptive,sham --out power/
     """
     from lfdtui.analysis import power as P
     from lfdtui.sim.executor import default_jobs, open_executor
@@ -65,10 +71,12 @@ def power(
         if name not in teachers() or not uses_population(name):
             raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
                            hint="one of ironing, adaptive, null")
+    arms = _arms(names, explainer)
     config, people = load_study(study), load_population(population)
     run = {"seed": seed, "study": config.name, "study_sha256": config.sha256,
            "population": people.name, "population_sha256": people.sha256,
-           "lfdtui": lfdtui.__version__, "teachers": names, "sizes": group_sizes,
+           "lfdtui": lfdtui.__version__, "teachers": [P.arm_name(*a) for a in arms],
+           "sizes": group_sizes,
            "studies": studies, "alpha": alpha, "target": target}
     if report_only and not (out / RUN_FILE).exists():
         raise LfdError("no power run in this folder", where=str(out),
@@ -76,8 +84,8 @@ def power(
     _claim_folder(out, run, rewrite=not report_only)
     logs_dir = str(out / "logs") if keep_logs else None
     # study by study across every (teacher, n), so an interrupted run has even cells
-    tasks = [P.StudyTask(config, people, name, n, i, seed, logs_dir)
-             for i in range(studies) for n in group_sizes for name in names]
+    tasks = [P.StudyTask(config, people, name, n, i, seed, logs_dir, shown)
+             for i in range(studies) for n in group_sizes for name, shown in arms]
     results, todo = _finished(out, tasks)
     console = Console(stderr=True)
     if report_only:
@@ -91,6 +99,24 @@ def power(
                       f"{executor.where}", highlight=False)
         _run(executor, todo, out, results, console)
     _write_outputs(out, results, run, console)
+
+
+def _arms(teachers: list[str], explainers: str) -> list[tuple[str, str]]:
+    """(teacher, explainer) pairs to simulate; the null teacher only with the default
+    explainer (it ignores what it is shown: another explainer gives it the same inputs)."""
+    from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINER_NAMES
+
+    shown = [e.strip() for e in explainers.split(",") if e.strip()]
+    for name in shown:
+        if name not in EXPLAINER_NAMES:
+            raise LfdError(f"unknown explainer {name!r}", where="--explainer",
+                           hint="one of " + ", ".join(EXPLAINER_NAMES))
+    if not shown:
+        raise LfdError("no explainer given", where="--explainer", hint="e.g. adaptive,sham")
+    arms = [(t, e) for t in teachers for e in shown if t != "null" or e == DEFAULT_EXPLAINER]
+    if any(t == "null" for t in teachers) and DEFAULT_EXPLAINER not in shown:
+        arms.append(("null", DEFAULT_EXPLAINER))
+    return arms
 
 
 def _report(out: Path, results: list[dict], not_run: int, run: dict, console: Console) -> None:
@@ -124,7 +150,7 @@ def _finished(out: Path, tasks: list) -> tuple[list[dict], list]:
 
     results, todo = [], []
     for task in tasks:
-        result = P.read_result(P.result_path(out, task.teacher, task.n, task.index))
+        result = P.read_result(P.result_path(out, task.arm, task.n, task.index))
         if result is not None:
             results.append(result)
         else:

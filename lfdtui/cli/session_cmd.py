@@ -130,6 +130,7 @@ def resume(
 
     if teacher:
         _check_teacher(teacher)
+    _check_explainer(explainer)
     config = load_study(study)
     folder = sessions_folder(sessions)
     if teacher:
@@ -256,7 +257,12 @@ def simulate(
         "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
         metavar=choice_metavar(AssignmentMode),
         help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
-    seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the whole run; the sessions' seeds are "
+                             "spawned from it (different seeds share no participant)."),
+    explainer: str = typer.Option("adaptive", "--explainer", help="What EF participants are "
+                                  "shown: adaptive (the paper's explainer) or sham (a decoy "
+                                  "robot's trajectories with the same counts and labels: a "
+                                  "control, simulation only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
     population: PopulationOption = None,
@@ -281,12 +287,14 @@ def simulate(
     from lfdtui.sim.population import load_population
 
     _check_teacher(teacher)
+    _check_explainer(explainer)
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
     plan = plan_sessions(folder, participants, condition.value, seed)
     with Progress(transient=True) as progress:
-        task = progress.add_task(f"simulating {participants} sessions ({teacher})", total=participants)
+        task = progress.add_task(f"simulating {participants} sessions ({teacher}, {explainer} "
+                                 "explainer)", total=participants)
 
         def done(path: Path) -> None:
             progress.advance(task)
@@ -294,13 +302,23 @@ def simulate(
 
         started = time.perf_counter()
         paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,
-                               population=people, scheduler=scheduler, on_done=done)
-    typer.echo(simulation_summary(paths, teacher, time.perf_counter() - started))
+                               population=people, scheduler=scheduler, on_done=done,
+                               explainer=explainer)
+    typer.echo(simulation_summary(paths, teacher, time.perf_counter() - started, explainer))
 
 
-def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
+def _check_explainer(name: str) -> None:
+    from lfdtui.explain.registry import EXPLAINER_NAMES
+
+    if name not in EXPLAINER_NAMES:
+        raise LfdError(f"unknown explainer {name!r}", where="--explainer",
+                       hint="one of " + ", ".join(EXPLAINER_NAMES))
+
+
+def simulation_summary(paths: list[Path], teacher: str, seconds: float,
+                       explainer: str = "adaptive") -> str:
     """One line: how many sessions per condition reached the threshold, after how many valid
-    demonstrations on average, and how long the run took."""
+    demonstrations on average, and how long the run took (naming a non-default explainer)."""
     from lfdtui.study.log import read_log
 
     by_condition: dict[str, list[int | None]] = {}
@@ -315,5 +333,6 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
         demos = [d for d in runs if d is not None]
         mean = f", after {sum(demos) / len(demos):.1f} demonstrations on average" if demos else ""
         parts.append(f"{condition.upper()} {len(demos)}/{len(runs)} reached the threshold{mean}")
-    return (f"simulated {len(paths)} sessions ({teacher}) in {seconds:.1f} s: "
+    shown = "" if explainer == "adaptive" else f", {explainer} explainer"
+    return (f"simulated {len(paths)} sessions ({teacher}{shown}) in {seconds:.1f} s: "
             + "; ".join(parts))

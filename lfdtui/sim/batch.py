@@ -6,7 +6,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from lfdtui.errors import LfdError
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_folder_writable, find_sessions
@@ -23,8 +26,17 @@ class SimulatedSession:
     seed: int
 
 
+def session_seeds(seed: int | list[int], participants: int) -> list[int]:
+    """The session seeds of a run: 63-bit draws of ``SeedSequence(seed).spawn(participants)``,
+    so runs of different seeds share no participant (and no seed is another's in the other
+    condition), and a longer run of one seed begins with the shorter run's participants."""
+    children = np.random.SeedSequence(seed).spawn(participants)
+    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+
+
 def plan_sessions(out: Path, participants: int, condition: str, seed: int) -> list[SimulatedSession]:
-    """Participant ids sim-SEED-NNN, seeds seed+i, conditions reserved in the ledger first.
+    """Participant ids sim-SEED-NNN, seeds `session_seeds`, conditions reserved in the ledger
+    first.
 
     Each participant is assigned through the ledger (`Ledger.assign`, the study's one
     balancing rule, under its lock), in participant order, before any session runs: the
@@ -38,8 +50,8 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int) -> li
                        hint="use another --seed or another --out folder")
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
-    return [SimulatedSession(p, condition, ledger.assign(p, condition), seed + i)
-            for i, p in enumerate(ids)]
+    return [SimulatedSession(p, condition, ledger.assign(p, condition), s)
+            for p, s in zip(ids, session_seeds(seed, participants))]
 
 
 @dataclass(frozen=True)
@@ -52,6 +64,7 @@ class SessionTask:
     teacher: str
     pace: float
     population: object = None
+    explainer: str = DEFAULT_EXPLAINER
 
 
 def run_session_task(task: SessionTask) -> str:
@@ -63,17 +76,20 @@ def run_session_task(task: SessionTask) -> str:
     item = task.item
     return str(run_simulated_session(task.config, Path(task.out), item.participant, item.mode,
                                      item.seed, task.teacher, pace=task.pace,
-                                     population=task.population, assigned=item.condition))
+                                     population=task.population, assigned=item.condition,
+                                     explainer=task.explainer))
 
 
 def run_simulation(config: StudyConfig, out: Path, plan: list[SimulatedSession], teacher: str,
                    jobs: int = 1, pace: float = 0.0, population=None, scheduler: str | None = None,
-                   on_done: Callable[[Path], None] | None = None) -> list[Path]:
-    """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`;
-    returns the log paths in plan order."""
+                   on_done: Callable[[Path], None] | None = None,
+                   explainer: str = DEFAULT_EXPLAINER) -> list[Path]:
+    """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`,
+    explained by `explainer`; returns the log paths in plan order."""
     from lfdtui.sim.executor import open_executor
 
-    tasks = [SessionTask(config, str(out), item, teacher, pace, population) for item in plan]
+    tasks = [SessionTask(config, str(out), item, teacher, pace, population, explainer)
+             for item in plan]
     paths: list[Path | None] = [None] * len(tasks)
     with open_executor(jobs, scheduler) as executor:
         for index, path in executor.run(run_session_task, tasks):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.log import LOG_SCHEMA_VERSION, SessionLog, as_logged, format_utc, make_header, utc_now
@@ -53,11 +54,14 @@ class MemorySession:
 
 
 def simulate_in_memory(config: StudyConfig, participant: str, condition: str, seed: int,
-                       teacher_name: str, population) -> SessionLog:
-    """One whole simulated session (condition ef or nf), its log kept in memory."""
-    teacher, extra = participant_teacher(teacher_name, seed, population)
+                       teacher_name: str, population,
+                       explainer: str = DEFAULT_EXPLAINER) -> SessionLog:
+    """One whole simulated session (condition ef or nf) explained by `explainer`, its log
+    kept in memory."""
+    teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
     map_text, practice_text = _map_texts(config)
-    engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True)
+    engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True,
+                         explainer=explainer)
     fields = make_header(participant, config, condition, seed, map_text, condition_mode=condition,
                          practice_map_text=practice_text, learner_warm_start=True, **extra)
     header = {"type": "header", "schema": LOG_SCHEMA_VERSION, **fields}

@@ -309,28 +309,83 @@ class IroningTeacher(ModelTeacher):
 
 
 class AdaptiveTeacher(ModelTeacher):
-    """Starts where the shown explanations failed; like `ironing` without explanations."""
+    """Reads the shown explanations to choose its next starts; like `ironing` without them.
+
+    After each explanation it draws up lessons from what the trajectories show (see the
+    module docstring): a cell where the robot moves away from the goal the teacher
+    demonstrated there, or the start of a shown failure passing on or next to its demonstrations, is
+    re-taught; only when there is none, the starts of the shown failures elsewhere are
+    explored. Each demonstration takes the next lesson with probability ``uptake * trust``,
+    trust = 1 / (1 + strikes): an explanation contradicting its demonstrations, or a set
+    that followed a lesson without raising performance, is a strike.
+    """
 
     name = "adaptive"
     uses_feedback = True
 
-    def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
-        if not self.seen_any:
-            return self._ironing_start(world, starts)
-        if self.rng.random() >= self.parameters["uptake"]:  # the feedback did not change the plan
-            return self._ironing_start(world, starts)
-        failures = [t for t in self.last_explanation if not t["successful"]]
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.lessons: list[int] = []         # cells to start from next, first first
+        self.strikes = 0                      # explanations that proved misleading
+        self._followed = False                # a lesson was taken since the last performance
+        self._performance_before = 0.0
+
+    @property
+    def trust(self) -> float:
+        """1 / (1 + strikes): an explanation that contradicted the teacher's demonstrations,
+        or a set that followed one without raising performance, is a strike."""
+        return 1.0 / (1 + self.strikes)
+
+    def _observe(self, engine: E.StudyEngine) -> None:
+        step_before = self._observed_step
+        super()._observe(engine)
+        if engine.step is not step_before and engine.step.name == E.PERFORMANCE:
+            if self._followed and self.last_performance <= self._performance_before:
+                self.strikes += 1               # following the explanation did not help
+            self._followed, self._performance_before = False, self.last_performance
+
+    def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
+        world = engine.world
+        reteach, explore, contradicted = [], [], False
+        for trajectory in trajectories:
+            states = [world.map.state(tuple(c)) for c in trajectory["states"]]
+            wrong = self._wrong_moves(world, states)
+            if wrong:
+                reteach.append(wrong[0])
+                contradicted = True
+            elif not trajectory["successful"]:
+                (reteach if self._near_demonstrations(world, states) else explore).append(states[0])
+        super()._see_trajectories(engine, trajectories)
+        self.strikes += contradicted  # the robot shown does not do what it was taught
+        self.lessons = reteach or explore  # failing where it taught comes first
+
+    def _near_demonstrations(self, world, states: list[int]) -> bool:
+        """Whether a trajectory passes on or next to a cell the teacher demonstrated."""
+        if not self.demonstrated:
+            return False
         cells = world.map.cells
-        if failures:
-            target = world.map.state(tuple(failures[int(self.rng.integers(len(failures)))]["start"]))
-            distance = np.abs(cells[starts] - cells[target]).sum(axis=1)
-            return int(self.rng.choice(starts[distance == distance.min()]))
-        shown = np.array(sorted(self.demonstrated)) if self.demonstrated else starts[:0]
-        if len(shown) == 0:
-            return int(self.rng.choice(starts))
-        far = np.abs(cells[starts][:, None, :] - cells[shown][None, :, :]).sum(axis=2).min(axis=1)
-        order = np.argsort(-far, kind="stable")[:5]
-        return int(starts[order[int(self.rng.integers(len(order)))]])
+        taught, shown = cells[sorted(self.demonstrated)], cells[states]
+        return bool(np.abs(taught[:, None, :] - shown[None, :, :]).sum(axis=2).min() <= 1)
+
+    def _wrong_moves(self, world, states: list[int]) -> list[int]:
+        """Demonstrated cells on a shown trajectory where the robot moved farther from the
+        goal the teacher demonstrated there."""
+        wrong = []
+        for here, there in zip(states, states[1:]):
+            if here in self.demonstrated:
+                distance = self._distance(world, self.demo_goal[here])
+                if distance[there] > distance[here] or distance[there] < 0:
+                    wrong.append(here)
+        return wrong
+
+    def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
+        if not self.lessons or self.rng.random() >= self.parameters["uptake"] * self.trust:
+            return self._ironing_start(world, starts)
+        cell = self.lessons.pop(0)
+        self._followed = True
+        cells = world.map.cells
+        distance = np.abs(cells[starts] - cells[cell]).sum(axis=1)
+        return int(self.rng.choice(starts[distance == distance.min()]))
 
 
 class NullTeacher(ModelTeacher):

@@ -15,6 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from lfdtui.errors import SimulationError
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
@@ -166,19 +167,22 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
         "its parameters in the session header, and the population (lfdtui population show)")
 
 
-def simulation_header(teacher_name: str, population, parameters: dict | None) -> dict:
-    """The schema-2 header keys of a simulated session: ``simulated`` and ``teacher`` (its
-    name, the population's name and SHA-256, the participant's drawn parameters)."""
-    return {"simulated": True, "teacher": {
+def simulation_header(teacher_name: str, population, parameters: dict | None,
+                      explainer: str = DEFAULT_EXPLAINER) -> dict:
+    """The header keys of a simulated session: ``simulated``, ``explainer`` (its name in
+    `lfdtui.explain.registry`) and ``teacher`` (its name, the population's name and SHA-256,
+    the participant's drawn parameters)."""
+    return {"simulated": True, "explainer": explainer, "teacher": {
         "name": teacher_name,
         "population": population.name if population is not None else None,
         "population_sha256": population.sha256 if population is not None else None,
         "parameters": parameters}}
 
 
-def participant_teacher(teacher_name: str, seed: int, population) -> tuple[Teacher, dict]:
-    """The teacher of one simulated participant and its header keys: a model teacher draws
-    its parameters from `population` (the default population when None)."""
+def participant_teacher(teacher_name: str, seed: int, population,
+                        explainer: str = DEFAULT_EXPLAINER) -> tuple[Teacher, dict]:
+    """The teacher of one simulated participant and its header keys (`simulation_header`): a
+    model teacher draws its parameters from `population` (the default population when None)."""
     parameters = None
     if uses_population(teacher_name):
         if population is None:
@@ -189,23 +193,25 @@ def participant_teacher(teacher_name: str, seed: int, population) -> tuple[Teach
     else:
         population = None
     teacher = make_teacher(teacher_name, seed, parameters)
-    return teacher, simulation_header(teacher_name, population, parameters)
+    return teacher, simulation_header(teacher_name, population, parameters, explainer)
 
 
 def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: str,
                           condition: str, seed: int, teacher_name: str = "basic",
                           pace: float = 0.0, population=None,
-                          assigned: str | None = None) -> Path:
+                          assigned: str | None = None,
+                          explainer: str = DEFAULT_EXPLAINER) -> Path:
     """Drive one whole session with a simulated teacher; returns the log's path.
 
     `condition` is ef, nf or auto; `assigned` is the condition the ledger already reserved
-    for it (a batch reserves before running), so the ledger is not asked again.
+    for it (a batch reserves before running), so the ledger is not asked again; `explainer`
+    picks the explanatory trajectories (`lfdtui.explain.registry`; sham: simulation only).
     """
-    teacher, extra = participant_teacher(teacher_name, seed, population)
+    teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
     clock = SimulatedClock()
     session = Session.start(config, sessions_dir, participant, condition, seed=seed,
                             clock=clock, header_extra=extra, assigned=assigned,
-                            warm_start=True)
+                            warm_start=True, explainer=explainer)
     try:
         drive_session(session, teacher, pace, clock=clock)
     finally:

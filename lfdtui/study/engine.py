@@ -29,6 +29,7 @@ import numpy as np
 
 from lfdtui.errors import LfdError
 from lfdtui.explain import OUTCOMES, summarise_rollouts
+from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINERS
 from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
@@ -141,12 +142,13 @@ class StudyEngine:
 
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
                  practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION,
-                 warm_start: bool = False):
+                 warm_start: bool = False, explainer: str = DEFAULT_EXPLAINER):
         if condition not in CONDITIONS:
             raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
         self.config = config
         self.condition = condition
         self.seed = int(seed)
+        self.explainer = EXPLAINERS[explainer]  # which trajectories an explanation shows
         self.schema = schema    # the log schema whose records to produce (replaying old logs)
         self.world, self.budgets = world_and_budgets(map_text, config.map, config.slip,
                                                      config.budget)
@@ -486,16 +488,14 @@ class StudyEngine:
                                        "performance_definition": definition})
 
     def _explain(self, policy, summary, masks, terminals) -> list[dict]:
-        """The sampled explanatory trajectories, successful as the configured performance
-        definition says (T_u: as `lfdtui.explain` labels them)."""
-        successful = masks[self.config.performance]
-        sample = sample_from_summary(self.world, policy,
-                                     dataclasses.replace(summary, successful=successful),
-                                     terminals, self.config.explanations_shown,
-                                     _sub_seed(self.seed, "explain", self.sets_done))
-        by_start = dict(zip(summary.starts.tolist(), successful.tolist()))
-        return [dataclasses.replace(t, successful=by_start[t.start]).to_json(self.world)
-                for t in sample]
+        """The explainer's trajectories, successful as the configured performance definition
+        says (T_u: as `lfdtui.explain` labels them)."""
+        definition = self.config.performance
+        sample = self.explainer.sample(
+            self.world, policy, dataclasses.replace(summary, successful=masks[definition]),
+            terminals, self.config.explanations_shown, _sub_seed(self.seed, "explain", self.sets_done),
+            self.seed, lambda rollouts: success_masks(rollouts, self.budgets)[definition])
+        return [t.to_json(self.world) for t in sample]
 
     def _go_explanation(self):
         self.step = Step(EXPLANATION, {"set": self.sets_done, "trajectories": self.explanations,

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from lfdtui.errors import LfdError
+from lfdtui.explain.registry import EXPLAINER_NAMES
 from lfdtui.study.chain import chain_of_header, chain_problems
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
@@ -94,6 +95,8 @@ def _short(value: Any) -> str:
 HEADER_RULES: list[Rule] = [
     ("condition", lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
     ("seed", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
+    ("explainer", lambda v: v is None or v in EXPLAINER_NAMES,
+     "absent (adaptive) or " + " or ".join(EXPLAINER_NAMES)),
 ]
 """Header fields checked on their own (the study is checked by `study_problems`)."""
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Protocol
 
 from lfdtui.errors import LfdError
+from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
 from lfdtui.study.ids import check_participant_id
@@ -99,7 +100,8 @@ class Session:
               condition: str = "auto", seed: int | None = None,
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
-              warm_start: bool = False, drawing: str | None = None) -> "Session":
+              warm_start: bool = False, drawing: str | None = None,
+              explainer: str = DEFAULT_EXPLAINER) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -111,9 +113,15 @@ class Session:
         (the ledger is not asked again, only told the log's name); `warm_start` starts each
         fit from the last reward (logged as ``learner_warm_start``, so a replay fits the same way);
         `drawing` ("unicode" or "ascii", schema 2) is the app's drawing mode, logged in the
-        header so that a resume draws the same way.
+        header so that a resume draws the same way. `explainer` (`lfdtui.explain.registry`)
+        picks the explanatory trajectories; a simulation-only one is refused unless
+        `header_extra` says the session is simulated.
         """
         participant = check_participant_id(participant)
+        try:
+            check_explainer(explainer, (header_extra or {}).get("simulated") is True)
+        except ValueError as exc:
+            raise LfdError(str(exc)) from None
         sessions_dir = Path(sessions_dir)
         if condition not in ASSIGNMENT_MODES:
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
@@ -131,7 +139,7 @@ class Session:
             given = _assign(ledger, participant, log_name, condition, assigned)
             try:  # the engine and the log, with the condition the ledger gave
                 engine = StudyEngine(config, given, seed, map_text, practice_text,
-                                     warm_start=warm_start)
+                                     warm_start=warm_start, explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start, **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
                 header = make_header(participant, config, given, seed, map_text,
@@ -405,7 +413,8 @@ def rebuild_engine(header: dict) -> StudyEngine:
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
                        header.get("practice_map_text"), schema=header.get("schema", 1),
-                       warm_start=bool(header.get("learner_warm_start", False)))
+                       warm_start=bool(header.get("learner_warm_start", False)),
+                       explainer=header.get("explainer", DEFAULT_EXPLAINER))
 
 
 def strip_meta(record: dict) -> dict:

@@ -1,0 +1,75 @@
+"""The explainers a session may use, as plain data: one home for their names and rules.
+
+An explainer picks the explanatory trajectories shown after a set. It is given the robot's
+policy (S,), its rollout summary with ``successful`` as the study's performance definition
+says, T_u, how many to show, a per-set seed, the participant's seed, and `success_of` (that
+definition applied to any rollout summary); it returns trajectories labelled by `success_of`.
+Like the rest of `lfdtui.explain` it never needs to know which learner made the policy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from enum import StrEnum
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import numpy as np
+
+from lfdtui.explain.rollout import RolloutSummary, Trajectory
+from lfdtui.explain.sampling import sample_from_summary
+from lfdtui.explain.sham import sham_sample
+from lfdtui.world.dynamics import GridWorld
+
+
+class ExplainerName(StrEnum):
+    """The paper's adaptive sampler, and the sham control of simulated pilots."""
+
+    ADAPTIVE = "adaptive"
+    SHAM = "sham"
+
+
+def adaptive_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
+                    terminals: frozenset[int], k: int, seed: int, participant_seed: int,
+                    success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+    """The paper's explainer (`lfdtui.explain.sampling`): k of the robot's own trajectories,
+    labelled as `summary.successful` says."""
+    sample = sample_from_summary(world, policy, summary, terminals, k, seed)
+    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist()))
+    return [dataclasses.replace(t, successful=bool(by_start[t.start])) for t in sample]
+
+
+@dataclass(frozen=True)
+class ExplainerSpec:
+    """One explainer: its `sample` function (module docstring) and whether it is
+    `simulation_only` (shows a participant something other than their robot: a person's
+    session refuses it)."""
+
+    sample: Callable[..., list[Trajectory]]
+    simulation_only: bool
+    description: str
+
+
+EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType({
+    ExplainerName.ADAPTIVE: ExplainerSpec(
+        adaptive_sample, False, "the robot's own trajectories, adaptively sampled (the paper)"),
+    ExplainerName.SHAM: ExplainerSpec(
+        sham_sample, True, "a decoy robot's trajectories with the same counts and labels "
+                           "(a control for simulated pilots)"),
+})
+"""Explainer name -> its `ExplainerSpec`, in `ExplainerName` order."""
+
+EXPLAINER_NAMES: tuple[str, ...] = tuple(name.value for name in ExplainerName)
+DEFAULT_EXPLAINER = ExplainerName.ADAPTIVE.value
+
+
+def check_explainer(name: str, simulated: bool) -> str:
+    """`name` if a session may use it (ValueError naming the choices, or saying that a
+    simulation-only explainer is refused for a person's session)."""
+    if name not in EXPLAINERS:
+        raise ValueError(f"unknown explainer {name!r}; choose one of {', '.join(EXPLAINER_NAMES)}")
+    if EXPLAINERS[name].simulation_only and not simulated:
+        raise ValueError(f"the {name!r} explainer is for simulated participants only: it shows "
+                         "trajectories of a robot that is not the participant's")
+    return name
