@@ -189,8 +189,7 @@ class ModelTeacher(BasicTeacher):
         if world is not engine.world:  # the practice map: anywhere
             return int(self.rng.choice(starts))
         if self._failed_in_a_row(engine) >= self.parameters["give_up_after"]:
-            self._failures, self.home = 0, int(self.rng.choice(starts))
-            return self.home
+            self._failures, self.home = 0, None   # afresh: a first start again
         if self.home is None and self.rng.random() < self.prefer_preferred:
             towards_preferred = starts[budgets.targets_preferred[starts]]
             starts = towards_preferred if len(towards_preferred) else starts
