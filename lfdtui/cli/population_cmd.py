@@ -135,3 +135,22 @@ def _run_population(path: Path) -> str:
     if not isinstance(run, dict) or not isinstance(run.get("population"), str):
         raise LfdError("the run description names no population (key 'population')", where=str(path))
     return run["population"]
+
+
+@app.command("pilot")
+def pilot(
+    population: str = POPULATION_ARG,
+    n: int = typer.Option(4, "--n", min=3, max=13, help="Participants per condition."),
+    seed: int = typer.Option(1, "--seed", help="Seed of the pilot (its study 0, as in lfdtui power)."),
+    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+) -> None:
+    """A small fixed-seed pilot table: the adaptive teacher shown the paper's explainer and
+    the sham, and the null teacher, on the same participants (the README's pilot table).
+
+    Example: lfdtui population pilot default --n 4 --seed 1
+    """
+    from lfdtui.analysis.pilot import pilot_markdown, pilot_rows
+    from lfdtui.sim.population import load_population
+    from lfdtui.study.config import load_study
+
+    typer.echo(pilot_markdown(pilot_rows(load_study(study), load_population(population), n, seed)))
