@@ -254,6 +254,48 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     return out
 
 
+EFFECT_METRIC = "n_demonstrations"
+"""The headline metric whose EF-vs-NF effect `effect_rows` compares across arms."""
+
+
+def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
+    """Per arm and n: studies, mean NF - EF number of demonstrations, its share of the
+    adaptive teacher's (same n), and the Mann-Whitney power with its Wilson interval; the
+    sham's row beside the real explainer's says how much of the effect needs the content."""
+    cells: dict[tuple[str, int], list[tuple[float, bool]]] = {}
+    for result in results:
+        people = result["participants"]
+        means = [np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS]
+        p = next((t["p"] for t in result["tests"] if t["test"] == "mann_whitney"
+                  and t["metric"] == EFFECT_METRIC), None)
+        significant = isinstance(p, (int, float)) and p == p and p < alpha
+        cells.setdefault((result["teacher"], result["n"]), []).append(
+            (float(means[1] - means[0]), significant))
+    rows = []
+    for (arm, n), values in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])):
+        effect = float(np.mean([v for v, _ in values]))
+        hits = sum(h for _, h in values)
+        low, high = wilson(hits, len(values))
+        rows.append({"arm": arm, "n_per_group": n, "studies": len(values), "effect": effect,
+                     "power": hits / len(values), "ci_low": low, "ci_high": high})
+    for row in rows:
+        real = next((r for r in rows if r["arm"] == "adaptive" and r["n_per_group"] == row["n_per_group"]), None)
+        row["share_of_adaptive"] = row["effect"] / real["effect"] if real and real["effect"] else math.nan
+    return rows
+
+
+def effect_markdown(rows: Sequence[dict]) -> str:
+    """`effect_rows` as a Markdown table."""
+    lines = ["| teacher + explainer | n per group | studies | NF - EF demonstrations (mean) | "
+             "share of adaptive's | power (95% Wilson) |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        share = "-" if math.isnan(r["share_of_adaptive"]) else f"{r['share_of_adaptive']:.2f}"
+        lines.append(f"| {markdown_text(r['arm'])} | {r['n_per_group']} | {r['studies']} | "
+                     f"{r['effect']:+.1f} | {share} | {_pct(r['power'])} "
+                     f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}] |")
+    return "\n".join(lines)
+
+
 def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) -> list[Path]:
     """Power curves (Mann-Whitney, headline metrics) with Wilson 95% bars, one panel per
     teacher; the null teacher's panel is the false-positive rate (alpha dashed)."""
@@ -313,9 +355,10 @@ def _pct(value: float) -> str:
     return "-" if value is None or math.isnan(value) else f"{100 * value:.1f}%"
 
 
-def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> str:
-    """The Markdown summary: smallest n for the target power, the power table, the false-
-    positive rates under the null teacher."""
+def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
+                   effects: Sequence[dict] = ()) -> str:
+    """The Markdown summary: the effect on demonstrations per arm (`effect_rows`), smallest n
+    for the target power, the power table, the false-positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
     lines = [f"# Power analysis (simulated studies)", "",
              f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
@@ -326,6 +369,9 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> s
              "All data are simulated; time metrics come from the population's response-time model.", ""]
     if figure:
         lines += [f"![power curves]({figure[0].name})", ""]
+    if effects:
+        lines += ["## Effect on the number of demonstrations, by teacher and explainer", "",
+                  effect_markdown(effects), ""]
     for teacher in (t for t in run["teachers"] if t != "null"):
         mine = [r for r in rows if r["teacher"] == teacher]
         lines += [f"## Teacher {teacher}: smallest n per group with power >= {target}", "",

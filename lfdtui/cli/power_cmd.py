@@ -186,7 +186,8 @@ def _write_outputs(out: Path, results: list[dict], run: dict, console: Console) 
     csv_path = P.write_power_csv(out / "power.csv", rows)
     figure = P.power_figure(rows, out / "power_curve", run["alpha"], run["target"])
     md = out / "power.md"
-    md.write_text(P.power_markdown(rows, run, figure) + "\n", encoding="utf-8")
+    md.write_text(P.power_markdown(rows, run, figure, P.effect_rows(chosen, run["alpha"])) + "\n",
+                  encoding="utf-8")
     headline = [s for s in P.smallest_n(rows, run["target"])
                 if s["test"] == "mann_whitney" and s["metric"] == "n_demonstrations"
                 and s["teacher"] != "null"]
