@@ -130,7 +130,6 @@ def resume(
 
     if teacher:
         _check_teacher(teacher)
-    _check_explainer(explainer)
     config = load_study(study)
     folder = sessions_folder(sessions)
     if teacher:
