@@ -33,14 +33,19 @@ Start choice is what distinguishes the models:
   `prefer_preferred`, a start from which the preferred goal is within budget (the goal the
   instructions put first), else any start; then it demonstrates from the same region again —
   a start within `home_radius` moves (Manhattan) of its first start — exploring a random
-  start with probability `explore`.
-- `adaptive` (the EF participant who learns "it's not going to learn from one side"): while
-  the last explanation it saw showed unsuccessful trajectories, it starts where one of them
-  started (or on the nearest free cell to it); when all shown were successful it starts where
-  it has demonstrated least (a start among the 5 farthest from every cell it demonstrated).
-  Each such start follows the feedback with probability `uptake`, else it irons as before.
-  Without explanations (condition NF, before the final one) it behaves exactly like
-  `ironing`: the same person, without the feedback.
+  start with probability `explore`; after `give_up_after` invalid demonstrations in a row
+  it starts afresh, its next start chosen as its first one was.
+- `adaptive` (the EF participant who learns "it's not going to learn from one side") reads
+  what the explanations show. After each explanation it draws up lessons: a cell it
+  demonstrated where a shown trajectory moves away from the goal it demonstrated there, or
+  the start of a shown failure that passes on or next to its demonstrations, is re-taught;
+  only when there is nothing to re-teach does it explore the starts of the shown failures
+  elsewhere. Each start takes the next lesson with probability `uptake` times its trust,
+  1 / (1 + strikes), where a strike is an explanation contradicting its demonstrations or a
+  set that followed a lesson without raising performance; otherwise it irons. It never
+  reads the condition: without explanations (condition NF, before the final one) it behaves
+  exactly like `ironing`, and shown a sham explainer's decoy trajectories it reads them the
+  same way.
 - `null` sees every explanation and ignores it (starts and predictions alike), so it behaves
   identically in EF and NF: a power run with it measures the analysis's false-positive rate.
 
@@ -312,9 +317,9 @@ class AdaptiveTeacher(ModelTeacher):
 
     After each explanation it draws up lessons from what the trajectories show (see the
     module docstring): a cell where the robot moves away from the goal the teacher
-    demonstrated there, or the start of a shown failure passing on or next to its demonstrations, is
-    re-taught; only when there is none, the starts of the shown failures elsewhere are
-    explored. Each demonstration takes the next lesson with probability ``uptake * trust``,
+    demonstrated there, or the start of a shown failure passing on or next to its
+    demonstrations, is re-taught; only when there is none, the starts of the shown failures
+    elsewhere are explored. Each demonstration takes the next lesson with probability ``uptake * trust``,
     trust = 1 / (1 + strikes): an explanation contradicting its demonstrations, or a set
     that followed a lesson without raising performance, is a strike.
     """

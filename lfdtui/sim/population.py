@@ -47,7 +47,8 @@ PARAMETERS = {
     "explore": "probability that a start is drawn anywhere instead of near the first start",
     "home_radius": "Manhattan radius (moves) of the region around the first start",
     "prefer_preferred": "probability that the first start is within reach of the preferred goal",
-    "uptake": "probability that a shown unsuccessful trajectory changes the next start",
+    "uptake": "probability (times the teacher's trust) that a lesson read from an explanation "
+              "decides the next start",
     "memory_decay": "probability, per demonstration set, that a remembered cell of a seen "
                     "explanatory trajectory is forgotten",
     "lapse_initial": "probability that an initial prediction is a guess (before practice)",
@@ -65,7 +66,8 @@ PARAMETERS = {
     "rt_sigma": "sd of the log of one response time around the participant's median",
     "rt_uncertainty": "extra response time of a guessed prediction, as a fraction (known: 0)",
     "give_up_after": "invalid demonstrations in a row after which the participant starts "
-                     "afresh: the next start anywhere, and the region around it the new home",
+                     "afresh: the next start chosen as its first one, the region around it "
+                     "the new home",
 }
 """Every teacher parameter a population gives a distribution, in drawing order."""
 
