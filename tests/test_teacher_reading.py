@@ -94,3 +94,25 @@ def test_the_null_teacher_takes_in_nothing(engine):
     teacher = NullTeacher(np.random.default_rng(0))
     teacher._see_trajectories(engine, [shown([(8, 2), (8, 3)], False, "loop")])
     assert teacher.seen_move == {} and not teacher.seen_any
+
+
+def inputs(log):
+    """The participant's events of a simulated log, without the condition's own steps."""
+    kinds = ("choose_start", "move", "predict_action", "predict_goal")
+    return [{k: e.get(k) for k in ("type", "cell", "action", "goal", "certainty")}
+            for e in log.events if e["type"] in kinds]
+
+
+@pytest.mark.parametrize("explainer", ["adaptive", "sham"])
+def test_the_null_teacher_gives_the_same_inputs_in_both_conditions(tmp_path, explainer):
+    from lfdtui.sim.memory import simulate_in_memory
+    from lfdtui.study.config import load_study
+    from helpers import SMALL_STUDY
+
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL_STUDY, encoding="utf-8")
+    config = load_study(path)
+    ef = simulate_in_memory(config, "sim-a", "ef", 31, "null", None, explainer)
+    nf = simulate_in_memory(config, "sim-a", "nf", 31, "null", None, explainer)
+    assert any(e["type"] == "explanation" or e.get("name") == "explanation" for e in ef.events)
+    assert inputs(ef) == inputs(nf) and len(inputs(ef)) > 20
