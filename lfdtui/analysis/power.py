@@ -31,6 +31,7 @@ import numpy as np
 
 from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
 from lfdtui.analysis.stats import analyse
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS
 
@@ -52,12 +53,25 @@ class StudyTask:
     index: int
     seed: int
     logs_dir: str | None = None  # --keep-logs: write real session logs here
+    explainer: str = DEFAULT_EXPLAINER  # lfdtui.explain.registry
+
+    @property
+    def arm(self) -> str:
+        """The run's name for this teacher and explainer (`arm_name`)."""
+        return arm_name(self.teacher, self.explainer)
+
+
+def arm_name(teacher: str, explainer: str) -> str:
+    """``adaptive`` for a teacher shown the paper's explainer, ``adaptive+sham`` for another
+    explainer: the teacher column of the outputs and the folder of the results."""
+    return teacher if explainer == DEFAULT_EXPLAINER else f"{teacher}+{explainer}"
 
 
 def participant_seeds(seed: int, n: int, index: int) -> list[int]:
     """The 2n session seeds of study `index` at group size `n` (63-bit, loggable)."""
-    children = np.random.SeedSequence([seed, n, index]).spawn(2 * n)
-    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+    from lfdtui.sim.batch import session_seeds
+
+    return session_seeds([seed, n, index], 2 * n)
 
 
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
@@ -73,18 +87,19 @@ def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
         from lfdtui.sim.memory import simulate_in_memory
 
         return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
-                                  task.population)
+                                  task.population, task.explainer)
     from lfdtui.sim.teachers import run_simulated_session
     from lfdtui.study.log import read_log
 
-    folder = Path(task.logs_dir) / task.teacher / f"n{task.n:03d}" / f"study-{task.index:04d}"
+    folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
     path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,
-                                 population=task.population)
+                                 population=task.population, explainer=task.explainer)
     return read_log(path)
 
 
 def run_study(task: StudyTask) -> dict:
-    """Simulate one study and test it: {teacher, n, study, participants, tests}."""
+    """Simulate one study and test it: {teacher (the arm), teacher_model, explainer, n,
+    study, participants (each naming its explainer), tests}."""
     from lfdtui.sim.executor import pin_blas_threads
 
     pin_blas_threads()
@@ -93,8 +108,10 @@ def run_study(task: StudyTask) -> dict:
         log = _session_log(task, participant, condition, seed)
         items = items or survey_items_of(log.header)
         metrics = summarise_log(log, with_events=False).metrics
-        participants.append({k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED})
-    return {"version": RESULT_VERSION, "teacher": task.teacher, "n": task.n, "study": task.index,
+        kept = {k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED}
+        participants.append({**kept, "explainer": task.explainer})
+    return {"version": RESULT_VERSION, "teacher": task.arm, "teacher_model": task.teacher,
+            "explainer": task.explainer, "n": task.n, "study": task.index,
             "seed": task.seed, "participants": participants,
             "tests": study_tests(participants, items)}
 
@@ -240,6 +257,48 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     return out
 
 
+EFFECT_METRIC = "n_demonstrations"
+"""The headline metric whose EF-vs-NF effect `effect_rows` compares across arms."""
+
+
+def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
+    """Per arm and n: studies, mean NF - EF number of demonstrations, its share of the
+    adaptive teacher's (same n), and the Mann-Whitney power with its Wilson interval; the
+    sham's row beside the real explainer's says how much of the effect needs the content."""
+    cells: dict[tuple[str, int], list[tuple[float, bool]]] = {}
+    for result in results:
+        people = result["participants"]
+        means = [np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS]
+        p = next((t["p"] for t in result["tests"] if t["test"] == "mann_whitney"
+                  and t["metric"] == EFFECT_METRIC), None)
+        significant = isinstance(p, (int, float)) and p == p and p < alpha
+        cells.setdefault((result["teacher"], result["n"]), []).append(
+            (float(means[1] - means[0]), significant))
+    rows = []
+    for (arm, n), values in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])):
+        effect = float(np.mean([v for v, _ in values]))
+        hits = sum(h for _, h in values)
+        low, high = wilson(hits, len(values))
+        rows.append({"arm": arm, "n_per_group": n, "studies": len(values), "effect": effect,
+                     "power": hits / len(values), "ci_low": low, "ci_high": high})
+    for row in rows:
+        real = next((r for r in rows if r["arm"] == "adaptive" and r["n_per_group"] == row["n_per_group"]), None)
+        row["share_of_adaptive"] = row["effect"] / real["effect"] if real and real["effect"] else math.nan
+    return rows
+
+
+def effect_markdown(rows: Sequence[dict]) -> str:
+    """`effect_rows` as a Markdown table."""
+    lines = ["| teacher + explainer | n per group | studies | NF - EF demonstrations (mean) | "
+             "share of adaptive's | power (95% Wilson) |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        share = "-" if math.isnan(r["share_of_adaptive"]) else f"{r['share_of_adaptive']:.2f}"
+        lines.append(f"| {markdown_text(r['arm'])} | {r['n_per_group']} | {r['studies']} | "
+                     f"{r['effect']:+.1f} | {share} | {_pct(r['power'])} "
+                     f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}] |")
+    return "\n".join(lines)
+
+
 def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) -> list[Path]:
     """Power curves (Mann-Whitney, headline metrics) with Wilson 95% bars, one panel per
     teacher; the null teacher's panel is the false-positive rate (alpha dashed)."""
@@ -299,9 +358,10 @@ def _pct(value: float) -> str:
     return "-" if value is None or math.isnan(value) else f"{100 * value:.1f}%"
 
 
-def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> str:
-    """The Markdown summary: smallest n for the target power, the power table, the false-
-    positive rates under the null teacher."""
+def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
+                   effects: Sequence[dict] = ()) -> str:
+    """The Markdown summary: the effect on demonstrations per arm (`effect_rows`), smallest n
+    for the target power, the power table, the false-positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
     lines = [f"# Power analysis (simulated studies)", "",
              f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
@@ -312,6 +372,9 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path]) -> s
              "All data are simulated; time metrics come from the population's response-time model.", ""]
     if figure:
         lines += [f"![power curves]({figure[0].name})", ""]
+    if effects:
+        lines += ["## Effect on the number of demonstrations, by teacher and explainer", "",
+                  effect_markdown(effects), ""]
     for teacher in (t for t in run["teachers"] if t != "null"):
         mine = [r for r in rows if r["teacher"] == teacher]
         lines += [f"## Teacher {teacher}: smallest n per group with power >= {target}", "",

@@ -304,7 +304,12 @@ def simulate(
         "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
         metavar=choice_metavar(AssignmentMode),
         help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
-    seed: int = typer.Option(0, "--seed", help="Seed of the whole run; session i uses seed + i."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the whole run; the sessions' seeds are "
+                             "spawned from it (different seeds share no participant)."),
+    explainer: str = typer.Option("adaptive", "--explainer", help="What EF participants are "
+                                  "shown: adaptive (the paper's explainer) or sham (a decoy "
+                                  "robot's trajectories with the same counts and labels: a "
+                                  "control, simulation only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
     population: PopulationOption = None,
@@ -332,10 +337,12 @@ def simulate(
     from lfdtui.study.log import find_sessions
 
     _check_teacher(teacher)
+    _check_explainer(explainer)
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
-    plan = plan_sessions(folder, participants, condition.value, seed, teacher)
+    plan = plan_sessions(folder, participants, condition.value, seed, teacher,
+                         rule=config.assignment, block_size=config.block_size)
     planned = {item.participant for item in plan}
     earlier = [find_sessions(folder, p)[-1] for p in participant_ids(participants, seed)
                if p not in planned]
@@ -343,7 +350,7 @@ def simulate(
         typer.echo(f"{len(earlier)} of the {participants} sessions are here already (an earlier "
                    f"run of this command); running the other {len(plan)}", err=True)
     console = Console(stderr=True)
-    with Progress(TextColumn("[bold]simulate"), BarColumn(), MofNCompleteColumn(),
+    with Progress(TextColumn(f"[bold]simulate[/] ({rich_text(teacher)}, {rich_text(explainer)} explainer)"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("sessions"), TimeElapsedColumn(), TextColumn("ETA"),
                   TimeRemainingColumn(), console=console, disable=not console.is_terminal) as progress:
         bar = progress.add_task("sessions", total=len(plan))
@@ -354,14 +361,25 @@ def simulate(
 
         started = time.perf_counter()
         paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,
-                               population=people, scheduler=scheduler, on_done=done)
-    typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started))
+                               population=people, scheduler=scheduler, on_done=done,
+                               explainer=explainer)
+    typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started,
+                                  explainer))
 
 
-def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
+def _check_explainer(name: str) -> None:
+    from lfdtui.explain.registry import EXPLAINER_NAMES
+
+    if name not in EXPLAINER_NAMES:
+        raise LfdError(f"unknown explainer {name!r}", where="--explainer",
+                       hint="one of " + ", ".join(EXPLAINER_NAMES))
+
+
+def simulation_summary(paths: list[Path], teacher: str, seconds: float,
+                       explainer: str = "adaptive") -> str:
     """One line: how many sessions per condition reached the threshold, how many valid
     demonstrations those sessions had given when they reached it (mean), and how long the
-    run took."""
+    run took (naming a non-default explainer)."""
     from lfdtui.study.log import read_log
 
     by_condition: dict[str, list[int | None]] = {}
@@ -377,5 +395,6 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float) -> str:
         mean = (f" (with {sum(demos) / len(demos):.1f} valid demonstrations given by then, on "
                 f"average)" if demos else "")
         parts.append(f"{condition.upper()} {len(demos)}/{len(runs)} reached the threshold{mean}")
-    return (f"simulated {len(paths)} sessions ({teacher}) in {seconds:.1f} s: "
+    shown = "" if explainer == "adaptive" else f", {explainer} explainer"
+    return (f"simulated {len(paths)} sessions ({teacher}{shown}) in {seconds:.1f} s: "
             + "; ".join(parts))

@@ -6,10 +6,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from lfdtui.errors import LfdError
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_folder_writable, find_sessions
+from lfdtui.study.vocab import ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE
 
 
 @dataclass(frozen=True)
@@ -23,15 +27,25 @@ class SimulatedSession:
     seed: int
 
 
+def session_seeds(seed: int | list[int], participants: int) -> list[int]:
+    """The session seeds of a run: 63-bit draws of ``SeedSequence(seed).spawn(participants)``,
+    so runs of different seeds share no participant (and no seed is another's in the other
+    condition), and a longer run of one seed begins with the shorter run's participants."""
+    children = np.random.SeedSequence(seed).spawn(participants)
+    return [int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children]
+
+
 def participant_ids(participants: int, seed: int) -> list[str]:
     """The run's participant ids: sim-SEED-000, sim-SEED-001, ..."""
     return [f"sim-{seed}-{i:03d}" for i in range(participants)]
 
 
 def plan_sessions(out: Path, participants: int, condition: str, seed: int,
-                  teacher: str | None = None) -> list[SimulatedSession]:
-    """Participant ids sim-SEED-NNN, seeds seed+i, conditions reserved in the ledger first;
-    the sessions still to run (a run killed part-way is finished by the same command again).
+                  teacher: str | None = None, rule: str = ASSIGNMENT_RULES[0],
+                  block_size: int = DEFAULT_BLOCK_SIZE) -> list[SimulatedSession]:
+    """Participant ids sim-SEED-NNN, seeds `session_seeds`, conditions reserved in the ledger
+    first (by the study's assignment `rule`, blocks of `block_size`); the sessions still to run
+    (a run killed part-way is finished by the same command again).
 
     Each participant is assigned through the ledger (`Ledger.assign`, the study's one
     balancing rule, under its lock), in participant order, before any session runs: the
@@ -42,7 +56,7 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
     `teacher` under the same id is refused.
     """
     ids = participant_ids(participants, seed)
-    seeds = [seed + i for i in range(participants)]
+    seeds = session_seeds(seed, participants)
     done = {p for p, s in zip(ids, seeds) if _simulated_already(out, p, s, teacher)}
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
@@ -57,9 +71,10 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
         if reserved is not None and "log" not in reserved:
             given = reserved["condition"]      # reserved, never started: the same reservation
         elif reserved is not None:
-            given = ledger.assign(p, reserved["condition"])   # started and killed: again
+            given = ledger.assign(p, reserved["condition"], rule=rule,
+                                  block_size=block_size)   # started and killed: again
         else:
-            given = ledger.assign(p, condition)
+            given = ledger.assign(p, condition, rule=rule, block_size=block_size)
         plan.append(SimulatedSession(p, condition, given, session_seed))
     return plan
 
@@ -90,6 +105,7 @@ class SessionTask:
     teacher: str
     pace: float
     population: object = None
+    explainer: str = DEFAULT_EXPLAINER
 
 
 def run_session_task(task: SessionTask) -> str:
@@ -101,17 +117,20 @@ def run_session_task(task: SessionTask) -> str:
     item = task.item
     return str(run_simulated_session(task.config, Path(task.out), item.participant, item.mode,
                                      item.seed, task.teacher, pace=task.pace,
-                                     population=task.population, assigned=item.condition))
+                                     population=task.population, assigned=item.condition,
+                                     explainer=task.explainer))
 
 
 def run_simulation(config: StudyConfig, out: Path, plan: list[SimulatedSession], teacher: str,
                    jobs: int = 1, pace: float = 0.0, population=None, scheduler: str | None = None,
-                   on_done: Callable[[Path], None] | None = None) -> list[Path]:
-    """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`;
-    returns the log paths in plan order."""
+                   on_done: Callable[[Path], None] | None = None,
+                   explainer: str = DEFAULT_EXPLAINER) -> list[Path]:
+    """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`,
+    explained by `explainer`; returns the log paths in plan order."""
     from lfdtui.sim.executor import open_executor
 
-    tasks = [SessionTask(config, str(out), item, teacher, pace, population) for item in plan]
+    tasks = [SessionTask(config, str(out), item, teacher, pace, population, explainer)
+             for item in plan]
     paths: list[Path | None] = [None] * len(tasks)
     with open_executor(jobs, scheduler) as executor:
         for index, path in executor.run(run_session_task, tasks):

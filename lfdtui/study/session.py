@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 from lfdtui.errors import LfdError
+from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
@@ -101,7 +102,8 @@ class Session:
               terminal_size: tuple[int, int] | None = None, clock=None,
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
-              kernel: str | None = None, write_once: bool = False) -> "Session":
+              kernel: str | None = None, write_once: bool = False,
+              explainer: str = DEFAULT_EXPLAINER) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -116,9 +118,15 @@ class Session:
         header so that a resume draws the same way; `kernel` runs the learner so when the study
         leaves its kernel to ``auto`` (each fit logs the one it ran); `write_once` writes the
         log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
-        learns its chain head and completion then.
+        learns its chain head and completion then. `explainer`
+        (`lfdtui.explain.registry`) picks the explanatory trajectories; a simulation-only one
+        is refused unless `header_extra` says the session is simulated.
         """
         participant = check_participant_id(participant)
+        try:
+            check_explainer(explainer, (header_extra or {}).get("simulated") is True)
+        except ValueError as exc:
+            raise LfdError(str(exc)) from None
         sessions_dir = Path(sessions_dir)
         if condition not in ASSIGNMENT_MODES:
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
@@ -136,7 +144,8 @@ class Session:
             given = _assign(ledger, participant, log_name, condition, assigned, config)
             try:  # the engine and the log, with the condition the ledger gave
                 engine = StudyEngine(config, given, seed, map_text, practice_text,
-                                     warm_start=warm_start, kernel=kernel)
+                                     warm_start=warm_start, kernel=kernel,
+                                     explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
@@ -452,7 +461,8 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
                        header.get("practice_map_text"), schema=header.get("schema", 1),
                        warm_start=bool(header.get("learner_warm_start", False)),
-                       kernel=logged_kernel(events) or kernel)
+                       kernel=logged_kernel(events) or kernel,
+                       explainer=header.get("explainer", DEFAULT_EXPLAINER))
 
 
 def logged_kernel(events: list[dict] | tuple) -> str | None:
