@@ -129,3 +129,13 @@ def test_log_check_into_a_closed_pipe_exits_as_usual(sessions):
     result = _with_closed_stdout("log", "check", *logs, str(bad))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.startswith("error: ")
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--participants", "100000000"], ["--participants: 100000000 sessions; at most 10000"]),
+    (["--participants", "2", "--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
+])
+def test_simulate_refuses_a_runaway_run_in_one_line(tmp_path, args, fragments):
+    result = lfdtui("simulate", *args, "--out", str(tmp_path / "out"), timeout=60)
+    _one_error_line(result, *fragments)
+    assert not (tmp_path / "out").exists()     # refused before the ledger was written

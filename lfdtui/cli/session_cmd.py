@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
-from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption,
+from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption, check_jobs,
                                check_statement_filled, check_terminal, choice, choice_metavar,
                                flag, sessions_folder)
 from lfdtui.errors import LfdError
@@ -296,6 +296,10 @@ def _report_differences(log_file: Path, differences: list[str], what: str,
     typer.echo(f"verified: {what} reproduces every logged event of {plain(log_file)}")
 
 
+MAX_SIMULATED = 10_000
+"""simulate --participants: at most this many sessions (logs written to disk) in one run."""
+
+
 def simulate(
     participants: int = typer.Option(..., "--participants", "-n", min=1, help="How many sessions."),
     teacher: str = typer.Option("basic", "--teacher", help="The simulated teacher model: basic, "
@@ -338,6 +342,10 @@ def simulate(
 
     _check_teacher(teacher)
     _check_explainer(explainer)
+    if participants > MAX_SIMULATED:
+        raise LfdError(f"{participants} sessions; at most {MAX_SIMULATED} in one run",
+                       where="--participants", hint="run several seeds into the folder")
+    check_jobs(jobs)
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
