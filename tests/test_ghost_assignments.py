@@ -85,3 +85,42 @@ def test_simulate_after_a_ghost_plans_the_same_conditions(tmp_path):
     shutil.copy(tmp_path / "clean" / SECRET_NAME, tmp_path)  # the same study secret
     _killed_start(tmp_path, "empty")
     assert plan_sessions(tmp_path, 4, "auto", 0) == clean
+
+
+SIMULATE_KILLED_BEFORE_ITS_FIRST_LOG = textwrap.dedent("""
+    import os, signal, sys
+    import lfdtui.sim.batch
+    from lfdtui.cli.main import main
+
+    def killed(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    lfdtui.sim.batch.run_simulation = killed
+    sys.argv = ["lfdtui", "simulate", "-n", "3", "--seed", "7", "--out", sys.argv[1]]
+    main()
+""")
+
+
+def test_a_simulate_killed_before_its_first_log_leaves_no_counted_reservation(tmp_path):
+    from lfdtui.sim.batch import plan_sessions
+
+    out = tmp_path / "sim"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.run([sys.executable, "-c", SIMULATE_KILLED_BEFORE_ITS_FIRST_LOG, str(out)],
+                          env=env, cwd=Path(__file__).parent.parent, timeout=120)
+    assert proc.returncode == -9
+    ledger = Ledger(out)
+    assert [r["participant"] for r in ledger.records()] == [f"sim-7-{i:03d}" for i in range(3)]
+    assert all(ledger.is_ghost(r) for r in ledger.records())
+    assert sum(c["assigned"] for c in ledger.counts().values()) == 0
+    # another run into the folder plans as in a clean folder with the same study secret
+    clean = plan_sessions(tmp_path / "clean", 4, "auto", 8)
+    shutil.copy(tmp_path / "clean" / SECRET_NAME, out)
+    (out / SECRET_NAME).chmod(0o600)
+    assert [s.condition for s in plan_sessions(out, 4, "auto", 8)] == \
+        [s.condition for s in clean]
+    assert len(list(out.glob(".batch-*.lock"))) == 1      # the killed run's
+    from lfdtui.study.ledger import BatchReservation
+    with BatchReservation(out) as batch:                   # the next batch removes it
+        assert [p.name for p in out.glob(".batch-*.lock")] == [f".batch-{batch}.lock"]
+    assert not list(out.glob(".batch-*"))

@@ -5,6 +5,7 @@ again, with the conditions the first run reserved."""
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -16,7 +17,7 @@ from lfdtui.cli.main import app
 from lfdtui.sim.batch import plan_sessions
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.integrity import verify_log
-from lfdtui.study.ledger import Ledger
+from lfdtui.study.ledger import SECRET_NAME, Ledger
 from lfdtui.study.log import find_sessions, partial_log_name
 from lfdtui.study.session import Session, replay
 
@@ -87,6 +88,8 @@ def test_a_killed_simulate_run_is_finished_by_the_same_command(tmp_path):
         assert checked.problems == [] and checked.log.complete
         assert checked.log.header["condition"] == reserved[checked.log.header["participant"]]
     # the same conditions as a run that was never killed
+    (tmp_path / "clean").mkdir(mode=0o700)    # with the same study secret (the block order)
+    shutil.copy2(out / SECRET_NAME, tmp_path / "clean" / SECRET_NAME)
     clean = plan_sessions(tmp_path / "clean", 4, "auto", 5)
     assert [s.condition for s in clean] == [reserved[f"sim-5-{i:03d}"] for i in range(4)]
 
@@ -98,7 +101,7 @@ def test_simulate_refuses_a_folder_with_another_teachers_sessions(tmp_path):
     other = runner.invoke(app, ["simulate", "-n", "1", "--seed", "2", "--teacher", "null",
                                 "--out", str(out)])
     assert other.exit_code == 2
-    assert "participant sim-2-000 already has a session here (seed 2, teacher basic)" \
+    assert "participant sim-2-000 already has a session here from another run (teacher basic, " \
         in other.stderr
 
 

@@ -338,6 +338,7 @@ def simulate(
     """
     from lfdtui.sim.batch import participant_ids, plan_sessions, run_simulation
     from lfdtui.sim.population import load_population
+    from lfdtui.study.ledger import BatchReservation
     from lfdtui.study.log import find_sessions
 
     _check_teacher(teacher)
@@ -349,28 +350,32 @@ def simulate(
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
-    plan = plan_sessions(folder, participants, condition.value, seed, teacher,
-                         rule=config.assignment, block_size=config.block_size)
-    planned = {item.participant for item in plan}
-    earlier = [find_sessions(folder, p)[-1] for p in participant_ids(participants, seed)
-               if p not in planned]
-    if earlier:
-        typer.echo(f"{len(earlier)} of the {participants} sessions are here already (an earlier "
-                   f"run of this command); running the other {len(plan)}", err=True)
-    console = Console(stderr=True)
-    with Progress(TextColumn(f"[bold]simulate[/] ({rich_text(teacher)}, {rich_text(explainer)} explainer)"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("sessions"), TimeElapsedColumn(), TextColumn("ETA"),
-                  TimeRemainingColumn(), console=console, disable=not console.is_terminal) as progress:
-        bar = progress.add_task("sessions", total=len(plan))
+    with BatchReservation(folder) as batch:   # a kill before a session leaves no ghost
+        plan = plan_sessions(folder, participants, condition.value, seed, teacher,
+                             rule=config.assignment, block_size=config.block_size,
+                             batch=batch)
+        planned = {item.participant for item in plan}
+        earlier = [find_sessions(folder, p)[-1] for p in participant_ids(participants, seed)
+                   if p not in planned]
+        if earlier:
+            typer.echo(f"{len(earlier)} of the {participants} sessions are here already (an "
+                       f"earlier run of this command); running the other {len(plan)}", err=True)
+        console = Console(stderr=True)
+        title = f"[bold]simulate[/] ({rich_text(teacher)}, {rich_text(explainer)} explainer)"
+        with Progress(TextColumn(title), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("sessions"), TimeElapsedColumn(), TextColumn("ETA"),
+                      TimeRemainingColumn(), console=console,
+                      disable=not console.is_terminal) as progress:
+            bar = progress.add_task("sessions", total=len(plan))
 
-        def done(path: Path) -> None:
-            progress.advance(bar)
-            typer.echo(f"wrote {plain(path)}")
+            def done(path: Path) -> None:
+                progress.advance(bar)
+                typer.echo(f"wrote {plain(path)}")
 
-        started = time.perf_counter()
-        paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,
-                               population=people, scheduler=scheduler, on_done=done,
-                               explainer=explainer)
+            started = time.perf_counter()
+            paths = run_simulation(config, folder, plan, teacher, jobs=jobs, pace=pace,
+                                   population=people, scheduler=scheduler, on_done=done,
+                                   explainer=explainer)
     typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started,
                                   explainer))
 

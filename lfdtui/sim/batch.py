@@ -42,7 +42,8 @@ def participant_ids(participants: int, seed: int) -> list[str]:
 
 def plan_sessions(out: Path, participants: int, condition: str, seed: int,
                   teacher: str | None = None, rule: str = ASSIGNMENT_RULES[0],
-                  block_size: int = DEFAULT_BLOCK_SIZE) -> list[SimulatedSession]:
+                  block_size: int = DEFAULT_BLOCK_SIZE,
+                  batch: str | None = None) -> list[SimulatedSession]:
     """Participant ids sim-SEED-NNN, seeds `session_seeds`, conditions reserved in the ledger
     first (by the study's assignment `rule`, blocks of `block_size`); the sessions still to run
     (a run killed part-way is finished by the same command again).
@@ -52,7 +53,9 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
     sessions are logged with mode ``auto`` like a human's, the conditions do not depend on the
     number of workers, and several `simulate` commands into one folder at once stay balanced.
     A participant whose log is here already (simulated logs are written whole, at the end) is
-    done; one reserved by the killed run keeps its condition. A log of another seed or
+    done; one reserved by the killed run keeps its condition. The reservations name `batch`
+    (a held `BatchReservation`), so those of a run killed before its sessions started are
+    ghosts, counted nowhere. A log of another seed or
     `teacher` under the same id is refused.
     """
     ids = participant_ids(participants, seed)
@@ -60,21 +63,14 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
     done = {p for p, s in zip(ids, seeds) if _simulated_already(out, p, s, teacher)}
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
-    latest = {record["participant"]: record for record in ledger.records()}
     plan = []
     for p, session_seed in zip(ids, seeds):
         if p in done:
             continue
         for partial in out.glob(f".{p}_*.jsonl.part"):   # the killed run's, never a log
             partial.unlink()
-        reserved = latest.get(p)
-        if reserved is not None and "log" not in reserved:
-            given = reserved["condition"]      # reserved, never started: the same reservation
-        elif reserved is not None:
-            given = ledger.assign(p, reserved["condition"], rule=rule,
-                                  block_size=block_size)   # started and killed: again
-        else:
-            given = ledger.assign(p, condition, rule=rule, block_size=block_size)
+        # a participant the killed run reserved keeps its condition and slot (Ledger.assign)
+        given = ledger.assign(p, condition, rule=rule, block_size=block_size, batch=batch)
         plan.append(SimulatedSession(p, condition, given, session_seed))
     return plan
 
@@ -89,8 +85,8 @@ def _simulated_already(out: Path, participant: str, seed: int, teacher: str | No
     header = read_header(logs[-1]) or {}
     named = header["teacher"].get("name") if isinstance(header.get("teacher"), dict) else None
     if header.get("seed") != seed or (teacher is not None and named != teacher):
-        raise LfdError(f"participant {participant} already has a session here (seed "
-                       f"{header.get('seed')}, teacher {named})", where=str(out),
+        raise LfdError(f"participant {participant} already has a session here from another "
+                       f"run (teacher {named}, session seed {header.get('seed')})", where=str(out),
                        hint="use another --seed or another --out folder")
     return True
 

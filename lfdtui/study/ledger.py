@@ -36,11 +36,14 @@ session's log, written in the same step as the assignment (before the log exists
 last line (see `lfdtui.study.chain`), updated after each write. A record whose log does not
 exist or has no complete header, and whose participant's session lock nobody holds, is a
 *ghost* (the process died between the assignment and the header): `assign` drops ghosts
-and `counts` ignores them, so a restart is not counted twice.
+and `counts` ignores them, so a restart is not counted twice. A batch's reservation made
+before its session starts has ``"batch"`` instead of ``"log"`` (`BatchReservation`) and is a
+ghost once that batch's process has ended without starting the session.
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import hmac
 import json
@@ -57,6 +60,7 @@ from lfdtui.errors import LfdError
 from lfdtui.textfile import write_all
 from lfdtui.study.chain import KEY_ENV, KEYED, key_id, log_key
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.oslock import flock_nb, probe_exclusive
 from lfdtui.study.log import format_utc, utc_now
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
@@ -86,10 +90,12 @@ class Ledger:
     # -- public API
 
     def assign(self, participant_id: str, mode: str, log_name: str | None = None,
-               rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE) -> str:
+               rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE,
+               batch: str | None = None) -> str:
         """Record a new session of `participant_id` (its log to be `log_name`) and return its
         condition, "ef" or "nf"; mode auto balances by `rule` (blocks of `block_size`).
-        Ghost records (see the module docstring) are dropped first.
+        `batch` names the `BatchReservation` a reservation without a log belongs to. Ghost
+        records (see the module docstring) are dropped first.
         """
         check_participant_id(participant_id)
         if mode not in ASSIGNMENT_MODES:
@@ -116,6 +122,8 @@ class Ledger:
             record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
             if log_name is not None:
                 record["log"] = log_name
+            elif batch is not None:
+                record["batch"] = batch
             records.append(record)
             self._save(records)
         return record["condition"]
@@ -137,14 +145,18 @@ class Ledger:
 
     def is_ghost(self, record: dict, own: str | None = None) -> bool:
         """Whether `record` is an assignment whose session never started (see the module
-        docstring). Records without a ``"log"`` (older ledgers) are never ghosts. `own` is
+        docstring). A reservation without a ``"log"`` is a ghost once its batch has ended
+        (`BatchReservation`); one without a batch either (older ledgers) never is. `own` is
         a participant whose session lock the caller holds (its lock is not asked)."""
         from lfdtui.study.lock import lock_holder
         from lfdtui.study.log import read_header
 
         name = record.get("log")
-        if not isinstance(name, str) or record.get("completed_utc") is not None:
+        if record.get("completed_utc") is not None:
             return False
+        if not isinstance(name, str):
+            batch = record.get("batch")
+            return isinstance(batch, str) and not batch_running(self.sessions_dir, batch)
         if read_header(self.sessions_dir / name) is not None:
             return False
         if record["participant"] == own:
@@ -380,6 +392,64 @@ LOG_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,200}\.jsonl")
 """What a record's ``"log"`` must look like: a file name in the sessions folder, no path."""
 
 
+BATCH_NAME = re.compile(r"[0-9a-f]{32}")
+"""A `BatchReservation`'s name: its lock file is ``.batch-NAME.lock`` in the sessions folder."""
+
+
+def _batch_lock_path(sessions_dir: Path, batch: str) -> Path:
+    return Path(sessions_dir) / f".batch-{batch}.lock"
+
+
+def batch_running(sessions_dir: Path, batch: str) -> bool:
+    """Whether the process that made `batch`'s reservations still holds its lock."""
+    try:
+        fd = os.open(_batch_lock_path(sessions_dir, batch),
+                     os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        return stat.S_ISREG(os.fstat(fd).st_mode) and probe_exclusive(fd)
+    finally:
+        os.close(fd)
+
+
+class BatchReservation:
+    """Held while a batch (a `simulate` run) reserves conditions before its sessions start:
+    its name goes into each reservation (`Ledger.assign(batch=...)`), and a reservation of a
+    batch whose process has died before its session started is a ghost (a `simulate` killed
+    before its first log counted its reservations in every later run)."""
+
+    def __init__(self, sessions_dir: str | Path):
+        self.sessions_dir = Path(sessions_dir)
+        self.name = secrets.token_hex(16)
+        self._fd: int | None = None
+
+    def __enter__(self) -> str:
+        """Create and lock this batch's lock file, and remove those of ended batches (under
+        the ledger's lock, so no batch is seen between creating and locking its file)."""
+        self.sessions_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
+        path = _batch_lock_path(self.sessions_dir, self.name)
+        with Ledger(self.sessions_dir)._locked():
+            for stale in self.sessions_dir.glob(".batch-*.lock"):
+                if not batch_running(self.sessions_dir, stale.name[len(".batch-"):-len(".lock")]):
+                    stale.unlink(missing_ok=True)
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW
+                             | os.O_CLOEXEC, 0o600)
+            except OSError as exc:
+                raise LfdError(f"cannot create the batch lock: {exc.strerror or exc}",
+                               where=str(path), hint="make the folder writable") from None
+            flock_nb(fd, fcntl.LOCK_EX)   # a new file: nobody else has it
+        self._fd = fd
+        return self.name
+
+    def __exit__(self, *exc_info) -> None:
+        if self._fd is not None:
+            _batch_lock_path(self.sessions_dir, self.name).unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = None
+
+
 REQUIRED: dict[str, Field] = {
     "participant": PARTICIPANT_ID,
     "condition": (lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
@@ -394,6 +464,8 @@ OPTIONAL: dict[str, Field] = {
     "rule": (lambda v: v in ASSIGNMENT_RULES, " or ".join(ASSIGNMENT_RULES)),
     "block_size": (lambda v: is_count(v) and v >= 2 and v % 2 == 0, "an even whole number"),
     "before_key": (lambda v: isinstance(v, bool), "true or false"),
+    "batch": (lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
+              "a batch name (32 hexadecimal digits)"),
 }
 """A record's keys: the required ones are read from every record; an optional one may be
 absent or null."""
