@@ -180,7 +180,10 @@ def crashed(tmp_path_factory):
 def test_the_process_died_mid_session(crashed, name):
     s = BY_NAME[name]
     assert s.returncode == -s.signal, s.returncode
-    assert read_log(s.log).header["condition"] == ("ef" if s.condition == "auto" else s.condition)
+    assigned = [r["condition"] for r in Ledger(s.folder).records()]   # auto: the study's blocks
+    assert read_log(s.log).header["condition"] == (assigned[0] if s.condition == "auto"
+                                                   else s.condition)
+    assert len(assigned) == 1
     assert s.killed_events and s.killed_events[-1]["type"] != "end"
     assert s.killed.endswith(b"\n")
     if s.mid_demo:

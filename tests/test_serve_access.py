@@ -151,7 +151,8 @@ async def finish_from_demographics(tab: Tab) -> None:
     await step(tab, ENTER, "Action prediction")          # the final predictions
     await step(tab, UP + "1", "Goal prediction")
     await step(tab, "p6", "Questionnaire")
-    await step(tab, "5745" + ENTER, "Thank you")
+    await step(tab, "5745", "type here")
+    await step(tab, ENTER, "Thank you")
 
 
 async def redirect_sent(ws, timeout: float = 20.0, required: bool = True) -> str | None:

@@ -108,6 +108,7 @@ per_set = 1
 [protocol]
 max_sets = 2
 min_sets = 2
+allow_continue_after_max = false
 explanations_shown = 1
 action_predictions = 1
 goal_predictions = 1

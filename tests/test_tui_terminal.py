@@ -579,7 +579,7 @@ def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env,
          f"{sys.executable} -m lfdtui resume --sessions {sessions} --study "
-         f"{tmp_path / 'study.toml'} QF1; sleep 30")
+         f"{tmp_path / 'study.toml'} --pilot QF1; sleep 30")
 
     def marked() -> list[str]:
         return [row.split("▶", 1)[1].split()[0] for row in settled(tmux).split("\n")

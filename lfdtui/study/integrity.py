@@ -191,9 +191,12 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
     """Add the hash chain's problems and the ledger's (its record of this log, the head it
     keeps, its authentication under the key) to `check`; a log without a chain (schema 1)
     only where it can be old (`unchained_problems`)."""
+    from lfdtui.study.ledger import LEDGER_NAME
+
     view = LedgerView.of(log.path.parent)
     if view.error is not None:
-        check.problems.append(f"the ledger beside the log cannot be read: {view.error}")
+        check.problems.append(f"the ledger beside the log ({LEDGER_NAME}) cannot be read: "
+                              f"{view.error}")
     if log.header.get("schema", 1) < 2:
         check.problems.extend(unchained_problems(log, view, check.notes, allow_old))
         return
