@@ -563,6 +563,23 @@ async def test_a_slow_move_shows_the_spinner_and_keeps_the_keys_typed_meanwhile(
     session.close()
 
 
+async def _step_into_the_preferred_goal(pilot, app, session) -> tuple[int, int]:
+    """Start next to the preferred goal and press the one key into it (the set's last move);
+    returns the goal's cell."""
+    world = session.engine.world
+    goal = world.map.cell(int(world.map.preferred[0]))
+    start = next(world.map.cell(int(s)) for s in world.start_states
+                 if abs(world.map.cell(int(s))[0] - goal[0])
+                 + abs(world.map.cell(int(s))[1] - goal[1]) == 1)
+    await press_event(pilot, app, "choose_start", {"cell": list(start)})
+    way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
+        (goal[0] - start[0], goal[1] - start[1])]
+    key = key_event(way)
+    key.set_sender(app)
+    app.post_message(key)
+    return goal
+
+
 async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
         small_config, tmp_path, monkeypatch):
     """The robot learns slowly: the move that completed the set, and that it counts, are on
@@ -583,17 +600,7 @@ async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
                           final_hold=0.0)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
-        engine = session.engine
-        goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
-        start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
-                     if abs(engine.world.map.cell(int(s))[0] - goal[0])
-                     + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
-        await press_event(pilot, app, "choose_start", {"cell": list(start)})
-        way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
-            (goal[0] - start[0], goal[1] - start[1])]
-        key = key_event(way)
-        key.set_sender(app)
-        app.post_message(key)
+        goal = await _step_into_the_preferred_goal(pilot, app, session)
         for _ in range(100):                          # until the end is drawn (or learnt)
             await pilot.pause(0.05)
             text = screen_text(app)
@@ -665,17 +672,7 @@ async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config,
                           final_hold=3.0)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
-        engine = session.engine
-        goal = engine.world.map.cell(int(engine.world.map.preferred[0]))
-        start = next(engine.world.map.cell(int(s)) for s in engine.world.start_states
-                     if abs(engine.world.map.cell(int(s))[0] - goal[0])
-                     + abs(engine.world.map.cell(int(s))[1] - goal[1]) == 1)
-        await press_event(pilot, app, "choose_start", {"cell": list(start)})
-        way = {(-1, 0): "up", (1, 0): "down", (0, -1): "left", (0, 1): "right"}[
-            (goal[0] - start[0], goal[1] - start[1])]
-        key = key_event(way)
-        key.set_sender(app)
-        app.post_message(key)
+        goal = await _step_into_the_preferred_goal(pilot, app, session)
         for _ in range(200):                          # until learning is done
             await pilot.pause(0.05)
             if app._hold_worker is not None:
