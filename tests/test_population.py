@@ -214,7 +214,7 @@ def test_next_condition_is_the_ledgers_rule():
 
 def test_concurrent_simulate_runs_stay_balanced_and_log_auto(tmp_path):
     study = tmp_path / "study.toml"
-    study.write_text(SMALL_STUDY)
+    study.write_text(SMALL_STUDY.replace("[study]\n", "[study]\nblock_size = 2\n"))  # 6 = 3 blocks
     folder = tmp_path / "s"
     runs = [subprocess.Popen([sys.executable, "-m", "lfdtui", "simulate", "-n", "3", "--seed", str(s),
                               "--study", str(study), "--out", str(folder), "--condition", "auto"],

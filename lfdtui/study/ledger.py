@@ -426,8 +426,11 @@ class BatchReservation:
 
     def __enter__(self) -> str:
         """Create and lock this batch's lock file, and remove those of ended batches (under
-        the ledger's lock, so no batch is seen between creating and locking its file)."""
-        self.sessions_dir.mkdir(mode=0o700, parents=True, exist_ok=True)
+        the ledger's lock, so no batch is seen between creating and locking its file). A
+        read-only or full folder is refused first, leaving nothing behind."""
+        from lfdtui.study.log import check_folder_writable
+
+        check_folder_writable(self.sessions_dir)
         path = _batch_lock_path(self.sessions_dir, self.name)
         with Ledger(self.sessions_dir)._locked():
             for stale in self.sessions_dir.glob(".batch-*.lock"):
