@@ -1,4 +1,5 @@
-"""The layers of DESIGN.md, enforced: the import-linter contracts in pyproject.toml must hold.
+"""The package layers (the README's "Development"), enforced: the import-linter contracts in
+pyproject.toml must hold.
 
 world -> learn | explain -> study -> sim -> analysis -> tui -> cli (imports point down only),
 with errors, textfile and safetext below everything (and the glyphs, plain data, beside

@@ -1,7 +1,7 @@
 """Per-participant metrics from a session log, and the reading/validation of many logs.
 
-Every metric of SPEC.md "Metrics", computed from the logged records only (nothing is
-re-learnt). Definitions and the choices made where the paper leaves room:
+Every per-participant metric of the study (the README's "Analysis"), computed from the
+logged records only (nothing is re-learnt). Definitions and the choices made where the paper leaves room:
 
 Teaching
   * **robot performance** (%, after each set and final): ``100 * performance`` of the
