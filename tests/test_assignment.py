@@ -10,7 +10,7 @@ import pytest
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import default_study, study_from_text
-from lfdtui.study.ledger import SECRET_NAME, Ledger, permuted_block_condition
+from lfdtui.study.ledger import SECRET_NAME, Ledger, _read_secret, permuted_block_condition
 from lfdtui.study.session import Session, assignment_rule
 
 
@@ -114,3 +114,22 @@ def test_the_header_names_the_rule_in_force(tmp_path):
     old.close()
     assert old.header["assignment"] == {"rule": "alternation"}
     assert assignment_rule({"type": "header", "schema": 2}) == "alternation"
+
+
+def test_a_ghosts_place_in_the_blocks_goes_to_the_next_session_and_no_place_twice(tmp_path):
+    """A's session runs, B's starts, C's is assigned while B's is alive; then B's log is
+    gone before it ever finished (a ghost): D takes B's place, not C's."""
+    config = study_from_text("[study]\nanimation = \"none\"\n")
+    sessions = {}
+    for participant in ("PA", "PB", "PC"):
+        sessions[participant] = Session.start(config, tmp_path, participant, "auto", seed=1)
+        sessions[participant].close()
+    sessions["PB"].path.unlink()                     # never completed, log gone: a ghost
+    Session.start(config, tmp_path, "PD", "auto", seed=1).close()
+    records = {r["participant"]: r for r in Ledger(tmp_path).records()}
+    assert "PB" not in records
+    assert [records[p]["slot"] for p in ("PA", "PC", "PD")] == [0, 2, 1]
+    secret = _read_secret(tmp_path / SECRET_NAME)
+    for participant in ("PA", "PC", "PD"):
+        assert records[participant]["condition"] == permuted_block_condition(
+            secret, 4, records[participant]["slot"])

@@ -166,3 +166,14 @@ ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
 """``--ascii``: draw with plain ASCII characters."""
+
+
+def explainer_name(name: str) -> str:
+    """`name` if simulated participants may be shown it (`lfdtui.explain.registry`); LfdError
+    naming ``--explainer`` and the choices otherwise."""
+    from lfdtui.explain.registry import check_explainer
+
+    try:
+        return check_explainer(name, simulated=True)
+    except ValueError as exc:
+        raise LfdError(str(exc), where="--explainer") from None

@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
-from lfdtui.cli.common import check_jobs
+from lfdtui.cli.common import check_jobs, explainer_name
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 
@@ -87,7 +87,7 @@ def power(
     from lfdtui.study.config import load_study
     import lfdtui
 
-    group_sizes, names = _bounded_run(sizes, studies, teacher)
+    group_sizes, names, arms = _bounded_run(sizes, studies, teacher, explainer)
     jobs = check_jobs(jobs)
     for option, value in (("--alpha", alpha), ("--target", target)):
         if not math.isfinite(value):  # click's range lets NaN through
@@ -96,7 +96,6 @@ def power(
         if name not in teachers() or not uses_population(name):
             raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
                            hint="one of ironing, adaptive, null")
-    arms = _arms(names, explainer)
     config, people = load_study(study), load_population(population)
     run = {"seed": seed, "study": config.name, "study_sha256": config.sha256,
            "population": people.name, "population_sha256": people.sha256,
@@ -126,9 +125,11 @@ def power(
     _write_outputs(out, results, run, console)
 
 
-def _bounded_run(sizes: str, studies: int, teacher: str) -> tuple[list[int], list[str]]:
-    """The group sizes and teacher names asked for, if the run is within `MAX_GROUP_SIZE`,
-    `MAX_STUDIES` and `MAX_SESSIONS`; LfdError naming the option otherwise."""
+def _bounded_run(sizes: str, studies: int, teacher: str,
+                 explainer: str) -> tuple[list[int], list[str], list[tuple[str, str]]]:
+    """The group sizes, teacher names (each once) and (teacher, explainer) arms asked for, if
+    the run is within `MAX_GROUP_SIZE`, `MAX_STUDIES` and `MAX_SESSIONS`; LfdError naming the
+    option otherwise."""
     from lfdtui.analysis import power as P
 
     try:
@@ -141,32 +142,29 @@ def _bounded_run(sizes: str, studies: int, teacher: str) -> tuple[list[int], lis
     if studies > MAX_STUDIES:
         raise LfdError(f"{studies} studies per group size; at most {MAX_STUDIES}",
                        where="--studies")
-    names = [t.strip() for t in teacher.split(",") if t.strip()]
+    names = list(dict.fromkeys(t.strip() for t in teacher.split(",") if t.strip()))
     if not names:
         raise LfdError("no teacher given", where="--teacher", hint="e.g. adaptive,null")
-    sessions = studies * 2 * sum(group_sizes) * len(names)
+    arms = _arms(names, explainer)
+    sessions = studies * 2 * sum(group_sizes) * len(arms)
     if sessions > MAX_SESSIONS:
         raise LfdError(f"the run would simulate {sessions} sessions; at most {MAX_SESSIONS}",
-                       where="--studies", hint="fewer --studies, smaller --n or fewer teachers")
-    return group_sizes, names
+                       where="--studies",
+                       hint="fewer --studies, smaller --n or fewer teachers and explainers")
+    return group_sizes, names, arms
 
 
 def _arms(teachers: list[str], explainers: str) -> list[tuple[str, str]]:
-    """(teacher, explainer) pairs to simulate; the null teacher only with the default
-    explainer (it ignores what it is shown: another explainer gives it the same inputs)."""
-    from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINER_NAMES
+    """(teacher, explainer) pairs to simulate, each once; the null teacher only with the
+    default explainer (it ignores what it is shown: another explainer gives it the same
+    inputs)."""
+    from lfdtui.explain.registry import DEFAULT_EXPLAINER
 
-    shown = [e.strip() for e in explainers.split(",") if e.strip()]
-    for name in shown:
-        if name not in EXPLAINER_NAMES:
-            raise LfdError(f"unknown explainer {name!r}", where="--explainer",
-                           hint="one of " + ", ".join(EXPLAINER_NAMES))
+    shown = [explainer_name(e.strip()) for e in explainers.split(",") if e.strip()]
     if not shown:
         raise LfdError("no explainer given", where="--explainer", hint="e.g. adaptive,sham")
-    arms = [(t, e) for t in teachers for e in shown if t != "null" or e == DEFAULT_EXPLAINER]
-    if any(t == "null" for t in teachers) and DEFAULT_EXPLAINER not in shown:
-        arms.append(("null", DEFAULT_EXPLAINER))
-    return arms
+    return list(dict.fromkeys((t, DEFAULT_EXPLAINER if t == "null" else e)
+                              for t in teachers for e in shown))
 
 
 def _report(out: Path, results: list[dict], not_run: int, run: dict, console: Console) -> None:

@@ -13,6 +13,7 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption, check_jobs,
+                               explainer_name,
                                check_statement_filled, check_terminal, choice, choice_metavar,
                                flag, sessions_folder)
 from lfdtui.errors import LfdError
@@ -342,7 +343,7 @@ def simulate(
     from lfdtui.study.log import find_sessions
 
     _check_teacher(teacher)
-    _check_explainer(explainer)
+    explainer_name(explainer)
     if participants > MAX_SIMULATED:
         raise LfdError(f"{participants} sessions; at most {MAX_SIMULATED} in one run",
                        where="--participants", hint="run several seeds into the folder")
@@ -378,14 +379,6 @@ def simulate(
                                    explainer=explainer)
     typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started,
                                   explainer))
-
-
-def _check_explainer(name: str) -> None:
-    from lfdtui.explain.registry import EXPLAINER_NAMES
-
-    if name not in EXPLAINER_NAMES:
-        raise LfdError(f"unknown explainer {name!r}", where="--explainer",
-                       hint="one of " + ", ".join(EXPLAINER_NAMES))
 
 
 def simulation_summary(paths: list[Path], teacher: str, seconds: float,

@@ -112,13 +112,13 @@ class Ledger:
             elif previous:  # a ghost's condition too: a restarted participant never switches
                 record["condition"] = previous[-1]["condition"]
                 if previous[-1] not in records:  # it takes the ghost's place in the blocks
-                    record.update({k: previous[-1][k] for k in ("rule", "block_size")
+                    record.update({k: previous[-1][k] for k in ("rule", "block_size", "slot")
                                    if k in previous[-1]})
             else:
                 record["rule"] = rule
                 record["condition"] = self._balanced(records, rule, block_size)
                 if rule == "permuted_blocks":
-                    record["block_size"] = block_size
+                    record.update(block_size=block_size, slot=next_slot(records))
             record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
             if log_name is not None:
                 record["log"] = log_name
@@ -175,13 +175,6 @@ class Ledger:
                     self._save(records)
                     return
 
-    def head_of(self, log_name: str) -> dict | None:
-        """``{"lines": n, "last_hash": h}`` kept for `log_name`, or None."""
-        for record in reversed(self._load()):
-            if record.get("log") == log_name and isinstance(record.get("last_hash"), str):
-                return {"lines": record.get("lines"), "last_hash": record["last_hash"]}
-        return None
-
     def mark_completed(self, participant_id: str) -> None:
         """Mark the latest session of `participant_id` completed (idempotent)."""
         with self._locked():
@@ -235,8 +228,7 @@ class Ledger:
                            hint="one of " + ", ".join(ASSIGNMENT_RULES))
         if rule == "alternation":
             return next_condition(_count(records))
-        position = sum(1 for r in records if r.get("rule") == "permuted_blocks")
-        return permuted_block_condition(self._secret(), block_size, position)
+        return permuted_block_condition(self._secret(), block_size, next_slot(records))
 
     def _secret(self) -> bytes:
         """The study secret (`SECRET_NAME`), created on first use; the caller holds the lock."""
@@ -453,6 +445,15 @@ class BatchReservation:
             self._fd = None
 
 
+def next_slot(records: list[dict]) -> int:
+    """The first place in the permuted blocks that no record of `records` (ghosts dropped)
+    holds: a ghost's place goes to the next session, so no place is held twice. A
+    permuted-blocks record without ``"slot"`` holds the place of its order among them."""
+    permuted = [r for r in records if r.get("rule") == "permuted_blocks"]
+    taken = {r.get("slot", i) for i, r in enumerate(permuted)}
+    return next(i for i in range(len(taken) + 1) if i not in taken)
+
+
 REQUIRED: dict[str, Field] = {
     "participant": PARTICIPANT_ID,
     "condition": (lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
@@ -467,6 +468,7 @@ OPTIONAL: dict[str, Field] = {
     "rule": (lambda v: v in ASSIGNMENT_RULES, " or ".join(ASSIGNMENT_RULES)),
     "block_size": (lambda v: is_count(v) and v >= 2 and v % 2 == 0, "an even whole number"),
     "before_key": (lambda v: isinstance(v, bool), "true or false"),
+    "slot": (is_count, "a slot number"),
     "batch": (lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
               "a batch name (32 hexadecimal digits)"),
 }
