@@ -8,9 +8,12 @@ script; ``tests.helpers`` would only resolve with the checkout itself on sys.pat
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import time
+
+import pytest
 
 from lfdtui.world import ACTIONS, Demonstration, GridWorld, parse_map
 from lfdtui.world.demos import check_demonstration
@@ -169,3 +172,18 @@ def children_start_with_default_signals() -> None:
     for signum in (signal.SIGHUP, signal.SIGINT):
         if signal.getsignal(signum) == signal.SIG_IGN:
             signal.signal(signum, _ignore)
+
+
+IN_CI = bool(os.environ.get("LFDTUI_CI"))
+"""Set by .ci/run: a missing program is then a failure, not a skip."""
+
+
+def need_program(name: str) -> str:
+    """The program's path; skip (fail in CI, where .ci/run installs it) when it is missing."""
+    path = shutil.which(name)
+    if path is None:
+        message = f"{name} is not installed (apt-get install {name})"
+        if IN_CI:
+            pytest.fail(message + "; CI must install it")
+        pytest.skip(message)
+    return path

@@ -7,12 +7,11 @@ from __future__ import annotations
 import csv
 import os
 import sys
-import time
 
 import pytest
 from typer.testing import CliRunner
 
-from helpers import Tmux
+from helpers import Tmux, need_program
 from lfdtui.cli.main import app
 from lfdtui.study.config import load_study
 from lfdtui.study.locations import SERVED_ENV
@@ -104,9 +103,7 @@ instructions = ["The only page of instructions."]
 def test_join_shows_the_participant_no_path_and_no_resume_command(tmp_path):
     """In a real terminal: join with a code, quit from the statement; neither the quit
     dialog nor what is left after it names the sessions folder, a log or `lfdtui resume`."""
-    tmux_program = pytest.importorskip("shutil").which("tmux")
-    if tmux_program is None:
-        pytest.skip("needs tmux")
+    tmux_program = need_program("tmux")
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
     (tmp_path / "study.toml").write_text(FILLED_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
@@ -125,8 +122,7 @@ def test_join_shows_the_participant_no_path_and_no_resume_command(tmp_path):
         tmux.wait_for("Explanatory statement")
         tmux.keys("C-q")
         tmux.wait_for("keep going")
-        time.sleep(0.5)      # the dialog's text drawn in full
-        dialog = tmux.screen()
+        dialog = tmux.wait_for("participant code")   # the dialog's text drawn in full
         tmux.keys("y")
         after = tmux.wait_for("EXITED 0")
     finally:

@@ -508,3 +508,24 @@ def test_as_logged_leaves_a_record_that_is_not_a_dict_to_the_round_trip():
     proxy = MappingProxyType({"a": 1})
     assert _fast(proxy) is TypeError and _round_trip(proxy) is TypeError
     assert log_module.as_logged([["a", 1]]) == [["a", 1]]
+
+
+@pytest.mark.parametrize("tail", [b'{"type": "move", "t": NaN}', b'{"type": "move", "type": 1}'])
+def test_a_half_written_last_line_the_strict_reader_refuses_is_a_cut_tail(tmp_path, tail):
+    """A last line without its newline that plain JSON takes but the log's strict JSON
+    refuses (NaN, a repeated key) was taken as a whole line and failed the log; it is a
+    half-written tail like any other."""
+    import shutil
+    from pathlib import Path
+
+    from lfdtui.study.log import read_log
+
+    source = Path(__file__).parent / "data" / "schema2" / "sim-5-000_default_20261218T161532Z.jsonl"
+    path = tmp_path / source.name
+    shutil.copy(source, path)
+    whole = read_log(path)
+    with open(path, "ab") as handle:
+        handle.write(tail)
+    cut = read_log(path)
+    assert cut.truncated_tail == tail.decode()
+    assert len(cut.events) == len(whole.events)

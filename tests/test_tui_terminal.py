@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from helpers import SMALL_STUDY, Tmux
+from helpers import SMALL_STUDY, Tmux, need_program
 from lfdtui.study import engine as E
 from lfdtui.study.config import default_study, study_from_text
 from lfdtui.study.log import find_sessions, read_log
@@ -22,18 +22,6 @@ from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 from lfdtui.tui.widgets.grid import ASCII, PALETTE, ROLES, UNICODE
 
-IN_CI = bool(os.environ.get("LFDTUI_CI"))
-
-
-def need_program(name: str) -> str:
-    """The program's path; skip (fail in CI, where .ci/run installs it) when it is missing."""
-    path = shutil.which(name)
-    if path is None:
-        message = f"{name} is not installed (apt-get install {name})"
-        if IN_CI:
-            pytest.fail(message + "; CI must install it")
-        pytest.skip(message)
-    return path
 
 
 @pytest.mark.parametrize("glyphs", [UNICODE, ASCII], ids=["unicode", "ascii"])

@@ -19,7 +19,7 @@ import numpy as np
 
 from lfdtui.explain.rollout import RolloutSummary, Trajectory
 from lfdtui.explain.sampling import sample_from_summary
-from lfdtui.explain.sham import sham_sample
+from lfdtui.explain.sham import DECOY_DRIFT, DECOY_REGIONS, MAX_DECOYS, sham_sample
 from lfdtui.world.dynamics import GridWorld
 
 
@@ -49,6 +49,8 @@ class ExplainerSpec:
     sample: Callable[..., list[Trajectory]]
     simulation_only: bool
     description: str
+    settings: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    """The fixed values that decide what it shows, logged in a simulated session's header."""
 
 
 EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType({
@@ -56,7 +58,9 @@ EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType({
         adaptive_sample, False, "the robot's own trajectories, adaptively sampled (the paper)"),
     ExplainerName.SHAM: ExplainerSpec(
         sham_sample, True, "a decoy robot's trajectories with the same counts and labels "
-                           "(a control for simulated pilots)"),
+                           "(a control for simulated pilots)",
+        MappingProxyType({"regions": DECOY_REGIONS, "drift": DECOY_DRIFT,
+                          "max_decoys": MAX_DECOYS})),
 })
 """Explainer name -> its `ExplainerSpec`, in `ExplainerName` order."""
 

@@ -170,9 +170,14 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
 def simulation_header(teacher_name: str, population, parameters: dict | None,
                       explainer: str = DEFAULT_EXPLAINER) -> dict:
     """The header keys of a simulated session: ``simulated``, ``explainer`` (its name in
-    `lfdtui.explain.registry`) and ``teacher`` (its name, the population's name and SHA-256,
-    the participant's drawn parameters)."""
-    return {"simulated": True, "explainer": explainer, "teacher": {
+    `lfdtui.explain.registry`), ``explainer_settings`` (its fixed values, if any) and
+    ``teacher`` (its name, the population's name and SHA-256, the participant's drawn
+    parameters)."""
+    from lfdtui.explain.registry import EXPLAINERS
+
+    settings = dict(EXPLAINERS[explainer].settings)
+    return {"simulated": True, "explainer": explainer,
+            **({"explainer_settings": settings} if settings else {}), "teacher": {
         "name": teacher_name,
         "population": population.name if population is not None else None,
         "population_sha256": population.sha256 if population is not None else None,

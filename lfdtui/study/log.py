@@ -617,7 +617,8 @@ def write_whole_log(path: Path, data: bytes) -> None:
     `path` (never over an existing file), the folder fsynced. LfdError if it cannot be."""
     partial = partial_log_name(path)
     try:
-        fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o600)
+        partial.unlink(missing_ok=True)   # a killed run's; never written through
+        fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
         try:
             write_all(fd, data)
             os.fsync(fd)
@@ -730,10 +731,10 @@ def read_log(path: str | Path) -> SessionLog:
     missing_newline = False
     if last is not None:
         try:
-            json.loads(last.decode("utf-8"))
+            loads_strict(last.decode("utf-8"))
             missing_newline = True
             raw_lines.append(last)
-        except (ValueError, RecursionError):  # UnicodeDecodeError is a ValueError
+        except (ValueError, RecursionError, StrictJsonError):  # UnicodeDecodeError: ValueError
             tail = last
     if not raw_lines:
         raise NeverStarted("never started: the session log has no complete header line "

@@ -147,6 +147,7 @@ class Session:
                                      warm_start=warm_start, kernel=kernel,
                                      explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
+                         **({"explainer": explainer} if explainer != DEFAULT_EXPLAINER else {}),
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
