@@ -44,7 +44,10 @@ def log_events(folder: Path) -> dict[str, list[dict]]:
 @pytest.fixture(scope="module")
 def study(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("sessions")
-    result = runner.invoke(app, ["simulate", "--participants", "6", "--seed", "3", "--out", str(folder)])
+    pairs = tmp_path_factory.mktemp("study") / "pairs.toml"   # blocks of 2: 6 sessions are 3/3
+    pairs.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
+    result = runner.invoke(app, ["simulate", "--participants", "6", "--seed", "3", "--out", str(folder),
+                                 "--study", str(pairs)])
     assert result.exit_code == 0, result.output
     assert len(list(folder.glob("*.jsonl"))) == 6
     return folder

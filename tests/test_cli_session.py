@@ -263,8 +263,11 @@ def test_replay_of_a_log_cut_inside_an_event_notes_the_missing_records(tmp_path,
 # --------------------------------------------------------------------------- simulate, resume
 
 
-def test_simulate_writes_checkable_logs(tmp_path):
-    result = invoke("simulate", "-n", 2, "--seed", 5, "--out", tmp_path, "--condition", "auto")
+def test_simulate_writes_checkable_logs(tmp_path, tmp_path_factory):
+    pairs = tmp_path_factory.mktemp("study") / "pairs.toml"   # blocks of 2: one EF, one NF
+    pairs.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
+    result = invoke("simulate", "-n", 2, "--seed", 5, "--out", tmp_path, "--condition", "auto",
+                    "--study", pairs)
     assert result.exit_code == 0, result.output
     logs = sorted(tmp_path.glob("*.jsonl"))
     assert [read_log(p).header["participant"] for p in logs] == ["sim-5-000", "sim-5-001"]
