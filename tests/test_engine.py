@@ -18,7 +18,7 @@ from lfdtui.explain import OUTCOMES, summarise_rollouts
 from lfdtui.explain.sampling import category_counts
 from lfdtui.learn import make_learner
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.config import StudyConfig, default_study, load_study
 from lfdtui.study.engine import InvalidEvent, StudyEngine, check_protocol
 from lfdtui.study.ledger import Ledger
@@ -71,14 +71,14 @@ class ScriptedTeacher(BasicTeacher):
 
     def act(self, engine):
         step = engine.step
-        if step.name == E.AFTER_TASK:
+        if step.name == StepName.AFTER_TASK:
             answers = self.after_task_answers
             choice = answers[min(self.after_task_given, len(answers) - 1)]
             self.after_task_given += 1
             return "after_task", {"choice": choice}
-        if step.name in (E.PRACTICE, E.DEMONSTRATION):
-            key = (("practice" if step.name == E.PRACTICE else step.info["set"]),
-                   step.info["attempt"])
+        if step.name in (StepName.PRACTICE, StepName.DEMONSTRATION):
+            key = (("practice" if step.name == StepName.PRACTICE else step.info.set),
+                   step.info.attempt)
             demo = engine.demo
             if key in self.bumble or key in self.abandon:
                 if demo.start is None:
@@ -368,13 +368,13 @@ def test_practice_feedback_is_labelled_with_the_configured_notice(tmp_path):
                           (default_study(), default_study().texts.practice_notice)):
         engine = StudyEngine(config, "ef", 2)
         teacher = BasicTeacher(np.random.default_rng(2))
-        while engine.step.name != E.PRACTICE_FEEDBACK:
+        while engine.step.name != StepName.PRACTICE_FEEDBACK:
             engine.handle(*teacher.act(engine))
         info = engine.step.info
-        assert info["label"] == label
-        assert len(info["trajectories"]) == config.explanations_shown
+        assert info.label == label
+        assert len(info.trajectories) == config.explanations_shown
         # the pre-defined policy reaches a goal from every cell of the practice map
-        assert info["performance"] == 1.0
+        assert info.performance == 1.0
 
 
 def test_study_discount_reaches_the_learner(tmp_path):
@@ -446,7 +446,7 @@ def bad_events(engine: StudyEngine) -> list[tuple[tuple[str, dict], list[str]]]:
     elif step == "after_task":
         out.append((("after_task", {"choice": "maybe"}), ["continue", "finish"]))
     elif step == "survey":
-        items = [i["id"] for i in engine.step.info["items"]]
+        items = [i["id"] for i in engine.step.info.items]
         wrong = {**{i: 4 for i in items[:-1]}, "q9": 4}
         out += [(("survey", {"answers": wrong}), ["'q9'", repr(items[-1])]),
                 (("survey", {"answers": {i: 4 for i in items}, "feedback": 7}), ["feedback"]),
@@ -467,7 +467,7 @@ def test_invalid_events_are_rejected_and_change_nothing():
     teacher = BasicTeacher(np.random.default_rng(3))
     seen_steps = set()
     for _ in range(5000):
-        if engine.step.name == E.ENDED:
+        if engine.step.name == StepName.ENDED:
             break
         seen_steps.add(engine.step.name)
         for (kind, data), fragments in bad_events(engine):
@@ -480,7 +480,7 @@ def test_invalid_events_are_rejected_and_change_nothing():
             assert snapshot(engine) == before, (kind, data)
         event = teacher.act(engine)
         assert without_timing(engine.handle(*event)) == without_timing(twin.handle(*event))
-    assert engine.step.name == E.ENDED and engine.end_reason == "completed"
+    assert engine.step.name == StepName.ENDED and engine.end_reason == "completed"
     assert {"consent", "demographics", "practice", "demonstration", "action_prediction",
             "goal_prediction", "after_task", "survey"} <= seen_steps
     with pytest.raises(InvalidEvent, match="nothing"):
@@ -503,7 +503,7 @@ def test_declining_consent_ends_the_session_cleanly(tmp_path):
     session.close()
     assert [(e["type"], e.get("how")) for e in logged] == [("consent", None), ("end", "declined")]
     assert logged[-1]["valid_demonstrations"] == 0 and logged[-1]["sets"] == 0
-    assert session.step.name == E.ENDED and session.engine.expects == set()
+    assert session.step.name == StepName.ENDED and session.engine.expects == set()
     with pytest.raises(InvalidEvent):
         session.engine.handle("continue", {})
     log = read_log(session.path)

@@ -17,7 +17,7 @@ import pytest
 
 from lfdtui.safetext import csv_cell, markdown_text, plain, rich_text
 from lfdtui.sim.teachers import BasicTeacher
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
@@ -45,9 +45,9 @@ def test_the_functions():
 def _drive(session: Session, feedback: str) -> None:
     teacher = BasicTeacher(np.random.default_rng(4))
     session.submit("note", {"text": ESCAPES + MARKUP})
-    while session.step.name != E.ENDED:
-        if session.step.name == E.SURVEY:
-            items = session.step.info["items"]
+    while session.step.name != StepName.ENDED:
+        if session.step.name == StepName.SURVEY:
+            items = session.step.info.items
             session.submit("survey", {"answers": {i["id"]: 4 for i in items}, "feedback": feedback})
         else:
             session.submit(*teacher.act(session.engine))

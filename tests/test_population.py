@@ -18,7 +18,7 @@ from lfdtui.errors import LfdError
 from lfdtui.sim.memory import simulate_in_memory
 from lfdtui.sim.population import PARAMETERS, PopulationError, load_population, parse_population
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study import engine as E
+from lfdtui.study.engine import StudyEngine
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger, next_condition
 from lfdtui.study.log import SessionLog, read_log
@@ -316,7 +316,7 @@ def test_a_noisy_driver_far_from_the_goals_tries_elsewhere_and_finishes():
 def test_a_model_teacher_starts_afresh_after_give_up_after_invalid_demonstrations_in_a_row(config):
     from lfdtui.sim.models import IroningTeacher
 
-    engine = E.StudyEngine(config, "ef", 0, config.load_map().text, config.load_practice_map().text)
+    engine = StudyEngine(config, "ef", 0, config.load_map().text, config.load_practice_map().text)
     world, budgets = engine.world, engine.budgets
     teacher = IroningTeacher(np.random.default_rng(3), {"give_up_after": 3, "explore": 0.0})
     first = teacher.choose_start(engine, world, budgets)
@@ -338,7 +338,7 @@ def test_a_session_that_never_ends_is_a_clear_error_naming_it():
     from lfdtui.sim.teachers import SimulatedClock, drive_session, make_teacher
 
     config = study_from_text("")
-    engine = E.StudyEngine(config, "ef", 9, config.load_map().text, config.load_practice_map().text)
+    engine = StudyEngine(config, "ef", 9, config.load_map().text, config.load_practice_map().text)
     header = {"type": "header", "participant": "P09"}
     session = MemorySession(engine, header, SimulatedClock())
     with pytest.raises(SimulationError, match=r"P09 \(seed 9, teacher basic\) did not end in 30 events"):

@@ -5,7 +5,7 @@ completion code shows on the debrief and end screens."""
 from __future__ import annotations
 
 
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.links import LinkStore
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
@@ -20,7 +20,7 @@ async def type_text(pilot, app, text: str) -> None:
 
 
 async def test_the_experimenter_menu_needs_the_secret_in_remote_sessions(small_config, tmp_path):
-    session = prepare_session(small_config, tmp_path, "R1", "ef", 3, E.PRACTICE, 1)
+    session = prepare_session(small_config, tmp_path, "R1", "ef", 3, StepName.PRACTICE, 1)
 
     app = LfdApp(session, remote=True)
     async with app.run_test(size=(80, 24)) as pilot:
@@ -50,7 +50,7 @@ async def test_the_experimenter_menu_needs_the_secret_in_remote_sessions(small_c
 
 
 async def test_the_local_keyboard_keeps_the_menu(small_config, tmp_path):
-    session = prepare_session(small_config, tmp_path, "L1", "ef", 3, E.PRACTICE, 1)
+    session = prepare_session(small_config, tmp_path, "L1", "ef", 3, StepName.PRACTICE, 1)
 
     app = LfdApp(session, remote=False)
     async with app.run_test(size=(80, 24)) as pilot:

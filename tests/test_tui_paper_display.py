@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from helpers import SMALL_STUDY
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import read_log
 from lfdtui.tui.pilot import press_key
@@ -23,7 +23,7 @@ def budget_lines(text: str) -> list[str]:
 
 async def test_by_default_the_screen_names_no_target_and_no_chance(small_config, tmp_path):
     assert not small_config.show_target_hint and not small_config.show_chance
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         target = session.engine.budgets.for_start(
             session.engine.world.map.state(app.study_screen.view.cursor)).target
         answer = "yes" if target == "preferred" else "no"
@@ -40,7 +40,7 @@ async def test_the_display_options_add_their_lines(tmp_path, hint, chance):
         "[study]\n", f"[study]\nshow_target_hint = {str(hint).lower()}\n"
                      f"show_chance = {str(chance).lower()}\n")
     config = study_from_text(text)
-    async with screen_at(config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         engine = session.engine
         state = engine.world.map.state(app.study_screen.view.cursor)
         budget = engine.budgets.for_start(state)
@@ -72,8 +72,8 @@ async def test_after_max_sets_the_choice_says_what_each_answer_does(small_config
     """SMALL_STUDY: max_sets = min_sets = 2; the choice comes after set 2 whatever the
     performance, and continuing starts set 3."""
     assert small_config.allow_continue_after_max
-    async with screen_at(small_config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
-        assert session.step.info["set"] == small_config.max_sets
+    async with screen_at(small_config, tmp_path, StepName.AFTER_TASK) as (app, session, pilot):
+        assert session.step.info.set == small_config.max_sets
         text = screen_text(app)
         assert ("c  Continue teaching: 2 more demonstrations, then the robot learns again and "
                 "you choose again") in text
@@ -81,7 +81,7 @@ async def test_after_max_sets_the_choice_says_what_each_answer_does(small_config
                 "predictions") in text
         await press_key(pilot, app, "c")
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
+        assert session.step.name == StepName.DEMONSTRATION and session.step.info.set == 3
 
 
 def test_the_instructions_say_when_the_choice_comes():

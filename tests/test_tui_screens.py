@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.text import Text
 
 from helpers import SMALL_STUDY
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import INPUT_EVENTS, StepName
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import RESERVED_KEYS, read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
@@ -49,7 +49,7 @@ def events_of(session) -> list[dict]:
 
 
 def inputs_of(session) -> list[tuple[str, dict]]:
-    keep = E.INPUT_EVENTS
+    keep = INPUT_EVENTS
     return [(e["type"], {k: v for k, v in e.items() if k not in RESERVED_KEYS})
             for e in events_of(session) if e["type"] in keep]
 
@@ -72,7 +72,7 @@ async def screen_at(config, tmp_path, step, occurrence=1, condition="ef", seed=3
 
 # ------------------------------------------------------------------ start of a session
 async def test_participant_screen_validates_and_refuses_existing_ids(small_config, tmp_path):
-    prepare_session(small_config, tmp_path, "P07", "ef", 1, E.CONSENT).close()
+    prepare_session(small_config, tmp_path, "P07", "ef", 1, StepName.CONSENT).close()
     app = LfdApp(config=small_config, sessions_dir=tmp_path, condition="nf", seed=4)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -97,7 +97,7 @@ async def test_participant_screen_validates_and_refuses_existing_ids(small_confi
         assert app.session is not None and app.session.participant == "P08"
         assert app.session.header["terminal_size"] == [80, 24]
         assert app.session.header["condition"] == "nf"
-        assert app.session.step.name == E.STATEMENT
+        assert app.session.step.name == StepName.STATEMENT
         app.session.close()
 
 
@@ -108,28 +108,28 @@ async def test_statement_consent_and_declining_asks_first(small_config, tmp_path
         await settle(pilot, app)
         assert "Explanatory statement" in screen_text(app)
         await press_key(pilot, app, "down")          # scrolls, does not continue
-        assert app.session.step.name == E.STATEMENT
+        assert app.session.step.name == StepName.STATEMENT
         await press_key(pilot, app, "home")          # Home scrolls back to the top
         assert app.study_screen.view.query_one(Scroll).scroll_y == 0
         assert "Enter more below" in screen_text(app)
         # The statement does not fit 80 x 24: Enter shows the next part until every
         # line was on screen ("What we record" and the contacts are at the end).
         presses, screens = 0, []
-        while app.session.step.name == E.STATEMENT and presses < 10:
+        while app.session.step.name == StepName.STATEMENT and presses < 10:
             await press_key(pilot, app, "enter")
             presses += 1
             screens.append(screen_text(app))
-        assert presses >= 2 and app.session.step.name == E.CONSENT
+        assert presses >= 2 and app.session.step.name == StepName.CONSENT
         assert "Enter continue" in screens[-2]       # the last part: now Enter goes on
         assert any("What we record" in text and "Concerns about the conduct" in text
                    for text in screens[:-1])
         await press_key(pilot, app, "n")
         assert isinstance(app.screen, ConfirmScreen)
         await press_key(pilot, app, "escape")       # Escape only closes the dialog
-        assert app.session.step.name == E.CONSENT and not isinstance(app.screen, ConfirmScreen)
+        assert app.session.step.name == StepName.CONSENT and not isinstance(app.screen, ConfirmScreen)
         await press_key(pilot, app, "n")
         await press_key(pilot, app, "y")
-        assert app.session.step.name == E.ENDED
+        assert app.session.step.name == StepName.ENDED
         assert "chose not to take part" in screen_text(app)
     app.session.close()
     assert [t for t, _ in inputs_of(app.session)] == ["continue", "consent"]
@@ -138,43 +138,43 @@ async def test_statement_consent_and_declining_asks_first(small_config, tmp_path
 
 
 async def test_demographics_need_every_answer(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMOGRAPHICS) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMOGRAPHICS) as (app, session, pilot):
         text = screen_text(app)
         assert "robotics" in text and "None at all" in text and "Expert" in text
         await press_key(pilot, app, "6")
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.DEMOGRAPHICS
+        assert session.step.name == StepName.DEMOGRAPHICS
         assert "answer question 2" in screen_text(app)
         await press_key(pilot, app, "right")       # no answer yet: right starts at 4
         await press_key(pilot, app, "right")
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.INSTRUCTIONS
+        assert session.step.name == StepName.INSTRUCTIONS
     assert inputs_of(session)[-1] == ("demographics", {"answers": {"robotics_experience": 6,
                                                                     "ml_experience": 5}})
 
 
 async def test_instructions_page_back_and_forward_legend_and_example(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.INSTRUCTIONS) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.INSTRUCTIONS) as (app, session, pilot):
         text = screen_text(app)
         assert "page 1 of 6" in text and "Legend" in text and "Worked example" in text
         for meaning in ("preferred goal", "non-preferred goal", "wall", "the robot", "cursor"):
             assert meaning in text
         await press_key(pilot, app, "enter")
         await press_key(pilot, app, "enter")
-        assert session.step.info["page"] == 3
+        assert session.step.info.page == 3
         await press_key(pilot, app, "left")
         await press_key(pilot, app, "left")
-        assert "page 1 of 6" in screen_text(app) and session.step.info["page"] == 3
+        assert "page 1 of 6" in screen_text(app) and session.step.info.page == 3
         await press_key(pilot, app, "enter")        # view only: back to page 2
-        assert session.step.info["page"] == 3
+        assert session.step.info.page == 3
         await press_key(pilot, app, "enter")
         await press_key(pilot, app, "enter")        # the engine's page 3 -> 4
-        assert session.step.info["page"] == 4
+        assert session.step.info.page == 4
 
 
 # ---------------------------------------------------------------------- demonstrations
 async def test_practice_is_labelled_and_refuses_goal_start(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.PRACTICE) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.PRACTICE) as (app, session, pilot):
         assert "PRACTICE" in screen_text(app)
         view = app.study_screen.view
         goal = session.engine.practice_world.map.cell(session.engine.practice_world.map.preferred[0])
@@ -185,7 +185,7 @@ async def test_practice_is_labelled_and_refuses_goal_start(small_config, tmp_pat
 
 
 async def test_demonstration_shows_budget_progress_slips_and_restart(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, seed=11) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION, seed=11) as (app, session, pilot):
         engine = session.engine
         text = screen_text(app)
         assert "Demonstration 1 of 2" in text and "set 1" in text
@@ -224,7 +224,7 @@ async def test_demonstration_shows_budget_progress_slips_and_restart(small_confi
 
 
 async def test_budget_running_out_is_explained(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, seed=5) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION, seed=5) as (app, session, pilot):
         engine = session.engine
         for i in range(300):   # back and forth, until a demonstration runs out of moves
             if engine.demo.start is None:
@@ -242,18 +242,18 @@ async def test_budget_running_out_is_explained(small_config, tmp_path):
 
 
 async def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION, occurrence=2, seed=3) as (app, session, pilot):
         engine = session.engine
-        assert session.step.info["demo"] == 2
+        assert session.step.info.demo == 2
         from lfdtui.sim.teachers import BasicTeacher
         import numpy as np
         teacher = BasicTeacher(np.random.default_rng(0))
         saw_busy = False
-        while session.step.name == E.DEMONSTRATION:
+        while session.step.name == StepName.DEMONSTRATION:
             event_type, data = teacher.act(engine)
             await press_event(pilot, app, event_type, data)
             saw_busy = saw_busy or app._may_learn("move")
-        assert session.step.name == E.PERFORMANCE
+        assert session.step.name == StepName.PERFORMANCE
         assert not app.busy
         text = screen_text(app)
         assert "Robot performance after set 1" in text and "%" in text
@@ -265,19 +265,19 @@ async def test_performance_history_over_sets(small_config, tmp_path):
     """min_sets 2, max_sets 3: the choice comes after set 2; continuing starts set 3."""
     config = dataclasses.replace(small_config, max_sets=3)
 
-    async with screen_at(config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.AFTER_TASK) as (app, session, pilot):
         text = screen_text(app)
         assert "teaching task has ended" in text and "set  demonstrations" in text
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.AFTER_TASK and "Press c to keep teaching" in screen_text(app)
+        assert session.step.name == StepName.AFTER_TASK and "Press c to keep teaching" in screen_text(app)
         await press_key(pilot, app, "c")
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.DEMONSTRATION and session.step.info["set"] == 3
+        assert session.step.name == StepName.DEMONSTRATION and session.step.info.set == 3
 
 
 # ------------------------------------------------------------------------ explanation
 async def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.EXPLANATION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.EXPLANATION) as (app, session, pilot):
         view = app.study_screen.view
         count = len(view.trajectories)
         assert count >= 1
@@ -285,7 +285,7 @@ async def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
         assert "SUCCESSFUL" in screen_text(app)          # or UNSUCCESSFUL; both contain it
         if count > 1:
             await press_key(pilot, app, "enter")
-            assert session.step.name == E.EXPLANATION
+            assert session.step.name == StepName.EXPLANATION
             assert "watch every trajectory to its end first" in screen_text(app)
             await press_key(pilot, app, "n")
             assert view.index == 1 and f"Trajectory 2 of {count}" in screen_text(app)
@@ -298,13 +298,13 @@ async def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
         for _ in range(count):
             await press_key(pilot, app, "n")
         await press_key(pilot, app, "enter")
-        assert session.step.name != E.EXPLANATION
+        assert session.step.name != StepName.EXPLANATION
 
 
 async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
     """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
     advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
-    app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
+    app, session = app_at(small_config, tmp_path, StepName.EXPLANATION, animation="full",
                           occurrence=1, seed=5)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -316,7 +316,7 @@ async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
             await press_key(pilot, app, "n")
         assert view.index == count - 1 and view.seen == set()
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.EXPLANATION
+        assert session.step.name == StepName.EXPLANATION
         assert "not yet: 1, 2, 3" in screen_text(app)
         assert f"{count} not seen to the end yet" in screen_text(app)
         # Stepping through the current one (s pauses) makes it seen, and only it.
@@ -336,12 +336,12 @@ async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
                 await press_key(pilot, app, "n")
         assert "not yet" not in screen_text(app)        # the stale warning is gone
         await press_key(pilot, app, "enter")
-        assert session.step.name != E.EXPLANATION
+        assert session.step.name != StepName.EXPLANATION
     session.close()
 
 
 async def test_explanation_animates_when_animation_is_full(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.EXPLANATION, animation="full") as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.EXPLANATION, animation="full") as (app, session, pilot):
         view = app.study_screen.view
         longest = max(range(len(view.trajectories)),
                       key=lambda i: len(view.trajectories[i]["states"]))
@@ -356,38 +356,38 @@ async def test_explanation_animates_when_animation_is_full(small_config, tmp_pat
 
 
 async def test_practice_feedback_is_not_your_robot(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.PRACTICE_FEEDBACK) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.PRACTICE_FEEDBACK) as (app, session, pilot):
         text = screen_text(app)
         assert "not your robot" in text and "PRACTICE FEEDBACK" in text
 
 
 # ------------------------------------------------------------------------ predictions
 async def test_action_prediction(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.ACTION_PREDICTION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.ACTION_PREDICTION) as (app, session, pilot):
         info = session.step.info
-        assert f"Action prediction 1 of {info['count']}" in screen_text(app)
+        assert f"Action prediction 1 of {info.count}" in screen_text(app)
         grid = app.screen.query_one("#grid")
-        cell = tuple(info["cell"])
+        cell = tuple(info.cell)
         assert grid.cell_at(cell) == (app.glyphs.target, "target")
         await press_key(pilot, app, "5")                 # no direction yet
-        assert session.step.info["index"] == 1 and "First answer" in screen_text(app)
+        assert session.step.info.index == 1 and "First answer" in screen_text(app)
         await press_key(pilot, app, "a")                 # WASD alias: left
         assert grid.cell_at(cell)[0] == app.glyphs.arrow("left")
         await press_key(pilot, app, "down")              # changed mind
         await press_key(pilot, app, "6")
-        assert session.step.info["index"] == 2
+        assert session.step.info.index == 2
     answer = [e for e in events_of(session) if e["type"] == "predict_action"][-1]
     assert (answer["action"], answer["certainty"], answer["index"]) == ("down", 6, 1)
 
 
 async def test_goal_prediction(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.GOAL_PREDICTION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.GOAL_PREDICTION) as (app, session, pilot):
         assert "Goal prediction 1 of" in screen_text(app)
         await press_key(pilot, app, "x")
         assert "no goal" in screen_text(app)
         await press_key(pilot, app, "n")
         await press_key(pilot, app, "3")
-        assert session.step.info["index"] == 2
+        assert session.step.info.index == 2
         await press_key(pilot, app, "p")
         await press_key(pilot, app, "7")
     answers = [(e["goal"], e["certainty"]) for e in events_of(session) if e["type"] == "predict_goal"]
@@ -396,7 +396,7 @@ async def test_goal_prediction(small_config, tmp_path):
 
 # ------------------------------------------------------------------- survey and the end
 async def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.SURVEY) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.SURVEY) as (app, session, pilot):
         text = screen_text(app)
         # Q4 is reverse-scored in the analysis; the participant only sees its own labels.
         assert "reverse" not in text and "Very high: extremely demanding" in text
@@ -405,10 +405,10 @@ async def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, 
         for key in "ok [R] ":
             await press_key(pilot, app, key)
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.DEBRIEF
+        assert session.step.name == StepName.DEBRIEF
         assert "Thank you" in screen_text(app)
         await press_key(pilot, app, "enter")
-        assert session.step.name == E.ENDED and "complete" in screen_text(app)
+        assert session.step.name == StepName.ENDED and "complete" in screen_text(app)
         await press_key(pilot, app, "enter")
     survey = [e for e in events_of(session) if e["type"] == "survey"][0]
     assert survey["answers"] == {"q1": 5, "q2": 6, "q3": 7, "q4": 2}
@@ -417,7 +417,7 @@ async def test_survey_hides_the_reverse_scale_and_takes_free_text(small_config, 
 
 # ---------------------------------------------------------- help, quitting, experimenter
 async def test_help_lists_the_keys_of_the_screen(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         await press_key(pilot, app, "question_mark")
         assert isinstance(app.screen, HelpScreen)
         text = screen_text(app)
@@ -428,7 +428,7 @@ async def test_help_lists_the_keys_of_the_screen(small_config, tmp_path):
 
 @pytest.mark.parametrize("key", ["ctrl+q", "ctrl+c"])
 async def test_quit_asks_and_keeps_the_session_resumable(small_config, tmp_path, key):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         await press_key(pilot, app, key)
         assert isinstance(app.screen, ConfirmScreen)
         assert f"lfdtui resume --sessions {tmp_path} S1" in screen_text(app)
@@ -443,7 +443,7 @@ async def test_quit_asks_and_keeps_the_session_resumable(small_config, tmp_path,
 
 
 async def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.PRACTICE) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.PRACTICE) as (app, session, pilot):
         await press_key(pilot, app, "ctrl+e")
         assert isinstance(app.screen, ExperimenterScreen)
         await press_key(pilot, app, "escape")            # back, nothing logged
@@ -475,7 +475,7 @@ async def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
         await press_key(pilot, app, "enter")
         assert isinstance(app.screen, ConfirmScreen)
         await press_key(pilot, app, "y")
-        assert session.step.name == E.ENDED
+        assert session.step.name == StepName.ENDED
         assert "ended by the experimenter" in screen_text(app)
     tail = [(e["type"], e.get("text") or e.get("reason") or e.get("how"))
             for e in events_of(session)[-5:]]
@@ -485,7 +485,7 @@ async def test_experimenter_pause_resume_and_abort(small_config, tmp_path):
 
 # ---------------------------------------------------------------------- terminal size
 async def test_small_terminal_shows_enlarge_panel(small_config, tmp_path):
-    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
+    app, session = app_at(small_config, tmp_path, StepName.DEMONSTRATION)
     async with app.run_test(size=(60, 20)) as pilot:
         await settle(pilot, app)
         text = screen_text(app)
@@ -506,7 +506,7 @@ async def test_small_terminal_shows_enlarge_panel(small_config, tmp_path):
 async def test_large_map_scrolls_to_keep_the_cursor_and_robot_in_view(tmp_path):
     config = study_from_text(SMALL_STUDY + '\n[world]\nmap = "large48"\n')
 
-    async with screen_at(config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         grid = app.screen.query_one("#grid")
         view = app.study_screen.view
         for key in ["down"] * 30 + ["right"] * 30:
@@ -528,7 +528,7 @@ async def test_a_slow_move_shows_the_spinner_and_keeps_the_keys_typed_meanwhile(
     import lfdtui.tui.app as app_module
     monkeypatch.setattr(app_module, "BUSY_DELAY", 0.05)
 
-    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3)
+    app, session = app_at(small_config, tmp_path, StepName.DEMONSTRATION, occurrence=2, seed=3)
     real_submit = session.submit
 
     def slow_submit(event_type, data=None, before_learning=None):
@@ -596,7 +596,7 @@ async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
         return fit(self, world, demos)
     monkeypatch.setattr(maxent.MaxEntIRL, "fit", slow_fit)
 
-    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+    app, session = app_at(small_config, tmp_path, StepName.DEMONSTRATION, occurrence=2, seed=3,
                           final_hold=0.0)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -618,13 +618,13 @@ async def test_the_move_that_completes_a_set_is_drawn_while_the_robot_learns(
         await pilot.pause(0)
         await app.wait_idle()
         await settle(pilot, app)
-        assert session.step.name == E.PERFORMANCE
+        assert session.step.name == StepName.PERFORMANCE
         assert [e["type"] for e in events_of(session)][-3:] == ["demo_end", "learned", "step"]
     session.close()
 
 
 async def test_no_command_palette_and_escape_does_nothing(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMONSTRATION) as (app, session, pilot):
         assert LfdApp.ENABLE_COMMAND_PALETTE is False
         await press_key(pilot, app, "enter")
         seq = session.writer.seq
@@ -648,8 +648,8 @@ async def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tm
             app.post_message(event)
         for _ in range(10):
             await settle(pilot, app)
-        assert app.session.step.name == E.INSTRUCTIONS
-        assert app.session.step.info["page"] == 4
+        assert app.session.step.name == StepName.INSTRUCTIONS
+        assert app.session.step.info.page == 4
         assert app.study_screen.view.has_focus
     app.session.close()
     kinds = [t for t, _ in inputs_of(app.session)]
@@ -660,7 +660,7 @@ async def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tm
 async def test_participant_texts_are_never_markup(tmp_path):
     config = study_from_text(SMALL_STUDY + '\n[texts]\nconsent = "Agree? [b]not bold[/b] [R] [/]"\n')
 
-    async with screen_at(config, tmp_path, E.CONSENT) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.CONSENT) as (app, session, pilot):
         assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
 
 
@@ -668,7 +668,7 @@ async def test_participant_texts_are_never_markup(tmp_path):
 async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
     """Issue 13.4: the move that completes a set (and the practice) is drawn, with 'counts 2
     of 2', before the performance screen replaces the demonstration screen."""
-    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
+    app, session = app_at(small_config, tmp_path, StepName.DEMONSTRATION, occurrence=2, seed=3,
                           final_hold=3.0)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -677,7 +677,7 @@ async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config,
             await pilot.pause(0.05)
             if app._hold_worker is not None:
                 break
-        assert session.step.name == E.PERFORMANCE and app.busy   # held, not yet shown
+        assert session.step.name == StepName.PERFORMANCE and app.busy   # held, not yet shown
         assert not app.study_screen.query_one("#busy").display   # the spinner is gone
         text = screen_text(app)
         assert "this demonstration counts (2 of 2 in this set)" in text, text
@@ -692,23 +692,23 @@ async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config,
         await app.wait_idle()
         await settle(pilot, app)
         assert type(app.study_screen.view).__name__ == "PerformanceView"
-        assert session.step.name == E.PERFORMANCE
+        assert session.step.name == StepName.PERFORMANCE
     session.close()
 
 
 async def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
     """Issue 13.5: one line from the study's texts as the real task starts after the practice,
     and as teaching goes on after the first predictions."""
-    async with screen_at(small_config, tmp_path, E.PRACTICE_FEEDBACK) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.PRACTICE_FEEDBACK) as (app, session, pilot):
         await press_event(pilot, app, "continue", {})
-        assert session.step.name == E.DEMONSTRATION
+        assert session.step.name == StepName.DEMONSTRATION
         assert "Now the real task" in str(app.study_screen.query_one("#message").render())
-    app2, session2 = app_at(small_config, tmp_path / "b", E.GOAL_PREDICTION, seed=4)
+    app2, session2 = app_at(small_config, tmp_path / "b", StepName.GOAL_PREDICTION, seed=4)
     async with app2.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app2)
-        while session2.step.name == E.GOAL_PREDICTION:
+        while session2.step.name == StepName.GOAL_PREDICTION:
             await press_event(pilot, app2, "predict_goal", {"goal": "none", "certainty": 4})
-        assert session2.step.name == E.DEMONSTRATION and session2.step.info["set"] == 2
+        assert session2.step.name == StepName.DEMONSTRATION and session2.step.info.set == 2
         assert "Back to teaching" in str(app2.study_screen.query_one("#message").render())
     session2.close()
 
@@ -716,7 +716,7 @@ async def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tm
 async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
     """Issue 13.7: a 'please answer' warning goes once answered; a wall start is said in the
     participant's words; a dialog's footer does not show the keys of the screen below."""
-    async with screen_at(small_config, tmp_path, E.DEMOGRAPHICS) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.DEMOGRAPHICS) as (app, session, pilot):
         await press_key(pilot, app, "6")
         await press_key(pilot, app, "enter")
         assert "answer question 2" in screen_text(app)
@@ -726,7 +726,7 @@ async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, 
         assert "keys: see the dialog" in str(app.study_screen.query_one("#keybar").render())
         await press_key(pilot, app, "x")
         assert "1-7 or ←→ answer" in str(app.study_screen.query_one("#keybar").render())
-    app2, session2 = app_at(small_config, tmp_path / "w", E.DEMONSTRATION)
+    app2, session2 = app_at(small_config, tmp_path / "w", StepName.DEMONSTRATION)
     async with app2.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app2)
         view = app2.study_screen.view
@@ -765,9 +765,9 @@ async def test_welcome_offers_no_help_key_while_question_mark_types_into_the_id(
 
 async def test_the_scroll_key_is_offered_only_when_there_is_something_to_scroll(
         small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.CONSENT) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.CONSENT) as (app, session, pilot):
         assert "y I agree" in bar_text(app) and "scroll" not in bar_text(app)
-    async with screen_at(small_config, tmp_path / "s", E.STATEMENT) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path / "s", StepName.STATEMENT) as (app, session, pilot):
         assert "↑↓ scroll" in bar_text(app) and "Enter more below" in bar_text(app)
 
 
@@ -777,7 +777,7 @@ async def test_the_enter_key_is_not_offered_before_the_text_is_laid_out(small_co
     from lfdtui.tui.screens.base import Scene
     from lfdtui.tui.screens.steps import PerformanceView
 
-    async with screen_at(small_config, tmp_path, E.PERFORMANCE) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.PERFORMANCE) as (app, session, pilot):
         assert "Enter continue" in bar_text(app)
         engine = session.engine
         app.study_screen.set_view(PerformanceView(session.step, [], Scene(*engine.demo_world())))
@@ -788,7 +788,7 @@ async def test_the_enter_key_is_not_offered_before_the_text_is_laid_out(small_co
 
 async def test_replay_while_paused_plays_the_trajectory_again(small_config, tmp_path):
     config = dataclasses.replace(small_config, animation="full")
-    async with screen_at(config, tmp_path, E.EXPLANATION) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.EXPLANATION) as (app, session, pilot):
         view = app.study_screen.view
         await press_key(pilot, app, "space")
         assert view.paused
@@ -802,8 +802,8 @@ async def test_replay_while_paused_plays_the_trajectory_again(small_config, tmp_
 
 
 @pytest.mark.parametrize("step,wanted", [
-    (E.DEMOGRAPHICS, ("1-7 or left/right answer", "up/down question")),
-    (E.AFTER_TASK, ("up/down choose", "c keep teaching", "f finish")),
+    (StepName.DEMOGRAPHICS, ("1-7 or left/right answer", "up/down question")),
+    (StepName.AFTER_TASK, ("up/down choose", "c keep teaching", "f finish")),
 ])
 async def test_ascii_key_bars_keep_every_key(small_config, tmp_path, step, wanted):
     config = dataclasses.replace(small_config, max_sets=3)      # the choice after set 2
@@ -816,7 +816,7 @@ async def test_ascii_key_bars_keep_every_key(small_config, tmp_path, step, wante
 
 async def test_the_after_task_choice_says_what_each_choice_does(small_config, tmp_path):
     config = dataclasses.replace(small_config, max_sets=3)      # the choice after set 2
-    async with screen_at(config, tmp_path, E.AFTER_TASK) as (app, session, pilot):
+    async with screen_at(config, tmp_path, StepName.AFTER_TASK) as (app, session, pilot):
         text = screen_text(app)
         per_set = small_config.demos_per_set
         assert (f"Continue teaching: {per_set} more demonstrations, then the robot learns again"
@@ -826,7 +826,7 @@ async def test_the_after_task_choice_says_what_each_choice_does(small_config, tm
 
 
 async def test_a_text_scroll_bar_has_a_visible_track(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.STATEMENT) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, StepName.STATEMENT) as (app, session, pilot):
         scroll = app.study_screen.view.query_one(Scroll)
         assert scroll.max_scroll_y > 0
         track = scroll.styles.scrollbar_background
@@ -841,7 +841,7 @@ async def test_the_map_grows_with_the_terminal(small_config, tmp_path, size, cel
     """The default map (13 x 10) at 80 x 24 keeps its one-row, two-column cells; at a
     browser's 137 x 38 and at 200 x 50 each cell is a block of several rows and columns,
     and the whole map is in view."""
-    app, session = app_at(small_config, tmp_path, E.DEMONSTRATION)
+    app, session = app_at(small_config, tmp_path, StepName.DEMONSTRATION)
     async with app.run_test(size=size) as pilot:
         await settle(pilot, app)
         grid = app.study_screen.view.query_one("#grid")
@@ -858,7 +858,7 @@ async def test_the_map_grows_with_the_terminal(small_config, tmp_path, size, cel
 
 @pytest.mark.parametrize("size", [(137, 38), (200, 50)])
 async def test_text_keeps_a_readable_measure_on_a_wide_screen(small_config, tmp_path, size):
-    app, session = app_at(small_config, tmp_path, E.STATEMENT)
+    app, session = app_at(small_config, tmp_path, StepName.STATEMENT)
     async with app.run_test(size=size) as pilot:
         await settle(pilot, app)
         text = app.study_screen.view.query_one(".reading-text")

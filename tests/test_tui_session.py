@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lfdtui.sim.teachers import BasicTeacher
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.log import read_log
 from lfdtui.study.session import Session, replay
@@ -27,10 +27,10 @@ class ContinueOnceTeacher(BasicTeacher):
         self.restarted = False
 
     def act(self, engine):
-        if engine.step.name == E.AFTER_TASK and not self.continued:
+        if engine.step.name == StepName.AFTER_TASK and not self.continued:
             self.continued = True
             return "after_task", {"choice": "continue"}
-        if (engine.step.name == E.DEMONSTRATION and engine.demo.start is not None
+        if (engine.step.name == StepName.DEMONSTRATION and engine.demo.start is not None
                 and engine.demo.moves_used == 1 and not self.restarted):
             self.restarted = True
             return "restart_demo", {}
@@ -54,7 +54,7 @@ async def play(app, teacher) -> None:
     async with app.run_test(size=(80, 24)) as pilot:
         await P.settle(pilot, app)
         await P.drive_with_teacher(pilot, app, teacher)
-        assert app.session.step.name == E.ENDED
+        assert app.session.step.name == StepName.ENDED
     app.session.close()
 
 
@@ -71,21 +71,21 @@ async def test_whole_session_by_keys_matches_the_engine(small_config, tmp_path, 
     assert events[-1]["type"] == "end" and events[-1]["how"] == "completed"
     assert any(e["type"] == "restart_demo" for e in events)
     steps = collapse(step_names(path))
-    head = [E.STATEMENT, E.CONSENT, E.DEMOGRAPHICS, E.INSTRUCTIONS, E.PRACTICE,
-            E.PRACTICE_FEEDBACK, E.DEMONSTRATION, E.PERFORMANCE]
+    head = [StepName.STATEMENT, StepName.CONSENT, StepName.DEMOGRAPHICS, StepName.INSTRUCTIONS, StepName.PRACTICE,
+            StepName.PRACTICE_FEEDBACK, StepName.DEMONSTRATION, StepName.PERFORMANCE]
     assert steps[:len(head)] == head
-    assert steps[-2:] == [E.SURVEY, E.DEBRIEF]
+    assert steps[-2:] == [StepName.SURVEY, StepName.DEBRIEF]
     learned = [e for e in events if e["type"] == "learned"]
     assert len(learned) == 3         # max_sets 2, then one more set chosen by key
     assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == \
         [("continue", 2), ("finish", 3)]
-    explanations = steps.count(E.EXPLANATION)
+    explanations = steps.count(StepName.EXPLANATION)
     if condition == "ef":
         assert explanations == 3                       # after every set
-        assert steps[steps.index(E.PERFORMANCE) + 1] == E.EXPLANATION
+        assert steps[steps.index(StepName.PERFORMANCE) + 1] == StepName.EXPLANATION
     else:
         assert explanations == 1                       # once, after the final predictions
-        assert steps[-3] == E.EXPLANATION and steps[-4] == E.GOAL_PREDICTION
+        assert steps[-3] == StepName.EXPLANATION and steps[-4] == StepName.GOAL_PREDICTION
     phases = [e["phase"] for e in events if e["type"] == "predict_action"]
     assert phases == ["initial"] * 5 + ["final"] * 5
 
@@ -94,7 +94,7 @@ def test_replay_through_app_reproduces_a_session_with_quit_resume_pause_and_abor
         small_config, tmp_path):
     sessions = tmp_path / "sessions"
     teacher = BasicTeacher(np.random.default_rng(4))
-    session = P.prepare_session(small_config, sessions, "R1", "ef", 8, E.DEMONSTRATION,
+    session = P.prepare_session(small_config, sessions, "R1", "ef", 8, StepName.DEMONSTRATION,
                                 teacher=teacher)
     session.submit(*teacher.act(session.engine))       # a start, then one move
     session.submit(*teacher.act(session.engine))
@@ -103,7 +103,7 @@ def test_replay_through_app_reproduces_a_session_with_quit_resume_pause_and_abor
     session, _ = Session.resume(sessions, "R1", small_config)   # interrupts the demonstration
     session.submit("note", {"text": "experimenter paused"})
     session.submit("note", {"text": "experimenter resumed"})
-    while session.step.name != E.ACTION_PREDICTION:
+    while session.step.name != StepName.ACTION_PREDICTION:
         session.submit(*teacher.act(session.engine))
     session.submit("abort", {"reason": "fire alarm, 10:15"})
     session.close()
@@ -114,7 +114,7 @@ def test_replay_through_app_reproduces_a_session_with_quit_resume_pause_and_abor
 
 def test_replay_through_app_reports_differences(small_config, tmp_path):
     sessions = tmp_path / "sessions"
-    session = P.prepare_session(small_config, sessions, "R2", "nf", 3, E.DEMONSTRATION)
+    session = P.prepare_session(small_config, sessions, "R2", "nf", 3, StepName.DEMONSTRATION)
     session.submit("note", {"text": "a note no key can make"})
     session.close()
     diffs = P.replay_through_app(session.path)
@@ -123,7 +123,7 @@ def test_replay_through_app_reports_differences(small_config, tmp_path):
 
 async def test_replay_in_app_plays_the_log_and_writes_nothing(small_config, tmp_path):
     sessions = tmp_path / "sessions"
-    session = P.prepare_session(small_config, sessions, "R3", "ef", 6, E.ACTION_PREDICTION)
+    session = P.prepare_session(small_config, sessions, "R3", "ef", 6, StepName.ACTION_PREDICTION)
     session.close()
     before = sorted(p.name for p in sessions.iterdir())
 
@@ -142,7 +142,7 @@ async def test_replay_in_app_plays_the_log_and_writes_nothing(small_config, tmp_
                 break
             await pilot.pause(0.02)
         assert player.done
-        assert app.session.step.name == E.ACTION_PREDICTION
+        assert app.session.step.name == StepName.ACTION_PREDICTION
         topbar = str(app.screen.query_one("#topbar").render())
         assert "REPLAY" in topbar and app.study_screen.view.title() in topbar
         # The counter counts the log's events (seq), not only the inputs fed.

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from textual.widgets import Input
 
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 
@@ -38,11 +38,11 @@ def keys(*names):
 
 
 @pytest.mark.parametrize("step,press", [
-    (E.DEMONSTRATION, ()),
-    (E.EXPLANATION, ()),
-    (E.ACTION_PREDICTION, ("left",)),
-    (E.GOAL_PREDICTION, ("p",)),
-    (E.SURVEY, ("5", "6")),
+    (StepName.DEMONSTRATION, ()),
+    (StepName.EXPLANATION, ()),
+    (StepName.ACTION_PREDICTION, ("left",)),
+    (StepName.GOAL_PREDICTION, ("p",)),
+    (StepName.SURVEY, ("5", "6")),
 ])
 def test_snapshot(snap_compare, small_config, tmp_path, step, press):
     app, session = snapshot_app(small_config, tmp_path, step)
@@ -53,7 +53,7 @@ def test_snapshot(snap_compare, small_config, tmp_path, step, press):
 
 
 def test_snapshot_demonstration_driving_ascii(snap_compare, small_config, tmp_path):
-    app, session = snapshot_app(small_config, tmp_path, E.DEMONSTRATION, ascii_only=True)
+    app, session = snapshot_app(small_config, tmp_path, StepName.DEMONSTRATION, ascii_only=True)
     try:
         assert snap_compare(app, terminal_size=(80, 24),
                             run_before=keys("enter", "up", "right"))
@@ -62,9 +62,9 @@ def test_snapshot_demonstration_driving_ascii(snap_compare, small_config, tmp_pa
 
 
 @pytest.mark.parametrize("step,occurrence,press", [
-    (E.STATEMENT, 1, ()),                 # does not fit 80 x 24: "Enter more below"
-    (E.STATEMENT, 1, ("enter",)),         # Enter showed the rest first
-    (E.INSTRUCTIONS, 4, ()),              # page 4 (the budget rule) does not fit either
+    (StepName.STATEMENT, 1, ()),                 # does not fit 80 x 24: "Enter more below"
+    (StepName.STATEMENT, 1, ("enter",)),         # Enter showed the rest first
+    (StepName.INSTRUCTIONS, 4, ()),              # page 4 (the budget rule) does not fit either
 ])
 def test_snapshot_overflowing_page(snap_compare, small_config, tmp_path, step, occurrence, press):
     app, session = snapshot_app(small_config, tmp_path, step, occurrence)
@@ -75,10 +75,10 @@ def test_snapshot_overflowing_page(snap_compare, small_config, tmp_path, step, o
 
 
 @pytest.mark.parametrize("step", [
-    E.CONSENT,
-    E.INSTRUCTIONS,                       # page 1: the legend and the worked example
-    E.PERFORMANCE,
-    E.AFTER_TASK,                         # after set 2 of at most 3: continue or stop
+    StepName.CONSENT,
+    StepName.INSTRUCTIONS,                       # page 1: the legend and the worked example
+    StepName.PERFORMANCE,
+    StepName.AFTER_TASK,                         # after set 2 of at most 3: continue or stop
 ])
 def test_snapshot_screen(snap_compare, small_config, tmp_path, step):
     config = dataclasses.replace(small_config, max_sets=3)
@@ -100,7 +100,7 @@ def test_snapshot_screen(snap_compare, small_config, tmp_path, step):
 ], ids=["quit", "help", "restart", "experimenter", "paused", "abort_reason", "abort_confirm"])
 def test_snapshot_dialog(snap_compare, small_config, tmp_path, monkeypatch, press):
     monkeypatch.chdir(tmp_path)               # the quit dialog's resume command names no tmp path
-    app, session = snapshot_app(small_config, Path("sessions"), E.DEMONSTRATION)
+    app, session = snapshot_app(small_config, Path("sessions"), StepName.DEMONSTRATION)
     try:
         assert snap_compare(app, terminal_size=(80, 24), run_before=keys(*press))
     finally:
@@ -108,7 +108,7 @@ def test_snapshot_dialog(snap_compare, small_config, tmp_path, monkeypatch, pres
 
 
 def test_snapshot_terminal_too_small(snap_compare, small_config, tmp_path):
-    app, session = snapshot_app(small_config, tmp_path, E.DEMONSTRATION)
+    app, session = snapshot_app(small_config, tmp_path, StepName.DEMONSTRATION)
     try:
         assert snap_compare(app, terminal_size=(60, 20), run_before=keys())
     finally:

@@ -15,7 +15,7 @@ import time
 import pytest
 
 from helpers import SMALL_STUDY, Tmux, need_program
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.config import default_study, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.tui.app import LfdApp
@@ -38,7 +38,7 @@ def test_every_cell_kind_has_its_own_glyph(glyphs):
 async def _demo_scene(app_kwargs, tmp_path, env_no_color=False):
     """Rendered grid lines of a demonstration in progress (trail, robot) and of the cursor."""
     config = study_from_text(SMALL_STUDY)
-    session = prepare_session(config, tmp_path, "NC1", "ef", 9, E.DEMONSTRATION)
+    session = prepare_session(config, tmp_path, "NC1", "ef", 9, StepName.DEMONSTRATION)
     try:
         app = LfdApp(session, **app_kwargs)
         async with app.run_test(size=(80, 24)) as pilot:
@@ -81,13 +81,13 @@ SIXTEEN_COLOURS = textwrap.dedent("""
     from pathlib import Path
     from rich.color import ColorSystem
     from textual import constants
-    from lfdtui.study import engine as E
+    from lfdtui.study.vocab import StepName
     from lfdtui.study.config import study_from_text
     from lfdtui.tui.app import LfdApp
     from lfdtui.tui.pilot import prepare_session, settle
 
     config = study_from_text(sys.argv[1])
-    session = prepare_session(config, Path(tempfile.mkdtemp()), "C16", "ef", 9, E.DEMONSTRATION)
+    session = prepare_session(config, Path(tempfile.mkdtemp()), "C16", "ef", 9, StepName.DEMONSTRATION)
 
     async def go():
         app = LfdApp(session)
@@ -270,7 +270,7 @@ def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
     path = find_sessions(sessions, "HU1")[-1]
     log = read_log(path)
     assert not log.complete and log.events[-1]["type"] == "step"
-    assert log.events[-1]["name"] == E.CONSENT
+    assert log.events[-1]["name"] == StepName.CONSENT
     check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
                            capture_output=True, text=True, timeout=120)
     assert check.returncode == 0 and "resumable" in check.stdout, check.stdout + check.stderr
@@ -309,7 +309,7 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
         await settle(pilot, app)
         for _ in range(2000):
             step = app.session.step
-            if step.name == E.ENDED:
+            if step.name == StepName.ENDED:
                 break
             check(app, step.name)
             if step.name not in seen_steps:       # its help, once per step
@@ -317,7 +317,7 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
                 await press_key(pilot, app, "question_mark")
                 check(app, f"{step.name} help")
                 await press_key(pilot, app, "x")
-            if step.name == E.INSTRUCTIONS and step.info["page"] == 2:
+            if step.name == StepName.INSTRUCTIONS and step.info.page == 2:
                 text = str(app.study_screen.view.query_one("#page-text").content)
                 assert "the letter P, in blue" in text and "the letter N, in green" in text
                 assert "pentagon" not in text
@@ -332,9 +332,9 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
 
 def app_steps_all(seen: set[str]) -> bool:
     """The session went through every kind of screen of an EF session."""
-    return {E.STATEMENT, E.CONSENT, E.DEMOGRAPHICS, E.INSTRUCTIONS, E.PRACTICE,
-            E.PRACTICE_FEEDBACK, E.DEMONSTRATION, E.PERFORMANCE, E.EXPLANATION,
-            E.ACTION_PREDICTION, E.GOAL_PREDICTION, E.SURVEY, E.DEBRIEF} <= seen
+    return {StepName.STATEMENT, StepName.CONSENT, StepName.DEMOGRAPHICS, StepName.INSTRUCTIONS, StepName.PRACTICE,
+            StepName.PRACTICE_FEEDBACK, StepName.DEMONSTRATION, StepName.PERFORMANCE, StepName.EXPLANATION,
+            StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION, StepName.SURVEY, StepName.DEBRIEF} <= seen
 
 
 async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
@@ -562,7 +562,7 @@ def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(
 
     (tmp_path / "study.toml").write_text(SMALL_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
-    prepare_session(study_from_text(SMALL_STUDY), sessions, "QF1", "ef", 5, E.SURVEY).close()
+    prepare_session(study_from_text(SMALL_STUDY), sessions, "QF1", "ef", 5, StepName.SURVEY).close()
     tmux = Tmux(need_program("tmux"), f"lfdtui-form-{os.getpid()}")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env,

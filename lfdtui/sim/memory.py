@@ -12,7 +12,8 @@ from pathlib import Path
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.log import LOG_SCHEMA_VERSION, SessionLog, as_logged, format_utc, make_header, utc_now
+from lfdtui.study.log import SessionLog, as_logged, format_utc, make_header, utc_now
+from lfdtui.study.schema import current_header
 from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 
 
@@ -64,7 +65,7 @@ def simulate_in_memory(config: StudyConfig, participant: str, condition: str, se
                          explainer=explainer)
     fields = make_header(participant, config, condition, seed, map_text, condition_mode=condition,
                          practice_map_text=practice_text, learner_warm_start=True, **extra)
-    header = {"type": "header", "schema": LOG_SCHEMA_VERSION, **fields}
+    header = current_header(fields)
     clock = SimulatedClock()
     session = MemorySession(engine, header, clock)
     drive_session(session, teacher, clock=clock)

@@ -60,7 +60,8 @@ import numpy as np
 
 from lfdtui.explain import OUTCOMES
 from lfdtui.sim.teachers import BasicTeacher
-from lfdtui.study import engine as E
+from lfdtui.study.engine import StudyEngine
+from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS
 
 
@@ -125,20 +126,20 @@ class ModelTeacher(BasicTeacher):
         self._failures = 0                      # invalid study demonstrations in a row
 
     # -------------------------------------------------------------------- observing
-    def act(self, engine: E.StudyEngine) -> tuple[str, dict]:
+    def act(self, engine: StudyEngine) -> tuple[str, dict]:
         self._observe(engine)
         return self.act_on_step(engine) or super().act(engine)
 
-    def _observe(self, engine: E.StudyEngine) -> None:
+    def _observe(self, engine: StudyEngine) -> None:
         self._remember_demonstrations(engine)
         step = engine.step
         if step is self._observed_step:
             return
         self._observed_step = step
-        if step.name == E.EXPLANATION:
-            self._see_trajectories(engine, step.info["trajectories"])
-        elif step.name == E.PERFORMANCE:
-            self.last_performance = step.info["history"][-1]["performance"]
+        if step.name == StepName.EXPLANATION:
+            self._see_trajectories(engine, step.info.trajectories)
+        elif step.name == StepName.PERFORMANCE:
+            self.last_performance = step.info.history[-1]["performance"]
             self._forget()
 
     def _forget(self) -> None:
@@ -151,7 +152,7 @@ class ModelTeacher(BasicTeacher):
                 self.seen_end.pop(state)
                 self.seen_move.pop(state, None)
 
-    def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
         world = engine.world
         self.last_explanation = trajectories
         self.seen_any = True
@@ -163,7 +164,7 @@ class ModelTeacher(BasicTeacher):
                 self.seen_end[here] = end
             self.seen_end[states[-1]] = end
 
-    def _remember_demonstrations(self, engine: E.StudyEngine) -> None:
+    def _remember_demonstrations(self, engine: StudyEngine) -> None:
         """Take in the teacher's own valid demonstrations since the last look."""
         for demo in engine.valid_demos[self._remembered:]:
             kind = engine.world.map.kind(demo.terminal)
@@ -189,7 +190,7 @@ class ModelTeacher(BasicTeacher):
         weights = np.exp(-self.beta * (expected - expected.min()))
         return weights / weights.sum()
 
-    def choose_start(self, engine: E.StudyEngine, world, budgets) -> int:
+    def choose_start(self, engine: StudyEngine, world, budgets) -> int:
         starts = world.start_states
         if world is not engine.world:  # the practice map: anywhere
             return int(self.rng.choice(starts))
@@ -203,7 +204,7 @@ class ModelTeacher(BasicTeacher):
             self.home = start
         return start
 
-    def _failed_in_a_row(self, engine: E.StudyEngine) -> int:
+    def _failed_in_a_row(self, engine: StudyEngine) -> int:
         """Invalid study demonstrations since the last valid one (asked once per start)."""
         valid = len(engine.valid_demos)
         if self._valid_before is not None:
@@ -211,7 +212,7 @@ class ModelTeacher(BasicTeacher):
         self._valid_before = valid
         return self._failures
 
-    def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
+    def study_start(self, engine: StudyEngine, world, starts: np.ndarray) -> int:
         return self._ironing_start(world, starts)
 
     def _ironing_start(self, world, starts: np.ndarray) -> int:
@@ -258,7 +259,7 @@ class ModelTeacher(BasicTeacher):
         return int(np.clip(round(mean + self.rng.normal(0, p["certainty_noise"])), 1, 7))
 
     def _lapse(self, step) -> bool:
-        phase = step.info.get("phase", "final")
+        phase = step.info.phase
         return self.rng.random() < self.parameters[f"lapse_{phase}"]
 
     def seconds(self, event_type: str) -> float:
@@ -270,25 +271,25 @@ class ModelTeacher(BasicTeacher):
             median *= 1 + p["rt_uncertainty"] * (3 - self.last_level) / 3
         return float(median * np.exp(self.time_rng.normal(0.0, p["rt_sigma"])))
 
-    def act_on_step(self, engine: E.StudyEngine) -> tuple[str, dict] | None:
+    def act_on_step(self, engine: StudyEngine) -> tuple[str, dict] | None:
         step = engine.step
         world = engine.world
-        if step.name == E.ACTION_PREDICTION:
-            state = world.map.state(tuple(step.info["cell"]))
+        if step.name == StepName.ACTION_PREDICTION:
+            state = world.map.state(tuple(step.info.cell))
             action, level = self._predict_move(world, state)
             if self._lapse(step):
                 action, level = int(self.rng.integers(len(ACTIONS))), 0
             self.last_level = level
             return "predict_action", {"action": ACTIONS[action], "certainty": self._certainty(level)}
-        if step.name == E.GOAL_PREDICTION:
-            state = world.map.state(tuple(step.info["cell"]))
+        if step.name == StepName.GOAL_PREDICTION:
+            state = world.map.state(tuple(step.info.cell))
             goal, level = self._predict_goal(world, state)
             if self._lapse(step):
                 goal, level = OUTCOMES[int(self.rng.integers(len(OUTCOMES)))], 0
             self.last_level = level
             return "predict_goal", {"goal": goal, "certainty": self._certainty(level)}
-        if step.name == E.SURVEY:
-            return "survey", {"answers": self._survey(step.info["items"]), "feedback": ""}
+        if step.name == StepName.SURVEY:
+            return "survey", {"answers": self._survey(step.info.items), "feedback": ""}
         return None
 
     def _survey(self, items: list[dict]) -> dict:
@@ -340,15 +341,15 @@ class AdaptiveTeacher(ModelTeacher):
         or a set that followed one without raising performance, is a strike."""
         return 1.0 / (1 + self.strikes)
 
-    def _observe(self, engine: E.StudyEngine) -> None:
+    def _observe(self, engine: StudyEngine) -> None:
         step_before = self._observed_step
         super()._observe(engine)
-        if engine.step is not step_before and engine.step.name == E.PERFORMANCE:
+        if engine.step is not step_before and engine.step.name == StepName.PERFORMANCE:
             if self._followed and self.last_performance <= self._performance_before:
                 self.strikes += 1               # following the explanation did not help
             self._followed, self._performance_before = False, self.last_performance
 
-    def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
         world = engine.world
         reteach, explore, contradicted = [], [], False
         for trajectory in trajectories:
@@ -382,7 +383,7 @@ class AdaptiveTeacher(ModelTeacher):
                     wrong.append(here)
         return wrong
 
-    def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
+    def study_start(self, engine: StudyEngine, world, starts: np.ndarray) -> int:
         if not self.lessons or self.rng.random() >= self.parameters["uptake"] * self.trust:
             return self._ironing_start(world, starts)
         cell = self.lessons.pop(0)
@@ -397,5 +398,5 @@ class NullTeacher(ModelTeacher):
 
     name = "null"
 
-    def _see_trajectories(self, engine: E.StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
         """Shown, not taken in: neither its starts nor its predictions change."""

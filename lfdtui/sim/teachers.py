@@ -16,7 +16,8 @@ import numpy as np
 
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
-from lfdtui.study import engine as E
+from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
+from lfdtui.study.vocab import StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
@@ -28,7 +29,7 @@ class Teacher(Protocol):
 
     name: str
 
-    def act(self, engine: E.StudyEngine) -> tuple[str, dict]: ...
+    def act(self, engine: StudyEngine) -> tuple[str, dict]: ...
 
     def seconds(self, event_type: str) -> float:
         """Simulated seconds the participant takes before producing `event_type`."""
@@ -46,24 +47,24 @@ class BasicTeacher:
         self.rng = rng
         self._distance_cache: dict[tuple[int, str], np.ndarray] = {}
 
-    def act(self, engine: E.StudyEngine) -> tuple[str, dict]:
+    def act(self, engine: StudyEngine) -> tuple[str, dict]:
         step = engine.step
         name = step.name
-        if name == E.CONSENT:
+        if name == StepName.CONSENT:
             return "consent", {"agree": True}
-        if name in (E.DEMOGRAPHICS, E.SURVEY):
-            answers = {item["id"]: int(self.rng.integers(1, 8)) for item in step.info["items"]}
-            return name, ({"answers": answers, "feedback": ""} if name == E.SURVEY
+        if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
+            answers = {item["id"]: int(self.rng.integers(1, 8)) for item in step.info.items}
+            return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
                           else {"answers": answers})
-        if name in (E.PRACTICE, E.DEMONSTRATION):
+        if name in (StepName.PRACTICE, StepName.DEMONSTRATION):
             return self.demonstrate(engine)
-        if name == E.ACTION_PREDICTION:
+        if name == StepName.ACTION_PREDICTION:
             return "predict_action", {"action": ACTIONS[int(self.rng.integers(4))],
                                       "certainty": int(self.rng.integers(1, 8))}
-        if name == E.GOAL_PREDICTION:
-            return "predict_goal", {"goal": E.GOAL_ANSWERS[int(self.rng.integers(3))],
+        if name == StepName.GOAL_PREDICTION:
+            return "predict_goal", {"goal": GOAL_ANSWERS[int(self.rng.integers(3))],
                                     "certainty": int(self.rng.integers(1, 8))}
-        if name == E.AFTER_TASK:
+        if name == StepName.AFTER_TASK:
             return "after_task", {"choice": "finish"}
         return "continue", {}
 
@@ -71,11 +72,11 @@ class BasicTeacher:
         """A scripted clicker: one simulated second per event."""
         return 1.0
 
-    def choose_start(self, engine: E.StudyEngine, world, budgets) -> int:
+    def choose_start(self, engine: StudyEngine, world, budgets) -> int:
         """A random free non-goal start."""
         return int(self.rng.choice(world.start_states))
 
-    def demonstrate(self, engine: E.StudyEngine) -> tuple[str, dict]:
+    def demonstrate(self, engine: StudyEngine) -> tuple[str, dict]:
         world, budgets = engine.demo_world()
         demo = engine.demo
         if demo.start is None:
@@ -152,7 +153,7 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
     """Let `teacher` act until the session ends; `pace` real seconds between events; `clock`
     (the session log's clock) advances by the teacher's response time before each event."""
     for _ in range(max_events):
-        if session.step.name == E.ENDED:
+        if session.step.name == StepName.ENDED:
             return
         event_type, data = teacher.act(session.engine)
         if clock is not None:

@@ -40,6 +40,7 @@ from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.practice import PRACTICE_POLICIES
+from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
                                 LEGACY_ASSIGNMENT_RULE, NAME_PATTERN)
 from lfdtui.textfile import read_text_file
@@ -119,12 +120,6 @@ AFTER_TASK_CHOICE = {
 """When the participant may keep teaching, by ``allow_continue_after_max``
 (``{after_task_choice}``)."""
 
-
-SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False, "performance": "t_u",
-                    "prediction_cells": "independent"}
-"""What sessions logged with schema 1 (before these keys existed) ran with: the task could
-end after any set, no continuing past max_sets, performance = the T_u success rate,
-independent prediction cells (and, in `BudgetRule`, rule target_distance always capped)."""
 
 MAX_STUDY_BYTES = 1 << 20
 """A study file larger than this is refused (the default study is about 10 kB)."""
@@ -261,14 +256,14 @@ class StudyConfig:
 
         The values are trusted (they were validated when the log was written); ``sha256``
         is ignored since it is derived from ``text``. Keys a schema-1 log lacks take their
-        schema-1 meaning (`SCHEMA1_PROTOCOL`, `BudgetRule`'s defaults).
+        schema-1 meaning (`lfdtui.study.schema.upgrade_study`, `BudgetRule`'s defaults).
         """
         try:
             texts = dict(data["texts"])
             texts["instructions"] = tuple(texts["instructions"])
             for key in ("demographics", "survey"):
                 texts[key] = tuple(SurveyItem(**item) for item in texts[key])
-            data = {**SCHEMA1_PROTOCOL, **data}
+            data = upgrade_study(data)
             kwargs = {f.name: data[f.name] for f in dataclasses.fields(cls)
                       if f.name not in ("budget", "practice", "texts")
                       and (f.name in data or f.default is dataclasses.MISSING)}

@@ -23,7 +23,7 @@ import dataclasses
 import operator
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -34,45 +34,20 @@ from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.log import LOG_SCHEMA_VERSION, SCHEMA3_LEARNER, as_schema
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
-from lfdtui.study.vocab import CONDITIONS, Condition
+from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
+from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, DemoInfo, EndedInfo,
+                                ExplanationInfo, InstructionsInfo, ItemsInfo, PerformanceInfo,
+                                PracticeFeedbackInfo, PredictionInfo, Step, TextInfo)
+from lfdtui.study.vocab import (ANYTIME_EVENTS, CONDITIONS, INPUT_EVENTS, SCALE, SCALE_TEXT,
+                                AfterTaskChoice, Condition, DemoEndReason, EventType,
+                                GoalAnswer, PredictionPhase, SessionEnd, StepName)
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
 
-# Step names, in protocol order.
-STATEMENT, CONSENT, DEMOGRAPHICS, INSTRUCTIONS = "statement", "consent", "demographics", "instructions"
-PRACTICE, PRACTICE_FEEDBACK = "practice", "practice_feedback"
-DEMONSTRATION, PERFORMANCE, EXPLANATION = "demonstration", "performance", "explanation"
-ACTION_PREDICTION, GOAL_PREDICTION, AFTER_TASK = "action_prediction", "goal_prediction", "after_task"
-SURVEY, DEBRIEF, ENDED = "survey", "debrief", "ended"
-
-STEP_EVENTS = {
-    STATEMENT: {"continue"},
-    CONSENT: {"consent"},
-    DEMOGRAPHICS: {"demographics"},
-    INSTRUCTIONS: {"continue"},
-    PRACTICE: {"choose_start", "move", "restart_demo", "interrupt_demo"},
-    PRACTICE_FEEDBACK: {"continue"},
-    DEMONSTRATION: {"choose_start", "move", "restart_demo", "interrupt_demo"},
-    PERFORMANCE: {"continue"},
-    EXPLANATION: {"continue"},
-    ACTION_PREDICTION: {"predict_action"},
-    GOAL_PREDICTION: {"predict_goal"},
-    AFTER_TASK: {"after_task"},
-    SURVEY: {"survey"},
-    DEBRIEF: {"continue"},
-    ENDED: set(),
-}
-ANYTIME_EVENTS = {"abort", "quit", "resumed", "note"}
-"""Events valid in every step but the end: an experimenter's abort, the participant quitting
-(the session stays resumable), a resume marker, and a free-text experimenter note."""
-INPUT_EVENTS = set().union(*STEP_EVENTS.values()) | ANYTIME_EVENTS
-"""Every event type that comes from outside the engine. All other logged types are derived."""
-
-GOAL_ANSWERS = OUTCOMES  # ("preferred", "non_preferred", "none")
-CERTAINTY = range(1, 8)
+GOAL_ANSWERS: tuple[GoalAnswer, ...] = tuple(GoalAnswer)
+CERTAINTY = SCALE
 SEED_STREAMS = {"move": 1, "predictions": 2, "explain": 3, "practice": 4}
 
 
@@ -128,15 +103,6 @@ class DemoState:
         return len(self.actions)
 
 
-@dataclass(frozen=True)
-class Step:
-    """The current step, as plain data for a view. `info` keys depend on `name`."""
-
-    name: str
-    info: dict
-
-
-
 class StudyEngine:
     """One participant's session. Create, then feed `handle`; read `step` after each call."""
 
@@ -168,27 +134,27 @@ class StudyEngine:
         self.demo: DemoState | None = None
         self.predictions: list[int] = []   # states of the prediction sub-task in progress
         self.prediction_index = 0
-        self.prediction_phase: str | None = None
+        self.prediction_phase: PredictionPhase | None = None
         self.explanations: list[dict] = []
         self.terminals: frozenset[int] = frozenset()  # T_u of the last learning
         self.instruction_page = 0
         self.task_ended = False
-        self.end_reason: str | None = None
+        self.end_reason: SessionEnd | None = None
         self._step_before_quit: Step | None = None
         self._learning_pending = False
-        self.step = Step(STATEMENT, {"text": config.texts.explanatory_statement})
+        self.step = Step(StepName.STATEMENT, TextInfo(config.texts.explanatory_statement))
 
     @property
-    def expects(self) -> set[str]:
+    def expects(self) -> set[EventType]:
         """The event types valid now. A session that ended by quitting accepts only 'resumed'."""
-        if self.step.name == ENDED:
-            return {"resumed"} if self.end_reason == "quit" else set()
-        return STEP_EVENTS[self.step.name] | ANYTIME_EVENTS
+        if self.step.name == StepName.ENDED:
+            return {EventType.RESUMED} if self.end_reason == SessionEnd.QUIT else set()
+        return set(FLOW[self.step.name].events) | ANYTIME_EVENTS
 
     def may_learn(self, event_type: str) -> bool:
         """Whether `event_type` now may complete a demonstration set, so that the learner runs
         (a view runs such events off its UI thread)."""
-        return (event_type == "move" and self.step.name == DEMONSTRATION
+        return (event_type == EventType.MOVE and self.step.name == StepName.DEMONSTRATION
                 and (len(self.valid_demos) + 1) % self.config.demos_per_set == 0)
 
     # ----------------------------------------------------------------- the one entry point
@@ -217,7 +183,7 @@ class StudyEngine:
         self._learning_pending = False
         records: list[tuple[str, dict]] = []
         self._learn(records)
-        records.append(("step", {"name": self.step.name, **self._step_record(self.step)}))
+        records.append((EventType.STEP, self.step.logged()))
         return records
 
     def handle_input(self, event_type: str, data: dict | None = None) -> list[tuple[str, dict]]:
@@ -228,15 +194,15 @@ class StudyEngine:
                                hint="finish_learning() first")
         data = dict(data or {})
         if event_type not in self.expects:
-            expected = ", ".join(sorted(STEP_EVENTS[self.step.name])) or "nothing (the session has ended)"
+            expected = ", ".join(sorted(FLOW[self.step.name].events)) or "nothing (the session has ended)"
             raise InvalidEvent(f"{event_type!r} is not valid during step {self.step.name!r}",
                                hint=f"expected: {expected}")
-        handler = getattr(self, "_on_" + event_type)
+        handler = ANYTIME_HANDLERS.get(event_type) or FLOW[self.step.name].events[event_type]
         records: list[tuple[str, dict]] = []
         before = self.step
-        handler(data, records)
-        if self.step is not before and self.step.name != ENDED:
-            records.append(("step", {"name": self.step.name, **self._step_record(self.step)}))
+        handler(self, data, records)
+        if self.step is not before and self.step.name != StepName.ENDED:
+            records.append((EventType.STEP, self.step.logged()))
         return records
 
     # ------------------------------------------------------------------------ anytime
@@ -244,13 +210,13 @@ class StudyEngine:
         reason = str(data.get("reason", "")).strip()
         if not reason:
             raise InvalidEvent("an abort needs a reason", hint='{"reason": "..."}')
-        records.append(("abort", {"reason": reason}))
-        self._end("aborted", records)
+        records.append((EventType.ABORT, {"reason": reason}))
+        self._end(SessionEnd.ABORTED, records)
 
     def _on_quit(self, data, records):
-        records.append(("quit", {}))
+        records.append((EventType.QUIT, {}))
         self._step_before_quit = self.step
-        self._end("quit", records)
+        self._end(SessionEnd.QUIT, records)
 
     def _on_resumed(self, data, records):
         record = {"after_seq": data.get("after_seq")}
@@ -259,65 +225,61 @@ class StudyEngine:
             if not isinstance(teacher, dict) or not isinstance(teacher.get("name"), str):
                 raise InvalidEvent("'teacher' must be an object with a 'name'")
             record["teacher"] = teacher
-        records.append(("resumed", record))
-        if self.step.name == ENDED:
+        records.append((EventType.RESUMED, record))
+        if self.step.name == StepName.ENDED:
             self.step, self._step_before_quit = self._step_before_quit, None
             self.end_reason = None
 
     def _on_note(self, data, records):
-        records.append(("note", {"text": str(data.get("text", ""))}))
+        records.append((EventType.NOTE, {"text": str(data.get("text", ""))}))
 
-    def _end(self, how: str, records):
+    def _end(self, how: SessionEnd, records):
         self.end_reason = how
-        records.append(("end", {"how": how, "sets": self.sets_done,
-                                "valid_demonstrations": len(self.valid_demos)}))
-        self.step = Step(ENDED, {"how": how})
+        records.append((EventType.END, {"how": how, "sets": self.sets_done,
+                                        "valid_demonstrations": len(self.valid_demos)}))
+        self.step = Step(StepName.ENDED, EndedInfo(how))
 
     # ------------------------------------------------------------------ the preamble
     def _on_continue(self, data, records):
-        records.append(("continue", {"step": self.step.name, **_shown_in_full(data)}))
-        name = self.step.name
-        if name == STATEMENT:
-            self.step = Step(CONSENT, {"text": self.config.texts.consent})
-        elif name == INSTRUCTIONS:
-            self.instruction_page += 1
-            self._go_instructions()
-        elif name == PRACTICE_FEEDBACK:
-            self._start_set(self.config.texts.to_task)
-        elif name == PERFORMANCE:
-            if self.condition == Condition.EF:
+        records.append((EventType.CONTINUE, {"step": self.step.name, **_shown_in_full(data)}))
+        match self.step.name:
+            case StepName.STATEMENT:
+                self.step = Step(StepName.CONSENT, TextInfo(self.config.texts.consent))
+            case StepName.INSTRUCTIONS:
+                self.instruction_page += 1
+                self._go_instructions()
+            case StepName.PRACTICE_FEEDBACK:
+                self._start_set(self.config.texts.to_task)
+            case StepName.PERFORMANCE if self.condition == Condition.EF:
                 self._go_explanation()
-            else:
-                self._after_set()
-        elif name == EXPLANATION:
-            if self.prediction_phase == "final_done":
+            case StepName.EXPLANATION if self.prediction_phase == PredictionPhase.FINAL_DONE:
                 self._go_survey()
-            else:
+            case StepName.PERFORMANCE | StepName.EXPLANATION:
                 self._after_set()
-        elif name == DEBRIEF:
-            self._end("completed", records)
+            case StepName.DEBRIEF:
+                self._end(SessionEnd.COMPLETED, records)
 
     def _on_consent(self, data, records):
         agree = data.get("agree")
         if not isinstance(agree, bool):
             raise InvalidEvent("consent needs 'agree': true or false")
-        records.append(("consent", {"agree": agree, **_shown_in_full(data)}))
+        records.append((EventType.CONSENT, {"agree": agree, **_shown_in_full(data)}))
         if agree:
-            self.step = Step(DEMOGRAPHICS, {"items": _items(self.config.texts.demographics)})
+            self.step = Step(StepName.DEMOGRAPHICS, ItemsInfo(_items(self.config.texts.demographics)))
         else:
-            self._end("declined", records)
+            self._end(SessionEnd.DECLINED, records)
 
     def _on_demographics(self, data, records):
         answers = _check_scale_answers(data.get("answers"), self.config.texts.demographics)
-        records.append(("demographics", {"answers": answers}))
+        records.append((EventType.DEMOGRAPHICS, {"answers": answers}))
         self.instruction_page = 0
         self._go_instructions()
 
     def _go_instructions(self):
         pages = self.config.texts.instructions
         if self.instruction_page < len(pages):
-            self.step = Step(INSTRUCTIONS, {"page": self.instruction_page + 1, "pages": len(pages),
-                                            "text": pages[self.instruction_page]})
+            self.step = Step(StepName.INSTRUCTIONS, InstructionsInfo(
+                self.instruction_page + 1, len(pages), pages[self.instruction_page]))
         else:
             self._start_demo(practice=True, number=1)
 
@@ -328,23 +290,21 @@ class StudyEngine:
 
     def _start_demo(self, practice: bool, number: int, transition: str = ""):
         self.demo = DemoState(number=number)
-        info = self._demo_info(practice)
-        if transition:
-            info["transition"] = transition
-        self.step = Step(PRACTICE if practice else DEMONSTRATION, info)
+        self.step = Step(StepName.PRACTICE if practice else StepName.DEMONSTRATION,
+                         self._demo_info(practice, transition))
 
-    def _demo_info(self, practice: bool) -> dict:
+    def _demo_info(self, practice: bool, transition: str) -> DemoInfo:
+        if practice:
+            return DemoInfo(practice, self.demo.number, transition=transition)
         per_set = self.config.demos_per_set
-        info = {"practice": practice, "attempt": self.demo.number if self.demo else 1}
-        if not practice:
-            info.update({"set": self.sets_done + 1, "demo": len(self.valid_demos) % per_set + 1,
-                         "per_set": per_set, "valid_total": len(self.valid_demos)})
-        return info
+        return DemoInfo(practice, self.demo.number, set=self.sets_done + 1,
+                        demo=len(self.valid_demos) % per_set + 1, per_set=per_set,
+                        valid_total=len(self.valid_demos), transition=transition)
 
     def demo_world(self) -> tuple[GridWorld, BudgetTable]:
         """The world (and budget table) of the step now: the practice map's for the practice
         and its feedback, else the study's."""
-        if self.step.name in (PRACTICE, PRACTICE_FEEDBACK):
+        if self.step.name in (StepName.PRACTICE, StepName.PRACTICE_FEEDBACK):
             return self.practice_world, self.practice_budgets
         return self.world, self.budgets
 
@@ -358,7 +318,7 @@ class StudyEngine:
         budget = budgets.for_start(state)
         self.demo.start = self.demo.position = state
         self.demo.states = [state]
-        records.append(("choose_start", {
+        records.append((EventType.CHOOSE_START, {
             "cell": list(world.map.cell(state)), "budget": budget.moves, "target": budget.target,
             "preferred_within": budget.preferred_within,
             "distance_preferred": budget.distance_preferred,
@@ -381,28 +341,28 @@ class StudyEngine:
         self.demo.states.append(after)
         self.demo.position = after
         self.demo.last_slip = ACTIONS[actual] if actual != action else None
-        records.append(("move", {
+        records.append((EventType.MOVE, {
             "action": action_name, "actual": ACTIONS[actual], "slipped": actual != action,
             "u": u, "from": list(world.map.cell(before)), "to": list(world.map.cell(after)),
             "moves_used": self.demo.moves_used, "budget": self.demo.budget.moves}))
         if world.is_goal[after]:
-            self._finish_demo(True, "goal", records)
+            self._finish_demo(True, DemoEndReason.GOAL, records)
         elif self.demo.moves_used >= self.demo.budget.moves:
-            self._finish_demo(False, "budget", records)
+            self._finish_demo(False, DemoEndReason.BUDGET, records)
 
     def _on_restart_demo(self, data, records):
-        records.append(("restart_demo", {}))
+        records.append((EventType.RESTART_DEMO, {}))
         if self.demo.start is not None:
-            self._finish_demo(False, "abandoned", records)
+            self._finish_demo(False, DemoEndReason.ABANDONED, records)
 
     def _on_interrupt_demo(self, data, records):
-        records.append(("interrupt_demo", {}))
+        records.append((EventType.INTERRUPT_DEMO, {}))
         if self.demo.start is not None:
-            self._finish_demo(False, "interrupted", records)
+            self._finish_demo(False, DemoEndReason.INTERRUPTED, records)
 
-    def _finish_demo(self, valid: bool, reason: str, records):
+    def _finish_demo(self, valid: bool, reason: DemoEndReason, records):
         world, _ = self.demo_world()
-        practice = self.step.name == PRACTICE
+        practice = self.step.name == StepName.PRACTICE
         demo = Demonstration(tuple(self.demo.states), tuple(self.demo.actions))
         record = {"practice": practice, "valid": valid, "reason": reason,
                   "attempt": self.demo.number, **demo.to_json(world),
@@ -410,7 +370,7 @@ class StudyEngine:
                   "goal": world.map.kind(demo.terminal) if valid else None}
         if not practice:
             record["set"] = self.sets_done + 1
-        records.append(("demo_end", record))
+        records.append((EventType.DEMO_END, record))
         if practice:
             if valid:
                 self._go_practice_feedback(records)
@@ -435,12 +395,12 @@ class StudyEngine:
         summary = summarise_rollouts(world, policy, terminals)
         sample = sample_from_summary(world, policy, summary, terminals, self.config.explanations_shown,
                                      _sub_seed(self.seed, "practice", 0))
-        self.step = Step(PRACTICE_FEEDBACK, {
+        self.step = Step(StepName.PRACTICE_FEEDBACK, PracticeFeedbackInfo(
             # the study's configured notice (texts.practice_notice), not a fixed text
-            "label": (self.config.texts.practice_notice
-                      or "Practice feedback from a pre-defined robot, not from your teaching."),
-            "trajectories": [t.to_json(world) for t in sample],
-            "performance": summary.performance})
+            label=(self.config.texts.practice_notice
+                   or "Practice feedback from a pre-defined robot, not from your teaching."),
+            trajectories=tuple(t.to_json(world) for t in sample),
+            performance=summary.performance))
 
     # ------------------------------------------------------------------- learning
     def _learn(self, records):
@@ -469,7 +429,7 @@ class StudyEngine:
         if (reached and self.sets_done >= self.config.min_sets) or \
                 self.sets_done >= self.config.max_sets:
             self.task_ended = True
-        records.append(("learned", as_schema("learned", {
+        records.append((EventType.LEARNED, as_schema(EventType.LEARNED, {
             **entry, "performance_definition": definition, "performances": performances,
             "learner": result.learner, "iterations": result.iterations,
             "fit_seconds": result.fit_seconds + result.plan_seconds,
@@ -482,11 +442,11 @@ class StudyEngine:
             "reward": [round(float(r), 10) for r in result.reward],
             "explanations": self.explanations,
             "threshold_reached": reached, "task_ended": self.task_ended}, self.schema)))
-        self.step = Step(PERFORMANCE, {"set": self.sets_done, "history": list(self.history),
-                                       "threshold": self.config.performance_threshold,
-                                       "task_ended": self.task_ended, "threshold_reached": reached,
-                                       "min_sets": self.config.min_sets,
-                                       "performance_definition": definition})
+        self.step = Step(StepName.PERFORMANCE, PerformanceInfo(
+            set=self.sets_done, history=tuple(self.history),
+            threshold=self.config.performance_threshold, task_ended=self.task_ended,
+            threshold_reached=reached, min_sets=self.config.min_sets,
+            performance_definition=definition))
 
     def _explain(self, policy, summary, masks, terminals) -> list[dict]:
         """The explainer's trajectories, successful as the configured performance definition
@@ -499,13 +459,14 @@ class StudyEngine:
         return [t.to_json(self.world) for t in sample]
 
     def _go_explanation(self):
-        self.step = Step(EXPLANATION, {"set": self.sets_done, "trajectories": self.explanations,
-                                       "final": self.prediction_phase == "final_done"})
+        self.step = Step(StepName.EXPLANATION, ExplanationInfo(
+            self.sets_done, tuple(self.explanations),
+            final=self.prediction_phase == PredictionPhase.FINAL_DONE))
 
     def _after_set(self):
         """After a set's performance (and EF explanation): initial predictions once, then decide."""
         if self.sets_done == 1 and self.prediction_phase is None:
-            self._start_predictions("initial")
+            self._start_predictions(PredictionPhase.INITIAL)
         else:
             self._decide_next()
 
@@ -514,23 +475,23 @@ class StudyEngine:
         if not self.task_ended:
             self._start_set(transition)
         elif self.sets_done < self.config.max_sets or self.config.allow_continue_after_max:
-            self.step = Step(AFTER_TASK, {"set": self.sets_done, "history": list(self.history),
-                                          "max_sets": self.config.max_sets})
+            self.step = Step(StepName.AFTER_TASK, AfterTaskInfo(self.sets_done, tuple(self.history),
+                                                       self.config.max_sets))
         else:
-            self._start_predictions("final")
+            self._start_predictions(PredictionPhase.FINAL)
 
     def _on_after_task(self, data, records):
         choice = data.get("choice")
-        if choice not in ("continue", "finish"):
+        if choice not in tuple(AfterTaskChoice):
             raise InvalidEvent("after_task needs 'choice': 'continue' or 'finish'")
-        records.append(("after_task", {"choice": choice, "set": self.sets_done}))
-        if choice == "continue":
+        records.append((EventType.AFTER_TASK, {"choice": choice, "set": self.sets_done}))
+        if choice == AfterTaskChoice.CONTINUE:
             self._start_set()
         else:
-            self._start_predictions("final")
+            self._start_predictions(PredictionPhase.FINAL)
 
     # ----------------------------------------------------------------- predictions
-    def _start_predictions(self, phase: str):
+    def _start_predictions(self, phase: PredictionPhase):
         self.prediction_phase = phase
         self._draw_predictions("action")
 
@@ -542,7 +503,8 @@ class StudyEngine:
         non-preferred, none), then the rest at random, in a random order."""
         n = self.config.action_predictions if kind == "action" else self.config.goal_predictions
         mode = self.config.prediction_cells
-        phase_offset = 0 if mode == "same" else {"initial": 0, "final": 2}[self.prediction_phase]
+        phase_offset = (0 if mode == "same" else
+                        {PredictionPhase.INITIAL: 0, PredictionPhase.FINAL: 2}[self.prediction_phase])
         rng = stream_rng(self.seed, "predictions", phase_offset + (0 if kind == "action" else 1))
         starts = self.world.start_states
         n = min(n, len(starts))
@@ -555,15 +517,15 @@ class StudyEngine:
 
     def _go_prediction(self, kind: str):
         state = self.predictions[self.prediction_index]
-        self.step = Step(ACTION_PREDICTION if kind == "action" else GOAL_PREDICTION, {
-            "phase": self.prediction_phase, "index": self.prediction_index + 1,
-            "count": len(self.predictions), "cell": list(self.world.map.cell(state)),
-            "states": [list(self.world.map.cell(s)) for s in self.predictions]})
+        self.step = Step(StepName.ACTION_PREDICTION if kind == "action" else StepName.GOAL_PREDICTION, PredictionInfo(
+            self.prediction_phase, self.prediction_index + 1, len(self.predictions),
+            list(self.world.map.cell(state)),
+            tuple(list(self.world.map.cell(s)) for s in self.predictions)))
 
     def _prediction_answer(self, data, kind: str, records):
         certainty = data.get("certainty")
         if not isinstance(certainty, int) or isinstance(certainty, bool) or certainty not in CERTAINTY:
-            raise InvalidEvent("certainty must be an integer from 1 to 7")
+            raise InvalidEvent(f"certainty must be an integer from {SCALE_TEXT.replace('-', ' to ')}")
         state = self.predictions[self.prediction_index]
         if kind == "action":
             answer = data.get("action")
@@ -575,7 +537,8 @@ class StudyEngine:
             if answer not in GOAL_ANSWERS:
                 raise InvalidEvent(f"unknown goal answer {answer!r}", hint="one of " + ", ".join(GOAL_ANSWERS))
             correct = OUTCOMES[int(self.outcome[state])]
-        records.append(("predict_" + kind, {
+        event = EventType.PREDICT_ACTION if kind == "action" else EventType.PREDICT_GOAL
+        records.append((event, {
             "phase": self.prediction_phase, "index": self.prediction_index + 1,
             "cell": list(self.world.map.cell(state)), kind: answer, "certainty": certainty,
             "correct_answer": correct, "correct": answer == correct}))
@@ -584,11 +547,11 @@ class StudyEngine:
             self._go_prediction(kind)
         elif kind == "action":
             self._draw_predictions("goal")
-        elif self.prediction_phase == "initial":
-            self.prediction_phase = "initial_done"
+        elif self.prediction_phase == PredictionPhase.INITIAL:
+            self.prediction_phase = PredictionPhase.INITIAL_DONE
             self._decide_next(self.config.texts.after_predictions)
         else:
-            self.prediction_phase = "final_done"
+            self.prediction_phase = PredictionPhase.FINAL_DONE
             if self.condition == Condition.NF:
                 self._go_explanation()
             else:
@@ -602,24 +565,18 @@ class StudyEngine:
 
     # ------------------------------------------------------------- survey, debrief
     def _go_survey(self):
-        self.step = Step(SURVEY, {"items": _items(self.config.texts.survey)})
+        self.step = Step(StepName.SURVEY, ItemsInfo(_items(self.config.texts.survey)))
 
     def _on_survey(self, data, records):
         answers = _check_scale_answers(data.get("answers"), self.config.texts.survey)
         feedback = data.get("feedback", "")
         if not isinstance(feedback, str):
             raise InvalidEvent("feedback must be text")
-        records.append(("survey", {"answers": answers, "feedback": feedback}))
+        records.append((EventType.SURVEY, {"answers": answers, "feedback": feedback}))
         completion = completion_of(self.config)
         if completion:  # schema 2: what the participant is given to confirm taking part
-            records.append(("completion", completion))
-        self.step = Step(DEBRIEF, {"text": self.config.texts.debrief, **completion})
-
-    # ------------------------------------------------------------------ helpers
-    def _step_record(self, step: Step) -> dict:
-        """What a `step` record logs about a step (enough to check order and time sub-tasks)."""
-        keep = ("page", "set", "demo", "attempt", "phase", "index", "cell", "how", "practice")
-        return {k: v for k, v in step.info.items() if k in keep}
+            records.append((EventType.COMPLETION, completion))
+        self.step = Step(StepName.DEBRIEF, DebriefInfo(self.config.texts.debrief, **completion))
 
 
 @lru_cache(maxsize=8)
@@ -656,7 +613,7 @@ def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None)
     """The learner's settings, plus the study's ``world.discount`` when the learner plans with
     a discount (MaxEnt IRL does; behavioural cloning has none). Without this the configured
     discount was silently ignored and the learner's own default (0.9) used. A log of an
-    older `schema` replays with the settings its lfdtui fitted with (`SCHEMA3_LEARNER`).
+    older `schema` replays with the settings its lfdtui fitted with (`learner_defaults`).
     `kernel` (``numpy`` or ``compiled``) replaces a kernel the study leaves to ``auto``: how
     the session's use (a participant waiting, a batch) or its log's fits say to run it."""
     kwargs = dict(config.learner_settings)
@@ -666,9 +623,7 @@ def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None)
     if kernel is not None and spec is not None and "kernel" in spec.settings \
             and kwargs.get("kernel", "auto") == "auto":
         kwargs["kernel"] = kernel
-    if schema < 3 and config.learner in SCHEMA3_LEARNER:
-        kwargs = {**SCHEMA3_LEARNER[config.learner], **kwargs}
-    return kwargs
+    return {**learner_defaults(config.learner, schema), **kwargs}
 
 
 def _stratified_draw(rng: np.random.Generator, starts: np.ndarray, answers: np.ndarray,
@@ -708,13 +663,14 @@ def _grid(world: GridWorld, values: dict[int, Any]) -> list[list[Any]]:
     return out
 
 
-def _items(items) -> list[dict]:
-    return [{"id": i.id, "text": i.text, "low": i.low, "high": i.high, "reverse": i.reverse} for i in items]
+def _items(items) -> tuple[dict, ...]:
+    return tuple({"id": i.id, "text": i.text, "low": i.low, "high": i.high, "reverse": i.reverse}
+                 for i in items)
 
 
 def _check_scale_answers(answers, items) -> dict:
     if not isinstance(answers, dict):
-        raise InvalidEvent("'answers' must map each item id to a rating 1-7")
+        raise InvalidEvent(f"'answers' must map each item id to a rating {SCALE_TEXT}")
     ids = [i.id for i in items]
     missing = [i for i in ids if i not in answers]
     extra = [k for k in answers if k not in ids]
@@ -724,7 +680,8 @@ def _check_scale_answers(answers, items) -> dict:
     for key in ids:
         value = answers[key]
         if not isinstance(value, int) or isinstance(value, bool) or value not in CERTAINTY:
-            raise InvalidEvent(f"answer {key!r} must be an integer from 1 to 7, got {value!r}")
+            raise InvalidEvent(f"answer {key!r} must be an integer from "
+                               f"{SCALE_TEXT.replace('-', ' to ')}, got {value!r}")
     return {k: answers[k] for k in ids}
 
 
@@ -738,24 +695,61 @@ def _cell_state(world: GridWorld, cell, key: str) -> int:
         raise InvalidEvent(str(exc)) from None
 
 
-NEXT_STEPS = {
-    STATEMENT: {CONSENT},
-    CONSENT: {DEMOGRAPHICS},
-    DEMOGRAPHICS: {INSTRUCTIONS, PRACTICE},
-    INSTRUCTIONS: {INSTRUCTIONS, PRACTICE},
-    PRACTICE: {PRACTICE, PRACTICE_FEEDBACK},
-    PRACTICE_FEEDBACK: {DEMONSTRATION},
-    DEMONSTRATION: {DEMONSTRATION, PERFORMANCE},
-    PERFORMANCE: {EXPLANATION, ACTION_PREDICTION, DEMONSTRATION, AFTER_TASK},
-    EXPLANATION: {ACTION_PREDICTION, DEMONSTRATION, AFTER_TASK, SURVEY},
-    ACTION_PREDICTION: {ACTION_PREDICTION, GOAL_PREDICTION},
-    GOAL_PREDICTION: {GOAL_PREDICTION, ACTION_PREDICTION, DEMONSTRATION, AFTER_TASK,
-                      EXPLANATION, SURVEY},
-    AFTER_TASK: {DEMONSTRATION, ACTION_PREDICTION},
-    SURVEY: {DEBRIEF},
-    DEBRIEF: set(),
+Handler = Callable[["StudyEngine", dict, list], None]
+"""An event's handler: (engine, event data, records to append to)."""
+
+
+@dataclass(frozen=True)
+class StepRule:
+    """A step's place in the protocol: the input events it accepts, each with its handler,
+    and the steps that may follow it (a resume may also re-enter the step it stopped in)."""
+
+    events: Mapping[EventType, Handler]
+    next: frozenset[StepName]
+
+
+_DEMO_EVENTS: Mapping[EventType, Handler] = {
+    EventType.CHOOSE_START: StudyEngine._on_choose_start, EventType.MOVE: StudyEngine._on_move,
+    EventType.RESTART_DEMO: StudyEngine._on_restart_demo,
+    EventType.INTERRUPT_DEMO: StudyEngine._on_interrupt_demo}
+_CONTINUE: Mapping[EventType, Handler] = {EventType.CONTINUE: StudyEngine._on_continue}
+
+
+def _rule(events: Mapping[EventType, Handler], *next_steps: StepName) -> StepRule:
+    return StepRule(events, frozenset(next_steps))
+
+
+FLOW: dict[StepName, StepRule] = {
+    StepName.STATEMENT: _rule(_CONTINUE, StepName.CONSENT),
+    StepName.CONSENT: _rule({EventType.CONSENT: StudyEngine._on_consent}, StepName.DEMOGRAPHICS),
+    StepName.DEMOGRAPHICS: _rule({EventType.DEMOGRAPHICS: StudyEngine._on_demographics},
+                        StepName.INSTRUCTIONS, StepName.PRACTICE),
+    StepName.INSTRUCTIONS: _rule(_CONTINUE, StepName.INSTRUCTIONS, StepName.PRACTICE),
+    StepName.PRACTICE: _rule(_DEMO_EVENTS, StepName.PRACTICE, StepName.PRACTICE_FEEDBACK),
+    StepName.PRACTICE_FEEDBACK: _rule(_CONTINUE, StepName.DEMONSTRATION),
+    StepName.DEMONSTRATION: _rule(_DEMO_EVENTS, StepName.DEMONSTRATION, StepName.PERFORMANCE),
+    StepName.PERFORMANCE: _rule(_CONTINUE, StepName.EXPLANATION, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK),
+    StepName.EXPLANATION: _rule(_CONTINUE, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK, StepName.SURVEY),
+    StepName.ACTION_PREDICTION: _rule({EventType.PREDICT_ACTION: StudyEngine._on_predict_action},
+                             StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION),
+    StepName.GOAL_PREDICTION: _rule({EventType.PREDICT_GOAL: StudyEngine._on_predict_goal},
+                           StepName.GOAL_PREDICTION, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK,
+                           StepName.EXPLANATION, StepName.SURVEY),
+    StepName.AFTER_TASK: _rule({EventType.AFTER_TASK: StudyEngine._on_after_task},
+                      StepName.DEMONSTRATION, StepName.ACTION_PREDICTION),
+    StepName.SURVEY: _rule({EventType.SURVEY: StudyEngine._on_survey}, StepName.DEBRIEF),
+    StepName.DEBRIEF: _rule(_CONTINUE),
+    StepName.ENDED: _rule({}),
 }
-"""Which step may follow which (a resume may also re-enter the step it stopped in)."""
+"""The protocol's flow, written once: per step, the events it accepts with their handlers, and
+the steps that may follow it. The engine dispatches by it and `check_protocol` checks logs by it."""
+ANYTIME_HANDLERS: Mapping[EventType, Handler] = {
+    EventType.ABORT: StudyEngine._on_abort, EventType.QUIT: StudyEngine._on_quit,
+    EventType.RESUMED: StudyEngine._on_resumed, EventType.NOTE: StudyEngine._on_note}
+"""The handlers of `ANYTIME_EVENTS`."""
+STEP_EVENTS: dict[StepName, frozenset[EventType]] = {
+    name: frozenset(rule.events) for name, rule in FLOW.items()}
+"""Per step, the input events it accepts (read from `FLOW`)."""
 
 
 def check_protocol(log) -> list[str]:
@@ -767,25 +761,25 @@ def check_protocol(log) -> list[str]:
     current, ended, resuming = None, None, False
     for index, event in enumerate(log.events):
         kind, where = event.get("type"), f"line {log.line_of(index)}"
-        if ended and kind != "resumed":
+        if ended and kind != EventType.RESUMED:
             problems.append(f"{where}: {kind!r} after the session ended ({ended})")
             break
-        if kind == "step":
+        if kind == EventType.STEP:
             name = event.get("name")
-            if not isinstance(name, str) or name not in STEP_EVENTS:
+            if not isinstance(name, str) or name not in FLOW:
                 problems.append(f"{where}: unknown step {name!r}")
                 continue  # keep the last known step
             if current is None:
-                if name != STATEMENT:
-                    problems.append(f"{where}: the first step is {name!r}, not {STATEMENT!r}")
-            elif name not in NEXT_STEPS[current] and not (resuming and name == current):
+                if name != StepName.STATEMENT:
+                    problems.append(f"{where}: the first step is {name!r}, not {StepName.STATEMENT!r}")
+            elif name not in FLOW[current].next and not (resuming and name == current):
                 problems.append(f"{where}: step {name!r} cannot follow {current!r}")
             current, resuming = name, False
-        elif kind == "end":
+        elif kind == EventType.END:
             ended = event.get("how")
-        elif kind == "resumed":
+        elif kind == EventType.RESUMED:
             ended, resuming = None, True
         elif kind in INPUT_EVENTS and kind not in ANYTIME_EVENTS:
-            if current is None or kind not in STEP_EVENTS[current]:
+            if current is None or kind not in FLOW[current].events:
                 problems.append(f"{where}: {kind!r} is not valid during step {current!r}")
     return problems

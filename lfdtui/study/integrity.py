@@ -23,6 +23,7 @@ from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
+from lfdtui.study.schema import is_chained
 from lfdtui.study.vocab import CONDITIONS
 from lfdtui.world import ACTIONS
 
@@ -197,7 +198,7 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
     if view.error is not None:
         check.problems.append(f"the ledger beside the log ({LEDGER_NAME}) cannot be read: "
                               f"{view.error}")
-    if log.header.get("schema", 1) < 2:
+    if not is_chained(log.header):
         check.problems.extend(unchained_problems(log, view, check.notes, allow_old))
         return
     chain, why = chain_of_header(log.header)

@@ -1,8 +1,8 @@
 """The session log: one JSON-lines file per session, and the truth about it.
 
-Line 1 is the header ``{"type": "header", "schema": 2, ...}`` (versions, the effective study
-configuration and its SHA-256, the map text and its SHA-256, seed, participant, condition,
-terminal size, start time). Every later line is an event::
+Line 1 is the header ``{"type": "header", "schema": 3, ...}`` (its version's home is
+`lfdtui.study.schema`; then versions, the effective study configuration and its SHA-256, the
+map text and its SHA-256, seed, participant, condition, terminal size, start time). Every later line is an event::
 
     {"type": "...", "seq": 1, "t_utc": "2026-12-12T23:15:00.123Z", "t_mono": 0.532, ...}
 
@@ -40,35 +40,12 @@ from lfdtui.textfile import write_all
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.oslock import lock_log, still_names
 from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
-from lfdtui.study.vocab import NAME_PATTERN
+from lfdtui.study.schema import LOG_SCHEMA_VERSION  # noqa: F401 - read from here too
+from lfdtui.study.schema import SchemaVersionError, check_version, current_header, is_chained
+from lfdtui.study.vocab import HEADER_TYPE, NAME_PATTERN, EventType
 
-LOG_SCHEMA_VERSION = 3
-"""Schema 2 adds the hash chain (``chain`` in the header, ``prev`` on every event) and the keys
-below; schema 3 adds the learner settings in `SCHEMA3_LEARNER` to every learned record's
-``learner_settings`` (with new defaults). Logs of schemas 1 and 2 are still read, checked,
-replayed and analysed."""
-SCHEMA3_LEARNER: dict[str, dict] = {"maxent": {"precondition": False, "kernel": "numpy"}}
-"""Learner settings that schema 3 logs, with the values every older log was fitted with (a
-replay of an older log uses them; its learned records do not name them)."""
-SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
-    "learned": ("performance_definition", "performances", "learner_settings", "converged",
-                "objective", "gradient_norm"),
-}
-"""Keys of event records that schema 2 added (a schema-1 log has none of them). Schema 2
-also added study keys (`lfdtui.study.config.SCHEMA1_PROTOCOL`, `BudgetRule`)."""
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono", "prev")
-END_EVENT = "end"
-
-
-def as_schema(kind: str, data: dict, schema: int) -> dict:
-    """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
-    if schema < 3 and kind == "learned" and "learner_settings" in data:
-        unlogged = SCHEMA3_LEARNER.get(data.get("learner"), {})
-        data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
-                                             if k not in unlogged}}
-    if schema >= 2:
-        return data
-    return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
+END_EVENT = EventType.END
 
 
 class LogError(LfdError):
@@ -386,8 +363,7 @@ class SessionWriter:
         """
         sessions_dir = Path(sessions_dir)
         chain = Chain.for_new_log()
-        record = {"type": "header", "schema": LOG_SCHEMA_VERSION, **header}
-        record["type"], record["schema"] = "header", LOG_SCHEMA_VERSION
+        record = current_header(header)
         record["chain"] = chain.describe()
         if isinstance(record.get("participant"), str):
             check_participant_id(record["participant"])
@@ -504,7 +480,7 @@ class SessionWriter:
             raise LfdError("the session log is closed", where=str(self.path))
         if self._failed:
             raise LfdError(self._failed, where=str(self.path))
-        if not isinstance(event_type, str) or not event_type or event_type == "header":
+        if not isinstance(event_type, str) or not event_type or event_type == HEADER_TYPE:
             raise ValueError(f"invalid event type {event_type!r}")
         data = data or {}
         clash = [k for k in RESERVED_KEYS if k in data]
@@ -635,7 +611,7 @@ def write_whole_log(path: Path, data: bytes) -> None:
 def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:
     """The chain to append to `log` with (None for a schema-1 log: no chain, and no digest);
     LfdError when a schema-2 log's chain cannot be continued here (e.g. the key is missing)."""
-    if log.header.get("schema", 1) < 2:
+    if not is_chained(log.header):
         return None, None
     chain, why = chain_of_header(log.header)
     if chain is None:
@@ -764,16 +740,14 @@ def read_log(path: str | Path) -> SessionLog:
         if not isinstance(kind, str):
             raise LogError('the line has no "type" string', where=where)
         if number == 1:
-            if kind != "header":
+            if kind != HEADER_TYPE:
                 raise LogError(f'the first line is not a header (type {kind!r})', where=where,
                                hint="this is not an lfdtui session log, or its start is lost")
-            schema = record.get("schema")
-            if not isinstance(schema, int) or isinstance(schema, bool):
-                raise LogError('the header has no integer "schema" version', where=where)
-            if schema > LOG_SCHEMA_VERSION:
-                raise LogError(f"written with log schema {schema}; this lfdtui reads up to "
-                               f"{LOG_SCHEMA_VERSION}", where=where, hint="upgrade lfdtui")
-        elif kind == "header":
+            try:
+                check_version(record)
+            except SchemaVersionError as exc:
+                raise LogError(exc.message, where=where, hint=exc.hint) from None
+        elif kind == HEADER_TYPE:
             raise LogError("a second header line", where=where,
                            hint="two sessions were written into one file")
         records.append(record)
@@ -964,7 +938,7 @@ def read_header(path: str | Path) -> dict | None:
         record = loads_strict(first.decode("utf-8"))
     except (LogError, OSError, ValueError, RecursionError):
         return None
-    if isinstance(record, dict) and record.get("type") == "header":
+    if isinstance(record, dict) and record.get("type") == HEADER_TYPE:
         return record
     return None
 

@@ -18,16 +18,19 @@ from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
-from lfdtui.study.engine import DEMONSTRATION, ENDED, INPUT_EVENTS, PRACTICE, StudyEngine, Step
+from lfdtui.study.engine import StudyEngine
+from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.integrity import require_valid_header, verify_log
 from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
+from lfdtui.study.schema import schema_of
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name, utc_now)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, LEGACY_ASSIGNMENT_RULE
+from lfdtui.study.vocab import (ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, SessionEnd,
+                                StepName)
 
 RESUMABLE_ENDS = ("quit",)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -182,7 +185,7 @@ class Session:
         return logged
 
     def _completed(self) -> bool:
-        return self.engine.step.name == ENDED and self.engine.end_reason == "completed"
+        return self.engine.step.name == StepName.ENDED and self.engine.end_reason == SessionEnd.COMPLETED
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
         written = []
@@ -299,7 +302,7 @@ class Session:
             session._write(unlogged)
             notes.append(f"restored {len(unlogged)} record(s) of the last event that the "
                          f"interruption cut off: {', '.join(kind for kind, _ in unlogged)}")
-        if engine.step.name == ENDED and engine.end_reason not in RESUMABLE_ENDS:
+        if engine.step.name == StepName.ENDED and engine.end_reason not in RESUMABLE_ENDS:
             how = engine.end_reason
             if how == "completed":
                 Ledger(path.parent).mark_completed(participant)
@@ -308,7 +311,7 @@ class Session:
                            hint="its last records, cut off by the interruption, were restored")
         marker = {"after_seq": session.writer.seq, **({"teacher": teacher} if teacher else {})}
         session._write(engine.handle("resumed", marker))
-        if engine.step.name in (DEMONSTRATION, PRACTICE) and engine.demo and engine.demo.start is not None:
+        if engine.step.name in (StepName.DEMONSTRATION, StepName.PRACTICE) and engine.demo and engine.demo.start is not None:
             session.submit("interrupt_demo", {})
             notes.append("the demonstration in progress was interrupted and restarts")
         return session, notes
@@ -460,7 +463,7 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
     kernel its logged `events` name (else `kernel`, else the study's)."""
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"), schema=header.get("schema", 1),
+                       header.get("practice_map_text"), schema=schema_of(header),
                        warm_start=bool(header.get("learner_warm_start", False)),
                        kernel=logged_kernel(events) or kernel,
                        explainer=header.get("explainer", DEFAULT_EXPLAINER))

@@ -1,4 +1,6 @@
-"""The study's vocabulary, in one place: condition names, assignment modes, the name rule.
+"""The study's vocabulary, in one place: conditions, assignment modes, the name rule, the steps,
+event types, end reasons, prediction phases, performance definitions, goal answers and the
+rating scale.
 
 Plain data with no numpy, so that the CLI, the ledger, the log checks and the analysis can all
 import it cheaply. Every other module takes these names from here.
@@ -10,14 +12,32 @@ import re
 from enum import StrEnum
 
 
-class Condition(StrEnum):
+class Word(StrEnum):
+    """A word of the vocabulary: a str (equal to, hashed and logged as its value) that reads
+    as its value in messages too (``repr`` is the value's)."""
+
+    def __repr__(self) -> str:
+        return repr(self.value)
+
+
+class Condition(Word):
     """The two experimental conditions: explanatory feedback (EF) and no feedback (NF)."""
 
     EF = "ef"
     NF = "nf"
 
+    @property
+    def label(self) -> str:
+        """The condition as tables and reports show it: "EF" or "NF"."""
+        return self.value.upper()
 
-class AssignmentMode(StrEnum):
+
+def condition_label(condition: str) -> str:
+    """The display label of a condition name ("ef" -> "EF"); other names (e.g. "all") as given."""
+    return Condition(condition).label if condition in CONDITIONS else condition
+
+
+class AssignmentMode(Word):
     """How a session gets its condition: forced to one, or balanced by the ledger (`auto`)."""
 
     EF = "ef"
@@ -47,3 +67,136 @@ NAME_REGEX = r"[A-Za-z0-9_][%s]{0,%d}" % (NAME_CHARACTERS, MAX_NAME_LENGTH - 1)
 """Participant ids, study names and file-name parts: 1-64 ASCII letters, digits, '-' or '_',
 not starting with '-'. The log schema's `pattern` for these fields is ``^NAME_REGEX$``."""
 NAME_PATTERN = re.compile(NAME_REGEX)
+
+
+class StepName(Word):
+    """The protocol's steps, in protocol order (`lfdtui.study.engine.FLOW` orders them)."""
+
+    STATEMENT = "statement"
+    CONSENT = "consent"
+    DEMOGRAPHICS = "demographics"
+    INSTRUCTIONS = "instructions"
+    PRACTICE = "practice"
+    PRACTICE_FEEDBACK = "practice_feedback"
+    DEMONSTRATION = "demonstration"
+    PERFORMANCE = "performance"
+    EXPLANATION = "explanation"
+    ACTION_PREDICTION = "action_prediction"
+    GOAL_PREDICTION = "goal_prediction"
+    AFTER_TASK = "after_task"
+    SURVEY = "survey"
+    DEBRIEF = "debrief"
+    ENDED = "ended"
+
+
+class EventType(Word):
+    """The ``type`` of every logged record: the inputs a participant or an experimenter sends,
+    then the records the engine derives (a step, a demonstration's end, a learning result,
+    the session's end, the completion code)."""
+
+    CONTINUE = "continue"
+    CONSENT = "consent"
+    DEMOGRAPHICS = "demographics"
+    CHOOSE_START = "choose_start"
+    MOVE = "move"
+    RESTART_DEMO = "restart_demo"
+    INTERRUPT_DEMO = "interrupt_demo"
+    PREDICT_ACTION = "predict_action"
+    PREDICT_GOAL = "predict_goal"
+    AFTER_TASK = "after_task"
+    SURVEY = "survey"
+    ABORT = "abort"
+    QUIT = "quit"
+    RESUMED = "resumed"
+    NOTE = "note"
+    STEP = "step"
+    DEMO_END = "demo_end"
+    LEARNED = "learned"
+    END = "end"
+    COMPLETION = "completion"
+
+
+ANYTIME_EVENTS: frozenset[EventType] = frozenset(
+    {EventType.ABORT, EventType.QUIT, EventType.RESUMED, EventType.NOTE})
+"""Events valid in every step but the end: an experimenter's abort, the participant quitting
+(the session stays resumable), a resume marker, and a free-text experimenter note."""
+DERIVED_EVENTS: frozenset[EventType] = frozenset(
+    {EventType.STEP, EventType.DEMO_END, EventType.LEARNED, EventType.END, EventType.COMPLETION})
+"""The records the engine writes itself; every other type is an input."""
+INPUT_EVENTS: frozenset[EventType] = frozenset(EventType) - DERIVED_EVENTS
+"""Every event type that comes from outside the engine."""
+HEADER_TYPE = "header"
+"""The ``type`` of a log's first line."""
+
+
+class DemoEndReason(Word):
+    """Why a demonstration ended (``demo_end.reason``): only ``goal`` makes it valid."""
+
+    GOAL = "goal"
+    BUDGET = "budget"
+    ABANDONED = "abandoned"
+    INTERRUPTED = "interrupted"
+
+
+class SessionEnd(Word):
+    """How a session ended (``end.how``); only a ``quit`` session may be resumed."""
+
+    COMPLETED = "completed"
+    DECLINED = "declined"
+    ABORTED = "aborted"
+    QUIT = "quit"
+
+
+class PredictionPhase(Word):
+    """The prediction sub-tasks: ``initial`` (after set 1) and ``final`` (after the task), as
+    logged; ``initial_done`` and ``final_done`` are the engine's state once each is over."""
+
+    INITIAL = "initial"
+    FINAL = "final"
+    INITIAL_DONE = "initial_done"
+    FINAL_DONE = "final_done"
+
+    @property
+    def text(self) -> str:
+        """How a participant reads the phase."""
+        return {"initial": "initial predictions", "final": "final predictions"}.get(
+            self.value, self.value.replace("_", " "))
+
+
+LOGGED_PHASES: tuple[PredictionPhase, ...] = (PredictionPhase.INITIAL, PredictionPhase.FINAL)
+"""The phases a prediction record may name."""
+
+
+class PerformanceDefinition(Word):
+    """What counts as a successful start of the robot (`lfdtui.study.performance`)."""
+
+    T_U = "t_u"
+    ANY_GOAL = "any_goal"
+    RULE_TARGET = "rule_target"
+
+
+class GoalAnswer(Word):
+    """Where the robot's rollout from a cell ends, a goal prediction's answer and a goal's
+    role: the preferred goal, the non-preferred goal, or no goal."""
+
+    PREFERRED = "preferred"
+    NON_PREFERRED = "non_preferred"
+    NONE = "none"
+
+    @property
+    def text(self) -> str:
+        """The words a participant reads ("non-preferred"): the one place they are derived."""
+        return self.value.replace("_", "-")
+
+
+class AfterTaskChoice(Word):
+    """The participant's choice once the task has ended: keep teaching, or finish."""
+
+    CONTINUE = "continue"
+    FINISH = "finish"
+
+
+SCALE = range(1, 8)
+"""The rating scale of certainty, demographics and survey answers: whole numbers 1-7."""
+SCALE_TEXT = f"{SCALE.start}-{SCALE.stop - 1}"
+"""The scale as a participant reads it, "1-7"."""

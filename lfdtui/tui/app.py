@@ -28,7 +28,8 @@ from textual.worker import Worker, WorkerState
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.safetext import plain
-from lfdtui.study import engine as E
+from lfdtui.study.engine import StudyEngine
+from lfdtui.study.vocab import INPUT_EVENTS, StepName
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
@@ -139,7 +140,7 @@ class LfdApp(App):
 
     # ------------------------------------------------------------------ basics
     @property
-    def engine(self) -> E.StudyEngine:
+    def engine(self) -> StudyEngine:
         return self.session.engine
 
     @property
@@ -261,7 +262,7 @@ class LfdApp(App):
             self.bell()
             return False
         data = dict(data or {})
-        if event_type == "continue" and session.step.name == E.DEBRIEF and self.redirects():
+        if event_type == "continue" and session.step.name == StepName.DEBRIEF and self.redirects():
             session.submit("note", {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
         if self._may_learn(event_type):
             self._start_busy()
@@ -401,7 +402,7 @@ class LfdApp(App):
 
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
-        how = self.session.step.info.get("how") if self.session is not None else None
+        how = self.session.step.info.how if self.session is not None else None
         if how == "completed" and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
         else:
@@ -427,7 +428,7 @@ class LfdApp(App):
         """ctrl+q / ctrl+c: confirm, then log the quit (the session stays resumable) and exit."""
         if any(isinstance(s, ConfirmScreen) and s.title_text == "Quit?" for s in self.screen_stack):
             return
-        if self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == StepName.ENDED:
             self.exit()
             return
         message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
@@ -445,7 +446,7 @@ class LfdApp(App):
                               if self.session.path else self.sessions_dir, self.config.source)
 
     def _quit(self) -> None:
-        if self.session.step.name != E.ENDED:
+        if self.session.step.name != StepName.ENDED:
             self.session.submit("quit", {})
         self.quit_done = True
         self.exit("quit")
@@ -456,7 +457,7 @@ class LfdApp(App):
     # -------------------------------------------------------------- experimenter
     def action_experimenter(self) -> None:
         """ctrl+e: pause / resume, or abort with a reason (each confirmed, each logged)."""
-        if self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == StepName.ENDED:
             return
         if isinstance(self.screen, PausedScreen):
             self.pop_screen()
@@ -595,7 +596,7 @@ class ReplayPlayer:
     """Feeds a log's input events to the app at the logged pace divided by `speed`."""
 
     def __init__(self, events: list[dict], speed: float = 1.0, max_gap: float = REPLAY_MAX_GAP):
-        self.inputs = [e for e in events if e["type"] in E.INPUT_EVENTS]
+        self.inputs = [e for e in events if e["type"] in INPUT_EVENTS]
         self.last_seq = events[-1]["seq"] if events else 0
         self.speed = max(speed, 1e-6)
         self.max_gap = max_gap

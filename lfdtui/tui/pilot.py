@@ -25,7 +25,7 @@ from textual.keys import REPLACED_KEYS, _character_to_key, _get_unicode_name_fro
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import INPUT_EVENTS, StepName
 from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
@@ -86,7 +86,7 @@ def _continue_keys(view: StepView, data: dict) -> list[str]:
         return [view.key_for("next")] * max(0, len(view.trajectories) - 1) + [
             view.key_for("continue")]
     if isinstance(view, InstructionsView):
-        return [view.key_for("continue")] * (view.step.info["page"] - view.shown_page + 1)
+        return [view.key_for("continue")] * (view.step.info.page - view.shown_page + 1)
     return [view.key_for("continue")]
 
 
@@ -197,7 +197,7 @@ async def read_to_end(pilot, app: LfdApp) -> None:
 async def drive_with_teacher(pilot, app: LfdApp, teacher, max_events: int = 20_000) -> None:
     """Let a simulated teacher (lfdtui.sim.teachers) play the running app by keys to the end."""
     for _ in range(max_events):
-        if app.session is None or app.session.step.name == E.ENDED:
+        if app.session is None or app.session.step.name == StepName.ENDED:
             return
         event_type, data = teacher.act(app.session.engine)
         seq = app.session.writer.seq
@@ -226,7 +226,7 @@ def prepare_session(config: StudyConfig, sessions_dir: Path, participant: str, c
             if seen >= occurrence:
                 return session
         last = step
-        if step.name == E.ENDED:
+        if step.name == StepName.ENDED:
             break
         session.submit(*teacher.act(session.engine))
     session.close()
@@ -239,7 +239,7 @@ def _segments(events: list[dict]) -> list[list[dict]]:
     runs: list[list[dict]] = [[]]
     previous = None
     for event in events:
-        if event["type"] not in E.INPUT_EVENTS:
+        if event["type"] not in INPUT_EVENTS:
             continue
         if event["type"] == "resumed":
             runs.append([])
@@ -362,19 +362,19 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
             first_screen = time.perf_counter() - started
             engine = app.session.engine
             # Into the first demonstration the quickest way (events, not timed).
-            while app.session.step.name != E.DEMONSTRATION:
+            while app.session.step.name != StepName.DEMONSTRATION:
                 step = engine.step.name
-                if step in (E.PRACTICE,):
+                if step in (StepName.PRACTICE,):
                     demo = engine.demo
                     if demo.start is None:
                         await press_event(pilot, app, "choose_start",
                                           {"cell": list(app.study_screen.view.cursor)})
                     else:
                         await press_event(pilot, app, "move", {"action": "right"})
-                elif step == E.CONSENT:
+                elif step == StepName.CONSENT:
                     await press_event(pilot, app, "consent", {"agree": True})
-                elif step == E.DEMOGRAPHICS:
-                    items = engine.step.info["items"]
+                elif step == StepName.DEMOGRAPHICS:
+                    items = engine.step.info.items
                     await press_event(pilot, app, "demographics",
                                       {"answers": {i["id"]: 4 for i in items}})
                 else:

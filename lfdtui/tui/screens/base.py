@@ -17,7 +17,8 @@ from textual.containers import Vertical
 from lfdtui.glyphs import Glyphs
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.engine import DemoState, Step
+from lfdtui.study.engine import DemoState
+from lfdtui.study.steps import Step
 from lfdtui.tui.keys import key_text
 from lfdtui.tui.widgets.text import Scroll
 from lfdtui.world import GridWorld

@@ -12,7 +12,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -32,7 +32,7 @@ def central_start(world) -> tuple[int, int]:
 
 
 class DemoView(GridStepView):
-    STEPS = (E.PRACTICE, E.DEMONSTRATION)
+    STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
     LEGEND = ("preferred", "non-preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
         ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
@@ -53,7 +53,7 @@ class DemoView(GridStepView):
         self.previous: list[tuple[int, int]] = []   # the last finished attempt's cells
 
     def on_mount(self) -> None:
-        transition = self.step.info.get("transition")
+        transition = self.step.info.transition
         if transition:
             self.say(transition)
         super().on_mount()
@@ -65,7 +65,7 @@ class DemoView(GridStepView):
 
     @property
     def practice(self) -> bool:
-        return self.step.name == E.PRACTICE
+        return self.step.name == StepName.PRACTICE
 
     @property
     def choosing(self) -> bool:
@@ -75,7 +75,7 @@ class DemoView(GridStepView):
         info = self.step.info
         if self.practice:
             return f"PRACTICE{self.lfd.sep}this demonstration does not count"
-        return f"Demonstration {info['demo']} of {info['per_set']}{self.lfd.sep}set {info['set']}"
+        return f"Demonstration {info.demo} of {info.per_set}{self.lfd.sep}set {info.set}"
 
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
@@ -100,11 +100,11 @@ class DemoView(GridStepView):
         if self.practice:
             text.append(" PRACTICE ", style="bold reverse")
             text.append(" (does not count)\n")
-            text.append(f"Attempt {info.get('attempt', 1)}\n")
+            text.append(f"Attempt {info.attempt}\n")
         else:
-            text.append(f"Set {info['set']}", style="bold")
-            text.append(f"{self.lfd.sep}demonstration {info['demo']} of {info['per_set']}\n")
-            text.append(f"Valid demonstrations so far: {info['valid_total'] + valid_now}\n")
+            text.append(f"Set {info.set}", style="bold")
+            text.append(f"{self.lfd.sep}demonstration {info.demo} of {info.per_set}\n")
+            text.append(f"Valid demonstrations so far: {info.valid_total + valid_now}\n")
         text.append("\n")
         return text
 
@@ -221,13 +221,13 @@ class DemoView(GridStepView):
             goal = GOAL_WORDS.get(record.get("goal") or "", "goal")
             if record.get("practice"):
                 return f"The robot reached the {goal}: a valid demonstration.", "info"
+            per_set = self.lfd.config.demos_per_set
             if finished:
-                per_set = step.info.get("per_set", "?")
                 return (f"The robot reached the {goal}: this demonstration counts ({per_set} of "
                         f"{per_set} in this set). The set is complete.", "info")
-            done = step.info.get("demo", 1) - 1 if step.name == E.DEMONSTRATION else 0
+            done = step.info.demo - 1 if step.name == StepName.DEMONSTRATION else 0
             return (f"The robot reached the {goal}: this demonstration counts "
-                    f"({done} of {step.info.get('per_set', '?')} in this set). "
+                    f"({done} of {per_set} in this set). "
                     "Choose the next start.", "info")
         reason = record["reason"]
         if reason == "budget":

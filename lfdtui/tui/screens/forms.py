@@ -8,7 +8,7 @@ from textual.app import ComposeResult
 from textual.widgets import Input
 
 from lfdtui.glyphs import glyphs_for
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.text import Plain, Scroll
@@ -40,7 +40,7 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
 class ScaleFormView(StepView):
     """Items answered 1-7 (digits, or left/right), up/down to move, Enter to send."""
 
-    STEPS = (E.DEMOGRAPHICS, E.SURVEY)
+    STEPS = (StepName.DEMOGRAPHICS, StepName.SURVEY)
     KEYS = (
         ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
         ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
@@ -57,11 +57,11 @@ class ScaleFormView(StepView):
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
-        self.items = step.info["items"]
+        self.items = step.info.items
         self.answers: dict[str, int] = {}
         self.selected = 0
         self.missing_asked: int | None = None  # the unanswered item a message asks for
-        self.feedback_prompt = self.lfd.config.texts.feedback if step.name == E.SURVEY else ""
+        self.feedback_prompt = self.lfd.config.texts.feedback if step.name == StepName.SURVEY else ""
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading", id="form-scroll"):
@@ -74,12 +74,12 @@ class ScaleFormView(StepView):
                             max_length=2000)
 
     def _intro(self) -> str:
-        if self.step.name == E.DEMOGRAPHICS:
+        if self.step.name == StepName.DEMOGRAPHICS:
             return "A few questions about you. Answer each on the scale from 1 to 7."
         return "A few questions about the task. Answer each on the scale from 1 to 7."
 
     def title(self) -> str:
-        return "About you" if self.step.name == E.DEMOGRAPHICS else "Questionnaire"
+        return "About you" if self.step.name == StepName.DEMOGRAPHICS else "Questionnaire"
 
     @property
     def asks_feedback(self) -> bool:
@@ -151,7 +151,7 @@ class ScaleFormView(StepView):
             self._select(missing[0])
             return
         data = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}
-        if self.step.name == E.SURVEY:
+        if self.step.name == StepName.SURVEY:
             data["feedback"] = (self.query_one("#feedback", Input).value
                                 if self.feedback_prompt else "")
         self.submit(self.step.name, data)

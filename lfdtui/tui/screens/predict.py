@@ -11,7 +11,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -20,7 +20,7 @@ PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
 
 
 class PredictionView(GridStepView):
-    STEPS = (E.ACTION_PREDICTION, E.GOAL_PREDICTION)
+    STEPS = (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION)
     KEYS = (
         ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
                 "the robot's move from the highlighted cell", when="asks_action"),
@@ -37,7 +37,7 @@ class PredictionView(GridStepView):
 
     @property
     def kind(self) -> str:
-        return "action" if self.step.name == E.ACTION_PREDICTION else "goal"
+        return "action" if self.step.name == StepName.ACTION_PREDICTION else "goal"
 
     @property
     def asks_action(self) -> bool:
@@ -56,7 +56,7 @@ class PredictionView(GridStepView):
 
     def refresh_view(self) -> None:
         glyphs = self.lfd.glyphs
-        cell = tuple(self.step.info["cell"])
+        cell = tuple(self.step.info.cell)
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
@@ -67,8 +67,8 @@ class PredictionView(GridStepView):
         info = self.step.info
         text = Text()
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        text.append(f"{name} {info['index']} of {info['count']}\n", style="bold")
-        text.append(f"({PHASES.get(info['phase'], info['phase'])})\n\n")
+        text.append(f"{name} {info.index} of {info.count}\n", style="bold")
+        text.append(f"({PHASES.get(info.phase, info.phase)})\n\n")
         text.append("The highlighted cell ")
         text.append(glyphs.target, style=PALETTE["target"])
         if self.kind == "action":
@@ -105,7 +105,7 @@ class PredictionView(GridStepView):
     def title(self) -> str:
         info = self.step.info
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        return f"{name}{self.lfd.sep}{info['index']} of {info['count']}"
+        return f"{name}{self.lfd.sep}{info.index} of {info.count}"
 
     def _answer(self, answer: str) -> None:
         self.answer = answer

@@ -9,7 +9,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
@@ -112,17 +112,17 @@ class ParticipantView(StepView):
 class TextView(ReadingView):
     """A text to read, Enter to go on: the explanatory statement and the debrief."""
 
-    STEPS = (E.STATEMENT, E.DEBRIEF)
-    TITLES = {E.STATEMENT: "Explanatory statement", E.DEBRIEF: "Thank you"}
+    STEPS = (StepName.STATEMENT, StepName.DEBRIEF)
+    TITLES = {StepName.STATEMENT: "Explanatory statement", StepName.DEBRIEF: "Thank you"}
     KEYS = (ViewKey("continue", ("enter",), "Enter", lambda view: enter_text(view, "continue")), SCROLL)
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+            yield Plain(Hanging(self.lfd.shown_text(self.step.info.text)),
                         classes="reading-text")
             info = self.step.info
-            if info.get("code") or info.get("redirect_url"):
-                yield Plain(completion_text(info.get("code", ""), info.get("redirect_url", ""),
+            if info.code or info.redirect_url:
+                yield Plain(completion_text(info.code, info.redirect_url,
                                             self.lfd.redirects()), classes="completion")
 
     def title(self) -> str:
@@ -134,7 +134,7 @@ class TextView(ReadingView):
 
 
 class ConsentView(ReadingView):
-    STEPS = (E.CONSENT,)
+    STEPS = (StepName.CONSENT,)
     KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
             ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
             ViewKey("more", ("enter",), "Enter", lambda view: enter_text(view, ""),
@@ -143,7 +143,7 @@ class ConsentView(ReadingView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+            yield Plain(Hanging(self.lfd.shown_text(self.step.info.text)),
                         classes="reading-text")
             yield Plain(styled("\nPress ", ("y", "bold reverse"), " if you agree to take part, or ",
                                ("n", "bold reverse"), " if you do not."), classes="question")
@@ -186,7 +186,7 @@ class InstructionsView(ReadingView):
     Left shows an earlier page again (the view only; the engine only ever goes forward).
     """
 
-    STEPS = (E.INSTRUCTIONS,)
+    STEPS = (StepName.INSTRUCTIONS,)
     KEYS = (ViewKey("continue", ("enter", "right", "space"), "Enter",
                     lambda view: enter_text(view, view.forward_text())),
             ViewKey("back", ("left",), "{left}", "previous page"),
@@ -194,7 +194,7 @@ class InstructionsView(ReadingView):
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
-        self.shown_page = step.info["page"]
+        self.shown_page = step.info.page
 
     def compose(self) -> ComposeResult:
         glyphs = self.lfd.glyphs
@@ -226,29 +226,29 @@ class InstructionsView(ReadingView):
         super().on_mount()
 
     def update_step(self, step, records):
-        self.shown_page = step.info["page"]
+        self.shown_page = step.info.page
         super().update_step(step, records)
 
     def refresh_view(self) -> None:
         pages = self.lfd.config.texts.instructions
         page = self.shown_page
-        text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.get("text", "")
+        text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.text
         self.query_one("#page-text", Plain).update(Hanging(self.lfd.shown_text(text)))
         self.query_one("#instructions-text", Scroll).reset_seen()
         self.lfd.refresh_bars()
 
     def title(self) -> str:
-        return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info['pages']}"
+        return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info.pages}"
 
     def forward_text(self) -> str:
-        last = self.step.info["page"] == self.step.info["pages"]
-        return ("start the practice" if last and self.shown_page == self.step.info["page"]
+        last = self.step.info.page == self.step.info.pages
+        return ("start the practice" if last and self.shown_page == self.step.info.page
                 else "next page")
 
     def do_continue(self, key: str) -> None:
         if not read_on(self):
             return
-        if self.shown_page < self.step.info["page"]:
+        if self.shown_page < self.step.info.page:
             self.shown_page += 1
             self.refresh_view()
         else:
@@ -277,7 +277,7 @@ def performance_table(history: list[dict], threshold: float, ascii_only: bool) -
 
 
 class PerformanceView(ReadingView):
-    STEPS = (E.PERFORMANCE,)
+    STEPS = (StepName.PERFORMANCE,)
     KEYS = TextView.KEYS
 
     def compose(self) -> ComposeResult:
@@ -288,26 +288,26 @@ class PerformanceView(ReadingView):
 
     def refresh_view(self) -> None:
         info = self.step.info
-        history = info["history"]
+        history = info.history
         latest = history[-1]["performance"] if history else 0.0
         self.query_one("#performance-head", Plain).update(Text(
-            f"Robot performance after set {info['set']}: {latest:.0%}", style="bold"))
+            f"Robot performance after set {info.set}: {latest:.0%}", style="bold"))
         self.query_one("#performance-table", Plain).update(
-            performance_table(history, info["threshold"], self.lfd.ascii_only))
+            performance_table(history, info.threshold, self.lfd.ascii_only))
         meaning = SUCCESS_MEANINGS[self.lfd.config.performance]
         note = ("The performance is the share of cells from which the robot, moving without "
                 f"slipping, is successful: {meaning}.")
-        if not info.get("task_ended") and info["set"] < self.lfd.config.min_sets:
+        if not info.task_ended and info.set < self.lfd.config.min_sets:
             note += (f"\n\nTeaching goes on for at least {self.lfd.config.min_sets} sets, "
                      "whatever the performance.")
-        if info.get("threshold_reached") and info.get("task_ended"):
-            note += f"\n\nThe robot's performance is above {info['threshold']:.0%}: the teaching task is done."
-        elif info.get("task_ended"):
+        if info.threshold_reached and info.task_ended:
+            note += f"\n\nThe robot's performance is above {info.threshold:.0%}: the teaching task is done."
+        elif info.task_ended:
             note += "\n\nThat was the last demonstration set: the teaching task is done."
         self.query_one("#performance-note", Plain).update(note)
 
     def title(self) -> str:
-        return f"Robot performance{self.lfd.sep}set {self.step.info['set']}"
+        return f"Robot performance{self.lfd.sep}set {self.step.info.set}"
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
@@ -320,7 +320,7 @@ AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
 class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
-    STEPS = (E.AFTER_TASK,)
+    STEPS = (StepName.AFTER_TASK,)
     CHOICES = (("continue", "Continue teaching: {per_set} more demonstrations, then the robot "
                             "learns again and you choose again"),
                ("finish", "Finish teaching: the robot stays as it is now, and you go on to the "
@@ -345,7 +345,7 @@ class AfterTaskView(ReadingView):
         info = self.step.info
         self.query_one("#after-head", Plain).update(Text(AFTER_TASK_HEAD, style="bold"))
         self.query_one("#after-table", Plain).update(
-            performance_table(info["history"], self.lfd.config.performance_threshold,
+            performance_table(info.history, self.lfd.config.performance_threshold,
                               self.lfd.ascii_only))
         text = Text("\n")
         for value, label in self.CHOICES:
@@ -382,7 +382,7 @@ class AfterTaskView(ReadingView):
 
 
 class EndedView(StepView):
-    STEPS = (E.ENDED,)
+    STEPS = (StepName.ENDED,)
     KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
     TEXTS = {
         "completed": "The session is complete. Thank you for taking part!\n\n"
@@ -395,10 +395,10 @@ class EndedView(StepView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(self.TEXTS.get(self.step.info.get("how", ""), "The session has ended."),
+            yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
                         classes="headline")
             config = self.lfd.config
-            if self.step.info.get("how") == "completed" and (config.completion_code
+            if self.step.info.how == "completed" and (config.completion_code
                                                             or config.completion_url):
                 yield Plain(completion_text(config.completion_code, config.completion_url,
                                             self.lfd.redirects()), classes="completion")

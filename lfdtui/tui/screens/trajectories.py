@@ -16,7 +16,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 from lfdtui.tui.widgets.grid import cell_kind, trail_marks
@@ -52,7 +52,7 @@ def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str
 
 
 class TrajectoryView(GridStepView):
-    STEPS = (E.EXPLANATION, E.PRACTICE_FEEDBACK)
+    STEPS = (StepName.EXPLANATION, StepName.PRACTICE_FEEDBACK)
     LEGEND = ("preferred", "non-preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
         ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
@@ -68,7 +68,7 @@ class TrajectoryView(GridStepView):
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
         self.grid_map = scene.world.map
-        self.trajectories: list[dict] = list(step.info.get("trajectories", []))
+        self.trajectories: list[dict] = list(step.info.trajectories)
         self.index = 0
         self.frame = 0              # moves drawn of the current trajectory
         self.paused = False
@@ -80,7 +80,7 @@ class TrajectoryView(GridStepView):
 
     @property
     def practice(self) -> bool:
-        return self.step.name == E.PRACTICE_FEEDBACK
+        return self.step.name == StepName.PRACTICE_FEEDBACK
 
     def on_mount(self) -> None:
         self._mounted = True
@@ -174,13 +174,13 @@ class TrajectoryView(GridStepView):
         if self.practice:
             text.append(" PRACTICE FEEDBACK ", style="bold reverse")
             text.append(" not your robot\n", style="bold")
-            text.append(self.step.info.get("label") or "From a pre-defined robot, not from your "
+            text.append(self.step.info.label or "From a pre-defined robot, not from your "
                         "teaching.")
             text.append("\n\n")
         else:
-            final = self.step.info.get("final")
+            final = self.step.info.final
             text.append("What your robot learnt" + ("" if final else
-                                                    f" after set {self.step.info.get('set')}"),
+                                                    f" after set {self.step.info.set}"),
                         style="bold")
             text.append("\n\n")
         if not self.trajectories:

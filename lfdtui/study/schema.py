@@ -1,0 +1,104 @@
+"""The log schema's versions, in one place: the current version, what each older one lacks, and
+how an older record is read as a current one (`upgrade`) or a current one written as an older
+log has it (`as_schema`, for resuming and replaying old logs).
+
+Schema 2 added the hash chain (``chain`` in the header, ``prev`` on every event), the study
+keys of `SCHEMA1_PROTOCOL` and the learned-record keys of `SCHEMA2_KEYS`; schema 3 adds the
+learner settings in `SCHEMA3_LEARNER` to every learned record's ``learner_settings`` (with new
+defaults). Logs of schemas 1 and 2 are still read, checked, replayed and analysed. This is the
+only module that reads a record's ``schema`` number.
+"""
+
+from __future__ import annotations
+
+LOG_SCHEMA_VERSION = 3
+"""The schema every new log is written with."""
+SCHEMA_VERSIONS: tuple[int, ...] = tuple(range(1, LOG_SCHEMA_VERSION + 1))
+"""Every schema this lfdtui reads."""
+OLDEST_CHAINED_SCHEMA = 2
+"""The first schema with a hash chain."""
+
+SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False, "performance": "t_u",
+                    "prediction_cells": "independent"}
+"""What sessions logged with schema 1 (before these keys existed) ran with: the task could
+end after any set, no continuing past max_sets, performance = the T_u success rate,
+independent prediction cells (and, in `BudgetRule`, rule target_distance always capped)."""
+SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
+    "learned": ("performance_definition", "performances", "learner_settings", "converged",
+                "objective", "gradient_norm"),
+}
+"""Keys of event records that schema 2 added (a schema-1 log has none of them)."""
+SCHEMA3_LEARNER: dict[str, dict] = {"maxent": {"precondition": False, "kernel": "numpy"}}
+"""Learner settings that schema 3 logs, with the values every older log was fitted with (a
+replay of an older log uses them; its learned records do not name them)."""
+
+
+class SchemaVersionError(ValueError):
+    """A header without a readable schema version, or one newer than this lfdtui reads."""
+
+    def __init__(self, message: str, hint: str = ""):
+        super().__init__(message)
+        self.message, self.hint = message, hint
+
+
+def schema_of(header: dict) -> int:
+    """The schema a log `header` was written with (a header without one: schema 1)."""
+    return header.get("schema", 1)
+
+
+def check_version(header: dict) -> int:
+    """The header's schema version; SchemaVersionError when it is not a whole number or is
+    newer than `LOG_SCHEMA_VERSION`."""
+    schema = header.get("schema")
+    if not isinstance(schema, int) or isinstance(schema, bool):
+        raise SchemaVersionError('the header has no integer "schema" version')
+    if schema > LOG_SCHEMA_VERSION:
+        raise SchemaVersionError(f"written with log schema {schema}; this lfdtui reads up to "
+                                 f"{LOG_SCHEMA_VERSION}", hint="upgrade lfdtui")
+    return schema
+
+
+def is_chained(header: dict) -> bool:
+    """Whether a log of this header has a hash chain (schema 2 and later)."""
+    return schema_of(header) >= OLDEST_CHAINED_SCHEMA
+
+
+def current_header(fields: dict) -> dict:
+    """A header line of the current schema from its `fields` (without ``type``/``schema``;
+    those two are always this function's)."""
+    return {"type": "header", "schema": LOG_SCHEMA_VERSION,
+            **{k: v for k, v in fields.items() if k not in ("type", "schema")}}
+
+
+def upgrade_study(study: dict) -> dict:
+    """A logged study record as a current one: keys a schema-1 record lacks take their
+    schema-1 meaning (`SCHEMA1_PROTOCOL`)."""
+    return {**SCHEMA1_PROTOCOL, **study}
+
+
+def learner_defaults(learner: str, from_schema: int) -> dict:
+    """The settings of `learner` that a log of `from_schema` ran with without naming them
+    ({} for a current log)."""
+    return dict(SCHEMA3_LEARNER.get(learner, {})) if from_schema < 3 else {}
+
+
+def upgrade(record: dict, from_schema: int) -> dict:
+    """A record of a log of `from_schema` as a current one: a header's study record gets the
+    schema-1 protocol defaults (`upgrade_study`); other records are current already (keys an
+    old record lacks read as absent). The learner settings an old log was fitted with are
+    `learner_defaults`: a replay applies them under any kernel it is asked to run."""
+    if from_schema >= LOG_SCHEMA_VERSION or record.get("type") != "header" \
+            or not isinstance(record.get("study"), dict):
+        return record
+    return {**record, "study": upgrade_study(record["study"])}
+
+
+def as_schema(kind: str, data: dict, schema: int) -> dict:
+    """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
+    if schema < 3 and kind == "learned" and "learner_settings" in data:
+        unlogged = SCHEMA3_LEARNER.get(data.get("learner"), {})
+        data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
+                                             if k not in unlogged}}
+    if schema >= 2:
+        return data
+    return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
