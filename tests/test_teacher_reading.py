@@ -10,6 +10,8 @@ import pytest
 from lfdtui.sim.models import AdaptiveTeacher, NullTeacher
 from lfdtui.study.config import default_study
 from lfdtui.study.engine import StudyEngine
+from lfdtui.study.steps import PerformanceInfo, Step
+from lfdtui.study.vocab import StepName
 
 
 @pytest.fixture()
@@ -85,7 +87,9 @@ def test_following_a_lesson_that_did_not_raise_performance_is_a_strike(engine):
     teacher._followed, teacher._performance_before = True, 0.4
     teacher.last_performance = 0.4
     teacher._observed_step = None
-    engine.step = type(engine.step)("performance", {"history": [{"performance": 0.4}]})
+    engine.step = Step(StepName.PERFORMANCE, PerformanceInfo(
+        set=1, history=({"performance": 0.4},), threshold=0.8, task_ended=False,
+        threshold_reached=False, min_sets=1, performance_definition="t_u"))
     teacher._observe(engine)
     assert teacher.strikes == 1 and not teacher._followed
 

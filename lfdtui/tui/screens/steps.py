@@ -9,6 +9,7 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
+from lfdtui.study.steps import DebriefInfo
 from lfdtui.study.vocab import StepName
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
@@ -121,7 +122,7 @@ class TextView(ReadingView):
             yield Plain(Hanging(self.lfd.shown_text(self.step.info.text)),
                         classes="reading-text")
             info = self.step.info
-            if info.code or info.redirect_url:
+            if isinstance(info, DebriefInfo) and (info.code or info.redirect_url):
                 yield Plain(completion_text(info.code, info.redirect_url,
                                             self.lfd.redirects()), classes="completion")
 
