@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import Condition
+from lfdtui.study.vocab import Condition, condition_label
 
 EF, NF = Condition.EF.value, Condition.NF.value
 PAPER_N = 13
@@ -114,7 +114,7 @@ def calibration_rows(results: Sequence[dict]) -> list[dict]:
             sim_mean = float(np.mean(pooled)) if pooled else math.nan
             sim_sd = float(np.mean([np.std(s, ddof=1) for s in per_study if len(s) > 1]))
             se = sd / math.sqrt(PAPER_N)
-            rows.append(_row(f"{condition.upper()} {kind} accuracy, {phase}",
+            rows.append(_row(f"{condition_label(condition)} {kind} accuracy, {phase}",
                              f"{mean:.2f} ± {sd:.2f} (2 SE {2 * se:.2f})",
                              f"{sim_mean:.2f} ± {sim_sd:.2f}", abs(sim_mean - mean) <= 2 * se,
                              sim_sd / sd))

@@ -59,7 +59,7 @@ from lfdtui.safetext import plain
 from lfdtui.study.vocab import CONDITIONS, Condition
 
 COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
-NAMES = {c: c.upper() for c in Condition}
+NAMES = {c: c.label for c in Condition}
 RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
       "axes.titley": 1.0,   # a fixed title position: automatic placement measures every tick label again
       "text.hinting": "no_hinting"}   # a third less time per PNG text; no visible change at 150 dpi

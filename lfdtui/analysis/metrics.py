@@ -79,7 +79,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
@@ -234,17 +234,17 @@ def end_status(log: SessionLog) -> tuple[str, str | None]:
     declined = False
     for event in log.events:
         kind = event.get("type")
-        if kind == "end":
+        if kind == EventType.END:
             how = event.get("how")
-        elif kind == "resumed":
+        elif kind == EventType.RESUMED:
             how = None
-        elif kind == "consent" and event.get("agree") is False:
+        elif kind == EventType.CONSENT and event.get("agree") is False:
             declined = True
-    if how == "completed":
+    if how == SessionEnd.COMPLETED:
         return COMPLETE, how
-    if how == "declined" or declined:
+    if how == SessionEnd.DECLINED or declined:
         return DECLINED, how
-    if how == "aborted":
+    if how == SessionEnd.ABORTED:
         return ABORTED, how
     return INCOMPLETE, how  # quit (resumable) or no end event (cut off)
 
@@ -284,7 +284,7 @@ def provenance(log: SessionLog) -> tuple[str, str]:
     flagged = header.get("simulated")
     simulated = (flagged is True if isinstance(flagged, bool)
                  else str(header.get("participant", "")).startswith(SIMULATED_ID_PREFIX))
-    resumed_by = [e["teacher"]["name"] for e in log.events if e.get("type") == "resumed"
+    resumed_by = [e["teacher"]["name"] for e in log.events if e.get("type") == EventType.RESUMED
                   and isinstance(e.get("teacher"), dict) and isinstance(e["teacher"].get("name"), str)]
     names += [n for n in resumed_by if n not in names]
     if simulated:
@@ -327,7 +327,7 @@ class EventWalker:
             handler = self.HANDLERS.get(kind) if isinstance(kind, str) else None
             if handler is not None:
                 handler(self, event, t)
-            if kind in ("quit", "end", "abort"):  # an open prediction window closes
+            if kind in (EventType.QUIT, EventType.END, EventType.ABORT):  # an open prediction window closes
                 self.windows.close(t)
         for row in self.demos:
             row.pop("t_start", None)
@@ -336,11 +336,11 @@ class EventWalker:
     def on_step(self, event: dict, t: float) -> None:
         name = event.get("name")
         self.windows.close(t)  # a step record closes the previous window
-        if name in ("action_prediction", "goal_prediction"):
+        if name in (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION):
             self.windows.open((name.split("_")[0], event.get("phase"), event.get("index")), t)
-        elif name in ("demonstration", "practice"):
+        elif name in (StepName.DEMONSTRATION, StepName.PRACTICE):
             self.demo_open_t = t
-            if name == "demonstration" and self.first_demo_t is None:
+            if name == StepName.DEMONSTRATION and self.first_demo_t is None:
                 self.first_demo_t = t
 
     def on_choose_start(self, event: dict, t: float) -> None:
@@ -386,7 +386,7 @@ class EventWalker:
         self.predictions.append(prediction_row(event, self.base, pkind, t, t_open, time_s))
 
     def on_after_task(self, event: dict, t: float) -> None:
-        self.after_task_continue += event.get("choice") == "continue"
+        self.after_task_continue += event.get("choice") == AfterTaskChoice.CONTINUE
 
     def on_survey(self, event: dict, t: float) -> None:
         self.survey = dict(event["answers"])
@@ -448,7 +448,7 @@ def event_row(event: dict, base: dict, t: float) -> dict:
     detail = {k: v for k, v in event.items() if k not in _NOT_DETAIL}
     return {**base, "seq": event["seq"], "type": kind, "t_mono": t,
             "t_utc": event.get("t_utc", ""),
-            "name": event.get("name", event.get("step", "")) if kind in ("step", "continue") else "",
+            "name": event.get("name", event.get("step", "")) if kind in (EventType.STEP, EventType.CONTINUE) else "",
             "phase": event.get("phase", ""), "index": event.get("index", ""),
             "set": event.get("set", ""),
             "detail": _DETAIL_JSON(detail) if detail else ""}
@@ -723,10 +723,10 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     if status == DECLINED:
         loaded.reason = "declined consent"
     elif status == ABORTED:
-        reasons = [e.get("reason", "") for e in log.events if e.get("type") == "abort"]
+        reasons = [e.get("reason", "") for e in log.events if e.get("type") == EventType.ABORT]
         loaded.reason = "aborted by the experimenter" + (f": {reasons[-1]}" if reasons and reasons[-1] else "")
     elif status == INCOMPLETE:
-        loaded.reason = ("quit, resumable" if how == "quit" else "no end event (cut off), resumable")
+        loaded.reason = ("quit, resumable" if how == SessionEnd.QUIT else "no end event (cut off), resumable")
     return loaded
 
 

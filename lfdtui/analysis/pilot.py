@@ -17,7 +17,7 @@ import numpy as np
 
 from lfdtui.analysis.power import StudyTask, arm_name, run_study
 from lfdtui.analysis.stats import mann_whitney
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, condition_label
 
 PILOT_ARMS = (("adaptive", "adaptive"), ("adaptive", "sham"), ("null", "adaptive"))
 """(teacher, explainer) of each row pair of the pilot table."""
@@ -51,7 +51,7 @@ def pilot_markdown(rows: Sequence[dict]) -> str:
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         missed = "-" if r["missed_any_goal"] is None else f"{r['missed_any_goal']:.0f}%"
-        lines.append(f"| {r['arm']} | {r['condition'].upper()} | {r['reached_100']}/{r['n']} | "
+        lines.append(f"| {r['arm']} | {condition_label(r['condition'])} | {r['reached_100']}/{r['n']} | "
                      f"{r['demonstrations']:.1f} | {r['stopped_at_max']} | {missed} | "
                      f"{r['p_demonstrations']:.3g} |")
     return "\n".join(lines)

@@ -33,7 +33,7 @@ from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
 from lfdtui.analysis.stats import analyse
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, condition_label
 
 Z95 = 1.959963984540054
 RESULT_VERSION = 1
@@ -223,7 +223,7 @@ def groups_sizes(text: str) -> list[int]:
     return sizes
 
 
-CONDITION_NAMES = {"ef_vs_nf": "EF vs NF", **{c: c.upper() for c in CONDITIONS}}
+CONDITION_NAMES = {"ef_vs_nf": "EF vs NF", **{c: condition_label(c) for c in CONDITIONS}}
 
 
 # --------------------------------------------------------------------------- outputs

@@ -14,7 +14,7 @@ from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
 from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, condition_label
 
 DEFINITIONS = """\
 * **Robot performance** (%): share of the non-goal free states whose noise-free rollout of the
@@ -86,7 +86,7 @@ def outcome_summary(selection: Selection) -> list[dict]:
             continue
         reached = [p for p in people if p["reached_threshold"]]
         rows.append({
-            "condition": condition.upper(), "n": len(people),
+            "condition": condition_label(condition), "n": len(people),
             "reached_threshold": len(reached),
             "reached_100": sum(1 for p in people if p["reached_100"]),
             "ever_reached_100": sum(1 for p in people if ever_reached_100(p)),
@@ -143,7 +143,7 @@ def _descriptives_section(stats: StudyStats, tables, base: Path) -> list[str]:
     for r in stats.descriptives:
         if r["condition"] in present:
             rows.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
-    headers = ["metric"] + [f"{c.upper()} {h}" for c in present for h in ("n", "median [IQR]", "mean ± sd")]
+    headers = ["metric"] + [f"{condition_label(c)} {h}" for c in present for h in ("n", "median [IQR]", "mean ± sd")]
     body = []
     for entry in rows.values():
         cells = [entry["label"]]
@@ -246,7 +246,7 @@ def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: i
 def _sessions_section(selection: Selection, stats: StudyStats, tables, base: Path) -> list[str]:
     """Who was analysed, left out (and why) or declined, and the notes."""
     counts = stats.counts
-    per_condition = ", ".join(f"{c.upper()} {counts.get(c, 0)}" for c in CONDITIONS)
+    per_condition = ", ".join(f"{condition_label(c)} {counts.get(c, 0)}" for c in CONDITIONS)
     lines = ["## Sessions", "",
              f"* analysed: **{len(selection.included)}** participants ({per_condition})",
              f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted, "
@@ -327,7 +327,7 @@ def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
     for r in stats.normality:
         by_metric.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
     conditions = [c for c in (*CONDITIONS, "all") if any(c in v for v in by_metric.values())]
-    lines += _table(["metric"] + [c.upper() if c != "all" else "pooled" for c in conditions],
+    lines += _table(["metric"] + ["pooled" if c == "all" else condition_label(c) for c in conditions],
                     [[v["label"]] + [_shapiro_cell(v.get(c)) for c in conditions]
                      for v in by_metric.values()])
     return lines + [""]

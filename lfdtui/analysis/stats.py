@@ -53,7 +53,7 @@ import numpy as np
 from lfdtui.analysis.distributions import (mann_whitney_sf, normal_sf, rankdata, shapiro_wilk_w_p,
                                            tie_counts)
 from lfdtui.analysis.metrics import KINDS, MetricSpec
-from lfdtui.study.vocab import CONDITIONS, Condition
+from lfdtui.study.vocab import CONDITIONS, Condition, condition_label
 
 MIN_GROUP = 3
 NAN = float("nan")
@@ -333,7 +333,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
     if not participants:
         result.notes.append("no participants to analyse")
     elif len(present) == 1:
-        result.notes.append(f"only one condition ({present[0].upper()}, n={counts[present[0]]}) in "
+        result.notes.append(f"only one condition ({condition_label(present[0])}, n={counts[present[0]]}) in "
                             "these sessions: descriptive statistics only, no between-condition test")
     elif min(counts.values()) < MIN_GROUP:
         result.notes.append(f"too few participants for the between-condition tests "
@@ -379,7 +379,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
             w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
             result.wilcoxon.append({
                 "condition": condition, "metric": f"{kind}_accuracy",
-                "label": f"{condition.upper()} {kind.capitalize()} Pred.",
+                "label": f"{condition_label(condition)} {kind.capitalize()} Pred.",
                 "n_pairs": w["n"], "n_nonzero": w["n_nonzero"],
                 "mean_initial": di["mean"], "sd_initial": di["sd"], "median_initial": di["median"],
                 "mean_final": df["mean"], "sd_final": df["sd"], "median_final": df["median"],

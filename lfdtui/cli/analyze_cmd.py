@@ -16,7 +16,7 @@ from lfdtui.cli.common import check_jobs, flag
 from lfdtui.cli.session_cmd import AllowOldLogs
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain, rich_text
-from lfdtui.study.vocab import CONDITIONS, Condition
+from lfdtui.study.vocab import CONDITIONS, Condition, condition_label
 
 AUTO_PARALLEL_FROM = 200
 """With --jobs 0 (automatic), logs are read in parallel from this many files on."""
@@ -270,7 +270,7 @@ def _print_descriptives(console: Console, results) -> None:
     table.add_column("metric", min_width=22)
     for c in present:
         for col in ("n", "median [IQR]", "mean ± sd"):
-            table.add_column(f"{c.upper()} {col}", justify="right")
+            table.add_column(f"{condition_label(c)} {col}", justify="right")
     rows: dict[str, dict] = {}
     for r in results.descriptives:
         if r["condition"] in present:

@@ -22,7 +22,7 @@ from lfdtui.study.config import load_study
 from lfdtui.study.chain import KEY_ENV, PLAIN
 from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
 from lfdtui.study.log import NeverStarted
-from lfdtui.study.vocab import AssignmentMode
+from lfdtui.study.vocab import AssignmentMode, EventType, condition_label
 
 
 PopulationOption = Annotated[Optional[Path], typer.Option(
@@ -100,8 +100,8 @@ def _check_one_log(file: Path, allow_old: bool = False) -> bool:
     log = result.log
     header = log.header
     kinds = Counter(e["type"] for e in log.events)
-    learned = [e for e in log.events if e["type"] == "learned"]
-    ends = [e for e in log.events if e["type"] == "end"]
+    learned = [e for e in log.events if e["type"] == EventType.LEARNED]
+    ends = [e for e in log.events if e["type"] == EventType.END]
     console = Console(soft_wrap=True)   # piped: whole lines, no wrapping at 80 columns
     safe = {key: rich_text(header.get(key)) for key in
             ("participant", "condition", "study_name", "seed", "started_utc")}
@@ -109,7 +109,7 @@ def _check_one_log(file: Path, allow_old: bool = False) -> bool:
     console.print(f"participant {safe['participant']}  condition {safe['condition']}  "
                   f"study {safe['study_name']}  seed {safe['seed']}  "
                   f"started {safe['started_utc']}", highlight=False)
-    demos = [e for e in log.events if e["type"] == "demo_end" and not e.get("practice")]
+    demos = [e for e in log.events if e["type"] == EventType.DEMO_END and not e.get("practice")]
     console.print(f"{len(log.events)} events; {sum(1 for d in demos if d.get('valid') is True)} "
                   f"valid and {sum(1 for d in demos if d.get('valid') is False)} invalid "
                   f"demonstrations; {len(learned)} sets; {kinds.get('resumed', 0)} resumes")
@@ -392,7 +392,7 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
     for path in paths:
         log = read_log(path)
         reached = next((e["demonstrations"] for e in log.events
-                        if e["type"] == "learned" and e.get("threshold_reached")), None)
+                        if e["type"] == EventType.LEARNED and e.get("threshold_reached")), None)
         by_condition.setdefault(log.header["condition"], []).append(reached)
     parts = []
     for condition in sorted(by_condition):
@@ -400,7 +400,7 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
         demos = [d for d in runs if d is not None]
         mean = (f" (with {sum(demos) / len(demos):.1f} valid demonstrations given by then, on "
                 f"average)" if demos else "")
-        parts.append(f"{condition.upper()} {len(demos)}/{len(runs)} reached the threshold{mean}")
+        parts.append(f"{condition_label(condition)} {len(demos)}/{len(runs)} reached the threshold{mean}")
     shown = "" if explainer == "adaptive" else f", {explainer} explainer"
     return (f"simulated {len(paths)} sessions ({teacher}{shown}) in {seconds:.1f} s: "
             + "; ".join(parts))

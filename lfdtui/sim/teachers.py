@@ -17,7 +17,7 @@ import numpy as np
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import EventType, StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
@@ -51,7 +51,7 @@ class BasicTeacher:
         step = engine.step
         name = step.name
         if name == StepName.CONSENT:
-            return "consent", {"agree": True}
+            return EventType.CONSENT, {"agree": True}
         if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
             answers = {item["id"]: int(self.rng.integers(1, 8)) for item in step.info.items}
             return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
@@ -59,14 +59,14 @@ class BasicTeacher:
         if name in (StepName.PRACTICE, StepName.DEMONSTRATION):
             return self.demonstrate(engine)
         if name == StepName.ACTION_PREDICTION:
-            return "predict_action", {"action": ACTIONS[int(self.rng.integers(4))],
+            return EventType.PREDICT_ACTION, {"action": ACTIONS[int(self.rng.integers(4))],
                                       "certainty": int(self.rng.integers(1, 8))}
         if name == StepName.GOAL_PREDICTION:
-            return "predict_goal", {"goal": GOAL_ANSWERS[int(self.rng.integers(3))],
+            return EventType.PREDICT_GOAL, {"goal": GOAL_ANSWERS[int(self.rng.integers(3))],
                                     "certainty": int(self.rng.integers(1, 8))}
         if name == StepName.AFTER_TASK:
-            return "after_task", {"choice": "finish"}
-        return "continue", {}
+            return EventType.AFTER_TASK, {"choice": "finish"}
+        return EventType.CONTINUE, {}
 
     def seconds(self, event_type: str) -> float:
         """A scripted clicker: one simulated second per event."""
@@ -81,8 +81,8 @@ class BasicTeacher:
         demo = engine.demo
         if demo.start is None:
             start = self.choose_start(engine, world, budgets)
-            return "choose_start", {"cell": list(world.map.cell(start))}
-        return "move", {"action": ACTIONS[self.next_move(world, demo)]}
+            return EventType.CHOOSE_START, {"cell": list(world.map.cell(start))}
+        return EventType.MOVE, {"action": ACTIONS[self.next_move(world, demo)]}
 
     def next_move(self, world, demo) -> int:
         """The key to press: along a shortest path to the budget rule's target goal."""

@@ -64,13 +64,14 @@ def _memory_session(seed: int) -> tuple[int, float, float, float]:
     session CPU seconds of this worker process)."""
     from lfdtui.sim.executor import pin_blas_threads
     from lfdtui.sim.memory import simulate_in_memory
+    from lfdtui.study.vocab import EventType
 
     pin_blas_threads()
     started, cpu_started = time.perf_counter(), time.process_time()
     participant, condition, seed = _session_args(seed)
     config, population = _default_inputs()
     log = simulate_in_memory(config, participant, condition, seed, "adaptive", population)
-    learned = [e for e in log.events if e["type"] == "learned"]
+    learned = [e for e in log.events if e["type"] == EventType.LEARNED]
     return (len(learned), sum(e["fit_seconds"] for e in learned), time.perf_counter() - started,
             time.process_time() - cpu_started)
 

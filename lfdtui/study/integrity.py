@@ -24,7 +24,7 @@ from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
 from lfdtui.study.schema import is_chained
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS
 
 SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash chain)"
@@ -53,7 +53,7 @@ EVENT_RULES: dict[str, list[Rule]] = {
     "predict_goal": [("certainty", _rating, "an integer 1-7"),
                      ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
                      ("correct", lambda v: isinstance(v, bool), "true or false")],
-    "after_task": [("choice", lambda v: v in ("continue", "finish"), "continue or finish")],
+    "after_task": [("choice", lambda v: v in tuple(AfterTaskChoice), " or ".join(AfterTaskChoice))],
     "learned": [("performance", lambda v: is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
                 ("set", lambda v: is_int(v) and v >= 1, "a positive integer"),
                 ("iterations", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
@@ -352,4 +352,4 @@ def missing_log_problem(record: dict) -> str:
     state = ("completed " + record["completed_utc"] if record.get("completed_utc")
              else f"{record.get('lines')} lines confirmed")
     return (f"{record['log']}: the ledger names this log (participant {record['participant']}, "
-            f"{record['condition'].upper()}, {state}) but it is missing: deleted or moved?")
+            f"{condition_label(record['condition'])}, {state}) but it is missing: deleted or moved?")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from lfdtui.study.lock import log_lock_holder
 from lfdtui.study.log import LogError, parse_utc, read_log, utc_now
+from lfdtui.study.vocab import EventType
 
 STALLED_AFTER = 600.0
 """Seconds without an event before a held session is flagged stalled (`--stalled-after`)."""
@@ -52,9 +53,9 @@ def session_progress(path: Path, now: datetime | None = None,
     """The progress of the session logged at `path` (LogError when it cannot be read)."""
     log = read_log(path)
     header, events = log.header, log.events
-    steps = [e for e in events if e["type"] == "step"]
-    learned = [e for e in events if e["type"] == "learned"]
-    valid = sum(1 for e in events if e["type"] == "demo_end" and e.get("valid")
+    steps = [e for e in events if e["type"] == EventType.STEP]
+    learned = [e for e in events if e["type"] == EventType.LEARNED]
+    valid = sum(1 for e in events if e["type"] == EventType.DEMO_END and e.get("valid")
                 and not e.get("practice"))
     last = events[-1]["t_utc"] if events else header.get("started_utc")
     idle = ((now or utc_now()) - parse_utc(last)).total_seconds() if last else None
@@ -73,9 +74,9 @@ def session_progress(path: Path, now: datetime | None = None,
 def _flag(events: list[dict], alive: bool, idle: float | None, stalled_after: float) -> str:
     how = None
     for event in events:
-        if event["type"] == "end":
+        if event["type"] == EventType.END:
             how = event.get("how")
-        elif event["type"] == "resumed":
+        elif event["type"] == EventType.RESUMED:
             how = None
     if how is not None:
         return how

@@ -11,6 +11,10 @@ only module that reads a record's ``schema`` number.
 
 from __future__ import annotations
 
+import copy
+
+from lfdtui.study.vocab import EventType
+
 LOG_SCHEMA_VERSION = 3
 """The schema every new log is written with."""
 SCHEMA_VERSIONS: tuple[int, ...] = tuple(range(1, LOG_SCHEMA_VERSION + 1))
@@ -95,10 +99,64 @@ def upgrade(record: dict, from_schema: int) -> dict:
 
 def as_schema(kind: str, data: dict, schema: int) -> dict:
     """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
-    if schema < 3 and kind == "learned" and "learner_settings" in data:
+    if schema < 3 and kind == EventType.LEARNED and "learner_settings" in data:
         unlogged = SCHEMA3_LEARNER.get(data.get("learner"), {})
         data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
                                              if k not in unlogged}}
     if schema >= 2:
         return data
     return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
+
+
+# ------------------------------------------------------------------------ the JSON Schema
+
+LOG_JSON_SCHEMA = "log_schema.json"
+"""The JSON Schema file of a log line, shipped in this package for outside validators."""
+
+
+def generated_json_schema(schema: dict) -> dict:
+    """`schema` (the shipped JSON Schema of a log line) with every part that the types define
+    set from them: its title and the header's version list (`SCHEMA_VERSIONS`), the chain's
+    algorithms, the assignment rules and the name patterns (`lfdtui.study.vocab`)."""
+    from lfdtui.study.chain import KEYED, PLAIN
+    from lfdtui.study.vocab import ASSIGNMENT_RULES, NAME_REGEX
+
+    out = copy.deepcopy(schema)
+    versions = [str(v) for v in SCHEMA_VERSIONS]
+    out["title"] = (f"lfdtui session log line (schema versions {', '.join(versions[:-1])} and "
+                    f"{versions[-1]})")
+    header = out["$defs"]["header"]["properties"]
+    header["schema"]["enum"] = list(SCHEMA_VERSIONS)
+    header["chain"]["properties"]["alg"]["enum"] = [PLAIN, KEYED]
+    header["assignment"]["properties"]["rule"]["enum"] = list(ASSIGNMENT_RULES)
+    header["participant"]["pattern"] = f"^{NAME_REGEX}$"
+    header["platform_parameters"]["additionalProperties"]["pattern"] = f"^{NAME_REGEX}$"
+    return out
+
+
+def render_json_schema(schema: dict) -> str:
+    """The file text of a JSON Schema: two-space indents, UTF-8 as is, a final newline."""
+    import json
+
+    return json.dumps(schema, indent=2, ensure_ascii=False) + "\n"
+
+
+def regenerate_json_schema(path) -> bool:
+    """Rewrite the JSON Schema file at `path` from the types (`generated_json_schema`);
+    whether it changed. ``python -m lfdtui.study.schema`` runs it on the shipped file."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    old = path.read_text(encoding="utf-8")
+    new = render_json_schema(generated_json_schema(json.loads(old)))
+    if new != old:
+        path.write_text(new, encoding="utf-8")
+    return new != old
+
+
+if __name__ == "__main__":
+    from pathlib import Path
+
+    shipped = Path(__file__).with_name(LOG_JSON_SCHEMA)
+    print(f"{shipped.name}: " + ("regenerated" if regenerate_json_schema(shipped) else "up to date"))

@@ -29,10 +29,9 @@ from lfdtui.study.schema import schema_of
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name, utc_now)
-from lfdtui.study.vocab import (ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, SessionEnd,
-                                StepName)
+from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
 
-RESUMABLE_ENDS = ("quit",)
+RESUMABLE_ENDS = (SessionEnd.QUIT,)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
 
 
@@ -55,7 +54,7 @@ def existing_session_problem(sessions_dir: Path, participant: str) -> str | None
     if path is None:
         return None
     try:
-        ends = [e for e in read_log(path).events if e["type"] == "end"]
+        ends = [e for e in read_log(path).events if e["type"] == EventType.END]
     except LfdError:
         return f"participant {participant} already has a session log ({path}) that cannot be read"
     how = ends[-1].get("how") if ends else None
@@ -270,9 +269,9 @@ class Session:
         log = checked.log
         if log.truncated_tail is not None:
             notes.append(f"{path}: ignored a half-written last line ({len(log.truncated_tail)} bytes)")
-        ends = [e for e in log.events if e["type"] == "end"]
+        ends = [e for e in log.events if e["type"] == EventType.END]
         if ends and ends[-1].get("how") not in RESUMABLE_ENDS:
-            if ends[-1].get("how") == "completed":
+            if ends[-1].get("how") == SessionEnd.COMPLETED:
                 # The end was logged but the ledger may have missed it (e.g. the disk filled
                 # up, or the process was killed, in between): mark it now (idempotent).
                 try:
@@ -304,15 +303,15 @@ class Session:
                          f"interruption cut off: {', '.join(kind for kind, _ in unlogged)}")
         if engine.step.name == StepName.ENDED and engine.end_reason not in RESUMABLE_ENDS:
             how = engine.end_reason
-            if how == "completed":
+            if how == SessionEnd.COMPLETED:
                 Ledger(path.parent).mark_completed(participant)
             session.close()
             raise LfdError(f"the session ended ({how}) and cannot be resumed", where=str(path),
                            hint="its last records, cut off by the interruption, were restored")
         marker = {"after_seq": session.writer.seq, **({"teacher": teacher} if teacher else {})}
-        session._write(engine.handle("resumed", marker))
+        session._write(engine.handle(EventType.RESUMED, marker))
         if engine.step.name in (StepName.DEMONSTRATION, StepName.PRACTICE) and engine.demo and engine.demo.start is not None:
-            session.submit("interrupt_demo", {})
+            session.submit(EventType.INTERRUPT_DEMO, {})
             notes.append("the demonstration in progress was interrupted and restarts")
         return session, notes
 
@@ -358,8 +357,8 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
                                                                           participant)
     if path is None:
         return "new", None
-    ends = [e for e in read_log(path).events if e["type"] in ("end", "resumed")]
-    if ends and ends[-1]["type"] == "end" and ends[-1].get("how") not in RESUMABLE_ENDS:
+    ends = [e for e in read_log(path).events if e["type"] in (EventType.END, EventType.RESUMED)]
+    if ends and ends[-1]["type"] == EventType.END and ends[-1].get("how") not in RESUMABLE_ENDS:
         return "ended", path
     return "resumable", path
 
@@ -472,7 +471,7 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
 def logged_kernel(events: list[dict] | tuple) -> str | None:
     """The kernel the first logged fit ran (its ``learner_settings.kernel``), if any."""
     for event in events:
-        if event.get("type") == "learned":
+        if event.get("type") == EventType.LEARNED:
             settings = event.get("learner_settings")
             kernel = settings.get("kernel") if isinstance(settings, dict) else None
             return kernel if kernel in MAXENT_KERNELS and kernel != "auto" else None
@@ -550,7 +549,7 @@ def feed(engine: StudyEngine, events: list[dict],
         else:
             diffs.append("the log has no events (not even the initial step record)")
         return diffs
-    if events[0]["type"] == "step":
+    if events[0]["type"] == EventType.STEP:
         diffs += compare(initial, events[0], _at(events, 0))
         i = 1
     else:

@@ -29,7 +29,7 @@ from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.safetext import plain
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.vocab import INPUT_EVENTS, StepName
+from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
@@ -262,8 +262,8 @@ class LfdApp(App):
             self.bell()
             return False
         data = dict(data or {})
-        if event_type == "continue" and session.step.name == StepName.DEBRIEF and self.redirects():
-            session.submit("note", {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
+        if event_type == EventType.CONTINUE and session.step.name == StepName.DEBRIEF and self.redirects():
+            session.submit(EventType.NOTE, {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
         if self._may_learn(event_type):
             self._start_busy()
             self._engine_worker = self._submit_in_thread(event_type, data)
@@ -292,7 +292,7 @@ class LfdApp(App):
     def _show_finished_demo(self, records: list[dict]) -> None:
         self._learning = True
         view = self.study_screen.view
-        if isinstance(view, DemoView) and any(r["type"] == "demo_end" for r in records):
+        if isinstance(view, DemoView) and any(r["type"] == EventType.DEMO_END for r in records):
             view.show_finished(records)
             self._finished_shown_at = time.monotonic()
 
@@ -359,11 +359,11 @@ class LfdApp(App):
 
     def _after_submit(self, records: list[dict]) -> None:
         view = self.study_screen.view
-        ended = [r for r in records if r["type"] == "demo_end"]
+        ended = [r for r in records if r["type"] == EventType.DEMO_END]
         shown_at, self._finished_shown_at = self._finished_shown_at, None
         if (ended and isinstance(view, DemoView) and self.final_hold > 0
                 and (VIEW_FOR_STEP[self.session.step.name] is not DemoView
-                     or ended[-1].get("reason") == "budget")):
+                     or ended[-1].get("reason") == DemoEndReason.BUDGET)):
             # The last move ended the demonstration, and the next screen is another one or
             # the budget ran out: show the robot where it ended and the outcome for a moment
             # first (keys wait; the time it was on screen while the robot learnt counts).
@@ -391,7 +391,7 @@ class LfdApp(App):
         """Show the step `records` lead to; a completed served session goes to the completion
         address."""
         self._show_step(records)
-        if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
+        if any(r["type"] == EventType.END and r.get("how") == SessionEnd.COMPLETED for r in records) \
                 and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
 
@@ -403,7 +403,7 @@ class LfdApp(App):
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
         how = self.session.step.info.how if self.session is not None else None
-        if how == "completed" and self.redirects():
+        if how == SessionEnd.COMPLETED and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
         else:
             self.exit()
@@ -447,7 +447,7 @@ class LfdApp(App):
 
     def _quit(self) -> None:
         if self.session.step.name != StepName.ENDED:
-            self.session.submit("quit", {})
+            self.session.submit(EventType.QUIT, {})
         self.quit_done = True
         self.exit("quit")
 
@@ -461,7 +461,7 @@ class LfdApp(App):
             return
         if isinstance(self.screen, PausedScreen):
             self.pop_screen()
-            self._when_idle(lambda: self.session.submit("note", {"text": RESUME_NOTE}))
+            self._when_idle(lambda: self.session.submit(EventType.NOTE, {"text": RESUME_NOTE}))
             return
         if self.screen is not self.study_screen:
             return
@@ -472,7 +472,7 @@ class LfdApp(App):
         def chosen(choice: str | None) -> None:
             if choice == "pause":
                 def pause() -> None:
-                    self.session.submit("note", {"text": PAUSE_NOTE})
+                    self.session.submit(EventType.NOTE, {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
 
                 def sure(yes: bool | None) -> None:
@@ -480,7 +480,7 @@ class LfdApp(App):
                         self._when_idle(pause)
                 self.confirm("Pause the session? The participant sees a waiting screen until you "
                              "press ctrl+e again.", sure, yes="pause", no="back", title="Pause?")
-            elif choice == "abort":
+            elif choice == EventType.ABORT:
                 self.push_screen(AbortReasonScreen(), reason_given)
 
         def reason_given(reason: str | None) -> None:
@@ -515,7 +515,7 @@ class LfdApp(App):
         self.push_screen(SecretScreen(), typed)
 
     def _abort(self, reason: str) -> None:
-        records = self.session.submit("abort", {"reason": reason})
+        records = self.session.submit(EventType.ABORT, {"reason": reason})
         self._show_step(records)
 
     # ---------------------------------------------------------------------- help
@@ -731,7 +731,7 @@ def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False
                     animation: str | None = None, **app_options: Any) -> ReplayApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
-    start = 1 if log.events and log.events[0]["type"] == "step" else 0
+    start = 1 if log.events and log.events[0]["type"] == EventType.STEP else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
     return ReplayApp(ReplaySession.of(log.header, log.events), player, ascii_only=ascii_only,
                      animation=animation, **app_options)

@@ -25,7 +25,7 @@ from textual.keys import REPLACED_KEYS, _character_to_key, _get_unicode_name_fro
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
-from lfdtui.study.vocab import INPUT_EVENTS, StepName
+from lfdtui.study.vocab import INPUT_EVENTS, EventType, StepName
 from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
@@ -67,12 +67,12 @@ def keys_for_event(app: LfdApp, event_type: str, data: dict) -> list[str]:
         if not isinstance(view, VIEW_EVENTS[event_type]):
             raise CannotPress(f"{event_type} outside the {VIEW_EVENTS[event_type].__name__}")
         return VIEW_KEYS[event_type](view, data)
-    if event_type == "quit":
+    if event_type == EventType.QUIT:
         return [QUIT_KEYS[0], YES]
-    if event_type == "abort":
+    if event_type == EventType.ABORT:
         return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["abort"], *text_keys(data["reason"]),
                 ENTER, YES]
-    if event_type == "note":
+    if event_type == EventType.NOTE:
         if data.get("text") == PAUSE_NOTE:
             return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["pause"], YES]
         if data.get("text") == RESUME_NOTE:
@@ -173,13 +173,13 @@ async def press_event(pilot, app: LfdApp, event_type: str, data: dict) -> None:
     On a text screen that goes on only once the whole text was on screen, Enter is pressed
     first until it was (each press shows the next part), as a reader would.
     """
-    if event_type in ("continue", "consent"):
+    if event_type in (EventType.CONTINUE, EventType.CONSENT):
         await read_to_end(pilot, app)
     for key in keys_for_event(app, event_type, data):
         if not app.is_running:
             return
         await press_key(pilot, app, key)
-        if isinstance(app.study_screen.view, InstructionsView) and event_type == "continue":
+        if isinstance(app.study_screen.view, InstructionsView) and event_type == EventType.CONTINUE:
             await read_to_end(pilot, app)
 
 
@@ -241,9 +241,9 @@ def _segments(events: list[dict]) -> list[list[dict]]:
     for event in events:
         if event["type"] not in INPUT_EVENTS:
             continue
-        if event["type"] == "resumed":
+        if event["type"] == EventType.RESUMED:
             runs.append([])
-        elif event["type"] == "interrupt_demo" and previous == "resumed":
+        elif event["type"] == EventType.INTERRUPT_DEMO and previous == EventType.RESUMED:
             pass  # logged by Session.resume itself
         else:
             runs[-1].append(event)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import DemoEndReason, EventType, StepName
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -172,12 +172,12 @@ class DemoView(GridStepView):
         """The demonstration just ended (and the robot may learn, or another screen comes
         next, or its budget ran out): draw the robot where it ended, the moves used and the
         outcome, over the step that is still shown (the step itself is not changed)."""
-        end = next(r for r in records if r["type"] == "demo_end")
+        end = next(r for r in records if r["type"] == EventType.DEMO_END)
         glyphs = self.lfd.glyphs
         cells = [tuple(cell) for cell in end["states"]]
         marks = trail_marks(cells, glyphs, "trail")
         marks[cells[-1]] = (glyphs.robot, "robot")
-        moves = next((r for r in reversed(records) if r["type"] == "move"), None)
+        moves = next((r for r in reversed(records) if r["type"] == EventType.MOVE), None)
         if moves is not None:
             self.say(self._move_message(moves))
         message, kind = self._end_message(end, self.step, finished=True)
@@ -190,14 +190,14 @@ class DemoView(GridStepView):
     def update_step(self, step, records):
         for record in records:
             kind = record["type"]
-            if kind == "move":
+            if kind == EventType.MOVE:
                 self.say(self._move_message(record))
-            elif kind == "choose_start":
+            elif kind == EventType.CHOOSE_START:
                 self.cursor = tuple(record["cell"])
                 self.say(f"Go! You have {record['budget']} moves. Drive the robot with "
                          f"{arrows(self.lfd.ascii_only)}.")
                 self.previous = []
-            elif kind == "demo_end":
+            elif kind == EventType.DEMO_END:
                 self.previous = [tuple(cell) for cell in record["states"]]
                 self.cursor = tuple(record["states"][0])
                 self.say(*self._end_message(record, step))
@@ -230,10 +230,10 @@ class DemoView(GridStepView):
                     f"({done} of {per_set} in this set). "
                     "Choose the next start.", "info")
         reason = record["reason"]
-        if reason == "budget":
+        if reason == DemoEndReason.BUDGET:
             return (f"The budget of {record['budget']} moves ran out before the robot reached a "
                     "goal: this demonstration does not count. Choose a new start.", "warn")
-        if reason == "abandoned":
+        if reason == DemoEndReason.ABANDONED:
             return "You restarted: that demonstration does not count. Choose a new start.", "warn"
         return ("The demonstration in progress was interrupted and does not count. "
                 "Choose a new start.", "warn")
@@ -243,7 +243,7 @@ class DemoView(GridStepView):
         """Move the cursor (choosing a start), else drive the robot."""
         action = DIRECTION_KEYS[key]
         if not self.choosing:
-            self.submit("move", {"action": action})
+            self.submit(EventType.MOVE, {"action": action})
             return
         dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
         rows, cols = self.world.map.shape
@@ -259,7 +259,7 @@ class DemoView(GridStepView):
             return
         kind = cell_kind(self.world.map, self.cursor)
         if kind == "free":
-            self.submit("choose_start", {"cell": list(self.cursor)})
+            self.submit(EventType.CHOOSE_START, {"cell": list(self.cursor)})
         else:
             what = "a wall" if kind == "wall" else "a goal"
             self.say(f"That cell is {what}: a demonstration starts on a free cell. "
@@ -269,12 +269,12 @@ class DemoView(GridStepView):
     def do_restart(self, key: str) -> None:
         """Give up this demonstration (asks first once the robot has started)."""
         if self.choosing:
-            self.submit("restart_demo")
+            self.submit(EventType.RESTART_DEMO)
             return
 
         def restart(sure: bool | None) -> None:
             if sure:
-                self.submit("restart_demo")
+                self.submit(EventType.RESTART_DEMO)
         self.lfd.confirm("Give up this demonstration and start again?\n\n"
                          "It will not count.", restart, yes="yes, start again",
                          no="no, keep going")

@@ -10,7 +10,7 @@ from textual.widgets import Input
 
 from lfdtui.errors import LfdError
 from lfdtui.study.steps import DebriefInfo
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
@@ -131,7 +131,7 @@ class TextView(ReadingView):
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
-            self.submit("continue", {"shown_in_full": True})
+            self.submit(EventType.CONTINUE, {"shown_in_full": True})
 
 
 class ConsentView(ReadingView):
@@ -157,12 +157,12 @@ class ConsentView(ReadingView):
 
     def do_agree(self, key: str) -> None:
         if read_on(self):
-            self.submit("consent", {"agree": True, "shown_in_full": True})
+            self.submit(EventType.CONSENT, {"agree": True, "shown_in_full": True})
 
     def do_decline(self, key: str) -> None:
         def declined(sure: bool | None) -> None:
             if sure:
-                self.submit("consent", {"agree": False,
+                self.submit(EventType.CONSENT, {"agree": False,
                                         "shown_in_full": self.query_one(Scroll).fully_shown})
         self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
                          "Is that right?", declined, yes="yes, end the session",
@@ -253,7 +253,7 @@ class InstructionsView(ReadingView):
             self.shown_page += 1
             self.refresh_view()
         else:
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
 
     def do_back(self, key: str) -> None:
         if self.shown_page > 1:
@@ -312,7 +312,7 @@ class PerformanceView(ReadingView):
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
 
 
 AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
@@ -373,13 +373,13 @@ class AfterTaskView(ReadingView):
         self._choose("finish")
 
     def do_toggle(self, key: str) -> None:
-        self._choose("finish" if self.choice == "continue" else "continue")
+        self._choose("finish" if self.choice == AfterTaskChoice.CONTINUE else "continue")
 
     def do_confirm(self, key: str) -> None:
         if self.choice is None:
             self.say("Press c to keep teaching or f to finish first.", "warn")
         else:
-            self.submit("after_task", {"choice": self.choice})
+            self.submit(EventType.AFTER_TASK, {"choice": self.choice})
 
 
 class EndedView(StepView):
@@ -399,7 +399,7 @@ class EndedView(StepView):
             yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
                         classes="headline")
             config = self.lfd.config
-            if self.step.info.how == "completed" and (config.completion_code
+            if self.step.info.how == SessionEnd.COMPLETED and (config.completion_code
                                                             or config.completion_url):
                 yield Plain(completion_text(config.completion_code, config.completion_url,
                                             self.lfd.redirects()), classes="completion")

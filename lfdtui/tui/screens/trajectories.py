@@ -16,7 +16,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import EventType, StepName
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 from lfdtui.tui.widgets.grid import cell_kind, trail_marks
@@ -244,4 +244,4 @@ class TrajectoryView(GridStepView):
             self.say(f"Please watch every trajectory to its end first (not yet: "
                      f"{', '.join(map(str, unseen))}; n: next).", "warn")
         else:
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
