@@ -79,7 +79,8 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import CONDITIONS, AfterTaskChoice, EventType, SessionEnd, StepName
+from lfdtui.study.vocab import (CONDITIONS, AfterTaskChoice, EventType, PerformanceDefinition,
+                                SessionEnd, StepName)
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
@@ -223,9 +224,9 @@ def logged_performances(event: dict, header: dict, cache: dict) -> dict[str, flo
              for c, kind in enumerate(row) if kind is not None]
     targets = cache["targets"]
     hits = sum(targets.get(cell) == kind for cell, kind in cells) if targets else NAN
-    return {"t_u": float(event["performance"]),
-            "any_goal": float(event.get("goal_reach_rate", NAN)),
-            "rule_target": hits / len(cells) if cells else NAN}
+    return {PerformanceDefinition.T_U: float(event["performance"]),
+            PerformanceDefinition.ANY_GOAL: float(event.get("goal_reach_rate", NAN)),
+            PerformanceDefinition.RULE_TARGET: hits / len(cells) if cells else NAN}
 
 
 def end_status(log: SessionLog) -> tuple[str, str | None]:
@@ -448,7 +449,8 @@ def event_row(event: dict, base: dict, t: float) -> dict:
     detail = {k: v for k, v in event.items() if k not in _NOT_DETAIL}
     return {**base, "seq": event["seq"], "type": kind, "t_mono": t,
             "t_utc": event.get("t_utc", ""),
-            "name": event.get("name", event.get("step", "")) if kind in (EventType.STEP, EventType.CONTINUE) else "",
+            "name": (event.get("name", event.get("step", ""))
+                     if kind in (EventType.STEP, EventType.CONTINUE) else ""),
             "phase": event.get("phase", ""), "index": event.get("index", ""),
             "set": event.get("set", ""),
             "detail": _DETAIL_JSON(detail) if detail else ""}
@@ -558,7 +560,8 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "final_goal_reach": last["goal_reach"] if last else NAN,
         **{f"final_performance_{name}": last[f"performance_{name}"] if last else NAN
            for name in PERFORMANCE_DEFINITIONS},
-        "performance_definition": str((header.get("study") or {}).get("performance", "t_u")),
+        "performance_definition": str((header.get("study") or {}).get(
+            "performance", PerformanceDefinition.T_U)),
         "max_performance": max((s["performance"] for s in sets), default=NAN),
         "unconverged_fits": sum(1 for s in sets if s["converged"] is False),
         "reached_100": bool(last) and final_perf >= 100.0 - 1e-9,

@@ -14,7 +14,7 @@ from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
 from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import CONDITIONS, condition_label
+from lfdtui.study.vocab import CONDITIONS, PerformanceDefinition, condition_label
 
 DEFINITIONS = """\
 * **Robot performance** (%): share of the non-goal free states whose noise-free rollout of the
@@ -143,7 +143,8 @@ def _descriptives_section(stats: StudyStats, tables, base: Path) -> list[str]:
     for r in stats.descriptives:
         if r["condition"] in present:
             rows.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
-    headers = ["metric"] + [f"{condition_label(c)} {h}" for c in present for h in ("n", "median [IQR]", "mean ± sd")]
+    headers = ["metric"] + [f"{condition_label(c)} {h}" for c in present
+                            for h in ("n", "median [IQR]", "mean ± sd")]
     body = []
     for entry in rows.values():
         cells = [entry["label"]]
@@ -176,19 +177,22 @@ TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with
                "text names and are not reproduced here.")
 
 PERFORMANCE_WORDS = {
-    "t_u": "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
-           "participant demonstrated (the paper's Sec. III)",
-    "any_goal": "`any_goal`, the share of start cells whose rollout ends in either goal (the "
-                "paper's Metrics)",
-    "rule_target": "`rule_target`, the share of start cells whose rollout ends in the goal the "
-                   "budget rule assigns to that start",
+    PerformanceDefinition.T_U:
+        "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
+        "participant demonstrated (the paper's Sec. III)",
+    PerformanceDefinition.ANY_GOAL:
+        "`any_goal`, the share of start cells whose rollout ends in either goal (the paper's "
+        "Metrics)",
+    PerformanceDefinition.RULE_TARGET:
+        "`rule_target`, the share of start cells whose rollout ends in the goal the budget rule "
+        "assigns to that start",
 }
 
 
 def performance_sentence(selection: Selection) -> str:
     """One sentence naming the performance definition(s) that drove the threshold."""
-    used = sorted({str(p.summary.metrics.get("performance_definition", "t_u"))
-                   for p in selection.included if p.summary is not None}) or ["t_u"]
+    used = sorted({str(p.summary.metrics.get("performance_definition", PerformanceDefinition.T_U))
+                   for p in selection.included if p.summary is not None}) or [PerformanceDefinition.T_U]
     words = " and ".join(PERFORMANCE_WORDS.get(name, f"`{name}`") for name in used)
     return (f"The threshold and the performance participants saw were defined as {words}; "
             "all three definitions are tested EF vs NF below (`final_performance_*`).")

@@ -17,7 +17,7 @@ import numpy as np
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
-from lfdtui.study.vocab import EventType, StepName
+from lfdtui.study.vocab import SCALE, EventType, StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
@@ -53,17 +53,18 @@ class BasicTeacher:
         if name == StepName.CONSENT:
             return EventType.CONSENT, {"agree": True}
         if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
-            answers = {item["id"]: int(self.rng.integers(1, 8)) for item in step.info.items}
+            answers = {item["id"]: int(self.rng.integers(SCALE.start, SCALE.stop))
+                       for item in step.info.items}
             return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
                           else {"answers": answers})
         if name in (StepName.PRACTICE, StepName.DEMONSTRATION):
             return self.demonstrate(engine)
         if name == StepName.ACTION_PREDICTION:
             return EventType.PREDICT_ACTION, {"action": ACTIONS[int(self.rng.integers(4))],
-                                      "certainty": int(self.rng.integers(1, 8))}
+                                      "certainty": int(self.rng.integers(SCALE.start, SCALE.stop))}
         if name == StepName.GOAL_PREDICTION:
             return EventType.PREDICT_GOAL, {"goal": GOAL_ANSWERS[int(self.rng.integers(3))],
-                                    "certainty": int(self.rng.integers(1, 8))}
+                                    "certainty": int(self.rng.integers(SCALE.start, SCALE.stop))}
         if name == StepName.AFTER_TASK:
             return EventType.AFTER_TASK, {"choice": "finish"}
         return EventType.CONTINUE, {}

@@ -42,7 +42,7 @@ from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
-                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN)
+                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN, PerformanceDefinition)
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
@@ -51,7 +51,7 @@ BUDGET_RULES = ("preferred_distance", "target_distance")
 """``[budget] rule`` values (see `lfdtui.study.budget`): ``preferred_distance`` depends on the
 distance to the preferred goal only (the paper's wording); ``target_distance`` on the
 distance to the goal targeted (lfdtui's first rule)."""
-PERFORMANCE_DEFINITIONS = ("t_u", "any_goal", "rule_target")
+PERFORMANCE_DEFINITIONS: tuple[str, ...] = tuple(PerformanceDefinition)
 """``[protocol] performance`` values: the share of start cells whose noise-free rollout ends
 in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any goal
 (``any_goal``, the paper's Metrics), or in the goal the budget rule assigns to that start
@@ -95,13 +95,14 @@ VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
 colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
 
 SUCCESS_MEANINGS = {
-    "t_u": "it ends in a goal that you have demonstrated (a goal at least one of your "
-           "demonstrations ended in), whichever goal the budget rule asks for from that cell",
-    "any_goal": "it ends in a goal, either goal, whichever goal the budget rule asks for from "
-                "that cell",
-    "rule_target": "it ends in the goal the budget rule asks for from that cell: the "
-                   "preferred goal if it is within that cell's budget, the non-preferred goal "
-                   "otherwise",
+    PerformanceDefinition.T_U:
+        "it ends in a goal that you have demonstrated (a goal at least one of your "
+        "demonstrations ended in), whichever goal the budget rule asks for from that cell",
+    PerformanceDefinition.ANY_GOAL:
+        "it ends in a goal, either goal, whichever goal the budget rule asks for from that cell",
+    PerformanceDefinition.RULE_TARGET:
+        "it ends in the goal the budget rule asks for from that cell: the preferred goal if it "
+        "is within that cell's budget, the non-preferred goal otherwise",
 }
 """What "successful" means, for a participant, under each performance definition (the
 ``{success_meaning}`` placeholder; also shown on the performance and explanation screens)."""

@@ -41,8 +41,8 @@ from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, DemoInfo, EndedInfo,
                                 ExplanationInfo, InstructionsInfo, ItemsInfo, PerformanceInfo,
                                 PracticeFeedbackInfo, PredictionInfo, Step, TextInfo)
 from lfdtui.study.vocab import (ANYTIME_EVENTS, CONDITIONS, INPUT_EVENTS, SCALE, SCALE_TEXT,
-                                AfterTaskChoice, Condition, DemoEndReason, EventType,
-                                GoalAnswer, PredictionPhase, SessionEnd, StepName)
+                                SCALE_WORDS, AfterTaskChoice, Condition, DemoEndReason,
+                                EventType, GoalAnswer, PredictionPhase, SessionEnd, StepName)
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
 
@@ -517,7 +517,8 @@ class StudyEngine:
 
     def _go_prediction(self, kind: str):
         state = self.predictions[self.prediction_index]
-        self.step = Step(StepName.ACTION_PREDICTION if kind == "action" else StepName.GOAL_PREDICTION, PredictionInfo(
+        name = StepName.ACTION_PREDICTION if kind == "action" else StepName.GOAL_PREDICTION
+        self.step = Step(name, PredictionInfo(
             self.prediction_phase, self.prediction_index + 1, len(self.predictions),
             list(self.world.map.cell(state)),
             tuple(list(self.world.map.cell(s)) for s in self.predictions)))
@@ -525,7 +526,7 @@ class StudyEngine:
     def _prediction_answer(self, data, kind: str, records):
         certainty = data.get("certainty")
         if not isinstance(certainty, int) or isinstance(certainty, bool) or certainty not in CERTAINTY:
-            raise InvalidEvent(f"certainty must be an integer from {SCALE_TEXT.replace('-', ' to ')}")
+            raise InvalidEvent(f"certainty must be an integer from {SCALE_WORDS}")
         state = self.predictions[self.prediction_index]
         if kind == "action":
             answer = data.get("action")
@@ -681,7 +682,7 @@ def _check_scale_answers(answers, items) -> dict:
         value = answers[key]
         if not isinstance(value, int) or isinstance(value, bool) or value not in CERTAINTY:
             raise InvalidEvent(f"answer {key!r} must be an integer from "
-                               f"{SCALE_TEXT.replace('-', ' to ')}, got {value!r}")
+                               f"{SCALE_WORDS}, got {value!r}")
     return {k: answers[k] for k in ids}
 
 
@@ -723,20 +724,23 @@ FLOW: dict[StepName, StepRule] = {
     StepName.STATEMENT: _rule(_CONTINUE, StepName.CONSENT),
     StepName.CONSENT: _rule({EventType.CONSENT: StudyEngine._on_consent}, StepName.DEMOGRAPHICS),
     StepName.DEMOGRAPHICS: _rule({EventType.DEMOGRAPHICS: StudyEngine._on_demographics},
-                        StepName.INSTRUCTIONS, StepName.PRACTICE),
+                                 StepName.INSTRUCTIONS, StepName.PRACTICE),
     StepName.INSTRUCTIONS: _rule(_CONTINUE, StepName.INSTRUCTIONS, StepName.PRACTICE),
     StepName.PRACTICE: _rule(_DEMO_EVENTS, StepName.PRACTICE, StepName.PRACTICE_FEEDBACK),
     StepName.PRACTICE_FEEDBACK: _rule(_CONTINUE, StepName.DEMONSTRATION),
     StepName.DEMONSTRATION: _rule(_DEMO_EVENTS, StepName.DEMONSTRATION, StepName.PERFORMANCE),
-    StepName.PERFORMANCE: _rule(_CONTINUE, StepName.EXPLANATION, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK),
-    StepName.EXPLANATION: _rule(_CONTINUE, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK, StepName.SURVEY),
+    StepName.PERFORMANCE: _rule(_CONTINUE, StepName.EXPLANATION, StepName.ACTION_PREDICTION,
+                                StepName.DEMONSTRATION, StepName.AFTER_TASK),
+    StepName.EXPLANATION: _rule(_CONTINUE, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION,
+                                StepName.AFTER_TASK, StepName.SURVEY),
     StepName.ACTION_PREDICTION: _rule({EventType.PREDICT_ACTION: StudyEngine._on_predict_action},
-                             StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION),
+                                      StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION),
     StepName.GOAL_PREDICTION: _rule({EventType.PREDICT_GOAL: StudyEngine._on_predict_goal},
-                           StepName.GOAL_PREDICTION, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION, StepName.AFTER_TASK,
-                           StepName.EXPLANATION, StepName.SURVEY),
+                                    StepName.GOAL_PREDICTION, StepName.ACTION_PREDICTION,
+                                    StepName.DEMONSTRATION, StepName.AFTER_TASK,
+                                    StepName.EXPLANATION, StepName.SURVEY),
     StepName.AFTER_TASK: _rule({EventType.AFTER_TASK: StudyEngine._on_after_task},
-                      StepName.DEMONSTRATION, StepName.ACTION_PREDICTION),
+                               StepName.DEMONSTRATION, StepName.ACTION_PREDICTION),
     StepName.SURVEY: _rule({EventType.SURVEY: StudyEngine._on_survey}, StepName.DEBRIEF),
     StepName.DEBRIEF: _rule(_CONTINUE),
     StepName.ENDED: _rule({}),

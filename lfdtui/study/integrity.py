@@ -24,7 +24,7 @@ from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
 from lfdtui.study.schema import is_chained
-from lfdtui.study.vocab import CONDITIONS, AfterTaskChoice, condition_label
+from lfdtui.study.vocab import CONDITIONS, SCALE_TEXT, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS
 
 SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash chain)"
@@ -41,16 +41,16 @@ def _ratings(value: Any) -> bool:
 Rule = tuple[str, Callable[[Any], bool], str]
 EVENT_RULES: dict[str, list[Rule]] = {
     "consent": [("agree", lambda v: isinstance(v, bool), "true or false")],
-    "demographics": [("answers", _ratings, "an integer rating 1-7 per item")],
-    "survey": [("answers", _ratings, "an integer rating 1-7 per item"),
+    "demographics": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item")],
+    "survey": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item"),
                ("feedback", lambda v: isinstance(v, str), "text")],
     "move": [("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
              ("actual", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
              ("u", lambda v: isinstance(v, float) and 0.0 <= v < 1.0, "a number in [0, 1)")],
-    "predict_action": [("certainty", _rating, "an integer 1-7"),
+    "predict_action": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
                        ("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
                        ("correct", lambda v: isinstance(v, bool), "true or false")],
-    "predict_goal": [("certainty", _rating, "an integer 1-7"),
+    "predict_goal": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
                      ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
                      ("correct", lambda v: isinstance(v, bool), "true or false")],
     "after_task": [("choice", lambda v: v in tuple(AfterTaskChoice), " or ".join(AfterTaskChoice))],

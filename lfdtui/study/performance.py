@@ -20,15 +20,16 @@ from lfdtui.explain import OUTCOMES, RolloutSummary, summarise_rollouts
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS
 from lfdtui.world.dynamics import GridWorld
+from lfdtui.study.vocab import PerformanceDefinition
 
 
 def success_masks(summary: RolloutSummary, budgets: BudgetTable) -> dict[str, np.ndarray]:
     """Per definition, (M,) bool over ``summary.starts``: the start's rollout is a success."""
     target = np.where(budgets.targets_preferred[summary.starts],
                       OUTCOMES.index("preferred"), OUTCOMES.index("non_preferred"))
-    return {"t_u": summary.successful,
-            "any_goal": summary.outcome != OUTCOMES.index("none"),
-            "rule_target": summary.outcome == target}
+    return {PerformanceDefinition.T_U: summary.successful,
+            PerformanceDefinition.ANY_GOAL: summary.outcome != OUTCOMES.index("none"),
+            PerformanceDefinition.RULE_TARGET: summary.outcome == target}
 
 
 def rates(masks: dict[str, np.ndarray]) -> dict[str, float]:

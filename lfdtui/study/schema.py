@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import copy
 
-from lfdtui.study.vocab import EventType
+from lfdtui.study.vocab import EventType, PerformanceDefinition
 
 LOG_SCHEMA_VERSION = 3
 """The schema every new log is written with."""
@@ -22,7 +22,8 @@ SCHEMA_VERSIONS: tuple[int, ...] = tuple(range(1, LOG_SCHEMA_VERSION + 1))
 OLDEST_CHAINED_SCHEMA = 2
 """The first schema with a hash chain."""
 
-SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False, "performance": "t_u",
+SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False,
+                    "performance": PerformanceDefinition.T_U,
                     "prediction_cells": "independent"}
 """What sessions logged with schema 1 (before these keys existed) ran with: the task could
 end after any set, no continuing past max_sets, performance = the T_u success rate,

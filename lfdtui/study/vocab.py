@@ -200,3 +200,5 @@ SCALE = range(1, 8)
 """The rating scale of certainty, demographics and survey answers: whole numbers 1-7."""
 SCALE_TEXT = f"{SCALE.start}-{SCALE.stop - 1}"
 """The scale as a participant reads it, "1-7"."""
+SCALE_WORDS = f"{SCALE.start} to {SCALE.stop - 1}"
+"""The scale in a sentence, "1 to 7"."""

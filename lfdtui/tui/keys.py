@@ -8,6 +8,7 @@ a lone Escape over a slow link), so it only ever closes a dialog without doing a
 from __future__ import annotations
 
 from lfdtui.world import ACTIONS
+from lfdtui.study.vocab import SCALE
 
 DIRECTION_KEYS: dict[str, str] = {
     "up": "up", "down": "down", "left": "left", "right": "right",
@@ -19,7 +20,7 @@ DIRECTION_KEYS: dict[str, str] = {
 ACTION_KEY = {action: action for action in ACTIONS}
 """Action -> the key the pilot presses for it (the arrow key of the same name)."""
 
-CERTAINTY_KEYS = {str(n): n for n in range(1, 8)}
+CERTAINTY_KEYS = {str(n): n for n in SCALE}
 """Digit key -> rating on a 7-point scale."""
 CERTAINTY_KEY = {rating: key for key, rating in CERTAINTY_KEYS.items()}
 

@@ -8,7 +8,7 @@ from textual.app import ComposeResult
 from textual.widgets import Input
 
 from lfdtui.glyphs import glyphs_for
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import SCALE, SCALE_TEXT, SCALE_WORDS, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.text import Plain, Scroll
@@ -21,7 +21,7 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
     text.append(f"{pointer if selected else ' '} {number}. ", style="bold" if selected else "")
     text.append(item["text"], style="bold" if selected else "")
     text.append("\n     ")
-    for n in range(1, 8):
+    for n in SCALE:
         if n == value:
             text.append(f"[{n}]", style="bold reverse")
         else:
@@ -45,8 +45,8 @@ class ScaleFormView(StepView):
         ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
         ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
         ViewKey("back", ("up",), "up", "back to the questions", when="in_feedback"),
-        ViewKey("answer", tuple(CERTAINTY_KEYS), "1-7 or {leftright}", "answer",
-                "answer the marked question", help_label="1-7", when="!in_feedback"),
+        ViewKey("answer", tuple(CERTAINTY_KEYS), f"{SCALE_TEXT} or {{leftright}}", "answer",
+                "answer the marked question", help_label=SCALE_TEXT, when="!in_feedback"),
         ViewKey("send", ("enter",), "Enter", "send", when="!in_feedback"),
         ViewKey("question", ("up", "down"), "{updown}", "question", when="!in_feedback"),
         ViewKey("change", ("left", "right"), "{leftright}", help="change the marked answer by one",
@@ -75,8 +75,8 @@ class ScaleFormView(StepView):
 
     def _intro(self) -> str:
         if self.step.name == StepName.DEMOGRAPHICS:
-            return "A few questions about you. Answer each on the scale from 1 to 7."
-        return "A few questions about the task. Answer each on the scale from 1 to 7."
+            return f"A few questions about you. Answer each on the scale from {SCALE_WORDS}."
+        return f"A few questions about the task. Answer each on the scale from {SCALE_WORDS}."
 
     def title(self) -> str:
         return "About you" if self.step.name == StepName.DEMOGRAPHICS else "Questionnaire"
@@ -146,7 +146,7 @@ class ScaleFormView(StepView):
     def _send(self) -> None:
         missing = [i for i, item in enumerate(self.items) if item["id"] not in self.answers]
         if missing:
-            self.say(f"Please answer question {missing[0] + 1} first (a digit from 1 to 7).", "warn")
+            self.say(f"Please answer question {missing[0] + 1} first (a digit from {SCALE_WORDS}).", "warn")
             self.missing_asked = missing[0]
             self._select(missing[0])
             return

@@ -14,7 +14,7 @@ from textual.containers import Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Input
 
-from lfdtui.tui.keys import EXPERIMENTER_CHOICES, NO, YES
+from lfdtui.tui.keys import EXPERIMENTER_CHOICES, EXPERIMENTER_KEY, NO, QUIT_KEYS, YES
 from lfdtui.tui.widgets.text import Plain
 
 
@@ -103,7 +103,7 @@ class HelpScreen(Dialog):
         yield Plain(Text("Press any key to close this help.", style="italic"), classes="dialog-keys")
 
     def press(self, key: str) -> bool:
-        if key in ("ctrl+q", "ctrl+c", "ctrl+e"):
+        if key in (*QUIT_KEYS, EXPERIMENTER_KEY):
             return False
         self.dismiss(None)
         return True
@@ -125,7 +125,7 @@ class ExperimenterScreen(Dialog):
         yield Plain(text, classes="dialog-text")
 
     def press(self, key: str) -> bool:
-        if key in ("ctrl+q", "ctrl+c"):
+        if key in QUIT_KEYS:
             return False
         self.dismiss({k: choice for choice, k in EXPERIMENTER_CHOICES.items()}.get(key))
         return True
@@ -181,8 +181,8 @@ class PausedScreen(Dialog):
         text = Text(justify="center")
         text.append("Paused by the experimenter\n\n", style="bold")
         text.append("Please wait: the researcher will continue the session.\n\n")
-        text.append("Experimenter: press ctrl+e to resume.", style="italic")
+        text.append(f"Experimenter: press {EXPERIMENTER_KEY} to resume.", style="italic")
         yield Plain(text, classes="dialog-text")
 
     def press(self, key: str) -> bool:
-        return key not in ("ctrl+q", "ctrl+c", "ctrl+e")
+        return key not in (*QUIT_KEYS, EXPERIMENTER_KEY)

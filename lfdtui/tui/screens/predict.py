@@ -11,7 +11,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study.vocab import StepName
+from lfdtui.study.vocab import SCALE_TEXT, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -27,7 +27,7 @@ class PredictionView(GridStepView):
         ViewKey("goal", tuple(GOAL_KEYS), "p/n/x", "where it ends",
                 "it ends at the preferred goal / non-preferred goal / no goal",
                 help_label="p / n / x", when="!asks_action"),
-        ViewKey("certainty", tuple(CERTAINTY_KEYS), "1-7", "certainty, sends the answer",
+        ViewKey("certainty", tuple(CERTAINTY_KEYS), SCALE_TEXT, "certainty, sends the answer",
                 "how certain you are (1 not at all, 7 completely); sends the answer"),
     )
 
@@ -96,10 +96,10 @@ class PredictionView(GridStepView):
             text.append(words.get(self.answer, "none yet"), style="bold")
         text.append("\n\n")
         if self.answer:
-            text.append("How certain are you? Press 1-7:\n", style="bold")
+            text.append(f"How certain are you? Press {SCALE_TEXT}:\n", style="bold")
             text.append("1 = not at all certain\n7 = completely certain\n")
         else:
-            text.append("Then rate how certain you are, 1-7.\n", style="italic")
+            text.append(f"Then rate how certain you are, {SCALE_TEXT}.\n", style="italic")
         return text
 
     def title(self) -> str:

@@ -16,7 +16,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study.vocab import EventType, StepName
+from lfdtui.study.vocab import EventType, StepName, PerformanceDefinition
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 from lfdtui.tui.widgets.grid import cell_kind, trail_marks
@@ -27,15 +27,17 @@ HOLD_SECONDS = 1.5
 
 
 GOAL_ENDINGS = {
-    "t_u": (", a goal you demonstrated", ", which was never demonstrated"),
-    "any_goal": ("", ""),
-    "rule_target": (", the goal the budget rule asks for from its start",
-                    ", but from its start the budget rule asks for the other goal"),
+    PerformanceDefinition.T_U: (", a goal you demonstrated", ", which was never demonstrated"),
+    PerformanceDefinition.ANY_GOAL: ("", ""),
+    PerformanceDefinition.RULE_TARGET: (
+        ", the goal the budget rule asks for from its start",
+        ", but from its start the budget rule asks for the other goal"),
 }
 """How a goal ending reads when successful / not, per ``[protocol] performance``."""
 
 
-def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str = "t_u") -> str:
+def end_text(trajectory: dict, grid_map, practice: bool = False,
+             definition: str = PerformanceDefinition.T_U) -> str:
     """Why a trajectory ended, in words, as the performance `definition` in force judges it."""
     last = tuple(trajectory["states"][-1])
     kind = cell_kind(grid_map, last)
