@@ -39,7 +39,7 @@ class Glyphs:
 
     def look(self, role: str, colour: bool) -> str:
         """How a text describes the glyph of `role`: 'a blue pentagon (⬟)', 'the letter P'."""
-        glyph = {"preferred": self.preferred, "non-preferred": self.non_preferred}[role]
+        glyph = {"preferred": self.preferred, "non_preferred": self.non_preferred}[role]
         shape = self.shapes[role]
         if shape == "letter":
             return f"the letter {glyph}" + (f", in {COLOUR_NAMES[role]}" if colour else "")
@@ -48,12 +48,12 @@ class Glyphs:
 
 UNICODE = Glyphs(wall="█", free="·", preferred="⬟", non_preferred="★", robot="●", cursor="◇",
                  target="?", start="○", fail="✗", arrows=("↑", "↓", "←", "→"), separator="·",
-                 shapes={"preferred": "pentagon", "non-preferred": "star"},
+                 shapes={"preferred": "pentagon", "non_preferred": "star"},
                  to_preferred="⬠", to_non_preferred="☆", bar=("█", "░"), pointer="▶",
                  spinner="⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏")
 ASCII = Glyphs(wall="#", free=".", preferred="P", non_preferred="N", robot="@", cursor="+",
                target="?", start="o", fail="X", arrows=("^", "v", "<", ">"), separator="-",
-               shapes={"preferred": "letter", "non-preferred": "letter"},
+               shapes={"preferred": "letter", "non_preferred": "letter"},
                to_preferred="p", to_non_preferred="n", bar=("#", "."), pointer=">",
                spinner="|/-\\")
 
@@ -62,7 +62,7 @@ def glyphs_for(ascii_only: bool) -> Glyphs:
     return ASCII if ascii_only else UNICODE
 
 
-ROLES = ("wall", "free", "preferred", "non-preferred", "robot", "trail", "previous", "cursor",
+ROLES = ("wall", "free", "preferred", "non_preferred", "robot", "trail", "previous", "cursor",
          "target", "path-ok", "path-bad", "start")
 """Cell roles; the app has a ``grid--ROLE`` component class for each one's style."""
 
@@ -70,7 +70,7 @@ PALETTE = {
     "wall": "#8a8a8a",
     "free": "#6c6c6c",
     "preferred": "bold #3a86ff",       # blue (bright blue in 16 colours)
-    "non-preferred": "bold #1a9850",   # green (green in 16 colours)
+    "non_preferred": "bold #1a9850",   # green (green in 16 colours)
     "robot": "bold #e69f00",           # orange
     "trail": "#e69f00",
     "previous": "#8a6d2b",
@@ -84,21 +84,27 @@ PALETTE = {
 own glyph, so nothing depends on colour."""
 TILE_BACKGROUND = "#303030"
 """The background of a map cell drawn as a tile (a cell several characters large)."""
-COLOUR_NAMES = {"preferred": "blue", "non-preferred": "green"}
+COLOUR_NAMES = {"preferred": "blue", "non_preferred": "green"}
 """The colours of PALETTE as a text names them (only when colours are shown)."""
 
 KIND_ROLE = {"wall": "wall", "free": "free", "preferred": "preferred",
-             "non_preferred": "non-preferred"}
-"""A map cell's kind (`GridMap.kind`, or 'wall') -> its role."""
-OUTCOME_ROLE = {"preferred": "preferred", "non_preferred": "non-preferred", "none": "path-bad"}
+             "non_preferred": "non_preferred"}
+"""A map cell's kind (`GridMap.kind`, or 'wall') -> its role (a goal's role is spelt as its
+kind and as the outcome it names; `role_text` writes it for a reader)."""
+OUTCOME_ROLE = {"preferred": "preferred", "non_preferred": "non_preferred", "none": "path-bad"}
 """Where a rollout ends ('preferred', 'non_preferred', 'none') -> the role whose colour it takes."""
+
+
+def role_text(role: str) -> str:
+    """A role as a reader reads it: "non_preferred" -> "non-preferred"."""
+    return role.replace("_", "-")
 
 
 def legend(glyphs: Glyphs) -> list[tuple[str, str, str]]:
     """(glyph, role, meaning) of every glyph the app draws on a grid."""
     return [
-        (glyphs.preferred, "preferred", "preferred goal"),
-        (glyphs.non_preferred, "non-preferred", "non-preferred goal"),
+        (glyphs.preferred, "preferred", f"{role_text('preferred')} goal"),
+        (glyphs.non_preferred, "non_preferred", f"{role_text('non_preferred')} goal"),
         (glyphs.wall, "wall", "wall"),
         (glyphs.free, "free", "free cell"),
         (glyphs.robot, "robot", "the robot"),

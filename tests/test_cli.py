@@ -109,8 +109,8 @@ def test_maps_show_colours_the_two_goals_differently():
     # the app's colours (lfdtui.glyphs), which the study's texts name blue and green; the
     # command line once drew its own ANSI "bold blue" / "bold green" instead
     assert styles_at("⬟") == PALETTE["preferred"] == "bold #3a86ff"
-    assert styles_at("★") == PALETTE["non-preferred"] == "bold #1a9850"
-    assert COLOUR_NAMES == {"preferred": "blue", "non-preferred": "green"}
+    assert styles_at("★") == PALETTE["non_preferred"] == "bold #1a9850"
+    assert COLOUR_NAMES == {"preferred": "blue", "non_preferred": "green"}
 
 
 def test_command_line_and_app_draw_with_one_palette_and_one_set_of_glyphs():

@@ -371,9 +371,9 @@ async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
 def test_texts_name_the_goals_as_they_are_drawn():
     """Issue 13.6: no 'blue' without colours, no 'pentagon' where a letter is drawn."""
     assert UNICODE.look("preferred", colour=True) == "a blue pentagon (⬟)"
-    assert UNICODE.look("non-preferred", colour=False) == "a star (★)"
+    assert UNICODE.look("non_preferred", colour=False) == "a star (★)"
     assert ASCII.look("preferred", colour=True) == "the letter P, in blue"
-    assert ASCII.look("non-preferred", colour=False) == "the letter N"
+    assert ASCII.look("non_preferred", colour=False) == "the letter N"
 
 
 # ------------------------------------------------------------ reading in a real terminal

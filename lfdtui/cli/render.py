@@ -27,7 +27,7 @@ STYLES = {
     "wall": PALETTE["wall"],
     "free": PALETTE["free"],
     "preferred": PALETTE["preferred"],
-    "non_preferred": PALETTE["non-preferred"],
+    "non_preferred": PALETTE["non_preferred"],
     "arrow": "white",
     **{f"to_{outcome}": PALETTE[role] for outcome, role in OUTCOME_ROLE.items()},
 }

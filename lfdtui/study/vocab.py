@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from enum import StrEnum
 
+from lfdtui.glyphs import role_text
+
 
 class Word(StrEnum):
     """A word of the vocabulary: a str (equal to, hashed and logged as its value) that reads
@@ -185,8 +187,9 @@ class GoalAnswer(Word):
 
     @property
     def text(self) -> str:
-        """The words a participant reads ("non-preferred"): the one place they are derived."""
-        return self.value.replace("_", "-")
+        """The words a participant reads ("non-preferred"), as `lfdtui.glyphs.role_text`
+        writes a goal's role."""
+        return role_text(self.value)
 
 
 class AfterTaskChoice(Word):

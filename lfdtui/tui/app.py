@@ -173,7 +173,7 @@ class LfdApp(App):
         """A study text with the goals' looks filled in as this app draws them."""
         colour = not self.no_color
         return (text.replace("{preferred_look}", self.glyphs.look("preferred", colour))
-                .replace("{non_preferred_look}", self.glyphs.look("non-preferred", colour)))
+                .replace("{non_preferred_look}", self.glyphs.look("non_preferred", colour)))
 
     def get_default_screen(self) -> StudyScreen:
         self._study_screen = StudyScreen()

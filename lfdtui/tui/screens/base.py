@@ -80,7 +80,7 @@ class Scene:
     budgets: BudgetTable
     demo: DemoState | None = None
 
-Words = Union[str, Callable[["StepView"], str]]
+ViewText = Union[str, Callable[["StepView"], str]]
 """A text, or the function of a view that writes it now."""
 
 
@@ -103,8 +103,8 @@ class ViewKey:
     id: str
     keys: tuple[str, ...]
     label: str
-    hint: Words = ""
-    help: Words = ""
+    hint: ViewText = ""
+    help: ViewText = ""
     help_label: str = ""
     when: str = ""
     bar_when: str = ""
@@ -127,7 +127,7 @@ class StepView(Vertical, can_focus=True):
         self._deferred = 0   # keys put off in a row until the text was laid out
 
     @property
-    def lfd(self) -> ViewHost:
+    def host(self) -> ViewHost:
         """The app, as far as a view may use it."""
         return self.app  # type: ignore[return-value]
 
@@ -157,11 +157,11 @@ class StepView(Vertical, can_focus=True):
         return (not getattr(self, condition[1:]) if condition.startswith("!")
                 else bool(getattr(self, condition)))
 
-    def _text(self, text: Words) -> str:
+    def _text(self, text: ViewText) -> str:
         return text(self) if callable(text) else text
 
     def _key_text(self, label: str) -> str:
-        return key_text(label, self.lfd.ascii_only)
+        return key_text(label, self.host.ascii_only)
 
     def show_step(self, step: Step, records: list[dict], scene: Scene | None) -> None:
         """The host's call: the engine moved on within this view's step (see update_step)."""
@@ -194,7 +194,7 @@ class StepView(Vertical, can_focus=True):
         self.refresh_view()
 
     def say(self, text: str, kind: str = "info") -> None:
-        self.lfd.say(text, kind)
+        self.host.say(text, kind)
 
     def _text_not_laid_out(self) -> bool:
         return any(scroll.container_size.height == 0 or scroll.virtual_size.height == 0
@@ -203,11 +203,11 @@ class StepView(Vertical, can_focus=True):
     def on_scroll_moved(self, event) -> None:
         """A text of this view scrolled or was laid out: the key bar may change ('more below')."""
         event.stop()
-        if self.is_mounted and self.lfd.current_view is self:
-            self.lfd.refresh_bars()
+        if self.is_mounted and self.host.current_view is self:
+            self.host.refresh_bars()
 
     def submit(self, event_type: str, data: dict | None = None) -> bool:
-        return self.lfd.submit(event_type, data or {})
+        return self.host.submit(event_type, data or {})
 
     def _repost(self, event: events.Key, post: Callable[[events.Key], object]) -> None:
         """Take `event` from here and `post` a copy of it (from the app, as the driver does)."""
@@ -218,16 +218,16 @@ class StepView(Vertical, can_focus=True):
         post(key)
 
     async def on_key(self, event: events.Key) -> None:
-        current = self.lfd.current_view
-        if current is not self and current is not None and self.lfd.study_on_top:
+        current = self.host.current_view
+        if current is not self and current is not None and self.host.study_on_top:
             # Typed ahead of a step change (keys are queued on the view that had the focus
             # when they arrived): it belongs to the view shown now, in the order typed.
             self._repost(event, current.post_message)
             return
-        if self.lfd.keeps_keys and self.lfd.study_on_top:
-            self._repost(event, self.lfd.keep_key)    # typed while a move is processed
+        if self.host.keeps_keys and self.host.study_on_top:
+            self._repost(event, self.host.keep_key)    # typed while a move is processed
             return
-        if not self.lfd.accepts_participant_keys(self):
+        if not self.host.accepts_participant_keys(self):
             return
         if self._text_not_laid_out() and self._deferred < MAX_DEFERRALS:
             # Typed ahead onto a screen whose text is not laid out yet: whether the text fits

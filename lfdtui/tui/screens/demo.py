@@ -33,7 +33,7 @@ def central_start(world) -> tuple[int, int]:
 
 class DemoView(GridStepView):
     STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
-    LEGEND = ("preferred", "non-preferred", "robot", "trail", "cursor", "wall")
+    LEGEND = ("preferred", "non_preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
         ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
                 lambda view: "move the cursor" if view.choosing else "drive the robot",
@@ -74,12 +74,12 @@ class DemoView(GridStepView):
     def title(self) -> str:
         info = self.step.info
         if self.practice:
-            return f"PRACTICE{self.lfd.sep}this demonstration does not count"
-        return f"Demonstration {info.demo} of {info.per_set}{self.lfd.sep}set {info.set}"
+            return f"PRACTICE{self.host.sep}this demonstration does not count"
+        return f"Demonstration {info.demo} of {info.per_set}{self.host.sep}set {info.set}"
 
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         demo = self.demo
         if self.choosing:
             marks = trail_marks(self.previous, glyphs, "previous")
@@ -103,19 +103,19 @@ class DemoView(GridStepView):
             text.append(f"Attempt {info.attempt}\n")
         else:
             text.append(f"Set {info.set}", style="bold")
-            text.append(f"{self.lfd.sep}demonstration {info.demo} of {info.per_set}\n")
+            text.append(f"{self.host.sep}demonstration {info.demo} of {info.per_set}\n")
             text.append(f"Valid demonstrations so far: {info.valid_total + valid_now}\n")
         text.append("\n")
         return text
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = self._header_text()
         if self.choosing:
             text.append("Choose a start cell:\n", style="bold")
             text.append("move ")
             text.append(glyphs.cursor, style=PALETTE["cursor"])
-            text.append(f" with {arrows(self.lfd.ascii_only)}, press Enter.\n\n")
+            text.append(f" with {arrows(self.host.ascii_only)}, press Enter.\n\n")
             text.append_text(self._preview())
         else:
             budget = self.demo.budget
@@ -127,7 +127,7 @@ class DemoView(GridStepView):
         return text
 
     def _budget_lines(self, budget, start: int) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = Text()
         # "Within budget" as the participant is told the rule: the budget is for the
         # preferred goal exactly when it targets it (the engine's `preferred_within` is the
@@ -136,14 +136,14 @@ class DemoView(GridStepView):
         text.append(glyphs.preferred, style=PALETTE["preferred"])
         text.append(" within budget: ")
         text.append("yes" if budget.target == "preferred" else "no", style="bold")
-        config = self.lfd.config
+        config = self.host.config
         if config.show_target_hint:
             text.append("\nAim for: ")
             if budget.target == "preferred":
                 text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
             else:
                 text.append(f"non-preferred goal {glyphs.non_preferred}",
-                            style=PALETTE["non-preferred"])
+                            style=PALETTE["non_preferred"])
         if config.show_chance:
             chance = float(self.budgets.chance[start])
             text.append(f"\nChance to arrive in time: {chance:.0%}")
@@ -173,7 +173,7 @@ class DemoView(GridStepView):
         next, or its budget ran out): draw the robot where it ended, the moves used and the
         outcome, over the step that is still shown (the step itself is not changed)."""
         end = next(r for r in records if r["type"] == EventType.DEMO_END)
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         cells = [tuple(cell) for cell in end["states"]]
         marks = trail_marks(cells, glyphs, "trail")
         marks[cells[-1]] = (glyphs.robot, "robot")
@@ -195,7 +195,7 @@ class DemoView(GridStepView):
             elif kind == EventType.CHOOSE_START:
                 self.cursor = tuple(record["cell"])
                 self.say(f"Go! You have {record['budget']} moves. Drive the robot with "
-                         f"{arrows(self.lfd.ascii_only)}.")
+                         f"{arrows(self.host.ascii_only)}.")
                 self.previous = []
             elif kind == EventType.DEMO_END:
                 self.previous = [tuple(cell) for cell in record["states"]]
@@ -221,7 +221,7 @@ class DemoView(GridStepView):
             goal = GOAL_WORDS.get(record.get("goal") or "", "goal")
             if record.get("practice"):
                 return f"The robot reached the {goal}: a valid demonstration.", "info"
-            per_set = self.lfd.config.demos_per_set
+            per_set = self.host.config.demos_per_set
             if finished:
                 return (f"The robot reached the {goal}: this demonstration counts ({per_set} of "
                         f"{per_set} in this set). The set is complete.", "info")
@@ -254,7 +254,7 @@ class DemoView(GridStepView):
     def do_start(self, key: str) -> None:
         """Start from the cursor's cell (while driving: say how to drive)."""
         if not self.choosing:
-            self.say(f"Drive the robot with {arrows(self.lfd.ascii_only)}; "
+            self.say(f"Drive the robot with {arrows(self.host.ascii_only)}; "
                      "r starts this demonstration again.")
             return
         kind = cell_kind(self.world.map, self.cursor)
@@ -263,7 +263,7 @@ class DemoView(GridStepView):
         else:
             what = "a wall" if kind == "wall" else "a goal"
             self.say(f"That cell is {what}: a demonstration starts on a free cell. "
-                     f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
+                     f"Move {self.host.glyphs.cursor} with {arrows(self.host.ascii_only)}.",
                      "warn")
 
     def do_restart(self, key: str) -> None:
@@ -275,6 +275,6 @@ class DemoView(GridStepView):
         def restart(sure: bool | None) -> None:
             if sure:
                 self.submit(EventType.RESTART_DEMO)
-        self.lfd.confirm("Give up this demonstration and start again?\n\n"
+        self.host.confirm("Give up this demonstration and start again?\n\n"
                          "It will not count.", restart, yes="yes, start again",
                          no="no, keep going")

@@ -61,7 +61,7 @@ class ScaleFormView(StepView):
         self.answers: dict[str, int] = {}
         self.selected = 0
         self.missing_asked: int | None = None  # the unanswered item a message asks for
-        self.feedback_prompt = self.lfd.config.texts.feedback if step.name == StepName.SURVEY else ""
+        self.feedback_prompt = self.host.config.texts.feedback if step.name == StepName.SURVEY else ""
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading", id="form-scroll"):
@@ -96,7 +96,7 @@ class ScaleFormView(StepView):
         for index, item in enumerate(self.items):
             self.query_one(f"#item-{index}", Plain).update(scale_text(
                 item, self.answers.get(item["id"]), index == self.selected and not in_text,
-                index + 1, self.lfd.ascii_only))
+                index + 1, self.host.ascii_only))
 
     def _in_feedback(self) -> bool:
         # The screen's focus, not the Input's `has_focus`: that changes only once the blur
@@ -158,8 +158,8 @@ class ScaleFormView(StepView):
 
     def on_descendant_focus(self) -> None:
         self.refresh_view()
-        self.lfd.refresh_bars()
+        self.host.refresh_bars()
 
     def on_descendant_blur(self) -> None:
         self.refresh_view()
-        self.call_after_refresh(self.lfd.refresh_bars)
+        self.call_after_refresh(self.host.refresh_bars)

@@ -24,10 +24,10 @@ class GridStepView(StepView):
     def compose(self) -> ComposeResult:
         with Horizontal():
             with Vertical(id="grid-panel", classes="panel"):
-                yield GridView(self.scene.world.map, self.lfd.glyphs, id="grid")
+                yield GridView(self.scene.world.map, self.host.glyphs, id="grid")
             with Vertical(id="side", classes="panel"):
                 yield Plain("", id="status")
-                yield Plain(legend_text(self.lfd.glyphs, self.legend_roles()), id="side-legend")
+                yield Plain(legend_text(self.host.glyphs, self.legend_roles()), id="side-legend")
 
     def status_text(self) -> Text:
         """The side panel's text for the step as it is now."""
@@ -40,4 +40,4 @@ class GridStepView(StepView):
         self.query_one("#grid", GridView).show(marks, focus=focus)
         self.query_one("#status", Plain).update(status if status is not None
                                                 else self.status_text())
-        self.lfd.refresh_bars()
+        self.host.refresh_bars()

@@ -44,7 +44,7 @@ class PredictionView(GridStepView):
         return self.kind == "action"
 
     def legend_roles(self) -> tuple[str, ...]:
-        return (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
+        return (("preferred", "non_preferred", "target", "wall") if self.kind == "action"
                 else ("target", "wall"))
 
     def update_step(self, step, records):
@@ -55,7 +55,7 @@ class PredictionView(GridStepView):
         super().update_step(step, records)
 
     def refresh_view(self) -> None:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         cell = tuple(self.step.info.cell)
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
@@ -63,7 +63,7 @@ class PredictionView(GridStepView):
         self.draw({cell: (glyph, "target")}, cell)
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         info = self.step.info
         text = Text()
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
@@ -73,7 +73,7 @@ class PredictionView(GridStepView):
         text.append(glyphs.target, style=PALETTE["target"])
         if self.kind == "action":
             text.append(": which way would the robot move from it?\n")
-            text.append(f"Press an arrow key ({arrows(self.lfd.ascii_only)}).\n\n")
+            text.append(f"Press an arrow key ({arrows(self.host.ascii_only)}).\n\n")
             text.append("Your answer: ")
             text.append(f"{glyphs.arrow(self.answer)} {self.answer}" if self.answer else "none yet",
                         style="bold")
@@ -86,7 +86,7 @@ class PredictionView(GridStepView):
             text.append("\n")
             text.append("n", style="bold reverse")
             text.append(" non-preferred goal ")
-            text.append(glyphs.non_preferred, style=PALETTE["non-preferred"])
+            text.append(glyphs.non_preferred, style=PALETTE["non_preferred"])
             text.append("\n")
             text.append("x", style="bold reverse")
             text.append(" no goal\n\n")
@@ -105,7 +105,7 @@ class PredictionView(GridStepView):
     def title(self) -> str:
         info = self.step.info
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        return f"{name}{self.lfd.sep}{info.index} of {info.count}"
+        return f"{name}{self.host.sep}{info.index} of {info.count}"
 
     def _answer(self, answer: str) -> None:
         self.answer = answer

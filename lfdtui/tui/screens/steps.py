@@ -89,7 +89,7 @@ class ParticipantView(StepView):
     KEYS = (ViewKey("start", (), "Enter", "start"),)      # the Input's Enter
 
     def title(self) -> str:
-        return f"lfdtui{self.lfd.sep}Welcome"
+        return f"lfdtui{self.host.sep}Welcome"
 
     def focus_default(self) -> None:
         if self.is_attached:
@@ -104,7 +104,7 @@ class ParticipantView(StepView):
         except LfdError as exc:
             error.update(Text(f"{exc.message}. {exc.hint}", style="bold"))
             return
-        problem = self.lfd.start_session(pid)
+        problem = self.host.start_session(pid)
         if problem:
             error.update(Text(problem, style="bold"))
 
@@ -119,12 +119,12 @@ class TextView(ReadingView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.text)),
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
                         classes="reading-text")
             info = self.step.info
             if isinstance(info, DebriefInfo) and (info.code or info.redirect_url):
                 yield Plain(completion_text(info.code, info.redirect_url,
-                                            self.lfd.redirects()), classes="completion")
+                                            self.host.redirects()), classes="completion")
 
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
@@ -144,7 +144,7 @@ class ConsentView(ReadingView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.text)),
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
                         classes="reading-text")
             yield Plain(styled("\nPress ", ("y", "bold reverse"), " if you agree to take part, or ",
                                ("n", "bold reverse"), " if you do not."), classes="question")
@@ -164,7 +164,7 @@ class ConsentView(ReadingView):
             if sure:
                 self.submit(EventType.CONSENT, {"agree": False,
                                         "shown_in_full": self.query_one(Scroll).fully_shown})
-        self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
+        self.host.confirm("You chose not to take part. The session will end now.\n\n"
                          "Is that right?", declined, yes="yes, end the session",
                          no="no, go back")
 
@@ -198,7 +198,7 @@ class InstructionsView(ReadingView):
         self.shown_page = step.info.page
 
     def compose(self) -> ComposeResult:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         with Horizontal():
             with Scroll(classes="reading", id="instructions-text"):
                 yield Plain("", id="page-text", classes="reading-text")
@@ -210,9 +210,9 @@ class InstructionsView(ReadingView):
                 yield Plain(self._example_caption(), id="example-caption")
 
     def _example_caption(self) -> Text:
-        glyphs = self.lfd.glyphs
-        world = GridWorld(parse_map(EXAMPLE_MAP, "example"), self.lfd.config.slip)
-        budget = BudgetTable(world, self.lfd.config.budget).for_start(world.map.state(EXAMPLE_PATH[0]))
+        glyphs = self.host.glyphs
+        world = GridWorld(parse_map(EXAMPLE_MAP, "example"), self.host.config.slip)
+        budget = BudgetTable(world, self.host.config.budget).for_start(world.map.state(EXAMPLE_PATH[0]))
         return styled(
             "Start ", (glyphs.start, PALETTE["start"]), f": budget {budget.moves} moves, ",
             (glyphs.preferred, PALETTE["preferred"]), f" is within it. {len(EXAMPLE_PRESSES)} "
@@ -220,7 +220,7 @@ class InstructionsView(ReadingView):
             (glyphs.preferred, PALETTE["preferred"]), ": a valid demonstration.")
 
     def on_mount(self) -> None:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         marks = trail_marks(EXAMPLE_PATH, glyphs, "trail")
         marks[EXAMPLE_PATH[0]] = (glyphs.start, "start")
         self.query_one("#example-grid", GridView).show(marks)
@@ -231,15 +231,15 @@ class InstructionsView(ReadingView):
         super().update_step(step, records)
 
     def refresh_view(self) -> None:
-        pages = self.lfd.config.texts.instructions
+        pages = self.host.config.texts.instructions
         page = self.shown_page
         text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.text
-        self.query_one("#page-text", Plain).update(Hanging(self.lfd.shown_text(text)))
+        self.query_one("#page-text", Plain).update(Hanging(self.host.shown_text(text)))
         self.query_one("#instructions-text", Scroll).reset_seen()
-        self.lfd.refresh_bars()
+        self.host.refresh_bars()
 
     def title(self) -> str:
-        return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info.pages}"
+        return f"Instructions{self.host.sep}page {self.shown_page} of {self.step.info.pages}"
 
     def forward_text(self) -> str:
         last = self.step.info.page == self.step.info.pages
@@ -294,12 +294,12 @@ class PerformanceView(ReadingView):
         self.query_one("#performance-head", Plain).update(Text(
             f"Robot performance after set {info.set}: {latest:.0%}", style="bold"))
         self.query_one("#performance-table", Plain).update(
-            performance_table(history, info.threshold, self.lfd.ascii_only))
-        meaning = SUCCESS_MEANINGS[self.lfd.config.performance]
+            performance_table(history, info.threshold, self.host.ascii_only))
+        meaning = SUCCESS_MEANINGS[self.host.config.performance]
         note = ("The performance is the share of cells from which the robot, moving without "
                 f"slipping, is successful: {meaning}.")
-        if not info.task_ended and info.set < self.lfd.config.min_sets:
-            note += (f"\n\nTeaching goes on for at least {self.lfd.config.min_sets} sets, "
+        if not info.task_ended and info.set < self.host.config.min_sets:
+            note += (f"\n\nTeaching goes on for at least {self.host.config.min_sets} sets, "
                      "whatever the performance.")
         if info.threshold_reached and info.task_ended:
             note += f"\n\nThe robot's performance is above {info.threshold:.0%}: the teaching task is done."
@@ -308,7 +308,7 @@ class PerformanceView(ReadingView):
         self.query_one("#performance-note", Plain).update(note)
 
     def title(self) -> str:
-        return f"Robot performance{self.lfd.sep}set {self.step.info.set}"
+        return f"Robot performance{self.host.sep}set {self.step.info.set}"
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
@@ -346,15 +346,15 @@ class AfterTaskView(ReadingView):
         info = self.step.info
         self.query_one("#after-head", Plain).update(Text(AFTER_TASK_HEAD, style="bold"))
         self.query_one("#after-table", Plain).update(
-            performance_table(info.history, self.lfd.config.performance_threshold,
-                              self.lfd.ascii_only))
+            performance_table(info.history, self.host.config.performance_threshold,
+                              self.host.ascii_only))
         text = Text("\n")
         for value, label in self.CHOICES:
             key = self.key_for(f"choose_{value}")
             chosen = self.choice == value
             text.append(" > " if chosen else "   ", style="bold")
             text.append(f"{key}", style="bold reverse")
-            label = label.format(per_set=self.lfd.config.demos_per_set)
+            label = label.format(per_set=self.host.config.demos_per_set)
             text.append(f"  {label}\n", style="bold" if chosen else "")
         text.append("\nPress c or f to choose, then Enter to confirm.")
         self.query_one("#after-choices", Plain).update(text)
@@ -398,14 +398,14 @@ class EndedView(StepView):
         with Scroll(classes="reading"):
             yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
                         classes="headline")
-            config = self.lfd.config
+            config = self.host.config
             if self.step.info.how == SessionEnd.COMPLETED and (config.completion_code
                                                             or config.completion_url):
                 yield Plain(completion_text(config.completion_code, config.completion_url,
-                                            self.lfd.redirects()), classes="completion")
+                                            self.host.redirects()), classes="completion")
 
     def title(self) -> str:
         return "Session ended"
 
     def do_close(self, key: str) -> None:
-        self.lfd.leave()
+        self.host.leave()

@@ -55,7 +55,7 @@ def end_text(trajectory: dict, grid_map, practice: bool = False,
 
 class TrajectoryView(GridStepView):
     STEPS = (StepName.EXPLANATION, StepName.PRACTICE_FEEDBACK)
-    LEGEND = ("preferred", "non-preferred", "start", "trail", "path-bad", "wall")
+    LEGEND = ("preferred", "non_preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
         ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
                 help_label="n or {right}"),
@@ -78,7 +78,7 @@ class TrajectoryView(GridStepView):
         self._warned = False          # the "look at all first" message is showing
         self._timer = None
         self._mounted = False
-        self.animation = self.lfd.animation
+        self.animation = self.host.animation
 
     @property
     def practice(self) -> bool:
@@ -146,7 +146,7 @@ class TrajectoryView(GridStepView):
     def refresh_view(self) -> None:
         if not self._mounted:
             return
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         trajectory = self.current
         if trajectory is not None and self.frame >= self.moves:
             self.seen.add(self.index)
@@ -171,7 +171,7 @@ class TrajectoryView(GridStepView):
             self.draw(marks, cells[-1])
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = Text()
         if self.practice:
             text.append(" PRACTICE FEEDBACK ", style="bold reverse")
@@ -194,11 +194,11 @@ class TrajectoryView(GridStepView):
             text.append("SUCCESSFUL", style=PALETTE["path-ok"])
         else:
             text.append("UNSUCCESSFUL", style=PALETTE["path-bad"])
-        ending = end_text(trajectory, self.grid_map, self.practice, self.lfd.config.performance)
+        ending = end_text(trajectory, self.grid_map, self.practice, self.host.config.performance)
         text.append(f": from {glyphs.start} {ending}.\n")
         state = ("paused" if self.paused else
                  "shown" if self.frame >= self.moves or self.animation == "none" else "playing")
-        text.append(f"move {self.frame} of {self.moves}{self.lfd.sep}{state}\n")
+        text.append(f"move {self.frame} of {self.moves}{self.host.sep}{state}\n")
         left = len(self.trajectories) - len(self.seen)
         if left:
             text.append(f"\n{left} not seen to the end yet (n: next).\n", style="italic")
@@ -208,7 +208,7 @@ class TrajectoryView(GridStepView):
 
     def title(self) -> str:
         if self.practice:
-            return f"Practice feedback{self.lfd.sep}not your robot"
+            return f"Practice feedback{self.host.sep}not your robot"
         return "What the robot learnt"
 
     # --------------------------------------------------------------------- keys

@@ -88,7 +88,7 @@ class GridView(Widget):
         role = KIND_ROLE[cell_kind(self.grid_map, (r, c))]
         glyph = {"wall": self.glyphs.wall, "free": self.glyphs.free,
                  "preferred": self.glyphs.preferred,
-                 "non-preferred": self.glyphs.non_preferred}[role]
+                 "non_preferred": self.glyphs.non_preferred}[role]
         return glyph, role
 
     def show(self, marks: dict[Cell, tuple[str, str]], focus: Cell | None = None) -> None:
