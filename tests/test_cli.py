@@ -399,7 +399,7 @@ def test_a_command_imports_only_its_own_module():
     (["join", "--condition", "xx"], "error: --condition: unknown condition 'xx' (use ef, nf or auto)"),
 ])
 def test_a_bad_choice_is_one_error_line_and_help_lists_the_choices(args, line):
-    """Issue 14.1: conditions and learners are typer Enum options from the study vocabulary
+    """Conditions and learners are typer Enum options from the study vocabulary
     and the learner registry; a bad value is one line naming the option, no usage screen."""
     result = runner.invoke(app, args)
     assert result.exit_code == 2, result.output

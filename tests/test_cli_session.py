@@ -275,7 +275,7 @@ def test_simulate_writes_checkable_logs(tmp_path, tmp_path_factory):
     check = invoke("log", "check", *logs)
     assert check.exit_code == 0 and check.stdout.count("ended: completed") == 2
     assert all(replay(p).differences == [] for p in logs)
-    # a summary line after the "wrote" lines (issue 13.10), counted from the logs themselves
+    # a summary line after the "wrote" lines, counted from the logs themselves
     summary = result.stdout.strip().splitlines()[-1]
     reached = {read_log(p).header["condition"]: any(
         e["type"] == "learned" and e["threshold_reached"] for e in read_log(p).events)
@@ -302,7 +302,7 @@ def test_bad_session_arguments_are_one_line_errors(tmp_path, args, fragments):
 
 # ------------------------------------------------------------ hints that point the right way
 def test_study_check_warns_about_template_parts_and_run_refuses_them(tmp_path):
-    """Issue 13.11: the default statement's [name, email] parts are kept, but named."""
+    """The default statement's [name, email] parts are kept, but named."""
     path = tmp_path / "study.toml"
     path.write_text(invoke("study", "show", "--toml").stdout, encoding="utf-8")
     check = invoke("study", "check", path)
@@ -340,7 +340,7 @@ def _session_that_ended(folder: Path, how: str, participant: str) -> Path:
 
 
 def test_run_of_an_existing_id_says_resume_only_when_it_can_be_resumed(tmp_path):
-    """Issue 13.9: a finished session is never told to resume; an unfinished one gets the
+    """A finished session is never told to resume; an unfinished one gets the
     command with its own sessions folder."""
     folder = tmp_path / "lab sessions"
     _session_that_ended(folder, "declined", "D01")

@@ -1,4 +1,4 @@
-"""A real deployment: the README's nginx recipe (TLS, websocket upgrades) in front of
+"""A real deployment: the deployment guide's nginx recipe (docs/guide/deployment.md) (TLS, websocket upgrades) in front of
 `lfdtui serve`, on 127.0.0.1 with a throwaway self-signed certificate, and headless chromium
 as the participant: a personal link opens the study, consent, a demonstration, the tab is
 closed, the same link in a new tab is back where it left off, the study is finished and the
@@ -35,7 +35,7 @@ aiohttp = pytest.importorskip("aiohttp")
 REPO = Path(__file__).resolve().parents[1]
 REDIRECT = "https://platform.invalid/complete?cc=WEBDONE7"
 
-# The README's recipe, verbatim (names, paths and ports replaced by `recipe_for`).
+# The guide's recipe, verbatim (names, paths and ports replaced by `recipe_for`).
 NGINX_RECIPE = """\
 # /etc/nginx/conf.d/lfdtui.conf: HTTPS for lfdtui serve --port 8000 --public-url https://study.example.org
 map $http_upgrade $connection_upgrade {
@@ -90,8 +90,8 @@ def self_signed(folder: Path) -> tuple[Path, Path, str]:
     return cert, key, base64.b64encode(hashlib.sha256(der).digest()).decode()
 
 
-def test_the_readme_recipe_is_the_tested_one():
-    readme = (REPO / "README.md").read_text(encoding="utf-8")
+def test_the_documented_recipe_is_the_tested_one():
+    readme = (REPO / "docs" / "guide" / "deployment.md").read_text(encoding="utf-8")
     assert "".join(f"    {line}\n" if line else "\n" for line in NGINX_RECIPE.splitlines()) \
         in readme
 

@@ -1,4 +1,4 @@
-"""The study engine: whole sessions in the SPEC's order, the logged metrics, event validation.
+"""The study engine: whole sessions in the protocol's order, the logged metrics, event validation.
 
 Sessions are driven through `Session` (so they write real logs) by scripted participants
 built on `lfdtui.sim.teachers.BasicTeacher`; every log produced here is also replayed with
@@ -102,7 +102,7 @@ def run_session(tmp_path: Path, config, condition: str, teacher, seed: int = 11,
 
 def expected_steps(condition: str, pages: int, practice_attempts: int,
                    attempts_per_set: list[int], after_task_after: set[int]) -> list[str]:
-    """The SPEC's order of steps for a session with the given shape."""
+    """The protocol's order of steps for a session with the given shape."""
     steps = ["statement", "consent", "demographics"] + ["instructions"] * pages
     steps += ["practice"] * practice_attempts + ["practice_feedback"]
     for number, attempts in enumerate(attempts_per_set, start=1):

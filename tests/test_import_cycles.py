@@ -1,4 +1,4 @@
-"""No import cycles between the files of lfdtui (issue 14): a cycle makes the files in it one
+"""No import cycles between the files of lfdtui: a cycle makes the files in it one
 unit that can only be read, tested and changed together, and the import order fragile.
 
 Every import counts, wherever it stands (module level, inside a function, under

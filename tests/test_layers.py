@@ -1,4 +1,4 @@
-"""The package layers (the README's "Development"), enforced: the import-linter contracts in
+"""The package layers (docs/development/architecture.md), enforced: the import-linter contracts in
 pyproject.toml must hold.
 
 world -> learn | explain -> study -> sim -> analysis -> tui -> cli (imports point down only),

@@ -533,7 +533,7 @@ def test_bench_reference_gradient_is_the_objectives(default_world):
 
 
 def test_the_learner_registry_says_what_each_learner_class_takes():
-    """Issue 14.1: the registry is plain data; it must agree with the classes it names (the
+    """The registry is plain data; it must agree with the classes it names (the
     engine passes the discount and a warm start by it, no longer by inspecting them)."""
     import inspect
 

@@ -231,7 +231,7 @@ def test_concurrent_simulate_runs_stay_balanced_and_log_auto(tmp_path):
 
 
 def test_the_teacher_registry_names_each_class_and_whether_it_draws_from_a_population():
-    """Issue 14.7: the registry is data (no import of the models from lfdtui.sim.teachers);
+    """The registry is data (no import of the models from lfdtui.sim.teachers);
     its population flag is what the classes are."""
     from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher, ModelTeacher, NullTeacher
     from lfdtui.sim.teachers import TEACHER_MODELS, BasicTeacher, teachers, uses_population

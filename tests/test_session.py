@@ -140,7 +140,7 @@ def test_unknown_condition_is_refused(tmp_path):
 
 
 def test_the_engine_is_built_with_the_condition_the_ledger_assigns(tmp_path, monkeypatch):
-    """Issue 14.8: the engine is made once the ledger has assigned (no placeholder condition);
+    """The engine is made once the ledger has assigned (no placeholder condition);
     an engine that cannot be built takes the assignment back and leaves no log."""
     import lfdtui.study.session as session_module
 

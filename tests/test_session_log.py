@@ -415,7 +415,7 @@ def test_fast_validator_agrees_with_jsonschema(part, data):
 
 
 def test_the_log_schema_spells_the_name_rule_as_the_study_vocabulary_does():
-    """Issue 14.1: the schema file stays a plain JSON Schema that outside validators read, so
+    """The schema file stays a plain JSON Schema that outside validators read, so
     its name patterns (participant ids, platform parameter values) are checked against
     `lfdtui.study.vocab.NAME_REGEX`, the one home of the rule, rather than generated."""
     from importlib import resources

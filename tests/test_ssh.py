@@ -1,4 +1,4 @@
-"""A study over real SSH: the README's deployment recipe (its `Match User` block and its
+"""A study over real SSH: the deployment guide's recipe (docs/guide/deployment.md) (its `Match User` block and its
 ForceCommand wrapper) in a real sshd on 127.0.0.1, driven through a real terminal (tmux).
 
 The test makes a host key and a client key, starts `sshd -D` as its own child process on a
@@ -48,7 +48,7 @@ def bounded(argv: list[str], *options: str) -> list[str]:
     return [TIMEOUT, *options, "-k", "5", str(LIFETIME), *argv] if TIMEOUT else argv
 
 
-# The README's recipe, verbatim: the Match block (the user name and the wrapper's path filled
+# The guide's recipe, verbatim: the Match block (the user name and the wrapper's path filled
 # in) and the ForceCommand wrapper (its paths and condition set by `wrapper_for`).
 MATCH_BLOCK = """\
 # At the end of /etc/ssh/sshd_config; then: sshd -t && systemctl reload ssh
@@ -76,7 +76,7 @@ esac
 
 
 def wrapper_for(lfdtui: Path, sessions: Path, study: Path, condition: str) -> str:
-    """The README's wrapper with this test's paths and condition."""
+    """The guide's wrapper with this test's paths and condition."""
     text = WRAPPER
     for old, new in (("/opt/lfdtui/venv/bin/lfdtui", lfdtui),
                      ("/srv/lfdtui/sessions", sessions), ("/srv/lfdtui/study.toml", study),
@@ -254,10 +254,10 @@ LogLevel VERBOSE
                 pass
 
 
-def test_the_readme_recipe_is_the_tested_one():
-    readme = (REPO / "README.md").read_text(encoding="utf-8")
+def test_the_documented_recipe_is_the_tested_one():
+    readme = (REPO / "docs" / "guide" / "deployment.md").read_text(encoding="utf-8")
     if "Match User lfdstudy" not in readme:
-        pytest.skip("README.md has no SSH recipe")
+        pytest.fail("docs/guide/deployment.md has no SSH recipe")
 
     def indented(text: str) -> str:
         return "".join(f"    {line}\n" if line else "\n" for line in text.splitlines())

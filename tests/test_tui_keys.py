@@ -1,4 +1,4 @@
-"""The key tables of the step views: each key declared once (`StepView.KEYS`), and the README's
+"""The key tables of the step views: each key declared once (`StepView.KEYS`), and the guide's
 key table naming exactly keys that the screens declare."""
 
 from __future__ import annotations
@@ -18,10 +18,11 @@ from lfdtui.tui.screens.steps import (AfterTaskView, ConsentView, EndedView, Ins
                                       PerformanceView, TextView)
 from lfdtui.tui.screens.trajectories import TrajectoryView
 
-README = Path(__file__).resolve().parent.parent / "README.md"
+KEYS_PAGE = Path(__file__).resolve().parent.parent / "docs" / "guide" / "sessions.md"
+"""The guide's page on running sessions, which holds the key table."""
 GLOBAL_KEYS = (HELP_KEY, *QUIT_KEYS, EXPERIMENTER_KEY)
 
-README_ROWS: dict[str, tuple[type[StepView], ...]] = {
+KEY_TABLE_ROWS: dict[str, tuple[type[StepView], ...]] = {
     "text screens": (TextView, InstructionsView, PerformanceView, ConsentView),
     "consent": (ConsentView,),
     "scales (demographics, survey)": (ScaleFormView,),
@@ -33,16 +34,16 @@ README_ROWS: dict[str, tuple[type[StepView], ...]] = {
     "end of the session": (EndedView,),
     "everywhere": (),
 }
-"""Each row of the README's key table -> the views whose keys it documents."""
+"""Each row of the guide's key table -> the views whose keys it documents."""
 
 WORDS = {"Enter": "enter", "Space": "space", "PgUp": "pageup", "PgDn": "pagedown",
          "Home": "home", "End": "end", "?": "question_mark", "←": "left", "→": "right",
          "↑": "up", "↓": "down"}
-"""How the README writes a key -> its Textual name."""
+"""How the guide writes a key -> its Textual name."""
 
 
 def readme_rows() -> dict[str, str]:
-    text = README.read_text(encoding="utf-8")
+    text = KEYS_PAGE.read_text(encoding="utf-8")
     table = text[text.index("| where | keys |"):].split("\n\n")[0]
     rows = {}
     for line in table.splitlines()[2:]:
@@ -52,7 +53,7 @@ def readme_rows() -> dict[str, str]:
 
 
 def named_keys(row: str) -> set[str]:
-    """The keys a README row names in backticks (an event or log field named there is not
+    """The keys a key-table row names in backticks (an event or log field named there is not
     a key, and is left out)."""
     keys = set()
     for token in re.findall(r"`([^`]+)`", row):
@@ -65,31 +66,31 @@ def named_keys(row: str) -> set[str]:
     return keys
 
 
-def test_the_readme_key_table_has_a_row_for_every_step_view():
+def test_the_documented_key_table_has_a_row_for_every_step_view():
     rows = readme_rows()
-    assert set(rows) == set(README_ROWS)
-    documented = {view for views in README_ROWS.values() for view in views}
+    assert set(rows) == set(KEY_TABLE_ROWS)
+    documented = {view for views in KEY_TABLE_ROWS.values() for view in views}
     assert documented == {view for view in VIEWS if view.KEYS}
 
 
-@pytest.mark.parametrize("where", sorted(README_ROWS))
+@pytest.mark.parametrize("where", sorted(KEY_TABLE_ROWS))
 def test_every_key_the_readme_names_is_declared_by_its_screens(where):
-    declared = {key for view in README_ROWS[where] for row in view.KEYS for key in row.keys}
+    declared = {key for view in KEY_TABLE_ROWS[where] for row in view.KEYS for key in row.keys}
     if where == "everywhere":
         declared = set(GLOBAL_KEYS)
     named = named_keys(readme_rows()[where])
-    assert named and named <= declared, f"{where}: the README names undeclared {named - declared}"
+    assert named and named <= declared, f"{where}: the key table names undeclared {named - declared}"
 
 
-@pytest.mark.parametrize("view", sorted({v for vs in README_ROWS.values() for v in vs},
+@pytest.mark.parametrize("view", sorted({v for vs in KEY_TABLE_ROWS.values() for v in vs},
                                         key=lambda v: v.__name__), ids=lambda v: v.__name__)
 def test_every_documented_key_of_a_screen_is_in_the_readme(view):
     rows = readme_rows()
-    named = set().union(*(named_keys(rows[where]) for where, views in README_ROWS.items()
+    named = set().union(*(named_keys(rows[where]) for where, views in KEY_TABLE_ROWS.items()
                           if view in views))
     for row in view.KEYS:
         if row.keys and (row.hint or row.help):
-            assert named & set(row.keys), f"{view.__name__}: {row.id} ({row.keys}) not in README"
+            assert named & set(row.keys), f"{view.__name__}: {row.id} ({row.keys}) not in the key table"
 
 
 def test_the_global_keys_are_all_in_the_readme():

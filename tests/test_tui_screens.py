@@ -302,7 +302,7 @@ async def test_explanation_keys_and_all_must_be_seen(small_config, tmp_path):
 
 
 async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
-    """Issue 13.3: with the animation on, pressing n past trajectories (or the automatic
+    """With the animation on, pressing n past trajectories (or the automatic
     advance) never counts one as seen; only one drawn to its end (played or stepped) does."""
     app, session = app_at(small_config, tmp_path, E.EXPLANATION, animation="full",
                           occurrence=1, seed=5)
@@ -664,9 +664,9 @@ async def test_participant_texts_are_never_markup(tmp_path):
         assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
 
 
-# ------------------------------------------------------------------ issue 13: what is shown
+# ------------------------------------------------------------------ what is shown
 async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config, tmp_path):
-    """Issue 13.4: the move that completes a set (and the practice) is drawn, with 'counts 2
+    """The move that completes a set (and the practice) is drawn, with 'counts 2
     of 2', before the performance screen replaces the demonstration screen."""
     app, session = app_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3,
                           final_hold=3.0)
@@ -697,7 +697,7 @@ async def test_the_last_move_of_a_set_and_its_outcome_stay_visible(small_config,
 
 
 async def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tmp_path):
-    """Issue 13.5: one line from the study's texts as the real task starts after the practice,
+    """One line from the study's texts as the real task starts after the practice,
     and as teaching goes on after the first predictions."""
     async with screen_at(small_config, tmp_path, E.PRACTICE_FEEDBACK) as (app, session, pilot):
         await press_event(pilot, app, "continue", {})
@@ -714,7 +714,7 @@ async def test_transition_lines_into_set_1_and_back_to_teaching(small_config, tm
 
 
 async def test_no_stale_messages_internal_wording_or_foreign_keys(small_config, tmp_path):
-    """Issue 13.7: a 'please answer' warning goes once answered; a wall start is said in the
+    """A 'please answer' warning goes once answered; a wall start is said in the
     participant's words; a dialog's footer does not show the keys of the screen below."""
     async with screen_at(small_config, tmp_path, E.DEMOGRAPHICS) as (app, session, pilot):
         await press_key(pilot, app, "6")

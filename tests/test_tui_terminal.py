@@ -212,7 +212,7 @@ def _pane_lines(tmux: Tmux) -> list[str]:
 
 
 def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path):
-    """Issue 13.8: `COLUMNS=100 LINES=20 lfdtui run 2>err.log` in an 80 x 24 pane draws for
+    """`COLUMNS=100 LINES=20 lfdtui run 2>err.log` in an 80 x 24 pane draws for
     80 x 24 (no enlarge panel, the key bar on the last line); a resize redraws; after quitting
     nothing of the app is left above the prompt."""
     sessions = tmp_path / "sessions"
@@ -249,7 +249,7 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
 
 
 def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
-    """Issue 13.16: started with SIGHUP ignored (as under nohup), the app still ends when its
+    """Started with SIGHUP ignored (as under nohup), the app still ends when its
     terminal goes away, and leaves a valid, resumable log."""
     sessions = tmp_path / "sessions"
     pid_file = tmp_path / "pid"
@@ -282,7 +282,7 @@ def _screen_lines(app) -> list[str]:
 
 
 async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp_path):
-    """Issue 13.6/13.7: with --ascii, every screen of a whole session (dialogs and help
+    """With --ascii, every screen of a whole session (dialogs and help
     included) is plain ASCII, texts name the goals as drawn, and the key bar is never cut."""
     import numpy as np
 
@@ -338,7 +338,7 @@ def app_steps_all(seen: set[str]) -> bool:
 
 
 async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
-    """Issue 13.6: the drawing mode is part of the session: a session started with --ascii
+    """The drawing mode is part of the session: a session started with --ascii
     resumes in ASCII without --ascii (and the header says so)."""
     from lfdtui.study.session import Session
     from lfdtui.tui.app import session_ascii
@@ -369,7 +369,7 @@ async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
 
 
 def test_texts_name_the_goals_as_they_are_drawn():
-    """Issue 13.6: no 'blue' without colours, no 'pentagon' where a letter is drawn."""
+    """No 'blue' without colours, no 'pentagon' where a letter is drawn."""
     assert UNICODE.look("preferred", colour=True) == "a blue pentagon (⬟)"
     assert UNICODE.look("non-preferred", colour=False) == "a star (★)"
     assert ASCII.look("preferred", colour=True) == "the letter P, in blue"

@@ -141,10 +141,11 @@ def cli_page() -> str:
     return "\n".join(lines)
 
 
-def undocumented_options() -> list[str]:
-    """Commands without help and arguments or options without help, by full name."""
+def undocumented_options(commands: list[tuple[str, Any]] | None = None) -> list[str]:
+    """Commands without help and arguments or options without help, by full name, of
+    `commands` (default: every command of lfdtui)."""
     out = []
-    for name, command in cli_commands():
+    for name, command in cli_commands() if commands is None else commands:
         if not (command.help or "").strip():
             out.append(name)
         out += [f"{name} {p.opts[0] if p.opts else p.name}" for p in command.params
@@ -280,10 +281,10 @@ def _flatten(data: dict, prefix: str = "") -> list[tuple[str, Any]]:
     return out
 
 
-def study_keys() -> list[StudyKey]:
-    """Every key of the default study, in file order, with its meaning and checks."""
-    from lfdtui.study.config import default_study_text
-    text = default_study_text()
+def study_keys(text: str | None = None) -> list[StudyKey]:
+    """Every key of the study `text` (default: the default study), in file order, with its
+    meaning and checks."""
+    text = _study_text() if text is None else text
     meanings, tables = _comment_blocks(text)
     rules = _validator_rules(text)
     keys = []
@@ -380,13 +381,15 @@ def _placeholders() -> tuple[str, ...]:
     return (*PLACEHOLDERS, *VIEW_PLACEHOLDERS)
 
 
-def undocumented_study_keys() -> list[str]:
-    """Keys of the default study without a meaning or without a validator check, learner
-    settings not named in the settings comment, and item fields without a meaning."""
-    out = [f"{k.name}: no meaning" for k in study_keys() if not k.meaning]
-    out += [f"{k.name}: not checked" for k in study_keys()
-            if not k.rule and k.name != "learner.settings"]
-    comment = _settings_comment(_study_text())
+def undocumented_study_keys(text: str | None = None) -> list[str]:
+    """Keys of the study `text` (default: the default study) without a meaning or without a
+    validator check, learner settings not named in the settings comment, and item fields
+    without a meaning."""
+    text = _study_text() if text is None else text
+    keys = study_keys(text)
+    out = [f"{k.name}: no meaning" for k in keys if not k.meaning]
+    out += [f"{k.name}: not checked" for k in keys if not k.rule and k.name != "learner.settings"]
+    comment = _settings_comment(text)
     out += [f"learner.settings.{s} ({name}): not described" for name, names in
             learner_settings() for s in names if not re.search(rf"\b{s}\b", comment)]
     out += [f"item field {name}: no meaning" for name, text in item_fields().items() if not text]

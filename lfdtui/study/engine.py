@@ -7,7 +7,7 @@ result, the next step). It never reads a clock, a terminal or a file: a terminal
 simulated participant, a resume and a replay all drive it through exactly this code, and the
 same events from the same seed give the same records.
 
-Steps, in the SPEC's order:
+Steps, in the protocol's order:
 statement -> consent -> demographics -> instructions (one step per page) -> practice
 (a demonstration on the practice map, then feedback from the pre-defined policy) ->
 repeat [demonstration x per_set -> performance -> explanation (EF only) ->

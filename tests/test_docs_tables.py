@@ -1,5 +1,6 @@
-"""The README's measured tables cannot go stale: the cheap pilot table is exactly what its
-command prints today, and every measured table names its command and the commit it came from."""
+"""The documentation's measured tables cannot go stale: the cheap pilot table is exactly what
+its command prints today, and every measured table names its command and the commit it came
+from. The tables live in the documentation site's pages (docs/), each between markers."""
 
 from __future__ import annotations
 
@@ -12,15 +13,18 @@ from lfdtui.analysis.pilot import pilot_markdown, pilot_rows
 from lfdtui.sim.population import load_population
 from lfdtui.study.config import default_study
 
-README = Path(__file__).resolve().parent.parent / "README.md"
-TABLES = ("pilot", "calibration", "power")
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+TABLES = {"pilot": "guide/piloting.md", "calibration": "paper/calibration.md",
+          "power": "paper/power.md"}
+"""Each measured table -> the page of docs/ that holds it."""
 
 
 def block(name: str) -> str:
-    """The text between ``<!-- table NAME: begin -->`` and ``<!-- table NAME: end -->``."""
+    """The text between ``<!-- table NAME: begin -->`` and ``<!-- table NAME: end -->`` of
+    the table's page."""
     match = re.search(rf"<!-- table {name}: begin -->\n(.*?)<!-- table {name}: end -->",
-                      README.read_text(encoding="utf-8"), re.S)
-    assert match, f"README has no {name} table markers"
+                      (DOCS / TABLES[name]).read_text(encoding="utf-8"), re.S)
+    assert match, f"docs/{TABLES[name]} has no {name} table markers"
     return match.group(1)
 
 
