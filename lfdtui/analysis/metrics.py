@@ -1,6 +1,6 @@
 """Per-participant metrics from a session log, and the reading/validation of many logs.
 
-Every per-participant metric of the study (the README's "Analysis"), computed from the
+Every per-participant metric of the study (docs/guide/analysis.md), computed from the
 logged records only (nothing is re-learnt). Definitions and the choices made where the paper leaves room:
 
 Teaching

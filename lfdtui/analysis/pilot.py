@@ -1,4 +1,5 @@
-"""A small fixed-seed pilot of a study, cheap enough to re-run for the README.
+"""A small fixed-seed pilot of a study, cheap enough to re-run for the documentation
+(the pilot table of docs/guide/piloting.md).
 
 `pilot_rows` simulates one study of n EF + n NF participants (`lfdtui.analysis.power`'s
 study 0 of the seed) for each arm of `PILOT_ARMS`, the same participants in every arm

@@ -1,6 +1,6 @@
 """`lfdtui join`: a participant enters their own session with their link's code.
 
-Over SSH (the README's ForceCommand recipe) it asks for the code; `lfdtui serve` runs it for a
+Over SSH (the ForceCommand recipe of docs/guide/deployment.md) it asks for the code; `lfdtui serve` runs it for a
 tab whose link it has already checked (hidden options). Either way the participant's session
 is started if new, resumed if interrupted, and shown finished (with the completion code) if it
 ended. What it prints names no path and does not tell which ids or sessions exist: every

@@ -73,7 +73,7 @@ def calibrate(
                                               "teacher) instead of simulating new ones."),
 ) -> None:
     """Compare the population with the paper's 26-person study: Table II prediction accuracy,
-    EF reaching 100%, NF stopping at 10 sets, no certainty difference (the README's table).
+    EF reaching 100%, NF stopping at 10 sets, no certainty difference (the table of docs/paper/calibration.md).
 
     Example: lfdtui population calibrate default --studies 100 --seed 1
     """
@@ -145,7 +145,7 @@ def pilot(
     study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
 ) -> None:
     """A small fixed-seed pilot table: the adaptive teacher shown the paper's explainer and
-    the sham, and the null teacher, on the same participants (the README's pilot table).
+    the sham, and the null teacher, on the same participants (the pilot table of docs/guide/piloting.md).
 
     Example: lfdtui population pilot default --n 4 --seed 1
     """

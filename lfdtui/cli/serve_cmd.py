@@ -137,7 +137,7 @@ def serve(
     recruitment platform). A link starts its participant's session, the same link resumes it
     (after a closed tab, on another computer), and once finished it shows the end screen
     (with the completion code) again. Put it behind a TLS reverse proxy for the internet
-    (README: Deployment). Stop it with ctrl+c.
+    (the deployment guide: docs/guide/deployment.md). Stop it with ctrl+c.
 
     Example: lfdtui serve --port 8000 --public-url https://study.example.org --sessions sessions/
     """

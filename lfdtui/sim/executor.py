@@ -13,8 +13,8 @@ are the same bits whichever executor runs them and in whatever order they finish
 Results are handed back as each task finishes, so the caller can store every finished task at
 once: a worker that dies loses only the task it was running, which Dask runs again elsewhere.
 Every task pins BLAS to one thread in its worker (threadpoolctl): two worker processes on two
-cores, each with a BLAS pool as wide as the machine, fight over the cores (the README's
-"Throughput" section has the measurement).
+cores, each with a BLAS pool as wide as the machine, fight over the cores (the bench page's
+"Throughput" section, docs/development/bench.md, has the measurement).
 """
 
 from __future__ import annotations

@@ -320,7 +320,7 @@ def check_folder_trusted(folder: Path, refused: str = "no session was started") 
     A sessions folder that other users may write to (group- or other-writable), or that
     another user owns, lets them plant, swap or link logs under a running study; it is
     refused before anything is written (there is no override: give the study account a
-    folder of its own, mode 0700, as in the README's SSH recipe).
+    folder of its own, mode 0700, as in the SSH recipe of docs/guide/deployment.md).
     """
     try:
         info = os.stat(folder)
