@@ -79,9 +79,14 @@ def _param_type(param: Any) -> str:
     if getattr(kind, "choices", None):
         return " \\| ".join(f"`{c}`" for c in kind.choices)
     name = getattr(kind, "name", str(kind)).lower()
-    if name.endswith(" range"):
-        name = name.removesuffix(" range") + _range(kind)
+    bounds = _range(kind) if name.endswith(" range") else ""
+    name = TYPE_WORDS.get(name.removesuffix(" range"), name.removesuffix(" range")) + bounds
     return name + (", repeatable" if getattr(param, "multiple", False) else "")
+
+
+TYPE_WORDS = {"str": "text", "parse": "text", "int": "integer", "float": "number",
+              "integer": "integer", "text": "text"}
+"""A click type's name -> the word the reference uses for it."""
 
 
 def _range(kind: Any) -> str:
