@@ -404,22 +404,21 @@ def undocumented_study_keys(text: str | None = None) -> list[str]:
 # ---------------------------------------------------------------- data dictionary, population
 
 def data_dictionary_page() -> str:
-    from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE, table_columns
+    """The data dictionary `lfdtui analyze` writes (`exports.write_data_dictionary`), for a
+    study without demographic or survey items, with a note on the columns those add."""
+    import tempfile
+    from lfdtui.analysis.exports import TABLE_FILES, table_columns, write_data_dictionary
     from lfdtui.analysis.metrics import Selection
-    columns = table_columns(Selection([], [], [], []))
-    lines = ["# Data dictionary", "", GENERATED_NOTE, "",
-             "Every column of every table `lfdtui analyze` writes under `tables/` (the same text "
-             "as its `data_dictionary.md`). A missing value is an empty field; booleans are "
-             "TRUE/FALSE; times in seconds; performance in percent. `participants.csv` also "
-             "has one column per demographic item (`demographic_<id>`) and per survey item "
-             "(`<id>`, and `<id>_reversed` for a reverse-scored one) of the analysed study, "
-             "described from its texts in the analysis's own dictionary.", ""]
-    for table, file in TABLE_FILES.items():
-        lines += [f"## `{file}`", "", TABLE_PURPOSE[table][0].upper() + TABLE_PURPOSE[table][1:] + ".",
-                  "", "| column | type | unit | description |", "| --- | --- | --- | --- |"]
-        lines += [f"| `{n}` | {_cell(k)} | {_cell(u)} | {_cell(d)} |" for n, k, u, d in columns[table]]
-        lines.append("")
-    return "\n".join(lines)
+    with tempfile.TemporaryDirectory() as folder:
+        write_data_dictionary(Path(folder), table_columns(Selection([], [], [], [])), list(TABLE_FILES))
+        text = (Path(folder) / "data_dictionary.md").read_text(encoding="utf-8")
+    title, rest = text.split("\n", 1)
+    note = ("These are the tables under `tables/` of `lfdtui analyze`'s output folder, which "
+            "also holds this dictionary as `data_dictionary.md` and `data_dictionary.csv`. "
+            "`participants.csv` also has one column per demographic item "
+            "(`demographic_<id>`) and per survey item (`<id>`, and `<id>_reversed` for a "
+            "reverse-scored one) of the analysed study, described from its texts there.")
+    return f"{title}\n\n{GENERATED_NOTE}\n\n{note}\n{rest}"
 
 
 def population_page() -> str:
