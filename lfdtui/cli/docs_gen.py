@@ -202,9 +202,7 @@ def _comment_blocks(text: str) -> tuple[dict[str, str], dict[str, str]]:
             rest = key.group(2)
             in_string = rest.count('"""') % 2 == 1
             in_array = rest.startswith("[") and not rest.rstrip().endswith("]")
-        comment = [] if not stripped or header or key else comment
-        if not stripped:
-            comment = []
+        comment = []
     return keys, tables
 
 
@@ -308,7 +306,7 @@ def learner_settings() -> list[tuple[str, tuple[str, ...]]]:
 
 def _settings_comment(text: str) -> str:
     """The comment under ``[learner.settings]`` (it has no key of its own)."""
-    block = text[text.index("[learner.settings]"):].split("\n[", 1)[0]
+    block = text[text.index("\n[learner.settings]") + 1:].split("\n[", 1)[0]
     return _join([line.lstrip("#").strip() for line in block.splitlines()[1:]
                   if line.startswith("#")])
 
