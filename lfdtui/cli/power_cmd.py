@@ -51,8 +51,9 @@ def power(
     teacher: str = typer.Option("adaptive,null", "--teacher", help="Teacher model(s), comma-separated; "
                                 "null (EF = NF) measures the false-positive rate."),
     explainer: str = typer.Option("adaptive", "--explainer", help="Explainer(s) EF participants "
-                                  "see, comma-separated: adaptive (the paper's) or sham (a decoy "
-                                  "robot's trajectories with the same counts: a control). The "
+                                  "see, comma-separated: adaptive (the paper's), random (the robot's "
+                                  "trajectories from random starts), none (nothing) or sham (a "
+                                  "decoy robot's trajectories with the same counts: a control). The "
                                   "null teacher ignores explanations and runs once, with adaptive."),
     population: Optional[Path] = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
     study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),

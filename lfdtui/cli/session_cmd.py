@@ -312,9 +312,10 @@ def simulate(
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; the sessions' seeds are "
                              "spawned from it (different seeds share no participant)."),
     explainer: str = typer.Option("adaptive", "--explainer", help="What EF participants are "
-                                  "shown: adaptive (the paper's explainer) or sham (a decoy "
-                                  "robot's trajectories with the same counts and labels: a "
-                                  "control, simulation only)."),
+                                  "shown: adaptive (the paper's explainer), random (the robot's "
+                                  "trajectories from uniformly random starts), none (nothing) or "
+                                  "sham (a decoy robot's trajectories with the same counts and "
+                                  "labels: a control, simulation only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
     population: PopulationOption = None,

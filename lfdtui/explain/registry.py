@@ -5,6 +5,8 @@ policy (S,), its rollout summary with ``successful`` as the study's performance 
 says, T_u, how many to show, a per-set seed, the participant's seed, and `success_of` (that
 definition applied to any rollout summary); it returns trajectories labelled by `success_of`.
 Like the rest of `lfdtui.explain` it never needs to know which learner made the policy.
+How many it shows (k) is the study's ``explanations_shown``; an explainer's `settings` are the
+other fixed values that decide what it shows.
 """
 
 from __future__ import annotations
@@ -17,16 +19,19 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from lfdtui.explain.rollout import RolloutSummary, Trajectory
+from lfdtui.explain.rollout import RolloutSummary, Trajectory, rollout
 from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.explain.sham import DECOY_DRIFT, DECOY_REGIONS, MAX_DECOYS, sham_sample
 from lfdtui.world.dynamics import GridWorld
 
 
 class ExplainerName(StrEnum):
-    """The paper's adaptive sampler, and the sham control of simulated pilots."""
+    """The paper's adaptive sampler, its ablation (uniform random starts), showing nothing, and
+    the sham control of simulated pilots."""
 
     ADAPTIVE = "adaptive"
+    RANDOM = "random"
+    NONE = "none"
     SHAM = "sham"
 
 
@@ -38,6 +43,26 @@ def adaptive_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummar
     sample = sample_from_summary(world, policy, summary, terminals, k, seed)
     by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist()))
     return [dataclasses.replace(t, successful=bool(by_start[t.start])) for t in sample]
+
+
+def random_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
+                  terminals: frozenset[int], k: int, seed: int, participant_seed: int,
+                  success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+    """The ablation of adaptive sampling: k of the robot's own trajectories from start cells
+    drawn uniformly without replacement (seeded by `seed`), in the order drawn, labelled as
+    `summary.successful` says: neither the success ratio nor the spread is kept."""
+    rng = np.random.default_rng(seed)
+    starts = rng.choice(summary.starts, size=min(k, len(summary.starts)), replace=False)
+    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist()))
+    return [dataclasses.replace(t, successful=bool(by_start[t.start]))
+            for t in (rollout(world, policy, int(s), terminals) for s in starts)]
+
+
+def no_explanations(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
+                    terminals: frozenset[int], k: int, seed: int, participant_seed: int,
+                    success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+    """Shows nothing (an explanation step without trajectories): []."""
+    return []
 
 
 @dataclass(frozen=True)
@@ -56,6 +81,10 @@ class ExplainerSpec:
 EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType({
     ExplainerName.ADAPTIVE: ExplainerSpec(
         adaptive_sample, False, "the robot's own trajectories, adaptively sampled (the paper)"),
+    ExplainerName.RANDOM: ExplainerSpec(
+        random_sample, False, "the robot's own trajectories from uniformly random start cells "
+                              "(the ablation of adaptive sampling)"),
+    ExplainerName.NONE: ExplainerSpec(no_explanations, False, "no trajectories at all"),
     ExplainerName.SHAM: ExplainerSpec(
         sham_sample, True, "a decoy robot's trajectories with the same counts and labels "
                            "(a control for simulated pilots)",
