@@ -109,7 +109,8 @@ def test_between_arms_tests_each_metric_and_pair_like_scipy():
     for row in stats.pairwise:
         a = [r[row["metric"]] for r in between_rows() if r["arm"] == row["arm_a"]]
         b = [r[row["metric"]] for r in between_rows() if r["arm"] == row["arm_b"]]
-        scipy = sps.mannwhitneyu([v for v in a if v == v], [v for v in b if v == v])
+        scipy = sps.mannwhitneyu([v for v in a if not math.isnan(v)],
+                                 [v for v in b if not math.isnan(v)])
         assert (row["U_a"], row["p"]) == (scipy.statistic, pytest.approx(scipy.pvalue, **EXACT))
         assert row["r_rb"] == pytest.approx(2 * row["U_a"] / (row["n_a"] * row["n_b"]) - 1, **EXACT)
 
@@ -299,3 +300,12 @@ def test_the_within_tables_include_the_order_check(tmp_path):
     (order,) = read_csv(tmp_path / DESIGN_TABLE_FILES["order"])
     assert (order["test"], order["statistic"], order["effect_measure"]) == (
         "mann_whitney_by_order", "14", "r_rb")
+
+
+def test_arms_named_by_numbers_are_compared_as_their_names():
+    rows = [{"arm": arm, "score": v} for arm, values in ((1, [1, 2, 3]), (2, [4, 5, 6])) for v in values]
+    stats = between_arms(rows, [SCORE])
+    assert stats.arms == ("1", "2")
+    assert (stats.pairwise[0]["n_a"], stats.pairwise[0]["n_b"]) == (3, 3)
+    with pytest.raises(LfdError, match="^a row has no 'participant'"):
+        within_arms([{**r, "participant": None} for r in within_two()], [SCORE])

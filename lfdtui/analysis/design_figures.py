@@ -110,7 +110,8 @@ def _groups(participants: Sequence[dict], column: str, arms: Sequence[str], arm_
     """[(arm, participant ids, values)] of the arms with a finite value of `column`."""
     out = []
     for arm in arms:
-        rows = [p for p in participants if p.get(arm_column) == arm and len(clean([p.get(column)]))]
+        rows = [p for p in participants
+                if str(p.get(arm_column)) == arm and len(clean([p.get(column)]))]
         if rows:
             out.append((arm, [str(p.get(participant_column, id(p))) for p in rows],
                         clean(p.get(column) for p in rows)))

@@ -146,9 +146,9 @@ def design_arms(participants: Sequence[dict], arms: Sequence[str] | None = None,
     """The design's arms: `arms` (checked: 2-6 distinct names, each with a participant, and
     every row's arm among them) or, when None, the arms the rows name, in order of first
     appearance. LfdError (one line) for a design that cannot be analysed."""
-    named = [str(p.get(arm_column, "")) for p in participants]
-    if any(not name for name in named):
+    if any(p.get(arm_column) in (None, "") for p in participants):
         raise LfdError(f"a participant has no {arm_column!r}: every row needs its arm")
+    named = [str(p[arm_column]) for p in participants]
     found = tuple(dict.fromkeys(named))
     chosen = found if arms is None else tuple(arms)
     if len(set(chosen)) != len(chosen):
@@ -221,8 +221,8 @@ def between_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
     result = DesignStats(chosen, within=False)
     aliases = _aliases(participants, specs)
     for spec in specs:
-        values = {a: clean(p.get(spec.column, NAN) for p in participants if p[arm_column] == a)
-                  for a in chosen}
+        values = {a: clean(p.get(spec.column, NAN) for p in participants
+                           if str(p[arm_column]) == a) for a in chosen}
         kw = kruskal_wallis([values[a] for a in chosen])
         result.omnibus.append({**_metric(spec, aliases), "test": KRUSKAL_WALLIS, "n": kw["n"],
                                "df": kw["df"], "statistic": kw["H"], "p": kw["p"],
@@ -252,14 +252,14 @@ def within_blocks(participants: Sequence[dict], arms: Sequence[str], arm_column:
     naming the participant otherwise."""
     by_participant: dict[str, dict[str, dict]] = {}
     for row in participants:
-        pid = str(row.get(participant_column, ""))
+        pid = "" if row.get(participant_column) is None else str(row[participant_column])
         if not pid:
             raise LfdError(f"a row has no {participant_column!r}: a within design pairs each "
                            "participant's blocks by it")
-        blocks = by_participant.setdefault(pid, {})
-        if row[arm_column] in blocks:
-            raise LfdError(f"participant {pid!r} has two blocks of arm {row[arm_column]!r}")
-        blocks[row[arm_column]] = row
+        blocks, arm = by_participant.setdefault(pid, {}), str(row[arm_column])
+        if arm in blocks:
+            raise LfdError(f"participant {pid!r} has two blocks of arm {arm!r}")
+        blocks[arm] = row
     for pid, blocks in by_participant.items():
         if missing := [a for a in arms if a not in blocks]:
             raise LfdError(f"participant {pid!r} is missing the block of arm {missing[0]!r}")
