@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, between_arms, design_arms, friedman,
-                                     kruskal_wallis, within_arms, write_design_tables)
+from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, between_arms, design_arms, design_columns,
+                                     friedman, kruskal_wallis, within_arms, write_design_tables)
 from lfdtui.analysis.metrics import MetricSpec
 from lfdtui.analysis.stats import holm
 from lfdtui.errors import LfdError
@@ -309,3 +309,14 @@ def test_arms_named_by_numbers_are_compared_as_their_names():
     assert (stats.pairwise[0]["n_a"], stats.pairwise[0]["n_b"]) == (3, 3)
     with pytest.raises(LfdError, match="^a row has no 'participant'"):
         within_arms([{**r, "participant": None} for r in within_two()], [SCORE])
+
+
+@pytest.mark.parametrize("stats", [between_arms(between_rows(), [SCORE]),
+                                   within_arms(within_three(), [SCORE])])
+def test_every_column_written_is_documented_and_every_row_key_is_a_column(stats):
+    columns = design_columns(stats)
+    for table in ("omnibus", "pairwise", "order"):
+        names = [c[0] for c in columns[table]]
+        assert len(set(names)) == len(names) and all(len(c) == 4 and c[3] for c in columns[table])
+        rows = getattr(stats, table)
+        assert all(set(row) == set(names) for row in rows)

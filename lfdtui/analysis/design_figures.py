@@ -136,7 +136,9 @@ def design_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
               + "\n" + _p_text(omnibus[spec.column]["p"], omnibus[spec.column]["note"]) for spec in specs]
     tests = sorted({TEST_NAMES[row["test"]] for row in stats.omnibus})
     ncols = min(ncols, len(specs))
-    legend = "(x\u00a0=\u00a0mean; " + ", ".join(tests) + ": ***\u00a0p<0.001, **\u00a0p<0.01, *\u00a0p<0.05, ns)"
+    keep = "\u00a0"   # a no-break space: `_wrap` breaks lines at plain spaces only
+    legend = (f"(x{keep}={keep}mean; {', '.join(tests)}: ***{keep}p<0.001, **{keep}p<0.01, "
+              f"*{keep}p<0.05, ns)")
     heading = _wrap(f"{_shown(title)}  {legend}", _figure_width(ncols, panel_width) - 0.2, 9.5)
     with matplotlib.rc_context(RC):
         figsize, boxes = _layout(heading, titles, ncols, panel_width, size, bool(mark))

@@ -373,26 +373,109 @@ def within_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
 
 DESIGN_TABLE_FILES = {"omnibus": "design_omnibus.csv", "pairwise": "design_pairwise.csv",
                       "order": "design_order.csv"}
-_METRIC_COLUMNS = ["metric", "label", "group", "unit"]
-_TAIL = ["method", "note", "alias_of"]
+DESIGN_TABLE_PURPOSE = {
+    "omnibus": "one row per metric: the test over all arms (Kruskal-Wallis between, Friedman "
+               "within, Wilcoxon signed-rank within with 2 arms)",
+    "pairwise": "one row per metric and pair of arms: Mann-Whitney U between, Wilcoxon "
+                "signed-rank within, Holm-adjusted over the pairs of the metric",
+    "order": "one row per metric: the order-effect check of a within design",
+}
+Column = tuple[str, str, str, str]
+"""(name, type, unit, description), as `lfdtui.analysis.exports.COLUMNS` holds them."""
+_METRIC: list[Column] = [
+    ("metric", "string", "", "participants.csv column"),
+    ("label", "string", "", "metric name"),
+    ("group", "string", "", "metric group (figure)"),
+    ("unit", "string", "", "unit of the metric"),
+]
+_P: list[Column] = [
+    ("p", "number", "", "two-sided p-value"),
+    ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
+]
+_TAIL: list[Column] = [
+    ("note", "string", "", "why no test was run"),
+    ("alias_of", "string", "", "the metric whose test this row repeats (same statistic and p; "
+                               "not counted in Holm); empty for a distinct test"),
+]
+_PAIR: list[Column] = [
+    ("arm_a", "string", "", "first arm of the pair (design order)"),
+    ("arm_b", "string", "", "second arm of the pair"),
+]
+_OMNIBUS: list[Column] = [
+    ("test", "string", "", "kruskal_wallis, friedman, or wilcoxon (within, 2 arms)"),
+    ("n", "integer", "", "participants tested (within: with a value in every arm)"),
+    ("df", "integer", "", "degrees of freedom of the chi-square (arms - 1); empty for wilcoxon"),
+    ("statistic", "number", "", "Kruskal-Wallis H (tie-corrected), Friedman chi-square "
+                                "(tie-corrected) or Wilcoxon min(W+, W-)"),
+    *_P,
+    ("p_holm", "number", "", "Holm-adjusted p over the distinct metrics' omnibus tests"),
+    ("effect_size", "number", "", "epsilon^2 = H / (n - 1), Kendall's W = chi2 / (n (k - 1)), "
+                                  "or r_rb (+ = first arm higher)"),
+    ("effect_measure", "string", "", "epsilon_squared, kendall_w or r_rb"),
+    ("method", "string", "", "asymptotic (chi-square), or the Wilcoxon test's method"),
+    *_TAIL,
+]
+_BETWEEN_PAIR: list[Column] = [
+    *_PAIR,
+    ("n_a", "integer", "", "participants of arm a with a value"),
+    ("n_b", "integer", "", "participants of arm b with a value"),
+    ("median_a", "number", "", "arm a median"),
+    ("median_b", "number", "", "arm b median"),
+    ("U_a", "number", "", "Mann-Whitney U of arm a (pairs with a higher, ties 1/2)"),
+    ("U_b", "number", "", "n_a * n_b - U_a"),
+    ("z", "number", "", "normal-approximation Z (tie-corrected, no continuity correction); "
+                        "+ = arm a higher"),
+    *_P,
+    ("p_holm", "number", "", "Holm-adjusted p over the pairs of this metric"),
+    ("r_rb", "number", "", "rank-biserial correlation 2U_a/(n_a n_b) - 1; + = arm a higher"),
+    ("r_z", "number", "", "effect size r = Z / sqrt(n_a + n_b)"),
+    ("method", "string", "", "exact or asymptotic p-value"),
+    *_TAIL,
+]
+_WITHIN_PAIR: list[Column] = [
+    *_PAIR,
+    ("n_pairs", "integer", "", "participants with a value in both arms"),
+    ("n_nonzero", "integer", "", "pairs with a non-zero difference a - b"),
+    ("median_a", "number", "", "arm a median over the pairs"),
+    ("median_b", "number", "", "arm b median over the pairs"),
+    ("W", "number", "", "Wilcoxon statistic min(W+, W-)"),
+    ("W_plus", "number", "", "rank sum of the pairs with a > b"),
+    ("W_minus", "number", "", "rank sum of the pairs with a < b"),
+    ("z", "number", "", "normal-approximation Z (asymptotic method only)"),
+    *_P,
+    ("p_holm", "number", "", "Holm-adjusted p over the pairs of this metric"),
+    ("r_rb", "number", "", "matched-pairs rank-biserial (W+ - W-)/(W+ + W-); + = arm a higher"),
+    ("method", "string", "", "exact, exact permutation (ties/zeros, n<=13) or asymptotic"),
+    ("zero_method", "string", "", "zero differences: wilcox (dropped) or pratt (ranked, then left out)"),
+    *_TAIL,
+]
+_ORDER: list[Column] = [
+    ("test", "string", "", "mann_whitney_by_order (2 arms: the difference a - b, first-arm-a "
+                           "participants vs first-arm-b) or friedman_by_block (values by block position)"),
+    ("groups", "string", "", "the groups compared, in order"),
+    ("n", "integer", "", "participants tested"),
+    ("n_groups", "string", "", "participants per order group (mann_whitney_by_order)"),
+    ("statistic", "number", "", "U of the first group, or the Friedman chi-square"),
+    *_P,
+    ("p_holm", "number", "", "Holm-adjusted p over the distinct metrics' order checks"),
+    ("effect_size", "number", "", "r_rb (+ = the first group's difference higher) or Kendall's W"),
+    ("effect_measure", "string", "", "r_rb or kendall_w"),
+    ("method", "string", "", "exact or asymptotic p-value"),
+    *_TAIL,
+]
 
 
-def design_columns(stats: DesignStats) -> dict[str, list[str]]:
-    """The columns of each table of `stats` (`DESIGN_TABLE_FILES`), in order: the omnibus
-    table ends with ``n_<arm>``, ``median_<arm>``, ``iqr_<arm>`` per arm."""
-    per_arm = [f"{kind}_{arm}" for arm in stats.arms for kind in ("n", "median", "iqr")]
-    result = ["p", "stars", "p_holm"]
-    if stats.within:
-        pairwise = ["arm_a", "arm_b", "n_pairs", "n_nonzero", "median_a", "median_b", "W", "W_plus",
-                    "W_minus", "z", *result, "r_rb", "method", "zero_method", "note", "alias_of"]
-    else:
-        pairwise = ["arm_a", "arm_b", "n_a", "n_b", "median_a", "median_b", "U_a", "U_b", "z",
-                    *result, "r_rb", "r_z", *_TAIL]
-    return {"omnibus": [*_METRIC_COLUMNS, "test", "n", "df", "statistic", *result, "effect_size",
-                        "effect_measure", *_TAIL, *per_arm],
-            "pairwise": [*_METRIC_COLUMNS, *pairwise],
-            "order": [*_METRIC_COLUMNS, "test", "groups", "n", "n_groups", "statistic", *result,
-                      "effect_size", "effect_measure", *_TAIL]}
+def design_columns(stats: DesignStats) -> dict[str, list[Column]]:
+    """The columns of each table of `stats` (keys of `DESIGN_TABLE_FILES`), in order, with
+    type, unit and description for the data dictionary: the omnibus table ends with
+    ``n_<arm>``, ``median_<arm>``, ``iqr_<arm>`` per arm."""
+    per_arm = [column for arm in stats.arms for column in (
+        (f"n_{arm}", "integer", "", f"participants of arm {arm} with a value"),
+        (f"median_{arm}", "number", "", f"arm {arm} median"),
+        (f"iqr_{arm}", "number", "", f"arm {arm} interquartile range"))]
+    return {"omnibus": [*_METRIC, *_OMNIBUS, *per_arm],
+            "pairwise": [*_METRIC, *(_WITHIN_PAIR if stats.within else _BETWEEN_PAIR)],
+            "order": [*_METRIC, *_ORDER]}
 
 
 def write_design_tables(folder: Path, stats: DesignStats) -> dict[str, tuple[Path, int]]:
@@ -404,6 +487,8 @@ def write_design_tables(folder: Path, stats: DesignStats) -> dict[str, tuple[Pat
     tables = {"omnibus": stats.omnibus, "pairwise": stats.pairwise}
     if stats.order:
         tables["order"] = stats.order
-    return {name: (folder / DESIGN_TABLE_FILES[name],
-                   write_csv(folder / DESIGN_TABLE_FILES[name], rows, columns[name]))
-            for name, rows in tables.items()}
+    written = {}
+    for name, rows in tables.items():
+        path = folder / DESIGN_TABLE_FILES[name]
+        written[name] = (path, write_csv(path, rows, [c[0] for c in columns[name]]))
+    return written
