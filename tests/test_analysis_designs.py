@@ -24,8 +24,8 @@ from scipy import stats as sps
 
 from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, between_arms, design_arms, design_columns,
                                      friedman, kruskal_wallis, within_arms, write_design_tables)
-from lfdtui.analysis.metrics import MetricSpec
-from lfdtui.analysis.stats import holm
+from lfdtui.analysis.metrics import MetricSpec, metric_specs
+from lfdtui.analysis.stats import analyse, holm
 from lfdtui.errors import LfdError
 
 EXACT = {"rel": 1e-12, "abs": 0}
@@ -320,3 +320,26 @@ def test_every_column_written_is_documented_and_every_row_key_is_a_column(stats)
         assert len(set(names)) == len(names) and all(len(c) == 4 and c[3] for c in columns[table])
         rows = getattr(stats, table)
         assert all(set(row) == set(names) for row in rows)
+
+
+def test_two_arms_between_repeat_the_ef_vs_nf_tests_of_the_study_analysis():
+    """The pairwise test of a two-arm design is `stats.analyse`'s Mann-Whitney row for row,
+    aliases included (its Holm family differs: the pairs of a metric, here one)."""
+    def person(condition, perf, demos):
+        return {"condition": condition, "final_performance": perf, "final_performance_t_u": perf,
+                "performance_definition": "t_u", "n_demonstrations": demos,
+                "teaching_efficiency": perf / demos}
+    people = ([person("ef", p, d) for p, d in [(100, 10), (90, 15), (100, 20), (80, 10), (95, 25)]]
+              + [person("nf", p, d) for p, d in [(60, 50), (80, 45), (90, 50), (70, 30)]])
+    specs = [s for s in metric_specs() if s.column in people[0]]
+    study = {row["metric"]: row for row in analyse(people, specs).mann_whitney}
+    design = between_arms(people, specs, arms=("ef", "nf"), arm_column="condition")
+    assert [row["metric"] for row in design.pairwise] == list(study)
+    for row in design.pairwise:
+        theirs = study[row["metric"]]
+        assert (row["U_a"], row["U_b"], row["z"], row["p"], row["r_rb"], row["r_z"], row["method"],
+                row["alias_of"]) == (theirs["U_ef"], theirs["U_nf"], theirs["z"], theirs["p"],
+                                     theirs["r_rb"], theirs["r_z"], theirs["method"], theirs["alias_of"])
+        assert row["p_holm"] == (study[row["alias_of"]] if row["alias_of"] else theirs)["p"]
+    assert {row["metric"]: row["alias_of"] for row in design.omnibus}["final_performance"] == \
+        "final_performance_t_u"
