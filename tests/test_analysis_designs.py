@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, between_arms, design_arms, design_columns,
-                                     friedman, kruskal_wallis, within_arms, write_design_tables)
+from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, DESIGN_TABLE_PURPOSE, between_arms,
+                                     design_arms, design_columns, friedman, kruskal_wallis,
+                                     within_arms, write_design_tables)
 from lfdtui.analysis.metrics import MetricSpec, metric_specs
 from lfdtui.analysis.stats import analyse, holm
 from lfdtui.errors import LfdError
@@ -315,6 +316,7 @@ def test_arms_named_by_numbers_are_compared_as_their_names():
                                    within_arms(within_three(), [SCORE])])
 def test_every_column_written_is_documented_and_every_row_key_is_a_column(stats):
     columns = design_columns(stats)
+    assert set(columns) == set(DESIGN_TABLE_FILES) == set(DESIGN_TABLE_PURPOSE)
     for table in ("omnibus", "pairwise", "order"):
         names = [c[0] for c in columns[table]]
         assert len(set(names)) == len(names) and all(len(c) == 4 and c[3] for c in columns[table])
