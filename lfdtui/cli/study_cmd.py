@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Optional
 
@@ -100,12 +101,37 @@ def check(
     if online or served_by_link(config):
         for line in in_room_warnings(config, str(where)):
             typer.echo(plain(line), err=True)
-    table = budget_table(config)
+    lowest = min(_checked_budgets(config, file, where, key, map_name)
+                 for key, map_name in study_maps(config))
+    maps = ", ".join(m for _, m in study_maps(config))
+    design = (f", within design of {config.design.count} blocks ({config.design.order} orders)"
+              if config.design else "")
+    typer.echo(plain(f"ok: study {config.name!r} ({where}): map{'s' if design else ''} {maps}, "
+                     f"learner {config.learner}, {config.demos_per_set} demonstrations per set, "
+                     f"{config.min_sets} to {config.max_sets} sets, condition {config.condition}"
+                     f"{design}, performance {config.performance}, budget rule "
+                     f"{config.budget.rule} (every start has at least {lowest:.0%}); "
+                     f"sha256 {config.sha256[:12]}"))
+
+
+def study_maps(config: StudyConfig) -> list[tuple[str, str]]:
+    """(study file key, map) of every map the study's participants teach on: world.map, or
+    a within design's block maps."""
+    if config.design is None:
+        return [("world.map", config.map)]
+    return [(f"design.blocks[{i}].map", b.map) for i, b in enumerate(config.design.blocks)]
+
+
+def _checked_budgets(config: StudyConfig, file, where, key: str, map_name: str) -> float:
+    """The lowest chance of any start on `map_name` (set by `key`); exit 1 with the error
+    when a start is below min_chance."""
+    table = budget_table(replace(config, map=map_name))
     low = table.below_floor()
     if len(low):
         cells = ", ".join(f"{tuple(table.world.map.cell(int(s)))} {table.chance[s]:.1%}"
                           for s in low)
-        typer.echo(plain(f"error: {where}: budget: {len(low)} start(s) below min_chance "
+        on = "" if key == "world.map" else f" on {key} {map_name}"
+        typer.echo(plain(f"error: {where}: budget: {len(low)} start(s){on} below min_chance "
                          f"{config.budget.min_chance:.0%} (the chance of reaching the target "
                          f"within the budget, driving optimally): {cells}"), err=True)
         typer.echo(plain("hint: raise budget.preferred_reach, slack or extra, or change "
@@ -113,13 +139,7 @@ def check(
                          + (f" {file}" if file else "")),
                    err=True)
         raise typer.Exit(1)
-    typer.echo(plain(f"ok: study {config.name!r} ({where}): map {config.map}, learner "
-                     f"{config.learner}, {config.demos_per_set} demonstrations per set, "
-                     f"{config.min_sets} to {config.max_sets} sets, condition {config.condition}, "
-                     f"performance {config.performance}, budget rule {config.budget.rule} "
-                     f"(every start has at least "
-                     f"{table.chance[table.world.start_states].min():.0%}); "
-                     f"sha256 {config.sha256[:12]}"))
+    return float(table.chance[table.world.start_states].min())
 
 
 def budget_table(config: StudyConfig) -> BudgetTable:

@@ -39,6 +39,7 @@ from typing import Any
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
+from lfdtui.study.design import WithinDesign, check_block_size, parse_design
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
@@ -74,6 +75,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
               "after_predictions"),
     "completion": ("code", "redirect_url"),
     "platform": ("parameters",),
+    "design": ("kind", "blocks", "order"),
 }
 """Every allowed key, by TOML table."""
 
@@ -232,6 +234,9 @@ class StudyConfig:
     block_size: int = DEFAULT_BLOCK_SIZE
     """How ``auto`` balances (`ASSIGNMENT_RULES`) and the permuted blocks' size; a logged study
     without them ran alternation."""
+    design: WithinDesign | None = None
+    """A within-participant design (`lfdtui.study.design`); None: between participants (then
+    not logged, so a between study's record is as before designs existed)."""
 
     @property
     def sha256(self) -> str:
@@ -245,7 +250,7 @@ class StudyConfig:
         """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
-            if f.name == "text" and not include_text:
+            if (f.name == "text" and not include_text) or (f.name == "design" and self.design is None):
                 continue
             out[f.name] = _jsonable(getattr(self, f.name))
         out["sha256"] = self.sha256
@@ -271,6 +276,8 @@ class StudyConfig:
             if "platform_parameters" in kwargs:
                 kwargs["platform_parameters"] = tuple(kwargs["platform_parameters"])
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
+            if kwargs.get("design") is not None:
+                kwargs["design"] = WithinDesign.from_dict(kwargs["design"])
             return cls(budget=BudgetRule(**data["budget"]),
                        practice=PracticeConfig(**data["practice"]),
                        texts=Texts(**texts), **kwargs)
@@ -315,7 +322,7 @@ def default_study() -> StudyConfig:
     return load_study(None)
 
 
-EXAMPLE_STUDIES = ("online",)
+EXAMPLE_STUDIES = ("online", "within-ef-nf")
 """Packaged example studies a ``--study`` may name instead of a file (``data/NAME.toml``)."""
 
 
@@ -409,8 +416,11 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
                                                v.at("practice.map")),
                               policy=v.choice("practice.policy", PRACTICE_POLICIES))
     texts = _texts(v, _placeholder_values(protocol, slip, budget, display))
+    design = _design(v, folder, condition, assignment, block_size)
     if check_maps:
         _check_maps(v, map_name, practice.map, protocol)
+        for index, block in enumerate(design.blocks if design else ()):
+            _check_maps(v, block.map, practice.map, protocol, f"design.blocks[{index}].map")
     completion_code, completion_url = _completion(v)
     return StudyConfig(
         completion_code=completion_code, completion_url=completion_url,
@@ -419,8 +429,23 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         learner_settings=settings, **protocol, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
         **display,
-        assignment=assignment, block_size=block_size,
+        assignment=assignment, block_size=block_size, design=design,
     )
+
+
+def _design(v: "_Validator", folder: Path | None, condition: str, assignment: str,
+            block_size: int) -> WithinDesign | None:
+    """``[design]`` (`lfdtui.study.design`): None between participants. A within design's
+    sessions take their condition from the block, so ``study.condition`` must be auto."""
+    table = v.get("design")
+    if not isinstance(table, dict):
+        raise v.fail("design", f"must be a table [design], got {_kind(table)}")
+    design = parse_design(table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)))
+    if design is not None and condition != "auto":
+        raise v.fail("study.condition", f"{condition!r}: a within design's blocks name their "
+                     "conditions", hint='set condition = "auto" (the order is balanced)')
+    check_block_size(design, assignment, block_size, v.fail)
+    return design
 
 
 MAX_BLOCK_SIZE = 1000
@@ -517,10 +542,11 @@ def _texts(v: "_Validator", values: dict) -> Texts:
     )
 
 
-def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict) -> None:
-    """Both maps load, and the task map has a start cell for every prediction and
-    explanation a set asks for."""
-    grid_map = _check_map(map_name, f"{v.where}: world.map")
+def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict,
+                map_key: str = "world.map") -> None:
+    """Both maps load, and the task map (set by `map_key`) has a start cell for every
+    prediction and explanation a set asks for."""
+    grid_map = _check_map(map_name, f"{v.where}: {map_key}")
     _check_map(practice_map, f"{v.where}: practice.map")
     n_starts = len(grid_map.start_states)
     for key, field_name in (("protocol.action_predictions", "action_predictions"),
