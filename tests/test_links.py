@@ -16,6 +16,7 @@ from lfdtui.study.config import StudyConfig, default_study, study_from_text
 from lfdtui.study.engine import completion_of
 from lfdtui.study.links import (ALPHABET, TOKEN_CHARS, LinkStore, display_code, new_token,
                                 normalise_code, token_hash)
+from lfdtui.study.schema import LOG_SCHEMA_VERSION
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
@@ -151,7 +152,7 @@ def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_STUDY)
     path = run_simulated_session(config, tmp_path, "C1", "ef", seed=3)
     log = read_log(path)
-    assert log.header["schema"] == 3 and "entry" not in log.header   # lfdtui run: no entry
+    assert log.header["schema"] == LOG_SCHEMA_VERSION and "entry" not in log.header   # lfdtui run: no entry
     kinds = [e["type"] for e in log.events]
     [completion] = [e for e in log.events if e["type"] == "completion"]
     assert completion["code"] == "DONE1" and "redirect_url" not in completion

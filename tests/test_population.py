@@ -23,6 +23,7 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger, next_condition
 from lfdtui.study.log import SessionLog, read_log
 from lfdtui.study.session import Session, replay
+from lfdtui.study.schema import LOG_SCHEMA_VERSION
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
@@ -119,7 +120,7 @@ def test_simulated_log_header_clock_and_replay(tmp_path, config):
     path = run_simulated_session(config, tmp_path, "sim-5-000", "ef", 5, "adaptive", population=people)
     log = read_log(path)
     header = log.header
-    assert header["schema"] == 3 and header["simulated"] is True and header["learner_warm_start"] is True
+    assert header["schema"] == LOG_SCHEMA_VERSION and header["simulated"] is True and header["learner_warm_start"] is True
     assert header["teacher"] == {"name": "adaptive", "population": "default",
                                  "population_sha256": people.sha256, "parameters": people.draw(5)}
     moves = [e for e in log.events if e["type"] == "move"]

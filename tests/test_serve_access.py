@@ -19,6 +19,7 @@ import pytest
 
 from lfdtui.study.links import LinkStore, display_code
 from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.schema import LOG_SCHEMA_VERSION
 from test_serve import Tab, free_port, wait_for_port
 from test_ssh import STUDY as SSH_STUDY
 
@@ -209,7 +210,7 @@ async def test_a_link_starts_resumes_and_shows_its_end_again(rig_factory):
     await _link_lifecycle(rig)
     [path] = find_sessions(rig.sessions, "P01")
     log = read_log(path)
-    assert log.header["entry"] == "link" and log.header["schema"] == 3
+    assert log.header["entry"] == "link" and log.header["schema"] == LOG_SCHEMA_VERSION
     assert "platform_parameters" not in log.header
     kinds = [e["type"] for e in log.events]
     assert kinds.count("resumed") == 1 and log.events[-1]["how"] == "completed"

@@ -55,7 +55,7 @@ def test_header_fields(tmp_path):
                             terminal_size=(100, 30))
     session.close()
     header = read_log(session.path).header
-    assert header["type"] == "header" and header["schema"] == LOG_SCHEMA_VERSION == 3
+    assert header["type"] == "header" and header["schema"] == LOG_SCHEMA_VERSION == 4
     assert header["versions"] == {"lfdtui": lfdtui.__version__,
                                   "python": platform.python_version(),
                                   "numpy": numpy.__version__, "scipy": scipy.__version__}

@@ -30,6 +30,10 @@ lock. A corrupt ledger (also one record without a key the code reads, or with a 
 wrong type: see `REQUIRED`) is an error naming the file and the record; it is never reset. A
 folder where the lock cannot be taken (read-only, full) is an error naming the folder.
 
+A within design's sessions (`lfdtui.study.design`) have a record per block: ``"block"`` (its
+1-based number) and ``"order"`` (the participant's order number, balanced over the design's
+orders when block 1 is assigned, `assign_block`, and kept for every later block).
+
 Optional record keys (read as absent in older ledgers): ``"log"``, the file name of the
 session's log, written in the same step as the assignment (before the log exists), and
 ``"lines"`` / ``"last_hash"``, the number of lines of that log and the chain hash of its
@@ -127,6 +131,44 @@ class Ledger:
             records.append(record)
             self._save(records)
         return record["condition"]
+
+    def assign_block(self, participant_id: str, design, block: int, log_name: str | None = None,
+                     rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE,
+                     batch: str | None = None) -> tuple[int, str]:
+        """Record block `block` (1-based) of `participant_id` in a within `design`
+        (`lfdtui.study.design.WithinDesign`); returns (order number, the block's condition).
+        The participant's first record gets the order, balanced over the design's orders by
+        `rule` (`lfdtui.study.design`); every later record keeps it. Ghosts are dropped first."""
+        from lfdtui.study.design import alternation_order, permuted_block_order
+
+        check_participant_id(participant_id)
+        with self._locked():
+            loaded = self._load()
+            own = participant_id if log_name is not None else None
+            records = [r for r in loaded if not self.is_ghost(r, own)]
+            ordered = [r for r in loaded if r["participant"] == participant_id and "order" in r]
+            record: dict = {"participant": participant_id, "mode": "auto", "block": block}
+            if ordered:   # a ghost's order too: a restarted participant keeps the order
+                record["order"] = ordered[-1]["order"]
+                if ordered[-1] not in records:
+                    record.update({k: ordered[-1][k] for k in ("rule", "block_size", "slot")
+                                   if k in ordered[-1]})
+            elif rule == "permuted_blocks":
+                slot = next_slot(records)
+                record.update(rule=rule, block_size=block_size, slot=slot, order=permuted_block_order(
+                    self._secret(), block_size, slot, len(design.orders)))
+            else:
+                record.update(rule=rule, order=alternation_order(
+                    [r for r in records if r.get("block") == 1], len(design.orders)))
+            record["condition"] = design.block_at(record["order"], block).condition
+            record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
+            if log_name is not None:
+                record["log"] = log_name
+            elif batch is not None:
+                record["batch"] = batch
+            records.append(record)
+            self._save(records)
+        return record["order"], record["condition"]
 
     def attach_log(self, participant_id: str, condition: str, log_name: str) -> str:
         """Name `log_name` in the latest record of `participant_id`, a reservation made by
@@ -471,6 +513,8 @@ OPTIONAL: dict[str, Field] = {
     "slot": (is_count, "a slot number"),
     "batch": (lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
               "a batch name (32 hexadecimal digits)"),
+    "order": (is_count, "an order number (within designs)"),
+    "block": (lambda v: is_count(v) and v >= 1, "a block number from 1 (within designs)"),
 }
 """A record's keys: the required ones are read from every record; an optional one may be
 absent or null."""

@@ -77,8 +77,10 @@ def parse_utc(text: str) -> datetime:
     return moment.astimezone(timezone.utc)
 
 
-def session_file_name(participant_id: str, study_name: str, started_utc: datetime) -> str:
-    """``P01_default_20261212T231500Z.jsonl`` (PsychoPy-style participant_study_time)."""
+def session_file_name(participant_id: str, study_name: str, started_utc: datetime,
+                      block: int | None = None) -> str:
+    """``P01_default_20261212T231500Z.jsonl`` (PsychoPy-style participant_study_time); block 2
+    of a within design: ``P01_default_b2_20261212T231500Z.jsonl``."""
     check_participant_id(participant_id)
     if not isinstance(study_name, str) or not NAME_PATTERN.fullmatch(study_name):
         raise LfdError(f"study name {study_name!r} cannot be used in a file name",
@@ -86,7 +88,17 @@ def session_file_name(participant_id: str, study_name: str, started_utc: datetim
     if started_utc.tzinfo is None:
         started_utc = started_utc.replace(tzinfo=timezone.utc)
     stamp = started_utc.astimezone(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    return f"{participant_id}_{study_name}_{stamp}.jsonl"
+    part = "" if block is None else f"b{int(block)}_"
+    return f"{participant_id}_{study_name}_{part}{stamp}.jsonl"
+
+
+def log_file_name(header: dict) -> str:
+    """The file name a log `header` gives (`session_file_name`, with its block's number);
+    raises LfdError, KeyError, TypeError or ValueError for a header without those fields."""
+    from lfdtui.study.design import block_index
+
+    return session_file_name(header["participant"], header["study_name"],
+                             parse_utc(header["started_utc"]), block_index(header))
 
 
 # --------------------------------------------------------------------------- header
@@ -370,8 +382,7 @@ class SessionWriter:
         problems = _schema_problems(record, "header")
         if problems:
             raise ValueError("invalid session header: " + "; ".join(problems))
-        name = session_file_name(record["participant"], record["study_name"],
-                                 parse_utc(record["started_utc"]))
+        name = log_file_name(record)
         line = encode_line(record)
         too_long = _unreadable(line, 0)
         if too_long:
@@ -877,8 +888,7 @@ def _misnamed(log: SessionLog) -> str | None:
     """Why the file name is not the one its header gives (`session_file_name`), or None."""
     header = log.header
     try:
-        expected = session_file_name(header["participant"], header["study_name"],
-                                     parse_utc(header["started_utc"]))
+        expected = log_file_name(header)
     except (LfdError, KeyError, TypeError, ValueError, AttributeError):
         return None  # the header's own problems are reported by the schema check
     if log.path.name == expected:

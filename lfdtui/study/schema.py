@@ -5,8 +5,10 @@ log has it (`as_schema`, for resuming and replaying old logs).
 Schema 2 added the hash chain (``chain`` in the header, ``prev`` on every event), the study
 keys of `SCHEMA1_PROTOCOL` and the learned-record keys of `SCHEMA2_KEYS`; schema 3 adds the
 learner settings in `SCHEMA3_LEARNER` to every learned record's ``learner_settings`` (with new
-defaults). Logs of schemas 1 and 2 are still read, checked, replayed and analysed. This is the
-only module that reads a record's ``schema`` number.
+defaults); schema 4 adds the header's ``block`` record of a within-participant design's block
+(`lfdtui.study.design.block_header`; a header without it is a between-participants session, as
+every older log is). Logs of schemas 1, 2 and 3 are still read, checked, replayed and analysed.
+This is the only module that reads a record's ``schema`` number.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import copy
 
 from lfdtui.study.vocab import EventType, PerformanceDefinition
 
-LOG_SCHEMA_VERSION = 3
+LOG_SCHEMA_VERSION = 4
 """The schema every new log is written with."""
 SCHEMA_VERSIONS: tuple[int, ...] = tuple(range(1, LOG_SCHEMA_VERSION + 1))
 """Every schema this lfdtui reads."""
@@ -120,6 +122,7 @@ def generated_json_schema(schema: dict) -> dict:
     set from them: its title and the header's version list (`SCHEMA_VERSIONS`), the chain's
     algorithms, the assignment rules and the name patterns (`lfdtui.study.vocab`)."""
     from lfdtui.study.chain import KEYED, PLAIN
+    from lfdtui.study.design import WITHIN
     from lfdtui.study.vocab import ASSIGNMENT_RULES, NAME_REGEX
 
     out = copy.deepcopy(schema)
@@ -131,6 +134,7 @@ def generated_json_schema(schema: dict) -> dict:
     header["chain"]["properties"]["alg"]["enum"] = [PLAIN, KEYED]
     header["assignment"]["properties"]["rule"]["enum"] = list(ASSIGNMENT_RULES)
     header["participant"]["pattern"] = f"^{NAME_REGEX}$"
+    header["block"]["properties"]["design"]["enum"] = [WITHIN]
     header["platform_parameters"]["additionalProperties"]["pattern"] = f"^{NAME_REGEX}$"
     return out
 

@@ -18,6 +18,7 @@ from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
+from lfdtui.study.design import block_config, block_header, block_index
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
@@ -27,7 +28,7 @@ from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
 from lfdtui.study.schema import schema_of
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
-                              find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
+                              find_sessions, latest_session, log_file_name, make_header, read_header, read_log,
                               session_file_name, utc_now)
 from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
 
@@ -105,7 +106,7 @@ class Session:
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
               kernel: str | None = None, write_once: bool = False,
-              explainer: str = DEFAULT_EXPLAINER) -> "Session":
+              explainer: str = DEFAULT_EXPLAINER, block: int | None = None) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -122,9 +123,14 @@ class Session:
         log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
         learns its chain head and completion then. `explainer`
         (`lfdtui.explain.registry`) picks the explanatory trajectories; a simulation-only one
-        is refused unless `header_extra` says the session is simulated.
+        is refused unless `header_extra` says the session is simulated. `block` (1-based; a
+        within design's study only, where it defaults to 1) is the block this session is: its
+        order assigned by the ledger at block 1 (`Ledger.assign_block`), its map the block's,
+        its header's ``block`` record naming it (`lfdtui.study.design`); the earlier blocks'
+        logs may exist, a log of this block or a later one may not.
         """
         participant = check_participant_id(participant)
+        block = _check_block(config, block, condition, assigned)
         try:
             check_explainer(explainer, (header_extra or {}).get("simulated") is True)
         except ValueError as exc:
@@ -132,20 +138,29 @@ class Session:
         sessions_dir = Path(sessions_dir)
         if condition not in ASSIGNMENT_MODES:
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
-        _refuse_existing(sessions_dir, participant)
+        _refuse_existing(sessions_dir, participant, block)
         seed = secrets.randbits(63) if seed is None else int(seed)
-        map_text = config.load_map().text
+        map_text = config.load_map().text if block is None else None
         practice_text = config.load_practice_map().text
         check_folder_writable(sessions_dir)  # a read-only or full folder assigns nobody
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            _refuse_existing(sessions_dir, participant)  # again, now that nobody else can start it
+            _refuse_existing(sessions_dir, participant, block)  # again, now that nobody else can
             started = utc_now()
             ledger = Ledger(sessions_dir)
-            log_name = session_file_name(participant, config.name, started)
-            given = _assign(ledger, participant, log_name, condition, assigned, config)
+            log_name = session_file_name(participant, config.name, started, block)
+            study = config
+            if block is None:
+                given = _assign(ledger, participant, log_name, condition, assigned, config)
+            else:
+                order, given = _assign_block(ledger, participant, log_name, block, config)
             try:  # the engine and the log, with the condition the ledger gave
-                engine = StudyEngine(config, given, seed, map_text, practice_text,
+                if block is not None:   # the block's map, from the order just assigned
+                    study = block_config(config, order, block)
+                    map_text = study.load_map().text
+                    header_extra = {**(header_extra or {}),
+                                    "block": block_header(config.design, order, block)}
+                engine = StudyEngine(study, given, seed, map_text, practice_text,
                                      warm_start=warm_start, kernel=kernel,
                                      explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
@@ -153,7 +168,7 @@ class Session:
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
-                header = make_header(participant, config, given, seed, map_text,
+                header = make_header(participant, study, given, seed, map_text,
                                      terminal_size=terminal_size, started_utc=started,
                                      condition_mode=condition, practice_map_text=practice_text,
                                      **extra)
@@ -316,6 +331,25 @@ class Session:
         return session, notes
 
 
+def completed_blocks(sessions_dir: Path, participant: str) -> set[int]:
+    """The block numbers of `participant`'s within-design logs that ended completed."""
+    done = set()
+    for path in find_sessions(sessions_dir, participant):
+        index = block_index(read_header(path) or {})
+        if index is not None and _ended_how(path) == SessionEnd.COMPLETED:
+            done.add(index)
+    return done
+
+
+def _ended_how(path: Path) -> str | None:
+    """How a log's last ``end`` record says it ended (None: no end, or unreadable)."""
+    try:
+        ends = [e for e in read_log(path).events if e["type"] == EventType.END]
+    except LfdError:
+        return None
+    return ends[-1].get("how") if ends else None
+
+
 def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None, list[str]]:
     """The log of `participant` to resume, and notes on logs passed over.
 
@@ -330,8 +364,7 @@ def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None,
     for path in find_sessions(sessions_dir, participant):
         header = read_header(path) or {}
         try:
-            expected = session_file_name(participant, header["study_name"],
-                                         parse_utc(header["started_utc"]))
+            expected = log_file_name({**header, "participant": participant})
         except (LfdError, KeyError, TypeError, ValueError):
             expected = None
         if path.name != expected:
@@ -394,8 +427,32 @@ class ReadOnlySession:
         pass
 
 
-def _refuse_existing(sessions_dir: Path, participant: str) -> None:
+def _check_block(config: StudyConfig, block: int | None, condition: str,
+                 assigned: str | None) -> int | None:
+    """The block a new session is: None between participants, `block` (default 1) of a
+    within design. LfdError for a block the study does not have."""
+    if config.design is None:
+        if block is not None:
+            raise LfdError(f"study {config.name!r} has no blocks (it is between participants)")
+        return None
+    block = 1 if block is None else block
+    if not 1 <= block <= config.design.count:
+        raise LfdError(f"study {config.name!r} has blocks 1 to {config.design.count}, not {block}")
+    if condition != "auto" or assigned is not None:
+        raise LfdError(f"a within design's blocks take their conditions from the order, not "
+                       f"{condition if assigned is None else assigned!r}", hint="use condition auto")
+    return block
+
+
+def _refuse_existing(sessions_dir: Path, participant: str, block: int | None = None) -> None:
+    """LfdError when `participant` has a session already (for block `block` of a within
+    design: a log of this block or a later one)."""
     existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
+    if block is not None and block > 1:
+        if block - 1 not in completed_blocks(sessions_dir, participant):
+            raise LfdError(f"participant {participant!r} has not completed block {block - 1}",
+                           hint=f"block {block} starts once block {block - 1} is completed")
+        existing = [p for p in existing if (block_index(read_header(p) or {}) or 1) >= block]
     if existing:
         raise LfdError(f"participant {participant!r} already has a session",
                        where=str(existing[-1]),
@@ -410,13 +467,27 @@ def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
     lock. Ghosts of this participant (a previous start killed before its header) are
     reconciled first: their assignment is replaced, not counted again, and a log file
     without one complete line is removed."""
-    for record in ledger.records():
-        if record["participant"] == participant and ledger.is_ghost(record, own=participant):
-            _remove_never_started(ledger.sessions_dir / record["log"])
+    _reconcile_ghosts(ledger, participant)
     if assigned is None:
         return ledger.assign(participant, mode, log_name=log_name, rule=config.assignment,
                              block_size=config.block_size)
     return ledger.attach_log(participant, assigned, log_name)
+
+
+def _reconcile_ghosts(ledger: Ledger, participant: str) -> None:
+    """Remove the never-started log files of `participant`'s ghost records."""
+    for record in ledger.records():
+        if record["participant"] == participant and ledger.is_ghost(record, own=participant):
+            _remove_never_started(ledger.sessions_dir / record["log"])
+
+
+def _assign_block(ledger: Ledger, participant: str, log_name: str, block: int,
+                  config: StudyConfig) -> tuple[int, str]:
+    """(order number, condition) of block `block` of `participant`'s within design, its log
+    to be `log_name` (`Ledger.assign_block`; ghosts reconciled as `_assign` does)."""
+    _reconcile_ghosts(ledger, participant)
+    return ledger.assign_block(participant, config.design, block, log_name=log_name,
+                               rule=config.assignment, block_size=config.block_size)
 
 
 def _assignment_of(record: dict | None, config: StudyConfig) -> dict:
