@@ -43,7 +43,8 @@ def run(
     folder = sessions_folder(sessions)
     if participant is not None:
         check_participant_id(participant)
-        problem = existing_session_problem(folder, participant)
+        problem = (within_problem(folder, participant, config) if config.design is not None
+                   else existing_session_problem(folder, participant))
         if problem:
             raise LfdError(problem, where=str(folder))
     check_folder_writable(folder)  # refuse a read-only or full folder before the app opens
@@ -56,3 +57,13 @@ def run(
     run_new(config, folder, participant, assignment_mode(condition, config.condition), seed,
             ascii_only or wants_ascii(),   # a kiosk tab of `lfdtui serve --open`: entry kiosk
             header_extra={"entry": "kiosk"} if served() else None)
+
+
+def within_problem(folder: Path, participant: str, config) -> str | None:
+    """Why `lfdtui run` does not start `participant`'s next block of a within design (a block
+    to resume, or their part is over), or None."""
+    from lfdtui.study.blocks import block_state, state_problem
+    from lfdtui.study.session import resume_command
+
+    return state_problem(block_state(folder, participant, config), participant,
+                         resume_command(participant, folder, config.source))

@@ -169,9 +169,16 @@ def resume(
     if teacher:
         _resume_with_teacher(folder, participant, config, teacher, population)
         return
-    if _resumable(folder, participant):   # else Session.resume says why not
-        check_statement_filled(config, study, pilot)
-    session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
+    if _resumable(folder, participant) or _next_block(folder, participant, config):
+        check_statement_filled(config, study, pilot)   # else Session.resume says why not
+    if _next_block(folder, participant, config):   # a within design, between two blocks
+        from lfdtui.study.blocks import start_next_block
+        from lfdtui.study.design import block_of
+
+        session = start_next_block(config, folder, participant, kernel=INTERACTIVE_KERNEL)
+        notes = [f"block {block_of(session.header)['index']} of {config.design.count} begins"]
+    else:
+        session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)
     from lfdtui.tui.app import run_app
 
@@ -181,6 +188,18 @@ def resume(
         session.close()  # the log stays resumable: a 'resumed' record with nothing after it
         raise
     run_app(session, notes=notes, ascii_only=ascii_only, sessions_dir=sessions)
+
+
+def _next_block(folder: Path, participant: str, config) -> int | None:
+    """The block of a within design `participant` starts now (the last one completed, more
+    to come), or None (a between study, a block to resume, or their part is over)."""
+    from lfdtui.study.blocks import block_state
+    from lfdtui.study.ids import check_participant_id
+
+    if config.design is None or not folder.is_dir():
+        return None
+    state = block_state(folder, check_participant_id(participant), config)
+    return state.next_block if state.latest else None   # no block yet: run starts block 1
 
 
 def _resumable(folder: Path, participant: str) -> bool:

@@ -26,8 +26,9 @@ import dataclasses
 import hashlib
 import hmac
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from lfdtui.study.vocab import CONDITIONS
 
@@ -79,7 +80,7 @@ class WithinDesign:
         return self.blocks[self.orders[order][index - 1]]
 
     @classmethod
-    def from_dict(cls, data: dict) -> "WithinDesign":
+    def from_dict(cls, data: dict) -> WithinDesign:
         """Rebuild from `dataclasses.asdict` output (a logged study record)."""
         return cls(tuple(Block(**b) for b in data["blocks"]), data.get("order", ALL_ORDERS),
                    data.get("kind", WITHIN))
