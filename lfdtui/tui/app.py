@@ -28,6 +28,8 @@ from textual.worker import Worker, WorkerState
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.safetext import plain
+from lfdtui.study.blocks import block_state, start_next_block, state_problem
+from lfdtui.study.design import block_of
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
@@ -198,17 +200,21 @@ class LfdApp(App):
     def start_session(self, participant: str) -> str | None:
         """Start the session of `participant`; None on success, else what went wrong."""
         sessions_dir = self.sessions_dir or default_sessions_dir()
-        problem = existing_session_problem(sessions_dir, participant)
+        within = self.config.design is not None
+        problem = (state_problem(block_state(sessions_dir, participant, self.config), participant,
+                                 resume_command(participant, sessions_dir, self.config.source))
+                   if within else existing_session_problem(sessions_dir, participant))
         if problem and self.remote:  # names no command, and says no more than "not this id"
             return "This id cannot be used here. Please ask the researcher."
         if problem:
             return problem[0].upper() + problem[1:] + "."
+        options = {"seed": self.seed, "terminal_size": (self.size.width, self.size.height),
+                   "header_extra": self.header_extra, "drawing": self.drawing,
+                   "kernel": self.kernel}
         try:
-            self.session = Session.start(self.config, sessions_dir, participant,
-                                         self.condition, seed=self.seed,
-                                         terminal_size=(self.size.width, self.size.height),
-                                         header_extra=self.header_extra,
-                                         drawing=self.drawing, kernel=self.kernel)
+            self.session = (start_next_block(self.config, sessions_dir, participant, **options)
+                            if within else Session.start(self.config, sessions_dir, participant,
+                                                         self.condition, **options))
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -400,8 +406,38 @@ class LfdApp(App):
         (a served tab of a study with ``[completion] redirect_url``)."""
         return bool(self.config.completion_url and served())
 
+    def next_block(self) -> int | None:
+        """The block of a within design that starts when this one's end screen is left: the
+        next after a completed block that is not the last (None: none, or not a live session)."""
+        session = self.session
+        block = block_of(session.header) if isinstance(session, Session) else None
+        if block is None or session.step.name != StepName.ENDED \
+                or session.step.info.how != SessionEnd.COMPLETED:
+            return None
+        return block["index"] + 1 if block["index"] < block["count"] else None
+
+    def _start_next_block(self) -> None:
+        """Close the completed block's session and start the next block's (same participant,
+        folder, header extras and drawing; a fresh seed)."""
+        done = self.session
+        done.close()
+        try:
+            session = start_next_block(self.config, done.path.parent, done.participant,
+                                       terminal_size=(self.size.width, self.size.height),
+                                       header_extra=self.header_extra, drawing=self.drawing,
+                                       kernel=self.kernel)
+        except LfdError as exc:
+            self.say(error_text(exc), "error")
+            return
+        self.session = session
+        self._show_step([])
+
     def leave(self) -> None:
-        """Enter on the end screen: to the completion address (a served tab), else exit."""
+        """Enter on the end screen: the next block of a within design, to the completion
+        address (a served tab), else exit."""
+        if self.next_block() is not None:
+            self._start_next_block()
+            return
         how = self.session.step.info.how if self.session is not None else None
         if how == SessionEnd.COMPLETED and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)

@@ -68,6 +68,8 @@ class ViewHost(Protocol):
 
     def leave(self) -> None: ...                     # Enter on the end screen
 
+    def next_block(self) -> int | None: ...          # the within design's block after this
+
     def start_session(self, participant: str) -> str | None: ...
 
 

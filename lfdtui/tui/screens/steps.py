@@ -383,8 +383,13 @@ class AfterTaskView(ReadingView):
 
 
 class EndedView(StepView):
+    """The end of a session; of a within design's block that is not the last, the screen
+    between the blocks (Enter begins the next block, on its new map)."""
+
     STEPS = (StepName.ENDED,)
-    KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
+    KEYS = (ViewKey("close", ("enter", "q"), "Enter",
+                    lambda view: f"begin part {view.next_block}" if view.next_block
+                    else "close the program"),)
     TEXTS = {
         "completed": "The session is complete. Thank you for taking part!\n\n"
                      "Please let the researcher know that you have finished.",
@@ -394,8 +399,17 @@ class EndedView(StepView):
         "quit": "The session is saved and can be resumed.",
     }
 
+    @property
+    def next_block(self) -> int | None:
+        """The block that starts when this screen is left (`LfdApp.next_block`), or None."""
+        return self.host.next_block()
+
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
+            if self.next_block:
+                yield Plain(between_blocks_text(self.next_block - 1, self.host.config.design.count),
+                            classes="headline")
+                return
             yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
                         classes="headline")
             config = self.host.config
@@ -405,7 +419,16 @@ class EndedView(StepView):
                                             self.host.redirects()), classes="completion")
 
     def title(self) -> str:
-        return "Session ended"
+        return f"Part {self.next_block - 1} done" if self.next_block else "Session ended"
 
     def do_close(self, key: str) -> None:
         self.host.leave()
+
+
+def between_blocks_text(done: int, count: int) -> str:
+    """What a participant reads between the blocks of a within design, after part `done`."""
+    return (f"Part {done} of {count} is complete. Thank you!\n\n"
+            f"Next, part {done + 1}: the same kind of task on a new map, with a new robot that "
+            "has learnt nothing yet. It learns only from the demonstrations you give it from "
+            "now on.\n\nTake a short break if you like. Press Enter when you are ready to "
+            f"begin part {done + 1}.")
