@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import Condition, condition_label
+from lfdtui.study.vocab import Condition, PredictionPhase, condition_label
 
 EF, NF = Condition.EF.value, Condition.NF.value
 PAPER_N = 13
@@ -108,7 +108,8 @@ def calibration_rows(results: Sequence[dict]) -> list[dict]:
     """Rows {quantity, paper, simulated, within_2se, sd_ratio, sd_ok, ok} (module docstring)."""
     rows = []
     for (condition, kind), (mi, si, mf, sf) in TABLE_II.items():
-        for phase, mean, sd in (("initial", mi, si), ("final", mf, sf)):
+        for phase, mean, sd in ((PredictionPhase.INITIAL, mi, si),
+                                (PredictionPhase.FINAL, mf, sf)):
             per_study = _values(results, condition, f"{kind}_{phase}_accuracy")
             pooled = [v for study in per_study for v in study]
             sim_mean = float(np.mean(pooled)) if pooled else math.nan

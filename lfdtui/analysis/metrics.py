@@ -79,15 +79,14 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import (CONDITIONS, AfterTaskChoice, EventType, PerformanceDefinition,
-                                SessionEnd, StepName)
+from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
+                                EventType, PerformanceDefinition, SessionEnd, StepName)
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
 KINDS = ("action", "goal")
-PHASES = ("initial", "final")
+PHASES: tuple[str, ...] = LOGGED_PHASES
 EARLY_SETS = 4
-LIKERT_MAX = 7
 
 # Status of a log after reading it.
 COMPLETE, INCOMPLETE, ABORTED, DECLINED, INVALID, DUPLICATE = (
@@ -491,8 +490,8 @@ def prediction_row(event: dict, base: dict, pkind: str, t: float, t_open: float,
     """The predictions.csv row of one answer; raises ValueError for a certainty not 1-7."""
     cell = event.get("cell") or ["", ""]
     certainty = event["certainty"]
-    if not isinstance(certainty, int) or isinstance(certainty, bool) or not 1 <= certainty <= LIKERT_MAX:
-        raise ValueError(f"seq {event['seq']}: certainty {certainty!r} is not 1-7")
+    if not isinstance(certainty, int) or isinstance(certainty, bool) or certainty not in SCALE:
+        raise ValueError(f"seq {event['seq']}: certainty {certainty!r} is not {SCALE_TEXT}")
     return {**base, "kind": pkind, "phase": event.get("phase"), "index": event.get("index"),
             "row": cell[0], "col": cell[1], "answer": event.get(pkind, ""),
             "correct_answer": event.get("correct_answer", ""),
@@ -623,7 +622,7 @@ def perception_metrics(survey: dict | None, items: Sequence[dict]) -> dict:
         value = value if isinstance(value, int) and not isinstance(value, bool) else NAN
         m[item["id"]] = value
         if item["reverse"]:
-            m[f"{item['id']}_reversed"] = (LIKERT_MAX + 1 - value) if not math.isnan(value) else NAN
+            m[f"{item['id']}_reversed"] = (SCALE.start + SCALE.stop - 1 - value) if not math.isnan(value) else NAN
             favourable.append(m[f"{item['id']}_reversed"])
         else:
             favourable.append(value)

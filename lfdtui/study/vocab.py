@@ -158,12 +158,6 @@ class PredictionPhase(Word):
     INITIAL_DONE = "initial_done"
     FINAL_DONE = "final_done"
 
-    @property
-    def text(self) -> str:
-        """How a participant reads the phase."""
-        return {"initial": "initial predictions", "final": "final predictions"}.get(
-            self.value, self.value.replace("_", " "))
-
 
 LOGGED_PHASES: tuple[PredictionPhase, ...] = (PredictionPhase.INITIAL, PredictionPhase.FINAL)
 """The phases a prediction record may name."""

@@ -11,12 +11,13 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study.vocab import SCALE_TEXT, StepName
+from lfdtui.study.vocab import SCALE_TEXT, PredictionPhase, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 
-PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
+PHASES = {PredictionPhase.INITIAL: "after your first set",
+          PredictionPhase.FINAL: "at the end of teaching"}
 
 
 class PredictionView(GridStepView):
