@@ -27,13 +27,14 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from lfdtui.errors import LfdError
 from lfdtui.explain import OUTCOMES, summarise_rollouts
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINERS
 from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
+from lfdtui.study.inputs import (Abort, AfterTask, Consent, InvalidEvent, Move, PredictAction,
+                                 PredictGoal, Resumed)
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
@@ -49,10 +50,6 @@ from lfdtui.world.demos import Demonstration
 GOAL_ANSWERS: tuple[GoalAnswer, ...] = tuple(GoalAnswer)
 CERTAINTY = SCALE
 SEED_STREAMS = {"move": 1, "predictions": 2, "explain": 3, "practice": 4}
-
-
-class InvalidEvent(LfdError):
-    """An event that is not valid in the current step, or malformed for it."""
 
 
 def stream_rng(seed: int, stream: str, index: int) -> np.random.Generator:
@@ -207,10 +204,7 @@ class StudyEngine:
 
     # ------------------------------------------------------------------------ anytime
     def _on_abort(self, data, records):
-        reason = str(data.get("reason", "")).strip()
-        if not reason:
-            raise InvalidEvent("an abort needs a reason", hint='{"reason": "..."}')
-        records.append((EventType.ABORT, {"reason": reason}))
+        records.append((EventType.ABORT, {"reason": Abort.of(data).reason}))
         self._end(SessionEnd.ABORTED, records)
 
     def _on_quit(self, data, records):
@@ -219,13 +213,7 @@ class StudyEngine:
         self._end(SessionEnd.QUIT, records)
 
     def _on_resumed(self, data, records):
-        record = {"after_seq": data.get("after_seq")}
-        if "teacher" in data:  # a simulated teacher plays the rest (resume --teacher)
-            teacher = data["teacher"]
-            if not isinstance(teacher, dict) or not isinstance(teacher.get("name"), str):
-                raise InvalidEvent("'teacher' must be an object with a 'name'")
-            record["teacher"] = teacher
-        records.append((EventType.RESUMED, record))
+        records.append((EventType.RESUMED, Resumed.of(data).logged()))
         if self.step.name == StepName.ENDED:
             self.step, self._step_before_quit = self._step_before_quit, None
             self.end_reason = None
@@ -260,9 +248,7 @@ class StudyEngine:
                 self._end(SessionEnd.COMPLETED, records)
 
     def _on_consent(self, data, records):
-        agree = data.get("agree")
-        if not isinstance(agree, bool):
-            raise InvalidEvent("consent needs 'agree': true or false")
+        agree = Consent.of(data).agree
         records.append((EventType.CONSENT, {"agree": agree, **_shown_in_full(data)}))
         if agree:
             self.step = Step(StepName.DEMOGRAPHICS, ItemsInfo(_items(self.config.texts.demographics)))
@@ -329,9 +315,7 @@ class StudyEngine:
         world, _ = self.demo_world()
         if self.demo.start is None:
             raise InvalidEvent("choose a start cell first")
-        action_name = data.get("action")
-        if action_name not in ACTIONS:
-            raise InvalidEvent(f"unknown action {action_name!r}", hint="one of " + ", ".join(ACTIONS))
+        action_name = Move.of(data).action
         action = ACTIONS.index(action_name)
         u = stream_uniform(self.seed, "move", self.moves_drawn)
         self.moves_drawn += 1
@@ -481,9 +465,7 @@ class StudyEngine:
             self._start_predictions(PredictionPhase.FINAL)
 
     def _on_after_task(self, data, records):
-        choice = data.get("choice")
-        if choice not in tuple(AfterTaskChoice):
-            raise InvalidEvent("after_task needs 'choice': 'continue' or 'finish'")
+        choice = AfterTask.of(data).choice
         records.append((EventType.AFTER_TASK, {"choice": choice, "set": self.sets_done}))
         if choice == AfterTaskChoice.CONTINUE:
             self._start_set()
@@ -524,19 +506,14 @@ class StudyEngine:
             tuple(list(self.world.map.cell(s)) for s in self.predictions)))
 
     def _prediction_answer(self, data, kind: str, records):
-        certainty = data.get("certainty")
-        if not isinstance(certainty, int) or isinstance(certainty, bool) or certainty not in CERTAINTY:
-            raise InvalidEvent(f"certainty must be an integer from {SCALE_WORDS}")
         state = self.predictions[self.prediction_index]
         if kind == "action":
-            answer = data.get("action")
-            if answer not in ACTIONS:
-                raise InvalidEvent(f"unknown action {answer!r}", hint="one of " + ", ".join(ACTIONS))
+            prediction = PredictAction.of(data)
+            answer, certainty = prediction.action, prediction.certainty
             correct = ACTIONS[int(self.policy[state])]
         else:
-            answer = data.get("goal")
-            if answer not in GOAL_ANSWERS:
-                raise InvalidEvent(f"unknown goal answer {answer!r}", hint="one of " + ", ".join(GOAL_ANSWERS))
+            guess = PredictGoal.of(data)
+            answer, certainty = guess.goal, guess.certainty
             correct = OUTCOMES[int(self.outcome[state])]
         event = EventType.PREDICT_ACTION if kind == "action" else EventType.PREDICT_GOAL
         records.append((event, {

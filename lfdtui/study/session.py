@@ -25,7 +25,7 @@ from lfdtui.study.ledger import Ledger
 from lfdtui.study.integrity import require_valid_header, verify_log
 from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
-from lfdtui.study.schema import schema_of
+from lfdtui.study.schema import schema_of, upgrade
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name, utc_now)
@@ -459,10 +459,13 @@ def _remove_never_started(path: Path) -> None:
 def rebuild_engine(header: dict, events: list[dict] | tuple = (),
                    kernel: str | None = None) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start: its fits run with the
-    kernel its logged `events` name (else `kernel`, else the study's)."""
+    kernel its logged `events` name (else `kernel`, else the study's), and its records are
+    written as the log's schema has them."""
+    schema = schema_of(header)
+    header = upgrade(header, schema)
     config = StudyConfig.from_dict(header["study"])
     return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"), schema=schema_of(header),
+                       header.get("practice_map_text"), schema=schema,
                        warm_start=bool(header.get("learner_warm_start", False)),
                        kernel=logged_kernel(events) or kernel,
                        explainer=header.get("explainer", DEFAULT_EXPLAINER))
