@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from lfdtui.explain import OUTCOMES
+from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study import schema as schema_module
 from lfdtui.study.vocab import (AfterTaskChoice, Condition, DemoEndReason, EventType, GoalAnswer,
                                 PredictionPhase, SessionEnd, StepName, condition_label)
@@ -169,3 +170,22 @@ def test_condition_labels_and_goal_words_are_derived_in_one_place():
     assert [condition_label(c) for c in ("ef", "nf", "all")] == ["EF", "NF", "all"]
     assert tuple(GoalAnswer) == OUTCOMES
     assert [g.text for g in GoalAnswer] == ["preferred", "non-preferred", "none"]
+
+
+def test_the_header_record_keeps_the_logged_order_and_reads_back():
+    from lfdtui.study.header import LogHeader
+
+    header = LogHeader("P01", "s", {"name": "s"}, "a" * 64, "#", "b" * 64, 7, "ef", None,
+                       "2026-12-24T00:00:00Z", {"lfdtui": "0"},
+                       extra={"practice_map_text": "P", "learner_warm_start": True})
+    assert list(header.fields()) == ["participant", "study_name", "study", "study_sha256",
+                                     "map_text", "map_sha256", "seed", "condition",
+                                     "terminal_size", "started_utc", "versions",
+                                     "practice_map_text", "learner_warm_start"]
+    line = schema_module.current_header(header.fields()) | {"chain": {"alg": "sha256"}}
+    assert list(line)[:2] == ["type", "schema"]
+    read = LogHeader.of(line)
+    assert read == header and read.practice_map_text == "P" and read.learner_warm_start
+    assert read.explainer == DEFAULT_EXPLAINER
+    with pytest.raises(ValueError, match="'seed' clashes"):
+        LogHeader("P01", "s", {}, "", "#", "", 7, "ef", None, "", {}, extra={"seed": 1}).fields()

@@ -37,6 +37,7 @@ from typing import Any, Callable, Iterable
 from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
 from lfdtui.textfile import write_all
+from lfdtui.study.header import LogHeader
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.oslock import lock_log, still_names
 from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
@@ -138,24 +139,13 @@ def make_header(participant: str, study: Any, condition: str, seed: int, map_tex
         study_sha = study_sha256 or study.sha256
     if map_sha256 is not None and map_sha256 != sha256_text(map_text):
         raise ValueError("map_sha256 does not match map_text")
-    header = {
-        "participant": participant,
-        "study_name": study_dict["name"],
-        "study": study_dict,
-        "study_sha256": study_sha,
-        "map_text": map_text,
-        "map_sha256": sha256_text(map_text),
-        "seed": int(seed),
-        "condition": condition,
-        "terminal_size": list(terminal_size) if terminal_size is not None else None,
-        "started_utc": format_utc(started_utc or utc_now()),
-        "versions": versions(),
-    }
-    for key in extra:
-        if key in header or key in ("type", "schema"):
-            raise ValueError(f"extra header key {key!r} clashes with a standard header field")
-    header.update(extra)
-    return header
+    return LogHeader(
+        participant=participant, study_name=study_dict["name"], study=study_dict,
+        study_sha256=study_sha, map_text=map_text, map_sha256=sha256_text(map_text),
+        seed=int(seed), condition=condition,
+        terminal_size=list(terminal_size) if terminal_size is not None else None,
+        started_utc=format_utc(started_utc or utc_now()), versions=versions(),
+        extra=extra).fields()
 
 
 # --------------------------------------------------------------------------- writing

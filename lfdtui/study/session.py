@@ -19,6 +19,7 @@ from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import StudyEngine
+from lfdtui.study.header import LogHeader
 from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
@@ -462,13 +463,11 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
     kernel its logged `events` name (else `kernel`, else the study's), and its records are
     written as the log's schema has them."""
     schema = schema_of(header)
-    header = upgrade(header, schema)
-    config = StudyConfig.from_dict(header["study"])
-    return StudyEngine(config, header["condition"], header["seed"], header["map_text"],
-                       header.get("practice_map_text"), schema=schema,
-                       warm_start=bool(header.get("learner_warm_start", False)),
-                       kernel=logged_kernel(events) or kernel,
-                       explainer=header.get("explainer", DEFAULT_EXPLAINER))
+    logged = LogHeader.of(upgrade(header, schema))
+    return StudyEngine(StudyConfig.from_dict(logged.study), logged.condition, logged.seed,
+                       logged.map_text, logged.practice_map_text, schema=schema,
+                       warm_start=logged.learner_warm_start,
+                       kernel=logged_kernel(events) or kernel, explainer=logged.explainer)
 
 
 def logged_kernel(events: list[dict] | tuple) -> str | None:
