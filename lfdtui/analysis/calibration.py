@@ -31,7 +31,7 @@ from typing import Sequence
 import numpy as np
 
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import Condition
+from lfdtui.study.vocab import Condition, PredictionPhase, condition_label
 
 EF, NF = Condition.EF.value, Condition.NF.value
 PAPER_N = 13
@@ -108,13 +108,14 @@ def calibration_rows(results: Sequence[dict]) -> list[dict]:
     """Rows {quantity, paper, simulated, within_2se, sd_ratio, sd_ok, ok} (module docstring)."""
     rows = []
     for (condition, kind), (mi, si, mf, sf) in TABLE_II.items():
-        for phase, mean, sd in (("initial", mi, si), ("final", mf, sf)):
+        for phase, mean, sd in ((PredictionPhase.INITIAL, mi, si),
+                                (PredictionPhase.FINAL, mf, sf)):
             per_study = _values(results, condition, f"{kind}_{phase}_accuracy")
             pooled = [v for study in per_study for v in study]
             sim_mean = float(np.mean(pooled)) if pooled else math.nan
             sim_sd = float(np.mean([np.std(s, ddof=1) for s in per_study if len(s) > 1]))
             se = sd / math.sqrt(PAPER_N)
-            rows.append(_row(f"{condition.upper()} {kind} accuracy, {phase}",
+            rows.append(_row(f"{condition_label(condition)} {kind} accuracy, {phase}",
                              f"{mean:.2f} ± {sd:.2f} (2 SE {2 * se:.2f})",
                              f"{sim_mean:.2f} ± {sim_sd:.2f}", abs(sim_mean - mean) <= 2 * se,
                              sim_sd / sd))

@@ -14,7 +14,7 @@ from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
 from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.vocab import CONDITIONS, PerformanceDefinition, condition_label
 
 DEFINITIONS = """\
 * **Robot performance** (%): share of the non-goal free states whose noise-free rollout of the
@@ -86,7 +86,7 @@ def outcome_summary(selection: Selection) -> list[dict]:
             continue
         reached = [p for p in people if p["reached_threshold"]]
         rows.append({
-            "condition": condition.upper(), "n": len(people),
+            "condition": condition_label(condition), "n": len(people),
             "reached_threshold": len(reached),
             "reached_100": sum(1 for p in people if p["reached_100"]),
             "ever_reached_100": sum(1 for p in people if ever_reached_100(p)),
@@ -143,7 +143,8 @@ def _descriptives_section(stats: StudyStats, tables, base: Path) -> list[str]:
     for r in stats.descriptives:
         if r["condition"] in present:
             rows.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
-    headers = ["metric"] + [f"{c.upper()} {h}" for c in present for h in ("n", "median [IQR]", "mean ± sd")]
+    headers = ["metric"] + [f"{condition_label(c)} {h}" for c in present
+                            for h in ("n", "median [IQR]", "mean ± sd")]
     body = []
     for entry in rows.values():
         cells = [entry["label"]]
@@ -176,19 +177,22 @@ TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with
                "text names and are not reproduced here.")
 
 PERFORMANCE_WORDS = {
-    "t_u": "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
-           "participant demonstrated (the paper's Sec. III)",
-    "any_goal": "`any_goal`, the share of start cells whose rollout ends in either goal (the "
-                "paper's Metrics)",
-    "rule_target": "`rule_target`, the share of start cells whose rollout ends in the goal the "
-                   "budget rule assigns to that start",
+    PerformanceDefinition.T_U:
+        "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
+        "participant demonstrated (the paper's Sec. III)",
+    PerformanceDefinition.ANY_GOAL:
+        "`any_goal`, the share of start cells whose rollout ends in either goal (the paper's "
+        "Metrics)",
+    PerformanceDefinition.RULE_TARGET:
+        "`rule_target`, the share of start cells whose rollout ends in the goal the budget rule "
+        "assigns to that start",
 }
 
 
 def performance_sentence(selection: Selection) -> str:
     """One sentence naming the performance definition(s) that drove the threshold."""
-    used = sorted({str(p.summary.metrics.get("performance_definition", "t_u"))
-                   for p in selection.included if p.summary is not None}) or ["t_u"]
+    used = sorted({str(p.summary.metrics.get("performance_definition", PerformanceDefinition.T_U))
+                   for p in selection.included if p.summary is not None}) or [PerformanceDefinition.T_U]
     words = " and ".join(PERFORMANCE_WORDS.get(name, f"`{name}`") for name in used)
     return (f"The threshold and the performance participants saw were defined as {words}; "
             "all three definitions are tested EF vs NF below (`final_performance_*`).")
@@ -246,7 +250,7 @@ def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: i
 def _sessions_section(selection: Selection, stats: StudyStats, tables, base: Path) -> list[str]:
     """Who was analysed, left out (and why) or declined, and the notes."""
     counts = stats.counts
-    per_condition = ", ".join(f"{c.upper()} {counts.get(c, 0)}" for c in CONDITIONS)
+    per_condition = ", ".join(f"{condition_label(c)} {counts.get(c, 0)}" for c in CONDITIONS)
     lines = ["## Sessions", "",
              f"* analysed: **{len(selection.included)}** participants ({per_condition})",
              f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted, "
@@ -327,7 +331,7 @@ def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
     for r in stats.normality:
         by_metric.setdefault(r["metric"], {"label": r["label"]})[r["condition"]] = r
     conditions = [c for c in (*CONDITIONS, "all") if any(c in v for v in by_metric.values())]
-    lines += _table(["metric"] + [c.upper() if c != "all" else "pooled" for c in conditions],
+    lines += _table(["metric"] + ["pooled" if c == "all" else condition_label(c) for c in conditions],
                     [[v["label"]] + [_shapiro_cell(v.get(c)) for c in conditions]
                      for v in by_metric.values()])
     return lines + [""]

@@ -23,7 +23,8 @@ from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
-from lfdtui.study.vocab import CONDITIONS
+from lfdtui.study.schema import is_chained
+from lfdtui.study.vocab import CONDITIONS, SCALE_TEXT, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS
 
 SCHEMA_1_NOTE = "schema 1: no tamper evidence (written before logs had a hash chain)"
@@ -40,19 +41,19 @@ def _ratings(value: Any) -> bool:
 Rule = tuple[str, Callable[[Any], bool], str]
 EVENT_RULES: dict[str, list[Rule]] = {
     "consent": [("agree", lambda v: isinstance(v, bool), "true or false")],
-    "demographics": [("answers", _ratings, "an integer rating 1-7 per item")],
-    "survey": [("answers", _ratings, "an integer rating 1-7 per item"),
+    "demographics": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item")],
+    "survey": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item"),
                ("feedback", lambda v: isinstance(v, str), "text")],
     "move": [("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
              ("actual", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
              ("u", lambda v: isinstance(v, float) and 0.0 <= v < 1.0, "a number in [0, 1)")],
-    "predict_action": [("certainty", _rating, "an integer 1-7"),
+    "predict_action": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
                        ("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
                        ("correct", lambda v: isinstance(v, bool), "true or false")],
-    "predict_goal": [("certainty", _rating, "an integer 1-7"),
+    "predict_goal": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
                      ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
                      ("correct", lambda v: isinstance(v, bool), "true or false")],
-    "after_task": [("choice", lambda v: v in ("continue", "finish"), "continue or finish")],
+    "after_task": [("choice", lambda v: v in tuple(AfterTaskChoice), " or ".join(AfterTaskChoice))],
     "learned": [("performance", lambda v: is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
                 ("set", lambda v: is_int(v) and v >= 1, "a positive integer"),
                 ("iterations", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
@@ -197,7 +198,7 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
     if view.error is not None:
         check.problems.append(f"the ledger beside the log ({LEDGER_NAME}) cannot be read: "
                               f"{view.error}")
-    if log.header.get("schema", 1) < 2:
+    if not is_chained(log.header):
         check.problems.extend(unchained_problems(log, view, check.notes, allow_old))
         return
     chain, why = chain_of_header(log.header)
@@ -351,4 +352,4 @@ def missing_log_problem(record: dict) -> str:
     state = ("completed " + record["completed_utc"] if record.get("completed_utc")
              else f"{record.get('lines')} lines confirmed")
     return (f"{record['log']}: the ledger names this log (participant {record['participant']}, "
-            f"{record['condition'].upper()}, {state}) but it is missing: deleted or moved?")
+            f"{condition_label(record['condition'])}, {state}) but it is missing: deleted or moved?")

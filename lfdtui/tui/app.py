@@ -28,7 +28,8 @@ from textual.worker import Worker, WorkerState
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.safetext import plain
-from lfdtui.study import engine as E
+from lfdtui.study.engine import StudyEngine
+from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
@@ -139,7 +140,7 @@ class LfdApp(App):
 
     # ------------------------------------------------------------------ basics
     @property
-    def engine(self) -> E.StudyEngine:
+    def engine(self) -> StudyEngine:
         return self.session.engine
 
     @property
@@ -172,7 +173,7 @@ class LfdApp(App):
         """A study text with the goals' looks filled in as this app draws them."""
         colour = not self.no_color
         return (text.replace("{preferred_look}", self.glyphs.look("preferred", colour))
-                .replace("{non_preferred_look}", self.glyphs.look("non-preferred", colour)))
+                .replace("{non_preferred_look}", self.glyphs.look("non_preferred", colour)))
 
     def get_default_screen(self) -> StudyScreen:
         self._study_screen = StudyScreen()
@@ -261,8 +262,8 @@ class LfdApp(App):
             self.bell()
             return False
         data = dict(data or {})
-        if event_type == "continue" and session.step.name == E.DEBRIEF and self.redirects():
-            session.submit("note", {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
+        if event_type == EventType.CONTINUE and session.step.name == StepName.DEBRIEF and self.redirects():
+            session.submit(EventType.NOTE, {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
         if self._may_learn(event_type):
             self._start_busy()
             self._engine_worker = self._submit_in_thread(event_type, data)
@@ -291,7 +292,7 @@ class LfdApp(App):
     def _show_finished_demo(self, records: list[dict]) -> None:
         self._learning = True
         view = self.study_screen.view
-        if isinstance(view, DemoView) and any(r["type"] == "demo_end" for r in records):
+        if isinstance(view, DemoView) and any(r["type"] == EventType.DEMO_END for r in records):
             view.show_finished(records)
             self._finished_shown_at = time.monotonic()
 
@@ -358,11 +359,11 @@ class LfdApp(App):
 
     def _after_submit(self, records: list[dict]) -> None:
         view = self.study_screen.view
-        ended = [r for r in records if r["type"] == "demo_end"]
+        ended = [r for r in records if r["type"] == EventType.DEMO_END]
         shown_at, self._finished_shown_at = self._finished_shown_at, None
         if (ended and isinstance(view, DemoView) and self.final_hold > 0
                 and (VIEW_FOR_STEP[self.session.step.name] is not DemoView
-                     or ended[-1].get("reason") == "budget")):
+                     or ended[-1].get("reason") == DemoEndReason.BUDGET)):
             # The last move ended the demonstration, and the next screen is another one or
             # the budget ran out: show the robot where it ended and the outcome for a moment
             # first (keys wait; the time it was on screen while the robot learnt counts).
@@ -390,7 +391,7 @@ class LfdApp(App):
         """Show the step `records` lead to; a completed served session goes to the completion
         address."""
         self._show_step(records)
-        if any(r["type"] == "end" and r.get("how") == "completed" for r in records) \
+        if any(r["type"] == EventType.END and r.get("how") == SessionEnd.COMPLETED for r in records) \
                 and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
 
@@ -401,8 +402,8 @@ class LfdApp(App):
 
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
-        how = self.session.step.info.get("how") if self.session is not None else None
-        if how == "completed" and self.redirects():
+        how = self.session.step.info.how if self.session is not None else None
+        if how == SessionEnd.COMPLETED and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
         else:
             self.exit()
@@ -427,7 +428,7 @@ class LfdApp(App):
         """ctrl+q / ctrl+c: confirm, then log the quit (the session stays resumable) and exit."""
         if any(isinstance(s, ConfirmScreen) and s.title_text == "Quit?" for s in self.screen_stack):
             return
-        if self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == StepName.ENDED:
             self.exit()
             return
         message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
@@ -445,8 +446,8 @@ class LfdApp(App):
                               if self.session.path else self.sessions_dir, self.config.source)
 
     def _quit(self) -> None:
-        if self.session.step.name != E.ENDED:
-            self.session.submit("quit", {})
+        if self.session.step.name != StepName.ENDED:
+            self.session.submit(EventType.QUIT, {})
         self.quit_done = True
         self.exit("quit")
 
@@ -456,11 +457,11 @@ class LfdApp(App):
     # -------------------------------------------------------------- experimenter
     def action_experimenter(self) -> None:
         """ctrl+e: pause / resume, or abort with a reason (each confirmed, each logged)."""
-        if self.session is None or self.session.step.name == E.ENDED:
+        if self.session is None or self.session.step.name == StepName.ENDED:
             return
         if isinstance(self.screen, PausedScreen):
             self.pop_screen()
-            self._when_idle(lambda: self.session.submit("note", {"text": RESUME_NOTE}))
+            self._when_idle(lambda: self.session.submit(EventType.NOTE, {"text": RESUME_NOTE}))
             return
         if self.screen is not self.study_screen:
             return
@@ -471,7 +472,7 @@ class LfdApp(App):
         def chosen(choice: str | None) -> None:
             if choice == "pause":
                 def pause() -> None:
-                    self.session.submit("note", {"text": PAUSE_NOTE})
+                    self.session.submit(EventType.NOTE, {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
 
                 def sure(yes: bool | None) -> None:
@@ -479,7 +480,7 @@ class LfdApp(App):
                         self._when_idle(pause)
                 self.confirm("Pause the session? The participant sees a waiting screen until you "
                              "press ctrl+e again.", sure, yes="pause", no="back", title="Pause?")
-            elif choice == "abort":
+            elif choice == EventType.ABORT:
                 self.push_screen(AbortReasonScreen(), reason_given)
 
         def reason_given(reason: str | None) -> None:
@@ -514,7 +515,7 @@ class LfdApp(App):
         self.push_screen(SecretScreen(), typed)
 
     def _abort(self, reason: str) -> None:
-        records = self.session.submit("abort", {"reason": reason})
+        records = self.session.submit(EventType.ABORT, {"reason": reason})
         self._show_step(records)
 
     # ---------------------------------------------------------------------- help
@@ -595,7 +596,7 @@ class ReplayPlayer:
     """Feeds a log's input events to the app at the logged pace divided by `speed`."""
 
     def __init__(self, events: list[dict], speed: float = 1.0, max_gap: float = REPLAY_MAX_GAP):
-        self.inputs = [e for e in events if e["type"] in E.INPUT_EVENTS]
+        self.inputs = [e for e in events if e["type"] in INPUT_EVENTS]
         self.last_seq = events[-1]["seq"] if events else 0
         self.speed = max(speed, 1e-6)
         self.max_gap = max_gap
@@ -730,7 +731,7 @@ def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False
                     animation: str | None = None, **app_options: Any) -> ReplayApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
-    start = 1 if log.events and log.events[0]["type"] == "step" else 0
+    start = 1 if log.events and log.events[0]["type"] == EventType.STEP else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
     return ReplayApp(ReplaySession.of(log.header, log.events), player, ascii_only=ascii_only,
                      animation=animation, **app_options)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import DemoEndReason, EventType, StepName
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -32,8 +32,8 @@ def central_start(world) -> tuple[int, int]:
 
 
 class DemoView(GridStepView):
-    STEPS = (E.PRACTICE, E.DEMONSTRATION)
-    LEGEND = ("preferred", "non-preferred", "robot", "trail", "cursor", "wall")
+    STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
+    LEGEND = ("preferred", "non_preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
         ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
                 lambda view: "move the cursor" if view.choosing else "drive the robot",
@@ -53,7 +53,7 @@ class DemoView(GridStepView):
         self.previous: list[tuple[int, int]] = []   # the last finished attempt's cells
 
     def on_mount(self) -> None:
-        transition = self.step.info.get("transition")
+        transition = self.step.info.transition
         if transition:
             self.say(transition)
         super().on_mount()
@@ -65,7 +65,7 @@ class DemoView(GridStepView):
 
     @property
     def practice(self) -> bool:
-        return self.step.name == E.PRACTICE
+        return self.step.name == StepName.PRACTICE
 
     @property
     def choosing(self) -> bool:
@@ -74,12 +74,12 @@ class DemoView(GridStepView):
     def title(self) -> str:
         info = self.step.info
         if self.practice:
-            return f"PRACTICE{self.lfd.sep}this demonstration does not count"
-        return f"Demonstration {info['demo']} of {info['per_set']}{self.lfd.sep}set {info['set']}"
+            return f"PRACTICE{self.host.sep}this demonstration does not count"
+        return f"Demonstration {info.demo} of {info.per_set}{self.host.sep}set {info.set}"
 
     # ----------------------------------------------------------------- drawing
     def refresh_view(self) -> None:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         demo = self.demo
         if self.choosing:
             marks = trail_marks(self.previous, glyphs, "previous")
@@ -100,22 +100,22 @@ class DemoView(GridStepView):
         if self.practice:
             text.append(" PRACTICE ", style="bold reverse")
             text.append(" (does not count)\n")
-            text.append(f"Attempt {info.get('attempt', 1)}\n")
+            text.append(f"Attempt {info.attempt}\n")
         else:
-            text.append(f"Set {info['set']}", style="bold")
-            text.append(f"{self.lfd.sep}demonstration {info['demo']} of {info['per_set']}\n")
-            text.append(f"Valid demonstrations so far: {info['valid_total'] + valid_now}\n")
+            text.append(f"Set {info.set}", style="bold")
+            text.append(f"{self.host.sep}demonstration {info.demo} of {info.per_set}\n")
+            text.append(f"Valid demonstrations so far: {info.valid_total + valid_now}\n")
         text.append("\n")
         return text
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = self._header_text()
         if self.choosing:
             text.append("Choose a start cell:\n", style="bold")
             text.append("move ")
             text.append(glyphs.cursor, style=PALETTE["cursor"])
-            text.append(f" with {arrows(self.lfd.ascii_only)}, press Enter.\n\n")
+            text.append(f" with {arrows(self.host.ascii_only)}, press Enter.\n\n")
             text.append_text(self._preview())
         else:
             budget = self.demo.budget
@@ -127,7 +127,7 @@ class DemoView(GridStepView):
         return text
 
     def _budget_lines(self, budget, start: int) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = Text()
         # "Within budget" as the participant is told the rule: the budget is for the
         # preferred goal exactly when it targets it (the engine's `preferred_within` is the
@@ -136,14 +136,14 @@ class DemoView(GridStepView):
         text.append(glyphs.preferred, style=PALETTE["preferred"])
         text.append(" within budget: ")
         text.append("yes" if budget.target == "preferred" else "no", style="bold")
-        config = self.lfd.config
+        config = self.host.config
         if config.show_target_hint:
             text.append("\nAim for: ")
             if budget.target == "preferred":
                 text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
             else:
                 text.append(f"non-preferred goal {glyphs.non_preferred}",
-                            style=PALETTE["non-preferred"])
+                            style=PALETTE["non_preferred"])
         if config.show_chance:
             chance = float(self.budgets.chance[start])
             text.append(f"\nChance to arrive in time: {chance:.0%}")
@@ -172,12 +172,12 @@ class DemoView(GridStepView):
         """The demonstration just ended (and the robot may learn, or another screen comes
         next, or its budget ran out): draw the robot where it ended, the moves used and the
         outcome, over the step that is still shown (the step itself is not changed)."""
-        end = next(r for r in records if r["type"] == "demo_end")
-        glyphs = self.lfd.glyphs
+        end = next(r for r in records if r["type"] == EventType.DEMO_END)
+        glyphs = self.host.glyphs
         cells = [tuple(cell) for cell in end["states"]]
         marks = trail_marks(cells, glyphs, "trail")
         marks[cells[-1]] = (glyphs.robot, "robot")
-        moves = next((r for r in reversed(records) if r["type"] == "move"), None)
+        moves = next((r for r in reversed(records) if r["type"] == EventType.MOVE), None)
         if moves is not None:
             self.say(self._move_message(moves))
         message, kind = self._end_message(end, self.step, finished=True)
@@ -190,14 +190,14 @@ class DemoView(GridStepView):
     def update_step(self, step, records):
         for record in records:
             kind = record["type"]
-            if kind == "move":
+            if kind == EventType.MOVE:
                 self.say(self._move_message(record))
-            elif kind == "choose_start":
+            elif kind == EventType.CHOOSE_START:
                 self.cursor = tuple(record["cell"])
                 self.say(f"Go! You have {record['budget']} moves. Drive the robot with "
-                         f"{arrows(self.lfd.ascii_only)}.")
+                         f"{arrows(self.host.ascii_only)}.")
                 self.previous = []
-            elif kind == "demo_end":
+            elif kind == EventType.DEMO_END:
                 self.previous = [tuple(cell) for cell in record["states"]]
                 self.cursor = tuple(record["states"][0])
                 self.say(*self._end_message(record, step))
@@ -221,19 +221,19 @@ class DemoView(GridStepView):
             goal = GOAL_WORDS.get(record.get("goal") or "", "goal")
             if record.get("practice"):
                 return f"The robot reached the {goal}: a valid demonstration.", "info"
+            per_set = self.host.config.demos_per_set
             if finished:
-                per_set = step.info.get("per_set", "?")
                 return (f"The robot reached the {goal}: this demonstration counts ({per_set} of "
                         f"{per_set} in this set). The set is complete.", "info")
-            done = step.info.get("demo", 1) - 1 if step.name == E.DEMONSTRATION else 0
+            done = step.info.demo - 1 if step.name == StepName.DEMONSTRATION else 0
             return (f"The robot reached the {goal}: this demonstration counts "
-                    f"({done} of {step.info.get('per_set', '?')} in this set). "
+                    f"({done} of {per_set} in this set). "
                     "Choose the next start.", "info")
         reason = record["reason"]
-        if reason == "budget":
+        if reason == DemoEndReason.BUDGET:
             return (f"The budget of {record['budget']} moves ran out before the robot reached a "
                     "goal: this demonstration does not count. Choose a new start.", "warn")
-        if reason == "abandoned":
+        if reason == DemoEndReason.ABANDONED:
             return "You restarted: that demonstration does not count. Choose a new start.", "warn"
         return ("The demonstration in progress was interrupted and does not count. "
                 "Choose a new start.", "warn")
@@ -243,7 +243,7 @@ class DemoView(GridStepView):
         """Move the cursor (choosing a start), else drive the robot."""
         action = DIRECTION_KEYS[key]
         if not self.choosing:
-            self.submit("move", {"action": action})
+            self.submit(EventType.MOVE, {"action": action})
             return
         dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
         rows, cols = self.world.map.shape
@@ -254,27 +254,27 @@ class DemoView(GridStepView):
     def do_start(self, key: str) -> None:
         """Start from the cursor's cell (while driving: say how to drive)."""
         if not self.choosing:
-            self.say(f"Drive the robot with {arrows(self.lfd.ascii_only)}; "
+            self.say(f"Drive the robot with {arrows(self.host.ascii_only)}; "
                      "r starts this demonstration again.")
             return
         kind = cell_kind(self.world.map, self.cursor)
         if kind == "free":
-            self.submit("choose_start", {"cell": list(self.cursor)})
+            self.submit(EventType.CHOOSE_START, {"cell": list(self.cursor)})
         else:
             what = "a wall" if kind == "wall" else "a goal"
             self.say(f"That cell is {what}: a demonstration starts on a free cell. "
-                     f"Move {self.lfd.glyphs.cursor} with {arrows(self.lfd.ascii_only)}.",
+                     f"Move {self.host.glyphs.cursor} with {arrows(self.host.ascii_only)}.",
                      "warn")
 
     def do_restart(self, key: str) -> None:
         """Give up this demonstration (asks first once the robot has started)."""
         if self.choosing:
-            self.submit("restart_demo")
+            self.submit(EventType.RESTART_DEMO)
             return
 
         def restart(sure: bool | None) -> None:
             if sure:
-                self.submit("restart_demo")
-        self.lfd.confirm("Give up this demonstration and start again?\n\n"
+                self.submit(EventType.RESTART_DEMO)
+        self.host.confirm("Give up this demonstration and start again?\n\n"
                          "It will not count.", restart, yes="yes, start again",
                          no="no, keep going")

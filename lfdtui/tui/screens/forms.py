@@ -8,7 +8,7 @@ from textual.app import ComposeResult
 from textual.widgets import Input
 
 from lfdtui.glyphs import glyphs_for
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import SCALE, SCALE_TEXT, SCALE_WORDS, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.text import Plain, Scroll
@@ -21,7 +21,7 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
     text.append(f"{pointer if selected else ' '} {number}. ", style="bold" if selected else "")
     text.append(item["text"], style="bold" if selected else "")
     text.append("\n     ")
-    for n in range(1, 8):
+    for n in SCALE:
         if n == value:
             text.append(f"[{n}]", style="bold reverse")
         else:
@@ -40,13 +40,13 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
 class ScaleFormView(StepView):
     """Items answered 1-7 (digits, or left/right), up/down to move, Enter to send."""
 
-    STEPS = (E.DEMOGRAPHICS, E.SURVEY)
+    STEPS = (StepName.DEMOGRAPHICS, StepName.SURVEY)
     KEYS = (
         ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
         ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
         ViewKey("back", ("up",), "up", "back to the questions", when="in_feedback"),
-        ViewKey("answer", tuple(CERTAINTY_KEYS), "1-7 or {leftright}", "answer",
-                "answer the marked question", help_label="1-7", when="!in_feedback"),
+        ViewKey("answer", tuple(CERTAINTY_KEYS), f"{SCALE_TEXT} or {{leftright}}", "answer",
+                "answer the marked question", help_label=SCALE_TEXT, when="!in_feedback"),
         ViewKey("send", ("enter",), "Enter", "send", when="!in_feedback"),
         ViewKey("question", ("up", "down"), "{updown}", "question", when="!in_feedback"),
         ViewKey("change", ("left", "right"), "{leftright}", help="change the marked answer by one",
@@ -57,11 +57,11 @@ class ScaleFormView(StepView):
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
-        self.items = step.info["items"]
+        self.items = step.info.items
         self.answers: dict[str, int] = {}
         self.selected = 0
         self.missing_asked: int | None = None  # the unanswered item a message asks for
-        self.feedback_prompt = self.lfd.config.texts.feedback if step.name == E.SURVEY else ""
+        self.feedback_prompt = self.host.config.texts.feedback if step.name == StepName.SURVEY else ""
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading", id="form-scroll"):
@@ -74,12 +74,12 @@ class ScaleFormView(StepView):
                             max_length=2000)
 
     def _intro(self) -> str:
-        if self.step.name == E.DEMOGRAPHICS:
-            return "A few questions about you. Answer each on the scale from 1 to 7."
-        return "A few questions about the task. Answer each on the scale from 1 to 7."
+        if self.step.name == StepName.DEMOGRAPHICS:
+            return f"A few questions about you. Answer each on the scale from {SCALE_WORDS}."
+        return f"A few questions about the task. Answer each on the scale from {SCALE_WORDS}."
 
     def title(self) -> str:
-        return "About you" if self.step.name == E.DEMOGRAPHICS else "Questionnaire"
+        return "About you" if self.step.name == StepName.DEMOGRAPHICS else "Questionnaire"
 
     @property
     def asks_feedback(self) -> bool:
@@ -96,7 +96,7 @@ class ScaleFormView(StepView):
         for index, item in enumerate(self.items):
             self.query_one(f"#item-{index}", Plain).update(scale_text(
                 item, self.answers.get(item["id"]), index == self.selected and not in_text,
-                index + 1, self.lfd.ascii_only))
+                index + 1, self.host.ascii_only))
 
     def _in_feedback(self) -> bool:
         # The screen's focus, not the Input's `has_focus`: that changes only once the blur
@@ -146,20 +146,20 @@ class ScaleFormView(StepView):
     def _send(self) -> None:
         missing = [i for i, item in enumerate(self.items) if item["id"] not in self.answers]
         if missing:
-            self.say(f"Please answer question {missing[0] + 1} first (a digit from 1 to 7).", "warn")
+            self.say(f"Please answer question {missing[0] + 1} first (a digit from {SCALE_WORDS}).", "warn")
             self.missing_asked = missing[0]
             self._select(missing[0])
             return
         data = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}
-        if self.step.name == E.SURVEY:
+        if self.step.name == StepName.SURVEY:
             data["feedback"] = (self.query_one("#feedback", Input).value
                                 if self.feedback_prompt else "")
         self.submit(self.step.name, data)
 
     def on_descendant_focus(self) -> None:
         self.refresh_view()
-        self.lfd.refresh_bars()
+        self.host.refresh_bars()
 
     def on_descendant_blur(self) -> None:
         self.refresh_view()
-        self.call_after_refresh(self.lfd.refresh_bars)
+        self.call_after_refresh(self.host.refresh_bars)

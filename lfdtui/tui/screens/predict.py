@@ -11,23 +11,24 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import SCALE_TEXT, PredictionPhase, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 
-PHASES = {"initial": "after your first set", "final": "at the end of teaching"}
+PHASES = {PredictionPhase.INITIAL: "after your first set",
+          PredictionPhase.FINAL: "at the end of teaching"}
 
 
 class PredictionView(GridStepView):
-    STEPS = (E.ACTION_PREDICTION, E.GOAL_PREDICTION)
+    STEPS = (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION)
     KEYS = (
         ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
                 "the robot's move from the highlighted cell", when="asks_action"),
         ViewKey("goal", tuple(GOAL_KEYS), "p/n/x", "where it ends",
                 "it ends at the preferred goal / non-preferred goal / no goal",
                 help_label="p / n / x", when="!asks_action"),
-        ViewKey("certainty", tuple(CERTAINTY_KEYS), "1-7", "certainty, sends the answer",
+        ViewKey("certainty", tuple(CERTAINTY_KEYS), SCALE_TEXT, "certainty, sends the answer",
                 "how certain you are (1 not at all, 7 completely); sends the answer"),
     )
 
@@ -37,14 +38,14 @@ class PredictionView(GridStepView):
 
     @property
     def kind(self) -> str:
-        return "action" if self.step.name == E.ACTION_PREDICTION else "goal"
+        return "action" if self.step.name == StepName.ACTION_PREDICTION else "goal"
 
     @property
     def asks_action(self) -> bool:
         return self.kind == "action"
 
     def legend_roles(self) -> tuple[str, ...]:
-        return (("preferred", "non-preferred", "target", "wall") if self.kind == "action"
+        return (("preferred", "non_preferred", "target", "wall") if self.kind == "action"
                 else ("target", "wall"))
 
     def update_step(self, step, records):
@@ -55,25 +56,25 @@ class PredictionView(GridStepView):
         super().update_step(step, records)
 
     def refresh_view(self) -> None:
-        glyphs = self.lfd.glyphs
-        cell = tuple(self.step.info["cell"])
+        glyphs = self.host.glyphs
+        cell = tuple(self.step.info.cell)
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
         self.draw({cell: (glyph, "target")}, cell)
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         info = self.step.info
         text = Text()
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        text.append(f"{name} {info['index']} of {info['count']}\n", style="bold")
-        text.append(f"({PHASES.get(info['phase'], info['phase'])})\n\n")
+        text.append(f"{name} {info.index} of {info.count}\n", style="bold")
+        text.append(f"({PHASES.get(info.phase, info.phase)})\n\n")
         text.append("The highlighted cell ")
         text.append(glyphs.target, style=PALETTE["target"])
         if self.kind == "action":
             text.append(": which way would the robot move from it?\n")
-            text.append(f"Press an arrow key ({arrows(self.lfd.ascii_only)}).\n\n")
+            text.append(f"Press an arrow key ({arrows(self.host.ascii_only)}).\n\n")
             text.append("Your answer: ")
             text.append(f"{glyphs.arrow(self.answer)} {self.answer}" if self.answer else "none yet",
                         style="bold")
@@ -86,7 +87,7 @@ class PredictionView(GridStepView):
             text.append("\n")
             text.append("n", style="bold reverse")
             text.append(" non-preferred goal ")
-            text.append(glyphs.non_preferred, style=PALETTE["non-preferred"])
+            text.append(glyphs.non_preferred, style=PALETTE["non_preferred"])
             text.append("\n")
             text.append("x", style="bold reverse")
             text.append(" no goal\n\n")
@@ -96,16 +97,16 @@ class PredictionView(GridStepView):
             text.append(words.get(self.answer, "none yet"), style="bold")
         text.append("\n\n")
         if self.answer:
-            text.append("How certain are you? Press 1-7:\n", style="bold")
+            text.append(f"How certain are you? Press {SCALE_TEXT}:\n", style="bold")
             text.append("1 = not at all certain\n7 = completely certain\n")
         else:
-            text.append("Then rate how certain you are, 1-7.\n", style="italic")
+            text.append(f"Then rate how certain you are, {SCALE_TEXT}.\n", style="italic")
         return text
 
     def title(self) -> str:
         info = self.step.info
         name = "Action prediction" if self.kind == "action" else "Goal prediction"
-        return f"{name}{self.lfd.sep}{info['index']} of {info['count']}"
+        return f"{name}{self.host.sep}{info.index} of {info.count}"
 
     def _answer(self, answer: str) -> None:
         self.answer = answer

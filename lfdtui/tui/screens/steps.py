@@ -9,7 +9,8 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
-from lfdtui.study import engine as E
+from lfdtui.study.steps import DebriefInfo
+from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
@@ -88,7 +89,7 @@ class ParticipantView(StepView):
     KEYS = (ViewKey("start", (), "Enter", "start"),)      # the Input's Enter
 
     def title(self) -> str:
-        return f"lfdtui{self.lfd.sep}Welcome"
+        return f"lfdtui{self.host.sep}Welcome"
 
     def focus_default(self) -> None:
         if self.is_attached:
@@ -103,7 +104,7 @@ class ParticipantView(StepView):
         except LfdError as exc:
             error.update(Text(f"{exc.message}. {exc.hint}", style="bold"))
             return
-        problem = self.lfd.start_session(pid)
+        problem = self.host.start_session(pid)
         if problem:
             error.update(Text(problem, style="bold"))
 
@@ -112,29 +113,29 @@ class ParticipantView(StepView):
 class TextView(ReadingView):
     """A text to read, Enter to go on: the explanatory statement and the debrief."""
 
-    STEPS = (E.STATEMENT, E.DEBRIEF)
-    TITLES = {E.STATEMENT: "Explanatory statement", E.DEBRIEF: "Thank you"}
+    STEPS = (StepName.STATEMENT, StepName.DEBRIEF)
+    TITLES = {StepName.STATEMENT: "Explanatory statement", StepName.DEBRIEF: "Thank you"}
     KEYS = (ViewKey("continue", ("enter",), "Enter", lambda view: enter_text(view, "continue")), SCROLL)
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
                         classes="reading-text")
             info = self.step.info
-            if info.get("code") or info.get("redirect_url"):
-                yield Plain(completion_text(info.get("code", ""), info.get("redirect_url", ""),
-                                            self.lfd.redirects()), classes="completion")
+            if isinstance(info, DebriefInfo) and (info.code or info.redirect_url):
+                yield Plain(completion_text(info.code, info.redirect_url,
+                                            self.host.redirects()), classes="completion")
 
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
-            self.submit("continue", {"shown_in_full": True})
+            self.submit(EventType.CONTINUE, {"shown_in_full": True})
 
 
 class ConsentView(ReadingView):
-    STEPS = (E.CONSENT,)
+    STEPS = (StepName.CONSENT,)
     KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
             ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
             ViewKey("more", ("enter",), "Enter", lambda view: enter_text(view, ""),
@@ -143,7 +144,7 @@ class ConsentView(ReadingView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.lfd.shown_text(self.step.info.get("text", ""))),
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
                         classes="reading-text")
             yield Plain(styled("\nPress ", ("y", "bold reverse"), " if you agree to take part, or ",
                                ("n", "bold reverse"), " if you do not."), classes="question")
@@ -156,14 +157,14 @@ class ConsentView(ReadingView):
 
     def do_agree(self, key: str) -> None:
         if read_on(self):
-            self.submit("consent", {"agree": True, "shown_in_full": True})
+            self.submit(EventType.CONSENT, {"agree": True, "shown_in_full": True})
 
     def do_decline(self, key: str) -> None:
         def declined(sure: bool | None) -> None:
             if sure:
-                self.submit("consent", {"agree": False,
+                self.submit(EventType.CONSENT, {"agree": False,
                                         "shown_in_full": self.query_one(Scroll).fully_shown})
-        self.lfd.confirm("You chose not to take part. The session will end now.\n\n"
+        self.host.confirm("You chose not to take part. The session will end now.\n\n"
                          "Is that right?", declined, yes="yes, end the session",
                          no="no, go back")
 
@@ -186,7 +187,7 @@ class InstructionsView(ReadingView):
     Left shows an earlier page again (the view only; the engine only ever goes forward).
     """
 
-    STEPS = (E.INSTRUCTIONS,)
+    STEPS = (StepName.INSTRUCTIONS,)
     KEYS = (ViewKey("continue", ("enter", "right", "space"), "Enter",
                     lambda view: enter_text(view, view.forward_text())),
             ViewKey("back", ("left",), "{left}", "previous page"),
@@ -194,10 +195,10 @@ class InstructionsView(ReadingView):
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
-        self.shown_page = step.info["page"]
+        self.shown_page = step.info.page
 
     def compose(self) -> ComposeResult:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         with Horizontal():
             with Scroll(classes="reading", id="instructions-text"):
                 yield Plain("", id="page-text", classes="reading-text")
@@ -209,9 +210,9 @@ class InstructionsView(ReadingView):
                 yield Plain(self._example_caption(), id="example-caption")
 
     def _example_caption(self) -> Text:
-        glyphs = self.lfd.glyphs
-        world = GridWorld(parse_map(EXAMPLE_MAP, "example"), self.lfd.config.slip)
-        budget = BudgetTable(world, self.lfd.config.budget).for_start(world.map.state(EXAMPLE_PATH[0]))
+        glyphs = self.host.glyphs
+        world = GridWorld(parse_map(EXAMPLE_MAP, "example"), self.host.config.slip)
+        budget = BudgetTable(world, self.host.config.budget).for_start(world.map.state(EXAMPLE_PATH[0]))
         return styled(
             "Start ", (glyphs.start, PALETTE["start"]), f": budget {budget.moves} moves, ",
             (glyphs.preferred, PALETTE["preferred"]), f" is within it. {len(EXAMPLE_PRESSES)} "
@@ -219,40 +220,40 @@ class InstructionsView(ReadingView):
             (glyphs.preferred, PALETTE["preferred"]), ": a valid demonstration.")
 
     def on_mount(self) -> None:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         marks = trail_marks(EXAMPLE_PATH, glyphs, "trail")
         marks[EXAMPLE_PATH[0]] = (glyphs.start, "start")
         self.query_one("#example-grid", GridView).show(marks)
         super().on_mount()
 
     def update_step(self, step, records):
-        self.shown_page = step.info["page"]
+        self.shown_page = step.info.page
         super().update_step(step, records)
 
     def refresh_view(self) -> None:
-        pages = self.lfd.config.texts.instructions
+        pages = self.host.config.texts.instructions
         page = self.shown_page
-        text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.get("text", "")
-        self.query_one("#page-text", Plain).update(Hanging(self.lfd.shown_text(text)))
+        text = pages[page - 1] if 0 < page <= len(pages) else self.step.info.text
+        self.query_one("#page-text", Plain).update(Hanging(self.host.shown_text(text)))
         self.query_one("#instructions-text", Scroll).reset_seen()
-        self.lfd.refresh_bars()
+        self.host.refresh_bars()
 
     def title(self) -> str:
-        return f"Instructions{self.lfd.sep}page {self.shown_page} of {self.step.info['pages']}"
+        return f"Instructions{self.host.sep}page {self.shown_page} of {self.step.info.pages}"
 
     def forward_text(self) -> str:
-        last = self.step.info["page"] == self.step.info["pages"]
-        return ("start the practice" if last and self.shown_page == self.step.info["page"]
+        last = self.step.info.page == self.step.info.pages
+        return ("start the practice" if last and self.shown_page == self.step.info.page
                 else "next page")
 
     def do_continue(self, key: str) -> None:
         if not read_on(self):
             return
-        if self.shown_page < self.step.info["page"]:
+        if self.shown_page < self.step.info.page:
             self.shown_page += 1
             self.refresh_view()
         else:
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
 
     def do_back(self, key: str) -> None:
         if self.shown_page > 1:
@@ -277,7 +278,7 @@ def performance_table(history: list[dict], threshold: float, ascii_only: bool) -
 
 
 class PerformanceView(ReadingView):
-    STEPS = (E.PERFORMANCE,)
+    STEPS = (StepName.PERFORMANCE,)
     KEYS = TextView.KEYS
 
     def compose(self) -> ComposeResult:
@@ -288,30 +289,30 @@ class PerformanceView(ReadingView):
 
     def refresh_view(self) -> None:
         info = self.step.info
-        history = info["history"]
+        history = info.history
         latest = history[-1]["performance"] if history else 0.0
         self.query_one("#performance-head", Plain).update(Text(
-            f"Robot performance after set {info['set']}: {latest:.0%}", style="bold"))
+            f"Robot performance after set {info.set}: {latest:.0%}", style="bold"))
         self.query_one("#performance-table", Plain).update(
-            performance_table(history, info["threshold"], self.lfd.ascii_only))
-        meaning = SUCCESS_MEANINGS[self.lfd.config.performance]
+            performance_table(history, info.threshold, self.host.ascii_only))
+        meaning = SUCCESS_MEANINGS[self.host.config.performance]
         note = ("The performance is the share of cells from which the robot, moving without "
                 f"slipping, is successful: {meaning}.")
-        if not info.get("task_ended") and info["set"] < self.lfd.config.min_sets:
-            note += (f"\n\nTeaching goes on for at least {self.lfd.config.min_sets} sets, "
+        if not info.task_ended and info.set < self.host.config.min_sets:
+            note += (f"\n\nTeaching goes on for at least {self.host.config.min_sets} sets, "
                      "whatever the performance.")
-        if info.get("threshold_reached") and info.get("task_ended"):
-            note += f"\n\nThe robot's performance is above {info['threshold']:.0%}: the teaching task is done."
-        elif info.get("task_ended"):
+        if info.threshold_reached and info.task_ended:
+            note += f"\n\nThe robot's performance is above {info.threshold:.0%}: the teaching task is done."
+        elif info.task_ended:
             note += "\n\nThat was the last demonstration set: the teaching task is done."
         self.query_one("#performance-note", Plain).update(note)
 
     def title(self) -> str:
-        return f"Robot performance{self.lfd.sep}set {self.step.info['set']}"
+        return f"Robot performance{self.host.sep}set {self.step.info.set}"
 
     def do_continue(self, key: str) -> None:
         if read_on(self):
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
 
 
 AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
@@ -320,7 +321,7 @@ AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
 class AfterTaskView(ReadingView):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
-    STEPS = (E.AFTER_TASK,)
+    STEPS = (StepName.AFTER_TASK,)
     CHOICES = (("continue", "Continue teaching: {per_set} more demonstrations, then the robot "
                             "learns again and you choose again"),
                ("finish", "Finish teaching: the robot stays as it is now, and you go on to the "
@@ -345,15 +346,15 @@ class AfterTaskView(ReadingView):
         info = self.step.info
         self.query_one("#after-head", Plain).update(Text(AFTER_TASK_HEAD, style="bold"))
         self.query_one("#after-table", Plain).update(
-            performance_table(info["history"], self.lfd.config.performance_threshold,
-                              self.lfd.ascii_only))
+            performance_table(info.history, self.host.config.performance_threshold,
+                              self.host.ascii_only))
         text = Text("\n")
         for value, label in self.CHOICES:
             key = self.key_for(f"choose_{value}")
             chosen = self.choice == value
             text.append(" > " if chosen else "   ", style="bold")
             text.append(f"{key}", style="bold reverse")
-            label = label.format(per_set=self.lfd.config.demos_per_set)
+            label = label.format(per_set=self.host.config.demos_per_set)
             text.append(f"  {label}\n", style="bold" if chosen else "")
         text.append("\nPress c or f to choose, then Enter to confirm.")
         self.query_one("#after-choices", Plain).update(text)
@@ -372,17 +373,17 @@ class AfterTaskView(ReadingView):
         self._choose("finish")
 
     def do_toggle(self, key: str) -> None:
-        self._choose("finish" if self.choice == "continue" else "continue")
+        self._choose("finish" if self.choice == AfterTaskChoice.CONTINUE else "continue")
 
     def do_confirm(self, key: str) -> None:
         if self.choice is None:
             self.say("Press c to keep teaching or f to finish first.", "warn")
         else:
-            self.submit("after_task", {"choice": self.choice})
+            self.submit(EventType.AFTER_TASK, {"choice": self.choice})
 
 
 class EndedView(StepView):
-    STEPS = (E.ENDED,)
+    STEPS = (StepName.ENDED,)
     KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
     TEXTS = {
         "completed": "The session is complete. Thank you for taking part!\n\n"
@@ -395,16 +396,16 @@ class EndedView(StepView):
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(self.TEXTS.get(self.step.info.get("how", ""), "The session has ended."),
+            yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
                         classes="headline")
-            config = self.lfd.config
-            if self.step.info.get("how") == "completed" and (config.completion_code
+            config = self.host.config
+            if self.step.info.how == SessionEnd.COMPLETED and (config.completion_code
                                                             or config.completion_url):
                 yield Plain(completion_text(config.completion_code, config.completion_url,
-                                            self.lfd.redirects()), classes="completion")
+                                            self.host.redirects()), classes="completion")
 
     def title(self) -> str:
         return "Session ended"
 
     def do_close(self, key: str) -> None:
-        self.lfd.leave()
+        self.host.leave()

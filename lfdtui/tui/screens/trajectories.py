@@ -16,7 +16,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
-from lfdtui.study import engine as E
+from lfdtui.study.vocab import EventType, StepName, PerformanceDefinition
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 from lfdtui.tui.widgets.grid import cell_kind, trail_marks
@@ -27,15 +27,17 @@ HOLD_SECONDS = 1.5
 
 
 GOAL_ENDINGS = {
-    "t_u": (", a goal you demonstrated", ", which was never demonstrated"),
-    "any_goal": ("", ""),
-    "rule_target": (", the goal the budget rule asks for from its start",
-                    ", but from its start the budget rule asks for the other goal"),
+    PerformanceDefinition.T_U: (", a goal you demonstrated", ", which was never demonstrated"),
+    PerformanceDefinition.ANY_GOAL: ("", ""),
+    PerformanceDefinition.RULE_TARGET: (
+        ", the goal the budget rule asks for from its start",
+        ", but from its start the budget rule asks for the other goal"),
 }
 """How a goal ending reads when successful / not, per ``[protocol] performance``."""
 
 
-def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str = "t_u") -> str:
+def end_text(trajectory: dict, grid_map, practice: bool = False,
+             definition: str = PerformanceDefinition.T_U) -> str:
     """Why a trajectory ended, in words, as the performance `definition` in force judges it."""
     last = tuple(trajectory["states"][-1])
     kind = cell_kind(grid_map, last)
@@ -52,8 +54,8 @@ def end_text(trajectory: dict, grid_map, practice: bool = False, definition: str
 
 
 class TrajectoryView(GridStepView):
-    STEPS = (E.EXPLANATION, E.PRACTICE_FEEDBACK)
-    LEGEND = ("preferred", "non-preferred", "start", "trail", "path-bad", "wall")
+    STEPS = (StepName.EXPLANATION, StepName.PRACTICE_FEEDBACK)
+    LEGEND = ("preferred", "non_preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
         ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
                 help_label="n or {right}"),
@@ -68,7 +70,7 @@ class TrajectoryView(GridStepView):
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
         self.grid_map = scene.world.map
-        self.trajectories: list[dict] = list(step.info.get("trajectories", []))
+        self.trajectories: list[dict] = list(step.info.trajectories)
         self.index = 0
         self.frame = 0              # moves drawn of the current trajectory
         self.paused = False
@@ -76,11 +78,11 @@ class TrajectoryView(GridStepView):
         self._warned = False          # the "look at all first" message is showing
         self._timer = None
         self._mounted = False
-        self.animation = self.lfd.animation
+        self.animation = self.host.animation
 
     @property
     def practice(self) -> bool:
-        return self.step.name == E.PRACTICE_FEEDBACK
+        return self.step.name == StepName.PRACTICE_FEEDBACK
 
     def on_mount(self) -> None:
         self._mounted = True
@@ -144,7 +146,7 @@ class TrajectoryView(GridStepView):
     def refresh_view(self) -> None:
         if not self._mounted:
             return
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         trajectory = self.current
         if trajectory is not None and self.frame >= self.moves:
             self.seen.add(self.index)
@@ -169,18 +171,18 @@ class TrajectoryView(GridStepView):
             self.draw(marks, cells[-1])
 
     def status_text(self) -> Text:
-        glyphs = self.lfd.glyphs
+        glyphs = self.host.glyphs
         text = Text()
         if self.practice:
             text.append(" PRACTICE FEEDBACK ", style="bold reverse")
             text.append(" not your robot\n", style="bold")
-            text.append(self.step.info.get("label") or "From a pre-defined robot, not from your "
+            text.append(self.step.info.label or "From a pre-defined robot, not from your "
                         "teaching.")
             text.append("\n\n")
         else:
-            final = self.step.info.get("final")
+            final = self.step.info.final
             text.append("What your robot learnt" + ("" if final else
-                                                    f" after set {self.step.info.get('set')}"),
+                                                    f" after set {self.step.info.set}"),
                         style="bold")
             text.append("\n\n")
         if not self.trajectories:
@@ -192,11 +194,11 @@ class TrajectoryView(GridStepView):
             text.append("SUCCESSFUL", style=PALETTE["path-ok"])
         else:
             text.append("UNSUCCESSFUL", style=PALETTE["path-bad"])
-        ending = end_text(trajectory, self.grid_map, self.practice, self.lfd.config.performance)
+        ending = end_text(trajectory, self.grid_map, self.practice, self.host.config.performance)
         text.append(f": from {glyphs.start} {ending}.\n")
         state = ("paused" if self.paused else
                  "shown" if self.frame >= self.moves or self.animation == "none" else "playing")
-        text.append(f"move {self.frame} of {self.moves}{self.lfd.sep}{state}\n")
+        text.append(f"move {self.frame} of {self.moves}{self.host.sep}{state}\n")
         left = len(self.trajectories) - len(self.seen)
         if left:
             text.append(f"\n{left} not seen to the end yet (n: next).\n", style="italic")
@@ -206,7 +208,7 @@ class TrajectoryView(GridStepView):
 
     def title(self) -> str:
         if self.practice:
-            return f"Practice feedback{self.lfd.sep}not your robot"
+            return f"Practice feedback{self.host.sep}not your robot"
         return "What the robot learnt"
 
     # --------------------------------------------------------------------- keys
@@ -244,4 +246,4 @@ class TrajectoryView(GridStepView):
             self.say(f"Please watch every trajectory to its end first (not yet: "
                      f"{', '.join(map(str, unseen))}; n: next).", "warn")
         else:
-            self.submit("continue")
+            self.submit(EventType.CONTINUE)
