@@ -4,7 +4,8 @@ pyproject.toml must hold.
 world -> learn | explain -> study -> sim -> analysis -> tui -> cli (imports point down only),
 with errors, textfile and safetext below everything (and the glyphs, plain data, beside
 errors); the domain and the analysis never import
-Textual, textual-serve, typer, the TUI or the CLI (not even through another module)."""
+Textual, textual-serve, typer, the TUI or the CLI (not even through another module); and no
+import cycles between the files of any package (a deferred import counts)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ def _lint(config: Path, capsys) -> tuple[int, str]:
 def test_the_layer_contracts_of_pyproject_are_kept(capsys):
     code, out = _lint(ROOT / "pyproject.toml", capsys)
     assert code == 0, out
-    assert "3 kept, 0 broken" in out, out
+    assert "4 kept, 0 broken" in out, out
 
 
 def test_a_broken_contract_fails_the_lint(tmp_path, capsys):
@@ -36,3 +37,25 @@ def test_a_broken_contract_fails_the_lint(tmp_path, capsys):
     code, out = _lint(config, capsys)
     assert code != 0
     assert "world without errors BROKEN" in out and "lfdtui.world" in out, out
+
+
+def test_a_cycle_through_a_relative_and_a_deferred_import_fails_the_lint(
+        tmp_path, capsys, monkeypatch):
+    """The acyclic contract can fail: pkg.a imports pkg.sub.b, whose function imports pkg.a
+    back (relatively, at call time), so the siblings pkg.a and pkg.sub import each other."""
+    root = tmp_path / "pkg"
+    (root / "sub").mkdir(parents=True)
+    (root / "__init__.py").write_text("")
+    (root / "sub" / "__init__.py").write_text("")
+    (root / "a.py").write_text("from pkg.sub import b\n")
+    (root / "sub" / "b.py").write_text("def f():\n    from .. import a\n")
+    (root / "c.py").write_text("import pkg.a\n")
+    config = tmp_path / "cycle.toml"
+    config.write_text('[tool.importlinter]\nroot_package = "pkg"\n\n'
+                      '[[tool.importlinter.contracts]]\nname = "pkg acyclic"\n'
+                      'type = "acyclic_siblings"\nancestors = ["pkg"]\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, out = _lint(config, capsys)
+    assert code != 0
+    assert "pkg acyclic BROKEN" in out, out
+    assert "No cycles are allowed in pkg." in out and "- .sub -> .a (1 import)" in out, out
