@@ -6,8 +6,6 @@ p-values to 1e-12, on known cases with ties and zeros and on many random samples
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -135,11 +133,3 @@ def test_shapiro_wilk_n3_with_a_tie_is_exactly_the_bound():
     assert shapiro_wilk_w_p([0.2, 0.2, 3.4]) == (0.75, 0.0)
     with pytest.raises(ValueError):
         shapiro_wilk_w_p([1.0, 2.0])
-
-
-def test_the_analysis_imports_no_scipy():
-    code = ("import sys; import lfdtui.cli.analyze_cmd, lfdtui.analysis.stats, "
-            "lfdtui.analysis.exports, lfdtui.analysis.report, lfdtui.analysis.figures; "
-            "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"

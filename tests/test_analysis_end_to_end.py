@@ -251,3 +251,11 @@ def test_the_analysis_layer_does_not_import_textual():
             "lfdtui.analysis.figures, lfdtui.analysis.report, lfdtui.cli.analyze_cmd; "
             "sys.exit('textual' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_the_analysis_imports_no_scipy():
+    code = ("import sys; import lfdtui.cli.analyze_cmd, lfdtui.analysis.stats, "
+            "lfdtui.analysis.exports, lfdtui.analysis.report, lfdtui.analysis.figures; "
+            "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

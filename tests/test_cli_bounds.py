@@ -17,6 +17,7 @@ from typer.testing import CliRunner
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from helpers import SMALL_STUDY
+from test_maps import _open_map
 
 
 def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -139,3 +140,14 @@ def test_simulate_refuses_a_runaway_run_in_one_line(tmp_path, args, fragments):
     result = lfdtui("simulate", *args, "--out", str(tmp_path / "out"), timeout=60)
     _one_error_line(result, *fragments)
     assert not (tmp_path / "out").exists()     # refused before the ledger was written
+
+
+def test_study_check_refuses_a_huge_map_at_once_with_one_error_line(tmp_path):
+    (tmp_path / "big.txt").write_text(_open_map(1000))
+    study = tmp_path / "big.toml"
+    study.write_text('[study]\nname = "big"\n[world]\nmap = "big.txt"\n')
+    result = subprocess.run([sys.executable, "-m", "lfdtui", "study", "check", str(study)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1
+    assert "big.txt" in result.stderr and "at most" in result.stderr

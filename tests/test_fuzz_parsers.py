@@ -14,7 +14,7 @@ flips, inserted, deleted, swapped and duplicated lines and changed values). For 
 
 Also: participant ids and study names cannot make a log name leave the sessions folder, and
 logs are created readable by the study account only (file 0600, folder 0700), whatever the
-umask. `EXAMPLES` counts the inputs tried; the last test prints the counts.
+umask. Hypothesis counts the inputs tried: `pytest --hypothesis-show-statistics` prints them.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import os
 import re
 import stat
 import tomllib
-from collections import Counter
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -48,7 +47,6 @@ from lfdtui.world import GridWorld, load_map
 from lfdtui.world.demos import load_demonstrations
 from lfdtui.world.grid import parse_map
 
-EXAMPLES: Counter = Counter()
 SCALE = float(os.environ.get("LFDTUI_FUZZ_SCALE", "1"))
 """``LFDTUI_FUZZ_SCALE=10`` tries ten times as many inputs, freshly random each run; by default
 the inputs are derandomized (the same every run, so CI is reproducible)."""
@@ -187,7 +185,6 @@ def check_map_error(error: MapError, text: str, source: str) -> None:
 @FUZZ
 @given(text=st.one_of(map_texts, mutated_maps()))
 def test_fuzz_parse_map(sandbox, text):
-    EXAMPLES["map text"] += 1
     result, error = attempt(parse_map, text, "fuzz.txt")
     if error is not None:
         refused_clearly(error, "fuzz.txt")
@@ -200,7 +197,6 @@ def test_fuzz_parse_map(sandbox, text):
 @FUZZ
 @given(content=st.one_of(st.binary(max_size=200), mutated_maps().map(lambda t: t.encode("utf-8"))))
 def test_fuzz_load_map_files(sandbox, content):
-    EXAMPLES["map file"] += 1
     guard = Untouched(sandbox["root"], "fuzz.txt", content)
     result, error = attempt(load_map, str(guard.path))
     guard.check()
@@ -216,7 +212,6 @@ HOSTILE_NAMES = ["", " ", "~nosuchuser/map.txt", "a\x00b", "x" * 300, "/" + "y" 
 @fuzz(60)
 @given(name=st.one_of(st.sampled_from(HOSTILE_NAMES), st.text(max_size=40)))
 def test_fuzz_load_map_names(sandbox, name):
-    EXAMPLES["map name"] += 1
     before = _digest(sandbox["root"])
     result, error = attempt(load_map, name)
     assert _digest(sandbox["root"]) == before
@@ -380,7 +375,6 @@ def check_study_error(error: LfdError, path: Path) -> None:
 @FUZZ
 @given(lines=st.lists(study_lines, max_size=12))
 def test_fuzz_load_study_text(sandbox, lines):
-    EXAMPLES["study text"] += 1
     guard = Untouched(sandbox["root"], "fuzz.toml", "\n".join(lines).encode("utf-8"))
     result, error = attempt(load_study, guard.path)
     guard.check()
@@ -393,7 +387,6 @@ def test_fuzz_load_study_text(sandbox, lines):
 @FUZZ
 @given(study=mutated_studies())
 def test_fuzz_load_study_mutations(sandbox, study):
-    EXAMPLES["study mutation"] += 1
     data, changed = study
     guard = Untouched(sandbox["root"], "fuzz.toml", toml_document(data).encode("utf-8"))
     result, error = attempt(load_study, guard.path)
@@ -418,7 +411,6 @@ def _get(node, path):
 def test_fuzz_a_wrong_kind_of_value_is_refused_at_its_key(sandbox, path, value):
     """One plain value replaced by a table (or an array where a string belongs): refused, and
     the error names exactly that key."""
-    EXAMPLES["study wrong kind"] += 1
     data = tomllib.loads(default_study_text())
     original = _get(data, path)
     assume(isinstance(value, dict) or isinstance(original, (str, int, float, bool)))
@@ -474,7 +466,6 @@ def _flip(content: bytes, flips) -> bytes:
 @FUZZ
 @given(data=st.data())
 def test_fuzz_load_demonstrations(sandbox, data):
-    EXAMPLES["demonstrations"] += 1
     valid = json.dumps(sandbox["demos"]).encode("utf-8")
     content = data.draw(st.one_of(
         json_values.map(lambda v: json.dumps(v).encode()),
@@ -560,20 +551,16 @@ def check_log_outcome(path: Path, content: bytes, kinds: list[str]) -> None:
         return
     for problem in result.problems:
         if re.match(r"line \?: the \w+ check could not run on this log", problem):
-            EXAMPLES["session log: a check raised (reported as a problem)"] += 1
             continue
         m = re.match(r"line (\d+)( \(header\))?: ", problem)
         assert m and 1 <= int(m.group(1)) <= n_lines, problem
     if kinds == ["duplicate"]:
         assert result.problems, "a duplicated line went unnoticed"
-    if kinds == ["delete"] and result.log.events and content.endswith(b"\n"):
-        pass  # deleting the last line leaves a valid (shorter) log
 
 
 @FUZZ
 @given(data=st.data())
 def test_fuzz_session_logs(sandbox, data):
-    EXAMPLES["session log"] += 1
     valid = sandbox["log"].read_bytes()
     content, kinds = data.draw(mutated_logs(valid))
     guard = Untouched(sandbox["root"], "fuzz.jsonl", content)
@@ -589,7 +576,6 @@ def test_fuzz_session_logs(sandbox, data):
 @given(data=st.data())
 def test_fuzz_replaying_session_logs(sandbox, data):
     """`lfdtui replay` reads logs too: a damaged one gives differences or an LfdError."""
-    EXAMPLES["session log replayed"] += 1
     content, kinds = data.draw(mutated_logs(sandbox["log"].read_bytes()))
     guard = Untouched(sandbox["root"], "fuzz.jsonl", content)
     result, error = attempt(replay, guard.path)
@@ -613,7 +599,6 @@ HOSTILE_IDS = ["..", "../x", "a/b", "/etc/passwd", "a\x00b", "\x00", "P01\n", "Ã
                      st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,70}", fullmatch=True),
                      st.binary(max_size=8), st.integers(), st.none()))
 def test_participant_ids_cannot_escape_the_sessions_folder(pid):
-    EXAMPLES["participant id"] += 1
     folder = Path("/srv/study/sessions")
     try:
         checked = check_participant_id(pid)
@@ -633,7 +618,6 @@ def test_participant_ids_cannot_escape_the_sessions_folder(pid):
 @fuzz(150)
 @given(study_name=st.one_of(st.sampled_from(HOSTILE_IDS), st.text(max_size=70)))
 def test_study_names_cannot_escape_the_sessions_folder(study_name):
-    EXAMPLES["study name"] += 1
     result, error = attempt(session_file_name, "P01", study_name, START)
     if error is not None:
         assert isinstance(error, LfdError), f"{type(error).__name__}: {error}"
@@ -830,13 +814,3 @@ def test_found_by_fuzzing_the_ledger(tmp_path):
     with pytest.raises(LfdError, match="ledger is corrupt") as info:
         Ledger(tmp_path).counts()
     assert str(tmp_path / "assignments.json") in str(info.value)
-
-
-# --------------------------------------------------------------------------- the counts
-
-
-def test_zz_report_how_many_inputs_were_tried():
-    tried = {k: v for k, v in EXAMPLES.items() if ":" not in k}
-    print("\nfuzz inputs tried: " + ", ".join(f"{k} {v}" for k, v in sorted(tried.items()))
-          + f"; total {sum(tried.values())}; "
-          + ", ".join(f"{k} {v}" for k, v in EXAMPLES.items() if ":" in k))

@@ -182,17 +182,3 @@ def test_a_map_beyond_what_a_fit_can_take_is_refused_naming_it_and_the_bound(tmp
     assert f"has {698 * 698} cells that are not walls" in refused.value.message
     assert f"at most {MAX_MAP_STATES}" in refused.value.message
     assert parse_map(_open_map(130)).n_states == MAX_MAP_STATES  # the bound itself is a map
-
-
-def test_study_check_refuses_a_huge_map_at_once_with_one_error_line(tmp_path):
-    import subprocess
-    import sys
-
-    (tmp_path / "big.txt").write_text(_open_map(1000))
-    study = tmp_path / "big.toml"
-    study.write_text('[study]\nname = "big"\n[world]\nmap = "big.txt"\n')
-    result = subprocess.run([sys.executable, "-m", "lfdtui", "study", "check", str(study)],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 2, result.stdout + result.stderr
-    assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1
-    assert "big.txt" in result.stderr and "at most" in result.stderr
