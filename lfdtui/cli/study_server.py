@@ -34,11 +34,9 @@ import asyncio
 import html
 import json
 import logging
-import os
 import re
 import secrets
 import shlex
-import signal
 import sys
 import time
 import urllib.parse
@@ -50,10 +48,10 @@ import aiohttp_jinja2
 import jinja2
 from aiohttp import WSCloseCode, WSMsgType, web
 from aiohttp.http_exceptions import HttpProcessingError
-from textual_serve.app_service import AppService
-from textual_serve.server import Server, to_int
+from textual_serve.server import to_int
 
 from lfdtui.cli.common import GENERAL_PATH, PERSONAL_PATH
+from lfdtui.cli.serve_private import AppProcess, RoutedServer
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.links import LinkStore, valid_param_value
 from lfdtui.tui.size_bound import MAX_SIZE_ENV, bounded
@@ -94,7 +92,7 @@ class Tab:
 
     key: str
     websocket: web.WebSocketResponse
-    service: TabApp | None = None
+    service: AppProcess | None = None
     done: asyncio.Event = field(default_factory=asyncio.Event)
     first_output: float | None = None
     """When the app first drew (monotonic seconds): the idle clock starts then."""
@@ -115,54 +113,6 @@ class Tab:
                    else self.websocket.send_str(data))
         except ConnectionError:
             pass
-
-
-class TabApp(AppService):
-    """textual-serve's app process, in its own process group, with lfdtui's size-bounded
-    driver, ended for sure (`end`)."""
-
-    def __init__(self, command: str, *, max_size: tuple[int, int], **kwargs):
-        super().__init__(command, **kwargs)
-        self.max_size = max_size
-
-    def _build_environment(self, width: int = 80, height: int = 24) -> dict[str, str]:
-        environment = super()._build_environment(width, height)
-        environment["TEXTUAL_DRIVER"] = APP_DRIVER
-        environment[MAX_SIZE_ENV] = "{}x{}".format(*self.max_size)
-        return environment
-
-    async def _open_app_process(self, width: int = 80,
-                                height: int = 24) -> asyncio.subprocess.Process:
-        """textual-serve's, with the app as the leader of a new process group."""
-        self._process = process = await asyncio.create_subprocess_shell(
-            self.command, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.PIPE, env=self._build_environment(width, height),
-            process_group=0)
-        self._stdin = process.stdin
-        return process
-
-    async def end(self) -> None:
-        """Ask the app to quit; after `QUIT_SECONDS` kill its process group; return once the
-        process has ended."""
-        process = self._process
-        if process is None:
-            return
-        await self._download_manager.cancel_app_downloads(app_service_id=self.app_service_id)
-        try:
-            await asyncio.wait_for(self._quit(), QUIT_SECONDS)
-        except asyncio.TimeoutError:
-            try:
-                os.killpg(process.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        await process.wait()
-        if self._task is not None:
-            await self._task          # its output is read to the end
-            self._task = None
-
-    async def _quit(self) -> None:
-        await self.send_meta({"type": "quit"})
-        await self._process.wait()
 
 
 class Throttle:
@@ -268,7 +218,7 @@ def origin_of(public_url: str) -> str:
     return f"{urllib.parse.urlsplit(public_url).scheme}://{host_of(public_url)}"
 
 
-class StudyServer(Server):
+class StudyServer(RoutedServer):
     """textual-serve's Server with lfdtui's routes and access checks."""
 
     def __init__(self, *, config: StudyConfig, study: Path | None, sessions: Path,
@@ -301,7 +251,7 @@ class StudyServer(Server):
                 handler.tracebacks_show_locals = False
 
     # ---------------------------------------------------------------- the web app
-    async def _make_app(self) -> web.Application:
+    async def make_web_app(self) -> web.Application:
         app = web.Application(middlewares=[self.guard])
         aiohttp_jinja2.setup(app, loader=jinja2.FileSystemLoader(self.templates_path))
         app.add_routes([
@@ -444,9 +394,12 @@ class StudyServer(Server):
         self.handlers.add(task)
         try:
             await websocket.prepare(request)
-            tab.service = TabApp(self.tab_command(entry), max_size=self.max_size,
-                                 write_bytes=tab.to_browser, write_str=tab.send,
-                                 close=websocket.close, download_manager=self.download_manager)
+            tab.service = AppProcess(
+                self.tab_command(entry), quit_seconds=QUIT_SECONDS,
+                environment={"TEXTUAL_DRIVER": APP_DRIVER,
+                             MAX_SIZE_ENV: "{}x{}".format(*self.max_size)},
+                write_bytes=tab.to_browser, write_str=tab.send, close=websocket.close,
+                download_manager=self.download_manager)
             await tab.service.start(*bounded(*requested_size(request.query), self.max_size))
             await self.relay(tab)
         except asyncio.CancelledError:

@@ -18,11 +18,6 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-import unicodedata
-
-from textual import events
-from textual.keys import REPLACED_KEYS, _character_to_key, _get_unicode_name_from_key
-
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
 from lfdtui.study import engine as E
@@ -38,6 +33,7 @@ from lfdtui.tui.screens.forms import ScaleFormView
 from lfdtui.tui.screens.predict import PredictionView
 from lfdtui.tui.screens.steps import AfterTaskView, ConsentView, InstructionsView
 from lfdtui.tui.screens.trajectories import TrajectoryView
+from lfdtui.tui.textual_private import key_event
 from lfdtui.tui.widgets.text import Scroll
 
 AUTOMATIC = ("resumed",)
@@ -133,17 +129,6 @@ VIEW_KEYS: dict[str, Callable[[Any, dict], list[str]]] = {
                                       view.key_for("confirm")],
 }
 """The keys of each participant event, from the view's key table."""
-
-
-def key_event(key: str) -> events.Key:
-    """The Key event a terminal driver sends for `key` (a key name or one character)."""
-    if len(key) == 1 and not key.isalnum():
-        key = _character_to_key(key)
-    try:  # as Pilot.press does it
-        char = unicodedata.lookup(_get_unicode_name_from_key(REPLACED_KEYS.get(key, key)))
-    except KeyError:
-        char = key if len(key) == 1 else None
-    return events.Key(key, char)
 
 
 async def settle(pilot, app: LfdApp, rounds: int = 3) -> None:
