@@ -28,12 +28,11 @@ children_start_with_default_signals()   # before any test starts a child
 UNIT_MODULES = frozenset({
     "test_analysis_aliases.py", "test_analysis_distributions.py", "test_analysis_drawing.py",
     "test_analysis_metrics.py", "test_analysis_stats.py", "test_assignment.py", "test_budget.py",
-    "test_calibration.py", "test_declared_dependencies.py", "test_dynamics.py", "test_explain.py", "test_explainers.py",
-    "test_figures.py", "test_fuzz_parsers.py", "test_layers.py", "test_learners.py",
-    "test_maps.py", "test_paper_stats.py", "test_private_apis.py", "test_properties.py",
-    "test_session_log.py",
-    "test_study_config.py", "test_summary_golden.py", "test_teacher_reading.py",
-    "test_tui_keys.py",
+    "test_calibration.py", "test_declared_dependencies.py", "test_dynamics.py", "test_explain.py",
+    "test_explainers.py", "test_figures.py", "test_fuzz_parsers.py", "test_layers.py",
+    "test_learners.py", "test_maps.py", "test_paper_stats.py", "test_private_apis.py",
+    "test_properties.py", "test_session_log.py", "test_study_config.py", "test_summary_golden.py",
+    "test_teacher_reading.py", "test_tui_keys.py",
 })
 """The modules of the `unit` tier (`pytest -m unit`): pure logic, in this process only -- no
 child process, no Textual app run, no whole session but a short one in memory. A module
