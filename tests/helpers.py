@@ -128,6 +128,16 @@ class Tmux:
             time.sleep(0.1)
         raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
 
+    def wait_until(self, shown, what: str, timeout: float = 20.0) -> str:
+        """The screen once `shown(screen)` is true (`what` it waits for names a timeout)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            screen = self.screen()
+            if shown(screen):
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"timed out waiting for {what}; the screen shows:\n{self.screen()}")
+
     def pane_pid(self) -> int:
         return int(self("display-message", "-p", "-t", "study", "#{pane_pid}").strip())
 

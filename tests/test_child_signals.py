@@ -16,8 +16,9 @@ UNDER_NOHUP = textwrap.dedent("""
     if sys.argv[2] == "reset":
         from helpers import children_start_with_default_signals
         children_start_with_default_signals()
-    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
-    time.sleep(0.5)
+    child = subprocess.Popen([sys.executable, "-c", "import time; print('up', flush=True); "
+                              "time.sleep(30)"], stdout=subprocess.PIPE)
+    child.stdout.readline()                               # running: its disposition is set
     child.send_signal(signal.SIGHUP)
     try:
         code = child.wait(timeout=10)

@@ -181,6 +181,20 @@ def _start(args: list[str], log: Path) -> subprocess.Popen:
                             stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def _wait_for_listening(port: int, process: subprocess.Popen, log: Path,
+                        timeout: float = 60) -> None:
+    """Until `process` accepts connections on 127.0.0.1:`port` (its log shown if it exits)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        assert process.poll() is None, log.read_text()
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+                return
+        except OSError:
+            assert time.monotonic() < deadline, f"nothing listens on {port}:\n{log.read_text()}"
+            time.sleep(0.1)
+
+
 def _wait_for_workers(address: str, count: int, timeout: float = 120) -> None:
     from dask.distributed import Client
 
@@ -194,7 +208,7 @@ def test_real_scheduler_two_workers_one_killed(inline_run, study, tmp_path):
     processes = [_start(["scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
                         tmp_path / "scheduler.log")]
     try:
-        time.sleep(2)
+        _wait_for_listening(port, processes[0], tmp_path / "scheduler.log")
         workers = [_start(["worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
                            "--name", f"w{i}"], tmp_path / f"worker{i}.log") for i in range(2)]
         processes += workers

@@ -327,12 +327,10 @@ def test_a_code_opens_only_its_own_session(rig):
             tmux.keys("Enter")
             screen = tmux.wait_for(expect)
             assert f"participant {pid}" in screen
-            tmux.keys("C-e")                               # no experimenter secret: no menu
-            time.sleep(1.0)
-            assert "pause" not in tmux.screen().lower()
-            tmux.keys("C-q")
-            tmux.wait_for("Quit?")
-            assert "lfdtui resume" not in tmux.screen()    # no command for a participant
+            tmux.keys("C-e", "C-q")                        # no experimenter secret: no menu;
+            screen = tmux.wait_for("Quit?")                # the keys are taken in order, so
+            assert "pause" not in screen.lower()           # ctrl+e had its effect by now
+            assert "lfdtui resume" not in screen           # no command for a participant
             tmux.keys("y")
             wait_until(lambda: not app_pids(rig.sessions), 20, "the app to exit")
     finally:

@@ -224,16 +224,10 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
         assert "enlarge" not in screen
         lines = _pane_lines(tmux)
         assert len(lines) == 24 and "ctrl+q quit" in lines[-1]
-        tmux("resize-window", "-t", "study", "-x", "100", "-y", "30")
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not (
-                len(_pane_lines(tmux)) == 30 and "ctrl+q quit" in _pane_lines(tmux)[-1]):
-            time.sleep(0.1)
-        assert "ctrl+q quit" in _pane_lines(tmux)[-1] and len(_pane_lines(tmux)) == 30
-        tmux("resize-window", "-t", "study", "-x", "90", "-y", "26")
-        tmux.wait_for("ctrl+q quit")
-        tmux("resize-window", "-t", "study", "-x", "100", "-y", "30")
-        time.sleep(1.0)
+        for columns, rows in ((100, 30), (90, 26), (100, 30)):
+            tmux("resize-window", "-t", "study", "-x", str(columns), "-y", str(rows))
+            tmux.wait_until(lambda screen, rows=rows: _drawn_at(screen, rows),
+                            f"the app redrawn at {rows} rows")
         tmux.keys("C-q")
         tmux.wait_for("Quit?")
         tmux.keys("y")
@@ -246,6 +240,12 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
     assert "Resume it with: lfdtui resume --study study.toml SZ1" in screen.replace("\n", "")
     assert (tmp_path / "err.log").exists() and "Traceback" not in (tmp_path / "err.log").read_text()
     assert read_log(find_sessions(sessions, "SZ1")[-1]).header["terminal_size"] == [80, 24]
+
+
+def _drawn_at(screen: str, rows: int) -> bool:
+    """The app fills `rows` rows of the pane, its footer on the last."""
+    lines = screen.rstrip("\n").split("\n")
+    return len(lines) == rows and "ctrl+q quit" in lines[-1]
 
 
 def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
@@ -534,9 +534,9 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
         tmux.keys("Enter", "Right", "Right", "Right")   # valid: demonstration 2 of 2
         tmux.wait_for("Set 1 · demonstration 2 of 2")
         tmux.keys("Enter", "Right", "Right", "Right")   # completes the set: the robot learns
-        learning = tmux.wait_for("The robot is learning")
-        time.sleep(0.5)
-        learning = tmux.screen()
+        learning = tmux.wait_until(
+            lambda screen: "The robot is learning" in screen and ROBOT_ON_GOAL in
+            _squeezed_grid(screen), "the robot drawn on the goal while it learns")
         release.write_text("go", encoding="utf-8")
         tmux.wait_for("Robot performance", timeout=60)
     finally:
@@ -549,8 +549,16 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
     assert "Moves used: 3 / " in side, learning
     assert "this demonstration counts (2 of 2" in side, learning
     assert "Set 1 · demonstration 2 of 2" in side, learning
-    squeezed = [" ".join(row.replace("│", " ").split()) for row in grid_rows(learning).split("\n")]
-    assert "★ · · → → → ●" in squeezed, learning                  # the robot on the goal
+    assert ROBOT_ON_GOAL in _squeezed_grid(learning), learning  # the robot on the goal
+
+
+ROBOT_ON_GOAL = "★ · · → → → ●"
+"""The known grid row of that session once the robot has walked onto the goal."""
+
+
+def _squeezed_grid(screen: str) -> list[str]:
+    """The grid's rows, each with its cells one space apart."""
+    return [" ".join(row.replace("│", " ").split()) for row in grid_rows(screen).split("\n")]
 
 
 # ------------------------------------------------ the questionnaire's focus, in a terminal
