@@ -21,13 +21,17 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.analysis.exports import write_csv, write_data_dictionary
-from lfdtui.safetext import csv_cell, markdown_text, plain
 
 OSC = "\x1b]0;pwned\x07"
 MARKUP = "[/] [link=https://evil.example]x[/link]"
 LABEL = "Robot $\\undefinedcmd$ <img src=x onerror=alert(1)> [click](https://evil.example) \ufffe"
 """A survey label a study file may hold (a study refuses terminal controls in its texts, not
 U+FFFE, which XML refuses)."""
+OSC_SHOWN = r"\x1b]0;pwned\x07"
+"""`OSC` as lfdtui prints it: each control character as its Python escape, in plain text."""
+LABEL_IN_MARKDOWN = (r"Robot $\\undefinedcmd$ &lt;img src=x onerror=alert(1)&gt; "
+                     r"\[click\](https://evil.example) \\ufffe")
+"""`LABEL` as a Markdown table cell: a backslash, HTML, a link's brackets all literal text."""
 CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
 
 
@@ -76,7 +80,7 @@ def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
     out = tmp_path / f"an{MARKUP}{OSC}"
     result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures", "--out", str(out))
     _ok(result)
-    shown = plain(out)
+    shown = str(out).replace(OSC, OSC_SHOWN)
     assert f"wrote {shown}/report.md, 11 tables in {shown}/tables" in result.stdout.splitlines()
     assert (out / "report.md").exists()
 
@@ -93,7 +97,7 @@ def test_a_hostile_survey_label_is_drawn_as_text_and_the_svg_is_well_formed(anal
 def test_a_hostile_survey_label_is_plain_text_in_the_data_dictionary(analysis):
     lines = (analysis / "tables" / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
     (q1,) = [line for line in lines if line.startswith("| `q1` | integer |")]
-    assert f"survey item ({markdown_text(LABEL)})" in q1
+    assert f"survey item ({LABEL_IN_MARKDOWN})" in q1
     assert "<img" not in q1 and not re.search(r"(?<!\\)\]\(https", q1) and "\x1b" not in q1
 
 
@@ -101,9 +105,8 @@ def test_the_data_dictionary_escapes_every_cell(tmp_path):
     columns = {"participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>", f"[a](https://e) {OSC} | x")]}
     write_data_dictionary(tmp_path, columns, ["participants"])
     lines = (tmp_path / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
-    name, kind, unit, text = columns["participants"][0]
-    assert (f"| `{markdown_text(name)}` | {markdown_text(kind)} | {markdown_text(unit)} | "
-            f"{markdown_text(text)} |") in lines
+    assert (r"| `q\`\\x1b\]0;pwned\\x07\|` | integer | &lt;b&gt;1-7&lt;/b&gt; | "
+            r"\[a\](https://e) \\x1b\]0;pwned\\x07 \| x |") in lines
     (row,) = [line for line in lines if line.startswith("| `q")]
     assert "<b>" not in row and "\x1b" not in row and "\\x1b" in row
     assert not re.search(r"(?<!\\)\]\(", row)                       # no live link
@@ -115,14 +118,16 @@ def test_a_hostile_column_name_is_a_text_cell_in_the_csv_header(tmp_path):
     path = tmp_path / "t.csv"
     write_csv(path, [{"participant": "P01", hostile: 4}], ["participant", hostile])
     assert path.read_text(encoding="utf-8").splitlines()[0] == \
-        f'participant,"\'=HYPERLINK(""x""){plain(OSC)}"'
+        f'participant,"\'=HYPERLINK(""x""){OSC_SHOWN}"'
 
 
 def test_the_usual_column_names_are_unchanged_in_the_csv_header(analysis):
     with open(analysis / "tables" / "participants.csv", newline="", encoding="utf-8") as handle:
         header = next(csv.reader(handle))
     assert {"participant", "q1", "action_final_time_s", "final_performance"} <= set(header)
-    assert all(csv_cell(name) == name for name in header)
+    raw = (analysis / "tables" / "participants.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert raw == ",".join(header)                          # no cell quoted or prefixed
+    assert all(re.fullmatch(r"[a-z][a-z0-9_]*", name) for name in header), header
 
 
 def test_population_check_prints_a_hostile_file_name_escaped(tmp_path):
@@ -130,7 +135,8 @@ def test_population_check_prints_a_hostile_file_name_escaped(tmp_path):
     path.write_text('[population]\nname = "x"\n', encoding="utf-8")
     result = lfdtui("population", "check", str(path))
     _ok(result)
-    assert result.stdout.splitlines()[0].startswith(f"{plain(path)}: ok: population 'x', ")
+    assert result.stdout.splitlines()[0].startswith(
+        f"{str(path).replace(OSC, OSC_SHOWN)}: ok: population 'x', ")
 
 
 @pytest.fixture()
@@ -180,7 +186,7 @@ def test_power_prints_a_hostile_out_path_escaped(tmp_path):
     result = lfdtui("power", "--n", "3", "--studies", "1", "--teacher", "null", "--seed", "3",
                     "--study", str(study), "--out", str(out), "--jobs", "1")
     _ok(result)
-    shown = plain(out)
+    shown = str(out).replace(OSC, OSC_SHOWN)
     lines = result.stderr.splitlines()
     assert f"resuming: 1 of 1 studies already finished in {shown}" in lines
     assert (f"wrote {shown}/power.csv, {shown}/power.md, {shown}/power_curve.png, "
