@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -12,7 +13,7 @@ from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.config import default_study, load_study
+from lfdtui.study.config import default_study_text, load_study
 from lfdtui.study.engine import INPUT_EVENTS
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
@@ -54,18 +55,45 @@ def test_study_show_prints_the_effective_configuration():
     assert all(line == line.rstrip() for line in result.stdout.splitlines())
 
 
-def test_study_show_json_equals_the_default_study():
+DEFAULT_SETTINGS = {
+    "name": "default", "map": "default", "slip": 0.2, "discount": 0.9, "learner": "maxent",
+    "learner_settings": {}, "demos_per_set": 5, "explanations_shown": 5,
+    "action_predictions": 5, "goal_predictions": 5, "performance_threshold": 0.95,
+    "max_sets": 10, "min_sets": 4, "allow_continue_after_max": True, "performance": "t_u",
+    "prediction_cells": "independent",
+    "budget": {"preferred_reach": 23, "slack": 1.5, "extra": 2, "rule": "preferred_distance",
+               "min_chance": 0.5},
+    "practice": {"map": "open", "policy": "shortest_path"}, "condition": "auto",
+    "animation": "full", "completion_code": "", "completion_url": "", "platform_parameters": [],
+    "show_target_hint": False, "show_chance": False, "assignment": "permuted_blocks",
+    "block_size": 4}
+"""The shipped default study's settings, as the study description states them."""
+TEXTS = ["explanatory_statement", "consent", "instructions", "demographics", "survey",
+         "debrief", "feedback", "practice_notice", "to_task", "after_predictions"]
+
+
+def _settings(shown: dict) -> dict:
+    return {k: v for k, v in shown.items() if k not in ("texts", "source", "sha256")}
+
+
+def test_study_show_json_is_the_default_study():
     result = invoke("study", "show", "--json")
     assert result.exit_code == 0, result.output
-    assert json.loads(result.stdout) == default_study().to_dict(include_text=False)
+    shown = json.loads(result.stdout)
+    assert _settings(shown) == DEFAULT_SETTINGS
+    assert (shown["source"], list(shown["texts"]), len(shown["texts"]["instructions"])) == (
+        "<default>", TEXTS, 6)
+    assert shown["texts"]["consent"].startswith("I have read and understood the explanatory")
+    assert shown["sha256"] == hashlib.sha256(default_study_text().encode()).hexdigest()
 
 
 def test_study_show_of_a_file_merges_it_over_the_default(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text("[protocol]\nmax_sets = 4\n", encoding="utf-8")
-    data = json.loads(invoke("study", "show", path, "--json").stdout)
-    assert data == load_study(path).to_dict(include_text=False)
-    assert data["max_sets"] == 4 and data["demos_per_set"] == 5
+    shown = json.loads(invoke("study", "show", path, "--json").stdout)
+    assert _settings(shown) == {**DEFAULT_SETTINGS, "max_sets": 4}
+    assert shown["source"] == str(path)
+    assert shown["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @pytest.mark.parametrize("text, fragments", [
