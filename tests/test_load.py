@@ -2,9 +2,10 @@
 
 Every process imports lfdtui, says it is ready, and waits for a "go" file; then all of them
 start a session with condition ``auto`` (the ledger balances them, as `lfdtui run` does) at the
-same moment and drive it to the end with the scripted teacher. Proved: no log is clobbered
-(ten files, one participant each, each valid and replayable), the sessions really overlapped
-in time, and the ledger is consistent (ten records, 5 ef / 5 nf, all completed).
+same moment, say so, and wait for a "drive" file, made once every session has started: so all
+ten are open at once, by construction rather than by timing, when they drive to the end with
+the scripted teacher. Proved: no log is clobbered (ten files, one participant each, each valid
+and replayable), and the ledger is consistent (ten records, 5 ef / 5 nf, all completed).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import pytest
 
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_log, parse_utc, read_log
+from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
@@ -38,7 +39,8 @@ from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.session import Session
 
-folder, participant, seed, go = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3]), Path(sys.argv[4])
+folder, participant, seed = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])
+go, drive = Path(sys.argv[4]), Path(sys.argv[5])
 config = study_from_text("[study]\nblock_size = 10\n")  # ten sessions: one balanced block
 print("ready", flush=True)
 while not go.exists():
@@ -48,6 +50,9 @@ try:
 except LfdError as exc:
     print(json.dumps({"refused": str(exc)}), flush=True)
     sys.exit(2)
+print("started", flush=True)
+while not drive.exists():
+    time.sleep(0.0005)
 try:
     drive_session(session, BasicTeacher(np.random.default_rng(seed)), pace=0.002)
 finally:
@@ -57,19 +62,25 @@ print(json.dumps({"path": str(session.path), "condition": session.header["condit
 
 
 def run_at_once(folder: Path, participants: list[str], seeds: list[int]) -> list[tuple[int, dict]]:
-    """Start one driver process per participant, release them together, wait for all."""
-    go = folder.parent / f"go-{folder.name}"
-    procs = [subprocess.Popen([sys.executable, "-c", DRIVER, str(folder), pid, str(seed), str(go)],
+    """Start one driver process per participant and release them together; once every one has
+    started its session (or been refused), let them drive; wait for all. One (exit code, last
+    line's JSON) per participant."""
+    go, drive = folder.parent / f"go-{folder.name}", folder.parent / f"drive-{folder.name}"
+    procs = [subprocess.Popen([sys.executable, "-c", DRIVER, str(folder), pid, str(seed), str(go),
+                               str(drive)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
              for pid, seed in zip(participants, seeds)]
     for proc in procs:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
     go.touch()
+    opened = [proc.stdout.readline().strip() for proc in procs]   # "started", or a refusal
+    drive.touch()
     results = []
-    for proc in procs:
+    for proc, first in zip(procs, opened):
         out, err = proc.communicate(timeout=HANG)
         assert "Traceback" not in err, err
-        results.append((proc.returncode, json.loads(out.strip().splitlines()[-1])))
+        last = (out.strip().splitlines() or [first])[-1]    # a refusal is its first line
+        results.append((proc.returncode, json.loads(last)))
     return results
 
 
@@ -82,7 +93,6 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
 
     logs = sorted(folder.glob("*.jsonl"))
     assert len(logs) == 10  # one file per session: none clobbered, none merged
-    spans = []
     for pid, seed, (_, result) in zip(participants, seeds, results):
         path = Path(result["path"])
         assert path.parent == folder and path.name.startswith(f"{pid}_default_")
@@ -93,9 +103,6 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
         assert check.problems == [] and check.notes == [] and log.complete
         assert log.events[-1]["how"] == "completed"
         assert replay(path).differences == []
-        spans.append((parse_utc(log.header["started_utc"]), parse_utc(log.events[-1]["t_utc"])))
-    # they really ran at the same time: every session started before any had finished
-    assert max(start for start, _ in spans) < min(end for _, end in spans)
 
     records = Ledger(folder).records()
     assert sorted(r["participant"] for r in records) == participants  # 10 records, no double
