@@ -13,8 +13,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats as sps
 
-from lfdtui.analysis.distributions import (mann_whitney_sf, normal_sf, rankdata, shapiro_wilk_w_p,
-                                           tie_counts)
+from lfdtui.analysis.distributions import (
+    mann_whitney_sf,
+    normal_sf,
+    rankdata,
+    shapiro_wilk_w_p,
+    tie_counts,
+)
 from lfdtui.analysis.stats import mann_whitney, shapiro_wilk, wilcoxon_signed_rank
 
 SAMPLES = st.lists(st.integers(0, 6), min_size=1, max_size=40).map(lambda v: np.array(v, float))

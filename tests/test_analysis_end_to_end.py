@@ -13,9 +13,9 @@ import matplotlib.image
 import pytest
 from typer.testing import CliRunner
 
+from helpers import follow_in_ledger, rechain_log
 from lfdtui.cli.main import app
 from lfdtui.study.ledger import Ledger
-from helpers import follow_in_ledger, rechain_log
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()

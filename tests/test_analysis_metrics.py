@@ -14,9 +14,17 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.analysis.metrics import (COMPLETE, DECLINED, DUPLICATE, INCOMPLETE, INVALID,
-                                     load_session, load_sessions, participant_metrics,
-                                     select_sessions)
+from lfdtui.analysis.metrics import (
+    COMPLETE,
+    DECLINED,
+    DUPLICATE,
+    INCOMPLETE,
+    INVALID,
+    load_session,
+    load_sessions,
+    participant_metrics,
+    select_sessions,
+)
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.log import check_log, read_log
 

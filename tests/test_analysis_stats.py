@@ -25,8 +25,15 @@ from scipy import stats as sps
 from scipy.stats import norm
 
 from lfdtui.analysis.metrics import metric_specs
-from lfdtui.analysis.stats import (analyse, describe, mann_whitney, shapiro_wilk, stars,
-                                   wilcoxon_exact_p, wilcoxon_signed_rank)
+from lfdtui.analysis.stats import (
+    analyse,
+    describe,
+    mann_whitney,
+    shapiro_wilk,
+    stars,
+    wilcoxon_exact_p,
+    wilcoxon_signed_rank,
+)
 
 MEN = [19, 22, 16, 29, 24]
 WOMEN = [20, 11, 17, 12]

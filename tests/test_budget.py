@@ -10,7 +10,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from lfdtui.study.budget import Budget, BudgetTable, action_budget
 from lfdtui.study.config import BudgetRule, default_study

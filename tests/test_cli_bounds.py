@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from helpers import SMALL_STUDY
 from test_maps import _open_map
 
 

@@ -11,13 +11,13 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from helpers import follow_in_ledger, rechain_log
 from lfdtui.cli.main import app
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import default_study_text, load_study
 from lfdtui.study.engine import INPUT_EVENTS
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
-from helpers import follow_in_ledger, rechain_log
 
 runner = CliRunner()
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import cut_log_as_killed
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.config import default_study, load_study
@@ -30,7 +31,6 @@ from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
-from helpers import cut_log_as_killed
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 

@@ -15,9 +15,7 @@ import asyncio
 import base64
 import hashlib
 import json
-import os
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -114,7 +112,7 @@ class Browser:
         async with self.client.get(f"http://127.0.0.1:{self.port}/json/list") as response:
             return [t for t in await response.json() if t.get("type") == "page"]
 
-    async def new_tab(self, url: str) -> "Page":
+    async def new_tab(self, url: str) -> Page:
         async with self.client.put(f"http://127.0.0.1:{self.port}/json/new?about:blank") as r:
             target = await r.json()
         page = Page(self, target["id"], await self.client.ws_connect(

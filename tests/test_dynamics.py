@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from helpers import make_demo, make_world
 from dense_reference import dense_transitions
+from helpers import make_demo, make_world
 from lfdtui.errors import DemoError
 from lfdtui.world import GridWorld, load_map, parse_demonstrations
 

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from helpers import make_world
-from lfdtui.explain import (END_REASONS, OUTCOMES, category_counts, rollout, sample_explanations,
-                            summarise_rollouts)
+from lfdtui.explain import (
+    END_REASONS,
+    OUTCOMES,
+    category_counts,
+    rollout,
+    sample_explanations,
+    summarise_rollouts,
+)
 from lfdtui.sim.driving import greedy_action
 from lfdtui.world import GridWorld, load_map
 

@@ -26,7 +26,7 @@ import os
 import re
 import stat
 import tomllib
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +40,16 @@ from lfdtui.study.config import StudyConfig, StudyError, default_study_text, loa
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import (LogError, SessionWriter, check_log, find_sessions, make_header,
-                              parse_utc, read_log, session_file_name)
+from lfdtui.study.log import (
+    LogError,
+    SessionWriter,
+    check_log,
+    find_sessions,
+    make_header,
+    parse_utc,
+    read_log,
+    session_file_name,
+)
 from lfdtui.study.session import Session, replay
 from lfdtui.world import GridWorld, load_map
 from lfdtui.world.demos import load_demonstrations
@@ -277,7 +285,7 @@ scalars = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([0.0, -0.0, 1e-300, 0.5, 0.999, 1.0, 1e308]),
     st.text(max_size=20), st.sampled_from(HOSTILE_STRINGS),
-    st.datetimes(timezones=st.just(timezone.utc)),
+    st.datetimes(timezones=st.just(UTC)),
 )
 toml_values = st.recursive(scalars, lambda inner: st.one_of(
     st.lists(inner, max_size=3),
@@ -588,7 +596,7 @@ def test_fuzz_replaying_session_logs(sandbox, data):
 
 # --------------------------------------------------------------------------- ids and paths
 
-START = datetime(2026, 12, 12, 23, 15, tzinfo=timezone.utc)
+START = datetime(2026, 12, 12, 23, 15, tzinfo=UTC)
 HOSTILE_IDS = ["..", "../x", "a/b", "/etc/passwd", "a\x00b", "\x00", "P01\n", "é", "Ｐ０１",
                "P" * 65, "x" * 10_000, "-rf", ".hidden", "a\\b", "P01 ", "", "١٢٣", "ǅ",
                "P\u200b01", "P01.jsonl", "P01/", "./P01", "P01\x7f"]

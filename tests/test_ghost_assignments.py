@@ -13,11 +13,11 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
+from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import SECRET_NAME, Ledger
 from lfdtui.study.session import Session
-from lfdtui.sim.teachers import run_simulated_session
-from helpers import SMALL_STUDY
 
 KILLED_BEFORE_HEADER = textwrap.dedent("""
     import os, signal, sys

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
 
 BAD = {
     "slip text": (("study", "slip"), "x", "world.slip"),

@@ -13,9 +13,9 @@ import sys
 import time
 
 import pytest
-from helpers import SMALL_STUDY
 from typer.testing import CliRunner
 
+from helpers import SMALL_STUDY
 from lfdtui.cli.join_cmd import UNAVAILABLE
 from lfdtui.cli.main import app
 from lfdtui.errors import LfdError

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import SMALL_STUDY, follow_in_ledger, rechain_log
 from lfdtui.safetext import csv_cell, markdown_text, plain, rich_text
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study import engine as E
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY, follow_in_ledger, rechain_log
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'
 ESCAPES = "\x1b]8;;https://evil.example\x07click\x1b]8;;\x07\x1b[2J\x9b31m"

@@ -10,10 +10,10 @@ import sys
 import textwrap
 from pathlib import Path
 
+from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
 
 DRIVE_UNTIL_LEARNING = textwrap.dedent("""
     import sys, time

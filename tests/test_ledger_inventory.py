@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from helpers import SMALL_STUDY
 
 
 @pytest.fixture(scope="module")

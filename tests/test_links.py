@@ -9,13 +9,20 @@ import subprocess
 import sys
 
 import pytest
-from helpers import SMALL_STUDY
 
+from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.study.config import StudyConfig, default_study, study_from_text
 from lfdtui.study.engine import completion_of
-from lfdtui.study.links import (ALPHABET, TOKEN_CHARS, LinkStore, display_code, new_token,
-                                normalise_code, token_hash)
+from lfdtui.study.links import (
+    ALPHABET,
+    TOKEN_CHARS,
+    LinkStore,
+    display_code,
+    new_token,
+    normalise_code,
+    token_hash,
+)
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import MAX_LINE_BYTES, check_log, read_log
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
 
 
 def test_a_line_longer_than_the_reader_takes_is_never_written(tmp_path):

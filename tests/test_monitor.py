@@ -14,11 +14,11 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.progress import folder_progress, session_progress
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
 from test_ssh import Tmux
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))

@@ -4,8 +4,8 @@ rules with their exact chances, and schema-1 logs read with schema-1 defaults.""
 from __future__ import annotations
 
 import dataclasses
-import math
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -15,13 +15,18 @@ from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
 from lfdtui.explain import summarise_rollouts
+from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.budget import BudgetTable, chance_within
-from lfdtui.study.config import (BudgetRule, StudyError, default_study, default_study_path,
-                                 load_study)
+from lfdtui.study.config import (
+    BudgetRule,
+    StudyError,
+    default_study,
+    default_study_path,
+    load_study,
+)
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.performance import policy_performances, rates, success_masks
 from lfdtui.study.session import replay
-from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 
 runner = CliRunner()

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -14,7 +13,6 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.analysis.metrics import load_sessions, provenance, select_sessions
-from lfdtui.errors import LfdError
 from lfdtui.sim.memory import simulate_in_memory
 from lfdtui.sim.population import PARAMETERS, PopulationError, load_population, parse_population
 from lfdtui.sim.teachers import run_simulated_session

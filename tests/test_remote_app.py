@@ -4,7 +4,6 @@ completion code shows on the debrief and end screens."""
 
 from __future__ import annotations
 
-
 from lfdtui.study import engine as E
 from lfdtui.study.links import LinkStore
 from lfdtui.tui.app import LfdApp

@@ -147,7 +147,7 @@ class Tab:
                 raise AssertionError(f"{text!r} did not arrive; got:\n{self.text()[-2000:]}")
             try:
                 msg = await asyncio.wait_for(self.ws.receive(), left)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             if msg.type == aiohttp.WSMsgType.BINARY:
                 self.screen += msg.data

@@ -162,7 +162,7 @@ async def redirect_sent(ws, timeout: float = 20.0, required: bool = True) -> str
     while time.monotonic() < deadline:
         try:
             msg = await asyncio.wait_for(ws.receive(), deadline - time.monotonic())
-        except asyncio.TimeoutError:
+        except TimeoutError:
             break
         if msg.type == aiohttp.WSMsgType.TEXT and msg.json()[0] == "open_url":
             assert msg.json()[1]["new_tab"] is False

@@ -10,21 +10,21 @@ import os
 import platform
 import re
 import time
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy
-import scipy
 import pytest
+import scipy
 
 import lfdtui
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study import log as log_module
 from lfdtui.study.config import default_study, load_study, study_from_text
+from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import LOG_SCHEMA_VERSION, parse_utc, read_log
-from lfdtui.study.engine import check_protocol
 from lfdtui.study.session import Session, replay
 from lfdtui.world import load_map
 
@@ -50,7 +50,7 @@ def study_file(tmp_path: Path) -> Path:
 def test_header_fields(tmp_path):
     path = study_file(tmp_path)
     config = load_study(path)
-    before = datetime.now(timezone.utc)
+    before = datetime.now(UTC)
     session = Session.start(config, tmp_path / "s", "P01", "nf", seed=987654321,
                             terminal_size=(100, 30))
     session.close()
@@ -73,7 +73,7 @@ def test_header_fields(tmp_path):
     assert header["terminal_size"] == [100, 30]
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3}Z", header["started_utc"])
     started = parse_utc(header["started_utc"])
-    assert before - timedelta(seconds=1) <= started <= datetime.now(timezone.utc)
+    assert before - timedelta(seconds=1) <= started <= datetime.now(UTC)
     # file name: participant_study_time, from the header's start time
     stamp = started.strftime("%Y%m%dT%H%M%SZ")
     assert session.path.name == f"P01_pilot-2_{stamp}.jsonl"

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.lock import SessionLock, SessionLocked, lock_holder, lock_path, log_lock_holder
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session
-from helpers import SMALL_STUDY
 
 HOLD = textwrap.dedent("""
     import sys, time

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 import stat
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ from lfdtui.study.log import (
 )
 from lfdtui.world import load_map
 
-START = datetime(2026, 12, 12, 23, 15, 0, tzinfo=timezone.utc)
+START = datetime(2026, 12, 12, 23, 15, 0, tzinfo=UTC)
 
 
 # --------------------------------------------------------------------------- ids
@@ -73,7 +73,7 @@ def lines_of(path: Path) -> list[str]:
 
 def test_session_file_name():
     assert session_file_name("P01", "default", START) == "P01_default_20261212T231500Z.jsonl"
-    local = datetime(2026, 12, 13, 10, 15, tzinfo=timezone.utc).astimezone()
+    local = datetime(2026, 12, 13, 10, 15, tzinfo=UTC).astimezone()
     assert session_file_name("P01", "s", local) == "P01_s_20261213T101500Z.jsonl"
     with pytest.raises(LfdError):
         session_file_name("../P01", "default", START)
@@ -373,7 +373,7 @@ def test_reopen_repairs_a_missing_final_newline(tmp_path):
 
 def test_find_and_latest_session(tmp_path):
     sessions = tmp_path / "sessions"
-    later = datetime(2026, 12, 13, 9, 0, tzinfo=timezone.utc)
+    later = datetime(2026, 12, 13, 9, 0, tzinfo=UTC)
     paths = []
     for pid, started in (("P01", later), ("P01", START), ("P02", START), ("P01_x", START)):
         w = SessionWriter.create(sessions, header(pid, started))

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
@@ -21,7 +22,6 @@ from lfdtui.study.ledger import Ledger
 from lfdtui.study.links import LinkStore
 from lfdtui.study.log import LogError, read_log
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, MAX_LINKS_BYTES
-from helpers import SMALL_STUDY
 
 
 def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 from typer.testing import CliRunner
 
+from helpers import SMALL_STUDY
 from lfdtui.analysis.power import participant_seeds
 from lfdtui.cli.main import app
 from lfdtui.sim.batch import plan_sessions, session_seeds
 from lfdtui.study.log import read_log
 from lfdtui.study.session import replay
-from helpers import SMALL_STUDY
 
 runner = CliRunner()
 

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
@@ -20,8 +21,6 @@ from lfdtui.study.integrity import verify_log
 from lfdtui.study.ledger import SECRET_NAME, Ledger
 from lfdtui.study.log import find_sessions, partial_log_name
 from lfdtui.study.session import Session, replay
-
-import numpy as np
 
 runner = CliRunner()
 

@@ -12,8 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.analysis.metrics import (EventWalker, perception_metrics, prediction_metrics,
-                                     summarise_log)
+from lfdtui.analysis.metrics import (
+    EventWalker,
+    perception_metrics,
+    prediction_metrics,
+    summarise_log,
+)
 from lfdtui.study.log import read_log
 
 DATA = Path(__file__).parent / "data"

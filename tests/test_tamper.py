@@ -12,14 +12,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.chain import KEY_ENV, Chain
 from lfdtui.study.config import study_from_text
 from lfdtui.study.integrity import SCHEMA_1_NOTE, verify_log
 from lfdtui.study.log import LogError, encode_line, sha256_text
-from helpers import SMALL_STUDY
 
 
 @pytest.fixture(scope="module")

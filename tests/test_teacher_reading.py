@@ -105,9 +105,9 @@ def inputs(log):
 
 @pytest.mark.parametrize("explainer", ["adaptive", "sham"])
 def test_the_null_teacher_gives_the_same_inputs_in_both_conditions(tmp_path, explainer):
+    from helpers import SMALL_STUDY
     from lfdtui.sim.memory import simulate_in_memory
     from lfdtui.study.config import load_study
-    from helpers import SMALL_STUDY
 
     path = tmp_path / "small.toml"
     path.write_text(SMALL_STUDY, encoding="utf-8")

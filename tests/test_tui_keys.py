@@ -14,8 +14,14 @@ from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
 from lfdtui.tui.screens.predict import PredictionView
-from lfdtui.tui.screens.steps import (AfterTaskView, ConsentView, EndedView, InstructionsView,
-                                      PerformanceView, TextView)
+from lfdtui.tui.screens.steps import (
+    AfterTaskView,
+    ConsentView,
+    EndedView,
+    InstructionsView,
+    PerformanceView,
+    TextView,
+)
 from lfdtui.tui.screens.trajectories import TrajectoryView
 
 README = Path(__file__).resolve().parent.parent / "README.md"

@@ -21,11 +21,15 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.log import RESERVED_KEYS, read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
-from lfdtui.tui.widgets.text import Scroll
 from lfdtui.tui.screens.demo import DemoView
-from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
-                                       HelpScreen, PausedScreen)
-
+from lfdtui.tui.screens.modals import (
+    AbortReasonScreen,
+    ConfirmScreen,
+    ExperimenterScreen,
+    HelpScreen,
+    PausedScreen,
+)
+from lfdtui.tui.widgets.text import Scroll
 
 
 def screen_text(app) -> str:
@@ -245,8 +249,9 @@ async def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp
     async with screen_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3) as (app, session, pilot):
         engine = session.engine
         assert session.step.info["demo"] == 2
-        from lfdtui.sim.teachers import BasicTeacher
         import numpy as np
+
+        from lfdtui.sim.teachers import BasicTeacher
         teacher = BasicTeacher(np.random.default_rng(0))
         saw_busy = False
         while session.step.name == E.DEMONSTRATION:

@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -20,7 +20,6 @@ from lfdtui.study.log import find_sessions, read_log
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 from lfdtui.tui.widgets.grid import ASCII, PALETTE, ROLES, UNICODE
-
 
 
 @pytest.mark.parametrize("glyphs", [UNICODE, ASCII], ids=["unicode", "ascii"])

@@ -12,12 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.errors import LfdError
-from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.config import study_from_text
-from lfdtui.study.log import MAX_LINE_BYTES, LogError, read_log, session_file_name, parse_utc
-from lfdtui.study.session import Session
 from helpers import SMALL_STUDY
+from lfdtui.errors import LfdError
+from lfdtui.study.config import study_from_text
+from lfdtui.study.log import MAX_LINE_BYTES, LogError, parse_utc, read_log, session_file_name
+from lfdtui.study.session import Session
 
 
 def lfdtui(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Callable
+from typing import Annotated
 
 import typer
 from rich import box
@@ -87,9 +88,17 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     """
     from lfdtui.analysis import stats
     from lfdtui.analysis.drawing import FigureDrawer
-    from lfdtui.analysis.metrics import (INVALID, MISSING, UNLISTED, find_logs, ledger_inventory,
-                                         load_sessions, metric_specs, select_sessions,
-                                         simulated_time_labels)
+    from lfdtui.analysis.metrics import (
+        INVALID,
+        MISSING,
+        UNLISTED,
+        find_logs,
+        ledger_inventory,
+        load_sessions,
+        metric_specs,
+        select_sessions,
+        simulated_time_labels,
+    )
     from lfdtui.study.log import trust_notes
 
     if zero_method not in stats.ZERO_METHODS:

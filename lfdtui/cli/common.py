@@ -9,9 +9,10 @@ from __future__ import annotations
 import os
 import sys
 import urllib.parse
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any, Callable, Optional, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import typer
 
@@ -96,7 +97,7 @@ PilotOption = Annotated[bool, typer.Option(
 """``--pilot`` of every command that starts or continues a participant's session."""
 
 
-def check_statement_filled(config, study: Optional[Path], pilot: bool) -> None:
+def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
     """Refuse to start or continue a session whose study's explanatory statement still has
     template parts ([name, email]) unless `pilot`: participants must not consent to a
     statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
@@ -114,7 +115,7 @@ def check_statement_filled(config, study: Optional[Path], pilot: bool) -> None:
                             "or add --pilot for a pilot session")
 
 
-def warn_of_lab_wording(config, study: Optional[Path]) -> None:
+def warn_of_lab_wording(config, study: Path | None) -> None:
     """Print a ``warning:`` line (stderr) for every participant text of a study served by link
     that assumes a researcher in the room (`lfdtui.study.wording`)."""
     from lfdtui.safetext import plain
@@ -124,7 +125,7 @@ def warn_of_lab_wording(config, study: Optional[Path]) -> None:
         typer.echo(plain(line), err=True)
 
 
-def sessions_folder(sessions: Optional[Path]) -> Path:
+def sessions_folder(sessions: Path | None) -> Path:
     """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()
 
@@ -150,15 +151,15 @@ def flag(option: str, help_text: str) -> Any:
 
 
 SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
-SessionsOption = Annotated[Optional[Path], typer.Option("--sessions", help=SESSIONS_HELP)]
+SessionsOption = Annotated[Path | None, typer.Option("--sessions", help=SESSIONS_HELP)]
 """``--sessions``: the folder of session logs."""
-SessionsAndLinksOption = Annotated[Optional[Path], typer.Option(
+SessionsAndLinksOption = Annotated[Path | None, typer.Option(
     "--sessions", help=f"Folder of session logs and links (default: {SESSIONS_DEFAULT_TEXT}).")]
 """``--sessions`` for the commands that also read the participant links kept there."""
-StudyOption = Annotated[Optional[Path], typer.Option(
+StudyOption = Annotated[Path | None, typer.Option(
     "--study", help="Study file (default: the packaged default study).")]
 """``--study``: the study file."""
-ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
+ConditionOption = Annotated[AssignmentMode | None, typer.Option(
     "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
     metavar=choice_metavar(AssignmentMode),
     help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "

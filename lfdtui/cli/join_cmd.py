@@ -13,13 +13,20 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
-                               StudyOption, assignment_mode, check_statement_filled,
-                               check_terminal, sessions_folder, warn_of_lab_wording)
+from lfdtui.cli.common import (
+    ConditionOption,
+    PilotOption,
+    SessionsAndLinksOption,
+    StudyOption,
+    assignment_mode,
+    check_statement_filled,
+    check_terminal,
+    sessions_folder,
+    warn_of_lab_wording,
+)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
 from lfdtui.study.locations import served
@@ -49,7 +56,7 @@ def join(
     sessions: SessionsAndLinksOption = None,
     study: StudyOption = None,
     condition: ConditionOption = None,
-    participant: Optional[str] = typer.Option(None, "--participant", hidden=True),
+    participant: str | None = typer.Option(None, "--participant", hidden=True),
     entry: str = typer.Option("link", "--entry", hidden=True),
     params: list[str] = typer.Option([], "--param", hidden=True),
     pilot: PilotOption = False,

@@ -31,6 +31,7 @@ from lfdtui.world.demos import Demonstration, load_demonstrations
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import ACTIONS, load_map
 
+
 def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
     """T_u: the set of terminal states of the demonstrations."""
     return frozenset(d.terminal for d in demos)

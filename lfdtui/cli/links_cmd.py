@@ -6,14 +6,18 @@ import csv
 import io
 import os
 from pathlib import Path
-from typing import Optional
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from lfdtui.cli.common import (GENERAL_PATH, PERSONAL_PATH, SESSIONS_DEFAULT_TEXT,
-                               check_public_url, sessions_folder)
+from lfdtui.cli.common import (
+    GENERAL_PATH,
+    PERSONAL_PATH,
+    SESSIONS_DEFAULT_TEXT,
+    check_public_url,
+    sessions_folder,
+)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 
@@ -22,14 +26,14 @@ app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
                        "Example: lfdtui links create --count 30 --public-url "
                        "https://study.example.org --out links.csv")
 
-def _folder(sessions: Optional[Path]) -> Path:
+def _folder(sessions: Path | None) -> Path:
     folder = sessions_folder(sessions)
     if folder.exists() and not folder.is_dir():
         raise LfdError("the sessions folder is not a folder", where=str(folder))
     return folder
 
 
-def _public(url: Optional[str]) -> str:
+def _public(url: str | None) -> str:
     return check_public_url(url) if url else ""
 
 
@@ -49,10 +53,10 @@ def create(
     count: int = typer.Option(..., "--count", "-n", min=1, max=10000, help="How many links."),
     prefix: str = typer.Option("P", "--prefix", help="Participant ids are PREFIX01, PREFIX02, "
                                "... (continuing after the highest one already made)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="CSV file to write (mode 0600; an "
+    out: Path | None = typer.Option(None, "--out", help="CSV file to write (mode 0600; an "
                                        "existing file is not overwritten). Default: stdout."),
-    public_url: Optional[str] = PUBLIC_URL_OPTION,
-    sessions: Optional[Path] = SESSIONS_OPTION,
+    public_url: str | None = PUBLIC_URL_OPTION,
+    sessions: Path | None = SESSIONS_OPTION,
 ) -> None:
     """Make personal links: one unguessable token per new participant id.
 
@@ -92,10 +96,10 @@ def create(
 def general(
     param: str = typer.Option(..., "--param", help="The URL parameter that carries the "
                               "participant id (e.g. PROLIFIC_PID)."),
-    public_url: Optional[str] = PUBLIC_URL_OPTION,
-    study: Optional[Path] = typer.Option(None, "--study", help="The study file: its [platform] "
+    public_url: str | None = PUBLIC_URL_OPTION,
+    study: Path | None = typer.Option(None, "--study", help="The study file: its [platform] "
                                          "parameters are added to the URL."),
-    sessions: Optional[Path] = SESSIONS_OPTION,
+    sessions: Path | None = SESSIONS_OPTION,
 ) -> None:
     """Make one general link for a recruitment platform (e.g. Prolific's study URL).
 
@@ -117,7 +121,7 @@ def general(
 
 
 @app.command("list")
-def list_links(sessions: Optional[Path] = SESSIONS_OPTION) -> None:
+def list_links(sessions: Path | None = SESSIONS_OPTION) -> None:
     """List the links (never their tokens) and where each participant's session stands.
 
     Example: lfdtui links list --sessions sessions/
@@ -146,9 +150,9 @@ def _status(link: dict) -> str:
 
 @app.command("revoke")
 def revoke(
-    participant: Optional[str] = typer.Argument(None, help="The participant whose link to revoke."),
+    participant: str | None = typer.Argument(None, help="The participant whose link to revoke."),
     general_links: bool = typer.Option(False, "--general", help="Revoke every general link."),
-    sessions: Optional[Path] = SESSIONS_OPTION,
+    sessions: Path | None = SESSIONS_OPTION,
 ) -> None:
     """Revoke a participant's link (or every general link): it then opens nothing.
 
@@ -172,7 +176,7 @@ def revoke(
 
 
 @app.command("secret")
-def secret(sessions: Optional[Path] = SESSIONS_OPTION) -> None:
+def secret(sessions: Path | None = SESSIONS_OPTION) -> None:
     """Make a new experimenter secret (printed once; replaces the old one).
 
     In served and SSH sessions ctrl+e asks for it before the experimenter menu (pause,

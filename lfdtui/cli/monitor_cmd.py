@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -13,7 +12,7 @@ from lfdtui.errors import LfdError
 
 
 def monitor(
-    sessions: Optional[Path] = typer.Argument(None, metavar="[SESSIONS]", help="The sessions "
+    sessions: Path | None = typer.Argument(None, metavar="[SESSIONS]", help="The sessions "
                                               f"folder (default: {SESSIONS_DEFAULT_TEXT})."),
     as_json: bool = typer.Option(False, "--json", help="Print every session's state once as a "
                                  "JSON list (for scripts) instead of the live screen."),

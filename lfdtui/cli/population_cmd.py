@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 from rich.console import Console
@@ -64,11 +63,11 @@ def calibrate(
     population: str = POPULATION_ARG,
     studies: int = typer.Option(100, "--studies", min=2, help="Simulated 13 + 13 studies."),
     teacher: str = typer.Option("adaptive", "--teacher", help="Teacher model of the participants."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the simulated studies."),
     jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask workers (0: one per core; 1: no cluster)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."),
-    from_power: Optional[Path] = typer.Option(None, "--from-power", help="Use the finished n = 13 "
+    scheduler: str | None = typer.Option(None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."),
+    from_power: Path | None = typer.Option(None, "--from-power", help="Use the finished n = 13 "
                                               "studies of this `lfdtui power` folder (same "
                                               "teacher) instead of simulating new ones."),
 ) -> None:
@@ -103,7 +102,12 @@ def calibrate(
 def _calibrate_from_power(folder: Path, teacher: str) -> None:
     """The calibration table from a power run's n = 13 studies of `teacher`; a result file
     that cannot be calibrated, or an unreadable power-run.json, is an error naming the file."""
-    from lfdtui.analysis.calibration import PAPER_N, calibration_markdown, calibration_rows, result_problem
+    from lfdtui.analysis.calibration import (
+        PAPER_N,
+        calibration_markdown,
+        calibration_rows,
+        result_problem,
+    )
     from lfdtui.analysis.power import read_result
     from lfdtui.errors import LfdError
 
@@ -142,7 +146,7 @@ def pilot(
     population: str = POPULATION_ARG,
     n: int = typer.Option(4, "--n", min=3, max=13, help="Participants per condition."),
     seed: int = typer.Option(1, "--seed", help="Seed of the pilot (its study 0, as in lfdtui power)."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
 ) -> None:
     """A small fixed-seed pilot table: the adaptive teacher shown the paper's explainer and
     the sham, and the null teacher, on the same participants (the README's pilot table).

@@ -6,13 +6,19 @@ import functools
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Optional
 
 import typer
 from rich.console import Console
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                           TimeElapsedColumn, TimeRemainingColumn)
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from lfdtui.cli.common import check_jobs, explainer_name
 from lfdtui.errors import LfdError
@@ -54,13 +60,13 @@ def power(
                                   "see, comma-separated: adaptive (the paper's) or sham (a decoy "
                                   "robot's trajectories with the same counts: a control). The "
                                   "null teacher ignores explanations and runs once, with adaptive."),
-    population: Optional[Path] = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
-    study: Optional[Path] = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    population: Path | None = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
+    study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the whole run (same seed = same studies)."),
     out: Path = typer.Option(Path("power"), "--out", help="Folder for the results; an interrupted "
                              "run given the same folder resumes from the studies it finished."),
     jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask worker processes (0: one per core; 1: no cluster)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on an existing Dask cluster, e.g. tcp://HOST:8786."),
+    scheduler: str | None = typer.Option(None, "--scheduler", help="Run on an existing Dask cluster, e.g. tcp://HOST:8786."),
     keep_logs: bool = typer.Option(False, "--keep-logs", help="Also keep every session's full log "
                                    "(crash-safe) under OUT/logs; by default only per-participant summaries."),
     alpha: float = typer.Option(0.05, "--alpha", min=1e-6, max=0.5, help="Significance level of every test."),
@@ -80,12 +86,12 @@ def power(
 
     Example: lfdtui power --n 13 --studies 200 --teacher adaptive --explainer adaptive,sham --out power/
     """
+    import lfdtui
     from lfdtui.analysis import power as P
     from lfdtui.sim.executor import default_jobs, open_executor
     from lfdtui.sim.population import load_population
     from lfdtui.sim.teachers import teachers, uses_population
     from lfdtui.study.config import load_study
-    import lfdtui
 
     group_sizes, names, arms = _bounded_run(sizes, studies, teacher, explainer)
     jobs = check_jobs(jobs)

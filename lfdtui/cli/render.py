@@ -17,7 +17,7 @@ from rich.console import Console, RenderableType
 from rich.panel import Panel
 from rich.text import Text
 
-from lfdtui.glyphs import ASCII, OUTCOME_ROLE, PALETTE, UNICODE, Glyphs, glyphs_for
+from lfdtui.glyphs import OUTCOME_ROLE, PALETTE, Glyphs, glyphs_for
 from lfdtui.world.dynamics import GridWorld
 from lfdtui.world.grid import GridMap
 

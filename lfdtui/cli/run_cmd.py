@@ -2,25 +2,30 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Optional
-
 import typer
 
-from lfdtui.cli.common import (AsciiOption, ConditionOption, PilotOption, SessionsOption,
-                               StudyOption, assignment_mode, check_statement_filled,
-                               check_terminal, sessions_folder)
+from lfdtui.cli.common import (
+    AsciiOption,
+    ConditionOption,
+    PilotOption,
+    SessionsOption,
+    StudyOption,
+    assignment_mode,
+    check_statement_filled,
+    check_terminal,
+    sessions_folder,
+)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import served
 
 
 def run(
-    participant: Optional[str] = typer.Option(None, "--participant", "-p", help="The participant "
+    participant: str | None = typer.Option(None, "--participant", "-p", help="The participant "
                                               "id (asked on the first screen when omitted)."),
     condition: ConditionOption = None,
     study: StudyOption = None,
     sessions: SessionsOption = None,
-    seed: Optional[int] = typer.Option(None, "--seed", help="The session's random seed "
+    seed: int | None = typer.Option(None, "--seed", help="The session's random seed "
                                        "(default: a fresh random one, logged in the header)."),
     ascii_only: AsciiOption = False,
     pilot: PilotOption = False,

@@ -18,13 +18,20 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Optional
 
 import typer
 
-from lfdtui.cli.common import (ConditionOption, PilotOption, SessionsAndLinksOption,
-                               StudyOption, assignment_mode, check_public_url,
-                               check_statement_filled, sessions_folder, warn_of_lab_wording)
+from lfdtui.cli.common import (
+    ConditionOption,
+    PilotOption,
+    SessionsAndLinksOption,
+    StudyOption,
+    assignment_mode,
+    check_public_url,
+    check_statement_filled,
+    sessions_folder,
+    warn_of_lab_wording,
+)
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SERVED_ENV
 from lfdtui.tui.size_bound import DEFAULT_MAX_SIZE, SIZE_CEILING, parse_size
@@ -110,7 +117,7 @@ def serve(
     study: StudyOption = None,
     sessions: SessionsAndLinksOption = None,
     condition: ConditionOption = None,
-    public_url: Optional[str] = typer.Option(None, "--public-url", help="The address browsers "
+    public_url: str | None = typer.Option(None, "--public-url", help="The address browsers "
                                              "use, e.g. https://study.example.org behind a "
                                              "proxy (default: http://HOST:PORT). Requests for "
                                              "another Host, or from another site's page, are "
@@ -118,7 +125,7 @@ def serve(
     open_mode: bool = typer.Option(False, "--open", help="Kiosk mode: the page at / starts a "
                                    "session and asks for an id, no link needed. Off by default; "
                                    "only on a lab computer."),
-    max_sessions: Optional[int] = typer.Option(None, "--max-sessions", min=1, help="At most this "
+    max_sessions: int | None = typer.Option(None, "--max-sessions", min=1, help="At most this "
                                                "many sessions (app processes) at once; more get "
                                                "a 'busy, try again' page (default: half the "
                                                "free memory at about 100 MB each)."),

@@ -73,7 +73,7 @@ class AppProcess(AppService):
         await self._download_manager.cancel_app_downloads(app_service_id=self.app_service_id)
         try:
             await asyncio.wait_for(self._quit(process), self.quit_seconds)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             try:
                 os.killpg(process.pid, signal.SIGKILL)
             except ProcessLookupError:

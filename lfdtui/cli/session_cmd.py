@@ -5,27 +5,41 @@ from __future__ import annotations
 import time
 from collections import Counter
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                           TimeElapsedColumn, TimeRemainingColumn)
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
-from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption, check_jobs,
-                               explainer_name,
-                               check_statement_filled, check_terminal, choice, choice_metavar,
-                               flag, sessions_folder)
+from lfdtui.cli.common import (
+    PilotOption,
+    SessionsOption,
+    StudyOption,
+    check_jobs,
+    check_statement_filled,
+    check_terminal,
+    choice,
+    choice_metavar,
+    explainer_name,
+    flag,
+    sessions_folder,
+)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
-from lfdtui.study.config import load_study
 from lfdtui.study.chain import KEY_ENV, PLAIN
+from lfdtui.study.config import load_study
 from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
 from lfdtui.study.log import NeverStarted
 from lfdtui.study.vocab import AssignmentMode
 
-
-PopulationOption = Annotated[Optional[Path], typer.Option(
+PopulationOption = Annotated[Path | None, typer.Option(
     "--population", help="Population file the simulated teachers draw their parameters from "
                          "(default: the shipped default population).")]
 """``--population`` of `resume --teacher` and `simulate`."""
@@ -140,10 +154,10 @@ def resume(
     participant: str = typer.Argument(..., metavar="PARTICIPANT",
                                       help="The participant id whose session to continue."),
     sessions: SessionsOption = None,
-    study: Annotated[Optional[Path], typer.Option(
+    study: Annotated[Path | None, typer.Option(
         "--study", help="The study file the session was started with (default: the packaged "
                         "default study).")] = None,
-    teacher: Optional[str] = typer.Option(None, "--teacher", help="Finish the session headless with "
+    teacher: str | None = typer.Option(None, "--teacher", help="Finish the session headless with "
                                           "a simulated teacher instead of the terminal app "
                                           "(logged in the resume record; analysis then counts "
                                           "the session as partly simulated)."),
@@ -208,7 +222,7 @@ def _tell_resumed(path: Path, notes: list[str]) -> None:
 
 
 def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
-                         population: Optional[Path]) -> None:
+                         population: Path | None) -> None:
     """`lfdtui resume --teacher`: a simulated teacher, drawn from the session's seed, plays
     the rest of the session headless."""
     from lfdtui.sim.population import load_population
@@ -315,12 +329,12 @@ def simulate(
                                   "shown: adaptive (the paper's explainer) or sham (a decoy "
                                   "robot's trajectories with the same counts and labels: a "
                                   "control, simulation only)."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
+    out: Path | None = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
     population: PopulationOption = None,
     jobs: int = typer.Option(1, "--jobs", "-j", min=1, help="Worker processes of the embedded "
                              "Dask cluster (1: run here, no cluster)."),
-    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Run on an existing Dask "
+    scheduler: str | None = typer.Option(None, "--scheduler", help="Run on an existing Dask "
                                             "cluster, e.g. tcp://HOST:8786 (then --jobs is ignored)."),
     pace: float = typer.Option(0.0, "--pace", min=0.0, help="Seconds to wait between events (a slow, watchable pilot)."),
 ) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -22,7 +21,7 @@ app = typer.Typer(
 
 @app.command("show")
 def show(
-    file: Optional[Path] = typer.Argument(None, help="A study .toml file; omit for the default study."),
+    file: Path | None = typer.Argument(None, help="A study .toml file; omit for the default study."),
     as_json: bool = typer.Option(False, "--json", help="Print the configuration as JSON."),
     toml: bool = typer.Option(False, "--toml", help="Print the file's TOML text (the default "
                                                     "study's is a documented template to copy)."),
@@ -75,7 +74,7 @@ TEMPLATE_CONSEQUENCE = {
 
 @app.command("check")
 def check(
-    file: Optional[Path] = typer.Argument(None, help="The study .toml file to validate; omit "
+    file: Path | None = typer.Argument(None, help="The study .toml file to validate; omit "
                                                      "for the default study."),
     online: bool = typer.Option(False, "--online", help="The study is served by link (serve, "
                                 "join over SSH, a platform): warn about texts that assume a "
@@ -152,7 +151,7 @@ def budget_grids(table: BudgetTable) -> str:
 
 
 @app.command("budget")
-def budget(file: Optional[Path] = typer.Argument(None, help="A study .toml file; omit for the "
+def budget(file: Path | None = typer.Argument(None, help="A study .toml file; omit for the "
                                                            "default study.")) -> None:
     """Print every start's action budget, target goal and the exact probability that a
     participant who drives optimally under the slip reaches the target within the budget.

@@ -438,7 +438,7 @@ class StudyServer(RoutedServer):
             left = since + self.idle_seconds - time.monotonic()
             try:
                 message = await websocket.receive(timeout=max(left, 0.01))
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 if tab.first_output is None or \
                         max(last_key, tab.first_output) + self.idle_seconds > time.monotonic():
                     continue

@@ -10,7 +10,6 @@ import numpy as np
 from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
 
-
 MAXENT_PRESETS = ("regularised", "paper")
 """MaxEnt IRL variants (``learner.settings.preset``): ``regularised`` (Gaussian prior,
 L-BFGS to convergence; the default) and ``paper`` (no prior, fixed plain gradient steps)."""

@@ -61,8 +61,8 @@ import numpy as np
 from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS, LearnResult
 from lfdtui.learn.planning import greedy_policy, transition_matrix, value_iteration
 from lfdtui.world.demos import Demonstration
-from lfdtui.world.grid import ACTIONS, parse_map
 from lfdtui.world.dynamics import GridWorld
+from lfdtui.world.grid import ACTIONS, parse_map
 
 if TYPE_CHECKING:  # scipy is imported on first fit: it costs ~0.4-0.8 s of the app's start-up
     from scipy import sparse

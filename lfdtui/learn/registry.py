@@ -7,10 +7,10 @@ can start a fit from a given reward, instead of inspecting the classes.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from types import MappingProxyType
-from typing import Mapping
 
 from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS
 

@@ -16,11 +16,11 @@ import numpy as np
 
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.sim.driving import greedy_action
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
-from lfdtui.sim.driving import greedy_action
 
 
 class Teacher(Protocol):

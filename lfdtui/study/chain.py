@@ -47,7 +47,7 @@ class Chain:
         self.key = key
 
     @classmethod
-    def for_new_log(cls) -> "Chain":
+    def for_new_log(cls) -> Chain:
         return cls(log_key())
 
     def describe(self) -> dict:

@@ -5,7 +5,8 @@ anything; what fails is named, never used."""
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from lfdtui.study.vocab import NAME_PATTERN
 

@@ -57,15 +57,21 @@ from pathlib import Path
 from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
-from lfdtui.textfile import write_all
 from lfdtui.study.chain import KEY_ENV, KEYED, key_id, log_key
+from lfdtui.study.fields import (
+    PARTICIPANT_ID,
+    Field,
+    field_problem,
+    is_count,
+    is_text,
+    is_text_or_null,
+)
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.oslock import flock_nb, probe_exclusive
 from lfdtui.study.log import format_utc, utc_now
+from lfdtui.study.oslock import flock_nb, probe_exclusive
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
-from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
-                                 is_text_or_null)
 from lfdtui.study.vocab import ASSIGNMENT_MODES, ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
+from lfdtui.textfile import write_all
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"

@@ -38,9 +38,15 @@ from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import PARAMETER_PATTERN
+from lfdtui.study.fields import (
+    PARTICIPANT_ID,
+    Field,
+    field_problem,
+    is_participant_id,
+    is_text,
+    is_text_or_null,
+)
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_participant_id, is_text,
-                                 is_text_or_null)
 from lfdtui.study.log import find_sessions, format_utc, utc_now
 from lfdtui.study.safefile import MAX_LINKS_BYTES, loads_strict, read_regular
 from lfdtui.textfile import write_all
@@ -198,7 +204,7 @@ class LinkStore:
         return self._load()
 
     # -- internals
-    def _locked(self) -> "_Locked":
+    def _locked(self) -> _Locked:
         try:
             self.sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
@@ -251,7 +257,7 @@ class _Locked:
     def __init__(self, lock: FileLock, path: Path):
         self.lock, self.path = lock, path
 
-    def __enter__(self) -> "_Locked":
+    def __enter__(self) -> _Locked:
         try:
             self.lock.acquire()
         except Timeout:

@@ -28,8 +28,14 @@ from pathlib import Path
 
 from lfdtui.errors import LfdError
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.oslock import (RETRY_SECONDS, SessionLocked, flock_nb,
-                                 probe_exclusive, proc_locks_holder, still_names)
+from lfdtui.study.oslock import (
+    RETRY_SECONDS,
+    SessionLocked,
+    flock_nb,
+    probe_exclusive,
+    proc_locks_holder,
+    still_names,
+)
 from lfdtui.study.safefile import MAX_LOCK_BYTES, loads_strict
 from lfdtui.textfile import write_all
 
@@ -187,7 +193,7 @@ class SessionLock:
 
     @classmethod
     def acquire(cls, sessions_dir: str | Path, participant: str,
-                command: str | None = None) -> "SessionLock":
+                command: str | None = None) -> SessionLock:
         """Take the lock of `participant`'s sessions in `sessions_dir` (which must exist).
 
         Raises `SessionLocked` naming the holder (pid, host, since when) when another live
@@ -227,7 +233,7 @@ class SessionLock:
         finally:
             os.close(fd)
 
-    def __enter__(self) -> "SessionLock":
+    def __enter__(self) -> SessionLock:
         return self
 
     def __exit__(self, *exc_info) -> None:

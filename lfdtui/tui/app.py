@@ -16,8 +16,9 @@ import asyncio
 import os
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from textual import events, work
 from textual.app import App
@@ -27,23 +28,42 @@ from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
+from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.safetext import plain
 from lfdtui.study import engine as E
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
-from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
-from lfdtui.study.session import (ReplaySession, Session, StudySession, default_sessions_dir,
-                                  existing_session_problem, resume_command, strip_meta)
+from lfdtui.study.session import (
+    ReplaySession,
+    Session,
+    StudySession,
+    default_sessions_dir,
+    existing_session_problem,
+    resume_command,
+    strip_meta,
+)
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
 from lfdtui.tui.screens.base import Scene, StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
-from lfdtui.tui.screens.modals import (AbortReasonScreen, ConfirmScreen, ExperimenterScreen,
-                                       HelpScreen, PausedScreen)
+from lfdtui.tui.screens.modals import (
+    AbortReasonScreen,
+    ConfirmScreen,
+    ExperimenterScreen,
+    HelpScreen,
+    PausedScreen,
+)
 from lfdtui.tui.screens.predict import PredictionView
-from lfdtui.tui.screens.steps import (AfterTaskView, ConsentView, EndedView, InstructionsView,
-                                      ParticipantView, PerformanceView, TextView)
+from lfdtui.tui.screens.steps import (
+    AfterTaskView,
+    ConsentView,
+    EndedView,
+    InstructionsView,
+    ParticipantView,
+    PerformanceView,
+    TextView,
+)
 from lfdtui.tui.screens.study import StudyScreen
 from lfdtui.tui.screens.trajectories import TrajectoryView
 
@@ -540,7 +560,7 @@ class ReplayApp(LfdApp):
     GLOBAL_HELP = [("space", "pause or resume the replay"), ("n or {right}", "next event now"),
                    ("q", "quit the replay")]
 
-    def __init__(self, session: ReplaySession, player: "ReplayPlayer", **app_options: Any):
+    def __init__(self, session: ReplaySession, player: ReplayPlayer, **app_options: Any):
         super().__init__(session, **app_options)
         self.replay = player
 

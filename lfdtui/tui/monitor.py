@@ -19,8 +19,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Log, Static
 
 from lfdtui.study.log import RESERVED_KEYS, LogError
-from lfdtui.study.progress import (STALLED_AFTER, SessionProgress, folder_progress,
-                                   session_progress)
+from lfdtui.study.progress import STALLED_AFTER, SessionProgress, folder_progress, session_progress
 
 REFRESH_SECONDS = 1.0
 COLUMNS = ("participant", "cond", "step", "set", "perf", "demos", "last", "holder", "flag")

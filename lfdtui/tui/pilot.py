@@ -15,8 +15,9 @@ import asyncio
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
@@ -25,8 +26,16 @@ from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
-from lfdtui.tui.keys import (ACTION_KEY, CERTAINTY_KEY, ENTER, EXPERIMENTER_CHOICES,
-                             EXPERIMENTER_KEY, GOAL_KEY, QUIT_KEYS, YES)
+from lfdtui.tui.keys import (
+    ACTION_KEY,
+    CERTAINTY_KEY,
+    ENTER,
+    EXPERIMENTER_CHOICES,
+    EXPERIMENTER_KEY,
+    GOAL_KEY,
+    QUIT_KEYS,
+    YES,
+)
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
