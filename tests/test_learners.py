@@ -545,7 +545,16 @@ def test_the_learner_registry_says_what_each_learner_class_takes():
         takes = inspect.signature(LEARNERS[name]).parameters
         assert set(spec.settings) <= set(takes), name
         assert spec.plans_with_discount == ("discount" in takes), name
-        assert spec.warm_starts == ("initial_reward" in inspect.signature(LEARNERS[name].fit).parameters)
+        assert "initial_reward" in inspect.signature(LEARNERS[name].fit).parameters, name
+    # every learner takes the engine's warm start; the one whose spec says so starts from it
+    world, demos = tiny_world_and_demos()
+    for name, spec in LEARNER_SPECS.items():
+        learner = make_learner(name)
+        cold = learner.fit(world, demos)
+        warm = learner.fit(world, demos, initial_reward=cold.reward)
+        assert warm.info.get("warm_start", False) == spec.warm_starts, name
+        if not spec.warm_starts:                                      # ignored: the same fit
+            assert (warm.reward == cold.reward).all() and (warm.policy == cold.policy).all()
     assert LEARNER_SPECS["maxent"].plans_with_discount and not LEARNER_SPECS["bc"].plans_with_discount
 
 

@@ -1,5 +1,7 @@
 """Learners behind one protocol (MaxEnt IRL, behavioural cloning) and value iteration."""
 
+from typing import Any
+
 from lfdtui.learn.base import Learner, LearnResult
 from lfdtui.learn.bc import BehaviouralCloning
 from lfdtui.learn.maxent import MaxEntIRL
@@ -9,7 +11,7 @@ LEARNERS = {cls.name: cls for cls in (MaxEntIRL, BehaviouralCloning)}
 """Learner name -> its class (the names and what they take: `lfdtui.learn.registry`)."""
 
 
-def make_learner(name: str, **settings) -> Learner:
+def make_learner(name: str, **settings: Any) -> Learner:
     """A learner by name ('maxent' or 'bc') with its settings."""
     if name not in LEARNER_SPECS:
         raise ValueError(f"unknown learner {name!r}; choose one of {', '.join(LEARNER_NAMES)}")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -36,12 +36,21 @@ class LearnResult:
     iterations: int = 0
     fit_seconds: float = 0.0
     plan_seconds: float = 0.0
-    info: dict = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
 
 
 class Learner(Protocol):
-    """Anything that turns demonstrations into a policy."""
+    """Anything that turns demonstrations into a policy (its name: `LearnerName`)."""
 
     name: str
 
-    def fit(self, world: GridWorld, demos: list[Demonstration]) -> LearnResult: ...
+    def fit(self, world: GridWorld, demos: list[Demonstration],
+            initial_reward: np.ndarray | None = None) -> LearnResult:
+        """Learn from `demos` (at least one; each a walk in `world`) a reward and a policy.
+
+        `initial_reward` (S,) finite numbers, one per state: where a learner that optimises a
+        reward starts (a warm start, e.g. from the previous set's reward in a study; the
+        optimum is the same, the iterations fewer). Only a learner whose `LearnerSpec` says
+        `warm_starts` uses it; the others ignore it. Raises ValueError on no demonstrations
+        or an `initial_reward` of the wrong shape."""
+        ...

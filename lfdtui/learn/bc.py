@@ -20,7 +20,10 @@ from lfdtui.world.dynamics import GridWorld
 class BehaviouralCloning:
     name = "bc"
 
-    def fit(self, world: GridWorld, demos: list[Demonstration]) -> LearnResult:
+    def fit(self, world: GridWorld, demos: list[Demonstration],
+            initial_reward: np.ndarray | None = None) -> LearnResult:
+        """The protocol's `fit`; with no reward model there is nothing to warm-start, so
+        `initial_reward` is not used."""
         if not demos:
             raise ValueError("behavioural cloning needs at least one demonstration")
         start = time.perf_counter()

@@ -1,6 +1,7 @@
 """Compiled (numba) loops of the MaxEnt objective: the soft backward pass and the forward
-visit propagation over one block of time steps, and value iteration; on the CSR arrays of the (A*S, S) transition
-matrix (`lfdtui.learn.planning.transition_matrix`: row a*S + s holds P(. | s, a)).
+visit propagation over one block of time steps, and value iteration; on the CSR arrays of the
+(A*S, S) transition matrix (`lfdtui.learn.planning.transition_matrix`: row a*S + s holds
+P(. | s, a)).
 
 One pass over the states per time step instead of about ten whole-array NumPy operations:
 on the default 130-state map the per-step cost is numba's, not NumPy's call overhead, and on
@@ -14,12 +15,16 @@ the machine code instead of compiling again.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
+if TYPE_CHECKING:  # scipy is imported on first fit (its start-up cost)
+    from scipy import sparse
 
-def csr_arrays(matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+
+def csr_arrays(matrix: sparse.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(indptr, indices, data) of a scipy CSR matrix in the dtypes the loops are compiled for
     (int64, int64, float64)."""
     return matrix.indptr.astype(np.int64), matrix.indices.astype(np.int64), matrix.data

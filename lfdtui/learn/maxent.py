@@ -54,7 +54,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -143,11 +143,13 @@ class PriorWhitening:
 
     def gradient(self, reward_gradient: np.ndarray) -> np.ndarray:
         """df/du = R^-T df/dr."""
-        return self._lower.solve(reward_gradient[self.order]) / self.root
+        gradient: np.ndarray = self._lower.solve(reward_gradient[self.order]) / self.root
+        return gradient
 
     def coordinates(self, reward: np.ndarray) -> np.ndarray:
         """u = R r."""
-        return self.root * (self.upper @ reward[self.order])
+        whitened: np.ndarray = self.root * (self.upper @ reward[self.order])
+        return whitened
 
 
 COMPILED_MAX_STATES = 1024
@@ -321,7 +323,7 @@ class MaxEntObjective:
 
 
 def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, step_size: float,
-                         gradient_tolerance: float):
+                         gradient_tolerance: float) -> tuple[np.ndarray, OptimizeResult]:
     """`steps` fixed gradient steps ``r <- r - step_size * gradient`` from r = 0 (the
     ``paper`` preset). Returns (S,) reward and an OptimizeResult-like record (x, fun, jac,
     nit, nfev, success: the largest gradient component is below `gradient_tolerance`)."""
@@ -334,18 +336,20 @@ def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, 
     success = bool(np.abs(gradient).max() < gradient_tolerance)
     return reward, OptimizeResult(
         x=reward, fun=value, jac=gradient, nit=steps, nfev=steps + 1, success=success,
-        message=f"{steps} fixed gradient steps" + ("" if success else " (gradient above tolerance)"))
+        message=f"{steps} fixed gradient steps"
+        + ("" if success else " (gradient above tolerance)"))
 
 
 def whitened_lbfgs(objective: MaxEntObjective, start: np.ndarray, whitening: PriorWhitening,
-                   gradient_tolerance: float, max_iterations: int):
+                   gradient_tolerance: float, max_iterations: int
+                   ) -> tuple[np.ndarray, OptimizeResult]:
     """L-BFGS-B on u = R r (see `PriorWhitening`) from `start` (S,) rewards, stopping when the
     reward's largest gradient component falls below `gradient_tolerance` (checked after each
     iteration, as L-BFGS-B's own test would be on u). Returns (S,) reward and an
     OptimizeResult (x and jac in reward coordinates, fun, nit, nfev, success, message)."""
     from scipy import optimize
 
-    last: dict = {"u": None}
+    last: dict[str, Any] = {"u": None}   # the evaluation at the last u: u, reward, fun, jac
     evaluations = 0
 
     def whitened(u: np.ndarray) -> tuple[float, np.ndarray]:
@@ -400,7 +404,8 @@ class MaxEntIRL:
                  vi_tolerance: float = 1e-8, preset: str = "regularised", steps: int = 100,
                  learning_rate: float = 0.5, precondition: bool = True, kernel: str = "auto"):
         if preset not in MAXENT_PRESETS:
-            raise ValueError(f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
+            raise ValueError(
+                f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
         self.preset = preset
         self.steps = steps
         self.learning_rate = learning_rate
@@ -426,9 +431,11 @@ class MaxEntIRL:
 
         if not demos:
             raise ValueError("MaxEnt IRL needs at least one demonstration")
-        start = np.zeros(world.n_states) if initial_reward is None else np.array(initial_reward, float)
+        start = (np.zeros(world.n_states) if initial_reward is None
+                 else np.array(initial_reward, float))
         if start.shape != (world.n_states,) or not np.isfinite(start).all():
-            raise ValueError(f"initial_reward must be {world.n_states} finite numbers, one per state")
+            raise ValueError(
+                f"initial_reward must be {world.n_states} finite numbers, one per state")
         steps = flatten_demonstrations(demos, world.n_states)
         compiled = resolve_kernel(self.kernel, world.n_states) == "compiled"
         objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix,
@@ -447,7 +454,7 @@ class MaxEntIRL:
         )
         return result.x, result
 
-    def settings(self, n_states: int | None = None) -> dict:
+    def settings(self, n_states: int | None = None) -> dict[str, Any]:
         """The effective settings (what a fit uses, after the preset; with `n_states`, the
         kernel ``auto`` resolves to the one a fit on that many states uses)."""
         kernel = self.kernel if n_states is None else resolve_kernel(self.kernel, n_states)

@@ -72,18 +72,18 @@ def _iterate(matrix: sparse.csr_matrix, reward: np.ndarray, discount: float, thr
              max_iterations: int, values: np.ndarray) -> tuple[np.ndarray, int]:
     """Value iteration's NumPy steps from `values` (S,): (V (S,), iterations run)."""
     n_states = values.shape[0]
-    iteration = 0
     for iteration in range(1, max_iterations + 1):
         q = reward + discount * (matrix @ values).reshape(-1, n_states)
         new_values = q.max(axis=0)
         change = np.abs(new_values - values).max()
         values = new_values
         if change <= threshold:
-            break
-    return values, iteration
+            return values, iteration
+    return values, max_iterations
 
 
 def greedy_policy(q: np.ndarray) -> np.ndarray:
     """(S,) action index maximising Q (A, S), ties within TIE_TOLERANCE to the lowest index."""
     best = q.max(axis=0)
-    return np.argmax(q >= best - TIE_TOLERANCE, axis=0)
+    policy: np.ndarray = np.argmax(q >= best - TIE_TOLERANCE, axis=0)
+    return policy

@@ -22,7 +22,8 @@ from lfdtui.world.dynamics import GridWorld
 
 
 def reference_gradient(matrix: sparse.csr_matrix, reward: np.ndarray, goals: np.ndarray,
-                       starts: np.ndarray, visits: np.ndarray, horizon: int, l2: float) -> np.ndarray:
+                       starts: np.ndarray, visits: np.ndarray, horizon: int,
+                       l2: float) -> np.ndarray:
     """(S,) gradient of the L2-regularised MCE dual: expected minus demonstrated visits + l2 r."""
     n_states = len(reward)
     n_actions = matrix.shape[0] // n_states
@@ -44,7 +45,8 @@ def reference_gradient(matrix: sparse.csr_matrix, reward: np.ndarray, goals: np.
         mass = matrix_t @ (policy[t] * mass).ravel()
         expected[goals] += mass[goals]
         mass[goals] = 0.0
-    return expected - visits + l2 * reward
+    gradient: np.ndarray = expected - visits + l2 * reward
+    return gradient
 
 
 class ReferenceMaxEnt:

@@ -28,8 +28,8 @@ class LearnerSpec:
 
     `settings`: the allowed ``[learner.settings]`` keys and their type: int or float (a number
     > 0), bool, or a tuple of the allowed strings; `plans_with_discount`: it takes
-    the study's ``world.discount`` as its ``discount``; `warm_starts`: its ``fit`` takes an
-    ``initial_reward`` (S,) to start from.
+    the study's ``world.discount`` as its ``discount``; `warm_starts`: its ``fit`` starts from
+    the ``initial_reward`` (S,) it is given (every learner takes one; the others ignore it).
     """
 
     settings: Mapping[str, type | tuple[str, ...]]

@@ -52,8 +52,9 @@ def check_demonstration(world: GridWorld, demo: Demonstration, where: str) -> No
             f"has {len(demo.states)} states and {len(demo.actions)} actions",
             where=where, hint="a demonstration has exactly one more state than actions")
     if not demo.actions:
-        raise DemoError("has no actions", where=where, hint="start on a free cell and move to a goal")
-    for t, (s, a) in enumerate(zip(demo.states[:-1], demo.actions)):
+        raise DemoError("has no actions", where=where,
+                        hint="start on a free cell and move to a goal")
+    for t, (s, a) in enumerate(zip(demo.states[:-1], demo.actions, strict=True)):
         if world.is_goal[s]:
             raise DemoError(f"step {t}: passes through goal {world.map.cell(s)} before its end",
                             where=where, hint="a goal ends the demonstration")
@@ -68,7 +69,8 @@ def check_demonstration(world: GridWorld, demo: Demonstration, where: str) -> No
                         where=where, hint="only demonstrations that reach a goal are valid")
 
 
-def parse_demonstrations(data: Any, world: GridWorld, source: str = "<demos>") -> list[Demonstration]:
+def parse_demonstrations(data: Any, world: GridWorld,
+                         source: str = "<demos>") -> list[Demonstration]:
     """Validate decoded JSON `data` against `world`; errors name the demonstration and step."""
     if not isinstance(data, dict) or not isinstance(data.get("demonstrations"), list):
         raise DemoError('expected an object {"demonstrations": [...]}', where=source)
@@ -91,7 +93,8 @@ def parse_demonstrations(data: Any, world: GridWorld, source: str = "<demos>") -
             try:
                 states.append(world.map.state(tuple(cell)))
             except ValueError:
-                raise DemoError(f"state {t}: {cell} is a wall or outside the map", where=where) from None
+                raise DemoError(f"state {t}: {cell} is a wall or outside the map",
+                                where=where) from None
         actions = []
         for t, name in enumerate(raw_actions):
             if name not in ACTIONS:
@@ -111,7 +114,8 @@ def load_demonstrations(path: str | Path, world: GridWorld) -> list[Demonstratio
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DemoError(f"invalid JSON: {exc.msg}", where=f"{source}:{exc.lineno}:{exc.colno}") from None
+        raise DemoError(f"invalid JSON: {exc.msg}",
+                        where=f"{source}:{exc.lineno}:{exc.colno}") from None
     except RecursionError:
         raise DemoError("invalid JSON: arrays or objects nested too deeply", where=source) from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits

@@ -60,7 +60,8 @@ class GridMap:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.grid.shape  # type: ignore[return-value]
+        rows, cols = self.grid.shape
+        return rows, cols
 
     @property
     def n_states(self) -> int:
@@ -170,7 +171,7 @@ def _check_reachability(grid: np.ndarray, source: str) -> None:
     """Every free cell must reach a goal, and every goal be reached from a free cell."""
     rows, cols = grid.shape
     reaches = np.zeros(grid.shape, dtype=bool)
-    queue = deque()
+    queue: deque[tuple[int, int]] = deque()
     for r, c in np.argwhere((grid == PREFERRED) | (grid == NON_PREFERRED)):
         queue.append((int(r), int(c)))
     goal_reached_from_free = {cell: False for cell in queue}
