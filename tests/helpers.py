@@ -25,7 +25,8 @@ def make_world(text: str, slip: float = 0.2, source: str = "test.txt") -> GridWo
     return GridWorld(parse_map("\n".join(lines) + "\n", source=source), slip=slip)
 
 
-def make_demo(world: GridWorld, cells: list[tuple[int, int]], actions: str | list[str]) -> Demonstration:
+def make_demo(world: GridWorld, cells: list[tuple[int, int]],
+              actions: str | list[str]) -> Demonstration:
     """A checked demonstration from its (row, col) cells and action names (or initials u/d/l/r)."""
     if isinstance(actions, str):
         initials = {name[0]: name for name in ACTIONS}

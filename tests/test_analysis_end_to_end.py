@@ -46,8 +46,8 @@ def study(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("sessions")
     pairs = tmp_path_factory.mktemp("study") / "pairs.toml"   # blocks of 2: 6 sessions are 3/3
     pairs.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
-    result = runner.invoke(app, ["simulate", "--participants", "6", "--seed", "3", "--out", str(folder),
-                                 "--study", str(pairs)])
+    result = runner.invoke(app, ["simulate", "--participants", "6", "--seed", "3",
+                                 "--out", str(folder), "--study", str(pairs)])
     assert result.exit_code == 0, result.output
     assert len(list(folder.glob("*.jsonl"))) == 6
     return folder
@@ -83,23 +83,27 @@ def test_tables_have_the_expected_rows_and_columns(study, analysed):
         assert float(person["teaching_efficiency"]) == pytest.approx(
             100 * learned[-1]["performance"] / learned[-1]["demonstrations"])
         assert int(person["q4"]) + int(person["q4_reversed"]) == 8
-        final_action = [e for e in records if e["type"] == "predict_action" and e["phase"] == "final"]
+        final_action = [e for e in records
+                        if e["type"] == "predict_action" and e["phase"] == "final"]
         assert int(person["action_final_accuracy"]) == sum(e["correct"] for e in final_action)
     _, predictions = read_csv(out / "tables" / "predictions.csv")
     assert len(predictions) == 6 * 20
     _, sets = read_csv(out / "tables" / "sets.csv")
     assert len(sets) == sum(int(p["sets"]) for p in people)
     _, demos = read_csv(out / "tables" / "demonstrations.csv")
-    assert len(demos) == sum(1 for records in events.values() for e in records if e["type"] == "demo_end")
+    assert len(demos) == sum(1 for records in events.values() for e in records
+                             if e["type"] == "demo_end")
     _, event_rows = read_csv(out / "tables" / "events.csv")
     assert len(event_rows) == sum(len(r) for r in events.values())
     _, mwu = read_csv(out / "tables" / "mann_whitney.csv")
-    assert {"final_performance", "n_demonstrations", "teaching_efficiency", "early_teaching_efficiency",
-            "goal_initial_accuracy", "action_final_certainty", "goal_time_s", "q4"} <= {r["metric"] for r in mwu}
+    assert {"final_performance", "n_demonstrations", "teaching_efficiency",
+            "early_teaching_efficiency", "goal_initial_accuracy", "action_final_certainty",
+            "goal_time_s", "q4"} <= {r["metric"] for r in mwu}
     assert all(r["n_ef"] == "3" and r["n_nf"] == "3" for r in mwu)
     _, wil = read_csv(out / "tables" / "wilcoxon.csv")
     assert [(r["condition"], r["metric"]) for r in wil] == [
-        ("ef", "action_accuracy"), ("ef", "goal_accuracy"), ("nf", "action_accuracy"), ("nf", "goal_accuracy")]
+        ("ef", "action_accuracy"), ("ef", "goal_accuracy"), ("nf", "action_accuracy"),
+        ("nf", "goal_accuracy")]
     _, sessions = read_csv(out / "tables" / "sessions.csv")
     assert len(sessions) == 6 and all(s["included"] == "TRUE" for s in sessions)
 
@@ -146,8 +150,8 @@ def test_analyze_draws_its_figures_without_loading_matplotlib_itself(study, tmp_
     # a process forked before the logs are read imports matplotlib and draws the figures
     code = ("import sys\nfrom lfdtui.cli.main import main\ntry:\n    main(sys.argv[1:])\n"
             "except SystemExit:\n    pass\nprint('matplotlib' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code, "analyze", str(study), "--out", str(tmp_path)],
-                          capture_output=True, text=True, check=True)
+    done = subprocess.run([sys.executable, "-c", code, "analyze", str(study),
+                           "--out", str(tmp_path)], capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "False"
     assert len(list((tmp_path / "figures").glob("*.png"))) == len(FIGURES)
 
@@ -160,9 +164,11 @@ def test_report_links_every_table_and_figure_and_no_absolute_path(study, analyse
     assert "(tables/data_dictionary.csv)" in report
     for name in FIGURES:
         assert f"(figures/{name}.png)" in report and f"(figures/{name}.svg)" in report
-    for linked in [line.split("](")[1].split(")")[0] for line in report.splitlines() if "](" in line]:
+    for linked in [line.split("](")[1].split(")")[0]
+                   for line in report.splitlines() if "](" in line]:
         assert (out / linked).exists(), linked
-    for path in [out / "report.md", *sorted((out / "tables").iterdir()), *sorted((out / "figures").glob("*.svg"))]:
+    for path in [out / "report.md", *sorted((out / "tables").iterdir()),
+                 *sorted((out / "figures").glob("*.svg"))]:
         text = path.read_text(encoding="utf-8")
         assert str(study) not in text and str(out) not in text, path
     assert "Mann-Whitney" in result.output and "Wilcoxon" in result.output
@@ -170,8 +176,8 @@ def test_report_links_every_table_and_figure_and_no_absolute_path(study, analyse
 
 def test_one_condition_gives_descriptives_and_a_note(tmp_path):
     sessions = tmp_path / "ef_only"
-    result = runner.invoke(app, ["simulate", "--participants", "2", "--condition", "ef", "--seed", "5",
-                                 "--out", str(sessions)])
+    result = runner.invoke(app, ["simulate", "--participants", "2", "--condition", "ef",
+                                 "--seed", "5", "--out", str(sessions)])
     assert result.exit_code == 0, result.output
     out = tmp_path / "analysis"
     result = runner.invoke(app, ["analyze", str(sessions), "--out", str(out)])
@@ -179,7 +185,8 @@ def test_one_condition_gives_descriptives_and_a_note(tmp_path):
     assert "only one condition" in result.output
     _, mwu = read_csv(out / "tables" / "mann_whitney.csv")
     assert all(r["p"] == "" and r["note"] for r in mwu)
-    assert all(r["n_ef"] == "2" and r["median_ef"] != "" for r in mwu if r["metric"] == "final_performance")
+    assert all(r["n_ef"] == "2" and r["median_ef"] != ""
+               for r in mwu if r["metric"] == "final_performance")
     _, desc = read_csv(out / "tables" / "descriptives.csv")
     assert {r["condition"] for r in desc} == {"ef", "all"}
     assert "only one condition" in (out / "report.md").read_text()
@@ -201,7 +208,8 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     header = json.loads(lines[0])
     header["participant"] = "cut-off-01"
     ledger.assign("cut-off-01", header["condition"], log_name="cut.jsonl")
-    (folder / "cut.jsonl").write_text("\n".join([json.dumps(header)] + lines[1:60]) + "\n", encoding="utf-8")
+    (folder / "cut.jsonl").write_text("\n".join([json.dumps(header)] + lines[1:60]) + "\n",
+                                      encoding="utf-8")
     rechain_log(folder / "cut.jsonl")  # its chain made whole again: only the cut remains
     follow_in_ledger(folder / "cut.jsonl")  # and its head, as a kill leaves it
     declined = LogBuilder("said-no-01", "ef")  # an old (schema 1) log: a folder of its own

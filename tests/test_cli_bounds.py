@@ -52,8 +52,8 @@ SMALL_RUN = ["--n", "3", "--studies", "1", "--jobs", "1", "--teacher", "adaptive
     (["--out", "/proc/1/x"], ["/proc/1/x", "cannot write the power run's files"]),
 ])
 def test_power_refuses_hostile_arguments_with_one_error_line(args, fragments, tmp_path):
-    given = dict(zip(SMALL_RUN[::2], SMALL_RUN[1::2]))
-    given.update(dict(zip(args[::2], args[1::2])))
+    given = dict(zip(SMALL_RUN[::2], SMALL_RUN[1::2], strict=True))
+    given.update(dict(zip(args[::2], args[1::2], strict=False)))
     given.setdefault("--out", str(tmp_path / "power"))
     if "--n" not in args and "--studies" in args:
         given["--n"] = "10,13,20,30,40"  # the default sizes: 226 sessions a study

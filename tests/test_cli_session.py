@@ -99,7 +99,8 @@ def test_study_show_of_a_file_merges_it_over_the_default(tmp_path):
 @pytest.mark.parametrize("text, fragments", [
     ("[protocol]\nmax_set = 3\n", ["protocol.max_set", "unknown"]),
     ("[protocol]\nmax_sets = \"ten\"\n", ["protocol.max_sets", "whole number"]),
-    ("[protocol]\nperformance_threshold = 1.5\n", ["protocol.performance_threshold", "out of range"]),
+    ("[protocol]\nperformance_threshold = 1.5\n",
+     ["protocol.performance_threshold", "out of range"]),
     ("[protocol\nmax_sets = 3\n", ["TOML syntax error", "s.toml:1:"]),
     ("[learner]\nname = \"svm\"\n", ["learner.name", "maxent"]),
 ])
@@ -137,7 +138,8 @@ def edited(tmp_path: Path, source: Path, edit) -> Path:
     events = [json.loads(line) for line in lines[1:]]
     edit(events)
     path = tmp_path / source.name
-    path.write_text("\n".join([lines[0]] + [json.dumps(e) for e in events]) + "\n", encoding="utf-8")
+    path.write_text("\n".join([lines[0]] + [json.dumps(e) for e in events]) + "\n",
+                    encoding="utf-8")
     rechain_log(path)  # as a forger would: what replay finds beyond the chain
     follow_in_ledger(path, ledger_from=source.parent)  # and the ledger's head, unkeyed
     return path
@@ -166,8 +168,9 @@ def test_log_check_of_several_files_goes_on_after_an_unreadable_one(tmp_path, se
     result = invoke("log", "check", bad, session_log)
     assert result.exit_code == 2
     assert "Traceback" not in result.output
-    assert result.stderr.strip() == f"error: {bad}:1: the first line is not a header (type 'step') " \
-                                    "(this is not an lfdtui session log, or its start is lost)"
+    assert result.stderr.strip() == (f"error: {bad}:1: the first line is not a header "
+                                     "(type 'step') (this is not an lfdtui session log, or its "
+                                     "start is lost)")
     assert "ended: completed" in result.stdout and result.stdout.rstrip().endswith("ok")
 
 
@@ -204,7 +207,8 @@ def test_replay_verify_passes_on_an_untouched_log(session_log):
     events = read_log(session_log).events
     inputs = sum(e["type"] in INPUT_EVENTS for e in events)
     assert 0 < inputs < len(events)
-    assert result.stdout.splitlines()[0] == f"{session_log}: {len(events)} events, {inputs} inputs replayed"
+    assert result.stdout.splitlines()[0] == (
+        f"{session_log}: {len(events)} events, {inputs} inputs replayed")
     assert "verified" in result.stdout
 
 
@@ -262,7 +266,8 @@ def test_replay_verify_fails_on_an_altered_move_outcome(tmp_path, session_log):
     assert result.exit_code == 1
     assert result.stdout.splitlines()[1:] == [
         "1 difference(s) between the log and the engine:",
-        f"  seq {found['seq']} move.actual: logged {found['new']!r}, reproduced {found['actual']!r}"]
+        f"  seq {found['seq']} move.actual: logged {found['new']!r}, "
+        f"reproduced {found['actual']!r}"]
 
 
 def test_replay_verify_fails_on_an_altered_prediction_state(tmp_path, session_log):

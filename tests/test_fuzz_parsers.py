@@ -93,7 +93,8 @@ def sandbox(tmp_path_factory):
     world = GridWorld(load_map("default"), slip=0.2)
     demos = [e for e in read_log(session.path).events
              if e["type"] == "demo_end" and e["valid"] and not e["practice"]]
-    demo_json = {"demonstrations": [{"states": d["states"], "actions": d["actions"]} for d in demos]}
+    demo_json = {"demonstrations": [{"states": d["states"], "actions": d["actions"]}
+                                    for d in demos]}
     (root / "demos.json").write_text(json.dumps(demo_json), encoding="utf-8")
     assert len(load_demonstrations(root / "demos.json", world)) == len(demos) >= 2
     return Sandbox(root=root, log=session.path, world=world, demos=demo_json, config=config)
@@ -262,7 +263,8 @@ def toml_value(value) -> str:
     if isinstance(value, list):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{toml_string(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
+        pairs = (f"{toml_string(k)} = {toml_value(v)}" for k, v in value.items())
+        return "{" + ", ".join(pairs) + "}"
     raise TypeError(type(value))
 
 
@@ -411,9 +413,12 @@ def _get(node, path):
     return node
 
 
+DEFAULT_LEAF_PATHS = [p for p in DEFAULT_PATHS
+                      if not isinstance(_get(tomllib.loads(default_study_text()), p), dict)]
+
+
 @FUZZ
-@given(path=st.sampled_from([p for p in DEFAULT_PATHS
-                             if not isinstance(_get(tomllib.loads(default_study_text()), p), dict)]),
+@given(path=st.sampled_from(DEFAULT_LEAF_PATHS),
        value=st.one_of(st.dictionaries(st.sampled_from(["x", "id", "name"]), scalars, max_size=2),
                        st.sampled_from([[], [{}], [[1]]])))
 def test_fuzz_a_wrong_kind_of_value_is_refused_at_its_key(sandbox, path, value):

@@ -78,7 +78,8 @@ def analysis(sessions, tmp_path_factory) -> Path:
 
 def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
     out = tmp_path / f"an{MARKUP}{OSC}"
-    result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures", "--out", str(out))
+    result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures",
+                    "--out", str(out))
     _ok(result)
     shown = str(out).replace(OSC, OSC_SHOWN)
     assert f"wrote {shown}/report.md, 11 tables in {shown}/tables" in result.stdout.splitlines()
@@ -102,7 +103,8 @@ def test_a_hostile_survey_label_is_plain_text_in_the_data_dictionary(analysis):
 
 
 def test_the_data_dictionary_escapes_every_cell(tmp_path):
-    columns = {"participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>", f"[a](https://e) {OSC} | x")]}
+    columns = {"participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>",
+                                 f"[a](https://e) {OSC} | x")]}
     write_data_dictionary(tmp_path, columns, ["participants"])
     lines = (tmp_path / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
     assert (r"| `q\`\\x1b\]0;pwned\\x07\|` | integer | &lt;b&gt;1-7&lt;/b&gt; | "

@@ -19,7 +19,8 @@ UP, DOWN, LEFT, RIGHT = range(4)
 
 
 def q_by_state(world: GridWorld, q: np.ndarray) -> np.ndarray:
-    """Q as (S, A), whichever of (S, A) or (A, S) value_iteration returns (maps here have S != 4)."""
+    """Q as (S, A), whichever of (S, A) or (A, S) value_iteration returns (maps here have
+    S != 4)."""
     S, A = world.n_states, world.n_actions
     assert S != A and q.shape in ((S, A), (A, S))
     return q if q.shape == (S, A) else q.T
@@ -161,7 +162,8 @@ def tiny_world_and_demos():
 
 
 def driven_demos(world: GridWorld, starts, seed: int, goal: str = "nearer", max_moves: int = 300):
-    """Demonstrations driven with the slip from `starts`, toward the nearer goal (or 'preferred')."""
+    """Demonstrations driven with the slip from `starts`, toward the nearer goal (or
+    'preferred')."""
     rng = np.random.default_rng(seed)
     to_p = world.distances_to(world.map.preferred)
     to_n = world.distances_to(world.map.non_preferred)
@@ -328,9 +330,12 @@ def test_prior_whitening_turns_the_prior_into_half_the_squared_norm(default_worl
 
 def test_preconditioned_fit_reaches_the_plain_fits_optimum_in_fewer_iterations(default_world):
     w = default_world
-    demos = driven_demos(w, np.random.default_rng(2).choice(w.start_states, 10, replace=False), seed=2)
-    whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(w, demos)
-    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=False).fit_reward(w, demos)
+    starts = np.random.default_rng(2).choice(w.start_states, 10, replace=False)
+    demos = driven_demos(w, starts, seed=2)
+    whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6,
+                                          precondition=True).fit_reward(w, demos)
+    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6,
+                                    precondition=False).fit_reward(w, demos)
     assert whitened_result.success and plain_result.success
     assert whitened_result.nit < plain_result.nit
     _, gradient = objective_for(w, demos, 0.3, 10.0, compiled=True)(whitened)  # auto: compiled
@@ -512,7 +517,8 @@ def test_warm_start_reaches_the_same_optimum_in_fewer_iterations(default_world):
     again, result = learner.fit_reward(w, first + more, initial_reward=cold)
     assert result.nit <= 1 and np.abs(again - cold).max() < 1e-9
     fitted = MaxEntIRL().fit(w, first + more, initial_reward=previous)
-    assert fitted.info["warm_start"] is True and MaxEntIRL().fit(w, first).info["warm_start"] is False
+    assert fitted.info["warm_start"] is True
+    assert MaxEntIRL().fit(w, first).info["warm_start"] is False
     with pytest.raises(ValueError, match="initial_reward"):
         learner.fit_reward(w, first, initial_reward=np.zeros(3))
 
@@ -555,7 +561,8 @@ def test_the_learner_registry_says_what_each_learner_class_takes():
         assert warm.info.get("warm_start", False) == spec.warm_starts, name
         if not spec.warm_starts:                                      # ignored: the same fit
             assert (warm.reward == cold.reward).all() and (warm.policy == cold.policy).all()
-    assert LEARNER_SPECS["maxent"].plans_with_discount and not LEARNER_SPECS["bc"].plans_with_discount
+    assert LEARNER_SPECS["maxent"].plans_with_discount
+    assert not LEARNER_SPECS["bc"].plans_with_discount
 
 
 def test_kernel_auto_resolves_by_map_size_and_both_kernels_agree_on_a_large_map():
@@ -564,7 +571,8 @@ def test_kernel_auto_resolves_by_map_size_and_both_kernels_agree_on_a_large_map(
 
     assert resolve_kernel("auto", COMPILED_MAX_STATES) == "compiled"
     assert resolve_kernel("auto", COMPILED_MAX_STATES + 1) == "numpy"
-    assert resolve_kernel("numpy", 10) == "numpy" and resolve_kernel("compiled", 10**6) == "compiled"
+    assert resolve_kernel("numpy", 10) == "numpy"
+    assert resolve_kernel("compiled", 10**6) == "compiled"
     with pytest.raises(ValueError, match="unknown MaxEnt kernel 'fast'"):
         MaxEntIRL(kernel="fast")
     w = GridWorld(open_grid(40))
@@ -583,7 +591,8 @@ def test_the_fit_logs_the_kernel_it_used_and_whether_it_preconditioned(default_w
     demos = driven_demos(default_world, default_world.start_states[::9], seed=1)
     settings = MaxEntIRL().fit(default_world, demos).info["settings"]
     assert settings["kernel"] == "compiled" and settings["precondition"] is True
-    settings = MaxEntIRL(kernel="numpy", precondition=False).fit(default_world, demos).info["settings"]
+    fitted = MaxEntIRL(kernel="numpy", precondition=False).fit(default_world, demos)
+    settings = fitted.info["settings"]
     assert settings["kernel"] == "numpy" and settings["precondition"] is False
     assert MaxEntIRL(preset="paper").settings(10)["kernel"] == "compiled"
 

@@ -69,14 +69,14 @@ def run_at_once(folder: Path, participants: list[str], seeds: list[int]) -> list
     procs = [subprocess.Popen([sys.executable, "-c", DRIVER, str(folder), pid, str(seed), str(go),
                                str(drive)],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-             for pid, seed in zip(participants, seeds)]
+             for pid, seed in zip(participants, seeds, strict=True)]
     for proc in procs:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
     go.touch()
     opened = [proc.stdout.readline().strip() for proc in procs]   # "started", or a refusal
     drive.touch()
     results = []
-    for proc, first in zip(procs, opened):
+    for proc, first in zip(procs, opened, strict=True):
         out, err = proc.communicate(timeout=HANG)
         assert "Traceback" not in err, err
         last = (out.strip().splitlines() or [first])[-1]    # a refusal is its first line
@@ -93,7 +93,7 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
 
     logs = sorted(folder.glob("*.jsonl"))
     assert len(logs) == 10  # one file per session: none clobbered, none merged
-    for pid, seed, (_, result) in zip(participants, seeds, results):
+    for pid, seed, (_, result) in zip(participants, seeds, results, strict=True):
         path = Path(result["path"])
         assert path.parent == folder and path.name.startswith(f"{pid}_default_")
         log = read_log(path)
@@ -107,7 +107,8 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
     records = Ledger(folder).records()
     assert sorted(r["participant"] for r in records) == participants  # 10 records, no double
     by_pid = {r["participant"]: r["condition"] for r in records}
-    assert all(by_pid[pid] == result["condition"] for pid, (_, result) in zip(participants, results))
+    assert all(by_pid[pid] == result["condition"]
+               for pid, (_, result) in zip(participants, results, strict=True))
     assert Ledger(folder).counts() == {"ef": {"assigned": 5, "completed": 5},
                                        "nf": {"assigned": 5, "completed": 5}}
     leftovers = sorted(p.name for p in folder.iterdir() if p.suffix != ".jsonl")

@@ -22,7 +22,8 @@ def test_valid_map_shape_and_row_major_numbering():
     assert m.name == "valid"
     expected_state_of = np.array([[0, -1, 1, 2], [3, 4, 5, 6], [7, -1, 8, 9]])
     np.testing.assert_array_equal(m.state_of, expected_state_of)
-    expected_cells = [(0, 0), (0, 2), (0, 3), (1, 0), (1, 1), (1, 2), (1, 3), (2, 0), (2, 2), (2, 3)]
+    expected_cells = [(0, 0), (0, 2), (0, 3), (1, 0), (1, 1), (1, 2), (1, 3), (2, 0), (2, 2),
+                      (2, 3)]
     assert [m.cell(s) for s in range(m.n_states)] == expected_cells
     assert all(m.state(c) == s for s, c in enumerate(expected_cells))
     assert m.preferred == (1,)

@@ -31,7 +31,8 @@ def lfdtui(*args: str) -> subprocess.CompletedProcess:
 
 
 def study_files(out: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(out)): p.read_bytes() for p in sorted((out / "studies").rglob("*.json"))}
+    return {str(p.relative_to(out)): p.read_bytes()
+            for p in sorted((out / "studies").rglob("*.json"))}
 
 
 @pytest.fixture(scope="module")
@@ -93,14 +94,16 @@ def test_power_rows_and_smallest_n():
 def test_participant_seeds_are_fixed_by_seed_n_and_study():
     assert participant_seeds(1, 3, 0) == participant_seeds(1, 3, 0)
     assert participant_seeds(1, 3, 0) != participant_seeds(1, 3, 1)
-    assert all(0 <= s < 2 ** 63 for s in participant_seeds(1, 3, 0)) and len(participant_seeds(1, 3, 0)) == 6
+    seeds = participant_seeds(1, 3, 0)
+    assert all(0 <= s < 2 ** 63 for s in seeds) and len(seeds) == 6
 
 
 def test_outputs_of_a_run(inline_run):
     files = study_files(inline_run)
     assert len(files) == 4
     csv = (inline_run / "power.csv").read_text().splitlines()
-    assert csv[0].startswith("teacher,test,metric,condition,n_per_group,studies,significant,power,ci_low")
+    assert csv[0].startswith(
+        "teacher,test,metric,condition,n_per_group,studies,significant,power,ci_low")
     assert any(line.startswith("null,mann_whitney,n_demonstrations,ef_vs_nf,3,2,") for line in csv)
     summary = (inline_run / "power.md").read_text()
     assert "## False-positive rate (teacher null" in summary
@@ -139,14 +142,16 @@ def test_keep_logs_writes_checkable_logs_with_the_same_summaries(inline_run, stu
 
 
 def test_a_different_run_in_the_same_folder_is_refused(inline_run, study):
-    result = lfdtui("power", *RUN[:-1], "4", "--study", str(study), "--out", str(inline_run), "--jobs", "1")
+    result = lfdtui("power", *RUN[:-1], "4", "--study", str(study), "--out", str(inline_run),
+                    "--jobs", "1")
     assert result.returncode == 2
-    assert result.stderr.strip() == (f"error: {inline_run}: this folder holds a different power run "
-                                     "(seed differs) (use another --out folder, or the same seed, "
-                                     "study and population)")
+    assert result.stderr.strip() == (f"error: {inline_run}: this folder holds a different power "
+                                     "run (seed differs) (use another --out folder, or the same "
+                                     "seed, study and population)")
 
 
-def test_report_only_writes_the_outputs_of_the_finished_studies_and_runs_none(inline_run, study, tmp_path):
+def test_report_only_writes_the_outputs_of_the_finished_studies_and_runs_none(inline_run, study,
+                                                                             tmp_path):
     out = tmp_path / "power"
     out.mkdir()
     (out / "power-run.json").write_bytes((inline_run / "power-run.json").read_bytes())
@@ -214,8 +219,8 @@ def test_real_scheduler_two_workers_one_killed(inline_run, study, tmp_path):
         processes += workers
         _wait_for_workers(address, 2)
         out = tmp_path / "power"
-        run = subprocess.Popen([sys.executable, "-m", "lfdtui", "power", *RUN, "--study", str(study),
-                                "--out", str(out), "--scheduler", address],
+        run = subprocess.Popen([sys.executable, "-m", "lfdtui", "power", *RUN,
+                                "--study", str(study), "--out", str(out), "--scheduler", address],
                                env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 600
         while not list((out / "studies").rglob("*.json")) and time.monotonic() < deadline:
@@ -243,8 +248,9 @@ def test_real_scheduler_two_workers_one_killed(inline_run, study, tmp_path):
 def test_calibrate_from_a_power_run_needs_its_n_13_studies(inline_run):
     result = lfdtui("population", "calibrate", "--from-power", str(inline_run), "--teacher", "null")
     assert result.returncode == 2
-    assert result.stderr.strip() == (f"error: {inline_run}: fewer than 2 finished n = 13 studies of "
-                                     "teacher 'null' (run lfdtui power with --n including 13)")
+    assert result.stderr.strip() == (f"error: {inline_run}: fewer than 2 finished n = 13 "
+                                     "studies of teacher 'null' (run lfdtui power with --n "
+                                     "including 13)")
 
 
 def test_a_hostile_population_or_study_name_is_plain_text_in_the_markdown():

@@ -157,7 +157,7 @@ def requested_size(query) -> tuple[int, int] | None:  # type: ignore[no-untyped-
     """The (columns, rows) a websocket's query asks for (`DEFAULT_SIZE` where not named);
     None unless each named one is a whole number from 1."""
     size = []
-    for name, default in zip(("width", "height"), DEFAULT_SIZE):
+    for name, default in zip(("width", "height"), DEFAULT_SIZE, strict=True):
         text = query.get(name)
         if text is None:
             size.append(default)
@@ -339,7 +339,7 @@ class StudyServer(RoutedServer):
         entry = Entry("general_link", request.query[access.param],
                       tuple((n, request.query[n]) for n in names))
         if any(link["participant"] == entry.participant for link in self.links.records()["links"]):
-            return message_page("invalid")      # a platform id never opens a personal link's session
+            return message_page("invalid")   # a platform id never opens a personal link's session
         self._forget_old_tickets()
         if self.busy(entry.participant) or len(self.tickets) >= MAX_TICKETS:
             return message_page("full")

@@ -298,7 +298,7 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
             return ["the app wrote no session log"]
         new_events = read_log(files[-1]).events
     diffs: list[str] = []
-    for original, new in zip(log.events, new_events):
+    for original, new in zip(log.events, new_events, strict=False):
         if VIEW_REPORT not in original:   # logged without the app (a simulated teacher)
             new = {k: v for k, v in new.items() if k != VIEW_REPORT}
         diffs += compare((original["type"], strip_meta(original)), new, f"seq {original['seq']}")
