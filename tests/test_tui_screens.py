@@ -181,7 +181,8 @@ async def test_practice_is_labelled_and_refuses_goal_start(small_config, tmp_pat
     async with screen_at(small_config, tmp_path, E.PRACTICE) as (app, session, pilot):
         assert "PRACTICE" in screen_text(app)
         view = app.study_screen.view
-        goal = session.engine.practice_world.map.cell(session.engine.practice_world.map.preferred[0])
+        practice_map = session.engine.practice_world.map
+        goal = practice_map.cell(practice_map.preferred[0])
         await press_event(pilot, app, "choose_start", {"cell": list(goal)})
         assert session.engine.demo.start is None
         assert "is a goal" in screen_text(app)
@@ -246,7 +247,8 @@ async def test_budget_running_out_is_explained(small_config, tmp_path):
 
 
 async def test_learning_runs_in_a_worker_and_shows_performance(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2, seed=3) as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, E.DEMONSTRATION, occurrence=2,
+                         seed=3) as (app, session, pilot):
         engine = session.engine
         assert session.step.info["demo"] == 2
         import numpy as np
@@ -346,18 +348,20 @@ async def test_a_trajectory_is_never_skipped_unseen(small_config, tmp_path):
 
 
 async def test_explanation_animates_when_animation_is_full(small_config, tmp_path):
-    async with screen_at(small_config, tmp_path, E.EXPLANATION, animation="full") as (app, session, pilot):
+    async with screen_at(small_config, tmp_path, E.EXPLANATION,
+                         animation="full") as (app, session, pilot):
         view = app.study_screen.view
         longest = max(range(len(view.trajectories)),
                       key=lambda i: len(view.trajectories[i]["states"]))
         view._show(longest)
         assert view.frame == 0 and view.moves > 0
-        await pilot.pause(0.5)
+        for _ in range(200):                        # the first frame, within 10 s
+            if view.frame >= 1:
+                break
+            await pilot.pause(0.05)
         assert view.frame >= 1
         await press_key(pilot, app, "space")
-        frame = view.frame
-        await pilot.pause(0.5)
-        assert view.frame == frame                  # paused
+        assert view.paused and view._timer is None  # paused: no next frame is scheduled
 
 
 async def test_practice_feedback_is_not_your_robot(small_config, tmp_path):
@@ -395,7 +399,8 @@ async def test_goal_prediction(small_config, tmp_path):
         assert session.step.info["index"] == 2
         await press_key(pilot, app, "p")
         await press_key(pilot, app, "7")
-    answers = [(e["goal"], e["certainty"]) for e in events_of(session) if e["type"] == "predict_goal"]
+    answers = [(e["goal"], e["certainty"]) for e in events_of(session)
+               if e["type"] == "predict_goal"]
     assert answers == [("non_preferred", 3), ("preferred", 7)]
 
 
@@ -550,8 +555,11 @@ async def test_a_slow_move_shows_the_spinner_and_keeps_the_keys_typed_meanwhile(
         for _ in range(3):
             await pilot.pause(0)
         assert app.busy
-        await pilot.pause(0.3)
         busy = app.screen.query_one("#busy")
+        for _ in range(200):                         # shown after BUSY_DELAY, within 10 s
+            if busy.display:
+                break
+            await pilot.pause(0.05)
         assert busy.display and "learning" in str(busy.render())
         extra = key_event("down")
         extra.set_sender(app)
@@ -663,7 +671,8 @@ async def test_keys_typed_ahead_of_a_step_change_apply_in_order(small_config, tm
 
 
 async def test_participant_texts_are_never_markup(tmp_path):
-    config = study_from_text(SMALL_STUDY + '\n[texts]\nconsent = "Agree? [b]not bold[/b] [R] [/]"\n')
+    config = study_from_text(SMALL_STUDY
+                             + '\n[texts]\nconsent = "Agree? [b]not bold[/b] [R] [/]"\n')
 
     async with screen_at(config, tmp_path, E.CONSENT) as (app, session, pilot):
         assert "Agree? [b]not bold[/b] [R] [/]" in screen_text(app)
