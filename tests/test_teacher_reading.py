@@ -57,6 +57,24 @@ def test_a_robot_moving_away_where_it_was_taught_is_retaught_first(engine):
     assert teacher.strikes == 1 and teacher.trust == 0.5
 
 
+def test_a_robot_moving_away_beside_where_it_was_taught_is_a_contradiction(engine):
+    """(5, 10) is next to (4, 10), taught toward the preferred goal at (3, 10); a robot that
+    goes down from there does not do what it was taught beside it. Two moves away is not
+    judged."""
+    teacher = make_teacher()
+    taught(engine, teacher, [(4, 10)])
+    teacher._see_trajectories(engine, [shown([(6, 10), (6, 9)], True)])
+    assert teacher.strikes == 0
+    teacher._see_trajectories(engine, [shown([(5, 10), (6, 10)], True)])
+    assert teacher.lessons == [engine.world.map.state((5, 10))]
+    assert teacher.strikes == 1
+
+
+def test_each_strike_halves_the_trust(engine):
+    teacher = make_teacher()
+    assert [teacher.trust for teacher.strikes in range(4)] == [1.0, 0.5, 0.25, 0.125]
+
+
 def test_a_failure_beside_its_demonstrations_is_retaught_not_explored(engine):
     """A failure passing next to a taught cell is re-taught, and then nothing is explored;
     one two moves away is explored with the other far one."""

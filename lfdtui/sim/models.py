@@ -36,12 +36,13 @@ Start choice is what distinguishes the models:
   start with probability `explore`; after `give_up_after` invalid demonstrations in a row
   it starts afresh, its next start chosen as its first one was.
 - `adaptive` (the EF participant who learns "it's not going to learn from one side") reads
-  what the explanations show. After each explanation it draws up lessons: a cell it
-  demonstrated where a shown trajectory moves away from the goal it demonstrated there, or
-  the start of a shown failure that passes on or next to its demonstrations, is re-taught;
+  what the explanations show. After each explanation it draws up lessons: a cell on or next
+  to its demonstrations where a shown trajectory moves away from the goal it demonstrated
+  there (a robot that does not generalise what it was taught), or the start of a shown
+  failure that passes on or next to its demonstrations, is re-taught;
   only when there is nothing to re-teach does it explore the starts of the shown failures
   elsewhere. Each start takes the next lesson with probability `uptake` times its trust,
-  1 / (1 + strikes), where a strike is an explanation contradicting its demonstrations or a
+  0.5 ** strikes, where a strike is an explanation contradicting its demonstrations or a
   set that followed a lesson without raising performance; otherwise it irons. It never
   reads the condition: without explanations (condition NF, before the final one) it behaves
   exactly like `ironing`, and shown a sham explainer's decoy trajectories it reads them the
@@ -316,11 +317,11 @@ class AdaptiveTeacher(ModelTeacher):
     """Reads the shown explanations to choose its next starts; like `ironing` without them.
 
     After each explanation it draws up lessons from what the trajectories show (see the
-    module docstring): a cell where the robot moves away from the goal the teacher
-    demonstrated there, or the start of a shown failure passing on or next to its
+    module docstring): a cell on or next to its demonstrations where the robot moves away
+    from the goal the teacher demonstrated there, or the start of a shown failure passing on or next to its
     demonstrations, is re-taught; only when there is none, the starts of the shown failures
     elsewhere are explored. Each demonstration takes the next lesson with probability ``uptake * trust``,
-    trust = 1 / (1 + strikes): an explanation contradicting its demonstrations, or a set
+    trust = 0.5 ** strikes: an explanation contradicting its demonstrations, or a set
     that followed a lesson without raising performance, is a strike.
     """
 
@@ -336,9 +337,9 @@ class AdaptiveTeacher(ModelTeacher):
 
     @property
     def trust(self) -> float:
-        """1 / (1 + strikes): an explanation that contradicted the teacher's demonstrations,
-        or a set that followed one without raising performance, is a strike."""
-        return 1.0 / (1 + self.strikes)
+        """0.5 ** strikes: each explanation that contradicted the teacher's demonstrations,
+        and each set that followed one without raising performance, halves it."""
+        return 0.5 ** self.strikes
 
     def _observe(self, engine: E.StudyEngine) -> None:
         step_before = self._observed_step
@@ -372,14 +373,21 @@ class AdaptiveTeacher(ModelTeacher):
         return bool(np.abs(taught[:, None, :] - shown[None, :, :]).sum(axis=2).min() <= 1)
 
     def _wrong_moves(self, world, states: list[int]) -> list[int]:
-        """Demonstrated cells on a shown trajectory where the robot moved farther from the
-        goal the teacher demonstrated there."""
+        """Cells of a shown trajectory on or next to a demonstrated cell where the robot moved
+        farther from the goal the teacher demonstrated there (at the nearest such cell): a
+        robot that does not do, where it was taught or beside it, what it was taught."""
+        if not self.demonstrated:
+            return []
+        cells = world.map.cells
+        taught = np.array(sorted(self.demonstrated))
         wrong = []
         for here, there in zip(states, states[1:]):
-            if here in self.demonstrated:
-                distance = self._distance(world, self.demo_goal[here])
-                if distance[there] > distance[here] or distance[there] < 0:
-                    wrong.append(here)
+            away = np.abs(cells[taught] - cells[here]).sum(axis=1)
+            if away.min() > 1:
+                continue
+            distance = self._distance(world, self.demo_goal[int(taught[away.argmin()])])
+            if distance[there] > distance[here] or distance[there] < 0:
+                wrong.append(here)
         return wrong
 
     def study_start(self, engine: E.StudyEngine, world, starts: np.ndarray) -> int:
