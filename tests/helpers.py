@@ -25,7 +25,8 @@ def make_world(text: str, slip: float = 0.2, source: str = "test.txt") -> GridWo
     return GridWorld(parse_map("\n".join(lines) + "\n", source=source), slip=slip)
 
 
-def make_demo(world: GridWorld, cells: list[tuple[int, int]], actions: str | list[str]) -> Demonstration:
+def make_demo(world: GridWorld, cells: list[tuple[int, int]],
+              actions: str | list[str]) -> Demonstration:
     """A checked demonstration from its (row, col) cells and action names (or initials u/d/l/r)."""
     if isinstance(actions, str):
         initials = {name[0]: name for name in ACTIONS}
@@ -127,6 +128,16 @@ class Tmux:
                 return screen
             time.sleep(0.1)
         raise AssertionError(f"{text!r} did not appear; the screen shows:\n{self.screen()}")
+
+    def wait_until(self, shown, what: str, timeout: float = 20.0) -> str:
+        """The screen once `shown(screen)` is true (`what` it waits for names a timeout)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            screen = self.screen()
+            if shown(screen):
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"timed out waiting for {what}; the screen shows:\n{self.screen()}")
 
     def pane_pid(self) -> int:
         return int(self("display-message", "-p", "-t", "study", "#{pane_pid}").strip())

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -23,7 +22,7 @@ app = typer.Typer(
 
 @app.command("show")
 def show(
-    file: Optional[Path] = typer.Argument(None, help="A study .toml file; omit for the default study."),
+    file: Path | None = typer.Argument(None, help="A study .toml file; omit for the default study."),
     as_json: bool = typer.Option(False, "--json", help="Print the configuration as JSON."),
     toml: bool = typer.Option(False, "--toml", help="Print the file's TOML text (the default "
                                                     "study's is a documented template to copy)."),
@@ -76,7 +75,7 @@ TEMPLATE_CONSEQUENCE = {
 
 @app.command("check")
 def check(
-    file: Optional[Path] = typer.Argument(None, help="The study .toml file to validate; omit "
+    file: Path | None = typer.Argument(None, help="The study .toml file to validate; omit "
                                                      "for the default study."),
     online: bool = typer.Option(False, "--online", help="The study is served by link (serve, "
                                 "join over SSH, a platform): warn about texts that assume a "
@@ -172,7 +171,7 @@ def budget_grids(table: BudgetTable) -> str:
 
 
 @app.command("budget")
-def budget(file: Optional[Path] = typer.Argument(None, help="A study .toml file; omit for the "
+def budget(file: Path | None = typer.Argument(None, help="A study .toml file; omit for the "
                                                            "default study.")) -> None:
     """Print every start's action budget, target goal and the exact probability that a
     participant who drives optimally under the slip reaches the target within the budget.

@@ -7,10 +7,10 @@ can start a fit from a given reward, instead of inspecting the classes.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from types import MappingProxyType
-from typing import Mapping
 
 from lfdtui.learn.base import MAXENT_KERNELS, MAXENT_PRESETS
 
@@ -28,8 +28,8 @@ class LearnerSpec:
 
     `settings`: the allowed ``[learner.settings]`` keys and their type: int or float (a number
     > 0), bool, or a tuple of the allowed strings; `plans_with_discount`: it takes
-    the study's ``world.discount`` as its ``discount``; `warm_starts`: its ``fit`` takes an
-    ``initial_reward`` (S,) to start from.
+    the study's ``world.discount`` as its ``discount``; `warm_starts`: its ``fit`` starts from
+    the ``initial_reward`` (S,) it is given (every learner takes one; the others ignore it).
     """
 
     settings: Mapping[str, type | tuple[str, ...]]
