@@ -124,7 +124,7 @@ def test_the_shipped_json_schema_is_the_generated_one():
     generated = schema_module.generated_json_schema(json.loads(text))
     assert schema_module.render_json_schema(generated) == text
     header = generated["$defs"]["header"]["properties"]
-    assert header["schema"]["enum"] == [1, 2, 3] == list(schema_module.SCHEMA_VERSIONS)
+    assert header["schema"]["enum"] == [1, 2, 3, 4] == list(schema_module.SCHEMA_VERSIONS)
 
 
 def test_a_stale_version_list_is_regenerated(tmp_path):
@@ -154,8 +154,8 @@ def test_upgrading_a_schema_1_header_gives_its_study_the_schema_1_protocol():
                                  "performance": "t_u", "prediction_cells": "independent",
                                  "name": "old"}
     assert header["study"] == {"name": "old", "min_sets": 2}      # the record read is kept
-    current = {"type": "header", "schema": 3, "study": {"name": "new"}}
-    assert schema_module.upgrade(current, 3) is current
+    current = {"type": "header", "schema": 4, "study": {"name": "new"}}
+    assert schema_module.upgrade(current, 4) is current
 
 
 def test_words_log_and_read_as_their_values():

@@ -78,6 +78,7 @@ from typing import Any, Iterable, Sequence
 from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
+from lfdtui.study.design import block_columns, block_index
 from lfdtui.study.log import SessionLog
 from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
                                 EventType, PerformanceDefinition, SessionEnd, StepName)
@@ -505,7 +506,8 @@ def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
     per-demonstration and per-event rows. `file` is the name shown in the tables (never an
     absolute path). Raises KeyError/TypeError/ValueError on records missing required fields."""
     header = log.header
-    base = {"participant": str(header["participant"]), "condition": str(header["condition"])}
+    base = {"participant": str(header["participant"]), "condition": str(header["condition"]),
+            **block_columns(header)}
     logged_status, how = end_status(log)
     walk = EventWalker(header, base, with_events).walk(log.events)
     m: dict[str, Any] = {**base, **identity_metrics(log, logged_status if status is None else status,
@@ -659,6 +661,8 @@ class LoadedSession:
     """Why the log failed verification, when it is analysed anyway (--include-unverified)."""
     provenance: str = HUMAN
     teacher: str = ""
+    block: int | None = None
+    """The within design's block this log is (1-based), None between participants."""
 
     @property
     def usable(self) -> bool:
@@ -700,7 +704,8 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     loaded = LoadedSession(name, INVALID, participant=str(header.get("participant", "")),
                            condition=str(header.get("condition", "")),
                            started_utc=str(header.get("started_utc", "")),
-                           study_sha256=str(header.get("study_sha256", "")), notes=list(checked.notes))
+                           study_sha256=str(header.get("study_sha256", "")), notes=list(checked.notes),
+                           block=block_index(header))
     if checked.problems and not include_unverified:
         loaded.reason = _short_problems(checked.problems)
         return loaded
@@ -883,17 +888,18 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
         else:
             candidates.append(item)
     candidates = _separate_simulated(candidates, excluded, notes, include_simulated)
-    by_id: dict[str, list[LoadedSession]] = {}
-    for item in candidates:
-        by_id.setdefault(item.participant, []).append(item)
-    for pid, items in by_id.items():
+    by_id: dict[tuple[str, int | None], list[LoadedSession]] = {}
+    for item in candidates:   # a within participant: one log per block
+        by_id.setdefault((item.participant, item.block), []).append(item)
+    for (pid, block), items in by_id.items():
         items.sort(key=lambda i: (_STATUS_RANK.get(i.status, 9), i.started_utc, i.file))
         included.append(items[0])
+        whose = f"participant {pid}" + ("" if block is None else f" block {block}")
         for other in items[1:]:
-            other.status, other.reason = DUPLICATE, (f"participant {pid} is already analysed "
+            other.status, other.reason = DUPLICATE, (f"{whose} is already analysed "
                                                      f"from {items[0].file}")
             excluded.append(other)
-    included.sort(key=lambda i: (i.condition, i.participant))
+    included.sort(key=lambda i: (i.condition, i.participant, i.block or 0))
     shas = sorted({i.study_sha256 for i in included if i.study_sha256})
     if len(shas) > 1:
         notes.append(f"the analysed sessions come from {len(shas)} different study configurations "

@@ -190,7 +190,7 @@ def resume(
         from lfdtui.study.design import block_of
 
         session = start_next_block(config, folder, participant, kernel=INTERACTIVE_KERNEL)
-        notes = [f"block {block_of(session.header)['index']} of {config.design.count} begins"]
+        notes = [f"block {block_of(session.header).index} of {config.design.count} begins"]
     else:
         session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)

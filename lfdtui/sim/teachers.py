@@ -18,7 +18,7 @@ from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.sim.driving import greedy_action
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
-from lfdtui.study.vocab import SCALE, EventType, StepName
+from lfdtui.study.vocab import SCALE, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
@@ -187,16 +187,19 @@ def simulation_header(teacher_name: str, population, parameters: dict | None,
 
 
 def participant_teacher(teacher_name: str, seed: int, population,
-                        explainer: str = DEFAULT_EXPLAINER) -> tuple[Teacher, dict]:
+                        explainer: str = DEFAULT_EXPLAINER,
+                        person_seed: int | None = None) -> tuple[Teacher, dict]:
     """The teacher of one simulated participant and its header keys (`simulation_header`): a
-    model teacher draws its parameters from `population` (the default population when None)."""
+    model teacher draws its parameters from `population` (the default population when None)
+    by `person_seed` (default `seed`: a within participant's blocks share the person's
+    parameters, each block with its own `seed`)."""
     parameters = None
     if uses_population(teacher_name):
         if population is None:
             from lfdtui.sim.population import load_population
 
             population = load_population(None)
-        parameters = population.draw(seed)
+        parameters = population.draw(seed if person_seed is None else person_seed)
     else:
         population = None
     teacher = make_teacher(teacher_name, seed, parameters)
@@ -226,3 +229,42 @@ def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: 
     finally:
         session.close()
     return session.path
+
+
+def block_seeds(seed: int, count: int) -> list[int]:
+    """The session seeds of a within participant's `count` blocks (63-bit): block 1 plays
+    `seed` itself, as a between participant of that seed would; block k > 1 a child seed."""
+    from lfdtui.sim.batch import session_seeds
+
+    return [seed, *session_seeds([seed, count], count)[1:]]
+
+
+def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participant: str,
+                              seed: int, teacher_name: str = "basic", pace: float = 0.0,
+                              population=None,
+                              explainer: str = DEFAULT_EXPLAINER) -> list[Path]:
+    """A simulated participant of a within design doing every block in the order the ledger
+    gives at block 1 (`lfdtui.study.blocks`), one person (the population's parameters drawn
+    by `seed`) with a session seed per block (`block_seeds`); the logs' paths, block by block.
+    A block already logged (a run killed part-way) is not run again."""
+    from lfdtui.study.blocks import block_state
+
+    paths = []
+    for block, block_seed in enumerate(block_seeds(seed, config.design.count), start=1):
+        state = block_state(sessions_dir, participant, config)
+        if state.latest >= block:
+            continue
+        teacher, extra = participant_teacher(teacher_name, block_seed, population, explainer,
+                                             person_seed=seed)
+        clock = SimulatedClock()
+        session = Session.start(config, sessions_dir, participant, "auto", seed=block_seed,
+                                clock=clock, header_extra=extra, warm_start=True,
+                                write_once=pace == 0, explainer=explainer, block=block)
+        try:
+            drive_session(session, teacher, pace, clock=clock)
+        finally:
+            session.close()
+        paths.append(session.path)
+        if session.engine.step.info.how != SessionEnd.COMPLETED:
+            break   # a block that did not complete ends the participant's part
+    return paths

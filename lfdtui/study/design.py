@@ -151,10 +151,24 @@ def _block(entry: Any, key: str, fail, resolve_map) -> Block:
         if not isinstance(entry.get(name), str) or not entry[name].strip():
             raise fail(f"{key}.{name}", "missing key" if name not in entry else
                        "must be a non-empty string", "a block has: condition, map")
-    if entry["condition"] not in CONDITIONS:
-        raise fail(f"{key}.condition", f"{entry['condition']!r} is not a condition",
-                   "allowed: " + ", ".join(f'"{c}"' for c in CONDITIONS))
+    check_block_condition(entry["condition"], f"{key}.condition", fail)
     return Block(entry["condition"], resolve_map(entry["map"], f"{key}.map"))
+
+
+def study_arms() -> tuple[str, ...]:
+    """The conditions a block may name: the study's arms (today the vocabulary's ef and nf)."""
+    return tuple(CONDITIONS)
+
+
+def check_block_condition(name: str, key: str,
+                          fail: Callable[[str, str, str | None], Exception],
+                          arms: tuple[str, ...] | None = None) -> None:
+    """The one check of a block's condition: it must be one of the study's `arms`
+    (`study_arms` when None)."""
+    allowed = study_arms() if arms is None else arms
+    if name not in allowed:
+        raise fail(key, f"{name!r} is not a condition of this study",
+                   "allowed: " + ", ".join(f'"{c}"' for c in allowed))
 
 
 def check_block_size(design: WithinDesign | None, rule: str, block_size: int,
@@ -178,29 +192,79 @@ def block_config(config, order: int, index: int):
 
 # ------------------------------------------------------------------- the session log
 
+@dataclass(frozen=True)
+class BlockRecord:
+    """A log header's ``block`` record: the block's 1-based `index` of `count`, the
+    participant's `order` (the conditions, block by block) and the `design` kind."""
+
+    index: int
+    count: int
+    order: tuple[str, ...]
+    design: str = WITHIN
+
+    def fields(self) -> dict:
+        """The record as a header writes it."""
+        return {"design": self.design, "index": self.index, "count": self.count,
+                "order": list(self.order)}
+
+    @classmethod
+    def of(cls, value: Any) -> BlockRecord | None:
+        """The record of a header's ``block`` value; None when there is none or it is not a
+        record of whole numbers and condition names (the log check reports that)."""
+        if not isinstance(value, dict):
+            return None
+        index, count, order = value.get("index"), value.get("count"), value.get("order")
+        if not all(isinstance(n, int) and not isinstance(n, bool) for n in (index, count)) \
+                or not isinstance(order, list) or not all(isinstance(c, str) for c in order):
+            return None
+        return cls(index, count, tuple(order), str(value.get("design", WITHIN)))
+
+    @property
+    def condition(self) -> str | None:
+        """The condition of this block (from the order), None when the order is short."""
+        return self.order[self.index - 1] if 0 < self.index <= len(self.order) else None
+
+    @property
+    def last(self) -> bool:
+        return self.index >= self.count
+
+    def text(self) -> str:
+        """"2/2" for block 2 of 2."""
+        return f"{self.index}/{self.count}"
+
+
 def block_header(design: WithinDesign, order: int, index: int) -> dict:
     """The header's ``block`` record of block `index` (1-based) of order number `order`."""
-    return {"design": design.kind, "index": index, "count": design.count,
-            "order": list(design.conditions_in(order))}
+    return BlockRecord(index, design.count, design.conditions_in(order), design.kind).fields()
 
 
-def block_of(header: dict) -> dict | None:
+def block_of(header: dict) -> BlockRecord | None:
     """A log header's ``block`` record, or None (a between-participants session)."""
-    block = header.get("block")
-    return block if isinstance(block, dict) else None
+    return BlockRecord.of(header.get("block"))
 
 
 def block_index(header: dict) -> int | None:
     """The block's 1-based index a log header names, or None."""
     block = block_of(header)
-    index = block.get("index") if block else None
-    return index if isinstance(index, int) and not isinstance(index, bool) else None
+    return block.index if block else None
 
 
 def block_text(header: dict) -> str:
     """"2/2" for block 2 of 2; "" for a session that is not a block."""
     block = block_of(header)
-    return f"{block.get('index')}/{block.get('count')}" if block else ""
+    return block.text() if block else ""
+
+
+BLOCK_COLUMN, ORDER_COLUMN = "block", "block_order"
+"""The analysis's per-participant columns of a within design's block: its position (1-based)
+and the participant's order of conditions ("ef>nf")."""
+
+
+def block_columns(header: dict) -> dict:
+    """{block: 2, block_order: "nf>ef"} for a block's log; {} for a between session."""
+    block = block_of(header)
+    return {} if block is None else {BLOCK_COLUMN: block.index,
+                                     ORDER_COLUMN: order_text(block.order)}
 
 
 def order_text(order) -> str:

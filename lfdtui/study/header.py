@@ -12,6 +12,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.study.design import BlockRecord
 
 LINE_KEYS = ("type", "schema", "chain")
 """Keys of a header line that the log writes itself (the version and the hash chain)."""
@@ -67,3 +68,9 @@ class LogHeader:
     def explainer(self) -> str:
         """The explainer whose trajectories the explanations showed."""
         return self.extra.get("explainer", DEFAULT_EXPLAINER)
+
+    @property
+    def block(self) -> BlockRecord | None:
+        """The within design's block this session is (its ``block`` record), or None: a
+        between-participants session, as every log before schema 4 is."""
+        return BlockRecord.of(self.extra.get("block"))

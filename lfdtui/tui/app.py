@@ -431,10 +431,10 @@ class LfdApp(App):
         next after a completed block that is not the last (None: none, or not a live session)."""
         session = self.session
         block = block_of(session.header) if isinstance(session, Session) else None
-        if block is None or session.step.name != StepName.ENDED \
+        if block is None or block.last or session.step.name != StepName.ENDED \
                 or session.step.info.how != SessionEnd.COMPLETED:
             return None
-        return block["index"] + 1 if block["index"] < block["count"] else None
+        return block.index + 1
 
     def _start_next_block(self) -> None:
         """Close the completed block's session and start the next block's (same participant,
