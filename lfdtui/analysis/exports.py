@@ -288,6 +288,15 @@ def _prediction_columns() -> list[tuple[str, str, str, str]]:
     return out
 
 
+BLOCK_COLUMNS: list[tuple[str, str, str, str]] = [
+    ("block", "integer", "", "within designs only: the block's position in the participant's "
+                             "order (1 = first); each block is a row of its own"),
+    ("block_order", "string", "", "within designs only: the participant's order of "
+                                  "conditions, block by block (ef>nf)"),
+]
+"""participants.csv's columns of a within design's block (after participant and condition)."""
+
+
 def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]:
     """participants.csv's columns: the fixed ones, the demographic and survey items of the
     analysed studies (described from their texts), the prediction metrics, the session counts."""
@@ -326,6 +335,8 @@ def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]
             ("events", "integer", "", "events in the log"),
             ("duration_s", "number", "s", "t_mono of the last event (session length without pauses)")]
     columns = fixed[:12] + demographic + fixed[12:] + _prediction_columns() + survey + tail
+    if any(item.block is not None for item in selection.included):   # a within design
+        columns[2:2] = BLOCK_COLUMNS
     known = {c[0] for c in columns}
     for item in selection.included:  # never drop a metric: an undocumented one is flagged
         for key in item.summary.metrics:

@@ -132,6 +132,13 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             specs = simulated_time_labels(specs)
         participants = [i.summary.metrics for i in selection.included]
         results = stats.analyse(participants, specs, zero_method=zero_method)
+        paired = _within(participants, specs, zero_method)
+        if paired is not None:
+            selection.notes.append(
+                "within-participant study: each block is a row of participants.csv, and the "
+                "EF vs NF Mann-Whitney tests treat the blocks as independent; the design's "
+                "tests are the paired ones (design_omnibus.csv, design_pairwise.csv, "
+                "design_order.csv; the last section of this report)")
 
         try:
             report_path, tables, drawn = _write_outputs(
@@ -139,6 +146,8 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
                 compare_paper, include_incomplete, len(paths),
                 meanwhile=lambda: _print_summary(console, selection, results, len(paths),
                                                  workers, read_seconds))
+            if paired is not None:
+                tables.update(_write_within(out, report_path, paired, console))
         except OSError as exc:  # a full or read-only disk, a file where a folder should be
             raise LfdError(f"cannot write the analysis ({exc.strerror or exc}); the logs are "
                            "unchanged", where=str(exc.filename or out),
@@ -178,6 +187,34 @@ def _write_outputs(out: Path, selection, results, specs, events: bool, drawer,
     report_path = report.write_report(out / "report.md", selection, results, tables, drawn,
                                       include_incomplete, n_files, paper_rows)
     return report_path, tables, drawn
+
+
+def _within(participants: list[dict], specs, zero_method: str):
+    """The paired tests of a within study's blocks (`lfdtui.analysis.within`), None for a
+    between study."""
+    from lfdtui.analysis.within import is_within, within_study
+
+    return within_study(participants, specs, zero_method) if is_within(participants) else None
+
+
+def _write_within(out: Path, report_path: Path, paired, console: Console) -> dict:
+    """The paired tests' tables in OUT/tables, their section at the end of the report, and
+    one line per metric on the console (omnibus p and the order check's p)."""
+    from lfdtui.analysis.report import fmt_p
+    from lfdtui.analysis.within import within_markdown, write_within_tables
+
+    written = write_within_tables(out / "tables", paired) if paired.stats.omnibus else {}
+    with open(report_path, "a", encoding="utf-8") as handle:
+        handle.write("\n" + within_markdown(paired))
+    console.print(f"[bold]within participants[/]: {len(paired.participants)} paired "
+                  f"({' vs '.join(paired.stats.arms)})", highlight=False)
+    for note in paired.notes:
+        console.print(f"  note: {rich_text(note)}", highlight=False)
+    order = {row["metric"]: row for row in paired.stats.order}
+    for row in paired.stats.omnibus:
+        console.print(f"  {rich_text(row['label'])}: {row['test']} p {fmt_p(row['p'])}, "
+                      f"order p {fmt_p(order.get(row['metric'], {}).get('p'))}", highlight=False)
+    return {f"design_{name}": entry for name, entry in written.items()}
 
 
 def _threshold(selection) -> float | None:
