@@ -35,6 +35,10 @@ from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS, condition_label
 
+MANN_WHITNEY, PAIRED = "mann_whitney", "wilcoxon_paired"
+"""The EF-vs-NF test of a between study (Mann-Whitney U) and of a within study (Wilcoxon
+signed-rank of each participant's EF - NF difference)."""
+EF_VS_NF = (MANN_WHITNEY, PAIRED)
 Z95 = 1.959963984540054
 RESULT_VERSION = 1
 KEPT_COLUMNS_EXCLUDED = ("file", "feedback", "started_utc", "study_sha256", "lfdtui_version",
@@ -74,6 +78,32 @@ def participant_seeds(seed: int, n: int, index: int) -> list[int]:
     return session_seeds([seed, n, index], 2 * n)
 
 
+def within_plan(task: StudyTask) -> list[tuple[str, int, int]]:
+    """A within study's (participant id, order number, seed): `n` participants, each doing
+    every block, the orders taken in turn (participant j: order j mod the number of orders, so
+    every order is equally often used when n is a multiple of it)."""
+    seeds = participant_seeds(task.seed, task.n, task.index)[:task.n]
+    orders = len(task.config.design.orders)
+    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", j % orders, s)
+            for j, s in enumerate(seeds)]
+
+
+def _within_logs(task: StudyTask, participant: str, order: int, seed: int) -> list:
+    """The block logs of one simulated within participant, block by block."""
+    if task.logs_dir is None:
+        from lfdtui.sim.memory import simulate_blocks_in_memory
+
+        return simulate_blocks_in_memory(task.config, participant, order, seed, task.teacher,
+                                         task.population, task.explainer)
+    from lfdtui.sim.teachers import run_simulated_participant
+    from lfdtui.study.log import read_log
+
+    folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
+    return [read_log(path) for path in run_simulated_participant(
+        task.config, folder, participant, seed, task.teacher, population=task.population,
+        explainer=task.explainer)]
+
+
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
     """(participant id, condition, seed) of every participant: the first n EF, then n NF."""
     seeds = participant_seeds(task.seed, task.n, task.index)
@@ -104,16 +134,20 @@ def run_study(task: StudyTask) -> dict:
 
     pin_blas_threads()
     participants, items = [], None
-    for participant, condition, seed in study_plan(task):
-        log = _session_log(task, participant, condition, seed)
+    within = getattr(task.config, "design", None) is not None
+    logs = ([log for pid, order, seed in within_plan(task)
+             for log in _within_logs(task, pid, order, seed)] if within else
+            (_session_log(task, pid, condition, seed) for pid, condition, seed in study_plan(task)))
+    for log in logs:
         items = items or survey_items_of(log.header)
         metrics = summarise_log(log, with_events=False).metrics
         kept = {k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED}
         participants.append({**kept, "explainer": task.explainer})
+    tests = within_tests(participants, items) if within else study_tests(participants, items)
     return {"version": RESULT_VERSION, "teacher": task.arm, "teacher_model": task.teacher,
             "explainer": task.explainer, "n": task.n, "study": task.index,
             "seed": task.seed, "participants": participants,
-            "tests": study_tests(participants, items)}
+            "tests": tests}
 
 
 def study_tests(participants: Sequence[dict], survey_items) -> list[dict]:
@@ -124,6 +158,17 @@ def study_tests(participants: Sequence[dict], survey_items) -> list[dict]:
     tests += [{"test": "wilcoxon", "metric": row["metric"], "condition": row["condition"],
                "p": row["p"], "direction": _sign(row.get("z"))} for row in result.wilcoxon]
     return tests
+
+
+def within_tests(participants: Sequence[dict], survey_items) -> list[dict]:
+    """The paired EF-vs-NF tests `analyze` runs on a within study's blocks
+    (`lfdtui.analysis.within`): {test, metric, condition, p, direction (+: EF higher)}."""
+    from lfdtui.analysis.within import within_study
+
+    specs = metric_specs(survey_items) if survey_items else metric_specs()
+    paired = within_study(participants, specs)
+    return [{"test": PAIRED, "metric": row["metric"], "condition": "ef_vs_nf", "p": row["p"],
+             "direction": _sign(row.get("r_rb"))} for row in paired.stats.pairwise]
 
 
 def _sign(value) -> int:
@@ -241,7 +286,7 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     pooled: dict[tuple, list[int]] = {}
     alpha = 0.05
     for row in rows:
-        if row["teacher"] != teacher or row["test"] != "mann_whitney":
+        if row["teacher"] != teacher or row["test"] not in EF_VS_NF:
             continue
         alpha = row["alpha"]
         counts = pooled.setdefault((row["test"], row["metric"], row["condition"]), [0, 0, 0])
@@ -269,7 +314,7 @@ def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
     for result in results:
         people = result["participants"]
         means = [np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS]
-        p = next((t["p"] for t in result["tests"] if t["test"] == "mann_whitney"
+        p = next((t["p"] for t in result["tests"] if t["test"] in EF_VS_NF
                   and t["metric"] == EFFECT_METRIC), None)
         significant = isinstance(p, (int, float)) and p == p and p < alpha
         cells.setdefault((result["teacher"], result["n"]), []).append(
@@ -317,7 +362,7 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
             top = 0.0
             for k, metric in enumerate(HEADLINE):
                 mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
-                               and r["test"] == "mann_whitney"), key=lambda r: r["n_per_group"])
+                               and r["test"] in EF_VS_NF), key=lambda r: r["n_per_group"])
                 if not mine:
                     continue
                 x = [r["n_per_group"] + (k - len(HEADLINE) / 2) * dodge for r in mine]
@@ -391,7 +436,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
         for metric in HEADLINE:
             cells = []
             for n in run["sizes"]:
-                row = next((r for r in mine if r["metric"] == metric and r["test"] == "mann_whitney"
+                row = next((r for r in mine if r["metric"] == metric and r["test"] in EF_VS_NF
                             and r["n_per_group"] == n), None)
                 cells.append(f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
                              if row else "-")

@@ -72,11 +72,46 @@ def simulate_in_memory(config: StudyConfig, participant: str, condition: str, se
     return session.log()
 
 
-_MAP_TEXTS: dict[str, tuple[str, str]] = {}
+def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int, seed: int,
+                              teacher_name: str, population,
+                              explainer: str = DEFAULT_EXPLAINER) -> list[SessionLog]:
+    """A simulated within participant's blocks in order number `order` of the design, their
+    logs in memory: one person (parameters drawn by `seed`), a seed per block
+    (`lfdtui.sim.teachers.block_seeds`), each block on its map with its header's ``block``
+    record; stops after a block that does not complete."""
+    from lfdtui.sim.teachers import block_seeds
+    from lfdtui.study.design import block_config, block_header
+    from lfdtui.study.vocab import SessionEnd
+
+    design, logs = config.design, []
+    for index, block_seed in enumerate(block_seeds(seed, design.count), start=1):
+        study = block_config(config, order, index)
+        condition = design.block_at(order, index).condition
+        teacher, extra = participant_teacher(teacher_name, block_seed, population, explainer,
+                                             person_seed=seed)
+        map_text, practice_text = _map_texts(study)
+        engine = StudyEngine(study, condition, block_seed, map_text, practice_text,
+                             warm_start=True, explainer=explainer)
+        fields = make_header(participant, study, condition, block_seed, map_text,
+                             condition_mode="auto", practice_map_text=practice_text,
+                             learner_warm_start=True, **extra,
+                             block=block_header(design, order, index))
+        clock = SimulatedClock()
+        session = MemorySession(engine, current_header(fields), clock)
+        drive_session(session, teacher, clock=clock)
+        logs.append(session.log())
+        if engine.step.info.how != SessionEnd.COMPLETED:
+            break
+    return logs
+
+
+_MAP_TEXTS: dict[tuple[str, str, str], tuple[str, str]] = {}
 
 
 def _map_texts(config: StudyConfig) -> tuple[str, str]:
-    """The study's map and practice-map texts, read once per process and study."""
-    if config.sha256 not in _MAP_TEXTS:
-        _MAP_TEXTS[config.sha256] = (config.load_map().text, config.load_practice_map().text)
-    return _MAP_TEXTS[config.sha256]
+    """The study's map and practice-map texts, read once per process, study and map (a
+    within design's blocks share the study's text, each on its own map)."""
+    key = (config.sha256, str(config.map))   # the practice map is the study text's
+    if key not in _MAP_TEXTS:
+        _MAP_TEXTS[key] = (config.load_map().text, config.load_practice_map().text)
+    return _MAP_TEXTS[key]
