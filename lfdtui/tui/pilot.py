@@ -203,15 +203,18 @@ async def drive_with_teacher(pilot, app: LfdApp, teacher, max_events: int = 20_0
 
 
 def prepare_session(config: StudyConfig, sessions_dir: Path, participant: str, condition: str,
-                    seed: int, until: str, occurrence: int = 1, teacher=None) -> Session:
+                    seed: int, until: str, occurrence: int = 1, teacher=None,
+                    block: int | None = None) -> Session:
     """A new session driven by a simulated teacher (events, no app) up to the `occurrence`-th
-    time the engine enters step `until`; for tests and screenshots of a given screen."""
+    time the engine enters step `until`; for tests and screenshots of a given screen. `block`:
+    that block of a within design (`condition` then ``auto``)."""
     import numpy as np
 
     from lfdtui.sim.teachers import BasicTeacher
 
     teacher = teacher or BasicTeacher(np.random.default_rng([seed, 1]))
-    session = Session.start(config, sessions_dir, participant, condition, seed=seed)
+    session = Session.start(config, sessions_dir, participant, condition, seed=seed,
+                            block=block)
     seen, last = 0, None
     for _ in range(100_000):
         step = session.step

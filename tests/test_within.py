@@ -1,0 +1,277 @@
+"""Within-participant designs: the study file's [design], the blocks of one participant as
+logs of their own, the between-blocks screen, and the paired analysis and power."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import subprocess
+import sys
+
+import pytest
+import scipy.stats
+
+from helpers import SMALL_STUDY
+from lfdtui.errors import LfdError
+from lfdtui.study.blocks import block_state, state_problem
+from lfdtui.study.config import load_study, study_from_text
+from lfdtui.study.design import BlockRecord, block_of, williams_square
+from lfdtui.study.integrity import verify_log
+from lfdtui.study.ledger import Ledger
+from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.session import Session, replay
+
+DESIGN = """
+[design]
+kind = "within"
+blocks = [{condition = "ef", map = "default"}, {condition = "nf", map = "default180"}]
+order = "all"
+"""
+WITHIN_STUDY = SMALL_STUDY + DESIGN
+
+
+def lfdtui(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
+                          text=True, timeout=600, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def within_config():
+    return study_from_text(WITHIN_STUDY)
+
+
+# ------------------------------------------------------------------ the study file
+
+@pytest.mark.parametrize("table, key, words", [
+    ('kind = "mixed"', "design.kind", "not one of the allowed values"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}]\norder = "all"',
+     "design.blocks", "needs 2 to 6 blocks, got 1"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+     '{condition = "ef", map = "default180"}]\norder = "all"',
+     "design.blocks[1].condition", "condition 'ef' is in two blocks"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+     '{condition = "nf", map = "default"}]\norder = "all"',
+     "design.blocks[1].map", "map 'default' is in two blocks"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+     '{condition = "xf", map = "default180"}]\norder = "all"',
+     "design.blocks[1].condition", "'xf' is not a condition of this study"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+     '{condition = "nf", map = "default180", colour = 1}]\norder = "all"',
+     "design.blocks[1].colour", "unknown key"),
+    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+     '{condition = "nf", map = "default180"}]\norder = "random"',
+     "design.order", "not one of the allowed values"),
+])
+def test_a_bad_design_names_its_key(table, key, words):
+    with pytest.raises(LfdError) as caught:
+        study_from_text(SMALL_STUDY + "[design]\n" + table + "\n")
+    text = str(caught.value) + " " + str(getattr(caught.value, "where", ""))
+    assert key in text and words in text
+
+
+def test_permuted_blocks_must_hold_every_order_equally_often():
+    from lfdtui.study.design import Block, WithinDesign, check_block_size
+
+    three = WithinDesign(tuple(Block(c, m) for c, m in zip("abc", ("m1", "m2", "m3"))))
+    def fail(key, message, hint):
+        return LfdError(f"{key}: {message}", hint=hint)
+    check_block_size(three, "permuted_blocks", 12, fail)
+    with pytest.raises(LfdError, match="study.block_size: 8 is not a multiple of the "
+                                       "design's 6 block orders"):
+        check_block_size(three, "permuted_blocks", 8, fail)
+    check_block_size(three, "alternation", 8, fail)   # alternation has no blocks
+
+
+@pytest.mark.parametrize("k", [2, 3, 4, 5, 6])
+def test_a_williams_square_balances_positions_and_carry_over(k):
+    rows = williams_square(k)
+    assert len(rows) == (k if k % 2 == 0 else 2 * k)
+    for row in rows:
+        assert sorted(row) == list(range(k))
+    per_position = {(pos, t) for row in rows for pos, t in enumerate(row)}
+    assert len(per_position) == k * k   # every treatment in every position
+    counts = [sum(row[i] == a and row[i + 1] == b for row in rows for i in range(k - 1))
+              for a, b in itertools.permutations(range(k), 2)]
+    assert len(set(counts)) == 1 and counts[0] >= 1   # each ordered pair adjacent alike
+
+
+def test_the_example_study_checks_and_shows_its_blocks():
+    config = load_study("within-ef-nf")
+    assert [(b.condition, b.map) for b in config.design.blocks] == [("ef", "default"),
+                                                                     ("nf", "default180")]
+    assert config.design.orders == ((0, 1), (1, 0))
+    result = lfdtui("study", "check", "within-ef-nf")
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_default180_is_the_default_map_turned_half_a_turn():
+    from lfdtui.world.grid import load_map
+
+    default, turned = load_map("default").text.splitlines(), load_map("default180").text
+    assert turned.splitlines() == [line[::-1] for line in reversed(default)]
+
+
+# ------------------------------------------------------------------ the blocks of one participant
+
+def run_participant(config, folder, participant, seed):
+    from lfdtui.sim.teachers import run_simulated_participant
+
+    return run_simulated_participant(config, folder, participant, seed, "adaptive")
+
+
+def test_each_block_is_a_log_of_its_own_in_a_balanced_order(within_config, tmp_path):
+    orders = []
+    for i in range(4):
+        paths = run_participant(within_config, tmp_path, f"W{i}", 40 + i)
+        assert [p.name.split("_")[2] for p in paths] == ["b1", "b2"]
+        logs = [read_log(p) for p in paths]
+        records = [block_of(log.header) for log in logs]
+        assert [r.index for r in records] == [1, 2] and {r.count for r in records} == {2}
+        assert records[0].order == records[1].order
+        assert [log.header["condition"] for log in logs] == list(records[0].order)
+        maps = {"ef": "default", "nf": "default180"}
+        assert [log.header["study"]["map"] for log in logs] == [
+            maps[c] for c in records[0].order]
+        assert logs[0].header["map_sha256"] != logs[1].header["map_sha256"]
+        assert [log.events[-1]["how"] for log in logs] == ["completed", "completed"]
+        orders.append(records[0].order)
+        for path in paths:
+            assert verify_log(path).problems == []
+            assert replay(path).differences == []
+    assert sorted(orders) == [("ef", "nf")] * 2 + [("nf", "ef")] * 2   # permuted blocks of 2
+    assert len(Ledger(tmp_path).records()) == 8
+
+
+def test_block_two_needs_block_one_completed_and_a_block_is_not_run_twice(within_config,
+                                                                          tmp_path):
+    with pytest.raises(LfdError, match="has not completed block 1"):
+        Session.start(within_config, tmp_path, "P01", "auto", seed=1, block=2)
+    with pytest.raises(LfdError, match="condition auto"):
+        Session.start(within_config, tmp_path, "P01", "ef", seed=1)
+    first = Session.start(within_config, tmp_path, "P01", "auto", seed=1)
+    first.close()
+    state = block_state(tmp_path, "P01", within_config)
+    assert (state.latest, state.how, state.resumable, state.next_block) == (1, None, True, None)
+    assert "is in block 1 of 2; continue it with" in state_problem(state, "P01", "RESUME")
+    with pytest.raises(LfdError, match="has not completed block 1"):
+        Session.start(within_config, tmp_path, "P01", "auto", seed=1, block=2)
+    with pytest.raises(LfdError, match="already has a session"):
+        Session.start(within_config, tmp_path, "P01", "auto", seed=1, block=1)
+
+
+def test_a_finished_participant_is_told_their_part_is_over(within_config, tmp_path):
+    run_participant(within_config, tmp_path, "P02", 5)
+    state = block_state(tmp_path, "P02", within_config)
+    assert (state.latest, state.how, state.finished) == (2, "completed", True)
+    assert state_problem(state, "P02", "R") == ("participant P02 already took part (block 2 "
+                                                "of 2 completed); give this participant a new id")
+
+
+def test_a_between_log_has_no_block_record():
+    assert block_of({"participant": "P1"}) is None
+    assert BlockRecord.of({"index": 2, "count": 2, "order": ["nf", "ef"]}).condition == "ef"
+    assert BlockRecord.of({"index": True, "count": 2, "order": []}) is None
+
+
+# ------------------------------------------------------------------ analysis and power
+
+@pytest.fixture(scope="module")
+def within_folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("within")
+    config = load_study("within-ef-nf")
+    for i in range(8):
+        run_participant(config, folder, f"W{i:02d}", 700 + i)
+    return folder
+
+
+def read_csv(path):
+    with open(path, encoding="utf-8", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_analyze_pairs_the_blocks_as_scipy_wilcoxon_does(within_folder, tmp_path):
+    out = tmp_path / "analysis"
+    result = lfdtui("analyze", str(within_folder), "--out", str(out), "--no-figures")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "within participants: 8 paired (ef vs nf)" in result.stdout
+    people = read_csv(out / "tables" / "participants.csv")
+    assert len(people) == 16 and {p["block"] for p in people} == {"1", "2"}
+    omnibus = {row["metric"]: row for row in read_csv(out / "tables" / "design_omnibus.csv")}
+    order = {row["metric"]: row for row in read_csv(out / "tables" / "design_order.csv")}
+    for metric in ("n_demonstrations", "final_performance_t_u", "q1", "goal_final_accuracy"):
+        by_id = {}
+        for p in people:
+            by_id.setdefault(p["participant"], {})[p["condition"]] = float(p[metric])
+        diffs = [v["ef"] - v["nf"] for v in by_id.values()]
+        row = omnibus[metric]
+        assert row["test"] == "wilcoxon" and row["n"] == "8"
+        if all(d == 0 for d in diffs):
+            assert row["p"] == ""
+            continue
+        expected = scipy.stats.wilcoxon([v["ef"] for v in by_id.values()],
+                                        [v["nf"] for v in by_id.values()]).pvalue
+        assert float(row["p"]) == pytest.approx(expected, rel=1e-9), metric
+        firsts = {p["participant"]: p["block_order"].split(">")[0] for p in people}
+        groups = [[by_id[pid]["ef"] - by_id[pid]["nf"] for pid in by_id if firsts[pid] == c]
+                  for c in ("ef", "nf")]
+        assert order[metric]["n_groups"] == f"{len(groups[0])} | {len(groups[1])}"
+        mw = scipy.stats.mannwhitneyu(groups[0], groups[1])
+        if order[metric]["p"]:
+            assert float(order[metric]["p"]) == pytest.approx(mw.pvalue, rel=1e-9)
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "## Within participants: paired tests" in report
+    dictionary = read_csv(out / "tables" / "data_dictionary.csv")
+    assert {"block", "block_order"} <= {r["column"] for r in dictionary
+                                        if r["table"] == "participants"}
+
+
+def test_a_participant_without_every_block_is_left_out_of_the_pairs(within_folder, tmp_path):
+    from lfdtui.analysis.metrics import metric_specs
+    from lfdtui.analysis.within import within_study
+
+    rows = [{"participant": f"P{i}", "condition": c, "block": b, "n_demonstrations": v}
+            for i, (c, b, v) in enumerate([("ef", 1, 3), ("nf", 2, 5)] * 1)]
+    rows = [{**r, "participant": "P0"} for r in rows]
+    rows += [{"participant": "P1", "condition": "nf", "block": 1, "n_demonstrations": 4}]
+    rows += [{"participant": f"Q{i}", "condition": c, "block": b, "n_demonstrations": v}
+             for i in range(5) for c, b, v in (("ef", 1, 10 + i), ("nf", 2, 13 + 2 * i))]
+    specs = [s for s in metric_specs() if s.column == "n_demonstrations"]
+    paired = within_study(rows, specs)
+    assert paired.participants == ["P0", "Q0", "Q1", "Q2", "Q3", "Q4"]
+    assert "1 participant(s) without every block analysed are left out" in paired.notes[0]
+    [row] = paired.stats.omnibus
+    expected = scipy.stats.wilcoxon([3, 10, 11, 12, 13, 14], [5, 13, 15, 17, 19, 21]).pvalue
+    assert row["p"] == pytest.approx(expected, rel=1e-12)
+
+
+def test_power_of_a_within_study_simulates_every_block(tmp_path):
+    from lfdtui.analysis.power import PAIRED, StudyTask, run_study, within_plan
+    from lfdtui.sim.population import load_population
+
+    config = load_study("within-ef-nf")
+    task = StudyTask(config, load_population(None), "adaptive", 4, 0, 1)
+    assert [order for _, order, _ in within_plan(task)] == [0, 1, 0, 1]
+    result = run_study(task)
+    people = result["participants"]
+    assert len(people) == 8 and sorted((p["participant"], p["block"]) for p in people) == [
+        (f"sim-n4-s0000-{j:03d}", b) for j in range(4) for b in (1, 2)]
+    assert {t["test"] for t in result["tests"]} == {PAIRED}
+    by_id = {}
+    for p in people:
+        by_id.setdefault(p["participant"], {})[p["condition"]] = p["n_demonstrations"]
+    [test] = [t for t in result["tests"] if t["metric"] == "n_demonstrations"]
+    diffs = [v["ef"] - v["nf"] for v in by_id.values()]
+    if any(diffs):
+        assert test["p"] == pytest.approx(scipy.stats.wilcoxon(
+            [v["ef"] for v in by_id.values()], [v["nf"] for v in by_id.values()]).pvalue)
+
+
+def test_lfdtui_power_reports_a_within_study(tmp_path):
+    out = tmp_path / "power"
+    result = lfdtui("power", "--study", "within-ef-nf", "--n", "4,6", "--studies", "2",
+                    "--teacher", "adaptive", "--jobs", "1", "--out", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    rows = read_csv(out / "power.csv")
+    assert {r["test"] for r in rows} == {"wilcoxon_paired"}
+    assert {(r["n_per_group"], r["studies"]) for r in rows} == {("4", "2"), ("6", "2")}
+    assert "smallest n" in (out / "power.md").read_text(encoding="utf-8")
