@@ -275,3 +275,56 @@ def test_lfdtui_power_reports_a_within_study(tmp_path):
     assert {r["test"] for r in rows} == {"wilcoxon_paired"}
     assert {(r["n_per_group"], r["studies"]) for r in rows} == {("4", "2"), ("6", "2")}
     assert "smallest n" in (out / "power.md").read_text(encoding="utf-8")
+
+
+# ------------------------------------------------------------------ the between-blocks screen
+
+async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within_config,
+                                                                          tmp_path):
+    from test_tui_screens import screen_text
+
+    from lfdtui.study.vocab import StepName
+    from lfdtui.tui.app import LfdApp
+    from lfdtui.tui.pilot import prepare_session, press_key, settle
+
+    session = prepare_session(within_config, tmp_path, "S1", "auto", 3, StepName.DEBRIEF,
+                              block=1)
+    app = LfdApp(session, sessions_dir=tmp_path)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        await press_key(pilot, app, "enter")            # the debrief read
+        assert session.step.name == StepName.ENDED
+        text = screen_text(app)
+        assert "Part 1 of 2 is complete" in text and "new map, with a new robot" in text
+        assert "Part 1 done" in text and "begin part 2" in text
+        assert "close the program" not in text
+        await press_key(pilot, app, "enter")            # into block 2
+        second = app.session
+        assert second is not session and block_of(second.header).index == 2
+        assert second.step.name == StepName.STATEMENT
+        assert second.header["condition"] != session.header["condition"]
+        assert "Explanatory statement" in screen_text(app)
+        second.close()
+    names = sorted(p.name.split("_")[2] for p in find_sessions(tmp_path, "S1"))
+    assert names == ["b1", "b2"]
+    assert read_log(session.path).events[-1]["how"] == "completed"
+
+
+async def test_the_last_block_ends_as_a_session_does(within_config, tmp_path):
+    from test_tui_screens import screen_text
+
+    from lfdtui.study.vocab import StepName
+    from lfdtui.tui.app import LfdApp
+    from lfdtui.tui.pilot import prepare_session, press_key, settle
+
+    prepare_session(within_config, tmp_path, "S2", "auto", 4, StepName.ENDED, block=1).close()
+    session = prepare_session(within_config, tmp_path, "S2", "auto", 5, StepName.DEBRIEF,
+                              block=2)
+    app = LfdApp(session, sessions_dir=tmp_path)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        await press_key(pilot, app, "enter")
+        text = screen_text(app)
+        assert "The session is complete" in text and "close the program" in text
+        assert "begin part" not in text
+    session.close()
