@@ -328,3 +328,38 @@ async def test_the_last_block_ends_as_a_session_does(within_config, tmp_path):
         assert "The session is complete" in text and "close the program" in text
         assert "begin part" not in text
     session.close()
+
+
+def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
+    """In tmux at 80 x 24: block 1 resumed at its debrief (`lfdtui resume`), finished, the
+    between-blocks screen, Enter, block 2's statement; two logs."""
+    import os
+
+    from helpers import Tmux, need_program
+
+    from lfdtui.study.vocab import StepName
+    from lfdtui.tui.pilot import prepare_session
+
+    sessions, study = tmp_path / "sessions", tmp_path / "study.toml"
+    study.write_text(WITHIN_STUDY, encoding="utf-8")
+    config = study_from_text(WITHIN_STUDY, source=str(study))
+    prepare_session(config, sessions, "T01", "auto", 7, StepName.DEBRIEF, block=1).close()
+    tmux = Tmux(need_program("tmux"), f"lfdtui-within-{os.getpid()}")
+    command = (f"{sys.executable} -m lfdtui resume T01 --pilot --sessions {sessions} "
+               f"--study {study}")
+    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
+    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    try:
+        tmux.wait_for("Thank you", timeout=60)
+        tmux.keys("Enter")
+        screen = tmux.wait_for("Part 1 of 2 is complete", timeout=60)
+        assert "begin part 2" in screen
+        tmux.keys("Enter")
+        tmux.wait_for("Explanatory statement", timeout=60)
+        tmux.wait_until(lambda _: len(find_sessions(sessions, "T01")) == 2, "block 2's log")
+    finally:
+        tmux("kill-server")
+    first, second = (read_log(p) for p in find_sessions(sessions, "T01"))
+    assert first.events[-1]["how"] == "completed"
+    assert [block_of(log.header).index for log in (first, second)] == [1, 2]
+    assert {first.header["condition"], second.header["condition"]} == {"ef", "nf"}
