@@ -363,3 +363,14 @@ def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
     assert first.events[-1]["how"] == "completed"
     assert [block_of(log.header).index for log in (first, second)] == [1, 2]
     assert {first.header["condition"], second.header["condition"]} == {"ef", "nf"}
+
+
+def test_monitor_shows_each_sessions_block(within_folder):
+    from lfdtui.study.progress import folder_progress
+    from lfdtui.tui.monitor import row_cells
+
+    rows, problems = folder_progress(within_folder)
+    assert problems == [] and len(rows) == 16
+    assert sorted(r.block for r in rows) == ["1/2"] * 8 + ["2/2"] * 8
+    row = next(r for r in rows if r.block == "2/2")
+    assert row_cells(row)[1] == f"{row.condition} 2/2"

@@ -19,6 +19,7 @@ from datetime import datetime
 from pathlib import Path
 
 from lfdtui.study.lock import log_lock_holder
+from lfdtui.study.design import block_text
 from lfdtui.study.log import LogError, parse_utc, read_log, utc_now
 from lfdtui.study.vocab import EventType
 
@@ -43,6 +44,8 @@ class SessionProgress:
     idle_seconds: float | None
     holder_alive: bool
     flag: str
+    block: str = ""
+    """A within design's block as "1/2" (block 1 of 2); "" between participants."""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -68,7 +71,8 @@ def session_progress(path: Path, now: datetime | None = None,
         set=max([e.get("set", 0) for e in steps if isinstance(e.get("set"), int)] + [0]),
         performance=learned[-1].get("performance") if learned else None,
         demonstrations=valid, events=len(events), last_event_utc=last, idle_seconds=idle,
-        holder_alive=alive, flag=_flag(events, alive, idle, stalled_after))
+        holder_alive=alive, flag=_flag(events, alive, idle, stalled_after),
+        block=block_text(header))
 
 
 def _flag(events: list[dict], alive: bool, idle: float | None, stalled_after: float) -> str:

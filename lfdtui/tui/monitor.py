@@ -18,6 +18,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Log, Static
 
+from lfdtui.study.design import block_text
 from lfdtui.study.log import RESERVED_KEYS, LogError
 from lfdtui.study.progress import STALLED_AFTER, SessionProgress, folder_progress, session_progress
 
@@ -38,7 +39,8 @@ def ago(seconds: float | None) -> str:
 
 def row_cells(row: SessionProgress) -> tuple:
     perf = "-" if row.performance is None else f"{row.performance:.0%}"
-    return (row.participant[:16], row.condition, row.step[:16], str(row.set or "-"), perf,
+    condition = f"{row.condition} {row.block}" if row.block else row.condition   # "ef 1/2"
+    return (row.participant[:16], condition, row.step[:16], str(row.set or "-"), perf,
             str(row.demonstrations), ago(row.idle_seconds), "alive" if row.holder_alive else "-",
             Text(row.flag, style=FLAG_STYLES.get(row.flag, "")))
 
@@ -94,6 +96,7 @@ class WatchScreen(Screen):
                 self.query_one(Log).write_line(
                     "header: " + " ".join(f"{k}={record.get(k)}" for k in
                                           ("participant", "condition", "entry", "started_utc"))
+                    + (f" block={block_text(record)}" if block_text(record) else "")
                     if record.get("type") == "header" else event_line(record))
 
 
