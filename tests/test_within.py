@@ -21,13 +21,13 @@ from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, replay
 
-DESIGN = """
+WITHIN_TABLE = """
 [design]
 kind = "within"
 blocks = [{condition = "ef", map = "default"}, {condition = "nf", map = "default180"}]
 order = "all"
 """
-WITHIN_STUDY = SMALL_STUDY + DESIGN
+WITHIN_STUDY = SMALL_STUDY + WITHIN_TABLE
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:

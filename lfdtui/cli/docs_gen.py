@@ -267,6 +267,11 @@ def _validator_rules(text: str) -> dict[str, list[str]]:
             note(key, "an array of tables, each an item (below)")
             return super().items(key, values)
 
+        def blocks(self, key):
+            note(key, "an array of 2-6 tables `{condition = ..., map = ...}`: each condition "
+                      "and each map in one block only")
+            return super().blocks(key)
+
     with mock.patch.object(config, "_Validator", Recorder):
         config.study_from_text(text, check_maps=False)
     return {key: checks or ["checked when the study loads (see its meaning)"]
@@ -416,7 +421,30 @@ def data_dictionary_page() -> str:
             "`participants.csv` also has one column per demographic item "
             "(`demographic_<id>`) and per survey item (`<id>`, and `<id>_reversed` for a "
             "reverse-scored one) of the analysed study, described from its texts there.")
-    return f"{title}\n\n{GENERATED_NOTE}\n\n{note}\n{rest}"
+    return f"{title}\n\n{GENERATED_NOTE}\n\n{note}\n{rest}\n{_within_tables()}"
+
+
+def _within_tables() -> str:
+    """The data dictionary's part on a within study: participants.csv's block columns and
+    the paired tests' tables (`lfdtui.analysis.within`)."""
+    from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, DESIGN_TABLE_PURPOSE, DesignStats,
+                                         design_columns)
+    from lfdtui.analysis.exports import BLOCK_COLUMNS
+    from lfdtui.safetext import markdown_text
+
+    def rows(columns) -> list[str]:
+        return ["| column | type | unit | description |", "| --- | --- | --- | --- |",
+                *(f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | "
+                  f"{markdown_text(d)} |" for n, k, u, d in columns)]
+    lines = ["## Within-participant studies", "",
+             "A study with a within `[design]` has one `participants.csv` row per participant "
+             "and block, with two more columns after `condition`:", "", *rows(BLOCK_COLUMNS), "",
+             "and the paired tests' tables (shown for the arms `ef` and `nf`):", ""]
+    columns = design_columns(DesignStats(("ef", "nf"), within=True))
+    for name, file in DESIGN_TABLE_FILES.items():
+        lines += [f"### {file}", "", DESIGN_TABLE_PURPOSE[name][0].upper()
+                  + DESIGN_TABLE_PURPOSE[name][1:] + ".", "", *rows(columns[name]), ""]
+    return "\n".join(lines)
 
 
 def population_page() -> str:

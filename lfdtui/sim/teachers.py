@@ -234,9 +234,8 @@ def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: 
 def block_seeds(seed: int, count: int) -> list[int]:
     """The session seeds of a within participant's `count` blocks (63-bit): block 1 plays
     `seed` itself, as a between participant of that seed would; block k > 1 a child seed."""
-    from lfdtui.sim.batch import session_seeds
-
-    return [seed, *session_seeds([seed, count], count)[1:]]
+    children = np.random.SeedSequence([seed, count]).spawn(count)
+    return [seed, *(int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children[1:])]
 
 
 def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participant: str,

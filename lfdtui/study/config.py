@@ -39,7 +39,8 @@ from typing import Any
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
-from lfdtui.study.design import WithinDesign, check_block_size, parse_design
+from lfdtui.study.design import (DESIGN_KINDS, ORDER_RULES, WithinDesign, check_block_size,
+                                 parse_design)
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
@@ -440,6 +441,9 @@ def _design(v: "_Validator", folder: Path | None, condition: str, assignment: st
     table = v.get("design")
     if not isinstance(table, dict):
         raise v.fail("design", f"must be a table [design], got {_kind(table)}")
+    v.choice("design.kind", DESIGN_KINDS)
+    v.choice("design.order", ORDER_RULES)
+    v.blocks("design.blocks")
     design = parse_design(table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)))
     if design is not None and condition != "auto":
         raise v.fail("study.condition", f"{condition!r}: a within design's blocks name their "
@@ -718,6 +722,13 @@ class _Validator:
                             hint='write it in quotes, e.g. "..."')
         if not allow_empty and not value.strip():
             raise self.fail(key, "must not be empty")
+        return value
+
+    def blocks(self, key: str) -> list:
+        """A within design's blocks (`lfdtui.study.design.parse_design` checks each)."""
+        value = self.get(key)
+        if not isinstance(value, list):
+            raise self.fail(key, "must be an array of tables {condition = ..., map = ...}")
         return value
 
     def choice(self, key: str, choices: tuple[str, ...]) -> str:
