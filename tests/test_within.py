@@ -72,7 +72,7 @@ def test_a_bad_design_names_its_key(table, key, words):
 def test_permuted_blocks_must_hold_every_order_equally_often():
     from lfdtui.study.design import Block, WithinDesign, check_block_size
 
-    three = WithinDesign(tuple(Block(c, m) for c, m in zip("abc", ("m1", "m2", "m3"))))
+    three = WithinDesign(tuple(Block(c, m) for c, m in zip("abc", ("m1", "m2", "m3"), strict=True)))
     def fail(key, message, hint):
         return LfdError(f"{key}: {message}", hint=hint)
     check_block_size(three, "permuted_blocks", 12, fail)
@@ -281,11 +281,10 @@ def test_lfdtui_power_reports_a_within_study(tmp_path):
 
 async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within_config,
                                                                           tmp_path):
-    from test_tui_screens import screen_text
-
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.app import LfdApp
     from lfdtui.tui.pilot import prepare_session, press_key, settle
+    from test_tui_screens import screen_text
 
     session = prepare_session(within_config, tmp_path, "S1", "auto", 3, StepName.DEBRIEF,
                               block=1)
@@ -311,11 +310,10 @@ async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within
 
 
 async def test_the_last_block_ends_as_a_session_does(within_config, tmp_path):
-    from test_tui_screens import screen_text
-
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.app import LfdApp
     from lfdtui.tui.pilot import prepare_session, press_key, settle
+    from test_tui_screens import screen_text
 
     prepare_session(within_config, tmp_path, "S2", "auto", 4, StepName.ENDED, block=1).close()
     session = prepare_session(within_config, tmp_path, "S2", "auto", 5, StepName.DEBRIEF,
@@ -336,7 +334,6 @@ def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
     import os
 
     from helpers import Tmux, need_program
-
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.pilot import prepare_session
 
