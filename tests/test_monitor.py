@@ -118,3 +118,12 @@ def test_monitor_in_tmux_follows_two_sessions_one_killed(tmp_path):
             except ProcessLookupError:
                 pass
             sim.wait(10)
+
+
+def test_the_follow_view_names_a_terminal_session_as_the_table_does():
+    from lfdtui.tui.monitor import header_line
+
+    header = {"participant": "P01", "condition": "ef", "started_utc": "2026-12-24T10:00:00Z"}
+    assert header_line(header) == ("header: participant=P01 condition=ef entry=terminal "
+                                   "started_utc=2026-12-24T10:00:00Z")
+    assert "entry=link " in header_line(header | {"entry": "link"})

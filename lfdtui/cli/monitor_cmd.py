@@ -14,8 +14,9 @@ from lfdtui.errors import LfdError
 def monitor(
     sessions: Path | None = typer.Argument(None, metavar="[SESSIONS]", help="The sessions "
                                               f"folder (default: {SESSIONS_DEFAULT_TEXT})."),
-    as_json: bool = typer.Option(False, "--json", help="Print every session's state once as a "
-                                 "JSON list (for scripts) instead of the live screen."),
+    as_json: bool = typer.Option(False, "--json", help="Print every session's state once as "
+                                 "JSON (for scripts) instead of the live screen: an object "
+                                 "with 'sessions' (one object per log) and 'unreadable'."),
     stalled_after: float = typer.Option(10.0, "--stalled-after", min=0.0, help="Minutes without "
                                         "an event before a running session is flagged stalled."),
 ) -> None:

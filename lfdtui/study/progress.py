@@ -48,6 +48,16 @@ class SessionProgress:
         return asdict(self)
 
 
+DEFAULT_ENTRY = "terminal"
+"""How a session whose header names no `entry` was opened: at a terminal (`run`/`resume`)."""
+
+
+def entry_of(header: dict) -> str:
+    """How the session of `header` was opened: its ``entry`` (``link``, ``general``, ...), or
+    `DEFAULT_ENTRY`."""
+    return str(header.get("entry", DEFAULT_ENTRY))
+
+
 def session_progress(path: Path, now: datetime | None = None,
                      stalled_after: float = STALLED_AFTER) -> SessionProgress:
     """The progress of the session logged at `path` (LogError when it cannot be read)."""
@@ -63,7 +73,7 @@ def session_progress(path: Path, now: datetime | None = None,
     alive = bool(holder is not None and holder.held)
     return SessionProgress(
         file=Path(path).name, participant=str(header.get("participant")),
-        condition=str(header.get("condition")), entry=str(header.get("entry", "terminal")),
+        condition=str(header.get("condition")), entry=entry_of(header),
         step=steps[-1].get("name", "?") if steps else "-",
         set=max([e.get("set", 0) for e in steps if isinstance(e.get("set"), int)] + [0]),
         performance=learned[-1].get("performance") if learned else None,

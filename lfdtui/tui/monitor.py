@@ -19,7 +19,8 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Log, Static
 
 from lfdtui.study.log import RESERVED_KEYS, LogError
-from lfdtui.study.progress import STALLED_AFTER, SessionProgress, folder_progress, session_progress
+from lfdtui.study.progress import (STALLED_AFTER, SessionProgress, entry_of, folder_progress,
+                                   session_progress)
 
 REFRESH_SECONDS = 1.0
 COLUMNS = ("participant", "cond", "step", "set", "perf", "demos", "last", "holder", "flag")
@@ -41,6 +42,13 @@ def row_cells(row: SessionProgress) -> tuple:
     return (row.participant[:16], row.condition, row.step[:16], str(row.set or "-"), perf,
             str(row.demonstrations), ago(row.idle_seconds), "alive" if row.holder_alive else "-",
             Text(row.flag, style=FLAG_STYLES.get(row.flag, "")))
+
+
+def header_line(header: dict) -> str:
+    """The follow view's line for a log's header: who, condition, how opened, when."""
+    return (f"header: participant={header.get('participant')} "
+            f"condition={header.get('condition')} entry={entry_of(header)} "
+            f"started_utc={header.get('started_utc')}")
 
 
 def event_line(event: dict) -> str:
@@ -92,9 +100,8 @@ class WatchScreen(Screen):
                 continue
             if isinstance(record, dict):
                 self.query_one(Log).write_line(
-                    "header: " + " ".join(f"{k}={record.get(k)}" for k in
-                                          ("participant", "condition", "entry", "started_utc"))
-                    if record.get("type") == "header" else event_line(record))
+                    header_line(record) if record.get("type") == "header"
+                    else event_line(record))
 
 
     def show_state(self) -> None:
