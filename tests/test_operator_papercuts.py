@@ -154,3 +154,27 @@ async def test_the_monitor_key_bar_says_that_enter_follows_a_session(small_confi
         await pilot.pause()
         assert isinstance(app.screen, WatchScreen)
         assert "follow the session live" not in bar() and "back to the list" in bar()
+
+
+def test_analyze_names_the_groups_whose_normality_was_rejected(tmp_path):
+    import csv
+    import re
+
+    logs = tmp_path / "logs"
+    assert invoke("simulate", "-n", "8", "--seed", "1", "--jobs", "1", "--out",
+                  logs).exit_code == 0
+    out = tmp_path / "analysis"
+    result = invoke("analyze", logs, "--out", out, "--jobs", "1")
+    assert result.exit_code == 0, result.output
+    words = " ".join(result.output.split())             # the console wraps at its width
+    line = words[words.index("Shapiro-Wilk"):words.index("normality.csv.") + 14]
+    with open(next(out.rglob("normality.csv")), newline="") as f:
+        rows = list(csv.DictReader(f))
+    groups = sorted({r["condition"] for r in rows if r["normal"] == "no"})
+    named = ", ".join({"all": "pooled"}.get(g, g.upper()) for g in groups)
+    rejected = len({r["metric"] for r in rows if r["normal"] == "no"})
+    tested = len({r["metric"] for r in rows if r["normal"]})
+    assert re.fullmatch(rf"Shapiro-Wilk: normality rejected \(p < 0\.05\) for {rejected} of "
+                        rf"{tested} metrics in at least one group"
+                        + (re.escape(f" ({named})") if named else "")
+                        + r"; per group: normality\.csv\.", line), line

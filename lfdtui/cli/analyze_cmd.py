@@ -240,9 +240,13 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
                   "descriptives.csv (and report.md).", style="dim", highlight=False)
     rejected = sorted({r["label"] for r in results.normality if r["normal"] == "no"})
     tested = sorted({r["label"] for r in results.normality if r["normal"]})
+    by_group = {r["condition"] for r in results.normality if r["normal"] == "no"}
     if tested:
-        console.print(f"Shapiro-Wilk: normality rejected (p < 0.05) for {len(rejected)} of {len(tested)} "
-                      "metrics in at least one group (normality.csv).", highlight=False)
+        groups = ", ".join("pooled" if c == "all" else condition_label(c) for c in sorted(by_group))
+        console.print(f"Shapiro-Wilk: normality rejected (p < 0.05) for {len(rejected)} of "
+                      f"{len(tested)} metrics in at least one group"
+                      f"{f' ({groups})' if groups else ''}; per group: normality.csv.",
+                      highlight=False)
 
 
 def _print_mann_whitney(console: Console, results) -> None:
