@@ -371,3 +371,46 @@ def test_monitor_shows_each_sessions_block(within_folder):
     assert sorted(r.block for r in rows) == ["1/2"] * 8 + ["2/2"] * 8
     row = next(r for r in rows if r.block == "2/2")
     assert row_cells(row)[1] == f"{row.condition} 2/2"
+
+
+def test_the_integrity_check_knows_blocks(within_config, tmp_path):
+    import copy
+
+    from lfdtui.study.design import block_problems
+
+    [first, second] = [read_log(p).header for p in run_participant(within_config, tmp_path,
+                                                                     "I01", 9)]
+    assert block_problems(first) == [] == block_problems(second)
+    swapped = {**copy.deepcopy(second), "condition": first["condition"]}
+    assert block_problems(swapped) == [
+        f"block: condition {first['condition']!r} is not block 2's in the order "
+        f"{'>'.join(second['block']['order'])}"]
+    wrong_map = copy.deepcopy(second)
+    wrong_map["study"]["map"] = first["study"]["map"]
+    assert block_problems(wrong_map)[0].startswith(f"block: map {first['study']['map']!r} is "
+                                                   "not the map of the")
+    beyond = {**second, "block": {**second["block"], "index": 3}}
+    assert block_problems(beyond)[0] == "block: 3/2 is not a block of the study's 2"
+    odd = {**second, "block": {**second["block"], "order": ["ef", "ef"]}}
+    assert "is not one of each of the study's conditions" in block_problems(odd)[0]
+    assert block_problems({k: v for k, v in second.items() if k != "block"}) == [
+        "block: missing (the study is a within design)"]
+    between = read_log(run_simulated_between(tmp_path)).header
+    assert block_problems(between) == []
+    assert block_problems({**between, "block": second["block"]}) == [
+        "block: the logged study is not a within design"]
+    problems = verify_log_header({**second, "condition": first["condition"]})
+    assert any("line 1 (header): block: condition" in p for p in problems)
+
+
+def run_simulated_between(folder):
+    from lfdtui.sim.teachers import run_simulated_session
+
+    return run_simulated_session(study_from_text(SMALL_STUDY), folder / "between", "B01", "ef",
+                                 3)
+
+
+def verify_log_header(header):
+    from lfdtui.study.integrity import header_problems
+
+    return header_problems(header)

@@ -255,6 +255,38 @@ def block_text(header: dict) -> str:
     return block.text() if block else ""
 
 
+def block_problems(header: dict) -> list[str]:
+    """What is wrong with a log header's block (`BlockRecord`) against itself, the header's
+    condition and the logged study's design: a block out of range, an order that is not one
+    condition per block, a condition or map that is not the block's; a within study's log
+    without a block record, or a between study's with one."""
+    study = header.get("study") if isinstance(header.get("study"), dict) else {}
+    design = study.get("design") if isinstance(study.get("design"), dict) else None
+    if "block" not in header:
+        return ["block: missing (the study is a within design)"] if design else []
+    block = BlockRecord.of(header["block"])
+    if block is None:
+        return ["block: not a block record (index and count whole numbers, order conditions)"]
+    if design is None:
+        return ["block: the logged study is not a within design"]
+    blocks = design.get("blocks") if isinstance(design.get("blocks"), list) else []
+    problems = []
+    if not 1 <= block.index <= block.count or block.count != len(blocks):
+        problems.append(f"block: {block.text()} is not a block of the study's "
+                        f"{len(blocks)}")
+    maps = {b.get("condition"): b.get("map") for b in blocks if isinstance(b, dict)}
+    if sorted(block.order) != sorted(maps):
+        problems.append(f"block: order {order_text(block.order)} is not one of each of the "
+                        f"study's conditions ({', '.join(map(str, maps))})")
+    elif block.condition != header.get("condition"):
+        problems.append(f"block: condition {header.get('condition')!r} is not block "
+                        f"{block.index}'s in the order {order_text(block.order)}")
+    elif maps.get(block.condition) != study.get("map"):
+        problems.append(f"block: map {study.get('map')!r} is not the map of the "
+                        f"{block.condition} block ({maps.get(block.condition)!r})")
+    return problems
+
+
 BLOCK_COLUMN, ORDER_COLUMN = "block", "block_order"
 """The analysis's per-participant columns of a within design's block: its position (1-based)
 and the participant's order of conditions ("ef>nf")."""

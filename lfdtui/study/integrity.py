@@ -19,6 +19,7 @@ from typing import Any, Callable
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import EXPLAINER_NAMES
 from lfdtui.study.chain import KEY_ENV, chain_of_header, chain_problems, log_key
+from lfdtui.study.design import block_problems
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
@@ -122,6 +123,7 @@ def header_problems(header: dict) -> list[str]:
         if not isinstance(text, str) or sha256_text(text) != header.get(hash_key):
             problems.append(f"line 1 (header): {hash_key} does not match {text_key}")
     problems += [f"line 1 (header): {p}" for p in study_problems(header)]
+    problems += [f"line 1 (header): {p}" for p in block_problems(header)]
     return problems
 
 
