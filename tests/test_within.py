@@ -414,3 +414,21 @@ def verify_log_header(header):
     from lfdtui.study.integrity import header_problems
 
     return header_problems(header)
+
+
+def test_lfdtui_simulate_runs_every_block_of_each_participant(tmp_path):
+    out = tmp_path / "sim"
+    result = lfdtui("simulate", "--study", "within-ef-nf", "-n", "2", "--teacher", "adaptive",
+                    "--seed", "3", "--out", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert result.stdout.count("wrote ") == 4 and "simulated 4 sessions" in result.stdout
+    for pid in ("sim-3-000", "sim-3-001"):
+        logs = [read_log(p) for p in find_sessions(out, pid)]
+        assert [block_of(log.header).index for log in logs] == [1, 2]
+    again = lfdtui("simulate", "--study", "within-ef-nf", "-n", "2", "--teacher", "adaptive",
+                   "--seed", "3", "--out", str(out))
+    assert again.returncode == 0 and "wrote " not in again.stdout   # every block is there
+    refused = lfdtui("simulate", "--study", "within-ef-nf", "-n", "1", "--condition", "ef",
+                     "--out", str(out))
+    assert refused.returncode != 0 and "--condition" in refused.stderr
+    assert "Traceback" not in refused.stderr

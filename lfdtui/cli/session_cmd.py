@@ -368,6 +368,8 @@ def simulate(
     --jobs is, and concurrent simulate runs into one folder stay balanced. Each log is
     written once, whole, when its session ends (a --pace run line by line, for lfdtui
     monitor): the same command again after a killed run runs only the missing sessions.
+    Of a within study each participant does every block, in the order the ledger gives,
+    participant after participant (--jobs and --scheduler do not apply).
 
     Example: lfdtui simulate --participants 26 --teacher adaptive --seed 1 --jobs 2 --out pilot/
     """
@@ -385,6 +387,16 @@ def simulate(
     config = load_study(study)
     people = load_population(population)
     folder = sessions_folder(out)
+    if config.design is not None:
+        if condition != AssignmentMode.AUTO:
+            raise LfdError(f"--condition {condition.value}: a within design's blocks take their "
+                           "conditions from the order the ledger assigns", where="--condition",
+                           hint="leave --condition out (auto)")
+        started = time.perf_counter()
+        paths = _simulate_within(config, folder, participants, seed, teacher, pace, people,
+                                 explainer)
+        typer.echo(simulation_summary(paths, teacher, time.perf_counter() - started, explainer))
+        return
     with BatchReservation(folder) as batch:   # a kill before a session leaves no ghost
         plan = plan_sessions(folder, participants, condition.value, seed, teacher,
                              rule=config.assignment, block_size=config.block_size,
@@ -413,6 +425,27 @@ def simulate(
                                    explainer=explainer)
     typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started,
                                   explainer))
+
+
+def _simulate_within(config, folder: Path, participants: int, seed: int, teacher: str,
+                     pace: float, people, explainer: str) -> list[Path]:
+    """Simulated participants of a within design (ids sim-SEED-NNN, seeds as a between run's),
+    one after another in participant order (so the ledger gives the same orders on every
+    run), each doing every block (`run_simulated_participant`); a run killed part-way is
+    finished by the same command (the blocks logged already are kept). The logs' paths."""
+    from lfdtui.sim.batch import participant_ids, session_seeds
+    from lfdtui.sim.teachers import run_simulated_participant
+    from lfdtui.study.log import find_sessions
+
+    paths: list[Path] = []
+    for pid, person_seed in zip(participant_ids(participants, seed),
+                                session_seeds(seed, participants), strict=True):
+        written = run_simulated_participant(config, folder, pid, person_seed, teacher, pace,
+                                            people, explainer)
+        for path in written:
+            typer.echo(f"wrote {plain(path)}")
+        paths += find_sessions(folder, pid)
+    return paths
 
 
 def simulation_summary(paths: list[Path], teacher: str, seconds: float,
