@@ -432,3 +432,33 @@ def test_lfdtui_simulate_runs_every_block_of_each_participant(tmp_path):
                      "--out", str(out))
     assert refused.returncode != 0 and "--condition" in refused.stderr
     assert "Traceback" not in refused.stderr
+
+
+def test_an_interrupted_block_resumes_and_the_next_block_follows(within_config, tmp_path):
+    import numpy as np
+
+    from lfdtui.sim.teachers import BasicTeacher, drive_session
+    from lfdtui.study.blocks import start_next_block
+    from lfdtui.study.vocab import StepName
+    from lfdtui.tui.pilot import prepare_session
+
+    prepare_session(within_config, tmp_path, "R01", "auto", 11, StepName.DEMONSTRATION,
+                    block=1).close()                       # cut off mid-block
+    state = block_state(tmp_path, "R01", within_config)
+    assert state.resumable and state.next_block is None
+    assert start_next_block(within_config, tmp_path, "R01") is None
+    session, _ = Session.resume(tmp_path, "R01", within_config)
+    assert block_of(session.header).index == 1
+    drive_session(session, BasicTeacher(np.random.default_rng(2)))
+    session.close()
+    assert read_log(session.path).events[-1]["how"] == "completed"
+    assert replay(session.path).differences == []
+    state = block_state(tmp_path, "R01", within_config)
+    assert (state.resumable, state.next_block) == (False, 2)
+    second = start_next_block(within_config, tmp_path, "R01", seed=12)
+    try:
+        record = block_of(second.header)
+        assert record.index == 2 and record.order == block_of(session.header).order
+        assert second.header["condition"] == record.order[1]
+    finally:
+        second.close()
