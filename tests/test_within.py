@@ -462,3 +462,12 @@ def test_an_interrupted_block_resumes_and_the_next_block_follows(within_config, 
         assert second.header["condition"] == record.order[1]
     finally:
         second.close()
+
+
+def test_lfdtui_run_refuses_a_condition_for_a_within_study(tmp_path):
+    result = lfdtui("run", "--study", "within-ef-nf", "--pilot", "--participant", "X1",
+                    "--condition", "nf", "--sessions", str(tmp_path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip() == (
+        "error: --condition: 'nf' is not for a within design: its blocks take their conditions "
+        "from the order the ledger assigns (leave --condition out (auto))")

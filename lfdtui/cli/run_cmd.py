@@ -45,6 +45,10 @@ def run(
 
     config = load_study(study)
     check_statement_filled(config, study, pilot)
+    if config.design is not None and condition is not None and condition != "auto":
+        raise LfdError(f"{condition.value!r} is not for a within design: its blocks take "
+                       "their conditions from the order the ledger assigns", where="--condition",
+                       hint="leave --condition out (auto)")
     folder = sessions_folder(sessions)
     if participant is not None:
         check_participant_id(participant)

@@ -389,8 +389,9 @@ def simulate(
     folder = sessions_folder(out)
     if config.design is not None:
         if condition != AssignmentMode.AUTO:
-            raise LfdError(f"--condition {condition.value}: a within design's blocks take their "
-                           "conditions from the order the ledger assigns", where="--condition",
+            raise LfdError(f"{condition.value!r} is not for a within design: its blocks take "
+                           "their conditions from the order the ledger assigns",
+                           where="--condition",
                            hint="leave --condition out (auto)")
         started = time.perf_counter()
         paths = _simulate_within(config, folder, participants, seed, teacher, pace, people,
