@@ -60,6 +60,13 @@ class StudyTask:
     explainer: str = DEFAULT_EXPLAINER  # lfdtui.explain.registry
 
     @property
+    def sessions(self) -> int:
+        """The sessions this study simulates: 2n between participants (n EF, n NF), n times
+        the blocks of a within design (n participants doing every block)."""
+        design = getattr(self.config, "design", None)
+        return self.n * (design.count if design is not None else 2)
+
+    @property
     def arm(self) -> str:
         """The run's name for this teacher and explainer (`arm_name`)."""
         return arm_name(self.teacher, self.explainer)

@@ -126,7 +126,7 @@ def power(
         console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in "
                       f"{rich_text(out)}", highlight=False)
     with open_executor(jobs or default_jobs(), scheduler) as executor:
-        console.print(f"running {len(todo)} studies ({sum(2 * t.n for t in todo)} sessions) on "
+        console.print(f"running {len(todo)} studies ({sum(t.sessions for t in todo)} sessions) on "
                       f"{executor.where}", highlight=False)
         _run(executor, todo, out, results, console)
     _write_outputs(out, results, run, console)
@@ -219,7 +219,8 @@ def _finished(out: Path, tasks: list) -> tuple[list[dict], list]:
 def _run(executor, todo: list, out: Path, results: list[dict], console: Console) -> None:
     from lfdtui.analysis import power as P
 
-    total = sum(2 * t.n for t in todo)
+    total = sum(t.sessions for t in todo)
+    per_study = {(t.arm, t.n, t.index): t.sessions for t in todo}
     started = time.perf_counter()
     columns = (TextColumn("[bold]power"), BarColumn(), MofNCompleteColumn(),
                TextColumn("sessions  {task.fields[rate]} sessions/s"), TimeElapsedColumn(),
@@ -230,7 +231,7 @@ def _run(executor, todo: list, out: Path, results: list[dict], console: Console)
         for _, result in executor.run(P.run_study, todo):
             P.write_result(out, result)
             results.append(result)
-            done += 2 * result["n"]
+            done += per_study[(result["teacher"], result["n"], result["study"])]
             rate = done / max(time.perf_counter() - started, 1e-9)
             progress.update(bar, completed=done, rate=f"{rate:.2f}")
 
