@@ -274,7 +274,8 @@ def test_lfdtui_power_reports_a_within_study(tmp_path):
     rows = read_csv(out / "power.csv")
     assert {r["test"] for r in rows} == {"wilcoxon_paired"}
     assert {(r["n_per_group"], r["studies"]) for r in rows} == {("4", "2"), ("6", "2")}
-    assert "smallest n" in (out / "power.md").read_text(encoding="utf-8")
+    summary = (out / "power.md").read_text(encoding="utf-8")
+    assert "smallest n" in summary and "n is the number of participants, each doing" in summary
 
 
 # ------------------------------------------------------------------ the between-blocks screen

@@ -422,6 +422,11 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
              f"{markdown_text(run['study_sha256'][:12])}); seed {run['seed']}; n per group {run['sizes']}; "
              f"alpha {alpha}; target power {target}. Every study is fresh (not a resample). "
              "All data are simulated; time metrics come from the population's response-time model.", ""]
+    if run.get("design") == "within":
+        lines += ["A within-participant study: n is the number of participants, each doing "
+                  "every block (the orders in turn); the test is the paired Wilcoxon "
+                  "signed-rank test of each participant's EF - NF difference "
+                  "(`wilcoxon_paired`).", ""]
     if figure:
         lines += [f"![power curves]({figure[0].name})", ""]
     if effects:

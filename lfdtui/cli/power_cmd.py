@@ -108,7 +108,8 @@ def power(
            "population": people.name, "population_sha256": people.sha256,
            "lfdtui": lfdtui.__version__, "teachers": [P.arm_name(*a) for a in arms],
            "sizes": group_sizes,
-           "studies": studies, "alpha": alpha, "target": target}
+           "studies": studies, "alpha": alpha, "target": target,
+           **({"design": "within"} if config.design is not None else {})}
     if report_only and not (out / RUN_FILE).exists():
         raise LfdError("no power run in this folder", where=str(out),
                        hint="run lfdtui power without --report-only first")
