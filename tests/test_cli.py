@@ -91,8 +91,8 @@ def test_maps_show_draws_goals_and_walls_with_distinct_glyphs():
     assert sorted(rows) == list(range(10))
     # two columns per cell: row 3 has the preferred goal at column 10, row 8 the non-preferred
     # at column 2, row 1 a wall at column 1 (see lfdtui/world/maps/default.txt)
-    assert rows[3][2 * 10] == render.UNICODE.preferred == "⬟"
-    assert rows[8][2 * 2] == render.UNICODE.non_preferred == "★"
+    assert rows[3][2 * 10] == UNICODE.preferred == "⬟"
+    assert rows[8][2 * 2] == UNICODE.non_preferred == "★"
     assert rows[1][2 * 1:2 * 1 + 2] == "██"
     assert rows[0][0] == "·"
     grid_text = "".join(rows.values())
