@@ -139,7 +139,7 @@ class StudyEngine:
         self.end_reason: SessionEnd | None = None
         self._step_before_quit: Step | None = None
         self._learning_pending = False
-        self.step = Step(StepName.STATEMENT, TextInfo(config.texts.explanatory_statement))
+        self.step: Step = Step(StepName.STATEMENT, TextInfo(config.texts.explanatory_statement))
 
     @property
     def expects(self) -> set[EventType]:

@@ -10,7 +10,9 @@ JSON; a history holds one learning summary per set (``set``, ``demonstrations``,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any, Generic, Union
+
+from typing_extensions import TypeVar
 
 from lfdtui.study.vocab import PredictionPhase, SessionEnd, StepName
 
@@ -160,13 +162,17 @@ StepInfo = Union[TextInfo, ItemsInfo, InstructionsInfo, DemoInfo, PracticeFeedba
                  PerformanceInfo, ExplanationInfo, AfterTaskInfo, PredictionInfo, DebriefInfo,
                  EndedInfo]
 
+InfoT = TypeVar("InfoT", bound=StepInfo, default=StepInfo, covariant=True)
+"""The kind of a step's info; a plain `Step` may hold any (a view of one kind of step reads a
+`Step[DemoInfo]`, say)."""
+
 
 @dataclass(frozen=True)
-class Step:
+class Step(Generic[InfoT]):
     """The current step, as plain data for a view: its name and its typed `info`."""
 
     name: StepName
-    info: StepInfo
+    info: InfoT
 
     def logged(self) -> dict:
         """The ``step`` record of this step: its name and the fields that check the order and

@@ -9,7 +9,7 @@ A view sees its host only as a `ViewHost`, and what it draws as its `Step` and `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol, Union
+from typing import Any, Callable, Generic, Protocol, Union
 
 from textual import events
 from textual.containers import Vertical
@@ -18,7 +18,7 @@ from lfdtui.glyphs import Glyphs
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import DemoState
-from lfdtui.study.steps import Step
+from lfdtui.study.steps import InfoT, Step
 from lfdtui.tui.keys import key_text
 from lfdtui.tui.widgets.text import Scroll
 from lfdtui.world import GridWorld
@@ -110,21 +110,29 @@ class ViewKey:
     bar_when: str = ""
 
 
-class StepView(Vertical, can_focus=True):
-    """One step of the study on screen."""
+class StepView(Vertical, Generic[InfoT], can_focus=True):
+    """One step of the study on screen; a view of one kind of step is a ``StepView[ItsInfo]``
+    (the app picks the view for a step by its name, `STEPS`, so the info is of that kind)."""
 
     STEPS: tuple[str, ...] = ()
     """The engine step names this view renders."""
     KEYS: tuple[ViewKey, ...] = ()
     """The view's keys (see ViewKey), in the order the key bar and the help list them."""
 
-    def __init__(self, step: Step | None, records: list[dict] | None = None,
+    def __init__(self, step: Step[InfoT] | None, records: list[dict] | None = None,
                  scene: Scene | None = None):
         super().__init__(classes="step-view")
-        self.step = step
+        self._step = step
         self.records = list(records or [])
         self.scene = scene
         self._deferred = 0   # keys put off in a row until the text was laid out
+
+    @property
+    def step(self) -> Step[InfoT]:
+        """The step shown (only the participant-id view, before any session, has none)."""
+        if self._step is None:
+            raise AttributeError(f"{type(self).__name__} shows no step")
+        return self._step
 
     @property
     def host(self) -> ViewHost:
@@ -163,14 +171,14 @@ class StepView(Vertical, can_focus=True):
     def _key_text(self, label: str) -> str:
         return key_text(label, self.host.ascii_only)
 
-    def show_step(self, step: Step, records: list[dict], scene: Scene | None) -> None:
+    def show_step(self, step: Step[InfoT], records: list[dict], scene: Scene | None) -> None:
         """The host's call: the engine moved on within this view's step (see update_step)."""
         self.scene = scene
         self.update_step(step, records)
 
-    def update_step(self, step: Step, records: list[dict]) -> None:
+    def update_step(self, step: Step[InfoT], records: list[dict]) -> None:
         """The engine moved to another step of the same name (a new page, attempt, state)."""
-        self.step = step
+        self._step = step
         self.records = list(records)
         self.refresh_view()
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
+from lfdtui.study.steps import DemoInfo
 from lfdtui.study.vocab import DemoEndReason, EventType, StepName
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
@@ -31,7 +32,7 @@ def central_start(world) -> tuple[int, int]:
     return min(cells, key=lambda rc: (abs(rc[0] - middle[0]) + abs(rc[1] - middle[1]), rc))
 
 
-class DemoView(GridStepView):
+class DemoView(GridStepView[DemoInfo]):
     STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
     LEGEND = ("preferred", "non_preferred", "robot", "trail", "cursor", "wall")
     KEYS = (

@@ -8,6 +8,7 @@ from textual.app import ComposeResult
 from textual.widgets import Input
 
 from lfdtui.glyphs import glyphs_for
+from lfdtui.study.steps import ItemsInfo
 from lfdtui.study.vocab import SCALE, SCALE_TEXT, SCALE_WORDS, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
@@ -37,7 +38,7 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
     return text
 
 
-class ScaleFormView(StepView):
+class ScaleFormView(StepView[ItemsInfo]):
     """Items answered 1-7 (digits, or left/right), up/down to move, Enter to send."""
 
     STEPS = (StepName.DEMOGRAPHICS, StepName.SURVEY)

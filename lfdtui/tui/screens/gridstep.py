@@ -7,12 +7,13 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 
+from lfdtui.study.steps import InfoT
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.widgets.grid import Cell, GridView
 from lfdtui.tui.widgets.text import Plain, legend_text
 
 
-class GridStepView(StepView):
+class GridStepView(StepView[InfoT]):
     """A step on the scene's map; subclasses write `status_text` and call `draw`."""
 
     LEGEND: tuple[str, ...] = ()

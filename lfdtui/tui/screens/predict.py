@@ -11,6 +11,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
+from lfdtui.study.steps import PredictionInfo
 from lfdtui.study.vocab import SCALE_TEXT, PredictionPhase, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
@@ -20,7 +21,7 @@ PHASES = {PredictionPhase.INITIAL: "after your first set",
           PredictionPhase.FINAL: "at the end of teaching"}
 
 
-class PredictionView(GridStepView):
+class PredictionView(GridStepView[PredictionInfo]):
     STEPS = (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION)
     KEYS = (
         ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",

@@ -9,7 +9,8 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
-from lfdtui.study.steps import DebriefInfo
+from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, EndedInfo, InfoT, InstructionsInfo,
+                                 PerformanceInfo, TextInfo)
 from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
@@ -23,7 +24,7 @@ from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, progres
 from lfdtui.world import GridWorld, parse_map
 
 
-class ReadingView(StepView):
+class ReadingView(StepView[InfoT]):
     """A view with a text that scrolls (its `Scroll`): the keys of SCROLL scroll it."""
 
     def do_scroll(self, key: str) -> None:
@@ -110,7 +111,7 @@ class ParticipantView(StepView):
 
 
 # --------------------------------------------------------------------- plain texts
-class TextView(ReadingView):
+class TextView(ReadingView[TextInfo | DebriefInfo]):
     """A text to read, Enter to go on: the explanatory statement and the debrief."""
 
     STEPS = (StepName.STATEMENT, StepName.DEBRIEF)
@@ -134,7 +135,7 @@ class TextView(ReadingView):
             self.submit(EventType.CONTINUE, {"shown_in_full": True})
 
 
-class ConsentView(ReadingView):
+class ConsentView(ReadingView[TextInfo]):
     STEPS = (StepName.CONSENT,)
     KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
             ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
@@ -181,7 +182,7 @@ EXAMPLE_PATH = [(3, 1), (3, 2), (3, 3), (3, 4), (2, 4), (1, 4), (1, 5)]
 EXAMPLE_PRESSES = ["right", "right", "up", "up", "up", "right"]  # the 3rd 'up' slipped right
 
 
-class InstructionsView(ReadingView):
+class InstructionsView(ReadingView[InstructionsInfo]):
     """Paged instructions, with the legend of every glyph and a worked example beside them.
 
     Left shows an earlier page again (the view only; the engine only ever goes forward).
@@ -277,7 +278,7 @@ def performance_table(history: list[dict], threshold: float, ascii_only: bool) -
     return text
 
 
-class PerformanceView(ReadingView):
+class PerformanceView(ReadingView[PerformanceInfo]):
     STEPS = (StepName.PERFORMANCE,)
     KEYS = TextView.KEYS
 
@@ -318,7 +319,7 @@ class PerformanceView(ReadingView):
 AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
 
 
-class AfterTaskView(ReadingView):
+class AfterTaskView(ReadingView[AfterTaskInfo]):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (StepName.AFTER_TASK,)
@@ -382,7 +383,7 @@ class AfterTaskView(ReadingView):
             self.submit(EventType.AFTER_TASK, {"choice": self.choice})
 
 
-class EndedView(StepView):
+class EndedView(StepView[EndedInfo]):
     STEPS = (StepName.ENDED,)
     KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
     TEXTS = {

@@ -16,6 +16,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
+from lfdtui.study.steps import ExplanationInfo, PracticeFeedbackInfo
 from lfdtui.study.vocab import EventType, StepName, PerformanceDefinition
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
@@ -53,7 +54,7 @@ def end_text(trajectory: dict, grid_map, practice: bool = False,
             "step_limit": "it wanders without reaching a goal"}.get(reason, reason)
 
 
-class TrajectoryView(GridStepView):
+class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
     STEPS = (StepName.EXPLANATION, StepName.PRACTICE_FEEDBACK)
     LEGEND = ("preferred", "non_preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
