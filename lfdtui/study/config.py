@@ -94,7 +94,7 @@ VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
 """Names left in the texts for the app to fill from its drawing mode (Unicode or ASCII,
 colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
 
-SUCCESS_MEANINGS = {
+SUCCESS_MEANINGS: dict[str, str] = {
     PerformanceDefinition.T_U:
         "it ends in a goal that you have demonstrated (a goal at least one of your "
         "demonstrations ended in), whichever goal the budget rule asks for from that cell",

@@ -18,12 +18,13 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from textual import events, work
 from textual.app import App
 from textual.binding import Binding
 from textual.widgets import Input
+from textual.timer import Timer
 from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
@@ -31,6 +32,7 @@ from lfdtui.glyphs import glyphs_for
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.safetext import plain
 from lfdtui.study.engine import StudyEngine
+from lfdtui.study.steps import EndedInfo
 from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
@@ -153,7 +155,7 @@ class LfdApp(App):
         self._learning = False                          # the engine's worker is learning
         self._kept_keys: list[events.Key] = []          # typed while a move was processed
         self.quit_done = False
-        self._busy_timer = None
+        self._busy_timer: Timer | None = None
         self._engine_worker: Worker | None = None
         if ascii_only:
             self.add_class("-ascii")
@@ -161,6 +163,7 @@ class LfdApp(App):
     # ------------------------------------------------------------------ basics
     @property
     def engine(self) -> StudyEngine:
+        assert self.session is not None, "no session yet"
         return self.session.engine
 
     @property
@@ -298,10 +301,12 @@ class LfdApp(App):
 
     def _may_learn(self, event_type: str) -> bool:
         """Whether this event may make the robot learn (then it runs in a worker thread)."""
+        assert self.session is not None, "no session yet"
         return self.session.engine.may_learn(event_type)
 
     @work(thread=True, exclusive=True, group="engine", exit_on_error=False)
     def _submit_in_thread(self, event_type: str, data: dict) -> list[dict]:
+        assert self.session is not None, "no session yet"
         return self.session.submit(event_type, data, before_learning=self._before_learning)
 
     def _before_learning(self, records: list[dict]) -> None:
@@ -339,7 +344,7 @@ class LfdApp(App):
         kept, self._kept_keys = self._kept_keys, []
         learned, self._learning = self._learning, False
         if worker.state == WorkerState.SUCCESS:
-            self._after_submit(worker.result)
+            self._after_submit(cast("list[dict]", worker.result))   # _submit_in_thread's
         elif isinstance(worker.error, LfdError):
             self.say(error_text(worker.error), "error")
         elif worker.error is not None:
@@ -367,7 +372,7 @@ class LfdApp(App):
                 except Exception:  # noqa: BLE001 - reported by on_worker_state_changed
                     pass
 
-    def _when_idle(self, callback: Callable[[], None]) -> None:
+    def _when_idle(self, callback: Callable[[], object]) -> None:
         """Run `callback` once no engine event is being processed (never two at once)."""
         async def later() -> None:
             await self.wait_idle()
@@ -378,6 +383,7 @@ class LfdApp(App):
             callback()
 
     def _after_submit(self, records: list[dict]) -> None:
+        assert self.session is not None, "no session yet"
         view = self.study_screen.view
         ended = [r for r in records if r["type"] == EventType.DEMO_END]
         shown_at, self._finished_shown_at = self._finished_shown_at, None
@@ -422,7 +428,8 @@ class LfdApp(App):
 
     def leave(self) -> None:
         """Enter on the end screen: to the completion address (a served tab), else exit."""
-        how = self.session.step.info.how if self.session is not None else None
+        info = self.session.step.info if self.session is not None else None
+        how = info.how if isinstance(info, EndedInfo) else None
         if how == SessionEnd.COMPLETED and self.redirects():
             self.open_url(self.config.completion_url, new_tab=False)
         else:
@@ -430,6 +437,7 @@ class LfdApp(App):
 
     def _show_step(self, records: list[dict]) -> None:
         """Update the current view, or swap in the view of the engine's new step."""
+        assert self.session is not None, "no session yet"
         engine = self.session.engine
         step = engine.step
         scene = Scene(*engine.demo_world(), engine.demo)
@@ -462,10 +470,12 @@ class LfdApp(App):
 
     def resume_command(self) -> str:
         """The command that resumes this session (with its sessions folder and study file)."""
+        assert self.session is not None, "no session yet"
         return resume_command(self.session.participant, self.session.path.parent
                               if self.session.path else self.sessions_dir, self.config.source)
 
     def _quit(self) -> None:
+        assert self.session is not None, "no session yet"
         if self.session.step.name != StepName.ENDED:
             self.session.submit(EventType.QUIT, {})
         self.quit_done = True
@@ -477,11 +487,12 @@ class LfdApp(App):
     # -------------------------------------------------------------- experimenter
     def action_experimenter(self) -> None:
         """ctrl+e: pause / resume, or abort with a reason (each confirmed, each logged)."""
-        if self.session is None or self.session.step.name == StepName.ENDED:
+        session = self.session
+        if session is None or session.step.name == StepName.ENDED:
             return
         if isinstance(self.screen, PausedScreen):
             self.pop_screen()
-            self._when_idle(lambda: self.session.submit(EventType.NOTE, {"text": RESUME_NOTE}))
+            self._when_idle(lambda: session.submit(EventType.NOTE, {"text": RESUME_NOTE}))
             return
         if self.screen is not self.study_screen:
             return
@@ -492,7 +503,7 @@ class LfdApp(App):
         def chosen(choice: str | None) -> None:
             if choice == "pause":
                 def pause() -> None:
-                    self.session.submit(EventType.NOTE, {"text": PAUSE_NOTE})
+                    session.submit(EventType.NOTE, {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
 
                 def sure(yes: bool | None) -> None:
@@ -520,6 +531,7 @@ class LfdApp(App):
         from lfdtui.study.links import LinkStore
         from lfdtui.tui.screens.remote import SecretScreen
 
+        assert self.session is not None, "no session yet"
         folder = self.sessions_dir or (self.session.path.parent if self.session.path else None)
         store = LinkStore(folder) if folder is not None else None
         if store is None or not store.has_experimenter_secret():
@@ -535,6 +547,7 @@ class LfdApp(App):
         self.push_screen(SecretScreen(), typed)
 
     def _abort(self, reason: str) -> None:
+        assert self.session is not None, "no session yet"
         records = self.session.submit(EventType.ABORT, {"reason": reason})
         self._show_step(records)
 
@@ -571,6 +584,7 @@ class ReplayApp(LfdApp):
         self.replay.schedule()
 
     def top_right(self) -> str:
+        assert self.session is not None, "no session yet"
         return f"REPLAY {self.session.participant}"
 
     def global_hints(self) -> list[tuple[str, str]]:
@@ -623,7 +637,7 @@ class ReplayPlayer:
         self.index = 0
         self.paused = False
         self.app: ReplayApp | None = None
-        self._timer = None
+        self._timer: Timer | None = None
 
     def attach(self, app: ReplayApp) -> None:
         self.app = app
@@ -663,6 +677,7 @@ class ReplayPlayer:
     def _feed(self) -> None:
         self._timer = None
         app = self.app
+        assert app is not None, "the replay runs in its app"   # (the app armed the timer)
         if self.done or app.busy:
             return
         event = self.inputs[self.index]
@@ -680,6 +695,7 @@ class ReplayPlayer:
     def step(self) -> None:
         self.paused = True
         self.schedule()
+        assert self.app is not None, "the replay runs in its app"
         if not self.done and not self.app.busy:
             self._feed()
 

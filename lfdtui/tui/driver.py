@@ -35,6 +35,8 @@ from lfdtui.tui.size_bound import bounded
 def terminal_size(default: tuple[int, int] = (80, 24)) -> tuple[int, int]:
     """(columns, rows) of the terminal on stdout, else stdin, else `default`."""
     for stream in (sys.__stdout__, sys.__stdin__):
+        if stream is None:      # (no such stream: a daemon's, say)
+            continue
         try:
             size = os.get_terminal_size(stream.fileno())
         except (AttributeError, ValueError, OSError):
@@ -63,7 +65,7 @@ class BoundedSize:
     """A driver mixin: every resize event (from the size the driver detects or from an
     in-band sequence in the input) is clamped to `max_size()`."""
 
-    def process_message(self, message) -> None:  # type: ignore[no-untyped-def]
+    def process_message(self, message) -> None:
         if isinstance(message, events.Resize):
             message = bounded_resize(message)
         super().process_message(message)  # type: ignore[misc]

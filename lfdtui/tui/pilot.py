@@ -21,6 +21,7 @@ from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
+from lfdtui.study.steps import ItemsInfo
 from lfdtui.study.vocab import INPUT_EVENTS, EventType, StepName
 from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
@@ -193,10 +194,12 @@ async def drive_with_teacher(pilot, app: LfdApp, teacher, max_events: int = 20_0
     for _ in range(max_events):
         if app.session is None or app.session.step.name == StepName.ENDED:
             return
-        event_type, data = teacher.act(app.session.engine)
-        seq = app.session.writer.seq
+        session = app.session
+        assert isinstance(session, Session), "a teacher drives a live session"
+        event_type, data = teacher.act(session.engine)
+        seq = session.writer.seq
         await press_event(pilot, app, event_type, data)
-        if app.session.writer.seq == seq:
+        if session.writer.seq == seq:
             raise AssertionError(f"pressing the keys for {event_type} {data} logged nothing "
                                  f"(step {app.session.step.name})")
     raise AssertionError(f"the session did not end within {max_events} events")
@@ -354,28 +357,34 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
         async with app.run_test(size=size) as pilot:
             await pilot.pause()
             first_screen = time.perf_counter() - started
+            assert app.session is not None, "the app started its session"
             engine = app.session.engine
             # Into the first demonstration the quickest way (events, not timed).
             while app.session.step.name != StepName.DEMONSTRATION:
                 step = engine.step.name
                 if step in (StepName.PRACTICE,):
                     demo = engine.demo
+                    view = app.study_screen.view
+                    assert demo is not None and isinstance(view, DemoView)
                     if demo.start is None:
                         await press_event(pilot, app, "choose_start",
-                                          {"cell": list(app.study_screen.view.cursor)})
+                                          {"cell": list(view.cursor)})
                     else:
                         await press_event(pilot, app, "move", {"action": "right"})
                 elif step == StepName.CONSENT:
                     await press_event(pilot, app, "consent", {"agree": True})
                 elif step == StepName.DEMOGRAPHICS:
-                    items = engine.step.info.items
+                    info = engine.step.info
+                    assert isinstance(info, ItemsInfo)
+                    items = info.items
                     await press_event(pilot, app, "demographics",
                                       {"answers": {i["id"]: 4 for i in items}})
                 else:
                     await press_event(pilot, app, "continue", {})
-            times = []
+            times: list[float] = []
             way = "left"
             while len(times) < moves:
+                assert engine.demo is not None, "in a demonstration"
                 if engine.demo.start is None:
                     await press_key(pilot, app, "enter")
                     continue

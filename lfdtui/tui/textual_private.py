@@ -22,6 +22,7 @@ def key_event(key: str) -> events.Key:
     """The Key event a terminal driver sends for `key` (a key name or one character)."""
     if len(key) == 1 and not key.isalnum():
         key = _character_to_key(key)
+    char: str | None
     try:  # as App._press_keys does it
         char = unicodedata.lookup(_get_unicode_name_from_key(REPLACED_KEYS.get(key, key)))
     except KeyError:

@@ -80,8 +80,9 @@ class Scene:
     budgets: BudgetTable
     demo: DemoState | None = None
 
-ViewText = Union[str, Callable[["StepView"], str]]
-"""A text, or the function of a view that writes it now."""
+ViewText = Union[str, Callable[[Any], str]]
+"""A text, or the function of a view that writes it now (called with the view whose key table
+holds the row: its own class, which a row of the table cannot name)."""
 
 
 @dataclass(frozen=True)

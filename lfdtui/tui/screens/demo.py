@@ -105,6 +105,7 @@ class DemoView(GridStepView[DemoInfo]):
         else:
             text.append(f"Set {info.set}", style="bold")
             text.append(f"{self.host.sep}demonstration {info.demo} of {info.per_set}\n")
+            assert info.valid_total is not None, "a set's demonstration counts the valid ones"
             text.append(f"Valid demonstrations so far: {info.valid_total + valid_now}\n")
         text.append("\n")
         return text

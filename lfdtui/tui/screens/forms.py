@@ -151,7 +151,7 @@ class ScaleFormView(StepView[ItemsInfo]):
             self.missing_asked = missing[0]
             self._select(missing[0])
             return
-        data = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}
+        data: dict[str, object] = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}
         if self.step.name == StepName.SURVEY:
             data["feedback"] = (self.query_one("#feedback", Input).value
                                 if self.feedback_prompt else "")

@@ -23,6 +23,7 @@ class GridStepView(StepView[InfoT]):
         return self.LEGEND
 
     def compose(self) -> ComposeResult:
+        assert self.scene is not None, "a step on the map is shown with its scene"
         with Horizontal():
             with Vertical(id="grid-panel", classes="panel"):
                 yield GridView(self.scene.world.map, self.host.glyphs, id="grid")

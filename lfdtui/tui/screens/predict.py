@@ -58,7 +58,8 @@ class PredictionView(GridStepView[PredictionInfo]):
 
     def refresh_view(self) -> None:
         glyphs = self.host.glyphs
-        cell = tuple(self.step.info.cell)
+        row, col = self.step.info.cell
+        cell = (row, col)
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
@@ -95,7 +96,7 @@ class PredictionView(GridStepView[PredictionInfo]):
             text.append("Your answer: ")
             words = {"preferred": "preferred goal", "non_preferred": "non-preferred goal",
                      "none": "no goal"}
-            text.append(words.get(self.answer, "none yet"), style="bold")
+            text.append(words.get(self.answer or "", "none yet"), style="bold")
         text.append("\n\n")
         if self.answer:
             text.append(f"How certain are you? Press {SCALE_TEXT}:\n", style="bold")

@@ -3,6 +3,8 @@ performance, the after-task choice, debrief, and the end."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
@@ -263,7 +265,7 @@ class InstructionsView(ReadingView[InstructionsInfo]):
 
 
 # --------------------------------------------------------------------- performance
-def performance_table(history: list[dict], threshold: float, ascii_only: bool) -> Text:
+def performance_table(history: Sequence[dict], threshold: float, ascii_only: bool) -> Text:
     """The robot's performance after each set so far, with a bar per set."""
     text = Text()
     text.append(" set  demonstrations  performance\n", style="bold")

@@ -14,6 +14,7 @@ from textual.app import ComposeResult
 from textual.containers import Container
 from textual.css.query import NoMatches
 from textual.screen import Screen
+from textual.timer import Timer
 
 from lfdtui.glyphs import glyphs_for
 from lfdtui.tui.screens.base import StepView
@@ -49,7 +50,7 @@ class StudyScreen(Screen):
         super().__init__()
         self.view: StepView | None = None
         self._spin = 0
-        self._spin_timer = None
+        self._spin_timer: Timer | None = None
         self._busy_text = ""
 
     def compose(self) -> ComposeResult:

@@ -27,7 +27,7 @@ FRAMES_REDUCED = 4
 HOLD_SECONDS = 1.5
 
 
-GOAL_ENDINGS = {
+GOAL_ENDINGS: dict[str, tuple[str, str]] = {
     PerformanceDefinition.T_U: (", a goal you demonstrated", ", which was never demonstrated"),
     PerformanceDefinition.ANY_GOAL: ("", ""),
     PerformanceDefinition.RULE_TARGET: (
@@ -174,22 +174,24 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
     def status_text(self) -> Text:
         glyphs = self.host.glyphs
         text = Text()
-        if self.practice:
+        info = self.step.info
+        if isinstance(info, PracticeFeedbackInfo):     # (self.practice)
             text.append(" PRACTICE FEEDBACK ", style="bold reverse")
             text.append(" not your robot\n", style="bold")
-            text.append(self.step.info.label or "From a pre-defined robot, not from your "
+            text.append(info.label or "From a pre-defined robot, not from your "
                         "teaching.")
             text.append("\n\n")
         else:
-            final = self.step.info.final
+            final = info.final
             text.append("What your robot learnt" + ("" if final else
-                                                    f" after set {self.step.info.set}"),
+                                                    f" after set {info.set}"),
                         style="bold")
             text.append("\n\n")
         if not self.trajectories:
             text.append("There are no example trajectories to show.\n")
             return text
         trajectory = self.current
+        assert trajectory is not None
         text.append(f"Trajectory {self.index + 1} of {len(self.trajectories)}\n", style="bold")
         if trajectory["successful"]:
             text.append("SUCCESSFUL", style=PALETTE["path-ok"])
@@ -216,8 +218,8 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
     def do_next(self, key: str) -> None:
         if self.index + 1 < len(self.trajectories):
             self._show(self.index + 1)
-        elif self._next_unseen() is not None:
-            self._show(self._next_unseen())
+        elif (unseen := self._next_unseen()) is not None:
+            self._show(unseen)
 
     def do_previous(self, key: str) -> None:
         if self.index > 0:

@@ -16,6 +16,8 @@ focus cell (robot, cursor, highlighted cell) in view with a margin.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from rich.segment import Segment
 from rich.style import Style
 from textual.strip import Strip
@@ -25,6 +27,12 @@ from lfdtui.glyphs import ASCII, KIND_ROLE, PALETTE, ROLES, TILE_BACKGROUND, UNI
 from lfdtui.world.grid import GridMap, direction
 
 Cell = tuple[int, int]
+
+
+def as_cell(cell: Sequence[int]) -> Cell:
+    """A cell as a (row, col) tuple (from a logged ``[row, col]`` list, say)."""
+    row, col = cell
+    return (row, col)
 __all__ = ["ASCII", "PALETTE", "ROLES", "UNICODE", "Glyphs", "GridView", "cell_kind"]
 """(The glyphs and the palette are re-exported from `lfdtui.glyphs`, their home.)"""
 
@@ -32,7 +40,7 @@ __all__ = ["ASCII", "PALETTE", "ROLES", "UNICODE", "Glyphs", "GridView", "cell_k
 def cell_kind(grid_map: GridMap, cell: Cell) -> str:
     """'wall', 'free', 'preferred' or 'non_preferred' (through GridMap's public methods)."""
     try:
-        state = grid_map.state(tuple(cell))
+        state = grid_map.state(as_cell(cell))
     except ValueError:
         return "wall"
     return grid_map.kind(state)
@@ -44,7 +52,7 @@ def trail_marks(cells: list[Cell], glyphs: Glyphs, role: str) -> dict[Cell, tupl
     for a, b in zip(cells, cells[1:]):
         way = direction(a, b)
         if way is not None:
-            marks[tuple(a)] = (glyphs.arrow(way), role)
+            marks[as_cell(a)] = (glyphs.arrow(way), role)
     return marks
 
 
@@ -93,8 +101,8 @@ class GridView(Widget):
 
     def show(self, marks: dict[Cell, tuple[str, str]], focus: Cell | None = None) -> None:
         """Replace the marks ({cell: (glyph, role)}) and the cell to keep in view; redraw."""
-        self.marks = {tuple(cell): mark for cell, mark in marks.items()}
-        self.focus_cell = tuple(focus) if focus is not None else None
+        self.marks = {as_cell(cell): mark for cell, mark in marks.items()}
+        self.focus_cell = as_cell(focus) if focus is not None else None
         self.refresh()
 
     def cell_at(self, cell: Cell) -> tuple[str, str]:

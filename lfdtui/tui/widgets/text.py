@@ -39,8 +39,9 @@ class Scroll(VerticalScroll, can_focus=False):
 
     def on_mount(self) -> None:
         if getattr(self.app, "ascii_only", False):
-            self.vertical_scrollbar.renderer = AsciiScrollBarRender
-            self.horizontal_scrollbar.renderer = AsciiScrollBarRender
+            # This view's scrollbars only (`ScrollBar.renderer` is a class variable: everyone's)
+            vars(self.vertical_scrollbar)["renderer"] = AsciiScrollBarRender
+            vars(self.horizontal_scrollbar)["renderer"] = AsciiScrollBarRender
 
     class Moved(Message):
         """The rows in view (or the content) changed: the key bar may need updating."""
