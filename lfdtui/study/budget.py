@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -118,7 +119,7 @@ class BudgetTable:
         d_p, d_n = self.distance_preferred, self.distance_non_preferred
         return (d_p >= 0) & ((d_p <= self.rule.preferred_reach) | (d_n < 0))
 
-    def _set(self, states: np.ndarray, moves, preferred: bool) -> None:
+    def _set(self, states: np.ndarray | np.integer[Any], moves: int, preferred: bool) -> None:
         self.moves[states] = moves
         self.targets_preferred[states] = preferred
 
@@ -134,7 +135,7 @@ class BudgetTable:
 
     def _target_distance(self) -> None:
         near, d_p, d_n = self._near(), self.distance_preferred, self.distance_non_preferred
-        capped = []
+        capped: list[np.integer[Any]] = []
         for s in np.flatnonzero(~self.world.is_goal):
             if near[s]:
                 self._set(s, _moves(self.rule, int(d_p[s])), True)
@@ -145,9 +146,9 @@ class BudgetTable:
                 capped.append(s)
             self._set(s, moves, 0 <= d_p[s] <= moves)
         if capped and self.rule.min_chance > 0:
-            capped = np.array(capped)
-            chance = chance_within(self.world, self.goal_masks[NON_PREFERRED], self._only(capped))
-            too_tight = capped[chance[capped] < self.rule.min_chance]
+            states = np.array(capped)
+            chance = chance_within(self.world, self.goal_masks[NON_PREFERRED], self._only(states))
+            too_tight = states[chance[states] < self.rule.min_chance]
             for s in too_tight:
                 self._set(s, _moves(self.rule, int(d_p[s])), True)
 
@@ -171,7 +172,8 @@ class BudgetTable:
     def below_floor(self) -> np.ndarray:
         """Start states whose chance is below the rule's ``min_chance``."""
         starts = self.world.start_states
-        return starts[self.chance[starts] < self.rule.min_chance]
+        below: np.ndarray = starts[self.chance[starts] < self.rule.min_chance]
+        return below
 
     def for_start(self, start: int) -> Budget:
         """The budget of a demonstration starting in state `start` (not a goal)."""

@@ -21,20 +21,22 @@ from __future__ import annotations
 
 import dataclasses
 import operator
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from lfdtui.explain import OUTCOMES, summarise_rollouts
+from lfdtui.explain import OUTCOMES, RolloutSummary, summarise_rollouts
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINERS
 from lfdtui.explain.sampling import sample_from_summary
-from lfdtui.learn import LEARNER_SPECS, make_learner
+from lfdtui.learn import LEARNER_SPECS, LearnResult, make_learner
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import StudyConfig
+from lfdtui.study.config import BudgetRule, StudyConfig, SurveyItem
 from lfdtui.study.inputs import (Abort, AfterTask, Consent, InvalidEvent, Move, PredictAction,
                                  PredictGoal, Resumed)
+from lfdtui.study.log import SessionLog
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
@@ -50,6 +52,10 @@ from lfdtui.world.demos import Demonstration
 GOAL_ANSWERS: tuple[GoalAnswer, ...] = tuple(GoalAnswer)
 CERTAINTY = SCALE
 SEED_STREAMS = {"move": 1, "predictions": 2, "explain": 3, "practice": 4}
+EventData = dict[str, Any]
+"""An input event's data, as the app, a teacher or a log gives it (checked by its handler)."""
+Records = list[tuple[str, dict[str, Any]]]
+"""The (type, data) records an event makes, to log in order."""
 
 
 def stream_rng(seed: int, stream: str, index: int) -> np.random.Generator:
@@ -125,14 +131,14 @@ class StudyEngine:
         self.moves_drawn = 0
         self.valid_demos: list[Demonstration] = []
         self.sets_done = 0
-        self.history: list[dict] = []      # one learning summary per set
+        self.history: list[dict[str, Any]] = []      # one learning summary per set
         self.policy: np.ndarray | None = None
         self.outcome: np.ndarray | None = None  # (S,) OUTCOMES index per state, -1 on goals
         self.demo: DemoState | None = None
         self.predictions: list[int] = []   # states of the prediction sub-task in progress
         self.prediction_index = 0
         self.prediction_phase: PredictionPhase | None = None
-        self.explanations: list[dict] = []
+        self.explanations: list[dict[str, Any]] = []
         self.terminals: frozenset[int] = frozenset()  # T_u of the last learning
         self.instruction_page = 0
         self.task_ended = False
@@ -155,7 +161,7 @@ class StudyEngine:
                 and (len(self.valid_demos) + 1) % self.config.demos_per_set == 0)
 
     # ----------------------------------------------------------------- the one entry point
-    def handle(self, event_type: str, data: dict | None = None) -> list[tuple[str, dict]]:
+    def handle(self, event_type: str, data: EventData | None = None) -> Records:
         """Apply one input event; return the (type, data) records to log, in order.
 
         The first record is the event itself (with derived fields added); a change of step
@@ -171,19 +177,19 @@ class StudyEngine:
         """True between a `handle_input` that completed a set and its `finish_learning`."""
         return self._learning_pending
 
-    def finish_learning(self) -> list[tuple[str, dict]]:
+    def finish_learning(self) -> Records:
         """The slow part of an event that completed a set: learn, then the ``learned`` and
         ``step`` records ([] when nothing is pending). A session logs the records of
         `handle_input` first, so a kill while the robot learns loses no input."""
         if not self._learning_pending:
             return []
         self._learning_pending = False
-        records: list[tuple[str, dict]] = []
+        records: Records = []
         self._learn(records)
         records.append((EventType.STEP, self.step.logged()))
         return records
 
-    def handle_input(self, event_type: str, data: dict | None = None) -> list[tuple[str, dict]]:
+    def handle_input(self, event_type: str, data: EventData | None = None) -> Records:
         """`handle` up to, not including, any learning the event causes (then
         `learning_pending` is True and `finish_learning` must follow)."""
         if self._learning_pending:
@@ -194,8 +200,9 @@ class StudyEngine:
             expected = ", ".join(sorted(FLOW[self.step.name].events)) or "nothing (the session has ended)"
             raise InvalidEvent(f"{event_type!r} is not valid during step {self.step.name!r}",
                                hint=f"expected: {expected}")
-        handler = ANYTIME_HANDLERS.get(event_type) or FLOW[self.step.name].events[event_type]
-        records: list[tuple[str, dict]] = []
+        kind = EventType(event_type)        # (one of `expects`)
+        handler = ANYTIME_HANDLERS.get(kind) or FLOW[self.step.name].events[kind]
+        records: Records = []
         before = self.step
         handler(self, data, records)
         if self.step is not before and self.step.name != StepName.ENDED:
@@ -203,32 +210,33 @@ class StudyEngine:
         return records
 
     # ------------------------------------------------------------------------ anytime
-    def _on_abort(self, data, records):
+    def _on_abort(self, data: EventData, records: Records) -> None:
         records.append((EventType.ABORT, {"reason": Abort.of(data).reason}))
         self._end(SessionEnd.ABORTED, records)
 
-    def _on_quit(self, data, records):
+    def _on_quit(self, data: EventData, records: Records) -> None:
         records.append((EventType.QUIT, {}))
         self._step_before_quit = self.step
         self._end(SessionEnd.QUIT, records)
 
-    def _on_resumed(self, data, records):
+    def _on_resumed(self, data: EventData, records: Records) -> None:
         records.append((EventType.RESUMED, Resumed.of(data).logged()))
         if self.step.name == StepName.ENDED:
+            assert self._step_before_quit is not None, "only a quit session resumes"
             self.step, self._step_before_quit = self._step_before_quit, None
             self.end_reason = None
 
-    def _on_note(self, data, records):
+    def _on_note(self, data: EventData, records: Records) -> None:
         records.append((EventType.NOTE, {"text": str(data.get("text", ""))}))
 
-    def _end(self, how: SessionEnd, records):
+    def _end(self, how: SessionEnd, records: Records) -> None:
         self.end_reason = how
         records.append((EventType.END, {"how": how, "sets": self.sets_done,
                                         "valid_demonstrations": len(self.valid_demos)}))
         self.step = Step(StepName.ENDED, EndedInfo(how))
 
     # ------------------------------------------------------------------ the preamble
-    def _on_continue(self, data, records):
+    def _on_continue(self, data: EventData, records: Records) -> None:
         records.append((EventType.CONTINUE, {"step": self.step.name, **_shown_in_full(data)}))
         match self.step.name:
             case StepName.STATEMENT:
@@ -247,7 +255,7 @@ class StudyEngine:
             case StepName.DEBRIEF:
                 self._end(SessionEnd.COMPLETED, records)
 
-    def _on_consent(self, data, records):
+    def _on_consent(self, data: EventData, records: Records) -> None:
         agree = Consent.of(data).agree
         records.append((EventType.CONSENT, {"agree": agree, **_shown_in_full(data)}))
         if agree:
@@ -255,13 +263,13 @@ class StudyEngine:
         else:
             self._end(SessionEnd.DECLINED, records)
 
-    def _on_demographics(self, data, records):
+    def _on_demographics(self, data: EventData, records: Records) -> None:
         answers = _check_scale_answers(data.get("answers"), self.config.texts.demographics)
         records.append((EventType.DEMOGRAPHICS, {"answers": answers}))
         self.instruction_page = 0
         self._go_instructions()
 
-    def _go_instructions(self):
+    def _go_instructions(self) -> None:
         pages = self.config.texts.instructions
         if self.instruction_page < len(pages):
             self.step = Step(StepName.INSTRUCTIONS, InstructionsInfo(
@@ -270,16 +278,17 @@ class StudyEngine:
             self._start_demo(practice=True, number=1)
 
     # --------------------------------------------------------------- demonstrations
-    def _start_set(self, transition: str = ""):
+    def _start_set(self, transition: str = "") -> None:
         """A new demonstration set; `transition` is a line for the view to show as it begins."""
         self._start_demo(practice=False, number=1, transition=transition)
 
-    def _start_demo(self, practice: bool, number: int, transition: str = ""):
+    def _start_demo(self, practice: bool, number: int, transition: str = "") -> None:
         self.demo = DemoState(number=number)
         self.step = Step(StepName.PRACTICE if practice else StepName.DEMONSTRATION,
                          self._demo_info(practice, transition))
 
     def _demo_info(self, practice: bool, transition: str) -> DemoInfo:
+        assert self.demo is not None
         if practice:
             return DemoInfo(practice, self.demo.number, transition=transition)
         per_set = self.config.demos_per_set
@@ -294,8 +303,9 @@ class StudyEngine:
             return self.practice_world, self.practice_budgets
         return self.world, self.budgets
 
-    def _on_choose_start(self, data, records):
+    def _on_choose_start(self, data: EventData, records: Records) -> None:
         world, budgets = self.demo_world()
+        assert self.demo is not None, "the step is a demonstration"
         if self.demo.start is not None:
             raise InvalidEvent("the start is already chosen", hint="move, or restart the demonstration")
         state = _cell_state(world, data.get("cell"), "cell")
@@ -311,8 +321,9 @@ class StudyEngine:
             "distance_non_preferred": budget.distance_non_preferred}))
         self.demo.budget = budget
 
-    def _on_move(self, data, records):
+    def _on_move(self, data: EventData, records: Records) -> None:
         world, _ = self.demo_world()
+        assert self.demo is not None, "the step is a demonstration"
         if self.demo.start is None:
             raise InvalidEvent("choose a start cell first")
         action_name = Move.of(data).action
@@ -320,6 +331,7 @@ class StudyEngine:
         u = stream_uniform(self.seed, "move", self.moves_drawn)
         self.moves_drawn += 1
         before = self.demo.position
+        assert before is not None and self.demo.budget is not None   # (the start is chosen)
         actual, after = world.outcome(before, action, u)
         self.demo.actions.append(action)
         self.demo.states.append(after)
@@ -334,18 +346,21 @@ class StudyEngine:
         elif self.demo.moves_used >= self.demo.budget.moves:
             self._finish_demo(False, DemoEndReason.BUDGET, records)
 
-    def _on_restart_demo(self, data, records):
+    def _on_restart_demo(self, data: EventData, records: Records) -> None:
         records.append((EventType.RESTART_DEMO, {}))
+        assert self.demo is not None, "the step is a demonstration"
         if self.demo.start is not None:
             self._finish_demo(False, DemoEndReason.ABANDONED, records)
 
-    def _on_interrupt_demo(self, data, records):
+    def _on_interrupt_demo(self, data: EventData, records: Records) -> None:
         records.append((EventType.INTERRUPT_DEMO, {}))
+        assert self.demo is not None, "the step is a demonstration"
         if self.demo.start is not None:
             self._finish_demo(False, DemoEndReason.INTERRUPTED, records)
 
-    def _finish_demo(self, valid: bool, reason: DemoEndReason, records):
+    def _finish_demo(self, valid: bool, reason: DemoEndReason, records: Records) -> None:
         world, _ = self.demo_world()
+        assert self.demo is not None and self.demo.budget is not None   # (started)
         practice = self.step.name == StepName.PRACTICE
         demo = Demonstration(tuple(self.demo.states), tuple(self.demo.actions))
         record = {"practice": practice, "valid": valid, "reason": reason,
@@ -372,7 +387,7 @@ class StudyEngine:
         # one step record for the fresh attempt (appending one here too logged it twice).
         self._start_demo(practice=False, number=next_number)
 
-    def _go_practice_feedback(self, records):
+    def _go_practice_feedback(self, records: Records) -> None:
         world = self.practice_world
         policy = practice_policy(world, self.config.practice.policy)
         terminals = frozenset(int(g) for g in world.map.goals)
@@ -387,7 +402,7 @@ class StudyEngine:
             performance=summary.performance))
 
     # ------------------------------------------------------------------- learning
-    def _learn(self, records):
+    def _learn(self, records: Records) -> None:
         if self.warm_start and self.reward is not None:
             result = self.learner.fit(self.world, self.valid_demos, initial_reward=self.reward)
         else:
@@ -432,7 +447,8 @@ class StudyEngine:
             threshold_reached=reached, min_sets=self.config.min_sets,
             performance_definition=definition))
 
-    def _explain(self, policy, summary, masks, terminals) -> list[dict]:
+    def _explain(self, policy: np.ndarray, summary: RolloutSummary, masks: dict[str, np.ndarray],
+                 terminals: frozenset[int]) -> list[dict[str, Any]]:
         """The explainer's trajectories, successful as the configured performance definition
         says (T_u: as `lfdtui.explain` labels them)."""
         definition = self.config.performance
@@ -442,19 +458,19 @@ class StudyEngine:
             self.seed, lambda rollouts: success_masks(rollouts, self.budgets)[definition])
         return [t.to_json(self.world) for t in sample]
 
-    def _go_explanation(self):
+    def _go_explanation(self) -> None:
         self.step = Step(StepName.EXPLANATION, ExplanationInfo(
             self.sets_done, tuple(self.explanations),
             final=self.prediction_phase == PredictionPhase.FINAL_DONE))
 
-    def _after_set(self):
+    def _after_set(self) -> None:
         """After a set's performance (and EF explanation): initial predictions once, then decide."""
         if self.sets_done == 1 and self.prediction_phase is None:
             self._start_predictions(PredictionPhase.INITIAL)
         else:
             self._decide_next()
 
-    def _decide_next(self, transition: str = ""):
+    def _decide_next(self, transition: str = "") -> None:
         """Next set while the task runs; once it has ended, the choice (or, at max sets, the end)."""
         if not self.task_ended:
             self._start_set(transition)
@@ -464,7 +480,7 @@ class StudyEngine:
         else:
             self._start_predictions(PredictionPhase.FINAL)
 
-    def _on_after_task(self, data, records):
+    def _on_after_task(self, data: EventData, records: Records) -> None:
         choice = AfterTask.of(data).choice
         records.append((EventType.AFTER_TASK, {"choice": choice, "set": self.sets_done}))
         if choice == AfterTaskChoice.CONTINUE:
@@ -473,11 +489,11 @@ class StudyEngine:
             self._start_predictions(PredictionPhase.FINAL)
 
     # ----------------------------------------------------------------- predictions
-    def _start_predictions(self, phase: PredictionPhase):
+    def _start_predictions(self, phase: PredictionPhase) -> None:
         self.prediction_phase = phase
         self._draw_predictions("action")
 
-    def _draw_predictions(self, kind: str):
+    def _draw_predictions(self, kind: str) -> None:
         """The cells of a prediction sub-task, by ``[protocol] prediction_cells``:
         ``independent`` draws afresh for each phase; ``same`` repeats the initial phase's
         draw in the final phase (the same stream index, so the same cells); ``stratified``
@@ -485,19 +501,22 @@ class StudyEngine:
         non-preferred, none), then the rest at random, in a random order."""
         n = self.config.action_predictions if kind == "action" else self.config.goal_predictions
         mode = self.config.prediction_cells
+        assert self.prediction_phase is not None, "a prediction phase has begun"
         phase_offset = (0 if mode == "same" else
                         {PredictionPhase.INITIAL: 0, PredictionPhase.FINAL: 2}[self.prediction_phase])
         rng = stream_rng(self.seed, "predictions", phase_offset + (0 if kind == "action" else 1))
         starts = self.world.start_states
         n = min(n, len(starts))
         if mode == "stratified" and kind == "goal":
+            assert self.outcome is not None, "(after learning)"
             self.predictions = _stratified_draw(rng, starts, self.outcome[starts], n)
         else:
             self.predictions = [int(s) for s in rng.choice(starts, size=n, replace=False)]
         self.prediction_index = 0
         self._go_prediction(kind)
 
-    def _go_prediction(self, kind: str):
+    def _go_prediction(self, kind: str) -> None:
+        assert self.prediction_phase is not None, "a prediction phase has begun"
         state = self.predictions[self.prediction_index]
         name = StepName.ACTION_PREDICTION if kind == "action" else StepName.GOAL_PREDICTION
         self.step = Step(name, PredictionInfo(
@@ -505,8 +524,9 @@ class StudyEngine:
             list(self.world.map.cell(state)),
             tuple(list(self.world.map.cell(s)) for s in self.predictions)))
 
-    def _prediction_answer(self, data, kind: str, records):
+    def _prediction_answer(self, data: EventData, kind: str, records: Records) -> None:
         state = self.predictions[self.prediction_index]
+        assert self.policy is not None and self.outcome is not None, "(after learning)"
         if kind == "action":
             prediction = PredictAction.of(data)
             answer, certainty = prediction.action, prediction.certainty
@@ -535,17 +555,17 @@ class StudyEngine:
             else:
                 self._go_survey()
 
-    def _on_predict_action(self, data, records):
+    def _on_predict_action(self, data: EventData, records: Records) -> None:
         self._prediction_answer(data, "action", records)
 
-    def _on_predict_goal(self, data, records):
+    def _on_predict_goal(self, data: EventData, records: Records) -> None:
         self._prediction_answer(data, "goal", records)
 
     # ------------------------------------------------------------- survey, debrief
-    def _go_survey(self):
+    def _go_survey(self) -> None:
         self.step = Step(StepName.SURVEY, ItemsInfo(_items(self.config.texts.survey)))
 
-    def _on_survey(self, data, records):
+    def _on_survey(self, data: EventData, records: Records) -> None:
         answers = _check_scale_answers(data.get("answers"), self.config.texts.survey)
         feedback = data.get("feedback", "")
         if not isinstance(feedback, str):
@@ -559,7 +579,7 @@ class StudyEngine:
 
 @lru_cache(maxsize=8)
 def world_and_budgets(map_text: str | None, map_name: str, slip: float,
-                      budget) -> tuple[GridWorld, BudgetTable]:
+                      budget: BudgetRule) -> tuple[GridWorld, BudgetTable]:
     """The grid world of a map (its logged text, else the named map) and its budget table,
     built once per process for each map: many sessions in one worker share them (both are
     read-only once built)."""
@@ -568,14 +588,14 @@ def world_and_budgets(map_text: str | None, map_name: str, slip: float,
     return world, BudgetTable(world, budget)
 
 
-def completion_of(config: StudyConfig) -> dict:
+def completion_of(config: StudyConfig) -> dict[str, str]:
     """The study's ``[completion]`` as logged: ``{"code": ..., "redirect_url": ...}`` with
     only the keys it sets ({} when it sets none)."""
     out = {"code": config.completion_code, "redirect_url": config.completion_url}
     return {key: value for key, value in out.items() if value}
 
 
-def _shown_in_full(data: dict) -> dict:
+def _shown_in_full(data: EventData) -> dict[str, bool]:
     """The view's report that every line of the step's text was on screen (schema 2): logged
     as given when it is a boolean; events without it (simulated teachers, schema-1 logs) log
     nothing."""
@@ -587,7 +607,7 @@ def _shown_in_full(data: dict) -> dict:
     return {"shown_in_full": shown}
 
 
-def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None) -> dict:
+def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None) -> dict[str, Any]:
     """The learner's settings, plus the study's ``world.discount`` when the learner plans with
     a discount (MaxEnt IRL does; behavioural cloning has none). Without this the configured
     discount was silently ignored and the learner's own default (0.9) used. A log of an
@@ -618,7 +638,7 @@ def _stratified_draw(rng: np.random.Generator, starts: np.ndarray, answers: np.n
     return [chosen[i] for i in rng.permutation(len(chosen))]
 
 
-def learner_transparency(result) -> dict:
+def learner_transparency(result: LearnResult) -> dict[str, Any]:
     """What a ``learned`` record says about the fit itself: the effective settings, whether
     the optimiser converged, its final objective and largest gradient component (None for a
     learner without an optimiser, e.g. behavioural cloning)."""
@@ -641,12 +661,12 @@ def _grid(world: GridWorld, values: dict[int, Any]) -> list[list[Any]]:
     return out
 
 
-def _items(items) -> tuple[dict, ...]:
+def _items(items: Iterable[SurveyItem]) -> tuple[dict[str, Any], ...]:
     return tuple({"id": i.id, "text": i.text, "low": i.low, "high": i.high, "reverse": i.reverse}
                  for i in items)
 
 
-def _check_scale_answers(answers, items) -> dict:
+def _check_scale_answers(answers: object, items: Sequence[SurveyItem]) -> dict[str, int]:
     if not isinstance(answers, dict):
         raise InvalidEvent(f"'answers' must map each item id to a rating {SCALE_TEXT}")
     ids = [i.id for i in items]
@@ -663,7 +683,7 @@ def _check_scale_answers(answers, items) -> dict:
     return {k: answers[k] for k in ids}
 
 
-def _cell_state(world: GridWorld, cell, key: str) -> int:
+def _cell_state(world: GridWorld, cell: object, key: str) -> int:
     if (not isinstance(cell, (list, tuple)) or len(cell) != 2
             or not all(isinstance(v, int) and not isinstance(v, bool) for v in cell)):
         raise InvalidEvent(f"{key!r} must be a [row, col] pair")
@@ -673,7 +693,7 @@ def _cell_state(world: GridWorld, cell, key: str) -> int:
         raise InvalidEvent(str(exc)) from None
 
 
-Handler = Callable[["StudyEngine", dict, list], None]
+Handler = Callable[["StudyEngine", EventData, Records], None]
 """An event's handler: (engine, event data, records to append to)."""
 
 
@@ -733,13 +753,14 @@ STEP_EVENTS: dict[StepName, frozenset[EventType]] = {
 """Per step, the input events it accepts (read from `FLOW`)."""
 
 
-def check_protocol(log) -> list[str]:
+def check_protocol(log: SessionLog) -> list[str]:
     """Order problems in a parsed session log: steps out of order, inputs in the wrong step.
 
     Cheap (no learning is recomputed); `lfdtui replay --verify` checks everything else.
     """
     problems = []
-    current, ended, resuming = None, None, False
+    current: StepName | None = None
+    ended, resuming = None, False
     for index, event in enumerate(log.events):
         kind, where = event.get("type"), f"line {log.line_of(index)}"
         if ended and kind != EventType.RESUMED:
@@ -755,7 +776,7 @@ def check_protocol(log) -> list[str]:
                     problems.append(f"{where}: the first step is {name!r}, not {StepName.STATEMENT!r}")
             elif name not in FLOW[current].next and not (resuming and name == current):
                 problems.append(f"{where}: step {name!r} cannot follow {current!r}")
-            current, resuming = name, False
+            current, resuming = StepName(name), False
         elif kind == EventType.END:
             ended = event.get("how")
         elif kind == EventType.RESUMED:

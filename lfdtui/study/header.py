@@ -25,7 +25,7 @@ class LogHeader:
 
     participant: str
     study_name: str
-    study: dict
+    study: dict[str, Any]
     study_sha256: str
     map_text: str
     map_sha256: str
@@ -33,10 +33,10 @@ class LogHeader:
     condition: str
     terminal_size: list[int] | None
     started_utc: str
-    versions: dict
+    versions: dict[str, Any]
     extra: Mapping[str, Any] = field(default_factory=dict)
 
-    def fields(self) -> dict:
+    def fields(self) -> dict[str, Any]:
         """The header's keys as a log writes them (without the line's own keys)."""
         core = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "extra"}
         clash = [key for key in self.extra if key in core or key in ("type", "schema")]
@@ -50,8 +50,9 @@ class LogHeader:
         header without ``terminal_size`` had none to log)."""
         names = [f.name for f in fields(cls) if f.name != "extra"]
         extra = {k: v for k, v in record.items() if k not in names and k not in LINE_KEYS}
-        return cls(**{name: record[name] if name != "terminal_size" else record.get(name)
-                      for name in names}, extra=extra)
+        values: dict[str, Any] = {name: record[name] if name != "terminal_size"
+                                  else record.get(name) for name in names}
+        return cls(**values, extra=extra)
 
     @property
     def practice_map_text(self) -> str | None:
@@ -66,4 +67,5 @@ class LogHeader:
     @property
     def explainer(self) -> str:
         """The explainer whose trajectories the explanations showed."""
-        return self.extra.get("explainer", DEFAULT_EXPLAINER)
+        explainer: str = self.extra.get("explainer", DEFAULT_EXPLAINER)
+        return explainer

@@ -7,7 +7,7 @@ The engine reads every input through these, so what an event may carry is writte
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeGuard
 
 from lfdtui.errors import LfdError
 from lfdtui.study.vocab import SCALE, SCALE_WORDS, AfterTaskChoice, GoalAnswer
@@ -18,17 +18,17 @@ class InvalidEvent(LfdError):
     """An event that is not valid in the current step, or malformed for it."""
 
 
-def _is_whole(value: Any) -> bool:
+def _is_whole(value: Any) -> TypeGuard[int]:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
 def _action(value: Any) -> str:
     if value not in ACTIONS:
         raise InvalidEvent(f"unknown action {value!r}", hint="one of " + ", ".join(ACTIONS))
-    return value
+    return str(value)
 
 
-def _certainty(data: dict) -> int:
+def _certainty(data: dict[str, Any]) -> int:
     certainty = data.get("certainty")
     if not _is_whole(certainty) or certainty not in SCALE:
         raise InvalidEvent(f"certainty must be an integer from {SCALE_WORDS}")
@@ -42,7 +42,7 @@ class Abort:
     reason: str
 
     @classmethod
-    def of(cls, data: dict) -> "Abort":
+    def of(cls, data: dict[str, Any]) -> "Abort":
         reason = str(data.get("reason", "")).strip()
         if not reason:
             raise InvalidEvent("an abort needs a reason", hint='{"reason": "..."}')
@@ -55,17 +55,17 @@ class Resumed:
     plays the rest (an object with a ``name``; None: the participant goes on)."""
 
     after_seq: Any
-    teacher: dict | None = None
+    teacher: dict[str, Any] | None = None
 
     @classmethod
-    def of(cls, data: dict) -> "Resumed":
+    def of(cls, data: dict[str, Any]) -> "Resumed":
         teacher = data.get("teacher")
         if "teacher" in data and (not isinstance(teacher, dict)
                                   or not isinstance(teacher.get("name"), str)):
             raise InvalidEvent("'teacher' must be an object with a 'name'")
         return cls(data.get("after_seq"), teacher if "teacher" in data else None)
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"after_seq": self.after_seq,
                 **({"teacher": self.teacher} if self.teacher is not None else {})}
 
@@ -77,7 +77,7 @@ class Consent:
     agree: bool
 
     @classmethod
-    def of(cls, data: dict) -> "Consent":
+    def of(cls, data: dict[str, Any]) -> "Consent":
         agree = data.get("agree")
         if not isinstance(agree, bool):
             raise InvalidEvent("consent needs 'agree': true or false")
@@ -91,7 +91,7 @@ class Move:
     action: str
 
     @classmethod
-    def of(cls, data: dict) -> "Move":
+    def of(cls, data: dict[str, Any]) -> "Move":
         return cls(_action(data.get("action")))
 
 
@@ -103,7 +103,7 @@ class PredictAction:
     certainty: int
 
     @classmethod
-    def of(cls, data: dict) -> "PredictAction":
+    def of(cls, data: dict[str, Any]) -> "PredictAction":
         certainty = _certainty(data)
         return cls(_action(data.get("action")), certainty)
 
@@ -116,7 +116,7 @@ class PredictGoal:
     certainty: int
 
     @classmethod
-    def of(cls, data: dict) -> "PredictGoal":
+    def of(cls, data: dict[str, Any]) -> "PredictGoal":
         certainty = _certainty(data)
         goal = data.get("goal")
         if goal not in tuple(GoalAnswer):
@@ -132,7 +132,7 @@ class AfterTask:
     choice: AfterTaskChoice
 
     @classmethod
-    def of(cls, data: dict) -> "AfterTask":
+    def of(cls, data: dict[str, Any]) -> "AfterTask":
         choice = data.get("choice")
         if choice not in tuple(AfterTaskChoice):
             raise InvalidEvent("after_task needs 'choice': 'continue' or 'finish'")

@@ -14,13 +14,15 @@ drives the threshold, is shown, and decides which explanatory trajectories are s
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from lfdtui.explain import OUTCOMES, RolloutSummary, summarise_rollouts
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS
-from lfdtui.world.dynamics import GridWorld
 from lfdtui.study.vocab import PerformanceDefinition
+from lfdtui.world.dynamics import GridWorld
 
 
 def success_masks(summary: RolloutSummary, budgets: BudgetTable) -> dict[str, np.ndarray]:
@@ -38,7 +40,7 @@ def rates(masks: dict[str, np.ndarray]) -> dict[str, float]:
             for name in PERFORMANCE_DEFINITIONS}
 
 
-def policy_performances(world: GridWorld, policy: np.ndarray, terminals, budgets: BudgetTable
-                        ) -> dict[str, float]:
+def policy_performances(world: GridWorld, policy: np.ndarray, terminals: Iterable[int],
+                        budgets: BudgetTable) -> dict[str, float]:
     """All three performances of `policy` (S,) with T_u = `terminals` (state indices)."""
     return rates(success_masks(summarise_rollouts(world, policy, frozenset(terminals)), budgets))

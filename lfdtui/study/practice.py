@@ -19,4 +19,5 @@ def practice_policy(world: GridWorld, name: str) -> np.ndarray:
         raise ValueError(f"unknown practice policy {name!r}; choose one of {', '.join(PRACTICE_POLICIES)}")
     distance = world.distances_to(list(world.map.goals)).astype(float)
     distance[distance < 0] = np.inf
-    return np.argmin(distance[world.next_state], axis=1)
+    policy: np.ndarray = np.argmin(distance[world.next_state], axis=1)
+    return policy

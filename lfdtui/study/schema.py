@@ -12,6 +12,8 @@ only module that reads a record's ``schema`` number.
 from __future__ import annotations
 
 import copy
+import os
+from typing import Any
 
 from lfdtui.study.vocab import EventType, PerformanceDefinition
 
@@ -33,7 +35,7 @@ SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
                 "objective", "gradient_norm"),
 }
 """Keys of event records that schema 2 added (a schema-1 log has none of them)."""
-SCHEMA3_LEARNER: dict[str, dict] = {"maxent": {"precondition": False, "kernel": "numpy"}}
+SCHEMA3_LEARNER: dict[str, dict[str, Any]] = {"maxent": {"precondition": False, "kernel": "numpy"}}
 """Learner settings that schema 3 logs, with the values every older log was fitted with (a
 replay of an older log uses them; its learned records do not name them)."""
 
@@ -46,12 +48,13 @@ class SchemaVersionError(ValueError):
         self.message, self.hint = message, hint
 
 
-def schema_of(header: dict) -> int:
+def schema_of(header: dict[str, Any]) -> int:
     """The schema a log `header` was written with (a header without one: schema 1)."""
-    return header.get("schema", 1)
+    schema: int = header.get("schema", 1)
+    return schema
 
 
-def check_version(header: dict) -> int:
+def check_version(header: dict[str, Any]) -> int:
     """The header's schema version; SchemaVersionError when it is not a whole number or is
     newer than `LOG_SCHEMA_VERSION`."""
     schema = header.get("schema")
@@ -63,31 +66,31 @@ def check_version(header: dict) -> int:
     return schema
 
 
-def is_chained(header: dict) -> bool:
+def is_chained(header: dict[str, Any]) -> bool:
     """Whether a log of this header has a hash chain (schema 2 and later)."""
     return schema_of(header) >= OLDEST_CHAINED_SCHEMA
 
 
-def current_header(fields: dict) -> dict:
+def current_header(fields: dict[str, Any]) -> dict[str, Any]:
     """A header line of the current schema from its `fields` (without ``type``/``schema``;
     those two are always this function's)."""
     return {"type": "header", "schema": LOG_SCHEMA_VERSION,
             **{k: v for k, v in fields.items() if k not in ("type", "schema")}}
 
 
-def upgrade_study(study: dict) -> dict:
+def upgrade_study(study: dict[str, Any]) -> dict[str, Any]:
     """A logged study record as a current one: keys a schema-1 record lacks take their
     schema-1 meaning (`SCHEMA1_PROTOCOL`)."""
     return {**SCHEMA1_PROTOCOL, **study}
 
 
-def learner_defaults(learner: str, from_schema: int) -> dict:
+def learner_defaults(learner: str, from_schema: int) -> dict[str, Any]:
     """The settings of `learner` that a log of `from_schema` ran with without naming them
     ({} for a current log)."""
     return dict(SCHEMA3_LEARNER.get(learner, {})) if from_schema < 3 else {}
 
 
-def upgrade(record: dict, from_schema: int) -> dict:
+def upgrade(record: dict[str, Any], from_schema: int) -> dict[str, Any]:
     """A record of a log of `from_schema` as a current one: a header's study record gets the
     schema-1 protocol defaults (`upgrade_study`); other records are current already (keys an
     old record lacks read as absent). The learner settings an old log was fitted with are
@@ -98,10 +101,10 @@ def upgrade(record: dict, from_schema: int) -> dict:
     return {**record, "study": upgrade_study(record["study"])}
 
 
-def as_schema(kind: str, data: dict, schema: int) -> dict:
+def as_schema(kind: str, data: dict[str, Any], schema: int) -> dict[str, Any]:
     """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
     if schema < 3 and kind == EventType.LEARNED and "learner_settings" in data:
-        unlogged = SCHEMA3_LEARNER.get(data.get("learner"), {})
+        unlogged = SCHEMA3_LEARNER.get(data.get("learner", ""), {})
         data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
                                              if k not in unlogged}}
     if schema >= 2:
@@ -115,7 +118,7 @@ LOG_JSON_SCHEMA = "log_schema.json"
 """The JSON Schema file of a log line, shipped in this package for outside validators."""
 
 
-def generated_json_schema(schema: dict) -> dict:
+def generated_json_schema(schema: dict[str, Any]) -> dict[str, Any]:
     """`schema` (the shipped JSON Schema of a log line) with every part that the types define
     set from them: its title and the header's version list (`SCHEMA_VERSIONS`), the chain's
     algorithms, the assignment rules and the name patterns (`lfdtui.study.vocab`)."""
@@ -135,14 +138,14 @@ def generated_json_schema(schema: dict) -> dict:
     return out
 
 
-def render_json_schema(schema: dict) -> str:
+def render_json_schema(schema: dict[str, Any]) -> str:
     """The file text of a JSON Schema: two-space indents, UTF-8 as is, a final newline."""
     import json
 
     return json.dumps(schema, indent=2, ensure_ascii=False) + "\n"
 
 
-def regenerate_json_schema(path) -> bool:
+def regenerate_json_schema(path: str | os.PathLike[str]) -> bool:
     """Rewrite the JSON Schema file at `path` from the types (`generated_json_schema`);
     whether it changed. ``python -m lfdtui.study.schema`` runs it on the shipped file."""
     import json

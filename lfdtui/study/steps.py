@@ -23,7 +23,7 @@ class TextInfo:
 
     text: str
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {}
 
 
@@ -31,9 +31,9 @@ class TextInfo:
 class ItemsInfo:
     """Demographics or the survey: the items answered on the rating scale."""
 
-    items: tuple[dict, ...]
+    items: tuple[dict[str, Any], ...]
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {}
 
 
@@ -45,7 +45,7 @@ class InstructionsInfo:
     pages: int
     text: str
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"page": self.page}
 
 
@@ -62,7 +62,7 @@ class DemoInfo:
     valid_total: int | None = None
     transition: str = ""
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         out: dict[str, Any] = {"practice": self.practice, "attempt": self.attempt}
         if not self.practice:
             out.update({"set": self.set, "demo": self.demo})
@@ -74,10 +74,10 @@ class PracticeFeedbackInfo:
     """The pre-defined robot's trajectories on the practice map, under the notice `label`."""
 
     label: str
-    trajectories: tuple[dict, ...]
+    trajectories: tuple[dict[str, Any], ...]
     performance: float
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {}
 
 
@@ -86,14 +86,14 @@ class PerformanceInfo:
     """The robot's performance after set `set` (fractions in `history`) against `threshold`."""
 
     set: int
-    history: tuple[dict, ...]
+    history: tuple[dict[str, Any], ...]
     threshold: float
     task_ended: bool
     threshold_reached: bool
     min_sets: int
     performance_definition: str
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"set": self.set}
 
 
@@ -103,10 +103,10 @@ class ExplanationInfo:
     the final predictions (the NF condition's only explanation)."""
 
     set: int
-    trajectories: tuple[dict, ...]
+    trajectories: tuple[dict[str, Any], ...]
     final: bool
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"set": self.set}
 
 
@@ -115,10 +115,10 @@ class AfterTaskInfo:
     """The choice to keep teaching or finish, after set `set` of at most `max_sets`."""
 
     set: int
-    history: tuple[dict, ...]
+    history: tuple[dict[str, Any], ...]
     max_sets: int
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"set": self.set}
 
 
@@ -132,7 +132,7 @@ class PredictionInfo:
     cell: list[int]
     states: tuple[list[int], ...]
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"phase": self.phase, "index": self.index, "cell": self.cell}
 
 
@@ -144,7 +144,7 @@ class DebriefInfo:
     code: str = ""
     redirect_url: str = ""
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {}
 
 
@@ -154,7 +154,7 @@ class EndedInfo:
 
     how: SessionEnd
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         return {"how": self.how}
 
 
@@ -174,7 +174,7 @@ class Step(Generic[InfoT]):
     name: StepName
     info: InfoT
 
-    def logged(self) -> dict:
+    def logged(self) -> dict[str, Any]:
         """The ``step`` record of this step: its name and the fields that check the order and
         time the sub-tasks."""
         return {"name": self.name, **self.info.logged()}
