@@ -131,3 +131,20 @@ def test_study_file_sets_kernel_and_precondition_and_bad_values_name_the_key(tmp
         assert caught.value.where.endswith(f"learner.settings.{key}") or \
             f"learner.settings.{key}" in caught.value.where
         assert hint in f"{caught.value} {caught.value.hint}"
+
+
+def test_a_sweep_of_a_named_or_true_false_setting_reads_its_values_as_the_study_file_does():
+    """kernel takes one of its names and precondition true or false: swept, they parse as in
+    a study file (not by calling the setting's kind: a tuple of names is not callable, and
+    bool("false") is True); a value outside them is a BadParameter naming the sweep."""
+    import typer
+
+    from lfdtui.cli.learn_cmd import parse_sweeps
+
+    assert parse_sweeps(["kernel=numpy, compiled", "precondition=true,false"], "maxent") == [
+        ("kernel", ["numpy", "compiled"]), ("precondition", [True, False])]
+    for bad, hint in (("kernel=fast", "one of auto, compiled, numpy"),
+                      ("precondition=1", "true or false")):
+        with pytest.raises(typer.BadParameter) as caught:
+            parse_sweeps([bad], "maxent")
+        assert repr(bad) in str(caught.value) and hint in str(caught.value)
