@@ -111,12 +111,31 @@ def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
                 param_hint="--sweep")
         kind = allowed[name]
         try:
-            out.append((name, [kind(v.strip()) for v in values.split(",")]))
+            out.append((name, [_sweep_value(kind, v.strip()) for v in values.split(",")]))
         except ValueError:
             raise typer.BadParameter(f"{sweep!r}: every value of {name} must be "
-                                     f"{'a whole number' if kind is int else 'a number' if kind is float else 'a name'}",
-                                     param_hint="--sweep") from None
+                                     f"{_kind_text(kind)}", param_hint="--sweep") from None
     return out
+
+
+def _sweep_value(kind: type | tuple[str, ...], text: str) -> object:
+    """One swept value of a setting: a number of its type, true or false, or one of its names
+    (as a study file's ``[learner.settings]`` takes them); ValueError when it is none."""
+    if isinstance(kind, tuple):
+        if text not in kind:
+            raise ValueError(text)
+        return text
+    if kind is bool:
+        if text not in ("true", "false"):
+            raise ValueError(text)
+        return text == "true"
+    return kind(text)
+
+
+def _kind_text(kind: type | tuple[str, ...]) -> str:
+    if isinstance(kind, tuple):
+        return "one of " + ", ".join(kind)
+    return {int: "a whole number", float: "a number", bool: "true or false"}.get(kind, "a value")
 
 
 def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
