@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import matplotlib
 import numpy as np
@@ -31,7 +31,7 @@ ARM_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00")
 """Okabe-Ito blue, orange, bluish green, reddish purple, sky blue, vermillion: arm i gets the
 i-th (the palette's yellow and black are left out: too faint on white, and the means' colour)."""
 TEST_NAMES = {KRUSKAL_WALLIS: "Kruskal-Wallis", FRIEDMAN: "Friedman", WILCOXON: "Wilcoxon signed-rank"}
-WITHIN_LINE = {"colors": "#808080", "alpha": 0.45, "linewidths": 0.6, "zorder": 2.2}
+WITHIN_LINE: dict[str, Any] = {"colors": "#808080", "alpha": 0.45, "linewidths": 0.6, "zorder": 2.2}
 
 
 def arm_colours(arms: Sequence[str]) -> dict[str, str]:
@@ -144,7 +144,8 @@ def design_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         figsize, boxes = _layout(heading, titles, ncols, panel_width, size, bool(mark))
         fig = Figure(figsize=figsize)
         ax = _inch_axes(fig, figsize)
-        marks, joins = _Marks(), []
+        marks = _Marks()
+        joins: list[list[tuple[float, float]]] = []   # the lines joining a participant's values
         for spec, box, panel_title in zip(specs, boxes, titles):
             groups = _groups(participants, spec.column, stats.arms, arm_column, participant_column)
             _panel(ax, box, spec, groups, colours, panel_title, size, rng, marks, joins)

@@ -44,7 +44,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -203,7 +203,7 @@ def _holm_per_metric(rows: list[dict]) -> None:
             row["p_holm"] = by_pair[(row["alias_of"], row["arm_a"], row["arm_b"])]
 
 
-def _arm_summary(values_by_arm: dict[str, Sequence], arms: Sequence[str]) -> dict:
+def _arm_summary(values_by_arm: Mapping[str, Iterable[Any]], arms: Sequence[str]) -> dict:
     """``n_<arm>``, ``median_<arm>``, ``iqr_<arm>`` of each arm's finite values."""
     out = {}
     for arm in arms:

@@ -19,9 +19,10 @@ import math
 from typing import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def rankdata(values: Sequence[float]) -> np.ndarray:
+def rankdata(values: ArrayLike) -> np.ndarray:
     """Ranks 1..n of `values` (shape (n,)), ties given the mean of the ranks they span."""
     x = np.asarray(values, dtype=float)
     order = np.argsort(x, kind="stable")
@@ -33,7 +34,7 @@ def rankdata(values: Sequence[float]) -> np.ndarray:
     return ranks
 
 
-def tie_counts(values: Sequence[float]) -> np.ndarray:
+def tie_counts(values: ArrayLike) -> np.ndarray:
     """How many values share each distinct value (shape (distinct,), ascending values)."""
     return np.unique(np.asarray(values, dtype=float), return_counts=True)[1]
 
@@ -154,7 +155,7 @@ def _shapiro_wilk_p(w: float, n: int) -> tuple[float, float]:
     return w, _normal_upper_tail_as66((y - mean) / sd)
 
 
-def shapiro_wilk_w_p(values: Sequence[float]) -> tuple[float, float]:
+def shapiro_wilk_w_p(values: ArrayLike) -> tuple[float, float]:
     """Shapiro-Wilk (W, p) of `values` (n >= 3, finite) by AS R94, as scipy.stats.shapiro.
     A sample of (near) zero range gives (1, 1)."""
     x = np.sort(np.asarray(values, dtype=float))

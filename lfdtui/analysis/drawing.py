@@ -49,6 +49,7 @@ def _serve(connection: Connection, callers_end: Connection) -> None:
         args = connection.recv()
     except EOFError:
         return
+    outcome: tuple[str, object]
     try:
         outcome = ("drawn", _write_figures(*args))
     except Exception as error:  # noqa: BLE001 - raised again in the caller
@@ -69,7 +70,7 @@ def _write_figures(folder: Path, selection: Selection, stats: StudyStats,
 def figure_view(selection: Selection) -> Selection:
     """`selection` with only what the figures read (each analysed participant's metrics and
     sets): the tidy rows and events are not copied to the figure process."""
-    included = [replace(item, summary=replace(item.summary, predictions=[], demonstrations=[],
+    included = [replace(item, summary=replace(item.usable_summary, predictions=[], demonstrations=[],
                                               events=[]))
                 for item in selection.included]
     return replace(selection, included=included, excluded=[], declined=[])
@@ -102,6 +103,7 @@ class FigureDrawer:
         return self._result
 
     def _result(self) -> Drawn:
+        assert self._connection is not None, "(only with a figure process)"
         try:
             outcome, value = self._connection.recv()
         except EOFError:
@@ -115,5 +117,6 @@ class FigureDrawer:
 
     def __exit__(self, *exc_info) -> None:
         if self._process is not None:
+            assert self._connection is not None      # (made with the process)
             self._connection.close()              # a process still waiting for work ends
             self._process.join()

@@ -302,7 +302,7 @@ def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]
                 seen.add(key)
                 demographic.append((key, "integer", "1-7", f"demographic rating (1 = {entry.get('low', '')}, "
                                                            f"7 = {entry.get('high', '')}): {entry.get('text', '')}"))
-        for key in item.summary.metrics:
+        for key in item.usable_summary.metrics:
             if key.startswith("demographic_") and key not in seen:
                 seen.add(key)
                 demographic.append((key, "integer", "1-7", f"demographic rating '{key[12:]}' (1-7)"))
@@ -328,7 +328,7 @@ def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]
     columns = fixed[:12] + demographic + fixed[12:] + _prediction_columns() + survey + tail
     known = {c[0] for c in columns}
     for item in selection.included:  # never drop a metric: an undocumented one is flagged
-        for key in item.summary.metrics:
+        for key in item.usable_summary.metrics:
             if key not in known:
                 known.add(key)
                 columns.append((key, "", "", UNDOCUMENTED))
@@ -395,7 +395,7 @@ def write_tables(folder: Path, selection: Selection, stats: StudyStats,
     """Write every table and the data dictionary into `folder`; returns {table: (path, rows)}."""
     folder.mkdir(parents=True, exist_ok=True)
     columns = table_columns(selection)
-    people = [i.summary for i in selection.included]
+    people = [i.usable_summary for i in selection.included]
     rows: dict[str, Iterable[dict]] = {
         "sessions": _sessions_rows(selection),
         "participants": [s.metrics for s in people],

@@ -40,7 +40,8 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Callable
+from typing import Any, Sequence
 
 import matplotlib
 import numpy as np
@@ -52,15 +53,16 @@ from matplotlib.font_manager import FontProperties, findfont, get_font
 from matplotlib.patches import Patch
 from matplotlib.ft2font import LoadFlags
 from matplotlib.ticker import MaxNLocator, MultipleLocator
+from matplotlib.typing import RcKeyType
 
 from lfdtui.analysis.metrics import MetricSpec, Selection
 from lfdtui.analysis.stats import StudyStats, clean, stars
 from lfdtui.safetext import plain
 from lfdtui.study.vocab import CONDITIONS, Condition
 
-COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
-NAMES = {c: c.label for c in Condition}
-RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
+COLOURS: dict[str, str] = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
+NAMES: dict[str, str] = {c: c.label for c in Condition}
+RC: dict[RcKeyType, Any] = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
       "axes.titley": 1.0,   # a fixed title position: automatic placement measures every tick label again
       "text.hinting": "no_hinting"}   # a third less time per PNG text; no visible change at 150 dpi
 PNG_COMPRESSION = 3
@@ -97,10 +99,11 @@ def prepare() -> None:
     _text_width("0", 9)
 
 
-def _inches(fig: Figure, left: float, bottom: float, width: float, height: float) -> list[float]:
+def _inches(fig: Figure, left: float, bottom: float, width: float,
+            height: float) -> tuple[float, float, float, float]:
     """An axes rectangle given in inches from the figure's bottom-left corner, as fractions."""
     fig_width, fig_height = fig.get_size_inches()
-    return [left / fig_width, bottom / fig_height, width / fig_width, height / fig_height]
+    return (left / fig_width, bottom / fig_height, width / fig_width, height / fig_height)
 
 
 @functools.cache
@@ -194,7 +197,7 @@ def _spread_ends(ends: list[tuple[float, float, bool]], side: int, dodge: float,
     groups: dict[tuple[float, float], list[bool]] = {}
     for x, y, reached in ends:
         groups.setdefault((x, round(y, 6)), []).append(reached)
-    out = []
+    out: list[tuple[float, float, bool]] = []
     for (x, y), flags in groups.items():
         step = min(1.6 * dodge, max(0.46 * gap - dodge, 0.0) / max(len(flags) - 1, 1))
         out.extend((x + side * (dodge + k * step), y, reached)
@@ -238,11 +241,11 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
         box = [left, bottom, 7.5 - left - 0.2, 4.5 - bottom - top]
         ax = fig.add_axes(_inches(fig, *box))
         _axis_label_coords(ax, box, tick_labels)
-        all_x = sorted({s["demonstrations"] for i in selection.included for s in i.summary.sets})
+        all_x = sorted({s["demonstrations"] for i in selection.included for s in i.usable_summary.sets})
         dodge = 0.012 * (max(all_x) if all_x else 1)
         gap = min(np.diff(all_x)) if len(all_x) > 1 else 5.0
         for side, condition in zip((-1, 1), CONDITIONS):
-            people = [i.summary for i in selection.included if i.condition == condition]
+            people = [i.usable_summary for i in selection.included if i.condition == condition]
             colour = COLOURS[condition]
             by_x: dict[int, list[float]] = {}
             ends, lines = [], []
@@ -328,7 +331,7 @@ def _panel_boxes(titles: list[str], ncols: int, size: float, mark: bool) -> tupl
 
 TICK = 3.5 / 72
 """Inches of a tick mark (and of the pad between it and its label)."""
-GRID = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
+GRID: dict[str, Any] = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
 """The grid lines as matplotlib draws them with ``grid(alpha=0.3)`` (above boxes, below data)."""
 
 
@@ -438,7 +441,7 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
 
 def _inch_axes(fig: Figure, figsize: tuple[float, float]):
     """An axes over the whole figure, without axis, whose data units are inches."""
-    ax = fig.add_axes([0, 0, 1, 1])
+    ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
     ax.set_xlim(0, figsize[0])
     ax.set_ylim(0, figsize[1])
@@ -568,7 +571,7 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     """Draw every figure into `folder` (over `jobs` processes, see `_draw_all`); returns
     (name, caption, [png, svg]) per figure, in the order of `FIGURES`."""
     folder.mkdir(parents=True, exist_ok=True)
-    participants = [i.summary.metrics for i in selection.included]
+    participants = [i.usable_summary.metrics for i in selection.included]
     group = {g: [s for s in specs if s.group == g] for g in
              ("performance", "accuracy", "certainty", "time", "perception")}
     time_specs = [s for s in group["time"] if s.column.endswith(("initial_time_s", "final_time_s"))]
@@ -580,7 +583,7 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
               "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
               "fig8_certainty_time": (group["certainty"] + time_specs,
                                       "Prediction certainty (H4) and time")}
-    drawings = {"fig5_performance": (performance_figure,
+    drawings: dict[str, tuple[Callable[..., list[Path]], tuple[Any, ...], dict[str, Any]]] = {"fig5_performance": (performance_figure,
                                      (selection, folder / "fig5_performance", threshold, mark), {}),
                 "fig9_survey": (survey_figure, (participants, survey_specs, stats,
                                                 folder / "fig9_survey", mark), {})}

@@ -568,7 +568,7 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "early_teaching_efficiency": _div(early["performance"], early["demonstrations"]) if early else NAN,
         "early_teaching_efficiency_20": _div(early["performance"], EARLY_SETS * per_set) if early else NAN,
         "early_set_used": early["set"] if early else "",
-        "early_truncated": bool(early) and early["set"] < EARLY_SETS,
+        "early_truncated": early is not None and early["set"] < EARLY_SETS,
         "reached_threshold": reached is not None,
         "sets_to_threshold": reached["set"] if reached else "",
         "demos_to_threshold": reached["demonstrations"] if reached else "",
@@ -663,6 +663,13 @@ class LoadedSession:
     @property
     def usable(self) -> bool:
         return self.summary is not None
+
+    @property
+    def usable_summary(self) -> SessionSummary:
+        """The summary of a usable session (every one a `Selection` includes is)."""
+        if self.summary is None:
+            raise ValueError(f"{self.file} is not usable: {self.reason or self.status}")
+        return self.summary
 
 
 def _short_problems(problems: list[str], limit: int = 3) -> str:
@@ -870,7 +877,8 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     (a pilot) is analysed, and said to be simulated. A participant id that
     occurs in several usable logs is analysed once (complete first, then the earliest start);
     the others are excluded as duplicates."""
-    included, excluded, declined, notes = [], [], [], []
+    included, excluded, declined = [], [], []
+    notes: list[str] = []
     candidates = []
     for item in loaded:
         if item.status == DECLINED:

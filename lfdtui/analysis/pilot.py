@@ -32,7 +32,8 @@ def pilot_rows(config, population, n: int, seed: int) -> list[dict]:
         result = run_study(StudyTask(config, population, teacher, n, 0, seed, explainer=explainer))
         people = result["participants"]
         demos = {c: [p["n_demonstrations"] for p in people if p["condition"] == c] for c in CONDITIONS}
-        p_value = mann_whitney(*demos.values())["p"]
+        first, second = demos.values()          # (a test of two groups: the conditions)
+        p_value = mann_whitney(first, second)["p"]
         for condition in CONDITIONS:
             mine = [p for p in people if p["condition"] == condition]
             short = [p["final_performance_any_goal"] for p in mine if not p["reached_100"]]

@@ -25,7 +25,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
@@ -34,6 +34,10 @@ from lfdtui.analysis.stats import analyse
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS, condition_label
+
+if TYPE_CHECKING:
+    from lfdtui.sim.population import Population
+    from lfdtui.study.config import StudyConfig
 
 Z95 = 1.959963984540054
 RESULT_VERSION = 1
@@ -46,8 +50,8 @@ KEPT_COLUMNS_EXCLUDED = ("file", "feedback", "started_utc", "study_sha256", "lfd
 class StudyTask:
     """One simulated study to run in a worker (picklable)."""
 
-    config: object          # StudyConfig
-    population: object      # Population
+    config: StudyConfig
+    population: Population
     teacher: str
     n: int
     index: int
@@ -186,12 +190,12 @@ def power_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
             counts[1] += (not untestable) and p < alpha
             counts[2] += untestable
     rows = []
-    for (teacher, test, metric, condition, n), (studies, hits, untestable) in sorted(tally.items()):
+    for (teacher, test, metric, condition, n), (studies, hits, untested) in sorted(tally.items()):
         low, high = wilson(hits, studies)
         rows.append({"teacher": teacher, "test": test, "metric": metric, "condition": condition,
                      "n_per_group": n, "studies": studies, "significant": hits,
                      "power": hits / studies, "ci_low": low, "ci_high": high,
-                     "untestable": untestable, "alpha": alpha})
+                     "untestable": untested, "alpha": alpha})
     return rows
 
 
@@ -274,7 +278,7 @@ def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
         significant = isinstance(p, (int, float)) and p == p and p < alpha
         cells.setdefault((result["teacher"], result["n"]), []).append(
             (float(means[1] - means[0]), significant))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for (arm, n), values in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])):
         effect = float(np.mean([v for v, _ in values]))
         hits = sum(h for _, h in values)

@@ -81,7 +81,8 @@ def outcome_summary(selection: Selection) -> list[dict]:
     median sets and demonstrations to the threshold."""
     rows = []
     for condition in CONDITIONS:
-        people = [i.summary.metrics for i in selection.included if i.condition == condition]
+        people = [i.summary.metrics for i in selection.included
+                  if i.summary is not None and i.condition == condition]
         if not people:
             continue
         reached = [p for p in people if p["reached_threshold"]]
@@ -176,7 +177,7 @@ TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with
                "those n (n(n+1)/2 = 91 and 55), so they cannot come from the paired test the "
                "text names and are not reproduced here.")
 
-PERFORMANCE_WORDS = {
+PERFORMANCE_WORDS: dict[str, str] = {
     PerformanceDefinition.T_U:
         "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
         "participant demonstrated (the paper's Sec. III)",

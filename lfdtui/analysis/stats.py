@@ -46,9 +46,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from lfdtui.analysis.distributions import (mann_whitney_sf, normal_sf, rankdata, shapiro_wilk_w_p,
                                            tie_counts)
@@ -99,7 +100,7 @@ def describe(values: Iterable) -> dict:
 def shapiro_wilk(values: Iterable) -> dict:
     """Shapiro-Wilk W and p (n >= 3, not all equal), else NaN and a note."""
     x = clean(values)
-    out = {"n": len(x), "W": NAN, "p": NAN, "normal": "", "note": ""}
+    out: dict[str, Any] = {"n": len(x), "W": NAN, "p": NAN, "normal": "", "note": ""}
     if len(x) < 3:
         out["note"] = f"too few values (n={len(x)}; Shapiro-Wilk needs 3)"
     elif np.ptp(x) == 0:
@@ -130,7 +131,7 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
     """Two-sided Mann-Whitney U of `a` (EF) vs `b` (NF) with effect sizes (module docstring)."""
     x, y = clean(a), clean(b)
     n1, n2 = len(x), len(y)
-    out = {"n_a": n1, "n_b": n2, "U": NAN, "U_b": NAN, "p": NAN, "stars": "", "z": NAN,
+    out: dict[str, Any] = {"n_a": n1, "n_b": n2, "U": NAN, "U_b": NAN, "p": NAN, "stars": "", "z": NAN,
            "r_rb": NAN, "r_z": NAN, "method": "", "note": ""}
     if n1 < min_group or n2 < min_group:
         out["note"] = f"too few participants (n={n1} and {n2}; the test needs {min_group} per group)"
@@ -173,7 +174,7 @@ ZERO_METHODS = ("wilcox", "pratt")
 or ranked and then left out of both sums ("pratt", Pratt 1959)."""
 
 
-def wilcoxon_exact_p(d: Sequence[float], zero_method: str = "wilcox",
+def wilcoxon_exact_p(d: ArrayLike, zero_method: str = "wilcox",
                      alternative: str = "two-sided") -> float:
     """Exact p-value of the signed-rank statistic W+ of the differences `d`, ties and zeros
     included: the null distribution over all 2^n sign patterns, by a subset-sum count over the
@@ -226,7 +227,7 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     pairs with a missing value are dropped); `zero_method` one of `ZERO_METHODS`."""
     pairs = [(float(i), float(f)) for i, f in zip(initial, final)
              if len(clean([i])) and len(clean([f]))]
-    out = {"n": len(pairs), "n_nonzero": 0, "W": NAN, "W_plus": NAN, "W_minus": NAN, "p": NAN,
+    out: dict[str, Any] = {"n": len(pairs), "n_nonzero": 0, "W": NAN, "W_plus": NAN, "W_minus": NAN, "p": NAN,
            "stars": "", "z": NAN, "r_rb": NAN, "method": "", "note": ""}
     if len(pairs) < min_pairs:
         out["note"] = f"too few pairs (n={len(pairs)}; the test needs {min_pairs})"

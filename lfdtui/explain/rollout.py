@@ -6,6 +6,7 @@ Works from a policy alone (an action index per state): it does not know which le
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ class Trajectory:
     successful: bool
     end_reason: str
 
-    def to_json(self, world: GridWorld) -> dict:
+    def to_json(self, world: GridWorld) -> dict[str, Any]:
         """``{"start": [r, c], "states": [[r, c], ...], "successful", "end_reason"}`` (as the
         study logs it and `lfdtui learn --json` prints it)."""
         return {"start": list(world.map.cell(self.start)),
@@ -79,7 +80,7 @@ def default_step_bound(world: GridWorld) -> int:
 
 def policy_step(world: GridWorld, policy: np.ndarray) -> np.ndarray:
     """(S,) the state each state moves to under `policy` without noise; goals stay put."""
-    step = world.next_state[np.arange(world.n_states), policy]
+    step: np.ndarray = world.next_state[np.arange(world.n_states), policy]
     step[world.is_goal] = np.flatnonzero(world.is_goal)
     return step
 

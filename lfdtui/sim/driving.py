@@ -18,7 +18,8 @@ def greedy_action(world: GridWorld, state: int, distance: np.ndarray) -> int:
 def drive(world: GridWorld, start: int, distance: np.ndarray, rng: np.random.Generator,
           max_moves: int) -> Demonstration | None:
     """Drive greedily along `distance` under the slip; None if no goal within `max_moves`."""
-    states, actions = [start], []
+    states: list[int] = [start]
+    actions: list[int] = []
     s = start
     while not world.is_goal[s]:
         if len(actions) >= max_moves:

@@ -56,12 +56,15 @@ Parameters come from a population (`lfdtui.sim.population`): each participant dr
 from __future__ import annotations
 
 import bisect
+from collections.abc import Sequence
 
 import numpy as np
 
 from lfdtui.explain import OUTCOMES
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.engine import StudyEngine
+from lfdtui.study.steps import (ExplanationInfo, ItemsInfo, PerformanceInfo, PredictionInfo,
+                                Step)
 from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS
 
@@ -116,11 +119,11 @@ class ModelTeacher(BasicTeacher):
         self.demo_goal: dict[int, str] = {}      # state -> goal kind its demonstration reached
         self.seen_move: dict[int, int] = {}      # state -> robot's next state, from explanations
         self.seen_end: dict[int, str] = {}       # state -> outcome of the trajectory through it
-        self.last_explanation: list[dict] = []
+        self.last_explanation: Sequence[dict] = ()
         self.seen_any = False
         self.last_performance = 0.0
         self.last_level = 3
-        self._observed_step = None
+        self._observed_step: Step | None = None
         self._remembered = 0
         self._move_cdfs: dict[tuple[int, str, int], list[float]] = {}
         self._valid_before: int | None = None   # valid demonstrations at the last study start
@@ -138,8 +141,10 @@ class ModelTeacher(BasicTeacher):
             return
         self._observed_step = step
         if step.name == StepName.EXPLANATION:
+            assert isinstance(step.info, ExplanationInfo)
             self._see_trajectories(engine, step.info.trajectories)
         elif step.name == StepName.PERFORMANCE:
+            assert isinstance(step.info, PerformanceInfo)
             self.last_performance = step.info.history[-1]["performance"]
             self._forget()
 
@@ -153,7 +158,7 @@ class ModelTeacher(BasicTeacher):
                 self.seen_end.pop(state)
                 self.seen_move.pop(state, None)
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         world = engine.world
         self.last_explanation = trajectories
         self.seen_any = True
@@ -276,6 +281,7 @@ class ModelTeacher(BasicTeacher):
         step = engine.step
         world = engine.world
         if step.name == StepName.ACTION_PREDICTION:
+            assert isinstance(step.info, PredictionInfo)
             state = world.map.state(tuple(step.info.cell))
             action, level = self._predict_move(world, state)
             if self._lapse(step):
@@ -283,6 +289,7 @@ class ModelTeacher(BasicTeacher):
             self.last_level = level
             return "predict_action", {"action": ACTIONS[action], "certainty": self._certainty(level)}
         if step.name == StepName.GOAL_PREDICTION:
+            assert isinstance(step.info, PredictionInfo)
             state = world.map.state(tuple(step.info.cell))
             goal, level = self._predict_goal(world, state)
             if self._lapse(step):
@@ -290,10 +297,11 @@ class ModelTeacher(BasicTeacher):
             self.last_level = level
             return "predict_goal", {"goal": goal, "certainty": self._certainty(level)}
         if step.name == StepName.SURVEY:
+            assert isinstance(step.info, ItemsInfo)
             return "survey", {"answers": self._survey(step.info.items), "feedback": ""}
         return None
 
-    def _survey(self, items: list[dict]) -> dict:
+    def _survey(self, items: Sequence[dict]) -> dict:
         p = self.last_performance
         means = {"Q1": 1 + 6 * p, "Q2": 3.5 + (1.5 if self.seen_any else 0.0),
                  "Q3": 1.5 + 5 * p, "Q4": 4.0}
@@ -350,9 +358,11 @@ class AdaptiveTeacher(ModelTeacher):
                 self.strikes += 1               # following the explanation did not help
             self._followed, self._performance_before = False, self.last_performance
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         world = engine.world
-        reteach, explore, contradicted = [], [], False
+        reteach: list[int] = []
+        explore: list[int] = []
+        contradicted = False
         for trajectory in trajectories:
             states = [world.map.state(tuple(c)) for c in trajectory["states"]]
             wrong = self._wrong_moves(world, states)
@@ -406,5 +416,5 @@ class NullTeacher(ModelTeacher):
 
     name = "null"
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         """Shown, not taken in: neither its starts nor its predictions change."""

@@ -18,6 +18,7 @@ from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.sim.driving import greedy_action
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
+from lfdtui.study.steps import ItemsInfo
 from lfdtui.study.vocab import SCALE, EventType, StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
@@ -53,6 +54,7 @@ class BasicTeacher:
         if name == StepName.CONSENT:
             return EventType.CONSENT, {"agree": True}
         if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
+            assert isinstance(step.info, ItemsInfo)
             answers = {item["id"]: int(self.rng.integers(SCALE.start, SCALE.stop))
                        for item in step.info.items}
             return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
@@ -80,6 +82,7 @@ class BasicTeacher:
     def demonstrate(self, engine: StudyEngine) -> tuple[str, dict]:
         world, budgets = engine.demo_world()
         demo = engine.demo
+        assert demo is not None, "the step is a demonstration"
         if demo.start is None:
             start = self.choose_start(engine, world, budgets)
             return EventType.CHOOSE_START, {"cell": list(world.map.cell(start))}

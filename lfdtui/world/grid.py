@@ -8,6 +8,7 @@ States are the non-wall cells, numbered in row-major order.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -83,8 +84,9 @@ class GridMap:
         """Indices of the free non-goal states (where demonstrations and rollouts start)."""
         return np.flatnonzero(~self.is_goal)
 
-    def state(self, cell: Cell) -> int:
-        """State index of a (row, col) cell; raises ValueError on walls or outside the map."""
+    def state(self, cell: Sequence[int]) -> int:
+        """State index of a (row, col) cell (a `Cell`, or a logged ``[row, col]``); raises
+        ValueError on walls or outside the map."""
         r, c = cell
         rows, cols = self.shape
         if not (0 <= r < rows and 0 <= c < cols) or self.state_of[r, c] < 0:
