@@ -401,7 +401,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     condition = v.choice("study.condition", ASSIGNMENT_MODES)
     animation = v.choice("study.animation", ANIMATIONS)
-    display = {"show_target_hint": v.boolean("study.show_target_hint"),
+    display: dict[str, Any] = {"show_target_hint": v.boolean("study.show_target_hint"),
                "show_chance": v.boolean("study.show_chance")}
     assignment, block_size = _assignment(v)
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
@@ -908,7 +908,8 @@ def validate_logged_study(study: dict) -> None:
     one. Raises
     StudyError naming the key (``log header: study: world.slip ...``)."""
     where = "log header: study"
-    text = study.get("text") if isinstance(study.get("text"), str) else ""
+    logged_text = study.get("text")
+    text = logged_text if isinstance(logged_text, str) else ""
     data = _parse_toml(text, where)
     for path, key in LOGGED_STUDY_KEYS:
         value: Any = study

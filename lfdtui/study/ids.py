@@ -11,7 +11,7 @@ ID_RULE = (f"use 1-{MAX_NAME_LENGTH} ASCII letters, digits, '-' or '_', "
            "not starting with '-' (for example P01 or pilot_3)")
 
 
-def check_participant_id(pid: str) -> str:
+def check_participant_id(pid: object) -> str:
     """Return `pid` unchanged if it is a valid participant id, else raise LfdError.
 
     Valid: 1-64 characters from ``A-Z a-z 0-9 - _``, not starting with ``-``. This keeps ids

@@ -79,7 +79,7 @@ def value_problems(log: SessionLog) -> list[str]:
     """Every event value outside its allowed range (`EVENT_RULES`, `DERIVED_RULES`)."""
     problems = []
     for index, event in enumerate(log.events):
-        kind = event.get("type")
+        kind = str(event.get("type"))       # (written as read: "None" when there is none)
         problems += [f"line {log.line_of(index)}: {kind}.{key} is missing"
                      for key in REQUIRED_FIELDS.get(kind, ()) if key not in event]
         for key, allowed, what in EVENT_RULES.get(kind, ()):
@@ -173,9 +173,10 @@ class LedgerView:
 
     def record_of(self, log_name: str) -> tuple[int, dict] | None:
         """The latest record naming `log_name`, with its index."""
-        for index in range(len(self.records or ()) - 1, -1, -1):
-            if self.records[index].get("log") == log_name:
-                return index, self.records[index]
+        records = self.records or []
+        for index in range(len(records) - 1, -1, -1):
+            if records[index].get("log") == log_name:
+                return index, records[index]
         return None
 
     def first_chained(self) -> int | None:

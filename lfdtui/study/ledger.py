@@ -53,6 +53,7 @@ import secrets
 import stat
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from filelock import FileLock, Timeout
 
@@ -112,7 +113,7 @@ class Ledger:
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
-            record = {"participant": participant_id, "mode": mode}
+            record: dict[str, Any] = {"participant": participant_id, "mode": mode}
             if mode in CONDITIONS:
                 record["condition"] = mode
             elif previous:  # a ghost's condition too: a restarted participant never switches

@@ -122,7 +122,7 @@ class LinkStore:
             taken = {link["participant"] for link in data["links"]}
             number = max([_number(pid, prefix) for pid in taken] + [0])
             width = max(2, len(str(number + count)))
-            made = []
+            made: list[tuple[str, str]] = []
             while len(made) < count:
                 number += 1
                 pid = check_participant_id(f"{prefix}{number:0{width}d}")  # its digits too

@@ -493,11 +493,13 @@ class SessionWriter:
             if self._pending is not None:
                 self._pending.append(line)
             else:
+                assert self._fd is not None, "(a writer without pending lines writes its file)"
                 write_all(self._fd, line)
                 os.fsync(self._fd)
         except OSError as exc:
             kept = (f"everything up to event {self._seq} is kept" if self._seq
                     else "the header is kept")
+            assert self._fd is not None        # (only writing to the file fails)
             try:  # never leave a partial line behind
                 os.ftruncate(self._fd, self._size)
                 os.fsync(self._fd)
@@ -896,7 +898,8 @@ def _name_notes(log: SessionLog) -> list[str]:
 def trust_notes(path: str | Path) -> list[str]:
     """Notes when other users could have changed the log: its folder is world-writable, or it
     is another user's and world-writable (the checks still pass; the files promise less)."""
-    path, notes = Path(path), []
+    path = Path(path)
+    notes: list[str] = []
     try:
         folder, info = os.stat(path.parent), os.stat(path, follow_symlinks=False)
     except OSError:

@@ -388,7 +388,8 @@ class ReadOnlySession:
     def participant(self) -> str:
         return self.header["participant"]
 
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+    def submit(self, event_type: str, data: dict | None = None,
+               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
         raise LfdError("this session has ended; nothing more is recorded")
 
     def close(self) -> None:
