@@ -34,7 +34,7 @@ import urllib.parse
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
@@ -44,6 +44,9 @@ from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
                                 LEGACY_ASSIGNMENT_RULE, NAME_PATTERN, PerformanceDefinition)
 from lfdtui.textfile import read_text_file
+
+if TYPE_CHECKING:
+    from lfdtui.world.grid import GridMap
 
 DEFAULT_SOURCE = "<default>"
 ANIMATIONS = ("full", "reduced", "none")
@@ -201,7 +204,7 @@ class StudyConfig:
     slip: float
     discount: float
     learner: str
-    learner_settings: dict
+    learner_settings: dict[str, Any]
     demos_per_set: int
     explanations_shown: int
     action_predictions: int
@@ -238,7 +241,7 @@ class StudyConfig:
         """Hex SHA-256 of the study file's exact text (UTF-8)."""
         return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
 
-    def to_dict(self, include_text: bool = True) -> dict:
+    def to_dict(self, include_text: bool = True) -> dict[str, Any]:
         """The effective configuration as JSON-able data (tuples become lists).
 
         Includes ``sha256`` and, unless `include_text` is false, the exact ``text``.
@@ -252,7 +255,7 @@ class StudyConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "StudyConfig":
+    def from_dict(cls, data: dict[str, Any]) -> "StudyConfig":
         """Rebuild a configuration from `to_dict` output (e.g. a session log header).
 
         The values are trusted (they were validated when the log was written); ``sha256``
@@ -277,12 +280,12 @@ class StudyConfig:
         except (KeyError, TypeError) as exc:
             raise StudyError(f"not a study configuration record ({exc})") from None
 
-    def load_map(self):
+    def load_map(self) -> GridMap:
         """The study's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
         return load_map(self.map)
 
-    def load_practice_map(self):
+    def load_practice_map(self) -> GridMap:
         """The practice session's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
         return load_map(self.practice.map)
@@ -356,7 +359,7 @@ def study_from_text(text: str, source: str = "<text>", *, check_maps: bool = Tru
     return _build(data, default_data, text, source, where, folder, check_maps=check_maps)
 
 
-def _parse_toml(text: str, where: str) -> dict:
+def _parse_toml(text: str, where: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except RecursionError:
@@ -378,7 +381,7 @@ def _parse_toml(text: str, where: str) -> dict:
                          hint="see https://toml.io for the syntax") from None
 
 
-def _build(data: dict, default: dict, text: str, source: str, where: str,
+def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str, where: str,
            folder: Path | None, check_maps: bool = True) -> StudyConfig:
     _check_known_keys(data, where)
     merged = _merge(default, data)
@@ -469,7 +472,7 @@ def _protocol(v: "_Validator") -> dict[str, Any]:
 
 
 def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule,
-                        display: dict[str, bool]) -> dict:
+                        display: dict[str, bool]) -> dict[str, Any]:
     """The value of every `PLACEHOLDERS` name for the texts."""
     return {
         "demos_per_set": protocol["demos_per_set"],
@@ -501,7 +504,7 @@ def _screen_shows(display: dict[str, bool]) -> str:
     return ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
-def _texts(v: "_Validator", values: dict) -> Texts:
+def _texts(v: "_Validator", values: dict[str, Any]) -> Texts:
     """``[texts]``, placeholders filled from `values`."""
     return Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
@@ -517,7 +520,7 @@ def _texts(v: "_Validator", values: dict) -> Texts:
     )
 
 
-def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict) -> None:
+def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict[str, Any]) -> None:
     """Both maps load, and the task map has a start cell for every prediction and
     explanation a set asks for."""
     grid_map = _check_map(map_name, f"{v.where}: world.map")
@@ -581,7 +584,7 @@ def _resolve_map(value: str, folder: Path | None, where: str = "map") -> str:
                          hint="give a shipped map name or the path of a map file") from None
 
 
-def _check_map(map_name: str, key_where: str):
+def _check_map(map_name: str, key_where: str) -> GridMap:
     from lfdtui.world.grid import load_map
     try:
         return load_map(map_name)
@@ -590,7 +593,7 @@ def _check_map(map_name: str, key_where: str):
         raise MapError(exc.message, where=exc.where, hint=f"{hint}set by {key_where}") from None
 
 
-def _merge(base: dict, over: dict) -> dict:
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """Deep-merge `over` onto a copy of `base`: tables merge, everything else replaces."""
     out = copy.deepcopy(base)
     for key, value in over.items():
@@ -613,7 +616,7 @@ def _unknown(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str,
     return StudyError(message, where=f"{where}: {prefix}{first}", hint=hint)
 
 
-def _check_known_keys(data: dict, where: str) -> None:
+def _check_known_keys(data: dict[str, Any], where: str) -> None:
     unknown = [k for k in data if k not in SECTIONS]
     if unknown:
         raise _unknown(unknown, tuple(SECTIONS), "", "a study file (tables)", where)
@@ -666,7 +669,7 @@ def _kind(value: Any) -> str:
 class _Validator:
     """Typed, range-checked access to the merged TOML data by dotted key."""
 
-    def __init__(self, data: dict, where: str):
+    def __init__(self, data: dict[str, Any], where: str):
         self.data = data
         self.where = where
 
@@ -743,7 +746,7 @@ class _Validator:
             raise self.fail(key, f"must be true or false, got {_kind(value)}")
         return value
 
-    def learner_settings(self, learner: str) -> dict:
+    def learner_settings(self, learner: str) -> dict[str, Any]:
         key = "learner.settings"
         settings = self.get(key)
         if not isinstance(settings, dict):
@@ -771,7 +774,7 @@ class _Validator:
                                          rule="a number > 0"))
         return out
 
-    def fill(self, key: str, text: str, values: dict) -> str:
+    def fill(self, key: str, text: str, values: dict[str, Any]) -> str:
         """A participant text with its placeholders filled; one holding a character the
         participant's terminal would act on (ESC, BEL, ...) is refused."""
         control = terminal_control(text)
@@ -779,21 +782,21 @@ class _Validator:
             raise self.fail(key, f"contains the control character {plain(control)}",
                             hint="remove it: a participant's terminal would act on it")
 
-        def replace(m: re.Match) -> str:
+        def replace(m: re.Match[str]) -> str:
             name = m.group(1)
             if name in VIEW_PLACEHOLDERS:
                 return m.group(0)
             if name not in values:
                 raise self.fail(key, f"unknown placeholder {{{name}}}",
                                 hint="placeholders: " + ", ".join(
-                                    "{%s}" % p for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
+                                    f"{{{p}}}" for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
             return str(values[name])
         return PLACEHOLDER_PATTERN.sub(replace, text)
 
-    def text(self, key: str, values: dict, allow_empty: bool = False) -> str:
+    def text(self, key: str, values: dict[str, Any], allow_empty: bool = False) -> str:
         return self.fill(key, reflow(self.string(key, allow_empty=allow_empty)), values)
 
-    def pages(self, key: str, values: dict) -> tuple[str, ...]:
+    def pages(self, key: str, values: dict[str, Any]) -> tuple[str, ...]:
         pages = self.get(key)
         if not isinstance(pages, list) or not pages:
             raise self.fail(key, f"must be a non-empty array of strings (one per page), "
@@ -806,7 +809,7 @@ class _Validator:
             out.append(self.fill(sub, reflow(page), values))
         return tuple(out)
 
-    def items(self, key: str, values: dict) -> tuple[SurveyItem, ...]:
+    def items(self, key: str, values: dict[str, Any]) -> tuple[SurveyItem, ...]:
         items = self.get(key)
         if not isinstance(items, list):
             raise self.fail(key, f"must be an array of tables [[{key}]], got {_kind(items)}")
@@ -874,7 +877,7 @@ def reflow(text: str) -> str:
     return "\n\n".join(out)
 
 
-def _range_text(name: str, minimum, maximum) -> str:
+def _range_text(name: str, minimum: float | None, maximum: float | None) -> str:
     if minimum is not None and maximum is not None:
         return f"{minimum} <= {name} <= {maximum}"
     if minimum is not None:
@@ -902,7 +905,7 @@ LOGGED_STUDY_KEYS = (
 file: a logged header's values are validated there, like a study file's."""
 
 
-def validate_logged_study(study: dict) -> None:
+def validate_logged_study(study: dict[str, Any]) -> None:
     """Run a logged study configuration (a header's ``study``) through the study validation:
     its text, with every value of `LOGGED_STUDY_KEYS` that is logged replaced by the logged
     one. Raises
