@@ -6,7 +6,7 @@ import os
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich import box
@@ -18,6 +18,9 @@ from lfdtui.cli.session_cmd import AllowOldLogs
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain, rich_text
 from lfdtui.study.vocab import CONDITIONS, Condition, condition_label
+
+if TYPE_CHECKING:
+    from lfdtui.analysis.drawing import Drawn
 
 AUTO_PARALLEL_FROM = 200
 """With --jobs 0 (automatic), logs are read in parallel from this many files on."""
@@ -34,34 +37,34 @@ def _auto_jobs(n_files: int) -> int:
 Inputs = Annotated[list[Path], typer.Argument(
     metavar="DIR|FILES...", help="Session folders (searched recursively for *.jsonl) and/or log files.")]
 OutOption = Annotated[Path, typer.Option("--out", help="Folder for report.md, tables/ and figures/.")]
-IncludeIncomplete = flag("--include-incomplete", "Also analyse incomplete (quit, cut off) and "
-                         "aborted sessions, with the data up to where they stopped.")
-IncludeSimulated = flag("--include-simulated", "Also analyse simulated and partly simulated "
+IncludeIncomplete = Annotated[bool, flag("--include-incomplete", "Also analyse incomplete (quit, cut off) and "
+                         "aborted sessions, with the data up to where they stopped.")]
+IncludeSimulated = Annotated[bool, flag("--include-simulated", "Also analyse simulated and partly simulated "
                         "sessions (a teacher played them, or finished them with resume "
                         "--teacher) next to human ones; by default they are left out when there "
-                        "are human sessions.")
+                        "are human sessions.")]
 JobsOption = Annotated[int, typer.Option(
     "--jobs", min=0, help=f"Processes reading the logs (0 = automatic: parallel from "
                           f"{AUTO_PARALLEL_FROM} logs on) and drawing the figures (0 = one per CPU).")]
-FiguresOption = flag("--figures/--no-figures", "Draw the figures (PNG and SVG).")
-EventsOption = flag("--events/--no-events", "Write events.csv (one row per event).")
+FiguresOption = Annotated[bool, flag("--figures/--no-figures", "Draw the figures (PNG and SVG).")]
+EventsOption = Annotated[bool, flag("--events/--no-events", "Write events.csv (one row per event).")]
 ZeroMethodOption = Annotated[str, typer.Option(
     "--zero-method", metavar="wilcox|pratt",
     help="Zero differences in the Wilcoxon test: dropped before ranking (wilcox, scipy's "
          "default) or ranked and left out of the sums (pratt). Named in the report.")]
-ComparePaper = flag("--compare-paper", "Add the paper's reported figures (Table II, the counts in "
-                    "its Results) beside this study's, to the report and tables/compare_paper.csv.")
-IncludeUnverified = flag("--include-unverified", "Also analyse logs that fail a check (hash "
-                         "chain, ranges, hashes), marked [unverified] in every table.")
-VerifyOption = flag("--verify", "Also replay every log through the engine (in parallel) and leave "
-                    "out any that differs: for a final analysis.")
-StrictOption = flag("--strict", "Exit 1 when any log is invalid, missing (the ledger names it) "
+ComparePaper = Annotated[bool, flag("--compare-paper", "Add the paper's reported figures (Table II, the counts in "
+                    "its Results) beside this study's, to the report and tables/compare_paper.csv.")]
+IncludeUnverified = Annotated[bool, flag("--include-unverified", "Also analyse logs that fail a check (hash "
+                         "chain, ranges, hashes), marked [unverified] in every table.")]
+VerifyOption = Annotated[bool, flag("--verify", "Also replay every log through the engine (in parallel) and leave "
+                    "out any that differs: for a final analysis.")]
+StrictOption = Annotated[bool, flag("--strict", "Exit 1 when any log is invalid, missing (the ledger names it) "
                     "or not named by the ledger (the analysis is still written); so does "
                     "--verify. Without either the exit status is 1 only when an input is "
                     "missing or no participant could be analysed, and 2 when no log is found "
-                    "at all.")
-IncludeUnlisted = flag("--include-unlisted", "Also analyse logs that the ledger beside them "
-                       "does not name (by default they are listed and left out).")
+                    "at all.")]
+IncludeUnlisted = Annotated[bool, flag("--include-unlisted", "Also analyse logs that the ledger beside them "
+                       "does not name (by default they are listed and left out).")]
 
 def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             include_incomplete: IncludeIncomplete = False,
@@ -130,7 +133,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         specs = metric_specs(survey_items) if survey_items else metric_specs()
         if selection.simulated:
             specs = simulated_time_labels(specs)
-        participants = [i.summary.metrics for i in selection.included]
+        participants = [i.usable_summary.metrics for i in selection.included]
         results = stats.analyse(participants, specs, zero_method=zero_method)
 
         try:
@@ -174,7 +177,7 @@ def _write_outputs(out: Path, selection, results, specs, events: bool, drawer,
         exports.write_csv(out / "tables" / "compare_paper.csv", paper_rows,
                           ["key", "label", "paper", "this_study", "source"])
     meanwhile()
-    drawn = drawing()
+    drawn: Drawn = drawing()
     report_path = report.write_report(out / "report.md", selection, results, tables, drawn,
                                       include_incomplete, n_files, paper_rows)
     return report_path, tables, drawn
@@ -248,7 +251,7 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
 def _print_mann_whitney(console: Console, results) -> None:
     from lfdtui.analysis.report import fmt_p
 
-    rows = []
+    rows: list[tuple[str, str, str, str, str, str, bool]] = []
     for r in results.mann_whitney:
         p_text = fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"])
         rows.append((rich_text(r["label"]), f"{_short(r['median_ef'])} [{_short(r['iqr_ef'])}]",
@@ -262,7 +265,7 @@ def _print_mann_whitney(console: Console, results) -> None:
         table.add_column(col, justify="right")
     for index, col in ((3, "U"), (4, "p"), (5, "r")):
         table.add_column(col, justify="right", no_wrap=True,
-                         min_width=max([len(col)] + [len(row[index]) for row in rows]))
+                         min_width=max([len(col)] + [len(str(row[index])) for row in rows]))
     for *cells, significant in rows:
         cells[4] = f"[bold]{cells[4]}[/]" if significant else cells[4]
         table.add_row(*cells)

@@ -114,7 +114,8 @@ def parse_sizes(text: str) -> list[int]:
     try:
         sizes = [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise typer.BadParameter(f"expected comma-separated integers such as 8,16,32, got {text!r}")
+        raise typer.BadParameter(
+            f"expected comma-separated integers such as 8,16,32, got {text!r}") from None
     if not sizes:
         raise typer.BadParameter("give at least one size")
     if min(sizes) < 4:
@@ -129,8 +130,8 @@ def bench(
                              help="Timed runs per map; the table shows medians."),
     seed: int = typer.Option(0, "--seed",
                              help="Seed of the demonstrations and the explanation sampling."),
-    learner: LearnerName = typer.Option(  # type: ignore[valid-type]
-        LearnerName("maxent"), "--learner", help="The learner (default settings)."),
+    learner: LearnerName = typer.Option(
+        LearnerName.MAXENT, "--learner", help="The learner (default settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list of row objects."),
     app: bool = typer.Option(False, "--app", help="Also time the terminal app through Pilot: "
                              "start to first screen, and key press to screen updated on the "

@@ -138,16 +138,16 @@ def check_public_url(url: str, where: str = "--public-url") -> str:
         raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
                        hint="e.g. https://study.example.org or http://127.0.0.1:8000")
     try:
-        parts.port
+        _ = parts.port                      # (reading it checks it)
     except ValueError:
         raise LfdError(f"{url!r} has a bad port", where=where) from None
     return url.strip().rstrip("/")
 
 
 def flag(option: str, help_text: str) -> Any:
-    """An on/off option (``"--verify"``, or ``"--figures/--no-figures"``) as an `Annotated`
-    alias; its default is the parameter's."""
-    return Annotated[bool, typer.Option(option, help=help_text)]
+    """An on/off option (``"--verify"``, or ``"--figures/--no-figures"``), for an alias
+    ``Annotated[bool, flag(...)]`` (a type mypy can read); its default is the parameter's."""
+    return typer.Option(option, help=help_text)
 
 
 SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
@@ -165,7 +165,7 @@ ConditionOption = Annotated[AssignmentMode | None, typer.Option(
     help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
-AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
+AsciiOption = Annotated[bool, flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")]
 """``--ascii``: draw with plain ASCII characters."""
 
 

@@ -28,6 +28,7 @@ from typing import Any
 from unittest import mock
 
 import typer
+from typer.core import TyperGroup
 
 from lfdtui.cli.main import COMMANDS, build_app
 
@@ -42,9 +43,10 @@ def cli_commands() -> list[tuple[str, Any]]:
     """Every command as (full name, the click command typer builds), groups' subcommands
     after their group, in the order of `COMMANDS`."""
     root = typer.main.get_command(build_app())
+    assert isinstance(root, TyperGroup), "the app is a group of commands"
     out: list[tuple[str, Any]] = [("lfdtui", root)]
     for name in COMMANDS:
-        command = root.commands[name]
+        command: Any = root.commands[name]     # (a group or a command)
         out.append((f"lfdtui {name}", command))
         out += [(f"lfdtui {name} {sub}", command.commands[sub]) for sub in _subcommands(command)]
     return out

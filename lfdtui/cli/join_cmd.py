@@ -127,6 +127,7 @@ def _ask_for_code(folder: Path) -> str:
             raise Refused() from None
         access = store.resolve(typed) if folder.is_dir() else None
         if access is not None and access.kind == "personal":
+            assert access.participant is not None, "a personal link names its participant"
             return access.participant
         if attempt < TRIES - 1:
             print(REFUSED, file=sys.stderr, flush=True)
@@ -157,7 +158,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
     if state == "new":
         if entry == "general_link" and _has_personal_link(folder, participant):
             raise Refused()
-        extra = {"entry": entry}
+        extra: dict[str, object] = {"entry": entry}
         if parameters:
             extra["platform_parameters"] = parameters
         run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra,
@@ -166,6 +167,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
         session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
         run_app(session, notes=[n for n in notes if str(folder) not in n], come_back=come_back)
     else:
+        assert path is not None, "(an ended session has its log)"
         run_read_only(ended_session(path))
 
 

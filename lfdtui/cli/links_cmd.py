@@ -168,6 +168,7 @@ def revoke(
     if general_links:
         typer.echo(f"revoked {store.revoke_general()} general link(s)")
         return
+    assert participant is not None          # (named: not --general)
     count = store.revoke(participant)
     if not count:
         raise LfdError(f"participant {participant!r} has no live link", where="links revoke",

@@ -35,7 +35,7 @@ class LfdGroup(TyperGroup):
     """The root group: any LfdError raised by a command (or a sub-group's command) becomes
     one `error:` line and exit status 2. Other exceptions are bugs and keep their traceback."""
 
-    def invoke(self, ctx):  # type: ignore[no-untyped-def]
+    def invoke(self, ctx):
         try:
             return super().invoke(ctx)
         except LfdError as error:

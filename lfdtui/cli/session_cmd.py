@@ -43,9 +43,9 @@ PopulationOption = Annotated[Path | None, typer.Option(
     "--population", help="Population file the simulated teachers draw their parameters from "
                          "(default: the shipped default population).")]
 """``--population`` of `resume --teacher` and `simulate`."""
-AllowOldLogs = flag(ALLOW_OLD_FLAG, f"With ${KEY_ENV} set: accept logs without a hash chain "
+AllowOldLogs = Annotated[bool, flag(ALLOW_OLD_FLAG, f"With ${KEY_ENV} set: accept logs without a hash chain "
                     "(schema 1) and ledger records written before the ledger was keyed, where "
-                    "nothing in the folder contradicts their age (a key cannot vouch for them).")
+                    "nothing in the folder contradicts their age (a key cannot vouch for them).")]
 """The option that accepts old, unkeyed logs under a key (`verify_log`'s `allow_old`)."""
 NO_KEY_NOTE = (f"no ${KEY_ENV}: anyone who can write these files can recompute the chain and "
                "the ledger; with a key set before the study starts, an edit by someone without "

@@ -153,7 +153,7 @@ def message_page(kind: str, detail: str = "") -> web.Response:
     return web.Response(status=status, text=body, content_type="text/html", headers=headers)
 
 
-def requested_size(query) -> tuple[int, int] | None:  # type: ignore[no-untyped-def]
+def requested_size(query) -> tuple[int, int] | None:
     """The (columns, rows) a websocket's query asks for (`DEFAULT_SIZE` where not named);
     None unless each named one is a whole number from 1."""
     size = []
@@ -173,13 +173,13 @@ def message_size(payload: object) -> tuple[int, int] | None:
     numbers from 1 as ``width`` and ``height``."""
     if not isinstance(payload, dict):
         return None
-    size = payload.get("width"), payload.get("height")
-    if all(type(n) is int and n >= 1 for n in size):
-        return size[0], size[1]
+    width, height = payload.get("width"), payload.get("height")
+    if type(width) is int and type(height) is int and width >= 1 and height >= 1:
+        return width, height
     return None
 
 
-def parse_message(message) -> tuple[str | None, object]:  # type: ignore[no-untyped-def]
+def parse_message(message) -> tuple[str | None, object]:
     """A page's message ``[kind, payload]`` (textual.js: ["stdin", text], ["resize", {...}],
     ["ping", text], ["focus"], ...) as (kind, payload or None); (None, None) when it is not
     one (binary, not JSON, not a list starting with a name)."""
@@ -268,7 +268,7 @@ class StudyServer(RoutedServer):
         return app
 
     @web.middleware
-    async def guard(self, request: web.Request, handler):  # type: ignore[no-untyped-def]
+    async def guard(self, request: web.Request, handler):
         """Refuse a foreign Host or Origin; no caching, framing or Referer for any answer."""
         origin = request.headers.get("Origin")
         websocket = request.headers.get("Upgrade", "").lower() == "websocket"
@@ -289,12 +289,12 @@ class StudyServer(RoutedServer):
                                      "Content-Security-Policy": "frame-ancestors 'none'"})
         return response
 
-    async def on_startup(self, app) -> None:  # type: ignore[no-untyped-def]
+    async def on_startup(self, app) -> None:
         where = "/ (kiosk: the app asks for an id)" if self.open_mode else "participant links only"
         print(f"Serving the study on {self.public_url} ({where}; at most {self.max_sessions} "
               f"sessions at once; logs in {self.sessions}). Press ctrl+c to stop.", flush=True)
 
-    async def on_shutdown(self, app) -> None:  # type: ignore[no-untyped-def]
+    async def on_shutdown(self, app) -> None:
         # Stop at once, not after aiohttp's 60 s grace for open websockets: each tab's
         # handler, cancelled, tells its app to quit (its log stays resumable).
         for task in list(self.handlers):
@@ -331,6 +331,7 @@ class StudyServer(RoutedServer):
         access = self.links.resolve(token)
         if access is None or access.kind != "general":
             return message_page("invalid")
+        assert access.param is not None, "a general link names its id parameter"
         names = [access.param] + [n for n in self.config.platform_parameters if n != access.param]
         wrong = [n for n in names if not valid_param_value(request.query.get(n))]
         if wrong:
@@ -391,6 +392,7 @@ class StudyServer(RoutedServer):
             return message_page("full")
         websocket = tab.websocket
         task = asyncio.current_task()
+        assert task is not None, "(a request's handler runs in a task)"
         self.handlers.add(task)
         try:
             await websocket.prepare(request)
@@ -400,7 +402,9 @@ class StudyServer(RoutedServer):
                              MAX_SIZE_ENV: "{}x{}".format(*self.max_size)},
                 write_bytes=tab.to_browser, write_str=tab.send, close=websocket.close,
                 download_manager=self.download_manager)
-            await tab.service.start(*bounded(*requested_size(request.query), self.max_size))
+            size = requested_size(request.query)
+            assert size is not None, "(the guard refuses a websocket asking for a bad size)"
+            await tab.service.start(*bounded(*size, self.max_size))
             await self.relay(tab)
         except asyncio.CancelledError:
             await websocket.close()
@@ -432,6 +436,7 @@ class StudyServer(RoutedServer):
         `idle_seconds` after the app first drew (textual.js: ["stdin", text], ["resize",
         {...}], ["ping", x], ...)."""
         websocket, service = tab.websocket, tab.service
+        assert service is not None, "(run_tab started the tab's app)"
         last_key, throttle = 0.0, Throttle(MESSAGES_PER_SECOND)
         while True:
             since = max(last_key, tab.first_output or time.monotonic())
@@ -452,8 +457,8 @@ class StudyServer(RoutedServer):
             if kind == "stdin" and isinstance(payload, str):
                 last_key = time.monotonic()
                 await service.send_bytes(payload.encode("utf-8", "replace"))
-            elif kind == "resize" and message_size(payload) is not None:
-                await service.set_terminal_size(*bounded(*message_size(payload), self.max_size))
+            elif kind == "resize" and (size := message_size(payload)) is not None:
+                await service.set_terminal_size(*bounded(*size, self.max_size))
             elif kind == "ping" and isinstance(payload, str):
                 await websocket.send_json(["pong", payload])
             elif kind in ("stdin", "resize", "ping", None):
@@ -468,6 +473,7 @@ class StudyServer(RoutedServer):
         if self.study is not None:
             argv += ["--study", str(self.study)]
         if entry.kind != "kiosk":
+            assert entry.participant is not None, "(a link's tab is a participant's)"
             argv += ["--participant", entry.participant, "--entry", entry.kind]
             for name, value in entry.parameters:
                 argv += ["--param", f"{name}={value}"]
