@@ -45,7 +45,7 @@ def between_rows() -> list[dict]:
     rows = []
     for arm, scores, tied in (("adaptive", A, T1), ("random", B, T2), ("none", C, T3)):
         tied = list(tied) + [math.nan] * (len(scores) - len(tied))
-        rows += [{"arm": arm, "score": s, "tied": t, "copy": s} for s, t in zip(scores, tied)]
+        rows += [{"arm": arm, "score": s, "tied": t, "copy": s} for s, t in zip(scores, tied, strict=True)]
     return rows
 
 
@@ -147,7 +147,7 @@ NF = [3, 3, 3, 4, 2, 2, 4, 1, 4, 3]
 def within_two(order_of=lambda i: ("ef", "nf") if i < 5 else ("nf", "ef")) -> list[dict]:
     """10 participants with an EF and an NF block; the first 5 had EF first."""
     rows = []
-    for i, (ef, nf) in enumerate(zip(EF, NF)):
+    for i, (ef, nf) in enumerate(zip(EF, NF, strict=True)):
         order = order_of(i)
         rows += [{"participant": f"P{i:02d}", "arm": arm, "block": order.index(arm) + 1,
                   "score": value} for arm, value in (("ef", ef), ("nf", nf))]
@@ -199,7 +199,7 @@ def latin(i: int) -> tuple[str, ...]:
 
 def within_three() -> list[dict]:
     return [{"participant": f"P{i}", "arm": arm, "block": latin(i).index(arm) + 1, "score": value}
-            for i, values in enumerate(WITHIN3) for arm, value in zip("abc", values)]
+            for i, values in enumerate(WITHIN3) for arm, value in zip("abc", values, strict=True)]
 
 
 def test_within_three_arms_is_friedman_then_pairwise_wilcoxon_holm_adjusted():
@@ -212,7 +212,7 @@ def test_within_three_arms_is_friedman_then_pairwise_wilcoxon_holm_adjusted():
     assert p == [("a", "b", 0.0, pytest.approx(0.03125, **EXACT)),
                  ("a", "c", 0.0, pytest.approx(0.00390625, **EXACT)),
                  ("b", "c", 2.5, pytest.approx(0.15625, **EXACT))]
-    for row, (i, j) in zip(stats.pairwise, [(0, 1), (0, 2), (1, 2)]):
+    for row, (i, j) in zip(stats.pairwise, [(0, 1), (0, 2), (1, 2)], strict=True):
         assert row["p"] == pytest.approx(sps.wilcoxon(WITHIN3[:, i], WITHIN3[:, j]).pvalue, **EXACT)
     assert [r["p_holm"] for r in stats.pairwise] == [pytest.approx(0.0625, **EXACT),
                                                      pytest.approx(0.01171875, **EXACT),
@@ -247,9 +247,9 @@ def test_without_a_block_column_there_is_no_order_check():
     ([{"arm": "ef", "score": 1}, {"score": 2}], None, "a participant has no 'arm'"),
 ])
 def test_a_design_that_cannot_be_analysed_is_a_one_line_error(rows, arms, message):
-    for analyse in (between_arms, within_arms):
+    for design_stats in (between_arms, within_arms):
         with pytest.raises(LfdError, match="^" + message.replace("(", r"\(").replace(")", r"\)")):
-            analyse(rows, [SCORE], arms=arms)
+            design_stats(rows, [SCORE], arms=arms)
 
 
 def test_a_within_participant_missing_or_repeating_a_block_is_a_one_line_error():

@@ -197,7 +197,7 @@ def test_wilcoxon_exact_p_equals_enumeration_up_to_13_pairs(d, zero_method, alte
        st.lists(st.booleans(), min_size=50, max_size=50),
        st.sampled_from(["two-sided", "less", "greater"]))
 def test_wilcoxon_exact_p_equals_scipys_exact_without_ties(magnitudes, negative, alternative):
-    d = [-m if neg else m for m, neg in zip(magnitudes, negative)]
+    d = [-m if neg else m for m, neg in zip(magnitudes, negative, strict=False)]
     expected = sps.wilcoxon(d, alternative=alternative, method="exact").pvalue
     assert wilcoxon_exact_p(d, alternative=alternative) == pytest.approx(expected, abs=1e-12)
 

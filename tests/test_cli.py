@@ -76,7 +76,7 @@ def test_maps_list_shows_every_shipped_map_with_its_states():
     assert {"default", "open", "maze"} <= set(maps)
     for name, text in maps.items():
         grid_map = parse_map(text, source=f"{name}.txt")
-        line = next(l for l in result.output.splitlines() if f" {name} " in l)
+        line = next(out for out in result.output.splitlines() if f" {name} " in out)
         rows, cols = grid_map.shape
         assert f"{rows} x {cols}" in line
         assert str(grid_map.n_states) in line
@@ -247,7 +247,7 @@ def test_learn_explanations_follow_the_policy_and_are_seeded(tmp_path):
     for item in explanations:
         assert set(item) == {"start", "states", "successful", "end_reason"}
         assert item["states"][0] == item["start"]
-        for (r, c), (r2, c2) in zip(item["states"], item["states"][1:]):
+        for (r, c), (r2, c2) in zip(item["states"], item["states"][1:], strict=False):
             dr, dc = deltas[report["policy"][r][c]]
             assert (r + dr, c + dc) == (r2, c2)  # noise-free rollout of the shown policy
         assert item["successful"] == (item["end_reason"] == "goal"

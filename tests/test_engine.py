@@ -167,7 +167,7 @@ def check_metrics(path: Path, per_set: int, explanations_shown: int) -> dict:
             summary = summarise_rollouts(world, policy, terminals)
             assert event["performance"] == summary.performance
             assert event["goal_reach_rate"] == summary.goal_reach_rate
-            for s, o in zip(summary.starts, summary.outcome):
+            for s, o in zip(summary.starts, summary.outcome, strict=True):
                 r, c = world.map.cell(int(s))
                 assert event["outcome"][r][c] == OUTCOMES[int(o)]
             # walls and goals carry no policy or outcome
@@ -192,7 +192,7 @@ def check_metrics(path: Path, per_set: int, explanations_shown: int) -> dict:
             for t in shown:
                 states = [cell_state(world, c) for c in t["states"]]
                 assert states[0] == cell_state(world, t["start"])
-                for a, b in zip(states, states[1:]):
+                for a, b in zip(states, states[1:], strict=False):
                     assert world.next_state[a, policy[a]] == b
                 assert t["successful"] == (t["end_reason"] == "goal" and states[-1] in terminals)
             policy_grid, outcome_grid = event["policy"], event["outcome"]

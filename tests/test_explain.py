@@ -138,7 +138,7 @@ def per_state(world, policy, terminals, step_bound=None):
 
 
 def summary_rows(summary):
-    return list(zip(summary.reason.tolist(), summary.outcome.tolist(), summary.successful.tolist()))
+    return list(zip(summary.reason.tolist(), summary.outcome.tolist(), summary.successful.tolist(), strict=True))
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -255,7 +255,7 @@ def test_each_next_start_is_the_farthest_from_the_trajectories_shown():
         for i in range(1, len(sample)):
             shown = cells[[s for t in sample[:i] for s in t.states]]
             chosen = {t.start for t in sample[:i]}
-            def gap(s):
+            def gap(s, shown=shown):
                 return int(np.abs(shown - cells[s]).sum(axis=1).min())
             best = max(gap(s) for s in w.start_states if s not in chosen)
             assert gap(sample[i].start) == best > 0

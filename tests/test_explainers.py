@@ -62,12 +62,12 @@ def test_sham_trajectories_are_the_decoys_not_the_robots(default_world, robot):
         decoy_rollouts = summarise_rollouts(default_world, decoy, terminals)
         if decoy_rollouts.successful.sum() >= good and (~decoy_rollouts.successful).sum() >= bad:
             break
-    label = dict(zip(decoy_rollouts.starts.tolist(), decoy_rollouts.successful.tolist()))
+    label = dict(zip(decoy_rollouts.starts.tolist(), decoy_rollouts.successful.tolist(), strict=True))
     moves = default_world.next_state
     for t in sham:
         assert t.successful == label[t.start]
-        assert all(moves[a, decoy[a]] == b for a, b in zip(t.states, t.states[1:]))
-    assert any(moves[a, policy[a]] != b for t in sham for a, b in zip(t.states, t.states[1:]))
+        assert all(moves[a, decoy[a]] == b for a, b in zip(t.states, t.states[1:], strict=False))
+    assert any(moves[a, policy[a]] != b for t in sham for a, b in zip(t.states, t.states[1:], strict=False))
 
 
 def test_sham_is_reproducible_and_does_not_read_the_policy(default_world, robot):

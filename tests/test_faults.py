@@ -732,7 +732,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def progress(run: Run) -> None:
         count[0] += 1
-        state = "FAILED" if run.failures else ("killed at line %d (%s)" % (run.kill_line, run.kill_step)
+        state = "FAILED" if run.failures else (f"killed at line {run.kill_line:d} ({run.kill_step})"
                                                if run.killed else "finished before the kill")
         print(f"[{count[0]}/{args.runs}] seed {run.seed}: {state}", flush=True)
 

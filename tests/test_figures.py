@@ -72,5 +72,5 @@ def test_coinciding_ends_are_spread_so_each_is_visible():
     assert at_ten[0] > 10 - 0.5 * 5                                     # within half a set
     assert min(np.diff(at_ten)) > 0.1
     right = _spread_ends(ends, 1, dodge=0.6, gap=5)
-    assert all(x > e[0] for (x, _, _), e in zip(sorted(right), sorted(ends)))
+    assert all(x > e[0] for (x, _, _), e in zip(sorted(right), sorted(ends), strict=True))
     assert sorted(r for _, _, r in right) == sorted(r for _, _, r in ends)

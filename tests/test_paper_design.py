@@ -231,7 +231,7 @@ def checked_old_logs(folder: Path, schema: int) -> list:
     paths = sorted(folder.glob("*.jsonl"))
     assert len(paths) == 2
     logs = [read_log(path) for path in paths]
-    for path, log in zip(paths, logs):
+    for path, log in zip(paths, logs, strict=True):
         assert log.header["schema"] == schema and check_log(path).problems == []
         assert replay(path).differences == []
     return logs

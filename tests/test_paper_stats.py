@@ -34,7 +34,7 @@ def test_wilcoxon_zero_methods_by_hand():
     # wilcox ranks the five non-zero |d| 1..5; pratt ranks all seven (zeros 1.5, 1.5) first
     assert (wilcox["W_plus"], wilcox["W_minus"]) == (12.0, 3.0)
     assert (pratt["W_plus"], pratt["W_minus"]) == (20.0, 5.0)
-    d = [f - i for i, f in zip(initial, final)]
+    d = [f - i for i, f in zip(initial, final, strict=True)]
     assert pratt["p"] == pytest.approx(sps.wilcoxon(d, zero_method="pratt").pvalue, abs=1e-12)
     assert wilcox["p"] == pytest.approx(sps.wilcoxon(d).pvalue, abs=1e-12)
     assert pratt["p"] != wilcox["p"]

@@ -148,7 +148,7 @@ def test_every_rollout_terminates_with_a_known_reason(text, seed, step_bound):
         t = rollout(world, policy, int(s), terminals, step_bound)
         assert t.end_reason in END_REASONS
         assert len(t.states) - 1 <= bound
-        for a, b in zip(t.states, t.states[1:]):
+        for a, b in zip(t.states, t.states[1:], strict=False):
             assert world.next_state[a, policy[a]] == b
         assert t.successful == (t.end_reason == "goal" and t.states[-1] in terminals)
         assert END_REASONS[summary.reason[i]] == t.end_reason

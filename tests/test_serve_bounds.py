@@ -22,8 +22,12 @@ import pytest
 from helpers import Tmux
 from lfdtui.study.log import find_sessions, read_log
 from test_serve import Tab
-from test_serve_access import app_processes, open_page, rig_factory  # noqa: F401 (a fixture)
+import test_serve_access
+from test_serve_access import app_processes, open_page
 from test_tui_terminal import TMUX_STUDY, need_program, run_command
+
+rig_factory = test_serve_access.rig_factory
+"""The served study rig (test_serve_access's fixture, shared)."""
 
 pytestmark = pytest.mark.slow
 

@@ -36,7 +36,7 @@ WITHIN_LINE: dict[str, Any] = {"colors": "#808080", "alpha": 0.45, "linewidths":
 
 def arm_colours(arms: Sequence[str]) -> dict[str, str]:
     """arm -> its colour, in the design's order (at most 6 arms)."""
-    return dict(zip(arms, ARM_COLOURS))
+    return dict(zip(arms, ARM_COLOURS, strict=False))
 
 
 LEFT, RIGHT = 0.5, 0.3
@@ -83,7 +83,7 @@ def _panel(ax, box: list[float], spec: MetricSpec, groups: list[tuple[str, list,
         return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
 
     marks.frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
-    for tick, label in zip(ticks, _tick_labels(ticks)):
+    for tick, label in zip(ticks, _tick_labels(ticks), strict=True):
         y = float(to_y(tick))
         marks.frame.append([(x0 - TICK, y), (x0, y)])
         marks.grid.append([(x0, y), (x0 + width, y)])
@@ -91,11 +91,11 @@ def _panel(ax, box: list[float], spec: MetricSpec, groups: list[tuple[str, list,
     if not groups:
         ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
     points: dict[str, list] = {}
-    for pos, (arm, ids, v), stats in zip(range(k), groups, cbook.boxplot_stats([v for _, _, v in groups])):
+    for pos, (arm, ids, v), stats in zip(range(k), groups, cbook.boxplot_stats([v for _, _, v in groups]), strict=False):
         x = x0 + (pos + 0.5) * width / k
         _box_plot(marks, x, 0.55 / 2 * width / k, stats, to_y, colours[arm])
         xs = x + rng.uniform(-0.12, 0.12, len(v)) * width / k
-        for pid, a, b in zip(ids, xs, to_y(v)):
+        for pid, a, b in zip(ids, xs, to_y(v), strict=True):
             marks.dots.append((float(a), float(b), colours[arm]))
             points.setdefault(pid, []).append((float(a), float(b)))
         marks.means.append((x, float(to_y(np.mean(v)))))
@@ -146,7 +146,7 @@ def design_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         ax = _inch_axes(fig, figsize)
         marks = _Marks()
         joins: list[list[tuple[float, float]]] = []   # the lines joining a participant's values
-        for spec, box, panel_title in zip(specs, boxes, titles):
+        for spec, box, panel_title in zip(specs, boxes, titles, strict=True):
             groups = _groups(participants, spec.column, stats.arms, arm_column, participant_column)
             _panel(ax, box, spec, groups, colours, panel_title, size, rng, marks, joins)
         if stats.within:

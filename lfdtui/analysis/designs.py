@@ -182,7 +182,7 @@ def _holm_family(rows: list[dict]) -> None:
     """``p_holm`` on `rows` (one row per metric, one family): Holm over the rows that are not
     aliases; an alias row takes the adjusted p of the metric it aliases."""
     distinct = [row for row in rows if not row["alias_of"]]
-    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct])):
+    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct]), strict=True):
         row["p_holm"] = adjusted
     by_metric = {row["metric"]: row["p_holm"] for row in distinct}
     for row in rows:
@@ -195,7 +195,7 @@ def _holm_per_metric(rows: list[dict]) -> None:
     distinct = [row for row in rows if not row["alias_of"]]
     for metric in dict.fromkeys(row["metric"] for row in distinct):
         family = [row for row in distinct if row["metric"] == metric]
-        for row, adjusted in zip(family, holm([row["p"] for row in family])):
+        for row, adjusted in zip(family, holm([row["p"] for row in family]), strict=True):
             row["p_holm"] = adjusted
     by_pair = {(row["metric"], row["arm_a"], row["arm_b"]): row["p_holm"] for row in distinct}
     for row in rows:
@@ -288,7 +288,7 @@ def _wilcoxon_row(spec: MetricSpec, aliases: dict, blocks: dict, a: str, b: str,
     """The Wilcoxon signed-rank test of a - b over the participants with both values."""
     va, vb = _pair_values(blocks, spec.column, a, b)
     w = wilcoxon_signed_rank(vb, va, zero_method=zero_method)   # "final" - "initial" = a - b
-    both = [(x, y) for x, y in zip(va, vb) if len(clean([x])) and len(clean([y]))]
+    both = [(x, y) for x, y in zip(va, vb, strict=True) if len(clean([x])) and len(clean([y]))]
     return {**_metric(spec, aliases), "arm_a": a, "arm_b": b, "n_pairs": w["n"],
             "n_nonzero": w["n_nonzero"], "median_a": describe([x for x, _ in both])["median"],
             "median_b": describe([y for _, y in both])["median"], "W": w["W"],

@@ -244,7 +244,7 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
         all_x = sorted({s["demonstrations"] for i in selection.included for s in i.usable_summary.sets})
         dodge = 0.012 * (max(all_x) if all_x else 1)
         gap = min(np.diff(all_x)) if len(all_x) > 1 else 5.0
-        for side, condition in zip((-1, 1), CONDITIONS):
+        for side, condition in zip((-1, 1), CONDITIONS, strict=True):
             people = [i.usable_summary for i in selection.included if i.condition == condition]
             colour = COLOURS[condition]
             by_x: dict[int, list[float]] = {}
@@ -252,20 +252,20 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
             for summary in people:
                 xs = [s["demonstrations"] for s in summary.sets]
                 ys = [s["performance"] for s in summary.sets]
-                for x, y in zip(xs, ys):
+                for x, y in zip(xs, ys, strict=True):
                     by_x.setdefault(x, []).append(y)
                 if not xs:
                     continue
-                lines.append(list(zip(xs, ys)))
+                lines.append(list(zip(xs, ys, strict=True)))
                 ends.append((xs[-1], ys[-1], bool(summary.metrics.get("reached_threshold"))))
             if lines:   # one collection and one line of markers per condition, not one per person
                 ax.add_collection(LineCollection(lines, colors=colour, alpha=0.55, linewidths=1.0))
-                ax.plot(*zip(*(point for line in lines for point in line)), linestyle="none",
+                ax.plot(*zip(*(point for line in lines for point in line), strict=True), linestyle="none",
                         color=colour, alpha=0.55, marker="o", markersize=2.5)
             for reached in (True, False):
                 spread = [(x, y) for x, y, r in _spread_ends(ends, side, dodge, gap) if r == reached]
                 if spread:
-                    ax.plot(*zip(*spread), linestyle="none", color=colour, marker="P" if reached else "X",
+                    ax.plot(*zip(*spread, strict=True), linestyle="none", color=colour, marker="P" if reached else "X",
                             markersize=6.5, markeredgecolor="black", markeredgewidth=0.5, zorder=4,
                             clip_on=False)
             _count_labels(ax, ends, side, dodge, gap, colour)
@@ -360,13 +360,13 @@ class _Marks:
         ax.add_collection(LineCollection(self.frame, colors="black", linewidths=0.8, zorder=2.5),
                           autolim=False)
         if self.fliers:
-            ax.plot(*zip(*self.fliers), linestyle="none", marker="o", markerfacecolor="none",
+            ax.plot(*zip(*self.fliers, strict=True), linestyle="none", marker="o", markerfacecolor="none",
                     markeredgecolor="grey", markersize=5, zorder=2)
         if self.dots:
-            x, y, colours = zip(*self.dots)
+            x, y, colours = zip(*self.dots, strict=True)
             ax.scatter(x, y, s=9, c=colours, alpha=0.7, zorder=3, linewidths=0)
         if self.means:
-            ax.plot(*zip(*self.means), linestyle="none", marker="x", color="black", markersize=8,
+            ax.plot(*zip(*self.means, strict=True), linestyle="none", marker="x", color="black", markersize=8,
                     markeredgewidth=1.8, zorder=4)
 
 
@@ -396,18 +396,18 @@ def _box_panel(ax, box: list[float], spec: MetricSpec, groups: list, title: str,
         return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
 
     marks.frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
-    for tick, label in zip(ticks, _tick_labels(ticks)):
+    for tick, label in zip(ticks, _tick_labels(ticks), strict=True):
         y = float(to_y(tick))
         marks.frame.append([(x0 - TICK, y), (x0, y)])
         marks.grid.append([(x0, y), (x0 + width, y)])
         ax.text(x0 - 2 * TICK, y, label, ha="right", va="center_baseline")
     if not groups:
         ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
-    for pos, (c, v), stats in zip(range(1, k + 1), groups, cbook.boxplot_stats([v for _, v in groups])):
+    for pos, (c, v), stats in zip(range(1, k + 1), groups, cbook.boxplot_stats([v for _, v in groups]), strict=False):
         x = float(to_x(pos))
         _box_plot(marks, x, 0.55 / 2 * width / k, stats, to_y, COLOURS[c])
         marks.dots += [(float(a), float(b), COLOURS[c])
-                       for a, b in zip(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v))]
+                       for a, b in zip(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v), strict=True)]
         marks.means.append((x, float(to_y(np.mean(v)))))
         marks.frame.append([(x, y0 - TICK), (x, y0)])
         ax.text(x, y0 - 2 * TICK, f"{NAMES[c]}\n(n={len(v)})", ha="center", va="top")
@@ -428,7 +428,7 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
         fig = Figure(figsize=figsize)
         ax = _inch_axes(fig, figsize)
         marks = _Marks()
-        for spec, box, panel_title in zip(specs, boxes, titles):
+        for spec, box, panel_title in zip(specs, boxes, titles, strict=True):
             groups = [(c, clean(p.get(spec.column) for p in participants if p.get("condition") == c))
                       for c in CONDITIONS]
             _box_panel(ax, box, spec, [(c, v) for c, v in groups if len(v)], panel_title, size, rng,
@@ -513,7 +513,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
     answers = [[clean(p.get(spec.column) for p in participants if p.get("condition") == c)
                 for c in CONDITIONS] for spec in specs]
     labels = [[f"{NAMES[c]} (n={len(v)})" + (f"  mean {np.mean(v):.2f}" if len(v) else "")
-               for c, v in zip(CONDITIONS, item)] for item in answers]
+               for c, v in zip(CONDITIONS, item, strict=True)] for item in answers]
     with matplotlib.rc_context(RC):
         figsize, boxes = _survey_boxes([t for item in labels for t in item] or [""], max(len(specs), 1),
                                        bool(mark))
@@ -521,7 +521,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         ax = _inch_axes(fig, figsize)
         frame: list = []
         bars: list = []
-        for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels)):
+        for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels, strict=True)):
             shares = np.array([[float(np.mean(v == level)) * 100 if len(v) else 0.0 for level in levels]
                                for v in item])                          # (condition, level) %
             title = f"{_shown(spec.label)}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}"
@@ -531,7 +531,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         ax.add_collection(LineCollection(frame, colors="black", linewidths=0.8, zorder=2.5),
                           autolim=False)
         handles = [Patch(facecolor=colour, edgecolor="white", label=str(level))
-                   for level, colour in zip(levels, colours)]
+                   for level, colour in zip(levels, colours, strict=True)]
         fig.legend(handles=handles, loc="lower center", ncols=7, fontsize=7.5, title="answer",
                    bbox_to_anchor=(0.5, ((MARK_HEIGHT if mark else 0.0) + 0.05) / figsize[1]))
         fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)",
@@ -592,4 +592,4 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
                           {"mark": mark})
     names = [name for name, _ in FIGURES]
     return [(name, captions[name], files)
-            for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs))]
+            for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs), strict=True)]

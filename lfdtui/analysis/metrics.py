@@ -779,7 +779,7 @@ def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
     tasks = [(str(p), n, with_events, include_unverified, replay, allow_old)
-             for p, n in zip(paths, names)]
+             for p, n in zip(paths, names, strict=True)]
     if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:

@@ -317,7 +317,7 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=(5.2 * len(teachers), 4.8), layout="constrained")
         axes = fig.subplots(1, len(teachers), squeeze=False)[0]
-        for ax, teacher in zip(axes, teachers):
+        for ax, teacher in zip(axes, teachers, strict=True):
             top = 0.0
             for k, metric in enumerate(HEADLINE):
                 mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric

@@ -341,7 +341,7 @@ def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
 def _figures_section(figures: Sequence[tuple[str, str, list[Path]]], base: Path) -> list[str]:
     """Each figure shown (PNG) with links to its PNG and SVG files."""
     lines = ["## Figures", ""]
-    for name, caption, paths in figures:
+    for _name, caption, paths in figures:
         png = next(p for p in paths if p.suffix == ".png")
         svg = next(p for p in paths if p.suffix == ".svg")
         lines += [f"### {caption}", "", f"![{caption}]({_rel(png, base)})", "",

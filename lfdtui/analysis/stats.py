@@ -225,7 +225,7 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
                          zero_method: str = "wilcox") -> dict:
     """Two-sided Wilcoxon signed-rank test of `final` vs `initial` (paired by position;
     pairs with a missing value are dropped); `zero_method` one of `ZERO_METHODS`."""
-    pairs = [(float(i), float(f)) for i, f in zip(initial, final)
+    pairs = [(float(i), float(f)) for i, f in zip(initial, final, strict=True)
              if len(clean([i])) and len(clean([f]))]
     out: dict[str, Any] = {"n": len(pairs), "n_nonzero": 0, "W": NAN, "W_plus": NAN, "W_minus": NAN, "p": NAN,
            "stars": "", "z": NAN, "r_rb": NAN, "method": "", "note": ""}
@@ -314,7 +314,7 @@ def _holm_distinct(rows: list[dict]) -> None:
     """``p_holm`` on every row: Holm over the rows that are not aliases; an alias takes the
     adjusted p of the row it aliases."""
     distinct = [row for row in rows if not row.get("alias_of")]
-    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct])):
+    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct]), strict=True):
         row["p_holm"] = adjusted
     by_metric = {row["metric"]: row for row in distinct}
     for row in rows:
@@ -374,7 +374,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
         for kind in KINDS:
             initial = _values(group, f"{kind}_initial_accuracy")
             final = _values(group, f"{kind}_final_accuracy")
-            paired = [(i, f) for i, f in zip(initial, final) if len(clean([i])) and len(clean([f]))]
+            paired = [(i, f) for i, f in zip(initial, final, strict=True) if len(clean([i])) and len(clean([f]))]
             di = describe([i for i, _ in paired])
             df = describe([f for _, f in paired])
             w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)

@@ -39,7 +39,7 @@ def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
 
 def outcome_by_state(summary: RolloutSummary) -> dict[int, str]:
     """Start state -> 'preferred' | 'non_preferred' | 'none' (where its rollout ends)."""
-    return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome)}
+    return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome, strict=True)}
 
 
 def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResult,
@@ -145,7 +145,7 @@ def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
     names = [name for name, _ in sweeps]
     rows = []
     for values in itertools.product(*(v for _, v in sweeps)):
-        settings = dict(zip(names, values))
+        settings = dict(zip(names, values, strict=True))
         try:
             result = fit(world, demos, learner, **settings)
         except ValueError as exc:
@@ -175,6 +175,11 @@ def check_slip(value: float) -> float:
     return value
 
 
+LEARNER_PARSER = choice(LearnerName, "learner", "--learner")
+"""``--learner``'s parser: a learner's name, or an error naming the choices."""
+LEARNER_METAVAR = choice_metavar(LearnerName)
+
+
 def learn(
     map_name: str = typer.Option(..., "--map", metavar="NAME|FILE",
                                  help="A shipped map name or a map file."),
@@ -182,8 +187,8 @@ def learn(
                                    help='Demonstrations JSON: {"demonstrations": [{"states": '
                                         '[[r, c], ...], "actions": ["up", ...]}]}.'),
     learner: LearnerName = typer.Option(
-        LearnerName.MAXENT, "--learner", parser=choice(LearnerName, "learner", "--learner"),
-        metavar=choice_metavar(LearnerName), help="The learner."),
+        LearnerName.MAXENT, "--learner", parser=LEARNER_PARSER, metavar=LEARNER_METAVAR,
+        help="The learner."),
     slip: float = typer.Option(0.2, "--slip", callback=check_slip,
                                help="Total probability of a perpendicular move (half each "
                                     "side), in [0, 1). Demonstrations are checked against it."),

@@ -41,7 +41,7 @@ def adaptive_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummar
     """The paper's explainer (`lfdtui.explain.sampling`): k of the robot's own trajectories,
     labelled as `summary.successful` says."""
     sample = sample_from_summary(world, policy, summary, terminals, k, seed)
-    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist()))
+    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist(), strict=True))
     return [dataclasses.replace(t, successful=bool(by_start[t.start])) for t in sample]
 
 
@@ -53,7 +53,7 @@ def random_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
     `summary.successful` says: neither the success ratio nor the spread is kept."""
     rng = np.random.default_rng(seed)
     starts = rng.choice(summary.starts, size=min(k, len(summary.starts)), replace=False)
-    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist()))
+    by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist(), strict=True))
     return [dataclasses.replace(t, successful=bool(by_start[t.start]))
             for t in (rollout(world, policy, int(s), terminals) for s in starts)]
 

@@ -69,7 +69,7 @@ def sham_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
     rng = np.random.default_rng(seed)
     good, bad = decoy_summary.starts[successful], decoy_summary.starts[~successful]
     n_good, n_bad = min(n_good, len(good)), min(n_bad, len(bad))
-    label = dict(zip(decoy_summary.starts.tolist(), successful.tolist()))
+    label = dict(zip(decoy_summary.starts.tolist(), successful.tolist(), strict=True))
     sample = (spread_sample(world, decoy, good, n_good, terminals, rng)
               + spread_sample(world, decoy, bad, n_bad, terminals, rng))
     return [replace(t, successful=bool(label[t.start])) for t in sample]

@@ -60,11 +60,11 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
     """
     ids = participant_ids(participants, seed)
     seeds = session_seeds(seed, participants)
-    done = {p for p, s in zip(ids, seeds) if _simulated_already(out, p, s, teacher)}
+    done = {p for p, s in zip(ids, seeds, strict=True) if _simulated_already(out, p, s, teacher)}
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
     plan = []
-    for p, session_seed in zip(ids, seeds):
+    for p, session_seed in zip(ids, seeds, strict=True):
         if p in done:
             continue
         for partial in out.glob(f".{p}_*.jsonl.part"):   # the killed run's, never a log

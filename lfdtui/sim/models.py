@@ -165,7 +165,7 @@ class ModelTeacher(BasicTeacher):
         for trajectory in trajectories:
             states = [world.map.state(tuple(c)) for c in trajectory["states"]]
             end = (world.map.kind(states[-1]) if trajectory["end_reason"] == "goal" else "none")
-            for here, there in zip(states, states[1:]):
+            for here, there in zip(states, states[1:], strict=False):
                 self.seen_move[here] = there
                 self.seen_end[here] = end
             self.seen_end[states[-1]] = end
@@ -174,7 +174,7 @@ class ModelTeacher(BasicTeacher):
         """Take in the teacher's own valid demonstrations since the last look."""
         for demo in engine.valid_demos[self._remembered:]:
             kind = engine.world.map.kind(demo.terminal)
-            for state, action in zip(demo.states, demo.actions):
+            for state, action in zip(demo.states, demo.actions, strict=False):
                 self.demonstrated[state] = action
                 self.demo_goal[state] = kind
         self._remembered = len(engine.valid_demos)
@@ -392,7 +392,7 @@ class AdaptiveTeacher(ModelTeacher):
         cells = world.map.cells
         taught = np.array(sorted(self.demonstrated))
         wrong = []
-        for here, there in zip(states, states[1:]):
+        for here, there in zip(states, states[1:], strict=False):
             away = np.abs(cells[taught] - cells[here]).sum(axis=1)
             if away.min() > 1:
                 continue

@@ -131,13 +131,13 @@ class Distribution:
 
     def describe(self) -> str:
         names = DISTRIBUTIONS[self.dist]
-        text = f"{self.dist}(" + ", ".join(f"{k}={v:g}" for k, v in zip(names, self.params)) + ")"
+        text = f"{self.dist}(" + ", ".join(f"{k}={v:g}" for k, v in zip(names, self.params, strict=True)) + ")"
         if self.low > -math.inf or self.high < math.inf:
             text += f" in [{self.low:g}, {self.high:g}]"
         return text + (", integer" if self.integer else "")
 
     def to_dict(self) -> dict:
-        out: dict = {"dist": self.dist, **dict(zip(DISTRIBUTIONS[self.dist], self.params))}
+        out: dict = {"dist": self.dist, **dict(zip(DISTRIBUTIONS[self.dist], self.params, strict=True))}
         if self.low > -math.inf:
             out["min"] = self.low
         if self.high < math.inf:

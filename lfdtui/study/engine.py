@@ -437,7 +437,7 @@ class StudyEngine:
             "policy": _grid(self.world, {int(s): ACTIONS[int(result.policy[s])]
                                          for s in self.world.start_states}),
             "outcome": _grid(self.world, {int(s): OUTCOMES[int(o)]
-                                          for s, o in zip(summary.starts, summary.outcome)}),
+                                          for s, o in zip(summary.starts, summary.outcome, strict=True)}),
             "reward": [round(float(r), 10) for r in result.reward],
             "explanations": self.explanations,
             "threshold_reached": reached, "task_ended": self.task_ended}, self.schema)))

@@ -510,7 +510,7 @@ def _close(mine, theirs) -> bool:
     if len(mine) != len(theirs):
         return False
     return all(_is_number(a) and _is_number(b)
-               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs))
+               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs, strict=True))
 
 
 def _is_number(value) -> bool:

@@ -10,7 +10,7 @@ JSON; a history holds one learning summary per set (``set``, ``demonstrations``,
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Generic, Union
+from typing import Any, Generic
 
 from typing_extensions import TypeVar
 
@@ -158,9 +158,9 @@ class EndedInfo:
         return {"how": self.how}
 
 
-StepInfo = Union[TextInfo, ItemsInfo, InstructionsInfo, DemoInfo, PracticeFeedbackInfo,
-                 PerformanceInfo, ExplanationInfo, AfterTaskInfo, PredictionInfo, DebriefInfo,
-                 EndedInfo]
+StepInfo = (TextInfo | ItemsInfo | InstructionsInfo | DemoInfo | PracticeFeedbackInfo
+            | PerformanceInfo | ExplanationInfo | AfterTaskInfo | PredictionInfo | DebriefInfo
+            | EndedInfo)
 
 InfoT = TypeVar("InfoT", bound=StepInfo, default=StepInfo, covariant=True)
 """The kind of a step's info; a plain `Step` may hold any (a view of one kind of step reads a

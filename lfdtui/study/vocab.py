@@ -65,7 +65,7 @@ DEFAULT_BLOCK_SIZE = 4
 MAX_NAME_LENGTH = 64
 NAME_CHARACTERS = "A-Za-z0-9_-"
 """The characters of a name, as a regular-expression character set."""
-NAME_REGEX = r"[A-Za-z0-9_][%s]{0,%d}" % (NAME_CHARACTERS, MAX_NAME_LENGTH - 1)
+NAME_REGEX = rf"[A-Za-z0-9_][{NAME_CHARACTERS}]{{0,{MAX_NAME_LENGTH - 1}}}"
 """Participant ids, study names and file-name parts: 1-64 ASCII letters, digits, '-' or '_',
 not starting with '-'. The log schema's `pattern` for these fields is ``^NAME_REGEX$``."""
 NAME_PATTERN = re.compile(NAME_REGEX)

@@ -9,7 +9,7 @@ A view sees its host only as a `ViewHost`, and what it draws as its `Step` and `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Generic, Protocol, Union
+from typing import Any, Callable, Generic, Protocol
 
 from textual import events
 from textual.containers import Vertical
@@ -80,7 +80,7 @@ class Scene:
     budgets: BudgetTable
     demo: DemoState | None = None
 
-ViewText = Union[str, Callable[[Any], str]]
+ViewText = str | Callable[[Any], str]
 """A text, or the function of a view that writes it now (called with the view whose key table
 holds the row: its own class, which a row of the table cannot name)."""
 

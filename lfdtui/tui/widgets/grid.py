@@ -49,7 +49,7 @@ def cell_kind(grid_map: GridMap, cell: Cell) -> str:
 def trail_marks(cells: list[Cell], glyphs: Glyphs, role: str) -> dict[Cell, tuple[str, str]]:
     """An arrow on each cell of a path, pointing the way the robot went from it."""
     marks = {}
-    for a, b in zip(cells, cells[1:]):
+    for a, b in zip(cells, cells[1:], strict=False):
         way = direction(a, b)
         if way is not None:
             marks[as_cell(a)] = (glyphs.arrow(way), role)
