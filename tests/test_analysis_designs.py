@@ -22,9 +22,17 @@ import numpy as np
 import pytest
 from scipy import stats as sps
 
-from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, DESIGN_TABLE_PURPOSE, between_arms,
-                                     design_arms, design_columns, friedman, kruskal_wallis,
-                                     within_arms, write_design_tables)
+from lfdtui.analysis.designs import (
+    DESIGN_TABLE_FILES,
+    DESIGN_TABLE_PURPOSE,
+    between_arms,
+    design_arms,
+    design_columns,
+    friedman,
+    kruskal_wallis,
+    within_arms,
+    write_design_tables,
+)
 from lfdtui.analysis.metrics import MetricSpec, metric_specs
 from lfdtui.analysis.stats import analyse, holm
 from lfdtui.errors import LfdError

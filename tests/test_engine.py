@@ -18,12 +18,12 @@ from lfdtui.explain import OUTCOMES, summarise_rollouts
 from lfdtui.explain.sampling import category_counts
 from lfdtui.learn import make_learner
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study.vocab import StepName
 from lfdtui.study.config import StudyConfig, default_study, load_study
 from lfdtui.study.engine import InvalidEvent, StudyEngine, check_protocol
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_log, read_log
 from lfdtui.study.session import Session, replay
+from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS, GridWorld, parse_map
 from lfdtui.world.demos import Demonstration
 

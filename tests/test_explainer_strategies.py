@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from helpers import make_world
-from lfdtui.errors import LfdError
 from lfdtui.cli.common import explainer_name
+from lfdtui.errors import LfdError
 from lfdtui.explain import summarise_rollouts
 from lfdtui.explain.registry import EXPLAINER_NAMES, EXPLAINERS, check_explainer
 from lfdtui.study.config import default_study

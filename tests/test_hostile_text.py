@@ -18,10 +18,10 @@ import pytest
 from helpers import SMALL_STUDY, follow_in_ledger, rechain_log
 from lfdtui.safetext import csv_cell, markdown_text, plain, rich_text
 from lfdtui.sim.teachers import BasicTeacher
-from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import encode_line
 from lfdtui.study.session import Session
+from lfdtui.study.vocab import StepName
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'
 ESCAPES = "\x1b]8;;https://evil.example\x07click\x1b]8;;\x07\x1b[2J\x9b31m"

@@ -16,8 +16,8 @@ from lfdtui.analysis.metrics import load_sessions, provenance, select_sessions
 from lfdtui.sim.memory import simulate_in_memory
 from lfdtui.sim.population import PARAMETERS, PopulationError, load_population, parse_population
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.engine import StudyEngine
 from lfdtui.study.config import study_from_text
+from lfdtui.study.engine import StudyEngine
 from lfdtui.study.ledger import Ledger, next_condition
 from lfdtui.study.log import SessionLog, read_log
 from lfdtui.study.session import Session, replay

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pytest
 
+import test_serve_access
 from helpers import Tmux
 from lfdtui.study.log import find_sessions, read_log
 from test_serve import Tab
-import test_serve_access
 from test_serve_access import app_processes, open_page
 from test_tui_terminal import TMUX_STUDY, need_program, run_command
 

@@ -7,9 +7,9 @@ from __future__ import annotations
 import pytest
 
 from helpers import SMALL_STUDY
-from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
 from lfdtui.study.log import read_log
+from lfdtui.study.vocab import StepName
 from lfdtui.tui.pilot import press_key
 from test_tui_screens import screen_at, screen_text
 

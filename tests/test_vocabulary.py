@@ -15,8 +15,17 @@ import pytest
 from lfdtui.explain import OUTCOMES
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study import schema as schema_module
-from lfdtui.study.vocab import (AfterTaskChoice, Condition, DemoEndReason, EventType, GoalAnswer,
-                                PredictionPhase, SessionEnd, StepName, condition_label)
+from lfdtui.study.vocab import (
+    AfterTaskChoice,
+    Condition,
+    DemoEndReason,
+    EventType,
+    GoalAnswer,
+    PredictionPhase,
+    SessionEnd,
+    StepName,
+    condition_label,
+)
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lfdtui"
 WORDS = {str(word) for vocabulary in (StepName, EventType, DemoEndReason, SessionEnd,

@@ -12,8 +12,15 @@ Pipeline (every step a function of the logs, nothing else)::
 `lfdtui analyze` (lfdtui/cli/analyze_cmd.py) runs it. This package never imports textual.
 """
 
-from lfdtui.analysis.metrics import (LoadedSession, Selection, load_session, load_sessions,
-                                     participant_metrics, select_sessions, summarise_log)
+from lfdtui.analysis.metrics import (
+                                     LoadedSession,
+                                     Selection,
+                                     load_session,
+                                     load_sessions,
+                                     participant_metrics,
+                                     select_sessions,
+                                     summarise_log,
+)
 
 __all__ = ["LoadedSession", "Selection", "load_session", "load_sessions", "participant_metrics",
            "select_sessions", "summarise_log"]

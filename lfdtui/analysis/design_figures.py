@@ -11,8 +11,9 @@ say which is which without colour.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -20,10 +21,33 @@ from matplotlib import cbook
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from lfdtui.analysis.designs import ARM, FRIEDMAN, KRUSKAL_WALLIS, PARTICIPANT, WILCOXON, DesignStats
-from lfdtui.analysis.figures import (LINE, MARK_HEIGHT, PANEL, PANEL_GAP, RC, TICK, TICKS, _box_plot,
-                                     _inch_axes, _Marks, _p_text, _save, _shown, _text_width,
-                                     _tick_labels, _value_range, _wrap)
+from lfdtui.analysis.designs import (
+    ARM,
+    FRIEDMAN,
+    KRUSKAL_WALLIS,
+    PARTICIPANT,
+    WILCOXON,
+    DesignStats,
+)
+from lfdtui.analysis.figures import (
+    LINE,
+    MARK_HEIGHT,
+    PANEL,
+    PANEL_GAP,
+    RC,
+    TICK,
+    TICKS,
+    _box_plot,
+    _inch_axes,
+    _Marks,
+    _p_text,
+    _save,
+    _shown,
+    _text_width,
+    _tick_labels,
+    _value_range,
+    _wrap,
+)
 from lfdtui.analysis.metrics import MetricSpec
 from lfdtui.analysis.stats import clean
 

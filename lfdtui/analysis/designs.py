@@ -42,17 +42,28 @@ a within participant missing an arm's block or having two) raises `LfdError`.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from lfdtui.analysis.distributions import rankdata, tie_counts
 from lfdtui.analysis.exports import write_csv
 from lfdtui.analysis.metrics import MetricSpec
-from lfdtui.analysis.stats import (MIN_GROUP, NAN, ZERO_METHODS, alias_target, clean, describe,
-                                   holm, mann_whitney, stars, wilcoxon_signed_rank)
+from lfdtui.analysis.stats import (
+    MIN_GROUP,
+    NAN,
+    ZERO_METHODS,
+    alias_target,
+    clean,
+    describe,
+    holm,
+    mann_whitney,
+    stars,
+    wilcoxon_signed_rank,
+)
 from lfdtui.errors import LfdError
 
 MIN_ARMS, MAX_ARMS = 2, 6

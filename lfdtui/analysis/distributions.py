@@ -16,7 +16,7 @@ gives scipy's numbers (tested against scipy.stats to 1e-12 in tests/test_analysi
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike

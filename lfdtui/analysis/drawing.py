@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import multiprocessing
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Callable, Sequence
 
 from lfdtui.analysis.metrics import MetricSpec, Selection
 from lfdtui.analysis.stats import StudyStats
@@ -112,7 +112,7 @@ class FigureDrawer:
             raise value
         return value
 
-    def __enter__(self) -> "FigureDrawer":
+    def __enter__(self) -> FigureDrawer:
         return self
 
     def __exit__(self, *exc_info) -> None:

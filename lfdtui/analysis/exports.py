@@ -12,8 +12,9 @@ from __future__ import annotations
 import csv
 import functools
 import math
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from lfdtui.analysis.metrics import KINDS, PHASES, Selection
 from lfdtui.analysis.stats import StudyStats

@@ -70,17 +70,27 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
-                                EventType, PerformanceDefinition, SessionEnd, StepName)
+from lfdtui.study.vocab import (
+    CONDITIONS,
+    LOGGED_PHASES,
+    SCALE,
+    SCALE_TEXT,
+    AfterTaskChoice,
+    EventType,
+    PerformanceDefinition,
+    SessionEnd,
+    StepName,
+)
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
@@ -317,7 +327,7 @@ class EventWalker:
         self.last_t = 0.0
         self.rule_cache: dict = {}
 
-    def walk(self, events: Iterable[dict]) -> "EventWalker":
+    def walk(self, events: Iterable[dict]) -> EventWalker:
         for event in events:
             kind = event["type"]
             t = float(event["t_mono"])

@@ -12,7 +12,7 @@ goals), and the EF-vs-NF Mann-Whitney p of the number of demonstrations.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

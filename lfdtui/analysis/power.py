@@ -23,9 +23,10 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -367,7 +368,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
     """The Markdown summary: the effect on demonstrations per arm (`effect_rows`), smallest n
     for the target power, the power table, the false-positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
-    lines = [f"# Power analysis (simulated studies)", "",
+    lines = ["# Power analysis (simulated studies)", "",
              f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
              f"{markdown_text(run['population'])} (sha256 {markdown_text(run['population_sha256'][:12])}); "
              f"study {markdown_text(run['study'])} (sha256 "
@@ -389,7 +390,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
                          f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
                          f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
                          f"{_pct(s['power_at_largest_n'])} |")
-        lines += ["", f"Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
+        lines += ["", "Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
                   "| metric | " + " | ".join(f"n={n}" for n in run["sizes"]) + " |",
                   "|---|" + "---|" * len(run["sizes"])]
         for metric in HEADLINE:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import math
 import os
-from datetime import datetime, timezone
+from collections.abc import Sequence
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Sequence
 
 from lfdtui import __version__
 from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
@@ -237,7 +237,7 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
 def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: int) -> list[str]:
     """The title, what was read, and a warning when simulated data is analysed."""
     lines = ["# lfdtui analysis report", "",
-             f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
+             f"Generated {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
              f"{__version__} from {n_inputs} session log file(s). Incomplete sessions "
              + ("**included** (`--include-incomplete`)." if include_incomplete else "left out."), ""]
     if selection.simulated:

@@ -45,14 +45,20 @@ Conventions
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from lfdtui.analysis.distributions import (mann_whitney_sf, normal_sf, rankdata, shapiro_wilk_w_p,
-                                           tie_counts)
+from lfdtui.analysis.distributions import (
+    mann_whitney_sf,
+    normal_sf,
+    rankdata,
+    shapiro_wilk_w_p,
+    tie_counts,
+)
 from lfdtui.analysis.metrics import KINDS, MetricSpec
 from lfdtui.study.vocab import CONDITIONS, Condition, condition_label
 

@@ -407,6 +407,7 @@ def data_dictionary_page() -> str:
     """The data dictionary `lfdtui analyze` writes (`exports.write_data_dictionary`), for a
     study without demographic or survey items, with a note on the columns those add."""
     import tempfile
+
     from lfdtui.analysis.exports import TABLE_FILES, table_columns, write_data_dictionary
     from lfdtui.analysis.metrics import Selection
     with tempfile.TemporaryDirectory() as folder:

@@ -12,10 +12,10 @@ other fixed values that decide what it shows.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from types import MappingProxyType
-from typing import Callable, Mapping
 
 import numpy as np
 

@@ -18,8 +18,8 @@ has too few failures), the participant's next decoy is tried, up to `MAX_DECOYS`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Callable
 
 import numpy as np
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.log import SessionLog, as_logged, format_utc, make_header, utc_now
 from lfdtui.study.schema import current_header
-from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 
 
 class MemorySession:

@@ -63,11 +63,9 @@ import numpy as np
 from lfdtui.explain import OUTCOMES
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.steps import (ExplanationInfo, ItemsInfo, PerformanceInfo, PredictionInfo,
-                                Step)
+from lfdtui.study.steps import ExplanationInfo, ItemsInfo, PerformanceInfo, PredictionInfo, Step
 from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS
-
 
 FIXED_PARAMETERS = {
     "beta": 3.0, "explore": 0.05, "home_radius": 3, "prefer_preferred": 0.7, "uptake": 1.0,

@@ -17,11 +17,11 @@ import numpy as np
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.sim.driving import greedy_action
+from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
+from lfdtui.study.session import Session
 from lfdtui.study.steps import ItemsInfo
 from lfdtui.study.vocab import SCALE, EventType, StepName
-from lfdtui.study.config import StudyConfig
-from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
 
 

@@ -41,8 +41,14 @@ from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
-from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
-                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN, PerformanceDefinition)
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    ASSIGNMENT_RULES,
+    DEFAULT_BLOCK_SIZE,
+    LEGACY_ASSIGNMENT_RULE,
+    NAME_PATTERN,
+    PerformanceDefinition,
+)
 from lfdtui.textfile import read_text_file
 
 if TYPE_CHECKING:
@@ -255,7 +261,7 @@ class StudyConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "StudyConfig":
+    def from_dict(cls, data: dict[str, Any]) -> StudyConfig:
         """Rebuild a configuration from `to_dict` output (e.g. a session log header).
 
         The values are trusted (they were validated when the log was written); ``sha256``
@@ -429,7 +435,7 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
 MAX_BLOCK_SIZE = 1000
 
 
-def _assignment(v: "_Validator") -> tuple[str, int]:
+def _assignment(v: _Validator) -> tuple[str, int]:
     """``[study] assignment`` and ``block_size`` (a whole number of condition pairs)."""
     rule = v.choice("study.assignment", ASSIGNMENT_RULES)
     size = v.integer("study.block_size", minimum=2, maximum=MAX_BLOCK_SIZE)
@@ -439,7 +445,7 @@ def _assignment(v: "_Validator") -> tuple[str, int]:
     return rule, size
 
 
-def _budget_rule(v: "_Validator") -> BudgetRule:
+def _budget_rule(v: _Validator) -> BudgetRule:
     """``[budget]``."""
     return BudgetRule(
         preferred_reach=v.integer("budget.preferred_reach", minimum=0),
@@ -451,7 +457,7 @@ def _budget_rule(v: "_Validator") -> BudgetRule:
     )
 
 
-def _protocol(v: "_Validator") -> dict[str, Any]:
+def _protocol(v: _Validator) -> dict[str, Any]:
     """``[demonstrations]`` and ``[protocol]``, keyed by their `StudyConfig` field names (checked
     in this order, so a file with several errors names the same one first as before)."""
     out: dict[str, Any] = {
@@ -504,7 +510,7 @@ def _screen_shows(display: dict[str, bool]) -> str:
     return ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
-def _texts(v: "_Validator", values: dict[str, Any]) -> Texts:
+def _texts(v: _Validator, values: dict[str, Any]) -> Texts:
     """``[texts]``, placeholders filled from `values`."""
     return Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
@@ -520,7 +526,7 @@ def _texts(v: "_Validator", values: dict[str, Any]) -> Texts:
     )
 
 
-def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict[str, Any]) -> None:
+def _check_maps(v: _Validator, map_name: str, practice_map: str, protocol: dict[str, Any]) -> None:
     """Both maps load, and the task map has a start cell for every prediction and
     explanation a set asks for."""
     grid_map = _check_map(map_name, f"{v.where}: world.map")
@@ -535,7 +541,7 @@ def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dic
                 where=v.at(key), hint=f"use at most {n_starts} on map {map_name!r}")
 
 
-def _completion(v: "_Validator") -> tuple[str, str]:
+def _completion(v: _Validator) -> tuple[str, str]:
     """``[completion]`` code (empty, or 1-64 of A-Za-z0-9_-) and redirect_url (empty or an
     absolute http(s) URL)."""
     code = v.string("completion.code", allow_empty=True).strip()
@@ -551,7 +557,7 @@ def _completion(v: "_Validator") -> tuple[str, str]:
     return code, url
 
 
-def _platform_parameters(v: "_Validator") -> tuple[str, ...]:
+def _platform_parameters(v: _Validator) -> tuple[str, ...]:
     """``[platform]`` parameters: distinct URL parameter names (e.g. STUDY_ID)."""
     names = v.get("platform.parameters")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):

@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import operator
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -34,18 +34,50 @@ from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, LearnResult, make_learner
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import BudgetRule, StudyConfig, SurveyItem
-from lfdtui.study.inputs import (Abort, AfterTask, Consent, InvalidEvent, Move, PredictAction,
-                                 PredictGoal, Resumed)
+from lfdtui.study.inputs import (
+    Abort,
+    AfterTask,
+    Consent,
+    InvalidEvent,
+    Move,
+    PredictAction,
+    PredictGoal,
+    Resumed,
+)
 from lfdtui.study.log import SessionLog
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
-from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, DemoInfo, EndedInfo,
-                                ExplanationInfo, InstructionsInfo, ItemsInfo, PerformanceInfo,
-                                PracticeFeedbackInfo, PredictionInfo, Step, TextInfo)
-from lfdtui.study.vocab import (ANYTIME_EVENTS, CONDITIONS, INPUT_EVENTS, SCALE, SCALE_TEXT,
-                                SCALE_WORDS, AfterTaskChoice, Condition, DemoEndReason,
-                                EventType, GoalAnswer, PredictionPhase, SessionEnd, StepName)
+from lfdtui.study.steps import (
+    AfterTaskInfo,
+    DebriefInfo,
+    DemoInfo,
+    EndedInfo,
+    ExplanationInfo,
+    InstructionsInfo,
+    ItemsInfo,
+    PerformanceInfo,
+    PracticeFeedbackInfo,
+    PredictionInfo,
+    Step,
+    TextInfo,
+)
+from lfdtui.study.vocab import (
+    ANYTIME_EVENTS,
+    CONDITIONS,
+    INPUT_EVENTS,
+    SCALE,
+    SCALE_TEXT,
+    SCALE_WORDS,
+    AfterTaskChoice,
+    Condition,
+    DemoEndReason,
+    EventType,
+    GoalAnswer,
+    PredictionPhase,
+    SessionEnd,
+    StepName,
+)
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
 

@@ -8,8 +8,9 @@ teacher, the practice map, the explainer, ...) in the order they were given.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any
 
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 
@@ -45,7 +46,7 @@ class LogHeader:
         return {**core, **self.extra}
 
     @classmethod
-    def of(cls, record: Mapping[str, Any]) -> "LogHeader":
+    def of(cls, record: Mapping[str, Any]) -> LogHeader:
         """The header of a parsed header line (KeyError when a required field is missing; a
         header without ``terminal_size`` had none to log)."""
         names = [f.name for f in fields(cls) if f.name != "extra"]

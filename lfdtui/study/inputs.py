@@ -42,7 +42,7 @@ class Abort:
     reason: str
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "Abort":
+    def of(cls, data: dict[str, Any]) -> Abort:
         reason = str(data.get("reason", "")).strip()
         if not reason:
             raise InvalidEvent("an abort needs a reason", hint='{"reason": "..."}')
@@ -58,7 +58,7 @@ class Resumed:
     teacher: dict[str, Any] | None = None
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "Resumed":
+    def of(cls, data: dict[str, Any]) -> Resumed:
         teacher = data.get("teacher")
         if "teacher" in data and (not isinstance(teacher, dict)
                                   or not isinstance(teacher.get("name"), str)):
@@ -77,7 +77,7 @@ class Consent:
     agree: bool
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "Consent":
+    def of(cls, data: dict[str, Any]) -> Consent:
         agree = data.get("agree")
         if not isinstance(agree, bool):
             raise InvalidEvent("consent needs 'agree': true or false")
@@ -91,7 +91,7 @@ class Move:
     action: str
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "Move":
+    def of(cls, data: dict[str, Any]) -> Move:
         return cls(_action(data.get("action")))
 
 
@@ -103,7 +103,7 @@ class PredictAction:
     certainty: int
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "PredictAction":
+    def of(cls, data: dict[str, Any]) -> PredictAction:
         certainty = _certainty(data)
         return cls(_action(data.get("action")), certainty)
 
@@ -116,7 +116,7 @@ class PredictGoal:
     certainty: int
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "PredictGoal":
+    def of(cls, data: dict[str, Any]) -> PredictGoal:
         certainty = _certainty(data)
         goal = data.get("goal")
         if goal not in tuple(GoalAnswer):
@@ -132,7 +132,7 @@ class AfterTask:
     choice: AfterTaskChoice
 
     @classmethod
-    def of(cls, data: dict[str, Any]) -> "AfterTask":
+    def of(cls, data: dict[str, Any]) -> AfterTask:
         choice = data.get("choice")
         if choice not in tuple(AfterTaskChoice):
             raise InvalidEvent("after_task needs 'choice': 'continue' or 'finish'")

@@ -12,9 +12,10 @@ folder's logs with its ledger (logs named but gone, logs not named).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import EXPLAINER_NAMES
@@ -160,7 +161,7 @@ class LedgerView:
     keyed: str | None = None
 
     @classmethod
-    def of(cls, folder: Path) -> "LedgerView":
+    def of(cls, folder: Path) -> LedgerView:
         from lfdtui.study.ledger import Ledger
 
         ledger = Ledger(folder)

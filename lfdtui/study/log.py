@@ -27,23 +27,29 @@ import platform
 import re
 import stat
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.study.chain import Chain, chain_of_header
-from lfdtui.textfile import write_all
 from lfdtui.study.header import LogHeader
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.oslock import lock_log, still_names
 from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
-from lfdtui.study.schema import LOG_SCHEMA_VERSION  # noqa: F401 - read from here too
-from lfdtui.study.schema import SchemaVersionError, check_version, current_header, is_chained
+from lfdtui.study.schema import (
+    LOG_SCHEMA_VERSION,  # noqa: F401 - read from here too
+    SchemaVersionError,
+    check_version,
+    current_header,
+    is_chained,
+)
 from lfdtui.study.vocab import HEADER_TYPE, NAME_PATTERN, EventType
+from lfdtui.textfile import write_all
 
 RESERVED_KEYS = ("type", "seq", "t_utc", "t_mono", "prev")
 END_EVENT = EventType.END
@@ -57,7 +63,7 @@ class LogError(LfdError):
 
 
 def utc_now() -> datetime:
-    return datetime.now(timezone.utc)
+    return datetime.now(UTC)
 
 
 def format_utc(moment: datetime) -> str:
@@ -66,16 +72,16 @@ def format_utc(moment: datetime) -> str:
     A naive datetime is taken to be UTC already.
     """
     if moment.tzinfo is None:
-        moment = moment.replace(tzinfo=timezone.utc)
-    return moment.astimezone(timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+        moment = moment.replace(tzinfo=UTC)
+    return moment.astimezone(UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def parse_utc(text: str) -> datetime:
     """Inverse of `format_utc` (accepts any ISO-8601 time; naive means UTC)."""
     moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
     if moment.tzinfo is None:
-        moment = moment.replace(tzinfo=timezone.utc)
-    return moment.astimezone(timezone.utc)
+        moment = moment.replace(tzinfo=UTC)
+    return moment.astimezone(UTC)
 
 
 def session_file_name(participant_id: str, study_name: str, started_utc: datetime) -> str:
@@ -85,8 +91,8 @@ def session_file_name(participant_id: str, study_name: str, started_utc: datetim
         raise LfdError(f"study name {study_name!r} cannot be used in a file name",
                        hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     if started_utc.tzinfo is None:
-        started_utc = started_utc.replace(tzinfo=timezone.utc)
-    stamp = started_utc.astimezone(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        started_utc = started_utc.replace(tzinfo=UTC)
+    stamp = started_utc.astimezone(UTC).strftime("%Y%m%dT%H%M%SZ")
     return f"{participant_id}_{study_name}_{stamp}.jsonl"
 
 
@@ -341,7 +347,7 @@ class SessionWriter:
     @classmethod
     def create(cls, sessions_dir: Path, header: dict,
                clock: Callable[[], float] | None = None,
-               write_once: bool = False) -> "SessionWriter":
+               write_once: bool = False) -> SessionWriter:
         """Create a new session file in `sessions_dir` (created if needed) and write the header.
 
         The file name comes from the header's ``participant``, ``study_name`` and
@@ -407,7 +413,7 @@ class SessionWriter:
                    last_digest=chain.digest(line[:-1]), clock=clock)
 
     @classmethod
-    def reopen(cls, path: Path, last_seq: int) -> "SessionWriter":
+    def reopen(cls, path: Path, last_seq: int) -> SessionWriter:
         """Reopen a session log to append to it (resume).
 
         `last_seq` must be the seq of the log's last complete event (0 if it has only the
@@ -533,7 +539,7 @@ class SessionWriter:
             finally:
                 self._fd = None
 
-    def __enter__(self) -> "SessionWriter":
+    def __enter__(self) -> SessionWriter:
         return self
 
     def __exit__(self, *exc_info: Any) -> None:
@@ -600,7 +606,7 @@ def write_whole_log(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
-def _chain_to_continue(log: "SessionLog") -> tuple[Chain | None, str | None]:
+def _chain_to_continue(log: SessionLog) -> tuple[Chain | None, str | None]:
     """The chain to append to `log` with (None for a schema-1 log: no chain, and no digest);
     LfdError when a schema-2 log's chain cannot be continued here (e.g. the key is missing)."""
     if not is_chained(log.header):

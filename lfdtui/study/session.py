@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import os
 import secrets
-import stat
 import shlex
+import stat
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
@@ -20,17 +21,35 @@ from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.header import LogHeader
-from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.ledger import Ledger
 from lfdtui.study.integrity import require_valid_header, verify_log
+from lfdtui.study.ledger import Ledger
 from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
+from lfdtui.study.log import (
+    MAX_HEADER_BYTES,
+    RESERVED_KEYS,
+    SessionWriter,
+    check_folder_writable,
+    find_sessions,
+    latest_session,
+    make_header,
+    parse_utc,
+    read_header,
+    read_log,
+    session_file_name,
+    utc_now,
+)
 from lfdtui.study.schema import schema_of, upgrade
-from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
-                              find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
-                              session_file_name, utc_now)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
+from lfdtui.study.steps import Step
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    INPUT_EVENTS,
+    LEGACY_ASSIGNMENT_RULE,
+    EventType,
+    SessionEnd,
+    StepName,
+)
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -106,7 +125,7 @@ class Session:
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
               kernel: str | None = None, write_once: bool = False,
-              explainer: str = DEFAULT_EXPLAINER) -> "Session":
+              explainer: str = DEFAULT_EXPLAINER) -> Session:
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -226,7 +245,7 @@ class Session:
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
                teacher: dict | None = None,
-               kernel: str | None = None) -> tuple["Session", list[str]]:
+               kernel: str | None = None) -> tuple[Session, list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
 
         `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
@@ -255,7 +274,7 @@ class Session:
     @classmethod
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
                        lock: SessionLock, teacher: dict | None,
-                       kernel: str | None = None) -> tuple["Session", list[str]]:
+                       kernel: str | None = None) -> tuple[Session, list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
@@ -364,7 +383,7 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
     return "resumable", path
 
 
-def ended_session(path: Path) -> "ReadOnlySession":
+def ended_session(path: Path) -> ReadOnlySession:
     """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
     log = read_log(path)
     engine = rebuild_engine(log.header, log.events)
@@ -638,7 +657,7 @@ class ReplaySession(ReadOnlySession):
     """A logged session played back: a rebuilt engine fed the logged events; writes nothing."""
 
     @classmethod
-    def of(cls, header: dict, events: list[dict] | tuple = ()) -> "ReplaySession":
+    def of(cls, header: dict, events: list[dict] | tuple = ()) -> ReplaySession:
         """The session of a log's `header`, fitting as its logged `events` did."""
         return cls(header, rebuild_engine(header, events))
 

@@ -23,18 +23,16 @@ from typing import Any, cast
 from textual import events, work
 from textual.app import App
 from textual.binding import Binding
-from textual.widgets import Input
 from textual.timer import Timer
+from textual.widgets import Input
 from textual.worker import Worker, WorkerState
 
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.safetext import plain
-from lfdtui.study.engine import StudyEngine
-from lfdtui.study.steps import EndedInfo
-from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
+from lfdtui.study.engine import StudyEngine
 from lfdtui.study.locations import served
 from lfdtui.study.log import read_log
 from lfdtui.study.session import (
@@ -46,6 +44,8 @@ from lfdtui.study.session import (
     resume_command,
     strip_meta,
 )
+from lfdtui.study.steps import EndedInfo
+from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
 from lfdtui.tui.screens.base import Scene, StepView
 from lfdtui.tui.screens.demo import DemoView

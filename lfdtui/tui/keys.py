@@ -7,8 +7,8 @@ a lone Escape over a slow link), so it only ever closes a dialog without doing a
 
 from __future__ import annotations
 
-from lfdtui.world import ACTIONS
 from lfdtui.study.vocab import SCALE
+from lfdtui.world import ACTIONS
 
 DIRECTION_KEYS: dict[str, str] = {
     "up": "up", "down": "down", "left": "left", "right": "right",

@@ -8,8 +8,9 @@ A view sees its host only as a `ViewHost`, and what it draws as its `Step` and `
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Generic, Protocol
+from typing import Any, Generic, Protocol
 
 from textual import events
 from textual.containers import Vertical

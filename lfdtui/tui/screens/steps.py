@@ -11,16 +11,23 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
-from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, EndedInfo, InfoT, InstructionsInfo,
-                                 PerformanceInfo, TextInfo)
-from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
+from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.steps import (
+    AfterTaskInfo,
+    DebriefInfo,
+    EndedInfo,
+    InfoT,
+    InstructionsInfo,
+    PerformanceInfo,
+    TextInfo,
+)
+from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.tui.keys import SCROLL_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.screens.remote import completion_text
-from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.tui.widgets.grid import GridView, trail_marks
 from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, progress_bar, styled
 from lfdtui.world import GridWorld, parse_map

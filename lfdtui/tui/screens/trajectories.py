@@ -17,7 +17,7 @@ from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
 from lfdtui.study.steps import ExplanationInfo, PracticeFeedbackInfo
-from lfdtui.study.vocab import EventType, StepName, PerformanceDefinition
+from lfdtui.study.vocab import EventType, PerformanceDefinition, StepName
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 from lfdtui.tui.widgets.grid import cell_kind, trail_marks
