@@ -11,8 +11,9 @@ say which is which without colour.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -20,10 +21,33 @@ from matplotlib import cbook
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from lfdtui.analysis.designs import ARM, FRIEDMAN, KRUSKAL_WALLIS, PARTICIPANT, WILCOXON, DesignStats
-from lfdtui.analysis.figures import (LINE, MARK_HEIGHT, PANEL, PANEL_GAP, RC, TICK, TICKS, _box_plot,
-                                     _inch_axes, _Marks, _p_text, _save, _shown, _text_width,
-                                     _tick_labels, _value_range, _wrap)
+from lfdtui.analysis.designs import (
+    ARM,
+    FRIEDMAN,
+    KRUSKAL_WALLIS,
+    PARTICIPANT,
+    WILCOXON,
+    DesignStats,
+)
+from lfdtui.analysis.figures import (
+    LINE,
+    MARK_HEIGHT,
+    PANEL,
+    PANEL_GAP,
+    RC,
+    TICK,
+    TICKS,
+    _box_plot,
+    _inch_axes,
+    _Marks,
+    _p_text,
+    _save,
+    _shown,
+    _text_width,
+    _tick_labels,
+    _value_range,
+    _wrap,
+)
 from lfdtui.analysis.metrics import MetricSpec
 from lfdtui.analysis.stats import clean
 
@@ -31,12 +55,12 @@ ARM_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00")
 """Okabe-Ito blue, orange, bluish green, reddish purple, sky blue, vermillion: arm i gets the
 i-th (the palette's yellow and black are left out: too faint on white, and the means' colour)."""
 TEST_NAMES = {KRUSKAL_WALLIS: "Kruskal-Wallis", FRIEDMAN: "Friedman", WILCOXON: "Wilcoxon signed-rank"}
-WITHIN_LINE = {"colors": "#808080", "alpha": 0.45, "linewidths": 0.6, "zorder": 2.2}
+WITHIN_LINE: dict[str, Any] = {"colors": "#808080", "alpha": 0.45, "linewidths": 0.6, "zorder": 2.2}
 
 
 def arm_colours(arms: Sequence[str]) -> dict[str, str]:
     """arm -> its colour, in the design's order (at most 6 arms)."""
-    return dict(zip(arms, ARM_COLOURS))
+    return dict(zip(arms, ARM_COLOURS, strict=False))
 
 
 LEFT, RIGHT = 0.5, 0.3
@@ -83,7 +107,7 @@ def _panel(ax, box: list[float], spec: MetricSpec, groups: list[tuple[str, list,
         return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
 
     marks.frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
-    for tick, label in zip(ticks, _tick_labels(ticks)):
+    for tick, label in zip(ticks, _tick_labels(ticks), strict=True):
         y = float(to_y(tick))
         marks.frame.append([(x0 - TICK, y), (x0, y)])
         marks.grid.append([(x0, y), (x0 + width, y)])
@@ -91,11 +115,11 @@ def _panel(ax, box: list[float], spec: MetricSpec, groups: list[tuple[str, list,
     if not groups:
         ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
     points: dict[str, list] = {}
-    for pos, (arm, ids, v), stats in zip(range(k), groups, cbook.boxplot_stats([v for _, _, v in groups])):
+    for pos, (arm, ids, v), stats in zip(range(k), groups, cbook.boxplot_stats([v for _, _, v in groups]), strict=False):
         x = x0 + (pos + 0.5) * width / k
         _box_plot(marks, x, 0.55 / 2 * width / k, stats, to_y, colours[arm])
         xs = x + rng.uniform(-0.12, 0.12, len(v)) * width / k
-        for pid, a, b in zip(ids, xs, to_y(v)):
+        for pid, a, b in zip(ids, xs, to_y(v), strict=True):
             marks.dots.append((float(a), float(b), colours[arm]))
             points.setdefault(pid, []).append((float(a), float(b)))
         marks.means.append((x, float(to_y(np.mean(v)))))
@@ -144,8 +168,9 @@ def design_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         figsize, boxes = _layout(heading, titles, ncols, panel_width, size, bool(mark))
         fig = Figure(figsize=figsize)
         ax = _inch_axes(fig, figsize)
-        marks, joins = _Marks(), []
-        for spec, box, panel_title in zip(specs, boxes, titles):
+        marks = _Marks()
+        joins: list[list[tuple[float, float]]] = []   # the lines joining a participant's values
+        for spec, box, panel_title in zip(specs, boxes, titles, strict=True):
             groups = _groups(participants, spec.column, stats.arms, arm_column, participant_column)
             _panel(ax, box, spec, groups, colours, panel_title, size, rng, marks, joins)
         if stats.within:

@@ -42,17 +42,28 @@ a within participant missing an arm's block or having two) raises `LfdError`.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
 from lfdtui.analysis.distributions import rankdata, tie_counts
 from lfdtui.analysis.exports import write_csv
 from lfdtui.analysis.metrics import MetricSpec
-from lfdtui.analysis.stats import (MIN_GROUP, NAN, ZERO_METHODS, alias_target, clean, describe,
-                                   holm, mann_whitney, stars, wilcoxon_signed_rank)
+from lfdtui.analysis.stats import (
+    MIN_GROUP,
+    NAN,
+    ZERO_METHODS,
+    alias_target,
+    clean,
+    describe,
+    holm,
+    mann_whitney,
+    stars,
+    wilcoxon_signed_rank,
+)
 from lfdtui.errors import LfdError
 
 MIN_ARMS, MAX_ARMS = 2, 6
@@ -182,7 +193,7 @@ def _holm_family(rows: list[dict]) -> None:
     """``p_holm`` on `rows` (one row per metric, one family): Holm over the rows that are not
     aliases; an alias row takes the adjusted p of the metric it aliases."""
     distinct = [row for row in rows if not row["alias_of"]]
-    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct])):
+    for row, adjusted in zip(distinct, holm([row["p"] for row in distinct]), strict=True):
         row["p_holm"] = adjusted
     by_metric = {row["metric"]: row["p_holm"] for row in distinct}
     for row in rows:
@@ -195,7 +206,7 @@ def _holm_per_metric(rows: list[dict]) -> None:
     distinct = [row for row in rows if not row["alias_of"]]
     for metric in dict.fromkeys(row["metric"] for row in distinct):
         family = [row for row in distinct if row["metric"] == metric]
-        for row, adjusted in zip(family, holm([row["p"] for row in family])):
+        for row, adjusted in zip(family, holm([row["p"] for row in family]), strict=True):
             row["p_holm"] = adjusted
     by_pair = {(row["metric"], row["arm_a"], row["arm_b"]): row["p_holm"] for row in distinct}
     for row in rows:
@@ -203,7 +214,7 @@ def _holm_per_metric(rows: list[dict]) -> None:
             row["p_holm"] = by_pair[(row["alias_of"], row["arm_a"], row["arm_b"])]
 
 
-def _arm_summary(values_by_arm: dict[str, Sequence], arms: Sequence[str]) -> dict:
+def _arm_summary(values_by_arm: Mapping[str, Iterable[Any]], arms: Sequence[str]) -> dict:
     """``n_<arm>``, ``median_<arm>``, ``iqr_<arm>`` of each arm's finite values."""
     out = {}
     for arm in arms:
@@ -288,7 +299,7 @@ def _wilcoxon_row(spec: MetricSpec, aliases: dict, blocks: dict, a: str, b: str,
     """The Wilcoxon signed-rank test of a - b over the participants with both values."""
     va, vb = _pair_values(blocks, spec.column, a, b)
     w = wilcoxon_signed_rank(vb, va, zero_method=zero_method)   # "final" - "initial" = a - b
-    both = [(x, y) for x, y in zip(va, vb) if len(clean([x])) and len(clean([y]))]
+    both = [(x, y) for x, y in zip(va, vb, strict=True) if len(clean([x])) and len(clean([y]))]
     return {**_metric(spec, aliases), "arm_a": a, "arm_b": b, "n_pairs": w["n"],
             "n_nonzero": w["n_nonzero"], "median_a": describe([x for x, _ in both])["median"],
             "median_b": describe([y for _, y in both])["median"], "W": w["W"],

@@ -56,15 +56,16 @@ Parameters come from a population (`lfdtui.sim.population`): each participant dr
 from __future__ import annotations
 
 import bisect
+from collections.abc import Sequence
 
 import numpy as np
 
 from lfdtui.explain import OUTCOMES
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.engine import StudyEngine
+from lfdtui.study.steps import ExplanationInfo, ItemsInfo, PerformanceInfo, PredictionInfo, Step
 from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS
-
 
 FIXED_PARAMETERS = {
     "beta": 3.0, "explore": 0.05, "home_radius": 3, "prefer_preferred": 0.7, "uptake": 1.0,
@@ -116,11 +117,11 @@ class ModelTeacher(BasicTeacher):
         self.demo_goal: dict[int, str] = {}      # state -> goal kind its demonstration reached
         self.seen_move: dict[int, int] = {}      # state -> robot's next state, from explanations
         self.seen_end: dict[int, str] = {}       # state -> outcome of the trajectory through it
-        self.last_explanation: list[dict] = []
+        self.last_explanation: Sequence[dict] = ()
         self.seen_any = False
         self.last_performance = 0.0
         self.last_level = 3
-        self._observed_step = None
+        self._observed_step: Step | None = None
         self._remembered = 0
         self._move_cdfs: dict[tuple[int, str, int], list[float]] = {}
         self._valid_before: int | None = None   # valid demonstrations at the last study start
@@ -138,8 +139,10 @@ class ModelTeacher(BasicTeacher):
             return
         self._observed_step = step
         if step.name == StepName.EXPLANATION:
+            assert isinstance(step.info, ExplanationInfo)
             self._see_trajectories(engine, step.info.trajectories)
         elif step.name == StepName.PERFORMANCE:
+            assert isinstance(step.info, PerformanceInfo)
             self.last_performance = step.info.history[-1]["performance"]
             self._forget()
 
@@ -153,14 +156,14 @@ class ModelTeacher(BasicTeacher):
                 self.seen_end.pop(state)
                 self.seen_move.pop(state, None)
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         world = engine.world
         self.last_explanation = trajectories
         self.seen_any = True
         for trajectory in trajectories:
             states = [world.map.state(tuple(c)) for c in trajectory["states"]]
             end = (world.map.kind(states[-1]) if trajectory["end_reason"] == "goal" else "none")
-            for here, there in zip(states, states[1:]):
+            for here, there in zip(states, states[1:], strict=False):
                 self.seen_move[here] = there
                 self.seen_end[here] = end
             self.seen_end[states[-1]] = end
@@ -169,7 +172,7 @@ class ModelTeacher(BasicTeacher):
         """Take in the teacher's own valid demonstrations since the last look."""
         for demo in engine.valid_demos[self._remembered:]:
             kind = engine.world.map.kind(demo.terminal)
-            for state, action in zip(demo.states, demo.actions):
+            for state, action in zip(demo.states, demo.actions, strict=False):
                 self.demonstrated[state] = action
                 self.demo_goal[state] = kind
         self._remembered = len(engine.valid_demos)
@@ -276,6 +279,7 @@ class ModelTeacher(BasicTeacher):
         step = engine.step
         world = engine.world
         if step.name == StepName.ACTION_PREDICTION:
+            assert isinstance(step.info, PredictionInfo)
             state = world.map.state(tuple(step.info.cell))
             action, level = self._predict_move(world, state)
             if self._lapse(step):
@@ -283,6 +287,7 @@ class ModelTeacher(BasicTeacher):
             self.last_level = level
             return "predict_action", {"action": ACTIONS[action], "certainty": self._certainty(level)}
         if step.name == StepName.GOAL_PREDICTION:
+            assert isinstance(step.info, PredictionInfo)
             state = world.map.state(tuple(step.info.cell))
             goal, level = self._predict_goal(world, state)
             if self._lapse(step):
@@ -290,10 +295,11 @@ class ModelTeacher(BasicTeacher):
             self.last_level = level
             return "predict_goal", {"goal": goal, "certainty": self._certainty(level)}
         if step.name == StepName.SURVEY:
+            assert isinstance(step.info, ItemsInfo)
             return "survey", {"answers": self._survey(step.info.items), "feedback": ""}
         return None
 
-    def _survey(self, items: list[dict]) -> dict:
+    def _survey(self, items: Sequence[dict]) -> dict:
         p = self.last_performance
         means = {"Q1": 1 + 6 * p, "Q2": 3.5 + (1.5 if self.seen_any else 0.0),
                  "Q3": 1.5 + 5 * p, "Q4": 4.0}
@@ -350,9 +356,11 @@ class AdaptiveTeacher(ModelTeacher):
                 self.strikes += 1               # following the explanation did not help
             self._followed, self._performance_before = False, self.last_performance
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         world = engine.world
-        reteach, explore, contradicted = [], [], False
+        reteach: list[int] = []
+        explore: list[int] = []
+        contradicted = False
         for trajectory in trajectories:
             states = [world.map.state(tuple(c)) for c in trajectory["states"]]
             wrong = self._wrong_moves(world, states)
@@ -382,7 +390,7 @@ class AdaptiveTeacher(ModelTeacher):
         cells = world.map.cells
         taught = np.array(sorted(self.demonstrated))
         wrong = []
-        for here, there in zip(states, states[1:]):
+        for here, there in zip(states, states[1:], strict=False):
             away = np.abs(cells[taught] - cells[here]).sum(axis=1)
             if away.min() > 1:
                 continue
@@ -406,5 +414,5 @@ class NullTeacher(ModelTeacher):
 
     name = "null"
 
-    def _see_trajectories(self, engine: StudyEngine, trajectories: list[dict]) -> None:
+    def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:
         """Shown, not taken in: neither its starts nor its predictions change."""

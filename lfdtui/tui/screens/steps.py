@@ -3,27 +3,37 @@ performance, the after-task choice, debrief, and the end."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import Horizontal, Vertical
 from textual.widgets import Input
 
 from lfdtui.errors import LfdError
-from lfdtui.study.steps import DebriefInfo
-from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
+from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
+from lfdtui.study.steps import (
+    AfterTaskInfo,
+    DebriefInfo,
+    EndedInfo,
+    InfoT,
+    InstructionsInfo,
+    PerformanceInfo,
+    TextInfo,
+)
+from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.tui.keys import SCROLL_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.screens.remote import completion_text
-from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.tui.widgets.grid import GridView, trail_marks
 from lfdtui.tui.widgets.text import Hanging, Plain, Scroll, legend_text, progress_bar, styled
 from lfdtui.world import GridWorld, parse_map
 
 
-class ReadingView(StepView):
+class ReadingView(StepView[InfoT]):
     """A view with a text that scrolls (its `Scroll`): the keys of SCROLL scroll it."""
 
     def do_scroll(self, key: str) -> None:
@@ -110,7 +120,7 @@ class ParticipantView(StepView):
 
 
 # --------------------------------------------------------------------- plain texts
-class TextView(ReadingView):
+class TextView(ReadingView[TextInfo | DebriefInfo]):
     """A text to read, Enter to go on: the explanatory statement and the debrief."""
 
     STEPS = (StepName.STATEMENT, StepName.DEBRIEF)
@@ -134,7 +144,7 @@ class TextView(ReadingView):
             self.submit(EventType.CONTINUE, {"shown_in_full": True})
 
 
-class ConsentView(ReadingView):
+class ConsentView(ReadingView[TextInfo]):
     STEPS = (StepName.CONSENT,)
     KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
             ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
@@ -181,7 +191,7 @@ EXAMPLE_PATH = [(3, 1), (3, 2), (3, 3), (3, 4), (2, 4), (1, 4), (1, 5)]
 EXAMPLE_PRESSES = ["right", "right", "up", "up", "up", "right"]  # the 3rd 'up' slipped right
 
 
-class InstructionsView(ReadingView):
+class InstructionsView(ReadingView[InstructionsInfo]):
     """Paged instructions, with the legend of every glyph and a worked example beside them.
 
     Left shows an earlier page again (the view only; the engine only ever goes forward).
@@ -262,7 +272,7 @@ class InstructionsView(ReadingView):
 
 
 # --------------------------------------------------------------------- performance
-def performance_table(history: list[dict], threshold: float, ascii_only: bool) -> Text:
+def performance_table(history: Sequence[dict], threshold: float, ascii_only: bool) -> Text:
     """The robot's performance after each set so far, with a bar per set."""
     text = Text()
     text.append(" set  demonstrations  performance\n", style="bold")
@@ -277,7 +287,7 @@ def performance_table(history: list[dict], threshold: float, ascii_only: bool) -
     return text
 
 
-class PerformanceView(ReadingView):
+class PerformanceView(ReadingView[PerformanceInfo]):
     STEPS = (StepName.PERFORMANCE,)
     KEYS = TextView.KEYS
 
@@ -318,7 +328,7 @@ class PerformanceView(ReadingView):
 AFTER_TASK_HEAD = "The teaching task has ended. Choose what happens next:\n"
 
 
-class AfterTaskView(ReadingView):
+class AfterTaskView(ReadingView[AfterTaskInfo]):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (StepName.AFTER_TASK,)
@@ -382,7 +392,7 @@ class AfterTaskView(ReadingView):
             self.submit(EventType.AFTER_TASK, {"choice": self.choice})
 
 
-class EndedView(StepView):
+class EndedView(StepView[EndedInfo]):
     STEPS = (StepName.ENDED,)
     KEYS = (ViewKey("close", ("enter", "q"), "Enter", "close the program"),)
     TEXTS = {
