@@ -24,7 +24,7 @@ def _lint(config: Path, capsys) -> tuple[int, str]:
 def test_the_layer_contracts_of_pyproject_are_kept(capsys):
     code, out = _lint(ROOT / "pyproject.toml", capsys)
     assert code == 0, out
-    assert "4 kept, 0 broken" in out, out
+    assert "5 kept, 0 broken" in out, out
 
 
 def test_a_broken_contract_fails_the_lint(tmp_path, capsys):

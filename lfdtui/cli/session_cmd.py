@@ -33,11 +33,11 @@ from lfdtui.cli.common import (
 )
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
-from lfdtui.study.chain import KEY_ENV, PLAIN
+from lfdtui.study.chain import KEY_ENV
 from lfdtui.study.config import load_study
 from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
 from lfdtui.study.log import NeverStarted
-from lfdtui.study.vocab import AssignmentMode, EventType, condition_label
+from lfdtui.study.vocab import AssignmentMode, ChainAlgorithm, EventType, condition_label
 
 PopulationOption = Annotated[Path | None, typer.Option(
     "--population", help="Population file the simulated teachers draw their parameters from "
@@ -139,7 +139,7 @@ def _check_one_log(file: Path, allow_old: bool = False) -> bool:
                   else "ended: no (resumable)")
     chain = header.get("chain")
     notes = result.notes + ([NO_KEY_NOTE] if isinstance(chain, dict)
-                            and chain.get("alg") == PLAIN else [])
+                            and chain.get("alg") == ChainAlgorithm.PLAIN else [])
     for note in notes:
         console.print(f"note: {rich_text(note)}", highlight=False)
     for problem in result.problems:

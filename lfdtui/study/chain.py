@@ -17,9 +17,10 @@ import hashlib
 import hmac
 import os
 
+from lfdtui.study.vocab import ChainAlgorithm
+
 KEY_ENV = "LFDTUI_LOG_KEY"
 MIN_KEY_LENGTH = 16
-PLAIN, KEYED = "sha256", "hmac-sha256"
 
 
 def log_key() -> bytes | None:
@@ -53,8 +54,8 @@ class Chain:
     def describe(self) -> dict:
         """The header's ``"chain"`` value."""
         if self.key is None:
-            return {"alg": PLAIN}
-        return {"alg": KEYED, "key_id": key_id(self.key)}
+            return {"alg": ChainAlgorithm.PLAIN}
+        return {"alg": ChainAlgorithm.KEYED, "key_id": key_id(self.key)}
 
     def digest(self, line: bytes) -> str:
         """The hex digest of one line's bytes (without its newline)."""
@@ -66,13 +67,13 @@ class Chain:
 def chain_of_header(header: dict) -> tuple[Chain | None, str | None]:
     """The `Chain` a logged header describes, or (None, why it cannot be verified here)."""
     described = header.get("chain")
-    if not isinstance(described, dict) or described.get("alg") not in (PLAIN, KEYED):
+    if not isinstance(described, dict) or described.get("alg") not in tuple(ChainAlgorithm):
         return None, 'the header has no valid "chain" description'
     try:
         key = log_key()
     except ValueError as exc:
         return None, str(exc)
-    if described["alg"] == PLAIN:
+    if described["alg"] == ChainAlgorithm.PLAIN:
         if key is not None:
             return None, (f"the log is not keyed, but ${KEY_ENV} is set: a keyed study's log "
                           "cannot lose its key (rewritten without it?)")

@@ -57,7 +57,7 @@ from pathlib import Path
 from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
-from lfdtui.study.chain import KEY_ENV, KEYED, key_id, log_key
+from lfdtui.study.chain import KEY_ENV, key_id, log_key
 from lfdtui.study.fields import (
     PARTICIPANT_ID,
     Field,
@@ -70,7 +70,13 @@ from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
 from lfdtui.study.oslock import flock_nb, probe_exclusive
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
-from lfdtui.study.vocab import ASSIGNMENT_MODES, ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    ASSIGNMENT_RULES,
+    CONDITIONS,
+    DEFAULT_BLOCK_SIZE,
+    ChainAlgorithm,
+)
 from lfdtui.textfile import write_all
 
 LEDGER_NAME = "assignments.json"
@@ -305,7 +311,7 @@ class Ledger:
                 for record in data["records"]:
                     record["before_key"] = True
             return
-        if not (isinstance(auth, dict) and auth.get("alg") == KEYED
+        if not (isinstance(auth, dict) and auth.get("alg") == ChainAlgorithm.KEYED
                 and isinstance(auth.get("key_id"), str) and isinstance(auth.get("mac"), str)):
             raise self._corrupt('"auth" is not {"alg": "hmac-sha256", "key_id": ..., "mac": ...}')
         self.keyed = auth["key_id"]
@@ -326,7 +332,7 @@ class Ledger:
             raise LfdError(f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
                            where=str(self.path), hint="it is never rewritten without its key")
         if key is not None:  # records read before the ledger was keyed are marked (`_authenticate`)
-            payload["auth"] = {"alg": KEYED, "key_id": key_id(key),
+            payload["auth"] = {"alg": ChainAlgorithm.KEYED, "key_id": key_id(key),
                                "mac": _ledger_mac(key, records)}
         data = (json.dumps(payload, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
         try:

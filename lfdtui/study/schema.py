@@ -119,8 +119,7 @@ def generated_json_schema(schema: dict) -> dict:
     """`schema` (the shipped JSON Schema of a log line) with every part that the types define
     set from them: its title and the header's version list (`SCHEMA_VERSIONS`), the chain's
     algorithms, the assignment rules and the name patterns (`lfdtui.study.vocab`)."""
-    from lfdtui.study.chain import KEYED, PLAIN
-    from lfdtui.study.vocab import ASSIGNMENT_RULES, NAME_REGEX
+    from lfdtui.study.vocab import ASSIGNMENT_RULES, NAME_REGEX, ChainAlgorithm
 
     out = copy.deepcopy(schema)
     versions = [str(v) for v in SCHEMA_VERSIONS]
@@ -128,7 +127,7 @@ def generated_json_schema(schema: dict) -> dict:
                     f"{versions[-1]})")
     header = out["$defs"]["header"]["properties"]
     header["schema"]["enum"] = list(SCHEMA_VERSIONS)
-    header["chain"]["properties"]["alg"]["enum"] = [PLAIN, KEYED]
+    header["chain"]["properties"]["alg"]["enum"] = [alg.value for alg in ChainAlgorithm]
     header["assignment"]["properties"]["rule"]["enum"] = list(ASSIGNMENT_RULES)
     header["participant"]["pattern"] = f"^{NAME_REGEX}$"
     header["platform_parameters"]["additionalProperties"]["pattern"] = f"^{NAME_REGEX}$"

@@ -1,6 +1,6 @@
 """The study's vocabulary, in one place: conditions, assignment modes, the name rule, the steps,
-event types, end reasons, prediction phases, performance definitions, goal answers and the
-rating scale.
+event types, end reasons, prediction phases, performance definitions, goal answers, the
+rating scale and the hash chain's algorithms.
 
 Plain data with no numpy, so that the CLI, the ledger, the log checks and the analysis can all
 import it cheaply. Every other module takes these names from here.
@@ -199,3 +199,12 @@ SCALE_TEXT = f"{SCALE.start}-{SCALE.stop - 1}"
 """The scale as a participant reads it, "1-7"."""
 SCALE_WORDS = f"{SCALE.start} to {SCALE.stop - 1}"
 """The scale in a sentence, "1 to 7"."""
+
+
+class ChainAlgorithm(Word):
+    """How a log's hash chain (and the ledger's ``auth``) digests a line, as a header's
+    ``chain.alg`` names it: plain SHA-256, or HMAC-SHA256 under the key of ``$LFDTUI_LOG_KEY``
+    (`lfdtui.study.chain` computes them)."""
+
+    PLAIN = "sha256"
+    KEYED = "hmac-sha256"
