@@ -66,7 +66,7 @@ def follow_in_ledger(path, ledger_from=None) -> None:
 
     from lfdtui.study.chain import chain_of_header
     from lfdtui.study.ledger import LEDGER_NAME, Ledger
-    from lfdtui.study.log import read_log
+    from lfdtui.study.log_reader import read_log
 
     if ledger_from is not None:
         shutil.copy(Path(ledger_from) / LEDGER_NAME, Path(path).parent / LEDGER_NAME)
@@ -82,7 +82,7 @@ def rechain_log(path) -> None:
     import json
 
     from lfdtui.study.chain import Chain
-    from lfdtui.study.log import encode_line
+    from lfdtui.study.log_writer import encode_line
 
     records = [json.loads(line) for line in path.read_bytes().splitlines()]
     chain, previous, out = Chain(None), None, []

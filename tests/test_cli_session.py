@@ -16,7 +16,7 @@ from lfdtui.cli.main import app
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import default_study_text, load_study
 from lfdtui.study.engine import INPUT_EVENTS
-from lfdtui.study.log import read_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import replay
 
 runner = CliRunner()

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from lfdtui.study.links import LinkStore
-from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.log_reader import find_sessions, read_log
 from test_serve import ANSI, free_port, wait_for_port
 from test_serve_access import STUDY, start_server, stop_server, write_study
 from test_ssh import need

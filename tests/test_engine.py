@@ -22,7 +22,8 @@ from lfdtui.study.vocab import StepName
 from lfdtui.study.config import StudyConfig, default_study, load_study
 from lfdtui.study.engine import InvalidEvent, StudyEngine, check_protocol
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import Session, replay
 from lfdtui.world import ACTIONS, GridWorld, parse_map
 from lfdtui.world.demos import Demonstration

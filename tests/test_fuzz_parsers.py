@@ -40,16 +40,10 @@ from lfdtui.study.config import StudyConfig, StudyError, default_study_text, loa
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import (
-    LogError,
-    SessionWriter,
-    check_log,
-    find_sessions,
-    make_header,
-    parse_utc,
-    read_log,
-    session_file_name,
-)
+from lfdtui.study.log import LogError, make_header, parse_utc, session_file_name
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.study.log_writer import SessionWriter
 from lfdtui.study.session import Session, replay
 from lfdtui.world import GridWorld, load_map
 from lfdtui.world.demos import load_demonstrations

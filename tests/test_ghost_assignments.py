@@ -21,7 +21,7 @@ from lfdtui.study.session import Session
 
 KILLED_BEFORE_HEADER = textwrap.dedent("""
     import os, signal, sys
-    from lfdtui.study import log
+    from lfdtui.study import log, log_writer
     from lfdtui.study.config import study_from_text
     from lfdtui.study.session import Session
     from helpers import SMALL_STUDY
@@ -31,12 +31,12 @@ KILLED_BEFORE_HEADER = textwrap.dedent("""
         name = log.session_file_name(header["participant"], header["study_name"],
                                      log.parse_utc(header["started_utc"]))
         if how != "none":
-            data = b"" if how == "empty" else log.encode_line({"type": "header", **header})[:200]
+            data = b"" if how == "empty" else log_writer.encode_line({"type": "header", **header})[:200]
             with open(os.path.join(sessions_dir, name), "wb") as handle:
                 handle.write(data)
         os.kill(os.getpid(), signal.SIGKILL)
 
-    log.SessionWriter.create = classmethod(killed)
+    log_writer.SessionWriter.create = classmethod(killed)
     Session.start(study_from_text(SMALL_STUDY), sys.argv[1], "P09", "auto", seed=4)
 """)
 

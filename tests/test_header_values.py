@@ -13,7 +13,7 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import encode_line
+from lfdtui.study.log_writer import encode_line
 from lfdtui.study.session import Session
 
 BAD = {

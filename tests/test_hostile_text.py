@@ -20,7 +20,7 @@ from lfdtui.safetext import csv_cell, markdown_text, plain, rich_text
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import encode_line
+from lfdtui.study.log_writer import encode_line
 from lfdtui.study.session import Session
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'

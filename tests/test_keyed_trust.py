@@ -18,7 +18,7 @@ from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.chain import KEY_ENV
 from lfdtui.study.config import study_from_text
 from lfdtui.study.integrity import verify_log
-from lfdtui.study.log import encode_line
+from lfdtui.study.log_writer import encode_line
 
 KEY = "a lab secret of 32 characters.."
 SCHEMA1 = Path(__file__).parent / "data" / "schema1"

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import Session
 
 DRIVE_UNTIL_LEARNING = textwrap.dedent("""

@@ -16,7 +16,7 @@ from lfdtui.learn import MaxEntIRL
 from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import StudyError, load_study
-from lfdtui.study.log import read_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.world import ACTIONS
 
 runner = CliRunner()

@@ -152,7 +152,7 @@ def test_completion_and_platform_sections():
 
 def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     from lfdtui.sim.teachers import run_simulated_session
-    from lfdtui.study.log import read_log
+    from lfdtui.study.log_reader import read_log
     from lfdtui.study.session import replay
 
     config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_STUDY)

@@ -20,7 +20,8 @@ import pytest
 
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first

@@ -16,7 +16,8 @@ from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import MAX_LINE_BYTES, check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import MAX_LINE_BYTES, read_log
 from lfdtui.study.session import Session
 
 

@@ -24,7 +24,8 @@ from lfdtui.study.config import (
     default_study_path,
     load_study,
 )
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.performance import policy_performances, rates, success_masks
 from lfdtui.study.session import replay
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map

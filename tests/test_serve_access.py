@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from lfdtui.study.links import LinkStore, display_code
-from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.log_reader import find_sessions, read_log
 from test_serve import Tab, free_port, wait_for_port
 from test_ssh import STUDY as SSH_STUDY
 

@@ -20,11 +20,13 @@ import scipy
 import lfdtui
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study import log as log_module
+from lfdtui.study import log_writer
 from lfdtui.study.config import default_study, load_study, study_from_text
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import LOG_SCHEMA_VERSION, parse_utc, read_log
+from lfdtui.study.log import parse_utc
+from lfdtui.study.log_reader import read_log
+from lfdtui.study.schema import LOG_SCHEMA_VERSION
 from lfdtui.study.session import Session, replay
 from lfdtui.world import load_map
 
@@ -83,8 +85,8 @@ def test_header_fields(tmp_path):
 def test_every_record_is_fsynced_and_seq_is_contiguous(tmp_path, monkeypatch):
     calls = []
     real = os.fsync
-    # log_module.os is the os module: this counts every fsync in the process (ledger too)
-    monkeypatch.setattr(log_module.os, "fsync", lambda fd: (calls.append(fd), real(fd))[1])
+    # log_writer.os is the os module: this counts every fsync in the process (ledger too)
+    monkeypatch.setattr(log_writer.os, "fsync", lambda fd: (calls.append(fd), real(fd))[1])
     config = load_study(study_file(tmp_path))
     session = Session.start(config, tmp_path / "s", "P02", "ef", seed=4)
     log_fd = session.writer._fd  # open for the whole session, so no other file shares it

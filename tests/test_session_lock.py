@@ -18,7 +18,8 @@ from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.lock import SessionLock, SessionLocked, lock_holder, lock_path, log_lock_holder
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.log_check import check_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import Session
 
 HOLD = textwrap.dedent("""

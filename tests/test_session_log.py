@@ -14,21 +14,14 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lfdtui.errors import LfdError
-from lfdtui.study import log as log_module
+from lfdtui.study import log_check, log_writer
 from lfdtui.study.config import default_study
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import (
-    LOG_SCHEMA_VERSION,
-    LogError,
-    SessionWriter,
-    check_log,
-    find_sessions,
-    latest_session,
-    log_schema,
-    make_header,
-    read_log,
-    session_file_name,
-)
+from lfdtui.study.log import LogError, make_header, session_file_name
+from lfdtui.study.log_check import check_log, log_schema
+from lfdtui.study.log_reader import find_sessions, latest_session, read_log
+from lfdtui.study.log_writer import SessionWriter
+from lfdtui.study.schema import LOG_SCHEMA_VERSION
 from lfdtui.world import load_map
 
 START = datetime(2026, 12, 12, 23, 15, 0, tzinfo=UTC)
@@ -180,7 +173,7 @@ def test_invalid_header_is_refused(tmp_path):
 def test_fsync_on_every_write(tmp_path, monkeypatch):
     calls = []
     real = os.fsync
-    monkeypatch.setattr(log_module.os, "fsync", lambda fd: (calls.append(fd), real(fd)))
+    monkeypatch.setattr(log_writer.os, "fsync", lambda fd: (calls.append(fd), real(fd)))
     w = new_writer(tmp_path)
     after_create = len(calls)
     assert after_create >= 2  # the file and its directory
@@ -201,7 +194,7 @@ def test_write_failure_stops_safely_without_a_partial_line(tmp_path, monkeypatch
             raise OSError(28, "No space left on device")  # ... then the disk is full
         return real_write(fd, data)
 
-    monkeypatch.setattr(log_module.os, "write", half_then_fail)
+    monkeypatch.setattr(log_writer.os, "write", half_then_fail)
     with pytest.raises(LfdError) as info:
         w.append("b", {"payload": "x" * 100})
     message = str(info.value)
@@ -209,7 +202,7 @@ def test_write_failure_stops_safely_without_a_partial_line(tmp_path, monkeypatch
     assert "No space left on device" in message
     with pytest.raises(LfdError):
         w.append("c", {})
-    monkeypatch.setattr(log_module.os, "write", real_write)
+    monkeypatch.setattr(log_writer.os, "write", real_write)
     w.close()
     log = read_log(w.path)
     assert [e["type"] for e in log.events] == ["a"] and log.truncated_tail is None
@@ -409,9 +402,9 @@ def test_fast_validator_agrees_with_jsonschema(part, data):
             del record[key]
         else:
             record[key] = data.draw(json_values)
-    fast = log_module._fast_validator(part).is_valid(record)
-    assert fast == log_module._validator(part).is_valid(record)
-    assert (log_module._schema_problems(record, part) == []) == fast
+    fast = log_check._fast_validator(part).is_valid(record)
+    assert fast == log_check._validator(part).is_valid(record)
+    assert (log_check.schema_problems(record, part) == []) == fast
 
 
 def test_the_log_schema_spells_the_name_rule_as_the_study_vocabulary_does():
@@ -464,14 +457,14 @@ _values = st.one_of(_scalars, st.lists(_scalars, max_size=4), st.tuples(_scalars
 
 def _round_trip(record):
     try:
-        return _typed(json.loads(log_module.encode_line(record)))
+        return _typed(json.loads(log_writer.encode_line(record)))
     except Exception as error:  # noqa: BLE001 - the type is what is compared
         return type(error)
 
 
 def _fast(record):
     try:
-        return _typed(log_module.as_logged(record))
+        return _typed(log_writer.as_logged(record))
     except Exception as error:  # noqa: BLE001
         return type(error)
 
@@ -495,8 +488,8 @@ def test_as_logged_copies_a_move_directly_and_shares_no_list_with_the_engine(mon
     cell = [4, 0]
     move = {"type": "move", "seq": 3, "t_mono": 1.25, "action": "up", "slipped": False,
             "u": 0.8897387912781343, "from": cell, "to": (3, 0), "budget": 13}
-    monkeypatch.setattr(log_module, "encode_line", lambda record: pytest.fail("round trip"))
-    logged = log_module.as_logged(move)
+    monkeypatch.setattr(log_writer, "encode_line", lambda record: pytest.fail("round trip"))
+    logged = log_writer.as_logged(move)
     assert logged == {**move, "to": [3, 0]} and type(logged["to"]) is list
     cell.append(9)
     assert logged["from"] == [4, 0]
@@ -507,7 +500,7 @@ def test_as_logged_leaves_a_record_that_is_not_a_dict_to_the_round_trip():
 
     proxy = MappingProxyType({"a": 1})
     assert _fast(proxy) is TypeError and _round_trip(proxy) is TypeError
-    assert log_module.as_logged([["a", 1]]) == [["a", 1]]
+    assert log_writer.as_logged([["a", 1]]) == [["a", 1]]
 
 
 @pytest.mark.parametrize("tail", [b'{"type": "move", "t": NaN}', b'{"type": "move", "type": 1}'])
@@ -518,7 +511,7 @@ def test_a_half_written_last_line_the_strict_reader_refuses_is_a_cut_tail(tmp_pa
     import shutil
     from pathlib import Path
 
-    from lfdtui.study.log import read_log
+    from lfdtui.study.log_reader import read_log
 
     source = Path(__file__).parent / "data" / "schema2" / "sim-5-000_default_20261218T161532Z.jsonl"
     path = tmp_path / source.name

@@ -20,7 +20,8 @@ from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.links import LinkStore
-from lfdtui.study.log import LogError, read_log
+from lfdtui.study.log import LogError
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, MAX_LINKS_BYTES
 
 

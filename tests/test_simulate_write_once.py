@@ -19,7 +19,8 @@ from lfdtui.sim.batch import plan_sessions
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.integrity import verify_log
 from lfdtui.study.ledger import SECRET_NAME, Ledger
-from lfdtui.study.log import find_sessions, partial_log_name
+from lfdtui.study.log import partial_log_name
+from lfdtui.study.log_reader import find_sessions
 from lfdtui.study.session import Session, replay
 
 runner = CliRunner()

@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 from helpers import Tmux
-from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.log_reader import find_sessions, read_log
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 

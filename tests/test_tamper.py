@@ -20,7 +20,8 @@ from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.chain import KEY_ENV, Chain
 from lfdtui.study.config import study_from_text
 from lfdtui.study.integrity import SCHEMA_1_NOTE, verify_log
-from lfdtui.study.log import LogError, encode_line, sha256_text
+from lfdtui.study.log import LogError, sha256_text
+from lfdtui.study.log_writer import encode_line
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ import pytest
 from helpers import SMALL_STUDY, Tmux, need_program
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import default_study, study_from_text
-from lfdtui.study.log import find_sessions, read_log
+from lfdtui.study.log_reader import find_sessions, read_log
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 from lfdtui.tui.widgets.grid import ASCII, PALETTE, ROLES, UNICODE

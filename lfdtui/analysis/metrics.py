@@ -78,7 +78,7 @@ from typing import Any, Iterable, Sequence
 from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
-from lfdtui.study.log import SessionLog
+from lfdtui.study.log_reader import SessionLog
 from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
                                 EventType, PerformanceDefinition, SessionEnd, StepName)
 from lfdtui.world import GridWorld, parse_map

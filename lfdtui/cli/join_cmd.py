@@ -143,7 +143,7 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log import read_log
+    from lfdtui.study.log_reader import read_log
     from lfdtui.study.session import Session, ended_session, session_state
     from lfdtui.tui.app import run_app, run_new, run_read_only, wants_ascii
 

@@ -39,8 +39,8 @@ def run(
     Example: lfdtui run --participant P01 --condition ef --sessions sessions/
     """
     from lfdtui.study.config import load_study
+    from lfdtui.study.folder_trust import check_folder_writable
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log import check_folder_writable
     from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)

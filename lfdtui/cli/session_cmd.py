@@ -36,7 +36,7 @@ from lfdtui.safetext import one_line, plain, rich_text
 from lfdtui.study.chain import KEY_ENV
 from lfdtui.study.config import load_study
 from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
-from lfdtui.study.log import NeverStarted
+from lfdtui.study.log_reader import NeverStarted
 from lfdtui.study.vocab import AssignmentMode, ChainAlgorithm, EventType, condition_label
 
 PopulationOption = Annotated[Path | None, typer.Option(
@@ -228,7 +228,7 @@ def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
     from lfdtui.sim.population import load_population
     from lfdtui.sim.teachers import drive_session, participant_teacher
     from lfdtui.study.integrity import require_valid_header
-    from lfdtui.study.log import latest_session, read_log
+    from lfdtui.study.log_reader import latest_session, read_log
     from lfdtui.study.session import Session
 
     path = latest_session(folder, participant)
@@ -355,7 +355,7 @@ def simulate(
     from lfdtui.sim.batch import participant_ids, plan_sessions, run_simulation
     from lfdtui.sim.population import load_population
     from lfdtui.study.ledger import BatchReservation
-    from lfdtui.study.log import find_sessions
+    from lfdtui.study.log_reader import find_sessions
 
     _check_teacher(teacher)
     explainer_name(explainer)
@@ -401,7 +401,7 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
     """One line: how many sessions per condition reached the threshold, how many valid
     demonstrations those sessions had given when they reached it (mean), and how long the
     run took (naming a non-default explainer)."""
-    from lfdtui.study.log import read_log
+    from lfdtui.study.log_reader import read_log
 
     by_condition: dict[str, list[int | None]] = {}
     for path in paths:

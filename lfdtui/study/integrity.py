@@ -22,7 +22,9 @@ from lfdtui.study.chain import KEY_ENV, chain_of_header, chain_problems, log_key
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
 from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
+from lfdtui.study.log import sha256_text
+from lfdtui.study.log_check import LogCheck, check_log
+from lfdtui.study.log_reader import SessionLog
 from lfdtui.study.schema import is_chained
 from lfdtui.study.vocab import CONDITIONS, SCALE_TEXT, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS

@@ -161,7 +161,7 @@ class Ledger:
         (`BatchReservation`); one without a batch either (older ledgers) never is. `own` is
         a participant whose session lock the caller holds (its lock is not asked)."""
         from lfdtui.study.lock import lock_holder
-        from lfdtui.study.log import read_header
+        from lfdtui.study.log_reader import read_header
 
         name = record.get("log")
         if record.get("completed_utc") is not None:
@@ -432,7 +432,7 @@ class BatchReservation:
         """Create and lock this batch's lock file, and remove those of ended batches (under
         the ledger's lock, so no batch is seen between creating and locking its file). A
         read-only or full folder is refused first, leaving nothing behind."""
-        from lfdtui.study.log import check_folder_writable
+        from lfdtui.study.folder_trust import check_folder_writable
 
         check_folder_writable(self.sessions_dir)
         path = _batch_lock_path(self.sessions_dir, self.name)

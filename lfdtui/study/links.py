@@ -47,7 +47,8 @@ from lfdtui.study.fields import (
     is_text_or_null,
 )
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import find_sessions, format_utc, utc_now
+from lfdtui.study.log import format_utc, utc_now
+from lfdtui.study.log_reader import find_sessions
 from lfdtui.study.safefile import MAX_LINKS_BYTES, loads_strict, read_regular
 from lfdtui.textfile import write_all
 

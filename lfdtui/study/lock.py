@@ -156,7 +156,7 @@ def log_lock_holder(log_path: str | Path) -> LockHolder | None:
     the log's own lock (`lock_log`) is asked. None when neither exists or the log is
     unreadable."""
     log_path = Path(log_path)
-    from lfdtui.study.log import read_header
+    from lfdtui.study.log_reader import read_header
 
     header = read_header(log_path)
     participant = header.get("participant") if header else None

@@ -27,9 +27,11 @@ from lfdtui.study.integrity import require_valid_header, verify_log
 from lfdtui.study.locations import default_sessions_dir
 from lfdtui.study.lock import SessionLock
 from lfdtui.study.schema import schema_of, upgrade
-from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
-                              find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
-                              session_file_name, utc_now)
+from lfdtui.study.folder_trust import check_folder_writable
+from lfdtui.study.log import RESERVED_KEYS, make_header, parse_utc, session_file_name, utc_now
+from lfdtui.study.log_reader import (MAX_HEADER_BYTES, find_sessions, latest_session, read_header,
+                                     read_log)
+from lfdtui.study.log_writer import SessionWriter
 from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)

@@ -34,7 +34,7 @@ from lfdtui.study.engine import StudyEngine
 from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
 from lfdtui.study.locations import served
-from lfdtui.study.log import read_log
+from lfdtui.study.log_reader import read_log
 from lfdtui.study.session import (
     ReplaySession,
     Session,
