@@ -36,7 +36,8 @@ from hypothesis import strategies as st
 
 from lfdtui.errors import DemoError, LfdError, MapError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study.config import StudyConfig, StudyError, default_study_text, load_study
+from lfdtui.study.config import StudyConfig, default_study_text, load_study
+from lfdtui.study.config_check import StudyError
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.ledger import Ledger

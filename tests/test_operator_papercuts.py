@@ -8,9 +8,9 @@ import pytest
 from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
-from lfdtui.study.config import load_study, unfilled_parts
+from lfdtui.study.config import load_study
 from lfdtui.study.locations import SERVED_ENV
-from lfdtui.study.wording import in_room_wording
+from lfdtui.study.wording import in_room_wording, unfilled_parts
 
 runner = CliRunner()
 

@@ -15,14 +15,14 @@ from lfdtui.study.config import (
     BudgetRule,
     PracticeConfig,
     StudyConfig,
-    StudyError,
     default_study,
     default_study_path,
     default_study_text,
     load_study,
-    reflow,
     study_from_text,
 )
+from lfdtui.study.config_check import StudyError
+from lfdtui.study.templating import reflow
 
 
 def write(tmp_path: Path, text: str, name: str = "study.toml") -> Path:

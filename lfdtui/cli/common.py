@@ -103,7 +103,7 @@ def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
     statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
     `serve`; a browser tab of `lfdtui serve` is not checked again (serve checked at its start).
     """
-    from lfdtui.study.config import unfilled_parts
+    from lfdtui.study.wording import unfilled_parts
 
     if pilot or served():
         return

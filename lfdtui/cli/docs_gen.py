@@ -213,7 +213,7 @@ def _join(comment: list[str]) -> str:
 
 def _validator_rules(text: str) -> dict[str, list[str]]:
     """What the validator checks of each key, recorded while it loads `text`."""
-    from lfdtui.study import config
+    from lfdtui.study import config, config_check
     rules: dict[str, list[str]] = {}
     integers: dict[str, int] = {}
 
@@ -222,7 +222,7 @@ def _validator_rules(text: str) -> dict[str, list[str]]:
         if not rules.get(key):
             rules[key] = [rule]
 
-    class Recorder(config._Validator):
+    class Recorder(config_check.Validator):
         def get(self, key):
             rules.setdefault(key, [])
             return super().get(key)
@@ -232,7 +232,7 @@ def _validator_rules(text: str) -> dict[str, list[str]]:
             return super().choice(key, choices)
 
         def integer(self, key, minimum=None, maximum=None):
-            bound = config._range_text(key.rsplit(".", 1)[-1], minimum, maximum)
+            bound = config_check.range_text(key.rsplit(".", 1)[-1], minimum, maximum)
             # a maximum that is another key's value (min_sets <= max_sets) is named as that key
             other = next((k for k, value in integers.items() if value == maximum), None)
             if other is not None:
@@ -267,7 +267,7 @@ def _validator_rules(text: str) -> dict[str, list[str]]:
             note(key, "an array of tables, each an item (below)")
             return super().items(key, values)
 
-    with mock.patch.object(config, "_Validator", Recorder):
+    with mock.patch.object(config, "Validator", Recorder):
         config.study_from_text(text, check_maps=False)
     return {key: checks or ["checked when the study loads (see its meaning)"]
             for key, checks in rules.items()}
@@ -313,7 +313,8 @@ def _settings_comment(text: str) -> str:
 
 def item_fields() -> dict[str, str]:
     """The fields of a demographic or survey item, from the comment of `[[texts.demographics]]`."""
-    from lfdtui.study.config import SURVEY_ITEM_KEYS, default_study_text
+    from lfdtui.study.config import default_study_text
+    from lfdtui.study.config_check import SURVEY_ITEM_KEYS
     text = default_study_text()
     block = text[:text.index("\n[[texts.demographics]]")].rsplit("\n\n", 1)[-1]
     fields: dict[str, str] = {}
@@ -380,7 +381,7 @@ def _study_text() -> str:
 
 
 def _placeholders() -> tuple[str, ...]:
-    from lfdtui.study.config import PLACEHOLDERS, VIEW_PLACEHOLDERS
+    from lfdtui.study.templating import PLACEHOLDERS, VIEW_PLACEHOLDERS
     return (*PLACEHOLDERS, *VIEW_PLACEHOLDERS)
 
 

@@ -87,8 +87,7 @@ def check(
 
     Example: lfdtui study check my_study.toml --online
     """
-    from lfdtui.study.config import unfilled_parts
-    from lfdtui.study.wording import in_room_warnings, served_by_link
+    from lfdtui.study.wording import in_room_warnings, served_by_link, unfilled_parts
 
     config = load_study(file)
     where = file or "the default study"

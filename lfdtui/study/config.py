@@ -6,28 +6,18 @@ arrays (``instructions``, ``[[texts.demographics]]``, ``[[texts.survey]]``) repl
 default's array as a whole. ``learner.settings`` is inherited from the default only when
 the learner is the default's learner.
 
-Errors are `StudyError`s whose ``where`` names the file and the dotted TOML key
-(``study.toml: demonstrations.per_set``) or, for syntax errors, ``file:line:column``; the
-``hint`` lists the allowed values.
-
-Participant-facing texts may contain placeholders that are filled from the configuration
-when the study is loaded, so the instructions follow the numbers (see `PLACEHOLDERS`):
-``{demos_per_set}``, ``{threshold_percent}`` ... Only ``{name}`` with a known name is replaced;
-an unknown ``{name}`` is an error.
-
-Texts are reflowed (`reflow`): paragraphs are separated by blank lines; inside a paragraph a
-line break becomes a space, except before a line starting with a space (list items), which
-keeps its own line. The result has one line per paragraph or list item, for the view to wrap
-to the terminal's width.
+Loading a study (`load_study`, `study_from_text`) parses its TOML, checks its keys and
+values (`lfdtui.study.config_check`: errors are `StudyError`s naming the file and the dotted
+key, or ``file:line:column`` for syntax errors) and fills its participant texts
+(`lfdtui.study.templating`) into a `StudyConfig`. A configuration logged by an older schema
+reads with that schema's meaning (`StudyConfig.from_dict`).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import hashlib
-import math
 import re
 import tomllib
 import urllib.parse
@@ -36,101 +26,62 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from lfdtui.errors import LfdError, MapError
-from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
-from lfdtui.safetext import plain, terminal_control
+from lfdtui.errors import MapError
+from lfdtui.learn.registry import LEARNER_NAMES
+from lfdtui.study.config_check import (
+    MAX_INTEGER,
+    StudyError,
+    Validator,
+    check_known_keys,
+    value_kind,
+)
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
-from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
-                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN, PerformanceDefinition)
+from lfdtui.study.templating import (
+    AFTER_TASK_CHOICE,
+    BUDGET_DEPENDS_ON,
+    SUCCESS_MEANINGS,
+    percent_text,
+    screen_shows,
+)
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    ASSIGNMENT_RULES,
+    DEFAULT_BLOCK_SIZE,
+    LEGACY_ASSIGNMENT_RULE,
+    NAME_PATTERN,
+    PerformanceDefinition,
+)
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
+
+
 ANIMATIONS = ("full", "reduced", "none")
+
+
 BUDGET_RULES = ("preferred_distance", "target_distance")
 """``[budget] rule`` values (see `lfdtui.study.budget`): ``preferred_distance`` depends on the
 distance to the preferred goal only (the paper's wording); ``target_distance`` on the
 distance to the goal targeted (lfdtui's first rule)."""
+
+
 PERFORMANCE_DEFINITIONS: tuple[str, ...] = tuple(PerformanceDefinition)
 """``[protocol] performance`` values: the share of start cells whose noise-free rollout ends
 in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any goal
 (``any_goal``, the paper's Metrics), or in the goal the budget rule assigns to that start
 (``rule_target``). See `lfdtui.study.performance`."""
+
+
 PREDICTION_CELLS = ("independent", "same", "stratified")
 """``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
-SECTIONS: dict[str, tuple[str, ...]] = {
-    "study": ("name", "condition", "animation", "show_target_hint", "show_chance",
-              "assignment", "block_size"),
-    "world": ("map", "slip", "discount"),
-    "learner": ("name", "settings"),
-    "demonstrations": ("per_set",),
-    "protocol": ("explanations_shown", "action_predictions", "goal_predictions",
-                 "performance_threshold", "max_sets", "min_sets", "allow_continue_after_max",
-                 "performance", "prediction_cells"),
-    "budget": ("rule", "preferred_reach", "slack", "extra", "min_chance"),
-    "practice": ("map", "policy"),
-    "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
-              "debrief", "feedback", "practice_notice", "to_task",
-              "after_predictions"),
-    "completion": ("code", "redirect_url"),
-    "platform": ("parameters",),
-}
-"""Every allowed key, by TOML table."""
 
-SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
-SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
+
 PARAMETER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
-ITEM_ID_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
-PLACEHOLDER_PATTERN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
-
-PLACEHOLDERS = (
-    "demos_per_set", "explanations_shown", "action_predictions", "goal_predictions",
-    "threshold_percent", "max_sets", "intended_percent", "slip_percent",
-    "slip_side_percent", "preferred_reach", "min_sets", "success_meaning", "budget_depends_on",
-    "screen_shows", "after_task_choice",
-)
-"""Names usable as ``{name}`` in texts."""
-VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
-"""Names left in the texts for the app to fill from its drawing mode (Unicode or ASCII,
-colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
-
-SUCCESS_MEANINGS = {
-    PerformanceDefinition.T_U:
-        "it ends in a goal that you have demonstrated (a goal at least one of your "
-        "demonstrations ended in), whichever goal the budget rule asks for from that cell",
-    PerformanceDefinition.ANY_GOAL:
-        "it ends in a goal, either goal, whichever goal the budget rule asks for from that cell",
-    PerformanceDefinition.RULE_TARGET:
-        "it ends in the goal the budget rule asks for from that cell: the preferred goal if it "
-        "is within that cell's budget, the non-preferred goal otherwise",
-}
-"""What "successful" means, for a participant, under each performance definition (the
-``{success_meaning}`` placeholder; also shown on the performance and explanation screens)."""
-
-BUDGET_DEPENDS_ON = {
-    "preferred_distance": "how far the start cell is from the preferred goal",
-    "target_distance": "how far the start cell is from the goal to aim for",
-}
-"""What the budget depends on, in a participant's words (``{budget_depends_on}``)."""
-
-AFTER_TASK_CHOICE = {
-    True: "Either way, you may then choose to keep teaching or to finish.",
-    False: "If it ends because of the robot's performance, you may then choose to keep "
-           "teaching or to finish; after {max_sets} sets teaching is over.",
-}
-"""When the participant may keep teaching, by ``allow_continue_after_max``
-(``{after_task_choice}``)."""
 
 
 MAX_STUDY_BYTES = 1 << 20
 """A study file larger than this is refused (the default study is about 10 kB)."""
-MAX_INTEGER = 2 ** 53 - 1
-"""The largest whole number a study may set: every value is logged as JSON, and larger
-integers do not survive every JSON reader."""
-
-
-class StudyError(LfdError):
-    """A study file is not a valid study configuration."""
 
 
 @dataclass(frozen=True)
@@ -252,7 +203,7 @@ class StudyConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "StudyConfig":
+    def from_dict(cls, data: dict) -> StudyConfig:
         """Rebuild a configuration from `to_dict` output (e.g. a session log header).
 
         The values are trusted (they were validated when the log was written); ``sha256``
@@ -296,9 +247,6 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [_jsonable(v) for v in value]
     return value
-
-
-# --------------------------------------------------------------------------- loading
 
 
 def default_study_path() -> Path:
@@ -380,9 +328,9 @@ def _parse_toml(text: str, where: str) -> dict:
 
 def _build(data: dict, default: dict, text: str, source: str, where: str,
            folder: Path | None, check_maps: bool = True) -> StudyConfig:
-    _check_known_keys(data, where)
+    check_known_keys(data, where)
     merged = _merge(default, data)
-    v = _Validator(merged, where)
+    v = Validator(merged, where)
     # learner settings follow the learner: inherit the default's only for the same learner
     learner = v.choice("learner.name", LEARNER_NAMES)
     if learner != default.get("learner", {}).get("name") and \
@@ -426,7 +374,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
 MAX_BLOCK_SIZE = 1000
 
 
-def _assignment(v: "_Validator") -> tuple[str, int]:
+def _assignment(v: Validator) -> tuple[str, int]:
     """``[study] assignment`` and ``block_size`` (a whole number of condition pairs)."""
     rule = v.choice("study.assignment", ASSIGNMENT_RULES)
     size = v.integer("study.block_size", minimum=2, maximum=MAX_BLOCK_SIZE)
@@ -436,7 +384,7 @@ def _assignment(v: "_Validator") -> tuple[str, int]:
     return rule, size
 
 
-def _budget_rule(v: "_Validator") -> BudgetRule:
+def _budget_rule(v: Validator) -> BudgetRule:
     """``[budget]``."""
     return BudgetRule(
         preferred_reach=v.integer("budget.preferred_reach", minimum=0),
@@ -448,7 +396,7 @@ def _budget_rule(v: "_Validator") -> BudgetRule:
     )
 
 
-def _protocol(v: "_Validator") -> dict[str, Any]:
+def _protocol(v: Validator) -> dict[str, Any]:
     """``[demonstrations]`` and ``[protocol]``, keyed by their `StudyConfig` field names (checked
     in this order, so a file with several errors names the same one first as before)."""
     out: dict[str, Any] = {
@@ -476,39 +424,27 @@ def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRul
         "explanations_shown": protocol["explanations_shown"],
         "action_predictions": protocol["action_predictions"],
         "goal_predictions": protocol["goal_predictions"],
-        "threshold_percent": _percent(protocol["performance_threshold"]),
+        "threshold_percent": percent_text(protocol["performance_threshold"]),
         "max_sets": protocol["max_sets"],
-        "intended_percent": _percent(1.0 - slip), "slip_percent": _percent(slip),
-        "slip_side_percent": _percent(slip / 2), "preferred_reach": budget.preferred_reach,
+        "intended_percent": percent_text(1.0 - slip), "slip_percent": percent_text(slip),
+        "slip_side_percent": percent_text(slip / 2), "preferred_reach": budget.preferred_reach,
         "min_sets": protocol["min_sets"],
         "success_meaning": SUCCESS_MEANINGS[protocol["performance"]],
         "budget_depends_on": BUDGET_DEPENDS_ON[budget.rule],
-        "screen_shows": _screen_shows(display),
+        "screen_shows": screen_shows(display),
         "after_task_choice": AFTER_TASK_CHOICE[protocol["allow_continue_after_max"]].format(
             max_sets=protocol["max_sets"]),
     }
 
 
-def _screen_shows(display: dict[str, bool]) -> str:
-    """What the demonstration screen tells about a start cell, in a participant's words
-    (``{screen_shows}``)."""
-    parts = ["the action budget for the cell you picked",
-             "whether the preferred goal is within that budget"]
-    if display["show_target_hint"]:
-        parts.append("which goal to aim for")
-    if display["show_chance"]:
-        parts.append("your chance of reaching the right goal in time if you drive well")
-    return ", ".join(parts[:-1]) + " and " + parts[-1]
-
-
-def _texts(v: "_Validator", values: dict) -> Texts:
+def _texts(v: Validator, values: dict) -> Texts:
     """``[texts]``, placeholders filled from `values`."""
     return Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
         consent=v.text("texts.consent", values),
         instructions=v.pages("texts.instructions", values),
-        demographics=v.items("texts.demographics", values),
-        survey=v.items("texts.survey", values),
+        demographics=tuple(SurveyItem(**item) for item in v.items("texts.demographics", values)),
+        survey=tuple(SurveyItem(**item) for item in v.items("texts.survey", values)),
         debrief=v.text("texts.debrief", values),
         feedback=v.text("texts.feedback", values, allow_empty=True),
         practice_notice=v.text("texts.practice_notice", values, allow_empty=True),
@@ -517,7 +453,7 @@ def _texts(v: "_Validator", values: dict) -> Texts:
     )
 
 
-def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict) -> None:
+def _check_maps(v: Validator, map_name: str, practice_map: str, protocol: dict) -> None:
     """Both maps load, and the task map has a start cell for every prediction and
     explanation a set asks for."""
     grid_map = _check_map(map_name, f"{v.where}: world.map")
@@ -532,7 +468,7 @@ def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dic
                 where=v.at(key), hint=f"use at most {n_starts} on map {map_name!r}")
 
 
-def _completion(v: "_Validator") -> tuple[str, str]:
+def _completion(v: Validator) -> tuple[str, str]:
     """``[completion]`` code (empty, or 1-64 of A-Za-z0-9_-) and redirect_url (empty or an
     absolute http(s) URL)."""
     code = v.string("completion.code", allow_empty=True).strip()
@@ -548,11 +484,11 @@ def _completion(v: "_Validator") -> tuple[str, str]:
     return code, url
 
 
-def _platform_parameters(v: "_Validator") -> tuple[str, ...]:
+def _platform_parameters(v: Validator) -> tuple[str, ...]:
     """``[platform]`` parameters: distinct URL parameter names (e.g. STUDY_ID)."""
     names = v.get("platform.parameters")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise v.fail("platform.parameters", f"must be a list of names, got {_kind(names)}",
+        raise v.fail("platform.parameters", f"must be a list of names, got {value_kind(names)}",
                      hint='e.g. ["STUDY_ID", "SESSION_ID"]')
     for name in names:
         if not PARAMETER_PATTERN.fullmatch(name):
@@ -561,10 +497,6 @@ def _platform_parameters(v: "_Validator") -> tuple[str, ...]:
     if len(set(names)) != len(names):
         raise v.fail("platform.parameters", "names a parameter twice")
     return tuple(names)
-
-
-def _percent(fraction: float) -> str:
-    return f"{round(fraction * 100, 6):g}"
 
 
 def _resolve_map(value: str, folder: Path | None, where: str = "map") -> str:
@@ -599,289 +531,6 @@ def _merge(base: dict, over: dict) -> dict:
         else:
             out[key] = copy.deepcopy(value)
     return out
-
-
-def _unknown(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str,
-             table: str, where: str) -> StudyError:
-    first = keys[0]
-    close = difflib.get_close_matches(first, allowed, n=1)
-    hint = f"did you mean {close[0]!r}? " if close else ""
-    hint += f"allowed in {table}: {', '.join(allowed) if allowed else '(nothing)'}"
-    message = "unknown key"
-    if len(keys) > 1:
-        message += " (also unknown: " + ", ".join(prefix + k for k in keys[1:]) + ")"
-    return StudyError(message, where=f"{where}: {prefix}{first}", hint=hint)
-
-
-def _check_known_keys(data: dict, where: str) -> None:
-    unknown = [k for k in data if k not in SECTIONS]
-    if unknown:
-        raise _unknown(unknown, tuple(SECTIONS), "", "a study file (tables)", where)
-    for section, keys in SECTIONS.items():
-        if section not in data:
-            continue
-        table = data[section]
-        if not isinstance(table, dict):
-            raise StudyError(f"{section} must be a table [{section}], got {_kind(table)}",
-                             where=f"{where}: {section}")
-        unknown = [k for k in table if k not in keys]
-        if unknown:
-            raise _unknown(unknown, keys, f"{section}.", f"[{section}]", where)
-    for list_key in ("demographics", "survey"):
-        items = data.get("texts", {}).get(list_key)
-        if not isinstance(items, list):
-            continue  # the type check reports it
-        for index, item in enumerate(items):
-            if isinstance(item, dict):
-                unknown = [k for k in item if k not in SURVEY_ITEM_KEYS]
-                if unknown:
-                    raise _unknown(unknown, SURVEY_ITEM_KEYS, f"texts.{list_key}[{index}].",
-                                   f"[[texts.{list_key}]]", where)
-
-
-def _int_text(value: int) -> str:
-    """An integer for a message; one too long to print whole (Python refuses to turn more
-    than 4300 digits into text) is summarised."""
-    if abs(value) < 10 ** 30:
-        return str(value)
-    return f"{'-' if value < 0 else ''}a {value.bit_length()}-bit integer"
-
-
-def _kind(value: Any) -> str:
-    if isinstance(value, bool):
-        return f"true/false ({str(value).lower()})"
-    if isinstance(value, int):
-        return f"an integer ({_int_text(value)})"
-    if isinstance(value, float):
-        return f"a number ({value})"
-    if isinstance(value, str):
-        return f"a string ({value!r})" if len(value) < 40 else "a string"
-    if isinstance(value, list):
-        return "an array"
-    if isinstance(value, dict):
-        return "a table"
-    return f"a {type(value).__name__}"
-
-
-class _Validator:
-    """Typed, range-checked access to the merged TOML data by dotted key."""
-
-    def __init__(self, data: dict, where: str):
-        self.data = data
-        self.where = where
-
-    def at(self, key: str) -> str:
-        return f"{self.where}: {key}"
-
-    def get(self, key: str) -> Any:
-        node: Any = self.data
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                raise StudyError("missing key", where=self.at(key),
-                                 hint="the default study sets every key; add it back")
-            node = node[part]
-        return node
-
-    def fail(self, key: str, message: str, hint: str | None = None) -> StudyError:
-        return StudyError(message, where=self.at(key), hint=hint)
-
-    def string(self, key: str, allow_empty: bool = False) -> str:
-        value = self.get(key)
-        if not isinstance(value, str):
-            raise self.fail(key, f"must be a string, got {_kind(value)}",
-                            hint='write it in quotes, e.g. "..."')
-        if not allow_empty and not value.strip():
-            raise self.fail(key, "must not be empty")
-        return value
-
-    def choice(self, key: str, choices: tuple[str, ...]) -> str:
-        value = self.get(key)
-        allowed = "allowed: " + ", ".join(f'"{c}"' for c in choices)
-        if not isinstance(value, str):
-            raise self.fail(key, f"must be a string, got {_kind(value)}", hint=allowed)
-        if value not in choices:
-            raise self.fail(key, f"{value!r} is not one of the allowed values", hint=allowed)
-        return value
-
-    def integer(self, key: str, minimum: int | None = None, maximum: int | None = None) -> int:
-        value = self.get(key)
-        rule = _range_text(key.rsplit(".", 1)[-1], minimum, maximum)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be a whole number, got {_kind(value)}",
-                            hint=f"allowed: a whole number, {rule}" if rule else None)
-        if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-            raise self.fail(key, f"{_int_text(value)} is out of range", hint=f"allowed: {rule}")
-        if abs(value) > MAX_INTEGER:
-            raise self.fail(key, f"{_int_text(value)} is out of range",
-                            hint=f"allowed: {rule + ', ' if rule else ''}at most {MAX_INTEGER}")
-        return value
-
-    def number(self, key: str, minimum: float | None = None, maximum: float | None = None,
-               exclusive_minimum: bool = False, exclusive_maximum: bool = False,
-               rule: str = "") -> float:
-        value = self.get(key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {_kind(value)}",
-                            hint=f"allowed: {rule}" if rule else None)
-        try:
-            value = float(value)
-        except OverflowError:  # an integer too large for a float
-            raise self.fail(key, f"{_int_text(value)} is out of range",
-                            hint=f"allowed: {rule}" if rule else None) from None
-        bad = not math.isfinite(value)
-        if minimum is not None:
-            bad |= value <= minimum if exclusive_minimum else value < minimum
-        if maximum is not None:
-            bad |= value >= maximum if exclusive_maximum else value > maximum
-        if bad:
-            raise self.fail(key, f"{value:g} is out of range", hint=f"allowed: {rule}")
-        return value
-
-    def boolean(self, key: str) -> bool:
-        value = self.get(key)
-        if not isinstance(value, bool):
-            raise self.fail(key, f"must be true or false, got {_kind(value)}")
-        return value
-
-    def learner_settings(self, learner: str) -> dict:
-        key = "learner.settings"
-        settings = self.get(key)
-        if not isinstance(settings, dict):
-            raise self.fail(key, f"must be a table [learner.settings], got {_kind(settings)}")
-        allowed = LEARNER_SPECS[learner].settings
-        unknown = [k for k in settings if k not in allowed]
-        if unknown:
-            names = ", ".join(f"learner.settings.{k}" for k in unknown)
-            hint = (f"learner {learner!r} takes: {', '.join(allowed)}" if allowed
-                    else f"learner {learner!r} takes no settings; remove [learner.settings] keys")
-            raise StudyError(f"unknown setting {names} for learner {learner!r}",
-                             where=self.at(f"learner.settings.{unknown[0]}"), hint=hint)
-        out: dict[str, Any] = {}
-        for name, kind in allowed.items():
-            if name not in settings:
-                continue
-            sub = f"{key}.{name}"
-            if isinstance(kind, tuple):
-                out[name] = self.choice(sub, kind)
-            elif kind is bool:
-                out[name] = self.boolean(sub)
-            else:
-                out[name] = (self.integer(sub, minimum=1) if kind is int else
-                             self.number(sub, minimum=0.0, exclusive_minimum=True,
-                                         rule="a number > 0"))
-        return out
-
-    def fill(self, key: str, text: str, values: dict) -> str:
-        """A participant text with its placeholders filled; one holding a character the
-        participant's terminal would act on (ESC, BEL, ...) is refused."""
-        control = terminal_control(text)
-        if control is not None:
-            raise self.fail(key, f"contains the control character {plain(control)}",
-                            hint="remove it: a participant's terminal would act on it")
-
-        def replace(m: re.Match) -> str:
-            name = m.group(1)
-            if name in VIEW_PLACEHOLDERS:
-                return m.group(0)
-            if name not in values:
-                raise self.fail(key, f"unknown placeholder {{{name}}}",
-                                hint="placeholders: " + ", ".join(
-                                    "{%s}" % p for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
-            return str(values[name])
-        return PLACEHOLDER_PATTERN.sub(replace, text)
-
-    def text(self, key: str, values: dict, allow_empty: bool = False) -> str:
-        return self.fill(key, reflow(self.string(key, allow_empty=allow_empty)), values)
-
-    def pages(self, key: str, values: dict) -> tuple[str, ...]:
-        pages = self.get(key)
-        if not isinstance(pages, list) or not pages:
-            raise self.fail(key, f"must be a non-empty array of strings (one per page), "
-                                 f"got {_kind(pages)}", hint='e.g. instructions = ["""...""", "..."]')
-        out = []
-        for index, page in enumerate(pages):
-            sub = f"{key}[{index}]"
-            if not isinstance(page, str) or not page.strip():
-                raise self.fail(sub, f"each page must be a non-empty string, got {_kind(page)}")
-            out.append(self.fill(sub, reflow(page), values))
-        return tuple(out)
-
-    def items(self, key: str, values: dict) -> tuple[SurveyItem, ...]:
-        items = self.get(key)
-        if not isinstance(items, list):
-            raise self.fail(key, f"must be an array of tables [[{key}]], got {_kind(items)}")
-        out, seen = [], set()
-        for index, item in enumerate(items):
-            sub = f"{key}[{index}]"
-            if not isinstance(item, dict):
-                raise self.fail(sub, f"must be a table [[{key}]], got {_kind(item)}")
-            missing = [k for k in SURVEY_ITEM_REQUIRED if k not in item]
-            if missing:
-                raise self.fail(f"{sub}.{missing[0]}", "missing key",
-                                hint=f"each item needs {', '.join(SURVEY_ITEM_REQUIRED)}")
-            fields: dict[str, Any] = {}
-            for name in ("id", "text", "low", "high", "label"):
-                if name not in item:
-                    continue
-                value = item[name]
-                if not isinstance(value, str) or (name != "label" and not value.strip()):
-                    raise self.fail(f"{sub}.{name}", f"must be a non-empty string, got {_kind(value)}")
-                fields[name] = value if name == "id" else self.fill(f"{sub}.{name}", value, values)
-            if not ITEM_ID_PATTERN.fullmatch(fields["id"]):
-                raise self.fail(f"{sub}.id", f"item id {fields['id']!r} is not a simple name",
-                                hint="use a letter then letters, digits or '_', e.g. q1")
-            if fields["id"] in seen:
-                raise self.fail(f"{sub}.id", f"duplicate item id {fields['id']!r}",
-                                hint="every item in the list needs its own id")
-            seen.add(fields["id"])
-            reverse = item.get("reverse", False)
-            if not isinstance(reverse, bool):
-                raise self.fail(f"{sub}.reverse", f"must be true or false, got {_kind(reverse)}")
-            out.append(SurveyItem(reverse=reverse, **fields))
-        return tuple(out)
-
-
-TEMPLATE_PART = re.compile(r"\[[^\[\]\n]{1,80}\]")
-"""A part of a text left for the researcher to fill in, as the default study writes them:
-``[name, email]``, ``[committee and project number]``."""
-
-
-def unfilled_parts(config: StudyConfig) -> list[tuple[str, str]]:
-    """(text key, bracketed part) for every template part still in a participant text."""
-    texts = config.texts
-    named = [("texts.explanatory_statement", texts.explanatory_statement),
-             ("texts.consent", texts.consent), ("texts.debrief", texts.debrief)]
-    named += [(f"texts.instructions[{i}]", page) for i, page in enumerate(texts.instructions)]
-    return [(key, part) for key, text in named for part in TEMPLATE_PART.findall(text)]
-
-
-def reflow(text: str) -> str:
-    """Join hard-wrapped lines: see the module docstring. Paragraphs stay separated by a
-    blank line; lines starting with a space (list items) keep their own line."""
-    paragraphs = re.split(r"\n[ \t]*\n", text.replace("\r\n", "\n").strip("\n"))
-    out = []
-    for paragraph in paragraphs:
-        lines: list[str] = []
-        for line in paragraph.split("\n"):
-            line = line.rstrip()
-            if lines and line and not line[0].isspace():
-                lines[-1] = f"{lines[-1]} {line}" if lines[-1] else line
-            else:
-                lines.append(line)
-        text_block = "\n".join(lines).strip("\n")
-        if text_block.strip():
-            out.append(text_block)
-    return "\n\n".join(out)
-
-
-def _range_text(name: str, minimum, maximum) -> str:
-    if minimum is not None and maximum is not None:
-        return f"{minimum} <= {name} <= {maximum}"
-    if minimum is not None:
-        return f"{name} >= {minimum}"
-    if maximum is not None:
-        return f"{name} <= {maximum}"
-    return ""
 
 
 LOGGED_STUDY_KEYS = (

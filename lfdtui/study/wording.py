@@ -4,6 +4,9 @@ A study served by link (`lfdtui serve`, `lfdtui join` over SSH, a recruitment pl
 read by someone with no researcher beside them: "just tell the researcher" or "done entirely
 on this computer" would mislead them. `in_room_wording` finds such phrases; `study check`,
 `serve` and `join` warn about them. The packaged ``online`` study is worded for remote use.
+
+A text may also still hold a part the default study left for the researcher to fill in
+(``[name, email]``): `unfilled_parts` finds them.
 """
 
 from __future__ import annotations
@@ -53,3 +56,17 @@ def in_room_warnings(config: StudyConfig, where: str) -> list[str]:
             f"room, the lab's computer); a study served by link is read at home (see the "
             f"packaged online study: lfdtui study show online --toml)"
             for key, phrase in in_room_wording(config)]
+
+
+TEMPLATE_PART = re.compile(r"\[[^\[\]\n]{1,80}\]")
+"""A part of a text left for the researcher to fill in, as the default study writes them:
+``[name, email]``, ``[committee and project number]``."""
+
+
+def unfilled_parts(config: StudyConfig) -> list[tuple[str, str]]:
+    """(text key, bracketed part) for every template part still in a participant text."""
+    texts = config.texts
+    named = [("texts.explanatory_statement", texts.explanatory_statement),
+             ("texts.consent", texts.consent), ("texts.debrief", texts.debrief)]
+    named += [(f"texts.instructions[{i}]", page) for i, page in enumerate(texts.instructions)]
+    return [(key, part) for key, text in named for part in TEMPLATE_PART.findall(text)]

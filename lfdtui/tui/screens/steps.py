@@ -12,7 +12,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.steps import DebriefInfo
 from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import SUCCESS_MEANINGS
+from lfdtui.study.templating import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
 from lfdtui.tui.keys import SCROLL_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
