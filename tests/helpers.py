@@ -64,9 +64,9 @@ def follow_in_ledger(path, ledger_from=None) -> None:
     import shutil
     from pathlib import Path
 
-    from lfdtui.study.chain import chain_of_header
-    from lfdtui.study.ledger import LEDGER_NAME, Ledger
-    from lfdtui.study.log_reader import read_log
+    from lfdtui.store.chain import chain_of_header
+    from lfdtui.store.ledger import LEDGER_NAME, Ledger
+    from lfdtui.store.log_reader import read_log
 
     if ledger_from is not None:
         shutil.copy(Path(ledger_from) / LEDGER_NAME, Path(path).parent / LEDGER_NAME)
@@ -81,8 +81,8 @@ def rechain_log(path) -> None:
     without a key could: for tests of what the checks beyond the chain find."""
     import json
 
-    from lfdtui.study.chain import Chain
-    from lfdtui.study.log_writer import encode_line
+    from lfdtui.store.chain import Chain
+    from lfdtui.store.log_writer import encode_line
 
     records = [json.loads(line) for line in path.read_bytes().splitlines()]
     chain, previous, out = Chain(None), None, []

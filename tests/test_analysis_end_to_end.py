@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from helpers import follow_in_ledger, rechain_log
 from lfdtui.cli.main import app
-from lfdtui.study.ledger import Ledger
+from lfdtui.store.ledger import Ledger
 from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()

@@ -26,8 +26,8 @@ from lfdtui.analysis.metrics import (
     select_sessions,
 )
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
 
 MAP = "P...\n....\n...N\n"
 OUTCOME = [[None, "preferred", "preferred", "preferred"],

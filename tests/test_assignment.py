@@ -10,8 +10,8 @@ import pytest
 
 from lfdtui.errors import LfdError
 from lfdtui.study.config import default_study, study_from_text
-from lfdtui.study.ledger import SECRET_NAME, Ledger, _read_secret, permuted_block_condition
-from lfdtui.study.session import Session, assignment_rule
+from lfdtui.store.ledger import SECRET_NAME, Ledger, _read_secret, permuted_block_condition
+from lfdtui.store.session import Session, assignment_rule
 
 
 def _sequence(folder, n, block_size=4):

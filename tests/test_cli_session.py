@@ -16,8 +16,8 @@ from lfdtui.cli.main import app
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import default_study_text, load_study
 from lfdtui.study.engine import INPUT_EVENTS
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import replay
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import replay
 
 runner = CliRunner()
 
@@ -360,7 +360,7 @@ def test_study_check_warns_about_template_parts_and_run_refuses_them(tmp_path):
 
 def _session_that_ended(folder: Path, how: str, participant: str) -> Path:
     config = load_study(None)
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
 
     session = Session.start(config, folder, participant, "ef", seed=1)
     session.submit("continue", {})

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.study.links import LinkStore
-from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.store.links import LinkStore
+from lfdtui.store.log_reader import find_sessions, read_log
 from test_serve import ANSI, free_port, wait_for_port
 from test_serve_access import STUDY, start_server, stop_server, write_study
 from test_ssh import need

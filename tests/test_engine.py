@@ -21,10 +21,10 @@ from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import StudyConfig, default_study, load_study
 from lfdtui.study.engine import InvalidEvent, StudyEngine, check_protocol
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import Session, replay
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session, replay
 from lfdtui.world import ACTIONS, GridWorld, parse_map
 from lfdtui.world.demos import Demonstration
 

@@ -15,7 +15,7 @@ from lfdtui.explain.sham import MAX_DECOYS, decoy_policy
 from lfdtui.sim.driving import greedy_action
 from lfdtui.study.config import default_study
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.session import Session
+from lfdtui.store.session import Session
 
 
 def toward_nearest_goal(world) -> np.ndarray:

@@ -40,12 +40,12 @@ from lfdtui.study.config import StudyConfig, default_study_text, load_study
 from lfdtui.study.config_check import StudyError
 from lfdtui.study.engine import check_protocol
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import LogError, make_header, parse_utc, session_file_name
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import find_sessions, read_log
-from lfdtui.study.log_writer import SessionWriter
-from lfdtui.study.session import Session, replay
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log import LogError, make_header, parse_utc, session_file_name
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import find_sessions, read_log
+from lfdtui.store.log_writer import SessionWriter
+from lfdtui.store.session import Session, replay
 from lfdtui.world import GridWorld, load_map
 from lfdtui.world.demos import load_demonstrations
 from lfdtui.world.grid import parse_map

@@ -16,14 +16,14 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.ledger import SECRET_NAME, Ledger
-from lfdtui.study.session import Session
+from lfdtui.store.ledger import SECRET_NAME, Ledger
+from lfdtui.store.session import Session
 
 KILLED_BEFORE_HEADER = textwrap.dedent("""
     import os, signal, sys
-    from lfdtui.study import log, log_writer
+    from lfdtui.store import log, log_writer
     from lfdtui.study.config import study_from_text
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
     from helpers import SMALL_STUDY
 
     how = sys.argv[2]
@@ -120,7 +120,7 @@ def test_a_simulate_killed_before_its_first_log_leaves_no_counted_reservation(tm
     assert [s.condition for s in plan_sessions(out, 4, "auto", 8)] == \
         [s.condition for s in clean]
     assert len(list(out.glob(".batch-*.lock"))) == 1      # the killed run's
-    from lfdtui.study.ledger import BatchReservation
+    from lfdtui.store.ledger import BatchReservation
     with BatchReservation(out) as batch:                   # the next batch removes it
         assert [p.name for p in out.glob(".batch-*.lock")] == [f".batch-{batch}.lock"]
     assert not list(out.glob(".batch-*"))

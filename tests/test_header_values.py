@@ -13,8 +13,8 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log_writer import encode_line
-from lfdtui.study.session import Session
+from lfdtui.store.log_writer import encode_line
+from lfdtui.store.session import Session
 
 BAD = {
     "slip text": (("study", "slip"), "x", "world.slip"),

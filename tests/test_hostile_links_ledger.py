@@ -20,8 +20,8 @@ from lfdtui.cli.join_cmd import UNAVAILABLE
 from lfdtui.cli.main import app
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.links import LinkStore, display_code
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.links import LinkStore, display_code
 
 runner = CliRunner()
 HOSTILE = "\x1b]0;pwned\x07[/][link=https://evil.example]x[/link]"
@@ -190,7 +190,7 @@ def test_a_record_names_its_participant(tmp_path):
 
 def test_resume_with_a_record_without_completed_utc_is_one_error_line(tmp_path):
     from lfdtui.study.config import load_study
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
 
     study = tmp_path / "study.toml"
     study.write_text(SMALL_STUDY)

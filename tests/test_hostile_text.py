@@ -20,8 +20,8 @@ from lfdtui.safetext import csv_cell, markdown_text, plain, rich_text
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log_writer import encode_line
-from lfdtui.study.session import Session
+from lfdtui.store.log_writer import encode_line
+from lfdtui.store.session import Session
 
 FORMULA = '=HYPERLINK("https://evil.example/?leak="&A1,"x")'
 ESCAPES = "\x1b]8;;https://evil.example\x07click\x1b]8;;\x07\x1b[2J\x9b31m"
@@ -253,7 +253,7 @@ def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path)
     for log in hostile.glob("*.jsonl"):
         (folder / log.name).write_bytes(log.read_bytes())
     (log,) = folder.glob("P01_*.jsonl")
-    from lfdtui.study.chain import Chain
+    from lfdtui.store.chain import Chain
 
     records = [json.loads(line) for line in log.read_bytes().splitlines()]
     next(r for r in records if r["type"] == "survey")["feedback"] = "broken \ud800 text"

@@ -14,8 +14,8 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import BasicTeacher, run_simulated_session
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import Session, logged_kernel, replay
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session, logged_kernel, replay
 from lfdtui.tui import pilot as P
 from lfdtui.tui.app import LfdApp
 

@@ -15,10 +15,10 @@ import pytest
 
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.chain import KEY_ENV
+from lfdtui.store.chain import KEY_ENV
 from lfdtui.study.config import study_from_text
-from lfdtui.study.integrity import verify_log
-from lfdtui.study.log_writer import encode_line
+from lfdtui.store.integrity import verify_log
+from lfdtui.store.log_writer import encode_line
 
 KEY = "a lab secret of 32 characters.."
 SCHEMA1 = Path(__file__).parent / "data" / "schema1"
@@ -159,7 +159,7 @@ def test_a_ledger_stripped_of_its_authentication_is_refused(folder):
 
 def test_a_changed_keyed_ledger_stops_new_sessions_and_is_never_rewritten(folder):
     from lfdtui.errors import LfdError
-    from lfdtui.study.ledger import Ledger
+    from lfdtui.store.ledger import Ledger
 
     _roll_back(folder)
     before = (folder / "assignments.json").read_bytes()
@@ -170,7 +170,7 @@ def test_a_changed_keyed_ledger_stops_new_sessions_and_is_never_rewritten(folder
 
 def test_a_keyed_ledger_is_not_rewritten_without_its_key(folder, monkeypatch):
     from lfdtui.errors import LfdError
-    from lfdtui.study.ledger import Ledger
+    from lfdtui.store.ledger import Ledger
 
     monkeypatch.delenv(KEY_ENV)
     with pytest.raises(LfdError, match="ledger is keyed"):
@@ -204,7 +204,7 @@ def test_without_a_key_log_check_says_what_a_key_would_add(tmp_path):
 
 
 def test_the_schema_1_fixtures_check_with_the_old_note_without_a_key():
-    from lfdtui.study.integrity import SCHEMA_1_NOTE
+    from lfdtui.store.integrity import SCHEMA_1_NOTE
 
     check = verify_log(OLD_LOG)
     assert check.problems == [] and SCHEMA_1_NOTE in check.notes

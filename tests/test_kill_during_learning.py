@@ -12,9 +12,9 @@ from pathlib import Path
 
 from helpers import SMALL_STUDY
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import Session
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session
 
 DRIVE_UNTIL_LEARNING = textwrap.dedent("""
     import sys, time
@@ -22,7 +22,7 @@ DRIVE_UNTIL_LEARNING = textwrap.dedent("""
     from lfdtui.learn import maxent
     from lfdtui.sim.teachers import BasicTeacher, drive_session
     from lfdtui.study.config import study_from_text
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
     from helpers import SMALL_STUDY
 
     def fit_forever(self, world, demos):

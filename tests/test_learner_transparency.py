@@ -17,7 +17,7 @@ from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import load_study
 from lfdtui.study.config_check import StudyError
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log_reader import read_log
 from lfdtui.world import ACTIONS
 
 runner = CliRunner()

@@ -12,7 +12,7 @@ import time
 import pytest
 
 from lfdtui.errors import LfdError
-from lfdtui.study.ledger import Ledger
+from lfdtui.store.ledger import Ledger
 
 
 def test_auto_alternates(tmp_path):
@@ -103,7 +103,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     def fail(*args):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("lfdtui.study.ledger.os.replace", fail)
+    monkeypatch.setattr("lfdtui.store.ledger.os.replace", fail)
     with pytest.raises(LfdError, match="unchanged"):
         ledger.assign("B", "auto")
     assert (tmp_path / "assignments.json").read_bytes() == before
@@ -113,7 +113,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
 
 WORKER = textwrap.dedent("""
     import sys, time
-    from lfdtui.study.ledger import Ledger
+    from lfdtui.store.ledger import Ledger
     folder, pid, go = sys.argv[1], sys.argv[2], float(sys.argv[3])
     while time.time() < go:
         time.sleep(0.001)

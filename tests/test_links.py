@@ -14,7 +14,7 @@ from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.study.config import StudyConfig, default_study, study_from_text
 from lfdtui.study.engine import completion_of
-from lfdtui.study.links import (
+from lfdtui.store.links import (
     ALPHABET,
     TOKEN_CHARS,
     LinkStore,
@@ -152,8 +152,8 @@ def test_completion_and_platform_sections():
 
 def test_completion_is_logged_at_the_debrief_and_replays(tmp_path):
     from lfdtui.sim.teachers import run_simulated_session
-    from lfdtui.study.log_reader import read_log
-    from lfdtui.study.session import replay
+    from lfdtui.store.log_reader import read_log
+    from lfdtui.store.session import replay
 
     config = study_from_text('[completion]\ncode = "DONE1"\n' + SMALL_STUDY)
     path = run_simulated_session(config, tmp_path, "C1", "ef", seed=3)

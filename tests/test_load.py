@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import replay
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
@@ -38,7 +38,7 @@ import numpy as np
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.session import Session
+from lfdtui.store.session import Session
 
 folder, participant, seed = Path(sys.argv[1]), sys.argv[2], int(sys.argv[3])
 go, drive = Path(sys.argv[4]), Path(sys.argv[5])

@@ -16,9 +16,9 @@ from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import MAX_LINE_BYTES, read_log
-from lfdtui.study.session import Session
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import MAX_LINE_BYTES, read_log
+from lfdtui.store.session import Session
 
 
 def test_a_line_longer_than_the_reader_takes_is_never_written(tmp_path):

@@ -17,8 +17,8 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.progress import folder_progress, session_progress
-from lfdtui.study.session import Session
+from lfdtui.store.progress import folder_progress, session_progress
+from lfdtui.store.session import Session
 from test_ssh import Tmux
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))

@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 
 from lfdtui.cli.main import app
 from lfdtui.study.config import load_study
-from lfdtui.study.locations import SERVED_ENV
+from lfdtui.store.locations import SERVED_ENV
 from lfdtui.study.wording import in_room_wording, unfilled_parts
 
 runner = CliRunner()
@@ -138,7 +138,7 @@ def test_maps_show_labels_columns_past_9_with_a_tens_line():
 async def test_the_monitor_key_bar_says_that_enter_follows_a_session(small_config, tmp_path):
     from textual.widgets._footer import FooterKey
 
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
     from lfdtui.tui.monitor import MonitorApp, WatchScreen
 
     Session.start(small_config, tmp_path, "M01", "ef", seed=1).close()

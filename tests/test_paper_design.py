@@ -19,10 +19,10 @@ from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.budget import BudgetTable, chance_within
 from lfdtui.study.config import BudgetRule, default_study, default_study_path, load_study
 from lfdtui.study.config_check import StudyError
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
 from lfdtui.study.performance import policy_performances, rates, success_masks
-from lfdtui.study.session import replay
+from lfdtui.store.session import replay
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 
 runner = CliRunner()

@@ -14,8 +14,8 @@ from typer.testing import CliRunner
 from helpers import Tmux, need_program
 from lfdtui.cli.main import app
 from lfdtui.study.config import load_study
-from lfdtui.study.locations import SERVED_ENV
-from lfdtui.study.session import Session
+from lfdtui.store.locations import SERVED_ENV
+from lfdtui.store.session import Session
 
 runner = CliRunner()
 

@@ -18,9 +18,9 @@ from lfdtui.sim.population import PARAMETERS, PopulationError, load_population, 
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.config import study_from_text
-from lfdtui.study.ledger import Ledger, next_condition
-from lfdtui.study.log_reader import SessionLog, read_log
-from lfdtui.study.session import Session, replay
+from lfdtui.store.ledger import Ledger, next_condition
+from lfdtui.store.log_reader import SessionLog, read_log
+from lfdtui.store.session import Session, replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 

@@ -5,7 +5,7 @@ completion code shows on the debrief and end screens."""
 from __future__ import annotations
 
 from lfdtui.study.vocab import StepName
-from lfdtui.study.links import LinkStore
+from lfdtui.store.links import LinkStore
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 from lfdtui.tui.screens.modals import ConfirmScreen, ExperimenterScreen

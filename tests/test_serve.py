@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.study.log_reader import NeverStarted, find_sessions, read_log
+from lfdtui.store.log_reader import NeverStarted, find_sessions, read_log
 
 aiohttp = pytest.importorskip("aiohttp")   # textual-serve's own dependency
 

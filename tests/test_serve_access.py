@@ -17,8 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from lfdtui.study.links import LinkStore, display_code
-from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.store.links import LinkStore, display_code
+from lfdtui.store.log_reader import find_sessions, read_log
 from test_serve import Tab, free_port, wait_for_port
 from test_ssh import STUDY as SSH_STUDY
 
@@ -409,7 +409,7 @@ async def _not_its_session(rig: Rig) -> None:
 
 async def test_a_link_does_not_open_a_session_started_another_way(rig_factory):
     from lfdtui.study.config import load_study
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
 
     rig = rig_factory()
     session = Session.start(load_study(rig.tmp / "study.toml"), rig.sessions, "P03", "ef")

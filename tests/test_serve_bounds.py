@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from helpers import Tmux
-from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.store.log_reader import find_sessions, read_log
 from test_serve import Tab
 from test_serve_access import app_processes, open_page, rig_factory  # noqa: F401 (a fixture)
 from test_tui_terminal import TMUX_STUDY, need_program, run_command

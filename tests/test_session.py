@@ -20,14 +20,14 @@ import scipy
 import lfdtui
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study import log_writer
+from lfdtui.store import log_writer
 from lfdtui.study.config import default_study, load_study, study_from_text
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import parse_utc
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log import parse_utc
+from lfdtui.store.log_reader import read_log
 from lfdtui.study.schema import LOG_SCHEMA_VERSION
-from lfdtui.study.session import Session, replay
+from lfdtui.store.session import Session, replay
 from lfdtui.world import load_map
 
 STUDY = """
@@ -144,7 +144,7 @@ def test_unknown_condition_is_refused(tmp_path):
 def test_the_engine_is_built_with_the_condition_the_ledger_assigns(tmp_path, monkeypatch):
     """The engine is made once the ledger has assigned (no placeholder condition);
     an engine that cannot be built takes the assignment back and leaves no log."""
-    import lfdtui.study.session as session_module
+    import lfdtui.store.session as session_module
 
     built = []
 
@@ -215,7 +215,7 @@ def test_twenty_simultaneous_auto_sessions_split_ten_ten(tmp_path):
     separate processes sharing nothing but the sessions folder (like 20 SSH logins).
     """
     context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["lfdtui.study.session", "lfdtui.study.config"])
+    context.set_forkserver_preload(["lfdtui.store.session", "lfdtui.study.config"])
     barrier = context.Barrier(20)
     folder = tmp_path / "sessions"
     processes = [context.Process(target=_start_one, args=(str(folder), i, barrier))

@@ -16,16 +16,16 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.config import study_from_text
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.lock import SessionLock, SessionLocked, lock_holder, lock_path, log_lock_holder
-from lfdtui.study.log_check import check_log
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import Session
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.lock import SessionLock, SessionLocked, lock_holder, lock_path, log_lock_holder
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session
 
 HOLD = textwrap.dedent("""
     import sys, time
     from lfdtui.study.config import study_from_text
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
     from helpers import SMALL_STUDY
     session, _ = Session.resume(sys.argv[1], "P07", study_from_text(SMALL_STUDY))
     print("holding", flush=True)

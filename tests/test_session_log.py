@@ -14,13 +14,13 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from lfdtui.errors import LfdError
-from lfdtui.study import log_check, log_writer
+from lfdtui.store import log_check, log_writer
 from lfdtui.study.config import default_study
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import LogError, make_header, session_file_name
-from lfdtui.study.log_check import check_log, log_schema
-from lfdtui.study.log_reader import find_sessions, latest_session, read_log
-from lfdtui.study.log_writer import SessionWriter
+from lfdtui.store.log import LogError, make_header, session_file_name
+from lfdtui.store.log_check import check_log, log_schema
+from lfdtui.store.log_reader import find_sessions, latest_session, read_log
+from lfdtui.store.log_writer import SessionWriter
 from lfdtui.study.schema import LOG_SCHEMA_VERSION
 from lfdtui.world import load_map
 
@@ -511,7 +511,7 @@ def test_a_half_written_last_line_the_strict_reader_refuses_is_a_cut_tail(tmp_pa
     import shutil
     from pathlib import Path
 
-    from lfdtui.study.log_reader import read_log
+    from lfdtui.store.log_reader import read_log
 
     source = Path(__file__).parent / "data" / "schema2" / "sim-5-000_default_20261218T161532Z.jsonl"
     path = tmp_path / source.name

@@ -18,11 +18,11 @@ from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import run_simulated_session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.links import LinkStore
-from lfdtui.study.log import LogError
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.safefile import MAX_LEDGER_BYTES, MAX_LINKS_BYTES
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.links import LinkStore
+from lfdtui.store.log import LogError
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.safefile import MAX_LEDGER_BYTES, MAX_LINKS_BYTES
 
 
 def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:

@@ -9,8 +9,8 @@ from helpers import SMALL_STUDY
 from lfdtui.analysis.power import participant_seeds
 from lfdtui.cli.main import app
 from lfdtui.sim.batch import plan_sessions, session_seeds
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import replay
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import replay
 
 runner = CliRunner()
 

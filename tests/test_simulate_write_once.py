@@ -17,11 +17,11 @@ from typer.testing import CliRunner
 from lfdtui.cli.main import app
 from lfdtui.sim.batch import plan_sessions
 from lfdtui.sim.teachers import BasicTeacher, drive_session
-from lfdtui.study.integrity import verify_log
-from lfdtui.study.ledger import SECRET_NAME, Ledger
-from lfdtui.study.log import partial_log_name
-from lfdtui.study.log_reader import find_sessions
-from lfdtui.study.session import Session, replay
+from lfdtui.store.integrity import verify_log
+from lfdtui.store.ledger import SECRET_NAME, Ledger
+from lfdtui.store.log import partial_log_name
+from lfdtui.store.log_reader import find_sessions
+from lfdtui.store.session import Session, replay
 
 runner = CliRunner()
 

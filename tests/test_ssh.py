@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 from helpers import Tmux
-from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.store.log_reader import find_sessions, read_log
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
@@ -289,8 +289,8 @@ def test_the_study_account_gets_the_study_and_nothing_else(rig):
 
 def test_a_code_opens_only_its_own_session(rig):
     from lfdtui.study.config import load_study
-    from lfdtui.study.links import LinkStore, display_code
-    from lfdtui.study.session import Session
+    from lfdtui.store.links import LinkStore, display_code
+    from lfdtui.store.session import Session
 
     store = LinkStore(rig.sessions)
     codes = {pid: display_code(token) for pid, token in store.create(3, prefix="S")}
@@ -352,7 +352,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24",
              "-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8", "exec " + client)
 
-    from lfdtui.study.links import LinkStore, display_code
+    from lfdtui.store.links import LinkStore, display_code
 
     [(pid, token)] = LinkStore(rig.sessions).create(1, prefix=PID)
 

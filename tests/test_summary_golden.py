@@ -18,7 +18,7 @@ from lfdtui.analysis.metrics import (
     prediction_metrics,
     summarise_log,
 )
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log_reader import read_log
 
 DATA = Path(__file__).parent / "data"
 EXPECTED = json.loads((DATA / "summaries" / "schema1.json").read_text())

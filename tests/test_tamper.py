@@ -17,11 +17,11 @@ from hypothesis import strategies as st
 
 from helpers import SMALL_STUDY
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.chain import KEY_ENV, Chain
+from lfdtui.store.chain import KEY_ENV, Chain
 from lfdtui.study.config import study_from_text
-from lfdtui.study.integrity import SCHEMA_1_NOTE, verify_log
-from lfdtui.study.log import LogError, sha256_text
-from lfdtui.study.log_writer import encode_line
+from lfdtui.store.integrity import SCHEMA_1_NOTE, verify_log
+from lfdtui.store.log import LogError, sha256_text
+from lfdtui.store.log_writer import encode_line
 
 
 @pytest.fixture(scope="module")

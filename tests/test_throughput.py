@@ -6,7 +6,7 @@ from lfdtui.sim.memory import simulate_in_memory
 from lfdtui.sim.population import load_population
 from lfdtui.sim.throughput import _session_args, measure
 from lfdtui.study.config import load_study
-from lfdtui.study.log import versions
+from lfdtui.store.log import versions
 
 
 def test_versions_are_read_once_but_every_caller_gets_its_own_dict():

@@ -9,7 +9,7 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log_reader import read_log
 from lfdtui.tui.pilot import press_key
 from test_tui_screens import screen_at, screen_text
 

@@ -18,8 +18,8 @@ from rich.text import Text
 from helpers import SMALL_STUDY
 from lfdtui.study.vocab import INPUT_EVENTS, StepName
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import RESERVED_KEYS
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.log import RESERVED_KEYS
+from lfdtui.store.log_reader import read_log
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.pilot import key_event, prepare_session, press_event, press_key, settle
 from lfdtui.tui.screens.demo import DemoView

@@ -8,8 +8,8 @@ import pytest
 from lfdtui.sim.teachers import BasicTeacher
 from lfdtui.study.vocab import StepName
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import Session, replay
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session, replay
 from lfdtui.tui import pilot as P
 from lfdtui.tui.app import LfdApp, make_replay_app
 

@@ -16,7 +16,7 @@ import pytest
 from helpers import SMALL_STUDY, Tmux, need_program
 from lfdtui.study.vocab import StepName
 from lfdtui.study.config import default_study, study_from_text
-from lfdtui.study.log_reader import find_sessions, read_log
+from lfdtui.store.log_reader import find_sessions, read_log
 from lfdtui.tui.app import LfdApp
 from lfdtui.tui.pilot import prepare_session, press_key, settle
 from lfdtui.tui.widgets.grid import ASCII, PALETTE, ROLES, UNICODE
@@ -338,7 +338,7 @@ def app_steps_all(seen: set[str]) -> bool:
 async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
     """The drawing mode is part of the session: a session started with --ascii
     resumes in ASCII without --ascii (and the header says so)."""
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
     from lfdtui.tui.app import session_ascii
 
     config = study_from_text(SMALL_STUDY)

@@ -15,9 +15,9 @@ import pytest
 from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import LogError, parse_utc, session_file_name
-from lfdtui.study.log_reader import MAX_LINE_BYTES, read_log
-from lfdtui.study.session import Session
+from lfdtui.store.log import LogError, parse_utc, session_file_name
+from lfdtui.store.log_reader import MAX_LINE_BYTES, read_log
+from lfdtui.store.session import Session
 
 
 def lfdtui(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
@@ -95,8 +95,8 @@ def test_a_huge_line_is_refused_without_reading_it_whole(tmp_path):
         handle.write(b'"}\n')
     # The peak RSS of this process's own memory (VmHWM, kB): ru_maxrss would also count the
     # forking test process's size, which exec carries over.
-    probe = ("import sys\nfrom lfdtui.study.log import LogError\n"
-             "from lfdtui.study.log_reader import read_log\n"
+    probe = ("import sys\nfrom lfdtui.store.log import LogError\n"
+             "from lfdtui.store.log_reader import read_log\n"
              "try:\n    read_log(sys.argv[1])\nexcept LogError as e:\n    print(e)\n"
              "print(next(l.split()[1] for l in open('/proc/self/status') if l.startswith('VmHWM')))")
     result = subprocess.run([sys.executable, "-c", probe, str(path)], capture_output=True,

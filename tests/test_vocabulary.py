@@ -31,7 +31,7 @@ ALLOWED = {
     "cli/bench.py": {"performance", "note"},
     "study/config.py": {"budget", "practice"},
     "tui/screens/steps.py": {"end"},
-    "study/session.py": {"ended"},
+    "store/session.py": {"ended"},
     # the simulated teachers' choices, rewritten on their own
     "sim/models.py": {"predict_action", "predict_goal", "survey", "goal"},
 }
@@ -111,7 +111,7 @@ def test_the_schema_number_is_read_in_exactly_one_module():
 def test_the_engine_does_not_import_the_log_module():
     tree = ast.parse((PACKAGE / "study" / "engine.py").read_text(encoding="utf-8"))
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    assert "lfdtui.study.schema" in imported and "lfdtui.study.log" not in imported
+    assert "lfdtui.study.schema" in imported and "lfdtui.store.log" not in imported
 
 
 def shipped_schema_text() -> str:

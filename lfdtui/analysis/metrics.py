@@ -78,7 +78,7 @@ from typing import Any, Iterable, Sequence
 from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
-from lfdtui.study.log_reader import SessionLog
+from lfdtui.store.log_reader import SessionLog
 from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
                                 EventType, PerformanceDefinition, SessionEnd, StepName)
 from lfdtui.world import GridWorld, parse_map
@@ -682,7 +682,7 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     Never raises for a bad log: the outcome is in ``status`` (invalid with a ``reason``).
     A log that fails a check is invalid unless `include_unverified`: then it is analysed,
     its name marked ``[unverified]`` and the failure kept in ``unverified``. `allow_old`:
-    see `lfdtui.study.integrity.verify_log`.
+    see `lfdtui.store.integrity.verify_log`.
     """
     path = Path(path)
     name = name or path.name
@@ -734,8 +734,8 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
 
 def _verified(path: Path, replay: bool, allow_old: bool):
     """`verify_log`, and with `replay` the replay's differences added as problems."""
-    from lfdtui.study.integrity import verify_log
-    from lfdtui.study.session import replay as replay_log
+    from lfdtui.store.integrity import verify_log
+    from lfdtui.store.session import replay as replay_log
 
     checked = verify_log(path, allow_old)
     if replay and not checked.problems:
@@ -805,10 +805,10 @@ def find_logs(inputs: Iterable[Path]) -> tuple[list[Path], list[str]]:
 def ledger_inventory(paths: list[Path], inputs: Iterable[Path],
                      include_unlisted: bool = False) -> tuple[list[Path], list[LoadedSession], list[str]]:
     """Start from the ledgers: every folder holding logs (or a ledger, under a folder input)
-    is compared with its ledger (`lfdtui.study.integrity.folder_inventory`). Returns the paths
+    is compared with its ledger (`lfdtui.store.integrity.folder_inventory`). Returns the paths
     to read (logs the ledger does not name left out unless `include_unlisted`), the left-out
     entries (MISSING: named but gone; UNLISTED) and notes."""
-    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+    from lfdtui.store.integrity import folder_inventory, missing_log_problem
 
     folders = {p.parent for p in paths}
     for item in inputs:

@@ -89,7 +89,7 @@ def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
         return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
                                   task.population, task.explainer)
     from lfdtui.sim.teachers import run_simulated_session
-    from lfdtui.study.log_reader import read_log
+    from lfdtui.store.log_reader import read_log
 
     folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
     path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,

@@ -99,7 +99,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         select_sessions,
         simulated_time_labels,
     )
-    from lfdtui.study.folder_trust import trust_notes
+    from lfdtui.store.folder_trust import trust_notes
 
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",

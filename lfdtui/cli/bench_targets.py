@@ -295,8 +295,8 @@ def simulate_rows(sessions: int = SIMULATE_SESSIONS) -> list[dict[str, Any]]:
     from lfdtui.sim.memory import simulate_in_memory
     from lfdtui.sim.population import load_population
     from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
+    from lfdtui.store.session import Session
     from lfdtui.study.config import load_study
-    from lfdtui.study.session import Session
 
     config, people = load_study(None), load_population(None)
     compile_kernels()        # neither path pays the compiler inside the timing

@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
+from lfdtui.store.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
 from lfdtui.study.vocab import AssignmentMode
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
@@ -126,7 +126,7 @@ def warn_of_lab_wording(config, study: Path | None) -> None:
 
 
 def sessions_folder(sessions: Path | None) -> Path:
-    """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
+    """The ``--sessions`` folder given, else the default (`lfdtui.store.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()
 
 

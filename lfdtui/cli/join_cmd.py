@@ -29,7 +29,7 @@ from lfdtui.cli.common import (
 )
 from lfdtui.errors import LfdError
 from lfdtui.safetext import plain
-from lfdtui.study.locations import served
+from lfdtui.store.locations import served
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
 REFUSED = ("That code or link does not open a study session. Check it and try again, or "
@@ -107,7 +107,7 @@ def _tell(message: str) -> None:
 
 def _parameters(params: list[str]) -> dict[str, str]:
     """``NAME=VALUE`` options (from `lfdtui serve`, already checked) as a dict."""
-    from lfdtui.study.links import valid_param_value
+    from lfdtui.store.links import valid_param_value
 
     pairs = [p.split("=", 1) for p in params]
     if any(len(pair) != 2 or not valid_param_value(pair[1]) for pair in pairs):
@@ -117,7 +117,7 @@ def _parameters(params: list[str]) -> dict[str, str]:
 
 def _ask_for_code(folder: Path) -> str:
     """Read a code from the terminal; the participant id of its personal link."""
-    from lfdtui.study.links import LinkStore
+    from lfdtui.store.links import LinkStore
 
     store = LinkStore(folder)
     for attempt in range(TRIES):
@@ -142,9 +142,9 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
     personal link's id) is refused, so a platform id cannot open a personal link's session.
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
+    from lfdtui.store.log_reader import read_log
+    from lfdtui.store.session import Session, ended_session, session_state
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log_reader import read_log
-    from lfdtui.study.session import Session, ended_session, session_state
     from lfdtui.tui.app import run_app, run_new, run_read_only, wants_ascii
 
     come_back = COME_BACK_BY_LINK if served() else COME_BACK_BY_CODE
@@ -170,6 +170,6 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
 
 
 def _has_personal_link(folder: Path, participant: str) -> bool:
-    from lfdtui.study.links import LinkStore
+    from lfdtui.store.links import LinkStore
 
     return any(link["participant"] == participant for link in LinkStore(folder).records()["links"])

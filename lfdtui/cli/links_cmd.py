@@ -67,7 +67,7 @@ def create(
 
     Example: lfdtui links create --count 30 --public-url https://study.example.org --out links.csv
     """
-    from lfdtui.study.links import LinkStore, display_code
+    from lfdtui.store.links import LinkStore, display_code
 
     base = _public(public_url)
     if out is not None and out.exists():
@@ -109,8 +109,8 @@ def general(
 
     Example: lfdtui links general --param PROLIFIC_PID --study study.toml --public-url https://study.example.org
     """
+    from lfdtui.store.links import LinkStore, check_param_name
     from lfdtui.study.config import load_study
-    from lfdtui.study.links import LinkStore, check_param_name
 
     check_param_name(param)
     base = _public(public_url)
@@ -126,8 +126,8 @@ def list_links(sessions: Path | None = SESSIONS_OPTION) -> None:
 
     Example: lfdtui links list --sessions sessions/
     """
-    from lfdtui.study.links import LinkStore
-    from lfdtui.study.session import session_state
+    from lfdtui.store.links import LinkStore
+    from lfdtui.store.session import session_state
 
     folder = _folder(sessions)
     data = LinkStore(folder).records()
@@ -160,7 +160,7 @@ def revoke(
 
     Example: lfdtui links revoke P07
     """
-    from lfdtui.study.links import LinkStore
+    from lfdtui.store.links import LinkStore
 
     store = LinkStore(_folder(sessions))
     if general_links == (participant is not None):
@@ -184,6 +184,6 @@ def secret(sessions: Path | None = SESSIONS_OPTION) -> None:
 
     Example: lfdtui links secret --sessions sessions/
     """
-    from lfdtui.study.links import LinkStore, display_code
+    from lfdtui.store.links import LinkStore, display_code
 
     typer.echo(display_code(LinkStore(_folder(sessions)).new_experimenter_secret()))

@@ -27,7 +27,7 @@ def monitor(
 
     Example: lfdtui monitor sessions/ --stalled-after 5
     """
-    from lfdtui.study.progress import folder_progress
+    from lfdtui.store.progress import folder_progress
 
     folder = sessions_folder(sessions)
     if not folder.is_dir():

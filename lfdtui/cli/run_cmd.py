@@ -16,7 +16,7 @@ from lfdtui.cli.common import (
     sessions_folder,
 )
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import served
+from lfdtui.store.locations import served
 
 
 def run(
@@ -38,10 +38,10 @@ def run(
 
     Example: lfdtui run --participant P01 --condition ef --sessions sessions/
     """
+    from lfdtui.store.folder_trust import check_folder_writable
+    from lfdtui.store.session import existing_session_problem
     from lfdtui.study.config import load_study
-    from lfdtui.study.folder_trust import check_folder_writable
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
     check_statement_filled(config, study, pilot)

@@ -33,7 +33,7 @@ from lfdtui.cli.common import (
     warn_of_lab_wording,
 )
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import SERVED_ENV
+from lfdtui.store.locations import SERVED_ENV
 from lfdtui.tui.size_bound import DEFAULT_MAX_SIZE, SIZE_CEILING, parse_size
 
 TITLE = "lfdtui study"

@@ -33,10 +33,10 @@ from lfdtui.cli.common import (
 )
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
-from lfdtui.study.chain import KEY_ENV
+from lfdtui.store.chain import KEY_ENV
+from lfdtui.store.integrity import ALLOW_OLD_FLAG, verify_log
+from lfdtui.store.log_reader import NeverStarted
 from lfdtui.study.config import load_study
-from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
-from lfdtui.study.log_reader import NeverStarted
 from lfdtui.study.vocab import AssignmentMode, ChainAlgorithm, EventType, condition_label
 
 PopulationOption = Annotated[Path | None, typer.Option(
@@ -96,7 +96,7 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
 def _missing_logs(files: list[Path]) -> int:
     """Print, for each folder of `files`, every log its ledger names that is gone (a problem:
     deleted or moved); returns how many."""
-    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+    from lfdtui.store.integrity import folder_inventory, missing_log_problem
 
     gone = 0
     for folder in sorted({file.parent for file in files}):
@@ -174,7 +174,7 @@ def resume(
     Example: lfdtui resume P01
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
 
     if teacher:
         _check_teacher(teacher)
@@ -199,8 +199,8 @@ def resume(
 
 def _resumable(folder: Path, participant: str) -> bool:
     """Whether `participant` has a session in `folder` that resume would continue."""
+    from lfdtui.store.session import session_state
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.session import session_state
 
     try:
         return folder.is_dir() and session_state(folder, check_participant_id(participant))[0] \
@@ -227,9 +227,9 @@ def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
     the rest of the session headless."""
     from lfdtui.sim.population import load_population
     from lfdtui.sim.teachers import drive_session, participant_teacher
-    from lfdtui.study.integrity import require_valid_header
-    from lfdtui.study.log_reader import latest_session, read_log
-    from lfdtui.study.session import Session
+    from lfdtui.store.integrity import require_valid_header
+    from lfdtui.store.log_reader import latest_session, read_log
+    from lfdtui.store.session import Session
 
     path = latest_session(folder, participant)
     header = read_log(path).header if path is not None else {"seed": 0}
@@ -270,7 +270,7 @@ def replay(
 
     Example: lfdtui replay sessions/P01_default_20261212T101500Z.jsonl --headless --verify
     """
-    from lfdtui.study.session import replay as replay_log
+    from lfdtui.store.session import replay as replay_log
 
     if not headless:
         from lfdtui.tui.app import replay_in_app
@@ -354,8 +354,8 @@ def simulate(
     """
     from lfdtui.sim.batch import participant_ids, plan_sessions, run_simulation
     from lfdtui.sim.population import load_population
-    from lfdtui.study.ledger import BatchReservation
-    from lfdtui.study.log_reader import find_sessions
+    from lfdtui.store.ledger import BatchReservation
+    from lfdtui.store.log_reader import find_sessions
 
     _check_teacher(teacher)
     explainer_name(explainer)
@@ -401,7 +401,7 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
     """One line: how many sessions per condition reached the threshold, how many valid
     demonstrations those sessions had given when they reached it (mean), and how long the
     run took (naming a non-default explainer)."""
-    from lfdtui.study.log_reader import read_log
+    from lfdtui.store.log_reader import read_log
 
     by_condition: dict[str, list[int | None]] = {}
     for path in paths:

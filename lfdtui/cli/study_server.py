@@ -52,8 +52,8 @@ from textual_serve.server import to_int
 
 from lfdtui.cli.common import GENERAL_PATH, PERSONAL_PATH
 from lfdtui.cli.serve_private import AppProcess, RoutedServer
+from lfdtui.store.links import LinkStore, valid_param_value
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.links import LinkStore, valid_param_value
 from lfdtui.tui.size_bound import MAX_SIZE_ENV, bounded
 
 TICKET_SECONDS = 600.0

@@ -10,10 +10,10 @@ import numpy as np
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.store.folder_trust import check_folder_writable
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_reader import find_sessions
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.folder_trust import check_folder_writable
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log_reader import find_sessions
 from lfdtui.study.vocab import ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE
 
 
@@ -78,7 +78,7 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
 
 def _simulated_already(out: Path, participant: str, seed: int, teacher: str | None) -> bool:
     """Whether `participant` has its simulated log (of this seed and teacher) in `out`."""
-    from lfdtui.study.log_reader import read_header
+    from lfdtui.store.log_reader import read_header
 
     logs = find_sessions(out, participant)
     if not logs:

@@ -12,9 +12,9 @@ from pathlib import Path
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.log import format_utc, make_header, utc_now
-from lfdtui.study.log_reader import SessionLog
-from lfdtui.study.log_writer import as_logged
+from lfdtui.store.log import format_utc, make_header, utc_now
+from lfdtui.store.log_reader import SessionLog
+from lfdtui.store.log_writer import as_logged
 from lfdtui.study.schema import current_header
 from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 

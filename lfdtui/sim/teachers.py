@@ -20,7 +20,7 @@ from lfdtui.sim.driving import greedy_action
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
 from lfdtui.study.vocab import SCALE, EventType, StepName
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.session import Session
+from lfdtui.store.session import Session
 from lfdtui.world import ACTIONS
 
 

@@ -31,8 +31,8 @@ def _logged_session(args: tuple[int, str, bool]) -> int:
     """One session written to a log file, fsynced, cold fits (the old simulate path)."""
     seed, folder, pinned = args
     from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
+    from lfdtui.store.session import Session
     from lfdtui.study.config import load_study
-    from lfdtui.study.session import Session
 
     if pinned:
         from lfdtui.sim.executor import pin_blas_threads

@@ -204,7 +204,7 @@ SCALE_WORDS = f"{SCALE.start} to {SCALE.stop - 1}"
 class ChainAlgorithm(Word):
     """How a log's hash chain (and the ledger's ``auth``) digests a line, as a header's
     ``chain.alg`` names it: plain SHA-256, or HMAC-SHA256 under the key of ``$LFDTUI_LOG_KEY``
-    (`lfdtui.study.chain` computes them)."""
+    (`lfdtui.store.chain` computes them)."""
 
     PLAIN = "sha256"
     KEYED = "hmac-sha256"

@@ -33,9 +33,9 @@ from lfdtui.safetext import plain
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.study.config import StudyConfig, load_study
-from lfdtui.study.locations import served
-from lfdtui.study.log_reader import read_log
-from lfdtui.study.session import (
+from lfdtui.store.locations import served
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import (
     ReplaySession,
     Session,
     StudySession,
@@ -517,7 +517,7 @@ class LfdApp(App):
     def _ask_experimenter_secret(self) -> None:
         """In a remote session the menu opens only after the experimenter secret (and is off
         without one); a wrong secret is only a bell."""
-        from lfdtui.study.links import LinkStore
+        from lfdtui.store.links import LinkStore
         from lfdtui.tui.screens.remote import SecretScreen
 
         folder = self.sessions_dir or (self.session.path.parent if self.session.path else None)

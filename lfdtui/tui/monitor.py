@@ -18,8 +18,8 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Log, Static
 
-from lfdtui.study.log import RESERVED_KEYS, LogError
-from lfdtui.study.progress import STALLED_AFTER, SessionProgress, folder_progress, session_progress
+from lfdtui.store.log import RESERVED_KEYS, LogError
+from lfdtui.store.progress import STALLED_AFTER, SessionProgress, folder_progress, session_progress
 
 REFRESH_SECONDS = 1.0
 COLUMNS = ("participant", "cond", "step", "set", "perf", "demos", "last", "holder", "flag")

@@ -23,8 +23,8 @@ from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
 from lfdtui.study.vocab import INPUT_EVENTS, EventType, StepName
 from lfdtui.study.config import StudyConfig, study_from_text
-from lfdtui.study.log_reader import find_sessions, read_log
-from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
+from lfdtui.store.log_reader import find_sessions, read_log
+from lfdtui.store.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
 from lfdtui.tui.keys import (
     ACTION_KEY,

@@ -11,9 +11,9 @@ map text and its SHA-256, seed, participant, condition, terminal size, start tim
 ``t_mono`` is seconds on a monotonic clock since the session started (a resumed session
 continues from the last logged value, so the pause is not counted).
 
-A log is written by `lfdtui.study.log_writer`, read back by `lfdtui.study.log_reader` and
-checked by `lfdtui.study.log_check`; whether its folder can be trusted is
-`lfdtui.study.folder_trust`.
+A log is written by `lfdtui.store.log_writer`, read back by `lfdtui.store.log_reader` and
+checked by `lfdtui.store.log_check`; whether its folder can be trusted is
+`lfdtui.store.folder_trust`.
 """
 
 from __future__ import annotations

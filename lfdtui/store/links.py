@@ -37,8 +37,7 @@ from pathlib import Path
 from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
-from lfdtui.study.config import PARAMETER_PATTERN
-from lfdtui.study.fields import (
+from lfdtui.store.fields import (
     PARTICIPANT_ID,
     Field,
     field_problem,
@@ -46,10 +45,11 @@ from lfdtui.study.fields import (
     is_text,
     is_text_or_null,
 )
+from lfdtui.store.log import format_utc, utc_now
+from lfdtui.store.log_reader import find_sessions
+from lfdtui.store.safefile import MAX_LINKS_BYTES, loads_strict, read_regular
+from lfdtui.study.config import PARAMETER_PATTERN
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import format_utc, utc_now
-from lfdtui.study.log_reader import find_sessions
-from lfdtui.study.safefile import MAX_LINKS_BYTES, loads_strict, read_regular
 from lfdtui.textfile import write_all
 
 LINKS_NAME = "links.json"

@@ -1,7 +1,7 @@
 """OS file locks as lfdtui uses them: ``flock`` without waiting, who holds one (from Linux's
 ``/proc/locks``, else a shared-lock probe), and the lock a session log's writer holds on the
-log itself. Import-light, and below both the session lock (`lfdtui.study.lock`) and the log
-writer (`lfdtui.study.log_writer`)."""
+log itself. Import-light, and below both the session lock (`lfdtui.store.lock`) and the log
+writer (`lfdtui.store.log_writer`)."""
 
 from __future__ import annotations
 

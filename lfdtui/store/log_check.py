@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from lfdtui.errors import LfdError
-from lfdtui.study.folder_trust import trust_notes
-from lfdtui.study.log import SESSION_NAME_SHAPE, parse_utc, session_file_name
-from lfdtui.study.log_reader import SessionLog, read_log
+from lfdtui.store.folder_trust import trust_notes
+from lfdtui.store.log import SESSION_NAME_SHAPE, parse_utc, session_file_name
+from lfdtui.store.log_reader import SessionLog, read_log
 
 
 @lru_cache(maxsize=1)

@@ -18,13 +18,13 @@ from typing import Any, Callable
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import EXPLAINER_NAMES
-from lfdtui.study.chain import KEY_ENV, chain_of_header, chain_problems, log_key
+from lfdtui.store.chain import KEY_ENV, chain_of_header, chain_problems, log_key
+from lfdtui.store.fields import is_int, is_number
+from lfdtui.store.log import sha256_text
+from lfdtui.store.log_check import LogCheck, check_log
+from lfdtui.store.log_reader import SessionLog
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
-from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import sha256_text
-from lfdtui.study.log_check import LogCheck, check_log
-from lfdtui.study.log_reader import SessionLog
 from lfdtui.study.schema import is_chained
 from lfdtui.study.vocab import CONDITIONS, SCALE_TEXT, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS
@@ -163,7 +163,7 @@ class LedgerView:
 
     @classmethod
     def of(cls, folder: Path) -> "LedgerView":
-        from lfdtui.study.ledger import Ledger
+        from lfdtui.store.ledger import Ledger
 
         ledger = Ledger(folder)
         try:
@@ -194,7 +194,7 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
     """Add the hash chain's problems and the ledger's (its record of this log, the head it
     keeps, its authentication under the key) to `check`; a log without a chain (schema 1)
     only where it can be old (`unchained_problems`)."""
-    from lfdtui.study.ledger import LEDGER_NAME
+    from lfdtui.store.ledger import LEDGER_NAME
 
     view = LedgerView.of(log.path.parent)
     if view.error is not None:

@@ -18,9 +18,9 @@ from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
 
-from lfdtui.study.lock import log_lock_holder
-from lfdtui.study.log import LogError, parse_utc, utc_now
-from lfdtui.study.log_reader import read_log
+from lfdtui.store.lock import log_lock_holder
+from lfdtui.store.log import LogError, parse_utc, utc_now
+from lfdtui.store.log_reader import read_log
 from lfdtui.study.vocab import EventType
 
 STALLED_AFTER = 600.0

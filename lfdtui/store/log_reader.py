@@ -1,4 +1,4 @@
-"""Reading a session log back (the format: `lfdtui.study.log`): every line parsed strictly,
+"""Reading a session log back (the format: `lfdtui.store.log`): every line parsed strictly,
 a half-written last line set aside as the ``truncated_tail``, sizes capped; and finding a
 participant's logs in a sessions folder by their headers.
 """
@@ -9,8 +9,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from lfdtui.study.log import END_EVENT, LogError
-from lfdtui.study.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
+from lfdtui.store.log import END_EVENT, LogError
+from lfdtui.store.safefile import MAX_LOG_BYTES, StrictJsonError, loads_strict, open_regular
 from lfdtui.study.schema import SchemaVersionError, check_version
 from lfdtui.study.vocab import HEADER_TYPE
 
@@ -62,7 +62,7 @@ class NeverStarted(LogError):
 
 def open_log_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES):
     """A binary file object of the session log at `path`, refusing what a log never is
-    (`lfdtui.study.safefile.open_regular`: a symlink, a FIFO or device, a file over
+    (`lfdtui.store.safefile.open_regular`: a symlink, a FIFO or device, a file over
     `max_bytes`). Errors are LogError naming the path."""
     try:
         return open_regular(path, max_bytes, "a session log", LogError)

@@ -33,7 +33,7 @@ folder where the lock cannot be taken (read-only, full) is an error naming the f
 Optional record keys (read as absent in older ledgers): ``"log"``, the file name of the
 session's log, written in the same step as the assignment (before the log exists), and
 ``"lines"`` / ``"last_hash"``, the number of lines of that log and the chain hash of its
-last line (see `lfdtui.study.chain`), updated after each write. A record whose log does not
+last line (see `lfdtui.store.chain`), updated after each write. A record whose log does not
 exist or has no complete header, and whose participant's session lock nobody holds, is a
 *ghost* (the process died between the assignment and the header): `assign` drops ghosts
 and `counts` ignores them, so a restart is not counted twice. A batch's reservation made
@@ -57,8 +57,8 @@ from pathlib import Path
 from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
-from lfdtui.study.chain import KEY_ENV, key_id, log_key
-from lfdtui.study.fields import (
+from lfdtui.store.chain import KEY_ENV, key_id, log_key
+from lfdtui.store.fields import (
     PARTICIPANT_ID,
     Field,
     field_problem,
@@ -66,10 +66,10 @@ from lfdtui.study.fields import (
     is_text,
     is_text_or_null,
 )
+from lfdtui.store.log import format_utc, utc_now
+from lfdtui.store.oslock import flock_nb, probe_exclusive
+from lfdtui.store.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import format_utc, utc_now
-from lfdtui.study.oslock import flock_nb, probe_exclusive
-from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.vocab import (
     ASSIGNMENT_MODES,
     ASSIGNMENT_RULES,
@@ -160,8 +160,8 @@ class Ledger:
         docstring). A reservation without a ``"log"`` is a ghost once its batch has ended
         (`BatchReservation`); one without a batch either (older ledgers) never is. `own` is
         a participant whose session lock the caller holds (its lock is not asked)."""
-        from lfdtui.study.lock import lock_holder
-        from lfdtui.study.log_reader import read_header
+        from lfdtui.store.lock import lock_holder
+        from lfdtui.store.log_reader import read_header
 
         name = record.get("log")
         if record.get("completed_utc") is not None:
@@ -432,7 +432,7 @@ class BatchReservation:
         """Create and lock this batch's lock file, and remove those of ended batches (under
         the ledger's lock, so no batch is seen between creating and locking its file). A
         read-only or full folder is refused first, leaving nothing behind."""
-        from lfdtui.study.folder_trust import check_folder_writable
+        from lfdtui.store.folder_trust import check_folder_writable
 
         check_folder_writable(self.sessions_dir)
         path = _batch_lock_path(self.sessions_dir, self.name)

@@ -1,9 +1,9 @@
-"""Writing a session log (the format: `lfdtui.study.log`), durably.
+"""Writing a session log (the format: `lfdtui.store.log`), durably.
 
 Files are created exclusively (never overwritten) with mode 0600; every line is written with
 a single ``os.write`` and then ``os.fsync``-ed before `SessionWriter.append` returns, so a
 killed process loses at most the line being written. Such a half-written last line (no
-trailing newline, not valid JSON) is reported by `lfdtui.study.log_reader.read_log` as
+trailing newline, not valid JSON) is reported by `lfdtui.store.log_reader.read_log` as
 ``truncated_tail`` and ignored; `SessionWriter.reopen` removes it before appending. A log
 written in one go (a simulated session) is written whole and renamed into place
 (`write_whole_log`).
@@ -20,9 +20,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from lfdtui.errors import LfdError
-from lfdtui.study.chain import Chain, chain_of_header
-from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import (
+from lfdtui.store.chain import Chain, chain_of_header
+from lfdtui.store.log import (
     RESERVED_KEYS,
     format_utc,
     parse_utc,
@@ -30,10 +29,11 @@ from lfdtui.study.log import (
     session_file_name,
     utc_now,
 )
-from lfdtui.study.log_check import schema_problems
-from lfdtui.study.log_reader import MAX_LINE_BYTES, SessionLog, read_log
-from lfdtui.study.oslock import lock_log, still_names
-from lfdtui.study.safefile import MAX_LOG_BYTES
+from lfdtui.store.log_check import schema_problems
+from lfdtui.store.log_reader import MAX_LINE_BYTES, SessionLog, read_log
+from lfdtui.store.oslock import lock_log, still_names
+from lfdtui.store.safefile import MAX_LOG_BYTES
+from lfdtui.study.ids import check_participant_id
 from lfdtui.study.schema import current_header, is_chained
 from lfdtui.study.vocab import HEADER_TYPE
 from lfdtui.textfile import write_all

@@ -22,16 +22,16 @@ from lfdtui.study.engine import StudyEngine
 from lfdtui.study.header import LogHeader
 from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.integrity import require_valid_header, verify_log
-from lfdtui.study.locations import default_sessions_dir
-from lfdtui.study.lock import SessionLock
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.integrity import require_valid_header, verify_log
+from lfdtui.store.locations import default_sessions_dir
+from lfdtui.store.lock import SessionLock
 from lfdtui.study.schema import schema_of, upgrade
-from lfdtui.study.folder_trust import check_folder_writable
-from lfdtui.study.log import RESERVED_KEYS, make_header, parse_utc, session_file_name, utc_now
-from lfdtui.study.log_reader import (MAX_HEADER_BYTES, find_sessions, latest_session, read_header,
+from lfdtui.store.folder_trust import check_folder_writable
+from lfdtui.store.log import RESERVED_KEYS, make_header, parse_utc, session_file_name, utc_now
+from lfdtui.store.log_reader import (MAX_HEADER_BYTES, find_sessions, latest_session, read_header,
                                      read_log)
-from lfdtui.study.log_writer import SessionWriter
+from lfdtui.store.log_writer import SessionWriter
 from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)
@@ -111,7 +111,7 @@ class Session:
               explainer: str = DEFAULT_EXPLAINER) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
-        The participant's session lock (`lfdtui.study.lock`) is taken first and held until
+        The participant's session lock (`lfdtui.store.lock`) is taken first and held until
         `close`, so two processes never start or write the same participant's session.
         `clock` (seconds since the start) replaces the real clock of ``t_mono`` (a simulated
         participant's response times); `header_extra` adds header keys (``simulated``,

@@ -27,8 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lfdtui.errors import LfdError
-from lfdtui.study.ids import check_participant_id
-from lfdtui.study.oslock import (
+from lfdtui.store.oslock import (
     RETRY_SECONDS,
     SessionLocked,
     flock_nb,
@@ -36,7 +35,8 @@ from lfdtui.study.oslock import (
     proc_locks_holder,
     still_names,
 )
-from lfdtui.study.safefile import MAX_LOCK_BYTES, loads_strict
+from lfdtui.store.safefile import MAX_LOCK_BYTES, loads_strict
+from lfdtui.study.ids import check_participant_id
 from lfdtui.textfile import write_all
 
 LOCK_SUFFIX = ".lock"
@@ -156,7 +156,7 @@ def log_lock_holder(log_path: str | Path) -> LockHolder | None:
     the log's own lock (`lock_log`) is asked. None when neither exists or the log is
     unreadable."""
     log_path = Path(log_path)
-    from lfdtui.study.log_reader import read_header
+    from lfdtui.store.log_reader import read_header
 
     header = read_header(log_path)
     participant = header.get("participant") if header else None
@@ -264,7 +264,7 @@ def _try_lock(fd: int) -> bool:
 
 
 def _write_info(fd: int, participant: str, command: str | None) -> None:
-    from lfdtui.study.log import format_utc, utc_now
+    from lfdtui.store.log import format_utc, utc_now
 
     info = {"pid": os.getpid(), "host": socket.gethostname(), "since_utc": format_utc(utc_now()),
             "command": command or " ".join(["lfdtui", *sys.argv[1:]])[:200],
