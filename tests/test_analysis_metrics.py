@@ -25,8 +25,9 @@ from lfdtui.analysis.metrics import (
     participant_metrics,
     select_sessions,
 )
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.log import check_log, read_log
 
 MAP = "P...\n....\n...N\n"
 OUTCOME = [[None, "preferred", "preferred", "preferred"],

@@ -13,9 +13,9 @@ from lfdtui.explain import category_counts, summarise_rollouts
 from lfdtui.explain.registry import EXPLAINERS, check_explainer
 from lfdtui.explain.sham import MAX_DECOYS, decoy_policy
 from lfdtui.sim.driving import greedy_action
+from lfdtui.store.session import Session
 from lfdtui.study.config import default_study
 from lfdtui.study.engine import StudyEngine
-from lfdtui.study.session import Session
 
 
 def toward_nearest_goal(world) -> np.ndarray:

@@ -15,8 +15,9 @@ from lfdtui.cli.main import app
 from lfdtui.learn import MaxEntIRL
 from lfdtui.learn.maxent import MaxEntObjective, flatten_demonstrations
 from lfdtui.sim.teachers import run_simulated_session
-from lfdtui.study.config import StudyError, load_study
-from lfdtui.study.log import read_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.study.config import load_study
+from lfdtui.study.config_check import StudyError
 from lfdtui.world import ACTIONS
 
 runner = CliRunner()

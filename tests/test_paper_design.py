@@ -16,17 +16,13 @@ from typer.testing import CliRunner
 from lfdtui.cli.main import app
 from lfdtui.explain import summarise_rollouts
 from lfdtui.sim.teachers import run_simulated_session
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import replay
 from lfdtui.study.budget import BudgetTable, chance_within
-from lfdtui.study.config import (
-    BudgetRule,
-    StudyError,
-    default_study,
-    default_study_path,
-    load_study,
-)
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.config import BudgetRule, default_study, default_study_path, load_study
+from lfdtui.study.config_check import StudyError
 from lfdtui.study.performance import policy_performances, rates, success_masks
-from lfdtui.study.session import replay
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 
 runner = CliRunner()

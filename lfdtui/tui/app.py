@@ -31,11 +31,9 @@ from lfdtui.errors import LfdError
 from lfdtui.glyphs import glyphs_for
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL, warm_up_fits_in_background
 from lfdtui.safetext import plain
-from lfdtui.study.config import StudyConfig, load_study
-from lfdtui.study.engine import StudyEngine
-from lfdtui.study.locations import served
-from lfdtui.study.log import read_log
-from lfdtui.study.session import (
+from lfdtui.store.locations import served
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import (
     ReplaySession,
     Session,
     StudySession,
@@ -44,6 +42,8 @@ from lfdtui.study.session import (
     resume_command,
     strip_meta,
 )
+from lfdtui.study.config import StudyConfig, load_study
+from lfdtui.study.engine import StudyEngine
 from lfdtui.study.steps import EndedInfo
 from lfdtui.study.vocab import INPUT_EVENTS, DemoEndReason, EventType, SessionEnd, StepName
 from lfdtui.tui.keys import EXPERIMENTER_KEY, HELP_KEY, QUIT_KEYS, key_text
@@ -528,7 +528,7 @@ class LfdApp(App):
     def _ask_experimenter_secret(self) -> None:
         """In a remote session the menu opens only after the experimenter secret (and is off
         without one); a wrong secret is only a bell."""
-        from lfdtui.study.links import LinkStore
+        from lfdtui.store.links import LinkStore
         from lfdtui.tui.screens.remote import SecretScreen
 
         assert self.session is not None, "no session yet"

@@ -13,7 +13,6 @@ from textual.widgets import Input
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import SUCCESS_MEANINGS
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.steps import (
     AfterTaskInfo,
@@ -24,6 +23,7 @@ from lfdtui.study.steps import (
     PerformanceInfo,
     TextInfo,
 )
+from lfdtui.study.templating import SUCCESS_MEANINGS
 from lfdtui.study.vocab import AfterTaskChoice, EventType, SessionEnd, StepName
 from lfdtui.tui.keys import SCROLL_KEYS
 from lfdtui.tui.screens.base import StepView, ViewKey
