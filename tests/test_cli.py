@@ -76,7 +76,7 @@ def test_maps_list_shows_every_shipped_map_with_its_states():
     assert {"default", "open", "maze"} <= set(maps)
     for name, text in maps.items():
         grid_map = parse_map(text, source=f"{name}.txt")
-        line = next(l for l in result.output.splitlines() if f" {name} " in l)
+        line = next(out for out in result.output.splitlines() if f" {name} " in out)
         rows, cols = grid_map.shape
         assert f"{rows} x {cols}" in line
         assert str(grid_map.n_states) in line
@@ -91,8 +91,8 @@ def test_maps_show_draws_goals_and_walls_with_distinct_glyphs():
     assert sorted(rows) == list(range(10))
     # two columns per cell: row 3 has the preferred goal at column 10, row 8 the non-preferred
     # at column 2, row 1 a wall at column 1 (see lfdtui/world/maps/default.txt)
-    assert rows[3][2 * 10] == render.UNICODE.preferred == "⬟"
-    assert rows[8][2 * 2] == render.UNICODE.non_preferred == "★"
+    assert rows[3][2 * 10] == UNICODE.preferred == "⬟"
+    assert rows[8][2 * 2] == UNICODE.non_preferred == "★"
     assert rows[1][2 * 1:2 * 1 + 2] == "██"
     assert rows[0][0] == "·"
     grid_text = "".join(rows.values())
@@ -247,7 +247,7 @@ def test_learn_explanations_follow_the_policy_and_are_seeded(tmp_path):
     for item in explanations:
         assert set(item) == {"start", "states", "successful", "end_reason"}
         assert item["states"][0] == item["start"]
-        for (r, c), (r2, c2) in zip(item["states"], item["states"][1:]):
+        for (r, c), (r2, c2) in zip(item["states"], item["states"][1:], strict=False):
             dr, dc = deltas[report["policy"][r][c]]
             assert (r + dr, c + dc) == (r2, c2)  # noise-free rollout of the shown policy
         assert item["successful"] == (item["end_reason"] == "goal"

@@ -63,11 +63,12 @@ import pytest
 
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session, replay
 from lfdtui.study.config import default_study
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_log, read_log
-from lfdtui.study.session import Session, replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 
@@ -89,7 +90,7 @@ def _context():
     if _CONTEXT is None:
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload([__name__, "lfdtui.cli.main", "lfdtui.sim.teachers",
-                                    "lfdtui.study.session", "lfdtui.learn.maxent",
+                                    "lfdtui.store.session", "lfdtui.learn.maxent",
                                     "lfdtui.explain.sampling", "lfdtui.analysis.metrics"])
         _CONTEXT = ctx
     return _CONTEXT
@@ -732,7 +733,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def progress(run: Run) -> None:
         count[0] += 1
-        state = "FAILED" if run.failures else ("killed at line %d (%s)" % (run.kill_line, run.kill_step)
+        state = "FAILED" if run.failures else (f"killed at line {run.kill_line:d} ({run.kill_step})"
                                                if run.killed else "finished before the kill")
         print(f"[{count[0]}/{args.runs}] seed {run.seed}: {state}", flush=True)
 

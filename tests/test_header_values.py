@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from helpers import SMALL_STUDY
+from lfdtui.store.log_writer import encode_line
+from lfdtui.store.session import Session
 from lfdtui.study.config import study_from_text
-from lfdtui.study.log import encode_line
-from lfdtui.study.session import Session
 
 BAD = {
     "slip text": (("study", "slip"), "x", "world.slip"),

@@ -16,17 +16,13 @@ from typer.testing import CliRunner
 from lfdtui.cli.main import app
 from lfdtui.explain import summarise_rollouts
 from lfdtui.sim.teachers import run_simulated_session
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import replay
 from lfdtui.study.budget import BudgetTable, chance_within
-from lfdtui.study.config import (
-    BudgetRule,
-    StudyError,
-    default_study,
-    default_study_path,
-    load_study,
-)
-from lfdtui.study.log import check_log, read_log
+from lfdtui.study.config import BudgetRule, default_study, default_study_path, load_study
+from lfdtui.study.config_check import StudyError
 from lfdtui.study.performance import policy_performances, rates, success_masks
-from lfdtui.study.session import replay
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 
 runner = CliRunner()
@@ -231,7 +227,7 @@ def checked_old_logs(folder: Path, schema: int) -> list:
     paths = sorted(folder.glob("*.jsonl"))
     assert len(paths) == 2
     logs = [read_log(path) for path in paths]
-    for path, log in zip(paths, logs):
+    for path, log in zip(paths, logs, strict=True):
         assert log.header["schema"] == schema and check_log(path).problems == []
         assert replay(path).differences == []
     return logs

@@ -13,9 +13,9 @@ from typer.testing import CliRunner
 
 from helpers import Tmux, need_program
 from lfdtui.cli.main import app
+from lfdtui.store.locations import SERVED_ENV
+from lfdtui.store.session import Session
 from lfdtui.study.config import load_study
-from lfdtui.study.locations import SERVED_ENV
-from lfdtui.study.session import Session
 
 runner = CliRunner()
 

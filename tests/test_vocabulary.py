@@ -15,8 +15,17 @@ import pytest
 from lfdtui.explain import OUTCOMES
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study import schema as schema_module
-from lfdtui.study.vocab import (AfterTaskChoice, Condition, DemoEndReason, EventType, GoalAnswer,
-                                PredictionPhase, SessionEnd, StepName, condition_label)
+from lfdtui.study.vocab import (
+    AfterTaskChoice,
+    Condition,
+    DemoEndReason,
+    EventType,
+    GoalAnswer,
+    PredictionPhase,
+    SessionEnd,
+    StepName,
+    condition_label,
+)
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lfdtui"
 WORDS = {str(word) for vocabulary in (StepName, EventType, DemoEndReason, SessionEnd,
@@ -31,7 +40,7 @@ ALLOWED = {
     "cli/bench.py": {"performance", "note"},
     "study/config.py": {"budget", "practice"},
     "tui/screens/steps.py": {"end"},
-    "study/session.py": {"ended"},
+    "store/session.py": {"ended"},
     # the simulated teachers' choices, rewritten on their own
     "sim/models.py": {"predict_action", "predict_goal", "survey", "goal"},
 }
@@ -111,7 +120,7 @@ def test_the_schema_number_is_read_in_exactly_one_module():
 def test_the_engine_does_not_import_the_log_module():
     tree = ast.parse((PACKAGE / "study" / "engine.py").read_text(encoding="utf-8"))
     imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
-    assert "lfdtui.study.schema" in imported and "lfdtui.study.log" not in imported
+    assert "lfdtui.study.schema" in imported and "lfdtui.store.log" not in imported
 
 
 def shipped_schema_text() -> str:

@@ -13,13 +13,13 @@ import scipy.stats
 
 from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
-from lfdtui.study.blocks import block_state, state_problem
+from lfdtui.store.blocks import block_state, state_problem
 from lfdtui.study.config import load_study, study_from_text
 from lfdtui.study.design import BlockRecord, block_of, williams_square
-from lfdtui.study.integrity import verify_log
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import Session, replay
+from lfdtui.store.integrity import verify_log
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_reader import find_sessions, read_log
+from lfdtui.store.session import Session, replay
 
 WITHIN_TABLE = """
 [design]
@@ -364,7 +364,7 @@ def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
 
 
 def test_monitor_shows_each_sessions_block(within_folder):
-    from lfdtui.study.progress import folder_progress
+    from lfdtui.store.progress import folder_progress
     from lfdtui.tui.monitor import row_cells
 
     rows, problems = folder_progress(within_folder)
@@ -412,7 +412,7 @@ def run_simulated_between(folder):
 
 
 def verify_log_header(header):
-    from lfdtui.study.integrity import header_problems
+    from lfdtui.store.integrity import header_problems
 
     return header_problems(header)
 
@@ -439,7 +439,7 @@ def test_an_interrupted_block_resumes_and_the_next_block_follows(within_config, 
     import numpy as np
 
     from lfdtui.sim.teachers import BasicTeacher, drive_session
-    from lfdtui.study.blocks import start_next_block
+    from lfdtui.store.blocks import start_next_block
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.pilot import prepare_session
 

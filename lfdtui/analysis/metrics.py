@@ -70,18 +70,28 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from lfdtui.errors import LfdError
+from lfdtui.store.log_reader import SessionLog
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.design import block_columns, block_index
-from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
-                                EventType, PerformanceDefinition, SessionEnd, StepName)
+from lfdtui.study.vocab import (
+    CONDITIONS,
+    LOGGED_PHASES,
+    SCALE,
+    SCALE_TEXT,
+    AfterTaskChoice,
+    EventType,
+    PerformanceDefinition,
+    SessionEnd,
+    StepName,
+)
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
@@ -318,7 +328,7 @@ class EventWalker:
         self.last_t = 0.0
         self.rule_cache: dict = {}
 
-    def walk(self, events: Iterable[dict]) -> "EventWalker":
+    def walk(self, events: Iterable[dict]) -> EventWalker:
         for event in events:
             kind = event["type"]
             t = float(event["t_mono"])
@@ -570,7 +580,7 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "early_teaching_efficiency": _div(early["performance"], early["demonstrations"]) if early else NAN,
         "early_teaching_efficiency_20": _div(early["performance"], EARLY_SETS * per_set) if early else NAN,
         "early_set_used": early["set"] if early else "",
-        "early_truncated": bool(early) and early["set"] < EARLY_SETS,
+        "early_truncated": early is not None and early["set"] < EARLY_SETS,
         "reached_threshold": reached is not None,
         "sets_to_threshold": reached["set"] if reached else "",
         "demos_to_threshold": reached["demonstrations"] if reached else "",
@@ -668,6 +678,13 @@ class LoadedSession:
     def usable(self) -> bool:
         return self.summary is not None
 
+    @property
+    def usable_summary(self) -> SessionSummary:
+        """The summary of a usable session (every one a `Selection` includes is)."""
+        if self.summary is None:
+            raise ValueError(f"{self.file} is not usable: {self.reason or self.status}")
+        return self.summary
+
 
 def _short_problems(problems: list[str], limit: int = 3) -> str:
     text = "; ".join(problems[:limit])
@@ -686,7 +703,7 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     Never raises for a bad log: the outcome is in ``status`` (invalid with a ``reason``).
     A log that fails a check is invalid unless `include_unverified`: then it is analysed,
     its name marked ``[unverified]`` and the failure kept in ``unverified``. `allow_old`:
-    see `lfdtui.study.integrity.verify_log`.
+    see `lfdtui.store.integrity.verify_log`.
     """
     path = Path(path)
     name = name or path.name
@@ -739,8 +756,8 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
 
 def _verified(path: Path, replay: bool, allow_old: bool):
     """`verify_log`, and with `replay` the replay's differences added as problems."""
-    from lfdtui.study.integrity import verify_log
-    from lfdtui.study.session import replay as replay_log
+    from lfdtui.store.integrity import verify_log
+    from lfdtui.store.session import replay as replay_log
 
     checked = verify_log(path, allow_old)
     if replay and not checked.problems:
@@ -777,7 +794,7 @@ def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
     tasks = [(str(p), n, with_events, include_unverified, replay, allow_old)
-             for p, n in zip(paths, names)]
+             for p, n in zip(paths, names, strict=True)]
     if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -810,10 +827,10 @@ def find_logs(inputs: Iterable[Path]) -> tuple[list[Path], list[str]]:
 def ledger_inventory(paths: list[Path], inputs: Iterable[Path],
                      include_unlisted: bool = False) -> tuple[list[Path], list[LoadedSession], list[str]]:
     """Start from the ledgers: every folder holding logs (or a ledger, under a folder input)
-    is compared with its ledger (`lfdtui.study.integrity.folder_inventory`). Returns the paths
+    is compared with its ledger (`lfdtui.store.integrity.folder_inventory`). Returns the paths
     to read (logs the ledger does not name left out unless `include_unlisted`), the left-out
     entries (MISSING: named but gone; UNLISTED) and notes."""
-    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+    from lfdtui.store.integrity import folder_inventory, missing_log_problem
 
     folders = {p.parent for p in paths}
     for item in inputs:
@@ -875,7 +892,8 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     (a pilot) is analysed, and said to be simulated. A participant id that
     occurs in several usable logs is analysed once (complete first, then the earliest start);
     the others are excluded as duplicates."""
-    included, excluded, declined, notes = [], [], [], []
+    included, excluded, declined = [], [], []
+    notes: list[str] = []
     candidates = []
     for item in loaded:
         if item.status == DECLINED:

@@ -23,9 +23,10 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +35,10 @@ from lfdtui.analysis.stats import analyse
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS, condition_label
+
+if TYPE_CHECKING:
+    from lfdtui.sim.population import Population
+    from lfdtui.study.config import StudyConfig
 
 MANN_WHITNEY, PAIRED = "mann_whitney", "wilcoxon_paired"
 """The EF-vs-NF test of a between study (Mann-Whitney U) and of a within study (Wilcoxon
@@ -50,8 +55,8 @@ KEPT_COLUMNS_EXCLUDED = ("file", "feedback", "started_utc", "study_sha256", "lfd
 class StudyTask:
     """One simulated study to run in a worker (picklable)."""
 
-    config: object          # StudyConfig
-    population: object      # Population
+    config: StudyConfig
+    population: Population
     teacher: str
     n: int
     index: int
@@ -103,7 +108,7 @@ def _within_logs(task: StudyTask, participant: str, order: int, seed: int) -> li
         return simulate_blocks_in_memory(task.config, participant, order, seed, task.teacher,
                                          task.population, task.explainer)
     from lfdtui.sim.teachers import run_simulated_participant
-    from lfdtui.study.log import read_log
+    from lfdtui.store.log_reader import read_log
 
     folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
     return [read_log(path) for path in run_simulated_participant(
@@ -126,7 +131,7 @@ def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
         return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
                                   task.population, task.explainer)
     from lfdtui.sim.teachers import run_simulated_session
-    from lfdtui.study.log import read_log
+    from lfdtui.store.log_reader import read_log
 
     folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
     path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,
@@ -238,12 +243,12 @@ def power_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
             counts[1] += (not untestable) and p < alpha
             counts[2] += untestable
     rows = []
-    for (teacher, test, metric, condition, n), (studies, hits, untestable) in sorted(tally.items()):
+    for (teacher, test, metric, condition, n), (studies, hits, untested) in sorted(tally.items()):
         low, high = wilson(hits, studies)
         rows.append({"teacher": teacher, "test": test, "metric": metric, "condition": condition,
                      "n_per_group": n, "studies": studies, "significant": hits,
                      "power": hits / studies, "ci_low": low, "ci_high": high,
-                     "untestable": untestable, "alpha": alpha})
+                     "untestable": untested, "alpha": alpha})
     return rows
 
 
@@ -326,7 +331,7 @@ def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
         significant = isinstance(p, (int, float)) and p == p and p < alpha
         cells.setdefault((result["teacher"], result["n"]), []).append(
             (float(means[1] - means[0]), significant))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for (arm, n), values in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])):
         effect = float(np.mean([v for v, _ in values]))
         hits = sum(h for _, h in values)
@@ -365,7 +370,7 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=(5.2 * len(teachers), 4.8), layout="constrained")
         axes = fig.subplots(1, len(teachers), squeeze=False)[0]
-        for ax, teacher in zip(axes, teachers):
+        for ax, teacher in zip(axes, teachers, strict=True):
             top = 0.0
             for k, metric in enumerate(HEADLINE):
                 mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
@@ -415,7 +420,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
     """The Markdown summary: the effect on demonstrations per arm (`effect_rows`), smallest n
     for the target power, the power table, the false-positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
-    lines = [f"# Power analysis (simulated studies)", "",
+    lines = ["# Power analysis (simulated studies)", "",
              f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
              f"{markdown_text(run['population'])} (sha256 {markdown_text(run['population_sha256'][:12])}); "
              f"study {markdown_text(run['study'])} (sha256 "
@@ -442,7 +447,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
                          f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
                          f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
                          f"{_pct(s['power_at_largest_n'])} |")
-        lines += ["", f"Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
+        lines += ["", "Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
                   "| metric | " + " | ".join(f"n={n}" for n in run["sizes"]) + " |",
                   "|---|" + "---|" * len(run["sizes"])]
         for metric in HEADLINE:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import math
 import os
-from datetime import datetime, timezone
+from collections.abc import Sequence
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Sequence
 
 from lfdtui import __version__
 from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
@@ -81,7 +81,8 @@ def outcome_summary(selection: Selection) -> list[dict]:
     median sets and demonstrations to the threshold."""
     rows = []
     for condition in CONDITIONS:
-        people = [i.summary.metrics for i in selection.included if i.condition == condition]
+        people = [i.summary.metrics for i in selection.included
+                  if i.summary is not None and i.condition == condition]
         if not people:
             continue
         reached = [p for p in people if p["reached_threshold"]]
@@ -176,7 +177,7 @@ TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with
                "those n (n(n+1)/2 = 91 and 55), so they cannot come from the paired test the "
                "text names and are not reproduced here.")
 
-PERFORMANCE_WORDS = {
+PERFORMANCE_WORDS: dict[str, str] = {
     PerformanceDefinition.T_U:
         "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
         "participant demonstrated (the paper's Sec. III)",
@@ -236,7 +237,7 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
 def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: int) -> list[str]:
     """The title, what was read, and a warning when simulated data is analysed."""
     lines = ["# lfdtui analysis report", "",
-             f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
+             f"Generated {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
              f"{__version__} from {n_inputs} session log file(s). Incomplete sessions "
              + ("**included** (`--include-incomplete`)." if include_incomplete else "left out."), ""]
     if selection.simulated:
@@ -340,7 +341,7 @@ def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
 def _figures_section(figures: Sequence[tuple[str, str, list[Path]]], base: Path) -> list[str]:
     """Each figure shown (PNG) with links to its PNG and SVG files."""
     lines = ["## Figures", ""]
-    for name, caption, paths in figures:
+    for _name, caption, paths in figures:
         png = next(p for p in paths if p.suffix == ".png")
         svg = next(p for p in paths if p.suffix == ".svg")
         lines += [f"### {caption}", "", f"![{caption}]({_rel(png, base)})", "",

@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
+from lfdtui.store.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
 from lfdtui.study.vocab import AssignmentMode
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
@@ -103,7 +103,7 @@ def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
     statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
     `serve`; a browser tab of `lfdtui serve` is not checked again (serve checked at its start).
     """
-    from lfdtui.study.config import unfilled_parts
+    from lfdtui.study.wording import unfilled_parts
 
     if pilot or served():
         return
@@ -126,7 +126,7 @@ def warn_of_lab_wording(config, study: Path | None) -> None:
 
 
 def sessions_folder(sessions: Path | None) -> Path:
-    """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
+    """The ``--sessions`` folder given, else the default (`lfdtui.store.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()
 
 
@@ -138,16 +138,16 @@ def check_public_url(url: str, where: str = "--public-url") -> str:
         raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
                        hint="e.g. https://study.example.org or http://127.0.0.1:8000")
     try:
-        parts.port
+        _ = parts.port                      # (reading it checks it)
     except ValueError:
         raise LfdError(f"{url!r} has a bad port", where=where) from None
     return url.strip().rstrip("/")
 
 
 def flag(option: str, help_text: str) -> Any:
-    """An on/off option (``"--verify"``, or ``"--figures/--no-figures"``) as an `Annotated`
-    alias; its default is the parameter's."""
-    return Annotated[bool, typer.Option(option, help=help_text)]
+    """An on/off option (``"--verify"``, or ``"--figures/--no-figures"``), for an alias
+    ``Annotated[bool, flag(...)]`` (a type mypy can read); its default is the parameter's."""
+    return typer.Option(option, help=help_text)
 
 
 SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
@@ -165,7 +165,7 @@ ConditionOption = Annotated[AssignmentMode | None, typer.Option(
     help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
-AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
+AsciiOption = Annotated[bool, flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")]
 """``--ascii``: draw with plain ASCII characters."""
 
 

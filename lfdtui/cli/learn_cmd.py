@@ -39,7 +39,7 @@ def demo_terminals(demos: list[Demonstration]) -> frozenset[int]:
 
 def outcome_by_state(summary: RolloutSummary) -> dict[int, str]:
     """Start state -> 'preferred' | 'non_preferred' | 'none' (where its rollout ends)."""
-    return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome)}
+    return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome, strict=True)}
 
 
 def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResult,
@@ -111,12 +111,31 @@ def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
                 param_hint="--sweep")
         kind = allowed[name]
         try:
-            out.append((name, [kind(v.strip()) for v in values.split(",")]))
+            out.append((name, [_sweep_value(kind, v.strip()) for v in values.split(",")]))
         except ValueError:
             raise typer.BadParameter(f"{sweep!r}: every value of {name} must be "
-                                     f"{'a whole number' if kind is int else 'a number' if kind is float else 'a name'}",
-                                     param_hint="--sweep") from None
+                                     f"{_kind_text(kind)}", param_hint="--sweep") from None
     return out
+
+
+def _sweep_value(kind: type | tuple[str, ...], text: str) -> object:
+    """One swept value of a setting: a number of its type, true or false, or one of its names
+    (as a study file's ``[learner.settings]`` takes them); ValueError when it is none."""
+    if isinstance(kind, tuple):
+        if text not in kind:
+            raise ValueError(text)
+        return text
+    if kind is bool:
+        if text not in ("true", "false"):
+            raise ValueError(text)
+        return text == "true"
+    return kind(text)
+
+
+def _kind_text(kind: type | tuple[str, ...]) -> str:
+    if isinstance(kind, tuple):
+        return "one of " + ", ".join(kind)
+    return {int: "a whole number", float: "a number", bool: "true or false"}.get(kind, "a value")
 
 
 def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
@@ -126,7 +145,7 @@ def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
     names = [name for name, _ in sweeps]
     rows = []
     for values in itertools.product(*(v for _, v in sweeps)):
-        settings = dict(zip(names, values))
+        settings = dict(zip(names, values, strict=True))
         try:
             result = fit(world, demos, learner, **settings)
         except ValueError as exc:
@@ -156,6 +175,11 @@ def check_slip(value: float) -> float:
     return value
 
 
+LEARNER_PARSER = choice(LearnerName, "learner", "--learner")
+"""``--learner``'s parser: a learner's name, or an error naming the choices."""
+LEARNER_METAVAR = choice_metavar(LearnerName)
+
+
 def learn(
     map_name: str = typer.Option(..., "--map", metavar="NAME|FILE",
                                  help="A shipped map name or a map file."),
@@ -163,8 +187,8 @@ def learn(
                                    help='Demonstrations JSON: {"demonstrations": [{"states": '
                                         '[[r, c], ...], "actions": ["up", ...]}]}.'),
     learner: LearnerName = typer.Option(
-        LearnerName.MAXENT, "--learner", parser=choice(LearnerName, "learner", "--learner"),
-        metavar=choice_metavar(LearnerName), help="The learner."),
+        LearnerName.MAXENT, "--learner", parser=LEARNER_PARSER, metavar=LEARNER_METAVAR,
+        help="The learner."),
     slip: float = typer.Option(0.2, "--slip", callback=check_slip,
                                help="Total probability of a perpendicular move (half each "
                                     "side), in [0, 1). Demonstrations are checked against it."),

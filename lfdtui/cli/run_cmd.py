@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 
 from lfdtui.cli.common import (
@@ -16,7 +18,7 @@ from lfdtui.cli.common import (
     sessions_folder,
 )
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import served
+from lfdtui.store.locations import served
 
 
 def run(
@@ -38,10 +40,10 @@ def run(
 
     Example: lfdtui run --participant P01 --condition ef --sessions sessions/
     """
+    from lfdtui.store.folder_trust import check_folder_writable
+    from lfdtui.store.session import existing_session_problem
     from lfdtui.study.config import load_study
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.log import check_folder_writable
-    from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
     check_statement_filled(config, study, pilot)
@@ -71,8 +73,8 @@ def run(
 def within_problem(folder: Path, participant: str, config) -> str | None:
     """Why `lfdtui run` does not start `participant`'s next block of a within design (a block
     to resume, or their part is over), or None."""
-    from lfdtui.study.blocks import block_state, state_problem
-    from lfdtui.study.session import resume_command
+    from lfdtui.store.blocks import block_state, state_problem
+    from lfdtui.store.session import resume_command
 
     return state_problem(block_state(folder, participant, config), participant,
                          resume_command(participant, folder, config.source))

@@ -33,19 +33,19 @@ from lfdtui.cli.common import (
 )
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
-from lfdtui.study.chain import KEY_ENV, PLAIN
+from lfdtui.store.chain import KEY_ENV
+from lfdtui.store.integrity import ALLOW_OLD_FLAG, verify_log
+from lfdtui.store.log_reader import NeverStarted
 from lfdtui.study.config import load_study
-from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
-from lfdtui.study.log import NeverStarted
-from lfdtui.study.vocab import AssignmentMode, EventType, condition_label
+from lfdtui.study.vocab import AssignmentMode, ChainAlgorithm, EventType, condition_label
 
 PopulationOption = Annotated[Path | None, typer.Option(
     "--population", help="Population file the simulated teachers draw their parameters from "
                          "(default: the shipped default population).")]
 """``--population`` of `resume --teacher` and `simulate`."""
-AllowOldLogs = flag(ALLOW_OLD_FLAG, f"With ${KEY_ENV} set: accept logs without a hash chain "
+AllowOldLogs = Annotated[bool, flag(ALLOW_OLD_FLAG, f"With ${KEY_ENV} set: accept logs without a hash chain "
                     "(schema 1) and ledger records written before the ledger was keyed, where "
-                    "nothing in the folder contradicts their age (a key cannot vouch for them).")
+                    "nothing in the folder contradicts their age (a key cannot vouch for them).")]
 """The option that accepts old, unkeyed logs under a key (`verify_log`'s `allow_old`)."""
 NO_KEY_NOTE = (f"no ${KEY_ENV}: anyone who can write these files can recompute the chain and "
                "the ledger; with a key set before the study starts, an edit by someone without "
@@ -96,7 +96,7 @@ def log_check(files: list[Path] = typer.Argument(..., metavar="FILE",
 def _missing_logs(files: list[Path]) -> int:
     """Print, for each folder of `files`, every log its ledger names that is gone (a problem:
     deleted or moved); returns how many."""
-    from lfdtui.study.integrity import folder_inventory, missing_log_problem
+    from lfdtui.store.integrity import folder_inventory, missing_log_problem
 
     gone = 0
     for folder in sorted({file.parent for file in files}):
@@ -139,7 +139,7 @@ def _check_one_log(file: Path, allow_old: bool = False) -> bool:
                   else "ended: no (resumable)")
     chain = header.get("chain")
     notes = result.notes + ([NO_KEY_NOTE] if isinstance(chain, dict)
-                            and chain.get("alg") == PLAIN else [])
+                            and chain.get("alg") == ChainAlgorithm.PLAIN else [])
     for note in notes:
         console.print(f"note: {rich_text(note)}", highlight=False)
     for problem in result.problems:
@@ -174,7 +174,7 @@ def resume(
     Example: lfdtui resume P01
     """
     from lfdtui.learn.maxent import INTERACTIVE_KERNEL
-    from lfdtui.study.session import Session
+    from lfdtui.store.session import Session
 
     if teacher:
         _check_teacher(teacher)
@@ -186,7 +186,7 @@ def resume(
     if _resumable(folder, participant) or _next_block(folder, participant, config):
         check_statement_filled(config, study, pilot)   # else Session.resume says why not
     if _next_block(folder, participant, config):   # a within design, between two blocks
-        from lfdtui.study.blocks import start_next_block
+        from lfdtui.store.blocks import start_next_block
         from lfdtui.study.design import block_of
 
         session = start_next_block(config, folder, participant, kernel=INTERACTIVE_KERNEL)
@@ -207,7 +207,7 @@ def resume(
 def _next_block(folder: Path, participant: str, config) -> int | None:
     """The block of a within design `participant` starts now (the last one completed, more
     to come), or None (a between study, a block to resume, or their part is over)."""
-    from lfdtui.study.blocks import block_state
+    from lfdtui.store.blocks import block_state
     from lfdtui.study.ids import check_participant_id
 
     if config.design is None or not folder.is_dir():
@@ -218,8 +218,8 @@ def _next_block(folder: Path, participant: str, config) -> int | None:
 
 def _resumable(folder: Path, participant: str) -> bool:
     """Whether `participant` has a session in `folder` that resume would continue."""
+    from lfdtui.store.session import session_state
     from lfdtui.study.ids import check_participant_id
-    from lfdtui.study.session import session_state
 
     try:
         return folder.is_dir() and session_state(folder, check_participant_id(participant))[0] \
@@ -246,9 +246,9 @@ def _resume_with_teacher(folder: Path, participant: str, config, teacher: str,
     the rest of the session headless."""
     from lfdtui.sim.population import load_population
     from lfdtui.sim.teachers import drive_session, participant_teacher
-    from lfdtui.study.integrity import require_valid_header
-    from lfdtui.study.log import latest_session, read_log
-    from lfdtui.study.session import Session
+    from lfdtui.store.integrity import require_valid_header
+    from lfdtui.store.log_reader import latest_session, read_log
+    from lfdtui.store.session import Session
 
     path = latest_session(folder, participant)
     header = read_log(path).header if path is not None else {"seed": 0}
@@ -289,7 +289,7 @@ def replay(
 
     Example: lfdtui replay sessions/P01_default_20261212T101500Z.jsonl --headless --verify
     """
-    from lfdtui.study.session import replay as replay_log
+    from lfdtui.store.session import replay as replay_log
 
     if not headless:
         from lfdtui.tui.app import replay_in_app
@@ -375,8 +375,8 @@ def simulate(
     """
     from lfdtui.sim.batch import participant_ids, plan_sessions, run_simulation
     from lfdtui.sim.population import load_population
-    from lfdtui.study.ledger import BatchReservation
-    from lfdtui.study.log import find_sessions
+    from lfdtui.store.ledger import BatchReservation
+    from lfdtui.store.log_reader import find_sessions
 
     _check_teacher(teacher)
     explainer_name(explainer)
@@ -436,7 +436,7 @@ def _simulate_within(config, folder: Path, participants: int, seed: int, teacher
     finished by the same command (the blocks logged already are kept). The logs' paths."""
     from lfdtui.sim.batch import participant_ids, session_seeds
     from lfdtui.sim.teachers import run_simulated_participant
-    from lfdtui.study.log import find_sessions
+    from lfdtui.store.log_reader import find_sessions
 
     paths: list[Path] = []
     for pid, person_seed in zip(participant_ids(participants, seed),
@@ -454,7 +454,7 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
     """One line: how many sessions per condition reached the threshold, how many valid
     demonstrations those sessions had given when they reached it (mean), and how long the
     run took (naming a non-default explainer)."""
-    from lfdtui.study.log import read_log
+    from lfdtui.store.log_reader import read_log
 
     by_condition: dict[str, list[int | None]] = {}
     for path in paths:

@@ -10,9 +10,10 @@ import numpy as np
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.store.folder_trust import check_folder_writable
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_reader import find_sessions
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_folder_writable, find_sessions
 from lfdtui.study.vocab import ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE
 
 
@@ -60,11 +61,11 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
     """
     ids = participant_ids(participants, seed)
     seeds = session_seeds(seed, participants)
-    done = {p for p, s in zip(ids, seeds) if _simulated_already(out, p, s, teacher)}
+    done = {p for p, s in zip(ids, seeds, strict=True) if _simulated_already(out, p, s, teacher)}
     check_folder_writable(out)  # a read-only or full folder: refused before the ledger is written
     ledger = Ledger(out)
     plan = []
-    for p, session_seed in zip(ids, seeds):
+    for p, session_seed in zip(ids, seeds, strict=True):
         if p in done:
             continue
         for partial in out.glob(f".{p}_*.jsonl.part"):   # the killed run's, never a log
@@ -77,7 +78,7 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
 
 def _simulated_already(out: Path, participant: str, seed: int, teacher: str | None) -> bool:
     """Whether `participant` has its simulated log (of this seed and teacher) in `out`."""
-    from lfdtui.study.log import read_header
+    from lfdtui.store.log_reader import read_header
 
     logs = find_sessions(out, participant)
     if not logs:

@@ -17,10 +17,11 @@ import numpy as np
 from lfdtui.errors import SimulationError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.sim.driving import greedy_action
-from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
-from lfdtui.study.vocab import SCALE, EventType, SessionEnd, StepName
+from lfdtui.store.session import Session
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.session import Session
+from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
+from lfdtui.study.steps import ItemsInfo
+from lfdtui.study.vocab import SCALE, EventType, SessionEnd, StepName
 from lfdtui.world import ACTIONS
 
 
@@ -53,6 +54,7 @@ class BasicTeacher:
         if name == StepName.CONSENT:
             return EventType.CONSENT, {"agree": True}
         if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
+            assert isinstance(step.info, ItemsInfo)
             answers = {item["id"]: int(self.rng.integers(SCALE.start, SCALE.stop))
                        for item in step.info.items}
             return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
@@ -80,6 +82,7 @@ class BasicTeacher:
     def demonstrate(self, engine: StudyEngine) -> tuple[str, dict]:
         world, budgets = engine.demo_world()
         demo = engine.demo
+        assert demo is not None, "the step is a demonstration"
         if demo.start is None:
             start = self.choose_start(engine, world, budgets)
             return EventType.CHOOSE_START, {"cell": list(world.map.cell(start))}
@@ -243,10 +246,10 @@ def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participa
                               population=None,
                               explainer: str = DEFAULT_EXPLAINER) -> list[Path]:
     """A simulated participant of a within design doing every block in the order the ledger
-    gives at block 1 (`lfdtui.study.blocks`), one person (the population's parameters drawn
+    gives at block 1 (`lfdtui.store.blocks`), one person (the population's parameters drawn
     by `seed`) with a session seed per block (`block_seeds`); the logs' paths, block by block.
     A block already logged (a run killed part-way) is not run again."""
-    from lfdtui.study.blocks import block_state
+    from lfdtui.store.blocks import block_state
 
     paths = []
     for block, block_seed in enumerate(block_seeds(seed, config.design.count), start=1):

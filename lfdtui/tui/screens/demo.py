@@ -12,6 +12,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
+from lfdtui.study.steps import DemoInfo
 from lfdtui.study.vocab import DemoEndReason, EventType, StepName
 from lfdtui.tui.keys import DIRECTION_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
@@ -31,7 +32,7 @@ def central_start(world) -> tuple[int, int]:
     return min(cells, key=lambda rc: (abs(rc[0] - middle[0]) + abs(rc[1] - middle[1]), rc))
 
 
-class DemoView(GridStepView):
+class DemoView(GridStepView[DemoInfo]):
     STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
     LEGEND = ("preferred", "non_preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
@@ -104,6 +105,7 @@ class DemoView(GridStepView):
         else:
             text.append(f"Set {info.set}", style="bold")
             text.append(f"{self.host.sep}demonstration {info.demo} of {info.per_set}\n")
+            assert info.valid_total is not None, "a set's demonstration counts the valid ones"
             text.append(f"Valid demonstrations so far: {info.valid_total + valid_now}\n")
         text.append("\n")
         return text

@@ -11,6 +11,7 @@ from __future__ import annotations
 from rich.text import Text
 
 from lfdtui.glyphs import PALETTE
+from lfdtui.study.steps import PredictionInfo
 from lfdtui.study.vocab import SCALE_TEXT, PredictionPhase, StepName
 from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
@@ -20,7 +21,7 @@ PHASES = {PredictionPhase.INITIAL: "after your first set",
           PredictionPhase.FINAL: "at the end of teaching"}
 
 
-class PredictionView(GridStepView):
+class PredictionView(GridStepView[PredictionInfo]):
     STEPS = (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION)
     KEYS = (
         ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
@@ -57,7 +58,8 @@ class PredictionView(GridStepView):
 
     def refresh_view(self) -> None:
         glyphs = self.host.glyphs
-        cell = tuple(self.step.info.cell)
+        row, col = self.step.info.cell
+        cell = (row, col)
         glyph = glyphs.target
         if self.kind == "action" and self.answer:
             glyph = glyphs.arrow(self.answer)
@@ -94,7 +96,7 @@ class PredictionView(GridStepView):
             text.append("Your answer: ")
             words = {"preferred": "preferred goal", "non_preferred": "non-preferred goal",
                      "none": "no goal"}
-            text.append(words.get(self.answer, "none yet"), style="bold")
+            text.append(words.get(self.answer or "", "none yet"), style="bold")
         text.append("\n\n")
         if self.answer:
             text.append(f"How certain are you? Press {SCALE_TEXT}:\n", style="bold")

@@ -8,30 +8,51 @@ from __future__ import annotations
 
 import os
 import secrets
-import stat
 import shlex
+import stat
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
+from lfdtui.store.folder_trust import check_folder_writable
+from lfdtui.store.integrity import require_valid_header, verify_log
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.locations import default_sessions_dir
+from lfdtui.store.lock import SessionLock
+from lfdtui.store.log import (
+    RESERVED_KEYS,
+    log_file_name,
+    make_header,
+    session_file_name,
+    utc_now,
+)
+from lfdtui.store.log_reader import (
+    MAX_HEADER_BYTES,
+    find_sessions,
+    latest_session,
+    read_header,
+    read_log,
+)
+from lfdtui.store.log_writer import SessionWriter
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.design import block_config, block_header, block_index
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.header import LogHeader
-from lfdtui.study.steps import Step
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.integrity import require_valid_header, verify_log
-from lfdtui.study.locations import default_sessions_dir
-from lfdtui.study.lock import SessionLock
 from lfdtui.study.schema import schema_of, upgrade
-from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
-                              find_sessions, latest_session, log_file_name, make_header, read_header, read_log,
-                              session_file_name, utc_now)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
+from lfdtui.study.steps import Step
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    INPUT_EVENTS,
+    LEGACY_ASSIGNMENT_RULE,
+    EventType,
+    SessionEnd,
+    StepName,
+)
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -107,10 +128,10 @@ class Session:
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
               kernel: str | None = None, write_once: bool = False,
-              explainer: str = DEFAULT_EXPLAINER, block: int | None = None) -> "Session":
+              explainer: str = DEFAULT_EXPLAINER, block: int | None = None) -> Session:
         """Start a new session; refuses an id that already has a session (resume it instead).
 
-        The participant's session lock (`lfdtui.study.lock`) is taken first and held until
+        The participant's session lock (`lfdtui.store.lock`) is taken first and held until
         `close`, so two processes never start or write the same participant's session.
         `clock` (seconds since the start) replaces the real clock of ``t_mono`` (a simulated
         participant's response times); `header_extra` adds header keys (``simulated``,
@@ -241,7 +262,7 @@ class Session:
     @classmethod
     def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
                teacher: dict | None = None,
-               kernel: str | None = None) -> tuple["Session", list[str]]:
+               kernel: str | None = None) -> tuple[Session, list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
 
         `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
@@ -270,7 +291,7 @@ class Session:
     @classmethod
     def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
                        lock: SessionLock, teacher: dict | None,
-                       kernel: str | None = None) -> tuple["Session", list[str]]:
+                       kernel: str | None = None) -> tuple[Session, list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
@@ -397,7 +418,7 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
     return "resumable", path
 
 
-def ended_session(path: Path) -> "ReadOnlySession":
+def ended_session(path: Path) -> ReadOnlySession:
     """A finished session rebuilt from its log, to show its end screen again (writes nothing)."""
     log = read_log(path)
     engine = rebuild_engine(log.header, log.events)
@@ -421,7 +442,8 @@ class ReadOnlySession:
     def participant(self) -> str:
         return self.header["participant"]
 
-    def submit(self, event_type: str, data: dict | None = None) -> list[dict]:
+    def submit(self, event_type: str, data: dict | None = None,
+               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
         raise LfdError("this session has ended; nothing more is recorded")
 
     def close(self) -> None:
@@ -580,7 +602,7 @@ def _close(mine, theirs) -> bool:
     if len(mine) != len(theirs):
         return False
     return all(_is_number(a) and _is_number(b)
-               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs))
+               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs, strict=True))
 
 
 def _is_number(value) -> bool:
@@ -708,7 +730,7 @@ class ReplaySession(ReadOnlySession):
     """A logged session played back: a rebuilt engine fed the logged events; writes nothing."""
 
     @classmethod
-    def of(cls, header: dict, events: list[dict] | tuple = ()) -> "ReplaySession":
+    def of(cls, header: dict, events: list[dict] | tuple = ()) -> ReplaySession:
         """The session of a log's `header`, fitting as its logged `events` did."""
         return cls(header, rebuild_engine(header, events))
 

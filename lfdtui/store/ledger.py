@@ -37,7 +37,7 @@ orders when block 1 is assigned, `assign_block`, and kept for every later block)
 Optional record keys (read as absent in older ledgers): ``"log"``, the file name of the
 session's log, written in the same step as the assignment (before the log exists), and
 ``"lines"`` / ``"last_hash"``, the number of lines of that log and the chain hash of its
-last line (see `lfdtui.study.chain`), updated after each write. A record whose log does not
+last line (see `lfdtui.store.chain`), updated after each write. A record whose log does not
 exist or has no complete header, and whose participant's session lock nobody holds, is a
 *ghost* (the process died between the assignment and the header): `assign` drops ghosts
 and `counts` ignores them, so a restart is not counted twice. A batch's reservation made
@@ -57,12 +57,13 @@ import secrets
 import stat
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from filelock import FileLock, Timeout
 
 from lfdtui.errors import LfdError
-from lfdtui.study.chain import KEY_ENV, KEYED, key_id, log_key
-from lfdtui.study.fields import (
+from lfdtui.store.chain import KEY_ENV, key_id, log_key
+from lfdtui.store.fields import (
     PARTICIPANT_ID,
     Field,
     field_problem,
@@ -70,11 +71,17 @@ from lfdtui.study.fields import (
     is_text,
     is_text_or_null,
 )
+from lfdtui.store.log import format_utc, utc_now
+from lfdtui.store.oslock import flock_nb, probe_exclusive
+from lfdtui.store.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import format_utc, utc_now
-from lfdtui.study.oslock import flock_nb, probe_exclusive
-from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
-from lfdtui.study.vocab import ASSIGNMENT_MODES, ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
+from lfdtui.study.vocab import (
+    ASSIGNMENT_MODES,
+    ASSIGNMENT_RULES,
+    CONDITIONS,
+    DEFAULT_BLOCK_SIZE,
+    ChainAlgorithm,
+)
 from lfdtui.textfile import write_all
 
 LEDGER_NAME = "assignments.json"
@@ -116,7 +123,7 @@ class Ledger:
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
-            record = {"participant": participant_id, "mode": mode}
+            record: dict[str, Any] = {"participant": participant_id, "mode": mode}
             if mode in CONDITIONS:
                 record["condition"] = mode
             elif previous:  # a ghost's condition too: a restarted participant never switches
@@ -196,8 +203,8 @@ class Ledger:
         docstring). A reservation without a ``"log"`` is a ghost once its batch has ended
         (`BatchReservation`); one without a batch either (older ledgers) never is. `own` is
         a participant whose session lock the caller holds (its lock is not asked)."""
-        from lfdtui.study.lock import lock_holder
-        from lfdtui.study.log import read_header
+        from lfdtui.store.lock import lock_holder
+        from lfdtui.store.log_reader import read_header
 
         name = record.get("log")
         if record.get("completed_utc") is not None:
@@ -347,7 +354,7 @@ class Ledger:
                 for record in data["records"]:
                     record["before_key"] = True
             return
-        if not (isinstance(auth, dict) and auth.get("alg") == KEYED
+        if not (isinstance(auth, dict) and auth.get("alg") == ChainAlgorithm.KEYED
                 and isinstance(auth.get("key_id"), str) and isinstance(auth.get("mac"), str)):
             raise self._corrupt('"auth" is not {"alg": "hmac-sha256", "key_id": ..., "mac": ...}')
         self.keyed = auth["key_id"]
@@ -368,7 +375,7 @@ class Ledger:
             raise LfdError(f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
                            where=str(self.path), hint="it is never rewritten without its key")
         if key is not None:  # records read before the ledger was keyed are marked (`_authenticate`)
-            payload["auth"] = {"alg": KEYED, "key_id": key_id(key),
+            payload["auth"] = {"alg": ChainAlgorithm.KEYED, "key_id": key_id(key),
                                "mac": _ledger_mac(key, records)}
         data = (json.dumps(payload, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
         try:
@@ -468,7 +475,7 @@ class BatchReservation:
         """Create and lock this batch's lock file, and remove those of ended batches (under
         the ledger's lock, so no batch is seen between creating and locking its file). A
         read-only or full folder is refused first, leaving nothing behind."""
-        from lfdtui.study.log import check_folder_writable
+        from lfdtui.store.folder_trust import check_folder_writable
 
         check_folder_writable(self.sessions_dir)
         path = _batch_lock_path(self.sessions_dir, self.name)

@@ -12,10 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from lfdtui.store.log_reader import find_sessions, read_header
+from lfdtui.store.session import RESUMABLE_ENDS, Session, _ended_how
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.design import block_index
-from lfdtui.study.log import find_sessions, read_header
-from lfdtui.study.session import RESUMABLE_ENDS, Session, _ended_how
 from lfdtui.study.vocab import SessionEnd
 
 

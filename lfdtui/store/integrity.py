@@ -12,18 +12,21 @@ folder's logs with its ledger (logs named but gone, logs not named).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.explain.registry import EXPLAINER_NAMES
-from lfdtui.study.chain import KEY_ENV, chain_of_header, chain_problems, log_key
+from lfdtui.store.chain import KEY_ENV, chain_of_header, chain_problems, log_key
+from lfdtui.store.fields import is_int, is_number
+from lfdtui.store.log import sha256_text
+from lfdtui.store.log_check import LogCheck, check_log
+from lfdtui.store.log_reader import SessionLog
 from lfdtui.study.design import block_problems
 from lfdtui.study.engine import CERTAINTY, GOAL_ANSWERS, check_protocol
-from lfdtui.study.fields import is_int, is_number
 from lfdtui.study.ids import check_participant_id
-from lfdtui.study.log import LogCheck, SessionLog, check_log, sha256_text
 from lfdtui.study.schema import is_chained
 from lfdtui.study.vocab import CONDITIONS, SCALE_TEXT, AfterTaskChoice, condition_label
 from lfdtui.world import ACTIONS
@@ -80,7 +83,7 @@ def value_problems(log: SessionLog) -> list[str]:
     """Every event value outside its allowed range (`EVENT_RULES`, `DERIVED_RULES`)."""
     problems = []
     for index, event in enumerate(log.events):
-        kind = event.get("type")
+        kind = str(event.get("type"))       # (written as read: "None" when there is none)
         problems += [f"line {log.line_of(index)}: {kind}.{key} is missing"
                      for key in REQUIRED_FIELDS.get(kind, ()) if key not in event]
         for key, allowed, what in EVENT_RULES.get(kind, ()):
@@ -162,8 +165,8 @@ class LedgerView:
     keyed: str | None = None
 
     @classmethod
-    def of(cls, folder: Path) -> "LedgerView":
-        from lfdtui.study.ledger import Ledger
+    def of(cls, folder: Path) -> LedgerView:
+        from lfdtui.store.ledger import Ledger
 
         ledger = Ledger(folder)
         try:
@@ -175,9 +178,10 @@ class LedgerView:
 
     def record_of(self, log_name: str) -> tuple[int, dict] | None:
         """The latest record naming `log_name`, with its index."""
-        for index in range(len(self.records or ()) - 1, -1, -1):
-            if self.records[index].get("log") == log_name:
-                return index, self.records[index]
+        records = self.records or []
+        for index in range(len(records) - 1, -1, -1):
+            if records[index].get("log") == log_name:
+                return index, records[index]
         return None
 
     def first_chained(self) -> int | None:
@@ -194,7 +198,7 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
     """Add the hash chain's problems and the ledger's (its record of this log, the head it
     keeps, its authentication under the key) to `check`; a log without a chain (schema 1)
     only where it can be old (`unchained_problems`)."""
-    from lfdtui.study.ledger import LEDGER_NAME
+    from lfdtui.store.ledger import LEDGER_NAME
 
     view = LedgerView.of(log.path.parent)
     if view.error is not None:
