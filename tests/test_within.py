@@ -14,12 +14,12 @@ import scipy.stats
 from helpers import SMALL_STUDY
 from lfdtui.errors import LfdError
 from lfdtui.store.blocks import block_state, state_problem
-from lfdtui.study.config import load_study, study_from_text
-from lfdtui.study.design import BlockRecord, block_of, williams_square
 from lfdtui.store.integrity import verify_log
 from lfdtui.store.ledger import Ledger
 from lfdtui.store.log_reader import find_sessions, read_log
 from lfdtui.store.session import Session, replay
+from lfdtui.study.config import load_study, study_from_text
+from lfdtui.study.design import BlockRecord, block_of, williams_square
 
 WITHIN_TABLE = """
 [design]

@@ -95,7 +95,9 @@ def within_plan(task: StudyTask) -> list[tuple[str, int, int]]:
     every block, the orders taken in turn (participant j: order j mod the number of orders, so
     every order is equally often used when n is a multiple of it)."""
     seeds = participant_seeds(task.seed, task.n, task.index)[:task.n]
-    orders = len(task.config.design.orders)
+    from lfdtui.study.design import design_of
+
+    orders = len(design_of(task.config).orders)
     return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", j % orders, s)
             for j, s in enumerate(seeds)]
 

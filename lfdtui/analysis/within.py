@@ -41,10 +41,11 @@ def is_within(rows: Sequence[dict]) -> bool:
 
 def within_study(rows: Sequence[dict], specs: Sequence[MetricSpec],
                  zero_method: str = "wilcox",
-                 arms: Sequence[str] | None = None) -> WithinStudy | None:
+                 arms: Sequence[str] | None = None) -> WithinStudy:
     """The paired tests of the blocks in `rows` (one per participant and block, as
     `lfdtui.analysis.metrics` makes them), over `arms` (default: the conditions the rows name,
-    in the vocabulary's order); None when fewer than two participants have every block."""
+    in the vocabulary's order); no tests (a note says why) when fewer than two participants
+    have every block."""
     named = {str(row[ARM]) for row in rows}
     chosen = tuple(arms) if arms is not None else tuple(
         [c for c in CONDITIONS if c in named] + sorted(named - set(CONDITIONS)))

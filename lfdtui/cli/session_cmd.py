@@ -185,12 +185,13 @@ def resume(
         return
     if _resumable(folder, participant) or _next_block(folder, participant, config):
         check_statement_filled(config, study, pilot)   # else Session.resume says why not
-    if _next_block(folder, participant, config):   # a within design, between two blocks
-        from lfdtui.store.blocks import start_next_block
-        from lfdtui.study.design import block_of
+    block = _next_block(folder, participant, config)
+    if block is not None:   # a within design, between two blocks
+        from lfdtui.study.design import design_of
 
-        session = start_next_block(config, folder, participant, kernel=INTERACTIVE_KERNEL)
-        notes = [f"block {block_of(session.header).index} of {config.design.count} begins"]
+        session = Session.start(config, folder, participant, "auto", block=block,
+                                    kernel=INTERACTIVE_KERNEL)
+        notes = [f"block {block} of {design_of(config).count} begins"]
     else:
         session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
     _tell_resumed(session.path, notes)

@@ -82,10 +82,11 @@ def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int,
     (`lfdtui.sim.teachers.block_seeds`), each block on its map with its header's ``block``
     record; stops after a block that does not complete."""
     from lfdtui.sim.teachers import block_seeds
-    from lfdtui.study.design import block_config, block_header
+    from lfdtui.study.design import block_config, block_header, design_of
+    from lfdtui.study.steps import EndedInfo
     from lfdtui.study.vocab import SessionEnd
 
-    design, logs = config.design, []
+    design, logs = design_of(config), []
     for index, block_seed in enumerate(block_seeds(seed, design.count), start=1):
         study = block_config(config, order, index)
         condition = design.block_at(order, index).condition
@@ -102,12 +103,13 @@ def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int,
         session = MemorySession(engine, current_header(fields), clock)
         drive_session(session, teacher, clock=clock)
         logs.append(session.log())
-        if engine.step.info.how != SessionEnd.COMPLETED:
+        info = engine.step.info
+        if not isinstance(info, EndedInfo) or info.how != SessionEnd.COMPLETED:
             break
     return logs
 
 
-_MAP_TEXTS: dict[tuple[str, str, str], tuple[str, str]] = {}
+_MAP_TEXTS: dict[tuple[str, str], tuple[str, str]] = {}
 
 
 def _map_texts(config: StudyConfig) -> tuple[str, str]:

@@ -250,9 +250,11 @@ def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participa
     by `seed`) with a session seed per block (`block_seeds`); the logs' paths, block by block.
     A block already logged (a run killed part-way) is not run again."""
     from lfdtui.store.blocks import block_state
+    from lfdtui.study.design import design_of
+    from lfdtui.study.steps import EndedInfo
 
     paths = []
-    for block, block_seed in enumerate(block_seeds(seed, config.design.count), start=1):
+    for block, block_seed in enumerate(block_seeds(seed, design_of(config).count), start=1):
         state = block_state(sessions_dir, participant, config)
         if state.latest >= block:
             continue
@@ -267,6 +269,7 @@ def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participa
         finally:
             session.close()
         paths.append(session.path)
-        if session.engine.step.info.how != SessionEnd.COMPLETED:
+        info = session.engine.step.info
+        if not isinstance(info, EndedInfo) or info.how != SessionEnd.COMPLETED:
             break   # a block that did not complete ends the participant's part
     return paths

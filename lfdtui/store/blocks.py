@@ -15,7 +15,7 @@ from pathlib import Path
 from lfdtui.store.log_reader import find_sessions, read_header
 from lfdtui.store.session import RESUMABLE_ENDS, Session, _ended_how
 from lfdtui.study.config import StudyConfig
-from lfdtui.study.design import block_index
+from lfdtui.study.design import block_index, design_of
 from lfdtui.study.vocab import SessionEnd
 
 
@@ -56,7 +56,7 @@ def block_state(sessions_dir: Path, participant: str, config: StudyConfig) -> Bl
         if index >= latest:
             latest, path = index, log
     how = _ended_how(path) if path is not None else None
-    return BlockState(latest, how, config.design.count)
+    return BlockState(latest, how, design_of(config).count)
 
 
 def start_next_block(config: StudyConfig, sessions_dir: Path, participant: str,

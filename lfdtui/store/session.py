@@ -39,7 +39,7 @@ from lfdtui.store.log_reader import (
 )
 from lfdtui.store.log_writer import SessionWriter
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
-from lfdtui.study.design import block_config, block_header, block_index
+from lfdtui.study.design import block_config, block_header, block_index, design_of
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.header import LogHeader
 from lfdtui.study.ids import check_participant_id
@@ -162,7 +162,7 @@ class Session:
             raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
         _refuse_existing(sessions_dir, participant, block)
         seed = secrets.randbits(63) if seed is None else int(seed)
-        map_text = config.load_map().text if block is None else None
+        map_text = config.load_map().text   # a block's map replaces it once the order is known
         practice_text = config.load_practice_map().text
         check_folder_writable(sessions_dir)  # a read-only or full folder assigns nobody
         lock = SessionLock.acquire(sessions_dir, participant)
@@ -181,7 +181,7 @@ class Session:
                     study = block_config(config, order, block)
                     map_text = study.load_map().text
                     header_extra = {**(header_extra or {}),
-                                    "block": block_header(config.design, order, block)}
+                                    "block": block_header(design_of(config), order, block)}
                 engine = StudyEngine(study, given, seed, map_text, practice_text,
                                      warm_start=warm_start, kernel=kernel,
                                      explainer=explainer)
@@ -459,8 +459,9 @@ def _check_block(config: StudyConfig, block: int | None, condition: str,
             raise LfdError(f"study {config.name!r} has no blocks (it is between participants)")
         return None
     block = 1 if block is None else block
-    if not 1 <= block <= config.design.count:
-        raise LfdError(f"study {config.name!r} has blocks 1 to {config.design.count}, not {block}")
+    count = design_of(config).count
+    if not 1 <= block <= count:
+        raise LfdError(f"study {config.name!r} has blocks 1 to {count}, not {block}")
     if condition != "auto" or assigned is not None:
         raise LfdError(f"a within design's blocks take their conditions from the order, not "
                        f"{condition if assigned is None else assigned!r}", hint="use condition auto")

@@ -184,10 +184,19 @@ def check_block_size(design: WithinDesign | None, rule: str, block_size: int,
                    "order equally often)")
 
 
-def block_config(config, order: int, index: int):
+def design_of(config: Any) -> WithinDesign:
+    """The within design of a study configuration (ValueError for a between study: the
+    callers are a within study's)."""
+    design = getattr(config, "design", None)
+    if not isinstance(design, WithinDesign):
+        raise ValueError(f"study {getattr(config, 'name', '?')!r} is not a within design")
+    return design
+
+
+def block_config(config: Any, order: int, index: int) -> Any:
     """The study configuration block `index` (1-based) of order number `order` runs: the
     study's, on the block's map."""
-    return dataclasses.replace(config, map=config.design.block_at(order, index).map)
+    return dataclasses.replace(config, map=design_of(config).block_at(order, index).map)
 
 
 # ------------------------------------------------------------------- the session log
@@ -214,8 +223,9 @@ class BlockRecord:
         if not isinstance(value, dict):
             return None
         index, count, order = value.get("index"), value.get("count"), value.get("order")
-        if not all(isinstance(n, int) and not isinstance(n, bool) for n in (index, count)) \
-                or not isinstance(order, list) or not all(isinstance(c, str) for c in order):
+        if not isinstance(index, int) or isinstance(index, bool) or not isinstance(count, int) \
+                or isinstance(count, bool) or not isinstance(order, list) \
+                or not all(isinstance(c, str) for c in order):
             return None
         return cls(index, count, tuple(order), str(value.get("design", WITHIN)))
 
@@ -260,8 +270,10 @@ def block_problems(header: dict) -> list[str]:
     condition and the logged study's design: a block out of range, an order that is not one
     condition per block, a condition or map that is not the block's; a within study's log
     without a block record, or a between study's with one."""
-    study = header.get("study") if isinstance(header.get("study"), dict) else {}
-    design = study.get("design") if isinstance(study.get("design"), dict) else None
+    logged = header.get("study")
+    study: dict[str, Any] = logged if isinstance(logged, dict) else {}
+    found = study.get("design")
+    design: dict[str, Any] | None = found if isinstance(found, dict) else None
     if "block" not in header:
         return ["block: missing (the study is a within design)"] if design else []
     block = BlockRecord.of(header["block"])
@@ -269,21 +281,22 @@ def block_problems(header: dict) -> list[str]:
         return ["block: not a block record (index and count whole numbers, order conditions)"]
     if design is None:
         return ["block: the logged study is not a within design"]
-    blocks = design.get("blocks") if isinstance(design.get("blocks"), list) else []
+    listed = design.get("blocks")
+    blocks: list[Any] = listed if isinstance(listed, list) else []
     problems = []
     if not 1 <= block.index <= block.count or block.count != len(blocks):
         problems.append(f"block: {block.text()} is not a block of the study's "
                         f"{len(blocks)}")
-    maps = {b.get("condition"): b.get("map") for b in blocks if isinstance(b, dict)}
+    maps = {str(b.get("condition")): b.get("map") for b in blocks if isinstance(b, dict)}
     if sorted(block.order) != sorted(maps):
         problems.append(f"block: order {order_text(block.order)} is not one of each of the "
                         f"study's conditions ({', '.join(map(str, maps))})")
     elif block.condition != header.get("condition"):
         problems.append(f"block: condition {header.get('condition')!r} is not block "
                         f"{block.index}'s in the order {order_text(block.order)}")
-    elif maps.get(block.condition) != study.get("map"):
+    elif maps.get(str(block.condition)) != study.get("map"):
         problems.append(f"block: map {study.get('map')!r} is not the map of the "
-                        f"{block.condition} block ({maps.get(block.condition)!r})")
+                        f"{block.condition} block ({maps.get(str(block.condition))!r})")
     return problems
 
 

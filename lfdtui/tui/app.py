@@ -231,7 +231,7 @@ class LfdApp(App):
             return "This id cannot be used here. Please ask the researcher."
         if problem:
             return problem[0].upper() + problem[1:] + "."
-        options = {"seed": self.seed, "terminal_size": (self.size.width, self.size.height),
+        options: dict[str, Any] = {"seed": self.seed, "terminal_size": (self.size.width, self.size.height),
                    "header_extra": self.header_extra, "drawing": self.drawing,
                    "kernel": self.kernel}
         try:
@@ -437,8 +437,9 @@ class LfdApp(App):
         next after a completed block that is not the last (None: none, or not a live session)."""
         session = self.session
         block = block_of(session.header) if isinstance(session, Session) else None
-        if block is None or block.last or session.step.name != StepName.ENDED \
-                or session.step.info.how != SessionEnd.COMPLETED:
+        info = session.step.info if session is not None else None
+        if block is None or block.last or not isinstance(info, EndedInfo) \
+                or info.how != SessionEnd.COMPLETED:
             return None
         return block.index + 1
 
@@ -446,6 +447,8 @@ class LfdApp(App):
         """Close the completed block's session and start the next block's (same participant,
         folder, header extras and drawing; a fresh seed)."""
         done = self.session
+        if not isinstance(done, Session):
+            return
         done.close()
         try:
             session = start_next_block(self.config, done.path.parent, done.participant,
@@ -454,6 +457,9 @@ class LfdApp(App):
                                        kernel=self.kernel)
         except LfdError as exc:
             self.say(error_text(exc), "error")
+            return
+        if session is None:   # next_block said there is one: another process started it
+            self.say("The next part could not be started. Please ask the researcher.", "error")
             return
         self.session = session
         self._show_step([])

@@ -13,6 +13,7 @@ from textual.widgets import Input
 from lfdtui.errors import LfdError
 from lfdtui.glyphs import PALETTE, glyphs_for
 from lfdtui.study.budget import BudgetTable
+from lfdtui.study.design import design_of
 from lfdtui.study.ids import check_participant_id
 from lfdtui.study.steps import (
     AfterTaskInfo,
@@ -417,7 +418,8 @@ class EndedView(StepView[EndedInfo]):
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
             if self.next_block:
-                yield Plain(between_blocks_text(self.next_block - 1, self.host.config.design.count),
+                yield Plain(between_blocks_text(self.next_block - 1,
+                                                design_of(self.host.config).count),
                             classes="headline")
                 return
             yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
