@@ -39,10 +39,14 @@ from typing import Any
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
+from lfdtui.study.conditions import (DEFAULT_CONDITIONS, ConditionSpec, condition_labels,
+                                     condition_names, conditions_of_record,
+                                     conditions_record)
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
-from lfdtui.study.vocab import (ASSIGNMENT_MODES, ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE,
-                                LEGACY_ASSIGNMENT_RULE, NAME_PATTERN, PerformanceDefinition)
+from lfdtui.study.vocab import (ASSIGNMENT_RULES, AUTO, DEFAULT_BLOCK_SIZE, MAX_CONDITIONS,
+                                MIN_CONDITIONS, POOLED, LEGACY_ASSIGNMENT_RULE, NAME_PATTERN,
+                                ExplainWhen, PerformanceDefinition, default_block_size)
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
@@ -76,6 +80,11 @@ SECTIONS: dict[str, tuple[str, ...]] = {
     "platform": ("parameters",),
 }
 """Every allowed key, by TOML table."""
+CONDITION_KEYS = ("label", "explainer", "explain", "ethics_approval")
+"""The keys of a ``[conditions.NAME]`` table."""
+CONDITION_REQUIRED = CONDITION_KEYS[:3]
+"""The keys every ``[conditions.NAME]`` table sets (``ethics_approval``: only a sham arm)."""
+MAX_LABEL_LENGTH = 24
 
 SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
 SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
@@ -232,6 +241,26 @@ class StudyConfig:
     block_size: int = DEFAULT_BLOCK_SIZE
     """How ``auto`` balances (`ASSIGNMENT_RULES`) and the permuted blocks' size; a logged study
     without them ran alternation."""
+    conditions: tuple[ConditionSpec, ...] = DEFAULT_CONDITIONS
+    """The study's arms, in study order; a logged study without them ran EF and NF."""
+
+    @property
+    def condition_names(self) -> tuple[str, ...]:
+        """The arms' names, in study order (("ef", "nf") in the default study)."""
+        return condition_names(self.conditions)
+
+    @property
+    def condition_labels(self) -> dict[str, str]:
+        """name -> display label of each arm, in study order."""
+        return condition_labels(self.conditions)
+
+    def condition_spec(self, name: str) -> ConditionSpec:
+        """The arm named `name` (ValueError naming the study's arms otherwise)."""
+        for spec in self.conditions:
+            if spec.name == name:
+                return spec
+        raise ValueError(f"condition must be one of {', '.join(self.condition_names)}, "
+                         f"got {name!r}")
 
     @property
     def sha256(self) -> str:
@@ -246,6 +275,10 @@ class StudyConfig:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             if f.name == "text" and not include_text:
+                continue
+            if f.name == "conditions":
+                if (logged := conditions_record(self.conditions)) is not None:
+                    out[f.name] = logged
                 continue
             out[f.name] = _jsonable(getattr(self, f.name))
         out["sha256"] = self.sha256
@@ -270,6 +303,7 @@ class StudyConfig:
                       and (f.name in data or f.default is dataclasses.MISSING)}
             if "platform_parameters" in kwargs:
                 kwargs["platform_parameters"] = tuple(kwargs["platform_parameters"])
+            kwargs["conditions"] = conditions_of_record(data.get("conditions"))
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
             return cls(budget=BudgetRule(**data["budget"]),
                        practice=PracticeConfig(**data["practice"]),
@@ -315,7 +349,7 @@ def default_study() -> StudyConfig:
     return load_study(None)
 
 
-EXAMPLE_STUDIES = ("online",)
+EXAMPLE_STUDIES = ("online", "adaptive-vs-random")
 """Packaged example studies a ``--study`` may name instead of a file (``data/NAME.toml``)."""
 
 
@@ -382,6 +416,8 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
            folder: Path | None, check_maps: bool = True) -> StudyConfig:
     _check_known_keys(data, where)
     merged = _merge(default, data)
+    if "conditions" in data:  # a study's arms replace the default's as a whole
+        merged["conditions"] = copy.deepcopy(data["conditions"])
     v = _Validator(merged, where)
     # learner settings follow the learner: inherit the default's only for the same learner
     learner = v.choice("learner.name", LEARNER_NAMES)
@@ -399,11 +435,13 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     if not NAME_PATTERN.fullmatch(name):
         raise StudyError(f"study name {name!r} cannot be used in file names", where=v.at("study.name"),
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
-    condition = v.choice("study.condition", ASSIGNMENT_MODES)
+    conditions = _conditions(v)
+    condition = v.choice("study.condition", (AUTO, *condition_names(conditions)))
     animation = v.choice("study.animation", ANIMATIONS)
     display = {"show_target_hint": v.boolean("study.show_target_hint"),
                "show_chance": v.boolean("study.show_chance")}
-    assignment, block_size = _assignment(v)
+    assignment, block_size = _assignment(v, len(conditions),
+                                         "block_size" in data.get("study", {}))
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
                                                v.at("practice.map")),
@@ -419,21 +457,100 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         learner_settings=settings, **protocol, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
         **display,
-        assignment=assignment, block_size=block_size,
+        assignment=assignment, block_size=block_size, conditions=conditions,
     )
 
 
 MAX_BLOCK_SIZE = 1000
 
 
-def _assignment(v: "_Validator") -> tuple[str, int]:
-    """``[study] assignment`` and ``block_size`` (a whole number of condition pairs)."""
+def _assignment(v: "_Validator", arms: int, size_given: bool) -> tuple[str, int]:
+    """``[study] assignment`` and ``block_size`` (a whole multiple of the number of `arms`); a
+    study that does not set the size (`size_given`) and has other than two arms gets
+    `default_block_size`."""
     rule = v.choice("study.assignment", ASSIGNMENT_RULES)
     size = v.integer("study.block_size", minimum=2, maximum=MAX_BLOCK_SIZE)
-    if size % 2:
-        raise v.fail("study.block_size", f"{size} is odd: a block holds each of the two "
-                     "conditions equally often", hint="allowed: an even number, 2-1000")
+    if not size_given and arms != 2:
+        return rule, default_block_size(arms)
+    if size % arms:
+        raise v.fail("study.block_size", f"{size} is not a multiple of {arms}: a block holds "
+                     f"each of the {arms} conditions equally often",
+                     hint=f"allowed: a multiple of {arms}, 2-{MAX_BLOCK_SIZE}")
     return rule, size
+
+
+def _conditions(v: "_Validator") -> tuple[ConditionSpec, ...]:
+    """``[conditions.NAME]`` tables: 2-6 arms, each with a label, an explainer and when it
+    explains; a simulation-only explainer (sham) only with the arm's ``ethics_approval``. A
+    study without them has the paper's EF and NF (`DEFAULT_CONDITIONS`)."""
+    from lfdtui.explain.registry import EXPLAINER_NAMES, EXPLAINERS
+
+    if "conditions" not in v.data:
+        return DEFAULT_CONDITIONS
+    tables = v.get("conditions")
+    count = f"{MIN_CONDITIONS} to {MAX_CONDITIONS} tables [conditions.NAME]"
+    if not isinstance(tables, dict) or not MIN_CONDITIONS <= len(tables) <= MAX_CONDITIONS:
+        raise v.fail("conditions", f"must be {count}, got "
+                     + (f"{len(tables)}" if isinstance(tables, dict) else _kind(tables)),
+                     hint='e.g. [conditions.ef] label = "EF" explainer = "adaptive" '
+                          'explain = "every_set"')
+    out, labels = [], set()
+    for name, table in tables.items():
+        key = f"conditions.{name}"
+        if not NAME_PATTERN.fullmatch(name) or name in (AUTO, POOLED):
+            raise v.fail(key, f"condition name {name!r} cannot be used",
+                         hint=f"use 1-64 letters, digits, '-' or '_', not starting with '-', "
+                              f"and not {AUTO!r} or {POOLED!r}")
+        if not isinstance(table, dict):
+            raise v.fail(key, f"must be a table [{key}], got {_kind(table)}")
+        unknown = [k for k in table if k not in CONDITION_KEYS]
+        if unknown:
+            raise _unknown(unknown, CONDITION_KEYS, f"{key}.", f"[{key}]", v.where)
+        missing = [k for k in CONDITION_REQUIRED if k not in table]
+        if missing:
+            raise v.fail(f"{key}.{missing[0]}", "missing key",
+                         hint=f"[{key}] needs {', '.join(CONDITION_REQUIRED)}")
+        label = _label(v, f"{key}.label", labels)
+        explainer = v.choice(f"{key}.explainer", EXPLAINER_NAMES)
+        approval = _ethics_approval(v, key, EXPLAINERS[explainer].simulation_only)
+        out.append(ConditionSpec(name, label, explainer,
+                                 v.choice(f"{key}.explain", tuple(ExplainWhen)), approval))
+    return tuple(out)
+
+
+def _ethics_approval(v: "_Validator", key: str, simulation_only: bool) -> str | None:
+    """A condition's ``ethics_approval``: required (a one-line reference, e.g. the board and
+    protocol number) when its explainer is simulation-only, since it shows people another
+    robot's trajectories (a deception); refused otherwise (it would approve nothing)."""
+    explainer = v.get(f"{key}.explainer")
+    if "ethics_approval" not in v.get(key):
+        if simulation_only:
+            raise v.fail(f"{key}.explainer", f"the {explainer!r} explainer shows participants "
+                         "trajectories of a robot that is not theirs (a deception): a study "
+                         "giving it to people must state its ethics approval",
+                         hint=f'add ethics_approval = "<board, protocol number>" to [{key}], '
+                              f"or simulate it only: lfdtui simulate --explainer {explainer}")
+        return None
+    if not simulation_only:
+        raise v.fail(f"{key}.ethics_approval", f"the {explainer!r} explainer needs no ethics "
+                     "approval of its own", hint="remove the key")
+    approval = v.string(f"{key}.ethics_approval")
+    if terminal_control(approval) is not None or "\n" in approval or len(approval) > 200:
+        raise v.fail(f"{key}.ethics_approval", "is one line of at most 200 printable characters")
+    return approval
+
+
+def _label(v: "_Validator", key: str, seen: set[str]) -> str:
+    """A condition's display label: a short one-line text no other condition has."""
+    label = v.string(key)
+    if len(label) > MAX_LABEL_LENGTH or terminal_control(label) is not None or "\n" in label:
+        raise v.fail(key, f"a label is one line of at most {MAX_LABEL_LENGTH} printable "
+                          "characters", hint='e.g. "EF"')
+    if label in seen:
+        raise v.fail(key, f"another condition has the label {label!r}",
+                     hint="each condition needs its own label")
+    seen.add(label)
+    return label
 
 
 def _budget_rule(v: "_Validator") -> BudgetRule:
@@ -614,9 +731,10 @@ def _unknown(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str,
 
 
 def _check_known_keys(data: dict, where: str) -> None:
-    unknown = [k for k in data if k not in SECTIONS]
+    tables = (*SECTIONS, "conditions")
+    unknown = [k for k in data if k not in tables]
     if unknown:
-        raise _unknown(unknown, tuple(SECTIONS), "", "a study file (tables)", where)
+        raise _unknown(unknown, tables, "", "a study file (tables)", where)
     for section, keys in SECTIONS.items():
         if section not in data:
             continue
@@ -902,6 +1020,14 @@ LOGGED_STUDY_KEYS = (
 file: a logged header's values are validated there, like a study file's."""
 
 
+def _logged_conditions(logged: list, where: str) -> dict:
+    """A logged study's ``conditions`` list as the ``[conditions.NAME]`` tables it came from."""
+    if not all(isinstance(c, dict) and isinstance(c.get("name"), str) for c in logged):
+        raise StudyError("each condition must be a record with a name",
+                         where=f"{where}: conditions")
+    return {c["name"]: {k: v for k, v in c.items() if k != "name"} for c in logged}
+
+
 def validate_logged_study(study: dict) -> None:
     """Run a logged study configuration (a header's ``study``) through the study validation:
     its text, with every value of `LOGGED_STUDY_KEYS` that is logged replaced by the logged
@@ -921,5 +1047,7 @@ def validate_logged_study(study: dict) -> None:
         if not isinstance(section, dict):
             raise StudyError("is not a table", where=f"{where}: {table}")
         section[name] = value
+    if isinstance(study.get("conditions"), list):
+        data["conditions"] = _logged_conditions(study["conditions"], where)
     default_data = _parse_toml(default_study_text(), "default.toml")
     _build(data, default_data, text, "<log header>", where, None, check_maps=False)

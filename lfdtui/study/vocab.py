@@ -34,9 +34,21 @@ class Condition(Word):
         return self.value.upper()
 
 
-def condition_label(condition: str) -> str:
-    """The display label of a condition name ("ef" -> "EF"); other names (e.g. "all") as given."""
+def condition_label(condition: str, labels: dict[str, str] | None = None) -> str:
+    """The display label of a condition name: its study's label when `labels` (name -> label)
+    has it, else "ef" -> "EF"; other names (e.g. "all") as given."""
+    if labels and condition in labels:
+        return labels[condition]
     return Condition(condition).label if condition in CONDITIONS else condition
+
+
+class ExplainWhen(Word):
+    """When a condition shows explanatory trajectories: after every demonstration set (the
+    paper's EF), once at the end after the final predictions (the paper's NF), or never."""
+
+    EVERY_SET = "every_set"
+    END = "end"
+    NEVER = "never"
 
 
 class AssignmentMode(Word):
@@ -51,7 +63,26 @@ CONDITIONS: tuple[str, ...] = tuple(c.value for c in Condition)
 """The condition names in their fixed order, ("ef", "nf")."""
 
 ASSIGNMENT_MODES: tuple[str, ...] = tuple(m.value for m in AssignmentMode)
-"""The assignment modes, ("ef", "nf", "auto")."""
+"""The assignment modes of the default study, ("ef", "nf", "auto"): a study's own are "auto"
+and its condition names."""
+AUTO = AssignmentMode.AUTO.value
+"""The assignment mode that balances the study's conditions."""
+POOLED = "all"
+"""The group name of a table's pooled column; no condition may be named so (nor `AUTO`)."""
+MIN_CONDITIONS, MAX_CONDITIONS = 2, 6
+"""How many conditions (arms) a study may define."""
+
+
+def one_of(values: list[str] | tuple[str, ...]) -> str:
+    """``"ef, nf or auto"``: `values` for a message."""
+    values = [str(v) for v in values]
+    return ", ".join(values[:-1]) + " or " + values[-1] if len(values) > 1 else values[0]
+
+
+def assignment_choices(conditions: tuple[str, ...]) -> tuple[str, ...]:
+    """The assignment modes of a study whose conditions are `conditions`: each of them, then
+    `AUTO` (("ef", "nf", "auto") in the default study)."""
+    return (*conditions, AUTO)
 
 ASSIGNMENT_RULES: tuple[str, ...] = ("permuted_blocks", "alternation")
 """How ``auto`` balances the conditions: permuted blocks (each block of `DEFAULT_BLOCK_SIZE`
@@ -61,6 +92,13 @@ first is the default study's rule; a header or study record without a rule ran a
 LEGACY_ASSIGNMENT_RULE = "alternation"
 """The rule of every session logged before the rule was named."""
 DEFAULT_BLOCK_SIZE = 4
+
+
+def default_block_size(arms: int) -> int:
+    """The permuted blocks' size of a study that does not set one: the smallest multiple of the
+    number of conditions `arms` that is at least `DEFAULT_BLOCK_SIZE` (4 for two or four arms,
+    6 for three, 5 for five)."""
+    return arms * -(-DEFAULT_BLOCK_SIZE // arms)
 
 MAX_NAME_LENGTH = 64
 NAME_CHARACTERS = "A-Za-z0-9_-"
