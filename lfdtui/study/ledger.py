@@ -11,11 +11,12 @@ Balancing (mode ``"auto"``), by the study's rule (`lfdtui.study.vocab.ASSIGNMENT
 condition equally often, in an order drawn from the folder's study secret (`SECRET_NAME`,
 created on first use, mode 0600, never written to the ledger or a log), so the next condition
 cannot be told from the ledger; ``alternation`` takes the condition with fewer assigned
-sessions so far, on a tie the one with fewer completed, on a further tie ``"ef"``. A record
-names the rule that gave it (``"rule"``; absent in older ledgers: alternation). A participant
-already in the ledger keeps the condition of their latest record (the design is between
-participants, so a restarted participant must not switch condition). Modes ``"ef"``/``"nf"``
-force a condition.
+sessions so far, on a tie the one with fewer completed, on a further tie the first in study
+order (``"ef"`` in the default study). Both balance all of the study's conditions (2 to 6;
+the default study's are ``"ef"`` and ``"nf"``). A record names the rule that gave it
+(``"rule"``; absent in older ledgers: alternation). A participant already in the ledger
+keeps the condition of their latest record (the design is between participants, so a
+restarted participant must not switch condition). A mode that names a condition forces it.
 
 With ``$LFDTUI_LOG_KEY`` set, every write adds ``"auth"``: an HMAC-SHA256 under that key of
 all records (``{"alg", "key_id", "mac"}``), so an edit, removal, rollback or splice of any
@@ -65,7 +66,8 @@ from lfdtui.study.log import format_utc, utc_now
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
 from lfdtui.study.fields import (PARTICIPANT_ID, Field, field_problem, is_count, is_text,
                                  is_text_or_null)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
+from lfdtui.study.vocab import (ASSIGNMENT_RULES, AUTO, CONDITIONS, DEFAULT_BLOCK_SIZE,
+                                NAME_PATTERN, assignment_choices, one_of)
 
 LEDGER_NAME = "assignments.json"
 LEDGER_FORMAT = "lfdtui-assignments"
@@ -91,23 +93,24 @@ class Ledger:
 
     def assign(self, participant_id: str, mode: str, log_name: str | None = None,
                rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE,
-               batch: str | None = None) -> str:
+               batch: str | None = None, conditions: tuple[str, ...] = CONDITIONS) -> str:
         """Record a new session of `participant_id` (its log to be `log_name`) and return its
-        condition, "ef" or "nf"; mode auto balances by `rule` (blocks of `block_size`).
-        `batch` names the `BatchReservation` a reservation without a log belongs to. Ghost
-        records (see the module docstring) are dropped first.
+        condition, one of the study's `conditions`; mode auto balances them by `rule` (blocks
+        of `block_size`), a mode naming one forces it. `batch` names the `BatchReservation` a
+        reservation without a log belongs to. Ghost records (see the module docstring) are
+        dropped first.
         """
         check_participant_id(participant_id)
-        if mode not in ASSIGNMENT_MODES:
+        if mode != AUTO and mode not in conditions:
             raise LfdError(f"unknown condition {mode!r}", where="condition",
-                           hint="use ef, nf or auto")
+                           hint="use " + one_of(assignment_choices(conditions)))
         with self._locked():
             loaded = self._load()
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
             record = {"participant": participant_id, "mode": mode}
-            if mode in CONDITIONS:
+            if mode != AUTO:
                 record["condition"] = mode
             elif previous:  # a ghost's condition too: a restarted participant never switches
                 record["condition"] = previous[-1]["condition"]
@@ -116,7 +119,7 @@ class Ledger:
                                    if k in previous[-1]})
             else:
                 record["rule"] = rule
-                record["condition"] = self._balanced(records, rule, block_size)
+                record["condition"] = self._balanced(records, rule, block_size, conditions)
                 if rule == "permuted_blocks":
                     record.update(block_size=block_size, slot=next_slot(records))
             record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
@@ -207,9 +210,11 @@ class Ledger:
         mine = [r for r in self._load() if r["participant"] == participant_id]
         return mine[-1] if mine else None
 
-    def counts(self) -> dict[str, dict[str, int]]:
-        """``{"ef": {"assigned": n, "completed": m}, "nf": {...}}`` (ghosts not counted)."""
-        return _count([r for r in self._load() if not self.is_ghost(r)])
+    def counts(self, conditions: tuple[str, ...] = CONDITIONS) -> dict[str, dict[str, int]]:
+        """``{"ef": {"assigned": n, "completed": m}, "nf": {...}}``: each of the study's
+        `conditions`, in study order, then any other condition a record names (ghosts not
+        counted)."""
+        return _count([r for r in self._load() if not self.is_ghost(r)], conditions)
 
     def records(self) -> list[dict]:
         """A copy of every record, in assignment order.
@@ -221,14 +226,21 @@ class Ledger:
 
     # -- internals
 
-    def _balanced(self, records: list[dict], rule: str, block_size: int) -> str:
-        """The condition `rule` gives the next session after `records` (ghosts dropped)."""
+    def _balanced(self, records: list[dict], rule: str, block_size: int,
+                  conditions: tuple[str, ...]) -> str:
+        """The condition of `conditions` that `rule` gives the next session after `records`
+        (ghosts dropped)."""
         if rule not in ASSIGNMENT_RULES:
             raise LfdError(f"unknown assignment rule {rule!r}", where="study.assignment",
                            hint="one of " + ", ".join(ASSIGNMENT_RULES))
         if rule == "alternation":
-            return next_condition(_count(records))
-        return permuted_block_condition(self._secret(), block_size, next_slot(records))
+            return next_condition(_count(records, conditions), conditions)
+        if block_size % len(conditions):
+            raise LfdError(f"a block of {block_size} cannot hold each of {len(conditions)} "
+                           "conditions equally often", where="study.block_size",
+                           hint=f"use a multiple of {len(conditions)}")
+        return permuted_block_condition(self._secret(), block_size, next_slot(records),
+                                        conditions)
 
     def _secret(self) -> bytes:
         """The study secret (`SECRET_NAME`), created on first use; the caller holds the lock."""
@@ -456,7 +468,8 @@ def next_slot(records: list[dict]) -> int:
 
 REQUIRED: dict[str, Field] = {
     "participant": PARTICIPANT_ID,
-    "condition": (lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
+    "condition": (lambda v: isinstance(v, str) and bool(NAME_PATTERN.fullmatch(v)),
+                  "a condition name"),
     "assigned_utc": (is_text, "text"),
     "completed_utc": (is_text_or_null, "text or null"),
 }
@@ -466,7 +479,7 @@ OPTIONAL: dict[str, Field] = {
     "lines": (is_count, "a line count"),
     "last_hash": (is_text, "text"),
     "rule": (lambda v: v in ASSIGNMENT_RULES, " or ".join(ASSIGNMENT_RULES)),
-    "block_size": (lambda v: is_count(v) and v >= 2 and v % 2 == 0, "an even whole number"),
+    "block_size": (lambda v: is_count(v) and v >= 2, "a whole number, at least 2"),
     "before_key": (lambda v: isinstance(v, bool), "true or false"),
     "slot": (is_count, "a slot number"),
     "batch": (lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
@@ -486,9 +499,12 @@ def _record_problem(record: object) -> str | None:
     return problem and problem + (f" (participant {who!r})" if isinstance(who, str) else "")
 
 
-def _count(records: list[dict]) -> dict[str, dict[str, int]]:
-    out = {c: {"assigned": 0, "completed": 0} for c in CONDITIONS}
+def _count(records: list[dict], conditions: tuple[str, ...]) -> dict[str, dict[str, int]]:
+    """Assigned and completed sessions of each of `conditions`, then of any other a record
+    names."""
+    out = {c: {"assigned": 0, "completed": 0} for c in conditions}
     for record in records:
+        out.setdefault(record["condition"], {"assigned": 0, "completed": 0})
         out[record["condition"]]["assigned"] += 1
         if record.get("completed_utc") is not None:
             out[record["condition"]]["completed"] += 1
@@ -528,21 +544,24 @@ def _read_secret(path: Path) -> bytes:
     return text.encode("ascii")
 
 
-def permuted_block_condition(secret: bytes, block_size: int, position: int) -> str:
+def permuted_block_condition(secret: bytes, block_size: int, position: int,
+                             conditions: tuple[str, ...] = CONDITIONS) -> str:
     """The condition of the `position`-th (0-based) permuted-block assignment: block
-    ``position // block_size`` holds each condition ``block_size / 2`` times, in the order of
-    the slots' HMAC-SHA256 under `secret` (a uniformly random permutation to anyone without
-    the secret)."""
+    ``position // block_size`` holds each of the k `conditions` ``block_size / k`` times, in
+    the order of the slots' HMAC-SHA256 under `secret` (a uniformly random permutation to
+    anyone without the secret)."""
     block, slot = divmod(position, block_size)
-    per_condition = block_size // len(CONDITIONS)
-    conditions = [c for c in CONDITIONS for _ in range(per_condition)]
+    per_condition = block_size // len(conditions)
+    conditions = [c for c in conditions for _ in range(per_condition)]
     order = sorted(range(block_size), key=lambda s: hmac.new(
         secret, f"lfdtui permuted block {block_size}:{block}:{s}".encode(), hashlib.sha256).digest())
     return conditions[order.index(slot)]
 
 
-def next_condition(counts: dict[str, dict[str, int]]) -> str:
-    """The balancing rule: the condition with fewer assigned sessions; on a tie the one with
-    fewer completed; then "ef". `counts` is shaped like `Ledger.counts()`."""
-    return min(CONDITIONS, key=lambda c: (counts[c]["assigned"], counts[c]["completed"],
-                                          CONDITIONS.index(c)))
+def next_condition(counts: dict[str, dict[str, int]],
+                   conditions: tuple[str, ...] = CONDITIONS) -> str:
+    """The alternation rule: the condition of `conditions` with the fewest assigned sessions;
+    on a tie the one with fewer completed; then the first in study order ("ef"). `counts` is
+    shaped like `Ledger.counts()`."""
+    return min(conditions, key=lambda c: (counts[c]["assigned"], counts[c]["completed"],
+                                          conditions.index(c)))
