@@ -79,7 +79,8 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
-from lfdtui.study.vocab import (CONDITIONS, LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
+from lfdtui.study.integrity import header_conditions
+from lfdtui.study.vocab import (LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
                                 EventType, PerformanceDefinition, SessionEnd, StepName)
 from lfdtui.world import GridWorld, parse_map
 
@@ -707,8 +708,10 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     if checked.problems:
         loaded.unverified = _short_problems(checked.problems)
         loaded.file = name = f"{name} [unverified]"
-    if loaded.condition not in CONDITIONS:
-        loaded.reason = f"unknown condition {loaded.condition!r} (expected {' or '.join(CONDITIONS)})"
+    conditions = header_conditions(header)
+    if loaded.condition not in conditions:
+        loaded.reason = (f"unknown condition {loaded.condition!r} "
+                         f"(expected {' or '.join(map(str, conditions))})")
         return loaded
     status, how = end_status(log)
     try:

@@ -10,11 +10,13 @@ same events from the same seed give the same records.
 Steps, in the protocol's order:
 statement -> consent -> demographics -> instructions (one step per page) -> practice
 (a demonstration on the practice map, then feedback from the pre-defined policy) ->
-repeat [demonstration x per_set -> performance -> explanation (EF only) ->
+repeat [demonstration x per_set -> performance -> explanation (a condition that explains
+every set, e.g. EF) ->
 initial predictions after set 1] -> when the task has ended (performance above threshold
 after at least min_sets sets, or max sets) either the after_task choice (continue
 voluntarily / finish) or, at max sets (unless allow_continue_after_max), straight on ->
-final predictions -> explanation (NF only) -> survey -> debrief -> end.
+final predictions -> explanation (a condition that explains at the end, e.g. NF) -> survey ->
+debrief -> end. A condition that never explains has no explanation step.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 from lfdtui.errors import LfdError
 from lfdtui.explain import OUTCOMES, summarise_rollouts
-from lfdtui.explain.registry import DEFAULT_EXPLAINER, EXPLAINERS
+from lfdtui.explain.registry import EXPLAINERS
 from lfdtui.explain.sampling import sample_from_summary
 from lfdtui.learn import LEARNER_SPECS, make_learner
 from lfdtui.study.budget import BudgetTable
@@ -40,8 +42,8 @@ from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
 from lfdtui.study.steps import (AfterTaskInfo, DebriefInfo, DemoInfo, EndedInfo,
                                 ExplanationInfo, InstructionsInfo, ItemsInfo, PerformanceInfo,
                                 PracticeFeedbackInfo, PredictionInfo, Step, TextInfo)
-from lfdtui.study.vocab import (ANYTIME_EVENTS, CONDITIONS, INPUT_EVENTS, SCALE, SCALE_TEXT,
-                                SCALE_WORDS, AfterTaskChoice, Condition, DemoEndReason,
+from lfdtui.study.vocab import (ANYTIME_EVENTS, INPUT_EVENTS, SCALE, SCALE_TEXT,
+                                SCALE_WORDS, AfterTaskChoice, DemoEndReason,
                                 EventType, GoalAnswer, PredictionPhase, SessionEnd, StepName)
 from lfdtui.world import ACTIONS, GridWorld, load_map, parse_map
 from lfdtui.world.demos import Demonstration
@@ -109,13 +111,14 @@ class StudyEngine:
     def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
                  practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION,
                  warm_start: bool = False, kernel: str | None = None,
-                 explainer: str = DEFAULT_EXPLAINER):
-        if condition not in CONDITIONS:
-            raise ValueError(f"condition must be 'ef' or 'nf', got {condition!r}")
+                 explainer: str | None = None):
+        self.arm = config.condition_spec(condition)  # when it explains, and with what
         self.config = config
         self.condition = condition
         self.seed = int(seed)
-        self.explainer = EXPLAINERS[explainer]  # which trajectories an explanation shows
+        # which trajectories an explanation shows: the condition's explainer, unless a
+        # simulated pilot replaces it (e.g. sham)
+        self.explainer = EXPLAINERS[explainer or self.arm.explainer]
         self.schema = schema    # the log schema whose records to produce (replaying old logs)
         self.world, self.budgets = world_and_budgets(map_text, config.map, config.slip,
                                                      config.budget)
@@ -250,7 +253,7 @@ class StudyEngine:
                 self._go_instructions()
             case StepName.PRACTICE_FEEDBACK:
                 self._start_set(self.config.texts.to_task)
-            case StepName.PERFORMANCE if self.condition == Condition.EF:
+            case StepName.PERFORMANCE if self.arm.explains_every_set:
                 self._go_explanation()
             case StepName.EXPLANATION if self.prediction_phase == PredictionPhase.FINAL_DONE:
                 self._go_survey()
@@ -464,7 +467,7 @@ class StudyEngine:
             final=self.prediction_phase == PredictionPhase.FINAL_DONE))
 
     def _after_set(self):
-        """After a set's performance (and EF explanation): initial predictions once, then decide."""
+        """After a set's performance (and explanation): initial predictions once, then decide."""
         if self.sets_done == 1 and self.prediction_phase is None:
             self._start_predictions(PredictionPhase.INITIAL)
         else:
@@ -553,7 +556,7 @@ class StudyEngine:
             self._decide_next(self.config.texts.after_predictions)
         else:
             self.prediction_phase = PredictionPhase.FINAL_DONE
-            if self.condition == Condition.NF:
+            if self.arm.explains_at_end:
                 self._go_explanation()
             else:
                 self._go_survey()

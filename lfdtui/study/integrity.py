@@ -98,8 +98,17 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+def header_conditions(header: dict) -> tuple[str, ...]:
+    """The condition names of a logged study (("ef", "nf") for a study record without
+    ``conditions``, as every log written before a study defined its own)."""
+    study = header.get("study")
+    logged = study.get("conditions") if isinstance(study, dict) else None
+    if not isinstance(logged, list):
+        return CONDITIONS
+    return tuple(c.get("name") for c in logged if isinstance(c, dict))
+
+
 HEADER_RULES: list[Rule] = [
-    ("condition", lambda v: v in CONDITIONS, " or ".join(CONDITIONS)),
     ("seed", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
     ("explainer", lambda v: v is None or v in EXPLAINER_NAMES,
      "absent (adaptive) or " + " or ".join(EXPLAINER_NAMES)),
@@ -110,6 +119,10 @@ HEADER_RULES: list[Rule] = [
 def header_problems(header: dict) -> list[str]:
     """Problems of the header's values, each naming its field (``line 1 (header): ...``)."""
     problems = []
+    conditions = header_conditions(header)
+    if header.get("condition") not in conditions:
+        problems.append(f"line 1 (header): condition is {_short(header.get('condition'))}; "
+                        f"allowed: {' or '.join(map(str, conditions))} (the study's conditions)")
     for key, allowed, what in HEADER_RULES:
         if not allowed(header.get(key)):
             problems.append(f"line 1 (header): {key} is {_short(header.get(key))}; allowed: {what}")

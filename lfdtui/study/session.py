@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 from lfdtui.errors import LfdError
-from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
+from lfdtui.explain.registry import check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.study.config import DEFAULT_SOURCE, StudyConfig
 from lfdtui.study.engine import StudyEngine
@@ -29,7 +29,7 @@ from lfdtui.study.schema import schema_of
 from lfdtui.study.log import (MAX_HEADER_BYTES, RESERVED_KEYS, SessionWriter, check_folder_writable,
                               find_sessions, latest_session, make_header, parse_utc, read_header, read_log,
                               session_file_name, utc_now)
-from lfdtui.study.vocab import ASSIGNMENT_MODES, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
+from lfdtui.study.vocab import assignment_choices, one_of, INPUT_EVENTS, LEGACY_ASSIGNMENT_RULE, EventType, SessionEnd, StepName
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
@@ -105,7 +105,7 @@ class Session:
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
               kernel: str | None = None, write_once: bool = False,
-              explainer: str = DEFAULT_EXPLAINER) -> "Session":
+              explainer: str | None = None) -> "Session":
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.study.lock`) is taken first and held until
@@ -121,17 +121,22 @@ class Session:
         leaves its kernel to ``auto`` (each fit logs the one it ran); `write_once` writes the
         log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
         learns its chain head and completion then. `explainer`
-        (`lfdtui.explain.registry`) picks the explanatory trajectories; a simulation-only one
-        is refused unless `header_extra` says the session is simulated.
+        (`lfdtui.explain.registry`) replaces the condition's explainer (None: the condition's);
+        a simulation-only one is refused unless `header_extra` says the session is simulated.
+        The header names the explainer that ran (``explainer``) when the session is simulated or
+        it is not the condition's own.
         """
         participant = check_participant_id(participant)
+        simulated = (header_extra or {}).get("simulated") is True
         try:
-            check_explainer(explainer, (header_extra or {}).get("simulated") is True)
+            if explainer is not None:
+                check_explainer(explainer, simulated)
         except ValueError as exc:
             raise LfdError(str(exc)) from None
         sessions_dir = Path(sessions_dir)
-        if condition not in ASSIGNMENT_MODES:
-            raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
+        if condition not in assignment_choices(config.condition_names):
+            raise LfdError(f"unknown condition {condition!r}",
+                           hint="use " + one_of(assignment_choices(config.condition_names)))
         _refuse_existing(sessions_dir, participant)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text
@@ -149,7 +154,7 @@ class Session:
                                      warm_start=warm_start, kernel=kernel,
                                      explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
-                         **({"explainer": explainer} if explainer != DEFAULT_EXPLAINER else {}),
+                         **logged_explainer(config, given, explainer, simulated),
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
@@ -415,7 +420,7 @@ def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
             _remove_never_started(ledger.sessions_dir / record["log"])
     if assigned is None:
         return ledger.assign(participant, mode, log_name=log_name, rule=config.assignment,
-                             block_size=config.block_size)
+                             block_size=config.block_size, conditions=config.condition_names)
     return ledger.attach_log(participant, assigned, log_name)
 
 
@@ -465,7 +470,18 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
                        header.get("practice_map_text"), schema=schema_of(header),
                        warm_start=bool(header.get("learner_warm_start", False)),
                        kernel=logged_kernel(events) or kernel,
-                       explainer=header.get("explainer", DEFAULT_EXPLAINER))
+                       explainer=header.get("explainer"))
+
+
+def logged_explainer(config: StudyConfig, condition: str, explainer: str | None,
+                     simulated: bool) -> dict:
+    """The header's ``explainer`` of a session of `condition` whose explainer `explainer`
+    replaces the condition's (None: it does not): named when the session is simulated or the
+    explainer is not the condition's own, else {} (a log without it ran the condition's, as
+    every log written before a study defined its conditions: adaptive)."""
+    own = config.condition_spec(condition).explainer
+    shown = explainer or own
+    return {"explainer": shown} if simulated or shown != own else {}
 
 
 def logged_kernel(events: list[dict] | tuple) -> str | None:
