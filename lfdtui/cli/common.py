@@ -17,17 +17,12 @@ import typer
 
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
-from lfdtui.study.vocab import AssignmentMode
+from lfdtui.study.vocab import assignment_choices, one_of
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
 """Where `lfdtui serve` answers a personal and a general link (`lfdtui links` makes them)."""
 
 E = TypeVar("E", bound=Enum)
-
-
-def one_of(values: list[str]) -> str:
-    """``"ef, nf or auto"``."""
-    return ", ".join(values[:-1]) + " or " + values[-1] if len(values) > 1 else values[0]
 
 
 def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
@@ -53,9 +48,17 @@ def choice_metavar(enum: type[Enum]) -> str:
     return "<" + "|".join(str(member.value) for member in enum) + ">"
 
 
-def assignment_mode(condition: AssignmentMode | None, default: str) -> str:
-    """The plain mode name of a ``--condition`` option, else `default` (the study's)."""
-    return condition.value if condition is not None else default
+def assignment_mode(condition: str | None, config) -> str:
+    """The mode of a ``--condition`` option: "auto" or one of the study `config`'s conditions
+    (LfdError naming the option and the study's choices otherwise); without one, the study's
+    ``[study] condition``."""
+    if condition is None:
+        return config.condition
+    choices = assignment_choices(config.condition_names)
+    if condition not in choices:
+        raise LfdError(f"unknown condition {condition!r} in study {config.name!r}",
+                       where="--condition", hint=f"use {one_of(choices)}")
+    return condition
 
 
 def check_terminal() -> None:
@@ -158,11 +161,12 @@ SessionsAndLinksOption = Annotated[Optional[Path], typer.Option(
 StudyOption = Annotated[Optional[Path], typer.Option(
     "--study", help="Study file (default: the packaged default study).")]
 """``--study``: the study file."""
-ConditionOption = Annotated[Optional[AssignmentMode], typer.Option(
-    "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-    metavar=choice_metavar(AssignmentMode),
-    help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
-         "file's [study] condition (auto in the default study).")]
+CONDITION_METAVAR = "<NAME|auto>"
+ConditionOption = Annotated[Optional[str], typer.Option(
+    "--condition", metavar=CONDITION_METAVAR,
+    help="One of the study's conditions (ef or nf in the default study), or auto (balanced by "
+         "the sessions folder's ledger); default: the study file's [study] condition (auto in "
+         "the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
 """``--ascii``: draw with plain ASCII characters."""

@@ -79,7 +79,7 @@ def join(
     try:
         if participant is None:
             participant, entry = _ask_for_code(folder), "link"
-        enter(config, folder, participant, assignment_mode(condition, config.condition), entry,
+        enter(config, folder, participant, assignment_mode(condition, config), entry,
               _parameters(params))
     except Refused:
         _tell(REFUSED)

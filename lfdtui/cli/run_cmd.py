@@ -53,6 +53,6 @@ def run(
         exit_with_server()
     from lfdtui.tui.app import run_new, wants_ascii
 
-    run_new(config, folder, participant, assignment_mode(condition, config.condition), seed,
+    run_new(config, folder, participant, assignment_mode(condition, config), seed,
             ascii_only or wants_ascii(),   # a kiosk tab of `lfdtui serve --open`: entry kiosk
             header_extra={"entry": "kiosk"} if served() else None)

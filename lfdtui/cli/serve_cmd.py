@@ -170,7 +170,7 @@ def serve(
     os.environ[SERVED_ENV] = "1"          # inherited by every tab's app
     with tempfile.TemporaryDirectory(prefix="lfdtui-serve-") as templates:
         server = StudyServer(config=config, study=study.resolve() if study else None,
-                             sessions=folder, condition=assignment_mode(condition, config.condition),
+                             sessions=folder, condition=assignment_mode(condition, config),
                              open_mode=open_mode, max_sessions=max_sessions or default_max_sessions(),
                              idle_seconds=idle_minutes * 60, max_size=size_bound,
                              templates=page_templates(Path(templates)),

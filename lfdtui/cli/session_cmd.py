@@ -12,17 +12,16 @@ from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
-from lfdtui.cli.common import (PilotOption, SessionsOption, StudyOption, check_jobs,
-                               explainer_name,
-                               check_statement_filled, check_terminal, choice, choice_metavar,
-                               flag, sessions_folder)
+from lfdtui.cli.common import (CONDITION_METAVAR, PilotOption, SessionsOption, StudyOption,
+                               assignment_mode, check_jobs, explainer_name,
+                               check_statement_filled, check_terminal, flag, sessions_folder)
 from lfdtui.errors import LfdError
 from lfdtui.safetext import one_line, plain, rich_text
 from lfdtui.study.config import load_study
 from lfdtui.study.chain import KEY_ENV, PLAIN
 from lfdtui.study.integrity import ALLOW_OLD_FLAG, verify_log
 from lfdtui.study.log import NeverStarted
-from lfdtui.study.vocab import AssignmentMode, EventType, condition_label
+from lfdtui.study.vocab import AUTO, EventType, condition_label
 
 
 PopulationOption = Annotated[Optional[Path], typer.Option(
@@ -305,17 +304,16 @@ def simulate(
     participants: int = typer.Option(..., "--participants", "-n", min=1, help="How many sessions."),
     teacher: str = typer.Option("basic", "--teacher", help="The simulated teacher model: basic, "
                                 "ironing, adaptive or null (see the README)."),
-    condition: Annotated[AssignmentMode, typer.Option(
-        "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-        metavar=choice_metavar(AssignmentMode),
-        help="ef, nf, or auto (balanced by the ledger).")] = AssignmentMode.AUTO,
+    condition: str = typer.Option(AUTO, "--condition", metavar=CONDITION_METAVAR,
+                                  help="One of the study's conditions (ef or nf in the default "
+                                       "study), or auto (balanced by the ledger)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; the sessions' seeds are "
                              "spawned from it (different seeds share no participant)."),
-    explainer: str = typer.Option("adaptive", "--explainer", help="What EF participants are "
-                                  "shown: adaptive (the paper's explainer), random (the robot's "
-                                  "trajectories from uniformly random starts), none (nothing) or "
-                                  "sham (a decoy robot's trajectories with the same counts and "
-                                  "labels: a control, simulation only)."),
+    explainer: Optional[str] = typer.Option(
+        None, "--explainer", help="Replaces every condition's explainer (default: each "
+        "condition's own, adaptive for EF and NF): adaptive (the paper's explainer), random (the "
+        "robot's trajectories from uniformly random starts), none (nothing) or sham (a decoy "
+        "robot's trajectories with the same counts and labels: a control, simulation only)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Folder for the logs (default: the sessions folder)."),
     study: StudyOption = None,
     population: PopulationOption = None,
@@ -344,18 +342,20 @@ def simulate(
     from lfdtui.study.log import find_sessions
 
     _check_teacher(teacher)
-    explainer_name(explainer)
+    if explainer is not None:
+        explainer_name(explainer)
     if participants > MAX_SIMULATED:
         raise LfdError(f"{participants} sessions; at most {MAX_SIMULATED} in one run",
                        where="--participants", hint="run several seeds into the folder")
     check_jobs(jobs)
     config = load_study(study)
+    condition = assignment_mode(condition, config)
     people = load_population(population)
     folder = sessions_folder(out)
     with BatchReservation(folder) as batch:   # a kill before a session leaves no ghost
-        plan = plan_sessions(folder, participants, condition.value, seed, teacher,
+        plan = plan_sessions(folder, participants, condition, seed, teacher,
                              rule=config.assignment, block_size=config.block_size,
-                             batch=batch)
+                             batch=batch, conditions=config.condition_names)
         planned = {item.participant for item in plan}
         earlier = [find_sessions(folder, p)[-1] for p in participant_ids(participants, seed)
                    if p not in planned]
@@ -363,7 +363,8 @@ def simulate(
             typer.echo(f"{len(earlier)} of the {participants} sessions are here already (an "
                        f"earlier run of this command); running the other {len(plan)}", err=True)
         console = Console(stderr=True)
-        title = f"[bold]simulate[/] ({rich_text(teacher)}, {rich_text(explainer)} explainer)"
+        shown = f"{rich_text(explainer)} explainer" if explainer else "each condition's explainer"
+        title = f"[bold]simulate[/] ({rich_text(teacher)}, {shown})"
         with Progress(TextColumn(title), BarColumn(), MofNCompleteColumn(),
                       TextColumn("sessions"), TimeElapsedColumn(), TextColumn("ETA"),
                       TimeRemainingColumn(), console=console,
@@ -379,14 +380,16 @@ def simulate(
                                    population=people, scheduler=scheduler, on_done=done,
                                    explainer=explainer)
     typer.echo(simulation_summary(earlier + paths, teacher, time.perf_counter() - started,
-                                  explainer))
+                                  explainer, config.condition_labels))
 
 
 def simulation_summary(paths: list[Path], teacher: str, seconds: float,
-                       explainer: str = "adaptive") -> str:
-    """One line: how many sessions per condition reached the threshold, how many valid
-    demonstrations those sessions had given when they reached it (mean), and how long the
-    run took (naming a non-default explainer)."""
+                       explainer: str | None = None,
+                       labels: dict[str, str] | None = None) -> str:
+    """One line: how many sessions per condition (in the order of `labels`, name -> label,
+    then by name) reached the threshold, how many valid demonstrations those sessions had
+    given when they reached it (mean), and how long the run took (naming an explainer that
+    replaced the conditions' own other than adaptive)."""
     from lfdtui.study.log import read_log
 
     by_condition: dict[str, list[int | None]] = {}
@@ -396,12 +399,15 @@ def simulation_summary(paths: list[Path], teacher: str, seconds: float,
                         if e["type"] == EventType.LEARNED and e.get("threshold_reached")), None)
         by_condition.setdefault(log.header["condition"], []).append(reached)
     parts = []
-    for condition in sorted(by_condition):
+    order = list(labels or {})
+    for condition in sorted(by_condition, key=lambda c: (c not in order, order.index(c)
+                                                          if c in order else 0, c)):
         runs = by_condition[condition]
         demos = [d for d in runs if d is not None]
         mean = (f" (with {sum(demos) / len(demos):.1f} valid demonstrations given by then, on "
                 f"average)" if demos else "")
-        parts.append(f"{condition_label(condition)} {len(demos)}/{len(runs)} reached the threshold{mean}")
-    shown = "" if explainer == "adaptive" else f", {explainer} explainer"
+        parts.append(f"{condition_label(condition, labels)} {len(demos)}/{len(runs)} reached "
+                     f"the threshold{mean}")
+    shown = "" if explainer in (None, "adaptive") else f", {explainer} explainer"
     return (f"simulated {len(paths)} sessions ({teacher}{shown}) in {seconds:.1f} s: "
             + "; ".join(parts))

@@ -9,11 +9,10 @@ from typing import Callable
 import numpy as np
 
 from lfdtui.errors import LfdError
-from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.ledger import Ledger
 from lfdtui.study.log import check_folder_writable, find_sessions
-from lfdtui.study.vocab import ASSIGNMENT_RULES, DEFAULT_BLOCK_SIZE
+from lfdtui.study.vocab import ASSIGNMENT_RULES, CONDITIONS, DEFAULT_BLOCK_SIZE
 
 
 @dataclass(frozen=True)
@@ -43,9 +42,11 @@ def participant_ids(participants: int, seed: int) -> list[str]:
 def plan_sessions(out: Path, participants: int, condition: str, seed: int,
                   teacher: str | None = None, rule: str = ASSIGNMENT_RULES[0],
                   block_size: int = DEFAULT_BLOCK_SIZE,
-                  batch: str | None = None) -> list[SimulatedSession]:
+                  batch: str | None = None,
+                  conditions: tuple[str, ...] = CONDITIONS) -> list[SimulatedSession]:
     """Participant ids sim-SEED-NNN, seeds `session_seeds`, conditions reserved in the ledger
-    first (by the study's assignment `rule`, blocks of `block_size`); the sessions still to run
+    first (by the study's assignment `rule`, blocks of `block_size`, over the study's
+`conditions`); the sessions still to run
     (a run killed part-way is finished by the same command again).
 
     Each participant is assigned through the ledger (`Ledger.assign`, the study's one
@@ -70,7 +71,8 @@ def plan_sessions(out: Path, participants: int, condition: str, seed: int,
         for partial in out.glob(f".{p}_*.jsonl.part"):   # the killed run's, never a log
             partial.unlink()
         # a participant the killed run reserved keeps its condition and slot (Ledger.assign)
-        given = ledger.assign(p, condition, rule=rule, block_size=block_size, batch=batch)
+        given = ledger.assign(p, condition, rule=rule, block_size=block_size, batch=batch,
+                              conditions=conditions)
         plan.append(SimulatedSession(p, condition, given, session_seed))
     return plan
 
@@ -101,7 +103,7 @@ class SessionTask:
     teacher: str
     pace: float
     population: object = None
-    explainer: str = DEFAULT_EXPLAINER
+    explainer: str | None = None
 
 
 def run_session_task(task: SessionTask) -> str:
@@ -120,9 +122,9 @@ def run_session_task(task: SessionTask) -> str:
 def run_simulation(config: StudyConfig, out: Path, plan: list[SimulatedSession], teacher: str,
                    jobs: int = 1, pace: float = 0.0, population=None, scheduler: str | None = None,
                    on_done: Callable[[Path], None] | None = None,
-                   explainer: str = DEFAULT_EXPLAINER) -> list[Path]:
+                   explainer: str | None = None) -> list[Path]:
     """Run every planned session on `jobs` local workers or the Dask cluster at `scheduler`,
-    explained by `explainer`; returns the log paths in plan order."""
+    explained by `explainer` (None: each condition's own); returns the log paths in plan order."""
     from lfdtui.sim.executor import open_executor
 
     tasks = [SessionTask(config, str(out), item, teacher, pace, population, explainer)

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.log import SessionLog, as_logged, format_utc, make_header, utc_now
 from lfdtui.study.schema import current_header
+from lfdtui.study.session import logged_explainer
 from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 
 
@@ -56,10 +56,11 @@ class MemorySession:
 
 def simulate_in_memory(config: StudyConfig, participant: str, condition: str, seed: int,
                        teacher_name: str, population,
-                       explainer: str = DEFAULT_EXPLAINER) -> SessionLog:
-    """One whole simulated session (condition ef or nf) explained by `explainer`, its log
-    kept in memory."""
+                       explainer: str | None = None) -> SessionLog:
+    """One whole simulated session of `condition` (one of the study's), explained by
+    `explainer` (None: the condition's own), its log kept in memory."""
     teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
+    extra.update(logged_explainer(config, condition, explainer, simulated=True))
     map_text, practice_text = _map_texts(config)
     engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True,
                          explainer=explainer)

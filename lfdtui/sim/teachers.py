@@ -15,7 +15,6 @@ from typing import Protocol
 import numpy as np
 
 from lfdtui.errors import SimulationError
-from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
 from lfdtui.study.vocab import SCALE, EventType, StepName
 from lfdtui.study.config import StudyConfig
@@ -170,15 +169,16 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
 
 
 def simulation_header(teacher_name: str, population, parameters: dict | None,
-                      explainer: str = DEFAULT_EXPLAINER) -> dict:
-    """The header keys of a simulated session: ``simulated``, ``explainer`` (its name in
-    `lfdtui.explain.registry`), ``explainer_settings`` (its fixed values, if any) and
+                      explainer: str | None = None) -> dict:
+    """The header keys of a simulated session: ``simulated``, ``explainer`` (the name in
+    `lfdtui.explain.registry` of one replacing the condition's; the session names the
+    condition's otherwise), ``explainer_settings`` (its fixed values, if any) and
     ``teacher`` (its name, the population's name and SHA-256, the participant's drawn
     parameters)."""
     from lfdtui.explain.registry import EXPLAINERS
 
-    settings = dict(EXPLAINERS[explainer].settings)
-    return {"simulated": True, "explainer": explainer,
+    settings = dict(EXPLAINERS[explainer].settings) if explainer is not None else {}
+    return {"simulated": True, **({"explainer": explainer} if explainer is not None else {}),
             **({"explainer_settings": settings} if settings else {}), "teacher": {
         "name": teacher_name,
         "population": population.name if population is not None else None,
@@ -187,7 +187,7 @@ def simulation_header(teacher_name: str, population, parameters: dict | None,
 
 
 def participant_teacher(teacher_name: str, seed: int, population,
-                        explainer: str = DEFAULT_EXPLAINER) -> tuple[Teacher, dict]:
+                        explainer: str | None = None) -> tuple[Teacher, dict]:
     """The teacher of one simulated participant and its header keys (`simulation_header`): a
     model teacher draws its parameters from `population` (the default population when None)."""
     parameters = None
@@ -207,12 +207,13 @@ def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: 
                           condition: str, seed: int, teacher_name: str = "basic",
                           pace: float = 0.0, population=None,
                           assigned: str | None = None,
-                          explainer: str = DEFAULT_EXPLAINER) -> Path:
+                          explainer: str | None = None) -> Path:
     """Drive one whole session with a simulated teacher; returns the log's path.
 
-    `condition` is ef, nf or auto; `assigned` is the condition the ledger already reserved
-    for it (a batch reserves before running), so the ledger is not asked again; `explainer`
-    picks the explanatory trajectories (`lfdtui.explain.registry`; sham: simulation only).
+    `condition` is one of the study's conditions or auto; `assigned` is the condition the
+    ledger already reserved for it (a batch reserves before running), so the ledger is not
+    asked again; `explainer` replaces the condition's explainer (`lfdtui.explain.registry`;
+    sham: simulation only; None: the condition's).
     Unpaced, the log is written once at the end (its seed rebuilds it: no fsync per event); a
     paced one line by line, for `lfdtui monitor` to watch.
     """
