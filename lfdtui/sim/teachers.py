@@ -15,12 +15,12 @@ from typing import Protocol
 import numpy as np
 
 from lfdtui.errors import SimulationError
+from lfdtui.sim.driving import greedy_action
 from lfdtui.study.engine import GOAL_ANSWERS, StudyEngine
 from lfdtui.study.vocab import SCALE, EventType, StepName
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.session import Session
 from lfdtui.world import ACTIONS
-from lfdtui.sim.driving import greedy_action
 
 
 class Teacher(Protocol):

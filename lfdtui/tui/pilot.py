@@ -15,13 +15,9 @@ import asyncio
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
-
-import unicodedata
-
-from textual import events
-from textual.keys import REPLACED_KEYS, _character_to_key, _get_unicode_name_from_key
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
@@ -30,14 +26,23 @@ from lfdtui.study.config import StudyConfig, study_from_text
 from lfdtui.study.log import find_sessions, read_log
 from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
-from lfdtui.tui.keys import (ACTION_KEY, CERTAINTY_KEY, ENTER, EXPERIMENTER_CHOICES,
-                             EXPERIMENTER_KEY, GOAL_KEY, QUIT_KEYS, YES)
+from lfdtui.tui.keys import (
+    ACTION_KEY,
+    CERTAINTY_KEY,
+    ENTER,
+    EXPERIMENTER_CHOICES,
+    EXPERIMENTER_KEY,
+    GOAL_KEY,
+    QUIT_KEYS,
+    YES,
+)
 from lfdtui.tui.screens.base import StepView
 from lfdtui.tui.screens.demo import DemoView
 from lfdtui.tui.screens.forms import ScaleFormView
 from lfdtui.tui.screens.predict import PredictionView
 from lfdtui.tui.screens.steps import AfterTaskView, ConsentView, InstructionsView
 from lfdtui.tui.screens.trajectories import TrajectoryView
+from lfdtui.tui.textual_private import key_event
 from lfdtui.tui.widgets.text import Scroll
 
 AUTOMATIC = ("resumed",)
@@ -133,17 +138,6 @@ VIEW_KEYS: dict[str, Callable[[Any, dict], list[str]]] = {
                                       view.key_for("confirm")],
 }
 """The keys of each participant event, from the view's key table."""
-
-
-def key_event(key: str) -> events.Key:
-    """The Key event a terminal driver sends for `key` (a key name or one character)."""
-    if len(key) == 1 and not key.isalnum():
-        key = _character_to_key(key)
-    try:  # as Pilot.press does it
-        char = unicodedata.lookup(_get_unicode_name_from_key(REPLACED_KEYS.get(key, key)))
-    except KeyError:
-        char = key if len(key) == 1 else None
-    return events.Key(key, char)
 
 
 async def settle(pilot, app: LfdApp, rounds: int = 3) -> None:
@@ -304,7 +298,7 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
             return ["the app wrote no session log"]
         new_events = read_log(files[-1]).events
     diffs: list[str] = []
-    for original, new in zip(log.events, new_events):
+    for original, new in zip(log.events, new_events, strict=False):
         if VIEW_REPORT not in original:   # logged without the app (a simulated teacher)
             new = {k: v for k, v in new.items() if k != VIEW_REPORT}
         diffs += compare((original["type"], strip_meta(original)), new, f"seq {original['seq']}")
