@@ -587,6 +587,35 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     for name, (panel_specs, title) in panels.items():
         drawings[name] = (distribution_figure, (participants, panel_specs, stats, title, folder / name),
                           {"mark": mark})
+    if stats.design is not None:
+        return _design_figures(folder, participants, stats, panels, mark, jobs)
     names = [name for name, _ in FIGURES]
     return [(name, captions[name], files)
             for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs))]
+
+
+DESIGN_FIGURES = {"fig6_performance_metrics": "arms_performance_metrics",
+                  "fig7_prediction_accuracy": "arms_prediction_accuracy",
+                  "fig8_certainty_time": "arms_certainty_time"}
+"""A study whose arms are not EF and NF: the file stem of each of Figs. 6-8's counterparts
+by arm (Figs. 5 and 9 compare EF with NF only)."""
+
+
+def _design_figures(folder: Path, participants: Sequence[dict], stats: StudyStats,
+                    panels: dict, mark: str, jobs: int) -> list[tuple[str, str, list[Path]]]:
+    """Figs. 6-8 by arm (`lfdtui.analysis.design_figures.design_figure`: one colour per arm,
+    the Kruskal-Wallis p above each panel) of a study whose arms are not EF and NF."""
+    from lfdtui.analysis.design_figures import design_figure
+
+    drawings, out = [], []
+    for name, stem in DESIGN_FIGURES.items():
+        panel_specs, title = panels[name]
+        specs = [s for s in panel_specs
+                 if any(row["metric"] == s.column for row in stats.design.omnibus)]
+        drawings.append((design_figure, (participants, specs, stats.design, title,
+                                         folder / stem), {"arm_column": "condition",
+                                                          "mark": mark}))
+        caption = dict(FIGURES)[name].replace("by condition", "by arm")
+        out.append((stem, caption + (" (simulated data)" if mark else "")))
+    return [(stem, caption, files)
+            for (stem, caption), files in zip(out, _draw_all(drawings, jobs))]

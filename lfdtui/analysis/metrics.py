@@ -79,6 +79,7 @@ from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
 from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.log import SessionLog
+from lfdtui.study.conditions import DEFAULT_CONDITIONS, condition_labels, conditions_of_record
 from lfdtui.study.integrity import header_conditions
 from lfdtui.study.vocab import (LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
                                 EventType, PerformanceDefinition, SessionEnd, StepName)
@@ -660,10 +661,23 @@ class LoadedSession:
     """Why the log failed verification, when it is analysed anyway (--include-unverified)."""
     provenance: str = HUMAN
     teacher: str = ""
+    arms: dict[str, str] = field(default_factory=dict)
+    """The logged study's conditions, name -> label, in study order (EF and NF for a study
+    record without ``conditions``)."""
 
     @property
     def usable(self) -> bool:
         return self.summary is not None
+
+
+def study_arms(sessions: Sequence[LoadedSession]) -> dict[str, str]:
+    """The conditions of the studies of `sessions`, name -> label, in study order (those of
+    a later study that an earlier one lacks after them); EF and NF when there are none."""
+    arms: dict[str, str] = {}
+    for item in sessions:
+        for name, label in item.arms.items():
+            arms.setdefault(name, label)
+    return arms or dict(condition_labels(DEFAULT_CONDITIONS))
 
 
 def _short_problems(problems: list[str], limit: int = 3) -> str:
@@ -709,6 +723,13 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
         loaded.unverified = _short_problems(checked.problems)
         loaded.file = name = f"{name} [unverified]"
     conditions = header_conditions(header)
+    study = header.get("study")
+    logged = study.get("conditions") if isinstance(study, dict) else None
+    try:
+        loaded.arms = condition_labels(conditions_of_record(logged if isinstance(logged, list)
+                                                            else None))
+    except TypeError:   # a malformed record: its check named it
+        loaded.arms = {}
     if loaded.condition not in conditions:
         loaded.reason = (f"unknown condition {loaded.condition!r} "
                          f"(expected {' or '.join(map(str, conditions))})")

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Sequence
 
 from lfdtui import __version__
-from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
+from lfdtui.analysis.exports import DESIGN_PREFIX, TABLE_FILES, table_file, table_purpose
 from lfdtui.analysis.metrics import Selection, ever_reached_100
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
@@ -218,7 +218,9 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
     lines = _heading_section(selection, include_incomplete, n_inputs)
     lines += _sessions_section(selection, stats, tables, base)
     lines += _outcome_section(selection)
-    if stats.mann_whitney and all(math.isnan(r["p"]) for r in stats.mann_whitney):
+    if stats.design is not None:
+        lines += _design_section(stats, tables, base)
+    elif stats.mann_whitney and all(math.isnan(r["p"]) for r in stats.mann_whitney):
         lines += _descriptives_section(stats, tables, base)
     else:
         lines += _mann_whitney_section(stats, tables, base)
@@ -231,6 +233,35 @@ def write_report(path: Path, selection: Selection, stats: StudyStats,
     lines += ["", "## Definitions", "", DEFINITIONS]
     path.write_text("\n".join(lines), encoding="utf-8")
     return path
+
+
+def _design_section(stats: StudyStats, tables, base: Path) -> list[str]:
+    """The between-arm tests of a study whose arms are not EF and NF: Kruskal-Wallis per
+    metric (with each arm's median [IQR]), then the pairwise Mann-Whitney tests' CSV."""
+    design = stats.design
+    links = "; ".join(f"[{table_file(t)}]({_rel(tables[t][0], base)})"
+                      for t in (DESIGN_PREFIX + "omnibus", DESIGN_PREFIX + "pairwise") if t in tables)
+    lines = [f"## {len(design.arms)} arms: Kruskal-Wallis and pairwise Mann-Whitney U", "",
+             f"Arms: {', '.join(markdown_text(a) for a in design.arms)}. Kruskal-Wallis H per "
+             "metric (tie-corrected, chi-square p, effect size epsilon^2 = H / (n - 1)), Holm "
+             "over the distinct metrics; every pair of arms by Mann-Whitney U (two-sided, "
+             "r_rb > 0: the first arm higher), Holm over the pairs of each metric. CSV: "
+             f"{links}.", ""]
+    rows = [(r["label"], fmt(r["statistic"], 2), str(r["df"]),
+             fmt_p(r["p"], r["stars"]) if not r["note"] else r["note"],
+             fmt_p(r["p_holm"]), fmt(r["effect_size"], 3),
+             *(f"{fmt(r[f'median_{a}'], 3)} [{fmt(r[f'iqr_{a}'], 3)}]" for a in design.arms))
+            for r in design.omnibus if not r["alias_of"]]
+    lines += _table(["metric", "H", "df", "p", "p (Holm)", "epsilon^2",
+                     *(f"{markdown_text(a)} median [IQR]" for a in design.arms)], rows)
+    significant = [r for r in design.pairwise if not r["alias_of"] and r["p_holm"] < 0.05]
+    lines += ["", f"Pairs with Holm-adjusted p < 0.05: {len(significant)} of "
+              f"{sum(1 for r in design.pairwise if not r['alias_of'])}"
+              + (": " + "; ".join(f"{markdown_text(r['label'])} {markdown_text(r['arm_a'])} vs "
+                                  f"{markdown_text(r['arm_b'])} (p = {fmt(r['p_holm'], 3)}, "
+                                  f"r_rb = {fmt(r['r_rb'], 2)})" for r in significant)
+                 if significant else "") + ".", ""]
+    return lines
 
 
 def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: int) -> list[str]:
@@ -354,7 +385,8 @@ def _tables_section(tables: dict[str, tuple[Path, int]], base: Path) -> list[str
     for table, (table_path, count) in tables.items():
         if table == "data_dictionary":
             continue
-        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {TABLE_PURPOSE[table]} ({count} rows)")
+        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {table_purpose(table)} "
+                     f"({count} rows)")
     if "data_dictionary" in tables:
         dd = tables["data_dictionary"][0]
         lines.append(f"* [{dd.name}]({_rel(dd, base)}) and [data_dictionary.md]"

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -269,6 +269,9 @@ class StudyStats:
     wilcoxon: list[dict] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     counts: dict = field(default_factory=dict)
+    design: Any = None
+    """A study whose arms are not EF and NF: its `lfdtui.analysis.designs.DesignStats`
+    (Kruskal-Wallis and pairwise Mann-Whitney over the arms); None otherwise."""
 
     def mwu_p(self, column: str) -> float:
         for row in self.mann_whitney:
@@ -322,10 +325,19 @@ def _holm_distinct(rows: list[dict]) -> None:
 
 
 def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
-            zero_method: str = "wilcox") -> StudyStats:
+            zero_method: str = "wilcox", conditions: Sequence[str] = CONDITIONS,
+            labels: dict[str, str] | None = None) -> StudyStats:
     """Descriptives, normality, Mann-Whitney U per metric, Wilcoxon per condition and kind
     (zero differences by `zero_method`); Holm-adjusted p-values within each family of
-    distinct tests (aliases, `alias_target`, take their metric's)."""
+    distinct tests (aliases, `alias_target`, take their metric's).
+
+    `conditions` are the study's arms in study order (`labels`: name -> label); a study
+    whose arms are other than EF and NF gets, instead of the EF vs NF Mann-Whitney tests,
+    `StudyStats.design`: Kruskal-Wallis and pairwise Mann-Whitney U over the arms that have
+    participants (`lfdtui.analysis.designs.between_arms`)."""
+    conditions = tuple(conditions)
+    if conditions != CONDITIONS:
+        return _analyse_arms(participants, specs, zero_method, conditions, labels or {})
     result = StudyStats()
     counts = {c: sum(1 for p in participants if p.get("condition") == c) for c in CONDITIONS}
     result.counts = counts
@@ -370,22 +382,72 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
         if not counts[condition]:
             continue
         group = [p for p in participants if p.get("condition") == condition]
-        for kind in KINDS:
-            initial = _values(group, f"{kind}_initial_accuracy")
-            final = _values(group, f"{kind}_final_accuracy")
-            paired = [(i, f) for i, f in zip(initial, final) if len(clean([i])) and len(clean([f]))]
-            di = describe([i for i, _ in paired])
-            df = describe([f for _, f in paired])
-            w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
-            result.wilcoxon.append({
-                "condition": condition, "metric": f"{kind}_accuracy",
-                "label": f"{condition_label(condition)} {kind.capitalize()} Pred.",
-                "n_pairs": w["n"], "n_nonzero": w["n_nonzero"],
-                "mean_initial": di["mean"], "sd_initial": di["sd"], "median_initial": di["median"],
-                "mean_final": df["mean"], "sd_final": df["sd"], "median_final": df["median"],
-                "W": w["W"], "W_plus": w["W_plus"], "W_minus": w["W_minus"], "z": w["z"],
-                "p": w["p"], "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
-                "zero_method": zero_method, "note": w["note"]})
+        result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition),
+                                          zero_method)
     for family in (result.mann_whitney, result.wilcoxon):
         _holm_distinct(family)
     return result
+
+
+def _analyse_arms(participants: Sequence[dict], specs: Sequence[MetricSpec], zero_method: str,
+                  arms: tuple[str, ...], labels: dict[str, str]) -> StudyStats:
+    """`analyse` for a study whose arms `arms` are not EF and NF: descriptives and normality
+    per arm (and pooled), Wilcoxon initial vs final per arm, and the between-arm design."""
+    from lfdtui.analysis.designs import between_arms
+
+    result = StudyStats()
+    counts = {a: sum(1 for p in participants if p.get("condition") == a) for a in arms}
+    result.counts = counts
+    present = tuple(a for a in arms if counts[a])
+    shown = ", ".join(f"{condition_label(a, labels)} n={counts[a]}" for a in arms)
+    if not participants:
+        result.notes.append("no participants to analyse")
+    elif len(present) < 2:
+        result.notes.append(f"only one condition ({shown}) in these sessions: descriptive "
+                            "statistics only, no between-condition test")
+    elif min(counts.values()) < MIN_GROUP:
+        result.notes.append(f"too few participants for some between-condition tests ({shown}; "
+                            f"each needs {MIN_GROUP}): those tests give a note")
+    for spec in specs:
+        for condition in arms + ("all",):
+            values = _values(participants, spec.column, None if condition == "all" else condition)
+            if condition != "all" and not counts[condition]:
+                continue
+            result.descriptives.append({"metric": spec.column, "label": spec.label,
+                                        "group": spec.group, "condition": condition,
+                                        **describe(values)})
+            if condition == "all" and len(present) < 2:
+                continue
+            result.normality.append({"metric": spec.column, "label": spec.label,
+                                     "condition": condition, **shapiro_wilk(values)})
+    for condition in present:
+        group = [p for p in participants if p.get("condition") == condition]
+        result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition, labels),
+                                          zero_method)
+    _holm_distinct(result.wilcoxon)
+    if len(present) >= 2:
+        result.design = between_arms(participants, specs, arms=present, arm_column="condition")
+    return result
+
+
+def _wilcoxon_rows(group: Sequence[dict], condition: str, label: str,
+                   zero_method: str) -> list[dict]:
+    """Wilcoxon initial vs final accuracy of each prediction kind of one condition's `group`."""
+    rows = []
+    for kind in KINDS:
+        initial = _values(group, f"{kind}_initial_accuracy")
+        final = _values(group, f"{kind}_final_accuracy")
+        paired = [(i, f) for i, f in zip(initial, final) if len(clean([i])) and len(clean([f]))]
+        di = describe([i for i, _ in paired])
+        df = describe([f for _, f in paired])
+        w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
+        rows.append({
+            "condition": condition, "metric": f"{kind}_accuracy",
+            "label": f"{label} {kind.capitalize()} Pred.",
+            "n_pairs": w["n"], "n_nonzero": w["n_nonzero"],
+            "mean_initial": di["mean"], "sd_initial": di["sd"], "median_initial": di["median"],
+            "mean_final": df["mean"], "sd_final": df["sd"], "median_final": df["median"],
+            "W": w["W"], "W_plus": w["W_plus"], "W_minus": w["W_minus"], "z": w["z"],
+            "p": w["p"], "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
+            "zero_method": zero_method, "note": w["note"]})
+    return rows

@@ -98,6 +98,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         metric_specs,
         select_sessions,
         simulated_time_labels,
+        study_arms,
     )
     from lfdtui.study.log import trust_notes
 
@@ -131,14 +132,16 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         if selection.simulated:
             specs = simulated_time_labels(specs)
         participants = [i.summary.metrics for i in selection.included]
-        results = stats.analyse(participants, specs, zero_method=zero_method)
+        arms = study_arms(selection.included)   # EF and NF, or the study file's conditions
+        results = stats.analyse(participants, specs, zero_method=zero_method,
+                                conditions=tuple(arms), labels=arms)
 
         try:
             report_path, tables, drawn = _write_outputs(
                 out, selection, results, specs, events, drawer if figures else None,
                 compare_paper, include_incomplete, len(paths),
                 meanwhile=lambda: _print_summary(console, selection, results, len(paths),
-                                                 workers, read_seconds))
+                                                 workers, read_seconds, arms))
         except OSError as exc:  # a full or read-only disk, a file where a folder should be
             raise LfdError(f"cannot write the analysis ({exc.strerror or exc}); the logs are "
                            "unchanged", where=str(exc.filename or out),
@@ -186,14 +189,19 @@ def _threshold(selection) -> float | None:
     return values.pop() if len(values) == 1 else None
 
 
-def _print_summary(console: Console, selection, results, n_files: int, workers: int, seconds: float) -> None:
+def _print_summary(console: Console, selection, results, n_files: int, workers: int,
+                   seconds: float, arms: dict[str, str] | None = None) -> None:
     from lfdtui.analysis.report import fmt, fmt_p, outcome_summary
 
     counts = results.counts
+    per_arm = (f"EF {counts.get(Condition.EF, 0)}, NF {counts.get(Condition.NF, 0)}"
+               if results.design is None and not (arms and tuple(arms) != CONDITIONS) else
+               ", ".join(f"{rich_text(condition_label(a, arms))} {counts.get(a, 0)}"
+                         for a in (arms or counts)))
     console.print(f"[bold]{n_files}[/] log file(s) read in {seconds:.1f} s"
                   + (f" ({workers} processes)" if workers > 1 else "")
-                  + f": [bold]{len(selection.included)}[/] analysed (EF {counts.get(Condition.EF, 0)}, "
-                  f"NF {counts.get(Condition.NF, 0)}), {len(selection.excluded)} left out, "
+                  + f": [bold]{len(selection.included)}[/] analysed ({per_arm}), "
+                  f"{len(selection.excluded)} left out, "
                   f"{len(selection.declined)} declined consent", highlight=False)
     if selection.excluded:
         table = Table(title="Left out", box=box.SIMPLE_HEAD, title_justify="left")
@@ -221,7 +229,9 @@ def _print_summary(console: Console, selection, results, n_files: int, workers: 
         console.print(table)
     if not selection.included:
         return
-    if all(r["p"] != r["p"] for r in results.mann_whitney):  # no between-condition test ran
+    if results.design is not None:                           # the study's own arms
+        _print_design(console, results.design, arms or {})
+    elif all(r["p"] != r["p"] for r in results.mann_whitney):  # no between-condition test ran
         _print_descriptives(console, results)
     else:
         _print_mann_whitney(console, results)
@@ -267,6 +277,32 @@ def _print_mann_whitney(console: Console, results) -> None:
         cells[4] = f"[bold]{cells[4]}[/]" if significant else cells[4]
         table.add_row(*cells)
     console.print(table)
+
+
+def _print_design(console: Console, design, labels: dict[str, str]) -> None:
+    """The Kruskal-Wallis test of each distinct metric over the study's arms, and how many
+    pairs of arms differ after Holm (the full tables: design_omnibus.csv, design_pairwise.csv)."""
+    from lfdtui.analysis.report import fmt, fmt_p
+
+    names = ", ".join(rich_text(condition_label(a, labels)) for a in design.arms)
+    table = Table(title=f"{len(design.arms)} arms ({names}): Kruskal-Wallis H, two-sided "
+                        "(ε² = H/(n-1)); pairs by Mann-Whitney U, Holm per metric",
+                  box=box.SIMPLE_HEAD, title_justify="left", pad_edge=False)
+    table.add_column("metric", min_width=16, ratio=1)
+    for col in ("H", "df", "p", "ε²", "pairs p<.05"):
+        table.add_column(col, justify="right", no_wrap=True)
+    for r in design.omnibus:
+        if r["alias_of"]:
+            continue
+        pairs = [p for p in design.pairwise if p["metric"] == r["metric"]]
+        hits = sum(1 for p in pairs if p["p_holm"] < 0.05)
+        p_text = fmt_p(r["p"], r["stars"]) if not r["note"] else _short_note(r["note"])
+        table.add_row(rich_text(r["label"]), _short(r["statistic"]), str(r["df"]),
+                      f"[bold]{p_text}[/]" if r["stars"] not in ("", "ns") else p_text,
+                      fmt(r["effect_size"], 3), f"{hits}/{len(pairs)}")
+    console.print(table)
+    console.print("Full tables (medians per arm, U, Z, r_rb, Holm): design_omnibus.csv, "
+                  "design_pairwise.csv (and report.md).", style="dim", highlight=False)
 
 
 def _print_descriptives(console: Console, results) -> None:
