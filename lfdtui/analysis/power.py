@@ -1,13 +1,17 @@
 """Simulation-based power: fresh simulated studies per group size, the tests `analyze` runs.
 
-A *study* is `n` EF and `n` NF simulated participants, each with its own seed and its own
-population draw. Study `i` at group size `n` is seeded ``SeedSequence([seed, n, i])``, and
+A *study* is `n` EF and `n` NF simulated participants (a study file with its own conditions:
+`n` in each of its k arms), each with its own seed and its own population draw. Study `i`
+at group size `n` is seeded ``SeedSequence([seed, n, i])``, and
 participant `j` of it by the `j`-th child of that sequence, so every study is the same bits
 whichever worker runs it, in whatever order (and under every teacher: common random numbers).
 
 Per study the participants' metrics are summarised exactly as `analyze` does
 (`summarise_log`), and `lfdtui.analysis.stats.analyse` runs every Mann-Whitney U (EF vs NF,
-each metric) and Wilcoxon signed-rank test (initial vs final accuracy, each condition). A
+each metric) and Wilcoxon signed-rank test (initial vs final accuracy, each condition); with
+the study's own arms, the Kruskal-Wallis test over the arms (``kruskal_wallis``, contrast
+`OMNIBUS`) and the Mann-Whitney U of every pair of arms (contrast ``a_vs_b``) instead of EF vs
+NF, each a contrast with its own power table. A
 study's result (its per-participant summaries and p-values) is one JSON file, written when the
 study finishes: an interrupted run resumes from the files it has.
 
@@ -53,32 +57,45 @@ class StudyTask:
     index: int
     seed: int
     logs_dir: str | None = None  # --keep-logs: write real session logs here
-    explainer: str = DEFAULT_EXPLAINER  # lfdtui.explain.registry
+    explainer: str | None = DEFAULT_EXPLAINER  # lfdtui.explain.registry; None: each arm's own
 
     @property
     def arm(self) -> str:
         """The run's name for this teacher and explainer (`arm_name`)."""
         return arm_name(self.teacher, self.explainer)
 
+    @property
+    def conditions(self) -> tuple[str, ...]:
+        """The study's conditions, each given `n` participants."""
+        return tuple(self.config.condition_names)
 
-def arm_name(teacher: str, explainer: str) -> str:
-    """``adaptive`` for a teacher shown the paper's explainer, ``adaptive+sham`` for another
-    explainer: the teacher column of the outputs and the folder of the results."""
-    return teacher if explainer == DEFAULT_EXPLAINER else f"{teacher}+{explainer}"
+    @property
+    def sessions(self) -> int:
+        """How many sessions the study simulates: `n` per condition."""
+        return self.n * len(self.conditions)
 
 
-def participant_seeds(seed: int, n: int, index: int) -> list[int]:
-    """The 2n session seeds of study `index` at group size `n` (63-bit, loggable)."""
+def arm_name(teacher: str, explainer: str | None) -> str:
+    """``adaptive`` for a teacher shown the paper's explainer (or each arm's own, None),
+    ``adaptive+sham`` for another explainer: the teacher column of the outputs and the folder
+    of the results."""
+    return teacher if explainer in (DEFAULT_EXPLAINER, None) else f"{teacher}+{explainer}"
+
+
+def participant_seeds(seed: int, n: int, index: int, arms: int = 2) -> list[int]:
+    """The `arms` * n session seeds of study `index` at group size `n` (63-bit, loggable);
+    with 2 arms the 2n of every run before studies had more."""
     from lfdtui.sim.batch import session_seeds
 
-    return session_seeds([seed, n, index], 2 * n)
+    return session_seeds([seed, n, index], arms * n)
 
 
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
-    """(participant id, condition, seed) of every participant: the first n EF, then n NF."""
-    seeds = participant_seeds(task.seed, task.n, task.index)
-    ef, nf = CONDITIONS
-    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", ef if j < task.n else nf, s)
+    """(participant id, condition, seed) of every participant: the first n in the study's
+    first condition (EF), the next n in its second (NF), and so on."""
+    conditions = task.conditions
+    seeds = participant_seeds(task.seed, task.n, task.index, len(conditions))
+    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", conditions[j // task.n], s)
             for j, s in enumerate(seeds)]
 
 
@@ -109,18 +126,38 @@ def run_study(task: StudyTask) -> dict:
         items = items or survey_items_of(log.header)
         metrics = summarise_log(log, with_events=False).metrics
         kept = {k: v for k, v in metrics.items() if k not in KEPT_COLUMNS_EXCLUDED}
-        participants.append({**kept, "explainer": task.explainer})
+        shown = task.explainer or task.config.condition_spec(condition).explainer
+        participants.append({**kept, "explainer": shown})
     return {"version": RESULT_VERSION, "teacher": task.arm, "teacher_model": task.teacher,
             "explainer": task.explainer, "n": task.n, "study": task.index,
             "seed": task.seed, "participants": participants,
-            "tests": study_tests(participants, items)}
+            "tests": study_tests(participants, items, task.conditions)}
 
 
-def study_tests(participants: Sequence[dict], survey_items) -> list[dict]:
-    """Every test `analyze` runs on these participants: {test, metric, condition, p}."""
-    result = analyse(participants, metric_specs(survey_items) if survey_items else metric_specs())
+OMNIBUS = "omnibus"
+"""The contrast of a test over all of a study's arms (Kruskal-Wallis)."""
+
+
+def contrast_name(a: str, b: str) -> str:
+    """The contrast of a pair of arms: ``adaptive_vs_random`` (``ef_vs_nf``)."""
+    return f"{a}_vs_{b}"
+
+
+def study_tests(participants: Sequence[dict], survey_items,
+                conditions: Sequence[str] = CONDITIONS) -> list[dict]:
+    """Every test `analyze` runs on these participants: {test, metric, condition (the
+    contrast), p, direction}; the study's own `conditions` give the Kruskal-Wallis test over
+    them and the Mann-Whitney test of every pair (`lfdtui.analysis.designs.between_arms`)."""
+    result = analyse(participants, metric_specs(survey_items) if survey_items else metric_specs(),
+                     conditions=conditions)
     tests = [{"test": "mann_whitney", "metric": row["metric"], "condition": "ef_vs_nf",
               "p": row["p"], "direction": _sign(row.get("z"))} for row in result.mann_whitney]
+    if result.design is not None:
+        tests += [{"test": "kruskal_wallis", "metric": row["metric"], "condition": OMNIBUS,
+                   "p": row["p"], "direction": 0} for row in result.design.omnibus]
+        tests += [{"test": "mann_whitney", "metric": row["metric"],
+                   "condition": contrast_name(row["arm_a"], row["arm_b"]), "p": row["p"],
+                   "direction": _sign(row.get("z"))} for row in result.design.pairwise]
     tests += [{"test": "wilcoxon", "metric": row["metric"], "condition": row["condition"],
                "p": row["p"], "direction": _sign(row.get("z"))} for row in result.wilcoxon]
     return tests
@@ -241,7 +278,7 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     pooled: dict[tuple, list[int]] = {}
     alpha = 0.05
     for row in rows:
-        if row["teacher"] != teacher or row["test"] != "mann_whitney":
+        if row["teacher"] != teacher or row["test"] not in ("mann_whitney", "kruskal_wallis"):
             continue
         alpha = row["alpha"]
         counts = pooled.setdefault((row["test"], row["metric"], row["condition"]), [0, 0, 0])
@@ -268,6 +305,8 @@ def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
     cells: dict[tuple[str, int], list[tuple[float, bool]]] = {}
     for result in results:
         people = result["participants"]
+        if not {p["condition"] for p in people} <= set(CONDITIONS):   # the study's own arms
+            continue
         means = [np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS]
         p = next((t["p"] for t in result["tests"] if t["test"] == "mann_whitney"
                   and t["metric"] == EFFECT_METRIC), None)
@@ -309,6 +348,7 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
 
     teachers = sorted({r["teacher"] for r in rows}, key=lambda t: (t == "null", t))
     sizes = sorted({r["n_per_group"] for r in rows})
+    test, contrast = curve_test(rows)
     dodge = 0.012 * (sizes[-1] - sizes[0] if len(sizes) > 1 else 1)
     with matplotlib.rc_context(RC):
         fig = Figure(figsize=(5.2 * len(teachers), 4.8), layout="constrained")
@@ -317,7 +357,8 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
             top = 0.0
             for k, metric in enumerate(HEADLINE):
                 mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
-                               and r["test"] == "mann_whitney"), key=lambda r: r["n_per_group"])
+                               and r["test"] == test and r["condition"] == contrast),
+                              key=lambda r: r["n_per_group"])
                 if not mine:
                     continue
                 x = [r["n_per_group"] + (k - len(HEADLINE) / 2) * dodge for r in mine]
@@ -334,9 +375,12 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
             ax.set_ylabel(f"false-positive rate (p < {alpha:g})" if null else f"power (p < {alpha:g})")
             counts = sorted({r["studies"] for r in rows if r["teacher"] == teacher}) or [0]
             studies = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
-            ax.set_title(f"{teacher}: {'EF = NF by construction' if null else 'EF vs NF'}, "
-                         f"{studies} simulated studies per n\nMann-Whitney U, 95% Wilson intervals",
-                         fontsize=9)
+            compared = contrast_label(contrast)
+            same = "EF = NF" if contrast == "ef_vs_nf" else "arms alike"
+            ax.set_title(f"{teacher}: {same + ' by construction' if null else compared}, "
+                         f"{studies} simulated studies per n\n"
+                         f"{'Mann-Whitney U' if test == 'mann_whitney' else TEST_NAMES[test]}, "
+                         "95% Wilson intervals", fontsize=9)
             ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
         stem.parent.mkdir(parents=True, exist_ok=True)
         return _save(fig, stem)
@@ -352,6 +396,41 @@ def write_power_csv(path: Path, rows: Sequence[dict]) -> Path:
         for row in rows:
             writer.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()})
     return path
+
+
+TEST_NAMES = {"mann_whitney": "Mann-Whitney", "kruskal_wallis": "Kruskal-Wallis",
+              "wilcoxon": "Wilcoxon"}
+
+
+def contrast_label(contrast: str) -> str:
+    """A contrast as tables name it: "EF vs NF", "all arms", "adaptive vs random"."""
+    if contrast == OMNIBUS:
+        return "all arms"
+    return CONDITION_NAMES.get(contrast, contrast.replace("_vs_", " vs "))
+
+
+def _power_by_n(rows: Sequence[dict], test: str, contrast: str, sizes: Sequence[int]) -> list[str]:
+    """The power table by n of one contrast's `test`: a row per headline metric."""
+    lines = ["| metric | " + " | ".join(f"n={n}" for n in sizes) + " |",
+             "|---|" + "---|" * len(sizes)]
+    for metric in HEADLINE:
+        cells = []
+        for n in sizes:
+            row = next((r for r in rows if r["metric"] == metric and r["test"] == test
+                        and r["condition"] == contrast and r["n_per_group"] == n), None)
+            cells.append(f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
+                         if row else "-")
+        lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def curve_test(rows: Sequence[dict]) -> tuple[str, str]:
+    """The (test, contrast) the power curves draw: EF vs NF by Mann-Whitney, or for a study
+    of its own arms the Kruskal-Wallis test over all of them."""
+    if any(r["condition"] == "ef_vs_nf" for r in rows) or not any(
+            r["condition"] == OMNIBUS for r in rows):
+        return "mann_whitney", "ef_vs_nf"
+    return "kruskal_wallis", OMNIBUS
 
 
 def _pct(value: float) -> str:
@@ -381,21 +460,19 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
                   "| test | metric | groups | n (power >= target) | n (Wilson low >= target) | "
                   "power at largest n |", "|---|---|---|---|---|---|"]
         for s in sorted(smallest_n(mine, target), key=lambda s: (s["test"], s["metric"], s["condition"])):
-            lines.append(f"| {s['test']} | {s['metric']} | {CONDITION_NAMES.get(s['condition'], s['condition'])} | "
+            lines.append(f"| {s['test']} | {s['metric']} | {contrast_label(s['condition'])} | "
                          f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
                          f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
                          f"{_pct(s['power_at_largest_n'])} |")
-        lines += ["", f"Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", "",
-                  "| metric | " + " | ".join(f"n={n}" for n in run["sizes"]) + " |",
-                  "|---|" + "---|" * len(run["sizes"])]
-        for metric in HEADLINE:
-            cells = []
-            for n in run["sizes"]:
-                row = next((r for r in mine if r["metric"] == metric and r["test"] == "mann_whitney"
-                            and r["n_per_group"] == n), None)
-                cells.append(f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
-                             if row else "-")
-            lines.append(f"| {metric} | " + " | ".join(cells) + " |")
+        contrasts = list(dict.fromkeys((r["test"], r["condition"]) for r in mine
+                                       if r["test"] != "wilcoxon"))
+        if contrasts in ([], [("mann_whitney", "ef_vs_nf")]):
+            lines += ["", f"Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", ""]
+            lines += _power_by_n(mine, "mann_whitney", "ef_vs_nf", run["sizes"])
+        for test, contrast in contrasts if contrasts != [("mann_whitney", "ef_vs_nf")] else []:
+            lines += ["", f"Power by n, {contrast_label(contrast)} ({TEST_NAMES[test]}, headline "
+                      "metrics; 95% Wilson interval):", ""]
+            lines += _power_by_n(mine, test, contrast, run["sizes"])
         lines.append("")
     if "null" in run["teachers"]:
         fp = false_positive_rows(rows)
@@ -405,7 +482,7 @@ def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
                   f"interval containing alpha = {alpha}.", "",
                   "| test | metric | groups | studies | rate | 95% CI | worst n |", "|---|---|---|---|---|---|---|"]
         for r in fp:
-            lines.append(f"| {r['test']} | {r['metric']} | {CONDITION_NAMES.get(r['condition'], r['condition'])} | "
+            lines.append(f"| {r['test']} | {r['metric']} | {contrast_label(r['condition'])} | "
                          f"{r['studies']} | {_pct(r['false_positive_rate'])} | "
                          f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}]"
                          f"{'' if r['contains_alpha'] else ' (excludes alpha)'} | {_pct(r['worst_n_rate'])} |")

@@ -23,6 +23,7 @@ from rich.progress import (
 from lfdtui.cli.common import check_jobs, explainer_name
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
+from lfdtui.study.vocab import CONDITIONS
 
 RUN_FILE = "power-run.json"
 RUN_KEYS = ("seed", "study_sha256", "population_sha256", "lfdtui")
@@ -56,11 +57,12 @@ def power(
     studies: int = typer.Option(500, "--studies", min=1, help="Fresh simulated studies per group size and teacher."),
     teacher: str = typer.Option("adaptive,null", "--teacher", help="Teacher model(s), comma-separated; "
                                 "null (EF = NF) measures the false-positive rate."),
-    explainer: str = typer.Option("adaptive", "--explainer", help="Explainer(s) EF participants "
-                                  "see, comma-separated: adaptive (the paper's), random (the robot's "
-                                  "trajectories from random starts), none (nothing) or sham (a "
-                                  "decoy robot's trajectories with the same counts: a control). The "
-                                  "null teacher ignores explanations and runs once, with adaptive."),
+    explainer: str | None = typer.Option(
+        None, "--explainer", help="Explainer(s) EF participants see, comma-separated: adaptive "
+        "(the paper's, the default), random (the robot's trajectories from random starts), none "
+        "(nothing) or sham (a decoy robot's trajectories with the same counts: a control). The "
+        "null teacher ignores explanations and runs once, with adaptive. A study file with its "
+        "own [conditions] names each arm's explainer instead (then this option is refused)."),
     population: Path | None = typer.Option(None, "--population", help="Population file (default: the shipped default)."),
     study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
     seed: int = typer.Option(1, "--seed", help="Seed of the whole run (same seed = same studies)."),
@@ -94,7 +96,9 @@ def power(
     from lfdtui.sim.teachers import teachers, uses_population
     from lfdtui.study.config import load_study
 
-    group_sizes, names, arms = _bounded_run(sizes, studies, teacher, explainer)
+    config = load_study(study)
+    group_sizes, names, arms = _bounded_run(sizes, studies, teacher, explainer,
+                                            config.condition_names)
     jobs = check_jobs(jobs)
     for option, value in (("--alpha", alpha), ("--target", target)):
         if not math.isfinite(value):  # click's range lets NaN through
@@ -103,11 +107,13 @@ def power(
         if name not in teachers() or not uses_population(name):
             raise LfdError(f"unknown or unsuitable teacher {name!r}", where="--teacher",
                            hint="one of ironing, adaptive, null")
-    config, people = load_study(study), load_population(population)
+    people = load_population(population)
     run = {"seed": seed, "study": config.name, "study_sha256": config.sha256,
            "population": people.name, "population_sha256": people.sha256,
            "lfdtui": lfdtui.__version__, "teachers": [P.arm_name(*a) for a in arms],
            "sizes": group_sizes,
+           **({"conditions": list(config.condition_names)}
+              if config.condition_names != CONDITIONS else {}),
            "studies": studies, "alpha": alpha, "target": target}
     if report_only and not (out / RUN_FILE).exists():
         raise LfdError("no power run in this folder", where=str(out),
@@ -126,17 +132,19 @@ def power(
         console.print(f"resuming: {len(results)} of {len(tasks)} studies already finished in "
                       f"{rich_text(out)}", highlight=False)
     with open_executor(jobs or default_jobs(), scheduler) as executor:
-        console.print(f"running {len(todo)} studies ({sum(2 * t.n for t in todo)} sessions) on "
+        console.print(f"running {len(todo)} studies ({sum(t.sessions for t in todo)} sessions) on "
                       f"{executor.where}", highlight=False)
         _run(executor, todo, out, results, console)
     _write_outputs(out, results, run, console)
 
 
-def _bounded_run(sizes: str, studies: int, teacher: str,
-                 explainer: str) -> tuple[list[int], list[str], list[tuple[str, str]]]:
+def _bounded_run(sizes: str, studies: int, teacher: str, explainer: str | None,
+                 conditions: tuple[str, ...] = CONDITIONS,
+                 ) -> tuple[list[int], list[str], list[tuple[str, str | None]]]:
     """The group sizes, teacher names (each once) and (teacher, explainer) arms asked for, if
     the run is within `MAX_GROUP_SIZE`, `MAX_STUDIES` and `MAX_SESSIONS`; LfdError naming the
-    option otherwise."""
+    option otherwise. A study with its own `conditions` runs each teacher once, every arm
+    with its own explainer (None)."""
     from lfdtui.analysis import power as P
 
     try:
@@ -152,8 +160,17 @@ def _bounded_run(sizes: str, studies: int, teacher: str,
     names = list(dict.fromkeys(t.strip() for t in teacher.split(",") if t.strip()))
     if not names:
         raise LfdError("no teacher given", where="--teacher", hint="e.g. adaptive,null")
-    arms = _arms(names, explainer)
-    sessions = studies * 2 * sum(group_sizes) * len(arms)
+    if tuple(conditions) != CONDITIONS:
+        if explainer is not None:
+            raise LfdError("the study's conditions name their own explainers",
+                           where="--explainer", hint="leave --explainer out, or give a study "
+                           "of EF and NF (e.g. the default study)")
+        arms: list[tuple[str, str | None]] = [(t, None) for t in names]
+    else:
+        from lfdtui.explain.registry import DEFAULT_EXPLAINER
+
+        arms = list(_arms(names, explainer or DEFAULT_EXPLAINER))
+    sessions = studies * len(conditions) * sum(group_sizes) * len(arms)
     if sessions > MAX_SESSIONS:
         raise LfdError(f"the run would simulate {sessions} sessions; at most {MAX_SESSIONS}",
                        where="--studies",
@@ -165,8 +182,6 @@ def _arms(teachers: list[str], explainers: str) -> list[tuple[str, str]]:
     """(teacher, explainer) pairs to simulate, each once; the null teacher only with the
     default explainer (it ignores what it is shown: another explainer gives it the same
     inputs)."""
-    from lfdtui.explain.registry import DEFAULT_EXPLAINER
-
     shown = [explainer_name(e.strip()) for e in explainers.split(",") if e.strip()]
     if not shown:
         raise LfdError("no explainer given", where="--explainer", hint="e.g. adaptive,sham")
@@ -219,7 +234,7 @@ def _finished(out: Path, tasks: list) -> tuple[list[dict], list]:
 def _run(executor, todo: list, out: Path, results: list[dict], console: Console) -> None:
     from lfdtui.analysis import power as P
 
-    total = sum(2 * t.n for t in todo)
+    total = sum(t.sessions for t in todo)
     started = time.perf_counter()
     columns = (TextColumn("[bold]power"), BarColumn(), MofNCompleteColumn(),
                TextColumn("sessions  {task.fields[rate]} sessions/s"), TimeElapsedColumn(),
@@ -230,7 +245,7 @@ def _run(executor, todo: list, out: Path, results: list[dict], console: Console)
         for _, result in executor.run(P.run_study, todo):
             P.write_result(out, result)
             results.append(result)
-            done += 2 * result["n"]
+            done += len(result["participants"])
             rate = done / max(time.perf_counter() - started, 1e-9)
             progress.update(bar, completed=done, rate=f"{rate:.2f}")
 
@@ -247,17 +262,21 @@ def _write_outputs(out: Path, results: list[dict], run: dict, console: Console) 
     md.write_text(P.power_markdown(rows, run, figure, P.effect_rows(chosen, run["alpha"])) + "\n",
                   encoding="utf-8")
     headline = [s for s in P.smallest_n(rows, run["target"])
-                if s["test"] == "mann_whitney" and s["metric"] == "n_demonstrations"
+                if s["test"] != "wilcoxon" and s["metric"] == "n_demonstrations"
                 and s["teacher"] != "null"]
     for s in headline:
-        console.print(f"{s['teacher']}: number of demonstrations reaches power {run['target']} at "
-                      f"n = {s['n_for_target'] or 'more than ' + str(s['largest_n'])} per group",
+        contrast = "" if s["condition"] == "ef_vs_nf" else f" ({P.contrast_label(s['condition'])})"
+        console.print(f"{s['teacher']}{contrast}: number of demonstrations reaches power "
+                      f"{run['target']} at n = "
+                      f"{s['n_for_target'] or 'more than ' + str(s['largest_n'])} per group",
                       highlight=False)
     fp = P.false_positive_rows(rows) if "null" in run["teachers"] else []
+    tests = ("EF-vs-NF tests" if tuple(run.get("conditions", CONDITIONS)) == CONDITIONS
+             else "between-arm tests")
     if fp:
         worst = max(fp, key=lambda r: r["false_positive_rate"])
         console.print(f"null: false-positive rate {min(r['false_positive_rate'] for r in fp):.1%}-"
-                      f"{worst['false_positive_rate']:.1%} over {len(fp)} EF-vs-NF tests "
+                      f"{worst['false_positive_rate']:.1%} over {len(fp)} {tests} "
                       f"(alpha {run['alpha']})", highlight=False)
     files = [csv_path, md, *figure]
     console.print(f"wrote {', '.join(rich_text(f) for f in files)}", highlight=False)
