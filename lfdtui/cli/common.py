@@ -18,7 +18,7 @@ import typer
 
 from lfdtui.errors import LfdError
 from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
-from lfdtui.study.vocab import assignment_choices, one_of
+from lfdtui.study.vocab import AssignmentMode, assignment_choices, one_of
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
 """Where `lfdtui serve` answers a personal and a general link (`lfdtui links` makes them)."""
@@ -57,8 +57,8 @@ def assignment_mode(condition: str | None, config) -> str:
         return config.condition
     choices = assignment_choices(config.condition_names)
     if condition not in choices:
-        raise LfdError(f"unknown condition {condition!r} in study {config.name!r}",
-                       where="--condition", hint=f"use {one_of(choices)}")
+        raise LfdError(f"unknown condition {condition!r}", where="--condition",
+                       hint=f"use {one_of(choices)}")
     return condition
 
 
@@ -162,12 +162,14 @@ SessionsAndLinksOption = Annotated[Path | None, typer.Option(
 StudyOption = Annotated[Path | None, typer.Option(
     "--study", help="Study file (default: the packaged default study).")]
 """``--study``: the study file."""
-CONDITION_METAVAR = "<NAME|auto>"
+CONDITION_METAVAR = choice_metavar(AssignmentMode)
+"""``<ef|nf|auto>``: the default study's choices (a study file's own conditions replace ef
+and nf, as the option's help says)."""
 ConditionOption = Annotated[str | None, typer.Option(
     "--condition", metavar=CONDITION_METAVAR,
-    help="One of the study's conditions (ef or nf in the default study), or auto (balanced by "
-         "the sessions folder's ledger); default: the study file's [study] condition (auto in "
-         "the default study).")]
+    help="ef, nf, or auto (balanced by the sessions folder's ledger); a study file with its "
+         "own [conditions.NAME] takes their names instead of ef and nf; default: the study "
+         "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
 """``--ascii``: draw with plain ASCII characters."""

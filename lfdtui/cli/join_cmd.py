@@ -72,6 +72,7 @@ def join(
     from lfdtui.study.config import load_study
 
     config = load_study(study)
+    mode = assignment_mode(condition, config)   # one of the study's conditions, or auto
     try:
         check_statement_filled(config, study, pilot)
     except LfdError:
@@ -86,7 +87,7 @@ def join(
     try:
         if participant is None:
             participant, entry = _ask_for_code(folder), "link"
-        enter(config, folder, participant, assignment_mode(condition, config), entry,
+        enter(config, folder, participant, mode, entry,
               _parameters(params))
     except Refused:
         _tell(REFUSED)

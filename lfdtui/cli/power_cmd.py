@@ -182,6 +182,8 @@ def _arms(teachers: list[str], explainers: str) -> list[tuple[str, str]]:
     """(teacher, explainer) pairs to simulate, each once; the null teacher only with the
     default explainer (it ignores what it is shown: another explainer gives it the same
     inputs)."""
+    from lfdtui.explain.registry import DEFAULT_EXPLAINER
+
     shown = [explainer_name(e.strip()) for e in explainers.split(",") if e.strip()]
     if not shown:
         raise LfdError("no explainer given", where="--explainer", hint="e.g. adaptive,sham")

@@ -44,6 +44,7 @@ def run(
     from lfdtui.study.session import existing_session_problem
 
     config = load_study(study)
+    mode = assignment_mode(condition, config)   # one of the study's conditions, or auto
     check_statement_filled(config, study, pilot)
     folder = sessions_folder(sessions)
     if participant is not None:
@@ -58,6 +59,6 @@ def run(
         exit_with_server()
     from lfdtui.tui.app import run_new, wants_ascii
 
-    run_new(config, folder, participant, assignment_mode(condition, config), seed,
+    run_new(config, folder, participant, mode, seed,
             ascii_only or wants_ascii(),   # a kiosk tab of `lfdtui serve --open`: entry kiosk
             header_extra={"entry": "kiosk"} if served() else None)

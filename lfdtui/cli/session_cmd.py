@@ -320,8 +320,9 @@ def simulate(
     teacher: str = typer.Option("basic", "--teacher", help="The simulated teacher model: basic, "
                                 "ironing, adaptive or null (see the README)."),
     condition: str = typer.Option(AUTO, "--condition", metavar=CONDITION_METAVAR,
-                                  help="One of the study's conditions (ef or nf in the default "
-                                       "study), or auto (balanced by the ledger)."),
+                                  help="ef, nf, or auto (balanced by the ledger); a study file "
+                                       "with its own [conditions.NAME] takes their names instead "
+                                       "of ef and nf."),
     seed: int = typer.Option(0, "--seed", help="Seed of the whole run; the sessions' seeds are "
                              "spawned from it (different seeds share no participant)."),
     explainer: str | None = typer.Option(

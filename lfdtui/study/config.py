@@ -46,7 +46,8 @@ from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
 from lfdtui.study.vocab import (ASSIGNMENT_RULES, AUTO, DEFAULT_BLOCK_SIZE, MAX_CONDITIONS,
                                 MIN_CONDITIONS, POOLED, LEGACY_ASSIGNMENT_RULE, NAME_PATTERN,
-                                ExplainWhen, PerformanceDefinition, default_block_size)
+                                ExplainWhen, PerformanceDefinition, assignment_choices,
+                                default_block_size)
 from lfdtui.textfile import read_text_file
 
 DEFAULT_SOURCE = "<default>"
@@ -84,7 +85,22 @@ CONDITION_KEYS = ("label", "explainer", "explain", "ethics_approval")
 """The keys of a ``[conditions.NAME]`` table."""
 CONDITION_REQUIRED = CONDITION_KEYS[:3]
 """The keys every ``[conditions.NAME]`` table sets (``ethics_approval``: only a sham arm)."""
+CONDITION_KEY_MEANINGS = {
+    "label": "How tables, figures and reports name the condition: one line, at most 24 "
+             "printable characters, each condition its own.",
+    "explainer": "Which trajectories its explanations show (`lfdtui.explain.registry`): the "
+                 "paper's adaptive sample, the robot's own from random start cells, none, or "
+                 "a decoy robot's (sham: a deception, only with ethics_approval).",
+    "explain": "When it explains: after every set's performance (the paper's EF), once at the "
+               "end after the final predictions (the paper's NF), or never.",
+    "ethics_approval": "Only with a simulation-only explainer (sham), and then required: the "
+                       "approval of showing participants another robot's trajectories, e.g. "
+                       "the board and protocol number; one line, at most 200 characters.",
+}
+"""What each key of a ``[conditions.NAME]`` table means (the reference page's words)."""
 MAX_LABEL_LENGTH = 24
+MAX_APPROVAL_LENGTH = 200
+"""The longest condition label and ethics approval, in characters."""
 
 SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
 SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
@@ -436,7 +452,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
         raise StudyError(f"study name {name!r} cannot be used in file names", where=v.at("study.name"),
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
     conditions = _conditions(v)
-    condition = v.choice("study.condition", (AUTO, *condition_names(conditions)))
+    condition = v.choice("study.condition", assignment_choices(condition_names(conditions)))
     animation = v.choice("study.animation", ANIMATIONS)
     display = {"show_target_hint": v.boolean("study.show_target_hint"),
                "show_chance": v.boolean("study.show_chance")}
@@ -535,8 +551,10 @@ def _ethics_approval(v: "_Validator", key: str, simulation_only: bool) -> str | 
         raise v.fail(f"{key}.ethics_approval", f"the {explainer!r} explainer needs no ethics "
                      "approval of its own", hint="remove the key")
     approval = v.string(f"{key}.ethics_approval")
-    if terminal_control(approval) is not None or "\n" in approval or len(approval) > 200:
-        raise v.fail(f"{key}.ethics_approval", "is one line of at most 200 printable characters")
+    if (terminal_control(approval) is not None or "\n" in approval
+            or len(approval) > MAX_APPROVAL_LENGTH):
+        raise v.fail(f"{key}.ethics_approval",
+                     f"is one line of at most {MAX_APPROVAL_LENGTH} printable characters")
     return approval
 
 
