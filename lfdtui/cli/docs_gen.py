@@ -363,6 +363,7 @@ def study_page() -> str:
         if key.name == "learner.settings":
             lines[-1] = (f"| `learner.settings` | {_cell(_default_text(key.default))} | a table "
                          f"of the learner's settings (below) | {_cell(_settings_comment(_study_text()))} |")
+    lines += conditions_section()
     lines += ["", "## Learner settings", "",
               "| learner | settings it accepts |", "| --- | --- |"]
     lines += [f"| `{name}` | {', '.join(f'`{s}`' for s in names) or 'none'} |"
@@ -437,6 +438,35 @@ def population_page() -> str:
         lines.append(f"| `{name}` | [{low:g}, {high:g}] | {_cell(population.parameters[name].describe())} "
                      f"| {_cell(meaning)} |")
     return "\n".join(lines) + "\n"
+
+
+def conditions_section() -> list[str]:
+    """The ``[conditions.NAME]`` tables: not in the default study's text (whose EF and NF they
+    would replace), so documented from `lfdtui.study.config` here."""
+    from lfdtui.explain.registry import EXPLAINER_NAMES
+    from lfdtui.study.config import (CONDITION_KEY_MEANINGS, CONDITION_KEYS, CONDITION_REQUIRED,
+                                     MAX_APPROVAL_LENGTH, MAX_LABEL_LENGTH)
+    from lfdtui.study.vocab import AUTO, MAX_CONDITIONS, MIN_CONDITIONS, POOLED, ExplainWhen
+
+    allowed = {"label": f"a string, not empty, one line, at most {MAX_LABEL_LENGTH} characters",
+               "explainer": "one of " + ", ".join(f'`"{n}"`' for n in EXPLAINER_NAMES),
+               "explain": "one of " + ", ".join(f'`"{w.value}"`' for w in ExplainWhen),
+               "ethics_approval": "a string, not empty, one line, at most "
+                                  f"{MAX_APPROVAL_LENGTH} characters"}
+    lines = ["", "## `[conditions.NAME]`", "",
+             f"The study's conditions (arms, assigned between participants): {MIN_CONDITIONS} "
+             f"to {MAX_CONDITIONS} tables, in the order reports list them and ties in "
+             "balancing are broken. NAME is what logs, the ledger and `--condition` call the "
+             f"condition (the name rule of participant ids; not `{AUTO}` or `{POOLED}`). A "
+             "study without them has the paper's EF (`adaptive`, `every_set`) and NF "
+             "(`adaptive`, `end`); a study that defines any replaces both. `study.block_size` "
+             "must then be a multiple of their number (left out: the smallest multiple that "
+             "is at least 4).", "",
+             "| key | required | allowed | meaning |", "| --- | --- | --- | --- |"]
+    lines += [f"| `{key}` | {'yes' if key in CONDITION_REQUIRED else 'with sham only'} | "
+              f"{_cell(allowed[key])} | {_cell(CONDITION_KEY_MEANINGS[key])} |"
+              for key in CONDITION_KEYS]
+    return lines
 
 
 PAGES = {"cli.md": cli_page, "study-file.md": study_page,
