@@ -201,3 +201,23 @@ def test_each_arm_explains_with_its_own_explainer_and_timing():
     first = [sets[0]["explanations"] for sets in learned]
     assert len(first[0]) == len(first[1]) == 5 and first[2] == []
     assert [t["start"] for t in first[0]] != [t["start"] for t in first[1]]
+
+
+def test_the_ledger_names_its_conditions_and_refuses_another_studys(tmp_path):
+    import json
+
+    names = ("adaptive", "random", "none")
+    Ledger(tmp_path / "paper").assign("P01", "auto")
+    paper = json.loads((tmp_path / "paper" / "assignments.json").read_text())
+    assert "conditions" not in paper                  # an EF/NF ledger as before
+    with pytest.raises(LfdError, match="balances the conditions ef or nf, not the study's"):
+        Ledger(tmp_path / "paper").assign("P02", "auto", block_size=6, conditions=names)
+    arms = Ledger(tmp_path / "arms")
+    arms.assign("P01", "random", conditions=names)
+    data = json.loads(arms.path.read_text())
+    assert data["conditions"] == list(names)
+    assert Ledger(tmp_path / "arms").records()[0]["condition"] == "random"
+    data["records"][0]["condition"] = "ef"            # hand-edited into another study's arm
+    arms.path.write_text(json.dumps(data))
+    with pytest.raises(LfdError, match="record 0: 'condition' is 'ef', not adaptive or random"):
+        Ledger(tmp_path / "arms").records()

@@ -71,8 +71,15 @@ from lfdtui.study.ids import check_participant_id
 from lfdtui.study.log import format_utc, utc_now
 from lfdtui.study.oslock import flock_nb, probe_exclusive
 from lfdtui.study.safefile import MAX_LEDGER_BYTES, StrictJsonError, loads_strict, read_regular
-from lfdtui.study.vocab import (ASSIGNMENT_RULES, AUTO, CONDITIONS, DEFAULT_BLOCK_SIZE,
-                                NAME_PATTERN, assignment_choices, one_of)
+from lfdtui.study.vocab import (
+    ASSIGNMENT_RULES,
+    AUTO,
+    CONDITIONS,
+    DEFAULT_BLOCK_SIZE,
+    NAME_PATTERN,
+    assignment_choices,
+    one_of,
+)
 from lfdtui.textfile import write_all
 
 LEDGER_NAME = "assignments.json"
@@ -94,6 +101,10 @@ class Ledger:
         self.keyed: str | None = None
         """After a read: the key id the ledger is authenticated under (verified when
         ``$LFDTUI_LOG_KEY`` is set), or None for a ledger without ``"auth"``."""
+        self.conditions: tuple[str, ...] = CONDITIONS
+        """After a read: the conditions the ledger balances (its ``"conditions"``: those of
+        its study; absent, as in every ledger of an EF/NF study: ef and nf). Every record's
+        condition is one of them."""
 
     # -- public API
 
@@ -112,6 +123,12 @@ class Ledger:
                            hint="use " + one_of(assignment_choices(conditions)))
         with self._locked():
             loaded = self._load()
+            if loaded and self.conditions != tuple(conditions):
+                raise LfdError(f"this sessions folder's ledger balances the conditions "
+                               f"{one_of(self.conditions)}, not the study's "
+                               f"{one_of(conditions)}", where=str(self.path),
+                               hint="give each study a sessions folder of its own")
+            self.conditions = tuple(conditions)
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
@@ -301,12 +318,26 @@ class Ledger:
         records = data.get("records")
         if not isinstance(records, list):
             raise self._corrupt('"records" is not a list')
+        self.conditions = self._declared(data.get("conditions", list(CONDITIONS)))
         for index, record in enumerate(records):
             problem = _record_problem(record)
+            if problem is None and record["condition"] not in self.conditions:
+                problem = (f"'condition' is {record['condition']!r}, not "
+                           f"{' or '.join(self.conditions)}")
+                who = record.get("participant")
+                problem += f" (participant {who!r})" if isinstance(who, str) else ""
             if problem:
                 raise self._corrupt(f"record {index}: {problem}")
         self._authenticate(data)
         return records
+
+    def _declared(self, conditions: object) -> tuple[str, ...]:
+        """The ledger's ``"conditions"``, checked: 2 to 6 distinct condition names."""
+        if (not isinstance(conditions, list) or not 2 <= len(conditions) <= 6
+                or len(set(map(str, conditions))) != len(conditions)
+                or not all(isinstance(c, str) and NAME_PATTERN.fullmatch(c) for c in conditions)):
+            raise self._corrupt('"conditions" is not a list of 2 to 6 condition names')
+        return tuple(conditions)
 
     def _authenticate(self, data: dict) -> None:
         """Check ``"auth"`` under ``$LFDTUI_LOG_KEY`` (unchecked without a key); set `keyed`."""
@@ -333,6 +364,9 @@ class Ledger:
 
     def _save(self, records: list[dict]) -> None:
         payload = {"format": LEDGER_FORMAT, "version": LEDGER_VERSION, "records": records}
+        if self.conditions != CONDITIONS:   # a study of its own conditions
+            payload = {"format": LEDGER_FORMAT, "version": LEDGER_VERSION,
+                       "conditions": list(self.conditions), "records": records}
         key = _key()
         if key is None and self.keyed is not None:
             raise LfdError(f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
