@@ -100,6 +100,8 @@ def test_the_design_tables_are_documented_reported_and_drawn_per_arm(analysed):
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "## 3 arms: Kruskal-Wallis and pairwise Mann-Whitney U" in report
     assert "## EF vs NF" not in report
+    assert "analysed: **9** participants (Adaptive 3, Random 3, None 3)" in report
+    assert "| Random | 3 |" in report                  # the teaching outcome, by arm
     assert "(tables/design_pairwise.csv)" in report
     svg = (out / "figures" / "arms_prediction_accuracy.svg").read_text(encoding="utf-8")
     for colour in arm_colours(ARMS).values():

@@ -153,3 +153,33 @@ def design_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         marks.draw(ax)
         fig.suptitle(heading, fontsize=9.5, y=1 - 0.1 / figsize[1], va="top")
         return _save(fig, stem, mark)
+
+
+DESIGN_FIGURES = {"fig6_performance_metrics": "arms_performance_metrics",
+                  "fig7_prediction_accuracy": "arms_prediction_accuracy",
+                  "fig8_certainty_time": "arms_certainty_time"}
+"""A study whose arms are not EF and NF: the file stem of each of Figs. 6-8's counterparts
+by arm (Figs. 5 and 9 compare EF with NF only)."""
+
+
+def write_design_figures(folder: Path, selection, stats, specs: Sequence[MetricSpec],
+                         jobs: int = 1) -> list[tuple[str, str, list[Path]]]:
+    """Figs. 6-8 by arm (`design_figure`: one colour per arm, the Kruskal-Wallis p above each
+    panel) of a study whose arms are not EF and NF (`stats.design`, an `analysis.stats`
+    StudyStats); (name, caption, [png, svg]) per figure."""
+    from lfdtui.analysis.figures import FIGURES, _draw_all, metric_panels, simulated_mark
+
+    folder.mkdir(parents=True, exist_ok=True)
+    participants = [i.summary.metrics for i in selection.included]
+    mark = simulated_mark(selection)
+    tested = {row["metric"] for row in stats.design.omnibus}
+    drawings, named = [], []
+    for name, (panel_specs, title) in metric_panels(specs).items():
+        chosen = [s for s in panel_specs if s.column in tested]
+        drawings.append((design_figure, (participants, chosen, stats.design, title,
+                                         folder / DESIGN_FIGURES[name]),
+                         {"arm_column": "condition", "mark": mark}))
+        caption = dict(FIGURES)[name].replace("by condition", "by arm")
+        named.append((DESIGN_FIGURES[name], caption + (" (simulated data)" if mark else "")))
+    return [(stem, caption, files)
+            for (stem, caption), files in zip(named, _draw_all(drawings, jobs), strict=True)]

@@ -61,6 +61,10 @@ def _serve(connection: Connection, callers_end: Connection) -> None:
 
 def _write_figures(folder: Path, selection: Selection, stats: StudyStats,
                    specs: Sequence[MetricSpec], threshold: float | None, jobs: int) -> Drawn:
+    if stats.design is not None:   # a study whose arms are not EF and NF
+        from lfdtui.analysis.design_figures import write_design_figures
+
+        return write_design_figures(folder, selection, stats, specs, jobs=jobs)
     from lfdtui.analysis.figures import write_figures
 
     return write_figures(folder, selection, stats, specs, threshold, jobs=jobs)

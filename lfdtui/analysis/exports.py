@@ -413,46 +413,19 @@ def write_tables(folder: Path, selection: Selection, stats: StudyStats,
     for table, table_rows in rows.items():
         path = folder / TABLE_FILES[table]
         written[table] = (path, write_csv(path, table_rows, [c[0] for c in columns[table]]))
-    names = [t for t in TABLE_FILES if t in rows]
-    if stats.design is not None:   # a study whose arms are not EF and NF
-        from lfdtui.analysis.designs import design_columns, write_design_tables
-
-        design = design_columns(stats.design)
-        for name, table in write_design_tables(folder, stats.design).items():
-            written[DESIGN_PREFIX + name] = table
-            columns[DESIGN_PREFIX + name] = design[name]
-            names.append(DESIGN_PREFIX + name)
-    written["data_dictionary"] = write_data_dictionary(folder, columns, names)
+    written["data_dictionary"] = write_data_dictionary(folder, columns, [t for t in TABLE_FILES if t in rows])
     return written
 
 
-DESIGN_PREFIX = "design_"
-"""`write_tables`' name of a design table (`lfdtui.analysis.designs.DESIGN_TABLE_FILES`)."""
-
-
-def table_file(table: str) -> str:
-    """The file name of `table`: `TABLE_FILES`, or a design table's (``design_omnibus``)."""
-    if table.startswith(DESIGN_PREFIX) and table not in TABLE_FILES:
-        from lfdtui.analysis.designs import DESIGN_TABLE_FILES
-
-        return DESIGN_TABLE_FILES[table.removeprefix(DESIGN_PREFIX)]
-    return TABLE_FILES[table]
-
-
-def table_purpose(table: str) -> str:
-    """What `table` holds: `TABLE_PURPOSE`, or a design table's."""
-    if table.startswith(DESIGN_PREFIX) and table not in TABLE_PURPOSE:
-        from lfdtui.analysis.designs import DESIGN_TABLE_PURPOSE
-
-        return DESIGN_TABLE_PURPOSE[table.removeprefix(DESIGN_PREFIX)]
-    return TABLE_PURPOSE[table]
-
-
 def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, str, str]]],
-                          tables: Sequence[str]) -> tuple[Path, int]:
+                          tables: Sequence[str], files: dict[str, str] | None = None,
+                          purposes: dict[str, str] | None = None) -> tuple[Path, int]:
     """data_dictionary.csv (table, file, column, type, unit, description) and a Markdown twin
-    whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break)."""
-    entries = [{"table": t, "file": table_file(t), "column": name, "type": kind, "unit": unit,
+    whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break);
+    `files` and `purposes` name tables beyond `TABLE_FILES` (e.g. the design tables)."""
+    files = {**TABLE_FILES, **(files or {})}
+    purposes = {**TABLE_PURPOSE, **(purposes or {})}
+    entries = [{"table": t, "file": files[t], "column": name, "type": kind, "unit": unit,
                 "description": text}
                for t in tables for name, kind, unit, text in columns[t]]
     path = folder / "data_dictionary.csv"
@@ -461,8 +434,8 @@ def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, 
              "Every column of every table written by `lfdtui analyze`. A missing value is an empty "
              "field; booleans are TRUE/FALSE; times in seconds; performance in percent.", ""]
     for t in tables:
-        purpose = table_purpose(t)
-        lines += [f"## {table_file(t)}", "", purpose[0].upper() + purpose[1:] + ".", "",
+        purpose = purposes[t]
+        lines += [f"## {files[t]}", "", purpose[0].upper() + purpose[1:] + ".", "",
                   "| column | type | unit | description |", "| --- | --- | --- | --- |"]
         lines += [f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | {markdown_text(d)} |"
                   for n, k, u, d in columns[t]]

@@ -562,6 +562,24 @@ def _draw_all(drawings: list[tuple], jobs: int) -> list[list[Path]]:
         return list(pool.map(_draw, drawings))
 
 
+def metric_panels(specs: Sequence[MetricSpec]) -> dict[str, tuple[list[MetricSpec], str]]:
+    """Figs. 6-8: figure name -> (its metrics of `specs`, its title)."""
+    group = {g: [s for s in specs if s.group == g]
+             for g in ("performance", "accuracy", "certainty", "time")}
+    time_specs = [s for s in group["time"]
+                  if s.column.endswith(("initial_time_s", "final_time_s"))]
+    return {"fig6_performance_metrics": (group["performance"], "Performance metrics (H1, H2)"),
+            "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
+            "fig8_certainty_time": (group["certainty"] + time_specs,
+                                    "Prediction certainty (H4) and time")}
+
+
+def simulated_mark(selection: Selection) -> str:
+    """The corner mark of a figure of simulated participants ("" for human data)."""
+    return (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
+            "participants simulated; times simulated" if selection.simulated else "")
+
+
 def write_figures(folder: Path, selection: Selection, stats: StudyStats,
                   specs: Sequence[MetricSpec], threshold: float | None = None,
                   jobs: int = 1) -> list[tuple[str, str, list[Path]]]:
@@ -569,17 +587,10 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     (name, caption, [png, svg]) per figure, in the order of `FIGURES`."""
     folder.mkdir(parents=True, exist_ok=True)
     participants = [i.summary.metrics for i in selection.included]
-    group = {g: [s for s in specs if s.group == g] for g in
-             ("performance", "accuracy", "certainty", "time", "perception")}
-    time_specs = [s for s in group["time"] if s.column.endswith(("initial_time_s", "final_time_s"))]
-    survey_specs = [s for s in group["perception"] if s.column != "perception_mean"]
-    mark = (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
-            "participants simulated; times simulated" if selection.simulated else "")
+    survey_specs = [s for s in specs if s.group == "perception" and s.column != "perception_mean"]
+    mark = simulated_mark(selection)
     captions = {k: v + (" (simulated data)" if mark else "") for k, v in FIGURES}
-    panels = {"fig6_performance_metrics": (group["performance"], "Performance metrics (H1, H2)"),
-              "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
-              "fig8_certainty_time": (group["certainty"] + time_specs,
-                                      "Prediction certainty (H4) and time")}
+    panels = metric_panels(specs)
     drawings = {"fig5_performance": (performance_figure,
                                      (selection, folder / "fig5_performance", threshold, mark), {}),
                 "fig9_survey": (survey_figure, (participants, survey_specs, stats,
@@ -587,35 +598,7 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     for name, (panel_specs, title) in panels.items():
         drawings[name] = (distribution_figure, (participants, panel_specs, stats, title, folder / name),
                           {"mark": mark})
-    if stats.design is not None:
-        return _design_figures(folder, participants, stats, panels, mark, jobs)
     names = [name for name, _ in FIGURES]
     return [(name, captions[name], files)
             for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs))]
 
-
-DESIGN_FIGURES = {"fig6_performance_metrics": "arms_performance_metrics",
-                  "fig7_prediction_accuracy": "arms_prediction_accuracy",
-                  "fig8_certainty_time": "arms_certainty_time"}
-"""A study whose arms are not EF and NF: the file stem of each of Figs. 6-8's counterparts
-by arm (Figs. 5 and 9 compare EF with NF only)."""
-
-
-def _design_figures(folder: Path, participants: Sequence[dict], stats: StudyStats,
-                    panels: dict, mark: str, jobs: int) -> list[tuple[str, str, list[Path]]]:
-    """Figs. 6-8 by arm (`lfdtui.analysis.design_figures.design_figure`: one colour per arm,
-    the Kruskal-Wallis p above each panel) of a study whose arms are not EF and NF."""
-    from lfdtui.analysis.design_figures import design_figure
-
-    drawings, out = [], []
-    for name, stem in DESIGN_FIGURES.items():
-        panel_specs, title = panels[name]
-        specs = [s for s in panel_specs
-                 if any(row["metric"] == s.column for row in stats.design.omnibus)]
-        drawings.append((design_figure, (participants, specs, stats.design, title,
-                                         folder / stem), {"arm_column": "condition",
-                                                          "mark": mark}))
-        caption = dict(FIGURES)[name].replace("by condition", "by arm")
-        out.append((stem, caption + (" (simulated data)" if mark else "")))
-    return [(stem, caption, files)
-            for (stem, caption), files in zip(out, _draw_all(drawings, jobs))]

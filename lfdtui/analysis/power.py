@@ -34,7 +34,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from lfdtui.analysis.metrics import metric_specs, summarise_log, survey_items_of
-from lfdtui.analysis.stats import analyse
+from lfdtui.analysis.arms import analyse_study
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS, condition_label
@@ -148,8 +148,9 @@ def study_tests(participants: Sequence[dict], survey_items,
     """Every test `analyze` runs on these participants: {test, metric, condition (the
     contrast), p, direction}; the study's own `conditions` give the Kruskal-Wallis test over
     them and the Mann-Whitney test of every pair (`lfdtui.analysis.designs.between_arms`)."""
-    result = analyse(participants, metric_specs(survey_items) if survey_items else metric_specs(),
-                     conditions=conditions)
+    result = analyse_study(participants,
+                           metric_specs(survey_items) if survey_items else metric_specs(),
+                           conditions=conditions)
     tests = [{"test": "mann_whitney", "metric": row["metric"], "condition": "ef_vs_nf",
               "p": row["p"], "direction": _sign(row.get("z"))} for row in result.mann_whitney]
     if result.design is not None:

@@ -10,8 +10,9 @@ from pathlib import Path
 from typing import Sequence
 
 from lfdtui import __version__
-from lfdtui.analysis.exports import DESIGN_PREFIX, TABLE_FILES, table_file, table_purpose
-from lfdtui.analysis.metrics import Selection, ever_reached_100
+from lfdtui.analysis.arms import DESIGN_FILES, DESIGN_PREFIX, DESIGN_PURPOSE
+from lfdtui.analysis.exports import TABLE_FILES, TABLE_PURPOSE
+from lfdtui.analysis.metrics import Selection, ever_reached_100, study_arms
 from lfdtui.analysis.stats import StudyStats, describe
 from lfdtui.safetext import markdown_text
 from lfdtui.study.vocab import CONDITIONS, PerformanceDefinition, condition_label
@@ -80,13 +81,14 @@ def outcome_summary(selection: Selection) -> list[dict]:
     100% after some set (the whole history), stopped at max sets, continued voluntarily;
     median sets and demonstrations to the threshold."""
     rows = []
-    for condition in CONDITIONS:
+    arms = study_arms(selection.included)   # EF and NF, or the study file's own conditions
+    for condition in arms:
         people = [i.summary.metrics for i in selection.included if i.condition == condition]
         if not people:
             continue
         reached = [p for p in people if p["reached_threshold"]]
         rows.append({
-            "condition": condition_label(condition), "n": len(people),
+            "condition": condition_label(condition, arms), "n": len(people),
             "reached_threshold": len(reached),
             "reached_100": sum(1 for p in people if p["reached_100"]),
             "ever_reached_100": sum(1 for p in people if ever_reached_100(p)),
@@ -239,7 +241,7 @@ def _design_section(stats: StudyStats, tables, base: Path) -> list[str]:
     """The between-arm tests of a study whose arms are not EF and NF: Kruskal-Wallis per
     metric (with each arm's median [IQR]), then the pairwise Mann-Whitney tests' CSV."""
     design = stats.design
-    links = "; ".join(f"[{table_file(t)}]({_rel(tables[t][0], base)})"
+    links = "; ".join(f"[{DESIGN_FILES[t]}]({_rel(tables[t][0], base)})"
                       for t in (DESIGN_PREFIX + "omnibus", DESIGN_PREFIX + "pairwise") if t in tables)
     lines = [f"## {len(design.arms)} arms: Kruskal-Wallis and pairwise Mann-Whitney U", "",
              f"Arms: {', '.join(markdown_text(a) for a in design.arms)}. Kruskal-Wallis H per "
@@ -281,7 +283,8 @@ def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: i
 def _sessions_section(selection: Selection, stats: StudyStats, tables, base: Path) -> list[str]:
     """Who was analysed, left out (and why) or declined, and the notes."""
     counts = stats.counts
-    per_condition = ", ".join(f"{condition_label(c)} {counts.get(c, 0)}" for c in CONDITIONS)
+    arms = study_arms(selection.included)
+    per_condition = ", ".join(f"{condition_label(c, arms)} {counts.get(c, 0)}" for c in arms)
     lines = ["## Sessions", "",
              f"* analysed: **{len(selection.included)}** participants ({per_condition})",
              f"* left out: **{len(selection.excluded)}** (invalid, incomplete, aborted, "
@@ -385,7 +388,7 @@ def _tables_section(tables: dict[str, tuple[Path, int]], base: Path) -> list[str
     for table, (table_path, count) in tables.items():
         if table == "data_dictionary":
             continue
-        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {table_purpose(table)} "
+        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {({**TABLE_PURPOSE, **DESIGN_PURPOSE})[table]} "
                      f"({count} rows)")
     if "data_dictionary" in tables:
         dd = tables["data_dictionary"][0]

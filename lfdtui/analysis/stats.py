@@ -271,7 +271,7 @@ class StudyStats:
     counts: dict = field(default_factory=dict)
     design: Any = None
     """A study whose arms are not EF and NF: its `lfdtui.analysis.designs.DesignStats`
-    (Kruskal-Wallis and pairwise Mann-Whitney over the arms); None otherwise."""
+    (Kruskal-Wallis and pairwise Mann-Whitney over the arms, `analysis.arms`); else None."""
 
     def mwu_p(self, column: str) -> float:
         for row in self.mann_whitney:
@@ -332,9 +332,8 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
     distinct tests (aliases, `alias_target`, take their metric's).
 
     `conditions` are the study's arms in study order (`labels`: name -> label); a study
-    whose arms are other than EF and NF gets, instead of the EF vs NF Mann-Whitney tests,
-    `StudyStats.design`: Kruskal-Wallis and pairwise Mann-Whitney U over the arms that have
-    participants (`lfdtui.analysis.designs.between_arms`)."""
+    whose arms are other than EF and NF gets no EF vs NF Mann-Whitney tests: its between-arm
+    tests are `lfdtui.analysis.arms.analyse_study`'s (`StudyStats.design`)."""
     conditions = tuple(conditions)
     if conditions != CONDITIONS:
         return _analyse_arms(participants, specs, zero_method, conditions, labels or {})
@@ -392,9 +391,7 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
 def _analyse_arms(participants: Sequence[dict], specs: Sequence[MetricSpec], zero_method: str,
                   arms: tuple[str, ...], labels: dict[str, str]) -> StudyStats:
     """`analyse` for a study whose arms `arms` are not EF and NF: descriptives and normality
-    per arm (and pooled), Wilcoxon initial vs final per arm, and the between-arm design."""
-    from lfdtui.analysis.designs import between_arms
-
+    per arm (and pooled), and Wilcoxon initial vs final per arm."""
     result = StudyStats()
     counts = {a: sum(1 for p in participants if p.get("condition") == a) for a in arms}
     result.counts = counts
@@ -425,8 +422,6 @@ def _analyse_arms(participants: Sequence[dict], specs: Sequence[MetricSpec], zer
         result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition, labels),
                                           zero_method)
     _holm_distinct(result.wilcoxon)
-    if len(present) >= 2:
-        result.design = between_arms(participants, specs, arms=present, arm_column="condition")
     return result
 
 

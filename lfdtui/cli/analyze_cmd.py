@@ -87,6 +87,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
     Example: lfdtui analyze pilot/ --out pilot-analysis
     """
     from lfdtui.analysis import stats
+    from lfdtui.analysis.arms import analyse_study
     from lfdtui.analysis.drawing import FigureDrawer
     from lfdtui.analysis.metrics import (
         INVALID,
@@ -133,7 +134,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
             specs = simulated_time_labels(specs)
         participants = [i.summary.metrics for i in selection.included]
         arms = study_arms(selection.included)   # EF and NF, or the study file's conditions
-        results = stats.analyse(participants, specs, zero_method=zero_method,
+        results = analyse_study(participants, specs, zero_method=zero_method,
                                 conditions=tuple(arms), labels=arms)
 
         try:
@@ -164,12 +165,12 @@ def _write_outputs(out: Path, selection, results, specs, events: bool, drawer,
                    meanwhile: Callable[[], None]):
     """Write the tables, figures (by `drawer`; None: none) and report into `out`, and call
     `meanwhile` while the figures are drawn; (report path, tables, figures drawn)."""
-    from lfdtui.analysis import exports, report
+    from lfdtui.analysis import arms, exports, report
 
     out.mkdir(parents=True, exist_ok=True)
     drawing = (drawer.draw(out / "figures", selection, results, specs, _threshold(selection))
                if drawer is not None and selection.included else list)
-    tables = exports.write_tables(out / "tables", selection, results, with_events=events)
+    tables = arms.write_tables(out / "tables", selection, results, with_events=events)
     paper_rows = None
     if compare_paper:
         from lfdtui.analysis.paper import comparison_rows

@@ -444,8 +444,13 @@ def conditions_section() -> list[str]:
     """The ``[conditions.NAME]`` tables: not in the default study's text (whose EF and NF they
     would replace), so documented from `lfdtui.study.config` here."""
     from lfdtui.explain.registry import EXPLAINER_NAMES
-    from lfdtui.study.config import (CONDITION_KEY_MEANINGS, CONDITION_KEYS, CONDITION_REQUIRED,
-                                     MAX_APPROVAL_LENGTH, MAX_LABEL_LENGTH)
+    from lfdtui.study.config import (
+        CONDITION_KEY_MEANINGS,
+        CONDITION_KEYS,
+        CONDITION_REQUIRED,
+        MAX_APPROVAL_LENGTH,
+        MAX_LABEL_LENGTH,
+    )
     from lfdtui.study.vocab import AUTO, MAX_CONDITIONS, MIN_CONDITIONS, POOLED, ExplainWhen
 
     allowed = {"label": f"a string, not empty, one line, at most {MAX_LABEL_LENGTH} characters",

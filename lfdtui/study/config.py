@@ -495,7 +495,7 @@ def _assignment(v: "_Validator", arms: int, size_given: bool) -> tuple[str, int]
     return rule, size
 
 
-def _conditions(v: "_Validator") -> tuple[ConditionSpec, ...]:
+def _conditions(v: _Validator) -> tuple[ConditionSpec, ...]:
     """``[conditions.NAME]`` tables: 2-6 arms, each with a label, an explainer and when it
     explains; a simulation-only explainer (sham) only with the arm's ``ethics_approval``. A
     study without them has the paper's EF and NF (`DEFAULT_CONDITIONS`)."""
@@ -534,7 +534,7 @@ def _conditions(v: "_Validator") -> tuple[ConditionSpec, ...]:
     return tuple(out)
 
 
-def _ethics_approval(v: "_Validator", key: str, simulation_only: bool) -> str | None:
+def _ethics_approval(v: _Validator, key: str, simulation_only: bool) -> str | None:
     """A condition's ``ethics_approval``: required (a one-line reference, e.g. the board and
     protocol number) when its explainer is simulation-only, since it shows people another
     robot's trajectories (a deception); refused otherwise (it would approve nothing)."""
@@ -558,7 +558,7 @@ def _ethics_approval(v: "_Validator", key: str, simulation_only: bool) -> str | 
     return approval
 
 
-def _label(v: "_Validator", key: str, seen: set[str]) -> str:
+def _label(v: _Validator, key: str, seen: set[str]) -> str:
     """A condition's display label: a short one-line text no other condition has."""
     label = v.string(key)
     if len(label) > MAX_LABEL_LENGTH or terminal_control(label) is not None or "\n" in label:
