@@ -37,10 +37,11 @@ import functools
 import math
 import multiprocessing
 import sys
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -49,18 +50,19 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties, findfont, get_font
-from matplotlib.patches import Patch
 from matplotlib.ft2font import LoadFlags
+from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator, MultipleLocator
+from matplotlib.typing import RcKeyType
 
 from lfdtui.analysis.metrics import MetricSpec, Selection
 from lfdtui.analysis.stats import StudyStats, clean, stars
 from lfdtui.safetext import plain
 from lfdtui.study.vocab import CONDITIONS, Condition
 
-COLOURS = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
-NAMES = {c: c.label for c in Condition}
-RC = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
+COLOURS: dict[str, str] = {Condition.EF: "#1f77b4", Condition.NF: "#ff7f0e"}
+NAMES: dict[str, str] = {c: c.label for c in Condition}
+RC: dict[RcKeyType, Any] = {"svg.hashsalt": "lfdtui", "svg.fonttype": "none", "font.size": 9,
       "axes.titley": 1.0,   # a fixed title position: automatic placement measures every tick label again
       "text.hinting": "no_hinting"}   # a third less time per PNG text; no visible change at 150 dpi
 PNG_COMPRESSION = 3
@@ -97,10 +99,11 @@ def prepare() -> None:
     _text_width("0", 9)
 
 
-def _inches(fig: Figure, left: float, bottom: float, width: float, height: float) -> list[float]:
+def _inches(fig: Figure, left: float, bottom: float, width: float,
+            height: float) -> tuple[float, float, float, float]:
     """An axes rectangle given in inches from the figure's bottom-left corner, as fractions."""
     fig_width, fig_height = fig.get_size_inches()
-    return [left / fig_width, bottom / fig_height, width / fig_width, height / fig_height]
+    return (left / fig_width, bottom / fig_height, width / fig_width, height / fig_height)
 
 
 @functools.cache
@@ -194,7 +197,7 @@ def _spread_ends(ends: list[tuple[float, float, bool]], side: int, dodge: float,
     groups: dict[tuple[float, float], list[bool]] = {}
     for x, y, reached in ends:
         groups.setdefault((x, round(y, 6)), []).append(reached)
-    out = []
+    out: list[tuple[float, float, bool]] = []
     for (x, y), flags in groups.items():
         step = min(1.6 * dodge, max(0.46 * gap - dodge, 0.0) / max(len(flags) - 1, 1))
         out.extend((x + side * (dodge + k * step), y, reached)
@@ -238,31 +241,31 @@ def performance_figure(selection: Selection, stem: Path, threshold: float | None
         box = [left, bottom, 7.5 - left - 0.2, 4.5 - bottom - top]
         ax = fig.add_axes(_inches(fig, *box))
         _axis_label_coords(ax, box, tick_labels)
-        all_x = sorted({s["demonstrations"] for i in selection.included for s in i.summary.sets})
+        all_x = sorted({s["demonstrations"] for i in selection.included for s in i.usable_summary.sets})
         dodge = 0.012 * (max(all_x) if all_x else 1)
         gap = min(np.diff(all_x)) if len(all_x) > 1 else 5.0
-        for side, condition in zip((-1, 1), CONDITIONS):
-            people = [i.summary for i in selection.included if i.condition == condition]
+        for side, condition in zip((-1, 1), CONDITIONS, strict=True):
+            people = [i.usable_summary for i in selection.included if i.condition == condition]
             colour = COLOURS[condition]
             by_x: dict[int, list[float]] = {}
             ends, lines = [], []
             for summary in people:
                 xs = [s["demonstrations"] for s in summary.sets]
                 ys = [s["performance"] for s in summary.sets]
-                for x, y in zip(xs, ys):
+                for x, y in zip(xs, ys, strict=True):
                     by_x.setdefault(x, []).append(y)
                 if not xs:
                     continue
-                lines.append(list(zip(xs, ys)))
+                lines.append(list(zip(xs, ys, strict=True)))
                 ends.append((xs[-1], ys[-1], bool(summary.metrics.get("reached_threshold"))))
             if lines:   # one collection and one line of markers per condition, not one per person
                 ax.add_collection(LineCollection(lines, colors=colour, alpha=0.55, linewidths=1.0))
-                ax.plot(*zip(*(point for line in lines for point in line)), linestyle="none",
+                ax.plot(*zip(*(point for line in lines for point in line), strict=True), linestyle="none",
                         color=colour, alpha=0.55, marker="o", markersize=2.5)
             for reached in (True, False):
                 spread = [(x, y) for x, y, r in _spread_ends(ends, side, dodge, gap) if r == reached]
                 if spread:
-                    ax.plot(*zip(*spread), linestyle="none", color=colour, marker="P" if reached else "X",
+                    ax.plot(*zip(*spread, strict=True), linestyle="none", color=colour, marker="P" if reached else "X",
                             markersize=6.5, markeredgecolor="black", markeredgewidth=0.5, zorder=4,
                             clip_on=False)
             _count_labels(ax, ends, side, dodge, gap, colour)
@@ -328,7 +331,7 @@ def _panel_boxes(titles: list[str], ncols: int, size: float, mark: bool) -> tupl
 
 TICK = 3.5 / 72
 """Inches of a tick mark (and of the pad between it and its label)."""
-GRID = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
+GRID: dict[str, Any] = {"colors": "#b0b0b0", "alpha": 0.3, "linewidths": 0.8, "zorder": 1.5}
 """The grid lines as matplotlib draws them with ``grid(alpha=0.3)`` (above boxes, below data)."""
 
 
@@ -357,13 +360,13 @@ class _Marks:
         ax.add_collection(LineCollection(self.frame, colors="black", linewidths=0.8, zorder=2.5),
                           autolim=False)
         if self.fliers:
-            ax.plot(*zip(*self.fliers), linestyle="none", marker="o", markerfacecolor="none",
+            ax.plot(*zip(*self.fliers, strict=True), linestyle="none", marker="o", markerfacecolor="none",
                     markeredgecolor="grey", markersize=5, zorder=2)
         if self.dots:
-            x, y, colours = zip(*self.dots)
+            x, y, colours = zip(*self.dots, strict=True)
             ax.scatter(x, y, s=9, c=colours, alpha=0.7, zorder=3, linewidths=0)
         if self.means:
-            ax.plot(*zip(*self.means), linestyle="none", marker="x", color="black", markersize=8,
+            ax.plot(*zip(*self.means, strict=True), linestyle="none", marker="x", color="black", markersize=8,
                     markeredgewidth=1.8, zorder=4)
 
 
@@ -393,18 +396,18 @@ def _box_panel(ax, box: list[float], spec: MetricSpec, groups: list, title: str,
         return y0 + (np.asarray(value, dtype=float) - lo) / (hi - lo) * height
 
     marks.frame.append([(x0, y0), (x0 + width, y0), (x0 + width, y0 + height), (x0, y0 + height), (x0, y0)])
-    for tick, label in zip(ticks, _tick_labels(ticks)):
+    for tick, label in zip(ticks, _tick_labels(ticks), strict=True):
         y = float(to_y(tick))
         marks.frame.append([(x0 - TICK, y), (x0, y)])
         marks.grid.append([(x0, y), (x0 + width, y)])
         ax.text(x0 - 2 * TICK, y, label, ha="right", va="center_baseline")
     if not groups:
         ax.text(x0 + width / 2, y0 + height / 2, "no data", ha="center", va="center")
-    for pos, (c, v), stats in zip(range(1, k + 1), groups, cbook.boxplot_stats([v for _, v in groups])):
+    for pos, (c, v), stats in zip(range(1, k + 1), groups, cbook.boxplot_stats([v for _, v in groups]), strict=False):
         x = float(to_x(pos))
         _box_plot(marks, x, 0.55 / 2 * width / k, stats, to_y, COLOURS[c])
         marks.dots += [(float(a), float(b), COLOURS[c])
-                       for a, b in zip(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v))]
+                       for a, b in zip(to_x(pos + rng.uniform(-0.12, 0.12, len(v))), to_y(v), strict=True)]
         marks.means.append((x, float(to_y(np.mean(v)))))
         marks.frame.append([(x, y0 - TICK), (x, y0)])
         ax.text(x, y0 - 2 * TICK, f"{NAMES[c]}\n(n={len(v)})", ha="center", va="top")
@@ -425,7 +428,7 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
         fig = Figure(figsize=figsize)
         ax = _inch_axes(fig, figsize)
         marks = _Marks()
-        for spec, box, panel_title in zip(specs, boxes, titles):
+        for spec, box, panel_title in zip(specs, boxes, titles, strict=True):
             groups = [(c, clean(p.get(spec.column) for p in participants if p.get("condition") == c))
                       for c in CONDITIONS]
             _box_panel(ax, box, spec, [(c, v) for c, v in groups if len(v)], panel_title, size, rng,
@@ -438,7 +441,7 @@ def distribution_figure(participants: Sequence[dict], specs: Sequence[MetricSpec
 
 def _inch_axes(fig: Figure, figsize: tuple[float, float]):
     """An axes over the whole figure, without axis, whose data units are inches."""
-    ax = fig.add_axes([0, 0, 1, 1])
+    ax = fig.add_axes((0, 0, 1, 1))
     ax.set_axis_off()
     ax.set_xlim(0, figsize[0])
     ax.set_ylim(0, figsize[1])
@@ -510,7 +513,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
     answers = [[clean(p.get(spec.column) for p in participants if p.get("condition") == c)
                 for c in CONDITIONS] for spec in specs]
     labels = [[f"{NAMES[c]} (n={len(v)})" + (f"  mean {np.mean(v):.2f}" if len(v) else "")
-               for c, v in zip(CONDITIONS, item)] for item in answers]
+               for c, v in zip(CONDITIONS, item, strict=True)] for item in answers]
     with matplotlib.rc_context(RC):
         figsize, boxes = _survey_boxes([t for item in labels for t in item] or [""], max(len(specs), 1),
                                        bool(mark))
@@ -518,7 +521,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         ax = _inch_axes(fig, figsize)
         frame: list = []
         bars: list = []
-        for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels)):
+        for k, (spec, box, item, item_labels) in enumerate(zip(specs, boxes, answers, labels, strict=True)):
             shares = np.array([[float(np.mean(v == level)) * 100 if len(v) else 0.0 for level in levels]
                                for v in item])                          # (condition, level) %
             title = f"{_shown(spec.label)}   {_p_text(stats.mwu_p(spec.column), notes.get(spec.column, ''))}"
@@ -528,7 +531,7 @@ def survey_figure(participants: Sequence[dict], specs: Sequence[MetricSpec], sta
         ax.add_collection(LineCollection(frame, colors="black", linewidths=0.8, zorder=2.5),
                           autolim=False)
         handles = [Patch(facecolor=colour, edgecolor="white", label=str(level))
-                   for level, colour in zip(levels, colours)]
+                   for level, colour in zip(levels, colours, strict=True)]
         fig.legend(handles=handles, loc="lower center", ncols=7, fontsize=7.5, title="answer",
                    bbox_to_anchor=(0.5, ((MARK_HEIGHT if mark else 0.0) + 0.05) / figsize[1]))
         fig.suptitle("Survey answers by condition (R: reverse scale, higher = more demanding)",
@@ -586,12 +589,12 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     """Draw every figure into `folder` (over `jobs` processes, see `_draw_all`); returns
     (name, caption, [png, svg]) per figure, in the order of `FIGURES`."""
     folder.mkdir(parents=True, exist_ok=True)
-    participants = [i.summary.metrics for i in selection.included]
+    participants = [i.usable_summary.metrics for i in selection.included]
     survey_specs = [s for s in specs if s.group == "perception" and s.column != "perception_mean"]
     mark = simulated_mark(selection)
     captions = {k: v + (" (simulated data)" if mark else "") for k, v in FIGURES}
     panels = metric_panels(specs)
-    drawings = {"fig5_performance": (performance_figure,
+    drawings: dict[str, tuple[Callable[..., list[Path]], tuple[Any, ...], dict[str, Any]]] = {"fig5_performance": (performance_figure,
                                      (selection, folder / "fig5_performance", threshold, mark), {}),
                 "fig9_survey": (survey_figure, (participants, survey_specs, stats,
                                                 folder / "fig9_survey", mark), {})}
@@ -600,5 +603,4 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
                           {"mark": mark})
     names = [name for name, _ in FIGURES]
     return [(name, captions[name], files)
-            for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs))]
-
+            for name, files in zip(names, _draw_all([drawings[n] for n in names], jobs), strict=True)]

@@ -70,19 +70,28 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.study.budget import BudgetTable
-from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
-from lfdtui.study.log import SessionLog
 from lfdtui.study.conditions import DEFAULT_CONDITIONS, condition_labels, conditions_of_record
+from lfdtui.study.config import PERFORMANCE_DEFINITIONS, BudgetRule
 from lfdtui.study.integrity import header_conditions
-from lfdtui.study.vocab import (LOGGED_PHASES, SCALE, SCALE_TEXT, AfterTaskChoice,
-                                EventType, PerformanceDefinition, SessionEnd, StepName)
+from lfdtui.study.log import SessionLog
+from lfdtui.study.vocab import (
+    LOGGED_PHASES,
+    SCALE,
+    SCALE_TEXT,
+    AfterTaskChoice,
+    EventType,
+    PerformanceDefinition,
+    SessionEnd,
+    StepName,
+)
 from lfdtui.world import GridWorld, parse_map
 
 NAN = float("nan")
@@ -319,7 +328,7 @@ class EventWalker:
         self.last_t = 0.0
         self.rule_cache: dict = {}
 
-    def walk(self, events: Iterable[dict]) -> "EventWalker":
+    def walk(self, events: Iterable[dict]) -> EventWalker:
         for event in events:
             kind = event["type"]
             t = float(event["t_mono"])
@@ -570,7 +579,7 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "early_teaching_efficiency": _div(early["performance"], early["demonstrations"]) if early else NAN,
         "early_teaching_efficiency_20": _div(early["performance"], EARLY_SETS * per_set) if early else NAN,
         "early_set_used": early["set"] if early else "",
-        "early_truncated": bool(early) and early["set"] < EARLY_SETS,
+        "early_truncated": early is not None and early["set"] < EARLY_SETS,
         "reached_threshold": reached is not None,
         "sets_to_threshold": reached["set"] if reached else "",
         "demos_to_threshold": reached["demonstrations"] if reached else "",
@@ -668,6 +677,13 @@ class LoadedSession:
     @property
     def usable(self) -> bool:
         return self.summary is not None
+
+    @property
+    def usable_summary(self) -> SessionSummary:
+        """The summary of a usable session (every one a `Selection` includes is)."""
+        if self.summary is None:
+            raise ValueError(f"{self.file} is not usable: {self.reason or self.status}")
+        return self.summary
 
 
 def study_arms(sessions: Sequence[LoadedSession]) -> dict[str, str]:
@@ -796,7 +812,7 @@ def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
     tasks = [(str(p), n, with_events, include_unverified, replay, allow_old)
-             for p, n in zip(paths, names)]
+             for p, n in zip(paths, names, strict=True)]
     if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -894,7 +910,8 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
     (a pilot) is analysed, and said to be simulated. A participant id that
     occurs in several usable logs is analysed once (complete first, then the earliest start);
     the others are excluded as duplicates."""
-    included, excluded, declined, notes = [], [], [], []
+    included, excluded, declined = [], [], []
+    notes: list[str] = []
     candidates = []
     for item in loaded:
         if item.status == DECLINED:

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import math
 import os
-from datetime import datetime, timezone
+from collections.abc import Sequence
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Sequence
 
 from lfdtui import __version__
 from lfdtui.analysis.arms import DESIGN_FILES, DESIGN_PREFIX, DESIGN_PURPOSE
@@ -83,7 +83,8 @@ def outcome_summary(selection: Selection) -> list[dict]:
     rows = []
     arms = study_arms(selection.included)   # EF and NF, or the study file's own conditions
     for condition in arms:
-        people = [i.summary.metrics for i in selection.included if i.condition == condition]
+        people = [i.summary.metrics for i in selection.included
+                  if i.summary is not None and i.condition == condition]
         if not people:
             continue
         reached = [p for p in people if p["reached_threshold"]]
@@ -178,7 +179,7 @@ TABLE2_NOTE = ("Note on the paper's Table II: its U_F values (148 and 152.5 with
                "those n (n(n+1)/2 = 91 and 55), so they cannot come from the paired test the "
                "text names and are not reproduced here.")
 
-PERFORMANCE_WORDS = {
+PERFORMANCE_WORDS: dict[str, str] = {
     PerformanceDefinition.T_U:
         "`t_u`, the share of start cells whose noise-free rollout ends in a goal the "
         "participant demonstrated (the paper's Sec. III)",
@@ -242,7 +243,8 @@ def _design_section(stats: StudyStats, tables, base: Path) -> list[str]:
     metric (with each arm's median [IQR]), then the pairwise Mann-Whitney tests' CSV."""
     design = stats.design
     links = "; ".join(f"[{DESIGN_FILES[t]}]({_rel(tables[t][0], base)})"
-                      for t in (DESIGN_PREFIX + "omnibus", DESIGN_PREFIX + "pairwise") if t in tables)
+                      for t in (DESIGN_PREFIX + "omnibus", DESIGN_PREFIX + "pairwise")
+                      if t in tables)
     lines = [f"## {len(design.arms)} arms: Kruskal-Wallis and pairwise Mann-Whitney U", "",
              f"Arms: {', '.join(markdown_text(a) for a in design.arms)}. Kruskal-Wallis H per "
              "metric (tie-corrected, chi-square p, effect size epsilon^2 = H / (n - 1)), Holm "
@@ -269,7 +271,7 @@ def _design_section(stats: StudyStats, tables, base: Path) -> list[str]:
 def _heading_section(selection: Selection, include_incomplete: bool, n_inputs: int) -> list[str]:
     """The title, what was read, and a warning when simulated data is analysed."""
     lines = ["# lfdtui analysis report", "",
-             f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
+             f"Generated {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')} by lfdtui "
              f"{__version__} from {n_inputs} session log file(s). Incomplete sessions "
              + ("**included** (`--include-incomplete`)." if include_incomplete else "left out."), ""]
     if selection.simulated:
@@ -374,7 +376,7 @@ def _normality_section(stats: StudyStats, tables, base: Path) -> list[str]:
 def _figures_section(figures: Sequence[tuple[str, str, list[Path]]], base: Path) -> list[str]:
     """Each figure shown (PNG) with links to its PNG and SVG files."""
     lines = ["## Figures", ""]
-    for name, caption, paths in figures:
+    for _name, caption, paths in figures:
         png = next(p for p in paths if p.suffix == ".png")
         svg = next(p for p in paths if p.suffix == ".svg")
         lines += [f"### {caption}", "", f"![{caption}]({_rel(png, base)})", "",
@@ -388,7 +390,8 @@ def _tables_section(tables: dict[str, tuple[Path, int]], base: Path) -> list[str
     for table, (table_path, count) in tables.items():
         if table == "data_dictionary":
             continue
-        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {({**TABLE_PURPOSE, **DESIGN_PURPOSE})[table]} "
+        purpose = {**TABLE_PURPOSE, **DESIGN_PURPOSE}[table]
+        lines.append(f"* [{table_path.name}]({_rel(table_path, base)}): {purpose} "
                      f"({count} rows)")
     if "data_dictionary" in tables:
         dd = tables["data_dictionary"][0]

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.log import SessionLog, as_logged, format_utc, make_header, utc_now
 from lfdtui.study.schema import current_header
 from lfdtui.study.session import logged_explainer
-from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 
 
 class MemorySession:

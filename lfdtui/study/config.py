@@ -34,21 +34,39 @@ import urllib.parse
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lfdtui.errors import LfdError, MapError
 from lfdtui.learn.registry import LEARNER_NAMES, LEARNER_SPECS
 from lfdtui.safetext import plain, terminal_control
-from lfdtui.study.conditions import (DEFAULT_CONDITIONS, ConditionSpec, condition_labels,
-                                     condition_names, conditions_of_record,
-                                     conditions_record)
+from lfdtui.study.conditions import (
+    DEFAULT_CONDITIONS,
+    ConditionSpec,
+    condition_labels,
+    condition_names,
+    conditions_of_record,
+    conditions_record,
+)
 from lfdtui.study.practice import PRACTICE_POLICIES
 from lfdtui.study.schema import upgrade_study
-from lfdtui.study.vocab import (ASSIGNMENT_RULES, AUTO, DEFAULT_BLOCK_SIZE, MAX_CONDITIONS,
-                                MIN_CONDITIONS, POOLED, LEGACY_ASSIGNMENT_RULE, NAME_PATTERN,
-                                ExplainWhen, PerformanceDefinition, assignment_choices,
-                                default_block_size)
+from lfdtui.study.vocab import (
+    ASSIGNMENT_RULES,
+    AUTO,
+    DEFAULT_BLOCK_SIZE,
+    LEGACY_ASSIGNMENT_RULE,
+    MAX_CONDITIONS,
+    MIN_CONDITIONS,
+    NAME_PATTERN,
+    POOLED,
+    ExplainWhen,
+    PerformanceDefinition,
+    assignment_choices,
+    default_block_size,
+)
 from lfdtui.textfile import read_text_file
+
+if TYPE_CHECKING:
+    from lfdtui.world.grid import GridMap
 
 DEFAULT_SOURCE = "<default>"
 ANIMATIONS = ("full", "reduced", "none")
@@ -119,7 +137,7 @@ VIEW_PLACEHOLDERS = ("preferred_look", "non_preferred_look")
 """Names left in the texts for the app to fill from its drawing mode (Unicode or ASCII,
 colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter P"."""
 
-SUCCESS_MEANINGS = {
+SUCCESS_MEANINGS: dict[str, str] = {
     PerformanceDefinition.T_U:
         "it ends in a goal that you have demonstrated (a goal at least one of your "
         "demonstrations ended in), whichever goal the budget rule asks for from that cell",
@@ -226,7 +244,7 @@ class StudyConfig:
     slip: float
     discount: float
     learner: str
-    learner_settings: dict
+    learner_settings: dict[str, Any]
     demos_per_set: int
     explanations_shown: int
     action_predictions: int
@@ -283,7 +301,7 @@ class StudyConfig:
         """Hex SHA-256 of the study file's exact text (UTF-8)."""
         return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
 
-    def to_dict(self, include_text: bool = True) -> dict:
+    def to_dict(self, include_text: bool = True) -> dict[str, Any]:
         """The effective configuration as JSON-able data (tuples become lists).
 
         Includes ``sha256`` and, unless `include_text` is false, the exact ``text``.
@@ -301,7 +319,7 @@ class StudyConfig:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "StudyConfig":
+    def from_dict(cls, data: dict[str, Any]) -> StudyConfig:
         """Rebuild a configuration from `to_dict` output (e.g. a session log header).
 
         The values are trusted (they were validated when the log was written); ``sha256``
@@ -327,12 +345,12 @@ class StudyConfig:
         except (KeyError, TypeError) as exc:
             raise StudyError(f"not a study configuration record ({exc})") from None
 
-    def load_map(self):
+    def load_map(self) -> GridMap:
         """The study's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
         return load_map(self.map)
 
-    def load_practice_map(self):
+    def load_practice_map(self) -> GridMap:
         """The practice session's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
         return load_map(self.practice.map)
@@ -406,7 +424,7 @@ def study_from_text(text: str, source: str = "<text>", *, check_maps: bool = Tru
     return _build(data, default_data, text, source, where, folder, check_maps=check_maps)
 
 
-def _parse_toml(text: str, where: str) -> dict:
+def _parse_toml(text: str, where: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except RecursionError:
@@ -428,7 +446,7 @@ def _parse_toml(text: str, where: str) -> dict:
                          hint="see https://toml.io for the syntax") from None
 
 
-def _build(data: dict, default: dict, text: str, source: str, where: str,
+def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str, where: str,
            folder: Path | None, check_maps: bool = True) -> StudyConfig:
     _check_known_keys(data, where)
     merged = _merge(default, data)
@@ -454,7 +472,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
     conditions = _conditions(v)
     condition = v.choice("study.condition", assignment_choices(condition_names(conditions)))
     animation = v.choice("study.animation", ANIMATIONS)
-    display = {"show_target_hint": v.boolean("study.show_target_hint"),
+    display: dict[str, Any] = {"show_target_hint": v.boolean("study.show_target_hint"),
                "show_chance": v.boolean("study.show_chance")}
     assignment, block_size = _assignment(v, len(conditions),
                                          "block_size" in data.get("study", {}))
@@ -480,7 +498,7 @@ def _build(data: dict, default: dict, text: str, source: str, where: str,
 MAX_BLOCK_SIZE = 1000
 
 
-def _assignment(v: "_Validator", arms: int, size_given: bool) -> tuple[str, int]:
+def _assignment(v: _Validator, arms: int, size_given: bool) -> tuple[str, int]:
     """``[study] assignment`` and ``block_size`` (a whole multiple of the number of `arms`); a
     study that does not set the size (`size_given`) and has other than two arms gets
     `default_block_size`."""
@@ -571,7 +589,7 @@ def _label(v: _Validator, key: str, seen: set[str]) -> str:
     return label
 
 
-def _budget_rule(v: "_Validator") -> BudgetRule:
+def _budget_rule(v: _Validator) -> BudgetRule:
     """``[budget]``."""
     return BudgetRule(
         preferred_reach=v.integer("budget.preferred_reach", minimum=0),
@@ -583,7 +601,7 @@ def _budget_rule(v: "_Validator") -> BudgetRule:
     )
 
 
-def _protocol(v: "_Validator") -> dict[str, Any]:
+def _protocol(v: _Validator) -> dict[str, Any]:
     """``[demonstrations]`` and ``[protocol]``, keyed by their `StudyConfig` field names (checked
     in this order, so a file with several errors names the same one first as before)."""
     out: dict[str, Any] = {
@@ -604,7 +622,7 @@ def _protocol(v: "_Validator") -> dict[str, Any]:
 
 
 def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule,
-                        display: dict[str, bool]) -> dict:
+                        display: dict[str, bool]) -> dict[str, Any]:
     """The value of every `PLACEHOLDERS` name for the texts."""
     return {
         "demos_per_set": protocol["demos_per_set"],
@@ -636,7 +654,7 @@ def _screen_shows(display: dict[str, bool]) -> str:
     return ", ".join(parts[:-1]) + " and " + parts[-1]
 
 
-def _texts(v: "_Validator", values: dict) -> Texts:
+def _texts(v: _Validator, values: dict[str, Any]) -> Texts:
     """``[texts]``, placeholders filled from `values`."""
     return Texts(
         explanatory_statement=v.text("texts.explanatory_statement", values),
@@ -652,7 +670,7 @@ def _texts(v: "_Validator", values: dict) -> Texts:
     )
 
 
-def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dict) -> None:
+def _check_maps(v: _Validator, map_name: str, practice_map: str, protocol: dict[str, Any]) -> None:
     """Both maps load, and the task map has a start cell for every prediction and
     explanation a set asks for."""
     grid_map = _check_map(map_name, f"{v.where}: world.map")
@@ -667,7 +685,7 @@ def _check_maps(v: "_Validator", map_name: str, practice_map: str, protocol: dic
                 where=v.at(key), hint=f"use at most {n_starts} on map {map_name!r}")
 
 
-def _completion(v: "_Validator") -> tuple[str, str]:
+def _completion(v: _Validator) -> tuple[str, str]:
     """``[completion]`` code (empty, or 1-64 of A-Za-z0-9_-) and redirect_url (empty or an
     absolute http(s) URL)."""
     code = v.string("completion.code", allow_empty=True).strip()
@@ -683,7 +701,7 @@ def _completion(v: "_Validator") -> tuple[str, str]:
     return code, url
 
 
-def _platform_parameters(v: "_Validator") -> tuple[str, ...]:
+def _platform_parameters(v: _Validator) -> tuple[str, ...]:
     """``[platform]`` parameters: distinct URL parameter names (e.g. STUDY_ID)."""
     names = v.get("platform.parameters")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
@@ -716,7 +734,7 @@ def _resolve_map(value: str, folder: Path | None, where: str = "map") -> str:
                          hint="give a shipped map name or the path of a map file") from None
 
 
-def _check_map(map_name: str, key_where: str):
+def _check_map(map_name: str, key_where: str) -> GridMap:
     from lfdtui.world.grid import load_map
     try:
         return load_map(map_name)
@@ -725,7 +743,7 @@ def _check_map(map_name: str, key_where: str):
         raise MapError(exc.message, where=exc.where, hint=f"{hint}set by {key_where}") from None
 
 
-def _merge(base: dict, over: dict) -> dict:
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     """Deep-merge `over` onto a copy of `base`: tables merge, everything else replaces."""
     out = copy.deepcopy(base)
     for key, value in over.items():
@@ -748,7 +766,7 @@ def _unknown(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str,
     return StudyError(message, where=f"{where}: {prefix}{first}", hint=hint)
 
 
-def _check_known_keys(data: dict, where: str) -> None:
+def _check_known_keys(data: dict[str, Any], where: str) -> None:
     tables = (*SECTIONS, "conditions")
     unknown = [k for k in data if k not in tables]
     if unknown:
@@ -802,7 +820,7 @@ def _kind(value: Any) -> str:
 class _Validator:
     """Typed, range-checked access to the merged TOML data by dotted key."""
 
-    def __init__(self, data: dict, where: str):
+    def __init__(self, data: dict[str, Any], where: str):
         self.data = data
         self.where = where
 
@@ -879,7 +897,7 @@ class _Validator:
             raise self.fail(key, f"must be true or false, got {_kind(value)}")
         return value
 
-    def learner_settings(self, learner: str) -> dict:
+    def learner_settings(self, learner: str) -> dict[str, Any]:
         key = "learner.settings"
         settings = self.get(key)
         if not isinstance(settings, dict):
@@ -907,7 +925,7 @@ class _Validator:
                                          rule="a number > 0"))
         return out
 
-    def fill(self, key: str, text: str, values: dict) -> str:
+    def fill(self, key: str, text: str, values: dict[str, Any]) -> str:
         """A participant text with its placeholders filled; one holding a character the
         participant's terminal would act on (ESC, BEL, ...) is refused."""
         control = terminal_control(text)
@@ -915,21 +933,21 @@ class _Validator:
             raise self.fail(key, f"contains the control character {plain(control)}",
                             hint="remove it: a participant's terminal would act on it")
 
-        def replace(m: re.Match) -> str:
+        def replace(m: re.Match[str]) -> str:
             name = m.group(1)
             if name in VIEW_PLACEHOLDERS:
                 return m.group(0)
             if name not in values:
                 raise self.fail(key, f"unknown placeholder {{{name}}}",
                                 hint="placeholders: " + ", ".join(
-                                    "{%s}" % p for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
+                                    f"{{{p}}}" for p in PLACEHOLDERS + VIEW_PLACEHOLDERS))
             return str(values[name])
         return PLACEHOLDER_PATTERN.sub(replace, text)
 
-    def text(self, key: str, values: dict, allow_empty: bool = False) -> str:
+    def text(self, key: str, values: dict[str, Any], allow_empty: bool = False) -> str:
         return self.fill(key, reflow(self.string(key, allow_empty=allow_empty)), values)
 
-    def pages(self, key: str, values: dict) -> tuple[str, ...]:
+    def pages(self, key: str, values: dict[str, Any]) -> tuple[str, ...]:
         pages = self.get(key)
         if not isinstance(pages, list) or not pages:
             raise self.fail(key, f"must be a non-empty array of strings (one per page), "
@@ -942,7 +960,7 @@ class _Validator:
             out.append(self.fill(sub, reflow(page), values))
         return tuple(out)
 
-    def items(self, key: str, values: dict) -> tuple[SurveyItem, ...]:
+    def items(self, key: str, values: dict[str, Any]) -> tuple[SurveyItem, ...]:
         items = self.get(key)
         if not isinstance(items, list):
             raise self.fail(key, f"must be an array of tables [[{key}]], got {_kind(items)}")
@@ -1010,7 +1028,7 @@ def reflow(text: str) -> str:
     return "\n\n".join(out)
 
 
-def _range_text(name: str, minimum, maximum) -> str:
+def _range_text(name: str, minimum: float | None, maximum: float | None) -> str:
     if minimum is not None and maximum is not None:
         return f"{minimum} <= {name} <= {maximum}"
     if minimum is not None:
@@ -1038,7 +1056,7 @@ LOGGED_STUDY_KEYS = (
 file: a logged header's values are validated there, like a study file's."""
 
 
-def _logged_conditions(logged: list, where: str) -> dict:
+def _logged_conditions(logged: list[Any], where: str) -> dict[str, Any]:
     """A logged study's ``conditions`` list as the ``[conditions.NAME]`` tables it came from."""
     if not all(isinstance(c, dict) and isinstance(c.get("name"), str) for c in logged):
         raise StudyError("each condition must be a record with a name",
@@ -1046,13 +1064,14 @@ def _logged_conditions(logged: list, where: str) -> dict:
     return {c["name"]: {k: v for k, v in c.items() if k != "name"} for c in logged}
 
 
-def validate_logged_study(study: dict) -> None:
+def validate_logged_study(study: dict[str, Any]) -> None:
     """Run a logged study configuration (a header's ``study``) through the study validation:
     its text, with every value of `LOGGED_STUDY_KEYS` that is logged replaced by the logged
     one. Raises
     StudyError naming the key (``log header: study: world.slip ...``)."""
     where = "log header: study"
-    text = study.get("text") if isinstance(study.get("text"), str) else ""
+    logged_text = study.get("text")
+    text = logged_text if isinstance(logged_text, str) else ""
     data = _parse_toml(text, where)
     for path, key in LOGGED_STUDY_KEYS:
         value: Any = study
