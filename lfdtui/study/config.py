@@ -528,7 +528,8 @@ def _conditions(v: _Validator) -> tuple[ConditionSpec, ...]:
                      + (f"{len(tables)}" if isinstance(tables, dict) else _kind(tables)),
                      hint='e.g. [conditions.ef] label = "EF" explainer = "adaptive" '
                           'explain = "every_set"')
-    out, labels = [], set()
+    out: list[ConditionSpec] = []
+    labels: set[str] = set()
     for name, table in tables.items():
         key = f"conditions.{name}"
         if not NAME_PATTERN.fullmatch(name) or name in (AUTO, POOLED):

@@ -26,7 +26,7 @@ import operator
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -46,7 +46,6 @@ from lfdtui.study.inputs import (
     PredictGoal,
     Resumed,
 )
-from lfdtui.study.log import SessionLog
 from lfdtui.study.performance import rates, success_masks
 from lfdtui.study.practice import practice_policy
 from lfdtui.study.schema import LOG_SCHEMA_VERSION, as_schema, learner_defaults
@@ -786,7 +785,17 @@ STEP_EVENTS: dict[StepName, frozenset[EventType]] = {
 """Per step, the input events it accepts (read from `FLOW`)."""
 
 
-def check_protocol(log: SessionLog) -> list[str]:
+class LoggedEvents(Protocol):
+    """What `check_protocol` reads of a log (the store's `SessionLog` is one)."""
+
+    events: list[dict[str, Any]]
+
+    def line_of(self, index: int) -> int:
+        """The file line of event `index`."""
+        ...
+
+
+def check_protocol(log: LoggedEvents) -> list[str]:
     """Order problems in a parsed session log: steps out of order, inputs in the wrong step.
 
     Cheap (no learning is recomputed); `lfdtui replay --verify` checks everything else.

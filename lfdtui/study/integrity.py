@@ -106,7 +106,7 @@ def header_conditions(header: dict) -> tuple[str, ...]:
     logged = study.get("conditions") if isinstance(study, dict) else None
     if not isinstance(logged, list):
         return CONDITIONS
-    return tuple(c.get("name") for c in logged if isinstance(c, dict))
+    return tuple(str(c.get("name")) for c in logged if isinstance(c, dict))
 
 
 HEADER_RULES: list[Rule] = [

@@ -593,10 +593,10 @@ def permuted_block_condition(secret: bytes, block_size: int, position: int,
     anyone without the secret)."""
     block, slot = divmod(position, block_size)
     per_condition = block_size // len(conditions)
-    conditions = [c for c in conditions for _ in range(per_condition)]
+    slots = [c for c in conditions for _ in range(per_condition)]
     order = sorted(range(block_size), key=lambda s: hmac.new(
         secret, f"lfdtui permuted block {block_size}:{block}:{s}".encode(), hashlib.sha256).digest())
-    return conditions[order.index(slot)]
+    return slots[order.index(slot)]
 
 
 def next_condition(counts: dict[str, dict[str, int]],
