@@ -10,11 +10,11 @@ import pytest
 
 from lfdtui.errors import LfdError
 from lfdtui.sim.memory import simulate_in_memory
+from lfdtui.store.ledger import Ledger, permuted_block_condition
+from lfdtui.store.session import Session
 from lfdtui.study.conditions import DEFAULT_CONDITIONS, ConditionSpec
 from lfdtui.study.config import StudyConfig, default_study, load_study, study_from_text
 from lfdtui.study.header import LogHeader
-from lfdtui.study.ledger import Ledger, permuted_block_condition
-from lfdtui.study.session import Session
 from lfdtui.study.vocab import EventType, StepName
 
 THREE = """

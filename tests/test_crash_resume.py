@@ -26,11 +26,12 @@ import pytest
 from helpers import cut_log_as_killed
 from lfdtui.errors import LfdError
 from lfdtui.sim.teachers import BasicTeacher, drive_session
+from lfdtui.store.ledger import Ledger
+from lfdtui.store.log_check import check_log
+from lfdtui.store.log_reader import read_log
+from lfdtui.store.session import Session, replay
 from lfdtui.study.config import default_study, load_study
 from lfdtui.study.engine import check_protocol
-from lfdtui.study.ledger import Ledger
-from lfdtui.study.log import check_log, read_log
-from lfdtui.study.session import Session, replay
 
 pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
 

@@ -8,10 +8,10 @@ import os
 import sys
 
 from helpers import Tmux, need_program
+from lfdtui.store.integrity import verify_log
+from lfdtui.store.log_reader import find_sessions, read_log
+from lfdtui.store.session import replay
 from lfdtui.study.config import load_study
-from lfdtui.study.integrity import verify_log
-from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import replay
 from lfdtui.study.vocab import EventType, StepName
 
 QUICK = """

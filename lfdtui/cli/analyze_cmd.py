@@ -104,7 +104,7 @@ def analyze(inputs: Inputs, out: OutOption = Path("analysis"),
         simulated_time_labels,
         study_arms,
     )
-    from lfdtui.study.log import trust_notes
+    from lfdtui.store.folder_trust import trust_notes
 
     if zero_method not in stats.ZERO_METHODS:
         raise typer.BadParameter(f"{zero_method!r}: use one of {', '.join(stats.ZERO_METHODS)}",

@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from lfdtui.errors import LfdError
-from lfdtui.study.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
+from lfdtui.store.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
 from lfdtui.study.vocab import AssignmentMode, assignment_choices, one_of
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
@@ -106,7 +106,7 @@ def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
     statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
     `serve`; a browser tab of `lfdtui serve` is not checked again (serve checked at its start).
     """
-    from lfdtui.study.config import unfilled_parts
+    from lfdtui.study.wording import unfilled_parts
 
     if pilot or served():
         return
@@ -129,7 +129,7 @@ def warn_of_lab_wording(config, study: Path | None) -> None:
 
 
 def sessions_folder(sessions: Path | None) -> Path:
-    """The ``--sessions`` folder given, else the default (`lfdtui.study.locations`)."""
+    """The ``--sessions`` folder given, else the default (`lfdtui.store.locations`)."""
     return sessions if sessions is not None else default_sessions_dir()
 
 

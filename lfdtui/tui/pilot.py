@@ -21,9 +21,9 @@ from typing import Any
 
 from lfdtui.errors import LfdError
 from lfdtui.learn.maxent import INTERACTIVE_KERNEL
+from lfdtui.store.log_reader import find_sessions, read_log
+from lfdtui.store.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.study.config import StudyConfig, study_from_text
-from lfdtui.study.log import find_sessions, read_log
-from lfdtui.study.session import Session, compare, logged_kernel, strip_meta
 from lfdtui.study.steps import ItemsInfo
 from lfdtui.study.vocab import INPUT_EVENTS, EventType, StepName
 from lfdtui.tui.app import PAUSE_NOTE, RESUME_NOTE, LfdApp
