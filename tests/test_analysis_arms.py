@@ -102,6 +102,7 @@ def test_the_design_tables_are_documented_reported_and_drawn_per_arm(analysed):
     assert "## EF vs NF" not in report
     assert "analysed: **9** participants (Adaptive 3, Random 3, None 3)" in report
     assert "| Random | 3 |" in report                  # the teaching outcome, by arm
+    assert "tested between the Adaptive, Random, None arms below" in report
     assert "(tables/design_pairwise.csv)" in report
     svg = (out / "figures" / "arms_prediction_accuracy.svg").read_text(encoding="utf-8")
     for colour in arm_colours(ARMS).values():

@@ -197,8 +197,11 @@ def performance_sentence(selection: Selection) -> str:
     used = sorted({str(p.summary.metrics.get("performance_definition", PerformanceDefinition.T_U))
                    for p in selection.included if p.summary is not None}) or [PerformanceDefinition.T_U]
     words = " and ".join(PERFORMANCE_WORDS.get(name, f"`{name}`") for name in used)
+    arms = study_arms(selection.included)
+    compared = ("EF vs NF" if tuple(arms) == CONDITIONS
+                else "between the " + ", ".join(arms.values()) + " arms")
     return (f"The threshold and the performance participants saw were defined as {words}; "
-            "all three definitions are tested EF vs NF below (`final_performance_*`).")
+            f"all three definitions are tested {compared} below (`final_performance_*`).")
 
 
 def paper_section(rows: list[dict]) -> list[str]:
