@@ -430,10 +430,14 @@ def write_tables(folder: Path, selection: Selection, stats: StudyStats,
 
 
 def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, str, str]]],
-                          tables: Sequence[str]) -> tuple[Path, int]:
+                          tables: Sequence[str], files: dict[str, str] | None = None,
+                          purposes: dict[str, str] | None = None) -> tuple[Path, int]:
     """data_dictionary.csv (table, file, column, type, unit, description) and a Markdown twin
-    whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break)."""
-    entries = [{"table": t, "file": TABLE_FILES[t], "column": name, "type": kind, "unit": unit,
+    whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break);
+    `files` and `purposes` name tables beyond `TABLE_FILES` (e.g. the design tables)."""
+    files = {**TABLE_FILES, **(files or {})}
+    purposes = {**TABLE_PURPOSE, **(purposes or {})}
+    entries = [{"table": t, "file": files[t], "column": name, "type": kind, "unit": unit,
                 "description": text}
                for t in tables for name, kind, unit, text in columns[t]]
     path = folder / "data_dictionary.csv"
@@ -442,7 +446,8 @@ def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, 
              "Every column of every table written by `lfdtui analyze`. A missing value is an empty "
              "field; booleans are TRUE/FALSE; times in seconds; performance in percent.", ""]
     for t in tables:
-        lines += [f"## {TABLE_FILES[t]}", "", TABLE_PURPOSE[t][0].upper() + TABLE_PURPOSE[t][1:] + ".", "",
+        purpose = purposes[t]
+        lines += [f"## {files[t]}", "", purpose[0].upper() + purpose[1:] + ".", "",
                   "| column | type | unit | description |", "| --- | --- | --- | --- |"]
         lines += [f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | {markdown_text(d)} |"
                   for n, k, u, d in columns[t]]

@@ -565,6 +565,24 @@ def _draw_all(drawings: list[tuple], jobs: int) -> list[list[Path]]:
         return list(pool.map(_draw, drawings))
 
 
+def metric_panels(specs: Sequence[MetricSpec]) -> dict[str, tuple[list[MetricSpec], str]]:
+    """Figs. 6-8: figure name -> (its metrics of `specs`, its title)."""
+    group = {g: [s for s in specs if s.group == g]
+             for g in ("performance", "accuracy", "certainty", "time")}
+    time_specs = [s for s in group["time"]
+                  if s.column.endswith(("initial_time_s", "final_time_s"))]
+    return {"fig6_performance_metrics": (group["performance"], "Performance metrics (H1, H2)"),
+            "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
+            "fig8_certainty_time": (group["certainty"] + time_specs,
+                                    "Prediction certainty (H4) and time")}
+
+
+def simulated_mark(selection: Selection) -> str:
+    """The corner mark of a figure of simulated participants ("" for human data)."""
+    return (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
+            "participants simulated; times simulated" if selection.simulated else "")
+
+
 def write_figures(folder: Path, selection: Selection, stats: StudyStats,
                   specs: Sequence[MetricSpec], threshold: float | None = None,
                   jobs: int = 1) -> list[tuple[str, str, list[Path]]]:
@@ -572,17 +590,10 @@ def write_figures(folder: Path, selection: Selection, stats: StudyStats,
     (name, caption, [png, svg]) per figure, in the order of `FIGURES`."""
     folder.mkdir(parents=True, exist_ok=True)
     participants = [i.usable_summary.metrics for i in selection.included]
-    group = {g: [s for s in specs if s.group == g] for g in
-             ("performance", "accuracy", "certainty", "time", "perception")}
-    time_specs = [s for s in group["time"] if s.column.endswith(("initial_time_s", "final_time_s"))]
-    survey_specs = [s for s in group["perception"] if s.column != "perception_mean"]
-    mark = (f"SIMULATED DATA: {len(selection.simulated)} of {len(selection.included)} "
-            "participants simulated; times simulated" if selection.simulated else "")
+    survey_specs = [s for s in specs if s.group == "perception" and s.column != "perception_mean"]
+    mark = simulated_mark(selection)
     captions = {k: v + (" (simulated data)" if mark else "") for k, v in FIGURES}
-    panels = {"fig6_performance_metrics": (group["performance"], "Performance metrics (H1, H2)"),
-              "fig7_prediction_accuracy": (group["accuracy"], "Prediction accuracy (H3)"),
-              "fig8_certainty_time": (group["certainty"] + time_specs,
-                                      "Prediction certainty (H4) and time")}
+    panels = metric_panels(specs)
     drawings: dict[str, tuple[Callable[..., list[Path]], tuple[Any, ...], dict[str, Any]]] = {"fig5_performance": (performance_figure,
                                      (selection, folder / "fig5_performance", threshold, mark), {}),
                 "fig9_survey": (survey_figure, (participants, survey_specs, stats,

@@ -18,17 +18,12 @@ import typer
 
 from lfdtui.errors import LfdError
 from lfdtui.store.locations import SESSIONS_DEFAULT_TEXT, default_sessions_dir, served
-from lfdtui.study.vocab import AssignmentMode
+from lfdtui.study.vocab import AssignmentMode, assignment_choices, one_of
 
 PERSONAL_PATH, GENERAL_PATH = "/p/", "/g/"
 """Where `lfdtui serve` answers a personal and a general link (`lfdtui links` makes them)."""
 
 E = TypeVar("E", bound=Enum)
-
-
-def one_of(values: list[str]) -> str:
-    """``"ef, nf or auto"``."""
-    return ", ".join(values[:-1]) + " or " + values[-1] if len(values) > 1 else values[0]
 
 
 def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
@@ -54,9 +49,17 @@ def choice_metavar(enum: type[Enum]) -> str:
     return "<" + "|".join(str(member.value) for member in enum) + ">"
 
 
-def assignment_mode(condition: AssignmentMode | None, default: str) -> str:
-    """The plain mode name of a ``--condition`` option, else `default` (the study's)."""
-    return condition.value if condition is not None else default
+def assignment_mode(condition: str | None, config) -> str:
+    """The mode of a ``--condition`` option: "auto" or one of the study `config`'s conditions
+    (LfdError naming the option and the study's choices otherwise); without one, the study's
+    ``[study] condition``."""
+    if condition is None:
+        return config.condition
+    choices = assignment_choices(config.condition_names)
+    if condition not in choices:
+        raise LfdError(f"unknown condition {condition!r}", where="--condition",
+                       hint=f"use {one_of(choices)}")
+    return condition
 
 
 def check_terminal() -> None:
@@ -159,10 +162,13 @@ SessionsAndLinksOption = Annotated[Path | None, typer.Option(
 StudyOption = Annotated[Path | None, typer.Option(
     "--study", help="Study file (default: the packaged default study).")]
 """``--study``: the study file."""
-ConditionOption = Annotated[AssignmentMode | None, typer.Option(
-    "--condition", parser=choice(AssignmentMode, "condition", "--condition"),
-    metavar=choice_metavar(AssignmentMode),
-    help="ef, nf, or auto (balanced by the sessions folder's ledger); default: the study "
+CONDITION_METAVAR = choice_metavar(AssignmentMode)
+"""``<ef|nf|auto>``: the default study's choices (a study file's own conditions replace ef
+and nf, as the option's help says)."""
+ConditionOption = Annotated[str | None, typer.Option(
+    "--condition", metavar=CONDITION_METAVAR,
+    help="ef, nf, or auto (balanced by the sessions folder's ledger); a study file with its "
+         "own [conditions.NAME] takes their names instead of ef and nf; default: the study "
          "file's [study] condition (auto in the default study).")]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
 AsciiOption = Annotated[bool, flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")]

@@ -18,6 +18,7 @@ from lfdtui.cli.common import (
     sessions_folder,
 )
 from lfdtui.errors import LfdError
+from lfdtui.study.vocab import AUTO
 from lfdtui.store.locations import served
 
 
@@ -46,9 +47,10 @@ def run(
     from lfdtui.study.ids import check_participant_id
 
     config = load_study(study)
+    mode = assignment_mode(condition, config)   # one of the study's conditions, or auto
     check_statement_filled(config, study, pilot)
-    if config.design is not None and condition is not None and condition != "auto":
-        raise LfdError(f"{condition.value!r} is not for a within design: its blocks take "
+    if config.design is not None and condition is not None and condition != AUTO:
+        raise LfdError(f"{condition!r} is not for a within design: its blocks take "
                        "their conditions from the order the ledger assigns", where="--condition",
                        hint="leave --condition out (auto)")
     folder = sessions_folder(sessions)
@@ -65,7 +67,7 @@ def run(
         exit_with_server()
     from lfdtui.tui.app import run_new, wants_ascii
 
-    run_new(config, folder, participant, assignment_mode(condition, config.condition), seed,
+    run_new(config, folder, participant, mode, seed,
             ascii_only or wants_ascii(),   # a kiosk tab of `lfdtui serve --open`: entry kiosk
             header_extra={"entry": "kiosk"} if served() else None)
 

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from lfdtui.explain.registry import DEFAULT_EXPLAINER
 from lfdtui.sim.teachers import SimulatedClock, drive_session, participant_teacher
 from lfdtui.store.log import format_utc, make_header, utc_now
 from lfdtui.store.log_reader import SessionLog
 from lfdtui.store.log_writer import as_logged
+from lfdtui.store.session import logged_explainer
 from lfdtui.study.config import StudyConfig
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.schema import current_header
@@ -58,10 +58,11 @@ class MemorySession:
 
 def simulate_in_memory(config: StudyConfig, participant: str, condition: str, seed: int,
                        teacher_name: str, population,
-                       explainer: str = DEFAULT_EXPLAINER) -> SessionLog:
-    """One whole simulated session (condition ef or nf) explained by `explainer`, its log
-    kept in memory."""
+                       explainer: str | None = None) -> SessionLog:
+    """One whole simulated session of `condition` (one of the study's), explained by
+    `explainer` (None: the condition's own), its log kept in memory."""
     teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
+    extra.update(logged_explainer(config, condition, explainer, simulated=True))
     map_text, practice_text = _map_texts(config)
     engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True,
                          explainer=explainer)
@@ -76,7 +77,7 @@ def simulate_in_memory(config: StudyConfig, participant: str, condition: str, se
 
 def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int, seed: int,
                               teacher_name: str, population,
-                              explainer: str = DEFAULT_EXPLAINER) -> list[SessionLog]:
+                              explainer: str | None = None) -> list[SessionLog]:
     """A simulated within participant's blocks in order number `order` of the design, their
     logs in memory: one person (parameters drawn by `seed`), a seed per block
     (`lfdtui.sim.teachers.block_seeds`), each block on its map with its header's ``block``
@@ -92,6 +93,7 @@ def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int,
         condition = design.block_at(order, index).condition
         teacher, extra = participant_teacher(teacher_name, block_seed, population, explainer,
                                              person_seed=seed)
+        extra.update(logged_explainer(study, condition, explainer, simulated=True))
         map_text, practice_text = _map_texts(study)
         engine = StudyEngine(study, condition, block_seed, map_text, practice_text,
                              warm_start=True, explainer=explainer)

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Protocol
 
 from lfdtui.errors import LfdError
-from lfdtui.explain.registry import DEFAULT_EXPLAINER, check_explainer
+from lfdtui.explain.registry import check_explainer
 from lfdtui.learn.base import MAXENT_KERNELS
 from lfdtui.store.folder_trust import check_folder_writable
 from lfdtui.store.integrity import require_valid_header, verify_log
@@ -46,12 +46,14 @@ from lfdtui.study.ids import check_participant_id
 from lfdtui.study.schema import schema_of, upgrade
 from lfdtui.study.steps import Step
 from lfdtui.study.vocab import (
-    ASSIGNMENT_MODES,
+    AUTO,
     INPUT_EVENTS,
     LEGACY_ASSIGNMENT_RULE,
     EventType,
     SessionEnd,
     StepName,
+    assignment_choices,
+    one_of,
 )
 
 RESUMABLE_ENDS = (SessionEnd.QUIT,)
@@ -128,7 +130,7 @@ class Session:
               header_extra: dict | None = None, assigned: str | None = None,
               warm_start: bool = False, drawing: str | None = None,
               kernel: str | None = None, write_once: bool = False,
-              explainer: str = DEFAULT_EXPLAINER, block: int | None = None) -> Session:
+              explainer: str | None = None, block: int | None = None) -> Session:
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.store.lock`) is taken first and held until
@@ -144,22 +146,27 @@ class Session:
         leaves its kernel to ``auto`` (each fit logs the one it ran); `write_once` writes the
         log once, at `close` (a simulated session: see `SessionWriter.create`), and the ledger
         learns its chain head and completion then. `explainer`
-        (`lfdtui.explain.registry`) picks the explanatory trajectories; a simulation-only one
-        is refused unless `header_extra` says the session is simulated. `block` (1-based; a
-        within design's study only, where it defaults to 1) is the block this session is: its
-        order assigned by the ledger at block 1 (`Ledger.assign_block`), its map the block's,
-        its header's ``block`` record naming it (`lfdtui.study.design`); the earlier blocks'
-        logs may exist, a log of this block or a later one may not.
+        (`lfdtui.explain.registry`) replaces the condition's explainer (None: the condition's);
+        a simulation-only one is refused unless `header_extra` says the session is simulated.
+        The header names the explainer that ran (``explainer``) when the session is simulated or
+        it is not the condition's own. `block` (1-based; a within design's study only, where it
+        defaults to 1) is the block this session is: its order assigned by the ledger at block 1
+        (`Ledger.assign_block`), its map the block's, its header's ``block`` record naming it
+        (`lfdtui.study.design`); the earlier blocks' logs may exist, a log of this block or a
+        later one may not.
         """
         participant = check_participant_id(participant)
         block = _check_block(config, block, condition, assigned)
+        simulated = (header_extra or {}).get("simulated") is True
         try:
-            check_explainer(explainer, (header_extra or {}).get("simulated") is True)
+            if explainer is not None:
+                check_explainer(explainer, simulated)
         except ValueError as exc:
             raise LfdError(str(exc)) from None
         sessions_dir = Path(sessions_dir)
-        if condition not in ASSIGNMENT_MODES:
-            raise LfdError(f"unknown condition {condition!r}", hint="use ef, nf or auto")
+        if condition not in assignment_choices(config.condition_names):
+            raise LfdError(f"unknown condition {condition!r}",
+                           hint="use " + one_of(assignment_choices(config.condition_names)))
         _refuse_existing(sessions_dir, participant, block)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text   # a block's map replaces it once the order is known
@@ -186,7 +193,7 @@ class Session:
                                      warm_start=warm_start, kernel=kernel,
                                      explainer=explainer)
                 extra = {"simulated": False, "learner_warm_start": warm_start,
-                         **({"explainer": explainer} if explainer != DEFAULT_EXPLAINER else {}),
+                         **logged_explainer(config, given, explainer, simulated),
                          "assignment": _assignment_of(ledger.latest(participant), config),
                          **(header_extra or {}),
                          **({"drawing": drawing} if drawing is not None else {})}
@@ -462,7 +469,7 @@ def _check_block(config: StudyConfig, block: int | None, condition: str,
     count = design_of(config).count
     if not 1 <= block <= count:
         raise LfdError(f"study {config.name!r} has blocks 1 to {count}, not {block}")
-    if condition != "auto" or assigned is not None:
+    if condition != AUTO or assigned is not None:
         raise LfdError(f"a within design's blocks take their conditions from the order, not "
                        f"{condition if assigned is None else assigned!r}", hint="use condition auto")
     return block
@@ -494,7 +501,7 @@ def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
     _reconcile_ghosts(ledger, participant)
     if assigned is None:
         return ledger.assign(participant, mode, log_name=log_name, rule=config.assignment,
-                             block_size=config.block_size)
+                             block_size=config.block_size, conditions=config.condition_names)
     return ledger.attach_log(participant, assigned, log_name)
 
 
@@ -562,6 +569,17 @@ def rebuild_engine(header: dict, events: list[dict] | tuple = (),
                        logged.map_text, logged.practice_map_text, schema=schema,
                        warm_start=logged.learner_warm_start,
                        kernel=logged_kernel(events) or kernel, explainer=logged.explainer)
+
+
+def logged_explainer(config: StudyConfig, condition: str, explainer: str | None,
+                     simulated: bool) -> dict:
+    """The header's ``explainer`` of a session of `condition` whose explainer `explainer`
+    replaces the condition's (None: it does not): named when the session is simulated or the
+    explainer is not the condition's own, else {} (a log without it ran the condition's, as
+    every log written before a study defined its conditions: adaptive)."""
+    own = config.condition_spec(condition).explainer
+    shown = explainer or own
+    return {"explainer": shown} if simulated or shown != own else {}
 
 
 def logged_kernel(events: list[dict] | tuple) -> str | None:

@@ -28,11 +28,21 @@ from typing import TYPE_CHECKING, Any
 
 from lfdtui.errors import MapError
 from lfdtui.learn.registry import LEARNER_NAMES
+from lfdtui.safetext import terminal_control
+from lfdtui.study.conditions import (
+    DEFAULT_CONDITIONS,
+    ConditionSpec,
+    condition_labels,
+    condition_names,
+    conditions_of_record,
+    conditions_record,
+)
 from lfdtui.study.config_check import (
     MAX_INTEGER,
     StudyError,
     Validator,
     check_known_keys,
+    unknown_key,
     value_kind,
 )
 from lfdtui.study.design import (
@@ -52,12 +62,18 @@ from lfdtui.study.templating import (
     screen_shows,
 )
 from lfdtui.study.vocab import (
-    ASSIGNMENT_MODES,
     ASSIGNMENT_RULES,
+    AUTO,
     DEFAULT_BLOCK_SIZE,
     LEGACY_ASSIGNMENT_RULE,
+    MAX_CONDITIONS,
+    MIN_CONDITIONS,
     NAME_PATTERN,
+    POOLED,
+    ExplainWhen,
     PerformanceDefinition,
+    assignment_choices,
+    default_block_size,
 )
 from lfdtui.textfile import read_text_file
 
@@ -85,6 +101,26 @@ in a goal the participant demonstrated (``t_u``, the paper's Sec. III), in any g
 
 PREDICTION_CELLS = ("independent", "same", "stratified")
 """``[protocol] prediction_cells`` values (see `lfdtui.study.engine`)."""
+CONDITION_KEYS = ("label", "explainer", "explain", "ethics_approval")
+"""The keys of a ``[conditions.NAME]`` table."""
+CONDITION_REQUIRED = CONDITION_KEYS[:3]
+"""The keys every ``[conditions.NAME]`` table sets (``ethics_approval``: only a sham arm)."""
+CONDITION_KEY_MEANINGS = {
+    "label": "How tables, figures and reports name the condition: one line, at most 24 "
+             "printable characters, each condition its own.",
+    "explainer": "Which trajectories its explanations show (`lfdtui.explain.registry`): the "
+                 "paper's adaptive sample, the robot's own from random start cells, none, or "
+                 "a decoy robot's (sham: a deception, only with ethics_approval).",
+    "explain": "When it explains: after every set's performance (the paper's EF), once at the "
+               "end after the final predictions (the paper's NF), or never.",
+    "ethics_approval": "Only with a simulation-only explainer (sham), and then required: the "
+                       "approval of showing participants another robot's trajectories, e.g. "
+                       "the board and protocol number; one line, at most 200 characters.",
+}
+"""What each key of a ``[conditions.NAME]`` table means (the reference page's words)."""
+MAX_LABEL_LENGTH = 24
+MAX_APPROVAL_LENGTH = 200
+"""The longest condition label and ethics approval, in characters."""
 
 
 PARAMETER_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
@@ -193,9 +229,29 @@ class StudyConfig:
     block_size: int = DEFAULT_BLOCK_SIZE
     """How ``auto`` balances (`ASSIGNMENT_RULES`) and the permuted blocks' size; a logged study
     without them ran alternation."""
+    conditions: tuple[ConditionSpec, ...] = DEFAULT_CONDITIONS
+    """The study's arms, in study order; a logged study without them ran EF and NF."""
     design: WithinDesign | None = None
     """A within-participant design (`lfdtui.study.design`); None: between participants (then
     not logged, so a between study's record is as before designs existed)."""
+
+    @property
+    def condition_names(self) -> tuple[str, ...]:
+        """The arms' names, in study order (("ef", "nf") in the default study)."""
+        return condition_names(self.conditions)
+
+    @property
+    def condition_labels(self) -> dict[str, str]:
+        """name -> display label of each arm, in study order."""
+        return condition_labels(self.conditions)
+
+    def condition_spec(self, name: str) -> ConditionSpec:
+        """The arm named `name` (ValueError naming the study's arms otherwise)."""
+        for spec in self.conditions:
+            if spec.name == name:
+                return spec
+        raise ValueError(f"condition must be one of {', '.join(self.condition_names)}, "
+                         f"got {name!r}")
 
     @property
     def sha256(self) -> str:
@@ -210,6 +266,10 @@ class StudyConfig:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             if (f.name == "text" and not include_text) or (f.name == "design" and self.design is None):
+                continue
+            if f.name == "conditions":
+                if (logged := conditions_record(self.conditions)) is not None:
+                    out[f.name] = logged
                 continue
             out[f.name] = _jsonable(getattr(self, f.name))
         out["sha256"] = self.sha256
@@ -234,6 +294,7 @@ class StudyConfig:
                       and (f.name in data or f.default is dataclasses.MISSING)}
             if "platform_parameters" in kwargs:
                 kwargs["platform_parameters"] = tuple(kwargs["platform_parameters"])
+            kwargs["conditions"] = conditions_of_record(data.get("conditions"))
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
             if kwargs.get("design") is not None:
                 kwargs["design"] = WithinDesign.from_dict(kwargs["design"])
@@ -278,7 +339,7 @@ def default_study() -> StudyConfig:
     return load_study(None)
 
 
-EXAMPLE_STUDIES = ("online", "within-ef-nf")
+EXAMPLE_STUDIES = ("online", "adaptive-vs-random", "within-ef-nf")
 """Packaged example studies a ``--study`` may name instead of a file (``data/NAME.toml``)."""
 
 
@@ -345,6 +406,8 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
            folder: Path | None, check_maps: bool = True) -> StudyConfig:
     check_known_keys(data, where)
     merged = _merge(default, data)
+    if "conditions" in data:  # a study's arms replace the default's as a whole
+        merged["conditions"] = copy.deepcopy(data["conditions"])
     v = Validator(merged, where)
     # learner settings follow the learner: inherit the default's only for the same learner
     learner = v.choice("learner.name", LEARNER_NAMES)
@@ -362,17 +425,19 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
     if not NAME_PATTERN.fullmatch(name):
         raise StudyError(f"study name {name!r} cannot be used in file names", where=v.at("study.name"),
                          hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
-    condition = v.choice("study.condition", ASSIGNMENT_MODES)
+    conditions = _conditions(v)
+    condition = v.choice("study.condition", assignment_choices(condition_names(conditions)))
     animation = v.choice("study.animation", ANIMATIONS)
     display: dict[str, Any] = {"show_target_hint": v.boolean("study.show_target_hint"),
                "show_chance": v.boolean("study.show_chance")}
-    assignment, block_size = _assignment(v)
+    assignment, block_size = _assignment(v, len(conditions),
+                                         "block_size" in data.get("study", {}))
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
     practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
                                                v.at("practice.map")),
                               policy=v.choice("practice.policy", PRACTICE_POLICIES))
     texts = _texts(v, _placeholder_values(protocol, slip, budget, display))
-    design = _design(v, folder, condition, assignment, block_size)
+    design = _design(v, folder, condition, assignment, block_size, condition_names(conditions))
     if check_maps:
         _check_maps(v, map_name, practice.map, protocol)
         for index, block in enumerate(design.blocks if design else ()):
@@ -385,22 +450,24 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
         learner_settings=settings, **protocol, budget=budget, practice=practice,
         texts=texts, condition=condition, animation=animation, source=source, text=text,
         **display,
-        assignment=assignment, block_size=block_size, design=design,
+        assignment=assignment, block_size=block_size, conditions=conditions, design=design,
     )
 
 
 def _design(v: Validator, folder: Path | None, condition: str, assignment: str,
-            block_size: int) -> WithinDesign | None:
+            block_size: int, arms: tuple[str, ...]) -> WithinDesign | None:
     """``[design]`` (`lfdtui.study.design`): None between participants. A within design's
-    sessions take their condition from the block, so ``study.condition`` must be auto."""
+    sessions take their condition from the block (one of the study's `arms`), so
+    ``study.condition`` must be auto."""
     table = v.get("design")
     if not isinstance(table, dict):
         raise v.fail("design", f"must be a table [design], got {value_kind(table)}")
     v.choice("design.kind", DESIGN_KINDS)
     v.choice("design.order", ORDER_RULES)
     v.blocks("design.blocks")
-    design = parse_design(table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)))
-    if design is not None and condition != "auto":
+    design = parse_design(table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)),
+                          arms)
+    if design is not None and condition != AUTO:
         raise v.fail("study.condition", f"{condition!r}: a within design's blocks name their "
                      "conditions", hint='set condition = "auto" (the order is balanced)')
     check_block_size(design, assignment, block_size, v.fail)
@@ -410,14 +477,96 @@ def _design(v: Validator, folder: Path | None, condition: str, assignment: str,
 MAX_BLOCK_SIZE = 1000
 
 
-def _assignment(v: Validator) -> tuple[str, int]:
-    """``[study] assignment`` and ``block_size`` (a whole number of condition pairs)."""
+def _assignment(v: Validator, arms: int, size_given: bool) -> tuple[str, int]:
+    """``[study] assignment`` and ``block_size`` (a whole multiple of the number of `arms`); a
+    study that does not set the size (`size_given`) and has other than two arms gets
+    `default_block_size`."""
     rule = v.choice("study.assignment", ASSIGNMENT_RULES)
     size = v.integer("study.block_size", minimum=2, maximum=MAX_BLOCK_SIZE)
-    if size % 2:
-        raise v.fail("study.block_size", f"{size} is odd: a block holds each of the two "
-                     "conditions equally often", hint="allowed: an even number, 2-1000")
+    if not size_given and arms != 2:
+        return rule, default_block_size(arms)
+    if size % arms:
+        raise v.fail("study.block_size", f"{size} is not a multiple of {arms}: a block holds "
+                     f"each of the {arms} conditions equally often",
+                     hint=f"allowed: a multiple of {arms}, 2-{MAX_BLOCK_SIZE}")
     return rule, size
+
+
+def _conditions(v: Validator) -> tuple[ConditionSpec, ...]:
+    """``[conditions.NAME]`` tables: 2-6 arms, each with a label, an explainer and when it
+    explains; a simulation-only explainer (sham) only with the arm's ``ethics_approval``. A
+    study without them has the paper's EF and NF (`DEFAULT_CONDITIONS`)."""
+    from lfdtui.explain.registry import EXPLAINER_NAMES, EXPLAINERS
+
+    if "conditions" not in v.data:
+        return DEFAULT_CONDITIONS
+    tables = v.get("conditions")
+    count = f"{MIN_CONDITIONS} to {MAX_CONDITIONS} tables [conditions.NAME]"
+    if not isinstance(tables, dict) or not MIN_CONDITIONS <= len(tables) <= MAX_CONDITIONS:
+        raise v.fail("conditions", f"must be {count}, got "
+                     + (f"{len(tables)}" if isinstance(tables, dict) else value_kind(tables)),
+                     hint='e.g. [conditions.ef] label = "EF" explainer = "adaptive" '
+                          'explain = "every_set"')
+    out: list[ConditionSpec] = []
+    labels: set[str] = set()
+    for name, table in tables.items():
+        key = f"conditions.{name}"
+        if not NAME_PATTERN.fullmatch(name) or name in (AUTO, POOLED):
+            raise v.fail(key, f"condition name {name!r} cannot be used",
+                         hint=f"use 1-64 letters, digits, '-' or '_', not starting with '-', "
+                              f"and not {AUTO!r} or {POOLED!r}")
+        if not isinstance(table, dict):
+            raise v.fail(key, f"must be a table [{key}], got {value_kind(table)}")
+        unknown = [k for k in table if k not in CONDITION_KEYS]
+        if unknown:
+            raise unknown_key(unknown, CONDITION_KEYS, f"{key}.", f"[{key}]", v.where)
+        missing = [k for k in CONDITION_REQUIRED if k not in table]
+        if missing:
+            raise v.fail(f"{key}.{missing[0]}", "missing key",
+                         hint=f"[{key}] needs {', '.join(CONDITION_REQUIRED)}")
+        label = _label(v, f"{key}.label", labels)
+        explainer = v.choice(f"{key}.explainer", EXPLAINER_NAMES)
+        approval = _ethics_approval(v, key, EXPLAINERS[explainer].simulation_only)
+        out.append(ConditionSpec(name, label, explainer,
+                                 v.choice(f"{key}.explain", tuple(ExplainWhen)), approval))
+    return tuple(out)
+
+
+def _ethics_approval(v: Validator, key: str, simulation_only: bool) -> str | None:
+    """A condition's ``ethics_approval``: required (a one-line reference, e.g. the board and
+    protocol number) when its explainer is simulation-only, since it shows people another
+    robot's trajectories (a deception); refused otherwise (it would approve nothing)."""
+    explainer = v.get(f"{key}.explainer")
+    if "ethics_approval" not in v.get(key):
+        if simulation_only:
+            raise v.fail(f"{key}.explainer", f"the {explainer!r} explainer shows participants "
+                         "trajectories of a robot that is not theirs (a deception): a study "
+                         "giving it to people must state its ethics approval",
+                         hint=f'add ethics_approval = "<board, protocol number>" to [{key}], '
+                              f"or simulate it only: lfdtui simulate --explainer {explainer}")
+        return None
+    if not simulation_only:
+        raise v.fail(f"{key}.ethics_approval", f"the {explainer!r} explainer needs no ethics "
+                     "approval of its own", hint="remove the key")
+    approval = v.string(f"{key}.ethics_approval")
+    if (terminal_control(approval) is not None or "\n" in approval
+            or len(approval) > MAX_APPROVAL_LENGTH):
+        raise v.fail(f"{key}.ethics_approval",
+                     f"is one line of at most {MAX_APPROVAL_LENGTH} printable characters")
+    return approval
+
+
+def _label(v: Validator, key: str, seen: set[str]) -> str:
+    """A condition's display label: a short one-line text no other condition has."""
+    label = v.string(key)
+    if len(label) > MAX_LABEL_LENGTH or terminal_control(label) is not None or "\n" in label:
+        raise v.fail(key, f"a label is one line of at most {MAX_LABEL_LENGTH} printable "
+                          "characters", hint='e.g. "EF"')
+    if label in seen:
+        raise v.fail(key, f"another condition has the label {label!r}",
+                     hint="each condition needs its own label")
+    seen.add(label)
+    return label
 
 
 def _budget_rule(v: Validator) -> BudgetRule:
@@ -588,6 +737,14 @@ LOGGED_STUDY_KEYS = (
 file: a logged header's values are validated there, like a study file's."""
 
 
+def _logged_conditions(logged: list[Any], where: str) -> dict[str, Any]:
+    """A logged study's ``conditions`` list as the ``[conditions.NAME]`` tables it came from."""
+    if not all(isinstance(c, dict) and isinstance(c.get("name"), str) for c in logged):
+        raise StudyError("each condition must be a record with a name",
+                         where=f"{where}: conditions")
+    return {c["name"]: {k: v for k, v in c.items() if k != "name"} for c in logged}
+
+
 def validate_logged_study(study: dict[str, Any]) -> None:
     """Run a logged study configuration (a header's ``study``) through the study validation:
     its text, with every value of `LOGGED_STUDY_KEYS` that is logged replaced by the logged
@@ -608,5 +765,7 @@ def validate_logged_study(study: dict[str, Any]) -> None:
         if not isinstance(section, dict):
             raise StudyError("is not a table", where=f"{where}: {table}")
         section[name] = value
+    if isinstance(study.get("conditions"), list):
+        data["conditions"] = _logged_conditions(study["conditions"], where)
     default_data = _parse_toml(default_study_text(), "default.toml")
     _build(data, default_data, text, "<log header>", where, None, check_maps=False)

@@ -38,6 +38,10 @@ SECTIONS: dict[str, tuple[str, ...]] = {
 """Every allowed key, by TOML table."""
 
 
+OWN_TABLES = ("conditions",)
+"""Tables of a study file beyond `SECTIONS`, whose keys their builder checks: the
+``[conditions.NAME]`` arms (`lfdtui.study.config`)."""
+
 SURVEY_ITEM_KEYS = ("id", "text", "low", "high", "reverse", "label")
 
 
@@ -69,9 +73,10 @@ def unknown_key(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: s
 
 
 def check_known_keys(data: dict, where: str) -> None:
-    unknown = [k for k in data if k not in SECTIONS]
+    tables = (*SECTIONS, *OWN_TABLES)
+    unknown = [k for k in data if k not in tables]
     if unknown:
-        raise unknown_key(unknown, tuple(SECTIONS), "", "a study file (tables)", where)
+        raise unknown_key(unknown, tables, "", "a study file (tables)", where)
     for section, keys in SECTIONS.items():
         if section not in data:
             continue

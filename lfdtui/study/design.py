@@ -107,10 +107,12 @@ def williams_square(k: int) -> tuple[tuple[int, ...], ...]:
 # --------------------------------------------------------------------- the study file
 
 def parse_design(table: dict, fail: Callable[[str, str, str | None], Exception],
-                 resolve_map: Callable[[str, str], str]) -> WithinDesign | None:
+                 resolve_map: Callable[[str, str], str],
+                 arms: tuple[str, ...] = tuple(CONDITIONS)) -> WithinDesign | None:
     """The ``[design]`` table (merged over the default's) as a design; None for ``between``.
     `fail(key, message, hint)` makes the error naming the key; `resolve_map(value, key)`
-    resolves a block's map as ``world.map`` is resolved."""
+    resolves a block's map as ``world.map`` is resolved; `arms` are the study's conditions a
+    block may name."""
     kind = table.get("kind")
     if kind not in DESIGN_KINDS:
         raise fail("design.kind", f"{kind!r} is not one of the allowed values",
@@ -130,7 +132,7 @@ def parse_design(table: dict, fail: Callable[[str, str, str | None], Exception],
     if not MIN_BLOCKS <= len(blocks) <= MAX_BLOCKS:
         raise fail("design.blocks", f"a within design needs {MIN_BLOCKS} to {MAX_BLOCKS} "
                    f"blocks, got {len(blocks)}", None)
-    parsed = tuple(_block(entry, f"design.blocks[{i}]", fail, resolve_map)
+    parsed = tuple(_block(entry, f"design.blocks[{i}]", fail, resolve_map, arms)
                    for i, entry in enumerate(blocks))
     for key, what in (("condition", "condition"), ("map", "map")):
         values = [getattr(b, key) for b in parsed]
@@ -142,7 +144,8 @@ def parse_design(table: dict, fail: Callable[[str, str, str | None], Exception],
     return WithinDesign(parsed, order)
 
 
-def _block(entry: Any, key: str, fail, resolve_map) -> Block:
+def _block(entry: Any, key: str, fail: Callable[[str, str, str | None], Exception],
+           resolve_map: Callable[[str, str], str], arms: tuple[str, ...]) -> Block:
     if not isinstance(entry, dict):
         raise fail(key, "must be a table {condition = ..., map = ...}", None)
     if unknown := [k for k in entry if k not in BLOCK_KEYS]:
@@ -151,21 +154,16 @@ def _block(entry: Any, key: str, fail, resolve_map) -> Block:
         if not isinstance(entry.get(name), str) or not entry[name].strip():
             raise fail(f"{key}.{name}", "missing key" if name not in entry else
                        "must be a non-empty string", "a block has: condition, map")
-    check_block_condition(entry["condition"], f"{key}.condition", fail)
+    check_block_condition(entry["condition"], f"{key}.condition", fail, arms)
     return Block(entry["condition"], resolve_map(entry["map"], f"{key}.map"))
-
-
-def study_arms() -> tuple[str, ...]:
-    """The conditions a block may name: the study's arms (today the vocabulary's ef and nf)."""
-    return tuple(CONDITIONS)
 
 
 def check_block_condition(name: str, key: str,
                           fail: Callable[[str, str, str | None], Exception],
-                          arms: tuple[str, ...] | None = None) -> None:
-    """The one check of a block's condition: it must be one of the study's `arms`
-    (`study_arms` when None)."""
-    allowed = study_arms() if arms is None else arms
+                          arms: tuple[str, ...]) -> None:
+    """The one check of a block's condition: it must be one of the study's `arms` (its
+    ``[conditions.NAME]``, or EF and NF)."""
+    allowed = arms
     if name not in allowed:
         raise fail(key, f"{name!r} is not a condition of this study",
                    "allowed: " + ", ".join(f'"{c}"' for c in allowed))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any
 
 from lfdtui.explain.registry import DEFAULT_EXPLAINER
+from lfdtui.study.conditions import conditions_of_record
 from lfdtui.study.design import BlockRecord
 
 LINE_KEYS = ("type", "schema", "chain")
@@ -68,9 +69,16 @@ class LogHeader:
 
     @property
     def explainer(self) -> str:
-        """The explainer whose trajectories the explanations showed."""
-        explainer: str = self.extra.get("explainer", DEFAULT_EXPLAINER)
-        return explainer
+        """The explainer whose trajectories the explanations showed: the one the header names
+        (simulated sessions, and one replacing the condition's), else the condition's own in
+        the logged study (adaptive for EF and NF, so in every log written before studies
+        defined their conditions)."""
+        if "explainer" in self.extra:
+            named: str = self.extra["explainer"]
+            return named
+        logged = self.study.get("conditions") if isinstance(self.study, dict) else None
+        own = {c.name: c.explainer for c in conditions_of_record(logged)}
+        return own.get(self.condition, DEFAULT_EXPLAINER)
 
     @property
     def block(self) -> BlockRecord | None:
