@@ -472,3 +472,17 @@ def test_lfdtui_run_refuses_a_condition_for_a_within_study(tmp_path):
     assert result.stderr.strip() == (
         "error: --condition: 'nf' is not for a within design: its blocks take their conditions "
         "from the order the ledger assigns (leave --condition out (auto))")
+
+
+def test_blocks_name_the_studys_own_conditions():
+    arms = ('[conditions.shown]\nlabel = "Shown"\nexplainer = "adaptive"\nexplain = "every_set"\n'
+            '[conditions.hidden]\nlabel = "Hidden"\nexplainer = "none"\nexplain = "never"\n')
+    design = ('[design]\nkind = "within"\norder = "all"\nblocks = [{condition = "shown", '
+              'map = "default"}, {condition = "hidden", map = "default180"}]\n')
+    config = study_from_text(SMALL_STUDY + arms + design)
+    assert [b.condition for b in config.design.blocks] == ["shown", "hidden"]
+    with pytest.raises(LfdError) as caught:
+        study_from_text(SMALL_STUDY + arms + design.replace('"hidden"', '"nf"'))
+    assert "design.blocks[1].condition" in str(caught.value.where)
+    assert "'nf' is not a condition of this study" in str(caught.value)
+    assert '"shown", "hidden"' in str(caught.value.hint)
