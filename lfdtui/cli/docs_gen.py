@@ -432,8 +432,12 @@ def data_dictionary_page() -> str:
 def _within_tables() -> str:
     """The data dictionary's part on a within study: participants.csv's block columns and
     the paired tests' tables (`lfdtui.analysis.within`)."""
-    from lfdtui.analysis.designs import (DESIGN_TABLE_FILES, DESIGN_TABLE_PURPOSE, DesignStats,
-                                         design_columns)
+    from lfdtui.analysis.designs import (
+        DESIGN_TABLE_FILES,
+        DESIGN_TABLE_PURPOSE,
+        DesignStats,
+        design_columns,
+    )
     from lfdtui.analysis.exports import BLOCK_COLUMNS
     from lfdtui.safetext import markdown_text
 

@@ -18,8 +18,8 @@ from lfdtui.cli.common import (
     sessions_folder,
 )
 from lfdtui.errors import LfdError
-from lfdtui.study.vocab import AUTO
 from lfdtui.store.locations import served
+from lfdtui.study.vocab import AUTO
 
 
 def run(
