@@ -39,13 +39,14 @@ colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter 
 
 SUCCESS_MEANINGS: dict[str, str] = {
     PerformanceDefinition.T_U:
-        "it ends in a goal that you have demonstrated (a goal at least one of your "
-        "demonstrations ended in), whichever goal the budget rule asks for from that cell",
+        "it ends in a goal that at least one of your demonstrations ended in (which of the "
+        "two goals the rule asks for from that cell does not count here)",
     PerformanceDefinition.ANY_GOAL:
-        "it ends in a goal, either goal, whichever goal the budget rule asks for from that cell",
+        "it ends in either goal (which of the two goals the rule asks for from that cell does "
+        "not count here)",
     PerformanceDefinition.RULE_TARGET:
-        "it ends in the goal the budget rule asks for from that cell: the preferred goal if it "
-        "is within that cell's budget, the non-preferred goal otherwise",
+        "it ends in the goal the rule asks for from that cell: the preferred goal if it is "
+        "within that cell's budget, the non-preferred goal otherwise",
 }
 """What "successful" means, for a participant, under each performance definition (the
 ``{success_meaning}`` placeholder; also shown on the performance and explanation screens)."""

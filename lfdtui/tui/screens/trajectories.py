@@ -31,8 +31,8 @@ GOAL_ENDINGS: dict[str, tuple[str, str]] = {
     PerformanceDefinition.T_U: (", a goal you demonstrated", ", which was never demonstrated"),
     PerformanceDefinition.ANY_GOAL: ("", ""),
     PerformanceDefinition.RULE_TARGET: (
-        ", the goal the budget rule asks for from its start",
-        ", but from its start the budget rule asks for the other goal"),
+        ", the goal the rule asks for from its start",
+        ", but from its start the rule asks for the other goal"),
 }
 """How a goal ending reads when successful / not, per ``[protocol] performance``."""
 
