@@ -354,6 +354,12 @@ def test_study_check_warns_about_template_parts_and_run_refuses_them(tmp_path):
     path.write_text('[texts]\nexplanatory_statement = "A study by Ann Lee, ann@example.org."\n',
                     encoding="utf-8")
     assert "explanatory_statement" not in invoke("study", "check", path).stderr
+    refused = assert_one_line_error(invoke("run", "--study", path, "--sessions", tmp_path / "s"),
+                                    "texts.debrief", "[name, email]", "--pilot")
+    assert "the debrief still has template parts" in refused    # whom to ask for a withdrawal
+    path.write_text('[texts]\nexplanatory_statement = "A study by Ann Lee, ann@example.org."\n'
+                    'debrief = "Thank you! To withdraw your data, write to ann@example.org."\n',
+                    encoding="utf-8")
     assert_one_line_error(invoke("run", "--study", path, "--sessions", tmp_path / "s"),
                           "needs a terminal")
 

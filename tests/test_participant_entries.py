@@ -96,6 +96,7 @@ map = "practice.txt"
 per_set = 2
 [texts]
 explanatory_statement = "A study by Ann Lee (ann@example.org), approved as project 42."
+debrief = "Thank you! To withdraw your data, write to ann@example.org."
 instructions = ["The only page of instructions."]
 """
 

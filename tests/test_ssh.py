@@ -114,6 +114,7 @@ action_predictions = 1
 goal_predictions = 1
 [texts]
 explanatory_statement = "A study over SSH. Researcher: Test Person, test@example.org."
+debrief = "Thank you! To withdraw your data, write to test@example.org."
 instructions = ["The only page of instructions."]
 """
 

@@ -95,27 +95,35 @@ def check_jobs(jobs: int, option: str = "--jobs") -> int:
 
 
 PilotOption = Annotated[bool, typer.Option(
-    "--pilot", help="A pilot session: start even though the explanatory statement still has "
-                    "template parts such as [name, email].")]
+    "--pilot", help="A pilot session: start even though the explanatory statement or the "
+                    "debrief still has template parts such as [name, email].")]
 """``--pilot`` of every command that starts or continues a participant's session."""
 
 
+MUST_BE_FILLED = {"texts.explanatory_statement": "the explanatory statement",
+                  "texts.debrief": "the debrief"}
+"""The texts a participant must not see with template parts: the statement they consent to
+(the researchers' contacts, the ethics approval) and the debrief (whom to write to for a
+withdrawal of their data)."""
+
+
 def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
-    """Refuse to start or continue a session whose study's explanatory statement still has
-    template parts ([name, email]) unless `pilot`: participants must not consent to a
-    statement without the researchers' contacts. The rule of `run`, `resume`, `join` and
-    `serve`; a browser tab of `lfdtui serve` is not checked again (serve checked at its start).
+    """Refuse to start or continue a session whose study's explanatory statement or debrief
+    still has template parts ([name, email]) unless `pilot` (`MUST_BE_FILLED`). The rule of
+    `run`, `resume`, `join` and `serve`; a browser tab of `lfdtui serve` is not checked again
+    (serve checked at its start).
     """
     from lfdtui.study.wording import unfilled_parts
 
     if pilot or served():
         return
-    parts = [part for key, part in unfilled_parts(config) if key == "texts.explanatory_statement"]
-    if parts:
-        raise LfdError(f"the explanatory statement still has template parts: {', '.join(parts)}",
-                       where=f"{study or 'the default study'}: texts.explanatory_statement",
-                       hint="fill them in a study file (lfdtui study show --toml > study.toml), "
-                            "or add --pilot for a pilot session")
+    for text_key, text_name in MUST_BE_FILLED.items():
+        parts = [part for key, part in unfilled_parts(config) if key == text_key]
+        if parts:
+            raise LfdError(f"{text_name} still has template parts: {', '.join(parts)}",
+                           where=f"{study or 'the default study'}: {text_key}",
+                           hint="fill them in a study file (lfdtui study show --toml > "
+                                "study.toml), or add --pilot for a pilot session")
 
 
 def warn_of_lab_wording(config, study: Path | None) -> None:
