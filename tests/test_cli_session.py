@@ -400,3 +400,20 @@ def test_run_with_a_file_as_sessions_folder_says_so(tmp_path):
                                         path), "not a folder")
     assert "free disk space" not in line
 
+
+
+def test_the_resume_hint_of_run_names_the_study_the_session_ran(tmp_path):
+    """The hint is the command that continues the session: with the study file it started
+    with (resume refuses another study's configuration)."""
+    from lfdtui.store.session import Session
+
+    study = tmp_path / "my_study.toml"
+    study.write_text('[study]\nname = "mine"\n', encoding="utf-8")
+    folder = tmp_path / "sessions"
+    session = Session.start(load_study(study), folder, "S01", "ef", seed=1)
+    session.submit("continue", {})
+    session.submit("quit", {})
+    session.close()
+    assert_one_line_error(invoke("run", "--pilot", "--participant", "S01", "--study", study,
+                                 "--sessions", folder),
+                          f"lfdtui resume --sessions {folder} --study {study} S01")

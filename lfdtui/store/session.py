@@ -71,13 +71,16 @@ def existing_session_problem(sessions_dir: Path, participant: str) -> str | None
     if path is None:
         return None
     try:
-        ends = [e for e in read_log(path).events if e["type"] == EventType.END]
+        log = read_log(path)
     except LfdError:
         return f"participant {participant} already has a session log ({path}) that cannot be read"
+    ends = [e for e in log.events if e["type"] == EventType.END]
     how = ends[-1].get("how") if ends else None
+    study = log.header.get("study")
+    source = study.get("source") if isinstance(study, dict) else None
     if how is None or how in RESUMABLE_ENDS:
         return f"participant {participant} already has a session; continue it with: " + \
-            resume_command(participant, sessions_dir)
+            resume_command(participant, sessions_dir, source if isinstance(source, str) else None)
     return (f"participant {participant} already took part (that session {how}); "
             "give this participant a new id")
 
