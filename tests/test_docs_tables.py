@@ -15,8 +15,8 @@ from lfdtui.study.config import default_study
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 TABLES = {"pilot": "guide/piloting.md", "calibration": "paper/calibration.md",
-          "power": "paper/power.md"}
-"""Each measured table -> the page of docs/ that holds it."""
+          "power": "paper/power.md", "adaptive-vs-random": "../README.md"}
+"""Each measured table -> the page that holds it (relative to docs/; the README holds one)."""
 
 
 def block(name: str) -> str:
