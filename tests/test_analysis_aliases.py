@@ -104,7 +104,8 @@ def test_the_csv_names_the_alias(tmp_path):
 def included(condition: str, final: float, best: float) -> SimpleNamespace:
     metrics = {"condition": condition, "final_performance": final, "max_performance": best,
                "reached_100": final >= 100.0}
-    return SimpleNamespace(condition=condition, summary=SimpleNamespace(metrics=metrics))
+    return SimpleNamespace(condition=condition, arms={},     # a session of an EF/NF study
+                           summary=SimpleNamespace(metrics=metrics))
 
 
 def test_never_reaching_100_is_read_from_the_whole_history():
