@@ -24,15 +24,15 @@ class Glyphs:
     cursor: str
     target: str
     start: str
-    fail: str                          # a path (or a rollout) ends at no goal
+    fail: str  # a path (or a rollout) ends at no goal
     arrows: tuple[str, str, str, str]  # up, down, left, right (the ACTIONS order)
-    separator: str                     # between the parts of a title or status line
-    shapes: dict                       # role -> how a text names that glyph ("pentagon")
-    to_preferred: str                  # outcome: the rollout from a cell ends at the preferred goal
-    to_non_preferred: str              # ... at the non-preferred goal (no goal: `fail`)
-    bar: tuple[str, str]               # a progress bar's filled and empty cell
-    pointer: str                       # the selected item of a list
-    spinner: str                       # the frames of the 'robot is learning' spinner
+    separator: str  # between the parts of a title or status line
+    shapes: dict  # role -> how a text names that glyph ("pentagon")
+    to_preferred: str  # outcome: the rollout from a cell ends at the preferred goal
+    to_non_preferred: str  # ... at the non-preferred goal (no goal: `fail`)
+    bar: tuple[str, str]  # a progress bar's filled and empty cell
+    pointer: str  # the selected item of a list
+    spinner: str  # the frames of the 'robot is learning' spinner
 
     def arrow(self, action: str) -> str:
         return self.arrows[("up", "down", "left", "right").index(action)]
@@ -46,39 +46,79 @@ class Glyphs:
         return f"a {COLOUR_NAMES[role] + ' ' if colour else ''}{shape} ({glyph})"
 
 
-UNICODE = Glyphs(wall="█", free="·", preferred="⬟", non_preferred="★", robot="●", cursor="◇",
-                 target="?", start="○", fail="✗", arrows=("↑", "↓", "←", "→"), separator="·",
-                 shapes={"preferred": "pentagon", "non_preferred": "star"},
-                 to_preferred="⬠", to_non_preferred="☆", bar=("█", "░"), pointer="▶",
-                 spinner="⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏")
-ASCII = Glyphs(wall="#", free=".", preferred="P", non_preferred="N", robot="@", cursor="+",
-               target="?", start="o", fail="X", arrows=("^", "v", "<", ">"), separator="-",
-               shapes={"preferred": "letter", "non_preferred": "letter"},
-               to_preferred="p", to_non_preferred="n", bar=("#", "."), pointer=">",
-               spinner="|/-\\")
+UNICODE = Glyphs(
+    wall="█",
+    free="·",
+    preferred="⬟",
+    non_preferred="★",
+    robot="●",
+    cursor="◇",
+    target="?",
+    start="○",
+    fail="✗",
+    arrows=("↑", "↓", "←", "→"),
+    separator="·",
+    shapes={"preferred": "pentagon", "non_preferred": "star"},
+    to_preferred="⬠",
+    to_non_preferred="☆",
+    bar=("█", "░"),
+    pointer="▶",
+    spinner="⠋⠙⠹⠸⠼⠴⠦⠧⠇⠏",
+)
+ASCII = Glyphs(
+    wall="#",
+    free=".",
+    preferred="P",
+    non_preferred="N",
+    robot="@",
+    cursor="+",
+    target="?",
+    start="o",
+    fail="X",
+    arrows=("^", "v", "<", ">"),
+    separator="-",
+    shapes={"preferred": "letter", "non_preferred": "letter"},
+    to_preferred="p",
+    to_non_preferred="n",
+    bar=("#", "."),
+    pointer=">",
+    spinner="|/-\\",
+)
 
 
 def glyphs_for(ascii_only: bool) -> Glyphs:
     return ASCII if ascii_only else UNICODE
 
 
-ROLES = ("wall", "free", "preferred", "non_preferred", "robot", "trail", "previous", "cursor",
-         "target", "path-ok", "path-bad", "start")
+ROLES = (
+    "wall",
+    "free",
+    "preferred",
+    "non_preferred",
+    "robot",
+    "trail",
+    "previous",
+    "cursor",
+    "target",
+    "path-ok",
+    "path-bad",
+    "start",
+)
 """Cell roles; the app has a ``grid--ROLE`` component class for each one's style."""
 
 PALETTE = {
     "wall": "#8a8a8a",
     "free": "#6c6c6c",
-    "preferred": "bold #3a86ff",       # blue (bright blue in 16 colours)
-    "non_preferred": "bold #1a9850",   # green (green in 16 colours)
-    "robot": "bold #e69f00",           # orange
+    "preferred": "bold #3a86ff",  # blue (bright blue in 16 colours)
+    "non_preferred": "bold #1a9850",  # green (green in 16 colours)
+    "robot": "bold #e69f00",  # orange
     "trail": "#e69f00",
     "previous": "#8a6d2b",
     "cursor": "bold reverse #f0e442",  # yellow, reversed
     "target": "bold reverse #f0e442",
-    "path-ok": "bold #f0e442",         # yellow
-    "path-bad": "bold #d55e00",        # vermillion
-    "start": "bold #cc79a7",           # reddish purple
+    "path-ok": "bold #f0e442",  # yellow
+    "path-bad": "bold #d55e00",  # vermillion
+    "start": "bold #cc79a7",  # reddish purple
 }
 """Rich style of each role: the Okabe-Ito colour-blind-safe colours; every role also has its
 own glyph, so nothing depends on colour."""
@@ -87,8 +127,12 @@ TILE_BACKGROUND = "#303030"
 COLOUR_NAMES = {"preferred": "blue", "non_preferred": "green"}
 """The colours of PALETTE as a text names them (only when colours are shown)."""
 
-KIND_ROLE = {"wall": "wall", "free": "free", "preferred": "preferred",
-             "non_preferred": "non_preferred"}
+KIND_ROLE = {
+    "wall": "wall",
+    "free": "free",
+    "preferred": "preferred",
+    "non_preferred": "non_preferred",
+}
 """A map cell's kind (`GridMap.kind`, or 'wall') -> its role (a goal's role is spelt as its
 kind and as the outcome it names; `role_text` writes it for a reader)."""
 OUTCOME_ROLE = {"preferred": "preferred", "non_preferred": "non_preferred", "none": "path-bad"}
@@ -114,4 +158,3 @@ def legend(glyphs: Glyphs) -> list[tuple[str, str, str]]:
         (glyphs.start, "start", "start of an example path"),
         (glyphs.fail, "path-bad", "an unsuccessful path ends"),
     ]
-

@@ -28,8 +28,9 @@ BIDI_CONTROLS = "\u202a-\u202e\u2066-\u2069"
 """Bidirectional embeddings, overrides and isolates (a class body): they reorder the text
 after them, so what is shown is not what was written. The right-to-left marks (U+200E,
 U+200F, U+061C) only mark a direction, and stay allowed in participant texts."""
-_CONTROL = re.compile(f"[\t\n{TERMINAL_CONTROLS}\u200b-\u200f{BIDI_CONTROLS}\ufeff"
-                      "\ud800-\udfff\ufffe\uffff]")
+_CONTROL = re.compile(
+    f"[\t\n{TERMINAL_CONTROLS}\u200b-\u200f{BIDI_CONTROLS}\ufeff\ud800-\udfff\ufffe\uffff]"
+)
 _TERMINAL_CONTROL = re.compile(f"[{TERMINAL_CONTROLS}{BIDI_CONTROLS}]")
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 _MARKDOWN_SPECIAL = re.compile(r"([\\`*\[\]|])")

@@ -22,24 +22,45 @@ def pytest_configure(config):
 
         compile_kernels()
 
-children_start_with_default_signals()   # before any test starts a child
+
+children_start_with_default_signals()  # before any test starts a child
 
 
-UNIT_MODULES = frozenset({
-    "test_analysis_aliases.py", "test_analysis_distributions.py", "test_analysis_drawing.py",
-    "test_analysis_metrics.py", "test_analysis_stats.py", "test_assignment.py", "test_budget.py",
-    "test_calibration.py", "test_declared_dependencies.py", "test_dynamics.py", "test_explain.py",
-    "test_explainers.py", "test_figures.py", "test_fuzz_parsers.py", "test_layers.py",
-    "test_learners.py", "test_maps.py", "test_paper_stats.py", "test_private_apis.py",
-    "test_properties.py", "test_session_log.py", "test_study_config.py", "test_summary_golden.py",
-    "test_teacher_reading.py", "test_tui_keys.py",
-})
+UNIT_MODULES = frozenset(
+    {
+        "test_analysis_aliases.py",
+        "test_analysis_distributions.py",
+        "test_analysis_drawing.py",
+        "test_analysis_metrics.py",
+        "test_analysis_stats.py",
+        "test_assignment.py",
+        "test_budget.py",
+        "test_calibration.py",
+        "test_declared_dependencies.py",
+        "test_dynamics.py",
+        "test_explain.py",
+        "test_explainers.py",
+        "test_figures.py",
+        "test_fuzz_parsers.py",
+        "test_layers.py",
+        "test_learners.py",
+        "test_maps.py",
+        "test_paper_stats.py",
+        "test_private_apis.py",
+        "test_properties.py",
+        "test_session_log.py",
+        "test_study_config.py",
+        "test_summary_golden.py",
+        "test_teacher_reading.py",
+        "test_tui_keys.py",
+    }
+)
 """The modules of the `unit` tier (`pytest -m unit`): pure logic, in this process only -- no
 child process, no Textual app run, no whole session but a short one in memory. A module
 belongs whole or not at all, so a test that needs a process lives in another module."""
 
 
-@pytest.hookimpl(tryfirst=True)   # before `-m` deselects by marker
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by marker
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Mark the tests of `UNIT_MODULES` `unit`; then put the modules with a test marked `slow`
     first, each module's tests still together and in their order. Under xdist (`--dist
@@ -53,7 +74,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         if item.path.name in UNIT_MODULES:
             item.add_marker(pytest.mark.unit)
     slow = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow)   # stable: the order within is kept
+    items.sort(key=lambda item: item.path not in slow)  # stable: the order within is kept
 
 
 @pytest.fixture(scope="session")
@@ -64,4 +85,3 @@ def default_world() -> GridWorld:
 @pytest.fixture(scope="module")
 def small_config():
     return study_from_text(SMALL_STUDY)
-

@@ -44,8 +44,11 @@ def goal_mask(grid_map: GridMap) -> np.ndarray:
 
 def adjacent_non_goal_pairs(grid_map: GridMap) -> list[tuple[int, int]]:
     """Unordered pairs of 4-adjacent non-wall, non-goal cells."""
-    free = {tuple(cell): s for s, cell in enumerate(grid_map.cells.tolist())
-            if grid_map.grid[cell[0], cell[1]] == "."}
+    free = {
+        tuple(cell): s
+        for s, cell in enumerate(grid_map.cells.tolist())
+        if grid_map.grid[cell[0], cell[1]] == "."
+    }
     pairs = []
     for (r, c), s in free.items():
         for nb in ((r + 1, c), (r, c + 1)):
@@ -76,7 +79,9 @@ def soft_backward(P: np.ndarray, reward: np.ndarray, is_goal: np.ndarray, horizo
     return V, pi
 
 
-def expected_visits(P: np.ndarray, pi: np.ndarray, starts: np.ndarray, is_goal: np.ndarray) -> np.ndarray:
+def expected_visits(
+    P: np.ndarray, pi: np.ndarray, starts: np.ndarray, is_goal: np.ndarray
+) -> np.ndarray:
     """Forward propagation: non-goal states counted at every step t < T, a goal once on arrival."""
     horizon, n, _ = pi.shape
     mass = starts.astype(float).copy()
@@ -93,14 +98,21 @@ def expected_visits(P: np.ndarray, pi: np.ndarray, starts: np.ndarray, is_goal: 
 def demo_visits(demos: list[Demonstration], n: int) -> np.ndarray:
     visits = np.zeros(n)
     for d in demos:
-        for s in d.states:          # non-goal states per step; the final goal once
+        for s in d.states:  # non-goal states per step; the final goal once
             visits[s] += 1.0
     return visits
 
 
-def objective(P: np.ndarray, grid_map: GridMap, demos: list[Demonstration], reward: np.ndarray,
-              l2: float, smoothness: float) -> tuple[float, np.ndarray]:
-    """f(r) = sum_demos [V_0(start) - r.visits(demo)] + l2/2 |r|^2 + smoothness/2 sum (r_i-r_j)^2."""
+def objective(
+    P: np.ndarray,
+    grid_map: GridMap,
+    demos: list[Demonstration],
+    reward: np.ndarray,
+    l2: float,
+    smoothness: float,
+) -> tuple[float, np.ndarray]:
+    """f(r) = sum_demos [V_0(start) - r.visits(demo)] + l2/2 |r|^2
+    + smoothness/2 sum (r_i-r_j)^2."""
     n = P.shape[0]
     is_goal = goal_mask(grid_map)
     horizon = max(len(d.actions) for d in demos)
@@ -119,7 +131,9 @@ def objective(P: np.ndarray, grid_map: GridMap, demos: list[Demonstration], rewa
     return float(value), gradient
 
 
-def policy_values(P: np.ndarray, reward: np.ndarray, policy: np.ndarray, discount: float) -> np.ndarray:
+def policy_values(
+    P: np.ndarray, reward: np.ndarray, policy: np.ndarray, discount: float
+) -> np.ndarray:
     """Exact discounted value of a deterministic policy: solve (I - discount P_pi) V = reward."""
     n = P.shape[0]
     P_pi = P[np.arange(n), policy]

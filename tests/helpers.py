@@ -25,14 +25,16 @@ def make_world(text: str, slip: float = 0.2, source: str = "test.txt") -> GridWo
     return GridWorld(parse_map("\n".join(lines) + "\n", source=source), slip=slip)
 
 
-def make_demo(world: GridWorld, cells: list[tuple[int, int]],
-              actions: str | list[str]) -> Demonstration:
+def make_demo(
+    world: GridWorld, cells: list[tuple[int, int]], actions: str | list[str]
+) -> Demonstration:
     """A checked demonstration from its (row, col) cells and action names (or initials u/d/l/r)."""
     if isinstance(actions, str):
         initials = {name[0]: name for name in ACTIONS}
         actions = [initials[ch] for ch in actions]
-    demo = Demonstration(tuple(world.map.state(c) for c in cells),
-                         tuple(ACTIONS.index(a) for a in actions))
+    demo = Demonstration(
+        tuple(world.map.state(c) for c in cells), tuple(ACTIONS.index(a) for a in actions)
+    )
     check_demonstration(world, demo, "test demo")
     return demo
 
@@ -72,8 +74,12 @@ def follow_in_ledger(path, ledger_from=None) -> None:
         shutil.copy(Path(ledger_from) / LEDGER_NAME, Path(path).parent / LEDGER_NAME)
     log = read_log(path)
     chain, _ = chain_of_header(log.header)
-    Ledger(Path(path).parent).record_head(log.header["participant"], Path(path).name,
-                                          len(log.raw_lines), chain.digest(log.raw_lines[-1]))
+    Ledger(Path(path).parent).record_head(
+        log.header["participant"],
+        Path(path).name,
+        len(log.raw_lines),
+        chain.digest(log.raw_lines[-1]),
+    )
 
 
 def rechain_log(path) -> None:
@@ -113,8 +119,13 @@ class Tmux:
         self.tmux, self.socket = tmux, name
 
     def __call__(self, *args: str) -> str:
-        out = subprocess.run([self.tmux, "-L", self.socket, *args], capture_output=True,
-                             text=True, timeout=20, env=clean_env())
+        out = subprocess.run(
+            [self.tmux, "-L", self.socket, *args],
+            capture_output=True,
+            text=True,
+            timeout=20,
+            env=clean_env(),
+        )
         return out.stdout
 
     def screen(self) -> str:
@@ -168,6 +179,7 @@ class Tmux:
 
 
 # ------------------------------------------------------------------ child processes
+
 
 def _ignore(signum, frame) -> None:
     """Ignore the signal in the test process itself (as it was asked to)."""

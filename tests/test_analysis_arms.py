@@ -33,9 +33,23 @@ def number(text: str) -> float:
 @pytest.fixture(scope="module")
 def analysed(tmp_path_factory) -> tuple[Path, str]:
     folder = tmp_path_factory.mktemp("sessions")
-    for seed, arm in enumerate(ARMS, start=1):       # three sessions forced into each arm
-        result = runner.invoke(app, ["simulate", "-n", "3", "--seed", str(seed), "--condition",
-                                     arm, "--study", "adaptive-vs-random", "--out", str(folder)])
+    for seed, arm in enumerate(ARMS, start=1):  # three sessions forced into each arm
+        result = runner.invoke(
+            app,
+            [
+                "simulate",
+                "-n",
+                "3",
+                "--seed",
+                str(seed),
+                "--condition",
+                arm,
+                "--study",
+                "adaptive-vs-random",
+                "--out",
+                str(folder),
+            ],
+        )
         assert result.exit_code == 0, result.output
     out = tmp_path_factory.mktemp("analysis")
     result = runner.invoke(app, ["analyze", str(folder), "--out", str(out)])
@@ -54,7 +68,7 @@ def test_kruskal_wallis_per_metric_equals_scipys(analysed):
     assert sorted(p["condition"] for p in participants) == sorted(ARMS * 3)
     omnibus = read_csv(out / "tables" / "design_omnibus.csv")
     tested = [row for row in omnibus if row["p"]]
-    assert len(tested) >= 5                           # the accuracies and certainties vary
+    assert len(tested) >= 5  # the accuracies and certainties vary
     for row in tested:
         groups = [values(participants, row["metric"], arm) for arm in ARMS]
         scipy = sps.kruskal(*groups)
@@ -81,8 +95,9 @@ def test_pairwise_mann_whitney_equals_scipys_with_holm_per_metric(analysed):
         scipy = sps.mannwhitneyu(a, b)
         assert number(row["U_a"]) == scipy.statistic
         assert number(row["p"]) == pytest.approx(scipy.pvalue, **CSV)
-        assert number(row["r_rb"]) == pytest.approx(2 * scipy.statistic / (len(a) * len(b)) - 1,
-                                                     **CSV)
+        assert number(row["r_rb"]) == pytest.approx(
+            2 * scipy.statistic / (len(a) * len(b)) - 1, **CSV
+        )
     for metric in {row["metric"] for row in tested if not row["alias_of"]}:
         family = [row for row in pairwise if row["metric"] == metric]
         ps = sorted(number(row["p"]) for row in family)
@@ -95,13 +110,14 @@ def test_the_design_tables_are_documented_reported_and_drawn_per_arm(analysed):
     dictionary = read_csv(out / "tables" / "data_dictionary.csv")
     files = {row["file"] for row in dictionary}
     assert {"design_omnibus.csv", "design_pairwise.csv"} <= files
-    assert {"median_random", "iqr_none"} <= {row["column"] for row in dictionary
-                                             if row["file"] == "design_omnibus.csv"}
+    assert {"median_random", "iqr_none"} <= {
+        row["column"] for row in dictionary if row["file"] == "design_omnibus.csv"
+    }
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "## 3 arms: Kruskal-Wallis and pairwise Mann-Whitney U" in report
     assert "## EF vs NF" not in report
     assert "analysed: **9** participants (Adaptive 3, Random 3, None 3)" in report
-    assert "| Random | 3 |" in report                  # the teaching outcome, by arm
+    assert "| Random | 3 |" in report  # the teaching outcome, by arm
     assert "tested between the Adaptive, Random, None arms below" in report
     assert "(tables/design_pairwise.csv)" in report
     svg = (out / "figures" / "arms_prediction_accuracy.svg").read_text(encoding="utf-8")

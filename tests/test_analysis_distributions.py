@@ -52,32 +52,40 @@ def test_mann_whitney_exact_sf_known_case_and_enumeration():
 
 @pytest.mark.parametrize("n1, n2", [(1, 1), (2, 3), (3, 3), (4, 6), (5, 7), (6, 6)])
 def test_mann_whitney_exact_sf_equals_enumeration(n1, n2):
-    us = [sum(1 for i in first for j in range(n1 + n2) if j not in first and i > j)
-          for first in itertools.combinations(range(n1 + n2), n1)]
+    us = [
+        sum(1 for i in first for j in range(n1 + n2) if j not in first and i > j)
+        for first in itertools.combinations(range(n1 + n2), n1)
+    ]
     for u in range(n1 * n2 + 1):
         expected = sum(1 for v in us if v >= u) / len(us)
         assert mann_whitney_sf(u, n1, n2) == pytest.approx(expected, abs=1e-15), u
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(-100, 100), min_size=3, max_size=8, unique=True),
-       st.lists(st.floats(101, 300), min_size=3, max_size=30, unique=True), st.randoms())
+@given(
+    st.lists(st.floats(-100, 100), min_size=3, max_size=8, unique=True),
+    st.lists(st.floats(101, 300), min_size=3, max_size=30, unique=True),
+    st.randoms(),
+)
 def test_mann_whitney_exact_equals_scipys(a, b, random):
-    mixed = a + b                                   # no ties; shuffled so U takes any value
+    mixed = a + b  # no ties; shuffled so U takes any value
     random.shuffle(mixed)
-    a, b = mixed[:len(a)], mixed[len(a):]
+    a, b = mixed[: len(a)], mixed[len(a) :]
     r = mann_whitney(a, b)
     expected = sps.mannwhitneyu(a, b, alternative="two-sided", method="exact")
     assert r["method"] == "exact" and r["U"] == expected.statistic
     assert r["p"] == pytest.approx(expected.pvalue, rel=1e-12)
 
 
-@pytest.mark.parametrize("a, b", [
-    ([19, 22, 16, 29, 24], [20, 11, 17, 12]),                     # exact, no ties
-    ([1, 2, 2, 3, 5, 5, 5], [2, 3, 3, 4, 4, 6, 7, 7, 7]),         # ties: asymptotic
-    (list(range(10, 22)), list(range(0, 30, 2))),                 # > 8 each: asymptotic
-    ([3.5, 1.25, 8.0], [2.0, 9.5, 4.75, 6.0, 0.5]),               # exact, small
-])
+@pytest.mark.parametrize(
+    "a, b",
+    [
+        ([19, 22, 16, 29, 24], [20, 11, 17, 12]),  # exact, no ties
+        ([1, 2, 2, 3, 5, 5, 5], [2, 3, 3, 4, 4, 6, 7, 7, 7]),  # ties: asymptotic
+        (list(range(10, 22)), list(range(0, 30, 2))),  # > 8 each: asymptotic
+        ([3.5, 1.25, 8.0], [2.0, 9.5, 4.75, 6.0, 0.5]),  # exact, small
+    ],
+)
 def test_mann_whitney_equals_scipys(a, b):
     r = mann_whitney(a, b)
     expected = sps.mannwhitneyu(a, b, alternative="two-sided", method=r["method"])
@@ -102,7 +110,7 @@ def test_wilcoxon_asymptotic_with_ties_and_zeros_equals_scipys(seed, n, zero_met
     rng = np.random.default_rng(seed)
     initial, final = rng.integers(0, 6, n).astype(float), rng.integers(0, 6, n).astype(float)
     d = final - initial
-    assert np.any(d == 0) and len(np.unique(np.abs(d))) < n           # ties and zeros
+    assert np.any(d == 0) and len(np.unique(np.abs(d))) < n  # ties and zeros
     r = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
     expected = sps.wilcoxon(d, zero_method=zero_method, method="asymptotic")
     assert r["method"] == "asymptotic"
@@ -111,12 +119,19 @@ def test_wilcoxon_asymptotic_with_ties_and_zeros_equals_scipys(seed, n, zero_met
     assert r["W"] == expected.statistic
 
 
-@pytest.mark.parametrize("values", [
-    [148, 154, 158, 160, 161, 162, 166, 170, 182, 195, 236],      # Shapiro & Wilk (1965)
-    [1, 2, 4], [1, 1, 2], [5, 5, 5, 6], [0, 0, 1, 1, 1, 2, 5],    # n = 3, ties, n <= 5
-    [2.5, 2.5, 3.0, 4.0, 4.0, 4.0, 5.5, 7.0, 7.0, 7.0, 7.0, 7.0],
-    list(range(1, 30)), [1e9 + v for v in (0.1, 0.4, 0.2, 0.9, 0.3, 0.35)],
-])
+@pytest.mark.parametrize(
+    "values",
+    [
+        [148, 154, 158, 160, 161, 162, 166, 170, 182, 195, 236],  # Shapiro & Wilk (1965)
+        [1, 2, 4],
+        [1, 1, 2],
+        [5, 5, 5, 6],
+        [0, 0, 1, 1, 1, 2, 5],  # n = 3, ties, n <= 5
+        [2.5, 2.5, 3.0, 4.0, 4.0, 4.0, 5.5, 7.0, 7.0, 7.0, 7.0, 7.0],
+        list(range(1, 30)),
+        [1e9 + v for v in (0.1, 0.4, 0.2, 0.9, 0.3, 0.35)],
+    ],
+)
 def test_shapiro_wilk_known_cases_equal_scipys(values):
     w, p = shapiro_wilk_w_p(values)
     expected = sps.shapiro(values)

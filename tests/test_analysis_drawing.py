@@ -12,8 +12,9 @@ from lfdtui.analysis.drawing import FigureDrawer, figure_view
 from lfdtui.analysis.metrics import LoadedSession, Selection, SessionSummary
 from lfdtui.analysis.stats import StudyStats
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="the figure process needs fork")
+pytestmark = pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="the figure process needs fork"
+)
 
 
 def test_leaving_without_figures_ends_the_figure_process():
@@ -38,12 +39,21 @@ def test_one_job_draws_in_the_callers_process():
 
 
 def test_the_figure_process_is_sent_metrics_and_sets_only():
-    summary = SessionSummary({"condition": "ef"}, [{"demonstrations": 5, "performance": 80.0}],
-                             [{"p": 1}], [{"d": 1}], [{"e": 1}])
+    summary = SessionSummary(
+        {"condition": "ef"},
+        [{"demonstrations": 5, "performance": 80.0}],
+        [{"p": 1}],
+        [{"d": 1}],
+        [{"e": 1}],
+    )
     item = LoadedSession("a.jsonl", "complete", summary=summary)
     view = figure_view(Selection([item], [LoadedSession("b.jsonl", "invalid")], [], ["a note"]))
     (only,) = view.included
     assert only.summary.metrics == summary.metrics and only.summary.sets == summary.sets
-    assert (only.summary.predictions, only.summary.demonstrations, only.summary.events) == ([], [], [])
+    assert (only.summary.predictions, only.summary.demonstrations, only.summary.events) == (
+        [],
+        [],
+        [],
+    )
     assert view.excluded == [] and view.notes == ["a note"]
-    assert item.summary.events == [{"e": 1}]                 # the caller's selection is untouched
+    assert item.summary.events == [{"e": 1}]  # the caller's selection is untouched

@@ -20,10 +20,25 @@ from test_analysis_metrics import LogBuilder
 
 runner = CliRunner()
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-FIGURES = ("fig5_performance", "fig6_performance_metrics", "fig7_prediction_accuracy",
-           "fig8_certainty_time", "fig9_survey")
-TABLES = ("sessions", "participants", "sets", "predictions", "demonstrations", "events",
-          "descriptives", "normality", "mann_whitney", "wilcoxon")
+FIGURES = (
+    "fig5_performance",
+    "fig6_performance_metrics",
+    "fig7_prediction_accuracy",
+    "fig8_certainty_time",
+    "fig9_survey",
+)
+TABLES = (
+    "sessions",
+    "participants",
+    "sets",
+    "predictions",
+    "demonstrations",
+    "events",
+    "descriptives",
+    "normality",
+    "mann_whitney",
+    "wilcoxon",
+)
 
 
 def read_csv(path: Path) -> tuple[list[str], list[dict]]:
@@ -44,10 +59,22 @@ def log_events(folder: Path) -> dict[str, list[dict]]:
 @pytest.fixture(scope="module")
 def study(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("sessions")
-    pairs = tmp_path_factory.mktemp("study") / "pairs.toml"   # blocks of 2: 6 sessions are 3/3
+    pairs = tmp_path_factory.mktemp("study") / "pairs.toml"  # blocks of 2: 6 sessions are 3/3
     pairs.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
-    result = runner.invoke(app, ["simulate", "--participants", "6", "--seed", "3",
-                                 "--out", str(folder), "--study", str(pairs)])
+    result = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--participants",
+            "6",
+            "--seed",
+            "3",
+            "--out",
+            str(folder),
+            "--study",
+            str(pairs),
+        ],
+    )
     assert result.exit_code == 0, result.output
     assert len(list(folder.glob("*.jsonl"))) == 6
     return folder
@@ -68,10 +95,23 @@ def test_tables_have_the_expected_rows_and_columns(study, analysed):
         assert (out / "tables" / f"{table}.csv").stat().st_size > 0
     columns, people = read_csv(out / "tables" / "participants.csv")
     assert len(people) == 6
-    for column in ("participant", "condition", "final_performance", "n_demonstrations",
-                   "teaching_efficiency", "early_teaching_efficiency", "action_initial_accuracy",
-                   "goal_final_certainty", "action_time_s", "q1", "q4", "q4_reversed",
-                   "reached_threshold", "voluntary_continuation", "invalid_demonstrations"):
+    for column in (
+        "participant",
+        "condition",
+        "final_performance",
+        "n_demonstrations",
+        "teaching_efficiency",
+        "early_teaching_efficiency",
+        "action_initial_accuracy",
+        "goal_final_certainty",
+        "action_time_s",
+        "q1",
+        "q4",
+        "q4_reversed",
+        "reached_threshold",
+        "voluntary_continuation",
+        "invalid_demonstrations",
+    ):
         assert column in columns
     assert sorted(p["condition"] for p in people) == ["ef"] * 3 + ["nf"] * 3
     for person in people:
@@ -81,29 +121,42 @@ def test_tables_have_the_expected_rows_and_columns(study, analysed):
         assert int(person["n_demonstrations"]) == learned[-1]["demonstrations"]
         assert float(person["final_performance"]) == pytest.approx(100 * learned[-1]["performance"])
         assert float(person["teaching_efficiency"]) == pytest.approx(
-            100 * learned[-1]["performance"] / learned[-1]["demonstrations"])
+            100 * learned[-1]["performance"] / learned[-1]["demonstrations"]
+        )
         assert int(person["q4"]) + int(person["q4_reversed"]) == 8
-        final_action = [e for e in records
-                        if e["type"] == "predict_action" and e["phase"] == "final"]
+        final_action = [
+            e for e in records if e["type"] == "predict_action" and e["phase"] == "final"
+        ]
         assert int(person["action_final_accuracy"]) == sum(e["correct"] for e in final_action)
     _, predictions = read_csv(out / "tables" / "predictions.csv")
     assert len(predictions) == 6 * 20
     _, sets = read_csv(out / "tables" / "sets.csv")
     assert len(sets) == sum(int(p["sets"]) for p in people)
     _, demos = read_csv(out / "tables" / "demonstrations.csv")
-    assert len(demos) == sum(1 for records in events.values() for e in records
-                             if e["type"] == "demo_end")
+    assert len(demos) == sum(
+        1 for records in events.values() for e in records if e["type"] == "demo_end"
+    )
     _, event_rows = read_csv(out / "tables" / "events.csv")
     assert len(event_rows) == sum(len(r) for r in events.values())
     _, mwu = read_csv(out / "tables" / "mann_whitney.csv")
-    assert {"final_performance", "n_demonstrations", "teaching_efficiency",
-            "early_teaching_efficiency", "goal_initial_accuracy", "action_final_certainty",
-            "goal_time_s", "q4"} <= {r["metric"] for r in mwu}
+    assert {
+        "final_performance",
+        "n_demonstrations",
+        "teaching_efficiency",
+        "early_teaching_efficiency",
+        "goal_initial_accuracy",
+        "action_final_certainty",
+        "goal_time_s",
+        "q4",
+    } <= {r["metric"] for r in mwu}
     assert all(r["n_ef"] == "3" and r["n_nf"] == "3" for r in mwu)
     _, wil = read_csv(out / "tables" / "wilcoxon.csv")
     assert [(r["condition"], r["metric"]) for r in wil] == [
-        ("ef", "action_accuracy"), ("ef", "goal_accuracy"), ("nf", "action_accuracy"),
-        ("nf", "goal_accuracy")]
+        ("ef", "action_accuracy"),
+        ("ef", "goal_accuracy"),
+        ("nf", "action_accuracy"),
+        ("nf", "goal_accuracy"),
+    ]
     _, sessions = read_csv(out / "tables" / "sessions.csv")
     assert len(sessions) == 6 and all(s["included"] == "TRUE" for s in sessions)
 
@@ -111,8 +164,11 @@ def test_tables_have_the_expected_rows_and_columns(study, analysed):
 def test_data_dictionary_describes_every_column(analysed):
     out, _ = analysed
     _, entries = read_csv(out / "tables" / "data_dictionary.csv")
-    documented = {(e["file"], e["column"]) for e in entries if e["description"] and
-                  e["description"] != "(undocumented)"}
+    documented = {
+        (e["file"], e["column"])
+        for e in entries
+        if e["description"] and e["description"] != "(undocumented)"
+    }
     for table in TABLES:
         columns, _ = read_csv(out / "tables" / f"{table}.csv")
         for column in columns:
@@ -128,7 +184,7 @@ def test_figures_are_valid_png_and_svg(analysed):
         assert data[:8] == PNG_SIGNATURE and len(data) > 1000
         image = matplotlib.image.imread(png)
         assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
-        assert image.std() > 0                       # not a blank canvas
+        assert image.std() > 0  # not a blank canvas
         svg = (out / "figures" / f"{name}.svg").read_text(encoding="utf-8")
         assert svg.lstrip().startswith("<?xml") and "<svg" in svg
 
@@ -141,17 +197,24 @@ def test_figures_drawn_in_parallel_are_the_sequential_figures(study, analysed, t
     assert result.exit_code == 0, result.output
     for name in FIGURES:
         for suffix in (".png", ".svg"):
-            assert (tmp_path / "figures" / f"{name}{suffix}").read_bytes() == \
-                (out / "figures" / f"{name}{suffix}").read_bytes(), name + suffix
+            assert (tmp_path / "figures" / f"{name}{suffix}").read_bytes() == (
+                out / "figures" / f"{name}{suffix}"
+            ).read_bytes(), name + suffix
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the figure process needs fork")
 def test_analyze_draws_its_figures_without_loading_matplotlib_itself(study, tmp_path):
     # a process forked before the logs are read imports matplotlib and draws the figures
-    code = ("import sys\nfrom lfdtui.cli.main import main\ntry:\n    main(sys.argv[1:])\n"
-            "except SystemExit:\n    pass\nprint('matplotlib' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code, "analyze", str(study),
-                           "--out", str(tmp_path)], capture_output=True, text=True, check=True)
+    code = (
+        "import sys\nfrom lfdtui.cli.main import main\ntry:\n    main(sys.argv[1:])\n"
+        "except SystemExit:\n    pass\nprint('matplotlib' in sys.modules)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, "analyze", str(study), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert done.stdout.strip().splitlines()[-1] == "False"
     assert len(list((tmp_path / "figures").glob("*.png"))) == len(FIGURES)
 
@@ -164,11 +227,15 @@ def test_report_links_every_table_and_figure_and_no_absolute_path(study, analyse
     assert "(tables/data_dictionary.csv)" in report
     for name in FIGURES:
         assert f"(figures/{name}.png)" in report and f"(figures/{name}.svg)" in report
-    for linked in [line.split("](")[1].split(")")[0]
-                   for line in report.splitlines() if "](" in line]:
+    for linked in [
+        line.split("](")[1].split(")")[0] for line in report.splitlines() if "](" in line
+    ]:
         assert (out / linked).exists(), linked
-    for path in [out / "report.md", *sorted((out / "tables").iterdir()),
-                 *sorted((out / "figures").glob("*.svg"))]:
+    for path in [
+        out / "report.md",
+        *sorted((out / "tables").iterdir()),
+        *sorted((out / "figures").glob("*.svg")),
+    ]:
         text = path.read_text(encoding="utf-8")
         assert str(study) not in text and str(out) not in text, path
     assert "Mann-Whitney" in result.output and "Wilcoxon" in result.output
@@ -176,8 +243,20 @@ def test_report_links_every_table_and_figure_and_no_absolute_path(study, analyse
 
 def test_one_condition_gives_descriptives_and_a_note(tmp_path):
     sessions = tmp_path / "ef_only"
-    result = runner.invoke(app, ["simulate", "--participants", "2", "--condition", "ef",
-                                 "--seed", "5", "--out", str(sessions)])
+    result = runner.invoke(
+        app,
+        [
+            "simulate",
+            "--participants",
+            "2",
+            "--condition",
+            "ef",
+            "--seed",
+            "5",
+            "--out",
+            str(sessions),
+        ],
+    )
     assert result.exit_code == 0, result.output
     out = tmp_path / "analysis"
     result = runner.invoke(app, ["analyze", str(sessions), "--out", str(out)])
@@ -185,8 +264,9 @@ def test_one_condition_gives_descriptives_and_a_note(tmp_path):
     assert "only one condition" in result.output
     _, mwu = read_csv(out / "tables" / "mann_whitney.csv")
     assert all(r["p"] == "" and r["note"] for r in mwu)
-    assert all(r["n_ef"] == "2" and r["median_ef"] != ""
-               for r in mwu if r["metric"] == "final_performance")
+    assert all(
+        r["n_ef"] == "2" and r["median_ef"] != "" for r in mwu if r["metric"] == "final_performance"
+    )
     _, desc = read_csv(out / "tables" / "descriptives.csv")
     assert {r["condition"] for r in desc} == {"ef", "all"}
     assert "only one condition" in (out / "report.md").read_text()
@@ -199,7 +279,7 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     logs = sorted(folder.glob("*.jsonl"))
     garbled = folder / "garbled.jsonl"
     lines = logs[0].read_text(encoding="utf-8").splitlines()
-    lines[3] = lines[3][: len(lines[3]) // 2]          # a broken line 4
+    lines[3] = lines[3][: len(lines[3]) // 2]  # a broken line 4
     garbled.write_text("\n".join(lines) + "\n", encoding="utf-8")
     ledger = Ledger(folder)  # each log with the ledger record its session had
     ledger.assign(json.loads(lines[0])["participant"], "ef", log_name=garbled.name)
@@ -208,8 +288,9 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     header = json.loads(lines[0])
     header["participant"] = "cut-off-01"
     ledger.assign("cut-off-01", header["condition"], log_name="cut.jsonl")
-    (folder / "cut.jsonl").write_text("\n".join([json.dumps(header)] + lines[1:60]) + "\n",
-                                      encoding="utf-8")
+    (folder / "cut.jsonl").write_text(
+        "\n".join([json.dumps(header)] + lines[1:60]) + "\n", encoding="utf-8"
+    )
     rechain_log(folder / "cut.jsonl")  # its chain made whole again: only the cut remains
     follow_in_ledger(folder / "cut.jsonl")  # and its head, as a kill leaves it
     declined = LogBuilder("said-no-01", "ef")  # an old (schema 1) log: a folder of its own
@@ -233,8 +314,18 @@ def test_garbled_and_incomplete_logs_are_reported_and_left_out(study, tmp_path):
     assert "garbled.jsonl" in report and "line 4" in report and "cut.jsonl" in report
     assert "### Declined consent" in report and "said-no-01" in report
     # --strict turns an invalid log into exit status 1; --include-incomplete takes the cut one in
-    result = runner.invoke(app, ["analyze", str(folder), "--out", str(out), "--strict",
-                                 "--include-incomplete", "--no-figures"])
+    result = runner.invoke(
+        app,
+        [
+            "analyze",
+            str(folder),
+            "--out",
+            str(out),
+            "--strict",
+            "--include-incomplete",
+            "--no-figures",
+        ],
+    )
     assert result.exit_code == 1, result.output
     _, people = read_csv(out / "tables" / "participants.csv")
     assert "cut-off-01" in {p["participant"] for p in people}
@@ -255,15 +346,19 @@ def test_only_bad_logs_exit_1_with_the_reasons(tmp_path):
 
 
 def test_the_analysis_layer_does_not_import_textual():
-    code = ("import sys, lfdtui.analysis.metrics, lfdtui.analysis.stats, lfdtui.analysis.exports, "
-            "lfdtui.analysis.figures, lfdtui.analysis.report, lfdtui.cli.analyze_cmd; "
-            "sys.exit('textual' in sys.modules)")
+    code = (
+        "import sys, lfdtui.analysis.metrics, lfdtui.analysis.stats, lfdtui.analysis.exports, "
+        "lfdtui.analysis.figures, lfdtui.analysis.report, lfdtui.cli.analyze_cmd; "
+        "sys.exit('textual' in sys.modules)"
+    )
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
 def test_the_analysis_imports_no_scipy():
-    code = ("import sys; import lfdtui.cli.analyze_cmd, lfdtui.analysis.stats, "
-            "lfdtui.analysis.exports, lfdtui.analysis.report, lfdtui.analysis.figures; "
-            "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))")
+    code = (
+        "import sys; import lfdtui.cli.analyze_cmd, lfdtui.analysis.stats, "
+        "lfdtui.analysis.exports, lfdtui.analysis.report, lfdtui.analysis.figures; "
+        "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

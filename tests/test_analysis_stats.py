@@ -49,9 +49,19 @@ def u_by_pairs(a, b) -> float:
 # ----------------------------------------------------------------------------- stars
 
 
-@pytest.mark.parametrize("p, expected", [(0.2, "ns"), (0.05, "ns"), (0.0499, "*"), (0.01, "*"),
-                                         (0.0099, "**"), (0.001, "**"), (0.000999, "***"),
-                                         (float("nan"), "")])
+@pytest.mark.parametrize(
+    "p, expected",
+    [
+        (0.2, "ns"),
+        (0.05, "ns"),
+        (0.0499, "*"),
+        (0.01, "*"),
+        (0.0099, "**"),
+        (0.001, "**"),
+        (0.000999, "***"),
+        (float("nan"), ""),
+    ],
+)
 def test_stars_thresholds_as_in_the_paper(p, expected):
     assert stars(p) == expected
 
@@ -71,7 +81,7 @@ def test_mann_whitney_textbook_exact():
     r = mann_whitney(MEN, WOMEN)
     assert r["U"] == 17.0 and r["U_b"] == 3.0
     assert r["method"] == "exact"
-    assert r["p"] == pytest.approx(14 / 126, abs=1e-12)          # 0.1111
+    assert r["p"] == pytest.approx(14 / 126, abs=1e-12)  # 0.1111
     assert r["stars"] == "ns"
     # independent: the exact null distribution by enumerating every split of the 9 ages
     ages = MEN + WOMEN
@@ -99,13 +109,13 @@ def test_mann_whitney_with_ties_matches_the_normal_formula_by_hand():
     n1 = n2 = 9
     n = 18
     counts = {v: (a + b).count(v) for v in set(a + b)}
-    ties = sum(t ** 3 - t for t in counts.values())
+    ties = sum(t**3 - t for t in counts.values())
     sigma = math.sqrt(n1 * n2 / 12 * ((n + 1) - ties / (n * (n - 1))))
     mu = n1 * n2 / 2
-    p = 2 * norm.sf((abs(u - mu) - 0.5) / sigma)          # continuity-corrected, two-sided
+    p = 2 * norm.sf((abs(u - mu) - 0.5) / sigma)  # continuity-corrected, two-sided
     assert r["p"] == pytest.approx(p, rel=1e-9)
     assert r["z"] == pytest.approx((u - mu) / sigma)
-    assert r["r_rb"] == pytest.approx(2 * u / 81 - 1) and r["r_rb"] < 0   # EF (a) lower
+    assert r["r_rb"] == pytest.approx(2 * u / 81 - 1) and r["r_rb"] < 0  # EF (a) lower
     assert r["stars"] == "*"
 
 
@@ -143,7 +153,7 @@ def test_wilcoxon_with_ties_and_zeros_matches_enumeration():
     nonzero = d[d != 0]
     from scipy.stats import rankdata
 
-    ranks = rankdata(np.abs(nonzero))          # mid-ranks for ties
+    ranks = rankdata(np.abs(nonzero))  # mid-ranks for ties
     observed = min(ranks[nonzero > 0].sum(), ranks[nonzero < 0].sum())
     signs = np.array(list(itertools.product((0, 1), repeat=len(nonzero))), dtype=bool)
     w_plus = (signs * ranks).sum(axis=1)
@@ -163,7 +173,9 @@ def enumerated_p(d, zero_method, alternative):
     signs = np.array(list(itertools.product((0, 1), repeat=len(ranks))), dtype=bool)
     w_plus = (signs * ranks).sum(axis=1)
     greater, less = np.mean(w_plus >= observed - 1e-9), np.mean(w_plus <= observed + 1e-9)
-    return {"greater": greater, "less": less, "two-sided": min(1.0, 2 * min(greater, less))}[alternative]
+    return {"greater": greater, "less": less, "two-sided": min(1.0, 2 * min(greater, less))}[
+        alternative
+    ]
 
 
 def test_wilcoxon_exact_p_on_the_textbook_cases():
@@ -176,26 +188,36 @@ def test_wilcoxon_exact_p_on_the_textbook_cases():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.integers(-3, 3), min_size=1, max_size=7).filter(any),
-       st.sampled_from(["wilcox", "pratt"]), st.sampled_from(["two-sided", "less", "greater"]))
-def test_wilcoxon_exact_p_equals_scipys_permutation_with_ties_and_zeros(d, zero_method, alternative):
+@given(
+    st.lists(st.integers(-3, 3), min_size=1, max_size=7).filter(any),
+    st.sampled_from(["wilcox", "pratt"]),
+    st.sampled_from(["two-sided", "less", "greater"]),
+)
+def test_wilcoxon_exact_p_equals_scipys_permutation_with_ties_and_zeros(
+    d, zero_method, alternative
+):
     # scipy's own exact path for ties/zeros (all 2^n sign flips), kept small: it is slow
     expected = sps.wilcoxon(d, zero_method=zero_method, alternative=alternative).pvalue
     assert wilcoxon_exact_p(d, zero_method, alternative) == pytest.approx(expected, abs=1e-12)
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.integers(-6, 6), min_size=1, max_size=13).filter(any),
-       st.sampled_from(["wilcox", "pratt"]), st.sampled_from(["two-sided", "less", "greater"]))
+@given(
+    st.lists(st.integers(-6, 6), min_size=1, max_size=13).filter(any),
+    st.sampled_from(["wilcox", "pratt"]),
+    st.sampled_from(["two-sided", "less", "greater"]),
+)
 def test_wilcoxon_exact_p_equals_enumeration_up_to_13_pairs(d, zero_method, alternative):
     expected = enumerated_p(d, zero_method, alternative)
     assert wilcoxon_exact_p(d, zero_method, alternative) == pytest.approx(expected, abs=1e-12)
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.floats(0.5, 100), min_size=1, max_size=50, unique=True),
-       st.lists(st.booleans(), min_size=50, max_size=50),
-       st.sampled_from(["two-sided", "less", "greater"]))
+@given(
+    st.lists(st.floats(0.5, 100), min_size=1, max_size=50, unique=True),
+    st.lists(st.booleans(), min_size=50, max_size=50),
+    st.sampled_from(["two-sided", "less", "greater"]),
+)
 def test_wilcoxon_exact_p_equals_scipys_exact_without_ties(magnitudes, negative, alternative):
     d = [-m if neg else m for m, neg in zip(magnitudes, negative, strict=False)]
     expected = sps.wilcoxon(d, alternative=alternative, method="exact").pvalue
@@ -229,14 +251,14 @@ def test_shapiro_wilk_textbook_1965_weights():
     assert w_by_hand == pytest.approx(0.7888, abs=1e-4)
     r = shapiro_wilk(SW_WEIGHTS)
     assert r["n"] == 11
-    assert round(r["W"], 2) == 0.79                       # the paper's value
+    assert round(r["W"], 2) == 0.79  # the paper's value
     assert r["W"] == pytest.approx(w_by_hand, abs=1e-3)
-    assert r["p"] < 0.01 and r["normal"] == "no"          # below the 1% point 0.792
+    assert r["p"] < 0.01 and r["normal"] == "no"  # below the 1% point 0.792
 
 
 def test_shapiro_wilk_n3_exact_p():
     r = shapiro_wilk([1, 2, 4])
-    w = 27 / 28                                          # (0.7071 * 3)^2 / (42/9)
+    w = 27 / 28  # (0.7071 * 3)^2 / (42/9)
     assert r["W"] == pytest.approx(w, abs=1e-6)
     p = 6 / math.pi * (math.asin(math.sqrt(w)) - math.asin(math.sqrt(0.75)))
     assert r["p"] == pytest.approx(p, abs=1e-6)
@@ -252,14 +274,20 @@ def test_shapiro_wilk_too_few_and_constant():
 
 
 def _person(condition, perf, demos, acc_i, acc_f):
-    return {"condition": condition, "final_performance": perf, "n_demonstrations": demos,
-            "teaching_efficiency": perf / demos, "action_initial_accuracy": acc_i,
-            "action_final_accuracy": acc_f}
+    return {
+        "condition": condition,
+        "final_performance": perf,
+        "n_demonstrations": demos,
+        "teaching_efficiency": perf / demos,
+        "action_initial_accuracy": acc_i,
+        "action_final_accuracy": acc_f,
+    }
 
 
 def test_analyse_two_conditions_runs_every_test():
-    people = ([_person("ef", 100, d, i, f) for d, i, f in [(10, 1, 4), (15, 2, 5), (20, 2, 4), (10, 3, 5)]]
-              + [_person("nf", p, 50, i, f) for p, i, f in [(60, 1, 2), (80, 0, 3), (90, 2, 2), (70, 1, 3)]])
+    people = [
+        _person("ef", 100, d, i, f) for d, i, f in [(10, 1, 4), (15, 2, 5), (20, 2, 4), (10, 3, 5)]
+    ] + [_person("nf", p, 50, i, f) for p, i, f in [(60, 1, 2), (80, 0, 3), (90, 2, 2), (70, 1, 3)]]
     result = analyse(people, metric_specs())
     assert result.counts == {"ef": 4, "nf": 4} and result.notes == []
     row = next(r for r in result.mann_whitney if r["metric"] == "n_demonstrations")
@@ -267,7 +295,9 @@ def test_analyse_two_conditions_runs_every_test():
     assert row["p"] == pytest.approx(mann_whitney([10, 15, 20, 10], [50] * 4)["p"])
     missing = next(r for r in result.mann_whitney if r["metric"] == "q1")
     assert missing["n_ef"] == 0 and "too few" in missing["note"]
-    wil = next(r for r in result.wilcoxon if r["condition"] == "ef" and r["metric"] == "action_accuracy")
+    wil = next(
+        r for r in result.wilcoxon if r["condition"] == "ef" and r["metric"] == "action_accuracy"
+    )
     assert wil["n_pairs"] == 4 and wil["mean_initial"] == pytest.approx(2.0)
     assert wil["mean_final"] == pytest.approx(4.5) and wil["W"] == 0.0
     assert {r["condition"] for r in result.normality} == {"ef", "nf", "all"}
@@ -278,13 +308,21 @@ def test_analyse_one_condition_gives_descriptives_and_a_note():
     result = analyse(people, metric_specs())
     assert any("only one condition" in n for n in result.notes)
     assert all(math.isnan(r["p"]) and r["note"] for r in result.mann_whitney)
-    desc = next(r for r in result.descriptives if r["metric"] == "n_demonstrations" and r["condition"] == "ef")
+    desc = next(
+        r
+        for r in result.descriptives
+        if r["metric"] == "n_demonstrations" and r["condition"] == "ef"
+    )
     assert desc["n"] == 3 and desc["median"] == 15 and desc["mean"] == pytest.approx(15)
     assert not any(r["condition"] == "nf" for r in result.descriptives)
 
 
 def test_analyse_too_few_per_group_gives_a_note():
-    people = [_person("ef", 100, 10, 1, 4), _person("ef", 90, 15, 2, 3), _person("nf", 50, 50, 1, 1)]
+    people = [
+        _person("ef", 100, 10, 1, 4),
+        _person("ef", 90, 15, 2, 3),
+        _person("nf", 50, 50, 1, 1),
+    ]
     result = analyse(people, metric_specs())
     assert any("too few participants" in n for n in result.notes)
     assert all(math.isnan(r["p"]) for r in result.mann_whitney)

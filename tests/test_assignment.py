@@ -21,7 +21,7 @@ def _sequence(folder, n, block_size=4):
 
 def test_auto_assigns_permuted_blocks_each_balanced(tmp_path):
     got = _sequence(tmp_path, 40)
-    blocks = [got[i:i + 4] for i in range(0, 40, 4)]
+    blocks = [got[i : i + 4] for i in range(0, 40, 4)]
     assert all(sorted(block) == ["ef", "ef", "nf", "nf"] for block in blocks)
     assert len({tuple(block) for block in blocks}) > 1  # not one fixed pattern repeated
     assert got != ["ef", "nf"] * 20
@@ -29,7 +29,7 @@ def test_auto_assigns_permuted_blocks_each_balanced(tmp_path):
 
 def test_a_larger_block_size_is_balanced_per_block(tmp_path):
     got = _sequence(tmp_path, 24, block_size=8)
-    assert all(got[i:i + 8].count("ef") == 4 for i in range(0, 24, 8))
+    assert all(got[i : i + 8].count("ef") == 4 for i in range(0, 24, 8))
 
 
 def test_the_secret_is_created_once_private_and_orders_the_blocks(tmp_path):
@@ -37,12 +37,12 @@ def test_the_secret_is_created_once_private_and_orders_the_blocks(tmp_path):
     first = _sequence(a, 24)
     secret = (a / SECRET_NAME).read_text()
     assert stat.S_IMODE(os.stat(a / SECRET_NAME).st_mode) == 0o600
-    assert _sequence(b, 24) != first                      # another secret, another sequence
-    assert (a / SECRET_NAME).read_text() == secret        # kept, not re-drawn
+    assert _sequence(b, 24) != first  # another secret, another sequence
+    assert (a / SECRET_NAME).read_text() == secret  # kept, not re-drawn
     same = tmp_path / "same"
     same.mkdir()
     (same / SECRET_NAME).write_text(secret)
-    assert _sequence(same, 24) == first                   # the secret alone decides the order
+    assert _sequence(same, 24) == first  # the secret alone decides the order
 
 
 def test_the_next_condition_is_not_in_the_ledger_or_the_logs(tmp_path):
@@ -83,9 +83,20 @@ def test_alternation_stays_a_named_rule(tmp_path):
 def test_an_existing_ledger_keeps_working(tmp_path):
     """A ledger written before rules were named: its records read as they were, blocks start
     at the next session, and a returning participant keeps their condition."""
-    old = {"format": "lfdtui-assignments", "version": 1, "records": [
-        {"participant": p, "condition": c, "mode": "auto", "assigned_utc": "2026-12-01T10:00:00.000Z",
-         "completed_utc": "2026-12-01T11:00:00.000Z"} for p, c in (("A", "ef"), ("B", "nf"), ("C", "ef"))]}
+    old = {
+        "format": "lfdtui-assignments",
+        "version": 1,
+        "records": [
+            {
+                "participant": p,
+                "condition": c,
+                "mode": "auto",
+                "assigned_utc": "2026-12-01T10:00:00.000Z",
+                "completed_utc": "2026-12-01T11:00:00.000Z",
+            }
+            for p, c in (("A", "ef"), ("B", "nf"), ("C", "ef"))
+        ],
+    }
     (tmp_path / "assignments.json").write_text(json.dumps(old))
     ledger = Ledger(tmp_path)
     assert ledger.assign("C", "auto") == "ef"
@@ -119,12 +130,12 @@ def test_the_header_names_the_rule_in_force(tmp_path):
 def test_a_ghosts_place_in_the_blocks_goes_to_the_next_session_and_no_place_twice(tmp_path):
     """A's session runs, B's starts, C's is assigned while B's is alive; then B's log is
     gone before it ever finished (a ghost): D takes B's place, not C's."""
-    config = study_from_text("[study]\nanimation = \"none\"\n")
+    config = study_from_text('[study]\nanimation = "none"\n')
     sessions = {}
     for participant in ("PA", "PB", "PC"):
         sessions[participant] = Session.start(config, tmp_path, participant, "auto", seed=1)
         sessions[participant].close()
-    sessions["PB"].path.unlink()                     # never completed, log gone: a ghost
+    sessions["PB"].path.unlink()  # never completed, log gone: a ghost
     Session.start(config, tmp_path, "PD", "auto", seed=1).close()
     records = {r["participant"]: r for r in Ledger(tmp_path).records()}
     assert "PB" not in records
@@ -132,4 +143,5 @@ def test_a_ghosts_place_in_the_blocks_goes_to_the_next_session_and_no_place_twic
     secret = _read_secret(tmp_path / SECRET_NAME)
     for participant in ("PA", "PC", "PD"):
         assert records[participant]["condition"] == permuted_block_condition(
-            secret, 4, records[participant]["slot"])
+            secret, 4, records[participant]["slot"]
+        )

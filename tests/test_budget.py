@@ -32,13 +32,13 @@ def budget_at(world, cell, rule=RULE) -> Budget:
 
 def test_default_rule_is_the_papers_with_the_smallest_reach_meeting_the_chance_floor():
     budget = default_study().budget
-    assert budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
-                                rule="preferred_distance", min_chance=0.5)
+    assert budget == BudgetRule(
+        preferred_reach=23, slack=1.5, extra=2, rule="preferred_distance", min_chance=0.5
+    )
     world = GridWorld(load_map("default"), slip=0.2)
     assert BudgetTable(world, budget).below_floor().size == 0
     one_less = dataclasses.replace(budget, preferred_reach=22)
-    assert [world.map.cell(int(s)) for s in BudgetTable(world, one_less).below_floor()] \
-        == [(0, 12)]
+    assert [world.map.cell(int(s)) for s in BudgetTable(world, one_less).below_floor()] == [(0, 12)]
 
 
 def test_schema1_defaults_are_the_always_capped_target_distance_rule():
@@ -47,14 +47,24 @@ def test_schema1_defaults_are_the_always_capped_target_distance_rule():
 
 def test_next_to_the_preferred_goal(world):
     # (3, 7) is one move left of P: ceil(1.5 * 1) + 2 = 4
-    assert budget_at(world, (3, 7)) == Budget(moves=4, target="preferred", preferred_within=True,
-                                             distance_preferred=1, distance_non_preferred=10)
+    assert budget_at(world, (3, 7)) == Budget(
+        moves=4,
+        target="preferred",
+        preferred_within=True,
+        distance_preferred=1,
+        distance_non_preferred=10,
+    )
 
 
 def test_preferred_exactly_at_reach(world):
     # (0, 4): 4 right then 3 down = 7 = preferred_reach -> within; ceil(10.5) + 2 = 13
     b = budget_at(world, (0, 4))
-    assert (b.target, b.preferred_within, b.distance_preferred, b.moves) == ("preferred", True, 7, 13)
+    assert (b.target, b.preferred_within, b.distance_preferred, b.moves) == (
+        "preferred",
+        True,
+        7,
+        13,
+    )
 
 
 def test_far_from_both_goals_keeps_the_preferred_goal_within_budget(world):
@@ -69,7 +79,11 @@ def test_far_start_gets_a_budget_below_the_preferred_distance(world):
     # (0, 0): d_P = 11 (8 right, 3 down), d_N = 1 right + 7 down = 8 -> min(ceil(12) + 2, 10) = 10
     b = budget_at(world, (0, 0))
     assert (b.target, b.distance_preferred, b.distance_non_preferred, b.moves) == (
-        "non_preferred", 11, 8, 10)
+        "non_preferred",
+        11,
+        8,
+        10,
+    )
 
 
 @pytest.mark.parametrize("name", ["walls10", "default", "maze", "open", "large48"])
@@ -77,8 +91,11 @@ def test_every_start_can_reach_its_target_within_its_budget(name):
     w = GridWorld(load_map(name), slip=0.2)
     table = BudgetTable(w, RULE)
     starts = w.start_states
-    target_distance = np.where(table.targets_preferred[starts], table.distance_preferred[starts],
-                               table.distance_non_preferred[starts])
+    target_distance = np.where(
+        table.targets_preferred[starts],
+        table.distance_preferred[starts],
+        table.distance_non_preferred[starts],
+    )
     assert (target_distance >= 1).all() and (target_distance <= table.moves[starts]).all()
 
 
@@ -91,7 +108,12 @@ def test_next_to_the_non_preferred_goal(world):
 def test_around_walls(world):
     # (5, 3): right, right, up, right, right, up, right = 7 moves to P (walls at (3,3),(4,3),(5,6))
     b = budget_at(world, (5, 3))
-    assert (b.target, b.distance_preferred, b.distance_non_preferred, b.moves) == ("preferred", 7, 4, 13)
+    assert (b.target, b.distance_preferred, b.distance_non_preferred, b.moves) == (
+        "preferred",
+        7,
+        4,
+        13,
+    )
 
 
 def test_some_starts_within_and_some_not(world):
@@ -111,14 +133,24 @@ def test_goal_start_is_refused(world):
 def test_no_non_preferred_goal_always_targets_preferred():
     w = GridWorld(parse_map("P.........\n"))
     far = action_budget(w, w.map.state((0, 9)), RULE)  # 9 moves > reach
-    assert far == Budget(moves=math.ceil(13.5) + 2, target="preferred", preferred_within=True,
-                         distance_preferred=9, distance_non_preferred=-1)
+    assert far == Budget(
+        moves=math.ceil(13.5) + 2,
+        target="preferred",
+        preferred_within=True,
+        distance_preferred=9,
+        distance_non_preferred=-1,
+    )
 
 
 def test_no_preferred_goal_always_targets_non_preferred():
     w = GridWorld(parse_map("N...\n"))
     b = action_budget(w, w.map.state((0, 2)), RULE)
-    assert (b.target, b.preferred_within, b.distance_preferred, b.moves) == ("non_preferred", False, -1, 5)
+    assert (b.target, b.preferred_within, b.distance_preferred, b.moves) == (
+        "non_preferred",
+        False,
+        -1,
+        5,
+    )
 
 
 def test_slack_rounding_is_exact():
@@ -128,8 +160,12 @@ def test_slack_rounding_is_exact():
 
 
 @settings(max_examples=60, deadline=None)
-@given(reach=st.integers(0, 20), slack=st.floats(1.0, 3.0), extra=st.integers(0, 5),
-       index=st.integers(0, 85))
+@given(
+    reach=st.integers(0, 20),
+    slack=st.floats(1.0, 3.0),
+    extra=st.integers(0, 5),
+    index=st.integers(0, 85),
+)
 def test_budget_always_covers_the_targets_shortest_path(reach, slack, extra, index):
     world = GridWorld(load_map("walls10"))
     start = int(world.start_states[index])

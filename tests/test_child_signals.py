@@ -31,8 +31,12 @@ UNDER_NOHUP = textwrap.dedent("""
 
 
 def _run(mode: str) -> str:
-    out = subprocess.run([sys.executable, "-c", UNDER_NOHUP, str(Path(__file__).parent), mode],
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", UNDER_NOHUP, str(Path(__file__).parent), mode],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     return out.stdout.strip()
 

@@ -25,18 +25,40 @@ OPEN_DEMOS = {
         {"states": [[3, 3], [3, 4], [3, 5], [3, 6]], "actions": ["right", "right", "right"]},
         {"states": [[0, 6], [1, 6], [2, 6], [3, 6]], "actions": ["down", "down", "down"]},
         {"states": [[6, 3], [6, 2], [6, 1]], "actions": ["left", "left"]},
-        {"states": [[7, 7], [6, 7], [5, 7], [5, 6], [4, 6], [3, 6]],
-         "actions": ["up", "up", "left", "up", "up"]},
+        {
+            "states": [[7, 7], [6, 7], [5, 7], [5, 6], [4, 6], [3, 6]],
+            "actions": ["up", "up", "left", "up", "up"],
+        },
         # a real slip: 'up' from (1, 2) slid right to (1, 3)
-        {"states": [[1, 2], [1, 3], [1, 4], [1, 5], [1, 6], [2, 6], [3, 6]],
-         "actions": ["up", "right", "right", "right", "down", "down"]},
+        {
+            "states": [[1, 2], [1, 3], [1, 4], [1, 5], [1, 6], [2, 6], [3, 6]],
+            "actions": ["up", "right", "right", "right", "down", "down"],
+        },
     ]
 }
 
-LEARN_KEYS = {"learner", "map", "reward", "policy", "outcome", "performance",
-              "goal_reach_rate", "iterations", "fit_seconds"}
-BENCH_KEYS = {"map", "states", "fit_seconds", "plan_seconds", "explain_seconds",
-              "total_seconds", "iterations", "peak_mib", "performance"}
+LEARN_KEYS = {
+    "learner",
+    "map",
+    "reward",
+    "policy",
+    "outcome",
+    "performance",
+    "goal_reach_rate",
+    "iterations",
+    "fit_seconds",
+}
+BENCH_KEYS = {
+    "map",
+    "states",
+    "fit_seconds",
+    "plan_seconds",
+    "explain_seconds",
+    "total_seconds",
+    "iterations",
+    "peak_mib",
+    "performance",
+}
 
 
 def write_json(path: Path, data: object) -> Path:
@@ -93,7 +115,7 @@ def test_maps_show_draws_goals_and_walls_with_distinct_glyphs():
     # at column 2, row 1 a wall at column 1 (see lfdtui/world/maps/default.txt)
     assert rows[3][2 * 10] == UNICODE.preferred == "⬟"
     assert rows[8][2 * 2] == UNICODE.non_preferred == "★"
-    assert rows[1][2 * 1:2 * 1 + 2] == "██"
+    assert rows[1][2 * 1 : 2 * 1 + 2] == "██"
     assert rows[0][0] == "·"
     grid_text = "".join(rows.values())
     assert grid_text.count("⬟") == 1 and grid_text.count("★") == 1
@@ -114,13 +136,13 @@ def test_maps_show_colours_the_two_goals_differently():
 
 
 def test_command_line_and_app_draw_with_one_palette_and_one_set_of_glyphs():
-    assert render.STYLES["wall"] == PALETTE["wall"] == "#8a8a8a"   # was grey50 on the command line
-    assert render.STYLES["to_none"] == PALETTE["path-bad"] == "bold #d55e00"   # was bold red
+    assert render.STYLES["wall"] == PALETTE["wall"] == "#8a8a8a"  # was grey50 on the command line
+    assert render.STYLES["to_none"] == PALETTE["path-bad"] == "bold #d55e00"  # was bold red
     assert render.glyphs_for(True) is ASCII and render.glyphs_for(False) is UNICODE
     world = GridWorld(parse_map("P..\n.#.\n..N\n", "t"), 0.0)
     ends = {s: "none" for s in range(world.n_states)}
     text = render.outcome_grid(world, ends, ascii_only=True, width=1, labels=False)
-    assert text.plain.split("\n")[0] == "P" + ASCII.fail * 2 == "PXX"   # the app's "no goal"
+    assert text.plain.split("\n")[0] == "P" + ASCII.fail * 2 == "PXX"  # the app's "no goal"
 
 
 def test_maps_show_ascii_prints_a_valid_map_file(tmp_path):
@@ -160,8 +182,7 @@ def test_maps_check_ragged_file_names_file_and_line(tmp_path):
 def test_maps_check_unknown_character_names_line_and_column(tmp_path):
     path = tmp_path / "bad_char.txt"
     path.write_text("....\n.xP.\nN...\n", encoding="utf-8")
-    assert_one_line_error(runner.invoke(app, ["maps", "check", str(path)]),
-                          f"{path}:2:2", "'x'")
+    assert_one_line_error(runner.invoke(app, ["maps", "check", str(path)]), f"{path}:2:2", "'x'")
 
 
 def test_main_turns_map_errors_into_exit_2(tmp_path, capsys):
@@ -221,10 +242,15 @@ def test_learn_json_has_documented_keys_and_shapes(tmp_path):
 def test_learn_json_null_on_walls(tmp_path):
     map_path = tmp_path / "walls.txt"
     map_path.write_text(".....\n.##.P\nN....\n", encoding="utf-8")
-    demos = write_json(tmp_path / "demos.json", {"demonstrations": [
-        {"states": [[0, 4], [1, 4]], "actions": ["down"]},
-        {"states": [[2, 1], [2, 0]], "actions": ["left"]},
-    ]})
+    demos = write_json(
+        tmp_path / "demos.json",
+        {
+            "demonstrations": [
+                {"states": [[0, 4], [1, 4]], "actions": ["down"]},
+                {"states": [[2, 1], [2, 0]], "actions": ["left"]},
+            ]
+        },
+    )
     for learner in ("maxent", "bc"):
         report = learn_json("--map", str(map_path), "--demos", str(demos), "--learner", learner)
         assert report["learner"] == learner and report["map"] == "walls"
@@ -250,34 +276,38 @@ def test_learn_explanations_follow_the_policy_and_are_seeded(tmp_path):
         for (r, c), (r2, c2) in zip(item["states"], item["states"][1:], strict=False):
             dr, dc = deltas[report["policy"][r][c]]
             assert (r + dr, c + dc) == (r2, c2)  # noise-free rollout of the shown policy
-        assert item["successful"] == (item["end_reason"] == "goal"
-                                      and tuple(item["states"][-1]) in terminals)
+        assert item["successful"] == (
+            item["end_reason"] == "goal" and tuple(item["states"][-1]) in terminals
+        )
     assert learn_json(*args)["explanations"] == explanations
 
 
 def test_learn_draws_reward_policy_and_outcome(tmp_path):
     demos = write_json(tmp_path / "demos.json", OPEN_DEMOS)
-    result = runner.invoke(app, ["learn", "--map", "open", "--demos", str(demos),
-                                 "--explain", "2", "--ascii"])
+    result = runner.invoke(
+        app, ["learn", "--map", "open", "--demos", str(demos), "--explain", "2", "--ascii"]
+    )
     assert result.exit_code == 0, result.output
     out = result.stdout
     for title in ("-- reward --", "-- policy --", "-- rollout outcome --"):
         assert title in out
     lines = out.splitlines()
-    policy = lines[lines.index("-- policy --") + 1:][:8]
+    policy = lines[lines.index("-- policy --") + 1 :][:8]
     assert policy[3][5] == ">" and policy[3][6] == "P" and policy[6][1] == "N"
     assert all(set(row) <= set("^v<>PN") for row in policy)
-    outcome = lines[lines.index("-- rollout outcome --") + 1:][:8]
+    outcome = lines[lines.index("-- rollout outcome --") + 1 :][:8]
     assert outcome[3][5] == "p" and all(set(row) <= set("pnxPN") for row in outcome)
     assert "performance" in out and "goal reach rate" in out and "iterations" in out
     assert "explanatory trajectories" in out
 
 
 def test_learn_impossible_step_names_demonstration_and_step(tmp_path):
-    bad = {"demonstrations": [
-        OPEN_DEMOS["demonstrations"][0],
-        {"states": [[3, 3], [3, 2], [3, 1]], "actions": ["right", "left"]},
-    ]}
+    bad = {
+        "demonstrations": [
+            OPEN_DEMOS["demonstrations"][0],
+            {"states": [[3, 3], [3, 2], [3, 1]], "actions": ["right", "left"]},
+        ]
+    }
     demos = write_json(tmp_path / "bad.json", bad)
     result = runner.invoke(app, ["learn", "--map", "open", "--demos", str(demos), "--json"])
     assert_one_line_error(result, "bad.json", "demonstration 1", "step 0")
@@ -286,11 +316,15 @@ def test_learn_impossible_step_names_demonstration_and_step(tmp_path):
 
 def test_learn_rejects_empty_and_missing_demonstration_files(tmp_path):
     empty = write_json(tmp_path / "empty.json", {"demonstrations": []})
-    assert_one_line_error(runner.invoke(app, ["learn", "--map", "open", "--demos", str(empty)]),
-                          "empty.json", "no demonstrations")
+    assert_one_line_error(
+        runner.invoke(app, ["learn", "--map", "open", "--demos", str(empty)]),
+        "empty.json",
+        "no demonstrations",
+    )
     missing = tmp_path / "missing.json"
-    assert_one_line_error(runner.invoke(app, ["learn", "--map", "open", "--demos", str(missing)]),
-                          "missing.json")
+    assert_one_line_error(
+        runner.invoke(app, ["learn", "--map", "open", "--demos", str(missing)]), "missing.json"
+    )
 
 
 # ---------------------------------------------------------------- bench
@@ -318,9 +352,16 @@ def test_bench_fit_rows_break_the_large_fit_down_against_the_fit_at_48():
     from lfdtui.cli.bench_targets import _fit_rows, scaled_discount
 
     def fit(seconds, evaluations, work, performance=1.0):
-        return {"fit_seconds": seconds, "evaluations": evaluations, "work": work,
-                "iterations": evaluations - 3, "performance": performance, "peak_mib": 8.0,
-                "scaled_discount": 0.5, "performance_at_scaled_discount": 0.25}
+        return {
+            "fit_seconds": seconds,
+            "evaluations": evaluations,
+            "work": work,
+            "iterations": evaluations - 3,
+            "performance": performance,
+            "peak_mib": 8.0,
+            "scaled_discount": 0.5,
+            "performance_at_scaled_discount": 0.25,
+        }
 
     reference, fit48, fit128 = fit(3.0, 200, 100), fit(0.5, 40, 100), fit(20.0, 64, 1800, 0.78)
     small, large = _fit_rows("", reference, fit48, fit128, 128)
@@ -330,7 +371,7 @@ def test_bench_fit_rows_break_the_large_fit_down_against_the_fit_at_48():
     assert large["evaluations_ratio"] == pytest.approx(1.6)
     assert large["seconds_per_evaluation_ratio"] == pytest.approx((20.0 / 64) / (0.5 / 40))
     assert (large["scaled_discount"], large["performance_at_scaled_discount"]) == (0.5, 0.25)
-    assert scaled_discount(48) == 0.9 and scaled_discount(128) == pytest.approx(0.9 ** 0.375)
+    assert scaled_discount(48) == 0.9 and scaled_discount(128) == pytest.approx(0.9**0.375)
 
 
 READY = [sys.executable, "-c", "import time; print('ready', flush=True); time.sleep(30)"]
@@ -346,8 +387,10 @@ def test_bench_start_up_samples_each_get_their_own_tmux_server():
     seen = [_tmux_first_screen(READY, "ready", dict(os.environ), timeout=30) for _ in range(6)]
     assert all(isinstance(seconds, float) for seconds in seen), seen
     start = time.monotonic()
-    assert _tmux_first_screen([sys.executable, "-c", "pass"], "ready", dict(os.environ),
-                              timeout=60) is None
+    assert (
+        _tmux_first_screen([sys.executable, "-c", "pass"], "ready", dict(os.environ), timeout=60)
+        is None
+    )
     assert time.monotonic() - start < 30
 
 
@@ -360,8 +403,10 @@ def test_bench_rejects_bad_sizes():
 # ---------------------------------------------------------------- help
 
 
-@pytest.mark.parametrize("command", [[], ["maps"], ["maps", "list"], ["maps", "show"],
-                                     ["maps", "check"], ["learn"], ["bench"]])
+@pytest.mark.parametrize(
+    "command",
+    [[], ["maps"], ["maps", "list"], ["maps", "show"], ["maps", "check"], ["learn"], ["bench"]],
+)
 def test_every_help_has_an_example(command):
     result = runner.invoke(app, [*command, "--help"])
     assert result.exit_code == 0, result.output
@@ -369,8 +414,9 @@ def test_every_help_has_an_example(command):
 
 
 def test_python_m_lfdtui_help_runs_in_a_subprocess():
-    done = subprocess.run([sys.executable, "-m", "lfdtui", "--help"], capture_output=True,
-                          text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "--help"], capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 0, done.stderr
     for command in ("maps", "learn", "bench"):
         assert command in done.stdout
@@ -383,21 +429,35 @@ def test_a_command_imports_only_its_own_module():
     import subprocess
     import sys
 
-    code = ("import sys\nfrom lfdtui.cli.main import build_app\nbuild_app('run')\n"
-            "import lfdtui.tui.app\n"
-            "print(' '.join(m for m in ('scipy', 'matplotlib', 'lfdtui.cli.bench', "
-            "'lfdtui.cli.analyze_cmd', 'lfdtui.cli.serve_cmd') if m in sys.modules) or 'none')")
-    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    code = (
+        "import sys\nfrom lfdtui.cli.main import build_app\nbuild_app('run')\n"
+        "import lfdtui.tui.app\n"
+        "print(' '.join(m for m in ('scipy', 'matplotlib', 'lfdtui.cli.bench', "
+        "'lfdtui.cli.analyze_cmd', 'lfdtui.cli.serve_cmd') if m in sys.modules) or 'none')"
+    )
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
     assert loaded.stdout.strip() == "none", loaded.stdout
 
 
-@pytest.mark.parametrize("args, line", [
-    (["learn", "--map", "open", "--demos", "d.json", "--learner", "zz"],
-     "error: --learner: unknown learner 'zz' (use maxent or bc)"),
-    (["run", "--pilot", "--condition", "EF"],
-     "error: --condition: unknown condition 'EF' (use ef, nf or auto)"),
-    (["join", "--condition", "xx"], "error: --condition: unknown condition 'xx' (use ef, nf or auto)"),
-])
+@pytest.mark.parametrize(
+    "args, line",
+    [
+        (
+            ["learn", "--map", "open", "--demos", "d.json", "--learner", "zz"],
+            "error: --learner: unknown learner 'zz' (use maxent or bc)",
+        ),
+        (
+            ["run", "--pilot", "--condition", "EF"],
+            "error: --condition: unknown condition 'EF' (use ef, nf or auto)",
+        ),
+        (
+            ["join", "--condition", "xx"],
+            "error: --condition: unknown condition 'xx' (use ef, nf or auto)",
+        ),
+    ],
+)
 def test_a_bad_choice_is_one_error_line_and_help_lists_the_choices(args, line):
     """Conditions and learners are typer Enum options from the study vocabulary
     and the learner registry; a bad value is one line naming the option, no usage screen."""

@@ -21,8 +21,13 @@ from test_maps import _open_map
 
 
 def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=timeout, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 def _one_error_line(result: subprocess.CompletedProcess, *fragments: str) -> str:
@@ -38,19 +43,24 @@ def _one_error_line(result: subprocess.CompletedProcess, *fragments: str) -> str
 SMALL_RUN = ["--n", "3", "--studies", "1", "--jobs", "1", "--teacher", "adaptive"]
 
 
-@pytest.mark.parametrize("args, fragments", [
-    (["--teacher", ""], ["--teacher: no teacher given"]),
-    (["--teacher", " , "], ["--teacher: no teacher given"]),
-    (["--n", "99999999999999999999"], ["--n: 99999999999999999999 participants per group; "
-                                       "at most 1000"]),
-    (["--studies", "1000000000"], ["--studies: 1000000000 studies per group size; at most"]),
-    (["--studies", "50000"], ["--studies: the run would simulate 22600000 sessions; at most"]),
-    (["--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
-    (["--out", "/dev/null"], ["/dev/null: is not a folder"]),
-    (["--alpha", "nan"], ["--alpha: nan is not a number"]),
-    (["--target", "nan"], ["--target: nan is not a number"]),
-    (["--out", "/proc/1/x"], ["/proc/1/x", "cannot write the power run's files"]),
-])
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        (["--teacher", ""], ["--teacher: no teacher given"]),
+        (["--teacher", " , "], ["--teacher: no teacher given"]),
+        (
+            ["--n", "99999999999999999999"],
+            ["--n: 99999999999999999999 participants per group; at most 1000"],
+        ),
+        (["--studies", "1000000000"], ["--studies: 1000000000 studies per group size; at most"]),
+        (["--studies", "50000"], ["--studies: the run would simulate 22600000 sessions; at most"]),
+        (["--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
+        (["--out", "/dev/null"], ["/dev/null: is not a folder"]),
+        (["--alpha", "nan"], ["--alpha: nan is not a number"]),
+        (["--target", "nan"], ["--target: nan is not a number"]),
+        (["--out", "/proc/1/x"], ["/proc/1/x", "cannot write the power run's files"]),
+    ],
+)
 def test_power_refuses_hostile_arguments_with_one_error_line(args, fragments, tmp_path):
     given = dict(zip(SMALL_RUN[::2], SMALL_RUN[1::2], strict=True))
     given.update(dict(zip(args[::2], args[1::2], strict=False)))
@@ -74,10 +84,10 @@ def sessions(tmp_path_factory) -> Path:
 
 def test_analyze_out_under_a_file_is_one_error_line(sessions, tmp_path):
     (tmp_path / "file").write_text("")
-    result = lfdtui("analyze", str(sessions), "--out", str(tmp_path / "file" / "x"),
-                    "--no-figures")
-    _one_error_line(result, str(tmp_path / "file"), "cannot write the analysis",
-                    "the logs are unchanged")
+    result = lfdtui("analyze", str(sessions), "--out", str(tmp_path / "file" / "x"), "--no-figures")
+    _one_error_line(
+        result, str(tmp_path / "file"), "cannot write the analysis", "the logs are unchanged"
+    )
 
 
 def test_analyze_on_a_full_disk_is_one_error_line(sessions, tmp_path, monkeypatch):
@@ -89,24 +99,33 @@ def test_analyze_on_a_full_disk_is_one_error_line(sessions, tmp_path, monkeypatc
 
     monkeypatch.setattr(report, "write_report", full)
     out = tmp_path / "out"
-    result = CliRunner().invoke(build_app("analyze"), ["analyze", str(sessions), "--out",
-                                                       str(out), "--no-figures"])
+    result = CliRunner().invoke(
+        build_app("analyze"), ["analyze", str(sessions), "--out", str(out), "--no-figures"]
+    )
     assert result.exit_code == 2, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit)
-    assert (f"error: {out / 'report.md'}: cannot write the analysis (No space left on device)"
-            in result.output + getattr(result, "stderr", ""))
+    assert (
+        f"error: {out / 'report.md'}: cannot write the analysis (No space left on device)"
+        in result.output + getattr(result, "stderr", "")
+    )
 
 
 def test_analyze_refuses_a_runaway_jobs_count(sessions, tmp_path):
-    _one_error_line(lfdtui("analyze", str(sessions), "--out", str(tmp_path / "out"),
-                           "--jobs", "100000"), "--jobs: 100000 worker processes; at most")
+    _one_error_line(
+        lfdtui("analyze", str(sessions), "--out", str(tmp_path / "out"), "--jobs", "100000"),
+        "--jobs: 100000 worker processes; at most",
+    )
 
 
 def _with_closed_stdout(*args: str) -> subprocess.CompletedProcess:
     """The command with its stdout a pipe whose reader is gone (``| head -0``)."""
-    proc = subprocess.Popen([sys.executable, "-m", "lfdtui", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "COLUMNS": "400"})
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lfdtui", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "COLUMNS": "400"},
+    )
     proc.stdout.close()
     _, stderr = proc.communicate(timeout=300)
     return subprocess.CompletedProcess(args, proc.returncode, "", stderr)
@@ -132,22 +151,29 @@ def test_log_check_into_a_closed_pipe_exits_as_usual(sessions):
     assert result.stderr.startswith("error: ")
 
 
-@pytest.mark.parametrize("args, fragments", [
-    (["--participants", "100000000"], ["--participants: 100000000 sessions; at most 10000"]),
-    (["--participants", "2", "--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
-])
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        (["--participants", "100000000"], ["--participants: 100000000 sessions; at most 10000"]),
+        (["--participants", "2", "--jobs", "100000"], ["--jobs: 100000 worker processes; at most"]),
+    ],
+)
 def test_simulate_refuses_a_runaway_run_in_one_line(tmp_path, args, fragments):
     result = lfdtui("simulate", *args, "--out", str(tmp_path / "out"), timeout=60)
     _one_error_line(result, *fragments)
-    assert not (tmp_path / "out").exists()     # refused before the ledger was written
+    assert not (tmp_path / "out").exists()  # refused before the ledger was written
 
 
 def test_study_check_refuses_a_huge_map_at_once_with_one_error_line(tmp_path):
     (tmp_path / "big.txt").write_text(_open_map(1000))
     study = tmp_path / "big.toml"
     study.write_text('[study]\nname = "big"\n[world]\nmap = "big.txt"\n')
-    result = subprocess.run([sys.executable, "-m", "lfdtui", "study", "check", str(study)],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "study", "check", str(study)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2, result.stdout + result.stderr
     assert result.stderr.startswith("error: ") and len(result.stderr.splitlines()) == 1
     assert "big.txt" in result.stderr and "at most" in result.stderr

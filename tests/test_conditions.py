@@ -39,8 +39,11 @@ DEFAULT_STUDY_SHA256 = "af53007620fe05dc931e3ee7e0a3a127fb7ae213fef2d1abe1828a85
 
 
 def arms(n: int, explainer: str = "adaptive", extra: str = "") -> str:
-    return "".join(f'[conditions.c{i}]\nlabel = "C{i}"\nexplainer = "{explainer}"\n'
-                   f'explain = "every_set"\n{extra}\n' for i in range(n))
+    return "".join(
+        f'[conditions.c{i}]\nlabel = "C{i}"\nexplainer = "{explainer}"\n'
+        f'explain = "every_set"\n{extra}\n'
+        for i in range(n)
+    )
 
 
 def error(text: str) -> LfdError:
@@ -60,15 +63,26 @@ def test_the_default_study_is_the_papers_ef_and_nf_unchanged():
     assert study.condition_labels == {"ef": "EF", "nf": "NF"}
     assert study.condition_spec("ef") == ConditionSpec("ef", "EF", "adaptive", "every_set")
     assert study.condition_spec("nf").explains_at_end
-    assert "conditions" not in study.to_dict()       # the record logged before conditions
+    assert "conditions" not in study.to_dict()  # the record logged before conditions
     assert StudyConfig.from_dict(study.to_dict()) == study
 
 
 def test_an_old_record_without_conditions_loads_as_ef_and_nf():
     record = default_study().to_dict()
     assert StudyConfig.from_dict(record).condition_names == ("ef", "nf")
-    header = LogHeader("P01", "s", {"name": "s"}, "a" * 64, "#", "b" * 64, 7, "nf", None,
-                       "2026-12-24T00:00:00Z", {"lfdtui": "0"})
+    header = LogHeader(
+        "P01",
+        "s",
+        {"name": "s"},
+        "a" * 64,
+        "#",
+        "b" * 64,
+        7,
+        "nf",
+        None,
+        "2026-12-24T00:00:00Z",
+        {"lfdtui": "0"},
+    )
     assert header.explainer == "adaptive"
 
 
@@ -76,11 +90,15 @@ def test_three_arms_from_the_file_in_file_order_with_blocks_of_six():
     study = study_from_text(THREE)
     assert study.condition_names == ("adaptive", "random", "none")
     assert study.condition_labels == {"adaptive": "Adaptive", "random": "Random", "none": "None"}
-    assert study.block_size == 6                     # the smallest multiple of 3 that is >= 4
+    assert study.block_size == 6  # the smallest multiple of 3 that is >= 4
     assert study.condition_spec("none").explain == "never"
     record = study.to_dict()
-    assert record["conditions"][1] == {"name": "random", "label": "Random",
-                                       "explainer": "random", "explain": "every_set"}
+    assert record["conditions"][1] == {
+        "name": "random",
+        "label": "Random",
+        "explainer": "random",
+        "explain": "every_set",
+    }
     assert StudyConfig.from_dict(record) == study
     with pytest.raises(ValueError, match="adaptive, random, none"):
         study.condition_spec("ef")
@@ -90,8 +108,10 @@ def test_the_example_study_ships_three_arms():
     study = load_study("adaptive-vs-random")
     assert study.name == "adaptive-vs-random"
     assert [(c.name, c.explainer, c.explain) for c in study.conditions] == [
-        ("adaptive", "adaptive", "every_set"), ("random", "random", "every_set"),
-        ("none", "none", "never")]
+        ("adaptive", "adaptive", "every_set"),
+        ("random", "random", "every_set"),
+        ("none", "none", "never"),
+    ]
     assert (study.assignment, study.block_size) == ("permuted_blocks", 6)
 
 
@@ -102,19 +122,32 @@ def test_two_to_six_arms(count):
     assert len(study_from_text(arms(6)).conditions) == 6
 
 
-@pytest.mark.parametrize("text, key, words", [
-    (arms(2).replace('explain = "every_set"', 'explain = "sometimes"', 1),
-     "conditions.c0.explain", "'sometimes' is not one of"),
-    (arms(2).replace('explainer = "adaptive"', 'explainer = "magic"', 1),
-     "conditions.c0.explainer", "'magic' is not one of"),
-    (arms(2).replace('label = "C1"', 'label = "C0"'), "conditions.c1.label", "label 'C0'"),
-    (arms(2).replace("[conditions.c0]", "[conditions.auto]"), "conditions.auto", "cannot"),
-    (arms(2).replace("[conditions.c0]", "[conditions.all]"), "conditions.all", "cannot"),
-    (arms(2).replace('label = "C0"\n', ''), "conditions.c0.label", "missing key"),
-    (arms(2).replace('label = "C0"', 'label = "C0"\ncolour = "red"'), "conditions.c0", "colour"),
-    (arms(3) + '[study]\nblock_size = 4\n', "study.block_size", "not a multiple of 3"),
-    (arms(2) + '[study]\ncondition = "ef"\n', "study.condition", "'ef' is not one of"),
-])
+@pytest.mark.parametrize(
+    "text, key, words",
+    [
+        (
+            arms(2).replace('explain = "every_set"', 'explain = "sometimes"', 1),
+            "conditions.c0.explain",
+            "'sometimes' is not one of",
+        ),
+        (
+            arms(2).replace('explainer = "adaptive"', 'explainer = "magic"', 1),
+            "conditions.c0.explainer",
+            "'magic' is not one of",
+        ),
+        (arms(2).replace('label = "C1"', 'label = "C0"'), "conditions.c1.label", "label 'C0'"),
+        (arms(2).replace("[conditions.c0]", "[conditions.auto]"), "conditions.auto", "cannot"),
+        (arms(2).replace("[conditions.c0]", "[conditions.all]"), "conditions.all", "cannot"),
+        (arms(2).replace('label = "C0"\n', ""), "conditions.c0.label", "missing key"),
+        (
+            arms(2).replace('label = "C0"', 'label = "C0"\ncolour = "red"'),
+            "conditions.c0",
+            "colour",
+        ),
+        (arms(3) + "[study]\nblock_size = 4\n", "study.block_size", "not a multiple of 3"),
+        (arms(2) + '[study]\ncondition = "ef"\n', "study.condition", "'ef' is not one of"),
+    ],
+)
 def test_a_bad_condition_names_its_key(text, key, words):
     err = error(text)
     assert key in err.where, err
@@ -127,15 +160,17 @@ def test_sham_for_people_needs_the_arms_ethics_approval():
     err = error(sham)
     assert "conditions.c0.explainer" in err.where and "ethics approval" in str(err)
     assert "ethics_approval" in err.hint
-    approved = sham.replace('explain = "every_set"',
-                            'explain = "every_set"\nethics_approval = "IRB-2026-041"', 1)
+    approved = sham.replace(
+        'explain = "every_set"', 'explain = "every_set"\nethics_approval = "IRB-2026-041"', 1
+    )
     study = study_from_text(approved)
     assert study.condition_spec("c0").ethics_approval == "IRB-2026-041"
     assert study.to_dict()["conditions"][0]["ethics_approval"] == "IRB-2026-041"
     assert "ethics_approval" not in study.to_dict()["conditions"][1]
     assert StudyConfig.from_dict(study.to_dict()) == study
-    needless = arms(2).replace('explain = "every_set"',
-                               'explain = "every_set"\nethics_approval = "IRB-1"', 1)
+    needless = arms(2).replace(
+        'explain = "every_set"', 'explain = "every_set"\nethics_approval = "IRB-1"', 1
+    )
     assert "conditions.c0.ethics_approval" in error(needless).where
 
 
@@ -146,20 +181,22 @@ def test_permuted_blocks_balance_every_arm_in_each_block():
     names = ("adaptive", "random", "none")
     for secret in (b"a", b"b", b"c"):
         for block in range(3):
-            got = Counter(permuted_block_condition(secret, 6, 6 * block + slot, names)
-                          for slot in range(6))
+            got = Counter(
+                permuted_block_condition(secret, 6, 6 * block + slot, names) for slot in range(6)
+            )
             assert got == {"adaptive": 2, "random": 2, "none": 2}
 
 
 def test_the_ledger_balances_three_arms_by_each_rule(tmp_path):
     names = ("adaptive", "random", "none")
     ledger = Ledger(tmp_path / "blocks")
-    given = [ledger.assign(f"P{i:02d}", "auto", block_size=6, conditions=names)
-             for i in range(12)]
+    given = [ledger.assign(f"P{i:02d}", "auto", block_size=6, conditions=names) for i in range(12)]
     assert Counter(given[:6]) == Counter(given[6:]) == {"adaptive": 2, "random": 2, "none": 2}
     alternating = Ledger(tmp_path / "alternation")
-    assert [alternating.assign(f"P{i:02d}", "auto", rule="alternation", conditions=names)
-            for i in range(5)] == ["adaptive", "random", "none", "adaptive", "random"]
+    assert [
+        alternating.assign(f"P{i:02d}", "auto", rule="alternation", conditions=names)
+        for i in range(5)
+    ] == ["adaptive", "random", "none", "adaptive", "random"]
     assert alternating.counts(names)["none"] == {"assigned": 1, "completed": 0}
     with pytest.raises(LfdError, match="adaptive, random, none or auto"):
         alternating.assign("P99", "ef", conditions=names)
@@ -172,7 +209,7 @@ def test_a_session_of_the_study_gets_one_of_its_arms(tmp_path):
     session = Session.start(study, tmp_path, "P01", "random", seed=3)
     session.close()
     assert session.header["condition"] == "random"
-    assert "explainer" not in session.header          # the arm's own: not named
+    assert "explainer" not in session.header  # the arm's own: not named
     with pytest.raises(LfdError, match="adaptive, random, none or auto"):
         Session.start(study, tmp_path, "P02", "nf")
 
@@ -193,10 +230,12 @@ def test_each_arm_explains_with_its_own_explainer_and_timing():
     adaptive, random, none = (run_arm(name) for name in ("adaptive", "random", "none"))
     assert steps(none, StepName.EXPLANATION) == []
     for shown in (adaptive, random):
-        assert len(steps(shown, StepName.EXPLANATION)) == len(
-            steps(shown, StepName.PERFORMANCE)) >= 1
-    learned = [[e for e in events if e["type"] == EventType.LEARNED]
-               for events in (adaptive, random, none)]
+        assert (
+            len(steps(shown, StepName.EXPLANATION)) == len(steps(shown, StepName.PERFORMANCE)) >= 1
+        )
+    learned = [
+        [e for e in events if e["type"] == EventType.LEARNED] for events in (adaptive, random, none)
+    ]
     assert learned[0][0]["policy"] == learned[1][0]["policy"] == learned[2][0]["policy"]
     first = [sets[0]["explanations"] for sets in learned]
     assert len(first[0]) == len(first[1]) == 5 and first[2] == []
@@ -209,7 +248,7 @@ def test_the_ledger_names_its_conditions_and_refuses_another_studys(tmp_path):
     names = ("adaptive", "random", "none")
     Ledger(tmp_path / "paper").assign("P01", "auto")
     paper = json.loads((tmp_path / "paper" / "assignments.json").read_text())
-    assert "conditions" not in paper                  # an EF/NF ledger as before
+    assert "conditions" not in paper  # an EF/NF ledger as before
     with pytest.raises(LfdError, match="balances the conditions ef or nf, not the study's"):
         Ledger(tmp_path / "paper").assign("P02", "auto", block_size=6, conditions=names)
     arms = Ledger(tmp_path / "arms")
@@ -217,7 +256,7 @@ def test_the_ledger_names_its_conditions_and_refuses_another_studys(tmp_path):
     data = json.loads(arms.path.read_text())
     assert data["conditions"] == list(names)
     assert Ledger(tmp_path / "arms").records()[0]["condition"] == "random"
-    data["records"][0]["condition"] = "ef"            # hand-edited into another study's arm
+    data["records"][0]["condition"] = "ef"  # hand-edited into another study's arm
     arms.path.write_text(json.dumps(data))
     with pytest.raises(LfdError, match="record 0: 'condition' is 'ef', not adaptive or random"):
         Ledger(tmp_path / "arms").records()

@@ -33,7 +33,7 @@ from lfdtui.store.session import Session, replay
 from lfdtui.study.config import default_study, load_study
 from lfdtui.study.engine import check_protocol
 
-pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+pytestmark = pytest.mark.slow  # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
@@ -42,8 +42,13 @@ GARBAGE = b'{"type":"move","seq":999,"t_utc":"2026-12-1'
 def lfdtui(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     """`lfdtui ARGS`; `timeout` only tells a hang from a machine busy with the other xdist
     workers (a resume, the rest of a session, took more than 120 s at load 30)."""
-    return subprocess.run([sys.executable, "-m", "lfdtui", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=timeout,
+    )
 
 
 def complete_events(data: bytes) -> list[dict]:
@@ -74,7 +79,9 @@ def far_start(events: list[dict], step: str) -> bool:
     e = events[-1] if events else None
     if not e or e["type"] != "choose_start" or last_step(events) != step:
         return False
-    distance = e["distance_preferred"] if e["target"] == "preferred" else e["distance_non_preferred"]
+    distance = (
+        e["distance_preferred"] if e["target"] == "preferred" else e["distance_non_preferred"]
+    )
     return distance >= 5
 
 
@@ -82,11 +89,11 @@ def far_start(events: list[dict], step: str) -> bool:
 class Scenario:
     name: str
     signal: int
-    trigger: object            # fn(events) -> bool: send the signal now
+    trigger: object  # fn(events) -> bool: send the signal now
     seed: int
-    half_line: bool = False    # append a half-written line after the kill
+    half_line: bool = False  # append a half-written line after the kill
     condition: str = "auto"
-    mid_demo: bool = False     # the trigger lands inside a demonstration
+    mid_demo: bool = False  # the trigger lands inside a demonstration
     # filled in by the fixture
     folder: Path | None = None
     proc: subprocess.Popen | None = None
@@ -108,14 +115,25 @@ class Scenario:
 
 SCENARIOS = [
     Scenario("kill_early", signal.SIGKILL, lambda ev: len(ev) >= 3, seed=40),
-    Scenario("kill_mid_demonstration", signal.SIGKILL,
-             lambda ev: len(ev) > 40 and far_start(ev, "demonstration"), seed=41, mid_demo=True),
+    Scenario(
+        "kill_mid_demonstration",
+        signal.SIGKILL,
+        lambda ev: len(ev) > 40 and far_start(ev, "demonstration"),
+        seed=41,
+        mid_demo=True,
+    ),
     Scenario("kill_late", signal.SIGKILL, lambda ev: len(ev) >= 100, seed=42, condition="nf"),
-    Scenario("hup_mid_practice", signal.SIGHUP, lambda ev: far_start(ev, "practice"), seed=43,
-             mid_demo=True),
+    Scenario(
+        "hup_mid_practice",
+        signal.SIGHUP,
+        lambda ev: far_start(ev, "practice"),
+        seed=43,
+        mid_demo=True,
+    ),
     Scenario("hup_late", signal.SIGHUP, lambda ev: len(ev) >= 90, seed=44, condition="nf"),
-    Scenario("kill_then_half_line", signal.SIGKILL, lambda ev: len(ev) >= 60, seed=45,
-             half_line=True),
+    Scenario(
+        "kill_then_half_line", signal.SIGKILL, lambda ev: len(ev) >= 60, seed=45, half_line=True
+    ),
 ]
 BY_NAME = {s.name: s for s in SCENARIOS}
 
@@ -134,9 +152,26 @@ def crashed(tmp_path_factory):
     for s in SCENARIOS:
         s.folder = root / s.name
         s.proc = subprocess.Popen(
-            [sys.executable, "-m", "lfdtui", "simulate", "-n", "1", "--seed", str(s.seed),
-             "--out", str(s.folder), "--pace", "0.02", "--condition", s.condition],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+            [
+                sys.executable,
+                "-m",
+                "lfdtui",
+                "simulate",
+                "-n",
+                "1",
+                "--seed",
+                str(s.seed),
+                "--out",
+                str(s.folder),
+                "--pace",
+                "0.02",
+                "--condition",
+                s.condition,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            env=ENV,
+        )
     pending = list(SCENARIOS)
     deadline = time.monotonic() + 60
     try:
@@ -181,9 +216,10 @@ def crashed(tmp_path_factory):
 def test_the_process_died_mid_session(crashed, name):
     s = BY_NAME[name]
     assert s.returncode == -s.signal, s.returncode
-    assigned = [r["condition"] for r in Ledger(s.folder).records()]   # auto: the study's blocks
-    assert read_log(s.log).header["condition"] == (assigned[0] if s.condition == "auto"
-                                                   else s.condition)
+    assigned = [r["condition"] for r in Ledger(s.folder).records()]  # auto: the study's blocks
+    assert read_log(s.log).header["condition"] == (
+        assigned[0] if s.condition == "auto" else s.condition
+    )
     assert len(assigned) == 1
     assert s.killed_events and s.killed_events[-1]["type"] != "end"
     assert s.killed.endswith(b"\n")
@@ -200,7 +236,9 @@ def test_the_killed_log_is_valid_and_resumable(crashed, name):
     text = section(before.stdout, s.log)
     assert "ended: no (resumable)" in text and "note: incomplete (no end event)" in text
     assert text.rstrip().endswith("ok")
-    half_line_note = f"line {len(s.killed_events) + 2}: half-written last line ignored ({len(GARBAGE)} bytes)"
+    half_line_note = (
+        f"line {len(s.killed_events) + 2}: half-written last line ignored ({len(GARBAGE)} bytes)"
+    )
     assert (half_line_note in text) == s.half_line
 
 
@@ -212,7 +250,7 @@ def test_resume_completes_the_session(crashed, name):
     assert ("ignored a half-written last line" in s.resume.stderr) == s.half_line
     data = s.log.read_bytes()
     assert data.startswith(s.killed)  # nothing written before the crash changed ...
-    assert GARBAGE not in data        # ... and a half-written line is cut off
+    assert GARBAGE not in data  # ... and a half-written line is cut off
     log = read_log(s.log)
     assert log.truncated_tail is None
     events = log.events
@@ -230,7 +268,7 @@ def test_resume_completes_the_session(crashed, name):
     demo = open_demo(s.killed_events)
     if demo is not None:  # the demonstration cut off is logged as interrupted, then restarts
         assert "interrupted and restarts" in s.resume.stderr
-        assert [e["type"] for e in events[n + 1:n + 3]] == ["interrupt_demo", "demo_end"]
+        assert [e["type"] for e in events[n + 1 : n + 3]] == ["interrupt_demo", "demo_end"]
         end = events[n + 2]
         assert (end["valid"], end["reason"]) == (False, "interrupted")
         assert end["states"][0] == demo["cell"]
@@ -238,7 +276,9 @@ def test_resume_completes_the_session(crashed, name):
         assert nxt["type"] == "step" and nxt["name"] == last_step(s.killed_events)
         assert nxt["attempt"] == end["attempt"] + 1
     ledger = Ledger(s.folder).records()
-    assert [(r["participant"], r["completed_utc"] is not None) for r in ledger] == [(s.participant, True)]
+    assert [(r["participant"], r["completed_utc"] is not None) for r in ledger] == [
+        (s.participant, True)
+    ]
 
 
 @pytest.mark.parametrize("name", BY_NAME)
@@ -249,7 +289,9 @@ def test_the_resumed_log_checks_and_replays(crashed, name):
     text = section(after.stdout, s.log)
     assert "ended: completed" in text and "1 resumes" in text and "problem" not in text
     assert s.replay.returncode == 0, s.replay.stdout
-    assert s.replay.stdout.strip().endswith(f"verified: the engine reproduces every logged event of {s.log}")
+    assert s.replay.stdout.strip().endswith(
+        f"verified: the engine reproduces every logged event of {s.log}"
+    )
 
 
 # --------------------------------------------------------------------------- resume, in process
@@ -257,8 +299,10 @@ def test_the_resumed_log_checks_and_replays(crashed, name):
 
 def small_study(tmp_path: Path, text: str = "") -> Path:
     path = tmp_path / "study.toml"
-    path.write_text('[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n' + text,
-                    encoding="utf-8")
+    path.write_text(
+        "[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n" + text,
+        encoding="utf-8",
+    )
     return path
 
 
@@ -279,7 +323,9 @@ def test_resume_refuses_a_changed_study_file(tmp_path):
     session = start_and_stop(config, tmp_path / "s", "P1", lambda s: s.step.name == "practice")
     size = session.path.stat().st_size
     path.write_text(path.read_text() + "# edited after the session started\n", encoding="utf-8")
-    result = lfdtui("resume", "P1", "--sessions", tmp_path / "s", "--study", path, "--teacher", "basic")
+    result = lfdtui(
+        "resume", "P1", "--sessions", tmp_path / "s", "--study", path, "--teacher", "basic"
+    )
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.startswith(f"error: {session.path}: the study configuration changed")
     assert "SHA-256" in result.stderr and len(result.stderr.strip().splitlines()) == 1
@@ -302,8 +348,9 @@ def test_resume_refuses_a_completed_session(tmp_path):
     content = session.path.read_bytes()
     result = lfdtui("resume", "P2", "--sessions", tmp_path, "--study", tmp_path / "study.toml")
     assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert result.stderr.strip() == (f"error: {session.path}: the session ended (completed) "
-                                     "and cannot be resumed")
+    assert result.stderr.strip() == (
+        f"error: {session.path}: the session ended (completed) and cannot be resumed"
+    )
     assert session.path.read_bytes() == content
     missing = lfdtui("resume", "nobody", "--sessions", tmp_path)
     assert missing.returncode == 2 and "no session for participant 'nobody'" in missing.stderr
@@ -311,8 +358,14 @@ def test_resume_refuses_a_completed_session(tmp_path):
 
 def test_a_demonstration_cut_mid_way_is_interrupted_and_restarted(tmp_path):
     config = load_study(small_study(tmp_path))
-    in_demo = lambda s: (s.step.name == "demonstration" and s.engine.demo.moves_used == 2  # noqa: E731
-                         and s.engine.sets_done == 0)
+
+    def in_demo(s):
+        return (
+            s.step.name == "demonstration"
+            and s.engine.demo.moves_used == 2
+            and s.engine.sets_done == 0
+        )
+
     session = start_and_stop(config, tmp_path, "P3", in_demo)
     cut = read_log(session.path).events
     resumed, notes = Session.resume(tmp_path, "P3", config)
@@ -322,7 +375,12 @@ def test_a_demonstration_cut_mid_way_is_interrupted_and_restarted(tmp_path):
     resumed.close()
     events = read_log(resumed.path).events
     n = len(cut)
-    assert [e["type"] for e in events[n:n + 4]] == ["resumed", "interrupt_demo", "demo_end", "step"]
+    assert [e["type"] for e in events[n : n + 4]] == [
+        "resumed",
+        "interrupt_demo",
+        "demo_end",
+        "step",
+    ]
     end = events[n + 2]
     assert (end["valid"], end["reason"], end["practice"]) == (False, "interrupted", False)
     assert len(end["actions"]) == 2 and end["goal"] is None
@@ -344,7 +402,7 @@ def test_a_log_cut_between_the_records_of_one_event_is_completed(tmp_path):
     lines = whole.path.read_bytes().split(b"\n")
     events = [json.loads(line) for line in lines[1:-1]]
     k = next(i for i, e in enumerate(events) if e["type"] == "learned")
-    assert [e["type"] for e in events[k - 2:k + 2]] == ["move", "demo_end", "learned", "step"]
+    assert [e["type"] for e in events[k - 2 : k + 2]] == ["move", "demo_end", "learned", "step"]
     folder = tmp_path / "cut"
     folder.mkdir()
     cut = folder / whole.path.name
@@ -354,14 +412,21 @@ def test_a_log_cut_between_the_records_of_one_event_is_completed(tmp_path):
     assert result.differences == [] and result.unlogged == ("demo_end", "learned", "step")
     assert check_log(cut, [check_protocol]).ok
     resumed, notes = Session.resume(folder, "P4", config)
-    assert notes == ["restored 3 record(s) of the last event that the interruption cut off: "
-                     "demo_end, learned, step"]
+    assert notes == [
+        "restored 3 record(s) of the last event that the interruption cut off: "
+        "demo_end, learned, step"
+    ]
     resumed.close()
     restored = read_log(cut).events
-    strip = lambda e: {k: v for k, v in e.items()  # noqa: E731 (prev: a digest of the times)
-                       if k not in ("t_utc", "t_mono", "fit_seconds", "prev")}
-    assert [strip(e) for e in restored[:k + 2]] == [strip(e) for e in events[:k + 2]]
-    assert restored[k + 2]["type"] == "resumed" and restored[k + 2]["after_seq"] == events[k + 1]["seq"]
+
+    def strip(e):  # prev: a digest of the times
+        return {k: v for k, v in e.items() if k not in ("t_utc", "t_mono", "fit_seconds", "prev")}
+
+    assert [strip(e) for e in restored[: k + 2]] == [strip(e) for e in events[: k + 2]]
+    assert (
+        restored[k + 2]["type"] == "resumed"
+        and restored[k + 2]["after_seq"] == events[k + 1]["seq"]
+    )
     assert resumed.step.name == "performance"
     assert replay(cut).differences == [] and check_log(cut, [check_protocol]).ok
 
@@ -376,7 +441,10 @@ def test_a_log_with_only_its_header_resumes_from_the_start(tmp_path):
     resumed.close()
     assert notes == ["restored 1 record(s) of the last event that the interruption cut off: step"]
     events = read_log(session.path).events
-    assert [(e["type"], e.get("name")) for e in events] == [("step", "statement"), ("resumed", None)]
+    assert [(e["type"], e.get("name")) for e in events] == [
+        ("step", "statement"),
+        ("resumed", None),
+    ]
     assert check_log(session.path, [check_protocol]).ok
 
 
@@ -387,7 +455,7 @@ def test_a_declined_session_cut_before_its_end_record_is_closed_not_resumed(tmp_
     session.submit("consent", {"agree": False})
     session.close()
     data = session.path.read_bytes()
-    cut_log_as_killed(session.path, data[:data.rindex(b'{"type":"end"')])  # lost the end record
+    cut_log_as_killed(session.path, data[: data.rindex(b'{"type":"end"')])  # lost the end record
     with pytest.raises(LfdError, match=r"ended \(declined\) and cannot be resumed"):
         Session.resume(tmp_path, "P6", config)
     log = read_log(session.path)

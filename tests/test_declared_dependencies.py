@@ -53,8 +53,13 @@ def test_every_distribution_lfdtui_imports_is_a_declared_dependency():
 
 def test_an_import_only_another_package_pulls_in_is_found():
     """jinja2 comes with textual-serve, PIL with matplotlib: imported, they must be declared."""
-    source = ("import numpy as np\nfrom os import path\n\ndef f():\n    import jinja2.sandbox\n"
-              "    from PIL import Image\n    from . import sibling\n    import no_such_module\n")
+    source = (
+        "import numpy as np\nfrom os import path\n\ndef f():\n    import jinja2.sandbox\n"
+        "    from PIL import Image\n    from . import sibling\n    import no_such_module\n"
+    )
     assert top_level_imports(source) == {"numpy", "os", "jinja2", "PIL", "no_such_module"}
     assert undeclared(top_level_imports(source), {"numpy", "textual-serve", "matplotlib"}) == {
-        "PIL": ["pillow"], "jinja2": ["jinja2"], "no_such_module": []}
+        "PIL": ["pillow"],
+        "jinja2": ["jinja2"],
+        "no_such_module": [],
+    }

@@ -20,7 +20,9 @@ DOCS = ROOT / "docs"
 def test_the_committed_reference_pages_are_what_the_generator_writes():
     for name, text in docs_gen.generate().items():
         committed = (DOCS / "reference" / name).read_text(encoding="utf-8")
-        assert committed == text, f"docs/reference/{name} is stale: run python -m lfdtui.cli.docs_gen"
+        assert committed == text, (
+            f"docs/reference/{name} is stale: run python -m lfdtui.cli.docs_gen"
+        )
 
 
 def test_check_fails_on_a_stale_page_and_passes_on_fresh_ones(tmp_path, capsys):
@@ -40,8 +42,10 @@ def test_an_option_without_help_is_reported():
     app = typer.Typer()
 
     @app.command()
-    def plain(count: int = typer.Option(1, "--count"),
-              name: str = typer.Option("x", "--name", help="A name.")) -> None:
+    def plain(
+        count: int = typer.Option(1, "--count"),
+        name: str = typer.Option("x", "--name", help="A name."),
+    ) -> None:
         """Has help itself."""
 
     command = typer.main.get_command(app)
@@ -54,8 +58,10 @@ def test_every_cli_option_is_in_the_cli_page():
         assert f"`{name}`" in page
         for param in command.params:
             if param.name != "help" and not getattr(param, "hidden", False):
-                assert f"`{(param.opts or [param.name])[0]}`" in page or param.param_type_name \
-                    == "argument", f"{name} {param.opts}"
+                assert (
+                    f"`{(param.opts or [param.name])[0]}`" in page
+                    or param.param_type_name == "argument"
+                ), f"{name} {param.opts}"
 
 
 def test_every_study_key_has_a_meaning_and_a_check():
@@ -64,8 +70,10 @@ def test_every_study_key_has_a_meaning_and_a_check():
 
 def test_a_study_key_without_a_comment_is_reported():
     from lfdtui.study.config import default_study_text
+
     text = default_study_text().replace(
-        "# Valid demonstrations per demonstration set; the robot learns after each set.\n", "")
+        "# Valid demonstrations per demonstration set; the robot learns after each set.\n", ""
+    )
     assert "demonstrations.per_set: no meaning" in docs_gen.undocumented_study_keys(text)
 
 
@@ -100,19 +108,27 @@ def test_the_readme_links_resolve():
 def test_the_readme_stays_short_and_keeps_the_quick_start():
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert len(readme.splitlines()) <= 250
-    assert "pip install -e . && lfdtui run --pilot\npip install -e '.[test]' && pytest -q\n" in readme
+    assert (
+        "pip install -e . && lfdtui run --pilot\npip install -e '.[test]' && pytest -q\n" in readme
+    )
 
 
 def test_ci_checks_the_generated_pages_and_builds_the_site_before_the_suite():
     script = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
-    check, build = script.index("lfdtui.cli.docs_gen --check"), script.index("mkdocs build --strict")
+    check, build = (
+        script.index("lfdtui.cli.docs_gen --check"),
+        script.index("mkdocs build --strict"),
+    )
     assert script.index("pip install") < check < build < script.index("\npytest -q")
     assert script.rstrip().endswith("pytest -q")
 
 
-spec_name, design_name = "SP" + "EC", "DES" + "IGN"   # in pieces: this file does not match
-CITATION = re.compile("|".join((rf"\b{spec_name}\b", rf"\b{design_name}\b", r"\.\./" + "shared",
-                                r"[Ii]ss" + r"ue [0-9]")))
+spec_name, design_name = "SP" + "EC", "DES" + "IGN"  # in pieces: this file does not match
+CITATION = re.compile(
+    "|".join(
+        (rf"\b{spec_name}\b", rf"\b{design_name}\b", r"\.\./" + "shared", r"[Ii]ss" + r"ue [0-9]")
+    )
+)
 """A reference to a file outside the repository, or to a tracker's issue number."""
 
 
@@ -120,8 +136,10 @@ CITATION = re.compile("|".join((rf"\b{spec_name}\b", rf"\b{design_name}\b", r"\.
 def test_code_and_tests_speak_of_the_project_alone(folder):
     found = []
     for path in sorted((ROOT / folder).rglob("*")):
-        if path.suffix not in (".py", ".toml", ".json", ".tcss", ".txt") or \
-                (ROOT / "tests" / "data") in path.parents:
+        if (
+            path.suffix not in (".py", ".toml", ".json", ".tcss", ".txt")
+            or (ROOT / "tests" / "data") in path.parents
+        ):
             continue
         for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
             if CITATION.search(line):

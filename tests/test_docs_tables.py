@@ -14,16 +14,23 @@ from lfdtui.sim.population import load_population
 from lfdtui.study.config import default_study
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
-TABLES = {"pilot": "guide/piloting.md", "calibration": "paper/calibration.md",
-          "power": "paper/power.md", "adaptive-vs-random": "../README.md"}
+TABLES = {
+    "pilot": "guide/piloting.md",
+    "calibration": "paper/calibration.md",
+    "power": "paper/power.md",
+    "adaptive-vs-random": "../README.md",
+}
 """Each measured table -> the page that holds it (relative to docs/; the README holds one)."""
 
 
 def block(name: str) -> str:
     """The text between ``<!-- table NAME: begin -->`` and ``<!-- table NAME: end -->`` of
     the table's page."""
-    match = re.search(rf"<!-- table {name}: begin -->\n(.*?)<!-- table {name}: end -->",
-                      (DOCS / TABLES[name]).read_text(encoding="utf-8"), re.S)
+    match = re.search(
+        rf"<!-- table {name}: begin -->\n(.*?)<!-- table {name}: end -->",
+        (DOCS / TABLES[name]).read_text(encoding="utf-8"),
+        re.S,
+    )
     assert match, f"docs/{TABLES[name]} has no {name} table markers"
     return match.group(1)
 

@@ -26,23 +26,29 @@ def assert_distribution(actual: dict[int, float], expected: dict[int, float]):
 
 
 # 1x3 corridor: state 0 (0,0), 1 (0,1), 2 = P (0,2)
-@pytest.mark.parametrize("action, expected", [
-    (UP, {0: 0.9, 1: 0.1}),      # up bumps the border (0.8), slips left (stays, 0.1), right (0.1)
-    (DOWN, {0: 0.9, 1: 0.1}),
-    (LEFT, {0: 1.0}),            # left bumps; both slips (up, down) bump too
-    (RIGHT, {0: 0.2, 1: 0.8}),   # right moves; both slips bump
-])
+@pytest.mark.parametrize(
+    "action, expected",
+    [
+        (UP, {0: 0.9, 1: 0.1}),  # up bumps the border (0.8), slips left (stays, 0.1), right (0.1)
+        (DOWN, {0: 0.9, 1: 0.1}),
+        (LEFT, {0: 1.0}),  # left bumps; both slips (up, down) bump too
+        (RIGHT, {0: 0.2, 1: 0.8}),  # right moves; both slips bump
+    ],
+)
 def test_corridor_left_cell(action, expected):
     world = make_world("..P")
     assert_distribution(next_state_distribution(world, 0, action), expected)
 
 
-@pytest.mark.parametrize("action, expected", [
-    (UP, {1: 0.8, 0: 0.1, 2: 0.1}),
-    (DOWN, {1: 0.8, 0: 0.1, 2: 0.1}),
-    (LEFT, {0: 0.8, 1: 0.2}),
-    (RIGHT, {2: 0.8, 1: 0.2}),
-])
+@pytest.mark.parametrize(
+    "action, expected",
+    [
+        (UP, {1: 0.8, 0: 0.1, 2: 0.1}),
+        (DOWN, {1: 0.8, 0: 0.1, 2: 0.1}),
+        (LEFT, {0: 0.8, 1: 0.2}),
+        (RIGHT, {2: 0.8, 1: 0.2}),
+    ],
+)
 def test_corridor_middle_cell(action, expected):
     world = make_world("..P")
     assert_distribution(next_state_distribution(world, 1, action), expected)
@@ -53,16 +59,19 @@ def test_corridor_middle_cell(action, expected):
 WALLED = ".#.\n..P"
 
 
-@pytest.mark.parametrize("state, action, expected", [
-    (3, UP, {3: 0.8, 2: 0.1, 4: 0.1}),      # wall above: stays; slips left/right
-    (3, DOWN, {3: 0.8, 2: 0.1, 4: 0.1}),    # border below
-    (3, RIGHT, {4: 0.8, 3: 0.2}),           # slips up (wall) and down (border) both stay
-    (3, LEFT, {2: 0.8, 3: 0.2}),
-    (0, RIGHT, {0: 0.9, 2: 0.1}),           # wall to the right (0.8), slip up = border (0.1)
-    (0, DOWN, {2: 0.8, 0: 0.2}),            # slips left = border, right = wall
-    (1, LEFT, {1: 0.9, 4: 0.1}),            # wall to the left, slip down onto the goal
-    (1, DOWN, {4: 0.8, 1: 0.2}),
-])
+@pytest.mark.parametrize(
+    "state, action, expected",
+    [
+        (3, UP, {3: 0.8, 2: 0.1, 4: 0.1}),  # wall above: stays; slips left/right
+        (3, DOWN, {3: 0.8, 2: 0.1, 4: 0.1}),  # border below
+        (3, RIGHT, {4: 0.8, 3: 0.2}),  # slips up (wall) and down (border) both stay
+        (3, LEFT, {2: 0.8, 3: 0.2}),
+        (0, RIGHT, {0: 0.9, 2: 0.1}),  # wall to the right (0.8), slip up = border (0.1)
+        (0, DOWN, {2: 0.8, 0: 0.2}),  # slips left = border, right = wall
+        (1, LEFT, {1: 0.9, 4: 0.1}),  # wall to the left, slip down onto the goal
+        (1, DOWN, {4: 0.8, 1: 0.2}),
+    ],
+)
 def test_next_to_a_wall(state, action, expected):
     world = make_world(WALLED)
     assert_distribution(next_state_distribution(world, state, action), expected)
@@ -103,7 +112,9 @@ def test_sparse_transitions_equal_dense_reference(name, slip):
         total = sum(world.transition_probability(s, a, s2) for s2 in set(world.successors[s, a]))
         assert total == pytest.approx(1.0, abs=1e-12)
         for s2 in set(world.successors[s, a]):
-            assert world.transition_probability(s, a, s2) == pytest.approx(dense[s, a, s2], abs=1e-15)
+            assert world.transition_probability(s, a, s2) == pytest.approx(
+                dense[s, a, s2], abs=1e-15
+            )
 
 
 def test_no_state_by_state_arrays_on_the_huge_map():
@@ -118,11 +129,20 @@ def test_no_state_by_state_arrays_on_the_huge_map():
             assert value.size <= 12 * S
 
 
-@pytest.mark.parametrize("u, actual", [
-    (0.0, UP), (0.5, UP), (0.7999, UP),
-    (0.8, LEFT), (0.85, LEFT), (0.8999, LEFT),
-    (0.9, RIGHT), (0.95, RIGHT), (0.99999, RIGHT),
-])
+@pytest.mark.parametrize(
+    "u, actual",
+    [
+        (0.0, UP),
+        (0.5, UP),
+        (0.7999, UP),
+        (0.8, LEFT),
+        (0.85, LEFT),
+        (0.8999, LEFT),
+        (0.9, RIGHT),
+        (0.95, RIGHT),
+        (0.99999, RIGHT),
+    ],
+)
 def test_outcome_thresholds_for_up(u, actual):
     world = make_world("..P")
     expected_next = {UP: 1, LEFT: 0, RIGHT: 2}[actual]
@@ -176,8 +196,13 @@ TO_BOTH = [[3, 4, 3, 2], [2, _, _, 1], [1, 2, _, 0], [0, 1, 2, 1]]
 
 def distance_grid(world, dist):
     rows, cols = world.map.shape
-    return [[None if world.map.state_of[r, c] < 0 else int(dist[world.map.state_of[r, c]])
-             for c in range(cols)] for r in range(rows)]
+    return [
+        [
+            None if world.map.state_of[r, c] < 0 else int(dist[world.map.state_of[r, c]])
+            for c in range(cols)
+        ]
+        for r in range(rows)
+    ]
 
 
 def test_distances_to_by_hand():
@@ -195,19 +220,26 @@ def test_distances_to_a_free_cell():
 
 # --- demonstrations -----------------------------------------------------------------------
 
+
 def test_parse_demonstrations_accepts_slips_and_rejects_impossible_steps():
     world = make_world(WALLED)
-    good = {"demonstrations": [{"states": [[1, 0], [1, 1], [1, 1], [1, 2]],
-                                "actions": ["right", "up", "right"]}]}
+    good = {
+        "demonstrations": [
+            {"states": [[1, 0], [1, 1], [1, 1], [1, 2]], "actions": ["right", "up", "right"]}
+        ]
+    }
     demos = parse_demonstrations(good, world, "d.json")
     assert demos[0].states == (2, 3, 3, 4) and demos[0].actions == (RIGHT, UP, RIGHT)
     assert demos[0] == make_demo(world, [(1, 0), (1, 1), (1, 1), (1, 2)], "rur")
     jump = {"demonstrations": [{"states": [[1, 0], [1, 2]], "actions": ["right"]}]}
     with pytest.raises(DemoError, match="step 0"):
         parse_demonstrations(jump, world, "d.json")
-    backwards = {"demonstrations": [{"states": [[1, 1], [1, 0], [1, 1], [1, 2]],
-                                     "actions": ["right", "right", "right"]}]}
-    with pytest.raises(DemoError, match="step 0"):   # right cannot move left
+    backwards = {
+        "demonstrations": [
+            {"states": [[1, 1], [1, 0], [1, 1], [1, 2]], "actions": ["right", "right", "right"]}
+        ]
+    }
+    with pytest.raises(DemoError, match="step 0"):  # right cannot move left
         parse_demonstrations(backwards, world, "d.json")
     not_at_goal = {"demonstrations": [{"states": [[1, 0], [1, 1]], "actions": ["right"]}]}
     with pytest.raises(DemoError, match="not a goal"):

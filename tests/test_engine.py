@@ -51,16 +51,17 @@ slide along the top row, where there is no goal: the budget runs out (an invalid
 
 def write_study(tmp_path: Path, threshold: float, extra: str = "", max_sets: int = 3) -> Path:
     path = tmp_path / "small.toml"
-    path.write_text(SMALL_STUDY.format(threshold=threshold, max_sets=max_sets) + extra,
-                    encoding="utf-8")
+    path.write_text(
+        SMALL_STUDY.format(threshold=threshold, max_sets=max_sets) + extra, encoding="utf-8"
+    )
     return path
 
 
 class ScriptedTeacher(BasicTeacher):
     """BasicTeacher plus a script: demonstrations to spoil on purpose, after_task answers.
 
-    `bumble`: demonstration keys (``("practice", attempt)`` or ``(set, attempt)``) driven into the top
-    border until the budget runs out; `abandon`: keys whose demonstration is restarted after
+    `bumble`: demonstration keys (``("practice", attempt)`` or ``(set, attempt)``) driven into the
+    top border until the budget runs out; `abandon`: keys whose demonstration is restarted after
     one move; `after_task`: the answers given, in order (the last one repeats).
     """
 
@@ -78,8 +79,10 @@ class ScriptedTeacher(BasicTeacher):
             self.after_task_given += 1
             return "after_task", {"choice": choice}
         if step.name in (StepName.PRACTICE, StepName.DEMONSTRATION):
-            key = (("practice" if step.name == StepName.PRACTICE else step.info.set),
-                   step.info.attempt)
+            key = (
+                ("practice" if step.name == StepName.PRACTICE else step.info.set),
+                step.info.attempt,
+            )
             demo = engine.demo
             if key in self.bumble or key in self.abandon:
                 if demo.start is None:
@@ -91,8 +94,9 @@ class ScriptedTeacher(BasicTeacher):
         return super().act(engine)
 
 
-def run_session(tmp_path: Path, config, condition: str, teacher, seed: int = 11,
-                participant: str = "P01") -> Path:
+def run_session(
+    tmp_path: Path, config, condition: str, teacher, seed: int = 11, participant: str = "P01"
+) -> Path:
     session = Session.start(config, tmp_path / "sessions", participant, condition, seed=seed)
     try:
         drive_session(session, teacher)
@@ -101,8 +105,13 @@ def run_session(tmp_path: Path, config, condition: str, teacher, seed: int = 11,
     return session.path
 
 
-def expected_steps(condition: str, pages: int, practice_attempts: int,
-                   attempts_per_set: list[int], after_task_after: set[int]) -> list[str]:
+def expected_steps(
+    condition: str,
+    pages: int,
+    practice_attempts: int,
+    attempts_per_set: list[int],
+    after_task_after: set[int],
+) -> list[str]:
     """The protocol's order of steps for a session with the given shape."""
     steps = ["statement", "consent", "demographics"] + ["instructions"] * pages
     steps += ["practice"] * practice_attempts + ["practice_feedback"]
@@ -133,8 +142,10 @@ def policy_from_grid(world: GridWorld, grid) -> np.ndarray:
 
 
 def demo_from_record(world: GridWorld, record: dict) -> Demonstration:
-    return Demonstration(tuple(cell_state(world, c) for c in record["states"]),
-                         tuple(ACTIONS.index(a) for a in record["actions"]))
+    return Demonstration(
+        tuple(cell_state(world, c) for c in record["states"]),
+        tuple(ACTIONS.index(a) for a in record["actions"]),
+    )
 
 
 def check_metrics(path: Path, per_set: int, explanations_shown: int) -> dict:
@@ -176,18 +187,22 @@ def check_metrics(path: Path, per_set: int, explanations_shown: int) -> dict:
                 r, c = world.map.cell(int(s))
                 assert event["policy"][r][c] is None and event["outcome"][r][c] is None
             # the learner, refit on the logged valid demonstrations, gives the logged policy
-            learner = make_learner(config.learner, discount=config.discount,
-                                   **dict(config.learner_settings))
+            learner = make_learner(
+                config.learner, discount=config.discount, **dict(config.learner_settings)
+            )
             refit = learner.fit(world, valid)
             assert np.array_equal(refit.policy[world.start_states], policy[world.start_states])
             # explanations: noise-free rollouts of the logged policy, ratio kept
             shown = event["explanations"]
             assert len(shown) == explanations_shown
             n_good = int(summary.successful.sum())
-            expected_counts = category_counts(n_good, len(summary.starts) - n_good,
-                                              explanations_shown)
-            assert (sum(t["successful"] for t in shown),
-                    sum(not t["successful"] for t in shown)) == expected_counts
+            expected_counts = category_counts(
+                n_good, len(summary.starts) - n_good, explanations_shown
+            )
+            assert (
+                sum(t["successful"] for t in shown),
+                sum(not t["successful"] for t in shown),
+            ) == expected_counts
             starts = [tuple(t["start"]) for t in shown]
             assert len(set(starts)) == len(starts)
             for t in shown:
@@ -197,7 +212,9 @@ def check_metrics(path: Path, per_set: int, explanations_shown: int) -> dict:
                     assert world.next_state[a, policy[a]] == b
                 assert t["successful"] == (t["end_reason"] == "goal" and states[-1] in terminals)
             policy_grid, outcome_grid = event["policy"], event["outcome"]
-            assert event["threshold_reached"] == (summary.performance > config.performance_threshold)
+            assert event["threshold_reached"] == (
+                summary.performance > config.performance_threshold
+            )
         elif kind in ("predict_action", "predict_goal"):
             r, c = event["cell"]
             state = world.map.state((r, c))
@@ -223,8 +240,9 @@ def attempts_by_set(events) -> tuple[int, list[int]]:
     ends = [e for e in events if e["type"] == "demo_end"]
     practice = sum(1 for e in ends if e["practice"])
     sets = max(e["set"] for e in ends if not e["practice"])
-    return practice, [sum(1 for e in ends if not e["practice"] and e["set"] == k)
-                      for k in range(1, sets + 1)]
+    return practice, [
+        sum(1 for e in ends if not e["practice"] and e["set"] == k) for k in range(1, sets + 1)
+    ]
 
 
 # --------------------------------------------------------------------------- whole sessions
@@ -236,8 +254,9 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
     the threshold, the participant chooses to continue or finish (finishes); spoilt
     demonstrations are logged and not counted."""
     config = load_study(write_study(tmp_path, threshold=1.0))
-    teacher = ScriptedTeacher(np.random.default_rng(5), bumble={("practice", 1), (1, 1)},
-                              abandon={(2, 1)})
+    teacher = ScriptedTeacher(
+        np.random.default_rng(5), bumble={("practice", 1), (1, 1)}, abandon={(2, 1)}
+    )
     path = run_session(tmp_path, config, condition, teacher)
     log = read_log(path)
     events = log.events
@@ -257,14 +276,18 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
     assert first_of[(1, 1)]["states"][0] == list(BUMBLE_START)
     assert (first_of[(2, 1)]["valid"], first_of[(2, 1)]["reason"]) == (False, "abandoned")
     assert len(first_of[(2, 1)]["actions"]) == 1
-    assert all(sum(e["valid"] for e in ends if not e["practice"] and e["set"] == k) == 2
-               for k in (1, 2, 3))
+    assert all(
+        sum(e["valid"] for e in ends if not e["practice"] and e["set"] == k) == 2 for k in (1, 2, 3)
+    )
 
     # each demonstration attempt has exactly one step record, numbered within its set
     demo_steps = [e for e in events if e["type"] == "step" and e["name"] == "demonstration"]
     for k, n in enumerate(attempts, start=1):
         assert [e["attempt"] for e in demo_steps if e["set"] == k] == list(range(1, n + 1))
-    assert [e["page"] for e in events if e["type"] == "step" and e["name"] == "instructions"] == [1, 2]
+    assert [e["page"] for e in events if e["type"] == "step" and e["name"] == "instructions"] == [
+        1,
+        2,
+    ]
 
     summary = check_metrics(path, per_set=2, explanations_shown=config.explanations_shown)
     assert summary == {"valid": 6, "sets": 3}
@@ -273,8 +296,12 @@ def test_max_sets_session_follows_the_spec_order_and_logs_right_metrics(tmp_path
     assert not any(e["threshold_reached"] for e in learned)
 
     end = events[-1]
-    assert (end["type"], end["how"], end["sets"], end["valid_demonstrations"]) == \
-        ("end", "completed", 3, 6)
+    assert (end["type"], end["how"], end["sets"], end["valid_demonstrations"]) == (
+        "end",
+        "completed",
+        3,
+        6,
+    )
     assert check_protocol(log) == [] and check_log(path).ok
     assert replay(path).differences == []
     assert Ledger(path.parent).counts()[condition] == {"assigned": 1, "completed": 1}
@@ -291,8 +318,10 @@ def test_at_ten_sets_the_participant_may_continue_and_is_asked_again(tmp_path):
     learned = [e for e in events if e["type"] == "learned"]
     assert [e["task_ended"] for e in learned] == [False] * 9 + [True, True]
     assert not any(e["threshold_reached"] for e in learned)
-    assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == \
-        [("continue", 10), ("finish", 11)]
+    assert [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"] == [
+        ("continue", 10),
+        ("finish", 11),
+    ]
     practice_attempts, attempts = attempts_by_set(events)
     assert step_names(events) == expected_steps("nf", 2, practice_attempts, attempts, {10, 11})
     assert events[-1]["sets"] == 11
@@ -302,8 +331,12 @@ def test_at_ten_sets_the_participant_may_continue_and_is_asked_again(tmp_path):
 def test_without_continue_after_max_the_task_ends_at_max_sets(tmp_path):
     """The named alternative: at max_sets there is no choice, the final predictions follow."""
     path = write_study(tmp_path, threshold=1.0)
-    path.write_text(path.read_text(encoding="utf-8").replace(
-        "min_sets = 2", "min_sets = 2\nallow_continue_after_max = false"), encoding="utf-8")
+    path.write_text(
+        path.read_text(encoding="utf-8").replace(
+            "min_sets = 2", "min_sets = 2\nallow_continue_after_max = false"
+        ),
+        encoding="utf-8",
+    )
     config = load_study(path)
     assert not config.allow_continue_after_max
     path = run_session(tmp_path, config, "ef", ScriptedTeacher(np.random.default_rng(5)))
@@ -331,10 +364,14 @@ def test_voluntary_continue_then_finish(tmp_path, condition):
     choices = [(e["choice"], e["set"]) for e in events if e["type"] == "after_task"]
     assert choices == [("continue", 2), ("finish", 3)]
     # the final predictions are drawn after the finish, from the set-3 policy
-    finish = next(i for i, e in enumerate(events) if e["type"] == "after_task" and e["choice"] == "finish")
+    finish = next(
+        i for i, e in enumerate(events) if e["type"] == "after_task" and e["choice"] == "finish"
+    )
     assert all(e["phase"] == "final" for e in events[finish:] if e["type"].startswith("predict_"))
     assert check_metrics(path, 2, config.explanations_shown) == {"valid": 6, "sets": 3}
-    explanation_steps = [i for i, e in enumerate(events) if e["type"] == "step" and e["name"] == "explanation"]
+    explanation_steps = [
+        i for i, e in enumerate(events) if e["type"] == "step" and e["name"] == "explanation"
+    ]
     if condition == "nf":  # once, after the final predictions
         last_prediction = max(i for i, e in enumerate(events) if e["type"] == "predict_goal")
         assert len(explanation_steps) == 1 and explanation_steps[0] > last_prediction
@@ -349,24 +386,35 @@ def test_default_study_sessions_replay_and_recompute(tmp_path):
     conditions, plain BasicTeacher."""
     config = default_study()
     for condition, pid in (("ef", "D1"), ("nf", "D2")):
-        path = run_session(tmp_path, config, condition, BasicTeacher(np.random.default_rng(1)),
-                           seed=21, participant=pid)
+        path = run_session(
+            tmp_path,
+            config,
+            condition,
+            BasicTeacher(np.random.default_rng(1)),
+            seed=21,
+            participant=pid,
+        )
         events = read_log(path).events
         practice_attempts, attempts = attempts_by_set(events)
         learned = [e for e in events if e["type"] == "learned"]
         after = {e["set"] for e in learned if e["task_ended"] and e["set"] < config.max_sets}
         after = {min(after)} if after else set()  # BasicTeacher finishes at the first chance
-        assert step_names(events) == expected_steps(condition, 6, practice_attempts, attempts, after)
+        assert step_names(events) == expected_steps(
+            condition, 6, practice_attempts, attempts, after
+        )
         check_metrics(path, 5, 5)
         assert replay(path).differences == []
 
 
 def test_practice_feedback_is_labelled_with_the_configured_notice(tmp_path):
     path = tmp_path / "n.toml"
-    path.write_text('[texts]\npractice_notice = "Trial run: a scripted robot, not yours."\n',
-                    encoding="utf-8")
-    for config, label in ((load_study(path), "Trial run: a scripted robot, not yours."),
-                          (default_study(), default_study().texts.practice_notice)):
+    path.write_text(
+        '[texts]\npractice_notice = "Trial run: a scripted robot, not yours."\n', encoding="utf-8"
+    )
+    for config, label in (
+        (load_study(path), "Trial run: a scripted robot, not yours."),
+        (default_study(), default_study().texts.practice_notice),
+    ):
         engine = StudyEngine(config, "ef", 2)
         teacher = BasicTeacher(np.random.default_rng(2))
         while engine.step.name != StepName.PRACTICE_FEEDBACK:
@@ -380,7 +428,7 @@ def test_practice_feedback_is_labelled_with_the_configured_notice(tmp_path):
 
 def test_study_discount_reaches_the_learner(tmp_path):
     path = tmp_path / "d.toml"
-    path.write_text('[world]\ndiscount = 0.5\n', encoding="utf-8")
+    path.write_text("[world]\ndiscount = 0.5\n", encoding="utf-8")
     engine = StudyEngine(load_study(path), "ef", 1)
     assert engine.learner.discount == 0.5
     assert StudyEngine(default_study(), "ef", 1).learner.discount == 0.9
@@ -394,11 +442,24 @@ def test_study_discount_reaches_the_learner(tmp_path):
 
 def snapshot(engine: StudyEngine) -> str:
     """Everything an event can change, as comparable text."""
-    return repr((engine.step, dataclasses.asdict(engine.demo) if engine.demo else None,
-                 engine.moves_drawn, engine.valid_demos, engine.sets_done, engine.history,
-                 engine.predictions, engine.prediction_index, engine.prediction_phase,
-                 engine.instruction_page, engine.task_ended, engine.end_reason,
-                 None if engine.policy is None else engine.policy.tolist(), engine.explanations))
+    return repr(
+        (
+            engine.step,
+            dataclasses.asdict(engine.demo) if engine.demo else None,
+            engine.moves_drawn,
+            engine.valid_demos,
+            engine.sets_done,
+            engine.history,
+            engine.predictions,
+            engine.prediction_index,
+            engine.prediction_phase,
+            engine.instruction_page,
+            engine.task_ended,
+            engine.end_reason,
+            None if engine.policy is None else engine.policy.tolist(),
+            engine.explanations,
+        )
+    )
 
 
 def bad_events(engine: StudyEngine) -> list[tuple[tuple[str, dict], list[str]]]:
@@ -413,45 +474,68 @@ def bad_events(engine: StudyEngine) -> list[tuple[tuple[str, dict], list[str]]]:
         (("bogus", {}), [f"'bogus' is not valid during step {step!r}"]),
     ]
     if step == "consent":
-        out += [(("move", {"action": "up"}), ["'move' is not valid during step 'consent'"]),
-                (("consent", {"agree": "yes"}), ["agree"])]
+        out += [
+            (("move", {"action": "up"}), ["'move' is not valid during step 'consent'"]),
+            (("consent", {"agree": "yes"}), ["agree"]),
+        ]
     elif step == "demographics":
-        out += [(("demographics", {"answers": {"robotics_experience": 3}}), ["ml_experience"]),
-                (("demographics", {"answers": {"robotics_experience": 3, "ml_experience": 9}}),
-                 ["ml_experience", "1 to 7"])]
+        out += [
+            (("demographics", {"answers": {"robotics_experience": 3}}), ["ml_experience"]),
+            (
+                ("demographics", {"answers": {"robotics_experience": 3, "ml_experience": 9}}),
+                ["ml_experience", "1 to 7"],
+            ),
+        ]
     elif step in ("practice", "demonstration"):
         world, budgets = engine.demo_world()
         if engine.demo.start is None:
-            wall = next((int(r), int(c)) for r, c in np.argwhere(world.map.state_of < 0)) \
-                if (world.map.state_of < 0).any() else None
+            wall = (
+                next((int(r), int(c)) for r, c in np.argwhere(world.map.state_of < 0))
+                if (world.map.state_of < 0).any()
+                else None
+            )
             goal = world.map.cell(next(iter(world.map.goals)))
-            out += [(("move", {"action": "up"}), ["choose a start cell first"]),
-                    (("choose_start", {"cell": list(goal)}), ["is a goal"]),
-                    (("choose_start", {"cell": [99, 0]}), ["not a free cell"]),
-                    (("choose_start", {"cell": "3,4"}), ["[row, col]"])]
+            out += [
+                (("move", {"action": "up"}), ["choose a start cell first"]),
+                (("choose_start", {"cell": list(goal)}), ["is a goal"]),
+                (("choose_start", {"cell": [99, 0]}), ["not a free cell"]),
+                (("choose_start", {"cell": "3,4"}), ["[row, col]"]),
+            ]
             if wall is not None:
                 out.append((("choose_start", {"cell": list(wall)}), ["not a free cell"]))
         else:
-            out += [(("move", {"action": "north"}), ["unknown action 'north'"]),
-                    (("choose_start", {"cell": [0, 0]}), ["already chosen"])]
+            out += [
+                (("move", {"action": "north"}), ["unknown action 'north'"]),
+                (("choose_start", {"cell": [0, 0]}), ["already chosen"]),
+            ]
     elif step == "action_prediction":
         for certainty in (0, 8, "3", True, 3.5, None):
             out.append((("predict_action", {"action": "up", "certainty": certainty}), ["1 to 7"]))
         out.append((("predict_action", {"action": "north", "certainty": 3}), ["north"]))
-        out.append((("predict_goal", {"goal": "preferred", "certainty": 3}),
-                    ["'predict_goal' is not valid during step 'action_prediction'",
-                     "expected: predict_action"]))
+        out.append(
+            (
+                ("predict_goal", {"goal": "preferred", "certainty": 3}),
+                [
+                    "'predict_goal' is not valid during step 'action_prediction'",
+                    "expected: predict_action",
+                ],
+            )
+        )
     elif step == "goal_prediction":
-        out += [(("predict_goal", {"goal": "left", "certainty": 3}), ["'left'"]),
-                (("predict_goal", {"goal": "preferred", "certainty": 0}), ["1 to 7"])]
+        out += [
+            (("predict_goal", {"goal": "left", "certainty": 3}), ["'left'"]),
+            (("predict_goal", {"goal": "preferred", "certainty": 0}), ["1 to 7"]),
+        ]
     elif step == "after_task":
         out.append((("after_task", {"choice": "maybe"}), ["continue", "finish"]))
     elif step == "survey":
         items = [i["id"] for i in engine.step.info.items]
         wrong = {**{i: 4 for i in items[:-1]}, "q9": 4}
-        out += [(("survey", {"answers": wrong}), ["'q9'", repr(items[-1])]),
-                (("survey", {"answers": {i: 4 for i in items}, "feedback": 7}), ["feedback"]),
-                (("survey", {"answers": {i: 0 for i in items}}), ["1 to 7"])]
+        out += [
+            (("survey", {"answers": wrong}), ["'q9'", repr(items[-1])]),
+            (("survey", {"answers": {i: 4 for i in items}, "feedback": 7}), ["feedback"]),
+            (("survey", {"answers": {i: 0 for i in items}}), ["1 to 7"]),
+        ]
     return out
 
 
@@ -482,8 +566,16 @@ def test_invalid_events_are_rejected_and_change_nothing():
         event = teacher.act(engine)
         assert without_timing(engine.handle(*event)) == without_timing(twin.handle(*event))
     assert engine.step.name == StepName.ENDED and engine.end_reason == "completed"
-    assert {"consent", "demographics", "practice", "demonstration", "action_prediction",
-            "goal_prediction", "after_task", "survey"} <= seen_steps
+    assert {
+        "consent",
+        "demographics",
+        "practice",
+        "demonstration",
+        "action_prediction",
+        "goal_prediction",
+        "after_task",
+        "survey",
+    } <= seen_steps
     with pytest.raises(InvalidEvent, match="nothing"):
         engine.handle("continue", {})
 
@@ -517,8 +609,13 @@ def test_declining_consent_ends_the_session_cleanly(tmp_path):
 
 def test_log_lines_are_json_objects_with_meta(tmp_path):
     """Every logged record carries type, seq, t_utc and t_mono, seq from 1 without gaps."""
-    path = run_session(tmp_path, load_study(write_study(tmp_path, 1.0)), "nf",
-                       BasicTeacher(np.random.default_rng(2)), seed=5)
+    path = run_session(
+        tmp_path,
+        load_study(write_study(tmp_path, 1.0)),
+        "nf",
+        BasicTeacher(np.random.default_rng(2)),
+        seed=5,
+    )
     lines = path.read_text(encoding="utf-8").splitlines()
     events = [json.loads(line) for line in lines[1:]]
     assert [e["seq"] for e in events] == list(range(1, len(events) + 1))
@@ -537,12 +634,14 @@ def test_stream_uniform_is_the_streams_first_random_draw_bit_for_bit():
                 first = float(np.random.default_rng(numpy_seed).random())
                 assert stream_uniform(seed, stream, index) == first
                 assert float(stream_rng(seed, stream, index).random()) == first
-                assert stream_rng(seed, stream, index).integers(2**63 - 1) == \
-                    np.random.default_rng(numpy_seed).integers(2**63 - 1)
+                assert stream_rng(seed, stream, index).integers(2**63 - 1) == np.random.default_rng(
+                    numpy_seed
+                ).integers(2**63 - 1)
     for kind in (np.int8, np.int16, np.int32, np.uint8, np.uint16, np.uint32, np.int64, np.uint64):
         numpy_seed = np.random.SeedSequence([kind(100), SEED_STREAMS["move"], kind(7)])
-        assert stream_uniform(kind(100), "move", kind(7)) == \
-            float(np.random.default_rng(numpy_seed).random())
+        assert stream_uniform(kind(100), "move", kind(7)) == float(
+            np.random.default_rng(numpy_seed).random()
+        )
 
 
 def test_a_negative_stream_seed_is_refused_as_numpy_refuses_it():

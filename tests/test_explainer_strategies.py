@@ -36,8 +36,9 @@ def hand():
 
 def shown(name, hand, k, seed, summary=None):
     world, own = hand
-    return EXPLAINERS[name].sample(world, HAND_POLICY, own if summary is None else summary,
-                                   TERMINALS, k, seed, 99, by_t_u)
+    return EXPLAINERS[name].sample(
+        world, HAND_POLICY, own if summary is None else summary, TERMINALS, k, seed, 99, by_t_u
+    )
 
 
 def test_the_hand_robot_succeeds_from_two_of_seven_starts(hand):
@@ -46,11 +47,14 @@ def test_the_hand_robot_succeeds_from_two_of_seven_starts(hand):
     assert summary.successful.tolist() == [False] * 5 + [True] * 2
 
 
-@pytest.mark.parametrize("seed, expected", [
-    (0, [(4, (4, 1, 0, 1), False), (7, (7, 8), True), (5, (5, 2), False)]),
-    (1, [(4, (4, 1, 0, 1), False), (3, (3,), False), (6, (6, 7, 8), True)]),
-    (4, [(4, (4, 1, 0, 1), False), (7, (7, 8), True), (6, (6, 7, 8), True)]),
-])
+@pytest.mark.parametrize(
+    "seed, expected",
+    [
+        (0, [(4, (4, 1, 0, 1), False), (7, (7, 8), True), (5, (5, 2), False)]),
+        (1, [(4, (4, 1, 0, 1), False), (3, (3,), False), (6, (6, 7, 8), True)]),
+        (4, [(4, (4, 1, 0, 1), False), (7, (7, 8), True), (6, (6, 7, 8), True)]),
+    ],
+)
 def test_random_shows_the_robots_rollouts_from_drawn_starts(hand, seed, expected):
     """The starts are numpy's draw without replacement from the seed, in the order drawn."""
     sample = shown("random", hand, 3, seed)
@@ -95,10 +99,17 @@ def test_none_shows_nothing(hand):
 def test_only_the_sham_is_simulation_only_and_only_it_has_fixed_settings():
     assert EXPLAINER_NAMES == ("adaptive", "random", "none", "sham")
     assert {name: spec.simulation_only for name, spec in EXPLAINERS.items()} == {
-        "adaptive": False, "random": False, "none": False, "sham": True}
+        "adaptive": False,
+        "random": False,
+        "none": False,
+        "sham": True,
+    }
     assert {name: dict(spec.settings) for name, spec in EXPLAINERS.items()} == {
-        "adaptive": {}, "random": {}, "none": {},
-        "sham": {"regions": 4, "drift": 0.25, "max_decoys": 20}}
+        "adaptive": {},
+        "random": {},
+        "none": {},
+        "sham": {"regions": 4, "drift": 0.25, "max_decoys": 20},
+    }
 
 
 @pytest.mark.parametrize("name", ["random", "none"])

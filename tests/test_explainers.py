@@ -62,12 +62,16 @@ def test_sham_trajectories_are_the_decoys_not_the_robots(default_world, robot):
         decoy_rollouts = summarise_rollouts(default_world, decoy, terminals)
         if decoy_rollouts.successful.sum() >= good and (~decoy_rollouts.successful).sum() >= bad:
             break
-    label = dict(zip(decoy_rollouts.starts.tolist(), decoy_rollouts.successful.tolist(), strict=True))
+    label = dict(
+        zip(decoy_rollouts.starts.tolist(), decoy_rollouts.successful.tolist(), strict=True)
+    )
     moves = default_world.next_state
     for t in sham:
         assert t.successful == label[t.start]
         assert all(moves[a, decoy[a]] == b for a, b in zip(t.states, t.states[1:], strict=False))
-    assert any(moves[a, policy[a]] != b for t in sham for a, b in zip(t.states, t.states[1:], strict=False))
+    assert any(
+        moves[a, policy[a]] != b for t in sham for a, b in zip(t.states, t.states[1:], strict=False)
+    )
 
 
 def test_sham_is_reproducible_and_does_not_read_the_policy(default_world, robot):
@@ -105,5 +109,7 @@ def test_adaptive_labels_follow_the_summary_it_is_given(default_world, robot):
     """The study's performance definition decides the labels (here: every start successful)."""
     policy, terminals, summary = robot
     everyone = dataclasses.replace(summary, successful=np.ones_like(summary.successful))
-    shown = EXPLAINERS["adaptive"].sample(default_world, policy, everyone, terminals, 5, 1, 1, by_t_u)
+    shown = EXPLAINERS["adaptive"].sample(
+        default_world, policy, everyone, terminals, 5, 1, 1, by_t_u
+    )
     assert len(shown) == 5 and all(t.successful for t in shown)

@@ -70,7 +70,7 @@ from lfdtui.store.session import Session, replay
 from lfdtui.study.config import default_study
 from lfdtui.study.engine import check_protocol
 
-pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+pytestmark = pytest.mark.slow  # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "COLUMNS": "400", "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 PACE = 0.005
@@ -89,9 +89,17 @@ def _context():
     global _CONTEXT
     if _CONTEXT is None:
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload([__name__, "lfdtui.cli.main", "lfdtui.sim.teachers",
-                                    "lfdtui.store.session", "lfdtui.learn.maxent",
-                                    "lfdtui.explain.sampling", "lfdtui.analysis.metrics"])
+        ctx.set_forkserver_preload(
+            [
+                __name__,
+                "lfdtui.cli.main",
+                "lfdtui.sim.teachers",
+                "lfdtui.store.session",
+                "lfdtui.learn.maxent",
+                "lfdtui.explain.sampling",
+                "lfdtui.analysis.metrics",
+            ]
+        )
         _CONTEXT = ctx
     return _CONTEXT
 
@@ -106,6 +114,7 @@ def _cli_child(args: list[str], out: str) -> None:
     sys.stderr = open(2, "w", closefd=False, buffering=1)
     os.environ.update(COLUMNS="400", NO_COLOR="1")
     from lfdtui.cli.main import main
+
     main(args)  # raises SystemExit(status): the child's exit code
 
 
@@ -119,9 +128,13 @@ class Child:
         self.started = time.monotonic()
         if mode == "exec":
             with open(self.out, "wb") as handle:
-                self.proc = subprocess.Popen([sys.executable, "-m", "lfdtui", *self.args],
-                                             stdin=subprocess.DEVNULL, stdout=handle,
-                                             stderr=subprocess.STDOUT, env=ENV)
+                self.proc = subprocess.Popen(
+                    [sys.executable, "-m", "lfdtui", *self.args],
+                    stdin=subprocess.DEVNULL,
+                    stdout=handle,
+                    stderr=subprocess.STDOUT,
+                    env=ENV,
+                )
         else:
             self.proc = _context().Process(target=_cli_child, args=(self.args, str(self.out)))
             self.proc.start()
@@ -158,7 +171,7 @@ class Child:
 
 def complete_part(data: bytes) -> bytes:
     """The bytes up to and including the last newline (the complete lines)."""
-    return data[:data.rfind(b"\n") + 1]
+    return data[: data.rfind(b"\n") + 1]
 
 
 # --------------------------------------------------------------------------- one run
@@ -169,8 +182,8 @@ class Run:
     index: int
     seed: int
     condition: str
-    fraction: float          # where the kill lands, as a fraction of the session's lines
-    torn: bool               # add a torn write after the kill
+    fraction: float  # where the kill lands, as a fraction of the session's lines
+    torn: bool  # add a torn write after the kill
     torn_fraction: float
     folder: Path
     scratch: Path
@@ -197,14 +210,25 @@ class Run:
         return f"sim-{self.seed}-000"
 
     def fail(self, message: str) -> None:
-        self.failures.append(f"run {self.index} (seed {self.seed}, kill at line "
-                             f"{self.kill_line or self.target}): {message}")
+        self.failures.append(
+            f"run {self.index} (seed {self.seed}, kill at line "
+            f"{self.kill_line or self.target}): {message}"
+        )
         self.phase = "done"
 
 
 def _simulate_args(run: Run, folder: Path, pace: float | None) -> list[str]:
-    args = ["simulate", "-n", "1", "--seed", str(run.seed), "--out", str(folder),
-            "--condition", run.condition]
+    args = [
+        "simulate",
+        "-n",
+        "1",
+        "--seed",
+        str(run.seed),
+        "--out",
+        str(folder),
+        "--condition",
+        run.condition,
+    ]
     return args + (["--pace", str(pace)] if pace else [])
 
 
@@ -263,8 +287,11 @@ def _advance(run: Run, mode: str) -> None:
             if not kept.startswith(complete_part(run.before)):
                 return run.fail("a line seen before the kill changed afterwards")
             if run.torn:
-                nxt = (run.dry_lines[run.kill_line] if run.kill_line < len(run.dry_lines)
-                       else b'{"type":"end","seq":1,"t_utc":"2026-')
+                nxt = (
+                    run.dry_lines[run.kill_line]
+                    if run.kill_line < len(run.dry_lines)
+                    else b'{"type":"end","seq":1,"t_utc":"2026-'
+                )
                 cut = 1 + int(run.torn_fraction * (len(nxt) - 2))
                 run.torn_bytes = nxt[:cut]
                 with open(run.log, "ab") as handle:
@@ -277,8 +304,11 @@ def _advance(run: Run, mode: str) -> None:
             if run.torn and not any("half-written" in n for n in check.notes):
                 return run.fail(f"the torn write is not noted: {check.notes}")
             run.kill_step = _last_step(check.log.events)
-            run.child = Child(["resume", run.participant, "--sessions", str(run.folder),
-                               "--teacher", "basic"], run.folder / "resume.out", mode)
+            run.child = Child(
+                ["resume", run.participant, "--sessions", str(run.folder), "--teacher", "basic"],
+                run.folder / "resume.out",
+                mode,
+            )
             run.phase = "resume"
         elif child.poll() is not None:
             status = child.poll()
@@ -303,13 +333,15 @@ def _advance(run: Run, mode: str) -> None:
         # (a completed session cannot be resumed) -- exit 2 with this message.
         run.end_restored = status == 2 and run.resume_output.startswith(
             f"error: {run.log}: the session ended (completed) and cannot be resumed (its last "
-            "records, cut off by the interruption, were restored)")
+            "records, cut off by the interruption, were restored)"
+        )
         if (status != 0 and not run.end_restored) or "Traceback" in run.resume_output:
             return run.fail(f"resume failed ({status}): {run.resume_output[-800:]}")
         if not run.end_restored and f"resumed and finished: {run.log}" not in run.resume_output:
             return run.fail(f"resume did not say it finished: {run.resume_output[-300:]}")
-        run.child = Child(["replay", str(run.log), "--headless", "--verify"],
-                          run.folder / "replay.out", mode)
+        run.child = Child(
+            ["replay", str(run.log), "--headless", "--verify"], run.folder / "replay.out", mode
+        )
         run.phase = "replay"
         return
 
@@ -344,8 +376,9 @@ def _advance(run: Run, mode: str) -> None:
         if read_log(run.log).header["condition"] != run.condition:
             return run.fail("the logged condition is not the one asked for")
         records = Ledger(run.folder).records()
-        if [(r["participant"], r["condition"], r["completed_utc"] is not None)
-                for r in records] != [(run.participant, run.condition, True)]:
+        if [
+            (r["participant"], r["condition"], r["completed_utc"] is not None) for r in records
+        ] != [(run.participant, run.condition, True)]:
             return run.fail(f"the ledger is not consistent: {records}")
         run.phase = "done"
 
@@ -353,17 +386,26 @@ def _advance(run: Run, mode: str) -> None:
 # --------------------------------------------------------------------------- a batch
 
 
-def run_batch(root: Path, runs: int = 30, jobs: int = 3, seed: int = 0, mode: str = "fork",
-              progress=None) -> dict:
+def run_batch(
+    root: Path, runs: int = 30, jobs: int = 3, seed: int = 0, mode: str = "fork", progress=None
+) -> dict:
     """Run `runs` killed-and-resumed sessions, `jobs` at a time; return the figures."""
     rng = random.Random(seed)
     seeds = rng.sample(range(1_000, 1_000_000), runs)
     plan = []
     for i, session_seed in enumerate(seeds):
-        plan.append(Run(index=i, seed=session_seed, condition=rng.choice(("ef", "nf")),
-                        fraction=rng.random(), torn=rng.random() < TORN_SHARE,
-                        torn_fraction=rng.random(), folder=root / f"run{i:04d}",
-                        scratch=root / f"dry{i:04d}"))
+        plan.append(
+            Run(
+                index=i,
+                seed=session_seed,
+                condition=rng.choice(("ef", "nf")),
+                fraction=rng.random(),
+                torn=rng.random() < TORN_SHARE,
+                torn_fraction=rng.random(),
+                folder=root / f"run{i:04d}",
+                scratch=root / f"dry{i:04d}",
+            )
+        )
     pending, active, done = deque(plan), [], []
     started = time.monotonic()
     while pending or active:
@@ -390,19 +432,28 @@ def run_batch(root: Path, runs: int = 30, jobs: int = 3, seed: int = 0, mode: st
     recovered = [r for r in killed if not r.failures]
     kill_lines = sorted(r.kill_line for r in killed)
     return {
-        "mode": mode, "runs": len(done), "killed": len(killed),
+        "mode": mode,
+        "runs": len(done),
+        "killed": len(killed),
         "finished_before_the_kill": sum(1 for r in done if not r.killed and not r.failures),
         "recovered": len(recovered),
         "events_lost": sum(r.lost for r in done),
         "lines_on_disk_at_kills": sum(r.kill_line for r in killed),
         "torn_writes_added": sum(1 for r in killed if r.torn_bytes),
-        "kills_inside_a_demonstration": sum("interrupted and restarts" in r.resume_output
-                                            for r in recovered),
-        "kills_between_the_records_of_one_event": sum("restored" in r.resume_output
-                                                      for r in recovered),
+        "kills_inside_a_demonstration": sum(
+            "interrupted and restarts" in r.resume_output for r in recovered
+        ),
+        "kills_between_the_records_of_one_event": sum(
+            "restored" in r.resume_output for r in recovered
+        ),
         "of_which_before_the_end_record": sum(r.end_restored for r in recovered),
-        "kill_line_min_median_max": (kill_lines[0], kill_lines[len(kill_lines) // 2],
-                                     kill_lines[-1]) if kill_lines else None,
+        "kill_line_min_median_max": (
+            kill_lines[0],
+            kill_lines[len(kill_lines) // 2],
+            kill_lines[-1],
+        )
+        if kill_lines
+        else None,
         "steps_killed_in": dict(Counter(r.kill_step for r in killed).most_common()),
         "seconds": round(time.monotonic() - started, 1),
         "failures": failures,
@@ -410,13 +461,22 @@ def run_batch(root: Path, runs: int = 30, jobs: int = 3, seed: int = 0, mode: st
 
 
 def format_figures(figures: dict) -> str:
-    lines = [f"fault injection ({figures['mode']}): {figures['runs']} runs, {figures['killed']} "
-             f"killed with SIGKILL, {figures['recovered']} recovered (resume completed, "
-             f"replay --verify ok), events lost: {figures['events_lost']}, "
-             f"in {figures['seconds']} s"]
-    for key in ("finished_before_the_kill", "lines_on_disk_at_kills", "torn_writes_added",
-                "kills_inside_a_demonstration", "kills_between_the_records_of_one_event",
-                "of_which_before_the_end_record", "kill_line_min_median_max", "steps_killed_in"):
+    lines = [
+        f"fault injection ({figures['mode']}): {figures['runs']} runs, {figures['killed']} "
+        f"killed with SIGKILL, {figures['recovered']} recovered (resume completed, "
+        f"replay --verify ok), events lost: {figures['events_lost']}, "
+        f"in {figures['seconds']} s"
+    ]
+    for key in (
+        "finished_before_the_kill",
+        "lines_on_disk_at_kills",
+        "torn_writes_added",
+        "kills_inside_a_demonstration",
+        "kills_between_the_records_of_one_event",
+        "of_which_before_the_end_record",
+        "kill_line_min_median_max",
+        "steps_killed_in",
+    ):
         lines.append(f"  {key.replace('_', ' ')}: {figures[key]}")
     lines.append(f"  failures: {len(figures['failures'])}")
     lines.extend(f"    {f}" for f in figures["failures"])
@@ -424,6 +484,7 @@ def format_figures(figures: dict) -> str:
 
 
 # --------------------------------------------------------------------------- the test
+
 
 def test_sessions_killed_at_random_events_lose_nothing_and_resume(tmp_path):
     figures = run_batch(tmp_path, runs=30, jobs=4, seed=2026)
@@ -442,8 +503,9 @@ def test_sessions_killed_at_random_events_lose_nothing_and_resume(tmp_path):
 
 def tree_state(folder: Path) -> dict[str, bytes]:
     """Every file under `folder` (relative name -> content)."""
-    return {str(p.relative_to(folder)): p.read_bytes()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()
+    }
 
 
 class FaultyFolder:
@@ -496,7 +558,7 @@ class FaultyFolder:
         if fd in self.fds and self.write_error is not None:
             if self.writes_left <= 0:
                 if self.short and len(data) > 1:
-                    self._write(fd, bytes(data[:len(data) // 2]))
+                    self._write(fd, bytes(data[: len(data) // 2]))
                 self._raise(self.write_error)
             self.writes_left -= 1
         return self._write(fd, data)
@@ -553,10 +615,12 @@ def _drive(session: Session, teacher: BasicTeacher, events: int) -> None:
         session.submit(*teacher.act(session.engine))
 
 
-@pytest.mark.parametrize("how, after", [("enospc", 37), ("short_write", 90), ("enospc", 118),
-                                        ("eio_fsync", 61)])
-def test_the_disk_fills_mid_session_then_it_stops_safely_and_resumes(tmp_path, monkeypatch,
-                                                                        how, after):
+@pytest.mark.parametrize(
+    "how, after", [("enospc", 37), ("short_write", 90), ("enospc", 118), ("eio_fsync", 61)]
+)
+def test_the_disk_fills_mid_session_then_it_stops_safely_and_resumes(
+    tmp_path, monkeypatch, how, after
+):
     """`after` records are logged; then every write (or fsync) fails, as on a full disk."""
     folder = tmp_path / "sessions"
     config = default_study()
@@ -575,15 +639,18 @@ def test_the_disk_fills_mid_session_then_it_stops_safely_and_resumes(tmp_path, m
         drive_session(session, teacher)
     monkeypatch.undo()  # space is back
     message = str(info.value)
-    assert message.startswith(f"{session.path}: the session stopped safely: the log could "
-                              f"not be written")
+    assert message.startswith(
+        f"{session.path}: the session stopped safely: the log could not be written"
+    )
     assert f"everything up to event {session.writer.seq} is kept" in message
     assert "then resume the session" in message
     with pytest.raises(LfdError, match="stopped safely"):  # and it stays stopped
         session.submit(*teacher.act(session.engine))
     session.close()
     kept = session.path.read_bytes()
-    assert kept.startswith(written) and kept.endswith(b"\n")  # every complete line kept, no half line
+    assert kept.startswith(written) and kept.endswith(
+        b"\n"
+    )  # every complete line kept, no half line
     check = check_log(session.path, [check_protocol])
     assert check.problems == [] and check.notes == ["incomplete (no end event)"]
     assert check.log.last_seq == session.writer.seq
@@ -637,8 +704,13 @@ def tiny_tmpfs(target: Path, size: str):
 
 
 def lfdtui(*args, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=timeout,
+    )
 
 
 def test_a_real_read_only_folder_refuses_start_and_resume(tmp_path):
@@ -653,8 +725,9 @@ def test_a_real_read_only_folder_refuses_start_and_resume(tmp_path):
         resumed = lfdtui("resume", "P01", "--sessions", ro, "--teacher", "basic")
     for result in (started, resumed):
         assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
-        assert result.stderr.startswith(f"error: {ro}: cannot write session logs in this folder "
-                                        "(Read-only file system)")
+        assert result.stderr.startswith(
+            f"error: {ro}: cannot write session logs in this folder (Read-only file system)"
+        )
         assert len(result.stderr.strip().splitlines()) == 1
     assert tree_state(source) == state
 
@@ -664,17 +737,35 @@ def test_a_real_full_disk_refuses_to_start(tmp_path):
         result = lfdtui("simulate", "-n", "1", "--seed", "3", "--out", full)
         left = tree_state(full)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
-    assert result.stderr.startswith(f"error: {full}: cannot write session logs in this folder "
-                                    "(No space left on device)")
+    assert result.stderr.startswith(
+        f"error: {full}: cannot write session logs in this folder (No space left on device)"
+    )
     assert left == {}  # no ledger record, no half-made log, no probe file
 
 
 def test_a_real_disk_filling_up_mid_session_stops_it_safely_then_it_resumes(tmp_path):
     with tiny_tmpfs(tmp_path / "disk", "1m") as disk:
         out = disk / "sessions"
-        proc = subprocess.Popen([sys.executable, "-m", "lfdtui", "simulate", "-n", "1",
-                                 "--seed", "11", "--out", str(out), "--pace", "0.01"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "lfdtui",
+                "simulate",
+                "-n",
+                "1",
+                "--seed",
+                "11",
+                "--out",
+                str(out),
+                "--pace",
+                "0.01",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
         deadline = time.monotonic() + 60
         log = None
         while time.monotonic() < deadline:
@@ -698,7 +789,9 @@ def test_a_real_disk_filling_up_mid_session_stops_it_safely_then_it_resumes(tmp_
         assert stderr.strip() in [
             f"error: {log}: the session stopped safely: the {what} could not be written (No "
             f"space left on device); everything up to event {last} is kept (fix the problem "
-            f"(e.g. free disk space), then resume the session)" for what in ("log", "ledger")]
+            f"(e.g. free disk space), then resume the session)"
+            for what in ("log", "ledger")
+        ]
         assert kept.endswith(b"\n")
         check = check_log(log, [check_protocol])
         assert check.problems == [] and check.notes == ["incomplete (no end event)"]
@@ -718,13 +811,18 @@ def test_a_real_disk_filling_up_mid_session_stops_it_safely_then_it_resumes(tmp_
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Kill simulated sessions at random events, "
-                                     "resume them, and count what was lost.")
+    parser = argparse.ArgumentParser(
+        description="Kill simulated sessions at random events, "
+        "resume them, and count what was lost."
+    )
     parser.add_argument("--runs", type=int, default=200)
     parser.add_argument("--jobs", type=int, default=3)
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--exec", action="store_true",
-                        help="start each command as a fresh `python -m lfdtui` process")
+    parser.add_argument(
+        "--exec",
+        action="store_true",
+        help="start each command as a fresh `python -m lfdtui` process",
+    )
     parser.add_argument("--keep", type=Path, help="keep the logs in this (new) folder")
     args = parser.parse_args(argv)
     root = args.keep or Path(tempfile.mkdtemp(prefix="lfdtui-faults-"))
@@ -733,12 +831,20 @@ def main(argv: list[str] | None = None) -> int:
 
     def progress(run: Run) -> None:
         count[0] += 1
-        state = "FAILED" if run.failures else (f"killed at line {run.kill_line:d} ({run.kill_step})"
-                                               if run.killed else "finished before the kill")
+        state = (
+            "FAILED"
+            if run.failures
+            else (
+                f"killed at line {run.kill_line:d} ({run.kill_step})"
+                if run.killed
+                else "finished before the kill"
+            )
+        )
         print(f"[{count[0]}/{args.runs}] seed {run.seed}: {state}", flush=True)
 
-    figures = run_batch(root, args.runs, args.jobs, args.seed, "exec" if args.exec else "fork",
-                        progress)
+    figures = run_batch(
+        root, args.runs, args.jobs, args.seed, "exec" if args.exec else "fork", progress
+    )
     print(format_figures(figures))
     if args.keep is None and not figures["failures"]:
         shutil.rmtree(root, ignore_errors=True)

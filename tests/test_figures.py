@@ -16,9 +16,9 @@ def ticks_of(unit: str, *groups) -> tuple[list[float], tuple[float, float]]:
 
 
 def test_a_percentage_axis_shows_no_value_above_100_or_below_0():
-    ticks, (low, high) = ticks_of("%", [100, 100, 100], [100, 100])       # all at 100 %
+    ticks, (low, high) = ticks_of("%", [100, 100, 100], [100, 100])  # all at 100 %
     assert max(ticks) == 100 and min(ticks) >= 0 and len(ticks) >= 3
-    assert high < 101 and low < 100 - 5                                   # not a 96-104 strip
+    assert high < 101 and low < 100 - 5  # not a 96-104 strip
     ticks, _ = ticks_of("%", [0, 3], [1])
     assert min(ticks) == 0 and all(0 <= t <= 100 for t in ticks)
     ticks, _ = ticks_of("%", [40, 67, 100], [100])
@@ -51,9 +51,17 @@ def test_no_data_gives_an_empty_axis_range():
     assert _tick_labels(ticks) == ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
 
 
-@pytest.mark.parametrize("unit, groups", [("%", ([100, 100], [98.5])), ("%/demo", ([4.6, 5.4], [5])),
-                                          ("1-7", ([2, 6], [4])), ("s", ([0.002, 0.04], [0.1])),
-                                          ("", ([-3.5, 2], [0.25])), ("demos", ([5, 50], [20]))])
+@pytest.mark.parametrize(
+    "unit, groups",
+    [
+        ("%", ([100, 100], [98.5])),
+        ("%/demo", ([4.6, 5.4], [5])),
+        ("1-7", ([2, 6], [4])),
+        ("s", ([0.002, 0.04], [0.1])),
+        ("", ([-3.5, 2], [0.25])),
+        ("demos", ([5, 50], [20])),
+    ],
+)
 def test_tick_labels_are_matplotlibs(unit, groups):
     limits, ticks = _value_range(unit, [np.asarray(g, dtype=float) for g in groups])
     ax = Figure().add_subplot()
@@ -66,10 +74,10 @@ def test_coinciding_ends_are_spread_so_each_is_visible():
     ends = [(10, 100.0, True)] * 6 + [(5, 100.0, True), (5, 100.0, False), (50, 40.0, False)]
     left = _spread_ends(ends, -1, dodge=0.6, gap=5)
     assert len(left) == len(ends)
-    assert len({(x, y) for x, y, _ in left}) == len(ends)               # no two on one spot
+    assert len({(x, y) for x, y, _ in left}) == len(ends)  # no two on one spot
     at_ten = sorted(x for x, y, _ in left if 7 < x <= 10)
-    assert len(at_ten) == 6 and all(x < 10 for x in at_ten)             # EF to the left
-    assert at_ten[0] > 10 - 0.5 * 5                                     # within half a set
+    assert len(at_ten) == 6 and all(x < 10 for x in at_ten)  # EF to the left
+    assert at_ten[0] > 10 - 0.5 * 5  # within half a set
     assert min(np.diff(at_ten)) > 0.1
     right = _spread_ends(ends, 1, dodge=0.6, gap=5)
     assert all(x > e[0] for (x, _, _), e in zip(sorted(right), sorted(ends), strict=True))

@@ -56,22 +56,32 @@ the inputs are derandomized (the same every run, so CI is reproducible)."""
 
 
 def fuzz(examples: int) -> settings:
-    return settings(max_examples=max(1, int(examples * SCALE)), deadline=None, database=None,
-                    derandomize=SCALE == 1,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                           HealthCheck.filter_too_much])
+    return settings(
+        max_examples=max(1, int(examples * SCALE)),
+        deadline=None,
+        database=None,
+        derandomize=SCALE == 1,
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.filter_too_much,
+        ],
+    )
 
 
 FUZZ = fuzz(200)
-SMALL_STUDY = '[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n'
+SMALL_STUDY = "[demonstrations]\nper_set = 2\n[protocol]\nmax_sets = 2\nmin_sets = 2\n"
 
 
 # --------------------------------------------------------------------------- the sandbox
 
 
 def _digest(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -86,10 +96,14 @@ def sandbox(tmp_path_factory):
     drive_session(session, BasicTeacher(np.random.default_rng(3)))
     session.close()
     world = GridWorld(load_map("default"), slip=0.2)
-    demos = [e for e in read_log(session.path).events
-             if e["type"] == "demo_end" and e["valid"] and not e["practice"]]
-    demo_json = {"demonstrations": [{"states": d["states"], "actions": d["actions"]}
-                                    for d in demos]}
+    demos = [
+        e
+        for e in read_log(session.path).events
+        if e["type"] == "demo_end" and e["valid"] and not e["practice"]
+    ]
+    demo_json = {
+        "demonstrations": [{"states": d["states"], "actions": d["actions"]} for d in demos]
+    }
     (root / "demos.json").write_text(json.dumps(demo_json), encoding="utf-8")
     assert len(load_demonstrations(root / "demos.json", world)) == len(demos) >= 2
     return Sandbox(root=root, log=session.path, world=world, demos=demo_json, config=config)
@@ -144,8 +158,9 @@ MAP_CHARS = st.sampled_from(list("#.PN") * 6 + list("\n\n\n\r \tx0é\x00\x0b\x0c
 map_texts = st.one_of(
     st.text(MAP_CHARS, max_size=160),
     st.text(max_size=80),
-    st.lists(st.text(st.sampled_from("#.PN"), min_size=1, max_size=9), min_size=1, max_size=8)
-      .map("\n".join),
+    st.lists(st.text(st.sampled_from("#.PN"), min_size=1, max_size=9), min_size=1, max_size=8).map(
+        "\n".join
+    ),
 )
 
 
@@ -159,8 +174,12 @@ def mutated_maps(draw):
         i = draw(st.integers(0, len(text) - 1))
         op = draw(st.sampled_from(["replace", "delete", "insert", "truncate"]))
         ch = draw(MAP_CHARS)
-        text = {"replace": text[:i] + ch + text[i + 1:], "delete": text[:i] + text[i + 1:],
-                "insert": text[:i] + ch + text[i:], "truncate": text[:i]}[op]
+        text = {
+            "replace": text[:i] + ch + text[i + 1 :],
+            "delete": text[:i] + text[i + 1 :],
+            "insert": text[:i] + ch + text[i:],
+            "truncate": text[:i],
+        }[op]
     return text
 
 
@@ -208,9 +227,25 @@ def test_fuzz_load_map_files(sandbox, content):
         refused_clearly(error, guard.path)
 
 
-HOSTILE_NAMES = ["", " ", "~nosuchuser/map.txt", "a\x00b", "x" * 300, "/" + "y" * 5000,
-                 "/dev/zero", "/dev/null", "/proc/self/mem", ".", "..", "/", "map.txt/..",
-                 "\udcff", "nul\x00.txt", "../" * 50 + "etc/passwd", "default.txt"]
+HOSTILE_NAMES = [
+    "",
+    " ",
+    "~nosuchuser/map.txt",
+    "a\x00b",
+    "x" * 300,
+    "/" + "y" * 5000,
+    "/dev/zero",
+    "/dev/null",
+    "/proc/self/mem",
+    ".",
+    "..",
+    "/",
+    "map.txt/..",
+    "\udcff",
+    "nul\x00.txt",
+    "../" * 50 + "etc/passwd",
+    "default.txt",
+]
 
 
 @fuzz(60)
@@ -272,22 +307,55 @@ def test_toml_writer_round_trips():
     assert tomllib.loads(toml_document(data)) == data
 
 
-HOSTILE_STRINGS = ["", " ", "{unknown}", "{demos_per_set}", "{", "}", "../../etc/passwd",
-                   "~nosuchuser/x.txt", "/dev/zero", "/dev/null", "x" * 3000, "a\x00b",
-                   "bc", "maxent", "ef", "nf", "auto", "full", "none", "shortest_path",
-                   "default", "corridor", "-rf", "q1", "\u202e", "P\nN"]
+HOSTILE_STRINGS = [
+    "",
+    " ",
+    "{unknown}",
+    "{demos_per_set}",
+    "{",
+    "}",
+    "../../etc/passwd",
+    "~nosuchuser/x.txt",
+    "/dev/zero",
+    "/dev/null",
+    "x" * 3000,
+    "a\x00b",
+    "bc",
+    "maxent",
+    "ef",
+    "nf",
+    "auto",
+    "full",
+    "none",
+    "shortest_path",
+    "default",
+    "corridor",
+    "-rf",
+    "q1",
+    "\u202e",
+    "P\nN",
+]
 scalars = st.one_of(
-    st.booleans(), st.integers(-3, 12), st.integers(),
+    st.booleans(),
+    st.integers(-3, 12),
+    st.integers(),
     st.integers(min_value=10**300, max_value=10**400),
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([0.0, -0.0, 1e-300, 0.5, 0.999, 1.0, 1e308]),
-    st.text(max_size=20), st.sampled_from(HOSTILE_STRINGS),
+    st.text(max_size=20),
+    st.sampled_from(HOSTILE_STRINGS),
     st.datetimes(timezones=st.just(UTC)),
 )
-toml_values = st.recursive(scalars, lambda inner: st.one_of(
-    st.lists(inner, max_size=3),
-    st.dictionaries(st.sampled_from(["id", "text", "low", "high", "x", "name", "l2"]), inner,
-                    max_size=3)), max_leaves=6)
+toml_values = st.recursive(
+    scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=3),
+        st.dictionaries(
+            st.sampled_from(["id", "text", "low", "high", "x", "name", "l2"]), inner, max_size=3
+        ),
+    ),
+    max_leaves=6,
+)
 
 
 def leaf_paths(node, prefix=()):
@@ -349,15 +417,55 @@ def mutated_studies(draw):
 
 
 study_lines = st.one_of(
-    st.sampled_from(["[study]", "[world]", "[learner]", "[learner.settings]", "[demonstrations]",
-                     "[protocol]", "[budget]", "[practice]", "[texts]", "[[texts.survey]]",
-                     "[[texts.demographics]]", "[nonsense]", "[study", "[[texts]]", ""]),
-    st.builds(lambda k, v: f"{k} = {v}",
-              st.sampled_from(["name", "map", "slip", "discount", "per_set", "max_sets",
-                               "condition", "animation", "preferred_reach", "slack", "extra",
-                               "id", "text", "low", "high", "reverse", "l2", "policy", "x y",
-                               "instructions", "consent", "a.b"]),
-              st.one_of(toml_values.map(toml_value), st.text(max_size=12))),
+    st.sampled_from(
+        [
+            "[study]",
+            "[world]",
+            "[learner]",
+            "[learner.settings]",
+            "[demonstrations]",
+            "[protocol]",
+            "[budget]",
+            "[practice]",
+            "[texts]",
+            "[[texts.survey]]",
+            "[[texts.demographics]]",
+            "[nonsense]",
+            "[study",
+            "[[texts]]",
+            "",
+        ]
+    ),
+    st.builds(
+        lambda k, v: f"{k} = {v}",
+        st.sampled_from(
+            [
+                "name",
+                "map",
+                "slip",
+                "discount",
+                "per_set",
+                "max_sets",
+                "condition",
+                "animation",
+                "preferred_reach",
+                "slack",
+                "extra",
+                "id",
+                "text",
+                "low",
+                "high",
+                "reverse",
+                "l2",
+                "policy",
+                "x y",
+                "instructions",
+                "consent",
+                "a.b",
+            ]
+        ),
+        st.one_of(toml_values.map(toml_value), st.text(max_size=12)),
+    ),
     st.text(max_size=30),
     st.integers(1, 3000).map(lambda n: "x = " + "[" * n + "]" * n),
     st.integers(1, 3000).map(lambda n: "x = " + "{a = " * n + "1" + "}" * n),
@@ -408,14 +516,19 @@ def _get(node, path):
     return node
 
 
-DEFAULT_LEAF_PATHS = [p for p in DEFAULT_PATHS
-                      if not isinstance(_get(tomllib.loads(default_study_text()), p), dict)]
+DEFAULT_LEAF_PATHS = [
+    p for p in DEFAULT_PATHS if not isinstance(_get(tomllib.loads(default_study_text()), p), dict)
+]
 
 
 @FUZZ
-@given(path=st.sampled_from(DEFAULT_LEAF_PATHS),
-       value=st.one_of(st.dictionaries(st.sampled_from(["x", "id", "name"]), scalars, max_size=2),
-                       st.sampled_from([[], [{}], [[1]]])))
+@given(
+    path=st.sampled_from(DEFAULT_LEAF_PATHS),
+    value=st.one_of(
+        st.dictionaries(st.sampled_from(["x", "id", "name"]), scalars, max_size=2),
+        st.sampled_from([[], [{}], [[1]]]),
+    ),
+)
 def test_fuzz_a_wrong_kind_of_value_is_refused_at_its_key(sandbox, path, value):
     """One plain value replaced by a table (or an array where a string belongs): refused, and
     the error names exactly that key."""
@@ -435,12 +548,22 @@ def test_fuzz_a_wrong_kind_of_value_is_refused_at_its_key(sandbox, path, value):
 # --------------------------------------------------------------------------- demonstrations
 
 json_values = st.recursive(
-    st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=8),
-              st.sampled_from(["up", "down", "left", "right"])),
-    lambda inner: st.one_of(st.lists(inner, max_size=4),
-                            st.dictionaries(st.sampled_from(["demonstrations", "states",
-                                                             "actions", "x"]), inner, max_size=3)),
-    max_leaves=12)
+    st.one_of(
+        st.none(),
+        st.booleans(),
+        st.integers(),
+        st.floats(),
+        st.text(max_size=8),
+        st.sampled_from(["up", "down", "left", "right"]),
+    ),
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.dictionaries(
+            st.sampled_from(["demonstrations", "states", "actions", "x"]), inner, max_size=3
+        ),
+    ),
+    max_leaves=12,
+)
 
 
 @st.composite
@@ -452,15 +575,24 @@ def mutated_demos(draw, demos):
         if draw(st.booleans()) and isinstance(path[-1], int):
             set_path(data, path, None, delete=True)
         else:
-            set_path(data, path, draw(st.one_of(json_values, st.integers(-2, 14),
-                                                st.lists(st.integers(-1, 13), max_size=3))))
+            set_path(
+                data,
+                path,
+                draw(
+                    st.one_of(
+                        json_values, st.integers(-2, 14), st.lists(st.integers(-1, 13), max_size=3)
+                    )
+                ),
+            )
     return json.dumps(data).encode("utf-8")
 
 
 def byte_mutations(content: bytes):
-    return st.lists(st.tuples(st.integers(0, max(len(content) - 1, 0)), st.integers(0, 255)),
-                    min_size=1, max_size=4).map(
-        lambda flips: _flip(content, flips))
+    return st.lists(
+        st.tuples(st.integers(0, max(len(content) - 1, 0)), st.integers(0, 255)),
+        min_size=1,
+        max_size=4,
+    ).map(lambda flips: _flip(content, flips))
 
 
 def _flip(content: bytes, flips) -> bytes:
@@ -475,31 +607,44 @@ def _flip(content: bytes, flips) -> bytes:
 @given(data=st.data())
 def test_fuzz_load_demonstrations(sandbox, data):
     valid = json.dumps(sandbox["demos"]).encode("utf-8")
-    content = data.draw(st.one_of(
-        json_values.map(lambda v: json.dumps(v).encode()),
-        mutated_demos(sandbox["demos"]),
-        byte_mutations(valid),
-        st.integers(0, len(valid)).map(lambda n: valid[:n]),
-        st.integers(1, 5000).map(lambda n: b"[" * n + b"]" * n),
-        st.just(b'{"demonstrations": [{"states": [[' + b"9" * 5000 + b', 1]], "actions": []}]}'),
-        st.binary(max_size=64),
-    ))
+    content = data.draw(
+        st.one_of(
+            json_values.map(lambda v: json.dumps(v).encode()),
+            mutated_demos(sandbox["demos"]),
+            byte_mutations(valid),
+            st.integers(0, len(valid)).map(lambda n: valid[:n]),
+            st.integers(1, 5000).map(lambda n: b"[" * n + b"]" * n),
+            st.just(
+                b'{"demonstrations": [{"states": [[' + b"9" * 5000 + b', 1]], "actions": []}]}'
+            ),
+            st.binary(max_size=64),
+        )
+    )
     guard = Untouched(sandbox["root"], "fuzz.json", content)
     result, error = attempt(load_demonstrations, guard.path, sandbox["world"])
     guard.check()
     if error is not None:
         refused_clearly(error, guard.path)
         assert isinstance(error, DemoError)
-        assert re.fullmatch(re.escape(str(guard.path)) + r"(:\d+:\d+|: demonstration \d+)?",
-                            error.where), error.where
+        assert re.fullmatch(
+            re.escape(str(guard.path)) + r"(:\d+:\d+|: demonstration \d+)?", error.where
+        ), error.where
     else:
         assert result and all(sandbox["world"].is_goal[d.terminal] for d in result)
 
 
 # --------------------------------------------------------------------------- session logs
 
-LOG_MUTATIONS = ["truncate", "flip", "insert_junk", "insert_json", "duplicate", "delete",
-                 "swap", "change_value"]
+LOG_MUTATIONS = [
+    "truncate",
+    "flip",
+    "insert_junk",
+    "insert_json",
+    "duplicate",
+    "delete",
+    "swap",
+    "change_value",
+]
 
 
 @st.composite
@@ -521,9 +666,16 @@ def mutated_logs(draw, content: bytes):
                 return b"\n".join(lines) + (b"\n" if lines else b""), kinds
             return b"\n".join(lines), kinds  # a torn last line
         if kind == "flip":
-            lines[i] = _flip(lines[i], draw(st.lists(st.tuples(
-                st.integers(0, max(len(lines[i]) - 1, 0)), st.integers(0, 255)), min_size=1,
-                max_size=3)))
+            lines[i] = _flip(
+                lines[i],
+                draw(
+                    st.lists(
+                        st.tuples(st.integers(0, max(len(lines[i]) - 1, 0)), st.integers(0, 255)),
+                        min_size=1,
+                        max_size=3,
+                    )
+                ),
+            )
         elif kind == "insert_junk":
             lines.insert(i, draw(st.binary(max_size=40)))
         elif kind == "insert_json":
@@ -597,15 +749,44 @@ def test_fuzz_replaying_session_logs(sandbox, data):
 # --------------------------------------------------------------------------- ids and paths
 
 START = datetime(2026, 12, 12, 23, 15, tzinfo=UTC)
-HOSTILE_IDS = ["..", "../x", "a/b", "/etc/passwd", "a\x00b", "\x00", "P01\n", "é", "Ｐ０１",
-               "P" * 65, "x" * 10_000, "-rf", ".hidden", "a\\b", "P01 ", "", "١٢٣", "ǅ",
-               "P\u200b01", "P01.jsonl", "P01/", "./P01", "P01\x7f"]
+HOSTILE_IDS = [
+    "..",
+    "../x",
+    "a/b",
+    "/etc/passwd",
+    "a\x00b",
+    "\x00",
+    "P01\n",
+    "é",
+    "Ｐ０１",
+    "P" * 65,
+    "x" * 10_000,
+    "-rf",
+    ".hidden",
+    "a\\b",
+    "P01 ",
+    "",
+    "١٢٣",
+    "ǅ",
+    "P\u200b01",
+    "P01.jsonl",
+    "P01/",
+    "./P01",
+    "P01\x7f",
+]
 
 
 @fuzz(300)
-@given(pid=st.one_of(st.sampled_from(HOSTILE_IDS), st.text(max_size=80),
-                     st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,70}", fullmatch=True),
-                     st.binary(max_size=8), st.integers(), st.none()))
+@given(
+    pid=st.one_of(
+        st.sampled_from(HOSTILE_IDS),
+        st.text(max_size=80),
+        st.from_regex(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,70}", fullmatch=True),
+        st.binary(max_size=8),
+        st.integers(),
+        st.none(),
+    )
+)
 def test_participant_ids_cannot_escape_the_sessions_folder(pid):
     folder = Path("/srv/study/sessions")
     try:
@@ -653,7 +834,8 @@ def test_hostile_ids_are_refused_at_every_entry_and_write_nothing(tmp_path, sand
             SessionWriter.create(folder, {**header, "study_name": pid or "."})
     assert _digest(tmp_path) == before
     assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(
-        ["sessions", "assignments.json", "assignments.json.lock"])
+        ["sessions", "assignments.json", "assignments.json.lock"]
+    )
 
 
 def test_the_sessions_folder_is_used_as_given(tmp_path, sandbox):
@@ -692,7 +874,8 @@ def test_logs_are_readable_by_the_study_account_only(tmp_path, sandbox, umask):
     for path in folder.iterdir():
         assert _mode(path) == 0o600, (path.name, oct(_mode(path)))
     assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [session.path.name, "assignments.json", "assignments.json.lock"])
+        [session.path.name, "assignments.json", "assignments.json.lock"]
+    )
 
 
 def test_an_existing_open_folder_is_kept_but_its_logs_are_private(tmp_path, sandbox):
@@ -719,16 +902,27 @@ def _study_with(tmp_path: Path, text: str) -> Path:
     return path
 
 
-@pytest.mark.parametrize("text, key", [
-    ("x = " + "[" * DEEP + "]" * DEEP, None),                     # RecursionError (tomllib)
-    ("x = " + "{a = " * DEEP + "1" + "}" * DEEP, None),           # RecursionError
-    ("[protocol]\nmax_sets = " + BIG, None),                     # ValueError: 4300 digits
-    ("[world]\nslip = 1" + "0" * 400, "world.slip"),             # OverflowError: float(int)
-    ("[protocol]\nmax_sets = 0x" + "f" * 5000, "protocol.max_sets"),  # ValueError: str(int)
-    ("[world]\nmap = \"~nosuchuser/map.txt\"", "world.map"),      # RuntimeError: expanduser
-    ("[world]\nmap = \"a\\u0000b\"", "world.map"),               # ValueError: NUL byte
-], ids=["deep-array", "deep-table", "5000-digits", "huge-float-int", "huge-hex-int",
-        "unknown-home", "nul-byte"])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("x = " + "[" * DEEP + "]" * DEEP, None),  # RecursionError (tomllib)
+        ("x = " + "{a = " * DEEP + "1" + "}" * DEEP, None),  # RecursionError
+        ("[protocol]\nmax_sets = " + BIG, None),  # ValueError: 4300 digits
+        ("[world]\nslip = 1" + "0" * 400, "world.slip"),  # OverflowError: float(int)
+        ("[protocol]\nmax_sets = 0x" + "f" * 5000, "protocol.max_sets"),  # ValueError: str(int)
+        ('[world]\nmap = "~nosuchuser/map.txt"', "world.map"),  # RuntimeError: expanduser
+        ('[world]\nmap = "a\\u0000b"', "world.map"),  # ValueError: NUL byte
+    ],
+    ids=[
+        "deep-array",
+        "deep-table",
+        "5000-digits",
+        "huge-float-int",
+        "huge-hex-int",
+        "unknown-home",
+        "nul-byte",
+    ],
+)
 def test_found_by_fuzzing_study_files(tmp_path, text, key):
     path = _study_with(tmp_path, text)
     with pytest.raises(StudyError) as info:
@@ -737,9 +931,11 @@ def test_found_by_fuzzing_study_files(tmp_path, text, key):
 
 
 def test_found_by_fuzzing_special_files(tmp_path):
-    for fn, args, kind in ((load_map, ("/dev/zero",), MapError),
-                           (load_study, (Path("/dev/zero"),), StudyError),
-                           (load_map, ("x" * 300,), MapError)):       # OSError: name too long
+    for fn, args, kind in (
+        (load_map, ("/dev/zero",), MapError),
+        (load_study, (Path("/dev/zero"),), StudyError),
+        (load_map, ("x" * 300,), MapError),
+    ):  # OSError: name too long
         with pytest.raises(kind) as info:
             fn(*args)
         assert str(args[0]) in str(info.value)
@@ -759,9 +955,14 @@ def test_found_by_fuzzing_map_locations():
         assert info.value.where.startswith("m.txt:1:")
 
 
-@pytest.mark.parametrize("content", [b"[" * DEEP + b"]" * DEEP,                # RecursionError
-                                     b'{"demonstrations": [' + BIG.encode() + b"]}"],  # ValueError
-                         ids=["deep", "5000-digits"])
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"[" * DEEP + b"]" * DEEP,  # RecursionError
+        b'{"demonstrations": [' + BIG.encode() + b"]}",
+    ],  # ValueError
+    ids=["deep", "5000-digits"],
+)
 def test_found_by_fuzzing_demonstration_files(tmp_path, sandbox, content):
     path = tmp_path / "demos.json"
     path.write_bytes(content)
@@ -773,8 +974,10 @@ def test_found_by_fuzzing_demonstration_files(tmp_path, sandbox, content):
 def test_found_by_fuzzing_session_logs(tmp_path, sandbox):
     lines = sandbox["log"].read_bytes().split(b"\n")[:-1]
     step = next(i for i, line in enumerate(lines) if b'"type":"step"' in line)
-    for bad, where in ((b"[" * DEEP + b"]" * DEEP, 3),                          # RecursionError
-                       (b'{"type":"x","seq":' + BIG.encode() + b"}", 3)):       # ValueError
+    for bad, where in (
+        (b"[" * DEEP + b"]" * DEEP, 3),  # RecursionError
+        (b'{"type":"x","seq":' + BIG.encode() + b"}", 3),
+    ):  # ValueError
         path = tmp_path / "deep.jsonl"
         path.write_bytes(b"\n".join(lines[:2] + [bad] + lines[2:]) + b"\n")
         with pytest.raises(LogError) as info:
@@ -789,16 +992,18 @@ def test_found_by_fuzzing_session_logs(tmp_path, sandbox):
         event = json.loads(lines[step])
         event["name"] = name
         path = tmp_path / "step.jsonl"
-        path.write_bytes(b"\n".join(lines[:step] + [json.dumps(event).encode()]
-                                    + lines[step + 1:]) + b"\n")
+        path.write_bytes(
+            b"\n".join(lines[:step] + [json.dumps(event).encode()] + lines[step + 1 :]) + b"\n"
+        )
         check = check_log(path, [check_protocol])
         assert check.problems and all(p.startswith("line ") for p in check.problems)
     # a seq that is not a number: replay raised TypeError / KeyError
     event = json.loads(lines[step + 1])
     event["seq"] = "7"
     path = tmp_path / "seq.jsonl"
-    path.write_bytes(b"\n".join(lines[:step + 1] + [json.dumps(event).encode()]
-                                + lines[step + 2:]) + b"\n")
+    path.write_bytes(
+        b"\n".join(lines[: step + 1] + [json.dumps(event).encode()] + lines[step + 2 :]) + b"\n"
+    )
     assert not check_log(path).ok
     assert isinstance(replay(path).differences, list)
     del event["seq"]
@@ -808,8 +1013,9 @@ def test_found_by_fuzzing_session_logs(tmp_path, sandbox):
     alone = tmp_path / "alone"
     alone.mkdir()
     header = json.loads(lines[0])  # resume only takes a log named as its header says
-    named = alone / session_file_name(header["participant"], header["study_name"],
-                                      parse_utc(header["started_utc"]))
+    named = alone / session_file_name(
+        header["participant"], header["study_name"], parse_utc(header["started_utc"])
+    )
     named.write_bytes(path.read_bytes())
     with pytest.raises(LfdError, match="the session log is damaged") as info:
         Session.resume(alone, "P01")  # a damaged log is never appended to

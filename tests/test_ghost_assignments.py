@@ -31,7 +31,8 @@ KILLED_BEFORE_HEADER = textwrap.dedent("""
         name = log.session_file_name(header["participant"], header["study_name"],
                                      log.parse_utc(header["started_utc"]))
         if how != "none":
-            data = b"" if how == "empty" else log_writer.encode_line({"type": "header", **header})[:200]
+            line = log_writer.encode_line({"type": "header", **header})
+            data = b"" if how == "empty" else line[:200]
             with open(os.path.join(sessions_dir, name), "wb") as handle:
                 handle.write(data)
         os.kill(os.getpid(), signal.SIGKILL)
@@ -43,14 +44,23 @@ KILLED_BEFORE_HEADER = textwrap.dedent("""
 
 def _killed_start(folder: Path, how: str) -> None:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.run([sys.executable, "-c", KILLED_BEFORE_HEADER, str(folder), how],
-                          env=env, cwd=Path(__file__).parent.parent, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", KILLED_BEFORE_HEADER, str(folder), how],
+        env=env,
+        cwd=Path(__file__).parent.parent,
+        timeout=120,
+    )
     assert proc.returncode == -9
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=120, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 @pytest.mark.parametrize("how", ["none", "empty", "half"])
@@ -73,8 +83,9 @@ def test_a_kill_between_assignment_and_header_leaves_no_ghost(tmp_path, how):
     mine = [r for r in Ledger(tmp_path).records() if r["participant"] == "P09"]
     assert len(mine) == 1 and mine[0]["log"] == session.path.name
     assert mine[0]["condition"] == ghost[0]["condition"]
-    assert sorted(p.name for p in tmp_path.glob("*.jsonl")) == sorted([other.name,
-                                                                       session.path.name])
+    assert sorted(p.name for p in tmp_path.glob("*.jsonl")) == sorted(
+        [other.name, session.path.name]
+    )
     assert sum(c["assigned"] for c in Ledger(tmp_path).counts().values()) == 2
 
 
@@ -106,8 +117,12 @@ def test_a_simulate_killed_before_its_first_log_leaves_no_counted_reservation(tm
 
     out = tmp_path / "sim"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.run([sys.executable, "-c", SIMULATE_KILLED_BEFORE_ITS_FIRST_LOG, str(out)],
-                          env=env, cwd=Path(__file__).parent.parent, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-c", SIMULATE_KILLED_BEFORE_ITS_FIRST_LOG, str(out)],
+        env=env,
+        cwd=Path(__file__).parent.parent,
+        timeout=120,
+    )
     assert proc.returncode == -9
     ledger = Ledger(out)
     assert [r["participant"] for r in ledger.records()] == [f"sim-7-{i:03d}" for i in range(3)]
@@ -117,10 +132,10 @@ def test_a_simulate_killed_before_its_first_log_leaves_no_counted_reservation(tm
     clean = plan_sessions(tmp_path / "clean", 4, "auto", 8)
     shutil.copy(tmp_path / "clean" / SECRET_NAME, out)
     (out / SECRET_NAME).chmod(0o600)
-    assert [s.condition for s in plan_sessions(out, 4, "auto", 8)] == \
-        [s.condition for s in clean]
-    assert len(list(out.glob(".batch-*.lock"))) == 1      # the killed run's
+    assert [s.condition for s in plan_sessions(out, 4, "auto", 8)] == [s.condition for s in clean]
+    assert len(list(out.glob(".batch-*.lock"))) == 1  # the killed run's
     from lfdtui.store.ledger import BatchReservation
-    with BatchReservation(out) as batch:                   # the next batch removes it
+
+    with BatchReservation(out) as batch:  # the next batch removes it
         assert [p.name for p in out.glob(".batch-*.lock")] == [f".batch-{batch}.lock"]
     assert not list(out.glob(".batch-*"))

@@ -24,8 +24,11 @@ BAD = {
     "demos_per_set 0": (("study", "demos_per_set"), 0, "demonstrations.per_set"),
     "negative seed": (("seed",), -1, "seed"),
     "condition xx": (("condition",), "xx", "condition"),
-    "threshold as text": (("study", "performance_threshold"), "0.8",
-                          "protocol.performance_threshold"),
+    "threshold as text": (
+        ("study", "performance_threshold"),
+        "0.8",
+        "protocol.performance_threshold",
+    ),
     "negative max_sets": (("study", "max_sets"), -2, "protocol.max_sets"),
 }
 
@@ -42,8 +45,13 @@ def quit_log(tmp_path_factory) -> Path:
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=120, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
@@ -63,10 +71,11 @@ def test_a_bad_header_value_is_one_error_line_naming_it(quit_log, tmp_path, case
 
     checked = lfdtui("log", "check", str(path))
     assert checked.returncode == 1 and named in checked.stdout, checked.stdout
-    for args in (["replay", str(path), "--headless"],
-                 ["replay", str(path), "--headless", "--verify"],
-                 ["resume", "P03", "--sessions", str(folder), "--study", str(study),
-                  "--teacher", "basic"]):
+    for args in (
+        ["replay", str(path), "--headless"],
+        ["replay", str(path), "--headless", "--verify"],
+        ["resume", "P03", "--sessions", str(folder), "--study", str(study), "--teacher", "basic"],
+    ):
         result = lfdtui(*args)
         assert "Traceback" not in result.stderr + result.stdout, (args, result.stderr)
         assert result.returncode in (1, 2), args

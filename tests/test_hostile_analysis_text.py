@@ -29,15 +29,22 @@ LABEL = "Robot $\\undefinedcmd$ <img src=x onerror=alert(1)> [click](https://evi
 U+FFFE, which XML refuses)."""
 OSC_SHOWN = r"\x1b]0;pwned\x07"
 """`OSC` as lfdtui prints it: each control character as its Python escape, in plain text."""
-LABEL_IN_MARKDOWN = (r"Robot $\\undefinedcmd$ &lt;img src=x onerror=alert(1)&gt; "
-                     r"\[click\](https://evil.example) \\ufffe")
+LABEL_IN_MARKDOWN = (
+    r"Robot $\\undefinedcmd$ &lt;img src=x onerror=alert(1)&gt; "
+    r"\[click\](https://evil.example) \\ufffe"
+)
 """`LABEL` as a Markdown table cell: a backslash, HTML, a link's brackets all literal text."""
 CONTROL = re.compile("[\x00-\x09\x0b-\x1f\x7f-\x9f]")
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=300, env={**os.environ, "COLUMNS": "2000"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "COLUMNS": "2000"},
+    )
 
 
 def _ok(result: subprocess.CompletedProcess) -> None:
@@ -63,8 +70,17 @@ def sessions(tmp_path_factory) -> Path:
     assert toml_label in text
     study = folder / "study.toml"
     study.write_text(text, encoding="utf-8")
-    result = lfdtui("simulate", "--participants", "2", "--seed", "1", "--study", str(study),
-                    "--out", str(folder / "sessions"))
+    result = lfdtui(
+        "simulate",
+        "--participants",
+        "2",
+        "--seed",
+        "1",
+        "--study",
+        str(study),
+        "--out",
+        str(folder / "sessions"),
+    )
     assert result.returncode == 0, result.stderr
     return folder / "sessions"
 
@@ -78,8 +94,9 @@ def analysis(sessions, tmp_path_factory) -> Path:
 
 def test_analyze_prints_a_hostile_out_path_escaped(sessions, tmp_path):
     out = tmp_path / f"an{MARKUP}{OSC}"
-    result = lfdtui("analyze", str(sessions), "--include-simulated", "--no-figures",
-                    "--out", str(out))
+    result = lfdtui(
+        "analyze", str(sessions), "--include-simulated", "--no-figures", "--out", str(out)
+    )
     _ok(result)
     shown = str(out).replace(OSC, OSC_SHOWN)
     assert f"wrote {shown}/report.md, 11 tables in {shown}/tables" in result.stdout.splitlines()
@@ -103,24 +120,29 @@ def test_a_hostile_survey_label_is_plain_text_in_the_data_dictionary(analysis):
 
 
 def test_the_data_dictionary_escapes_every_cell(tmp_path):
-    columns = {"participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>",
-                                 f"[a](https://e) {OSC} | x")]}
+    columns = {
+        "participants": [(f"q`{OSC}|", "integer", "<b>1-7</b>", f"[a](https://e) {OSC} | x")]
+    }
     write_data_dictionary(tmp_path, columns, ["participants"])
     lines = (tmp_path / "data_dictionary.md").read_text(encoding="utf-8").splitlines()
-    assert (r"| `q\`\\x1b\]0;pwned\\x07\|` | integer | &lt;b&gt;1-7&lt;/b&gt; | "
-            r"\[a\](https://e) \\x1b\]0;pwned\\x07 \| x |") in lines
+    assert (
+        r"| `q\`\\x1b\]0;pwned\\x07\|` | integer | &lt;b&gt;1-7&lt;/b&gt; | "
+        r"\[a\](https://e) \\x1b\]0;pwned\\x07 \| x |"
+    ) in lines
     (row,) = [line for line in lines if line.startswith("| `q")]
     assert "<b>" not in row and "\x1b" not in row and "\\x1b" in row
-    assert not re.search(r"(?<!\\)\]\(", row)                       # no live link
-    assert len(re.findall(r"(?<!\\)\|", row)) == 5                 # four cells, no more
+    assert not re.search(r"(?<!\\)\]\(", row)  # no live link
+    assert len(re.findall(r"(?<!\\)\|", row)) == 5  # four cells, no more
 
 
 def test_a_hostile_column_name_is_a_text_cell_in_the_csv_header(tmp_path):
     hostile = f'=HYPERLINK("x"){OSC}'
     path = tmp_path / "t.csv"
     write_csv(path, [{"participant": "P01", hostile: 4}], ["participant", hostile])
-    assert path.read_text(encoding="utf-8").splitlines()[0] == \
-        f'participant,"\'=HYPERLINK(""x""){OSC_SHOWN}"'
+    assert (
+        path.read_text(encoding="utf-8").splitlines()[0]
+        == f'participant,"\'=HYPERLINK(""x""){OSC_SHOWN}"'
+    )
 
 
 def test_the_usual_column_names_are_unchanged_in_the_csv_header(analysis):
@@ -128,7 +150,7 @@ def test_the_usual_column_names_are_unchanged_in_the_csv_header(analysis):
         header = next(csv.reader(handle))
     assert {"participant", "q1", "action_final_time_s", "final_performance"} <= set(header)
     raw = (analysis / "tables" / "participants.csv").read_text(encoding="utf-8").splitlines()[0]
-    assert raw == ",".join(header)                          # no cell quoted or prefixed
+    assert raw == ",".join(header)  # no cell quoted or prefixed
     assert all(re.fullmatch(r"[a-z][a-z0-9_]*", name) for name in header), header
 
 
@@ -138,7 +160,8 @@ def test_population_check_prints_a_hostile_file_name_escaped(tmp_path):
     result = lfdtui("population", "check", str(path))
     _ok(result)
     assert result.stdout.splitlines()[0].startswith(
-        f"{str(path).replace(OSC, OSC_SHOWN)}: ok: population 'x', ")
+        f"{str(path).replace(OSC, OSC_SHOWN)}: ok: population 'x', "
+    )
 
 
 @pytest.fixture()
@@ -166,11 +189,20 @@ def test_calibrate_from_power_names_a_result_file_without_participants(power_fol
 def test_calibrate_from_power_names_a_bad_test_record(power_folder):
     (power_folder / "power-run.json").write_text('{"population": "x"}', encoding="utf-8")
     first = power_folder / "studies" / "adaptive" / "n013" / "study-0001.json"
-    first.write_text(json.dumps({"version": 1, "participants": [{"condition": "ef"}],
-                                 "tests": [{"test": "mann_whitney", "metric": "m", "p": "low"}]}))
+    first.write_text(
+        json.dumps(
+            {
+                "version": 1,
+                "participants": [{"condition": "ef"}],
+                "tests": [{"test": "mann_whitney", "metric": "m", "p": "low"}],
+            }
+        )
+    )
     line = _one_error_line(lfdtui("population", "calibrate", "--from-power", str(power_folder)))
-    assert line == (f"error: {first}: not a power study result: tests[0]: not a record with "
-                    "'test', 'metric' and a number 'p'")
+    assert line == (
+        f"error: {first}: not a power study result: tests[0]: not a record with "
+        "'test', 'metric' and a number 'p'"
+    )
 
 
 def test_power_prints_a_hostile_out_path_escaped(tmp_path):
@@ -181,15 +213,49 @@ def test_power_prints_a_hostile_out_path_escaped(tmp_path):
     out = tmp_path / f"power{MARKUP}{OSC}"
     result_file = out / "studies" / "null" / "n003" / "study-0000.json"
     result_file.parent.mkdir(parents=True)
-    result_file.write_text(json.dumps({
-        "version": 1, "teacher": "null", "n": 3, "study": 0, "seed": 3, "participants": [],
-        "tests": [{"test": "mann_whitney", "metric": "n_demonstrations", "condition": "ef_vs_nf",
-                   "p": 0.5}]}), encoding="utf-8")
-    result = lfdtui("power", "--n", "3", "--studies", "1", "--teacher", "null", "--seed", "3",
-                    "--study", str(study), "--out", str(out), "--jobs", "1")
+    result_file.write_text(
+        json.dumps(
+            {
+                "version": 1,
+                "teacher": "null",
+                "n": 3,
+                "study": 0,
+                "seed": 3,
+                "participants": [],
+                "tests": [
+                    {
+                        "test": "mann_whitney",
+                        "metric": "n_demonstrations",
+                        "condition": "ef_vs_nf",
+                        "p": 0.5,
+                    }
+                ],
+            }
+        ),
+        encoding="utf-8",
+    )
+    result = lfdtui(
+        "power",
+        "--n",
+        "3",
+        "--studies",
+        "1",
+        "--teacher",
+        "null",
+        "--seed",
+        "3",
+        "--study",
+        str(study),
+        "--out",
+        str(out),
+        "--jobs",
+        "1",
+    )
     _ok(result)
     shown = str(out).replace(OSC, OSC_SHOWN)
     lines = result.stderr.splitlines()
     assert f"resuming: 1 of 1 studies already finished in {shown}" in lines
-    assert (f"wrote {shown}/power.csv, {shown}/power.md, {shown}/power_curve.png, "
-            f"{shown}/power_curve.svg") in lines
+    assert (
+        f"wrote {shown}/power.csv, {shown}/power.md, {shown}/power_curve.png, "
+        f"{shown}/power_curve.svg"
+    ) in lines

@@ -80,14 +80,16 @@ BAD_LINKS = [
 
 
 @pytest.mark.parametrize("changes, record, key", BAD_LINKS)
-def test_links_list_names_the_bad_record_of_a_hand_edited_links_file(tmp_path, changes,
-                                                                      record, key):
+def test_links_list_names_the_bad_record_of_a_hand_edited_links_file(
+    tmp_path, changes, record, key
+):
     links_file(tmp_path, **changes)
     before = (tmp_path / "links.json").read_bytes()
     result = runner.invoke(app, ["links", "list", "--sessions", str(tmp_path)])
-    assert_one_line_error(result, str(tmp_path / "links.json"), "links file is corrupt", record,
-                          key)
-    assert (tmp_path / "links.json").read_bytes() == before        # never reset
+    assert_one_line_error(
+        result, str(tmp_path / "links.json"), "links file is corrupt", record, key
+    )
+    assert (tmp_path / "links.json").read_bytes() == before  # never reset
 
 
 def test_the_store_refuses_a_bad_record_before_using_it(tmp_path):
@@ -98,10 +100,16 @@ def test_the_store_refuses_a_bad_record_before_using_it(tmp_path):
 
 
 def test_links_list_shows_hostile_text_as_escapes(tmp_path):
-    links_file(tmp_path, **{"links.0.created_utc": "\x1b]0;pwned\x07[/]",
-                            "general.0.revoked_utc": "[/]\x1b]0;pwned\x07"})
-    result = runner.invoke(app, ["links", "list", "--sessions", str(tmp_path)],
-                           env={"COLUMNS": "200"})                  # no cell wraps
+    links_file(
+        tmp_path,
+        **{
+            "links.0.created_utc": "\x1b]0;pwned\x07[/]",
+            "general.0.revoked_utc": "[/]\x1b]0;pwned\x07",
+        },
+    )
+    result = runner.invoke(
+        app, ["links", "list", "--sessions", str(tmp_path)], env={"COLUMNS": "200"}
+    )  # no cell wraps
     assert result.exit_code == 0, (result.output, result.exception)
     assert not CONTROL.search(result.stdout.replace("\n", "")), result.stdout
     rows = [line for line in result.stdout.splitlines() if "P01" in line or "PROLIFIC" in line]
@@ -114,9 +122,14 @@ def join_on_a_terminal(sessions, typed: str) -> tuple[int, str]:
     three prompts: its exit status and everything it printed."""
     master, slave = os.openpty()
     env = {k: v for k, v in os.environ.items() if not k.startswith(("LFDTUI", "TEXTUAL"))}
-    process = subprocess.Popen([sys.executable, "-m", "lfdtui", "join", "--pilot", "--sessions",
-                                str(sessions)], stdin=slave, stdout=slave, stderr=slave,
-                               env={**env, "TERM": "dumb"}, close_fds=True)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "lfdtui", "join", "--pilot", "--sessions", str(sessions)],
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        env={**env, "TERM": "dumb"},
+        close_fds=True,
+    )
     os.close(slave)
     os.write(master, ((typed + "\n") * 3).encode())
     output, deadline = b"", time.monotonic() + 60
@@ -125,7 +138,7 @@ def join_on_a_terminal(sessions, typed: str) -> tuple[int, str]:
             continue
         try:
             chunk = os.read(master, 4096)
-        except OSError:                                   # EIO: the process has ended
+        except OSError:  # EIO: the process has ended
             break
         if not chunk:
             break
@@ -140,7 +153,7 @@ def test_join_with_a_corrupt_links_file_says_unavailable_without_a_traceback(tmp
     assert "Traceback" not in output and "Error" not in output, output
     assert status == 1
     assert " ".join(UNAVAILABLE.split()) in " ".join(output.split())
-    assert str(tmp_path) not in output                   # names no path to a participant
+    assert str(tmp_path) not in output  # names no path to a participant
 
 
 # --------------------------------------------------------------------------- assignments.json
@@ -161,9 +174,16 @@ def ledger_file(folder, **changes) -> None:
 
 
 BAD_RECORDS = [
-    ("completed_utc", None), ("completed_utc", 5), ("assigned_utc", None),
-    ("condition", "xx"), ("participant", "../P01"), ("participant", HOSTILE),
-    ("log", "../x.jsonl"), ("lines", "3"), ("lines", -1), ("last_hash", 5),
+    ("completed_utc", None),
+    ("completed_utc", 5),
+    ("assigned_utc", None),
+    ("condition", "xx"),
+    ("participant", "../P01"),
+    ("participant", HOSTILE),
+    ("log", "../x.jsonl"),
+    ("lines", "3"),
+    ("lines", -1),
+    ("last_hash", 5),
 ]
 
 
@@ -172,19 +192,27 @@ def test_the_ledger_names_the_bad_key_of_a_hand_edited_record(tmp_path, key, val
     ledger_file(tmp_path, **{key: value})
     before = (tmp_path / "assignments.json").read_bytes()
     ledger = Ledger(tmp_path)
-    for call in (ledger.records, ledger.counts, lambda: ledger.mark_completed("P02"),
-                 lambda: ledger.withdraw("P02"), lambda: ledger.assign("P03", "auto")):
+    for call in (
+        ledger.records,
+        ledger.counts,
+        lambda: ledger.mark_completed("P02"),
+        lambda: ledger.withdraw("P02"),
+        lambda: ledger.assign("P03", "auto"),
+    ):
         with pytest.raises(LfdError) as info:
             call()
         assert info.value.where == str(tmp_path / "assignments.json")
         assert f"record 0: {key!r}" in info.value.message, info.value.message
-    assert (tmp_path / "assignments.json").read_bytes() == before      # never reset
+    assert (tmp_path / "assignments.json").read_bytes() == before  # never reset
 
 
 def test_a_record_names_its_participant(tmp_path):
     ledger_file(tmp_path, completed_utc=None)
-    with pytest.raises(LfdError, match=r"record 0: 'completed_utc' is missing \(participant "
-                                       r"'P01'\)"):
+    with pytest.raises(
+        LfdError,
+        match=r"record 0: 'completed_utc' is missing \(participant "
+        r"'P01'\)",
+    ):
         Ledger(tmp_path).records()
 
 
@@ -199,10 +227,13 @@ def test_resume_with_a_record_without_completed_utc_is_one_error_line(tmp_path):
     ledger = json.loads((sessions / "assignments.json").read_text())
     del ledger["records"][0]["completed_utc"]
     (sessions / "assignments.json").write_text(json.dumps(ledger))
-    result = runner.invoke(app, ["resume", "P01", "--sessions", str(sessions), "--study",
-                                 str(study), "--teacher", "basic"])
-    assert_one_line_error(result, str(sessions / "assignments.json"), "record 0",
-                          "'completed_utc' is missing", "P01")
+    result = runner.invoke(
+        app,
+        ["resume", "P01", "--sessions", str(sessions), "--study", str(study), "--teacher", "basic"],
+    )
+    assert_one_line_error(
+        result, str(sessions / "assignments.json"), "record 0", "'completed_utc' is missing", "P01"
+    )
 
 
 def test_links_create_refuses_a_prefix_too_long_for_the_ids_it_would_make(tmp_path):

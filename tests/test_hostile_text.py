@@ -34,9 +34,10 @@ def test_the_functions():
     for start in ("=1", "+1", "-1", "@SUM(A1)", "\tx", "\rx"):
         assert csv_cell(start).startswith("'")
     assert csv_cell("fine") == "fine"
-    assert plain(ESCAPES) == ("\\x1b]8;;https://evil.example\\x07click\\x1b]8;;\\x07"
-                              "\\x1b[2J\\x9b31m")
-    assert plain("a\u202eb") == "a\\u202eb"            # no right-to-left override
+    assert plain(ESCAPES) == (
+        "\\x1b]8;;https://evil.example\\x07click\\x1b]8;;\\x07\\x1b[2J\\x9b31m"
+    )
+    assert plain("a\u202eb") == "a\\u202eb"  # no right-to-left override
     assert markdown_text(IFRAME).startswith("&lt;iframe src=")
     assert "<" not in markdown_text(IFRAME) and "\\|" in markdown_text("a|b")
     assert rich_text(MARKUP) == "\\[/] \\[link=https://evil.example]here\\[/link] \\[bold red]"
@@ -69,8 +70,13 @@ def hostile(tmp_path_factory) -> Path:
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=300, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 def test_analyze_neutralises_formulas_escapes_html_and_markup(hostile, tmp_path):
@@ -90,7 +96,7 @@ def test_analyze_neutralises_formulas_escapes_html_and_markup(hostile, tmp_path)
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "<iframe" not in report and "&lt;iframe" in report
     assert "\x1b" not in report and "\\[link=" in report
-    assert not re.search(r"(?<!\\)\[link=", report)          # every [ escaped: no live link
+    assert not re.search(r"(?<!\\)\[link=", report)  # every [ escaped: no live link
 
 
 def test_log_check_prints_hostile_fields_escaped(hostile, tmp_path):
@@ -103,16 +109,20 @@ def test_log_check_prints_hostile_fields_escaped(hostile, tmp_path):
     assert result.returncode == 1
     assert "Traceback" not in result.stderr and "MarkupError" not in result.stderr
     assert "\x1b" not in result.stdout and "\\x1b]8;;https://evil.example\\x07P03" in result.stdout
-    assert "[link=https://evil.example]" in result.stdout          # shown, not a live link
+    assert "[link=https://evil.example]" in result.stdout  # shown, not a live link
 
 
 def test_an_error_line_shows_a_hostile_file_name_escaped(tmp_path):
     """A file name from an untrusted folder is part of an error message: its ESC and BEL must
     reach the terminal as visible escapes, not as an OSC title change or a screen clear."""
-    name = f"evil{ESCAPES.replace('/', '')}.toml"     # a file name has no slashes
+    name = f"evil{ESCAPES.replace('/', '')}.toml"  # a file name has no slashes
     study = tmp_path / name
-    done = subprocess.run([sys.executable, "-m", "lfdtui", "run", "--pilot", "--study", str(study)],
-                          capture_output=True, text=True, env={**os.environ, "FORCE_COLOR": "1"})
+    done = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "run", "--pilot", "--study", str(study)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "FORCE_COLOR": "1"},
+    )
     assert done.returncode == 2, done.stderr
     assert done.stderr.startswith("error: ") and done.stderr.count("\n") == 1, done.stderr
     assert not re.search("[\x00-\x09\x0b-\x1f\x7f-\x9f]", done.stderr), repr(done.stderr)
@@ -164,9 +174,12 @@ def test_log_check_reports_hostile_learned_fields_as_problems_escaped(hostile, t
     follow_in_ledger(forged)
     result = lfdtui("log", "check", str(forged))
     assert result.returncode == 1
-    assert_shown_escaped(result, "learned.iterations is '\\x1b]0;pwned\\x07[/] [link=https://",
-                         "allowed: a non-negative integer",
-                         "learned.gradient_norm is 'big'; allowed: a non-negative number or null")
+    assert_shown_escaped(
+        result,
+        "learned.iterations is '\\x1b]0;pwned\\x07[/] [link=https://",
+        "allowed: a non-negative integer",
+        "learned.gradient_norm is 'big'; allowed: a non-negative number or null",
+    )
     assert "performance by set" not in result.stdout
 
 
@@ -193,8 +206,10 @@ def hostile_study(folder: Path) -> tuple[Path, Path]:
     grid = folder / f"m{NAMED}.txt"
     grid.write_text(load_map("default").text, encoding="utf-8")
     study = folder / f"s{NAMED}.toml"
-    study.write_text(f'[world]\nmap = {json.dumps(grid.name)}\n[texts]\n'
-                     'debrief = "Thanks [your name]"\n', encoding="utf-8")
+    study.write_text(
+        f'[world]\nmap = {json.dumps(grid.name)}\n[texts]\ndebrief = "Thanks [your name]"\n',
+        encoding="utf-8",
+    )
     return study, grid
 
 
@@ -203,9 +218,14 @@ def test_study_commands_show_hostile_names_and_texts_escaped(tmp_path, command):
     study, grid = hostile_study(tmp_path)
     result = lfdtui("study", command, str(study))
     assert result.returncode == 0, result.stdout + result.stderr
-    assert_shown_escaped(result, *{"check": [plain(study.name), plain(grid.name), "[your name]"],
-                                   "show": [plain(grid.name)],
-                                   "budget": [plain(grid.name)]}[command])
+    assert_shown_escaped(
+        result,
+        *{
+            "check": [plain(study.name), plain(grid.name), "[your name]"],
+            "show": [plain(grid.name)],
+            "budget": [plain(grid.name)],
+        }[command],
+    )
 
 
 def test_maps_and_learn_show_a_hostile_map_name_escaped(tmp_path):
@@ -218,9 +238,19 @@ def test_maps_and_learn_show_a_hostile_map_name_escaped(tmp_path):
 
     grid.write_text(load_map("open").text, encoding="utf-8")
     demos = tmp_path / "d.json"
-    demos.write_text(json.dumps({"demonstrations": [
-        {"states": [[3, 3], [3, 4], [3, 5], [3, 6]], "actions": ["right", "right", "right"]}]}),
-        encoding="utf-8")
+    demos.write_text(
+        json.dumps(
+            {
+                "demonstrations": [
+                    {
+                        "states": [[3, 3], [3, 4], [3, 5], [3, 6]],
+                        "actions": ["right", "right", "right"],
+                    }
+                ]
+            }
+        ),
+        encoding="utf-8",
+    )
     learned = lfdtui("learn", "--map", str(grid), "--demos", str(demos))
     assert learned.returncode == 0, learned.stdout + learned.stderr
     assert_shown_escaped(learned, plain(grid.stem))
@@ -232,8 +262,12 @@ def test_the_goodbye_lines_show_a_hostile_sessions_path_escaped(tmp_path, capsys
     from lfdtui.tui.app import _goodbye
 
     path = tmp_path / NAMED / "P01_default_20261222T000000Z.jsonl"
-    app = SimpleNamespace(session=SimpleNamespace(path=path), remote=False, quit_done=True,
-                          resume_command=lambda: f"lfdtui resume --sessions '{path.parent}' P01")
+    app = SimpleNamespace(
+        session=SimpleNamespace(path=path),
+        remote=False,
+        quit_done=True,
+        resume_command=lambda: f"lfdtui resume --sessions '{path.parent}' P01",
+    )
     _goodbye(app)
     shown = capsys.readouterr().out
     assert not RAW_CONTROL.search(shown.replace("\n", "")), repr(shown)
@@ -258,7 +292,7 @@ def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path)
     records = [json.loads(line) for line in log.read_bytes().splitlines()]
     next(r for r in records if r["type"] == "survey")["feedback"] = "broken \ud800 text"
     chain, lines = Chain(None), []
-    for record in records:       # lfdtui writes no surrogate: rechained by hand, "\ud800" in ASCII
+    for record in records:  # lfdtui writes no surrogate: rechained by hand, "\ud800" in ASCII
         if lines and "prev" in record:
             record["prev"] = chain.digest(lines[-1])
         lines.append(json.dumps(record, separators=(",", ":")).encode())
@@ -268,19 +302,25 @@ def test_analyze_survives_a_lone_surrogate_in_a_logged_answer(hostile, tmp_path)
     result = lfdtui("analyze", str(folder), "--out", str(out), "--no-figures")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
-    assert "broken \\ud800 text" in (out / "tables" / "participants.csv").read_text(encoding="utf-8")
+    assert "broken \\ud800 text" in (out / "tables" / "participants.csv").read_text(
+        encoding="utf-8"
+    )
 
 
 DELETE = object()
 
 
-@pytest.mark.parametrize("key, value, shown, status", [
-    ("gradient_norm", None, "(gradient norm n/a after", 0),      # allowed, as BC logs it
-    ("set", DELETE, "learned.set is missing", 1),
-    ("performance", DELETE, "learned.performance is missing", 1),
-])
-def test_log_check_of_a_learned_record_with_a_null_or_missing_field(hostile, tmp_path, key,
-                                                                    value, shown, status):
+@pytest.mark.parametrize(
+    "key, value, shown, status",
+    [
+        ("gradient_norm", None, "(gradient norm n/a after", 0),  # allowed, as BC logs it
+        ("set", DELETE, "learned.set is missing", 1),
+        ("performance", DELETE, "learned.performance is missing", 1),
+    ],
+)
+def test_log_check_of_a_learned_record_with_a_null_or_missing_field(
+    hostile, tmp_path, key, value, shown, status
+):
     """An unconverged fit's null gradient norm, or a forged record without `set` or
     `performance`: shown or reported as a problem, never a TypeError or KeyError."""
     shutil.copytree(hostile, tmp_path / "copy")  # the folder: its logs and their ledger

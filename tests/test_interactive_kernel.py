@@ -21,8 +21,9 @@ from lfdtui.tui.app import LfdApp
 
 
 def kernels(path) -> list[str]:
-    return [e["learner_settings"]["kernel"] for e in read_log(path).events
-            if e["type"] == "learned"]
+    return [
+        e["learner_settings"]["kernel"] for e in read_log(path).events if e["type"] == "learned"
+    ]
 
 
 APP_SESSION = textwrap.dedent("""
@@ -53,8 +54,13 @@ def test_a_session_in_the_app_never_loads_the_compiled_loops(tmp_path):
     from pathlib import Path
 
     tests = Path(__file__).parent
-    out = subprocess.run([sys.executable, "-c", APP_SESSION, str(tmp_path)], cwd=tests,
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", APP_SESSION, str(tmp_path)],
+        cwd=tests,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["numba"] is False
@@ -64,8 +70,9 @@ def test_a_session_in_the_app_never_loads_the_compiled_loops(tmp_path):
 
 
 async def test_an_app_session_resumed_goes_on_with_its_logged_kernel(small_config, tmp_path):
-    app = LfdApp(config=small_config, sessions_dir=tmp_path, participant="K2", condition="nf",
-                 seed=5)
+    app = LfdApp(
+        config=small_config, sessions_dir=tmp_path, participant="K2", condition="nf", seed=5
+    )
     teacher = BasicTeacher(np.random.default_rng(4))
     async with app.run_test(size=(80, 24)) as pilot:
         await P.settle(pilot, app)
@@ -85,15 +92,23 @@ async def test_an_app_session_resumed_goes_on_with_its_logged_kernel(small_confi
 
 def test_simulated_sessions_keep_the_studys_auto_kernel(small_config, tmp_path):
     path = run_simulated_session(small_config, tmp_path, "S1", "ef", seed=2)
-    assert kernels(path) == ["compiled", "compiled"]   # auto on a 130-state map
+    assert kernels(path) == ["compiled", "compiled"]  # auto on a 130-state map
     assert logged_kernel(read_log(path).events) == "compiled"
     assert replay(path).differences == []
 
 
 def test_logged_kernel_reads_the_first_fit_and_ignores_what_is_not_a_kernel():
     learned = {"type": "learned", "learner_settings": {"kernel": "numpy"}}
-    assert logged_kernel([{"type": "step"}, learned,
-                          {"type": "learned", "learner_settings": {"kernel": "compiled"}}]) == "numpy"
+    assert (
+        logged_kernel(
+            [
+                {"type": "step"},
+                learned,
+                {"type": "learned", "learner_settings": {"kernel": "compiled"}},
+            ]
+        )
+        == "numpy"
+    )
     assert logged_kernel([{"type": "step"}]) is None
     for odd in ({"kernel": "auto"}, {"kernel": 3}, "numpy", {}):
         assert logged_kernel([{"type": "learned", "learner_settings": odd}]) is None
@@ -120,8 +135,9 @@ WARM_UP = textwrap.dedent("""
 
 
 def test_the_warm_up_prepares_the_fit_without_the_compiled_loops():
-    out = subprocess.run([sys.executable, "-c", WARM_UP], capture_output=True, text=True,
-                         timeout=300)
+    out = subprocess.run(
+        [sys.executable, "-c", WARM_UP], capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout) == [False, True, False]
 

@@ -50,8 +50,13 @@ def folder(keyed, tmp_path, monkeypatch) -> Path:
 def lfdtui(*args: str, key: str | None = KEY) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != KEY_ENV}
     env.update({KEY_ENV: key} if key else {}, COLUMNS="200")
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=600, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
 
 
 def lines_of(path: Path) -> list[dict]:
@@ -80,11 +85,18 @@ def test_a_forged_schema_1_log_in_a_keyed_folder_is_refused(folder, tmp_path):
     assert checked.returncode == 1 and "schema 1" in checked.stdout, checked.stdout
     replayed = lfdtui("replay", str(forged), "--headless", "--verify")
     assert replayed.returncode == 1 and "verified" not in replayed.stdout, replayed.stdout
-    analysed = lfdtui("analyze", str(folder), "--verify", "--strict", "--no-figures",
-                      "--out", str(tmp_path / "out"))
+    analysed = lfdtui(
+        "analyze",
+        str(folder),
+        "--verify",
+        "--strict",
+        "--no-figures",
+        "--out",
+        str(tmp_path / "out"),
+    )
     assert analysed.returncode == 1, analysed.stdout
     report = (tmp_path / "out" / "report.md").read_text()
-    assert "P77" not in report.split("Left out")[0]        # not analysed as a participant
+    assert "P77" not in report.split("Left out")[0]  # not analysed as a participant
 
 
 def test_the_allow_flag_does_not_admit_a_forgery_the_folder_contradicts(folder):
@@ -141,8 +153,9 @@ def test_a_rolled_back_ledger_head_is_detected(folder, tmp_path):
     assert any("authentication code does not match" in p for p in problems), problems
     checked = lfdtui("log", "check", str(log))
     assert checked.returncode == 1 and "authentication code" in checked.stdout
-    analysed = lfdtui("analyze", str(folder), "--verify", "--no-figures",
-                      "--out", str(tmp_path / "out"))
+    analysed = lfdtui(
+        "analyze", str(folder), "--verify", "--no-figures", "--out", str(tmp_path / "out")
+    )
     assert analysed.returncode == 1 and "authentication code" in analysed.stdout
 
 

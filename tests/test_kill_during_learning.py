@@ -37,9 +37,13 @@ DRIVE_UNTIL_LEARNING = textwrap.dedent("""
 
 def test_a_kill_during_learning_keeps_the_demonstration_and_resume_relearns(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-c", DRIVE_UNTIL_LEARNING, str(tmp_path)],
-                            stdout=subprocess.PIPE, text=True, env=env,
-                            cwd=Path(__file__).parent.parent)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", DRIVE_UNTIL_LEARNING, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=Path(__file__).parent.parent,
+    )
     try:
         assert proc.stdout.readline().strip() == "learning"
     finally:
@@ -48,14 +52,14 @@ def test_a_kill_during_learning_keeps_the_demonstration_and_resume_relearns(tmp_
     (path,) = tmp_path.glob("*.jsonl")
     events = read_log(path).events
     study = [e for e in events if e["type"] == "demo_end" and not e["practice"]]
-    assert [d["valid"] for d in study] == [True, True]   # both demonstrations of set 1 on disk
+    assert [d["valid"] for d in study] == [True, True]  # both demonstrations of set 1 on disk
     assert [e["type"] for e in events[-2:]] == ["move", "demo_end"]
     assert not any(e["type"] == "learned" for e in events)
     assert check_log(path).ok
 
     session, notes = Session.resume(tmp_path, "P05", study_from_text(SMALL_STUDY))
     try:
-        assert session.step.name == "performance"     # no demonstration asked for again
+        assert session.step.name == "performance"  # no demonstration asked for again
         assert "learned, step" in " ".join(notes)
         events = read_log(path).events
         assert [e["type"] for e in events[-3:]] == ["learned", "step", "resumed"]

@@ -34,17 +34,20 @@ def test_the_layer_contracts_of_pyproject_are_kept(capsys):
 def test_a_broken_contract_fails_the_lint(tmp_path, capsys):
     """The check can fail: a contract the code breaks today (world imports errors) is reported."""
     config = tmp_path / "broken.toml"
-    config.write_text('[tool.importlinter]\nroot_package = "lfdtui"\n\n'
-                      '[[tool.importlinter.contracts]]\nname = "world without errors"\n'
-                      'type = "forbidden"\nsource_modules = ["lfdtui.world"]\n'
-                      'forbidden_modules = ["lfdtui.errors"]\n')
+    config.write_text(
+        '[tool.importlinter]\nroot_package = "lfdtui"\n\n'
+        '[[tool.importlinter.contracts]]\nname = "world without errors"\n'
+        'type = "forbidden"\nsource_modules = ["lfdtui.world"]\n'
+        'forbidden_modules = ["lfdtui.errors"]\n'
+    )
     code, out = _lint(config, capsys)
     assert code != 0
     assert "world without errors BROKEN" in out and "lfdtui.world" in out, out
 
 
 def test_a_cycle_through_a_relative_and_a_deferred_import_fails_the_lint(
-        tmp_path, capsys, monkeypatch):
+    tmp_path, capsys, monkeypatch
+):
     """The acyclic contract can fail: pkg.a imports pkg.sub.b, whose function imports pkg.a
     back (relatively, at call time), so the siblings pkg.a and pkg.sub import each other."""
     root = tmp_path / "pkg"
@@ -55,9 +58,11 @@ def test_a_cycle_through_a_relative_and_a_deferred_import_fails_the_lint(
     (root / "sub" / "b.py").write_text("def f():\n    from .. import a\n")
     (root / "c.py").write_text("import pkg.a\n")
     config = tmp_path / "cycle.toml"
-    config.write_text('[tool.importlinter]\nroot_package = "pkg"\n\n'
-                      '[[tool.importlinter.contracts]]\nname = "pkg acyclic"\n'
-                      'type = "acyclic_siblings"\nancestors = ["pkg"]\n')
+    config.write_text(
+        '[tool.importlinter]\nroot_package = "pkg"\n\n'
+        '[[tool.importlinter.contracts]]\nname = "pkg acyclic"\n'
+        'type = "acyclic_siblings"\nancestors = ["pkg"]\n'
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     code, out = _lint(config, capsys)
     assert code != 0
@@ -72,9 +77,11 @@ def test_a_protocol_module_importing_the_store_fails_the_lint(tmp_path, capsys, 
     copy = tmp_path / "lfdtui"
     shutil.copytree(ROOT / "lfdtui", copy, ignore=shutil.ignore_patterns("__pycache__"))
     budget = copy / "study" / "budget.py"
-    budget.write_text(budget.read_text(encoding="utf-8")
-                      + "\n\ndef _ledger():\n    from lfdtui.store import ledger\n",
-                      encoding="utf-8")
+    budget.write_text(
+        budget.read_text(encoding="utf-8")
+        + "\n\ndef _ledger():\n    from lfdtui.store import ledger\n",
+        encoding="utf-8",
+    )
     config = tmp_path / "pyproject.toml"
     config.write_text((ROOT / "pyproject.toml").read_text(encoding="utf-8"), encoding="utf-8")
     monkeypatch.chdir(tmp_path)  # the linter looks for the root package here first

@@ -37,13 +37,14 @@ def greedy_on(q_sa: np.ndarray) -> np.ndarray:
 
 # --- value iteration ------------------------------------------------------------------------
 
+
 def test_value_iteration_closed_form_on_a_chain():
-    world = make_world(".......P", slip=0.0)           # goal at state 7
+    world = make_world(".......P", slip=0.0)  # goal at state 7
     reward = np.zeros(8)
     reward[7] = 1.0
     v, q, _ = value_iteration(world, reward, discount=0.9)
     q = q_by_state(world, q)
-    expected = 10.0 * 0.9 ** np.arange(7, -1, -1)      # V(goal) = 1 / (1 - 0.9); 0.9^d * 10
+    expected = 10.0 * 0.9 ** np.arange(7, -1, -1)  # V(goal) = 1 / (1 - 0.9); 0.9^d * 10
     np.testing.assert_allclose(v, expected, rtol=0, atol=1e-7)
     policy = greedy_on(q)
     np.testing.assert_array_equal(policy[:7], RIGHT)
@@ -80,14 +81,17 @@ def test_value_iteration_stops_within_tolerance_and_counts_iterations():
     assert it_loose < it_tight
 
 
-@pytest.mark.parametrize("text, start, expected", [
-    ("P...N", (0, 2), LEFT),          # left and right tie (up/down bump); left precedes right
-    ("P\n.\n.\n.\nN", (2, 0), UP),    # up and down tie
-    ("P..\n...", (1, 1), UP),         # up and left both lead to a cell next to the goal
-    ("..P\n...", (1, 1), UP),         # up and right tie
-    ("...\nP..", (0, 1), DOWN),       # down and left tie
-    ("...\n..P", (0, 1), DOWN),       # down and right tie
-])
+@pytest.mark.parametrize(
+    "text, start, expected",
+    [
+        ("P...N", (0, 2), LEFT),  # left and right tie (up/down bump); left precedes right
+        ("P\n.\n.\n.\nN", (2, 0), UP),  # up and down tie
+        ("P..\n...", (1, 1), UP),  # up and left both lead to a cell next to the goal
+        ("..P\n...", (1, 1), UP),  # up and right tie
+        ("...\nP..", (0, 1), DOWN),  # down and left tie
+        ("...\n..P", (0, 1), DOWN),  # down and right tie
+    ],
+)
 def test_value_iteration_ties_go_to_the_first_action(text, start, expected):
     world = make_world(text, slip=0.0)
     reward = world.is_goal.astype(float)
@@ -95,21 +99,24 @@ def test_value_iteration_ties_go_to_the_first_action(text, start, expected):
     q = q_by_state(world, q)
     s = world.map.state(start)
     best = q[s].max()
-    assert (np.abs(q[s] - best) < 1e-9).sum() == 2      # really a tie
+    assert (np.abs(q[s] - best) < 1e-9).sum() == 2  # really a tie
     assert greedy_on(q)[s] == expected
 
 
-@pytest.mark.parametrize("row, expected", [
-    ([1.0, 1.0, 0.0, 0.0], UP),
-    ([0.0, 2.0, 2.0, 0.0], DOWN),
-    ([0.0, 0.0, 3.0, 3.0], LEFT),
-    ([-5.0, -4.0, -3.0, -2.0], RIGHT),
-    ([0.0, 1.0 - 1e-12, 1.0, 0.0], DOWN),   # within TIE_TOLERANCE: tied
-    ([0.0, 1.0 - 1e-6, 1.0, 0.0], LEFT),    # clearly smaller
-    ([7.0, 7.0, 7.0, 7.0], UP),
-])
+@pytest.mark.parametrize(
+    "row, expected",
+    [
+        ([1.0, 1.0, 0.0, 0.0], UP),
+        ([0.0, 2.0, 2.0, 0.0], DOWN),
+        ([0.0, 0.0, 3.0, 3.0], LEFT),
+        ([-5.0, -4.0, -3.0, -2.0], RIGHT),
+        ([0.0, 1.0 - 1e-12, 1.0, 0.0], DOWN),  # within TIE_TOLERANCE: tied
+        ([0.0, 1.0 - 1e-6, 1.0, 0.0], LEFT),  # clearly smaller
+        ([7.0, 7.0, 7.0, 7.0], UP),
+    ],
+)
 def test_greedy_policy_on_hand_made_q(row, expected):
-    q = np.array([row, row[::-1], [0.0, 0.0, 0.0, 1.0]])     # 3 states
+    q = np.array([row, row[::-1], [0.0, 0.0, 0.0, 1.0]])  # 3 states
     policy = greedy_on(q)
     assert policy.shape == (3,)
     assert policy[0] == expected and policy[2] == RIGHT
@@ -153,10 +160,10 @@ def tiny_world_and_demos():
     w = make_world(TINY)
     demos = [
         make_demo(w, [(1, 0), (1, 1), (1, 2), (1, 3), (0, 3)], "rrru"),
-        make_demo(w, [(0, 0), (1, 0), (2, 0)], "rd"),             # slips down on 'right'
+        make_demo(w, [(0, 0), (1, 0), (2, 0)], "rd"),  # slips down on 'right'
         make_demo(w, [(2, 2), (2, 3), (1, 3), (0, 3)], "ruu"),
         make_demo(w, [(0, 1), (1, 1), (2, 1), (2, 0)], "ddl"),
-        make_demo(w, [(1, 2), (1, 2), (1, 3), (0, 3)], "urr"),    # bumps the wall above
+        make_demo(w, [(1, 2), (1, 2), (1, 3), (0, 3)], "urr"),  # bumps the wall above
     ]
     return w, demos
 
@@ -180,8 +187,9 @@ def driven_demos(world: GridWorld, starts, seed: int, goal: str = "nearer", max_
 
 
 def objective_for(world, demos, l2, smoothness, compiled=False):
-    return MaxEntObjective(world, flatten_demonstrations(demos, world.n_states), l2, smoothness,
-                           compiled=compiled)
+    return MaxEntObjective(
+        world, flatten_demonstrations(demos, world.n_states), l2, smoothness, compiled=compiled
+    )
 
 
 def test_flattened_demonstrations():
@@ -204,8 +212,12 @@ def test_maxent_gradient_matches_finite_differences(l2, smoothness, compiled):
         r = rng.normal(scale=1.5, size=w.n_states)
         _, g = objective(r)
         h = 1e-6
-        fd = np.array([(objective(r + h * e)[0] - objective(r - h * e)[0]) / (2 * h)
-                       for e in np.eye(w.n_states)])
+        fd = np.array(
+            [
+                (objective(r + h * e)[0] - objective(r - h * e)[0]) / (2 * h)
+                for e in np.eye(w.n_states)
+            ]
+        )
         assert np.linalg.norm(fd - g) / np.linalg.norm(g) < 1e-5
         np.testing.assert_allclose(fd, g, rtol=1e-5, atol=1e-6)
 
@@ -213,7 +225,7 @@ def test_maxent_gradient_matches_finite_differences(l2, smoothness, compiled):
 def test_neighbour_pairs_are_the_adjacent_non_goal_pairs():
     for w in (make_world(TINY), GridWorld(load_map("default"))):
         fast = {tuple(sorted(p)) for p in neighbour_pairs(w).tolist()}
-        assert len(fast) == len(neighbour_pairs(w))                # each pair once
+        assert len(fast) == len(neighbour_pairs(w))  # each pair once
         assert fast == {tuple(sorted(p)) for p in dense.adjacent_non_goal_pairs(w.map)}
 
 
@@ -232,7 +244,7 @@ def test_maxent_objective_equals_dense_reference_on_the_tiny_map(compiled):
         values, policy = objective.soft_backward(r)
         ref_values, ref_policy = dense.soft_backward(P, r, dense.goal_mask(w.map), 4)
         np.testing.assert_allclose(values, ref_values, atol=1e-10)
-        if policy.shape == (4, 4, w.n_states):      # (T, A, S) layout
+        if policy.shape == (4, 4, w.n_states):  # (T, A, S) layout
             policy = policy.transpose(0, 2, 1)
         assert policy.shape == (4, w.n_states, 4)
         non_goal = ~w.is_goal
@@ -261,8 +273,13 @@ def dense_optimum(w, demos, l2, smoothness):
     def f(r):
         return dense.objective(P, w.map, demos, r, l2, smoothness)
 
-    result = optimize.minimize(f, np.zeros(w.n_states), jac=True, method="L-BFGS-B",
-                               options={"gtol": 1e-12, "ftol": 0.0, "maxiter": 10_000})
+    result = optimize.minimize(
+        f,
+        np.zeros(w.n_states),
+        jac=True,
+        method="L-BFGS-B",
+        options={"gtol": 1e-12, "ftol": 0.0, "maxiter": 10_000},
+    )
     r = result.x
     for _ in range(4):
         h = 1e-5
@@ -285,8 +302,13 @@ def test_fit_reward_matches_the_dense_optimum(l2, smoothness, precondition, kern
     # plain or preconditioned). Hence 5e-8, and the plateau's gradient below 1e-7.
     w, demos = tiny_world_and_demos()
     optimum = dense_optimum(w, demos, l2, smoothness)
-    reward, _ = MaxEntIRL(l2=l2, smoothness=smoothness, gradient_tolerance=1e-9,
-                          precondition=precondition, kernel=kernel).fit_reward(w, demos)
+    reward, _ = MaxEntIRL(
+        l2=l2,
+        smoothness=smoothness,
+        gradient_tolerance=1e-9,
+        precondition=precondition,
+        kernel=kernel,
+    ).fit_reward(w, demos)
     _, gradient = objective_for(w, demos, l2, smoothness)(reward)
     assert np.abs(gradient).max() < 1e-7
     assert np.abs(reward - optimum).max() <= 5e-8
@@ -332,10 +354,12 @@ def test_preconditioned_fit_reaches_the_plain_fits_optimum_in_fewer_iterations(d
     w = default_world
     starts = np.random.default_rng(2).choice(w.start_states, 10, replace=False)
     demos = driven_demos(w, starts, seed=2)
-    whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6,
-                                          precondition=True).fit_reward(w, demos)
-    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6,
-                                    precondition=False).fit_reward(w, demos)
+    whitened, whitened_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(
+        w, demos
+    )
+    plain, plain_result = MaxEntIRL(gradient_tolerance=1e-6, precondition=False).fit_reward(
+        w, demos
+    )
     assert whitened_result.success and plain_result.success
     assert whitened_result.nit < plain_result.nit
     _, gradient = objective_for(w, demos, 0.3, 10.0, compiled=True)(whitened)  # auto: compiled
@@ -345,7 +369,8 @@ def test_preconditioned_fit_reaches_the_plain_fits_optimum_in_fewer_iterations(d
     assert np.linalg.norm(whitened - plain) < 2 * 1e-6 * np.sqrt(w.n_states) / 0.3
     # warm-started at the optimum it stops before the first iteration
     again, result = MaxEntIRL(gradient_tolerance=1e-6, precondition=True).fit_reward(
-        w, demos, initial_reward=whitened)
+        w, demos, initial_reward=whitened
+    )
     assert result.nit == 0 and result.success and np.abs(again - whitened).max() < 1e-12
 
 
@@ -381,6 +406,7 @@ def test_learn_results_follow_the_protocol(default_world):
 
 # --- behavioural cloning --------------------------------------------------------------------
 
+
 # ....P    states  0  1  2  3  4(P)
 # .....            5  6  7  8  9
 # .....           10 11 12 13 14
@@ -394,14 +420,21 @@ def test_behavioural_cloning_by_hand():
     ]
     result = BehaviouralCloning().fit(w, demos)
     expected = {
-        1: RIGHT, 2: RIGHT, 3: RIGHT, 5: UP,
-        6: UP,        # right once, up once: tie -> up (action order)
-        7: RIGHT,     # up once, right twice
-        8: UP,        # up once, right once: tie -> up
+        1: RIGHT,
+        2: RIGHT,
+        3: RIGHT,
+        5: UP,
+        6: UP,  # right once, up once: tie -> up (action order)
+        7: RIGHT,  # up once, right twice
+        8: UP,  # up once, right once: tie -> up
         9: UP,
-        0: RIGHT,     # nearest demonstrated: 1 (right) and 5 (up), both at 1: lowest index 1
-        10: UP, 11: UP, 12: RIGHT, 13: UP, 14: UP,   # the demonstrated cell above each
-        4: UP,        # goal: 0
+        0: RIGHT,  # nearest demonstrated: 1 (right) and 5 (up), both at 1: lowest index 1
+        10: UP,
+        11: UP,
+        12: RIGHT,
+        13: UP,
+        14: UP,  # the demonstrated cell above each
+        4: UP,  # goal: 0
     }
     assert result.policy.tolist() == [expected[s] for s in range(15)]
     assert result.info["demonstrated_states"] == 8
@@ -417,14 +450,15 @@ def test_behavioural_cloning_nearest_is_manhattan_and_ignores_walls():
     policy = BehaviouralCloning().fit(w, demos).policy
     s = w.map.state
     assert policy[s((2, 5))] == LEFT and policy[s((2, 3))] == RIGHT
-    assert policy[s((0, 5))] == LEFT     # 2 from (2,5), 4 from (2,3)
-    assert policy[s((2, 0))] == RIGHT    # 3 from (2,3), 5 from (2,5)
-    assert policy[s((0, 3))] == RIGHT    # Manhattan 2 from (2,3), though 4 moves from (2,5) by path
-    assert policy[s((0, 4))] == RIGHT    # 3 from both: the lower state index, 11 = (2,3)
+    assert policy[s((0, 5))] == LEFT  # 2 from (2,5), 4 from (2,3)
+    assert policy[s((2, 0))] == RIGHT  # 3 from (2,3), 5 from (2,5)
+    assert policy[s((0, 3))] == RIGHT  # Manhattan 2 from (2,3), though 4 moves from (2,5) by path
+    assert policy[s((0, 4))] == RIGHT  # 3 from both: the lower state index, 11 = (2,3)
     assert policy[s((1, 5))] == LEFT
 
 
 # --- the learner actually learns -----------------------------------------------------------
+
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_maxent_learns_from_demonstrations_that_cover_the_map(default_world, seed):
@@ -433,7 +467,7 @@ def test_maxent_learns_from_demonstrations_that_cover_the_map(default_world, see
     starts = rng.choice(w.start_states, 20, replace=False)
     demos = driven_demos(w, starts, seed=seed)
     terminals = {d.terminal for d in demos}
-    assert terminals == set(w.map.goals)                   # both goals were demonstrated
+    assert terminals == set(w.map.goals)  # both goals were demonstrated
     result = MaxEntIRL().fit(w, demos)
     summary = summarise_rollouts(w, result.policy, terminals)
     assert summary.performance == 1.0
@@ -478,6 +512,7 @@ def test_one_sided_demonstrations_fail_on_the_far_side_of_the_maze(seed):
 
 
 # --- memory, warm starts and the bench's reference ------------------------------------------
+
 
 @pytest.mark.parametrize("compiled", [False, True])
 def test_checkpointed_objective_equals_the_dense_reference(default_world, compiled):
@@ -531,8 +566,9 @@ def test_bench_reference_gradient_is_the_objectives(default_world):
     steps = flatten_demonstrations(demos, w.n_states)
     objective = MaxEntObjective(w, steps, 0.1, 0.0)
     r = np.random.default_rng(5).normal(size=w.n_states)
-    expected = reference_gradient(objective.matrix, r, objective.goals, steps.starts, steps.visits,
-                                  steps.horizon, 0.1)
+    expected = reference_gradient(
+        objective.matrix, r, objective.goals, steps.starts, steps.visits, steps.horizon, 0.1
+    )
     np.testing.assert_allclose(expected, objective(r)[1], rtol=0, atol=1e-10)
     result = ReferenceMaxEnt(iterations=5).fit(w, demos)
     assert result.iterations == 5 and result.policy.shape == (w.n_states,)
@@ -559,7 +595,7 @@ def test_the_learner_registry_says_what_each_learner_class_takes():
         cold = learner.fit(world, demos)
         warm = learner.fit(world, demos, initial_reward=cold.reward)
         assert warm.info.get("warm_start", False) == spec.warm_starts, name
-        if not spec.warm_starts:                                      # ignored: the same fit
+        if not spec.warm_starts:  # ignored: the same fit
             assert (warm.reward == cold.reward).all() and (warm.policy == cold.policy).all()
     assert LEARNER_SPECS["maxent"].plans_with_discount
     assert not LEARNER_SPECS["bc"].plans_with_discount
@@ -581,8 +617,9 @@ def test_kernel_auto_resolves_by_map_size_and_both_kernels_agree_on_a_large_map(
     steps = flatten_demonstrations(demos, w.n_states)
     for memory in (1, 8 * 2**20):  # checkpointed blocks, and the whole horizon at once
         v_numpy, g_numpy = MaxEntObjective(w, steps, 0.3, 10.0, policy_memory=memory)(r)
-        v_comp, g_comp = MaxEntObjective(w, steps, 0.3, 10.0, policy_memory=memory,
-                                         compiled=True)(r)
+        v_comp, g_comp = MaxEntObjective(w, steps, 0.3, 10.0, policy_memory=memory, compiled=True)(
+            r
+        )
         assert v_comp == pytest.approx(v_numpy, rel=1e-13)
         np.testing.assert_allclose(g_comp, g_numpy, rtol=0, atol=1e-11)
 

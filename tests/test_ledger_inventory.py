@@ -33,8 +33,13 @@ def folder(study, tmp_path) -> Path:
 
 
 def lfdtui(*args) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *map(str, args)], capture_output=True,
-                          text=True, timeout=600, env={**os.environ, "COLUMNS": "250"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "COLUMNS": "250"},
+    )
 
 
 def test_a_deleted_log_is_a_problem_of_log_check_and_analyze(folder, tmp_path):
@@ -42,14 +47,19 @@ def test_a_deleted_log_is_a_problem_of_log_check_and_analyze(folder, tmp_path):
     gone.unlink()
     checked = lfdtui("log", "check", *folder.glob("*.jsonl"))
     assert checked.returncode == 1, checked.stdout
-    assert f"{gone.name}: the ledger names this log (participant P02, NF, completed" in checked.stdout
+    assert (
+        f"{gone.name}: the ledger names this log (participant P02, NF, completed" in checked.stdout
+    )
     plain = lfdtui("analyze", folder, "--no-figures", "--out", tmp_path / "a")
     assert plain.returncode == 0 and gone.name in plain.stdout
     strict = lfdtui("analyze", folder, "--strict", "--no-figures", "--out", tmp_path / "b")
     assert strict.returncode == 1
     report = (tmp_path / "b" / "report.md").read_text()
-    row = next(line for line in report.splitlines() if gone.name.replace("_", "\\_") in line
-               or gone.name in line)
+    row = next(
+        line
+        for line in report.splitlines()
+        if gone.name.replace("_", "\\_") in line or gone.name in line
+    )
     assert "missing" in row and "P02" in row
     verified = lfdtui("analyze", folder, "--verify", "--no-figures", "--out", tmp_path / "c")
     assert verified.returncode == 1

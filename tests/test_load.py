@@ -24,7 +24,7 @@ from lfdtui.store.log_reader import read_log
 from lfdtui.store.session import replay
 from lfdtui.study.engine import check_protocol
 
-pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+pytestmark = pytest.mark.slow  # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "NO_COLOR": "1"}
 HANG = 600
@@ -67,20 +67,26 @@ def run_at_once(folder: Path, participants: list[str], seeds: list[int]) -> list
     started its session (or been refused), let them drive; wait for all. One (exit code, last
     line's JSON) per participant."""
     go, drive = folder.parent / f"go-{folder.name}", folder.parent / f"drive-{folder.name}"
-    procs = [subprocess.Popen([sys.executable, "-c", DRIVER, str(folder), pid, str(seed), str(go),
-                               str(drive)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-             for pid, seed in zip(participants, seeds, strict=True)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", DRIVER, str(folder), pid, str(seed), str(go), str(drive)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
+        for pid, seed in zip(participants, seeds, strict=True)
+    ]
     for proc in procs:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
     go.touch()
-    opened = [proc.stdout.readline().strip() for proc in procs]   # "started", or a refusal
+    opened = [proc.stdout.readline().strip() for proc in procs]  # "started", or a refusal
     drive.touch()
     results = []
     for proc, first in zip(procs, opened, strict=True):
         out, err = proc.communicate(timeout=HANG)
         assert "Traceback" not in err, err
-        last = (out.strip().splitlines() or [first])[-1]    # a refusal is its first line
+        last = (out.strip().splitlines() or [first])[-1]  # a refusal is its first line
         results.append((proc.returncode, json.loads(last)))
     return results
 
@@ -108,13 +114,20 @@ def test_ten_concurrent_sessions_in_one_folder(tmp_path):
     records = Ledger(folder).records()
     assert sorted(r["participant"] for r in records) == participants  # 10 records, no double
     by_pid = {r["participant"]: r["condition"] for r in records}
-    assert all(by_pid[pid] == result["condition"]
-               for pid, (_, result) in zip(participants, results, strict=True))
-    assert Ledger(folder).counts() == {"ef": {"assigned": 5, "completed": 5},
-                                       "nf": {"assigned": 5, "completed": 5}}
+    assert all(
+        by_pid[pid] == result["condition"]
+        for pid, (_, result) in zip(participants, results, strict=True)
+    )
+    assert Ledger(folder).counts() == {
+        "ef": {"assigned": 5, "completed": 5},
+        "nf": {"assigned": 5, "completed": 5},
+    }
     leftovers = sorted(p.name for p in folder.iterdir() if p.suffix != ".jsonl")
-    assert leftovers == ["assignment_secret", "assignments.json",
-                         "assignments.json.lock"]  # no temporary files
+    assert leftovers == [
+        "assignment_secret",
+        "assignments.json",
+        "assignments.json.lock",
+    ]  # no temporary files
 
 
 def test_the_same_participant_started_four_times_at_once_never_clobbers(tmp_path):
@@ -127,8 +140,10 @@ def test_the_same_participant_started_four_times_at_once_never_clobbers(tmp_path
     refused = [r for code, r in results if code != 0]
     assert len(started) == 1 and len(refused) == 3
     for result in refused:
-        assert ("is in use by another lfdtui process: pid" in result["refused"]
-                or "already has a session" in result["refused"]), result
+        assert (
+            "is in use by another lfdtui process: pid" in result["refused"]
+            or "already has a session" in result["refused"]
+        ), result
     logs = sorted(folder.glob("*.jsonl"))
     assert sorted(str(p) for p in logs) == sorted(r["path"] for r in started)
     for path in logs:

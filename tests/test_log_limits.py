@@ -55,16 +55,23 @@ def one_log(tmp_path_factory) -> Path:
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=120, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 def test_log_check_refuses_a_log_whose_name_disagrees_with_its_header(one_log, tmp_path):
     renamed = tmp_path / f"P02{one_log.name[3:]}"
     shutil.copy(one_log, renamed)
     checked = check_log(renamed)
-    assert checked.problems == [f"the file name {renamed.name!r} is not the one its header "
-                                f"gives ({one_log.name!r}): a renamed or copied log"]
+    assert checked.problems == [
+        f"the file name {renamed.name!r} is not the one its header "
+        f"gives ({one_log.name!r}): a renamed or copied log"
+    ]
     result = lfdtui("log", "check", str(renamed))
     assert result.returncode == 1 and "is not the one its header gives" in result.stdout
 
@@ -77,15 +84,18 @@ def test_a_world_writable_folder_and_a_foreign_world_writable_log_get_notes(one_
     shutil.copy(one_log, log)
     assert check_log(one_log).notes == []
     notes = check_log(log).notes
-    assert notes == [f"the folder {shared} can be written by any user (mode 777): anyone "
-                     "could have planted, replaced or removed logs there"]
+    assert notes == [
+        f"the folder {shared} can be written by any user (mode 777): anyone "
+        "could have planted, replaced or removed logs there"
+    ]
     if os.geteuid() != 0:
         return  # only root can give the log to another user
     os.chown(log, 12345, 12345)
     log.chmod(0o666)
     checked = check_log(log)
-    assert checked.ok and checked.notes[1] == ("the log belongs to another user (uid 12345) "
-                                               "and any user can write it (mode 666)")
+    assert checked.ok and checked.notes[1] == (
+        "the log belongs to another user (uid 12345) and any user can write it (mode 666)"
+    )
     result = lfdtui("analyze", str(shared), "--out", str(tmp_path / "out"), "--no-figures")
     report = (tmp_path / "out" / "report.md").read_text()
     assert "can be written by any user" in result.stdout + report, result.stdout
@@ -96,5 +106,6 @@ def test_a_log_copied_under_a_name_of_another_shape_is_noted(one_log, tmp_path):
     shutil.copy(one_log, copy)
     checked = check_log(copy)
     assert checked.ok
-    assert checked.notes == [f"the file name 'pilot-3.jsonl' is not the one its header gives "
-                             f"({one_log.name!r})"]
+    assert checked.notes == [
+        f"the file name 'pilot-3.jsonl' is not the one its header gives ({one_log.name!r})"
+    ]

@@ -22,8 +22,18 @@ def test_valid_map_shape_and_row_major_numbering():
     assert m.name == "valid"
     expected_state_of = np.array([[0, -1, 1, 2], [3, 4, 5, 6], [7, -1, 8, 9]])
     np.testing.assert_array_equal(m.state_of, expected_state_of)
-    expected_cells = [(0, 0), (0, 2), (0, 3), (1, 0), (1, 1), (1, 2), (1, 3), (2, 0), (2, 2),
-                      (2, 3)]
+    expected_cells = [
+        (0, 0),
+        (0, 2),
+        (0, 3),
+        (1, 0),
+        (1, 1),
+        (1, 2),
+        (1, 3),
+        (2, 0),
+        (2, 2),
+        (2, 3),
+    ]
     assert [m.cell(s) for s in range(m.n_states)] == expected_cells
     assert all(m.state(c) == s for s, c in enumerate(expected_cells))
     assert m.preferred == (1,)
@@ -57,23 +67,29 @@ def map_error(text: str, source: str = "bad.txt") -> MapError:
     return err
 
 
-@pytest.mark.parametrize("text, where", [
-    ("..P\n..\n...\n", "bad.txt:2:3"),      # short row: first missing cell
-    ("..P\n....\n...\n", "bad.txt:2:4"),    # long row: first extra cell
-    ("..P\n...\n.\n", "bad.txt:3:2"),
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("..P\n..\n...\n", "bad.txt:2:3"),  # short row: first missing cell
+        ("..P\n....\n...\n", "bad.txt:2:4"),  # long row: first extra cell
+        ("..P\n...\n.\n", "bad.txt:3:2"),
+    ],
+)
 def test_ragged_row(text, where):
     err = map_error(text)
     assert err.where == where
     assert "first row has 3" in err.message
 
 
-@pytest.mark.parametrize("text, where, char", [
-    ("..x\nP..\n", "bad.txt:1:3", "x"),
-    ("P..\n...\n.o.\n", "bad.txt:3:2", "o"),
-    ("P..\n. .\n", "bad.txt:2:2", " "),
-    ("p..\n...\n", "bad.txt:1:1", "p"),     # goals are upper case
-])
+@pytest.mark.parametrize(
+    "text, where, char",
+    [
+        ("..x\nP..\n", "bad.txt:1:3", "x"),
+        ("P..\n...\n.o.\n", "bad.txt:3:2", "o"),
+        ("P..\n. .\n", "bad.txt:2:2", " "),
+        ("p..\n...\n", "bad.txt:1:1", "p"),  # goals are upper case
+    ],
+)
 def test_unknown_character(text, where, char):
     err = map_error(text)
     assert err.where == where
@@ -91,11 +107,14 @@ def test_empty_map():
     assert map_error("\n\n").where == "bad.txt"
 
 
-@pytest.mark.parametrize("text, where", [
-    ("P#.\n##.\n..N\n", "bad.txt:1:1"),     # walled-in preferred goal
-    ("...#\n..#N\n..P#\n", "bad.txt:2:4"),  # N's only open neighbour is a wall/border
-    ("PN.\n#..\n", "bad.txt:1:1"),          # only next to another (absorbing) goal
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("P#.\n##.\n..N\n", "bad.txt:1:1"),  # walled-in preferred goal
+        ("...#\n..#N\n..P#\n", "bad.txt:2:4"),  # N's only open neighbour is a wall/border
+        ("PN.\n#..\n", "bad.txt:1:1"),  # only next to another (absorbing) goal
+    ],
+)
 def test_goal_no_free_cell_can_reach(text, where):
     err = map_error(text)
     assert err.where == where
@@ -104,7 +123,7 @@ def test_goal_no_free_cell_can_reach(text, where):
 
 def test_free_cell_that_can_reach_no_goal():
     err = map_error("P..#.\n...#.\n#####\n")
-    assert err.where == "bad.txt:1:5"           # (row 0, col 4), first stranded in row-major order
+    assert err.where == "bad.txt:1:5"  # (row 0, col 4), first stranded in row-major order
     assert "(row 0, col 4)" in err.message
     assert "2 such cells" in err.message
 
@@ -162,7 +181,7 @@ def test_direction_between_two_cells():
     from lfdtui.world.grid import direction
 
     assert [direction((3, 4), b) for b in ((2, 4), (4, 4), (3, 3), (3, 5))] == list(ACTIONS)
-    assert direction((3, 4), (3, 4)) is None       # the robot bumped into a wall
+    assert direction((3, 4), (3, 4)) is None  # the robot bumped into a wall
     assert direction((3, 4), (1, 4)) is None and direction((3, 4), (2, 5)) is None
 
 

@@ -36,8 +36,11 @@ LEFT, RIGHT, UP = (ACTIONS.index(a) for a in ("left", "right", "up"))
 def study(tmp_path: Path, protocol: str, map_text: str = "P......\n", extra: str = "") -> Path:
     (tmp_path / "tiny.txt").write_text(map_text, encoding="utf-8")
     path = tmp_path / "s.toml"
-    path.write_text(f'[world]\nmap = "tiny.txt"\n[demonstrations]\nper_set = 1\n'
-                    f'[protocol]\n{protocol}\n{extra}', encoding="utf-8")
+    path.write_text(
+        f'[world]\nmap = "tiny.txt"\n[demonstrations]\nper_set = 1\n'
+        f"[protocol]\n{protocol}\n{extra}",
+        encoding="utf-8",
+    )
     return path
 
 
@@ -68,22 +71,31 @@ def test_the_choice_comes_exactly_at_min_sets(tmp_path):
 
 
 def test_continue_after_max_offers_the_choice_at_max_sets(tmp_path):
-    config = load_study(study(tmp_path, "max_sets = 2\nmin_sets = 2\nperformance_threshold = 1.0\n"
-                                        "allow_continue_after_max = true"))
+    config = load_study(
+        study(
+            tmp_path,
+            "max_sets = 2\nmin_sets = 2\nperformance_threshold = 1.0\n"
+            "allow_continue_after_max = true",
+        )
+    )
     path = run_simulated_session(config, tmp_path / "sessions", "M03", "ef", seed=4)
     records = learned(path)
     assert [r["threshold_reached"] for r in records] == [False, False]
-    assert [(e["choice"], e["set"]) for e in read_log(path).events
-            if e["type"] == "after_task"] == [("finish", 2)]
+    assert [
+        (e["choice"], e["set"]) for e in read_log(path).events if e["type"] == "after_task"
+    ] == [("finish", 2)]
 
 
-@pytest.mark.parametrize("protocol, key", [
-    ("min_sets = 1", "protocol.min_sets"),
-    ("max_sets = 3", "protocol.min_sets"),            # the default min_sets 4 > max_sets 3
-    ('performance = "goal"', "protocol.performance"),
-    ('prediction_cells = "paired"', "protocol.prediction_cells"),
-    ("allow_continue_after_max = 1", "protocol.allow_continue_after_max"),
-])
+@pytest.mark.parametrize(
+    "protocol, key",
+    [
+        ("min_sets = 1", "protocol.min_sets"),
+        ("max_sets = 3", "protocol.min_sets"),  # the default min_sets 4 > max_sets 3
+        ('performance = "goal"', "protocol.performance"),
+        ('prediction_cells = "paired"', "protocol.prediction_cells"),
+        ("allow_continue_after_max = 1", "protocol.allow_continue_after_max"),
+    ],
+)
 def test_bad_protocol_values_name_the_key(tmp_path, protocol, key):
     with pytest.raises(StudyError) as caught:
         load_study(study(tmp_path, protocol))
@@ -94,8 +106,9 @@ def test_bad_protocol_values_name_the_key(tmp_path, protocol, key):
 @pytest.fixture()
 def corridor() -> tuple[GridWorld, BudgetTable]:
     world = GridWorld(parse_map(CORRIDOR), slip=0.2)
-    rule = BudgetRule(preferred_reach=2, slack=1.5, extra=1, rule="preferred_distance",
-                      min_chance=0.5)
+    rule = BudgetRule(
+        preferred_reach=2, slack=1.5, extra=1, rule="preferred_distance", min_chance=0.5
+    )
     return world, BudgetTable(world, rule)
 
 
@@ -109,24 +122,40 @@ def test_three_definitions_on_a_hand_made_policy(corridor):
     # (near: d_P <= 2) and N from 3, 4.
     policy = corridor_policy(LEFT, RIGHT, RIGHT, RIGHT)
     assert policy_performances(world, policy, {0}, budgets) == {
-        "t_u": 0.25, "any_goal": 1.0, "rule_target": 0.75}
+        "t_u": 0.25,
+        "any_goal": 1.0,
+        "rule_target": 0.75,
+    }
     assert policy_performances(world, policy, {0, 5}, budgets)["t_u"] == 1.0
     # start 2 bumps the wall above it: no goal from there
     stuck = corridor_policy(LEFT, UP, RIGHT, RIGHT)
     assert policy_performances(world, stuck, {0, 5}, budgets) == {
-        "t_u": 0.75, "any_goal": 0.75, "rule_target": 0.75}
+        "t_u": 0.75,
+        "any_goal": 0.75,
+        "rule_target": 0.75,
+    }
     masks = success_masks(summarise_rollouts(world, stuck, frozenset({5})), budgets)
-    assert [m.tolist() for m in masks.values()] == [[False, False, True, True],
-                                                    [True, False, True, True],
-                                                    [True, False, True, True]]
-    assert rates({k: v[:0] for k, v in masks.items()}) == {"t_u": 0.0, "any_goal": 0.0,
-                                                           "rule_target": 0.0}
+    assert [m.tolist() for m in masks.values()] == [
+        [False, False, True, True],
+        [True, False, True, True],
+        [True, False, True, True],
+    ]
+    assert rates({k: v[:0] for k, v in masks.items()}) == {
+        "t_u": 0.0,
+        "any_goal": 0.0,
+        "rule_target": 0.0,
+    }
 
 
 @pytest.mark.parametrize("definition", ["t_u", "any_goal", "rule_target"])
 def test_learned_records_carry_all_three_and_the_configured_one_drives(tmp_path, definition):
-    config = load_study(study(tmp_path, f'max_sets = 2\nmin_sets = 2\nperformance = "{definition}"',
-                              map_text="P....N\n.#.#..\n"))
+    config = load_study(
+        study(
+            tmp_path,
+            f'max_sets = 2\nmin_sets = 2\nperformance = "{definition}"',
+            map_text="P....N\n.#.#..\n",
+        )
+    )
     path = run_simulated_session(config, tmp_path / "sessions", "D01", "ef", seed=2)
     world = GridWorld(config.load_map(), config.slip)
     budgets = BudgetTable(world, config.budget)
@@ -150,17 +179,17 @@ def test_preferred_distance_rule_on_the_corridor(corridor):
     assert table.moves[starts].tolist() == [3, 4, 2, 3]
     assert table.targets_preferred[starts].tolist() == [True, True, False, False]
     # in one row a slip bumps the border: each move succeeds with 0.8, independently
-    expected = [1 - 0.2 ** 3, 1 - 0.2 ** 4 - 4 * 0.8 * 0.2 ** 3, 0.8 ** 2, 1 - 0.2 ** 3]
+    expected = [1 - 0.2**3, 1 - 0.2**4 - 4 * 0.8 * 0.2**3, 0.8**2, 1 - 0.2**3]
     assert table.chance[starts] == pytest.approx(expected, abs=1e-12)
     assert table.below_floor().tolist() == []
-    assert BudgetTable(world, dataclasses.replace(table.rule, min_chance=0.65)
-                       ).below_floor().tolist() == [3]
+    assert BudgetTable(
+        world, dataclasses.replace(table.rule, min_chance=0.65)
+    ).below_floor().tolist() == [3]
 
 
 def test_target_distance_caps_only_where_the_cap_keeps_min_chance():
     world = GridWorld(parse_map(CORRIDOR), slip=0.2)
-    rule = BudgetRule(preferred_reach=2, slack=1.5, extra=1, rule="target_distance",
-                      min_chance=0.5)
+    rule = BudgetRule(preferred_reach=2, slack=1.5, extra=1, rule="target_distance", min_chance=0.5)
     # start 3: ceil(1.5 * 2) + 1 = 4 moves would include P (3 away): capped at 2 (chance 0.64)
     table = BudgetTable(world, rule)
     assert table.moves[[1, 2, 3, 4]].tolist() == [3, 4, 2, 3]
@@ -168,8 +197,9 @@ def test_target_distance_caps_only_where_the_cap_keeps_min_chance():
     # with min_chance 0.7 the cap would leave 0.64: start 3 is treated as near instead
     strict = BudgetTable(world, dataclasses.replace(rule, min_chance=0.7))
     assert (int(strict.moves[3]), bool(strict.targets_preferred[3])) == (6, True)
-    assert strict.chance[3] == pytest.approx(1 - sum(
-        math.comb(6, k) * 0.8 ** k * 0.2 ** (6 - k) for k in range(3)), abs=1e-12)
+    assert strict.chance[3] == pytest.approx(
+        1 - sum(math.comb(6, k) * 0.8**k * 0.2 ** (6 - k) for k in range(3)), abs=1e-12
+    )
 
 
 def test_schema1_rule_on_the_default_map_has_the_practically_impossible_starts():
@@ -183,8 +213,9 @@ def test_schema1_rule_on_the_default_map_has_the_practically_impossible_starts()
 @pytest.mark.parametrize("rule, reach", [("preferred_distance", 23), ("target_distance", 7)])
 def test_shipped_rules_give_every_default_start_half_a_chance(rule, reach):
     world = GridWorld(load_map("default"), slip=0.2)
-    table = BudgetTable(world, dataclasses.replace(default_study().budget, rule=rule,
-                                                   preferred_reach=reach))
+    table = BudgetTable(
+        world, dataclasses.replace(default_study().budget, rule=rule, preferred_reach=reach)
+    )
     assert table.chance[world.start_states].min() > 0.70 and table.below_floor().size == 0
 
 
@@ -200,21 +231,23 @@ def test_study_budget_and_check_commands(tmp_path):
     result = runner.invoke(app, ["study", "budget"])
     assert result.exit_code == 0, result.output
     assert "budget rule preferred_distance (preferred_reach 23" in result.output
-    assert "32 target the preferred goal; lowest chance 70.8% at (0, 11); 0 below min_chance 50%" \
+    assert (
+        "32 target the preferred goal; lowest chance 70.8% at (0, 11); 0 below min_chance 50%"
         in result.output
+    )
     result = runner.invoke(app, ["study", "check", str(default_study_path())])
     assert result.exit_code == 0, result.output
-    assert ("budget rule preferred_distance (every start has at least 71%)"
-            in result.output.splitlines()[-1])
+    assert (
+        "budget rule preferred_distance (every start has at least 71%)"
+        in result.output.splitlines()[-1]
+    )
     first = tmp_path / "t.toml"
-    first.write_text('[budget]\nrule = "target_distance"\npreferred_reach = 7\n',
-                     encoding="utf-8")
+    first.write_text('[budget]\nrule = "target_distance"\npreferred_reach = 7\n', encoding="utf-8")
     result = runner.invoke(app, ["study", "budget", str(first)])
     assert "budget rule target_distance (preferred_reach 7" in result.output
     assert "lowest chance 70.8% at (0, 11); 0 below min_chance 50%" in result.output
     bad = tmp_path / "b.toml"
-    bad.write_text('[budget]\nrule = "preferred_distance"\npreferred_reach = 7\n',
-                   encoding="utf-8")
+    bad.write_text('[budget]\nrule = "preferred_distance"\npreferred_reach = 7\n', encoding="utf-8")
     result = runner.invoke(app, ["study", "check", str(bad)])
     assert result.exit_code == 1
     assert "19 start(s) below min_chance 50%" in result.output and "(2, 12) 1.2%" in result.output
@@ -261,9 +294,14 @@ def test_schema2_logs_check_replay_and_analyse_as_fitted(tmp_path):
 def test_schema1_header_reads_with_schema1_defaults():
     header = json.loads((sorted(SCHEMA1.glob("*.jsonl"))[0]).read_text().splitlines()[0])
     from lfdtui.study.config import StudyConfig
+
     config = StudyConfig.from_dict(header["study"])
-    assert (config.min_sets, config.allow_continue_after_max, config.performance,
-            config.prediction_cells) == (1, False, "t_u", "independent")
+    assert (
+        config.min_sets,
+        config.allow_continue_after_max,
+        config.performance,
+        config.prediction_cells,
+    ) == (1, False, "t_u", "independent")
     assert (config.budget.rule, config.budget.min_chance) == ("target_distance", 0.0)
 
 
@@ -271,6 +309,7 @@ def test_schema1_header_reads_with_schema1_defaults():
 def test_old_headers_read_with_the_lines_and_the_end_they_ran_with(folder):
     # written before the display options and before continuing after max_sets was the default
     from lfdtui.study.config import StudyConfig
+
     for path in sorted(folder.glob("*.jsonl")):
         study = json.loads(path.read_text().splitlines()[0])["study"]
         assert "show_target_hint" not in study and "show_chance" not in study
@@ -285,18 +324,26 @@ def prediction_cells(path: Path) -> dict[tuple[str, str], list]:
     for e in read_log(path).events:
         if e["type"] in ("predict_action", "predict_goal"):
             out.setdefault((e["type"][8:], e["phase"]), []).append(
-                (tuple(e["cell"]), e["correct_answer"]))
+                (tuple(e["cell"]), e["correct_answer"])
+            )
     return out
 
 
 @pytest.mark.parametrize("mode", ["independent", "same", "stratified"])
 def test_prediction_cell_modes(tmp_path, mode):
-    config = load_study(study(tmp_path, f'max_sets = 2\nmin_sets = 2\nprediction_cells = "{mode}"',
-                              map_text="P....N\n.#.#..\n"))
+    config = load_study(
+        study(
+            tmp_path,
+            f'max_sets = 2\nmin_sets = 2\nprediction_cells = "{mode}"',
+            map_text="P....N\n.#.#..\n",
+        )
+    )
     path = run_simulated_session(config, tmp_path / "sessions", "C01", "nf", seed=5)
     cells = prediction_cells(path)
-    same = [[c for c, _ in cells[(k, "initial")]] == [c for c, _ in cells[(k, "final")]]
-            for k in ("action", "goal")]
+    same = [
+        [c for c, _ in cells[(k, "initial")]] == [c for c, _ in cells[(k, "final")]]
+        for k in ("action", "goal")
+    ]
     assert same == ([True, True] if mode == "same" else [False, False])
     if mode == "stratified":
         world = GridWorld(config.load_map(), config.slip)

@@ -28,7 +28,7 @@ def test_holm_by_hand():
 
 def test_wilcoxon_zero_methods_by_hand():
     initial = [3, 2, 1, 1, 4, 0, 0]
-    final = [3, 2, 2, 3, 1, 4, 5]       # differences 0, 0, 1, 2, -3, 4, 5
+    final = [3, 2, 2, 3, 1, 4, 5]  # differences 0, 0, 1, 2, -3, 4, 5
     wilcox = wilcoxon_signed_rank(initial, final)
     pratt = wilcoxon_signed_rank(initial, final, zero_method="pratt")
     # wilcox ranks the five non-zero |d| 1..5; pratt ranks all seven (zeros 1.5, 1.5) first
@@ -45,8 +45,10 @@ def test_report_names_zero_method_holm_and_the_table2_note(tmp_path):
     shutil.copytree(SCHEMA1, folder)
     for method in ("wilcox", "pratt"):
         out = tmp_path / method
-        result = runner.invoke(app, ["analyze", str(folder), "--out", str(out), "--no-figures",
-                                     "--zero-method", method])
+        result = runner.invoke(
+            app,
+            ["analyze", str(folder), "--out", str(out), "--no-figures", "--zero-method", method],
+        )
         assert result.exit_code == 0, result.output
         report = (out / "report.md").read_text(encoding="utf-8")
         assert f"Zero differences: `{method}`" in report
@@ -54,22 +56,30 @@ def test_report_names_zero_method_holm_and_the_table2_note(tmp_path):
         assert "U_F values (148 and 152.5 with n = 13; 84 and 89 with n = 10)" in report
         header = (out / "tables" / "wilcoxon.csv").read_text(encoding="utf-8").splitlines()[0]
         assert "zero_method" in header and "p_holm" in header
-    bad = runner.invoke(app, ["analyze", str(folder), "--out", str(tmp_path / "x"),
-                              "--zero-method", "zsplit"])
+    bad = runner.invoke(
+        app, ["analyze", str(folder), "--out", str(tmp_path / "x"), "--zero-method", "zsplit"]
+    )
     assert bad.exit_code == 2
 
 
 def test_compare_paper_puts_every_shipped_figure_beside_ours(tmp_path):
     from lfdtui.analysis.paper import paper_figures
+
     figures = paper_figures()
-    assert {f["key"] for f in figures} >= {"participants", "ef_reached_100", "nf_ended_at_max_sets",
-                                           "nf_never_100", "wilcoxon.ef.action"}
+    assert {f["key"] for f in figures} >= {
+        "participants",
+        "ef_reached_100",
+        "nf_ended_at_max_sets",
+        "nf_never_100",
+        "wilcoxon.ef.action",
+    }
     assert all(f["source"] for f in figures)
     folder = tmp_path / "in"
     shutil.copytree(SCHEMA1, folder)
     out = tmp_path / "out"
-    result = runner.invoke(app, ["analyze", str(folder), "--out", str(out), "--no-figures",
-                                 "--compare-paper"])
+    result = runner.invoke(
+        app, ["analyze", str(folder), "--out", str(out), "--no-figures", "--compare-paper"]
+    )
     assert result.exit_code == 0, result.output
     with open(out / "tables" / "compare_paper.csv", newline="", encoding="utf-8") as handle:
         rows = {r[0]: r for r in list(csv.reader(handle))[1:]}
@@ -79,4 +89,6 @@ def test_compare_paper_puts_every_shipped_figure_beside_ours(tmp_path):
     assert rows["ef_reached_100"][3] == "1 of 1" and rows["nf_never_100"][3] == "0 of 1"
     assert rows["nf_ended_at_max_sets"][2:4] == ["6", "0 of 1"]
     report = (out / "report.md").read_text(encoding="utf-8")
-    assert "## Side by side with the paper" in report and "Table II (tab:init_vs_fin_preds)" in report
+    assert (
+        "## Side by side with the paper" in report and "Table II (tab:init_vs_fin_preds)" in report
+    )

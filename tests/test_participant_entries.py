@@ -40,11 +40,12 @@ ENTRY_POINTS = {
 
 
 @pytest.mark.parametrize("command", sorted(ENTRY_POINTS))
-def test_each_entry_point_refuses_the_template_statement_unless_pilot(tmp_path, template_study,
-                                                                     command, monkeypatch):
+def test_each_entry_point_refuses_the_template_statement_unless_pilot(
+    tmp_path, template_study, command, monkeypatch
+):
     monkeypatch.delenv(SERVED_ENV, raising=False)
     sessions = tmp_path / "s"
-    if command == "resume":   # a pilot session to continue
+    if command == "resume":  # a pilot session to continue
         Session.start(load_study(template_study), sessions, "P01", "ef", seed=1).close()
     args = [*ENTRY_POINTS[command], "--study", template_study, "--sessions", sessions]
     before = sorted(p.name for p in sessions.iterdir()) if sessions.exists() else None
@@ -62,26 +63,34 @@ def test_each_entry_point_refuses_the_template_statement_unless_pilot(tmp_path, 
     assert piloted.exit_code == 2 and "template parts" not in piloted.stderr, piloted.output
 
 
-def test_join_refuses_the_template_statement_without_naming_a_file(tmp_path, template_study,
-                                                                  monkeypatch):
+def test_join_refuses_the_template_statement_without_naming_a_file(
+    tmp_path, template_study, monkeypatch
+):
     """Over SSH the participant reads what join prints: no path, no command, no template."""
     monkeypatch.delenv(SERVED_ENV, raising=False)
-    result = runner.invoke(app, ["join", "--study", str(template_study), "--sessions",
-                                 str(tmp_path / "s")], input="ABC\n")
+    result = runner.invoke(
+        app,
+        ["join", "--study", str(template_study), "--sessions", str(tmp_path / "s")],
+        input="ABC\n",
+    )
     assert result.exit_code == 1
-    assert result.stderr.strip() == ("This study is not open yet (its information sheet is not "
-                                     "finished). Please contact the researcher.")
-    assert "code" not in result.stdout     # refused before asking for a code
-    piloted = runner.invoke(app, ["join", "--pilot", "--study", str(template_study),
-                                  "--sessions", str(tmp_path / "s")])
+    assert result.stderr.strip() == (
+        "This study is not open yet (its information sheet is not "
+        "finished). Please contact the researcher."
+    )
+    assert "code" not in result.stdout  # refused before asking for a code
+    piloted = runner.invoke(
+        app, ["join", "--pilot", "--study", str(template_study), "--sessions", str(tmp_path / "s")]
+    )
     assert piloted.exit_code == 2 and "needs a terminal" in piloted.stderr
 
 
 def test_a_tab_of_serve_is_not_checked_again(tmp_path, template_study, monkeypatch):
     """serve checked the study at its start (with or without --pilot)."""
     monkeypatch.setenv(SERVED_ENV, "1")
-    result = invoke("run", "--participant", "P01", "--study", template_study,
-                    "--sessions", tmp_path / "s")
+    result = invoke(
+        "run", "--participant", "P01", "--study", template_study, "--sessions", tmp_path / "s"
+    )
     assert "template parts" not in result.stderr and "needs a terminal" in result.stderr
 
 
@@ -113,22 +122,39 @@ def test_join_shows_the_participant_no_path_and_no_resume_command(tmp_path):
     assert made.exit_code == 0, made.output
     code = next(csv.DictReader(links.open(encoding="utf-8")))["code"]
     tmux = Tmux(tmux_program, f"lfdtui-join-{os.getpid()}")
-    command = (f"cd {tmp_path} && {sys.executable} -m lfdtui join --sessions {sessions} "
-               f"--study study.toml; echo EXITED $?; sleep 30")
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24",
-         "-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8", command)
+    command = (
+        f"cd {tmp_path} && {sys.executable} -m lfdtui join --sessions {sessions} "
+        f"--study study.toml; echo EXITED $?; sleep 30"
+    )
+    tmux(
+        "new-session",
+        "-d",
+        "-s",
+        "study",
+        "-x",
+        "80",
+        "-y",
+        "24",
+        "-e",
+        "TERM=xterm-256color",
+        "-e",
+        "LANG=C.UTF-8",
+        command,
+    )
     try:
         tmux.wait_for("participant code")
         tmux.keys(code, "Enter")
         tmux.wait_for("Explanatory statement")
         tmux.keys("C-q")
         tmux.wait_for("keep going")
-        dialog = tmux.wait_for("participant code")   # the dialog's text drawn in full
+        dialog = tmux.wait_for("participant code")  # the dialog's text drawn in full
         tmux.keys("y")
         after = tmux.wait_for("EXITED 0")
     finally:
         tmux("kill-server")
-    assert "connect again and type your participant code" in " ".join(dialog.replace("█", " ").split())
+    assert "connect again and type your participant code" in " ".join(
+        dialog.replace("█", " ").split()
+    )
     for screen in (dialog, after):
         flat = screen.replace("\n", "")
         for shown in ("lfdtui resume", str(tmp_path)[:20], ".jsonl", "Session log", "Resume it"):

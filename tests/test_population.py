@@ -23,14 +23,20 @@ from lfdtui.study.config import study_from_text
 from lfdtui.study.engine import StudyEngine
 from lfdtui.study.schema import LOG_SCHEMA_VERSION
 
-pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+pytestmark = pytest.mark.slow  # among the suite's longest modules: it starts first
 
 ENV = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
 
 
 def lfdtui(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True, text=True,
-                          env=ENV, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -51,8 +57,11 @@ def test_default_population_draws_per_participant_reproducibly():
 
 
 def test_bounds_are_respected_and_a_partial_file_keeps_the_defaults():
-    people = parse_population('[population]\nname = "narrow"\n[parameters.beta]\n'
-                              'dist = "normal"\nmean = 3.0\nsd = 5.0\nmin = 2.5\nmax = 3.5\n', "p.toml")
+    people = parse_population(
+        '[population]\nname = "narrow"\n[parameters.beta]\n'
+        'dist = "normal"\nmean = 3.0\nsd = 5.0\nmin = 2.5\nmax = 3.5\n',
+        "p.toml",
+    )
     draws = [people.draw(seed)["beta"] for seed in range(300)]
     assert min(draws) >= 2.5 and max(draws) <= 3.5 and np.std(draws) > 0.2
     default = load_population(None)
@@ -60,15 +69,21 @@ def test_bounds_are_respected_and_a_partial_file_keeps_the_defaults():
     assert people.name == "narrow" and people.sha256 != default.sha256
 
 
-@pytest.mark.parametrize("text, where", [
-    ('[parameters.bta]\ndist = "fixed"\nvalue = 1\n', "parameters.bta"),
-    ('[parameters.beta]\ndist = "gamma"\n', "parameters.beta.dist"),
-    ('[parameters.beta]\ndist = "normal"\nmean = 1\nsd = 1\nmedian = 2\n', "parameters.beta.median"),
-    ('[parameters.uptake]\ndist = "uniform"\nlow = 2\nhigh = 3\n', "parameters.uptake"),
-    ('[parameters.beta]\ndist = "lognormal"\nmedian = -1\nsigma = 1\n', "parameters.beta"),
-    ('[parameters.beta]\ndist = "normal"\nmean = "x"\nsd = 1\n', "parameters.beta.mean"),
-    ('[populaton]\nname = "x"\n', "populaton"),
-])
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ('[parameters.bta]\ndist = "fixed"\nvalue = 1\n', "parameters.bta"),
+        ('[parameters.beta]\ndist = "gamma"\n', "parameters.beta.dist"),
+        (
+            '[parameters.beta]\ndist = "normal"\nmean = 1\nsd = 1\nmedian = 2\n',
+            "parameters.beta.median",
+        ),
+        ('[parameters.uptake]\ndist = "uniform"\nlow = 2\nhigh = 3\n', "parameters.uptake"),
+        ('[parameters.beta]\ndist = "lognormal"\nmedian = -1\nsigma = 1\n', "parameters.beta"),
+        ('[parameters.beta]\ndist = "normal"\nmean = "x"\nsd = 1\n', "parameters.beta.mean"),
+        ('[populaton]\nname = "x"\n', "populaton"),
+    ],
+)
 def test_bad_population_files_name_the_key(text, where):
     with pytest.raises(PopulationError) as error:
         parse_population(text, "bad.toml")
@@ -80,7 +95,9 @@ def test_population_check_gives_one_error_line(tmp_path):
     bad.write_text('[parameters.lapse_final]\ndist = "beta"\na = 0\nb = 1\n')
     result = lfdtui("population", "check", str(bad))
     assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr.count("\n") == 1 and result.stderr.startswith(f"error: {bad}: parameters.lapse_final")
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith(
+        f"error: {bad}: parameters.lapse_final"
+    )
     ok = lfdtui("population", "check", "default")
     assert ok.returncode == 0 and "ok: population 'default', 21 parameters" in ok.stdout
 
@@ -96,8 +113,13 @@ def _inputs(log: SessionLog, keep_times: bool = False) -> list:
             continue
         if event["type"] == "continue" and event.get("step") == "explanation":
             continue
-        out.append({k: v for k, v in event.items()
-                    if k not in ("seq", "t_utc", "prev") and (keep_times or k != "t_mono")})
+        out.append(
+            {
+                k: v
+                for k, v in event.items()
+                if k not in ("seq", "t_utc", "prev") and (keep_times or k != "t_mono")
+            }
+        )
     return out
 
 
@@ -115,12 +137,22 @@ def test_null_teacher_behaves_identically_in_ef_and_nf(config):
 
 def test_simulated_log_header_clock_and_replay(tmp_path, config):
     people = load_population(None)
-    path = run_simulated_session(config, tmp_path, "sim-5-000", "ef", 5, "adaptive", population=people)
+    path = run_simulated_session(
+        config, tmp_path, "sim-5-000", "ef", 5, "adaptive", population=people
+    )
     log = read_log(path)
     header = log.header
-    assert header["schema"] == LOG_SCHEMA_VERSION and header["simulated"] is True and header["learner_warm_start"] is True
-    assert header["teacher"] == {"name": "adaptive", "population": "default",
-                                 "population_sha256": people.sha256, "parameters": people.draw(5)}
+    assert (
+        header["schema"] == LOG_SCHEMA_VERSION
+        and header["simulated"] is True
+        and header["learner_warm_start"] is True
+    )
+    assert header["teacher"] == {
+        "name": "adaptive",
+        "population": "default",
+        "population_sha256": people.sha256,
+        "parameters": people.draw(5),
+    }
     moves = [e for e in log.events if e["type"] == "move"]
     gaps = np.diff([e["t_mono"] for e in moves])
     # the simulated clock: keys pressed about rt_move apart (0.1-5 s), not compute times
@@ -152,8 +184,9 @@ def test_resume_with_a_teacher_is_logged_and_left_out_of_the_human_analysis(tmp_
     session.submit("continue", {})
     session.submit("quit", {})
     session.close()
-    result = lfdtui("resume", "P04", "--sessions", str(folder), "--study", str(study),
-                    "--teacher", "ironing")
+    result = lfdtui(
+        "resume", "P04", "--sessions", str(folder), "--study", str(study), "--teacher", "ironing"
+    )
     assert result.returncode == 0, result.stderr
     log = read_log(session.path)
     resumed = [e for e in log.events if e["type"] == "resumed"]
@@ -165,16 +198,20 @@ def test_resume_with_a_teacher_is_logged_and_left_out_of_the_human_analysis(tmp_
     assert [i.participant for i in human.included] == ["P01", "P02", "P03"]
     assert any("1 simulated or partly simulated session(s)" in n for n in human.notes)
     assert "left out of the human analysis" in human.excluded[0].reason
-    everyone = select_sessions(load_sessions(sorted(folder.glob("*.jsonl")), with_events=False),
-                               include_simulated=True)
+    everyone = select_sessions(
+        load_sessions(sorted(folder.glob("*.jsonl")), with_events=False), include_simulated=True
+    )
     assert len(everyone.included) == 4 and [i.participant for i in everyone.simulated] == ["P04"]
 
 
 def test_schema_1_logs_are_human_unless_the_id_says_simulated(tmp_path, config):
     path = _human_session(tmp_path, config, "P09", 3)
     log = read_log(path)
-    old_header = {k: v for k, v in log.header.items()
-                  if k not in ("simulated", "teacher", "learner_warm_start")}
+    old_header = {
+        k: v
+        for k, v in log.header.items()
+        if k not in ("simulated", "teacher", "learner_warm_start")
+    }
     old = SessionLog(path, {**old_header, "schema": 1}, log.events)
     assert provenance(old) == ("human", "")
     renamed = SessionLog(path, {**old_header, "schema": 1, "participant": "sim-3-000"}, log.events)
@@ -186,8 +223,15 @@ def test_analyze_marks_simulated_outputs(tmp_path, config):
     people = load_population(None)
     for i in range(3):
         for condition in ("ef", "nf"):
-            run_simulated_session(config, folder, f"sim-1-{condition}{i}", condition, 50 + i,
-                                  "adaptive", population=people)
+            run_simulated_session(
+                config,
+                folder,
+                f"sim-1-{condition}{i}",
+                condition,
+                50 + i,
+                "adaptive",
+                population=people,
+            )
     result = lfdtui("analyze", str(folder), "--out", str(tmp_path / "out"), "--no-events")
     assert result.returncode == 0, result.stderr
     assert "SIMULATED DATA: 6 of 6" in " ".join(result.stdout.split())
@@ -195,7 +239,9 @@ def test_analyze_marks_simulated_outputs(tmp_path, config):
     assert "> **Simulated data.** 6 of 6" in report and "Action pred. time (simulated)" in report
     participants = (tmp_path / "out" / "tables" / "participants.csv").read_text().splitlines()
     columns = participants[0].split(",")
-    assert all(row.split(",")[columns.index("provenance")] == "simulated" for row in participants[1:])
+    assert all(
+        row.split(",")[columns.index("provenance")] == "simulated" for row in participants[1:]
+    )
 
 
 # ------------------------------------------------------------------------ balancing
@@ -207,7 +253,7 @@ def test_next_condition_is_the_ledgers_rule():
 
     assert next_condition(counts(0, 0, 0, 0)) == "ef"
     assert next_condition(counts(1, 0, 0, 0)) == "nf"
-    assert next_condition(counts(2, 2, 2, 1)) == "nf"   # tie on assigned: fewer completed
+    assert next_condition(counts(2, 2, 2, 1)) == "nf"  # tie on assigned: fewer completed
     assert next_condition(counts(2, 1, 2, 2)) == "ef"
 
 
@@ -215,10 +261,31 @@ def test_concurrent_simulate_runs_stay_balanced_and_log_auto(tmp_path):
     study = tmp_path / "study.toml"
     study.write_text(SMALL_STUDY.replace("[study]\n", "[study]\nblock_size = 2\n"))  # 6 = 3 blocks
     folder = tmp_path / "s"
-    runs = [subprocess.Popen([sys.executable, "-m", "lfdtui", "simulate", "-n", "3", "--seed", str(s),
-                              "--study", str(study), "--out", str(folder), "--condition", "auto"],
-                             env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            for s in (100, 200)]
+    runs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "lfdtui",
+                "simulate",
+                "-n",
+                "3",
+                "--seed",
+                str(s),
+                "--study",
+                str(study),
+                "--out",
+                str(folder),
+                "--condition",
+                "auto",
+            ],
+            env=ENV,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for s in (100, 200)
+    ]
     for run in runs:
         assert run.wait(timeout=600) == 0, run.stderr.read()
     counts = Ledger(folder).counts()
@@ -235,8 +302,12 @@ def test_the_teacher_registry_names_each_class_and_whether_it_draws_from_a_popul
     from lfdtui.sim.models import AdaptiveTeacher, IroningTeacher, ModelTeacher, NullTeacher
     from lfdtui.sim.teachers import TEACHER_MODELS, BasicTeacher, teachers, uses_population
 
-    assert teachers() == {"basic": BasicTeacher, "ironing": IroningTeacher,
-                          "adaptive": AdaptiveTeacher, "null": NullTeacher}
+    assert teachers() == {
+        "basic": BasicTeacher,
+        "ironing": IroningTeacher,
+        "adaptive": AdaptiveTeacher,
+        "null": NullTeacher,
+    }
     for name, cls in teachers().items():
         assert uses_population(name) == issubclass(cls, ModelTeacher) == TEACHER_MODELS[name][1]
 
@@ -244,9 +315,13 @@ def test_the_teacher_registry_names_each_class_and_whether_it_draws_from_a_popul
 def test_population_show_prints_a_hostile_name_and_description_as_plain_text(tmp_path):
     """A population file's name and description reach the terminal literally: no rich markup
     acts, no control character reaches the screen."""
-    text = (Path(__file__).resolve().parent.parent / "lfdtui/sim/data/default_population.toml").read_text()
+    text = (
+        Path(__file__).resolve().parent.parent / "lfdtui/sim/data/default_population.toml"
+    ).read_text()
     text = text.replace('name = "default"', 'name = "[bold red]evil\\u001b[2J"')
-    text = text.replace('description = "Novices', 'description = "[link=http://e]click[/link] Novices')
+    text = text.replace(
+        'description = "Novices', 'description = "[link=http://e]click[/link] Novices'
+    )
     path = tmp_path / "evil.toml"
     path.write_text(text, encoding="utf-8")
     shown = lfdtui("population", "show", str(path))
@@ -323,8 +398,8 @@ def test_a_model_teacher_starts_afresh_after_give_up_after_invalid_demonstration
     for _ in range(8):  # every demonstration invalid
         teacher.choose_start(engine, world, budgets)
         homes.append(teacher.home)
-    assert homes[:3] == [first] * 3           # three starts near the first, all failed
-    assert homes[3] != first                  # the fourth start is anywhere: a new home
+    assert homes[:3] == [first] * 3  # three starts near the first, all failed
+    assert homes[3] != first  # the fourth start is anywhere: a new home
     assert homes[4:6] == [homes[3]] * 2 and homes[6] != homes[3]  # and again
     engine.valid_demos.append(None)  # a valid demonstration ends the run of failures
     teacher.choose_start(engine, world, budgets)
@@ -340,5 +415,7 @@ def test_a_session_that_never_ends_is_a_clear_error_naming_it():
     engine = StudyEngine(config, "ef", 9, config.load_map().text, config.load_practice_map().text)
     header = {"type": "header", "participant": "P09"}
     session = MemorySession(engine, header, SimulatedClock())
-    with pytest.raises(SimulationError, match=r"P09 \(seed 9, teacher basic\) did not end in 30 events"):
+    with pytest.raises(
+        SimulationError, match=r"P09 \(seed 9, teacher basic\) did not end in 30 events"
+    ):
         drive_session(session, make_teacher("basic", 9), max_events=30)

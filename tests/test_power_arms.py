@@ -21,8 +21,21 @@ from lfdtui.study.config import default_study, load_study
 runner = CliRunner()
 ARMS = ("adaptive", "random", "none")
 PAIRS = ("adaptive_vs_random", "adaptive_vs_none", "random_vs_none")
-RUN = ("power", "--study", "adaptive-vs-random", "--n", "3", "--studies", "2",
-       "--teacher", "adaptive", "--seed", "5", "--jobs", "1")
+RUN = (
+    "power",
+    "--study",
+    "adaptive-vs-random",
+    "--n",
+    "3",
+    "--studies",
+    "2",
+    "--teacher",
+    "adaptive",
+    "--seed",
+    "5",
+    "--jobs",
+    "1",
+)
 EXACT = {"rel": 1e-12, "abs": 0}
 
 
@@ -67,8 +80,7 @@ def test_each_study_tests_the_omnibus_and_every_pair_like_scipy(run):
             a, b = pair.split("_vs_")
             mw = tests[("mann_whitney", pair, column)]
             if len(set(groups[a] + groups[b])) > 1:
-                assert mw == pytest.approx(sps.mannwhitneyu(groups[a], groups[b]).pvalue,
-                                           **EXACT)
+                assert mw == pytest.approx(sps.mannwhitneyu(groups[a], groups[b]).pvalue, **EXACT)
         assert not any(t["condition"] == "ef_vs_nf" for t in result["tests"])
 
 
@@ -79,8 +91,12 @@ def test_the_power_table_has_each_contrast_and_the_n_for_the_target(run):
     demos = {(r["test"], r["condition"]): r for r in rows if r["metric"] == "n_demonstrations"}
     assert set(demos) == {("kruskal_wallis", "omnibus"), *(("mann_whitney", p) for p in PAIRS)}
     for (test, contrast), row in demos.items():
-        ps = [t["p"] for s in studies(out) for t in s["tests"]
-              if (t["test"], t["condition"], t["metric"]) == (test, contrast, "n_demonstrations")]
+        ps = [
+            t["p"]
+            for s in studies(out)
+            for t in s["tests"]
+            if (t["test"], t["condition"], t["metric"]) == (test, contrast, "n_demonstrations")
+        ]
         hits = sum(1 for p in ps if p is not None and not math.isnan(p) and p < 0.05)
         assert (row["studies"], row["significant"]) == ("2", str(hits))
         assert float(row["power"]) == hits / 2

@@ -28,16 +28,22 @@ def parameters(function) -> list[str]:
     return list(inspect.signature(function).parameters)
 
 
-@pytest.mark.parametrize(("distribution", "checked", "adapter"), [
-    ("textual", TEXTUAL_CHECKED, "lfdtui/tui/textual_private.py"),
-    ("textual-serve", TEXTUAL_SERVE_CHECKED, "lfdtui/cli/serve_private.py"),
-])
+@pytest.mark.parametrize(
+    ("distribution", "checked", "adapter"),
+    [
+        ("textual", TEXTUAL_CHECKED, "lfdtui/tui/textual_private.py"),
+        ("textual-serve", TEXTUAL_SERVE_CHECKED, "lfdtui/cli/serve_private.py"),
+    ],
+)
 def test_the_installed_and_pinned_version_is_the_one_the_adapter_was_checked_against(
-        distribution, checked, adapter):
+    distribution, checked, adapter
+):
     pins = tomllib.loads(PYPROJECT.read_text(encoding="utf-8"))["project"]["dependencies"]
     assert f"{distribution}=={checked}" in pins, f"re-check {adapter} before moving the pin"
-    assert version(distribution) == checked, f"{distribution} {version(distribution)} is " \
+    assert version(distribution) == checked, (
+        f"{distribution} {version(distribution)} is "
         f"installed, {adapter} was checked against {checked}: re-check it"
+    )
 
 
 def test_textual_builds_a_pressed_key_with_the_private_functions_the_adapter_uses():
@@ -49,11 +55,21 @@ def test_textual_builds_a_pressed_key_with_the_private_functions_the_adapter_use
     assert _get_unicode_name_from_key("question_mark") == "QUESTION MARK"
 
 
-@pytest.mark.parametrize(("key", "name", "character"), [
-    ("?", "question_mark", "?"), (" ", "space", " "), ("a", "a", "a"), ("A", "A", "A"),
-    ("1", "1", "1"), ("up", "up", None), ("enter", "enter", None), ("ctrl+q", "ctrl+q", None),
-    ("escape", "escape", "\x1b"), ("tab", "tab", "\t"),
-])
+@pytest.mark.parametrize(
+    ("key", "name", "character"),
+    [
+        ("?", "question_mark", "?"),
+        (" ", "space", " "),
+        ("a", "a", "a"),
+        ("A", "A", "A"),
+        ("1", "1", "1"),
+        ("up", "up", None),
+        ("enter", "enter", None),
+        ("ctrl+q", "ctrl+q", None),
+        ("escape", "escape", "\x1b"),
+        ("tab", "tab", "\t"),
+    ],
+)
 def test_a_key_event_has_the_terminal_drivers_name_and_character(key, name, character):
     event = key_event(key)
     assert (event.key, event.character) == (name, character)
@@ -62,7 +78,8 @@ def test_a_key_event_has_the_terminal_drivers_name_and_character(key, name, char
 def test_textual_serve_serves_the_app_that_make_app_returns():
     assert "self._make_app()" in inspect.getsource(Server.serve)
     assert inspect.iscoroutinefunction(Server._make_app) and parameters(Server._make_app) == [
-        "self"]
+        "self"
+    ]
     marked = web.Application()
 
     class Marked(RoutedServer):
@@ -70,7 +87,7 @@ def test_textual_serve_serves_the_app_that_make_app_returns():
             return marked
 
     assert asyncio.run(Marked("true")._make_app()) is marked
-    default = asyncio.run(RoutedServer("true")._make_app())   # textual-serve's own routes
+    default = asyncio.run(RoutedServer("true")._make_app())  # textual-serve's own routes
     assert {r.resource.canonical for r in default.router.routes()} >= {"/", "/ws"}
 
 
@@ -79,9 +96,15 @@ def test_textual_serve_opens_the_app_process_where_the_adapter_overrides_it():
     assert "self._build_environment(" in inspect.getsource(AppService._open_app_process)
     for method in (AppService._open_app_process, AppService._build_environment):
         assert parameters(method) == ["self", "width", "height"]
-    service = AppProcess("true", environment={"TEXTUAL_DRIVER": "x:Y", "EXTRA": "1"},
-                         quit_seconds=1.0, write_bytes=None, write_str=None, close=None,
-                         download_manager=DownloadManager())
+    service = AppProcess(
+        "true",
+        environment={"TEXTUAL_DRIVER": "x:Y", "EXTRA": "1"},
+        quit_seconds=1.0,
+        write_bytes=None,
+        write_str=None,
+        close=None,
+        download_manager=DownloadManager(),
+    )
     assert {"_process", "_stdin", "_task", "_download_manager"} <= set(vars(service))
     environment = service._build_environment(100, 30)
     assert (environment["TEXTUAL_DRIVER"], environment["EXTRA"]) == ("x:Y", "1")

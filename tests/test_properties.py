@@ -15,8 +15,11 @@ from lfdtui.errors import MapError
 from lfdtui.explain import END_REASONS, category_counts, rollout, summarise_rollouts
 from lfdtui.world import GridWorld, parse_map
 
-SETTINGS = settings(max_examples=100, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+SETTINGS = settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 STEPS = ((-1, 0), (1, 0), (0, -1), (0, 1))
 
 
@@ -76,7 +79,9 @@ def valid_maps(draw, max_rows=5, max_cols=6):
         n = draw(st.sampled_from([cell for cell in cells if cell != p]))
         grid[n[0]][n[1]] = "N"
     for r, c in cells:
-        if grid[r][c] in "PN" and all(grid[nr][nc] != "." for nr, nc in neighbours(rows, cols, r, c)):
+        if grid[r][c] in "PN" and all(
+            grid[nr][nc] != "." for nr, nc in neighbours(rows, cols, r, c)
+        ):
             options = [(nr, nc) for nr, nc in neighbours(rows, cols, r, c) if grid[nr][nc] == "#"]
             assume(options)
             nr, nc = draw(st.sampled_from(options))
@@ -116,7 +121,9 @@ def test_transition_probabilities_sum_to_one(text, slip):
     for s in range(S):
         for a in range(4):
             for s2 in set(world.successors[s, a].tolist()):
-                assert world.transition_probability(s, a, s2) == pytest.approx(P[s, a, s2], abs=1e-12)
+                assert world.transition_probability(s, a, s2) == pytest.approx(
+                    P[s, a, s2], abs=1e-12
+                )
 
 
 @SETTINGS
@@ -132,7 +139,7 @@ def test_distances_decrease_by_one_along_some_move(text, rnd):
             steps = [d[n] for n in world.next_state[s] if d[n] >= 0]
             assert min(steps) == d[s] - 1
     if len(targets) == len(world.map.goals):
-        assert (d >= 0).all()                   # a valid map: every free cell reaches a goal
+        assert (d >= 0).all()  # a valid map: every free cell reaches a goal
 
 
 @SETTINGS
@@ -169,4 +176,4 @@ def test_category_counts_properties(n_good, n_bad, k):
     if 0 < k <= total:
         # both categories always have enough candidates for their share when k <= total
         assert bad == math.ceil(k * n_bad / total)
-        assert (bad >= 1) == (n_bad >= 1)   # any unsuccessful share shows at least one
+        assert (bad >= 1) == (n_bad >= 1)  # any unsuccessful share shows at least one

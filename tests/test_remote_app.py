@@ -24,21 +24,21 @@ async def test_the_experimenter_menu_needs_the_secret_in_remote_sessions(small_c
     app = LfdApp(session, remote=True)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
-        await press_key(pilot, app, "ctrl+e")          # no secret set: the menu is off
+        await press_key(pilot, app, "ctrl+e")  # no secret set: the menu is off
         assert app.screen is app.study_screen
         secret = LinkStore(tmp_path).new_experimenter_secret()
         await press_key(pilot, app, "ctrl+e")
         assert isinstance(app.screen, SecretScreen)
         await type_text(pilot, app, "notthesecret")
         await press_key(pilot, app, "enter")
-        assert app.screen is app.study_screen          # wrong: no menu
+        assert app.screen is app.study_screen  # wrong: no menu
         await press_key(pilot, app, "ctrl+e")
         await type_text(pilot, app, secret.upper())
-        assert secret.upper() not in screen_text(app)   # typed hidden
+        assert secret.upper() not in screen_text(app)  # typed hidden
         await press_key(pilot, app, "enter")
         assert isinstance(app.screen, ExperimenterScreen)
         await press_key(pilot, app, "escape")
-        await press_key(pilot, app, "ctrl+e")          # unlocked for this process
+        await press_key(pilot, app, "ctrl+e")  # unlocked for this process
         assert isinstance(app.screen, ExperimenterScreen)
         await press_key(pilot, app, "escape")
         await press_key(pilot, app, "ctrl+q")

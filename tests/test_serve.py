@@ -26,12 +26,12 @@ import pytest
 
 from lfdtui.store.log_reader import NeverStarted, find_sessions, read_log
 
-aiohttp = pytest.importorskip("aiohttp")   # textual-serve's own dependency
+aiohttp = pytest.importorskip("aiohttp")  # textual-serve's own dependency
 
 ANSI = re.compile(rb"\x1b(\[[0-?]*[ -/]*[@-~]|\][^\x07\x1b]*(\x07|\x1b\\)|[PX^_][^\x1b]*\x1b\\|.)")
 FIELD_HAS_FOCUS = re.compile(rb"p(\x1b\[[0-9;]*m)+articipant ID")
 """The id field's placeholder with the cursor (a differently styled first letter) on it."""
-SERVER_LIFETIME = 120                     # seconds: the server stops by itself after this
+SERVER_LIFETIME = 120  # seconds: the server stops by itself after this
 
 
 def free_port() -> int:
@@ -81,21 +81,38 @@ def served(tmp_path):
     log = tmp_path / "serve.log"
     study = tmp_path / "study.toml"  # the default study, blocks of 2: any two tabs are balanced
     study.write_text("[study]\nblock_size = 2\n", encoding="utf-8")
-    argv = [sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-            "--sessions", str(sessions), "--open", "--study", str(study),
-            "--pilot"]   # the default study's statement
+    argv = [
+        sys.executable,
+        "-m",
+        "lfdtui",
+        "serve",
+        "--port",
+        str(port),
+        "--sessions",
+        str(sessions),
+        "--open",
+        "--study",
+        str(study),
+        "--pilot",
+    ]  # the default study's statement
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", str(SERVER_LIFETIME), *argv]
     with open(log, "wb") as out:
-        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, cwd=tmp_path, start_new_session=True)
+        proc = subprocess.Popen(
+            argv,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            cwd=tmp_path,
+            start_new_session=True,
+        )
     try:
         wait_for_port(port, proc, log)
         yield Served(port, sessions, proc, log)
     finally:
         for sig, wait in ((signal.SIGTERM, 10), (signal.SIGKILL, 5)):
             try:
-                os.killpg(proc.pid, sig)       # the server, `timeout` and every tab's app
+                os.killpg(proc.pid, sig)  # the server, `timeout` and every tab's app
             except ProcessLookupError:
                 break
             try:
@@ -116,7 +133,7 @@ def test_served_page_loads(served):
     assert f'data-session-websocket-url="ws://127.0.0.1:{served.port}/ws"' in page
     assert f'src="{served.url}/static/js/textual.js"' in page
     assert "lfdtui study" in page
-    assert "fonts.googleapis.com" not in page      # no third-party request from the page
+    assert "fonts.googleapis.com" not in page  # no third-party request from the page
     status, _, script = get(served.url + "/static/js/textual.js")
     assert status == 200 and len(script) > 10_000
     output = served.log.read_text()
@@ -136,10 +153,12 @@ class Tab:
 
     async def wait_for(self, text: str | re.Pattern, timeout: float = 20.0) -> None:
         """Wait until `text` is on the screen (a regex is searched in the raw output)."""
+
         def there() -> bool:
             if isinstance(text, re.Pattern):
                 return text.search(self.screen) is not None
             return text in self.text()
+
         deadline = time.monotonic() + timeout
         while not there():
             left = deadline - time.monotonic()
@@ -151,14 +170,18 @@ class Tab:
                 continue
             if msg.type == aiohttp.WSMsgType.BINARY:
                 self.screen += msg.data
-            elif msg.type in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED,
-                              aiohttp.WSMsgType.ERROR):
-                raise AssertionError(f"the websocket closed before {text!r}:\n"
-                                     f"{self.text()[-2000:]}")
+            elif msg.type in (
+                aiohttp.WSMsgType.CLOSE,
+                aiohttp.WSMsgType.CLOSED,
+                aiohttp.WSMsgType.ERROR,
+            ):
+                raise AssertionError(
+                    f"the websocket closed before {text!r}:\n{self.text()[-2000:]}"
+                )
 
     async def keys(self, data: str) -> None:
         """Send keys one frame each, as the page's terminal does (a key press, a frame)."""
-        self.screen = b""                      # from now on, only what the keys bring
+        self.screen = b""  # from now on, only what the keys bring
         for key in data:
             await self.ws.send_str(json.dumps(["stdin", key]))
 
@@ -175,14 +198,18 @@ class Tab:
 async def _two_tabs(served: Served) -> None:
     url = f"ws://127.0.0.1:{served.port}/ws?width=80&height=24"
     async with aiohttp.ClientSession() as client:
-        async with client.ws_connect(url, origin=served.url) as ws1, \
-                client.ws_connect(url, origin=served.url) as ws2:
+        async with (
+            client.ws_connect(url, origin=served.url) as ws1,
+            client.ws_connect(url, origin=served.url) as ws2,
+        ):
             tab1, tab2 = Tab(ws1), Tab(ws2)
             await asyncio.gather(tab1.wait_for("Welcome"), tab2.wait_for("Welcome"))
-            await asyncio.gather(tab1.type_id("WEB1", "Explanatory statement"),
-                                 tab2.type_id("WEB2", "Explanatory statement"))
-            assert len(app_processes(str(served.sessions))) == 2       # one app per tab
-            await tab1.keys("\r")                # the statement does not fit: the rest first
+            await asyncio.gather(
+                tab1.type_id("WEB1", "Explanatory statement"),
+                tab2.type_id("WEB2", "Explanatory statement"),
+            )
+            assert len(app_processes(str(served.sessions))) == 2  # one app per tab
+            await tab1.keys("\r")  # the statement does not fit: the rest first
             await tab1.wait_for("Enter continue")
             await tab1.keys("\r")
             await tab1.wait_for("Do you consent")
@@ -204,12 +231,16 @@ async def test_each_browser_tab_is_its_own_session(served):
     assert (served.sessions.stat().st_mode & 0o777) == 0o700
     for paths in logs.values():
         assert (paths[0].stat().st_mode & 0o777) == 0o600
-        check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(paths[0])],
-                               capture_output=True, text=True, timeout=60)
-        assert check.returncode == 0, check.stdout + check.stderr    # a closed tab: resumable
+        check = subprocess.run(
+            [sys.executable, "-m", "lfdtui", "log", "check", str(paths[0])],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert check.returncode == 0, check.stdout + check.stderr  # a closed tab: resumable
         assert "resumable" in check.stdout
     records = json.loads((served.sessions / "assignments.json").read_text())["records"]
-    assert sorted(r["condition"] for r in records) == ["ef", "nf"]     # auto: balanced
+    assert sorted(r["condition"] for r in records) == ["ef", "nf"]  # auto: balanced
 
 
 def server_pid(served: Served) -> int:
@@ -239,7 +270,7 @@ async def _stop_with_a_tab_open(served: Served, sig: int) -> float:
             assert len(app_processes(str(served.sessions))) == 1
             start = time.monotonic()
             os.kill(server_pid(served), sig)
-            async for _ in ws:                          # a browser answers the close at once
+            async for _ in ws:  # a browser answers the close at once
                 pass
             while served.proc.poll() is None and time.monotonic() - start < 20:
                 await asyncio.sleep(0.05)
@@ -254,8 +285,12 @@ async def test_an_open_tab_ends_with_the_server(served, sig):
     assert served.proc.returncode is not None and took < 10, took
     wait_for_no_apps(served)
     [path] = find_sessions(served.sessions, "STOP1")
-    check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
-                           capture_output=True, text=True, timeout=60)
+    check = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "log", "check", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert check.returncode == 0 and "resumable" in check.stdout, check.stdout + check.stderr
 
 
@@ -264,14 +299,33 @@ def test_serve_refuses_a_port_in_use_and_a_bad_condition(tmp_path):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        out = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--port", str(port),
-                              "--sessions", str(tmp_path / "s"), "--pilot"], capture_output=True, text=True,
-                             timeout=60, stdin=subprocess.DEVNULL)
+        out = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "lfdtui",
+                "serve",
+                "--port",
+                str(port),
+                "--sessions",
+                str(tmp_path / "s"),
+                "--pilot",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            stdin=subprocess.DEVNULL,
+        )
     assert out.returncode == 2, out.stdout + out.stderr
     assert f"error: cannot listen on 127.0.0.1:{port}" in out.stderr
     assert "Traceback" not in out.stderr + out.stdout
-    out = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--condition", "xx"],
-                         capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+    out = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "serve", "--condition", "xx"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )
     assert out.returncode == 2 and "unknown condition 'xx'" in out.stderr
 
 
@@ -284,8 +338,7 @@ class DevTools:
 
     async def call(self, method: str, **params):
         self.next_id += 1
-        await self.ws.send_str(json.dumps({"id": self.next_id, "method": method,
-                                           "params": params}))
+        await self.ws.send_str(json.dumps({"id": self.next_id, "method": method, "params": params}))
         while True:
             msg = json.loads((await asyncio.wait_for(self.ws.receive(), 20)).data)
             if msg.get("id") == self.next_id:
@@ -316,7 +369,7 @@ async def _first_event(sessions: Path, participant: str, timeout: float = 30.0) 
             if any(read_log(path).events for path in find_sessions(sessions, participant)):
                 return
         except NeverStarted:
-            pass                                       # the header is being written
+            pass  # the header is being written
         assert time.monotonic() < deadline, "the session logged no event"
         await asyncio.sleep(0.2)
 
@@ -336,14 +389,25 @@ async def _browse(served: Served, devtools_port: int) -> None:
 
             async def press(key: str, code: str, vk: int, text: str = "") -> None:
                 extra = {"text": text} if text else {}
-                await tools.call("Input.dispatchKeyEvent", type="keyDown", key=key, code=code,
-                                 windowsVirtualKeyCode=vk, **extra)
-                await tools.call("Input.dispatchKeyEvent", type="keyUp", key=key, code=code,
-                                 windowsVirtualKeyCode=vk)
-                await asyncio.sleep(0.05)              # a person's pace, one key at a time
+                await tools.call(
+                    "Input.dispatchKeyEvent",
+                    type="keyDown",
+                    key=key,
+                    code=code,
+                    windowsVirtualKeyCode=vk,
+                    **extra,
+                )
+                await tools.call(
+                    "Input.dispatchKeyEvent",
+                    type="keyUp",
+                    key=key,
+                    code=code,
+                    windowsVirtualKeyCode=vk,
+                )
+                await asyncio.sleep(0.05)  # a person's pace, one key at a time
 
-            await asyncio.sleep(1.0)                   # the id field takes focus after the paint
-            for attempt in range(4):                   # keys before it has focus go nowhere
+            await asyncio.sleep(1.0)  # the id field takes focus after the paint
+            for attempt in range(4):  # keys before it has focus go nowhere
                 await tools.evaluate("document.querySelector('.xterm-helper-textarea').focus()")
                 if attempt:
                     for _ in range(6):
@@ -368,14 +432,28 @@ async def test_headless_browser_starts_a_session(served, tmp_path):
             pytest.fail(message + ": .ci/run installs it, so CI must not skip this test")
         pytest.skip(message)
     profile = tmp_path / "chromium-profile"
-    argv = [chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--no-first-run",
-            "--remote-debugging-address=127.0.0.1", "--remote-debugging-port=0",
-            f"--user-data-dir={profile}", "--window-size=1280,800", "about:blank"]
+    argv = [
+        chromium,
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--no-first-run",
+        "--remote-debugging-address=127.0.0.1",
+        "--remote-debugging-port=0",
+        f"--user-data-dir={profile}",
+        "--window-size=1280,800",
+        "about:blank",
+    ]
     if shutil.which("timeout"):
         argv = ["timeout", "-k", "5", "90", *argv]
     with open(tmp_path / "chromium.log", "wb") as out:
-        browser = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True)
+        browser = subprocess.Popen(
+            argv,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
     try:
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + 30

@@ -35,7 +35,7 @@ aiohttp = pytest.importorskip("aiohttp")
 
 DEFAULT_MAX_SIZE = (300, 100)
 """(columns, rows): `lfdtui serve --max-size`'s default, the app's own bound too."""
-MEMORY_BOUND = 256 * 2 ** 20
+MEMORY_BOUND = 256 * 2**20
 """Bytes of resident memory a tab's app stays below: its peak on the statement screen measured
 60 MiB at 80 x 24, 61 MiB at the 300 x 100 bound (67 MiB clamped to 1000 x 400), so this leaves
 four times that for a loaded machine; unbounded, a 20000 x 20000 window grew the app to 1.5 GiB
@@ -111,6 +111,7 @@ class MemoryWatch:
 async def footer_on(tab: Tab, row: int, watch: MemoryWatch, nowhere_lower: bool) -> None:
     """Wait until the key bar is drawn on `row` (the app laid out `row` rows); with
     `nowhere_lower`, fail if it is drawn lower meanwhile."""
+
     def rows() -> set[int]:
         return {int(n) for n in FOOTER_ROW.findall(tab.screen)}
 
@@ -120,6 +121,7 @@ async def footer_on(tab: Tab, row: int, watch: MemoryWatch, nowhere_lower: bool)
             msg = await asyncio.wait_for(tab.ws.receive(), 30)
             assert msg.type == aiohttp.WSMsgType.BINARY, msg
             tab.screen += msg.data
+
     await watch.within(reach())
 
 
@@ -132,8 +134,7 @@ async def _huge_window(rig) -> tuple[int, list[int]]:
     rows = DEFAULT_MAX_SIZE[1]
     async with aiohttp.ClientSession() as client:
         ws_url = await open_page(client, rig.link("P01"))
-        async with client.ws_connect(ws_url + "?width=20000&height=20000",
-                                     origin=rig.url) as ws:
+        async with client.ws_connect(ws_url + "?width=20000&height=20000", origin=rig.url) as ws:
             tab = Tab(ws)
             watch = MemoryWatch(await the_app(str(rig.sessions)))
             await watch.within(tab.wait_for("Explanatory statement", 60))
@@ -146,7 +147,7 @@ async def _huge_window(rig) -> tuple[int, list[int]]:
             await footer_on(tab, rows, watch, nowhere_lower=True)
             await resize(tab, 200, 50)
             await footer_on(tab, 50, watch, nowhere_lower=False)
-            tab.screen = b""                  # the size as the terminal reports it, in band
+            tab.screen = b""  # the size as the terminal reports it, in band
             await ws.send_str(json.dumps(["stdin", IN_BAND_RESIZE]))
             await footer_on(tab, rows, watch, nowhere_lower=True)
             assert running(watch.pid)
@@ -171,7 +172,7 @@ async def _closed_while_hung(rig, second: str | None) -> tuple[int, int | None]:
         ws = await client.ws_connect(ws_url + "?width=80&height=24", origin=rig.url)
         await Tab(ws).wait_for("Explanatory statement", 30)
         pid = await the_app(marker)
-        os.kill(pid, signal.SIGSTOP)        # a hung app: it reads no "quit"
+        os.kill(pid, signal.SIGSTOP)  # a hung app: it reads no "quit"
         await ws.close()
         status = None
         if second is not None:
@@ -181,7 +182,7 @@ async def _closed_while_hung(rig, second: str | None) -> tuple[int, int | None]:
                     status = 101
             except aiohttp.WSServerHandshakeError as error:
                 status = error.status
-            assert running(pid)             # it was refused while the first app still ran
+            assert running(pid)  # it was refused while the first app still ran
         await wait_until(lambda: not running(pid), 15, "the closed tab's app ended")
         if second is not None:
             async with await client.ws_connect(url, origin=rig.url) as ws:
@@ -193,7 +194,7 @@ async def test_a_closed_tabs_app_ends_within_seconds_even_if_it_hangs(rig_factor
     rig = rig_factory()
     await _closed_while_hung(rig, None)
     [path] = find_sessions(rig.sessions, "P01")
-    assert read_log(path).header["participant"] == "P01"     # its log stays readable
+    assert read_log(path).header["participant"] == "P01"  # its log stays readable
 
 
 async def test_max_sessions_counts_running_apps_not_tabs(rig_factory):
@@ -216,19 +217,24 @@ async def _bad_sizes(rig) -> dict[str, int]:
     async with aiohttp.ClientSession() as client:
         ws_url = await open_page(client, rig.link("P01"))
         unknown = f"ws://127.0.0.1:{rig.port}/p/{'a' * 26}/ws"
-        for query in ("width=abc&height=24", "width=-5&height=24", "width=80&height=0",
-                      "width=1e5&height=24", "width=80&height=9999999999", "width=8_0",
-                      "width=%EF%BC%98%EF%BC%90"):                 # fullwidth digits "８０"
+        for query in (
+            "width=abc&height=24",
+            "width=-5&height=24",
+            "width=80&height=0",
+            "width=1e5&height=24",
+            "width=80&height=9999999999",
+            "width=8_0",
+            "width=%EF%BC%98%EF%BC%90",
+        ):  # fullwidth digits "８０"
             statuses[query] = await _handshake(client, rig, f"{ws_url}?{query}")
-            statuses["unknown link, " + query] = await _handshake(client, rig,
-                                                                   f"{unknown}?{query}")
+            statuses["unknown link, " + query] = await _handshake(client, rig, f"{unknown}?{query}")
     return statuses
 
 
 async def test_a_size_that_is_not_a_whole_number_is_refused(rig_factory):
     rig = rig_factory()
     statuses = await _bad_sizes(rig)
-    assert set(statuses.values()) == {400}, statuses     # the same for any link: no oracle
+    assert set(statuses.values()) == {400}, statuses  # the same for any link: no oracle
     assert app_processes(str(rig.sessions)) == []
     assert find_sessions(rig.sessions, "P01") == []
 
@@ -240,7 +246,7 @@ async def _protocol_violation(rig, send) -> int | None:
         async with client.ws_connect(ws_url + "?width=80&height=24", origin=rig.url) as ws:
             await Tab(ws).wait_for("Explanatory statement", 30)
             await send(ws)
-            await asyncio.wait_for(drain(ws), 30)      # until the server closes it
+            await asyncio.wait_for(drain(ws), 30)  # until the server closes it
             return ws.close_code
 
 
@@ -273,7 +279,8 @@ async def test_a_message_no_page_sends_closes_the_tab(rig_factory, what):
 async def test_a_message_too_big_closes_the_tab(rig_factory):
     rig = rig_factory()
     code = await _protocol_violation(
-        rig, lambda ws: ws.send_str(json.dumps(["stdin", "x" * 100_000])))
+        rig, lambda ws: ws.send_str(json.dumps(["stdin", "x" * 100_000]))
+    )
     assert code == aiohttp.WSCloseCode.MESSAGE_TOO_BIG
     await wait_until(lambda: app_processes(str(rig.sessions)) == [], 15, "the app ended")
 
@@ -285,8 +292,21 @@ def test_a_terminal_larger_than_the_bound_gets_the_bound(tmp_path):
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
     command = f"{run_command('BIG1', sessions, tmp_path / 'study.toml')}; sleep 30"
-    tmux("new-session", "-d", "-s", "study", "-x", "400", "-y", "120",
-         "-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8", command)
+    tmux(
+        "new-session",
+        "-d",
+        "-s",
+        "study",
+        "-x",
+        "400",
+        "-y",
+        "120",
+        "-e",
+        "TERM=xterm-256color",
+        "-e",
+        "LANG=C.UTF-8",
+        command,
+    )
     try:
         tmux.wait_for("Explanatory statement", 60)
         header = read_log(find_sessions(sessions, "BIG1")[-1]).header
@@ -297,7 +317,7 @@ def test_a_terminal_larger_than_the_bound_gets_the_bound(tmp_path):
 
 async def _too_long(rig) -> int:
     async with aiohttp.ClientSession() as client:
-        async with client.get(rig.link("P01") + "x" * 9000) as response:   # over aiohttp's 8190
+        async with client.get(rig.link("P01") + "x" * 9000) as response:  # over aiohttp's 8190
             return response.status
 
 
@@ -311,9 +331,21 @@ async def test_a_malformed_request_is_one_line_in_the_log_without_its_token(rig_
 
 def test_a_bad_max_size_is_one_error_line(tmp_path):
     for value in ("5000x3", "0x24", "300", "300x100x2", "-300x100"):
-        done = subprocess.run([sys.executable, "-m", "lfdtui", "serve", "--max-size", value,
-                               "--sessions", str(tmp_path)], capture_output=True, text=True,
-                              timeout=60)
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "lfdtui",
+                "serve",
+                "--max-size",
+                value,
+                "--sessions",
+                str(tmp_path),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert done.returncode == 2 and done.stderr.startswith("error: --max-size: "), value
         assert "within 1000x400" in done.stderr and "Traceback" not in done.stderr, value
 
@@ -328,6 +360,7 @@ async def test_the_throttle_lets_a_burst_through_then_paces():
     async def sleep(seconds: float) -> None:
         waits.append(round(seconds, 9))
         clock[0] += seconds
+
     throttle = Throttle(200, clock=lambda: clock[0], sleep=sleep)
     for _ in range(200):
         await throttle.take()

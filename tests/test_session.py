@@ -53,14 +53,18 @@ def test_header_fields(tmp_path):
     path = study_file(tmp_path)
     config = load_study(path)
     before = datetime.now(UTC)
-    session = Session.start(config, tmp_path / "s", "P01", "nf", seed=987654321,
-                            terminal_size=(100, 30))
+    session = Session.start(
+        config, tmp_path / "s", "P01", "nf", seed=987654321, terminal_size=(100, 30)
+    )
     session.close()
     header = read_log(session.path).header
     assert header["type"] == "header" and header["schema"] == LOG_SCHEMA_VERSION == 4
-    assert header["versions"] == {"lfdtui": lfdtui.__version__,
-                                  "python": platform.python_version(),
-                                  "numpy": numpy.__version__, "scipy": scipy.__version__}
+    assert header["versions"] == {
+        "lfdtui": lfdtui.__version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+    }
     assert header["study"] == config.to_dict()
     assert header["study"]["text"] == STUDY
     assert header["study_sha256"] == hashlib.sha256(STUDY.encode()).hexdigest() == config.sha256
@@ -190,7 +194,7 @@ def test_quit_then_resume_continues_where_it_stopped(tmp_path):
     log = read_log(resumed.path)
     kinds = [e["type"] for e in log.events]
     i = kinds.index("quit")
-    assert kinds[i:i + 4] == ["quit", "end", "resumed", "step"]
+    assert kinds[i : i + 4] == ["quit", "end", "resumed", "step"]
     assert log.events[i + 2]["after_seq"] == log.events[i + 1]["seq"]
     assert log.events[i + 3]["name"] == "practice_feedback"
     assert log.events[-1]["how"] == "completed"
@@ -218,8 +222,9 @@ def test_twenty_simultaneous_auto_sessions_split_ten_ten(tmp_path):
     context.set_forkserver_preload(["lfdtui.store.session", "lfdtui.study.config"])
     barrier = context.Barrier(20)
     folder = tmp_path / "sessions"
-    processes = [context.Process(target=_start_one, args=(str(folder), i, barrier))
-                 for i in range(20)]
+    processes = [
+        context.Process(target=_start_one, args=(str(folder), i, barrier)) for i in range(20)
+    ]
     for p in processes:
         p.start()
     deadline = time.monotonic() + 90
@@ -227,8 +232,10 @@ def test_twenty_simultaneous_auto_sessions_split_ten_ten(tmp_path):
         p.join(timeout=max(1.0, deadline - time.monotonic()))
     assert [p.exitcode for p in processes] == [0] * 20
     ledger = Ledger(folder)
-    assert ledger.counts() == {"ef": {"assigned": 10, "completed": 0},
-                               "nf": {"assigned": 10, "completed": 0}}
+    assert ledger.counts() == {
+        "ef": {"assigned": 10, "completed": 0},
+        "nf": {"assigned": 10, "completed": 0},
+    }
     records = ledger.records()
     assert sorted(r["participant"] for r in records) == sorted(f"p{i}" for i in range(20))
     logs = sorted(folder.glob("*.jsonl"))
@@ -236,5 +243,7 @@ def test_twenty_simultaneous_auto_sessions_split_ten_ten(tmp_path):
     headers = [read_log(p).header for p in logs]
     assert sorted(h["condition"] for h in headers) == ["ef"] * 10 + ["nf"] * 10
     by_pid = {r["participant"]: r["condition"] for r in records}
-    assert all(h["condition"] == by_pid[h["participant"]] and h["condition_mode"] == "auto"
-               for h in headers)
+    assert all(
+        h["condition"] == by_pid[h["participant"]] and h["condition_mode"] == "auto"
+        for h in headers
+    )

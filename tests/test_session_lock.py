@@ -49,8 +49,13 @@ def holder(tmp_path):
     """A second process that resumed P07's session and keeps it open."""
     path = _quit_session(tmp_path)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, "-c", HOLD, str(tmp_path)], stdout=subprocess.PIPE,
-                            text=True, env=env, cwd=Path(__file__).parent.parent)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=Path(__file__).parent.parent,
+    )
     assert proc.stdout.readline().strip() == "holding"
     yield tmp_path, path, proc
     if proc.poll() is None:
@@ -101,9 +106,23 @@ def test_the_lock_dies_with_its_process_so_a_resume_after_a_kill_works(holder):
 
 def test_two_cli_resumes_at_once_one_refused_with_one_error_line(holder):
     folder, path, proc = holder
-    result = subprocess.run([sys.executable, "-m", "lfdtui", "resume", "P07", "--sessions",
-                             str(folder), "--teacher", "basic"], capture_output=True, text=True,
-                            timeout=60, env={**os.environ, "COLUMNS": "400"})
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "lfdtui",
+            "resume",
+            "P07",
+            "--sessions",
+            str(folder),
+            "--teacher",
+            "basic",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "COLUMNS": "400"},
+    )
     assert result.returncode == 2  # every LfdError exits 2
     lines = result.stderr.strip().splitlines()
     assert lines[0].startswith("error: ") and f"pid {proc.pid}" in lines[0]

@@ -35,8 +35,9 @@ def test_valid_ids(pid):
     assert check_participant_id(pid) == pid
 
 
-@pytest.mark.parametrize("pid", ["../x", "", "a/b", "a" * 65, ".hidden", "-rf", "a b",
-                                 "P01\n", "é", "a\\b", "x.jsonl"])
+@pytest.mark.parametrize(
+    "pid", ["../x", "", "a/b", "a" * 65, ".hidden", "-rf", "a b", "P01\n", "é", "a\\b", "x.jsonl"]
+)
 def test_invalid_ids(pid):
     with pytest.raises(LfdError) as info:
         check_participant_id(pid)
@@ -48,9 +49,16 @@ def test_invalid_ids(pid):
 
 def header(pid: str = "P01", started: datetime = START, **extra) -> dict:
     study = default_study()
-    return make_header(pid, study, condition="ef", seed=1234,
-                       map_text=load_map(study.map).text, terminal_size=(80, 24),
-                       started_utc=started, **extra)
+    return make_header(
+        pid,
+        study,
+        condition="ef",
+        seed=1234,
+        map_text=load_map(study.map).text,
+        terminal_size=(80, 24),
+        started_utc=started,
+        **extra,
+    )
 
 
 def new_writer(tmp_path: Path, pid: str = "P01", started: datetime = START) -> SessionWriter:
@@ -80,17 +88,30 @@ def test_make_header_fills_versions_time_and_hashes():
     import scipy
 
     import lfdtui
+
     h = header()
-    assert h["versions"] == {"lfdtui": lfdtui.__version__, "python": platform.python_version(),
-                             "numpy": numpy.__version__, "scipy": scipy.__version__}
+    assert h["versions"] == {
+        "lfdtui": lfdtui.__version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+    }
     assert h["started_utc"] == "2026-12-12T23:15:00.000Z"
     assert h["study_sha256"] == default_study().sha256
     assert h["map_sha256"] == hashlib.sha256(h["map_text"].encode()).hexdigest()
     assert h["terminal_size"] == [80, 24] and h["seed"] == 1234 and h["participant"] == "P01"
     # a dict study with explicit hashes (and extra keys) is accepted too
     study = default_study()
-    h2 = make_header("P01", study.to_dict(), "nf", 1, h["map_text"], study_sha256=study.sha256,
-                     map_sha256=h["map_sha256"], study_text=study.text)
+    h2 = make_header(
+        "P01",
+        study.to_dict(),
+        "nf",
+        1,
+        h["map_text"],
+        study_sha256=study.sha256,
+        map_sha256=h["map_sha256"],
+        study_text=study.text,
+    )
     assert h2["study_sha256"] == study.sha256 and h2["study_text"] == study.text
     with pytest.raises(ValueError):
         make_header("P01", study, "nf", 1, h["map_text"], map_sha256="0" * 64)
@@ -122,9 +143,12 @@ def test_round_trip_header_and_events(tmp_path):
 
 def test_each_event_is_one_line_and_numpy_values_are_logged(tmp_path):
     import numpy as np
+
     w = new_writer(tmp_path)
-    w.append("learned", {"policy": np.array([0, 1, 2]), "performance": np.float64(0.5),
-                         "text": "two\nlines"})
+    w.append(
+        "learned",
+        {"policy": np.array([0, 1, 2]), "performance": np.float64(0.5), "text": "two\nlines"},
+    )
     w.close()
     lines = lines_of(w.path)
     assert len(lines) == 3 and lines[-1] == ""
@@ -254,13 +278,16 @@ def test_garbled_last_line_with_newline_is_an_error(tmp_path):
     assert info.value.where == f"{path}:5"
 
 
-@pytest.mark.parametrize("content, problem", [
-    (b"", "empty"),
-    (b'{"type":"head', "no complete header"),
-    (b'{"type":"step","seq":1}\n', "not a header"),
-    (b'[1, 2]\n', "not a JSON object"),
-    (b'{"type":"header","schema":99}\n', "upgrade"),
-])
+@pytest.mark.parametrize(
+    "content, problem",
+    [
+        (b"", "empty"),
+        (b'{"type":"head', "no complete header"),
+        (b'{"type":"step","seq":1}\n', "not a header"),
+        (b"[1, 2]\n", "not a JSON object"),
+        (b'{"type":"header","schema":99}\n', "upgrade"),
+    ],
+)
 def test_bad_or_missing_header(tmp_path, content, problem):
     path = tmp_path / "x.jsonl"
     path.write_bytes(content)
@@ -309,12 +336,14 @@ def test_check_log_runs_extra_checks(tmp_path):
 
 def test_schema_is_draft_2020_12():
     import jsonschema
+
     schema = log_schema()
     assert schema["$schema"] == "https://json-schema.org/draft/2020-12/schema"
     jsonschema.Draft202012Validator.check_schema(schema)
     v = jsonschema.Draft202012Validator(schema)
-    assert v.is_valid({"type": "key", "seq": 1, "t_utc": "2026-01-01T00:00:00.000Z",
-                       "t_mono": 0, "anything": [1]})
+    assert v.is_valid(
+        {"type": "key", "seq": 1, "t_utc": "2026-01-01T00:00:00.000Z", "t_mono": 0, "anything": [1]}
+    )
     assert not v.is_valid({"type": "key", "seq": 0, "t_utc": "x", "t_mono": 0})
     assert not v.is_valid({"type": "header", "schema": 1})
 
@@ -382,11 +411,17 @@ def test_find_and_latest_session(tmp_path):
 
 
 json_values = st.recursive(
-    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats(allow_nan=False)
-    | st.text(max_size=70) | st.sampled_from(["2026-01-01T00:00:00Z", "a" * 64, "0" * 64, "P01"]),
-    lambda children: st.lists(children, max_size=3) | st.dictionaries(st.text(max_size=8), children,
-                                                                       max_size=3),
-    max_leaves=8)
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats(allow_nan=False)
+    | st.text(max_size=70)
+    | st.sampled_from(["2026-01-01T00:00:00Z", "a" * 64, "0" * 64, "P01"]),
+    lambda children: (
+        st.lists(children, max_size=3) | st.dictionaries(st.text(max_size=8), children, max_size=3)
+    ),
+    max_leaves=8,
+)
 
 
 @settings(max_examples=300, deadline=None)
@@ -394,8 +429,11 @@ json_values = st.recursive(
 def test_fast_validator_agrees_with_jsonschema(part, data):
     # The compiled validator decides whether a line is valid; jsonschema only explains the
     # invalid ones. So the two must agree on every line, valid or not.
-    record = header() if part == "header" else {"type": "key", "seq": 3, "t_mono": 1.5,
-                                                "t_utc": "2026-01-01T00:00:00.000Z"}
+    record = (
+        header()
+        if part == "header"
+        else {"type": "key", "seq": 3, "t_mono": 1.5, "t_utc": "2026-01-01T00:00:00.000Z"}
+    )
     for _ in range(data.draw(st.integers(0, 3))):
         key = data.draw(st.sampled_from(sorted(record) + ["extra"]))
         if data.draw(st.booleans()) and key in record:
@@ -430,11 +468,15 @@ def test_the_log_schema_spells_the_name_rule_as_the_study_vocabulary_does():
 
     walk(schema)
     assert found["participant"] == found["platform_parameters"] == f"^{NAME_REGEX}$"
-    assert all(pattern != f"^{NAME_REGEX}$" for key, pattern in found.items()
-               if key not in ("participant", "platform_parameters"))
+    assert all(
+        pattern != f"^{NAME_REGEX}$"
+        for key, pattern in found.items()
+        if key not in ("participant", "platform_parameters")
+    )
 
 
 # ----------------------------------------------------------------- as_logged
+
 
 def _typed(value):
     """A value with every type spelled out (a float by its hex: -0.0 and 0.0 differ)."""
@@ -446,13 +488,23 @@ def _typed(value):
 
 
 _scalars = st.one_of(
-    st.none(), st.booleans(), st.integers(), st.integers(min_value=2**62, max_value=2**70),
-    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=6),
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.integers(min_value=2**62, max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=6),
     st.sampled_from(["\ud800", "é", "up", ""]),
-    st.builds(np.float64, st.floats(allow_nan=False)), st.builds(np.int64, st.integers(-5, 5)))
-_values = st.one_of(_scalars, st.lists(_scalars, max_size=4), st.tuples(_scalars, _scalars),
-                    st.lists(st.lists(_scalars, max_size=2), max_size=2),
-                    st.dictionaries(st.text(max_size=3), _scalars, max_size=2))
+    st.builds(np.float64, st.floats(allow_nan=False)),
+    st.builds(np.int64, st.integers(-5, 5)),
+)
+_values = st.one_of(
+    _scalars,
+    st.lists(_scalars, max_size=4),
+    st.tuples(_scalars, _scalars),
+    st.lists(st.lists(_scalars, max_size=2), max_size=2),
+    st.dictionaries(st.text(max_size=3), _scalars, max_size=2),
+)
 
 
 def _round_trip(record):
@@ -478,16 +530,28 @@ def _fast(record):
 @example({"u": np.float64(0.5), "moves": np.int64(3)})
 @example({"cells": ((1, 2), (3, 4))})
 @example({"zero": -0.0, "flag": True, "none": None, "one": 1, "half": 0.5})
-@given(st.dictionaries(st.one_of(st.text(max_size=4), st.sampled_from(["é", "u"])), _values,
-                       max_size=6))
+@given(
+    st.dictionaries(
+        st.one_of(st.text(max_size=4), st.sampled_from(["é", "u"])), _values, max_size=6
+    )
+)
 def test_as_logged_is_the_json_round_trip_value_for_value_and_type_for_type(record):
     assert _fast(record) == _round_trip(record)
 
 
 def test_as_logged_copies_a_move_directly_and_shares_no_list_with_the_engine(monkeypatch):
     cell = [4, 0]
-    move = {"type": "move", "seq": 3, "t_mono": 1.25, "action": "up", "slipped": False,
-            "u": 0.8897387912781343, "from": cell, "to": (3, 0), "budget": 13}
+    move = {
+        "type": "move",
+        "seq": 3,
+        "t_mono": 1.25,
+        "action": "up",
+        "slipped": False,
+        "u": 0.8897387912781343,
+        "from": cell,
+        "to": (3, 0),
+        "budget": 13,
+    }
     monkeypatch.setattr(log_writer, "encode_line", lambda record: pytest.fail("round trip"))
     logged = log_writer.as_logged(move)
     assert logged == {**move, "to": [3, 0]} and type(logged["to"]) is list

@@ -27,8 +27,13 @@ from lfdtui.study.config import study_from_text
 
 def lfdtui(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     """The CLI as a subprocess; a hang is a TimeoutExpired."""
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=timeout, env={**os.environ, "COLUMNS": "400"})
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "COLUMNS": "400"},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -82,10 +87,12 @@ def test_a_fifo_ledger_hangs_no_command_and_is_named(folder):
     (folder / "assignments.json").unlink()
     os.mkfifo(folder / "assignments.json")
     for command in ("log check", "analyze"):
-        _named_problem(lfdtui(*COMMANDS[command](folder)), "assignments.json",
-                       "is not a regular file")
-    _one_error_line(lfdtui(*COMMANDS["simulate"](folder)), "assignments.json",
-                    "is not a regular file")
+        _named_problem(
+            lfdtui(*COMMANDS[command](folder)), "assignments.json", "is not a regular file"
+        )
+    _one_error_line(
+        lfdtui(*COMMANDS["simulate"](folder)), "assignments.json", "is not a regular file"
+    )
 
 
 @pytest.mark.parametrize("command", ["links list", "links create"])
@@ -105,8 +112,9 @@ def test_a_fifo_log_hangs_no_analysis(folder):
 def test_dev_zero_as_the_ledger_is_refused_at_once(folder):
     (folder / "assignments.json").unlink()
     (folder / "assignments.json").symlink_to("/dev/zero")
-    _named_problem(lfdtui(*COMMANDS["log check"](folder), timeout=60), "assignments.json",
-                   "is a symbolic link")
+    _named_problem(
+        lfdtui(*COMMANDS["log check"](folder), timeout=60), "assignments.json", "is a symbolic link"
+    )
     with pytest.raises(LfdError, match="is a symbolic link"):
         Ledger(folder).records()
 
@@ -115,8 +123,11 @@ def test_a_ledger_over_its_cap_is_refused_naming_the_cap(folder):
     ledger = folder / "assignments.json"
     with open(ledger, "r+b") as handle:  # sparse: nothing of it is read
         handle.truncate(MAX_LEDGER_BYTES + 1)
-    _named_problem(lfdtui(*COMMANDS["log check"](folder), timeout=60), "assignments.json",
-                   f"at most {MAX_LEDGER_BYTES} bytes")
+    _named_problem(
+        lfdtui(*COMMANDS["log check"](folder), timeout=60),
+        "assignments.json",
+        f"at most {MAX_LEDGER_BYTES} bytes",
+    )
 
 
 def test_a_links_file_over_its_cap_is_refused_naming_the_cap(folder):
@@ -148,16 +159,27 @@ def _rewrite_line(path: Path, number: int, edit) -> None:
     path.write_bytes(b"\n".join(lines))
 
 
-@pytest.mark.parametrize("edit, problem", [
-    (lambda line: line.replace('"t_mono":', '"t_mono":NaN,"x":', 1), "NaN is not a JSON number"),
-    (lambda line: line.replace('"t_mono":', '"t_mono":Infinity,"x":', 1),
-     "Infinity is not a JSON number"),
-    (lambda line: line.replace('"t_mono":', '"t_mono":1e400,"x":', 1),
-     "the number 1e400 is out of range"),
-    (lambda line: line.replace('"seq":', '"seq":5,"seq":', 1), "the key 'seq' appears twice"),
-])
+@pytest.mark.parametrize(
+    "edit, problem",
+    [
+        (
+            lambda line: line.replace('"t_mono":', '"t_mono":NaN,"x":', 1),
+            "NaN is not a JSON number",
+        ),
+        (
+            lambda line: line.replace('"t_mono":', '"t_mono":Infinity,"x":', 1),
+            "Infinity is not a JSON number",
+        ),
+        (
+            lambda line: line.replace('"t_mono":', '"t_mono":1e400,"x":', 1),
+            "the number 1e400 is out of range",
+        ),
+        (lambda line: line.replace('"seq":', '"seq":5,"seq":', 1), "the key 'seq' appears twice"),
+    ],
+)
 def test_the_log_reader_refuses_non_numbers_and_repeated_keys_naming_file_and_line(
-        folder, edit, problem):
+    folder, edit, problem
+):
     log = _log(folder)
     _rewrite_line(log, 3, edit)
     with pytest.raises(LogError, match=problem) as raised:

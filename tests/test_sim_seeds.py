@@ -43,15 +43,28 @@ def test_planned_sessions_use_the_spawned_seeds(tmp_path):
     plan = plan_sessions(tmp_path, 4, "auto", 3)
     assert [s.participant for s in plan] == [f"sim-3-{i:03d}" for i in range(4)]
     assert [s.seed for s in plan] == session_seeds(3, 4)
-    assert 3 + 1 not in [s.seed for s in plan]          # no longer seed + i
+    assert 3 + 1 not in [s.seed for s in plan]  # no longer seed + i
 
 
 def test_simulate_logs_the_explainer_and_a_rerun_with_another_seed_adds_new_people(tmp_path):
     study = tmp_path / "small.toml"
     study.write_text(SMALL_STUDY, encoding="utf-8")
     out = tmp_path / "pilot"
-    first = invoke("simulate", "-n", 2, "--seed", 1, "--teacher", "adaptive", "--explainer",
-                   "sham", "--study", study, "--out", out)
+    first = invoke(
+        "simulate",
+        "-n",
+        2,
+        "--seed",
+        1,
+        "--teacher",
+        "adaptive",
+        "--explainer",
+        "sham",
+        "--study",
+        study,
+        "--out",
+        out,
+    )
     assert first.exit_code == 0, first.output
     assert "(adaptive, sham explainer)" in first.stdout.strip().splitlines()[-1]
     again = invoke("simulate", "-n", 2, "--seed", 1, "--study", study, "--out", out)
@@ -63,7 +76,7 @@ def test_simulate_logs_the_explainer_and_a_rerun_with_another_seed_adds_new_peop
     assert [h["explainer"] for h in headers] == ["sham", "sham", "adaptive", "adaptive"]
     assert len({h["seed"] for h in headers}) == 4
     assert [h["seed"] for h in headers] == session_seeds(1, 2) + session_seeds(2, 2)
-    assert all(replay(p).differences == [] for p in logs)    # the sham replays as logged
+    assert all(replay(p).differences == [] for p in logs)  # the sham replays as logged
 
 
 def test_an_unknown_explainer_is_a_one_line_error(tmp_path):

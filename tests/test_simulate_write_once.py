@@ -38,41 +38,46 @@ def test_a_write_once_session_has_no_file_until_it_is_closed(small_config, tmp_p
     assert replay(session.path).differences == []
     record = [r for r in Ledger(tmp_path).records() if r["participant"] == "W1"][-1]
     assert record["completed_utc"] is not None
-    assert record["lines"] == len(checked.log.raw_lines)      # the chain head, kept once
+    assert record["lines"] == len(checked.log.raw_lines)  # the chain head, kept once
 
 
 def test_it_matches_the_same_session_written_line_by_line(small_config, tmp_path):
     paths = []
     for folder, once in (("once", True), ("lines", False)):
-        session = Session.start(small_config, tmp_path / folder, "W2", "nf", seed=4,
-                                write_once=once)
+        session = Session.start(
+            small_config, tmp_path / folder, "W2", "nf", seed=4, write_once=once
+        )
         try:
             drive_session(session, BasicTeacher(np.random.default_rng(2)))
         finally:
             session.close()
         paths.append(session.path)
     events = [verify_log(p).log.events for p in paths]
-    strip = lambda e: {k: v for k, v in e.items() if k not in ("t_utc", "t_mono", "prev", "fit_seconds")}  # noqa: E731
+
+    def strip(e):
+        return {k: v for k, v in e.items() if k not in ("t_utc", "t_mono", "prev", "fit_seconds")}
+
     assert [strip(e) for e in events[0]] == [strip(e) for e in events[1]]
 
 
 def test_a_killed_simulate_run_is_finished_by_the_same_command(tmp_path):
     out = tmp_path / "sim"
-    argv = [sys.executable, "-m", "lfdtui", "simulate", "-n", "4", "--seed", "5", "--out",
-            str(out)]
-    process = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               start_new_session=True)
+    argv = [sys.executable, "-m", "lfdtui", "simulate", "-n", "4", "--seed", "5", "--out", str(out)]
+    process = subprocess.Popen(
+        argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
     try:
         deadline = time.monotonic() + 240
-        while not list(out.glob("*.jsonl")) and process.poll() is None \
-                and time.monotonic() < deadline:
+        while (
+            not list(out.glob("*.jsonl")) and process.poll() is None and time.monotonic() < deadline
+        ):
             time.sleep(0.05)
     finally:
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
     written = list(out.glob("*.jsonl"))
     assert written, "no session was written before the kill"
-    for path in written:                       # whole logs only: nothing half-written
+    for path in written:  # whole logs only: nothing half-written
         checked = verify_log(path)
         assert checked.problems == [] and checked.log.complete
     reserved = {r["participant"]: r["condition"] for r in Ledger(out).records()}
@@ -88,7 +93,7 @@ def test_a_killed_simulate_run_is_finished_by_the_same_command(tmp_path):
         assert checked.problems == [] and checked.log.complete
         assert checked.log.header["condition"] == reserved[checked.log.header["participant"]]
     # the same conditions as a run that was never killed
-    (tmp_path / "clean").mkdir(mode=0o700)    # with the same study secret (the block order)
+    (tmp_path / "clean").mkdir(mode=0o700)  # with the same study secret (the block order)
     shutil.copy2(out / SECRET_NAME, tmp_path / "clean" / SECRET_NAME)
     clean = plan_sessions(tmp_path / "clean", 4, "auto", 5)
     assert [s.condition for s in clean] == [reserved[f"sim-5-{i:03d}"] for i in range(4)]
@@ -98,20 +103,26 @@ def test_simulate_refuses_a_folder_with_another_teachers_sessions(tmp_path):
     out = tmp_path / "sim"
     first = runner.invoke(app, ["simulate", "-n", "1", "--seed", "2", "--out", str(out)])
     assert first.exit_code == 0, first.output
-    other = runner.invoke(app, ["simulate", "-n", "1", "--seed", "2", "--teacher", "null",
-                                "--out", str(out)])
+    other = runner.invoke(
+        app, ["simulate", "-n", "1", "--seed", "2", "--teacher", "null", "--out", str(out)]
+    )
     assert other.exit_code == 2
-    assert "participant sim-2-000 already has a session here from another run (teacher basic, " \
+    assert (
+        "participant sim-2-000 already has a session here from another run (teacher basic, "
         in other.stderr
+    )
 
 
 def test_the_progress_bar_is_off_when_stderr_is_not_a_terminal(tmp_path):
-    result = runner.invoke(app, ["simulate", "-n", "1", "--seed", "3", "--out",
-                                 str(tmp_path / "s")])
+    result = runner.invoke(
+        app, ["simulate", "-n", "1", "--seed", "3", "--out", str(tmp_path / "s")]
+    )
     assert result.exit_code == 0 and "simulate" not in result.stderr and "ETA" not in result.stderr
     assert result.stdout.count("wrote ") == 1
-    assert "(with " in result.stdout and "valid demonstrations given by then, on average)" \
-        in result.stdout
+    assert (
+        "(with " in result.stdout
+        and "valid demonstrations given by then, on average)" in result.stdout
+    )
 
 
 def test_the_bench_row_compares_written_logs_with_the_power_path():

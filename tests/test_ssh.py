@@ -1,5 +1,6 @@
-"""A study over real SSH: the deployment guide's recipe (docs/guide/deployment.md) (its `Match User` block and its
-ForceCommand wrapper) in a real sshd on 127.0.0.1, driven through a real terminal (tmux).
+"""A study over real SSH: the deployment guide's recipe (docs/guide/deployment.md) (its `Match User`
+block and its ForceCommand wrapper) in a real sshd on 127.0.0.1, driven through a real terminal
+(tmux).
 
 The test makes a host key and a client key, starts `sshd -D` as its own child process on a
 free high port, checks what the study account can and cannot do (no shell command, no
@@ -33,13 +34,13 @@ import pytest
 from helpers import Tmux
 from lfdtui.store.log_reader import find_sessions, read_log
 
-pytestmark = pytest.mark.slow   # among the suite's longest modules: it starts first
+pytestmark = pytest.mark.slow  # among the suite's longest modules: it starts first
 
 IN_CI = bool(os.environ.get("LFDTUI_CI"))
 SSHD = "/usr/sbin/sshd"
 REPO = Path(__file__).resolve().parents[1]
 PID = "SSH1"
-LIFETIME = 120          # seconds: sshd and each ssh client stop by themselves after this
+LIFETIME = 120  # seconds: sshd and each ssh client stop by themselves after this
 TIMEOUT = shutil.which("timeout")
 
 
@@ -78,9 +79,12 @@ esac
 def wrapper_for(lfdtui: Path, sessions: Path, study: Path, condition: str) -> str:
     """The guide's wrapper with this test's paths and condition."""
     text = WRAPPER
-    for old, new in (("/opt/lfdtui/venv/bin/lfdtui", lfdtui),
-                     ("/srv/lfdtui/sessions", sessions), ("/srv/lfdtui/study.toml", study),
-                     ("--condition auto", f"--condition {condition}")):
+    for old, new in (
+        ("/opt/lfdtui/venv/bin/lfdtui", lfdtui),
+        ("/srv/lfdtui/sessions", sessions),
+        ("/srv/lfdtui/study.toml", study),
+        ("--condition auto", f"--condition {condition}"),
+    ):
         assert text.count(old) == 1, old
         text = text.replace(old, str(new))
     return text
@@ -164,10 +168,29 @@ class Rig:
         self.key = tmp / "client_key"
 
     def ssh(self, *extra: str) -> list[str]:
-        return [shutil.which("ssh"), "-F", "/dev/null", "-p", str(self.port), "-i", str(self.key),
-                "-o", "IdentitiesOnly=yes", "-o", "BatchMode=yes", "-o", "ConnectTimeout=10",
-                "-o", "StrictHostKeyChecking=no", "-o", "UserKnownHostsFile=/dev/null",
-                "-o", "LogLevel=ERROR", *extra, f"{self.user}@127.0.0.1"]
+        return [
+            shutil.which("ssh"),
+            "-F",
+            "/dev/null",
+            "-p",
+            str(self.port),
+            "-i",
+            str(self.key),
+            "-o",
+            "IdentitiesOnly=yes",
+            "-o",
+            "BatchMode=yes",
+            "-o",
+            "ConnectTimeout=10",
+            "-o",
+            "StrictHostKeyChecking=no",
+            "-o",
+            "UserKnownHostsFile=/dev/null",
+            "-o",
+            "LogLevel=ERROR",
+            *extra,
+            f"{self.user}@127.0.0.1",
+        ]
 
 
 @pytest.fixture
@@ -179,11 +202,25 @@ def rig(tmp_path):
         if IN_CI:
             pytest.fail("the SSH test runs sshd, which needs root; CI runs as root")
         pytest.skip("sshd needs root")
-    Path("/run/sshd").mkdir(parents=True, exist_ok=True)     # sshd's privilege separation dir
+    Path("/run/sshd").mkdir(parents=True, exist_ok=True)  # sshd's privilege separation dir
     user = pwd.getpwuid(os.geteuid()).pw_name
     for name in ("host_key", "client_key"):
-        subprocess.run([keygen, "-q", "-t", "ed25519", "-N", "", "-C", "lfdtui-test",
-                        "-f", str(tmp_path / name)], check=True, timeout=30)
+        subprocess.run(
+            [
+                keygen,
+                "-q",
+                "-t",
+                "ed25519",
+                "-N",
+                "",
+                "-C",
+                "lfdtui-test",
+                "-f",
+                str(tmp_path / name),
+            ],
+            check=True,
+            timeout=30,
+        )
     authorized = tmp_path / "authorized_keys"
     authorized.write_text((tmp_path / "client_key.pub").read_text())
     (tmp_path / "world.txt").write_text("P.N\n")
@@ -193,17 +230,21 @@ def rig(tmp_path):
     launcher = tmp_path / "lfdtui"
     launcher.write_text(LAUNCHER.format(repo=REPO, python=sys.executable))
     wrapper = tmp_path / "lfdtui-study"
-    wrapper.write_text(wrapper_for(lfdtui=launcher, sessions=sessions,
-                                   study=tmp_path / "study.toml", condition="ef"))
+    wrapper.write_text(
+        wrapper_for(
+            lfdtui=launcher, sessions=sessions, study=tmp_path / "study.toml", condition="ef"
+        )
+    )
     for script in (launcher, wrapper):
         script.chmod(0o755)
     port = free_port()
     config = tmp_path / "sshd_config"
-    config.write_text(f"""\
+    config.write_text(
+        f"""\
 Port {port}
 ListenAddress 127.0.0.1
-HostKey {tmp_path / 'host_key'}
-PidFile {tmp_path / 'sshd.pid'}
+HostKey {tmp_path / "host_key"}
+PidFile {tmp_path / "sshd.pid"}
 AuthorizedKeysFile {authorized}
 UsePAM no
 StrictModes no
@@ -211,22 +252,40 @@ PermitRootLogin prohibit-password
 KbdInteractiveAuthentication no
 Subsystem sftp /usr/lib/openssh/sftp-server
 LogLevel VERBOSE
-""" + MATCH_BLOCK.format(user=user, wrapper=wrapper))
-    check = subprocess.run([SSHD, "-t", "-f", str(config)], capture_output=True, text=True,
-                           timeout=30)
+"""
+        + MATCH_BLOCK.format(user=user, wrapper=wrapper)
+    )
+    check = subprocess.run(
+        [SSHD, "-t", "-f", str(config)], capture_output=True, text=True, timeout=30
+    )
     assert check.returncode == 0, check.stderr
-    effective = subprocess.run([SSHD, "-T", "-f", str(config), "-C",
-                                f"user={user},host=localhost,addr=127.0.0.1"],
-                               capture_output=True, text=True, timeout=30).stdout.splitlines()
-    for line in (f"forcecommand {wrapper}", "permittty yes", "disableforwarding yes",
-                 "allowtcpforwarding no", "x11forwarding no", "permittunnel no",
-                 "allowagentforwarding no", "permituserrc no", "passwordauthentication no"):
+    effective = subprocess.run(
+        [SSHD, "-T", "-f", str(config), "-C", f"user={user},host=localhost,addr=127.0.0.1"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    ).stdout.splitlines()
+    for line in (
+        f"forcecommand {wrapper}",
+        "permittty yes",
+        "disableforwarding yes",
+        "allowtcpforwarding no",
+        "x11forwarding no",
+        "permittunnel no",
+        "allowagentforwarding no",
+        "permituserrc no",
+        "passwordauthentication no",
+    ):
         assert line in effective, line
     log = tmp_path / "sshd.log"
     with open(log, "wb") as out:
-        sshd = subprocess.Popen(bounded([SSHD, "-D", "-e", "-f", str(config)]), stdout=out,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                start_new_session=True)
+        sshd = subprocess.Popen(
+            bounded([SSHD, "-D", "-e", "-f", str(config)]),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
+        )
     try:
         deadline = time.monotonic() + 20
         while True:
@@ -240,7 +299,7 @@ LogLevel VERBOSE
         yield Rig(tmp_path, port, user, sessions)
     finally:
         try:
-            os.killpg(sshd.pid, signal.SIGTERM)      # the listener (its group: timeout, sshd)
+            os.killpg(sshd.pid, signal.SIGTERM)  # the listener (its group: timeout, sshd)
         except ProcessLookupError:
             pass
         try:
@@ -248,7 +307,7 @@ LogLevel VERBOSE
         except subprocess.TimeoutExpired:
             os.killpg(sshd.pid, signal.SIGKILL)
             sshd.wait(5)
-        for pid in app_pids(sessions):             # an app left behind by a failed test
+        for pid in app_pids(sessions):  # an app left behind by a failed test
             try:
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
@@ -262,28 +321,36 @@ def test_the_documented_recipe_is_the_tested_one():
 
     def indented(text: str) -> str:
         return "".join(f"    {line}\n" if line else "\n" for line in text.splitlines())
+
     assert indented(WRAPPER) in readme
-    assert indented(MATCH_BLOCK.format(user="lfdstudy",
-                                       wrapper="/usr/local/bin/lfdtui-study")) in readme
+    assert (
+        indented(MATCH_BLOCK.format(user="lfdstudy", wrapper="/usr/local/bin/lfdtui-study"))
+        in readme
+    )
 
 
 def test_the_study_account_gets_the_study_and_nothing_else(rig):
     def ssh(*args: str) -> tuple[int, str]:
-        out = subprocess.run(rig.ssh(*args[:-1]) + list(args[-1:]), capture_output=True,
-                             text=True, timeout=30, stdin=subprocess.DEVNULL)
+        out = subprocess.run(
+            rig.ssh(*args[:-1]) + list(args[-1:]),
+            capture_output=True,
+            text=True,
+            timeout=30,
+            stdin=subprocess.DEVNULL,
+        )
         return out.returncode, out.stdout + out.stderr
 
-    code, output = ssh("-tt", "cat /etc/passwd")          # any other command: refused
+    code, output = ssh("-tt", "cat /etc/passwd")  # any other command: refused
     assert code == 1 and "This account only runs the study." in output
     assert "root:" not in output
-    code, output = ssh("-T", "")                          # no terminal: told to use ssh -t
+    code, output = ssh("-T", "")  # no terminal: told to use ssh -t
     assert code == 1 and "connect with ssh -t" in output
-    code, output = ssh("-T", "-s", "sftp")                # no file transfer
+    code, output = ssh("-T", "-s", "sftp")  # no file transfer
     assert code == 1 and "root:" not in output
     code, output = ssh("-W", f"127.0.0.1:{rig.port}", "")  # no forwarding (here: to sshd)
     assert code == 255 and "stdio forwarding failed" in output and "SSH-2.0" not in output
     for bad in ("resume P01", "join --participant P01", "run --participant P01"):
-        code, output = ssh("-tt", bad)                    # only the code prompt, no command
+        code, output = ssh("-tt", bad)  # only the code prompt, no command
         assert code == 1 and "This account only runs the study." in output, output
     assert not rig.sessions.exists() or not any(rig.sessions.iterdir())
 
@@ -298,18 +365,26 @@ def test_a_code_opens_only_its_own_session(rig):
     store.revoke("S03")
     config = load_study(rig.tmp / "study.toml")
     Session.start(config, rig.sessions, "S01", "ef", header_extra={"entry": "link"}).close()
-    Session.start(config, rig.sessions, "LAB1", "ef").close()    # a lab session, no link
+    Session.start(config, rig.sessions, "LAB1", "ef").close()  # a lab session, no link
 
     def typed(text: str) -> tuple[int, str]:
-        out = subprocess.run(rig.ssh("-tt"), input=(text + "\n") * 3, capture_output=True,
-                             text=True, timeout=60)                  # three tries, then out
+        out = subprocess.run(
+            rig.ssh("-tt"), input=(text + "\n") * 3, capture_output=True, text=True, timeout=60
+        )  # three tries, then out
         return out.returncode, (out.stdout + out.stderr).replace(text, "<typed>")
 
-    answers = {what: typed(text) for what, text in {
-        "an id with a session": "S01", "an id without one": "S02", "a lab id": "LAB1",
-        "a made-up code": "abcd-efgh-jkmn-pqrs-tvwx-yz01-23", "a revoked code": codes["S03"],
-        "a path": "../../etc/passwd"}.items()}
-    assert len(set(answers.values())) == 1, answers       # one answer, whatever was typed
+    answers = {
+        what: typed(text)
+        for what, text in {
+            "an id with a session": "S01",
+            "an id without one": "S02",
+            "a lab id": "LAB1",
+            "a made-up code": "abcd-efgh-jkmn-pqrs-tvwx-yz01-23",
+            "a revoked code": codes["S03"],
+            "a path": "../../etc/passwd",
+        }.items()
+    }
+    assert len(set(answers.values())) == 1, answers  # one answer, whatever was typed
     code, output = answers["an id with a session"]
     assert code == 1 and "That code or link does not open a study session" in output
     for secret in (str(rig.sessions), str(rig.tmp), "S01", "S02", "LAB1", "Traceback", "error"):
@@ -320,28 +395,40 @@ def test_a_code_opens_only_its_own_session(rig):
     try:
         for pid, expect in (("S02", "Explanatory statement"), ("S01", "Explanatory statement")):
             tmux("kill-server")
-            tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", "-e",
-                 "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
-                 "exec " + shlex.join(bounded(rig.ssh("-tt"), "--foreground")))
+            tmux(
+                "new-session",
+                "-d",
+                "-s",
+                "study",
+                "-x",
+                "80",
+                "-y",
+                "24",
+                "-e",
+                "TERM=xterm-256color",
+                "-e",
+                "LANG=C.UTF-8",
+                "exec " + shlex.join(bounded(rig.ssh("-tt"), "--foreground")),
+            )
             tmux.wait_for("participant code")
             tmux("send-keys", "-t", "study", "-l", codes[pid].upper())
             tmux.keys("Enter")
             screen = tmux.wait_for(expect)
             assert f"participant {pid}" in screen
-            tmux.keys("C-e", "C-q")                        # no experimenter secret: no menu;
-            screen = tmux.wait_for("Quit?")                # the keys are taken in order, so
-            assert "pause" not in screen.lower()           # ctrl+e had its effect by now
-            assert "lfdtui resume" not in screen           # no command for a participant
+            tmux.keys("C-e", "C-q")  # no experimenter secret: no menu;
+            screen = tmux.wait_for("Quit?")  # the keys are taken in order, so
+            assert "pause" not in screen.lower()  # ctrl+e had its effect by now
+            assert "lfdtui resume" not in screen  # no command for a participant
             tmux.keys("y")
             wait_until(lambda: not app_pids(rig.sessions), 20, "the app to exit")
     finally:
         tmux("kill-server")
     s01 = read_log(find_sessions(rig.sessions, "S01")[0])
-    assert [e["type"] for e in s01.events].count("resumed") == 1     # its own session, resumed
+    assert [e["type"] for e in s01.events].count("resumed") == 1  # its own session, resumed
     [s02] = find_sessions(rig.sessions, "S02")
     assert read_log(s02).header["entry"] == "link"
     lab = find_sessions(rig.sessions, "LAB1")[0]
-    assert lab.read_bytes() == before[lab.name]                       # nobody else's touched
+    assert lab.read_bytes() == before[lab.name]  # nobody else's touched
 
 
 def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
@@ -350,8 +437,21 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
     def connect(*command: str) -> None:
         client = shlex.join(bounded(rig.ssh("-tt") + list(command), "--foreground"))
         tmux("kill-server")
-        tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24",
-             "-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8", "exec " + client)
+        tmux(
+            "new-session",
+            "-d",
+            "-s",
+            "study",
+            "-x",
+            "80",
+            "-y",
+            "24",
+            "-e",
+            "TERM=xterm-256color",
+            "-e",
+            "LANG=C.UTF-8",
+            "exec " + client,
+        )
 
     from lfdtui.store.links import LinkStore, display_code
 
@@ -363,7 +463,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux.keys("Enter")
 
     try:
-        connect()                                   # a new session: the code is asked first
+        connect()  # a new session: the code is asked first
         enter_code()
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter")
@@ -371,26 +471,31 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
         tmux.wait_for("Moves used: 0 /")
-        tmux.keys("Right")                          # the practice goal: a valid demonstration
+        tmux.keys("Right")  # the practice goal: a valid demonstration
         tmux.wait_for("PRACTICE FEEDBACK")
         tmux.keys("Enter")
         tmux.wait_for("Demonstration 1 of 1")
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
-        tmux.wait_for("Moves used: 0 /")            # a study demonstration under way
+        tmux.wait_for("Moves used: 0 /")  # a study demonstration under way
 
         apps = app_pids(rig.sessions)
         assert len(apps) == 1, apps
         client = tmux.pane_pid()
-        if TIMEOUT:                                 # the pane runs timeout, which runs ssh
+        if TIMEOUT:  # the pane runs timeout, which runs ssh
             children = Path(f"/proc/{client}/task/{client}/children").read_text().split()
             assert len(children) == 1, children
             client = int(children[0])
         assert Path(f"/proc/{client}/comm").read_text().strip() == "ssh"
-        os.kill(client, signal.SIGKILL)             # the link is cut
-        wait_until(lambda: not Path(f"/proc/{apps[0]}").exists()
-                   or Path(f"/proc/{apps[0]}/stat").read_text().split()[2] == "Z",
-                   15, "the server-side app to die of the hangup")
+        os.kill(client, signal.SIGKILL)  # the link is cut
+        wait_until(
+            lambda: (
+                not Path(f"/proc/{apps[0]}").exists()
+                or Path(f"/proc/{apps[0]}/stat").read_text().split()[2] == "Z"
+            ),
+            15,
+            "the server-side app to die of the hangup",
+        )
 
         [path] = find_sessions(rig.sessions, pid)
         assert (path.stat().st_mode & 0o777) == 0o600
@@ -400,18 +505,22 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         assert "end" not in kinds and kinds[-1] == "choose_start"
         assert [e for e in cut.events if e["type"] == "consent"][0]["agree"] is True
         assert [e["valid"] for e in cut.events if e["type"] == "demo_end"] == [True]
-        check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
-                               capture_output=True, text=True, timeout=60)
+        check = subprocess.run(
+            [sys.executable, "-m", "lfdtui", "log", "check", str(path)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert check.returncode == 0, check.stdout + check.stderr
         assert "ended: no (resumable)" in check.stdout
 
-        connect()                                   # a new connection: the same code resumes
+        connect()  # a new connection: the same code resumes
         enter_code()
         tmux.wait_for("Demonstration 1 of 1")
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
         tmux.wait_for("Moves used: 0 /")
-        tmux.keys("Left")                           # the preferred goal: the set is complete
+        tmux.keys("Left")  # the preferred goal: the set is complete
         tmux.wait_for("Robot performance")
         tmux.keys("Enter")
         tmux.wait_for("What the robot learnt")
@@ -420,7 +529,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux.keys("Left", "2")
         tmux.wait_for("Goal prediction")
         tmux.keys("p", "1")
-        tmux.wait_for("Choose a start cell")         # set 2 of min_sets = 2
+        tmux.wait_for("Choose a start cell")  # set 2 of min_sets = 2
         tmux.keys("Enter")
         tmux.wait_for("Moves used: 0 /")
         tmux.keys("Left")
@@ -428,7 +537,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
         tmux.keys("Enter")
         tmux.wait_for("What the robot learnt")
         tmux.keys("Enter")
-        tmux.wait_for("Action prediction")           # the final predictions
+        tmux.wait_for("Action prediction")  # the final predictions
         tmux.keys("Up", "1")
         tmux.wait_for("Goal prediction")
         tmux.keys("p", "6")
@@ -448,9 +557,17 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
     assert log.events[-1]["type"] == "end" and log.events[-1]["how"] == "completed"
     study = [e for e in log.events if e["type"] == "demo_end" and not e.get("practice")]
     assert [e["valid"] for e in study if e["valid"]] == [True, True]  # one per set
-    check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
-                           capture_output=True, text=True, timeout=60)
+    check = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "log", "check", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert check.returncode == 0 and "ended: completed" in check.stdout, check.stdout
-    replay = subprocess.run([sys.executable, "-m", "lfdtui", "replay", str(path), "--headless",
-                             "--verify"], capture_output=True, text=True, timeout=120)
+    replay = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "replay", str(path), "--headless", "--verify"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert replay.returncode == 0, replay.stdout + replay.stderr

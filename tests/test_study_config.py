@@ -46,14 +46,23 @@ def test_default_reproduces_the_paper_protocol():
     assert c.map == "default"
     assert c.slip == 0.2 and c.discount == 0.9
     assert c.learner == "maxent" and c.learner_settings == {}
-    assert (c.demos_per_set, c.explanations_shown, c.action_predictions,
-            c.goal_predictions) == (5, 5, 5, 5)
+    assert (c.demos_per_set, c.explanations_shown, c.action_predictions, c.goal_predictions) == (
+        5,
+        5,
+        5,
+        5,
+    )
     assert c.performance_threshold == 0.95 and c.max_sets == 10
     assert c.condition == "auto" and c.animation == "full"
-    assert c.budget == BudgetRule(preferred_reach=23, slack=1.5, extra=2,
-                                  rule="preferred_distance", min_chance=0.5)
+    assert c.budget == BudgetRule(
+        preferred_reach=23, slack=1.5, extra=2, rule="preferred_distance", min_chance=0.5
+    )
     assert (c.min_sets, c.allow_continue_after_max, c.performance, c.prediction_cells) == (
-        4, True, "t_u", "independent")
+        4,
+        True,
+        "t_u",
+        "independent",
+    )
     assert (c.show_target_hint, c.show_chance) == (False, False)
     assert c.practice == PracticeConfig(map="open", policy="shortest_path")
     assert c.source == "<default>"
@@ -68,9 +77,17 @@ def test_default_texts():
     assert t.consent.strip().endswith("?")
     assert 4 <= len(t.instructions) <= 6
     everything = "\n".join(t.instructions)
-    for phrase in ("{preferred_look}", "{non_preferred_look}", "80%", "10%", "budget",
-                   "5 valid", "95%", "1 (not at all certain) to 7",
-                   "PREFERRED goal if it can be reached"):
+    for phrase in (
+        "{preferred_look}",
+        "{non_preferred_look}",
+        "80%",
+        "10%",
+        "budget",
+        "5 valid",
+        "95%",
+        "1 (not at all certain) to 7",
+        "PREFERRED goal if it can be reached",
+    ):
         assert phrase in everything, phrase
     # every placeholder filled but the goals' looks, which the app fills from how it draws
     left = everything.replace("{preferred_look}", "").replace("{non_preferred_look}", "")
@@ -82,8 +99,12 @@ def test_default_texts():
         ("q3", "How would you rate your teaching?", False),
         ("q4", "How mentally demanding was the task?", True),
     ]
-    assert [i.label for i in t.survey] == ["Robot Satisfaction", "Understanding Perception",
-                                           "Teaching Perception", "Mental Demand"]
+    assert [i.label for i in t.survey] == [
+        "Robot Satisfaction",
+        "Understanding Perception",
+        "Teaching Perception",
+        "Mental Demand",
+    ]
     q4 = t.survey[3]
     assert "low" in q4.low.lower() and "high" in q4.high.lower()
     assert t.debrief and t.feedback and t.practice_notice
@@ -105,12 +126,17 @@ def test_default_toml_documents_every_key():
 def test_sha256_and_to_dict_roundtrip():
     c = default_study()
     import hashlib
+
     assert c.sha256 == hashlib.sha256(c.text.encode("utf-8")).hexdigest()
     d = c.to_dict()
     json.dumps(d)  # JSON-able
-    assert d["sha256"] == c.sha256 and d["budget"] == {"preferred_reach": 23, "slack": 1.5,
-                                                        "extra": 2, "rule": "preferred_distance",
-                                                        "min_chance": 0.5}
+    assert d["sha256"] == c.sha256 and d["budget"] == {
+        "preferred_reach": 23,
+        "slack": 1.5,
+        "extra": 2,
+        "rule": "preferred_distance",
+        "min_chance": 0.5,
+    }
     assert d["texts"]["survey"][3]["reverse"] is True
     assert StudyConfig.from_dict(json.loads(json.dumps(d))) == c
     assert "text" not in c.to_dict(include_text=False)
@@ -120,10 +146,13 @@ def test_sha256_and_to_dict_roundtrip():
 
 
 def test_override_one_key_keeps_the_rest(tmp_path):
-    path = write(tmp_path, """
+    path = write(
+        tmp_path,
+        """
         [demonstrations]
         per_set = 3
-    """)
+    """,
+    )
     c = load_study(path)
     assert c.demos_per_set == 3
     assert c.max_sets == 10 and c.budget.slack == 1.5 and c.map == "default"
@@ -135,11 +164,16 @@ def test_override_one_key_keeps_the_rest(tmp_path):
 
 
 def test_learner_settings_and_bc(tmp_path):
-    c = load_study(write(tmp_path, """
+    c = load_study(
+        write(
+            tmp_path,
+            """
         [learner.settings]
         l2 = 0.5
         max_iterations = 50
-    """))
+    """,
+        )
+    )
     assert c.learner_settings == {"l2": 0.5, "max_iterations": 50}
     c = load_study(write(tmp_path, '[learner]\nname = "bc"\n'))
     assert c.learner == "bc" and c.learner_settings == {}
@@ -157,13 +191,18 @@ def test_relative_map_path_resolves_against_the_study_folder(tmp_path, monkeypat
 
 
 def test_survey_arrays_replace_the_default(tmp_path):
-    c = load_study(write(tmp_path, """
+    c = load_study(
+        write(
+            tmp_path,
+            """
         [[texts.survey]]
         id = "only"
         text = "Was it fun?"
         low = "No"
         high = "Yes"
-    """))
+    """,
+        )
+    )
     assert [i.id for i in c.texts.survey] == ["only"]
     assert c.texts.survey[0].reverse is False
     assert len(c.texts.demographics) == 2
@@ -192,14 +231,17 @@ def test_unknown_table_is_named(tmp_path):
 
 
 def test_unknown_survey_item_key(tmp_path):
-    path = write(tmp_path, """
+    path = write(
+        tmp_path,
+        """
         [[texts.survey]]
         id = "q1"
         text = "t"
         low = "l"
         high = "h"
         revers = true
-    """)
+    """,
+    )
     err = error_of(path)
     assert err.where == f"{path}: texts.survey[0].revers"
 
@@ -248,7 +290,7 @@ def test_bad_choice_lists_allowed_values(tmp_path):
 
 
 def test_toml_syntax_error_names_line_and_column(tmp_path):
-    path = write(tmp_path, "[study]\nname = \"x\"\nslip = \n")
+    path = write(tmp_path, '[study]\nname = "x"\nslip = \n')
     err = error_of(path)
     assert err.where == f"{path}:3:8"
     assert "TOML syntax error" in err.message
@@ -291,7 +333,7 @@ def test_study_name_must_suit_file_names(tmp_path):
 
 
 def test_section_must_be_a_table(tmp_path):
-    err = error_of(write(tmp_path, 'budget = 3\n'))
+    err = error_of(write(tmp_path, "budget = 3\n"))
     assert err.where.endswith(": budget") and "table" in err.message
 
 
@@ -310,12 +352,17 @@ def test_study_from_text_can_skip_map_checks(tmp_path):
     assert c.map == str((tmp_path / "gone.txt").resolve())
 
 
-@pytest.mark.parametrize("key, toml", [
-    ("texts.debrief", 'debrief = "Thanks\\u001bc"'),
-    ("texts.instructions[1]", 'instructions = ["one", "two\\u0007"]'),
-    ("texts.survey[0].label", '[[texts.survey]]\nid = "q1"\ntext = "t"\nlow = "l"\n'
-                              'high = "h"\nlabel = "L\\u009b31m"'),
-])
+@pytest.mark.parametrize(
+    "key, toml",
+    [
+        ("texts.debrief", 'debrief = "Thanks\\u001bc"'),
+        ("texts.instructions[1]", 'instructions = ["one", "two\\u0007"]'),
+        (
+            "texts.survey[0].label",
+            '[[texts.survey]]\nid = "q1"\ntext = "t"\nlow = "l"\nhigh = "h"\nlabel = "L\\u009b31m"',
+        ),
+    ],
+)
 def test_a_participant_text_with_a_terminal_control_character_is_refused(tmp_path, key, toml):
     """A text shown to participants must not hold a character their terminal acts on (ESC c
     resets it); tab, newline and the direction marks of right-to-left scripts stay allowed."""
@@ -327,12 +374,15 @@ def test_a_participant_text_with_a_terminal_control_character_is_refused(tmp_pat
     assert "\\x" in info.value.message and "\x1b" not in info.value.message
 
 
-@pytest.mark.parametrize("key, toml, char", [
-    ("texts.debrief", 'debrief = "pay \\u202e0001$"', "\u202e"),   # shown as "pay $1000"
-    ("texts.instructions[0]", 'instructions = ["a\\u2067b"]', "\u2067"),
-    ("texts.consent", 'consent = "x\\u202ay"', "\u202a"),
-    ("texts.consent", 'consent = "x\\u2069y"', "\u2069"),
-])
+@pytest.mark.parametrize(
+    "key, toml, char",
+    [
+        ("texts.debrief", 'debrief = "pay \\u202e0001$"', "\u202e"),  # shown as "pay $1000"
+        ("texts.instructions[0]", 'instructions = ["a\\u2067b"]', "\u2067"),
+        ("texts.consent", 'consent = "x\\u202ay"', "\u202a"),
+        ("texts.consent", 'consent = "x\\u2069y"', "\u2069"),
+    ],
+)
 def test_a_participant_text_with_a_bidirectional_override_is_refused(tmp_path, key, toml, char):
     """An override, embedding or isolate reorders what the participant reads after it."""
     study = tmp_path / "s.toml"
@@ -345,6 +395,8 @@ def test_a_participant_text_with_a_bidirectional_override_is_refused(tmp_path, k
 
 def test_tabs_and_right_to_left_marks_in_texts_are_kept(tmp_path):
     study = tmp_path / "s.toml"
-    study.write_text('[texts]\ndebrief = "\\u05ea\\u05d5\\u05d3\\u05d4\\u200f\\u200e\\u061c'
-                     '\\tthanks"\n', encoding="utf-8")
+    study.write_text(
+        '[texts]\ndebrief = "\\u05ea\\u05d5\\u05d3\\u05d4\\u200f\\u200e\\u061c\\tthanks"\n',
+        encoding="utf-8",
+    )
     assert "\u200f\u200e\u061c" in load_study(study).texts.debrief

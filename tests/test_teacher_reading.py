@@ -25,14 +25,23 @@ def taught(engine, teacher, cells, goal="preferred"):
     distance = teacher._distance(world, goal)
     for cell in cells:
         state = world.map.state(cell)
-        teacher.demonstrated[state] = int(np.argmin(np.where(
-            distance[world.next_state[state]] < 0, 99, distance[world.next_state[state]])))
+        teacher.demonstrated[state] = int(
+            np.argmin(
+                np.where(
+                    distance[world.next_state[state]] < 0, 99, distance[world.next_state[state]]
+                )
+            )
+        )
         teacher.demo_goal[state] = goal
 
 
 def shown(cells, successful, end_reason="goal"):
-    return {"start": list(cells[0]), "states": [list(c) for c in cells],
-            "successful": successful, "end_reason": end_reason}
+    return {
+        "start": list(cells[0]),
+        "states": [list(c) for c in cells],
+        "successful": successful,
+        "end_reason": end_reason,
+    }
 
 
 def make_teacher():
@@ -42,7 +51,7 @@ def make_teacher():
 def test_a_failure_far_from_its_demonstrations_is_explored(engine):
     teacher = make_teacher()
     taught(engine, teacher, [(4, 10), (3, 10)])
-    far = [(8, 2), (8, 3), (8, 4)]           # near the non-preferred goal, nothing taught there
+    far = [(8, 2), (8, 3), (8, 4)]  # near the non-preferred goal, nothing taught there
     teacher._see_trajectories(engine, [shown(far, False, "loop")])
     assert teacher.lessons == [engine.world.map.state((8, 2))]
     assert teacher.strikes == 0 and teacher.trust == 1.0
@@ -105,9 +114,18 @@ def test_following_a_lesson_that_did_not_raise_performance_is_a_strike(engine):
     teacher._followed, teacher._performance_before = True, 0.4
     teacher.last_performance = 0.4
     teacher._observed_step = None
-    engine.step = Step(StepName.PERFORMANCE, PerformanceInfo(
-        set=1, history=({"performance": 0.4},), threshold=0.8, task_ended=False,
-        threshold_reached=False, min_sets=1, performance_definition="t_u"))
+    engine.step = Step(
+        StepName.PERFORMANCE,
+        PerformanceInfo(
+            set=1,
+            history=({"performance": 0.4},),
+            threshold=0.8,
+            task_ended=False,
+            threshold_reached=False,
+            min_sets=1,
+            performance_definition="t_u",
+        ),
+    )
     teacher._observe(engine)
     assert teacher.strikes == 1 and not teacher._followed
 
@@ -121,8 +139,11 @@ def test_the_null_teacher_takes_in_nothing(engine):
 def inputs(log):
     """The participant's events of a simulated log, without the condition's own steps."""
     kinds = ("choose_start", "move", "predict_action", "predict_goal")
-    return [{k: e.get(k) for k in ("type", "cell", "action", "goal", "certainty")}
-            for e in log.events if e["type"] in kinds]
+    return [
+        {k: e.get(k) for k in ("type", "cell", "action", "goal", "certainty")}
+        for e in log.events
+        if e["type"] in kinds
+    ]
 
 
 @pytest.mark.parametrize("explainer", ["adaptive", "sham"])

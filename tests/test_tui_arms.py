@@ -40,7 +40,7 @@ def example_study_text() -> str:
     """The shipped example study up to its [texts] table, drawn without animation, then
     `QUICK`."""
     text = load_study("adaptive-vs-random").text
-    head = text[:text.index("[texts]")]
+    head = text[: text.index("[texts]")]
     name = 'name = "adaptive-vs-random"\n'
     assert name in head and "[conditions.random]" in head
     return head.replace(name, name + 'animation = "none"\n') + QUICK
@@ -50,11 +50,19 @@ def test_a_random_arm_session_shows_its_explanations_and_logs_them(tmp_path):
     (tmp_path / "study.toml").write_text(example_study_text(), encoding="utf-8")
     (tmp_path / "world.txt").write_text(WORLD, encoding="utf-8")
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
-    command = (f"cd {tmp_path} && {sys.executable} -m lfdtui run --pilot --participant RA1 "
-               f"--condition random --seed 1 --sessions sessions --study study.toml; sleep 30")
+    command = (
+        f"cd {tmp_path} && {sys.executable} -m lfdtui run --pilot --participant RA1 "
+        f"--condition random --seed 1 --sessions sessions --study study.toml; sleep 30"
+    )
     tmux = Tmux(need_program("tmux"), f"lfdtui-arms-{os.getpid()}")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
-           "-e", f"PYTHONPATH={os.pathsep.join(sys.path)}"]
+    env = [
+        "-e",
+        "TERM=xterm-256color",
+        "-e",
+        "LANG=C.UTF-8",
+        "-e",
+        f"PYTHONPATH={os.pathsep.join(sys.path)}",
+    ]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
     try:
         tmux.wait_for("Explanatory statement")
@@ -69,7 +77,7 @@ def test_a_random_arm_session_shows_its_explanations_and_logs_them(tmp_path):
         tmux.wait_for("Set 1 · demonstration 2 of 2")
         tmux.keys("Enter", "Right", "Right", "Right")
         tmux.wait_for("Robot performance after set 1", timeout=90)
-        tmux.keys("Enter")                              # the random arm explains every set
+        tmux.keys("Enter")  # the random arm explains every set
         first = tmux.wait_for("Trajectory 1 of 2")
         tmux.keys("n")
         second = tmux.wait_for("Trajectory 2 of 2")
@@ -84,11 +92,10 @@ def test_a_random_arm_session_shows_its_explanations_and_logs_them(tmp_path):
     path = find_sessions(tmp_path / "sessions", "RA1")[-1]
     log = read_log(path)
     assert log.header["condition"] == "random" and "explainer" not in log.header
-    assert [c["name"] for c in log.header["study"]["conditions"]] == ["adaptive", "random",
-                                                                       "none"]
+    assert [c["name"] for c in log.header["study"]["conditions"]] == ["adaptive", "random", "none"]
     steps = [e["name"] for e in log.events if e["type"] == EventType.STEP]
     assert steps[steps.index(StepName.PERFORMANCE) + 1] == StepName.EXPLANATION
     (learned,) = [e for e in log.events if e["type"] == EventType.LEARNED]
     assert len(learned["explanations"]) == 2
-    assert verify_log(path).problems == []             # the log checks
-    assert replay(path).differences == []              # and replays in the random arm
+    assert verify_log(path).problems == []  # the log checks
+    assert replay(path).differences == []  # and replays in the random arm

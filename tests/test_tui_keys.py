@@ -42,15 +42,25 @@ KEY_TABLE_ROWS: dict[str, tuple[type[StepView], ...]] = {
 }
 """Each row of the guide's key table -> the views whose keys it documents."""
 
-WORDS = {"Enter": "enter", "Space": "space", "PgUp": "pageup", "PgDn": "pagedown",
-         "Home": "home", "End": "end", "?": "question_mark", "←": "left", "→": "right",
-         "↑": "up", "↓": "down"}
+WORDS = {
+    "Enter": "enter",
+    "Space": "space",
+    "PgUp": "pageup",
+    "PgDn": "pagedown",
+    "Home": "home",
+    "End": "end",
+    "?": "question_mark",
+    "←": "left",
+    "→": "right",
+    "↑": "up",
+    "↓": "down",
+}
 """How the guide writes a key -> its Textual name."""
 
 
 def readme_rows() -> dict[str, str]:
     text = KEYS_PAGE.read_text(encoding="utf-8")
-    table = text[text.index("| where | keys |"):].split("\n\n")[0]
+    table = text[text.index("| where | keys |") :].split("\n\n")[0]
     rows = {}
     for line in table.splitlines()[2:]:
         where, keys = line.strip("|").split("|", 1)
@@ -85,18 +95,26 @@ def test_every_key_the_readme_names_is_declared_by_its_screens(where):
     if where == "everywhere":
         declared = set(GLOBAL_KEYS)
     named = named_keys(readme_rows()[where])
-    assert named and named <= declared, f"{where}: the key table names undeclared {named - declared}"
+    assert named and named <= declared, (
+        f"{where}: the key table names undeclared {named - declared}"
+    )
 
 
-@pytest.mark.parametrize("view", sorted({v for vs in KEY_TABLE_ROWS.values() for v in vs},
-                                        key=lambda v: v.__name__), ids=lambda v: v.__name__)
+@pytest.mark.parametrize(
+    "view",
+    sorted({v for vs in KEY_TABLE_ROWS.values() for v in vs}, key=lambda v: v.__name__),
+    ids=lambda v: v.__name__,
+)
 def test_every_documented_key_of_a_screen_is_in_the_readme(view):
     rows = readme_rows()
-    named = set().union(*(named_keys(rows[where]) for where, views in KEY_TABLE_ROWS.items()
-                          if view in views))
+    named = set().union(
+        *(named_keys(rows[where]) for where, views in KEY_TABLE_ROWS.items() if view in views)
+    )
     for row in view.KEYS:
         if row.keys and (row.hint or row.help):
-            assert named & set(row.keys), f"{view.__name__}: {row.id} ({row.keys}) not in the key table"
+            assert named & set(row.keys), (
+                f"{view.__name__}: {row.id} ({row.keys}) not in the key table"
+            )
 
 
 def test_the_global_keys_are_all_in_the_readme():

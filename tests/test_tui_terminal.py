@@ -24,8 +24,17 @@ from lfdtui.tui.widgets.grid import ASCII, PALETTE, ROLES, UNICODE
 
 @pytest.mark.parametrize("glyphs", [UNICODE, ASCII], ids=["unicode", "ascii"])
 def test_every_cell_kind_has_its_own_glyph(glyphs):
-    singles = [glyphs.wall, glyphs.free, glyphs.preferred, glyphs.non_preferred, glyphs.robot,
-               glyphs.cursor, glyphs.target, glyphs.start, glyphs.fail]
+    singles = [
+        glyphs.wall,
+        glyphs.free,
+        glyphs.preferred,
+        glyphs.non_preferred,
+        glyphs.robot,
+        glyphs.cursor,
+        glyphs.target,
+        glyphs.start,
+        glyphs.fail,
+    ]
     assert len(set(singles + list(glyphs.arrows))) == len(singles) + 4
     assert all(len(g) == 1 for g in singles + list(glyphs.arrows))
     if glyphs is ASCII:
@@ -55,7 +64,7 @@ async def _demo_scene(app_kwargs, tmp_path, env_no_color=False):
 
 
 async def test_no_color_still_distinguishes_every_cell_kind(tmp_path, monkeypatch):
-    monkeypatch.setenv("NO_COLOR", "1")           # read when the App is created
+    monkeypatch.setenv("NO_COLOR", "1")  # read when the App is created
     app, choosing, driving, _ = await _demo_scene({}, tmp_path)
     assert app.no_color
     g = app.glyphs
@@ -63,7 +72,7 @@ async def test_no_color_still_distinguishes_every_cell_kind(tmp_path, monkeypatc
     for glyph in (g.wall, g.free, g.preferred, g.non_preferred, g.cursor):
         assert glyph in text_choosing
     assert g.robot in text_driving and g.cursor not in text_driving
-    assert any(arrow in text_driving for arrow in g.arrows)        # the trail
+    assert any(arrow in text_driving for arrow in g.arrows)  # the trail
 
 
 async def test_ascii_rendering_is_plain_ascii(tmp_path):
@@ -85,7 +94,8 @@ SIXTEEN_COLOURS = textwrap.dedent("""
     from lfdtui.tui.pilot import prepare_session, settle
 
     config = study_from_text(sys.argv[1])
-    session = prepare_session(config, Path(tempfile.mkdtemp()), "C16", "ef", 9, StepName.DEMONSTRATION)
+    session = prepare_session(config, Path(tempfile.mkdtemp()), "C16", "ef", 9,
+                              StepName.DEMONSTRATION)
 
     async def go():
         app = LfdApp(session)
@@ -111,9 +121,15 @@ SIXTEEN_COLOURS = textwrap.dedent("""
 
 def test_sixteen_colour_terminal_keeps_glyphs_and_goal_colours_apart(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("COLORTERM", "NO_COLOR")}
-    env.update(TERM="xterm", TEXTUAL_COLOR_SYSTEM="standard")   # read when textual is imported
-    out = subprocess.run([sys.executable, "-c", SIXTEEN_COLOURS, SMALL_STUDY], env=env,
-                         capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    env.update(TERM="xterm", TEXTUAL_COLOR_SYSTEM="standard")  # read when textual is imported
+    out = subprocess.run(
+        [sys.executable, "-c", SIXTEEN_COLOURS, SMALL_STUDY],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     report = json.loads(out.stdout.strip().splitlines()[-1])
     assert report["system"] == "standard"
@@ -144,22 +160,24 @@ def test_real_terminal_in_tmux(tmp_path):
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
-    command = (f"{sys.executable} -m lfdtui run --pilot --participant TM1 --condition ef --seed 1 "
-               f"--sessions {sessions} --study {tmp_path / 'study.toml'}; sleep 30")
+    command = (
+        f"{sys.executable} -m lfdtui run --pilot --participant TM1 --condition ef --seed 1 "
+        f"--sessions {sessions} --study {tmp_path / 'study.toml'}; sleep 30"
+    )
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
     try:
         tmux.wait_for("Explanatory statement")
-        tmux.wait_for("Enter more below")                # it does not fit 80 x 24
-        tmux.keys("Enter")                               # shows the rest first
+        tmux.wait_for("Enter more below")  # it does not fit 80 x 24
+        tmux.keys("Enter")  # shows the rest first
         tmux.wait_for("Enter continue")
         assert "Concerns about the conduct" in tmux.screen()
         tmux.keys("Enter")
         tmux.consent_to_practice()
         tmux.wait_for("PRACTICE")
-        tmux.keys("C-e")                                 # survives tmux
+        tmux.keys("C-e")  # survives tmux
         tmux.wait_for("Experimenter controls")
-        tmux.keys("x")                                   # any other key: back
+        tmux.keys("x")  # any other key: back
         tmux.wait_for("Choose a start cell")
         tmux.keys("Enter")
         tmux.wait_for("Moves used: 0 /")
@@ -176,13 +194,15 @@ def test_real_terminal_in_tmux(tmp_path):
     finally:
         tmux("kill-server")
     # The printed command works as it is: it names the sessions folder and the study file.
-    assert (f"Resume it with: lfdtui resume --sessions {sessions} --study "
-            f"{tmp_path / 'study.toml'} TM1") in screen.replace("\n", "")
+    assert (
+        f"Resume it with: lfdtui resume --sessions {sessions} --study {tmp_path / 'study.toml'} TM1"
+    ) in screen.replace("\n", "")
     log = read_log(find_sessions(sessions, "TM1")[-1])
     kinds = [e["type"] for e in log.events]
     assert log.header["terminal_size"] == [80, 24]
-    assert {"type": "consent", "agree": True}.items() <= [e for e in log.events
-                                                          if e["type"] == "consent"][0].items()
+    assert {"type": "consent", "agree": True}.items() <= [
+        e for e in log.events if e["type"] == "consent"
+    ][0].items()
     demo = [e for e in log.events if e["type"] == "demo_end"]
     assert len(demo) == 1 and demo[0]["valid"] and demo[0]["practice"]
     assert kinds[-2:] == ["quit", "end"] and log.events[-1]["how"] == "quit"
@@ -201,8 +221,10 @@ def study_in_tmux(tmp_path, name: str, command: str) -> Tmux:
 
 def run_command(participant: str, sessions, study) -> str:
     """`lfdtui run` of a pilot session of `participant` (condition ef, seed 1)."""
-    return (f"{sys.executable} -m lfdtui run --pilot --participant {participant} --condition ef "
-            f"--seed 1 --sessions {sessions} --study {study}")
+    return (
+        f"{sys.executable} -m lfdtui run --pilot --participant {participant} --condition ef "
+        f"--seed 1 --sessions {sessions} --study {study}"
+    )
 
 
 def _pane_lines(tmux: Tmux) -> list[str]:
@@ -214,9 +236,13 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
     80 x 24 (no enlarge panel, the key bar on the last line); a resize redraws; after quitting
     nothing of the app is left above the prompt."""
     sessions = tmp_path / "sessions"
-    tmux = study_in_tmux(tmp_path, "size", f"cd {tmp_path} && COLUMNS=100 LINES=20 "
-                         f"{run_command('SZ1', sessions, 'study.toml')} 2>err.log; "
-                         "echo EXITED $?; sleep 30")
+    tmux = study_in_tmux(
+        tmp_path,
+        "size",
+        f"cd {tmp_path} && COLUMNS=100 LINES=20 "
+        f"{run_command('SZ1', sessions, 'study.toml')} 2>err.log; "
+        "echo EXITED $?; sleep 30",
+    )
     try:
         screen = tmux.wait_for("Explanatory statement")
         assert "enlarge" not in screen
@@ -224,8 +250,9 @@ def test_real_size_wins_over_columns_and_lines_and_stderr_may_be_a_file(tmp_path
         assert len(lines) == 24 and "ctrl+q quit" in lines[-1]
         for columns, rows in ((100, 30), (90, 26), (100, 30)):
             tmux("resize-window", "-t", "study", "-x", str(columns), "-y", str(rows))
-            tmux.wait_until(lambda screen, rows=rows: _drawn_at(screen, rows),
-                            f"the app redrawn at {rows} rows")
+            tmux.wait_until(
+                lambda screen, rows=rows: _drawn_at(screen, rows), f"the app redrawn at {rows} rows"
+            )
         tmux.keys("C-q")
         tmux.wait_for("Quit?")
         tmux.keys("y")
@@ -252,15 +279,16 @@ def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
     sessions = tmp_path / "sessions"
     pid_file = tmp_path / "pid"
     run = run_command("HU1", sessions, tmp_path / "study.toml")
-    tmux = study_in_tmux(tmp_path, "hup", f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; "
-                         f"exec {run}'")
+    tmux = study_in_tmux(
+        tmp_path, "hup", f"sh -c 'echo $$ > {pid_file}; trap \"\" HUP; exec {run}'"
+    )
     try:
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter", "Enter", "Enter")
         tmux.wait_for("Do you consent")
         pid = int(pid_file.read_text())
     finally:
-        tmux("kill-server")                      # the terminal goes away: SIGHUP
+        tmux("kill-server")  # the terminal goes away: SIGHUP
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and os.path.exists(f"/proc/{pid}"):
         time.sleep(0.1)
@@ -269,8 +297,12 @@ def test_a_hangup_ends_the_app_even_when_sighup_was_ignored(tmp_path):
     log = read_log(path)
     assert not log.complete and log.events[-1]["type"] == "step"
     assert log.events[-1]["name"] == StepName.CONSENT
-    check = subprocess.run([sys.executable, "-m", "lfdtui", "log", "check", str(path)],
-                           capture_output=True, text=True, timeout=120)
+    check = subprocess.run(
+        [sys.executable, "-m", "lfdtui", "log", "check", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert check.returncode == 0 and "resumable" in check.stdout, check.stdout + check.stderr
 
 
@@ -301,8 +333,15 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
             if "ctrl+q quit" not in lines[-1]:
                 problems.append(f"{where}: key bar cut: {lines[-1].strip()!r}")
 
-    app = LfdApp(config=config, sessions_dir=tmp_path, participant="AS1", condition="ef",
-                 seed=3, ascii_only=True, final_hold=0.0)
+    app = LfdApp(
+        config=config,
+        sessions_dir=tmp_path,
+        participant="AS1",
+        condition="ef",
+        seed=3,
+        ascii_only=True,
+        final_hold=0.0,
+    )
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
         for _ in range(2000):
@@ -310,7 +349,7 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
             if step.name == StepName.ENDED:
                 break
             check(app, step.name)
-            if step.name not in seen_steps:       # its help, once per step
+            if step.name not in seen_steps:  # its help, once per step
                 seen_steps.add(step.name)
                 await press_key(pilot, app, "question_mark")
                 check(app, f"{step.name} help")
@@ -330,9 +369,21 @@ async def test_ascii_every_screen_of_a_session_is_ascii_and_its_key_bar_fits(tmp
 
 def app_steps_all(seen: set[str]) -> bool:
     """The session went through every kind of screen of an EF session."""
-    return {StepName.STATEMENT, StepName.CONSENT, StepName.DEMOGRAPHICS, StepName.INSTRUCTIONS, StepName.PRACTICE,
-            StepName.PRACTICE_FEEDBACK, StepName.DEMONSTRATION, StepName.PERFORMANCE, StepName.EXPLANATION,
-            StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION, StepName.SURVEY, StepName.DEBRIEF} <= seen
+    return {
+        StepName.STATEMENT,
+        StepName.CONSENT,
+        StepName.DEMOGRAPHICS,
+        StepName.INSTRUCTIONS,
+        StepName.PRACTICE,
+        StepName.PRACTICE_FEEDBACK,
+        StepName.DEMONSTRATION,
+        StepName.PERFORMANCE,
+        StepName.EXPLANATION,
+        StepName.ACTION_PREDICTION,
+        StepName.GOAL_PREDICTION,
+        StepName.SURVEY,
+        StepName.DEBRIEF,
+    } <= seen
 
 
 async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
@@ -343,8 +394,14 @@ async def test_resume_keeps_the_sessions_drawing_mode(tmp_path):
 
     config = study_from_text(SMALL_STUDY)
 
-    app = LfdApp(config=config, sessions_dir=tmp_path, participant="RA1", condition="ef",
-                 seed=2, ascii_only=True)
+    app = LfdApp(
+        config=config,
+        sessions_dir=tmp_path,
+        participant="RA1",
+        condition="ef",
+        seed=2,
+        ascii_only=True,
+    )
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
         await press_key(pilot, app, "ctrl+q")
@@ -405,7 +462,7 @@ def page_end(page: str, count: int = 6) -> list[str]:
 
 
 def shows(words: list[str], wanted: list[str]) -> bool:
-    return any(words[i:i + len(wanted)] == wanted for i in range(len(words)))
+    return any(words[i : i + len(wanted)] == wanted for i in range(len(words)))
 
 
 def to_instructions(tmux: Tmux) -> None:
@@ -422,16 +479,20 @@ def to_instructions(tmux: Tmux) -> None:
     tmux.wait_for("Instructions")
 
 
-@pytest.mark.parametrize("condition,drawing", [("nf", ""), ("ef", ""), ("ef", "--ascii")],
-                         ids=["nf", "ef", "ef-ascii"])
+@pytest.mark.parametrize(
+    "condition,drawing", [("nf", ""), ("ef", ""), ("ef", "--ascii")], ids=["nf", "ef", "ef-ascii"]
+)
 def test_enter_never_leaves_an_instruction_page_before_its_end_was_on_screen(
-        tmp_path, condition, drawing):
+    tmp_path, condition, drawing
+):
     """The shipped instructions at 80 x 24, read with Enter only: the key bar offers the next
     page (or the practice) only once the page's last line was on screen, and no page is left
     before that. (A page scrolled to its end used to make the next page count as read.)"""
     pages = default_study().texts.instructions
-    command = (f"{sys.executable} -m lfdtui run --pilot --participant RD1 --condition "
-               f"{condition} --seed 1 {drawing} --sessions {tmp_path / 'sessions'}; sleep 30")
+    command = (
+        f"{sys.executable} -m lfdtui run --pilot --participant RD1 --condition "
+        f"{condition} --seed 1 {drawing} --sessions {tmp_path / 'sessions'}; sleep 30"
+    )
     tmux = Tmux(need_program("tmux"), f"lfdtui-read-{condition}{drawing}-{os.getpid()}")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
@@ -463,12 +524,15 @@ def test_enter_never_leaves_an_instruction_page_before_its_end_was_on_screen(
 
 
 # ------------------------------------------------- the end of a demonstration, drawn first
-LEARNING_STUDY = TMUX_STUDY.replace("[practice]", 'map = "world.txt"\n[practice]') + """
+LEARNING_STUDY = (
+    TMUX_STUDY.replace("[practice]", 'map = "world.txt"\n[practice]')
+    + """
 [protocol]
 explanations_shown = 2
 action_predictions = 2
 goal_predictions = 2
 """
+)
 LEARNING_MAP = "#######\nN.....P\n"
 """The robot starts in the middle (the cursor's first cell): 3 moves right reach the
 preferred goal; up only bumps into the wall."""
@@ -510,11 +574,19 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
     (tmp_path / "study.toml").write_text(LEARNING_STUDY, encoding="utf-8")
     (tmp_path / "held.py").write_text(HELD_FIT, encoding="utf-8")
     release = tmp_path / "release"
-    command = (f"cd {tmp_path} && {sys.executable} held.py {release} run --pilot --participant "
-               f"LE1 --condition ef --seed 1 --sessions sessions --study study.toml; sleep 30")
+    command = (
+        f"cd {tmp_path} && {sys.executable} held.py {release} run --pilot --participant "
+        f"LE1 --condition ef --seed 1 --sessions sessions --study study.toml; sleep 30"
+    )
     tmux = Tmux(need_program("tmux"), f"lfdtui-learn-{os.getpid()}")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8",
-           "-e", f"PYTHONPATH={os.pathsep.join(sys.path)}"]
+    env = [
+        "-e",
+        "TERM=xterm-256color",
+        "-e",
+        "LANG=C.UTF-8",
+        "-e",
+        f"PYTHONPATH={os.pathsep.join(sys.path)}",
+    ]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
     try:
         tmux.wait_for("Explanatory statement")
@@ -526,22 +598,25 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
         tmux.keys("Enter")
         tmux.wait_for("Set 1 · demonstration 1 of 2")
         budget = int(re.search(r"Budget: (\d+) moves", tmux.screen()).group(1))
-        tmux.keys("Enter", *["Up"] * budget)             # the budget runs out
+        tmux.keys("Enter", *["Up"] * budget)  # the budget runs out
         out_of_moves = tmux.wait_for(f"Moves used: {budget} / {budget}", timeout=5)
         tmux.wait_for("Choose a start cell")
-        tmux.keys("Enter", "Right", "Right", "Right")   # valid: demonstration 2 of 2
+        tmux.keys("Enter", "Right", "Right", "Right")  # valid: demonstration 2 of 2
         tmux.wait_for("Set 1 · demonstration 2 of 2")
-        tmux.keys("Enter", "Right", "Right", "Right")   # completes the set: the robot learns
+        tmux.keys("Enter", "Right", "Right", "Right")  # completes the set: the robot learns
         learning = tmux.wait_until(
-            lambda screen: "The robot is learning" in screen and ROBOT_ON_GOAL in
-            _squeezed_grid(screen), "the robot drawn on the goal while it learns")
+            lambda screen: (
+                "The robot is learning" in screen and ROBOT_ON_GOAL in _squeezed_grid(screen)
+            ),
+            "the robot drawn on the goal while it learns",
+        )
         release.write_text("go", encoding="utf-8")
         tmux.wait_for("Robot performance", timeout=60)
     finally:
         tmux("kill-server")
-    assert "●" in grid_rows(out_of_moves), out_of_moves            # the robot, not the cursor
+    assert "●" in grid_rows(out_of_moves), out_of_moves  # the robot, not the cursor
     assert "◇" not in grid_rows(out_of_moves), out_of_moves
-    assert "bumped into a wall" in out_of_moves, out_of_moves      # the last key's outcome
+    assert "bumped into a wall" in out_of_moves, out_of_moves  # the last key's outcome
     assert "ran out" in " ".join(side_rows(out_of_moves).split()), out_of_moves
     side = " ".join(side_rows(learning).replace("│", " ").split())
     assert "Moves used: 3 / " in side, learning
@@ -571,16 +646,26 @@ def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(
     prepare_session(study_from_text(SMALL_STUDY), sessions, "QF1", "ef", 5, StepName.SURVEY).close()
     tmux = Tmux(need_program("tmux"), f"lfdtui-form-{os.getpid()}")
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env,
-         f"{sys.executable} -m lfdtui resume --sessions {sessions} --study "
-         f"{tmp_path / 'study.toml'} --pilot QF1; sleep 30")
+    tmux(
+        "new-session",
+        "-d",
+        "-s",
+        "study",
+        "-x",
+        "80",
+        "-y",
+        "24",
+        *env,
+        f"{sys.executable} -m lfdtui resume --sessions {sessions} --study "
+        f"{tmp_path / 'study.toml'} --pilot QF1; sleep 30",
+    )
 
     def marked() -> list[str]:
-        return [row.split("▶", 1)[1].split()[0] for row in settled(tmux).split("\n")
-                if "▶" in row]
+        return [row.split("▶", 1)[1].split()[0] for row in settled(tmux).split("\n") if "▶" in row]
+
     try:
         tmux.wait_for("Questionnaire")
-        tmux.keys("5", "5", "Down", "Down")                # q1, q2; past q3 and q4 to the box
+        tmux.keys("5", "5", "Down", "Down")  # q1, q2; past q3 and q4 to the box
         assert marked() == []
         tmux.keys("Enter")
         tmux.wait_for("Please answer question 3 first")
@@ -594,7 +679,8 @@ def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(
     finally:
         tmux("kill-server")
     assert (after_refusal, after_q3, after_q4) == (["3."], ["4."], [])
-    survey = [e for e in read_log(find_sessions(sessions, "QF1")[-1]).events
-              if e["type"] == "survey"][0]
+    survey = [
+        e for e in read_log(find_sessions(sessions, "QF1")[-1]).events if e["type"] == "survey"
+    ][0]
     assert survey["answers"] == {"q1": 5, "q2": 5, "q3": 6, "q4": 2}
     assert survey["feedback"] == "ok"

@@ -28,9 +28,19 @@ from lfdtui.study.vocab import (
 )
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lfdtui"
-WORDS = {str(word) for vocabulary in (StepName, EventType, DemoEndReason, SessionEnd,
-                                      PredictionPhase, Condition, AfterTaskChoice)
-         for word in vocabulary}
+WORDS = {
+    str(word)
+    for vocabulary in (
+        StepName,
+        EventType,
+        DemoEndReason,
+        SessionEnd,
+        PredictionPhase,
+        Condition,
+        AfterTaskChoice,
+    )
+    for word in vocabulary
+}
 SENDERS = ("handle", "handle_input", "submit", "send", "may_learn")
 ALLOWED = {
     # the same spelling, another vocabulary: a prediction's kind, a rollout's end, keys of a
@@ -64,8 +74,12 @@ def protocol_literals(source: str) -> list[tuple[int, str]]:
             operands = [node.left, *node.comparators]
         elif isinstance(node, ast.MatchValue):
             operands = [node.value]
-        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-              and node.func.attr in SENDERS and node.args):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr in SENDERS
+            and node.args
+        ):
             operands = [node.args[0]]
         elif isinstance(node, ast.Return) and isinstance(node.value, ast.Tuple) and node.value.elts:
             operands = [node.value.elts[0]]
@@ -76,11 +90,13 @@ def protocol_literals(source: str) -> list[tuple[int, str]]:
 
 
 def test_the_scan_finds_each_kind_of_protocol_literal():
-    source = ('if e["type"] == "demo_end": pass\n'
-              'match how:\n    case "quit": pass\n'
-              'session.submit("continue", {})\n'
-              'def act():\n    return "move", {}\n'
-              'x = {"set": 1}["set"]\n')
+    source = (
+        'if e["type"] == "demo_end": pass\n'
+        'match how:\n    case "quit": pass\n'
+        'session.submit("continue", {})\n'
+        'def act():\n    return "move", {}\n'
+        'x = {"set": 1}["set"]\n'
+    )
     assert protocol_literals(source) == [(1, "demo_end"), (3, "quit"), (4, "continue"), (6, "move")]
 
 
@@ -100,20 +116,32 @@ def schema_reads(source: str) -> list[int]:
     """Lines that read a record's ``schema``: ``x["schema"]`` loaded, ``x.get("schema", ...)``."""
     lines = []
     for node in ast.walk(ast.parse(source)):
-        if (isinstance(node, ast.Subscript) and isinstance(node.ctx, ast.Load)
-                and isinstance(node.slice, ast.Constant) and node.slice.value == "schema"):
+        if (
+            isinstance(node, ast.Subscript)
+            and isinstance(node.ctx, ast.Load)
+            and isinstance(node.slice, ast.Constant)
+            and node.slice.value == "schema"
+        ):
             lines.append(node.lineno)
-        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
-              and node.func.attr == "get" and node.args
-              and isinstance(node.args[0], ast.Constant) and node.args[0].value == "schema"):
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "get"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and node.args[0].value == "schema"
+        ):
             lines.append(node.lineno)
     return lines
 
 
 def test_the_schema_number_is_read_in_exactly_one_module():
     assert schema_reads('a = h["schema"]\nb = h.get("schema", 1)\nh["schema"] = 3\n') == [1, 2]
-    readers = {path.relative_to(PACKAGE).as_posix() for path in PACKAGE.rglob("*.py")
-               if schema_reads(path.read_text(encoding="utf-8"))}
+    readers = {
+        path.relative_to(PACKAGE).as_posix()
+        for path in PACKAGE.rglob("*.py")
+        if schema_reads(path.read_text(encoding="utf-8"))
+    }
     assert readers == {"study/schema.py"}
 
 
@@ -124,8 +152,11 @@ def test_the_engine_does_not_import_the_log_module():
 
 
 def shipped_schema_text() -> str:
-    return resources.files("lfdtui.study").joinpath(schema_module.LOG_JSON_SCHEMA).read_text(
-        encoding="utf-8")
+    return (
+        resources.files("lfdtui.study")
+        .joinpath(schema_module.LOG_JSON_SCHEMA)
+        .read_text(encoding="utf-8")
+    )
 
 
 def test_the_shipped_json_schema_is_the_generated_one():
@@ -146,12 +177,15 @@ def test_a_stale_version_list_is_regenerated(tmp_path):
     assert schema_module.regenerate_json_schema(path) is False
 
 
-@pytest.mark.parametrize("schema, learner, expected", [
-    (1, "maxent", {"precondition": False, "kernel": "numpy"}),
-    (2, "maxent", {"precondition": False, "kernel": "numpy"}),
-    (3, "maxent", {}),
-    (2, "bc", {}),
-])
+@pytest.mark.parametrize(
+    "schema, learner, expected",
+    [
+        (1, "maxent", {"precondition": False, "kernel": "numpy"}),
+        (2, "maxent", {"precondition": False, "kernel": "numpy"}),
+        (3, "maxent", {}),
+        (2, "bc", {}),
+    ],
+)
 def test_old_logs_fit_with_the_learner_settings_of_their_schema(schema, learner, expected):
     assert schema_module.learner_defaults(learner, schema) == expected
 
@@ -159,17 +193,23 @@ def test_old_logs_fit_with_the_learner_settings_of_their_schema(schema, learner,
 def test_upgrading_a_schema_1_header_gives_its_study_the_schema_1_protocol():
     header = {"type": "header", "schema": 1, "study": {"name": "old", "min_sets": 2}}
     upgraded = schema_module.upgrade(header, 1)
-    assert upgraded["study"] == {"min_sets": 2, "allow_continue_after_max": False,
-                                 "performance": "t_u", "prediction_cells": "independent",
-                                 "name": "old"}
-    assert header["study"] == {"name": "old", "min_sets": 2}      # the record read is kept
+    assert upgraded["study"] == {
+        "min_sets": 2,
+        "allow_continue_after_max": False,
+        "performance": "t_u",
+        "prediction_cells": "independent",
+        "name": "old",
+    }
+    assert header["study"] == {"name": "old", "min_sets": 2}  # the record read is kept
     current = {"type": "header", "schema": 4, "study": {"name": "new"}}
     assert schema_module.upgrade(current, 4) is current
 
 
 def test_words_log_and_read_as_their_values():
-    assert json.dumps([StepName.PRACTICE, EventType.DEMO_END, Condition.NF]) == \
-        '["practice", "demo_end", "nf"]'
+    assert (
+        json.dumps([StepName.PRACTICE, EventType.DEMO_END, Condition.NF])
+        == '["practice", "demo_end", "nf"]'
+    )
     assert f"{StepName.CONSENT!r} {PredictionPhase.INITIAL}" == "'consent' initial"
     assert {EventType.MOVE: 1}["move"] == 1
 
@@ -184,13 +224,35 @@ def test_condition_labels_and_goal_words_are_derived_in_one_place():
 def test_the_header_record_keeps_the_logged_order_and_reads_back():
     from lfdtui.study.header import LogHeader
 
-    header = LogHeader("P01", "s", {"name": "s"}, "a" * 64, "#", "b" * 64, 7, "ef", None,
-                       "2026-12-24T00:00:00Z", {"lfdtui": "0"},
-                       extra={"practice_map_text": "P", "learner_warm_start": True})
-    assert list(header.fields()) == ["participant", "study_name", "study", "study_sha256",
-                                     "map_text", "map_sha256", "seed", "condition",
-                                     "terminal_size", "started_utc", "versions",
-                                     "practice_map_text", "learner_warm_start"]
+    header = LogHeader(
+        "P01",
+        "s",
+        {"name": "s"},
+        "a" * 64,
+        "#",
+        "b" * 64,
+        7,
+        "ef",
+        None,
+        "2026-12-24T00:00:00Z",
+        {"lfdtui": "0"},
+        extra={"practice_map_text": "P", "learner_warm_start": True},
+    )
+    assert list(header.fields()) == [
+        "participant",
+        "study_name",
+        "study",
+        "study_sha256",
+        "map_text",
+        "map_sha256",
+        "seed",
+        "condition",
+        "terminal_size",
+        "started_utc",
+        "versions",
+        "practice_map_text",
+        "learner_warm_start",
+    ]
     line = schema_module.current_header(header.fields()) | {"chain": {"alg": "sha256"}}
     assert list(line)[:2] == ["type", "schema"]
     read = LogHeader.of(line)

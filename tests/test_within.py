@@ -31,8 +31,13 @@ WITHIN_STUDY = SMALL_STUDY + WITHIN_TABLE
 
 
 def lfdtui(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "lfdtui", *args], capture_output=True,
-                          text=True, timeout=600, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "lfdtui", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -42,26 +47,48 @@ def within_config():
 
 # ------------------------------------------------------------------ the study file
 
-@pytest.mark.parametrize("table, key, words", [
-    ('kind = "mixed"', "design.kind", "not one of the allowed values"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}]\norder = "all"',
-     "design.blocks", "needs 2 to 6 blocks, got 1"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
-     '{condition = "ef", map = "default180"}]\norder = "all"',
-     "design.blocks[1].condition", "condition 'ef' is in two blocks"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
-     '{condition = "nf", map = "default"}]\norder = "all"',
-     "design.blocks[1].map", "map 'default' is in two blocks"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
-     '{condition = "xf", map = "default180"}]\norder = "all"',
-     "design.blocks[1].condition", "'xf' is not a condition of this study"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
-     '{condition = "nf", map = "default180", colour = 1}]\norder = "all"',
-     "design.blocks[1].colour", "unknown key"),
-    ('kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
-     '{condition = "nf", map = "default180"}]\norder = "random"',
-     "design.order", "not one of the allowed values"),
-])
+
+@pytest.mark.parametrize(
+    "table, key, words",
+    [
+        ('kind = "mixed"', "design.kind", "not one of the allowed values"),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}]\norder = "all"',
+            "design.blocks",
+            "needs 2 to 6 blocks, got 1",
+        ),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+            '{condition = "ef", map = "default180"}]\norder = "all"',
+            "design.blocks[1].condition",
+            "condition 'ef' is in two blocks",
+        ),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+            '{condition = "nf", map = "default"}]\norder = "all"',
+            "design.blocks[1].map",
+            "map 'default' is in two blocks",
+        ),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+            '{condition = "xf", map = "default180"}]\norder = "all"',
+            "design.blocks[1].condition",
+            "'xf' is not a condition of this study",
+        ),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+            '{condition = "nf", map = "default180", colour = 1}]\norder = "all"',
+            "design.blocks[1].colour",
+            "unknown key",
+        ),
+        (
+            'kind = "within"\nblocks = [{condition = "ef", map = "default"}, '
+            '{condition = "nf", map = "default180"}]\norder = "random"',
+            "design.order",
+            "not one of the allowed values",
+        ),
+    ],
+)
 def test_a_bad_design_names_its_key(table, key, words):
     with pytest.raises(LfdError) as caught:
         study_from_text(SMALL_STUDY + "[design]\n" + table + "\n")
@@ -73,13 +100,16 @@ def test_permuted_blocks_must_hold_every_order_equally_often():
     from lfdtui.study.design import Block, WithinDesign, check_block_size
 
     three = WithinDesign(tuple(Block(c, m) for c, m in zip("abc", ("m1", "m2", "m3"), strict=True)))
+
     def fail(key, message, hint):
         return LfdError(f"{key}: {message}", hint=hint)
+
     check_block_size(three, "permuted_blocks", 12, fail)
-    with pytest.raises(LfdError, match="study.block_size: 8 is not a multiple of the "
-                                       "design's 6 block orders"):
+    with pytest.raises(
+        LfdError, match="study.block_size: 8 is not a multiple of the design's 6 block orders"
+    ):
         check_block_size(three, "permuted_blocks", 8, fail)
-    check_block_size(three, "alternation", 8, fail)   # alternation has no blocks
+    check_block_size(three, "alternation", 8, fail)  # alternation has no blocks
 
 
 @pytest.mark.parametrize("k", [2, 3, 4, 5, 6])
@@ -89,16 +119,20 @@ def test_a_williams_square_balances_positions_and_carry_over(k):
     for row in rows:
         assert sorted(row) == list(range(k))
     per_position = {(pos, t) for row in rows for pos, t in enumerate(row)}
-    assert len(per_position) == k * k   # every treatment in every position
-    counts = [sum(row[i] == a and row[i + 1] == b for row in rows for i in range(k - 1))
-              for a, b in itertools.permutations(range(k), 2)]
-    assert len(set(counts)) == 1 and counts[0] >= 1   # each ordered pair adjacent alike
+    assert len(per_position) == k * k  # every treatment in every position
+    counts = [
+        sum(row[i] == a and row[i + 1] == b for row in rows for i in range(k - 1))
+        for a, b in itertools.permutations(range(k), 2)
+    ]
+    assert len(set(counts)) == 1 and counts[0] >= 1  # each ordered pair adjacent alike
 
 
 def test_the_example_study_checks_and_shows_its_blocks():
     config = load_study("within-ef-nf")
-    assert [(b.condition, b.map) for b in config.design.blocks] == [("ef", "default"),
-                                                                     ("nf", "default180")]
+    assert [(b.condition, b.map) for b in config.design.blocks] == [
+        ("ef", "default"),
+        ("nf", "default180"),
+    ]
     assert config.design.orders == ((0, 1), (1, 0))
     result = lfdtui("study", "check", "within-ef-nf")
     assert result.returncode == 0, result.stdout + result.stderr
@@ -112,6 +146,7 @@ def test_default180_is_the_default_map_turned_half_a_turn():
 
 
 # ------------------------------------------------------------------ the blocks of one participant
+
 
 def run_participant(config, folder, participant, seed):
     from lfdtui.sim.teachers import run_simulated_participant
@@ -130,20 +165,18 @@ def test_each_block_is_a_log_of_its_own_in_a_balanced_order(within_config, tmp_p
         assert records[0].order == records[1].order
         assert [log.header["condition"] for log in logs] == list(records[0].order)
         maps = {"ef": "default", "nf": "default180"}
-        assert [log.header["study"]["map"] for log in logs] == [
-            maps[c] for c in records[0].order]
+        assert [log.header["study"]["map"] for log in logs] == [maps[c] for c in records[0].order]
         assert logs[0].header["map_sha256"] != logs[1].header["map_sha256"]
         assert [log.events[-1]["how"] for log in logs] == ["completed", "completed"]
         orders.append(records[0].order)
         for path in paths:
             assert verify_log(path).problems == []
             assert replay(path).differences == []
-    assert sorted(orders) == [("ef", "nf")] * 2 + [("nf", "ef")] * 2   # permuted blocks of 2
+    assert sorted(orders) == [("ef", "nf")] * 2 + [("nf", "ef")] * 2  # permuted blocks of 2
     assert len(Ledger(tmp_path).records()) == 8
 
 
-def test_block_two_needs_block_one_completed_and_a_block_is_not_run_twice(within_config,
-                                                                          tmp_path):
+def test_block_two_needs_block_one_completed_and_a_block_is_not_run_twice(within_config, tmp_path):
     with pytest.raises(LfdError, match="has not completed block 1"):
         Session.start(within_config, tmp_path, "P01", "auto", seed=1, block=2)
     with pytest.raises(LfdError, match="condition auto"):
@@ -163,8 +196,9 @@ def test_a_finished_participant_is_told_their_part_is_over(within_config, tmp_pa
     run_participant(within_config, tmp_path, "P02", 5)
     state = block_state(tmp_path, "P02", within_config)
     assert (state.latest, state.how, state.finished) == (2, "completed", True)
-    assert state_problem(state, "P02", "R") == ("participant P02 already took part (block 2 "
-                                                "of 2 completed); give this participant a new id")
+    assert state_problem(state, "P02", "R") == (
+        "participant P02 already took part (block 2 of 2 completed); give this participant a new id"
+    )
 
 
 def test_a_between_log_has_no_block_record():
@@ -174,6 +208,7 @@ def test_a_between_log_has_no_block_record():
 
 
 # ------------------------------------------------------------------ analysis and power
+
 
 @pytest.fixture(scope="module")
 def within_folder(tmp_path_factory):
@@ -208,12 +243,15 @@ def test_analyze_pairs_the_blocks_as_scipy_wilcoxon_does(within_folder, tmp_path
         if all(d == 0 for d in diffs):
             assert row["p"] == ""
             continue
-        expected = scipy.stats.wilcoxon([v["ef"] for v in by_id.values()],
-                                        [v["nf"] for v in by_id.values()]).pvalue
+        expected = scipy.stats.wilcoxon(
+            [v["ef"] for v in by_id.values()], [v["nf"] for v in by_id.values()]
+        ).pvalue
         assert float(row["p"]) == pytest.approx(expected, rel=1e-9), metric
         firsts = {p["participant"]: p["block_order"].split(">")[0] for p in people}
-        groups = [[by_id[pid]["ef"] - by_id[pid]["nf"] for pid in by_id if firsts[pid] == c]
-                  for c in ("ef", "nf")]
+        groups = [
+            [by_id[pid]["ef"] - by_id[pid]["nf"] for pid in by_id if firsts[pid] == c]
+            for c in ("ef", "nf")
+        ]
         assert order[metric]["n_groups"] == f"{len(groups[0])} | {len(groups[1])}"
         mw = scipy.stats.mannwhitneyu(groups[0], groups[1])
         if order[metric]["p"]:
@@ -221,20 +259,26 @@ def test_analyze_pairs_the_blocks_as_scipy_wilcoxon_does(within_folder, tmp_path
     report = (out / "report.md").read_text(encoding="utf-8")
     assert "## Within participants: paired tests" in report
     dictionary = read_csv(out / "tables" / "data_dictionary.csv")
-    assert {"block", "block_order"} <= {r["column"] for r in dictionary
-                                        if r["table"] == "participants"}
+    assert {"block", "block_order"} <= {
+        r["column"] for r in dictionary if r["table"] == "participants"
+    }
 
 
 def test_a_participant_without_every_block_is_left_out_of_the_pairs(within_folder, tmp_path):
     from lfdtui.analysis.metrics import metric_specs
     from lfdtui.analysis.within import within_study
 
-    rows = [{"participant": f"P{i}", "condition": c, "block": b, "n_demonstrations": v}
-            for i, (c, b, v) in enumerate([("ef", 1, 3), ("nf", 2, 5)] * 1)]
+    rows = [
+        {"participant": f"P{i}", "condition": c, "block": b, "n_demonstrations": v}
+        for i, (c, b, v) in enumerate([("ef", 1, 3), ("nf", 2, 5)] * 1)
+    ]
     rows = [{**r, "participant": "P0"} for r in rows]
     rows += [{"participant": "P1", "condition": "nf", "block": 1, "n_demonstrations": 4}]
-    rows += [{"participant": f"Q{i}", "condition": c, "block": b, "n_demonstrations": v}
-             for i in range(5) for c, b, v in (("ef", 1, 10 + i), ("nf", 2, 13 + 2 * i))]
+    rows += [
+        {"participant": f"Q{i}", "condition": c, "block": b, "n_demonstrations": v}
+        for i in range(5)
+        for c, b, v in (("ef", 1, 10 + i), ("nf", 2, 13 + 2 * i))
+    ]
     specs = [s for s in metric_specs() if s.column == "n_demonstrations"]
     paired = within_study(rows, specs)
     assert paired.participants == ["P0", "Q0", "Q1", "Q2", "Q3", "Q4"]
@@ -254,7 +298,8 @@ def test_power_of_a_within_study_simulates_every_block(tmp_path):
     result = run_study(task)
     people = result["participants"]
     assert len(people) == 8 and sorted((p["participant"], p["block"]) for p in people) == [
-        (f"sim-n4-s0000-{j:03d}", b) for j in range(4) for b in (1, 2)]
+        (f"sim-n4-s0000-{j:03d}", b) for j in range(4) for b in (1, 2)
+    ]
     assert {t["test"] for t in result["tests"]} == {PAIRED}
     by_id = {}
     for p in people:
@@ -262,14 +307,30 @@ def test_power_of_a_within_study_simulates_every_block(tmp_path):
     [test] = [t for t in result["tests"] if t["metric"] == "n_demonstrations"]
     diffs = [v["ef"] - v["nf"] for v in by_id.values()]
     if any(diffs):
-        assert test["p"] == pytest.approx(scipy.stats.wilcoxon(
-            [v["ef"] for v in by_id.values()], [v["nf"] for v in by_id.values()]).pvalue)
+        assert test["p"] == pytest.approx(
+            scipy.stats.wilcoxon(
+                [v["ef"] for v in by_id.values()], [v["nf"] for v in by_id.values()]
+            ).pvalue
+        )
 
 
 def test_lfdtui_power_reports_a_within_study(tmp_path):
     out = tmp_path / "power"
-    result = lfdtui("power", "--study", "within-ef-nf", "--n", "4,6", "--studies", "2",
-                    "--teacher", "adaptive", "--jobs", "1", "--out", str(out))
+    result = lfdtui(
+        "power",
+        "--study",
+        "within-ef-nf",
+        "--n",
+        "4,6",
+        "--studies",
+        "2",
+        "--teacher",
+        "adaptive",
+        "--jobs",
+        "1",
+        "--out",
+        str(out),
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     rows = read_csv(out / "power.csv")
     assert {r["test"] for r in rows} == {"wilcoxon_paired"}
@@ -280,25 +341,24 @@ def test_lfdtui_power_reports_a_within_study(tmp_path):
 
 # ------------------------------------------------------------------ the between-blocks screen
 
-async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within_config,
-                                                                          tmp_path):
+
+async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within_config, tmp_path):
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.app import LfdApp
     from lfdtui.tui.pilot import prepare_session, press_key, settle
     from test_tui_screens import screen_text
 
-    session = prepare_session(within_config, tmp_path, "S1", "auto", 3, StepName.DEBRIEF,
-                              block=1)
+    session = prepare_session(within_config, tmp_path, "S1", "auto", 3, StepName.DEBRIEF, block=1)
     app = LfdApp(session, sessions_dir=tmp_path)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
-        await press_key(pilot, app, "enter")            # the debrief read
+        await press_key(pilot, app, "enter")  # the debrief read
         assert session.step.name == StepName.ENDED
         text = screen_text(app)
         assert "Part 1 of 2 is complete" in text and "new map, with a new robot" in text
         assert "Part 1 done" in text and "begin part 2" in text
         assert "close the program" not in text
-        await press_key(pilot, app, "enter")            # into block 2
+        await press_key(pilot, app, "enter")  # into block 2
         second = app.session
         assert second is not session and block_of(second.header).index == 2
         assert second.step.name == StepName.STATEMENT
@@ -317,8 +377,7 @@ async def test_the_last_block_ends_as_a_session_does(within_config, tmp_path):
     from test_tui_screens import screen_text
 
     prepare_session(within_config, tmp_path, "S2", "auto", 4, StepName.ENDED, block=1).close()
-    session = prepare_session(within_config, tmp_path, "S2", "auto", 5, StepName.DEBRIEF,
-                              block=2)
+    session = prepare_session(within_config, tmp_path, "S2", "auto", 5, StepName.DEBRIEF, block=2)
     app = LfdApp(session, sessions_dir=tmp_path)
     async with app.run_test(size=(80, 24)) as pilot:
         await settle(pilot, app)
@@ -343,8 +402,7 @@ def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
     config = study_from_text(WITHIN_STUDY, source=str(study))
     prepare_session(config, sessions, "T01", "auto", 7, StepName.DEBRIEF, block=1).close()
     tmux = Tmux(need_program("tmux"), f"lfdtui-within-{os.getpid()}")
-    command = (f"{sys.executable} -m lfdtui resume T01 --pilot --sessions {sessions} "
-               f"--study {study}")
+    command = f"{sys.executable} -m lfdtui resume T01 --pilot --sessions {sessions} --study {study}"
     env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
     tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
     try:
@@ -379,27 +437,32 @@ def test_the_integrity_check_knows_blocks(within_config, tmp_path):
 
     from lfdtui.study.design import block_problems
 
-    [first, second] = [read_log(p).header for p in run_participant(within_config, tmp_path,
-                                                                     "I01", 9)]
+    [first, second] = [
+        read_log(p).header for p in run_participant(within_config, tmp_path, "I01", 9)
+    ]
     assert block_problems(first) == [] == block_problems(second)
     swapped = {**copy.deepcopy(second), "condition": first["condition"]}
     assert block_problems(swapped) == [
         f"block: condition {first['condition']!r} is not block 2's in the order "
-        f"{'>'.join(second['block']['order'])}"]
+        f"{'>'.join(second['block']['order'])}"
+    ]
     wrong_map = copy.deepcopy(second)
     wrong_map["study"]["map"] = first["study"]["map"]
-    assert block_problems(wrong_map)[0].startswith(f"block: map {first['study']['map']!r} is "
-                                                   "not the map of the")
+    assert block_problems(wrong_map)[0].startswith(
+        f"block: map {first['study']['map']!r} is not the map of the"
+    )
     beyond = {**second, "block": {**second["block"], "index": 3}}
     assert block_problems(beyond)[0] == "block: 3/2 is not a block of the study's 2"
     odd = {**second, "block": {**second["block"], "order": ["ef", "ef"]}}
     assert "is not one of each of the study's conditions" in block_problems(odd)[0]
     assert block_problems({k: v for k, v in second.items() if k != "block"}) == [
-        "block: missing (the study is a within design)"]
+        "block: missing (the study is a within design)"
+    ]
     between = read_log(run_simulated_between(tmp_path)).header
     assert block_problems(between) == []
     assert block_problems({**between, "block": second["block"]}) == [
-        "block: the logged study is not a within design"]
+        "block: the logged study is not a within design"
+    ]
     problems = verify_log_header({**second, "condition": first["condition"]})
     assert any("line 1 (header): block: condition" in p for p in problems)
 
@@ -407,8 +470,7 @@ def test_the_integrity_check_knows_blocks(within_config, tmp_path):
 def run_simulated_between(folder):
     from lfdtui.sim.teachers import run_simulated_session
 
-    return run_simulated_session(study_from_text(SMALL_STUDY), folder / "between", "B01", "ef",
-                                 3)
+    return run_simulated_session(study_from_text(SMALL_STUDY), folder / "between", "B01", "ef", 3)
 
 
 def verify_log_header(header):
@@ -419,18 +481,41 @@ def verify_log_header(header):
 
 def test_lfdtui_simulate_runs_every_block_of_each_participant(tmp_path):
     out = tmp_path / "sim"
-    result = lfdtui("simulate", "--study", "within-ef-nf", "-n", "2", "--teacher", "adaptive",
-                    "--seed", "3", "--out", str(out))
+    result = lfdtui(
+        "simulate",
+        "--study",
+        "within-ef-nf",
+        "-n",
+        "2",
+        "--teacher",
+        "adaptive",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.count("wrote ") == 4 and "simulated 4 sessions" in result.stdout
     for pid in ("sim-3-000", "sim-3-001"):
         logs = [read_log(p) for p in find_sessions(out, pid)]
         assert [block_of(log.header).index for log in logs] == [1, 2]
-    again = lfdtui("simulate", "--study", "within-ef-nf", "-n", "2", "--teacher", "adaptive",
-                   "--seed", "3", "--out", str(out))
-    assert again.returncode == 0 and "wrote " not in again.stdout   # every block is there
-    refused = lfdtui("simulate", "--study", "within-ef-nf", "-n", "1", "--condition", "ef",
-                     "--out", str(out))
+    again = lfdtui(
+        "simulate",
+        "--study",
+        "within-ef-nf",
+        "-n",
+        "2",
+        "--teacher",
+        "adaptive",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    )
+    assert again.returncode == 0 and "wrote " not in again.stdout  # every block is there
+    refused = lfdtui(
+        "simulate", "--study", "within-ef-nf", "-n", "1", "--condition", "ef", "--out", str(out)
+    )
     assert refused.returncode != 0 and "--condition" in refused.stderr
     assert "Traceback" not in refused.stderr
 
@@ -443,8 +528,9 @@ def test_an_interrupted_block_resumes_and_the_next_block_follows(within_config, 
     from lfdtui.study.vocab import StepName
     from lfdtui.tui.pilot import prepare_session
 
-    prepare_session(within_config, tmp_path, "R01", "auto", 11, StepName.DEMONSTRATION,
-                    block=1).close()                       # cut off mid-block
+    prepare_session(
+        within_config, tmp_path, "R01", "auto", 11, StepName.DEMONSTRATION, block=1
+    ).close()  # cut off mid-block
     state = block_state(tmp_path, "R01", within_config)
     assert state.resumable and state.next_block is None
     assert start_next_block(within_config, tmp_path, "R01") is None
@@ -466,19 +552,34 @@ def test_an_interrupted_block_resumes_and_the_next_block_follows(within_config, 
 
 
 def test_lfdtui_run_refuses_a_condition_for_a_within_study(tmp_path):
-    result = lfdtui("run", "--study", "within-ef-nf", "--pilot", "--participant", "X1",
-                    "--condition", "nf", "--sessions", str(tmp_path))
+    result = lfdtui(
+        "run",
+        "--study",
+        "within-ef-nf",
+        "--pilot",
+        "--participant",
+        "X1",
+        "--condition",
+        "nf",
+        "--sessions",
+        str(tmp_path),
+    )
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.strip() == (
         "error: --condition: 'nf' is not for a within design: its blocks take their conditions "
-        "from the order the ledger assigns (leave --condition out (auto))")
+        "from the order the ledger assigns (leave --condition out (auto))"
+    )
 
 
 def test_blocks_name_the_studys_own_conditions():
-    arms = ('[conditions.shown]\nlabel = "Shown"\nexplainer = "adaptive"\nexplain = "every_set"\n'
-            '[conditions.hidden]\nlabel = "Hidden"\nexplainer = "none"\nexplain = "never"\n')
-    design = ('[design]\nkind = "within"\norder = "all"\nblocks = [{condition = "shown", '
-              'map = "default"}, {condition = "hidden", map = "default180"}]\n')
+    arms = (
+        '[conditions.shown]\nlabel = "Shown"\nexplainer = "adaptive"\nexplain = "every_set"\n'
+        '[conditions.hidden]\nlabel = "Hidden"\nexplainer = "none"\nexplain = "never"\n'
+    )
+    design = (
+        '[design]\nkind = "within"\norder = "all"\nblocks = [{condition = "shown", '
+        'map = "default"}, {condition = "hidden", map = "default180"}]\n'
+    )
     config = study_from_text(SMALL_STUDY + arms + design)
     assert [b.condition for b in config.design.blocks] == ["shown", "hidden"]
     with pytest.raises(LfdError) as caught:

@@ -13,14 +13,21 @@ Pipeline (every step a function of the logs, nothing else)::
 """
 
 from lfdtui.analysis.metrics import (
-                                     LoadedSession,
-                                     Selection,
-                                     load_session,
-                                     load_sessions,
-                                     participant_metrics,
-                                     select_sessions,
-                                     summarise_log,
+    LoadedSession,
+    Selection,
+    load_session,
+    load_sessions,
+    participant_metrics,
+    select_sessions,
+    summarise_log,
 )
 
-__all__ = ["LoadedSession", "Selection", "load_session", "load_sessions", "participant_metrics",
-           "select_sessions", "summarise_log"]
+__all__ = [
+    "LoadedSession",
+    "Selection",
+    "load_session",
+    "load_sessions",
+    "participant_metrics",
+    "select_sessions",
+    "summarise_log",
+]

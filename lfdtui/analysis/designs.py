@@ -87,11 +87,20 @@ def kruskal_wallis(groups: Sequence[Iterable], min_group: int = MIN_GROUP) -> di
     values = [clean(g) for g in groups]
     sizes = [len(v) for v in values]
     n = sum(sizes)
-    out = {"n": n, "df": len(values) - 1, "H": NAN, "p": NAN, "stars": "",
-           "epsilon_squared": NAN, "note": ""}
+    out = {
+        "n": n,
+        "df": len(values) - 1,
+        "H": NAN,
+        "p": NAN,
+        "stars": "",
+        "epsilon_squared": NAN,
+        "note": "",
+    }
     if min(sizes) < min_group:
-        out["note"] = (f"too few participants (n={'/'.join(map(str, sizes))}; the test needs "
-                       f"{min_group} per arm)")
+        out["note"] = (
+            f"too few participants (n={'/'.join(map(str, sizes))}; the test needs "
+            f"{min_group} per arm)"
+        )
         return out
     pooled = np.concatenate(values)
     if np.ptp(pooled) == 0:
@@ -100,7 +109,7 @@ def kruskal_wallis(groups: Sequence[Iterable], min_group: int = MIN_GROUP) -> di
     ranks = np.split(rankdata(pooled), np.cumsum(sizes)[:-1])
     h = 12.0 / (n * (n + 1)) * sum(float(r.sum()) ** 2 / len(r) for r in ranks) - 3.0 * (n + 1)
     ties = tie_counts(pooled).astype(float)
-    h /= 1.0 - float(np.sum(ties ** 3 - ties)) / (n ** 3 - n)
+    h /= 1.0 - float(np.sum(ties**3 - ties)) / (n**3 - n)
     p = chi2_sf(h, len(values) - 1)
     out.update({"H": h, "p": p, "stars": stars(p), "epsilon_squared": h / (n - 1)})
     return out
@@ -117,16 +126,19 @@ def friedman(table: np.ndarray, min_n: int = MIN_GROUP) -> dict:
     if k < 3:
         raise ValueError(f"Friedman's test needs at least 3 arms, got {k}")
     if n < min_n:
-        out["note"] = f"too few participants (n={n} with a value in every arm; the test needs {min_n})"
+        out["note"] = (
+            f"too few participants (n={n} with a value in every arm; the test needs {min_n})"
+        )
         return out
     ranks = np.apply_along_axis(rankdata, 1, x)
-    ties = sum(float(np.sum(t ** 3 - t)) for t in (tie_counts(row).astype(float) for row in x))
+    ties = sum(float(np.sum(t**3 - t)) for t in (tie_counts(row).astype(float) for row in x))
     correction = 1.0 - ties / (n * k * (k * k - 1))
     if correction <= 0:
         out["note"] = "no participant's values differ between arms; no test"
         return out
-    chi2 = (12.0 / (n * k * (k + 1)) * float(np.sum(ranks.sum(axis=0) ** 2))
-            - 3.0 * n * (k + 1)) / correction
+    chi2 = (
+        12.0 / (n * k * (k + 1)) * float(np.sum(ranks.sum(axis=0) ** 2)) - 3.0 * n * (k + 1)
+    ) / correction
     p = chi2_sf(chi2, k - 1)
     out.update({"chi2": chi2, "p": p, "stars": stars(p), "kendall_w": chi2 / (n * (k - 1))})
     return out
@@ -152,8 +164,9 @@ class DesignStats:
     notes: list[str] = field(default_factory=list)
 
 
-def design_arms(participants: Sequence[dict], arms: Sequence[str] | None = None,
-                arm_column: str = ARM) -> tuple[str, ...]:
+def design_arms(
+    participants: Sequence[dict], arms: Sequence[str] | None = None, arm_column: str = ARM
+) -> tuple[str, ...]:
     """The design's arms: `arms` (checked: 2-6 distinct names, each with a participant, and
     every row's arm among them) or, when None, the arms the rows name, in order of first
     appearance. LfdError (one line) for a design that cannot be analysed."""
@@ -165,13 +178,16 @@ def design_arms(participants: Sequence[dict], arms: Sequence[str] | None = None,
     if len(set(chosen)) != len(chosen):
         raise LfdError(f"the design names an arm twice: {', '.join(chosen)}")
     if not MIN_ARMS <= len(chosen) <= MAX_ARMS:
-        raise LfdError(f"a design needs {MIN_ARMS} to {MAX_ARMS} arms, got {len(chosen)}"
-                       + (f" ({', '.join(chosen)})" if chosen else ""))
+        raise LfdError(
+            f"a design needs {MIN_ARMS} to {MAX_ARMS} arms, got {len(chosen)}"
+            + (f" ({', '.join(chosen)})" if chosen else "")
+        )
     if empty := [a for a in chosen if a not in found]:
         raise LfdError(f"arm {empty[0]!r} has no participants")
     if stray := [a for a in found if a not in chosen]:
-        raise LfdError(f"a participant's arm {stray[0]!r} is not one of the design's "
-                       f"({', '.join(chosen)})")
+        raise LfdError(
+            f"a participant's arm {stray[0]!r} is not one of the design's ({', '.join(chosen)})"
+        )
     return chosen
 
 
@@ -179,14 +195,22 @@ def _aliases(participants: Sequence[dict], specs: Sequence[MetricSpec]) -> dict[
     """metric -> the metric whose tests it repeats (`stats.alias_target`), as `stats.analyse`
     finds them: only targets among `specs` that are not aliases themselves."""
     columns = {spec.column for spec in specs}
-    found = {spec.column: target for spec in specs
-             if (target := alias_target(spec, participants)) in columns - {spec.column}}
+    found = {
+        spec.column: target
+        for spec in specs
+        if (target := alias_target(spec, participants)) in columns - {spec.column}
+    }
     return {column: target for column, target in found.items() if target not in found}
 
 
 def _metric(spec: MetricSpec, aliases: dict[str, str]) -> dict:
-    return {"metric": spec.column, "label": spec.label, "group": spec.group, "unit": spec.unit,
-            "alias_of": aliases.get(spec.column, "")}
+    return {
+        "metric": spec.column,
+        "label": spec.label,
+        "group": spec.group,
+        "unit": spec.unit,
+        "alias_of": aliases.get(spec.column, ""),
+    }
 
 
 def _holm_family(rows: list[dict]) -> None:
@@ -223,8 +247,12 @@ def _arm_summary(values_by_arm: Mapping[str, Iterable[Any]], arms: Sequence[str]
     return out
 
 
-def between_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
-                 arms: Sequence[str] | None = None, arm_column: str = ARM) -> DesignStats:
+def between_arms(
+    participants: Sequence[dict],
+    specs: Sequence[MetricSpec],
+    arms: Sequence[str] | None = None,
+    arm_column: str = ARM,
+) -> DesignStats:
     """Kruskal-Wallis and pairwise Mann-Whitney U per metric of `specs` over the arms of a
     between-participant design (module docstring); `participants` one row per participant,
     its arm in `arm_column`; `arms` the design's order (default: as the rows first name them)."""
@@ -232,32 +260,61 @@ def between_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
     result = DesignStats(chosen, within=False)
     aliases = _aliases(participants, specs)
     for spec in specs:
-        values = {a: clean(p.get(spec.column, NAN) for p in participants
-                           if str(p[arm_column]) == a) for a in chosen}
+        values = {
+            a: clean(p.get(spec.column, NAN) for p in participants if str(p[arm_column]) == a)
+            for a in chosen
+        }
         kw = kruskal_wallis([values[a] for a in chosen])
-        result.omnibus.append({**_metric(spec, aliases), "test": KRUSKAL_WALLIS, "n": kw["n"],
-                               "df": kw["df"], "statistic": kw["H"], "p": kw["p"],
-                               "stars": kw["stars"], "effect_size": kw["epsilon_squared"],
-                               "effect_measure": "epsilon_squared", "method": "asymptotic"
-                               if not kw["note"] else "", "note": kw["note"],
-                               **_arm_summary(values, chosen)})
+        result.omnibus.append(
+            {
+                **_metric(spec, aliases),
+                "test": KRUSKAL_WALLIS,
+                "n": kw["n"],
+                "df": kw["df"],
+                "statistic": kw["H"],
+                "p": kw["p"],
+                "stars": kw["stars"],
+                "effect_size": kw["epsilon_squared"],
+                "effect_measure": "epsilon_squared",
+                "method": "asymptotic" if not kw["note"] else "",
+                "note": kw["note"],
+                **_arm_summary(values, chosen),
+            }
+        )
         for a, b in itertools.combinations(chosen, 2):
             mw = mann_whitney(values[a], values[b])
-            result.pairwise.append({**_metric(spec, aliases), "arm_a": a, "arm_b": b,
-                                    "n_a": mw["n_a"], "n_b": mw["n_b"],
-                                    "median_a": describe(values[a])["median"],
-                                    "median_b": describe(values[b])["median"],
-                                    "U_a": mw["U"], "U_b": mw["U_b"], "z": mw["z"], "p": mw["p"],
-                                    "stars": mw["stars"], "r_rb": mw["r_rb"], "r_z": mw["r_z"],
-                                    "method": mw["method"], "note": mw["note"]})
+            result.pairwise.append(
+                {
+                    **_metric(spec, aliases),
+                    "arm_a": a,
+                    "arm_b": b,
+                    "n_a": mw["n_a"],
+                    "n_b": mw["n_b"],
+                    "median_a": describe(values[a])["median"],
+                    "median_b": describe(values[b])["median"],
+                    "U_a": mw["U"],
+                    "U_b": mw["U_b"],
+                    "z": mw["z"],
+                    "p": mw["p"],
+                    "stars": mw["stars"],
+                    "r_rb": mw["r_rb"],
+                    "r_z": mw["r_z"],
+                    "method": mw["method"],
+                    "note": mw["note"],
+                }
+            )
     _holm_family(result.omnibus)
     _holm_per_metric(result.pairwise)
     return result
 
 
-def within_blocks(participants: Sequence[dict], arms: Sequence[str], arm_column: str = ARM,
-                  participant_column: str = PARTICIPANT,
-                  block_column: str | None = BLOCK) -> dict[str, dict[str, dict]]:
+def within_blocks(
+    participants: Sequence[dict],
+    arms: Sequence[str],
+    arm_column: str = ARM,
+    participant_column: str = PARTICIPANT,
+    block_column: str | None = BLOCK,
+) -> dict[str, dict[str, dict]]:
     """participant id -> arm -> that block's row, checked: every participant has exactly one
     row per arm and (with `block_column`) distinct block positions. LfdError (one line)
     naming the participant otherwise."""
@@ -265,8 +322,10 @@ def within_blocks(participants: Sequence[dict], arms: Sequence[str], arm_column:
     for row in participants:
         pid = "" if row.get(participant_column) is None else str(row[participant_column])
         if not pid:
-            raise LfdError(f"a row has no {participant_column!r}: a within design pairs each "
-                           "participant's blocks by it")
+            raise LfdError(
+                f"a row has no {participant_column!r}: a within design pairs each "
+                "participant's blocks by it"
+            )
         blocks, arm = by_participant.setdefault(pid, {}), str(row[arm_column])
         if arm in blocks:
             raise LfdError(f"participant {pid!r} has two blocks of arm {arm!r}")
@@ -281,54 +340,111 @@ def within_blocks(participants: Sequence[dict], arms: Sequence[str], arm_column:
 
 def _check_positions(pid: str, positions: list, block_column: str) -> None:
     """LfdError unless `positions` (one participant's blocks) are distinct whole numbers."""
-    if any(isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating))
-           or not float(b).is_integer() for b in positions):
-        raise LfdError(f"participant {pid!r} has a block whose {block_column!r} is not a "
-                       "whole number")
+    if any(
+        isinstance(b, bool)
+        or not isinstance(b, (int, float, np.integer, np.floating))
+        or not float(b).is_integer()
+        for b in positions
+    ):
+        raise LfdError(
+            f"participant {pid!r} has a block whose {block_column!r} is not a whole number"
+        )
     if repeated := [b for b in positions if positions.count(b) > 1]:
         raise LfdError(f"participant {pid!r} has two blocks at {block_column} {int(repeated[0])}")
 
 
-def _pair_values(blocks: dict[str, dict[str, dict]], column: str, a: str, b: str) -> tuple[list, list]:
-    return ([blocks[p][a].get(column, NAN) for p in blocks],
-            [blocks[p][b].get(column, NAN) for p in blocks])
+def _pair_values(
+    blocks: dict[str, dict[str, dict]], column: str, a: str, b: str
+) -> tuple[list, list]:
+    return (
+        [blocks[p][a].get(column, NAN) for p in blocks],
+        [blocks[p][b].get(column, NAN) for p in blocks],
+    )
 
 
-def _wilcoxon_row(spec: MetricSpec, aliases: dict, blocks: dict, a: str, b: str,
-                  zero_method: str) -> dict:
+def _wilcoxon_row(
+    spec: MetricSpec, aliases: dict, blocks: dict, a: str, b: str, zero_method: str
+) -> dict:
     """The Wilcoxon signed-rank test of a - b over the participants with both values."""
     va, vb = _pair_values(blocks, spec.column, a, b)
-    w = wilcoxon_signed_rank(vb, va, zero_method=zero_method)   # "final" - "initial" = a - b
+    w = wilcoxon_signed_rank(vb, va, zero_method=zero_method)  # "final" - "initial" = a - b
     both = [(x, y) for x, y in zip(va, vb, strict=True) if len(clean([x])) and len(clean([y]))]
-    return {**_metric(spec, aliases), "arm_a": a, "arm_b": b, "n_pairs": w["n"],
-            "n_nonzero": w["n_nonzero"], "median_a": describe([x for x, _ in both])["median"],
-            "median_b": describe([y for _, y in both])["median"], "W": w["W"],
-            "W_plus": w["W_plus"], "W_minus": w["W_minus"], "z": w["z"], "p": w["p"],
-            "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
-            "zero_method": zero_method, "note": w["note"]}
+    return {
+        **_metric(spec, aliases),
+        "arm_a": a,
+        "arm_b": b,
+        "n_pairs": w["n"],
+        "n_nonzero": w["n_nonzero"],
+        "median_a": describe([x for x, _ in both])["median"],
+        "median_b": describe([y for _, y in both])["median"],
+        "W": w["W"],
+        "W_plus": w["W_plus"],
+        "W_minus": w["W_minus"],
+        "z": w["z"],
+        "p": w["p"],
+        "stars": w["stars"],
+        "r_rb": w["r_rb"],
+        "method": w["method"],
+        "zero_method": zero_method,
+        "note": w["note"],
+    }
 
 
-def _order_row(spec: MetricSpec, aliases: dict, blocks: dict, arms: Sequence[str],
-               block_column: str) -> dict:
+def _order_row(
+    spec: MetricSpec, aliases: dict, blocks: dict, arms: Sequence[str], block_column: str
+) -> dict:
     """The order-effect check of one metric (module docstring)."""
     row = {**_metric(spec, aliases)}
     if len(arms) == 2:
         a, b = arms
         firsts = {p: min(blocks[p], key=lambda arm: blocks[p][arm][block_column]) for p in blocks}
-        groups = [[_number(blocks[p][a].get(spec.column)) - _number(blocks[p][b].get(spec.column))
-                   for p in blocks if firsts[p] == first] for first in (a, b)]
+        groups = [
+            [
+                _number(blocks[p][a].get(spec.column)) - _number(blocks[p][b].get(spec.column))
+                for p in blocks
+                if firsts[p] == first
+            ]
+            for first in (a, b)
+        ]
         mw = mann_whitney(groups[0], groups[1])
-        return {**row, "test": ORDER_MANN_WHITNEY, "groups": f"{a} first | {b} first",
-                "n": mw["n_a"] + mw["n_b"], "n_groups": f"{mw['n_a']} | {mw['n_b']}",
-                "statistic": mw["U"], "p": mw["p"], "stars": mw["stars"], "effect_size": mw["r_rb"],
-                "effect_measure": "r_rb", "method": mw["method"], "note": mw["note"]}
-    table = np.array([[_number(r.get(spec.column, NAN)) for r in
-                       sorted(blocks[p].values(), key=lambda r: r[block_column])] for p in blocks])
+        return {
+            **row,
+            "test": ORDER_MANN_WHITNEY,
+            "groups": f"{a} first | {b} first",
+            "n": mw["n_a"] + mw["n_b"],
+            "n_groups": f"{mw['n_a']} | {mw['n_b']}",
+            "statistic": mw["U"],
+            "p": mw["p"],
+            "stars": mw["stars"],
+            "effect_size": mw["r_rb"],
+            "effect_measure": "r_rb",
+            "method": mw["method"],
+            "note": mw["note"],
+        }
+    table = np.array(
+        [
+            [
+                _number(r.get(spec.column, NAN))
+                for r in sorted(blocks[p].values(), key=lambda r: r[block_column])
+            ]
+            for p in blocks
+        ]
+    )
     fr = friedman(table)
-    return {**row, "test": ORDER_FRIEDMAN, "groups": " | ".join(f"block {i + 1}" for i in range(len(arms))),
-            "n": fr["n"], "n_groups": "", "statistic": fr["chi2"], "p": fr["p"], "stars": fr["stars"],
-            "effect_size": fr["kendall_w"], "effect_measure": "kendall_w",
-            "method": "asymptotic" if not fr["note"] else "", "note": fr["note"]}
+    return {
+        **row,
+        "test": ORDER_FRIEDMAN,
+        "groups": " | ".join(f"block {i + 1}" for i in range(len(arms))),
+        "n": fr["n"],
+        "n_groups": "",
+        "statistic": fr["chi2"],
+        "p": fr["p"],
+        "stars": fr["stars"],
+        "effect_size": fr["kendall_w"],
+        "effect_measure": "kendall_w",
+        "method": "asymptotic" if not fr["note"] else "",
+        "note": fr["note"],
+    }
 
 
 def _number(value) -> float:
@@ -337,10 +453,15 @@ def _number(value) -> float:
     return float(finite[0]) if len(finite) else NAN
 
 
-def within_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
-                arms: Sequence[str] | None = None, arm_column: str = ARM,
-                participant_column: str = PARTICIPANT, block_column: str | None = BLOCK,
-                zero_method: str = "wilcox") -> DesignStats:
+def within_arms(
+    participants: Sequence[dict],
+    specs: Sequence[MetricSpec],
+    arms: Sequence[str] | None = None,
+    arm_column: str = ARM,
+    participant_column: str = PARTICIPANT,
+    block_column: str | None = BLOCK,
+    zero_method: str = "wilcox",
+) -> DesignStats:
     """Wilcoxon (2 arms) or Friedman with pairwise Wilcoxon (k > 2 arms), and the order-effect
     check when `block_column` is given, per metric of `specs` (module docstring).
     `participants`: one row per participant and block (its arm in `arm_column`, the
@@ -352,21 +473,40 @@ def within_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
     result = DesignStats(chosen, within=True)
     aliases = _aliases(participants, specs)
     for spec in specs:
-        pairs = [_wilcoxon_row(spec, aliases, blocks, a, b, zero_method)
-                 for a, b in itertools.combinations(chosen, 2)]
+        pairs = [
+            _wilcoxon_row(spec, aliases, blocks, a, b, zero_method)
+            for a, b in itertools.combinations(chosen, 2)
+        ]
         result.pairwise += pairs
         values = {a: [blocks[p][a].get(spec.column, NAN) for p in blocks] for a in chosen}
         if len(chosen) == 2:
             w = pairs[0]
-            omnibus = {"test": WILCOXON, "n": w["n_pairs"], "df": "", "statistic": w["W"],
-                       "p": w["p"], "stars": w["stars"], "effect_size": w["r_rb"],
-                       "effect_measure": "r_rb", "method": w["method"], "note": w["note"]}
+            omnibus = {
+                "test": WILCOXON,
+                "n": w["n_pairs"],
+                "df": "",
+                "statistic": w["W"],
+                "p": w["p"],
+                "stars": w["stars"],
+                "effect_size": w["r_rb"],
+                "effect_measure": "r_rb",
+                "method": w["method"],
+                "note": w["note"],
+            }
         else:
             fr = friedman(np.array([[_number(v) for v in values[a]] for a in chosen]).T)
-            omnibus = {"test": FRIEDMAN, "n": fr["n"], "df": fr["df"], "statistic": fr["chi2"],
-                       "p": fr["p"], "stars": fr["stars"], "effect_size": fr["kendall_w"],
-                       "effect_measure": "kendall_w", "method": "asymptotic"
-                       if not fr["note"] else "", "note": fr["note"]}
+            omnibus = {
+                "test": FRIEDMAN,
+                "n": fr["n"],
+                "df": fr["df"],
+                "statistic": fr["chi2"],
+                "p": fr["p"],
+                "stars": fr["stars"],
+                "effect_size": fr["kendall_w"],
+                "effect_measure": "kendall_w",
+                "method": "asymptotic" if not fr["note"] else "",
+                "note": fr["note"],
+            }
         result.omnibus.append({**_metric(spec, aliases), **omnibus, **_arm_summary(values, chosen)})
         if block_column is not None:
             result.order.append(_order_row(spec, aliases, blocks, chosen, block_column))
@@ -382,13 +522,16 @@ def within_arms(participants: Sequence[dict], specs: Sequence[MetricSpec],
 # --------------------------------------------------------------------------- tables
 
 
-DESIGN_TABLE_FILES = {"omnibus": "design_omnibus.csv", "pairwise": "design_pairwise.csv",
-                      "order": "design_order.csv"}
+DESIGN_TABLE_FILES = {
+    "omnibus": "design_omnibus.csv",
+    "pairwise": "design_pairwise.csv",
+    "order": "design_order.csv",
+}
 DESIGN_TABLE_PURPOSE = {
     "omnibus": "one row per metric: the test over all arms (Kruskal-Wallis between, Friedman "
-               "within, Wilcoxon signed-rank within with 2 arms)",
+    "within, Wilcoxon signed-rank within with 2 arms)",
     "pairwise": "one row per metric and pair of arms: Mann-Whitney U between, Wilcoxon "
-                "signed-rank within, Holm-adjusted over the pairs of the metric",
+    "signed-rank within, Holm-adjusted over the pairs of the metric",
     "order": "one row per metric: the order-effect check of a within design",
 }
 Column = tuple[str, str, str, str]
@@ -405,8 +548,13 @@ _P: list[Column] = [
 ]
 _TAIL: list[Column] = [
     ("note", "string", "", "why no test was run"),
-    ("alias_of", "string", "", "the metric whose test this row repeats (same statistic and p; "
-                               "not counted in Holm); empty for a distinct test"),
+    (
+        "alias_of",
+        "string",
+        "",
+        "the metric whose test this row repeats (same statistic and p; "
+        "not counted in Holm); empty for a distinct test",
+    ),
 ]
 _PAIR: list[Column] = [
     ("arm_a", "string", "", "first arm of the pair (design order)"),
@@ -416,12 +564,21 @@ _OMNIBUS: list[Column] = [
     ("test", "string", "", "kruskal_wallis, friedman, or wilcoxon (within, 2 arms)"),
     ("n", "integer", "", "participants tested (within: with a value in every arm)"),
     ("df", "integer", "", "degrees of freedom of the chi-square (arms - 1); empty for wilcoxon"),
-    ("statistic", "number", "", "Kruskal-Wallis H (tie-corrected), Friedman chi-square "
-                                "(tie-corrected) or Wilcoxon min(W+, W-)"),
+    (
+        "statistic",
+        "number",
+        "",
+        "Kruskal-Wallis H (tie-corrected), Friedman chi-square "
+        "(tie-corrected) or Wilcoxon min(W+, W-)",
+    ),
     *_P,
     ("p_holm", "number", "", "Holm-adjusted p over the distinct metrics' omnibus tests"),
-    ("effect_size", "number", "", "epsilon^2 = H / (n - 1), Kendall's W = chi2 / (n (k - 1)), "
-                                  "or r_rb (+ = first arm higher)"),
+    (
+        "effect_size",
+        "number",
+        "",
+        "epsilon^2 = H / (n - 1), Kendall's W = chi2 / (n (k - 1)), or r_rb (+ = first arm higher)",
+    ),
     ("effect_measure", "string", "", "epsilon_squared, kendall_w or r_rb"),
     ("method", "string", "", "asymptotic (chi-square), or the Wilcoxon test's method"),
     *_TAIL,
@@ -434,8 +591,12 @@ _BETWEEN_PAIR: list[Column] = [
     ("median_b", "number", "", "arm b median"),
     ("U_a", "number", "", "Mann-Whitney U of arm a (pairs with a higher, ties 1/2)"),
     ("U_b", "number", "", "n_a * n_b - U_a"),
-    ("z", "number", "", "normal-approximation Z (tie-corrected, no continuity correction); "
-                        "+ = arm a higher"),
+    (
+        "z",
+        "number",
+        "",
+        "normal-approximation Z (tie-corrected, no continuity correction); + = arm a higher",
+    ),
     *_P,
     ("p_holm", "number", "", "Holm-adjusted p over the pairs of this metric"),
     ("r_rb", "number", "", "rank-biserial correlation 2U_a/(n_a n_b) - 1; + = arm a higher"),
@@ -457,12 +618,22 @@ _WITHIN_PAIR: list[Column] = [
     ("p_holm", "number", "", "Holm-adjusted p over the pairs of this metric"),
     ("r_rb", "number", "", "matched-pairs rank-biserial (W+ - W-)/(W+ + W-); + = arm a higher"),
     ("method", "string", "", "exact, exact permutation (ties/zeros, n<=13) or asymptotic"),
-    ("zero_method", "string", "", "zero differences: wilcox (dropped) or pratt (ranked, then left out)"),
+    (
+        "zero_method",
+        "string",
+        "",
+        "zero differences: wilcox (dropped) or pratt (ranked, then left out)",
+    ),
     *_TAIL,
 ]
 _ORDER: list[Column] = [
-    ("test", "string", "", "mann_whitney_by_order (2 arms: the difference a - b, first-arm-a "
-                           "participants vs first-arm-b) or friedman_by_block (values by block position)"),
+    (
+        "test",
+        "string",
+        "",
+        "mann_whitney_by_order (2 arms: the difference a - b, first-arm-a "
+        "participants vs first-arm-b) or friedman_by_block (values by block position)",
+    ),
     ("groups", "string", "", "the groups compared, in order"),
     ("n", "integer", "", "participants tested"),
     ("n_groups", "string", "", "participants per order group (mann_whitney_by_order)"),
@@ -480,13 +651,20 @@ def design_columns(stats: DesignStats) -> dict[str, list[Column]]:
     """The columns of each table of `stats` (keys of `DESIGN_TABLE_FILES`), in order, with
     type, unit and description for the data dictionary: the omnibus table ends with
     ``n_<arm>``, ``median_<arm>``, ``iqr_<arm>`` per arm."""
-    per_arm = [column for arm in stats.arms for column in (
-        (f"n_{arm}", "integer", "", f"participants of arm {arm} with a value"),
-        (f"median_{arm}", "number", "", f"arm {arm} median"),
-        (f"iqr_{arm}", "number", "", f"arm {arm} interquartile range"))]
-    return {"omnibus": [*_METRIC, *_OMNIBUS, *per_arm],
-            "pairwise": [*_METRIC, *(_WITHIN_PAIR if stats.within else _BETWEEN_PAIR)],
-            "order": [*_METRIC, *_ORDER]}
+    per_arm = [
+        column
+        for arm in stats.arms
+        for column in (
+            (f"n_{arm}", "integer", "", f"participants of arm {arm} with a value"),
+            (f"median_{arm}", "number", "", f"arm {arm} median"),
+            (f"iqr_{arm}", "number", "", f"arm {arm} interquartile range"),
+        )
+    ]
+    return {
+        "omnibus": [*_METRIC, *_OMNIBUS, *per_arm],
+        "pairwise": [*_METRIC, *(_WITHIN_PAIR if stats.within else _BETWEEN_PAIR)],
+        "order": [*_METRIC, *_ORDER],
+    }
 
 
 def write_design_tables(folder: Path, stats: DesignStats) -> dict[str, tuple[Path, int]]:

@@ -27,8 +27,10 @@ def rankdata(values: ArrayLike) -> np.ndarray:
     x = np.asarray(values, dtype=float)
     order = np.argsort(x, kind="stable")
     ordered = x[order]
-    starts = np.flatnonzero(np.r_[True, ordered[1:] != ordered[:-1]])   # first index of each tie group
-    ends = np.r_[starts[1:], len(x)]                                    # one past its last
+    starts = np.flatnonzero(
+        np.r_[True, ordered[1:] != ordered[:-1]]
+    )  # first index of each tie group
+    ends = np.r_[starts[1:], len(x)]  # one past its last
     ranks = np.empty(len(x))
     ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
     return ranks
@@ -54,20 +56,20 @@ def mann_whitney_sf(u: float, n1: int, n2: int) -> float:
     counts[0] = 1
     for i in range(1, m + 1):
         step = n + i
-        counts[step:] = counts[step:] - counts[:-step]   # times (1 - q^(n+i))
-        for k in range(i, len(counts)):                  # divided by (1 - q^i)
+        counts[step:] = counts[step:] - counts[:-step]  # times (1 - q^(n+i))
+        for k in range(i, len(counts)):  # divided by (1 - q^i)
             counts[k] += counts[k - i]
-    at_least = int(sum(counts[max(0, math.ceil(u)):]))
+    at_least = int(sum(counts[max(0, math.ceil(u)) :]))
     return at_least / math.comb(n1 + n2, n1)
 
 
 # Shapiro-Wilk, Royston (1995) AS R94. Polynomials are in ascending powers.
-_SW_LAST_COEFFICIENT = (0.0, 0.221157, -0.147981, -2.071190, 4.434685, -2.706056)   # of u = n^-1/2
+_SW_LAST_COEFFICIENT = (0.0, 0.221157, -0.147981, -2.071190, 4.434685, -2.706056)  # of u = n^-1/2
 _SW_SECOND_LAST = (0.0, 0.042981, -0.293762, -1.752461, 5.682633, -3.582633)
-_SW_SMALL_GAMMA = (-2.273, 0.459)                                  # n <= 11, polynomials in n
+_SW_SMALL_GAMMA = (-2.273, 0.459)  # n <= 11, polynomials in n
 _SW_SMALL_MEAN = (0.5440, -0.39978, 0.025054, -0.0006714)
 _SW_SMALL_LOG_SD = (1.3822, -0.77857, 0.062767, -0.0020322)
-_SW_LARGE_MEAN = (-1.5861, -0.31082, -0.083751, 0.0038915)         # n >= 12, polynomials in log n
+_SW_LARGE_MEAN = (-1.5861, -0.31082, -0.083751, 0.0038915)  # n >= 12, polynomials in log n
 _SW_LARGE_LOG_SD = (-0.4803, -0.082676, 0.0030302)
 _SW_SMALLEST_P = 1e-19
 _SW_SMALLEST_RANGE = 1e-19
@@ -86,13 +88,18 @@ def _normal_quantile_as111(p: np.ndarray) -> np.ndarray:
     coefficients were tabulated with). `p` in (0, 1), shape (k,)."""
     q = p - 0.5
     r = q * q
-    central = (q * (((-25.44106049637 * r + 41.39119773534) * r - 18.61500062529) * r
-                    + 2.50662823884)
-               / ((((3.13082909833 * r - 21.06224101826) * r + 23.08336743743) * r
-                   - 8.47351093090) * r + 1.0))
+    central = (
+        q
+        * (((-25.44106049637 * r + 41.39119773534) * r - 18.61500062529) * r + 2.50662823884)
+        / (
+            (((3.13082909833 * r - 21.06224101826) * r + 23.08336743743) * r - 8.47351093090) * r
+            + 1.0
+        )
+    )
     tail = np.sqrt(-np.log(np.minimum(p, 1.0 - p)))
-    tail = ((((2.32121276858 * tail + 4.85014127135) * tail - 2.29796479134) * tail - 2.78718931138)
-            / ((1.63706781897 * tail + 3.54388924762) * tail + 1.0))
+    tail = (
+        ((2.32121276858 * tail + 4.85014127135) * tail - 2.29796479134) * tail - 2.78718931138
+    ) / ((1.63706781897 * tail + 3.54388924762) * tail + 1.0)
     return np.where(np.abs(q) <= 0.42, central, np.where(q < 0, -tail, tail))
 
 
@@ -104,16 +111,42 @@ def _normal_upper_tail_as66(z: float) -> float:
         return 0.0 if upper else 1.0
     y = 0.5 * z * z
     if z <= 1.28:
-        tail = 0.5 - z * (0.398942280444 - 0.399903438504 * y
-                          / (y + 5.75885480458 - 29.8213557808
-                             / (y + 2.62433121679 + 48.6959930692 / (y + 5.92885724438))))
+        tail = 0.5 - z * (
+            0.398942280444
+            - 0.399903438504
+            * y
+            / (
+                y
+                + 5.75885480458
+                - 29.8213557808 / (y + 2.62433121679 + 48.6959930692 / (y + 5.92885724438))
+            )
+        )
     else:
-        tail = (0.398942280385 * math.exp(-y)
-                / (z - 3.8052e-8 + 1.00000615302
-                   / (z + 3.98064794e-4 + 1.98615381364
-                      / (z - 0.151679116635 + 5.29330324926
-                         / (z + 4.8385912808 - 15.1508972451
-                            / (z + 0.742380924027 + 30.789933034 / (z + 3.99019417011)))))))
+        tail = (
+            0.398942280385
+            * math.exp(-y)
+            / (
+                z
+                - 3.8052e-8
+                + 1.00000615302
+                / (
+                    z
+                    + 3.98064794e-4
+                    + 1.98615381364
+                    / (
+                        z
+                        - 0.151679116635
+                        + 5.29330324926
+                        / (
+                            z
+                            + 4.8385912808
+                            - 15.1508972451
+                            / (z + 0.742380924027 + 30.789933034 / (z + 3.99019417011))
+                        )
+                    )
+                )
+            )
+        )
     return tail if upper else 1.0 - tail
 
 
@@ -121,17 +154,19 @@ def _shapiro_wilk_coefficients(n: int) -> np.ndarray:
     """AS R94's coefficients a_n, a_(n-1), ..., for the n//2 largest order statistics."""
     if n == 3:
         return np.array([math.sqrt(0.5)])
-    m = _normal_quantile_as111((np.arange(1, n // 2 + 1) - 0.375) / (n + 0.25))   # negative
+    m = _normal_quantile_as111((np.arange(1, n // 2 + 1) - 0.375) / (n + 0.25))  # negative
     sum_m2 = 2.0 * float(np.sum(m * m))
     root = math.sqrt(sum_m2)
     u = 1.0 / math.sqrt(n)
     fixed = [_polynomial(_SW_LAST_COEFFICIENT, u) - m[0] / root]
     if n > 5:
         fixed.append(-m[1] / root + _polynomial(_SW_SECOND_LAST, u))
-    scale = math.sqrt((sum_m2 - 2.0 * float(np.sum(m[:len(fixed)] ** 2)))
-                      / (1.0 - 2.0 * sum(a * a for a in fixed)))
+    scale = math.sqrt(
+        (sum_m2 - 2.0 * float(np.sum(m[: len(fixed)] ** 2)))
+        / (1.0 - 2.0 * sum(a * a for a in fixed))
+    )
     a = -m / scale
-    a[:len(fixed)] = fixed
+    a[: len(fixed)] = fixed
     return a
 
 
@@ -162,16 +197,16 @@ def shapiro_wilk_w_p(values: ArrayLike) -> tuple[float, float]:
     n = len(x)
     if n < 3:
         raise ValueError(f"Shapiro-Wilk needs at least 3 values, got {n}")
-    x = x - x[n // 2]             # centred first: the sums below lose nothing to a large mean
+    x = x - x[n // 2]  # centred first: the sums below lose nothing to a large mean
     spread = x[-1] - x[0]
     if spread < _SW_SMALLEST_RANGE:
         return 1.0, 1.0
     if n == 3 and (x[0] == x[1] or x[1] == x[2]):
-        return 0.75, 0.0           # exactly (the sums below leave W an ulp either side)
+        return 0.75, 0.0  # exactly (the sums below leave W an ulp either side)
     a = _shapiro_wilk_coefficients(n)
-    weights = np.zeros(n)          # antisymmetric over the order statistics, 0 in the middle
-    weights[:len(a)] = -a
-    weights[n - len(a):] = a[::-1]
+    weights = np.zeros(n)  # antisymmetric over the order statistics, 0 in the middle
+    weights[: len(a)] = -a
+    weights[n - len(a) :] = a[::-1]
     da = weights - weights.mean()
     dx = x / spread - (x / spread).mean()
     ssa, ssx, sax = float(da @ da), float(dx @ dx), float(da @ dx)

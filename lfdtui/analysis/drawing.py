@@ -56,13 +56,19 @@ def _serve(connection: Connection, callers_end: Connection) -> None:
         outcome = ("failed", error)
     try:
         connection.send(outcome)
-    except OSError:               # the caller failed and left before waiting
+    except OSError:  # the caller failed and left before waiting
         pass
 
 
-def _write_figures(folder: Path, selection: Selection, stats: StudyStats,
-                   specs: Sequence[MetricSpec], threshold: float | None, jobs: int) -> Drawn:
-    if stats.design is not None:   # a study whose arms are not EF and NF
+def _write_figures(
+    folder: Path,
+    selection: Selection,
+    stats: StudyStats,
+    specs: Sequence[MetricSpec],
+    threshold: float | None,
+    jobs: int,
+) -> Drawn:
+    if stats.design is not None:  # a study whose arms are not EF and NF
         from lfdtui.analysis.design_figures import write_design_figures
 
         return write_design_figures(folder, selection, stats, specs, jobs=jobs)
@@ -74,9 +80,12 @@ def _write_figures(folder: Path, selection: Selection, stats: StudyStats,
 def figure_view(selection: Selection) -> Selection:
     """`selection` with only what the figures read (each analysed participant's metrics and
     sets): the tidy rows and events are not copied to the figure process."""
-    included = [replace(item, summary=replace(item.usable_summary, predictions=[], demonstrations=[],
-                                              events=[]))
-                for item in selection.included]
+    included = [
+        replace(
+            item, summary=replace(item.usable_summary, predictions=[], demonstrations=[], events=[])
+        )
+        for item in selection.included
+    ]
     return replace(selection, included=included, excluded=[], declined=[])
 
 
@@ -91,13 +100,20 @@ class FigureDrawer:
         if jobs >= 2 and sys.platform.startswith("linux"):
             context = multiprocessing.get_context("fork")
             self._connection, theirs = context.Pipe()
-            self._process = context.Process(target=_serve, args=(theirs, self._connection),
-                                            name="lfdtui-figures")
-            self._process.start()                 # imports while the logs are read
+            self._process = context.Process(
+                target=_serve, args=(theirs, self._connection), name="lfdtui-figures"
+            )
+            self._process.start()  # imports while the logs are read
             theirs.close()
 
-    def draw(self, folder: Path, selection: Selection, stats: StudyStats,
-             specs: Sequence[MetricSpec], threshold: float | None) -> Callable[[], Drawn]:
+    def draw(
+        self,
+        folder: Path,
+        selection: Selection,
+        stats: StudyStats,
+        specs: Sequence[MetricSpec],
+        threshold: float | None,
+    ) -> Callable[[], Drawn]:
         """Start drawing every figure of `selection` into `folder`; returns the function that
         waits for them (and draws them, without a figure process)."""
         args = (folder, figure_view(selection), stats, specs, threshold, self.jobs)
@@ -121,6 +137,6 @@ class FigureDrawer:
 
     def __exit__(self, *exc_info) -> None:
         if self._process is not None:
-            assert self._connection is not None      # (made with the process)
-            self._connection.close()              # a process still waiting for work ends
+            assert self._connection is not None  # (made with the process)
+            self._connection.close()  # a process still waiting for work ends
             self._process.join()

@@ -46,11 +46,18 @@ TABLE_PURPOSE = {
 }
 
 P, C = "participant", "condition"
-PROVENANCE = ("provenance", "string", "", "human, simulated (header flag; schema 1: id sim-...), "
-                                          "or partly simulated (finished by resume --teacher); "
-                                          "simulated times come from a response-time model")
-_ID = [(P, "string", "", "participant id (log header)"),
-       (C, "string", "", "condition: ef (explanatory feedback) or nf (no feedback)")]
+PROVENANCE = (
+    "provenance",
+    "string",
+    "",
+    "human, simulated (header flag; schema 1: id sim-...), "
+    "or partly simulated (finished by resume --teacher); "
+    "simulated times come from a response-time model",
+)
+_ID = [
+    (P, "string", "", "participant id (log header)"),
+    (C, "string", "", "condition: ef (explanatory feedback) or nf (no feedback)"),
+]
 
 # (column, type, unit, description) per table; dynamic participant columns are added by
 # `participant_columns`.
@@ -58,10 +65,15 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
     "sessions": [
         ("file", "string", "", "log file name (relative to the folder given, never absolute)"),
         *_ID,
-        ("status", "string", "", "complete, incomplete (quit or cut off: resumable), aborted, "
-                                  "declined (consent), invalid (failed validation), duplicate, "
-                                  "missing (the ledger names it, the file is gone), unlisted "
-                                  "(the ledger does not name it)"),
+        (
+            "status",
+            "string",
+            "",
+            "complete, incomplete (quit or cut off: resumable), aborted, "
+            "declined (consent), invalid (failed validation), duplicate, "
+            "missing (the ledger names it, the file is gone), unlisted "
+            "(the ledger does not name it)",
+        ),
         PROVENANCE,
         ("included", "bool", "", "whether the session is analysed"),
         ("reason", "string", "", "why it is left out, or what is partial about it"),
@@ -69,9 +81,19 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
     "participants": [
         *_ID,
         ("status", "string", "", "complete, or incomplete/aborted with --include-incomplete"),
-        ("end_how", "string", "", "how the session ended: completed, quit, aborted (empty: cut off)"),
+        (
+            "end_how",
+            "string",
+            "",
+            "how the session ended: completed, quit, aborted (empty: cut off)",
+        ),
         PROVENANCE,
-        ("teacher", "string", "", "the simulated teacher(s) that played it (header, resume records)"),
+        (
+            "teacher",
+            "string",
+            "",
+            "the simulated teacher(s) that played it (header, resume records)",
+        ),
         ("file", "string", "", "log file name"),
         ("study_name", "string", "", "study name (header)"),
         ("study_sha256", "string", "", "first 12 hex digits of the study configuration's SHA-256"),
@@ -79,53 +101,138 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("started_utc", "string", "ISO-8601", "session start time, UTC"),
         ("lfdtui_version", "string", "", "lfdtui version that wrote the log"),
         ("sets", "integer", "sets", "demonstration sets learnt (learned records)"),
-        ("n_demonstrations", "integer", "demos", "number of demonstrations: valid demonstrations the "
-                                                 "final robot learnt from (last set)"),
-        ("valid_demonstrations", "integer", "demos", "all valid study demonstrations logged (differs from "
-                                                     "n_demonstrations only in an unfinished set)"),
-        ("invalid_demonstrations", "integer", "demos", "study demonstrations that did not end in a goal"),
+        (
+            "n_demonstrations",
+            "integer",
+            "demos",
+            "number of demonstrations: valid demonstrations the final robot learnt from (last set)",
+        ),
+        (
+            "valid_demonstrations",
+            "integer",
+            "demos",
+            "all valid study demonstrations logged (differs from "
+            "n_demonstrations only in an unfinished set)",
+        ),
+        (
+            "invalid_demonstrations",
+            "integer",
+            "demos",
+            "study demonstrations that did not end in a goal",
+        ),
         ("invalid_budget", "integer", "demos", "invalid: action budget spent"),
         ("invalid_abandoned", "integer", "demos", "invalid: restarted by the participant"),
         ("invalid_interrupted", "integer", "demos", "invalid: cut off by a quit/crash and resume"),
         ("practice_attempts", "integer", "demos", "practice demonstration attempts"),
         ("slips", "integer", "moves", "moves that slipped perpendicular in study demonstrations"),
-        ("final_performance", "number", "%", "robot performance after the last set, by the "
-                                             "study's definition (performance_definition)"),
-        ("final_goal_reach", "number", "%", "share of non-goal free states whose rollout reaches any goal"),
-        ("final_performance_t_u", "number", "%", "final performance, definition t_u: rollout ends in T_u"),
-        ("final_performance_any_goal", "number", "%", "final performance, definition any_goal: "
-                                                      "rollout ends in either goal"),
-        ("final_performance_rule_target", "number", "%", "final performance, definition rule_target: "
-                                                         "rollout ends in the goal the budget rule "
-                                                         "assigns to its start"),
-        ("performance_definition", "string", "", "the definition that drove the threshold and was "
-                                                 "shown (study protocol.performance)"),
+        (
+            "final_performance",
+            "number",
+            "%",
+            "robot performance after the last set, by the "
+            "study's definition (performance_definition)",
+        ),
+        (
+            "final_goal_reach",
+            "number",
+            "%",
+            "share of non-goal free states whose rollout reaches any goal",
+        ),
+        (
+            "final_performance_t_u",
+            "number",
+            "%",
+            "final performance, definition t_u: rollout ends in T_u",
+        ),
+        (
+            "final_performance_any_goal",
+            "number",
+            "%",
+            "final performance, definition any_goal: rollout ends in either goal",
+        ),
+        (
+            "final_performance_rule_target",
+            "number",
+            "%",
+            "final performance, definition rule_target: "
+            "rollout ends in the goal the budget rule "
+            "assigns to its start",
+        ),
+        (
+            "performance_definition",
+            "string",
+            "",
+            "the definition that drove the threshold and was shown (study protocol.performance)",
+        ),
         ("max_performance", "number", "%", "highest performance over the sets"),
         ("unconverged_fits", "integer", "sets", "sets whose learner fit did not converge"),
         ("reached_100", "bool", "", "final performance is 100%"),
         ("teaching_efficiency", "number", "%/demo", "final_performance / n_demonstrations"),
-        ("early_teaching_efficiency", "number", "%/demo", "performance after set 4 / its demonstrations "
-                                                          "(20); before 4 sets: at the last set"),
-        ("early_teaching_efficiency_20", "number", "%/demo", "performance after set min(4, sets) / "
-                                                             "(4 x demonstrations per set), always /20"),
-        ("early_set_used", "integer", "set", "set whose performance early_teaching_efficiency uses"),
+        (
+            "early_teaching_efficiency",
+            "number",
+            "%/demo",
+            "performance after set 4 / its demonstrations (20); before 4 sets: at the last set",
+        ),
+        (
+            "early_teaching_efficiency_20",
+            "number",
+            "%/demo",
+            "performance after set min(4, sets) / (4 x demonstrations per set), always /20",
+        ),
+        (
+            "early_set_used",
+            "integer",
+            "set",
+            "set whose performance early_teaching_efficiency uses",
+        ),
         ("early_truncated", "bool", "", "the participant stopped before 4 sets"),
-        ("reached_threshold", "bool", "", "performance exceeded the study threshold (95%) in some set"),
+        (
+            "reached_threshold",
+            "bool",
+            "",
+            "performance exceeded the study threshold (95%) in some set",
+        ),
         ("sets_to_threshold", "integer", "sets", "first set above the threshold"),
         ("demos_to_threshold", "integer", "demos", "valid demonstrations at that set"),
-        ("task_end", "string", "", "why the teaching task ended: threshold, max_sets (empty: it did not)"),
-        ("stopped_at_max_sets", "bool", "", "reached the maximum number of sets without the threshold"),
-        ("ended_at_max_sets", "bool", "", "taught the maximum number of sets (threshold reached or not)"),
+        (
+            "task_end",
+            "string",
+            "",
+            "why the teaching task ended: threshold, max_sets (empty: it did not)",
+        ),
+        (
+            "stopped_at_max_sets",
+            "bool",
+            "",
+            "reached the maximum number of sets without the threshold",
+        ),
+        (
+            "ended_at_max_sets",
+            "bool",
+            "",
+            "taught the maximum number of sets (threshold reached or not)",
+        ),
         ("voluntary_continuation", "bool", "", "chose to continue teaching after the task ended"),
         ("voluntary_sets", "integer", "sets", "sets given after the task first ended"),
-        ("teaching_time_s", "number", "s", "from the first study demonstration step to the last learning"),
+        (
+            "teaching_time_s",
+            "number",
+            "s",
+            "from the first study demonstration step to the last learning",
+        ),
     ],
     "sets": [
         *_ID,
         ("set", "integer", "", "demonstration set number, from 1"),
         ("demonstrations", "integer", "demos", "valid demonstrations learnt from so far"),
-        ("performance", "number", "%", "robot performance after the set, by the study's definition "
-                                       "(performance_definition; t_u in schema-1 logs)"),
+        (
+            "performance",
+            "number",
+            "%",
+            "robot performance after the set, by the study's definition "
+            "(performance_definition; t_u in schema-1 logs)",
+        ),
         ("goal_reach", "number", "%", "share of states whose rollout reaches any goal"),
         ("performance_t_u", "number", "%", "performance, definition t_u (rollout ends in T_u)"),
         ("performance_any_goal", "number", "%", "performance, definition any_goal"),
@@ -135,7 +242,12 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("voluntary", "bool", "", "a set given voluntarily after the task ended"),
         ("learner", "string", "", "learner name"),
         ("iterations", "integer", "", "learner iterations"),
-        ("converged", "bool", "", "the learner's optimiser converged (empty: schema-1 log or no optimiser)"),
+        (
+            "converged",
+            "bool",
+            "",
+            "the learner's optimiser converged (empty: schema-1 log or no optimiser)",
+        ),
         ("gradient_norm", "number", "", "largest gradient component at the end of the fit"),
         ("t_mono", "number", "s", "time of the learned record"),
     ],
@@ -146,18 +258,33 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("index", "integer", "", "prediction number within the sub-task, from 1"),
         ("row", "integer", "", "row of the state asked about (0 = top)"),
         ("col", "integer", "", "column of the state asked about (0 = left)"),
-        ("answer", "string", "", "the participant's answer (action name, or preferred/non_preferred/none)"),
+        (
+            "answer",
+            "string",
+            "",
+            "the participant's answer (action name, or preferred/non_preferred/none)",
+        ),
         ("correct_answer", "string", "", "the robot's learnt action / the rollout's outcome"),
         ("correct", "bool", "", "answer == correct_answer"),
         ("certainty", "integer", "1-7", "certainty rating"),
         ("t_open", "number", "s", "t_mono of the step record that first opened this prediction"),
         ("t_answer", "number", "s", "t_mono of the answer"),
-        ("time_s", "number", "s", "time the prediction's window was open: t_answer - t_open, "
-                                  "minus any quit-to-resume gap (windows close at a quit)"),
+        (
+            "time_s",
+            "number",
+            "s",
+            "time the prediction's window was open: t_answer - t_open, "
+            "minus any quit-to-resume gap (windows close at a quit)",
+        ),
     ],
     "demonstrations": [
         *_ID,
-        ("attempt_number", "integer", "", "attempt number over the whole session (practice included)"),
+        (
+            "attempt_number",
+            "integer",
+            "",
+            "attempt number over the whole session (practice included)",
+        ),
         ("practice", "bool", "", "a practice demonstration (practice map)"),
         ("set", "integer", "", "demonstration set (empty for practice)"),
         ("attempt", "integer", "", "attempt number within the practice or the study phase"),
@@ -165,33 +292,63 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("start_col", "integer", "", "start cell column"),
         ("target", "string", "", "goal the budget rule asks for: preferred or non_preferred"),
         ("budget", "integer", "moves", "action budget"),
-        ("distance_preferred", "integer", "moves", "shortest distance to the preferred goal (-1: none)"),
-        ("distance_non_preferred", "integer", "moves", "shortest distance to the non-preferred goal (-1: none)"),
+        (
+            "distance_preferred",
+            "integer",
+            "moves",
+            "shortest distance to the preferred goal (-1: none)",
+        ),
+        (
+            "distance_non_preferred",
+            "integer",
+            "moves",
+            "shortest distance to the non-preferred goal (-1: none)",
+        ),
         ("moves", "integer", "moves", "moves made"),
         ("slips", "integer", "moves", "moves that slipped"),
         ("t_open", "number", "s", "t_mono of the step record that opened the attempt"),
         ("valid", "bool", "", "ended in a goal state (counts toward the set)"),
-        ("reason", "string", "", "goal, budget (spent), abandoned (restarted), interrupted (resume)"),
+        (
+            "reason",
+            "string",
+            "",
+            "goal, budget (spent), abandoned (restarted), interrupted (resume)",
+        ),
         ("goal", "string", "", "goal reached (preferred / non_preferred; empty if invalid)"),
         ("end_row", "integer", "", "last cell row"),
         ("end_col", "integer", "", "last cell column"),
         ("length", "integer", "moves", "actions in the demonstration"),
         ("t_end", "number", "s", "t_mono of the demo_end record"),
         ("duration_s", "number", "s", "t_end - t_open"),
-        ("valid_index", "integer", "", "running count of valid study demonstrations (empty if not one)"),
+        (
+            "valid_index",
+            "integer",
+            "",
+            "running count of valid study demonstrations (empty if not one)",
+        ),
     ],
     "events": [
         *_ID,
         ("seq", "integer", "", "event number in the log, from 1"),
         ("type", "string", "", "record type (step, move, demo_end, learned, predict_action, ...)"),
-        ("t_mono", "number", "s", "seconds since the session started (pauses between quit and resume excluded)"),
+        (
+            "t_mono",
+            "number",
+            "s",
+            "seconds since the session started (pauses between quit and resume excluded)",
+        ),
         ("t_utc", "string", "ISO-8601", "wall-clock time, UTC"),
         ("name", "string", "", "step name (step records) or the step continued (continue records)"),
         ("phase", "string", "", "prediction phase, where the record has one"),
         ("index", "integer", "", "prediction index, where the record has one"),
         ("set", "integer", "", "demonstration set, where the record has one"),
-        ("detail", "json", "", "the record's other fields as JSON, without the bulky ones "
-                               "(policy, outcome, reward, explanations, trajectories, states, actions: see the log)"),
+        (
+            "detail",
+            "json",
+            "",
+            "the record's other fields as JSON, without the bulky ones "
+            "(policy, outcome, reward, explanations, trajectories, states, actions: see the log)",
+        ),
     ],
     "descriptives": [
         ("metric", "string", "", "participants.csv column"),
@@ -235,17 +392,32 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("sd_nf", "number", "", "NF standard deviation"),
         ("U_ef", "number", "", "Mann-Whitney U of EF (pairs with EF higher, ties 1/2)"),
         ("U_nf", "number", "", "n_ef * n_nf - U_ef"),
-        ("z", "number", "", "normal-approximation Z (tie-corrected, no continuity correction); + = EF higher"),
+        (
+            "z",
+            "number",
+            "",
+            "normal-approximation Z (tie-corrected, no continuity correction); + = EF higher",
+        ),
         ("p", "number", "", "two-sided p-value"),
         ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
-        ("p_holm", "number", "", "Holm-adjusted p over the distinct Mann-Whitney tests of the "
-                                 "analysis (an alias row: the p_holm of the metric it repeats)"),
+        (
+            "p_holm",
+            "number",
+            "",
+            "Holm-adjusted p over the distinct Mann-Whitney tests of the "
+            "analysis (an alias row: the p_holm of the metric it repeats)",
+        ),
         ("r_rb", "number", "", "rank-biserial correlation 2U_ef/(n_ef n_nf) - 1; + = EF higher"),
         ("r_z", "number", "", "effect size r = Z / sqrt(n_ef + n_nf)"),
         ("method", "string", "", "exact or asymptotic p-value"),
         ("note", "string", "", "why no test was run"),
-        ("alias_of", "string", "", "the metric whose test this row repeats (same U and p; not "
-                                   "counted in Holm); empty for a distinct test"),
+        (
+            "alias_of",
+            "string",
+            "",
+            "the metric whose test this row repeats (same U and p; not "
+            "counted in Holm); empty for a distinct test",
+        ),
     ],
     "wilcoxon": [
         ("condition", "string", "", "ef or nf"),
@@ -267,7 +439,12 @@ COLUMNS: dict[str, list[tuple[str, str, str, str]]] = {
         ("stars", "string", "", "*** p<0.001, ** p<0.01, * p<0.05, ns"),
         ("r_rb", "number", "", "matched-pairs rank-biserial (W+ - W-)/(W+ + W-); + = final higher"),
         ("method", "string", "", "exact, exact permutation (ties/zeros, n<=13) or asymptotic"),
-        ("zero_method", "string", "", "zero differences: wilcox (dropped) or pratt (ranked, then left out)"),
+        (
+            "zero_method",
+            "string",
+            "",
+            "zero differences: wilcox (dropped) or pratt (ranked, then left out)",
+        ),
         ("p_holm", "number", "", "Holm-adjusted p over all Wilcoxon tests of the analysis"),
         ("note", "string", "", "why no test was run"),
     ],
@@ -279,21 +456,46 @@ def _prediction_columns() -> list[tuple[str, str, str, str]]:
     for kind in KINDS:
         for phase in PHASES:
             pre = f"{kind}_{phase}"
-            out += [(f"{pre}_n", "integer", "", f"{phase} {kind} predictions answered"),
-                    (f"{pre}_accuracy", "integer", "0-5", f"correct {phase} {kind} predictions "
-                                                          "(empty if the sub-task is unfinished)"),
-                    (f"{pre}_certainty", "number", "1-7", f"mean certainty of the {phase} {kind} predictions"),
-                    (f"{pre}_time_s", "number", "s", f"summed time of the {phase} {kind} predictions "
-                                                    "(each from its step record to its answer)")]
+            out += [
+                (f"{pre}_n", "integer", "", f"{phase} {kind} predictions answered"),
+                (
+                    f"{pre}_accuracy",
+                    "integer",
+                    "0-5",
+                    f"correct {phase} {kind} predictions (empty if the sub-task is unfinished)",
+                ),
+                (
+                    f"{pre}_certainty",
+                    "number",
+                    "1-7",
+                    f"mean certainty of the {phase} {kind} predictions",
+                ),
+                (
+                    f"{pre}_time_s",
+                    "number",
+                    "s",
+                    f"summed time of the {phase} {kind} predictions "
+                    "(each from its step record to its answer)",
+                ),
+            ]
         out.append((f"{kind}_time_s", "number", "s", f"{kind} prediction time: initial + final"))
     return out
 
 
 BLOCK_COLUMNS: list[tuple[str, str, str, str]] = [
-    ("block", "integer", "", "within designs only: the block's position in the participant's "
-                             "order (1 = first); each block is a row of its own"),
-    ("block_order", "string", "", "within designs only: the participant's order of "
-                                  "conditions, block by block (ef>nf)"),
+    (
+        "block",
+        "integer",
+        "",
+        "within designs only: the block's position in the participant's "
+        "order (1 = first); each block is a row of its own",
+    ),
+    (
+        "block_order",
+        "string",
+        "",
+        "within designs only: the participant's order of conditions, block by block (ef>nf)",
+    ),
 ]
 """participants.csv's columns of a within design's block (after participant and condition)."""
 
@@ -310,33 +512,63 @@ def participant_columns(selection: Selection) -> list[tuple[str, str, str, str]]
             key = f"demographic_{entry['id']}"
             if key not in seen:
                 seen.add(key)
-                demographic.append((key, "integer", "1-7", f"demographic rating (1 = {entry.get('low', '')}, "
-                                                           f"7 = {entry.get('high', '')}): {entry.get('text', '')}"))
+                demographic.append(
+                    (
+                        key,
+                        "integer",
+                        "1-7",
+                        f"demographic rating (1 = {entry.get('low', '')}, "
+                        f"7 = {entry.get('high', '')}): {entry.get('text', '')}",
+                    )
+                )
         for key in item.usable_summary.metrics:
             if key.startswith("demographic_") and key not in seen:
                 seen.add(key)
-                demographic.append((key, "integer", "1-7", f"demographic rating '{key[12:]}' (1-7)"))
+                demographic.append(
+                    (key, "integer", "1-7", f"demographic rating '{key[12:]}' (1-7)")
+                )
         for entry in item.survey_items:
             key = entry["id"]
             if key in seen:
                 continue
             seen.add(key)
             label = f" ({entry['label']})" if entry.get("label") else ""
-            survey.append((key, "integer", "1-7", f"survey item{label}, raw answer (1 = {entry.get('low', '')}, "
-                                                  f"7 = {entry.get('high', '')}): {entry.get('text', '')}"
-                                                  + (" [reverse scale]" if entry["reverse"] else "")))
+            survey.append(
+                (
+                    key,
+                    "integer",
+                    "1-7",
+                    f"survey item{label}, raw answer (1 = {entry.get('low', '')}, "
+                    f"7 = {entry.get('high', '')}): {entry.get('text', '')}"
+                    + (" [reverse scale]" if entry["reverse"] else ""),
+                )
+            )
             if entry["reverse"]:
-                survey.append((f"{key}_reversed", "integer", "1-7",
-                               f"8 - {key}: the reverse-scale item turned so that higher = more favourable"))
-    tail = [("perception_mean", "number", "1-7", "mean of the survey items with reverse items "
-                                                 "reversed (8 - x): higher = more favourable"),
-            ("feedback", "string", "", "optional free-text feedback"),
-            ("resumes", "integer", "", "times the session was resumed"),
-            ("quits", "integer", "", "times the participant quit (and came back, if resumed)"),
-            ("events", "integer", "", "events in the log"),
-            ("duration_s", "number", "s", "t_mono of the last event (session length without pauses)")]
+                survey.append(
+                    (
+                        f"{key}_reversed",
+                        "integer",
+                        "1-7",
+                        f"8 - {key}: the reverse-scale item turned so that "
+                        "higher = more favourable",
+                    )
+                )
+    tail = [
+        (
+            "perception_mean",
+            "number",
+            "1-7",
+            "mean of the survey items with reverse items "
+            "reversed (8 - x): higher = more favourable",
+        ),
+        ("feedback", "string", "", "optional free-text feedback"),
+        ("resumes", "integer", "", "times the session was resumed"),
+        ("quits", "integer", "", "times the participant quit (and came back, if resumed)"),
+        ("events", "integer", "", "events in the log"),
+        ("duration_s", "number", "s", "t_mono of the last event (session length without pauses)"),
+    ]
     columns = fixed[:12] + demographic + fixed[12:] + _prediction_columns() + survey + tail
-    if any(item.block is not None for item in selection.included):   # a within design
+    if any(item.block is not None for item in selection.included):  # a within design
         columns[2:2] = BLOCK_COLUMNS
     known = {c[0] for c in columns}
     for item in selection.included:  # never drop a metric: an undocumented one is flagged
@@ -389,9 +621,17 @@ def _sessions_rows(selection: Selection) -> list[dict]:
     rows = []
     included = {id(i) for i in selection.included}
     for item in sorted(selection.all, key=lambda i: i.file):
-        rows.append({"file": item.file, P: item.participant, C: item.condition, "status": item.status,
-                     "provenance": item.provenance, "included": id(item) in included,
-                     "reason": item.reason})
+        rows.append(
+            {
+                "file": item.file,
+                P: item.participant,
+                C: item.condition,
+                "status": item.status,
+                "provenance": item.provenance,
+                "included": id(item) in included,
+                "reason": item.reason,
+            }
+        )
     return rows
 
 
@@ -402,8 +642,9 @@ def table_columns(selection: Selection) -> dict[str, list[tuple[str, str, str, s
     return out
 
 
-def write_tables(folder: Path, selection: Selection, stats: StudyStats,
-                 with_events: bool = True) -> dict[str, tuple[Path, int]]:
+def write_tables(
+    folder: Path, selection: Selection, stats: StudyStats, with_events: bool = True
+) -> dict[str, tuple[Path, int]]:
     """Write every table and the data dictionary into `folder`; returns {table: (path, rows)}."""
     folder.mkdir(parents=True, exist_ok=True)
     columns = table_columns(selection)
@@ -425,32 +666,60 @@ def write_tables(folder: Path, selection: Selection, stats: StudyStats,
     for table, table_rows in rows.items():
         path = folder / TABLE_FILES[table]
         written[table] = (path, write_csv(path, table_rows, [c[0] for c in columns[table]]))
-    written["data_dictionary"] = write_data_dictionary(folder, columns, [t for t in TABLE_FILES if t in rows])
+    written["data_dictionary"] = write_data_dictionary(
+        folder, columns, [t for t in TABLE_FILES if t in rows]
+    )
     return written
 
 
-def write_data_dictionary(folder: Path, columns: dict[str, list[tuple[str, str, str, str]]],
-                          tables: Sequence[str], files: dict[str, str] | None = None,
-                          purposes: dict[str, str] | None = None) -> tuple[Path, int]:
+def write_data_dictionary(
+    folder: Path,
+    columns: dict[str, list[tuple[str, str, str, str]]],
+    tables: Sequence[str],
+    files: dict[str, str] | None = None,
+    purposes: dict[str, str] | None = None,
+) -> tuple[Path, int]:
     """data_dictionary.csv (table, file, column, type, unit, description) and a Markdown twin
     whose every cell is `markdown_text` (a survey label from a log is no HTML, link or cell break);
     `files` and `purposes` name tables beyond `TABLE_FILES` (e.g. the design tables)."""
     files = {**TABLE_FILES, **(files or {})}
     purposes = {**TABLE_PURPOSE, **(purposes or {})}
-    entries = [{"table": t, "file": files[t], "column": name, "type": kind, "unit": unit,
-                "description": text}
-               for t in tables for name, kind, unit, text in columns[t]]
+    entries = [
+        {
+            "table": t,
+            "file": files[t],
+            "column": name,
+            "type": kind,
+            "unit": unit,
+            "description": text,
+        }
+        for t in tables
+        for name, kind, unit, text in columns[t]
+    ]
     path = folder / "data_dictionary.csv"
     count = write_csv(path, entries, ["table", "file", "column", "type", "unit", "description"])
-    lines = ["# Data dictionary", "",
-             "Every column of every table written by `lfdtui analyze`. A missing value is an empty "
-             "field; booleans are TRUE/FALSE; times in seconds; performance in percent.", ""]
+    lines = [
+        "# Data dictionary",
+        "",
+        "Every column of every table written by `lfdtui analyze`. A missing value is an empty "
+        "field; booleans are TRUE/FALSE; times in seconds; performance in percent.",
+        "",
+    ]
     for t in tables:
         purpose = purposes[t]
-        lines += [f"## {files[t]}", "", purpose[0].upper() + purpose[1:] + ".", "",
-                  "| column | type | unit | description |", "| --- | --- | --- | --- |"]
-        lines += [f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | {markdown_text(d)} |"
-                  for n, k, u, d in columns[t]]
+        lines += [
+            f"## {files[t]}",
+            "",
+            purpose[0].upper() + purpose[1:] + ".",
+            "",
+            "| column | type | unit | description |",
+            "| --- | --- | --- | --- |",
+        ]
+        lines += [
+            f"| `{markdown_text(n)}` | {markdown_text(k)} | {markdown_text(u)} | "
+            f"{markdown_text(d)} |"
+            for n, k, u, d in columns[t]
+        ]
         lines.append("")
     (folder / "data_dictionary.md").write_text("\n".join(lines), encoding="utf-8")
     return path, count

@@ -1,7 +1,8 @@
 """Per-participant metrics from a session log, and the reading/validation of many logs.
 
 Every per-participant metric of the study (docs/guide/analysis.md), computed from the
-logged records only (nothing is re-learnt). Definitions and the choices made where the paper leaves room:
+logged records only (nothing is re-learnt). Definitions and the choices made where the paper leaves
+room:
 
 Teaching
   * **robot performance** (%, after each set and final): ``100 * performance`` of the
@@ -102,7 +103,13 @@ EARLY_SETS = 4
 
 # Status of a log after reading it.
 COMPLETE, INCOMPLETE, ABORTED, DECLINED, INVALID, DUPLICATE = (
-    "complete", "incomplete", "aborted", "declined", "invalid", "duplicate")
+    "complete",
+    "incomplete",
+    "aborted",
+    "declined",
+    "invalid",
+    "duplicate",
+)
 MISSING, UNLISTED = "missing", "unlisted"
 """A log the folder's ledger names but that is gone; a log the ledger does not name."""
 
@@ -126,7 +133,7 @@ class MetricSpec:
 
     column: str
     label: str
-    group: str          # performance | accuracy | certainty | time | perception | extra
+    group: str  # performance | accuracy | certainty | time | perception | extra
     unit: str = ""
     higher_is_better: bool | None = True
     alias_of: str = ""
@@ -149,36 +156,82 @@ def simulated_time_labels(specs: Sequence[MetricSpec]) -> list[MetricSpec]:
 def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSpec]:
     """The metrics compared EF vs NF (Mann-Whitney U), in table order."""
     specs = [
-        MetricSpec("final_performance", "Robot performance", "performance", "%",
-                   alias_of="final_performance_{performance_definition}"),
-        *(MetricSpec(f"final_performance_{name}", f"Robot performance ({name})", "performance", "%")
-          for name in PERFORMANCE_DEFINITIONS),
+        MetricSpec(
+            "final_performance",
+            "Robot performance",
+            "performance",
+            "%",
+            alias_of="final_performance_{performance_definition}",
+        ),
+        *(
+            MetricSpec(
+                f"final_performance_{name}", f"Robot performance ({name})", "performance", "%"
+            )
+            for name in PERFORMANCE_DEFINITIONS
+        ),
         MetricSpec("n_demonstrations", "Number of demonstrations", "performance", "demos", False),
         MetricSpec("teaching_efficiency", "Teaching efficiency", "performance", "%/demo"),
-        MetricSpec("early_teaching_efficiency", "Early teaching efficiency", "performance", "%/demo"),
+        MetricSpec(
+            "early_teaching_efficiency", "Early teaching efficiency", "performance", "%/demo"
+        ),
     ]
     for kind in KINDS:
         for phase in PHASES:
-            specs.append(MetricSpec(f"{kind}_{phase}_accuracy",
-                                    f"{phase.capitalize()} {kind} pred. accuracy", "accuracy", "0-5"))
+            specs.append(
+                MetricSpec(
+                    f"{kind}_{phase}_accuracy",
+                    f"{phase.capitalize()} {kind} pred. accuracy",
+                    "accuracy",
+                    "0-5",
+                )
+            )
     for kind in KINDS:
         for phase in PHASES:
-            specs.append(MetricSpec(f"{kind}_{phase}_certainty",
-                                    f"{phase.capitalize()} {kind} pred. certainty", "certainty", "1-7"))
+            specs.append(
+                MetricSpec(
+                    f"{kind}_{phase}_certainty",
+                    f"{phase.capitalize()} {kind} pred. certainty",
+                    "certainty",
+                    "1-7",
+                )
+            )
     for kind in KINDS:
-        specs.append(MetricSpec(f"{kind}_time_s", f"{kind.capitalize()} pred. time", "time", "s", False))
+        specs.append(
+            MetricSpec(f"{kind}_time_s", f"{kind.capitalize()} pred. time", "time", "s", False)
+        )
         for phase in PHASES:
-            specs.append(MetricSpec(f"{kind}_{phase}_time_s",
-                                    f"{phase.capitalize()} {kind} pred. time", "time", "s", False))
+            specs.append(
+                MetricSpec(
+                    f"{kind}_{phase}_time_s",
+                    f"{phase.capitalize()} {kind} pred. time",
+                    "time",
+                    "s",
+                    False,
+                )
+            )
     for item in survey_items:
         label = item.get("label") or item["id"].upper()
         reverse = bool(item.get("reverse"))
-        specs.append(MetricSpec(item["id"], f"{item['id'].upper()} {label}" + (" (R)" if reverse else ""),
-                                "perception", "1-7", None if reverse else True))
-    specs.append(MetricSpec("perception_mean", "Perception (mean, Q4 reversed)", "perception", "1-7"))
-    specs.append(MetricSpec("sets", "Demonstration sets", "extra", "sets", False,
-                            alias_of="n_demonstrations"))   # sets x per_set demonstrations
-    specs.append(MetricSpec("invalid_demonstrations", "Invalid demonstrations", "extra", "demos", False))
+        specs.append(
+            MetricSpec(
+                item["id"],
+                f"{item['id'].upper()} {label}" + (" (R)" if reverse else ""),
+                "perception",
+                "1-7",
+                None if reverse else True,
+            )
+        )
+    specs.append(
+        MetricSpec("perception_mean", "Perception (mean, Q4 reversed)", "perception", "1-7")
+    )
+    specs.append(
+        MetricSpec(
+            "sets", "Demonstration sets", "extra", "sets", False, alias_of="n_demonstrations"
+        )
+    )  # sets x per_set demonstrations
+    specs.append(
+        MetricSpec("invalid_demonstrations", "Invalid demonstrations", "extra", "demos", False)
+    )
     return specs
 
 
@@ -188,9 +241,17 @@ def metric_specs(survey_items: Sequence[dict] = DEFAULT_SURVEY) -> list[MetricSp
 def _items_of(header: dict, key: str) -> list[dict] | None:
     try:
         items = header["study"]["texts"][key]
-        return [{"id": str(i["id"]), "label": str(i.get("label") or ""),
-                 "reverse": bool(i.get("reverse", False)), "text": str(i.get("text", "")),
-                 "low": str(i.get("low", "")), "high": str(i.get("high", ""))} for i in items]
+        return [
+            {
+                "id": str(i["id"]),
+                "label": str(i.get("label") or ""),
+                "reverse": bool(i.get("reverse", False)),
+                "text": str(i.get("text", "")),
+                "low": str(i.get("low", "")),
+                "high": str(i.get("high", "")),
+            }
+            for i in items
+        ]
     except (KeyError, TypeError, AttributeError):
         return None
 
@@ -220,8 +281,10 @@ def rule_targets(header: dict) -> dict[tuple[int, int], str] | None:
         table = BudgetTable(world, BudgetRule(**study["budget"]))
     except (KeyError, TypeError, ValueError, LfdError):
         return None
-    return {world.map.cell(int(s)): "preferred" if table.targets_preferred[s] else "non_preferred"
-            for s in world.start_states}
+    return {
+        world.map.cell(int(s)): "preferred" if table.targets_preferred[s] else "non_preferred"
+        for s in world.start_states
+    }
 
 
 def logged_performances(event: dict, header: dict, cache: dict) -> dict[str, float]:
@@ -231,13 +294,19 @@ def logged_performances(event: dict, header: dict, cache: dict) -> dict[str, flo
         return {name: float(event["performances"][name]) for name in PERFORMANCE_DEFINITIONS}
     if "targets" not in cache:
         cache["targets"] = rule_targets(header)
-    cells = [((r, c), kind) for r, row in enumerate(event.get("outcome") or [])
-             for c, kind in enumerate(row) if kind is not None]
+    cells = [
+        ((r, c), kind)
+        for r, row in enumerate(event.get("outcome") or [])
+        for c, kind in enumerate(row)
+        if kind is not None
+    ]
     targets = cache["targets"]
     hits = sum(targets.get(cell) == kind for cell, kind in cells) if targets else NAN
-    return {PerformanceDefinition.T_U: float(event["performance"]),
-            PerformanceDefinition.ANY_GOAL: float(event.get("goal_reach_rate", NAN)),
-            PerformanceDefinition.RULE_TARGET: hits / len(cells) if cells else NAN}
+    return {
+        PerformanceDefinition.T_U: float(event["performance"]),
+        PerformanceDefinition.ANY_GOAL: float(event.get("goal_reach_rate", NAN)),
+        PerformanceDefinition.RULE_TARGET: hits / len(cells) if cells else NAN,
+    }
 
 
 def end_status(log: SessionLog) -> tuple[str, str | None]:
@@ -266,7 +335,11 @@ def _mean(values: list[float]) -> float:
 
 
 def _pct(value: Any) -> float:
-    return 100.0 * float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else NAN
+    return (
+        100.0 * float(value)
+        if isinstance(value, (int, float)) and not isinstance(value, bool)
+        else NAN
+    )
 
 
 def _div(a: float, b: float) -> float:
@@ -292,12 +365,24 @@ def provenance(log: SessionLog) -> tuple[str, str]:
     """(human | simulated | partly simulated, the teacher names) of a log (module docstring)."""
     header = log.header
     teacher = header.get("teacher")
-    names = [teacher["name"]] if isinstance(teacher, dict) and isinstance(teacher.get("name"), str) else []
+    names = (
+        [teacher["name"]]
+        if isinstance(teacher, dict) and isinstance(teacher.get("name"), str)
+        else []
+    )
     flagged = header.get("simulated")
-    simulated = (flagged is True if isinstance(flagged, bool)
-                 else str(header.get("participant", "")).startswith(SIMULATED_ID_PREFIX))
-    resumed_by = [e["teacher"]["name"] for e in log.events if e.get("type") == EventType.RESUMED
-                  and isinstance(e.get("teacher"), dict) and isinstance(e["teacher"].get("name"), str)]
+    simulated = (
+        flagged is True
+        if isinstance(flagged, bool)
+        else str(header.get("participant", "")).startswith(SIMULATED_ID_PREFIX)
+    )
+    resumed_by = [
+        e["teacher"]["name"]
+        for e in log.events
+        if e.get("type") == EventType.RESUMED
+        and isinstance(e.get("teacher"), dict)
+        and isinstance(e["teacher"].get("name"), str)
+    ]
     names += [n for n in resumed_by if n not in names]
     if simulated:
         return SIMULATED, ",".join(names) or "unknown"
@@ -316,8 +401,8 @@ class EventWalker:
         self.demos: list[dict] = []
         self.events: list[dict] = []
         self.windows = PredictionWindows()
-        self.demo_open_t: float | None = None   # when the demonstration step opened
-        self.current: dict | None = None          # the demonstration in progress
+        self.demo_open_t: float | None = None  # when the demonstration step opened
+        self.current: dict | None = None  # the demonstration in progress
         self.attempts = 0
         self.first_task_end_set: int | None = None
         self.after_task_continue = 0
@@ -339,7 +424,11 @@ class EventWalker:
             handler = self.HANDLERS.get(kind) if isinstance(kind, str) else None
             if handler is not None:
                 handler(self, event, t)
-            if kind in (EventType.QUIT, EventType.END, EventType.ABORT):  # an open prediction window closes
+            if kind in (
+                EventType.QUIT,
+                EventType.END,
+                EventType.ABORT,
+            ):  # an open prediction window closes
                 self.windows.close(t)
         for row in self.demos:
             row.pop("t_start", None)
@@ -358,14 +447,23 @@ class EventWalker:
     def on_choose_start(self, event: dict, t: float) -> None:
         self.attempts += 1
         cell = event["cell"]
-        self.current = {**self.base, "attempt_number": self.attempts, "practice": None,
-                        "set": "", "attempt": "", "start_row": cell[0], "start_col": cell[1],
-                        "target": event.get("target", ""), "budget": event.get("budget", ""),
-                        "distance_preferred": event.get("distance_preferred", ""),
-                        "distance_non_preferred": event.get("distance_non_preferred", ""),
-                        "moves": 0, "slips": 0,
-                        "t_open": self.demo_open_t if self.demo_open_t is not None else t,
-                        "t_start": t}
+        self.current = {
+            **self.base,
+            "attempt_number": self.attempts,
+            "practice": None,
+            "set": "",
+            "attempt": "",
+            "start_row": cell[0],
+            "start_col": cell[1],
+            "target": event.get("target", ""),
+            "budget": event.get("budget", ""),
+            "distance_preferred": event.get("distance_preferred", ""),
+            "distance_non_preferred": event.get("distance_non_preferred", ""),
+            "moves": 0,
+            "slips": 0,
+            "t_open": self.demo_open_t if self.demo_open_t is not None else t,
+            "t_start": t,
+        }
 
     def on_move(self, event: dict, t: float) -> None:
         if self.current is not None:
@@ -376,9 +474,20 @@ class EventWalker:
         row = self.current
         if row is None:  # a demonstration end without its start (a schema-1 oddity)
             self.attempts += 1
-            row = {**self.base, "attempt_number": self.attempts, "start_row": "", "start_col": "",
-                   "target": "", "budget": "", "distance_preferred": "",
-                   "distance_non_preferred": "", "moves": 0, "slips": 0, "t_open": t, "t_start": t}
+            row = {
+                **self.base,
+                "attempt_number": self.attempts,
+                "start_row": "",
+                "start_col": "",
+                "target": "",
+                "budget": "",
+                "distance_preferred": "",
+                "distance_non_preferred": "",
+                "moves": 0,
+                "slips": 0,
+                "t_open": t,
+                "t_start": t,
+            }
         valid_so_far = sum(1 for d in self.demos if d["valid"] and not d["practice"])
         self.demos.append(demonstration_row(row, event, t, valid_so_far))
         self.current = None
@@ -413,10 +522,20 @@ class EventWalker:
     def on_quit(self, event: dict, t: float) -> None:
         self.quits += 1
 
-    HANDLERS = {"step": on_step, "choose_start": on_choose_start, "move": on_move,
-                "demo_end": on_demo_end, "learned": on_learned, "predict_action": on_prediction,
-                "predict_goal": on_prediction, "after_task": on_after_task, "survey": on_survey,
-                "demographics": on_demographics, "resumed": on_resumed, "quit": on_quit}
+    HANDLERS = {
+        "step": on_step,
+        "choose_start": on_choose_start,
+        "move": on_move,
+        "demo_end": on_demo_end,
+        "learned": on_learned,
+        "predict_action": on_prediction,
+        "predict_goal": on_prediction,
+        "after_task": on_after_task,
+        "survey": on_survey,
+        "demographics": on_demographics,
+        "resumed": on_resumed,
+        "quit": on_quit,
+    }
     """The handler of each event type; the other types only add their events.csv row."""
 
 
@@ -458,13 +577,22 @@ def event_row(event: dict, base: dict, t: float) -> dict:
     """The events.csv row of one record: its own columns, the rest (not bulky) as JSON."""
     kind = event["type"]
     detail = {k: v for k, v in event.items() if k not in _NOT_DETAIL}
-    return {**base, "seq": event["seq"], "type": kind, "t_mono": t,
-            "t_utc": event.get("t_utc", ""),
-            "name": (event.get("name", event.get("step", ""))
-                     if kind in (EventType.STEP, EventType.CONTINUE) else ""),
-            "phase": event.get("phase", ""), "index": event.get("index", ""),
-            "set": event.get("set", ""),
-            "detail": _DETAIL_JSON(detail) if detail else ""}
+    return {
+        **base,
+        "seq": event["seq"],
+        "type": kind,
+        "t_mono": t,
+        "t_utc": event.get("t_utc", ""),
+        "name": (
+            event.get("name", event.get("step", ""))
+            if kind in (EventType.STEP, EventType.CONTINUE)
+            else ""
+        ),
+        "phase": event.get("phase", ""),
+        "index": event.get("index", ""),
+        "set": event.get("set", ""),
+        "detail": _DETAIL_JSON(detail) if detail else "",
+    }
 
 
 def demonstration_row(row: dict, event: dict, t: float, valid_so_far: int) -> dict:
@@ -473,64 +601,110 @@ def demonstration_row(row: dict, event: dict, t: float, valid_so_far: int) -> di
     states = event.get("states") or []
     end = states[-1] if states else ["", ""]
     valid = bool(event["valid"])
-    row.update({"practice": practice, "set": event.get("set", "") if not practice else "",
-                "attempt": event.get("attempt", ""), "valid": valid,
-                "reason": event.get("reason", ""), "goal": event.get("goal") or "",
-                "end_row": end[0], "end_col": end[1],
-                "length": max(len(states) - 1, 0) if states else row["moves"],
-                "t_end": t, "duration_s": round(t - row["t_open"], 6)})
+    row.update(
+        {
+            "practice": practice,
+            "set": event.get("set", "") if not practice else "",
+            "attempt": event.get("attempt", ""),
+            "valid": valid,
+            "reason": event.get("reason", ""),
+            "goal": event.get("goal") or "",
+            "end_row": end[0],
+            "end_col": end[1],
+            "length": max(len(states) - 1, 0) if states else row["moves"],
+            "t_end": t,
+            "duration_s": round(t - row["t_open"], 6),
+        }
+    )
     row["valid_index"] = valid_so_far + 1 if valid and not practice else ""
     return row
 
 
-def set_row(event: dict, base: dict, t: float, performances: dict[str, float],
-            task_ended: bool, voluntary: bool) -> dict:
+def set_row(
+    event: dict,
+    base: dict,
+    t: float,
+    performances: dict[str, float],
+    task_ended: bool,
+    voluntary: bool,
+) -> dict:
     """The sets.csv row of one ``learned`` record (performances in %)."""
-    return {**base, "set": int(event["set"]), "demonstrations": int(event["demonstrations"]),
-            "performance": _pct(event["performance"]),
-            "goal_reach": _pct(event.get("goal_reach_rate")),
-            **{f"performance_{k}": _pct(v) for k, v in performances.items()},
-            "threshold_reached": bool(event.get("threshold_reached")),
-            "task_ended": task_ended, "voluntary": voluntary,
-            "learner": event.get("learner", ""), "iterations": event.get("iterations", ""),
-            "converged": event.get("converged", ""),
-            "gradient_norm": event.get("gradient_norm", ""), "t_mono": t}
+    return {
+        **base,
+        "set": int(event["set"]),
+        "demonstrations": int(event["demonstrations"]),
+        "performance": _pct(event["performance"]),
+        "goal_reach": _pct(event.get("goal_reach_rate")),
+        **{f"performance_{k}": _pct(v) for k, v in performances.items()},
+        "threshold_reached": bool(event.get("threshold_reached")),
+        "task_ended": task_ended,
+        "voluntary": voluntary,
+        "learner": event.get("learner", ""),
+        "iterations": event.get("iterations", ""),
+        "converged": event.get("converged", ""),
+        "gradient_norm": event.get("gradient_norm", ""),
+        "t_mono": t,
+    }
 
 
-def prediction_row(event: dict, base: dict, pkind: str, t: float, t_open: float,
-                   time_s: float) -> dict:
+def prediction_row(
+    event: dict, base: dict, pkind: str, t: float, t_open: float, time_s: float
+) -> dict:
     """The predictions.csv row of one answer; raises ValueError for a certainty not 1-7."""
     cell = event.get("cell") or ["", ""]
     certainty = event["certainty"]
     if not isinstance(certainty, int) or isinstance(certainty, bool) or certainty not in SCALE:
         raise ValueError(f"seq {event['seq']}: certainty {certainty!r} is not {SCALE_TEXT}")
-    return {**base, "kind": pkind, "phase": event.get("phase"), "index": event.get("index"),
-            "row": cell[0], "col": cell[1], "answer": event.get(pkind, ""),
-            "correct_answer": event.get("correct_answer", ""),
-            "correct": bool(event["correct"]), "certainty": certainty,
-            "t_open": t_open, "t_answer": t, "time_s": round(time_s, 6)}
+    return {
+        **base,
+        "kind": pkind,
+        "phase": event.get("phase"),
+        "index": event.get("index"),
+        "row": cell[0],
+        "col": cell[1],
+        "answer": event.get(pkind, ""),
+        "correct_answer": event.get("correct_answer", ""),
+        "correct": bool(event["correct"]),
+        "certainty": certainty,
+        "t_open": t_open,
+        "t_answer": t,
+        "time_s": round(time_s, 6),
+    }
 
 
-def summarise_log(log: SessionLog, file: str = "", status: str | None = None,
-                  with_events: bool = True) -> SessionSummary:
+def summarise_log(
+    log: SessionLog, file: str = "", status: str | None = None, with_events: bool = True
+) -> SessionSummary:
     """One pass over `log`: per-participant metrics plus per-set, per-prediction,
     per-demonstration and per-event rows. `file` is the name shown in the tables (never an
     absolute path). Raises KeyError/TypeError/ValueError on records missing required fields."""
     header = log.header
-    base = {"participant": str(header["participant"]), "condition": str(header["condition"]),
-            **block_columns(header)}
+    base = {
+        "participant": str(header["participant"]),
+        "condition": str(header["condition"]),
+        **block_columns(header),
+    }
     logged_status, how = end_status(log)
     walk = EventWalker(header, base, with_events).walk(log.events)
-    m: dict[str, Any] = {**base, **identity_metrics(log, logged_status if status is None else status,
-                                                    how, file)}
+    m: dict[str, Any] = {
+        **base,
+        **identity_metrics(log, logged_status if status is None else status, how, file),
+    }
     m.update({f"demographic_{key}": value for key, value in walk.demographics.items()})
-    m.update(teaching_metrics(walk.sets, walk.demos, header, walk.first_demo_t,
-                              walk.after_task_continue))
+    m.update(
+        teaching_metrics(walk.sets, walk.demos, header, walk.first_demo_t, walk.after_task_continue)
+    )
     m.update(prediction_metrics(walk.predictions, header))
     m.update(perception_metrics(walk.survey, survey_items_of(header)))
     m["feedback"] = walk.feedback
-    m.update({"resumes": walk.resumes, "quits": walk.quits, "events": len(log.events),
-              "duration_s": walk.last_t})
+    m.update(
+        {
+            "resumes": walk.resumes,
+            "quits": walk.quits,
+            "events": len(log.events),
+            "duration_s": walk.last_t,
+        }
+    )
     return SessionSummary(m, walk.sets, walk.predictions, walk.demos, walk.events)
 
 
@@ -538,16 +712,27 @@ def identity_metrics(log: SessionLog, status: str, how: str | None, file: str) -
     """Who, which study, how the session ended, and who played it (module docstring)."""
     header = log.header
     origin, teacher_names = provenance(log)
-    return {"status": status, "end_how": how or "", "file": file,
-            "provenance": origin, "teacher": teacher_names,
-            "study_name": header.get("study_name", ""),
-            "study_sha256": str(header.get("study_sha256", ""))[:12],
-            "seed": header.get("seed", ""), "started_utc": header.get("started_utc", ""),
-            "lfdtui_version": (header.get("versions") or {}).get("lfdtui", "")}
+    return {
+        "status": status,
+        "end_how": how or "",
+        "file": file,
+        "provenance": origin,
+        "teacher": teacher_names,
+        "study_name": header.get("study_name", ""),
+        "study_sha256": str(header.get("study_sha256", ""))[:12],
+        "seed": header.get("seed", ""),
+        "started_utc": header.get("started_utc", ""),
+        "lfdtui_version": (header.get("versions") or {}).get("lfdtui", ""),
+    }
 
 
-def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
-                     first_demo_t: float | None, after_task_continue: int) -> dict:
+def teaching_metrics(
+    sets: list[dict],
+    demos: list[dict],
+    header: dict,
+    first_demo_t: float | None,
+    after_task_continue: int,
+) -> dict:
     """Robot performance, demonstrations, teaching efficiency and how the task ended, from
     the set rows and demonstration rows (module docstring, "Teaching")."""
     study_demos = [d for d in demos if not d["practice"]]
@@ -564,22 +749,31 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "n_demonstrations": n_demos,
         "valid_demonstrations": sum(1 for d in study_demos if d["valid"]),
         "invalid_demonstrations": len(invalid),
-        **{f"invalid_{reason}": sum(1 for d in invalid if d["reason"] == reason)
-           for reason in ("budget", "abandoned", "interrupted")},
+        **{
+            f"invalid_{reason}": sum(1 for d in invalid if d["reason"] == reason)
+            for reason in ("budget", "abandoned", "interrupted")
+        },
         "practice_attempts": sum(1 for d in demos if d["practice"]),
         "slips": sum(d["slips"] for d in study_demos),
         "final_performance": final_perf,
         "final_goal_reach": last["goal_reach"] if last else NAN,
-        **{f"final_performance_{name}": last[f"performance_{name}"] if last else NAN
-           for name in PERFORMANCE_DEFINITIONS},
-        "performance_definition": str((header.get("study") or {}).get(
-            "performance", PerformanceDefinition.T_U)),
+        **{
+            f"final_performance_{name}": last[f"performance_{name}"] if last else NAN
+            for name in PERFORMANCE_DEFINITIONS
+        },
+        "performance_definition": str(
+            (header.get("study") or {}).get("performance", PerformanceDefinition.T_U)
+        ),
         "max_performance": max((s["performance"] for s in sets), default=NAN),
         "unconverged_fits": sum(1 for s in sets if s["converged"] is False),
         "reached_100": bool(last) and final_perf >= 100.0 - 1e-9,
         "teaching_efficiency": _div(final_perf, n_demos),
-        "early_teaching_efficiency": _div(early["performance"], early["demonstrations"]) if early else NAN,
-        "early_teaching_efficiency_20": _div(early["performance"], EARLY_SETS * per_set) if early else NAN,
+        "early_teaching_efficiency": _div(early["performance"], early["demonstrations"])
+        if early
+        else NAN,
+        "early_teaching_efficiency_20": _div(early["performance"], EARLY_SETS * per_set)
+        if early
+        else NAN,
         "early_set_used": early["set"] if early else "",
         "early_truncated": early is not None and early["set"] < EARLY_SETS,
         "reached_threshold": reached is not None,
@@ -590,8 +784,9 @@ def teaching_metrics(sets: list[dict], demos: list[dict], header: dict,
         "ended_at_max_sets": len(sets) >= max_sets,
         "voluntary_continuation": after_task_continue > 0,
         "voluntary_sets": sum(1 for s in sets if s["voluntary"]),
-        "teaching_time_s": (round(last["t_mono"] - first_demo_t, 6)
-                            if last and first_demo_t is not None else NAN),
+        "teaching_time_s": (
+            round(last["t_mono"] - first_demo_t, 6) if last and first_demo_t is not None else NAN
+        ),
     }
 
 
@@ -635,12 +830,15 @@ def perception_metrics(survey: dict | None, items: Sequence[dict]) -> dict:
         value = value if isinstance(value, int) and not isinstance(value, bool) else NAN
         m[item["id"]] = value
         if item["reverse"]:
-            m[f"{item['id']}_reversed"] = (SCALE.start + SCALE.stop - 1 - value) if not math.isnan(value) else NAN
+            m[f"{item['id']}_reversed"] = (
+                (SCALE.start + SCALE.stop - 1 - value) if not math.isnan(value) else NAN
+            )
             favourable.append(m[f"{item['id']}_reversed"])
         else:
             favourable.append(value)
-    m["perception_mean"] = (_mean(favourable) if favourable and not any(math.isnan(v) for v in favourable)
-                            else NAN)
+    m["perception_mean"] = (
+        _mean(favourable) if favourable and not any(math.isnan(v) for v in favourable) else NAN
+    )
     return m
 
 
@@ -707,9 +905,14 @@ def _short_problems(problems: list[str], limit: int = 3) -> str:
     return text
 
 
-def load_session(path: str | Path, name: str | None = None, with_events: bool = True,
-                 include_unverified: bool = False, replay: bool = False,
-                 allow_old: bool = False) -> LoadedSession:
+def load_session(
+    path: str | Path,
+    name: str | None = None,
+    with_events: bool = True,
+    include_unverified: bool = False,
+    replay: bool = False,
+    allow_old: bool = False,
+) -> LoadedSession:
     """Read and verify one log (every `log check` check: schema, sequence, clock, protocol
     order, hash chain and ledger head, header and value ranges; with `replay` also a full
     replay), then summarise it.
@@ -732,11 +935,16 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
         return LoadedSession(name, INVALID, f"cannot check the log: {type(exc).__name__}: {exc}")
     log = checked.log
     header = log.header
-    loaded = LoadedSession(name, INVALID, participant=str(header.get("participant", "")),
-                           condition=str(header.get("condition", "")),
-                           started_utc=str(header.get("started_utc", "")),
-                           study_sha256=str(header.get("study_sha256", "")), notes=list(checked.notes),
-                           block=block_index(header))
+    loaded = LoadedSession(
+        name,
+        INVALID,
+        participant=str(header.get("participant", "")),
+        condition=str(header.get("condition", "")),
+        started_utc=str(header.get("started_utc", "")),
+        study_sha256=str(header.get("study_sha256", "")),
+        notes=list(checked.notes),
+        block=block_index(header),
+    )
     if checked.problems and not include_unverified:
         loaded.reason = _short_problems(checked.problems)
         return loaded
@@ -747,13 +955,15 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
     study = header.get("study")
     logged = study.get("conditions") if isinstance(study, dict) else None
     try:
-        loaded.arms = condition_labels(conditions_of_record(logged if isinstance(logged, list)
-                                                            else None))
-    except TypeError:   # a malformed record: its check named it
+        loaded.arms = condition_labels(
+            conditions_of_record(logged if isinstance(logged, list) else None)
+        )
+    except TypeError:  # a malformed record: its check named it
         loaded.arms = {}
     if loaded.condition not in conditions:
-        loaded.reason = (f"unknown condition {loaded.condition!r} "
-                         f"(expected {' or '.join(map(str, conditions))})")
+        loaded.reason = (
+            f"unknown condition {loaded.condition!r} (expected {' or '.join(map(str, conditions))})"
+        )
         return loaded
     status, how = end_status(log)
     try:
@@ -771,9 +981,13 @@ def load_session(path: str | Path, name: str | None = None, with_events: bool = 
         loaded.reason = "declined consent"
     elif status == ABORTED:
         reasons = [e.get("reason", "") for e in log.events if e.get("type") == EventType.ABORT]
-        loaded.reason = "aborted by the experimenter" + (f": {reasons[-1]}" if reasons and reasons[-1] else "")
+        loaded.reason = "aborted by the experimenter" + (
+            f": {reasons[-1]}" if reasons and reasons[-1] else ""
+        )
     elif status == INCOMPLETE:
-        loaded.reason = ("quit, resumable" if how == SessionEnd.QUIT else "no end event (cut off), resumable")
+        loaded.reason = (
+            "quit, resumable" if how == SessionEnd.QUIT else "no end event (cut off), resumable"
+        )
     return loaded
 
 
@@ -811,13 +1025,20 @@ def display_names(paths: Sequence[Path]) -> list[str]:
     return out
 
 
-def load_sessions(paths: Sequence[Path], jobs: int = 1, with_events: bool = True,
-                  include_unverified: bool = False, replay: bool = False,
-                  allow_old: bool = False) -> list[LoadedSession]:
+def load_sessions(
+    paths: Sequence[Path],
+    jobs: int = 1,
+    with_events: bool = True,
+    include_unverified: bool = False,
+    replay: bool = False,
+    allow_old: bool = False,
+) -> list[LoadedSession]:
     """`load_session` for every path, in order; `jobs` > 1 spreads the files over processes."""
     names = display_names(list(paths))
-    tasks = [(str(p), n, with_events, include_unverified, replay, allow_old)
-             for p, n in zip(paths, names, strict=True)]
+    tasks = [
+        (str(p), n, with_events, include_unverified, replay, allow_old)
+        for p, n in zip(paths, names, strict=True)
+    ]
     if jobs > 1 and (len(tasks) >= 2 * jobs or (replay and len(tasks) >= 2)):
         chunk = max(1, len(tasks) // (jobs * 8))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -847,8 +1068,9 @@ def find_logs(inputs: Iterable[Path]) -> tuple[list[Path], list[str]]:
     return unique, missing
 
 
-def ledger_inventory(paths: list[Path], inputs: Iterable[Path],
-                     include_unlisted: bool = False) -> tuple[list[Path], list[LoadedSession], list[str]]:
+def ledger_inventory(
+    paths: list[Path], inputs: Iterable[Path], include_unlisted: bool = False
+) -> tuple[list[Path], list[LoadedSession], list[str]]:
     """Start from the ledgers: every folder holding logs (or a ledger, under a folder input)
     is compared with its ledger (`lfdtui.store.integrity.folder_inventory`). Returns the paths
     to read (logs the ledger does not name left out unless `include_unlisted`), the left-out
@@ -866,21 +1088,38 @@ def ledger_inventory(paths: list[Path], inputs: Iterable[Path],
         if inventory is None:
             continue
         for record in inventory.missing:
-            left_out.append(LoadedSession(record["log"], MISSING, missing_log_problem(record),
-                                          participant=record["participant"],
-                                          condition=record["condition"]))
+            left_out.append(
+                LoadedSession(
+                    record["log"],
+                    MISSING,
+                    missing_log_problem(record),
+                    participant=record["participant"],
+                    condition=record["condition"],
+                )
+            )
         unlisted = [p for p in here if p.name in inventory.unnamed]
         if unlisted and include_unlisted:
-            notes.append(f"{len(unlisted)} log(s) the ledger of {folder.name} does not name are "
-                         "included (--include-unlisted): " + ", ".join(p.name for p in unlisted))
+            notes.append(
+                f"{len(unlisted)} log(s) the ledger of {folder.name} does not name are "
+                "included (--include-unlisted): " + ", ".join(p.name for p in unlisted)
+            )
         elif unlisted:
             keep = [p for p in keep if p not in unlisted]
-            left_out += [LoadedSession(p.name, UNLISTED, "the ledger beside it does not name this "
-                                       "log (planted, renamed or from another folder?); left out "
-                                       "(use --include-unlisted)") for p in unlisted]
+            left_out += [
+                LoadedSession(
+                    p.name,
+                    UNLISTED,
+                    "the ledger beside it does not name this "
+                    "log (planted, renamed or from another folder?); left out "
+                    "(use --include-unlisted)",
+                )
+                for p in unlisted
+            ]
         if inventory.never_started:
-            notes.append(f"{inventory.never_started} assignment(s) in the ledger of "
-                         f"{folder.name} never wrote a log (a session killed as it started)")
+            notes.append(
+                f"{inventory.never_started} assignment(s) in the ledger of "
+                f"{folder.name} never wrote a log (a session killed as it started)"
+            )
     return keep, left_out, notes
 
 
@@ -889,7 +1128,7 @@ class Selection:
     """The participants analysed, and what was left out and why."""
 
     included: list[LoadedSession]
-    excluded: list[LoadedSession]      # invalid, incomplete/aborted (without the flag), duplicates
+    excluded: list[LoadedSession]  # invalid, incomplete/aborted (without the flag), duplicates
     declined: list[LoadedSession]
     notes: list[str]
 
@@ -906,8 +1145,11 @@ class Selection:
 _STATUS_RANK = {COMPLETE: 0, INCOMPLETE: 1, ABORTED: 2}
 
 
-def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = False,
-                    include_simulated: bool = False) -> Selection:
+def select_sessions(
+    loaded: Sequence[LoadedSession],
+    include_incomplete: bool = False,
+    include_simulated: bool = False,
+) -> Selection:
     """Decide who is analysed: complete sessions; incomplete (quit / cut off) and aborted ones
     only with `include_incomplete`. Declined consent is kept apart. Simulated and partly
     simulated sessions are left out when there are human ones (unless `include_simulated`),
@@ -930,59 +1172,84 @@ def select_sessions(loaded: Sequence[LoadedSession], include_incomplete: bool = 
             candidates.append(item)
     candidates = _separate_simulated(candidates, excluded, notes, include_simulated)
     by_id: dict[tuple[str, int | None], list[LoadedSession]] = {}
-    for item in candidates:   # a within participant: one log per block
+    for item in candidates:  # a within participant: one log per block
         by_id.setdefault((item.participant, item.block), []).append(item)
     for (pid, block), items in by_id.items():
         items.sort(key=lambda i: (_STATUS_RANK.get(i.status, 9), i.started_utc, i.file))
         included.append(items[0])
         whose = f"participant {pid}" + ("" if block is None else f" block {block}")
         for other in items[1:]:
-            other.status, other.reason = DUPLICATE, (f"{whose} is already analysed "
-                                                     f"from {items[0].file}")
+            other.status, other.reason = (
+                DUPLICATE,
+                (f"{whose} is already analysed from {items[0].file}"),
+            )
             excluded.append(other)
     included.sort(key=lambda i: (i.condition, i.participant, i.block or 0))
     shas = sorted({i.study_sha256 for i in included if i.study_sha256})
     if len(shas) > 1:
-        notes.append(f"the analysed sessions come from {len(shas)} different study configurations "
-                     f"(study_sha256 {', '.join(s[:12] for s in shas)}); check they are comparable")
-    unconverged = {i.participant: i.summary.metrics["unconverged_fits"] for i in included
-                   if i.summary is not None and i.summary.metrics.get("unconverged_fits")}
+        notes.append(
+            f"the analysed sessions come from {len(shas)} different study configurations "
+            f"(study_sha256 {', '.join(s[:12] for s in shas)}); check they are comparable"
+        )
+    unconverged = {
+        i.participant: i.summary.metrics["unconverged_fits"]
+        for i in included
+        if i.summary is not None and i.summary.metrics.get("unconverged_fits")
+    }
     if unconverged:
-        notes.append(f"the learner did not converge in {sum(unconverged.values())} fit(s) of "
-                     f"{len(unconverged)} participant(s) ({', '.join(sorted(unconverged))}); "
-                     "see converged and gradient_norm in sets.csv")
+        notes.append(
+            f"the learner did not converge in {sum(unconverged.values())} fit(s) of "
+            f"{len(unconverged)} participant(s) ({', '.join(sorted(unconverged))}); "
+            "see converged and gradient_norm in sets.csv"
+        )
     unverified = [i for i in included if i.unverified]
     if unverified:
-        notes.append(f"{len(unverified)} session(s) that failed verification are included "
-                     "(--include-unverified), marked [unverified]: " + "; ".join(
-                         f"{i.file}: {i.unverified}" for i in unverified))
+        notes.append(
+            f"{len(unverified)} session(s) that failed verification are included "
+            "(--include-unverified), marked [unverified]: "
+            + "; ".join(f"{i.file}: {i.unverified}" for i in unverified)
+        )
     partial = [i for i in included if i.status != COMPLETE]
     if partial:
-        notes.append(f"{len(partial)} incomplete or aborted session(s) are included "
-                     "(--include-incomplete): their metrics use the data up to where they stopped")
+        notes.append(
+            f"{len(partial)} incomplete or aborted session(s) are included "
+            "(--include-incomplete): their metrics use the data up to where they stopped"
+        )
     return Selection(included, excluded, declined, notes)
 
 
-def _separate_simulated(candidates: list[LoadedSession], excluded: list[LoadedSession],
-                        notes: list[str], include_simulated: bool) -> list[LoadedSession]:
+def _separate_simulated(
+    candidates: list[LoadedSession],
+    excluded: list[LoadedSession],
+    notes: list[str],
+    include_simulated: bool,
+) -> list[LoadedSession]:
     """Leave simulated sessions out of a human analysis (see `select_sessions`)."""
     machine = [c for c in candidates if c.provenance != HUMAN]
     humans = [c for c in candidates if c.provenance == HUMAN]
-    teachers = ", ".join(sorted({t for c in machine for t in c.teacher.split(",") if t})) or "unknown"
+    teachers = (
+        ", ".join(sorted({t for c in machine for t in c.teacher.split(",") if t})) or "unknown"
+    )
     if not machine:
         return candidates
     if humans and not include_simulated:
         for item in machine:
-            item.reason = (f"{item.provenance} (teacher {item.teacher or 'unknown'}); left out of "
-                           "the human analysis (use --include-simulated)")
+            item.reason = (
+                f"{item.provenance} (teacher {item.teacher or 'unknown'}); left out of "
+                "the human analysis (use --include-simulated)"
+            )
             excluded.append(item)
-        notes.append(f"{len(machine)} simulated or partly simulated session(s) (teacher "
-                     f"{teachers}) left out of this analysis of {len(humans)} human session(s); "
-                     "--include-simulated adds them")
+        notes.append(
+            f"{len(machine)} simulated or partly simulated session(s) (teacher "
+            f"{teachers}) left out of this analysis of {len(humans)} human session(s); "
+            "--include-simulated adds them"
+        )
         return humans
     partly = sum(1 for c in machine if c.provenance == PARTLY_SIMULATED)
-    notes.append(f"SIMULATED DATA: {len(machine)} of {len(candidates)} analysed session(s) are "
-                 f"simulated ({partly} of them partly: finished by a teacher; teacher {teachers}); "
-                 "their prediction and teaching times are simulated (the population's response-"
-                 "time model), not measured human times")
+    notes.append(
+        f"SIMULATED DATA: {len(machine)} of {len(candidates)} analysed session(s) are "
+        f"simulated ({partly} of them partly: finished by a teacher; teacher {teachers}); "
+        "their prediction and teaching times are simulated (the population's response-"
+        "time model), not measured human times"
+    )
     return candidates

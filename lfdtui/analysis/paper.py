@@ -30,8 +30,11 @@ def paper_figures() -> list[dict]:
 
 
 def _people(selection: Selection, condition: str | None = None) -> list[dict]:
-    return [i.summary.metrics for i in selection.included
-            if i.summary is not None and (condition is None or i.condition == condition)]
+    return [
+        i.summary.metrics
+        for i in selection.included
+        if i.summary is not None and (condition is None or i.condition == condition)
+    ]
 
 
 def _count(selection: Selection, condition: str, test) -> str:
@@ -44,12 +47,20 @@ def _num(value: float, digits: int = 2) -> str:
 
 
 def _wilcoxon(stats: StudyStats, condition: str, kind: str) -> str:
-    row = next((r for r in stats.wilcoxon
-                if r["condition"] == condition and r["metric"] == f"{kind}_accuracy"), None)
+    row = next(
+        (
+            r
+            for r in stats.wilcoxon
+            if r["condition"] == condition and r["metric"] == f"{kind}_accuracy"
+        ),
+        None,
+    )
     if row is None:
         return "-"
-    return (f"p {_num(row['p'], 3)}; {_num(row['mean_initial'])} + {_num(row['sd_initial'])}; "
-            f"{_num(row['mean_final'])} + {_num(row['sd_final'])}; W {_num(row['W'], 1)}")
+    return (
+        f"p {_num(row['p'], 3)}; {_num(row['mean_initial'])} + {_num(row['sd_initial'])}; "
+        f"{_num(row['mean_final'])} + {_num(row['sd_final'])}; W {_num(row['W'], 1)}"
+    )
 
 
 def ours(key: str, selection: Selection, stats: StudyStats) -> str:
@@ -66,8 +77,9 @@ def ours(key: str, selection: Selection, stats: StudyStats) -> str:
         _, condition, kind = key.split(".")
         return _wilcoxon(stats, condition, kind)
     if key.startswith("demographic."):
-        d = describe([p.get(f"demographic_{key.split('.', 1)[1]}", float("nan"))
-                      for p in _people(selection)])
+        d = describe(
+            [p.get(f"demographic_{key.split('.', 1)[1]}", float("nan")) for p in _people(selection)]
+        )
         return f"{_num(d['mean'])} (sd {_num(d['sd'])})"
     if key == "duration_minutes":
         d = describe([p["duration_s"] / 60 for p in _people(selection)])
@@ -77,6 +89,13 @@ def ours(key: str, selection: Selection, stats: StudyStats) -> str:
 
 def comparison_rows(selection: Selection, stats: StudyStats) -> list[dict]:
     """One row per paper figure: key, label, paper, this_study, source."""
-    return [{"key": f["key"], "label": f["label"], "paper": str(f["paper"]),
-             "this_study": ours(f["key"], selection, stats), "source": f["source"]}
-            for f in paper_figures()]
+    return [
+        {
+            "key": f["key"],
+            "label": f["label"],
+            "paper": str(f["paper"]),
+            "this_study": ours(f["key"], selection, stats),
+            "source": f["source"],
+        }
+        for f in paper_figures()
+    ]

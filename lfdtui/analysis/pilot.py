@@ -31,29 +31,41 @@ def pilot_rows(config, population, n: int, seed: int) -> list[dict]:
     for teacher, explainer in PILOT_ARMS:
         result = run_study(StudyTask(config, population, teacher, n, 0, seed, explainer=explainer))
         people = result["participants"]
-        demos = {c: [p["n_demonstrations"] for p in people if p["condition"] == c] for c in CONDITIONS}
-        first, second = demos.values()          # (a test of two groups: the conditions)
+        demos = {
+            c: [p["n_demonstrations"] for p in people if p["condition"] == c] for c in CONDITIONS
+        }
+        first, second = demos.values()  # (a test of two groups: the conditions)
         p_value = mann_whitney(first, second)["p"]
         for condition in CONDITIONS:
             mine = [p for p in people if p["condition"] == condition]
             short = [p["final_performance_any_goal"] for p in mine if not p["reached_100"]]
-            rows.append({"arm": arm_name(teacher, explainer), "condition": condition,
-                         "reached_100": sum(bool(p["reached_100"]) for p in mine), "n": len(mine),
-                         "demonstrations": float(np.mean(demos[condition])),
-                         "stopped_at_max": sum(bool(p["stopped_at_max_sets"]) for p in mine),
-                         "missed_any_goal": float(np.mean(short)) if short else None,
-                         "p_demonstrations": p_value})
+            rows.append(
+                {
+                    "arm": arm_name(teacher, explainer),
+                    "condition": condition,
+                    "reached_100": sum(bool(p["reached_100"]) for p in mine),
+                    "n": len(mine),
+                    "demonstrations": float(np.mean(demos[condition])),
+                    "stopped_at_max": sum(bool(p["stopped_at_max_sets"]) for p in mine),
+                    "missed_any_goal": float(np.mean(short)) if short else None,
+                    "p_demonstrations": p_value,
+                }
+            )
     return rows
 
 
 def pilot_markdown(rows: Sequence[dict]) -> str:
     """The pilot table as Markdown (one line per arm and condition)."""
-    lines = ["| teacher + explainer | condition | reach 100% | demonstrations (mean) | stop at "
-             "10 sets | any-goal performance of those never at 100% | demonstrations EF vs NF p |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| teacher + explainer | condition | reach 100% | demonstrations (mean) | stop at "
+        "10 sets | any-goal performance of those never at 100% | demonstrations EF vs NF p |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         missed = "-" if r["missed_any_goal"] is None else f"{r['missed_any_goal']:.0f}%"
-        lines.append(f"| {r['arm']} | {condition_label(r['condition'])} | {r['reached_100']}/{r['n']} | "
-                     f"{r['demonstrations']:.1f} | {r['stopped_at_max']} | {missed} | "
-                     f"{r['p_demonstrations']:.3g} |")
+        lines.append(
+            f"| {r['arm']} | {condition_label(r['condition'])} | {r['reached_100']}/{r['n']} | "
+            f"{r['demonstrations']:.1f} | {r['stopped_at_max']} | {missed} | "
+            f"{r['p_demonstrations']:.3g} |"
+        )
     return "\n".join(lines)

@@ -50,8 +50,16 @@ signed-rank of each participant's EF - NF difference)."""
 EF_VS_NF = (MANN_WHITNEY, PAIRED)
 Z95 = 1.959963984540054
 RESULT_VERSION = 1
-KEPT_COLUMNS_EXCLUDED = ("file", "feedback", "started_utc", "study_sha256", "lfdtui_version",
-                         "study_name", "status", "end_how")
+KEPT_COLUMNS_EXCLUDED = (
+    "file",
+    "feedback",
+    "started_utc",
+    "study_sha256",
+    "lfdtui_version",
+    "study_name",
+    "status",
+    "end_how",
+)
 """Per-participant metrics not kept in a study's result (constant or free text)."""
 
 
@@ -105,12 +113,13 @@ def within_plan(task: StudyTask) -> list[tuple[str, int, int]]:
     """A within study's (participant id, order number, seed): `n` participants, each doing
     every block, the orders taken in turn (participant j: order j mod the number of orders, so
     every order is equally often used when n is a multiple of it)."""
-    seeds = participant_seeds(task.seed, task.n, task.index)[:task.n]
+    seeds = participant_seeds(task.seed, task.n, task.index)[: task.n]
     from lfdtui.study.design import design_of
 
     orders = len(design_of(task.config).orders)
-    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", j % orders, s)
-            for j, s in enumerate(seeds)]
+    return [
+        (f"sim-n{task.n}-s{task.index:04d}-{j:03d}", j % orders, s) for j, s in enumerate(seeds)
+    ]
 
 
 def _within_logs(task: StudyTask, participant: str, order: int, seed: int) -> list:
@@ -118,15 +127,25 @@ def _within_logs(task: StudyTask, participant: str, order: int, seed: int) -> li
     if task.logs_dir is None:
         from lfdtui.sim.memory import simulate_blocks_in_memory
 
-        return simulate_blocks_in_memory(task.config, participant, order, seed, task.teacher,
-                                         task.population, task.explainer)
+        return simulate_blocks_in_memory(
+            task.config, participant, order, seed, task.teacher, task.population, task.explainer
+        )
     from lfdtui.sim.teachers import run_simulated_participant
     from lfdtui.store.log_reader import read_log
 
     folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
-    return [read_log(path) for path in run_simulated_participant(
-        task.config, folder, participant, seed, task.teacher, population=task.population,
-        explainer=task.explainer)]
+    return [
+        read_log(path)
+        for path in run_simulated_participant(
+            task.config,
+            folder,
+            participant,
+            seed,
+            task.teacher,
+            population=task.population,
+            explainer=task.explainer,
+        )
+    ]
 
 
 def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
@@ -134,22 +153,33 @@ def study_plan(task: StudyTask) -> list[tuple[str, str, int]]:
     first condition (EF), the next n in its second (NF), and so on."""
     conditions = task.conditions
     seeds = participant_seeds(task.seed, task.n, task.index, len(conditions))
-    return [(f"sim-n{task.n}-s{task.index:04d}-{j:03d}", conditions[j // task.n], s)
-            for j, s in enumerate(seeds)]
+    return [
+        (f"sim-n{task.n}-s{task.index:04d}-{j:03d}", conditions[j // task.n], s)
+        for j, s in enumerate(seeds)
+    ]
 
 
 def _session_log(task: StudyTask, participant: str, condition: str, seed: int):
     if task.logs_dir is None:
         from lfdtui.sim.memory import simulate_in_memory
 
-        return simulate_in_memory(task.config, participant, condition, seed, task.teacher,
-                                  task.population, task.explainer)
+        return simulate_in_memory(
+            task.config, participant, condition, seed, task.teacher, task.population, task.explainer
+        )
     from lfdtui.sim.teachers import run_simulated_session
     from lfdtui.store.log_reader import read_log
 
     folder = Path(task.logs_dir) / task.arm / f"n{task.n:03d}" / f"study-{task.index:04d}"
-    path = run_simulated_session(task.config, folder, participant, condition, seed, task.teacher,
-                                 population=task.population, explainer=task.explainer)
+    path = run_simulated_session(
+        task.config,
+        folder,
+        participant,
+        condition,
+        seed,
+        task.teacher,
+        population=task.population,
+        explainer=task.explainer,
+    )
     return read_log(path)
 
 
@@ -161,9 +191,15 @@ def run_study(task: StudyTask) -> dict:
     pin_blas_threads()
     participants, items = [], None
     within = getattr(task.config, "design", None) is not None
-    logs = ([log for pid, order, seed in within_plan(task)
-             for log in _within_logs(task, pid, order, seed)] if within else
-            (_session_log(task, pid, condition, seed) for pid, condition, seed in study_plan(task)))
+    logs = (
+        [
+            log
+            for pid, order, seed in within_plan(task)
+            for log in _within_logs(task, pid, order, seed)
+        ]
+        if within
+        else (_session_log(task, pid, condition, seed) for pid, condition, seed in study_plan(task))
+    )
     for log in logs:
         items = items or survey_items_of(log.header)
         metrics = summarise_log(log, with_events=False).metrics
@@ -171,12 +207,22 @@ def run_study(task: StudyTask) -> dict:
         condition = str(log.header["condition"])
         shown = task.explainer or task.config.condition_spec(condition).explainer
         participants.append({**kept, "explainer": shown})
-    tests = (within_tests(participants, items) if within
-             else study_tests(participants, items, task.conditions))
-    return {"version": RESULT_VERSION, "teacher": task.arm, "teacher_model": task.teacher,
-            "explainer": task.explainer, "n": task.n, "study": task.index,
-            "seed": task.seed, "participants": participants,
-            "tests": tests}
+    tests = (
+        within_tests(participants, items)
+        if within
+        else study_tests(participants, items, task.conditions)
+    )
+    return {
+        "version": RESULT_VERSION,
+        "teacher": task.arm,
+        "teacher_model": task.teacher,
+        "explainer": task.explainer,
+        "n": task.n,
+        "study": task.index,
+        "seed": task.seed,
+        "participants": participants,
+        "tests": tests,
+    }
 
 
 OMNIBUS = "omnibus"
@@ -188,24 +234,58 @@ def contrast_name(a: str, b: str) -> str:
     return f"{a}_vs_{b}"
 
 
-def study_tests(participants: Sequence[dict], survey_items,
-                conditions: Sequence[str] = CONDITIONS) -> list[dict]:
+def study_tests(
+    participants: Sequence[dict], survey_items, conditions: Sequence[str] = CONDITIONS
+) -> list[dict]:
     """Every test `analyze` runs on these participants: {test, metric, condition (the
     contrast), p, direction}; the study's own `conditions` give the Kruskal-Wallis test over
     them and the Mann-Whitney test of every pair (`lfdtui.analysis.designs.between_arms`)."""
-    result = analyse_study(participants,
-                           metric_specs(survey_items) if survey_items else metric_specs(),
-                           conditions=conditions)
-    tests = [{"test": "mann_whitney", "metric": row["metric"], "condition": "ef_vs_nf",
-              "p": row["p"], "direction": _sign(row.get("z"))} for row in result.mann_whitney]
+    result = analyse_study(
+        participants,
+        metric_specs(survey_items) if survey_items else metric_specs(),
+        conditions=conditions,
+    )
+    tests = [
+        {
+            "test": "mann_whitney",
+            "metric": row["metric"],
+            "condition": "ef_vs_nf",
+            "p": row["p"],
+            "direction": _sign(row.get("z")),
+        }
+        for row in result.mann_whitney
+    ]
     if result.design is not None:
-        tests += [{"test": "kruskal_wallis", "metric": row["metric"], "condition": OMNIBUS,
-                   "p": row["p"], "direction": 0} for row in result.design.omnibus]
-        tests += [{"test": "mann_whitney", "metric": row["metric"],
-                   "condition": contrast_name(row["arm_a"], row["arm_b"]), "p": row["p"],
-                   "direction": _sign(row.get("z"))} for row in result.design.pairwise]
-    tests += [{"test": "wilcoxon", "metric": row["metric"], "condition": row["condition"],
-               "p": row["p"], "direction": _sign(row.get("z"))} for row in result.wilcoxon]
+        tests += [
+            {
+                "test": "kruskal_wallis",
+                "metric": row["metric"],
+                "condition": OMNIBUS,
+                "p": row["p"],
+                "direction": 0,
+            }
+            for row in result.design.omnibus
+        ]
+        tests += [
+            {
+                "test": "mann_whitney",
+                "metric": row["metric"],
+                "condition": contrast_name(row["arm_a"], row["arm_b"]),
+                "p": row["p"],
+                "direction": _sign(row.get("z")),
+            }
+            for row in result.design.pairwise
+        ]
+    tests += [
+        {
+            "test": "wilcoxon",
+            "metric": row["metric"],
+            "condition": row["condition"],
+            "p": row["p"],
+            "direction": _sign(row.get("z")),
+        }
+        for row in result.wilcoxon
+    ]
     return tests
 
 
@@ -216,8 +296,16 @@ def within_tests(participants: Sequence[dict], survey_items) -> list[dict]:
 
     specs = metric_specs(survey_items) if survey_items else metric_specs()
     paired = within_study(participants, specs)
-    return [{"test": PAIRED, "metric": row["metric"], "condition": "ef_vs_nf", "p": row["p"],
-             "direction": _sign(row.get("r_rb"))} for row in paired.stats.pairwise]
+    return [
+        {
+            "test": PAIRED,
+            "metric": row["metric"],
+            "condition": "ef_vs_nf",
+            "p": row["p"],
+            "direction": _sign(row.get("r_rb")),
+        }
+        for row in paired.stats.pairwise
+    ]
 
 
 def _sign(value) -> int:
@@ -262,7 +350,9 @@ def wilson(successes: int, trials: int, z: float = Z95) -> tuple[float, float]:
         return math.nan, math.nan
     p = successes / trials
     centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
+    half = (
+        z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
+    )
     # at p = 0 and p = 1 one bound is p exactly; rounding put it 1e-17 beyond p
     return min(p, max(0.0, centre - half)), max(p, min(1.0, centre + half))
 
@@ -282,10 +372,22 @@ def power_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
     rows = []
     for (teacher, test, metric, condition, n), (studies, hits, untested) in sorted(tally.items()):
         low, high = wilson(hits, studies)
-        rows.append({"teacher": teacher, "test": test, "metric": metric, "condition": condition,
-                     "n_per_group": n, "studies": studies, "significant": hits,
-                     "power": hits / studies, "ci_low": low, "ci_high": high,
-                     "untestable": untested, "alpha": alpha})
+        rows.append(
+            {
+                "teacher": teacher,
+                "test": test,
+                "metric": metric,
+                "condition": condition,
+                "n_per_group": n,
+                "studies": studies,
+                "significant": hits,
+                "power": hits / studies,
+                "ci_low": low,
+                "ci_high": high,
+                "untestable": untested,
+                "alpha": alpha,
+            }
+        )
     return rows
 
 
@@ -294,15 +396,27 @@ def smallest_n(rows: Sequence[dict], target: float = 0.8) -> list[dict]:
     no n reaches it) and the smallest n whose Wilson lower bound does."""
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
-        groups.setdefault((row["teacher"], row["test"], row["metric"], row["condition"]), []).append(row)
+        groups.setdefault(
+            (row["teacher"], row["test"], row["metric"], row["condition"]), []
+        ).append(row)
     out = []
     for key, items in groups.items():
         items.sort(key=lambda r: r["n_per_group"])
         point = next((r["n_per_group"] for r in items if r["power"] >= target), None)
         sure = next((r["n_per_group"] for r in items if r["ci_low"] >= target), None)
-        out.append({"teacher": key[0], "test": key[1], "metric": key[2], "condition": key[3],
-                    "n_for_target": point, "n_for_target_ci": sure, "target": target,
-                    "power_at_largest_n": items[-1]["power"], "largest_n": items[-1]["n_per_group"]})
+        out.append(
+            {
+                "teacher": key[0],
+                "test": key[1],
+                "metric": key[2],
+                "condition": key[3],
+                "n_for_target": point,
+                "n_for_target_ci": sure,
+                "target": target,
+                "power_at_largest_n": items[-1]["power"],
+                "largest_n": items[-1]["n_per_group"],
+            }
+        )
     return out
 
 
@@ -322,9 +436,15 @@ CONDITION_NAMES = {"ef_vs_nf": "EF vs NF", **{c: condition_label(c) for c in CON
 
 # --------------------------------------------------------------------------- outputs
 
-HEADLINE = ("n_demonstrations", "teaching_efficiency", "early_teaching_efficiency",
-            "final_performance", "action_final_accuracy", "goal_final_accuracy",
-            "goal_final_certainty")
+HEADLINE = (
+    "n_demonstrations",
+    "teaching_efficiency",
+    "early_teaching_efficiency",
+    "final_performance",
+    "action_final_accuracy",
+    "goal_final_accuracy",
+    "goal_final_certainty",
+)
 """The Mann-Whitney metrics drawn in the power-curve figure."""
 
 
@@ -335,8 +455,11 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     pooled: dict[tuple, list[int]] = {}
     alpha = 0.05
     for row in rows:
-        if row["teacher"] != teacher or row["test"] not in ("mann_whitney", "kruskal_wallis",
-                                                            PAIRED):
+        if row["teacher"] != teacher or row["test"] not in (
+            "mann_whitney",
+            "kruskal_wallis",
+            PAIRED,
+        ):
             continue
         alpha = row["alpha"]
         counts = pooled.setdefault((row["test"], row["metric"], row["condition"]), [0, 0, 0])
@@ -346,9 +469,19 @@ def false_positive_rows(rows: Sequence[dict], teacher: str = "null") -> list[dic
     out = []
     for (test, metric, condition), (studies, hits, worst) in sorted(pooled.items()):
         low, high = wilson(hits, studies)
-        out.append({"test": test, "metric": metric, "condition": condition, "studies": studies,
-                    "false_positive_rate": hits / studies, "ci_low": low, "ci_high": high,
-                    "worst_n_rate": worst, "contains_alpha": low <= alpha <= high})
+        out.append(
+            {
+                "test": test,
+                "metric": metric,
+                "condition": condition,
+                "studies": studies,
+                "false_positive_rate": hits / studies,
+                "ci_low": low,
+                "ci_high": high,
+                "worst_n_rate": worst,
+                "contains_alpha": low <= alpha <= high,
+            }
+        )
     return out
 
 
@@ -363,36 +496,66 @@ def effect_rows(results: Iterable[dict], alpha: float = 0.05) -> list[dict]:
     cells: dict[tuple[str, int], list[tuple[float, bool]]] = {}
     for result in results:
         people = result["participants"]
-        if not {p["condition"] for p in people} <= set(CONDITIONS):   # the study's own arms
+        if not {p["condition"] for p in people} <= set(CONDITIONS):  # the study's own arms
             continue
-        means = [np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS]
-        p = next((t["p"] for t in result["tests"] if t["test"] in EF_VS_NF
-                  and t["metric"] == EFFECT_METRIC), None)
+        means = [
+            np.mean([p[EFFECT_METRIC] for p in people if p["condition"] == c]) for c in CONDITIONS
+        ]
+        p = next(
+            (
+                t["p"]
+                for t in result["tests"]
+                if t["test"] in EF_VS_NF and t["metric"] == EFFECT_METRIC
+            ),
+            None,
+        )
         significant = isinstance(p, (int, float)) and p == p and p < alpha
         cells.setdefault((result["teacher"], result["n"]), []).append(
-            (float(means[1] - means[0]), significant))
+            (float(means[1] - means[0]), significant)
+        )
     rows: list[dict[str, Any]] = []
-    for (arm, n), values in sorted(cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])):
+    for (arm, n), values in sorted(
+        cells.items(), key=lambda kv: (kv[0][1], kv[0][0] == "null", kv[0][0])
+    ):
         effect = float(np.mean([v for v, _ in values]))
         hits = sum(h for _, h in values)
         low, high = wilson(hits, len(values))
-        rows.append({"arm": arm, "n_per_group": n, "studies": len(values), "effect": effect,
-                     "power": hits / len(values), "ci_low": low, "ci_high": high})
+        rows.append(
+            {
+                "arm": arm,
+                "n_per_group": n,
+                "studies": len(values),
+                "effect": effect,
+                "power": hits / len(values),
+                "ci_low": low,
+                "ci_high": high,
+            }
+        )
     for row in rows:
-        real = next((r for r in rows if r["arm"] == "adaptive" and r["n_per_group"] == row["n_per_group"]), None)
-        row["share_of_adaptive"] = row["effect"] / real["effect"] if real and real["effect"] else math.nan
+        real = next(
+            (r for r in rows if r["arm"] == "adaptive" and r["n_per_group"] == row["n_per_group"]),
+            None,
+        )
+        row["share_of_adaptive"] = (
+            row["effect"] / real["effect"] if real and real["effect"] else math.nan
+        )
     return rows
 
 
 def effect_markdown(rows: Sequence[dict]) -> str:
     """`effect_rows` as a Markdown table."""
-    lines = ["| teacher + explainer | n per group | studies | NF - EF demonstrations (mean) | "
-             "share of adaptive's | power (95% Wilson) |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| teacher + explainer | n per group | studies | NF - EF demonstrations (mean) | "
+        "share of adaptive's | power (95% Wilson) |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
         share = "-" if math.isnan(r["share_of_adaptive"]) else f"{r['share_of_adaptive']:.2f}"
-        lines.append(f"| {markdown_text(r['arm'])} | {r['n_per_group']} | {r['studies']} | "
-                     f"{r['effect']:+.1f} | {share} | {_pct(r['power'])} "
-                     f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}] |")
+        lines.append(
+            f"| {markdown_text(r['arm'])} | {r['n_per_group']} | {r['studies']} | "
+            f"{r['effect']:+.1f} | {share} | {_pct(r['power'])} "
+            f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}] |"
+        )
     return "\n".join(lines)
 
 
@@ -414,32 +577,55 @@ def power_figure(rows: Sequence[dict], stem: Path, alpha: float, target: float) 
         for ax, teacher in zip(axes, teachers, strict=True):
             top = 0.0
             for k, metric in enumerate(HEADLINE):
-                mine = sorted((r for r in rows if r["teacher"] == teacher and r["metric"] == metric
-                               and r["test"] == test and r["condition"] == contrast),
-                              key=lambda r: r["n_per_group"])
+                mine = sorted(
+                    (
+                        r
+                        for r in rows
+                        if r["teacher"] == teacher
+                        and r["metric"] == metric
+                        and r["test"] == test
+                        and r["condition"] == contrast
+                    ),
+                    key=lambda r: r["n_per_group"],
+                )
                 if not mine:
                     continue
                 x = [r["n_per_group"] + (k - len(HEADLINE) / 2) * dodge for r in mine]
                 y = [r["power"] for r in mine]
-                err = [[r["power"] - r["ci_low"] for r in mine], [r["ci_high"] - r["power"] for r in mine]]
+                err = [
+                    [r["power"] - r["ci_low"] for r in mine],
+                    [r["ci_high"] - r["power"] for r in mine],
+                ]
                 top = max([top] + [r["ci_high"] for r in mine])
                 ax.errorbar(x, y, yerr=err, marker="o", ms=3, capsize=2, lw=1.2, label=metric)
             null = teacher == "null"
-            ax.axhline(alpha if null else target, ls="--", color="grey", lw=1,
-                       label=f"alpha = {alpha:g}" if null else f"target {target:g}")
+            ax.axhline(
+                alpha if null else target,
+                ls="--",
+                color="grey",
+                lw=1,
+                label=f"alpha = {alpha:g}" if null else f"target {target:g}",
+            )
             ax.set_ylim(0, min(1.02, max(0.2, top + 0.03)) if null else 1.02)
             ax.set_xticks(sizes)
             ax.set_xlabel("participants per group (n)")
-            ax.set_ylabel(f"false-positive rate (p < {alpha:g})" if null else f"power (p < {alpha:g})")
+            ax.set_ylabel(
+                f"false-positive rate (p < {alpha:g})" if null else f"power (p < {alpha:g})"
+            )
             counts = sorted({r["studies"] for r in rows if r["teacher"] == teacher}) or [0]
             studies = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
             compared = contrast_label(contrast)
             same = "EF = NF" if contrast == "ef_vs_nf" else "arms alike"
-            ax.set_title(f"{teacher}: {same + ' by construction' if null else compared}, "
-                         f"{studies} simulated studies per n\n"
-                         f"{'Mann-Whitney U' if test == 'mann_whitney' else TEST_NAMES[test]}, "
-                         "95% Wilson intervals", fontsize=9)
-            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False)
+            ax.set_title(
+                f"{teacher}: {same + ' by construction' if null else compared}, "
+                f"{studies} simulated studies per n\n"
+                f"{'Mann-Whitney U' if test == 'mann_whitney' else TEST_NAMES[test]}, "
+                "95% Wilson intervals",
+                fontsize=9,
+            )
+            ax.legend(
+                fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, frameon=False
+            )
         stem.parent.mkdir(parents=True, exist_ok=True)
         return _save(fig, stem)
 
@@ -452,12 +638,18 @@ def write_power_csv(path: Path, rows: Sequence[dict]) -> Path:
         writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()})
+            writer.writerow(
+                {k: (f"{v:.6f}" if isinstance(v, float) else v) for k, v in row.items()}
+            )
     return path
 
 
-TEST_NAMES = {"mann_whitney": "Mann-Whitney", "kruskal_wallis": "Kruskal-Wallis",
-              "wilcoxon": "Wilcoxon", PAIRED: "paired Wilcoxon signed-rank"}
+TEST_NAMES = {
+    "mann_whitney": "Mann-Whitney",
+    "kruskal_wallis": "Kruskal-Wallis",
+    "wilcoxon": "Wilcoxon",
+    PAIRED: "paired Wilcoxon signed-rank",
+}
 
 
 def contrast_label(contrast: str) -> str:
@@ -469,15 +661,29 @@ def contrast_label(contrast: str) -> str:
 
 def _power_by_n(rows: Sequence[dict], test: str, contrast: str, sizes: Sequence[int]) -> list[str]:
     """The power table by n of one contrast's `test`: a row per headline metric."""
-    lines = ["| metric | " + " | ".join(f"n={n}" for n in sizes) + " |",
-             "|---|" + "---|" * len(sizes)]
+    lines = [
+        "| metric | " + " | ".join(f"n={n}" for n in sizes) + " |",
+        "|---|" + "---|" * len(sizes),
+    ]
     for metric in HEADLINE:
         cells = []
         for n in sizes:
-            row = next((r for r in rows if r["metric"] == metric and r["test"] == test
-                        and r["condition"] == contrast and r["n_per_group"] == n), None)
-            cells.append(f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
-                         if row else "-")
+            row = next(
+                (
+                    r
+                    for r in rows
+                    if r["metric"] == metric
+                    and r["test"] == test
+                    and r["condition"] == contrast
+                    and r["n_per_group"] == n
+                ),
+                None,
+            )
+            cells.append(
+                f"{_pct(row['power'])} [{_pct(row['ci_low'])}, {_pct(row['ci_high'])}]"
+                if row
+                else "-"
+            )
         lines.append(f"| {metric} | " + " | ".join(cells) + " |")
     return lines
 
@@ -489,7 +695,8 @@ def curve_test(rows: Sequence[dict]) -> tuple[str, str]:
     if any(r["test"] == PAIRED for r in rows):
         return PAIRED, "ef_vs_nf"
     if any(r["condition"] == "ef_vs_nf" for r in rows) or not any(
-            r["condition"] == OMNIBUS for r in rows):
+        r["condition"] == OMNIBUS for r in rows
+    ):
         return "mann_whitney", "ef_vs_nf"
     return "kruskal_wallis", OMNIBUS
 
@@ -498,59 +705,94 @@ def _pct(value: float) -> str:
     return "-" if value is None or math.isnan(value) else f"{100 * value:.1f}%"
 
 
-def power_markdown(rows: Sequence[dict], run: dict, figure: Sequence[Path],
-                   effects: Sequence[dict] = ()) -> str:
+def power_markdown(
+    rows: Sequence[dict], run: dict, figure: Sequence[Path], effects: Sequence[dict] = ()
+) -> str:
     """The Markdown summary: the effect on demonstrations per arm (`effect_rows`), smallest n
     for the target power, the power table, the false-positive rates under the null teacher."""
     target, alpha = run["target"], run["alpha"]
-    lines = ["# Power analysis (simulated studies)", "",
-             f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
-             f"{markdown_text(run['population'])} (sha256 {markdown_text(run['population_sha256'][:12])}); "
-             f"study {markdown_text(run['study'])} (sha256 "
-             f"{markdown_text(run['study_sha256'][:12])}); seed {run['seed']}; n per group {run['sizes']}; "
-             f"alpha {alpha}; target power {target}. Every study is fresh (not a resample). "
-             "All data are simulated; time metrics come from the population's response-time model.", ""]
+    lines = [
+        "# Power analysis (simulated studies)",
+        "",
+        f"Teachers {markdown_text(', '.join(run['teachers']))}; population "
+        f"{markdown_text(run['population'])} "
+        f"(sha256 {markdown_text(run['population_sha256'][:12])}); "
+        f"study {markdown_text(run['study'])} (sha256 "
+        f"{markdown_text(run['study_sha256'][:12])}); seed {run['seed']}; "
+        f"n per group {run['sizes']}; "
+        f"alpha {alpha}; target power {target}. Every study is fresh (not a resample). "
+        "All data are simulated; time metrics come from the population's response-time model.",
+        "",
+    ]
     if run.get("design") == "within":
-        lines += ["A within-participant study: n is the number of participants, each doing "
-                  "every block (the orders in turn); the test is the paired Wilcoxon "
-                  "signed-rank test of each participant's EF - NF difference "
-                  "(`wilcoxon_paired`).", ""]
+        lines += [
+            "A within-participant study: n is the number of participants, each doing "
+            "every block (the orders in turn); the test is the paired Wilcoxon "
+            "signed-rank test of each participant's EF - NF difference "
+            "(`wilcoxon_paired`).",
+            "",
+        ]
     if figure:
         lines += [f"![power curves]({figure[0].name})", ""]
     if effects:
-        lines += ["## Effect on the number of demonstrations, by teacher and explainer", "",
-                  effect_markdown(effects), ""]
+        lines += [
+            "## Effect on the number of demonstrations, by teacher and explainer",
+            "",
+            effect_markdown(effects),
+            "",
+        ]
     for teacher in (t for t in run["teachers"] if t != "null"):
         mine = [r for r in rows if r["teacher"] == teacher]
-        lines += [f"## Teacher {teacher}: smallest n per group with power >= {target}", "",
-                  "| test | metric | groups | n (power >= target) | n (Wilson low >= target) | "
-                  "power at largest n |", "|---|---|---|---|---|---|"]
-        for s in sorted(smallest_n(mine, target), key=lambda s: (s["test"], s["metric"], s["condition"])):
-            lines.append(f"| {s['test']} | {s['metric']} | {contrast_label(s['condition'])} | "
-                         f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
-                         f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
-                         f"{_pct(s['power_at_largest_n'])} |")
-        contrasts = list(dict.fromkeys((r["test"], r["condition"]) for r in mine
-                                       if r["test"] != "wilcoxon"))
+        lines += [
+            f"## Teacher {teacher}: smallest n per group with power >= {target}",
+            "",
+            "| test | metric | groups | n (power >= target) | n (Wilson low >= target) | "
+            "power at largest n |",
+            "|---|---|---|---|---|---|",
+        ]
+        for s in sorted(
+            smallest_n(mine, target), key=lambda s: (s["test"], s["metric"], s["condition"])
+        ):
+            lines.append(
+                f"| {s['test']} | {s['metric']} | {contrast_label(s['condition'])} | "
+                f"{s['n_for_target'] or '> ' + str(s['largest_n'])} | "
+                f"{s['n_for_target_ci'] or '> ' + str(s['largest_n'])} | "
+                f"{_pct(s['power_at_largest_n'])} |"
+            )
+        contrasts = list(
+            dict.fromkeys((r["test"], r["condition"]) for r in mine if r["test"] != "wilcoxon")
+        )
         if contrasts in ([], [("mann_whitney", "ef_vs_nf")]):
             lines += ["", "Power by n (Mann-Whitney, headline metrics; 95% Wilson interval):", ""]
             lines += _power_by_n(mine, "mann_whitney", "ef_vs_nf", run["sizes"])
         for test, contrast in contrasts if contrasts != [("mann_whitney", "ef_vs_nf")] else []:
-            lines += ["", f"Power by n, {contrast_label(contrast)} ({TEST_NAMES[test]}, headline "
-                      "metrics; 95% Wilson interval):", ""]
+            lines += [
+                "",
+                f"Power by n, {contrast_label(contrast)} ({TEST_NAMES[test]}, headline "
+                "metrics; 95% Wilson interval):",
+                "",
+            ]
             lines += _power_by_n(mine, test, contrast, run["sizes"])
         lines.append("")
     if "null" in run["teachers"]:
         fp = false_positive_rows(rows)
         bad = [r for r in fp if not r["contains_alpha"]]
-        lines += ["## False-positive rate (teacher null: EF and NF behave identically)", "",
-                  f"Pooled over every n. {len(fp) - len(bad)} of {len(fp)} tests have a 95% "
-                  f"interval containing alpha = {alpha}.", "",
-                  "| test | metric | groups | studies | rate | 95% CI | worst n |", "|---|---|---|---|---|---|---|"]
+        lines += [
+            "## False-positive rate (teacher null: EF and NF behave identically)",
+            "",
+            f"Pooled over every n. {len(fp) - len(bad)} of {len(fp)} tests have a 95% "
+            f"interval containing alpha = {alpha}.",
+            "",
+            "| test | metric | groups | studies | rate | 95% CI | worst n |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for r in fp:
-            lines.append(f"| {r['test']} | {r['metric']} | {contrast_label(r['condition'])} | "
-                         f"{r['studies']} | {_pct(r['false_positive_rate'])} | "
-                         f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}]"
-                         f"{'' if r['contains_alpha'] else ' (excludes alpha)'} | {_pct(r['worst_n_rate'])} |")
+            lines.append(
+                f"| {r['test']} | {r['metric']} | {contrast_label(r['condition'])} | "
+                f"{r['studies']} | {_pct(r['false_positive_rate'])} | "
+                f"[{_pct(r['ci_low'])}, {_pct(r['ci_high'])}]"
+                f"{'' if r['contains_alpha'] else ' (excludes alpha)'} | "
+                f"{_pct(r['worst_n_rate'])} |"
+            )
         lines.append("")
     return "\n".join(lines)

@@ -95,12 +95,29 @@ def describe(values: Iterable) -> dict:
     x = clean(values)
     n = len(x)
     if n == 0:
-        return {"n": 0, "mean": NAN, "sd": NAN, "median": NAN, "q1": NAN, "q3": NAN,
-                "iqr": NAN, "min": NAN, "max": NAN}
+        return {
+            "n": 0,
+            "mean": NAN,
+            "sd": NAN,
+            "median": NAN,
+            "q1": NAN,
+            "q3": NAN,
+            "iqr": NAN,
+            "min": NAN,
+            "max": NAN,
+        }
     q1, med, q3 = (float(v) for v in np.percentile(x, [25, 50, 75]))
-    return {"n": n, "mean": float(x.mean()), "sd": float(x.std(ddof=1)) if n > 1 else NAN,
-            "median": med, "q1": q1, "q3": q3, "iqr": q3 - q1,
-            "min": float(x.min()), "max": float(x.max())}
+    return {
+        "n": n,
+        "mean": float(x.mean()),
+        "sd": float(x.std(ddof=1)) if n > 1 else NAN,
+        "median": med,
+        "q1": q1,
+        "q3": q3,
+        "iqr": q3 - q1,
+        "min": float(x.min()),
+        "max": float(x.max()),
+    }
 
 
 def shapiro_wilk(values: Iterable) -> dict:
@@ -121,7 +138,7 @@ def shapiro_wilk(values: Iterable) -> dict:
 def _tie_term(values: np.ndarray) -> float:
     """sum(t^3 - t) over the groups of t tied values."""
     counts = tie_counts(values).astype(float)
-    return float(np.sum(counts ** 3 - counts))
+    return float(np.sum(counts**3 - counts))
 
 
 def _mann_whitney_p(u1: float, n1: int, n2: int, method: str, sigma: float) -> float:
@@ -137,10 +154,23 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
     """Two-sided Mann-Whitney U of `a` (EF) vs `b` (NF) with effect sizes (module docstring)."""
     x, y = clean(a), clean(b)
     n1, n2 = len(x), len(y)
-    out: dict[str, Any] = {"n_a": n1, "n_b": n2, "U": NAN, "U_b": NAN, "p": NAN, "stars": "", "z": NAN,
-           "r_rb": NAN, "r_z": NAN, "method": "", "note": ""}
+    out: dict[str, Any] = {
+        "n_a": n1,
+        "n_b": n2,
+        "U": NAN,
+        "U_b": NAN,
+        "p": NAN,
+        "stars": "",
+        "z": NAN,
+        "r_rb": NAN,
+        "r_z": NAN,
+        "method": "",
+        "note": "",
+    }
     if n1 < min_group or n2 < min_group:
-        out["note"] = f"too few participants (n={n1} and {n2}; the test needs {min_group} per group)"
+        out["note"] = (
+            f"too few participants (n={n1} and {n2}; the test needs {min_group} per group)"
+        )
         return out
     both = np.concatenate([x, y])
     if np.ptp(both) == 0:
@@ -152,9 +182,17 @@ def mann_whitney(a: Iterable, b: Iterable, min_group: int = MIN_GROUP) -> dict:
     n = n1 + n2
     sigma = math.sqrt(n1 * n2 / 12.0 * ((n + 1) - _tie_term(both) / (n * (n - 1))))
     z = (u1 - n1 * n2 / 2.0) / sigma if sigma > 0 else NAN
-    out.update({"U": u1, "U_b": n1 * n2 - u1, "p": _mann_whitney_p(u1, n1, n2, method, sigma),
-                "z": z, "r_rb": 2.0 * u1 / (n1 * n2) - 1.0, "r_z": z / math.sqrt(n),
-                "method": method})
+    out.update(
+        {
+            "U": u1,
+            "U_b": n1 * n2 - u1,
+            "p": _mann_whitney_p(u1, n1, n2, method, sigma),
+            "z": z,
+            "r_rb": 2.0 * u1 / (n1 * n2) - 1.0,
+            "r_z": z / math.sqrt(n),
+            "method": method,
+        }
+    )
     out["stars"] = stars(out["p"])
     return out
 
@@ -180,8 +218,9 @@ ZERO_METHODS = ("wilcox", "pratt")
 or ranked and then left out of both sums ("pratt", Pratt 1959)."""
 
 
-def wilcoxon_exact_p(d: ArrayLike, zero_method: str = "wilcox",
-                     alternative: str = "two-sided") -> float:
+def wilcoxon_exact_p(
+    d: ArrayLike, zero_method: str = "wilcox", alternative: str = "two-sided"
+) -> float:
     """Exact p-value of the signed-rank statistic W+ of the differences `d`, ties and zeros
     included: the null distribution over all 2^n sign patterns, by a subset-sum count over the
     doubled mid-ranks (integers, at most n(n+1)). Zeros are dropped before ranking ("wilcox") or
@@ -201,13 +240,15 @@ def wilcoxon_exact_p(d: ArrayLike, zero_method: str = "wilcox",
         counts[rank:] = counts[rank:] + counts[:-rank]
     total = 2.0 ** len(doubled)
     p_greater = float(counts[observed:].sum()) / total
-    p_less = float(counts[:observed + 1].sum()) / total
+    p_less = float(counts[: observed + 1].sum()) / total
     if alternative == "greater":
         return p_greater
     if alternative == "less":
         return p_less
     if alternative != "two-sided":
-        raise ValueError(f"alternative must be 'two-sided', 'less' or 'greater', got {alternative!r}")
+        raise ValueError(
+            f"alternative must be 'two-sided', 'less' or 'greater', got {alternative!r}"
+        )
     return min(1.0, 2.0 * min(p_greater, p_less))
 
 
@@ -218,23 +259,38 @@ def _wilcoxon_z(d: np.ndarray, w_plus: float, zero_method: str) -> float:
     zeros = int(np.sum(d == 0))
     n = len(d) if zero_method == "pratt" else len(d) - zeros
     mean = n * (n + 1) * 0.25
-    var24 = n * (n + 1) * (2.0 * n + 1)                    # 24 * var(W+) before ties
+    var24 = n * (n + 1) * (2.0 * n + 1)  # 24 * var(W+) before ties
     if zero_method == "pratt":
         mean -= zeros * (zeros + 1) * 0.25
         var24 -= zeros * (zeros + 1) * (2.0 * zeros + 1)
     ties = tie_counts(np.abs(d[d != 0])).astype(float)
-    sd = math.sqrt((var24 - float(np.sum(ties ** 3 - ties)) / 2) / 24)
+    sd = math.sqrt((var24 - float(np.sum(ties**3 - ties)) / 2) / 24)
     return (w_plus - mean) / sd
 
 
-def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP,
-                         zero_method: str = "wilcox") -> dict:
+def wilcoxon_signed_rank(
+    initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP, zero_method: str = "wilcox"
+) -> dict:
     """Two-sided Wilcoxon signed-rank test of `final` vs `initial` (paired by position;
     pairs with a missing value are dropped); `zero_method` one of `ZERO_METHODS`."""
-    pairs = [(float(i), float(f)) for i, f in zip(initial, final, strict=True)
-             if len(clean([i])) and len(clean([f]))]
-    out: dict[str, Any] = {"n": len(pairs), "n_nonzero": 0, "W": NAN, "W_plus": NAN, "W_minus": NAN, "p": NAN,
-           "stars": "", "z": NAN, "r_rb": NAN, "method": "", "note": ""}
+    pairs = [
+        (float(i), float(f))
+        for i, f in zip(initial, final, strict=True)
+        if len(clean([i])) and len(clean([f]))
+    ]
+    out: dict[str, Any] = {
+        "n": len(pairs),
+        "n_nonzero": 0,
+        "W": NAN,
+        "W_plus": NAN,
+        "W_minus": NAN,
+        "p": NAN,
+        "stars": "",
+        "z": NAN,
+        "r_rb": NAN,
+        "method": "",
+        "note": "",
+    }
     if len(pairs) < min_pairs:
         out["note"] = f"too few pairs (n={len(pairs)}; the test needs {min_pairs})"
         return out
@@ -244,16 +300,22 @@ def wilcoxon_signed_rank(initial: Iterable, final: Iterable, min_pairs: int = MI
     if len(nonzero) == 0:
         out["note"] = "no participant changed (all differences zero); no test"
         return out
-    ranks = (rankdata(np.abs(d))[d != 0] if zero_method == "pratt"
-             else rankdata(np.abs(nonzero)))
+    ranks = rankdata(np.abs(d))[d != 0] if zero_method == "pratt" else rankdata(np.abs(nonzero))
     w_plus, w_minus = float(ranks[nonzero > 0].sum()), float(ranks[nonzero < 0].sum())
     ties_or_zeros = len(nonzero) < len(d) or len(np.unique(np.abs(nonzero))) < len(nonzero)
     if len(d) > 50 or (ties_or_zeros and len(d) > 13):
         method = "asymptotic"
     else:
         method = "exact permutation" if ties_or_zeros else "exact"
-    out.update({"W": min(w_plus, w_minus), "W_plus": w_plus, "W_minus": w_minus,
-                "r_rb": (w_plus - w_minus) / (w_plus + w_minus), "method": method})
+    out.update(
+        {
+            "W": min(w_plus, w_minus),
+            "W_plus": w_plus,
+            "W_minus": w_minus,
+            "r_rb": (w_plus - w_minus) / (w_plus + w_minus),
+            "method": method,
+        }
+    )
     if method == "asymptotic":
         z = _wilcoxon_z(d, w_plus, zero_method)
         out.update({"p": min(1.0, 2.0 * normal_sf(abs(z))), "z": -abs(z)})
@@ -288,14 +350,24 @@ class StudyStats:
 
 
 def _values(participants: Sequence[dict], column: str, condition: str | None = None) -> list:
-    return [p.get(column, NAN) for p in participants
-            if condition is None or p.get("condition") == condition]
+    return [
+        p.get(column, NAN)
+        for p in participants
+        if condition is None or p.get("condition") == condition
+    ]
 
 
 def _numbers(values: Sequence) -> np.ndarray:
     """`values` as floats, position by position (anything not a number is NaN)."""
-    return np.array([float(v) if isinstance(v, (int, float, np.integer, np.floating))
-                     and not isinstance(v, bool) else NAN for v in values], dtype=float)
+    return np.array(
+        [
+            float(v)
+            if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            else NAN
+            for v in values
+        ],
+        dtype=float,
+    )
 
 
 def alias_target(spec: MetricSpec, participants: Sequence[dict]) -> str:
@@ -331,9 +403,13 @@ def _holm_distinct(rows: list[dict]) -> None:
             row["p_holm"] = by_metric[row["alias_of"]]["p_holm"]
 
 
-def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
-            zero_method: str = "wilcox", conditions: Sequence[str] = CONDITIONS,
-            labels: dict[str, str] | None = None) -> StudyStats:
+def analyse(
+    participants: Sequence[dict],
+    specs: Sequence[MetricSpec],
+    zero_method: str = "wilcox",
+    conditions: Sequence[str] = CONDITIONS,
+    labels: dict[str, str] | None = None,
+) -> StudyStats:
     """Descriptives, normality, Mann-Whitney U per metric, Wilcoxon per condition and kind
     (zero differences by `zero_method`); Holm-adjusted p-values within each family of
     distinct tests (aliases, `alias_target`, take their metric's).
@@ -351,52 +427,91 @@ def analyse(participants: Sequence[dict], specs: Sequence[MetricSpec],
     if not participants:
         result.notes.append("no participants to analyse")
     elif len(present) == 1:
-        result.notes.append(f"only one condition ({condition_label(present[0])}, n={counts[present[0]]}) in "
-                            "these sessions: descriptive statistics only, no between-condition test")
+        result.notes.append(
+            f"only one condition ({condition_label(present[0])}, n={counts[present[0]]}) in "
+            "these sessions: descriptive statistics only, no between-condition test"
+        )
     elif min(counts.values()) < MIN_GROUP:
-        result.notes.append(f"too few participants for the between-condition tests "
-                            f"(EF n={counts[Condition.EF]}, NF n={counts[Condition.NF]}; each needs {MIN_GROUP}): "
-                            "descriptive statistics only")
+        result.notes.append(
+            f"too few participants for the between-condition tests "
+            f"(EF n={counts[Condition.EF]}, NF n={counts[Condition.NF]}; each needs {MIN_GROUP}): "
+            "descriptive statistics only"
+        )
     columns = {spec.column for spec in specs}
-    aliases = {spec.column: target for spec in specs
-               if (target := alias_target(spec, participants)) in columns - {spec.column}}
+    aliases = {
+        spec.column: target
+        for spec in specs
+        if (target := alias_target(spec, participants)) in columns - {spec.column}
+    }
     aliases = {column: target for column, target in aliases.items() if target not in aliases}
     for spec in specs:
         for condition in CONDITIONS + ("all",):
             values = _values(participants, spec.column, None if condition == "all" else condition)
             if condition != "all" and not counts[condition]:
                 continue
-            result.descriptives.append({"metric": spec.column, "label": spec.label, "group": spec.group,
-                                        "condition": condition, **describe(values)})
+            result.descriptives.append(
+                {
+                    "metric": spec.column,
+                    "label": spec.label,
+                    "group": spec.group,
+                    "condition": condition,
+                    **describe(values),
+                }
+            )
             if condition == "all" and len(present) < 2:
                 continue
             sw = shapiro_wilk(values)
-            result.normality.append({"metric": spec.column, "label": spec.label,
-                                     "condition": condition, **sw})
+            result.normality.append(
+                {"metric": spec.column, "label": spec.label, "condition": condition, **sw}
+            )
         ef, nf = (_values(participants, spec.column, c) for c in CONDITIONS)
         de, dn = describe(ef), describe(nf)
         mw = mann_whitney(ef, nf)
-        result.mann_whitney.append({
-            "metric": spec.column, "label": spec.label, "group": spec.group, "unit": spec.unit,
-            "n_ef": de["n"], "n_nf": dn["n"],
-            "median_ef": de["median"], "iqr_ef": de["iqr"], "mean_ef": de["mean"], "sd_ef": de["sd"],
-            "median_nf": dn["median"], "iqr_nf": dn["iqr"], "mean_nf": dn["mean"], "sd_nf": dn["sd"],
-            "U_ef": mw["U"], "U_nf": mw["U_b"], "z": mw["z"], "p": mw["p"], "stars": mw["stars"],
-            "r_rb": mw["r_rb"], "r_z": mw["r_z"], "method": mw["method"], "note": mw["note"],
-            "alias_of": aliases.get(spec.column, "")})
+        result.mann_whitney.append(
+            {
+                "metric": spec.column,
+                "label": spec.label,
+                "group": spec.group,
+                "unit": spec.unit,
+                "n_ef": de["n"],
+                "n_nf": dn["n"],
+                "median_ef": de["median"],
+                "iqr_ef": de["iqr"],
+                "mean_ef": de["mean"],
+                "sd_ef": de["sd"],
+                "median_nf": dn["median"],
+                "iqr_nf": dn["iqr"],
+                "mean_nf": dn["mean"],
+                "sd_nf": dn["sd"],
+                "U_ef": mw["U"],
+                "U_nf": mw["U_b"],
+                "z": mw["z"],
+                "p": mw["p"],
+                "stars": mw["stars"],
+                "r_rb": mw["r_rb"],
+                "r_z": mw["r_z"],
+                "method": mw["method"],
+                "note": mw["note"],
+                "alias_of": aliases.get(spec.column, ""),
+            }
+        )
     for condition in CONDITIONS:
         if not counts[condition]:
             continue
         group = [p for p in participants if p.get("condition") == condition]
-        result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition),
-                                          zero_method)
+        result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition), zero_method)
     for family in (result.mann_whitney, result.wilcoxon):
         _holm_distinct(family)
     return result
 
 
-def _analyse_arms(participants: Sequence[dict], specs: Sequence[MetricSpec], zero_method: str,
-                  arms: tuple[str, ...], labels: dict[str, str]) -> StudyStats:
+def _analyse_arms(
+    participants: Sequence[dict],
+    specs: Sequence[MetricSpec],
+    zero_method: str,
+    arms: tuple[str, ...],
+    labels: dict[str, str],
+) -> StudyStats:
     """`analyse` for a study whose arms `arms` are not EF and NF: descriptives and normality
     per arm (and pooled), and Wilcoxon initial vs final per arm."""
     result = StudyStats()
@@ -407,50 +522,87 @@ def _analyse_arms(participants: Sequence[dict], specs: Sequence[MetricSpec], zer
     if not participants:
         result.notes.append("no participants to analyse")
     elif len(present) < 2:
-        result.notes.append(f"only one condition ({shown}) in these sessions: descriptive "
-                            "statistics only, no between-condition test")
+        result.notes.append(
+            f"only one condition ({shown}) in these sessions: descriptive "
+            "statistics only, no between-condition test"
+        )
     elif min(counts.values()) < MIN_GROUP:
-        result.notes.append(f"too few participants for some between-condition tests ({shown}; "
-                            f"each needs {MIN_GROUP}): those tests give a note")
+        result.notes.append(
+            f"too few participants for some between-condition tests ({shown}; "
+            f"each needs {MIN_GROUP}): those tests give a note"
+        )
     for spec in specs:
         for condition in arms + ("all",):
             values = _values(participants, spec.column, None if condition == "all" else condition)
             if condition != "all" and not counts[condition]:
                 continue
-            result.descriptives.append({"metric": spec.column, "label": spec.label,
-                                        "group": spec.group, "condition": condition,
-                                        **describe(values)})
+            result.descriptives.append(
+                {
+                    "metric": spec.column,
+                    "label": spec.label,
+                    "group": spec.group,
+                    "condition": condition,
+                    **describe(values),
+                }
+            )
             if condition == "all" and len(present) < 2:
                 continue
-            result.normality.append({"metric": spec.column, "label": spec.label,
-                                     "condition": condition, **shapiro_wilk(values)})
+            result.normality.append(
+                {
+                    "metric": spec.column,
+                    "label": spec.label,
+                    "condition": condition,
+                    **shapiro_wilk(values),
+                }
+            )
     for condition in present:
         group = [p for p in participants if p.get("condition") == condition]
-        result.wilcoxon += _wilcoxon_rows(group, condition, condition_label(condition, labels),
-                                          zero_method)
+        result.wilcoxon += _wilcoxon_rows(
+            group, condition, condition_label(condition, labels), zero_method
+        )
     _holm_distinct(result.wilcoxon)
     return result
 
 
-def _wilcoxon_rows(group: Sequence[dict], condition: str, label: str,
-                   zero_method: str) -> list[dict]:
+def _wilcoxon_rows(
+    group: Sequence[dict], condition: str, label: str, zero_method: str
+) -> list[dict]:
     """Wilcoxon initial vs final accuracy of each prediction kind of one condition's `group`."""
     rows = []
     for kind in KINDS:
         initial = _values(group, f"{kind}_initial_accuracy")
         final = _values(group, f"{kind}_final_accuracy")
-        paired = [(i, f) for i, f in zip(initial, final, strict=True)
-                  if len(clean([i])) and len(clean([f]))]
+        paired = [
+            (i, f)
+            for i, f in zip(initial, final, strict=True)
+            if len(clean([i])) and len(clean([f]))
+        ]
         di = describe([i for i, _ in paired])
         df = describe([f for _, f in paired])
         w = wilcoxon_signed_rank(initial, final, zero_method=zero_method)
-        rows.append({
-            "condition": condition, "metric": f"{kind}_accuracy",
-            "label": f"{label} {kind.capitalize()} Pred.",
-            "n_pairs": w["n"], "n_nonzero": w["n_nonzero"],
-            "mean_initial": di["mean"], "sd_initial": di["sd"], "median_initial": di["median"],
-            "mean_final": df["mean"], "sd_final": df["sd"], "median_final": df["median"],
-            "W": w["W"], "W_plus": w["W_plus"], "W_minus": w["W_minus"], "z": w["z"],
-            "p": w["p"], "stars": w["stars"], "r_rb": w["r_rb"], "method": w["method"],
-            "zero_method": zero_method, "note": w["note"]})
+        rows.append(
+            {
+                "condition": condition,
+                "metric": f"{kind}_accuracy",
+                "label": f"{label} {kind.capitalize()} Pred.",
+                "n_pairs": w["n"],
+                "n_nonzero": w["n_nonzero"],
+                "mean_initial": di["mean"],
+                "sd_initial": di["sd"],
+                "median_initial": di["median"],
+                "mean_final": df["mean"],
+                "sd_final": df["sd"],
+                "median_final": df["median"],
+                "W": w["W"],
+                "W_plus": w["W_plus"],
+                "W_minus": w["W_minus"],
+                "z": w["z"],
+                "p": w["p"],
+                "stars": w["stars"],
+                "r_rb": w["r_rb"],
+                "method": w["method"],
+                "zero_method": zero_method,
+                "note": w["note"],
+            }
+        )
     return rows

@@ -39,32 +39,49 @@ def is_within(rows: Sequence[dict]) -> bool:
     return any(row.get(BLOCK_COLUMN) is not None for row in rows)
 
 
-def within_study(rows: Sequence[dict], specs: Sequence[MetricSpec],
-                 zero_method: str = "wilcox",
-                 arms: Sequence[str] | None = None) -> WithinStudy:
+def within_study(
+    rows: Sequence[dict],
+    specs: Sequence[MetricSpec],
+    zero_method: str = "wilcox",
+    arms: Sequence[str] | None = None,
+) -> WithinStudy:
     """The paired tests of the blocks in `rows` (one per participant and block, as
     `lfdtui.analysis.metrics` makes them), over `arms` (default: the conditions the rows name,
     in the vocabulary's order); no tests (a note says why) when fewer than two participants
     have every block."""
     named = {str(row[ARM]) for row in rows}
-    chosen = tuple(arms) if arms is not None else tuple(
-        [c for c in CONDITIONS if c in named] + sorted(named - set(CONDITIONS)))
+    chosen = (
+        tuple(arms)
+        if arms is not None
+        else tuple([c for c in CONDITIONS if c in named] + sorted(named - set(CONDITIONS)))
+    )
     by_id: dict[str, list[dict]] = {}
     for row in rows:
         by_id.setdefault(str(row[PARTICIPANT]), []).append(row)
-    complete = {pid for pid, blocks in by_id.items()
-                if sorted(str(b[ARM]) for b in blocks) == sorted(chosen)}
+    complete = {
+        pid
+        for pid, blocks in by_id.items()
+        if sorted(str(b[ARM]) for b in blocks) == sorted(chosen)
+    }
     notes = []
     if partial := sorted(set(by_id) - complete):
-        notes.append(f"{len(partial)} participant(s) without every block analysed are left out "
-                     f"of the paired tests: {', '.join(partial)}")
+        notes.append(
+            f"{len(partial)} participant(s) without every block analysed are left out "
+            f"of the paired tests: {', '.join(partial)}"
+        )
     if len(complete) < 2 or len(chosen) < 2:
         notes.append("fewer than 2 participants with every block: no paired tests")
         return WithinStudy(DesignStats(chosen, within=True), sorted(complete), notes)
     paired = [row for row in rows if str(row[PARTICIPANT]) in complete]
-    stats = within_arms(paired, specs, arms=chosen, arm_column=ARM,
-                        participant_column=PARTICIPANT, block_column=BLOCK_COLUMN,
-                        zero_method=zero_method)
+    stats = within_arms(
+        paired,
+        specs,
+        arms=chosen,
+        arm_column=ARM,
+        participant_column=PARTICIPANT,
+        block_column=BLOCK_COLUMN,
+        zero_method=zero_method,
+    )
     return WithinStudy(stats, sorted(complete), notes + stats.notes)
 
 
@@ -77,21 +94,30 @@ def within_markdown(study: WithinStudy) -> str:
     """The report's section on the paired tests: one row per metric (omnibus test, n, p,
     Holm p, effect size) and the order-effect check."""
     arms = study.stats.arms
-    lines = ["## Within participants: paired tests", "",
-             f"{len(study.participants)} participant(s) with every block ({' and '.join(arms)}), "
-             "paired by participant id. Tables: `design_omnibus.csv`, `design_pairwise.csv`, "
-             "`design_order.csv`.", ""]
+    lines = [
+        "## Within participants: paired tests",
+        "",
+        f"{len(study.participants)} participant(s) with every block ({' and '.join(arms)}), "
+        "paired by participant id. Tables: `design_omnibus.csv`, `design_pairwise.csv`, "
+        "`design_order.csv`.",
+        "",
+    ]
     lines += [f"- {note}" for note in study.notes]
     if study.stats.omnibus:
-        lines += ["", "| metric | test | n | statistic | p | p (Holm) | effect | order p |",
-                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [
+            "",
+            "| metric | test | n | statistic | p | p (Holm) | effect | order p |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
         order = {row["metric"]: row for row in study.stats.order}
         for row in study.stats.omnibus:
             check = order.get(row["metric"], {})
-            lines.append(f"| {markdown_text(str(row['label']))} | {row['test']} | {row['n']} | "
-                         f"{_num(row['statistic'])} | {_num(row['p'])} | "
-                         f"{_num(row.get('p_holm'))} | {row['effect_measure']} "
-                         f"{_num(row['effect_size'])} | {_num(check.get('p'))} |")
+            lines.append(
+                f"| {markdown_text(str(row['label']))} | {row['test']} | {row['n']} | "
+                f"{_num(row['statistic'])} | {_num(row['p'])} | "
+                f"{_num(row.get('p_holm'))} | {row['effect_measure']} "
+                f"{_num(row['effect_size'])} | {_num(check.get('p'))} |"
+            )
     return "\n".join(lines) + "\n"
 
 

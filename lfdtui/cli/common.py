@@ -38,8 +38,9 @@ def choice(enum: type[E], what: str, option: str) -> Callable[[str], E]:
         try:
             return enum(value)
         except ValueError:
-            raise LfdError(f"unknown {what} {value!r}", where=option,
-                           hint=f"use {one_of(values)}") from None
+            raise LfdError(
+                f"unknown {what} {value!r}", where=option, hint=f"use {one_of(values)}"
+            ) from None
 
     return parse
 
@@ -57,8 +58,9 @@ def assignment_mode(condition: str | None, config) -> str:
         return config.condition
     choices = assignment_choices(config.condition_names)
     if condition not in choices:
-        raise LfdError(f"unknown condition {condition!r}", where="--condition",
-                       hint=f"use {one_of(choices)}")
+        raise LfdError(
+            f"unknown condition {condition!r}", where="--condition", hint=f"use {one_of(choices)}"
+        )
     return condition
 
 
@@ -74,9 +76,10 @@ def check_terminal() -> None:
         return
     streams = (sys.__stdin__, sys.__stdout__)
     if not all(stream is not None and stream.isatty() for stream in streams):
-        raise LfdError("the study app needs a terminal (its input and output are not one)",
-                       hint="over SSH connect with ssh -t; for a session without a screen "
-                            "use lfdtui simulate")
+        raise LfdError(
+            "the study app needs a terminal (its input and output are not one)",
+            hint="over SSH connect with ssh -t; for a session without a screen use lfdtui simulate",
+        )
 
 
 JOBS_PER_CPU = 4
@@ -86,22 +89,33 @@ JOBS_PER_CPU = 4
 def check_jobs(jobs: int, option: str = "--jobs") -> int:
     """`jobs` if it is at most `JOBS_PER_CPU` per CPU (100 000 worker processes hung the
     machine), else LfdError naming `option` and the cap."""
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cpus = (
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    )
     cap = JOBS_PER_CPU * cpus
     if jobs > cap:
-        raise LfdError(f"{jobs} worker processes; at most {cap} on this machine "
-                       f"({JOBS_PER_CPU} per CPU)", where=option)
+        raise LfdError(
+            f"{jobs} worker processes; at most {cap} on this machine ({JOBS_PER_CPU} per CPU)",
+            where=option,
+        )
     return jobs
 
 
-PilotOption = Annotated[bool, typer.Option(
-    "--pilot", help="A pilot session: start even though the explanatory statement or the "
-                    "debrief still has template parts such as [name, email].")]
+PilotOption = Annotated[
+    bool,
+    typer.Option(
+        "--pilot",
+        help="A pilot session: start even though the explanatory statement or the "
+        "debrief still has template parts such as [name, email].",
+    ),
+]
 """``--pilot`` of every command that starts or continues a participant's session."""
 
 
-MUST_BE_FILLED = {"texts.explanatory_statement": "the explanatory statement",
-                  "texts.debrief": "the debrief"}
+MUST_BE_FILLED = {
+    "texts.explanatory_statement": "the explanatory statement",
+    "texts.debrief": "the debrief",
+}
 """The texts a participant must not see with template parts: the statement they consent to
 (the researchers' contacts, the ethics approval) and the debrief (whom to write to for a
 withdrawal of their data)."""
@@ -120,10 +134,12 @@ def check_statement_filled(config, study: Path | None, pilot: bool) -> None:
     for text_key, text_name in MUST_BE_FILLED.items():
         parts = [part for key, part in unfilled_parts(config) if key == text_key]
         if parts:
-            raise LfdError(f"{text_name} still has template parts: {', '.join(parts)}",
-                           where=f"{study or 'the default study'}: {text_key}",
-                           hint="fill them in a study file (lfdtui study show --toml > "
-                                "study.toml), or add --pilot for a pilot session")
+            raise LfdError(
+                f"{text_name} still has template parts: {', '.join(parts)}",
+                where=f"{study or 'the default study'}: {text_key}",
+                hint="fill them in a study file (lfdtui study show --toml > "
+                "study.toml), or add --pilot for a pilot session",
+            )
 
 
 def warn_of_lab_wording(config, study: Path | None) -> None:
@@ -144,12 +160,20 @@ def sessions_folder(sessions: Path | None) -> Path:
 def check_public_url(url: str, where: str = "--public-url") -> str:
     """`url` without a trailing slash, if it is an absolute http(s) address with no query."""
     parts = urllib.parse.urlsplit(url.strip())
-    if parts.scheme not in ("http", "https") or not parts.hostname or parts.query \
-            or parts.fragment or parts.username:
-        raise LfdError(f"{url!r} is not an http(s) address of this server", where=where,
-                       hint="e.g. https://study.example.org or http://127.0.0.1:8000")
+    if (
+        parts.scheme not in ("http", "https")
+        or not parts.hostname
+        or parts.query
+        or parts.fragment
+        or parts.username
+    ):
+        raise LfdError(
+            f"{url!r} is not an http(s) address of this server",
+            where=where,
+            hint="e.g. https://study.example.org or http://127.0.0.1:8000",
+        )
     try:
-        _ = parts.port                      # (reading it checks it)
+        _ = parts.port  # (reading it checks it)
     except ValueError:
         raise LfdError(f"{url!r} has a bad port", where=where) from None
     return url.strip().rstrip("/")
@@ -164,22 +188,34 @@ def flag(option: str, help_text: str) -> Any:
 SESSIONS_HELP = f"Folder of session logs (default: {SESSIONS_DEFAULT_TEXT})."
 SessionsOption = Annotated[Path | None, typer.Option("--sessions", help=SESSIONS_HELP)]
 """``--sessions``: the folder of session logs."""
-SessionsAndLinksOption = Annotated[Path | None, typer.Option(
-    "--sessions", help=f"Folder of session logs and links (default: {SESSIONS_DEFAULT_TEXT}).")]
+SessionsAndLinksOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--sessions", help=f"Folder of session logs and links (default: {SESSIONS_DEFAULT_TEXT})."
+    ),
+]
 """``--sessions`` for the commands that also read the participant links kept there."""
-StudyOption = Annotated[Path | None, typer.Option(
-    "--study", help="Study file (default: the packaged default study).")]
+StudyOption = Annotated[
+    Path | None, typer.Option("--study", help="Study file (default: the packaged default study).")
+]
 """``--study``: the study file."""
 CONDITION_METAVAR = choice_metavar(AssignmentMode)
 """``<ef|nf|auto>``: the default study's choices (a study file's own conditions replace ef
 and nf, as the option's help says)."""
-ConditionOption = Annotated[str | None, typer.Option(
-    "--condition", metavar=CONDITION_METAVAR,
-    help="ef, nf, or auto (balanced by the sessions folder's ledger); a study file with its "
-         "own [conditions.NAME] takes their names instead of ef and nf; default: the study "
-         "file's [study] condition (auto in the default study).")]
+ConditionOption = Annotated[
+    str | None,
+    typer.Option(
+        "--condition",
+        metavar=CONDITION_METAVAR,
+        help="ef, nf, or auto (balanced by the sessions folder's ledger); a study file with its "
+        "own [conditions.NAME] takes their names instead of ef and nf; default: the study "
+        "file's [study] condition (auto in the default study).",
+    ),
+]
 """``--condition`` for a new session; None: the study file's ``[study] condition``."""
-AsciiOption = Annotated[bool, flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")]
+AsciiOption = Annotated[
+    bool, flag("--ascii", "Plain ASCII characters only, for terminals without Unicode.")
+]
 """``--ascii``: draw with plain ASCII characters."""
 
 

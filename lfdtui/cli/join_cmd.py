@@ -1,9 +1,9 @@
 """`lfdtui join`: a participant enters their own session with their link's code.
 
-Over SSH (the ForceCommand recipe of docs/guide/deployment.md) it asks for the code; `lfdtui serve` runs it for a
-tab whose link it has already checked (hidden options). Either way the participant's session
-is started if new, resumed if interrupted, and shown finished (with the completion code) if it
-ended. What it prints names no path and does not tell which ids or sessions exist: every
+Over SSH (the ForceCommand recipe of docs/guide/deployment.md) it asks for the code; `lfdtui serve`
+runs it for a tab whose link it has already checked (hidden options). Either way the participant's
+session is started if new, resumed if interrupted, and shown finished (with the completion code) if
+it ended. What it prints names no path and does not tell which ids or sessions exist: every
 refusal is the same sentence.
 """
 
@@ -32,12 +32,18 @@ from lfdtui.safetext import plain
 from lfdtui.store.locations import served
 
 CODE_PROMPT = "Please type your participant code (from your invitation) and press Enter: "
-REFUSED = ("That code or link does not open a study session. Check it and try again, or "
-           "contact the researcher.")
-UNAVAILABLE = ("Your session cannot be opened right now. Please contact the researcher "
-               "(nothing you did was lost).")
-NOT_OPEN = ("This study is not open yet (its information sheet is not finished). Please "
-            "contact the researcher.")
+REFUSED = (
+    "That code or link does not open a study session. Check it and try again, or "
+    "contact the researcher."
+)
+UNAVAILABLE = (
+    "Your session cannot be opened right now. Please contact the researcher "
+    "(nothing you did was lost)."
+)
+NOT_OPEN = (
+    "This study is not open yet (its information sheet is not finished). Please "
+    "contact the researcher."
+)
 """What a participant is told when the study's statement still has template parts (the
 researcher's `lfdtui study check` names them)."""
 COME_BACK_BY_LINK = "To continue it later, open your link again."
@@ -72,23 +78,23 @@ def join(
     from lfdtui.study.config import load_study
 
     config = load_study(study)
-    mode = assignment_mode(condition, config)   # one of the study's conditions, or auto
+    mode = assignment_mode(condition, config)  # one of the study's conditions, or auto
     try:
         check_statement_filled(config, study, pilot)
     except LfdError:
         _tell(NOT_OPEN)
     if not served() and not os.environ.get("SSH_CONNECTION"):
-        warn_of_lab_wording(config, study)   # the researcher trying it: over SSH, a participant
+        warn_of_lab_wording(config, study)  # the researcher trying it: over SSH, a participant
     folder = sessions_folder(sessions)
     check_terminal()
     if served():
         from lfdtui.cli.serve_cmd import exit_with_server
+
         exit_with_server()
     try:
         if participant is None:
             participant, entry = _ask_for_code(folder), "link"
-        enter(config, folder, participant, mode, entry,
-              _parameters(params))
+        enter(config, folder, participant, mode, entry, _parameters(params))
     except Refused:
         _tell(REFUSED)
     except LfdError as error:
@@ -101,6 +107,7 @@ def _tell(message: str) -> None:
     """Say why the session does not open (in the page of a served tab), exit status 1."""
     if served():
         from lfdtui.tui.screens.remote import MessageApp
+
         MessageApp(message).run(mouse=False)
     typer.echo(message, err=True)
     raise typer.Exit(1)
@@ -136,8 +143,9 @@ def _ask_for_code(folder: Path) -> str:
     raise Refused()
 
 
-def enter(config, folder: Path, participant: str, condition: str, entry: str,
-          parameters: dict[str, str]) -> None:
+def enter(
+    config, folder: Path, participant: str, condition: str, entry: str, parameters: dict[str, str]
+) -> None:
     """Start, resume, or show the ended session of `participant` in the terminal app.
 
     A session started another way (another entry: `lfdtui run`, a kiosk, a general link for a
@@ -162,8 +170,16 @@ def enter(config, folder: Path, participant: str, condition: str, entry: str,
         extra: dict[str, object] = {"entry": entry}
         if parameters:
             extra["platform_parameters"] = parameters
-        run_new(config, folder, participant, condition, None, wants_ascii(), header_extra=extra,
-                come_back=come_back)
+        run_new(
+            config,
+            folder,
+            participant,
+            condition,
+            None,
+            wants_ascii(),
+            header_extra=extra,
+            come_back=come_back,
+        )
     elif state == "resumable":
         session, notes = Session.resume(folder, participant, config, kernel=INTERACTIVE_KERNEL)
         run_app(session, notes=[n for n in notes if str(folder) not in n], come_back=come_back)

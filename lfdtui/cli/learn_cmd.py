@@ -42,9 +42,13 @@ def outcome_by_state(summary: RolloutSummary) -> dict[int, str]:
     return {int(s): OUTCOMES[int(o)] for s, o in zip(summary.starts, summary.outcome, strict=True)}
 
 
-def learn_report(world: GridWorld, demos: list[Demonstration], result: LearnResult,
-                 explanations: list[Trajectory] | None = None,
-                 summary: RolloutSummary | None = None) -> dict[str, Any]:
+def learn_report(
+    world: GridWorld,
+    demos: list[Demonstration],
+    result: LearnResult,
+    explanations: list[Trajectory] | None = None,
+    summary: RolloutSummary | None = None,
+) -> dict[str, Any]:
     """The JSON-able report of a fit.
 
     Keys: `learner`, `map` (name), `slip`, `demonstrations` (count), `terminals` (T_u as
@@ -108,13 +112,15 @@ def parse_sweeps(sweeps: list[str], learner: str) -> list[tuple[str, list]]:
             raise typer.BadParameter(
                 f"{sweep!r}: expected NAME=V1,V2,... with NAME one of: "
                 f"{', '.join(allowed) or '(none: this learner has no settings)'}",
-                param_hint="--sweep")
+                param_hint="--sweep",
+            )
         kind = allowed[name]
         try:
             out.append((name, [_sweep_value(kind, v.strip()) for v in values.split(",")]))
         except ValueError:
-            raise typer.BadParameter(f"{sweep!r}: every value of {name} must be "
-                                     f"{_kind_text(kind)}", param_hint="--sweep") from None
+            raise typer.BadParameter(
+                f"{sweep!r}: every value of {name} must be {_kind_text(kind)}", param_hint="--sweep"
+            ) from None
     return out
 
 
@@ -138,8 +144,13 @@ def _kind_text(kind: type | tuple[str, ...]) -> str:
     return {int: "a whole number", float: "a number", bool: "true or false"}.get(kind, "a value")
 
 
-def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
-               sweeps: list[tuple[str, list]], budgets: BudgetTable) -> list[dict[str, Any]]:
+def sweep_rows(
+    world: GridWorld,
+    demos: list[Demonstration],
+    learner: str,
+    sweeps: list[tuple[str, list]],
+    budgets: BudgetTable,
+) -> list[dict[str, Any]]:
     """One fit per combination of the swept settings: the settings, the three performances
     (0..1), whether it converged, iterations and fit seconds."""
     names = [name for name, _ in sweeps]
@@ -151,9 +162,15 @@ def sweep_rows(world: GridWorld, demos: list[Demonstration], learner: str,
         except ValueError as exc:
             raise typer.BadParameter(f"{settings}: {exc}", param_hint="--sweep") from None
         performances = policy_performances(world, result.policy, demo_terminals(demos), budgets)
-        rows.append({**settings, **performances, "converged": result.info.get("converged"),
-                     "iterations": int(result.iterations),
-                     "fit_seconds": round(result.fit_seconds + result.plan_seconds, 3)})
+        rows.append(
+            {
+                **settings,
+                **performances,
+                "converged": result.info.get("converged"),
+                "iterations": int(result.iterations),
+                "fit_seconds": round(result.fit_seconds + result.plan_seconds, 3),
+            }
+        )
     return rows
 
 
@@ -162,10 +179,13 @@ def sweep_table(rows: list[dict[str, Any]], names: list[str], ascii_only: bool) 
     for column in [*names, *PERFORMANCE_DEFINITIONS, "converged", "iterations", "fit s"]:
         table.add_column(column, justify="right")
     for row in rows:
-        table.add_row(*(f"{row[n]:g}" if isinstance(row[n], float) else str(row[n]) for n in names),
-                      *(f"{row[d]:.1%}" for d in PERFORMANCE_DEFINITIONS),
-                      {True: "yes", False: "no", None: "-"}[row["converged"]],
-                      str(row["iterations"]), f"{row['fit_seconds']:.2f}")
+        table.add_row(
+            *(f"{row[n]:g}" if isinstance(row[n], float) else str(row[n]) for n in names),
+            *(f"{row[d]:.1%}" for d in PERFORMANCE_DEFINITIONS),
+            {True: "yes", False: "no", None: "-"}[row["converged"]],
+            str(row["iterations"]),
+            f"{row['fit_seconds']:.2f}",
+        )
     return table
 
 
@@ -181,30 +201,53 @@ LEARNER_METAVAR = choice_metavar(LearnerName)
 
 
 def learn(
-    map_name: str = typer.Option(..., "--map", metavar="NAME|FILE",
-                                 help="A shipped map name or a map file."),
-    demos_path: str = typer.Option(..., "--demos", metavar="FILE",
-                                   help='Demonstrations JSON: {"demonstrations": [{"states": '
-                                        '[[r, c], ...], "actions": ["up", ...]}]}.'),
+    map_name: str = typer.Option(
+        ..., "--map", metavar="NAME|FILE", help="A shipped map name or a map file."
+    ),
+    demos_path: str = typer.Option(
+        ...,
+        "--demos",
+        metavar="FILE",
+        help='Demonstrations JSON: {"demonstrations": [{"states": '
+        '[[r, c], ...], "actions": ["up", ...]}]}.',
+    ),
     learner: LearnerName = typer.Option(
-        LearnerName.MAXENT, "--learner", parser=LEARNER_PARSER, metavar=LEARNER_METAVAR,
-        help="The learner."),
-    slip: float = typer.Option(0.2, "--slip", callback=check_slip,
-                               help="Total probability of a perpendicular move (half each "
-                                    "side), in [0, 1). Demonstrations are checked against it."),
-    explain: int = typer.Option(0, "--explain", metavar="K", min=0,
-                                help="Also sample K explanatory trajectories."),
+        LearnerName.MAXENT,
+        "--learner",
+        parser=LEARNER_PARSER,
+        metavar=LEARNER_METAVAR,
+        help="The learner.",
+    ),
+    slip: float = typer.Option(
+        0.2,
+        "--slip",
+        callback=check_slip,
+        help="Total probability of a perpendicular move (half each "
+        "side), in [0, 1). Demonstrations are checked against it.",
+    ),
+    explain: int = typer.Option(
+        0, "--explain", metavar="K", min=0, help="Also sample K explanatory trajectories."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the explanation sampling."),
-    as_json: bool = typer.Option(False, "--json",
-                                 help="Print one JSON object instead of drawings."),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print one JSON object instead of drawings."
+    ),
     ascii_only: bool = typer.Option(False, "--ascii", help="Plain ASCII drawings, no labels."),
-    sweep: list[str] = typer.Option([], "--sweep", metavar="NAME=V1,V2,...",
-                                    help="Fit once per combination of the given learner "
-                                         "settings (repeatable) and print the three "
-                                         "performances of each instead of drawings."),
-    study_path: str = typer.Option(None, "--study", metavar="FILE",
-                                   help="Study whose budget rule defines rule_target in "
-                                        "--sweep (default: the default study's)."),
+    sweep: list[str] = typer.Option(
+        [],
+        "--sweep",
+        metavar="NAME=V1,V2,...",
+        help="Fit once per combination of the given learner "
+        "settings (repeatable) and print the three "
+        "performances of each instead of drawings.",
+    ),
+    study_path: str = typer.Option(
+        None,
+        "--study",
+        metavar="FILE",
+        help="Study whose budget rule defines rule_target in "
+        "--sweep (default: the default study's).",
+    ),
 ) -> None:
     """Fit a learner on demonstrations and show the reward, policy and rollout outcomes.
 
@@ -217,14 +260,17 @@ def learn(
 
     Example: lfdtui learn --map open --demos demos.json --explain 5 --seed 1
 
-    Example: lfdtui learn --map default --demos d.json --sweep l2=0,0.1,0.3 --sweep smoothness=0,3,10
+    Example: lfdtui learn --map default --demos d.json --sweep l2=0,0.3 --sweep smoothness=0,3,10
     """
     grid_map = load_map(map_name)
     world = GridWorld(grid_map, slip=slip)
     demos = load_demonstrations(demos_path, world)
     if not demos:
-        raise DemoError("has no demonstrations", where=demos_path,
-                        hint="give at least one demonstration that reaches a goal")
+        raise DemoError(
+            "has no demonstrations",
+            where=demos_path,
+            hint="give at least one demonstration that reaches a goal",
+        )
     name = learner.value if isinstance(learner, Enum) else str(learner)
     if sweep:
         print_sweep(world, demos, name, parse_sweeps(sweep, name), study_path, as_json, ascii_only)
@@ -232,8 +278,9 @@ def learn(
     result = fit(world, demos, name)
     terminals = demo_terminals(demos)
     summary = summarise_rollouts(world, result.policy, terminals)
-    explanations = (sample_explanations(world, result.policy, terminals, explain, seed)
-                    if explain > 0 else None)
+    explanations = (
+        sample_explanations(world, result.policy, terminals, explain, seed) if explain > 0 else None
+    )
     report = learn_report(world, demos, result, explanations, summary)
     if as_json:
         typer.echo(json.dumps(report, allow_nan=False))
@@ -241,67 +288,105 @@ def learn(
     draw_report(world, result, summary, report, ascii_only)
 
 
-def print_sweep(world: GridWorld, demos: list[Demonstration], learner: str,
-                sweeps: list[tuple[str, list]], study_path: str | None, as_json: bool,
-                ascii_only: bool) -> None:
+def print_sweep(
+    world: GridWorld,
+    demos: list[Demonstration],
+    learner: str,
+    sweeps: list[tuple[str, list]],
+    study_path: str | None,
+    as_json: bool,
+    ascii_only: bool,
+) -> None:
     budget = load_study(study_path).budget
     rows = sweep_rows(world, demos, learner, sweeps, BudgetTable(world, budget))
     if as_json:
-        typer.echo(json.dumps({"learner": learner, "map": world.map.name,
-                               "demonstrations": len(demos), "budget_rule": budget.rule,
-                               "rows": rows}, allow_nan=False))
+        typer.echo(
+            json.dumps(
+                {
+                    "learner": learner,
+                    "map": world.map.name,
+                    "demonstrations": len(demos),
+                    "budget_rule": budget.rule,
+                    "rows": rows,
+                },
+                allow_nan=False,
+            )
+        )
         return
     console = Console(highlight=False)
-    console.print(f"{learner} on map {rich_text(world.map.name)}, {len(demos)} demonstrations; "
-                  f"rule_target by budget rule {budget.rule}", soft_wrap=True)
+    console.print(
+        f"{learner} on map {rich_text(world.map.name)}, {len(demos)} demonstrations; "
+        f"rule_target by budget rule {budget.rule}",
+        soft_wrap=True,
+    )
     console.print(sweep_table(rows, [name for name, _ in sweeps], ascii_only))
 
 
-def draw_report(world: GridWorld, result: LearnResult, summary: RolloutSummary,
-                report: dict[str, Any], ascii_only: bool) -> None:
+def draw_report(
+    world: GridWorld,
+    result: LearnResult,
+    summary: RolloutSummary,
+    report: dict[str, Any],
+    ascii_only: bool,
+) -> None:
     console = Console(highlight=False)
     grid_map = world.map
     width = render.cell_width(grid_map, ascii_only, console.width)
     labels = not ascii_only
     g = render.glyphs_for(ascii_only)
-    console.print(f"{report['learner']} on map {rich_text(grid_map.name)} "
-                  f"({grid_map.shape[0]} x {grid_map.shape[1]}, {world.n_states} states, "
-                  f"slip {world.slip:g}), {report['demonstrations']} demonstrations, "
-                  f"T_u = {', '.join(str(tuple(c)) for c in report['terminals'])}",
-                  soft_wrap=True)
+    console.print(
+        f"{report['learner']} on map {rich_text(grid_map.name)} "
+        f"({grid_map.shape[0]} x {grid_map.shape[1]}, {world.n_states} states, "
+        f"slip {world.slip:g}), {report['demonstrations']} demonstrations, "
+        f"T_u = {', '.join(str(tuple(c)) for c in report['terminals'])}",
+        soft_wrap=True,
+    )
     panels = [
         ("reward", render.heat_grid(world, result.reward, ascii_only, width, labels)),
         ("policy", render.policy_grid(world, result.policy, ascii_only, width, labels)),
-        ("rollout outcome", render.outcome_grid(world, outcome_by_state(summary), ascii_only,
-                                                width, labels)),
+        (
+            "rollout outcome",
+            render.outcome_grid(world, outcome_by_state(summary), ascii_only, width, labels),
+        ),
     ]
     grid_width = len(str(grid_map.shape[0] - 1)) + 1 + width * grid_map.shape[1]
     render.show_panels(console, panels, grid_width, ascii_only)
     low, high = render.reward_range(world, result.reward)
     goal_glyph = {"preferred": g.preferred, "non_preferred": g.non_preferred}
-    goal_rewards = ", ".join(f"{goal_glyph[grid_map.kind(s)]} {float(result.reward[s]):.3g}"
-                             for s in grid_map.goals)
-    console.print(f"reward levels over non-goal cells: 0 = {low:.3g} .. 9 = {high:.3g}; "
-                  f"goal reward {goal_rewards}", soft_wrap=True)
+    goal_rewards = ", ".join(
+        f"{goal_glyph[grid_map.kind(s)]} {float(result.reward[s]):.3g}" for s in grid_map.goals
+    )
+    console.print(
+        f"reward levels over non-goal cells: 0 = {low:.3g} .. 9 = {high:.3g}; "
+        f"goal reward {goal_rewards}",
+        soft_wrap=True,
+    )
     console.print(render.map_legend(ascii_only))
-    outcome_legend = render.legend([
-        (g.to_preferred, render.STYLES["to_preferred"], "preferred goal"),
-        (g.to_non_preferred, render.STYLES["to_non_preferred"], "non-preferred goal"),
-        (g.fail, render.STYLES["to_none"], "no goal"),
-    ])
+    outcome_legend = render.legend(
+        [
+            (g.to_preferred, render.STYLES["to_preferred"], "preferred goal"),
+            (g.to_non_preferred, render.STYLES["to_non_preferred"], "non-preferred goal"),
+            (g.fail, render.STYLES["to_none"], "no goal"),
+        ]
+    )
     console.print(Text("rollout ends at: ") + outcome_legend)
     console.print(
         f"performance {report['performance']:.1%}   goal reach rate "
         f"{report['goal_reach_rate']:.1%}   iterations {report['iterations']}   "
         f"fit {report['fit_seconds']:.3f} s   plan {report['plan_seconds']:.3f} s",
-        soft_wrap=True)
+        soft_wrap=True,
+    )
     if report.get("explanations") is not None:
-        console.print(explanation_table(report["explanations"],
-                                        table_box=box.ASCII if ascii_only else box.HEAVY_HEAD))
+        console.print(
+            explanation_table(
+                report["explanations"], table_box=box.ASCII if ascii_only else box.HEAVY_HEAD
+            )
+        )
 
 
-def explanation_table(explanations: list[dict[str, Any]], max_cells: int = 8,
-                      table_box: box.Box = box.HEAVY_HEAD) -> Table:
+def explanation_table(
+    explanations: list[dict[str, Any]], max_cells: int = 8, table_box: box.Box = box.HEAVY_HEAD
+) -> Table:
     """The sampled trajectories: start, end, moves, successful, why it ended, and the path
     (its first `max_cells` cells)."""
     table = Table(title="explanatory trajectories", box=table_box)
@@ -312,7 +397,13 @@ def explanation_table(explanations: list[dict[str, Any]], max_cells: int = 8,
         path = " ".join(f"{r},{c}" for r, c in states[:max_cells])
         if len(states) > max_cells:
             path += f" ... (+{len(states) - max_cells})"
-        table.add_row(str(i), str(tuple(item["start"])), str(tuple(states[-1])),
-                      str(len(states) - 1), "yes" if item["successful"] else "no",
-                      item["end_reason"], path)
+        table.add_row(
+            str(i),
+            str(tuple(item["start"])),
+            str(tuple(states[-1])),
+            str(len(states) - 1),
+            "yes" if item["successful"] else "no",
+            item["end_reason"],
+            path,
+        )
     return table

@@ -21,10 +21,14 @@ from lfdtui.cli.common import (
 from lfdtui.errors import LfdError
 from lfdtui.safetext import rich_text
 
-app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
-                  help="Participant links for remote studies (lfdtui serve, the SSH recipe).\n\n"
-                       "Example: lfdtui links create --count 30 --public-url "
-                       "https://study.example.org --out links.csv")
+app = typer.Typer(
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+    help="Participant links for remote studies (lfdtui serve, the SSH recipe).\n\n"
+    "Example: lfdtui links create --count 30 --public-url "
+    "https://study.example.org --out links.csv",
+)
+
 
 def _folder(sessions: Path | None) -> Path:
     folder = sessions_folder(sessions)
@@ -41,20 +45,34 @@ def personal_url(public_url: str, token: str) -> str:
     return f"{public_url}{PERSONAL_PATH}{token}" if public_url else ""
 
 
-SESSIONS_OPTION = typer.Option(None, "--sessions", help="Folder of session logs; the links are "
-                               f"stored there (default: {SESSIONS_DEFAULT_TEXT}).")
-PUBLIC_URL_OPTION = typer.Option(None, "--public-url", help="The address participants open, as "
-                                 "given to lfdtui serve --public-url (e.g. "
-                                 "https://study.example.org).")
+SESSIONS_OPTION = typer.Option(
+    None,
+    "--sessions",
+    help=f"Folder of session logs; the links are stored there (default: {SESSIONS_DEFAULT_TEXT}).",
+)
+PUBLIC_URL_OPTION = typer.Option(
+    None,
+    "--public-url",
+    help="The address participants open, as "
+    "given to lfdtui serve --public-url (e.g. "
+    "https://study.example.org).",
+)
 
 
 @app.command("create")
 def create(
     count: int = typer.Option(..., "--count", "-n", min=1, max=10000, help="How many links."),
-    prefix: str = typer.Option("P", "--prefix", help="Participant ids are PREFIX01, PREFIX02, "
-                               "... (continuing after the highest one already made)."),
-    out: Path | None = typer.Option(None, "--out", help="CSV file to write (mode 0600; an "
-                                       "existing file is not overwritten). Default: stdout."),
+    prefix: str = typer.Option(
+        "P",
+        "--prefix",
+        help="Participant ids are PREFIX01, PREFIX02, "
+        "... (continuing after the highest one already made).",
+    ),
+    out: Path | None = typer.Option(
+        None,
+        "--out",
+        help="CSV file to write (mode 0600; an existing file is not overwritten). Default: stdout.",
+    ),
     public_url: str | None = PUBLIC_URL_OPTION,
     sessions: Path | None = SESSIONS_OPTION,
 ) -> None:
@@ -71,8 +89,9 @@ def create(
 
     base = _public(public_url)
     if out is not None and out.exists():
-        raise LfdError("the file exists; it is not overwritten", where=str(out),
-                       hint="choose another --out")
+        raise LfdError(
+            "the file exists; it is not overwritten", where=str(out), hint="choose another --out"
+        )
     made = LinkStore(_folder(sessions)).create(count, prefix)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
@@ -87,18 +106,25 @@ def create(
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(buffer.getvalue())
     except OSError as exc:
-        raise LfdError(f"cannot write the links ({exc.strerror or exc}); the links were made: "
-                       f"revoke them with lfdtui links revoke", where=str(out)) from None
+        raise LfdError(
+            f"cannot write the links ({exc.strerror or exc}); the links were made: "
+            f"revoke them with lfdtui links revoke",
+            where=str(out),
+        ) from None
     typer.echo(f"wrote {len(made)} links ({made[0][0]} to {made[-1][0]}) to {out}")
 
 
 @app.command("general")
 def general(
-    param: str = typer.Option(..., "--param", help="The URL parameter that carries the "
-                              "participant id (e.g. PROLIFIC_PID)."),
+    param: str = typer.Option(
+        ...,
+        "--param",
+        help="The URL parameter that carries the participant id (e.g. PROLIFIC_PID).",
+    ),
     public_url: str | None = PUBLIC_URL_OPTION,
-    study: Path | None = typer.Option(None, "--study", help="The study file: its [platform] "
-                                         "parameters are added to the URL."),
+    study: Path | None = typer.Option(
+        None, "--study", help="The study file: its [platform] parameters are added to the URL."
+    ),
     sessions: Path | None = SESSIONS_OPTION,
 ) -> None:
     """Make one general link for a recruitment platform (e.g. Prolific's study URL).
@@ -134,11 +160,19 @@ def list_links(sessions: Path | None = SESSIONS_OPTION) -> None:
     table = Table("participant", "link", "created (UTC)", "session")
     for link in data["links"]:
         state = session_state(folder, link["participant"])[0] if folder.is_dir() else "new"
-        table.add_row(rich_text(link["participant"]), rich_text(_status(link)),
-                      rich_text(link["created_utc"][:19]), rich_text(state))
+        table.add_row(
+            rich_text(link["participant"]),
+            rich_text(_status(link)),
+            rich_text(link["created_utc"][:19]),
+            rich_text(state),
+        )
     for link in data["general"]:
-        table.add_row(rich_text(f"({link['param']})"), rich_text("general, " + _status(link)),
-                      rich_text(link["created_utc"][:19]), "")
+        table.add_row(
+            rich_text(f"({link['param']})"),
+            rich_text("general, " + _status(link)),
+            rich_text(link["created_utc"][:19]),
+            "",
+        )
     Console().print(table)
     secret = "set" if data["experimenter_sha256"] else "not set (menu off in remote sessions)"
     typer.echo(f"experimenter secret: {secret}")
@@ -168,11 +202,14 @@ def revoke(
     if general_links:
         typer.echo(f"revoked {store.revoke_general()} general link(s)")
         return
-    assert participant is not None          # (named: not --general)
+    assert participant is not None  # (named: not --general)
     count = store.revoke(participant)
     if not count:
-        raise LfdError(f"participant {participant!r} has no live link", where="links revoke",
-                       hint="see them with: lfdtui links list")
+        raise LfdError(
+            f"participant {participant!r} has no live link",
+            where="links revoke",
+            hint="see them with: lfdtui links list",
+        )
     typer.echo(f"revoked the link of {participant}")
 
 

@@ -94,8 +94,9 @@ def _version(value: bool) -> None:
 
 
 def root(
-    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
-                                 help="Print the version and exit."),
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
 ) -> None:
     """lfdtui: a terminal study runner for explainable learning from demonstration.
 

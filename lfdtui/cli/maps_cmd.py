@@ -27,8 +27,10 @@ def describe_goals(grid_map: GridMap) -> str:
 def summary_line(grid_map: GridMap) -> str:
     rows, cols = grid_map.shape
     walls = rows * cols - grid_map.n_states
-    return (f"{grid_map.name}: {rows} x {cols} cells, {grid_map.n_states} states, "
-            f"{walls} walls, goals {describe_goals(grid_map)}")
+    return (
+        f"{grid_map.name}: {rows} x {cols} cells, {grid_map.n_states} states, "
+        f"{walls} walls, goals {describe_goals(grid_map)}"
+    )
 
 
 @app.command("list")
@@ -55,10 +57,13 @@ def list_maps() -> None:
 @app.command("show")
 def show(
     name_or_file: str = typer.Argument(
-        ..., metavar="MAP", help="A shipped map name (see `lfdtui maps list`) or a map file."),
-    ascii_only: bool = typer.Option(False, "--ascii",
-                                    help="Plain characters # . P N, no labels or colour: "
-                                         "the output is a valid map file."),
+        ..., metavar="MAP", help="A shipped map name (see `lfdtui maps list`) or a map file."
+    ),
+    ascii_only: bool = typer.Option(
+        False,
+        "--ascii",
+        help="Plain characters # . P N, no labels or colour: the output is a valid map file.",
+    ),
 ) -> None:
     """Draw a map: walls, free cells, the preferred and the non-preferred goal.
 

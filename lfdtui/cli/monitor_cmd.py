@@ -12,13 +12,22 @@ from lfdtui.errors import LfdError
 
 
 def monitor(
-    sessions: Path | None = typer.Argument(None, metavar="[SESSIONS]", help="The sessions "
-                                              f"folder (default: {SESSIONS_DEFAULT_TEXT})."),
-    as_json: bool = typer.Option(False, "--json", help="Print every session's state once as "
-                                 "JSON (for scripts) instead of the live screen: an object "
-                                 "with 'sessions' (one object per log) and 'unreadable'."),
-    stalled_after: float = typer.Option(10.0, "--stalled-after", min=0.0, help="Minutes without "
-                                        "an event before a running session is flagged stalled."),
+    sessions: Path | None = typer.Argument(
+        None, metavar="[SESSIONS]", help=f"The sessions folder (default: {SESSIONS_DEFAULT_TEXT})."
+    ),
+    as_json: bool = typer.Option(
+        False,
+        "--json",
+        help="Print every session's state once as "
+        "JSON (for scripts) instead of the live screen: an object "
+        "with 'sessions' (one object per log) and 'unreadable'.",
+    ),
+    stalled_after: float = typer.Option(
+        10.0,
+        "--stalled-after",
+        min=0.0,
+        help="Minutes without an event before a running session is flagged stalled.",
+    ),
 ) -> None:
     """Watch the sessions in progress live: who, condition, step, set, performance,
     demonstrations, last activity, whether their process is alive, stalled or dropped.
@@ -35,8 +44,9 @@ def monitor(
         raise LfdError("no such sessions folder", where=str(folder))
     if as_json:
         rows, problems = folder_progress(folder, stalled_after=stalled_after * 60)
-        typer.echo(json.dumps({"sessions": [r.as_dict() for r in rows], "unreadable": problems},
-                              indent=1))
+        typer.echo(
+            json.dumps({"sessions": [r.as_dict() for r in rows], "unreadable": problems}, indent=1)
+        )
         return
     from lfdtui.tui.monitor import MonitorApp
 

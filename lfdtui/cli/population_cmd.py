@@ -9,12 +9,18 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-app = typer.Typer(no_args_is_help=True, rich_markup_mode="markdown",
-                  help="Populations of simulated participants (a distribution per teacher parameter)."
-                       "\n\nExample: lfdtui population show default")
+app = typer.Typer(
+    no_args_is_help=True,
+    rich_markup_mode="markdown",
+    help="Populations of simulated participants (a distribution per teacher parameter)."
+    "\n\nExample: lfdtui population show default",
+)
 
-POPULATION_ARG = typer.Argument("default", metavar="POPULATION",
-                                help="A population file (.toml), or 'default' for the shipped one.")
+POPULATION_ARG = typer.Argument(
+    "default",
+    metavar="POPULATION",
+    help="A population file (.toml), or 'default' for the shipped one.",
+)
 
 
 @app.command("show")
@@ -27,8 +33,10 @@ def show(population: str = POPULATION_ARG) -> None:
     from lfdtui.sim.population import PARAMETERS, load_population
 
     people = load_population(population)
-    table = Table(title=f"population {rich_text(people.name)} ({rich_text(people.source)}, "
-                        f"sha256 {people.sha256[:12]})")
+    table = Table(
+        title=f"population {rich_text(people.name)} ({rich_text(people.source)}, "
+        f"sha256 {people.sha256[:12]})"
+    )
     for column in ("parameter", "distribution", "mean", "sd", "meaning"):
         table.add_column(column, justify="right" if column in ("mean", "sd") else "left")
     for name, meaning in PARAMETERS.items():
@@ -54,8 +62,10 @@ def check(population: str = POPULATION_ARG) -> None:
 
     people = load_population(population)
     own = len(PARAMETERS)
-    typer.echo(f"{plain(people.source)}: ok: population {people.name!r}, {own} parameters "
-               f"(sha256 {people.sha256[:12]})")
+    typer.echo(
+        f"{plain(people.source)}: ok: population {people.name!r}, {own} parameters "
+        f"(sha256 {people.sha256[:12]})"
+    )
 
 
 @app.command("calibrate")
@@ -63,16 +73,27 @@ def calibrate(
     population: str = POPULATION_ARG,
     studies: int = typer.Option(100, "--studies", min=2, help="Simulated 13 + 13 studies."),
     teacher: str = typer.Option("adaptive", "--teacher", help="Teacher model of the participants."),
-    study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    study: Path | None = typer.Option(
+        None, "--study", help="Study file (default: the packaged default)."
+    ),
     seed: int = typer.Option(1, "--seed", help="Seed of the simulated studies."),
-    jobs: int = typer.Option(0, "--jobs", "-j", min=0, help="Local Dask workers (0: one per core; 1: no cluster)."),
-    scheduler: str | None = typer.Option(None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."),
-    from_power: Path | None = typer.Option(None, "--from-power", help="Use the finished n = 13 "
-                                              "studies of this `lfdtui power` folder (same "
-                                              "teacher) instead of simulating new ones."),
+    jobs: int = typer.Option(
+        0, "--jobs", "-j", min=0, help="Local Dask workers (0: one per core; 1: no cluster)."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="An existing Dask cluster, tcp://HOST:8786."
+    ),
+    from_power: Path | None = typer.Option(
+        None,
+        "--from-power",
+        help="Use the finished n = 13 "
+        "studies of this `lfdtui power` folder (same "
+        "teacher) instead of simulating new ones.",
+    ),
 ) -> None:
     """Compare the population with the paper's 26-person study: Table II prediction accuracy,
-    EF reaching 100%, NF stopping at 10 sets, no certainty difference (the table of docs/paper/calibration.md).
+    EF reaching 100%, NF stopping at 10 sets, no certainty difference (the table of
+    docs/paper/calibration.md).
 
     Example: lfdtui population calibrate default --studies 100 --seed 1
     """
@@ -89,9 +110,16 @@ def calibrate(
     tasks = [StudyTask(config, people, teacher, PAPER_N, i, seed) for i in range(studies)]
     results = []
     console = Console(stderr=True)
-    with open_executor(jobs or default_jobs(), scheduler) as executor, Progress(
-            TextColumn("calibrate"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-            console=console) as progress:
+    with (
+        open_executor(jobs or default_jobs(), scheduler) as executor,
+        Progress(
+            TextColumn("calibrate"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeRemainingColumn(),
+            console=console,
+        ) as progress,
+    ):
         bar = progress.add_task("studies", total=studies)
         for _, result in executor.run(run_study, tasks):
             results.append(result)
@@ -114,8 +142,11 @@ def _calibrate_from_power(folder: Path, teacher: str) -> None:
     paths = sorted((folder / "studies" / teacher / f"n{PAPER_N:03d}").glob("study-*.json"))
     found = [(p, r) for p, r in ((p, read_result(p)) for p in paths) if r is not None]
     if len(found) < 2:
-        raise LfdError(f"fewer than 2 finished n = {PAPER_N} studies of teacher {teacher!r}",
-                       where=str(folder), hint=f"run lfdtui power with --n including {PAPER_N}")
+        raise LfdError(
+            f"fewer than 2 finished n = {PAPER_N} studies of teacher {teacher!r}",
+            where=str(folder),
+            hint=f"run lfdtui power with --n including {PAPER_N}",
+        )
     population = _run_population(folder / "power-run.json")
     for path, result in found:
         problem = result_problem(result)
@@ -137,7 +168,9 @@ def _run_population(path: Path) -> str:
     except (OSError, ValueError):
         raise LfdError("cannot read the run description", where=str(path)) from None
     if not isinstance(run, dict) or not isinstance(run.get("population"), str):
-        raise LfdError("the run description names no population (key 'population')", where=str(path))
+        raise LfdError(
+            "the run description names no population (key 'population')", where=str(path)
+        )
     return run["population"]
 
 
@@ -145,11 +178,16 @@ def _run_population(path: Path) -> str:
 def pilot(
     population: str = POPULATION_ARG,
     n: int = typer.Option(4, "--n", min=3, max=13, help="Participants per condition."),
-    seed: int = typer.Option(1, "--seed", help="Seed of the pilot (its study 0, as in lfdtui power)."),
-    study: Path | None = typer.Option(None, "--study", help="Study file (default: the packaged default)."),
+    seed: int = typer.Option(
+        1, "--seed", help="Seed of the pilot (its study 0, as in lfdtui power)."
+    ),
+    study: Path | None = typer.Option(
+        None, "--study", help="Study file (default: the packaged default)."
+    ),
 ) -> None:
     """A small fixed-seed pilot table: the adaptive teacher shown the paper's explainer and
-    the sham, and the null teacher, on the same participants (the pilot table of docs/guide/piloting.md).
+    the sham, and the null teacher, on the same participants (the pilot table of
+    docs/guide/piloting.md).
 
     Example: lfdtui population pilot default --n 4 --seed 1
     """

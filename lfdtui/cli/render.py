@@ -33,8 +33,18 @@ STYLES = {
 }
 """Rich style of each thing drawn: the app's palette (`lfdtui.glyphs`); a policy's arrows white."""
 
-HEAT_COLOURS = ("#30123b", "#4145ab", "#4675ed", "#39a2fc", "#1bcfd4",
-                "#24eca6", "#61fc6c", "#a4fc3b", "#d1e834", "#f3c63a")
+HEAT_COLOURS = (
+    "#30123b",
+    "#4145ab",
+    "#4675ed",
+    "#39a2fc",
+    "#1bcfd4",
+    "#24eca6",
+    "#61fc6c",
+    "#a4fc3b",
+    "#d1e834",
+    "#f3c63a",
+)
 """Background colours of the ten reward levels 0 (lowest) .. 9 (highest)."""
 
 Cell = tuple[str, str]  # (glyph, style)
@@ -58,8 +68,14 @@ def cell_width(grid_map: GridMap, ascii_only: bool, console_width: int) -> int:
     return 2 if label + 2 * grid_map.shape[1] + 4 <= console_width else 1
 
 
-def draw_grid(grid_map: GridMap, cell: Callable[[int], Cell], wall: Cell, *, width: int = 2,
-              labels: bool = True) -> Text:
+def draw_grid(
+    grid_map: GridMap,
+    cell: Callable[[int], Cell],
+    wall: Cell,
+    *,
+    width: int = 2,
+    labels: bool = True,
+) -> Text:
     """A grid as rich Text: `cell(state)` gives each open cell's glyph and style.
 
     `width` is the number of columns per cell (the glyph is left-aligned, padded with spaces;
@@ -72,8 +88,10 @@ def draw_grid(grid_map: GridMap, cell: Callable[[int], Cell], wall: Cell, *, wid
     text = Text(no_wrap=True, overflow="ignore")
     if labels:
         for place in reversed(range(len(str(cols - 1)))):
-            digits = (str(c // 10 ** place % 10) if c >= 10 ** place or place == 0 else " "
-                      for c in range(cols))
+            digits = (
+                str(c // 10**place % 10) if c >= 10**place or place == 0 else " "
+                for c in range(cols)
+            )
             header = "".join(d.ljust(width) for d in digits)
             text.append(" " * (label_width + 1) + header.rstrip() + "\n", style="dim")
     for r in range(rows):
@@ -92,8 +110,9 @@ def draw_grid(grid_map: GridMap, cell: Callable[[int], Cell], wall: Cell, *, wid
     return text
 
 
-def map_grid(grid_map: GridMap, ascii_only: bool = False, width: int = 2,
-             labels: bool = True) -> Text:
+def map_grid(
+    grid_map: GridMap, ascii_only: bool = False, width: int = 2, labels: bool = True
+) -> Text:
     """The map itself: walls, free cells and the two kinds of goal."""
     g = glyphs_for(ascii_only)
 
@@ -119,8 +138,13 @@ def reward_range(world: GridWorld, reward: np.ndarray) -> tuple[float, float]:
     return float(free.min()), float(free.max())
 
 
-def heat_grid(world: GridWorld, reward: np.ndarray, ascii_only: bool = False, width: int = 2,
-              labels: bool = True) -> Text:
+def heat_grid(
+    world: GridWorld,
+    reward: np.ndarray,
+    ascii_only: bool = False,
+    width: int = 2,
+    labels: bool = True,
+) -> Text:
     """The reward as a heat map: a digit 0-9 per non-goal cell (its level, see
     `reward_levels`) on a background colour by level; goals keep their goal glyph."""
     g = glyphs_for(ascii_only)
@@ -137,8 +161,13 @@ def heat_grid(world: GridWorld, reward: np.ndarray, ascii_only: bool = False, wi
     return draw_grid(world.map, cell, (g.wall, STYLES["wall"]), width=width, labels=labels)
 
 
-def policy_grid(world: GridWorld, policy: np.ndarray, ascii_only: bool = False, width: int = 2,
-                labels: bool = True) -> Text:
+def policy_grid(
+    world: GridWorld,
+    policy: np.ndarray,
+    ascii_only: bool = False,
+    width: int = 2,
+    labels: bool = True,
+) -> Text:
     """The policy as arrows; goals drawn as goals."""
     g = glyphs_for(ascii_only)
 
@@ -148,8 +177,13 @@ def policy_grid(world: GridWorld, policy: np.ndarray, ascii_only: bool = False, 
     return draw_grid(world.map, cell, (g.wall, STYLES["wall"]), width=width, labels=labels)
 
 
-def outcome_grid(world: GridWorld, outcome_of: dict[int, str], ascii_only: bool = False,
-                 width: int = 2, labels: bool = True) -> Text:
+def outcome_grid(
+    world: GridWorld,
+    outcome_of: dict[int, str],
+    ascii_only: bool = False,
+    width: int = 2,
+    labels: bool = True,
+) -> Text:
     """Where the noise-free rollout from each start cell ends: `outcome_of[state]` is
     'preferred', 'non_preferred' or 'none'."""
     g = glyphs_for(ascii_only)
@@ -178,13 +212,22 @@ def legend(items: Sequence[tuple[str, str, str]]) -> Text:
 
 def map_legend(ascii_only: bool) -> Text:
     g = glyphs_for(ascii_only)
-    return legend([(g.preferred, STYLES["preferred"], "preferred goal"),
-                   (g.non_preferred, STYLES["non_preferred"], "non-preferred goal"),
-                   (g.wall, STYLES["wall"], "wall"), (g.free, STYLES["free"], "free")])
+    return legend(
+        [
+            (g.preferred, STYLES["preferred"], "preferred goal"),
+            (g.non_preferred, STYLES["non_preferred"], "non-preferred goal"),
+            (g.wall, STYLES["wall"], "wall"),
+            (g.free, STYLES["free"], "free"),
+        ]
+    )
 
 
-def show_panels(console: Console, panels: Sequence[tuple[str, RenderableType]],
-                grid_width: int, ascii_only: bool = False) -> None:
+def show_panels(
+    console: Console,
+    panels: Sequence[tuple[str, RenderableType]],
+    grid_width: int,
+    ascii_only: bool = False,
+) -> None:
     """Print titled grids: side by side in frames when a framed grid (`grid_width` + 4
     columns) fits the console, else one below the other under a title line, uncropped.
     ASCII style never uses frames."""

@@ -37,16 +37,23 @@ from lfdtui.store.locations import SERVED_ENV
 from lfdtui.tui.size_bound import DEFAULT_MAX_SIZE, SIZE_CEILING, parse_size
 
 TITLE = "lfdtui study"
-KIOSK_WARNING = ("--open: anyone who can open {url} can start a session under any id. Only "
-                 "on a lab computer or a trusted network.")
-SESSION_MEMORY = 96 * 2 ** 20
+KIOSK_WARNING = (
+    "--open: anyone who can open {url} can start a session under any id. Only "
+    "on a lab computer or a trusted network."
+)
+SESSION_MEMORY = 96 * 2**20
 """Bytes one tab's app process may need (about 63 MB measured, with headroom)."""
-CLOSED_MESSAGE = ('<div class="message">This window was disconnected (the connection was lost, '
-                  'the link was opened in another window, or it was left idle). Your progress '
-                  'is saved: press Restart, or open your link again.</div>')
+CLOSED_MESSAGE = (
+    '<div class="message">This window was disconnected (the connection was lost, '
+    "the link was opened in another window, or it was left idle). Your progress "
+    "is saved: press Restart, or open your link again.</div>"
+)
 """What the page shows when its tab's app has ended (textual-serve's says "Session ended.")."""
-_FONT_LINK = re.compile(r'\s*<link\s+rel="stylesheet"\s+href="https://fonts\.googleapis\.com[^"]*"'
-                        r'\s*/?>', re.IGNORECASE)
+_FONT_LINK = re.compile(
+    r'\s*<link\s+rel="stylesheet"\s+href="https://fonts\.googleapis\.com[^"]*"'
+    r"\s*/?>",
+    re.IGNORECASE,
+)
 
 
 def exit_with_server(interval: float = 1.0, grace: float = 5.0) -> None:
@@ -110,32 +117,57 @@ def default_max_sessions() -> int:
 
 
 def serve(
-    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on. 127.0.0.1 "
-                             "(the default) is this computer only, e.g. behind a reverse "
-                             "proxy; 0.0.0.0 is every network interface."),
+    host: str = typer.Option(
+        "127.0.0.1",
+        "--host",
+        help="Address to listen on. 127.0.0.1 "
+        "(the default) is this computer only, e.g. behind a reverse "
+        "proxy; 0.0.0.0 is every network interface.",
+    ),
     port: int = typer.Option(8000, "--port", help="TCP port to listen on."),
     study: StudyOption = None,
     sessions: SessionsAndLinksOption = None,
     condition: ConditionOption = None,
-    public_url: str | None = typer.Option(None, "--public-url", help="The address browsers "
-                                             "use, e.g. https://study.example.org behind a "
-                                             "proxy (default: http://HOST:PORT). Requests for "
-                                             "another Host, or from another site's page, are "
-                                             "refused."),
-    open_mode: bool = typer.Option(False, "--open", help="Kiosk mode: the page at / starts a "
-                                   "session and asks for an id, no link needed. Off by default; "
-                                   "only on a lab computer."),
-    max_sessions: int | None = typer.Option(None, "--max-sessions", min=1, help="At most this "
-                                               "many sessions (app processes) at once; more get "
-                                               "a 'busy, try again' page (default: half the "
-                                               "free memory at about 100 MB each)."),
-    idle_minutes: float = typer.Option(30.0, "--idle-timeout", min=0.05, help="Minutes "
-                                       "without a key before a tab is closed (its session "
-                                       "stays resumable with the same link)."),
-    max_size: str = typer.Option("{}x{}".format(*DEFAULT_MAX_SIZE), "--max-size",
-                                 help="The largest terminal a tab's app lays out for, "
-                                 "COLUMNSxROWS (at most {}x{}); a bigger browser window "
-                                 "shows the app in its top-left corner.".format(*SIZE_CEILING)),
+    public_url: str | None = typer.Option(
+        None,
+        "--public-url",
+        help="The address browsers "
+        "use, e.g. https://study.example.org behind a "
+        "proxy (default: http://HOST:PORT). Requests for "
+        "another Host, or from another site's page, are "
+        "refused.",
+    ),
+    open_mode: bool = typer.Option(
+        False,
+        "--open",
+        help="Kiosk mode: the page at / starts a "
+        "session and asks for an id, no link needed. Off by default; "
+        "only on a lab computer.",
+    ),
+    max_sessions: int | None = typer.Option(
+        None,
+        "--max-sessions",
+        min=1,
+        help="At most this "
+        "many sessions (app processes) at once; more get "
+        "a 'busy, try again' page (default: half the "
+        "free memory at about 100 MB each).",
+    ),
+    idle_minutes: float = typer.Option(
+        30.0,
+        "--idle-timeout",
+        min=0.05,
+        help="Minutes "
+        "without a key before a tab is closed (its session "
+        "stays resumable with the same link).",
+    ),
+    max_size: str = typer.Option(
+        "{}x{}".format(*DEFAULT_MAX_SIZE),
+        "--max-size",
+        help="The largest terminal a tab's app lays out for, "
+        "COLUMNSxROWS (at most {}x{}); a bigger browser window "
+        "shows the app in its top-left corner.".format(*SIZE_CEILING),
+    ),
     pilot: PilotOption = False,
 ) -> None:
     """Serve the study to web browsers; each participant opens their own link.
@@ -154,11 +186,14 @@ def serve(
         raise LfdError(f"port {port} is out of range", where="--port", hint="use 1-65535")
     size_bound = parse_size(max_size)
     if size_bound is None:
-        raise LfdError(f"{max_size!r} is not COLUMNSxROWS within "
-                       "{}x{}".format(*SIZE_CEILING), where="--max-size", hint="e.g. 300x100")
-    config = load_study(study)             # a bad study file fails now, not in every tab
-    check_statement_filled(config, study, pilot)   # and the tabs do not check again
-    if not open_mode:                      # links: read at home, not in the lab
+        raise LfdError(
+            f"{max_size!r} is not COLUMNSxROWS within {{}}x{{}}".format(*SIZE_CEILING),
+            where="--max-size",
+            hint="e.g. 300x100",
+        )
+    config = load_study(study)  # a bad study file fails now, not in every tab
+    check_statement_filled(config, study, pilot)  # and the tabs do not check again
+    if not open_mode:  # links: read at home, not in the lab
         warn_of_lab_wording(config, study)
     folder = sessions_folder(sessions).resolve()
     if folder.exists() and not folder.is_dir():
@@ -166,24 +201,39 @@ def serve(
     try:
         from lfdtui.cli.study_server import StudyServer
     except ImportError:
-        raise LfdError("textual-serve is not installed",
-                       hint="pip install textual-serve==1.1.3") from None
+        raise LfdError(
+            "textual-serve is not installed", hint="pip install textual-serve==1.1.3"
+        ) from None
     url = check_public_url(public_url) if public_url else f"http://{host}:{port}"
     if open_mode:
         typer.echo("warning: " + KIOSK_WARNING.format(url=url), err=True)
     if not _is_loopback(host):
-        typer.echo(f"warning: listening on {host}, reachable from other computers; without "
-                   f"TLS (a reverse proxy) links and keys travel in clear", err=True)
-    os.environ[SERVED_ENV] = "1"          # inherited by every tab's app
+        typer.echo(
+            f"warning: listening on {host}, reachable from other computers; without "
+            f"TLS (a reverse proxy) links and keys travel in clear",
+            err=True,
+        )
+    os.environ[SERVED_ENV] = "1"  # inherited by every tab's app
     with tempfile.TemporaryDirectory(prefix="lfdtui-serve-") as templates:
-        server = StudyServer(config=config, study=study.resolve() if study else None,
-                             sessions=folder, condition=assignment_mode(condition, config),
-                             open_mode=open_mode, max_sessions=max_sessions or default_max_sessions(),
-                             idle_seconds=idle_minutes * 60, max_size=size_bound,
-                             templates=page_templates(Path(templates)),
-                             host=host, port=port, public_url=url, title=TITLE)
+        server = StudyServer(
+            config=config,
+            study=study.resolve() if study else None,
+            sessions=folder,
+            condition=assignment_mode(condition, config),
+            open_mode=open_mode,
+            max_sessions=max_sessions or default_max_sessions(),
+            idle_seconds=idle_minutes * 60,
+            max_size=size_bound,
+            templates=page_templates(Path(templates)),
+            host=host,
+            port=port,
+            public_url=url,
+            title=TITLE,
+        )
         try:
             server.serve()
         except OSError as exc:
-            raise LfdError(f"cannot listen on {host}:{port}: {exc.strerror or exc}",
-                           hint="choose another --port, or stop what uses it") from None
+            raise LfdError(
+                f"cannot listen on {host}:{port}: {exc.strerror or exc}",
+                hint="choose another --port, or stop what uses it",
+            ) from None

@@ -45,8 +45,9 @@ class AppProcess(AppService):
     process group, given `quit_seconds` (seconds) to quit when ended before its group is
     killed."""
 
-    def __init__(self, command: str, *, environment: Mapping[str, str], quit_seconds: float,
-                 **kwargs: Any):
+    def __init__(
+        self, command: str, *, environment: Mapping[str, str], quit_seconds: float, **kwargs: Any
+    ):
         super().__init__(command, **kwargs)
         self.environment = dict(environment)
         self.quit_seconds = quit_seconds
@@ -54,13 +55,18 @@ class AppProcess(AppService):
     def _build_environment(self, width: int = 80, height: int = 24) -> dict[str, str]:
         return {**super()._build_environment(width, height), **self.environment}
 
-    async def _open_app_process(self, width: int = 80,
-                                height: int = 24) -> asyncio.subprocess.Process:
+    async def _open_app_process(
+        self, width: int = 80, height: int = 24
+    ) -> asyncio.subprocess.Process:
         """textual-serve's, with the app as the leader of a new process group."""
         self._process = process = await asyncio.create_subprocess_shell(
-            self.command, stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.PIPE, env=self._build_environment(width, height),
-            process_group=0)
+            self.command,
+            stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.PIPE,
+            env=self._build_environment(width, height),
+            process_group=0,
+        )
         self._stdin = process.stdin
         return process
 

@@ -71,18 +71,28 @@ DEFAULT_SIZE = (80, 24)
 APP_DRIVER = "lfdtui.tui.driver:BoundedWebDriver"
 _WHOLE_NUMBER = re.compile(r"[0-9]{1,9}")
 PAGES = {
-    "invalid": (404, "This link is not valid",
-                "Please open the link exactly as you were given it. If it still does not work, "
-                "contact the researcher."),
-    "full": (503, "The study is busy",
-             "All places are taken right now. Please try again in a few minutes: your link "
-             "stays valid."),
-    "refused": (403, "Refused",
-                "This page may only be opened from the study's own address."),
-    "bad": (400, "Bad request",
-            "This request was not made by the study's page. Please open your link again."),
-    "opening": (429, "Already opening",
-                "This link is opening in another window right now. Please wait a moment."),
+    "invalid": (
+        404,
+        "This link is not valid",
+        "Please open the link exactly as you were given it. If it still does not work, "
+        "contact the researcher.",
+    ),
+    "full": (
+        503,
+        "The study is busy",
+        "All places are taken right now. Please try again in a few minutes: your link stays valid.",
+    ),
+    "refused": (403, "Refused", "This page may only be opened from the study's own address."),
+    "bad": (
+        400,
+        "Bad request",
+        "This request was not made by the study's page. Please open your link again.",
+    ),
+    "opening": (
+        429,
+        "Already opening",
+        "This link is opening in another window right now. Please wait a moment.",
+    ),
 }
 
 
@@ -109,8 +119,11 @@ class Tab:
         if self.websocket.closed:
             return
         try:
-            await (self.websocket.send_bytes(data) if isinstance(data, bytes)
-                   else self.websocket.send_str(data))
+            await (
+                self.websocket.send_bytes(data)
+                if isinstance(data, bytes)
+                else self.websocket.send_str(data)
+            )
         except ConnectionError:
             pass
 
@@ -119,8 +132,12 @@ class Throttle:
     """At most `rate` events a second on average (`rate` at once): `take` waits for a turn
     (`clock` in seconds and `sleep` are the event loop's unless given)."""
 
-    def __init__(self, rate: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], Awaitable[None]] = asyncio.sleep):
+    def __init__(
+        self,
+        rate: float,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+    ):
         self.rate, self.clock, self.sleep = rate, clock, sleep
         self.tokens, self.last = rate, clock()
 
@@ -145,10 +162,12 @@ class Entry:
 
 def message_page(kind: str, detail: str = "") -> web.Response:
     status, title, text = PAGES[kind]
-    body = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-            f"</title></head><body style='font-family: sans-serif; max-width: 40em; "
-            f"margin: 3em auto'><h1>{html.escape(title)}</h1><p>{html.escape(text)}</p>"
-            f"{'<p>' + html.escape(detail) + '</p>' if detail else ''}</body></html>")
+    body = (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+        f"</title></head><body style='font-family: sans-serif; max-width: 40em; "
+        f"margin: 3em auto'><h1>{html.escape(title)}</h1><p>{html.escape(text)}</p>"
+        f"{'<p>' + html.escape(detail) + '</p>' if detail else ''}</body></html>"
+    )
     headers = {"Retry-After": "120"} if kind == "full" else {}
     return web.Response(status=status, text=body, content_type="text/html", headers=headers)
 
@@ -187,7 +206,7 @@ def parse_message(message) -> tuple[str | None, object]:
         return None, None
     try:
         value = json.loads(message.data)
-    except (ValueError, RecursionError):       # RecursionError: nested too deep
+    except (ValueError, RecursionError):  # RecursionError: nested too deep
         return None, None
     if not isinstance(value, list) or not value or not isinstance(value[0], str):
         return None, None
@@ -199,8 +218,11 @@ def one_line_client_errors(record: logging.LogRecord) -> bool:
     text (a too long line there may hold a link's token)."""
     error = record.exc_info[1] if record.exc_info else None
     if isinstance(error, HttpProcessingError):
-        record.msg, record.args, record.exc_info = "refused a malformed request (%s)", \
-            (error.code,), None
+        record.msg, record.args, record.exc_info = (
+            "refused a malformed request (%s)",
+            (error.code,),
+            None,
+        )
     return True
 
 
@@ -221,12 +243,26 @@ def origin_of(public_url: str) -> str:
 class StudyServer(RoutedServer):
     """textual-serve's Server with lfdtui's routes and access checks."""
 
-    def __init__(self, *, config: StudyConfig, study: Path | None, sessions: Path,
-                 condition: str, open_mode: bool, max_sessions: int, idle_seconds: float,
-                 max_size: tuple[int, int], templates: Path, host: str, port: int,
-                 public_url: str, title: str):
-        super().__init__("", host=host, port=port, title=title, public_url=public_url,
-                         templates_path=templates)
+    def __init__(
+        self,
+        *,
+        config: StudyConfig,
+        study: Path | None,
+        sessions: Path,
+        condition: str,
+        open_mode: bool,
+        max_sessions: int,
+        idle_seconds: float,
+        max_size: tuple[int, int],
+        templates: Path,
+        host: str,
+        port: int,
+        public_url: str,
+        title: str,
+    ):
+        super().__init__(
+            "", host=host, port=port, title=title, public_url=public_url, templates_path=templates
+        )
         self.config, self.study, self.sessions = config, study, sessions
         self.condition, self.open_mode = condition, open_mode
         self.max_sessions, self.idle_seconds = max_sessions, idle_seconds
@@ -254,15 +290,17 @@ class StudyServer(RoutedServer):
     async def make_web_app(self) -> web.Application:
         app = web.Application(middlewares=[self.guard])
         aiohttp_jinja2.setup(app, loader=jinja2.FileSystemLoader(self.templates_path))
-        app.add_routes([
-            web.get("/", self.handle_root),
-            web.get("/ws", self.handle_kiosk_websocket),
-            web.get(PERSONAL_PATH + "{token}", self.handle_personal),
-            web.get(PERSONAL_PATH + "{token}/ws", self.handle_personal_websocket),
-            web.get(GENERAL_PATH + "{token}", self.handle_general),
-            web.get(GENERAL_PATH + "{token}/ws/{ticket}", self.handle_general_websocket),
-            web.static("/static", self.statics_path, name="static"),
-        ])
+        app.add_routes(
+            [
+                web.get("/", self.handle_root),
+                web.get("/ws", self.handle_kiosk_websocket),
+                web.get(PERSONAL_PATH + "{token}", self.handle_personal),
+                web.get(PERSONAL_PATH + "{token}/ws", self.handle_personal_websocket),
+                web.get(GENERAL_PATH + "{token}", self.handle_general),
+                web.get(GENERAL_PATH + "{token}/ws/{ticket}", self.handle_general_websocket),
+                web.static("/static", self.statics_path, name="static"),
+            ]
+        )
         app.on_startup.append(self.on_startup)
         app.on_shutdown.append(self.on_shutdown)
         return app
@@ -277,22 +315,31 @@ class StudyServer(RoutedServer):
         elif (origin is not None or websocket) and origin != self.expected_origin:
             response = message_page("refused")
         elif websocket and requested_size(request.query) is None:
-            response = message_page("bad")        # before any link is looked at: no oracle
+            response = message_page("bad")  # before any link is looked at: no oracle
         else:
             try:
                 response = await handler(request)
-            except web.HTTPNotFound:      # any other path: the same page as a bad link
+            except web.HTTPNotFound:  # any other path: the same page as a bad link
                 response = message_page("invalid")
         if not getattr(response, "prepared", False):
-            response.headers.update({"Cache-Control": "no-store", "Referrer-Policy": "no-referrer",
-                                     "X-Frame-Options": "DENY", "X-Content-Type-Options": "nosniff",
-                                     "Content-Security-Policy": "frame-ancestors 'none'"})
+            response.headers.update(
+                {
+                    "Cache-Control": "no-store",
+                    "Referrer-Policy": "no-referrer",
+                    "X-Frame-Options": "DENY",
+                    "X-Content-Type-Options": "nosniff",
+                    "Content-Security-Policy": "frame-ancestors 'none'",
+                }
+            )
         return response
 
     async def on_startup(self, app) -> None:
         where = "/ (kiosk: the app asks for an id)" if self.open_mode else "participant links only"
-        print(f"Serving the study on {self.public_url} ({where}; at most {self.max_sessions} "
-              f"sessions at once; logs in {self.sessions}). Press ctrl+c to stop.", flush=True)
+        print(
+            f"Serving the study on {self.public_url} ({where}; at most {self.max_sessions} "
+            f"sessions at once; logs in {self.sessions}). Press ctrl+c to stop.",
+            flush=True,
+        )
 
     async def on_shutdown(self, app) -> None:
         # Stop at once, not after aiohttp's 60 s grace for open websockets: each tab's
@@ -304,10 +351,12 @@ class StudyServer(RoutedServer):
     def page(self, request: web.Request, websocket_path: str) -> web.Response:
         url = f"{self.public_url}{websocket_path}"
         scheme = "wss:" if self.public_url.startswith("https:") else "ws:"
-        context = {"font_size": to_int(request.query.get("fontsize", "16"), 16),
-                   "app_websocket_url": scheme + url.split(":", 1)[1],
-                   "config": {"static": {"url": f"{self.public_url}/static/"}},
-                   "application": {"name": self.title}}
+        context = {
+            "font_size": to_int(request.query.get("fontsize", "16"), 16),
+            "app_websocket_url": scheme + url.split(":", 1)[1],
+            "config": {"static": {"url": f"{self.public_url}/static/"}},
+            "application": {"name": self.title},
+        }
         return aiohttp_jinja2.render_template("app_index.html", request, context)
 
     def busy(self, key: str | None) -> bool:
@@ -335,12 +384,17 @@ class StudyServer(RoutedServer):
         names = [access.param] + [n for n in self.config.platform_parameters if n != access.param]
         wrong = [n for n in names if not valid_param_value(request.query.get(n))]
         if wrong:
-            return message_page("invalid", "The link lacks a valid " + ", ".join(wrong) +
-                                ": please start the study again from the recruitment platform.")
-        entry = Entry("general_link", request.query[access.param],
-                      tuple((n, request.query[n]) for n in names))
+            return message_page(
+                "invalid",
+                "The link lacks a valid "
+                + ", ".join(wrong)
+                + ": please start the study again from the recruitment platform.",
+            )
+        entry = Entry(
+            "general_link", request.query[access.param], tuple((n, request.query[n]) for n in names)
+        )
         if any(link["participant"] == entry.participant for link in self.links.records()["links"]):
-            return message_page("invalid")   # a platform id never opens a personal link's session
+            return message_page("invalid")  # a platform id never opens a personal link's session
         self._forget_old_tickets()
         if self.busy(entry.participant) or len(self.tickets) >= MAX_TICKETS:
             return message_page("full")
@@ -382,7 +436,7 @@ class StudyServer(RoutedServer):
         run its app until the tab closes, goes idle, or the server stops."""
         key = entry.participant or f"kiosk-{secrets.token_hex(8)}"
         if key in self.opening:
-            return message_page("opening")           # one pending websocket per link
+            return message_page("opening")  # one pending websocket per link
         self.opening.add(key)
         try:
             tab = await self.admit(key)
@@ -397,11 +451,17 @@ class StudyServer(RoutedServer):
         try:
             await websocket.prepare(request)
             tab.service = AppProcess(
-                self.tab_command(entry), quit_seconds=QUIT_SECONDS,
-                environment={"TEXTUAL_DRIVER": APP_DRIVER,
-                             MAX_SIZE_ENV: "{}x{}".format(*self.max_size)},
-                write_bytes=tab.to_browser, write_str=tab.send, close=websocket.close,
-                download_manager=self.download_manager)
+                self.tab_command(entry),
+                quit_seconds=QUIT_SECONDS,
+                environment={
+                    "TEXTUAL_DRIVER": APP_DRIVER,
+                    MAX_SIZE_ENV: "{}x{}".format(*self.max_size),
+                },
+                write_bytes=tab.to_browser,
+                write_str=tab.send,
+                close=websocket.close,
+                download_manager=self.download_manager,
+            )
             size = requested_size(request.query)
             assert size is not None, "(the guard refuses a websocket asking for a bad size)"
             await tab.service.start(*bounded(*size, self.max_size))
@@ -410,7 +470,7 @@ class StudyServer(RoutedServer):
             await websocket.close()
         finally:
             if tab.service is not None:
-                await tab.service.end()              # counted until its process is gone
+                await tab.service.end()  # counted until its process is gone
             self.handlers.discard(task)
             if self.tabs.get(key) is tab:
                 del self.tabs[key]
@@ -423,7 +483,7 @@ class StudyServer(RoutedServer):
         async with self.admission:
             old = self.tabs.get(key)
             if old is not None:
-                await old.websocket.close()          # its handler ends its app
+                await old.websocket.close()  # its handler ends its app
                 await old.done.wait()
             if len(self.tabs) >= self.max_sessions:
                 return None
@@ -444,13 +504,19 @@ class StudyServer(RoutedServer):
             try:
                 message = await websocket.receive(timeout=max(left, 0.01))
             except TimeoutError:
-                if tab.first_output is None or \
-                        max(last_key, tab.first_output) + self.idle_seconds > time.monotonic():
+                if (
+                    tab.first_output is None
+                    or max(last_key, tab.first_output) + self.idle_seconds > time.monotonic()
+                ):
                     continue
-                await websocket.close()              # idle: the session stays resumable
+                await websocket.close()  # idle: the session stays resumable
                 return
-            if message.type in (WSMsgType.CLOSE, WSMsgType.CLOSING, WSMsgType.CLOSED,
-                                WSMsgType.ERROR):
+            if message.type in (
+                WSMsgType.CLOSE,
+                WSMsgType.CLOSING,
+                WSMsgType.CLOSED,
+                WSMsgType.ERROR,
+            ):
                 return
             await throttle.take()
             kind, payload = parse_message(message)
@@ -462,14 +528,23 @@ class StudyServer(RoutedServer):
             elif kind == "ping" and isinstance(payload, str):
                 await websocket.send_json(["pong", payload])
             elif kind in ("stdin", "resize", "ping", None):
-                await websocket.close(code=WSCloseCode.POLICY_VIOLATION,
-                                      message=b"not a message of the study's page")
+                await websocket.close(
+                    code=WSCloseCode.POLICY_VIOLATION, message=b"not a message of the study's page"
+                )
                 return
 
     def tab_command(self, entry: Entry) -> str:
         """The shell command of a tab's app (``exec``: the app's parent is the server)."""
-        argv = [sys.executable, "-m", "lfdtui", "run" if entry.kind == "kiosk" else "join",
-                "--sessions", str(self.sessions), "--condition", self.condition]
+        argv = [
+            sys.executable,
+            "-m",
+            "lfdtui",
+            "run" if entry.kind == "kiosk" else "join",
+            "--sessions",
+            str(self.sessions),
+            "--condition",
+            self.condition,
+        ]
         if self.study is not None:
             argv += ["--study", str(self.study)]
         if entry.kind != "kiosk":

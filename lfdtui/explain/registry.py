@@ -35,9 +35,16 @@ class ExplainerName(StrEnum):
     SHAM = "sham"
 
 
-def adaptive_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
-                    terminals: frozenset[int], k: int, seed: int, participant_seed: int,
-                    success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+def adaptive_sample(
+    world: GridWorld,
+    policy: np.ndarray,
+    summary: RolloutSummary,
+    terminals: frozenset[int],
+    k: int,
+    seed: int,
+    participant_seed: int,
+    success_of: Callable[[RolloutSummary], np.ndarray],
+) -> list[Trajectory]:
     """The paper's explainer (`lfdtui.explain.sampling`): k of the robot's own trajectories,
     labelled as `summary.successful` says."""
     sample = sample_from_summary(world, policy, summary, terminals, k, seed)
@@ -45,22 +52,38 @@ def adaptive_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummar
     return [dataclasses.replace(t, successful=bool(by_start[t.start])) for t in sample]
 
 
-def random_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
-                  terminals: frozenset[int], k: int, seed: int, participant_seed: int,
-                  success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+def random_sample(
+    world: GridWorld,
+    policy: np.ndarray,
+    summary: RolloutSummary,
+    terminals: frozenset[int],
+    k: int,
+    seed: int,
+    participant_seed: int,
+    success_of: Callable[[RolloutSummary], np.ndarray],
+) -> list[Trajectory]:
     """The ablation of adaptive sampling: k of the robot's own trajectories from start cells
     drawn uniformly without replacement (seeded by `seed`), in the order drawn, labelled as
     `summary.successful` says: neither the success ratio nor the spread is kept."""
     rng = np.random.default_rng(seed)
     starts = rng.choice(summary.starts, size=min(k, len(summary.starts)), replace=False)
     by_start = dict(zip(summary.starts.tolist(), summary.successful.tolist(), strict=True))
-    return [dataclasses.replace(t, successful=bool(by_start[t.start]))
-            for t in (rollout(world, policy, int(s), terminals) for s in starts)]
+    return [
+        dataclasses.replace(t, successful=bool(by_start[t.start]))
+        for t in (rollout(world, policy, int(s), terminals) for s in starts)
+    ]
 
 
-def no_explanations(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
-                    terminals: frozenset[int], k: int, seed: int, participant_seed: int,
-                    success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+def no_explanations(
+    world: GridWorld,
+    policy: np.ndarray,
+    summary: RolloutSummary,
+    terminals: frozenset[int],
+    k: int,
+    seed: int,
+    participant_seed: int,
+    success_of: Callable[[RolloutSummary], np.ndarray],
+) -> list[Trajectory]:
     """Shows nothing (an explanation step without trajectories): []."""
     return []
 
@@ -78,19 +101,29 @@ class ExplainerSpec:
     """The fixed values that decide what it shows, logged in a simulated session's header."""
 
 
-EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType({
-    ExplainerName.ADAPTIVE: ExplainerSpec(
-        adaptive_sample, False, "the robot's own trajectories, adaptively sampled (the paper)"),
-    ExplainerName.RANDOM: ExplainerSpec(
-        random_sample, False, "the robot's own trajectories from uniformly random start cells "
-                              "(the ablation of adaptive sampling)"),
-    ExplainerName.NONE: ExplainerSpec(no_explanations, False, "no trajectories at all"),
-    ExplainerName.SHAM: ExplainerSpec(
-        sham_sample, True, "a decoy robot's trajectories with the same counts and labels "
-                           "(a control for simulated pilots)",
-        MappingProxyType({"regions": DECOY_REGIONS, "drift": DECOY_DRIFT,
-                          "max_decoys": MAX_DECOYS})),
-})
+EXPLAINERS: Mapping[str, ExplainerSpec] = MappingProxyType(
+    {
+        ExplainerName.ADAPTIVE: ExplainerSpec(
+            adaptive_sample, False, "the robot's own trajectories, adaptively sampled (the paper)"
+        ),
+        ExplainerName.RANDOM: ExplainerSpec(
+            random_sample,
+            False,
+            "the robot's own trajectories from uniformly random start cells "
+            "(the ablation of adaptive sampling)",
+        ),
+        ExplainerName.NONE: ExplainerSpec(no_explanations, False, "no trajectories at all"),
+        ExplainerName.SHAM: ExplainerSpec(
+            sham_sample,
+            True,
+            "a decoy robot's trajectories with the same counts and labels "
+            "(a control for simulated pilots)",
+            MappingProxyType(
+                {"regions": DECOY_REGIONS, "drift": DECOY_DRIFT, "max_decoys": MAX_DECOYS}
+            ),
+        ),
+    }
+)
 """Explainer name -> its `ExplainerSpec`, in `ExplainerName` order."""
 
 EXPLAINER_NAMES: tuple[str, ...] = tuple(name.value for name in ExplainerName)
@@ -103,6 +136,8 @@ def check_explainer(name: str, simulated: bool) -> str:
     if name not in EXPLAINERS:
         raise ValueError(f"unknown explainer {name!r}; choose one of {', '.join(EXPLAINER_NAMES)}")
     if EXPLAINERS[name].simulation_only and not simulated:
-        raise ValueError(f"the {name!r} explainer is for simulated participants only: it shows "
-                         "trajectories of a robot that is not the participant's")
+        raise ValueError(
+            f"the {name!r} explainer is for simulated participants only: it shows "
+            "trajectories of a robot that is not the participant's"
+        )
     return name

@@ -32,9 +32,12 @@ class Trajectory:
     def to_json(self, world: GridWorld) -> dict[str, Any]:
         """``{"start": [r, c], "states": [[r, c], ...], "successful", "end_reason"}`` (as the
         study logs it and `lfdtui learn --json` prints it)."""
-        return {"start": list(world.map.cell(self.start)),
-                "states": [list(world.map.cell(s)) for s in self.states],
-                "successful": bool(self.successful), "end_reason": self.end_reason}
+        return {
+            "start": list(world.map.cell(self.start)),
+            "states": [list(world.map.cell(s)) for s in self.states],
+            "successful": bool(self.successful),
+            "end_reason": self.end_reason,
+        }
 
 
 @dataclass(frozen=True)
@@ -85,8 +88,12 @@ def policy_step(world: GridWorld, policy: np.ndarray) -> np.ndarray:
     return step
 
 
-def summarise_rollouts(world: GridWorld, policy: np.ndarray, terminals: set[int] | frozenset[int],
-                       step_bound: int | None = None) -> RolloutSummary:
+def summarise_rollouts(
+    world: GridWorld,
+    policy: np.ndarray,
+    terminals: set[int] | frozenset[int],
+    step_bound: int | None = None,
+) -> RolloutSummary:
     """Roll `policy` (S,) out noise-free from every free non-goal state.
 
     `terminals` is T_u, the terminal states of the demonstrations. With the default step
@@ -116,8 +123,13 @@ def summarise_rollouts(world: GridWorld, policy: np.ndarray, terminals: set[int]
     return RolloutSummary(starts, reason, outcome, successful)
 
 
-def rollout(world: GridWorld, policy: np.ndarray, start: int, terminals: set[int] | frozenset[int],
-            step_bound: int | None = None) -> Trajectory:
+def rollout(
+    world: GridWorld,
+    policy: np.ndarray,
+    start: int,
+    terminals: set[int] | frozenset[int],
+    step_bound: int | None = None,
+) -> Trajectory:
     """One noise-free rollout from `start`, with the states it visits (the repeated one last)."""
     bound = default_step_bound(world) if step_bound is None else step_bound
     states = [start]

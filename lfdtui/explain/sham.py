@@ -47,19 +47,27 @@ def decoy_policy(world: GridWorld, rng: np.random.Generator) -> np.ndarray:
             continue
         distance = world.distances_to([int(rng.choice(goals))]).astype(float)
         distance[distance < 0] = np.inf
-        moves = distance[world.next_state[members]]                 # (R, A)
+        moves = distance[world.next_state[members]]  # (R, A)
         policy[members] = moves.argmin(axis=1)
     return policy
 
 
-def sham_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
-                terminals: frozenset[int], k: int, seed: int, participant_seed: int,
-                success_of: Callable[[RolloutSummary], np.ndarray]) -> list[Trajectory]:
+def sham_sample(
+    world: GridWorld,
+    policy: np.ndarray,
+    summary: RolloutSummary,
+    terminals: frozenset[int],
+    k: int,
+    seed: int,
+    participant_seed: int,
+    success_of: Callable[[RolloutSummary], np.ndarray],
+) -> list[Trajectory]:
     """k decoy trajectories with the adaptive explainer's counts for `summary` (the
     participant's robot; `policy` is not used), labelled by `success_of` (the study's
     performance definition applied to the decoy's rollouts); successful ones first."""
-    n_good, n_bad = category_counts(int(summary.successful.sum()),
-                                    int((~summary.successful).sum()), k)
+    n_good, n_bad = category_counts(
+        int(summary.successful.sum()), int((~summary.successful).sum()), k
+    )
     for attempt in range(MAX_DECOYS):
         decoy = decoy_policy(world, np.random.default_rng([participant_seed, attempt]))
         decoy_summary = summarise_rollouts(world, decoy, terminals)
@@ -70,6 +78,7 @@ def sham_sample(world: GridWorld, policy: np.ndarray, summary: RolloutSummary,
     good, bad = decoy_summary.starts[successful], decoy_summary.starts[~successful]
     n_good, n_bad = min(n_good, len(good)), min(n_bad, len(bad))
     label = dict(zip(decoy_summary.starts.tolist(), successful.tolist(), strict=True))
-    sample = (spread_sample(world, decoy, good, n_good, terminals, rng)
-              + spread_sample(world, decoy, bad, n_bad, terminals, rng))
+    sample = spread_sample(world, decoy, good, n_good, terminals, rng) + spread_sample(
+        world, decoy, bad, n_bad, terminals, rng
+    )
     return [replace(t, successful=bool(label[t.start])) for t in sample]

@@ -18,5 +18,15 @@ def make_learner(name: str, **settings: Any) -> Learner:
     return LEARNERS[name](**settings)
 
 
-__all__ = ["Learner", "LearnResult", "MaxEntIRL", "BehaviouralCloning", "LEARNERS", "LEARNER_NAMES",
-           "LEARNER_SPECS", "LearnerName", "LearnerSpec", "make_learner"]
+__all__ = [
+    "Learner",
+    "LearnResult",
+    "MaxEntIRL",
+    "BehaviouralCloning",
+    "LEARNERS",
+    "LEARNER_NAMES",
+    "LEARNER_SPECS",
+    "LearnerName",
+    "LearnerSpec",
+    "make_learner",
+]

@@ -44,8 +44,9 @@ class Learner(Protocol):
 
     name: str
 
-    def fit(self, world: GridWorld, demos: list[Demonstration],
-            initial_reward: np.ndarray | None = None) -> LearnResult:
+    def fit(
+        self, world: GridWorld, demos: list[Demonstration], initial_reward: np.ndarray | None = None
+    ) -> LearnResult:
         """Learn from `demos` (at least one; each a walk in `world`) a reward and a policy.
 
         `initial_reward` (S,) finite numbers, one per state: where a learner that optimises a

@@ -20,8 +20,9 @@ from lfdtui.world.dynamics import GridWorld
 class BehaviouralCloning:
     name = "bc"
 
-    def fit(self, world: GridWorld, demos: list[Demonstration],
-            initial_reward: np.ndarray | None = None) -> LearnResult:
+    def fit(
+        self, world: GridWorld, demos: list[Demonstration], initial_reward: np.ndarray | None = None
+    ) -> LearnResult:
         """The protocol's `fit`; with no reward model there is nothing to warm-start, so
         `initial_reward` is not used."""
         if not demos:
@@ -41,6 +42,12 @@ class BehaviouralCloning:
             policy[chunk] = policy[demonstrated[np.argmin(dist, axis=1)]]
         policy[world.is_goal] = 0
         elapsed = time.perf_counter() - start
-        return LearnResult(self.name, visit_counts(demos, world.n_states), policy,
-                           iterations=0, fit_seconds=elapsed, plan_seconds=0.0,
-                           info={"demonstrated_states": int(len(demonstrated))})
+        return LearnResult(
+            self.name,
+            visit_counts(demos, world.n_states),
+            policy,
+            iterations=0,
+            fit_seconds=elapsed,
+            plan_seconds=0.0,
+            info={"demonstrated_states": int(len(demonstrated))},
+        )

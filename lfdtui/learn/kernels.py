@@ -31,9 +31,18 @@ def csr_arrays(matrix: sparse.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.nd
 
 
 @numba.njit(cache=True, nogil=True)
-def backward_block(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, reward: np.ndarray,
-                   is_goal: np.ndarray, end_values: np.ndarray, steps: int, policy: np.ndarray,
-                   values: np.ndarray, scratch: np.ndarray) -> None:
+def backward_block(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    data: np.ndarray,
+    reward: np.ndarray,
+    is_goal: np.ndarray,
+    end_values: np.ndarray,
+    steps: int,
+    policy: np.ndarray,
+    values: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
     """`steps` soft Bellman steps back from V_end = `end_values` (S,): policy[k] (S, A) is
     pi at the block's step k (k = steps-1 .. 0), and `values` (S,) ends holding V at step 0.
     `scratch` (S,) is work space; goals' values are their reward (the episode ends there)."""
@@ -62,9 +71,17 @@ def backward_block(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, re
 
 
 @numba.njit(cache=True, nogil=True)
-def forward_block(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, policy: np.ndarray,
-                  steps: int, is_goal: np.ndarray, mass: np.ndarray, visits: np.ndarray,
-                  scratch: np.ndarray) -> None:
+def forward_block(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    data: np.ndarray,
+    policy: np.ndarray,
+    steps: int,
+    is_goal: np.ndarray,
+    mass: np.ndarray,
+    visits: np.ndarray,
+    scratch: np.ndarray,
+) -> None:
     """Propagate the state mass (S,) through policy[0:steps] (each (S, A)), adding each step's
     mass to `visits` (S,); mass reaching a goal is counted there once and leaves. Both arrays
     are updated in place; `scratch` (S,) is work space."""
@@ -89,9 +106,17 @@ def forward_block(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, pol
 
 
 @numba.njit(cache=True, nogil=True)
-def value_iteration_loop(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray,
-                         reward: np.ndarray, discount: float, threshold: float,
-                         max_iterations: int, values: np.ndarray, scratch: np.ndarray) -> int:
+def value_iteration_loop(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    data: np.ndarray,
+    reward: np.ndarray,
+    discount: float,
+    threshold: float,
+    max_iterations: int,
+    values: np.ndarray,
+    scratch: np.ndarray,
+) -> int:
     """Discounted value iteration from `values` (S,), updated in place: V(s) = max_a
     reward[s] + discount * sum_s' P(s'|s, a) V(s'), until the largest change is at most
     `threshold` or after `max_iterations`; returns the iterations run. The same sums in the

@@ -120,20 +120,30 @@ class PriorWhitening:
         from scipy import sparse
         from scipy.sparse import linalg
 
-        adjacency = sparse.coo_matrix((np.full(len(pairs), smoothness), (pairs[:, 0], pairs[:, 1])),
-                                      shape=(n_states, n_states))
+        adjacency = sparse.coo_matrix(
+            (np.full(len(pairs), smoothness), (pairs[:, 0], pairs[:, 1])),
+            shape=(n_states, n_states),
+        )
         adjacency = (adjacency + adjacency.T).tocsr()
         hessian = sparse.diags(l2 + np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency
-        factor = linalg.splu(hessian.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                             options={"SymmetricMode": True})
+        factor = linalg.splu(
+            hessian.tocsc(),
+            permc_spec="MMD_AT_PLUS_A",
+            diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )
         if not np.array_equal(factor.perm_r, factor.perm_c):
             raise ArithmeticError("the prior's factorisation pivoted: not a symmetric LDL^T")
-        self.order = np.argsort(factor.perm_c)     # H[order][:, order] = L D L^T
+        self.order = np.argsort(factor.perm_c)  # H[order][:, order] = L D L^T
         self.upper = factor.L.T.tocsr()
         self.root = np.sqrt(factor.U.diagonal())
         # L's own LU (no pivoting, no fill: L itself) gives SuperLU's triangular solves in C
-        self._lower = linalg.splu(factor.L.tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                  options={"SymmetricMode": True})
+        self._lower = linalg.splu(
+            factor.L.tocsc(),
+            permc_spec="NATURAL",
+            diag_pivot_thresh=0.0,
+            options={"SymmetricMode": True},
+        )
 
     def reward(self, u: np.ndarray) -> np.ndarray:
         """r = R^-1 u."""
@@ -185,9 +195,16 @@ class MaxEntObjective:
     `compiled`: run the time loops as compiled loops (`lfdtui.learn.kernels`; the policy
     buffer is then (block, S, A)) instead of NumPy steps ((block, A, S))."""
 
-    def __init__(self, world: GridWorld, steps: DemoSteps, l2: float, smoothness: float = 0.0,
-                 matrix: sparse.csr_matrix | None = None, policy_memory: int = POLICY_MEMORY,
-                 compiled: bool = False):
+    def __init__(
+        self,
+        world: GridWorld,
+        steps: DemoSteps,
+        l2: float,
+        smoothness: float = 0.0,
+        matrix: sparse.csr_matrix | None = None,
+        policy_memory: int = POLICY_MEMORY,
+        compiled: bool = False,
+    ):
         self.world = world
         self.compiled = compiled
         self.steps = steps
@@ -215,8 +232,14 @@ class MaxEntObjective:
             self._csr = csr_arrays(self.matrix)
             self._is_goal = np.ascontiguousarray(world.is_goal, dtype=np.bool_)
 
-    def _backward_step(self, reward: np.ndarray, goal_reward: np.ndarray, next_values: np.ndarray,
-                       pi: np.ndarray, values: np.ndarray) -> None:
+    def _backward_step(
+        self,
+        reward: np.ndarray,
+        goal_reward: np.ndarray,
+        next_values: np.ndarray,
+        pi: np.ndarray,
+        values: np.ndarray,
+    ) -> None:
         """One soft Bellman step: V_t (S,) into `values` and pi_t (A, S) into `pi`, from V_t+1."""
         q = (self.matrix @ next_values).reshape(pi.shape)
         top, total = self._top, self._total
@@ -246,8 +269,16 @@ class MaxEntObjective:
         step = np.empty((1, self.world.n_states, self.world.n_actions))  # compiled layout
         for t in range(horizon - 1, -1, -1):
             if self.compiled:
-                self._backward_block(*self._csr, reward, self._is_goal, values[t + 1], 1, step,
-                                     values[t], self._total)
+                self._backward_block(
+                    *self._csr,
+                    reward,
+                    self._is_goal,
+                    values[t + 1],
+                    1,
+                    step,
+                    values[t],
+                    self._total,
+                )
                 policy[t] = step[0].T
             else:
                 self._backward_step(reward, goal_reward, values[t + 1], policy[t], values[t])
@@ -259,8 +290,16 @@ class MaxEntObjective:
         end = min(start + self.block, self.steps.horizon)
         if self.compiled:
             values = np.empty_like(end_values)
-            self._backward_block(*self._csr, reward, self._is_goal, end_values, end - start,
-                                 self._policy, values, self._total)
+            self._backward_block(
+                *self._csr,
+                reward,
+                self._is_goal,
+                end_values,
+                end - start,
+                self._policy,
+                values,
+                self._total,
+            )
             return values
         goal_reward = reward[self.goals]
         values, scratch = end_values.copy(), np.empty_like(end_values)
@@ -289,9 +328,15 @@ class MaxEntObjective:
             if j:
                 self._block_policy(reward, start, checkpoints[j + 1])
             if self.compiled:
-                self._forward_block(*self._csr, self._policy,
-                                    min(self.block, self.steps.horizon - start),
-                                    self._is_goal, mass, visits, self._total)
+                self._forward_block(
+                    *self._csr,
+                    self._policy,
+                    min(self.block, self.steps.horizon - start),
+                    self._is_goal,
+                    mass,
+                    visits,
+                    self._total,
+                )
                 continue
             for t in range(start, min(start + self.block, self.steps.horizon)):
                 visits += mass
@@ -307,7 +352,8 @@ class MaxEntObjective:
         n = self.world.n_states
         value = 0.5 * self.l2 * float(reward @ reward) + 0.5 * self.smoothness * float(diff @ diff)
         gradient = self.l2 * reward + self.smoothness * (
-            np.bincount(self.pairs[:, 0], diff, n) - np.bincount(self.pairs[:, 1], diff, n))
+            np.bincount(self.pairs[:, 0], diff, n) - np.bincount(self.pairs[:, 1], diff, n)
+        )
         return value, gradient
 
     def __call__(self, reward: np.ndarray) -> tuple[float, np.ndarray]:
@@ -316,18 +362,27 @@ class MaxEntObjective:
         price of a second backward pass over every block but the first."""
         checkpoints = self.backward_checkpoints(reward)
         prior_value, prior_gradient = self.prior(reward)
-        value = (float(self.steps.starts @ checkpoints[0]) - float(self.steps.visits @ reward)
-                 + prior_value)
+        value = (
+            float(self.steps.starts @ checkpoints[0])
+            - float(self.steps.visits @ reward)
+            + prior_value
+        )
         gradient = self.expected_visits(reward, checkpoints) - self.steps.visits + prior_gradient
         return value, gradient
 
 
-def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, step_size: float,
-                         gradient_tolerance: float) -> tuple[np.ndarray, OptimizeResult]:
+def plain_gradient_steps(
+    objective: MaxEntObjective,
+    n_states: int,
+    steps: int,
+    step_size: float,
+    gradient_tolerance: float,
+) -> tuple[np.ndarray, OptimizeResult]:
     """`steps` fixed gradient steps ``r <- r - step_size * gradient`` from r = 0 (the
     ``paper`` preset). Returns (S,) reward and an OptimizeResult-like record (x, fun, jac,
     nit, nfev, success: the largest gradient component is below `gradient_tolerance`)."""
     from scipy.optimize import OptimizeResult
+
     reward = np.zeros(n_states)
     for _ in range(steps):
         _, gradient = objective(reward)
@@ -335,21 +390,31 @@ def plain_gradient_steps(objective: MaxEntObjective, n_states: int, steps: int, 
     value, gradient = objective(reward)
     success = bool(np.abs(gradient).max() < gradient_tolerance)
     return reward, OptimizeResult(
-        x=reward, fun=value, jac=gradient, nit=steps, nfev=steps + 1, success=success,
+        x=reward,
+        fun=value,
+        jac=gradient,
+        nit=steps,
+        nfev=steps + 1,
+        success=success,
         message=f"{steps} fixed gradient steps"
-        + ("" if success else " (gradient above tolerance)"))
+        + ("" if success else " (gradient above tolerance)"),
+    )
 
 
-def whitened_lbfgs(objective: MaxEntObjective, start: np.ndarray, whitening: PriorWhitening,
-                   gradient_tolerance: float, max_iterations: int
-                   ) -> tuple[np.ndarray, OptimizeResult]:
+def whitened_lbfgs(
+    objective: MaxEntObjective,
+    start: np.ndarray,
+    whitening: PriorWhitening,
+    gradient_tolerance: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, OptimizeResult]:
     """L-BFGS-B on u = R r (see `PriorWhitening`) from `start` (S,) rewards, stopping when the
     reward's largest gradient component falls below `gradient_tolerance` (checked after each
     iteration, as L-BFGS-B's own test would be on u). Returns (S,) reward and an
     OptimizeResult (x and jac in reward coordinates, fun, nit, nfev, success, message)."""
     from scipy import optimize
 
-    last: dict[str, Any] = {"u": None}   # the evaluation at the last u: u, reward, fun, jac
+    last: dict[str, Any] = {"u": None}  # the evaluation at the last u: u, reward, fun, jac
     evaluations = 0
 
     def whitened(u: np.ndarray) -> tuple[float, np.ndarray]:
@@ -373,15 +438,26 @@ def whitened_lbfgs(objective: MaxEntObjective, start: np.ndarray, whitening: Pri
     iterations, message = 0, "the largest gradient component is below gradient_tolerance"
     if not converged():
         result = optimize.minimize(
-            whitened, last["u"], jac=True, method="L-BFGS-B", callback=stop_when_converged,
-            options={"maxiter": max_iterations, "gtol": 0.0, "ftol": 0.0, "maxcor": 20})
+            whitened,
+            last["u"],
+            jac=True,
+            method="L-BFGS-B",
+            callback=stop_when_converged,
+            options={"maxiter": max_iterations, "gtol": 0.0, "ftol": 0.0, "maxcor": 20},
+        )
         whitened(result.x)
         iterations = int(result.nit)
         if not converged():
             message = str(result.message)
     return last["reward"], optimize.OptimizeResult(
-        x=last["reward"], fun=last["fun"], jac=last["jac"], nit=iterations, nfev=evaluations,
-        success=converged(), message=message)
+        x=last["reward"],
+        fun=last["fun"],
+        jac=last["jac"],
+        nit=iterations,
+        nfev=evaluations,
+        success=converged(),
+        message=message,
+    )
 
 
 class MaxEntIRL:
@@ -399,13 +475,24 @@ class MaxEntIRL:
 
     name = "maxent"
 
-    def __init__(self, l2: float = 0.3, smoothness: float = 10.0, discount: float = 0.9,
-                 gradient_tolerance: float = 1e-3, max_iterations: int = 300,
-                 vi_tolerance: float = 1e-8, preset: str = "regularised", steps: int = 100,
-                 learning_rate: float = 0.5, precondition: bool = True, kernel: str = "auto"):
+    def __init__(
+        self,
+        l2: float = 0.3,
+        smoothness: float = 10.0,
+        discount: float = 0.9,
+        gradient_tolerance: float = 1e-3,
+        max_iterations: int = 300,
+        vi_tolerance: float = 1e-8,
+        preset: str = "regularised",
+        steps: int = 100,
+        learning_rate: float = 0.5,
+        precondition: bool = True,
+        kernel: str = "auto",
+    ):
         if preset not in MAXENT_PRESETS:
             raise ValueError(
-                f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}")
+                f"unknown MaxEnt preset {preset!r}; one of {', '.join(MAXENT_PRESETS)}"
+            )
         self.preset = preset
         self.steps = steps
         self.learning_rate = learning_rate
@@ -419,9 +506,13 @@ class MaxEntIRL:
         resolve_kernel(kernel, 0)  # checked now, resolved per map
         self.kernel = kernel
 
-    def fit_reward(self, world: GridWorld, demos: list[Demonstration],
-                   matrix: sparse.csr_matrix | None = None,
-                   initial_reward: np.ndarray | None = None) -> tuple[np.ndarray, OptimizeResult]:
+    def fit_reward(
+        self,
+        world: GridWorld,
+        demos: list[Demonstration],
+        matrix: sparse.csr_matrix | None = None,
+        initial_reward: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, OptimizeResult]:
         """(S,) reward maximising the regularised log-likelihood, and the optimiser's result.
 
         `initial_reward` (S,) starts L-BFGS there instead of at 0 (a warm start, e.g. from the
@@ -431,26 +522,42 @@ class MaxEntIRL:
 
         if not demos:
             raise ValueError("MaxEnt IRL needs at least one demonstration")
-        start = (np.zeros(world.n_states) if initial_reward is None
-                 else np.array(initial_reward, float))
+        start = (
+            np.zeros(world.n_states) if initial_reward is None else np.array(initial_reward, float)
+        )
         if start.shape != (world.n_states,) or not np.isfinite(start).all():
             raise ValueError(
-                f"initial_reward must be {world.n_states} finite numbers, one per state")
+                f"initial_reward must be {world.n_states} finite numbers, one per state"
+            )
         steps = flatten_demonstrations(demos, world.n_states)
         compiled = resolve_kernel(self.kernel, world.n_states) == "compiled"
-        objective = MaxEntObjective(world, steps, self.l2, self.smoothness, matrix,
-                                    compiled=compiled)
+        objective = MaxEntObjective(
+            world, steps, self.l2, self.smoothness, matrix, compiled=compiled
+        )
         if self.preset == "paper":
-            return plain_gradient_steps(objective, world.n_states, self.steps,
-                                        self.learning_rate / len(demos), self.gradient_tolerance)
+            return plain_gradient_steps(
+                objective,
+                world.n_states,
+                self.steps,
+                self.learning_rate / len(demos),
+                self.gradient_tolerance,
+            )
         if self.precondition and self.l2 > 0:
             whitening = PriorWhitening(world.n_states, objective.pairs, self.l2, self.smoothness)
-            return whitened_lbfgs(objective, start, whitening, self.gradient_tolerance,
-                                  self.max_iterations)
+            return whitened_lbfgs(
+                objective, start, whitening, self.gradient_tolerance, self.max_iterations
+            )
         result = optimize.minimize(
-            objective, start, jac=True, method="L-BFGS-B",
-            options={"maxiter": self.max_iterations, "gtol": self.gradient_tolerance,
-                     "ftol": 0.0, "maxcor": 20},
+            objective,
+            start,
+            jac=True,
+            method="L-BFGS-B",
+            options={
+                "maxiter": self.max_iterations,
+                "gtol": self.gradient_tolerance,
+                "ftol": 0.0,
+                "maxcor": 20,
+            },
         )
         return result.x, result
 
@@ -458,36 +565,61 @@ class MaxEntIRL:
         """The effective settings (what a fit uses, after the preset; with `n_states`, the
         kernel ``auto`` resolves to the one a fit on that many states uses)."""
         kernel = self.kernel if n_states is None else resolve_kernel(self.kernel, n_states)
-        out = {"preset": self.preset, "l2": self.l2, "smoothness": self.smoothness,
-               "discount": self.discount, "vi_tolerance": self.vi_tolerance,
-               "gradient_tolerance": self.gradient_tolerance, "kernel": kernel}
+        out = {
+            "preset": self.preset,
+            "l2": self.l2,
+            "smoothness": self.smoothness,
+            "discount": self.discount,
+            "vi_tolerance": self.vi_tolerance,
+            "gradient_tolerance": self.gradient_tolerance,
+            "kernel": kernel,
+        }
         if self.preset == "paper":
             return {**out, "steps": self.steps, "learning_rate": self.learning_rate}
-        return {**out, "max_iterations": self.max_iterations,
-                "precondition": self.precondition and self.l2 > 0}
+        return {
+            **out,
+            "max_iterations": self.max_iterations,
+            "precondition": self.precondition and self.l2 > 0,
+        }
 
-    def fit(self, world: GridWorld, demos: list[Demonstration],
-            initial_reward: np.ndarray | None = None) -> LearnResult:
+    def fit(
+        self, world: GridWorld, demos: list[Demonstration], initial_reward: np.ndarray | None = None
+    ) -> LearnResult:
         """Fit the reward (from `initial_reward` when given, see `fit_reward`), then plan."""
         start = time.perf_counter()
         matrix = transition_matrix(world)
         reward, result = self.fit_reward(world, demos, matrix, initial_reward)
         fitted = time.perf_counter()
         _, q, vi_iterations = value_iteration(
-            world, reward, self.discount, self.vi_tolerance, matrix,
-            compiled=resolve_kernel(self.kernel, world.n_states) == "compiled")
+            world,
+            reward,
+            self.discount,
+            self.vi_tolerance,
+            matrix,
+            compiled=resolve_kernel(self.kernel, world.n_states) == "compiled",
+        )
         policy = greedy_policy(q)
         planned = time.perf_counter()
         return LearnResult(
-            learner=self.name, reward=reward, policy=policy, iterations=int(result.nit),
-            fit_seconds=fitted - start, plan_seconds=planned - fitted,
-            info={"objective": float(result.fun), "evaluations": int(result.nfev),
-                  "converged": bool(result.success), "stop": str(result.message),
-                  "gradient_norm": float(np.abs(result.jac).max()),
-                  "horizon": max(len(d.actions) for d in demos),
-                  "vi_iterations": vi_iterations, "l2": self.l2,
-                  "smoothness": self.smoothness, "settings": self.settings(world.n_states),
-                  "warm_start": initial_reward is not None},
+            learner=self.name,
+            reward=reward,
+            policy=policy,
+            iterations=int(result.nit),
+            fit_seconds=fitted - start,
+            plan_seconds=planned - fitted,
+            info={
+                "objective": float(result.fun),
+                "evaluations": int(result.nfev),
+                "converged": bool(result.success),
+                "stop": str(result.message),
+                "gradient_norm": float(np.abs(result.jac).max()),
+                "horizon": max(len(d.actions) for d in demos),
+                "vi_iterations": vi_iterations,
+                "l2": self.l2,
+                "smoothness": self.smoothness,
+                "settings": self.settings(world.n_states),
+                "warm_start": initial_reward is not None,
+            },
         )
 
 
@@ -504,6 +636,7 @@ def warm_up_fits_in_background(delay: float = WARM_UP_DELAY) -> threading.Thread
     and solvers' first calls) in a daemon thread starting after `delay` seconds; returns it.
     The study app starts it while the participant reads the first pages, so that the first
     set's learning wait is the fit alone, as every later set's is."""
+
     def warm_up() -> None:
         world = GridWorld(parse_map(WARM_UP_MAP, source="warm-up"), slip=0.2)
         demo = Demonstration(states=(1, 0), actions=(ACTIONS.index("left"),))

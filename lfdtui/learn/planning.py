@@ -27,8 +27,10 @@ def transition_matrix(world: GridWorld) -> sparse.csr_matrix:
     n_sa = world.n_states * world.n_actions
     rows = np.repeat(np.arange(n_sa), 3)
     matrix = sparse.csr_matrix(
-        (world.probabilities.transpose(1, 0, 2).ravel(),
-         (rows, world.successors.transpose(1, 0, 2).ravel())),
+        (
+            world.probabilities.transpose(1, 0, 2).ravel(),
+            (rows, world.successors.transpose(1, 0, 2).ravel()),
+        ),
         shape=(n_sa, world.n_states),
     )
     matrix.sum_duplicates()
@@ -60,16 +62,28 @@ def value_iteration(
         from lfdtui.learn.kernels import csr_arrays, value_iteration_loop
 
         iteration = value_iteration_loop(
-            *csr_arrays(matrix), np.ascontiguousarray(reward, dtype=float), discount, threshold,
-            max_iterations, values, np.empty(n_states))
+            *csr_arrays(matrix),
+            np.ascontiguousarray(reward, dtype=float),
+            discount,
+            threshold,
+            max_iterations,
+            values,
+            np.empty(n_states),
+        )
     else:
         values, iteration = _iterate(matrix, reward, discount, threshold, max_iterations, values)
     q = reward + discount * (matrix @ values).reshape(n_actions, n_states)
     return values, q, iteration
 
 
-def _iterate(matrix: sparse.csr_matrix, reward: np.ndarray, discount: float, threshold: float,
-             max_iterations: int, values: np.ndarray) -> tuple[np.ndarray, int]:
+def _iterate(
+    matrix: sparse.csr_matrix,
+    reward: np.ndarray,
+    discount: float,
+    threshold: float,
+    max_iterations: int,
+    values: np.ndarray,
+) -> tuple[np.ndarray, int]:
     """Value iteration's NumPy steps from `values` (S,): (V (S,), iterations run)."""
     n_states = values.shape[0]
     for iteration in range(1, max_iterations + 1):

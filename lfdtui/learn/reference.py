@@ -21,9 +21,15 @@ from lfdtui.world.demos import Demonstration
 from lfdtui.world.dynamics import GridWorld
 
 
-def reference_gradient(matrix: sparse.csr_matrix, reward: np.ndarray, goals: np.ndarray,
-                       starts: np.ndarray, visits: np.ndarray, horizon: int,
-                       l2: float) -> np.ndarray:
+def reference_gradient(
+    matrix: sparse.csr_matrix,
+    reward: np.ndarray,
+    goals: np.ndarray,
+    starts: np.ndarray,
+    visits: np.ndarray,
+    horizon: int,
+    l2: float,
+) -> np.ndarray:
     """(S,) gradient of the L2-regularised MCE dual: expected minus demonstrated visits + l2 r."""
     n_states = len(reward)
     n_actions = matrix.shape[0] // n_states
@@ -54,8 +60,13 @@ class ReferenceMaxEnt:
 
     name = "maxent-reference"
 
-    def __init__(self, l2: float = 0.1, iterations: int = 200, learning_rate: float = 0.1,
-                 discount: float = 0.9):
+    def __init__(
+        self,
+        l2: float = 0.1,
+        iterations: int = 200,
+        learning_rate: float = 0.1,
+        discount: float = 0.9,
+    ):
         self.l2 = l2
         self.iterations = iterations
         self.learning_rate = learning_rate
@@ -68,20 +79,29 @@ class ReferenceMaxEnt:
         matrix = transition_matrix(world)
         goals = np.flatnonzero(world.is_goal)
         starts = np.bincount([d.start for d in demos], minlength=world.n_states).astype(float)
-        visits = np.bincount(np.concatenate([d.states for d in demos]),
-                             minlength=world.n_states).astype(float)
+        visits = np.bincount(
+            np.concatenate([d.states for d in demos]), minlength=world.n_states
+        ).astype(float)
         horizon = max(len(d.actions) for d in demos)
         reward = np.zeros(world.n_states)
         first, second = np.zeros_like(reward), np.zeros_like(reward)
         for step in range(1, self.iterations + 1):
             gradient = reference_gradient(matrix, reward, goals, starts, visits, horizon, self.l2)
             first = 0.9 * first + 0.1 * gradient
-            second = 0.999 * second + 0.001 * gradient ** 2
-            reward -= self.learning_rate * (first / (1 - 0.9 ** step)) / (
-                np.sqrt(second / (1 - 0.999 ** step)) + 1e-8)
+            second = 0.999 * second + 0.001 * gradient**2
+            reward -= (
+                self.learning_rate
+                * (first / (1 - 0.9**step))
+                / (np.sqrt(second / (1 - 0.999**step)) + 1e-8)
+            )
         fitted = time.perf_counter()
         _, q, vi_iterations = value_iteration(world, reward, self.discount, 1e-8, matrix)
         return LearnResult(
-            learner=self.name, reward=reward, policy=greedy_policy(q), iterations=self.iterations,
-            fit_seconds=fitted - start, plan_seconds=time.perf_counter() - fitted,
-            info={"horizon": horizon, "vi_iterations": vi_iterations, "l2": self.l2})
+            learner=self.name,
+            reward=reward,
+            policy=greedy_policy(q),
+            iterations=self.iterations,
+            fit_seconds=fitted - start,
+            plan_seconds=time.perf_counter() - fitted,
+            info={"horizon": horizon, "vi_iterations": vi_iterations, "l2": self.l2},
+        )

@@ -37,16 +37,31 @@ class LearnerSpec:
     warm_starts: bool
 
 
-LEARNER_SPECS: Mapping[str, LearnerSpec] = MappingProxyType({
-    LearnerName.MAXENT: LearnerSpec(
-        settings=MappingProxyType({"l2": float, "smoothness": float, "gradient_tolerance": float,
-                                   "max_iterations": int, "vi_tolerance": float,
-                                   "preset": MAXENT_PRESETS, "steps": int, "learning_rate": float,
-                                   "precondition": bool, "kernel": MAXENT_KERNELS}),
-        plans_with_discount=True, warm_starts=True),
-    LearnerName.BC: LearnerSpec(settings=MappingProxyType({}), plans_with_discount=False,
-                                warm_starts=False),
-})
+LEARNER_SPECS: Mapping[str, LearnerSpec] = MappingProxyType(
+    {
+        LearnerName.MAXENT: LearnerSpec(
+            settings=MappingProxyType(
+                {
+                    "l2": float,
+                    "smoothness": float,
+                    "gradient_tolerance": float,
+                    "max_iterations": int,
+                    "vi_tolerance": float,
+                    "preset": MAXENT_PRESETS,
+                    "steps": int,
+                    "learning_rate": float,
+                    "precondition": bool,
+                    "kernel": MAXENT_KERNELS,
+                }
+            ),
+            plans_with_discount=True,
+            warm_starts=True,
+        ),
+        LearnerName.BC: LearnerSpec(
+            settings=MappingProxyType({}), plans_with_discount=False, warm_starts=False
+        ),
+    }
+)
 """Learner name -> its `LearnerSpec`, in `LearnerName` order."""
 
 LEARNER_NAMES: tuple[str, ...] = tuple(name.value for name in LearnerName)

@@ -35,8 +35,9 @@ def open_grid(n: int) -> GridMap:
     return parse_map(open_grid_text(n), source=f"open{n}")
 
 
-def bench_demonstrations(world: GridWorld, count: int,
-                         rng: np.random.Generator) -> list[Demonstration]:
+def bench_demonstrations(
+    world: GridWorld, count: int, rng: np.random.Generator
+) -> list[Demonstration]:
     """`count` demonstrations by the recipe in the module docstring.
 
     A drive that has not reached a goal after 10 * S moves is dropped and a new start drawn.
@@ -49,8 +50,9 @@ def bench_demonstrations(world: GridWorld, count: int,
     while len(demos) < count:
         attempts += 1
         if attempts > 100 * count:
-            raise LfdError(f"could not drive {count} demonstrations to a goal",
-                           where=f"map {world.map.name}")
+            raise LfdError(
+                f"could not drive {count} demonstrations to a goal", where=f"map {world.map.name}"
+            )
         start = int(starts[rng.integers(len(starts))])
         dp, dn = int(to_preferred[start]), int(to_non_preferred[start])
         prefer = dn < 0 or (0 <= dp <= dn)

@@ -15,8 +15,9 @@ def greedy_action(world: GridWorld, state: int, distance: np.ndarray) -> int:
     return int(np.argmin(d))
 
 
-def drive(world: GridWorld, start: int, distance: np.ndarray, rng: np.random.Generator,
-          max_moves: int) -> Demonstration | None:
+def drive(
+    world: GridWorld, start: int, distance: np.ndarray, rng: np.random.Generator, max_moves: int
+) -> Demonstration | None:
     """Drive greedily along `distance` under the slip; None if no goal within `max_moves`."""
     states: list[int] = [start]
     actions: list[int] = []

@@ -46,8 +46,10 @@ def pin_blas_threads() -> None:
 
 def default_jobs() -> int:
     """Worker processes of the embedded cluster when not told: one per core."""
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-               else (os.cpu_count() or 1))
+    return max(
+        1,
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+    )
 
 
 class InlineExecutor:
@@ -93,7 +95,9 @@ class DaskExecutor:
 
 
 @contextmanager
-def open_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[InlineExecutor | DaskExecutor]:
+def open_executor(
+    jobs: int = 1, scheduler: str | None = None
+) -> Iterator[InlineExecutor | DaskExecutor]:
     """The executor for `jobs` local workers, or the cluster at `scheduler` (see the module)."""
     if scheduler is None and jobs <= 1:
         pin_blas_threads()
@@ -107,15 +111,23 @@ def open_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[Inlin
             client = Client(scheduler, timeout="20s")
             where = f"the Dask cluster at {scheduler}"
         else:
-            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)
+            cluster = LocalCluster(
+                n_workers=jobs,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=":0",
+                silence_logs=logging.ERROR,
+            )
             client = Client(cluster)
             where = f"a local Dask cluster of {jobs} worker processes"
     except (OSError, TimeoutError) as exc:
         if cluster is not None:
             cluster.close()
-        raise LfdError(f"cannot reach the Dask scheduler ({exc})", where=scheduler or "LocalCluster",
-                       hint="start it with: dask scheduler (and dask worker tcp://HOST:8786)") from None
+        raise LfdError(
+            f"cannot reach the Dask scheduler ({exc})",
+            where=scheduler or "LocalCluster",
+            hint="start it with: dask scheduler (and dask worker tcp://HOST:8786)",
+        ) from None
     try:
         yield DaskExecutor(client, where)
     finally:

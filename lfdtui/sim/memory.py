@@ -45,8 +45,13 @@ class MemorySession:
         out = []
         for kind, data in records:
             last = self.events[-1]["t_mono"] if self.events else 0.0
-            event = {"type": kind, "seq": len(self.events) + 1, "t_utc": self._t_utc,
-                     "t_mono": round(max(self.clock(), last), 6), **data}
+            event = {
+                "type": kind,
+                "seq": len(self.events) + 1,
+                "t_utc": self._t_utc,
+                "t_mono": round(max(self.clock(), last), 6),
+                **data,
+            }
             event = as_logged(event)  # exactly what a log file would hold
             self.events.append(event)
             out.append(event)
@@ -56,18 +61,34 @@ class MemorySession:
         return SessionLog(Path(f"{self.participant}.jsonl"), self.header, self.events)
 
 
-def simulate_in_memory(config: StudyConfig, participant: str, condition: str, seed: int,
-                       teacher_name: str, population,
-                       explainer: str | None = None) -> SessionLog:
+def simulate_in_memory(
+    config: StudyConfig,
+    participant: str,
+    condition: str,
+    seed: int,
+    teacher_name: str,
+    population,
+    explainer: str | None = None,
+) -> SessionLog:
     """One whole simulated session of `condition` (one of the study's), explained by
     `explainer` (None: the condition's own), its log kept in memory."""
     teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
     extra.update(logged_explainer(config, condition, explainer, simulated=True))
     map_text, practice_text = _map_texts(config)
-    engine = StudyEngine(config, condition, seed, map_text, practice_text, warm_start=True,
-                         explainer=explainer)
-    fields = make_header(participant, config, condition, seed, map_text, condition_mode=condition,
-                         practice_map_text=practice_text, learner_warm_start=True, **extra)
+    engine = StudyEngine(
+        config, condition, seed, map_text, practice_text, warm_start=True, explainer=explainer
+    )
+    fields = make_header(
+        participant,
+        config,
+        condition,
+        seed,
+        map_text,
+        condition_mode=condition,
+        practice_map_text=practice_text,
+        learner_warm_start=True,
+        **extra,
+    )
     header = current_header(fields)
     clock = SimulatedClock()
     session = MemorySession(engine, header, clock)
@@ -75,9 +96,15 @@ def simulate_in_memory(config: StudyConfig, participant: str, condition: str, se
     return session.log()
 
 
-def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int, seed: int,
-                              teacher_name: str, population,
-                              explainer: str | None = None) -> list[SessionLog]:
+def simulate_blocks_in_memory(
+    config: StudyConfig,
+    participant: str,
+    order: int,
+    seed: int,
+    teacher_name: str,
+    population,
+    explainer: str | None = None,
+) -> list[SessionLog]:
     """A simulated within participant's blocks in order number `order` of the design, their
     logs in memory: one person (parameters drawn by `seed`), a seed per block
     (`lfdtui.sim.teachers.block_seeds`), each block on its map with its header's ``block``
@@ -91,16 +118,32 @@ def simulate_blocks_in_memory(config: StudyConfig, participant: str, order: int,
     for index, block_seed in enumerate(block_seeds(seed, design.count), start=1):
         study = block_config(config, order, index)
         condition = design.block_at(order, index).condition
-        teacher, extra = participant_teacher(teacher_name, block_seed, population, explainer,
-                                             person_seed=seed)
+        teacher, extra = participant_teacher(
+            teacher_name, block_seed, population, explainer, person_seed=seed
+        )
         extra.update(logged_explainer(study, condition, explainer, simulated=True))
         map_text, practice_text = _map_texts(study)
-        engine = StudyEngine(study, condition, block_seed, map_text, practice_text,
-                             warm_start=True, explainer=explainer)
-        fields = make_header(participant, study, condition, block_seed, map_text,
-                             condition_mode="auto", practice_map_text=practice_text,
-                             learner_warm_start=True, **extra,
-                             block=block_header(design, order, index))
+        engine = StudyEngine(
+            study,
+            condition,
+            block_seed,
+            map_text,
+            practice_text,
+            warm_start=True,
+            explainer=explainer,
+        )
+        fields = make_header(
+            participant,
+            study,
+            condition,
+            block_seed,
+            map_text,
+            condition_mode="auto",
+            practice_map_text=practice_text,
+            learner_warm_start=True,
+            **extra,
+            block=block_header(design, order, index),
+        )
         clock = SimulatedClock()
         session = MemorySession(engine, current_header(fields), clock)
         drive_session(session, teacher, clock=clock)
@@ -117,7 +160,7 @@ _MAP_TEXTS: dict[tuple[str, str], tuple[str, str]] = {}
 def _map_texts(config: StudyConfig) -> tuple[str, str]:
     """The study's map and practice-map texts, read once per process, study and map (a
     within design's blocks share the study's text, each on its own map)."""
-    key = (config.sha256, str(config.map))   # the practice map is the study text's
+    key = (config.sha256, str(config.map))  # the practice map is the study text's
     if key not in _MAP_TEXTS:
         _MAP_TEXTS[key] = (config.load_map().text, config.load_practice_map().text)
     return _MAP_TEXTS[key]

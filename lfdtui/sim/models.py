@@ -68,17 +68,38 @@ from lfdtui.study.vocab import StepName
 from lfdtui.world import ACTIONS
 
 FIXED_PARAMETERS = {
-    "beta": 3.0, "explore": 0.05, "home_radius": 3, "prefer_preferred": 0.7, "uptake": 1.0,
-    "memory_decay": 0.0, "lapse_initial": 0.1, "lapse_final": 0.1, "certainty_mean": 4.5,
-    "certainty_knowledge": 1.0, "certainty_noise": 0.8, "rt_read": 8.0, "rt_choose_start": 3.0,
-    "rt_move": 0.5, "rt_explanation": 20.0, "rt_action_prediction": 6.0,
-    "rt_goal_prediction": 5.0, "rt_survey": 25.0, "rt_sigma": 0.35, "rt_uncertainty": 0.5,
-    "give_up_after": 5}
+    "beta": 3.0,
+    "explore": 0.05,
+    "home_radius": 3,
+    "prefer_preferred": 0.7,
+    "uptake": 1.0,
+    "memory_decay": 0.0,
+    "lapse_initial": 0.1,
+    "lapse_final": 0.1,
+    "certainty_mean": 4.5,
+    "certainty_knowledge": 1.0,
+    "certainty_noise": 0.8,
+    "rt_read": 8.0,
+    "rt_choose_start": 3.0,
+    "rt_move": 0.5,
+    "rt_explanation": 20.0,
+    "rt_action_prediction": 6.0,
+    "rt_goal_prediction": 5.0,
+    "rt_survey": 25.0,
+    "rt_sigma": 0.35,
+    "rt_uncertainty": 0.5,
+    "give_up_after": 5,
+}
 """A teacher's parameters without a population (every one the same; a population overrides)."""
 
-RESPONSE_TIME = {"choose_start": "rt_choose_start", "move": "rt_move",
-                 "predict_action": "rt_action_prediction", "predict_goal": "rt_goal_prediction",
-                 "survey": "rt_survey", "demographics": "rt_survey"}
+RESPONSE_TIME = {
+    "choose_start": "rt_choose_start",
+    "move": "rt_move",
+    "predict_action": "rt_action_prediction",
+    "predict_goal": "rt_goal_prediction",
+    "survey": "rt_survey",
+    "demographics": "rt_survey",
+}
 """Which response-time parameter times each event (others: rt_read; see `seconds`)."""
 
 
@@ -102,8 +123,12 @@ class ModelTeacher(BasicTeacher):
     name = "model"
     uses_feedback = False
 
-    def __init__(self, rng: np.random.Generator, parameters: dict | None = None,
-                 time_rng: np.random.Generator | None = None):
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        parameters: dict | None = None,
+        time_rng: np.random.Generator | None = None,
+    ):
         super().__init__(rng)
         self.parameters = {**FIXED_PARAMETERS, **(parameters or {})}
         p = self.parameters
@@ -113,10 +138,10 @@ class ModelTeacher(BasicTeacher):
         self.home_radius = int(p["home_radius"])
         self.time_rng = time_rng or np.random.default_rng(0)
         self.home: int | None = None
-        self.demonstrated: dict[int, int] = {}   # state -> last action demonstrated there
-        self.demo_goal: dict[int, str] = {}      # state -> goal kind its demonstration reached
-        self.seen_move: dict[int, int] = {}      # state -> robot's next state, from explanations
-        self.seen_end: dict[int, str] = {}       # state -> outcome of the trajectory through it
+        self.demonstrated: dict[int, int] = {}  # state -> last action demonstrated there
+        self.demo_goal: dict[int, str] = {}  # state -> goal kind its demonstration reached
+        self.seen_move: dict[int, int] = {}  # state -> robot's next state, from explanations
+        self.seen_end: dict[int, str] = {}  # state -> outcome of the trajectory through it
         self.last_explanation: Sequence[dict] = ()
         self.seen_any = False
         self.last_performance = 0.0
@@ -124,8 +149,8 @@ class ModelTeacher(BasicTeacher):
         self._observed_step: Step | None = None
         self._remembered = 0
         self._move_cdfs: dict[tuple[int, str, int], list[float]] = {}
-        self._valid_before: int | None = None   # valid demonstrations at the last study start
-        self._failures = 0                      # invalid study demonstrations in a row
+        self._valid_before: int | None = None  # valid demonstrations at the last study start
+        self._failures = 0  # invalid study demonstrations in a row
 
     # -------------------------------------------------------------------- observing
     def act(self, engine: StudyEngine) -> tuple[str, dict]:
@@ -162,7 +187,7 @@ class ModelTeacher(BasicTeacher):
         self.seen_any = True
         for trajectory in trajectories:
             states = [world.map.state(tuple(c)) for c in trajectory["states"]]
-            end = (world.map.kind(states[-1]) if trajectory["end_reason"] == "goal" else "none")
+            end = world.map.kind(states[-1]) if trajectory["end_reason"] == "goal" else "none"
             for here, there in zip(states, states[1:], strict=False):
                 self.seen_move[here] = there
                 self.seen_end[here] = end
@@ -170,7 +195,7 @@ class ModelTeacher(BasicTeacher):
 
     def _remember_demonstrations(self, engine: StudyEngine) -> None:
         """Take in the teacher's own valid demonstrations since the last look."""
-        for demo in engine.valid_demos[self._remembered:]:
+        for demo in engine.valid_demos[self._remembered :]:
             kind = engine.world.map.kind(demo.terminal)
             for state, action in zip(demo.states, demo.actions, strict=False):
                 self.demonstrated[state] = action
@@ -189,8 +214,9 @@ class ModelTeacher(BasicTeacher):
     def _key_probabilities(self, world, target: str, position: int) -> np.ndarray:
         """(A,) probability of pressing each key at `position` on the way to `target`."""
         distance = self._distance(world, target).astype(float)
-        expected = (world.probabilities[position]
-                    * distance[world.successors[position]]).sum(axis=1)      # (A,)
+        expected = (world.probabilities[position] * distance[world.successors[position]]).sum(
+            axis=1
+        )  # (A,)
         weights = np.exp(-self.beta * (expected - expected.min()))
         return weights / weights.sum()
 
@@ -199,7 +225,7 @@ class ModelTeacher(BasicTeacher):
         if world is not engine.world:  # the practice map: anywhere
             return int(self.rng.choice(starts))
         if self._failed_in_a_row(engine) >= self.parameters["give_up_after"]:
-            self._failures, self.home = 0, None   # afresh: a first start again
+            self._failures, self.home = 0, None  # afresh: a first start again
         if self.home is None and self.rng.random() < self.prefer_preferred:
             towards_preferred = starts[budgets.targets_preferred[starts]]
             starts = towards_preferred if len(towards_preferred) else starts
@@ -233,8 +259,10 @@ class ModelTeacher(BasicTeacher):
             return _action_between(world, state, self.seen_move[state]), 3
         if state in self.demonstrated:
             return self.demonstrated[state], 2
-        known = {**self.demonstrated,
-                 **{s: _action_between(world, s, t) for s, t in self.seen_move.items()}}
+        known = {
+            **self.demonstrated,
+            **{s: _action_between(world, s, t) for s, t in self.seen_move.items()},
+        }
         if known:
             cells = world.map.cells
             keys = np.array(sorted(known))
@@ -285,7 +313,10 @@ class ModelTeacher(BasicTeacher):
             if self._lapse(step):
                 action, level = int(self.rng.integers(len(ACTIONS))), 0
             self.last_level = level
-            return "predict_action", {"action": ACTIONS[action], "certainty": self._certainty(level)}
+            return "predict_action", {
+                "action": ACTIONS[action],
+                "certainty": self._certainty(level),
+            }
         if step.name == StepName.GOAL_PREDICTION:
             assert isinstance(step.info, PredictionInfo)
             state = world.map.state(tuple(step.info.cell))
@@ -301,10 +332,18 @@ class ModelTeacher(BasicTeacher):
 
     def _survey(self, items: Sequence[dict]) -> dict:
         p = self.last_performance
-        means = {"Q1": 1 + 6 * p, "Q2": 3.5 + (1.5 if self.seen_any else 0.0),
-                 "Q3": 1.5 + 5 * p, "Q4": 4.0}
-        return {item["id"]: int(np.clip(round(means.get(item["id"], 4.0) + self.rng.normal(0, 1)), 1, 7))
-                for item in items}
+        means = {
+            "Q1": 1 + 6 * p,
+            "Q2": 3.5 + (1.5 if self.seen_any else 0.0),
+            "Q3": 1.5 + 5 * p,
+            "Q4": 4.0,
+        }
+        return {
+            item["id"]: int(
+                np.clip(round(means.get(item["id"], 4.0) + self.rng.normal(0, 1)), 1, 7)
+            )
+            for item in items
+        }
 
 
 def _action_between(world, here: int, there: int) -> int:
@@ -325,10 +364,10 @@ class AdaptiveTeacher(ModelTeacher):
 
     After each explanation it draws up lessons from what the trajectories show (see the
     module docstring): a cell on or next to its demonstrations where the robot moves away
-    from the goal the teacher demonstrated there, or the start of a shown failure passing on or next to its
-    demonstrations, is re-taught; only when there is none, the starts of the shown failures
-    elsewhere are explored. Each demonstration takes the next lesson with probability ``uptake * trust``,
-    trust = 0.5 ** strikes: an explanation contradicting its demonstrations, or a set
+    from the goal the teacher demonstrated there, or the start of a shown failure passing on or next
+    to its demonstrations, is re-taught; only when there is none, the starts of the shown failures
+    elsewhere are explored. Each demonstration takes the next lesson with probability ``uptake *
+    trust``, trust = 0.5 ** strikes: an explanation contradicting its demonstrations, or a set
     that followed a lesson without raising performance, is a strike.
     """
 
@@ -337,23 +376,23 @@ class AdaptiveTeacher(ModelTeacher):
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        self.lessons: list[int] = []         # cells to start from next, first first
-        self.strikes = 0                      # explanations that proved misleading
-        self._followed = False                # a lesson was taken since the last performance
+        self.lessons: list[int] = []  # cells to start from next, first first
+        self.strikes = 0  # explanations that proved misleading
+        self._followed = False  # a lesson was taken since the last performance
         self._performance_before = 0.0
 
     @property
     def trust(self) -> float:
         """0.5 ** strikes: each explanation that contradicted the teacher's demonstrations,
         and each set that followed one without raising performance, halves it."""
-        return 0.5 ** self.strikes
+        return 0.5**self.strikes
 
     def _observe(self, engine: StudyEngine) -> None:
         step_before = self._observed_step
         super()._observe(engine)
         if engine.step is not step_before and engine.step.name == StepName.PERFORMANCE:
             if self._followed and self.last_performance <= self._performance_before:
-                self.strikes += 1               # following the explanation did not help
+                self.strikes += 1  # following the explanation did not help
             self._followed, self._performance_before = False, self.last_performance
 
     def _see_trajectories(self, engine: StudyEngine, trajectories: Sequence[dict]) -> None:

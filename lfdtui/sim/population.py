@@ -48,9 +48,9 @@ PARAMETERS = {
     "home_radius": "Manhattan radius (moves) of the region around the first start",
     "prefer_preferred": "probability that the first start is within reach of the preferred goal",
     "uptake": "probability (times the teacher's trust) that a lesson read from an explanation "
-              "decides the next start",
+    "decides the next start",
     "memory_decay": "probability, per demonstration set, that a remembered cell of a seen "
-                    "explanatory trajectory is forgotten",
+    "explanatory trajectory is forgotten",
     "lapse_initial": "probability that an initial prediction is a guess (before practice)",
     "lapse_final": "probability that a final prediction is a guess",
     "certainty_mean": "the participant's own baseline certainty (1-7 scale)",
@@ -66,24 +66,44 @@ PARAMETERS = {
     "rt_sigma": "sd of the log of one response time around the participant's median",
     "rt_uncertainty": "extra response time of a guessed prediction, as a fraction (known: 0)",
     "give_up_after": "invalid demonstrations in a row after which the participant starts "
-                     "afresh: the next start chosen as its first one, the region around it "
-                     "the new home",
+    "afresh: the next start chosen as its first one, the region around it "
+    "the new home",
 }
 """Every teacher parameter a population gives a distribution, in drawing order."""
 
-PROBABILITIES = ("explore", "prefer_preferred", "uptake", "memory_decay", "lapse_initial",
-                 "lapse_final")
-RANGES = {**{k: (0.0, 1.0) for k in PROBABILITIES}, "beta": (0.0, math.inf),
-          "home_radius": (0.0, math.inf), "certainty_mean": (1.0, 7.0),
-          "certainty_knowledge": (-6.0, 6.0), "certainty_noise": (0.0, math.inf),
-          **{k: (0.01, math.inf) for k in PARAMETERS if k.startswith("rt_") and k not in
-             ("rt_sigma", "rt_uncertainty")},
-          "rt_sigma": (0.0, math.inf), "rt_uncertainty": (0.0, math.inf),
-          "give_up_after": (1.0, math.inf)}
+PROBABILITIES = (
+    "explore",
+    "prefer_preferred",
+    "uptake",
+    "memory_decay",
+    "lapse_initial",
+    "lapse_final",
+)
+RANGES = {
+    **{k: (0.0, 1.0) for k in PROBABILITIES},
+    "beta": (0.0, math.inf),
+    "home_radius": (0.0, math.inf),
+    "certainty_mean": (1.0, 7.0),
+    "certainty_knowledge": (-6.0, 6.0),
+    "certainty_noise": (0.0, math.inf),
+    **{
+        k: (0.01, math.inf)
+        for k in PARAMETERS
+        if k.startswith("rt_") and k not in ("rt_sigma", "rt_uncertainty")
+    },
+    "rt_sigma": (0.0, math.inf),
+    "rt_uncertainty": (0.0, math.inf),
+    "give_up_after": (1.0, math.inf),
+}
 """What each parameter can mean; every distribution is bounded to its range."""
 
-DISTRIBUTIONS = {"fixed": ("value",), "normal": ("mean", "sd"), "lognormal": ("median", "sigma"),
-                 "beta": ("a", "b"), "uniform": ("low", "high")}
+DISTRIBUTIONS = {
+    "fixed": ("value",),
+    "normal": ("mean", "sd"),
+    "lognormal": ("median", "sigma"),
+    "beta": ("a", "b"),
+    "uniform": ("low", "high"),
+}
 OPTIONAL_KEYS = ("min", "max", "integer")
 
 
@@ -131,13 +151,20 @@ class Distribution:
 
     def describe(self) -> str:
         names = DISTRIBUTIONS[self.dist]
-        text = f"{self.dist}(" + ", ".join(f"{k}={v:g}" for k, v in zip(names, self.params, strict=True)) + ")"
+        text = (
+            f"{self.dist}("
+            + ", ".join(f"{k}={v:g}" for k, v in zip(names, self.params, strict=True))
+            + ")"
+        )
         if self.low > -math.inf or self.high < math.inf:
             text += f" in [{self.low:g}, {self.high:g}]"
         return text + (", integer" if self.integer else "")
 
     def to_dict(self) -> dict:
-        out: dict = {"dist": self.dist, **dict(zip(DISTRIBUTIONS[self.dist], self.params, strict=True))}
+        out: dict = {
+            "dist": self.dist,
+            **dict(zip(DISTRIBUTIONS[self.dist], self.params, strict=True)),
+        }
         if self.low > -math.inf:
             out["min"] = self.low
         if self.high < math.inf:
@@ -189,23 +216,36 @@ def parse_population(text: str, source: str) -> Population:
     data = _toml(text, source)
     unknown = sorted(set(data) - {"population", "parameters"})
     if unknown:
-        raise PopulationError(f"unknown table {unknown[0]!r}", where=f"{source}: {unknown[0]}",
-                              hint="a population file has [population] and [parameters.NAME]")
+        raise PopulationError(
+            f"unknown table {unknown[0]!r}",
+            where=f"{source}: {unknown[0]}",
+            hint="a population file has [population] and [parameters.NAME]",
+        )
     meta = _table(data.get("population", {}), source, "population")
     extra = sorted(set(meta) - {"name", "description"})
     if extra:
-        raise PopulationError(f"unknown key {extra[0]!r}", where=f"{source}: population.{extra[0]}",
-                              hint="[population] has name and description")
+        raise PopulationError(
+            f"unknown key {extra[0]!r}",
+            where=f"{source}: population.{extra[0]}",
+            hint="[population] has name and description",
+        )
     name = meta.get("name", DEFAULT_NAME if source == "<default>" else Path(source).stem)
     if not isinstance(name, str) or not name.strip():
-        raise PopulationError("the name must be a non-empty string", where=f"{source}: population.name")
+        raise PopulationError(
+            "the name must be a non-empty string", where=f"{source}: population.name"
+        )
     tables = _table(data.get("parameters", {}), source, "parameters")
-    base = {} if source == "<default>" else parse_population(_default_text(), "<default>").parameters
+    base = (
+        {} if source == "<default>" else parse_population(_default_text(), "<default>").parameters
+    )
     parameters = dict(base)
     for key, table in tables.items():
         if key not in PARAMETERS:
-            raise PopulationError(f"unknown parameter {key!r}", where=f"{source}: parameters.{key}",
-                                  hint="one of " + ", ".join(PARAMETERS))
+            raise PopulationError(
+                f"unknown parameter {key!r}",
+                where=f"{source}: parameters.{key}",
+                hint="one of " + ", ".join(PARAMETERS),
+            )
         parameters[key] = parse_distribution(table, f"{source}: parameters.{key}", RANGES[key])
     missing = [k for k in PARAMETERS if k not in parameters]
     if missing:
@@ -235,21 +275,28 @@ def _number(table: dict, key: str, where: str) -> float:
     return float(value)
 
 
-def parse_distribution(table, where: str,
-                       bounds: tuple[float, float] = (-math.inf, math.inf)) -> Distribution:
+def parse_distribution(
+    table, where: str, bounds: tuple[float, float] = (-math.inf, math.inf)
+) -> Distribution:
     """One parameter's table -> Distribution bounded to `bounds` (PopulationError naming
     `where` and the key)."""
     if not isinstance(table, dict):
         raise PopulationError("must be a table with a 'dist' key", where=where)
     dist = table.get("dist")
     if dist not in DISTRIBUTIONS:
-        raise PopulationError(f"unknown distribution {dist!r}", where=f"{where}.dist",
-                              hint="one of " + ", ".join(DISTRIBUTIONS))
+        raise PopulationError(
+            f"unknown distribution {dist!r}",
+            where=f"{where}.dist",
+            hint="one of " + ", ".join(DISTRIBUTIONS),
+        )
     names = DISTRIBUTIONS[dist]
     unknown = sorted(set(table) - {"dist", *names, *OPTIONAL_KEYS})
     if unknown:
-        raise PopulationError(f"unknown key {unknown[0]!r} for a {dist} distribution",
-                              where=f"{where}.{unknown[0]}", hint="keys: " + ", ".join(names + OPTIONAL_KEYS))
+        raise PopulationError(
+            f"unknown key {unknown[0]!r} for a {dist} distribution",
+            where=f"{where}.{unknown[0]}",
+            hint="keys: " + ", ".join(names + OPTIONAL_KEYS),
+        )
     params = tuple(_number(table, k, where) for k in names)
     low = _number(table, "min", where) if "min" in table else -math.inf
     high = _number(table, "max", where) if "max" in table else math.inf
@@ -261,8 +308,11 @@ def parse_distribution(table, where: str,
         low, high = max(low, params[0]), min(high, params[1])
     low, high = max(low, bounds[0]), min(high, bounds[1])
     if low > high:
-        raise PopulationError(f"no value is allowed: [{low:g}, {high:g}] (the parameter's "
-                              f"range is [{bounds[0]:g}, {bounds[1]:g}])", where=where)
+        raise PopulationError(
+            f"no value is allowed: [{low:g}, {high:g}] (the parameter's "
+            f"range is [{bounds[0]:g}, {bounds[1]:g}])",
+            where=where,
+        )
     if dist == "fixed" and not low <= params[0] <= high:
         raise PopulationError(f"value {params[0]:g} is outside [min, max]", where=f"{where}.value")
     return Distribution(dist, params, low, high, integer)

@@ -54,18 +54,27 @@ class BasicTeacher:
             return EventType.CONSENT, {"agree": True}
         if name in (StepName.DEMOGRAPHICS, StepName.SURVEY):
             assert isinstance(step.info, ItemsInfo)
-            answers = {item["id"]: int(self.rng.integers(SCALE.start, SCALE.stop))
-                       for item in step.info.items}
-            return name, ({"answers": answers, "feedback": ""} if name == StepName.SURVEY
-                          else {"answers": answers})
+            answers = {
+                item["id"]: int(self.rng.integers(SCALE.start, SCALE.stop))
+                for item in step.info.items
+            }
+            return name, (
+                {"answers": answers, "feedback": ""}
+                if name == StepName.SURVEY
+                else {"answers": answers}
+            )
         if name in (StepName.PRACTICE, StepName.DEMONSTRATION):
             return self.demonstrate(engine)
         if name == StepName.ACTION_PREDICTION:
-            return EventType.PREDICT_ACTION, {"action": ACTIONS[int(self.rng.integers(4))],
-                                      "certainty": int(self.rng.integers(SCALE.start, SCALE.stop))}
+            return EventType.PREDICT_ACTION, {
+                "action": ACTIONS[int(self.rng.integers(4))],
+                "certainty": int(self.rng.integers(SCALE.start, SCALE.stop)),
+            }
         if name == StepName.GOAL_PREDICTION:
-            return EventType.PREDICT_GOAL, {"goal": GOAL_ANSWERS[int(self.rng.integers(3))],
-                                    "certainty": int(self.rng.integers(SCALE.start, SCALE.stop))}
+            return EventType.PREDICT_GOAL, {
+                "goal": GOAL_ANSWERS[int(self.rng.integers(3))],
+                "certainty": int(self.rng.integers(SCALE.start, SCALE.stop)),
+            }
         if name == StepName.AFTER_TASK:
             return EventType.AFTER_TASK, {"choice": "finish"}
         return EventType.CONTINUE, {}
@@ -94,8 +103,11 @@ class BasicTeacher:
     def _distance(self, world, target: str) -> np.ndarray:
         key = (id(world), target)
         if key not in self._distance_cache:
-            goals = {"preferred": world.map.preferred, "non_preferred": world.map.non_preferred,
-                     "any": world.map.goals}[target]
+            goals = {
+                "preferred": world.map.preferred,
+                "non_preferred": world.map.non_preferred,
+                "any": world.map.goals,
+            }[target]
             self._distance_cache[key] = world.distances_to(list(goals))
         return self._distance_cache[key]
 
@@ -151,8 +163,13 @@ class SimulatedClock:
         return self.now
 
 
-def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int = 100_000,
-                  clock: SimulatedClock | None = None) -> None:
+def drive_session(
+    session,
+    teacher: Teacher,
+    pace: float = 0.0,
+    max_events: int = 100_000,
+    clock: SimulatedClock | None = None,
+) -> None:
     """Let `teacher` act until the session ends; `pace` real seconds between events; `clock`
     (the session log's clock) advances by the teacher's response time before each event."""
     for _ in range(max_events):
@@ -167,12 +184,15 @@ def drive_session(session, teacher: Teacher, pace: float = 0.0, max_events: int 
     raise SimulationError(
         f"simulated session {session.participant} (seed {session.engine.seed}, teacher "
         f"{teacher.name}) did not end in {max_events} events, stopped at step "
-        f"{session.step.name!r}", hint="its teacher model cannot finish this study: see "
-        "its parameters in the session header, and the population (lfdtui population show)")
+        f"{session.step.name!r}",
+        hint="its teacher model cannot finish this study: see "
+        "its parameters in the session header, and the population (lfdtui population show)",
+    )
 
 
-def simulation_header(teacher_name: str, population, parameters: dict | None,
-                      explainer: str | None = None) -> dict:
+def simulation_header(
+    teacher_name: str, population, parameters: dict | None, explainer: str | None = None
+) -> dict:
     """The header keys of a simulated session: ``simulated``, ``explainer`` (the name in
     `lfdtui.explain.registry` of one replacing the condition's; the session names the
     condition's otherwise), ``explainer_settings`` (its fixed values, if any) and
@@ -181,17 +201,26 @@ def simulation_header(teacher_name: str, population, parameters: dict | None,
     from lfdtui.explain.registry import EXPLAINERS
 
     settings = dict(EXPLAINERS[explainer].settings) if explainer is not None else {}
-    return {"simulated": True, **({"explainer": explainer} if explainer is not None else {}),
-            **({"explainer_settings": settings} if settings else {}), "teacher": {
-        "name": teacher_name,
-        "population": population.name if population is not None else None,
-        "population_sha256": population.sha256 if population is not None else None,
-        "parameters": parameters}}
+    return {
+        "simulated": True,
+        **({"explainer": explainer} if explainer is not None else {}),
+        **({"explainer_settings": settings} if settings else {}),
+        "teacher": {
+            "name": teacher_name,
+            "population": population.name if population is not None else None,
+            "population_sha256": population.sha256 if population is not None else None,
+            "parameters": parameters,
+        },
+    }
 
 
-def participant_teacher(teacher_name: str, seed: int, population,
-                        explainer: str | None = None,
-                        person_seed: int | None = None) -> tuple[Teacher, dict]:
+def participant_teacher(
+    teacher_name: str,
+    seed: int,
+    population,
+    explainer: str | None = None,
+    person_seed: int | None = None,
+) -> tuple[Teacher, dict]:
     """The teacher of one simulated participant and its header keys (`simulation_header`): a
     model teacher draws its parameters from `population` (the default population when None)
     by `person_seed` (default `seed`: a within participant's blocks share the person's
@@ -209,11 +238,18 @@ def participant_teacher(teacher_name: str, seed: int, population,
     return teacher, simulation_header(teacher_name, population, parameters, explainer)
 
 
-def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: str,
-                          condition: str, seed: int, teacher_name: str = "basic",
-                          pace: float = 0.0, population=None,
-                          assigned: str | None = None,
-                          explainer: str | None = None) -> Path:
+def run_simulated_session(
+    config: StudyConfig,
+    sessions_dir: Path,
+    participant: str,
+    condition: str,
+    seed: int,
+    teacher_name: str = "basic",
+    pace: float = 0.0,
+    population=None,
+    assigned: str | None = None,
+    explainer: str | None = None,
+) -> Path:
     """Drive one whole session with a simulated teacher; returns the log's path.
 
     `condition` is one of the study's conditions or auto; `assigned` is the condition the
@@ -225,9 +261,19 @@ def run_simulated_session(config: StudyConfig, sessions_dir: Path, participant: 
     """
     teacher, extra = participant_teacher(teacher_name, seed, population, explainer)
     clock = SimulatedClock()
-    session = Session.start(config, sessions_dir, participant, condition, seed=seed,
-                            clock=clock, header_extra=extra, assigned=assigned,
-                            warm_start=True, write_once=pace == 0, explainer=explainer)
+    session = Session.start(
+        config,
+        sessions_dir,
+        participant,
+        condition,
+        seed=seed,
+        clock=clock,
+        header_extra=extra,
+        assigned=assigned,
+        warm_start=True,
+        write_once=pace == 0,
+        explainer=explainer,
+    )
     try:
         drive_session(session, teacher, pace, clock=clock)
     finally:
@@ -242,10 +288,16 @@ def block_seeds(seed: int, count: int) -> list[int]:
     return [seed, *(int(c.generate_state(1, np.uint64)[0] >> np.uint64(1)) for c in children[1:])]
 
 
-def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participant: str,
-                              seed: int, teacher_name: str = "basic", pace: float = 0.0,
-                              population=None,
-                              explainer: str | None = None) -> list[Path]:
+def run_simulated_participant(
+    config: StudyConfig,
+    sessions_dir: Path,
+    participant: str,
+    seed: int,
+    teacher_name: str = "basic",
+    pace: float = 0.0,
+    population=None,
+    explainer: str | None = None,
+) -> list[Path]:
     """A simulated participant of a within design doing every block in the order the ledger
     gives at block 1 (`lfdtui.store.blocks`), one person (the population's parameters drawn
     by `seed`) with a session seed per block (`block_seeds`); the logs' paths, block by block.
@@ -259,12 +311,23 @@ def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participa
         state = block_state(sessions_dir, participant, config)
         if state.latest >= block:
             continue
-        teacher, extra = participant_teacher(teacher_name, block_seed, population, explainer,
-                                             person_seed=seed)
+        teacher, extra = participant_teacher(
+            teacher_name, block_seed, population, explainer, person_seed=seed
+        )
         clock = SimulatedClock()
-        session = Session.start(config, sessions_dir, participant, "auto", seed=block_seed,
-                                clock=clock, header_extra=extra, warm_start=True,
-                                write_once=pace == 0, explainer=explainer, block=block)
+        session = Session.start(
+            config,
+            sessions_dir,
+            participant,
+            "auto",
+            seed=block_seed,
+            clock=clock,
+            header_extra=extra,
+            warm_start=True,
+            write_once=pace == 0,
+            explainer=explainer,
+            block=block,
+        )
         try:
             drive_session(session, teacher, pace, clock=clock)
         finally:
@@ -272,5 +335,5 @@ def run_simulated_participant(config: StudyConfig, sessions_dir: Path, participa
         paths.append(session.path)
         info = session.engine.step.info
         if not isinstance(info, EndedInfo) or info.how != SessionEnd.COMPLETED:
-            break   # a block that did not complete ends the participant's part
+            break  # a block that did not complete ends the participant's part
     return paths

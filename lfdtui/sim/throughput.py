@@ -41,8 +41,16 @@ def _logged_session(args: tuple[int, str, bool]) -> int:
     participant, condition, seed = _session_args(seed)
     teacher, extra = participant_teacher("adaptive", seed, None)
     clock = SimulatedClock()
-    session = Session.start(load_study(None), Path(folder), participant, condition, seed=seed,
-                            clock=clock, header_extra=extra, warm_start=False)
+    session = Session.start(
+        load_study(None),
+        Path(folder),
+        participant,
+        condition,
+        seed=seed,
+        clock=clock,
+        header_extra=extra,
+        warm_start=False,
+    )
     try:
         drive_session(session, teacher, clock=clock)
     finally:
@@ -72,8 +80,12 @@ def _memory_session(seed: int) -> tuple[int, float, float, float]:
     config, population = _default_inputs()
     log = simulate_in_memory(config, participant, condition, seed, "adaptive", population)
     learned = [e for e in log.events if e["type"] == EventType.LEARNED]
-    return (len(learned), sum(e["fit_seconds"] for e in learned), time.perf_counter() - started,
-            time.process_time() - cpu_started)
+    return (
+        len(learned),
+        sum(e["fit_seconds"] for e in learned),
+        time.perf_counter() - started,
+        time.process_time() - cpu_started,
+    )
 
 
 def warm_up() -> None:
@@ -113,6 +125,14 @@ def measure(variant: str, sessions: int, workers: int = 2) -> dict:
             with ProcessPoolExecutor(max_workers=workers) as pool:
                 sets = sum(pool.map(_logged_session, args))
     seconds = time.perf_counter() - started
-    return {"variant": variant, "sessions": sessions, "sets": sets, "workers": workers,
-            "seconds": seconds, "sessions_per_s": sessions / seconds,
-            "load_before": load_before, "load_after": os.getloadavg()[0], **extra}
+    return {
+        "variant": variant,
+        "sessions": sessions,
+        "sets": sets,
+        "workers": workers,
+        "seconds": seconds,
+        "sessions_per_s": sessions / seconds,
+        "load_before": load_before,
+        "load_after": os.getloadavg()[0],
+        **extra,
+    }

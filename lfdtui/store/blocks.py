@@ -59,8 +59,9 @@ def block_state(sessions_dir: Path, participant: str, config: StudyConfig) -> Bl
     return BlockState(latest, how, design_of(config).count)
 
 
-def start_next_block(config: StudyConfig, sessions_dir: Path, participant: str,
-                     **start_options) -> Session | None:
+def start_next_block(
+    config: StudyConfig, sessions_dir: Path, participant: str, **start_options
+) -> Session | None:
     """The session of `participant`'s next block (`BlockState.next_block`), started with
     `start_options` (`Session.start`'s); None when no block is to start now."""
     block = block_state(sessions_dir, participant, config).next_block
@@ -74,9 +75,13 @@ def state_problem(state: BlockState, participant: str, resume: str) -> str | Non
     the next block): resume the latest, or that their part is over. `resume` is the resume
     command line."""
     if state.resumable:
-        return f"participant {participant} is in block {state.latest} of {state.count}; " \
-               f"continue it with: {resume}"
+        return (
+            f"participant {participant} is in block {state.latest} of {state.count}; "
+            f"continue it with: {resume}"
+        )
     if state.next_block is None:
-        return (f"participant {participant} already took part (block {state.latest} of "
-                f"{state.count} {state.how}); give this participant a new id")
+        return (
+            f"participant {participant} already took part (block {state.latest} of "
+            f"{state.count} {state.how}); give this participant a new id"
+        )
     return None

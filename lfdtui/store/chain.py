@@ -75,14 +75,18 @@ def chain_of_header(header: dict) -> tuple[Chain | None, str | None]:
         return None, str(exc)
     if described["alg"] == ChainAlgorithm.PLAIN:
         if key is not None:
-            return None, (f"the log is not keyed, but ${KEY_ENV} is set: a keyed study's log "
-                          "cannot lose its key (rewritten without it?)")
+            return None, (
+                f"the log is not keyed, but ${KEY_ENV} is set: a keyed study's log "
+                "cannot lose its key (rewritten without it?)"
+            )
         return Chain(None), None
     if key is None:
         return None, f"the log's chain is keyed (HMAC); set ${KEY_ENV} to verify it"
     if described.get("key_id") != key_id(key):
-        return None, (f"the log was keyed with key id {described.get('key_id')!r}, not the "
-                      f"${KEY_ENV} given (id {key_id(key)})")
+        return None, (
+            f"the log was keyed with key id {described.get('key_id')!r}, not the "
+            f"${KEY_ENV} given (id {key_id(key)})"
+        )
     return Chain(key), None
 
 
@@ -95,6 +99,8 @@ def chain_problems(chain: Chain, raw_lines: list[bytes], events: list[dict]) -> 
         prev = event.get("prev")
         if prev != expected:
             what = "missing" if prev is None else "does not match"
-            problems.append(f"line {index + 2}: chain link {what}: the line before it was "
-                            "changed, inserted, removed or moved (or this line was)")
+            problems.append(
+                f"line {index + 2}: chain link {what}: the line before it was "
+                "changed, inserted, removed or moved (or this line was)"
+            )
     return problems

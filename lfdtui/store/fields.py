@@ -42,12 +42,15 @@ def is_participant_id(value: Any) -> bool:
     return isinstance(value, str) and NAME_PATTERN.fullmatch(value) is not None
 
 
-PARTICIPANT_ID: Field = (is_participant_id, "a participant id (1-64 ASCII letters, digits, "
-                                            "'-' or '_', not starting with '-')")
+PARTICIPANT_ID: Field = (
+    is_participant_id,
+    "a participant id (1-64 ASCII letters, digits, '-' or '_', not starting with '-')",
+)
 
 
-def field_problem(record: dict, required: Mapping[str, Field],
-                  optional: Mapping[str, Field] = {}) -> str | None:
+def field_problem(
+    record: dict, required: Mapping[str, Field], optional: Mapping[str, Field] = {}
+) -> str | None:
     """The first key of `record` that fails its table, or None: every `required` key present
     and passing, every `optional` one absent, null or passing (``'lines' is '3', not a line
     count``, ``'completed_utc' is missing``)."""

@@ -17,8 +17,9 @@ WRITE_CHECK_BYTES = 128 * 1024
 of the default study, so a folder that cannot hold a session is refused before it starts."""
 
 
-def check_folder_writable(folder: Path, refused: str = "no session was started",
-                          reserve: int = WRITE_CHECK_BYTES) -> None:
+def check_folder_writable(
+    folder: Path, refused: str = "no session was started", reserve: int = WRITE_CHECK_BYTES
+) -> None:
     """Raise LfdError (naming `folder`) unless session logs can be written in it.
 
     Creates the folder (mode 0700) if needed, then writes `reserve` bytes to a hidden
@@ -27,16 +28,24 @@ def check_folder_writable(folder: Path, refused: str = "no session was started",
     `refused` says what was not done, for the message.
     """
     folder = Path(folder)
-    hint = (f"make {folder} writable and free disk space there, or use another sessions "
-            "folder (--sessions)")
+    hint = (
+        f"make {folder} writable and free disk space there, or use another sessions "
+        "folder (--sessions)"
+    )
     if folder.exists() and not folder.is_dir():
-        raise LfdError(f"the sessions folder is not a folder; {refused}", where=str(folder),
-                       hint="give a folder (or a path that does not exist yet) to --sessions")
+        raise LfdError(
+            f"the sessions folder is not a folder; {refused}",
+            where=str(folder),
+            hint="give a folder (or a path that does not exist yet) to --sessions",
+        )
     try:
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
     except OSError as exc:
-        raise LfdError(f"cannot create the sessions folder ({exc.strerror}); {refused}",
-                       where=str(folder), hint=hint) from None
+        raise LfdError(
+            f"cannot create the sessions folder ({exc.strerror}); {refused}",
+            where=str(folder),
+            hint=hint,
+        ) from None
     check_folder_trusted(folder, refused)
     probe = folder / f".lfdtui-write-check-{os.getpid()}-{os.urandom(4).hex()}.tmp"
     fd = None
@@ -47,8 +56,11 @@ def check_folder_writable(folder: Path, refused: str = "no session was started",
         # its metadata does not matter, so fdatasync where there is one
         getattr(os, "fdatasync", os.fsync)(fd)
     except OSError as exc:
-        raise LfdError(f"cannot write session logs in this folder ({exc.strerror or exc}); "
-                       f"{refused}", where=str(folder), hint=hint) from None
+        raise LfdError(
+            f"cannot write session logs in this folder ({exc.strerror or exc}); {refused}",
+            where=str(folder),
+            hint=hint,
+        ) from None
     finally:
         if fd is not None:
             try:
@@ -72,18 +84,23 @@ def check_folder_trusted(folder: Path, refused: str = "no session was started") 
     try:
         info = os.stat(folder)
     except OSError as exc:
-        raise LfdError(f"cannot inspect the sessions folder ({exc.strerror}); {refused}",
-                       where=str(folder)) from None
+        raise LfdError(
+            f"cannot inspect the sessions folder ({exc.strerror}); {refused}", where=str(folder)
+        ) from None
     problem = None
     if info.st_uid != os.geteuid():
         problem = f"is owned by another user (uid {info.st_uid}, not {os.geteuid()})"
     elif info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        problem = (f"can be written by other users (mode {stat.S_IMODE(info.st_mode):o}), "
-                   "who could plant or replace session logs")
+        problem = (
+            f"can be written by other users (mode {stat.S_IMODE(info.st_mode):o}), "
+            "who could plant or replace session logs"
+        )
     if problem:
-        raise LfdError(f"the sessions folder {problem}; {refused}", where=str(folder),
-                       hint=f"use a folder of your own: chmod 700 {folder}, or another "
-                            "--sessions folder")
+        raise LfdError(
+            f"the sessions folder {problem}; {refused}",
+            where=str(folder),
+            hint=f"use a folder of your own: chmod 700 {folder}, or another --sessions folder",
+        )
 
 
 def trust_notes(path: str | Path) -> list[str]:
@@ -96,13 +113,19 @@ def trust_notes(path: str | Path) -> list[str]:
     except OSError:
         return notes
     if folder.st_mode & stat.S_IWOTH and not folder.st_mode & stat.S_ISVTX:
-        notes.append(f"the folder {path.parent} can be written by any user (mode "
-                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted, replaced "
-                     "or removed logs there")
+        notes.append(
+            f"the folder {path.parent} can be written by any user (mode "
+            f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted, replaced "
+            "or removed logs there"
+        )
     elif folder.st_mode & stat.S_IWOTH:
-        notes.append(f"the folder {path.parent} is shared with every user (mode "
-                     f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted logs there")
+        notes.append(
+            f"the folder {path.parent} is shared with every user (mode "
+            f"{stat.S_IMODE(folder.st_mode):o}): anyone could have planted logs there"
+        )
     if info.st_uid != os.geteuid() and info.st_mode & stat.S_IWOTH:
-        notes.append(f"the log belongs to another user (uid {info.st_uid}) and any user can "
-                     f"write it (mode {stat.S_IMODE(info.st_mode):o})")
+        notes.append(
+            f"the log belongs to another user (uid {info.st_uid}) and any user can "
+            f"write it (mode {stat.S_IMODE(info.st_mode):o})"
+        )
     return notes

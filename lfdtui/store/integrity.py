@@ -46,25 +46,38 @@ Rule = tuple[str, Callable[[Any], bool], str]
 EVENT_RULES: dict[str, list[Rule]] = {
     "consent": [("agree", lambda v: isinstance(v, bool), "true or false")],
     "demographics": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item")],
-    "survey": [("answers", _ratings, f"an integer rating {SCALE_TEXT} per item"),
-               ("feedback", lambda v: isinstance(v, str), "text")],
-    "move": [("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
-             ("actual", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
-             ("u", lambda v: isinstance(v, float) and 0.0 <= v < 1.0, "a number in [0, 1)")],
-    "predict_action": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
-                       ("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
-                       ("correct", lambda v: isinstance(v, bool), "true or false")],
-    "predict_goal": [("certainty", _rating, f"an integer {SCALE_TEXT}"),
-                     ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
-                     ("correct", lambda v: isinstance(v, bool), "true or false")],
+    "survey": [
+        ("answers", _ratings, f"an integer rating {SCALE_TEXT} per item"),
+        ("feedback", lambda v: isinstance(v, str), "text"),
+    ],
+    "move": [
+        ("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
+        ("actual", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
+        ("u", lambda v: isinstance(v, float) and 0.0 <= v < 1.0, "a number in [0, 1)"),
+    ],
+    "predict_action": [
+        ("certainty", _rating, f"an integer {SCALE_TEXT}"),
+        ("action", lambda v: v in ACTIONS, "one of " + ", ".join(ACTIONS)),
+        ("correct", lambda v: isinstance(v, bool), "true or false"),
+    ],
+    "predict_goal": [
+        ("certainty", _rating, f"an integer {SCALE_TEXT}"),
+        ("goal", lambda v: v in GOAL_ANSWERS, "one of " + ", ".join(GOAL_ANSWERS)),
+        ("correct", lambda v: isinstance(v, bool), "true or false"),
+    ],
     "after_task": [("choice", lambda v: v in tuple(AfterTaskChoice), " or ".join(AfterTaskChoice))],
-    "learned": [("performance", lambda v: is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
-                ("set", lambda v: is_int(v) and v >= 1, "a positive integer"),
-                ("iterations", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
-                ("converged", lambda v: v is None or isinstance(v, bool), "true, false or null"),
-                ("gradient_norm", lambda v: v is None or (is_number(v) and v >= 0),
-                 "a non-negative number or null"),
-                ("objective", lambda v: v is None or is_number(v), "a number or null")],
+    "learned": [
+        ("performance", lambda v: is_number(v) and 0 <= v <= 1, "a fraction 0-1"),
+        ("set", lambda v: is_int(v) and v >= 1, "a positive integer"),
+        ("iterations", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
+        ("converged", lambda v: v is None or isinstance(v, bool), "true, false or null"),
+        (
+            "gradient_norm",
+            lambda v: v is None or (is_number(v) and v >= 0),
+            "a non-negative number or null",
+        ),
+        ("objective", lambda v: v is None or is_number(v), "a number or null"),
+    ],
 }
 """Per event type: (field, allowed, what is allowed). A new field gets one row here."""
 
@@ -83,17 +96,24 @@ def value_problems(log: SessionLog) -> list[str]:
     """Every event value outside its allowed range (`EVENT_RULES`, `DERIVED_RULES`)."""
     problems = []
     for index, event in enumerate(log.events):
-        kind = str(event.get("type"))       # (written as read: "None" when there is none)
-        problems += [f"line {log.line_of(index)}: {kind}.{key} is missing"
-                     for key in REQUIRED_FIELDS.get(kind, ()) if key not in event]
+        kind = str(event.get("type"))  # (written as read: "None" when there is none)
+        problems += [
+            f"line {log.line_of(index)}: {kind}.{key} is missing"
+            for key in REQUIRED_FIELDS.get(kind, ())
+            if key not in event
+        ]
         for key, allowed, what in EVENT_RULES.get(kind, ()):
             if key in event and not allowed(event[key]):
-                problems.append(f"line {log.line_of(index)}: {kind}.{key} is "
-                                f"{_short(event[key])}; allowed: {what}")
+                problems.append(
+                    f"line {log.line_of(index)}: {kind}.{key} is "
+                    f"{_short(event[key])}; allowed: {what}"
+                )
         derived = DERIVED_RULES.get(kind)
         if derived is not None and not derived(event):
-            problems.append(f"line {log.line_of(index)}: {kind}.correct does not follow "
-                            "from the answer and correct_answer")
+            problems.append(
+                f"line {log.line_of(index)}: {kind}.correct does not follow "
+                "from the answer and correct_answer"
+            )
     return problems
 
 
@@ -114,8 +134,11 @@ def header_conditions(header: dict) -> tuple[str, ...]:
 
 HEADER_RULES: list[Rule] = [
     ("seed", lambda v: is_int(v) and v >= 0, "a non-negative integer"),
-    ("explainer", lambda v: v is None or v in EXPLAINER_NAMES,
-     "absent (adaptive) or " + " or ".join(EXPLAINER_NAMES)),
+    (
+        "explainer",
+        lambda v: v is None or v in EXPLAINER_NAMES,
+        "absent (adaptive) or " + " or ".join(EXPLAINER_NAMES),
+    ),
 ]
 """Header fields checked on their own (the study is checked by `study_problems`)."""
 
@@ -125,8 +148,10 @@ def header_problems(header: dict) -> list[str]:
     problems = []
     conditions = header_conditions(header)
     if header.get("condition") not in conditions:
-        problems.append(f"line 1 (header): condition is {_short(header.get('condition'))}; "
-                        f"allowed: {' or '.join(map(str, conditions))} (the study's conditions)")
+        problems.append(
+            f"line 1 (header): condition is {_short(header.get('condition'))}; "
+            f"allowed: {' or '.join(map(str, conditions))} (the study's conditions)"
+        )
     for key, allowed, what in HEADER_RULES:
         if not allowed(header.get(key)):
             problems.append(f"line 1 (header): {key} is {_short(header.get(key))}; allowed: {what}")
@@ -201,8 +226,11 @@ class LedgerView:
         """The index of the first record an lfdtui with hash chains wrote (it keeps a chain
         head, names a rule, or is authenticated), or None."""
         for index, record in enumerate(self.records or ()):
-            if "last_hash" in record or "rule" in record or (
-                    self.keyed is not None and not record.get("before_key")):
+            if (
+                "last_hash" in record
+                or "rule" in record
+                or (self.keyed is not None and not record.get("before_key"))
+            ):
                 return index
         return None
 
@@ -215,8 +243,9 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
 
     view = LedgerView.of(log.path.parent)
     if view.error is not None:
-        check.problems.append(f"the ledger beside the log ({LEDGER_NAME}) cannot be read: "
-                              f"{view.error}")
+        check.problems.append(
+            f"the ledger beside the log ({LEDGER_NAME}) cannot be read: {view.error}"
+        )
     if not is_chained(log.header):
         check.problems.extend(unchained_problems(log, view, check.notes, allow_old))
         return
@@ -226,28 +255,38 @@ def chain_and_ledger(log: SessionLog, check: LogCheck, allow_old: bool = False) 
         return
     check.problems.extend(chain_problems(chain, log.raw_lines, log.events))
     if log.missing_final_newline:  # every line is written whole, newline included
-        check.problems.append(f"line {len(log.raw_lines)}: has no newline at its end: the "
-                              "file was cut after its last byte")
+        check.problems.append(
+            f"line {len(log.raw_lines)}: has no newline at its end: the "
+            "file was cut after its last byte"
+        )
     if view.error is None:
         check.problems.extend(_ledger_problems(log, chain, view, check.notes, allow_old))
 
 
-def unchained_problems(log: SessionLog, view: LedgerView, notes: list[str],
-                       allow_old: bool) -> list[str]:
+def unchained_problems(
+    log: SessionLog, view: LedgerView, notes: list[str], allow_old: bool
+) -> list[str]:
     """Why a log without a hash chain (schema 1) cannot be taken as old here: its ledger
     record is one an lfdtui with chains wrote, or comes after one, or it has none where such
     records exist; and under a key, any unchained log unless `allow_old`."""
     found, first = view.record_of(log.path.name), view.first_chained()
     if first is not None and (found is None or found[0] >= first):
-        where = ("the ledger holds a chain head for this file" if found and "last_hash" in found[1]
-                 else "the ledger here was written by an lfdtui that writes hash-chained logs, "
-                      + ("after" if found else "and does not name this log"))
-        return [f"line 1 (header): schema 1 (no hash chain), but {where}: a newer log "
-                "rewritten as an old one is refused"]
+        where = (
+            "the ledger holds a chain head for this file"
+            if found and "last_hash" in found[1]
+            else "the ledger here was written by an lfdtui that writes hash-chained logs, "
+            + ("after" if found else "and does not name this log")
+        )
+        return [
+            f"line 1 (header): schema 1 (no hash chain), but {where}: a newer log "
+            "rewritten as an old one is refused"
+        ]
     if key_is_set() and not allow_old:
-        return [f"line 1 (header): schema 1 has no hash chain, so ${KEY_ENV} cannot vouch for "
-                f"this log (anyone could have written it); if it predates the key, check it "
-                f"with {ALLOW_OLD_FLAG}"]
+        return [
+            f"line 1 (header): schema 1 has no hash chain, so ${KEY_ENV} cannot vouch for "
+            f"this log (anyone could have written it); if it predates the key, check it "
+            f"with {ALLOW_OLD_FLAG}"
+        ]
     notes.append(SCHEMA_1_NOTE + (f" (accepted by {ALLOW_OLD_FLAG})" if key_is_set() else ""))
     return []
 
@@ -260,15 +299,20 @@ def key_is_set() -> bool:
         return True
 
 
-def _ledger_problems(log: SessionLog, chain, view: LedgerView, notes: list[str],
-                     allow_old: bool) -> list[str]:
+def _ledger_problems(
+    log: SessionLog, chain, view: LedgerView, notes: list[str], allow_old: bool
+) -> list[str]:
     if view.records is None:
-        return ["no ledger (assignments.json) beside this log: a cut tail, a rolled-back "
-                "head or a deleted log cannot be detected"]
+        return [
+            "no ledger (assignments.json) beside this log: a cut tail, a rolled-back "
+            "head or a deleted log cannot be detected"
+        ]
     found = view.record_of(log.path.name)
     if found is None:
-        return ["the ledger beside the log has no record of it: a cut tail cannot be detected "
-                "(a log planted or renamed, or its record removed?)"]
+        return [
+            "the ledger beside the log has no record of it: a cut tail cannot be detected "
+            "(a log planted or renamed, or its record removed?)"
+        ]
     record = found[1]
     problems = _authentication_problems(log, chain, view, record, allow_old)
     have = len(log.raw_lines)
@@ -276,35 +320,42 @@ def _ledger_problems(log: SessionLog, chain, view: LedgerView, notes: list[str],
         if have > 2:  # the header and the first record are written before the ledger knows
             problems.append(f"the ledger keeps no chain head for this log, which has {have} lines")
         else:
-            notes.append("the ledger has not confirmed a line of this log yet (interrupted "
-                         "as it started)")
+            notes.append(
+                "the ledger has not confirmed a line of this log yet (interrupted as it started)"
+            )
         return problems
     lines, kept = record.get("lines"), record["last_hash"]
     if not isinstance(lines, int) or lines < 1:
         return problems + ["the ledger's record of this log is malformed"]
     if have < lines:
-        return problems + [f"the log has {have} lines but the ledger confirms {lines}: its "
-                           "tail was cut"]
+        return problems + [
+            f"the log has {have} lines but the ledger confirms {lines}: its tail was cut"
+        ]
     if chain.digest(log.raw_lines[lines - 1]) != kept:
         return problems + [f"line {lines}: differs from the digest the ledger kept for it"]
     if have > lines + 1:
-        return problems + [f"lines {lines + 2}-{have}: not confirmed by the ledger (appended "
-                           "later?)"]
+        return problems + [
+            f"lines {lines + 2}-{have}: not confirmed by the ledger (appended later?)"
+        ]
     if have == lines + 1:
-        notes.append(f"line {have}: written just before an interruption, before the ledger "
-                     "confirmed it")
+        notes.append(
+            f"line {have}: written just before an interruption, before the ledger confirmed it"
+        )
     return problems
 
 
-def _authentication_problems(log: SessionLog, chain, view: LedgerView, record: dict,
-                             allow_old: bool) -> list[str]:
+def _authentication_problems(
+    log: SessionLog, chain, view: LedgerView, record: dict, allow_old: bool
+) -> list[str]:
     """Under a key, a keyed log's ledger record must be authenticated (`Ledger`'s ``auth``):
     always when its header names its assignment rule (an lfdtui that keys the ledger wrote
     it), else unless `allow_old`."""
     if chain.key is None or not record.get("before_key"):
         return []
-    why = ("the ledger's record of this log is not authenticated under the key (the ledger "
-           "was written without it, or replaced)")
+    why = (
+        "the ledger's record of this log is not authenticated under the key (the ledger "
+        "was written without it, or replaced)"
+    )
     if "assignment" in log.header:
         return [why + ": this log's lfdtui keys its ledger, so the record was rewritten"]
     if allow_old:
@@ -333,8 +384,11 @@ def require_valid_header(path: str | Path, header: dict) -> None:
         except LfdError as exc:
             problems = [f"study: {exc.message}"]
     if problems:
-        raise LfdError(problems[0].removeprefix("line 1 (header): "), where=f"{path}:1",
-                       hint=f"see every problem with: lfdtui log check {path}")
+        raise LfdError(
+            problems[0].removeprefix("line 1 (header): "),
+            where=f"{path}:1",
+            hint=f"see every problem with: lfdtui log check {path}",
+        )
 
 
 @dataclass
@@ -368,7 +422,12 @@ def folder_inventory(folder: Path, log_names: list[str]) -> Inventory | None:
 
 def missing_log_problem(record: dict) -> str:
     """One line naming a ledger record whose log is gone."""
-    state = ("completed " + record["completed_utc"] if record.get("completed_utc")
-             else f"{record.get('lines')} lines confirmed")
-    return (f"{record['log']}: the ledger names this log (participant {record['participant']}, "
-            f"{condition_label(record['condition'])}, {state}) but it is missing: deleted or moved?")
+    state = (
+        "completed " + record["completed_utc"]
+        if record.get("completed_utc")
+        else f"{record.get('lines')} lines confirmed"
+    )
+    return (
+        f"{record['log']}: the ledger names this log (participant {record['participant']}, "
+        f"{condition_label(record['condition'])}, {state}) but it is missing: deleted or moved?"
+    )

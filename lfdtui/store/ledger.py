@@ -114,9 +114,16 @@ class Ledger:
 
     # -- public API
 
-    def assign(self, participant_id: str, mode: str, log_name: str | None = None,
-               rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE,
-               batch: str | None = None, conditions: tuple[str, ...] = CONDITIONS) -> str:
+    def assign(
+        self,
+        participant_id: str,
+        mode: str,
+        log_name: str | None = None,
+        rule: str = ASSIGNMENT_RULES[0],
+        block_size: int = DEFAULT_BLOCK_SIZE,
+        batch: str | None = None,
+        conditions: tuple[str, ...] = CONDITIONS,
+    ) -> str:
         """Record a new session of `participant_id` (its log to be `log_name`) and return its
         condition, one of the study's `conditions`; mode auto balances them by `rule` (blocks
         of `block_size`), a mode naming one forces it. `batch` names the `BatchReservation` a
@@ -125,15 +132,21 @@ class Ledger:
         """
         check_participant_id(participant_id)
         if mode != AUTO and mode not in conditions:
-            raise LfdError(f"unknown condition {mode!r}", where="condition",
-                           hint="use " + one_of(assignment_choices(conditions)))
+            raise LfdError(
+                f"unknown condition {mode!r}",
+                where="condition",
+                hint="use " + one_of(assignment_choices(conditions)),
+            )
         with self._locked():
             loaded = self._load()
             if loaded and self.conditions != tuple(conditions):
-                raise LfdError(f"this sessions folder's ledger balances the conditions "
-                               f"{one_of(self.conditions)}, not the study's "
-                               f"{one_of(conditions)}", where=str(self.path),
-                               hint="give each study a sessions folder of its own")
+                raise LfdError(
+                    f"this sessions folder's ledger balances the conditions "
+                    f"{one_of(self.conditions)}, not the study's "
+                    f"{one_of(conditions)}",
+                    where=str(self.path),
+                    hint="give each study a sessions folder of its own",
+                )
             self.conditions = tuple(conditions)
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
@@ -144,8 +157,13 @@ class Ledger:
             elif previous:  # a ghost's condition too: a restarted participant never switches
                 record["condition"] = previous[-1]["condition"]
                 if previous[-1] not in records:  # it takes the ghost's place in the blocks
-                    record.update({k: previous[-1][k] for k in ("rule", "block_size", "slot")
-                                   if k in previous[-1]})
+                    record.update(
+                        {
+                            k: previous[-1][k]
+                            for k in ("rule", "block_size", "slot")
+                            if k in previous[-1]
+                        }
+                    )
             else:
                 record["rule"] = rule
                 record["condition"] = self._balanced(records, rule, block_size, conditions)
@@ -160,9 +178,16 @@ class Ledger:
             self._save(records)
         return record["condition"]
 
-    def assign_block(self, participant_id: str, design, block: int, log_name: str | None = None,
-                     rule: str = ASSIGNMENT_RULES[0], block_size: int = DEFAULT_BLOCK_SIZE,
-                     batch: str | None = None) -> tuple[int, str]:
+    def assign_block(
+        self,
+        participant_id: str,
+        design,
+        block: int,
+        log_name: str | None = None,
+        rule: str = ASSIGNMENT_RULES[0],
+        block_size: int = DEFAULT_BLOCK_SIZE,
+        batch: str | None = None,
+    ) -> tuple[int, str]:
         """Record block `block` (1-based) of `participant_id` in a within `design`
         (`lfdtui.study.design.WithinDesign`); returns (order number, the block's condition).
         The participant's first record gets the order, balanced over the design's orders by
@@ -176,18 +201,33 @@ class Ledger:
             records = [r for r in loaded if not self.is_ghost(r, own)]
             ordered = [r for r in loaded if r["participant"] == participant_id and "order" in r]
             record: dict = {"participant": participant_id, "mode": "auto", "block": block}
-            if ordered:   # a ghost's order too: a restarted participant keeps the order
+            if ordered:  # a ghost's order too: a restarted participant keeps the order
                 record["order"] = ordered[-1]["order"]
                 if ordered[-1] not in records:
-                    record.update({k: ordered[-1][k] for k in ("rule", "block_size", "slot")
-                                   if k in ordered[-1]})
+                    record.update(
+                        {
+                            k: ordered[-1][k]
+                            for k in ("rule", "block_size", "slot")
+                            if k in ordered[-1]
+                        }
+                    )
             elif rule == "permuted_blocks":
                 slot = next_slot(records)
-                record.update(rule=rule, block_size=block_size, slot=slot, order=permuted_block_order(
-                    self._secret(), block_size, slot, len(design.orders)))
+                record.update(
+                    rule=rule,
+                    block_size=block_size,
+                    slot=slot,
+                    order=permuted_block_order(
+                        self._secret(), block_size, slot, len(design.orders)
+                    ),
+                )
             else:
-                record.update(rule=rule, order=alternation_order(
-                    [r for r in records if r.get("block") == 1], len(design.orders)))
+                record.update(
+                    rule=rule,
+                    order=alternation_order(
+                        [r for r in records if r.get("block") == 1], len(design.orders)
+                    ),
+                )
             record["condition"] = design.block_at(record["order"], block).condition
             record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
             if log_name is not None:
@@ -206,9 +246,12 @@ class Ledger:
             records = self._load()
             mine = [r for r in records if r["participant"] == participant_id]
             if not mine or mine[-1]["condition"] != condition:
-                raise LfdError(f"participant {participant_id!r} has no reservation for "
-                               f"condition {condition!r}", where=str(self.path),
-                               hint="reserve the condition with assign first")
+                raise LfdError(
+                    f"participant {participant_id!r} has no reservation for "
+                    f"condition {condition!r}",
+                    where=str(self.path),
+                    hint="reserve the condition with assign first",
+                )
             mine[-1]["log"] = log_name
             self._save(records)
         return condition
@@ -251,9 +294,11 @@ class Ledger:
             records = self._load()
             mine = [r for r in records if r["participant"] == participant_id]
             if not mine:
-                raise LfdError(f"participant {participant_id!r} has no assignment",
-                               where=str(self.path),
-                               hint="assign a condition before marking a session completed")
+                raise LfdError(
+                    f"participant {participant_id!r} has no assignment",
+                    where=str(self.path),
+                    hint="assign a condition before marking a session completed",
+                )
             if mine[-1]["completed_utc"] is None:
                 mine[-1]["completed_utc"] = format_utc(utc_now())
                 self._save(records)
@@ -293,21 +338,27 @@ class Ledger:
 
     # -- internals
 
-    def _balanced(self, records: list[dict], rule: str, block_size: int,
-                  conditions: tuple[str, ...]) -> str:
+    def _balanced(
+        self, records: list[dict], rule: str, block_size: int, conditions: tuple[str, ...]
+    ) -> str:
         """The condition of `conditions` that `rule` gives the next session after `records`
         (ghosts dropped)."""
         if rule not in ASSIGNMENT_RULES:
-            raise LfdError(f"unknown assignment rule {rule!r}", where="study.assignment",
-                           hint="one of " + ", ".join(ASSIGNMENT_RULES))
+            raise LfdError(
+                f"unknown assignment rule {rule!r}",
+                where="study.assignment",
+                hint="one of " + ", ".join(ASSIGNMENT_RULES),
+            )
         if rule == "alternation":
             return next_condition(_count(records, conditions), conditions)
         if block_size % len(conditions):
-            raise LfdError(f"a block of {block_size} cannot hold each of {len(conditions)} "
-                           "conditions equally often", where="study.block_size",
-                           hint=f"use a multiple of {len(conditions)}")
-        return permuted_block_condition(self._secret(), block_size, next_slot(records),
-                                        conditions)
+            raise LfdError(
+                f"a block of {block_size} cannot hold each of {len(conditions)} "
+                "conditions equally often",
+                where="study.block_size",
+                hint=f"use a multiple of {len(conditions)}",
+            )
+        return permuted_block_condition(self._secret(), block_size, next_slot(records), conditions)
 
     def _secret(self) -> bytes:
         """The study secret (`SECRET_NAME`), created on first use; the caller holds the lock."""
@@ -317,8 +368,9 @@ class Ledger:
         except FileExistsError:
             return _read_secret(path)
         except OSError as exc:
-            raise LfdError(f"cannot create the study secret: {exc.strerror}",
-                           where=str(path)) from None
+            raise LfdError(
+                f"cannot create the study secret: {exc.strerror}", where=str(path)
+            ) from None
         try:
             write_all(fd, (secrets.token_hex(32) + "\n").encode("ascii"))
             os.fsync(fd)
@@ -330,15 +382,18 @@ class Ledger:
         try:
             self.sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
-            raise LfdError(f"cannot create the sessions folder: {exc.strerror}",
-                           where=str(self.sessions_dir)) from None
+            raise LfdError(
+                f"cannot create the sessions folder: {exc.strerror}", where=str(self.sessions_dir)
+            ) from None
         return _Lock(FileLock(str(self.lock_path), timeout=self.timeout, mode=0o600), self.path)
 
     def _corrupt(self, problem: str) -> LfdError:
-        return LfdError(f"the condition-assignment ledger is corrupt: {problem}",
-                        where=str(self.path),
-                        hint="repair the file by hand or restore it from a backup; it is never "
-                             "reset automatically, since it keeps the study balanced")
+        return LfdError(
+            f"the condition-assignment ledger is corrupt: {problem}",
+            where=str(self.path),
+            hint="repair the file by hand or restore it from a backup; it is never "
+            "reset automatically, since it keeps the study balanced",
+        )
 
     def _load(self) -> list[dict]:
         raw = read_regular(self.path, MAX_LEDGER_BYTES, "the condition-assignment ledger")
@@ -351,8 +406,9 @@ class Ledger:
         except StrictJsonError as exc:
             raise self._corrupt(f"not valid JSON ({exc})") from None
         except json.JSONDecodeError as exc:
-            raise self._corrupt(f"not valid JSON ({exc.msg} at line {exc.lineno}, "
-                                f"column {exc.colno})") from None
+            raise self._corrupt(
+                f"not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+            ) from None
         except (ValueError, RecursionError) as exc:  # a 5000-digit number, deep nesting
             raise self._corrupt(f"not valid JSON ({type(exc).__name__})") from None
         if not isinstance(data, dict) or data.get("format") != LEDGER_FORMAT:
@@ -366,8 +422,9 @@ class Ledger:
         for index, record in enumerate(records):
             problem = _record_problem(record)
             if problem is None and record["condition"] not in self.conditions:
-                problem = (f"'condition' is {record['condition']!r}, not "
-                           f"{' or '.join(self.conditions)}")
+                problem = (
+                    f"'condition' is {record['condition']!r}, not {' or '.join(self.conditions)}"
+                )
                 who = record.get("participant")
                 problem += f" (participant {who!r})" if isinstance(who, str) else ""
             if problem:
@@ -377,9 +434,12 @@ class Ledger:
 
     def _declared(self, conditions: object) -> tuple[str, ...]:
         """The ledger's ``"conditions"``, checked: 2 to 6 distinct condition names."""
-        if (not isinstance(conditions, list) or not 2 <= len(conditions) <= 6
-                or len(set(map(str, conditions))) != len(conditions)
-                or not all(isinstance(c, str) and NAME_PATTERN.fullmatch(c) for c in conditions)):
+        if (
+            not isinstance(conditions, list)
+            or not 2 <= len(conditions) <= 6
+            or len(set(map(str, conditions))) != len(conditions)
+            or not all(isinstance(c, str) and NAME_PATTERN.fullmatch(c) for c in conditions)
+        ):
             raise self._corrupt('"conditions" is not a list of 2 to 6 condition names')
         return tuple(conditions)
 
@@ -392,39 +452,57 @@ class Ledger:
                 for record in data["records"]:
                     record["before_key"] = True
             return
-        if not (isinstance(auth, dict) and auth.get("alg") == ChainAlgorithm.KEYED
-                and isinstance(auth.get("key_id"), str) and isinstance(auth.get("mac"), str)):
+        if not (
+            isinstance(auth, dict)
+            and auth.get("alg") == ChainAlgorithm.KEYED
+            and isinstance(auth.get("key_id"), str)
+            and isinstance(auth.get("mac"), str)
+        ):
             raise self._corrupt('"auth" is not {"alg": "hmac-sha256", "key_id": ..., "mac": ...}')
         self.keyed = auth["key_id"]
         key = _key()
         if key is None:
             return
         if auth["key_id"] != key_id(key):
-            raise self._corrupt(f"it is keyed with key id {auth['key_id']!r}, not the "
-                                f"${KEY_ENV} given (id {key_id(key)})")
+            raise self._corrupt(
+                f"it is keyed with key id {auth['key_id']!r}, not the "
+                f"${KEY_ENV} given (id {key_id(key)})"
+            )
         if not hmac.compare_digest(auth["mac"], _ledger_mac(key, data["records"])):
-            raise self._corrupt("its authentication code does not match its records: they were "
-                                "changed without the key (edited, removed, added or rolled back)")
+            raise self._corrupt(
+                "its authentication code does not match its records: they were "
+                "changed without the key (edited, removed, added or rolled back)"
+            )
 
     def _save(self, records: list[dict]) -> None:
         payload = {"format": LEDGER_FORMAT, "version": LEDGER_VERSION, "records": records}
-        if self.conditions != CONDITIONS:   # a study of its own conditions
-            payload = {"format": LEDGER_FORMAT, "version": LEDGER_VERSION,
-                       "conditions": list(self.conditions), "records": records}
+        if self.conditions != CONDITIONS:  # a study of its own conditions
+            payload = {
+                "format": LEDGER_FORMAT,
+                "version": LEDGER_VERSION,
+                "conditions": list(self.conditions),
+                "records": records,
+            }
         key = _key()
         if key is None and self.keyed is not None:
-            raise LfdError(f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
-                           where=str(self.path), hint="it is never rewritten without its key")
+            raise LfdError(
+                f"the ledger is keyed (key id {self.keyed}); set ${KEY_ENV} to write it",
+                where=str(self.path),
+                hint="it is never rewritten without its key",
+            )
         if key is not None:  # records read before the ledger was keyed are marked (`_authenticate`)
-            payload["auth"] = {"alg": ChainAlgorithm.KEYED, "key_id": key_id(key),
-                               "mac": _ledger_mac(key, records)}
+            payload["auth"] = {
+                "alg": ChainAlgorithm.KEYED,
+                "key_id": key_id(key),
+                "mac": _ledger_mac(key, records),
+            }
         data = (json.dumps(payload, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
         try:
-            fd, tmp = tempfile.mkstemp(dir=self.sessions_dir, prefix=".assignments.",
-                                       suffix=".tmp")
+            fd, tmp = tempfile.mkstemp(dir=self.sessions_dir, prefix=".assignments.", suffix=".tmp")
         except OSError as exc:
-            raise LfdError(f"cannot write the ledger: {exc.strerror}",
-                           where=str(self.path)) from None
+            raise LfdError(
+                f"cannot write the ledger: {exc.strerror}", where=str(self.path)
+            ) from None
         try:
             try:
                 write_all(fd, data)
@@ -437,8 +515,9 @@ class Ledger:
                 os.unlink(tmp)
             except OSError:
                 pass
-            raise LfdError(f"cannot write the ledger: {exc.strerror}; it is unchanged",
-                           where=str(self.path)) from None
+            raise LfdError(
+                f"cannot write the ledger: {exc.strerror}; it is unchanged", where=str(self.path)
+            ) from None
         try:
             dir_fd = os.open(self.sessions_dir, os.O_RDONLY)
             try:
@@ -460,16 +539,19 @@ class _Lock:
         try:
             self.lock.acquire()
         except Timeout:
-            raise LfdError("the condition-assignment ledger is locked by another process",
-                           where=str(self.path),
-                           hint=f"try again; if no other lfdtui is running, remove "
-                                f"{self.lock.lock_file}") from None
+            raise LfdError(
+                "the condition-assignment ledger is locked by another process",
+                where=str(self.path),
+                hint=f"try again; if no other lfdtui is running, remove {self.lock.lock_file}",
+            ) from None
         except OSError as exc:  # a read-only or full sessions folder
             folder = self.path.parent
-            raise LfdError(f"cannot lock the condition-assignment ledger ({exc.strerror or exc})",
-                           where=str(folder),
-                           hint=f"make {folder} writable and free disk space there, or use "
-                                "another sessions folder (--sessions)") from None
+            raise LfdError(
+                f"cannot lock the condition-assignment ledger ({exc.strerror or exc})",
+                where=str(folder),
+                hint=f"make {folder} writable and free disk space there, or use "
+                "another sessions folder (--sessions)",
+            ) from None
         return self
 
     def __exit__(self, *exc_info):
@@ -491,8 +573,10 @@ def _batch_lock_path(sessions_dir: Path, batch: str) -> Path:
 def batch_running(sessions_dir: Path, batch: str) -> bool:
     """Whether the process that made `batch`'s reservations still holds its lock."""
     try:
-        fd = os.open(_batch_lock_path(sessions_dir, batch),
-                     os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+        fd = os.open(
+            _batch_lock_path(sessions_dir, batch),
+            os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC,
+        )
     except OSError:
         return False
     try:
@@ -522,15 +606,19 @@ class BatchReservation:
         path = _batch_lock_path(self.sessions_dir, self.name)
         with Ledger(self.sessions_dir)._locked():
             for stale in self.sessions_dir.glob(".batch-*.lock"):
-                if not batch_running(self.sessions_dir, stale.name[len(".batch-"):-len(".lock")]):
+                if not batch_running(self.sessions_dir, stale.name[len(".batch-") : -len(".lock")]):
                     stale.unlink(missing_ok=True)
             try:
-                fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW
-                             | os.O_CLOEXEC, 0o600)
+                fd = os.open(
+                    path, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600
+                )
             except OSError as exc:
-                raise LfdError(f"cannot create the batch lock: {exc.strerror or exc}",
-                               where=str(path), hint="make the folder writable") from None
-            flock_nb(fd, fcntl.LOCK_EX)   # a new file: nobody else has it
+                raise LfdError(
+                    f"cannot create the batch lock: {exc.strerror or exc}",
+                    where=str(path),
+                    hint="make the folder writable",
+                ) from None
+            flock_nb(fd, fcntl.LOCK_EX)  # a new file: nobody else has it
         self._fd = fd
         return self.name
 
@@ -552,22 +640,28 @@ def next_slot(records: list[dict]) -> int:
 
 REQUIRED: dict[str, Field] = {
     "participant": PARTICIPANT_ID,
-    "condition": (lambda v: isinstance(v, str) and bool(NAME_PATTERN.fullmatch(v)),
-                  "a condition name"),
+    "condition": (
+        lambda v: isinstance(v, str) and bool(NAME_PATTERN.fullmatch(v)),
+        "a condition name",
+    ),
     "assigned_utc": (is_text, "text"),
     "completed_utc": (is_text_or_null, "text or null"),
 }
 OPTIONAL: dict[str, Field] = {
-    "log": (lambda v: isinstance(v, str) and bool(LOG_NAME.fullmatch(v)),
-            "a .jsonl file name in the sessions folder"),
+    "log": (
+        lambda v: isinstance(v, str) and bool(LOG_NAME.fullmatch(v)),
+        "a .jsonl file name in the sessions folder",
+    ),
     "lines": (is_count, "a line count"),
     "last_hash": (is_text, "text"),
     "rule": (lambda v: v in ASSIGNMENT_RULES, " or ".join(ASSIGNMENT_RULES)),
     "block_size": (lambda v: is_count(v) and v >= 2, "a whole number, at least 2"),
     "before_key": (lambda v: isinstance(v, bool), "true or false"),
     "slot": (is_count, "a slot number"),
-    "batch": (lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
-              "a batch name (32 hexadecimal digits)"),
+    "batch": (
+        lambda v: isinstance(v, str) and bool(BATCH_NAME.fullmatch(v)),
+        "a batch name (32 hexadecimal digits)",
+    ),
     "order": (is_count, "an order number (within designs)"),
     "block": (lambda v: is_count(v) and v >= 1, "a block number from 1 (within designs)"),
 }
@@ -625,13 +719,17 @@ def _read_secret(path: Path) -> bytes:
         raise LfdError(f"cannot read the study secret: {exc.strerror}", where=str(path)) from None
     text = data.decode("ascii", "replace").strip()
     if len(data) > MAX_SECRET_BYTES or not re.fullmatch(r"[0-9a-f]{32,2048}", text):
-        raise LfdError("the study secret is not 32 or more hex digits", where=str(path),
-                       hint="restore it from a backup: it orders the permuted blocks")
+        raise LfdError(
+            "the study secret is not 32 or more hex digits",
+            where=str(path),
+            hint="restore it from a backup: it orders the permuted blocks",
+        )
     return text.encode("ascii")
 
 
-def permuted_block_condition(secret: bytes, block_size: int, position: int,
-                             conditions: tuple[str, ...] = CONDITIONS) -> str:
+def permuted_block_condition(
+    secret: bytes, block_size: int, position: int, conditions: tuple[str, ...] = CONDITIONS
+) -> str:
     """The condition of the `position`-th (0-based) permuted-block assignment: block
     ``position // block_size`` holds each of the k `conditions` ``block_size / k`` times, in
     the order of the slots' HMAC-SHA256 under `secret` (a uniformly random permutation to
@@ -639,15 +737,22 @@ def permuted_block_condition(secret: bytes, block_size: int, position: int,
     block, slot = divmod(position, block_size)
     per_condition = block_size // len(conditions)
     slots = [c for c in conditions for _ in range(per_condition)]
-    order = sorted(range(block_size), key=lambda s: hmac.new(
-        secret, f"lfdtui permuted block {block_size}:{block}:{s}".encode(), hashlib.sha256).digest())
+    order = sorted(
+        range(block_size),
+        key=lambda s: hmac.new(
+            secret, f"lfdtui permuted block {block_size}:{block}:{s}".encode(), hashlib.sha256
+        ).digest(),
+    )
     return slots[order.index(slot)]
 
 
-def next_condition(counts: dict[str, dict[str, int]],
-                   conditions: tuple[str, ...] = CONDITIONS) -> str:
+def next_condition(
+    counts: dict[str, dict[str, int]], conditions: tuple[str, ...] = CONDITIONS
+) -> str:
     """The alternation rule: the condition of `conditions` with the fewest assigned sessions;
     on a tie the one with fewer completed; then the first in study order ("ef"). `counts` is
     shaped like `Ledger.counts()`."""
-    return min(conditions, key=lambda c: (counts[c]["assigned"], counts[c]["completed"],
-                                          conditions.index(c)))
+    return min(
+        conditions,
+        key=lambda c: (counts[c]["assigned"], counts[c]["completed"], conditions.index(c)),
+    )

@@ -77,7 +77,7 @@ def new_token() -> str:
 
 def display_code(token: str) -> str:
     """The token in groups of four for people to read and type: ``ab12-cd34-...``."""
-    return "-".join(token[i:i + 4] for i in range(0, len(token), 4))
+    return "-".join(token[i : i + 4] for i in range(0, len(token), 4))
 
 
 def normalise_code(text: str) -> str | None:
@@ -95,8 +95,11 @@ def token_hash(token: str) -> str:
 
 def check_param_name(name: str, where: str = "--param") -> str:
     if not isinstance(name, str) or not PARAMETER_PATTERN.fullmatch(name):
-        raise LfdError(f"{name!r} is not a URL parameter name", where=where,
-                       hint="use a letter, then letters, digits or '_' (e.g. PROLIFIC_PID)")
+        raise LfdError(
+            f"{name!r} is not a URL parameter name",
+            where=where,
+            hint="use a letter, then letters, digits or '_' (e.g. PROLIFIC_PID)",
+        )
     return name
 
 
@@ -159,8 +162,11 @@ class LinkStore:
         check_participant_id(participant)
         with self._locked():
             data = self._load()
-            live = [link for link in data["links"]
-                    if link["participant"] == participant and link["revoked_utc"] is None]
+            live = [
+                link
+                for link in data["links"]
+                if link["participant"] == participant and link["revoked_utc"] is None
+            ]
             for link in live:
                 link["revoked_utc"] = format_utc(utc_now())
             self._save(data)
@@ -209,14 +215,21 @@ class LinkStore:
         try:
             self.sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
-            raise LfdError(f"cannot create the sessions folder: {exc.strerror}",
-                           where=str(self.sessions_dir)) from None
-        return _Locked(FileLock(str(self.path) + ".lock", timeout=self.timeout, mode=0o600),
-                       self.path)
+            raise LfdError(
+                f"cannot create the sessions folder: {exc.strerror}", where=str(self.sessions_dir)
+            ) from None
+        return _Locked(
+            FileLock(str(self.path) + ".lock", timeout=self.timeout, mode=0o600), self.path
+        )
 
     def _load(self) -> dict:
-        empty = {"format": LINKS_FORMAT, "version": 1, "links": [], "general": [],
-                 "experimenter_sha256": None}
+        empty = {
+            "format": LINKS_FORMAT,
+            "version": 1,
+            "links": [],
+            "general": [],
+            "experimenter_sha256": None,
+        }
         raw = read_regular(self.path, MAX_LINKS_BYTES, "the links file")
         if raw is None:
             return empty
@@ -224,8 +237,12 @@ class LinkStore:
             data = loads_strict(raw.decode("utf-8"))
         except (ValueError, RecursionError) as exc:  # not UTF-8, not JSON, NaN, a repeated key
             raise self._corrupt(f"not valid JSON ({exc})") from None
-        if not (isinstance(data, dict) and data.get("format") == LINKS_FORMAT
-                and isinstance(data.get("links"), list) and isinstance(data.get("general"), list)):
+        if not (
+            isinstance(data, dict)
+            and data.get("format") == LINKS_FORMAT
+            and isinstance(data.get("links"), list)
+            and isinstance(data.get("general"), list)
+        ):
             raise self._corrupt("not an lfdtui links file")
         problem = _links_problem(data)
         if problem:
@@ -246,12 +263,16 @@ class LinkStore:
             if fd >= 0:
                 os.close(fd)
             Path(tmp).unlink(missing_ok=True)
-            raise LfdError(f"cannot write the links file ({exc.strerror or exc})",
-                           where=str(self.path)) from None
+            raise LfdError(
+                f"cannot write the links file ({exc.strerror or exc})", where=str(self.path)
+            ) from None
 
     def _corrupt(self, problem: str) -> LfdError:
-        return LfdError(f"the links file is corrupt: {problem}", where=str(self.path),
-                        hint="restore it from a backup; it is never reset automatically")
+        return LfdError(
+            f"the links file is corrupt: {problem}",
+            where=str(self.path),
+            hint="restore it from a backup; it is never reset automatically",
+        )
 
 
 class _Locked:
@@ -262,11 +283,15 @@ class _Locked:
         try:
             self.lock.acquire()
         except Timeout:
-            raise LfdError("the links file is locked by another process",
-                           where=str(self.path), hint="try again in a moment") from None
+            raise LfdError(
+                "the links file is locked by another process",
+                where=str(self.path),
+                hint="try again in a moment",
+            ) from None
         except OSError as exc:
-            raise LfdError(f"cannot lock the links file ({exc.strerror or exc})",
-                           where=str(self.path.parent)) from None
+            raise LfdError(
+                f"cannot lock the links file ({exc.strerror or exc})", where=str(self.path.parent)
+            ) from None
         return self
 
     def __exit__(self, *exc_info) -> None:
@@ -284,8 +309,10 @@ def _is_param_name(value: object) -> bool:
     return isinstance(value, str) and PARAMETER_PATTERN.fullmatch(value) is not None
 
 
-TIMES: dict[str, Field] = {"created_utc": (is_text, "text"),
-                           "revoked_utc": (is_text_or_null, "text or null")}
+TIMES: dict[str, Field] = {
+    "created_utc": (is_text, "text"),
+    "revoked_utc": (is_text_or_null, "text or null"),
+}
 SHA256: dict[str, Field] = {"sha256": (_is_sha256, "a SHA-256 in lower-case hex")}
 FIELDS: dict[str, dict[str, Field]] = {
     "links": {"participant": PARTICIPANT_ID, **SHA256, **TIMES},
@@ -315,5 +342,5 @@ def _record(**fields) -> dict:
 
 
 def _number(pid: str, prefix: str) -> int:
-    rest = pid[len(prefix):] if pid.startswith(prefix) else ""
+    rest = pid[len(prefix) :] if pid.startswith(prefix) else ""
     return int(rest) if rest.isdigit() else 0

@@ -5,9 +5,9 @@ Every process that writes a participant's session log (``lfdtui run``, ``resume`
 ``flock(LOCK_EX | LOCK_NB)`` and keeps it until the session is closed; its log writer also
 locks the log file itself (`lock_log`), so a deleted lock file lets no second writer in. A
 lock belongs to the open file, so it dies with its process: a crashed app or one whose SSH
-link dropped (once sshd has ended it) blocks nobody. The lock file holds a JSON line naming the holder (pid, host,
-since when, command), for the refusal message and for monitors; it is removed on a clean
-release and left (naming the last holder) after a crash.
+link dropped (once sshd has ended it) blocks nobody. The lock file holds a JSON line naming the
+holder (pid, host, since when, command), for the refusal message and for monitors; it is removed on
+a clean release and left (naming the last holder) after a crash.
 
 `lock_holder` / `log_lock_holder` answer "is this session being written now, and by whom?"
 without taking or creating anything (on Linux from ``/proc/locks``; elsewhere with a
@@ -116,8 +116,14 @@ def _holder(path: Path, held: bool, info: dict, pid: int | None = None) -> LockH
     named = info.get("pid")
     if not isinstance(named, int) or isinstance(named, bool):
         named = None
-    return LockHolder(path, held, pid if pid is not None else named, text("host"),
-                      text("since_utc"), text("command"))
+    return LockHolder(
+        path,
+        held,
+        pid if pid is not None else named,
+        text("host"),
+        text("since_utc"),
+        text("command"),
+    )
 
 
 def _open_existing(path: Path) -> int | None:
@@ -192,8 +198,9 @@ class SessionLock:
         self._fd: int | None = fd
 
     @classmethod
-    def acquire(cls, sessions_dir: str | Path, participant: str,
-                command: str | None = None) -> SessionLock:
+    def acquire(
+        cls, sessions_dir: str | Path, participant: str, command: str | None = None
+    ) -> SessionLock:
         """Take the lock of `participant`'s sessions in `sessions_dir` (which must exist).
 
         Raises `SessionLocked` naming the holder (pid, host, since when) when another live
@@ -242,16 +249,23 @@ class SessionLock:
 
 def _open_for_lock(path: Path) -> int:
     try:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC,
-                     0o600)
+        fd = os.open(
+            path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o600
+        )
     except OSError as exc:
-        raise LfdError(f"cannot create the session lock ({exc.strerror or exc})", where=str(path),
-                       hint="the lock file must be a regular file in a writable sessions "
-                            "folder (a symlink is refused)") from None
+        raise LfdError(
+            f"cannot create the session lock ({exc.strerror or exc})",
+            where=str(path),
+            hint="the lock file must be a regular file in a writable sessions "
+            "folder (a symlink is refused)",
+        ) from None
     if not stat.S_ISREG(os.fstat(fd).st_mode):
         os.close(fd)
-        raise LfdError("the session lock is not a regular file", where=str(path),
-                       hint="remove it; only lfdtui should create files in the sessions folder")
+        raise LfdError(
+            "the session lock is not a regular file",
+            where=str(path),
+            hint="remove it; only lfdtui should create files in the sessions folder",
+        )
     return fd
 
 
@@ -266,9 +280,13 @@ def _try_lock(fd: int) -> bool:
 def _write_info(fd: int, participant: str, command: str | None) -> None:
     from lfdtui.store.log import format_utc, utc_now
 
-    info = {"pid": os.getpid(), "host": socket.gethostname(), "since_utc": format_utc(utc_now()),
-            "command": command or " ".join(["lfdtui", *sys.argv[1:]])[:200],
-            "participant": participant}
+    info = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "since_utc": format_utc(utc_now()),
+        "command": command or " ".join(["lfdtui", *sys.argv[1:]])[:200],
+        "participant": participant,
+    }
     try:
         os.ftruncate(fd, 0)
         write_all(fd, (json.dumps(info) + "\n").encode("utf-8"))
@@ -277,11 +295,16 @@ def _write_info(fd: int, participant: str, command: str | None) -> None:
 
 
 def _refusal(participant: str, holder: LockHolder) -> SessionLocked:
-    hint = ("end that session first (it keeps its log resumable), or wait for it to end. "
-            "A process that is gone holds no lock: after a dropped SSH link the app ends as "
-            "soon as sshd notices (ClientAliveInterval), then resume again")
+    hint = (
+        "end that session first (it keeps its log resumable), or wait for it to end. "
+        "A process that is gone holds no lock: after a dropped SSH link the app ends as "
+        "soon as sshd notices (ClientAliveInterval), then resume again"
+    )
     if holder.on_this_host and holder.pid is not None:
         hint += f"; to end it now: kill {holder.pid}"
-    return SessionLocked(f"participant {participant}'s session is in use by another lfdtui "
-                         f"process: {holder.describe()}; nothing was written",
-                         where=str(holder.path), hint=hint)
+    return SessionLocked(
+        f"participant {participant}'s session is in use by another lfdtui "
+        f"process: {holder.describe()}; nothing was written",
+        where=str(holder.path),
+        hint=hint,
+    )

@@ -63,14 +63,17 @@ def parse_utc(text: str) -> datetime:
     return moment.astimezone(UTC)
 
 
-def session_file_name(participant_id: str, study_name: str, started_utc: datetime,
-                      block: int | None = None) -> str:
+def session_file_name(
+    participant_id: str, study_name: str, started_utc: datetime, block: int | None = None
+) -> str:
     """``P01_default_20261212T231500Z.jsonl`` (PsychoPy-style participant_study_time); block 2
     of a within design: ``P01_default_b2_20261212T231500Z.jsonl``."""
     check_participant_id(participant_id)
     if not isinstance(study_name, str) or not NAME_PATTERN.fullmatch(study_name):
-        raise LfdError(f"study name {study_name!r} cannot be used in a file name",
-                       hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
+        raise LfdError(
+            f"study name {study_name!r} cannot be used in a file name",
+            hint="use 1-64 letters, digits, '-' or '_', not starting with '-'",
+        )
     if started_utc.tzinfo is None:
         started_utc = started_utc.replace(tzinfo=UTC)
     stamp = started_utc.astimezone(UTC).strftime("%Y%m%dT%H%M%SZ")
@@ -83,8 +86,12 @@ def log_file_name(header: dict) -> str:
     raises LfdError, KeyError, TypeError or ValueError for a header without those fields."""
     from lfdtui.study.design import block_index
 
-    return session_file_name(header["participant"], header["study_name"],
-                             parse_utc(header["started_utc"]), block_index(header))
+    return session_file_name(
+        header["participant"],
+        header["study_name"],
+        parse_utc(header["started_utc"]),
+        block_index(header),
+    )
 
 
 def versions() -> dict[str, str]:
@@ -101,18 +108,31 @@ def _versions() -> tuple[tuple[str, str], ...]:
     import scipy
 
     import lfdtui
-    return (("lfdtui", lfdtui.__version__), ("python", platform.python_version()),
-            ("numpy", numpy.__version__), ("scipy", scipy.__version__))
+
+    return (
+        ("lfdtui", lfdtui.__version__),
+        ("python", platform.python_version()),
+        ("numpy", numpy.__version__),
+        ("scipy", scipy.__version__),
+    )
 
 
 def sha256_text(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def make_header(participant: str, study: Any, condition: str, seed: int, map_text: str,
-                terminal_size: tuple[int, int] | None = None,
-                started_utc: datetime | None = None, study_sha256: str | None = None,
-                map_sha256: str | None = None, **extra: Any) -> dict:
+def make_header(
+    participant: str,
+    study: Any,
+    condition: str,
+    seed: int,
+    map_text: str,
+    terminal_size: tuple[int, int] | None = None,
+    started_utc: datetime | None = None,
+    study_sha256: str | None = None,
+    map_sha256: str | None = None,
+    **extra: Any,
+) -> dict:
     """The header fields for `SessionWriter.create` (without ``type``/``schema``).
 
     `study` is a `StudyConfig` (its ``to_dict()`` and ``sha256`` are used) or a dict as
@@ -134,12 +154,19 @@ def make_header(participant: str, study: Any, condition: str, seed: int, map_tex
     if map_sha256 is not None and map_sha256 != sha256_text(map_text):
         raise ValueError("map_sha256 does not match map_text")
     return LogHeader(
-        participant=participant, study_name=study_dict["name"], study=study_dict,
-        study_sha256=study_sha, map_text=map_text, map_sha256=sha256_text(map_text),
-        seed=int(seed), condition=condition,
+        participant=participant,
+        study_name=study_dict["name"],
+        study=study_dict,
+        study_sha256=study_sha,
+        map_text=map_text,
+        map_sha256=sha256_text(map_text),
+        seed=int(seed),
+        condition=condition,
         terminal_size=list(terminal_size) if terminal_size is not None else None,
-        started_utc=format_utc(started_utc or utc_now()), versions=versions(),
-        extra=extra).fields()
+        started_utc=format_utc(started_utc or utc_now()),
+        versions=versions(),
+        extra=extra,
+    ).fields()
 
 
 def partial_log_name(path: Path) -> Path:

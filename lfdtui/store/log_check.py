@@ -28,8 +28,10 @@ def log_schema() -> dict:
 def _part_schema(part: str) -> dict:
     schema = dict(log_schema())
     if part != "line":
-        schema = {**{k: v for k, v in schema.items() if k not in ("if", "then", "else")},
-                  "$ref": f"#/$defs/{part}"}
+        schema = {
+            **{k: v for k, v in schema.items() if k not in ("if", "then", "else")},
+            "$ref": f"#/$defs/{part}",
+        }
     return schema
 
 
@@ -109,22 +111,28 @@ def check_log(path: str | Path, extra_checks: Iterable[LogCheckFn] = ()) -> LogC
         t = event.get("t_mono")
         if isinstance(t, (int, float)) and not isinstance(t, bool):
             if previous_t is not None and t < previous_t:
-                problems.append(f"line {line}: t_mono {t} is before the previous event's "
-                                f"{previous_t} (the clock went backwards)")
+                problems.append(
+                    f"line {line}: t_mono {t} is before the previous event's "
+                    f"{previous_t} (the clock went backwards)"
+                )
             previous_t = t
     notes = trust_notes(log.path) + _name_notes(log)
     if log.truncated_tail is not None:
-        notes.append(f"line {len(log.events) + 2}: half-written last line ignored "
-                     f"({len(log.truncated_tail_bytes)} bytes)")
+        notes.append(
+            f"line {len(log.events) + 2}: half-written last line ignored "
+            f"({len(log.truncated_tail_bytes)} bytes)"
+        )
     if not log.complete:
         notes.append("incomplete (no end event)")
     for fn in extra_checks:
         try:
             problems.extend(fn(log))
         except Exception as exc:  # noqa: BLE001 - a hostile line must not become a traceback
-            problems.append(f"line ?: the {getattr(fn, '__name__', 'extra')} check could not "
-                            f"run on this log ({type(exc).__name__}: {exc}): some line is "
-                            f"malformed in a way the check does not expect")
+            problems.append(
+                f"line ?: the {getattr(fn, '__name__', 'extra')} check could not "
+                f"run on this log ({type(exc).__name__}: {exc}): some line is "
+                f"malformed in a way the check does not expect"
+            )
     return LogCheck(log, problems, notes)
 
 

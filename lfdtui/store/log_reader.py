@@ -79,8 +79,10 @@ def _raw_lines(path: Path) -> tuple[list[bytes], bytes | None]:
             if not raw:
                 return lines, None
             if len(raw) > MAX_LINE_BYTES:
-                raise LogError(f"line longer than {MAX_LINE_BYTES} bytes; not read",
-                               where=f"{path}:{len(lines) + 1}")
+                raise LogError(
+                    f"line longer than {MAX_LINE_BYTES} bytes; not read",
+                    where=f"{path}:{len(lines) + 1}",
+                )
             if not raw.endswith(b"\n"):
                 return lines, raw
             lines.append(raw[:-1])
@@ -107,23 +109,28 @@ def read_log(path: str | Path) -> SessionLog:
         except (ValueError, RecursionError, StrictJsonError):  # UnicodeDecodeError: ValueError
             tail = last
     if not raw_lines:
-        raise NeverStarted("never started: the session log has no complete header line "
-                           "(half-written)", where=f"{path}:1",
-                           hint="nothing was logged; lfdtui run removes it when the "
-                                "participant starts again")
+        raise NeverStarted(
+            "never started: the session log has no complete header line (half-written)",
+            where=f"{path}:1",
+            hint="nothing was logged; lfdtui run removes it when the participant starts again",
+        )
     records: list[dict] = []
     for number, raw in enumerate(raw_lines, start=1):
         where = f"{path}:{number}"
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise LogError(f"not UTF-8 text (byte {exc.start + 1} of the line)", where=where) from None
+            raise LogError(
+                f"not UTF-8 text (byte {exc.start + 1} of the line)", where=where
+            ) from None
         if not text.strip():
             raise LogError("empty line", where=where)
         try:
             record = loads_strict(text)
         except json.JSONDecodeError as exc:
-            raise LogError(f"not valid JSON: {exc.msg} at column {exc.colno}", where=where) from None
+            raise LogError(
+                f"not valid JSON: {exc.msg} at column {exc.colno}", where=where
+            ) from None
         except StrictJsonError as exc:
             raise LogError(f"not valid JSON for a log: {exc}", where=where) from None
         except (ValueError, RecursionError) as exc:  # e.g. a 5000-digit number, deep nesting
@@ -135,19 +142,24 @@ def read_log(path: str | Path) -> SessionLog:
             raise LogError('the line has no "type" string', where=where)
         if number == 1:
             if kind != HEADER_TYPE:
-                raise LogError(f'the first line is not a header (type {kind!r})', where=where,
-                               hint="this is not an lfdtui session log, or its start is lost")
+                raise LogError(
+                    f"the first line is not a header (type {kind!r})",
+                    where=where,
+                    hint="this is not an lfdtui session log, or its start is lost",
+                )
             try:
                 check_version(record)
             except SchemaVersionError as exc:
                 raise LogError(exc.message, where=where, hint=exc.hint) from None
         elif kind == HEADER_TYPE:
-            raise LogError("a second header line", where=where,
-                           hint="two sessions were written into one file")
+            raise LogError(
+                "a second header line", where=where, hint="two sessions were written into one file"
+            )
         records.append(record)
     tail_text = tail.decode("utf-8", errors="replace") if tail is not None else None
-    return SessionLog(path, records[0], records[1:], tail_text, tail or b"", missing_newline,
-                      raw_lines)
+    return SessionLog(
+        path, records[0], records[1:], tail_text, tail or b"", missing_newline, raw_lines
+    )
 
 
 def read_header(path: str | Path) -> dict | None:

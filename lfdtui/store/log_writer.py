@@ -54,8 +54,9 @@ def _json_default(value: Any) -> Any:
 
 def encode_line(record: dict) -> bytes:
     """One log line: compact JSON (NaN/Infinity refused), UTF-8, ending in a newline."""
-    text = json.dumps(record, ensure_ascii=False, separators=(",", ":"), allow_nan=False,
-                      default=_json_default)
+    text = json.dumps(
+        record, ensure_ascii=False, separators=(",", ":"), allow_nan=False, default=_json_default
+    )
     return (text + "\n").encode("utf-8")
 
 
@@ -127,9 +128,19 @@ class SessionWriter:
     exactly as written. After a failed write the writer refuses further appends.
     """
 
-    def __init__(self, path: Path, fd: int | None, header: dict, last_seq: int, t_offset: float,
-                 size: int, chain: Chain | None = None, lines: int = 1,
-                 last_digest: str | None = None, clock: Callable[[], float] | None = None):
+    def __init__(
+        self,
+        path: Path,
+        fd: int | None,
+        header: dict,
+        last_seq: int,
+        t_offset: float,
+        size: int,
+        chain: Chain | None = None,
+        lines: int = 1,
+        last_digest: str | None = None,
+        clock: Callable[[], float] | None = None,
+    ):
         self.path = Path(path)
         self.chain = chain
         self.lines = lines
@@ -153,9 +164,13 @@ class SessionWriter:
     # -- construction
 
     @classmethod
-    def create(cls, sessions_dir: Path, header: dict,
-               clock: Callable[[], float] | None = None,
-               write_once: bool = False) -> SessionWriter:
+    def create(
+        cls,
+        sessions_dir: Path,
+        header: dict,
+        clock: Callable[[], float] | None = None,
+        write_once: bool = False,
+    ) -> SessionWriter:
         """Create a new session file in `sessions_dir` (created if needed) and write the header.
 
         The file name comes from the header's ``participant``, ``study_name`` and
@@ -178,30 +193,45 @@ class SessionWriter:
         line = encode_line(record)
         too_long = _unreadable(line, 0)
         if too_long:
-            raise LfdError(f"the session header would be {too_long}; no session was started",
-                           where=str(Path(sessions_dir) / name),
-                           hint="use a smaller map and study file")
+            raise LfdError(
+                f"the session header would be {too_long}; no session was started",
+                where=str(Path(sessions_dir) / name),
+                hint="use a smaller map and study file",
+            )
         try:
             sessions_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
         except OSError as exc:
-            raise LfdError(f"cannot create the sessions folder: {exc.strerror}",
-                           where=str(sessions_dir)) from None
+            raise LfdError(
+                f"cannot create the sessions folder: {exc.strerror}", where=str(sessions_dir)
+            ) from None
         path = sessions_dir / name
         if write_once:
-            writer = cls(path, None, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
-                         last_digest=chain.digest(line[:-1]), clock=clock)
+            writer = cls(
+                path,
+                None,
+                record,
+                last_seq=0,
+                t_offset=0.0,
+                size=len(line),
+                chain=chain,
+                last_digest=chain.digest(line[:-1]),
+                clock=clock,
+            )
             writer._pending = [line]
             return writer
         try:
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o600)
         except FileExistsError:
-            raise LfdError("a session log with this name already exists; it is never overwritten",
-                           where=str(path),
-                           hint="start again in a second (the name has the start time), "
-                                "or resume that session") from None
+            raise LfdError(
+                "a session log with this name already exists; it is never overwritten",
+                where=str(path),
+                hint="start again in a second (the name has the start time), "
+                "or resume that session",
+            ) from None
         except OSError as exc:
-            raise LfdError(f"cannot create the session log: {exc.strerror}",
-                           where=str(path)) from None
+            raise LfdError(
+                f"cannot create the session log: {exc.strerror}", where=str(path)
+            ) from None
         try:
             lock_log(fd, path)
             write_all(fd, line)
@@ -212,12 +242,24 @@ class SessionWriter:
                 path.unlink()
             except OSError:
                 pass
-            raise LfdError(f"cannot write the session log: {getattr(exc, 'strerror', exc)}; "
-                           "no session was started",
-                           where=str(path), hint="check the free disk space and permissions") from None
+            raise LfdError(
+                f"cannot write the session log: {getattr(exc, 'strerror', exc)}; "
+                "no session was started",
+                where=str(path),
+                hint="check the free disk space and permissions",
+            ) from None
         _fsync_dir(sessions_dir)
-        return cls(path, fd, record, last_seq=0, t_offset=0.0, size=len(line), chain=chain,
-                   last_digest=chain.digest(line[:-1]), clock=clock)
+        return cls(
+            path,
+            fd,
+            record,
+            last_seq=0,
+            t_offset=0.0,
+            size=len(line),
+            chain=chain,
+            last_digest=chain.digest(line[:-1]),
+            clock=clock,
+        )
 
     @classmethod
     def reopen(cls, path: Path, last_seq: int) -> SessionWriter:
@@ -232,16 +274,22 @@ class SessionWriter:
         try:
             log = read_log(path)  # under the log's lock: nobody appends while it is read
             if not still_names(path, fd):
-                raise LfdError("the session log was replaced while it was opened",
-                               where=str(path), hint="resume again")
+                raise LfdError(
+                    "the session log was replaced while it was opened",
+                    where=str(path),
+                    hint="resume again",
+                )
         except LfdError:
             os.close(fd)
             raise
         actual = log.events[-1]["seq"] if log.events else 0
         if actual != last_seq:
             os.close(fd)
-            raise LfdError(f"the log's last event has seq {actual}, not {last_seq}",
-                           where=str(path), hint="read the log again before resuming")
+            raise LfdError(
+                f"the log's last event has seq {actual}, not {last_seq}",
+                where=str(path),
+                hint="read the log again before resuming",
+            )
         t_offset = 0.0
         if log.events and isinstance(log.events[-1].get("t_mono"), (int, float)):
             t_offset = float(log.events[-1]["t_mono"])
@@ -257,12 +305,21 @@ class SessionWriter:
                 os.fsync(fd)
         except OSError as exc:
             os.close(fd)
-            raise LfdError(f"cannot repair the end of the session log: {exc.strerror}",
-                           where=str(path)) from None
+            raise LfdError(
+                f"cannot repair the end of the session log: {exc.strerror}", where=str(path)
+            ) from None
         chain, digest = _chain_to_continue(log)
-        return cls(path, fd, log.header, last_seq=actual, t_offset=t_offset, size=size,
-                   chain=chain, lines=len(log.raw_lines),
-                   last_digest=chain.digest(log.raw_lines[-1]) if chain else digest)
+        return cls(
+            path,
+            fd,
+            log.header,
+            last_seq=actual,
+            t_offset=t_offset,
+            size=size,
+            chain=chain,
+            lines=len(log.raw_lines),
+            last_digest=chain.digest(log.raw_lines[-1]) if chain else digest,
+        )
 
     # -- writing
 
@@ -290,18 +347,30 @@ class SessionWriter:
         if clash:
             raise ValueError(f"event data may not set {', '.join(clash)}")
         t_mono = max(self.t_mono(), self._last_t_mono)
-        event = {"type": event_type, "seq": self._seq + 1, "t_utc": format_utc(utc_now()),
-                 "t_mono": round(t_mono, 6), **data}
+        event = {
+            "type": event_type,
+            "seq": self._seq + 1,
+            "t_utc": format_utc(utc_now()),
+            "t_mono": round(t_mono, 6),
+            **data,
+        }
         if self.chain is not None:
             event["prev"] = self.last_digest
         line = encode_line(event)
         too_long = _unreadable(line, self._size)
         if too_long:
-            kept = f"everything up to event {self._seq} is kept" if self._seq else "the header is kept"
-            self._failed = (f"the session stopped safely: its {event_type} record would be "
-                            f"{too_long}, so it was not written; {kept}")
-            raise LfdError(self._failed, where=str(self.path),
-                           hint="use a smaller map (lfdtui study check shows the bound)")
+            kept = (
+                f"everything up to event {self._seq} is kept" if self._seq else "the header is kept"
+            )
+            self._failed = (
+                f"the session stopped safely: its {event_type} record would be "
+                f"{too_long}, so it was not written; {kept}"
+            )
+            raise LfdError(
+                self._failed,
+                where=str(self.path),
+                hint="use a smaller map (lfdtui study check shows the bound)",
+            )
         try:
             if self._pending is not None:
                 self._pending.append(line)
@@ -310,19 +379,24 @@ class SessionWriter:
                 write_all(self._fd, line)
                 os.fsync(self._fd)
         except OSError as exc:
-            kept = (f"everything up to event {self._seq} is kept" if self._seq
-                    else "the header is kept")
-            assert self._fd is not None        # (only writing to the file fails)
+            kept = (
+                f"everything up to event {self._seq} is kept" if self._seq else "the header is kept"
+            )
+            assert self._fd is not None  # (only writing to the file fails)
             try:  # never leave a partial line behind
                 os.ftruncate(self._fd, self._size)
                 os.fsync(self._fd)
             except OSError:
                 kept += " (the last line may be half-written; it will be ignored)"
-            self._failed = (f"the session stopped safely: the log could not be written "
-                            f"({exc.strerror or exc}); {kept}")
-            raise LfdError(self._failed, where=str(self.path),
-                           hint="fix the problem (e.g. free disk space), then resume the session"
-                           ) from None
+            self._failed = (
+                f"the session stopped safely: the log could not be written "
+                f"({exc.strerror or exc}); {kept}"
+            )
+            raise LfdError(
+                self._failed,
+                where=str(self.path),
+                hint="fix the problem (e.g. free disk space), then resume the session",
+            ) from None
         self._seq += 1
         self._size += len(line)
         self.lines += 1
@@ -364,8 +438,9 @@ def _open_to_append(path: Path) -> int:
     try:
         fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as exc:
-        raise LfdError(f"cannot open the session log for writing: {exc.strerror}",
-                       where=str(path)) from None
+        raise LfdError(
+            f"cannot open the session log for writing: {exc.strerror}", where=str(path)
+        ) from None
     try:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             raise LfdError("is not a regular file; it is never appended to", where=str(path))
@@ -382,8 +457,10 @@ def _unreadable(line: bytes, size: int) -> str | None:
     if len(line) > MAX_LINE_BYTES:
         return f"a line of {len(line)} bytes; the log reader takes at most {MAX_LINE_BYTES}"
     if size + len(line) > MAX_LOG_BYTES:
-        return (f"past {MAX_LOG_BYTES} bytes of log ({size} written); the log reader takes "
-                f"at most {MAX_LOG_BYTES}")
+        return (
+            f"past {MAX_LOG_BYTES} bytes of log ({size} written); the log reader takes "
+            f"at most {MAX_LOG_BYTES}"
+        )
     return None
 
 
@@ -392,18 +469,21 @@ def write_whole_log(path: Path, data: bytes) -> None:
     `path` (never over an existing file), the folder fsynced. LfdError if it cannot be."""
     partial = partial_log_name(path)
     try:
-        partial.unlink(missing_ok=True)   # a killed run's; never written through
+        partial.unlink(missing_ok=True)  # a killed run's; never written through
         fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
         try:
             write_all(fd, data)
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.link(partial, path)      # fails if `path` exists: a log is never overwritten
+        os.link(partial, path)  # fails if `path` exists: a log is never overwritten
         os.unlink(partial)
     except OSError as exc:
-        raise LfdError(f"cannot write the session log: {exc.strerror or exc}",
-                       where=str(path), hint="check the free disk space and permissions") from None
+        raise LfdError(
+            f"cannot write the session log: {exc.strerror or exc}",
+            where=str(path),
+            hint="check the free disk space and permissions",
+        ) from None
     _fsync_dir(path.parent)
 
 
@@ -414,6 +494,9 @@ def _chain_to_continue(log: SessionLog) -> tuple[Chain | None, str | None]:
         return None, None
     chain, why = chain_of_header(log.header)
     if chain is None:
-        raise LfdError(f"cannot continue the log's hash chain: {why}", where=str(log.path),
-                       hint="resume with the same LFDTUI_LOG_KEY the session started with")
+        raise LfdError(
+            f"cannot continue the log's hash chain: {why}",
+            where=str(log.path),
+            hint="resume with the same LFDTUI_LOG_KEY the session started with",
+        )
     return chain, None

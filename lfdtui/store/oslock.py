@@ -73,17 +73,21 @@ def lock_log(fd: int, path: Path) -> None:
             if flock_nb(fd, fcntl.LOCK_EX):
                 return
         except OSError as exc:
-            raise LfdError(f"cannot lock the session log ({exc.strerror or exc})",
-                           where=str(path)) from None
+            raise LfdError(
+                f"cannot lock the session log ({exc.strerror or exc})", where=str(path)
+            ) from None
         if time.monotonic() >= deadline:
             break
         time.sleep(0.05)
     found = proc_locks_holder(fd)
     pid = found[1] if found is not None else None
-    raise SessionLocked(f"the session log is being written by another lfdtui process "
-                        f"(pid {pid if pid is not None else '?'}); nothing was written",
-                        where=str(path), hint="end that session first, or wait for it to end"
-                        + (f"; to end it now: kill {pid}" if pid is not None else ""))
+    raise SessionLocked(
+        f"the session log is being written by another lfdtui process "
+        f"(pid {pid if pid is not None else '?'}); nothing was written",
+        where=str(path),
+        hint="end that session first, or wait for it to end"
+        + (f"; to end it now: kill {pid}" if pid is not None else ""),
+    )
 
 
 def still_names(path: Path, fd: int) -> bool:

@@ -62,28 +62,39 @@ def entry_of(header: dict) -> str:
     return str(header.get("entry", DEFAULT_ENTRY))
 
 
-def session_progress(path: Path, now: datetime | None = None,
-                     stalled_after: float = STALLED_AFTER) -> SessionProgress:
+def session_progress(
+    path: Path, now: datetime | None = None, stalled_after: float = STALLED_AFTER
+) -> SessionProgress:
     """The progress of the session logged at `path` (LogError when it cannot be read)."""
     log = read_log(path)
     header, events = log.header, log.events
     steps = [e for e in events if e["type"] == EventType.STEP]
     learned = [e for e in events if e["type"] == EventType.LEARNED]
-    valid = sum(1 for e in events if e["type"] == EventType.DEMO_END and e.get("valid")
-                and not e.get("practice"))
+    valid = sum(
+        1
+        for e in events
+        if e["type"] == EventType.DEMO_END and e.get("valid") and not e.get("practice")
+    )
     last = events[-1]["t_utc"] if events else header.get("started_utc")
     idle = ((now or utc_now()) - parse_utc(last)).total_seconds() if last else None
     holder = log_lock_holder(path)
     alive = bool(holder is not None and holder.held)
     return SessionProgress(
-        file=Path(path).name, participant=str(header.get("participant")),
-        condition=str(header.get("condition")), entry=entry_of(header),
+        file=Path(path).name,
+        participant=str(header.get("participant")),
+        condition=str(header.get("condition")),
+        entry=entry_of(header),
         step=steps[-1].get("name", "?") if steps else "-",
         set=max([e.get("set", 0) for e in steps if isinstance(e.get("set"), int)] + [0]),
         performance=learned[-1].get("performance") if learned else None,
-        demonstrations=valid, events=len(events), last_event_utc=last, idle_seconds=idle,
-        holder_alive=alive, flag=_flag(events, alive, idle, stalled_after),
-        block=block_text(header))
+        demonstrations=valid,
+        events=len(events),
+        last_event_utc=last,
+        idle_seconds=idle,
+        holder_alive=alive,
+        flag=_flag(events, alive, idle, stalled_after),
+        block=block_text(header),
+    )
 
 
 def _flag(events: list[dict], alive: bool, idle: float | None, stalled_after: float) -> str:
@@ -100,12 +111,16 @@ def _flag(events: list[dict], alive: bool, idle: float | None, stalled_after: fl
     return "stalled" if idle is not None and idle > stalled_after else "active"
 
 
-def folder_progress(folder: Path, now: datetime | None = None,
-                    stalled_after: float = STALLED_AFTER) -> tuple[list[SessionProgress], list[str]]:
+def folder_progress(
+    folder: Path, now: datetime | None = None, stalled_after: float = STALLED_AFTER
+) -> tuple[list[SessionProgress], list[str]]:
     """Every session log in `folder`, newest first, and the files that could not be read."""
     rows, problems = [], []
-    paths = sorted(Path(folder).glob("*.jsonl"), key=lambda p: p.stat().st_mtime, reverse=True) \
-        if Path(folder).is_dir() else []
+    paths = (
+        sorted(Path(folder).glob("*.jsonl"), key=lambda p: p.stat().st_mtime, reverse=True)
+        if Path(folder).is_dir()
+        else []
+    )
     for path in paths:
         try:
             rows.append(session_progress(path, now, stalled_after))

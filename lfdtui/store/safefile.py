@@ -34,8 +34,9 @@ MAX_LOCK_BYTES = 4096
 _OPEN_FLAGS = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
 
 
-def open_regular(path: str | Path, max_bytes: int, what: str,
-                 error: type[LfdError] = LfdError) -> BinaryIO:
+def open_regular(
+    path: str | Path, max_bytes: int, what: str, error: type[LfdError] = LfdError
+) -> BinaryIO:
     """A binary file object of the regular file `path` (no link followed, no blocking), if it
     is at most `max_bytes` long; else `error` naming the path and, for size, the cap.
     `what` names the kind of file ("a session log"). A missing file is FileNotFoundError."""
@@ -46,15 +47,18 @@ def open_regular(path: str | Path, max_bytes: int, what: str,
         raise
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            raise error(f"is a symbolic link; {what} is never read through a link",
-                        where=where, hint="copy the file itself into the folder") from None
+            raise error(
+                f"is a symbolic link; {what} is never read through a link",
+                where=where,
+                hint="copy the file itself into the folder",
+            ) from None
         raise error(f"cannot read {what}: {exc.strerror or exc}", where=where) from None
     except ValueError as exc:  # a NUL in the name
         raise error(f"cannot read {what}: {exc}", where=where) from None
     info = os.fstat(fd)
     problem = None
     if not stat.S_ISREG(info.st_mode):
-        problem = (f"is not a regular file (a pipe, device or folder is never {what})")
+        problem = f"is not a regular file (a pipe, device or folder is never {what})"
     elif info.st_size > max_bytes:
         problem = f"is {info.st_size} bytes; {what} is at most {max_bytes} bytes"
     if problem:
@@ -63,8 +67,9 @@ def open_regular(path: str | Path, max_bytes: int, what: str,
     return os.fdopen(fd, "rb")
 
 
-def read_regular(path: str | Path, max_bytes: int, what: str,
-                 error: type[LfdError] = LfdError) -> bytes | None:
+def read_regular(
+    path: str | Path, max_bytes: int, what: str, error: type[LfdError] = LfdError
+) -> bytes | None:
     """The bytes of `path` as `open_regular` allows them, or None when it does not exist. A
     file that grows past `max_bytes` while it is read is refused too."""
     try:
@@ -77,8 +82,10 @@ def read_regular(path: str | Path, max_bytes: int, what: str,
         except OSError as exc:
             raise error(f"cannot read {what}: {exc.strerror or exc}", where=str(path)) from None
     if len(data) > max_bytes:
-        raise error(f"grew past {max_bytes} bytes while it was read; {what} is at most "
-                    f"{max_bytes} bytes", where=str(path))
+        raise error(
+            f"grew past {max_bytes} bytes while it was read; {what} is at most {max_bytes} bytes",
+            where=str(path),
+        )
     return data
 
 
@@ -111,5 +118,6 @@ def _object(pairs: list[tuple[str, Any]]) -> dict:
 def loads_strict(text: str | bytes) -> Any:
     """`json.loads` that refuses ``NaN``, ``Infinity``, ``-Infinity``, numbers beyond the
     float range and repeated keys (`StrictJsonError`, a ValueError)."""
-    return json.loads(text, parse_constant=_constant, parse_float=_finite,
-                      object_pairs_hook=_object)
+    return json.loads(
+        text, parse_constant=_constant, parse_float=_finite, object_pairs_hook=_object
+    )

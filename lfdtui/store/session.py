@@ -60,12 +60,16 @@ RESUMABLE_ENDS = (SessionEnd.QUIT,)
 """A session that ended this way may be resumed; completed, declined and aborted ones not."""
 
 
-def resume_command(participant: str, sessions_dir: Path | None = None,
-                   study_source: str | None = None) -> str:
+def resume_command(
+    participant: str, sessions_dir: Path | None = None, study_source: str | None = None
+) -> str:
     """The `lfdtui resume` command line that finds this session: with --sessions when the
     folder is not the default one, and --study when the study is not the packaged one."""
     parts = ["lfdtui", "resume"]
-    if sessions_dir is not None and Path(sessions_dir).resolve() != default_sessions_dir().resolve():
+    if (
+        sessions_dir is not None
+        and Path(sessions_dir).resolve() != default_sessions_dir().resolve()
+    ):
         parts += ["--sessions", str(sessions_dir)]
     if study_source and study_source != DEFAULT_SOURCE and not study_source.startswith("<"):
         parts += ["--study", study_source]
@@ -87,10 +91,14 @@ def existing_session_problem(sessions_dir: Path, participant: str) -> str | None
     study = log.header.get("study")
     source = study.get("source") if isinstance(study, dict) else None
     if how is None or how in RESUMABLE_ENDS:
-        return f"participant {participant} already has a session; continue it with: " + \
-            resume_command(participant, sessions_dir, source if isinstance(source, str) else None)
-    return (f"participant {participant} already took part (that session {how}); "
-            "give this participant a new id")
+        return (
+            f"participant {participant} already has a session; continue it with: "
+            + resume_command(participant, sessions_dir, source if isinstance(source, str) else None)
+        )
+    return (
+        f"participant {participant} already took part (that session {how}); "
+        "give this participant a new id"
+    )
 
 
 VOLATILE_KEYS = ("fit_seconds",)
@@ -107,8 +115,13 @@ ROUNDING_TOLERANCE = 1e-6
 class Session:
     """One participant's session: `step` to render, `submit` to act."""
 
-    def __init__(self, engine: StudyEngine, writer: SessionWriter, header: dict,
-                 lock: SessionLock | None = None):
+    def __init__(
+        self,
+        engine: StudyEngine,
+        writer: SessionWriter,
+        header: dict,
+        lock: SessionLock | None = None,
+    ):
         self.engine = engine
         self.writer = writer
         self.header = header
@@ -127,13 +140,24 @@ class Session:
         return self.header["participant"]
 
     @classmethod
-    def start(cls, config: StudyConfig, sessions_dir: Path, participant: str,
-              condition: str = "auto", seed: int | None = None,
-              terminal_size: tuple[int, int] | None = None, clock=None,
-              header_extra: dict | None = None, assigned: str | None = None,
-              warm_start: bool = False, drawing: str | None = None,
-              kernel: str | None = None, write_once: bool = False,
-              explainer: str | None = None, block: int | None = None) -> Session:
+    def start(
+        cls,
+        config: StudyConfig,
+        sessions_dir: Path,
+        participant: str,
+        condition: str = "auto",
+        seed: int | None = None,
+        terminal_size: tuple[int, int] | None = None,
+        clock=None,
+        header_extra: dict | None = None,
+        assigned: str | None = None,
+        warm_start: bool = False,
+        drawing: str | None = None,
+        kernel: str | None = None,
+        write_once: bool = False,
+        explainer: str | None = None,
+        block: int | None = None,
+    ) -> Session:
         """Start a new session; refuses an id that already has a session (resume it instead).
 
         The participant's session lock (`lfdtui.store.lock`) is taken first and held until
@@ -168,11 +192,13 @@ class Session:
             raise LfdError(str(exc)) from None
         sessions_dir = Path(sessions_dir)
         if condition not in assignment_choices(config.condition_names):
-            raise LfdError(f"unknown condition {condition!r}",
-                           hint="use " + one_of(assignment_choices(config.condition_names)))
+            raise LfdError(
+                f"unknown condition {condition!r}",
+                hint="use " + one_of(assignment_choices(config.condition_names)),
+            )
         _refuse_existing(sessions_dir, participant, block)
         seed = secrets.randbits(63) if seed is None else int(seed)
-        map_text = config.load_map().text   # a block's map replaces it once the order is known
+        map_text = config.load_map().text  # a block's map replaces it once the order is known
         practice_text = config.load_practice_map().text
         check_folder_writable(sessions_dir)  # a read-only or full folder assigns nobody
         lock = SessionLock.acquire(sessions_dir, participant)
@@ -187,25 +213,46 @@ class Session:
             else:
                 order, given = _assign_block(ledger, participant, log_name, block, config)
             try:  # the engine and the log, with the condition the ledger gave
-                if block is not None:   # the block's map, from the order just assigned
+                if block is not None:  # the block's map, from the order just assigned
                     study = block_config(config, order, block)
                     map_text = study.load_map().text
-                    header_extra = {**(header_extra or {}),
-                                    "block": block_header(design_of(config), order, block)}
-                engine = StudyEngine(study, given, seed, map_text, practice_text,
-                                     warm_start=warm_start, kernel=kernel,
-                                     explainer=explainer)
-                extra = {"simulated": False, "learner_warm_start": warm_start,
-                         **logged_explainer(config, given, explainer, simulated),
-                         "assignment": _assignment_of(ledger.latest(participant), config),
-                         **(header_extra or {}),
-                         **({"drawing": drawing} if drawing is not None else {})}
-                header = make_header(participant, study, given, seed, map_text,
-                                     terminal_size=terminal_size, started_utc=started,
-                                     condition_mode=condition, practice_map_text=practice_text,
-                                     **extra)
-                writer = SessionWriter.create(sessions_dir, header, clock=clock,
-                                              write_once=write_once)
+                    header_extra = {
+                        **(header_extra or {}),
+                        "block": block_header(design_of(config), order, block),
+                    }
+                engine = StudyEngine(
+                    study,
+                    given,
+                    seed,
+                    map_text,
+                    practice_text,
+                    warm_start=warm_start,
+                    kernel=kernel,
+                    explainer=explainer,
+                )
+                extra = {
+                    "simulated": False,
+                    "learner_warm_start": warm_start,
+                    **logged_explainer(config, given, explainer, simulated),
+                    "assignment": _assignment_of(ledger.latest(participant), config),
+                    **(header_extra or {}),
+                    **({"drawing": drawing} if drawing is not None else {}),
+                }
+                header = make_header(
+                    participant,
+                    study,
+                    given,
+                    seed,
+                    map_text,
+                    terminal_size=terminal_size,
+                    started_utc=started,
+                    condition_mode=condition,
+                    practice_map_text=practice_text,
+                    **extra,
+                )
+                writer = SessionWriter.create(
+                    sessions_dir, header, clock=clock, write_once=write_once
+                )
             except Exception:  # no session was started: take the assignment back (balance)
                 _withdraw(ledger, participant)
                 raise
@@ -216,8 +263,12 @@ class Session:
         session._write([("step", {"name": engine.step.name})])
         return session
 
-    def submit(self, event_type: str, data: dict | None = None,
-               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
+    def submit(
+        self,
+        event_type: str,
+        data: dict | None = None,
+        before_learning: Callable[[list[dict]], None] | None = None,
+    ) -> list[dict]:
         """Apply one event and log what it produced; returns the logged records.
         `before_learning`, when the event makes the robot learn, is called with the input's
         records (logged) before the learning starts, e.g. to draw the move that ended the set."""
@@ -231,7 +282,10 @@ class Session:
         return logged
 
     def _completed(self) -> bool:
-        return self.engine.step.name == StepName.ENDED and self.engine.end_reason == SessionEnd.COMPLETED
+        return (
+            self.engine.step.name == StepName.ENDED
+            and self.engine.end_reason == SessionEnd.COMPLETED
+        )
 
     def _write(self, records: list[tuple[str, dict]]) -> list[dict]:
         written = []
@@ -245,15 +299,21 @@ class Session:
         if self.writer.last_digest is None or self.writer.write_once:
             return
         try:
-            Ledger(self.path.parent).record_head(self.participant, self.path.name,
-                                                 self.writer.lines, self.writer.last_digest)
+            Ledger(self.path.parent).record_head(
+                self.participant, self.path.name, self.writer.lines, self.writer.last_digest
+            )
         except LfdError as exc:  # e.g. the disk filled up between the log line and the ledger
             reason = exc.message.removeprefix("cannot write the ledger: ").split(";")[0]
-            message = (f"the session stopped safely: the ledger could not be written ({reason}); "
-                       f"everything up to event {self.writer.seq} is kept")
+            message = (
+                f"the session stopped safely: the ledger could not be written ({reason}); "
+                f"everything up to event {self.writer.seq} is kept"
+            )
             self.writer.fail(message)
-            raise LfdError(message, where=str(self.path), hint="fix the problem (e.g. free disk "
-                           "space), then resume the session") from None
+            raise LfdError(
+                message,
+                where=str(self.path),
+                hint="fix the problem (e.g. free disk space), then resume the session",
+            ) from None
 
     def close(self) -> None:
         """Close the log and release the session lock (a write-once log is written now, then
@@ -270,9 +330,14 @@ class Session:
                 self.lock.release()
 
     @classmethod
-    def resume(cls, sessions_dir: Path, participant: str, config: StudyConfig | None = None,
-               teacher: dict | None = None,
-               kernel: str | None = None) -> tuple[Session, list[str]]:
+    def resume(
+        cls,
+        sessions_dir: Path,
+        participant: str,
+        config: StudyConfig | None = None,
+        teacher: dict | None = None,
+        kernel: str | None = None,
+    ) -> tuple[Session, list[str]]:
         """Rebuild a session from its log and continue it. Returns (session, notes).
 
         `teacher` (name, population, its SHA-256, parameters) is logged in the ``resumed``
@@ -287,9 +352,11 @@ class Session:
         participant = check_participant_id(participant)
         sessions_dir = Path(sessions_dir)
         if latest_session(sessions_dir, participant) is None:
-            raise LfdError(f"no session for participant {participant!r} in {sessions_dir}",
-                           hint="check the id and the folder (--sessions, $LFDTUI_SESSIONS); "
-                                "lfdtui log check FOLDER/*.jsonl lists its sessions")
+            raise LfdError(
+                f"no session for participant {participant!r} in {sessions_dir}",
+                hint="check the id and the folder (--sessions, $LFDTUI_SESSIONS); "
+                "lfdtui log check FOLDER/*.jsonl lists its sessions",
+            )
         check_folder_writable(sessions_dir, refused="the session was not resumed")
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
@@ -299,23 +366,35 @@ class Session:
             raise
 
     @classmethod
-    def _resume_locked(cls, sessions_dir: Path, participant: str, config: StudyConfig | None,
-                       lock: SessionLock, teacher: dict | None,
-                       kernel: str | None = None) -> tuple[Session, list[str]]:
+    def _resume_locked(
+        cls,
+        sessions_dir: Path,
+        participant: str,
+        config: StudyConfig | None,
+        lock: SessionLock,
+        teacher: dict | None,
+        kernel: str | None = None,
+    ) -> tuple[Session, list[str]]:
         """`resume`'s work, once the participant's session lock is held."""
         path, notes = pick_session_log(sessions_dir, participant)
         if path is None:
-            raise LfdError(f"no session for participant {participant!r} in {sessions_dir} "
-                           f"whose file name, header and ledger record agree",
-                           hint=notes[-1] if notes else None)
+            raise LfdError(
+                f"no session for participant {participant!r} in {sessions_dir} "
+                f"whose file name, header and ledger record agree",
+                hint=notes[-1] if notes else None,
+            )
         checked = verify_log(path)
         if checked.problems:  # never append to a damaged log
-            raise LfdError(f"the session log is damaged ({checked.problems[0]}); it was not "
-                           f"resumed", where=str(path),
-                           hint=f"see every problem with: lfdtui log check {path}")
+            raise LfdError(
+                f"the session log is damaged ({checked.problems[0]}); it was not resumed",
+                where=str(path),
+                hint=f"see every problem with: lfdtui log check {path}",
+            )
         log = checked.log
         if log.truncated_tail is not None:
-            notes.append(f"{path}: ignored a half-written last line ({len(log.truncated_tail)} bytes)")
+            notes.append(
+                f"{path}: ignored a half-written last line ({len(log.truncated_tail)} bytes)"
+            )
         ends = [e for e in log.events if e["type"] == EventType.END]
         if ends and ends[-1].get("how") not in RESUMABLE_ENDS:
             if ends[-1].get("how") == SessionEnd.COMPLETED:
@@ -325,20 +404,26 @@ class Session:
                     Ledger(path.parent).mark_completed(participant)
                 except LfdError:
                     pass
-            raise LfdError(f"the session ended ({ends[-1].get('how')}) and cannot be resumed",
-                           where=str(path))
+            raise LfdError(
+                f"the session ended ({ends[-1].get('how')}) and cannot be resumed", where=str(path)
+            )
         header = log.header
         if config is not None and config.sha256 != header["study_sha256"]:
-            raise LfdError("the study configuration changed since this session started",
-                           where=str(path),
-                           hint="resume with the same study file (its SHA-256 is in the log header)")
+            raise LfdError(
+                "the study configuration changed since this session started",
+                where=str(path),
+                hint="resume with the same study file (its SHA-256 is in the log header)",
+            )
         check_folder_writable(path.parent, refused="the session was not resumed")
         engine = rebuild_engine(header, log.events, kernel)
         unlogged: list[tuple[str, dict]] = []
         diffs = feed(engine, log.events, unlogged)
         if diffs:
-            raise LfdError("the log does not match what the engine reproduces: " + diffs[0],
-                           where=str(path), hint="check it with: lfdtui replay --headless --verify")
+            raise LfdError(
+                "the log does not match what the engine reproduces: " + diffs[0],
+                where=str(path),
+                hint="check it with: lfdtui replay --headless --verify",
+            )
         writer = SessionWriter.reopen(path, log.events[-1]["seq"] if log.events else 0)
         session = cls(engine, writer, header, lock)
         if unlogged:
@@ -346,18 +431,27 @@ class Session:
             # fsynced line): write the rest of that event's records, reproduced by the engine,
             # so the log is whole again before the resume marker.
             session._write(unlogged)
-            notes.append(f"restored {len(unlogged)} record(s) of the last event that the "
-                         f"interruption cut off: {', '.join(kind for kind, _ in unlogged)}")
+            notes.append(
+                f"restored {len(unlogged)} record(s) of the last event that the "
+                f"interruption cut off: {', '.join(kind for kind, _ in unlogged)}"
+            )
         if engine.step.name == StepName.ENDED and engine.end_reason not in RESUMABLE_ENDS:
             how = engine.end_reason
             if how == SessionEnd.COMPLETED:
                 Ledger(path.parent).mark_completed(participant)
             session.close()
-            raise LfdError(f"the session ended ({how}) and cannot be resumed", where=str(path),
-                           hint="its last records, cut off by the interruption, were restored")
+            raise LfdError(
+                f"the session ended ({how}) and cannot be resumed",
+                where=str(path),
+                hint="its last records, cut off by the interruption, were restored",
+            )
         marker = {"after_seq": session.writer.seq, **({"teacher": teacher} if teacher else {})}
         session._write(engine.handle(EventType.RESUMED, marker))
-        if engine.step.name in (StepName.DEMONSTRATION, StepName.PRACTICE) and engine.demo and engine.demo.start is not None:
+        if (
+            engine.step.name in (StepName.DEMONSTRATION, StepName.PRACTICE)
+            and engine.demo
+            and engine.demo.start is not None
+        ):
             session.submit(EventType.INTERRUPT_DEMO, {})
             notes.append("the demonstration in progress was interrupted and restarts")
         return session, notes
@@ -389,8 +483,11 @@ def pick_session_log(sessions_dir: Path, participant: str) -> tuple[Path | None,
     (`session_file_name`) and, when the ledger names the participant's logs, the ledger
     names it: a planted or renamed file never wins. The latest qualifying one is chosen.
     """
-    named = [r["log"] for r in Ledger(sessions_dir).records()
-             if r["participant"] == participant and r.get("log")]
+    named = [
+        r["log"]
+        for r in Ledger(sessions_dir).records()
+        if r["participant"] == participant and r.get("log")
+    ]
     chosen: list[Path] = []
     notes = []
     for path in find_sessions(sessions_dir, participant):
@@ -418,8 +515,9 @@ def session_state(sessions_dir: Path, participant: str) -> tuple[str, Path | Non
     agree), so a planted file cannot show a link an end it did not reach. Raises LogError
     when the log cannot be read."""
     sessions_dir = Path(sessions_dir)
-    path = pick_session_log(sessions_dir, participant)[0] or latest_session(sessions_dir,
-                                                                          participant)
+    path = pick_session_log(sessions_dir, participant)[0] or latest_session(
+        sessions_dir, participant
+    )
     if path is None:
         return "new", None
     ends = [e for e in read_log(path).events if e["type"] in (EventType.END, EventType.RESUMED)]
@@ -452,16 +550,21 @@ class ReadOnlySession:
     def participant(self) -> str:
         return self.header["participant"]
 
-    def submit(self, event_type: str, data: dict | None = None,
-               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
+    def submit(
+        self,
+        event_type: str,
+        data: dict | None = None,
+        before_learning: Callable[[list[dict]], None] | None = None,
+    ) -> list[dict]:
         raise LfdError("this session has ended; nothing more is recorded")
 
     def close(self) -> None:
         pass
 
 
-def _check_block(config: StudyConfig, block: int | None, condition: str,
-                 assigned: str | None) -> int | None:
+def _check_block(
+    config: StudyConfig, block: int | None, condition: str, assigned: str | None
+) -> int | None:
     """The block a new session is: None between participants, `block` (default 1) of a
     within design. LfdError for a block the study does not have."""
     if config.design is None:
@@ -473,8 +576,11 @@ def _check_block(config: StudyConfig, block: int | None, condition: str,
     if not 1 <= block <= count:
         raise LfdError(f"study {config.name!r} has blocks 1 to {count}, not {block}")
     if condition != AUTO or assigned is not None:
-        raise LfdError(f"a within design's blocks take their conditions from the order, not "
-                       f"{condition if assigned is None else assigned!r}", hint="use condition auto")
+        raise LfdError(
+            f"a within design's blocks take their conditions from the order, not "
+            f"{condition if assigned is None else assigned!r}",
+            hint="use condition auto",
+        )
     return block
 
 
@@ -484,17 +590,27 @@ def _refuse_existing(sessions_dir: Path, participant: str, block: int | None = N
     existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
     if block is not None and block > 1:
         if block - 1 not in completed_blocks(sessions_dir, participant):
-            raise LfdError(f"participant {participant!r} has not completed block {block - 1}",
-                           hint=f"block {block} starts once block {block - 1} is completed")
+            raise LfdError(
+                f"participant {participant!r} has not completed block {block - 1}",
+                hint=f"block {block} starts once block {block - 1} is completed",
+            )
         existing = [p for p in existing if (block_index(read_header(p) or {}) or 1) >= block]
     if existing:
-        raise LfdError(f"participant {participant!r} already has a session",
-                       where=str(existing[-1]),
-                       hint=f"resume it with: lfdtui resume {participant}")
+        raise LfdError(
+            f"participant {participant!r} already has a session",
+            where=str(existing[-1]),
+            hint=f"resume it with: lfdtui resume {participant}",
+        )
 
 
-def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
-            assigned: str | None, config: StudyConfig) -> str:
+def _assign(
+    ledger: Ledger,
+    participant: str,
+    log_name: str,
+    mode: str,
+    assigned: str | None,
+    config: StudyConfig,
+) -> str:
     """The condition of `participant`'s new session, its log to be `log_name`: assigned in the
     ledger by `mode`, or, with `assigned` (a condition the ledger already reserved, which
     must match), the reservation given the log's name. The caller holds the participant's
@@ -503,8 +619,14 @@ def _assign(ledger: Ledger, participant: str, log_name: str, mode: str,
     without one complete line is removed."""
     _reconcile_ghosts(ledger, participant)
     if assigned is None:
-        return ledger.assign(participant, mode, log_name=log_name, rule=config.assignment,
-                             block_size=config.block_size, conditions=config.condition_names)
+        return ledger.assign(
+            participant,
+            mode,
+            log_name=log_name,
+            rule=config.assignment,
+            block_size=config.block_size,
+            conditions=config.condition_names,
+        )
     return ledger.attach_log(participant, assigned, log_name)
 
 
@@ -515,13 +637,20 @@ def _reconcile_ghosts(ledger: Ledger, participant: str) -> None:
             _remove_never_started(ledger.sessions_dir / record["log"])
 
 
-def _assign_block(ledger: Ledger, participant: str, log_name: str, block: int,
-                  config: StudyConfig) -> tuple[int, str]:
+def _assign_block(
+    ledger: Ledger, participant: str, log_name: str, block: int, config: StudyConfig
+) -> tuple[int, str]:
     """(order number, condition) of block `block` of `participant`'s within design, its log
     to be `log_name` (`Ledger.assign_block`; ghosts reconciled as `_assign` does)."""
     _reconcile_ghosts(ledger, participant)
-    return ledger.assign_block(participant, config.design, block, log_name=log_name,
-                               rule=config.assignment, block_size=config.block_size)
+    return ledger.assign_block(
+        participant,
+        config.design,
+        block,
+        log_name=log_name,
+        rule=config.assignment,
+        block_size=config.block_size,
+    )
 
 
 def _assignment_of(record: dict | None, config: StudyConfig) -> dict:
@@ -537,8 +666,11 @@ def _assignment_of(record: dict | None, config: StudyConfig) -> dict:
 def assignment_rule(header: dict) -> str:
     """The balancing rule a logged session names; a header without one ran alternation."""
     assignment = header.get("assignment")
-    return assignment.get("rule", LEGACY_ASSIGNMENT_RULE) if isinstance(assignment, dict) \
+    return (
+        assignment.get("rule", LEGACY_ASSIGNMENT_RULE)
+        if isinstance(assignment, dict)
         else LEGACY_ASSIGNMENT_RULE
+    )
 
 
 def _withdraw(ledger: Ledger, participant: str) -> None:
@@ -561,21 +693,30 @@ def _remove_never_started(path: Path) -> None:
         pass
 
 
-def rebuild_engine(header: dict, events: list[dict] | tuple = (),
-                   kernel: str | None = None) -> StudyEngine:
+def rebuild_engine(
+    header: dict, events: list[dict] | tuple = (), kernel: str | None = None
+) -> StudyEngine:
     """A fresh engine exactly as the logged session's was at its start: its fits run with the
     kernel its logged `events` name (else `kernel`, else the study's), and its records are
     written as the log's schema has them."""
     schema = schema_of(header)
     logged = LogHeader.of(upgrade(header, schema))
-    return StudyEngine(StudyConfig.from_dict(logged.study), logged.condition, logged.seed,
-                       logged.map_text, logged.practice_map_text, schema=schema,
-                       warm_start=logged.learner_warm_start,
-                       kernel=logged_kernel(events) or kernel, explainer=logged.explainer)
+    return StudyEngine(
+        StudyConfig.from_dict(logged.study),
+        logged.condition,
+        logged.seed,
+        logged.map_text,
+        logged.practice_map_text,
+        schema=schema,
+        warm_start=logged.learner_warm_start,
+        kernel=logged_kernel(events) or kernel,
+        explainer=logged.explainer,
+    )
 
 
-def logged_explainer(config: StudyConfig, condition: str, explainer: str | None,
-                     simulated: bool) -> dict:
+def logged_explainer(
+    config: StudyConfig, condition: str, explainer: str | None, simulated: bool
+) -> dict:
     """The header's ``explainer`` of a session of `condition` whose explainer `explainer`
     replaces the condition's (None: it does not): named when the session is simulated or the
     explainer is not the condition's own, else {} (a log without it ran the condition's, as
@@ -614,7 +755,9 @@ def compare(expected: tuple[str, dict], logged: dict | None, position: str) -> l
             continue
         mine, theirs = _normalise(data.get(key, "<absent>")), logged_data.get(key, "<absent>")
         if mine != theirs and not (key in ROUNDED_KEYS and _close(mine, theirs)):
-            diffs.append(f"{position} {kind}.{key}: logged {_short(theirs)}, reproduced {_short(mine)}")
+            diffs.append(
+                f"{position} {kind}.{key}: logged {_short(theirs)}, reproduced {_short(mine)}"
+            )
     return diffs
 
 
@@ -623,8 +766,10 @@ def _close(mine, theirs) -> bool:
     mine, theirs = (v if isinstance(v, list) else [v] for v in (mine, theirs))
     if len(mine) != len(theirs):
         return False
-    return all(_is_number(a) and _is_number(b)
-               and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b)) for a, b in zip(mine, theirs, strict=True))
+    return all(
+        _is_number(a) and _is_number(b) and abs(a - b) <= ROUNDING_TOLERANCE * max(1.0, abs(b))
+        for a, b in zip(mine, theirs, strict=True)
+    )
 
 
 def _is_number(value) -> bool:
@@ -645,8 +790,9 @@ def _short(value) -> str:
     return text if len(text) <= 120 else text[:117] + "..."
 
 
-def feed(engine: StudyEngine, events: list[dict],
-         unlogged: list[tuple[str, dict]] | None = None) -> list[str]:
+def feed(
+    engine: StudyEngine, events: list[dict], unlogged: list[tuple[str, dict]] | None = None
+) -> list[str]:
     """Feed a log's input events to `engine`, checking each derived record against the log.
 
     Returns the differences found (empty when the engine reproduces the log exactly).
@@ -670,12 +816,16 @@ def feed(engine: StudyEngine, events: list[dict],
         diffs += compare(initial, events[0], _at(events, 0))
         i = 1
     else:
-        diffs.append(f"{_at(events, 0)}: logged {events[0]['type']!r} where the initial "
-                     f"step record {engine.step.name!r} was expected")
+        diffs.append(
+            f"{_at(events, 0)}: logged {events[0]['type']!r} where the initial "
+            f"step record {engine.step.name!r} was expected"
+        )
     while i < len(events):
         event = events[i]
         if event["type"] not in INPUT_EVENTS:
-            diffs.append(f"{_at(events, i)}: {event['type']!r} was logged where an input was expected")
+            diffs.append(
+                f"{_at(events, i)}: {event['type']!r} was logged where an input was expected"
+            )
             i += 1
             continue
         try:
@@ -721,9 +871,14 @@ def replay(path: Path) -> ReplayResult:
     unlogged: list[tuple[str, dict]] = []
     diffs = feed(engine, log.events, unlogged)
     inputs = sum(1 for e in log.events if e["type"] in INPUT_EVENTS)
-    return ReplayResult(Path(path), len(log.events), inputs, diffs, log.truncated_tail is not None,
-                        tuple(kind for kind, _ in unlogged))
-
+    return ReplayResult(
+        Path(path),
+        len(log.events),
+        inputs,
+        diffs,
+        log.truncated_tail is not None,
+        tuple(kind for kind, _ in unlogged),
+    )
 
 
 class StudySession(Protocol):
@@ -734,7 +889,7 @@ class StudySession(Protocol):
     engine: StudyEngine
 
     @property
-    def path(self) -> Path | None: ...   # the log written (None: nothing is written)
+    def path(self) -> Path | None: ...  # the log written (None: nothing is written)
 
     @property
     def step(self) -> Step: ...
@@ -742,8 +897,12 @@ class StudySession(Protocol):
     @property
     def participant(self) -> str: ...
 
-    def submit(self, event_type: str, data: dict | None = None,
-               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]: ...
+    def submit(
+        self,
+        event_type: str,
+        data: dict | None = None,
+        before_learning: Callable[[list[dict]], None] | None = None,
+    ) -> list[dict]: ...
 
     def close(self) -> None: ...
 
@@ -756,11 +915,17 @@ class ReplaySession(ReadOnlySession):
         """The session of a log's `header`, fitting as its logged `events` did."""
         return cls(header, rebuild_engine(header, events))
 
-    def submit(self, event_type: str, data: dict | None = None,
-               before_learning: Callable[[list[dict]], None] | None = None) -> list[dict]:
-        records = [{"type": kind, **record}
-                   for kind, record in self.engine.handle_input(event_type, data)]
+    def submit(
+        self,
+        event_type: str,
+        data: dict | None = None,
+        before_learning: Callable[[list[dict]], None] | None = None,
+    ) -> list[dict]:
+        records = [
+            {"type": kind, **record} for kind, record in self.engine.handle_input(event_type, data)
+        ]
         if before_learning is not None and self.engine.learning_pending:
             before_learning(list(records))
-        return records + [{"type": kind, **record}
-                          for kind, record in self.engine.finish_learning()]
+        return records + [
+            {"type": kind, **record} for kind, record in self.engine.finish_learning()
+        ]

@@ -77,10 +77,10 @@ def _moves(rule: BudgetRule, distance: int) -> int:
 def chance_within(world: GridWorld, target: np.ndarray, moves: np.ndarray) -> np.ndarray:
     """(S,) probability of ending in a `target` (S,) bool state within `moves` (S,) moves,
     driving optimally under the world's slip; reaching another goal first is a failure."""
-    value = target.astype(float)                     # V_0 (goals are absorbing)
+    value = target.astype(float)  # V_0 (goals are absorbing)
     out = np.where(moves <= 0, value, 0.0)
     for k in range(1, int(moves.max(initial=0)) + 1):
-        q = (world.probabilities * value[world.successors]).sum(axis=2)   # (S, A)
+        q = (world.probabilities * value[world.successors]).sum(axis=2)  # (S, A)
         value = np.where(world.is_goal, target.astype(float), q.max(axis=1))
         out[moves == k] = value[moves == k]
     return out
@@ -102,15 +102,18 @@ class BudgetTable:
         none = np.full(n, -1, dtype=np.int64)
         gm = world.map
         self.distance_preferred = world.distances_to(gm.preferred) if gm.preferred else none
-        self.distance_non_preferred = (world.distances_to(gm.non_preferred)
-                                       if gm.non_preferred else none.copy())
-        self.goal_masks = {kind: np.isin(np.arange(n), list(cells))
-                           for kind, cells in ((PREFERRED, gm.preferred),
-                                               (NON_PREFERRED, gm.non_preferred))}
+        self.distance_non_preferred = (
+            world.distances_to(gm.non_preferred) if gm.non_preferred else none.copy()
+        )
+        self.goal_masks = {
+            kind: np.isin(np.arange(n), list(cells))
+            for kind, cells in ((PREFERRED, gm.preferred), (NON_PREFERRED, gm.non_preferred))
+        }
         self.moves = np.zeros(n, dtype=np.int64)
         self.targets_preferred = np.zeros(n, dtype=bool)
-        {"preferred_distance": self._preferred_distance,
-         "target_distance": self._target_distance}[rule.rule]()
+        {"preferred_distance": self._preferred_distance, "target_distance": self._target_distance}[
+            rule.rule
+        ]()
         self.moves[world.is_goal] = 0
         self.targets_preferred &= ~world.is_goal
         self.preferred_within = self.targets_preferred.copy()

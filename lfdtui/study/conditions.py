@@ -62,8 +62,7 @@ def conditions_record(conditions: tuple[ConditionSpec, ...]) -> list[dict] | Non
     (so the default study's record is the one logged before studies defined conditions)."""
     if conditions == DEFAULT_CONDITIONS:
         return None
-    return [{k: v for k, v in dataclasses.asdict(c).items() if v is not None}
-            for c in conditions]
+    return [{k: v for k, v in dataclasses.asdict(c).items() if v is not None} for c in conditions]
 
 
 def condition_names(conditions: tuple[ConditionSpec, ...]) -> tuple[str, ...]:

@@ -107,15 +107,15 @@ CONDITION_REQUIRED = CONDITION_KEYS[:3]
 """The keys every ``[conditions.NAME]`` table sets (``ethics_approval``: only a sham arm)."""
 CONDITION_KEY_MEANINGS = {
     "label": "How tables, figures and reports name the condition: one line, at most 24 "
-             "printable characters, each condition its own.",
+    "printable characters, each condition its own.",
     "explainer": "Which trajectories its explanations show (`lfdtui.explain.registry`): the "
-                 "paper's adaptive sample, the robot's own from random start cells, none, or "
-                 "a decoy robot's (sham: a deception, only with ethics_approval).",
+    "paper's adaptive sample, the robot's own from random start cells, none, or "
+    "a decoy robot's (sham: a deception, only with ethics_approval).",
     "explain": "When it explains: after every set's performance (the paper's EF), once at the "
-               "end after the final predictions (the paper's NF), or never.",
+    "end after the final predictions (the paper's NF), or never.",
     "ethics_approval": "Only with a simulation-only explainer (sham), and then required: the "
-                       "approval of showing participants another robot's trajectories, e.g. "
-                       "the board and protocol number; one line, at most 200 characters.",
+    "approval of showing participants another robot's trajectories, e.g. "
+    "the board and protocol number; one line, at most 200 characters.",
 }
 """What each key of a ``[conditions.NAME]`` table means (the reference page's words)."""
 MAX_LABEL_LENGTH = 24
@@ -181,8 +181,8 @@ class Texts:
     debrief: str
     feedback: str = ""
     practice_notice: str = ""
-    to_task: str = ""              # one line as the first set begins, after the practice
-    after_predictions: str = ""    # one line as teaching goes on after the initial predictions
+    to_task: str = ""  # one line as the first set begins, after the practice
+    after_predictions: str = ""  # one line as teaching goes on after the initial predictions
 
 
 @dataclass(frozen=True)
@@ -250,8 +250,9 @@ class StudyConfig:
         for spec in self.conditions:
             if spec.name == name:
                 return spec
-        raise ValueError(f"condition must be one of {', '.join(self.condition_names)}, "
-                         f"got {name!r}")
+        raise ValueError(
+            f"condition must be one of {', '.join(self.condition_names)}, got {name!r}"
+        )
 
     @property
     def sha256(self) -> str:
@@ -265,7 +266,9 @@ class StudyConfig:
         """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
-            if (f.name == "text" and not include_text) or (f.name == "design" and self.design is None):
+            if (f.name == "text" and not include_text) or (
+                f.name == "design" and self.design is None
+            ):
                 continue
             if f.name == "conditions":
                 if (logged := conditions_record(self.conditions)) is not None:
@@ -289,29 +292,37 @@ class StudyConfig:
             for key in ("demographics", "survey"):
                 texts[key] = tuple(SurveyItem(**item) for item in texts[key])
             data = upgrade_study(data)
-            kwargs = {f.name: data[f.name] for f in dataclasses.fields(cls)
-                      if f.name not in ("budget", "practice", "texts")
-                      and (f.name in data or f.default is dataclasses.MISSING)}
+            kwargs = {
+                f.name: data[f.name]
+                for f in dataclasses.fields(cls)
+                if f.name not in ("budget", "practice", "texts")
+                and (f.name in data or f.default is dataclasses.MISSING)
+            }
             if "platform_parameters" in kwargs:
                 kwargs["platform_parameters"] = tuple(kwargs["platform_parameters"])
             kwargs["conditions"] = conditions_of_record(data.get("conditions"))
             kwargs["learner_settings"] = dict(kwargs["learner_settings"])
             if kwargs.get("design") is not None:
                 kwargs["design"] = WithinDesign.from_dict(kwargs["design"])
-            return cls(budget=BudgetRule(**data["budget"]),
-                       practice=PracticeConfig(**data["practice"]),
-                       texts=Texts(**texts), **kwargs)
+            return cls(
+                budget=BudgetRule(**data["budget"]),
+                practice=PracticeConfig(**data["practice"]),
+                texts=Texts(**texts),
+                **kwargs,
+            )
         except (KeyError, TypeError) as exc:
             raise StudyError(f"not a study configuration record ({exc})") from None
 
     def load_map(self) -> GridMap:
         """The study's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
+
         return load_map(self.map)
 
     def load_practice_map(self) -> GridMap:
         """The practice session's GridMap (raises MapError)."""
         from lfdtui.world.grid import load_map
+
         return load_map(self.practice.map)
 
 
@@ -351,13 +362,19 @@ def load_study(path: str | Path | None) -> StudyConfig:
     default_text = default_study_text()
     default_data = _parse_toml(default_text, "default.toml")
     if path is None:
-        return _build(default_data, default_data, default_text, DEFAULT_SOURCE,
-                      "default.toml", None)
+        return _build(
+            default_data, default_data, default_text, DEFAULT_SOURCE, "default.toml", None
+        )
     path = Path(path)
     where = str(path)
-    text = read_text_file(path, MAX_STUDY_BYTES, StudyError, "a study file",
-                          missing="no such study file",
-                          missing_hint="give the path of a .toml study file, or omit it for the default")
+    text = read_text_file(
+        path,
+        MAX_STUDY_BYTES,
+        StudyError,
+        "a study file",
+        missing="no such study file",
+        missing_hint="give the path of a .toml study file, or omit it for the default",
+    )
     data = _parse_toml(text, where)
     return _build(data, default_data, text, str(path), where, path.parent)
 
@@ -384,12 +401,18 @@ def _parse_toml(text: str, where: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except RecursionError:
-        raise StudyError("TOML syntax error: arrays or tables nested too deeply", where=where,
-                         hint="see https://toml.io for the syntax") from None
+        raise StudyError(
+            "TOML syntax error: arrays or tables nested too deeply",
+            where=where,
+            hint="see https://toml.io for the syntax",
+        ) from None
     except ValueError as exc:
         if not isinstance(exc, tomllib.TOMLDecodeError):  # e.g. an integer of 5000 digits
-            raise StudyError(f"TOML value error: {str(exc).split(';')[0]}", where=where,
-                             hint=f"numbers are at most {MAX_INTEGER}") from None
+            raise StudyError(
+                f"TOML value error: {str(exc).split(';')[0]}",
+                where=where,
+                hint=f"numbers are at most {MAX_INTEGER}",
+            ) from None
         message = str(exc)
         m = re.search(r"\(at line (\d+), column (\d+)\)", message)
         if m:
@@ -398,12 +421,20 @@ def _parse_toml(text: str, where: str) -> dict[str, Any]:
         elif "(at end of document)" in message:
             where = f"{where}:end"
             message = message.replace("(at end of document)", "").strip()
-        raise StudyError(f"TOML syntax error: {message}", where=where,
-                         hint="see https://toml.io for the syntax") from None
+        raise StudyError(
+            f"TOML syntax error: {message}", where=where, hint="see https://toml.io for the syntax"
+        ) from None
 
 
-def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str, where: str,
-           folder: Path | None, check_maps: bool = True) -> StudyConfig:
+def _build(
+    data: dict[str, Any],
+    default: dict[str, Any],
+    text: str,
+    source: str,
+    where: str,
+    folder: Path | None,
+    check_maps: bool = True,
+) -> StudyConfig:
     check_known_keys(data, where)
     merged = _merge(default, data)
     if "conditions" in data:  # a study's arms replace the default's as a whole
@@ -411,31 +442,44 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
     v = Validator(merged, where)
     # learner settings follow the learner: inherit the default's only for the same learner
     learner = v.choice("learner.name", LEARNER_NAMES)
-    if learner != default.get("learner", {}).get("name") and \
-            "settings" not in data.get("learner", {}):
+    if learner != default.get("learner", {}).get("name") and "settings" not in data.get(
+        "learner", {}
+    ):
         merged["learner"]["settings"] = {}
     settings = v.learner_settings(learner)
     budget = _budget_rule(v)
     protocol = _protocol(v)
-    slip = v.number("world.slip", minimum=0.0, maximum=1.0, exclusive_maximum=True,
-                    rule="0 <= slip < 1")
-    discount = v.number("world.discount", minimum=0.0, maximum=1.0, exclusive_minimum=True,
-                        exclusive_maximum=True, rule="0 < discount < 1")
+    slip = v.number(
+        "world.slip", minimum=0.0, maximum=1.0, exclusive_maximum=True, rule="0 <= slip < 1"
+    )
+    discount = v.number(
+        "world.discount",
+        minimum=0.0,
+        maximum=1.0,
+        exclusive_minimum=True,
+        exclusive_maximum=True,
+        rule="0 < discount < 1",
+    )
     name = v.string("study.name")
     if not NAME_PATTERN.fullmatch(name):
-        raise StudyError(f"study name {name!r} cannot be used in file names", where=v.at("study.name"),
-                         hint="use 1-64 letters, digits, '-' or '_', not starting with '-'")
+        raise StudyError(
+            f"study name {name!r} cannot be used in file names",
+            where=v.at("study.name"),
+            hint="use 1-64 letters, digits, '-' or '_', not starting with '-'",
+        )
     conditions = _conditions(v)
     condition = v.choice("study.condition", assignment_choices(condition_names(conditions)))
     animation = v.choice("study.animation", ANIMATIONS)
-    display: dict[str, Any] = {"show_target_hint": v.boolean("study.show_target_hint"),
-               "show_chance": v.boolean("study.show_chance")}
-    assignment, block_size = _assignment(v, len(conditions),
-                                         "block_size" in data.get("study", {}))
+    display: dict[str, Any] = {
+        "show_target_hint": v.boolean("study.show_target_hint"),
+        "show_chance": v.boolean("study.show_chance"),
+    }
+    assignment, block_size = _assignment(v, len(conditions), "block_size" in data.get("study", {}))
     map_name = _resolve_map(v.string("world.map"), folder, v.at("world.map"))
-    practice = PracticeConfig(map=_resolve_map(v.string("practice.map"), folder,
-                                               v.at("practice.map")),
-                              policy=v.choice("practice.policy", PRACTICE_POLICIES))
+    practice = PracticeConfig(
+        map=_resolve_map(v.string("practice.map"), folder, v.at("practice.map")),
+        policy=v.choice("practice.policy", PRACTICE_POLICIES),
+    )
     texts = _texts(v, _placeholder_values(protocol, slip, budget, display))
     design = _design(v, folder, condition, assignment, block_size, condition_names(conditions))
     if check_maps:
@@ -444,18 +488,39 @@ def _build(data: dict[str, Any], default: dict[str, Any], text: str, source: str
             _check_maps(v, block.map, practice.map, protocol, f"design.blocks[{index}].map")
     completion_code, completion_url = _completion(v)
     return StudyConfig(
-        completion_code=completion_code, completion_url=completion_url,
+        completion_code=completion_code,
+        completion_url=completion_url,
         platform_parameters=_platform_parameters(v),
-        name=name, map=map_name, slip=slip, discount=discount, learner=learner,
-        learner_settings=settings, **protocol, budget=budget, practice=practice,
-        texts=texts, condition=condition, animation=animation, source=source, text=text,
+        name=name,
+        map=map_name,
+        slip=slip,
+        discount=discount,
+        learner=learner,
+        learner_settings=settings,
+        **protocol,
+        budget=budget,
+        practice=practice,
+        texts=texts,
+        condition=condition,
+        animation=animation,
+        source=source,
+        text=text,
         **display,
-        assignment=assignment, block_size=block_size, conditions=conditions, design=design,
+        assignment=assignment,
+        block_size=block_size,
+        conditions=conditions,
+        design=design,
     )
 
 
-def _design(v: Validator, folder: Path | None, condition: str, assignment: str,
-            block_size: int, arms: tuple[str, ...]) -> WithinDesign | None:
+def _design(
+    v: Validator,
+    folder: Path | None,
+    condition: str,
+    assignment: str,
+    block_size: int,
+    arms: tuple[str, ...],
+) -> WithinDesign | None:
     """``[design]`` (`lfdtui.study.design`): None between participants. A within design's
     sessions take their condition from the block (one of the study's `arms`), so
     ``study.condition`` must be auto."""
@@ -465,11 +530,15 @@ def _design(v: Validator, folder: Path | None, condition: str, assignment: str,
     v.choice("design.kind", DESIGN_KINDS)
     v.choice("design.order", ORDER_RULES)
     v.blocks("design.blocks")
-    design = parse_design(table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)),
-                          arms)
+    design = parse_design(
+        table, v.fail, lambda value, key: _resolve_map(value, folder, v.at(key)), arms
+    )
     if design is not None and condition != AUTO:
-        raise v.fail("study.condition", f"{condition!r}: a within design's blocks name their "
-                     "conditions", hint='set condition = "auto" (the order is balanced)')
+        raise v.fail(
+            "study.condition",
+            f"{condition!r}: a within design's blocks name their conditions",
+            hint='set condition = "auto" (the order is balanced)',
+        )
     check_block_size(design, assignment, block_size, v.fail)
     return design
 
@@ -486,9 +555,12 @@ def _assignment(v: Validator, arms: int, size_given: bool) -> tuple[str, int]:
     if not size_given and arms != 2:
         return rule, default_block_size(arms)
     if size % arms:
-        raise v.fail("study.block_size", f"{size} is not a multiple of {arms}: a block holds "
-                     f"each of the {arms} conditions equally often",
-                     hint=f"allowed: a multiple of {arms}, 2-{MAX_BLOCK_SIZE}")
+        raise v.fail(
+            "study.block_size",
+            f"{size} is not a multiple of {arms}: a block holds "
+            f"each of the {arms} conditions equally often",
+            hint=f"allowed: a multiple of {arms}, 2-{MAX_BLOCK_SIZE}",
+        )
     return rule, size
 
 
@@ -503,18 +575,23 @@ def _conditions(v: Validator) -> tuple[ConditionSpec, ...]:
     tables = v.get("conditions")
     count = f"{MIN_CONDITIONS} to {MAX_CONDITIONS} tables [conditions.NAME]"
     if not isinstance(tables, dict) or not MIN_CONDITIONS <= len(tables) <= MAX_CONDITIONS:
-        raise v.fail("conditions", f"must be {count}, got "
-                     + (f"{len(tables)}" if isinstance(tables, dict) else value_kind(tables)),
-                     hint='e.g. [conditions.ef] label = "EF" explainer = "adaptive" '
-                          'explain = "every_set"')
+        raise v.fail(
+            "conditions",
+            f"must be {count}, got "
+            + (f"{len(tables)}" if isinstance(tables, dict) else value_kind(tables)),
+            hint='e.g. [conditions.ef] label = "EF" explainer = "adaptive" explain = "every_set"',
+        )
     out: list[ConditionSpec] = []
     labels: set[str] = set()
     for name, table in tables.items():
         key = f"conditions.{name}"
         if not NAME_PATTERN.fullmatch(name) or name in (AUTO, POOLED):
-            raise v.fail(key, f"condition name {name!r} cannot be used",
-                         hint=f"use 1-64 letters, digits, '-' or '_', not starting with '-', "
-                              f"and not {AUTO!r} or {POOLED!r}")
+            raise v.fail(
+                key,
+                f"condition name {name!r} cannot be used",
+                hint=f"use 1-64 letters, digits, '-' or '_', not starting with '-', "
+                f"and not {AUTO!r} or {POOLED!r}",
+            )
         if not isinstance(table, dict):
             raise v.fail(key, f"must be a table [{key}], got {value_kind(table)}")
         unknown = [k for k in table if k not in CONDITION_KEYS]
@@ -522,13 +599,19 @@ def _conditions(v: Validator) -> tuple[ConditionSpec, ...]:
             raise unknown_key(unknown, CONDITION_KEYS, f"{key}.", f"[{key}]", v.where)
         missing = [k for k in CONDITION_REQUIRED if k not in table]
         if missing:
-            raise v.fail(f"{key}.{missing[0]}", "missing key",
-                         hint=f"[{key}] needs {', '.join(CONDITION_REQUIRED)}")
+            raise v.fail(
+                f"{key}.{missing[0]}",
+                "missing key",
+                hint=f"[{key}] needs {', '.join(CONDITION_REQUIRED)}",
+            )
         label = _label(v, f"{key}.label", labels)
         explainer = v.choice(f"{key}.explainer", EXPLAINER_NAMES)
         approval = _ethics_approval(v, key, EXPLAINERS[explainer].simulation_only)
-        out.append(ConditionSpec(name, label, explainer,
-                                 v.choice(f"{key}.explain", tuple(ExplainWhen)), approval))
+        out.append(
+            ConditionSpec(
+                name, label, explainer, v.choice(f"{key}.explain", tuple(ExplainWhen)), approval
+            )
+        )
     return tuple(out)
 
 
@@ -539,20 +622,31 @@ def _ethics_approval(v: Validator, key: str, simulation_only: bool) -> str | Non
     explainer = v.get(f"{key}.explainer")
     if "ethics_approval" not in v.get(key):
         if simulation_only:
-            raise v.fail(f"{key}.explainer", f"the {explainer!r} explainer shows participants "
-                         "trajectories of a robot that is not theirs (a deception): a study "
-                         "giving it to people must state its ethics approval",
-                         hint=f'add ethics_approval = "<board, protocol number>" to [{key}], '
-                              f"or simulate it only: lfdtui simulate --explainer {explainer}")
+            raise v.fail(
+                f"{key}.explainer",
+                f"the {explainer!r} explainer shows participants "
+                "trajectories of a robot that is not theirs (a deception): a study "
+                "giving it to people must state its ethics approval",
+                hint=f'add ethics_approval = "<board, protocol number>" to [{key}], '
+                f"or simulate it only: lfdtui simulate --explainer {explainer}",
+            )
         return None
     if not simulation_only:
-        raise v.fail(f"{key}.ethics_approval", f"the {explainer!r} explainer needs no ethics "
-                     "approval of its own", hint="remove the key")
+        raise v.fail(
+            f"{key}.ethics_approval",
+            f"the {explainer!r} explainer needs no ethics approval of its own",
+            hint="remove the key",
+        )
     approval = v.string(f"{key}.ethics_approval")
-    if (terminal_control(approval) is not None or "\n" in approval
-            or len(approval) > MAX_APPROVAL_LENGTH):
-        raise v.fail(f"{key}.ethics_approval",
-                     f"is one line of at most {MAX_APPROVAL_LENGTH} printable characters")
+    if (
+        terminal_control(approval) is not None
+        or "\n" in approval
+        or len(approval) > MAX_APPROVAL_LENGTH
+    ):
+        raise v.fail(
+            f"{key}.ethics_approval",
+            f"is one line of at most {MAX_APPROVAL_LENGTH} printable characters",
+        )
     return approval
 
 
@@ -560,11 +654,17 @@ def _label(v: Validator, key: str, seen: set[str]) -> str:
     """A condition's display label: a short one-line text no other condition has."""
     label = v.string(key)
     if len(label) > MAX_LABEL_LENGTH or terminal_control(label) is not None or "\n" in label:
-        raise v.fail(key, f"a label is one line of at most {MAX_LABEL_LENGTH} printable "
-                          "characters", hint='e.g. "EF"')
+        raise v.fail(
+            key,
+            f"a label is one line of at most {MAX_LABEL_LENGTH} printable characters",
+            hint='e.g. "EF"',
+        )
     if label in seen:
-        raise v.fail(key, f"another condition has the label {label!r}",
-                     hint="each condition needs its own label")
+        raise v.fail(
+            key,
+            f"another condition has the label {label!r}",
+            hint="each condition needs its own label",
+        )
     seen.add(label)
     return label
 
@@ -576,8 +676,9 @@ def _budget_rule(v: Validator) -> BudgetRule:
         slack=v.number("budget.slack", minimum=1.0, rule="slack >= 1"),
         extra=v.integer("budget.extra", minimum=0),
         rule=v.choice("budget.rule", BUDGET_RULES),
-        min_chance=v.number("budget.min_chance", minimum=0.0, maximum=1.0,
-                            rule="0 <= min_chance <= 1"),
+        min_chance=v.number(
+            "budget.min_chance", minimum=0.0, maximum=1.0, rule="0 <= min_chance <= 1"
+        ),
     )
 
 
@@ -590,8 +691,12 @@ def _protocol(v: Validator) -> dict[str, Any]:
         "action_predictions": v.integer("protocol.action_predictions", minimum=1),
         "goal_predictions": v.integer("protocol.goal_predictions", minimum=1),
         "performance_threshold": v.number(
-            "protocol.performance_threshold", minimum=0.0, maximum=1.0, exclusive_minimum=True,
-            rule="0 < performance_threshold <= 1"),
+            "protocol.performance_threshold",
+            minimum=0.0,
+            maximum=1.0,
+            exclusive_minimum=True,
+            rule="0 < performance_threshold <= 1",
+        ),
         "max_sets": v.integer("protocol.max_sets", minimum=1),
     }
     out["min_sets"] = v.integer("protocol.min_sets", minimum=2, maximum=out["max_sets"])
@@ -601,8 +706,9 @@ def _protocol(v: Validator) -> dict[str, Any]:
     return out
 
 
-def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRule,
-                        display: dict[str, bool]) -> dict[str, Any]:
+def _placeholder_values(
+    protocol: dict[str, Any], slip: float, budget: BudgetRule, display: dict[str, bool]
+) -> dict[str, Any]:
     """The value of every `PLACEHOLDERS` name for the texts."""
     return {
         "demos_per_set": protocol["demos_per_set"],
@@ -611,14 +717,17 @@ def _placeholder_values(protocol: dict[str, Any], slip: float, budget: BudgetRul
         "goal_predictions": protocol["goal_predictions"],
         "threshold_percent": percent_text(protocol["performance_threshold"]),
         "max_sets": protocol["max_sets"],
-        "intended_percent": percent_text(1.0 - slip), "slip_percent": percent_text(slip),
-        "slip_side_percent": percent_text(slip / 2), "preferred_reach": budget.preferred_reach,
+        "intended_percent": percent_text(1.0 - slip),
+        "slip_percent": percent_text(slip),
+        "slip_side_percent": percent_text(slip / 2),
+        "preferred_reach": budget.preferred_reach,
         "min_sets": protocol["min_sets"],
         "success_meaning": SUCCESS_MEANINGS[protocol["performance"]],
         "budget_depends_on": BUDGET_DEPENDS_ON[budget.rule],
         "screen_shows": screen_shows(display),
         "after_task_choice": AFTER_TASK_CHOICE[protocol["allow_continue_after_max"]].format(
-            max_sets=protocol["max_sets"]),
+            max_sets=protocol["max_sets"]
+        ),
     }
 
 
@@ -638,20 +747,29 @@ def _texts(v: Validator, values: dict[str, Any]) -> Texts:
     )
 
 
-def _check_maps(v: Validator, map_name: str, practice_map: str, protocol: dict[str, Any],
-                map_key: str = "world.map") -> None:
+def _check_maps(
+    v: Validator,
+    map_name: str,
+    practice_map: str,
+    protocol: dict[str, Any],
+    map_key: str = "world.map",
+) -> None:
     """Both maps load, and the task map (set by `map_key`) has a start cell for every
     prediction and explanation a set asks for."""
     grid_map = _check_map(map_name, f"{v.where}: {map_key}")
     _check_map(practice_map, f"{v.where}: practice.map")
     n_starts = len(grid_map.start_states)
-    for key, field_name in (("protocol.action_predictions", "action_predictions"),
-                            ("protocol.goal_predictions", "goal_predictions"),
-                            ("protocol.explanations_shown", "explanations_shown")):
+    for key, field_name in (
+        ("protocol.action_predictions", "action_predictions"),
+        ("protocol.goal_predictions", "goal_predictions"),
+        ("protocol.explanations_shown", "explanations_shown"),
+    ):
         if protocol[field_name] > n_starts:
             raise StudyError(
                 f"{protocol[field_name]} is more than the map's {n_starts} start cells",
-                where=v.at(key), hint=f"use at most {n_starts} on map {map_name!r}")
+                where=v.at(key),
+                hint=f"use at most {n_starts} on map {map_name!r}",
+            )
 
 
 def _completion(v: Validator) -> tuple[str, str]:
@@ -659,14 +777,21 @@ def _completion(v: Validator) -> tuple[str, str]:
     absolute http(s) URL)."""
     code = v.string("completion.code", allow_empty=True).strip()
     if code and not NAME_PATTERN.fullmatch(code):
-        raise v.fail("completion.code", f"{code!r} is not a completion code",
-                     hint="use 1-64 letters, digits, '-' or '_' (as the platform gave it)")
+        raise v.fail(
+            "completion.code",
+            f"{code!r} is not a completion code",
+            hint="use 1-64 letters, digits, '-' or '_' (as the platform gave it)",
+        )
     url = v.string("completion.redirect_url", allow_empty=True).strip()
     parts = urllib.parse.urlsplit(url)
-    if url and (parts.scheme not in ("http", "https") or not parts.netloc
-                or any(ch.isspace() for ch in url)):
-        raise v.fail("completion.redirect_url", f"{url!r} is not an http(s) address",
-                     hint="e.g. https://app.prolific.com/submissions/complete?cc=CODE")
+    if url and (
+        parts.scheme not in ("http", "https") or not parts.netloc or any(ch.isspace() for ch in url)
+    ):
+        raise v.fail(
+            "completion.redirect_url",
+            f"{url!r} is not an http(s) address",
+            hint="e.g. https://app.prolific.com/submissions/complete?cc=CODE",
+        )
     return code, url
 
 
@@ -674,12 +799,18 @@ def _platform_parameters(v: Validator) -> tuple[str, ...]:
     """``[platform]`` parameters: distinct URL parameter names (e.g. STUDY_ID)."""
     names = v.get("platform.parameters")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise v.fail("platform.parameters", f"must be a list of names, got {value_kind(names)}",
-                     hint='e.g. ["STUDY_ID", "SESSION_ID"]')
+        raise v.fail(
+            "platform.parameters",
+            f"must be a list of names, got {value_kind(names)}",
+            hint='e.g. ["STUDY_ID", "SESSION_ID"]',
+        )
     for name in names:
         if not PARAMETER_PATTERN.fullmatch(name):
-            raise v.fail("platform.parameters", f"{name!r} is not a URL parameter name",
-                         hint="a letter, then letters, digits or '_'")
+            raise v.fail(
+                "platform.parameters",
+                f"{name!r} is not a URL parameter name",
+                hint="a letter, then letters, digits or '_'",
+            )
     if len(set(names)) != len(names):
         raise v.fail("platform.parameters", "names a parameter twice")
     return tuple(names)
@@ -687,6 +818,7 @@ def _platform_parameters(v: Validator) -> tuple[str, ...]:
 
 def _resolve_map(value: str, folder: Path | None, where: str = "map") -> str:
     from lfdtui.world.grid import shipped_maps
+
     if value in shipped_maps():
         return value
     try:
@@ -695,12 +827,16 @@ def _resolve_map(value: str, folder: Path | None, where: str = "map") -> str:
             path = (folder if folder is not None else Path.cwd()) / path
         return str(path.resolve())
     except (RuntimeError, ValueError, OSError) as exc:  # ~nosuchuser, a NUL byte, a loop
-        raise StudyError(f"{value[:80]!r} is not a usable map path ({exc})", where=where,
-                         hint="give a shipped map name or the path of a map file") from None
+        raise StudyError(
+            f"{value[:80]!r} is not a usable map path ({exc})",
+            where=where,
+            hint="give a shipped map name or the path of a map file",
+        ) from None
 
 
 def _check_map(map_name: str, key_where: str) -> GridMap:
     from lfdtui.world.grid import load_map
+
     try:
         return load_map(map_name)
     except MapError as exc:
@@ -720,17 +856,26 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 LOGGED_STUDY_KEYS = (
-    ("name", "study.name"), ("condition", "study.condition"), ("animation", "study.animation"),
-    ("show_target_hint", "study.show_target_hint"), ("show_chance", "study.show_chance"),
-    ("assignment", "study.assignment"), ("block_size", "study.block_size"),
-    ("slip", "world.slip"), ("discount", "world.discount"), ("learner", "learner.name"),
-    ("learner_settings", "learner.settings"), ("demos_per_set", "demonstrations.per_set"),
+    ("name", "study.name"),
+    ("condition", "study.condition"),
+    ("animation", "study.animation"),
+    ("show_target_hint", "study.show_target_hint"),
+    ("show_chance", "study.show_chance"),
+    ("assignment", "study.assignment"),
+    ("block_size", "study.block_size"),
+    ("slip", "world.slip"),
+    ("discount", "world.discount"),
+    ("learner", "learner.name"),
+    ("learner_settings", "learner.settings"),
+    ("demos_per_set", "demonstrations.per_set"),
     ("explanations_shown", "protocol.explanations_shown"),
     ("action_predictions", "protocol.action_predictions"),
     ("goal_predictions", "protocol.goal_predictions"),
     ("performance_threshold", "protocol.performance_threshold"),
-    ("max_sets", "protocol.max_sets"), ("budget.preferred_reach", "budget.preferred_reach"),
-    ("budget.slack", "budget.slack"), ("budget.extra", "budget.extra"),
+    ("max_sets", "protocol.max_sets"),
+    ("budget.preferred_reach", "budget.preferred_reach"),
+    ("budget.slack", "budget.slack"),
+    ("budget.extra", "budget.extra"),
     ("practice.policy", "practice.policy"),
 )
 """Where each logged configuration value (``StudyConfig.to_dict`` path) lives in a study
@@ -740,8 +885,9 @@ file: a logged header's values are validated there, like a study file's."""
 def _logged_conditions(logged: list[Any], where: str) -> dict[str, Any]:
     """A logged study's ``conditions`` list as the ``[conditions.NAME]`` tables it came from."""
     if not all(isinstance(c, dict) and isinstance(c.get("name"), str) for c in logged):
-        raise StudyError("each condition must be a record with a name",
-                         where=f"{where}: conditions")
+        raise StudyError(
+            "each condition must be a record with a name", where=f"{where}: conditions"
+        )
     return {c["name"]: {k: v for k, v in c.items() if k != "name"} for c in logged}
 
 

@@ -18,19 +18,43 @@ from lfdtui.safetext import plain, terminal_control
 from lfdtui.study.templating import PLACEHOLDER_HINT, UnknownPlaceholder, fill, reflow
 
 SECTIONS: dict[str, tuple[str, ...]] = {
-    "study": ("name", "condition", "animation", "show_target_hint", "show_chance",
-              "assignment", "block_size"),
+    "study": (
+        "name",
+        "condition",
+        "animation",
+        "show_target_hint",
+        "show_chance",
+        "assignment",
+        "block_size",
+    ),
     "world": ("map", "slip", "discount"),
     "learner": ("name", "settings"),
     "demonstrations": ("per_set",),
-    "protocol": ("explanations_shown", "action_predictions", "goal_predictions",
-                 "performance_threshold", "max_sets", "min_sets", "allow_continue_after_max",
-                 "performance", "prediction_cells"),
+    "protocol": (
+        "explanations_shown",
+        "action_predictions",
+        "goal_predictions",
+        "performance_threshold",
+        "max_sets",
+        "min_sets",
+        "allow_continue_after_max",
+        "performance",
+        "prediction_cells",
+    ),
     "budget": ("rule", "preferred_reach", "slack", "extra", "min_chance"),
     "practice": ("map", "policy"),
-    "texts": ("explanatory_statement", "consent", "instructions", "demographics", "survey",
-              "debrief", "feedback", "practice_notice", "to_task",
-              "after_predictions"),
+    "texts": (
+        "explanatory_statement",
+        "consent",
+        "instructions",
+        "demographics",
+        "survey",
+        "debrief",
+        "feedback",
+        "practice_notice",
+        "to_task",
+        "after_predictions",
+    ),
     "completion": ("code", "redirect_url"),
     "platform": ("parameters",),
     "design": ("kind", "blocks", "order"),
@@ -51,7 +75,7 @@ SURVEY_ITEM_REQUIRED = ("id", "text", "low", "high")
 ITEM_ID_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 
 
-MAX_INTEGER = 2 ** 53 - 1
+MAX_INTEGER = 2**53 - 1
 """The largest whole number a study may set: every value is logged as JSON, and larger
 integers do not survive every JSON reader."""
 
@@ -60,8 +84,9 @@ class StudyError(LfdError):
     """A study file is not a valid study configuration."""
 
 
-def unknown_key(keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str,
-             table: str, where: str) -> StudyError:
+def unknown_key(
+    keys: list[str], allowed: tuple[str, ...] | list[str], prefix: str, table: str, where: str
+) -> StudyError:
     first = keys[0]
     close = difflib.get_close_matches(first, allowed, n=1)
     hint = f"did you mean {close[0]!r}? " if close else ""
@@ -82,8 +107,10 @@ def check_known_keys(data: dict, where: str) -> None:
             continue
         table = data[section]
         if not isinstance(table, dict):
-            raise StudyError(f"{section} must be a table [{section}], got {value_kind(table)}",
-                             where=f"{where}: {section}")
+            raise StudyError(
+                f"{section} must be a table [{section}], got {value_kind(table)}",
+                where=f"{where}: {section}",
+            )
         unknown = [k for k in table if k not in keys]
         if unknown:
             raise unknown_key(unknown, keys, f"{section}.", f"[{section}]", where)
@@ -95,14 +122,19 @@ def check_known_keys(data: dict, where: str) -> None:
             if isinstance(item, dict):
                 unknown = [k for k in item if k not in SURVEY_ITEM_KEYS]
                 if unknown:
-                    raise unknown_key(unknown, SURVEY_ITEM_KEYS, f"texts.{list_key}[{index}].",
-                                   f"[[texts.{list_key}]]", where)
+                    raise unknown_key(
+                        unknown,
+                        SURVEY_ITEM_KEYS,
+                        f"texts.{list_key}[{index}].",
+                        f"[[texts.{list_key}]]",
+                        where,
+                    )
 
 
 def _int_text(value: int) -> str:
     """An integer for a message; one too long to print whole (Python refuses to turn more
     than 4300 digits into text) is summarised."""
-    if abs(value) < 10 ** 30:
+    if abs(value) < 10**30:
         return str(value)
     return f"{'-' if value < 0 else ''}a {value.bit_length()}-bit integer"
 
@@ -137,8 +169,11 @@ class Validator:
         node: Any = self.data
         for part in key.split("."):
             if not isinstance(node, dict) or part not in node:
-                raise StudyError("missing key", where=self.at(key),
-                                 hint="the default study sets every key; add it back")
+                raise StudyError(
+                    "missing key",
+                    where=self.at(key),
+                    hint="the default study sets every key; add it back",
+                )
             node = node[part]
         return node
 
@@ -148,8 +183,11 @@ class Validator:
     def string(self, key: str, allow_empty: bool = False) -> str:
         value = self.get(key)
         if not isinstance(value, str):
-            raise self.fail(key, f"must be a string, got {value_kind(value)}",
-                            hint='write it in quotes, e.g. "..."')
+            raise self.fail(
+                key,
+                f"must be a string, got {value_kind(value)}",
+                hint='write it in quotes, e.g. "..."',
+            )
         if not allow_empty and not value.strip():
             raise self.fail(key, "must not be empty")
         return value
@@ -174,27 +212,45 @@ class Validator:
         value = self.get(key)
         rule = range_text(key.rsplit(".", 1)[-1], minimum, maximum)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be a whole number, got {value_kind(value)}",
-                            hint=f"allowed: a whole number, {rule}" if rule else None)
+            raise self.fail(
+                key,
+                f"must be a whole number, got {value_kind(value)}",
+                hint=f"allowed: a whole number, {rule}" if rule else None,
+            )
         if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
             raise self.fail(key, f"{_int_text(value)} is out of range", hint=f"allowed: {rule}")
         if abs(value) > MAX_INTEGER:
-            raise self.fail(key, f"{_int_text(value)} is out of range",
-                            hint=f"allowed: {rule + ', ' if rule else ''}at most {MAX_INTEGER}")
+            raise self.fail(
+                key,
+                f"{_int_text(value)} is out of range",
+                hint=f"allowed: {rule + ', ' if rule else ''}at most {MAX_INTEGER}",
+            )
         return value
 
-    def number(self, key: str, minimum: float | None = None, maximum: float | None = None,
-               exclusive_minimum: bool = False, exclusive_maximum: bool = False,
-               rule: str = "") -> float:
+    def number(
+        self,
+        key: str,
+        minimum: float | None = None,
+        maximum: float | None = None,
+        exclusive_minimum: bool = False,
+        exclusive_maximum: bool = False,
+        rule: str = "",
+    ) -> float:
         value = self.get(key)
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {value_kind(value)}",
-                            hint=f"allowed: {rule}" if rule else None)
+            raise self.fail(
+                key,
+                f"must be a number, got {value_kind(value)}",
+                hint=f"allowed: {rule}" if rule else None,
+            )
         try:
             value = float(value)
         except OverflowError:  # an integer too large for a float
-            raise self.fail(key, f"{_int_text(value)} is out of range",
-                            hint=f"allowed: {rule}" if rule else None) from None
+            raise self.fail(
+                key,
+                f"{_int_text(value)} is out of range",
+                hint=f"allowed: {rule}" if rule else None,
+            ) from None
         bad = not math.isfinite(value)
         if minimum is not None:
             bad |= value <= minimum if exclusive_minimum else value < minimum
@@ -219,10 +275,16 @@ class Validator:
         unknown = [k for k in settings if k not in allowed]
         if unknown:
             names = ", ".join(f"learner.settings.{k}" for k in unknown)
-            hint = (f"learner {learner!r} takes: {', '.join(allowed)}" if allowed
-                    else f"learner {learner!r} takes no settings; remove [learner.settings] keys")
-            raise StudyError(f"unknown setting {names} for learner {learner!r}",
-                             where=self.at(f"learner.settings.{unknown[0]}"), hint=hint)
+            hint = (
+                f"learner {learner!r} takes: {', '.join(allowed)}"
+                if allowed
+                else f"learner {learner!r} takes no settings; remove [learner.settings] keys"
+            )
+            raise StudyError(
+                f"unknown setting {names} for learner {learner!r}",
+                where=self.at(f"learner.settings.{unknown[0]}"),
+                hint=hint,
+            )
         out: dict[str, Any] = {}
         for name, kind in allowed.items():
             if name not in settings:
@@ -233,9 +295,11 @@ class Validator:
             elif kind is bool:
                 out[name] = self.boolean(sub)
             else:
-                out[name] = (self.integer(sub, minimum=1) if kind is int else
-                             self.number(sub, minimum=0.0, exclusive_minimum=True,
-                                         rule="a number > 0"))
+                out[name] = (
+                    self.integer(sub, minimum=1)
+                    if kind is int
+                    else self.number(sub, minimum=0.0, exclusive_minimum=True, rule="a number > 0")
+                )
         return out
 
     def fill(self, key: str, text: str, values: dict) -> str:
@@ -243,8 +307,11 @@ class Validator:
         participant's terminal would act on (ESC, BEL, ...) is refused."""
         control = terminal_control(text)
         if control is not None:
-            raise self.fail(key, f"contains the control character {plain(control)}",
-                            hint="remove it: a participant's terminal would act on it")
+            raise self.fail(
+                key,
+                f"contains the control character {plain(control)}",
+                hint="remove it: a participant's terminal would act on it",
+            )
         try:
             return fill(text, values)
         except UnknownPlaceholder as exc:
@@ -256,15 +323,18 @@ class Validator:
     def pages(self, key: str, values: dict) -> tuple[str, ...]:
         pages = self.get(key)
         if not isinstance(pages, list) or not pages:
-            raise self.fail(key, f"must be a non-empty array of strings (one per page), "
-                                 f"got {value_kind(pages)}",
-                            hint='e.g. instructions = ["""...""", "..."]')
+            raise self.fail(
+                key,
+                f"must be a non-empty array of strings (one per page), got {value_kind(pages)}",
+                hint='e.g. instructions = ["""...""", "..."]',
+            )
         out = []
         for index, page in enumerate(pages):
             sub = f"{key}[{index}]"
             if not isinstance(page, str) or not page.strip():
-                raise self.fail(sub, "each page must be a non-empty string, got "
-                                     f"{value_kind(page)}")
+                raise self.fail(
+                    sub, f"each page must be a non-empty string, got {value_kind(page)}"
+                )
             out.append(self.fill(sub, reflow(page), values))
         return tuple(out)
 
@@ -281,28 +351,39 @@ class Validator:
                 raise self.fail(sub, f"must be a table [[{key}]], got {value_kind(item)}")
             missing = [k for k in SURVEY_ITEM_REQUIRED if k not in item]
             if missing:
-                raise self.fail(f"{sub}.{missing[0]}", "missing key",
-                                hint=f"each item needs {', '.join(SURVEY_ITEM_REQUIRED)}")
+                raise self.fail(
+                    f"{sub}.{missing[0]}",
+                    "missing key",
+                    hint=f"each item needs {', '.join(SURVEY_ITEM_REQUIRED)}",
+                )
             fields: dict[str, Any] = {}
             for name in ("id", "text", "low", "high", "label"):
                 if name not in item:
                     continue
                 value = item[name]
                 if not isinstance(value, str) or (name != "label" and not value.strip()):
-                    raise self.fail(f"{sub}.{name}",
-                                    f"must be a non-empty string, got {value_kind(value)}")
+                    raise self.fail(
+                        f"{sub}.{name}", f"must be a non-empty string, got {value_kind(value)}"
+                    )
                 fields[name] = value if name == "id" else self.fill(f"{sub}.{name}", value, values)
             if not ITEM_ID_PATTERN.fullmatch(fields["id"]):
-                raise self.fail(f"{sub}.id", f"item id {fields['id']!r} is not a simple name",
-                                hint="use a letter then letters, digits or '_', e.g. q1")
+                raise self.fail(
+                    f"{sub}.id",
+                    f"item id {fields['id']!r} is not a simple name",
+                    hint="use a letter then letters, digits or '_', e.g. q1",
+                )
             if fields["id"] in seen:
-                raise self.fail(f"{sub}.id", f"duplicate item id {fields['id']!r}",
-                                hint="every item in the list needs its own id")
+                raise self.fail(
+                    f"{sub}.id",
+                    f"duplicate item id {fields['id']!r}",
+                    hint="every item in the list needs its own id",
+                )
             seen.add(fields["id"])
             reverse = item.get("reverse", False)
             if not isinstance(reverse, bool):
-                raise self.fail(f"{sub}.reverse",
-                                f"must be true or false, got {value_kind(reverse)}")
+                raise self.fail(
+                    f"{sub}.reverse", f"must be true or false, got {value_kind(reverse)}"
+                )
             out.append({**fields, "reverse": reverse})
         return tuple(out)
 

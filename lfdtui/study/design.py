@@ -82,8 +82,11 @@ class WithinDesign:
     @classmethod
     def from_dict(cls, data: dict) -> WithinDesign:
         """Rebuild from `dataclasses.asdict` output (a logged study record)."""
-        return cls(tuple(Block(**b) for b in data["blocks"]), data.get("order", ALL_ORDERS),
-                   data.get("kind", WITHIN))
+        return cls(
+            tuple(Block(**b) for b in data["blocks"]),
+            data.get("order", ALL_ORDERS),
+            data.get("kind", WITHIN),
+        )
 
 
 def williams_square(k: int) -> tuple[tuple[int, ...], ...]:
@@ -106,80 +109,118 @@ def williams_square(k: int) -> tuple[tuple[int, ...], ...]:
 
 # --------------------------------------------------------------------- the study file
 
-def parse_design(table: dict, fail: Callable[[str, str, str | None], Exception],
-                 resolve_map: Callable[[str, str], str],
-                 arms: tuple[str, ...] = tuple(CONDITIONS)) -> WithinDesign | None:
+
+def parse_design(
+    table: dict,
+    fail: Callable[[str, str, str | None], Exception],
+    resolve_map: Callable[[str, str], str],
+    arms: tuple[str, ...] = tuple(CONDITIONS),
+) -> WithinDesign | None:
     """The ``[design]`` table (merged over the default's) as a design; None for ``between``.
     `fail(key, message, hint)` makes the error naming the key; `resolve_map(value, key)`
     resolves a block's map as ``world.map`` is resolved; `arms` are the study's conditions a
     block may name."""
     kind = table.get("kind")
     if kind not in DESIGN_KINDS:
-        raise fail("design.kind", f"{kind!r} is not one of the allowed values",
-                   'allowed: "between", "within"')
+        raise fail(
+            "design.kind",
+            f"{kind!r} is not one of the allowed values",
+            'allowed: "between", "within"',
+        )
     blocks = table.get("blocks")
     if not isinstance(blocks, list):
         raise fail("design.blocks", "must be an array of tables {condition = ..., map = ...}", None)
     if kind == BETWEEN:
         if blocks:
-            raise fail("design.blocks", "blocks are for a within design",
-                       'set kind = "within", or remove the blocks')
+            raise fail(
+                "design.blocks",
+                "blocks are for a within design",
+                'set kind = "within", or remove the blocks',
+            )
         return None
     order = table.get("order")
     if order not in ORDER_RULES:
-        raise fail("design.order", f"{order!r} is not one of the allowed values",
-                   'allowed: "all" (every order), "latin" (a balanced Latin square)')
+        raise fail(
+            "design.order",
+            f"{order!r} is not one of the allowed values",
+            'allowed: "all" (every order), "latin" (a balanced Latin square)',
+        )
     if not MIN_BLOCKS <= len(blocks) <= MAX_BLOCKS:
-        raise fail("design.blocks", f"a within design needs {MIN_BLOCKS} to {MAX_BLOCKS} "
-                   f"blocks, got {len(blocks)}", None)
-    parsed = tuple(_block(entry, f"design.blocks[{i}]", fail, resolve_map, arms)
-                   for i, entry in enumerate(blocks))
+        raise fail(
+            "design.blocks",
+            f"a within design needs {MIN_BLOCKS} to {MAX_BLOCKS} blocks, got {len(blocks)}",
+            None,
+        )
+    parsed = tuple(
+        _block(entry, f"design.blocks[{i}]", fail, resolve_map, arms)
+        for i, entry in enumerate(blocks)
+    )
     for key, what in (("condition", "condition"), ("map", "map")):
         values = [getattr(b, key) for b in parsed]
         if twice := next((v for v in values if values.count(v) > 1), None):
             index = len(values) - 1 - values[::-1].index(twice)
-            raise fail(f"design.blocks[{index}].{key}", f"{what} {twice!r} is in two blocks",
-                       "each block needs its own condition and its own map (so that learning "
-                       "does not carry over from one block to the next)")
+            raise fail(
+                f"design.blocks[{index}].{key}",
+                f"{what} {twice!r} is in two blocks",
+                "each block needs its own condition and its own map (so that learning "
+                "does not carry over from one block to the next)",
+            )
     return WithinDesign(parsed, order)
 
 
-def _block(entry: Any, key: str, fail: Callable[[str, str, str | None], Exception],
-           resolve_map: Callable[[str, str], str], arms: tuple[str, ...]) -> Block:
+def _block(
+    entry: Any,
+    key: str,
+    fail: Callable[[str, str, str | None], Exception],
+    resolve_map: Callable[[str, str], str],
+    arms: tuple[str, ...],
+) -> Block:
     if not isinstance(entry, dict):
         raise fail(key, "must be a table {condition = ..., map = ...}", None)
     if unknown := [k for k in entry if k not in BLOCK_KEYS]:
         raise fail(f"{key}.{unknown[0]}", "unknown key", "a block has: condition, map")
     for name in BLOCK_KEYS:
         if not isinstance(entry.get(name), str) or not entry[name].strip():
-            raise fail(f"{key}.{name}", "missing key" if name not in entry else
-                       "must be a non-empty string", "a block has: condition, map")
+            raise fail(
+                f"{key}.{name}",
+                "missing key" if name not in entry else "must be a non-empty string",
+                "a block has: condition, map",
+            )
     check_block_condition(entry["condition"], f"{key}.condition", fail, arms)
     return Block(entry["condition"], resolve_map(entry["map"], f"{key}.map"))
 
 
-def check_block_condition(name: str, key: str,
-                          fail: Callable[[str, str, str | None], Exception],
-                          arms: tuple[str, ...]) -> None:
+def check_block_condition(
+    name: str, key: str, fail: Callable[[str, str, str | None], Exception], arms: tuple[str, ...]
+) -> None:
     """The one check of a block's condition: it must be one of the study's `arms` (its
     ``[conditions.NAME]``, or EF and NF)."""
     allowed = arms
     if name not in allowed:
-        raise fail(key, f"{name!r} is not a condition of this study",
-                   "allowed: " + ", ".join(f'"{c}"' for c in allowed))
+        raise fail(
+            key,
+            f"{name!r} is not a condition of this study",
+            "allowed: " + ", ".join(f'"{c}"' for c in allowed),
+        )
 
 
-def check_block_size(design: WithinDesign | None, rule: str, block_size: int,
-                     fail: Callable[[str, str, str | None], Exception]) -> None:
+def check_block_size(
+    design: WithinDesign | None,
+    rule: str,
+    block_size: int,
+    fail: Callable[[str, str, str | None], Exception],
+) -> None:
     """Permuted blocks of a within design hold every order equally often: `block_size` must be
     a multiple of the number of orders."""
     if design is None or rule != "permuted_blocks":
         return
     n = len(design.orders)
     if block_size % n:
-        raise fail("study.block_size", f"{block_size} is not a multiple of the design's "
-                   f"{n} block orders", f"use a multiple of {n} (a permuted block holds every "
-                   "order equally often)")
+        raise fail(
+            "study.block_size",
+            f"{block_size} is not a multiple of the design's {n} block orders",
+            f"use a multiple of {n} (a permuted block holds every order equally often)",
+        )
 
 
 def design_of(config: Any) -> WithinDesign:
@@ -199,6 +240,7 @@ def block_config(config: Any, order: int, index: int) -> Any:
 
 # ------------------------------------------------------------------- the session log
 
+
 @dataclass(frozen=True)
 class BlockRecord:
     """A log header's ``block`` record: the block's 1-based `index` of `count`, the
@@ -211,8 +253,12 @@ class BlockRecord:
 
     def fields(self) -> dict:
         """The record as a header writes it."""
-        return {"design": self.design, "index": self.index, "count": self.count,
-                "order": list(self.order)}
+        return {
+            "design": self.design,
+            "index": self.index,
+            "count": self.count,
+            "order": list(self.order),
+        }
 
     @classmethod
     def of(cls, value: Any) -> BlockRecord | None:
@@ -221,9 +267,14 @@ class BlockRecord:
         if not isinstance(value, dict):
             return None
         index, count, order = value.get("index"), value.get("count"), value.get("order")
-        if not isinstance(index, int) or isinstance(index, bool) or not isinstance(count, int) \
-                or isinstance(count, bool) or not isinstance(order, list) \
-                or not all(isinstance(c, str) for c in order):
+        if (
+            not isinstance(index, int)
+            or isinstance(index, bool)
+            or not isinstance(count, int)
+            or isinstance(count, bool)
+            or not isinstance(order, list)
+            or not all(isinstance(c, str) for c in order)
+        ):
             return None
         return cls(index, count, tuple(order), str(value.get("design", WITHIN)))
 
@@ -237,7 +288,7 @@ class BlockRecord:
         return self.index >= self.count
 
     def text(self) -> str:
-        """"2/2" for block 2 of 2."""
+        """ "2/2" for block 2 of 2."""
         return f"{self.index}/{self.count}"
 
 
@@ -258,7 +309,7 @@ def block_index(header: dict) -> int | None:
 
 
 def block_text(header: dict) -> str:
-    """"2/2" for block 2 of 2; "" for a session that is not a block."""
+    """ "2/2" for block 2 of 2; "" for a session that is not a block."""
     block = block_of(header)
     return block.text() if block else ""
 
@@ -283,18 +334,23 @@ def block_problems(header: dict) -> list[str]:
     blocks: list[Any] = listed if isinstance(listed, list) else []
     problems = []
     if not 1 <= block.index <= block.count or block.count != len(blocks):
-        problems.append(f"block: {block.text()} is not a block of the study's "
-                        f"{len(blocks)}")
+        problems.append(f"block: {block.text()} is not a block of the study's {len(blocks)}")
     maps = {str(b.get("condition")): b.get("map") for b in blocks if isinstance(b, dict)}
     if sorted(block.order) != sorted(maps):
-        problems.append(f"block: order {order_text(block.order)} is not one of each of the "
-                        f"study's conditions ({', '.join(map(str, maps))})")
+        problems.append(
+            f"block: order {order_text(block.order)} is not one of each of the "
+            f"study's conditions ({', '.join(map(str, maps))})"
+        )
     elif block.condition != header.get("condition"):
-        problems.append(f"block: condition {header.get('condition')!r} is not block "
-                        f"{block.index}'s in the order {order_text(block.order)}")
+        problems.append(
+            f"block: condition {header.get('condition')!r} is not block "
+            f"{block.index}'s in the order {order_text(block.order)}"
+        )
     elif maps.get(str(block.condition)) != study.get("map"):
-        problems.append(f"block: map {study.get('map')!r} is not the map of the "
-                        f"{block.condition} block ({maps.get(str(block.condition))!r})")
+        problems.append(
+            f"block: map {study.get('map')!r} is not the map of the "
+            f"{block.condition} block ({maps.get(str(block.condition))!r})"
+        )
     return problems
 
 
@@ -306,8 +362,9 @@ and the participant's order of conditions ("ef>nf")."""
 def block_columns(header: dict) -> dict:
     """{block: 2, block_order: "nf>ef"} for a block's log; {} for a between session."""
     block = block_of(header)
-    return {} if block is None else {BLOCK_COLUMN: block.index,
-                                     ORDER_COLUMN: order_text(block.order)}
+    return (
+        {} if block is None else {BLOCK_COLUMN: block.index, ORDER_COLUMN: order_text(block.order)}
+    )
 
 
 def order_text(order) -> str:
@@ -317,22 +374,30 @@ def order_text(order) -> str:
 
 # ---------------------------------------------------------------------- balancing
 
+
 def permuted_block_order(secret: bytes, block_size: int, position: int, n_orders: int) -> int:
     """The order number of the `position`-th (0-based) participant under permuted blocks:
     block ``position // block_size`` holds each of the `n_orders` orders equally often, in
     the order of the slots' HMAC-SHA256 under `secret` (unpredictable without it)."""
     block, slot = divmod(position, block_size)
     orders = [o for o in range(n_orders) for _ in range(block_size // n_orders)]
-    ranked = sorted(range(block_size), key=lambda s: hmac.new(
-        secret, f"lfdtui permuted orders {n_orders}:{block_size}:{block}:{s}".encode(),
-        hashlib.sha256).digest())
+    ranked = sorted(
+        range(block_size),
+        key=lambda s: hmac.new(
+            secret,
+            f"lfdtui permuted orders {n_orders}:{block_size}:{block}:{s}".encode(),
+            hashlib.sha256,
+        ).digest(),
+    )
     return orders[ranked.index(slot)]
 
 
 def alternation_order(first_blocks: list[dict], n_orders: int) -> int:
     """The order with fewest participants so far (records of block 1), on a tie the one with
     fewer completed, then the lowest number (predictable: the study file's option)."""
+
     def load(o: int) -> tuple[int, int, int]:
         mine = [r for r in first_blocks if r.get("order") == o]
         return (len(mine), sum(r.get("completed_utc") is not None for r in mine), o)
+
     return min(range(n_orders), key=load)

@@ -124,13 +124,13 @@ def stream_seed(seed: int, stream: str, index: int) -> np.random.SeedSequence:
 class DemoState:
     """The demonstration in progress: `start` is None while the participant picks a cell."""
 
-    number: int                     # demonstration attempts so far in this phase, 1-based
+    number: int  # demonstration attempts so far in this phase, 1-based
     start: int | None = None
     position: int | None = None
     states: list[int] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
-    budget: Any = None              # lfdtui.study.budget.Budget once the start is chosen
-    last_slip: str | None = None    # the direction the robot slipped on the last move
+    budget: Any = None  # lfdtui.study.budget.Budget once the start is chosen
+    last_slip: str | None = None  # the direction the robot slipped on the last move
 
     @property
     def moves_used(self) -> int:
@@ -140,10 +140,18 @@ class DemoState:
 class StudyEngine:
     """One participant's session. Create, then feed `handle`; read `step` after each call."""
 
-    def __init__(self, config: StudyConfig, condition: str, seed: int, map_text: str | None = None,
-                 practice_map_text: str | None = None, schema: int = LOG_SCHEMA_VERSION,
-                 warm_start: bool = False, kernel: str | None = None,
-                 explainer: str | None = None):
+    def __init__(
+        self,
+        config: StudyConfig,
+        condition: str,
+        seed: int,
+        map_text: str | None = None,
+        practice_map_text: str | None = None,
+        schema: int = LOG_SCHEMA_VERSION,
+        warm_start: bool = False,
+        kernel: str | None = None,
+        explainer: str | None = None,
+    ):
         self.arm = config.condition_spec(condition)  # when it explains, and with what
         self.config = config
         self.condition = condition
@@ -151,11 +159,13 @@ class StudyEngine:
         # which trajectories an explanation shows: the condition's explainer, unless a
         # simulated pilot replaces it (e.g. sham)
         self.explainer = EXPLAINERS[explainer or self.arm.explainer]
-        self.schema = schema    # the log schema whose records to produce (replaying old logs)
-        self.world, self.budgets = world_and_budgets(map_text, config.map, config.slip,
-                                                     config.budget)
+        self.schema = schema  # the log schema whose records to produce (replaying old logs)
+        self.world, self.budgets = world_and_budgets(
+            map_text, config.map, config.slip, config.budget
+        )
         self.practice_world, self.practice_budgets = world_and_budgets(
-            practice_map_text, config.practice.map, config.slip, config.budget)
+            practice_map_text, config.practice.map, config.slip, config.budget
+        )
         self.learner = make_learner(config.learner, **_learner_kwargs(config, schema, kernel))
         # Start each fit from the last set's reward (simulated sessions: fewer iterations).
         self.warm_start = warm_start and LEARNER_SPECS[config.learner].warm_starts
@@ -163,11 +173,11 @@ class StudyEngine:
         self.moves_drawn = 0
         self.valid_demos: list[Demonstration] = []
         self.sets_done = 0
-        self.history: list[dict[str, Any]] = []      # one learning summary per set
+        self.history: list[dict[str, Any]] = []  # one learning summary per set
         self.policy: np.ndarray | None = None
         self.outcome: np.ndarray | None = None  # (S,) OUTCOMES index per state, -1 on goals
         self.demo: DemoState | None = None
-        self.predictions: list[int] = []   # states of the prediction sub-task in progress
+        self.predictions: list[int] = []  # states of the prediction sub-task in progress
         self.prediction_index = 0
         self.prediction_phase: PredictionPhase | None = None
         self.explanations: list[dict[str, Any]] = []
@@ -189,8 +199,11 @@ class StudyEngine:
     def may_learn(self, event_type: str) -> bool:
         """Whether `event_type` now may complete a demonstration set, so that the learner runs
         (a view runs such events off its UI thread)."""
-        return (event_type == EventType.MOVE and self.step.name == StepName.DEMONSTRATION
-                and (len(self.valid_demos) + 1) % self.config.demos_per_set == 0)
+        return (
+            event_type == EventType.MOVE
+            and self.step.name == StepName.DEMONSTRATION
+            and (len(self.valid_demos) + 1) % self.config.demos_per_set == 0
+        )
 
     # ----------------------------------------------------------------- the one entry point
     def handle(self, event_type: str, data: EventData | None = None) -> Records:
@@ -225,14 +238,19 @@ class StudyEngine:
         """`handle` up to, not including, any learning the event causes (then
         `learning_pending` is True and `finish_learning` must follow)."""
         if self._learning_pending:
-            raise InvalidEvent("the robot is still learning from the last set",
-                               hint="finish_learning() first")
+            raise InvalidEvent(
+                "the robot is still learning from the last set", hint="finish_learning() first"
+            )
         data = dict(data or {})
         if event_type not in self.expects:
-            expected = ", ".join(sorted(FLOW[self.step.name].events)) or "nothing (the session has ended)"
-            raise InvalidEvent(f"{event_type!r} is not valid during step {self.step.name!r}",
-                               hint=f"expected: {expected}")
-        kind = EventType(event_type)        # (one of `expects`)
+            expected = (
+                ", ".join(sorted(FLOW[self.step.name].events)) or "nothing (the session has ended)"
+            )
+            raise InvalidEvent(
+                f"{event_type!r} is not valid during step {self.step.name!r}",
+                hint=f"expected: {expected}",
+            )
+        kind = EventType(event_type)  # (one of `expects`)
         handler = ANYTIME_HANDLERS.get(kind) or FLOW[self.step.name].events[kind]
         records: Records = []
         before = self.step
@@ -263,8 +281,12 @@ class StudyEngine:
 
     def _end(self, how: SessionEnd, records: Records) -> None:
         self.end_reason = how
-        records.append((EventType.END, {"how": how, "sets": self.sets_done,
-                                        "valid_demonstrations": len(self.valid_demos)}))
+        records.append(
+            (
+                EventType.END,
+                {"how": how, "sets": self.sets_done, "valid_demonstrations": len(self.valid_demos)},
+            )
+        )
         self.step = Step(StepName.ENDED, EndedInfo(how))
 
     # ------------------------------------------------------------------ the preamble
@@ -291,7 +313,9 @@ class StudyEngine:
         agree = Consent.of(data).agree
         records.append((EventType.CONSENT, {"agree": agree, **_shown_in_full(data)}))
         if agree:
-            self.step = Step(StepName.DEMOGRAPHICS, ItemsInfo(_items(self.config.texts.demographics)))
+            self.step = Step(
+                StepName.DEMOGRAPHICS, ItemsInfo(_items(self.config.texts.demographics))
+            )
         else:
             self._end(SessionEnd.DECLINED, records)
 
@@ -304,8 +328,12 @@ class StudyEngine:
     def _go_instructions(self) -> None:
         pages = self.config.texts.instructions
         if self.instruction_page < len(pages):
-            self.step = Step(StepName.INSTRUCTIONS, InstructionsInfo(
-                self.instruction_page + 1, len(pages), pages[self.instruction_page]))
+            self.step = Step(
+                StepName.INSTRUCTIONS,
+                InstructionsInfo(
+                    self.instruction_page + 1, len(pages), pages[self.instruction_page]
+                ),
+            )
         else:
             self._start_demo(practice=True, number=1)
 
@@ -316,17 +344,25 @@ class StudyEngine:
 
     def _start_demo(self, practice: bool, number: int, transition: str = "") -> None:
         self.demo = DemoState(number=number)
-        self.step = Step(StepName.PRACTICE if practice else StepName.DEMONSTRATION,
-                         self._demo_info(practice, transition))
+        self.step = Step(
+            StepName.PRACTICE if practice else StepName.DEMONSTRATION,
+            self._demo_info(practice, transition),
+        )
 
     def _demo_info(self, practice: bool, transition: str) -> DemoInfo:
         assert self.demo is not None
         if practice:
             return DemoInfo(practice, self.demo.number, transition=transition)
         per_set = self.config.demos_per_set
-        return DemoInfo(practice, self.demo.number, set=self.sets_done + 1,
-                        demo=len(self.valid_demos) % per_set + 1, per_set=per_set,
-                        valid_total=len(self.valid_demos), transition=transition)
+        return DemoInfo(
+            practice,
+            self.demo.number,
+            set=self.sets_done + 1,
+            demo=len(self.valid_demos) % per_set + 1,
+            per_set=per_set,
+            valid_total=len(self.valid_demos),
+            transition=transition,
+        )
 
     def demo_world(self) -> tuple[GridWorld, BudgetTable]:
         """The world (and budget table) of the step now: the practice map's for the practice
@@ -339,18 +375,30 @@ class StudyEngine:
         world, budgets = self.demo_world()
         assert self.demo is not None, "the step is a demonstration"
         if self.demo.start is not None:
-            raise InvalidEvent("the start is already chosen", hint="move, or restart the demonstration")
+            raise InvalidEvent(
+                "the start is already chosen", hint="move, or restart the demonstration"
+            )
         state = _cell_state(world, data.get("cell"), "cell")
         if world.is_goal[state]:
-            raise InvalidEvent(f"{world.map.cell(state)} is a goal; a demonstration starts on a free cell")
+            raise InvalidEvent(
+                f"{world.map.cell(state)} is a goal; a demonstration starts on a free cell"
+            )
         budget = budgets.for_start(state)
         self.demo.start = self.demo.position = state
         self.demo.states = [state]
-        records.append((EventType.CHOOSE_START, {
-            "cell": list(world.map.cell(state)), "budget": budget.moves, "target": budget.target,
-            "preferred_within": budget.preferred_within,
-            "distance_preferred": budget.distance_preferred,
-            "distance_non_preferred": budget.distance_non_preferred}))
+        records.append(
+            (
+                EventType.CHOOSE_START,
+                {
+                    "cell": list(world.map.cell(state)),
+                    "budget": budget.moves,
+                    "target": budget.target,
+                    "preferred_within": budget.preferred_within,
+                    "distance_preferred": budget.distance_preferred,
+                    "distance_non_preferred": budget.distance_non_preferred,
+                },
+            )
+        )
         self.demo.budget = budget
 
     def _on_move(self, data: EventData, records: Records) -> None:
@@ -363,16 +411,27 @@ class StudyEngine:
         u = stream_uniform(self.seed, "move", self.moves_drawn)
         self.moves_drawn += 1
         before = self.demo.position
-        assert before is not None and self.demo.budget is not None   # (the start is chosen)
+        assert before is not None and self.demo.budget is not None  # (the start is chosen)
         actual, after = world.outcome(before, action, u)
         self.demo.actions.append(action)
         self.demo.states.append(after)
         self.demo.position = after
         self.demo.last_slip = ACTIONS[actual] if actual != action else None
-        records.append((EventType.MOVE, {
-            "action": action_name, "actual": ACTIONS[actual], "slipped": actual != action,
-            "u": u, "from": list(world.map.cell(before)), "to": list(world.map.cell(after)),
-            "moves_used": self.demo.moves_used, "budget": self.demo.budget.moves}))
+        records.append(
+            (
+                EventType.MOVE,
+                {
+                    "action": action_name,
+                    "actual": ACTIONS[actual],
+                    "slipped": actual != action,
+                    "u": u,
+                    "from": list(world.map.cell(before)),
+                    "to": list(world.map.cell(after)),
+                    "moves_used": self.demo.moves_used,
+                    "budget": self.demo.budget.moves,
+                },
+            )
+        )
         if world.is_goal[after]:
             self._finish_demo(True, DemoEndReason.GOAL, records)
         elif self.demo.moves_used >= self.demo.budget.moves:
@@ -392,13 +451,19 @@ class StudyEngine:
 
     def _finish_demo(self, valid: bool, reason: DemoEndReason, records: Records) -> None:
         world, _ = self.demo_world()
-        assert self.demo is not None and self.demo.budget is not None   # (started)
+        assert self.demo is not None and self.demo.budget is not None  # (started)
         practice = self.step.name == StepName.PRACTICE
         demo = Demonstration(tuple(self.demo.states), tuple(self.demo.actions))
-        record = {"practice": practice, "valid": valid, "reason": reason,
-                  "attempt": self.demo.number, **demo.to_json(world),
-                  "target": self.demo.budget.target, "budget": self.demo.budget.moves,
-                  "goal": world.map.kind(demo.terminal) if valid else None}
+        record = {
+            "practice": practice,
+            "valid": valid,
+            "reason": reason,
+            "attempt": self.demo.number,
+            **demo.to_json(world),
+            "target": self.demo.budget.target,
+            "budget": self.demo.budget.moves,
+            "goal": world.map.kind(demo.terminal) if valid else None,
+        }
         if not practice:
             record["set"] = self.sets_done + 1
         records.append((EventType.DEMO_END, record))
@@ -424,14 +489,26 @@ class StudyEngine:
         policy = practice_policy(world, self.config.practice.policy)
         terminals = frozenset(int(g) for g in world.map.goals)
         summary = summarise_rollouts(world, policy, terminals)
-        sample = sample_from_summary(world, policy, summary, terminals, self.config.explanations_shown,
-                                     _sub_seed(self.seed, "practice", 0))
-        self.step = Step(StepName.PRACTICE_FEEDBACK, PracticeFeedbackInfo(
-            # the study's configured notice (texts.practice_notice), not a fixed text
-            label=(self.config.texts.practice_notice
-                   or "Practice feedback from a pre-defined robot, not from your teaching."),
-            trajectories=tuple(t.to_json(world) for t in sample),
-            performance=summary.performance))
+        sample = sample_from_summary(
+            world,
+            policy,
+            summary,
+            terminals,
+            self.config.explanations_shown,
+            _sub_seed(self.seed, "practice", 0),
+        )
+        self.step = Step(
+            StepName.PRACTICE_FEEDBACK,
+            PracticeFeedbackInfo(
+                # the study's configured notice (texts.practice_notice), not a fixed text
+                label=(
+                    self.config.texts.practice_notice
+                    or "Practice feedback from a pre-defined robot, not from your teaching."
+                ),
+                trajectories=tuple(t.to_json(world) for t in sample),
+                performance=summary.performance,
+            ),
+        )
 
     # ------------------------------------------------------------------- learning
     def _learn(self, records: Records) -> None:
@@ -452,48 +529,99 @@ class StudyEngine:
         self.explanations = self._explain(result.policy, summary, masks, terminals)
         self.terminals = terminals
         definition = self.config.performance
-        entry = {"set": self.sets_done, "demonstrations": len(self.valid_demos),
-                 "performance": performances[definition],
-                 "goal_reach_rate": summary.goal_reach_rate}
+        entry = {
+            "set": self.sets_done,
+            "demonstrations": len(self.valid_demos),
+            "performance": performances[definition],
+            "goal_reach_rate": summary.goal_reach_rate,
+        }
         self.history.append(entry)
         reached = entry["performance"] > self.config.performance_threshold
-        if (reached and self.sets_done >= self.config.min_sets) or \
-                self.sets_done >= self.config.max_sets:
+        if (
+            reached and self.sets_done >= self.config.min_sets
+        ) or self.sets_done >= self.config.max_sets:
             self.task_ended = True
-        records.append((EventType.LEARNED, as_schema(EventType.LEARNED, {
-            **entry, "performance_definition": definition, "performances": performances,
-            "learner": result.learner, "iterations": result.iterations,
-            "fit_seconds": result.fit_seconds + result.plan_seconds,
-            **learner_transparency(result),
-            "terminals": [list(self.world.map.cell(s)) for s in sorted(terminals)],
-            "policy": _grid(self.world, {int(s): ACTIONS[int(result.policy[s])]
-                                         for s in self.world.start_states}),
-            "outcome": _grid(self.world, {int(s): OUTCOMES[int(o)]
-                                          for s, o in zip(summary.starts, summary.outcome, strict=True)}),
-            "reward": [round(float(r), 10) for r in result.reward],
-            "explanations": self.explanations,
-            "threshold_reached": reached, "task_ended": self.task_ended}, self.schema)))
-        self.step = Step(StepName.PERFORMANCE, PerformanceInfo(
-            set=self.sets_done, history=tuple(self.history),
-            threshold=self.config.performance_threshold, task_ended=self.task_ended,
-            threshold_reached=reached, min_sets=self.config.min_sets,
-            performance_definition=definition))
+        records.append(
+            (
+                EventType.LEARNED,
+                as_schema(
+                    EventType.LEARNED,
+                    {
+                        **entry,
+                        "performance_definition": definition,
+                        "performances": performances,
+                        "learner": result.learner,
+                        "iterations": result.iterations,
+                        "fit_seconds": result.fit_seconds + result.plan_seconds,
+                        **learner_transparency(result),
+                        "terminals": [list(self.world.map.cell(s)) for s in sorted(terminals)],
+                        "policy": _grid(
+                            self.world,
+                            {
+                                int(s): ACTIONS[int(result.policy[s])]
+                                for s in self.world.start_states
+                            },
+                        ),
+                        "outcome": _grid(
+                            self.world,
+                            {
+                                int(s): OUTCOMES[int(o)]
+                                for s, o in zip(summary.starts, summary.outcome, strict=True)
+                            },
+                        ),
+                        "reward": [round(float(r), 10) for r in result.reward],
+                        "explanations": self.explanations,
+                        "threshold_reached": reached,
+                        "task_ended": self.task_ended,
+                    },
+                    self.schema,
+                ),
+            )
+        )
+        self.step = Step(
+            StepName.PERFORMANCE,
+            PerformanceInfo(
+                set=self.sets_done,
+                history=tuple(self.history),
+                threshold=self.config.performance_threshold,
+                task_ended=self.task_ended,
+                threshold_reached=reached,
+                min_sets=self.config.min_sets,
+                performance_definition=definition,
+            ),
+        )
 
-    def _explain(self, policy: np.ndarray, summary: RolloutSummary, masks: dict[str, np.ndarray],
-                 terminals: frozenset[int]) -> list[dict[str, Any]]:
+    def _explain(
+        self,
+        policy: np.ndarray,
+        summary: RolloutSummary,
+        masks: dict[str, np.ndarray],
+        terminals: frozenset[int],
+    ) -> list[dict[str, Any]]:
         """The explainer's trajectories, successful as the configured performance definition
         says (T_u: as `lfdtui.explain` labels them)."""
         definition = self.config.performance
         sample = self.explainer.sample(
-            self.world, policy, dataclasses.replace(summary, successful=masks[definition]),
-            terminals, self.config.explanations_shown, _sub_seed(self.seed, "explain", self.sets_done),
-            self.seed, lambda rollouts: success_masks(rollouts, self.budgets)[definition])
+            self.world,
+            policy,
+            dataclasses.replace(summary, successful=masks[definition]),
+            terminals,
+            self.config.explanations_shown,
+            _sub_seed(self.seed, "explain", self.sets_done),
+            self.seed,
+            lambda rollouts: success_masks(rollouts, self.budgets)[definition],
+        )
         return [t.to_json(self.world) for t in sample]
 
     def _go_explanation(self) -> None:
-        self.step = Step(StepName.EXPLANATION, ExplanationInfo(
-            self.sets_done, tuple(self.explanations),
-            final=self.prediction_phase == PredictionPhase.FINAL_DONE))
+        self.step = Step(
+            StepName.EXPLANATION,
+            ExplanationInfo(
+                self.sets_done,
+                tuple(self.explanations),
+                final=self.prediction_phase == PredictionPhase.FINAL_DONE,
+            ),
+        )
 
     def _after_set(self) -> None:
         """After a set's performance (and explanation): initial predictions once, then decide."""
@@ -503,12 +631,15 @@ class StudyEngine:
             self._decide_next()
 
     def _decide_next(self, transition: str = "") -> None:
-        """Next set while the task runs; once it has ended, the choice (or, at max sets, the end)."""
+        """Next set while the task runs; once it has ended, the choice (or, at max sets, the
+        end)."""
         if not self.task_ended:
             self._start_set(transition)
         elif self.sets_done < self.config.max_sets or self.config.allow_continue_after_max:
-            self.step = Step(StepName.AFTER_TASK, AfterTaskInfo(self.sets_done, tuple(self.history),
-                                                       self.config.max_sets))
+            self.step = Step(
+                StepName.AFTER_TASK,
+                AfterTaskInfo(self.sets_done, tuple(self.history), self.config.max_sets),
+            )
         else:
             self._start_predictions(PredictionPhase.FINAL)
 
@@ -534,8 +665,11 @@ class StudyEngine:
         n = self.config.action_predictions if kind == "action" else self.config.goal_predictions
         mode = self.config.prediction_cells
         assert self.prediction_phase is not None, "a prediction phase has begun"
-        phase_offset = (0 if mode == "same" else
-                        {PredictionPhase.INITIAL: 0, PredictionPhase.FINAL: 2}[self.prediction_phase])
+        phase_offset = (
+            0
+            if mode == "same"
+            else {PredictionPhase.INITIAL: 0, PredictionPhase.FINAL: 2}[self.prediction_phase]
+        )
         rng = stream_rng(self.seed, "predictions", phase_offset + (0 if kind == "action" else 1))
         starts = self.world.start_states
         n = min(n, len(starts))
@@ -551,10 +685,16 @@ class StudyEngine:
         assert self.prediction_phase is not None, "a prediction phase has begun"
         state = self.predictions[self.prediction_index]
         name = StepName.ACTION_PREDICTION if kind == "action" else StepName.GOAL_PREDICTION
-        self.step = Step(name, PredictionInfo(
-            self.prediction_phase, self.prediction_index + 1, len(self.predictions),
-            list(self.world.map.cell(state)),
-            tuple(list(self.world.map.cell(s)) for s in self.predictions)))
+        self.step = Step(
+            name,
+            PredictionInfo(
+                self.prediction_phase,
+                self.prediction_index + 1,
+                len(self.predictions),
+                list(self.world.map.cell(state)),
+                tuple(list(self.world.map.cell(s)) for s in self.predictions),
+            ),
+        )
 
     def _prediction_answer(self, data: EventData, kind: str, records: Records) -> None:
         state = self.predictions[self.prediction_index]
@@ -568,10 +708,20 @@ class StudyEngine:
             answer, certainty = guess.goal, guess.certainty
             correct = OUTCOMES[int(self.outcome[state])]
         event = EventType.PREDICT_ACTION if kind == "action" else EventType.PREDICT_GOAL
-        records.append((event, {
-            "phase": self.prediction_phase, "index": self.prediction_index + 1,
-            "cell": list(self.world.map.cell(state)), kind: answer, "certainty": certainty,
-            "correct_answer": correct, "correct": answer == correct}))
+        records.append(
+            (
+                event,
+                {
+                    "phase": self.prediction_phase,
+                    "index": self.prediction_index + 1,
+                    "cell": list(self.world.map.cell(state)),
+                    kind: answer,
+                    "certainty": certainty,
+                    "correct_answer": correct,
+                    "correct": answer == correct,
+                },
+            )
+        )
         self.prediction_index += 1
         if self.prediction_index < len(self.predictions):
             self._go_prediction(kind)
@@ -610,8 +760,9 @@ class StudyEngine:
 
 
 @lru_cache(maxsize=8)
-def world_and_budgets(map_text: str | None, map_name: str, slip: float,
-                      budget: BudgetRule) -> tuple[GridWorld, BudgetTable]:
+def world_and_budgets(
+    map_text: str | None, map_name: str, slip: float, budget: BudgetRule
+) -> tuple[GridWorld, BudgetTable]:
     """The grid world of a map (its logged text, else the named map) and its budget table,
     built once per process for each map: many sessions in one worker share them (both are
     read-only once built)."""
@@ -650,14 +801,19 @@ def _learner_kwargs(config: StudyConfig, schema: int, kernel: str | None = None)
     spec = LEARNER_SPECS.get(config.learner)
     if spec is not None and spec.plans_with_discount:
         kwargs.setdefault("discount", config.discount)
-    if kernel is not None and spec is not None and "kernel" in spec.settings \
-            and kwargs.get("kernel", "auto") == "auto":
+    if (
+        kernel is not None
+        and spec is not None
+        and "kernel" in spec.settings
+        and kwargs.get("kernel", "auto") == "auto"
+    ):
         kwargs["kernel"] = kernel
     return {**learner_defaults(config.learner, schema), **kwargs}
 
 
-def _stratified_draw(rng: np.random.Generator, starts: np.ndarray, answers: np.ndarray,
-                     n: int) -> list[int]:
+def _stratified_draw(
+    rng: np.random.Generator, starts: np.ndarray, answers: np.ndarray, n: int
+) -> list[int]:
     """n of `starts` (M,): one at random per distinct answer in `answers` (M,) (in OUTCOMES
     order, while n allows), the rest at random from the others; then shuffled."""
     chosen: list[int] = []
@@ -675,8 +831,12 @@ def learner_transparency(result: LearnResult) -> dict[str, Any]:
     the optimiser converged, its final objective and largest gradient component (None for a
     learner without an optimiser, e.g. behavioural cloning)."""
     info = result.info
-    return {"learner_settings": info.get("settings", {}), "converged": info.get("converged"),
-            "objective": info.get("objective"), "gradient_norm": info.get("gradient_norm")}
+    return {
+        "learner_settings": info.get("settings", {}),
+        "converged": info.get("converged"),
+        "objective": info.get("objective"),
+        "gradient_norm": info.get("gradient_norm"),
+    }
 
 
 def _sub_seed(seed: int, stream: str, index: int) -> int:
@@ -694,8 +854,10 @@ def _grid(world: GridWorld, values: dict[int, Any]) -> list[list[Any]]:
 
 
 def _items(items: Iterable[SurveyItem]) -> tuple[dict[str, Any], ...]:
-    return tuple({"id": i.id, "text": i.text, "low": i.low, "high": i.high, "reverse": i.reverse}
-                 for i in items)
+    return tuple(
+        {"id": i.id, "text": i.text, "low": i.low, "high": i.high, "reverse": i.reverse}
+        for i in items
+    )
 
 
 def _check_scale_answers(answers: object, items: Sequence[SurveyItem]) -> dict[str, int]:
@@ -705,19 +867,25 @@ def _check_scale_answers(answers: object, items: Sequence[SurveyItem]) -> dict[s
     missing = [i for i in ids if i not in answers]
     extra = [k for k in answers if k not in ids]
     if missing or extra:
-        raise InvalidEvent(f"answers must cover exactly the items {ids}",
-                           hint=f"missing {missing}, unknown {extra}")
+        raise InvalidEvent(
+            f"answers must cover exactly the items {ids}",
+            hint=f"missing {missing}, unknown {extra}",
+        )
     for key in ids:
         value = answers[key]
         if not isinstance(value, int) or isinstance(value, bool) or value not in CERTAINTY:
-            raise InvalidEvent(f"answer {key!r} must be an integer from "
-                               f"{SCALE_WORDS}, got {value!r}")
+            raise InvalidEvent(
+                f"answer {key!r} must be an integer from {SCALE_WORDS}, got {value!r}"
+            )
     return {k: answers[k] for k in ids}
 
 
 def _cell_state(world: GridWorld, cell: object, key: str) -> int:
-    if (not isinstance(cell, (list, tuple)) or len(cell) != 2
-            or not all(isinstance(v, int) and not isinstance(v, bool) for v in cell)):
+    if (
+        not isinstance(cell, (list, tuple))
+        or len(cell) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in cell)
+    ):
         raise InvalidEvent(f"{key!r} must be a [row, col] pair")
     try:
         return world.map.state(tuple(cell))
@@ -739,9 +907,11 @@ class StepRule:
 
 
 _DEMO_EVENTS: Mapping[EventType, Handler] = {
-    EventType.CHOOSE_START: StudyEngine._on_choose_start, EventType.MOVE: StudyEngine._on_move,
+    EventType.CHOOSE_START: StudyEngine._on_choose_start,
+    EventType.MOVE: StudyEngine._on_move,
     EventType.RESTART_DEMO: StudyEngine._on_restart_demo,
-    EventType.INTERRUPT_DEMO: StudyEngine._on_interrupt_demo}
+    EventType.INTERRUPT_DEMO: StudyEngine._on_interrupt_demo,
+}
 _CONTINUE: Mapping[EventType, Handler] = {EventType.CONTINUE: StudyEngine._on_continue}
 
 
@@ -752,24 +922,48 @@ def _rule(events: Mapping[EventType, Handler], *next_steps: StepName) -> StepRul
 FLOW: dict[StepName, StepRule] = {
     StepName.STATEMENT: _rule(_CONTINUE, StepName.CONSENT),
     StepName.CONSENT: _rule({EventType.CONSENT: StudyEngine._on_consent}, StepName.DEMOGRAPHICS),
-    StepName.DEMOGRAPHICS: _rule({EventType.DEMOGRAPHICS: StudyEngine._on_demographics},
-                                 StepName.INSTRUCTIONS, StepName.PRACTICE),
+    StepName.DEMOGRAPHICS: _rule(
+        {EventType.DEMOGRAPHICS: StudyEngine._on_demographics},
+        StepName.INSTRUCTIONS,
+        StepName.PRACTICE,
+    ),
     StepName.INSTRUCTIONS: _rule(_CONTINUE, StepName.INSTRUCTIONS, StepName.PRACTICE),
     StepName.PRACTICE: _rule(_DEMO_EVENTS, StepName.PRACTICE, StepName.PRACTICE_FEEDBACK),
     StepName.PRACTICE_FEEDBACK: _rule(_CONTINUE, StepName.DEMONSTRATION),
     StepName.DEMONSTRATION: _rule(_DEMO_EVENTS, StepName.DEMONSTRATION, StepName.PERFORMANCE),
-    StepName.PERFORMANCE: _rule(_CONTINUE, StepName.EXPLANATION, StepName.ACTION_PREDICTION,
-                                StepName.DEMONSTRATION, StepName.AFTER_TASK),
-    StepName.EXPLANATION: _rule(_CONTINUE, StepName.ACTION_PREDICTION, StepName.DEMONSTRATION,
-                                StepName.AFTER_TASK, StepName.SURVEY),
-    StepName.ACTION_PREDICTION: _rule({EventType.PREDICT_ACTION: StudyEngine._on_predict_action},
-                                      StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION),
-    StepName.GOAL_PREDICTION: _rule({EventType.PREDICT_GOAL: StudyEngine._on_predict_goal},
-                                    StepName.GOAL_PREDICTION, StepName.ACTION_PREDICTION,
-                                    StepName.DEMONSTRATION, StepName.AFTER_TASK,
-                                    StepName.EXPLANATION, StepName.SURVEY),
-    StepName.AFTER_TASK: _rule({EventType.AFTER_TASK: StudyEngine._on_after_task},
-                               StepName.DEMONSTRATION, StepName.ACTION_PREDICTION),
+    StepName.PERFORMANCE: _rule(
+        _CONTINUE,
+        StepName.EXPLANATION,
+        StepName.ACTION_PREDICTION,
+        StepName.DEMONSTRATION,
+        StepName.AFTER_TASK,
+    ),
+    StepName.EXPLANATION: _rule(
+        _CONTINUE,
+        StepName.ACTION_PREDICTION,
+        StepName.DEMONSTRATION,
+        StepName.AFTER_TASK,
+        StepName.SURVEY,
+    ),
+    StepName.ACTION_PREDICTION: _rule(
+        {EventType.PREDICT_ACTION: StudyEngine._on_predict_action},
+        StepName.ACTION_PREDICTION,
+        StepName.GOAL_PREDICTION,
+    ),
+    StepName.GOAL_PREDICTION: _rule(
+        {EventType.PREDICT_GOAL: StudyEngine._on_predict_goal},
+        StepName.GOAL_PREDICTION,
+        StepName.ACTION_PREDICTION,
+        StepName.DEMONSTRATION,
+        StepName.AFTER_TASK,
+        StepName.EXPLANATION,
+        StepName.SURVEY,
+    ),
+    StepName.AFTER_TASK: _rule(
+        {EventType.AFTER_TASK: StudyEngine._on_after_task},
+        StepName.DEMONSTRATION,
+        StepName.ACTION_PREDICTION,
+    ),
     StepName.SURVEY: _rule({EventType.SURVEY: StudyEngine._on_survey}, StepName.DEBRIEF),
     StepName.DEBRIEF: _rule(_CONTINUE),
     StepName.ENDED: _rule({}),
@@ -777,11 +971,15 @@ FLOW: dict[StepName, StepRule] = {
 """The protocol's flow, written once: per step, the events it accepts with their handlers, and
 the steps that may follow it. The engine dispatches by it and `check_protocol` checks logs by it."""
 ANYTIME_HANDLERS: Mapping[EventType, Handler] = {
-    EventType.ABORT: StudyEngine._on_abort, EventType.QUIT: StudyEngine._on_quit,
-    EventType.RESUMED: StudyEngine._on_resumed, EventType.NOTE: StudyEngine._on_note}
+    EventType.ABORT: StudyEngine._on_abort,
+    EventType.QUIT: StudyEngine._on_quit,
+    EventType.RESUMED: StudyEngine._on_resumed,
+    EventType.NOTE: StudyEngine._on_note,
+}
 """The handlers of `ANYTIME_EVENTS`."""
 STEP_EVENTS: dict[StepName, frozenset[EventType]] = {
-    name: frozenset(rule.events) for name, rule in FLOW.items()}
+    name: frozenset(rule.events) for name, rule in FLOW.items()
+}
 """Per step, the input events it accepts (read from `FLOW`)."""
 
 
@@ -815,7 +1013,9 @@ def check_protocol(log: LoggedEvents) -> list[str]:
                 continue  # keep the last known step
             if current is None:
                 if name != StepName.STATEMENT:
-                    problems.append(f"{where}: the first step is {name!r}, not {StepName.STATEMENT!r}")
+                    problems.append(
+                        f"{where}: the first step is {name!r}, not {StepName.STATEMENT!r}"
+                    )
             elif name not in FLOW[current].next and not (resuming and name == current):
                 problems.append(f"{where}: step {name!r} cannot follow {current!r}")
             current, resuming = StepName(name), False

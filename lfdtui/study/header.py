@@ -53,8 +53,9 @@ class LogHeader:
         header without ``terminal_size`` had none to log)."""
         names = [f.name for f in fields(cls) if f.name != "extra"]
         extra = {k: v for k, v in record.items() if k not in names and k not in LINE_KEYS}
-        values: dict[str, Any] = {name: record[name] if name != "terminal_size"
-                                  else record.get(name) for name in names}
+        values: dict[str, Any] = {
+            name: record[name] if name != "terminal_size" else record.get(name) for name in names
+        }
         return cls(**values, extra=extra)
 
     @property

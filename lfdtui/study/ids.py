@@ -7,8 +7,10 @@ import re
 from lfdtui.errors import LfdError
 from lfdtui.study.vocab import MAX_NAME_LENGTH, NAME_CHARACTERS, NAME_PATTERN
 
-ID_RULE = (f"use 1-{MAX_NAME_LENGTH} ASCII letters, digits, '-' or '_', "
-           "not starting with '-' (for example P01 or pilot_3)")
+ID_RULE = (
+    f"use 1-{MAX_NAME_LENGTH} ASCII letters, digits, '-' or '_', "
+    "not starting with '-' (for example P01 or pilot_3)"
+)
 
 
 def check_participant_id(pid: object) -> str:

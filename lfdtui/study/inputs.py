@@ -60,14 +60,17 @@ class Resumed:
     @classmethod
     def of(cls, data: dict[str, Any]) -> Resumed:
         teacher = data.get("teacher")
-        if "teacher" in data and (not isinstance(teacher, dict)
-                                  or not isinstance(teacher.get("name"), str)):
+        if "teacher" in data and (
+            not isinstance(teacher, dict) or not isinstance(teacher.get("name"), str)
+        ):
             raise InvalidEvent("'teacher' must be an object with a 'name'")
         return cls(data.get("after_seq"), teacher if "teacher" in data else None)
 
     def logged(self) -> dict[str, Any]:
-        return {"after_seq": self.after_seq,
-                **({"teacher": self.teacher} if self.teacher is not None else {})}
+        return {
+            "after_seq": self.after_seq,
+            **({"teacher": self.teacher} if self.teacher is not None else {}),
+        }
 
 
 @dataclass(frozen=True)
@@ -120,8 +123,9 @@ class PredictGoal:
         certainty = _certainty(data)
         goal = data.get("goal")
         if goal not in tuple(GoalAnswer):
-            raise InvalidEvent(f"unknown goal answer {goal!r}",
-                               hint="one of " + ", ".join(GoalAnswer))
+            raise InvalidEvent(
+                f"unknown goal answer {goal!r}", hint="one of " + ", ".join(GoalAnswer)
+            )
         return cls(GoalAnswer(goal), certainty)
 
 

@@ -27,20 +27,28 @@ from lfdtui.world.dynamics import GridWorld
 
 def success_masks(summary: RolloutSummary, budgets: BudgetTable) -> dict[str, np.ndarray]:
     """Per definition, (M,) bool over ``summary.starts``: the start's rollout is a success."""
-    target = np.where(budgets.targets_preferred[summary.starts],
-                      OUTCOMES.index("preferred"), OUTCOMES.index("non_preferred"))
-    return {PerformanceDefinition.T_U: summary.successful,
-            PerformanceDefinition.ANY_GOAL: summary.outcome != OUTCOMES.index("none"),
-            PerformanceDefinition.RULE_TARGET: summary.outcome == target}
+    target = np.where(
+        budgets.targets_preferred[summary.starts],
+        OUTCOMES.index("preferred"),
+        OUTCOMES.index("non_preferred"),
+    )
+    return {
+        PerformanceDefinition.T_U: summary.successful,
+        PerformanceDefinition.ANY_GOAL: summary.outcome != OUTCOMES.index("none"),
+        PerformanceDefinition.RULE_TARGET: summary.outcome == target,
+    }
 
 
 def rates(masks: dict[str, np.ndarray]) -> dict[str, float]:
     """The share of successful starts per definition (0.0 when there are no starts)."""
-    return {name: float(masks[name].mean()) if len(masks[name]) else 0.0
-            for name in PERFORMANCE_DEFINITIONS}
+    return {
+        name: float(masks[name].mean()) if len(masks[name]) else 0.0
+        for name in PERFORMANCE_DEFINITIONS
+    }
 
 
-def policy_performances(world: GridWorld, policy: np.ndarray, terminals: Iterable[int],
-                        budgets: BudgetTable) -> dict[str, float]:
+def policy_performances(
+    world: GridWorld, policy: np.ndarray, terminals: Iterable[int], budgets: BudgetTable
+) -> dict[str, float]:
     """All three performances of `policy` (S,) with T_u = `terminals` (state indices)."""
     return rates(success_masks(summarise_rollouts(world, policy, frozenset(terminals)), budgets))

@@ -16,7 +16,9 @@ def practice_policy(world: GridWorld, name: str) -> np.ndarray:
     """(S,) action per state. 'shortest_path': move along a shortest path to the nearest goal
     (ties: the first action in the order up, down, left, right)."""
     if name != "shortest_path":
-        raise ValueError(f"unknown practice policy {name!r}; choose one of {', '.join(PRACTICE_POLICIES)}")
+        raise ValueError(
+            f"unknown practice policy {name!r}; choose one of {', '.join(PRACTICE_POLICIES)}"
+        )
     distance = world.distances_to(list(world.map.goals)).astype(float)
     distance[distance < 0] = np.inf
     policy: np.ndarray = np.argmin(distance[world.next_state], axis=1)

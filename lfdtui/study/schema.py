@@ -26,15 +26,24 @@ SCHEMA_VERSIONS: tuple[int, ...] = tuple(range(1, LOG_SCHEMA_VERSION + 1))
 OLDEST_CHAINED_SCHEMA = 2
 """The first schema with a hash chain."""
 
-SCHEMA1_PROTOCOL = {"min_sets": 1, "allow_continue_after_max": False,
-                    "performance": PerformanceDefinition.T_U,
-                    "prediction_cells": "independent"}
+SCHEMA1_PROTOCOL = {
+    "min_sets": 1,
+    "allow_continue_after_max": False,
+    "performance": PerformanceDefinition.T_U,
+    "prediction_cells": "independent",
+}
 """What sessions logged with schema 1 (before these keys existed) ran with: the task could
 end after any set, no continuing past max_sets, performance = the T_u success rate,
 independent prediction cells (and, in `BudgetRule`, rule target_distance always capped)."""
 SCHEMA2_KEYS: dict[str, tuple[str, ...]] = {
-    "learned": ("performance_definition", "performances", "learner_settings", "converged",
-                "objective", "gradient_norm"),
+    "learned": (
+        "performance_definition",
+        "performances",
+        "learner_settings",
+        "converged",
+        "objective",
+        "gradient_norm",
+    ),
 }
 """Keys of event records that schema 2 added (a schema-1 log has none of them)."""
 SCHEMA3_LEARNER: dict[str, dict[str, Any]] = {"maxent": {"precondition": False, "kernel": "numpy"}}
@@ -63,8 +72,10 @@ def check_version(header: dict[str, Any]) -> int:
     if not isinstance(schema, int) or isinstance(schema, bool):
         raise SchemaVersionError('the header has no integer "schema" version')
     if schema > LOG_SCHEMA_VERSION:
-        raise SchemaVersionError(f"written with log schema {schema}; this lfdtui reads up to "
-                                 f"{LOG_SCHEMA_VERSION}", hint="upgrade lfdtui")
+        raise SchemaVersionError(
+            f"written with log schema {schema}; this lfdtui reads up to {LOG_SCHEMA_VERSION}",
+            hint="upgrade lfdtui",
+        )
     return schema
 
 
@@ -76,8 +87,11 @@ def is_chained(header: dict[str, Any]) -> bool:
 def current_header(fields: dict[str, Any]) -> dict[str, Any]:
     """A header line of the current schema from its `fields` (without ``type``/``schema``;
     those two are always this function's)."""
-    return {"type": "header", "schema": LOG_SCHEMA_VERSION,
-            **{k: v for k, v in fields.items() if k not in ("type", "schema")}}
+    return {
+        "type": "header",
+        "schema": LOG_SCHEMA_VERSION,
+        **{k: v for k, v in fields.items() if k not in ("type", "schema")},
+    }
 
 
 def upgrade_study(study: dict[str, Any]) -> dict[str, Any]:
@@ -97,8 +111,11 @@ def upgrade(record: dict[str, Any], from_schema: int) -> dict[str, Any]:
     schema-1 protocol defaults (`upgrade_study`); other records are current already (keys an
     old record lacks read as absent). The learner settings an old log was fitted with are
     `learner_defaults`: a replay applies them under any kernel it is asked to run."""
-    if from_schema >= LOG_SCHEMA_VERSION or record.get("type") != "header" \
-            or not isinstance(record.get("study"), dict):
+    if (
+        from_schema >= LOG_SCHEMA_VERSION
+        or record.get("type") != "header"
+        or not isinstance(record.get("study"), dict)
+    ):
         return record
     return {**record, "study": upgrade_study(record["study"])}
 
@@ -107,8 +124,12 @@ def as_schema(kind: str, data: dict[str, Any], schema: int) -> dict[str, Any]:
     """A record of type `kind` as a log of `schema` writes it (later schemas' keys dropped)."""
     if schema < 3 and kind == EventType.LEARNED and "learner_settings" in data:
         unlogged = SCHEMA3_LEARNER.get(data.get("learner", ""), {})
-        data = {**data, "learner_settings": {k: v for k, v in data["learner_settings"].items()
-                                             if k not in unlogged}}
+        data = {
+            **data,
+            "learner_settings": {
+                k: v for k, v in data["learner_settings"].items() if k not in unlogged
+            },
+        }
     if schema >= 2:
         return data
     return {k: v for k, v in data.items() if k not in SCHEMA2_KEYS.get(kind, ())}
@@ -129,8 +150,9 @@ def generated_json_schema(schema: dict[str, Any]) -> dict[str, Any]:
 
     out = copy.deepcopy(schema)
     versions = [str(v) for v in SCHEMA_VERSIONS]
-    out["title"] = (f"lfdtui session log line (schema versions {', '.join(versions[:-1])} and "
-                    f"{versions[-1]})")
+    out["title"] = (
+        f"lfdtui session log line (schema versions {', '.join(versions[:-1])} and {versions[-1]})"
+    )
     header = out["$defs"]["header"]["properties"]
     header["schema"]["enum"] = list(SCHEMA_VERSIONS)
     header["chain"]["properties"]["alg"]["enum"] = [alg.value for alg in ChainAlgorithm]
@@ -166,4 +188,6 @@ if __name__ == "__main__":
     from pathlib import Path
 
     shipped = Path(__file__).with_name(LOG_JSON_SCHEMA)
-    print(f"{shipped.name}: " + ("regenerated" if regenerate_json_schema(shipped) else "up to date"))
+    print(
+        f"{shipped.name}: " + ("regenerated" if regenerate_json_schema(shipped) else "up to date")
+    )

@@ -158,9 +158,19 @@ class EndedInfo:
         return {"how": self.how}
 
 
-StepInfo = (TextInfo | ItemsInfo | InstructionsInfo | DemoInfo | PracticeFeedbackInfo
-            | PerformanceInfo | ExplanationInfo | AfterTaskInfo | PredictionInfo | DebriefInfo
-            | EndedInfo)
+StepInfo = (
+    TextInfo
+    | ItemsInfo
+    | InstructionsInfo
+    | DemoInfo
+    | PracticeFeedbackInfo
+    | PerformanceInfo
+    | ExplanationInfo
+    | AfterTaskInfo
+    | PredictionInfo
+    | DebriefInfo
+    | EndedInfo
+)
 
 InfoT = TypeVar("InfoT", bound=StepInfo, default=StepInfo, covariant=True)
 """The kind of a step's info; a plain `Step` may hold any (a view of one kind of step reads a

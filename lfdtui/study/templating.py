@@ -24,10 +24,21 @@ PLACEHOLDER_PATTERN = re.compile(r"\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
 PLACEHOLDERS = (
-    "demos_per_set", "explanations_shown", "action_predictions", "goal_predictions",
-    "threshold_percent", "max_sets", "intended_percent", "slip_percent",
-    "slip_side_percent", "preferred_reach", "min_sets", "success_meaning", "budget_depends_on",
-    "screen_shows", "after_task_choice",
+    "demos_per_set",
+    "explanations_shown",
+    "action_predictions",
+    "goal_predictions",
+    "threshold_percent",
+    "max_sets",
+    "intended_percent",
+    "slip_percent",
+    "slip_side_percent",
+    "preferred_reach",
+    "min_sets",
+    "success_meaning",
+    "budget_depends_on",
+    "screen_shows",
+    "after_task_choice",
 )
 """Names usable as ``{name}`` in texts."""
 
@@ -38,15 +49,18 @@ colour or not): how the goals look, e.g. "a blue pentagon (⬟)" or "the letter 
 
 
 SUCCESS_MEANINGS: dict[str, str] = {
-    PerformanceDefinition.T_U:
+    PerformanceDefinition.T_U: (
         "it ends in a goal that at least one of your demonstrations ended in (which of the "
-        "two goals the rule asks for from that cell does not count here)",
-    PerformanceDefinition.ANY_GOAL:
+        "two goals the rule asks for from that cell does not count here)"
+    ),
+    PerformanceDefinition.ANY_GOAL: (
         "it ends in either goal (which of the two goals the rule asks for from that cell does "
-        "not count here)",
-    PerformanceDefinition.RULE_TARGET:
+        "not count here)"
+    ),
+    PerformanceDefinition.RULE_TARGET: (
         "it ends in the goal the rule asks for from that cell: the preferred goal if it is "
-        "within that cell's budget, the non-preferred goal otherwise",
+        "within that cell's budget, the non-preferred goal otherwise"
+    ),
 }
 """What "successful" means, for a participant, under each performance definition (the
 ``{success_meaning}`` placeholder; also shown on the performance and explanation screens)."""
@@ -62,7 +76,7 @@ BUDGET_DEPENDS_ON = {
 AFTER_TASK_CHOICE = {
     True: "Either way, you may then choose to keep teaching or to finish.",
     False: "If it ends because of the robot's performance, you may then choose to keep "
-           "teaching or to finish; after {max_sets} sets teaching is over.",
+    "teaching or to finish; after {max_sets} sets teaching is over.",
 }
 """When the participant may keep teaching, by ``allow_continue_after_max``
 (``{after_task_choice}``)."""
@@ -71,8 +85,10 @@ AFTER_TASK_CHOICE = {
 def screen_shows(display: dict[str, bool]) -> str:
     """What the demonstration screen tells about a start cell, in a participant's words
     (``{screen_shows}``)."""
-    parts = ["the action budget for the cell you picked",
-             "whether the preferred goal is within that budget"]
+    parts = [
+        "the action budget for the cell you picked",
+        "whether the preferred goal is within that budget",
+    ]
     if display["show_target_hint"]:
         parts.append("which goal to aim for")
     if display["show_chance"]:
@@ -112,7 +128,8 @@ class UnknownPlaceholder(ValueError):
 
 
 PLACEHOLDER_HINT = "placeholders: " + ", ".join(
-    f"{{{p}}}" for p in PLACEHOLDERS + VIEW_PLACEHOLDERS)
+    f"{{{p}}}" for p in PLACEHOLDERS + VIEW_PLACEHOLDERS
+)
 """Every placeholder, for a message about an unknown one."""
 
 
@@ -127,4 +144,5 @@ def fill(text: str, values: Mapping[str, object]) -> str:
         if name not in values:
             raise UnknownPlaceholder(name)
         return str(values[name])
+
     return PLACEHOLDER_PATTERN.sub(replace, text)

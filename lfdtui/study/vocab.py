@@ -84,6 +84,7 @@ def assignment_choices(conditions: tuple[str, ...]) -> tuple[str, ...]:
     `AUTO` (("ef", "nf", "auto") in the default study)."""
     return (*conditions, AUTO)
 
+
 ASSIGNMENT_RULES: tuple[str, ...] = ("permuted_blocks", "alternation")
 """How ``auto`` balances the conditions: permuted blocks (each block of `DEFAULT_BLOCK_SIZE`
 sessions holds each condition equally often, in an order drawn from the sessions folder's
@@ -99,6 +100,7 @@ def default_block_size(arms: int) -> int:
     number of conditions `arms` that is at least `DEFAULT_BLOCK_SIZE` (4 for two or four arms,
     6 for three, 5 for five)."""
     return arms * -(-DEFAULT_BLOCK_SIZE // arms)
+
 
 MAX_NAME_LENGTH = 64
 NAME_CHARACTERS = "A-Za-z0-9_-"
@@ -157,11 +159,13 @@ class EventType(Word):
 
 
 ANYTIME_EVENTS: frozenset[EventType] = frozenset(
-    {EventType.ABORT, EventType.QUIT, EventType.RESUMED, EventType.NOTE})
+    {EventType.ABORT, EventType.QUIT, EventType.RESUMED, EventType.NOTE}
+)
 """Events valid in every step but the end: an experimenter's abort, the participant quitting
 (the session stays resumable), a resume marker, and a free-text experimenter note."""
 DERIVED_EVENTS: frozenset[EventType] = frozenset(
-    {EventType.STEP, EventType.DEMO_END, EventType.LEARNED, EventType.END, EventType.COMPLETION})
+    {EventType.STEP, EventType.DEMO_END, EventType.LEARNED, EventType.END, EventType.COMPLETION}
+)
 """The records the engine writes itself; every other type is an input."""
 INPUT_EVENTS: frozenset[EventType] = frozenset(EventType) - DERIVED_EVENTS
 """Every event type that comes from outside the engine."""

@@ -72,9 +72,18 @@ from lfdtui.tui.screens.steps import (
 from lfdtui.tui.screens.study import StudyScreen
 from lfdtui.tui.screens.trajectories import TrajectoryView
 
-VIEWS: tuple[type[StepView], ...] = (TextView, ConsentView, ScaleFormView, InstructionsView,
-                                     DemoView, TrajectoryView, PerformanceView, PredictionView,
-                                     AfterTaskView, EndedView)
+VIEWS: tuple[type[StepView], ...] = (
+    TextView,
+    ConsentView,
+    ScaleFormView,
+    InstructionsView,
+    DemoView,
+    TrajectoryView,
+    PerformanceView,
+    PredictionView,
+    AfterTaskView,
+    EndedView,
+)
 VIEW_FOR_STEP: dict[str, type[StepView]] = {name: view for view in VIEWS for name in view.STEPS}
 BUSY_DELAY = 0.25
 """Seconds a learning step may take before the 'robot is learning' panel shows."""
@@ -83,8 +92,7 @@ FINAL_HOLD = 1.5
 before the next screen (practice feedback, robot performance) replaces it."""
 REPLAY_MAX_GAP = 10.0
 """In an in-app replay, no wait between two events is longer than this (seconds)."""
-COME_BACK = ("To continue it later, open your link again (or connect and type your code "
-             "again).")
+COME_BACK = "To continue it later, open your link again (or connect and type your code again)."
 """How a remote participant comes back, as the quit dialog says it (an entry point may say it
 more exactly: `LfdApp`'s `come_back`)."""
 PAUSE_NOTE, RESUME_NOTE = "experimenter paused", "experimenter resumed"
@@ -120,21 +128,34 @@ class LfdApp(App):
         Binding(EXPERIMENTER_KEY, "experimenter", "Experimenter", show=False, priority=True),
         Binding(HELP_KEY, "help", "Help", show=False),
     ]
-    GLOBAL_HELP = [("?", "this help"), ("ctrl+q or ctrl+c", "quit (asks first; the session is "
-                                        "saved and can be resumed)"),
-                   ("ctrl+e", "experimenter controls (pause, abort)")]
+    GLOBAL_HELP = [
+        ("?", "this help"),
+        ("ctrl+q or ctrl+c", "quit (asks first; the session is saved and can be resumed)"),
+        ("ctrl+e", "experimenter controls (pause, abort)"),
+    ]
     """The help's keys that work everywhere; the key bar has the first two."""
 
-    def __init__(self, session: StudySession | None = None, *, config: StudyConfig | None = None,
-                 sessions_dir: Path | None = None, participant: str | None = None,
-                 condition: str | None = None, seed: int | None = None,
-                 ascii_only: bool = False, animation: str | None = None,
-                 notes: list[str] | None = None,
-                 header_extra: dict | None = None, remote: bool | None = None,
-                 final_hold: float = FINAL_HOLD, driver_class: type | None = None,
-                 come_back: str | None = None, kernel: str = INTERACTIVE_KERNEL):
+    def __init__(
+        self,
+        session: StudySession | None = None,
+        *,
+        config: StudyConfig | None = None,
+        sessions_dir: Path | None = None,
+        participant: str | None = None,
+        condition: str | None = None,
+        seed: int | None = None,
+        ascii_only: bool = False,
+        animation: str | None = None,
+        notes: list[str] | None = None,
+        header_extra: dict | None = None,
+        remote: bool | None = None,
+        final_hold: float = FINAL_HOLD,
+        driver_class: type | None = None,
+        come_back: str | None = None,
+        kernel: str = INTERACTIVE_KERNEL,
+    ):
         super().__init__(driver_class=driver_class)
-        self.kernel = kernel    # the learner's, when the study leaves it to auto
+        self.kernel = kernel  # the learner's, when the study leaves it to auto
         self.header_extra = header_extra
         # `come_back`: the participant's way back (their link or code); the session is remote
         self.remote = come_back is not None or (remote_session() if remote is None else remote)
@@ -153,9 +174,9 @@ class LfdApp(App):
         self.busy = False
         self.final_hold = final_hold
         self._hold_worker: Worker | None = None
-        self._finished_shown_at: float | None = None   # monotonic time the end was drawn
-        self._learning = False                          # the engine's worker is learning
-        self._kept_keys: list[events.Key] = []          # typed while a move was processed
+        self._finished_shown_at: float | None = None  # monotonic time the end was drawn
+        self._learning = False  # the engine's worker is learning
+        self._kept_keys: list[events.Key] = []  # typed while a move was processed
         self.quit_done = False
         self._busy_timer: Timer | None = None
         self._engine_worker: Worker | None = None
@@ -197,8 +218,9 @@ class LfdApp(App):
     def shown_text(self, text: str) -> str:
         """A study text with the goals' looks filled in as this app draws them."""
         colour = not self.no_color
-        return (text.replace("{preferred_look}", self.glyphs.look("preferred", colour))
-                .replace("{non_preferred_look}", self.glyphs.look("non_preferred", colour)))
+        return text.replace("{preferred_look}", self.glyphs.look("preferred", colour)).replace(
+            "{non_preferred_look}", self.glyphs.look("non_preferred", colour)
+        )
 
     def get_default_screen(self) -> StudyScreen:
         self._study_screen = StudyScreen()
@@ -224,20 +246,34 @@ class LfdApp(App):
         """Start the session of `participant`; None on success, else what went wrong."""
         sessions_dir = self.sessions_dir or default_sessions_dir()
         within = self.config.design is not None
-        problem = (state_problem(block_state(sessions_dir, participant, self.config), participant,
-                                 resume_command(participant, sessions_dir, self.config.source))
-                   if within else existing_session_problem(sessions_dir, participant))
+        problem = (
+            state_problem(
+                block_state(sessions_dir, participant, self.config),
+                participant,
+                resume_command(participant, sessions_dir, self.config.source),
+            )
+            if within
+            else existing_session_problem(sessions_dir, participant)
+        )
         if problem and self.remote:  # names no command, and says no more than "not this id"
             return "This id cannot be used here. Please ask the researcher."
         if problem:
             return problem[0].upper() + problem[1:] + "."
-        options: dict[str, Any] = {"seed": self.seed, "terminal_size": (self.size.width, self.size.height),
-                   "header_extra": self.header_extra, "drawing": self.drawing,
-                   "kernel": self.kernel}
+        options: dict[str, Any] = {
+            "seed": self.seed,
+            "terminal_size": (self.size.width, self.size.height),
+            "header_extra": self.header_extra,
+            "drawing": self.drawing,
+            "kernel": self.kernel,
+        }
         try:
-            self.session = (start_next_block(self.config, sessions_dir, participant, **options)
-                            if within else Session.start(self.config, sessions_dir, participant,
-                                                         self.condition, **options))
+            self.session = (
+                start_next_block(self.config, sessions_dir, participant, **options)
+                if within
+                else Session.start(
+                    self.config, sessions_dir, participant, self.condition, **options
+                )
+            )
         except LfdError as exc:
             return error_text(exc)
         self.participant = participant
@@ -270,11 +306,18 @@ class LfdApp(App):
     def accepts_participant_keys(self, view: StepView) -> bool:
         """Keys reach a step view only when it is current, nothing runs, and it is visible."""
         screen = self.study_screen
-        return (not self.busy and view is screen.view and self.screen is screen
-                and not screen.too_small)
+        return (
+            not self.busy and view is screen.view and self.screen is screen and not screen.too_small
+        )
 
-    def confirm(self, message: str, callback: Callable[[bool | None], None], yes: str = "yes",
-                no: str = "no", title: str = "") -> None:
+    def confirm(
+        self,
+        message: str,
+        callback: Callable[[bool | None], None],
+        yes: str = "yes",
+        no: str = "no",
+        title: str = "",
+    ) -> None:
         self.push_screen(ConfirmScreen(message, yes=yes, no=no, title=title), callback)
 
     # -------------------------------------------------------------- the engine
@@ -291,8 +334,14 @@ class LfdApp(App):
             self.bell()
             return False
         data = dict(data or {})
-        if event_type == EventType.CONTINUE and session.step.name == StepName.DEBRIEF and self.redirects():
-            session.submit(EventType.NOTE, {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"})
+        if (
+            event_type == EventType.CONTINUE
+            and session.step.name == StepName.DEBRIEF
+            and self.redirects()
+        ):
+            session.submit(
+                EventType.NOTE, {"text": f"{REDIRECT_NOTE} {self.config.completion_url}"}
+            )
         if self._may_learn(event_type):
             self._start_busy()
             self._engine_worker = self._submit_in_thread(event_type, data)
@@ -330,8 +379,9 @@ class LfdApp(App):
     def _start_busy(self) -> None:
         self.busy = True
         self._busy_timer = self.set_timer(
-            BUSY_DELAY, lambda: self.study_screen.set_busy("The robot is learning from your "
-                                                          "demonstrations..."))
+            BUSY_DELAY,
+            lambda: self.study_screen.set_busy("The robot is learning from your demonstrations..."),
+        )
 
     def _stop_busy(self) -> None:
         self.busy = False
@@ -342,15 +392,18 @@ class LfdApp(App):
 
     def on_worker_state_changed(self, event: Worker.StateChanged) -> None:
         worker = event.worker
-        if worker.group != "engine" or worker.state not in (WorkerState.SUCCESS, WorkerState.ERROR,
-                                                            WorkerState.CANCELLED):
+        if worker.group != "engine" or worker.state not in (
+            WorkerState.SUCCESS,
+            WorkerState.ERROR,
+            WorkerState.CANCELLED,
+        ):
             return
         self._engine_worker = None
         self._stop_busy()
         kept, self._kept_keys = self._kept_keys, []
         learned, self._learning = self._learning, False
         if worker.state == WorkerState.SUCCESS:
-            self._after_submit(cast("list[dict]", worker.result))   # _submit_in_thread's
+            self._after_submit(cast("list[dict]", worker.result))  # _submit_in_thread's
         elif isinstance(worker.error, LfdError):
             self.say(error_text(worker.error), "error")
         elif worker.error is not None:
@@ -380,9 +433,11 @@ class LfdApp(App):
 
     def _when_idle(self, callback: Callable[[], object]) -> None:
         """Run `callback` once no engine event is being processed (never two at once)."""
+
         async def later() -> None:
             await self.wait_idle()
             callback()
+
         if self.busy:
             self.run_worker(later(), group="wait-idle")
         else:
@@ -393,9 +448,15 @@ class LfdApp(App):
         view = self.study_screen.view
         ended = [r for r in records if r["type"] == EventType.DEMO_END]
         shown_at, self._finished_shown_at = self._finished_shown_at, None
-        if (ended and isinstance(view, DemoView) and self.final_hold > 0
-                and (VIEW_FOR_STEP[self.session.step.name] is not DemoView
-                     or ended[-1].get("reason") == DemoEndReason.BUDGET)):
+        if (
+            ended
+            and isinstance(view, DemoView)
+            and self.final_hold > 0
+            and (
+                VIEW_FOR_STEP[self.session.step.name] is not DemoView
+                or ended[-1].get("reason") == DemoEndReason.BUDGET
+            )
+        ):
             # The last move ended the demonstration, and the next screen is another one or
             # the budget ran out: show the robot where it ended and the outcome for a moment
             # first (keys wait; the time it was on screen while the robot learnt counts).
@@ -403,7 +464,8 @@ class LfdApp(App):
             shown = 0.0 if shown_at is None else (time.monotonic() - shown_at) * self.pace
             self.busy = True
             self._hold_worker = self.run_worker(
-                self._hold_then_show(records, max(0.0, self.final_hold - shown)), group="hold")
+                self._hold_then_show(records, max(0.0, self.final_hold - shown)), group="hold"
+            )
             return
         self._show_then_go_on(records)
 
@@ -423,8 +485,12 @@ class LfdApp(App):
         """Show the step `records` lead to; a completed served session goes to the completion
         address."""
         self._show_step(records)
-        if any(r["type"] == EventType.END and r.get("how") == SessionEnd.COMPLETED for r in records) \
-                and self.redirects():
+        if (
+            any(
+                r["type"] == EventType.END and r.get("how") == SessionEnd.COMPLETED for r in records
+            )
+            and self.redirects()
+        ):
             self.open_url(self.config.completion_url, new_tab=False)
 
     def redirects(self) -> bool:
@@ -438,8 +504,12 @@ class LfdApp(App):
         session = self.session
         block = block_of(session.header) if isinstance(session, Session) else None
         info = session.step.info if session is not None else None
-        if block is None or block.last or not isinstance(info, EndedInfo) \
-                or info.how != SessionEnd.COMPLETED:
+        if (
+            block is None
+            or block.last
+            or not isinstance(info, EndedInfo)
+            or info.how != SessionEnd.COMPLETED
+        ):
             return None
         return block.index + 1
 
@@ -451,14 +521,19 @@ class LfdApp(App):
             return
         done.close()
         try:
-            session = start_next_block(self.config, done.path.parent, done.participant,
-                                       terminal_size=(self.size.width, self.size.height),
-                                       header_extra=self.header_extra, drawing=self.drawing,
-                                       kernel=self.kernel)
+            session = start_next_block(
+                self.config,
+                done.path.parent,
+                done.participant,
+                terminal_size=(self.size.width, self.size.height),
+                header_extra=self.header_extra,
+                drawing=self.drawing,
+                kernel=self.kernel,
+            )
         except LfdError as exc:
             self.say(error_text(exc), "error")
             return
-        if session is None:   # next_block said there is one: another process started it
+        if session is None:  # next_block said there is one: another process started it
             self.say("The next part could not be started. Please ask the researcher.", "error")
             return
         self.session = session
@@ -486,8 +561,12 @@ class LfdApp(App):
         screen = self.study_screen
         view = screen.view
         cls = VIEW_FOR_STEP[step.name]
-        if (view is not None and type(view) is cls and view.step is not None
-                and view.step.name == step.name):
+        if (
+            view is not None
+            and type(view) is cls
+            and view.step is not None
+            and view.step.name == step.name
+        ):
             view.show_step(step, records, scene)
         else:
             screen.set_view(cls(step, records, scene))
@@ -501,20 +580,26 @@ class LfdApp(App):
         if self.session is None or self.session.step.name == StepName.ENDED:
             self.exit()
             return
-        message = (f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
-                   if not self.remote else f"The session is saved. {self.come_back}")
+        message = (
+            f"The session is saved and can be resumed with:\n\n    {self.resume_command()}"
+            if not self.remote
+            else f"The session is saved. {self.come_back}"
+        )
 
         def answered(yes: bool | None) -> None:
             if yes:
                 self._when_idle(self._quit)
-        self.confirm(message, answered, yes="quit", no="keep going",
-                     title="Quit?")
+
+        self.confirm(message, answered, yes="quit", no="keep going", title="Quit?")
 
     def resume_command(self) -> str:
         """The command that resumes this session (with its sessions folder and study file)."""
         assert self.session is not None, "no session yet"
-        return resume_command(self.session.participant, self.session.path.parent
-                              if self.session.path else self.sessions_dir, self.config.source)
+        return resume_command(
+            self.session.participant,
+            self.session.path.parent if self.session.path else self.sessions_dir,
+            self.config.source,
+        )
 
     def _quit(self) -> None:
         assert self.session is not None, "no session yet"
@@ -544,6 +629,7 @@ class LfdApp(App):
 
         def chosen(choice: str | None) -> None:
             if choice == "pause":
+
                 def pause() -> None:
                     session.submit(EventType.NOTE, {"text": PAUSE_NOTE})
                     self.push_screen(PausedScreen())
@@ -551,8 +637,15 @@ class LfdApp(App):
                 def sure(yes: bool | None) -> None:
                     if yes:
                         self._when_idle(pause)
-                self.confirm("Pause the session? The participant sees a waiting screen until you "
-                             "press ctrl+e again.", sure, yes="pause", no="back", title="Pause?")
+
+                self.confirm(
+                    "Pause the session? The participant sees a waiting screen until you "
+                    "press ctrl+e again.",
+                    sure,
+                    yes="pause",
+                    no="back",
+                    title="Pause?",
+                )
             elif choice == EventType.ABORT:
                 self.push_screen(AbortReasonScreen(), reason_given)
 
@@ -563,8 +656,15 @@ class LfdApp(App):
             def sure(yes: bool | None) -> None:
                 if yes:
                     self._when_idle(lambda: self._abort(reason))
-            self.confirm(f"Abort this session? This cannot be undone.\n\nReason: {reason}", sure,
-                         yes="abort the session", no="back", title="Abort?")
+
+            self.confirm(
+                f"Abort this session? This cannot be undone.\n\nReason: {reason}",
+                sure,
+                yes="abort the session",
+                no="back",
+                title="Abort?",
+            )
+
         self.push_screen(ExperimenterScreen(), chosen)
 
     def _ask_experimenter_secret(self) -> None:
@@ -586,6 +686,7 @@ class LfdApp(App):
                 self.action_experimenter()
             elif secret:
                 self.bell()
+
         self.push_screen(SecretScreen(), typed)
 
     def _abort(self, reason: str) -> None:
@@ -599,8 +700,9 @@ class LfdApp(App):
             return
         view = self.study_screen.view
         general = [(key_text(keys, self.ascii_only), what) for keys, what in self.GLOBAL_HELP]
-        self.push_screen(HelpScreen(view.title() if view else "", view.help_lines() if view else [],
-                                    general))
+        self.push_screen(
+            HelpScreen(view.title() if view else "", view.help_lines() if view else [], general)
+        )
 
 
 # ------------------------------------------------------------------------- replay
@@ -613,8 +715,11 @@ class ReplayApp(LfdApp):
         Binding("n,right", "replay_step", show=False, priority=True),
         Binding("q", "replay_quit", show=False, priority=True),
     ]
-    GLOBAL_HELP = [("space", "pause or resume the replay"), ("n or {right}", "next event now"),
-                   ("q", "quit the replay")]
+    GLOBAL_HELP = [
+        ("space", "pause or resume the replay"),
+        ("n or {right}", "next event now"),
+        ("q", "quit the replay"),
+    ]
 
     def __init__(self, session: ReplaySession, player: ReplayPlayer, **app_options: Any):
         super().__init__(session, **app_options)
@@ -692,8 +797,10 @@ class ReplayPlayer:
         state = "paused" if self.paused else ("finished" if self.done else "playing")
         sep = self.app.sep if self.app else " - "
         seq = self.inputs[self.index - 1]["seq"] if self.index else 0
-        return (f"event {seq} of {self.last_seq} (input {self.index} of {len(self.inputs)})"
-                f"{sep}x{self.speed:g}{sep}{state}")
+        return (
+            f"event {seq} of {self.last_seq} (input {self.index} of {len(self.inputs)})"
+            f"{sep}x{self.speed:g}{sep}{state}"
+        )
 
     def _delay(self) -> float:
         if self.index == 0:
@@ -719,14 +826,16 @@ class ReplayPlayer:
     def _feed(self) -> None:
         self._timer = None
         app = self.app
-        assert app is not None, "the replay runs in its app"   # (the app armed the timer)
+        assert app is not None, "the replay runs in its app"  # (the app armed the timer)
         if self.done or app.busy:
             return
         event = self.inputs[self.index]
         self.index += 1
         if not app.submit(event["type"], strip_meta(event)):
-            app.say(f"replay: the engine refused event seq {event.get('seq')} ({event['type']})",
-                    "error")
+            app.say(
+                f"replay: the engine refused event seq {event.get('seq')} ({event['type']})",
+                "error",
+            )
             self.paused = True
         app.refresh_bars()
 
@@ -763,19 +872,31 @@ def _in_terminal() -> dict:
     from lfdtui.tui.driver import driver_class, forget_size_variables, restore_hangup
 
     driver = driver_class()
-    if driver is None:      # a served browser tab: its driver sizes itself from $COLUMNS/$LINES
+    if driver is None:  # a served browser tab: its driver sizes itself from $COLUMNS/$LINES
         return {}
     restore_hangup()
     forget_size_variables()
     return {"driver_class": driver}
 
 
-def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | None = None,
-            sessions_dir: Path | None = None, come_back: str | None = None) -> None:
+def run_app(
+    session: Session,
+    *,
+    ascii_only: bool = False,
+    notes: list[str] | None = None,
+    sessions_dir: Path | None = None,
+    come_back: str | None = None,
+) -> None:
     """Run the app on an existing session (``lfdtui resume``); closes the session at the end."""
     warm_up_fits_in_background()
-    app = LfdApp(session, ascii_only=session_ascii(session.header, ascii_only),
-                 notes=notes, sessions_dir=sessions_dir, come_back=come_back, **_in_terminal())
+    app = LfdApp(
+        session,
+        ascii_only=session_ascii(session.header, ascii_only),
+        notes=notes,
+        sessions_dir=sessions_dir,
+        come_back=come_back,
+        **_in_terminal(),
+    )
     try:
         app.run(mouse=False)
     finally:
@@ -783,15 +904,30 @@ def run_app(session: Session, *, ascii_only: bool = False, notes: list[str] | No
     _goodbye(app)
 
 
-def run_new(config: StudyConfig, sessions_dir: Path, participant: str | None, condition: str,
-            seed: int | None, ascii_only: bool, header_extra: dict | None = None,
-            come_back: str | None = None) -> None:
+def run_new(
+    config: StudyConfig,
+    sessions_dir: Path,
+    participant: str | None,
+    condition: str,
+    seed: int | None,
+    ascii_only: bool,
+    header_extra: dict | None = None,
+    come_back: str | None = None,
+) -> None:
     """Run the app for a new session (``lfdtui run``; `header_extra`, `come_back`: ``lfdtui
     join``'s)."""
     warm_up_fits_in_background()
-    app = LfdApp(config=config, sessions_dir=sessions_dir, participant=participant,
-                 condition=condition, seed=seed, ascii_only=ascii_only,
-                 header_extra=header_extra, come_back=come_back, **_in_terminal())
+    app = LfdApp(
+        config=config,
+        sessions_dir=sessions_dir,
+        participant=participant,
+        condition=condition,
+        seed=seed,
+        ascii_only=ascii_only,
+        header_extra=header_extra,
+        come_back=come_back,
+        **_in_terminal(),
+    )
     try:
         app.run(mouse=False)
     finally:
@@ -805,20 +941,31 @@ def run_read_only(session: StudySession) -> None:
     LfdApp(session, ascii_only=wants_ascii()).run(mouse=False)
 
 
-def make_replay_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False,
-                    animation: str | None = None, **app_options: Any) -> ReplayApp:
+def make_replay_app(
+    log_path: Path,
+    speed: float = 1.0,
+    ascii_only: bool = False,
+    animation: str | None = None,
+    **app_options: Any,
+) -> ReplayApp:
     """The app playing a recorded session (nothing is written)."""
     log = read_log(log_path)
     start = 1 if log.events and log.events[0]["type"] == EventType.STEP else 0
     player = ReplayPlayer(log.events[start:], speed=speed)
-    return ReplayApp(ReplaySession.of(log.header, log.events), player, ascii_only=ascii_only,
-                     animation=animation, **app_options)
+    return ReplayApp(
+        ReplaySession.of(log.header, log.events),
+        player,
+        ascii_only=ascii_only,
+        animation=animation,
+        **app_options,
+    )
 
 
 def replay_in_app(log_path: Path, speed: float = 1.0, ascii_only: bool = False) -> None:
     """Play a recorded session in the app at `speed` (space pauses, n steps, q quits), drawn
     as the session was (or in ASCII when asked or when the terminal needs it)."""
     header = read_log(Path(log_path)).header
-    app = make_replay_app(Path(log_path), speed, ascii_only=session_ascii(header, ascii_only),
-                          **_in_terminal())
+    app = make_replay_app(
+        Path(log_path), speed, ascii_only=session_ascii(header, ascii_only), **_in_terminal()
+    )
     app.run(mouse=False)

@@ -35,7 +35,7 @@ from lfdtui.tui.size_bound import bounded
 def terminal_size(default: tuple[int, int] = (80, 24)) -> tuple[int, int]:
     """(columns, rows) of the terminal on stdout, else stdin, else `default`."""
     for stream in (sys.__stdout__, sys.__stdin__):
-        if stream is None:      # (no such stream: a daemon's, say)
+        if stream is None:  # (no such stream: a daemon's, say)
             continue
         try:
             size = os.get_terminal_size(stream.fileno())
@@ -85,7 +85,7 @@ class StdoutDriver(BoundedSize, LinuxDriver):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._file = sys.__stdout__
-        self._size = self._get_terminal_size()     # the app's size until the first resize
+        self._size = self._get_terminal_size()  # the app's size until the first resize
 
     def _get_terminal_size(self) -> tuple[int, int]:
         return bounded(*terminal_size())
@@ -102,14 +102,14 @@ class BoundedWebDriver(BoundedSize, WebDriver):
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
-        if self._size is not None:                 # from $COLUMNS / $ROWS
+        if self._size is not None:  # from $COLUMNS / $ROWS
             self._size = bounded(*self._size)
 
     def on_meta(self, packet_type: str, payload: dict[str, object]) -> None:
         if packet_type == "resize":
             width, height = payload.get("width"), payload.get("height")
             if type(width) is not int or type(height) is not int:
-                return                             # not a size: ignored
+                return  # not a size: ignored
             columns, rows = bounded(width, height)
             payload = {**payload, "width": columns, "height": rows}
         super().on_meta(packet_type, payload)

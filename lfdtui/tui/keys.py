@@ -11,9 +11,18 @@ from lfdtui.study.vocab import SCALE
 from lfdtui.world import ACTIONS
 
 DIRECTION_KEYS: dict[str, str] = {
-    "up": "up", "down": "down", "left": "left", "right": "right",
-    "w": "up", "s": "down", "a": "left", "d": "right",
-    "k": "up", "j": "down", "h": "left", "l": "right",
+    "up": "up",
+    "down": "down",
+    "left": "left",
+    "right": "right",
+    "w": "up",
+    "s": "down",
+    "a": "left",
+    "d": "right",
+    "k": "up",
+    "j": "down",
+    "h": "left",
+    "l": "right",
 }
 """Key -> action: arrows, with WASD and hjkl (vi) as aliases."""
 
@@ -38,12 +47,25 @@ YES, NO = "y", "n"
 """A confirmation's keys (Escape also says no)."""
 HELP_KEY = "question_mark"
 
-SCROLL_KEYS = {"up": -1, "down": 1, "pageup": -10, "pagedown": 10, "k": -1, "j": 1,
-               "home": None, "end": None}
+SCROLL_KEYS = {
+    "up": -1,
+    "down": 1,
+    "pageup": -10,
+    "pagedown": 10,
+    "k": -1,
+    "j": 1,
+    "home": None,
+    "end": None,
+}
 """Key -> rows a text scrolls by (None: to its start / end)."""
 
-KEY_TEXTS = {"arrows": ("←↑↓→", "arrows"), "updown": ("↑↓", "up/down"),
-             "leftright": ("←→", "left/right"), "left": ("←", "left"), "right": ("→", "right")}
+KEY_TEXTS = {
+    "arrows": ("←↑↓→", "arrows"),
+    "updown": ("↑↓", "up/down"),
+    "leftright": ("←→", "left/right"),
+    "left": ("←", "left"),
+    "right": ("→", "right"),
+}
 """How hints write some keys, {name: (unicode, ascii)}: a label "{arrows}" becomes "←↑↓→"."""
 
 

@@ -30,8 +30,15 @@ from lfdtui.study.design import block_text
 
 REFRESH_SECONDS = 1.0
 COLUMNS = ("participant", "cond", "step", "set", "perf", "demos", "last", "holder", "flag")
-FLAG_STYLES = {"active": "green", "stalled": "bold yellow", "dropped": "bold red",
-               "completed": "cyan", "quit": "magenta", "aborted": "red", "declined": "dim"}
+FLAG_STYLES = {
+    "active": "green",
+    "stalled": "bold yellow",
+    "dropped": "bold red",
+    "completed": "cyan",
+    "quit": "magenta",
+    "aborted": "red",
+    "declined": "dim",
+}
 
 
 def ago(seconds: float | None) -> str:
@@ -45,19 +52,29 @@ def ago(seconds: float | None) -> str:
 
 def row_cells(row: SessionProgress) -> tuple:
     perf = "-" if row.performance is None else f"{row.performance:.0%}"
-    condition = f"{row.condition} {row.block}" if row.block else row.condition   # "ef 1/2"
-    return (row.participant[:16], condition, row.step[:16], str(row.set or "-"), perf,
-            str(row.demonstrations), ago(row.idle_seconds), "alive" if row.holder_alive else "-",
-            Text(row.flag, style=FLAG_STYLES.get(row.flag, "")))
+    condition = f"{row.condition} {row.block}" if row.block else row.condition  # "ef 1/2"
+    return (
+        row.participant[:16],
+        condition,
+        row.step[:16],
+        str(row.set or "-"),
+        perf,
+        str(row.demonstrations),
+        ago(row.idle_seconds),
+        "alive" if row.holder_alive else "-",
+        Text(row.flag, style=FLAG_STYLES.get(row.flag, "")),
+    )
 
 
 def header_line(header: dict) -> str:
     """The follow view's line for a log's header: who, condition, how opened, when, and a
     within design's block."""
     block = block_text(header)
-    return (f"header: participant={header.get('participant')} "
-            f"condition={header.get('condition')} entry={entry_of(header)} "
-            f"started_utc={header.get('started_utc')}" + (f" block={block}" if block else ""))
+    return (
+        f"header: participant={header.get('participant')} "
+        f"condition={header.get('condition')} entry={entry_of(header)} "
+        f"started_utc={header.get('started_utc')}" + (f" block={block}" if block else "")
+    )
 
 
 def event_line(event: dict) -> str:
@@ -68,8 +85,10 @@ def event_line(event: dict) -> str:
             continue
         text = json.dumps(value, separators=(",", ":"))
         fields.append(f"{key}={text if len(text) <= 30 else text[:27] + '...'}")
-    return f"{str(event.get('t_utc', ''))[11:19]} #{event.get('seq')} {event.get('type')} " + \
-        " ".join(fields)
+    return (
+        f"{str(event.get('t_utc', ''))[11:19]} #{event.get('seq')} {event.get('type')} "
+        + " ".join(fields)
+    )
 
 
 class WatchScreen(Screen):
@@ -109,9 +128,8 @@ class WatchScreen(Screen):
                 continue
             if isinstance(record, dict):
                 self.query_one(Log).write_line(
-                    header_line(record) if record.get("type") == "header"
-                    else event_line(record))
-
+                    header_line(record) if record.get("type") == "header" else event_line(record)
+                )
 
     def show_state(self) -> None:
         """The title line: the file, then where the session stands now."""
@@ -121,10 +139,13 @@ class WatchScreen(Screen):
             state = ""
         else:
             perf = "-" if row.performance is None else f"{row.performance:.0%}"
-            state = (f"  {row.step}, set {row.set or '-'}, perf {perf}, "
-                     f"{row.demonstrations} demos, {row.flag}")
+            state = (
+                f"  {row.step}, set {row.set or '-'}, perf {perf}, "
+                f"{row.demonstrations} demos, {row.flag}"
+            )
         self.query_one("#watch-title", Static).update(
-            Text(f"watching {self.path.name}", style="bold") + Text(state))
+            Text(f"watching {self.path.name}", style="bold") + Text(state)
+        )
 
 
 class MonitorApp(App):
@@ -132,9 +153,11 @@ class MonitorApp(App):
 
     TITLE = "lfdtui monitor"
     ENABLE_COMMAND_PALETTE = False
-    BINDINGS = [Binding("q", "quit", "quit"),
-                # priority: before the table's own Enter, so the key bar shows it
-                Binding("enter", "watch", "follow the session live", priority=True)]
+    BINDINGS = [
+        Binding("q", "quit", "quit"),
+        # priority: before the table's own Enter, so the key bar shows it
+        Binding("enter", "watch", "follow the session live", priority=True),
+    ]
     CSS = "DataTable { height: 1fr; } #status { height: 1; } #watch-title { height: 1; }"
 
     def __init__(self, folder: Path, stalled_after: float = STALLED_AFTER):
@@ -163,12 +186,15 @@ class MonitorApp(App):
         if rows:
             table.move_cursor(row=min(cursor, len(rows) - 1))
         self.rows = rows
-        counts = {flag: sum(r.flag == flag for r in rows) for flag in ("active", "stalled",
-                                                                      "dropped")}
+        counts = {
+            flag: sum(r.flag == flag for r in rows) for flag in ("active", "stalled", "dropped")
+        }
         note = f"  ({len(problems)} unreadable)" if problems else ""
         self.query_one("#status", Static).update(
-            f"{self.folder}  {len(rows)} sessions: " + ", ".join(f"{n} {k}" for k, n in
-                                                               counts.items()) + note)
+            f"{self.folder}  {len(rows)} sessions: "
+            + ", ".join(f"{n} {k}" for k, n in counts.items())
+            + note
+        )
 
     def check_action(self, action: str, parameters: tuple) -> bool:
         """Enter follows a session from the list only (the key bar shows it there only)."""

@@ -76,8 +76,13 @@ def keys_for_event(app: LfdApp, event_type: str, data: dict) -> list[str]:
     if event_type == EventType.QUIT:
         return [QUIT_KEYS[0], YES]
     if event_type == EventType.ABORT:
-        return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["abort"], *text_keys(data["reason"]),
-                ENTER, YES]
+        return [
+            EXPERIMENTER_KEY,
+            EXPERIMENTER_CHOICES["abort"],
+            *text_keys(data["reason"]),
+            ENTER,
+            YES,
+        ]
     if event_type == EventType.NOTE:
         if data.get("text") == PAUSE_NOTE:
             return [EXPERIMENTER_KEY, EXPERIMENTER_CHOICES["pause"], YES]
@@ -90,14 +95,15 @@ def keys_for_event(app: LfdApp, event_type: str, data: dict) -> list[str]:
 def _continue_keys(view: StepView, data: dict) -> list[str]:
     if isinstance(view, TrajectoryView):
         return [view.key_for("next")] * max(0, len(view.trajectories) - 1) + [
-            view.key_for("continue")]
+            view.key_for("continue")
+        ]
     if isinstance(view, InstructionsView):
         return [view.key_for("continue")] * (view.step.info.page - view.shown_page + 1)
     return [view.key_for("continue")]
 
 
 def _form_keys(view: ScaleFormView, data: dict) -> list[str]:
-    keys = [view.key_for("question")] * view.selected        # up to the first question
+    keys = [view.key_for("question")] * view.selected  # up to the first question
     answers = data.get("answers", {})
     keys += [CERTAINTY_KEY[answers[item["id"]]] for item in view.items]
     feedback = data.get("feedback", "")
@@ -116,27 +122,37 @@ def _start_keys(view: DemoView, data: dict) -> list[str]:
 
 
 VIEW_EVENTS: dict[str, type[StepView]] = {
-    "continue": StepView, "consent": ConsentView, "demographics": ScaleFormView,
-    "survey": ScaleFormView, "choose_start": DemoView, "move": DemoView,
-    "restart_demo": DemoView, "predict_action": PredictionView, "predict_goal": PredictionView,
+    "continue": StepView,
+    "consent": ConsentView,
+    "demographics": ScaleFormView,
+    "survey": ScaleFormView,
+    "choose_start": DemoView,
+    "move": DemoView,
+    "restart_demo": DemoView,
+    "predict_action": PredictionView,
+    "predict_goal": PredictionView,
     "after_task": AfterTaskView,
 }
 """The view each participant event is pressed on."""
 VIEW_KEYS: dict[str, Callable[[Any, dict], list[str]]] = {
     "continue": _continue_keys,
-    "consent": lambda view, data: ([view.key_for("agree")] if data.get("agree")
-                                   else [view.key_for("decline"), YES]),
+    "consent": lambda view, data: (
+        [view.key_for("agree")] if data.get("agree") else [view.key_for("decline"), YES]
+    ),
     "demographics": _form_keys,
     "survey": _form_keys,
     "choose_start": _start_keys,
     "move": lambda view, data: [ACTION_KEY[data["action"]]],
-    "restart_demo": lambda view, data: [view.key_for("restart")] + ([] if view.choosing
-                                                                   else [YES]),
-    "predict_action": lambda view, data: [ACTION_KEY[data["action"]],
-                                          CERTAINTY_KEY[data["certainty"]]],
+    "restart_demo": lambda view, data: [view.key_for("restart")] + ([] if view.choosing else [YES]),
+    "predict_action": lambda view, data: [
+        ACTION_KEY[data["action"]],
+        CERTAINTY_KEY[data["certainty"]],
+    ],
     "predict_goal": lambda view, data: [GOAL_KEY[data["goal"]], CERTAINTY_KEY[data["certainty"]]],
-    "after_task": lambda view, data: [view.key_for(f"choose_{data['choice']}"),
-                                      view.key_for("confirm")],
+    "after_task": lambda view, data: [
+        view.key_for(f"choose_{data['choice']}"),
+        view.key_for("confirm"),
+    ],
 }
 """The keys of each participant event, from the view's key table."""
 
@@ -200,14 +216,24 @@ async def drive_with_teacher(pilot, app: LfdApp, teacher, max_events: int = 20_0
         seq = session.writer.seq
         await press_event(pilot, app, event_type, data)
         if session.writer.seq == seq:
-            raise AssertionError(f"pressing the keys for {event_type} {data} logged nothing "
-                                 f"(step {app.session.step.name})")
+            raise AssertionError(
+                f"pressing the keys for {event_type} {data} logged nothing "
+                f"(step {app.session.step.name})"
+            )
     raise AssertionError(f"the session did not end within {max_events} events")
 
 
-def prepare_session(config: StudyConfig, sessions_dir: Path, participant: str, condition: str,
-                    seed: int, until: str, occurrence: int = 1, teacher=None,
-                    block: int | None = None) -> Session:
+def prepare_session(
+    config: StudyConfig,
+    sessions_dir: Path,
+    participant: str,
+    condition: str,
+    seed: int,
+    until: str,
+    occurrence: int = 1,
+    teacher=None,
+    block: int | None = None,
+) -> Session:
     """A new session driven by a simulated teacher (events, no app) up to the `occurrence`-th
     time the engine enters step `until`; for tests and screenshots of a given screen. `block`:
     that block of a within design (`condition` then ``auto``)."""
@@ -216,8 +242,7 @@ def prepare_session(config: StudyConfig, sessions_dir: Path, participant: str, c
     from lfdtui.sim.teachers import BasicTeacher
 
     teacher = teacher or BasicTeacher(np.random.default_rng([seed, 1]))
-    session = Session.start(config, sessions_dir, participant, condition, seed=seed,
-                            block=block)
+    session = Session.start(config, sessions_dir, participant, condition, seed=seed, block=block)
     seen, last = 0, None
     for _ in range(100_000):
         step = session.step
@@ -266,15 +291,22 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
     header = log.header
     config = StudyConfig.from_dict(header["study"])
     participant = header["participant"]
-    kernel = logged_kernel(log.events)   # fit as the log did (a simulated one: compiled)
+    kernel = logged_kernel(log.events)  # fit as the log did (a simulated one: compiled)
     with tempfile.TemporaryDirectory(prefix="lfdtui-replay-") as folder:
         sessions = Path(folder)
         for index, run in enumerate(_segments(log.events)):
             notes: list[str] = []
             if index == 0:
-                app = LfdApp(config=config, sessions_dir=sessions, participant=participant,
-                             condition=header["condition"], seed=header["seed"], animation="none",
-                             final_hold=0.0, kernel=kernel or INTERACTIVE_KERNEL)
+                app = LfdApp(
+                    config=config,
+                    sessions_dir=sessions,
+                    participant=participant,
+                    condition=header["condition"],
+                    seed=header["seed"],
+                    animation="none",
+                    final_hold=0.0,
+                    kernel=kernel or INTERACTIVE_KERNEL,
+                )
             else:
                 try:
                     session, notes = Session.resume(sessions, participant, config, kernel=kernel)
@@ -305,17 +337,21 @@ async def _replay_through_app(path: Path, size: tuple[int, int]) -> list[str]:
         new_events = read_log(files[-1]).events
     diffs: list[str] = []
     for original, new in zip(log.events, new_events, strict=False):
-        if VIEW_REPORT not in original:   # logged without the app (a simulated teacher)
+        if VIEW_REPORT not in original:  # logged without the app (a simulated teacher)
             new = {k: v for k, v in new.items() if k != VIEW_REPORT}
         diffs += compare((original["type"], strip_meta(original)), new, f"seq {original['seq']}")
     if len(new_events) < len(log.events):
-        diffs.append(f"the app's log ends after {len(new_events)} events; the original has "
-                     f"{len(log.events)} (next: seq {log.events[len(new_events)]['seq']} "
-                     f"{log.events[len(new_events)]['type']})")
+        diffs.append(
+            f"the app's log ends after {len(new_events)} events; the original has "
+            f"{len(log.events)} (next: seq {log.events[len(new_events)]['seq']} "
+            f"{log.events[len(new_events)]['type']})"
+        )
     elif len(new_events) > len(log.events):
         extra = new_events[len(log.events)]
-        diffs.append(f"the app's log has {len(new_events) - len(log.events)} more events than "
-                     f"the original (first: {extra['type']})")
+        diffs.append(
+            f"the app's log has {len(new_events) - len(log.events)} more events than "
+            f"the original (first: {extra['type']})"
+        )
     return diffs
 
 
@@ -355,8 +391,15 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
     config = study_from_text(BENCH_STUDY)
     with tempfile.TemporaryDirectory(prefix="lfdtui-bench-") as folder:
         started = time.perf_counter()
-        app = LfdApp(config=config, sessions_dir=Path(folder), participant="bench",
-                     condition="ef", seed=0, animation="none", final_hold=0.0)
+        app = LfdApp(
+            config=config,
+            sessions_dir=Path(folder),
+            participant="bench",
+            condition="ef",
+            seed=0,
+            animation="none",
+            final_hold=0.0,
+        )
         async with app.run_test(size=size) as pilot:
             await pilot.pause()
             first_screen = time.perf_counter() - started
@@ -370,8 +413,7 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
                     view = app.study_screen.view
                     assert demo is not None and isinstance(view, DemoView)
                     if demo.start is None:
-                        await press_event(pilot, app, "choose_start",
-                                          {"cell": list(view.cursor)})
+                        await press_event(pilot, app, "choose_start", {"cell": list(view.cursor)})
                     else:
                         await press_event(pilot, app, "move", {"action": "right"})
                 elif step == StepName.CONSENT:
@@ -380,8 +422,9 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
                     info = engine.step.info
                     assert isinstance(info, ItemsInfo)
                     items = info.items
-                    await press_event(pilot, app, "demographics",
-                                      {"answers": {i["id"]: 4 for i in items}})
+                    await press_event(
+                        pilot, app, "demographics", {"answers": {i["id"]: 4 for i in items}}
+                    )
                 else:
                     await press_event(pilot, app, "continue", {})
             times: list[float] = []
@@ -391,13 +434,15 @@ async def _bench_app(moves: int, size: tuple[int, int]) -> dict[str, Any]:
                 if engine.demo.start is None:
                     await press_key(pilot, app, "enter")
                     continue
-                way = "right" if way == "left" else "left"   # back and forth: never a goal
+                way = "right" if way == "left" else "left"  # back and forth: never a goal
                 times.append(await timed_press(pilot, app, way))
             app.exit()
         if app.session is not None:
             app.session.close()
     times.sort()
-    return {"first_screen_seconds": first_screen,
-            "key_to_screen_median_ms": 1000 * statistics.median(times),
-            "key_to_screen_p95_ms": 1000 * times[int(0.95 * (len(times) - 1))],
-            "moves": len(times)}
+    return {
+        "first_screen_seconds": first_screen,
+        "key_to_screen_median_ms": 1000 * statistics.median(times),
+        "key_to_screen_p95_ms": 1000 * times[int(0.95 * (len(times) - 1))],
+        "moves": len(times),
+    }

@@ -50,33 +50,48 @@ def check_demonstration(world: GridWorld, demo: Demonstration, where: str) -> No
     if len(demo.states) != len(demo.actions) + 1:
         raise DemoError(
             f"has {len(demo.states)} states and {len(demo.actions)} actions",
-            where=where, hint="a demonstration has exactly one more state than actions")
+            where=where,
+            hint="a demonstration has exactly one more state than actions",
+        )
     if not demo.actions:
-        raise DemoError("has no actions", where=where,
-                        hint="start on a free cell and move to a goal")
+        raise DemoError(
+            "has no actions", where=where, hint="start on a free cell and move to a goal"
+        )
     for t, (s, a) in enumerate(zip(demo.states[:-1], demo.actions, strict=True)):
         if world.is_goal[s]:
-            raise DemoError(f"step {t}: passes through goal {world.map.cell(s)} before its end",
-                            where=where, hint="a goal ends the demonstration")
+            raise DemoError(
+                f"step {t}: passes through goal {world.map.cell(s)} before its end",
+                where=where,
+                hint="a goal ends the demonstration",
+            )
         nxt = demo.states[t + 1]
         if world.transition_probability(s, a, nxt) <= 0.0:
             raise DemoError(
                 f"step {t}: {ACTIONS[a]!r} from {world.map.cell(s)} cannot lead to "
                 f"{world.map.cell(nxt)}",
-                where=where, hint="each move reaches the intended cell or a perpendicular one")
+                where=where,
+                hint="each move reaches the intended cell or a perpendicular one",
+            )
     if not world.is_goal[demo.terminal]:
-        raise DemoError(f"ends at {world.map.cell(demo.terminal)}, which is not a goal",
-                        where=where, hint="only demonstrations that reach a goal are valid")
+        raise DemoError(
+            f"ends at {world.map.cell(demo.terminal)}, which is not a goal",
+            where=where,
+            hint="only demonstrations that reach a goal are valid",
+        )
 
 
-def parse_demonstrations(data: Any, world: GridWorld,
-                         source: str = "<demos>") -> list[Demonstration]:
+def parse_demonstrations(
+    data: Any, world: GridWorld, source: str = "<demos>"
+) -> list[Demonstration]:
     """Validate decoded JSON `data` against `world`; errors name the demonstration and step."""
     if not isinstance(data, dict) or not isinstance(data.get("demonstrations"), list):
         raise DemoError('expected an object {"demonstrations": [...]}', where=source)
     if not data["demonstrations"]:
-        raise DemoError("has no demonstrations", where=source,
-                        hint="a learner needs at least one demonstration that reaches a goal")
+        raise DemoError(
+            "has no demonstrations",
+            where=source,
+            hint="a learner needs at least one demonstration that reaches a goal",
+        )
     demos = []
     for i, item in enumerate(data["demonstrations"]):
         where = f"{source}: demonstration {i}"
@@ -87,19 +102,26 @@ def parse_demonstrations(data: Any, world: GridWorld,
             raise DemoError("needs a 'states' list and an 'actions' list", where=where)
         states = []
         for t, cell in enumerate(raw_states):
-            if (not isinstance(cell, list) or len(cell) != 2
-                    or not all(isinstance(v, int) and not isinstance(v, bool) for v in cell)):
+            if (
+                not isinstance(cell, list)
+                or len(cell) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in cell)
+            ):
                 raise DemoError(f"state {t}: {cell!r} is not a [row, col] pair", where=where)
             try:
                 states.append(world.map.state(tuple(cell)))
             except ValueError:
-                raise DemoError(f"state {t}: {cell} is a wall or outside the map",
-                                where=where) from None
+                raise DemoError(
+                    f"state {t}: {cell} is a wall or outside the map", where=where
+                ) from None
         actions = []
         for t, name in enumerate(raw_actions):
             if name not in ACTIONS:
-                raise DemoError(f"step {t}: unknown action {name!r}", where=where,
-                                hint="actions are " + ", ".join(ACTIONS))
+                raise DemoError(
+                    f"step {t}: unknown action {name!r}",
+                    where=where,
+                    hint="actions are " + ", ".join(ACTIONS),
+                )
             actions.append(ACTIONS.index(name))
         demo = Demonstration(tuple(states), tuple(actions))
         check_demonstration(world, demo, where)
@@ -114,8 +136,9 @@ def load_demonstrations(path: str | Path, world: GridWorld) -> list[Demonstratio
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise DemoError(f"invalid JSON: {exc.msg}",
-                        where=f"{source}:{exc.lineno}:{exc.colno}") from None
+        raise DemoError(
+            f"invalid JSON: {exc.msg}", where=f"{source}:{exc.lineno}:{exc.colno}"
+        ) from None
     except RecursionError:
         raise DemoError("invalid JSON: arrays or objects nested too deeply", where=source) from None
     except ValueError as exc:  # e.g. an integer of more than 4300 digits

@@ -122,8 +122,9 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
     while lines and not lines[-1].strip():
         lines.pop()
     if not lines:
-        raise MapError("the map is empty", where=source,
-                       hint="write one line per row using # . P N")
+        raise MapError(
+            "the map is empty", where=source, hint="write one line per row using # . P N"
+        )
     width = len(lines[0].rstrip("\r"))
     rows = []
     for line_no, raw in enumerate(lines, start=1):
@@ -149,24 +150,40 @@ def parse_map(text: str, source: str = "<map>") -> GridMap:
     open_mask = grid != WALL
     n_states = int(open_mask.sum())
     if n_states > MAX_MAP_STATES:
-        raise MapError(f"the map has {n_states} cells that are not walls; a map has at most "
-                       f"{MAX_MAP_STATES} (a fit's time and memory grow with them)",
-                       where=source, hint="use a smaller map, or wall off part of it")
+        raise MapError(
+            f"the map has {n_states} cells that are not walls; a map has at most "
+            f"{MAX_MAP_STATES} (a fit's time and memory grow with them)",
+            where=source,
+            hint="use a smaller map, or wall off part of it",
+        )
     state_of = np.full(grid.shape, -1, dtype=np.int64)
     state_of[open_mask] = np.arange(n_states)
     cells = np.argwhere(open_mask).astype(np.int64)
     preferred = tuple(int(state_of[r, c]) for r, c in np.argwhere(grid == PREFERRED))
     non_preferred = tuple(int(state_of[r, c]) for r, c in np.argwhere(grid == NON_PREFERRED))
     if not preferred and not non_preferred:
-        raise MapError("the map has no goal", where=source,
-                       hint="mark at least one cell P (preferred) or N (non-preferred)")
+        raise MapError(
+            "the map has no goal",
+            where=source,
+            hint="mark at least one cell P (preferred) or N (non-preferred)",
+        )
     if not (grid == FREE).any():
-        raise MapError("the map has no free cell", where=source,
-                       hint="mark the cells the robot may stand on with .")
+        raise MapError(
+            "the map has no free cell",
+            where=source,
+            hint="mark the cells the robot may stand on with .",
+        )
     _check_reachability(grid, source)
     name = Path(source).stem if source != "<map>" else "map"
-    return GridMap(name, "\n".join("".join(r) for r in rows) + "\n", grid, state_of, cells,
-                   preferred, non_preferred)
+    return GridMap(
+        name,
+        "\n".join("".join(r) for r in rows) + "\n",
+        grid,
+        state_of,
+        cells,
+        preferred,
+        non_preferred,
+    )
 
 
 def _check_reachability(grid: np.ndarray, source: str) -> None:
@@ -221,7 +238,12 @@ def load_map(name_or_path: str | Path) -> GridMap:
     key = str(name_or_path)
     if key in text_by_name:
         return parse_map(text_by_name[key], source=f"{key}.txt")
-    text = read_text_file(name_or_path, MAX_MAP_BYTES, MapError, "a map file",
-                          missing="no such map file or shipped map",
-                          missing_hint="shipped maps: " + ", ".join(text_by_name))
+    text = read_text_file(
+        name_or_path,
+        MAX_MAP_BYTES,
+        MapError,
+        "a map file",
+        missing="no such map file or shipped map",
+        missing_hint="shipped maps: " + ", ".join(text_by_name),
+    )
     return parse_map(text, source=key)

@@ -36,21 +36,27 @@ class ViewHost(Protocol):
     config: StudyConfig
 
     @property
-    def animation(self) -> str: ...                  # 'full', 'reduced' or 'none'
+    def animation(self) -> str: ...  # 'full', 'reduced' or 'none'
 
     @property
-    def sep(self) -> str: ...                        # between the parts of a title
+    def sep(self) -> str: ...  # between the parts of a title
 
     @property
-    def current_view(self) -> Any: ...               # the step view shown now (or None)
+    def current_view(self) -> Any: ...  # the step view shown now (or None)
 
     @property
-    def study_on_top(self) -> bool: ...              # no dialog covers the step views
+    def study_on_top(self) -> bool: ...  # no dialog covers the step views
 
     def submit(self, event_type: str, data: dict | None = None) -> bool: ...
 
-    def confirm(self, message: str, callback: Callable[[bool | None], None], yes: str = "yes",
-                no: str = "no", title: str = "") -> None: ...
+    def confirm(
+        self,
+        message: str,
+        callback: Callable[[bool | None], None],
+        yes: str = "yes",
+        no: str = "no",
+        title: str = "",
+    ) -> None: ...
 
     def say(self, text: str, kind: str = "info") -> None: ...
 
@@ -59,17 +65,17 @@ class ViewHost(Protocol):
     def accepts_participant_keys(self, view: Any) -> bool: ...
 
     @property
-    def keeps_keys(self) -> bool: ...                # keys wait for an event in progress
+    def keeps_keys(self) -> bool: ...  # keys wait for an event in progress
 
     def keep_key(self, key: events.Key) -> None: ...  # hand it on once that event is done
 
-    def shown_text(self, text: str) -> str: ...      # a study text with the goals' looks
+    def shown_text(self, text: str) -> str: ...  # a study text with the goals' looks
 
-    def redirects(self) -> bool: ...                 # the end sends the browser on
+    def redirects(self) -> bool: ...  # the end sends the browser on
 
-    def leave(self) -> None: ...                     # Enter on the end screen
+    def leave(self) -> None: ...  # Enter on the end screen
 
-    def next_block(self) -> int | None: ...          # the within design's block after this
+    def next_block(self) -> int | None: ...  # the within design's block after this
 
     def start_session(self, participant: str) -> str | None: ...
 
@@ -82,6 +88,7 @@ class Scene:
     world: GridWorld
     budgets: BudgetTable
     demo: DemoState | None = None
+
 
 ViewText = str | Callable[[Any], str]
 """A text, or the function of a view that writes it now (called with the view whose key table
@@ -123,13 +130,17 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
     KEYS: tuple[ViewKey, ...] = ()
     """The view's keys (see ViewKey), in the order the key bar and the help list them."""
 
-    def __init__(self, step: Step[InfoT] | None, records: list[dict] | None = None,
-                 scene: Scene | None = None):
+    def __init__(
+        self,
+        step: Step[InfoT] | None,
+        records: list[dict] | None = None,
+        scene: Scene | None = None,
+    ):
         super().__init__(classes="step-view")
         self._step = step
         self.records = list(records or [])
         self.scene = scene
-        self._deferred = 0   # keys put off in a row until the text was laid out
+        self._deferred = 0  # keys put off in a row until the text was laid out
 
     @property
     def step(self) -> Step[InfoT]:
@@ -150,14 +161,20 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
 
     def hints(self) -> list[tuple[str, str]]:
         """(keys, what they do) for the key bar."""
-        rows = [(self._key_text(row.label), self._text(row.hint)) for row in self.KEYS
-                if row.hint and self._holds(row.when) and self._holds(row.bar_when)]
-        return [(keys, what) for keys, what in rows if what]   # "": not now
+        rows = [
+            (self._key_text(row.label), self._text(row.hint))
+            for row in self.KEYS
+            if row.hint and self._holds(row.when) and self._holds(row.bar_when)
+        ]
+        return [(keys, what) for keys, what in rows if what]  # "": not now
 
     def help_lines(self) -> list[tuple[str, str]]:
         """(keys, what they do) for the help screen."""
-        return [(self._key_text(row.help_label or row.label), self._text(row.help or row.hint))
-                for row in self.KEYS if (row.help or row.hint) and self._holds(row.when)]
+        return [
+            (self._key_text(row.help_label or row.label), self._text(row.help or row.hint))
+            for row in self.KEYS
+            if (row.help or row.hint) and self._holds(row.when)
+        ]
 
     def key_for(self, row_id: str) -> str:
         """The (first) key of the row `row_id`: what the pilot presses to do that."""
@@ -166,8 +183,11 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
     def _holds(self, condition: str) -> bool:
         if not condition:
             return True
-        return (not getattr(self, condition[1:]) if condition.startswith("!")
-                else bool(getattr(self, condition)))
+        return (
+            not getattr(self, condition[1:])
+            if condition.startswith("!")
+            else bool(getattr(self, condition))
+        )
 
     def _text(self, text: ViewText) -> str:
         return text(self) if callable(text) else text
@@ -198,7 +218,7 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
 
     def focus_default(self) -> None:
         """Give this view the focus now (not later: keys already queued must reach it)."""
-        if self.is_attached:       # (a call scheduled before the view was replaced: nothing)
+        if self.is_attached:  # (a call scheduled before the view was replaced: nothing)
             self.screen.set_focus(self, scroll_visible=False)
 
     # ------------------------------------------------------------------ shared
@@ -209,8 +229,10 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
         self.host.say(text, kind)
 
     def _text_not_laid_out(self) -> bool:
-        return any(scroll.container_size.height == 0 or scroll.virtual_size.height == 0
-                   for scroll in self.query(Scroll))
+        return any(
+            scroll.container_size.height == 0 or scroll.virtual_size.height == 0
+            for scroll in self.query(Scroll)
+        )
 
     def on_scroll_moved(self, event) -> None:
         """A text of this view scrolled or was laid out: the key bar may change ('more below')."""
@@ -237,7 +259,7 @@ class StepView(Vertical, Generic[InfoT], can_focus=True):
             self._repost(event, current.post_message)
             return
         if self.host.keeps_keys and self.host.study_on_top:
-            self._repost(event, self.host.keep_key)    # typed while a move is processed
+            self._repost(event, self.host.keep_key)  # typed while a move is processed
             return
         if not self.host.accepts_participant_keys(self):
             return

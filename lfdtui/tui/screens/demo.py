@@ -36,22 +36,37 @@ class DemoView(GridStepView[DemoInfo]):
     STEPS = (StepName.PRACTICE, StepName.DEMONSTRATION)
     LEGEND = ("preferred", "non_preferred", "robot", "trail", "cursor", "wall")
     KEYS = (
-        ViewKey("arrow", tuple(DIRECTION_KEYS), "{arrows}",
-                lambda view: "move the cursor" if view.choosing else "drive the robot",
-                "move the cursor; after the start: drive the robot",
-                help_label="{arrows} / WASD / hjkl"),
-        ViewKey("start", ("enter",), "Enter", "start here",
-                "start the demonstration from the cursor's cell", bar_when="choosing"),
-        ViewKey("restart", ("r",), "r", "restart this demonstration",
-                "give up this demonstration and start again (it does not count)",
-                bar_when="!choosing"),
+        ViewKey(
+            "arrow",
+            tuple(DIRECTION_KEYS),
+            "{arrows}",
+            lambda view: "move the cursor" if view.choosing else "drive the robot",
+            "move the cursor; after the start: drive the robot",
+            help_label="{arrows} / WASD / hjkl",
+        ),
+        ViewKey(
+            "start",
+            ("enter",),
+            "Enter",
+            "start here",
+            "start the demonstration from the cursor's cell",
+            bar_when="choosing",
+        ),
+        ViewKey(
+            "restart",
+            ("r",),
+            "r",
+            "restart this demonstration",
+            "give up this demonstration and start again (it does not count)",
+            bar_when="!choosing",
+        ),
     )
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
         self.world, self.budgets = scene.world, scene.budgets
         self.cursor: tuple[int, int] = central_start(self.world)
-        self.previous: list[tuple[int, int]] = []   # the last finished attempt's cells
+        self.previous: list[tuple[int, int]] = []  # the last finished attempt's cells
 
     def on_mount(self) -> None:
         transition = self.step.info.transition
@@ -144,8 +159,9 @@ class DemoView(GridStepView[DemoInfo]):
             if budget.target == "preferred":
                 text.append(f"preferred goal {glyphs.preferred}", style=PALETTE["preferred"])
             else:
-                text.append(f"non-preferred goal {glyphs.non_preferred}",
-                            style=PALETTE["non_preferred"])
+                text.append(
+                    f"non-preferred goal {glyphs.non_preferred}", style=PALETTE["non_preferred"]
+                )
         if config.show_chance:
             chance = float(self.budgets.chance[start])
             text.append(f"\nChance to arrive in time: {chance:.0%}")
@@ -196,8 +212,10 @@ class DemoView(GridStepView[DemoInfo]):
                 self.say(self._move_message(record))
             elif kind == EventType.CHOOSE_START:
                 self.cursor = tuple(record["cell"])
-                self.say(f"Go! You have {record['budget']} moves. Drive the robot with "
-                         f"{arrows(self.host.ascii_only)}.")
+                self.say(
+                    f"Go! You have {record['budget']} moves. Drive the robot with "
+                    f"{arrows(self.host.ascii_only)}."
+                )
                 self.previous = []
             elif kind == EventType.DEMO_END:
                 self.previous = [tuple(cell) for cell in record["states"]]
@@ -225,20 +243,31 @@ class DemoView(GridStepView[DemoInfo]):
                 return f"The robot reached the {goal}: a valid demonstration.", "info"
             per_set = self.host.config.demos_per_set
             if finished:
-                return (f"The robot reached the {goal}: this demonstration counts ({per_set} of "
-                        f"{per_set} in this set). The set is complete.", "info")
+                return (
+                    f"The robot reached the {goal}: this demonstration counts ({per_set} of "
+                    f"{per_set} in this set). The set is complete.",
+                    "info",
+                )
             done = step.info.demo - 1 if step.name == StepName.DEMONSTRATION else 0
-            return (f"The robot reached the {goal}: this demonstration counts "
-                    f"({done} of {per_set} in this set). "
-                    "Choose the next start.", "info")
+            return (
+                f"The robot reached the {goal}: this demonstration counts "
+                f"({done} of {per_set} in this set). "
+                "Choose the next start.",
+                "info",
+            )
         reason = record["reason"]
         if reason == DemoEndReason.BUDGET:
-            return (f"The budget of {record['budget']} moves ran out before the robot reached a "
-                    "goal: this demonstration does not count. Choose a new start.", "warn")
+            return (
+                f"The budget of {record['budget']} moves ran out before the robot reached a "
+                "goal: this demonstration does not count. Choose a new start.",
+                "warn",
+            )
         if reason == DemoEndReason.ABANDONED:
             return "You restarted: that demonstration does not count. Choose a new start.", "warn"
-        return ("The demonstration in progress was interrupted and does not count. "
-                "Choose a new start.", "warn")
+        return (
+            "The demonstration in progress was interrupted and does not count. Choose a new start.",
+            "warn",
+        )
 
     # -------------------------------------------------------------------- keys
     def do_arrow(self, key: str) -> None:
@@ -249,24 +278,30 @@ class DemoView(GridStepView[DemoInfo]):
             return
         dr, dc = ACTION_DELTAS[ACTIONS.index(action)]
         rows, cols = self.world.map.shape
-        self.cursor = (min(max(self.cursor[0] + dr, 0), rows - 1),
-                       min(max(self.cursor[1] + dc, 0), cols - 1))
+        self.cursor = (
+            min(max(self.cursor[0] + dr, 0), rows - 1),
+            min(max(self.cursor[1] + dc, 0), cols - 1),
+        )
         self.refresh_view()
 
     def do_start(self, key: str) -> None:
         """Start from the cursor's cell (while driving: say how to drive)."""
         if not self.choosing:
-            self.say(f"Drive the robot with {arrows(self.host.ascii_only)}; "
-                     "r starts this demonstration again.")
+            self.say(
+                f"Drive the robot with {arrows(self.host.ascii_only)}; "
+                "r starts this demonstration again."
+            )
             return
         kind = cell_kind(self.world.map, self.cursor)
         if kind == "free":
             self.submit(EventType.CHOOSE_START, {"cell": list(self.cursor)})
         else:
             what = "a wall" if kind == "wall" else "a goal"
-            self.say(f"That cell is {what}: a demonstration starts on a free cell. "
-                     f"Move {self.host.glyphs.cursor} with {arrows(self.host.ascii_only)}.",
-                     "warn")
+            self.say(
+                f"That cell is {what}: a demonstration starts on a free cell. "
+                f"Move {self.host.glyphs.cursor} with {arrows(self.host.ascii_only)}.",
+                "warn",
+            )
 
     def do_restart(self, key: str) -> None:
         """Give up this demonstration (asks first once the robot has started)."""
@@ -277,6 +312,10 @@ class DemoView(GridStepView[DemoInfo]):
         def restart(sure: bool | None) -> None:
             if sure:
                 self.submit(EventType.RESTART_DEMO)
-        self.host.confirm("Give up this demonstration and start again?\n\n"
-                         "It will not count.", restart, yes="yes, start again",
-                         no="no, keep going")
+
+        self.host.confirm(
+            "Give up this demonstration and start again?\n\nIt will not count.",
+            restart,
+            yes="yes, start again",
+            no="no, keep going",
+        )

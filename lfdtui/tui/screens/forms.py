@@ -15,7 +15,9 @@ from lfdtui.tui.screens.base import StepView, ViewKey
 from lfdtui.tui.widgets.text import Plain, Scroll
 
 
-def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii_only: bool) -> Text:
+def scale_text(
+    item: dict, value: int | None, selected: bool, number: int, ascii_only: bool
+) -> Text:
     """One item: its question, the 1-7 scale with the answer marked, and the end labels."""
     text = Text()
     pointer = glyphs_for(ascii_only).pointer
@@ -28,8 +30,9 @@ def scale_text(item: dict, value: int | None, selected: bool, number: int, ascii
         else:
             text.append(f" {n} ")
         text.append(" ")
-    text.append("   " + ("answered" if value else "not answered yet"),
-                style="italic" if value else "bold")
+    text.append(
+        "   " + ("answered" if value else "not answered yet"), style="italic" if value else "bold"
+    )
     style = "dim" if not selected else ""
     if len(item["low"]) + len(item["high"]) > 56:
         text.append(f"\n     1 = {item['low']}\n     7 = {item['high']}", style=style)
@@ -44,16 +47,33 @@ class ScaleFormView(StepView[ItemsInfo]):
     STEPS = (StepName.DEMOGRAPHICS, StepName.SURVEY)
     KEYS = (
         ViewKey("type", (), "type", "your comments (optional)", when="in_feedback"),
-        ViewKey("send_text", (), "Enter", "send", when="in_feedback"),      # the Input's Enter
+        ViewKey("send_text", (), "Enter", "send", when="in_feedback"),  # the Input's Enter
         ViewKey("back", ("up",), "up", "back to the questions", when="in_feedback"),
-        ViewKey("answer", tuple(CERTAINTY_KEYS), f"{SCALE_TEXT} or {{leftright}}", "answer",
-                "answer the marked question", help_label=SCALE_TEXT, when="!in_feedback"),
+        ViewKey(
+            "answer",
+            tuple(CERTAINTY_KEYS),
+            f"{SCALE_TEXT} or {{leftright}}",
+            "answer",
+            "answer the marked question",
+            help_label=SCALE_TEXT,
+            when="!in_feedback",
+        ),
         ViewKey("send", ("enter",), "Enter", "send", when="!in_feedback"),
         ViewKey("question", ("up", "down"), "{updown}", "question", when="!in_feedback"),
-        ViewKey("change", ("left", "right"), "{leftright}", help="change the marked answer by one",
-                when="!in_feedback"),
-        ViewKey("free_text", (), "down", help="after the last question: the free-text box "
-                "(optional)", when="asks_feedback"),
+        ViewKey(
+            "change",
+            ("left", "right"),
+            "{leftright}",
+            help="change the marked answer by one",
+            when="!in_feedback",
+        ),
+        ViewKey(
+            "free_text",
+            (),
+            "down",
+            help="after the last question: the free-text box (optional)",
+            when="asks_feedback",
+        ),
     )
 
     def __init__(self, step, records=None, scene=None):
@@ -62,7 +82,9 @@ class ScaleFormView(StepView[ItemsInfo]):
         self.answers: dict[str, int] = {}
         self.selected = 0
         self.missing_asked: int | None = None  # the unanswered item a message asks for
-        self.feedback_prompt = self.host.config.texts.feedback if step.name == StepName.SURVEY else ""
+        self.feedback_prompt = (
+            self.host.config.texts.feedback if step.name == StepName.SURVEY else ""
+        )
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading", id="form-scroll"):
@@ -71,8 +93,11 @@ class ScaleFormView(StepView[ItemsInfo]):
                 yield Plain("", id=f"item-{index}", classes="scale-item")
             if self.feedback_prompt:
                 yield Plain(self.feedback_prompt, id="feedback-prompt")
-                yield Input(placeholder="type here (optional), Enter to finish", id="feedback",
-                            max_length=2000)
+                yield Input(
+                    placeholder="type here (optional), Enter to finish",
+                    id="feedback",
+                    max_length=2000,
+                )
 
     def _intro(self) -> str:
         if self.step.name == StepName.DEMOGRAPHICS:
@@ -95,9 +120,15 @@ class ScaleFormView(StepView[ItemsInfo]):
     def refresh_view(self) -> None:
         in_text = self._in_feedback()
         for index, item in enumerate(self.items):
-            self.query_one(f"#item-{index}", Plain).update(scale_text(
-                item, self.answers.get(item["id"]), index == self.selected and not in_text,
-                index + 1, self.host.ascii_only))
+            self.query_one(f"#item-{index}", Plain).update(
+                scale_text(
+                    item,
+                    self.answers.get(item["id"]),
+                    index == self.selected and not in_text,
+                    index + 1,
+                    self.host.ascii_only,
+                )
+            )
 
     def _in_feedback(self) -> bool:
         # The screen's focus, not the Input's `has_focus`: that changes only once the blur
@@ -136,7 +167,7 @@ class ScaleFormView(StepView[ItemsInfo]):
 
     def _answer(self, index: int, value: int) -> None:
         self.answers[self.items[index]["id"]] = value
-        if self.missing_asked == index:          # the "please answer" message is answered
+        if self.missing_asked == index:  # the "please answer" message is answered
             self.missing_asked = None
             self.say("")
 
@@ -147,14 +178,20 @@ class ScaleFormView(StepView[ItemsInfo]):
     def _send(self) -> None:
         missing = [i for i, item in enumerate(self.items) if item["id"] not in self.answers]
         if missing:
-            self.say(f"Please answer question {missing[0] + 1} first (a digit from {SCALE_WORDS}).", "warn")
+            self.say(
+                f"Please answer question {missing[0] + 1} first (a digit from {SCALE_WORDS}).",
+                "warn",
+            )
             self.missing_asked = missing[0]
             self._select(missing[0])
             return
-        data: dict[str, object] = {"answers": {item["id"]: self.answers[item["id"]] for item in self.items}}
+        data: dict[str, object] = {
+            "answers": {item["id"]: self.answers[item["id"]] for item in self.items}
+        }
         if self.step.name == StepName.SURVEY:
-            data["feedback"] = (self.query_one("#feedback", Input).value
-                                if self.feedback_prompt else "")
+            data["feedback"] = (
+                self.query_one("#feedback", Input).value if self.feedback_prompt else ""
+            )
         self.submit(self.step.name, data)
 
     def on_descendant_focus(self) -> None:

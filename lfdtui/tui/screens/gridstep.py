@@ -35,11 +35,13 @@ class GridStepView(StepView[InfoT]):
         """The side panel's text for the step as it is now."""
         return Text()
 
-    def draw(self, marks: dict[Cell, tuple[str, str]], focus: Cell | None,
-             status: Text | None = None) -> None:
+    def draw(
+        self, marks: dict[Cell, tuple[str, str]], focus: Cell | None, status: Text | None = None
+    ) -> None:
         """Show `marks` on the map (keeping `focus` in view), the status (default:
         `status_text()`) and the key bar."""
         self.query_one("#grid", GridView).show(marks, focus=focus)
-        self.query_one("#status", Plain).update(status if status is not None
-                                                else self.status_text())
+        self.query_one("#status", Plain).update(
+            status if status is not None else self.status_text()
+        )
         self.host.refresh_bars()

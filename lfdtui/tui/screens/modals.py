@@ -95,12 +95,16 @@ class HelpScreen(Dialog):
         self.title_text, self.lines, self.general = title, lines, general
 
     def body(self) -> ComposeResult:
-        yield Plain(Text(f"Help: {self.title_text}" if self.title_text else "Help", style="bold"),
-                    classes="dialog-title")
+        yield Plain(
+            Text(f"Help: {self.title_text}" if self.title_text else "Help", style="bold"),
+            classes="dialog-title",
+        )
         yield Plain(key_table(self.lines), classes="dialog-text")
         yield Plain(Text("Everywhere", style="bold"), classes="dialog-title help-everywhere")
         yield Plain(key_table(self.general), classes="dialog-text")
-        yield Plain(Text("Press any key to close this help.", style="italic"), classes="dialog-keys")
+        yield Plain(
+            Text("Press any key to close this help.", style="italic"), classes="dialog-keys"
+        )
 
     def press(self, key: str) -> bool:
         if key in (*QUIT_KEYS, EXPERIMENTER_KEY):
@@ -115,11 +119,17 @@ class ExperimenterScreen(Dialog):
     def body(self) -> ComposeResult:
         text = Text()
         text.append("Experimenter controls\n\n", style="bold")
-        for key, what in ((EXPERIMENTER_CHOICES["pause"],
-                           "pause the session (the participant sees a pause screen)"),
-                          (EXPERIMENTER_CHOICES["abort"],
-                           "abort the session (asks for a reason; cannot be undone)"),
-                          ("any other key", "back to the study")):
+        for key, what in (
+            (
+                EXPERIMENTER_CHOICES["pause"],
+                "pause the session (the participant sees a pause screen)",
+            ),
+            (
+                EXPERIMENTER_CHOICES["abort"],
+                "abort the session (asks for a reason; cannot be undone)",
+            ),
+            ("any other key", "back to the study"),
+        ):
             text.append(f" {key} ", style="bold reverse")
             text.append(f" {what}\n")
         yield Plain(text, classes="dialog-text")

@@ -17,20 +17,39 @@ from lfdtui.tui.keys import CERTAINTY_KEYS, DIRECTION_KEYS, GOAL_KEYS, arrows
 from lfdtui.tui.screens.base import ViewKey
 from lfdtui.tui.screens.gridstep import GridStepView
 
-PHASES = {PredictionPhase.INITIAL: "after your first set",
-          PredictionPhase.FINAL: "at the end of teaching"}
+PHASES = {
+    PredictionPhase.INITIAL: "after your first set",
+    PredictionPhase.FINAL: "at the end of teaching",
+}
 
 
 class PredictionView(GridStepView[PredictionInfo]):
     STEPS = (StepName.ACTION_PREDICTION, StepName.GOAL_PREDICTION)
     KEYS = (
-        ViewKey("direction", tuple(DIRECTION_KEYS), "{arrows}", "direction",
-                "the robot's move from the highlighted cell", when="asks_action"),
-        ViewKey("goal", tuple(GOAL_KEYS), "p/n/x", "where it ends",
-                "it ends at the preferred goal / non-preferred goal / no goal",
-                help_label="p / n / x", when="!asks_action"),
-        ViewKey("certainty", tuple(CERTAINTY_KEYS), SCALE_TEXT, "certainty, sends the answer",
-                "how certain you are (1 not at all, 7 completely); sends the answer"),
+        ViewKey(
+            "direction",
+            tuple(DIRECTION_KEYS),
+            "{arrows}",
+            "direction",
+            "the robot's move from the highlighted cell",
+            when="asks_action",
+        ),
+        ViewKey(
+            "goal",
+            tuple(GOAL_KEYS),
+            "p/n/x",
+            "where it ends",
+            "it ends at the preferred goal / non-preferred goal / no goal",
+            help_label="p / n / x",
+            when="!asks_action",
+        ),
+        ViewKey(
+            "certainty",
+            tuple(CERTAINTY_KEYS),
+            SCALE_TEXT,
+            "certainty, sends the answer",
+            "how certain you are (1 not at all, 7 completely); sends the answer",
+        ),
     )
 
     def __init__(self, step, records=None, scene=None):
@@ -46,8 +65,11 @@ class PredictionView(GridStepView[PredictionInfo]):
         return self.kind == "action"
 
     def legend_roles(self) -> tuple[str, ...]:
-        return (("preferred", "non_preferred", "target", "wall") if self.kind == "action"
-                else ("target", "wall"))
+        return (
+            ("preferred", "non_preferred", "target", "wall")
+            if self.kind == "action"
+            else ("target", "wall")
+        )
 
     def update_step(self, step, records):
         self.answer = None
@@ -78,11 +100,14 @@ class PredictionView(GridStepView[PredictionInfo]):
             text.append(": which way would the robot move from it?\n")
             text.append(f"Press an arrow key ({arrows(self.host.ascii_only)}).\n\n")
             text.append("Your answer: ")
-            text.append(f"{glyphs.arrow(self.answer)} {self.answer}" if self.answer else "none yet",
-                        style="bold")
+            text.append(
+                f"{glyphs.arrow(self.answer)} {self.answer}" if self.answer else "none yet",
+                style="bold",
+            )
         else:
-            text.append(": if the robot started there and moved without slipping, where would "
-                        "it end?\n")
+            text.append(
+                ": if the robot started there and moved without slipping, where would it end?\n"
+            )
             text.append("p", style="bold reverse")
             text.append(" preferred goal ")
             text.append(glyphs.preferred, style=PALETTE["preferred"])
@@ -94,8 +119,11 @@ class PredictionView(GridStepView[PredictionInfo]):
             text.append("x", style="bold reverse")
             text.append(" no goal\n\n")
             text.append("Your answer: ")
-            words = {"preferred": "preferred goal", "non_preferred": "non-preferred goal",
-                     "none": "no goal"}
+            words = {
+                "preferred": "preferred goal",
+                "non_preferred": "non-preferred goal",
+                "none": "no goal",
+            }
             text.append(words.get(self.answer or "", "none yet"), style="bold")
         text.append("\n\n")
         if self.answer:
@@ -123,8 +151,8 @@ class PredictionView(GridStepView[PredictionInfo]):
     def do_certainty(self, key: str) -> None:
         if self.answer is None:
             first = "an arrow key" if self.kind == "action" else "p, n or x"
-            self.say(f"First answer the question with {first}; then rate your certainty.",
-                     "warn")
+            self.say(f"First answer the question with {first}; then rate your certainty.", "warn")
             return
-        self.submit("predict_" + self.kind,
-                    {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]})
+        self.submit(
+            "predict_" + self.kind, {self.kind: self.answer, "certainty": CERTAINTY_KEYS[key]}
+        )

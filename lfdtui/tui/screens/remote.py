@@ -15,8 +15,12 @@ class SecretScreen(TextDialog):
 
     HEADING = "Experimenter"
     PROMPT = "Type the experimenter secret, then press Enter. Escape: back."
-    FIELD = {"placeholder": "secret", "id": "experimenter-secret", "password": True,
-             "max_length": 64}
+    FIELD = {
+        "placeholder": "secret",
+        "id": "experimenter-secret",
+        "password": True,
+        "max_length": 64,
+    }
 
 
 def completion_text(code: str, url: str, redirects: bool) -> Text:

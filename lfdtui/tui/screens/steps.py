@@ -77,8 +77,15 @@ def enter_text(view: ReadingView, then: str) -> str:
     return then if view.read else "more below"
 
 
-SCROLL = ViewKey("scroll", tuple(SCROLL_KEYS), "{updown}", "scroll", "scroll the text",
-                 help_label="up/down, PgUp/PgDn, Home/End", bar_when="scrollable")
+SCROLL = ViewKey(
+    "scroll",
+    tuple(SCROLL_KEYS),
+    "{updown}",
+    "scroll",
+    "scroll the text",
+    help_label="up/down, PgUp/PgDn, Home/End",
+    bar_when="scrollable",
+)
 
 
 # ------------------------------------------------------------------ participant id
@@ -93,11 +100,10 @@ class ParticipantView(StepView):
         with Vertical(id="participant-box"):
             yield Plain(Text("Welcome", style="bold"), id="participant-title")
             yield Plain("Please type the participant ID the researcher gave you, then press Enter.")
-            yield Input(placeholder="participant ID, e.g. P01", id="participant-id",
-                        max_length=64)
+            yield Input(placeholder="participant ID, e.g. P01", id="participant-id", max_length=64)
             yield Plain(Text(self.problem or "", style="bold"), id="participant-error")
 
-    KEYS = (ViewKey("start", (), "Enter", "start"),)      # the Input's Enter
+    KEYS = (ViewKey("start", (), "Enter", "start"),)  # the Input's Enter
 
     def title(self) -> str:
         return f"lfdtui{self.host.sep}Welcome"
@@ -126,16 +132,20 @@ class TextView(ReadingView[TextInfo | DebriefInfo]):
 
     STEPS = (StepName.STATEMENT, StepName.DEBRIEF)
     TITLES = {StepName.STATEMENT: "Explanatory statement", StepName.DEBRIEF: "Thank you"}
-    KEYS = (ViewKey("continue", ("enter",), "Enter", lambda view: enter_text(view, "continue")), SCROLL)
+    KEYS = (
+        ViewKey("continue", ("enter",), "Enter", lambda view: enter_text(view, "continue")),
+        SCROLL,
+    )
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
-                        classes="reading-text")
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)), classes="reading-text")
             info = self.step.info
             if isinstance(info, DebriefInfo) and (info.code or info.redirect_url):
-                yield Plain(completion_text(info.code, info.redirect_url,
-                                            self.host.redirects()), classes="completion")
+                yield Plain(
+                    completion_text(info.code, info.redirect_url, self.host.redirects()),
+                    classes="completion",
+                )
 
     def title(self) -> str:
         return self.TITLES.get(self.step.name, "")
@@ -147,18 +157,33 @@ class TextView(ReadingView[TextInfo | DebriefInfo]):
 
 class ConsentView(ReadingView[TextInfo]):
     STEPS = (StepName.CONSENT,)
-    KEYS = (ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
-            ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
-            ViewKey("more", ("enter",), "Enter", lambda view: enter_text(view, ""),
-                    "show the rest of the text", bar_when="!read"),
-            SCROLL)
+    KEYS = (
+        ViewKey("agree", ("y",), "y", "I agree", bar_when="read"),
+        ViewKey("decline", ("n",), "n", "I do not agree", bar_when="read"),
+        ViewKey(
+            "more",
+            ("enter",),
+            "Enter",
+            lambda view: enter_text(view, ""),
+            "show the rest of the text",
+            bar_when="!read",
+        ),
+        SCROLL,
+    )
 
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
-            yield Plain(Hanging(self.host.shown_text(self.step.info.text)),
-                        classes="reading-text")
-            yield Plain(styled("\nPress ", ("y", "bold reverse"), " if you agree to take part, or ",
-                               ("n", "bold reverse"), " if you do not."), classes="question")
+            yield Plain(Hanging(self.host.shown_text(self.step.info.text)), classes="reading-text")
+            yield Plain(
+                styled(
+                    "\nPress ",
+                    ("y", "bold reverse"),
+                    " if you agree to take part, or ",
+                    ("n", "bold reverse"),
+                    " if you do not.",
+                ),
+                classes="question",
+            )
 
     def title(self) -> str:
         return "Consent"
@@ -173,11 +198,17 @@ class ConsentView(ReadingView[TextInfo]):
     def do_decline(self, key: str) -> None:
         def declined(sure: bool | None) -> None:
             if sure:
-                self.submit(EventType.CONSENT, {"agree": False,
-                                        "shown_in_full": self.query_one(Scroll).fully_shown})
-        self.host.confirm("You chose not to take part. The session will end now.\n\n"
-                         "Is that right?", declined, yes="yes, end the session",
-                         no="no, go back")
+                self.submit(
+                    EventType.CONSENT,
+                    {"agree": False, "shown_in_full": self.query_one(Scroll).fully_shown},
+                )
+
+        self.host.confirm(
+            "You chose not to take part. The session will end now.\n\nIs that right?",
+            declined,
+            yes="yes, end the session",
+            no="no, go back",
+        )
 
 
 # -------------------------------------------------------------------- instructions
@@ -199,10 +230,16 @@ class InstructionsView(ReadingView[InstructionsInfo]):
     """
 
     STEPS = (StepName.INSTRUCTIONS,)
-    KEYS = (ViewKey("continue", ("enter", "right", "space"), "Enter",
-                    lambda view: enter_text(view, view.forward_text())),
-            ViewKey("back", ("left",), "{left}", "previous page"),
-            SCROLL)
+    KEYS = (
+        ViewKey(
+            "continue",
+            ("enter", "right", "space"),
+            "Enter",
+            lambda view: enter_text(view, view.forward_text()),
+        ),
+        ViewKey("back", ("left",), "{left}", "previous page"),
+        SCROLL,
+    )
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
@@ -223,12 +260,19 @@ class InstructionsView(ReadingView[InstructionsInfo]):
     def _example_caption(self) -> Text:
         glyphs = self.host.glyphs
         world = GridWorld(parse_map(EXAMPLE_MAP, "example"), self.host.config.slip)
-        budget = BudgetTable(world, self.host.config.budget).for_start(world.map.state(EXAMPLE_PATH[0]))
+        budget = BudgetTable(world, self.host.config.budget).for_start(
+            world.map.state(EXAMPLE_PATH[0])
+        )
         return styled(
-            "Start ", (glyphs.start, PALETTE["start"]), f": budget {budget.moves} moves, ",
-            (glyphs.preferred, PALETTE["preferred"]), f" is within it. {len(EXAMPLE_PRESSES)} "
+            "Start ",
+            (glyphs.start, PALETTE["start"]),
+            f": budget {budget.moves} moves, ",
+            (glyphs.preferred, PALETTE["preferred"]),
+            f" is within it. {len(EXAMPLE_PRESSES)} "
             "presses, one slip (an up went right); it reached ",
-            (glyphs.preferred, PALETTE["preferred"]), ": a valid demonstration.")
+            (glyphs.preferred, PALETTE["preferred"]),
+            ": a valid demonstration.",
+        )
 
     def on_mount(self) -> None:
         glyphs = self.host.glyphs
@@ -254,8 +298,9 @@ class InstructionsView(ReadingView[InstructionsInfo]):
 
     def forward_text(self) -> str:
         last = self.step.info.page == self.step.info.pages
-        return ("start the practice" if last and self.shown_page == self.step.info.page
-                else "next page")
+        return (
+            "start the practice" if last and self.shown_page == self.step.info.page else "next page"
+        )
 
     def do_continue(self, key: str) -> None:
         if not read_on(self):
@@ -302,18 +347,27 @@ class PerformanceView(ReadingView[PerformanceInfo]):
         info = self.step.info
         history = info.history
         latest = history[-1]["performance"] if history else 0.0
-        self.query_one("#performance-head", Plain).update(Text(
-            f"Robot performance after set {info.set}: {latest:.0%}", style="bold"))
+        self.query_one("#performance-head", Plain).update(
+            Text(f"Robot performance after set {info.set}: {latest:.0%}", style="bold")
+        )
         self.query_one("#performance-table", Plain).update(
-            performance_table(history, info.threshold, self.host.ascii_only))
+            performance_table(history, info.threshold, self.host.ascii_only)
+        )
         meaning = SUCCESS_MEANINGS[self.host.config.performance]
-        note = ("The performance is the share of cells from which the robot, moving without "
-                f"slipping, is successful: {meaning}.")
+        note = (
+            "The performance is the share of cells from which the robot, moving without "
+            f"slipping, is successful: {meaning}."
+        )
         if not info.task_ended and info.set < self.host.config.min_sets:
-            note += (f"\n\nTeaching goes on for at least {self.host.config.min_sets} sets, "
-                     "whatever the performance.")
+            note += (
+                f"\n\nTeaching goes on for at least {self.host.config.min_sets} sets, "
+                "whatever the performance."
+            )
         if info.threshold_reached and info.task_ended:
-            note += f"\n\nThe robot's performance is above {info.threshold:.0%}: the teaching task is done."
+            note += (
+                f"\n\nThe robot's performance is above {info.threshold:.0%}: "
+                "the teaching task is done."
+            )
         elif info.task_ended:
             note += "\n\nThat was the last demonstration set: the teaching task is done."
         self.query_one("#performance-note", Plain).update(note)
@@ -333,15 +387,24 @@ class AfterTaskView(ReadingView[AfterTaskInfo]):
     """The teaching task has ended: continue teaching voluntarily, or finish."""
 
     STEPS = (StepName.AFTER_TASK,)
-    CHOICES = (("continue", "Continue teaching: {per_set} more demonstrations, then the robot "
-                            "learns again and you choose again"),
-               ("finish", "Finish teaching: the robot stays as it is now, and you go on to the "
-                          "final predictions"))
-    KEYS = (ViewKey("choose_continue", ("c",), "c", "keep teaching"),
-            ViewKey("choose_finish", ("f",), "f", "finish"),
-            ViewKey("confirm", ("enter",), "Enter", "confirm"),
-            ViewKey("toggle", ("up", "down", "left", "right"), "{updown}", "choose"),
-            ViewKey("scroll", tuple(SCROLL_KEYS), "", ""))
+    CHOICES = (
+        (
+            "continue",
+            "Continue teaching: {per_set} more demonstrations, then the robot "
+            "learns again and you choose again",
+        ),
+        (
+            "finish",
+            "Finish teaching: the robot stays as it is now, and you go on to the final predictions",
+        ),
+    )
+    KEYS = (
+        ViewKey("choose_continue", ("c",), "c", "keep teaching"),
+        ViewKey("choose_finish", ("f",), "f", "finish"),
+        ViewKey("confirm", ("enter",), "Enter", "confirm"),
+        ViewKey("toggle", ("up", "down", "left", "right"), "{updown}", "choose"),
+        ViewKey("scroll", tuple(SCROLL_KEYS), "", ""),
+    )
 
     def __init__(self, step, records=None, scene=None):
         super().__init__(step, records, scene)
@@ -357,8 +420,10 @@ class AfterTaskView(ReadingView[AfterTaskInfo]):
         info = self.step.info
         self.query_one("#after-head", Plain).update(Text(AFTER_TASK_HEAD, style="bold"))
         self.query_one("#after-table", Plain).update(
-            performance_table(info.history, self.host.config.performance_threshold,
-                              self.host.ascii_only))
+            performance_table(
+                info.history, self.host.config.performance_threshold, self.host.ascii_only
+            )
+        )
         text = Text("\n")
         for value, label in self.CHOICES:
             key = self.key_for(f"choose_{value}")
@@ -398,14 +463,21 @@ class EndedView(StepView[EndedInfo]):
     between the blocks (Enter begins the next block, on its new map)."""
 
     STEPS = (StepName.ENDED,)
-    KEYS = (ViewKey("close", ("enter", "q"), "Enter",
-                    lambda view: f"begin part {view.next_block}" if view.next_block
-                    else "close the program"),)
+    KEYS = (
+        ViewKey(
+            "close",
+            ("enter", "q"),
+            "Enter",
+            lambda view: (
+                f"begin part {view.next_block}" if view.next_block else "close the program"
+            ),
+        ),
+    )
     TEXTS = {
         "completed": "The session is complete. Thank you for taking part!\n\n"
-                     "Please let the researcher know that you have finished.",
+        "Please let the researcher know that you have finished.",
         "declined": "You chose not to take part. Thank you for your time.\n\n"
-                    "Please let the researcher know.",
+        "Please let the researcher know.",
         "aborted": "The session was ended by the experimenter.",
         "quit": "The session is saved and can be resumed.",
     }
@@ -418,17 +490,24 @@ class EndedView(StepView[EndedInfo]):
     def compose(self) -> ComposeResult:
         with Scroll(classes="reading"):
             if self.next_block:
-                yield Plain(between_blocks_text(self.next_block - 1,
-                                                design_of(self.host.config).count),
-                            classes="headline")
+                yield Plain(
+                    between_blocks_text(self.next_block - 1, design_of(self.host.config).count),
+                    classes="headline",
+                )
                 return
-            yield Plain(self.TEXTS.get(self.step.info.how, "The session has ended."),
-                        classes="headline")
+            yield Plain(
+                self.TEXTS.get(self.step.info.how, "The session has ended."), classes="headline"
+            )
             config = self.host.config
-            if self.step.info.how == SessionEnd.COMPLETED and (config.completion_code
-                                                            or config.completion_url):
-                yield Plain(completion_text(config.completion_code, config.completion_url,
-                                            self.host.redirects()), classes="completion")
+            if self.step.info.how == SessionEnd.COMPLETED and (
+                config.completion_code or config.completion_url
+            ):
+                yield Plain(
+                    completion_text(
+                        config.completion_code, config.completion_url, self.host.redirects()
+                    ),
+                    classes="completion",
+                )
 
     def title(self) -> str:
         return f"Part {self.next_block - 1} done" if self.next_block else "Session ended"
@@ -439,8 +518,10 @@ class EndedView(StepView[EndedInfo]):
 
 def between_blocks_text(done: int, count: int) -> str:
     """What a participant reads between the blocks of a within design, after part `done`."""
-    return (f"Part {done} of {count} is complete. Thank you!\n\n"
-            f"Next, part {done + 1}: the same kind of task on a new map, with a new robot that "
-            "has learnt nothing yet. It learns only from the demonstrations you give it from "
-            "now on.\n\nTake a short break if you like. Press Enter when you are ready to "
-            f"begin part {done + 1}.")
+    return (
+        f"Part {done} of {count} is complete. Thank you!\n\n"
+        f"Next, part {done + 1}: the same kind of task on a new map, with a new robot that "
+        "has learnt nothing yet. It learns only from the demonstrations you give it from "
+        "now on.\n\nTake a short break if you like. Press Enter when you are ready to "
+        f"begin part {done + 1}."
+    )

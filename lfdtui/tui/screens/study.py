@@ -28,13 +28,13 @@ class ScreenHost(Protocol):
 
     ascii_only: bool
 
-    def begin(self) -> None: ...                                # show the first view
+    def begin(self) -> None: ...  # show the first view
 
-    def top_right(self) -> str: ...                             # the top bar's right end
+    def top_right(self) -> str: ...  # the top bar's right end
 
-    def global_hints(self) -> list[tuple[str, str]]: ...        # keys that work everywhere
+    def global_hints(self) -> list[tuple[str, str]]: ...  # keys that work everywhere
 
-    def bar_status(self) -> str | None: ...                     # instead of the view's keys
+    def bar_status(self) -> str | None: ...  # instead of the view's keys
 
 
 class StudyScreen(Screen):
@@ -89,11 +89,14 @@ class StudyScreen(Screen):
         width, height = self.app.size
         self.set_class(small, "-too-small")
         if small:
-            self.query_one("#too-small", Plain).update(Text(
-                f"Please enlarge the terminal to at least {MIN_SIZE[0]} x {MIN_SIZE[1]}.\n\n"
-                f"It is {width} x {height} now.\n\n"
-                "The study continues where it was as soon as the window is large enough.",
-                justify="center"))
+            self.query_one("#too-small", Plain).update(
+                Text(
+                    f"Please enlarge the terminal to at least {MIN_SIZE[0]} x {MIN_SIZE[1]}.\n\n"
+                    f"It is {width} x {height} now.\n\n"
+                    "The study continues where it was as soon as the window is large enough.",
+                    justify="center",
+                )
+            )
         elif self.view is not None and self.app.focused is None:
             self.call_after_refresh(self.view.focus_default)
 
@@ -111,7 +114,7 @@ class StudyScreen(Screen):
             view.focus_default()
         except NoMatches:  # its focus target is not composed yet
             self.call_after_refresh(view.focus_default)
-        self.call_after_refresh(self.refresh_bars)    # the keys may depend on the focus
+        self.call_after_refresh(self.refresh_bars)  # the keys may depend on the focus
 
     def refresh_bars(self) -> None:
         """Redraw the top bar and the key bar from the current view."""
@@ -128,9 +131,10 @@ class StudyScreen(Screen):
         status = host.bar_status()
         hints = list(view.hints()) if view is not None and status is None else []
         keys = key_hints(fitting_hints(hints, host.global_hints(), width))
-        if status is not None:     # e.g. a replay's position; the title keeps its room
-            keys = Text(status + "  ", no_wrap=True, overflow="ellipsis",
-                        style="bold").append_text(keys)
+        if status is not None:  # e.g. a replay's position; the title keeps its room
+            keys = Text(status + "  ", no_wrap=True, overflow="ellipsis", style="bold").append_text(
+                keys
+            )
         self.query_one("#keybar", Plain).update(keys)
 
     def say(self, text: str, kind: str = "info") -> None:
@@ -160,4 +164,5 @@ class StudyScreen(Screen):
         frames = glyphs_for(self.host.ascii_only).spinner
         self._spin = (self._spin + 1) % len(frames)
         self.query_one("#busy", Plain).update(
-            Text(f"{frames[self._spin]}  {self._busy_text}", justify="center"))
+            Text(f"{frames[self._spin]}  {self._busy_text}", justify="center")
+        )

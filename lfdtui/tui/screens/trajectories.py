@@ -32,13 +32,15 @@ GOAL_ENDINGS: dict[str, tuple[str, str]] = {
     PerformanceDefinition.ANY_GOAL: ("", ""),
     PerformanceDefinition.RULE_TARGET: (
         ", the goal the rule asks for from its start",
-        ", but from its start the rule asks for the other goal"),
+        ", but from its start the rule asks for the other goal",
+    ),
 }
 """How a goal ending reads when successful / not, per ``[protocol] performance``."""
 
 
-def end_text(trajectory: dict, grid_map, practice: bool = False,
-             definition: str = PerformanceDefinition.T_U) -> str:
+def end_text(
+    trajectory: dict, grid_map, practice: bool = False, definition: str = PerformanceDefinition.T_U
+) -> str:
     """Why a trajectory ended, in words, as the performance `definition` in force judges it."""
     last = tuple(trajectory["states"][-1])
     kind = cell_kind(grid_map, last)
@@ -49,23 +51,36 @@ def end_text(trajectory: dict, grid_map, practice: bool = False,
             return f"it reaches {goal}"
         good, bad = GOAL_ENDINGS[definition]
         return f"it reaches {goal}{good if trajectory['successful'] else bad}"
-    return {"loop": "it goes round in a loop and never reaches a goal",
-            "stuck": "it gets stuck against a wall and never reaches a goal",
-            "step_limit": "it wanders without reaching a goal"}.get(reason, reason)
+    return {
+        "loop": "it goes round in a loop and never reaches a goal",
+        "stuck": "it gets stuck against a wall and never reaches a goal",
+        "step_limit": "it wanders without reaching a goal",
+    }.get(reason, reason)
 
 
 class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
     STEPS = (StepName.EXPLANATION, StepName.PRACTICE_FEEDBACK)
     LEGEND = ("preferred", "non_preferred", "start", "trail", "path-bad", "wall")
     KEYS = (
-        ViewKey("next", ("n", "right"), "n/p", "next/prev", "the next trajectory",
-                help_label="n or {right}"),
+        ViewKey(
+            "next",
+            ("n", "right"),
+            "n/p",
+            "next/prev",
+            "the next trajectory",
+            help_label="n or {right}",
+        ),
         ViewKey("previous", ("p", "left"), "p or {left}", help="the previous trajectory"),
         ViewKey("pause", ("space",), "space", "pause", "pause or resume the animation"),
         ViewKey("step", ("s",), "s", "step", "one move forward (pauses)"),
         ViewKey("replay", ("r",), "r", "replay", "replay the current trajectory from its start"),
-        ViewKey("continue", ("enter",), "Enter", "go on",
-                "continue, once every trajectory has been seen to its end"),
+        ViewKey(
+            "continue",
+            ("enter",),
+            "Enter",
+            "go on",
+            "continue, once every trajectory has been seen to its end",
+        ),
     )
 
     def __init__(self, step, records=None, scene=None):
@@ -73,10 +88,10 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
         self.grid_map = scene.world.map
         self.trajectories: list[dict] = list(step.info.trajectories)
         self.index = 0
-        self.frame = 0              # moves drawn of the current trajectory
+        self.frame = 0  # moves drawn of the current trajectory
         self.paused = False
-        self.seen: set[int] = set()   # trajectories drawn to their end at least once
-        self._warned = False          # the "look at all first" message is showing
+        self.seen: set[int] = set()  # trajectories drawn to their end at least once
+        self._warned = False  # the "look at all first" message is showing
         self._timer = None
         self._mounted = False
         self.animation = self.host.animation
@@ -166,7 +181,7 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
                 if self.frame > 0:
                     marks[end] = (glyphs.robot, "robot")
             elif trajectory["end_reason"] == "goal":
-                marks.pop(end, None)          # the goal's own glyph shows where it ended
+                marks.pop(end, None)  # the goal's own glyph shows where it ended
             else:
                 marks[end] = (glyphs.fail, "path-bad")
             self.draw(marks, cells[-1])
@@ -175,17 +190,16 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
         glyphs = self.host.glyphs
         text = Text()
         info = self.step.info
-        if isinstance(info, PracticeFeedbackInfo):     # (self.practice)
+        if isinstance(info, PracticeFeedbackInfo):  # (self.practice)
             text.append(" PRACTICE FEEDBACK ", style="bold reverse")
             text.append(" not your robot\n", style="bold")
-            text.append(info.label or "From a pre-defined robot, not from your "
-                        "teaching.")
+            text.append(info.label or "From a pre-defined robot, not from your teaching.")
             text.append("\n\n")
         else:
             final = info.final
-            text.append("What your robot learnt" + ("" if final else
-                                                    f" after set {info.set}"),
-                        style="bold")
+            text.append(
+                "What your robot learnt" + ("" if final else f" after set {info.set}"), style="bold"
+            )
             text.append("\n\n")
         if not self.trajectories:
             text.append("There are no example trajectories to show.\n")
@@ -199,8 +213,13 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
             text.append("UNSUCCESSFUL", style=PALETTE["path-bad"])
         ending = end_text(trajectory, self.grid_map, self.practice, self.host.config.performance)
         text.append(f": from {glyphs.start} {ending}.\n")
-        state = ("paused" if self.paused else
-                 "shown" if self.frame >= self.moves or self.animation == "none" else "playing")
+        state = (
+            "paused"
+            if self.paused
+            else "shown"
+            if self.frame >= self.moves or self.animation == "none"
+            else "playing"
+        )
         text.append(f"move {self.frame} of {self.moves}{self.host.sep}{state}\n")
         left = len(self.trajectories) - len(self.seen)
         if left:
@@ -246,7 +265,10 @@ class TrajectoryView(GridStepView[ExplanationInfo | PracticeFeedbackInfo]):
         unseen = [i + 1 for i in range(len(self.trajectories)) if i not in self.seen]
         if unseen:
             self._warned = True
-            self.say(f"Please watch every trajectory to its end first (not yet: "
-                     f"{', '.join(map(str, unseen))}; n: next).", "warn")
+            self.say(
+                f"Please watch every trajectory to its end first (not yet: "
+                f"{', '.join(map(str, unseen))}; n: next).",
+                "warn",
+            )
         else:
             self.submit(EventType.CONTINUE)

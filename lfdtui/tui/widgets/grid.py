@@ -10,8 +10,8 @@ or browser window; one column when even that does not fit. The glyph is drawn ne
 block's middle, in the role's style; in a block of two rows or more the cell is a tile
 (a faint background, one column and one row of gap to the next) whose whole area takes the
 role's style (the cursor is a solid highlight); walls fill their whole block, gap included,
-so that they join up. A map larger than the widget is shown through a window that scrolls to keep the
-focus cell (robot, cursor, highlighted cell) in view with a margin.
+so that they join up. A map larger than the widget is shown through a window that scrolls to keep
+the focus cell (robot, cursor, highlighted cell) in view with a margin.
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ def as_cell(cell: Sequence[int]) -> Cell:
     """A cell as a (row, col) tuple (from a logged ``[row, col]`` list, say)."""
     row, col = cell
     return (row, col)
+
+
 __all__ = ["ASCII", "PALETTE", "ROLES", "UNICODE", "Glyphs", "GridView", "cell_kind"]
 """(The glyphs and the palette are re-exported from `lfdtui.glyphs`, their home.)"""
 
@@ -73,30 +75,44 @@ class GridView(Widget):
     """A grid map with marks (overlays) on some cells."""
 
     COMPONENT_CLASSES = {f"grid--{role}" for role in ROLES} | {"grid--tile"}
-    DEFAULT_CSS = ("GridView { width: 1fr; height: 1fr; }\n"
-                   f"GridView > .grid--tile {{ background: {TILE_BACKGROUND}; }}\n" + "\n".join(
-                       f"GridView > .grid--{role} {{ {_css(style)} }}"
-                       for role, style in PALETTE.items()))
+    DEFAULT_CSS = (
+        "GridView { width: 1fr; height: 1fr; }\n"
+        f"GridView > .grid--tile {{ background: {TILE_BACKGROUND}; }}\n"
+        + "\n".join(
+            f"GridView > .grid--{role} {{ {_css(style)} }}" for role, style in PALETTE.items()
+        )
+    )
 
-    def __init__(self, grid_map: GridMap, glyphs: Glyphs, *, id: str | None = None,
-                 classes: str | None = None):
+    def __init__(
+        self,
+        grid_map: GridMap,
+        glyphs: Glyphs,
+        *,
+        id: str | None = None,
+        classes: str | None = None,
+    ):
         super().__init__(id=id, classes=classes)
         self.grid_map = grid_map
         self.glyphs = glyphs
         self.marks: dict[Cell, tuple[str, str]] = {}
         self.focus_cell: Cell | None = None
-        self._origin = (0, 0)            # top-left map cell shown when the map is scrolled
+        self._origin = (0, 0)  # top-left map cell shown when the map is scrolled
         self._viewport_key: tuple | None = None
-        self._layout = (2, 1, 0, 0)       # cell width, cell height, left pad, top pad
+        self._layout = (2, 1, 0, 0)  # cell width, cell height, left pad, top pad
         rows = grid_map.shape[0]
-        self._base = [[self._base_cell(r, c) for c in range(grid_map.shape[1])] for r in range(rows)]
+        self._base = [
+            [self._base_cell(r, c) for c in range(grid_map.shape[1])] for r in range(rows)
+        ]
 
     # ------------------------------------------------------------------ content
     def _base_cell(self, r: int, c: int) -> tuple[str, str]:
         role = KIND_ROLE[cell_kind(self.grid_map, (r, c))]
-        glyph = {"wall": self.glyphs.wall, "free": self.glyphs.free,
-                 "preferred": self.glyphs.preferred,
-                 "non_preferred": self.glyphs.non_preferred}[role]
+        glyph = {
+            "wall": self.glyphs.wall,
+            "free": self.glyphs.free,
+            "preferred": self.glyphs.preferred,
+            "non_preferred": self.glyphs.non_preferred,
+        }[role]
         return glyph, role
 
     def show(self, marks: dict[Cell, tuple[str, str]], focus: Cell | None = None) -> None:
@@ -121,10 +137,12 @@ class GridView(Widget):
         rows, cols = self.grid_map.shape
         cell_h, cell_w = cell_size(rows, cols, width, height)
         row0, col0 = self._origin
-        row0 = _follow(row0, rows, max(1, height // cell_h),
-                       self.focus_cell[0] if self.focus_cell else None)
-        col0 = _follow(col0, cols, max(1, width // cell_w),
-                       self.focus_cell[1] if self.focus_cell else None)
+        row0 = _follow(
+            row0, rows, max(1, height // cell_h), self.focus_cell[0] if self.focus_cell else None
+        )
+        col0 = _follow(
+            col0, cols, max(1, width // cell_w), self.focus_cell[1] if self.focus_cell else None
+        )
         pad_left = max(0, (width - cols * cell_w) // 2)
         pad_top = max(0, (height - rows * cell_h) // 2)
         self._layout = (cell_w, cell_h, pad_left, pad_top)
@@ -150,8 +168,12 @@ class GridView(Widget):
         """(first row, first col, rows shown, cols shown) of the map in view."""
         cell_w, cell_h, _, _, row0, col0 = self._viewport()
         rows, cols = self.grid_map.shape
-        return (row0, col0, min(rows - row0, self.size.height // cell_h),
-                min(cols - col0, self.size.width // cell_w))
+        return (
+            row0,
+            col0,
+            min(rows - row0, self.size.height // cell_h),
+            min(cols - col0, self.size.width // cell_w),
+        )
 
     def render_line(self, y: int) -> Strip:
         width = self.size.width
@@ -164,7 +186,7 @@ class GridView(Widget):
         r += row0
         if not 0 <= r < rows:
             return Strip.blank(width, blank)
-        tiled = cell_h > 1                  # a tile with a gap of one column and one row
+        tiled = cell_h > 1  # a tile with a gap of one column and one row
         tile_w, tile_h = (cell_w - 1, cell_h - 1) if tiled else (cell_w, cell_h)
         glyph_line, glyph_col = (tile_h - 1) // 2, (tile_w - 1) // 2
         segments: list[Segment] = []
@@ -179,7 +201,7 @@ class GridView(Widget):
             style = styles.get(role)
             if style is None:
                 style = styles[role] = self._cell_style(role, tiled)
-            if role == "wall" and cell_w > 1:      # walls join up: no gap between them
+            if role == "wall" and cell_w > 1:  # walls join up: no gap between them
                 segments.append(Segment(glyph * cell_w, style))
                 used += cell_w
                 continue

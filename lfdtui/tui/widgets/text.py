@@ -1,4 +1,5 @@
-"""Text widgets that never parse markup (a participant text or a glyph like ``[R]`` stays as it is)."""
+"""Text widgets that never parse markup (a participant text or a glyph like ``[R]`` stays as it
+is)."""
 
 from __future__ import annotations
 
@@ -136,8 +137,9 @@ class Hanging:
         for line in self.text.split("\n"):
             start = LIST_ITEM.match(line)
             indent = " " * len(start.group(1)) if start else ""
-            lines += textwrap.wrap(line, width, subsequent_indent=indent,
-                                   break_on_hyphens=False, break_long_words=True) or [""]
+            lines += textwrap.wrap(
+                line, width, subsequent_indent=indent, break_on_hyphens=False, break_long_words=True
+            ) or [""]
         yield Text("\n".join(lines), style=self.style)
 
     def __rich_measure__(self, console, options):
@@ -179,8 +181,9 @@ def progress_bar(done: float, total: float, width: int, glyphs: Glyphs, style: s
     return text
 
 
-def fitting_hints(hints: list[tuple[str, str]], always: list[tuple[str, str]],
-                  width: int) -> list[tuple[str, str]]:
+def fitting_hints(
+    hints: list[tuple[str, str]], always: list[tuple[str, str]], width: int
+) -> list[tuple[str, str]]:
     """`hints` then `always`, leaving out hints from the end of `hints` until the key bar
     fits `width` columns (the help key lists them all); `always` is never left out."""
     hints = list(hints)
