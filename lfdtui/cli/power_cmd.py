@@ -129,7 +129,7 @@ def power(
 
     Example: lfdtui power --n 10,13,20,30 --studies 200 --teacher adaptive,null --out power/
 
-    Example: lfdtui power --n 13 --studies 200 --explainer adaptive,sham --out power/
+    Example: lfdtui power --n 13 --teacher adaptive --explainer adaptive,sham --out power/
     """
     import lfdtui
     from lfdtui.analysis import power as P
