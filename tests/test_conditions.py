@@ -4,6 +4,7 @@ arm; the engine runs a participant in any arm with the arm's explainer and timin
 
 from __future__ import annotations
 
+import hashlib
 from collections import Counter
 
 import pytest
@@ -35,7 +36,10 @@ explain = "never"
 """
 
 DEFAULT_STUDY_SHA256 = "af53007620fe05dc931e3ee7e0a3a127fb7ae213fef2d1abe1828a8505477e3b"
-"""The packaged default study's SHA-256 before studies defined conditions: unchanged."""
+"""The packaged default study's SHA-256 before studies defined conditions and designs."""
+DESIGN_TABLE = "\n# ---------------------------------------------------------------- the design\n"
+"""Where the default study's ``[design]`` table (between participants, documented) begins:
+the one addition to its text since then, at its end."""
 
 
 def arms(n: int, explainer: str = "adaptive", extra: str = "") -> str:
@@ -57,7 +61,10 @@ def error(text: str) -> LfdError:
 
 def test_the_default_study_is_the_papers_ef_and_nf_unchanged():
     study = default_study()
-    assert study.sha256 == DEFAULT_STUDY_SHA256
+    before, _, added = study.text.partition(DESIGN_TABLE)
+    assert hashlib.sha256(before.encode("utf-8")).hexdigest() == DEFAULT_STUDY_SHA256
+    assert added.startswith("[design]\n") and 'kind = "between"' in added
+    assert study.design is None and "design" not in study.to_dict()  # between, as before
     assert study.conditions == DEFAULT_CONDITIONS
     assert study.condition_names == ("ef", "nf")
     assert study.condition_labels == {"ef": "EF", "nf": "NF"}
@@ -260,3 +267,21 @@ def test_the_ledger_names_its_conditions_and_refuses_another_studys(tmp_path):
     arms.path.write_text(json.dumps(data))
     with pytest.raises(LfdError, match="record 0: 'condition' is 'ef', not adaptive or random"):
         Ledger(tmp_path / "arms").records()
+
+
+def test_a_keyed_ledger_authenticates_the_arms_it_balances(tmp_path, monkeypatch):
+    """Under the key, the ledger's list of conditions is covered by its authentication code:
+    reordering or renaming it without the key fails every read (it decides which study may
+    use the folder)."""
+    import json
+
+    monkeypatch.setenv("LFDTUI_LOG_KEY", "k" * 32)
+    names = ("adaptive", "random", "none")
+    ledger = Ledger(tmp_path)
+    ledger.assign("P01", "random", conditions=names)
+    assert Ledger(tmp_path).records()[0]["condition"] == "random"
+    data = json.loads(ledger.path.read_text())
+    data["conditions"] = ["random", "adaptive", "none"]
+    ledger.path.write_text(json.dumps(data))
+    with pytest.raises(LfdError, match="changed without the key"):
+        Ledger(tmp_path).records()

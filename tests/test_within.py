@@ -192,6 +192,44 @@ def test_block_two_needs_block_one_completed_and_a_block_is_not_run_twice(within
         Session.start(within_config, tmp_path, "P01", "auto", seed=1, block=1)
 
 
+def test_a_within_study_of_its_own_conditions_runs_both_blocks(tmp_path):
+    """The ledger of a within study whose arms are its own records them, so it reads back
+    what it wrote, and a folder balancing other conditions is refused before anything is
+    written."""
+    arms = (
+        '[conditions.shown]\nlabel = "Shown"\nexplainer = "adaptive"\nexplain = "every_set"\n'
+        '[conditions.hidden]\nlabel = "Hidden"\nexplainer = "none"\nexplain = "never"\n'
+    )
+    design = (
+        '[design]\nkind = "within"\norder = "all"\nblocks = [{condition = "shown", '
+        'map = "default"}, {condition = "hidden", map = "default180"}]\n'
+    )
+    study = SMALL_STUDY.replace("[study]\n", "[study]\nblock_size = 2\n")
+    config = study_from_text(study + arms + design)
+    paths = run_participant(config, tmp_path / "own", "K1", 3)
+    logs = [read_log(p) for p in paths]
+    assert sorted(log.header["condition"] for log in logs) == ["hidden", "shown"]
+    assert [r["block"] for r in Ledger(tmp_path / "own").records()] == [1, 2]
+    for path in paths:
+        assert verify_log(path).problems == []
+    Session.start(load_study(None), tmp_path / "efnf", "E1", "ef", seed=1).close()
+    with pytest.raises(LfdError, match="balances the conditions"):
+        Session.start(config, tmp_path / "efnf", "K2", "auto", seed=1)
+    assert len(Ledger(tmp_path / "efnf").records()) == 1
+
+
+def test_an_order_the_design_does_not_have_is_a_clear_error(within_config, tmp_path):
+    import json
+
+    ledger = Ledger(tmp_path)
+    ledger.assign_block("P05", within_config.design, 1, log_name="P05_b1.jsonl")
+    data = json.loads(ledger.path.read_text(encoding="utf-8"))
+    data["records"][0]["order"] = 7  # an unkeyed folder, edited by hand
+    ledger.path.write_text(json.dumps(data), encoding="utf-8")
+    with pytest.raises(LfdError, match="order 7 is not one of the design's 2 orders"):
+        Ledger(tmp_path).assign_block("P05", within_config.design, 2, log_name="P05_b2.jsonl")
+
+
 def test_a_finished_participant_is_told_their_part_is_over(within_config, tmp_path):
     run_participant(within_config, tmp_path, "P02", 5)
     state = block_state(tmp_path, "P02", within_config)
@@ -368,6 +406,30 @@ async def test_the_between_blocks_screen_starts_block_two_in_the_same_run(within
     names = sorted(p.name.split("_")[2] for p in find_sessions(tmp_path, "S1"))
     assert names == ["b1", "b2"]
     assert read_log(session.path).events[-1]["how"] == "completed"
+
+
+async def test_a_served_participant_is_told_no_command_when_block_two_cannot_start(
+    within_config, tmp_path, monkeypatch
+):
+    import lfdtui.tui.app as app_module
+    from lfdtui.study.vocab import StepName
+    from lfdtui.tui.app import NEXT_PART_FAILED, LfdApp
+    from lfdtui.tui.pilot import prepare_session, press_key, settle
+    from test_tui_screens import screen_text
+
+    def refuse(*args, **kwargs):
+        raise LfdError("the ledger is corrupt", where=str(tmp_path), hint="lfdtui resume S2")
+
+    monkeypatch.setattr(app_module, "start_next_block", refuse)
+    session = prepare_session(within_config, tmp_path, "S2", "auto", 3, StepName.DEBRIEF, block=1)
+    app = LfdApp(session, sessions_dir=tmp_path, remote=True)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot, app)
+        await press_key(pilot, app, "enter")  # the debrief read: the between-blocks screen
+        await press_key(pilot, app, "enter")  # block 2 refused
+        text = " ".join(screen_text(app).split())
+        assert NEXT_PART_FAILED in text
+        assert "lfdtui" not in text and str(tmp_path) not in text
 
 
 async def test_the_last_block_ends_as_a_session_does(within_config, tmp_path):

@@ -192,6 +192,7 @@ def serve(
             hint="e.g. 300x100",
         )
     config = load_study(study)  # a bad study file fails now, not in every tab
+    mode = assignment_mode(condition, config)  # a usage error before the study's texts
     check_statement_filled(config, study, pilot)  # and the tabs do not check again
     if not open_mode:  # links: read at home, not in the lab
         warn_of_lab_wording(config, study)
@@ -219,7 +220,7 @@ def serve(
             config=config,
             study=study.resolve() if study else None,
             sessions=folder,
-            condition=assignment_mode(condition, config),
+            condition=mode,
             open_mode=open_mode,
             max_sessions=max_sessions or default_max_sessions(),
             idle_seconds=idle_minutes * 60,

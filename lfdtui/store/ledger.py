@@ -139,15 +139,7 @@ class Ledger:
             )
         with self._locked():
             loaded = self._load()
-            if loaded and self.conditions != tuple(conditions):
-                raise LfdError(
-                    f"this sessions folder's ledger balances the conditions "
-                    f"{one_of(self.conditions)}, not the study's "
-                    f"{one_of(conditions)}",
-                    where=str(self.path),
-                    hint="give each study a sessions folder of its own",
-                )
-            self.conditions = tuple(conditions)
+            self._adopt(loaded, conditions)
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             previous = [r for r in loaded if r["participant"] == participant_id]
@@ -178,11 +170,24 @@ class Ledger:
             self._save(records)
         return record["condition"]
 
+    def _adopt(self, loaded: list[dict], conditions: tuple[str, ...]) -> None:
+        """Balance `conditions` from now on; LfdError when the folder's ledger already holds
+        records of other conditions (another study's folder)."""
+        if loaded and self.conditions != tuple(conditions):
+            raise LfdError(
+                f"this sessions folder's ledger balances the conditions "
+                f"{one_of(self.conditions)}, not the study's {one_of(conditions)}",
+                where=str(self.path),
+                hint="give each study a sessions folder of its own",
+            )
+        self.conditions = tuple(conditions)
+
     def assign_block(
         self,
         participant_id: str,
         design,
         block: int,
+        conditions: tuple[str, ...] = CONDITIONS,
         log_name: str | None = None,
         rule: str = ASSIGNMENT_RULES[0],
         block_size: int = DEFAULT_BLOCK_SIZE,
@@ -191,12 +196,14 @@ class Ledger:
         """Record block `block` (1-based) of `participant_id` in a within `design`
         (`lfdtui.study.design.WithinDesign`); returns (order number, the block's condition).
         The participant's first record gets the order, balanced over the design's orders by
-        `rule` (`lfdtui.study.design`); every later record keeps it. Ghosts are dropped first."""
+        `rule` (`lfdtui.study.design`); every later record keeps it. Ghosts are dropped first.
+        `conditions` are the study's (its arms, those the design's blocks name)."""
         from lfdtui.study.design import alternation_order, permuted_block_order
 
         check_participant_id(participant_id)
         with self._locked():
             loaded = self._load()
+            self._adopt(loaded, conditions)
             own = participant_id if log_name is not None else None
             records = [r for r in loaded if not self.is_ghost(r, own)]
             ordered = [r for r in loaded if r["participant"] == participant_id and "order" in r]
@@ -227,6 +234,14 @@ class Ledger:
                     order=alternation_order(
                         [r for r in records if r.get("block") == 1], len(design.orders)
                     ),
+                )
+            if not 0 <= record["order"] < len(design.orders):
+                raise LfdError(
+                    f"participant {participant_id}'s order {record['order']} is not one of the "
+                    f"design's {len(design.orders)} orders",
+                    where=str(self.path),
+                    hint="the study's [design] changed after the participant's first block; "
+                    "run the rest of the study with the study file it started with",
                 )
             record["condition"] = design.block_at(record["order"], block).condition
             record.update(assigned_utc=format_utc(utc_now()), completed_utc=None)
@@ -468,7 +483,7 @@ class Ledger:
                 f"it is keyed with key id {auth['key_id']!r}, not the "
                 f"${KEY_ENV} given (id {key_id(key)})"
             )
-        if not hmac.compare_digest(auth["mac"], _ledger_mac(key, data["records"])):
+        if not hmac.compare_digest(auth["mac"], _ledger_mac(key, data["records"], self.conditions)):
             raise self._corrupt(
                 "its authentication code does not match its records: they were "
                 "changed without the key (edited, removed, added or rolled back)"
@@ -494,7 +509,7 @@ class Ledger:
             payload["auth"] = {
                 "alg": ChainAlgorithm.KEYED,
                 "key_id": key_id(key),
-                "mac": _ledger_mac(key, records),
+                "mac": _ledger_mac(key, records, self.conditions),
             }
         data = (json.dumps(payload, indent=1, ensure_ascii=False) + "\n").encode("utf-8")
         try:
@@ -699,9 +714,14 @@ def _key() -> bytes | None:
         raise LfdError(str(exc), where=KEY_ENV) from None
 
 
-def _ledger_mac(key: bytes, records: list[dict]) -> str:
-    """HMAC-SHA256 under `key` of the records' canonical JSON (sorted keys, no spaces)."""
-    text = json.dumps(records, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+def _ledger_mac(key: bytes, records: list[dict], conditions: tuple[str, ...] = CONDITIONS) -> str:
+    """HMAC-SHA256 under `key` of the canonical JSON (sorted keys, no spaces) of the records,
+    and of the conditions they balance when those are a study's own (a ledger of EF and NF
+    authenticates its records alone, as every ledger did before studies had arms)."""
+    covered: object = records
+    if conditions != CONDITIONS:
+        covered = {"conditions": list(conditions), "records": records}
+    text = json.dumps(covered, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
     return hmac.new(key, b"lfdtui ledger\0" + text.encode("utf-8"), hashlib.sha256).hexdigest()
 
 

@@ -647,6 +647,7 @@ def _assign_block(
         participant,
         config.design,
         block,
+        config.condition_names,
         log_name=log_name,
         rule=config.assignment,
         block_size=config.block_size,

@@ -117,6 +117,11 @@ def wants_ascii() -> bool:
     return "utf8" not in encoding or os.environ.get("TERM") in ("dumb", "linux", "vt100")
 
 
+NEXT_PART_FAILED = "The next part could not be started. Please ask the researcher."
+"""What a participant is told when a within design's next block cannot start (the reason,
+which may name a command or a file, is for the researcher's console)."""
+
+
 class LfdApp(App):
     """One participant's session in the terminal."""
 
@@ -530,11 +535,11 @@ class LfdApp(App):
                 drawing=self.drawing,
                 kernel=self.kernel,
             )
-        except LfdError as exc:
-            self.say(error_text(exc), "error")
+        except LfdError as exc:  # a remote participant is told no command, no path
+            self.say(NEXT_PART_FAILED if self.remote else error_text(exc), "error")
             return
         if session is None:  # next_block said there is one: another process started it
-            self.say("The next part could not be started. Please ask the researcher.", "error")
+            self.say(NEXT_PART_FAILED, "error")
             return
         self.session = session
         self._show_step([])
