@@ -230,6 +230,31 @@ def test_an_order_the_design_does_not_have_is_a_clear_error(within_config, tmp_p
         Ledger(tmp_path).assign_block("P05", within_config.design, 2, log_name="P05_b2.jsonl")
 
 
+def test_a_later_block_refuses_a_study_edited_since_the_first(within_config, tmp_path):
+    """The order read back at block 2 means what it meant at block 1 only under the same
+    study: an edited [design] (here its blocks swapped) would give the participant the same
+    condition twice, so block 2 is refused."""
+    import numpy as np
+
+    from lfdtui.sim.teachers import BasicTeacher, drive_session
+
+    first = Session.start(within_config, tmp_path, "P06", "auto", seed=1)
+    drive_session(first, BasicTeacher(np.random.default_rng(1)))
+    first.close()
+    swapped = study_from_text(
+        WITHIN_STUDY.replace(
+            '{condition = "ef", map = "default"}, {condition = "nf", map = "default180"}',
+            '{condition = "nf", map = "default180"}, {condition = "ef", map = "default"}',
+        )
+    )
+    assert swapped.sha256 != within_config.sha256
+    with pytest.raises(LfdError, match="block 1 ran another version of the study"):
+        Session.start(swapped, tmp_path, "P06", "auto", seed=2, block=2)
+    second = Session.start(within_config, tmp_path, "P06", "auto", seed=2, block=2)
+    assert second.header["condition"] != first.header["condition"]
+    second.close()
+
+
 def test_a_finished_participant_is_told_their_part_is_over(within_config, tmp_path):
     run_participant(within_config, tmp_path, "P02", 5)
     state = block_state(tmp_path, "P02", within_config)

@@ -196,14 +196,14 @@ class Session:
                 f"unknown condition {condition!r}",
                 hint="use " + one_of(assignment_choices(config.condition_names)),
             )
-        _refuse_existing(sessions_dir, participant, block)
+        _refuse_existing(sessions_dir, participant, block, config.sha256)
         seed = secrets.randbits(63) if seed is None else int(seed)
         map_text = config.load_map().text  # a block's map replaces it once the order is known
         practice_text = config.load_practice_map().text
         check_folder_writable(sessions_dir)  # a read-only or full folder assigns nobody
         lock = SessionLock.acquire(sessions_dir, participant)
         try:
-            _refuse_existing(sessions_dir, participant, block)  # again, now that nobody else can
+            _refuse_existing(sessions_dir, participant, block, config.sha256)  # again, locked
             started = utc_now()
             ledger = Ledger(sessions_dir)
             log_name = session_file_name(participant, config.name, started, block)
@@ -584,9 +584,13 @@ def _check_block(
     return block
 
 
-def _refuse_existing(sessions_dir: Path, participant: str, block: int | None = None) -> None:
+def _refuse_existing(
+    sessions_dir: Path, participant: str, block: int | None = None, study_sha256: str = ""
+) -> None:
     """LfdError when `participant` has a session already (for block `block` of a within
-    design: a log of this block or a later one)."""
+    design: a log of this block or a later one), and, for a later block, when the block
+    before it ran another version of the study (`study_sha256`: its design, and so the
+    participant's order, may differ)."""
     existing = find_sessions(sessions_dir, participant) if sessions_dir.exists() else []
     if block is not None and block > 1:
         if block - 1 not in completed_blocks(sessions_dir, participant):
@@ -594,12 +598,26 @@ def _refuse_existing(sessions_dir: Path, participant: str, block: int | None = N
                 f"participant {participant!r} has not completed block {block - 1}",
                 hint=f"block {block} starts once block {block - 1} is completed",
             )
+        _refuse_another_study(existing, participant, block - 1, study_sha256)
         existing = [p for p in existing if (block_index(read_header(p) or {}) or 1) >= block]
     if existing:
         raise LfdError(
             f"participant {participant!r} already has a session",
             where=str(existing[-1]),
             hint=f"resume it with: lfdtui resume {participant}",
+        )
+
+
+def _refuse_another_study(logs: list[Path], participant: str, block: int, sha256: str) -> None:
+    """LfdError when the log of `participant`'s block `block` among `logs` names a study
+    other than the one of SHA-256 `sha256`."""
+    headers = [read_header(p) or {} for p in logs]
+    logged = [h.get("study_sha256") for h in headers if block_index(h) == block]
+    if logged and sha256 and logged[-1] != sha256:
+        raise LfdError(
+            f"participant {participant!r}'s block {block} ran another version of the study "
+            f"(SHA-256 {str(logged[-1])[:12]}, not {sha256[:12]})",
+            hint="run every block of a participant with the study file its first block ran",
         )
 
 
