@@ -61,7 +61,7 @@ AllowOldLogs = Annotated[
 NO_KEY_NOTE = (
     f"no ${KEY_ENV}: anyone who can write these files can recompute the chain and "
     "the ledger; with a key set before the study starts, an edit by someone without "
-    "the key is detected (see the README)"
+    "the key is detected (see the log format: docs/reference/log-format.md)"
 )
 
 log_app = typer.Typer(
@@ -429,7 +429,8 @@ def simulate(
     teacher: str = typer.Option(
         "basic",
         "--teacher",
-        help="The simulated teacher model: basic, ironing, adaptive or null (see the README).",
+        help="The simulated teacher model: basic, ironing, adaptive or null "
+        "(docs/guide/piloting.md).",
     ),
     condition: str = typer.Option(
         AUTO,
