@@ -327,6 +327,32 @@ def test_analyze_pairs_the_blocks_as_scipy_wilcoxon_does(within_folder, tmp_path
     }
 
 
+def test_analyze_of_a_within_study_of_its_own_arms_pairs_them_in_study_order(tmp_path):
+    """Its design tables are the paired ones (not between-arm tests of the blocks as if they
+    were independent, under the same file names), over the study's arms in its order."""
+    arms = (
+        '[conditions.shown]\nlabel = "Shown"\nexplainer = "adaptive"\nexplain = "every_set"\n'
+        '[conditions.hidden]\nlabel = "Hidden"\nexplainer = "none"\nexplain = "never"\n'
+    )
+    design = (
+        '[design]\nkind = "within"\norder = "all"\nblocks = [{condition = "shown", '
+        'map = "default"}, {condition = "hidden", map = "default180"}]\n'
+    )
+    study = SMALL_STUDY.replace("[study]\n", "[study]\nblock_size = 2\n")
+    config = study_from_text(study + arms + design)
+    for i in range(4):
+        run_participant(config, tmp_path / "logs", f"K{i}", 60 + i)
+    out = tmp_path / "analysis"
+    result = lfdtui("analyze", str(tmp_path / "logs"), "--out", str(out), "--no-figures")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "within participants: 4 paired (shown vs hidden)" in result.stdout
+    pairwise = read_csv(out / "tables" / "design_pairwise.csv")
+    assert pairwise and {(r["arm_a"], r["arm_b"]) for r in pairwise} == {("shown", "hidden")}
+    assert "W" in pairwise[0] and "U_a" not in pairwise[0]  # paired, not between arms
+    report = (out / "report.md").read_text(encoding="utf-8")
+    assert "Kruskal-Wallis" not in report and "## Within participants: paired tests" in report
+
+
 def test_a_participant_without_every_block_is_left_out_of_the_pairs(within_folder, tmp_path):
     from lfdtui.analysis.metrics import metric_specs
     from lfdtui.analysis.within import within_study

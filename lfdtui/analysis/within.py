@@ -46,12 +46,12 @@ def within_study(
     arms: Sequence[str] | None = None,
 ) -> WithinStudy:
     """The paired tests of the blocks in `rows` (one per participant and block, as
-    `lfdtui.analysis.metrics` makes them), over `arms` (default: the conditions the rows name,
-    in the vocabulary's order); no tests (a note says why) when fewer than two participants
-    have every block."""
+    `lfdtui.analysis.metrics` makes them), over those of `arms` the rows name, in that order
+    (default: the conditions the rows name, in the vocabulary's order); no tests (a note says
+    why) when fewer than two participants have every block."""
     named = {str(row[ARM]) for row in rows}
     chosen = (
-        tuple(arms)
+        tuple(a for a in arms if a in named)
         if arms is not None
         else tuple([c for c in CONDITIONS if c in named] + sorted(named - set(CONDITIONS)))
     )

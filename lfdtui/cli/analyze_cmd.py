@@ -226,11 +226,13 @@ def analyze(
         results = analyse_study(
             participants, specs, zero_method=zero_method, conditions=tuple(arms), labels=arms
         )
-        paired = _within(participants, specs, zero_method)
+        paired = _within(participants, specs, zero_method, tuple(arms))
         if paired is not None:
+            results.design = None  # the design's tests are the paired ones, not between arms
             selection.notes.append(
                 "within-participant study: each block is a row of participants.csv, and the "
-                "EF vs NF Mann-Whitney tests treat the blocks as independent; the design's "
+                "between-condition Mann-Whitney tests treat the blocks as independent; the "
+                "design's "
                 "tests are the paired ones (design_omnibus.csv, design_pairwise.csv, "
                 "design_order.csv; the last section of this report)"
             )
@@ -326,12 +328,14 @@ def _write_outputs(
     return report_path, tables, drawn
 
 
-def _within(participants: list[dict], specs, zero_method: str):
-    """The paired tests of a within study's blocks (`lfdtui.analysis.within`), None for a
-    between study."""
+def _within(participants: list[dict], specs, zero_method: str, arms: tuple[str, ...]):
+    """The paired tests of a within study's blocks over its `arms` in study order
+    (`lfdtui.analysis.within`), None for a between study."""
     from lfdtui.analysis.within import is_within, within_study
 
-    return within_study(participants, specs, zero_method) if is_within(participants) else None
+    if not is_within(participants):
+        return None
+    return within_study(participants, specs, zero_method, arms)
 
 
 def _write_within(out: Path, report_path: Path, paired, console: Console) -> dict:
