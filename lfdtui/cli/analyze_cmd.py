@@ -474,7 +474,10 @@ def _print_summary(
     tested = sorted({r["label"] for r in results.normality if r["normal"]})
     by_group = {r["condition"] for r in results.normality if r["normal"] == "no"}
     if tested:
-        groups = ", ".join("pooled" if c == "all" else condition_label(c) for c in sorted(by_group))
+        groups = ", ".join(
+            "pooled" if c == "all" else rich_text(condition_label(c, arms))
+            for c in sorted(by_group)
+        )
         console.print(
             f"Shapiro-Wilk: normality rejected (p < 0.05) for {len(rejected)} of "
             f"{len(tested)} metrics in at least one group"

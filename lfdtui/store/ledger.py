@@ -81,6 +81,8 @@ from lfdtui.study.vocab import (
     AUTO,
     CONDITIONS,
     DEFAULT_BLOCK_SIZE,
+    MAX_CONDITIONS,
+    MIN_CONDITIONS,
     NAME_PATTERN,
     ChainAlgorithm,
     assignment_choices,
@@ -448,14 +450,18 @@ class Ledger:
         return records
 
     def _declared(self, conditions: object) -> tuple[str, ...]:
-        """The ledger's ``"conditions"``, checked: 2 to 6 distinct condition names."""
+        """The ledger's ``"conditions"``, checked: `MIN_CONDITIONS` to `MAX_CONDITIONS`
+        distinct condition names."""
         if (
             not isinstance(conditions, list)
-            or not 2 <= len(conditions) <= 6
+            or not MIN_CONDITIONS <= len(conditions) <= MAX_CONDITIONS
             or len(set(map(str, conditions))) != len(conditions)
             or not all(isinstance(c, str) and NAME_PATTERN.fullmatch(c) for c in conditions)
         ):
-            raise self._corrupt('"conditions" is not a list of 2 to 6 condition names')
+            raise self._corrupt(
+                f'"conditions" is not a list of {MIN_CONDITIONS} to {MAX_CONDITIONS} '
+                "condition names"
+            )
         return tuple(conditions)
 
     def _authenticate(self, data: dict) -> None:
