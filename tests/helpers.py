@@ -128,6 +128,25 @@ class Tmux:
         )
         return out.stdout
 
+    def start(self, command: str, size: tuple[int, int] = (80, 24), env: tuple = ()) -> None:
+        """Open the window ``study`` of `size` (columns, rows) running `command` in a UTF-8
+        xterm-256color terminal, with the extra `env` settings ("NAME=value")."""
+        settings = ("TERM=xterm-256color", "LANG=C.UTF-8", *env)
+        options = [part for setting in settings for part in ("-e", setting)]
+        columns, rows = size
+        self(
+            "new-session",
+            "-d",
+            "-s",
+            "study",
+            "-x",
+            str(columns),
+            "-y",
+            str(rows),
+            *options,
+            command,
+        )
+
     def screen(self) -> str:
         return self("capture-pane", "-p", "-t", "study")
 

@@ -118,21 +118,7 @@ def test_monitor_in_tmux_follows_two_sessions_one_killed(tmp_path):
         while len(list(sessions.glob("*.jsonl"))) < 2:
             assert time.monotonic() < deadline, "the simulated sessions did not start"
             time.sleep(0.2)
-        tmux(
-            "new-session",
-            "-d",
-            "-s",
-            "study",
-            "-x",
-            "80",
-            "-y",
-            "24",
-            "-e",
-            "TERM=xterm-256color",
-            "-e",
-            "LANG=C.UTF-8",
-            f"exec {sys.executable} -m lfdtui monitor {sessions}",
-        )
+        tmux.start(f"exec {sys.executable} -m lfdtui monitor {sessions}")
         first = wait_for_screen(
             tmux,
             lambda s: "sim-1-000" in s and "sim-2-000" in s and s.count("active") >= 2,

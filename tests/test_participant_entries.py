@@ -126,21 +126,7 @@ def test_join_shows_the_participant_no_path_and_no_resume_command(tmp_path):
         f"cd {tmp_path} && {sys.executable} -m lfdtui join --sessions {sessions} "
         f"--study study.toml; echo EXITED $?; sleep 30"
     )
-    tmux(
-        "new-session",
-        "-d",
-        "-s",
-        "study",
-        "-x",
-        "80",
-        "-y",
-        "24",
-        "-e",
-        "TERM=xterm-256color",
-        "-e",
-        "LANG=C.UTF-8",
-        command,
-    )
+    tmux.start(command)
     try:
         tmux.wait_for("participant code")
         tmux.keys(code, "Enter")

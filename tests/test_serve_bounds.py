@@ -292,21 +292,7 @@ def test_a_terminal_larger_than_the_bound_gets_the_bound(tmp_path):
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
     sessions = tmp_path / "sessions"
     command = f"{run_command('BIG1', sessions, tmp_path / 'study.toml')}; sleep 30"
-    tmux(
-        "new-session",
-        "-d",
-        "-s",
-        "study",
-        "-x",
-        "400",
-        "-y",
-        "120",
-        "-e",
-        "TERM=xterm-256color",
-        "-e",
-        "LANG=C.UTF-8",
-        command,
-    )
+    tmux.start(command, size=(400, 120))
     try:
         tmux.wait_for("Explanatory statement", 60)
         header = read_log(find_sessions(sessions, "BIG1")[-1]).header

@@ -395,21 +395,7 @@ def test_a_code_opens_only_its_own_session(rig):
     try:
         for pid, expect in (("S02", "Explanatory statement"), ("S01", "Explanatory statement")):
             tmux("kill-server")
-            tmux(
-                "new-session",
-                "-d",
-                "-s",
-                "study",
-                "-x",
-                "80",
-                "-y",
-                "24",
-                "-e",
-                "TERM=xterm-256color",
-                "-e",
-                "LANG=C.UTF-8",
-                "exec " + shlex.join(bounded(rig.ssh("-tt"), "--foreground")),
-            )
+            tmux.start("exec " + shlex.join(bounded(rig.ssh("-tt"), "--foreground")))
             tmux.wait_for("participant code")
             tmux("send-keys", "-t", "study", "-l", codes[pid].upper())
             tmux.keys("Enter")
@@ -437,21 +423,7 @@ def test_session_over_ssh_survives_a_cut_link_and_resumes(rig):
     def connect(*command: str) -> None:
         client = shlex.join(bounded(rig.ssh("-tt") + list(command), "--foreground"))
         tmux("kill-server")
-        tmux(
-            "new-session",
-            "-d",
-            "-s",
-            "study",
-            "-x",
-            "80",
-            "-y",
-            "24",
-            "-e",
-            "TERM=xterm-256color",
-            "-e",
-            "LANG=C.UTF-8",
-            "exec " + client,
-        )
+        tmux.start("exec " + client)
 
     from lfdtui.store.links import LinkStore, display_code
 

@@ -55,15 +55,7 @@ def test_a_random_arm_session_shows_its_explanations_and_logs_them(tmp_path):
         f"--condition random --seed 1 --sessions sessions --study study.toml; sleep 30"
     )
     tmux = Tmux(need_program("tmux"), f"lfdtui-arms-{os.getpid()}")
-    env = [
-        "-e",
-        "TERM=xterm-256color",
-        "-e",
-        "LANG=C.UTF-8",
-        "-e",
-        f"PYTHONPATH={os.pathsep.join(sys.path)}",
-    ]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command, env=(f"PYTHONPATH={os.pathsep.join(sys.path)}",))
     try:
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter", "Enter", "Enter")

@@ -164,8 +164,7 @@ def test_real_terminal_in_tmux(tmp_path):
         f"{sys.executable} -m lfdtui run --pilot --participant TM1 --condition ef --seed 1 "
         f"--sessions {sessions} --study {tmp_path / 'study.toml'}; sleep 30"
     )
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command)
     try:
         tmux.wait_for("Explanatory statement")
         tmux.wait_for("Enter more below")  # it does not fit 80 x 24
@@ -214,8 +213,7 @@ def study_in_tmux(tmp_path, name: str, command: str) -> Tmux:
     tmux = Tmux(need_program("tmux"), f"lfdtui-{name}-{os.getpid()}")
     (tmp_path / "practice.txt").write_text(".P\n", encoding="utf-8")
     (tmp_path / "study.toml").write_text(TMUX_STUDY, encoding="utf-8")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command)
     return tmux
 
 
@@ -494,8 +492,7 @@ def test_enter_never_leaves_an_instruction_page_before_its_end_was_on_screen(
         f"{condition} --seed 1 {drawing} --sessions {tmp_path / 'sessions'}; sleep 30"
     )
     tmux = Tmux(need_program("tmux"), f"lfdtui-read-{condition}{drawing}-{os.getpid()}")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command)
     seen: dict[int, list[list[str]]] = {}
     left_early, offered_early = [], []
     try:
@@ -579,15 +576,7 @@ def test_the_move_that_ends_a_demonstration_is_drawn_before_the_robot_learns(tmp
         f"LE1 --condition ef --seed 1 --sessions sessions --study study.toml; sleep 30"
     )
     tmux = Tmux(need_program("tmux"), f"lfdtui-learn-{os.getpid()}")
-    env = [
-        "-e",
-        "TERM=xterm-256color",
-        "-e",
-        "LANG=C.UTF-8",
-        "-e",
-        f"PYTHONPATH={os.pathsep.join(sys.path)}",
-    ]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command, env=(f"PYTHONPATH={os.pathsep.join(sys.path)}",))
     try:
         tmux.wait_for("Explanatory statement")
         tmux.keys("Enter", "Enter", "Enter")
@@ -645,19 +634,9 @@ def test_the_questionnaire_marks_where_the_next_key_goes_after_a_missing_answer(
     sessions = tmp_path / "sessions"
     prepare_session(study_from_text(SMALL_STUDY), sessions, "QF1", "ef", 5, StepName.SURVEY).close()
     tmux = Tmux(need_program("tmux"), f"lfdtui-form-{os.getpid()}")
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux(
-        "new-session",
-        "-d",
-        "-s",
-        "study",
-        "-x",
-        "80",
-        "-y",
-        "24",
-        *env,
+    tmux.start(
         f"{sys.executable} -m lfdtui resume --sessions {sessions} --study "
-        f"{tmp_path / 'study.toml'} --pilot QF1; sleep 30",
+        f"{tmp_path / 'study.toml'} --pilot QF1; sleep 30"
     )
 
     def marked() -> list[str]:

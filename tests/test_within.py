@@ -516,8 +516,7 @@ def test_a_participant_goes_on_to_block_two_in_a_real_terminal(tmp_path):
     prepare_session(config, sessions, "T01", "auto", 7, StepName.DEBRIEF, block=1).close()
     tmux = Tmux(need_program("tmux"), f"lfdtui-within-{os.getpid()}")
     command = f"{sys.executable} -m lfdtui resume T01 --pilot --sessions {sessions} --study {study}"
-    env = ["-e", "TERM=xterm-256color", "-e", "LANG=C.UTF-8"]
-    tmux("new-session", "-d", "-s", "study", "-x", "80", "-y", "24", *env, command)
+    tmux.start(command)
     try:
         tmux.wait_for("Thank you", timeout=60)
         tmux.keys("Enter")
