@@ -62,6 +62,7 @@ from lfdtui.analysis.stats import (
     holm,
     mann_whitney,
     stars,
+    wilcoxon_columns,
     wilcoxon_signed_rank,
 )
 from lfdtui.errors import LfdError
@@ -377,16 +378,7 @@ def _wilcoxon_row(
         "n_nonzero": w["n_nonzero"],
         "median_a": describe([x for x, _ in both])["median"],
         "median_b": describe([y for _, y in both])["median"],
-        "W": w["W"],
-        "W_plus": w["W_plus"],
-        "W_minus": w["W_minus"],
-        "z": w["z"],
-        "p": w["p"],
-        "stars": w["stars"],
-        "r_rb": w["r_rb"],
-        "method": w["method"],
-        "zero_method": zero_method,
-        "note": w["note"],
+        **wilcoxon_columns(w, zero_method),
     }
 
 

@@ -268,6 +268,14 @@ def _wilcoxon_z(d: np.ndarray, w_plus: float, zero_method: str) -> float:
     return (w_plus - mean) / sd
 
 
+def wilcoxon_columns(result: dict, zero_method: str) -> dict:
+    """The test's columns of a Wilcoxon row of a table (after its pairs' descriptives):
+    W, W+, W-, z, p, stars, r_rb, the method, the zero method and the note of `result`
+    (`wilcoxon_signed_rank`)."""
+    fields = ("W", "W_plus", "W_minus", "z", "p", "stars", "r_rb", "method")
+    return {**{k: result[k] for k in fields}, "zero_method": zero_method, "note": result["note"]}
+
+
 def wilcoxon_signed_rank(
     initial: Iterable, final: Iterable, min_pairs: int = MIN_GROUP, zero_method: str = "wilcox"
 ) -> dict:
@@ -593,16 +601,7 @@ def _wilcoxon_rows(
                 "mean_final": df["mean"],
                 "sd_final": df["sd"],
                 "median_final": df["median"],
-                "W": w["W"],
-                "W_plus": w["W_plus"],
-                "W_minus": w["W_minus"],
-                "z": w["z"],
-                "p": w["p"],
-                "stars": w["stars"],
-                "r_rb": w["r_rb"],
-                "method": w["method"],
-                "zero_method": zero_method,
-                "note": w["note"],
+                **wilcoxon_columns(w, zero_method),
             }
         )
     return rows
