@@ -134,3 +134,27 @@ def test_the_bench_row_compares_written_logs_with_the_power_path():
     assert row["ratio"] == row["seconds"] / row["baseline_seconds"]
     assert row["met"] == (row["ratio"] <= 2)
     assert row["line_by_line_cpu_seconds"] > 0 and row["line_by_line_wall_seconds"] > 0
+
+
+def test_a_kill_as_a_write_once_log_closes_never_leaves_a_log_the_ledger_cannot_vouch_for(
+    small_config, tmp_path, monkeypatch
+):
+    """The chain head goes into the ledger before the log is put in place: killed as it does,
+    the folder has no log and a record that is a ghost (the same command runs that session
+    again), never a whole log without its head."""
+    session = Session.start(small_config, tmp_path, "K1", "ef", seed=3, write_once=True)
+    drive_session(session, BasicTeacher(np.random.default_rng(3)))
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt  # the process dies as the head goes to the ledger
+
+    monkeypatch.setattr(Ledger, "record_head", killed)
+    try:
+        session.close()
+    except KeyboardInterrupt:
+        pass
+    monkeypatch.undo()
+    for path in find_sessions(tmp_path, "K1"):  # whatever is there is vouched for
+        assert verify_log(path).problems == []
+    [record] = Ledger(tmp_path).records()
+    assert not find_sessions(tmp_path, "K1") and Ledger(tmp_path).is_ghost(record)

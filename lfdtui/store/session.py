@@ -294,9 +294,10 @@ class Session:
             self._keep_head()
         return written
 
-    def _keep_head(self) -> None:
-        """Copy the chain head (line count, last digest) into the ledger, outside the log."""
-        if self.writer.last_digest is None or self.writer.write_once:
+    def _keep_head(self, now: bool = False) -> None:
+        """Copy the chain head (line count, last digest) into the ledger, outside the log (a
+        write-once log's only when `now`: once, as it closes)."""
+        if self.writer.last_digest is None or (self.writer.write_once and not now):
             return
         try:
             Ledger(self.path.parent).record_head(
@@ -316,13 +317,16 @@ class Session:
             ) from None
 
     def close(self) -> None:
-        """Close the log and release the session lock (a write-once log is written now, then
-        the ledger told its chain head and, if it ended so, that it completed)."""
+        """Close the log and release the session lock. A write-once log: the ledger is told
+        its chain head, then the log is written, then the ledger is told it completed (if it
+        did), so a kill in between leaves no log, and a record that is a ghost, rather than a
+        whole log the ledger cannot vouch for."""
         try:
             write_once = self.writer.write_once
+            if write_once:
+                self._keep_head(now=True)
             self.writer.close()
             if write_once:
-                self._keep_head()
                 if self._completed():
                     Ledger(self.path.parent).mark_completed(self.participant)
         finally:
